@@ -1,0 +1,40 @@
+# dcmap: manipulator dynamic capability maps.
+#   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid
+#   make test                bootstrap .venv if missing, run the whole test suite
+#   make bench               bootstrap .venv (with the bench extra), print throughput figures
+ROBOT ?= puma560
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup map test bench clean urdf
+
+setup: $(STAMP)
+
+# Re-created only when pyproject.toml changes (idempotent otherwise).
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[dev,bench]"
+	touch $(STAMP)
+
+map: $(STAMP)
+	$(PY) -m pipeline map $(ROBOT)
+	$(PY) -m pipeline stats $(ROBOT)
+	$(PY) -m pipeline record $(ROBOT)
+	$(PY) -m pipeline plot $(ROBOT)
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+bench: $(STAMP)
+	$(PY) -m pipeline.bench
+
+# Regenerate the URDFs built from published parameters (PUMA 560 AKB, planar arms).
+urdf: $(STAMP)
+	$(PY) -m pipeline.robots.puma560 configs/urdf/puma560.urdf
+	$(PY) -m pipeline.robots.planar configs/urdf
+
+clean:
+	rm -rf $(VENV)

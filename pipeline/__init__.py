@@ -1,0 +1,16 @@
+"""dcmap: the Dynamic Capability Equations of Bowling & Khatib, mapped over workspaces.
+
+Architecture (one concept per module, pure numpy math, I/O at the edges):
+
+- ``robots/``     robot specs (TOML + URDF), built-in models (PUMA 560 AKB, planar arms)
+- ``actuators``   actuators, actuator sets and catalogues (CSV with units)
+- ``dynamics``    the only Pinocchio layer: A(q), g(q), J(q), H_j, rotor speeds, batched
+- ``dce``         E, 𝔸, 𝔽, 𝔾, 𝕋 (seed 001 eq. 3-4, A.8-A.16)
+- ``velocity``    ℂ (Coriolis bounds, A.17-A.22 and the mixed bound) and the speed-torque curve
+- ``dcc``         the Dynamic Capability Curve, intercepts and limiting rows (seed 000 eq. 10-11)
+- ``efficiency``  the actuation efficiency α (seed 000 §3)
+- ``points``      performance-point scales (seed 001 eq. 10-12)
+- ``capability``  one result type composing all of the above for a batch
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,143 @@
+"""Velocity effects: the Coriolis/centrifugal bound ℂ and the speed–torque curve.
+
+**Coriolis/centrifugal torques as quadratic forms** (seed 001 eq. A.11, A.17–A.18). With
+ϑ = [v; ω] = J q̇ and ϑ̇ = J q̈ + J̇ q̇, the actuator torque needed for ϑ̇ = 0 at velocity ϑ is
+
+    h(ϑ) = G⁻ᵀ (b(q̇) − A J⁻¹ J̇ q̇),   q̇ = J⁻¹ ϑ,
+
+quadratic in ϑ: h_j = ϑᵀ H_j ϑ with H_j = J⁻ᵀ (Σ_k (G⁻ᵀ)_jk B_k) J⁻¹ and the symmetric joint-space
+forms B_k[i, l] = Γ_kil − Σ_a (A J⁻¹)_ka ½(∂J_ai/∂q_l + ∂J_al/∂q_i). Units of H_j: N·m per
+(m/s)² in the linear block, N·m per (rad/s)² in the angular block.
+
+**ℂ** (row j ≤ n upper, n + j lower): the largest h_j (resp. −h_j) over all velocity directions
+of given magnitudes ‖v‖, ‖ω‖:
+
+- ‖ω‖ = 0: ℂ_j = λ_max(H_jv) ‖v‖², ℂ_{j+n} = −λ_min(H_jv) ‖v‖² (A.19–A.20), exact;
+- ‖v‖ = 0: the same with H_jω (A.21–A.22), exact;
+- both nonzero (beyond the seeds): the *Lagrangian-dual bound*. With z = [‖v‖x; ‖ω‖y], x, y
+  unit, K = D H D, D = diag(‖v‖ I_r, ‖ω‖ I_s): for any scalar d,
+  zᵀHz = [x;y]ᵀ (K − diag(d I_r, −d I_s)) [x;y] ≤ 2 λ_max(K − diag(d I_r, −d I_s)) because
+  ‖[x;y]‖² = 2. So every d gives a provably conservative bound; we minimise it over d (a convex
+  1-D function) by golden section and also take the min with the Cauchy–Schwarz bound
+  λ_max(H_v)‖v‖² + 2‖H_vω‖₂‖v‖‖ω‖ + λ_max(H_ω)‖ω‖², itself one such d. It is exact whenever the
+  maximiser has block norms equal, and it reduces to A.19–A.22 when one speed is zero.
+
+**Speed–torque curve** (a documented model choice): the torque capacity of actuator j falls
+linearly with its rotor speed, |Υ_j| ≤ Υ_bound,j (1 − |θ̇_j| / θ̇_max,j), symmetric in sign. Rotor
+speeds are θ̇ = G J⁻¹ ϑ; for a balanced velocity the worst case over directions is
+|θ̇_j| = ‖(G J⁻¹)_j,v‖ ‖v‖ + ‖(G J⁻¹)_j,ω‖ ‖ω‖ (exact: the two directions are independent). The
+capacity lost, S [N·m per m/s and per rad/s], enters both rows of each actuator and is *linear* in
+speed, so a performance point scaled by α loses α·S (not α²).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+def coriolis_forms(
+    christoffel: np.ndarray,
+    jacobian_derivative: np.ndarray,
+    mass_matrix: np.ndarray,
+    J_inv: np.ndarray,
+    transmission: np.ndarray,
+) -> np.ndarray:
+    """H, (N, n, n, n): H[:, j] is actuator j's quadratic form in ϑ = [v; ω] (eq. A.17).
+
+    Args:
+        christoffel: Γ, (N, n, n, n), b_k = Σ Γ[k, i, l] q̇_i q̇_l.
+        jacobian_derivative: D, (N, n, n, n), D[:, a, i, l] = ∂J[a, i]/∂q_l.
+        mass_matrix: A, (N, n, n) with rotor inertia.
+        J_inv: (N, n, n).
+        transmission: G, (n, n).
+    """
+    D_sym = 0.5 * (jacobian_derivative + np.swapaxes(jacobian_derivative, 2, 3))
+    AJi = mass_matrix @ J_inv
+    B = christoffel - np.einsum("nka,nail->nkil", AJi, D_sym)
+    G_inv_T = np.linalg.inv(transmission).T
+    Hq = np.einsum("jk,nkil->njil", G_inv_T, B)
+    Ji = J_inv[:, None]
+    H = np.swapaxes(Ji, 2, 3) @ Hq @ Ji
+    return 0.5 * (H + np.swapaxes(H, 2, 3))
+
+
+def coriolis_per_unit(H: np.ndarray, n_linear: int) -> tuple[np.ndarray, np.ndarray]:
+    """ℂ per unit ‖v‖² and per unit ‖ω‖² (eq. A.19–A.22): two (N, 2n) arrays.
+
+    Row j: λ_max of the block; row n + j: −λ_min. Units N·m/(m/s)² and N·m/(rad/s)².
+    """
+    r = n_linear
+    ev = np.linalg.eigvalsh(H[..., :r, :r])
+    cv = np.concatenate([ev[..., -1], -ev[..., 0]], axis=1)
+    if H.shape[-1] > r:
+        ew = np.linalg.eigvalsh(H[..., r:, r:])
+        cw = np.concatenate([ew[..., -1], -ew[..., 0]], axis=1)
+    else:
+        cw = np.zeros_like(cv)
+    return cv, cw
+
+
+def coriolis_bound(H: np.ndarray, n_linear: int, speed_lin: float, speed_ang: float, iters: int = 60) -> np.ndarray:
+    """ℂ(‖v‖, ‖ω‖), (N, 2n) [N·m]: an upper bound of h_j (rows j) and of −h_j (rows n + j) over
+    all velocity directions with ‖v‖ = speed_lin [m/s], ‖ω‖ = speed_ang [rad/s]. Exact when one
+    of the speeds is zero; the Lagrangian-dual bound of the module docstring otherwise."""
+    r = n_linear
+    a, b = float(speed_lin), float(speed_ang)
+    if b == 0.0 or H.shape[-1] == r:
+        cv, _ = coriolis_per_unit(H, r)
+        return cv * a * a
+    if a == 0.0:
+        _, cw = coriolis_per_unit(H, r)
+        return cw * b * b
+    n = H.shape[-1]
+    scale = np.concatenate([np.full(r, a), np.full(n - r, b)])
+    K = H * scale[:, None] * scale[None, :]
+    K = np.concatenate([K, -K], axis=1)  # rows n + j bound −h_j
+    sign = np.concatenate([np.ones(r), -np.ones(n - r)])
+    spec = np.linalg.norm(K, ord=2, axis=(2, 3))
+    lo, hi = -2.0 * spec - 1.0, 2.0 * spec + 1.0
+
+    def f(d):
+        return 2.0 * np.linalg.eigvalsh(K - (d[..., None] * sign)[..., None] * np.eye(n))[..., -1]
+
+    x1 = hi - GOLDEN * (hi - lo)
+    x2 = lo + GOLDEN * (hi - lo)
+    f1, f2 = f(x1), f(x2)
+    best = np.minimum(f1, f2)
+    for _ in range(iters):
+        left = f1 < f2
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x2n = np.where(left, x1, lo + GOLDEN * (hi - lo))
+        x1n = np.where(left, hi - GOLDEN * (hi - lo), x2)
+        fn = f(np.where(left, x1n, x2n))
+        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+        x1, x2 = x1n, x2n
+        best = np.minimum(best, fn)
+    # Cauchy–Schwarz bound: one feasible dual point, kept for safety against round-off.
+    Hv, Hvw, Hw = K[..., :r, :r], K[..., :r, r:], K[..., r:, r:]
+    cs = np.linalg.eigvalsh(Hv)[..., -1] + 2 * np.linalg.norm(Hvw, ord=2, axis=(2, 3)) + np.linalg.eigvalsh(Hw)[..., -1]
+    return np.minimum(best, cs)
+
+
+def speed_torque_per_unit(
+    J_inv: np.ndarray, transmission: np.ndarray, peak_torque: np.ndarray, max_speed: np.ndarray, n_linear: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Torque capacity lost per unit ‖v‖ [N·m/(m/s)] and per unit ‖ω‖ [N·m/(rad/s)], (N, 2n) each.
+
+    S_j = Υ_bound,j ‖(G J⁻¹)_j,·‖ / θ̇_max,j over the linear (resp. angular) columns, repeated for
+    the lower rows (the linear speed–torque model of the module docstring).
+    """
+    r = n_linear
+    R = transmission @ J_inv  # rotor speeds per unit task velocity
+    k = (peak_torque / max_speed)[None, :]
+    sv = k * np.linalg.norm(R[:, :, :r], axis=2)
+    sw = k * np.linalg.norm(R[:, :, r:], axis=2)
+    return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)
+
+
+def rotor_speeds(J_inv: np.ndarray, transmission: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """θ̇ = G J⁻¹ ϑ, (N, n) [rad/s], for task velocities ϑ (N, n) [m/s; rad/s]."""
+    return np.einsum("ij,njk,nk->ni", transmission, J_inv, twist)

@@ -1,0 +1,121 @@
+"""Robot specs: PUMA 560 geometry against an independent modified-DH implementation, the
+reference facts, and bad specs refused with one-line errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pipeline.errors import InputError
+from pipeline.robots import load_robot
+from pipeline.robots.puma560 import build
+from tests.conftest import random_q
+
+REPO = Path(__file__).resolve().parents[1]
+
+# Modified DH from shared/reference/PUMA560.md, transcribed here independently of the generator.
+DH = [(0, 0, 0), (0, -90, 0.2435), (0.4318, 0, -0.0934), (-0.0203, 90, 0.4331), (0, -90, 0), (0, 90, 0)]
+
+
+def mdh_frames(q):
+    T = np.eye(4)
+    out = []
+    for (a, alpha, d), th in zip(DH, q):
+        al = np.deg2rad(alpha)
+        ca, sa, ct, st = np.cos(al), np.sin(al), np.cos(th), np.sin(th)
+        step = np.array([[ct, -st, 0, a], [st * ca, ct * ca, -sa, -sa * d], [st * sa, ct * sa, ca, ca * d], [0, 0, 0, 1]])
+        T = T @ step
+        out.append(T.copy())
+    return out
+
+
+def test_puma_operational_point_at_qz(puma):
+    data = puma.model.createData()
+    pin.framesForwardKinematics(puma.model, data, np.zeros(6))
+    assert np.allclose(data.oMf[puma.frame_id].translation, [0.4115, 0.1501, 0.4331], atol=1e-12)
+
+
+def test_puma_matches_independent_modified_dh(puma):
+    data = puma.model.createData()
+    for q in random_q(puma, 20, seed=11):
+        pin.forwardKinematics(puma.model, data, q)
+        frames = mdh_frames(q)
+        for j in range(6):
+            assert np.allclose(data.oMi[j + 1].homogeneous, frames[j], atol=1e-12)
+        # wrist axes intersect: origins of frames 4, 5, 6 coincide (the operational point)
+        assert np.allclose(frames[3][:3, 3], frames[5][:3, 3])
+
+
+def test_puma_mass_and_named_poses(puma):
+    assert sum(i.mass for i in puma.model.inertias) == pytest.approx(23.45)
+    data = puma.model.createData()
+    qr = np.array([0, -np.pi / 2, np.pi / 2, 0, 0, 0])
+    pin.framesForwardKinematics(puma.model, data, qr)
+    # qr ('ready'): upper arm and forearm straight up, 0.4318 + 0.4331 above the shoulder
+    assert np.allclose(data.oMf[puma.frame_id].translation, mdh_frames(qr)[3][:3, 3])
+    assert np.allclose(data.oMf[puma.frame_id].translation, [-0.0203, 0.1501, 0.4318 + 0.4331], atol=1e-12)
+
+
+def test_committed_urdf_is_what_the_generator_writes():
+    assert (REPO / "configs/urdf/puma560.urdf").read_text() == build().to_xml()
+
+
+def test_reference_joint_torques_consistent_with_motors(puma):
+    # PUMA560.md: peak motor torque x |G| = 91.4, 182.2, 87.0, 22.8, 18.7, 19.9 N m
+    joint = puma.actuators.peak_torque * np.abs(np.diag(puma.transmission))
+    assert np.allclose(joint, [91.4, 182.2, 87.0, 22.8, 18.7, 19.9], atol=0.1)
+
+
+def _spec(tmp_path, body: str) -> Path:
+    urdf = REPO / "configs/urdf/planar3.urdf"
+    p = tmp_path / "bad.toml"
+    p.write_text(body.replace("URDF", str(urdf)))
+    return p
+
+
+GOOD = '''[robot]
+urdf = "URDF"
+frame = "tip"
+task = ["x", "z", "wy"]
+gear_ratios = [50.0, 50.0, 50.0]
+actuators = [{peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5},
+             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5},
+             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]
+'''
+
+BAD = {
+    "missing urdf": (GOOD.replace('"URDF"', '"nope.urdf"'), "robot.urdf"),
+    "unknown frame": (GOOD.replace('"tip"', '"hand"'), "robot.frame"),
+    "singular G": (GOOD.replace("[50.0, 50.0, 50.0]", "[50.0, 0.0, 50.0]"), "robot.gear_ratios"),
+    "G wrong shape": (GOOD.replace("gear_ratios = [50.0, 50.0, 50.0]", "transmission = [[1.0, 0.0], [0.0, 1.0]]"), "robot.transmission"),
+    "actuator count": (GOOD.replace("             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]", "]").replace("1e-5},\n]", "1e-5}]"), "robot.actuators"),
+    "negative torque": (GOOD.replace("{peak_torque = 1.0", "{peak_torque = -1.0", 1), "peak_torque"),
+    "redundant arm": (GOOD.replace('["x", "z", "wy"]', '["x", "z"]'), "robot.task"),
+    "malformed toml": (GOOD.replace("[robot]", "[robot"), "bad.toml"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_robot_specs_are_refused(tmp_path, case):
+    body, key = BAD[case]
+    path = _spec(tmp_path, body)
+    with pytest.raises(InputError) as err:
+        load_robot(path)
+    assert key in str(err.value) and "\n" not in str(err.value)
+
+
+def test_good_spec_loads(tmp_path):
+    assert load_robot(_spec(tmp_path, GOOD)).n == 3
+
+
+def test_bad_spec_cli_exit_code_2(tmp_path):
+    path = _spec(tmp_path, BAD["unknown frame"][0])
+    res = subprocess.run([sys.executable, "-m", "pipeline", "inspect", str(path), "--q", "0,0,0", "--json"], capture_output=True, text=True)
+    assert res.returncode == 2
+    assert res.stderr.strip().count("\n") == 0 and "robot.frame" in res.stderr
+    assert "Traceback" not in res.stderr
