@@ -53,7 +53,7 @@ def brute_height(a, b, t, x):
 def curve_height(curve, i: int, x: np.ndarray) -> np.ndarray:
     """Height of configuration i's polyline at abscissae x < x_b."""
     v = curve.vertices[i, : curve.n_vertices[i]]
-    keep = np.r_[np.diff(v[:, 0]) > 0, True]  # drop the top of a vertical segment for interp
+    keep = np.r_[True, np.diff(v[:, 0]) > 0]  # a vertical last segment: keep its top
     return np.interp(x, v[keep, 0], v[keep, 1]) if v.shape[0] > 1 else np.full_like(x, v[0, 1])
 
 
@@ -139,11 +139,8 @@ def test_intercepts_and_vertices_vs_linprog(arm):
     v = curve.vertices[owner]
     best = np.nanmax(v[:, :, 0] * c[:, :1] + v[:, :, 1] * c[:, 1:], axis=1)
     assert np.allclose(np.sum(got * c, axis=1), best, rtol=1e-8)
-    height = np.array([curve_height(curve, i, np.minimum(x, curve.x_intercept[i] * (1 - 1e-12)))
-                       for i, x in zip(owner, got[:, 0])])
-    assert np.allclose(got[:, 1] / scale[:1].max(), height / scale[:1].max(), atol=1e-7) or np.allclose(
-        got[:, 1], height, rtol=1e-7, atol=1e-7 * curve.y_intercept[owner]
-    )
+    height = np.array([curve_height(curve, i, x[None])[0] for i, x in zip(owner, got[:, 0])])
+    assert np.allclose(got[:, 1], height, rtol=0, atol=1e-7 * curve.y_intercept[owner])
 
 
 def test_geometry(arm):
@@ -163,10 +160,8 @@ def test_generic_rows_with_horizontal_and_vertical_lines():
     t = rng.uniform(0.2, 1.0, (N, M))
     curve = capability_curve(a, b, t)
     check_geometry(curve, a, b, t)
-    limiting = np.c_[a, b][np.arange(N)[:, None], curve.seg_row]
     assert np.any(curve.seg_m == 0) and np.any(np.isneginf(curve.seg_m))
     assert np.all(np.isnan(curve.seg_c[np.isneginf(curve.seg_m)]))
-    del limiting
 
 
 def test_torque_space_brute_force(arm):
@@ -174,7 +169,6 @@ def test_torque_space_brute_force(arm):
     r, s, E, a, b, t, curve = arm
     rng = np.random.default_rng(11)
     idx = np.arange(25)
-    n = r + s
 
     def sphere(dim, count):
         if dim == 1:
@@ -201,7 +195,6 @@ def test_torque_space_brute_force(arm):
         assert np.all(worst <= 1 + 1e-9), worst.max()
         assert np.all(worst >= 1 - 8e-4), worst.min()
         assert np.all(worst * (1 + 1e-3) > 1)
-        del n
 
 
 def test_limiting_rows_move_the_curve_others_do_not(arm):
@@ -216,21 +209,21 @@ def test_limiting_rows_move_the_curve_others_do_not(arm):
     slack = np.nanmin(1 - (a[cfg, row][:, None] * v[:, :, 0] + b[cfg, row][:, None] * v[:, :, 1]) / t[cfg, row][:, None], axis=1)
     assert np.all(slack[limiting] < 1e-10) and np.all(slack[~limiting] > 1e-9)
 
-    shrink = np.where(limiting, 0.99, 1 - slack / 2)
-    for factor in (shrink, np.full(N * M, 1.1)):
+    # Tighten limiting rows by 1%, non-limiting ones by half their slack; then loosen by 10%.
+    for factor, check in ((np.where(limiting, 0.99, 1 - slack / 2), np.ones(N * M, bool)), (1.1, ~limiting)):
         tp = t[cfg].copy()
         tp[np.arange(N * M), row] *= factor
         new = capability_curve(a[cfg], b[cfg], tp)
-        for j in range(N * M):
+        for j in np.flatnonzero(check):
             i, nv = cfg[j], curve.n_vertices[cfg[j]]
-            same = new.n_vertices[j] == nv and np.allclose(new.vertices[j, :nv], curve.vertices[i, :nv], rtol=1e-12)
-            if limiting[j] and factor[j] < 1:
+            if limiting[j]:
                 seg = list(curve.seg_row[i]).index(row[j])
                 mid = 0.5 * (curve.vertices[i, seg] + curve.vertices[i, seg + 1])
-                h = curve_height(new, j, np.array([mid[0]]))[0]
-                assert h < mid[1] * (1 - 1e-4)
+                assert curve_height(new, j, mid[:1])[0] < mid[1] * (1 - 1e-3)
             else:
-                assert same
+                assert new.n_vertices[j] == nv
+                assert np.allclose(new.vertices[j, :nv], curve.vertices[i, :nv], rtol=1e-12, atol=0)
+                assert np.array_equal(new.seg_row[j], curve.seg_row[i])
 
 
 def test_infeasible():
@@ -290,12 +283,10 @@ def test_ties_at_the_axes():
     a = np.array([[0.0, 0.5, 1.0, 1.0, 0.0]])
     b = np.array([[1.0, 1.0, 0.5, 0.0, 0.0]])
     t = np.array([[1.0, 1.0, 1.0, 1.0, 3.0]])
-    M = 6
     a, b, t = (np.c_[v, v[:, -1:]] for v in (a, b, t))  # even row count
     curve = capability_curve(a, b, t)
     assert curve.seg_row[0, : curve.n_segments[0]].tolist() == [1, 2]
     assert np.allclose(curve.vertices[0, :3], [[0, 1], [2 / 3, 2 / 3], [1, 0]])
-    del M
 
 
 def test_square_region_has_flat_and_vertical_segment():
