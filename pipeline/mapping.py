@@ -26,7 +26,7 @@ from . import __version__
 from .capability import evaluate
 from .config import RunConfig, load_config
 from .errors import ConfigError, OutputError
-from .storage import DATASETS, check_writable, part_complete, part_name, read_manifest, run_lock, write_atomic, write_json_atomic
+from .storage import DATASETS, check_writable, clean_temp_files, part_complete, part_name, read_manifest, run_lock, write_atomic, write_json_atomic
 from .tables import capability_table, dcc_table
 
 SCHEDULERS = ("processes", "threads", "sync")
@@ -152,7 +152,7 @@ def _client(scheduler: str, workers: int):
             raise ConfigError(f"cannot reach the Dask scheduler ({exc})", "--scheduler", scheduler) from None
     processes = scheduler == "processes"
     cluster = LocalCluster(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
-                           processes=processes, dashboard_address=None, silence_logs=40)
+                           processes=processes, dashboard_address=":0", silence_logs=40)
     return Client(cluster)
 
 
@@ -186,14 +186,21 @@ def run_map(
     out = Path(out) if out else Path("outputs") / cfg.robot.name
     fp = cfg.fingerprint()
     options = {"actuator_sets": sets, "chunk": chunk, "velocity": velocity, "columns": "summary" if summary_columns else "full"}
+    if out.exists() and not out.is_dir():
+        raise OutputError("exists and is not a directory", str(out), "--out")
     old = read_manifest(out) if out.exists() else None
-    if old is not None and (old.get("fingerprint") != fp or old.get("options") != options) and not overwrite:
-        raise OutputError("holds a run of a different config, code version or options; refusing to mix. "
-                          "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
+    _refuse_mix(old, fp, options, overwrite, out)
     check_writable(out)
     summary = Summary(configurations=cfg.grid.size)
     with run_lock(out):
-        if old is not None and overwrite and (old.get("fingerprint") != fp or old.get("options") != options):
+        # Re-read under the lock: another run may have finished (or started) since the check above.
+        old = read_manifest(out)
+        _refuse_mix(old, fp, options, overwrite, out)
+        if old is None and not overwrite and any(next((out / ds).glob("part-*.parquet"), None) is not None for ds in DATASETS):
+            raise OutputError("holds part files but no manifest.json; refusing to mix with an unknown run. "
+                              "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
+        clean_temp_files(out)  # hidden .part-*.tmp-PID of killed runs/workers
+        if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
             for ds in DATASETS:
                 shutil.rmtree(out / ds, ignore_errors=True)
             (out / "manifest.json").unlink(missing_ok=True)
@@ -206,7 +213,7 @@ def run_map(
         }
         write_json_atomic(manifest, out / "manifest.json")
         tasks = plan(cfg, sets, chunk)
-        todo = [t for t in tasks if not part_complete(out / "capability" / part_name(t.actuator_set, t.chunk), t.stop - t.start)]
+        todo = [t for t in tasks if not task_complete(out, t, fp)]
         summary.tasks, summary.skipped = len(tasks), len(tasks) - len(todo)
         bar = Progress(sum(t.stop - t.start for t in todo), len(todo), progress)
         args = (robot, config, str(out))
@@ -223,12 +230,36 @@ def run_map(
             summary.singular += c["singular"]
             summary.gravity_infeasible += c["gravity_infeasible"]
             summary.outside_limits += c["outside_limits"]
+        clean_temp_files(out)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (out / ds).glob("part-*.parquet"))
         manifest.update(status="complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), seconds=summary.seconds,
                         rows={"capability": cfg.grid.size * len(sets)}, parts=len(tasks),
                         parts_written_this_run=len(todo), rate_cfg_per_s=summary.rate)
         write_json_atomic(manifest, out / "manifest.json")
     return summary
+
+
+def _refuse_mix(old: dict | None, fp: str, options: dict, overwrite: bool, out: Path) -> None:
+    if old is not None and (old.get("fingerprint") != fp or old.get("options") != options) and not overwrite:
+        raise OutputError("holds a run of a different config, code version or options; refusing to mix. "
+                          "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
+
+
+def task_complete(out: Path, t: Task, fingerprint: str | None = None) -> bool:
+    """Both parts of task ``t`` are on disk and complete (resume skips it). The dcc part is
+    renamed into place before the capability part, so a complete capability part implies a dcc
+    part; both are checked anyway (a hand-deleted dcc part is rewritten)."""
+    name = part_name(t.actuator_set, t.chunk)
+    if not part_complete(out / "capability" / name, t.stop - t.start, fingerprint):
+        return False
+    dcc = out / "dcc" / name
+    try:
+        import pyarrow.parquet as pq
+
+        md = pq.read_metadata(dcc)
+    except Exception:
+        return False
+    return fingerprint is None or (md.metadata or {}).get(b"dcmap.fingerprint", b"").decode(errors="replace") == fingerprint
 
 
 def _run_dask(scheduler, workers, args, todo, velocity, summary_columns, bar) -> list[dict]:

@@ -1,0 +1,154 @@
+"""The map job end to end: real Parquet datasets, manifest, resume, refusal to mix, units."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.capability import evaluate
+from pipeline.cli import main
+from pipeline.config import load_config
+from pipeline.mapping import run_map
+from pipeline.schema import capability_columns
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def puma_map(tmp_path_factory):
+    out = tmp_path_factory.mktemp("map") / "puma560"
+    s = run_map("puma560", out=out, scheduler="processes", workers=2, chunk=100, progress=False)
+    return out, s
+
+
+def test_map_puma_writes_960_capability_rows(puma_map):
+    out, s = puma_map
+    cap = pl.read_parquet(out / "capability" / "*.parquet")
+    assert cap.height == 960 and s.rows == 960
+    assert cap.select(["config_id", "actuator_set"]).is_unique().all()
+    assert set(cap["actuator_set"]) == {"original", "redesign_j3_half"}
+    dcc = pl.read_parquet(out / "dcc" / "*.parquet")
+    rest = dcc.filter(pl.col("level") == "rest").group_by(["config_id", "actuator_set"]).len()
+    joined = cap.join(rest, on=["config_id", "actuator_set"], how="left").with_columns(pl.col("len").fill_null(0))
+    assert (joined["len"] == joined["n_segments"]).all()
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["status"] == "complete" and m["rows"]["capability"] == 960 and m["grid"]["size"] == 480
+    assert m["packages"]["pin"] and m["fingerprint"] == load_config("puma560").fingerprint()
+
+
+def test_map_values_equal_direct_evaluation(puma_map):
+    out, _ = puma_map
+    cfg = load_config("puma560")
+    q = cfg.grid.chunk(0, 480)
+    cap = evaluate(cfg.robot, q, cfg.actuator_set("original"), levels=cfg.levels, points=cfg.points)
+    df = pl.read_parquet(out / "capability" / "*.parquet").filter(pl.col("actuator_set") == "original").sort("config_id")
+    assert np.allclose(df["acc_lin_max"].to_numpy(), cap.acc.x_intercept)
+    assert np.allclose(df["alpha_pct"].to_numpy(), cap.alpha_pct)
+    assert np.allclose(np.stack(df["dce_T"].to_list()), cap.dce.T)
+    assert np.allclose(df["point_p1_scale"].to_numpy(), cap.point_results[0].scale)
+
+
+def test_schema_carries_units(puma_map):
+    out, _ = puma_map
+    part = next((out / "capability").glob("part-*.parquet"))
+    schema = pq.read_schema(part)
+    assert schema.metadata[b"dcmap.robot"] == b"puma560"
+    units = {f.name: f.metadata[b"unit"].decode() for f in schema}
+    assert units["acc_lin_max"] == "m/s^2" and units["acc_ang_max"] == "rad/s^2"
+    assert units["force_max"] == "N" and units["moment_max"] == "N*m" and units["q1"] == "rad"
+    cfg = load_config("puma560")
+    assert [f.name for f in schema] == [c.name for c in capability_columns(6, 3, cfg.levels, cfg.points)]
+
+
+def test_rerun_resumes_and_skips_complete_parts(puma_map, tmp_path):
+    out, _ = puma_map
+    copy = tmp_path / "p"
+    shutil.copytree(out, copy)
+    victim = sorted((copy / "capability").glob("part-*.parquet"))[3]
+    victim.unlink()
+    s = run_map("puma560", out=copy, scheduler="sync", chunk=100, progress=False)
+    assert s.skipped == s.tasks - 1 and s.rows == 100
+    a = pl.read_parquet(out / "capability" / "*.parquet").sort(["actuator_set", "config_id"])
+    b = pl.read_parquet(copy / "capability" / "*.parquet").sort(["actuator_set", "config_id"])
+    assert a.equals(b)
+
+
+def test_changed_config_is_refused_not_mixed(puma_map, tmp_path, capsys):
+    out, _ = puma_map
+    copy = tmp_path / "p"
+    shutil.copytree(out, copy)
+    before = sorted(p.name for p in (copy / "capability").iterdir())
+    with pytest.raises(SystemExit) as e:
+        main(["map", "puma560", "--out", str(copy), "--chunk", "50", "--scheduler", "sync", "--quiet"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "refusing to mix" in err
+    assert sorted(p.name for p in (copy / "capability").iterdir()) == before
+
+
+def test_summary_columns_and_actuator_subset(tmp_path):
+    s = run_map("puma560", out=tmp_path / "s", actuator_sets=["original"], scheduler="threads", workers=2,
+                summary_columns=True, progress=False)
+    df = pl.read_parquet(tmp_path / "s" / "capability" / "*.parquet")
+    assert df.height == 480 and "dce_A" not in df.columns and "acc_lin_max" in df.columns and s.rows == 480
+
+
+def test_ur5_and_planar_maps(tmp_path):
+    for robot in ("ur5", "planar2"):
+        s = run_map(robot, out=tmp_path / robot, scheduler="sync", progress=False)
+        df = pl.read_parquet(tmp_path / robot / "capability" / "*.parquet")
+        assert df.height == load_config(robot).grid.size == s.rows
+        if robot == "planar2":  # no angular task rows: not applicable, written as null
+            assert df["acc_ang_max"].null_count() == df.height
+        floats = [c for c, t in df.schema.items() if t == pl.Float64]
+        assert all(df[c].is_nan().sum() == 0 for c in floats)
+
+
+BAD_CONFIGS = {
+    "malformed toml": ("[grid\nkind = 1", "malformed TOML"),
+    "unknown key": ("[gird]\nkind='sets'", "gird"),
+    "grid wrong dimension": ("[grid]\nkind = 'sets'\nvalues = [[0], [1]]", "grid.values"),
+    "unknown actuator": ("[grid]\nkind='random'\ncount=5\n[[actuator_sets]]\nname='x'\nactuators=['nope','nope','nope']", "nope"),
+    "bad unit": ("[grid]\nkind='sets'\nunit='grad'\nvalues=[[0],[0],[0]]", "grid.unit"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CONFIGS))
+def test_bad_configs_one_line_exit_2_nothing_written(tmp_path, capsys, case):
+    body, expect = BAD_CONFIGS[case]
+    robot = (REPO / "configs/planar3.toml").read_text().split("[grid]")[0].replace('"urdf/planar3.urdf"', f'"{REPO}/configs/urdf/planar3.urdf"')
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(robot + "\n" + body + "\n")
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as e:
+        main(["map", "planar3", "--config", str(cfg), "--out", str(out), "--quiet"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and expect in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_unknown_robot_and_bad_options(tmp_path, capsys):
+    for argv, expect in ((["map", "nosuchbot", "--out", str(tmp_path / "o")], "unknown robot"),
+                         (["map", "planar2", "--out", str(tmp_path / "o"), "--scheduler", "mpi"], "--scheduler"),
+                         (["map", "planar2", "--out", str(tmp_path / "o"), "--actuators", "zzz"], "zzz")):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert expect in err and err.count("\n") == 0
+    assert not (tmp_path / "o").exists()
+
+
+def test_unwritable_output_directory(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    with pytest.raises(SystemExit) as e:
+        main(["map", "planar2", "--out", str(blocker / "out"), "--quiet"])
+    assert e.value.code == 2 and "--out" in capsys.readouterr().err

@@ -1,0 +1,68 @@
+"""SQL over the datasets: the README's queries, formats, and errors."""
+
+from __future__ import annotations
+
+import json
+
+import polars as pl
+import pytest
+
+from pipeline.cli import main
+from pipeline.mapping import run_map
+
+README_QUERIES = {
+    "worst_alpha": "SELECT config_id, actuator_set, alpha_pct, acc_lin_max FROM capability ORDER BY alpha_pct LIMIT 10",
+    "limiting": "SELECT actuator_set, limiting_lin, COUNT(*) AS n FROM capability GROUP BY actuator_set, limiting_lin ORDER BY actuator_set, n DESC",
+    "percentiles": ("SELECT actuator_set, QUANTILE_CONT(acc_lin_max, 0.05) AS p05, QUANTILE_CONT(acc_lin_max, 0.5) AS p50, "
+                    "QUANTILE_CONT(acc_lin_max, 0.95) AS p95 FROM capability GROUP BY actuator_set ORDER BY actuator_set"),
+    "join": "SELECT c.config_id, COUNT(*) AS segments FROM capability c JOIN dcc d ON c.config_id = d.config_id AND c.actuator_set = d.actuator_set WHERE d.level = 'rest' GROUP BY c.config_id ORDER BY c.config_id LIMIT 5",
+}
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    o = tmp_path_factory.mktemp("q") / "puma560"
+    run_map("puma560", out=o, scheduler="sync", progress=False)
+    return o
+
+
+def _run(argv, capsys):
+    try:
+        main(argv)
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def test_readme_queries_match_polars(out, capsys):
+    df = pl.read_parquet(out / "capability" / "*.parquet")
+    code, text, _ = _run(["query", README_QUERIES["worst_alpha"], "--out", str(out), "--format", "json"], capsys)
+    assert code == 0
+    rows = json.loads(text)
+    expected = df.sort("alpha_pct").head(10)
+    assert [r["config_id"] for r in rows] == expected["config_id"].to_list()
+    code, text, _ = _run(["query", README_QUERIES["limiting"], "--out", str(out), "--format", "csv"], capsys)
+    got = pl.read_csv(text.encode())
+    assert got["n"].sum() == df.filter(pl.col("limiting_lin").is_not_null()).height + df["limiting_lin"].null_count()
+    for name in ("percentiles", "join"):
+        code, text, _ = _run(["query", README_QUERIES[name], "--out", str(out)], capsys)
+        assert code == 0 and "shape" in text
+
+
+def test_query_parquet_output(out, tmp_path, capsys):
+    target = tmp_path / "r.parquet"
+    code, _, _ = _run(["query", "SELECT * FROM capability WHERE singular", "--out", str(out), "--format", "parquet", "--output", str(target)], capsys)
+    assert code == 0 and pl.read_parquet(target).height == 0
+
+
+@pytest.mark.parametrize("sql", ["SELEC nonsense", "SELECT nope FROM capability", "SELECT * FROM missing_table"])
+def test_sql_errors_are_one_line_exit_2(out, capsys, sql):
+    code, _, err = _run(["query", sql, "--out", str(out)], capsys)
+    assert code == 2 and err.strip().count("\n") == 0 and err.startswith("error: query")
+
+
+def test_query_without_datasets(tmp_path, capsys):
+    code, _, err = _run(["query", "SELECT 1", "--out", str(tmp_path)], capsys)
+    assert code == 2 and "run `python -m pipeline map" in err
