@@ -40,8 +40,10 @@ class Curve:
 
     A vertical segment (limiting row with b_k = 0) has ``seg_m = -inf`` and ``seg_c = NaN``; it
     bounds nothing in y and contributes no area. A horizontal one (a_k = 0) has ``seg_m = 0``.
+    A nearly vertical one may have ``seg_m = -inf`` by overflow, with a finite ``seg_c``.
     Ties (duplicate rows, several lines through a vertex) are resolved to the true envelope and
-    never produce zero-length segments.
+    never produce zero-length segments. Results are accurate to ~``rtol`` while the ratios t/a
+    and t/b are normal floats; beyond that they are rounded, never NaN.
     """
 
     x_intercept: np.ndarray  # (N,) x_b = min_{a_k>0} t_k / a_k
@@ -138,7 +140,7 @@ def capability_curve(
     n_vertices[~feasible] = 1
     only_x = has_x & ~has_y
     only_y = has_y & ~has_x
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         x_row[only_x] = np.argmin(np.where(a > 0, t / a, np.inf)[only_x], axis=1)
         y_row[only_y] = np.argmin(np.where(b > 0, t / b, np.inf)[only_y], axis=1)
     vertices[only_x, 0] = np.stack([x_b[only_x], np.zeros(only_x.sum())], axis=1)
@@ -148,11 +150,7 @@ def capability_curve(
     idx = np.flatnonzero(has_x & has_y)
     if idx.size:
         xb, yb = x_b[idx, None], y_b[idx, None]
-        ai, bi, ti = a[idx], b[idx], t[idx]
-        with np.errstate(divide="ignore", over="ignore"):  # t/x_b >= a > 0 unless underflow
-            A = np.where(ai > 0, ai / (ti / xb), 0.0)
-            B = np.where(bi > 0, bi / (ti / yb), 0.0)
-        verts, segs, rows, nseg = _walk(A, B, rtol)
+        verts, segs, rows, nseg = _walk(_normalise(a[idx], t[idx]), _normalise(b[idx], t[idx]), rtol)
         scale = np.concatenate([xb, yb], axis=1)
         vertices[idx] = verts * scale[:, None, :]
         seg[:, idx] = segs * np.stack([xb, yb, xb, yb])
@@ -188,6 +186,22 @@ def capability_curve(
         n_segments=n_segments,
         n_actuators=n,
     )
+
+
+def _normalise(c: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(R, M) c_k x_b / t_k = (c_k / t_k) / max_j (c_j / t_j), in [0, 1], free of overflow.
+
+    The ratios are formed as mantissas and exponents (frexp), so that neither c/t nor x_b may
+    overflow or underflow on the way; only negligible rows underflow to 0.
+    """
+    mc, ec = np.frexp(c)
+    mt, et = np.frexp(t)
+    m, e = mc / mt, ec - et
+    with np.errstate(divide="ignore"):
+        key = np.where(m > 0, e + np.log2(m), -np.inf)
+    j = np.argmax(key, axis=1)[:, None]
+    ratio = m / np.take_along_axis(m, j, axis=1)
+    return np.where(c > 0, np.ldexp(ratio, e - np.take_along_axis(e, j, axis=1)), 0.0)
 
 
 def _walk(

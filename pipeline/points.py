@@ -37,7 +37,8 @@ def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult
 
     - lin > 0, quad >= 0:      α = 2 t / (lin + hypot(lin, h))   (→ t / lin as quad → 0);
     - lin > 0, quad < 0, lin > h:  α = 2 t / (lin + √((lin − h)(lin + h)))   (smaller root);
-    - lin > 0, quad < 0, lin <= h: never binds (the concave parabola stays <= t);
+    - lin > 0, quad < 0, lin <= h: never binds (the concave parabola stays <= t; touching
+      at one α, lin = h, counts as holding);
     - lin <= 0, quad > 0:      α = (−lin + hypot(lin, h)) / (2 quad);
     - lin <= 0, quad <= 0:     never binds.
 

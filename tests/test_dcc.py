@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+from functools import lru_cache
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -90,13 +93,23 @@ def check_geometry(curve, a, b, t):
     assert np.allclose(ours, brute, rtol=1e-9, atol=1e-12 * curve.y_intercept[:, None])
 
 
-@pytest.fixture(scope="module", params=CASES, ids=lambda c: f"r{c[0]}s{c[1]}")
-def arm(request):
-    r, s = request.param
+@lru_cache
+def make_arm(r: int, s: int):
+    """300 random configurations of an (r, s) arm and their curves, in one batched call."""
     rng = np.random.default_rng(1000 + 10 * r + s)
     E, g, tau_b = random_arm(rng, r, s, 300)
     a, b, t = dce_rows(E, g, tau_b, r)
     return r, s, E, a, b, t, capability_curve(a, b, t)
+
+
+@pytest.fixture(params=CASES, ids=lambda c: f"r{c[0]}s{c[1]}")
+def arm(request):
+    return make_arm(*request.param)
+
+
+@pytest.fixture(params=ANGULAR, ids=lambda c: f"r{c[0]}s{c[1]}")
+def angular_arm(request):
+    return make_arm(*request.param)
 
 
 def test_intercepts_and_vertices_vs_linprog(arm):
@@ -143,10 +156,8 @@ def test_intercepts_and_vertices_vs_linprog(arm):
     assert np.allclose(got[:, 1], height, rtol=0, atol=1e-7 * curve.y_intercept[owner])
 
 
-def test_geometry(arm):
-    r, s, E, a, b, t, curve = arm
-    if s == 0:
-        pytest.skip("no segments without angular dims")
+def test_geometry(angular_arm):
+    r, s, E, a, b, t, curve = angular_arm
     check_geometry(curve, a, b, t)
 
 
@@ -197,10 +208,8 @@ def test_torque_space_brute_force(arm):
         assert np.all(worst * (1 + 1e-3) > 1)
 
 
-def test_limiting_rows_move_the_curve_others_do_not(arm):
-    r, s, E, a, b, t, curve = arm
-    if s == 0:
-        pytest.skip("no segments without angular dims")
+def test_limiting_rows_move_the_curve_others_do_not(angular_arm):
+    r, s, E, a, b, t, curve = angular_arm
     N, M = 60, a.shape[1]
     a, b, t = a[:N], b[:N], t[:N]
     cfg, row = np.divmod(np.arange(N * M), M)
@@ -264,8 +273,8 @@ def test_duplicate_rows():
 
 @pytest.mark.parametrize("perm", [[0, 1, 2, 3], [2, 1, 0, 3], [1, 2, 0, 3], [3, 0, 2, 1]])
 def test_three_lines_through_a_vertex(perm):
-    # Normals (1, 3), (1, 1), (3, 1) all through (1, 1); the middle one touches only there.
-    # A scaled copy of (1, 1) (same line) and tie at both axes via the fourth row.
+    # Normals (1, 3), (1, 1), (3, 1) all through (1, 1): the middle one touches only there.
+    # Row 3 is row 1 scaled by 2 (the same line).
     a = np.array([[1.0, 1.0, 3.0, 2.0]])
     b = np.array([[3.0, 1.0, 1.0, 2.0]])
     t = np.array([[4.0, 2.0, 4.0, 4.0]])
@@ -361,7 +370,7 @@ def test_never_raises_nor_leaks_nan(inst):
         for f in (c.seg_x0, c.seg_y0, c.seg_x1, c.seg_y1, c.seg_m):
             assert not np.isnan(f[i, :ns]).any() and np.isnan(f[i, ns:]).all()
         assert np.all(c.seg_row[i, :ns] >= 0) and np.all(c.seg_row[i, ns:] == -1)
-        assert np.all(np.isnan(c.seg_c[i, :ns]) == np.isneginf(c.seg_m[i, :ns]))
+        assert np.all(~np.isnan(c.seg_c[i, :ns]) | np.isneginf(c.seg_m[i, :ns]))  # vertical
         assert -1 <= c.x_row[i] < M and -1 <= c.y_row[i] < M
         if not c.feasible[i]:
             assert ns == 0 and nv == 1 and (c.vertices[i, 0] == 0).all()
@@ -374,7 +383,8 @@ def test_never_raises_nor_leaks_nan(inst):
         assert ns >= 1 and nv == ns + 1
         v = c.vertices[i, :nv]
         assert np.all(v >= 0) and np.all(np.diff(v[:, 0]) >= 0) and np.all(np.diff(v[:, 1]) <= 0)
-        with np.errstate(over="ignore"):
-            lhs = a[i] * (v[:, :1] / t[i]) + b[i] * (v[:, 1:] / t[i])
-        assert np.all(lhs <= 1 + 1e-9)
+        for k in range(M):  # exact rational arithmetic: immune to over/underflow
+            ak, bk, tk = Fraction(a[i, k]), Fraction(b[i, k]), Fraction(t[i, k])
+            for x, y in v:
+                assert ak * Fraction(x) + bk * Fraction(y) <= tk * (1 + Fraction(1, 10**9))
         assert np.all(np.diff(c.seg_m[i, :ns]) < 0)
