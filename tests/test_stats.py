@@ -1,0 +1,225 @@
+"""Statistical hypersurfaces: against a direct numpy computation, the per-configuration minimum,
+and the DCE on the boundary of a ray."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.capability import PerformancePoint, evaluate
+from pipeline.config import load_config
+from pipeline.errors import ConfigError
+from pipeline.mapping import run_map
+from pipeline.stats import (HIST_BINS, StatsConfig, merge, parse_stats_table, partial_from, quantile_name, ray_directions,
+                            ray_distances, ray_points, run_stats, stats_markdown)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# A small PUMA 560 grid (AKB angles, deg): 2 x 2 x 2 x 3 = 24 configurations, q5 = 0 is the wrist
+# singularity (8 singular configurations per actuator set).
+SMALL_GRID = """
+[grid]
+kind = "sets"
+unit = "deg"
+values = [[0], [45, -90], [0, 90], [0, 90], [0, 45, 90], [0]]
+"""
+
+
+def small_config(tmp: Path, stats: str = "") -> Path:
+    """configs/puma560.toml with absolute paths, a 24-configuration grid and an optional [stats] table."""
+    src = (ROOT / "configs" / "puma560.toml").read_text()
+    head = src.split("[grid]")[0]
+    rest = src.split("[[actuator_sets]]", 1)[1]
+    head = head.replace('urdf = "urdf/puma560.urdf"', f'urdf = "{ROOT / "configs" / "urdf" / "puma560.urdf"}"')
+    head = head.replace('catalog = "../catalogs/seed001_table2.csv"', f'catalog = "{ROOT / "catalogs" / "seed001_table2.csv"}"')
+    assert str(ROOT / "configs" / "urdf") in head and str(ROOT / "catalogs") in head, "configs/puma560.toml layout changed"
+    rest = re.sub(r"chunk\s*=\s*\d+", "chunk = 5", rest)
+    p = tmp / "small.toml"
+    p.write_text(head + SMALL_GRID + "\n[[actuator_sets]]" + rest + "\n" + stats)
+    return p
+
+
+def make_small_run(tmp: Path, stats: str = "") -> tuple[Path, Path]:
+    """Map the small grid into tmp/out (5 parts per actuator set); returns (out, config)."""
+    cfg = small_config(tmp, stats)
+    out = tmp / "out"
+    run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
+    return out, cfg
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("stats")
+    out, cfg = make_small_run(tmp)
+    run_stats(out, scheduler="sync")
+    return out, cfg
+
+
+def direct(out: Path, cfg_path: Path, scfg: StatsConfig, set_name: str):
+    """Distances (N, R) of the non-singular configurations of one set, computed in one batch."""
+    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter(pl.col("actuator_set") == set_name).sort("config_id")
+    cfg = load_config("puma560", str(cfg_path))
+    keep = cap.filter(~pl.col("singular"))
+    q = keep.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    c = evaluate(cfg.robot, q, cfg.actuator_set(set_name), velocity=True)
+    _, P, _ = ray_points(scfg)
+    return keep, c, P, ray_distances(c, P)
+
+
+def test_rays_cover_the_orthant_evenly_enough():
+    d, tris = ray_directions(3, 500)
+    assert len(d) >= 500 and np.all(d >= 0) and np.allclose(np.linalg.norm(d, axis=1), 1)
+    assert tris.max() < len(d) and len(tris) == 31 ** 2
+    # angular nearest-neighbour spacing varies by less than 3x over the octant
+    cos = d @ d.T
+    np.fill_diagonal(cos, -1)
+    nn = np.arccos(np.clip(cos.max(axis=1), -1, 1))
+    assert nn.max() / nn.min() < 3
+    d2, t2 = ray_directions(2, 50)
+    assert len(d2) == 50 and len(t2) == 0 and np.allclose(d2[0], [1, 0]) and np.allclose(d2[-1], [0, 1])
+
+
+def test_vectorised_rays_equal_evaluate_points(puma):
+    q = np.radians([[0, 45, 0, 0, 45, 0], [0, -90, 90, 90, 90, 0]])
+    scfg = StatsConfig()
+    _, P, _ = ray_points(scfg)
+    cap = evaluate(puma, q, velocity=True)
+    dist = ray_distances(cap, P)
+    for r in (0, 7, 100, len(P) // 2, len(P) - 1):
+        pt = PerformancePoint(*P[r], name="r")
+        ref = evaluate(puma, q, points=(pt,)).point_results[0].scale
+        np.testing.assert_allclose(dist[:, r], ref, rtol=1e-12)
+
+
+def test_statistics_equal_numpy(run):
+    out, cfg = run
+    st = pl.read_parquet(str(out / "stats" / "part-*.parquet"))
+    scfg = StatsConfig()
+    for s in ("original", "redesign_j3_half"):
+        keep, _, _, D = direct(out, cfg, scfg, s)
+        ss = st.filter(pl.col("actuator_set") == s).sort("ray")
+        assert ss.height == D.shape[1] and (ss["n_configs"] == len(keep)).all() and (ss["n_excluded"] == 8).all()
+        np.testing.assert_allclose(ss["dist_min"], D.min(axis=0), rtol=1e-12)
+        np.testing.assert_allclose(ss["dist_max"], D.max(axis=0), rtol=1e-12)
+        np.testing.assert_allclose(ss["dist_mean"], D.mean(axis=0), rtol=1e-10)
+        np.testing.assert_allclose(ss["dist_std"], D.std(axis=0), rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(ss["dist_mean_plus_std"], D.mean(axis=0) + D.std(axis=0), rtol=1e-8)
+        np.testing.assert_allclose(ss["dist_mean_minus_std"], D.mean(axis=0) - D.std(axis=0), rtol=1e-8, atol=1e-10)
+        for q in scfg.quantiles:  # histogram quantiles: between the neighbouring order statistics, within one histogram bin (0.9 %)
+            v = ss[f"dist_{quantile_name(q)}"].to_numpy()
+            lo = np.quantile(D, q, axis=0, method="lower")
+            hi = np.quantile(D, q, axis=0, method="higher")
+            assert np.all(v >= lo * (1 - 9.1e-3)) and np.all(v <= hi * (1 + 9.1e-3))
+
+
+def test_minimum_surface_is_the_per_configuration_minimum(run):
+    out, cfg = run
+    st = pl.read_parquet(str(out / "stats" / "part-original.parquet")).sort("ray")
+    keep, _, _, D = direct(out, cfg, StatsConfig(), "original")
+    ids = keep["config_id"].to_numpy()
+    np.testing.assert_array_equal(st["argmin_config_id"], ids[D.argmin(axis=0)])
+    # the minimum surface lies on or inside every configuration's surface, and touches the argmin's
+    assert np.all(st["dist_min"].to_numpy()[None, :] <= D + 1e-15)
+    rows = np.searchsorted(ids, st["argmin_config_id"].to_numpy())
+    np.testing.assert_allclose(D[rows, np.arange(D.shape[1])], st["dist_min"], rtol=1e-12)
+
+
+def test_ray_distance_is_on_the_dce_boundary(run):
+    out, cfg = run
+    keep, c, P, D = direct(out, cfg, StatsConfig(), "original")
+    rng = np.random.default_rng(3)
+    for _ in range(12):
+        i, r = rng.integers(len(keep)), rng.integers(P.shape[0])
+        s = D[i, r]
+        vd, wd, f, m, v, w = P[r]
+        lin = c.dce.A[i, :, 0] * vd + c.dce.A[i, :, 1] * wd + c.S_v[i] * v + c.S_w[i] * w
+        quad = c.C_v[i] * v * v
+        on = lin * s + quad * s * s - c.dce.T[i]
+        beyond = lin * s * 1.001 + quad * (s * 1.001) ** 2 - c.dce.T[i]
+        assert np.all(on <= 1e-9 * np.abs(c.dce.T[i]).max())  # every row of the DCE holds on the boundary ...
+        assert np.min(np.abs(on)) <= 1e-9 * np.abs(c.dce.T[i]).max()  # ... one is active ...
+        assert np.any(beyond > 0)  # ... and is violated just beyond
+
+
+def test_weights_and_other_section(tmp_path, run):
+    out, _ = run
+    extra = tmp_path / "stats.toml"
+    extra.write_text('[stats]\nsection = ["acc_lin", "force"]\nreference = { acc_lin = 5.0, force = 50.0 }\nrays = 40\n'
+                     'quantiles = [0.5]\nweights = "alpha_pct"\n')
+    run_stats(out, str(extra), scheduler="threads")
+    st = pl.read_parquet(str(out / "stats" / "part-original.parquet")).sort("ray")
+    assert st.height == 40 and {"dir_acc_lin", "dir_force", "ref_force", "dist_q50"} <= set(st.columns)
+    assert pq.read_schema(out / "stats" / "part-original.parquet").field("ref_force").metadata[b"unit"] == b"N"
+    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter((pl.col("actuator_set") == "original") & ~pl.col("singular")).sort("config_id")
+    scfg = parse_stats_table({"section": ["acc_lin", "force"], "reference": {"acc_lin": 5.0, "force": 50.0}, "rays": 40})
+    cfg = load_config("puma560", str(small_config(tmp_path)))
+    q = cap.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    D = ray_distances(evaluate(cfg.robot, q, cfg.actuator_set("original"), velocity=False), ray_points(scfg)[1])
+    w = cap["alpha_pct"].to_numpy()
+    mean = np.average(D, axis=0, weights=w)
+    np.testing.assert_allclose(st["dist_mean"], mean, rtol=1e-10)
+    np.testing.assert_allclose(st["dist_std"], np.sqrt(np.average((D - mean) ** 2, axis=0, weights=w)), rtol=1e-8)
+    run_stats(out, scheduler="sync")  # restore the default dataset for the other tests
+
+
+def test_merge_is_exact_and_order_free():
+    rng = np.random.default_rng(0)
+    D, w = rng.uniform(0.1, 3, size=(50, 7)), rng.uniform(0, 2, size=50)
+    ids = np.arange(50)
+    whole = partial_from(D, w, ids, 0)
+    parts = [partial_from(D[a:b], w[a:b], ids[a:b], 0) for a, b in ((0, 13), (13, 14), (14, 40), (40, 50))]
+    m = merge(merge(parts[3], parts[0]), merge(parts[2], parts[1]))
+    for k in ("W", "mean", "M2", "min", "max"):
+        np.testing.assert_allclose(getattr(m, k), getattr(whole, k), rtol=1e-12)
+    np.testing.assert_allclose(m.hist, whole.hist, rtol=1e-12)
+    assert m.hist.shape == (7, HIST_BINS + 2)
+
+
+@pytest.mark.parametrize("table,key", [
+    ({"section": ["acc_lin"]}, "stats.section"),
+    ({"section": ["acc_lin", "nope"]}, "stats.section"),
+    ({"section": ["vel_lin", "vel_ang"]}, "stats.section"),
+    ({"reference": {"acc_lin": -1}}, "stats.reference.acc_lin"),
+    ({"reference": {"moment": 1.0}}, "stats.reference"),
+    ({"rays": 2}, "stats.rays"),
+    ({"quantiles": [1.5]}, "stats.quantiles"),
+    ({"weights": 3}, "stats.weights"),
+    ({"colour": "red"}, "stats"),
+])
+def test_bad_stats_tables(table, key):
+    with pytest.raises(ConfigError) as e:
+        parse_stats_table(table, "x.toml")
+    assert e.value.key == key and e.value.source == "x.toml"
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path, run, capsys):
+    from pipeline.cli import main
+
+    out, _ = run
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[stats]\nweights = "no_such_column"\n')
+    with pytest.raises(SystemExit) as e:
+        main(["stats", "puma560", "--out", str(out), "--config", str(bad)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "stats.weights" in err and "no_such_column" in err
+    with pytest.raises(SystemExit) as e:
+        main(["stats", "puma560", "--out", str(tmp_path / "missing")])
+    assert e.value.code == 2
+
+
+def test_schema_markdown_has_units():
+    md = stats_markdown()
+    assert "| `ref_acc_lin` | double | m/s^2 |" in md and "| `dist_mean_plus_std` |" in md
+
+
+def test_pure_linear_robots_get_a_linear_default_section():
+    assert parse_stats_table(None, "x.toml", angular=False).section == ("acc_lin", "force", "vel_lin")
+    with pytest.raises(ConfigError) as e:
+        parse_stats_table({"section": ["acc_lin", "acc_ang"]}, "x.toml", angular=False)
+    assert e.value.key == "stats.section"
