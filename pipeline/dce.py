@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: J is flagged singular when its 2-norm condition number (SI units) exceeds this.
+#: J is flagged singular when its 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (SI units) reaches this.
 SINGULAR_COND = 1e8
 
 
@@ -42,7 +42,7 @@ class DCE:
     G: np.ndarray  # (N, 2n) 𝔾
     T: np.ndarray  # (N, 2n) 𝕋
     J_inv: np.ndarray  # (N, n, n); zeros where singular
-    cond_j: np.ndarray  # (N,) condition number of J (inf where exactly singular)
+    cond_j: np.ndarray  # (N,) 1-norm condition number of J, SI units (inf where exactly singular)
     singular: np.ndarray  # (N,) bool
     n_linear: int
 
@@ -70,6 +70,26 @@ def row_norms(M: np.ndarray, r: int) -> np.ndarray:
     return np.concatenate([pair, pair], axis=1)
 
 
+def _inverse_and_condition(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """J⁻¹ and the 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (inf where J is exactly singular).
+
+    numpy's batched inverse fails for the whole batch if one matrix is exactly singular; those
+    (rare) batches are redone matrix by matrix."""
+    try:
+        J_inv = np.linalg.inv(J)
+    except np.linalg.LinAlgError:
+        J_inv = np.empty_like(J)
+        for k, Jk in enumerate(J):
+            try:
+                J_inv[k] = np.linalg.inv(Jk)
+            except np.linalg.LinAlgError:
+                J_inv[k] = np.inf
+    with np.errstate(invalid="ignore", over="ignore"):
+        cond = np.abs(J).sum(axis=1).max(axis=1) * np.abs(J_inv).sum(axis=1).max(axis=1)
+    cond = np.where(np.isfinite(cond), cond, np.inf)
+    return J_inv, cond
+
+
 def dce_matrices(
     mass_matrix: np.ndarray,
     gravity: np.ndarray,
@@ -90,11 +110,8 @@ def dce_matrices(
         n_linear: r.
     """
     N, n, _ = jacobian.shape
-    cond = np.linalg.cond(jacobian)
-    cond = np.where(np.isfinite(cond), cond, np.inf)
+    J_inv, cond = _inverse_and_condition(jacobian)
     singular = ~(cond < singular_cond)
-    safe_J = np.where(singular[:, None, None], np.eye(n), jacobian)
-    J_inv = np.linalg.inv(safe_J)
     J_inv[singular] = 0.0
     G_inv_T = np.linalg.inv(transmission).T
     E = G_inv_T @ mass_matrix @ J_inv

@@ -67,17 +67,19 @@ def compute(robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *
     rows = list(robot.task_rows)
     M = np.empty((N, n, n))
     g = np.empty((N, n))
-    J = np.empty((N, n, n))
+    J6 = np.empty((N, 6, n))
     p = np.empty((N, 3))
     crba, grav, jac = pin.crba, pin.computeGeneralizedGravity, pin.computeFrameJacobian
-    for k in range(N):
-        qk = q[k]
+    oMf = data.oMf
+    for k, qk in enumerate(q):
         M[k] = crba(model, data, qk)
         g[k] = grav(model, data, qk)
-        J[k] = jac(model, data, qk, fid, LWA)[rows]
-        p[k] = data.oMf[fid].translation
-    # crba fills the upper triangle only.
-    M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
+        J6[k] = jac(model, data, qk, fid, LWA)
+        p[k] = oMf[fid].translation
+    J = J6 if rows == list(range(6)) else np.ascontiguousarray(J6[:, rows])
+    # crba fills the upper triangle only: mirror it.
+    lo = np.tril_indices(n, -1)
+    M[:, lo[0], lo[1]] = M[:, lo[1], lo[0]]
     M += reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
     gam = dj = None
     if velocity:
