@@ -89,16 +89,19 @@ def compute(robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *
 
 def _velocity_terms(model, data, q, fid, rows) -> tuple[np.ndarray, np.ndarray]:
     N, n = q.shape
-    gam = np.empty((N, n, n, n))
-    dj = np.empty((N, n, n, n))
+    cor_i = np.empty((N, n, n, n))  # [k, i] = C(q_k, e_i)
+    dj_i = np.empty((N, n, 6, n))  # [k, i] = J̇(q_k, e_i), all six spatial rows
     eye = np.eye(n)
     cor, jtv, fjtv = pin.computeCoriolisMatrix, pin.computeJointJacobiansTimeVariation, pin.getFrameJacobianTimeVariation
-    for k in range(N):
-        qk = q[k]
+    for k, qk in enumerate(q):
+        ck, dk = cor_i[k], dj_i[k]
         for i in range(n):
-            gam[k, :, i, :] = cor(model, data, qk, eye[i])
+            ck[i] = cor(model, data, qk, eye[i])
             jtv(model, data, qk, eye[i])
-            dj[k, :, :, i] = fjtv(model, data, fid, LWA)[rows]
-    # C(q, e_i)[k, j] = Γ_kij is symmetric in (i, j) in exact arithmetic; remove round-off.
+            dk[i] = fjtv(model, data, fid, LWA)
+    # Γ[k, a, i, j] = C(e_i)[a, j];  D[k, a, j, i] = J̇(e_i)[a, j]
+    gam = cor_i.transpose(0, 2, 1, 3)
+    dj = dj_i[:, :, rows].transpose(0, 2, 3, 1)
+    # C(q, e_i)[a, j] = Γ_aij is symmetric in (i, j) in exact arithmetic; remove round-off.
     gam = 0.5 * (gam + np.swapaxes(gam, 2, 3))
-    return gam, dj
+    return gam, np.ascontiguousarray(dj)
