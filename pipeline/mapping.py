@@ -30,6 +30,7 @@ from .storage import DATASETS, check_writable, clean_temp_files, part_complete, 
 from .tables import capability_table, dcc_table
 
 SCHEDULERS = ("processes", "threads", "sync")
+MAX_TASKS = 10**7  # the plan is a list of tasks held by the client
 
 
 @dataclass(frozen=True)
@@ -180,6 +181,10 @@ def run_map(
     chunk = chunk or cfg.chunk
     if chunk < 1:
         raise ConfigError("expected a chunk size >= 1", "--chunk")
+    ntasks = len(sets) * -(-cfg.grid.size // chunk)
+    if ntasks > MAX_TASKS:
+        raise ConfigError(f"{cfg.grid.size} configurations x {len(sets)} actuator sets in chunks of {chunk} make {ntasks} tasks; "
+                          f"at most {MAX_TASKS} are supported: use a larger --chunk or a smaller grid", str(cfg.path), "grid")
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ConfigError("expected at least 1 worker", "--workers")

@@ -11,10 +11,17 @@ A part is written to a hidden temporary name in its own folder, flushed to disk,
 (atomic on POSIX), the ``dcc`` part before the ``capability`` part: a capability part that exists
 is complete, and so is its dcc part. Readers (Polars globbing ``part-*.parquet``) never see a
 temporary file.
+
+Failures of the file system (read-only, full, EFBIG, a path taken by a directory or a file) are
+:class:`~pipeline.errors.OutputError` (one line, exit code 2); the temporary file is removed, so
+no partial part is ever left behind. Temporary files of killed runs (``.part-*.tmp-PID``) are
+removed by :func:`clean_temp_files` at the start and end of every run (under the lock).
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import os
 import socket
@@ -34,25 +41,76 @@ def part_name(actuator_set: str, chunk: int) -> str:
     return f"part-{actuator_set}-{chunk:06d}.parquet"
 
 
+TEMP_GLOB = ".*.tmp-*"
+
+
+def _fs_error(exc: OSError, path: Path) -> OutputError:
+    what = exc.strerror or type(exc).__name__
+    if isinstance(exc, (IsADirectoryError, NotADirectoryError, FileExistsError)) or exc.errno in (errno.EISDIR, errno.ENOTDIR, errno.EEXIST):
+        what = f"{what}: a directory or file is in the way"
+    return OutputError(f"cannot write ({what}); fix the output directory and re-run to resume", str(path))
+
+
+def _unlink_quiet(p: Path) -> None:
+    try:
+        p.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
 def write_atomic(table: pa.Table, path: Path) -> None:
-    """Write ``table`` to ``path`` so that ``path`` either does not exist or is complete."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write ``table`` to ``path`` so that ``path`` either does not exist or is complete.
+
+    Raises :class:`OutputError` (never a bare OSError) when the file system refuses the write."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as fh:
             pq.write_table(table, fh, compression="zstd")
             fh.flush()
             os.fsync(fh.fileno())
+        if path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", str(path))
         os.replace(tmp, path)
+    except OSError as exc:  # pyarrow's IO errors are OSError subclasses too
+        _unlink_quiet(tmp)
+        raise _fs_error(exc, path) from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        _unlink_quiet(tmp)
         raise
 
 
 def write_json_atomic(obj: dict, path: Path) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        _unlink_quiet(tmp)
+        raise _fs_error(exc, path) from None
+    except BaseException:
+        _unlink_quiet(tmp)
+        raise
+
+
+def clean_temp_files(out: Path) -> int:
+    """Remove hidden temporary files (``.part-*.tmp-PID``, ``.manifest.json.tmp-PID``) left by
+    killed runs or workers. Call only while holding :func:`run_lock`. Returns how many."""
+    n = 0
+    for folder in (out, *(out / ds for ds in DATASETS)):
+        if not folder.is_dir():
+            continue
+        for p in folder.glob(TEMP_GLOB):
+            try:
+                if p.is_file():
+                    p.unlink()
+                    n += 1
+            except OSError:
+                pass
+    return n
 
 
 def read_manifest(out: Path) -> dict | None:
@@ -65,14 +123,34 @@ def read_manifest(out: Path) -> dict | None:
         raise OutputError(f"unreadable manifest ({exc}); remove the directory or use --overwrite", str(p)) from None
 
 
-def part_complete(path: Path, rows: int) -> bool:
-    """A part counts as done when it is readable Parquet with the expected row count."""
+def part_problem(path: Path, rows: int, fingerprint: str | None = None) -> str | None:
+    """Why the part at ``path`` is not a complete part of ``rows`` rows (None: it is).
+
+    Checks: a regular file, readable Parquet footer, the row count and, when given, the
+    ``dcmap.fingerprint`` of its schema metadata. Shared by resume (:mod:`pipeline.mapping`)
+    and :mod:`pipeline.verify`."""
+    if not path.exists():
+        return "missing"
     if not path.is_file():
-        return False
+        return "not a regular file"
     try:
-        return pq.read_metadata(path).num_rows == rows
-    except Exception:
-        return False
+        md = pq.read_metadata(path)
+    except Exception as exc:
+        return f"unreadable Parquet ({type(exc).__name__})"
+    if md.num_rows != rows:
+        return f"{md.num_rows} rows, expected {rows}"
+    if fingerprint is not None:
+        meta = md.metadata or {}
+        got = meta.get(b"dcmap.fingerprint", b"").decode(errors="replace")
+        if got != fingerprint:
+            return "written by a run with another fingerprint"
+    return None
+
+
+def part_complete(path: Path, rows: int, fingerprint: str | None = None) -> bool:
+    """A part counts as done when it is readable Parquet with the expected row count (and, when
+    ``fingerprint`` is given, written by a run with that fingerprint)."""
+    return part_problem(path, rows, fingerprint) is None
 
 
 def _pid_alive(pid: int) -> bool:
@@ -85,34 +163,59 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _read_lock(lock: Path) -> dict:
+    try:
+        other = json.loads(lock.read_text() or "{}")
+        return other if isinstance(other, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
 @contextmanager
 def run_lock(out: Path):
-    """Exclusive lock on an output directory. A lock left by a dead process on this host is
-    taken over (a crashed run never blocks the next one); a live one is refused."""
+    """Exclusive lock on an output directory: ``out/.lock`` holds a kernel ``flock`` for the
+    run's lifetime plus its pid, host and start time (for the message). The kernel drops the
+    lock when the process dies, however it dies (SIGKILL included), so a lock file left by a
+    dead run is simply taken over; a live run's lock is refused with :class:`OutputError`."""
     lock = out / ".lock"
     me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
-    for _ in range(2):
+    for _ in range(20):
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            with os.fdopen(fd, "w") as fh:
-                json.dump(me, fh)
-            break
-        except FileExistsError:
-            try:
-                other = json.loads(lock.read_text())
-            except (OSError, json.JSONDecodeError):
-                other = {}
-            pid, host = other.get("pid"), other.get("host")
-            if host == me["host"] and isinstance(pid, int) and not _pid_alive(pid):
-                lock.unlink(missing_ok=True)
-                continue
+            fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+        except OSError as exc:
+            raise _fs_error(exc, lock) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise _fs_error(exc, lock) from None
+            other = _read_lock(lock)
+            pid, host = other.get("pid", "?"), other.get("host", "?")
             raise OutputError(f"another map run (pid {pid} on {host}) is writing here; wait for it or choose another --out", str(out), ".lock") from None
+        try:  # the file we locked may have been unlinked by a finishing run meanwhile: retry
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
     else:
         raise OutputError("cannot take the run lock", str(out), ".lock")
     try:
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps(me).encode())
+    except OSError as exc:
+        os.close(fd)
+        raise _fs_error(exc, lock) from None
+    try:
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        try:
+            lock.unlink(missing_ok=True)
+        except OSError:
+            pass
+        os.close(fd)
 
 
 def check_writable(out: Path) -> None:
