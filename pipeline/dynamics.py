@@ -104,4 +104,4 @@ def _velocity_terms(model, data, q, fid, rows) -> tuple[np.ndarray, np.ndarray]:
     dj = dj_i[:, :, rows].transpose(0, 2, 3, 1)
     # C(q, e_i)[a, j] = Γ_aij is symmetric in (i, j) in exact arithmetic; remove round-off.
     gam = 0.5 * (gam + np.swapaxes(gam, 2, 3))
-    return gam, np.ascontiguousarray(dj)
+    return gam, dj

@@ -23,6 +23,10 @@ import numpy as np
 from .errors import ConfigError
 
 
+#: Largest value count of one joint in a ``ranges`` grid (its values are held in memory).
+MAX_PER_JOINT = 10**6
+
+
 @dataclass(frozen=True)
 class Grid:
     """A configuration grid of ``size`` rows over n joints (values in rad)."""
@@ -128,8 +132,8 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
         values = []
         for i, r in enumerate(rs):
             r = _numbers(r, src, f"grid.ranges[{i}]")
-            if len(r) != 3 or r[2] < 1 or r[2] != int(r[2]):
-                raise ConfigError("expected [start, stop, count] with an integer count >= 1", src, f"grid.ranges[{i}]")
+            if len(r) != 3 or r[2] < 1 or r[2] != int(r[2]) or r[2] > MAX_PER_JOINT:
+                raise ConfigError(f"expected [start, stop, count] with an integer count from 1 to {MAX_PER_JOINT}", src, f"grid.ranges[{i}]")
             values.append(tuple(np.linspace(r[0] * scale, r[1] * scale, int(r[2])).tolist()))
         return Grid("ranges", n, tuple(values))
     if kind == "random":

@@ -37,6 +37,10 @@ import numpy as np
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 
 
+#: Configurations per block in :func:`coriolis_forms`: keeps its (block, n, n, n) temporaries in cache.
+BLOCK = 1024
+
+
 def coriolis_forms(
     christoffel: np.ndarray,
     jacobian_derivative: np.ndarray,
@@ -53,14 +57,56 @@ def coriolis_forms(
         J_inv: (N, n, n).
         transmission: G, (n, n).
     """
-    D_sym = 0.5 * (jacobian_derivative + np.swapaxes(jacobian_derivative, 2, 3))
-    AJi = mass_matrix @ J_inv
-    B = christoffel - np.einsum("nka,nail->nkil", AJi, D_sym)
+    N, n = J_inv.shape[:2]
     G_inv_T = np.linalg.inv(transmission).T
-    Hq = np.einsum("jk,nkil->njil", G_inv_T, B)
-    Ji = J_inv[:, None]
-    H = np.swapaxes(Ji, 2, 3) @ Hq @ Ji
+    H = np.empty((N, n, n, n))
+    for s in range(0, N, BLOCK):
+        b = slice(s, min(s + BLOCK, N))
+        H[b] = _forms_block(christoffel[b], jacobian_derivative[b], mass_matrix[b], J_inv[b], G_inv_T)
+    return H
+
+
+def _forms_block(gam, dj, A, J_inv, G_inv_T) -> np.ndarray:
+    N, n = J_inv.shape[:2]
+    D_sym = 0.5 * (dj + np.swapaxes(dj, 2, 3))
+    # B[k] = Γ[k] − Σ_a (A J⁻¹)_ka D_sym[a], then actuator forms Hq[j] = Σ_k (G⁻ᵀ)_jk B[k]:
+    # both are one batched matmul over the flattened (i, l) axes.
+    B = gam.reshape(N, n, n * n) - (A @ J_inv) @ D_sym.reshape(N, n, n * n)
+    Hq = (G_inv_T @ B).reshape(N, n, n, n)
+    # H[j] = J⁻ᵀ Hq[j] J⁻¹, again as two flattened batched matmuls.
+    T = (Hq.reshape(N, n * n, n) @ J_inv).reshape(N, n, n, n)  # [N, j, i, b]
+    T = T.transpose(0, 2, 1, 3).reshape(N, n, n * n)  # [N, i, (j, b)]
+    H = (np.swapaxes(J_inv, 1, 2) @ T).reshape(N, n, n, n).transpose(0, 2, 1, 3)  # [N, j, a, b]
     return 0.5 * (H + np.swapaxes(H, 2, 3))
+
+
+def extreme_eigenvalues(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(λ_min, λ_max) of symmetric matrices S (..., k, k).
+
+    Closed form for k ≤ 3 (k = 3: the trigonometric solution of the characteristic cubic,
+    O. K. Smith 1961), LAPACK otherwise: numpy's eigvalsh costs about 1 µs per 3 x 3 matrix."""
+    k = S.shape[-1]
+    if k == 1:
+        return S[..., 0, 0], S[..., 0, 0]
+    if k == 2:
+        a, b, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+        m, r = 0.5 * (a + d), np.hypot(0.5 * (a - d), b)
+        return m - r, m + r
+    if k != 3:
+        e = np.linalg.eigvalsh(S)
+        return e[..., 0], e[..., -1]
+    q = np.trace(S, axis1=-2, axis2=-1) / 3.0
+    off = S[..., 0, 1] ** 2 + S[..., 0, 2] ** 2 + S[..., 1, 2] ** 2
+    d0, d1, d2 = S[..., 0, 0] - q, S[..., 1, 1] - q, S[..., 2, 2] - q
+    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    b00, b11, b22 = d0 / safe, d1 / safe, d2 / safe
+    b01, b02, b12 = S[..., 0, 1] / safe, S[..., 0, 2] / safe, S[..., 1, 2] / safe
+    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    phi = np.arccos(np.clip(0.5 * det, -1.0, 1.0)) / 3.0
+    lmax = q + 2.0 * p * np.cos(phi)
+    lmin = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    return lmin, lmax
 
 
 def coriolis_per_unit(H: np.ndarray, n_linear: int) -> tuple[np.ndarray, np.ndarray]:
@@ -69,11 +115,11 @@ def coriolis_per_unit(H: np.ndarray, n_linear: int) -> tuple[np.ndarray, np.ndar
     Row j: λ_max of the block; row n + j: −λ_min. Units N·m/(m/s)² and N·m/(rad/s)².
     """
     r = n_linear
-    ev = np.linalg.eigvalsh(H[..., :r, :r])
-    cv = np.concatenate([ev[..., -1], -ev[..., 0]], axis=1)
+    lo, hi = extreme_eigenvalues(H[..., :r, :r])
+    cv = np.concatenate([hi, -lo], axis=1)
     if H.shape[-1] > r:
-        ew = np.linalg.eigvalsh(H[..., r:, r:])
-        cw = np.concatenate([ew[..., -1], -ew[..., 0]], axis=1)
+        lo, hi = extreme_eigenvalues(H[..., r:, r:])
+        cw = np.concatenate([hi, -lo], axis=1)
     else:
         cw = np.zeros_like(cv)
     return cv, cw

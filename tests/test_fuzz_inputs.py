@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline.cli import main
@@ -205,8 +205,6 @@ def test_fuzzed_robot_spec_inspect(path, value, q, capsys):
            "q1,q2,q3\n0,0,0\n", "q1,q2\n0,0\n", "q1,q2,q3\nnan,0,0\n", "q1,q2,q3\ninf,1,2\n", "q1,q2,q3\na,b,c\n",
            "", "\x00\x01garbage", "q1,q2,q3\n", "q1,q2,q3\n1,2\n", "q3,q2,q1\n1e308,-1e308,0\n"]))
 def test_fuzzed_grid(kind, value, where, unit, csv, capsys):
-    # Known gap (pipeline/grid.py, not owned here): a ranges count like 2**40 allocates before any check.
-    assume(not (kind == "ranges" and isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**6))
     grid: dict = {"kind": kind}
     if kind == "sets":
         vals = [[0.0, 10.0], [5.0], [1.0, 2.0]]

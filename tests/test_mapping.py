@@ -116,6 +116,7 @@ BAD_CONFIGS = {
     "grid wrong dimension": ("[grid]\nkind = 'sets'\nvalues = [[0], [1]]", "grid.values"),
     "unknown actuator": ("[grid]\nkind='random'\ncount=5\n[[actuator_sets]]\nname='x'\nactuators=['nope','nope','nope']", "nope"),
     "bad unit": ("[grid]\nkind='sets'\nunit='grad'\nvalues=[[0],[0],[0]]", "grid.unit"),
+    "huge range count": ("[grid]\nkind='ranges'\nranges=[[0,1,1099511627776],[0,1,2],[0,1,2]]", "grid.ranges[0]"),
 }
 
 

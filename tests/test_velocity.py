@@ -1,0 +1,64 @@
+"""The velocity module's numerics against LAPACK and the Cauchy–Schwarz bound."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from pipeline.velocity import coriolis_bound, extreme_eigenvalues
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_extreme_eigenvalues_match_lapack(k):
+    rng = np.random.default_rng(k)
+    S = rng.normal(size=(2000, k, k)) * 10.0 ** rng.uniform(-6, 6, size=(2000, 1, 1))
+    S = S + np.swapaxes(S, 1, 2)
+    S[:10] = np.eye(k) * 3.0  # repeated eigenvalues
+    lo, hi = extreme_eigenvalues(S)
+    e = np.linalg.eigvalsh(S)
+    scale = np.abs(e).max(axis=1) + 1e-300
+    assert np.all(np.abs(lo - e[:, 0]) <= 1e-9 * scale)
+    assert np.all(np.abs(hi - e[:, -1]) <= 1e-9 * scale)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, (3, 3), elements=st.floats(-1e3, 1e3)))
+def test_extreme_eigenvalues_property(M):
+    S = (M + M.T)[None]
+    lo, hi = extreme_eigenvalues(S)
+    e = np.linalg.eigvalsh(S)[0]
+    tol = 1e-8 * (np.abs(e).max() + 1.0)
+    assert abs(lo[0] - e[0]) <= tol and abs(hi[0] - e[-1]) <= tol
+
+
+def test_mixed_bound_is_conservative_and_no_looser_than_cauchy_schwarz():
+    rng = np.random.default_rng(0)
+    n, r, N = 6, 3, 50
+    H = rng.normal(size=(N, n, n, n))
+    H = H + np.swapaxes(H, 2, 3)
+    a, b = 0.7, 1.9
+    bound = coriolis_bound(H, r, a, b)
+    # sampled velocity pairs never exceed it
+    x = rng.normal(size=(4000, 3)); x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = rng.normal(size=(4000, 3)); y /= np.linalg.norm(y, axis=1, keepdims=True)
+    z = np.concatenate([a * x, b * y], axis=1)
+    h = np.einsum("si,njil,sl->snj", z, H, z)
+    assert np.all(h.max(axis=0) <= bound[:, :n] + 1e-9)
+    assert np.all((-h).max(axis=0) <= bound[:, n:] + 1e-9)
+    Hv, Hvw, Hw = H[..., :3, :3], H[..., :3, 3:], H[..., 3:, 3:]
+    cs = np.linalg.eigvalsh(Hv)[..., -1] * a * a + 2 * a * b * np.linalg.norm(Hvw, ord=2, axis=(2, 3)) + np.linalg.eigvalsh(Hw)[..., -1] * b * b
+    assert np.all(bound[:, :n] <= cs + 1e-9)
+    # and it is much tighter than Cauchy–Schwarz on average here
+    assert np.mean(bound[:, :n] - h.max(axis=0)) < np.mean(cs - h.max(axis=0))
+
+
+def test_single_speed_bounds_are_the_extreme_eigenvalues():
+    rng = np.random.default_rng(1)
+    H = rng.normal(size=(20, 6, 6, 6))
+    H = H + np.swapaxes(H, 2, 3)
+    bv = coriolis_bound(H, 3, 0.5, 0.0)
+    e = np.linalg.eigvalsh(H[..., :3, :3])
+    assert np.allclose(bv, np.concatenate([e[..., -1], -e[..., 0]], axis=1) * 0.25)
