@@ -19,6 +19,7 @@ performance points. Units are SI (angles in the grid as its ``unit`` says)::
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -57,9 +58,10 @@ class RunConfig:
         raise ConfigError(f"unknown actuator set {name!r}; known: {', '.join(s.name for s in self.actuator_sets)}", str(self.path), "actuator_sets")
 
     def fingerprint(self) -> str:
-        """sha256 over the config, the URDF, the catalogue and the code version: a resumed run
-        must match it exactly."""
+        """sha256 over the config, the URDF, the catalogue, the grid file, the package version and
+        the package's source code: a resumed run must match it exactly."""
         h = hashlib.sha256()
+        h.update(code_hash().encode())
         h.update(json.dumps(self.raw, sort_keys=True, default=str).encode())
         h.update(Path(self.robot.urdf).read_bytes())
         if self.robot.catalog is not None:
@@ -69,6 +71,18 @@ class RunConfig:
         h.update(__version__.encode())
         h.update(str(self.chunk).encode())
         return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """sha256 of every ``pipeline/**/*.py`` source file: a code change without a version bump
+    still changes the run fingerprint."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def _float(v, src: str, key: str, minimum: float | None = 0.0) -> float:

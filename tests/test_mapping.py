@@ -153,3 +153,12 @@ def test_unwritable_output_directory(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["map", "planar2", "--out", str(blocker / "out"), "--quiet"])
     assert e.value.code == 2 and "--out" in capsys.readouterr().err
+
+
+def test_fingerprint_covers_source_code(monkeypatch):
+    import pipeline.config as config
+
+    assert len(config.code_hash()) == 64
+    before = load_config("planar2").fingerprint()
+    monkeypatch.setattr(config, "code_hash", lambda: "edited source")
+    assert load_config("planar2").fingerprint() != before
