@@ -144,7 +144,9 @@ class Progress:
 
 
 def _client(scheduler: str, workers: int):
-    from dask.distributed import Client, LocalCluster
+    """A dask.distributed client: of an existing scheduler (tcp://), or owning a local cluster
+    of worker processes (or threads) that it shuts down when closed."""
+    from dask.distributed import Client
 
     if scheduler.startswith("tcp://"):
         try:
@@ -152,9 +154,8 @@ def _client(scheduler: str, workers: int):
         except (OSError, TimeoutError) as exc:
             raise ConfigError(f"cannot reach the Dask scheduler ({exc})", "--scheduler", scheduler) from None
     processes = scheduler == "processes"
-    cluster = LocalCluster(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
-                           processes=processes, dashboard_address=":0", silence_logs=40)
-    return Client(cluster)
+    return Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
+                  processes=processes, dashboard_address=":0", silence_logs=40)
 
 
 def run_map(

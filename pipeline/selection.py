@@ -80,6 +80,8 @@ class Problem:
     points: tuple[PerformancePoint, ...]
     mode: str = "single"
     weights: np.ndarray | None = None  # (N,), average mode; None = 1 each
+    client: object | None = field(default=None, compare=False, repr=False)  # dask.distributed.Client
+    chunk: int = 256  # configurations per Dask task when ``client`` is set
 
     def __post_init__(self):
         q = np.atleast_2d(np.asarray(self.q, dtype=float))
@@ -205,23 +207,54 @@ class PointEval:
         return self.alpha >= 1.0
 
 
+@dataclass(frozen=True)
+class PointsBatch:
+    """What :func:`_point_eval` needs from :func:`evaluate`, for k points at N configurations."""
+
+    scale: np.ndarray  # (k, N) α_ij
+    row: np.ndarray  # (k, N) limiting row
+    singular: np.ndarray  # (N,)
+    gravity_feasible: np.ndarray  # (N,)
+    T: np.ndarray  # (N, 2n) 𝕋
+
+    @classmethod
+    def concat(cls, parts: list["PointsBatch"]) -> "PointsBatch":
+        return cls(np.concatenate([p.scale for p in parts], axis=1), np.concatenate([p.row for p in parts], axis=1),
+                   np.concatenate([p.singular for p in parts]), np.concatenate([p.gravity_feasible for p in parts]),
+                   np.concatenate([p.T for p in parts]))
+
+
+def points_batch(robot: Robot, q: np.ndarray, acts: ActuatorSet, points: tuple[PerformancePoint, ...]) -> PointsBatch:
+    """Evaluate the points at configurations q (a Dask task in workspace mode)."""
+    cap = evaluate(robot, q, acts, velocity=False, points=points)
+    return PointsBatch(np.stack([r.scale for r in cap.point_results]), np.stack([r.row for r in cap.point_results]),
+                       cap.dce.singular, cap.dce.gravity_feasible, cap.dce.T)
+
+
 def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
-    """One batched :func:`evaluate` call; α per point and configuration, aggregated by mode."""
-    cap = evaluate(problem.robot, problem.q, acts, velocity=False, points=problem.points)
-    return _point_eval(problem, cap)
+    """α per point and configuration, aggregated by mode. With ``problem.client`` the
+    configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
+    same scheduler as the map job; otherwise in one batched call."""
+    pr = problem
+    if pr.client is None or len(pr.q) <= pr.chunk:
+        return _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points))
+    blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
+    futures = pr.client.map(points_batch, [pr.robot] * len(blocks), blocks, [acts] * len(blocks),
+                            [pr.points] * len(blocks), pure=False)
+    return _point_eval(pr, PointsBatch.concat(pr.client.gather(futures)))
 
 
-def _point_eval(problem: Problem, cap) -> PointEval:
+def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:
     n = problem.robot.n
-    a = np.stack([r.scale for r in cap.point_results])
-    row = np.stack([r.row for r in cap.point_results])
+    a = cap.scale
+    row = cap.row
     w = problem.weights
     if problem.mode == "average":
         agg = (np.minimum(a, ALPHA_CAP) * w).sum(axis=1) / w.sum()
     else:
         agg = a.min(axis=1)
-    sing = cap.dce.singular
-    gok = cap.dce.gravity_feasible
+    sing = cap.singular
+    gok = cap.gravity_feasible
     lim = np.full(len(problem.points), -1)
     for i in range(len(problem.points)):
         if problem.mode == "average":
@@ -239,12 +272,12 @@ def _point_eval(problem: Problem, cap) -> PointEval:
     return PointEval(a, row, agg, lim, sing, gok)
 
 
-def _limiting_at(cap, row: int, j: int, n: int) -> int:
+def _limiting_at(cap: PointsBatch, row: int, j: int, n: int) -> int:
     if row >= 0:
         return int(row) % n
-    if cap.dce.singular[j]:
+    if cap.singular[j]:
         return -1
-    T = cap.dce.T[j]
+    T = cap.T[j]
     if np.any(T <= 0):  # gravity beyond an actuator
         return int(np.argmin(T)) % n
     return -1
@@ -436,10 +469,10 @@ class _Objective:
         self.evaluations += 1
         pr = self.problem
         n = pr.robot.n
-        cap = evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points)
         if pr.mode == "average":
-            c = _point_eval(pr, cap).alpha - 1.0
+            c = evaluate_points(pr, self.acts(y)).alpha - 1.0
         else:
+            cap = evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points)
             scale = np.concatenate([self.umin, self.umin])[None, :]
             rows = []
             for p in pr.points:

@@ -325,3 +325,24 @@ def test_parsers():
     for bad in ({"q": [0]}, {"unit": "grad"}, {"mode": "max"}, {"weights": [1, -1, 1]}, {"foo": 1}):
         with pytest.raises(InputError):
             parse_selection_table(bad, 2, 3, "x.toml")
+
+
+def test_workspace_evaluation_on_a_real_dask_cluster_equals_in_process(cfg):
+    """Workspace mode evaluates the configurations as Dask tasks (seed 001 §3.4 on the pipeline's
+    scheduler): a local cluster of worker processes on 127.0.0.1 gives the same heuristic run."""
+    from dask.distributed import Client
+
+    from pipeline.selection import Problem, heuristic
+
+    from pathlib import Path
+
+    Q = cfg.grid.chunk(0, 60)
+    cat = load_catalog(Path(__file__).resolve().parents[1] / "catalogs/seed001_table2.csv")
+    local = heuristic(Problem(cfg.robot, Q, cfg.points, "average"), cat)
+    with Client(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40) as client:
+        assert all(addr.startswith("tcp://127.0.0.1") for addr in client.scheduler_info()["workers"])
+        dist = heuristic(Problem(cfg.robot, Q, cfg.points, "average", client=client, chunk=16), cat)
+    assert dist.status == local.status == "ok"
+    assert np.array_equal(dist.peak_torque, local.peak_torque)
+    assert np.allclose(dist.alpha_after, local.alpha_after, rtol=1e-12)
+    assert len(dist.history) == len(local.history)

@@ -9,6 +9,7 @@ them (outputs are still written, the reason in one line); 2 on malformed input.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -31,6 +32,8 @@ def select_cmd(
     mode: Optional[str] = typer.Option(None, "--mode", help="workspace mode: average (eq. 18, weights from [selection]) | all (every configuration); default [selection] mode"),
     out: Optional[Path] = typer.Option(None, "--out", help="output directory (default: outputs/<robot>/selection)"),
     config: Optional[Path] = typer.Option(None, "--config", help="run config TOML (default: configs/<ROBOT>.toml)"),
+    scheduler: str = typer.Option("processes", help="workspace mode: where configurations are evaluated: processes | threads | sync | tcp://HOST:PORT (as for map)"),
+    workers: Optional[int] = typer.Option(None, help="local Dask workers for --workspace (default: CPU count)"),
 ):
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
@@ -39,6 +42,7 @@ def select_cmd(
     from ..config import load_config
     from ..selection import Problem, comparison_markdown, heuristic, optimize, parse_points_text, parse_selection_table
 
+    stack = contextlib.ExitStack()
     if method not in ("heuristic", "optimize"):
         raise InputError(f"expected heuristic or optimize, got {method!r}", "--method")
     if mode is not None and mode not in ("average", "all"):
@@ -64,8 +68,18 @@ def select_cmd(
             raise InputError("--q and --workspace exclude each other (the workspace is the config's grid)", "--q")
         Q = cfg.grid.chunk(0, cfg.grid.size)
         md = mode or settings.mode
-        problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None)
-        where = f"workspace ({len(Q)} configurations of the grid, mode {md}, in-process evaluation)"
+        client = None
+        if scheduler != "sync":
+            from ..mapping import SCHEDULERS, _client
+
+            if scheduler not in SCHEDULERS and not scheduler.startswith("tcp://"):
+                raise InputError(f"expected one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}", "--scheduler")
+            nw = workers or os.cpu_count() or 1
+            client = stack.enter_context(_client(scheduler, nw))
+            nw = max(1, len(client.scheduler_info().get("workers", {})))
+        chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
+        problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk)
+        where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
     else:
         if q is not None:
             qv = np.array(parse_floats(q, rob.n, "--q"))
@@ -78,8 +92,9 @@ def select_cmd(
     for name in problem.mixed_points:
         typer.echo(f"warning: point {name} has both |v| and |w| nonzero: the Coriolis term uses the conservative mixed bound (beyond seed 001)", err=True)
 
-    heur = heuristic(problem, cat)
-    res = heur if method == "heuristic" else optimize(problem, cat, heur)
+    with stack:
+        heur = heuristic(problem, cat)
+        res = heur if method == "heuristic" else optimize(problem, cat, heur)
 
     outdir = Path(out) if out else Path("outputs") / rob.name / "selection"
     try:
