@@ -92,6 +92,29 @@ def _finite(x: np.ndarray) -> np.ndarray:
     return np.nan_to_num(x, nan=0.0, posinf=big, neginf=0.0)
 
 
+def section_axes(scfg):
+    """Arrows3D: the unit axes of a hypersurface section, labelled ``symbol [x ref unit]``."""
+    import rerun as rr
+
+    from .stats import AXIS_SYMBOLS, AXIS_UNITS
+
+    k = len(scfg.section)
+    labels = [f"{AXIS_SYMBOLS[a]} [x {scfg.reference[a]:g} {AXIS_UNITS[a]}]" for a in scfg.section]
+    return rr.Arrows3D(vectors=np.eye(3)[:k] * 1.2, labels=labels, colors=[(200, 60, 60), (60, 200, 60), (60, 60, 200)][:k])
+
+
+def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, color, label: str):
+    """A sampled hypersurface in reference-scaled coordinates: vertex r = dist[r] · dirs[r]
+    (non-finite distances clipped by :func:`_finite`). 3 axes: Mesh3D over the ray lattice's
+    triangles; 2 axes: one LineStrips3D in the z = 0 plane."""
+    import rerun as rr
+
+    r = _finite(dist)[:, None] * dirs
+    if dirs.shape[1] == 3:
+        return rr.Mesh3D(vertex_positions=r, triangle_indices=tris, albedo_factor=color)
+    return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
+
+
 def blueprint(sets: list[str]):
     import rerun.blueprint as rrb
 
@@ -132,7 +155,7 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     import rerun as rr
 
     from .config import load_config
-    from .stats import AXIS_SYMBOLS, AXIS_UNITS, read_run, ray_directions, StatsConfig
+    from .stats import read_run, ray_directions, StatsConfig
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -196,22 +219,14 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
                                     labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"], radii=0.003), static=True)
     if st is not None:
         dirs, tris = ray_directions(len(scfg.section), scfg.rays)
-        ax_labels = [f"{AXIS_SYMBOLS[a]} [x {scfg.reference[a]:g} {AXIS_UNITS[a]}]" for a in scfg.section]
-        log("hypersurface/axes", rr.Arrows3D(vectors=np.eye(3)[: len(scfg.section)] * 1.2, labels=ax_labels,
-                                             colors=[(200, 60, 60), (60, 200, 60), (60, 60, 200)][: len(scfg.section)]), static=True)
+        log("hypersurface/axes", section_axes(scfg), static=True)
         for s in sets:
             ss = st.filter(pl.col("actuator_set") == s).sort("ray")
             if ss.height == 0:
                 continue
             d = ss.select([f"dir_{a}" for a in scfg.section]).to_numpy()
             for stat in STAT_SURFACES:
-                r = _finite(ss[f"dist_{stat}"].to_numpy())[:, None] * d
-                if len(scfg.section) == 3:
-                    log(f"hypersurface/{s}/{stat}", rr.Mesh3D(vertex_positions=r, triangle_indices=tris,
-                                                              albedo_factor=STAT_COLORS[stat]), static=True)
-                else:
-                    r3 = np.column_stack([r, np.zeros(len(r))])
-                    log(f"hypersurface/{s}/{stat}", rr.LineStrips3D([r3], colors=[STAT_COLORS[stat]], labels=[stat]), static=True)
+                log(f"hypersurface/{s}/{stat}", surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat), static=True)
     log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
 
     # per configuration
@@ -250,6 +265,169 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     rec.disconnect()
     tmp.replace(path)
     return RecordSummary(path, len(cfg_ids), sets, sorted(entities), time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The recording of an actuator selection (``select``): outputs/ROBOT/selection/<method>_<tag>.rrd
+
+SELECTION_SETS = ("original", "heuristic", "optimized")
+SELECTION_COLORS = {"original": (150, 150, 150, 120), "heuristic": (255, 140, 30, 200), "optimized": (60, 120, 255, 200)}
+SELECTION_MIN_COLORS = {"original": (90, 90, 90, 90), "heuristic": (200, 60, 20, 140), "optimized": (30, 50, 180, 140)}
+
+SELECTION_DOC = """# Actuator selection: capability surfaces before and after (seed 001 Fig. 8-10)
+
+Entity paths (all static; coordinates are reference-scaled, axis i = p_i / ref_i, exactly as
+``hypersurface/...`` of the map recording):
+
+- `selection/surface/original`   Mesh3D: the Dynamic Capability Hypersurface section with the robot's own actuators
+- `selection/surface/heuristic`  Mesh3D: the same with the heuristic's actuators (seed 001 §3.1)
+- `selection/surface/optimized`  Mesh3D: the same with the optimised actuators (method optimize only, §3.2)
+- `selection/surface/SET/min`    Mesh3D: the minimum surface over the configurations (workspace mode `all` only)
+- `selection/points`             Points3D: the performance points p_i / ref_i, labelled with their SI values and α
+- `selection/axes`               Arrows3D: unit axes labelled with symbol, reference magnitude and unit
+- `about`                        TextDocument: this text
+
+A surface vertex along ray u (unit vector in the scaled coordinates) is s(u)·u, s(u) the
+performance-point scale of the SI direction (u_i ref_i) (:func:`pipeline.stats.ray_distances`).
+Single mode: the surface of the selection's configuration. Workspace modes: the mean surface over
+the configurations (weights of the selection, eq. 18) and, for mode `all`, also the minimum surface;
+as in ``stats/``, singular configurations are left out and a ray that never binds (+inf) is drawn at
+the largest finite distance. A point whose direction lies in the section is on the single-mode
+surface exactly when its α is 1 (inside when α > 1). Points with components outside the section are
+drawn by their in-section components (their label says so).
+"""
+
+
+def selection_distances(problem, actuators, scfg, block: int = 256) -> dict[str, np.ndarray]:
+    """Surface distances (R,) per ray of ``scfg`` for one actuator set over a selection problem.
+
+    Single mode: ``{"surface": s}`` (zeros at a singular configuration when the section has an
+    acceleration or velocity axis). Workspace modes: ``{"mean", "min"}`` over the configurations with
+    the problem's weights, via :func:`pipeline.stats.partial_from` / :func:`~pipeline.stats.finalize`
+    (singular configurations excluded, as in ``stats``), evaluated ``block`` configurations at a time."""
+    from .capability import evaluate
+    from .stats import ACC_VEL, finalize, merge, partial_from, ray_distances, ray_points
+
+    _, P, _ = ray_points(scfg)
+    needs_vel = bool(np.any(P[:, 4:] > 0))
+    exclude = bool(set(scfg.section) & ACC_VEL)
+    q, w = problem.q, problem.weights
+    if problem.mode == "single":
+        cap = evaluate(problem.robot, q, actuators, velocity=needs_vel)
+        d = ray_distances(cap, P)[0]
+        if exclude and bool(cap.dce.singular[0]):
+            d = np.zeros_like(d)
+        return {"surface": d}
+    total = None
+    for a in range(0, len(q), block):
+        qb, wb = q[a : a + block], w[a : a + block]
+        cap = evaluate(problem.robot, qb, actuators, velocity=needs_vel)
+        keep = ~cap.dce.singular if exclude else np.ones(len(qb), dtype=bool)
+        dist = ray_distances(cap, P)[keep] if keep.any() else np.zeros((0, len(P)))
+        part = partial_from(dist, wb[keep], np.arange(a, a + len(qb))[keep], int((~keep).sum()))
+        total = part if total is None else merge(total, part)
+    st = finalize(total, ())
+    return {"mean": st["mean"], "min": st["min"]}
+
+
+def selection_blueprint():
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Spatial3DView(name="Capability surfaces: original / heuristic / optimised (x: |v'|/ref, y: |w'|/ref, z: |v|/ref)",
+                          origin="selection"),
+        rrb.TimePanel(state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+def record_selection(path: str | Path, problem, heuristic, optimized=None, *, stats=None, source: str = "config",
+                     original=None) -> RecordSummary:
+    """Write the Rerun recording (0.41, offline) of an actuator selection to ``path``.
+
+    Args:
+        path: the ``.rrd`` file (conventionally next to the JSON: ``<method>_<tag>.rrd``).
+        problem: the :class:`pipeline.selection.Problem` that was solved (robot, q, points, mode, weights).
+        heuristic: the heuristic's :class:`~pipeline.selection.SelectionResult` (its ``.actuators``).
+        optimized: the optimiser's result, or None (method heuristic).
+        stats: the section, reference magnitudes and rays: a :class:`pipeline.stats.StatsConfig`, or
+            the raw ``[stats]`` table of the run config (None = defaults), validated by
+            :func:`pipeline.stats.parse_stats_table`.
+        source: where ``stats`` came from (for error messages).
+        original: the "before" actuators (default: the robot's own).
+
+    Entity paths: see :data:`SELECTION_DOC` (also logged as ``about``). Raises OutputError when the
+    file cannot be written."""
+    import time
+
+    import rerun as rr
+
+    from .capability import POINT_FIELDS
+    from .stats import AXIS_SYMBOLS, AXIS_UNITS, StatsConfig, parse_stats_table, ray_directions
+
+    t0 = time.perf_counter()
+    robot = problem.robot
+    scfg = stats if isinstance(stats, StatsConfig) else parse_stats_table(stats, source, robot.n_angular > 0)
+    path = Path(path)
+    dirs, tris = ray_directions(len(scfg.section), scfg.rays)
+    sets = [("original", original or robot.actuators), ("heuristic", heuristic.actuators)]
+    if optimized is not None:
+        sets.append(("optimized", optimized.actuators))
+    surfaces = {name: selection_distances(problem, acts, scfg) for name, acts in sets}
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False)
+        rec.save(str(tmp), default_blueprint=selection_blueprint())
+    except OSError as exc:
+        raise OutputError(f"cannot write the selection recording ({exc})", str(path)) from None
+    entities: list[str] = []
+
+    def log(p, obj):
+        entities.append(p)
+        rec.log(p, obj, static=True)
+
+    log("selection/axes", section_axes(scfg))
+    for name, _ in sets:
+        d = surfaces[name]
+        main = d["surface"] if problem.mode == "single" else d["mean"]
+        log(f"selection/surface/{name}", surface_archetype(main, dirs, tris, SELECTION_COLORS[name], name))
+        if problem.mode == "all":
+            log(f"selection/surface/{name}/min", surface_archetype(d["min"], dirs, tris, SELECTION_MIN_COLORS[name], f"{name} min"))
+
+    idx = [POINT_FIELDS.index(a) for a in scfg.section]
+    pos, labels = [], []
+    alphas = [("original", heuristic.alpha_before), ("heuristic", heuristic.alpha_after)]
+    if optimized is not None:
+        alphas.append(("optimized", optimized.alpha_after))
+    for i, p in enumerate(problem.points):
+        v = p.values
+        x = np.zeros(3)
+        x[: len(idx)] = [v[k] / scfg.reference[a] for k, a in zip(idx, scfg.section)]
+        pos.append(x)
+        inside = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in zip(idx, scfg.section) if v[k]]
+        off = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in enumerate(POINT_FIELDS) if k not in idx and v[k]]
+        lab = f"{p.name}: " + (", ".join(inside) or "0")
+        if off:
+            lab += " (off-section, not drawn: " + ", ".join(off) + ")"
+        lab += "; alpha " + ", ".join(f"{n} {float(a[i]):.3g}" for n, a in alphas)
+        labels.append(lab)
+    log("selection/points", rr.Points3D(np.array(pos).reshape(-1, 3), labels=labels, colors=[(255, 230, 0)], radii=0.02,
+                                        show_labels=True))
+
+    where = ("q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad" if problem.mode == "single"
+             else f"workspace: {len(problem.q)} configurations, mode {problem.mode}")
+    info = ["\n## This recording\n", f"- robot: {robot.name}; {where}; method: {'optimize' if optimized is not None else 'heuristic'}",
+            "- section: " + ", ".join(f"{AXIS_SYMBOLS[a]} / {scfg.reference[a]:g} {AXIS_UNITS[a]}" for a in scfg.section),
+            f"- rays: {len(dirs)} (requested {scfg.rays}), triangles: {len(tris)}"]
+    for name, acts in sets:
+        info.append(f"- {name} peak torques [N*m]: " + ", ".join(f"{t:.4g}" for t in acts.peak_torque))
+    log("about", rr.TextDocument(SELECTION_DOC + "\n".join(info) + "\n", media_type="text/markdown"))
+    rec.flush()
+    rec.disconnect()
+    tmp.replace(path)
+    return RecordSummary(path, len(problem.q), [n for n, _ in sets], sorted(entities), time.perf_counter() - t0)
 
 
 def read_recording(path: str | Path) -> dict[str, list]:

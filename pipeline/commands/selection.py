@@ -112,6 +112,10 @@ def select_cmd(
         from ..errors import OutputError
 
         raise OutputError(f"cannot write ({exc})", str(outdir)) from None
+    from ..recording import record_selection
+
+    rrd = record_selection(outdir / f"{method}_{tag}.rrd", problem, heur, res if method == "optimize" else None,
+                           stats=cfg.raw.get("stats"), source=str(cfg.path))
 
     typer.echo(f"{rob.name}: {method}, {where}, catalogue {cat.path}")
     typer.echo(comparison_markdown(rob.actuators, heur, res if method == "optimize" else None))
@@ -128,5 +132,6 @@ def select_cmd(
         typer.echo(f"cost (eq. 14): optimised {res.cost:.6g}, heuristic {res.info.get('heuristic_cost', float('nan')):.6g}; local optimum only")
     typer.echo(f"status: {res.status}: {res.message}")
     typer.echo(f"wrote {path}")
+    typer.echo(f"wrote {rrd.path}")
     if res.status == "infeasible":
         raise SelectionError(f"selection infeasible: {res.message}")
