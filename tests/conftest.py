@@ -24,3 +24,16 @@ def random_q(robot, n: int, seed: int = 0) -> np.ndarray:
     """Random configurations inside ±π (well inside every built-in robot's joint range)."""
     rng = np.random.default_rng(seed)
     return rng.uniform(-np.pi, np.pi, size=(n, robot.n))
+
+
+def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    """Run ``python -m pipeline ARGV`` in-process: (exit code, stdout, stderr)."""
+    from pipeline.cli import main
+
+    try:
+        main(argv)
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err

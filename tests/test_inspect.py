@@ -8,18 +8,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.cli import main
+from tests.conftest import run_cli
 from pipeline.mapping import run_map
 
-
-def _inspect(argv, capsys):
-    try:
-        main(argv)
-        code = 0
-    except SystemExit as e:
-        code = e.code
-    c = capsys.readouterr()
-    return code, c.out, c.err
 
 
 def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):
@@ -27,7 +18,7 @@ def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):
     run_map("puma560", out=out, actuator_sets=["original"], scheduler="sync", progress=False)
     row = pl.read_parquet(out / "capability" / "*.parquet").filter(pl.col("config_id") == 7).to_dicts()[0]
     q = ",".join(repr(row[f"q{i}"]) for i in range(1, 7))
-    code, text, _ = _inspect(["inspect", "puma560", "--q", q, "--json", "--point", "9.8,0,0,0,0,0"], capsys)
+    code, text, _ = run_cli(["inspect", "puma560", "--q", q, "--json", "--point", "9.8,0,0,0,0,0"], capsys)
     assert code == 0
     d = json.loads(text)
     for key in ("q", "mass_matrix", "gravity", "jacobian", "transmission", "op_point", "actuators", "E", "dce", "dcc",
@@ -52,5 +43,5 @@ def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):
     (["inspect", "nobot", "--q", "0", "--json"], "unknown robot"),
 ])
 def test_inspect_bad_input(capsys, argv, expect):
-    code, out, err = _inspect(argv, capsys)
+    code, out, err = run_cli(argv, capsys)
     assert code == 2 and expect in err and err.strip().count("\n") == 0 and out == ""

@@ -7,7 +7,7 @@ import json
 import polars as pl
 import pytest
 
-from pipeline.cli import main
+from tests.conftest import run_cli
 from pipeline.mapping import run_map
 
 README_QUERIES = {
@@ -26,43 +26,34 @@ def out(tmp_path_factory):
     return o
 
 
-def _run(argv, capsys):
-    try:
-        main(argv)
-        code = 0
-    except SystemExit as e:
-        code = e.code
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
 
 def test_readme_queries_match_polars(out, capsys):
     df = pl.read_parquet(out / "capability" / "*.parquet")
-    code, text, _ = _run(["query", README_QUERIES["worst_alpha"], "--out", str(out), "--format", "json"], capsys)
+    code, text, _ = run_cli(["query", README_QUERIES["worst_alpha"], "--out", str(out), "--format", "json"], capsys)
     assert code == 0
     rows = json.loads(text)
     expected = df.sort("alpha_pct").head(10)
     assert [r["config_id"] for r in rows] == expected["config_id"].to_list()
-    code, text, _ = _run(["query", README_QUERIES["limiting"], "--out", str(out), "--format", "csv"], capsys)
+    code, text, _ = run_cli(["query", README_QUERIES["limiting"], "--out", str(out), "--format", "csv"], capsys)
     got = pl.read_csv(text.encode())
     assert got["n"].sum() == df.filter(pl.col("limiting_lin").is_not_null()).height + df["limiting_lin"].null_count()
     for name in ("percentiles", "join"):
-        code, text, _ = _run(["query", README_QUERIES[name], "--out", str(out)], capsys)
+        code, text, _ = run_cli(["query", README_QUERIES[name], "--out", str(out)], capsys)
         assert code == 0 and "shape" in text
 
 
 def test_query_parquet_output(out, tmp_path, capsys):
     target = tmp_path / "r.parquet"
-    code, _, _ = _run(["query", "SELECT * FROM capability WHERE singular", "--out", str(out), "--format", "parquet", "--output", str(target)], capsys)
+    code, _, _ = run_cli(["query", "SELECT * FROM capability WHERE singular", "--out", str(out), "--format", "parquet", "--output", str(target)], capsys)
     assert code == 0 and pl.read_parquet(target).height == 0
 
 
 @pytest.mark.parametrize("sql", ["SELEC nonsense", "SELECT nope FROM capability", "SELECT * FROM missing_table"])
 def test_sql_errors_are_one_line_exit_2(out, capsys, sql):
-    code, _, err = _run(["query", sql, "--out", str(out)], capsys)
+    code, _, err = run_cli(["query", sql, "--out", str(out)], capsys)
     assert code == 2 and err.strip().count("\n") == 0 and err.startswith("error: query")
 
 
 def test_query_without_datasets(tmp_path, capsys):
-    code, _, err = _run(["query", "SELECT 1", "--out", str(tmp_path)], capsys)
+    code, _, err = run_cli(["query", "SELECT 1", "--out", str(tmp_path)], capsys)
     assert code == 2 and "run `python -m pipeline map" in err
