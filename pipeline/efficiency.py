@@ -78,9 +78,12 @@ def useful_volume(det_e: np.ndarray, curve: Curve, n_linear: int, n_angular: int
         elif r == 0:
             v0 = unit_ball_volume(s) * np.where(np.isnan(curve.y_intercept), np.inf, curve.y_intercept) ** s
         else:
-            valid = curve.seg_row >= 0
+            # Evaluated on the valid segments only (padding contributes exactly 0), then summed
+            # per configuration over the padded (N, S) layout, as one row sum.
+            valid = np.flatnonzero(np.asarray(curve.seg_row).reshape(-1) >= 0)
             x0, y0, x1, y1 = (
-                np.where(valid, v, 0.0) for v in (curve.seg_x0, curve.seg_y0, curve.seg_x1, curve.seg_y1)
+                np.asarray(v, dtype=float).reshape(-1)[valid]
+                for v in (curve.seg_x0, curve.seg_y0, curve.seg_x1, curve.seg_y1)
             )
             p, d = r - 1, r - 1 + s
             poly = np.zeros_like(x0)
@@ -88,7 +91,9 @@ def useful_volume(det_e: np.ndarray, curve: Curve, n_linear: int, n_angular: int
                 for j in range(s + 1):
                     coef = math.comb(p, i) * math.comb(s, j) / math.comb(d, i + j)
                     poly += coef * x0 ** (p - i) * x1**i * y0 ** (s - j) * y1**j
-            integral = np.sum((x1 - x0) / (d + 1) * poly, axis=1)
+            terms = np.zeros(np.shape(curve.seg_x0))
+            terms.reshape(-1)[valid] = (x1 - x0) / (d + 1) * poly
+            integral = np.sum(terms, axis=1)
             v0 = r * unit_ball_volume(r) * unit_ball_volume(s) * integral
             unbounded = np.isnan(curve.x_intercept) | np.isnan(curve.y_intercept)
             v0 = np.where(unbounded, np.inf, v0)
