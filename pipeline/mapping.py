@@ -63,25 +63,36 @@ def _config(robot: str, config: str | None) -> RunConfig:
     return load_config(robot, config)
 
 
+#: Configurations evaluated at once inside a task: bounds a worker's memory whatever the chunk.
+EVAL_BLOCK = 4096
+
+
 def run_task(robot: str, config: str | None, out: str, task: Task, velocity: bool, summary_columns: bool) -> dict:
     """Evaluate and write one chunk (runs on a Dask worker). Returns its counts."""
+    import pyarrow as pa
+
     cfg = _config(robot, config)
     q = cfg.grid.chunk(task.start, task.stop, task.chunk)
     ids = np.arange(task.start, task.stop)
     rob = cfg.robot
+    acts = cfg.actuator_set(task.actuator_set)
     within = np.all((q >= rob.lower - 1e-12) & (q <= rob.upper + 1e-12), axis=1)
-    cap = evaluate(rob, q, cfg.actuator_set(task.actuator_set), velocity=velocity, levels=cfg.levels, points=cfg.points)
-    meta = metadata(cfg, "capability")
+    meta_cap, meta_dcc = metadata(cfg, "capability"), metadata(cfg, "dcc")
+    caps, dccs = [], []
+    singular = infeasible = 0
+    for s in range(0, len(q), EVAL_BLOCK):
+        b = slice(s, s + EVAL_BLOCK)
+        cap = evaluate(rob, q[b], acts, velocity=velocity, levels=cfg.levels, points=cfg.points)
+        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=summary_columns))
+        dccs.append(dcc_table(cap, ids[b], meta_dcc))
+        singular += int(cap.dce.singular.sum())
+        infeasible += int((~cap.dce.gravity_feasible).sum())
+        del cap
     name = part_name(task.actuator_set, task.chunk)
     outp = Path(out)
-    write_atomic(dcc_table(cap, ids, metadata(cfg, "dcc")), outp / "dcc" / name)
-    write_atomic(capability_table(cap, ids, within, meta, summary=summary_columns), outp / "capability" / name)
-    return {
-        "rows": len(ids),
-        "singular": int(cap.dce.singular.sum()),
-        "gravity_infeasible": int((~cap.dce.gravity_feasible).sum()),
-        "outside_limits": int((~within).sum()),
-    }
+    write_atomic(pa.concat_tables(dccs), outp / "dcc" / name)
+    write_atomic(pa.concat_tables(caps), outp / "capability" / name)
+    return {"rows": len(ids), "singular": singular, "gravity_infeasible": infeasible, "outside_limits": int((~within).sum())}
 
 
 def metadata(cfg: RunConfig, dataset: str) -> dict[str, str]:
