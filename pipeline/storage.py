@@ -58,6 +58,11 @@ def _unlink_quiet(p: Path) -> None:
         pass
 
 
+def _dictionary_columns(table: pa.Table) -> list[str]:
+    """Dictionary-encode the string columns only: on float columns it costs time and bytes."""
+    return [f.name for f in table.schema if pa.types.is_string(f.type)]
+
+
 def write_atomic(table: pa.Table, path: Path) -> None:
     """Write ``table`` to ``path`` so that ``path`` either does not exist or is complete.
 
@@ -66,7 +71,7 @@ def write_atomic(table: pa.Table, path: Path) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as fh:
-            pq.write_table(table, fh, compression="zstd")
+            pq.write_table(table, fh, compression="zstd", use_dictionary=_dictionary_columns(table))
             fh.flush()
             os.fsync(fh.fileno())
         if path.is_dir():
