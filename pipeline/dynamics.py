@@ -70,12 +70,12 @@ def compute(robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *
     J6 = np.empty((N, 6, n))
     p = np.empty((N, 3))
     crba, grav, jac = pin.crba, pin.computeGeneralizedGravity, pin.computeFrameJacobian
-    oMf = data.oMf
+    frame = data.oMf[fid]  # a reference into data: computeFrameJacobian updates it
     for k, qk in enumerate(q):
         M[k] = crba(model, data, qk)
         g[k] = grav(model, data, qk)
         J6[k] = jac(model, data, qk, fid, LWA)
-        p[k] = oMf[fid].translation
+        p[k] = frame.translation
     J = J6 if rows == list(range(6)) else np.ascontiguousarray(J6[:, rows])
     # crba fills the upper triangle only: mirror it.
     lo = np.tril_indices(n, -1)
