@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .capability import evaluate
+from .mapping import EVAL_BLOCK
 from .robots import load_robot
 
 REPO = Path(__file__).resolve().parents[1]
@@ -48,7 +49,8 @@ def floor(robot, q) -> float:
     return len(q) / (time.perf_counter() - t)
 
 
-def dce_rate(robot, q, velocity: bool, chunk: int = 20000) -> float:
+def dce_rate(robot, q, velocity: bool, chunk: int = EVAL_BLOCK) -> float:
+    """Configurations/s of :func:`evaluate` in the blocks a map task uses."""
     t = time.perf_counter()
     for s in range(0, len(q), chunk):
         evaluate(robot, q[s : s + chunk], velocity=velocity)
