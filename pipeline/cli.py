@@ -15,7 +15,6 @@ import typer
 from .errors import DcmapError, InputError
 
 from .commands import app, parse_floats as _parse_floats
-from .commands import reliability, selection, visual  # noqa: F401  (they register their commands on app)
 
 
 @app.command("map")
@@ -26,7 +25,7 @@ def map_cmd(
     actuators: Optional[List[str]] = typer.Option(None, "--actuators", help="actuator set name(s) to map (default: all in the config)"),
     scheduler: str = typer.Option("processes", help="processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)"),
     workers: Optional[int] = typer.Option(None, help="local Dask workers (default: CPU count)"),
-    chunk: Optional[int] = typer.Option(None, help="configurations per task (default: [run] chunk)"),
+    chunk: Optional[int] = typer.Option(None, help="configurations per task (default: the config's run.chunk)"),
     velocity: bool = typer.Option(True, help="compute the velocity terms C (Coriolis) per configuration"),
     columns: str = typer.Option("full", help="full | summary (summary drops the list columns, for very large grids)"),
     overwrite: bool = typer.Option(False, help="replace an output directory that holds a different run"),
@@ -102,6 +101,10 @@ def schema_cmd(robot: str = typer.Argument("puma560")):
     from .query import schema_markdown
 
     typer.echo(schema_markdown(robot))
+
+
+# The other command groups register on the same app, after the core commands (help order).
+from .commands import reliability, selection, visual  # noqa: E402,F401
 
 
 def main(argv: list[str] | None = None) -> None:
