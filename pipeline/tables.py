@@ -7,7 +7,7 @@ import pyarrow as pa
 
 from .capability import Capability
 from .dcc import Curve
-from .schema import Column, arrow_schema, capability_columns, dcc_columns
+from .schema import arrow_schema, capability_columns, dcc_columns
 
 
 def _one_based(row: np.ndarray, n: int) -> pa.Array:

@@ -20,9 +20,10 @@ from pipeline.cli import main
 from pipeline.config import load_config
 from pipeline.errors import CatalogError, InputError
 from pipeline.selection import (
-    ALPHA_CAP, Problem, _Objective, evaluate_points, fd_jacobian, heuristic, interpolated_set, kkt_check,
-    optimize, parse_points_text, parse_selection_table,
+    ALPHA_CAP, Problem, evaluate_points, fd_jacobian, heuristic, interpolated_set, optimize, parse_points_text,
+    parse_selection_table,
 )
+from pipeline.selection.optimize import _Objective
 
 FULL = "catalogs/seed001_table2.csv"
 MONO = "catalogs/seed001_table2_new_monotone.csv"

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..actuators import Actuator, ActuatorSet, Catalog, actuator_from_spec, load_catalog
+from ..actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
 from ..errors import RobotSpecError
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
