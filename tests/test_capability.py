@@ -249,3 +249,33 @@ def test_singular_and_gravity_infeasible_rows_are_flagged_not_nan(puma):
     cap2 = evaluate(puma, random_q(puma, 4, seed=3), weak)
     assert not cap2.dce.gravity_feasible.any()
     assert np.all(cap2.acc.x_intercept == 0) and np.all(cap2.alpha_pct == 0) and np.all(cap2.force_curve.x_intercept == 0)
+
+
+def test_dcc_against_linear_program_on_raw_rows(case):
+    """Intercepts and vertices against scipy's linprog on the row inequalities a x + b y <= t,
+    with the rows rebuilt from the RNEA torque map (not from pipeline.dce)."""
+    from scipy.optimize import linprog
+
+    robot, q, cap = case
+    r, n = robot.n_linear, robot.n
+    for k in range(len(q)):
+        if cap.dce.singular[k] or not cap.dce.gravity_feasible[k]:
+            continue
+        E, g, _ = torque_map(robot, q[k])
+        up, lo = _margins(robot, g)
+        a = np.tile(np.linalg.norm(E[:, :r], axis=1), 2)
+        b = np.tile(np.linalg.norm(E[:, r:], axis=1), 2)
+        t = np.concatenate([up, lo])
+        A_ub = np.stack([a, b], axis=1) if n > r else a[:, None]
+        bounds = [(0, None)] * A_ub.shape[1]
+        x_lp = -linprog([-1.0] + [0.0] * (A_ub.shape[1] - 1), A_ub=A_ub, b_ub=t, bounds=bounds, method="highs").fun
+        assert cap.acc.x_intercept[k] == pytest.approx(x_lp, rel=1e-9)
+        if n == r:
+            continue
+        y_lp = -linprog([0.0, -1.0], A_ub=A_ub, b_ub=t, bounds=bounds, method="highs").fun
+        assert cap.acc.y_intercept[k] == pytest.approx(y_lp, rel=1e-9)
+        verts = cap.acc.vertices[k, : cap.acc.n_vertices[k]]
+        for theta in np.linspace(0.01, np.pi / 2 - 0.01, 25):
+            c = np.array([np.cos(theta), np.sin(theta)])
+            opt = -linprog(-c, A_ub=A_ub, b_ub=t, bounds=bounds, method="highs").fun
+            assert (verts @ c).max() == pytest.approx(opt, rel=1e-9)  # the LP optimum is a curve vertex
