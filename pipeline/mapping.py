@@ -63,6 +63,9 @@ def _config(robot: str, config: str | None) -> RunConfig:
     return load_config(robot, config)
 
 
+#: glibc's trim threshold in local worker processes, bytes (see :func:`_client`).
+WORKER_MALLOC_TRIM = 1 << 30
+
 #: Configurations evaluated at once inside a task: bounds a worker's memory whatever the chunk.
 EVAL_BLOCK = 4096
 
@@ -164,9 +167,14 @@ def _client(scheduler: str, workers: int):
             return Client(scheduler, timeout=10)
         except (OSError, TimeoutError) as exc:
             raise ConfigError(f"cannot reach the Dask scheduler ({exc})", "--scheduler", scheduler) from None
+    import dask
+
     processes = scheduler == "processes"
-    return Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
-                  processes=processes, dashboard_address=":0", silence_logs=40)
+    # Dask's nanny makes glibc return freed memory to the OS at 64 KiB; the DCE's per-block
+    # temporaries are larger, so every block paid its page faults again (~25 % of a task).
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM}):
+        return Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
+                      processes=processes, dashboard_address=":0", silence_logs=40)
 
 
 def run_map(
