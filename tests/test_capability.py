@@ -67,8 +67,7 @@ def test_dcc_vertices_touch_the_torque_box(case):
     of the separate maxima, sampled here."""
     robot, q, cap = case
     r, n = robot.n_linear, robot.n
-    if n == r:
-        pytest.skip("no angular task rows: the curve is a single intercept (tested above)")
+    assert n > r  # every arm of ARMS has angular task rows (planar2's single intercept: test_mapping)
     U, W = directions(r, 20000), directions(n - r, 20000)
     for k in range(len(q)):
         if cap.dce.singular[k] or not cap.dce.gravity_feasible[k]:
