@@ -3,6 +3,8 @@
 #   make test                bootstrap .venv if missing, run the whole test suite
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
 ROBOT ?= puma560
+# Extra options of `pipeline map`, e.g. MAP_ARGS=--overwrite after a code or config change.
+MAP_ARGS ?=
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -20,7 +22,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 map: $(STAMP)
-	$(PY) -m pipeline map $(ROBOT)
+	$(PY) -m pipeline map $(ROBOT) $(MAP_ARGS)
 	$(PY) -m pipeline stats $(ROBOT)
 	$(PY) -m pipeline record $(ROBOT)
 	$(PY) -m pipeline plot $(ROBOT)
