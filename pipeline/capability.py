@@ -11,7 +11,7 @@ force capability needs no J⁻¹ and stays meaningful. Where gravity exceeds an 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -185,7 +185,6 @@ def _zero_where(curve: Curve, mask: np.ndarray) -> Curve:
     """Curves of singular configurations: intercepts 0, no segments, rows −1 (flagged rows)."""
     if not mask.any():
         return curve
-    from dataclasses import fields, replace
 
     upd = {}
     for f in fields(curve):

@@ -12,9 +12,9 @@ from typing import List, Optional
 
 import typer
 
+from .commands import app
+from .commands import parse_floats as _parse_floats
 from .errors import DcmapError, InputError
-
-from .commands import app, parse_floats as _parse_floats
 
 
 @app.command("map")

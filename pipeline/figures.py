@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OutputError
+from .stats import read_run
 
 AXIS_LABELS = {"acc_lin": "|v'| [m/s^2]", "acc_ang": "|w'| [rad/s^2]", "force": "|F| [N]", "moment": "|M| [N*m]",
                "vel_lin": "|v| [m/s]", "vel_ang": "|w| [rad/s]"}
@@ -120,13 +121,12 @@ def plot_hypersurface_section(ss, section: tuple[str, ...], reference: dict, a: 
 
 def run_plot(out: str | Path) -> list[Path]:
     """Write the figures of the map run (and its stats, when present) in ``out``."""
-    import json
     import itertools
+    import json
 
     import polars as pl
     import pyarrow.parquet as pq
 
-    from .stats import read_run
 
     out = Path(out)
     read_run(out)

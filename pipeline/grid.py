@@ -22,7 +22,6 @@ import numpy as np
 
 from .errors import ConfigError
 
-
 #: Largest value count of one joint in a ``ranges`` grid (its values are held in memory).
 MAX_PER_JOINT = 10**6
 

@@ -26,7 +26,17 @@ from . import __version__
 from .capability import evaluate
 from .config import RunConfig, load_config
 from .errors import ConfigError, OutputError
-from .storage import DATASETS, check_writable, clean_temp_files, part_complete, part_name, read_manifest, run_lock, write_atomic, write_json_atomic
+from .storage import (
+    DATASETS,
+    check_writable,
+    clean_temp_files,
+    part_complete,
+    part_name,
+    read_manifest,
+    run_lock,
+    write_atomic,
+    write_json_atomic,
+)
 from .tables import capability_table, dcc_table
 
 SCHEDULERS = ("processes", "threads", "sync")

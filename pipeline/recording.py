@@ -33,7 +33,23 @@ from pathlib import Path
 
 import numpy as np
 
+from .capability import POINT_FIELDS, evaluate
+from .config import load_config
 from .errors import OutputError
+from .stats import (
+    ACC_VEL,
+    AXIS_SYMBOLS,
+    AXIS_UNITS,
+    StatsConfig,
+    finalize,
+    merge,
+    parse_stats_table,
+    partial_from,
+    ray_directions,
+    ray_distances,
+    ray_points,
+    read_run,
+)
 
 STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
 STAT_COLORS = {"min": (220, 50, 47, 255), "mean_minus_std": (255, 160, 60, 110), "mean": (60, 160, 80, 255),
@@ -96,7 +112,6 @@ def section_axes(scfg):
     """Arrows3D: the unit axes of a hypersurface section, labelled ``symbol [x ref unit]``."""
     import rerun as rr
 
-    from .stats import AXIS_SYMBOLS, AXIS_UNITS
 
     k = len(scfg.section)
     labels = [f"{AXIS_SYMBOLS[a]} [x {scfg.reference[a]:g} {AXIS_UNITS[a]}]" for a in scfg.section]
@@ -154,8 +169,6 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     import polars as pl
     import rerun as rr
 
-    from .config import load_config
-    from .stats import read_run, ray_directions, StatsConfig
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -305,8 +318,6 @@ def selection_distances(problem, actuators, scfg, block: int = 256) -> dict[str,
     acceleration or velocity axis). Workspace modes: ``{"mean", "min"}`` over the configurations with
     the problem's weights, via :func:`pipeline.stats.partial_from` / :func:`~pipeline.stats.finalize`
     (singular configurations excluded, as in ``stats``), evaluated ``block`` configurations at a time."""
-    from .capability import evaluate
-    from .stats import ACC_VEL, finalize, merge, partial_from, ray_distances, ray_points
 
     _, P, _ = ray_points(scfg)
     needs_vel = bool(np.any(P[:, 4:] > 0))
@@ -362,8 +373,6 @@ def record_selection(path: str | Path, problem, heuristic, optimized=None, *, st
 
     import rerun as rr
 
-    from .capability import POINT_FIELDS
-    from .stats import AXIS_SYMBOLS, AXIS_UNITS, StatsConfig, parse_stats_table, ray_directions
 
     t0 = time.perf_counter()
     robot = problem.robot

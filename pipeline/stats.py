@@ -50,9 +50,12 @@ import pyarrow.parquet as pq
 
 from . import __version__
 from .capability import POINT_FIELDS, POINT_UNITS, evaluate
+from .config import load_config
 from .errors import ConfigError, OutputError
 from .points import point_scale
+from .robots.spec import read_toml
 from .schema import F64, I32, I64, STR, Column, arrow_schema
+from .storage import write_atomic
 
 AXIS_SYMBOLS = {"acc_lin": "|v'|", "acc_ang": "|w'|", "force": "|F|", "moment": "|M|", "vel_lin": "|v|", "vel_ang": "|w|"}
 AXIS_UNITS = dict(zip(POINT_FIELDS, POINT_UNITS))
@@ -359,7 +362,6 @@ def quantile_name(q: float) -> str:
 
 def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConfig) -> dict:
     """One Dask task: the partial statistics of one capability part, per actuator set."""
-    from .config import load_config
 
     rc = load_config(robot_name, config)
     rob = rc.robot
@@ -441,8 +443,6 @@ def read_run(out: Path) -> dict:
 
 def load_stats_config(man: dict, config: str | None = None) -> tuple[StatsConfig, str]:
     """The [stats] table of ``config`` (default: the run's own config file) -> (StatsConfig, path)."""
-    from .config import load_config
-    from .robots.spec import read_toml
 
     path = Path(config) if config else Path(man["config"])
     if not path.is_file():
@@ -489,7 +489,6 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
 
     import dask
 
-    from .storage import write_atomic
 
     t0 = time.perf_counter()
     out = Path(out)

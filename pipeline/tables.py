@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from .capability import Capability
+from .capability import Capability, worst_direction
 from .dcc import Curve
 from .schema import arrow_schema, capability_columns, dcc_columns
 
@@ -114,7 +114,6 @@ def dcc_table(cap: Capability, config_ids: np.ndarray, metadata: dict) -> pa.Tab
 
 
 def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray) -> dict[str, pa.Array]:
-    from .capability import worst_direction
 
     n, r = cap.n, cap.robot.n_linear
     valid = curve.seg_row >= 0

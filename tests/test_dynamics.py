@@ -128,6 +128,7 @@ def test_reflected_rotor_inertia_on_diagonal(puma):
     with_rotors = dynamics.compute(puma, q).mass_matrix
     bare = puma.actuators.with_peak_torque(puma.actuators.peak_torque)
     from dataclasses import replace
+
     from pipeline.actuators import ActuatorSet
     no_rotor = ActuatorSet("bare", tuple(replace(a, rotor_inertia=0.0) for a in bare.actuators))
     without = dynamics.compute(puma, q, no_rotor).mass_matrix
@@ -143,6 +144,7 @@ def test_reflected_rotor_inertia_on_diagonal(puma):
 
 def test_motor_mass_moves_link_masses(puma):
     from dataclasses import replace
+
     from pipeline.actuators import ActuatorSet
     heavy = ActuatorSet("heavy", tuple(replace(a, mass=1.0) for a in puma.actuators.actuators))
     total = sum(i.mass for i in puma.model_for(heavy).inertias)

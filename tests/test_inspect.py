@@ -8,9 +8,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from tests.conftest import run_cli
 from pipeline.mapping import run_map
-
+from tests.conftest import run_cli
 
 
 def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):

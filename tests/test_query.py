@@ -7,8 +7,8 @@ import json
 import polars as pl
 import pytest
 
-from tests.conftest import run_cli
 from pipeline.mapping import run_map
+from tests.conftest import run_cli
 
 README_QUERIES = {
     "worst_alpha": "SELECT config_id, actuator_set, alpha_pct, acc_lin_max FROM capability ORDER BY alpha_pct LIMIT 10",

@@ -20,7 +20,14 @@ from pipeline.cli import main
 from pipeline.config import load_config
 from pipeline.errors import CatalogError, InputError
 from pipeline.selection import (
-    ALPHA_CAP, Problem, evaluate_points, fd_jacobian, heuristic, interpolated_set, optimize, parse_points_text,
+    ALPHA_CAP,
+    Problem,
+    evaluate_points,
+    fd_jacobian,
+    heuristic,
+    interpolated_set,
+    optimize,
+    parse_points_text,
     parse_selection_table,
 )
 from pipeline.selection.optimize import _Objective
@@ -331,11 +338,11 @@ def test_parsers():
 def test_workspace_evaluation_on_a_real_dask_cluster_equals_in_process(cfg):
     """Workspace mode evaluates the configurations as Dask tasks (seed 001 §3.4 on the pipeline's
     scheduler): a local cluster of worker processes on 127.0.0.1 gives the same heuristic run."""
+    from pathlib import Path
+
     from dask.distributed import Client
 
     from pipeline.selection import Problem, heuristic
-
-    from pathlib import Path
 
     Q = cfg.grid.chunk(0, 60)
     cat = load_catalog(Path(__file__).resolve().parents[1] / "catalogs/seed001_table2.csv")

@@ -15,8 +15,19 @@ from pipeline.capability import PerformancePoint, evaluate
 from pipeline.config import load_config
 from pipeline.errors import ConfigError
 from pipeline.mapping import run_map
-from pipeline.stats import (HIST_BINS, StatsConfig, merge, parse_stats_table, partial_from, quantile_name, ray_directions,
-                            ray_distances, ray_points, run_stats, stats_markdown)
+from pipeline.stats import (
+    HIST_BINS,
+    StatsConfig,
+    merge,
+    parse_stats_table,
+    partial_from,
+    quantile_name,
+    ray_directions,
+    ray_distances,
+    ray_points,
+    run_stats,
+    stats_markdown,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -25,13 +25,13 @@ Units: m, kg, kg·m², rad, N·m, rad/s (SI). Only non-redundant arms: as many t
 from __future__ import annotations
 
 import importlib.metadata
-import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+import tomllib
 
 from ..actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
 from ..errors import RobotSpecError

@@ -76,8 +76,20 @@ Decisions (documented, see also the report in the module's tests):
 from .heuristic import heuristic
 from .optimize import fd_jacobian, interpolated_set, kkt_check, optimize
 from .problem import (
-    ALPHA_CAP, ALPHA_TOL, METHODS, MODES, UNITS, PointEval, PointsBatch, Problem, SelectionSettings, evaluate_points,
-    gravity_need, parse_points_text, parse_selection_table, points_batch,
+    ALPHA_CAP,
+    ALPHA_TOL,
+    METHODS,
+    MODES,
+    UNITS,
+    PointEval,
+    PointsBatch,
+    Problem,
+    SelectionSettings,
+    evaluate_points,
+    gravity_need,
+    parse_points_text,
+    parse_selection_table,
+    points_batch,
 )
 from .result import SelectionResult, comparison_markdown, comparison_rows
 
