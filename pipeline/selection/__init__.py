@@ -33,7 +33,10 @@ Decisions (documented, see also the report in the module's tests):
   (t_k − max_{α∈[0,1]} (quad_k α² + lin_k α)) / Υ_min ≥ 0; average mode one constraint per point,
   ᾱ_i − 1 ≥ 0 (piecewise smooth: a min over rows inside an average). Variables y = Υ/Υ_min, cost
   Σ y (eq. 14), bounds 1 ≤ y ≤ Υ_max/Υ_min (eq. 13). SLSQP with the exact cost gradient and
-  central finite-difference constraint gradients (:func:`fd_jacobian`); the optimum is local.
+  analytic constraint gradients (𝕋, 𝔸 through the reflected rotor inertia, speed–torque, ℂ
+  eigenvalue derivatives) in single/all modes, checked against central finite differences;
+  finite differences (:func:`fd_jacobian`) for mixed-velocity points, the average mode and
+  catalogues whose mass varies with torque. The optimum is local.
 
 Modules: :mod:`.problem` (problem, parsing, evaluation), :mod:`.heuristic`, :mod:`.optimize`,
 :mod:`.result` (the result type and its reports).

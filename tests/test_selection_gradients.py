@@ -1,0 +1,160 @@
+"""Analytic constraint Jacobian of the optimiser (pipeline.selection.optimize._Objective.jacobian)
+against central finite differences of the constraint values, its fallbacks, and the optimum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.actuators import load_catalog
+from pipeline.capability import PerformancePoint
+from pipeline.config import load_config
+from pipeline.selection import Problem, fd_jacobian, heuristic, interpolated_set, optimize, parse_selection_table
+from pipeline.selection.optimize import _Objective, _alpha_star, _phi, segment_slopes
+
+MONO = "catalogs/seed001_table2_new_monotone.csv"
+UMIN = np.array([0.0004, 0.4, 0.2, 0.0004, 0.0004, 0.0004])
+# peak torques strictly between catalogue nodes (0.0004, 0.004, 0.01, 0.2, 0.4, 0.6, 0.8, 1.2, 1.6)
+PEAKS = [np.array([0.9, 1.1, 0.3, 0.003, 0.0021, 0.0007]), np.array([0.5, 1.5, 0.7, 0.1, 0.05, 0.007])]
+POINTS = {
+    "p1": PerformancePoint(9.8, 0, 0, 0, 0, 0, name="p1"),
+    "p2": PerformancePoint(0, 75, 0, 0, 0, 0, name="p2"),
+    "p3": PerformancePoint(0, 0, 0, 0, 1, 0, name="p3"),
+    "mixed": PerformancePoint(0, 0, 0, 0, 0.3, 1.0, name="pm"),
+    "ang": PerformancePoint(0, 0, 0, 0, 0, 2.0, name="pw"),
+    "combo": PerformancePoint(3, 20, 5, 1, 0.5, 0, name="pc"),
+}
+#: the seed example's optimum cost, measured with the former all-finite-difference Jacobian
+SEED_COST_FD = 2050.366179679546
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config("puma560")
+
+
+@pytest.fixture(scope="module")
+def cat():
+    return load_catalog(MONO)
+
+
+def _configs(cfg, mode):
+    if mode == "single":
+        return np.deg2rad([0, 0, 45, 0, 45, 0])[None]
+    return cfg.grid.chunk(0, cfg.grid.size)[112:121:4]  # 3 Table-1 configurations
+
+
+def _rel_errors(Ja, Jf):
+    """(error / Jacobian scale, error / scale of the part beyond the trivial ∂𝕋/∂Υ = 1 entries)."""
+    err = np.abs(Ja - Jf).max()
+    nontrivial = np.abs(Jf - (Jf != 0)).max()
+    return err / np.abs(Jf).max(), err / nontrivial
+
+
+@pytest.mark.parametrize("mode", ["single", "all"])
+@pytest.mark.parametrize("point", list(POINTS))
+def test_analytic_jacobian_matches_central_differences(cfg, cat, mode, point):
+    pr = Problem(cfg.robot, _configs(cfg, mode), (POINTS[point],), mode)
+    obj = _Objective(pr, cat, UMIN)
+    for peaks in PEAKS:
+        y = peaks / UMIN
+        assert obj.analytic(y)
+        Ja = obj.jacobian(y)
+        Jf = fd_jacobian(obj.constraints, y, 1e-6)
+        assert Ja.shape == Jf.shape == (len(obj.constraints(y)), 6)
+        rel, rel_nt = _rel_errors(Ja, Jf)
+        assert rel < 1e-5 and rel_nt < 1e-5, (rel, rel_nt)
+        # each row depends on one actuator only (rows j and n + j on y_j): the sparsity used
+        n = 6
+        mask = np.zeros_like(Jf, dtype=bool)
+        mask[np.arange(len(Jf)), np.arange(len(Jf)) % n] = True
+        assert np.all(Jf[~mask] == 0) and np.all(Ja[~mask] == 0)
+
+
+def test_all_points_together_and_counts(cfg, cat):
+    """Several points at once (row layout as constraints()), and no extra evaluation when the
+    constraints at y are cached (SLSQP asks for values, then the Jacobian, at the same y)."""
+    pr = Problem(cfg.robot, _configs(cfg, "all"), tuple(POINTS[k] for k in ("p1", "p2", "p3", "mixed")), "all")
+    obj = _Objective(pr, cat, UMIN)
+    y = PEAKS[0] / UMIN
+    obj.constraints(y)
+    before = obj.evaluations
+    Ja = obj.jacobian(y)
+    assert obj.evaluations == before + 2  # the mixed point's rows only: one step up, one down
+    Jf = fd_jacobian(obj.constraints, y, 1e-6)
+    assert max(_rel_errors(Ja, Jf)) < 1e-5
+    pr2 = Problem(cfg.robot, _configs(cfg, "all"), tuple(POINTS[k] for k in ("p1", "p2", "p3")), "all")
+    obj2 = _Objective(pr2, cat, UMIN)
+    obj2.constraints(y)
+    before = obj2.evaluations
+    obj2.jacobian(y)
+    assert obj2.evaluations == before
+
+
+def test_phi_derivatives_every_branch():
+    """∂φ/∂lin = α*, ∂φ/∂quad = α*² in each branch of _phi (α* = 1; interior −lin/(2 quad); 0)."""
+    lin = np.array([1.0, 2.0, 0.5, 3.0, 0.0, 0.2])
+    quad = np.array([0.3, -0.5, -2.0, -0.1, -1.0, 0.0])
+    a = _alpha_star(lin, quad)
+    assert np.allclose(a, [1.0, 1.0, 0.125, 1.0, 0.0, 1.0])
+    h = 1e-7
+    d_lin = (_phi(lin + h, quad) - _phi(lin - h, quad)) / (2 * h)
+    d_quad = (_phi(lin, quad + h) - _phi(lin, quad - h)) / (2 * h)
+    assert np.allclose(d_lin, a, atol=1e-7) and np.allclose(d_quad, a * a, atol=1e-7)
+
+
+def test_segment_slopes(cat):
+    P = cat.peak_torque
+    mid = 0.5 * (P[:-1] + P[1:])
+    h = 1e-9
+    s = segment_slopes(cat, mid)
+    for f, attr in (("max_speed", "max_speed"), ("rotor_inertia", "rotor_inertia")):
+        fd = (getattr(interpolated_set(cat, mid + h), attr) - getattr(interpolated_set(cat, mid - h), attr)) / (2 * h)
+        assert np.allclose(s[f], fd, rtol=1e-5, atol=1e-12 * np.abs(fd).max())
+    # at a node: the segment above; at the last node: the segment below
+    at = segment_slopes(cat, P)
+    assert np.allclose(at["rotor_inertia"][:-1], s["rotor_inertia"])
+    assert at["rotor_inertia"][-1] == s["rotor_inertia"][-1]
+
+
+def test_fallbacks_are_finite_differences(cfg, cat, tmp_path):
+    y = PEAKS[0] / UMIN
+    # mode average: piecewise smooth, fd_jacobian
+    pr = Problem(cfg.robot, _configs(cfg, "all"), (POINTS["p1"],), "average")
+    obj = _Objective(pr, cat, UMIN)
+    assert not obj.analytic(y)
+    assert np.array_equal(obj.jacobian(y), fd_jacobian(obj.constraints, y, 1e-6))
+    # a catalogue whose motor mass grows with torque: link inertia and gravity change, fd_jacobian
+    rows = [f"{a.name},{a.peak_torque},{a.max_speed},{a.rotor_inertia},{0.05 + a.peak_torque}" for a in cat.entries]
+    p = tmp_path / "mass.csv"
+    p.write_text("name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2],mass[kg]\n" + "\n".join(rows) + "\n")
+    mcat = load_catalog(p)
+    obj = _Objective(Problem(cfg.robot, _configs(cfg, "single"), (POINTS["p1"],)), mcat, UMIN)
+    assert not obj.analytic(y)
+    assert np.array_equal(obj.jacobian(y), fd_jacobian(obj.constraints, y, 1e-6))
+    # constant (nonzero) masses do not depend on y: analytic again, and right
+    const = tmp_path / "const.csv"
+    const.write_text("name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2],mass[kg]\n"
+                     + "\n".join(f"{a.name},{a.peak_torque},{a.max_speed},{a.rotor_inertia},0.2" for a in cat.entries) + "\n")
+    obj = _Objective(Problem(cfg.robot, _configs(cfg, "single"), (POINTS["p1"], POINTS["p3"])), load_catalog(const), UMIN)
+    assert obj.analytic(y)
+    assert max(_rel_errors(obj.jacobian(y), fd_jacobian(obj.constraints, y, 1e-6))) < 1e-5
+
+
+def test_seed_optimum_unchanged(cfg, cat, monkeypatch):
+    """The seed example (puma560, the config's [selection] q, the monotone catalogue): the same
+    optimum with the analytic Jacobian as with the former finite-difference one."""
+    sel = parse_selection_table(cfg.raw["selection"], cfg.robot.n, cfg.grid.size, "puma560.toml")
+    pr = Problem(cfg.robot, sel.q[None], cfg.points)
+    start = heuristic(pr, cat)
+    res = optimize(pr, cat, start)
+    assert res.status == "ok", res.message
+    assert res.info["gradients"] == "cost exact; constraints analytic"
+    assert abs(res.cost - SEED_COST_FD) <= 1e-6 * SEED_COST_FD
+    # and against a run forced onto the finite-difference path now
+    monkeypatch.setattr(_Objective, "analytic", lambda self, y: False)
+    fd = optimize(pr, cat, start)
+    assert fd.status == "ok"
+    assert abs(res.cost - fd.cost) <= 1e-6 * fd.cost
+    assert np.allclose(res.peak_torque, fd.peak_torque, rtol=1e-6)
+    assert res.info["constraint_evaluations"] < fd.info["constraint_evaluations"]
