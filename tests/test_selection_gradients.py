@@ -10,7 +10,7 @@ from pipeline.actuators import load_catalog
 from pipeline.capability import PerformancePoint
 from pipeline.config import load_config
 from pipeline.selection import Problem, fd_jacobian, heuristic, interpolated_set, optimize, parse_selection_table
-from pipeline.selection.optimize import _Objective, _alpha_star, _phi, segment_slopes
+from pipeline.selection.optimize import _alpha_star, _Objective, _phi, segment_slopes
 
 MONO = "catalogs/seed001_table2_new_monotone.csv"
 UMIN = np.array([0.0004, 0.4, 0.2, 0.0004, 0.0004, 0.0004])
