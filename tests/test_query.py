@@ -11,7 +11,7 @@ from pipeline.mapping import run_map
 from tests.conftest import run_cli
 
 README_QUERIES = {
-    "worst_alpha": "SELECT config_id, actuator_set, alpha_pct, acc_lin_max FROM capability ORDER BY alpha_pct LIMIT 10",
+    "worst_alpha": "SELECT config_id, actuator_set, alpha_pct, acc_lin_max FROM capability ORDER BY alpha_pct, config_id LIMIT 10",
     "limiting": "SELECT actuator_set, limiting_lin, COUNT(*) AS n FROM capability GROUP BY actuator_set, limiting_lin ORDER BY actuator_set, n DESC",
     "percentiles": ("SELECT actuator_set, QUANTILE_CONT(acc_lin_max, 0.05) AS p05, QUANTILE_CONT(acc_lin_max, 0.5) AS p50, "
                     "QUANTILE_CONT(acc_lin_max, 0.95) AS p95 FROM capability GROUP BY actuator_set ORDER BY actuator_set"),
@@ -32,7 +32,7 @@ def test_readme_queries_match_polars(out, capsys):
     code, text, _ = run_cli(["query", README_QUERIES["worst_alpha"], "--out", str(out), "--format", "json"], capsys)
     assert code == 0
     rows = json.loads(text)
-    expected = df.sort("alpha_pct").head(10)
+    expected = df.sort(["alpha_pct", "config_id"]).head(10)
     assert [r["config_id"] for r in rows] == expected["config_id"].to_list()
     code, text, _ = run_cli(["query", README_QUERIES["limiting"], "--out", str(out), "--format", "csv"], capsys)
     got = pl.read_csv(text.encode())
