@@ -38,6 +38,9 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
         raise QueryError(f"expected one of {', '.join(FORMATS)}, got {fmt!r}", "--format")
     if fmt == "parquet" and output is None:
         raise QueryError("--format parquet needs --output FILE", "--output")
+    words = sql.split(None, 1)
+    if not words or words[0].upper() not in ("SELECT", "WITH", "(SELECT", "("):
+        raise QueryError("only SELECT (or WITH ... SELECT) queries are supported: the datasets are read-only", "query")
     frames = scan(resolve_out(out))
     try:
         ctx = pl.SQLContext(frames=frames, eager=False)
@@ -46,9 +49,15 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
         msg = " ".join(str(exc).split())
         raise QueryError(f"{type(exc).__name__}: {msg[:300]}", "query") from None
     if fmt == "parquet":
-        df.write_parquet(output)
+        try:
+            df.write_parquet(output)
+        except OSError as exc:
+            raise QueryError(f"cannot write ({exc.strerror or exc})", str(output), "--output") from None
         return f"wrote {df.height} rows to {output}\n"
     if fmt == "csv":
+        nested = [c for c, t in df.schema.items() if t.is_nested()]
+        if nested:
+            raise QueryError(f"CSV cannot hold list columns ({', '.join(nested[:5])}); select scalar columns or use --format json|parquet", "--format")
         return df.write_csv()
     if fmt == "json":
         return df.write_json() + "\n"

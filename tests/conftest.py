@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from pipeline.robots import load_robot
+
+# Property tests: derandomised (the same examples every run) so that CI is reproducible;
+# DCMAP_HYPOTHESIS=explore draws new examples, for hunting bugs locally.
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("explore" if os.environ.get("DCMAP_HYPOTHESIS") == "explore" else "ci")
 
 ROBOTS = ("puma560", "ur5", "ur10", "planar3", "planar2")
 

@@ -48,7 +48,8 @@ def test_query_parquet_output(out, tmp_path, capsys):
     assert code == 0 and pl.read_parquet(target).height == 0
 
 
-@pytest.mark.parametrize("sql", ["SELEC nonsense", "SELECT nope FROM capability", "SELECT * FROM missing_table"])
+@pytest.mark.parametrize("sql", ["SELEC nonsense", "SELECT nope FROM capability", "SELECT * FROM missing_table",
+                                 "DELETE FROM capability", "DROP TABLE capability"])
 def test_sql_errors_are_one_line_exit_2(out, capsys, sql):
     code, _, err = run_cli(["query", sql, "--out", str(out)], capsys)
     assert code == 2 and err.strip().count("\n") == 0 and err.startswith("error: query")
@@ -57,3 +58,10 @@ def test_sql_errors_are_one_line_exit_2(out, capsys, sql):
 def test_query_without_datasets(tmp_path, capsys):
     code, _, err = run_cli(["query", "SELECT 1", "--out", str(tmp_path)], capsys)
     assert code == 2 and "run `python -m pipeline map" in err
+
+
+def test_csv_of_list_columns_is_refused_clearly(out, capsys):
+    code, text, err = run_cli(["query", "SELECT dce_A FROM capability", "--out", str(out), "--format", "csv"], capsys)
+    assert code == 2 and "list columns" in err and err.strip().count("\n") == 0 and text == ""
+    code, text, _ = run_cli(["query", "SELECT config_id, dce_A FROM capability LIMIT 2", "--out", str(out), "--format", "json"], capsys)
+    assert code == 0 and len(json.loads(text)[0]["dce_A"]) == 24
