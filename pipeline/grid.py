@@ -107,7 +107,7 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
     kind = t.get("kind")
     allowed = {"sets": {"kind", "unit", "values"}, "ranges": {"kind", "unit", "ranges"},
                "random": {"kind", "count", "seed"}, "file": {"kind", "path"}}
-    if kind not in allowed:
+    if not isinstance(kind, str) or kind not in allowed:
         raise ConfigError(f"expected kind = one of {', '.join(allowed)}, got {kind!r}", src, "grid.kind")
     for k in t:
         if k not in allowed[kind]:

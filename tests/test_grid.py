@@ -57,6 +57,7 @@ def test_file_grid(tmp_path, suffix):
 
 @pytest.mark.parametrize("table,key", [
     ({"kind": "cubes"}, "grid.kind"),
+    ({"kind": []}, "grid.kind"),  # unhashable: found by fuzzing
     ({"kind": "sets", "values": [[0], [0]]}, "grid.values"),
     ({"kind": "sets", "values": [[0], [], [1]]}, "grid.values[1]"),
     ({"kind": "ranges", "ranges": [[0, 1, 0], [0, 1, 2], [0, 1, 2]]}, "grid.ranges[0]"),
