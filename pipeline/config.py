@@ -23,7 +23,7 @@ import functools
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,7 @@ class RunConfig:
     points: tuple[PerformancePoint, ...]
     chunk: int
     raw: dict
+    _memo: dict = field(default_factory=dict, compare=False, repr=False)
 
     def actuator_set(self, name: str) -> ActuatorSet:
         for s in self.actuator_sets:
@@ -59,7 +60,10 @@ class RunConfig:
 
     def fingerprint(self) -> str:
         """sha256 over the config, the URDF, the catalogue, the grid file, the package version and
-        the package's source code: a resumed run must match it exactly."""
+        the package's source code: a resumed run must match it exactly. Computed once per
+        loaded config (every map task stamps it on its parts)."""
+        if "fingerprint" in self._memo:
+            return self._memo["fingerprint"]
         h = hashlib.sha256()
         h.update(code_hash().encode())
         h.update(json.dumps(self.raw, sort_keys=True, default=str).encode())
@@ -70,7 +74,8 @@ class RunConfig:
             h.update(Path(self.grid.path).read_bytes())
         h.update(__version__.encode())
         h.update(str(self.chunk).encode())
-        return h.hexdigest()
+        self._memo["fingerprint"] = h.hexdigest()
+        return self._memo["fingerprint"]
 
 
 @functools.lru_cache(maxsize=1)
