@@ -62,8 +62,8 @@ def inspect_cmd(
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...)."""
     import numpy as np
 
-    from .capability import PerformancePoint, evaluate
-    from .config import load_config
+    from .capability import evaluate
+    from .config import load_config, parse_point_text
     from .inspect_json import inspect_dict
     from .robots.spec import load_robot
 
@@ -72,12 +72,7 @@ def inspect_cmd(
     acts = rob.actuators
     if actuators:
         acts = load_config(robot).actuator_set(actuators)
-    points = ()
-    if point:
-        vals = _parse_floats(point, 6, "--point")
-        if any(v < 0 for v in vals):
-            raise InputError("performance point components are magnitudes: each must be >= 0", "--point")
-        points = (PerformancePoint(*vals, name="point"),)
+    points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
     cap = evaluate(rob, qv, acts, velocity=True, points=points)
     typer.echo(json.dumps(inspect_dict(cap), indent=2))
 

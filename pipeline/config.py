@@ -31,7 +31,7 @@ import numpy as np
 from . import __version__
 from .actuators import ActuatorSet, actuator_from_spec
 from .capability import POINT_FIELDS, Level, PerformancePoint
-from .errors import ConfigError
+from .errors import ConfigError, InputError
 from .grid import Grid, grid_from_table
 from .robots.spec import Robot, read_toml, robot_from_table, spec_path
 
@@ -164,6 +164,24 @@ def parse_point(t, src: str, key: str) -> PerformancePoint:
     if not isinstance(name, str) or not name.isidentifier():
         raise ConfigError(f"point name must be an identifier (letters, digits, _), got {name!r}", src, f"{key}.name")
     return PerformancePoint(name=name, **vals)
+
+
+def parse_point_text(text: str, source: str, name: str, allow_zero: bool = False) -> PerformancePoint:
+    """A performance point from ``"vd,wd,F,M,v,w"`` (m/s², rad/s², N, N·m, m/s, rad/s): 6 finite
+    magnitudes >= 0 (not all zero unless ``allow_zero``), else a one-line :class:`InputError`."""
+    try:
+        vals = [float(x) for x in text.replace(" ", "").split(",")]
+    except ValueError:
+        raise InputError(f"{name}: expected 6 comma-separated numbers vd,wd,F,M,v,w, got {text.strip()!r}", source) from None
+    if len(vals) != 6:
+        raise InputError(f"{name}: expected 6 numbers vd,wd,F,M,v,w (m/s^2, rad/s^2, N, N*m, m/s, rad/s), got {len(vals)}", source)
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(f"{name}: values must be finite", source)
+    if any(v < 0 for v in vals):
+        raise InputError(f"{name}: components are magnitudes and must be >= 0", source)
+    if not allow_zero and not any(vals):
+        raise InputError(f"{name}: a performance point needs at least one nonzero component", source)
+    return PerformancePoint(*vals, name=name)
 
 
 def _points(items, src: str) -> tuple[PerformancePoint, ...]:

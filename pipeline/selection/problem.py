@@ -4,13 +4,13 @@ points, aggregation mode) and the batched evaluation of its points for one actua
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..actuators import Actuator, ActuatorSet
 from ..capability import POINT_FIELDS, POINT_UNITS, PerformancePoint, evaluate
+from ..config import parse_point_text
 from ..errors import ConfigError, InputError
 from ..robots.spec import Robot
 
@@ -74,22 +74,7 @@ def parse_points_text(text: str, source: str = "--points") -> tuple[PerformanceP
     parts = [s for s in text.split(";") if s.strip()]
     if not parts:
         raise InputError("expected at least one point 'vd,wd,F,M,v,w'", source)
-    pts = []
-    for i, s in enumerate(parts, start=1):
-        try:
-            vals = [float(x) for x in s.replace(" ", "").split(",")]
-        except ValueError:
-            raise InputError(f"point {i}: expected 6 comma-separated numbers vd,wd,F,M,v,w, got {s.strip()!r}", source) from None
-        if len(vals) != 6:
-            raise InputError(f"point {i}: expected 6 numbers vd,wd,F,M,v,w (m/s^2, rad/s^2, N, N*m, m/s, rad/s), got {len(vals)}", source)
-        if not all(math.isfinite(v) for v in vals):
-            raise InputError(f"point {i}: values must be finite", source)
-        if any(v < 0 for v in vals):
-            raise InputError(f"point {i}: components are magnitudes and must be >= 0", source)
-        if not any(vals):
-            raise InputError(f"point {i}: a performance point needs at least one nonzero component", source)
-        pts.append(PerformancePoint(*vals, name=f"p{i}"))
-    return tuple(pts)
+    return tuple(parse_point_text(s, source, f"p{i}") for i, s in enumerate(parts, start=1))
 
 
 @dataclass(frozen=True)
