@@ -285,16 +285,8 @@ def task_complete(out: Path, t: Task, fingerprint: str | None = None) -> bool:
     renamed into place before the capability part, so a complete capability part implies a dcc
     part; both are checked anyway (a hand-deleted dcc part is rewritten)."""
     name = part_name(t.actuator_set, t.chunk)
-    if not part_complete(out / "capability" / name, t.stop - t.start, fingerprint):
-        return False
-    dcc = out / "dcc" / name
-    try:
-        import pyarrow.parquet as pq
-
-        md = pq.read_metadata(dcc)
-    except Exception:
-        return False
-    return fingerprint is None or (md.metadata or {}).get(b"dcmap.fingerprint", b"").decode(errors="replace") == fingerprint
+    return part_complete(out / "capability" / name, t.stop - t.start, fingerprint) and part_complete(
+        out / "dcc" / name, None, fingerprint)
 
 
 def _run_dask(scheduler, workers, args, todo, velocity, summary_columns, bar) -> list[dict]:

@@ -128,11 +128,12 @@ def read_manifest(out: Path) -> dict | None:
         raise OutputError(f"unreadable manifest ({exc}); remove the directory or use --overwrite", str(p)) from None
 
 
-def part_problem(path: Path, rows: int, fingerprint: str | None = None) -> str | None:
+def part_problem(path: Path, rows: int | None, fingerprint: str | None = None) -> str | None:
     """Why the part at ``path`` is not a complete part of ``rows`` rows (None: it is).
 
-    Checks: a regular file, readable Parquet footer, the row count and, when given, the
-    ``dcmap.fingerprint`` of its schema metadata. Shared by resume (:mod:`pipeline.mapping`)
+    Checks: a regular file, readable Parquet footer, the row count (unless ``rows`` is None: a
+    ``dcc`` part has as many rows as segments) and, when given, the ``dcmap.fingerprint`` of its
+    schema metadata. Shared by resume (:mod:`pipeline.mapping`)
     and :mod:`pipeline.verify`."""
     if not path.exists():
         return "missing"
@@ -142,7 +143,7 @@ def part_problem(path: Path, rows: int, fingerprint: str | None = None) -> str |
         md = pq.read_metadata(path)
     except Exception as exc:
         return f"unreadable Parquet ({type(exc).__name__})"
-    if md.num_rows != rows:
+    if rows is not None and md.num_rows != rows:
         return f"{md.num_rows} rows, expected {rows}"
     if fingerprint is not None:
         meta = md.metadata or {}
@@ -152,20 +153,10 @@ def part_problem(path: Path, rows: int, fingerprint: str | None = None) -> str |
     return None
 
 
-def part_complete(path: Path, rows: int, fingerprint: str | None = None) -> bool:
+def part_complete(path: Path, rows: int | None, fingerprint: str | None = None) -> bool:
     """A part counts as done when it is readable Parquet with the expected row count (and, when
     ``fingerprint`` is given, written by a run with that fingerprint)."""
     return part_problem(path, rows, fingerprint) is None
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _read_lock(lock: Path) -> dict:

@@ -151,18 +151,17 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
                 if nan:
                     add("nan", f"{cap_p}: {nan} NaN value(s) in column {c} (not-applicable values must be null)")
         # dcc part
+        why = part_problem(dcc_p, None, fp_check)
+        if why is not None:
+            add("part", f"{dcc_p}: {why}")
+            continue
         try:
             dtab = pq.read_table(dcc_p)
-        except FileNotFoundError:
-            add("part", f"{dcc_p}: missing")
-            continue
         except Exception as exc:
             add("part", f"{dcc_p}: unreadable ({type(exc).__name__})")
             continue
         for msg in _schema_problems(dtab.schema, dcc_columns(), str(dcc_p)):
             add("schema", msg)
-        if fp_check is not None and (dtab.schema.metadata or {}).get(b"dcmap.fingerprint", b"").decode(errors="replace") != fp_check:
-            add("part", f"{dcc_p}: written by a run with another fingerprint")
         if "config_id" in dtab.column_names and dtab.num_rows:
             dids = dtab.column("config_id").to_numpy(zero_copy_only=False)
             if dids.min() < t.start or dids.max() >= t.stop:
