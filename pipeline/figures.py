@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OutputError
-from .stats import read_run
+from .stats import read_run, read_stats
 
 AXIS_LABELS = {"acc_lin": "|v'| [m/s^2]", "acc_ang": "|w'| [rad/s^2]", "force": "|F| [N]", "moment": "|M| [N*m]",
                "vel_lin": "|v| [m/s]", "vel_ang": "|w| [rad/s]"}
@@ -122,10 +122,8 @@ def plot_hypersurface_section(ss, section: tuple[str, ...], reference: dict, a: 
 def run_plot(out: str | Path) -> list[Path]:
     """Write the figures of the map run (and its stats, when present) in ``out``."""
     import itertools
-    import json
 
     import polars as pl
-    import pyarrow.parquet as pq
 
 
     out = Path(out)
@@ -174,11 +172,10 @@ def run_plot(out: str | Path) -> list[Path]:
             ax.grid(alpha=0.3)
             written += _save(fig, figdir / f"dcc_{which}")
             plt.close(fig)
-    parts = sorted((out / "stats").glob("part-*.parquet"))
-    if parts:
-        meta = json.loads((pq.read_schema(parts[0]).metadata or {})[b"dcmap.stats"])
-        section, reference = tuple(meta["section"]), meta["reference"]
-        st = pl.read_parquet(str(out / "stats" / "part-*.parquet"))
+    stats = read_stats(out)
+    if stats is not None:
+        st, scfg = stats
+        section, reference = scfg.section, scfg.reference
         qs = sorted(c[5:] for c in st.columns if c.startswith("dist_q"))
         band = (qs[0], qs[-1]) if len(qs) >= 2 else None
         for s in sorted(st["actuator_set"].unique().to_list()):

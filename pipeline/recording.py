@@ -27,7 +27,6 @@ the DCC and the hypersurfaces on the right.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,6 +48,7 @@ from .stats import (
     ray_distances,
     ray_points,
     read_run,
+    read_stats,
 )
 
 STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
@@ -187,15 +187,7 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     cap = cap.filter(pl.col("config_id").is_in(ids.tolist()))
     dcc = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet")).filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
            .collect().sort(["actuator_set", "config_id", "segment"]))
-    stats_dir = out / "stats"
-    st = pl.read_parquet(str(stats_dir / "part-*.parquet")) if any(stats_dir.glob("part-*.parquet")) else None
-    scfg = None
-    if st is not None:
-        import pyarrow.parquet as pq
-
-        meta = pq.read_schema(next(stats_dir.glob("part-*.parquet"))).metadata or {}
-        sj = json.loads(meta.get(b"dcmap.stats", b"{}"))
-        scfg = StatsConfig(tuple(sj["section"]), sj["reference"], sj["rays"], tuple(sj["quantiles"]), sj["weights"])
+    st, scfg = read_stats(out) or (None, None)
     ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
 

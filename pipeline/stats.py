@@ -87,6 +87,12 @@ class StatsConfig:
         return json.dumps({"section": list(self.section), "reference": self.reference, "rays": self.rays,
                            "quantiles": list(self.quantiles), "weights": self.weights})
 
+    @classmethod
+    def from_json(cls, text: str | bytes) -> "StatsConfig":
+        """The inverse of :meth:`to_json` (the ``dcmap.stats`` schema metadata of ``stats/``)."""
+        d = json.loads(text)
+        return cls(tuple(d["section"]), d["reference"], d["rays"], tuple(d["quantiles"]), d["weights"])
+
 
 def parse_stats_table(t, src: str = "config", angular: bool = True) -> StatsConfig:
     """Validate a ``[stats]`` table::
@@ -439,6 +445,18 @@ def read_run(out: Path) -> dict:
     if not sorted((out / "capability").glob("part-*.parquet")):
         raise OutputError("no capability parts", str(out / "capability"))
     return man
+
+
+def read_stats(out: Path):
+    """The ``stats/`` dataset of ``out`` and the settings it was computed with, or None if the
+    stats stage has not run: ``(polars.DataFrame, StatsConfig)``."""
+    import polars as pl
+
+    parts = sorted((Path(out) / "stats").glob("part-*.parquet"))
+    if not parts:
+        return None
+    meta = pq.read_schema(parts[0]).metadata or {}
+    return pl.read_parquet([str(p) for p in parts]), StatsConfig.from_json(meta[b"dcmap.stats"])
 
 
 def load_stats_config(man: dict, config: str | None = None) -> tuple[StatsConfig, str]:
