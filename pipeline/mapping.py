@@ -73,7 +73,7 @@ def _config(robot: str, config: str | None) -> RunConfig:
     return load_config(robot, config)
 
 
-#: glibc's trim threshold in local worker processes, bytes (see :func:`_client`).
+#: glibc's trim threshold in local worker processes, bytes (see :func:`dask_client`).
 WORKER_MALLOC_TRIM = 1 << 30
 
 #: Configurations evaluated at once inside a task: bounds a worker's memory whatever the chunk.
@@ -167,10 +167,19 @@ class Progress:
         sys.stderr.flush()
 
 
-def _client(scheduler: str, workers: int):
-    """A dask.distributed client: of an existing scheduler (tcp://), or owning a local cluster
-    of worker processes (or threads) that it shuts down when closed."""
+def check_scheduler(scheduler: str) -> None:
+    """Refuse anything but the documented schedulers (one-line InputError, exit 2)."""
+    if scheduler not in SCHEDULERS and not scheduler.startswith("tcp://"):
+        raise ConfigError(f"expected one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}", "--scheduler")
+
+
+def dask_client(scheduler: str, workers: int):
+    """A dask.distributed client for ``scheduler`` (not ``sync``): of an existing scheduler
+    (tcp://), or owning a local cluster of worker processes (or threads) that it shuts down when
+    closed."""
     from dask.distributed import Client
+
+    check_scheduler(scheduler)
 
     if scheduler.startswith("tcp://"):
         try:
@@ -203,8 +212,7 @@ def run_map(
     """Run (or resume) the map of ``robot``; see the module docstring."""
     cfg = load_config(robot, config)
     config = str(Path(config).resolve()) if config else None
-    if scheduler not in SCHEDULERS and not scheduler.startswith("tcp://"):
-        raise ConfigError(f"expected one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}", "--scheduler")
+    check_scheduler(scheduler)
     sets = actuator_sets or [s.name for s in cfg.actuator_sets]
     for s in sets:
         cfg.actuator_set(s)
@@ -292,7 +300,7 @@ def task_complete(out: Path, t: Task, fingerprint: str | None = None) -> bool:
 def _run_dask(scheduler, workers, args, todo, velocity, summary_columns, bar) -> list[dict]:
     from dask.distributed import as_completed
 
-    client = _client(scheduler, workers)
+    client = dask_client(scheduler, workers)
     try:
         window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
         it = iter(todo)

@@ -70,12 +70,10 @@ def select_cmd(
         md = mode or settings.mode
         client = None
         if scheduler != "sync":
-            from ..mapping import SCHEDULERS, _client
+            from ..mapping import dask_client
 
-            if scheduler not in SCHEDULERS and not scheduler.startswith("tcp://"):
-                raise InputError(f"expected one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}", "--scheduler")
             nw = workers or os.cpu_count() or 1
-            client = stack.enter_context(_client(scheduler, nw))
+            client = stack.enter_context(dask_client(scheduler, nw))
             nw = max(1, len(client.scheduler_info().get("workers", {})))
         chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
         problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk)
