@@ -168,6 +168,11 @@ def coriolis_bound(H: np.ndarray, n_linear: int, speed_lin: float, speed_ang: fl
     return np.minimum(best, cs)
 
 
+def rotor_speed_map(J_inv: np.ndarray, transmission: np.ndarray) -> np.ndarray:
+    """G J⁻¹, (N, n, n): rotor speeds θ̇ = G q̇ [rad/s] per unit task velocity ϑ = J q̇ [m/s; rad/s]."""
+    return transmission @ J_inv
+
+
 def speed_torque_per_unit(
     J_inv: np.ndarray, transmission: np.ndarray, peak_torque: np.ndarray, max_speed: np.ndarray, n_linear: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -177,13 +182,8 @@ def speed_torque_per_unit(
     the lower rows (the linear speed–torque model of the module docstring).
     """
     r = n_linear
-    R = transmission @ J_inv  # rotor speeds per unit task velocity
+    R = rotor_speed_map(J_inv, transmission)
     k = (peak_torque / max_speed)[None, :]
     sv = k * np.linalg.norm(R[:, :, :r], axis=2)
     sw = k * np.linalg.norm(R[:, :, r:], axis=2)
     return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)
-
-
-def rotor_speeds(J_inv: np.ndarray, transmission: np.ndarray, twist: np.ndarray) -> np.ndarray:
-    """θ̇ = G J⁻¹ ϑ, (N, n) [rad/s], for task velocities ϑ (N, n) [m/s; rad/s]."""
-    return np.einsum("ij,njk,nk->ni", transmission, J_inv, twist)

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import importlib.metadata
 from dataclasses import dataclass, field
-from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -105,10 +104,6 @@ class Robot:
     @property
     def upper(self) -> np.ndarray:
         return np.asarray(self.model.upperPositionLimit, dtype=float)
-
-    @cached_property
-    def transmission_inv(self) -> np.ndarray:
-        return np.linalg.inv(self.transmission)
 
     def model_for(self, actuators: ActuatorSet) -> pin.Model:
         """The link model with each motor's mass added (seed 001 eq. 7–9).

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..actuators import Actuator, ActuatorSet, Catalog
 from ..capability import PerformancePoint, evaluate
-from ..velocity import coriolis_bound
+from ..velocity import coriolis_bound, rotor_speed_map
 from .heuristic import heuristic
 from .problem import ALPHA_TOL, Problem, evaluate_points
 from .result import SelectionResult
@@ -196,7 +196,7 @@ class _Objective:
         dI, dw = slope["rotor_inertia"], slope["max_speed"]
         lin, quad, _ = point_terms(cap, p)
         alpha = _alpha_star(lin, quad)
-        R = self.problem.robot.transmission @ d.J_inv  # (N, n, n) rotor speeds per task velocity
+        R = rotor_speed_map(d.J_inv, self.problem.robot.transmission)  # (N, n, n)
 
         def dnorm(cols):  # ∂‖E_k,cols‖/∂I_k, (N, n)
             Ec, Rc = d.E[:, :, cols], R[:, :, cols]
