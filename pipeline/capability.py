@@ -11,7 +11,7 @@ force capability needs no J⁻¹ and stays meaningful. Where gravity exceeds an 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -146,9 +146,15 @@ def evaluate(
     r, n = robot.n_linear, robot.n
     dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
     sing = dce.singular
-    A = np.where(sing[:, None, None], 1.0, dce.A)  # placeholder rows, overwritten by _zero_where
-    acc = capability_curve(A[..., 0], A[..., 1], dce.T)
-    acc = _zero_where(acc, sing)
+    # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
+    # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
+    # null where the arm has no angular rows), like every other degenerate row.
+    A = np.where(sing[:, None, None], [1.0, 1.0 if n > r else 0.0], dce.A)
+
+    def acc_curve(t: np.ndarray) -> Curve:
+        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t))
+
+    acc = acc_curve(dce.T)
     force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
     alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
     S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
@@ -159,7 +165,7 @@ def evaluate(
     level_curves = []
     for lv in levels:
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv)
-        level_curves.append(_zero_where(capability_curve(A[..., 0], A[..., 1], t), sing))
+        level_curves.append(acc_curve(t))
     results = []
     for p in points:
         vd, wd, f, m, v, w = p.values
@@ -179,31 +185,3 @@ def evaluate(
     }
     return Capability(robot, actuators, d, dce, acc, force_curve, alpha, C_v, C_w, S_v, S_w, H,
                       tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst)
-
-
-def _zero_where(curve: Curve, mask: np.ndarray) -> Curve:
-    """Curves of singular configurations: intercepts 0, no segments, rows −1 (flagged rows)."""
-    if not mask.any():
-        return curve
-
-    upd = {}
-    for f in fields(curve):
-        v = getattr(curve, f.name)
-        if not isinstance(v, np.ndarray) or v.shape[:1] != mask.shape:
-            continue
-        v = v.copy()
-        if f.name in ("x_intercept", "y_intercept"):
-            v[mask] = np.where(np.isnan(v[mask]), np.nan, 0.0)
-        elif f.name in ("x_row", "y_row", "seg_row"):
-            v[mask] = -1
-        elif f.name in ("n_segments",):
-            v[mask] = 0
-        elif f.name == "n_vertices":
-            v[mask] = 1
-        elif f.name == "vertices":
-            v[mask] = np.nan
-            v[mask, 0] = 0.0
-        elif f.name.startswith("seg_"):
-            v[mask] = np.nan
-        upd[f.name] = v
-    return replace(curve, **upd)

@@ -278,3 +278,13 @@ def test_dcc_against_linear_program_on_raw_rows(case):
             c = np.array([np.cos(theta), np.sin(theta)])
             opt = -linprog(-c, A_ub=A_ub, b_ub=t, bounds=bounds, method="highs").fun
             assert (verts @ c).max() == pytest.approx(opt, rel=1e-9)  # the LP optimum is a curve vertex
+
+
+def test_singular_rows_of_an_arm_without_angular_rows_keep_null_angular_capability():
+    """planar2 stretched straight (q = 0) is singular: ‖v̇‖_b = 0, and ‖ω̇‖_b stays
+    'not applicable' (NaN -> null), exactly as on its regular rows."""
+    robot = load_robot("planar2")
+    cap = evaluate(robot, np.array([[0.0, 0.0], [0.3, 0.5]]))
+    assert cap.dce.singular.tolist() == [True, False]
+    assert cap.acc.x_intercept[0] == 0 and cap.acc.x_intercept[1] > 0
+    assert np.isnan(cap.acc.y_intercept).all() and cap.alpha_pct[0] == 0
