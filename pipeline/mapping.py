@@ -28,6 +28,7 @@ from .config import RunConfig, load_config
 from .errors import ConfigError, OutputError
 from .storage import (
     DATASETS,
+    OUTPUTS,
     check_writable,
     clean_temp_files,
     part_complete,
@@ -226,7 +227,7 @@ def run_map(
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ConfigError("expected at least 1 worker", "--workers")
-    out = Path(out) if out else Path("outputs") / cfg.robot.name
+    out = Path(out) if out else OUTPUTS / cfg.robot.name
     fp = cfg.fingerprint()
     options = {"actuator_sets": sets, "chunk": chunk, "velocity": velocity, "columns": "summary" if summary_columns else "full"}
     if out.exists() and not out.is_dir():

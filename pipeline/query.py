@@ -8,7 +8,7 @@ from pathlib import Path
 import polars as pl
 
 from .errors import QueryError
-from .storage import DATASETS
+from .storage import DATASETS, default_out
 
 FORMATS = ("table", "csv", "json", "parquet")
 
@@ -17,7 +17,7 @@ def resolve_out(out: str) -> Path:
     """A robot name (``outputs/<name>``) or a path to an output directory."""
     p = Path(out)
     if not p.is_dir():
-        p = Path("outputs") / out
+        p = default_out(out)
     if not (p / "capability").is_dir():
         raise QueryError("no datasets here; run `python -m pipeline map ROBOT` first", str(p), "--out")
     return p

@@ -33,8 +33,23 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import OutputError
+from .robots.spec import read_toml
 
 DATASETS = ("capability", "dcc")
+
+#: Where runs go unless ``--out`` says otherwise: ``outputs/<robot name>``.
+OUTPUTS = Path("outputs")
+
+
+def default_out(robot: str) -> Path:
+    """``outputs/<name>`` of a built-in robot name or of a spec path (its ``[robot] name``, else
+    the file's stem): the directory ``map`` writes by default and the other commands read."""
+    p = Path(robot)
+    if p.suffix == ".toml" and p.is_file():
+        table = read_toml(p).get("robot")
+        name = table.get("name", p.stem) if isinstance(table, dict) else p.stem
+        return OUTPUTS / str(name)
+    return OUTPUTS / robot
 
 
 def part_name(actuator_set: str, chunk: int) -> str:

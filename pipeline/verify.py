@@ -27,7 +27,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .errors import DcmapError, OutputError
-from .storage import DATASETS, TEMP_GLOB, part_name, part_problem, read_manifest
+from .storage import DATASETS, TEMP_GLOB, default_out, part_name, part_problem, read_manifest
 
 MAX_LISTED = 20  # problems of one kind listed before "... and N more"
 
@@ -61,7 +61,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     from .mapping import plan
     from .schema import capability_columns, dcc_columns
 
-    out = Path(out) if out else Path("outputs") / robot
+    out = Path(out) if out else default_out(robot)
     if not out.is_dir():
         raise OutputError("no such output directory; run `python -m pipeline map ROBOT` first", str(out), "--out")
     problems: list[str] = []

@@ -162,3 +162,19 @@ def test_fingerprint_covers_source_code(monkeypatch):
     before = load_config("planar2").fingerprint()
     monkeypatch.setattr(config, "code_hash", lambda: "edited source")
     assert load_config("planar2").fingerprint() != before
+
+
+def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkeypatch):
+    """map, verify, stats, query... given a spec path all default to outputs/<[robot] name>."""
+    from pipeline.storage import default_out
+
+    spec = tmp_path / "my_arm.toml"
+    spec.write_text((REPO / "configs/planar2.toml").read_text().replace('"urdf/planar2.urdf"', f'"{REPO}/configs/urdf/planar2.urdf"'))
+    assert default_out(str(spec)) == Path("outputs") / "planar2"  # its [robot] name, not the file stem
+    assert default_out("puma560") == Path("outputs") / "puma560"
+    monkeypatch.chdir(tmp_path)
+    run_map(str(spec), config=str(spec), scheduler="sync", progress=False)
+    assert (tmp_path / default_out(str(spec)) / "manifest.json").is_file()
+    with pytest.raises(SystemExit) as e:
+        main(["verify", str(spec)])
+    assert e.value.code == 0

@@ -18,6 +18,7 @@ from typing import Optional
 import typer
 
 from ..errors import InputError, SelectionError
+from ..storage import OUTPUTS
 from . import app, parse_floats
 
 
@@ -94,7 +95,7 @@ def select_cmd(
         heur = heuristic(problem, cat)
         res = heur if method == "heuristic" else optimize(problem, cat, heur)
 
-    outdir = Path(out) if out else Path("outputs") / rob.name / "selection"
+    outdir = Path(out) if out else OUTPUTS / rob.name / "selection"
     try:
         outdir.mkdir(parents=True, exist_ok=True)
         tag = "single" if problem.mode == "single" else f"workspace_{problem.mode}"

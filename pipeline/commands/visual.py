@@ -7,13 +7,14 @@ from typing import Optional
 
 import typer
 
+from ..storage import default_out
 from . import app
 
 OUT_HELP = "output directory of the map run (default: outputs/<ROBOT>)"
 
 
 def _out(robot: str, out: Optional[Path]) -> Path:
-    return out if out else Path("outputs") / Path(robot).stem
+    return out if out else default_out(robot)
 
 
 @app.command("stats")
