@@ -16,6 +16,7 @@ from pipeline.cli import main
 from pipeline.config import load_config
 from pipeline.mapping import run_map
 from pipeline.schema import capability_columns
+from tests.conftest import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -164,7 +165,7 @@ def test_fingerprint_covers_source_code(monkeypatch):
     assert load_config("planar2").fingerprint() != before
 
 
-def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkeypatch):
+def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkeypatch, capsys):
     """map, verify, stats, query... given a spec path all default to outputs/<[robot] name>."""
     from pipeline.storage import default_out
 
@@ -175,6 +176,5 @@ def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkey
     monkeypatch.chdir(tmp_path)
     run_map(str(spec), config=str(spec), scheduler="sync", progress=False)
     assert (tmp_path / default_out(str(spec)) / "manifest.json").is_file()
-    with pytest.raises(SystemExit) as e:
-        main(["verify", str(spec)])
-    assert e.value.code == 0
+    code, out, _ = run_cli(["verify", str(spec)], capsys)
+    assert code == 0 and out.startswith("ok:")
