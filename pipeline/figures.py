@@ -125,7 +125,6 @@ def run_plot(out: str | Path) -> list[Path]:
 
     import polars as pl
 
-
     out = Path(out)
     read_run(out)
     figdir = out / "figures"

@@ -112,7 +112,6 @@ def section_axes(scfg):
     """Arrows3D: the unit axes of a hypersurface section, labelled ``symbol [x ref unit]``."""
     import rerun as rr
 
-
     k = len(scfg.section)
     labels = [f"{AXIS_SYMBOLS[a]} [x {scfg.reference[a]:g} {AXIS_UNITS[a]}]" for a in scfg.section]
     return rr.Arrows3D(vectors=np.eye(3)[:k] * 1.2, labels=labels, colors=[(200, 60, 60), (60, 200, 60), (60, 60, 200)][:k])
@@ -168,7 +167,6 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
 
     import polars as pl
     import rerun as rr
-
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -364,7 +362,6 @@ def record_selection(path: str | Path, problem, heuristic, optimized=None, *, st
     import time
 
     import rerun as rr
-
 
     t0 = time.perf_counter()
     robot = problem.robot

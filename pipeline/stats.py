@@ -507,7 +507,6 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
 
     import dask
 
-
     t0 = time.perf_counter()
     out = Path(out)
     man = read_run(out)

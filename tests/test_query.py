@@ -26,7 +26,6 @@ def out(tmp_path_factory):
     return o
 
 
-
 def test_readme_queries_match_polars(out, capsys):
     df = pl.read_parquet(out / "capability" / "*.parquet")
     code, text, _ = run_cli(["query", README_QUERIES["worst_alpha"], "--out", str(out), "--format", "json"], capsys)
