@@ -119,23 +119,32 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         for p in sorted(folder.glob(TEMP_GLOB)):
             add("temp", f"{p}: leftover temporary file (removed by the next map run)")
 
+    dcc_cols = dcc_columns()
+
+    def read_part(path: Path, rows: int | None, fp: str | None, columns):
+        """The part's table if it is complete and readable (schema problems are recorded), else None."""
+        why = part_problem(path, rows, fp)
+        if why is not None:
+            add("part", f"{path}: {why}")
+            return None
+        try:
+            table = pq.read_table(path)
+        except Exception as exc:
+            add("part", f"{path}: unreadable ({type(exc).__name__})")
+            return None
+        for msg in _schema_problems(table.schema, columns, str(path)):
+            add("schema", msg)
+        return table
+
     total = 0
     ids_by_set: dict[str, list[np.ndarray]] = {s: [] for s in sets}
     for t in tasks:
         name = part_name(t.actuator_set, t.chunk)
         rows = t.stop - t.start
         cap_p, dcc_p = out / "capability" / name, out / "dcc" / name
-        why = part_problem(cap_p, rows, fp_check)
-        if why is not None:
-            add("part", f"{cap_p}: {why}")
+        tab = read_part(cap_p, rows, fp_check, cap_cols)
+        if tab is None:
             continue
-        try:
-            tab = pq.read_table(cap_p)
-        except Exception as exc:
-            add("part", f"{cap_p}: unreadable ({type(exc).__name__})")
-            continue
-        for msg in _schema_problems(tab.schema, cap_cols, str(cap_p)):
-            add("schema", msg)
         total += tab.num_rows
         if "config_id" in tab.column_names and "actuator_set" in tab.column_names:
             ids = tab.column("config_id").to_numpy(zero_copy_only=False)
@@ -151,17 +160,9 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
                 if nan:
                     add("nan", f"{cap_p}: {nan} NaN value(s) in column {c} (not-applicable values must be null)")
         # dcc part
-        why = part_problem(dcc_p, None, fp_check)
-        if why is not None:
-            add("part", f"{dcc_p}: {why}")
+        dtab = read_part(dcc_p, None, fp_check, dcc_cols)
+        if dtab is None:
             continue
-        try:
-            dtab = pq.read_table(dcc_p)
-        except Exception as exc:
-            add("part", f"{dcc_p}: unreadable ({type(exc).__name__})")
-            continue
-        for msg in _schema_problems(dtab.schema, dcc_columns(), str(dcc_p)):
-            add("schema", msg)
         if "config_id" in dtab.column_names and dtab.num_rows:
             dids = dtab.column("config_id").to_numpy(zero_copy_only=False)
             if dids.min() < t.start or dids.max() >= t.stop:
