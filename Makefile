@@ -35,8 +35,8 @@ bench: $(STAMP)
 
 # Regenerate the URDFs built from published parameters (PUMA 560 AKB, planar arms).
 urdf: $(STAMP)
-	$(PY) -m pipeline.robots.puma560 configs/urdf/puma560.urdf
-	$(PY) -m pipeline.robots.planar configs/urdf
+	$(PY) -m pipeline.model.puma560 configs/urdf/puma560.urdf
+	$(PY) -m pipeline.model.planar configs/urdf
 
 clean:
 	rm -rf $(VENV)

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .capability import evaluate
-from .mapping import EVAL_BLOCK
-from .robots import load_robot
+from pipeline.dce.capability import evaluate
+from pipeline.jobs.mapping import EVAL_BLOCK
+from pipeline.model import load_robot
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-from pipeline.robots import load_robot
+from pipeline.model import load_robot
 
 # Property tests: derandomised (the same examples every run) so that CI is reproducible;
 # DCMAP_HYPOTHESIS=explore draws new examples, for hunting bugs locally.

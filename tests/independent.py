@@ -1,4 +1,4 @@
-"""Independent reference computations for the tests: no pipeline.dce / pipeline.velocity formulas.
+"""Independent reference computations for the tests: no pipeline.dce.matrices / pipeline.dce.velocity formulas.
 
 E is rebuilt column by column from Pinocchio's RNEA (the torque that produces a unit task
 acceleration at rest), rotor inertia added as Gᵀ I G q̈; gravity torques from RNEA at rest.

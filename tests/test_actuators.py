@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.actuators import load_catalog
+from pipeline.model.actuators import load_catalog
 from pipeline.errors import CatalogError
 from tests.conftest import run_cli
 

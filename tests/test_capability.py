@@ -1,6 +1,6 @@
 """The DCE results on real robots against brute-force searches in torque space.
 
-Reference torques come from tests.independent (RNEA column by column), never from pipeline.dce.
+Reference torques come from tests.independent (RNEA column by column), never from pipeline.dce.matrices.
 """
 
 from __future__ import annotations
@@ -11,10 +11,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.actuators import ActuatorSet
-from pipeline.capability import PerformancePoint, evaluate
-from pipeline.config import load_config
-from pipeline.robots import load_robot
+from pipeline.model.actuators import ActuatorSet
+from pipeline.dce.capability import evaluate
+from pipeline.model.levels import PerformancePoint
+from pipeline.model.config import load_config
+from pipeline.model import load_robot
 from tests.conftest import random_q
 from tests.independent import directions, torque_map
 
@@ -133,7 +134,7 @@ def test_coriolis_bound_never_exceeded_by_sampled_velocities():
     robot = load_robot("puma560")
     q = random_q(robot, 3, seed=31)
     cap = evaluate(robot, q)
-    from pipeline.velocity import coriolis_bound
+    from pipeline.dce.velocity import coriolis_bound
 
     model, data = robot.model, robot.model.createData()
     rng = np.random.default_rng(5)
@@ -252,7 +253,7 @@ def test_singular_and_gravity_infeasible_rows_are_flagged_not_nan(puma):
 
 def test_dcc_against_linear_program_on_raw_rows(case):
     """Intercepts and vertices against scipy's linprog on the row inequalities a x + b y <= t,
-    with the rows rebuilt from the RNEA torque map (not from pipeline.dce)."""
+    with the rows rebuilt from the RNEA torque map (not from pipeline.dce.matrices)."""
     from scipy.optimize import linprog
 
     robot, q, cap = case

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.config import load_config
+from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
 
 REPO = Path(__file__).resolve().parents[1]

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
-from pipeline.dcc import capability_curve
+from pipeline.dce.curve import capability_curve
 
 CASES = [(3, 3), (3, 2), (3, 1), (2, 2), (2, 1), (2, 0), (3, 0)]
 ANGULAR = [c for c in CASES if c[1] > 0]

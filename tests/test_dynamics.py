@@ -1,5 +1,5 @@
 """The dynamics layer against physics identities and finite differences (independent of the
-formulas in pipeline.dynamics)."""
+formulas in pipeline.dce.dynamics)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline import dynamics
-from pipeline.dce import dce_matrices
-from pipeline.velocity import coriolis_forms
+import pipeline.dce.dynamics as dynamics
+from pipeline.dce.matrices import dce_matrices
+from pipeline.dce.velocity import coriolis_forms
 from tests.conftest import random_q
 
 
@@ -129,7 +129,7 @@ def test_reflected_rotor_inertia_on_diagonal(puma):
     bare = puma.actuators.with_peak_torque(puma.actuators.peak_torque)
     from dataclasses import replace
 
-    from pipeline.actuators import ActuatorSet
+    from pipeline.model.actuators import ActuatorSet
     no_rotor = ActuatorSet("bare", tuple(replace(a, rotor_inertia=0.0) for a in bare.actuators))
     without = dynamics.compute(puma, q, no_rotor).mass_matrix
     gear = np.diag(puma.transmission)
@@ -145,7 +145,7 @@ def test_reflected_rotor_inertia_on_diagonal(puma):
 def test_motor_mass_moves_link_masses(puma):
     from dataclasses import replace
 
-    from pipeline.actuators import ActuatorSet
+    from pipeline.model.actuators import ActuatorSet
     heavy = ActuatorSet("heavy", tuple(replace(a, mass=1.0) for a in puma.actuators.actuators))
     total = sum(i.mass for i in puma.model_for(heavy).inertias)
     # motor 1 sits on the base and adds nothing; motors 2..6 add 1 kg each.

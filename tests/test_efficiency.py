@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from pipeline.dcc import capability_curve
-from pipeline.efficiency import actuation_efficiency, available_volume, unit_ball_volume, useful_volume
+from pipeline.dce.curve import capability_curve
+from pipeline.dce.efficiency import actuation_efficiency, available_volume, unit_ball_volume, useful_volume
 
 CASES = [(3, 3), (3, 2), (3, 1), (2, 2), (2, 1), (2, 0), (3, 0)]
 IDS = [f"r{r}s{s}" for r, s in CASES]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import polars as pl
 import pytest
 
-from pipeline.figures import run_plot
-from pipeline.stats import run_stats
+from pipeline.viz.figures import run_plot
+from pipeline.jobs.stats import run_stats
 from tests.test_stats import make_small_run
 
 

@@ -9,9 +9,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.config import load_config
+from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
-from pipeline.grid import grid_from_table
+from pipeline.model.grid import grid_from_table
 
 REPO = Path(__file__).resolve().parents[1]
 LO, HI = -np.ones(3), np.ones(3)

@@ -8,7 +8,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.mapping import run_map
+from pipeline.jobs.mapping import run_map
 from tests.conftest import run_cli
 
 

@@ -11,11 +11,11 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline.capability import evaluate
+from pipeline.dce.capability import evaluate
 from pipeline.cli import main
-from pipeline.config import load_config
-from pipeline.mapping import run_map
-from pipeline.schema import capability_columns
+from pipeline.model.config import load_config
+from pipeline.jobs.mapping import run_map
+from pipeline.datasets.schema import capability_columns
 from tests.conftest import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
@@ -157,7 +157,7 @@ def test_unwritable_output_directory(tmp_path, capsys):
 
 
 def test_fingerprint_covers_source_code(monkeypatch):
-    import pipeline.config as config
+    import pipeline.model.config as config
 
     assert len(config.code_hash()) == 64
     before = load_config("planar2").fingerprint()
@@ -167,7 +167,7 @@ def test_fingerprint_covers_source_code(monkeypatch):
 
 def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkeypatch, capsys):
     """map, verify, stats, query... given a spec path all default to outputs/<[robot] name>."""
-    from pipeline.storage import default_out
+    from pipeline.datasets.storage import default_out
 
     spec = tmp_path / "my_arm.toml"
     spec.write_text((REPO / "configs/planar2.toml").read_text().replace('"urdf/planar2.urdf"', f'"{REPO}/configs/urdf/planar2.urdf"'))

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.points import point_scale
+from pipeline.dce.points import point_scale
 
 GRID = np.geomspace(1e-4, 1e4, 6000)
 

@@ -7,7 +7,7 @@ import json
 import polars as pl
 import pytest
 
-from pipeline.mapping import run_map
+from pipeline.jobs.mapping import run_map
 from tests.conftest import run_cli
 
 README_QUERIES = {

@@ -11,8 +11,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.recording import read_recording, run_record
-from pipeline.stats import ray_directions, run_stats
+from pipeline.viz.recording import read_recording, run_record
+from pipeline.hypersurface.rays import ray_directions
+from pipeline.jobs.stats import run_stats
 from tests.test_stats import make_small_run
 
 SETS = ("original", "redesign_j3_half")

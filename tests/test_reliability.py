@@ -26,10 +26,10 @@ import pyarrow.parquet as pq
 import pytest
 from polars.testing import assert_frame_equal
 
-import pipeline.mapping as mapping
+import pipeline.jobs.mapping as mapping
 from pipeline.cli import main
-from pipeline.mapping import run_map
-from pipeline.storage import DATASETS, run_lock
+from pipeline.jobs.mapping import run_map
+from pipeline.datasets.storage import DATASETS, run_lock
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = str(ROOT / ".venv" / "bin" / "python")
@@ -430,9 +430,9 @@ def test_changes_between_interruption_and_resume_are_refused(small, tmp_path, mo
         assert code == 2 and "refusing to mix" in e and len(e.strip().splitlines()) == 1, e
         assert {str(p): p.stat().st_mtime_ns for p in part_files(out)} == parts  # untouched
 
-    import pipeline.config
+    import pipeline.model.config
 
-    monkeypatch.setattr(pipeline.config, "__version__", "999.0.0")  # a code upgrade
+    monkeypatch.setattr(pipeline.model.config, "__version__", "999.0.0")  # a code upgrade
     refused(base + ["--chunk", "6"])
     monkeypatch.undo()
     refused(base + ["--chunk", "4"])  # another chunking

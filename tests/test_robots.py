@@ -12,8 +12,8 @@ import pinocchio as pin
 import pytest
 
 from pipeline.errors import InputError
-from pipeline.robots import load_robot
-from pipeline.robots.puma560 import build
+from pipeline.model import load_robot
+from pipeline.model.puma560 import build
 from tests.conftest import random_q
 
 REPO = Path(__file__).resolve().parents[1]

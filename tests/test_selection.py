@@ -1,6 +1,6 @@
 """Actuator selection (seed 001 §3): each result is checked by an independent computation.
 
-The independent check (:func:`sampled_ok`) does not use pipeline.dce/velocity/points: it calls
+The independent check (:func:`sampled_ok`) does not use pipeline.dce.matrices/velocity/points: it calls
 Pinocchio directly (rnea, crba-free), adds the reflected rotor inertia itself, differentiates J by
 central differences along q̇, and tests the actuator torques Υ = G⁻ᵀ Γ for sampled task
 directions against the speed-reduced capacity Υ_bound (1 − |θ̇|/θ̇_max).
@@ -14,10 +14,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.actuators import load_catalog
-from pipeline.capability import PerformancePoint
+from pipeline.model.actuators import load_catalog
+from pipeline.model.levels import PerformancePoint
 from pipeline.cli import main
-from pipeline.config import load_config
+from pipeline.model.config import load_config
 from pipeline.errors import CatalogError, InputError
 from pipeline.selection import (
     ALPHA_CAP,
@@ -162,7 +162,7 @@ def test_heuristic_is_minimal_one_step_down(single, heur_full):
             continue  # already the smallest that holds gravity: nothing below to try
         trial = list(idx)
         trial[j] -= 1
-        from pipeline.actuators import ActuatorSet
+        from pipeline.model.actuators import ActuatorSet
 
         acts = ActuatorSet("t", tuple(cat.entries[i] for i in trial))
         broken[j] = not evaluate_points(single, acts).satisfied.all()

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.actuators import load_catalog
-from pipeline.capability import PerformancePoint
-from pipeline.config import load_config
+from pipeline.model.actuators import load_catalog
+from pipeline.model.levels import PerformancePoint
+from pipeline.model.config import load_config
 from pipeline.selection import Problem, fd_jacobian, heuristic, interpolated_set, optimize, parse_selection_table
 from pipeline.selection.optimize import _alpha_star, _Objective, _phi, segment_slopes
 

@@ -12,12 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.actuators import Actuator, ActuatorSet
-from pipeline.capability import POINT_FIELDS, PerformancePoint, evaluate
+from pipeline.model.actuators import Actuator, ActuatorSet
+from pipeline.dce.capability import evaluate
+from pipeline.model.levels import POINT_FIELDS, PerformancePoint
 from pipeline.cli import main
-from pipeline.config import load_config
-from pipeline.recording import read_recording
-from pipeline.stats import DEFAULT_REFERENCE, DEFAULT_SECTION, ray_directions
+from pipeline.model.config import load_config
+from pipeline.viz.recording import read_recording
+from pipeline.hypersurface.rays import ray_directions
+from pipeline.hypersurface.settings import DEFAULT_REFERENCE, DEFAULT_SECTION
 
 MONO = "catalogs/seed001_table2_new_monotone.csv"
 REF = np.array([DEFAULT_REFERENCE[a] for a in DEFAULT_SECTION])  # 10 m/s^2, 100 rad/s^2, 1 m/s

@@ -11,23 +11,16 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline.capability import PerformancePoint, evaluate
-from pipeline.config import load_config
+from pipeline.dce.capability import evaluate
+
+from pipeline.model.levels import PerformancePoint
+from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
-from pipeline.mapping import run_map
-from pipeline.stats import (
-    HIST_BINS,
-    StatsConfig,
-    merge,
-    parse_stats_table,
-    partial_from,
-    quantile_name,
-    ray_directions,
-    ray_distances,
-    ray_points,
-    run_stats,
-    stats_markdown,
-)
+from pipeline.jobs.mapping import run_map
+from pipeline.hypersurface.moments import merge, partial_from, quantile_name
+from pipeline.hypersurface.rays import ray_directions, ray_distances, ray_points
+from pipeline.hypersurface.settings import HIST_BINS, StatsConfig, parse_stats_table
+from pipeline.jobs.stats import run_stats, stats_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 

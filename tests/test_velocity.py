@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from pipeline.velocity import coriolis_bound, extreme_eigenvalues
+from pipeline.dce.velocity import coriolis_bound, extreme_eigenvalues
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 4])

@@ -4,13 +4,13 @@ optimisation (§3.2, eq. 10–14) and their workspace forms (§3.4, eq. 18).
 A :class:`Problem` is a robot, a batch of configurations q (N, n) [rad], performance points
 p_i = (‖v̇‖ m/s², ‖ω̇‖ rad/s², ‖F‖ N, ‖M‖ N·m, ‖v‖ m/s, ‖ω‖ rad/s) and an aggregation ``mode``:
 
-- ``single``  (N = 1): α_i is the point scale of :func:`pipeline.points.point_scale` (eq. 11–12);
+- ``single``  (N = 1): α_i is the point scale of :func:`pipeline.dce.points.point_scale` (eq. 11–12);
 - ``average`` eq. (18): ᾱ_i = Σ_j w_j min(α_ij, ALPHA_CAP) / Σ_j w_j (α_ij = inf, "no row ever
   binds", is capped at :data:`ALPHA_CAP` so that one unbounded configuration cannot satisfy a point);
 - ``all``     the strict mode: min_j α_ij (the point holds in every configuration).
 
 A point is satisfied when its aggregate α_i ≥ 1. Every evaluation goes through
-:func:`pipeline.capability.evaluate` (batched; in workspace modes optionally as Dask tasks), so peak torque
+:func:`pipeline.dce.capability.evaluate` (batched; in workspace modes optionally as Dask tasks), so peak torque
 (Υ_bound, speed–torque slope), max speed, rotor inertia (A, 𝔸, ℂ) and, when the catalogue has it,
 motor mass (link masses, 𝔾, A; :meth:`Robot.model_for`) all enter, as in seed 001 eq. 7–9.
 
@@ -42,9 +42,9 @@ Modules: :mod:`.problem` (problem, parsing, evaluation), :mod:`.heuristic`, :mod
 :mod:`.result` (the result type and its reports).
 """
 
-from .heuristic import heuristic
-from .optimize import fd_jacobian, interpolated_set, kkt_check, optimize
-from .problem import (
+from pipeline.selection.heuristic import heuristic
+from pipeline.selection.optimize import fd_jacobian, interpolated_set, kkt_check, optimize
+from pipeline.selection.problem import (
     ALPHA_CAP,
     ALPHA_TOL,
     METHODS,
@@ -60,7 +60,7 @@ from .problem import (
     parse_selection_table,
     points_batch,
 )
-from .result import SelectionResult, comparison_markdown, comparison_rows
+from pipeline.selection.result import SelectionResult, comparison_markdown, comparison_rows
 
 __all__ = [
     "ALPHA_CAP", "ALPHA_TOL", "METHODS", "MODES", "UNITS", "PointEval", "PointsBatch", "Problem", "SelectionResult",

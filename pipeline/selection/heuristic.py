@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..actuators import ActuatorSet, Catalog
-from .problem import Problem, evaluate_points, gravity_need
-from .result import SelectionResult
+from pipeline.model.actuators import ActuatorSet, Catalog
+from pipeline.selection.problem import Problem, evaluate_points, gravity_need
+from pipeline.selection.result import SelectionResult
 
 
 def _catalog_set(catalog: Catalog, idx, name: str) -> ActuatorSet:

@@ -7,12 +7,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..actuators import Actuator, ActuatorSet, Catalog
-from ..capability import PerformancePoint, evaluate
-from ..velocity import coriolis_bound, rotor_speed_map
-from .heuristic import heuristic
-from .problem import ALPHA_TOL, Problem, evaluate_points
-from .result import SelectionResult
+from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
+from pipeline.dce.capability import evaluate
+from pipeline.model.levels import PerformancePoint
+from pipeline.dce.velocity import coriolis_bound, rotor_speed_map
+from pipeline.selection.heuristic import heuristic
+from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
+from pipeline.selection.result import SelectionResult
 
 
 def interpolated_set(catalog: Catalog, peak: np.ndarray, name: str = "optimized") -> ActuatorSet:

@@ -8,11 +8,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..actuators import Actuator, ActuatorSet
-from ..capability import POINT_FIELDS, POINT_UNITS, PerformancePoint, evaluate
-from ..config import parse_point_text
-from ..errors import ConfigError, InputError
-from ..robots.spec import Robot
+from pipeline.model.actuators import Actuator, ActuatorSet
+from pipeline.dce.capability import evaluate
+from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PerformancePoint
+from pipeline.model.config import parse_point_text
+from pipeline.errors import ConfigError, InputError
+from pipeline.model.robot import Robot
 
 MODES = ("single", "average", "all")
 METHODS = ("heuristic", "optimize")

@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..actuators import ActuatorSet
-from ..capability import POINT_FIELDS, PerformancePoint
-from .problem import UNITS
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.levels import POINT_FIELDS, PerformancePoint
+from pipeline.selection.problem import UNITS
 
 
 @dataclass
