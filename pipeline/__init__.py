@@ -17,4 +17,40 @@ Architecture: the folders are layers; each imports only the layers below it (tes
 - ``errors``         the exception hierarchy;  ``bench``  ``make bench``
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+#: Version of the datasets' layout (columns, names, metadata). Every output records it; an output of
+#: another schema version is refused with a message saying how to rebuild it (``--overwrite``).
+#: 1: dcmap 0.1; 2: dcmap 0.2 (layered package, fingerprint parts).
+SCHEMA_VERSION = 2
+
+#: The public API (PEP 562: loaded on first use, so ``import pipeline`` stays light).
+_API = {
+    "load_robot": "pipeline.api", "load_config": "pipeline.api", "evaluate": "pipeline.api",
+    "run_map": "pipeline.api", "open_run": "pipeline.api", "hypersurface": "pipeline.api",
+    "select": "pipeline.api", "Run": "pipeline.api", "MapResult": "pipeline.api",
+    "Robot": "pipeline.model.robot", "RunConfig": "pipeline.model.config",
+    "ActuatorSet": "pipeline.model.actuators", "Actuator": "pipeline.model.actuators",
+    "Catalog": "pipeline.model.actuators", "Level": "pipeline.model.levels",
+    "PerformancePoint": "pipeline.model.levels", "Capability": "pipeline.dce.capability",
+    "SelectionResult": "pipeline.selection.result",
+    "DcmapError": "pipeline.errors", "InputError": "pipeline.errors", "RobotSpecError": "pipeline.errors",
+    "CatalogError": "pipeline.errors", "ConfigError": "pipeline.errors", "OutputError": "pipeline.errors",
+    "QueryError": "pipeline.errors", "SelectionError": "pipeline.errors",
+}
+
+__all__ = ["SCHEMA_VERSION", "__version__", *_API]
+
+
+def __getattr__(name: str):
+    if name in _API:
+        import importlib
+
+        value = getattr(importlib.import_module(_API[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'pipeline' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.viz.figures import run_plot
 from pipeline.jobs.stats import run_stats
-from tests.test_stats import make_small_run
+from tests.helpers import make_small_run
 
 
 @pytest.fixture(scope="module")

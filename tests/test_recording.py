@@ -14,7 +14,7 @@ import pytest
 from pipeline.viz.recording import read_recording, run_record
 from pipeline.hypersurface.rays import ray_directions
 from pipeline.jobs.stats import run_stats
-from tests.test_stats import make_small_run
+from tests.helpers import make_small_run
 
 SETS = ("original", "redesign_j3_half")
 

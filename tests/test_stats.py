@@ -3,7 +3,6 @@ and the DCE on the boundary of a ray."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -16,44 +15,11 @@ from pipeline.dce.capability import evaluate
 from pipeline.model.levels import PerformancePoint
 from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
-from pipeline.jobs.mapping import run_map
+from tests.helpers import make_small_run, small_config
 from pipeline.hypersurface.moments import merge, partial_from, quantile_name
 from pipeline.hypersurface.rays import ray_directions, ray_distances, ray_points
 from pipeline.hypersurface.settings import HIST_BINS, StatsConfig, parse_stats_table
 from pipeline.jobs.stats import run_stats, stats_markdown
-
-ROOT = Path(__file__).resolve().parents[1]
-
-# A small PUMA 560 grid (AKB angles, deg): 2 x 2 x 2 x 3 = 24 configurations, q5 = 0 is the wrist
-# singularity (8 singular configurations per actuator set).
-SMALL_GRID = """
-[grid]
-kind = "sets"
-unit = "deg"
-values = [[0], [45, -90], [0, 90], [0, 90], [0, 45, 90], [0]]
-"""
-
-
-def small_config(tmp: Path, stats: str = "") -> Path:
-    """configs/puma560.toml with absolute paths, a 24-configuration grid and an optional [stats] table."""
-    src = (ROOT / "configs" / "puma560.toml").read_text()
-    head = src.split("[grid]")[0]
-    rest = src.split("[[actuator_sets]]", 1)[1]
-    head = head.replace('urdf = "urdf/puma560.urdf"', f'urdf = "{ROOT / "configs" / "urdf" / "puma560.urdf"}"')
-    head = head.replace('catalog = "../catalogs/seed001_table2.csv"', f'catalog = "{ROOT / "catalogs" / "seed001_table2.csv"}"')
-    assert str(ROOT / "configs" / "urdf") in head and str(ROOT / "catalogs") in head, "configs/puma560.toml layout changed"
-    rest = re.sub(r"chunk\s*=\s*\d+", "chunk = 5", rest)
-    p = tmp / "small.toml"
-    p.write_text(head + SMALL_GRID + "\n[[actuator_sets]]" + rest + "\n" + stats)
-    return p
-
-
-def make_small_run(tmp: Path, stats: str = "") -> tuple[Path, Path]:
-    """Map the small grid into tmp/out (5 parts per actuator set); returns (out, config)."""
-    cfg = small_config(tmp, stats)
-    out = tmp / "out"
-    run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
-    return out, cfg
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,6 @@ Every user error ends in one line on stderr and exit code 2, before anything is 
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -14,6 +13,7 @@ import typer
 
 from pipeline.cli.app import app
 from pipeline.cli.app import parse_floats as _parse_floats
+from pipeline import jsonio
 from pipeline.errors import DcmapError, InputError
 
 
@@ -74,7 +74,7 @@ def inspect_cmd(
         acts = load_config(robot).actuator_set(actuators)
     points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
     cap = evaluate(rob, qv, acts, velocity=True, points=points)
-    typer.echo(json.dumps(inspect_dict(cap), indent=2))
+    typer.echo(jsonio.dumps(inspect_dict(cap)))
 
 
 @app.command("query")

@@ -9,16 +9,12 @@ them (outputs are still written, the reason in one line); 2 on malformed input.
 
 from __future__ import annotations
 
-import contextlib
-import json
-import os
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from pipeline.errors import InputError, SelectionError
-from pipeline.datasets.storage import OUTPUTS
+from pipeline.errors import SelectionError
 from pipeline.cli.app import app, parse_floats
 
 
@@ -39,81 +35,28 @@ def select_cmd(
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
 
-    from pipeline.model.actuators import load_catalog
+    from pipeline.datasets.storage import default_out, write_json_atomic
+    from pipeline.jobs.selection import run_selection
     from pipeline.model.config import load_config
-    from pipeline.selection import Problem, comparison_markdown, heuristic, optimize, parse_points_text, parse_selection_table
+    from pipeline.selection import comparison_markdown, parse_points_text
 
-    stack = contextlib.ExitStack()
-    if method not in ("heuristic", "optimize"):
-        raise InputError(f"expected heuristic or optimize, got {method!r}", "--method")
-    if mode is not None and mode not in ("average", "all"):
-        raise InputError(f"expected average or all, got {mode!r}", "--mode")
-    if mode is not None and not workspace:
-        raise InputError("--mode applies only with --workspace", "--mode")
     cfg = load_config(robot, str(config) if config else None)
     rob = cfg.robot
-    settings = parse_selection_table(cfg.raw.get("selection"), rob.n, cfg.grid.size, str(cfg.path))
-    pts = parse_points_text(points) if points is not None else cfg.points
-    if not pts:
-        raise InputError("no performance points: give --points or [[points]] in the config", "--points")
-    if catalog is not None:
-        cat = load_catalog(catalog)
-    elif rob.catalog is not None:
-        cat = rob.catalog
-    else:
-        raise InputError("no catalogue: give --catalog (the robot spec names none)", "--catalog")
-    if method == "optimize":
-        cat.check_monotonic()
-    if workspace:
-        if q is not None:
-            raise InputError("--q and --workspace exclude each other (the workspace is the config's grid)", "--q")
-        Q = cfg.grid.chunk(0, cfg.grid.size)
-        md = mode or settings.mode
-        client = None
-        if scheduler != "sync":
-            from pipeline.jobs.mapping import dask_client
-
-            nw = workers or os.cpu_count() or 1
-            client = stack.enter_context(dask_client(scheduler, nw))
-            nw = max(1, len(client.scheduler_info().get("workers", {})))
-        chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
-        problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk)
-        where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
-    else:
-        if q is not None:
-            qv = np.array(parse_floats(q, rob.n, "--q"))
-        elif settings.q is not None:
-            qv = settings.q
-        else:
-            raise InputError("no configuration: give --q (rad) or [selection] q in the config", "--q")
-        problem = Problem(rob, qv[None], pts, "single")
-        where = "q = [" + ", ".join(f"{v:.4g}" for v in qv) + "] rad"
-    for name in problem.mixed_points:
-        typer.echo(f"warning: point {name} has both |v| and |w| nonzero: the Coriolis term uses the conservative mixed bound (beyond seed 001)", err=True)
-
-    with stack:
-        heur = heuristic(problem, cat)
-        res = heur if method == "heuristic" else optimize(problem, cat, heur)
-
-    outdir = Path(out) if out else OUTPUTS / rob.name / "selection"
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
-        tag = "single" if problem.mode == "single" else f"workspace_{problem.mode}"
-        path = outdir / f"{method}_{tag}.json"
-        doc = res.to_dict()
-        doc.update(robot=rob.name, configurations=problem.q.tolist(), where=where,
-                   weights=problem.weights.tolist(), original=[a.name for a in rob.actuators.actuators],
-                   heuristic=heur.to_dict() if method == "optimize" else None)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(doc, indent=2))
-        os.replace(tmp, path)
-    except OSError as exc:
-        from pipeline.errors import OutputError
-
-        raise OutputError(f"cannot write ({exc})", str(outdir)) from None
+    pts = parse_points_text(points) if points is not None else None
+    qv = np.array(parse_floats(q, rob.n, "--q")) if q is not None else None
+    for p in pts if pts is not None else cfg.points:
+        if p.mixed_velocity:
+            typer.echo(f"warning: point {p.name} has both |v| and |w| nonzero: the Coriolis term uses the conservative mixed bound (beyond seed 001)", err=True)
+    sel = run_selection(cfg, method=method, catalog=catalog, points=pts, q=qv, workspace=workspace, mode=mode,
+                        scheduler=scheduler, workers=workers)
+    problem, heur, res, where, cat = sel.problem, sel.heuristic, sel.result, sel.where, sel.catalog
+    pts = problem.points
+    outdir = Path(out) if out else default_out(robot) / "selection"
+    path = outdir / f"{method}_{sel.tag}.json"
+    write_json_atomic(sel.to_dict(), path)
     from pipeline.viz.recording import record_selection
 
-    rrd = record_selection(outdir / f"{method}_{tag}.rrd", problem, heur, res if method == "optimize" else None,
+    rrd = record_selection(outdir / f"{method}_{sel.tag}.rrd", problem, heur, res if method == "optimize" else None,
                            stats=cfg.raw.get("stats"), source=str(cfg.path))
 
     typer.echo(f"{rob.name}: {method}, {where}, catalogue {cat.path}")

@@ -12,16 +12,10 @@ joint side); ``jacobian`` J task rows (m/rad, rad/rad); ``transmission`` G; ``op
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from pipeline.dce.capability import Capability
-
-
-def _f(x) -> float | None:
-    x = float(x)
-    return None if math.isnan(x) else (x if math.isfinite(x) else ("inf" if x > 0 else "-inf"))
+from pipeline.jsonio import number as _f
 
 
 def _rows(M: np.ndarray) -> list:

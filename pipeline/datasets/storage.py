@@ -32,6 +32,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline import jsonio
 from pipeline.errors import OutputError
 from pipeline.model.robot import read_toml
 
@@ -101,10 +102,12 @@ def write_atomic(table: pa.Table, path: Path) -> None:
 
 
 def write_json_atomic(obj: dict, path: Path) -> None:
+    """Write ``obj`` as strict JSON (:mod:`pipeline.jsonio`) so that ``path`` is whole or absent."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "w") as fh:
-            fh.write(json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+            fh.write(jsonio.dumps(obj, sort_keys=True) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -81,13 +81,13 @@ def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray
         cols[f"point_{p.name}_mixed_bound"] = pa.array(np.full(N, p.mixed_velocity))
     specs = capability_columns(n, r, cap.levels, cap.points)
     if not summary:
-        zeros = np.zeros((N, 2 * n))
+        none = pa.nulls(N, pa.list_(pa.float64()))  # velocity terms not computed (--no-velocity)
         cols["dce_A"] = _fixed_lists(d.A)
         cols["dce_F"] = _fixed_lists(d.F)
         cols["dce_G"] = _fixed_lists(d.G)
         cols["dce_T"] = _fixed_lists(d.T)
-        cols["dce_C_v"] = _fixed_lists(cap.C_v if cap.C_v is not None else zeros)
-        cols["dce_C_w"] = _fixed_lists(cap.C_w if cap.C_w is not None else zeros)
+        cols["dce_C_v"] = _fixed_lists(cap.C_v) if cap.C_v is not None else none
+        cols["dce_C_w"] = _fixed_lists(cap.C_w) if cap.C_w is not None else none
         cols["speed_torque_v"] = _fixed_lists(cap.S_v)
         cols["speed_torque_w"] = _fixed_lists(cap.S_w)
         cols["E"] = _fixed_lists(d.E)

@@ -57,6 +57,25 @@ class Capability:
     def n(self) -> int:
         return self.dce.n
 
+    def to_arrow(self, config_ids: np.ndarray | None = None, *, summary: bool = False):
+        """The ``capability`` dataset's rows for this batch as a ``pyarrow.Table``: the same column
+        names, types and units (Arrow field metadata ``unit``) as a map writes. ``config_ids``
+        defaults to 0..N-1. (pyarrow is imported here, lazily: the maths package loads no I/O
+        library.)"""
+        from pipeline.datasets.tables import capability_table
+
+        q = self.dynamics.q
+        ids = np.arange(len(q)) if config_ids is None else np.asarray(config_ids)
+        return capability_table(self, ids, self.robot.within_limits(q), {"dcmap.robot": self.robot.name,
+                                "dcmap.dataset": "capability"}, summary=summary)
+
+    def to_polars(self, config_ids: np.ndarray | None = None, *, summary: bool = False):
+        """:meth:`to_arrow` as a ``polars.DataFrame`` (Polars keeps no field metadata: the units are
+        in :meth:`to_arrow`'s schema, in ``pipeline units`` and in the README's tables)."""
+        import polars as pl
+
+        return pl.from_arrow(self.to_arrow(config_ids, summary=summary))
+
 
 def _embed(vectors: np.ndarray, rows: list[int]) -> np.ndarray:
     """Task-space vectors (N, k) over the given spatial rows (0..2 or 3..5) -> world 3-vectors."""

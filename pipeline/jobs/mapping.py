@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import __version__
+from pipeline import SCHEMA_VERSION, __version__
 from pipeline.dce.capability import evaluate
 from pipeline.model.config import RunConfig, load_config
 from pipeline.errors import ConfigError, OutputError
@@ -83,7 +83,7 @@ def run_task(robot: str, config: str | None, out: str, task: Task, velocity: boo
     ids = np.arange(task.start, task.stop)
     rob = cfg.robot
     acts = cfg.actuator_set(task.actuator_set)
-    within = np.all((q >= rob.lower - 1e-12) & (q <= rob.upper + 1e-12), axis=1)
+    within = rob.within_limits(q)
     meta_cap, meta_dcc = metadata(cfg, "capability"), metadata(cfg, "dcc")
     caps, dccs = [], []
     singular = infeasible = 0
@@ -108,6 +108,7 @@ def metadata(cfg: RunConfig, dataset: str) -> dict[str, str]:
         "dcmap.robot": cfg.robot.name,
         "dcmap.dataset": dataset,
         "dcmap.fingerprint": cfg.fingerprint(),
+        "dcmap.schema_version": str(SCHEMA_VERSION),
         "dcmap.units": "SI; per-column unit in field metadata 'unit'",
     }
 
@@ -222,13 +223,13 @@ def run_map(
     if out.exists() and not out.is_dir():
         raise OutputError("exists and is not a directory", str(out), "--out")
     old = read_manifest(out) if out.exists() else None
-    _refuse_mix(old, fp, options, overwrite, out)
+    _refuse_mix(old, cfg, options, overwrite, out)
     check_writable(out)
     summary = Summary(configurations=cfg.grid.size)
     with run_lock(out):
         # Re-read under the lock: another run may have finished (or started) since the check above.
         old = read_manifest(out)
-        _refuse_mix(old, fp, options, overwrite, out)
+        _refuse_mix(old, cfg, options, overwrite, out)
         if old is None and not overwrite and any(next((out / ds).glob("part-*.parquet"), None) is not None for ds in DATASETS):
             raise OutputError("holds part files but no manifest.json; refusing to mix with an unknown run. "
                               "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
@@ -239,7 +240,8 @@ def run_map(
             (out / "manifest.json").unlink(missing_ok=True)
         t0 = time.perf_counter()
         manifest = {
-            "status": "running", "fingerprint": fp, "robot": cfg.robot.name, "config": str(cfg.path),
+            "status": "running", "fingerprint": fp, "fingerprint_parts": cfg.fingerprint_parts(),
+            "schema_version": SCHEMA_VERSION, "robot": cfg.robot.name, "config": str(cfg.path),
             "options": options, "grid": {"kind": cfg.grid.kind, "size": cfg.grid.size},
             "version": __version__, "git_commit": git_commit(), "packages": _versions(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -272,9 +274,34 @@ def run_map(
     return summary
 
 
-def _refuse_mix(old: dict | None, fp: str, options: dict, overwrite: bool, out: Path) -> None:
-    if old is not None and (old.get("fingerprint") != fp or old.get("options") != options) and not overwrite:
-        raise OutputError("holds a run of a different config, code version or options; refusing to mix. "
+def run_differences(old: dict, cfg: RunConfig, options: dict) -> list[str]:
+    """What differs between the run recorded in manifest ``old`` and this one, in words."""
+    if old.get("schema_version") != SCHEMA_VERSION:
+        return [f"the output was written with dataset schema {old.get('schema_version', 1)}, this dcmap writes "
+                f"schema {SCHEMA_VERSION} (version {__version__})"]
+    diffs = []
+    new_parts, old_parts = cfg.fingerprint_parts(), old.get("fingerprint_parts") or {}
+    words = {"code": "the compute code", "version": "the dcmap version", "urdf": f"the URDF {cfg.robot.urdf}",
+             "catalog": "the actuator catalogue", "grid_file": "the grid file", "chunk": "the chunk size"}
+    for key in sorted(set(new_parts) | set(old_parts)):
+        if new_parts.get(key) != old_parts.get(key):
+            diffs.append(f"config table [{key[7:]}] of {cfg.path}" if key.startswith("config.") else words.get(key, key))
+    for key in sorted(set(options) | set(old.get("options", {}))):
+        if options.get(key) != old.get("options", {}).get(key):
+            flag = {"actuator_sets": "--actuators", "chunk": "--chunk", "velocity": "--velocity/--no-velocity",
+                    "columns": "--columns"}.get(key, key)
+            diffs.append(f"option {flag} ({old.get('options', {}).get(key)!r} -> {options.get(key)!r})")
+    if not diffs and old.get("fingerprint") != cfg.fingerprint():
+        diffs.append("the run fingerprint")
+    return diffs
+
+
+def _refuse_mix(old: dict | None, cfg: RunConfig, options: dict, overwrite: bool, out: Path) -> None:
+    if old is None or overwrite:
+        return
+    diffs = run_differences(old, cfg, options)
+    if diffs:
+        raise OutputError(f"holds a different run ({'; '.join(diffs)}); refusing to mix. "
                           "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import __version__
+from pipeline import SCHEMA_VERSION, __version__
 from pipeline.model.actuators import ActuatorSet, actuator_from_spec
 from pipeline.model.levels import POINT_FIELDS, Level, PerformancePoint
 from pipeline.errors import ConfigError, InputError
@@ -58,34 +58,60 @@ class RunConfig:
                 return s
         raise ConfigError(f"unknown actuator set {name!r}; known: {', '.join(s.name for s in self.actuator_sets)}", str(self.path), "actuator_sets")
 
-    def fingerprint(self) -> str:
-        """sha256 over the config, the URDF, the catalogue, the grid file, the package version and
-        the package's source code: a resumed run must match it exactly. Computed once per
-        loaded config (every map task stamps it on its parts)."""
-        if "fingerprint" in self._memo:
-            return self._memo["fingerprint"]
-        h = hashlib.sha256()
-        h.update(code_hash().encode())
-        h.update(json.dumps(self.raw, sort_keys=True, default=str).encode())
-        h.update(Path(self.robot.urdf).read_bytes())
+    def fingerprint_parts(self) -> dict[str, str]:
+        """What the map's fingerprint covers, one sha256 (or value) per item, so that a refusal can
+        say *what* differs: the schema and package versions, the compute code
+        (:data:`COMPUTE_SOURCES`), each config table the map uses (:data:`MAP_KEYS`), the URDF, the
+        catalogue, a grid file, and the chunk size. Editing ``[stats]`` or ``[selection]``, the CLI
+        or the viz code does not change it."""
+        if "parts" in self._memo:
+            return self._memo["parts"]
+
+        def sha(b: bytes) -> str:
+            return hashlib.sha256(b).hexdigest()
+
+        parts = {"schema_version": str(SCHEMA_VERSION), "version": __version__, "code": code_hash(),
+                 "chunk": str(self.chunk)}
+        for key in MAP_KEYS:
+            if key in self.raw:
+                parts[f"config.{key}"] = sha(json.dumps(self.raw[key], sort_keys=True, default=str).encode())
+        parts["urdf"] = sha(Path(self.robot.urdf).read_bytes())
         if self.robot.catalog is not None:
-            h.update(Path(self.robot.catalog.path).read_bytes())
+            parts["catalog"] = sha(Path(self.robot.catalog.path).read_bytes())
         if self.grid.kind == "file":
-            h.update(Path(self.grid.path).read_bytes())
-        h.update(__version__.encode())
-        h.update(str(self.chunk).encode())
-        self._memo["fingerprint"] = h.hexdigest()
+            parts["grid_file"] = sha(Path(self.grid.path).read_bytes())
+        self._memo["parts"] = parts
+        return parts
+
+    def fingerprint(self) -> str:
+        """sha256 over :meth:`fingerprint_parts`: a resumed run must match it exactly. Computed
+        once per loaded config (every map task stamps it on its parts)."""
+        if "fingerprint" not in self._memo:
+            text = json.dumps(self.fingerprint_parts(), sort_keys=True)
+            self._memo["fingerprint"] = hashlib.sha256(text.encode()).hexdigest()
         return self._memo["fingerprint"]
+
+
+#: Config tables that the map uses (the fingerprint covers these, not [stats] or [selection]).
+MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity")
+
+#: The compute code the fingerprint covers, relative to ``pipeline/``: the layers that change the
+#: numbers or the columns of a map. The CLI, viz, jobs and the stats code are not covered.
+COMPUTE_SOURCES = ("model", "dce", "datasets/schema.py", "datasets/tables.py", "datasets/plan.py")
 
 
 @functools.lru_cache(maxsize=1)
 def code_hash() -> str:
-    """sha256 of every ``pipeline/**/*.py`` source file: a code change without a version bump
-    still changes the run fingerprint."""
+    """sha256 of the :data:`COMPUTE_SOURCES` (file names and contents): a change to the maths
+    without a version bump still changes the run fingerprint; a refactor of the CLI does not."""
     h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
-    for f in sorted(root.rglob("*.py")):
-        h.update(str(f.relative_to(root)).encode())
+    root = Path(__file__).resolve().parents[1]
+    files = []
+    for src in COMPUTE_SOURCES:
+        p = root / src
+        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
+    for f in files:
+        h.update(f.relative_to(root).as_posix().encode())
         h.update(f.read_bytes())
     return h.hexdigest()
 

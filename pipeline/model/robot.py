@@ -38,9 +38,22 @@ from pipeline.errors import RobotSpecError
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
 TASK_ROWS = {"x": 0, "y": 1, "z": 2, "wx": 3, "wy": 4, "wz": 5}
 
-#: Repository layout: built-in robot specs live in configs/<name>.toml.
-REPO = Path(__file__).resolve().parents[2]
-CONFIGS = REPO / "configs"
+
+
+def data_dir(name: str) -> Path:
+    """The built-in ``configs/`` or ``catalogs/`` folder.
+
+    In an installed package they ship as package data (``pipeline/_data/<name>``, mapped from the
+    repository's top-level folders in ``pyproject.toml``); in a source checkout or an editable
+    install they are the repository's own folders.
+    """
+    pkg = Path(__file__).resolve().parents[1]
+    installed = pkg / "_data" / name
+    return installed if installed.is_dir() else pkg.parent / name
+
+
+#: Built-in robot specs: configs/<name>.toml.
+CONFIGS = data_dir("configs")
 
 
 @dataclass(frozen=True)
@@ -104,6 +117,10 @@ class Robot:
     @property
     def upper(self) -> np.ndarray:
         return np.asarray(self.model.upperPositionLimit, dtype=float)
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+        """(N,) bool: every joint angle of q (N, n) [rad] within the URDF limits (± ``tol`` rad)."""
+        return np.all((q >= self.lower - tol) & (q <= self.upper + tol), axis=1)
 
     def model_for(self, actuators: ActuatorSet) -> pin.Model:
         """The link model with each motor's mass added (seed 001 eq. 7–9).

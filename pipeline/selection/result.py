@@ -3,11 +3,11 @@ reports: JSON with units, the seed 001 Table 3 comparison."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.jsonio import number as _num
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import POINT_FIELDS, PerformancePoint
 from pipeline.selection.problem import UNITS
@@ -58,9 +58,6 @@ class SelectionResult:
         }
 
 
-def _num(x):
-    x = float(x)
-    return x if math.isfinite(x) else ("inf" if x > 0 else ("-inf" if x < 0 else "nan"))
 
 
 def _jsonable(v):

@@ -1,0 +1,30 @@
+"""Commands: validation of finished outputs (verify)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from pipeline.cli.app import app
+
+
+@app.command("verify")
+def verify_cmd(
+    robot: str = typer.Argument(..., help="built-in robot or a path to a .toml (the config is read from the manifest)"),
+    out: Optional[Path] = typer.Option(None, help="output directory (default: outputs/<robot>)"),
+):
+    """Check a finished output directory: parts readable, schema and units as documented, row
+    counts as in the manifest, no duplicate keys, status complete. Exit 0 (ok) or 1 (problems)."""
+    from pipeline.datasets.verify import verify
+
+    problems, info = verify(robot, out)
+    if problems:
+        typer.echo(f"{len(problems)} problem(s) in {out or Path('outputs') / robot}:", err=True)
+        for p in problems:
+            typer.echo(f"  - {' '.join(p.split())}", err=True)
+        sys.exit(1)
+    typer.echo(f"ok: {info['out']}: {info['robot']}, {info['parts']} parts x 2 datasets, {info['rows']} capability rows, "
+               f"schema and units as documented, no duplicate keys, status complete")

@@ -1,0 +1,79 @@
+"""Every intermediate of one configuration as a JSON-ready dict (``python -m pipeline inspect``).
+
+Keys and units (SI): ``q`` rad; ``mass_matrix`` A incl. rotor inertia (kg·m²); ``gravity`` g (N·m,
+joint side); ``jacobian`` J task rows (m/rad, rad/rad); ``transmission`` G; ``op_point`` m;
+``actuators`` (peak_torque N·m, max_speed rad/s, rotor_inertia kg·m², mass kg); ``E``; ``dce``
+(``A``, ``F``, ``G``, ``T``, ``C_v`` N·m/(m/s)², ``C_w`` N·m/(rad/s)², ``speed_torque_v``,
+``speed_torque_w``: lists of rows); ``dcc`` (vertices [[‖v̇‖, ‖ω̇‖], ...], segments with
+``x0 y0 x1 y1 m c actuator bound``); ``acc_lin_max`` m/s², ``acc_ang_max`` rad/s², ``force_max`` N,
+``moment_max`` N·m, ``alpha_pct`` %, ``limiting_*`` (1-based), ``worst_case`` unit vectors,
+``point`` (with ``--point``). The names agree with the ``capability`` table's columns.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.dce.capability import Capability
+from pipeline.jsonio import number as _f
+
+
+def _rows(M: np.ndarray) -> list:
+    return [[_f(v) for v in row] for row in np.atleast_2d(M)]
+
+
+def _vec(v: np.ndarray) -> list:
+    return [_f(x) for x in v]
+
+
+def _act(row: int, n: int) -> int | None:
+    return int(row % n + 1) if row >= 0 else None
+
+
+def inspect_dict(cap: Capability) -> dict:
+    """The JSON document for configuration 0 of ``cap``."""
+    k, n = 0, cap.n
+    d, dce, acc, fc = cap.dynamics, cap.dce, cap.acc, cap.force_curve
+    acts = cap.actuators
+    segs = []
+    for s in range(int(acc.n_segments[k])):
+        row = int(acc.seg_row[k, s])
+        segs.append({"x0": _f(acc.seg_x0[k, s]), "y0": _f(acc.seg_y0[k, s]), "x1": _f(acc.seg_x1[k, s]), "y1": _f(acc.seg_y1[k, s]),
+                     "m": _f(acc.seg_m[k, s]), "c": _f(acc.seg_c[k, s]), "actuator": _act(row, n), "bound": "upper" if row < n else "lower"})
+    nv = int(acc.n_vertices[k])
+    out = {
+        "units": "SI: m, rad, s, kg, N, N*m; torques motor side",
+        "robot": cap.robot.name,
+        "actuator_set": acts.name,
+        "q": _vec(d.q[k]),
+        "mass_matrix": _rows(d.mass_matrix[k]),
+        "gravity": _vec(d.gravity[k]),
+        "jacobian": _rows(d.jacobian[k]),
+        "transmission": _rows(cap.robot.transmission),
+        "op_point": _vec(d.op_point[k]),
+        "actuators": {"names": acts.names, "peak_torque": _vec(acts.peak_torque), "max_speed": _vec(acts.max_speed),
+                      "rotor_inertia": _vec(acts.rotor_inertia), "mass": _vec(acts.mass)},
+        "singular": bool(dce.singular[k]),
+        "cond_j": _f(dce.cond_j[k]),
+        "gravity_feasible": bool(dce.gravity_feasible[k]),
+        "E": _rows(dce.E[k]),
+        "dce": {"A": _rows(dce.A[k]), "F": _rows(dce.F[k]), "G": _vec(dce.G[k]), "T": _vec(dce.T[k]),
+                "C_v": _vec(cap.C_v[k]) if cap.C_v is not None else None, "C_w": _vec(cap.C_w[k]) if cap.C_w is not None else None,
+                "speed_torque_v": _vec(cap.S_v[k]), "speed_torque_w": _vec(cap.S_w[k])},
+        "dcc": {"vertices": [[_f(x), _f(y)] for x, y in acc.vertices[k, :nv]], "segments": segs},
+        "acc_lin_max": _f(acc.x_intercept[k]),
+        "acc_ang_max": _f(acc.y_intercept[k]),
+        "force_max": _f(fc.x_intercept[k]),
+        "moment_max": _f(fc.y_intercept[k]),
+        "alpha_pct": _f(cap.alpha_pct[k]),
+        "limiting_lin": _act(int(acc.x_row[k]), n),
+        "limiting_ang": _act(int(acc.y_row[k]), n),
+        "limiting_force": _act(int(fc.x_row[k]), n),
+        "limiting_moment": _act(int(fc.y_row[k]), n),
+        "worst_case": {name: _vec(v[k]) for name, v in cap.worst.items()},
+    }
+    if cap.points:
+        p, res = cap.points[0], cap.point_results[0]
+        out["point"] = {"values": _vec(p.values), "scale": _f(res.scale[k]), "satisfied": bool(res.satisfied[k]),
+                        "actuator": _act(int(res.row[k]), n), "mixed_bound": p.mixed_velocity}
+    return out

@@ -1,0 +1,112 @@
+"""The datasets' schemas: every column with its Arrow type, SI unit and meaning.
+
+The unit and description of each column travel in the Parquet field metadata (keys ``unit``,
+``description``); the schema metadata carries ``dcmap.version``, ``dcmap.robot``,
+``dcmap.fingerprint`` and ``dcmap.dataset``. The README's tables are generated from here
+(``python -m pipeline schema``), so code, files and documentation agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pyarrow as pa
+
+F64, I32, I64, STR, BOOL = pa.float64(), pa.int32(), pa.int64(), pa.string(), pa.bool_()
+LF64, LI32 = pa.list_(pa.float64()), pa.list_(pa.int32())
+
+
+@dataclass(frozen=True)
+class Column:
+    name: str
+    type: pa.DataType
+    unit: str
+    description: str
+    summary: bool = True  # kept with --columns summary
+
+    def field(self) -> pa.Field:
+        return pa.field(self.name, self.type, metadata={"unit": self.unit, "description": self.description})
+
+
+def capability_columns(n: int, n_linear: int, levels=(), points=()) -> list[Column]:
+    """Columns of ``capability/``: one row per configuration × actuator set."""
+    ang = "rad/s^2" if n > n_linear else "-"
+    cols = [
+        Column("config_id", I64, "-", "row of the configuration grid (0-based)"),
+        Column("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])"),
+        *[Column(f"q{i}", F64, "rad", f"joint {i} angle") for i in range(1, n + 1)],
+        Column("op_x", F64, "m", "operational point, world x"),
+        Column("op_y", F64, "m", "operational point, world y"),
+        Column("op_z", F64, "m", "operational point, world z"),
+        Column("within_limits", BOOL, "-", "every joint angle within the URDF limits"),
+        Column("singular", BOOL, "-", "Jacobian 1-norm condition number >= 1e8 (acceleration quantities are 0)"),
+        Column("cond_j", F64, "-", "1-norm condition number of J in SI units (mixes m and rad: a numerical flag, not a metric)"),
+        Column("gravity_feasible", BOOL, "-", "every row of T > 0: the actuators can hold the arm (else capabilities 0)"),
+        Column("acc_lin_max", F64, "m/s^2", "balanced linear acceleration |v'|_b at rest, angular acceleration 0"),
+        Column("acc_ang_max", F64, ang, "balanced angular acceleration |w'|_b at rest, linear acceleration 0 (null without angular task rows)"),
+        Column("force_max", F64, "N", "balanced force |F| at rest, moment 0"),
+        Column("moment_max", F64, "N*m", "balanced moment |M| at rest, force 0 (null without angular task rows)"),
+        Column("alpha_pct", F64, "%", "actuation efficiency (seed 000 eq. 12): useful / available torque-space volume"),
+        Column("limiting_lin", I32, "-", "actuator (1-based) limiting acc_lin_max"),
+        Column("limiting_lin_bound", STR, "-", "'upper' or 'lower' torque bound hit for acc_lin_max"),
+        Column("limiting_ang", I32, "-", "actuator (1-based) limiting acc_ang_max"),
+        Column("limiting_ang_bound", STR, "-", "'upper' or 'lower' torque bound hit for acc_ang_max"),
+        Column("limiting_force", I32, "-", "actuator (1-based) limiting force_max"),
+        Column("limiting_moment", I32, "-", "actuator (1-based) limiting moment_max"),
+        Column("n_segments", I32, "-", "segments of the DCC at rest"),
+    ]
+    for w, unit in (("worst_acc_lin", "-"), ("worst_acc_ang", "-"), ("worst_force", "-"), ("worst_moment", "-")):
+        for ax in "xyz":
+            cols.append(Column(f"{w}_{ax}", F64, unit, f"{w.replace('_', ' ')} direction (unit vector, world {ax}) saturating the limiting actuator"))
+    for lv in levels:
+        cols.append(Column(f"acc_lin_max_{lv.tag}", F64, "m/s^2", f"|v'|_b at level {lv.tag} (vel_lin m/s, vel_ang rad/s, force N, moment N*m)"))
+        cols.append(Column(f"acc_ang_max_{lv.tag}", F64, ang, f"|w'|_b at level {lv.tag}"))
+        cols.append(Column(f"limiting_lin_{lv.tag}", I32, "-", f"actuator (1-based) limiting |v'|_b at level {lv.tag}"))
+    for p in points:
+        cols.append(Column(f"point_{p.name}_scale", F64, "-", f"performance point {p.name}: largest scale alpha_i meeting the DCE (seed 001 eq. 11); inf if unbounded"))
+        cols.append(Column(f"point_{p.name}_satisfied", BOOL, "-", f"performance point {p.name}: scale >= 1 (seed 001 eq. 12)"))
+        cols.append(Column(f"point_{p.name}_actuator", I32, "-", f"performance point {p.name}: limiting actuator (1-based)"))
+        cols.append(Column(f"point_{p.name}_mixed_bound", BOOL, "-", f"performance point {p.name}: uses the conservative mixed-velocity Coriolis bound"))
+    lists = [
+        Column("dce_A", LF64, "N*m/(m/s^2) | N*m/(rad/s^2)", "A, 2n x 2 row-major: rows |E_v,i|, |E_w,i| (upper rows then lower rows)", False),
+        Column("dce_F", LF64, "N*m/N | N*m/(N*m)", "F, 2n x 2 row-major: rows |calE_F,i|, |calE_M,i|", False),
+        Column("dce_G", LF64, "N*m", "G, 2n: [G^-T g; -G^-T g] (motor side)", False),
+        Column("dce_T", LF64, "N*m", "T, 2n: [Y_bound; Y_bound] - G", False),
+        Column("dce_C_v", LF64, "N*m/(m/s)^2", "C per unit |v|^2 (|w| = 0), 2n (seed 001 A.19-A.20)", False),
+        Column("dce_C_w", LF64, "N*m/(rad/s)^2", "C per unit |w|^2 (|v| = 0), 2n (seed 001 A.21-A.22)", False),
+        Column("speed_torque_v", LF64, "N*m/(m/s)", "torque capacity lost per unit |v| (linear speed-torque curve, worst direction), 2n", False),
+        Column("speed_torque_w", LF64, "N*m/(rad/s)", "torque capacity lost per unit |w|, 2n", False),
+        Column("E", LF64, "N*m/(m/s^2) | N*m/(rad/s^2)", "E = G^-T A J^-1, n x n row-major (linear columns first)", False),
+        Column("dcc_x", LF64, "m/s^2", "DCC vertices at rest, |v'| coordinates, from (0, |w'|_b) to (|v'|_b, 0)", False),
+        Column("dcc_y", LF64, "rad/s^2", "DCC vertices at rest, |w'| coordinates", False),
+        Column("dcc_actuator", LI32, "-", "limiting actuator (1-based) of each DCC segment at rest", False),
+        Column("fcc_x", LF64, "N", "force capability curve vertices, |F| coordinates", False),
+        Column("fcc_y", LF64, "N*m", "force capability curve vertices, |M| coordinates", False),
+    ]
+    return cols + lists
+
+
+def dcc_columns() -> list[Column]:
+    """Columns of ``dcc/``: one row per DCC segment (rest and every level)."""
+    cols = [
+        Column("config_id", I64, "-", "row of the configuration grid"),
+        Column("actuator_set", STR, "-", "actuator set name"),
+        Column("level", STR, "-", "'rest' or the level tag v<m/s>_w<rad/s>_f<N>_m<N*m>"),
+        Column("segment", I32, "-", "segment index along the curve, from the |w'| axis (0) to the |v'| axis"),
+        Column("acc_lin_0", F64, "m/s^2", "segment start, |v'|"),
+        Column("acc_ang_0", F64, "rad/s^2", "segment start, |w'|"),
+        Column("acc_lin_1", F64, "m/s^2", "segment end, |v'|"),
+        Column("acc_ang_1", F64, "rad/s^2", "segment end, |w'|"),
+        Column("slope", F64, "(rad/s^2)/(m/s^2)", "m of the segment's line |w'| = m |v'| + c (-inf: vertical)"),
+        Column("intercept", F64, "rad/s^2", "c of the segment's line (null: vertical)"),
+        Column("actuator", I32, "-", "limiting actuator (1-based)"),
+        Column("bound", STR, "-", "'upper' or 'lower' torque bound"),
+    ]
+    for w in ("dir_acc_lin", "dir_acc_ang"):
+        for ax in "xyz":
+            cols.append(Column(f"{w}_{ax}", F64, "-", f"worst-case {'linear' if 'lin' in w else 'angular'} acceleration direction along the segment (unit, world {ax})"))
+    return cols
+
+
+def arrow_schema(columns: list[Column], metadata: dict[str, str]) -> pa.Schema:
+    return pa.schema([c.field() for c in columns], metadata=metadata)

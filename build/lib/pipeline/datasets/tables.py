@@ -1,0 +1,146 @@
+"""Capability results -> Arrow tables (``capability/`` and ``dcc/`` rows), vectorised."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+from pipeline.dce.capability import Capability, worst_direction
+from pipeline.dce.curve import Curve
+from pipeline.datasets.schema import arrow_schema, capability_columns, dcc_columns
+
+
+def _one_based(row: np.ndarray, n: int) -> pa.Array:
+    return pa.array(np.where(row >= 0, row % n + 1, 0).astype(np.int32), mask=row < 0)
+
+
+def _bound(row: np.ndarray, n: int) -> pa.Array:
+    return pa.array(np.where(row < n, "upper", "lower"), mask=row < 0)
+
+
+def _nullable(x: np.ndarray) -> pa.Array:
+    """NaN means 'not applicable' (no angular task rows): written as null, never as NaN."""
+    return pa.array(x, mask=np.isnan(x))
+
+
+def _fixed_lists(M: np.ndarray) -> pa.Array:
+    N = M.shape[0]
+    flat = np.ascontiguousarray(M.reshape(N, -1))
+    offsets = np.arange(0, flat.size + 1, flat.shape[1], dtype=np.int32)
+    return pa.ListArray.from_arrays(pa.array(offsets), pa.array(flat.ravel()))
+
+
+def _ragged(values: np.ndarray, counts: np.ndarray) -> pa.Array:
+    """(N, K) padded values with per-row counts -> list array of the first counts[i] entries."""
+    K = values.shape[1]
+    keep = np.arange(K)[None, :] < counts[:, None]
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values[keep]))
+
+
+def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray, metadata: dict, summary: bool = False) -> pa.Table:
+    """One row per configuration of ``cap``; columns as :func:`pipeline.datasets.schema.capability_columns`."""
+    n, r = cap.n, cap.robot.n_linear
+    N = len(config_ids)
+    d, acc, fc = cap.dce, cap.acc, cap.force_curve
+    cols: dict[str, pa.Array] = {
+        "config_id": pa.array(config_ids, pa.int64()),
+        "actuator_set": pa.array([cap.actuators.name] * N, pa.string()),
+    }
+    for i in range(n):
+        cols[f"q{i + 1}"] = pa.array(cap.dynamics.q[:, i])
+    for i, ax in enumerate("xyz"):
+        cols[f"op_{ax}"] = pa.array(cap.dynamics.op_point[:, i])
+    cols["within_limits"] = pa.array(within)
+    cols["singular"] = pa.array(d.singular)
+    cols["cond_j"] = pa.array(np.where(np.isfinite(d.cond_j), d.cond_j, np.finfo(float).max))
+    cols["gravity_feasible"] = pa.array(d.gravity_feasible)
+    cols["acc_lin_max"] = _nullable(acc.x_intercept)
+    cols["acc_ang_max"] = _nullable(acc.y_intercept)
+    cols["force_max"] = _nullable(fc.x_intercept)
+    cols["moment_max"] = _nullable(fc.y_intercept)
+    cols["alpha_pct"] = pa.array(cap.alpha_pct)
+    cols["limiting_lin"] = _one_based(acc.x_row, n)
+    cols["limiting_lin_bound"] = _bound(acc.x_row, n)
+    cols["limiting_ang"] = _one_based(acc.y_row, n)
+    cols["limiting_ang_bound"] = _bound(acc.y_row, n)
+    cols["limiting_force"] = _one_based(fc.x_row, n)
+    cols["limiting_moment"] = _one_based(fc.y_row, n)
+    cols["n_segments"] = pa.array(acc.n_segments.astype(np.int32))
+    for w, vec in cap.worst.items():
+        for i, ax in enumerate("xyz"):
+            cols[f"{w}_{ax}"] = pa.array(vec[:, i])
+    for lv, c in zip(cap.levels, cap.level_curves):
+        cols[f"acc_lin_max_{lv.tag}"] = _nullable(c.x_intercept)
+        cols[f"acc_ang_max_{lv.tag}"] = _nullable(c.y_intercept)
+        cols[f"limiting_lin_{lv.tag}"] = _one_based(c.x_row, n)
+    for p, res in zip(cap.points, cap.point_results):
+        cols[f"point_{p.name}_scale"] = pa.array(res.scale)
+        cols[f"point_{p.name}_satisfied"] = pa.array(res.satisfied)
+        cols[f"point_{p.name}_actuator"] = _one_based(res.row, n)
+        cols[f"point_{p.name}_mixed_bound"] = pa.array(np.full(N, p.mixed_velocity))
+    specs = capability_columns(n, r, cap.levels, cap.points)
+    if not summary:
+        zeros = np.zeros((N, 2 * n))
+        cols["dce_A"] = _fixed_lists(d.A)
+        cols["dce_F"] = _fixed_lists(d.F)
+        cols["dce_G"] = _fixed_lists(d.G)
+        cols["dce_T"] = _fixed_lists(d.T)
+        cols["dce_C_v"] = _fixed_lists(cap.C_v if cap.C_v is not None else zeros)
+        cols["dce_C_w"] = _fixed_lists(cap.C_w if cap.C_w is not None else zeros)
+        cols["speed_torque_v"] = _fixed_lists(cap.S_v)
+        cols["speed_torque_w"] = _fixed_lists(cap.S_w)
+        cols["E"] = _fixed_lists(d.E)
+        nv = np.where(np.isnan(acc.vertices[..., 0]), 0, 1).sum(axis=1)
+        cols["dcc_x"] = _ragged(acc.vertices[..., 0], nv)
+        cols["dcc_y"] = _ragged(np.nan_to_num(acc.vertices[..., 1], nan=0.0), nv)
+        cols["dcc_actuator"] = _ragged((acc.seg_actuator + 1).astype(np.int32), acc.n_segments)
+        fv = np.where(np.isnan(fc.vertices[..., 0]), 0, 1).sum(axis=1)
+        cols["fcc_x"] = _ragged(fc.vertices[..., 0], fv)
+        cols["fcc_y"] = _ragged(np.nan_to_num(fc.vertices[..., 1], nan=0.0), fv)
+    else:
+        specs = [c for c in specs if c.summary]
+    schema = arrow_schema(specs, metadata)
+    return pa.table([cols[c.name] for c in specs], schema=schema)
+
+
+def dcc_table(cap: Capability, config_ids: np.ndarray, metadata: dict) -> pa.Table:
+    """One row per DCC segment, at rest and at every level of ``cap``."""
+    parts = [_segments(cap, cap.acc, "rest", config_ids)]
+    parts += [_segments(cap, c, lv.tag, config_ids) for lv, c in zip(cap.levels, cap.level_curves)]
+    specs = dcc_columns()
+    cols = {c.name: pa.concat_arrays([p[c.name] for p in parts]) for c in specs}
+    return pa.table([cols[c.name] for c in specs], schema=arrow_schema(specs, metadata))
+
+
+def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray) -> dict[str, pa.Array]:
+
+    n, r = cap.n, cap.robot.n_linear
+    valid = curve.seg_row >= 0
+    cfg, seg = np.nonzero(valid)
+    row = curve.seg_row[valid]
+    E = cap.dce.E[cfg]
+    lin_rows = [k for k in cap.robot.task_rows if k < 3]
+    ang_rows = [k for k in cap.robot.task_rows if k >= 3]
+    dv = worst_direction(E, row, slice(0, r), lin_rows)
+    dw = worst_direction(E, row, slice(r, n), ang_rows)
+    m = curve.seg_m[valid]
+    c = curve.seg_c[valid]
+    out = {
+        "config_id": pa.array(config_ids[cfg], pa.int64()),
+        "actuator_set": pa.array([cap.actuators.name] * len(cfg), pa.string()),
+        "level": pa.array([level] * len(cfg), pa.string()),
+        "segment": pa.array(seg.astype(np.int32)),
+        "acc_lin_0": pa.array(curve.seg_x0[valid]),
+        "acc_ang_0": pa.array(curve.seg_y0[valid]),
+        "acc_lin_1": pa.array(curve.seg_x1[valid]),
+        "acc_ang_1": pa.array(curve.seg_y1[valid]),
+        "slope": pa.array(m),
+        "intercept": pa.array(c, mask=np.isnan(c)),
+        "actuator": pa.array((row % n + 1).astype(np.int32)),
+        "bound": pa.array(np.where(row < n, "upper", "lower")),
+    }
+    for name, vec in (("dir_acc_lin", dv), ("dir_acc_ang", dw)):
+        for i, ax in enumerate("xyz"):
+            out[f"{name}_{ax}"] = pa.array(vec[:, i])
+    return out

@@ -1,0 +1,185 @@
+"""Validation on read of a finished output directory (``python -m pipeline verify ROBOT``).
+
+Checks, from ``manifest.json`` and the config it names:
+
+- the manifest is readable and its status is ``complete``; the config still has the manifest's
+  fingerprint (config, URDF, catalogue and code version unchanged);
+- every expected part (one per actuator set × chunk, :func:`pipeline.datasets.plan.plan`) exists in
+  ``capability/`` and ``dcc/``, is readable Parquet and carries the run's fingerprint; no
+  unexpected part files;
+- each part's schema equals the documented one (:func:`pipeline.datasets.schema.capability_columns` /
+  :func:`~pipeline.datasets.schema.dcc_columns`): names, Arrow types and the ``unit`` field metadata;
+- capability row counts per part and in total match the plan and ``manifest["rows"]``; no
+  duplicate ``(config_id, actuator_set)`` key; config ids of a part are its chunk's ids;
+- no NaN in a float column of ``capability`` (not-applicable values are null, never NaN);
+- dcc rows refer to config ids of their own chunk.
+
+:func:`verify` returns the list of problems (empty: the directory is good).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from pipeline.errors import DcmapError, OutputError
+from pipeline.datasets.storage import DATASETS, TEMP_GLOB, default_out, part_name, part_problem, read_manifest
+
+MAX_LISTED = 20  # problems of one kind listed before "... and N more"
+
+
+def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
+    want = [(c.name, c.type, c.unit) for c in columns]
+    got = [(f.name, f.type, (f.metadata or {}).get(b"unit", b"").decode(errors="replace")) for f in schema]
+    if want == got:
+        return []
+    wn, gn = [w[0] for w in want], [g[0] for g in got]
+    if wn != gn:
+        missing = [n for n in wn if n not in gn]
+        extra = [n for n in gn if n not in wn]
+        if missing or extra:
+            return [f"{where}: columns differ from the documented schema (missing {missing[:5]}, unexpected {extra[:5]})"]
+        return [f"{where}: columns are not in the documented order"]
+    out = []
+    for (n, wt, wu), (_, gt, gu) in zip(want, got):
+        if wt != gt:
+            out.append(f"{where}: column {n} has type {gt}, documented {wt}")
+        elif wu != gu:
+            out.append(f"{where}: column {n} has unit {gu!r}, documented {wu!r}")
+    return out
+
+
+def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
+    """Problems of the output directory of ``robot`` (``outputs/<robot>`` or ``out``), and a
+    summary dict (rows, parts) for the ok line. Raises :class:`OutputError` when ``out`` is not a
+    directory at all (bad input, exit 2)."""
+    from pipeline.model.config import load_config
+    from pipeline.datasets.plan import plan
+    from pipeline.datasets.schema import capability_columns, dcc_columns
+
+    out = Path(out) if out else default_out(robot)
+    if not out.is_dir():
+        raise OutputError("no such output directory; run `python -m pipeline map ROBOT` first", str(out), "--out")
+    problems: list[str] = []
+    try:
+        man = read_manifest(out)
+    except OutputError as exc:
+        return [str(exc)], {}
+    if man is None:
+        return [f"{out}: no manifest.json (not a map output, or the run never started)"], {}
+    if man.get("status") != "complete":
+        problems.append(f"{out}/manifest.json: status is {man.get('status')!r}, not 'complete' (interrupted run: re-run map to resume)")
+    if (out / ".lock").exists():
+        problems.append(f"{out}/.lock: present (a map run is going on, or was killed: re-run map to finish)")
+    opts = man.get("options") or {}
+    try:
+        cfg = load_config(man.get("robot") or robot, man.get("config") or None)
+    except DcmapError as exc:
+        return problems + [f"cannot load the run's config: {' '.join(str(exc).split())}"], {}
+    fp = man.get("fingerprint")
+    if cfg.fingerprint() != fp:
+        problems.append(f"{cfg.path}: config, URDF, catalogue or code version changed since the map (fingerprint differs)")
+        fp_check = None  # do not flag every part for the same reason
+    else:
+        fp_check = fp
+    sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
+    chunk = opts.get("chunk") or cfg.chunk
+    summary_cols = opts.get("columns") == "summary"
+    cap_cols = capability_columns(cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points)
+    if summary_cols:
+        cap_cols = [c for c in cap_cols if c.summary]
+    float_cols = [c.name for c in cap_cols if c.type == pa.float64()]
+    try:
+        tasks = plan(cfg, sets, chunk)
+    except DcmapError as exc:
+        return problems + [' '.join(str(exc).split())], {}
+    expected_rows = (man.get("rows") or {}).get("capability")
+    planned_rows = sum(t.stop - t.start for t in tasks)
+    if expected_rows is not None and expected_rows != planned_rows:
+        problems.append(f"manifest rows.capability = {expected_rows}, but the grid × actuator sets has {planned_rows}")
+
+    kinds: dict[str, list[str]] = {}
+
+    def add(kind: str, msg: str) -> None:
+        kinds.setdefault(kind, []).append(msg)
+
+    names = {part_name(t.actuator_set, t.chunk) for t in tasks}
+    for ds in DATASETS:
+        folder = out / ds
+        if not folder.is_dir():
+            add("missing", f"{folder}: dataset folder missing")
+            continue
+        for p in sorted(folder.glob("part-*.parquet")):
+            if p.name not in names:
+                add("unexpected", f"{p}: part file not in the run's plan")
+        for p in sorted(folder.glob(TEMP_GLOB)):
+            add("temp", f"{p}: leftover temporary file (removed by the next map run)")
+
+    dcc_cols = dcc_columns()
+
+    def read_part(path: Path, rows: int | None, fp: str | None, columns):
+        """The part's table if it is complete and readable (schema problems are recorded), else None."""
+        why = part_problem(path, rows, fp)
+        if why is not None:
+            add("part", f"{path}: {why}")
+            return None
+        try:
+            table = pq.read_table(path)
+        except Exception as exc:
+            add("part", f"{path}: unreadable ({type(exc).__name__})")
+            return None
+        for msg in _schema_problems(table.schema, columns, str(path)):
+            add("schema", msg)
+        return table
+
+    total = 0
+    ids_by_set: dict[str, list[np.ndarray]] = {s: [] for s in sets}
+    for t in tasks:
+        name = part_name(t.actuator_set, t.chunk)
+        rows = t.stop - t.start
+        cap_p, dcc_p = out / "capability" / name, out / "dcc" / name
+        tab = read_part(cap_p, rows, fp_check, cap_cols)
+        if tab is None:
+            continue
+        total += tab.num_rows
+        if "config_id" in tab.column_names and "actuator_set" in tab.column_names:
+            ids = tab.column("config_id").to_numpy(zero_copy_only=False)
+            sset = set(tab.column("actuator_set").to_pylist())
+            if sset != {t.actuator_set}:
+                add("keys", f"{cap_p}: actuator_set values {sorted(map(str, sset))}, expected {t.actuator_set!r}")
+            if not np.array_equal(np.sort(ids), np.arange(t.start, t.stop)):
+                add("keys", f"{cap_p}: config ids are not exactly {t.start}..{t.stop - 1}")
+            ids_by_set.setdefault(t.actuator_set, []).append(ids)
+        for c in float_cols:
+            if c in tab.column_names:
+                nan = int(pc.sum(pc.is_nan(tab.column(c))).as_py() or 0)
+                if nan:
+                    add("nan", f"{cap_p}: {nan} NaN value(s) in column {c} (not-applicable values must be null)")
+        # dcc part
+        dtab = read_part(dcc_p, None, fp_check, dcc_cols)
+        if dtab is None:
+            continue
+        if "config_id" in dtab.column_names and dtab.num_rows:
+            dids = dtab.column("config_id").to_numpy(zero_copy_only=False)
+            if dids.min() < t.start or dids.max() >= t.stop:
+                add("keys", f"{dcc_p}: config ids outside its chunk {t.start}..{t.stop - 1}")
+        del tab, dtab
+
+    for s, arrs in ids_by_set.items():
+        if arrs:
+            allids = np.concatenate(arrs)
+            dup = allids.size - np.unique(allids).size
+            if dup:
+                add("keys", f"capability: {dup} duplicate (config_id, actuator_set) key(s) for actuator set {s!r}")
+    if expected_rows is not None and total != expected_rows and not kinds.get("part"):
+        problems.append(f"capability: {total} rows, manifest says {expected_rows}")
+
+    for msgs in kinds.values():
+        problems += msgs[:MAX_LISTED]
+        if len(msgs) > MAX_LISTED:
+            problems.append(f"... and {len(msgs) - MAX_LISTED} more like the above")
+    return problems, {"rows": total, "parts": len(tasks), "out": str(out), "robot": cfg.robot.name}

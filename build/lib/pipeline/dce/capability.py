@@ -1,0 +1,148 @@
+"""One configuration batch, one actuator set: everything the DCE say, in one result.
+
+:func:`evaluate` composes the layers (dynamics → dce → velocity → dcc → efficiency → points)
+for q of shape (N, n). Units are SI throughout; the fields of :class:`Capability` say theirs.
+
+Degenerate physics is flagged, never raised: where J is singular (``singular``) the
+acceleration quantities are 0 (no balanced acceleration exists), α = 0, and E/𝔸/ℂ are zeros;
+force capability needs no J⁻¹ and stays meaningful. Where gravity exceeds an actuator
+(``gravity_feasible`` False: some 𝕋 row ≤ 0), every capability is 0 and α = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.dce import dynamics as dyn
+from pipeline.model.actuators import ActuatorSet
+from pipeline.dce.curve import Curve, capability_curve
+from pipeline.dce.matrices import DCE, dce_matrices
+from pipeline.dce.efficiency import actuation_efficiency
+from pipeline.dce.points import PointResult, point_scale
+from pipeline.model.levels import Level, PerformancePoint
+from pipeline.model.robot import Robot
+from pipeline.dce.velocity import coriolis_bound, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
+
+@dataclass(frozen=True)
+class Capability:
+    """Results for N configurations and one actuator set (n actuators, r linear task dims).
+
+    Curves: ``acc`` is the DCC (x = ‖v̇‖ m/s², y = ‖ω̇‖ rad/s²) at zero velocity and force;
+    ``force_curve`` the force capability curve (x = ‖𝓕‖ N, y = ‖𝓜‖ N·m) at rest; ``level_curves``
+    the DCC at each requested :class:`Level`. Worst-case directions are unit 3-vectors in the
+    world frame (zero where not applicable).
+    """
+
+    robot: Robot
+    actuators: ActuatorSet
+    dynamics: dyn.Dynamics
+    dce: DCE
+    acc: Curve
+    force_curve: Curve
+    alpha_pct: np.ndarray  # (N,) percent
+    C_v: np.ndarray | None  # (N, 2n) N·m/(m/s)², None unless velocity terms were computed
+    C_w: np.ndarray | None  # (N, 2n) N·m/(rad/s)²
+    S_v: np.ndarray  # (N, 2n) N·m/(m/s)
+    S_w: np.ndarray  # (N, 2n) N·m/(rad/s)
+    H: np.ndarray | None  # (N, n, n, n)
+    levels: tuple[Level, ...] = ()
+    level_curves: tuple[Curve, ...] = ()
+    points: tuple[PerformancePoint, ...] = ()
+    point_results: tuple[PointResult, ...] = ()
+    worst: dict = field(default_factory=dict)  # name -> (N, 3)
+
+    @property
+    def n(self) -> int:
+        return self.dce.n
+
+
+def _embed(vectors: np.ndarray, rows: list[int]) -> np.ndarray:
+    """Task-space vectors (N, k) over the given spatial rows (0..2 or 3..5) -> world 3-vectors."""
+    out = np.zeros((vectors.shape[0], 3))
+    for col, row in enumerate(rows):
+        out[:, row % 3] = vectors[:, col]
+    return out
+
+
+def worst_direction(M: np.ndarray, row: np.ndarray, cols: slice, spatial_rows: list[int]) -> np.ndarray:
+    """The unit direction that saturates limiting row ``row`` (N,) of a DCE row block.
+
+    Actuator i = row mod n pushes its upper bound (row < n) hardest along +M_i,cols and its lower
+    bound along −M_i,cols (seed 001 Fig. 4). Returns (N, 3), world frame; zeros where row < 0."""
+    N, n, _ = M.shape
+    valid = row >= 0
+    act = np.where(valid, row % n, 0)
+    vec = M[np.arange(N), act][:, cols]
+    norm = np.linalg.norm(vec, axis=1, keepdims=True)
+    sign = np.where(row < n, 1.0, -1.0)[:, None]
+    unit = np.divide(vec, norm, out=np.zeros_like(vec), where=norm > 0) * sign
+    unit[~valid] = 0.0
+    return _embed(unit, spatial_rows)
+
+
+def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level) -> np.ndarray:
+    """𝕋 minus the force, speed–torque and Coriolis terms of a level, (N, 2n) N·m (eq. 3)."""
+    t = cap_T - F[..., 0] * level.force - F[..., 1] * level.moment
+    t = t - S_v * level.vel_lin - S_w * level.vel_ang
+    if level.vel_lin or level.vel_ang:
+        t = t - coriolis_bound(H, r, level.vel_lin, level.vel_ang)
+    return t
+
+
+def evaluate(
+    robot: Robot,
+    q: np.ndarray,
+    actuators: ActuatorSet | None = None,
+    *,
+    velocity: bool = True,
+    levels: tuple[Level, ...] = (),
+    points: tuple[PerformancePoint, ...] = (),
+) -> Capability:
+    """Evaluate the DCE for configurations q (N, n) [rad] and one actuator set."""
+    actuators = actuators or robot.actuators
+    needs_velocity = velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
+    d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
+    r, n = robot.n_linear, robot.n
+    dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
+    sing = dce.singular
+    # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
+    # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
+    # null where the arm has no angular rows), like every other degenerate row.
+    A = np.where(sing[:, None, None], [1.0, 1.0 if n > r else 0.0], dce.A)
+
+    def acc_curve(t: np.ndarray) -> Curve:
+        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t))
+
+    acc = acc_curve(dce.T)
+    force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
+    alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
+    S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
+    H = C_v = C_w = None
+    if needs_velocity:
+        H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
+        C_v, C_w = coriolis_per_unit(H, r)
+    level_curves = []
+    for lv in levels:
+        t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv)
+        level_curves.append(acc_curve(t))
+    results = []
+    for p in points:
+        vd, wd, f, m, v, w = p.values
+        lin = dce.A[..., 0] * vd + dce.A[..., 1] * wd + dce.F[..., 0] * f + dce.F[..., 1] * m + S_v * v + S_w * w
+        quad = coriolis_bound(H, r, v, w) if (v or w) else np.zeros_like(lin)
+        res = point_scale(lin, quad, dce.T)
+        if vd or wd or v or w:  # needs J⁻¹: no capability at a singular configuration
+            res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))
+        results.append(res)
+    lin_rows = [k for k in robot.task_rows if k < 3]
+    ang_rows = [k for k in robot.task_rows if k >= 3]
+    worst = {
+        "worst_acc_lin": worst_direction(dce.E, acc.x_row, slice(0, r), lin_rows),
+        "worst_acc_ang": worst_direction(dce.E, acc.y_row, slice(r, n), ang_rows),
+        "worst_force": worst_direction(dce.calE, force_curve.x_row, slice(0, r), lin_rows),
+        "worst_moment": worst_direction(dce.calE, force_curve.y_row, slice(r, n), ang_rows),
+    }
+    return Capability(robot, actuators, d, dce, acc, force_curve, alpha, C_v, C_w, S_v, S_w, H,
+                      tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst)

@@ -1,0 +1,122 @@
+"""The DCE matrices 𝔸, 𝔽, 𝔾, 𝕋 (seed 001 eq. 3–4, A.8–A.16; seed 000 eq. 4–5, 10–11).
+
+From Υ = Gᵀ⁻¹ Γ and the operational-space equations of motion (seed 001 A.1–A.7) the actuator
+torques are (A.8)
+
+    Υ = E_v v̇ + E_ω ω̇ + ℰ_F 𝓕 + ℰ_M 𝓜 + h + G⁻ᵀ g,
+    E = [E_v E_ω] = J_aᵀ Λ = G⁻ᵀ A J⁻¹       (A.9, non-redundant arm: Λ = J⁻ᵀ A J⁻¹)
+    ℰ = [ℰ_F ℰ_M] = J_aᵀ = G⁻ᵀ Jᵀ             (A.10)
+
+with the r linear task columns first. Requiring −Υ_bound ≤ Υ ≤ Υ_bound for *every* direction of
+v̇, ω̇, 𝓕, 𝓜 of given magnitudes gives, row by row (the maximum of a row·u over unit u is the
+row's norm), the 2n inequalities (3):
+
+    𝔸 [‖v̇‖, ‖ω̇‖]ᵀ + 𝔽 [‖𝓕‖, ‖𝓜‖]ᵀ (+ velocity terms) ≤ 𝕋 = [Υ_bound; Υ_bound] − 𝔾,
+    𝔸_i = 𝔸_{i+n} = (‖E_v,i‖, ‖E_ω,i‖)       (A.14)
+    𝔽_i = 𝔽_{i+n} = (‖ℰ_F,i‖, ‖ℰ_M,i‖)       (A.15)
+    𝔾 = [G⁻ᵀ g; −G⁻ᵀ g]                      (A.16)
+
+Rows i < n are the upper torque bounds of actuator i, rows n + i the lower ones. Units: E in
+N·m per (m/s²) (linear columns) and N·m per (rad/s²) (angular columns), ℰ in N·m/N and N·m/(N·m),
+𝔾 and 𝕋 in N·m (motor side).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: J is flagged singular when its 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (SI units) reaches this.
+SINGULAR_COND = 1e8
+
+
+@dataclass(frozen=True)
+class DCE:
+    """The DCE of a batch. Shapes: N configurations, n actuators, r linear task dims."""
+
+    E: np.ndarray  # (N, n, n); zeros where singular
+    calE: np.ndarray  # (N, n, n), ℰ = J_aᵀ
+    A: np.ndarray  # (N, 2n, 2) 𝔸
+    F: np.ndarray  # (N, 2n, 2) 𝔽
+    G: np.ndarray  # (N, 2n) 𝔾
+    T: np.ndarray  # (N, 2n) 𝕋
+    J_inv: np.ndarray  # (N, n, n); zeros where singular
+    cond_j: np.ndarray  # (N,) 1-norm condition number of J, SI units (inf where exactly singular)
+    singular: np.ndarray  # (N,) bool
+    n_linear: int
+
+    @property
+    def n(self) -> int:
+        return self.E.shape[1]
+
+    @property
+    def gravity_feasible(self) -> np.ndarray:
+        """(N,) True where every row of 𝕋 is > 0: the arm can hold itself (and its payload)."""
+        return np.all(self.T > 0, axis=1)
+
+    @property
+    def det_E(self) -> np.ndarray:
+        """(N,) |det E|, the volume scale from task accelerations to torques."""
+        return np.abs(np.linalg.det(self.E))
+
+
+def row_norms(M: np.ndarray, r: int) -> np.ndarray:
+    """(N, n, n) -> (N, 2n, 2): Euclidean norms of each row's first r and last n − r entries,
+    stacked twice (upper and lower rows), eq. A.14–A.15."""
+    lin = np.linalg.norm(M[:, :, :r], axis=2)
+    ang = np.linalg.norm(M[:, :, r:], axis=2)
+    pair = np.stack([lin, ang], axis=2)
+    return np.concatenate([pair, pair], axis=1)
+
+
+def _inverse_and_condition(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """J⁻¹ and the 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (inf where J is exactly singular).
+
+    numpy's batched inverse fails for the whole batch if one matrix is exactly singular; those
+    (rare) batches are redone matrix by matrix."""
+    try:
+        J_inv = np.linalg.inv(J)
+    except np.linalg.LinAlgError:
+        J_inv = np.empty_like(J)
+        for k, Jk in enumerate(J):
+            try:
+                J_inv[k] = np.linalg.inv(Jk)
+            except np.linalg.LinAlgError:
+                J_inv[k] = np.inf
+    with np.errstate(invalid="ignore", over="ignore"):
+        cond = np.abs(J).sum(axis=1).max(axis=1) * np.abs(J_inv).sum(axis=1).max(axis=1)
+    cond = np.where(np.isfinite(cond), cond, np.inf)
+    return J_inv, cond
+
+
+def dce_matrices(
+    mass_matrix: np.ndarray,
+    gravity: np.ndarray,
+    jacobian: np.ndarray,
+    transmission: np.ndarray,
+    peak_torque: np.ndarray,
+    n_linear: int,
+    singular_cond: float = SINGULAR_COND,
+) -> DCE:
+    """𝔸, 𝔽, 𝔾, 𝕋 for a batch.
+
+    Args:
+        mass_matrix: A, (N, n, n), rotor inertia included.
+        gravity: g, (N, n) joint torques [N·m].
+        jacobian: J, (N, n, n) task rows, world frame.
+        transmission: G, (n, n).
+        peak_torque: Υ_bound, (n,) [N·m].
+        n_linear: r.
+    """
+    N, n, _ = jacobian.shape
+    J_inv, cond = _inverse_and_condition(jacobian)
+    singular = ~(cond < singular_cond)
+    J_inv[singular] = 0.0
+    G_inv_T = np.linalg.inv(transmission).T
+    E = G_inv_T @ mass_matrix @ J_inv
+    calE = G_inv_T @ np.swapaxes(jacobian, 1, 2)
+    g_act = gravity @ G_inv_T.T  # G⁻ᵀ g per row
+    Gdce = np.concatenate([g_act, -g_act], axis=1)
+    T = np.concatenate([peak_torque, peak_torque])[None, :] - Gdce
+    return DCE(E, calE, row_norms(E, n_linear), row_norms(calE, n_linear), Gdce, T, J_inv, cond, singular, n_linear)

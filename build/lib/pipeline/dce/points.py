@@ -1,0 +1,76 @@
+"""Performance-point scales (seed 001 eqs. 5, 10–12).
+
+A performance point p = (‖v̇‖, ‖ω̇‖, ‖F‖, ‖M‖, ‖v‖, ‖ω‖) (eq. 5; m/s², rad/s², N, N·m, m/s,
+rad/s) is scaled by α (eq. 10). Substituted in the DCE, row k reads
+
+    α lin_k + α² quad_k <= t_k,
+    lin_k  = 𝔸_k (‖v̇‖, ‖ω̇‖) + 𝔽_k (‖F‖, ‖M‖) + 𝕊_k (‖v‖, ‖ω‖),
+    quad_k = ℂ_k (‖v‖², ‖ω‖²),
+
+with t_k the gravity-shifted margin (N·m). ℂ_k is the Coriolis/centrifugal bound and may be
+negative. 𝕊_k is the speed–torque loss per unit speed: it is linear in speed, hence scaled by α
+and not by α². This departs on purpose from eq. (11), which puts every velocity term in the α²
+term. The point is satisfied when the smallest positive root is >= 1 (eq. 12).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PointResult:
+    """Scales of one performance point over a batch of N configurations."""
+
+    scale: np.ndarray  # (N,) largest α >= 0 with every row holding on [0, α]; inf if none binds
+    satisfied: np.ndarray  # (N,) bool, scale >= 1 (eq. 12)
+    row: np.ndarray  # (N,) int limiting row (0..2n−1); -1 where scale is inf or infeasible
+
+
+def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult:
+    """Smallest positive root over rows of quad_k α² + lin_k α − t_k = 0 (seed 001 eq. 11–12).
+
+    With t_k > 0 the row holds at α = 0. Writing h = 2 √(|quad| t) (so that the discriminant is
+    lin² ± h²), the first crossing is, without cancellation:
+
+    - lin > 0, quad >= 0:      α = 2 t / (lin + hypot(lin, h))   (→ t / lin as quad → 0);
+    - lin > 0, quad < 0, lin > h:  α = 2 t / (lin + √((lin − h)(lin + h)))   (smaller root);
+    - lin > 0, quad < 0, lin <= h: never binds (the concave parabola stays <= t; touching
+      at one α, lin = h, counts as holding);
+    - lin <= 0, quad > 0:      α = (−lin + hypot(lin, h)) / (2 quad);
+    - lin <= 0, quad <= 0:     never binds.
+
+    Args:
+        lin: (N, 2n) coefficients of α, N·m.
+        quad: (N, 2n) coefficients of α², N·m.
+        t: (N, 2n) gravity-shifted margins, N·m.
+
+    Returns:
+        scale 0 and row -1 where some t_k <= 0 (or any input is non-finite); +inf and row -1
+        where no row ever binds; ties go to the lowest row index.
+    """
+    lin, quad, t = (np.asarray(v, dtype=float) for v in (lin, quad, t))
+    if lin.ndim != 2 or lin.shape != quad.shape or lin.shape != t.shape:
+        raise ValueError(f"lin, quad, t must share a shape (N, 2n), got {lin.shape}, {quad.shape}, {t.shape}")
+    finite = np.all(np.isfinite(lin) & np.isfinite(quad) & np.isfinite(t), axis=1)
+    feasible = finite & np.all(t > 0, axis=1)
+    tt = np.where(feasible[:, None], t, 1.0)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        h = 2.0 * np.sqrt(np.abs(quad)) * np.sqrt(tt)
+        hyp = np.hypot(lin, h)
+        up = 2.0 * tt / (lin + hyp)
+        down = 2.0 * tt / (lin + np.sqrt(lin - h) * np.sqrt(lin + h))
+        rising = (-lin + hyp) / (2.0 * quad)
+        alpha = np.where(
+            lin > 0,
+            np.where(quad >= 0, up, np.where(lin > h, down, np.inf)),
+            np.where(quad > 0, rising, np.inf),
+        )
+    alpha = np.where(feasible[:, None], alpha, np.inf)
+    row = np.argmin(alpha, axis=1) if alpha.shape[1] else np.zeros(alpha.shape[0], dtype=int)
+    scale = np.min(alpha, axis=1, initial=np.inf)
+    scale = np.where(feasible, scale, 0.0)
+    row = np.where(feasible & np.isfinite(scale), row, -1)
+    return PointResult(scale=scale, satisfied=scale >= 1.0, row=row)

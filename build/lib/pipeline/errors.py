@@ -1,0 +1,61 @@
+"""Domain exceptions, in one place.
+
+Every error a user can cause by bad input is an :class:`InputError`: the CLI turns it into one
+line on stderr (``error: <file>: <key>: <what was expected>``) and exit code 2, before anything is
+written. Degenerate *physics* (a singular Jacobian, gravity beyond the actuators) is never an
+exception: it is a flagged row in the results.
+"""
+
+from __future__ import annotations
+
+
+class DcmapError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class InputError(DcmapError):
+    """Bad user input: a file, key or value that is not what was expected.
+
+    Args:
+        message: what was expected, in plain words.
+        source: the file (or CLI option) the bad value came from.
+        key: the key inside that file (dotted path), if any.
+    """
+
+    exit_code = 2
+
+    def __init__(self, message: str, source: str | None = None, key: str | None = None):
+        self.message = message
+        self.source = source
+        self.key = key
+        super().__init__(self.one_line())
+
+    def one_line(self) -> str:
+        parts = [p for p in (self.source, self.key) if p]
+        prefix = ": ".join(parts)
+        text = f"{prefix}: {self.message}" if prefix else self.message
+        return " ".join(text.split())
+
+
+class RobotSpecError(InputError):
+    """A robot spec (TOML/URDF) that cannot describe a non-redundant actuated arm."""
+
+
+class CatalogError(InputError):
+    """An actuator catalogue that is malformed, non-positive, duplicated or non-monotonic."""
+
+
+class ConfigError(InputError):
+    """A run configuration (grid, actuator sets, levels, points) that is malformed."""
+
+
+class OutputError(InputError):
+    """An output directory that cannot be written, is locked, or holds an incompatible run."""
+
+
+class QueryError(InputError):
+    """An SQL query that Polars cannot run on the datasets."""
+
+
+class SelectionError(DcmapError):
+    """Actuator selection that cannot meet the performance points with the given catalogue."""

@@ -1,0 +1,155 @@
+"""Mergeable per-ray statistics: weighted moments (Chan's update), min/max with ids, log-histograms for quantiles."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.hypersurface.settings import HIST_BINS, HIST_HI, HIST_LO
+
+
+# ---------------------------------------------------------------------------------------------
+# Mergeable partial statistics
+
+
+@dataclass
+class Partial:
+    """Per-ray partial statistics of one actuator set (all arrays (R,) unless said)."""
+
+    n: int  # configurations included (weight > 0)
+    excluded: int  # singular configurations excluded
+    W: np.ndarray  # weight sum over finite distances
+    mean: np.ndarray  # weighted mean over finite distances
+    M2: np.ndarray  # Σ w (s − mean)² over finite distances
+    W_inf: np.ndarray  # weight of unbounded (+inf) distances
+    n_inf: np.ndarray  # count of unbounded distances
+    min: np.ndarray
+    max: np.ndarray
+    argmin: np.ndarray  # config_id of the minimum (-1 if none)
+    argmax: np.ndarray
+    hist: np.ndarray  # (R, HIST_BINS + 2) weights
+
+    @staticmethod
+    def empty(R: int) -> "Partial":
+        z = np.zeros(R)
+        return Partial(0, 0, z.copy(), z.copy(), z.copy(), z.copy(), np.zeros(R, dtype=np.int64), np.full(R, np.inf),
+                       np.full(R, -np.inf), np.full(R, -1, dtype=np.int64), np.full(R, -1, dtype=np.int64),
+                       np.zeros((R, HIST_BINS + 2)))
+
+
+def hist_index(x: np.ndarray) -> np.ndarray:
+    """Histogram bin of distances: 0 underflow (< 1e-4, incl. 0), HIST_BINS + 1 overflow (>= 1e4, inf)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lg = np.log10(x)
+    b = np.floor((lg - HIST_LO) / (HIST_HI - HIST_LO) * HIST_BINS).astype(np.float64)
+    b = np.where(np.isnan(b), -1, b)
+    return (np.clip(b, -1, HIST_BINS) + 1).astype(np.int64)
+
+
+def partial_from(dist: np.ndarray, w: np.ndarray, ids: np.ndarray, excluded: int) -> Partial:
+    """Partial statistics of distances (N, R) with weights (N,) >= 0 and config ids (N,)."""
+    R = dist.shape[1]
+    keep = w > 0
+    dist, w, ids = dist[keep], w[keep], ids[keep]
+    p = Partial.empty(R)
+    p.excluded = excluded
+    if len(w) == 0:
+        return p
+    p.n = len(w)
+    fin = np.isfinite(dist)
+    wf = np.where(fin, w[:, None], 0.0)
+    xf = np.where(fin, dist, 0.0)
+    p.W = wf.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p.mean = np.where(p.W > 0, (wf * xf).sum(axis=0) / np.where(p.W > 0, p.W, 1.0), 0.0)
+    p.M2 = (wf * (xf - p.mean) ** 2).sum(axis=0)
+    p.W_inf = np.where(fin, 0.0, w[:, None]).sum(axis=0)
+    p.n_inf = (~fin).sum(axis=0)
+    amin, amax = np.argmin(dist, axis=0), np.argmax(dist, axis=0)
+    cols = np.arange(R)
+    p.min, p.max = dist[amin, cols], dist[amax, cols]
+    p.argmin, p.argmax = ids[amin], ids[amax]
+    flat = (cols[None, :] * (HIST_BINS + 2) + hist_index(dist)).ravel()
+    p.hist = np.bincount(flat, weights=np.broadcast_to(w[:, None], dist.shape).ravel(), minlength=R * (HIST_BINS + 2)).reshape(R, HIST_BINS + 2)
+    return p
+
+
+def merge(a: Partial, b: Partial) -> Partial:
+    """Combine two partials (associative, commutative up to ties of min/max ids)."""
+    W = a.W + b.W
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(W > 0, b.W / np.where(W > 0, W, 1.0), 0.0)
+    delta = b.mean - a.mean
+    mean = a.mean + delta * frac
+    M2 = a.M2 + b.M2 + delta ** 2 * a.W * frac
+    take_b_min = b.min < a.min
+    take_b_max = b.max > a.max
+    return Partial(a.n + b.n, a.excluded + b.excluded, W, mean, M2, a.W_inf + b.W_inf, a.n_inf + b.n_inf,
+                   np.where(take_b_min, b.min, a.min), np.where(take_b_max, b.max, a.max),
+                   np.where(take_b_min, b.argmin, a.argmin), np.where(take_b_max, b.argmax, a.argmax), a.hist + b.hist)
+
+
+def merge_dicts(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = merge(out[k], v) if k in out else v
+    return out
+
+
+def hist_quantiles(p: Partial, qs) -> np.ndarray:
+    """Quantiles (Q, R) from the per-ray histograms (see module doc for the error bound)."""
+    R = p.hist.shape[0]
+    out = np.full((len(qs), R), np.nan)
+    total = p.hist.sum(axis=1)
+    cum = np.cumsum(p.hist, axis=1)
+    edges = 10.0 ** np.linspace(HIST_LO, HIST_HI, HIST_BINS + 1)
+    for i, q in enumerate(qs):
+        for r in range(R):
+            if total[r] <= 0:
+                continue
+            target = q * total[r]
+            b = int(np.searchsorted(cum[r], target, side="left"))
+            b = min(b, HIST_BINS + 1)
+            if b == 0:
+                lo, hi = max(p.min[r], 0.0), min(edges[0], p.max[r])
+                prev = 0.0
+            elif b == HIST_BINS + 1:
+                lo, hi = edges[-1], p.max[r]
+                prev = cum[r, b - 1]
+            else:
+                lo, hi = edges[b - 1], edges[b]
+                prev = cum[r, b - 1]
+            f = (target - prev) / p.hist[r, b] if p.hist[r, b] > 0 else 0.0
+            f = min(max(f, 0.0), 1.0)
+            if not np.isfinite(hi):
+                v = np.inf if f > 0 or lo == np.inf else lo
+            elif lo > 0 and b > 0:
+                v = lo * (hi / lo) ** f
+            else:
+                v = lo + (hi - lo) * f
+            out[i, r] = min(max(v, p.min[r]), p.max[r])
+    return out
+
+
+def finalize(p: Partial, qs) -> dict[str, np.ndarray]:
+    """The statistics of a merged partial: min, max, mean, std, mean ± std, quantiles."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(p.W > 0, p.mean, np.nan)
+        std = np.sqrt(np.where(p.W > 0, p.M2 / np.where(p.W > 0, p.W, 1.0), np.nan))
+    unb = p.W_inf > 0
+    mean = np.where(unb, np.inf, mean)
+    std = np.where(unb, np.nan, std)
+    none = np.full_like(mean, np.nan)
+    res = {
+        "min": np.where(p.n > 0, p.min, none), "max": np.where(p.n > 0, p.max, none), "mean": mean, "std": std,
+        "mean_minus_std": mean - std, "mean_plus_std": mean + std,
+    }
+    for q, v in zip(qs, hist_quantiles(p, qs)):
+        res[quantile_name(q)] = v
+    return res
+
+
+def quantile_name(q: float) -> str:
+    s = f"{q * 100:g}".replace(".", "_")
+    return f"q{s.zfill(2)}"

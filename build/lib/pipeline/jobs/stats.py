@@ -1,0 +1,209 @@
+"""The stats job: statistical hypersurfaces of a finished map, a Dask tree reduction over its parts.
+
+The maths (sections, rays, mergeable statistics) is :mod:`pipeline.hypersurface`; this module reads
+the capability parts, runs one task per part and writes ``stats/part-<set>.parquet``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline import __version__
+from pipeline.dce.capability import evaluate
+from pipeline.model.config import load_config
+from pipeline.errors import ConfigError
+from pipeline.model.robot import read_toml
+from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema
+from pipeline.datasets.runs import read_run
+from pipeline.datasets.storage import write_atomic
+from pipeline.hypersurface.moments import finalize, merge_dicts, partial_from, quantile_name
+from pipeline.hypersurface.rays import lattice_level, ray_distances, ray_points
+from pipeline.hypersurface.settings import (
+    ACC_VEL,
+    AXIS_SYMBOLS,
+    AXIS_UNITS,
+    HIST_BINS,
+    HIST_HI,
+    HIST_LO,
+    STATS,
+    StatsConfig,
+    parse_stats_table,
+)
+
+
+# ---------------------------------------------------------------------------------------------
+# Per-part task and the Dask reduction
+
+
+def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConfig) -> dict:
+    """One Dask task: the partial statistics of one capability part, per actuator set."""
+
+    rc = load_config(robot_name, config)
+    rob = rc.robot
+    qcols = [f"q{i}" for i in range(1, rob.n + 1)]
+    cols = ["config_id", "actuator_set", "singular", *qcols]
+    if scfg.weights != "uniform" and scfg.weights not in cols:
+        cols.append(scfg.weights)
+    tab = pq.read_table(part, columns=cols)
+    _, P, _ = ray_points(scfg)
+    needs_vel = bool(np.any(P[:, 4:] > 0))
+    exclude_singular = bool(set(scfg.section) & ACC_VEL)
+    out = {}
+    sets = tab.column("actuator_set").to_numpy(zero_copy_only=False)
+    for name in dict.fromkeys(sets.tolist()):
+        rows = np.nonzero(sets == name)[0]
+        sub = tab.take(pa.array(rows))
+        q = np.column_stack([sub.column(c).to_numpy() for c in qcols]).astype(float)
+        ids = sub.column("config_id").to_numpy().astype(np.int64)
+        sing = sub.column("singular").to_numpy(zero_copy_only=False).astype(bool)
+        if scfg.weights == "uniform":
+            w = np.ones(len(ids))
+        else:
+            col = sub.column(scfg.weights)
+            if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)) or col.null_count:
+                raise ConfigError(f"weight column {scfg.weights!r} must be numeric without nulls", str(rc.path), "stats.weights")
+            w = col.to_numpy().astype(float)
+            if not np.all(np.isfinite(w) & (w >= 0)):
+                raise ConfigError(f"weight column {scfg.weights!r} must be finite and >= 0", str(rc.path), "stats.weights")
+        excluded = 0
+        if exclude_singular and sing.any():
+            excluded = int(sing.sum())
+            q, ids, w = q[~sing], ids[~sing], w[~sing]
+        if len(ids):
+            cap = evaluate(rob, q, rc.actuator_set(str(name)), velocity=needs_vel)
+            dist = ray_distances(cap, P)
+        else:
+            dist = np.zeros((0, len(P)))
+        out[str(name)] = partial_from(dist, w, ids, excluded)
+    return out
+
+
+def tree_reduce(items: list, combine):
+    """Binary tree of ``combine`` over Dask delayed items (depth log2 of the count)."""
+    import dask
+
+    comb = dask.delayed(combine, pure=True)
+    level = list(items)
+    while len(level) > 1:
+        nxt = [comb(level[i], level[i + 1]) for i in range(0, len(level) - 1, 2)]
+        if len(level) % 2:
+            nxt.append(level[-1])
+        level = nxt
+    return level[0]
+
+
+@dataclass
+class StatsSummary:
+    path: Path
+    rows: int
+    sets: list[str]
+    rays: int
+    parts: int
+    excluded: dict
+    seconds: float
+
+
+def load_stats_config(man: dict, config: str | None = None) -> tuple[StatsConfig, str]:
+    """The [stats] table of ``config`` (default: the run's own config file) -> (StatsConfig, path)."""
+
+    path = Path(config) if config else Path(man["config"])
+    if not path.is_file():
+        raise ConfigError("config file not found", str(path))
+    angular = load_config(man["robot"], man["config"]).robot.n_angular > 0
+    return parse_stats_table(read_toml(path).get("stats"), str(path), angular), str(path)
+
+
+def stats_columns(scfg: StatsConfig) -> list[Column]:
+    """Columns of ``stats/``: one row per actuator set × ray."""
+    cols = [Column("actuator_set", STR, "-", "actuator set name"),
+            Column("ray", I32, "-", "ray index (0-based)")]
+    for a in scfg.section:
+        cols.append(Column(f"dir_{a}", F64, "-", f"ray direction, {AXIS_SYMBOLS[a]} component of the unit vector in reference-scaled coordinates ({a}/ref_{a})"))
+    for a in scfg.section:
+        cols.append(Column(f"ref_{a}", F64, AXIS_UNITS[a], f"reference magnitude of {AXIS_SYMBOLS[a]}: the section axis is {a}/ref_{a}"))
+    cols += [
+        Column("n_configs", I64, "-", "configurations included (weight > 0, singular excluded)"),
+        Column("n_excluded", I64, "-", "singular configurations excluded (section has an acceleration or velocity axis)"),
+        Column("n_unbounded", I64, "-", "configurations where no DCE row binds along the ray (distance +inf)"),
+        Column("weight_sum", F64, "-", "sum of the weights w_j of the finite distances (seed 001 eq. 18)"),
+    ]
+    d = "distance along the ray = performance-point scale of its direction (surface point: distance * dir_i * ref_i in SI)"
+    meaning = {
+        "min": "minimum surface: min over configurations of the " + d,
+        "max": "maximum surface: max over configurations",
+        "mean": "average surface: weighted mean sum w_j s_j / sum w_j (seed 001 eq. 18)",
+        "std": "weighted population standard deviation sqrt(sum w_j (s_j - mean)^2 / sum w_j)",
+        "mean_minus_std": "lower deviation surface: mean - std",
+        "mean_plus_std": "upper deviation surface: mean + std",
+    }
+    for s in STATS:
+        cols.append(Column(f"dist_{s}", F64, "-", meaning[s]))
+    for q in scfg.quantiles:
+        cols.append(Column(f"dist_{quantile_name(q)}", F64, "-", f"weighted {q:g} quantile of the distance (per-ray log-histogram, rel. error <= 0.9 %)"))
+    cols += [Column("argmin_config_id", I64, "-", "config_id attaining dist_min"),
+             Column("argmax_config_id", I64, "-", "config_id attaining dist_max")]
+    return cols
+
+
+def run_stats(out: str | Path, config: str | None = None, scheduler: str = "threads", workers: int | None = None) -> StatsSummary:
+    """Compute ``out/stats/part-<set>.parquet`` from the capability parts of a map run in ``out``."""
+    import time
+
+    import dask
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    man = read_run(out)
+    scfg, cfg_path = load_stats_config(man, config)
+    if scheduler not in ("threads", "processes", "sync"):
+        raise ConfigError(f"expected threads, processes or sync, got {scheduler!r}", "--scheduler")
+    parts = sorted(str(p) for p in (out / "capability").glob("part-*.parquet"))
+    if scfg.weights != "uniform":
+        names = pq.read_schema(parts[0]).names
+        if scfg.weights not in names:
+            raise ConfigError(f"weight column {scfg.weights!r} is not in the capability table", cfg_path, "stats.weights")
+    tasks = [dask.delayed(part_partial, pure=True)(man["robot"], man["config"], p, scfg) for p in parts]
+    kw = {"scheduler": scheduler}
+    if workers and scheduler != "sync":
+        kw["num_workers"] = workers
+    total = dask.compute(tree_reduce(tasks, merge_dicts), **kw)[0]
+    dirs, _, _ = ray_points(scfg)
+    R = len(dirs)
+    cols = stats_columns(scfg)
+    meta = {"dcmap.version": __version__, "dcmap.robot": man["robot"], "dcmap.dataset": "stats",
+            "dcmap.fingerprint": str(man.get("fingerprint")), "dcmap.units": "SI; per-column unit in field metadata 'unit'",
+            "dcmap.stats": scfg.to_json(), "dcmap.stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
+            "dcmap.stats.quantile_method": f"per-ray log-histogram, {HIST_BINS} bins on [1e{HIST_LO:+.0f}, 1e{HIST_HI:+.0f}]"}
+    schema = arrow_schema(cols, meta)
+    (out / "stats").mkdir(parents=True, exist_ok=True)
+    for old in (out / "stats").glob("part-*.parquet"):
+        if old.name[5:-8] not in total:
+            old.unlink()
+    for name, p in sorted(total.items()):
+        st = finalize(p, scfg.quantiles)
+        data = {"actuator_set": [name] * R, "ray": np.arange(R, dtype=np.int32)}
+        for c, a in enumerate(scfg.section):
+            data[f"dir_{a}"] = dirs[:, c]
+        for a in scfg.section:
+            data[f"ref_{a}"] = np.full(R, scfg.reference[a])
+        data.update(n_configs=np.full(R, p.n, dtype=np.int64), n_excluded=np.full(R, p.excluded, dtype=np.int64),
+                    n_unbounded=p.n_inf.astype(np.int64), weight_sum=p.W)
+        for k, v in st.items():
+            data[f"dist_{k}"] = v
+        data.update(argmin_config_id=p.argmin, argmax_config_id=p.argmax)
+        write_atomic(pa.table(data, schema=schema), out / "stats" / f"part-{name}.parquet")
+    return StatsSummary(out / "stats", R * len(total), sorted(total), R, len(parts),
+                        {k: v.excluded for k, v in total.items()}, time.perf_counter() - t0)
+
+
+def stats_markdown(scfg: StatsConfig | None = None) -> str:
+    """The stats dataset's columns as a Markdown table (for the README)."""
+    lines = ["| column | type | unit | meaning |", "|---|---|---|---|"]
+    for c in stats_columns(scfg or StatsConfig()):
+        lines.append(f"| `{c.name}` | {c.type} | {c.unit} | {c.description.replace('|', chr(92) + '|')} |")
+    return "\n".join(lines)

@@ -1,0 +1,227 @@
+"""Actuators, actuator sets and catalogues.
+
+An actuator is the motor that drives one rotor of the transmission (seed 001 §3): peak torque
+Υ_bound [N·m] (motor side), maximum rotor speed [rad/s] (no-load point of a linear speed–torque
+curve), rotor inertia [kg·m²] and, optionally, mass [kg]. An :class:`ActuatorSet` is one
+actuator per motor, in motor order.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import CatalogError, ConfigError
+
+#: Catalogue columns: header spelling (with unit) -> field name. ``mass[kg]`` is optional.
+COLUMNS = {
+    "name": "name",
+    "peak_torque[N*m]": "peak_torque",
+    "max_speed[rad/s]": "max_speed",
+    "rotor_inertia[kg*m^2]": "rotor_inertia",
+    "mass[kg]": "mass",
+}
+REQUIRED = ("name", "peak_torque[N*m]", "max_speed[rad/s]", "rotor_inertia[kg*m^2]")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """One motor. Units: N·m (motor side), rad/s (rotor), kg·m², kg."""
+
+    name: str
+    peak_torque: float
+    max_speed: float
+    rotor_inertia: float
+    mass: float = 0.0
+
+    def check(self, source: str, key: str) -> None:
+        """Raise :class:`CatalogError` unless every value is finite and in range."""
+        for fname, lo, strict in (
+            ("peak_torque", 0.0, True),
+            ("max_speed", 0.0, True),
+            ("rotor_inertia", 0.0, False),
+            ("mass", 0.0, False),
+        ):
+            v = getattr(self, fname)
+            ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if strict else v >= lo)
+            if not ok:
+                rel = ">" if strict else ">="
+                raise CatalogError(f"{fname} must be a finite number {rel} 0, got {v!r}", source, f"{key}.{fname}")
+
+
+@dataclass(frozen=True)
+class ActuatorSet:
+    """One actuator per motor. Arrays have shape (n,)."""
+
+    name: str
+    actuators: tuple[Actuator, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.actuators)
+
+    def _arr(self, f: str) -> np.ndarray:
+        return np.array([getattr(a, f) for a in self.actuators], dtype=float)
+
+    @property
+    def peak_torque(self) -> np.ndarray:
+        """Υ_bound, (n,) N·m."""
+        return self._arr("peak_torque")
+
+    @property
+    def max_speed(self) -> np.ndarray:
+        """(n,) rad/s."""
+        return self._arr("max_speed")
+
+    @property
+    def rotor_inertia(self) -> np.ndarray:
+        """(n,) kg·m²."""
+        return self._arr("rotor_inertia")
+
+    @property
+    def mass(self) -> np.ndarray:
+        """(n,) kg."""
+        return self._arr("mass")
+
+    @property
+    def names(self) -> list[str]:
+        return [a.name for a in self.actuators]
+
+    def with_peak_torque(self, peak: np.ndarray, name: str | None = None) -> "ActuatorSet":
+        """The same set with new peak torques (N·m), e.g. for a redesign."""
+        acts = tuple(replace(a, peak_torque=float(p)) for a, p in zip(self.actuators, peak))
+        return ActuatorSet(name or self.name, acts)
+
+
+@dataclass(frozen=True)
+class Catalog:
+    """A list of actuators read from a CSV file, sorted by peak torque (ascending)."""
+
+    path: str
+    entries: tuple[Actuator, ...]
+    has_mass: bool = False
+    _by_name: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __getitem__(self, name: str) -> Actuator:
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise CatalogError(f"no actuator named {name!r} (known: {', '.join(self._by_name)})", self.path) from None
+
+    @property
+    def peak_torque(self) -> np.ndarray:
+        return np.array([a.peak_torque for a in self.entries])
+
+    def index(self, name: str) -> int:
+        return [a.name for a in self.entries].index(self[name].name)
+
+    def check_monotonic(self) -> None:
+        """Interpolation (seed 001 §3.2) needs peak torques strictly increasing and rotor inertia
+        and mass non-decreasing with peak torque; raise :class:`CatalogError` naming the first
+        offending pair of rows otherwise (the seed drops the PUMA motors for this reason)."""
+        e = self.entries
+        for lo, hi in zip(e, e[1:]):
+            if not hi.peak_torque > lo.peak_torque:
+                raise CatalogError(f"peak torques must be strictly increasing for interpolation: {lo.name!r} and {hi.name!r} share {lo.peak_torque} N*m", self.path, "peak_torque[N*m]")
+            for f, col in (("rotor_inertia", "rotor_inertia[kg*m^2]"), ("mass", "mass[kg]")):
+                if getattr(hi, f) < getattr(lo, f):
+                    raise CatalogError(
+                        f"not monotonic for interpolation: {f} falls from {getattr(lo, f)} ({lo.name!r}) to "
+                        f"{getattr(hi, f)} ({hi.name!r}) as peak torque rises; drop or correct one of them",
+                        self.path,
+                        col,
+                    )
+
+
+def load_catalog(path: str | Path) -> Catalog:
+    """Read and validate an actuator catalogue CSV (units in the header, see catalogs/README.md)."""
+    p = Path(path)
+    src = str(p)
+    if not p.is_file():
+        raise CatalogError("catalogue file not found", src)
+    try:
+        with p.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise CatalogError(f"cannot read as CSV ({exc})", src) from None
+    if not rows:
+        raise CatalogError("empty file; expected a header " + ",".join(REQUIRED), src)
+    header = [h.strip() for h in rows[0]]
+    for col in header:
+        if col not in COLUMNS:
+            raise CatalogError(f"unknown column {col!r}; expected columns {', '.join(COLUMNS)} (units in brackets)", src, col)
+    for col in REQUIRED:
+        if col not in header:
+            raise CatalogError(f"missing column {col!r}", src, col)
+    if len(set(header)) != len(header):
+        raise CatalogError("duplicate column", src)
+    entries: list[Actuator] = []
+    seen: set[str] = set()
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise CatalogError(f"expected {len(header)} fields, got {len(row)}", src, f"line {lineno}")
+        rec = dict(zip(header, (c.strip() for c in row)))
+        name = rec["name"]
+        if not name:
+            raise CatalogError("empty name", src, f"line {lineno}")
+        if name in seen:
+            raise CatalogError(f"duplicate actuator name {name!r}", src, f"line {lineno}")
+        seen.add(name)
+        vals = {}
+        for col, f in COLUMNS.items():
+            if col == "name" or col not in rec:
+                continue
+            try:
+                vals[f] = float(rec[col])
+            except ValueError:
+                raise CatalogError(f"{col} must be a number, got {rec[col]!r}", src, f"line {lineno}") from None
+        act = Actuator(name=name, **vals)
+        act.check(src, f"line {lineno}")
+        entries.append(act)
+    if not entries:
+        raise CatalogError("no actuators in catalogue", src)
+    entries.sort(key=lambda a: (a.peak_torque, a.name))
+    return Catalog(src, tuple(entries), "mass[kg]" in header, {a.name: a for a in entries})
+
+
+def actuator_from_spec(item, catalog: Catalog | None, source: str, key: str) -> Actuator:
+    """An actuator from a spec entry: a catalogue name, or an inline table with the fields of
+    :class:`Actuator` (``peak_torque`` N·m, ``max_speed`` rad/s, ``rotor_inertia`` kg·m², ``mass`` kg)."""
+    if isinstance(item, str):
+        if catalog is None:
+            raise ConfigError(f"actuator {item!r} names a catalogue entry but no 'catalog' is given", source, key)
+        act = catalog[item]
+        return act
+    if isinstance(item, dict):
+        allowed = {"name", "peak_torque", "max_speed", "rotor_inertia", "mass"}
+        extra = set(item) - allowed
+        if extra:
+            raise ConfigError(f"unknown actuator field(s) {sorted(extra)}; expected {sorted(allowed)}", source, key)
+        for f in ("peak_torque", "max_speed", "rotor_inertia"):
+            if f not in item:
+                raise ConfigError(f"inline actuator needs '{f}'", source, key)
+        try:
+            act = Actuator(
+                name=str(item.get("name", key)),
+                peak_torque=_num(item["peak_torque"]),
+                max_speed=_num(item["max_speed"]),
+                rotor_inertia=_num(item["rotor_inertia"]),
+                mass=_num(item.get("mass", 0.0)),
+            )
+        except (TypeError, ValueError):
+            raise ConfigError("actuator fields must be numbers", source, key) from None
+        act.check(source, key)
+        return act
+    raise ConfigError(f"expected a catalogue name or an inline table, got {item!r}", source, key)
+
+
+def _num(v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise TypeError(v)
+    return float(v)

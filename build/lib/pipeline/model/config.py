@@ -1,0 +1,218 @@
+"""Run configuration: ``configs/<robot>.toml`` = robot spec + grid + actuator sets + levels +
+performance points. Units are SI (angles in the grid as its ``unit`` says)::
+
+    [grid]  ...                        # see pipeline.model.grid
+    [[actuator_sets]]
+    name = "original"                  # no other key: the robot's own actuators
+    [[actuator_sets]]
+    name = "redesign"
+    scale_peak_torque = [1, 1, 0.5, 1, 1, 1]   # and/or actuators = [...] (catalogue names/inline)
+    [[levels]]                         # DCCs at these speeds/forces (besides rest)
+    vel_lin = 0.5                      # m/s   (also vel_ang rad/s, force N, moment N*m)
+    [[points]]                         # performance points (seed 001 eq. 5)
+    name = "p1"
+    acc_lin = 9.8                      # m/s^2 (also acc_ang rad/s^2, force N, moment N*m,
+                                       #        vel_lin m/s, vel_ang rad/s)
+    [run]
+    chunk = 20000                      # configurations per task
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import __version__
+from pipeline.model.actuators import ActuatorSet, actuator_from_spec
+from pipeline.model.levels import POINT_FIELDS, Level, PerformancePoint
+from pipeline.errors import ConfigError, InputError
+from pipeline.model.grid import Grid, grid_from_table
+from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
+
+DEFAULT_CHUNK = 20000
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything a map run needs, validated."""
+
+    path: Path
+    robot: Robot
+    grid: Grid
+    actuator_sets: tuple[ActuatorSet, ...]
+    levels: tuple[Level, ...]
+    points: tuple[PerformancePoint, ...]
+    chunk: int
+    raw: dict
+    _memo: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def actuator_set(self, name: str) -> ActuatorSet:
+        for s in self.actuator_sets:
+            if s.name == name:
+                return s
+        raise ConfigError(f"unknown actuator set {name!r}; known: {', '.join(s.name for s in self.actuator_sets)}", str(self.path), "actuator_sets")
+
+    def fingerprint(self) -> str:
+        """sha256 over the config, the URDF, the catalogue, the grid file, the package version and
+        the package's source code: a resumed run must match it exactly. Computed once per
+        loaded config (every map task stamps it on its parts)."""
+        if "fingerprint" in self._memo:
+            return self._memo["fingerprint"]
+        h = hashlib.sha256()
+        h.update(code_hash().encode())
+        h.update(json.dumps(self.raw, sort_keys=True, default=str).encode())
+        h.update(Path(self.robot.urdf).read_bytes())
+        if self.robot.catalog is not None:
+            h.update(Path(self.robot.catalog.path).read_bytes())
+        if self.grid.kind == "file":
+            h.update(Path(self.grid.path).read_bytes())
+        h.update(__version__.encode())
+        h.update(str(self.chunk).encode())
+        self._memo["fingerprint"] = h.hexdigest()
+        return self._memo["fingerprint"]
+
+
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """sha256 of every ``pipeline/**/*.py`` source file: a code change without a version bump
+    still changes the run fingerprint."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _float(v, src: str, key: str, minimum: float | None = 0.0) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"expected a finite number, got {v!r}", src, key)
+    if minimum is not None and v < minimum:
+        raise ConfigError(f"expected a number >= {minimum}, got {v!r}", src, key)
+    return float(v)
+
+
+def _sets(items, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
+    if items is None:
+        return (ActuatorSet("original", robot.actuators.actuators),)
+    if not isinstance(items, list) or not items:
+        raise ConfigError("expected a non-empty array of tables [[actuator_sets]]", src, "actuator_sets")
+    out, seen = [], set()
+    for i, t in enumerate(items):
+        key = f"actuator_sets[{i}]"
+        if not isinstance(t, dict) or not isinstance(t.get("name"), str) or not t["name"]:
+            raise ConfigError("each actuator set needs a name", src, key)
+        extra = set(t) - {"name", "actuators", "scale_peak_torque", "description"}
+        if extra:
+            raise ConfigError(f"unknown key(s) {sorted(extra)}; expected name, actuators, scale_peak_torque", src, key)
+        name = t["name"]
+        if not all(ch.isalnum() or ch in "_-." for ch in name):
+            raise ConfigError(f"actuator set name {name!r} may hold only letters, digits, '_', '-', '.' (it names files)", src, f"{key}.name")
+        if name in seen:
+            raise ConfigError(f"duplicate actuator set name {name!r}", src, key)
+        seen.add(name)
+        acts = robot.actuators.actuators
+        if "actuators" in t:
+            a = t["actuators"]
+            if not isinstance(a, list) or len(a) != robot.n:
+                raise ConfigError(f"expected {robot.n} actuators (one per motor)", src, f"{key}.actuators")
+            acts = tuple(actuator_from_spec(x, robot.catalog, src, f"{key}.actuators[{j}]") for j, x in enumerate(a))
+        s = ActuatorSet(name, tuple(acts))
+        if "scale_peak_torque" in t:
+            k = t["scale_peak_torque"]
+            if not isinstance(k, list) or len(k) != robot.n:
+                raise ConfigError(f"expected {robot.n} positive factors", src, f"{key}.scale_peak_torque")
+            k = np.array([_float(x, src, f"{key}.scale_peak_torque", None) for x in k])
+            if np.any(k <= 0):
+                raise ConfigError("factors must be > 0", src, f"{key}.scale_peak_torque")
+            s = s.with_peak_torque(s.peak_torque * k)
+        out.append(s)
+    return tuple(out)
+
+
+def _levels(items, src: str) -> tuple[Level, ...]:
+    if items is None:
+        return ()
+    if not isinstance(items, list):
+        raise ConfigError("expected an array of tables [[levels]]", src, "levels")
+    out = []
+    for i, t in enumerate(items):
+        key = f"levels[{i}]"
+        if not isinstance(t, dict) or set(t) - {"vel_lin", "vel_ang", "force", "moment"}:
+            raise ConfigError("expected a table with vel_lin (m/s), vel_ang (rad/s), force (N), moment (N*m)", src, key)
+        out.append(Level(**{k: _float(v, src, f"{key}.{k}") for k, v in t.items()}))
+    return tuple(out)
+
+
+def parse_point(t, src: str, key: str) -> PerformancePoint:
+    """A performance point from a table with any of ``POINT_FIELDS`` (SI, ≥ 0) and a name."""
+    if not isinstance(t, dict):
+        raise ConfigError("expected a table", src, key)
+    extra = set(t) - set(POINT_FIELDS) - {"name"}
+    if extra:
+        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected name and {', '.join(POINT_FIELDS)}", src, key)
+    vals = {k: _float(t[k], src, f"{key}.{k}") for k in POINT_FIELDS if k in t}
+    if not any(vals.values()):
+        raise ConfigError("a performance point needs at least one nonzero component", src, key)
+    name = t.get("name", key)
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ConfigError(f"point name must be an identifier (letters, digits, _), got {name!r}", src, f"{key}.name")
+    return PerformancePoint(name=name, **vals)
+
+
+def parse_point_text(text: str, source: str, name: str, allow_zero: bool = False) -> PerformancePoint:
+    """A performance point from ``"vd,wd,F,M,v,w"`` (m/s², rad/s², N, N·m, m/s, rad/s): 6 finite
+    magnitudes >= 0 (not all zero unless ``allow_zero``), else a one-line :class:`InputError`."""
+    try:
+        vals = [float(x) for x in text.replace(" ", "").split(",")]
+    except ValueError:
+        raise InputError(f"{name}: expected 6 comma-separated numbers vd,wd,F,M,v,w, got {text.strip()!r}", source) from None
+    if len(vals) != 6:
+        raise InputError(f"{name}: expected 6 numbers vd,wd,F,M,v,w (m/s^2, rad/s^2, N, N*m, m/s, rad/s), got {len(vals)}", source)
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(f"{name}: values must be finite", source)
+    if any(v < 0 for v in vals):
+        raise InputError(f"{name}: components are magnitudes and must be >= 0", source)
+    if not allow_zero and not any(vals):
+        raise InputError(f"{name}: a performance point needs at least one nonzero component", source)
+    return PerformancePoint(*vals, name=name)
+
+
+def _points(items, src: str) -> tuple[PerformancePoint, ...]:
+    if items is None:
+        return ()
+    if not isinstance(items, list):
+        raise ConfigError("expected an array of tables [[points]]", src, "points")
+    pts = tuple(parse_point(t, src, f"points[{i}]") for i, t in enumerate(items))
+    if len({p.name for p in pts}) != len(pts):
+        raise ConfigError("point names must be unique", src, "points")
+    return pts
+
+
+def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
+    """Load the run configuration of a robot (``configs/<robot>.toml``, or ``config``)."""
+    path = Path(config) if config else spec_path(robot)
+    if config and not path.is_file():
+        raise ConfigError("config file not found", str(path))
+    raw = read_toml(path)
+    src = str(path)
+    known = {"robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats"}
+    for k in raw:
+        if k not in known:
+            raise ConfigError(f"unknown table; expected {', '.join(sorted(known))}", src, k)
+    rob = robot_from_table(raw.get("robot"), path)
+    grid = grid_from_table(raw.get("grid"), rob.n, rob.lower, rob.upper, src, path.parent)
+    run = raw.get("run", {})
+    if not isinstance(run, dict) or set(run) - {"chunk"}:
+        raise ConfigError("expected [run] with chunk", src, "run")
+    chunk = run.get("chunk", DEFAULT_CHUNK)
+    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
+        raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
+    return RunConfig(path, rob, grid, _sets(raw.get("actuator_sets"), rob, src), _levels(raw.get("levels"), src),
+                     _points(raw.get("points"), src), chunk, raw)

@@ -1,0 +1,153 @@
+"""Configuration grids, streamed in chunks (memory stays flat in the grid size).
+
+Kinds (``[grid]`` of ``configs/<robot>.toml``; angles in ``unit`` = "deg" or "rad"):
+
+- ``sets``: one value set per joint, all combinations (seed 001 Table 1), joint 1 slowest;
+- ``ranges``: per joint ``[start, stop, count]`` (inclusive, like numpy.linspace), all combinations;
+- ``random``: ``count`` samples uniform within the joint limits, ``seed`` for reproducibility
+  (chunk k draws from ``default_rng([seed, k])``, so a chunk is reproducible on its own);
+- ``file``: an explicit list from CSV or Parquet with columns ``q1..qn`` in radians.
+
+Configuration ids are the 0-based row numbers of the grid in this order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from pipeline.errors import ConfigError
+
+#: Largest value count of one joint in a ``ranges`` grid (its values are held in memory).
+MAX_PER_JOINT = 10**6
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A configuration grid of ``size`` rows over n joints (values in rad)."""
+
+    kind: str
+    n: int
+    values: tuple[tuple[float, ...], ...] = ()  # sets/ranges: per-joint values, rad
+    count: int = 0
+    seed: int = 0
+    lower: tuple[float, ...] = ()
+    upper: tuple[float, ...] = ()
+    path: str = ""
+
+    @property
+    def size(self) -> int:
+        if self.kind in ("sets", "ranges"):
+            return math.prod(len(v) for v in self.values)
+        if self.kind == "random":
+            return self.count
+        return len(self._file_q())
+
+    def chunk(self, start: int, stop: int, index: int = 0) -> np.ndarray:
+        """Rows ``start:stop`` of the grid, (stop − start, n) [rad]."""
+        if self.kind in ("sets", "ranges"):
+            shape = tuple(len(v) for v in self.values)
+            idx = np.unravel_index(np.arange(start, stop), shape)
+            return np.stack([np.asarray(v)[i] for v, i in zip(self.values, idx)], axis=1)
+        if self.kind == "random":
+            rng = np.random.default_rng([self.seed, index])
+            lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+            return lo + (hi - lo) * rng.random((stop - start, self.n))
+        return self._file_q()[start:stop]
+
+    def chunks(self, chunk: int) -> Iterator[tuple[int, int, int]]:
+        """(index, start, stop) of each chunk of at most ``chunk`` rows."""
+        for k, s in enumerate(range(0, self.size, chunk)):
+            yield k, s, min(s + chunk, self.size)
+
+    def _file_q(self) -> np.ndarray:
+        return _read_q_file(Path(self.path), self.n)
+
+
+def _read_q_file(path: Path, n: int) -> np.ndarray:
+    import polars as pl
+
+    src = str(path)
+    if not path.is_file():
+        raise ConfigError("grid file not found", src, "grid.path")
+    try:
+        df = pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
+    except Exception as exc:  # polars raises many kinds
+        raise ConfigError(f"cannot read grid file ({type(exc).__name__})", src, "grid.path") from None
+    cols = [f"q{i}" for i in range(1, n + 1)]
+    missing = [c for c in cols if c not in df.columns]
+    if missing:
+        raise ConfigError(f"grid file needs columns {', '.join(cols)} (rad); missing {', '.join(missing)}", src, "grid.path")
+    try:
+        q = df.select(cols).to_numpy().astype(float)
+    except Exception:
+        raise ConfigError("grid columns must be numbers (rad)", src, "grid.path") from None
+    if not np.all(np.isfinite(q)):
+        raise ConfigError("grid values must be finite numbers (rad)", src, "grid.path")
+    return q
+
+
+def _numbers(v, src: str, key: str) -> list[float]:
+    if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise ConfigError("expected a non-empty list of numbers", src, key)
+    out = [float(x) for x in v]
+    if not all(math.isfinite(x) for x in out):
+        raise ConfigError("values must be finite", src, key)
+    return out
+
+
+def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, base: Path) -> Grid:
+    """Parse and validate a ``[grid]`` table for an n-joint robot."""
+    if not isinstance(t, dict):
+        raise ConfigError("missing [grid] table", src, "grid")
+    kind = t.get("kind")
+    allowed = {"sets": {"kind", "unit", "values"}, "ranges": {"kind", "unit", "ranges"},
+               "random": {"kind", "count", "seed"}, "file": {"kind", "path"}}
+    if not isinstance(kind, str) or kind not in allowed:
+        raise ConfigError(f"expected kind = one of {', '.join(allowed)}, got {kind!r}", src, "grid.kind")
+    for k in t:
+        if k not in allowed[kind]:
+            raise ConfigError(f"unknown key for a {kind} grid; expected {', '.join(sorted(allowed[kind]))}", src, f"grid.{k}")
+    scale = 1.0
+    if kind in ("sets", "ranges"):
+        unit = t.get("unit", "rad")
+        if unit not in ("deg", "rad"):
+            raise ConfigError(f"expected unit = 'deg' or 'rad', got {unit!r}", src, "grid.unit")
+        scale = math.pi / 180.0 if unit == "deg" else 1.0
+    if kind == "sets":
+        vals = t.get("values")
+        if not isinstance(vals, list) or len(vals) != n:
+            raise ConfigError(f"expected {n} value sets (one per joint), got {len(vals) if isinstance(vals, list) else vals!r}", src, "grid.values")
+        values = tuple(tuple(x * scale for x in _numbers(v, src, f"grid.values[{i}]")) for i, v in enumerate(vals))
+        return Grid("sets", n, values)
+    if kind == "ranges":
+        rs = t.get("ranges")
+        if not isinstance(rs, list) or len(rs) != n:
+            raise ConfigError(f"expected {n} ranges [start, stop, count]", src, "grid.ranges")
+        values = []
+        for i, r in enumerate(rs):
+            r = _numbers(r, src, f"grid.ranges[{i}]")
+            if len(r) != 3 or r[2] < 1 or r[2] != int(r[2]) or r[2] > MAX_PER_JOINT:
+                raise ConfigError(f"expected [start, stop, count] with an integer count from 1 to {MAX_PER_JOINT}", src, f"grid.ranges[{i}]")
+            values.append(tuple(np.linspace(r[0] * scale, r[1] * scale, int(r[2])).tolist()))
+        return Grid("ranges", n, tuple(values))
+    if kind == "random":
+        count, seed = t.get("count"), t.get("seed", 0)
+        if not isinstance(count, int) or isinstance(count, bool) or count < 1:
+            raise ConfigError("expected an integer count >= 1", src, "grid.count")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ConfigError("expected an integer seed >= 0", src, "grid.seed")
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+            raise ConfigError("a random grid needs finite joint limits in the URDF", src, "grid.kind")
+        return Grid("random", n, count=count, seed=seed, lower=tuple(lower), upper=tuple(upper))
+    p = t.get("path")
+    if not isinstance(p, str):
+        raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.path")
+    path = (base / p).resolve()
+    g = Grid("file", n, path=str(path))
+    _read_q_file(path, n)  # validate now
+    return g

@@ -1,0 +1,235 @@
+"""What actuator selection must satisfy: a :class:`Problem` (robot, configurations, performance
+points, aggregation mode) and the batched evaluation of its points for one actuator set
+(seed 001 eq. 10–12, 18), in-process or as Dask tasks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.model.actuators import Actuator, ActuatorSet
+from pipeline.dce.capability import evaluate
+from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PerformancePoint
+from pipeline.model.config import parse_point_text
+from pipeline.errors import ConfigError, InputError
+from pipeline.model.robot import Robot
+
+MODES = ("single", "average", "all")
+METHODS = ("heuristic", "optimize")
+#: Cap of α_ij in the workspace average (eq. 18): "never binds" (inf) counts as this much.
+ALPHA_CAP = 10.0
+#: Feasibility tolerance on α for the optimiser's result.
+ALPHA_TOL = 1e-6
+
+UNITS = {
+    "peak_torque": "N*m (motor side)",
+    "max_speed": "rad/s (rotor)",
+    "rotor_inertia": "kg*m^2",
+    "mass": "kg",
+    "q": "rad",
+    "alpha": "1 (scale of the performance point, eq. 10; satisfied when >= 1)",
+    "points": dict(zip(POINT_FIELDS, POINT_UNITS)),
+    "cost": "1 (sum of peak_torque / peak_torque_min, eq. 14)",
+}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What must be satisfied: points at configurations q (N, n) [rad], aggregated by ``mode``."""
+
+    robot: Robot
+    q: np.ndarray
+    points: tuple[PerformancePoint, ...]
+    mode: str = "single"
+    weights: np.ndarray | None = None  # (N,), average mode; None = 1 each
+    client: object | None = field(default=None, compare=False, repr=False)  # dask.distributed.Client
+    chunk: int = 256  # configurations per Dask task when ``client`` is set
+
+    def __post_init__(self):
+        q = np.atleast_2d(np.asarray(self.q, dtype=float))
+        object.__setattr__(self, "q", q)
+        if q.shape[1] != self.robot.n:
+            raise ConfigError(f"expected {self.robot.n} joint angles per configuration, got {q.shape[1]}", "selection", "q")
+        if self.mode not in MODES:
+            raise ConfigError(f"unknown mode {self.mode!r}; expected one of {', '.join(MODES)}", "selection", "mode")
+        if self.mode == "single" and q.shape[0] != 1:
+            raise ConfigError("mode 'single' needs exactly one configuration", "selection", "q")
+        if not self.points:
+            raise ConfigError("no performance points: give [[points]] in the config or --points", "selection", "points")
+        w = np.ones(q.shape[0]) if self.weights is None else np.asarray(self.weights, dtype=float)
+        if w.shape != (q.shape[0],) or not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
+            raise ConfigError(f"weights must be {q.shape[0]} finite numbers >= 0 with a positive sum", "selection", "weights")
+        object.__setattr__(self, "weights", w)
+
+    @property
+    def mixed_points(self) -> list[str]:
+        """Points with both ‖v‖ and ‖ω‖ nonzero: ℂ is the conservative mixed bound there."""
+        return [p.name for p in self.points if p.mixed_velocity]
+
+
+def parse_points_text(text: str, source: str = "--points") -> tuple[PerformancePoint, ...]:
+    """``"vd,wd,F,M,v,w;..."`` (m/s², rad/s², N, N·m, m/s, rad/s) -> points p1, p2, ...
+
+    Raises :class:`InputError` (one line) on anything but 6 finite numbers >= 0, not all zero."""
+    parts = [s for s in text.split(";") if s.strip()]
+    if not parts:
+        raise InputError("expected at least one point 'vd,wd,F,M,v,w'", source)
+    return tuple(parse_point_text(s, source, f"p{i}") for i, s in enumerate(parts, start=1))
+
+
+@dataclass(frozen=True)
+class SelectionSettings:
+    """The validated ``[selection]`` table of a run config."""
+
+    q: np.ndarray | None = None  # (n,) rad
+    description: str = ""
+    mode: str = "average"
+    weights: np.ndarray | None = None
+
+
+def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSettings:
+    """Validate ``[selection]``::
+
+        [selection]
+        q = [0, -45, 45, 0, 45, 0]     # the single-configuration case, in `unit`
+        unit = "deg"                   # "rad" (default) or "deg"
+        description = "why this q"
+        mode = "average"               # workspace mode: "average" (eq. 18) or "all"
+        weights = [...]                # optional, one per grid configuration (eq. 18), >= 0
+    """
+    if t is None:
+        return SelectionSettings()
+    if not isinstance(t, dict):
+        raise ConfigError("expected a table [selection]", src, "selection")
+    extra = set(t) - {"q", "unit", "description", "mode", "weights"}
+    if extra:
+        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights", src, "selection")
+    unit = t.get("unit", "rad")
+    if unit not in ("rad", "deg"):
+        raise ConfigError(f"expected 'rad' or 'deg', got {unit!r}", src, "selection.unit")
+    q = None
+    if "q" in t:
+        q = _numbers(t["q"], n, src, "selection.q")
+        if unit == "deg":
+            q = np.deg2rad(q)
+    desc = t.get("description", "")
+    if not isinstance(desc, str):
+        raise ConfigError("expected a string", src, "selection.description")
+    mode = t.get("mode", "average")
+    if mode not in ("average", "all"):
+        raise ConfigError(f"expected 'average' or 'all', got {mode!r}", src, "selection.mode")
+    w = None
+    if "weights" in t:
+        w = _numbers(t["weights"], grid_size, src, "selection.weights")
+        if np.any(w < 0) or not w.sum() > 0:
+            raise ConfigError("weights must be >= 0 with a positive sum", src, "selection.weights")
+    return SelectionSettings(q, desc, mode, w)
+
+
+def _numbers(v, n: int, src: str, key: str) -> np.ndarray:
+    if not isinstance(v, list) or len(v) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise ConfigError(f"expected a list of {n} numbers", src, key)
+    a = np.array(v, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ConfigError("values must be finite", src, key)
+    return a
+
+
+@dataclass(frozen=True)
+class PointEval:
+    """The points evaluated for one actuator set over a problem's configurations."""
+
+    alpha_cfg: np.ndarray  # (k, N) α_ij (inf: no row binds; 0: singular or gravity-infeasible)
+    row: np.ndarray  # (k, N) limiting row, -1 where none
+    alpha: np.ndarray  # (k,) aggregate (mode)
+    limiting: np.ndarray  # (k,) limiting actuator (0-based) of the aggregate, -1 if none can help
+    singular: np.ndarray  # (N,) bool
+    gravity_ok: np.ndarray  # (N,) bool
+
+    @property
+    def satisfied(self) -> np.ndarray:
+        return self.alpha >= 1.0
+
+
+@dataclass(frozen=True)
+class PointsBatch:
+    """What :func:`_point_eval` needs from :func:`evaluate`, for k points at N configurations."""
+
+    scale: np.ndarray  # (k, N) α_ij
+    row: np.ndarray  # (k, N) limiting row
+    singular: np.ndarray  # (N,)
+    gravity_feasible: np.ndarray  # (N,)
+    T: np.ndarray  # (N, 2n) 𝕋
+
+    @classmethod
+    def concat(cls, parts: list["PointsBatch"]) -> "PointsBatch":
+        return cls(np.concatenate([p.scale for p in parts], axis=1), np.concatenate([p.row for p in parts], axis=1),
+                   np.concatenate([p.singular for p in parts]), np.concatenate([p.gravity_feasible for p in parts]),
+                   np.concatenate([p.T for p in parts]))
+
+
+def points_batch(robot: Robot, q: np.ndarray, acts: ActuatorSet, points: tuple[PerformancePoint, ...]) -> PointsBatch:
+    """Evaluate the points at configurations q (a Dask task in workspace mode)."""
+    cap = evaluate(robot, q, acts, velocity=False, points=points)
+    return PointsBatch(np.stack([r.scale for r in cap.point_results]), np.stack([r.row for r in cap.point_results]),
+                       cap.dce.singular, cap.dce.gravity_feasible, cap.dce.T)
+
+
+def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
+    """α per point and configuration, aggregated by mode. With ``problem.client`` the
+    configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
+    same scheduler as the map job; otherwise in one batched call."""
+    pr = problem
+    if pr.client is None or len(pr.q) <= pr.chunk:
+        return _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points))
+    blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
+    futures = pr.client.map(points_batch, [pr.robot] * len(blocks), blocks, [acts] * len(blocks),
+                            [pr.points] * len(blocks), pure=False)
+    return _point_eval(pr, PointsBatch.concat(pr.client.gather(futures)))
+
+
+def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:
+    n = problem.robot.n
+    a = cap.scale
+    row = cap.row
+    w = problem.weights
+    if problem.mode == "average":
+        agg = (np.minimum(a, ALPHA_CAP) * w).sum(axis=1) / w.sum()
+    else:
+        agg = a.min(axis=1)
+    sing = cap.singular
+    gok = cap.gravity_feasible
+    lim = np.full(len(problem.points), -1)
+    for i in range(len(problem.points)):
+        if problem.mode == "average":
+            sel = a[i] < 1.0
+            if not sel.any():
+                sel = np.ones_like(sel)
+            acts_ij = np.array([_limiting_at(cap, row[i, j], j, n) for j in range(a.shape[1])])
+            ok = sel & (acts_ij >= 0)
+            if ok.any():
+                share = np.bincount(acts_ij[ok], weights=w[ok], minlength=n)
+                lim[i] = int(np.argmax(share))
+        else:
+            j = int(np.argmin(a[i]))
+            lim[i] = _limiting_at(cap, row[i, j], j, n)
+    return PointEval(a, row, agg, lim, sing, gok)
+
+
+def _limiting_at(cap: PointsBatch, row: int, j: int, n: int) -> int:
+    if row >= 0:
+        return int(row) % n
+    if cap.singular[j]:
+        return -1
+    T = cap.T[j]
+    if np.any(T <= 0):  # gravity beyond an actuator
+        return int(np.argmin(T)) % n
+    return -1
+
+
+def gravity_need(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """|G⁻ᵀ g|_i (n,) [N·m], max over the configurations, with zero actuator mass and inertia."""
+    zero = ActuatorSet("zero", tuple(Actuator(f"zero{i}", 1.0, 1.0, 0.0, 0.0) for i in range(robot.n)))
+    cap = evaluate(robot, np.atleast_2d(q), zero, velocity=False)
+    return np.abs(cap.dce.G[:, : robot.n]).max(axis=0)

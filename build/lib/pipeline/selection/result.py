@@ -1,0 +1,100 @@
+"""A selection's result (chosen actuators, α per point before and after, history) and its
+reports: JSON with units, the seed 001 Table 3 comparison."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.jsonio import number as _num
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.levels import POINT_FIELDS, PerformancePoint
+from pipeline.selection.problem import UNITS
+
+
+@dataclass
+class SelectionResult:
+    """A selection: status ``ok`` | ``infeasible`` | ``not_converged``, and everything to report."""
+
+    method: str
+    mode: str
+    status: str
+    message: str
+    actuators: ActuatorSet
+    start: ActuatorSet  # the heuristic's gravity-based start (Υ_min of the optimisation)
+    alpha_before: np.ndarray  # (k,) with the robot's own actuators
+    alpha_after: np.ndarray  # (k,)
+    points: tuple[PerformancePoint, ...]
+    history: list = field(default_factory=list)
+    cost: float = float("nan")
+    info: dict = field(default_factory=dict)
+
+    @property
+    def peak_torque(self) -> np.ndarray:
+        return self.actuators.peak_torque
+
+    def to_dict(self) -> dict:
+        """JSON-ready, units in ``units``."""
+        def acts(s: ActuatorSet):
+            return [dict(name=a.name, peak_torque=a.peak_torque, max_speed=a.max_speed,
+                         rotor_inertia=a.rotor_inertia, mass=a.mass) for a in s.actuators]
+        return {
+            "method": self.method,
+            "mode": self.mode,
+            "status": self.status,
+            "message": self.message,
+            "local_optimum_only": self.method == "optimize",
+            "cost": _num(self.cost),
+            "actuators": acts(self.actuators),
+            "start": acts(self.start),
+            "points": [dict(name=p.name, **dict(zip(POINT_FIELDS, map(float, p.values))),
+                            conservative_mixed_velocity_bound=p.mixed_velocity) for p in self.points],
+            "alpha_before": [_num(x) for x in self.alpha_before],
+            "alpha_after": [_num(x) for x in self.alpha_after],
+            "history": _jsonable(self.history),
+            "info": _jsonable(self.info),
+            "units": UNITS,
+        }
+
+
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return _num(v)
+    return v
+
+
+def comparison_rows(original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None):
+    """(joint, original, heuristic, optimised) peak torques [N·m], seed 001 Table 3 layout."""
+    rows = []
+    for i in range(original.n):
+        rows.append((i + 1, original.peak_torque[i],
+                     heur.peak_torque[i] if heur is not None else None,
+                     opt.peak_torque[i] if opt is not None else None))
+    return rows
+
+
+def comparison_markdown(original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None,
+                        seed: dict | None = None) -> str:
+    """Markdown table of peak torques per joint (N·m); ``seed`` adds columns (name -> values)."""
+    cols = ["Joint", "Original"] + (["Heuristic"] if heur else []) + (["Optimisation"] if opt else [])
+    seed = seed or {}
+    cols += list(seed)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for i, (j, o, h, p) in enumerate(comparison_rows(original, heur, opt)):
+        vals = [str(j), f"{o:.4g}"] + ([f"{h:.4g}"] if heur else []) + ([f"{p:.3g}"] if opt else [])
+        vals += [f"{v[i]:g}" for v in seed.values()]
+        lines.append("| " + " | ".join(vals) + " |")
+    return "\n".join(lines)

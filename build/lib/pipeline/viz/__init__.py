@@ -1,0 +1,1 @@
+"""Visualisation: Rerun recordings and matplotlib figures (PNG/SVG). No scheduler or CLI library."""

@@ -1,0 +1,439 @@
+"""The Rerun recording of a map run: ``outputs/ROBOT/ROBOT.rrd`` (rerun-sdk 0.41, written offline).
+
+Entity paths (SET = actuator set name; timeline ``config`` = config_id, sequence):
+
+- ``robot/links``                      LineStrips3D [m]: base → joint origins → operational point (Pinocchio FK), per config
+- ``robot/op_point``                   Points3D [m]: the operational point, per config
+- ``robot/worst/SET/{acc_lin,acc_ang,force,moment}``  Arrows3D: worst-case directions (unit vectors drawn 0.25 m long)
+  from the operational point, labelled with the limiting actuator and bound (seed 001 Fig. 4), per config
+- ``workspace/SET/alpha_pct``          Points3D [m], static: all operational points coloured by α [%] (seed 001 Fig. 6)
+- ``workspace/SET/acc_lin_b``          Points3D [m], static: the same points coloured by ‖v̇‖_b [m/s²]
+- ``dcc/SET``                          LineStrips2D, per config: the DCC at rest, one strip per segment labelled
+  with its limiting actuator (seed 000 Fig. 4, 7c); coordinates (‖v̇‖ / ref_acc_lin, −‖ω̇‖ / ref_acc_ang)
+  (the 2D view's y axis points down, hence the sign)
+- ``dcc/axes``                         LineStrips2D, static: the two axes, labelled with their units and scales
+- ``timeseries/alpha_pct/SET``         Scalars [%] over ``config``
+- ``timeseries/acc_lin_b/SET``         Scalars [m/s²] over ``config``
+- ``timeseries/acc_ang_b/SET``         Scalars [rad/s²] over ``config``
+- ``hypersurface/SET/{min,mean_minus_std,mean,mean_plus_std,max}``  Mesh3D, static: the statistical
+  hypersurfaces (seed 001 Fig. 5) in reference-scaled coordinates (axis i = p_i / ref_i); a
+  2-axis section is logged as LineStrips3D in the z = 0 plane instead
+- ``hypersurface/axes``                Arrows3D, static: unit axes labelled with symbol, reference magnitude and unit
+- ``about``                            TextDocument, static: this list and the units
+
+The default blueprint: robot + workspace (tabs: α / ‖v̇‖_b) and the three time series on the left,
+the DCC and the hypersurfaces on the right.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.dce.capability import evaluate
+
+from pipeline.model.levels import POINT_FIELDS
+from pipeline.model.config import load_config
+from pipeline.errors import OutputError
+from pipeline.hypersurface.moments import finalize, merge, partial_from
+from pipeline.hypersurface.rays import ray_directions, ray_distances, ray_points
+from pipeline.hypersurface.settings import ACC_VEL, AXIS_SYMBOLS, AXIS_UNITS, StatsConfig, parse_stats_table
+from pipeline.datasets.runs import read_run, read_stats
+
+STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
+STAT_COLORS = {"min": (220, 50, 47, 255), "mean_minus_std": (255, 160, 60, 110), "mean": (60, 160, 80, 255),
+               "mean_plus_std": (90, 140, 255, 110), "max": (120, 120, 120, 70)}
+WORST = (("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound"),
+         ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound"),
+         ("force", "worst_force", "limiting_force", None),
+         ("moment", "worst_moment", "limiting_moment", None))
+ARROW_LENGTH = 0.25  # m
+TAB10 = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+         (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+
+
+@dataclass
+class RecordSummary:
+    path: Path
+    configs: int
+    sets: list[str]
+    entities: list[str]
+    seconds: float
+
+
+def colormap(values: np.ndarray, name: str = "viridis") -> np.ndarray:
+    """RGBA uint8 (N, 4) of values scaled to their finite range."""
+    import matplotlib
+
+    v = np.asarray(values, dtype=float)
+    fin = np.isfinite(v)
+    lo, hi = (np.min(v[fin]), np.max(v[fin])) if fin.any() else (0.0, 1.0)
+    t = np.where(fin, (v - lo) / (hi - lo) if hi > lo else 0.5, 0.0)
+    return (matplotlib.colormaps[name](t) * 255).astype(np.uint8)
+
+
+def link_strips(robot, actuators, q: np.ndarray) -> np.ndarray:
+    """(N, n + 2, 3) [m]: base, the n joint origins, the operational point (Pinocchio FK)."""
+    import pinocchio as pin
+
+    model = robot.model_for(actuators)
+    data = model.createData()
+    N, n = q.shape
+    out = np.empty((N, n + 2, 3))
+    for k in range(N):
+        pin.forwardKinematics(model, data, q[k])
+        pin.updateFramePlacements(model, data)
+        out[k, 0] = data.oMi[0].translation
+        for j in range(1, n + 1):
+            out[k, j] = data.oMi[j].translation
+        out[k, n + 1] = data.oMf[robot.frame_id].translation
+    return out
+
+
+def _finite(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    fin = x[np.isfinite(x)]
+    big = float(fin.max()) if fin.size else 0.0
+    return np.nan_to_num(x, nan=0.0, posinf=big, neginf=0.0)
+
+
+def section_axes(scfg):
+    """Arrows3D: the unit axes of a hypersurface section, labelled ``symbol [x ref unit]``."""
+    import rerun as rr
+
+    k = len(scfg.section)
+    labels = [f"{AXIS_SYMBOLS[a]} [x {scfg.reference[a]:g} {AXIS_UNITS[a]}]" for a in scfg.section]
+    return rr.Arrows3D(vectors=np.eye(3)[:k] * 1.2, labels=labels, colors=[(200, 60, 60), (60, 200, 60), (60, 60, 200)][:k])
+
+
+def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, color, label: str):
+    """A sampled hypersurface in reference-scaled coordinates: vertex r = dist[r] · dirs[r]
+    (non-finite distances clipped by :func:`_finite`). 3 axes: Mesh3D over the ray lattice's
+    triangles; 2 axes: one LineStrips3D in the z = 0 plane."""
+    import rerun as rr
+
+    r = _finite(dist)[:, None] * dirs
+    if dirs.shape[1] == 3:
+        return rr.Mesh3D(vertex_positions=r, triangle_indices=tris, albedo_factor=color)
+    return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
+
+
+def blueprint(sets: list[str]):
+    import rerun.blueprint as rrb
+
+    s0 = sets[0]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Tabs(
+                    rrb.Spatial3DView(name="Robot + workspace (alpha %)", origin="/",
+                                      contents=["+ robot/**", f"+ workspace/{s0}/alpha_pct"]),
+                    rrb.Spatial3DView(name="Robot + workspace (|v'|_b m/s^2)", origin="/",
+                                      contents=["+ robot/**", f"+ workspace/{s0}/acc_lin_b"]),
+                    *[rrb.Spatial3DView(name=f"workspace {s}", origin=f"workspace/{s}") for s in sets[1:]],
+                ),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(name="alpha [%]", origin="timeseries/alpha_pct"),
+                    rrb.TimeSeriesView(name="|v'|_b [m/s^2]", origin="timeseries/acc_lin_b"),
+                    rrb.TimeSeriesView(name="|w'|_b [rad/s^2]", origin="timeseries/acc_ang_b"),
+                ),
+                row_shares=[3, 1],
+            ),
+            rrb.Vertical(
+                rrb.Spatial2DView(name="DCC at rest (x: |v'|/ref, y: -|w'|/ref)", origin="dcc"),
+                rrb.Spatial3DView(name="Statistical hypersurfaces", origin="hypersurface"),
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = None) -> RecordSummary:
+    """Write the recording of the map run (and its stats, if computed) in ``out``."""
+    import time
+
+    import polars as pl
+    import rerun as rr
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    man = read_run(out)
+    cfg = load_config(man["robot"], man["config"])
+    robot = cfg.robot
+    path = Path(path) if path else out / f"{robot.name}.rrd"
+    need = ["config_id", "actuator_set", *[f"q{i}" for i in range(1, robot.n + 1)], "op_x", "op_y", "op_z", "alpha_pct",
+            "acc_lin_max", "acc_ang_max", "n_segments", *[f"{w}_{ax}" for _, w, _, _ in WORST for ax in "xyz"],
+            *[c for _, _, lim, bnd in WORST for c in (lim, bnd) if c]]
+    cap = pl.scan_parquet(str(out / "capability" / "part-*.parquet")).select(need).collect().sort(["actuator_set", "config_id"])
+    sets = list(dict.fromkeys(cap["actuator_set"].to_list()))
+    ids = np.unique(cap["config_id"].to_numpy())
+    if max_configs is not None:
+        ids = ids[:max_configs]
+    cap = cap.filter(pl.col("config_id").is_in(ids.tolist()))
+    dcc = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet")).filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
+           .collect().sort(["actuator_set", "config_id", "segment"]))
+    st, scfg = read_stats(out) or (None, None)
+    ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
+    ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False)
+        rec.save(str(tmp), default_blueprint=blueprint(sets))
+    except OSError as exc:
+        raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
+    entities: list[str] = []
+
+    def log(p, obj, static=False):
+        if p not in entities:
+            entities.append(p)
+        rec.log(p, obj, static=static)
+
+    first = cap.filter(pl.col("actuator_set") == sets[0])
+    qcols = [f"q{i}" for i in range(1, robot.n + 1)]
+    q = first.select(qcols).to_numpy()
+    cfg_ids = first["config_id"].to_numpy()
+    strips = link_strips(robot, cfg.actuator_set(sets[0]), q)
+    op = first.select("op_x", "op_y", "op_z").to_numpy()
+
+    # static: workspace clouds, axes, hypersurfaces, about
+    for s in sets:
+        c = cap.filter(pl.col("actuator_set") == s)
+        pts = c.select("op_x", "op_y", "op_z").to_numpy()
+        log(f"workspace/{s}/alpha_pct", rr.Points3D(pts, colors=colormap(c["alpha_pct"].to_numpy()), radii=0.008), static=True)
+        log(f"workspace/{s}/acc_lin_b", rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008), static=True)
+        for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2")):
+            log(f"timeseries/{name}/{s}", rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]), static=True)
+    log("dcc/axes", rr.LineStrips2D([[[0, 0], [1.2, 0]], [[0, 0], [0, -1.2]]], colors=[(200, 200, 200)],
+                                    labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"], radii=0.003), static=True)
+    if st is not None:
+        dirs, tris = ray_directions(len(scfg.section), scfg.rays)
+        log("hypersurface/axes", section_axes(scfg), static=True)
+        for s in sets:
+            ss = st.filter(pl.col("actuator_set") == s).sort("ray")
+            if ss.height == 0:
+                continue
+            d = ss.select([f"dir_{a}" for a in scfg.section]).to_numpy()
+            for stat in STAT_SURFACES:
+                log(f"hypersurface/{s}/{stat}", surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat), static=True)
+    log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
+
+    # per configuration
+    by_set = {s: cap.filter(pl.col("actuator_set") == s) for s in sets}
+    dcc_by = {s: dcc.filter(pl.col("actuator_set") == s) for s in sets}
+    seg_idx = {s: {} for s in sets}
+    for s in sets:
+        dd = dcc_by[s]
+        cid = dd["config_id"].to_numpy()
+        starts = np.searchsorted(cid, ids, side="left")
+        stops = np.searchsorted(cid, ids, side="right")
+        seg_idx[s] = {int(i): (a, b) for i, a, b in zip(ids, starts, stops)}
+    cols = {s: {c: by_set[s][c].to_numpy() for c in ("alpha_pct", "acc_lin_max", "acc_ang_max")} for s in sets}
+    worst = {s: {k: (by_set[s].select([f"{w}_{ax}" for ax in "xyz"]).to_numpy(), by_set[s][lim].to_numpy(),
+                     by_set[s][bnd].to_numpy() if bnd else None) for k, w, lim, bnd in WORST} for s in sets}
+    dcc_arr = {s: {c: dcc_by[s][c].to_numpy() for c in ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")} for s in sets}
+    for k, cid in enumerate(cfg_ids):
+        rec.set_time("config", sequence=int(cid))
+        log("robot/links", rr.LineStrips3D([strips[k]], colors=[(230, 230, 230)], radii=0.012))
+        log("robot/op_point", rr.Points3D([op[k]], colors=[(255, 220, 0)], radii=0.025, labels=[f"config {int(cid)}"]))
+        for si, s in enumerate(sets):
+            for name, (vec, lim, bnd) in worst[s].items():
+                lab = f"{name}: actuator {int(lim[k])}" + (f" ({bnd[k]})" if bnd is not None else "") if lim[k] is not None and lim[k] > 0 else f"{name}: -"
+                log(f"robot/worst/{s}/{name}", rr.Arrows3D(vectors=[np.nan_to_num(vec[k]) * ARROW_LENGTH], origins=[op[k]],
+                                                           labels=[f"{s} {lab}"], colors=[TAB10[(2 * si + list(worst[s]).index(name)) % 10]]))
+            a, b = seg_idx[s][int(cid)]
+            da = dcc_arr[s]
+            segs = [[[da["acc_lin_0"][j] / ref_x, -da["acc_ang_0"][j] / ref_y], [da["acc_lin_1"][j] / ref_x, -da["acc_ang_1"][j] / ref_y]] for j in range(a, b)]
+            labs = [f"{s}: A{int(da['actuator'][j])} {da['bound'][j]}" for j in range(a, b)]
+            colors = [TAB10[(int(da["actuator"][j]) - 1) % 10] for j in range(a, b)]
+            log(f"dcc/{s}", rr.LineStrips2D(segs, labels=labs, colors=colors, radii=0.006 if si == 0 else 0.003))
+            log(f"timeseries/alpha_pct/{s}", rr.Scalars(float(cols[s]["alpha_pct"][k])))
+            log(f"timeseries/acc_lin_b/{s}", rr.Scalars(float(cols[s]["acc_lin_max"][k])))
+            log(f"timeseries/acc_ang_b/{s}", rr.Scalars(float(np.nan_to_num(cols[s]["acc_ang_max"][k]))))
+    rec.flush()
+    rec.disconnect()
+    tmp.replace(path)
+    return RecordSummary(path, len(cfg_ids), sets, sorted(entities), time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The recording of an actuator selection (``select``): outputs/ROBOT/selection/<method>_<tag>.rrd
+
+SELECTION_SETS = ("original", "heuristic", "optimized")
+SELECTION_COLORS = {"original": (150, 150, 150, 120), "heuristic": (255, 140, 30, 200), "optimized": (60, 120, 255, 200)}
+SELECTION_MIN_COLORS = {"original": (90, 90, 90, 90), "heuristic": (200, 60, 20, 140), "optimized": (30, 50, 180, 140)}
+
+SELECTION_DOC = """# Actuator selection: capability surfaces before and after (seed 001 Fig. 8-10)
+
+Entity paths (all static; coordinates are reference-scaled, axis i = p_i / ref_i, exactly as
+``hypersurface/...`` of the map recording):
+
+- `selection/surface/original`   Mesh3D: the Dynamic Capability Hypersurface section with the robot's own actuators
+- `selection/surface/heuristic`  Mesh3D: the same with the heuristic's actuators (seed 001 §3.1)
+- `selection/surface/optimized`  Mesh3D: the same with the optimised actuators (method optimize only, §3.2)
+- `selection/surface/SET/min`    Mesh3D: the minimum surface over the configurations (workspace mode `all` only)
+- `selection/points`             Points3D: the performance points p_i / ref_i, labelled with their SI values and α
+- `selection/axes`               Arrows3D: unit axes labelled with symbol, reference magnitude and unit
+- `about`                        TextDocument: this text
+
+A surface vertex along ray u (unit vector in the scaled coordinates) is s(u)·u, s(u) the
+performance-point scale of the SI direction (u_i ref_i) (:func:`pipeline.jobs.stats.ray_distances`).
+Single mode: the surface of the selection's configuration. Workspace modes: the mean surface over
+the configurations (weights of the selection, eq. 18) and, for mode `all`, also the minimum surface;
+as in ``stats/``, singular configurations are left out and a ray that never binds (+inf) is drawn at
+the largest finite distance. A point whose direction lies in the section is on the single-mode
+surface exactly when its α is 1 (inside when α > 1). Points with components outside the section are
+drawn by their in-section components (their label says so).
+"""
+
+
+def selection_distances(problem, actuators, scfg, block: int = 256) -> dict[str, np.ndarray]:
+    """Surface distances (R,) per ray of ``scfg`` for one actuator set over a selection problem.
+
+    Single mode: ``{"surface": s}`` (zeros at a singular configuration when the section has an
+    acceleration or velocity axis). Workspace modes: ``{"mean", "min"}`` over the configurations with
+    the problem's weights, via :func:`pipeline.jobs.stats.partial_from` / :func:`~pipeline.jobs.stats.finalize`
+    (singular configurations excluded, as in ``stats``), evaluated ``block`` configurations at a time."""
+
+    _, P, _ = ray_points(scfg)
+    needs_vel = bool(np.any(P[:, 4:] > 0))
+    exclude = bool(set(scfg.section) & ACC_VEL)
+    q, w = problem.q, problem.weights
+    if problem.mode == "single":
+        cap = evaluate(problem.robot, q, actuators, velocity=needs_vel)
+        d = ray_distances(cap, P)[0]
+        if exclude and bool(cap.dce.singular[0]):
+            d = np.zeros_like(d)
+        return {"surface": d}
+    total = None
+    for a in range(0, len(q), block):
+        qb, wb = q[a : a + block], w[a : a + block]
+        cap = evaluate(problem.robot, qb, actuators, velocity=needs_vel)
+        keep = ~cap.dce.singular if exclude else np.ones(len(qb), dtype=bool)
+        dist = ray_distances(cap, P)[keep] if keep.any() else np.zeros((0, len(P)))
+        part = partial_from(dist, wb[keep], np.arange(a, a + len(qb))[keep], int((~keep).sum()))
+        total = part if total is None else merge(total, part)
+    st = finalize(total, ())
+    return {"mean": st["mean"], "min": st["min"]}
+
+
+def selection_blueprint():
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Spatial3DView(name="Capability surfaces: original / heuristic / optimised (x: |v'|/ref, y: |w'|/ref, z: |v|/ref)",
+                          origin="selection"),
+        rrb.TimePanel(state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+def record_selection(path: str | Path, problem, heuristic, optimized=None, *, stats=None, source: str = "config",
+                     original=None) -> RecordSummary:
+    """Write the Rerun recording (0.41, offline) of an actuator selection to ``path``.
+
+    Args:
+        path: the ``.rrd`` file (conventionally next to the JSON: ``<method>_<tag>.rrd``).
+        problem: the :class:`pipeline.selection.Problem` that was solved (robot, q, points, mode, weights).
+        heuristic: the heuristic's :class:`~pipeline.selection.SelectionResult` (its ``.actuators``).
+        optimized: the optimiser's result, or None (method heuristic).
+        stats: the section, reference magnitudes and rays: a :class:`pipeline.jobs.stats.StatsConfig`, or
+            the raw ``[stats]`` table of the run config (None = defaults), validated by
+            :func:`pipeline.jobs.stats.parse_stats_table`.
+        source: where ``stats`` came from (for error messages).
+        original: the "before" actuators (default: the robot's own).
+
+    Entity paths: see :data:`SELECTION_DOC` (also logged as ``about``). Raises OutputError when the
+    file cannot be written."""
+    import time
+
+    import rerun as rr
+
+    t0 = time.perf_counter()
+    robot = problem.robot
+    scfg = stats if isinstance(stats, StatsConfig) else parse_stats_table(stats, source, robot.n_angular > 0)
+    path = Path(path)
+    dirs, tris = ray_directions(len(scfg.section), scfg.rays)
+    sets = [("original", original or robot.actuators), ("heuristic", heuristic.actuators)]
+    if optimized is not None:
+        sets.append(("optimized", optimized.actuators))
+    surfaces = {name: selection_distances(problem, acts, scfg) for name, acts in sets}
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False)
+        rec.save(str(tmp), default_blueprint=selection_blueprint())
+    except OSError as exc:
+        raise OutputError(f"cannot write the selection recording ({exc})", str(path)) from None
+    entities: list[str] = []
+
+    def log(p, obj):
+        entities.append(p)
+        rec.log(p, obj, static=True)
+
+    log("selection/axes", section_axes(scfg))
+    for name, _ in sets:
+        d = surfaces[name]
+        main = d["surface"] if problem.mode == "single" else d["mean"]
+        log(f"selection/surface/{name}", surface_archetype(main, dirs, tris, SELECTION_COLORS[name], name))
+        if problem.mode == "all":
+            log(f"selection/surface/{name}/min", surface_archetype(d["min"], dirs, tris, SELECTION_MIN_COLORS[name], f"{name} min"))
+
+    idx = [POINT_FIELDS.index(a) for a in scfg.section]
+    pos, labels = [], []
+    alphas = [("original", heuristic.alpha_before), ("heuristic", heuristic.alpha_after)]
+    if optimized is not None:
+        alphas.append(("optimized", optimized.alpha_after))
+    for i, p in enumerate(problem.points):
+        v = p.values
+        x = np.zeros(3)
+        x[: len(idx)] = [v[k] / scfg.reference[a] for k, a in zip(idx, scfg.section)]
+        pos.append(x)
+        inside = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in zip(idx, scfg.section) if v[k]]
+        off = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in enumerate(POINT_FIELDS) if k not in idx and v[k]]
+        lab = f"{p.name}: " + (", ".join(inside) or "0")
+        if off:
+            lab += " (off-section, not drawn: " + ", ".join(off) + ")"
+        lab += "; alpha " + ", ".join(f"{n} {float(a[i]):.3g}" for n, a in alphas)
+        labels.append(lab)
+    log("selection/points", rr.Points3D(np.array(pos).reshape(-1, 3), labels=labels, colors=[(255, 230, 0)], radii=0.02,
+                                        show_labels=True))
+
+    where = ("q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad" if problem.mode == "single"
+             else f"workspace: {len(problem.q)} configurations, mode {problem.mode}")
+    info = ["\n## This recording\n", f"- robot: {robot.name}; {where}; method: {'optimize' if optimized is not None else 'heuristic'}",
+            "- section: " + ", ".join(f"{AXIS_SYMBOLS[a]} / {scfg.reference[a]:g} {AXIS_UNITS[a]}" for a in scfg.section),
+            f"- rays: {len(dirs)} (requested {scfg.rays}), triangles: {len(tris)}"]
+    for name, acts in sets:
+        info.append(f"- {name} peak torques [N*m]: " + ", ".join(f"{t:.4g}" for t in acts.peak_torque))
+    log("about", rr.TextDocument(SELECTION_DOC + "\n".join(info) + "\n", media_type="text/markdown"))
+    rec.flush()
+    rec.disconnect()
+    tmp.replace(path)
+    return RecordSummary(path, len(problem.q), [n for n, _ in sets], sorted(entities), time.perf_counter() - t0)
+
+
+def read_recording(path: str | Path) -> dict[str, list]:
+    """Entity path -> list of record batches, via Rerun's own 0.41 reader (rerun.chunk.RrdReader)."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = {}
+    for ch in RrdReader(str(path)).stream():
+        out.setdefault(ch.entity_path, []).append(ch.to_record_batch())
+    return out
+
+
+def can_open_viewer() -> bool:
+    """True when a Rerun viewer window could be shown: macOS/Windows, or DISPLAY / WAYLAND_DISPLAY set."""
+    import os
+    import sys
+
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))

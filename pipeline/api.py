@@ -1,0 +1,183 @@
+"""The Python API: workflows that take and return objects, for notebooks and scripts.
+
+>>> import numpy as np, pipeline as dc
+>>> cfg = dc.load_config("puma560")
+>>> cap = dc.evaluate(cfg.robot, np.zeros((1, 6)), cfg.actuator_set("original"), velocity=True,
+...                   levels=cfg.levels, points=cfg.points)
+>>> df = cap.to_polars()            # the capability dataset's columns, SI units
+>>> run = dc.run_map(cfg, "outputs/puma560").open()
+>>> run.capability.filter(...).collect()
+
+Every function here is also what the command line calls; the CLI only parses, calls and prints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pipeline.dce.capability import Capability
+from pipeline.dce.capability import evaluate as _evaluate
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.config import RunConfig
+from pipeline.model.config import load_config as _load_config
+from pipeline.model.levels import Level, PerformancePoint
+from pipeline.model.robot import Robot
+from pipeline.model.robot import load_robot as _load_robot
+
+if TYPE_CHECKING:
+    import polars as pl
+
+    from pipeline.jobs.mapping import Summary
+    from pipeline.selection import SelectionResult
+
+
+def load_robot(name_or_path: str | Path) -> Robot:
+    """A built-in robot (``"puma560"``, ``"ur5"``, ...) or a robot spec TOML file."""
+    return _load_robot(str(name_or_path))
+
+
+def load_config(name_or_path: str | Path, config: str | Path | None = None) -> RunConfig:
+    """The run configuration of a built-in robot or of a config TOML file (``config`` overrides
+    the file, as ``--config`` does)."""
+    return _load_config(str(name_or_path), config)
+
+
+def evaluate(
+    robot: Robot,
+    q: np.ndarray,
+    actuators: ActuatorSet | None = None,
+    *,
+    velocity: bool = False,
+    levels: tuple[Level, ...] = (),
+    points: tuple[PerformancePoint, ...] = (),
+) -> Capability:
+    """The DCE of configurations ``q`` (N, n) [rad] (or one (n,)) for one actuator set (default:
+    the robot's). ``velocity=True`` adds ℂ; ``levels`` and ``points`` as in a run config. Use
+    :meth:`Capability.to_polars` for the capability dataset's rows."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    return _evaluate(robot, q, actuators, velocity=velocity, levels=tuple(levels), points=tuple(points))
+
+
+@dataclass(frozen=True)
+class Run:
+    """A map output: its manifest and lazy Polars frames of its datasets (``stats`` is None until
+    the stats stage has run). ``complete`` is False for an interrupted or running map."""
+
+    path: Path
+    manifest: dict
+
+    @property
+    def complete(self) -> bool:
+        return self.manifest.get("status") == "complete"
+
+    def _scan(self, dataset: str) -> pl.LazyFrame | None:
+        import polars as pl
+
+        parts = sorted((self.path / dataset).glob("part-*.parquet"))
+        return pl.scan_parquet([str(p) for p in parts]) if parts else None
+
+    @property
+    def capability(self) -> pl.LazyFrame:
+        lf = self._scan("capability")
+        if lf is None:
+            raise FileNotFoundError(f"{self.path}: no capability parts")
+        return lf
+
+    @property
+    def dcc(self) -> pl.LazyFrame:
+        lf = self._scan("dcc")
+        if lf is None:
+            raise FileNotFoundError(f"{self.path}: no dcc parts")
+        return lf
+
+    @property
+    def stats(self) -> pl.LazyFrame | None:
+        return self._scan("stats")
+
+
+@dataclass(frozen=True)
+class MapResult:
+    """What :func:`run_map` did (``summary``: counts, flags, seconds) and where (``out``)."""
+
+    out: Path
+    summary: Summary
+
+    def open(self) -> Run:
+        return open_run(self.out)
+
+
+def open_run(out: str | Path) -> Run:
+    """The map output in directory ``out`` (or a built-in robot's default ``outputs/<name>``)."""
+    from pipeline.datasets.storage import default_out, read_manifest
+    from pipeline.errors import OutputError
+
+    path = Path(out)
+    if not path.is_dir():
+        path = default_out(str(out))
+    man = read_manifest(path) if path.is_dir() else None
+    if man is None:
+        raise OutputError("no map output here (manifest.json missing)", str(path))
+    return Run(path, man)
+
+
+def run_map(
+    config: RunConfig | str | Path,
+    out: str | Path | None = None,
+    *,
+    scheduler: str | None = None,
+    client: Any = None,
+    actuator_sets: list[str] | None = None,
+    chunk: int | None = None,
+    velocity: bool = True,
+    columns: str = "full",
+    overwrite: bool = False,
+    progress: bool = False,
+) -> MapResult:
+    """Map a run configuration (object, built-in name or TOML path) to Parquet in ``out`` (default
+    ``outputs/<robot>``); resumes a run of the same fingerprint, refuses to mix with another.
+    ``client`` is a ``dask.distributed.Client`` to run on; else ``scheduler`` (processes | threads
+    | sync | tcp://HOST:PORT, default processes)."""
+    from pipeline.datasets.storage import default_out
+    from pipeline.errors import InputError
+    from pipeline.jobs.mapping import run_map as _run_map
+
+    cfg = config if isinstance(config, RunConfig) else load_config(config)
+    if columns not in ("full", "summary"):
+        raise InputError(f"expected full or summary, got {columns!r}", "columns")
+    if client is not None:
+        scheduler = client.scheduler.address
+    target = Path(out) if out is not None else default_out(str(cfg.path))
+    summary = _run_map(str(cfg.path), None, target, actuator_sets, scheduler or "processes", None, chunk,
+                       velocity, columns == "summary", overwrite, progress)
+    return MapResult(target, summary)
+
+
+def hypersurface(out: str | Path | Run, *, config: str | Path | None = None, scheduler: str = "threads",
+                 workers: int | None = None) -> pl.DataFrame:
+    """Compute (or recompute) the statistical hypersurfaces of a finished map and return the
+    ``stats`` dataset: one row per actuator set × ray (see ``pipeline schema``)."""
+    import polars as pl
+
+    from pipeline.jobs.stats import run_stats
+
+    path = out.path if isinstance(out, Run) else open_run(out).path
+    s = run_stats(path, str(config) if config else None, scheduler, workers)
+    return pl.read_parquet(sorted(str(p) for p in s.path.glob("part-*.parquet")))
+
+
+def select(config: RunConfig | str | Path, *, method: str = "heuristic", catalog: str | Path | None = None,
+           points: tuple[PerformancePoint, ...] | None = None, q: np.ndarray | None = None,
+           workspace: bool = False, mode: str | None = None, scheduler: str = "processes",
+           client: Any = None) -> SelectionResult:
+    """Actuator selection (seed 001 §3): ``heuristic`` or ``optimize``, at ``q`` [rad] or over the
+    config's grid (``workspace=True``). Returns the chosen method's result; see
+    :func:`pipeline.jobs.selection.run_selection` for the heuristic start and the problem too."""
+    from pipeline.jobs.selection import run_selection
+
+    cfg = config if isinstance(config, RunConfig) else load_config(config)
+    return run_selection(cfg, method=method, catalog=catalog, points=points, q=q, workspace=workspace,
+                         mode=mode, scheduler=scheduler, client=client).result

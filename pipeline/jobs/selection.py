@@ -1,0 +1,118 @@
+"""The selection job: actuator selection for one configuration or a whole workspace (seed 001 §3).
+
+:func:`run_selection` takes a loaded :class:`~pipeline.model.config.RunConfig` and returns a
+:class:`Selection` (the problem, the heuristic's result and, for ``optimize``, the optimiser's).
+In workspace mode the configurations are evaluated as Dask tasks on ``client`` (or a local cluster
+started for the call). Writing the JSON report and the recording is the caller's (the CLI's) job.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.errors import InputError
+from pipeline.model.actuators import Catalog, load_catalog
+from pipeline.model.config import RunConfig
+from pipeline.model.levels import PerformancePoint
+from pipeline.selection import Problem, SelectionResult, heuristic, optimize, parse_selection_table
+
+METHODS = ("heuristic", "optimize")
+
+
+@dataclass
+class Selection:
+    """A finished selection: ``result`` is the chosen method's, ``heuristic`` the heuristic's (the
+    optimiser's start; the same object as ``result`` for ``method="heuristic"``)."""
+
+    method: str
+    problem: Problem
+    catalog: Catalog
+    heuristic: SelectionResult
+    result: SelectionResult
+    where: str
+
+    @property
+    def tag(self) -> str:
+        """``single`` or ``workspace_<mode>``: the report's file stem after the method."""
+        return "single" if self.problem.mode == "single" else f"workspace_{self.problem.mode}"
+
+    def to_dict(self) -> dict:
+        """The JSON report: the result with units, the configurations, weights and the start."""
+        doc = self.result.to_dict()
+        doc.update(robot=self.problem.robot.name, configurations=self.problem.q.tolist(), where=self.where,
+                   weights=self.problem.weights.tolist(),
+                   original=[a.name for a in self.problem.robot.actuators.actuators],
+                   heuristic=self.heuristic.to_dict() if self.method == "optimize" else None)
+        return doc
+
+
+def run_selection(
+    config: RunConfig,
+    *,
+    method: str = "heuristic",
+    catalog: str | Path | Catalog | None = None,
+    points: tuple[PerformancePoint, ...] | None = None,
+    q: np.ndarray | None = None,
+    workspace: bool = False,
+    mode: str | None = None,
+    scheduler: str = "processes",
+    workers: int | None = None,
+    client=None,
+) -> Selection:
+    """Choose actuators from ``catalog`` (default: the robot's) that meet ``points`` (default: the
+    config's ``[[points]]``) at ``q`` [rad] (default: ``[selection] q``), or over the config's grid
+    with ``workspace=True`` (``mode`` average | all, default ``[selection] mode``)."""
+    if method not in METHODS:
+        raise InputError(f"expected heuristic or optimize, got {method!r}", "--method")
+    if mode is not None and mode not in ("average", "all"):
+        raise InputError(f"expected average or all, got {mode!r}", "--mode")
+    if mode is not None and not workspace:
+        raise InputError("--mode applies only with --workspace", "--mode")
+    rob = config.robot
+    settings = parse_selection_table(config.raw.get("selection"), rob.n, config.grid.size, str(config.path))
+    pts = tuple(points) if points is not None else config.points
+    if not pts:
+        raise InputError("no performance points: give --points or [[points]] in the config", "--points")
+    if isinstance(catalog, Catalog):
+        cat = catalog
+    elif catalog is not None:
+        cat = load_catalog(Path(catalog))
+    elif rob.catalog is not None:
+        cat = rob.catalog
+    else:
+        raise InputError("no catalogue: give --catalog (the robot spec names none)", "--catalog")
+    if method == "optimize":
+        cat.check_monotonic()
+    with contextlib.ExitStack() as stack:
+        if workspace:
+            if q is not None:
+                raise InputError("--q and --workspace exclude each other (the workspace is the config's grid)", "--q")
+            Q = config.grid.chunk(0, config.grid.size)
+            md = mode or settings.mode
+            if client is None and scheduler != "sync":
+                from pipeline.jobs.mapping import dask_client
+
+                client = stack.enter_context(dask_client(scheduler, workers or os.cpu_count() or 1))
+            nw = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
+            chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
+            problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk)
+            where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
+        else:
+            if q is not None:
+                qv = np.asarray(q, dtype=float).reshape(-1)
+            elif settings.q is not None:
+                qv = settings.q
+            else:
+                raise InputError("no configuration: give --q (rad) or [selection] q in the config", "--q")
+            if qv.shape != (rob.n,):
+                raise InputError(f"expected {rob.n} joint angles, got {qv.size}", "--q")
+            problem = Problem(rob, qv[None], pts, "single")
+            where = "q = [" + ", ".join(f"{v:.4g}" for v in qv) + "] rad"
+        heur = heuristic(problem, cat)
+        res = heur if method == "heuristic" else optimize(problem, cat, heur)
+    return Selection(method, problem, cat, heur, res, where)

@@ -1,0 +1,105 @@
+"""The Python API (pipeline.api via ``import pipeline``): objects in, objects out, the same rows as a map."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import polars as pl
+import pytest
+
+import pipeline as dc
+from tests.helpers import ROOT, small_config
+
+
+@pytest.fixture(scope="module")
+def small_map(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("api")
+    cfg = dc.load_config(small_config(tmp))
+    return cfg, dc.run_map(cfg, tmp / "out", scheduler="sync")
+
+
+def map_rows(result, set_name: str) -> pl.DataFrame:
+    return result.open().capability.filter(pl.col("actuator_set") == set_name).sort("config_id").collect()
+
+
+def assert_frames_equal(a: pl.DataFrame, b: pl.DataFrame, columns) -> None:
+    for c in columns:
+        x, y = a[c], b[c]
+        if x.dtype.is_float():
+            np.testing.assert_allclose(x.to_numpy(), y.to_numpy(), rtol=1e-12, atol=0, equal_nan=True, err_msg=c)
+            assert x.is_null().to_list() == y.is_null().to_list(), c
+        else:
+            assert x.to_list() == y.to_list(), c
+
+
+def test_evaluate_with_the_config_equals_the_map_rows(small_map):
+    cfg, result = small_map
+    rows = map_rows(result, "original")
+    q = rows.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    df = dc.evaluate(cfg.robot, q, cfg.actuator_set("original"), velocity=True, levels=cfg.levels,
+                     points=cfg.points).to_polars()
+    assert df.columns == rows.columns
+    assert df.schema == rows.schema
+    assert_frames_equal(df, rows, [c for c in df.columns if c != "config_id"])
+
+
+def test_evaluate_with_defaults_equals_the_map_on_static_columns(small_map):
+    cfg, result = small_map
+    rows = map_rows(result, "original")
+    q = rows.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    df = dc.evaluate(dc.load_robot("puma560"), q).to_polars()
+    # Columns that depend on velocity, levels or points: the Coriolis bounds and every level/point column.
+    tags = [lv.tag for lv in cfg.levels] + [f"point_{p.name}" for p in cfg.points]
+    # The robot's own actuators are the set "default"; the config names the same motors "original".
+    assert set(df["actuator_set"]) == {"default"}
+    static = [c for c in df.columns if c not in ("config_id", "actuator_set") and not c.startswith("dce_C_")
+              and not any(t in c for t in tags)]
+    assert len(static) > 30 and set(static) <= set(rows.columns)
+    assert_frames_equal(df, rows, static)
+    assert df["dce_C_v"].null_count() == len(df)  # no velocity terms asked for
+
+
+def test_to_arrow_carries_the_units(small_map):
+    cfg, _ = small_map
+    tab = dc.evaluate(cfg.robot, np.zeros(6)).to_arrow()
+    unit = {f.name: f.metadata[b"unit"].decode() for f in tab.schema}
+    assert unit["acc_lin_max"] == "m/s^2" and unit["acc_ang_max"] == "rad/s^2" and unit["q1"] == "rad"
+
+
+def test_open_run_and_hypersurface(small_map):
+    cfg, result = small_map
+    run = dc.open_run(result.out)
+    assert run.complete and run.stats is None
+    n = run.capability.select(pl.len()).collect().item()
+    assert n == result.summary.configurations * 2 == 48
+    assert run.dcc.select(pl.len()).collect().item() > 0
+    stats = dc.hypersurface(run, scheduler="sync")
+    assert set(stats["actuator_set"]) == {"original", "redesign_j3_half"}
+    assert dc.open_run(result.out).stats.select(pl.len()).collect().item() == len(stats)
+
+
+def test_select_returns_the_result(small_map):
+    cfg, _ = small_map
+    res = dc.select(cfg, method="heuristic")
+    assert isinstance(res, dc.SelectionResult)
+    assert res.status in ("ok", "infeasible") and len(res.alpha_after) == len(cfg.points)
+
+
+def test_import_is_light_and_lists_the_api():
+    code = "import sys, pipeline; print(sorted(m for m in ('pinocchio', 'polars', 'dask', 'rerun') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert json.loads(out.replace("'", '"')) == []
+    for name in ("load_robot", "load_config", "evaluate", "run_map", "open_run", "hypersurface", "select",
+                 "Capability", "InputError", "SCHEMA_VERSION"):
+        assert name in dc.__all__ and getattr(dc, name) is not None
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("*.py")))
+def test_examples_run(script, tmp_path):
+    res = subprocess.run([sys.executable, str(ROOT / "examples" / script), str(tmp_path / "out")],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "acc_lin_max" in res.stdout
