@@ -11,6 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.dce.capability import evaluate
+from pipeline.dce.points import point_scale
 
 from pipeline.model.levels import PerformancePoint
 from pipeline.model.config import load_config
@@ -193,3 +194,29 @@ def test_pure_linear_robots_get_a_linear_default_section():
     with pytest.raises(ConfigError) as e:
         parse_stats_table({"section": ["acc_lin", "acc_ang"]}, "x.toml", angular=False)
     assert e.value.key == "stats.section"
+
+
+def test_rays_with_both_speeds_are_conservative(puma):
+    """A ray with ‖v‖ and ‖ω‖ both nonzero uses the mixed Coriolis bound: at its distance s, every
+    sampled velocity direction (exact quadratic forms H) still leaves every DCE row within 𝕋."""
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-np.pi, np.pi, size=(40, 6))
+    cap = evaluate(puma, q, velocity=True)
+    P = np.array([[2.0, 0.0, 0.0, 0.0, 0.5, 1.0]])  # ‖v̇‖ m/s², ‖v‖ m/s, ‖ω‖ rad/s
+    s = ray_distances(cap, P)[:, 0]
+    keep = ~cap.dce.singular & np.isfinite(s) & (s > 0)
+    assert keep.sum() > 20
+    n = 6
+    for k in np.nonzero(keep)[0]:
+        sk = s[k] * (1 - 1e-9)
+        lin = (cap.dce.A[k, :, 0] * P[0, 0] + cap.S_v[k] * P[0, 4] + cap.S_w[k] * P[0, 5]) * sk
+        x = rng.normal(size=(2000, 3)); x /= np.linalg.norm(x, axis=1, keepdims=True)
+        y = rng.normal(size=(2000, 3)); y /= np.linalg.norm(y, axis=1, keepdims=True)
+        th = np.hstack([x * P[0, 4], y * P[0, 5]]) * sk  # ϑ = [v; ω]
+        h = np.einsum("si,jil,sl->sj", th, cap.H[k], th)  # actuator torques h_j(ϑ)
+        need = np.concatenate([h, -h], axis=1) + lin  # upper rows h_j, lower rows −h_j
+        assert np.all(need <= cap.dce.T[k] + 1e-9 * np.abs(cap.dce.T[k]).max()), k
+    # The per-unit terms alone (no cross term) would overstate some distances: the mixed bound is used.
+    quad_naive = cap.C_v * P[0, 4] ** 2 + cap.C_w * P[0, 5] ** 2
+    naive = point_scale(cap.dce.A[..., 0] * P[0, 0] + cap.S_v * P[0, 4] + cap.S_w * P[0, 5], quad_naive, cap.dce.T).scale
+    assert np.all(s[keep] <= naive[keep] * (1 + 1e-12))

@@ -20,7 +20,7 @@ from pipeline.model.actuators import ActuatorSet
 from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.matrices import DCE, dce_matrices
 from pipeline.dce.efficiency import actuation_efficiency
-from pipeline.dce.points import PointResult, point_scale
+from pipeline.dce.points import PointResult, point_scale, point_terms
 from pipeline.model.levels import Level, PerformancePoint
 from pipeline.model.robot import Robot
 from pipeline.dce.velocity import coriolis_bound, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
@@ -148,11 +148,9 @@ def evaluate(
         level_curves.append(acc_curve(t))
     results = []
     for p in points:
-        vd, wd, f, m, v, w = p.values
-        lin = dce.A[..., 0] * vd + dce.A[..., 1] * wd + dce.F[..., 0] * f + dce.F[..., 1] * m + S_v * v + S_w * w
-        quad = coriolis_bound(H, r, v, w) if (v or w) else np.zeros_like(lin)
-        res = point_scale(lin, quad, dce.T)
-        if vd or wd or v or w:  # needs J⁻¹: no capability at a singular configuration
+        lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values)
+        res = point_scale(lin[:, 0], quad[:, 0], dce.T)
+        if p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang:  # needs J⁻¹: no capability at a singular configuration
             res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))
         results.append(res)
     lin_rows = [k for k in robot.task_rows if k < 3]

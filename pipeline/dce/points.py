@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.dce.velocity import coriolis_bound
+
 
 @dataclass(frozen=True)
 class PointResult:
@@ -27,6 +29,27 @@ class PointResult:
     scale: np.ndarray  # (N,) largest α >= 0 with every row holding on [0, α]; inf if none binds
     satisfied: np.ndarray  # (N,) bool, scale >= 1 (eq. 12)
     row: np.ndarray  # (N,) int limiting row (0..2n−1); -1 where scale is inf or infeasible
+
+
+def point_terms(A: np.ndarray, F: np.ndarray, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None,
+                n_linear: int, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """lin and quad of the module docstring, (N, R, 2n) [N·m], for R performance points P (R, 6) SI.
+
+    The one place these terms are formed (the map's points, the hypersurface rays, the optimiser).
+    ``A``, ``F`` (N, 2n, 2) are 𝔸 and 𝔽; ``S_v``, ``S_w`` (N, 2n) the speed–torque losses; ``H``
+    (N, n, n, n) the Coriolis forms (None when no point has a speed). quad is
+    ℂ(‖v‖, ‖ω‖) of :func:`pipeline.dce.velocity.coriolis_bound`: exact when one speed is zero,
+    the conservative mixed bound when both are nonzero.
+    """
+    P = np.asarray(P, dtype=float).reshape(-1, 6)
+    lin = (np.einsum("nkc,rc->nrk", A, P[:, 0:2]) + np.einsum("nkc,rc->nrk", F, P[:, 2:4])
+           + S_v[:, None, :] * P[None, :, 4, None] + S_w[:, None, :] * P[None, :, 5, None])
+    quad = np.zeros_like(lin)
+    for k in np.nonzero((P[:, 4] > 0) | (P[:, 5] > 0))[0]:
+        if H is None:
+            raise ValueError("velocity terms are needed: evaluate(..., velocity=True)")
+        quad[:, k] = coriolis_bound(H, n_linear, P[k, 4], P[k, 5])
+    return lin, quad
 
 
 def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult:

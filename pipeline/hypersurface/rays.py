@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.dce.points import point_scale
+from pipeline.dce.points import point_scale, point_terms
 from pipeline.model.levels import POINT_FIELDS
 from pipeline.hypersurface.settings import StatsConfig
 
@@ -96,25 +96,18 @@ def ray_points(cfg: StatsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def ray_distances(cap, P: np.ndarray, block_elems: int = 2_000_000) -> np.ndarray:
     """Distances (N, R): the DCE scale of each SI performance point P[r] (R, 6) per configuration.
 
-    Same terms as :func:`pipeline.dce.capability.evaluate` for a point, vectorised over rays: lin =
-    𝔸(‖v̇‖, ‖ω̇‖) + 𝔽(‖F‖, ‖M‖) + 𝕊(‖v‖, ‖ω‖), quad = ℂ_v ‖v‖² + ℂ_ω ‖ω‖² (exact: at most one
-    speed is nonzero). Singular configurations are not masked here (the caller excludes them)."""
+    The point terms are :func:`pipeline.dce.points.point_terms`, as for the map's points (with the
+    conservative mixed Coriolis bound on rays where both speeds are nonzero), in blocks of
+    configurations. Singular configurations are not masked here (the caller excludes them)."""
     dce = cap.dce
     N, m, _ = dce.A.shape
     R = P.shape[0]
-    needs_vel = bool(np.any(P[:, 4:] > 0))
-    if needs_vel and cap.C_v is None:
-        raise ValueError("velocity terms are needed: evaluate(..., velocity=True)")
     out = np.empty((N, R))
     step = max(1, block_elems // max(1, R * m))
     for a in range(0, N, step):
         b = min(N, a + step)
-        lin = (np.einsum("nkc,rc->nrk", dce.A[a:b], P[:, 0:2]) + np.einsum("nkc,rc->nrk", dce.F[a:b], P[:, 2:4])
-               + cap.S_v[a:b, None, :] * P[None, :, 4, None] + cap.S_w[a:b, None, :] * P[None, :, 5, None])
-        if needs_vel:
-            quad = cap.C_v[a:b, None, :] * (P[None, :, 4, None] ** 2) + cap.C_w[a:b, None, :] * (P[None, :, 5, None] ** 2)
-        else:
-            quad = np.zeros_like(lin)
+        H = cap.H[a:b] if cap.H is not None else None
+        lin, quad = point_terms(dce.A[a:b], dce.F[a:b], cap.S_v[a:b], cap.S_w[a:b], H, dce.n_linear, P)
         T = np.broadcast_to(dce.T[a:b, None, :], lin.shape)
         res = point_scale(lin.reshape(-1, m), quad.reshape(-1, m), T.reshape(-1, m))
         out[a:b] = res.scale.reshape(b - a, R)

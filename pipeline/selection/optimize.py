@@ -9,8 +9,9 @@ import numpy as np
 
 from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
 from pipeline.dce.capability import evaluate
+from pipeline.dce.points import point_terms as _point_terms
 from pipeline.model.levels import PerformancePoint
-from pipeline.dce.velocity import coriolis_bound, rotor_speed_map
+from pipeline.dce.velocity import rotor_speed_map
 from pipeline.selection.heuristic import heuristic
 from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
 from pipeline.selection.result import SelectionResult
@@ -39,12 +40,10 @@ def _phi(lin: np.ndarray, quad: np.ndarray) -> np.ndarray:
 
 
 def point_terms(cap, p: PerformancePoint):
-    """lin, quad, t (N, 2n) of eq. 11 for one point, as :func:`capability.evaluate` forms them."""
+    """lin, quad, t (N, 2n) of eq. 11 for one point (:func:`pipeline.dce.points.point_terms`)."""
     d = cap.dce
-    vd, wd, f, m, v, w = p.values
-    lin = d.A[..., 0] * vd + d.A[..., 1] * wd + d.F[..., 0] * f + d.F[..., 1] * m + cap.S_v * v + cap.S_w * w
-    quad = coriolis_bound(cap.H, d.n_linear, v, w) if (v or w) else np.zeros_like(lin)
-    return lin, quad, d.T
+    lin, quad = _point_terms(d.A, d.F, cap.S_v, cap.S_w, cap.H, d.n_linear, p.values)
+    return lin[:, 0], quad[:, 0], d.T
 
 
 def segment_slopes(catalog: Catalog, peak: np.ndarray) -> dict[str, np.ndarray]:
