@@ -12,7 +12,7 @@ from typing import List, Optional
 import typer
 
 from pipeline.cli.app import app
-from pipeline.cli.app import parse_floats as _parse_floats
+from pipeline.model.config import parse_numbers
 from pipeline import jsonio
 from pipeline.errors import DcmapError, InputError
 
@@ -68,7 +68,7 @@ def inspect_cmd(
     from pipeline.model.robot import load_robot
 
     rob = load_robot(robot)
-    qv = np.array([_parse_floats(q, rob.n, "--q")])
+    qv = np.array([parse_numbers(q, "--q", rob.n)])
     acts = rob.actuators
     if actuators:
         acts = load_config(robot).actuator_set(actuators)

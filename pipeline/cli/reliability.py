@@ -18,11 +18,12 @@ def verify_cmd(
 ):
     """Check a finished output directory: parts readable, schema and units as documented, row
     counts as in the manifest, no duplicate keys, status complete. Exit 0 (ok) or 1 (problems)."""
+    from pipeline.datasets.storage import default_out
     from pipeline.datasets.verify import verify
 
     problems, info = verify(robot, out)
     if problems:
-        typer.echo(f"{len(problems)} problem(s) in {out or Path('outputs') / robot}:", err=True)
+        typer.echo(f"{len(problems)} problem(s) in {out or default_out(robot)}:", err=True)
         for p in problems:
             typer.echo(f"  - {' '.join(p.split())}", err=True)
         sys.exit(1)

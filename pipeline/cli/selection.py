@@ -15,7 +15,8 @@ from typing import Optional
 import typer
 
 from pipeline.errors import SelectionError
-from pipeline.cli.app import app, parse_floats
+from pipeline.cli.app import app
+from pipeline.model.config import parse_numbers
 
 
 @app.command("select")
@@ -43,7 +44,7 @@ def select_cmd(
     cfg = load_config(robot, str(config) if config else None)
     rob = cfg.robot
     pts = parse_points_text(points) if points is not None else None
-    qv = np.array(parse_floats(q, rob.n, "--q")) if q is not None else None
+    qv = np.array(parse_numbers(q, "--q", rob.n)) if q is not None else None
     for p in pts if pts is not None else cfg.points:
         if p.mixed_velocity:
             typer.echo(f"warning: point {p.name} has both |v| and |w| nonzero: the Coriolis term uses the conservative mixed bound (beyond seed 001)", err=True)

@@ -110,3 +110,21 @@ def dcc_columns() -> list[Column]:
 
 def arrow_schema(columns: list[Column], metadata: dict[str, str]) -> pa.Schema:
     return pa.schema([c.field() for c in columns], metadata=metadata)
+
+
+def dataset_metadata(robot: str, dataset: str, fingerprint: str, **extra: str) -> dict[str, str]:
+    """The schema metadata every dcmap Parquet file carries: package and schema versions, robot,
+    dataset name, the fingerprint of the map it belongs to (or was built from) and the unit rule;
+    ``extra`` adds dataset-specific keys (prefixed ``dcmap.``)."""
+    from pipeline import SCHEMA_VERSION, __version__
+
+    meta = {
+        "dcmap.version": __version__,
+        "dcmap.schema_version": str(SCHEMA_VERSION),
+        "dcmap.robot": robot,
+        "dcmap.dataset": dataset,
+        "dcmap.fingerprint": fingerprint,
+        "dcmap.units": "SI; per-column unit in field metadata 'unit'",
+    }
+    meta.update({f"dcmap.{k}": v for k, v in extra.items()})
+    return meta

@@ -28,9 +28,9 @@ from pipeline.model.config import RunConfig, load_config
 from pipeline.errors import ConfigError, OutputError
 from pipeline.datasets.storage import (
     DATASETS,
-    OUTPUTS,
     check_writable,
     clean_temp_files,
+    default_out,
     part_complete,
     part_name,
     read_manifest,
@@ -39,6 +39,7 @@ from pipeline.datasets.storage import (
     write_json_atomic,
 )
 from pipeline.datasets.plan import Task, plan
+from pipeline.datasets.schema import dataset_metadata
 from pipeline.datasets.tables import capability_table, dcc_table
 
 SCHEDULERS = ("processes", "threads", "sync")
@@ -103,14 +104,8 @@ def run_task(robot: str, config: str | None, out: str, task: Task, velocity: boo
 
 
 def metadata(cfg: RunConfig, dataset: str) -> dict[str, str]:
-    return {
-        "dcmap.version": __version__,
-        "dcmap.robot": cfg.robot.name,
-        "dcmap.dataset": dataset,
-        "dcmap.fingerprint": cfg.fingerprint(),
-        "dcmap.schema_version": str(SCHEMA_VERSION),
-        "dcmap.units": "SI; per-column unit in field metadata 'unit'",
-    }
+    """Parquet schema metadata of a map dataset (:func:`pipeline.datasets.schema.dataset_metadata`)."""
+    return dataset_metadata(cfg.robot.name, dataset, cfg.fingerprint())
 
 
 def git_commit() -> str:
@@ -217,7 +212,7 @@ def run_map(
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ConfigError("expected at least 1 worker", "--workers")
-    out = Path(out) if out else OUTPUTS / cfg.robot.name
+    out = Path(out) if out else default_out(str(cfg.path))
     fp = cfg.fingerprint()
     options = {"actuator_sets": sets, "chunk": chunk, "velocity": velocity, "columns": "summary" if summary_columns else "full"}
     if out.exists() and not out.is_dir():

@@ -13,12 +13,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline import __version__
 from pipeline.dce.capability import evaluate
 from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
 from pipeline.model.robot import read_toml
-from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema
+from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.storage import write_atomic
 from pipeline.hypersurface.moments import finalize, merge_dicts, partial_from, quantile_name
@@ -175,10 +174,9 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
     dirs, _, _ = ray_points(scfg)
     R = len(dirs)
     cols = stats_columns(scfg)
-    meta = {"dcmap.version": __version__, "dcmap.robot": man["robot"], "dcmap.dataset": "stats",
-            "dcmap.fingerprint": str(man.get("fingerprint")), "dcmap.units": "SI; per-column unit in field metadata 'unit'",
-            "dcmap.stats": scfg.to_json(), "dcmap.stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
-            "dcmap.stats.quantile_method": f"per-ray log-histogram, {HIST_BINS} bins on [1e{HIST_LO:+.0f}, 1e{HIST_HI:+.0f}]"}
+    meta = dataset_metadata(man["robot"], "stats", str(man.get("fingerprint")), **{
+        "stats": scfg.to_json(), "stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
+        "stats.quantile_method": f"per-ray log-histogram, {HIST_BINS} bins on [1e{HIST_LO:+.0f}, 1e{HIST_HI:+.0f}]"})
     schema = arrow_schema(cols, meta)
     (out / "stats").mkdir(parents=True, exist_ok=True)
     for old in (out / "stats").glob("part-*.parquet"):

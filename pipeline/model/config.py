@@ -192,17 +192,29 @@ def parse_point(t, src: str, key: str) -> PerformancePoint:
     return PerformancePoint(name=name, **vals)
 
 
+def parse_numbers(text: str, source: str, count: int | None = None, what: str = "", form: str = "") -> list[float]:
+    """Comma-separated finite numbers (exactly ``count`` of them when given; spaces and a trailing
+    comma are allowed), else a one-line :class:`InputError` naming ``source`` (a file or option),
+    ``what`` was parsed and its ``form`` (e.g. the fields and units). The one parser of number
+    lists typed on the command line (``--q``, ``--point``, ``--points``)."""
+    lead = f"{what}: " if what else ""
+    n = f"{count} " if count is not None else ""
+    form = f" {form}" if form else ""
+    try:
+        vals = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError:
+        raise InputError(f"{lead}expected {n}comma-separated numbers{form}, got {text.strip()!r}", source) from None
+    if count is not None and len(vals) != count:
+        raise InputError(f"{lead}expected {count} numbers{form}, got {len(vals)}", source)
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(f"{lead}values must be finite", source)
+    return vals
+
+
 def parse_point_text(text: str, source: str, name: str, allow_zero: bool = False) -> PerformancePoint:
     """A performance point from ``"vd,wd,F,M,v,w"`` (m/s², rad/s², N, N·m, m/s, rad/s): 6 finite
     magnitudes >= 0 (not all zero unless ``allow_zero``), else a one-line :class:`InputError`."""
-    try:
-        vals = [float(x) for x in text.replace(" ", "").split(",")]
-    except ValueError:
-        raise InputError(f"{name}: expected 6 comma-separated numbers vd,wd,F,M,v,w, got {text.strip()!r}", source) from None
-    if len(vals) != 6:
-        raise InputError(f"{name}: expected 6 numbers vd,wd,F,M,v,w (m/s^2, rad/s^2, N, N*m, m/s, rad/s), got {len(vals)}", source)
-    if not all(math.isfinite(v) for v in vals):
-        raise InputError(f"{name}: values must be finite", source)
+    vals = parse_numbers(text, source, 6, name, "vd,wd,F,M,v,w (m/s^2, rad/s^2, N, N*m, m/s, rad/s)")
     if any(v < 0 for v in vals):
         raise InputError(f"{name}: components are magnitudes and must be >= 0", source)
     if not allow_zero and not any(vals):
