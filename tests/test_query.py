@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import polars as pl
 import pytest
 
@@ -33,18 +34,37 @@ def test_readme_queries_match_polars(out, capsys):
     rows = json.loads(text)
     expected = df.sort(["alpha_pct", "config_id"]).head(10)
     assert [r["config_id"] for r in rows] == expected["config_id"].to_list()
+    assert [r["alpha_pct"] for r in rows] == pytest.approx(expected["alpha_pct"].to_list(), rel=1e-12)
     code, text, _ = run_cli(["query", README_QUERIES["limiting"], "--out", str(out), "--format", "csv"], capsys)
     got = pl.read_csv(text.encode())
-    assert got["n"].sum() == df.filter(pl.col("limiting_lin").is_not_null()).height + df["limiting_lin"].null_count()
-    for name in ("percentiles", "join"):
-        code, text, _ = run_cli(["query", README_QUERIES[name], "--out", str(out)], capsys)
-        assert code == 0 and "shape" in text
+    counts = df.group_by("actuator_set", "limiting_lin").len()
+    for row in got.iter_rows(named=True):
+        want = counts.filter((pl.col("actuator_set") == row["actuator_set"])
+                             & (pl.col("limiting_lin").eq_missing(row["limiting_lin"])))["len"].item()
+        assert row["n"] == want, row
+    assert got["n"].sum() == df.height
+    code, text, _ = run_cli(["query", README_QUERIES["percentiles"], "--out", str(out), "--format", "json"], capsys)
+    assert code == 0
+    for r in json.loads(text):
+        x = df.filter(pl.col("actuator_set") == r["actuator_set"])["acc_lin_max"].drop_nulls().to_numpy()
+        for key, qv in (("p05", 0.05), ("p50", 0.5), ("p95", 0.95)):
+            assert r[key] == pytest.approx(float(np.quantile(x, qv)), rel=1e-9), (r["actuator_set"], key)
+    code, text, _ = run_cli(["query", README_QUERIES["join"], "--out", str(out), "--format", "json"], capsys)
+    assert code == 0
+    dcc = pl.read_parquet(out / "dcc" / "*.parquet").filter(pl.col("level") == "rest")
+    seg = dcc.group_by("config_id").len().sort("config_id").head(5)
+    assert [(r["config_id"], r["segments"]) for r in json.loads(text)] == list(zip(seg["config_id"], seg["len"]))
 
 
 def test_query_parquet_output(out, tmp_path, capsys):
     target = tmp_path / "r.parquet"
-    code, _, _ = run_cli(["query", "SELECT * FROM capability WHERE singular", "--out", str(out), "--format", "parquet", "--output", str(target)], capsys)
-    assert code == 0 and pl.read_parquet(target).height == 0
+    sql = "SELECT config_id, actuator_set, acc_lin_max FROM capability WHERE singular OR acc_lin_max > 5"
+    code, _, _ = run_cli(["query", sql, "--out", str(out), "--format", "parquet", "--output", str(target)], capsys)
+    df = pl.read_parquet(out / "capability" / "*.parquet")
+    want = df.filter(pl.col("singular") | (pl.col("acc_lin_max") > 5))
+    got = pl.read_parquet(target)
+    assert code == 0 and got.height == want.height > 0
+    assert sorted(zip(got["config_id"], got["actuator_set"])) == sorted(zip(want["config_id"], want["actuator_set"]))
 
 
 @pytest.mark.parametrize("sql", ["SELEC nonsense", "SELECT nope FROM capability", "SELECT * FROM missing_table",

@@ -24,7 +24,8 @@ POINTS = {
     "ang": PerformancePoint(0, 0, 0, 0, 0, 2.0, name="pw"),
     "combo": PerformancePoint(3, 20, 5, 1, 0.5, 0, name="pc"),
 }
-#: the seed example's optimum cost, measured with the former all-finite-difference Jacobian
+#: Regression pin, not an independent reference: the seed example's optimum cost as measured with
+#: the former all-finite-difference Jacobian (the analytic gradients must reach the same optimum).
 SEED_COST_FD = 2050.366179679546
 
 
