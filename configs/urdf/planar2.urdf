@@ -8,8 +8,9 @@
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.05"/></geometry>
+      <origin xyz="0 0 -0.055" rpy="0 0 0"/>
+      <geometry><box size="0.12 0.12 0.05"/></geometry>
+      <material name="base_link_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
     </visual>
   </link>
   <link name="link1">
@@ -19,8 +20,14 @@
       <inertia ixx="0" ixy="0" ixz="0" iyy="0.08333333333333333" iyz="0" izz="0.08333333333333333"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.5 0.04 0.04"/></geometry>
+      <material name="link1_0"><color rgba="0.62 0.66 0.72 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.1"/></geometry>
+      <material name="link1_1"><color rgba="0.25 0.27 0.3 1.0"/></material>
     </visual>
   </link>
   <link name="link2">
@@ -30,8 +37,14 @@
       <inertia ixx="0" ixy="0" ixz="0" iyy="0.04000000000000001" iyz="0" izz="0.04000000000000001"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <origin xyz="0.2 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.4 0.04 0.04"/></geometry>
+      <material name="link2_0"><color rgba="0.62 0.66 0.72 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.1"/></geometry>
+      <material name="link2_1"><color rgba="0.25 0.27 0.3 1.0"/></material>
     </visual>
   </link>
   <link name="tip">
@@ -40,6 +53,11 @@
       <mass value="0"/>
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.015"/></geometry>
+      <material name="tip_0"><color rgba="0.95 0.75 0.1 1.0"/></material>
+    </visual>
   </link>
   <joint name="joint1" type="revolute">
     <parent link="base_link"/>

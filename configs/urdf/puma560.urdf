@@ -8,8 +8,14 @@
       <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.05"/></geometry>
+      <origin xyz="0 0 -0.5" rpy="0 0 0"/>
+      <geometry><box size="0.3 0.3 0.04"/></geometry>
+      <material name="base_link_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="0 0 -0.27" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.42"/></geometry>
+      <material name="base_link_1"><color rgba="0.62 0.66 0.72 1.0"/></material>
     </visual>
   </link>
   <link name="link1">
@@ -20,7 +26,13 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <geometry><cylinder radius="0.07" length="0.154"/></geometry>
+      <material name="link1_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="0 0.12175 0" rpy="0 1.57079632679 1.57079632679"/>
+      <geometry><cylinder radius="0.05" length="0.2435"/></geometry>
+      <material name="link1_1"><color rgba="0.62 0.66 0.72 1.0"/></material>
     </visual>
   </link>
   <link name="link2">
@@ -31,7 +43,18 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <geometry><cylinder radius="0.07" length="0.154"/></geometry>
+      <material name="link2_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="0.2159 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.4318 0.09 0.09"/></geometry>
+      <material name="link2_1"><color rgba="0.62 0.66 0.72 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="0.4318 0 -0.0467" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.045" length="0.0934"/></geometry>
+      <material name="link2_2"><color rgba="0.62 0.66 0.72 1.0"/></material>
     </visual>
   </link>
   <link name="link3">
@@ -42,7 +65,18 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <geometry><cylinder radius="0.06" length="0.132"/></geometry>
+      <material name="link3_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="-0.01015 0 0" rpy="0 1.57079632679 3.14159265359"/>
+      <geometry><cylinder radius="0.04" length="0.0203"/></geometry>
+      <material name="link3_1"><color rgba="0.62 0.66 0.72 1.0"/></material>
+    </visual>
+    <visual>
+      <origin xyz="-0.0203 -0.21655 0" rpy="0 1.57079632679 -1.57079632679"/>
+      <geometry><cylinder radius="0.04" length="0.4331"/></geometry>
+      <material name="link3_2"><color rgba="0.62 0.66 0.72 1.0"/></material>
     </visual>
   </link>
   <link name="link4">
@@ -53,7 +87,8 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <geometry><cylinder radius="0.045" length="0.099"/></geometry>
+      <material name="link4_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
     </visual>
   </link>
   <link name="link5">
@@ -64,7 +99,8 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <geometry><cylinder radius="0.04" length="0.088"/></geometry>
+      <material name="link5_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
     </visual>
   </link>
   <link name="link6">
@@ -75,7 +111,8 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.03"/></geometry>
+      <geometry><cylinder radius="0.035" length="0.077"/></geometry>
+      <material name="link6_0"><color rgba="0.25 0.27 0.3 1.0"/></material>
     </visual>
   </link>
   <link name="wrist_center">

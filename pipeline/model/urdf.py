@@ -13,6 +13,42 @@ import numpy as np
 
 
 @dataclass(frozen=True)
+class Visual:
+    """A visual primitive of a link, for viewers only (no effect on the dynamics).
+
+    ``kind`` ``cylinder`` (size = (radius, length) [m], axis = local z), ``box`` (size = full
+    extents (x, y, z) [m]) or ``sphere`` (size = (radius,) [m]); placed at ``xyz`` [m] / ``rpy``
+    [rad] in the link frame; ``rgba`` in [0, 1]."""
+
+    kind: str
+    size: tuple[float, ...]
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+
+
+def segment(p0, p1, radius: float, rgba=(0.7, 0.7, 0.7, 1.0)) -> Visual | None:
+    """A cylinder of ``radius`` [m] from point ``p0`` to ``p1`` [m] (link frame); None if they coincide.
+
+    Its rpy turns the cylinder's z axis onto u = (p1 - p0) / |p1 - p0|: pitch = atan2(√(ux² + uy²), uz)
+    about y, then yaw = atan2(uy, ux) about z (URDF rpy = fixed-axis x, y, z: R = Rz(yaw) Ry(pitch))."""
+    d = np.asarray(p1, float) - np.asarray(p0, float)
+    length = float(np.linalg.norm(d))
+    if length < 1e-9:
+        return None
+    u = d / length
+    pitch = float(np.arctan2(np.hypot(u[0], u[1]), u[2]))
+    yaw = float(np.arctan2(u[1], u[0])) if np.hypot(u[0], u[1]) > 1e-12 else 0.0
+    mid = tuple(_clean(x) for x in (np.asarray(p0, float) + d / 2))
+    return Visual("cylinder", (radius, length), mid, (0.0, _clean(pitch), _clean(yaw)), rgba)
+
+
+def _clean(x: float) -> float:
+    """Round away float residue (|x| < 1e-12 -> 0; else 12 significant digits)."""
+    return 0.0 if abs(x) < 1e-12 else float(f"{x:.12g}")
+
+
+@dataclass(frozen=True)
 class Link:
     """A rigid link: mass [kg], centre of mass [m] and inertia about it [kg·m²], in the link frame."""
 
@@ -20,7 +56,7 @@ class Link:
     mass: float = 0.0
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
     inertia: tuple[float, float, float, float, float, float] = (0.0,) * 6  # ixx iyy izz ixy ixz iyz
-    visual_radius: float = 0.0  # 0: no visual; >0: a sphere marker (m), for viewers only
+    visuals: tuple[Visual, ...] = ()  # viewer geometry only
 
 
 @dataclass(frozen=True)
@@ -64,10 +100,11 @@ class Urdf:
                 f'iyy="{_num(iyy)}" iyz="{_num(iyz)}" izz="{_num(izz)}"/>'
             )
             out.append("    </inertial>")
-            if link.visual_radius > 0:
+            for k, v in enumerate(link.visuals):
                 out.append("    <visual>")
-                out.append('      <origin xyz="0 0 0" rpy="0 0 0"/>')
-                out.append(f'      <geometry><sphere radius="{_num(link.visual_radius)}"/></geometry>')
+                out.append(f'      <origin xyz="{f(v.xyz)}" rpy="{f(v.rpy)}"/>')
+                out.append(f"      <geometry>{_geometry(v)}</geometry>")
+                out.append(f'      <material name="{link.name}_{k}"><color rgba="{f(v.rgba)}"/></material>')
                 out.append("    </visual>")
             out.append("  </link>")
         for j in self.joints:
@@ -84,6 +121,16 @@ class Urdf:
             out.append("  </joint>")
         out.append("</robot>")
         return "\n".join(out) + "\n"
+
+
+def _geometry(v: Visual) -> str:
+    if v.kind == "cylinder":
+        return f'<cylinder radius="{_num(v.size[0])}" length="{_num(v.size[1])}"/>'
+    if v.kind == "box":
+        return f'<box size="{_fmt(v.size)}"/>'
+    if v.kind == "sphere":
+        return f'<sphere radius="{_num(v.size[0])}"/>'
+    raise ValueError(f"unknown visual kind {v.kind!r}")
 
 
 def _num(x: float) -> str:
