@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from pipeline.datasets.storage import default_out
+from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
 from pipeline.cli.app import app
 
 OUT_HELP = "output directory of the map run (default: outputs/<ROBOT>)"
@@ -46,45 +47,74 @@ def record_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
     out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
     output: Optional[Path] = typer.Option(None, "--output", help="recording file (default: OUT/<robot>.rrd)"),
-    max_configs: Optional[int] = typer.Option(None, "--max-configs", help="record only the first N configurations on the timeline"),
+    max_configs: int = typer.Option(DEFAULT_MAX_CONFIGS, "--max-configs",
+                                    help="at most K configurations on the timeline: the worst and best per actuator set, then an even spread"),
+    all_configs: bool = typer.Option(False, "--all", help="record every configuration (ignores --max-configs)"),
 ):
     """Write the Rerun recording OUT/<robot>.rrd offline (no viewer).
 
-    Robot (m) per configuration on the 'config' timeline with worst-case directions, workspace
-    clouds coloured by alpha (%) and |v'|_b (m/s^2), the DCC (|v'| m/s^2, |w'| rad/s^2 divided by
-    the reference magnitudes), alpha/|v'|_b/|w'|_b time series, and the statistical hypersurfaces
-    (if `stats` ran) as meshes. See pipeline/recording.py for the entity paths.
+    The arm from its URDF (visual meshes or primitives, m) posed per configuration on the 'config'
+    timeline, with the worst-case directions at the operational point coloured by limiting
+    actuator; workspace clouds coloured by alpha (%) and |v'|_b (m/s^2) (every configuration);
+    the DCC of the current configuration (|v'| m/s^2, |w'| rad/s^2 divided by the reference
+    magnitudes); alpha/|v'|_b/|w'|_b time series; the statistical hypersurfaces (if `stats` ran).
+    Big maps: at most --max-configs configurations go on the timeline (the worst and best alpha,
+    |v'|_b, |w'|_b per actuator set, then evenly spaced config ids); it prints which.
+    See pipeline/viz/recording.py for the entity paths.
     """
     from pipeline.errors import InputError
     from pipeline.viz.recording import run_record
 
-    if max_configs is not None and max_configs < 1:
+    if max_configs < 1:
         raise InputError("expected a number >= 1", "--max-configs")
-    s = run_record(_out(robot, out), output, max_configs)
-    typer.echo(f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in {s.seconds:.2f} s -> {s.path}")
+    s = run_record(_out(robot, out), output, None if all_configs else max_configs)
+    typer.echo(f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in {s.seconds:.2f} s "
+               f"({s.configs / max(s.seconds, 1e-9):,.0f} cfg/s) -> {s.path}")
+    typer.echo(f"timeline: {s.sample.describe()}")
 
 
 @app.command("plot")
 def plot_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
     out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    config_id: Optional[int] = typer.Option(None, "--config-id", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"),
+    actuators: Optional[str] = typer.Option(None, "--actuators", help="actuator set of the arrows with --config-id (default: the first)"),
 ):
-    """Figures (PNG + SVG) in OUT/figures/: DCCs at rest (|v'| m/s^2, |w'| rad/s^2) of the worst,
-    median and best alpha configurations per actuator set, and plane sections of the statistical
-    hypersurfaces in SI units (if `stats` ran)."""
+    """Figures (PNG 200 dpi + SVG) in OUT/figures/: DCCs at rest (|v'| m/s^2, |w'| rad/s^2) of the
+    worst, median and best alpha configurations per actuator set (colour = limiting actuator,
+    line style = actuator set), and plane sections of the statistical hypersurfaces in SI units
+    (if `stats` ran). With --config-id K: the arm of configuration K (links as cylinders, m) and
+    its worst-case arrows, coloured by limiting actuator."""
+    o = _out(robot, out)
+    if config_id is not None:
+        from pipeline.errors import InputError
+        from pipeline.viz.pose import load_config_view, render_arm
+
+        view = load_config_view(o, config_id)
+        if actuators is not None and actuators not in view.rows:
+            raise InputError(f"unknown actuator set {actuators!r}; known: {', '.join(view.rows)}", "--actuators")
+        files = render_arm(view, o / "figures" / f"arm_{config_id}", actuators)
+        typer.echo(f"wrote {', '.join(str(f) for f in files)}")
+        return
     from pipeline.viz.figures import run_plot
 
-    files = run_plot(_out(robot, out))
-    typer.echo(f"wrote {len(files)} figure files -> {_out(robot, out) / 'figures'}")
+    files = run_plot(o)
+    typer.echo(f"wrote {len(files)} figure files -> {o / 'figures'}")
 
 
 @app.command("show")
 def show_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
     out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    config_id: Optional[int] = typer.Option(None, "--config-id", help="print this configuration instead: pose, capabilities, worst-case directions"),
 ):
     """Open OUT/<robot>.rrd in the Rerun viewer when a display is available; otherwise print the
-    file's path (and how to open it) and exit 0. Units: SI (see the recording's 'about' entity)."""
+    file's path (and how to open it) and exit 0. Units: SI (see the recording's 'about' entity).
+
+    With --config-id K (no viewer needed): print configuration K's joint angles (deg) and
+    operational point (m, world), and per actuator set alpha (%), |v'|_b (m/s^2), |w'|_b
+    (rad/s^2), |F| (N), |M| (N*m) with each worst-case direction (unit vector, world axes), its
+    limiting actuator and bound."""
     import shutil
     import subprocess
     import sys
@@ -93,6 +123,11 @@ def show_cmd(
     from pipeline.viz.recording import can_open_viewer
 
     o = _out(robot, out)
+    if config_id is not None:
+        from pipeline.viz.pose import describe, load_config_view
+
+        typer.echo(describe(load_config_view(o, config_id)))
+        return
     rrd = o / f"{Path(robot).stem}.rrd"
     if not rrd.is_file():
         found = sorted(o.glob("*.rrd")) if o.is_dir() else []

@@ -1,13 +1,20 @@
-"""Figures (matplotlib, Agg backend): PNG + SVG in ``outputs/ROBOT/figures/``.
+"""Figures (matplotlib, Agg backend): PNG (:data:`DPI` dpi) + SVG in ``outputs/ROBOT/figures/``.
 
-- ``dcc_<SET>_<which>.{png,svg}``: the DCC at rest of a selected configuration (seed 000
-  Fig. 4, 7c), segments coloured and labelled by limiting actuator, with the other actuator sets'
-  curves of the same configuration dashed. ``which`` is ``worst_alpha``, ``median_alpha`` or
-  ``best_alpha`` (α of that actuator set).
-- ``dcc_<which>.{png,svg}``: every actuator set's DCC of that configuration overlaid.
+- ``dcc_<SET>_<which>.{png,svg}``: the DCC at rest of a selected configuration (seed 000 Fig. 4,
+  7c), with every other actuator set's DCC of the same configuration. Colour = the limiting
+  actuator (tab10: actuator i is colour i - 1; one legend), line style = the actuator set (a
+  second legend); segment labels ``i+`` / ``i-`` give the actuator and its bound (upper / lower).
+  ``which`` is ``worst_alpha``, ``median_alpha`` or ``best_alpha`` (α of SET). Robots without
+  angular task rows (planar2) have no DCC segments: the 1-D case is drawn, the interval
+  [0, ‖v̇‖_b] per actuator set, coloured by its limiting actuator.
 - ``hypersurface_<SET>_<A>_<B>.{png,svg}``: the statistical hypersurfaces (min, mean − σ, mean,
   mean + σ, max and the 5–95 % quantile band, seed 001 Fig. 5) cut by the coordinate plane of two
-  section axes (the third = 0), in SI units (surface point = distance · dir · ref).
+  section axes (the third = 0), in SI units (surface point = distance · dir · ref). Colour = the statistic.
+- ``arm_<K>.{png,svg}`` (``plot --config-id K``): the arm and its worst-case arrows
+  (:func:`pipeline.viz.pose.render_arm`).
+
+Labels are mathtext (‖v̇‖ in m/s², ‖ω̇‖ in rad/s²); legends sit outside the axes, so they cover no
+curve; SVG text stays text (``svg.fonttype = none``).
 """
 
 from __future__ import annotations
@@ -16,84 +23,119 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import OutputError
 from pipeline.datasets.runs import read_run, read_stats
+from pipeline.errors import OutputError
 
-AXIS_LABELS = {"acc_lin": "|v'| [m/s^2]", "acc_ang": "|w'| [rad/s^2]", "force": "|F| [N]", "moment": "|M| [N*m]",
-               "vel_lin": "|v| [m/s]", "vel_ang": "|w| [rad/s]"}
-STAT_STYLE = {"min": ("tab:red", "-", "minimum"), "mean_minus_std": ("tab:orange", "--", "mean - std"),
-              "mean": ("tab:green", "-", "mean"), "mean_plus_std": ("tab:blue", "--", "mean + std"),
+DPI = 200
+AXIS_LABELS = {"acc_lin": r"$\|\dot{v}\|$ [m/s$^2$]", "acc_ang": r"$\|\dot{\omega}\|$ [rad/s$^2$]", "force": r"$\|F\|$ [N]",
+               "moment": r"$\|M\|$ [N$\cdot$m]", "vel_lin": r"$\|v\|$ [m/s]", "vel_ang": r"$\|\omega\|$ [rad/s]"}
+DCC_X = r"balanced linear acceleration $\|\dot{v}\|_b$ [m/s$^2$]"
+DCC_Y = r"balanced angular acceleration $\|\dot{\omega}\|_b$ [rad/s$^2$]"
+STAT_STYLE = {"min": ("tab:red", "-", "minimum"), "mean_minus_std": ("tab:orange", "--", r"mean $-\ \sigma$"),
+              "mean": ("tab:green", "-", "mean"), "mean_plus_std": ("tab:blue", "--", r"mean $+\ \sigma$"),
               "max": ("0.4", "-", "maximum")}
+#: line style of the k-th actuator set in a DCC figure (the selected set first)
+SET_STYLES = ("-", "--", ":", "-.")
+SEG_COLUMNS = ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
 
 
-def _plt():
+def style():
+    """pyplot with the Agg backend and the figure style (fonts, SVG text as text)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.titlesize": 9, "legend.fontsize": 8,
+                         "mathtext.fontset": "dejavusans"})
     return plt
 
 
-def _save(fig, path: Path) -> list[Path]:
+def save(fig, path: Path) -> list[Path]:
+    """``path.png`` at :data:`DPI` dpi and ``path.svg``; the written paths."""
     out = []
     for ext in ("png", "svg"):
         p = path.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=120 if ext == "png" else None, bbox_inches="tight")
+        fig.savefig(p, dpi=DPI if ext == "png" else None, bbox_inches="tight")
         out.append(p)
     return out
 
 
-def _legend(ax, **kw) -> None:
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, **kw)
+def actuator_color(a) -> str:
+    return f"C{(int(a) - 1) % 10}" if a else "0.5"
 
 
-def _dcc_axes(ax, segs, label_segments: bool, color=None, style="-", name=None):
-    colors = [f"C{(a - 1) % 10}" for a in segs["actuator"]]
-    for k in range(len(segs["actuator"])):
-        x = [segs["acc_lin_0"][k], segs["acc_lin_1"][k]]
-        y = [segs["acc_ang_0"][k], segs["acc_ang_1"][k]]
-        ax.plot(x, y, style, color=color or colors[k], lw=2 if label_segments else 1.2,
-                label=name if (name and k == 0) else None)
-        if label_segments:
-            ax.annotate(f"{segs['actuator'][k]}{'+' if segs['bound'][k] == 'upper' else '-'}", (np.mean(x), np.mean(y)),
-                        textcoords="offset points", xytext=(4, 4), fontsize=9, color=colors[k])
+def _outside_legend(ax, handles, title: str, y: float):
+    leg = ax.legend(handles=handles, title=title, loc="upper left", bbox_to_anchor=(1.02, y), borderaxespad=0.0, frameon=False)
+    ax.add_artist(leg)  # keep it when the next legend is made; add_artist clips to the axes, undo that
+    leg.set_clip_on(False)
+    return leg
 
 
-def plot_dcc(dcc, cap_row: dict, set_name: str, others: dict, path: Path, title: str) -> list[Path]:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    _dcc_axes(ax, dcc, True)
-    for name, segs in others.items():
-        _dcc_axes(ax, segs, False, color="0.55", style="--", name=name)
-    ax.set_xlabel("balanced linear acceleration |v'| [m/s^2]")
-    ax.set_ylabel("balanced angular acceleration |w'| [rad/s^2]")
+def dcc_figure(curves: dict[str, dict], rows: dict[str, dict], set_name: str, title: str, angular: bool = True):
+    """The DCC figure of one configuration: ``curves[SET]`` = segment columns (lists of
+    :data:`SEG_COLUMNS`), ``rows[SET]`` = its capability row; ``set_name`` first. Returns the figure
+    (the caller saves it); its legends are ``limiting actuator`` (colours) and ``actuator set``
+    (line styles)."""
+    from matplotlib.lines import Line2D
+
+    plt = style()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    order = [set_name, *[s for s in curves if s != set_name]]
+    used: set[int] = set()
+    for k, s in enumerate(order):
+        ls, lw = SET_STYLES[k % len(SET_STYLES)], 2.2 if k == 0 else 1.4
+        if angular:
+            seg = curves[s]
+            for j, a in enumerate(seg["actuator"]):
+                x = [seg["acc_lin_0"][j], seg["acc_lin_1"][j]]
+                y = [seg["acc_ang_0"][j], seg["acc_ang_1"][j]]
+                ax.plot(x, y, ls, color=actuator_color(a), lw=lw)
+                used.add(int(a))
+                if k == 0:
+                    ax.annotate(f"{a}{'+' if seg['bound'][j] == 'upper' else '-'}", (np.mean(x), np.mean(y)),
+                                textcoords="offset points", xytext=(4, 4), fontsize=8, color=actuator_color(a))
+        else:  # 1-D: the interval [0, |v'|_b] of each set, one row per set
+            r = rows[s]
+            a = r.get("limiting_lin")
+            ax.plot([0, r["acc_lin_max"]], [k, k], ls, color=actuator_color(a), lw=3 if k == 0 else 2, solid_capstyle="butt")
+            ax.plot([r["acc_lin_max"]], [k], "|", color=actuator_color(a), ms=12, mew=2)
+            if a:
+                used.add(int(a))
+                ax.annotate(f"{a}{'+' if r.get('limiting_lin_bound') == 'upper' else '-'}", (r["acc_lin_max"], k),
+                            textcoords="offset points", xytext=(4, 4), fontsize=8, color=actuator_color(a))
+    ax.set_xlabel(DCC_X)
     ax.set_xlim(left=0)
-    ax.set_ylim(bottom=0)
-    ax.set_title(title, fontsize=10)
-    ax.text(0.98, 0.98, f"alpha = {cap_row['alpha_pct']:.2f} %\nlabels: limiting actuator (+ upper, - lower bound)",
-            transform=ax.transAxes, ha="right", va="top", fontsize=8)
-    _legend(ax, loc="lower left")
+    if angular:
+        ax.set_ylabel(DCC_Y)
+        ax.set_ylim(bottom=0)
+    else:
+        ax.set_yticks(range(len(order)), order)
+        ax.set_ylim(-0.6, len(order) - 0.4)
+        ax.set_ylabel("actuator set (no angular task rows: 1-D case)")
+    alpha = rows[set_name]["alpha_pct"]
+    ax.set_title(title + "\n" + rf"$\alpha$ = {alpha:.2f} % ({set_name}); labels: limiting actuator, + upper / $-$ lower bound")
     ax.grid(alpha=0.3)
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    acts = [Line2D([], [], color=actuator_color(a), lw=2.5, label=f"actuator {a}") for a in sorted(used)]
+    sets = [Line2D([], [], color="k", ls=SET_STYLES[k % len(SET_STYLES)], lw=1.5, label=s) for k, s in enumerate(order)]
+    _outside_legend(ax, acts, "limiting actuator", 1.0)
+    _outside_legend(ax, sets, "actuator set", 0.35)
+    return fig
 
 
-def plot_hypersurface_section(ss, section: tuple[str, ...], reference: dict, a: str, b: str, set_name: str, path: Path,
-                              quantiles: tuple[str, str] | None) -> list[Path]:
-    """The plane cut (a, b) of the statistical hypersurfaces of one actuator set."""
+def hypersurface_figure(ss, section: tuple[str, ...], reference: dict, a: str, b: str, set_name: str,
+                        quantiles: tuple[str, str] | None):
+    """The plane cut (a, b) of the statistical hypersurfaces of one actuator set (a figure)."""
     import polars as pl
 
-    plt = _plt()
+    plt = style()
     others = [c for c in section if c not in (a, b)]
     sub = ss
     for c in others:
         sub = sub.filter(pl.col(f"dir_{c}").abs() < 1e-12)
     sub = sub.with_columns(pl.arctan2(pl.col(f"dir_{b}"), pl.col(f"dir_{a}")).alias("_th")).sort("_th")
     da, db = sub[f"dir_{a}"].to_numpy(), sub[f"dir_{b}"].to_numpy()
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
 
     def xy(d):  # surface points in SI; unbounded (inf) distances are not drawn
         d = np.where(np.isfinite(d), d, np.nan)
@@ -102,25 +144,32 @@ def plot_hypersurface_section(ss, section: tuple[str, ...], reference: dict, a: 
     if quantiles:
         (xl, yl), (xh, yh) = (xy(sub[f"dist_{q}"].to_numpy()) for q in quantiles)
         ax.fill(np.concatenate([xl, xh[::-1]]), np.concatenate([yl, yh[::-1]]), color="tab:green", alpha=0.12,
-                label=f"{quantiles[0]}-{quantiles[1]} quantile band")
-    for stat, (color, style, label) in STAT_STYLE.items():
-        ax.plot(*xy(sub[f"dist_{stat}"].to_numpy()), style, color=color, label=label)
+                label=f"{quantiles[0]}–{quantiles[1]} quantile band")
+    for stat, (color, ls, label) in STAT_STYLE.items():
+        ax.plot(*xy(sub[f"dist_{stat}"].to_numpy()), ls, color=color, label=label)
     ax.set_xlabel(AXIS_LABELS[a])
     ax.set_ylabel(AXIS_LABELS[b])
     ax.set_xlim(left=0)
     ax.set_ylim(bottom=0)
     n = int(sub["n_configs"][0]) if sub.height else 0
-    zero = ", ".join(f"{AXIS_LABELS[c].split(' ')[0]} = 0" for c in section if c not in (a, b))
-    ax.set_title(f"statistical hypersurfaces, {set_name}: {n} configurations" + (f" ({zero})" if zero else ""), fontsize=9)
-    _legend(ax)
+    zero = ", ".join(f"{AXIS_LABELS[c].split(' [')[0]} = 0" for c in others)
+    ax.set_title(f"statistical hypersurfaces, {set_name}: {n} configurations" + (f" ({zero})" if zero else ""))
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(title="statistic over the configurations", loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     ax.grid(alpha=0.3)
-    out = _save(fig, path)
+    return fig
+
+
+def _write(fig, path: Path) -> list[Path]:
+    plt = style()
+    out = save(fig, path)
     plt.close(fig)
     return out
 
 
 def run_plot(out: str | Path) -> list[Path]:
-    """Write the figures of the map run (and its stats, when present) in ``out``."""
+    """Write the figures of the map run (and its stats, when present) in ``out``; remove the
+    ``dcc_*`` / ``hypersurface_*`` figures of an earlier run that this one no longer makes."""
     import itertools
 
     import polars as pl
@@ -132,7 +181,9 @@ def run_plot(out: str | Path) -> list[Path]:
         figdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"), columns=["config_id", "actuator_set", "alpha_pct", "singular"])
+    cols = ["config_id", "actuator_set", "alpha_pct", "singular", "acc_lin_max", "acc_ang_max", "limiting_lin", "limiting_lin_bound"]
+    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"), columns=cols)
+    angular = bool(cap["acc_ang_max"].is_not_null().any())
     sets = list(dict.fromkeys(cap.sort("actuator_set")["actuator_set"].to_list()))
     chosen: dict[str, list[tuple[str, int]]] = {}
     for s in sets:
@@ -147,30 +198,15 @@ def run_plot(out: str | Path) -> list[Path]:
 
     def segs(s, i):
         d = dcc.filter((pl.col("actuator_set") == s) & (pl.col("config_id") == i))
-        return {c: d[c].to_list() for c in ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")}
+        return {c: d[c].to_list() for c in SEG_COLUMNS}
 
     written: list[Path] = []
     for s, picks in chosen.items():
         for which, i in picks:
-            row = cap.filter((pl.col("actuator_set") == s) & (pl.col("config_id") == i)).row(0, named=True)
-            others = {o: segs(o, i) for o in sets if o != s}
-            written += plot_dcc(segs(s, i), row, s, others, figdir / f"dcc_{s}_{which}",
-                                f"DCC at rest, {s}, config {i} ({which.replace('_', ' ')})")
-    if sets and sets[0] in chosen:
-        plt = _plt()
-        for which, i in chosen[sets[0]]:
-            fig, ax = plt.subplots(figsize=(5.5, 4.5))
-            for k, s in enumerate(sets):
-                _dcc_axes(ax, segs(s, i), k == 0, color=None if k == 0 else f"C{7 + k % 3}", style="-" if k == 0 else "--", name=s)
-            ax.set_xlabel("balanced linear acceleration |v'| [m/s^2]")
-            ax.set_ylabel("balanced angular acceleration |w'| [rad/s^2]")
-            ax.set_xlim(left=0)
-            ax.set_ylim(bottom=0)
-            ax.set_title(f"DCC at rest, config {i}, all actuator sets ({which.replace('_', ' ')} of {sets[0]})", fontsize=9)
-            _legend(ax)
-            ax.grid(alpha=0.3)
-            written += _save(fig, figdir / f"dcc_{which}")
-            plt.close(fig)
+            rows = {o: r for o in sets for r in cap.filter((pl.col("actuator_set") == o) & (pl.col("config_id") == i)).iter_rows(named=True)}
+            fig = dcc_figure({o: segs(o, i) for o in rows}, rows, s,
+                             f"DCC at rest, config {i} ({which.replace('_', ' ')} of {s})", angular)
+            written += _write(fig, figdir / f"dcc_{s}_{which}")
     stats = read_stats(out)
     if stats is not None:
         st, scfg = stats
@@ -180,7 +216,7 @@ def run_plot(out: str | Path) -> list[Path]:
         for s in sorted(st["actuator_set"].unique().to_list()):
             ss = st.filter(pl.col("actuator_set") == s)
             for a, b in itertools.combinations(section, 2):
-                written += plot_hypersurface_section(ss, section, reference, a, b, s, figdir / f"hypersurface_{s}_{a}_{b}", band)
+                written += _write(hypersurface_figure(ss, section, reference, a, b, s, band), figdir / f"hypersurface_{s}_{a}_{b}")
     keep = set(written)
     for old in [*figdir.glob("dcc_*"), *figdir.glob("hypersurface_*")]:  # figures of an earlier run or section
         if old.suffix in (".png", ".svg") and old not in keep:

@@ -1,57 +1,79 @@
 """The Rerun recording of a map run: ``outputs/ROBOT/ROBOT.rrd`` (rerun-sdk 0.41, written offline).
 
-Entity paths (SET = actuator set name; timeline ``config`` = config_id, sequence):
+Entity paths (SET = actuator set name; URDF = the URDF's robot name; timeline ``config`` = config_id):
 
-- ``robot/links``                      LineStrips3D [m]: base → joint origins → operational point (Pinocchio FK), per config
-- ``robot/op_point``                   Points3D [m]: the operational point, per config
-- ``robot/worst/SET/{acc_lin,acc_ang,force,moment}``  Arrows3D: worst-case directions (unit vectors drawn 0.25 m long)
-  from the operational point, labelled with the limiting actuator and bound (seed 001 Fig. 4), per config
-- ``workspace/SET/alpha_pct``          Points3D [m], static: all operational points coloured by α [%] (seed 001 Fig. 6)
+- ``robot/URDF/visual_geometries/LINK/visual_K``  static: the URDF's visual geometry (meshes as
+  Asset3D, primitives as Boxes3D / Cylinders3D / Ellipsoids3D) in the link's frame, loaded by
+  Rerun's URDF support (:mod:`pipeline.viz.arm`)
+- ``robot/joints/JOINT``               Transform3D (parent link frame -> child link frame): static for
+  fixed joints; one row per recorded configuration for actuated joints (the arm's pose)
+- ``robot/op_point``                   Points3D [m], per config: the operational point
+- ``robot/worst/SET/{acc_lin,acc_ang,force,moment}``  Arrows3D, per config: the worst-case
+  direction (unit vector in world axes, drawn 0.25 m long) from the operational point, coloured
+  by the limiting actuator (tab10, actuator i = colour i - 1) and labelled ``SET acc_lin:
+  actuator i (upper|lower)`` (seed 001 Fig. 4). No angular entities for robots without
+  angular task rows.
+- ``workspace/SET/alpha_pct``          Points3D [m], static: every operational point coloured by α [%] (seed 001 Fig. 6)
 - ``workspace/SET/acc_lin_b``          Points3D [m], static: the same points coloured by ‖v̇‖_b [m/s²]
-- ``dcc/SET``                          LineStrips2D, per config: the DCC at rest, one strip per segment labelled
-  with its limiting actuator (seed 000 Fig. 4, 7c); coordinates (‖v̇‖ / ref_acc_lin, −‖ω̇‖ / ref_acc_ang)
-  (the 2D view's y axis points down, hence the sign)
+- ``dcc/SET``                          LineStrips2D, per config: the DCC at rest, one strip per segment,
+  coloured and labelled by its limiting actuator (seed 000 Fig. 4, 7c); coordinates
+  (‖v̇‖ / ref_acc_lin, −‖ω̇‖ / ref_acc_ang) (the 2-D view's y axis points down, hence the sign).
+  Without angular task rows: the interval [0, ‖v̇‖_b] on the x axis.
 - ``dcc/axes``                         LineStrips2D, static: the two axes, labelled with their units and scales
-- ``timeseries/alpha_pct/SET``         Scalars [%] over ``config``
-- ``timeseries/acc_lin_b/SET``         Scalars [m/s²] over ``config``
-- ``timeseries/acc_ang_b/SET``         Scalars [rad/s²] over ``config``
-- ``hypersurface/SET/{min,mean_minus_std,mean,mean_plus_std,max}``  Mesh3D, static: the statistical
-  hypersurfaces (seed 001 Fig. 5) in reference-scaled coordinates (axis i = p_i / ref_i); a
-  2-axis section is logged as LineStrips3D in the z = 0 plane instead
-- ``hypersurface/axes``                Arrows3D, static: unit axes labelled with symbol, reference magnitude and unit
+- ``timeseries/{alpha_pct,acc_lin_b,acc_ang_b}/SET``  Scalars [%, m/s², rad/s²] over ``config``
+- ``hypersurface/SET/{min,mean_minus_std,mean,mean_plus_std,max}``  Mesh3D, static: the
+  statistical hypersurfaces (seed 001 Fig. 5), reference-scaled (axis i = p_i / ref_i)
+- ``hypersurface/axes``                Arrows3D, static: unit axes labelled with symbol, reference and unit
 - ``about``                            TextDocument, static: this list and the units
 
-The default blueprint: robot + workspace (tabs: α / ‖v̇‖_b) and the three time series on the left,
-the DCC and the hypersurfaces on the right.
+Every 3-D entity of the world declares the URDF root link as its ``CoordinateFrame``; the 3-D
+view's target frame is that link. Layout (the default blueprint): the arm with its arrows and
+the α-coloured workspace | the DCC of the current configuration | the time series | the
+hypersurfaces.
+
+Big maps: by default at most :data:`~pipeline.viz.sampling.DEFAULT_MAX_CONFIGS` configurations
+go on the timeline (the worst and best per actuator set, then an even spread;
+:func:`pipeline.viz.sampling.choose`); the workspace clouds always hold every configuration.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pipeline.datasets.runs import read_run, read_stats
 from pipeline.dce.capability import evaluate
-
-from pipeline.model.levels import POINT_FIELDS
-from pipeline.model.config import load_config
 from pipeline.errors import OutputError
 from pipeline.hypersurface.moments import finalize, merge, partial_from
 from pipeline.hypersurface.rays import ray_directions, ray_distances, ray_points
-from pipeline.hypersurface.settings import ACC_VEL, AXIS_SYMBOLS, AXIS_UNITS, StatsConfig, parse_stats_table
-from pipeline.datasets.runs import read_run, read_stats
+from pipeline.hypersurface.settings import (
+    ACC_VEL,
+    AXIS_SYMBOLS,
+    AXIS_UNITS,
+    StatsConfig,
+    parse_stats_table,
+)
+from pipeline.model.config import load_config
+from pipeline.model.levels import POINT_FIELDS
+from pipeline.viz.arm import load_arm, log_geometry, log_poses
+from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS, Sample, choose
 
 STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
 STAT_COLORS = {"min": (220, 50, 47, 255), "mean_minus_std": (255, 160, 60, 110), "mean": (60, 160, 80, 255),
                "mean_plus_std": (90, 140, 255, 110), "max": (120, 120, 120, 70)}
-WORST = (("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound"),
-         ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound"),
-         ("force", "worst_force", "limiting_force", None),
-         ("moment", "worst_moment", "limiting_moment", None))
 ARROW_LENGTH = 0.25  # m
-TAB10 = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-         (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+TAB10 = np.array([(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                  (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)], dtype=np.uint8)
+GREY = np.array((160, 160, 160), dtype=np.uint8)
+#: (entity name, direction column prefix, limiting-actuator column, bound column or None, angular?)
+WORST = (("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound", False),
+         ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound", True),
+         ("force", "worst_force", "limiting_force", None, False),
+         ("moment", "worst_moment", "limiting_moment", None, True))
+BLOCK = 20_000  # configurations per send_columns call (bounds memory)
 
 
 @dataclass
@@ -61,6 +83,13 @@ class RecordSummary:
     sets: list[str]
     entities: list[str]
     seconds: float
+    sample: Sample | None = None
+
+
+def actuator_colors(actuator: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8: tab10 colour of 1-based actuator i (colour i - 1), grey where null / 0."""
+    a = np.nan_to_num(np.asarray(actuator, dtype=float), nan=0.0).astype(np.int64)
+    return np.where((a > 0)[:, None], TAB10[(a - 1) % 10], GREY)
 
 
 def colormap(values: np.ndarray, name: str = "viridis") -> np.ndarray:
@@ -74,22 +103,42 @@ def colormap(values: np.ndarray, name: str = "viridis") -> np.ndarray:
     return (matplotlib.colormaps[name](t) * 255).astype(np.uint8)
 
 
-def link_strips(robot, actuators, q: np.ndarray) -> np.ndarray:
-    """(N, n + 2, 3) [m]: base, the n joint origins, the operational point (Pinocchio FK)."""
-    import pinocchio as pin
+def worst_labels(c, set_name: str, name: str, lim: str, bnd: str | None):
+    """``SET name: actuator i (bound)`` per row of ``c`` (``SET name: -`` when nothing limits)."""
+    import polars as pl
 
-    model = robot.model_for(actuators)
-    data = model.createData()
-    N, n = q.shape
-    out = np.empty((N, n + 2, 3))
-    for k in range(N):
-        pin.forwardKinematics(model, data, q[k])
-        pin.updateFramePlacements(model, data)
-        out[k, 0] = data.oMi[0].translation
-        for j in range(1, n + 1):
-            out[k, j] = data.oMi[j].translation
-        out[k, n + 1] = data.oMf[robot.frame_id].translation
-    return out
+    ok = pl.col(lim).is_not_null() & (pl.col(lim) > 0)
+    txt = (pl.format(f"{set_name} {name}: actuator {{}} ({{}})", pl.col(lim), pl.col(bnd)) if bnd
+           else pl.format(f"{set_name} {name}: actuator {{}}", pl.col(lim)))
+    return c.select(pl.when(ok).then(txt).otherwise(pl.lit(f"{set_name} {name}: -")).alias("l"))["l"].to_list()
+
+
+def blueprint(sets: list[str], root: str, has_stats: bool):
+    import rerun.blueprint as rrb
+
+    s0 = sets[0]
+    world = rrb.SpatialInformation(target_frame=root, show_axes=True)
+    arm = rrb.Tabs(
+        rrb.Spatial3DView(name="Arm, worst-case directions, workspace (alpha %)", origin="/",
+                          contents=["+ robot/**", f"+ workspace/{s0}/alpha_pct"], spatial_information=world),
+        rrb.Spatial3DView(name="Arm, workspace (|v'|_b m/s^2)", origin="/",
+                          contents=["+ robot/**", f"+ workspace/{s0}/acc_lin_b"], spatial_information=world),
+        *[rrb.Spatial3DView(name=f"workspace {s}", origin="/", contents=[f"+ workspace/{s}/**"], spatial_information=world)
+          for s in sets[1:]],
+    )
+    series = rrb.Vertical(
+        rrb.TimeSeriesView(name="alpha [%]", origin="timeseries/alpha_pct"),
+        rrb.TimeSeriesView(name="|v'|_b [m/s^2]", origin="timeseries/acc_lin_b"),
+        rrb.TimeSeriesView(name="|w'|_b [rad/s^2]", origin="timeseries/acc_ang_b"),
+    )
+    right = [rrb.Spatial2DView(name="DCC at rest, current configuration (x: |v'|/ref, y: -|w'|/ref)", origin="dcc"), series]
+    if has_stats:
+        right.append(rrb.Spatial3DView(name="Statistical hypersurfaces", origin="hypersurface"))
+    return rrb.Blueprint(
+        rrb.Horizontal(arm, *right, column_shares=[4, 2, 2, 2][: 1 + len(right)]),
+        rrb.TimePanel(state="expanded"),
+        collapse_panels=False,
+    )
 
 
 def _finite(x: np.ndarray) -> np.ndarray:
@@ -120,42 +169,18 @@ def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, colo
     return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
 
 
-def blueprint(sets: list[str]):
-    import rerun.blueprint as rrb
+def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = DEFAULT_MAX_CONFIGS) -> RecordSummary:
+    """Write the recording of the map run (and its stats, if computed) in ``out``.
 
-    s0 = sets[0]
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Tabs(
-                    rrb.Spatial3DView(name="Robot + workspace (alpha %)", origin="/",
-                                      contents=["+ robot/**", f"+ workspace/{s0}/alpha_pct"]),
-                    rrb.Spatial3DView(name="Robot + workspace (|v'|_b m/s^2)", origin="/",
-                                      contents=["+ robot/**", f"+ workspace/{s0}/acc_lin_b"]),
-                    *[rrb.Spatial3DView(name=f"workspace {s}", origin=f"workspace/{s}") for s in sets[1:]],
-                ),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="alpha [%]", origin="timeseries/alpha_pct"),
-                    rrb.TimeSeriesView(name="|v'|_b [m/s^2]", origin="timeseries/acc_lin_b"),
-                    rrb.TimeSeriesView(name="|w'|_b [rad/s^2]", origin="timeseries/acc_ang_b"),
-                ),
-                row_shares=[3, 1],
-            ),
-            rrb.Vertical(
-                rrb.Spatial2DView(name="DCC at rest (x: |v'|/ref, y: -|w'|/ref)", origin="dcc"),
-                rrb.Spatial3DView(name="Statistical hypersurfaces", origin="hypersurface"),
-            ),
-            column_shares=[3, 2],
-        ),
-        rrb.TimePanel(state="collapsed"),
-        collapse_panels=False,
-    )
+    Args:
+        out: the map run's output directory.
+        path: the ``.rrd`` file (default ``out/<robot>.rrd``), written atomically.
+        max_configs: at most this many configurations on the ``config`` timeline
+            (:func:`pipeline.viz.sampling.choose`); None records every configuration.
 
-
-def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = None) -> RecordSummary:
-    """Write the recording of the map run (and its stats, if computed) in ``out``."""
-    import time
-
+    Everything per configuration is sent columnar (``send_columns``), :data:`BLOCK`
+    configurations at a time. Raises OutputError when the file cannot be written and
+    RobotSpecError when a visual mesh of the URDF cannot be found."""
     import polars as pl
     import rerun as rr
 
@@ -164,55 +189,54 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     man = read_run(out)
     cfg = load_config(man["robot"], man["config"])
     robot = cfg.robot
+    angular = robot.n_angular > 0
     path = Path(path) if path else out / f"{robot.name}.rrd"
-    need = ["config_id", "actuator_set", *[f"q{i}" for i in range(1, robot.n + 1)], "op_x", "op_y", "op_z", "alpha_pct",
-            "acc_lin_max", "acc_ang_max", "n_segments", *[f"{w}_{ax}" for _, w, _, _ in WORST for ax in "xyz"],
-            *[c for _, _, lim, bnd in WORST for c in (lim, bnd) if c]]
+    qcols = [f"q{i}" for i in range(1, robot.n + 1)]
+    worst = [w for w in WORST if angular or not w[4]]
+    need = ["config_id", "actuator_set", "singular", *qcols, "op_x", "op_y", "op_z", "alpha_pct", "acc_lin_max",
+            "acc_ang_max", *[f"{w}_{ax}" for _, w, _, _, _ in worst for ax in "xyz"],
+            *[c for _, _, lim, bnd, _ in worst for c in (lim, bnd) if c]]
     cap = pl.scan_parquet(str(out / "capability" / "part-*.parquet")).select(need).collect().sort(["actuator_set", "config_id"])
     sets = list(dict.fromkeys(cap["actuator_set"].to_list()))
-    ids = np.unique(cap["config_id"].to_numpy())
-    if max_configs is not None:
-        ids = ids[:max_configs]
-    cap = cap.filter(pl.col("config_id").is_in(ids.tolist()))
-    dcc = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet")).filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
-           .collect().sort(["actuator_set", "config_id", "segment"]))
+    sample = choose(cap, max_configs)
+    ids = sample.ids
     st, scfg = read_stats(out) or (None, None)
     ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
+    arm = load_arm(robot.urdf)
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.tmp")
         rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False)
-        rec.save(str(tmp), default_blueprint=blueprint(sets))
+        rec.save(str(tmp), default_blueprint=blueprint(sets, arm.root, st is not None))
     except OSError as exc:
         raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
-    entities: list[str] = []
+    entities: set[str] = set()
+    world = rr.CoordinateFrame(arm.root)
 
     def log(p, obj, static=False):
-        if p not in entities:
-            entities.append(p)
+        entities.add(p)
         rec.log(p, obj, static=static)
 
-    first = cap.filter(pl.col("actuator_set") == sets[0])
-    qcols = [f"q{i}" for i in range(1, robot.n + 1)]
-    q = first.select(qcols).to_numpy()
-    cfg_ids = first["config_id"].to_numpy()
-    strips = link_strips(robot, cfg.actuator_set(sets[0]), q)
-    op = first.select("op_x", "op_y", "op_z").to_numpy()
+    def send(p, times, cols):
+        entities.add(p)
+        rec.send_columns(p, indexes=[rr.TimeColumn("config", sequence=times)], columns=cols)
 
-    # static: workspace clouds, axes, hypersurfaces, about
+    # static: arm geometry, workspace clouds, series styles, DCC axes, hypersurfaces, about
+    log_geometry(rec, arm)
+    entities.update(p.lstrip("/") for p in arm.geometry)
     for s in sets:
         c = cap.filter(pl.col("actuator_set") == s)
         pts = c.select("op_x", "op_y", "op_z").to_numpy()
         log(f"workspace/{s}/alpha_pct", rr.Points3D(pts, colors=colormap(c["alpha_pct"].to_numpy()), radii=0.008), static=True)
         log(f"workspace/{s}/acc_lin_b", rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008), static=True)
-        for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2")):
+        for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2"))[: 3 if angular else 2]:
             log(f"timeseries/{name}/{s}", rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]), static=True)
     log("dcc/axes", rr.LineStrips2D([[[0, 0], [1.2, 0]], [[0, 0], [0, -1.2]]], colors=[(200, 200, 200)],
                                     labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"], radii=0.003), static=True)
     if st is not None:
-        dirs, tris = ray_directions(len(scfg.section), scfg.rays)
+        _, tris = ray_directions(len(scfg.section), scfg.rays)
         log("hypersurface/axes", section_axes(scfg), static=True)
         for s in sets:
             ss = st.filter(pl.col("actuator_set") == s).sort("ray")
@@ -220,45 +244,73 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
                 continue
             d = ss.select([f"dir_{a}" for a in scfg.section]).to_numpy()
             for stat in STAT_SURFACES:
-                log(f"hypersurface/{s}/{stat}", surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat), static=True)
+                log(f"hypersurface/{s}/{stat}", surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat),
+                    static=True)
     log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
+    for e in ["robot/op_point", *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b")],
+              *[f"robot/worst/{s}/{w[0]}" for s in sets for w in worst]]:
+        rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
 
-    # per configuration
-    by_set = {s: cap.filter(pl.col("actuator_set") == s) for s in sets}
-    dcc_by = {s: dcc.filter(pl.col("actuator_set") == s) for s in sets}
-    seg_idx = {s: {} for s in sets}
-    for s in sets:
-        dd = dcc_by[s]
-        cid = dd["config_id"].to_numpy()
-        starts = np.searchsorted(cid, ids, side="left")
-        stops = np.searchsorted(cid, ids, side="right")
-        seg_idx[s] = {int(i): (a, b) for i, a, b in zip(ids, starts, stops)}
-    cols = {s: {c: by_set[s][c].to_numpy() for c in ("alpha_pct", "acc_lin_max", "acc_ang_max")} for s in sets}
-    worst = {s: {k: (by_set[s].select([f"{w}_{ax}" for ax in "xyz"]).to_numpy(), by_set[s][lim].to_numpy(),
-                     by_set[s][bnd].to_numpy() if bnd else None) for k, w, lim, bnd in WORST} for s in sets}
-    dcc_arr = {s: {c: dcc_by[s][c].to_numpy() for c in ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")} for s in sets}
-    for k, cid in enumerate(cfg_ids):
-        rec.set_time("config", sequence=int(cid))
-        log("robot/links", rr.LineStrips3D([strips[k]], colors=[(230, 230, 230)], radii=0.012))
-        log("robot/op_point", rr.Points3D([op[k]], colors=[(255, 220, 0)], radii=0.025, labels=[f"config {int(cid)}"]))
-        for si, s in enumerate(sets):
-            for name, (vec, lim, bnd) in worst[s].items():
-                lab = f"{name}: actuator {int(lim[k])}" + (f" ({bnd[k]})" if bnd is not None else "") if lim[k] is not None and lim[k] > 0 else f"{name}: -"
-                log(f"robot/worst/{s}/{name}", rr.Arrows3D(vectors=[np.nan_to_num(vec[k]) * ARROW_LENGTH], origins=[op[k]],
-                                                           labels=[f"{s} {lab}"], colors=[TAB10[(2 * si + list(worst[s]).index(name)) % 10]]))
-            a, b = seg_idx[s][int(cid)]
-            da = dcc_arr[s]
-            segs = [[[da["acc_lin_0"][j] / ref_x, -da["acc_ang_0"][j] / ref_y], [da["acc_lin_1"][j] / ref_x, -da["acc_ang_1"][j] / ref_y]] for j in range(a, b)]
-            labs = [f"{s}: A{int(da['actuator'][j])} {da['bound'][j]}" for j in range(a, b)]
-            colors = [TAB10[(int(da["actuator"][j]) - 1) % 10] for j in range(a, b)]
-            log(f"dcc/{s}", rr.LineStrips2D(segs, labels=labs, colors=colors, radii=0.006 if si == 0 else 0.003))
-            log(f"timeseries/alpha_pct/{s}", rr.Scalars(float(cols[s]["alpha_pct"][k])))
-            log(f"timeseries/acc_lin_b/{s}", rr.Scalars(float(cols[s]["acc_lin_max"][k])))
-            log(f"timeseries/acc_ang_b/{s}", rr.Scalars(float(np.nan_to_num(cols[s]["acc_ang_max"][k]))))
+    # per configuration, columnar, BLOCK configurations at a time
+    sel = cap.filter(pl.col("config_id").is_in(ids.tolist()))
+    dcc_all = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
+               .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
+               .select("config_id", "actuator_set", "segment", "acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
+               .collect().sort(["actuator_set", "config_id", "segment"]))
+    first = sel.filter(pl.col("actuator_set") == sets[0])
+    for a in range(0, len(ids), BLOCK):
+        blk = ids[a : a + BLOCK]
+        f = first.filter(pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
+        times = f["config_id"].to_numpy()
+        log_poses(rec, arm, robot.joint_names, times, f.select(qcols).to_numpy())
+        entities.update(f"robot/joints/{j}" for j in robot.joint_names)
+        op = f.select("op_x", "op_y", "op_z").to_numpy()
+        send("robot/op_point", times, rr.Points3D.columns(positions=op, colors=np.tile((255, 220, 0), (len(op), 1)),
+                                                         radii=np.full(len(op), 0.02)))
+        for s in sets:
+            c = sel.filter((pl.col("actuator_set") == s) & pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
+            t = c["config_id"].to_numpy()
+            p = c.select("op_x", "op_y", "op_z").to_numpy()
+            for name, w, lim, bnd, _ in worst:
+                vec = np.nan_to_num(c.select([f"{w}_{ax}" for ax in "xyz"]).to_numpy()) * ARROW_LENGTH
+                send(f"robot/worst/{s}/{name}", t, rr.Arrows3D.columns(
+                    vectors=vec, origins=p, colors=actuator_colors(c[lim].to_numpy()), labels=worst_labels(c, s, name, lim, bnd)))
+            send(f"timeseries/alpha_pct/{s}", t, rr.Scalars.columns(scalars=c["alpha_pct"].to_numpy()))
+            send(f"timeseries/acc_lin_b/{s}", t, rr.Scalars.columns(scalars=c["acc_lin_max"].to_numpy()))
+            if angular:
+                send(f"timeseries/acc_ang_b/{s}", t, rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())))
+            send(f"dcc/{s}", t, dcc_columns(c, dcc_all.filter(pl.col("actuator_set") == s), s, angular, ref_x, ref_y, sets.index(s)))
     rec.flush()
     rec.disconnect()
     tmp.replace(path)
-    return RecordSummary(path, len(cfg_ids), sets, sorted(entities), time.perf_counter() - t0)
+    return RecordSummary(path, len(ids), sets, sorted(entities), time.perf_counter() - t0, sample)
+
+
+def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int):
+    """LineStrips2D columns of the DCC at rest of the rows of ``c`` (one config each, sorted):
+    the segments of ``d`` (sorted by config_id, segment), or without angular rows the interval
+    [0, ‖v̇‖_b / ref_x] on the x axis, coloured by the limiting actuator."""
+    import polars as pl
+    import rerun as rr
+
+    t = c["config_id"].to_numpy()
+    radius = 0.006 if si == 0 else 0.003
+    if not angular:
+        x = c["acc_lin_max"].to_numpy() / ref_x
+        strips = np.zeros((len(t), 2, 2))
+        strips[:, 1, 0] = x
+        lim = c["limiting_lin"].to_numpy()
+        labels = worst_labels(c, set_name, "|v'|_b", "limiting_lin", "limiting_lin_bound")
+        return rr.LineStrips2D.columns(strips=strips, colors=actuator_colors(lim), labels=labels,
+                                       radii=np.full(len(t), radius))
+    d = d.filter(pl.col("config_id").is_between(int(t[0]), int(t[-1])) & pl.col("config_id").is_in(t.tolist()))
+    cid = d["config_id"].to_numpy()
+    lengths = np.searchsorted(cid, t, side="right") - np.searchsorted(cid, t, side="left")
+    seg = np.stack([d["acc_lin_0"].to_numpy() / ref_x, -d["acc_ang_0"].to_numpy() / ref_y,
+                    d["acc_lin_1"].to_numpy() / ref_x, -d["acc_ang_1"].to_numpy() / ref_y], axis=1).reshape(-1, 2, 2)
+    labels = d.select(pl.format(f"{set_name}: A{{}} {{}}", pl.col("actuator"), pl.col("bound")).alias("l"))["l"].to_list()
+    return rr.LineStrips2D.columns(strips=seg, colors=actuator_colors(d["actuator"].to_numpy()), labels=labels,
+                                   radii=np.full(len(seg), radius)).partition(lengths)
 
 
 # ---------------------------------------------------------------------------------------------
