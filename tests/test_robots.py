@@ -119,3 +119,41 @@ def test_bad_spec_cli_exit_code_2(tmp_path):
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "robot.frame" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_committed_planar_urdfs_are_what_the_generator_writes():
+    from pipeline.model.planar import ARMS
+    from pipeline.model.planar import build as build_planar
+
+    for name in ARMS:
+        assert (REPO / "configs" / "urdf" / f"{name}.urdf").read_text() == build_planar(name).to_xml()
+
+
+def test_puma_link_cylinders_join_the_joint_origins():
+    """The visuals of link j (modified DH frame j) are the joint-j housing on z_j and cylinders whose
+    ends chain from the frame origin to the next joint's origin, both read from the URDF XML and
+    the ends computed with scipy from each cylinder's rpy and length."""
+    import xml.etree.ElementTree as ET
+
+    from scipy.spatial.transform import Rotation
+
+    from tests.recordings import PUMA_URDF, urdf_joints, visual_specs
+
+    joints = urdf_joints(PUMA_URDF)
+    rpy = {}
+    for link in ET.parse(PUMA_URDF).getroot().iterfind("link"):
+        rpy[link.get("name")] = [np.array([float(x) for x in v.find("origin").get("rpy").split()]) for v in link.iterfind("visual")]
+    for j in range(1, 6):
+        specs = [s for s in visual_specs(PUMA_URDF) if s[0] == f"link{j}"]
+        housing = specs[0]
+        assert housing[2] == "cylinder" and np.allclose(housing[4], 0) and np.allclose(rpy[f"link{j}"][0], 0)
+        ends = [np.zeros(3)]
+        for (_, k, kind, size, xyz) in specs[1:]:
+            if kind == "box":  # link 2's a_2: a box along x from the origin
+                ends.append(xyz + np.array([size[0] / 2, 0, 0]))
+                continue
+            axis = Rotation.from_euler("xyz", rpy[f"link{j}"][k]).apply([0, 0, 1])
+            p0, p1 = xyz - axis * size[1] / 2, xyz + axis * size[1] / 2
+            np.testing.assert_allclose(p0, ends[-1], atol=1e-9)
+            ends.append(p1)
+        np.testing.assert_allclose(ends[-1], joints[f"joint{j + 1}"][2], atol=1e-9)
