@@ -99,14 +99,16 @@ def _links(urdf: Path) -> list[str]:
     return [e.get("name") for e in ET.parse(urdf).getroot().iterfind("link")]
 
 
-def log_geometry(rec, arm: Arm) -> None:
-    """Static: the visual geometry (collision geometry dropped) and the fixed joints' transforms."""
+def log_geometry(rec, arm: Arm) -> list[str]:
+    """Static: the visual geometry (collision geometry dropped) and the fixed joints' transforms;
+    returns the entity paths written."""
     with _ros_package_path(package_dirs()):
         stream = arm.tree.stream(include_joint_transforms=False).drop(content=f"/robot/{arm.tree.name}/collision_geometries/**")
         rec.send_chunks(stream)
-    for j in arm.tree.joints():
-        if j.joint_type == "fixed":
-            rec.log(f"{JOINTS}/{j.name}", j.compute_transform(0.0), static=True)
+    fixed = [j for j in arm.tree.joints() if j.joint_type == "fixed"]
+    for j in fixed:
+        rec.log(f"{JOINTS}/{j.name}", j.compute_transform(0.0), static=True)
+    return [p.lstrip("/") for p in arm.geometry] + [f"{JOINTS}/{j.name}" for j in fixed]
 
 
 def log_poses(rec, arm: Arm, joint_names: list[str], config_ids: np.ndarray, q: np.ndarray) -> None:

@@ -224,8 +224,7 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
         rec.send_columns(p, indexes=[rr.TimeColumn("config", sequence=times)], columns=cols)
 
     # static: arm geometry, workspace clouds, series styles, DCC axes, hypersurfaces, about
-    log_geometry(rec, arm)
-    entities.update(p.lstrip("/") for p in arm.geometry)
+    entities.update(log_geometry(rec, arm))
     for s in sets:
         c = cap.filter(pl.col("actuator_set") == s)
         pts = c.select("op_x", "op_y", "op_z").to_numpy()
