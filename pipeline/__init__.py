@@ -7,7 +7,7 @@ Architecture: the folders are layers; each imports only the layers below it (tes
 - ``dce/``           the maths core, batched over configurations (leading axis N): dynamics (the only
                      Pinocchio layer), E/𝔸/𝔽/𝔾/𝕋, ℂ and the speed-torque curve, the DCC, α, point
                      scales, and :func:`~pipeline.dce.capability.evaluate`. numpy + Pinocchio only.
-- ``hypersurface/``  statistical hypersurfaces: sections, rays, mergeable statistics (pure numpy)
+- ``surfaces/``      statistical hypersurfaces: sections, rays, mergeable statistics (pure numpy)
 - ``selection/``     actuator selection: problem, heuristic, optimisation, reports (seed 001 §3)
 - ``datasets/``      columns with units, Arrow tables, the plan of parts, atomic storage, runs,
                      verification, SQL (pyarrow, polars)

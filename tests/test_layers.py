@@ -16,9 +16,11 @@ UI = ("rerun", "typer", "click", "matplotlib")
 FORBIDDEN = {
     "pipeline": IO + SCHED + UI + ("pinocchio", "scipy"),
     "pipeline.errors": IO + SCHED + UI + ("pinocchio", "numpy"),
+    "pipeline.jsonio": IO + SCHED + UI + ("pinocchio",),
+    "pipeline.api": IO + SCHED + UI,
     "pipeline.model": IO + SCHED + UI,
     "pipeline.dce": IO + SCHED + UI,
-    "pipeline.hypersurface": IO + SCHED + UI,
+    "pipeline.surfaces": IO + SCHED + UI,
     "pipeline.selection": IO + SCHED + UI,
     "pipeline.datasets": SCHED + UI,
     "pipeline.jobs": UI,
@@ -27,11 +29,11 @@ FORBIDDEN = {
 MODULES = {
     "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
     "pipeline.dce": ["dynamics", "matrices", "velocity", "curve", "efficiency", "points", "capability"],
-    "pipeline.hypersurface": ["settings", "rays", "moments"],
+    "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
     "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json"],
-    "pipeline.jobs": ["mapping", "stats"],
-    "pipeline.viz": ["recording", "figures"],
+    "pipeline.jobs": ["mapping", "stats", "selection"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures"],
 }
 
 
@@ -60,6 +62,6 @@ def test_every_module_is_assigned_to_a_layer():
     listed = {f"{layer}.{m}" for layer, ms in MODULES.items() for m in ms}
     found = {"pipeline." + p.relative_to(root).with_suffix("").as_posix().replace("/", ".")
              for p in root.rglob("*.py") if p.name != "__init__.py"}
-    top = {"pipeline.errors", "pipeline.__main__", "pipeline.bench", "pipeline.api"}
+    top = {"pipeline.errors", "pipeline.jsonio", "pipeline.__main__", "pipeline.bench", "pipeline.api"}
     found = {m for m in found if m not in top and not m.startswith("pipeline.cli.")}
     assert found <= listed, sorted(found - listed)

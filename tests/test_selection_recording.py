@@ -18,8 +18,8 @@ from pipeline.model.levels import POINT_FIELDS, PerformancePoint
 from pipeline.cli import main
 from pipeline.model.config import load_config
 from pipeline.viz.recording import read_recording
-from pipeline.hypersurface.rays import ray_directions
-from pipeline.hypersurface.settings import DEFAULT_REFERENCE, DEFAULT_SECTION
+from pipeline.surfaces.rays import ray_directions
+from pipeline.surfaces.settings import DEFAULT_REFERENCE, DEFAULT_SECTION
 
 MONO = "catalogs/seed001_table2_new_monotone.csv"
 REF = np.array([DEFAULT_REFERENCE[a] for a in DEFAULT_SECTION])  # 10 m/s^2, 100 rad/s^2, 1 m/s

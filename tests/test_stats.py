@@ -17,9 +17,9 @@ from pipeline.model.levels import PerformancePoint
 from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
 from tests.helpers import make_small_run, small_config
-from pipeline.hypersurface.moments import merge, partial_from, quantile_name
-from pipeline.hypersurface.rays import ray_directions, ray_distances, ray_points
-from pipeline.hypersurface.settings import HIST_BINS, StatsConfig, parse_stats_table
+from pipeline.surfaces.moments import merge, partial_from, quantile_name
+from pipeline.surfaces.rays import ray_directions, ray_distances, ray_points
+from pipeline.surfaces.settings import HIST_BINS, StatsConfig, parse_stats_table
 from pipeline.jobs.stats import run_stats, stats_markdown
 
 
@@ -206,7 +206,6 @@ def test_rays_with_both_speeds_are_conservative(puma):
     s = ray_distances(cap, P)[:, 0]
     keep = ~cap.dce.singular & np.isfinite(s) & (s > 0)
     assert keep.sum() > 20
-    n = 6
     for k in np.nonzero(keep)[0]:
         sk = s[k] * (1 - 1e-9)
         lin = (cap.dce.A[k, :, 0] * P[0, 0] + cap.S_v[k] * P[0, 4] + cap.S_w[k] * P[0, 5]) * sk

@@ -8,7 +8,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from pipeline.errors import OutputError
-from pipeline.hypersurface.settings import StatsConfig
+from pipeline.surfaces.settings import StatsConfig
 
 
 def read_run(out: Path) -> dict:

@@ -1,6 +1,6 @@
 """The stats job: statistical hypersurfaces of a finished map, a Dask tree reduction over its parts.
 
-The maths (sections, rays, mergeable statistics) is :mod:`pipeline.hypersurface`; this module reads
+The maths (sections, rays, mergeable statistics) is :mod:`pipeline.surfaces`; this module reads
 the capability parts, runs one task per part and writes ``stats/part-<set>.parquet``.
 """
 
@@ -20,9 +20,9 @@ from pipeline.model.robot import read_toml
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.storage import write_atomic
-from pipeline.hypersurface.moments import finalize, merge_dicts, partial_from, quantile_name
-from pipeline.hypersurface.rays import lattice_level, ray_distances, ray_points
-from pipeline.hypersurface.settings import (
+from pipeline.surfaces.moments import finalize, merge_dicts, partial_from, quantile_name
+from pipeline.surfaces.rays import lattice_level, ray_distances, ray_points
+from pipeline.surfaces.settings import (
     ACC_VEL,
     AXIS_SYMBOLS,
     AXIS_UNITS,

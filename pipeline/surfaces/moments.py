@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.hypersurface.settings import HIST_BINS, HIST_HI, HIST_LO
+from pipeline.surfaces.settings import HIST_BINS, HIST_HI, HIST_LO
 
 
 # ---------------------------------------------------------------------------------------------

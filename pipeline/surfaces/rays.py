@@ -46,7 +46,7 @@ import numpy as np
 
 from pipeline.dce.points import point_scale, point_terms
 from pipeline.model.levels import POINT_FIELDS
-from pipeline.hypersurface.settings import StatsConfig
+from pipeline.surfaces.settings import StatsConfig
 
 
 # ---------------------------------------------------------------------------------------------
