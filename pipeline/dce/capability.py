@@ -19,9 +19,10 @@ from pipeline.dce import dynamics as dyn
 from pipeline.model.actuators import ActuatorSet
 from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.matrices import DCE, dce_matrices
+from pipeline.dce import payload as pl
 from pipeline.dce.efficiency import actuation_efficiency
 from pipeline.dce.points import PointResult, point_scale
-from pipeline.model.levels import Level, PerformancePoint
+from pipeline.model.levels import Level, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
 from pipeline.dce.velocity import coriolis_bound, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
 
@@ -52,6 +53,7 @@ class Capability:
     points: tuple[PerformancePoint, ...] = ()
     point_results: tuple[PointResult, ...] = ()
     worst: dict = field(default_factory=dict)  # name -> (N, 3)
+    payload_parts: pl.PayloadParts | None = None  # per-kg parts, when a point carries a payload
 
     @property
     def n(self) -> int:
@@ -99,8 +101,12 @@ def evaluate(
     velocity: bool = True,
     levels: tuple[Level, ...] = (),
     points: tuple[PerformancePoint, ...] = (),
+    payload_geometry: PayloadGeometry | None = None,
 ) -> Capability:
-    """Evaluate the DCE for configurations q (N, n) [rad] and one actuator set."""
+    """Evaluate the DCE for configurations q (N, n) [rad] and one actuator set.
+
+    A point with ``payload`` > 0 is evaluated carrying that mass in the body ``payload_geometry``
+    (default: a point mass at the operational point), :mod:`pipeline.dce.payload`."""
     actuators = actuators or robot.actuators
     needs_velocity = velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
     d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
@@ -128,11 +134,17 @@ def evaluate(
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv)
         level_curves.append(acc_curve(t))
     results = []
+    parts = None
     for p in points:
         vd, wd, f, m, v, w = p.values
-        lin = dce.A[..., 0] * vd + dce.A[..., 1] * wd + dce.F[..., 0] * f + dce.F[..., 1] * m + S_v * v + S_w * w
-        quad = coriolis_bound(H, r, v, w) if (v or w) else np.zeros_like(lin)
-        res = point_scale(lin, quad, dce.T)
+        if p.payload:
+            parts = parts or pl.payload_parts(robot, d, dce.J_inv, payload_geometry or PayloadGeometry(), needs_velocity)
+            lin, quad, t = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload)
+            res = point_scale(lin, quad, t)
+        else:
+            lin = dce.A[..., 0] * vd + dce.A[..., 1] * wd + dce.F[..., 0] * f + dce.F[..., 1] * m + S_v * v + S_w * w
+            quad = coriolis_bound(H, r, v, w) if (v or w) else np.zeros_like(lin)
+            res = point_scale(lin, quad, dce.T)
         if vd or wd or v or w:  # needs J⁻¹: no capability at a singular configuration
             res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))
         results.append(res)
@@ -145,4 +157,4 @@ def evaluate(
         "worst_moment": worst_direction(dce.calE, force_curve.y_row, slice(r, n), ang_rows),
     }
     return Capability(robot, actuators, d, dce, acc, force_curve, alpha, C_v, C_w, S_v, S_w, H,
-                      tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst)
+                      tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst, parts)

@@ -15,6 +15,12 @@ performance points. Units are SI (angles in the grid as its ``unit`` says)::
                                        #        vel_lin m/s, vel_ang rad/s)
     [run]
     chunk = 20000                      # configurations per task
+    [payload_capacity]                 # optional: payload capacity maps (pipeline.dce.payload)
+    com = [0.0, 0.0, 0.0]              # m, payload centre of mass in the operational frame
+    radius_of_gyration = 0.0           # m (inertia m*rho^2*I), or inertia_per_kg = [ixx, iyy,
+                                       #   izz, ixy, ixz, iyz] in m^2 (kg*m^2 per kg)
+    bound = 20.0                       # kg, largest payload searched
+    tolerance = 0.001                  # kg
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline.model.actuators import ActuatorSet, actuator_from_spec
-from pipeline.model.levels import POINT_FIELDS, Level, PerformancePoint
+from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.errors import ConfigError, InputError
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
@@ -50,6 +56,7 @@ class RunConfig:
     points: tuple[PerformancePoint, ...]
     chunk: int
     raw: dict
+    payload_capacity: PayloadCapacity | None = None
     _memo: dict = field(default_factory=dict, compare=False, repr=False)
 
     def actuator_set(self, name: str) -> ActuatorSet:
@@ -154,11 +161,13 @@ def parse_point(t, src: str, key: str) -> PerformancePoint:
     """A performance point from a table with any of ``POINT_FIELDS`` (SI, ≥ 0) and a name."""
     if not isinstance(t, dict):
         raise ConfigError("expected a table", src, key)
-    extra = set(t) - set(POINT_FIELDS) - {"name"}
+    extra = set(t) - set(POINT_FIELDS) - {"name", "payload"}
     if extra:
-        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected name and {', '.join(POINT_FIELDS)}", src, key)
+        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected name, payload (kg) and {', '.join(POINT_FIELDS)}", src, key)
     vals = {k: _float(t[k], src, f"{key}.{k}") for k in POINT_FIELDS if k in t}
-    if not any(vals.values()):
+    if "payload" in t:
+        vals["payload"] = _float(t["payload"], src, f"{key}.payload")
+    if not any(v for k, v in vals.items() if k != "payload"):
         raise ConfigError("a performance point needs at least one nonzero component", src, key)
     name = t.get("name", key)
     if not isinstance(name, str) or not name.isidentifier():
@@ -167,19 +176,20 @@ def parse_point(t, src: str, key: str) -> PerformancePoint:
 
 
 def parse_point_text(text: str, source: str, name: str, allow_zero: bool = False) -> PerformancePoint:
-    """A performance point from ``"vd,wd,F,M,v,w"`` (m/s², rad/s², N, N·m, m/s, rad/s): 6 finite
-    magnitudes >= 0 (not all zero unless ``allow_zero``), else a one-line :class:`InputError`."""
+    """A performance point from ``"vd,wd,F,M,v,w[,payload]"`` (m/s², rad/s², N, N·m, m/s, rad/s,
+    kg): 6 finite magnitudes >= 0 (not all zero unless ``allow_zero``) and an optional payload mass
+    >= 0, else a one-line :class:`InputError`."""
     try:
         vals = [float(x) for x in text.replace(" ", "").split(",")]
     except ValueError:
         raise InputError(f"{name}: expected 6 comma-separated numbers vd,wd,F,M,v,w, got {text.strip()!r}", source) from None
-    if len(vals) != 6:
-        raise InputError(f"{name}: expected 6 numbers vd,wd,F,M,v,w (m/s^2, rad/s^2, N, N*m, m/s, rad/s), got {len(vals)}", source)
+    if len(vals) not in (6, 7):
+        raise InputError(f"{name}: expected 6 numbers vd,wd,F,M,v,w (m/s^2, rad/s^2, N, N*m, m/s, rad/s) and optionally a payload (kg), got {len(vals)}", source)
     if not all(math.isfinite(v) for v in vals):
         raise InputError(f"{name}: values must be finite", source)
     if any(v < 0 for v in vals):
         raise InputError(f"{name}: components are magnitudes and must be >= 0", source)
-    if not allow_zero and not any(vals):
+    if not allow_zero and not any(vals[:6]):
         raise InputError(f"{name}: a performance point needs at least one nonzero component", source)
     return PerformancePoint(*vals, name=name)
 
@@ -202,7 +212,7 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         raise ConfigError("config file not found", str(path))
     raw = read_toml(path)
     src = str(path)
-    known = {"robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats"}
+    known = {"robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats", "payload_capacity"}
     for k in raw:
         if k not in known:
             raise ConfigError(f"unknown table; expected {', '.join(sorted(known))}", src, k)
@@ -215,4 +225,38 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
     return RunConfig(path, rob, grid, _sets(raw.get("actuator_sets"), rob, src), _levels(raw.get("levels"), src),
-                     _points(raw.get("points"), src), chunk, raw)
+                     _points(raw.get("points"), src), chunk, raw, _payload_capacity(raw.get("payload_capacity"), src))
+
+
+def _payload_capacity(t, src: str) -> PayloadCapacity | None:
+    """Validate ``[payload_capacity]`` (see the module docstring); None when absent."""
+    if t is None:
+        return None
+    key = "payload_capacity"
+    known = {"com", "radius_of_gyration", "inertia_per_kg", "bound", "tolerance"}
+    if not isinstance(t, dict) or set(t) - known:
+        raise ConfigError(f"expected a table with {', '.join(sorted(known))}", src, key)
+    if "radius_of_gyration" in t and "inertia_per_kg" in t:
+        raise ConfigError("give radius_of_gyration (m) or inertia_per_kg (m^2), not both", src, key)
+    com = t.get("com", [0.0, 0.0, 0.0])
+    if not isinstance(com, list) or len(com) != 3:
+        raise ConfigError(f"expected 3 numbers [x, y, z] (m, operational frame), got {com!r}", src, f"{key}.com")
+    com = tuple(_float(x, src, f"{key}.com", None) for x in com)
+    if "inertia_per_kg" in t:
+        v = t["inertia_per_kg"]
+        if not isinstance(v, list) or len(v) != 6:
+            raise ConfigError("expected 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] (m^2, kg*m^2 per kg)", src, f"{key}.inertia_per_kg")
+        inertia = tuple(_float(x, src, f"{key}.inertia_per_kg", None) for x in v)
+    else:
+        rho = _float(t.get("radius_of_gyration", 0.0), src, f"{key}.radius_of_gyration")
+        inertia = (rho * rho,) * 3 + (0.0,) * 3
+    geometry = PayloadGeometry(com, inertia)
+    if np.linalg.eigvalsh(geometry.inertia_matrix).min() < -1e-12:
+        raise ConfigError("inertia_per_kg must be positive semi-definite", src, f"{key}.inertia_per_kg")
+    bound = _float(t.get("bound", PayloadCapacity.bound), src, f"{key}.bound")
+    if bound <= 0:
+        raise ConfigError(f"expected a search bound > 0 kg, got {bound!r}", src, f"{key}.bound")
+    tol = _float(t.get("tolerance", PayloadCapacity.tolerance), src, f"{key}.tolerance")
+    if not 0 < tol < bound:
+        raise ConfigError(f"expected a tolerance > 0 kg and below the bound ({bound:g} kg), got {tol!r}", src, f"{key}.tolerance")
+    return PayloadCapacity(geometry, bound, tol)

@@ -15,7 +15,8 @@ POINT_UNITS = ("m/s^2", "rad/s^2", "N", "N*m", "m/s", "rad/s")
 
 @dataclass(frozen=True)
 class PerformancePoint:
-    """p = (‖v̇‖ m/s², ‖ω̇‖ rad/s², ‖𝓕‖ N, ‖𝓜‖ N·m, ‖v‖ m/s, ‖ω‖ rad/s) (seed 001 eq. 5)."""
+    """p = (‖v̇‖ m/s², ‖ω̇‖ rad/s², ‖𝓕‖ N, ‖𝓜‖ N·m, ‖v‖ m/s, ‖ω‖ rad/s) (seed 001 eq. 5), optionally
+    met while carrying ``payload`` kg (beyond the seeds; the body of :class:`PayloadGeometry`)."""
 
     acc_lin: float = 0.0
     acc_ang: float = 0.0
@@ -23,6 +24,7 @@ class PerformancePoint:
     moment: float = 0.0
     vel_lin: float = 0.0
     vel_ang: float = 0.0
+    payload: float = 0.0  # kg carried by the payload body (pipeline.dce.payload) while meeting the point
     name: str = "p"
 
     @property
@@ -47,3 +49,31 @@ class Level:
     @property
     def tag(self) -> str:
         return f"v{self.vel_lin:g}_w{self.vel_ang:g}_f{self.force:g}_m{self.moment:g}"
+
+
+@dataclass(frozen=True)
+class PayloadGeometry:
+    """A payload body at the operational frame whose inertia scales with its mass m [kg].
+
+    ``com`` (3,) [m]: its centre of mass in the operational frame; ``inertia_per_kg``
+    (ixx, iyy, izz, ixy, ixz, iyz) [m² = kg·m² per kg]: its inertia about the com is m times this
+    (a radius of gyration ρ gives ρ² I₃). The default is a point mass at the operational point.
+    """
+
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia_per_kg: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """(3, 3) [m²] inertia per kg about the com."""
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia_per_kg
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], dtype=float)
+
+
+@dataclass(frozen=True)
+class PayloadCapacity:
+    """The ``[payload_capacity]`` settings: payload geometry, search bound [kg], tolerance [kg]."""
+
+    geometry: PayloadGeometry = PayloadGeometry()
+    bound: float = 20.0
+    tolerance: float = 1e-3

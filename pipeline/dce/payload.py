@@ -1,0 +1,339 @@
+r"""Payload capacity: the payload masses m [kg] with which each configuration still meets a point.
+
+**The model.** A payload body of mass m sits at the operational frame, on top of any fixed
+``[robot.payload]``: centre of mass c (3,) [m] in the operational frame, inertia about c equal to
+m·I₁ (I₁ [m²], :class:`~pipeline.model.levels.PayloadGeometry`; a point mass by default). Its
+spatial inertia is m·Y₁, linear in m for fixed geometry (c, I₁). Every dynamic quantity is linear
+in the inertias of the bodies, so with the m-independent parts (links, fixed payload, motors,
+rotors; subscript 0) and the per-kg parts (a model whose only inertia is a 1 kg payload; subscript 1):
+
+    A(m) = A₀ + m A₁,  A₁ = J_cᵀ J_c + J_ωᵀ R I₁ Rᵀ J_ω     [kg·m² per kg]
+    g(m) = g₀ + m g₁,  g₁ = J_cᵀ (0, 0, 9.81)               [N·m per kg]
+    Γ(m) = Γ₀ + m Γ₁   (Christoffel symbols of A(m), linear in A)
+    J, J̇: kinematic, independent of m
+
+(J_c, J_ω: linear Jacobian of the payload com and angular Jacobian, world frame). Hence, motor
+side, E(m) = G⁻ᵀ A(m) J⁻¹ = E₀ + m E₁, 𝔾(m) = 𝔾₀ + m 𝔾₁, and the Coriolis forms of
+:mod:`~pipeline.dce.velocity`, H_j = J⁻ᵀ Σ_k (G⁻ᵀ)_jk (Γ_k − Σ_a (A J⁻¹)_ka D_sym[a]) J⁻¹, are
+affine in (Γ, A), so H(m) = H₀ + m H₁ with H₁ = coriolis_forms(Γ₁, D, A₁) exactly. ℰ = G⁻ᵀ Jᵀ and
+the speed–torque loss 𝕊 do not depend on m. The parts are computed once per batch
+(:func:`payload_parts`: one more :func:`~pipeline.dce.dynamics.compute` on the 1 kg model).
+
+**Why the feasible set is an interval.** A point p = (‖v̇‖, ‖ω̇‖, ‖𝓕‖, ‖𝓜‖, ‖v‖, ‖ω‖) is met when
+its scale is ≥ 1 (seed 001 eq. 11–12, :mod:`~pipeline.dce.points`), i.e. when every row k holds
+for all α ∈ [0, 1]:
+
+    F_k(m) = max_{α∈[0,1]} [α lin_k(m) + α² quad_k(m)] − t_k(m) ≤ 0,
+    lin_k(m) = ‖v̇‖ ‖E_v,i(m)‖ + ‖ω̇‖ ‖E_ω,i(m)‖ + 𝔽_k·(‖𝓕‖, ‖𝓜‖) + 𝕊_k·(‖v‖, ‖ω‖),
+    quad_k(m) = ℂ_k(H(m)),   t_k(m) = Υ_bound,i − 𝔾_k(m)          (i = k mod n).
+
+Each piece is convex in m: a norm of an affine function (‖E_v,i(m)‖, times ‖v̇‖ ≥ 0) is convex;
+ℂ_k is λ_max(H_jv(m)) ‖v‖² (or −λ_min = λ_max(−H_jv)), and λ_max of an affine symmetric matrix is
+convex; the mixed-speed bound min_d 2 λ_max(K(m) − d Σ) is the partial minimum of a function
+jointly convex in (m, d), hence convex (its min with the Cauchy–Schwarz bound only removes
+round-off: that bound is one of the d); −t_k(m) is affine. For each fixed α ≥ 0,
+α lin_k + α² quad_k − t_k is then a non-negative combination of convex functions, and F_k, their
+maximum over α, is convex. The sublevel set {m : F_k(m) ≤ 0} of a convex function is an interval,
+and so is the intersection over rows and with [0, bound]: the feasible payloads are [m_min, m_max]
+or empty. scale(m) itself is *not* monotone (a payload can unload a joint that gravity loads), so
+m_min > 0 happens; only the set's convexity is used. "Hold" (gravity only) is the point p = 0:
+t_k(m) ≥ 0, affine rows.
+
+**How the ends are found** (vectorised over the batch), :func:`payload_interval`:
+
+- *exact*, for static points (‖v‖ = ‖ω‖ = 0) with at most one of ‖v̇‖, ‖ω̇‖ nonzero, and for hold:
+  row k reads w ‖e₀ + m e₁‖ ≤ s₀ − γ m (w the one nonzero acceleration magnitude, e the row of
+  E_v or E_ω, s₀ = 𝕋₀,k − 𝔽_k·(‖𝓕‖, ‖𝓜‖), γ = 𝔾₁,k). Squaring gives the quadratic
+  P(m) = ‖w e₀ + m w e₁‖² − (s₀ − γ m)² ≤ 0 together with s₀ − γ m ≥ 0; the row's interval has its
+  ends among the real roots of P, the root of s₀ − γ m and 0, bound. These candidates split
+  [0, bound] into pieces on which feasibility is constant; testing each piece's midpoint in the
+  unsquared form gives the row's interval exactly (up to round-off), and the intersection over
+  rows the answer. The limiting row is the one whose upper end is smallest.
+- *bisection*, otherwise (points with speeds, or with both ‖v̇‖ and ‖ω̇‖ nonzero): on the convex
+  function F(m) = max_k F_k(m)/Υ_bound,k. Where F(0) ≤ 0, m_min = 0 and m_max is bisected on
+  [0, bound]; where F(0) > 0 but F(bound) ≤ 0, m_max = bound and m_min is bisected; where both are
+  > 0, a golden-section search of the (unimodal) F looks for a feasible m first, and the two ends
+  are then bisected on either side of it. Bisection stops at half the tolerance; the reported m_max
+  is feasible and within the tolerance of the true end, m_min likewise. A feasible interval shorter
+  than the tolerance may be missed (reported empty). The limiting row is argmax_k F_k(m_max).
+
+Singular configurations (J⁻¹ undefined) have an empty set for every point that needs J⁻¹ (any
+acceleration or speed); force-only points and hold do not need it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+from pipeline.dce import dynamics as dyn
+from pipeline.dce.matrices import row_norms
+from pipeline.dce.velocity import coriolis_bound, coriolis_forms
+from pipeline.model.actuators import Actuator, ActuatorSet
+from pipeline.model.levels import PayloadCapacity, PayloadGeometry, PerformancePoint
+from pipeline.model.robot import Robot
+
+#: Name of the gravity-only case in :func:`payload_capacity`'s result.
+HOLD = "hold"
+
+
+def payload_inertia(geometry: PayloadGeometry, mass: float) -> pin.Inertia:
+    """The payload's spatial inertia in the operational frame for ``mass`` [kg]."""
+    return pin.Inertia(float(mass), np.asarray(geometry.com, dtype=float), float(mass) * geometry.inertia_matrix)
+
+
+def attach(model: pin.Model, frame_id: int, inertia: pin.Inertia) -> pin.Model:
+    """A copy of ``model`` with ``inertia`` (given in frame ``frame_id``) added to the frame's parent body."""
+    model = model.copy()
+    f = model.frames[frame_id]
+    model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + f.placement.act(inertia)
+    return model
+
+
+def with_payload(robot: Robot, geometry: PayloadGeometry, mass: float) -> Robot:
+    """``robot`` carrying the payload body of ``mass`` [kg] on top of its fixed payload."""
+    return replace(robot, model=attach(robot.model, robot.frame_id, payload_inertia(geometry, mass)))
+
+
+def unit_model(robot: Robot, geometry: PayloadGeometry) -> pin.Model:
+    """The robot's kinematic tree with every body massless except a 1 kg payload (the per-kg model)."""
+    model = robot.model.copy()
+    for i in range(model.njoints):
+        model.inertias[i] = pin.Inertia.Zero()
+    return attach(model, robot.frame_id, payload_inertia(geometry, 1.0))
+
+
+@dataclass(frozen=True)
+class PayloadParts:
+    """The per-kg parts of one batch (N configurations, n actuators), motor side.
+
+    ``E1`` (N, n, n) [N·m per (m/s²) or (rad/s²), per kg]: E(m) = E₀ + m E1 (zeros where J is
+    singular); ``G1`` (N, 2n) [N·m/kg]: 𝔾(m) = 𝔾₀ + m G1; ``H1`` (N, n, n, n) or None
+    [N·m per (m/s)² or (rad/s)², per kg]: H(m) = H₀ + m H1; ``mass_matrix1`` (N, n, n) [kg·m²/kg]
+    and ``gravity1`` (N, n) [N·m/kg], joint side.
+    """
+
+    geometry: PayloadGeometry
+    E1: np.ndarray
+    G1: np.ndarray
+    H1: np.ndarray | None
+    mass_matrix1: np.ndarray
+    gravity1: np.ndarray
+
+
+def payload_parts(robot: Robot, d: dyn.Dynamics, J_inv: np.ndarray, geometry: PayloadGeometry, velocity: bool) -> PayloadParts:
+    """Per-kg parts for the configurations of ``d`` (:class:`~pipeline.dce.dynamics.Dynamics`).
+
+    One :func:`~pipeline.dce.dynamics.compute` on :func:`unit_model` with massless, inertia-free
+    actuators: its mass matrix is A₁, its gravity g₁, its Christoffel symbols Γ₁ (see the module
+    docstring). ``velocity`` also builds H₁ (needs ``d.jacobian_derivative``)."""
+    n = robot.n
+    zero = ActuatorSet("zero", tuple(Actuator(f"zero{i}", 1.0, 1.0, 0.0, 0.0) for i in range(n)))
+    d1 = dyn.compute(replace(robot, model=unit_model(robot, geometry)), d.q, zero, velocity=velocity)
+    G_inv_T = np.linalg.inv(robot.transmission).T
+    E1 = G_inv_T @ d1.mass_matrix @ J_inv
+    g1 = d1.gravity @ G_inv_T.T
+    H1 = None
+    if velocity:
+        H1 = coriolis_forms(d1.christoffel, d.jacobian_derivative, d1.mass_matrix, J_inv, robot.transmission)
+    return PayloadParts(geometry, E1, np.concatenate([g1, -g1], axis=1), H1, d1.mass_matrix, d1.gravity)
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """The rows of one point as functions of m (see the module docstring), for a batch."""
+
+    E0: np.ndarray  # (N, n, n)
+    E1: np.ndarray  # (N, n, n)
+    const: np.ndarray  # (N, 2n) 𝔽·(‖𝓕‖, ‖𝓜‖) + 𝕊·(‖v‖, ‖ω‖)
+    T0: np.ndarray  # (N, 2n)
+    G1: np.ndarray  # (N, 2n)
+    H0: np.ndarray | None
+    H1: np.ndarray | None
+    point: PerformancePoint
+    r: int
+
+    def at(self, m: np.ndarray, idx: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """lin, quad, t (len(m), 2n) at payload m (per configuration of ``idx``)."""
+        vd, wd, _, _, v, w = self.point.values
+        mm = np.asarray(m, dtype=float)
+        lin = self.const[idx].copy()
+        if vd or wd:
+            A = row_norms(self.E0[idx] + mm[:, None, None] * self.E1[idx], self.r)
+            lin += A[..., 0] * vd + A[..., 1] * wd
+        if v or w:
+            quad = coriolis_bound(self.H0[idx] + mm[:, None, None, None] * self.H1[idx], self.r, v, w)
+        else:
+            quad = np.zeros_like(lin)
+        return lin, quad, self.T0[idx] - mm[:, None] * self.G1[idx]
+
+
+def point_rows(dce, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None, parts: PayloadParts, point: PerformancePoint) -> _Rows:
+    """The m-dependent rows of ``point`` from the m-independent DCE (``dce``: a
+    :class:`~pipeline.dce.matrices.DCE`), speed–torque losses S_v, S_w (N, 2n), H₀ and the parts."""
+    _, _, f, mo, v, w = point.values
+    const = dce.F[..., 0] * f + dce.F[..., 1] * mo + S_v * v + S_w * w
+    return _Rows(dce.E, parts.E1, const, dce.T, parts.G1, H, parts.H1, point, dce.n_linear)
+
+
+def point_terms(dce, S_v, S_w, H, parts: PayloadParts, point: PerformancePoint, mass: float):
+    """lin, quad, t (N, 2n) of eq. 11 for ``point`` carrying ``mass`` kg of payload."""
+    N = dce.E.shape[0]
+    return point_rows(dce, S_v, S_w, H, parts, point).at(np.full(N, float(mass)))
+
+
+@dataclass(frozen=True)
+class PayloadInterval:
+    """The feasible payloads [m_min, m_max] ⊂ [0, bound] of one point over a batch.
+
+    ``m_min``, ``m_max`` (N,) [kg], NaN where the set is empty; ``row`` (N,) the limiting DCE row
+    at m_max (actuator row mod n; -1 where empty or where m_max is the bound); ``method``
+    "exact" or "bisection"."""
+
+    m_min: np.ndarray
+    m_max: np.ndarray
+    row: np.ndarray
+    method: str
+
+
+def _phi(lin: np.ndarray, quad: np.ndarray) -> np.ndarray:
+    """max over α ∈ [0, 1] of quad α² + lin α."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(quad < 0, lin / (-2.0 * quad), np.inf)
+        inner = np.where(quad < 0, lin * lin / (-4.0 * quad), 0.0)
+    return np.where(vertex >= 1.0, lin + quad, np.where(lin > 0, inner, 0.0))
+
+
+def _violation(rows: _Rows, m: np.ndarray, idx: np.ndarray, peak2: np.ndarray) -> np.ndarray:
+    """(len(idx), 2n) F_k(m)/Υ_bound,k: ≤ 0 where row k meets the point at payload m."""
+    lin, quad, t = rows.at(m, idx)
+    return (_phi(lin, quad) - t) / peak2
+
+
+def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-row quadratic solution (module docstring) for static points with ≤ 1 acceleration."""
+    vd, wd = rows.point.values[:2]
+    N, n = rows.E0.shape[:2]
+    r = rows.r
+    cols = slice(0, r) if vd else slice(r, n)
+    wgt = vd if vd else wd
+    u0 = wgt * np.concatenate([rows.E0[:, :, cols]] * 2, axis=1)  # (N, 2n, d); zeros for hold
+    u1 = wgt * np.concatenate([rows.E1[:, :, cols]] * 2, axis=1)
+    s0 = rows.T0 - rows.const
+    gam = rows.G1
+    a = np.einsum("nkd,nkd->nk", u1, u1) - gam * gam
+    b = np.einsum("nkd,nkd->nk", u0, u1) + s0 * gam
+    c = np.einsum("nkd,nkd->nk", u0, u0) - s0 * s0
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        sq = np.sqrt(np.maximum(b * b - a * c, 0.0))  # clamped: a spurious candidate only splits a piece
+        qq = -(b + np.where(b >= 0, sq, -sq))
+        r1 = np.where(a != 0, qq / a, -c / (2 * b))
+        r2 = np.where(qq != 0, c / qq, np.nan)
+        rs = s0 / gam
+    cand = np.stack([np.zeros_like(s0), np.full_like(s0, bound), r1, r2, rs], axis=2)
+    cand = np.clip(np.nan_to_num(cand, nan=0.0, posinf=bound, neginf=0.0), 0.0, bound)
+    cand.sort(axis=2)
+    lo_c, hi_c = cand[..., :-1], cand[..., 1:]
+    mid = 0.5 * (lo_c + hi_c)
+    lhs = np.linalg.norm(u0[:, :, None, :] + mid[..., None] * u1[:, :, None, :], axis=3)
+    ok = (hi_c > lo_c) & (lhs <= s0[..., None] - gam[..., None] * mid)
+    any_ok = ok.any(axis=2)
+    row_lo = np.where(ok, lo_c, np.inf).min(axis=2)
+    row_hi = np.where(ok, hi_c, -np.inf).max(axis=2)
+    m_lo, m_hi = row_lo.max(axis=1), row_hi.min(axis=1)
+    empty = ~any_ok.all(axis=1) | (m_lo > m_hi)
+    row = np.argmin(row_hi, axis=1)
+    row = np.where(empty | (m_hi >= bound), -1, row)
+    return np.where(empty, np.nan, m_lo), np.where(empty, np.nan, m_hi), row
+
+
+def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bisection on the convex F(m) = max_k F_k(m)/Υ_bound,k (module docstring)."""
+    N = rows.T0.shape[0]
+    every = np.arange(N)
+
+    def F(m, idx):
+        return _violation(rows, m, idx, peak2).max(axis=1)
+
+    f0, fM = F(np.zeros(N), every), F(np.full(N, bound), every)
+    feas0, feasM = f0 <= 0, fM <= 0
+    inner = np.full(N, np.nan)  # a feasible payload per configuration
+    inner[feas0] = 0.0
+    inner[~feas0 & feasM] = bound
+    # Golden-section search of the convex F for a feasible interior point where both ends fail.
+    idx = np.flatnonzero(~feas0 & ~feasM)
+    if idx.size:
+        g = (np.sqrt(5.0) - 1.0) / 2.0
+        lo, hi = np.zeros(idx.size), np.full(idx.size, bound)
+        x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        f1, f2 = F(x1, idx), F(x2, idx)
+        found = np.full(idx.size, np.nan)
+        for _ in range(int(np.ceil(np.log(bound / tol) / -np.log(g))) + 1):
+            found = np.where(np.isnan(found) & (f1 <= 0), x1, found)
+            found = np.where(np.isnan(found) & (f2 <= 0), x2, found)
+            left = f1 < f2  # the minimum lies in [lo, x2]
+            hi, lo = np.where(left, x2, hi), np.where(left, lo, x1)
+            nx = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
+            fn = F(nx, idx)
+            x1, x2 = np.where(left, nx, x2), np.where(left, x1, nx)
+            f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+        inner[idx] = found
+    ok = ~np.isnan(inner)
+    steps = int(np.ceil(np.log2(2.0 * bound / tol))) + 1
+    m_max = np.where(feasM, bound, np.nan)
+    m_min = np.where(feas0, 0.0, np.nan)
+    # upper end: feasible inner, infeasible bound
+    up = np.flatnonzero(ok & ~feasM)
+    if up.size:
+        a, b = inner[up].copy(), np.full(up.size, bound)
+        for _ in range(steps):
+            mid = 0.5 * (a + b)
+            good = F(mid, up) <= 0
+            a, b = np.where(good, mid, a), np.where(good, b, mid)
+        m_max[up] = a
+    down = np.flatnonzero(ok & ~feas0)
+    if down.size:
+        a, b = np.zeros(down.size), inner[down].copy()  # a infeasible, b feasible
+        for _ in range(steps):
+            mid = 0.5 * (a + b)
+            good = F(mid, down) <= 0
+            a, b = np.where(good, a, mid), np.where(good, mid, b)
+        m_min[down] = b
+    m_max[~ok], m_min[~ok] = np.nan, np.nan
+    row = np.full(N, -1)
+    lim = np.flatnonzero(ok & (m_max < bound))
+    if lim.size:
+        row[lim] = np.argmax(_violation(rows, m_max[lim], lim, peak2), axis=1)
+    return m_min, m_max, row
+
+
+def payload_interval(rows: _Rows, settings: PayloadCapacity, peak_torque: np.ndarray, singular: np.ndarray) -> PayloadInterval:
+    """[m_min, m_max] of one point (or hold: the zero point) for a batch; see the module docstring."""
+    vd, wd, _, _, v, w = rows.point.values
+    bound, tol = settings.bound, settings.tolerance
+    if not (v or w) and not (vd and wd):
+        m_min, m_max, row = _exact(rows, bound)
+        method = "exact"
+    else:
+        m_min, m_max, row = _bisect(rows, bound, tol, np.concatenate([peak_torque, peak_torque])[None, :])
+        method = "bisection"
+    if vd or wd or v or w:  # needs J⁻¹
+        m_min, m_max, row = np.where(singular, np.nan, m_min), np.where(singular, np.nan, m_max), np.where(singular, -1, row)
+    return PayloadInterval(m_min, m_max, row, method)
+
+
+def payload_capacity(cap, settings: PayloadCapacity) -> dict[str, PayloadInterval]:
+    """Hold and every point of ``cap`` (a :class:`~pipeline.dce.capability.Capability` evaluated with
+    ``payload_geometry=settings.geometry``): name -> :class:`PayloadInterval`. A point's own
+    ``payload`` plays no part: m is the total mass of the payload body."""
+    parts = cap.payload_parts
+    needs_velocity = any(p.vel_lin or p.vel_ang for p in cap.points)
+    if parts is None or parts.geometry != settings.geometry or (needs_velocity and parts.H1 is None):
+        parts = payload_parts(cap.robot, cap.dynamics, cap.dce.J_inv, settings.geometry, needs_velocity)
+    out = {}
+    for p in (PerformancePoint(name=HOLD), *cap.points):
+        rows = point_rows(cap.dce, cap.S_v, cap.S_w, cap.H, parts, p)
+        out[p.name] = payload_interval(rows, settings, cap.actuators.peak_torque, cap.dce.singular)
+    return out
