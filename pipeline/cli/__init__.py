@@ -56,25 +56,29 @@ def inspect_cmd(
     robot: str = typer.Argument(..., help="built-in robot or path to a .toml"),
     q: str = typer.Option(..., "--q", help="joint angles, comma-separated, rad"),
     actuators: Optional[str] = typer.Option(None, "--actuators", help="actuator set name from the config (default: the robot's)"),
-    point: Optional[str] = typer.Option(None, "--point", help="performance point 'vd,wd,F,M,v,w' (m/s^2, rad/s^2, N, N*m, m/s, rad/s)"),
+    point: Optional[str] = typer.Option(None, "--point", help="performance point 'vd,wd,F,M,v,w[,payload]' (m/s^2, rad/s^2, N, N*m, m/s, rad/s, kg)"),
     as_json: bool = typer.Option(False, "--json", help="print JSON (the only format for now)"),
 ):
-    """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...)."""
+    """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
+    the payload capacity in kg when the config has a [payload_capacity] table)."""
     import numpy as np
 
     from pipeline.dce.capability import evaluate
     from pipeline.model.config import load_config, parse_point_text
     from pipeline.datasets.inspect_json import inspect_dict
-    from pipeline.model.robot import load_robot
+    from pipeline.dce.payload import payload_capacity
+    from pipeline.model.robot import load_robot, read_toml, spec_path
 
     rob = load_robot(robot)
     qv = np.array([_parse_floats(q, rob.n, "--q")])
     acts = rob.actuators
+    settings = load_config(robot).payload_capacity if "payload_capacity" in read_toml(spec_path(robot)) else None
     if actuators:
         acts = load_config(robot).actuator_set(actuators)
     points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
-    cap = evaluate(rob, qv, acts, velocity=True, points=points)
-    typer.echo(json.dumps(inspect_dict(cap), indent=2))
+    cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_geometry=settings.geometry if settings else None)
+    pay = payload_capacity(cap, settings) if settings else None
+    typer.echo(json.dumps(inspect_dict(cap, pay, settings), indent=2))
 
 
 @app.command("query")

@@ -7,7 +7,9 @@ joint side); ``jacobian`` J task rows (m/rad, rad/rad); ``transmission`` G; ``op
 ``speed_torque_w``: lists of rows); ``dcc`` (vertices [[‖v̇‖, ‖ω̇‖], ...], segments with
 ``x0 y0 x1 y1 m c actuator bound``); ``acc_lin_max`` m/s², ``acc_ang_max`` rad/s², ``force_max`` N,
 ``moment_max`` N·m, ``alpha_pct`` %, ``limiting_*`` (1-based), ``worst_case`` unit vectors,
-``point`` (with ``--point``). The names agree with the ``capability`` table's columns.
+``point`` (with ``--point``; its 7th field is a payload in kg), ``payload_capacity`` (kg; when the
+config has a ``[payload_capacity]`` table: ``hold`` and ``point``, each with ``max``, ``min``,
+``limiting``, ``method``). The names agree with the ``capability`` table's columns.
 """
 
 from __future__ import annotations
@@ -36,8 +38,9 @@ def _act(row: int, n: int) -> int | None:
     return int(row % n + 1) if row >= 0 else None
 
 
-def inspect_dict(cap: Capability) -> dict:
-    """The JSON document for configuration 0 of ``cap``."""
+def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) -> dict:
+    """The JSON document for configuration 0 of ``cap`` (``payload``: its
+    :func:`pipeline.dce.payload.payload_capacity` under ``settings``)."""
     k, n = 0, cap.n
     d, dce, acc, fc = cap.dynamics, cap.dce, cap.acc, cap.force_curve
     acts = cap.actuators
@@ -81,5 +84,12 @@ def inspect_dict(cap: Capability) -> dict:
     if cap.points:
         p, res = cap.points[0], cap.point_results[0]
         out["point"] = {"values": _vec(p.values), "scale": _f(res.scale[k]), "satisfied": bool(res.satisfied[k]),
-                        "actuator": _act(int(res.row[k]), n), "mixed_bound": p.mixed_velocity}
+                        "actuator": _act(int(res.row[k]), n), "mixed_bound": p.mixed_velocity, "payload": _f(p.payload)}
+    if payload is not None:
+        g = settings.geometry
+        doc = {"units": "kg", "bound": _f(settings.bound), "tolerance": _f(settings.tolerance),
+               "com": _vec(np.asarray(g.com)), "inertia_per_kg": _vec(np.asarray(g.inertia_per_kg))}
+        for name, iv in payload.items():
+            doc[name] = {"max": _f(iv.m_max[k]), "min": _f(iv.m_min[k]), "limiting": _act(int(iv.row[k]), n), "method": iv.method}
+        out["payload_capacity"] = doc
     return out

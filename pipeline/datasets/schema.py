@@ -28,8 +28,9 @@ class Column:
         return pa.field(self.name, self.type, metadata={"unit": self.unit, "description": self.description})
 
 
-def capability_columns(n: int, n_linear: int, levels=(), points=()) -> list[Column]:
-    """Columns of ``capability/``: one row per configuration × actuator set."""
+def capability_columns(n: int, n_linear: int, levels=(), points=(), payload: bool = False) -> list[Column]:
+    """Columns of ``capability/``: one row per configuration × actuator set (``payload``: the
+    config has a ``[payload_capacity]`` table)."""
     ang = "rad/s^2" if n > n_linear else "-"
     cols = [
         Column("config_id", I64, "-", "row of the configuration grid (0-based)"),
@@ -67,6 +68,8 @@ def capability_columns(n: int, n_linear: int, levels=(), points=()) -> list[Colu
         cols.append(Column(f"point_{p.name}_satisfied", BOOL, "-", f"performance point {p.name}: scale >= 1 (seed 001 eq. 12)"))
         cols.append(Column(f"point_{p.name}_actuator", I32, "-", f"performance point {p.name}: limiting actuator (1-based)"))
         cols.append(Column(f"point_{p.name}_mixed_bound", BOOL, "-", f"performance point {p.name}: uses the conservative mixed-velocity Coriolis bound"))
+    if payload:
+        cols += payload_columns(points)
     lists = [
         Column("dce_A", LF64, "N*m/(m/s^2) | N*m/(rad/s^2)", "A, 2n x 2 row-major: rows |E_v,i|, |E_w,i| (upper rows then lower rows)", False),
         Column("dce_F", LF64, "N*m/N | N*m/(N*m)", "F, 2n x 2 row-major: rows |calE_F,i|, |calE_M,i|", False),
@@ -84,6 +87,21 @@ def capability_columns(n: int, n_linear: int, levels=(), points=()) -> list[Colu
         Column("fcc_y", LF64, "N*m", "force capability curve vertices, |M| coordinates", False),
     ]
     return cols + lists
+
+
+def payload_columns(points=()) -> list[Column]:
+    """The payload capacity columns (:mod:`pipeline.dce.payload`), null where no payload in [0, bound] works."""
+    body = "payload body of [payload_capacity] on top of [robot.payload]"
+    cols = [
+        Column("payload_max_hold", F64, "kg", f"largest payload held against gravity only, |G^-T g(q, m)| <= Y_bound ({body}); the bound if it holds there"),
+        Column("payload_min_hold", F64, "kg", "smallest payload held against gravity only (0 unless a payload is needed to balance a joint)"),
+        Column("payload_limiting_hold", I32, "-", "limiting actuator (1-based) at payload_max_hold; null at the bound"),
+    ]
+    for p in points:
+        cols.append(Column(f"payload_max_{p.name}", F64, "kg", f"performance point {p.name}: largest payload m with scale(m) >= 1 (m_max; the bound if it holds there)"))
+        cols.append(Column(f"payload_min_{p.name}", F64, "kg", f"performance point {p.name}: smallest such payload (m_min; 0 unless the point fails without payload)"))
+        cols.append(Column(f"payload_limiting_{p.name}", I32, "-", f"performance point {p.name}: limiting actuator (1-based) at payload_max_{p.name}; null at the bound"))
+    return cols
 
 
 def dcc_columns() -> list[Column]:

@@ -38,8 +38,10 @@ def _ragged(values: np.ndarray, counts: np.ndarray) -> pa.Array:
     return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values[keep]))
 
 
-def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray, metadata: dict, summary: bool = False) -> pa.Table:
-    """One row per configuration of ``cap``; columns as :func:`pipeline.datasets.schema.capability_columns`."""
+def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray, metadata: dict, summary: bool = False,
+                     payload: dict | None = None) -> pa.Table:
+    """One row per configuration of ``cap``; columns as :func:`pipeline.datasets.schema.capability_columns`
+    (``payload``: :func:`pipeline.dce.payload.payload_capacity` of ``cap``)."""
     n, r = cap.n, cap.robot.n_linear
     N = len(config_ids)
     d, acc, fc = cap.dce, cap.acc, cap.force_curve
@@ -79,7 +81,12 @@ def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray
         cols[f"point_{p.name}_satisfied"] = pa.array(res.satisfied)
         cols[f"point_{p.name}_actuator"] = _one_based(res.row, n)
         cols[f"point_{p.name}_mixed_bound"] = pa.array(np.full(N, p.mixed_velocity))
-    specs = capability_columns(n, r, cap.levels, cap.points)
+    if payload is not None:
+        for name, iv in payload.items():
+            cols[f"payload_max_{name}"] = _nullable(iv.m_max)
+            cols[f"payload_min_{name}"] = _nullable(iv.m_min)
+            cols[f"payload_limiting_{name}"] = _one_based(iv.row, n)
+    specs = capability_columns(n, r, cap.levels, cap.points, payload is not None)
     if not summary:
         zeros = np.zeros((N, 2 * n))
         cols["dce_A"] = _fixed_lists(d.A)

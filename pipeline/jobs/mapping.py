@@ -24,6 +24,7 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline.dce.capability import evaluate
+from pipeline.dce.payload import payload_capacity
 from pipeline.model.config import RunConfig, load_config
 from pipeline.errors import ConfigError, OutputError
 from pipeline.datasets.storage import (
@@ -89,8 +90,11 @@ def run_task(robot: str, config: str | None, out: str, task: Task, velocity: boo
     singular = infeasible = 0
     for s in range(0, len(q), EVAL_BLOCK):
         b = slice(s, s + EVAL_BLOCK)
-        cap = evaluate(rob, q[b], acts, velocity=velocity, levels=cfg.levels, points=cfg.points)
-        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=summary_columns))
+        pc = cfg.payload_capacity
+        cap = evaluate(rob, q[b], acts, velocity=velocity, levels=cfg.levels, points=cfg.points,
+                       payload_geometry=pc.geometry if pc else None)
+        pay = payload_capacity(cap, pc) if pc else None
+        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=summary_columns, payload=pay))
         dccs.append(dcc_table(cap, ids[b], meta_dcc))
         singular += int(cap.dce.singular.sum())
         infeasible += int((~cap.dce.gravity_feasible).sum())
