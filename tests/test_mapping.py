@@ -53,6 +53,16 @@ def test_map_values_equal_direct_evaluation(puma_map):
     assert np.allclose(df["alpha_pct"].to_numpy(), cap.alpha_pct)
     assert np.allclose(np.stack(df["dce_T"].to_list()), cap.dce.T)
     assert np.allclose(df["point_p1_scale"].to_numpy(), cap.point_results[0].scale)
+    # payload columns ([payload_capacity] in configs/puma560.toml); null where no payload works
+    from pipeline.dce.payload import payload_capacity
+
+    pay = payload_capacity(cap, cfg.payload_capacity)
+    for name in ("hold", "p1", "p2", "p3"):
+        got = df[f"payload_max_{name}"].to_numpy().astype(float)
+        assert np.array_equal(np.isnan(got), np.isnan(pay[name].m_max))
+        assert np.allclose(got, pay[name].m_max, equal_nan=True)
+    # the satisfied flag at zero payload is the interval containing 0
+    assert (df["point_p1_satisfied"] == (df["payload_min_p1"].fill_null(-1.0) == 0.0)).all()
 
 
 def test_schema_carries_units(puma_map):
@@ -64,7 +74,8 @@ def test_schema_carries_units(puma_map):
     assert units["acc_lin_max"] == "m/s^2" and units["acc_ang_max"] == "rad/s^2"
     assert units["force_max"] == "N" and units["moment_max"] == "N*m" and units["q1"] == "rad"
     cfg = load_config("puma560")
-    assert [f.name for f in schema] == [c.name for c in capability_columns(6, 3, cfg.levels, cfg.points)]
+    assert [f.name for f in schema] == [c.name for c in capability_columns(6, 3, cfg.levels, cfg.points, payload=True)]
+    assert units["payload_max_hold"] == "kg" and units["payload_min_p1"] == "kg" and units["payload_limiting_p1"] == "-"
 
 
 def test_rerun_resumes_and_skips_complete_parts(puma_map, tmp_path):
