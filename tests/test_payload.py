@@ -252,3 +252,24 @@ def test_bad_payload_table_is_one_line_exit_2(tmp_path, capsys, table, key):
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and key in err
     assert not (tmp_path / "out").exists()
+
+
+def test_selection_sizes_actuators_for_a_carried_payload(puma):
+    """Heuristic and optimiser with points carrying 2.5 kg (geometry GEOM): the chosen actuators
+    meet the points on a model rebuilt with that payload, and need more torque than without it."""
+    from pipeline.model.actuators import load_catalog
+    from pipeline.selection import Problem, heuristic, optimize
+
+    cat = load_catalog(load_config("puma560").path.parent.parent / "catalogs" / "seed001_table2_new_monotone.csv")
+    q = np.deg2rad([[0, 0, 45, 0, 45, 0]])
+    pts = (PerformancePoint(acc_lin=9.8, name="p1"), PerformancePoint(acc_ang=75.0, name="p2"))
+    loaded = tuple(replace(p, payload=2.5) for p in pts)
+    bare = optimize(Problem(puma, q, pts, "single"), cat)
+    prob = Problem(puma, q, loaded, "single", payload_geometry=GEOM)
+    heur = heuristic(prob, cat)
+    opt = optimize(prob, cat, heur)
+    for res in (heur, opt):
+        assert res.status == "ok", res.message
+        check = evaluate(rebuilt(puma, 2.5), q, res.actuators, velocity=False, points=pts)
+        assert all(r.scale[0] >= 1 - 1e-6 for r in check.point_results)
+    assert opt.actuators.peak_torque[:3].sum() > bare.actuators.peak_torque[:3].sum()

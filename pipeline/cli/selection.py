@@ -27,7 +27,7 @@ def select_cmd(
     robot: str = typer.Argument(..., help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
     method: str = typer.Option("heuristic", "--method", help="heuristic (seed 001 §3.1, discrete) | optimize (§3.2, interpolated, local optimum)"),
     catalog: Optional[Path] = typer.Option(None, "--catalog", help="actuator catalogue CSV (default: the robot's catalogue)"),
-    points: Optional[str] = typer.Option(None, "--points", help="'vd,wd,F,M,v,w;...' (m/s^2, rad/s^2, N, N*m, m/s, rad/s); default: [[points]] of the config"),
+    points: Optional[str] = typer.Option(None, "--points", help="'vd,wd,F,M,v,w[,payload];...' (m/s^2, rad/s^2, N, N*m, m/s, rad/s, kg); default: [[points]] of the config"),
     q: Optional[str] = typer.Option(None, "--q", help="joint angles 'q1,...,qn' in rad (default: selection.q of the config)"),
     workspace: bool = typer.Option(False, "--workspace", help="require the points over the config's grid (seed 001 §3.4) instead of one configuration"),
     mode: Optional[str] = typer.Option(None, "--mode", help="workspace mode: average (eq. 18, weights from the config's selection table) | all (every configuration); default: selection.mode of the config"),
@@ -56,6 +56,7 @@ def select_cmd(
     pts = parse_points_text(points) if points is not None else cfg.points
     if not pts:
         raise InputError("no performance points: give --points or [[points]] in the config", "--points")
+    geometry = cfg.payload_capacity.geometry if cfg.payload_capacity else None
     if catalog is not None:
         cat = load_catalog(catalog)
     elif rob.catalog is not None:
@@ -77,7 +78,8 @@ def select_cmd(
             client = stack.enter_context(dask_client(scheduler, nw))
             nw = max(1, len(client.scheduler_info().get("workers", {})))
         chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
-        problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk)
+        problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk,
+                          payload_geometry=geometry)
         where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
     else:
         if q is not None:
@@ -86,7 +88,7 @@ def select_cmd(
             qv = settings.q
         else:
             raise InputError("no configuration: give --q (rad) or [selection] q in the config", "--q")
-        problem = Problem(rob, qv[None], pts, "single")
+        problem = Problem(rob, qv[None], pts, "single", payload_geometry=geometry)
         where = "q = [" + ", ".join(f"{v:.4g}" for v in qv) + "] rad"
     for name in problem.mixed_points:
         typer.echo(f"warning: point {name} has both |v| and |w| nonzero: the Coriolis term uses the conservative mixed bound (beyond seed 001)", err=True)

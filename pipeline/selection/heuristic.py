@@ -18,7 +18,7 @@ def heuristic(problem: Problem, catalog: Catalog, max_iter: int = 10000) -> Sele
     robot, n = problem.robot, problem.robot.n
     peaks = catalog.peak_torque
     before = evaluate_points(problem, robot.actuators).alpha
-    need = gravity_need(robot, problem.q)
+    need = gravity_need(robot, problem.q, max(p.payload for p in problem.points), problem.payload_geometry)
     idx = []
     for i in range(n):
         above = np.nonzero(peaks > need[i])[0]

@@ -11,6 +11,7 @@ from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
 from pipeline.dce.capability import evaluate
 from pipeline.model.levels import PerformancePoint
 from pipeline.dce.velocity import coriolis_bound, rotor_speed_map
+from pipeline.dce import payload as pl
 from pipeline.selection.heuristic import heuristic
 from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
 from pipeline.selection.result import SelectionResult
@@ -41,6 +42,8 @@ def _phi(lin: np.ndarray, quad: np.ndarray) -> np.ndarray:
 def point_terms(cap, p: PerformancePoint):
     """lin, quad, t (N, 2n) of eq. 11 for one point, as :func:`capability.evaluate` forms them."""
     d = cap.dce
+    if p.payload:  # the point carries a payload: A, g, H at that mass (pipeline.dce.payload)
+        return pl.point_terms(d, cap.S_v, cap.S_w, cap.H, cap.payload_parts, p, p.payload)
     vd, wd, f, m, v, w = p.values
     lin = d.A[..., 0] * vd + d.A[..., 1] * wd + d.F[..., 0] * f + d.F[..., 1] * m + cap.S_v * v + cap.S_w * w
     quad = coriolis_bound(cap.H, d.n_linear, v, w) if (v or w) else np.zeros_like(lin)
@@ -127,7 +130,8 @@ class _Objective:
 
     def _capability(self, y: np.ndarray, points=None):
         pr = self.problem
-        return evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points if points is None else points)
+        return evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points if points is None else points,
+                        payload_geometry=pr.payload_geometry)
 
     def _rows(self, cap, points) -> np.ndarray:
         scale = np.concatenate([self.umin, self.umin])[None, :]
@@ -163,7 +167,9 @@ class _Objective:
         return not np.any(segment_slopes(self.catalog, np.asarray(y, dtype=float) * self.umin)["mass"] != 0)
 
     def _mixed(self, p: PerformancePoint) -> bool:
-        return bool(p.vel_lin and p.vel_ang and self.problem.robot.n > self.problem.robot.n_linear)
+        """Rows differentiated by central differences: mixed-velocity points, and points carrying
+        a payload (each row still depends on one y_k: the payload adds to A and g, not to the rotors)."""
+        return bool(p.payload or (p.vel_lin and p.vel_ang and self.problem.robot.n > self.problem.robot.n_linear))
 
     def jacobian(self, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=None) -> np.ndarray:
         """∂constraints/∂y, (m, n): analytic, FD for mixed-velocity rows, or :func:`fd_jacobian`
@@ -252,7 +258,7 @@ def _gradient_note(obj: _Objective, problem: Problem, y: np.ndarray, rel_step: f
         return "cost exact; constraints central finite differences (rel. step %g; motor mass varies with torque)" % rel_step
     mixed = [p.name for p in problem.points if obj._mixed(p)]
     if mixed:
-        return ("cost exact; constraints analytic, except rows of mixed-velocity point(s) %s: central finite "
+        return ("cost exact; constraints analytic, except rows of mixed-velocity or payload point(s) %s: central finite "
                 "differences (rel. step %g)" % (", ".join(mixed), rel_step))
     return "cost exact; constraints analytic"
 

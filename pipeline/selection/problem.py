@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.dce.capability import evaluate
-from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PerformancePoint
+from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, PerformancePoint
 from pipeline.model.config import parse_point_text
 from pipeline.errors import ConfigError, InputError
 from pipeline.model.robot import Robot
@@ -45,6 +45,7 @@ class Problem:
     weights: np.ndarray | None = None  # (N,), average mode; None = 1 each
     client: object | None = field(default=None, compare=False, repr=False)  # dask.distributed.Client
     chunk: int = 256  # configurations per Dask task when ``client`` is set
+    payload_geometry: PayloadGeometry | None = None  # body of the points' payloads (default: point mass)
 
     def __post_init__(self):
         q = np.atleast_2d(np.asarray(self.q, dtype=float))
@@ -69,9 +70,10 @@ class Problem:
 
 
 def parse_points_text(text: str, source: str = "--points") -> tuple[PerformancePoint, ...]:
-    """``"vd,wd,F,M,v,w;..."`` (m/s², rad/s², N, N·m, m/s, rad/s) -> points p1, p2, ...
+    """``"vd,wd,F,M,v,w[,payload];..."`` (m/s², rad/s², N, N·m, m/s, rad/s, kg) -> points p1, p2, ...
 
-    Raises :class:`InputError` (one line) on anything but 6 finite numbers >= 0, not all zero."""
+    Raises :class:`InputError` (one line) on anything but 6 finite numbers >= 0, not all zero,
+    and an optional payload mass >= 0."""
     parts = [s for s in text.split(";") if s.strip()]
     if not parts:
         raise InputError("expected at least one point 'vd,wd,F,M,v,w'", source)
@@ -169,9 +171,10 @@ class PointsBatch:
                    np.concatenate([p.T for p in parts]))
 
 
-def points_batch(robot: Robot, q: np.ndarray, acts: ActuatorSet, points: tuple[PerformancePoint, ...]) -> PointsBatch:
+def points_batch(robot: Robot, q: np.ndarray, acts: ActuatorSet, points: tuple[PerformancePoint, ...],
+                 payload_geometry: PayloadGeometry | None = None) -> PointsBatch:
     """Evaluate the points at configurations q (a Dask task in workspace mode)."""
-    cap = evaluate(robot, q, acts, velocity=False, points=points)
+    cap = evaluate(robot, q, acts, velocity=False, points=points, payload_geometry=payload_geometry)
     return PointsBatch(np.stack([r.scale for r in cap.point_results]), np.stack([r.row for r in cap.point_results]),
                        cap.dce.singular, cap.dce.gravity_feasible, cap.dce.T)
 
@@ -182,10 +185,10 @@ def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
     same scheduler as the map job; otherwise in one batched call."""
     pr = problem
     if pr.client is None or len(pr.q) <= pr.chunk:
-        return _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points))
+        return _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points, pr.payload_geometry))
     blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
     futures = pr.client.map(points_batch, [pr.robot] * len(blocks), blocks, [acts] * len(blocks),
-                            [pr.points] * len(blocks), pure=False)
+                            [pr.points] * len(blocks), [pr.payload_geometry] * len(blocks), pure=False)
     return _point_eval(pr, PointsBatch.concat(pr.client.gather(futures)))
 
 
@@ -228,8 +231,13 @@ def _limiting_at(cap: PointsBatch, row: int, j: int, n: int) -> int:
     return -1
 
 
-def gravity_need(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """|G⁻ᵀ g|_i (n,) [N·m], max over the configurations, with zero actuator mass and inertia."""
+def gravity_need(robot: Robot, q: np.ndarray, payload: float = 0.0, geometry: PayloadGeometry | None = None) -> np.ndarray:
+    """|G⁻ᵀ g|_i (n,) [N·m], max over the configurations, with zero actuator mass and inertia,
+    carrying ``payload`` kg (the body ``geometry``, default a point mass)."""
+    if payload:
+        from pipeline.dce.payload import with_payload
+
+        robot = with_payload(robot, geometry or PayloadGeometry(), payload)
     zero = ActuatorSet("zero", tuple(Actuator(f"zero{i}", 1.0, 1.0, 0.0, 0.0) for i in range(robot.n)))
     cap = evaluate(robot, np.atleast_2d(q), zero, velocity=False)
     return np.abs(cap.dce.G[:, : robot.n]).max(axis=0)
