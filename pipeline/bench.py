@@ -6,6 +6,8 @@ configurations within the joint limits, this machine):
 - ``floor``: the Pinocchio calls alone (crba, gravity, frame Jacobian), one process;
 - ``static``: the static DCE (𝔸, 𝔽, 𝔾, 𝕋, DCC, limiting actuators, α), one process;
 - ``with_C``: the same plus ℂ (Christoffel symbols, J̇, H_j, eigenvalues), one process;
+- ``payload_capacity``: ``with_C`` for the config's points plus the payload capacity of hold and
+  every point (:mod:`pipeline.dce.payload`, the ``[payload_capacity]`` of configs/puma560.toml);
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
 - ``map``: end-to-end ``python -m pipeline map`` (Dask, Parquet writing) and its peak memory
   (RSS summed over the process tree), at 10⁵ and 10⁶ configurations.
@@ -24,8 +26,10 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.dce.capability import evaluate
+from pipeline.dce.payload import payload_capacity
 from pipeline.jobs.mapping import EVAL_BLOCK
 from pipeline.model import load_robot
+from pipeline.model.config import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -54,6 +58,17 @@ def dce_rate(robot, q, velocity: bool, chunk: int = EVAL_BLOCK) -> float:
     t = time.perf_counter()
     for s in range(0, len(q), chunk):
         evaluate(robot, q[s : s + chunk], velocity=velocity)
+    return len(q) / (time.perf_counter() - t)
+
+
+def payload_rate(q, chunk: int = EVAL_BLOCK) -> float:
+    """Configurations/s of :func:`evaluate` with the puma560 points and :func:`payload_capacity`."""
+    cfg = load_config("puma560")
+    pc = cfg.payload_capacity
+    t = time.perf_counter()
+    for s in range(0, len(q), chunk):
+        cap = evaluate(cfg.robot, q[s : s + chunk], velocity=True, points=cfg.points, payload_geometry=pc.geometry)
+        payload_capacity(cap, pc)
     return len(q) / (time.perf_counter() - t)
 
 
@@ -121,6 +136,9 @@ def main() -> None:
     line("static_dce_vs_floor", st / fl, "ratio")
     wc = dce_rate(robot, q[:20000], velocity=True)
     line("dce_with_C", wc, "cfg/s/core")
+    pc = payload_rate(q[:20000])
+    line("payload_capacity", pc, "cfg/s/core")
+    line("payload_capacity_vs_dce_with_C", pc / wc, "ratio")
     try:
         pr, rel = pycapacity_rate(robot, q[:300])
         line("pycapacity_acc_polytope", pr, "cfg/s/core")

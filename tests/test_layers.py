@@ -31,7 +31,7 @@ MODULES = {
     "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
     "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json"],
     "pipeline.jobs": ["mapping", "stats"],
-    "pipeline.viz": ["recording", "figures"],
+    "pipeline.viz": ["recording", "figures", "payload_map"],
 }
 
 

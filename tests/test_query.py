@@ -15,6 +15,9 @@ README_QUERIES = {
     "limiting": "SELECT actuator_set, limiting_lin, COUNT(*) AS n FROM capability GROUP BY actuator_set, limiting_lin ORDER BY actuator_set, n DESC",
     "percentiles": ("SELECT actuator_set, QUANTILE_CONT(acc_lin_max, 0.05) AS p05, QUANTILE_CONT(acc_lin_max, 0.5) AS p50, "
                     "QUANTILE_CONT(acc_lin_max, 0.95) AS p95 FROM capability GROUP BY actuator_set ORDER BY actuator_set"),
+    "payload": ("SELECT round(op_x, 3) AS x, round(op_z, 3) AS z, COUNT(*) AS configs, round(MIN(payload_max_p1), 2) AS m_max_min, "
+                "round(MAX(payload_max_p1), 2) AS m_max_max FROM capability WHERE actuator_set = 'original' AND payload_min_p1 <= 1 "
+                "AND payload_max_p1 >= 1 GROUP BY x, z ORDER BY configs DESC, x"),
     "join": "SELECT c.config_id, COUNT(*) AS segments FROM capability c JOIN dcc d ON c.config_id = d.config_id AND c.actuator_set = d.actuator_set WHERE d.level = 'rest' GROUP BY c.config_id ORDER BY c.config_id LIMIT 5",
 }
 
@@ -64,3 +67,12 @@ def test_csv_of_list_columns_is_refused_clearly(out, capsys):
     assert code == 2 and "list columns" in err and err.strip().count("\n") == 0 and text == ""
     code, text, _ = run_cli(["query", "SELECT config_id, dce_A FROM capability LIMIT 2", "--out", str(out), "--format", "json"], capsys)
     assert code == 0 and len(json.loads(text)[0]["dce_A"]) == 24
+
+
+def test_readme_payload_query_matches_polars(out, capsys):
+    df = pl.read_parquet(out / "capability" / "*.parquet")
+    code, text, _ = run_cli(["query", README_QUERIES["payload"], "--out", str(out), "--format", "json"], capsys)
+    assert code == 0
+    rows = json.loads(text)
+    ok = df.filter((pl.col("actuator_set") == "original") & (pl.col("payload_min_p1") <= 1) & (pl.col("payload_max_p1") >= 1))
+    assert sum(r["configs"] for r in rows) == ok.height > 0

@@ -181,8 +181,11 @@ def run_plot(out: str | Path) -> list[Path]:
             ss = st.filter(pl.col("actuator_set") == s)
             for a, b in itertools.combinations(section, 2):
                 written += plot_hypersurface_section(ss, section, reference, a, b, s, figdir / f"hypersurface_{s}_{a}_{b}", band)
+    from pipeline.viz.payload_map import plot_payload_map
+
+    written += plot_payload_map(out, figdir)
     keep = set(written)
-    for old in [*figdir.glob("dcc_*"), *figdir.glob("hypersurface_*")]:  # figures of an earlier run or section
+    for old in [*figdir.glob("dcc_*"), *figdir.glob("hypersurface_*"), *figdir.glob("payload_map_*")]:  # figures of an earlier run or section
         if old.suffix in (".png", ".svg") and old not in keep:
             old.unlink()
     return written
