@@ -25,7 +25,8 @@ def test_files_written(figs):
                  "hypersurface_original_acc_lin_acc_ang", "hypersurface_redesign_j3_half_acc_ang_vel_lin"):
         assert {base + ".png", base + ".svg"} <= names
     assert all(p.parent == out / "figures" and p.stat().st_size > 1000 for p in files)
-    assert len(files) == 2 * (3 * 2 + 3 + 3 * 2)
+    assert len(files) == 2 * (3 * 2 + 3 + 3 * 2 + 2)  # + payload_map_<set> ([payload_capacity])
+    assert {"payload_map_original.png", "payload_map_redesign_j3_half.svg"} <= names
     assert (out / "figures" / "dcc_original_worst_alpha.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
