@@ -45,4 +45,4 @@ def test_plot_cli(figs, capsys):
 
     out, _ = figs
     main(["plot", "puma560", "--out", str(out)])
-    assert "wrote 30 figure files" in capsys.readouterr().out
+    assert "wrote 34 figure files" in capsys.readouterr().out
