@@ -248,7 +248,7 @@ def test_bad_payload_table_is_one_line_exit_2(tmp_path, capsys, table, key):
     src = src.replace('"../catalogs/', f'"{load_config("puma560").path.parent.parent}/catalogs/')
     cfg = tmp_path / "bad.toml"
     cfg.write_text(src + "\n[payload_capacity]\n" + table + "\n")
-    code, out, err = run_cli(["map", str(cfg), "--config", str(cfg), "--out", str(tmp_path / "out"), "--scheduler", "sync", "--quiet"], capsys)
+    code, _, err = run_cli(["map", str(cfg), "--config", str(cfg), "--out", str(tmp_path / "out"), "--scheduler", "sync", "--quiet"], capsys)
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and key in err
     assert not (tmp_path / "out").exists()

@@ -215,7 +215,7 @@ def _violation(rows: _Rows, m: np.ndarray, idx: np.ndarray, peak2: np.ndarray) -
 def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-row quadratic solution (module docstring) for static points with ≤ 1 acceleration."""
     vd, wd = rows.point.values[:2]
-    N, n = rows.E0.shape[:2]
+    n = rows.E0.shape[1]
     r = rows.r
     cols = slice(0, r) if vd else slice(r, n)
     wgt = vd if vd else wd
