@@ -24,7 +24,7 @@ from pipeline.dce.capability import evaluate as _evaluate
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import RunConfig
 from pipeline.model.config import load_config as _load_config
-from pipeline.model.levels import Level, PerformancePoint
+from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
 from pipeline.model.robot import Robot
 from pipeline.model.robot import load_robot as _load_robot
 
@@ -54,12 +54,15 @@ def evaluate(
     velocity: bool = False,
     levels: tuple[Level, ...] = (),
     points: tuple[PerformancePoint, ...] = (),
+    payload_capacity: PayloadCapacity | None = None,
 ) -> Capability:
     """The DCE of configurations ``q`` (N, n) [rad] (or one (n,)) for one actuator set (default:
-    the robot's). ``velocity=True`` adds ℂ; ``levels`` and ``points`` as in a run config. Use
+    the robot's). ``velocity=True`` adds ℂ; ``levels``, ``points`` and ``payload_capacity`` as in a
+    run config (``cfg.levels``, ``cfg.points``, ``cfg.payload_capacity``). Use
     :meth:`Capability.to_polars` for the capability dataset's rows."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    return _evaluate(robot, q, actuators, velocity=velocity, levels=tuple(levels), points=tuple(points))
+    return _evaluate(robot, q, actuators, velocity=velocity, levels=tuple(levels), points=tuple(points),
+                     payload_capacity=payload_capacity)
 
 
 @dataclass(frozen=True)

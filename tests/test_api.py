@@ -40,7 +40,8 @@ def test_evaluate_with_the_config_equals_the_map_rows(small_map):
     rows = map_rows(result, "original")
     q = rows.select([f"q{i}" for i in range(1, 7)]).to_numpy()
     df = dc.evaluate(cfg.robot, q, cfg.actuator_set("original"), velocity=True, levels=cfg.levels,
-                     points=cfg.points).to_polars()
+                     points=cfg.points, payload_capacity=cfg.payload_capacity).to_polars()
+    assert cfg.payload_capacity is not None and "payload_max_hold" in df.columns
     assert df.columns == rows.columns
     assert df.schema == rows.schema
     assert_frames_equal(df, rows, [c for c in df.columns if c != "config_id"])
@@ -52,7 +53,7 @@ def test_evaluate_with_defaults_equals_the_map_on_static_columns(small_map):
     q = rows.select([f"q{i}" for i in range(1, 7)]).to_numpy()
     df = dc.evaluate(dc.load_robot("puma560"), q).to_polars()
     # Columns that depend on velocity, levels or points: the Coriolis bounds and every level/point column.
-    tags = [lv.tag for lv in cfg.levels] + [f"point_{p.name}" for p in cfg.points]
+    tags = [lv.tag for lv in cfg.levels] + [f"point_{p.name}" for p in cfg.points] + ["payload_"]
     # The robot's own actuators are the set "default"; the config names the same motors "original".
     assert set(df["actuator_set"]) == {"default"}
     static = [c for c in df.columns if c not in ("config_id", "actuator_set") and not c.startswith("dce_C_")

@@ -45,10 +45,11 @@ def test_files_written(figs):
                  "hypersurface_original_acc_lin_acc_ang", "hypersurface_redesign_j3_half_acc_ang_vel_lin"):
         assert {base + ".png", base + ".svg"} <= names
     assert all(p.parent == out / "figures" and p.stat().st_size > 1000 for p in files)
-    assert len(files) == 2 * (3 * 2 + 3 * 2) and len(names) == len(files)  # no duplicate all-sets DCC any more
+    assert len(files) == 2 * (3 * 2 + 3 * 2 + 2) and len(names) == len(files)  # no duplicate all-sets DCC; + payload_map_<set>
     assert not list((out / "figures").glob("dcc_worst_alpha.*"))
     png = out / "figures" / "dcc_original_worst_alpha.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png_dpi(png) == pytest.approx(200, abs=0.5)
+    assert {"payload_map_original.png", "payload_map_redesign_j3_half.svg"} <= names
 
 
 def test_dcc_legends_colour_is_the_limiting_actuator_style_is_the_set(figs):
@@ -100,7 +101,7 @@ def test_one_dimensional_case_is_drawn():
 def test_plot_cli(figs, capsys):
     out, _ = figs
     code, text, _ = run_cli(["plot", "puma560", "--out", str(out)], capsys)
-    assert code == 0 and "wrote 24 figure files" in text
+    assert code == 0 and "wrote 28 figure files" in text
 
 
 def test_plot_and_show_one_configuration(figs, capsys):

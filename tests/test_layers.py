@@ -28,12 +28,12 @@ FORBIDDEN = {
 }
 MODULES = {
     "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
-    "pipeline.dce": ["dynamics", "matrices", "velocity", "curve", "efficiency", "points", "capability"],
+    "pipeline.dce": ["dynamics", "matrices", "velocity", "curve", "efficiency", "points", "payload", "capability"],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
     "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json"],
     "pipeline.jobs": ["mapping", "stats", "selection"],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map"],
 }
 
 

@@ -308,7 +308,7 @@ def test_cli_outputs_and_mixed_point(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["--points", "1,2,3"], "expected 6 numbers"),
+    (["--points", "1,2,3"], "expected 6 or 7 numbers"),
     (["--points", "a,0,0,0,0,0"], "6 comma-separated numbers"),
     (["--points", "-1,0,0,0,0,0"], ">= 0"),
     (["--points", "0,0,0,0,0,0"], "nonzero"),

@@ -56,25 +56,27 @@ def inspect_cmd(
     robot: str = typer.Argument(..., help="built-in robot or path to a .toml"),
     q: str = typer.Option(..., "--q", help="joint angles, comma-separated, rad"),
     actuators: Optional[str] = typer.Option(None, "--actuators", help="actuator set name from the config (default: the robot's)"),
-    point: Optional[str] = typer.Option(None, "--point", help="performance point 'vd,wd,F,M,v,w' (m/s^2, rad/s^2, N, N*m, m/s, rad/s)"),
+    point: Optional[str] = typer.Option(None, "--point", help="performance point 'vd,wd,F,M,v,w[,payload]' (m/s^2, rad/s^2, N, N*m, m/s, rad/s, kg)"),
     as_json: bool = typer.Option(False, "--json", help="print JSON (the only format for now)"),
 ):
-    """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...)."""
+    """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
+    the payload capacity in kg when the config has a [payload_capacity] table)."""
     import numpy as np
 
     from pipeline.dce.capability import evaluate
     from pipeline.model.config import load_config, parse_point_text
     from pipeline.datasets.inspect_json import inspect_dict
-    from pipeline.model.robot import load_robot
+    from pipeline.model.robot import load_robot, read_toml, spec_path
 
     rob = load_robot(robot)
     qv = np.array([parse_numbers(q, "--q", rob.n)])
     acts = rob.actuators
+    settings = load_config(robot).payload_capacity if "payload_capacity" in read_toml(spec_path(robot)) else None
     if actuators:
         acts = load_config(robot).actuator_set(actuators)
     points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
-    cap = evaluate(rob, qv, acts, velocity=True, points=points)
-    typer.echo(jsonio.dumps(inspect_dict(cap)))
+    cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_capacity=settings)
+    typer.echo(jsonio.dumps(inspect_dict(cap, cap.payload, settings)))
 
 
 @app.command("query")

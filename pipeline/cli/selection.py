@@ -24,7 +24,7 @@ def select_cmd(
     robot: str = typer.Argument(..., help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
     method: str = typer.Option("heuristic", "--method", help="heuristic (seed 001 §3.1, discrete) | optimize (§3.2, interpolated, local optimum)"),
     catalog: Optional[Path] = typer.Option(None, "--catalog", help="actuator catalogue CSV (default: the robot's catalogue)"),
-    points: Optional[str] = typer.Option(None, "--points", help="'vd,wd,F,M,v,w;...' (m/s^2, rad/s^2, N, N*m, m/s, rad/s); default: [[points]] of the config"),
+    points: Optional[str] = typer.Option(None, "--points", help="'vd,wd,F,M,v,w[,payload];...' (m/s^2, rad/s^2, N, N*m, m/s, rad/s, kg); default: [[points]] of the config"),
     q: Optional[str] = typer.Option(None, "--q", help="joint angles 'q1,...,qn' in rad (default: selection.q of the config)"),
     workspace: bool = typer.Option(False, "--workspace", help="require the points over the config's grid (seed 001 §3.4) instead of one configuration"),
     mode: Optional[str] = typer.Option(None, "--mode", help="workspace mode: average (eq. 18, weights from the config's selection table) | all (every configuration); default: selection.mode of the config"),

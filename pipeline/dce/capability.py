@@ -11,7 +11,7 @@ force capability needs no J⁻¹ and stays meaningful. Where gravity exceeds an 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -19,9 +19,10 @@ from pipeline.dce import dynamics as dyn
 from pipeline.model.actuators import ActuatorSet
 from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.matrices import DCE, dce_matrices
+from pipeline.dce import payload as pl
 from pipeline.dce.efficiency import actuation_efficiency
 from pipeline.dce.points import PointResult, point_scale, point_terms
-from pipeline.model.levels import Level, PerformancePoint
+from pipeline.model.levels import Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
 from pipeline.dce.velocity import coriolis_bound, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
 
@@ -52,6 +53,8 @@ class Capability:
     points: tuple[PerformancePoint, ...] = ()
     point_results: tuple[PointResult, ...] = ()
     worst: dict = field(default_factory=dict)  # name -> (N, 3)
+    payload_parts: pl.PayloadParts | None = None  # per-kg parts, when a point carries a payload
+    payload: dict | None = None  # "hold" and point name -> pl.PayloadInterval, with payload_capacity
 
     @property
     def n(self) -> int:
@@ -67,7 +70,7 @@ class Capability:
         q = self.dynamics.q
         ids = np.arange(len(q)) if config_ids is None else np.asarray(config_ids)
         return capability_table(self, ids, self.robot.within_limits(q), {"dcmap.robot": self.robot.name,
-                                "dcmap.dataset": "capability"}, summary=summary)
+                                "dcmap.dataset": "capability"}, summary=summary, payload=self.payload)
 
     def to_polars(self, config_ids: np.ndarray | None = None, *, summary: bool = False):
         """:meth:`to_arrow` as a ``polars.DataFrame`` (Polars keeps no field metadata: the units are
@@ -118,8 +121,17 @@ def evaluate(
     velocity: bool = True,
     levels: tuple[Level, ...] = (),
     points: tuple[PerformancePoint, ...] = (),
+    payload_geometry: PayloadGeometry | None = None,
+    payload_capacity: PayloadCapacity | None = None,
 ) -> Capability:
-    """Evaluate the DCE for configurations q (N, n) [rad] and one actuator set."""
+    """Evaluate the DCE for configurations q (N, n) [rad] and one actuator set.
+
+    A point with ``payload`` > 0 is evaluated carrying that mass in the body ``payload_geometry``
+    (default: a point mass at the operational point), :mod:`pipeline.dce.payload`. With
+    ``payload_capacity`` (a config's ``[payload_capacity]``; its geometry then applies), the
+    feasible payload intervals of "hold" and of every point are computed too (``payload``)."""
+    if payload_capacity is not None:
+        payload_geometry = payload_capacity.geometry
     actuators = actuators or robot.actuators
     needs_velocity = velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
     d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
@@ -147,9 +159,15 @@ def evaluate(
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv)
         level_curves.append(acc_curve(t))
     results = []
+    parts = None
     for p in points:
-        lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values)
-        res = point_scale(lin[:, 0], quad[:, 0], dce.T)
+        if p.payload:
+            parts = parts or pl.payload_parts(robot, d, dce.J_inv, payload_geometry or PayloadGeometry(), needs_velocity)
+            lin, quad, t = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload)
+            res = point_scale(lin, quad, t)
+        else:
+            lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values)
+            res = point_scale(lin[:, 0], quad[:, 0], dce.T)
         if p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang:  # needs J⁻¹: no capability at a singular configuration
             res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))
         results.append(res)
@@ -161,5 +179,8 @@ def evaluate(
         "worst_force": worst_direction(dce.calE, force_curve.x_row, slice(0, r), lin_rows),
         "worst_moment": worst_direction(dce.calE, force_curve.y_row, slice(r, n), ang_rows),
     }
-    return Capability(robot, actuators, d, dce, acc, force_curve, alpha, C_v, C_w, S_v, S_w, H,
-                      tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst)
+    cap = Capability(robot, actuators, d, dce, acc, force_curve, alpha, C_v, C_w, S_v, S_w, H,
+                     tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst, parts)
+    if payload_capacity is not None:
+        cap = replace(cap, payload=pl.payload_capacity(cap, payload_capacity))
+    return cap

@@ -52,6 +52,16 @@ def point_terms(A: np.ndarray, F: np.ndarray, S_v: np.ndarray, S_w: np.ndarray, 
     return lin, quad
 
 
+def peak_on_unit_interval(lin: np.ndarray, quad: np.ndarray) -> np.ndarray:
+    """max over α ∈ [0, 1] of quad α² + lin α, elementwise [N·m]: the largest torque a row needs
+    along the scaled point's path (C¹ in lin and quad). A row meets the point at scale 1 exactly
+    when this is ≤ its margin t (used by the optimiser's constraints and the payload bisection)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(quad < 0, lin / (-2.0 * quad), np.inf)
+        inner = np.where(quad < 0, lin * lin / (-4.0 * quad), 0.0)
+    return np.where(vertex >= 1.0, lin + quad, np.where(lin > 0, inner, 0.0))
+
+
 def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult:
     """Smallest positive root over rows of quad_k α² + lin_k α − t_k = 0 (seed 001 eq. 11–12).
 

@@ -90,8 +90,9 @@ def run_task(robot: str, config: str | None, out: str, task: Task, velocity: boo
     singular = infeasible = 0
     for s in range(0, len(q), EVAL_BLOCK):
         b = slice(s, s + EVAL_BLOCK)
-        cap = evaluate(rob, q[b], acts, velocity=velocity, levels=cfg.levels, points=cfg.points)
-        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=summary_columns))
+        cap = evaluate(rob, q[b], acts, velocity=velocity, levels=cfg.levels, points=cfg.points,
+                       payload_capacity=cfg.payload_capacity)
+        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=summary_columns, payload=cap.payload))
         dccs.append(dcc_table(cap, ids[b], meta_dcc))
         singular += int(cap.dce.singular.sum())
         infeasible += int((~cap.dce.gravity_feasible).sum())

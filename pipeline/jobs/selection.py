@@ -88,6 +88,7 @@ def run_selection(
         raise InputError("no catalogue: give --catalog (the robot spec names none)", "--catalog")
     if method == "optimize":
         cat.check_monotonic()
+    geometry = config.payload_capacity.geometry if config.payload_capacity else None
     with contextlib.ExitStack() as stack:
         if workspace:
             if q is not None:
@@ -100,7 +101,8 @@ def run_selection(
                 client = stack.enter_context(dask_client(scheduler, workers or os.cpu_count() or 1))
             nw = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
             chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
-            problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk)
+            problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk,
+                              payload_geometry=geometry)
             where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
         else:
             if q is not None:
@@ -111,7 +113,7 @@ def run_selection(
                 raise InputError("no configuration: give --q (rad) or [selection] q in the config", "--q")
             if qv.shape != (rob.n,):
                 raise InputError(f"expected {rob.n} joint angles, got {qv.size}", "--q")
-            problem = Problem(rob, qv[None], pts, "single")
+            problem = Problem(rob, qv[None], pts, "single", payload_geometry=geometry)
             where = "q = [" + ", ".join(f"{v:.4g}" for v in qv) + "] rad"
         heur = heuristic(problem, cat)
         res = heur if method == "heuristic" else optimize(problem, cat, heur)

@@ -9,8 +9,10 @@ import numpy as np
 
 from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
 from pipeline.dce.capability import evaluate
+from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.dce.points import point_terms as _point_terms
 from pipeline.model.levels import PerformancePoint
+from pipeline.dce import payload as pl
 from pipeline.dce.velocity import rotor_speed_map
 from pipeline.selection.heuristic import heuristic
 from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
@@ -30,18 +32,13 @@ def interpolated_set(catalog: Catalog, peak: np.ndarray, name: str = "optimized"
     return ActuatorSet(name, tuple(acts))
 
 
-def _phi(lin: np.ndarray, quad: np.ndarray) -> np.ndarray:
-    """max over α ∈ [0, 1] of quad α² + lin α (C¹ in lin, quad)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(quad < 0, lin / (-2.0 * quad), np.inf)
-        inner = np.where(quad < 0, lin * lin / (-4.0 * quad), 0.0)
-    full = lin + quad
-    return np.where(vertex >= 1.0, full, np.where(lin > 0, inner, 0.0))
 
 
 def point_terms(cap, p: PerformancePoint):
     """lin, quad, t (N, 2n) of eq. 11 for one point (:func:`pipeline.dce.points.point_terms`)."""
     d = cap.dce
+    if p.payload:  # the point carries a payload: A, g, H at that mass (pipeline.dce.payload)
+        return pl.point_terms(d, cap.S_v, cap.S_w, cap.H, cap.payload_parts, p, p.payload)
     lin, quad = _point_terms(d.A, d.F, cap.S_v, cap.S_w, cap.H, d.n_linear, p.values)
     return lin[:, 0], quad[:, 0], d.T
 
@@ -126,7 +123,8 @@ class _Objective:
 
     def _capability(self, y: np.ndarray, points=None):
         pr = self.problem
-        return evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points if points is None else points)
+        return evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points if points is None else points,
+                        payload_geometry=pr.payload_geometry)
 
     def _rows(self, cap, points) -> np.ndarray:
         scale = np.concatenate([self.umin, self.umin])[None, :]
@@ -162,7 +160,9 @@ class _Objective:
         return not np.any(segment_slopes(self.catalog, np.asarray(y, dtype=float) * self.umin)["mass"] != 0)
 
     def _mixed(self, p: PerformancePoint) -> bool:
-        return bool(p.vel_lin and p.vel_ang and self.problem.robot.n > self.problem.robot.n_linear)
+        """Rows differentiated by central differences: mixed-velocity points, and points carrying
+        a payload (each row still depends on one y_k: the payload adds to A and g, not to the rotors)."""
+        return bool(p.payload or (p.vel_lin and p.vel_ang and self.problem.robot.n > self.problem.robot.n_linear))
 
     def jacobian(self, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=None) -> np.ndarray:
         """∂constraints/∂y, (m, n): analytic, FD for mixed-velocity rows, or :func:`fd_jacobian`
@@ -251,7 +251,7 @@ def _gradient_note(obj: _Objective, problem: Problem, y: np.ndarray, rel_step: f
         return "cost exact; constraints central finite differences (rel. step %g; motor mass varies with torque)" % rel_step
     mixed = [p.name for p in problem.points if obj._mixed(p)]
     if mixed:
-        return ("cost exact; constraints analytic, except rows of mixed-velocity point(s) %s: central finite "
+        return ("cost exact; constraints analytic, except rows of mixed-velocity or payload point(s) %s: central finite "
                 "differences (rel. step %g)" % (", ".join(mixed), rel_step))
     return "cost exact; constraints analytic"
 
