@@ -21,7 +21,7 @@ from pipeline.errors import DcmapError, InputError
 def map_cmd(
     robot: str = typer.Argument(..., help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
     config: Optional[Path] = typer.Option(None, help="run config TOML (default: configs/<ROBOT>.toml)"),
-    out: Optional[Path] = typer.Option(None, help="output directory (default: outputs/<robot>)"),
+    out: Optional[str] = typer.Option(None, help="output directory or object-store URL: s3://BUCKET/PREFIX, gs://, abfs://, file:// (default: outputs/<robot>)"),
     actuators: Optional[List[str]] = typer.Option(None, "--actuators", help="actuator set name(s) to map (default: all in the config)"),
     scheduler: str = typer.Option("processes", help="processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)"),
     workers: Optional[int] = typer.Option(None, help="local Dask workers (default: CPU count)"),
@@ -80,7 +80,7 @@ def inspect_cmd(
 @app.command("query")
 def query_cmd(
     sql: str = typer.Argument(..., help="SQL over the tables 'capability' and 'dcc' (Polars SQL)"),
-    out: str = typer.Option("puma560", "--out", help="robot name (outputs/ROBOT) or a path to an output directory"),
+    out: str = typer.Option("puma560", "--out", help="robot name (outputs/ROBOT), a path to an output directory, or an s3:// (gs://, abfs://) URL"),
     fmt: str = typer.Option("table", "--format", help="table | csv | json | parquet"),
     output: Optional[Path] = typer.Option(None, "--output", help="file for --format parquet (default: stdout for text formats)"),
 ):

@@ -14,7 +14,7 @@ from pipeline.cli.app import app
 @app.command("verify")
 def verify_cmd(
     robot: str = typer.Argument(..., help="built-in robot or a path to a .toml (the config is read from the manifest)"),
-    out: Optional[Path] = typer.Option(None, help="output directory (default: outputs/<robot>)"),
+    out: Optional[str] = typer.Option(None, help="output directory or object-store URL (default: outputs/<robot>)"),
 ):
     """Check a finished output directory: parts readable, schema and units as documented, row
     counts as in the manifest, no duplicate keys, status complete. Exit 0 (ok) or 1 (problems)."""

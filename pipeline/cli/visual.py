@@ -7,20 +7,21 @@ from typing import Optional
 
 import typer
 
-from pipeline.datasets.storage import default_out
+from pipeline.datasets.storage import default_out, out_location
 from pipeline.cli.app import app
 
-OUT_HELP = "output directory of the map run (default: outputs/<ROBOT>)"
+OUT_HELP = "output directory (or s3://, gs://, abfs:// URL) of the map run (default: outputs/<ROBOT>)"
 
 
-def _out(robot: str, out: Optional[Path]) -> Path:
-    return out if out else default_out(robot)
+def _out(robot: str, out: Optional[str]):
+    """The output location: ``--out`` (a path or an object-store URL) or ``outputs/<robot>``."""
+    return out_location(out) if out else default_out(robot)
 
 
 @app.command("stats")
 def stats_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML whose stats table to use (default: the map run's config)"),
     scheduler: str = typer.Option("threads", help="Dask scheduler: threads | processes | sync"),
     workers: Optional[int] = typer.Option(None, help="Dask workers (default: CPU count)"),
@@ -44,7 +45,7 @@ def stats_cmd(
 @app.command("record")
 def record_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
     output: Optional[Path] = typer.Option(None, "--output", help="recording file (default: OUT/<robot>.rrd)"),
     max_configs: Optional[int] = typer.Option(None, "--max-configs", help="record only the first N configurations on the timeline"),
 ):
@@ -67,7 +68,7 @@ def record_cmd(
 @app.command("plot")
 def plot_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
 ):
     """Figures (PNG + SVG) in OUT/figures/: DCCs at rest (|v'| m/s^2, |w'| rad/s^2) of the worst,
     median and best alpha configurations per actuator set, and plane sections of the statistical
@@ -81,7 +82,7 @@ def plot_cmd(
 @app.command("show")
 def show_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
 ):
     """Open OUT/<robot>.rrd in the Rerun viewer when a display is available; otherwise print the
     file's path (and how to open it) and exit 0. Units: SI (see the recording's 'about' entity)."""

@@ -8,27 +8,27 @@ from pathlib import Path
 import polars as pl
 
 from pipeline.errors import QueryError
-from pipeline.datasets.storage import DATASETS, default_out
+from pipeline.datasets.storage import DATASETS, Location, default_out, out_location, scan_parts
 
 FORMATS = ("table", "csv", "json", "parquet")
 
 
-def resolve_out(out: str) -> Path:
-    """A robot name (``outputs/<name>``) or a path to an output directory."""
-    p = Path(out)
-    if not p.is_dir():
+def resolve_out(out: str) -> Location:
+    """A robot name (``outputs/<name>``), a path to an output directory, or an object-store URL."""
+    p = out_location(out)
+    if isinstance(p, Path) and not p.is_dir():
         p = default_out(out)
     if not (p / "capability").is_dir():
         raise QueryError("no datasets here; run `python -m pipeline map ROBOT` first", str(p), "--out")
     return p
 
 
-def scan(out: Path) -> dict[str, pl.LazyFrame]:
+def scan(out: Location) -> dict[str, pl.LazyFrame]:
     frames = {}
     for ds in DATASETS:
         files = sorted((out / ds).glob("part-*.parquet"))
         if files:
-            frames[ds] = pl.scan_parquet([str(f) for f in files])
+            frames[ds] = scan_parts(files)
     return frames
 
 

@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pyarrow.parquet as pq
 
+from pipeline.datasets.storage import Location, open_input, out_location, scan_parts
 from pipeline.errors import OutputError
 from pipeline.hypersurface.settings import StatsConfig
 
 
-def read_run(out: Path) -> dict:
-    """The manifest of a complete map run in ``out``, else OutputError."""
+def read_run(out: Location) -> dict:
+    """The manifest of a complete map run in ``out`` (a path or object-store location), else OutputError."""
     m = out / "manifest.json"
     if not m.is_file():
         raise OutputError("no map output here (manifest.json missing); run `python -m pipeline map ROBOT --out DIR` first", str(out))
@@ -24,13 +24,13 @@ def read_run(out: Path) -> dict:
     return man
 
 
-def read_stats(out: Path):
+def read_stats(out: Location):
     """The ``stats/`` dataset of ``out`` and the settings it was computed with, or None if the
     stats stage has not run: ``(polars.DataFrame, StatsConfig)``."""
-    import polars as pl
 
-    parts = sorted((Path(out) / "stats").glob("part-*.parquet"))
+    parts = sorted((out_location(out) / "stats").glob("part-*.parquet"))
     if not parts:
         return None
-    meta = pq.read_schema(parts[0]).metadata or {}
-    return pl.read_parquet([str(p) for p in parts]), StatsConfig.from_json(meta[b"dcmap.stats"])
+    with open_input(parts[0]) as src:
+        meta = pq.read_schema(src).metadata or {}
+    return scan_parts(parts).collect(), StatsConfig.from_json(meta[b"dcmap.stats"])

@@ -1,33 +1,58 @@
-"""Output directory I/O: atomic Parquet parts, the manifest, and the run lock.
+"""Output locations and their I/O: atomic Parquet and JSON writes, the manifest, the run lock.
 
-Layout of ``outputs/<robot>/``::
+``--out`` is a local path (or ``file://`` URL) or an object-store URL handled by fsspec:
+``s3://bucket/prefix`` (s3fs), ``gs://bucket/prefix`` (gcsfs), ``abfs://container/prefix``
+(adlfs). Any other ``scheme://`` is refused (:func:`out_location`). Local outputs are
+:class:`pathlib.Path`; object-store outputs are :class:`ObjectPath`, a small pathlib-like handle
+(``/``, ``name``, ``exists``, ``glob``, ``read_text`` …), so readers treat both alike.
+Credentials and endpoints come from the backend's usual environment variables (for S3:
+``AWS_ACCESS_KEY_ID``, ``AWS_SECRET_ACCESS_KEY``, ``AWS_SESSION_TOKEN``, ``AWS_ENDPOINT_URL``,
+``AWS_PROFILE``; for GCS: ``GOOGLE_APPLICATION_CREDENTIALS``; for Azure: ``AZURE_STORAGE_*``).
+
+Layout of an output location::
 
     manifest.json                       # fingerprint, versions, git commit, grid, timings, status
     capability/part-<set>-<chunk>.parquet
     dcc/part-<set>-<chunk>.parquet
-    .lock                               # while a run is going on (pid, host, start time)
+    .lock                               # while a run is going on (owner, pid, host, lease)
 
-A part is written to a hidden temporary name in its own folder, flushed to disk, then renamed
-(atomic on POSIX), the ``dcc`` part before the ``capability`` part: a capability part that exists
-is complete, and so is its dcc part. Readers (Polars globbing ``part-*.parquet``) never see a
-temporary file.
+**One atomic-write interface** (:func:`write_bytes_atomic`), used by every Parquet and JSON
+writer: the name either does not exist or holds the complete content.
 
-Failures of the file system (read-only, full, EFBIG, a path taken by a directory or a file) are
-:class:`~pipeline.errors.OutputError` (one line, exit code 2); the temporary file is removed, so
-no partial part is ever left behind. Temporary files of killed runs (``.part-*.tmp-PID``) are
-removed by :func:`clean_temp_files` at the start and end of every run (under the lock).
+- Local: the bytes go to a hidden temporary name in the same folder, are fsynced, then renamed
+  (atomic on POSIX). Temporary files of killed runs (``.part-*.tmp-PID``) are removed by
+  :func:`clean_temp_files` at the start and end of every run (under the lock).
+- Object stores have no rename: the content is serialised in memory and uploaded under its
+  final name in **one PUT** (atomic: a reader sees the old object, no object, or the whole new
+  one; S3 allows 5 GiB per PUT, far above a part). A run killed mid-upload leaves nothing.
+
+Parts are written ``dcc`` before ``capability``: a capability part that exists is complete, and
+so is its dcc part. The manifest is written first with status ``running`` and rewritten as
+``complete`` only after every part is written.
+
+Failures of the storage (read-only, full, EFBIG, a path taken by a directory or a file, a
+missing bucket, denied credentials) are :class:`~pipeline.errors.OutputError` (one line, exit
+code 2); no partial part is ever left behind.
 """
 
 from __future__ import annotations
 
 import errno
 import fcntl
+import fnmatch
+import io
 import json
 import os
+import re
+import shutil
 import socket
+import threading
 import time
+import uuid
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -39,6 +64,168 @@ DATASETS = ("capability", "dcc")
 
 #: Where runs go unless ``--out`` says otherwise: ``outputs/<robot name>``.
 OUTPUTS = Path("outputs")
+
+#: URL schemes of object stores -> the fsspec backend package that serves them.
+SCHEMES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "abfs": "adlfs", "abfss": "adlfs", "az": "adlfs"}
+
+#: Lease of an object-store run lock, s (renewed every third of it while the run lives);
+#: environment variable ``DCMAP_LOCK_LEASE_S``.
+LOCK_LEASE_S = 60.0
+
+_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):/")
+
+
+class ObjectPath:
+    """A pathlib-like handle on an object-store key, ``<scheme>://<bucket>/<key>``, over fsspec.
+
+    Object stores have no directories: ``is_dir`` is true when some key starts with the prefix,
+    ``mkdir`` does nothing. Listings are never cached (other processes write the same prefix).
+    """
+
+    __slots__ = ("key", "scheme")
+
+    def __init__(self, url: str):
+        scheme, _, rest = url.partition("://")
+        self.scheme = scheme.lower()
+        self.key = "/".join(p for p in rest.split("/") if p)
+
+    @property
+    def fs(self):
+        return _filesystem(self.scheme)
+
+    def __str__(self) -> str:
+        return f"{self.scheme}://{self.key}"
+
+
+    def __repr__(self) -> str:
+        return f"ObjectPath({str(self)!r})"
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, ObjectPath) and str(self) == str(other)
+
+    def __hash__(self) -> int:
+        return hash(str(self))
+
+    def __truediv__(self, name: str) -> ObjectPath:
+        return ObjectPath(f"{self}/{name}")
+
+    @property
+    def name(self) -> str:
+        return PurePosixPath(self.key).name
+
+    @property
+    def stem(self) -> str:
+        return PurePosixPath(self.key).stem
+
+    @property
+    def suffix(self) -> str:
+        return PurePosixPath(self.key).suffix
+
+    @property
+    def parent(self) -> ObjectPath:
+        return ObjectPath(f"{self.scheme}://{PurePosixPath(self.key).parent}")
+
+    def with_name(self, name: str) -> ObjectPath:
+        return self.parent / name
+
+    def info(self) -> dict | None:
+        try:
+            return self.fs.info(self.key)
+        except FileNotFoundError:
+            return None
+
+    def exists(self) -> bool:
+        return self.info() is not None
+
+    def is_file(self) -> bool:
+        i = self.info()
+        return i is not None and i.get("type") == "file"
+
+    def is_dir(self) -> bool:
+        i = self.info()
+        return i is not None and i.get("type") == "directory"
+
+    def iterdir(self) -> Iterator[ObjectPath]:
+        try:
+            names = self.fs.ls(self.key, detail=False)
+        except FileNotFoundError:
+            return iter(())
+        return iter(sorted(ObjectPath(f"{self.scheme}://{n}") for n in names if n.rstrip("/") != self.key))
+
+    def glob(self, pattern: str) -> Iterator[ObjectPath]:
+        """Children whose name matches ``pattern`` (one level, like :meth:`Path.glob`)."""
+        return iter([p for p in self.iterdir() if fnmatch.fnmatchcase(p.name, pattern)])
+
+    def __lt__(self, other: ObjectPath) -> bool:
+        return str(self) < str(other)
+
+    def read_bytes(self) -> bytes:
+        return self.fs.cat_file(self.key)
+
+    def read_text(self) -> str:
+        return self.read_bytes().decode()
+
+    def write_bytes(self, data: bytes) -> None:
+        """One PUT (see :func:`write_bytes_atomic`)."""
+        _put(self, data)
+
+    def open(self, mode: str = "rb"):
+        return self.fs.open(self.key, mode)
+
+    def unlink(self, missing_ok: bool = False) -> None:
+        try:
+            self.fs.rm_file(self.key)
+        except FileNotFoundError:
+            if not missing_ok:
+                raise
+
+    def mkdir(self, parents: bool = False, exist_ok: bool = False) -> None:
+        """Nothing to do: object stores have no directories."""
+
+
+Location = Path | ObjectPath
+
+
+def _filesystem(scheme: str):
+    """The fsspec filesystem of ``scheme`` (cached by fsspec), listings cache off."""
+    import fsspec
+
+    try:
+        return fsspec.filesystem(scheme, use_listings_cache=False)
+    except ImportError:
+        raise OutputError(f"{scheme}:// needs the {SCHEMES.get(scheme, 'fsspec backend')} package (pip install {SCHEMES.get(scheme, '')})",
+                          "--out") from None
+
+
+def out_location(out: str | Path) -> Location:
+    """The output location of ``--out``: a local :class:`Path` (a path or ``file://`` URL) or an
+    :class:`ObjectPath` (``s3://``, ``gs://``, ``abfs://`` …). Any other scheme is refused with a
+    one-line :class:`OutputError` (exit 2): ``s3:/caps/run`` is never taken for a local folder."""
+    if isinstance(out, (Path, ObjectPath)):
+        text = str(out)
+        if isinstance(out, ObjectPath):
+            return out
+    else:
+        text = str(out)
+    m = _URL.match(text)
+    if not m:
+        return Path(text)
+    scheme = m.group(1).lower()
+    if scheme == "file":
+        if not text.lower().startswith("file://"):
+            raise OutputError("expected file:///absolute/path", text, "--out")
+        return Path(text[7:])
+    if scheme not in SCHEMES:
+        raise OutputError(f"unknown URL scheme {scheme!r}; expected a path, file://, or an object store: "
+                          f"{', '.join(s + '://' for s in sorted(SCHEMES))}", text, "--out")
+    if not text[len(scheme):].startswith("://") or not ObjectPath(text).key:
+        raise OutputError(f"expected {scheme}://BUCKET/PREFIX", text, "--out")
+    _filesystem(scheme)  # the backend is installed
+    return ObjectPath(text)
+
+
+def is_remote(p) -> bool:
+    return isinstance(p, ObjectPath)
 
 
 def default_out(robot: str) -> Path:
@@ -59,11 +246,11 @@ def part_name(actuator_set: str, chunk: int) -> str:
 TEMP_GLOB = ".*.tmp-*"
 
 
-def _fs_error(exc: OSError, path: Path) -> OutputError:
-    what = exc.strerror or type(exc).__name__
+def _fs_error(exc: OSError, path) -> OutputError:
+    what = exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
     if isinstance(exc, (IsADirectoryError, NotADirectoryError, FileExistsError)) or exc.errno in (errno.EISDIR, errno.ENOTDIR, errno.EEXIST):
         what = f"{what}: a directory or file is in the way"
-    return OutputError(f"cannot write ({what}); fix the output directory and re-run to resume", str(path))
+    return OutputError(f"cannot write ({what}); fix the output location and re-run to resume", str(path))
 
 
 def _unlink_quiet(p: Path) -> None:
@@ -78,15 +265,34 @@ def _dictionary_columns(table: pa.Table) -> list[str]:
     return [f.name for f in table.schema if pa.types.is_string(f.type)]
 
 
-def write_atomic(table: pa.Table, path: Path) -> None:
-    """Write ``table`` to ``path`` so that ``path`` either does not exist or is complete.
+def _put(p: ObjectPath, data: bytes, create: bool = False) -> None:
+    """Upload ``data`` under ``p`` in one PUT (``create``: only if no object has that name)."""
+    fs, kw = p.fs, {"mode": "create"} if create else {}
+    if p.scheme in ("s3", "s3a"):
+        kw["chunksize"] = 1 << 32  # s3fs: a single PUT below 2 * chunksize (S3's PUT limit: 5 GiB)
+    fs.pipe_file(p.key, data, **kw)
 
-    Raises :class:`OutputError` (never a bare OSError) when the file system refuses the write."""
+
+def write_bytes_atomic(path: Location, write: Callable[[io.RawIOBase], None]) -> None:
+    """Write what ``write(fh)`` writes to ``path`` so that ``path`` either does not exist (or keeps
+    its old content) or is complete. Local: temporary file, fsync, rename; object store: one PUT
+    of the complete content. Raises :class:`OutputError` (never a bare OSError)."""
+    if isinstance(path, ObjectPath):
+        buf = io.BytesIO()
+        write(buf)
+        try:
+            _put(path, buf.getbuffer())
+        except OSError as exc:
+            raise _fs_error(exc, path) from None
+        except Exception as exc:  # botocore/aiohttp errors that fsspec did not translate
+            raise OutputError(f"cannot write ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); fix the output location and re-run to resume",
+                              str(path)) from None
+        return
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as fh:
-            pq.write_table(table, fh, compression="zstd", use_dictionary=_dictionary_columns(table))
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         if path.is_dir():
@@ -100,25 +306,23 @@ def write_atomic(table: pa.Table, path: Path) -> None:
         raise
 
 
-def write_json_atomic(obj: dict, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "w") as fh:
-            fh.write(json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        _unlink_quiet(tmp)
-        raise _fs_error(exc, path) from None
-    except BaseException:
-        _unlink_quiet(tmp)
-        raise
+def write_atomic(table: pa.Table, path: Location) -> None:
+    """Write ``table`` as Parquet (zstd) to ``path`` atomically (:func:`write_bytes_atomic`)."""
+    write_bytes_atomic(path, lambda fh: pq.write_table(table, fh, compression="zstd", use_dictionary=_dictionary_columns(table)))
 
 
-def clean_temp_files(out: Path) -> int:
+def write_json_atomic(obj: dict, path: Location) -> None:
+    """Write ``obj`` as indented JSON to ``path`` atomically (:func:`write_bytes_atomic`)."""
+    data = (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode()
+    write_bytes_atomic(path, lambda fh: fh.write(data))
+
+
+def clean_temp_files(out: Location) -> int:
     """Remove hidden temporary files (``.part-*.tmp-PID``, ``.manifest.json.tmp-PID``) left by
-    killed runs or workers. Call only while holding :func:`run_lock`. Returns how many."""
+    killed runs or workers. Call only while holding :func:`run_lock`. Returns how many (object
+    stores have none: nothing is uploaded before it is complete)."""
+    if isinstance(out, ObjectPath):
+        return 0
     n = 0
     for folder in (out, *(out / ds for ds in DATASETS)):
         if not folder.is_dir():
@@ -133,29 +337,86 @@ def clean_temp_files(out: Path) -> int:
     return n
 
 
-def read_manifest(out: Path) -> dict | None:
-    p = out / "manifest.json"
-    if not p.exists():
-        return None
+def remove_tree(p: Location) -> None:
+    """Delete a dataset folder (prefix) and everything in it, if present."""
+    if isinstance(p, ObjectPath):
+        try:
+            p.fs.rm(p.key, recursive=True)
+        except FileNotFoundError:
+            pass
+    else:
+        shutil.rmtree(p, ignore_errors=True)
+
+
+def part_names(folder: Location) -> set[str]:
+    """Names of the ``part-*.parquet`` files in ``folder`` (one listing; empty if absent)."""
     try:
+        return {p.name for p in folder.glob("part-*.parquet")} if folder.is_dir() else set()
+    except OSError:
+        return set()
+
+
+def read_manifest(out: Location) -> dict | None:
+    p = out / "manifest.json"
+    try:
+        if not p.exists():
+            return None
         return json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise OutputError(f"unreadable manifest ({exc}); remove the directory or use --overwrite", str(p)) from None
 
 
-def part_problem(path: Path, rows: int | None, fingerprint: str | None = None) -> str | None:
+@contextmanager
+def open_input(path: Location):
+    """Something pyarrow and polars read: the path string (local) or an open fsspec file."""
+    if isinstance(path, ObjectPath):
+        with path.fs.open(path.key, "rb") as fh:
+            yield fh
+    else:
+        yield str(path)
+
+
+def read_parquet_metadata(path: Location) -> pq.FileMetaData:
+    with open_input(path) as src:
+        return pq.read_metadata(src)
+
+
+def read_parquet(path: Location, columns: list[str] | None = None) -> pa.Table:
+    with open_input(path) as src:
+        return pq.read_table(src, columns=columns)
+
+
+def scan_parts(paths: list[Location]):
+    """A Polars LazyFrame over Parquet parts (local paths or object-store keys of one store)."""
+    import polars as pl
+
+    if paths and isinstance(paths[0], ObjectPath):
+        import pyarrow.dataset as pads
+
+        return pl.scan_pyarrow_dataset(pads.dataset([p.key for p in paths], format="parquet", filesystem=paths[0].fs))
+    return pl.scan_parquet([str(p) for p in paths])
+
+
+def part_problem(path: Location, rows: int | None, fingerprint: str | None = None) -> str | None:
     """Why the part at ``path`` is not a complete part of ``rows`` rows (None: it is).
 
     Checks: a regular file, readable Parquet footer, the row count (unless ``rows`` is None: a
     ``dcc`` part has as many rows as segments) and, when given, the ``dcmap.fingerprint`` of its
     schema metadata. Shared by resume (:mod:`pipeline.jobs.mapping`)
     and :mod:`pipeline.datasets.verify`."""
-    if not path.exists():
-        return "missing"
-    if not path.is_file():
-        return "not a regular file"
+    if isinstance(path, ObjectPath):
+        info = path.info()
+        if info is None:
+            return "missing"
+        if info.get("type") != "file":
+            return "not a regular file"
+    else:
+        if not path.exists():
+            return "missing"
+        if not path.is_file():
+            return "not a regular file"
     try:
-        md = pq.read_metadata(path)
+        md = read_parquet_metadata(path)
     except Exception as exc:
         return f"unreadable Parquet ({type(exc).__name__})"
     if rows is not None and md.num_rows != rows:
@@ -168,13 +429,13 @@ def part_problem(path: Path, rows: int | None, fingerprint: str | None = None) -
     return None
 
 
-def part_complete(path: Path, rows: int | None, fingerprint: str | None = None) -> bool:
+def part_complete(path: Location, rows: int | None, fingerprint: str | None = None) -> bool:
     """A part counts as done when it is readable Parquet with the expected row count (and, when
     ``fingerprint`` is given, written by a run with that fingerprint)."""
     return part_problem(path, rows, fingerprint) is None
 
 
-def _read_lock(lock: Path) -> dict:
+def _read_lock(lock: Location) -> dict:
     try:
         other = json.loads(lock.read_text() or "{}")
         return other if isinstance(other, dict) else {}
@@ -182,12 +443,31 @@ def _read_lock(lock: Path) -> dict:
         return {}
 
 
+class RunLock:
+    """A held run lock. :meth:`check` raises :class:`OutputError` if it was lost (an object-store
+    lease that another run took over after this one failed to renew it)."""
+
+    def __init__(self, path: Location):
+        self.path, self.lost = path, threading.Event()
+
+    def check(self) -> None:
+        if self.lost.is_set():
+            raise OutputError("lost the run lock (its lease expired and another run took it over); stop and re-run to resume",
+                              str(self.path))
+
+
 @contextmanager
-def run_lock(out: Path):
-    """Exclusive lock on an output directory: ``out/.lock`` holds a kernel ``flock`` for the
-    run's lifetime plus its pid, host and start time (for the message). The kernel drops the
-    lock when the process dies, however it dies (SIGKILL included), so a lock file left by a
-    dead run is simply taken over; a live run's lock is refused with :class:`OutputError`."""
+def run_lock(out: Location):
+    """Exclusive lock on an output location for a run's lifetime; yields a :class:`RunLock`.
+
+    Local: ``out/.lock`` holds a kernel ``flock`` plus the run's pid, host and start time. The
+    kernel drops the lock when the process dies, however it dies (SIGKILL included), so a lock
+    file left by a dead run is simply taken over; a live run's lock is refused with
+    :class:`OutputError`. Object store: :func:`_object_lock`."""
+    if isinstance(out, ObjectPath):
+        with _object_lock(out / ".lock") as held:
+            yield held
+        return
     lock = out / ".lock"
     me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
     for _ in range(20):
@@ -220,7 +500,7 @@ def run_lock(out: Path):
         os.close(fd)
         raise _fs_error(exc, lock) from None
     try:
-        yield
+        yield RunLock(lock)
     finally:
         try:
             lock.unlink(missing_ok=True)
@@ -229,8 +509,103 @@ def run_lock(out: Path):
         os.close(fd)
 
 
-def check_writable(out: Path) -> None:
+def _pid_alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ProcessLookupError, ValueError, TypeError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _stale(other: dict, now: float) -> bool:
+    """A lock object is stale when its lease has expired, or when it names a dead process on this
+    host (a run killed here is taken over at once, without waiting for its lease)."""
+    if other.get("host") == socket.gethostname() and not _pid_alive(other.get("pid")):
+        return True
+    try:
+        return float(other.get("expires", 0)) < now
+    except (TypeError, ValueError):
+        return True
+
+
+@contextmanager
+def _object_lock(lock: ObjectPath):
+    """The run lock on an object store: a lock object created with a conditional PUT
+    (``If-None-Match: *``, exclusive create) holding an owner token, pid, host and a lease
+    (``expires``, Unix time). A thread renews the lease every third of
+    ``DCMAP_LOCK_LEASE_S`` (default :data:`LOCK_LEASE_S`) while the run lives; the run deletes
+    the object when it ends. A lock whose lease has expired, or that names a dead pid on this
+    host, is stale: it is deleted and the conditional create retried once.
+
+    Limits: exclusion between live runs is exact where the store honours conditional creates
+    (AWS S3 and S3-compatible servers that implement ``If-None-Match``, GCS; on others fsspec's
+    create mode may be check-then-put). Taking over a stale lock (delete, then create) and
+    renewing the lease (read, then overwrite) are not atomic: two runs racing to take over the
+    same stale lock within a request's latency may both proceed. Leases compare wall clocks
+    across hosts: keep them NTP-synchronised (skew ≪ the lease). A run paused longer than its
+    lease (suspended host, network partition) can lose the lock; it notices at the next renewal
+    and stops (:meth:`RunLock.check`)."""
+    lease = float(os.environ.get("DCMAP_LOCK_LEASE_S", LOCK_LEASE_S))
+    me = {"owner": uuid.uuid4().hex, "pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
+
+    def body() -> bytes:
+        return json.dumps({**me, "lease_s": lease, "expires": time.time() + lease}).encode()
+
+    for attempt in range(2):
+        try:
+            _put(lock, body(), create=True)
+            break
+        except FileExistsError:
+            other = _read_lock(lock)
+            if attempt == 0 and _stale(other, time.time()):
+                lock.unlink(missing_ok=True)
+                continue
+            pid, host = other.get("pid", "?"), other.get("host", "?")
+            raise OutputError(f"another map run (pid {pid} on {host}) is writing here (lock lease until "
+                              f"{time.strftime('%H:%M:%S', time.localtime(float(other.get('expires', 0) or 0)))}); "
+                              "wait for it or choose another --out", str(lock.parent), ".lock") from None
+        except OSError as exc:
+            raise _fs_error(exc, lock) from None
+    held = RunLock(lock)
+    stop = threading.Event()
+
+    def renew() -> None:
+        while not stop.wait(lease / 3):
+            try:
+                if _read_lock(lock).get("owner") != me["owner"]:
+                    held.lost.set()
+                    return
+                _put(lock, body())
+            except Exception:  # a transient store error: retry at the next renewal
+                pass
+
+    thread = threading.Thread(target=renew, name="dcmap-lock-lease", daemon=True)
+    thread.start()
+    try:
+        yield held
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        try:
+            if _read_lock(lock).get("owner") == me["owner"]:
+                lock.unlink(missing_ok=True)
+        except Exception:
+            pass
+
+
+def check_writable(out: Location) -> None:
     """Refuse early (before any work) when ``out`` cannot be created or written."""
+    if isinstance(out, ObjectPath):
+        probe = out / f".probe-{uuid.uuid4().hex}"
+        try:
+            _put(probe, b"")
+            probe.unlink(missing_ok=True)
+        except Exception as exc:
+            what = exc.strerror if isinstance(exc, OSError) and exc.strerror else " ".join(str(exc).split())[:200]
+            raise OutputError(f"output location is not writable ({type(exc).__name__}: {what})", str(out), "--out") from None
+        return
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".probe-{os.getpid()}"

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
 
 from pipeline.errors import DcmapError, OutputError
-from pipeline.datasets.storage import DATASETS, TEMP_GLOB, default_out, part_name, part_problem, read_manifest
+from pipeline.datasets.storage import (DATASETS, TEMP_GLOB, Location, default_out, out_location, part_name, part_problem,
+                                       read_manifest, read_parquet)
 
 MAX_LISTED = 20  # problems of one kind listed before "... and N more"
 
@@ -61,7 +61,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     from pipeline.datasets.plan import plan
     from pipeline.datasets.schema import capability_columns, dcc_columns
 
-    out = Path(out) if out else default_out(robot)
+    out = out_location(out) if out else default_out(robot)
     if not out.is_dir():
         raise OutputError("no such output directory; run `python -m pipeline map ROBOT` first", str(out), "--out")
     problems: list[str] = []
@@ -121,14 +121,14 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
 
     dcc_cols = dcc_columns()
 
-    def read_part(path: Path, rows: int | None, fp: str | None, columns):
+    def read_part(path: Location, rows: int | None, fp: str | None, columns):
         """The part's table if it is complete and readable (schema problems are recorded), else None."""
         why = part_problem(path, rows, fp)
         if why is not None:
             add("part", f"{path}: {why}")
             return None
         try:
-            table = pq.read_table(path)
+            table = read_parquet(path)
         except Exception as exc:
             add("part", f"{path}: unreadable ({type(exc).__name__})")
             return None

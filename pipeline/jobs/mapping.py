@@ -1,22 +1,36 @@
 """The map job: configuration grid × actuator sets → Dask tasks → Parquet parts.
 
-Each task is one chunk of the grid for one actuator set: it evaluates the DCE
-(:func:`pipeline.dce.capability.evaluate`) and writes its own ``capability`` and ``dcc`` parts
-atomically (:mod:`pipeline.datasets.storage`). Tasks are submitted in a bounded window, so memory is flat
-in the grid size. A re-run with the same fingerprint skips complete parts (resume); a run whose
-fingerprint differs from the directory's manifest is refused (use another ``--out`` or
-``--overwrite``), never mixed.
+The client resolves the run once into a :class:`Job`: the robot (URDF *text*, frame, task rows,
+transmission, payload, actuators), every actuator set with its catalogue rows already looked up,
+the grid spec, levels, points, options, fingerprint and output URL. The job is scattered to the
+workers once (``client.scatter(..., broadcast=True)``), not pickled into every task; a task is
+``run_task(job, task, q)``. No task opens a config, URDF or catalogue path, so workers need only
+the installed package (and, for object-store outputs, credentials): they may run anywhere, in
+any working directory. A worker whose package source differs from the client's refuses its tasks.
+
+Grids: ``sets``, ``ranges`` and ``random`` grids are a few numbers in the job; each worker
+generates its chunk's rows. A ``file`` grid (CSV/Parquet) is read once by the client, and each
+task carries its rows (8·n bytes per configuration), so workers never need the file; the client
+then holds the file's q columns (48 MB per 10⁶ rows of a 6-joint arm): for 10⁸ and more
+configurations use a generated grid.
+
+Each task evaluates the DCE (:func:`pipeline.dce.capability.evaluate`) and writes its own
+``capability`` and ``dcc`` parts atomically (:mod:`pipeline.datasets.storage`: temp + rename
+locally, one PUT on an object store). Tasks are generated lazily and submitted in a bounded
+window (at most ``2 × workers + 2`` in flight), so the client's memory and the scheduler's task
+graph are flat in the grid size. A re-run with the same fingerprint skips complete parts
+(resume); a run whose fingerprint differs from the output's manifest is refused (use another
+``--out`` or ``--overwrite``), never mixed.
 """
 
 from __future__ import annotations
 
-import functools
 import importlib.metadata
 import os
-import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,25 +38,33 @@ import numpy as np
 
 from pipeline import __version__
 from pipeline.dce.capability import evaluate
-from pipeline.model.config import RunConfig, load_config
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.config import RunConfig, code_hash, load_config
+from pipeline.model.grid import Grid
+from pipeline.model.levels import Level, PerformancePoint
+from pipeline.model.robot import Robot
 from pipeline.errors import ConfigError, OutputError
 from pipeline.datasets.storage import (
     DATASETS,
     OUTPUTS,
+    Location,
     check_writable,
     clean_temp_files,
+    out_location,
     part_complete,
     part_name,
+    part_names,
     read_manifest,
+    remove_tree,
     run_lock,
     write_atomic,
     write_json_atomic,
 )
-from pipeline.datasets.plan import Task, plan
+from pipeline.datasets.plan import Task
 from pipeline.datasets.tables import capability_table, dcc_table
 
 SCHEDULERS = ("processes", "threads", "sync")
-MAX_TASKS = 10**7  # the plan is a list of tasks held by the client
+MAX_TASKS = 10**7  # a bound on the plan's size (tasks are generated lazily, never held as a list)
 
 
 @dataclass
@@ -61,10 +83,93 @@ class Summary:
     def rate(self) -> float:
         return self.rows / self.seconds if self.seconds > 0 else float("nan")
 
+    def add(self, counts: dict) -> None:
+        self.rows += counts["rows"]
+        self.singular += counts["singular"]
+        self.gravity_infeasible += counts["gravity_infeasible"]
+        self.outside_limits += counts["outside_limits"]
 
-@functools.lru_cache(maxsize=8)
-def _config(robot: str, config: str | None) -> RunConfig:
-    return load_config(robot, config)
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A resolved robot, rebuilt on a worker without any file: the URDF as text (XML), the
+    operational frame, task rows, transmission G (n × n), the default actuators and the payload
+    table (kg, m, kg·m²) of the spec."""
+
+    name: str
+    urdf_xml: str
+    frame: str
+    task_rows: tuple[int, ...]
+    transmission: tuple[tuple[float, ...], ...]
+    actuators: ActuatorSet
+    payload: dict | None
+    source: str
+    urdf_path: str
+
+    @classmethod
+    def of(cls, robot: Robot, raw: dict) -> RobotSpec:
+        return cls(robot.name, Path(robot.urdf).read_text(), robot.frame_name, tuple(robot.task_rows),
+                   tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())), robot.actuators,
+                   (raw.get("robot") or {}).get("payload"), robot.source, robot.urdf)
+
+    def build(self) -> Robot:
+        """The :class:`Robot`: Pinocchio model from the URDF text, payload added."""
+        import pinocchio as pin
+
+        from pipeline.model.robot import _with_payload
+
+        model = pin.buildModelFromXML(self.urdf_xml)
+        frame_id = model.getFrameId(self.frame)
+        if self.payload is not None:
+            model = _with_payload(model, frame_id, self.payload, self.source)
+        return Robot(self.name, model, frame_id, self.task_rows, np.array(self.transmission), self.actuators, None,
+                     self.source, self.frame, self.urdf_path)
+
+
+@dataclass(frozen=True)
+class Job:
+    """Everything a task needs, resolved once by the client (picklable, a few kB + the URDF).
+
+    ``grid`` generates rows for ``sets``/``ranges``/``random`` grids; for a ``file`` grid the rows
+    travel with each task (see the module docstring). ``code`` is the client's package source
+    hash: a worker with other code refuses the task. ``out`` is the output location's URL or
+    absolute path."""
+
+    robot: RobotSpec
+    actuator_sets: tuple[ActuatorSet, ...]
+    grid: Grid
+    levels: tuple[Level, ...]
+    points: tuple[PerformancePoint, ...]
+    velocity: bool
+    summary_columns: bool
+    fingerprint: str
+    code: str
+    out: str
+    metadata: dict[str, dict[str, str]]
+
+    def actuator_set(self, name: str) -> ActuatorSet:
+        return next(s for s in self.actuator_sets if s.name == name)
+
+
+def make_job(cfg: RunConfig, sets: list[str], out: Location, velocity: bool, summary_columns: bool) -> Job:
+    """Resolve ``cfg`` into a :class:`Job` (reads the URDF; validates the actuator sets)."""
+    grid = cfg.grid if cfg.grid.kind != "file" else Grid("file", cfg.grid.n, path=cfg.grid.path)
+    return Job(RobotSpec.of(cfg.robot, cfg.raw), tuple(cfg.actuator_set(s) for s in sets), grid, cfg.levels, cfg.points,
+               velocity, summary_columns, cfg.fingerprint(), code_hash(), str(out),
+               {ds: metadata(cfg, ds) for ds in DATASETS})
+
+
+_ROBOTS: dict[str, Robot] = {}  # per worker process: fingerprint -> robot built from the job
+
+
+def job_robot(job: Job) -> Robot:
+    """The job's robot, built once per worker process."""
+    rob = _ROBOTS.get(job.fingerprint)
+    if rob is None:
+        if len(_ROBOTS) >= 4:
+            _ROBOTS.clear()
+        rob = _ROBOTS[job.fingerprint] = job.robot.build()
+    return rob
 
 
 #: glibc's trim threshold in local worker processes, bytes (see :func:`dask_client`).
@@ -74,29 +179,33 @@ WORKER_MALLOC_TRIM = 1 << 30
 EVAL_BLOCK = 4096
 
 
-def run_task(robot: str, config: str | None, out: str, task: Task, velocity: bool, summary_columns: bool) -> dict:
-    """Evaluate and write one chunk (runs on a Dask worker). Returns its counts."""
+def run_task(job: Job, task: Task, q: np.ndarray | None = None) -> dict:
+    """Evaluate and write one chunk (runs on a Dask worker). ``q`` (rad, (rows, n)): the task's
+    rows of a file grid, else None (generated from ``job.grid``). Returns its counts."""
     import pyarrow as pa
 
-    cfg = _config(robot, config)
-    q = cfg.grid.chunk(task.start, task.stop, task.chunk)
+    if job.code != code_hash():
+        raise RuntimeError(f"this worker's dcmap package differs from the client's (source hash {code_hash()[:12]} vs "
+                           f"{job.code[:12]}): install the same version on every worker")
+    if q is None:
+        q = job.grid.chunk(task.start, task.stop, task.chunk)
     ids = np.arange(task.start, task.stop)
-    rob = cfg.robot
-    acts = cfg.actuator_set(task.actuator_set)
+    rob = job_robot(job)
+    acts = job.actuator_set(task.actuator_set)
     within = np.all((q >= rob.lower - 1e-12) & (q <= rob.upper + 1e-12), axis=1)
-    meta_cap, meta_dcc = metadata(cfg, "capability"), metadata(cfg, "dcc")
+    meta_cap, meta_dcc = job.metadata["capability"], job.metadata["dcc"]
     caps, dccs = [], []
     singular = infeasible = 0
     for s in range(0, len(q), EVAL_BLOCK):
         b = slice(s, s + EVAL_BLOCK)
-        cap = evaluate(rob, q[b], acts, velocity=velocity, levels=cfg.levels, points=cfg.points)
-        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=summary_columns))
+        cap = evaluate(rob, q[b], acts, velocity=job.velocity, levels=job.levels, points=job.points)
+        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=job.summary_columns))
         dccs.append(dcc_table(cap, ids[b], meta_dcc))
         singular += int(cap.dce.singular.sum())
         infeasible += int((~cap.dce.gravity_feasible).sum())
         del cap
     name = part_name(task.actuator_set, task.chunk)
-    outp = Path(out)
+    outp = out_location(job.out)
     write_atomic(pa.concat_tables(dccs), outp / "dcc" / name)
     write_atomic(pa.concat_tables(caps), outp / "capability" / name)
     return {"rows": len(ids), "singular": singular, "gravity_infeasible": infeasible, "outside_limits": int((~within).sum())}
@@ -186,6 +295,36 @@ def dask_client(scheduler: str, workers: int):
                       processes=processes, dashboard_address=":0", silence_logs=40)
 
 
+def _chunks(size: int, chunk: int) -> Iterator[tuple[int, int, int]]:
+    for k, s in enumerate(range(0, size, chunk)):
+        yield k, s, min(s + chunk, size)
+
+
+def iter_tasks(sets: list[str], size: int, chunk: int, skip: set[tuple[str, int]] = frozenset()) -> Iterator[Task]:
+    """The plan's tasks (actuator sets outer, chunks inner, as :func:`pipeline.datasets.plan.plan`),
+    generated lazily, without those in ``skip`` ((set, chunk) pairs)."""
+    for s in sets:
+        for k, a, b in _chunks(size, chunk):
+            if (s, k) not in skip:
+                yield Task(s, k, a, b)
+
+
+def complete_parts(out: Location, sets: list[str], size: int, chunk: int, fingerprint: str) -> set[tuple[str, int]]:
+    """(set, chunk) of the tasks whose parts are complete (resume skips them). One listing per
+    dataset; footers are read only for parts that exist (in parallel: object stores answer each
+    read in ~10–50 ms)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    present = {ds: part_names(out / ds) for ds in DATASETS}
+    cands = [t for t in iter_tasks(sets, size, chunk) if part_name(t.actuator_set, t.chunk) in present["capability"]
+             and part_name(t.actuator_set, t.chunk) in present["dcc"]]
+    if not cands:
+        return set()
+    with ThreadPoolExecutor(16 if not isinstance(out, Path) else 1) as ex:
+        ok = list(ex.map(lambda t: task_complete(out, t, fingerprint), cands))
+    return {(t.actuator_set, t.chunk) for t, good in zip(cands, ok) if good}
+
+
 def run_map(
     robot: str,
     config: str | None = None,
@@ -199,9 +338,9 @@ def run_map(
     overwrite: bool = False,
     progress: bool = True,
 ) -> Summary:
-    """Run (or resume) the map of ``robot``; see the module docstring."""
+    """Run (or resume) the map of ``robot``; see the module docstring. ``out``: a path or a
+    ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL (:func:`pipeline.datasets.storage.out_location`)."""
     cfg = load_config(robot, config)
-    config = str(Path(config).resolve()) if config else None
     check_scheduler(scheduler)
     sets = actuator_sets or [s.name for s in cfg.actuator_sets]
     for s in sets:
@@ -209,103 +348,118 @@ def run_map(
     chunk = chunk or cfg.chunk
     if chunk < 1:
         raise ConfigError("expected a chunk size >= 1", "--chunk")
-    ntasks = len(sets) * -(-cfg.grid.size // chunk)
+    qfile = cfg.grid._file_q() if cfg.grid.kind == "file" else None  # read once; rows travel with the tasks
+    size = len(qfile) if qfile is not None else cfg.grid.size
+    ntasks = len(sets) * -(-size // chunk)
     if ntasks > MAX_TASKS:
-        raise ConfigError(f"{cfg.grid.size} configurations x {len(sets)} actuator sets in chunks of {chunk} make {ntasks} tasks; "
+        raise ConfigError(f"{size} configurations x {len(sets)} actuator sets in chunks of {chunk} make {ntasks} tasks; "
                           f"at most {MAX_TASKS} are supported: use a larger --chunk or a smaller grid", str(cfg.path), "grid")
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ConfigError("expected at least 1 worker", "--workers")
-    out = Path(out) if out else OUTPUTS / cfg.robot.name
+    out = out_location(out) if out else OUTPUTS / cfg.robot.name
+    local = isinstance(out, Path)
     fp = cfg.fingerprint()
     options = {"actuator_sets": sets, "chunk": chunk, "velocity": velocity, "columns": "summary" if summary_columns else "full"}
-    if out.exists() and not out.is_dir():
+    if local and out.exists() and not out.is_dir():
         raise OutputError("exists and is not a directory", str(out), "--out")
-    old = read_manifest(out) if out.exists() else None
+    old = read_manifest(out) if not local or out.exists() else None
     _refuse_mix(old, fp, options, overwrite, out)
     check_writable(out)
-    summary = Summary(configurations=cfg.grid.size)
-    with run_lock(out):
+    job = make_job(cfg, sets, out.resolve() if local else out, velocity, summary_columns)
+    summary = Summary(configurations=size)
+    with run_lock(out) as lock:
         # Re-read under the lock: another run may have finished (or started) since the check above.
         old = read_manifest(out)
         _refuse_mix(old, fp, options, overwrite, out)
-        if old is None and not overwrite and any(next((out / ds).glob("part-*.parquet"), None) is not None for ds in DATASETS):
+        if old is None and not overwrite and any(part_names(out / ds) for ds in DATASETS):
             raise OutputError("holds part files but no manifest.json; refusing to mix with an unknown run. "
                               "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
         clean_temp_files(out)  # hidden .part-*.tmp-PID of killed runs/workers
         if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
             for ds in DATASETS:
-                shutil.rmtree(out / ds, ignore_errors=True)
+                remove_tree(out / ds)
             (out / "manifest.json").unlink(missing_ok=True)
         t0 = time.perf_counter()
         manifest = {
             "status": "running", "fingerprint": fp, "robot": cfg.robot.name, "config": str(cfg.path),
-            "options": options, "grid": {"kind": cfg.grid.kind, "size": cfg.grid.size},
+            "options": options, "grid": {"kind": cfg.grid.kind, "size": size},
             "version": __version__, "git_commit": git_commit(), "packages": _versions(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "out": str(out),
         }
         write_json_atomic(manifest, out / "manifest.json")
-        tasks = plan(cfg, sets, chunk)
-        todo = [t for t in tasks if not task_complete(out, t, fp)]
-        summary.tasks, summary.skipped = len(tasks), len(tasks) - len(todo)
-        bar = Progress(sum(t.stop - t.start for t in todo), len(todo), progress)
-        args = (robot, config, str(out))
-        counts = []
-        if scheduler == "sync" or not todo:
+        done = complete_parts(out, sets, size, chunk, fp)
+        summary.tasks, summary.skipped = ntasks, len(done)
+        done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
+        bar = Progress(size * len(sets) - done_rows, ntasks - len(done), progress)
+        todo = iter_tasks(sets, size, chunk, done)
+
+        def rows_of(t: Task) -> np.ndarray | None:
+            return None if qfile is None else qfile[t.start:t.stop]
+
+        if scheduler == "sync" or ntasks == len(done):
             for t in todo:
-                counts.append(run_task(*args, t, velocity, summary_columns))
-                bar.update(counts[-1]["rows"])
+                c = run_task(job, t, rows_of(t))
+                summary.add(c)
+                bar.update(c["rows"])
+                lock.check()
         else:
-            counts = _run_dask(scheduler, workers, args, todo, velocity, summary_columns, bar)
+            _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock)
         summary.seconds = time.perf_counter() - t0
-        for c in counts:
-            summary.rows += c["rows"]
-            summary.singular += c["singular"]
-            summary.gravity_infeasible += c["gravity_infeasible"]
-            summary.outside_limits += c["outside_limits"]
         clean_temp_files(out)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (out / ds).glob("part-*.parquet"))
         manifest.update(status="complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), seconds=summary.seconds,
-                        rows={"capability": cfg.grid.size * len(sets)}, parts=len(tasks),
-                        parts_written_this_run=len(todo), rate_cfg_per_s=summary.rate)
+                        rows={"capability": size * len(sets)}, parts=ntasks,
+                        parts_written_this_run=ntasks - len(done), rate_cfg_per_s=summary.rate)
         write_json_atomic(manifest, out / "manifest.json")
     return summary
 
 
-def _refuse_mix(old: dict | None, fp: str, options: dict, overwrite: bool, out: Path) -> None:
+def _refuse_mix(old: dict | None, fp: str, options: dict, overwrite: bool, out: Location) -> None:
     if old is not None and (old.get("fingerprint") != fp or old.get("options") != options) and not overwrite:
         raise OutputError("holds a run of a different config, code version or options; refusing to mix. "
                           "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
 
 
-def task_complete(out: Path, t: Task, fingerprint: str | None = None) -> bool:
-    """Both parts of task ``t`` are on disk and complete (resume skips it). The dcc part is
-    renamed into place before the capability part, so a complete capability part implies a dcc
-    part; both are checked anyway (a hand-deleted dcc part is rewritten)."""
+def task_complete(out: Location, t: Task, fingerprint: str | None = None) -> bool:
+    """Both parts of task ``t`` are stored and complete (resume skips it). The dcc part is
+    written before the capability part, so a complete capability part implies a dcc part; both
+    are checked anyway (a hand-deleted dcc part is rewritten)."""
     name = part_name(t.actuator_set, t.chunk)
     return part_complete(out / "capability" / name, t.stop - t.start, fingerprint) and part_complete(
         out / "dcc" / name, None, fingerprint)
 
 
-def _run_dask(scheduler, workers, args, todo, velocity, summary_columns, bar) -> list[dict]:
+def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> None:
+    """Submit ``todo`` in a bounded window (``2 × workers + 2`` tasks in flight): the scheduler
+    never holds more, whatever the grid size. The job is scattered once to every worker."""
+    import uuid
+
     from dask.distributed import as_completed
 
     client = dask_client(scheduler, workers)
     try:
+        if not client.scheduler_info().get("workers"):
+            try:
+                client.wait_for_workers(1, timeout=60)
+            except TimeoutError:
+                raise ConfigError("the Dask scheduler has no workers (waited 60 s); start `dask worker ADDRESS`", "--scheduler", scheduler) from None
         window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
-        it = iter(todo)
-        ac = as_completed()
-        for t in [t for _, t in zip(range(window), it)]:
-            ac.add(client.submit(run_task, *args, t, velocity, summary_columns, key=f"dcmap-{t.actuator_set}-{t.chunk}-{os.getpid()}", retries=2, pure=False))
-        counts = []
+        job_f = client.scatter(job, broadcast=True, hash=False)
+        token = uuid.uuid4().hex[:8]
+
+        def submit(t: Task):
+            return client.submit(run_task, job_f, t, rows_of(t), key=f"dcmap-{t.actuator_set}-{t.chunk}-{token}", retries=2, pure=False)
+
+        ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
         for fut in ac:
             res = fut.result()
-            counts.append(res)
+            summary.add(res)
             bar.update(res["rows"])
             fut.release()
-            nxt = next(it, None)
+            lock.check()
+            nxt = next(todo, None)
             if nxt is not None:
-                ac.add(client.submit(run_task, *args, nxt, velocity, summary_columns, key=f"dcmap-{nxt.actuator_set}-{nxt.chunk}-{os.getpid()}", retries=2, pure=False))
-        return counts
+                ac.add(submit(nxt))
     finally:
         client.close()

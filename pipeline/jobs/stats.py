@@ -20,7 +20,7 @@ from pipeline.errors import ConfigError
 from pipeline.model.robot import read_toml
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema
 from pipeline.datasets.runs import read_run
-from pipeline.datasets.storage import write_atomic
+from pipeline.datasets.storage import open_input, out_location, write_atomic
 from pipeline.hypersurface.moments import finalize, merge_dicts, partial_from, quantile_name
 from pipeline.hypersurface.rays import lattice_level, ray_distances, ray_points
 from pipeline.hypersurface.settings import (
@@ -49,7 +49,8 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
     cols = ["config_id", "actuator_set", "singular", *qcols]
     if scfg.weights != "uniform" and scfg.weights not in cols:
         cols.append(scfg.weights)
-    tab = pq.read_table(part, columns=cols)
+    with open_input(out_location(part)) as src:
+        tab = pq.read_table(src, columns=cols)
     _, P, _ = ray_points(scfg)
     needs_vel = bool(np.any(P[:, 4:] > 0))
     exclude_singular = bool(set(scfg.section) & ACC_VEL)
@@ -157,14 +158,15 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
     import dask
 
     t0 = time.perf_counter()
-    out = Path(out)
+    out = out_location(out)
     man = read_run(out)
     scfg, cfg_path = load_stats_config(man, config)
     if scheduler not in ("threads", "processes", "sync"):
         raise ConfigError(f"expected threads, processes or sync, got {scheduler!r}", "--scheduler")
     parts = sorted(str(p) for p in (out / "capability").glob("part-*.parquet"))
     if scfg.weights != "uniform":
-        names = pq.read_schema(parts[0]).names
+        with open_input(out_location(parts[0])) as src:
+            names = pq.read_schema(src).names
         if scfg.weights not in names:
             raise ConfigError(f"weight column {scfg.weights!r} is not in the capability table", cfg_path, "stats.weights")
     tasks = [dask.delayed(part_partial, pure=True)(man["robot"], man["config"], p, scfg) for p in parts]
