@@ -281,7 +281,7 @@ def write_bytes_atomic(path: Location, write: Callable[[io.RawIOBase], None]) ->
         buf = io.BytesIO()
         write(buf)
         try:
-            _put(path, buf.getbuffer())
+            _put(path, buf.getvalue())
         except OSError as exc:
             raise _fs_error(exc, path) from None
         except Exception as exc:  # botocore/aiohttp errors that fsspec did not translate

@@ -1,0 +1,338 @@
+"""Beyond one machine: outputs on an object store and a loopback Dask cluster.
+
+A real S3-compatible server (``moto`` in server mode) runs as a separate process on 127.0.0.1;
+the code reaches it exactly as it would reach AWS, through s3fs/botocore and the usual
+``AWS_*`` environment variables. Covered against it: the map, SIGKILL then resume, verify,
+query, refusal of a concurrent run, lock takeover and the lease. The cluster test starts
+``dask scheduler`` and ``dask worker`` processes in an empty directory, with the config and URDF
+removed from disk once the client has resolved the job: the workers see only the package.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import polars as pl
+import pytest
+from polars.testing import assert_frame_equal
+
+pytest.importorskip("s3fs")
+pytest.importorskip("moto")
+
+import pipeline.jobs.mapping as mapping  # noqa: E402
+from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_problem, scan_parts  # noqa: E402
+from pipeline.errors import OutputError  # noqa: E402
+from pipeline.jobs.mapping import run_map  # noqa: E402
+from tests.conftest import run_cli  # noqa: E402
+from tests.test_reliability import DASK, PY, ROBOT, ROOT, _free_port, write_config  # noqa: E402
+
+BUCKET = "dcmap-test"
+KEYS = {"capability": ["config_id", "actuator_set"], "dcc": ["config_id", "actuator_set", "level", "segment"]}
+
+
+def _server_cmd(port: int) -> list[str]:
+    exe = Path(PY).parent / "moto_server"
+    if exe.exists():
+        return [str(exe), "-H", "127.0.0.1", "-p", str(port)]
+    return [PY, "-m", "moto.server", "-H", "127.0.0.1", "-p", str(port)]
+
+
+@pytest.fixture(scope="module")
+def s3(tmp_path_factory):
+    """A moto S3 server on 127.0.0.1 (separate process) and the environment that points at it."""
+    port = _free_port()
+    log = open(tmp_path_factory.mktemp("moto") / "moto.log", "w")
+    proc = subprocess.Popen(_server_cmd(port), stdout=log, stderr=log)
+    aws = {"AWS_ENDPOINT_URL": f"http://127.0.0.1:{port}", "AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing",
+           "AWS_DEFAULT_REGION": "us-east-1", "AWS_EC2_METADATA_DISABLED": "true"}
+    saved = {k: os.environ.get(k) for k in aws}
+    os.environ.update(aws)
+    try:
+        t0 = time.monotonic()
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), 0.2).close()
+                break
+            except OSError:
+                assert proc.poll() is None and time.monotonic() - t0 < 30, "moto server did not start"
+                time.sleep(0.05)
+        import fsspec
+
+        fsspec.filesystem("s3", use_listings_cache=False).mkdir(BUCKET)
+        yield aws
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        proc.kill()
+        proc.wait()
+        log.close()
+
+
+def child_env(s3: dict, **extra) -> dict:
+    e = dict(os.environ)
+    e.update(s3)
+    e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
+    e.update(extra)
+    return e
+
+
+def frames(out) -> dict[str, pl.DataFrame]:
+    loc = out_location(out)
+    return {ds: scan_parts(sorted((loc / ds).glob("part-*.parquet"))).collect().sort(KEYS[ds]) for ds in DATASETS}
+
+
+def assert_same_data(out, ref) -> None:
+    a, b = frames(out), frames(ref)
+    for ds in DATASETS:
+        assert_frame_equal(a[ds], b[ds])
+    keys = a["capability"].select("config_id", "actuator_set")
+    assert keys.n_unique() == keys.height
+
+
+def visible_parts(out: str) -> list[ObjectPath]:
+    loc = out_location(out)
+    return [p for ds in DATASETS for p in (loc / ds).glob("part-*.parquet")]
+
+
+def manifest(out: str) -> dict:
+    return json.loads((out_location(out) / "manifest.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ref")
+    cfg = write_config(d, 240)
+    refs = {c: d / f"ref{c}" for c in (3, 24)}
+    for c, r in refs.items():
+        run_map("planar3", str(cfg), r, scheduler="sync", chunk=c, progress=False)
+    return cfg, refs
+
+
+def map_argv(cfg: Path, out: str, chunk: int, scheduler: str = "sync") -> list[str]:
+    return ["map", "planar3", "--config", str(cfg), "--out", out, "--scheduler", scheduler, "--chunk", str(chunk), "--quiet"]
+
+
+# map, verify, query ----------------------------------------------------------------------------
+
+def test_map_verify_query_on_s3(s3, small, capsys):
+    cfg, refs = small
+    out = f"s3://{BUCKET}/runs/plain"
+    code, o, e = run_cli(map_argv(cfg, out, 24, "threads") + ["--workers", "2"], capsys)
+    assert code == 0, e
+    assert "20 tasks (0 already complete)" in o
+    m = manifest(out)
+    assert m["status"] == "complete" and m["out"] == out and m["rows"] == {"capability": 480}
+    assert not (out_location(out) / ".lock").exists()
+    assert_same_data(out, refs[24])
+    code, o, e = run_cli(["verify", "planar3", "--out", out], capsys)
+    assert code == 0 and o.startswith(f"ok: {out}: planar3, 20 parts") and "480 capability rows" in o, e
+    sql = "SELECT actuator_set, COUNT(*) AS n, MIN(alpha_pct) AS a FROM capability GROUP BY actuator_set ORDER BY actuator_set"
+    code, o, e = run_cli(["query", sql, "--out", out, "--format", "json"], capsys)
+    assert code == 0, e
+    ref = pl.read_parquet(sorted((refs[24] / "capability").glob("part-*.parquet")))
+    want = ref.group_by("actuator_set").agg(pl.len().alias("n"), pl.col("alpha_pct").min().alias("a")).sort("actuator_set")
+    assert json.loads(o) == want.to_dicts()
+    # a resume of the complete run writes nothing
+    code, o, e = run_cli(map_argv(cfg, out, 24), capsys)
+    assert code == 0 and "20 tasks (20 already complete), 0 rows written" in o, e
+    # verify sees damage on the store too
+    p = out_location(out) / "capability" / "part-half-000003.parquet"
+    p.write_bytes(p.read_bytes()[:300])
+    code, o, e = run_cli(["verify", "planar3", "--out", out], capsys)
+    assert code == 1 and "part-half-000003.parquet: unreadable Parquet" in e
+
+
+def test_unknown_or_mangled_schemes_refused(s3, small, tmp_path, capsys, monkeypatch):
+    cfg, _ = small
+    monkeypatch.chdir(tmp_path)
+    for out in ("ftp://host/run", "s3:/caps/run", "hdfs://nn/x", "s3://"):
+        code, o, e = run_cli(map_argv(cfg, out, 24), capsys)
+        assert code == 2 and len(e.strip().splitlines()) == 1 and "Traceback" not in e, (out, e)
+    assert list(tmp_path.iterdir()) == []  # no local folder "s3:/caps/run" or "ftp:"
+    code, o, e = run_cli(["verify", "planar3", "--out", "ftp://host/run"], capsys)
+    assert code == 2 and "unknown URL scheme 'ftp'" in e
+    code, o, e = run_cli(map_argv(cfg, "s3://no-such-bucket-here/run", 24), capsys)
+    assert code == 2 and "not writable" in e and len(e.strip().splitlines()) == 1
+    code, o, e = run_cli(map_argv(cfg, f"file://{tmp_path}/viaurl", 24), capsys)
+    assert code == 0 and (tmp_path / "viaurl" / "manifest.json").is_file(), e
+
+
+# SIGKILL then resume ----------------------------------------------------------------------------
+
+def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys):
+    cfg, refs = small
+    chunk, total = 3, 2 * 2 * 80
+    out = f"s3://{BUCKET}/runs/killed"
+    argv = [PY, "-m", "pipeline", *map_argv(cfg, out, chunk)]
+    kills = 0
+    for target in (6, 60, 200):
+        proc = subprocess.Popen(argv, cwd=ROOT, env=child_env(s3), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            t0 = time.monotonic()
+            while proc.poll() is None and len(visible_parts(out)) < target and time.monotonic() - t0 < 60:
+                time.sleep(0.02)
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGKILL)
+                kills += 1
+            proc.wait()
+        assert manifest(out)["status"] == "running"
+        for p in visible_parts(out):  # what resume or query would see: only complete parts
+            rows = min(chunk, 240 - int(p.stem.rsplit("-", 1)[1]) * chunk) if p.parent.name == "capability" else None
+            assert part_problem(p, rows) is None, p
+        assert (out_location(out) / ".lock").exists()  # the killed run's lock object stays behind
+    assert kills == 3
+    code, o, e = run_cli(map_argv(cfg, out, chunk), capsys)  # a dead pid on this host: taken over at once
+    assert code == 0, e
+    assert "already complete" in o
+    assert manifest(out)["status"] == "complete"
+    assert not (out_location(out) / ".lock").exists()
+    assert_same_data(out, refs[chunk])
+    assert run_cli(["verify", "planar3", "--out", out], capsys)[0] == 0
+
+
+# the run lock on an object store ----------------------------------------------------------------
+
+def test_concurrent_run_refused_on_s3(s3, small, capsys):
+    cfg, refs = small
+    out = f"s3://{BUCKET}/runs/concurrent"
+    first = subprocess.Popen([PY, "-m", "pipeline", *map_argv(cfg, out, 2)], cwd=ROOT, env=child_env(s3),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        t0 = time.monotonic()
+        while len(visible_parts(out)) < 4 and first.poll() is None and time.monotonic() - t0 < 60:
+            time.sleep(0.02)
+        assert first.poll() is None
+        before = {str(p) for p in visible_parts(out)}
+        code, o, e = run_cli(map_argv(cfg, out, 2), capsys)
+        assert code == 2 and len(e.strip().splitlines()) == 1, e
+        assert f"another map run (pid {first.pid} on {socket.gethostname()})" in e and "Traceback" not in e
+        assert before <= {str(p) for p in visible_parts(out)}  # the refused run deleted nothing
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    code, o, e = run_cli(map_argv(cfg, out, 2), capsys)
+    assert code == 0, e
+    assert run_cli(["verify", "planar3", "--out", out], capsys)[0] == 0
+
+
+def test_lock_object_lease(s3, monkeypatch):
+    from pipeline.datasets.storage import run_lock
+
+    loc = out_location(f"s3://{BUCKET}/locks/a")
+    lock = loc / ".lock"
+    # a live lock on another host (lease not expired) is refused; an expired one is taken over
+    lock.write_bytes(json.dumps({"owner": "x", "pid": 1, "host": "elsewhere", "expires": time.time() + 60}).encode())
+    with pytest.raises(OutputError, match=r"another map run \(pid 1 on elsewhere\)"):
+        with run_lock(loc):
+            pass
+    lock.write_bytes(json.dumps({"owner": "x", "pid": 1, "host": "elsewhere", "expires": time.time() - 1}).encode())
+    monkeypatch.setenv("DCMAP_LOCK_LEASE_S", "0.6")
+    with run_lock(loc) as held:
+        mine = json.loads(lock.read_text())
+        assert mine["pid"] == os.getpid() and mine["owner"] != "x"
+        time.sleep(1.0)  # longer than the lease: renewed meanwhile
+        again = json.loads(lock.read_text())
+        assert again["owner"] == mine["owner"] and again["expires"] > mine["expires"]
+        with pytest.raises(OutputError, match="another map run"):
+            with run_lock(loc):
+                pass
+        held.check()
+        # another run took the lock over (e.g. after this one was paused beyond its lease)
+        lock.write_bytes(json.dumps({**again, "owner": "thief"}).encode())
+        time.sleep(0.5)
+        with pytest.raises(OutputError, match="lost the run lock"):
+            held.check()
+    assert json.loads(lock.read_text())["owner"] == "thief"  # not deleted: not ours
+    lock.unlink()
+    with run_lock(loc):
+        pass
+    assert not lock.exists()
+
+
+# a loopback cluster whose workers see only the package ------------------------------------------
+
+def _start_cluster(tmp: Path, env: dict, nworkers: int = 2):
+    """``dask scheduler`` and ``dask worker`` processes started in the empty directory ``tmp``."""
+    sched_file = tmp / "scheduler.json"
+    log = open(tmp / "dask.log", "w")
+    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(_free_port()), "--no-dashboard",
+                               "--scheduler-file", str(sched_file)], cwd=tmp, env=env, stdout=log, stderr=log)]
+    t0 = time.monotonic()
+    while not sched_file.exists() and time.monotonic() - t0 < 30:
+        time.sleep(0.05)
+    address = json.loads(sched_file.read_text())["address"]
+    procs += [subprocess.Popen([DASK, "worker", address, "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
+                                "--local-directory", str(tmp)], cwd=tmp, env=env, stdout=log, stderr=log) for _ in range(nworkers)]
+    return address, procs, log
+
+
+def test_loopback_cluster_from_empty_directory_writes_verified_s3_dataset(s3, small, tmp_path, monkeypatch, capsys):
+    _, refs = small
+    client_dir, empty = tmp_path / "client", tmp_path / "empty"
+    (client_dir / "configs").mkdir(parents=True)
+    empty.mkdir()
+    (client_dir / "configs" / "planar3.urdf").write_bytes((ROOT / "configs" / "urdf" / "planar3.urdf").read_bytes())
+    write_config(client_dir / "configs", 240, name="my.toml", urdf=Path("planar3.urdf"))  # relative paths, as a user writes them
+    rows = pl.DataFrame({"q1": [0.1 * i for i in range(50)], "q2": [0.3] * 50, "q3": [-0.2] * 50})
+    rows.write_csv(client_dir / "configs" / "rows.csv")
+    (client_dir / "configs" / "file.toml").write_text(ROBOT.replace(str(ROOT / "configs" / "urdf" / "planar3.urdf"), "planar3.urdf")
+                                                       + '\n[grid]\nkind = "file"\npath = "rows.csv"\n')
+    hidden = tmp_path / ".moved-away"
+    orig = mapping.make_job
+
+    def make_job_then_hide(*a, **k):
+        job = orig(*a, **k)
+        (client_dir / "configs").rename(hidden)  # the workers could not open config, URDF or grid file now
+        return job
+
+    address, procs, log = _start_cluster(empty, child_env(s3, PYTHONPATH=str(ROOT)))
+    try:
+        from dask.distributed import Client
+
+        with Client(address, timeout=30) as c:
+            c.wait_for_workers(2, timeout=60)
+        monkeypatch.chdir(client_dir)
+        monkeypatch.setattr(mapping, "make_job", make_job_then_hide)
+        for name, out, chunk in (("my", f"s3://{BUCKET}/cluster/random", 24), ("file", f"s3://{BUCKET}/cluster/file", 7)):
+            code, o, e = run_cli(["map", "planar3", "--config", f"configs/{name}.toml", "--out", out, "--scheduler", address,
+                                  "--chunk", str(chunk), "--quiet"], capsys)
+            hidden.rename(client_dir / "configs")
+            assert code == 0, e
+            assert manifest(out)["status"] == "complete"
+            code, o, e = run_cli(["verify", "planar3", "--out", out], capsys)
+            assert code == 0, e
+        assert_same_data(f"s3://{BUCKET}/cluster/random", refs[24])
+        got = frames(f"s3://{BUCKET}/cluster/file")["capability"].filter(pl.col("actuator_set") == "original")
+        assert got["q1"].to_list() == rows["q1"].to_list() and got.height == 50
+        assert sorted(p.name for p in empty.iterdir() if not p.name.startswith(("dask-scratch", "scheduler.json", "dask.log"))) == []
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGKILL)
+            p.wait()
+        log.close()
+
+
+def test_worker_with_other_code_refuses(s3, small, tmp_path):
+    cfg, _ = small
+    from pipeline.datasets.plan import Task
+    from pipeline.model.config import load_config
+
+    c = load_config("planar3", str(cfg))
+    job = mapping.make_job(c, ["original"], tmp_path, True, False)
+    import dataclasses
+
+    with pytest.raises(RuntimeError, match="differs from the client's"):
+        mapping.run_task(dataclasses.replace(job, code="0" * 64), Task("original", 0, 0, 3))
+    assert mapping.run_task(job, Task("original", 0, 0, 3))["rows"] == 3
+    assert sys.modules["pipeline.jobs.mapping"] is mapping
