@@ -112,7 +112,7 @@ def manifest(out: str) -> dict:
 def small(tmp_path_factory):
     d = tmp_path_factory.mktemp("ref")
     cfg = write_config(d, 240)
-    refs = {c: d / f"ref{c}" for c in (3, 24)}
+    refs = {c: d / f"ref{c}" for c in (8, 24)}
     for c, r in refs.items():
         run_map("planar3", str(cfg), r, scheduler="sync", chunk=c, progress=False)
     return cfg, refs
@@ -171,16 +171,16 @@ def test_unknown_or_mangled_schemes_refused(s3, small, tmp_path, capsys, monkeyp
 
 def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys):
     cfg, refs = small
-    chunk, total = 3, 2 * 2 * 80
+    chunk = 8  # 2 actuator sets x 30 chunks: 60 tasks, 120 part files
     out = f"s3://{BUCKET}/runs/killed"
     argv = [PY, "-m", "pipeline", *map_argv(cfg, out, chunk)]
     kills = 0
-    for target in (6, 60, 200):
+    for target in (4, 40, 90):
         proc = subprocess.Popen(argv, cwd=ROOT, env=child_env(s3), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         try:
             t0 = time.monotonic()
             while proc.poll() is None and len(visible_parts(out)) < target and time.monotonic() - t0 < 60:
-                time.sleep(0.02)
+                time.sleep(0.05)
         finally:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGKILL)
@@ -206,22 +206,22 @@ def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys):
 def test_concurrent_run_refused_on_s3(s3, small, capsys):
     cfg, refs = small
     out = f"s3://{BUCKET}/runs/concurrent"
-    first = subprocess.Popen([PY, "-m", "pipeline", *map_argv(cfg, out, 2)], cwd=ROOT, env=child_env(s3),
+    first = subprocess.Popen([PY, "-m", "pipeline", *map_argv(cfg, out, 4)], cwd=ROOT, env=child_env(s3),
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         t0 = time.monotonic()
         while len(visible_parts(out)) < 4 and first.poll() is None and time.monotonic() - t0 < 60:
-            time.sleep(0.02)
+            time.sleep(0.05)
         assert first.poll() is None
         before = {str(p) for p in visible_parts(out)}
-        code, o, e = run_cli(map_argv(cfg, out, 2), capsys)
+        code, o, e = run_cli(map_argv(cfg, out, 4), capsys)
         assert code == 2 and len(e.strip().splitlines()) == 1, e
         assert f"another map run (pid {first.pid} on {socket.gethostname()})" in e and "Traceback" not in e
         assert before <= {str(p) for p in visible_parts(out)}  # the refused run deleted nothing
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()
-    code, o, e = run_cli(map_argv(cfg, out, 2), capsys)
+    code, o, e = run_cli(map_argv(cfg, out, 4) + ["--scheduler", "threads", "--workers", "2"], capsys)
     assert code == 0, e
     assert run_cli(["verify", "planar3", "--out", out], capsys)[0] == 0
 

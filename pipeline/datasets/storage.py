@@ -350,10 +350,19 @@ def remove_tree(p: Location) -> None:
 
 def part_names(folder: Location) -> set[str]:
     """Names of the ``part-*.parquet`` files in ``folder`` (one listing; empty if absent)."""
+    return set(part_sizes(folder))
+
+
+def part_sizes(folder: Location) -> dict[str, int]:
+    """``{name: size in bytes}`` of the ``part-*.parquet`` files in ``folder`` (one listing)."""
     try:
-        return {p.name for p in folder.glob("part-*.parquet")} if folder.is_dir() else set()
+        if isinstance(folder, ObjectPath):
+            entries = folder.fs.ls(folder.key, detail=True)
+            return {e["name"].rsplit("/", 1)[-1]: int(e.get("size") or 0) for e in entries
+                    if e.get("type") == "file" and fnmatch.fnmatchcase(e["name"].rsplit("/", 1)[-1], "part-*.parquet")}
+        return {p.name: p.stat().st_size for p in folder.glob("part-*.parquet")} if folder.is_dir() else {}
     except OSError:
-        return set()
+        return {}
 
 
 def read_manifest(out: Location) -> dict | None:
@@ -376,14 +385,34 @@ def open_input(path: Location):
         yield str(path)
 
 
-def read_parquet_metadata(path: Location) -> pq.FileMetaData:
-    with open_input(path) as src:
-        return pq.read_metadata(src)
+#: Bytes fetched from the end of an object to read a Parquet footer in one request.
+FOOTER_SAMPLE = 1 << 16
+
+
+def read_parquet_metadata(path: Location, size: int | None = None) -> pq.FileMetaData:
+    """The Parquet footer of ``path``. On an object store: one ranged GET of the last
+    :data:`FOOTER_SAMPLE` bytes (a second one if the footer is larger), never the whole part."""
+    if not isinstance(path, ObjectPath):
+        return pq.read_metadata(str(path))
+    fs = path.fs
+    if size is None:
+        size = fs.info(path.key)["size"]
+    tail = fs.cat_file(path.key, start=max(0, size - FOOTER_SAMPLE), end=size)
+    if len(tail) < 8 or tail[-4:] != b"PAR1":
+        raise ValueError("not a Parquet file (no footer magic)")
+    need = int.from_bytes(tail[-8:-4], "little") + 8
+    if need > len(tail):
+        if need > size:
+            raise ValueError("truncated Parquet footer")
+        tail = fs.cat_file(path.key, start=size - need, end=size)
+    return pq.read_metadata(pa.BufferReader(tail[-need:]))
 
 
 def read_parquet(path: Location, columns: list[str] | None = None) -> pa.Table:
-    with open_input(path) as src:
-        return pq.read_table(src, columns=columns)
+    """A whole part as a table (object store: one GET)."""
+    if isinstance(path, ObjectPath):
+        return pq.read_table(pa.BufferReader(path.read_bytes()), columns=columns)
+    return pq.read_table(str(path), columns=columns)
 
 
 def scan_parts(paths: list[Location]):
@@ -397,26 +426,28 @@ def scan_parts(paths: list[Location]):
     return pl.scan_parquet([str(p) for p in paths])
 
 
-def part_problem(path: Location, rows: int | None, fingerprint: str | None = None) -> str | None:
+def part_problem(path: Location, rows: int | None, fingerprint: str | None = None, size: int | None = None) -> str | None:
     """Why the part at ``path`` is not a complete part of ``rows`` rows (None: it is).
 
     Checks: a regular file, readable Parquet footer, the row count (unless ``rows`` is None: a
     ``dcc`` part has as many rows as segments) and, when given, the ``dcmap.fingerprint`` of its
     schema metadata. Shared by resume (:mod:`pipeline.jobs.mapping`)
-    and :mod:`pipeline.datasets.verify`."""
-    if isinstance(path, ObjectPath):
+    and :mod:`pipeline.datasets.verify`. ``size`` (bytes, from a listing) saves an object
+    store one request per part."""
+    if isinstance(path, ObjectPath) and size is None:
         info = path.info()
         if info is None:
             return "missing"
         if info.get("type") != "file":
             return "not a regular file"
+        size = info.get("size")
     else:
         if not path.exists():
             return "missing"
         if not path.is_file():
             return "not a regular file"
     try:
-        md = read_parquet_metadata(path)
+        md = read_parquet_metadata(path, size)
     except Exception as exc:
         return f"unreadable Parquet ({type(exc).__name__})"
     if rows is not None and md.num_rows != rows:
@@ -429,10 +460,39 @@ def part_problem(path: Location, rows: int | None, fingerprint: str | None = Non
     return None
 
 
-def part_complete(path: Location, rows: int | None, fingerprint: str | None = None) -> bool:
+def load_part(path: Location, rows: int | None, fingerprint: str | None = None) -> tuple[str | None, pa.Table | None]:
+    """``(problem, table)``: :func:`part_problem` and, when there is none, the whole part (on an
+    object store, one GET serves both)."""
+    if not isinstance(path, ObjectPath):
+        why = part_problem(path, rows, fingerprint)
+        if why is not None:
+            return why, None
+        try:
+            return None, pq.read_table(str(path))
+        except Exception as exc:
+            return f"unreadable ({type(exc).__name__})", None
+    try:
+        data = pa.BufferReader(path.read_bytes())
+    except FileNotFoundError:
+        return "missing", None
+    except IsADirectoryError:
+        return "not a regular file", None
+    try:
+        md = pq.read_metadata(data)
+        table = pq.read_table(data)
+    except Exception as exc:
+        return f"unreadable Parquet ({type(exc).__name__})", None
+    if rows is not None and md.num_rows != rows:
+        return f"{md.num_rows} rows, expected {rows}", None
+    if fingerprint is not None and (md.metadata or {}).get(b"dcmap.fingerprint", b"").decode(errors="replace") != fingerprint:
+        return "written by a run with another fingerprint", None
+    return None, table
+
+
+def part_complete(path: Location, rows: int | None, fingerprint: str | None = None, size: int | None = None) -> bool:
     """A part counts as done when it is readable Parquet with the expected row count (and, when
     ``fingerprint`` is given, written by a run with that fingerprint)."""
-    return part_problem(path, rows, fingerprint) is None
+    return part_problem(path, rows, fingerprint, size) is None
 
 
 def _read_lock(lock: Location) -> dict:

@@ -26,8 +26,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pipeline.errors import DcmapError, OutputError
-from pipeline.datasets.storage import (DATASETS, TEMP_GLOB, Location, default_out, out_location, part_name, part_problem,
-                                       read_manifest, read_parquet)
+from pipeline.datasets.storage import (DATASETS, TEMP_GLOB, Location, default_out, load_part, out_location, part_name, part_sizes,
+                                       read_manifest)
 
 MAX_LISTED = 20  # problems of one kind listed before "... and N more"
 
@@ -108,6 +108,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         kinds.setdefault(kind, []).append(msg)
 
     names = {part_name(t.actuator_set, t.chunk) for t in tasks}
+    sizes = {ds: part_sizes(out / ds) for ds in DATASETS}  # one listing each: no per-part request for a missing part
     for ds in DATASETS:
         folder = out / ds
         if not folder.is_dir():
@@ -121,28 +122,50 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
 
     dcc_cols = dcc_columns()
 
-    def read_part(path: Location, rows: int | None, fp: str | None, columns):
-        """The part's table if it is complete and readable (schema problems are recorded), else None."""
-        why = part_problem(path, rows, fp)
+    def load(path: Location, rows: int | None, fp: str | None):
+        """(problem, table): the part's table if it is complete and readable (thread-safe)."""
+        if path.name not in sizes[path.parent.name]:
+            return "missing", None
+        return load_part(path, rows, fp)
+
+    def read_part(path: Location, loaded, columns):
+        """The loaded part's table (schema problems are recorded), else None (problem recorded)."""
+        why, table = loaded
         if why is not None:
             add("part", f"{path}: {why}")
-            return None
-        try:
-            table = read_parquet(path)
-        except Exception as exc:
-            add("part", f"{path}: unreadable ({type(exc).__name__})")
             return None
         for msg in _schema_problems(table.schema, columns, str(path)):
             add("schema", msg)
         return table
 
+    def loaded_parts():
+        """(task, capability, dcc) loaded in order; on an object store a few parts ahead, in
+        parallel (bounded: memory stays flat in the number of parts)."""
+        from collections import deque
+        from concurrent.futures import ThreadPoolExecutor
+
+        def both(t):
+            name = part_name(t.actuator_set, t.chunk)
+            return t, load(out / "capability" / name, t.stop - t.start, fp_check), load(out / "dcc" / name, None, fp_check)
+
+        if isinstance(out, Path):
+            yield from map(both, tasks)
+            return
+        with ThreadPoolExecutor(8) as ex:
+            window: deque = deque()
+            for t in tasks:
+                window.append(ex.submit(both, t))
+                if len(window) >= 16:
+                    yield window.popleft().result()
+            while window:
+                yield window.popleft().result()
+
     total = 0
     ids_by_set: dict[str, list[np.ndarray]] = {s: [] for s in sets}
-    for t in tasks:
+    for t, cap_l, dcc_l in loaded_parts():
         name = part_name(t.actuator_set, t.chunk)
-        rows = t.stop - t.start
         cap_p, dcc_p = out / "capability" / name, out / "dcc" / name
-        tab = read_part(cap_p, rows, fp_check, cap_cols)
+        tab = read_part(cap_p, cap_l, cap_cols)
         if tab is None:
             continue
         total += tab.num_rows
@@ -160,7 +183,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
                 if nan:
                     add("nan", f"{cap_p}: {nan} NaN value(s) in column {c} (not-applicable values must be null)")
         # dcc part
-        dtab = read_part(dcc_p, None, fp_check, dcc_cols)
+        dtab = read_part(dcc_p, dcc_l, dcc_cols)
         if dtab is None:
             continue
         if "config_id" in dtab.column_names and dtab.num_rows:

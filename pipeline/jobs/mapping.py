@@ -54,6 +54,7 @@ from pipeline.datasets.storage import (
     part_complete,
     part_name,
     part_names,
+    part_sizes,
     read_manifest,
     remove_tree,
     run_lock,
@@ -315,13 +316,19 @@ def complete_parts(out: Location, sets: list[str], size: int, chunk: int, finger
     read in ~10–50 ms)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    present = {ds: part_names(out / ds) for ds in DATASETS}
+    present = {ds: part_sizes(out / ds) for ds in DATASETS}
     cands = [t for t in iter_tasks(sets, size, chunk) if part_name(t.actuator_set, t.chunk) in present["capability"]
              and part_name(t.actuator_set, t.chunk) in present["dcc"]]
     if not cands:
         return set()
+
+    def complete(t: Task) -> bool:
+        name = part_name(t.actuator_set, t.chunk)
+        return part_complete(out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name]) and part_complete(
+            out / "dcc" / name, None, fingerprint, present["dcc"][name])
+
     with ThreadPoolExecutor(16 if not isinstance(out, Path) else 1) as ex:
-        ok = list(ex.map(lambda t: task_complete(out, t, fingerprint), cands))
+        ok = list(ex.map(complete, cands))
     return {(t.actuator_set, t.chunk) for t, good in zip(cands, ok) if good}
 
 
