@@ -8,7 +8,9 @@ configurations within the joint limits, this machine):
 - ``with_C``: the same plus ℂ (Christoffel symbols, J̇, H_j, eigenvalues), one process;
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
 - ``map``: end-to-end ``python -m pipeline map`` (Dask, Parquet writing) and its peak memory
-  (RSS summed over the process tree), at 10⁵ and 10⁶ configurations.
+  (RSS summed over the process tree), at 10⁵ and 10⁶ configurations;
+- ``map_cluster_loopback``: the same map on a ``dask scheduler`` and 2 ``dask worker`` processes
+  started by the bench on 127.0.0.1 (``--scheduler tcp://…``).
 """
 
 from __future__ import annotations
@@ -108,6 +110,33 @@ def map_run(count: int, extra: list[str]) -> tuple[float, float]:
     return count / dt, peak / 2**20
 
 
+def loopback_cluster_rate(count: int, extra: list[str]) -> float:
+    """``map`` of ``count`` configurations on a ``dask scheduler`` + 2 single-threaded ``dask
+    worker`` processes on 127.0.0.1, started here (cfg/s, wall time of the map command)."""
+    import json
+
+    dask = str(Path(sys.executable).parent / "dask")
+    with tempfile.TemporaryDirectory() as tmp:
+        sched = Path(tmp) / "scheduler.json"
+        procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", str(sched)],
+                                  cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+        try:
+            while not sched.exists():
+                time.sleep(0.1)
+            address = json.loads(sched.read_text())["address"]
+            procs.append(subprocess.Popen([dask, "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
+                                          cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            from dask.distributed import Client
+
+            with Client(address, timeout=30) as c:
+                c.wait_for_workers(2, timeout=120)
+            return map_run(count, [*extra, "--scheduler", address])[0]
+        finally:
+            for proc in procs:
+                proc.terminate()
+                proc.wait()
+
+
 def main() -> None:
     os.environ.setdefault("PYTHONHASHSEED", "0")
     robot = load_robot("puma560")
@@ -132,6 +161,8 @@ def main() -> None:
         rate, peak = map_run(count, ["--no-velocity", "--columns", "summary"])
         line(f"map_static_summary_{count}", rate, "cfg/s end to end")
         line(f"map_static_summary_{count}_peak_rss", peak, "MiB")
+    rate = loopback_cluster_rate(1_000_000, ["--no-velocity", "--columns", "summary"])
+    line("map_cluster_loopback_1000000", rate, "cfg/s end to end (dask scheduler + 2 worker processes, tcp://)")
     rate, peak = map_run(100_000, [])
     line("map_full_100000", rate, "cfg/s end to end (velocity terms, list columns)")
     line("map_full_100000_peak_rss", peak, "MiB")

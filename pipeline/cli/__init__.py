@@ -40,6 +40,9 @@ def map_cmd(
 
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
+    if scheduler.startswith("tcp://") and (not out or "://" not in out or out.startswith("file://")):
+        typer.echo("warning: --out is a local path: on a cluster of several hosts every worker must see it (a shared file system); "
+                   "use an object store, e.g. --out s3://BUCKET/PREFIX", err=True)
     s = run_map(robot, str(config) if config else None, out, actuators, scheduler, workers, chunk, velocity,
                 columns == "summary", overwrite, not quiet)
     if s.outside_limits:
