@@ -142,6 +142,11 @@ def test_map_verify_query_on_s3(s3, small, capsys):
     ref = pl.read_parquet(sorted((refs[24] / "capability").glob("part-*.parquet")))
     want = ref.group_by("actuator_set").agg(pl.len().alias("n"), pl.col("alpha_pct").min().alias("a")).sort("actuator_set")
     assert json.loads(o) == want.to_dicts()
+    code, o, e = run_cli(["stats", "planar3", "--out", out, "--scheduler", "sync"], capsys)
+    assert code == 0 and f"-> {out}/stats" in o, e
+    assert sorted(p.name for p in (out_location(out) / "stats").glob("part-*.parquet")) == ["part-half.parquet", "part-original.parquet"]
+    code, o, e = run_cli(["plot", "planar3", "--out", out], capsys)
+    assert code == 2 and "needs a local output directory" in e and len(e.strip().splitlines()) == 1
     # a resume of the complete run writes nothing
     code, o, e = run_cli(map_argv(cfg, out, 24), capsys)
     assert code == 0 and "20 tasks (20 already complete), 0 rows written" in o, e

@@ -18,6 +18,18 @@ def _out(robot: str, out: Optional[str]):
     return out_location(out) if out else default_out(robot)
 
 
+def _local_out(robot: str, out: Optional[str], command: str) -> Path:
+    """The output directory of ``record``/``plot``/``show``, which write files next to the run:
+    local only for now (one-line exit 2 for an object-store URL)."""
+    from pipeline.errors import OutputError
+
+    o = _out(robot, out)
+    if not isinstance(o, Path):
+        raise OutputError(f"`{command}` needs a local output directory for now; copy the run first "
+                          f"(e.g. `aws s3 sync {o} DIR`) and pass --out DIR", str(o), "--out")
+    return o
+
+
 @app.command("stats")
 def stats_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
@@ -61,7 +73,7 @@ def record_cmd(
 
     if max_configs is not None and max_configs < 1:
         raise InputError("expected a number >= 1", "--max-configs")
-    s = run_record(_out(robot, out), output, max_configs)
+    s = run_record(_local_out(robot, out, 'record'), output, max_configs)
     typer.echo(f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in {s.seconds:.2f} s -> {s.path}")
 
 
@@ -75,8 +87,8 @@ def plot_cmd(
     hypersurfaces in SI units (if `stats` ran)."""
     from pipeline.viz.figures import run_plot
 
-    files = run_plot(_out(robot, out))
-    typer.echo(f"wrote {len(files)} figure files -> {_out(robot, out) / 'figures'}")
+    files = run_plot(_local_out(robot, out, "plot"))
+    typer.echo(f"wrote {len(files)} figure files -> {_local_out(robot, out, 'plot') / 'figures'}")
 
 
 @app.command("show")
@@ -93,7 +105,7 @@ def show_cmd(
     from pipeline.errors import OutputError
     from pipeline.viz.recording import can_open_viewer
 
-    o = _out(robot, out)
+    o = _local_out(robot, out, "show")
     rrd = o / f"{Path(robot).stem}.rrd"
     if not rrd.is_file():
         found = sorted(o.glob("*.rrd")) if o.is_dir() else []
