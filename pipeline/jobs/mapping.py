@@ -389,7 +389,7 @@ def run_map(
             (out / "manifest.json").unlink(missing_ok=True)
         t0 = time.perf_counter()
         manifest = {
-            "status": "running", "fingerprint": fp, "robot": cfg.robot.name, "config": str(cfg.path),
+            "status": "running", "fingerprint": fp, "robot": cfg.robot.name, "config": str(cfg.path.resolve()),
             "options": options, "grid": {"kind": cfg.grid.kind, "size": size},
             "version": __version__, "git_commit": git_commit(), "packages": _versions(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "out": str(out),
