@@ -27,7 +27,6 @@ def read_run(out: Location) -> dict:
 def read_stats(out: Location):
     """The ``stats/`` dataset of ``out`` and the settings it was computed with, or None if the
     stats stage has not run: ``(polars.DataFrame, StatsConfig)``."""
-
     parts = sorted((out_location(out) / "stats").glob("part-*.parquet"))
     if not parts:
         return None
