@@ -7,21 +7,34 @@ from typing import Optional
 
 import typer
 
-from pipeline.datasets.storage import default_out
+from pipeline.datasets.storage import default_out, out_location
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
 from pipeline.cli.app import app
 
-OUT_HELP = "output directory of the map run (default: outputs/<ROBOT>)"
+OUT_HELP = "output directory (or s3://, gs://, abfs:// URL) of the map run (default: outputs/<ROBOT>)"
 
 
-def _out(robot: str, out: Optional[Path]) -> Path:
-    return out if out else default_out(robot)
+def _out(robot: str, out: Optional[str]):
+    """The output location: ``--out`` (a path or an object-store URL) or ``outputs/<robot>``."""
+    return out_location(out) if out else default_out(robot)
+
+
+def _local_out(robot: str, out: Optional[str], command: str) -> Path:
+    """The output directory of ``record``/``plot``/``show``, which write files next to the run:
+    local only for now (one-line exit 2 for an object-store URL)."""
+    from pipeline.errors import OutputError
+
+    o = _out(robot, out)
+    if not isinstance(o, Path):
+        raise OutputError(f"`{command}` needs a local output directory for now; copy the run first "
+                          f"(e.g. `aws s3 sync {o} DIR`) and pass --out DIR", str(o), "--out")
+    return o
 
 
 @app.command("stats")
 def stats_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML whose stats table to use (default: the map run's config)"),
     scheduler: str = typer.Option("threads", help="Dask scheduler: threads | processes | sync"),
     workers: Optional[int] = typer.Option(None, help="Dask workers (default: CPU count)"),
@@ -45,7 +58,7 @@ def stats_cmd(
 @app.command("record")
 def record_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
     output: Optional[Path] = typer.Option(None, "--output", help="recording file (default: OUT/<robot>.rrd)"),
     max_configs: int = typer.Option(DEFAULT_MAX_CONFIGS, "--max-configs",
                                     help="at most K configurations on the timeline: the worst and best per actuator set, then an even spread"),
@@ -67,7 +80,7 @@ def record_cmd(
 
     if max_configs < 1:
         raise InputError("expected a number >= 1", "--max-configs")
-    s = run_record(_out(robot, out), output, None if all_configs else max_configs)
+    s = run_record(_local_out(robot, out, 'record'), output, None if all_configs else max_configs)
     typer.echo(f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in {s.seconds:.2f} s "
                f"({s.configs / max(s.seconds, 1e-9):,.0f} cfg/s) -> {s.path}")
     typer.echo(f"timeline: {s.sample.describe()}")
@@ -76,7 +89,7 @@ def record_cmd(
 @app.command("plot")
 def plot_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
     config_id: Optional[int] = typer.Option(None, "--config-id", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"),
     actuators: Optional[str] = typer.Option(None, "--actuators", help="actuator set of the arrows with --config-id (default: the first)"),
 ):
@@ -85,7 +98,7 @@ def plot_cmd(
     line style = actuator set), and plane sections of the statistical hypersurfaces in SI units
     (if `stats` ran). With --config-id K: the arm of configuration K (links as cylinders, m) and
     its worst-case arrows, coloured by limiting actuator."""
-    o = _out(robot, out)
+    o = _local_out(robot, out, "plot")
     if config_id is not None:
         from pipeline.errors import InputError
         from pipeline.viz.pose import load_config_view, render_arm
@@ -105,7 +118,7 @@ def plot_cmd(
 @app.command("show")
 def show_cmd(
     robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[Path] = typer.Option(None, "--out", help=OUT_HELP),
+    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
     config_id: Optional[int] = typer.Option(None, "--config-id", help="print this configuration instead: pose, capabilities, worst-case directions"),
 ):
     """Open OUT/<robot>.rrd in the Rerun viewer when a display is available; otherwise print the
@@ -122,7 +135,7 @@ def show_cmd(
     from pipeline.errors import OutputError
     from pipeline.viz.recording import can_open_viewer
 
-    o = _out(robot, out)
+    o = _local_out(robot, out, "show")
     if config_id is not None:
         from pipeline.viz.pose import describe, load_config_view
 
