@@ -45,7 +45,7 @@ force = 3.0
     cfg = load_config("planar3", _cfg(tmp_path, body))
     s = cfg.actuator_set("big")
     assert np.allclose(s.peak_torque, [4.0, 1.0, 0.5]) and s.mass[0] == 0.5
-    assert cfg.levels[0].vel_lin == 0.2 and cfg.levels[0].force == 3.0 and cfg.levels[0].tag == "v0.2_w0_f3_m0"
+    assert cfg.levels[0].vel_lin == 0.2 and cfg.levels[0].force == 3.0 and cfg.levels[0].tag == "v0p2_w0_f3_m0"
 
 
 @pytest.mark.parametrize("body,key", [

@@ -1,47 +1,61 @@
 """The command line: ``python -m pipeline`` / ``dcmap``.
 
-Every user error ends in one line on stderr and exit code 2, before anything is written.
+Every usage mistake and user error ends in one line on stderr (``error: …``, at most one hint
+line) and exit code 2, before anything is written; see :mod:`pipeline.cli.app` for every exit
+code. Shell completion: ``dcmap --install-completion`` (bash, zsh, fish, PowerShell).
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
-from pipeline.cli.app import app
+from pipeline.cli.app import allow_partial_option, app, flag, main, quiet, quiet_option
 from pipeline.cli.app import parse_floats as _parse_floats
-from pipeline.errors import DcmapError, InputError
+from pipeline.errors import InputError
+
+__all__ = ["app", "main"]
+
+ROBOT_HELP = "built-in robot (see `robots`) or a path to a .toml"
+
+
+def robot_arg(help: str = ROBOT_HELP):
+    return typer.Argument(..., metavar="ROBOT", help=help, show_default=False)
 
 
 @app.command("map")
 def map_cmd(
-    robot: str = typer.Argument(..., help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
-    config: Optional[Path] = typer.Option(None, help="run config TOML (default: configs/<ROBOT>.toml)"),
-    out: Optional[Path] = typer.Option(None, help="output directory (default: outputs/<robot>)"),
-    actuators: Optional[List[str]] = typer.Option(None, "--actuators", help="actuator set name(s) to map (default: all in the config)"),
-    scheduler: str = typer.Option("processes", help="processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)"),
-    workers: Optional[int] = typer.Option(None, help="local Dask workers (default: CPU count)"),
-    chunk: Optional[int] = typer.Option(None, help="configurations per task (default: the config's run.chunk)"),
-    velocity: bool = typer.Option(True, help="compute the velocity terms C (Coriolis) per configuration"),
-    columns: str = typer.Option("full", help="full | summary (summary drops the list columns, for very large grids)"),
-    overwrite: bool = typer.Option(False, help="replace an output directory that holds a different run"),
-    quiet: bool = typer.Option(False, help="no progress bar"),
+    robot: str = robot_arg("built-in robot (configs/<ROBOT>.toml, see `robots`) or a path to a .toml"),
+    config: Optional[Path] = typer.Option(None, metavar="PATH", help="run config TOML (default: configs/<ROBOT>.toml)"),
+    out: Optional[Path] = typer.Option(None, metavar="DIR", help="output directory (default: outputs/<robot>)"),
+    actuators: Optional[List[str]] = typer.Option(None, "--actuators", metavar="SET",
+                                                  help="actuator set to map, repeatable (default: all in the config)"),
+    scheduler: str = typer.Option("processes", metavar="SCHED",
+                                  help="processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)"),
+    workers: Optional[int] = typer.Option(None, metavar="N", help="local Dask workers (default: CPU count)"),
+    chunk: Optional[int] = typer.Option(None, metavar="N", help="configurations per task (default: the config's run.chunk)"),
+    no_velocity: bool = flag("do not compute the velocity terms C (Coriolis) per configuration", "--no-velocity"),
+    columns: str = typer.Option("full", metavar="full|summary", help="summary drops the list columns, for very large grids"),
+    overwrite: bool = flag("replace an output directory that holds a different run (removes its derived outputs too)",
+                           "--overwrite"),
+    quiet_: bool = quiet_option(),
 ):
     """Map the DCE over the configuration grid x actuator sets; write Parquet datasets.
 
     Output (outputs/ROBOT/): capability/ (one row per configuration x actuator set), dcc/ (one row
-    per DCC segment), manifest.json. Units: SI, in each Parquet field's metadata.
+    per DCC segment), manifest.json. Units: SI, in each Parquet field's metadata. A re-run resumes;
+    Ctrl-C stops cleanly (exit 130) and the same command resumes.
     """
     from pipeline.jobs.mapping import run_map
 
+    quiet(quiet_)
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
-    s = run_map(robot, str(config) if config else None, out, actuators, scheduler, workers, chunk, velocity,
-                columns == "summary", overwrite, not quiet)
+    s = run_map(robot, str(config) if config else None, out, actuators, scheduler, workers, chunk, not no_velocity,
+                columns == "summary", overwrite, not quiet_)
     if s.outside_limits:
         typer.echo(f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column within_limits = false)", err=True)
     typer.echo(
@@ -53,18 +67,20 @@ def map_cmd(
 
 @app.command("inspect")
 def inspect_cmd(
-    robot: str = typer.Argument(..., help="built-in robot or path to a .toml"),
-    q: str = typer.Option(..., "--q", help="joint angles, comma-separated, rad"),
-    actuators: Optional[str] = typer.Option(None, "--actuators", help="actuator set name from the config (default: the robot's)"),
-    point: Optional[str] = typer.Option(None, "--point", help="performance point 'vd,wd,F,M,v,w' (m/s^2, rad/s^2, N, N*m, m/s, rad/s)"),
-    as_json: bool = typer.Option(False, "--json", help="print JSON (the only format for now)"),
+    robot: str = robot_arg(),
+    q: str = typer.Option(..., "--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad", show_default=False),
+    actuators: Optional[str] = typer.Option(None, "--actuators", metavar="SET", help="actuator set name from the config (default: the robot's)"),
+    point: Optional[str] = typer.Option(None, "--point", metavar="VD,WD,F,M,V,W",
+                                        help="performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s)"),
+    as_json: bool = flag("print JSON (the only format for now)", "--json"),
+    quiet_: bool = quiet_option(),
 ):
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...)."""
     import numpy as np
 
+    from pipeline.datasets.inspect_json import inspect_dict
     from pipeline.dce.capability import evaluate
     from pipeline.model.config import load_config, parse_point_text
-    from pipeline.datasets.inspect_json import inspect_dict
     from pipeline.model.robot import load_robot
 
     rob = load_robot(robot)
@@ -79,47 +95,68 @@ def inspect_cmd(
 
 @app.command("query")
 def query_cmd(
-    sql: str = typer.Argument(..., help="SQL over the tables 'capability' and 'dcc' (Polars SQL)"),
-    out: str = typer.Option("puma560", "--out", help="robot name (outputs/ROBOT) or a path to an output directory"),
-    fmt: str = typer.Option("table", "--format", help="table | csv | json | parquet"),
-    output: Optional[Path] = typer.Option(None, "--output", help="file for --format parquet (default: stdout for text formats)"),
+    args: List[str] = typer.Argument(..., metavar="TARGET SQL", show_default=False,
+                                     help="TARGET: a robot name (outputs/ROBOT), an output directory or a URL; "
+                                          "SQL: a SELECT over the tables capability, dcc and stats (Polars SQL)"),
+    out: Optional[str] = typer.Option(None, "--out", metavar="TARGET", help="the older form: query SQL --out TARGET"),
+    fmt: str = typer.Option("table", "--format", metavar="FORMAT", help="table | csv | json | parquet"),
+    output: Optional[Path] = typer.Option(None, "--output", metavar="FILE", help="file for --format parquet"),
+    allow_partial: bool = allow_partial_option(),
+    quiet_: bool = quiet_option(),
 ):
-    """Run SQL over the datasets with Polars (lazy scans: large datasets are not loaded whole)."""
+    """Run SQL over the datasets with Polars (lazy scans: large datasets are not loaded whole).
+
+    Example: query puma560 "SELECT actuator_set, AVG(alpha_pct) FROM capability GROUP BY actuator_set"
+    """
     from pipeline.datasets.query import run_query
 
-    typer.echo(run_query(sql, out, fmt, output), nl=False)
+    hint = 'give the target first: query ROBOT "SELECT ..." (ROBOT, an output directory or a URL)'
+    if out is not None:
+        if len(args) != 1:
+            raise InputError(f"with --out, give only the SQL; {hint}", "query")
+        target, sql = out, args[0]
+    elif len(args) == 2:
+        target, sql = args
+    elif len(args) == 1:
+        words = args[0].split(None, 1)
+        looks_sql = bool(words) and words[0].upper().lstrip("(") in ("SELECT", "WITH", "")
+        raise InputError(f"{'no target' if looks_sql or ' ' in args[0] else 'no SQL'}; {hint}", "query")
+    else:
+        raise InputError(f"expected TARGET and SQL, got {len(args)} arguments; {hint}", "query")
+    typer.echo(run_query(sql, target, fmt, output, allow_partial=allow_partial), nl=False)
 
 
 @app.command("schema")
-def schema_cmd(robot: str = typer.Argument("puma560")):
+def schema_cmd(robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()):
     """Print the datasets' columns with types and units as Markdown tables (for the README)."""
     from pipeline.datasets.query import schema_markdown
 
     typer.echo(schema_markdown(robot))
 
 
+@app.command("robots")
+def robots_cmd(quiet_: bool = quiet_option()):
+    """List the built-in robots, one line each: name, joints, task, grid size, actuator sets."""
+    from pipeline.cli.starter import robots_lines
+
+    for line in robots_lines():
+        typer.echo(line)
+
+
+@app.command("init")
+def init_cmd(
+    robot: str = robot_arg("built-in robot to start from (see `robots`)"),
+    to: Path = typer.Option(..., "--to", metavar="FILE", help="the config file to write (.toml)", show_default=False),
+    force: bool = flag("replace FILE if it exists", "--force"),
+    quiet_: bool = quiet_option(),
+):
+    """Write an annotated run config to start from: the robot's spec, a random-grid example,
+    actuator sets, levels and points. Map it with `map FILE`."""
+    from pipeline.cli.starter import write_starter
+
+    path = write_starter(robot, to, force)
+    typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
+
+
 # The other command groups register on the same app, after the core commands (help order).
 from pipeline.cli import reliability, selection, visual  # noqa: E402,F401
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the app, turning domain errors into one line and exit code 2."""
-    try:
-        app(args=argv, standalone_mode=False)
-    except InputError as exc:
-        typer.echo(f"error: {exc.one_line()}", err=True)
-        sys.exit(2)
-    except DcmapError as exc:
-        typer.echo(f"error: {' '.join(str(exc).split())}", err=True)
-        sys.exit(1)
-    except SystemExit:
-        raise
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.exceptions.UsageError):
-            typer.echo(f"error: {' '.join(exc.format_message().split())}", err=True)
-            sys.exit(2)
-        if isinstance(exc, click.exceptions.Abort):
-            sys.exit(130)
-        raise

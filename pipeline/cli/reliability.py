@@ -8,13 +8,14 @@ from typing import Optional
 
 import typer
 
-from pipeline.cli.app import app
+from pipeline.cli.app import app, quiet_option
 
 
 @app.command("verify")
 def verify_cmd(
-    robot: str = typer.Argument(..., help="built-in robot or a path to a .toml (the config is read from the manifest)"),
-    out: Optional[Path] = typer.Option(None, help="output directory (default: outputs/<robot>)"),
+    robot: str = typer.Argument(..., metavar="ROBOT", help="built-in robot or a path to a .toml (the config is read from the manifest)"),
+    out: Optional[Path] = typer.Option(None, metavar="DIR", help="output directory (default: outputs/<robot>)"),
+    quiet_: bool = quiet_option(),
 ):
     """Check a finished output directory: parts readable, schema and units as documented, row
     counts as in the manifest, no duplicate keys, status complete. Exit 0 (ok) or 1 (problems)."""
@@ -27,4 +28,4 @@ def verify_cmd(
             typer.echo(f"  - {' '.join(p.split())}", err=True)
         sys.exit(1)
     typer.echo(f"ok: {info['out']}: {info['robot']}, {info['parts']} parts x 2 datasets, {info['rows']} capability rows, "
-               f"schema and units as documented, no duplicate keys, status complete")
+               f"schema and units as documented, no duplicate keys, status complete, derived outputs current")

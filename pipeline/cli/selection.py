@@ -17,17 +17,18 @@ from typing import Optional
 
 import typer
 
-from pipeline.errors import InputError, SelectionError
+from pipeline.errors import CatalogError, InputError, SelectionError
 from pipeline.datasets.storage import OUTPUTS
-from pipeline.cli.app import app, parse_floats
+from pipeline.cli.app import app, parse_floats, quiet, quiet_option
+from pipeline.datasets import derived
 
 
 @app.command("select")
 def select_cmd(
-    robot: str = typer.Argument(..., help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
+    robot: str = typer.Argument(..., metavar="ROBOT", help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
     method: str = typer.Option("heuristic", "--method", help="heuristic (seed 001 §3.1, discrete) | optimize (§3.2, interpolated, local optimum)"),
     catalog: Optional[Path] = typer.Option(None, "--catalog", help="actuator catalogue CSV (default: the robot's catalogue)"),
-    points: Optional[str] = typer.Option(None, "--points", help="'vd,wd,F,M,v,w;...' (m/s^2, rad/s^2, N, N*m, m/s, rad/s); default: [[points]] of the config"),
+    points: Optional[str] = typer.Option(None, "--points", help="'vd,wd,F,M,v,w;...' (m/s^2, rad/s^2, N, N*m, m/s, rad/s); default: the [[points]] of the config"),
     q: Optional[str] = typer.Option(None, "--q", help="joint angles 'q1,...,qn' in rad (default: selection.q of the config)"),
     workspace: bool = typer.Option(False, "--workspace", help="require the points over the config's grid (seed 001 §3.4) instead of one configuration"),
     mode: Optional[str] = typer.Option(None, "--mode", help="workspace mode: average (eq. 18, weights from the config's selection table) | all (every configuration); default: selection.mode of the config"),
@@ -35,6 +36,7 @@ def select_cmd(
     config: Optional[Path] = typer.Option(None, "--config", help="run config TOML (default: configs/<ROBOT>.toml)"),
     scheduler: str = typer.Option("processes", help="workspace mode: where configurations are evaluated: processes | threads | sync | tcp://HOST:PORT (as for map)"),
     workers: Optional[int] = typer.Option(None, help="local Dask workers for --workspace (default: CPU count)"),
+    quiet_: bool = quiet_option(),
 ):
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
@@ -43,6 +45,7 @@ def select_cmd(
     from pipeline.model.config import load_config
     from pipeline.selection import Problem, comparison_markdown, heuristic, optimize, parse_points_text, parse_selection_table
 
+    quiet(quiet_)
     stack = contextlib.ExitStack()
     if method not in ("heuristic", "optimize"):
         raise InputError(f"expected heuristic or optimize, got {method!r}", "--method")
@@ -58,12 +61,19 @@ def select_cmd(
         raise InputError("no performance points: give --points or [[points]] in the config", "--points")
     if catalog is not None:
         cat = load_catalog(catalog)
+    elif method == "optimize" and settings.optimize_catalog is not None:
+        cat = load_catalog(settings.optimize_catalog)
     elif rob.catalog is not None:
         cat = rob.catalog
     else:
         raise InputError("no catalogue: give --catalog (the robot spec names none)", "--catalog")
     if method == "optimize":
-        cat.check_monotonic()
+        try:
+            cat.check_monotonic()
+        except CatalogError as exc:
+            raise CatalogError(f"{exc.message}; --method optimize needs a monotonic catalogue: pass --catalog FILE or set "
+                               f"[selection] optimize_catalog in {cfg.path} (e.g. catalogs/seed001_table2_new_monotone.csv)",
+                               exc.source, exc.key) from None
     if workspace:
         if q is not None:
             raise InputError("--q and --workspace exclude each other (the workspace is the config's grid)", "--q")
@@ -104,6 +114,10 @@ def select_cmd(
         doc.update(robot=rob.name, configurations=problem.q.tolist(), where=where,
                    weights=problem.weights.tolist(), original=[a.name for a in rob.actuators.actuators],
                    heuristic=heur.to_dict() if method == "optimize" else None)
+        doc["provenance"] = derived.provenance(
+            {"fingerprint": cfg.fingerprint()},
+            {"method": method, "mode": problem.mode, "catalog": str(cat.path), "points": [p.values.tolist() for p in pts],
+             "q": problem.q.tolist() if problem.mode == "single" else None, "selection": cfg.raw.get("selection")}, "select")
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(doc, indent=2))
         os.replace(tmp, path)

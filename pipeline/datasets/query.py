@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 from pathlib import Path
 
 import polars as pl
@@ -13,27 +14,80 @@ from pipeline.datasets.storage import DATASETS, default_out
 FORMATS = ("table", "csv", "json", "parquet")
 
 
-def resolve_out(out: str) -> Path:
-    """A robot name (``outputs/<name>``) or a path to an output directory."""
+TABLES = (*DATASETS, "stats")
+
+#: A column name that Polars SQL and DuckDB accept without quotes.
+PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def resolve_out(out: str) -> Path | str:
+    """A robot name (``outputs/<name>``), a path to an output directory, or a URL (``s3://…``,
+    returned as is)."""
+    if "://" in out:
+        return out.rstrip("/")
     p = Path(out)
     if not p.is_dir():
         p = default_out(out)
     if not (p / "capability").is_dir():
-        raise QueryError("no datasets here; run `python -m pipeline map ROBOT` first", str(p), "--out")
+        raise QueryError("no datasets here; run `python -m pipeline map ROBOT` first (or give an output directory)", str(p))
     return p
 
 
-def scan(out: Path) -> dict[str, pl.LazyFrame]:
+def _check_complete(out: Path | str, allow_partial: bool) -> None:
+    """Refuse an incomplete map (exit 2, how complete it is) unless ``allow_partial``."""
+    import sys
+
+    from pipeline.datasets.derived import require_complete
+
+    if isinstance(out, str):  # a URL: the manifest is read through pyarrow's file systems
+        import json
+
+        import pyarrow.fs as pafs
+
+        try:
+            fs, root = pafs.FileSystem.from_uri(out)
+            with fs.open_input_stream(f"{root}/manifest.json") as fh:
+                man = json.loads(fh.read())
+        except Exception as exc:
+            raise QueryError(f"cannot read manifest.json ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})", out) from None
+        if man.get("status") != "complete" and not allow_partial:
+            raise QueryError(f"the map run is {man.get('status')!r}, not complete; run the same `map` command again to finish it, "
+                             "or pass --allow-partial", out, "manifest.json")
+        return
+    _, warning = require_complete(out, allow_partial)
+    if warning:
+        print(warning, file=sys.stderr)
+
+
+def scan(out: Path | str) -> dict[str, pl.LazyFrame]:
+    """Lazy frames of the tables ``capability``, ``dcc`` and (when computed) ``stats``."""
     frames = {}
-    for ds in DATASETS:
+    for ds in TABLES:
+        if isinstance(out, str):
+            frames[ds] = pl.scan_parquet(f"{out}/{ds}/part-*.parquet")
+            continue
         files = sorted((out / ds).glob("part-*.parquet"))
         if files:
             frames[ds] = pl.scan_parquet([str(f) for f in files])
     return frames
 
 
-def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None) -> str:
-    """Run ``sql`` against the tables ``capability`` and ``dcc`` and render it as ``fmt``."""
+def older_schema(frames: dict[str, pl.LazyFrame]) -> list[str]:
+    """Column names that need quoting: written by an older schema (level tags with '.')."""
+    bad = []
+    for lf in frames.values():
+        try:
+            names = lf.collect_schema().names()
+        except Exception:
+            continue
+        bad += [n for n in names if not PLAIN_NAME.fullmatch(n)]
+    return bad
+
+
+def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None, allow_partial: bool = False) -> str:
+    """Run ``sql`` against the tables ``capability``, ``dcc`` and ``stats`` of the output
+    ``out`` (robot name, directory or URL) and render it as ``fmt``. An incomplete map is
+    refused unless ``allow_partial``."""
     if fmt not in FORMATS:
         raise QueryError(f"expected one of {', '.join(FORMATS)}, got {fmt!r}", "--format")
     if fmt == "parquet" and output is None:
@@ -41,12 +95,19 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
     words = sql.split(None, 1)
     if not words or words[0].upper() not in ("SELECT", "WITH", "(SELECT", "("):
         raise QueryError("only SELECT (or WITH ... SELECT) queries are supported: the datasets are read-only", "query")
-    frames = scan(resolve_out(out))
+    where = resolve_out(out)
+    _check_complete(where, allow_partial)
+    frames = scan(where)
     try:
         ctx = pl.SQLContext(frames=frames, eager=False)
         df = ctx.execute(sql).collect()
     except Exception as exc:  # polars raises SQLInterfaceError, ColumnNotFoundError, ComputeError...
         msg = " ".join(str(exc).split())
+        old = older_schema(frames)
+        if old:
+            raise QueryError(f"this output was written by an older schema (columns such as {old[0]!r} need quoting); "
+                             f"rebuild it with `python -m pipeline map ROBOT --out {where} --overwrite` "
+                             f"({type(exc).__name__}: {msg[:150]})", str(where)) from None
         raise QueryError(f"{type(exc).__name__}: {msg[:300]}", "query") from None
     if fmt == "parquet":
         try:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -11,14 +10,17 @@ from pipeline.errors import OutputError
 from pipeline.hypersurface.settings import StatsConfig
 
 
-def read_run(out: Path) -> dict:
-    """The manifest of a complete map run in ``out``, else OutputError."""
-    m = out / "manifest.json"
-    if not m.is_file():
-        raise OutputError("no map output here (manifest.json missing); run `python -m pipeline map ROBOT --out DIR` first", str(out))
-    man = json.loads(m.read_text())
-    if man.get("status") != "complete":
-        raise OutputError(f"the map run is {man.get('status')!r}, not complete; finish `pipeline map` first", str(out), "manifest.json")
+def read_run(out: Path, allow_partial: bool = False) -> dict:
+    """The manifest of a complete map run in ``out``, else OutputError; an incomplete run only
+    with ``allow_partial`` (the warning is printed on stderr, see
+    :func:`pipeline.datasets.derived.require_complete`)."""
+    import sys
+
+    from pipeline.datasets.derived import require_complete
+
+    man, warning = require_complete(Path(out), allow_partial)
+    if warning:
+        print(warning, file=sys.stderr)
     if not sorted((out / "capability").glob("part-*.parquet")):
         raise OutputError("no capability parts", str(out / "capability"))
     return man

@@ -91,7 +91,7 @@ def dcc_columns() -> list[Column]:
     cols = [
         Column("config_id", I64, "-", "row of the configuration grid"),
         Column("actuator_set", STR, "-", "actuator set name"),
-        Column("level", STR, "-", "'rest' or the level tag v<m/s>_w<rad/s>_f<N>_m<N*m>"),
+        Column("level", STR, "-", "'rest' or the level tag v<m/s>_w<rad/s>_f<N>_m<N*m> (e.g. v0p1_w0_f0_m0: '.' written 'p')"),
         Column("segment", I32, "-", "segment index along the curve, from the |w'| axis (0) to the |v'| axis"),
         Column("acc_lin_0", F64, "m/s^2", "segment start, |v'|"),
         Column("acc_ang_0", F64, "rad/s^2", "segment start, |w'|"),

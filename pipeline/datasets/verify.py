@@ -12,7 +12,10 @@ Checks, from ``manifest.json`` and the config it names:
 - capability row counts per part and in total match the plan and ``manifest["rows"]``; no
   duplicate ``(config_id, actuator_set)`` key; config ids of a part are its chunk's ids;
 - no NaN in a float column of ``capability`` (not-applicable values are null, never NaN);
-- dcc rows refer to config ids of their own chunk.
+- dcc rows refer to config ids of their own chunk;
+- every derived output (``stats/``, ``figures/``, ``*.rrd``, ``selection/``) carries the map's
+  fingerprint, and ``stats/`` the hash of the config's ``[stats]`` settings
+  (:mod:`pipeline.datasets.derived`).
 
 :func:`verify` returns the list of problems (empty: the directory is good).
 """
@@ -51,6 +54,21 @@ def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
         elif wu != gu:
             out.append(f"{where}: column {n} has unit {gu!r}, documented {wu!r}")
     return out
+
+
+def _derived_problems(out: Path, man: dict, cfg) -> list[str]:
+    """Stale or unstamped derived outputs (stats, figures, recordings, selection reports)."""
+    import json
+
+    from pipeline.datasets.derived import problems, settings_hash
+    from pipeline.hypersurface.settings import parse_stats_table
+
+    try:
+        scfg = parse_stats_table(cfg.raw.get("stats"), str(cfg.path), cfg.robot.n_angular > 0)
+        want = settings_hash(json.loads(scfg.to_json()))
+    except DcmapError:
+        want = None
+    return problems(out, man, want)
 
 
 def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
@@ -182,4 +200,5 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         problems += msgs[:MAX_LISTED]
         if len(msgs) > MAX_LISTED:
             problems.append(f"... and {len(msgs) - MAX_LISTED} more like the above")
+    problems += _derived_problems(out, man, cfg)
     return problems, {"rows": total, "parts": len(tasks), "out": str(out), "robot": cfg.robot.name}

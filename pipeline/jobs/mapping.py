@@ -38,7 +38,9 @@ from pipeline.datasets.storage import (
     write_atomic,
     write_json_atomic,
 )
+from pipeline.datasets import derived
 from pipeline.datasets.plan import Task, plan
+from pipeline.jobs import interrupt, resume
 from pipeline.datasets.tables import capability_table, dcc_table
 
 SCHEDULERS = ("processes", "threads", "sync")
@@ -130,31 +132,21 @@ def _versions() -> dict[str, str]:
 
 
 class Progress:
-    """A progress line on stderr: tasks, configurations, rate, ETA."""
+    """The map's progress bar (:mod:`pipeline.jobs.progress`): counts configurations (a task of
+    one actuator set adds its rows / the number of sets) and parts."""
 
-    def __init__(self, total_rows: int, total_tasks: int, enabled: bool = True):
-        self.total_rows, self.total_tasks, self.enabled = total_rows, total_tasks, enabled
-        self.rows = self.tasks = 0
-        self.t0 = self.last = time.perf_counter()
-        self.tty = sys.stderr.isatty()
+    def __init__(self, total_configs: int, n_sets: int, enabled: bool = True):
+        from pipeline.jobs import progress
+
+        self.n_sets, self.tasks = max(1, n_sets), 0
+        self.bar = progress.Bar(total_configs, "cfg", "map", on=enabled and progress.enabled())
 
     def update(self, rows: int) -> None:
-        self.rows += rows
         self.tasks += 1
-        now = time.perf_counter()
-        if not self.enabled or (not self.tty and now - self.last < 2.0 and self.tasks < self.total_tasks):
-            return
-        self.last = now
-        el = now - self.t0
-        rate = self.rows / el if el > 0 else 0.0
-        eta = (self.total_rows - self.rows) / rate if rate > 0 else float("nan")
-        frac = self.rows / self.total_rows if self.total_rows else 1.0
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        line = f"[{bar}] {self.tasks}/{self.total_tasks} tasks {self.rows}/{self.total_rows} cfg {rate:,.0f} cfg/s ETA {eta:,.1f} s"
-        sys.stderr.write(("\r" + line) if self.tty else (line + "\n"))
-        if self.tty and self.tasks >= self.total_tasks:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        self.bar.update(rows / self.n_sets)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 def check_scheduler(scheduler: str) -> None:
@@ -182,8 +174,11 @@ def dask_client(scheduler: str, workers: int):
     # Dask's nanny makes glibc return freed memory to the OS at 64 KiB; the DCE's per-block
     # temporaries are larger, so every block paid its page faults again (~25 % of a task).
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM}):
-        return Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
-                      processes=processes, dashboard_address=":0", silence_logs=40)
+        client = Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
+                        processes=processes, dashboard_address=":0", silence_logs=40)
+    if processes:
+        interrupt.silence_workers(client)
+    return client
 
 
 def run_map(
@@ -222,13 +217,14 @@ def run_map(
     if out.exists() and not out.is_dir():
         raise OutputError("exists and is not a directory", str(out), "--out")
     old = read_manifest(out) if out.exists() else None
-    _refuse_mix(old, fp, options, overwrite, out)
+    inputs = resume.inputs(cfg)
+    _refuse_mix(old, fp, inputs, options, overwrite, out)
     check_writable(out)
     summary = Summary(configurations=cfg.grid.size)
     with run_lock(out):
         # Re-read under the lock: another run may have finished (or started) since the check above.
         old = read_manifest(out)
-        _refuse_mix(old, fp, options, overwrite, out)
+        _refuse_mix(old, fp, inputs, options, overwrite, out)
         if old is None and not overwrite and any(next((out / ds).glob("part-*.parquet"), None) is not None for ds in DATASETS):
             raise OutputError("holds part files but no manifest.json; refusing to mix with an unknown run. "
                               "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
@@ -237,26 +233,33 @@ def run_map(
             for ds in DATASETS:
                 shutil.rmtree(out / ds, ignore_errors=True)
             (out / "manifest.json").unlink(missing_ok=True)
+        if overwrite:
+            derived.remove_derived(out)  # stats/, figures/, *.rrd, selection/ of the replaced run
         t0 = time.perf_counter()
         manifest = {
             "status": "running", "fingerprint": fp, "robot": cfg.robot.name, "config": str(cfg.path),
-            "options": options, "grid": {"kind": cfg.grid.kind, "size": cfg.grid.size},
+            "options": options, "inputs": inputs, "grid": {"kind": cfg.grid.kind, "size": cfg.grid.size},
             "version": __version__, "git_commit": git_commit(), "packages": _versions(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         }
-        write_json_atomic(manifest, out / "manifest.json")
         tasks = plan(cfg, sets, chunk)
+        manifest["parts"] = len(tasks)
+        write_json_atomic(manifest, out / "manifest.json")
         todo = [t for t in tasks if not task_complete(out, t, fp)]
         summary.tasks, summary.skipped = len(tasks), len(tasks) - len(todo)
-        bar = Progress(sum(t.stop - t.start for t in todo), len(todo), progress)
+        bar = Progress(sum(t.stop - t.start for t in todo) / len(sets), len(sets), progress)
         args = (robot, config, str(out))
         counts = []
-        if scheduler == "sync" or not todo:
-            for t in todo:
-                counts.append(run_task(*args, t, velocity, summary_columns))
-                bar.update(counts[-1]["rows"])
-        else:
-            counts = _run_dask(scheduler, workers, args, todo, velocity, summary_columns, bar)
+        with interrupt.on_interrupt(out, manifest, len(tasks), lambda: summary.skipped + bar.tasks, write_json_atomic, clean_temp_files):
+            try:
+                if scheduler == "sync" or not todo:
+                    for t in todo:
+                        counts.append(run_task(*args, t, velocity, summary_columns))
+                        bar.update(counts[-1]["rows"])
+                else:
+                    counts = _run_dask(scheduler, workers, args, todo, velocity, summary_columns, bar)
+            finally:
+                bar.close()
         summary.seconds = time.perf_counter() - t0
         for c in counts:
             summary.rows += c["rows"]
@@ -272,10 +275,12 @@ def run_map(
     return summary
 
 
-def _refuse_mix(old: dict | None, fp: str, options: dict, overwrite: bool, out: Path) -> None:
-    if old is not None and (old.get("fingerprint") != fp or old.get("options") != options) and not overwrite:
-        raise OutputError("holds a run of a different config, code version or options; refusing to mix. "
-                          "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
+def _refuse_mix(old: dict | None, fp: str, inputs: dict, options: dict, overwrite: bool, out: Path) -> None:
+    if old is None or overwrite or (old.get("fingerprint") == fp and old.get("options") == options):
+        return
+    diff = resume.differences(old, fp, inputs, options)
+    raise OutputError(f"holds another run; differs: {'; '.join(diff)}. Refusing to mix: "
+                      "use another --out, or --overwrite to replace it", str(out), "manifest.json")
 
 
 def task_complete(out: Path, t: Task, fingerprint: str | None = None) -> bool:

@@ -6,6 +6,7 @@ the capability parts, runs one task per part and writes ``stats/part-<set>.parqu
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,9 @@ from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
 from pipeline.model.robot import read_toml
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema
+from pipeline.datasets.derived import settings_hash
 from pipeline.datasets.runs import read_run
+from pipeline.jobs import progress
 from pipeline.datasets.storage import write_atomic
 from pipeline.hypersurface.moments import finalize, merge_dicts, partial_from, quantile_name
 from pipeline.hypersurface.rays import lattice_level, ray_distances, ray_points
@@ -150,15 +153,18 @@ def stats_columns(scfg: StatsConfig) -> list[Column]:
     return cols
 
 
-def run_stats(out: str | Path, config: str | None = None, scheduler: str = "threads", workers: int | None = None) -> StatsSummary:
-    """Compute ``out/stats/part-<set>.parquet`` from the capability parts of a map run in ``out``."""
+def run_stats(out: str | Path, config: str | None = None, scheduler: str = "threads", workers: int | None = None,
+              allow_partial: bool = False) -> StatsSummary:
+    """Compute ``out/stats/part-<set>.parquet`` from the capability parts of a map run in ``out``
+    (an incomplete map only with ``allow_partial``). The parts record the map's fingerprint and
+    the hash of the ``[stats]`` settings (:mod:`pipeline.datasets.derived`)."""
     import time
 
     import dask
 
     t0 = time.perf_counter()
     out = Path(out)
-    man = read_run(out)
+    man = read_run(out, allow_partial)
     scfg, cfg_path = load_stats_config(man, config)
     if scheduler not in ("threads", "processes", "sync"):
         raise ConfigError(f"expected threads, processes or sync, got {scheduler!r}", "--scheduler")
@@ -171,13 +177,14 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
     kw = {"scheduler": scheduler}
     if workers and scheduler != "sync":
         kw["num_workers"] = workers
-    total = dask.compute(tree_reduce(tasks, merge_dicts), **kw)[0]
+    with progress.bar(len(tasks), "parts", "stats") as pbar:
+        total = _compute(tree_reduce(tasks, merge_dicts), kw, pbar)
     dirs, _, _ = ray_points(scfg)
     R = len(dirs)
     cols = stats_columns(scfg)
     meta = {"dcmap.version": __version__, "dcmap.robot": man["robot"], "dcmap.dataset": "stats",
             "dcmap.fingerprint": str(man.get("fingerprint")), "dcmap.units": "SI; per-column unit in field metadata 'unit'",
-            "dcmap.stats": scfg.to_json(), "dcmap.stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
+            "dcmap.stats": scfg.to_json(), "dcmap.settings_hash": settings_hash(json.loads(scfg.to_json())), "dcmap.stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
             "dcmap.stats.quantile_method": f"per-ray log-histogram, {HIST_BINS} bins on [1e{HIST_LO:+.0f}, 1e{HIST_HI:+.0f}]"}
     schema = arrow_schema(cols, meta)
     (out / "stats").mkdir(parents=True, exist_ok=True)
@@ -199,6 +206,20 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
         write_atomic(pa.table(data, schema=schema), out / "stats" / f"part-{name}.parquet")
     return StatsSummary(out / "stats", R * len(total), sorted(total), R, len(parts),
                         {k: v.excluded for k, v in total.items()}, time.perf_counter() - t0)
+
+
+def _compute(graph, kw: dict, pbar):
+    """``dask.compute(graph)``, advancing ``pbar`` by one per finished per-part task."""
+    import dask
+    from dask.callbacks import Callback
+
+    def done(key, result, dsk, state, worker_id):
+        name = key[0] if isinstance(key, tuple) else key
+        if str(name).startswith("part_partial"):
+            pbar.update(1)
+
+    with Callback(posttask=done):
+        return dask.compute(graph, **kw)[0]
 
 
 def stats_markdown(scfg: StatsConfig | None = None) -> str:

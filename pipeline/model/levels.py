@@ -46,4 +46,14 @@ class Level:
 
     @property
     def tag(self) -> str:
-        return f"v{self.vel_lin:g}_w{self.vel_ang:g}_f{self.force:g}_m{self.moment:g}"
+        """``v<‖v‖>_w<‖ω‖>_f<‖𝓕‖>_m<‖𝓜‖>`` (m/s, rad/s, N, N·m), each number as :func:`tag_number`:
+        ``vel_lin = 0.1`` → ``v0p1_w0_f0_m0``. Column names and ``dcc.level`` values built from it
+        need no quoting in SQL."""
+        return f"v{tag_number(self.vel_lin)}_w{tag_number(self.vel_ang)}_f{tag_number(self.force)}_m{tag_number(self.moment)}"
+
+
+def tag_number(x: float) -> str:
+    """A number as it appears in a level tag: Python's ``{:g}`` with ``.`` → ``p``, ``e-`` → ``em``
+    and ``e+`` → ``e``: 0.1 → ``0p1``, 2 → ``2``, 2.5 → ``2p5``, 1e-05 → ``1em05``, 1e+06 → ``1e06``.
+    Only letters and digits: a column name built from it is a plain SQL identifier."""
+    return f"{x:g}".replace(".", "p").replace("e-", "em").replace("e+", "e")

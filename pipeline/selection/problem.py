@@ -5,6 +5,7 @@ points, aggregation mode) and the batched evaluation of its points for one actua
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -86,6 +87,7 @@ class SelectionSettings:
     description: str = ""
     mode: str = "average"
     weights: np.ndarray | None = None
+    optimize_catalog: Path | None = None  # the optimiser's catalogue (must be monotonic)
 
 
 def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSettings:
@@ -97,14 +99,17 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
         description = "why this q"
         mode = "average"               # workspace mode: "average" (eq. 18) or "all"
         weights = [...]                # optional, one per grid configuration (eq. 18), >= 0
+        optimize_catalog = "x.csv"     # optional: the catalogue of --method optimize (monotonic),
+                                       # relative to the config file; default: the robot's
     """
     if t is None:
         return SelectionSettings()
     if not isinstance(t, dict):
         raise ConfigError("expected a table [selection]", src, "selection")
-    extra = set(t) - {"q", "unit", "description", "mode", "weights"}
+    extra = set(t) - {"q", "unit", "description", "mode", "weights", "optimize_catalog"}
     if extra:
-        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights", src, "selection")
+        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights, optimize_catalog",
+                          src, "selection")
     unit = t.get("unit", "rad")
     if unit not in ("rad", "deg"):
         raise ConfigError(f"expected 'rad' or 'deg', got {unit!r}", src, "selection.unit")
@@ -124,7 +129,12 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
         w = _numbers(t["weights"], grid_size, src, "selection.weights")
         if np.any(w < 0) or not w.sum() > 0:
             raise ConfigError("weights must be >= 0 with a positive sum", src, "selection.weights")
-    return SelectionSettings(q, desc, mode, w)
+    cat = t.get("optimize_catalog")
+    if cat is not None:
+        if not isinstance(cat, str) or not cat:
+            raise ConfigError("expected a path to a catalogue CSV", src, "selection.optimize_catalog")
+        cat = Path(cat) if Path(cat).is_absolute() else Path(src).parent / cat
+    return SelectionSettings(q, desc, mode, w, cat)
 
 
 def _numbers(v, n: int, src: str, key: str) -> np.ndarray:

@@ -119,14 +119,20 @@ def plot_hypersurface_section(ss, section: tuple[str, ...], reference: dict, a: 
     return out
 
 
-def run_plot(out: str | Path) -> list[Path]:
-    """Write the figures of the map run (and its stats, when present) in ``out``."""
+def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
+    """Write the figures of the map run (and its stats, when present) in ``out``. Refuses an
+    incomplete map (unless ``allow_partial``) and stale stats; records its provenance in
+    ``figures/provenance.json`` (:mod:`pipeline.datasets.derived`)."""
     import itertools
 
     import polars as pl
 
+    from pipeline.datasets import derived
+    from pipeline.jobs import progress
+
     out = Path(out)
-    read_run(out)
+    man = read_run(out, allow_partial)
+    derived.require_fresh(out, man, [out / "stats"])
     figdir = out / "figures"
     try:
         figdir.mkdir(parents=True, exist_ok=True)
@@ -150,8 +156,14 @@ def run_plot(out: str | Path) -> list[Path]:
         return {c: d[c].to_list() for c in ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")}
 
     written: list[Path] = []
+    stats = read_stats(out)
+    nfig = sum(len(v) for v in chosen.values()) + (3 if sets and sets[0] in chosen else 0)
+    if stats is not None:
+        nfig += stats[0]["actuator_set"].n_unique() * len(list(itertools.combinations(stats[1].section, 2)))
+    pbar = progress.bar(nfig, "figures", "plot")
     for s, picks in chosen.items():
         for which, i in picks:
+            pbar.update(1)
             row = cap.filter((pl.col("actuator_set") == s) & (pl.col("config_id") == i)).row(0, named=True)
             others = {o: segs(o, i) for o in sets if o != s}
             written += plot_dcc(segs(s, i), row, s, others, figdir / f"dcc_{s}_{which}",
@@ -159,6 +171,7 @@ def run_plot(out: str | Path) -> list[Path]:
     if sets and sets[0] in chosen:
         plt = _plt()
         for which, i in chosen[sets[0]]:
+            pbar.update(1)
             fig, ax = plt.subplots(figsize=(5.5, 4.5))
             for k, s in enumerate(sets):
                 _dcc_axes(ax, segs(s, i), k == 0, color=None if k == 0 else f"C{7 + k % 3}", style="-" if k == 0 else "--", name=s)
@@ -171,7 +184,6 @@ def run_plot(out: str | Path) -> list[Path]:
             ax.grid(alpha=0.3)
             written += _save(fig, figdir / f"dcc_{which}")
             plt.close(fig)
-    stats = read_stats(out)
     if stats is not None:
         st, scfg = stats
         section, reference = scfg.section, scfg.reference
@@ -180,7 +192,11 @@ def run_plot(out: str | Path) -> list[Path]:
         for s in sorted(st["actuator_set"].unique().to_list()):
             ss = st.filter(pl.col("actuator_set") == s)
             for a, b in itertools.combinations(section, 2):
+                pbar.update(1)
                 written += plot_hypersurface_section(ss, section, reference, a, b, s, figdir / f"hypersurface_{s}_{a}_{b}", band)
+    pbar.close()
+    derived.write_provenance(figdir, derived.provenance(
+        man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"))
     keep = set(written)
     for old in [*figdir.glob("dcc_*"), *figdir.glob("hypersurface_*")]:  # figures of an earlier run or section
         if old.suffix in (".png", ".svg") and old not in keep:

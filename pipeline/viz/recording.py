@@ -152,8 +152,14 @@ def blueprint(sets: list[str]):
     )
 
 
-def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = None) -> RecordSummary:
-    """Write the recording of the map run (and its stats, if computed) in ``out``."""
+def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = None,
+               allow_partial: bool = False) -> RecordSummary:
+    """Write the recording of the map run (and its stats, if computed) in ``out``. Refuses an
+    incomplete map (unless ``allow_partial``) and stale stats; records its provenance
+    (:mod:`pipeline.datasets.derived`)."""
+    from pipeline.datasets import derived
+    from pipeline.jobs import progress
+
     import time
 
     import polars as pl
@@ -161,7 +167,8 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
 
     t0 = time.perf_counter()
     out = Path(out)
-    man = read_run(out)
+    man = read_run(out, allow_partial)
+    derived.require_fresh(out, man, [out / "stats"])
     cfg = load_config(man["robot"], man["config"])
     robot = cfg.robot
     path = Path(path) if path else out / f"{robot.name}.rrd"
@@ -237,7 +244,9 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     worst = {s: {k: (by_set[s].select([f"{w}_{ax}" for ax in "xyz"]).to_numpy(), by_set[s][lim].to_numpy(),
                      by_set[s][bnd].to_numpy() if bnd else None) for k, w, lim, bnd in WORST} for s in sets}
     dcc_arr = {s: {c: dcc_by[s][c].to_numpy() for c in ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")} for s in sets}
+    pbar = progress.bar(len(cfg_ids), "cfg", "record")
     for k, cid in enumerate(cfg_ids):
+        pbar.update(1)
         rec.set_time("config", sequence=int(cid))
         log("robot/links", rr.LineStrips3D([strips[k]], colors=[(230, 230, 230)], radii=0.012))
         log("robot/op_point", rr.Points3D([op[k]], colors=[(255, 220, 0)], radii=0.025, labels=[f"config {int(cid)}"]))
@@ -255,9 +264,12 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
             log(f"timeseries/alpha_pct/{s}", rr.Scalars(float(cols[s]["alpha_pct"][k])))
             log(f"timeseries/acc_lin_b/{s}", rr.Scalars(float(cols[s]["acc_lin_max"][k])))
             log(f"timeseries/acc_ang_b/{s}", rr.Scalars(float(np.nan_to_num(cols[s]["acc_ang_max"][k]))))
+    pbar.close()
     rec.flush()
     rec.disconnect()
     tmp.replace(path)
+    derived.write_provenance(path, derived.provenance(
+        man, {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "record"))
     return RecordSummary(path, len(cfg_ids), sets, sorted(entities), time.perf_counter() - t0)
 
 

@@ -1,0 +1,106 @@
+"""``robots`` (the built-in robots, one line each) and ``init ROBOT --to FILE`` (a config to start from)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from pipeline.errors import OutputError
+
+GRID_EXAMPLE = """# Configuration grid. This starter samples {count} configurations uniformly within the URDF joint
+# limits; `seed` makes the sample reproducible. Other kinds:
+#   kind = "sets",   unit = "deg", values = [[0], [45, 0, -45], ...]        one value set per joint, all combinations
+#   kind = "ranges", unit = "deg", ranges = [[-160, 160, 9], ...]           per joint [start, stop, count] (inclusive)
+#   kind = "file",   path = "grid.parquet"                                  a CSV/Parquet of columns q1..qn (rad)
+[grid]
+kind = "random"
+count = {count}
+seed = 1
+"""
+
+HEADER = """# dcmap run configuration, written by `python -m pipeline init {robot} --to {to}`.
+# Units are SI throughout: m, kg, s, rad, N, N*m (grids of kind "sets"/"ranges" may use unit = "deg").
+# Tables: [robot] the arm (URDF, operational frame, task rows, gear ratios, actuators);
+#         [grid] the configurations; [[actuator_sets]] the actuators to compare;
+#         [[levels]] speeds/forces at which extra DCCs are drawn; [[points]] performance points;
+#         [run] chunk size; [stats] hypersurface settings; [selection] actuator selection.
+# The map's fingerprint covers robot, grid, actuator sets, levels, points and run: editing [stats]
+# or [selection] does not invalidate a map. Map it:   python -m pipeline map {to}
+# Started from {source}.
+"""
+
+
+def robots_lines() -> list[str]:
+    """One line per built-in robot: name, joints, task rows, grid, actuator sets, description."""
+    from pipeline.model.config import load_config
+    from pipeline.model.robot import robot_names
+
+    lines = []
+    for name in robot_names():
+        cfg = load_config(name)
+        rob = cfg.robot
+        desc = (cfg.raw.get("robot") or {}).get("description", "")
+        task = ",".join(cfg.raw["robot"].get("task", [])) if isinstance(cfg.raw.get("robot"), dict) else ""
+        sets = ", ".join(s.name for s in cfg.actuator_sets)
+        line = (f"{name:<8} {rob.n} joints, task {task or '?'}; grid {cfg.grid.kind}, {cfg.grid.size} configurations; "
+                f"actuator sets: {sets}")
+        lines.append(line + (f"; {desc}" if desc else ""))
+    return lines
+
+
+def _absolute_paths(text: str, base: Path) -> str:
+    """Make the relative ``urdf = "..."``, ``catalog = "..."`` and grid ``path = "..."`` values
+    absolute (relative to ``base``): the new file may live anywhere."""
+
+    def fix(m: re.Match) -> str:
+        key, val = m.group(1), m.group(2)
+        if val.startswith("erd:") or Path(val).is_absolute():
+            return m.group(0)
+        return f'{key} = "{(base / val).resolve()}"'
+
+    return re.sub(r'^(urdf|catalog|path)\s*=\s*"([^"]+)"', fix, text, flags=re.M)
+
+
+def _replace_grid(text: str, grid: str) -> str:
+    """Replace the ``[grid]`` table (up to the next table header) by ``grid``."""
+    lines = text.splitlines(keepends=True)
+    out, skip = [], False
+    for ln in lines:
+        if re.match(r"^\s*\[\[?[A-Za-z_]", ln):
+            if re.match(r"^\s*\[grid\]", ln):
+                skip = True
+                # drop the comment block right above the old grid
+                while out and out[-1].lstrip().startswith("#"):
+                    out.pop()
+                out.append(grid + "\n")
+                continue
+            skip = False
+        if not skip:
+            out.append(ln)
+    if not any(re.match(r"^\s*\[grid\]", ln) for ln in lines):
+        out.append("\n" + grid)
+    return "".join(out)
+
+
+def write_starter(robot: str, to: Path, force: bool = False) -> Path:
+    """Write the annotated starter config of ``robot`` to ``to`` and check that it loads."""
+    from pipeline.model.config import load_config
+    from pipeline.model.robot import spec_path
+
+    src = spec_path(robot)
+    to = Path(to)
+    if to.suffix != ".toml":
+        raise OutputError("expected a file name ending in .toml", str(to), "--to")
+    if to.exists() and not force:
+        raise OutputError("exists; use --force to replace it", str(to), "--to")
+    text = src.read_text()
+    text = _absolute_paths(text, src.parent)
+    text = _replace_grid(text, GRID_EXAMPLE.format(count=1000))
+    text = HEADER.format(robot=robot, to=to, source=src.resolve()) + "\n" + text.lstrip()
+    try:
+        to.parent.mkdir(parents=True, exist_ok=True)
+        to.write_text(text)
+    except OSError as exc:
+        raise OutputError(f"cannot write ({exc.strerror or exc})", str(to), "--to") from None
+    load_config(str(to))  # the starter must be a valid config (a bug here is ours, not the user's)
+    return to

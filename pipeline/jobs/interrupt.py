@@ -1,0 +1,97 @@
+"""Ctrl-C and SIGTERM: a clean stop that a re-run resumes.
+
+The command line installs :func:`install` once: SIGINT and SIGTERM then raise :class:`Interrupted`
+in the main thread (a ``BaseException``, so no ``except Exception`` swallows it). A second signal
+while cleaning up exits at once (``os._exit``), as users expect from a second Ctrl-C.
+
+The map job (:mod:`pipeline.jobs.mapping`) catches it through :func:`on_interrupt`: it closes the
+Dask cluster, removes the temporary files, sets the manifest's ``status`` to ``interrupted`` and
+re-raises with the count of complete parts. The CLI prints one line on stderr and exits with
+``128 + signal``: 130 for SIGINT, 143 for SIGTERM::
+
+    interrupted: K of M parts complete; run the same command again to resume
+
+Local Dask worker processes share the terminal's process group, so a Ctrl-C reaches them too;
+:func:`silence_workers` makes them ignore SIGINT (the client shuts them down), so they print no
+``KeyboardInterrupt`` traceback.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from contextlib import contextmanager
+from pathlib import Path
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(BaseException):
+    """The run was stopped by a signal. ``exit_code`` = 128 + signal number (130, 143).
+
+    ``done``/``total``: complete parts of the map when known (for the message)."""
+
+    def __init__(self, signum: int, done: int | None = None, total: int | None = None):
+        self.signum, self.done, self.total = signum, done, total
+        super().__init__(signal.Signals(signum).name)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    def one_line(self) -> str:
+        if self.done is not None and self.total is not None:
+            return f"interrupted: {self.done} of {self.total} parts complete; run the same command again to resume"
+        return f"interrupted ({signal.Signals(self.signum).name})"
+
+
+_state = {"raised": False}
+
+
+def _handler(signum, frame):
+    if _state["raised"]:  # second signal while cleaning up: stop now
+        os._exit(128 + signum)
+    _state["raised"] = True
+    raise Interrupted(signum)
+
+
+def install() -> None:
+    """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    _state["raised"] = False
+    for s in SIGNALS:
+        signal.signal(s, _handler)
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def silence_workers(client) -> None:
+    """Local worker processes ignore SIGINT (the terminal sends it to the whole process group)."""
+    try:
+        client.run(_ignore_sigint)
+    except Exception:  # a worker that cannot run it simply keeps its default
+        pass
+
+
+@contextmanager
+def on_interrupt(out: Path, manifest: dict, total: int, done, write_manifest, clean):
+    """Around the map's work: on :class:`Interrupted`, remove temp files (``clean(out)``), mark the
+    manifest ``interrupted`` (``write_manifest(manifest, path)``) and re-raise with
+    ``done()`` of ``total`` parts complete. The caller's own ``finally`` (cluster shutdown) has
+    run by then."""
+    try:
+        yield
+    except Interrupted as exc:
+        k = done()
+        clean(out)
+        manifest.update(status="interrupted", parts=total, parts_complete=k)
+        try:
+            write_manifest(manifest, out / "manifest.json")
+        except Exception:
+            pass
+        exc.done, exc.total = k, total
+        raise
