@@ -29,8 +29,8 @@ MODULES = {
     "pipeline.dce": ["dynamics", "matrices", "velocity", "curve", "efficiency", "points", "capability"],
     "pipeline.hypersurface": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
-    "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json"],
-    "pipeline.jobs": ["mapping", "stats"],
+    "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json", "derived"],
+    "pipeline.jobs": ["mapping", "stats", "progress", "interrupt", "resume"],
     "pipeline.viz": ["recording", "figures"],
 }
 

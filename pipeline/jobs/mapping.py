@@ -15,7 +15,6 @@ import importlib.metadata
 import os
 import shutil
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -250,7 +249,7 @@ def run_map(
         bar = Progress(sum(t.stop - t.start for t in todo) / len(sets), len(sets), progress)
         args = (robot, config, str(out))
         counts = []
-        with interrupt.on_interrupt(out, manifest, len(tasks), lambda: summary.skipped + bar.tasks, write_json_atomic, clean_temp_files):
+        with interrupt.on_interrupt(out, manifest, len(tasks), lambda: sum((out / "capability" / part_name(t.actuator_set, t.chunk)).is_file() for t in tasks), write_json_atomic, clean_temp_files):
             try:
                 if scheduler == "sync" or not todo:
                     for t in todo:
@@ -279,7 +278,7 @@ def _refuse_mix(old: dict | None, fp: str, inputs: dict, options: dict, overwrit
     if old is None or overwrite or (old.get("fingerprint") == fp and old.get("options") == options):
         return
     diff = resume.differences(old, fp, inputs, options)
-    raise OutputError(f"holds another run; differs: {'; '.join(diff)}. Refusing to mix: "
+    raise OutputError(f"holds another run; differs: {'; '.join(diff)}; refusing to mix: "
                       "use another --out, or --overwrite to replace it", str(out), "manifest.json")
 
 

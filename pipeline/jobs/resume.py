@@ -1,9 +1,10 @@
 """What differs between a directory's run and the run asked for: the reason a resume is refused.
 
-The manifest stores, besides the fingerprint, a hash per input the map uses (:func:`inputs`):
-each config table the map reads, the URDF, the catalogue, the grid file, the package version and
-the code. A refused resume then names what changed (``config [grid]``, ``URDF …``, ``the code
-version``) and which option differs (``--actuators``: was …, now …), instead of "a different run".
+The manifest stores, besides the fingerprint, what the map reads (:func:`inputs`): the config
+tables the map uses (as parsed), a hash per file (URDF, catalogue, grid file), the package
+version and a hash of the code. A refused resume then names what changed (``cfg.toml:
+grid.seed (was 1, now 2)``, ``URDF … changed``, ``the code version``) and which option differs
+(``option --actuators (was original,half, now original)``), instead of "a different run".
 """
 
 from __future__ import annotations
@@ -24,40 +25,62 @@ def _h(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def inputs(cfg) -> dict[str, str]:
-    """Input name -> short sha256, for every input of the map of ``cfg`` (a RunConfig)."""
+def inputs(cfg) -> dict:
+    """What the map of ``cfg`` (a RunConfig) reads: ``config`` (its tables, as parsed),
+    ``files`` (short sha256 per URDF, catalogue, grid file), ``version`` and ``code``."""
     from pipeline import __version__
     from pipeline.model.config import code_hash
 
-    out = {f"config [{t}]": _h(json.dumps(cfg.raw.get(t), sort_keys=True, default=str).encode()) for t in MAP_TABLES}
-    out[f"URDF {cfg.robot.urdf}"] = _h(Path(cfg.robot.urdf).read_bytes())
+    files = {f"URDF {cfg.robot.urdf}": _h(Path(cfg.robot.urdf).read_bytes())}
     if cfg.robot.catalog is not None:
-        out[f"catalogue {cfg.robot.catalog.path}"] = _h(Path(cfg.robot.catalog.path).read_bytes())
+        files[f"catalogue {cfg.robot.catalog.path}"] = _h(Path(cfg.robot.catalog.path).read_bytes())
     if cfg.grid.kind == "file":
-        out[f"grid file {cfg.grid.path}"] = _h(Path(cfg.grid.path).read_bytes())
-    out["package version"] = __version__
-    out["code version"] = code_hash()[:16]
-    return out
+        files[f"grid file {cfg.grid.path}"] = _h(Path(cfg.grid.path).read_bytes())
+    config = json.loads(json.dumps({t: cfg.raw.get(t) for t in MAP_TABLES}, default=str))
+    return {"config_path": str(cfg.path), "config": config, "files": files, "version": __version__, "code": code_hash()[:16]}
 
 
 def _show(v) -> str:
     if isinstance(v, list):
         return ",".join(map(str, v))
-    return str(v)
+    text = json.dumps(v, default=str) if isinstance(v, dict) else str(v)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
-def differences(old: dict, fingerprint: str, new_inputs: dict[str, str], options: dict) -> list[str]:
+def _key_diff(a, b, key: str) -> list[str]:
+    """Dotted keys where the config values ``a`` (old) and ``b`` (new) differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in dict.fromkeys([*a, *b]):
+            out += _key_diff(a.get(k), b.get(k), f"{key}.{k}" if key else k)
+        return out
+    if a == b:
+        return []
+    if a is None:
+        return [f"{key} (added: {_show(b)})"]
+    if b is None:
+        return [f"{key} (removed)"]
+    return [f"{key} (was {_show(a)}, now {_show(b)})"]
+
+
+def differences(old: dict, fingerprint: str, new: dict, options: dict) -> list[str]:
     """Human-readable differences between the manifest ``old`` and the run asked for (empty:
-    same run). Inputs the old manifest did not record are reported as one generic item."""
+    same run). A manifest that recorded no inputs (older version) gives one generic item."""
     diff: list[str] = []
     if old.get("fingerprint") != fingerprint:
         rec = old.get("inputs")
-        if isinstance(rec, dict):
-            keys = [k for k in new_inputs if rec.get(k) != new_inputs[k]]
-            keys += [k for k in rec if k not in new_inputs]
-            diff += [k.replace("config [", f"{Path(old.get('config', 'config')).name} [", 1) if k.startswith("config [") else k
-                     for k in dict.fromkeys(keys)]
-            if not keys:
+        if isinstance(rec, dict) and "config" in rec:
+            keys = _key_diff(rec.get("config"), new["config"], "")
+            if keys:
+                diff.append(f"{Path(new.get('config_path', 'config')).name}: " + ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else ""))
+            of, nf = rec.get("files") or {}, new["files"]
+            diff += [f"{k} changed" for k in nf if k in of and of[k] != nf[k]]
+            diff += [f"{k} (new)" for k in nf if k not in of] + [f"{k} (no longer used)" for k in of if k not in nf]
+            if rec.get("version") != new["version"]:
+                diff.append(f"package version (was {rec.get('version')}, now {new['version']})")
+            if rec.get("code") != new["code"]:
+                diff.append("the code version (pipeline source changed since the run)")
+            if not diff:
                 diff.append("an input outside the recorded ones (fingerprint differs)")
         else:
             diff.append("the config, URDF, catalogue or code version (the old manifest does not record which)")
