@@ -46,3 +46,44 @@ def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
         code = e.code
     cap = capsys.readouterr()
     return code, cap.out, cap.err
+
+
+# ---------------------------------------------------------------------------------------------
+# The real command line, in a subprocess (real exit codes, real signals, real files).
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+class CLI:
+    """Runs ``python -m pipeline ARGS`` in a subprocess from ``cwd`` (default: the repo)."""
+
+    def __init__(self, cwd):
+        import sys
+
+        self.cwd = str(cwd)
+        self.python = sys.executable
+        self.env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+    def argv(self, *args) -> list[str]:
+        return [self.python, "-m", "pipeline", *map(str, args)]
+
+    def __call__(self, *args, timeout: float = 300, env: dict | None = None, **kw):
+        """Run to completion: a CompletedProcess with text stdout/stderr."""
+        import subprocess
+
+        return subprocess.run(self.argv(*args), cwd=self.cwd, env={**self.env, **(env or {})}, capture_output=True,
+                              text=True, timeout=timeout, **kw)
+
+    def start(self, *args, env: dict | None = None, **kw):
+        """Start without waiting: a Popen with stdout/stderr pipes, in its own session (so that a
+        signal can be sent to the whole process group, as a terminal's Ctrl-C is)."""
+        import subprocess
+
+        return subprocess.Popen(self.argv(*args), cwd=self.cwd, env={**self.env, **(env or {})}, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+
+
+@pytest.fixture
+def cli(tmp_path):
+    """The shared CLI runner: ``cli("map", "planar3", ...)`` runs in ``tmp_path``."""
+    return CLI(tmp_path)

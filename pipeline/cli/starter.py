@@ -18,6 +18,33 @@ count = {count}
 seed = 1
 """
 
+#: Annotated examples appended when the robot's own config has no such table.
+EXAMPLES = {
+    "actuator_sets": """# Actuator sets to compare; each is mapped over the whole grid. No other key: the robot's own.
+[[actuator_sets]]
+name = "original"
+
+# [[actuator_sets]]
+# name = "stronger"
+# scale_peak_torque = [1.5, 1.0, 1.0]   # one factor per motor (or actuators = [...] from the catalogue)
+""",
+    "levels": """# DCCs at these speeds/forces, besides rest: vel_lin m/s, vel_ang rad/s, force N, moment N*m.
+# Columns get the level tag, e.g. acc_lin_max_v0p5_w0_f0_m0 for vel_lin = 0.5.
+# [[levels]]
+# vel_lin = 0.5
+""",
+    "points": """# Performance points (seed 001 eq. 5): the map reports their scale alpha_i per configuration.
+# acc_lin m/s^2, acc_ang rad/s^2, force N, moment N*m, vel_lin m/s, vel_ang rad/s.
+# [[points]]
+# name = "p1"
+# acc_lin = 2.0
+""",
+    "run": """# Configurations per task: each task writes one Parquet part per actuator set.
+[run]
+chunk = 20000
+""",
+}
+
 HEADER = """# dcmap run configuration, written by `python -m pipeline init {robot} --to {to}`.
 # Units are SI throughout: m, kg, s, rad, N, N*m (grids of kind "sets"/"ranges" may use unit = "deg").
 # Tables: [robot] the arm (URDF, operational frame, task rows, gear ratios, actuators);
@@ -85,7 +112,7 @@ def _replace_grid(text: str, grid: str) -> str:
 def write_starter(robot: str, to: Path, force: bool = False) -> Path:
     """Write the annotated starter config of ``robot`` to ``to`` and check that it loads."""
     from pipeline.model.config import load_config
-    from pipeline.model.robot import spec_path
+    from pipeline.model.robot import read_toml, spec_path
 
     src = spec_path(robot)
     to = Path(to)
@@ -96,6 +123,10 @@ def write_starter(robot: str, to: Path, force: bool = False) -> Path:
     text = src.read_text()
     text = _absolute_paths(text, src.parent)
     text = _replace_grid(text, GRID_EXAMPLE.format(count=1000))
+    raw = read_toml(src)
+    for table, example in EXAMPLES.items():
+        if table not in raw:
+            text = text.rstrip() + "\n\n" + example
     text = HEADER.format(robot=robot, to=to, source=src.resolve()) + "\n" + text.lstrip()
     try:
         to.parent.mkdir(parents=True, exist_ok=True)
