@@ -141,4 +141,5 @@ def main(argv: list[str] | None = None) -> None:
     except BrokenPipeError:  # `dcmap query ... | head`
         sys.stderr.close()
         code = 0
-    sys.exit(code)
+    if code:
+        sys.exit(code)
