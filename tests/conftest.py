@@ -67,11 +67,11 @@ class CLI:
     def argv(self, *args) -> list[str]:
         return [self.python, "-m", "pipeline", *map(str, args)]
 
-    def __call__(self, *args, timeout: float = 300, env: dict | None = None, **kw):
-        """Run to completion: a CompletedProcess with text stdout/stderr."""
+    def __call__(self, *args, timeout: float = 300, env: dict | None = None, cwd=None, **kw):
+        """Run to completion (in ``cwd`` if given): a CompletedProcess with text stdout/stderr."""
         import subprocess
 
-        return subprocess.run(self.argv(*args), cwd=self.cwd, env={**self.env, **(env or {})}, capture_output=True,
+        return subprocess.run(self.argv(*args), cwd=str(cwd or self.cwd), env={**self.env, **(env or {})}, capture_output=True,
                               text=True, timeout=timeout, **kw)
 
     def start(self, *args, env: dict | None = None, **kw):
