@@ -17,14 +17,22 @@ import typer
 
 from pipeline.errors import InputError
 
-HELP = ("Manipulator dynamic capability (Bowling & Khatib DCE): maps, datasets, recordings. SI units throughout.\n\n"
-        "Exit codes: 0 ok, 1 problems found / selection infeasible, 2 usage or input error, "
-        "130 / 143 interrupted (SIGINT / SIGTERM).")
+HELP = (
+    "Manipulator dynamic capability (Bowling & Khatib DCE): maps, datasets, recordings. SI units throughout.\n\n"
+    "Exit codes: 0 ok, 1 problems found / selection infeasible, 2 usage or input error, "
+    "130 / 143 interrupted (SIGINT / SIGTERM)."
+)
 
 # Plain (click-style) help: flags print as flags, help texts with brackets ([[points]]) print as
 # written (rich markup would swallow them), and the output is the same in a terminal and a pipe.
-app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
-                  context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100}, help=HELP)
+app = typer.Typer(
+    add_completion=True,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+    help=HELP,
+)
 
 
 def _version(value: bool) -> None:
@@ -37,8 +45,15 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _root(
-    version: bool = typer.Option(False, "--version", "-V", help="print the version and exit", is_eager=True,
-                                 callback=_version, show_default=False),
+    version: bool = typer.Option(
+        False,
+        "--version",
+        "-V",
+        help="print the version and exit",
+        is_eager=True,
+        callback=_version,
+        show_default=False,
+    ),
 ) -> None:
     """Manipulator dynamic capability (Bowling & Khatib DCE): maps, datasets, recordings."""
 
@@ -50,13 +65,22 @@ def flag(help: str, *names: str) -> bool:
 
 def quiet_option() -> bool:
     """``--quiet`` / ``-q``: no progress bar (bars are off anyway when stderr is not a terminal)."""
-    return typer.Option(False, "--quiet", "-q", help="no progress bar (bars go to stderr, only when it is a terminal)",
-                        show_default=False)
+    return typer.Option(
+        False,
+        "--quiet",
+        "-q",
+        help="no progress bar (bars go to stderr, only when it is a terminal)",
+        show_default=False,
+    )
 
 
 def allow_partial_option() -> bool:
-    return typer.Option(False, "--allow-partial", show_default=False,
-                        help="use an interrupted (incomplete) map run: warn on stderr instead of refusing")
+    return typer.Option(
+        False,
+        "--allow-partial",
+        show_default=False,
+        help="use an interrupted (incomplete) map run: warn on stderr instead of refusing",
+    )
 
 
 def quiet(value: bool) -> None:

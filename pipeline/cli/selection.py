@@ -87,7 +87,12 @@ def select_cmd(
             client = stack.enter_context(dask_client(scheduler, nw))
             nw = max(1, len(client.scheduler_info().get("workers", {})))
         chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
-        problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk)
+        from pipeline.jobs import progress
+
+        passes = progress.Passes("select")
+        stack.callback(passes.close)
+        problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk,
+                          progress=passes)
         where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
     else:
         if q is not None:

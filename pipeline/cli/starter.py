@@ -69,8 +69,10 @@ def robots_lines() -> list[str]:
         desc = (cfg.raw.get("robot") or {}).get("description", "")
         task = ",".join(cfg.raw["robot"].get("task", [])) if isinstance(cfg.raw.get("robot"), dict) else ""
         sets = ", ".join(s.name for s in cfg.actuator_sets)
-        line = (f"{name:<8} {rob.n} joints, task {task or '?'}; grid {cfg.grid.kind}, {cfg.grid.size} configurations; "
-                f"actuator sets: {sets}")
+        line = (
+            f"{name:<8} {rob.n} joints, task {task or '?'}; grid {cfg.grid.kind}, {cfg.grid.size} configurations; "
+            f"actuator sets: {sets}"
+        )
         lines.append(line + (f"; {desc}" if desc else ""))
     return lines
 

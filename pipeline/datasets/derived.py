@@ -57,8 +57,13 @@ def settings_hash(settings) -> str:
 
 def provenance(manifest: dict, settings, command: str) -> dict:
     """The provenance record of a derived output built from the map of ``manifest``."""
-    return {"map_fingerprint": map_fingerprint(manifest), "settings_hash": settings_hash(settings),
-            "settings": settings, "command": command, "built": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    return {
+        "map_fingerprint": map_fingerprint(manifest),
+        "settings_hash": settings_hash(settings),
+        "settings": settings,
+        "command": command,
+        "built": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
 
 
 def provenance_path(output: Path) -> Path:
@@ -90,7 +95,8 @@ def read_provenance(output: Path) -> dict | None:
         except Exception:
             return None
         fp = meta.get(b"dcmap.fingerprint")
-        return {"map_fingerprint": fp.decode() if fp else "", "settings_hash": (meta.get(b"dcmap.settings_hash") or b"").decode()}
+        sh = meta.get(b"dcmap.settings_hash") or b""
+        return {"map_fingerprint": fp.decode() if fp else "", "settings_hash": sh.decode()}
     p = provenance_path(output)
     try:
         return json.loads(p.read_text())
@@ -171,7 +177,10 @@ def problems(out: Path, manifest: dict, stats_settings_hash: str | None = None) 
     if st.is_dir() and stats_settings_hash and not any(m.startswith(f"{st}:") for m in msgs):
         prov = read_provenance(st) or {}
         if prov.get("settings_hash") and prov["settings_hash"] != stats_settings_hash:
-            msgs.append(f"{st}: built with [stats] settings other than the config's; rebuild it with `{rebuild_command('stats', robot, out)}`")
+            msgs.append(
+                f"{st}: built with [stats] settings other than the config's; "
+                f"rebuild it with `{rebuild_command('stats', robot, out)}`"
+            )
     for j in sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []:
         try:
             doc = json.loads(j.read_text())
@@ -181,7 +190,8 @@ def problems(out: Path, manifest: dict, stats_settings_hash: str | None = None) 
         fp = (doc.get("provenance") or {}).get("map_fingerprint")
         if fp != map_fingerprint(manifest):
             why = "records no map fingerprint" if not fp else "built for another map config (fingerprint differs)"
-            msgs.append(f"{j}: stale derived output: {why}; rebuild it with `{rebuild_command('selection', robot, out)}`")
+            cmd = rebuild_command("selection", robot, out)
+            msgs.append(f"{j}: stale derived output: {why}; rebuild it with `{cmd}`")
     return msgs
 
 
@@ -213,11 +223,14 @@ def require_complete(out: Path, allow_partial: bool = False) -> tuple[dict, str 
     out = Path(out)
     man = read_manifest(out) if out.is_dir() else None
     if man is None:
-        raise OutputError(f"no map output here (manifest.json missing); run `{CMD} map ROBOT --out DIR` first", str(out))
+        raise OutputError(
+            f"no map output here (manifest.json missing); run `{CMD} map ROBOT --out DIR` first", str(out)
+        )
     if man.get("status") == "complete":
         return man, None
     line = partial_line(out, man)
     if not allow_partial:
-        raise OutputError(f"{line}; run the same `map` command again to finish it, or pass --allow-partial",
-                          str(out), "manifest.json")
+        raise OutputError(
+            f"{line}; run the same `map` command again to finish it, or pass --allow-partial", str(out), "manifest.json"
+        )
     return man, f"warning: {out}: {line}; using the parts on disk (--allow-partial)"

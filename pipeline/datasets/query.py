@@ -29,7 +29,8 @@ def resolve_out(out: str) -> Path | str:
     if not p.is_dir():
         p = default_out(out)
     if not (p / "capability").is_dir():
-        raise QueryError("no datasets here; run `python -m pipeline map ROBOT` first (or give an output directory)", str(p))
+        raise QueryError("no datasets here; run `python -m pipeline map ROBOT` first (or give an output directory)",
+                         str(p))
     return p
 
 
@@ -49,10 +50,11 @@ def _check_complete(out: Path | str, allow_partial: bool) -> None:
             with fs.open_input_stream(f"{root}/manifest.json") as fh:
                 man = json.loads(fh.read())
         except Exception as exc:
-            raise QueryError(f"cannot read manifest.json ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})", out) from None
+            why = " ".join(str(exc).split())[:200]
+            raise QueryError(f"cannot read manifest.json ({type(exc).__name__}: {why})", out) from None
         if man.get("status") != "complete" and not allow_partial:
-            raise QueryError(f"the map run is {man.get('status')!r}, not complete; run the same `map` command again to finish it, "
-                             "or pass --allow-partial", out, "manifest.json")
+            raise QueryError(f"the map run is {man.get('status')!r}, not complete; run the same `map` command again "
+                             "to finish it, or pass --allow-partial", out, "manifest.json")
         return
     _, warning = require_complete(out, allow_partial)
     if warning:

@@ -244,12 +244,16 @@ def run_map(
         tasks = plan(cfg, sets, chunk)
         manifest["parts"] = len(tasks)
         write_json_atomic(manifest, out / "manifest.json")
-        todo = [t for t in tasks if not task_complete(out, t, fp)]
-        summary.tasks, summary.skipped = len(tasks), len(tasks) - len(todo)
-        bar = Progress(sum(t.stop - t.start for t in todo) / len(sets), len(sets), progress)
-        args = (robot, config, str(out))
         counts = []
-        with interrupt.on_interrupt(out, manifest, len(tasks), lambda: sum((out / "capability" / part_name(t.actuator_set, t.chunk)).is_file() for t in tasks), write_json_atomic, clean_temp_files):
+
+        def complete_parts() -> int:  # for the interrupt message: the parts on disk
+            return sum((out / "capability" / part_name(t.actuator_set, t.chunk)).is_file() for t in tasks)
+
+        with interrupt.on_interrupt(out, manifest, len(tasks), complete_parts, write_json_atomic, clean_temp_files):
+            todo = [t for t in tasks if not task_complete(out, t, fp)]
+            summary.tasks, summary.skipped = len(tasks), len(tasks) - len(todo)
+            bar = Progress(sum(t.stop - t.start for t in todo) / len(sets), len(sets), progress)
+            args = (robot, config, str(out))
             try:
                 if scheduler == "sync" or not todo:
                     for t in todo:

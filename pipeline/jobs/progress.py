@@ -34,7 +34,11 @@ def _duration(s: float) -> str:
     if s != s or s == float("inf"):
         return "?"
     s = int(round(s))
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else (f"{s // 60}:{s % 60:02d}" if s >= 60 else f"{s} s")
+    return (
+        f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+        if s >= 3600
+        else (f"{s // 60}:{s % 60:02d}" if s >= 60 else f"{s} s")
+    )
 
 
 class Bar:
@@ -52,6 +56,12 @@ class Bar:
         self.t0 = time.perf_counter()
         self._last = 0.0
         self._drawn = False
+
+    def restart(self, total: int, label: str) -> None:
+        """A new pass on the same line (e.g. each evaluation of ``select --workspace``)."""
+        self.total, self.label, self.done = max(0, int(total)), label, 0
+        self.t0 = time.perf_counter()
+        self._last = 0.0
 
     def update(self, k: int = 1) -> None:
         self.done += int(k)
@@ -71,8 +81,10 @@ class Bar:
         rate = self.done / el if el > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else float("nan")
         head = f"{self.label} " if self.label else ""
-        return (f"{head}[{'#' * fill}{'-' * (self.WIDTH - fill)}] {self.done:,}/{self.total:,} {self.unit}  "
-                f"{rate:,.0f} {self.unit}/s  ETA {_duration(eta) if self.done < self.total else '0 s'}")
+        return (
+            f"{head}[{'#' * fill}{'-' * (self.WIDTH - fill)}] {self.done:,}/{self.total:,} {self.unit}  "
+            f"{rate:,.0f} {self.unit}/s  ETA {_duration(eta) if self.done < self.total else '0 s'}"
+        )
 
     def _draw(self, now: float) -> None:
         try:
@@ -97,6 +109,25 @@ class Bar:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Passes:
+    """Progress of repeated passes over the same configurations (``select --workspace``): the
+    :class:`~pipeline.selection.problem.Problem` calls ``start(N)`` per pass, ``update(k)`` per block."""
+
+    def __init__(self, label: str):
+        self.label, self.passes = label, 0
+        self.bar = Bar(0, "cfg", label)
+
+    def start(self, total: int) -> None:
+        self.passes += 1
+        self.bar.restart(total, f"{self.label} pass {self.passes}")
+
+    def update(self, k: int) -> None:
+        self.bar.update(k)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 def bar(total: int, unit: str, label: str = "") -> Bar:

@@ -17,8 +17,12 @@ from pathlib import Path
 MAP_TABLES = ("robot", "grid", "actuator_sets", "levels", "points", "run")
 
 #: manifest option -> the command-line option that sets it.
-OPTION_FLAGS = {"actuator_sets": "--actuators", "chunk": "--chunk", "velocity": "--velocity/--no-velocity",
-                "columns": "--columns"}
+OPTION_FLAGS = {
+    "actuator_sets": "--actuators",
+    "chunk": "--chunk",
+    "velocity": "--velocity/--no-velocity",
+    "columns": "--columns",
+}
 
 
 def _h(data: bytes) -> str:
@@ -37,7 +41,13 @@ def inputs(cfg) -> dict:
     if cfg.grid.kind == "file":
         files[f"grid file {cfg.grid.path}"] = _h(Path(cfg.grid.path).read_bytes())
     config = json.loads(json.dumps({t: cfg.raw.get(t) for t in MAP_TABLES}, default=str))
-    return {"config_path": str(cfg.path), "config": config, "files": files, "version": __version__, "code": code_hash()[:16]}
+    return {
+        "config_path": str(cfg.path),
+        "config": config,
+        "files": files,
+        "version": __version__,
+        "code": code_hash()[:16],
+    }
 
 
 def _show(v) -> str:
@@ -72,7 +82,11 @@ def differences(old: dict, fingerprint: str, new: dict, options: dict) -> list[s
         if isinstance(rec, dict) and "config" in rec:
             keys = _key_diff(rec.get("config"), new["config"], "")
             if keys:
-                diff.append(f"{Path(new.get('config_path', 'config')).name}: " + ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else ""))
+                diff.append(
+                    f"{Path(new.get('config_path', 'config')).name}: "
+                    + ", ".join(keys[:4])
+                    + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")
+                )
             of, nf = rec.get("files") or {}, new["files"]
             diff += [f"{k} changed" for k in nf if k in of and of[k] != nf[k]]
             diff += [f"{k} (new)" for k in nf if k not in of] + [f"{k} (no longer used)" for k in of if k not in nf]

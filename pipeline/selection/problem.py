@@ -46,6 +46,9 @@ class Problem:
     weights: np.ndarray | None = None  # (N,), average mode; None = 1 each
     client: object | None = field(default=None, compare=False, repr=False)  # dask.distributed.Client
     chunk: int = 256  # configurations per Dask task when ``client`` is set
+    #: optional progress of each evaluation pass: ``progress.start(N)``, then ``progress.update(k)``
+    #: per block of k configurations done (the CLI's bar, :mod:`pipeline.jobs.progress`)
+    progress: object | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         q = np.atleast_2d(np.asarray(self.q, dtype=float))
@@ -191,11 +194,19 @@ def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
     configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
     same scheduler as the map job; otherwise in one batched call."""
     pr = problem
+    if pr.progress is not None:
+        pr.progress.start(len(pr.q))
     if pr.client is None or len(pr.q) <= pr.chunk:
-        return _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points))
+        out = _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points))
+        if pr.progress is not None:
+            pr.progress.update(len(pr.q))
+        return out
     blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
     futures = pr.client.map(points_batch, [pr.robot] * len(blocks), blocks, [acts] * len(blocks),
                             [pr.points] * len(blocks), pure=False)
+    if pr.progress is not None:
+        for f, b in zip(futures, blocks):
+            f.add_done_callback(lambda _f, k=len(b): pr.progress.update(k))
     return _point_eval(pr, PointsBatch.concat(pr.client.gather(futures)))
 
 

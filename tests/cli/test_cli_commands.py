@@ -54,7 +54,9 @@ def test_init_writes_an_annotated_config_that_maps_from_anywhere(cli, tmp_path):
     ok(cli("init", "puma560", "--to", cfg, "--force"))
     text = re.sub(r"^count = \d+", "count = 20", text, flags=re.M)
     cfg.write_text(text)
-    r = ok(cli("map", cfg, "--out", tmp_path / "o", "--scheduler", "sync", "--actuators", "original", cwd=tmp_path / "sub"))
+    r = ok(
+        cli("map", cfg, "--out", tmp_path / "o", "--scheduler", "sync", "--actuators", "original", cwd=tmp_path / "sub")
+    )
     assert "mapped 20 configurations" in r.stdout
 
 
@@ -71,19 +73,35 @@ def test_query_target_first_old_form_and_no_default(cli, run):
 def test_stats_is_a_table_and_level_columns_need_no_quoting(cli, run):
     _, out = run
     st = pl.read_parquet(sorted((out / "stats").glob("part-*.parquet")))
-    got = json.loads(ok(cli("query", out, "SELECT actuator_set, COUNT(*) AS n, MAX(dist_max) AS m FROM stats "
-                                          "GROUP BY actuator_set ORDER BY actuator_set", "--format", "json")).stdout)
+    got = json.loads(
+        ok(
+            cli(
+                "query",
+                out,
+                "SELECT actuator_set, COUNT(*) AS n, MAX(dist_max) AS m FROM stats "
+                "GROUP BY actuator_set ORDER BY actuator_set",
+                "--format",
+                "json",
+            )
+        ).stdout
+    )
     assert [g["n"] for g in got] == [st.filter(pl.col("actuator_set") == s).height for s in ("half", "original")]
     assert got[1]["m"] == pytest.approx(st.filter(pl.col("actuator_set") == "original")["dist_max"].max(), rel=1e-12)
     cap = pl.read_parquet(sorted((out / "capability").glob("part-*.parquet")))
-    assert "acc_lin_max_v0p1_w0_f0_m0" in cap.columns and all(re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", c) for c in cap.columns)
-    sql = ("SELECT SUM(acc_lin_max_v0p1_w0_f0_m0) AS s, COUNT(limiting_lin_v0p1_w0_f0_m0) AS k, SUM(point_p1_scale) AS p "
-           "FROM capability WHERE actuator_set = 'original'")
+    assert "acc_lin_max_v0p1_w0_f0_m0" in cap.columns and all(
+        re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", c) for c in cap.columns
+    )
+    sql = (
+        "SELECT SUM(acc_lin_max_v0p1_w0_f0_m0) AS s, COUNT(limiting_lin_v0p1_w0_f0_m0) AS k, SUM(point_p1_scale) AS p "
+        "FROM capability WHERE actuator_set = 'original'"
+    )
     got = json.loads(ok(cli("query", out, sql, "--format", "json")).stdout)[0]
     orig = cap.filter(pl.col("actuator_set") == "original")
     assert got["s"] == pytest.approx(orig["acc_lin_max_v0p1_w0_f0_m0"].sum(), rel=1e-12)
     assert got["k"] == orig["limiting_lin_v0p1_w0_f0_m0"].count()
-    levels = json.loads(ok(cli("query", out, "SELECT DISTINCT level FROM dcc ORDER BY level", "--format", "json")).stdout)
+    levels = json.loads(
+        ok(cli("query", out, "SELECT DISTINCT level FROM dcc ORDER BY level", "--format", "json")).stdout
+    )
     assert [x["level"] for x in levels] == ["rest", "v0p1_w0_f0_m0"]
 
 
@@ -94,7 +112,9 @@ def test_older_schema_output_gets_a_clear_message(cli, run, tmp_path):
         (old / p).mkdir(parents=True)
     for f in sorted((out / "capability").glob("part-*.parquet")):
         t = pq.read_table(f)
-        pq.write_table(t.rename_columns([c.replace("v0p1", "v0.1") for c in t.column_names]), old / "capability" / f.name)
+        pq.write_table(
+            t.rename_columns([c.replace("v0p1", "v0.1") for c in t.column_names]), old / "capability" / f.name
+        )
     (old / "manifest.json").write_text((out / "manifest.json").read_text())
     line = one_line_refusal(cli("query", old, "SELECT acc_lin_max_v0p1_w0_f0_m0 FROM capability"))
     assert "older schema" in line and "--overwrite" in line
@@ -125,8 +145,18 @@ def test_select_optimize_works_with_its_defaults(cli, tmp_path):
 
 
 def test_select_optimize_non_monotonic_catalogue_names_the_way_out(cli, tmp_path):
-    line = one_line_refusal(cli("select", "puma560", "--method", "optimize", "--catalog", ROOT / "catalogs" / "seed001_table2.csv",
-                                "--out", tmp_path / "sel"))
+    line = one_line_refusal(
+        cli(
+            "select",
+            "puma560",
+            "--method",
+            "optimize",
+            "--catalog",
+            ROOT / "catalogs" / "seed001_table2.csv",
+            "--out",
+            tmp_path / "sel",
+        )
+    )
     assert "monotonic" in line and "--catalog" in line and "optimize_catalog" in line
 
 
@@ -144,8 +174,14 @@ def test_show_detects_a_viewer_that_fails_to_start(cli, run, tmp_path):
 def test_progress_bar_on_a_terminal_counts_configurations(cli, tmp_path):
     cfg = small_config(cli, tmp_path, count=400, chunk=100)
     master, slave = pty.openpty()
-    p = subprocess.Popen(cli.argv("map", cfg, "--out", tmp_path / "o", "--scheduler", "sync"), cwd=cli.cwd, env=cli.env,
-                         stdout=subprocess.PIPE, stderr=slave, text=True)
+    p = subprocess.Popen(
+        cli.argv("map", cfg, "--out", tmp_path / "o", "--scheduler", "sync"),
+        cwd=cli.cwd,
+        env=cli.env,
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        text=True,
+    )
     os.close(slave)
     err = b""
     while True:
@@ -163,8 +199,14 @@ def test_progress_bar_on_a_terminal_counts_configurations(cli, tmp_path):
     assert "400/400 cfg" in text and "ETA" in text and "800" not in text.split("400/400 cfg")[0][-20:]
     # --quiet: nothing on the terminal
     master, slave = pty.openpty()
-    p = subprocess.run(cli.argv("map", cfg, "--out", tmp_path / "o2", "--scheduler", "sync", "--quiet"), cwd=cli.cwd, env=cli.env,
-                       stdout=subprocess.PIPE, stderr=slave, timeout=120)
+    p = subprocess.run(
+        cli.argv("map", cfg, "--out", tmp_path / "o2", "--scheduler", "sync", "--quiet"),
+        cwd=cli.cwd,
+        env=cli.env,
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        timeout=120,
+    )
     os.close(slave)
     os.set_blocking(master, False)
     try:

@@ -28,8 +28,12 @@ def small_config(cli, tmp_path: Path, count: int = 300, chunk: int = 100, seed: 
     text = re.sub(r"^count = \d+", f"count = {count}", text, flags=re.M)
     text = re.sub(r"^seed = \d+", f"seed = {seed}", text, flags=re.M)
     text = re.sub(r"^chunk = \d+", f"chunk = {chunk}", text, flags=re.M)
-    text = text.replace('[[actuator_sets]]\nname = "original"\n',
-                        '[[actuator_sets]]\nname = "original"\n\n[[actuator_sets]]\nname = "half"\nscale_peak_torque = [0.5, 0.5, 0.5]\n', 1)
+    text = text.replace(
+        '[[actuator_sets]]\nname = "original"\n',
+        '[[actuator_sets]]\nname = "original"\n\n'
+        '[[actuator_sets]]\nname = "half"\nscale_peak_torque = [0.5, 0.5, 0.5]\n',
+        1,
+    )
     cfg.write_text(text + LEVELS)
     return cfg
 
@@ -107,8 +111,9 @@ def test_unstamped_outputs_of_an_older_version_are_stale(cli, built):
     assert "records no map fingerprint" in line
 
 
-@pytest.mark.xfail(reason="needs the map fingerprint scope of issue 11 (robot, grid, sets, levels, points, run only)",
-                   strict=False)
+@pytest.mark.xfail(
+    reason="needs the map fingerprint scope of issue 11 (robot, grid, sets, levels, points, run only)", strict=False
+)
 def test_editing_stats_settings_does_not_invalidate_the_map(cli, built):
     cfg, out = built
     cfg.write_text(cfg.read_text() + "\n[stats]\nrays = 600\n")

@@ -57,12 +57,15 @@ def frame(out: Path) -> pl.DataFrame:
     return pl.read_parquet(sorted((out / "capability").glob("part-*.parquet"))).sort("config_id")
 
 
-@pytest.mark.parametrize("sig, code, scheduler, group", [
-    (signal.SIGINT, 130, "sync", False),
-    (signal.SIGTERM, 143, "sync", False),
-    (signal.SIGINT, 130, "processes", True),  # Ctrl-C reaches the local workers too
-    (signal.SIGTERM, 143, "threads", False),
-])
+@pytest.mark.parametrize(
+    "sig, code, scheduler, group",
+    [
+        (signal.SIGINT, 130, "sync", False),
+        (signal.SIGTERM, 143, "sync", False),
+        (signal.SIGINT, 130, "processes", True),  # Ctrl-C reaches the local workers too
+        (signal.SIGTERM, 143, "threads", False),
+    ],
+)
 def test_signal_stops_map_cleanly_and_same_command_resumes(cli, tmp_path, sig, code, scheduler, group):
     cfg = starter(cli, tmp_path, 48000, 1000)
     out = tmp_path / "out"
@@ -96,8 +99,12 @@ def test_partial_run_is_refused_unless_allowed(cli, tmp_path):
     assert rc == 130
     k = parts(out)
     sql = "SELECT COUNT(*) AS n FROM capability"
-    for argv in (["query", out, sql], ["stats", "planar3", "--out", out], ["record", "planar3", "--out", out],
-                 ["plot", "planar3", "--out", out]):
+    for argv in (
+        ["query", out, sql],
+        ["stats", "planar3", "--out", out],
+        ["record", "planar3", "--out", out],
+        ["plot", "planar3", "--out", out],
+    ):
         r = cli(*argv)
         assert r.returncode == 2, (argv, r.stderr)
         line = r.stderr.strip()
