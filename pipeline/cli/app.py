@@ -136,6 +136,12 @@ def main(argv: list[str] | None = None) -> None:
     except interrupt.Interrupted as exc:
         typer.echo(exc.one_line(), err=True)
         code = exc.exit_code
+        if argv is None:  # the real command line: do not wait for worker threads still finishing a task
+            import os
+
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
     except KeyboardInterrupt:  # raised by a library before our handler was installed
         typer.echo("interrupted (SIGINT)", err=True)
         code = 130
