@@ -66,3 +66,17 @@ def test_bad_config_values(tmp_path, body, key):
     with pytest.raises(ConfigError) as err:
         load_config("planar3", _cfg(tmp_path, body))
     assert key in str(err.value) and "\n" not in str(err.value)
+
+
+def test_level_tags_are_plain_sql_identifiers():
+    """The documented mapping ('.' -> 'p', 'e-' -> 'em', 'e+' -> 'e'), spelled out by hand."""
+    import re
+
+    from pipeline.model.levels import Level, tag_number
+
+    cases = {0.1: "0p1", 2.0: "2", 2.5: "2p5", 0.0: "0", 1e-05: "1em05", 1e6: "1e06", 123.25: "123p25"}
+    for x, want in cases.items():
+        assert tag_number(x) == want, x
+    tag = Level(vel_lin=0.1, vel_ang=2.0, force=1e-05, moment=1e6).tag
+    assert tag == "v0p1_w2_f1em05_m1e06"
+    assert re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", f"acc_lin_max_{tag}")

@@ -81,9 +81,10 @@ class Bar:
         rate = self.done / el if el > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else float("nan")
         head = f"{self.label} " if self.label else ""
+        speed = f"{rate:,.0f}" if rate >= 10 or rate == 0 else f"{rate:.2g}"
         return (
-            f"{head}[{'#' * fill}{'-' * (self.WIDTH - fill)}] {self.done:,}/{self.total:,} {self.unit}  "
-            f"{rate:,.0f} {self.unit}/s  ETA {_duration(eta) if self.done < self.total else '0 s'}"
+            f"{head}[{'#' * fill}{'-' * (self.WIDTH - fill)}] {int(round(self.done)):,}/{self.total:,} {self.unit}  "
+            f"{speed} {self.unit}/s  ETA {_duration(eta) if self.done < self.total else '0 s'}"
         )
 
     def _draw(self, now: float) -> None:

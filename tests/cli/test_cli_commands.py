@@ -196,7 +196,7 @@ def test_progress_bar_on_a_terminal_counts_configurations(cli, tmp_path):
     os.close(master)
     text = err.decode(errors="replace")
     assert p.returncode == 0, text
-    assert "400/400 cfg" in text and "ETA" in text and "800" not in text.split("400/400 cfg")[0][-20:]
+    assert "400/400 cfg" in text and "ETA" in text and "800" not in text and ".0/" not in text
     # --quiet: nothing on the terminal
     master, slave = pty.openpty()
     p = subprocess.run(
