@@ -116,3 +116,18 @@ def test_partial_run_is_refused_unless_allowed(cli, tmp_path):
     assert r.stderr.startswith("warning: ") and f"{k} of 48 parts complete" in r.stderr
     r = cli("stats", "planar3", "--out", out, "--allow-partial", "--scheduler", "sync")
     assert r.returncode == 0 and "warning: " in r.stderr, r.stderr
+
+
+def test_other_commands_interrupted_exit_at_once_with_130(cli, tmp_path):
+    cfg = starter(cli, tmp_path, 24000, 4000)
+    out = tmp_path / "out"
+    assert cli("map", cfg, "--out", out, "--scheduler", "sync").returncode == 0
+    p = cli.start("stats", "planar3", "--out", out)
+    time.sleep(4.0)  # loading, then the per-part tasks (tens of seconds for this grid)
+    assert p.poll() is None
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and err.strip() == "interrupted (SIGINT)", err
+    assert time.monotonic() - t0 < 5  # does not wait for the worker threads' tasks
+    assert not (out / "stats").exists() or not list((out / "stats").glob(".*tmp*"))
