@@ -31,8 +31,8 @@ MODULES = {
     "pipeline.dce": ["dynamics", "matrices", "velocity", "curve", "efficiency", "points", "payload", "capability"],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
-    "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json"],
-    "pipeline.jobs": ["mapping", "stats", "selection"],
+    "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json", "derived"],
+    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
     "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map"],
 }
 

@@ -15,13 +15,14 @@ from typing import Optional
 import typer
 
 from pipeline.errors import SelectionError
-from pipeline.cli.app import app
+from pipeline.cli.app import app, quiet, quiet_option
+from pipeline.datasets import derived
 from pipeline.model.config import parse_numbers
 
 
 @app.command("select")
 def select_cmd(
-    robot: str = typer.Argument(..., help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
+    robot: str = typer.Argument(..., metavar="ROBOT", help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"),
     method: str = typer.Option("heuristic", "--method", help="heuristic (seed 001 §3.1, discrete) | optimize (§3.2, interpolated, local optimum)"),
     catalog: Optional[Path] = typer.Option(None, "--catalog", help="actuator catalogue CSV (default: the robot's catalogue)"),
     points: Optional[str] = typer.Option(None, "--points", help="'vd,wd,F,M,v,w[,payload];...' (m/s^2, rad/s^2, N, N*m, m/s, rad/s, kg); default: [[points]] of the config"),
@@ -32,6 +33,7 @@ def select_cmd(
     config: Optional[Path] = typer.Option(None, "--config", help="run config TOML (default: configs/<ROBOT>.toml)"),
     scheduler: str = typer.Option("processes", help="workspace mode: where configurations are evaluated: processes | threads | sync | tcp://HOST:PORT (as for map)"),
     workers: Optional[int] = typer.Option(None, help="local Dask workers for --workspace (default: CPU count)"),
+    quiet_: bool = quiet_option(),
 ):
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
@@ -41,6 +43,7 @@ def select_cmd(
     from pipeline.model.config import load_config
     from pipeline.selection import comparison_markdown, parse_points_text
 
+    quiet(quiet_)
     cfg = load_config(robot, str(config) if config else None)
     rob = cfg.robot
     pts = parse_points_text(points) if points is not None else None
@@ -54,7 +57,12 @@ def select_cmd(
     pts = problem.points
     outdir = Path(out) if out else default_out(robot) / "selection"
     path = outdir / f"{method}_{sel.tag}.json"
-    write_json_atomic(sel.to_dict(), path)
+    doc = sel.to_dict()
+    doc["provenance"] = derived.provenance(
+        {"fingerprint": cfg.fingerprint()},
+        {"method": method, "mode": problem.mode, "catalog": str(cat.path), "points": [p.values.tolist() for p in pts],
+         "q": problem.q.tolist() if problem.mode == "single" else None, "selection": cfg.raw.get("selection")}, "select")
+    write_json_atomic(doc, path)
     from pipeline.viz.recording import record_selection
 
     rrd = record_selection(outdir / f"{method}_{sel.tag}.rrd", problem, heur, res if method == "optimize" else None,

@@ -9,7 +9,7 @@ import typer
 
 from pipeline.datasets.storage import default_out, out_location
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
-from pipeline.cli.app import app
+from pipeline.cli.app import allow_partial_option, app, quiet, quiet_option
 
 OUT_HELP = "output directory (or s3://, gs://, abfs:// URL) of the map run (default: outputs/<ROBOT>)"
 
@@ -33,11 +33,13 @@ def _local_out(robot: str, out: Optional[str], command: str) -> Path:
 
 @app.command("stats")
 def stats_cmd(
-    robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
-    config: Optional[Path] = typer.Option(None, "--config", help="TOML whose stats table to use (default: the map run's config)"),
-    scheduler: str = typer.Option("threads", help="Dask scheduler: threads | processes | sync"),
-    workers: Optional[int] = typer.Option(None, help="Dask workers (default: CPU count)"),
+    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
+    out: Optional[str] = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
+    config: Optional[Path] = typer.Option(None, "--config", metavar="PATH", help="TOML whose [stats] table to use (default: the map run's config)"),
+    scheduler: str = typer.Option("threads", metavar="SCHED", help="Dask scheduler: threads | processes | sync"),
+    workers: Optional[int] = typer.Option(None, metavar="N", help="Dask workers (default: CPU count)"),
+    allow_partial: bool = allow_partial_option(),
+    quiet_: bool = quiet_option(),
 ):
     """Statistical Dynamic Capability Hypersurfaces over the configurations of a map run.
 
@@ -49,7 +51,8 @@ def stats_cmd(
     """
     from pipeline.jobs.stats import run_stats
 
-    s = run_stats(_out(robot, out), str(config) if config else None, scheduler, workers)
+    quiet(quiet_)
+    s = run_stats(_out(robot, out), str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
     typer.echo(f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in {s.seconds:.2f} s; "
                f"singular excluded ({excl}) -> {s.path}")
@@ -57,12 +60,14 @@ def stats_cmd(
 
 @app.command("record")
 def record_cmd(
-    robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
-    output: Optional[Path] = typer.Option(None, "--output", help="recording file (default: OUT/<robot>.rrd)"),
-    max_configs: int = typer.Option(DEFAULT_MAX_CONFIGS, "--max-configs",
+    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
+    out: Optional[str] = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    output: Optional[Path] = typer.Option(None, "--output", metavar="FILE", help="recording file (default: OUT/<robot>.rrd)"),
+    max_configs: int = typer.Option(DEFAULT_MAX_CONFIGS, "--max-configs", metavar="K",
                                     help="at most K configurations on the timeline: the worst and best per actuator set, then an even spread"),
-    all_configs: bool = typer.Option(False, "--all", help="record every configuration (ignores --max-configs)"),
+    all_configs: bool = typer.Option(False, "--all", help="record every configuration (ignores --max-configs)", show_default=False),
+    allow_partial: bool = allow_partial_option(),
+    quiet_: bool = quiet_option(),
 ):
     """Write the Rerun recording OUT/<robot>.rrd offline (no viewer).
 
@@ -78,9 +83,10 @@ def record_cmd(
     from pipeline.errors import InputError
     from pipeline.viz.recording import run_record
 
+    quiet(quiet_)
     if max_configs < 1:
         raise InputError("expected a number >= 1", "--max-configs")
-    s = run_record(_local_out(robot, out, 'record'), output, None if all_configs else max_configs)
+    s = run_record(_local_out(robot, out, 'record'), output, None if all_configs else max_configs, allow_partial=allow_partial)
     typer.echo(f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in {s.seconds:.2f} s "
                f"({s.configs / max(s.seconds, 1e-9):,.0f} cfg/s) -> {s.path}")
     typer.echo(f"timeline: {s.sample.describe()}")
@@ -88,16 +94,19 @@ def record_cmd(
 
 @app.command("plot")
 def plot_cmd(
-    robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
-    config_id: Optional[int] = typer.Option(None, "--config-id", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"),
-    actuators: Optional[str] = typer.Option(None, "--actuators", help="actuator set of the arrows with --config-id (default: the first)"),
+    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
+    out: Optional[str] = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    config_id: Optional[int] = typer.Option(None, "--config-id", metavar="K", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"),
+    actuators: Optional[str] = typer.Option(None, "--actuators", metavar="SET", help="actuator set of the arrows with --config-id (default: the first)"),
+    allow_partial: bool = allow_partial_option(),
+    quiet_: bool = quiet_option(),
 ):
     """Figures (PNG 200 dpi + SVG) in OUT/figures/: DCCs at rest (|v'| m/s^2, |w'| rad/s^2) of the
     worst, median and best alpha configurations per actuator set (colour = limiting actuator,
     line style = actuator set), and plane sections of the statistical hypersurfaces in SI units
     (if `stats` ran). With --config-id K: the arm of configuration K (links as cylinders, m) and
     its worst-case arrows, coloured by limiting actuator."""
+    quiet(quiet_)
     o = _local_out(robot, out, "plot")
     if config_id is not None:
         from pipeline.errors import InputError
@@ -111,27 +120,40 @@ def plot_cmd(
         return
     from pipeline.viz.figures import run_plot
 
-    files = run_plot(o)
+    files = run_plot(o, allow_partial=allow_partial)
     typer.echo(f"wrote {len(files)} figure files -> {o / 'figures'}")
+
+
+#: Seconds a starting viewer must survive to count as started (a viewer without a usable
+#: display exits within a fraction of a second).
+VIEWER_GRACE = 3.0
 
 
 @app.command("show")
 def show_cmd(
-    robot: str = typer.Argument(..., help="robot name (its map output is outputs/<ROBOT>)"),
-    out: Optional[str] = typer.Option(None, "--out", help=OUT_HELP),
-    config_id: Optional[int] = typer.Option(None, "--config-id", help="print this configuration instead: pose, capabilities, worst-case directions"),
+    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
+    out: Optional[str] = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    config_id: Optional[int] = typer.Option(None, "--config-id", metavar="K", help="print this configuration instead: pose, capabilities, worst-case directions"),
+    quiet_: bool = quiet_option(),
 ):
     """Open OUT/<robot>.rrd in the Rerun viewer when a display is available; otherwise print the
-    file's path (and how to open it) and exit 0. Units: SI (see the recording's 'about' entity).
+    file's path (and how to open it) and exit 0. A viewer that fails to start is an error (exit 2).
+    A recording of another map run is refused (exit 2): rebuild it with `record`. Units: SI (see
+    the recording's 'about' entity).
 
     With --config-id K (no viewer needed): print configuration K's joint angles (deg) and
     operational point (m, world), and per actuator set alpha (%), |v'|_b (m/s^2), |w'|_b
     (rad/s^2), |F| (N), |M| (N*m) with each worst-case direction (unit vector, world axes), its
     limiting actuator and bound."""
+    import re
     import shutil
     import subprocess
     import sys
+    import tempfile
+    import time
 
+    from pipeline.datasets import derived
+    from pipeline.datasets.storage import read_manifest
     from pipeline.errors import OutputError
     from pipeline.viz.recording import can_open_viewer
 
@@ -147,9 +169,22 @@ def show_cmd(
         if not found:
             raise OutputError("no recording; run `python -m pipeline record ROBOT` first", str(rrd))
         rrd = found[0]
+    man = read_manifest(o)
+    if man is not None:
+        derived.require_fresh(o, man, [rrd])
     exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
-    if can_open_viewer() and Path(exe).exists():
-        subprocess.Popen([exe, str(rrd)], start_new_session=True)
-        typer.echo(f"opened {rrd} in the Rerun viewer")
-    else:
+    if not (can_open_viewer() and Path(exe).exists()):
         typer.echo(f"no display: the recording is {rrd.resolve()} (open it with `rerun {rrd}` on a machine with a display)")
+        return
+    with tempfile.TemporaryFile() as log:
+        proc = subprocess.Popen([exe, str(rrd)], start_new_session=True, stdout=subprocess.DEVNULL, stderr=log)
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < VIEWER_GRACE:
+            time.sleep(0.05)
+        if proc.returncode is not None:
+            log.seek(0)
+            lines = [ln for ln in log.read().decode(errors="replace").splitlines() if "error" in ln.lower()]
+            why = " ".join(re.sub(r"\x1b\[[0-9;]*m", "", lines[-1]).split())[:160] if lines else f"exit code {proc.returncode}"
+            raise OutputError(f"the Rerun viewer did not start ({why}); the recording is {rrd.resolve()}: "
+                              f"open it with `rerun {rrd}` where a display works", str(rrd))
+    typer.echo(f"opened {rrd} in the Rerun viewer (pid {proc.pid})")

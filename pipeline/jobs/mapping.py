@@ -28,7 +28,6 @@ from __future__ import annotations
 import importlib.metadata
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -61,8 +60,10 @@ from pipeline.datasets.storage import (
     write_atomic,
     write_json_atomic,
 )
+from pipeline.datasets import derived
 from pipeline.datasets.plan import Task
 from pipeline.datasets.schema import dataset_metadata
+from pipeline.jobs import interrupt, resume
 from pipeline.datasets.tables import capability_table, dcc_table
 
 SCHEDULERS = ("processes", "threads", "sync")
@@ -238,31 +239,21 @@ def _versions() -> dict[str, str]:
 
 
 class Progress:
-    """A progress line on stderr: tasks, configurations, rate, ETA."""
+    """The map's progress bar (:mod:`pipeline.jobs.progress`): counts configurations (a task of
+    one actuator set adds its rows / the number of sets) and parts."""
 
-    def __init__(self, total_rows: int, total_tasks: int, enabled: bool = True):
-        self.total_rows, self.total_tasks, self.enabled = total_rows, total_tasks, enabled
-        self.rows = self.tasks = 0
-        self.t0 = self.last = time.perf_counter()
-        self.tty = sys.stderr.isatty()
+    def __init__(self, total_configs: int, n_sets: int, enabled: bool = True):
+        from pipeline.jobs import progress
+
+        self.n_sets, self.tasks = max(1, n_sets), 0
+        self.bar = progress.Bar(total_configs, "cfg", "map", on=enabled and progress.enabled())
 
     def update(self, rows: int) -> None:
-        self.rows += rows
         self.tasks += 1
-        now = time.perf_counter()
-        if not self.enabled or (not self.tty and now - self.last < 2.0 and self.tasks < self.total_tasks):
-            return
-        self.last = now
-        el = now - self.t0
-        rate = self.rows / el if el > 0 else 0.0
-        eta = (self.total_rows - self.rows) / rate if rate > 0 else float("nan")
-        frac = self.rows / self.total_rows if self.total_rows else 1.0
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        line = f"[{bar}] {self.tasks}/{self.total_tasks} tasks {self.rows}/{self.total_rows} cfg {rate:,.0f} cfg/s ETA {eta:,.1f} s"
-        sys.stderr.write(("\r" + line) if self.tty else (line + "\n"))
-        if self.tty and self.tasks >= self.total_tasks:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        self.bar.update(rows / self.n_sets)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 def check_scheduler(scheduler: str) -> None:
@@ -290,8 +281,11 @@ def dask_client(scheduler: str, workers: int):
     # Dask's nanny makes glibc return freed memory to the OS at 64 KiB; the DCE's per-block
     # temporaries are larger, so every block paid its page faults again (~25 % of a task).
     with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM}):
-        return Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
-                      processes=processes, dashboard_address=":0", silence_logs=40)
+        client = Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
+                        processes=processes, dashboard_address=":0", silence_logs=40)
+    if processes:
+        interrupt.silence_workers(client)
+    return client
 
 
 def _chunks(size: int, chunk: int) -> Iterator[tuple[int, int, int]]:
@@ -369,14 +363,15 @@ def run_map(
     if local and out.exists() and not out.is_dir():
         raise OutputError("exists and is not a directory", str(out), "--out")
     old = read_manifest(out) if not local or out.exists() else None
-    _refuse_mix(old, cfg, options, overwrite, out)
+    inputs = resume.inputs(cfg)
+    _refuse_mix(old, cfg, inputs, options, overwrite, out)
     check_writable(out)
     job = make_job(cfg, sets, out.resolve() if local else out, velocity, summary_columns)
     summary = Summary(configurations=size)
     with run_lock(out) as lock:
         # Re-read under the lock: another run may have finished (or started) since the check above.
         old = read_manifest(out)
-        _refuse_mix(old, cfg, options, overwrite, out)
+        _refuse_mix(old, cfg, inputs, options, overwrite, out)
         if old is None and not overwrite and any(part_names(out / ds) for ds in DATASETS):
             raise OutputError("holds part files but no manifest.json; refusing to mix with an unknown run. "
                               "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
@@ -385,32 +380,42 @@ def run_map(
             for ds in DATASETS:
                 remove_tree(out / ds)
             (out / "manifest.json").unlink(missing_ok=True)
+        if overwrite:
+            derived.remove_derived(out)  # stats/, figures/, *.rrd, selection/ of the replaced run
         t0 = time.perf_counter()
         manifest = {
             "status": "running", "fingerprint": fp, "fingerprint_parts": cfg.fingerprint_parts(),
             "schema_version": SCHEMA_VERSION, "robot": cfg.robot.name, "config": str(cfg.path.resolve()),
-            "options": options, "grid": {"kind": cfg.grid.kind, "size": size},
+            "options": options, "inputs": inputs, "grid": {"kind": cfg.grid.kind, "size": size},
             "version": __version__, "git_commit": git_commit(), "packages": _versions(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "out": str(out),
         }
+        manifest["parts"] = ntasks
         write_json_atomic(manifest, out / "manifest.json")
         done = complete_parts(out, sets, size, chunk, fp)
         summary.tasks, summary.skipped = ntasks, len(done)
         done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
-        bar = Progress(size * len(sets) - done_rows, ntasks - len(done), progress)
         todo = iter_tasks(sets, size, chunk, done)
 
         def rows_of(t: Task) -> np.ndarray | None:
             return None if qfile is None else qfile[t.start:t.stop]
 
-        if scheduler == "sync" or ntasks == len(done):
-            for t in todo:
-                c = run_task(job, t, rows_of(t))
-                summary.add(c)
-                bar.update(c["rows"])
-                lock.check()
-        else:
-            _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock)
+        def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
+            return len(complete_parts(out, sets, size, chunk, fp))
+
+        with interrupt.on_interrupt(out, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
+            bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), progress)
+            try:
+                if scheduler == "sync" or ntasks == len(done):
+                    for t in todo:
+                        c = run_task(job, t, rows_of(t))
+                        summary.add(c)
+                        bar.update(c["rows"])
+                        lock.check()
+                else:
+                    _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock)
+            finally:
+                bar.close()
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(out)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (out / ds).glob("part-*.parquet"))
@@ -421,35 +426,20 @@ def run_map(
     return summary
 
 
-def run_differences(old: dict, cfg: RunConfig, options: dict) -> list[str]:
-    """What differs between the run recorded in manifest ``old`` and this one, in words."""
-    if old.get("schema_version") != SCHEMA_VERSION:
-        return [f"the output was written with dataset schema {old.get('schema_version', 1)}, this dcmap writes "
-                f"schema {SCHEMA_VERSION} (version {__version__})"]
-    diffs = []
-    new_parts, old_parts = cfg.fingerprint_parts(), old.get("fingerprint_parts") or {}
-    words = {"code": "the compute code", "version": "the dcmap version", "urdf": f"the URDF {cfg.robot.urdf}",
-             "catalog": "the actuator catalogue", "grid_file": "the grid file", "chunk": "the chunk size"}
-    for key in sorted(set(new_parts) | set(old_parts)):
-        if new_parts.get(key) != old_parts.get(key):
-            diffs.append(f"config table [{key[7:]}] of {cfg.path}" if key.startswith("config.") else words.get(key, key))
-    for key in sorted(set(options) | set(old.get("options", {}))):
-        if options.get(key) != old.get("options", {}).get(key):
-            flag = {"actuator_sets": "--actuators", "chunk": "--chunk", "velocity": "--velocity/--no-velocity",
-                    "columns": "--columns"}.get(key, key)
-            diffs.append(f"option {flag} ({old.get('options', {}).get(key)!r} -> {options.get(key)!r})")
-    if not diffs and old.get("fingerprint") != cfg.fingerprint():
-        diffs.append("the run fingerprint")
-    return diffs
-
-
-def _refuse_mix(old: dict | None, cfg: RunConfig, options: dict, overwrite: bool, out: Location) -> None:
+def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, overwrite: bool, out: Location) -> None:
+    """Refuse to write into ``out`` when it holds another run; the message names what differs."""
     if old is None or overwrite:
         return
-    diffs = run_differences(old, cfg, options)
-    if diffs:
-        raise OutputError(f"holds a different run ({'; '.join(diffs)}); refusing to mix. "
-                          "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
+    if old.get("schema_version") != SCHEMA_VERSION:
+        raise OutputError(f"holds a run of dataset schema {old.get('schema_version', 1)} (dcmap {old.get('version', '?')}); "
+                          f"this dcmap {__version__} writes schema {SCHEMA_VERSION}: rebuild it with --overwrite, "
+                          "or use another --out", str(out), "manifest.json")
+    fp = cfg.fingerprint()
+    if old.get("fingerprint") == fp and old.get("options") == options:
+        return
+    diff = resume.differences(old, fp, inputs, options)
+    raise OutputError(f"holds another run; differs: {'; '.join(diff)}; refusing to mix: "
+                      "use another --out, or --overwrite to replace it", str(out), "manifest.json")
 
 
 def task_complete(out: Location, t: Task, fingerprint: str | None = None) -> bool:
@@ -492,5 +482,8 @@ def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> Non
             nxt = next(todo, None)
             if nxt is not None:
                 ac.add(submit(nxt))
+    except interrupt.Interrupted:
+        interrupt.quiet_cluster_logs()
+        raise
     finally:
         client.close()

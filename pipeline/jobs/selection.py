@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import InputError
+from pipeline.errors import CatalogError, InputError
 from pipeline.model.actuators import Catalog, load_catalog
 from pipeline.model.config import RunConfig
 from pipeline.model.levels import PerformancePoint
@@ -82,12 +82,19 @@ def run_selection(
         cat = catalog
     elif catalog is not None:
         cat = load_catalog(Path(catalog))
+    elif method == "optimize" and settings.optimize_catalog is not None:
+        cat = load_catalog(settings.optimize_catalog)
     elif rob.catalog is not None:
         cat = rob.catalog
     else:
         raise InputError("no catalogue: give --catalog (the robot spec names none)", "--catalog")
     if method == "optimize":
-        cat.check_monotonic()
+        try:
+            cat.check_monotonic()
+        except CatalogError as exc:
+            raise CatalogError(f"{exc.message}; --method optimize needs a monotonic catalogue: pass --catalog FILE or set "
+                               f"[selection] optimize_catalog in {config.path} (e.g. catalogs/seed001_table2_new_monotone.csv)",
+                               exc.source, exc.key) from None
     geometry = config.payload_capacity.geometry if config.payload_capacity else None
     with contextlib.ExitStack() as stack:
         if workspace:
@@ -101,8 +108,12 @@ def run_selection(
                 client = stack.enter_context(dask_client(scheduler, workers or os.cpu_count() or 1))
             nw = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
             chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
+            from pipeline.jobs import progress
+
+            passes = progress.Passes("select")
+            stack.callback(passes.close)
             problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk,
-                              payload_geometry=geometry)
+                              payload_geometry=geometry, progress=passes)
             where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
         else:
             if q is not None:

@@ -5,6 +5,7 @@ points, aggregation mode) and the batched evaluation of its points for one actua
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -46,6 +47,9 @@ class Problem:
     client: object | None = field(default=None, compare=False, repr=False)  # dask.distributed.Client
     chunk: int = 256  # configurations per Dask task when ``client`` is set
     payload_geometry: PayloadGeometry | None = None  # body of the points' payloads (default: point mass)
+    #: optional progress of each evaluation pass: ``progress.start(N)``, then ``progress.update(k)``
+    #: per block of k configurations done (the CLI's bar, :mod:`pipeline.jobs.progress`)
+    progress: object | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         q = np.atleast_2d(np.asarray(self.q, dtype=float))
@@ -88,6 +92,7 @@ class SelectionSettings:
     description: str = ""
     mode: str = "average"
     weights: np.ndarray | None = None
+    optimize_catalog: Path | None = None  # the optimiser's catalogue (must be monotonic)
 
 
 def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSettings:
@@ -99,14 +104,17 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
         description = "why this q"
         mode = "average"               # workspace mode: "average" (eq. 18) or "all"
         weights = [...]                # optional, one per grid configuration (eq. 18), >= 0
+        optimize_catalog = "x.csv"     # optional: the catalogue of --method optimize (monotonic),
+                                       # relative to the config file; default: the robot's
     """
     if t is None:
         return SelectionSettings()
     if not isinstance(t, dict):
         raise ConfigError("expected a table [selection]", src, "selection")
-    extra = set(t) - {"q", "unit", "description", "mode", "weights"}
+    extra = set(t) - {"q", "unit", "description", "mode", "weights", "optimize_catalog"}
     if extra:
-        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights", src, "selection")
+        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights, optimize_catalog",
+                          src, "selection")
     unit = t.get("unit", "rad")
     if unit not in ("rad", "deg"):
         raise ConfigError(f"expected 'rad' or 'deg', got {unit!r}", src, "selection.unit")
@@ -126,7 +134,12 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
         w = _numbers(t["weights"], grid_size, src, "selection.weights")
         if np.any(w < 0) or not w.sum() > 0:
             raise ConfigError("weights must be >= 0 with a positive sum", src, "selection.weights")
-    return SelectionSettings(q, desc, mode, w)
+    cat = t.get("optimize_catalog")
+    if cat is not None:
+        if not isinstance(cat, str) or not cat:
+            raise ConfigError("expected a path to a catalogue CSV", src, "selection.optimize_catalog")
+        cat = Path(cat) if Path(cat).is_absolute() else Path(src).parent / cat
+    return SelectionSettings(q, desc, mode, w, cat)
 
 
 def _numbers(v, n: int, src: str, key: str) -> np.ndarray:
@@ -184,11 +197,19 @@ def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
     configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
     same scheduler as the map job; otherwise in one batched call."""
     pr = problem
+    if pr.progress is not None:
+        pr.progress.start(len(pr.q))
     if pr.client is None or len(pr.q) <= pr.chunk:
-        return _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points, pr.payload_geometry))
+        out = _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points, pr.payload_geometry))
+        if pr.progress is not None:
+            pr.progress.update(len(pr.q))
+        return out
     blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
     futures = pr.client.map(points_batch, [pr.robot] * len(blocks), blocks, [acts] * len(blocks),
                             [pr.points] * len(blocks), [pr.payload_geometry] * len(blocks), pure=False)
+    if pr.progress is not None:
+        for f, b in zip(futures, blocks):
+            f.add_done_callback(lambda _f, k=len(b): pr.progress.update(k))
     return _point_eval(pr, PointsBatch.concat(pr.client.gather(futures)))
 
 

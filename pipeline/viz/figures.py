@@ -167,15 +167,21 @@ def _write(fig, path: Path) -> list[Path]:
     return out
 
 
-def run_plot(out: str | Path) -> list[Path]:
+def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
     """Write the figures of the map run (and its stats, when present) in ``out``; remove the
-    ``dcc_*`` / ``hypersurface_*`` figures of an earlier run that this one no longer makes."""
+    ``dcc_*`` / ``hypersurface_*`` figures of an earlier run that this one no longer makes.
+    Refuses an incomplete map (unless ``allow_partial``) and stale stats; records its provenance
+    in ``figures/provenance.json`` (:mod:`pipeline.datasets.derived`)."""
     import itertools
 
     import polars as pl
 
+    from pipeline.datasets import derived
+    from pipeline.jobs import progress
+
     out = Path(out)
-    read_run(out)
+    man = read_run(out, allow_partial)
+    derived.require_fresh(out, man, [out / "stats"])
     figdir = out / "figures"
     try:
         figdir.mkdir(parents=True, exist_ok=True)
@@ -201,13 +207,18 @@ def run_plot(out: str | Path) -> list[Path]:
         return {c: d[c].to_list() for c in SEG_COLUMNS}
 
     written: list[Path] = []
+    stats = read_stats(out)
+    nfig = sum(len(v) for v in chosen.values())
+    if stats is not None:
+        nfig += stats[0]["actuator_set"].n_unique() * len(list(itertools.combinations(stats[1].section, 2)))
+    pbar = progress.bar(nfig, "figures", "plot")
     for s, picks in chosen.items():
         for which, i in picks:
+            pbar.update(1)
             rows = {o: r for o in sets for r in cap.filter((pl.col("actuator_set") == o) & (pl.col("config_id") == i)).iter_rows(named=True)}
             fig = dcc_figure({o: segs(o, i) for o in rows}, rows, s,
                              f"DCC at rest, config {i} ({which.replace('_', ' ')} of {s})", angular)
             written += _write(fig, figdir / f"dcc_{s}_{which}")
-    stats = read_stats(out)
     if stats is not None:
         st, scfg = stats
         section, reference = scfg.section, scfg.reference
@@ -216,10 +227,14 @@ def run_plot(out: str | Path) -> list[Path]:
         for s in sorted(st["actuator_set"].unique().to_list()):
             ss = st.filter(pl.col("actuator_set") == s)
             for a, b in itertools.combinations(section, 2):
+                pbar.update(1)
                 written += _write(hypersurface_figure(ss, section, reference, a, b, s, band), figdir / f"hypersurface_{s}_{a}_{b}")
     from pipeline.viz.payload_map import plot_payload_map
 
     written += plot_payload_map(out, figdir)
+    pbar.close()
+    derived.write_provenance(figdir, derived.provenance(
+        man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"))
     keep = set(written)
     for old in [*figdir.glob("dcc_*"), *figdir.glob("hypersurface_*"), *figdir.glob("payload_map_*")]:  # figures of an earlier run or section
         if old.suffix in (".png", ".svg") and old not in keep:

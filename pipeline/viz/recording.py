@@ -169,7 +169,8 @@ def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, colo
     return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
 
 
-def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = DEFAULT_MAX_CONFIGS) -> RecordSummary:
+def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = DEFAULT_MAX_CONFIGS,
+               allow_partial: bool = False) -> RecordSummary:
     """Write the recording of the map run (and its stats, if computed) in ``out``.
 
     Args:
@@ -177,16 +178,22 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
         path: the ``.rrd`` file (default ``out/<robot>.rrd``), written atomically.
         max_configs: at most this many configurations on the ``config`` timeline
             (:func:`pipeline.viz.sampling.choose`); None records every configuration.
+        allow_partial: record an incomplete map (else OutputError saying how complete it is).
 
+    Refuses stale stats and records its provenance (:mod:`pipeline.datasets.derived`).
     Everything per configuration is sent columnar (``send_columns``), :data:`BLOCK`
     configurations at a time. Raises OutputError when the file cannot be written and
     RobotSpecError when a visual mesh of the URDF cannot be found."""
     import polars as pl
     import rerun as rr
 
+    from pipeline.datasets import derived
+    from pipeline.jobs import progress
+
     t0 = time.perf_counter()
     out = Path(out)
-    man = read_run(out)
+    man = read_run(out, allow_partial)
+    derived.require_fresh(out, man, [out / "stats"])
     cfg = load_config(man["robot"], man["config"])
     robot = cfg.robot
     angular = robot.n_angular > 0
@@ -257,8 +264,10 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
                .select("config_id", "actuator_set", "segment", "acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
                .collect().sort(["actuator_set", "config_id", "segment"]))
     first = sel.filter(pl.col("actuator_set") == sets[0])
+    pbar = progress.bar(len(ids), "cfg", "record")
     for a in range(0, len(ids), BLOCK):
         blk = ids[a : a + BLOCK]
+        pbar.update(len(blk))
         f = first.filter(pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
         times = f["config_id"].to_numpy()
         log_poses(rec, arm, robot.joint_names, times, f.select(qcols).to_numpy())
@@ -279,9 +288,12 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
             if angular:
                 send(f"timeseries/acc_ang_b/{s}", t, rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())))
             send(f"dcc/{s}", t, dcc_columns(c, dcc_all.filter(pl.col("actuator_set") == s), s, angular, ref_x, ref_y, sets.index(s)))
+    pbar.close()
     rec.flush()
     rec.disconnect()
     tmp.replace(path)
+    derived.write_provenance(path, derived.provenance(
+        man, {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "record"))
     return RecordSummary(path, len(ids), sets, sorted(entities), time.perf_counter() - t0, sample)
 
 
