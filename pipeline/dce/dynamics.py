@@ -13,9 +13,20 @@ eq. A.1–A.7), all SI, world-frame (Pinocchio ``LOCAL_WORLD_ALIGNED``) for task
   and ``jacobian_derivative`` D, (N, n, n, n) with D[:, a, j, i] = ∂J[a, j]/∂q_i, so that the
   task-space drift is J̇ q̇ = Σ_ij D[a, j, i] q̇_j q̇_i [m/s², rad/s²].
 
-Both are exact (no finite differences): Γ[:, :, i, :] is Pinocchio's Christoffel-consistent
-Coriolis matrix C(q, e_i), and D[..., i] is the frame-Jacobian time variation for q̇ = e_i (J̇ is
-linear in q̇, J̇(e_i) = ∂J/∂q_i). Rotor inertia is constant, so it adds no Coriolis terms.
+Two engines compute the same quantities, both exact (no finite differences):
+
+- ``"numpy"`` (:mod:`pipeline.dce.rigid`): closed-form spatial algebra for all N configurations
+  at once (composite inertias, Christoffel symbols from ∂A/∂q). Γ and D are then N-first *views*
+  of component-major arrays (configuration axis last in memory), which is the layout
+  :func:`pipeline.dce.velocity.coriolis_forms` works in;
+- ``"pinocchio"``: one crba / gravity / frame-Jacobian call per configuration, and 2n calls more
+  for the velocity terms: Γ[:, :, i, :] is Pinocchio's Christoffel-consistent Coriolis matrix
+  C(q, e_i) and D[..., i] the frame-Jacobian time variation for q̇ = e_i (J̇ is linear in q̇,
+  J̇(e_i) = ∂J/∂q_i). It is the reference of the tests and the fallback for joints the numpy
+  engine does not model (anything but a rotation about or translation along a fixed axis).
+
+``"auto"`` (the default) takes the numpy engine whenever it applies. Rotor inertia is constant,
+so it adds no Coriolis terms.
 """
 
 from __future__ import annotations
@@ -25,6 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from pipeline.dce import rigid
+from pipeline.dce.linalg import batch_first
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.robot import Robot
 
@@ -53,18 +66,43 @@ def reflected_rotor_inertia(transmission: np.ndarray, rotor_inertia: np.ndarray)
     return transmission.T @ (rotor_inertia[:, None] * transmission)
 
 
-def compute(robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *, velocity: bool = False) -> Dynamics:
+def compute(
+    robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *, velocity: bool = False, engine: str = "auto"
+) -> Dynamics:
     """Evaluate the dynamics at every row of ``q`` (N, n) [rad] for one actuator set.
 
-    The per-configuration loop holds the Pinocchio calls only; everything else is numpy.
+    ``engine``: ``"auto"``, ``"numpy"`` or ``"pinocchio"`` (module docstring); ``"numpy"`` raises
+    ValueError for a model it does not cover.
     """
+    if engine not in ("auto", "numpy", "pinocchio"):
+        raise ValueError(f"engine must be 'auto', 'numpy' or 'pinocchio', got {engine!r}")
     actuators = actuators or robot.actuators
     q = np.ascontiguousarray(q, dtype=float)
-    N, n = q.shape
     model = robot.model_for(actuators)
-    data = model.createData()
-    fid = robot.frame_id
     rows = list(robot.task_rows)
+    tree = rigid.tree_of(model, robot.frame_id) if engine != "pinocchio" else None
+    if tree is None and engine == "numpy":
+        raise ValueError(f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only")
+    gam = dj = None
+    if tree is not None:
+        st = rigid.static_terms(tree, np.ascontiguousarray(q.T))
+        M, g, p = batch_first(st.M), batch_first(st.g), batch_first(st.p)
+        J = batch_first(st.J if rows == list(range(6)) else st.J[rows])
+        if velocity:
+            gam_c, dj_c = rigid.velocity_terms(tree, st, rows)
+            gam, dj = np.moveaxis(gam_c, -1, 0), np.moveaxis(dj_c, -1, 0)
+    else:
+        M, g, J, p = _static_pinocchio(model, q, robot.frame_id, rows)
+        if velocity:
+            gam, dj = _velocity_terms(model, model.createData(), q, robot.frame_id, rows)
+    M += reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
+    return Dynamics(q, M, g, J, p, gam, dj)
+
+
+def _static_pinocchio(model, q, fid, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """M (links only), g, J (task rows) and p by one Pinocchio call each per configuration."""
+    N, n = q.shape
+    data = model.createData()
     M = np.empty((N, n, n))
     g = np.empty((N, n))
     J6 = np.empty((N, 6, n))
@@ -80,14 +118,12 @@ def compute(robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *
     # crba fills the upper triangle only: mirror it.
     lo = np.tril_indices(n, -1)
     M[:, lo[0], lo[1]] = M[:, lo[1], lo[0]]
-    M += reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
-    gam = dj = None
-    if velocity:
-        gam, dj = _velocity_terms(model, data, q, fid, rows)
-    return Dynamics(q, M, g, J, p, gam, dj)
+    return M, g, J, p
 
 
 def _velocity_terms(model, data, q, fid, rows) -> tuple[np.ndarray, np.ndarray]:
+    """Γ (N, n, n, n) and D (N, len(rows), n, n) by 2n Pinocchio calls per configuration (the
+    reference engine, see the module docstring)."""
     N, n = q.shape
     cor_i = np.empty((N, n, n, n))  # [k, i] = C(q_k, e_i)
     dj_i = np.empty((N, n, 6, n))  # [k, i] = J̇(q_k, e_i), all six spatial rows
