@@ -20,6 +20,7 @@ from pipeline.model.actuators import ActuatorSet
 from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.matrices import DCE, dce_matrices
 from pipeline.dce.efficiency import actuation_efficiency
+from pipeline.dce.linalg import norm_last
 from pipeline.dce.points import PointResult, point_scale
 from pipeline.model.levels import Level, PerformancePoint
 from pipeline.model.robot import Robot
@@ -75,19 +76,30 @@ def worst_direction(M: np.ndarray, row: np.ndarray, cols: slice, spatial_rows: l
     valid = row >= 0
     act = np.where(valid, row % n, 0)
     vec = M[np.arange(N), act][:, cols]
-    norm = np.linalg.norm(vec, axis=1, keepdims=True)
+    norm = norm_last(vec)[:, None]
     sign = np.where(row < n, 1.0, -1.0)[:, None]
     unit = np.divide(vec, norm, out=np.zeros_like(vec), where=norm > 0) * sign
     unit[~valid] = 0.0
     return _embed(unit, spatial_rows)
 
 
-def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level) -> np.ndarray:
+def coriolis_at(H, r: int, speed_lin: float, speed_ang: float, C_v=None, C_w=None) -> np.ndarray:
+    """ℂ(‖v‖, ‖ω‖), (N, 2n) N·m: :func:`coriolis_bound`, from ℂ per unit speed² when one speed
+    is zero and ``C_v``, ``C_w`` (:func:`coriolis_per_unit` of H) are given (the same numbers,
+    without recomputing the eigenvalues)."""
+    if C_v is not None and (speed_ang == 0.0 or H.shape[-1] == r):
+        return C_v * speed_lin * speed_lin
+    if C_w is not None and speed_lin == 0.0:
+        return C_w * speed_ang * speed_ang
+    return coriolis_bound(H, r, speed_lin, speed_ang)
+
+
+def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level, C_v=None, C_w=None) -> np.ndarray:
     """𝕋 minus the force, speed–torque and Coriolis terms of a level, (N, 2n) N·m (eq. 3)."""
     t = cap_T - F[..., 0] * level.force - F[..., 1] * level.moment
     t = t - S_v * level.vel_lin - S_w * level.vel_ang
     if level.vel_lin or level.vel_ang:
-        t = t - coriolis_bound(H, r, level.vel_lin, level.vel_ang)
+        t = t - coriolis_at(H, r, level.vel_lin, level.vel_ang, C_v, C_w)
     return t
 
 
@@ -125,13 +137,13 @@ def evaluate(
         C_v, C_w = coriolis_per_unit(H, r)
     level_curves = []
     for lv in levels:
-        t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv)
+        t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
         level_curves.append(acc_curve(t))
     results = []
     for p in points:
         vd, wd, f, m, v, w = p.values
         lin = dce.A[..., 0] * vd + dce.A[..., 1] * wd + dce.F[..., 0] * f + dce.F[..., 1] * m + S_v * v + S_w * w
-        quad = coriolis_bound(H, r, v, w) if (v or w) else np.zeros_like(lin)
+        quad = coriolis_at(H, r, v, w, C_v, C_w) if (v or w) else np.zeros_like(lin)
         res = point_scale(lin, quad, dce.T)
         if vd or wd or v or w:  # needs J⁻¹: no capability at a singular configuration
             res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.dce.linalg import norm_last
+
 #: J is flagged singular when its 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (SI units) reaches this.
 SINGULAR_COND = 1e8
 
@@ -64,8 +66,8 @@ class DCE:
 def row_norms(M: np.ndarray, r: int) -> np.ndarray:
     """(N, n, n) -> (N, 2n, 2): Euclidean norms of each row's first r and last n − r entries,
     stacked twice (upper and lower rows), eq. A.14–A.15."""
-    lin = np.linalg.norm(M[:, :, :r], axis=2)
-    ang = np.linalg.norm(M[:, :, r:], axis=2)
+    lin = norm_last(M[:, :, :r])
+    ang = norm_last(M[:, :, r:])
     pair = np.stack([lin, ang], axis=2)
     return np.concatenate([pair, pair], axis=1)
 

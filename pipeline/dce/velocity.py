@@ -34,10 +34,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.dce.linalg import component_major, norm_last
+
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 
 
-#: Configurations per block in :func:`coriolis_forms`: keeps its (block, n, n, n) temporaries in cache.
+#: Configurations per block in :func:`coriolis_forms`: keeps its (n, n, n, block) temporaries in cache.
 BLOCK = 1024
 
 
@@ -50,6 +52,11 @@ def coriolis_forms(
 ) -> np.ndarray:
     """H, (N, n, n, n): H[:, j] is actuator j's quadratic form in ϑ = [v; ω] (eq. A.17).
 
+    The work is done component-major (configuration axis last in memory, as in
+    :mod:`pipeline.dce.rigid`): Γ and D are read through N-last views (free for the numpy
+    dynamics engine, which computes them that way), and H is returned as the N-first view of an
+    (n, n, n, N) array.
+
     Args:
         christoffel: Γ, (N, n, n, n), b_k = Σ Γ[k, i, l] q̇_i q̇_l.
         jacobian_derivative: D, (N, n, n, n), D[:, a, i, l] = ∂J[a, i]/∂q_l.
@@ -59,25 +66,31 @@ def coriolis_forms(
     """
     N, n = J_inv.shape[:2]
     G_inv_T = np.linalg.inv(transmission).T
-    H = np.empty((N, n, n, n))
+    gam = np.moveaxis(christoffel, 0, -1)
+    dj = np.moveaxis(jacobian_derivative, 0, -1)
+    AJ = component_major(mass_matrix @ J_inv)  # [k, a, N] = (A J⁻¹)_ka
+    Y = component_major(J_inv)  # [i, b, N] = (J⁻¹)_ib
+    H = np.empty((n, n, n, N))
     for s in range(0, N, BLOCK):
         b = slice(s, min(s + BLOCK, N))
-        H[b] = _forms_block(christoffel[b], jacobian_derivative[b], mass_matrix[b], J_inv[b], G_inv_T)
+        H[..., b] = _forms_block(gam[..., b], dj[..., b], AJ[..., b], Y[..., b], G_inv_T)
+    return np.moveaxis(H, -1, 0)
+
+
+def _forms_block(gam, dj, AJ, Y, G_inv_T) -> np.ndarray:
+    """H (n, n, n, N) of one block, component-major inputs (see :func:`coriolis_forms`)."""
+    D_sym = dj + np.swapaxes(dj, 1, 2)
+    D_sym *= 0.5
+    # B[k] = Γ[k] − Σ_a (A J⁻¹)_ka D_sym[a], then the actuator forms Hq[j] = Σ_k (G⁻ᵀ)_jk B[k].
+    B = gam - np.einsum("kaN,ailN->kilN", AJ, D_sym)
+    off = G_inv_T - np.diag(np.diag(G_inv_T))
+    Hq = B * np.diag(G_inv_T)[:, None, None, None] if not off.any() else np.einsum("jk,kilN->jilN", G_inv_T, B)
+    # H[j] = J⁻ᵀ Hq[j] J⁻¹.
+    T = np.einsum("jilN,lbN->jibN", Hq, Y)
+    H = np.einsum("iaN,jibN->jabN", Y, T)
+    H += np.swapaxes(H, 1, 2)
+    H *= 0.5
     return H
-
-
-def _forms_block(gam, dj, A, J_inv, G_inv_T) -> np.ndarray:
-    N, n = J_inv.shape[:2]
-    D_sym = 0.5 * (dj + np.swapaxes(dj, 2, 3))
-    # B[k] = Γ[k] − Σ_a (A J⁻¹)_ka D_sym[a], then actuator forms Hq[j] = Σ_k (G⁻ᵀ)_jk B[k]:
-    # both are one batched matmul over the flattened (i, l) axes.
-    B = gam.reshape(N, n, n * n) - (A @ J_inv) @ D_sym.reshape(N, n, n * n)
-    Hq = (G_inv_T @ B).reshape(N, n, n, n)
-    # H[j] = J⁻ᵀ Hq[j] J⁻¹, again as two flattened batched matmuls.
-    T = (Hq.reshape(N, n * n, n) @ J_inv).reshape(N, n, n, n)  # [N, j, i, b]
-    T = T.transpose(0, 2, 1, 3).reshape(N, n, n * n)  # [N, i, (j, b)]
-    H = (np.swapaxes(J_inv, 1, 2) @ T).reshape(N, n, n, n).transpose(0, 2, 1, 3)  # [N, j, a, b]
-    return 0.5 * (H + np.swapaxes(H, 2, 3))
 
 
 def extreme_eigenvalues(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -184,6 +197,6 @@ def speed_torque_per_unit(
     r = n_linear
     R = rotor_speed_map(J_inv, transmission)
     k = (peak_torque / max_speed)[None, :]
-    sv = k * np.linalg.norm(R[:, :, :r], axis=2)
-    sw = k * np.linalg.norm(R[:, :, r:], axis=2)
+    sv = k * norm_last(R[:, :, :r])
+    sw = k * norm_last(R[:, :, r:])
     return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)
