@@ -83,6 +83,22 @@ def worst_direction(M: np.ndarray, row: np.ndarray, cols: slice, spatial_rows: l
     return _embed(unit, spatial_rows)
 
 
+def _linear(base: np.ndarray | None, sign: float, terms) -> np.ndarray:
+    """base + sign Σ coef · array over (array, coef) terms, summed left to right, skipping zero
+    coefficients (the arrays are finite, so a skipped term only ever added ±0)."""
+    out = None if base is None else np.array(base, dtype=float)
+    for arr, coef in terms:
+        if coef:
+            term = arr * coef
+            if out is None:
+                out = term if sign > 0 else -term
+            elif sign > 0:
+                out += term
+            else:
+                out -= term
+    return out if out is not None else np.zeros(terms[0][0].shape)
+
+
 def coriolis_at(H, r: int, speed_lin: float, speed_ang: float, C_v=None, C_w=None) -> np.ndarray:
     """ℂ(‖v‖, ‖ω‖), (N, 2n) N·m: :func:`coriolis_bound`, from ℂ per unit speed² when one speed
     is zero and ``C_v``, ``C_w`` (:func:`coriolis_per_unit` of H) are given (the same numbers,
@@ -96,8 +112,7 @@ def coriolis_at(H, r: int, speed_lin: float, speed_ang: float, C_v=None, C_w=Non
 
 def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level, C_v=None, C_w=None) -> np.ndarray:
     """𝕋 minus the force, speed–torque and Coriolis terms of a level, (N, 2n) N·m (eq. 3)."""
-    t = cap_T - F[..., 0] * level.force - F[..., 1] * level.moment
-    t = t - S_v * level.vel_lin - S_w * level.vel_ang
+    t = _linear(cap_T, -1.0, ((F[..., 0], level.force), (F[..., 1], level.moment), (S_v, level.vel_lin), (S_w, level.vel_ang)))
     if level.vel_lin or level.vel_ang:
         t = t - coriolis_at(H, r, level.vel_lin, level.vel_ang, C_v, C_w)
     return t
@@ -122,10 +137,11 @@ def evaluate(
     # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
     # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
     # null where the arm has no angular rows), like every other degenerate row.
-    A = np.where(sing[:, None, None], [1.0, 1.0 if n > r else 0.0], dce.A)
+    any_sing = bool(sing.any())
+    A = np.where(sing[:, None, None], [1.0, 1.0 if n > r else 0.0], dce.A) if any_sing else dce.A
 
     def acc_curve(t: np.ndarray) -> Curve:
-        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t))
+        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t) if any_sing else t)
 
     acc = acc_curve(dce.T)
     force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
@@ -142,10 +158,10 @@ def evaluate(
     results = []
     for p in points:
         vd, wd, f, m, v, w = p.values
-        lin = dce.A[..., 0] * vd + dce.A[..., 1] * wd + dce.F[..., 0] * f + dce.F[..., 1] * m + S_v * v + S_w * w
+        lin = _linear(None, 1.0, ((dce.A[..., 0], vd), (dce.A[..., 1], wd), (dce.F[..., 0], f), (dce.F[..., 1], m), (S_v, v), (S_w, w)))
         quad = coriolis_at(H, r, v, w, C_v, C_w) if (v or w) else np.zeros_like(lin)
         res = point_scale(lin, quad, dce.T)
-        if vd or wd or v or w:  # needs J⁻¹: no capability at a singular configuration
+        if any_sing and (vd or wd or v or w):  # needs J⁻¹: no capability at a singular configuration
             res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))
         results.append(res)
     lin_rows = [k for k in robot.task_rows if k < 3]

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.dce.linalg import norm_last
+from pipeline.dce.linalg import norm1, norm_last
 
 #: J is flagged singular when its 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (SI units) reaches this.
 SINGULAR_COND = 1e8
@@ -87,7 +87,7 @@ def _inverse_and_condition(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             except np.linalg.LinAlgError:
                 J_inv[k] = np.inf
     with np.errstate(invalid="ignore", over="ignore"):
-        cond = np.abs(J).sum(axis=1).max(axis=1) * np.abs(J_inv).sum(axis=1).max(axis=1)
+        cond = norm1(J) * norm1(J_inv)
     cond = np.where(np.isfinite(cond), cond, np.inf)
     return J_inv, cond
 
@@ -116,8 +116,13 @@ def dce_matrices(
     singular = ~(cond < singular_cond)
     J_inv[singular] = 0.0
     G_inv_T = np.linalg.inv(transmission).T
-    E = G_inv_T @ mass_matrix @ J_inv
-    calE = G_inv_T @ np.swapaxes(jacobian, 1, 2)
+    if np.count_nonzero(G_inv_T - np.diag(np.diag(G_inv_T))) == 0:  # diagonal G: row scalings
+        scale = np.diag(G_inv_T)[:, None]
+        E = (mass_matrix @ J_inv) * scale
+        calE = np.swapaxes(jacobian, 1, 2) * scale
+    else:
+        E = G_inv_T @ mass_matrix @ J_inv
+        calE = G_inv_T @ np.swapaxes(jacobian, 1, 2)
     g_act = gravity @ G_inv_T.T  # G⁻ᵀ g per row
     Gdce = np.concatenate([g_act, -g_act], axis=1)
     T = np.concatenate([peak_torque, peak_torque])[None, :] - Gdce

@@ -32,6 +32,8 @@ speed, so a performance point scaled by α loses α·S (not α²).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from pipeline.dce.linalg import component_major, norm_last
@@ -77,16 +79,29 @@ def coriolis_forms(
     return np.moveaxis(H, -1, 0)
 
 
+@functools.cache
+def _packing(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Upper-triangle indices (i ≤ l) of an n x n symmetric matrix and, for every (i, l), the
+    position of its entry in that packed list."""
+    iu, il = np.triu_indices(n)
+    full = np.empty((n, n), dtype=np.intp)
+    full[iu, il] = full[il, iu] = np.arange(len(iu))
+    return iu, il, full
+
+
 def _forms_block(gam, dj, AJ, Y, G_inv_T) -> np.ndarray:
-    """H (n, n, n, N) of one block, component-major inputs (see :func:`coriolis_forms`)."""
-    D_sym = dj + np.swapaxes(dj, 1, 2)
+    """H (n, n, n, N) of one block, component-major inputs (see :func:`coriolis_forms`).
+
+    The symmetric joint-space forms B[k] and Hq[j] are held by their upper triangles (i ≤ l)."""
+    iu, il, full = _packing(gam.shape[0])
+    D_sym = dj[:, iu, il] + dj[:, il, iu]  # [a, (i ≤ l)], twice the symmetric part
     D_sym *= 0.5
     # B[k] = Γ[k] − Σ_a (A J⁻¹)_ka D_sym[a], then the actuator forms Hq[j] = Σ_k (G⁻ᵀ)_jk B[k].
-    B = gam - np.einsum("kaN,ailN->kilN", AJ, D_sym)
+    B = gam[:, iu, il] - np.einsum("kaN,apN->kpN", AJ, D_sym)
     off = G_inv_T - np.diag(np.diag(G_inv_T))
-    Hq = B * np.diag(G_inv_T)[:, None, None, None] if not off.any() else np.einsum("jk,kilN->jilN", G_inv_T, B)
+    Hq = B * np.diag(G_inv_T)[:, None, None] if not off.any() else np.einsum("jk,kpN->jpN", G_inv_T, B)
     # H[j] = J⁻ᵀ Hq[j] J⁻¹.
-    T = np.einsum("jilN,lbN->jibN", Hq, Y)
+    T = np.einsum("jilN,lbN->jibN", Hq[:, full], Y)
     H = np.einsum("iaN,jibN->jabN", Y, T)
     H += np.swapaxes(H, 1, 2)
     H *= 0.5
