@@ -27,7 +27,9 @@ joint (3, 3, n, N).
   operational frame's joint, p its origin [m]), 0 otherwise.
 - **Axis derivatives**: ∂S_j/∂q_k = X_kj := S_k ×ₘ S_j = [w_k × v_j + v_k × w_j; w_k × w_j] for
   k ≺ j, 0 otherwise; ∂p/∂q_k = J_v,k.
-- **∂J/∂q**: ∂J_j/∂q_k = [k ≺ j] (X_kj moved to p: [X_v + X_w × p; X_w]) + [w_j × J_v,k; 0].
+- **∂J/∂q** (for j, k ≼ f; 0 otherwise): ∂J_j/∂q_k = [k ≺ j] [X_v + X_w × p; X_w] (X = X_kj)
+  + [w_j × J_v,k; 0], which the Jacobi identity reduces to ∂J_v,j/∂q_k = w_k × J_v,j for k ≺ j
+  and w_j × J_v,k otherwise; ∂w_j/∂q_k = [k ≺ j] w_k × w_j.
 - **∂M/∂q** (i ≼ j), with P_db = Y_d S_b: 0 for k ≼ i (everything in M_ij moves rigidly);
   X_ik · P_jj for i ≺ k ≼ j (Y_j S_j turns with q_k, ∂f/∂q_k = S_k ×* f, while S_i stays);
   X_ik · P_kj + P_ki · X_jk for j ≺ k (only the subtree of k moves: ∂Y_j/∂q_k = S_k ×* Y_k −
@@ -311,21 +313,21 @@ def velocity_terms(tree: Tree, st: Static, rows: list[int]) -> tuple[np.ndarray,
     """Christoffel symbols Γ (n, n, n, N) [k, i, j] [kg·m²] and the task-row Jacobian derivative
     D (len(rows), n, n, N), D[a, j, k] = ∂J[rows[a], j]/∂q_k [m/rad², rad/rad²].
 
-    ∂J (module docstring, simplified with the Jacobi identity): ∂J_v,j/∂q_k = w_j × J_v,k for
-    j ≼ k and w_k × J_v,j for k ≺ j; ∂w_j/∂q_k = w_k × w_j for k ≺ j. ∂M/∂q is assembled per
-    joint k from X_ak, P_ka (a ≺ k, the joints above k) and F_j (k ≼ j, the subtree of k).
+    Formulas in the module docstring; ∂M/∂q is assembled per joint k from X_ak and P_ka (a ≺ k,
+    the joints above k) and F_j (k ≼ j, the subtree of k).
     """
     v, w = st.v, st.w
     n, N = v.shape[1], v.shape[2]
     anc = tree.anc
     on = tree.on_path
-    both = on[:, None] & on[None, :]
+    below = (anc.T & ~np.eye(n, dtype=bool) & on[:, None])[:, :, None]  # [j, k]: k ≺ j ≼ f
+    other = (on[:, None] & on[None, :])[:, :, None] & ~below  # [j, k]: both move the frame, k ⊀ j
     Jv = st.J[:3]
     D6 = np.empty((6, n, n, N))
     wJ = cross(w[:, :, None], Jv[:, None, :])  # [j, k] = w_j × J_v,k
-    np.copyto(D6[:3], np.where((anc & both)[:, :, None], wJ, np.swapaxes(wJ, 1, 2)))
+    np.copyto(D6[:3], np.where(below, np.swapaxes(wJ, 1, 2), np.where(other, wJ, 0.0)))
     ww = cross(w[:, None, :], w[:, :, None])  # [j, k] = w_k × w_j
-    np.copyto(D6[3:], np.where((anc.T & ~np.eye(n, dtype=bool) & both)[:, :, None], ww, 0.0))
+    np.copyto(D6[3:], np.where(below, ww, 0.0))
     D = D6 if list(rows) == list(range(6)) else D6[rows]
     # dM[i, j, k] = ∂M_ij/∂q_k, nonzero only for i ≺ k or j ≺ k (module docstring).
     dM = np.zeros((n, n, n, N))
@@ -333,7 +335,8 @@ def velocity_terms(tree: Tree, st: Static, rows: list[int]) -> tuple[np.ndarray,
         up = [a for a in range(n) if anc[a, k] and a != k]
         if not up:
             continue
-        ia, ib = _index(up), _index([j for j in range(n) if anc[k, j]])
+        sub = [j for j in range(n) if anc[k, j]]
+        ia, ib = _index(up), _index(sub)
         va, wa = v[:, ia], w[:, ia]
         X = np.empty((6, len(up), N))  # X_ak = S_a ×ₘ S_k
         cross(wa, v[:, k, None], out=X[:3])
@@ -343,14 +346,15 @@ def velocity_terms(tree: Tree, st: Static, rows: list[int]) -> tuple[np.ndarray,
         Wk = np.einsum("xaN,xbN->abN", X, P)  # W[a, b] = X_ak · P_kb
         Wk += np.swapaxes(Wk, 0, 1)
         Z = np.einsum("xaN,xjN->ajN", X, st.F[:, ib])  # X_ak · F_j, k ≼ j
-        if isinstance(ia, slice):
+        if isinstance(ia, slice) and isinstance(ib, slice):  # a chain: views
             dM[ia, ia, k] = Wk
             dM[ia, ib, k] = Z
             dM[ib, ia, k] = np.swapaxes(Z, 0, 1)
         else:
-            dM[np.ix_(ia, ia, [k])] = Wk[:, :, None]
-            dM[np.ix_(ia, np.atleast_1d(np.arange(n)[ib]), [k])] = Z[:, :, None]
-            dM[np.ix_(np.atleast_1d(np.arange(n)[ib]), ia, [k])] = np.swapaxes(Z, 0, 1)[:, :, None]
+            a, b = np.array(up)[:, None], np.array(sub)[:, None]
+            dM[a, a.T, k] = Wk
+            dM[a, b.T, k] = Z
+            dM[b, a.T, k] = np.swapaxes(Z, 0, 1)
     # Γ_kij = ½(∂_j M_ki + ∂_i M_kj − ∂_k M_ij)
     gam = dM + dM.transpose(0, 2, 1, 3)
     gam -= dM.transpose(2, 0, 1, 3)
