@@ -3,12 +3,19 @@
 Not a test: it prints what it measures, so runs can be compared. Figures (PUMA 560, random
 configurations within the joint limits, this machine):
 
-- ``floor``: the Pinocchio calls alone (crba, gravity, frame Jacobian), one process;
-- ``static``: the static DCE (𝔸, 𝔽, 𝔾, 𝕋, DCC, limiting actuators, α), one process;
-- ``with_C``: the same plus ℂ (Christoffel symbols, J̇, H_j, eigenvalues), one process;
+- ``floor_pinocchio_calls``: the Pinocchio calls alone (crba, gravity, frame Jacobian), one process;
+- ``static_dce``: the static DCE (𝔸, 𝔽, 𝔾, 𝕋, DCC, limiting actuators, α), one process;
+- ``dce_with_C``: the same plus ℂ (Christoffel symbols, ∂J/∂q, H_j, eigenvalues), one process;
+- ``dce_levels_points``: the same plus the puma560 config's levels and performance points;
+- ``*_ratio``: each of these over ``floor_pinocchio_calls`` (measured in the same run; absolute
+  figures drift up to 2x between runs on a shared machine, their ratios much less);
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
 - ``map``: end-to-end ``python -m pipeline map`` (Dask, Parquet writing) and its peak memory
-  (RSS summed over the process tree), at 10⁵ and 10⁶ configurations.
+  (RSS summed over the process tree), at 10⁵ and 10⁶ configurations (skipped with ``--no-map``).
+
+In-process rates are CPU time of this process (best of a few repeats), so that other load on
+the machine inflates them less; glibc's allocator is set up as in the map's workers
+(:func:`tune_malloc`).
 """
 
 from __future__ import annotations
@@ -24,8 +31,9 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.dce.capability import evaluate
-from pipeline.jobs.mapping import EVAL_BLOCK
+from pipeline.jobs.mapping import EVAL_BLOCK, WORKER_MALLOC_MMAP, WORKER_MALLOC_TRIM
 from pipeline.model import load_robot
+from pipeline.model.config import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -34,27 +42,62 @@ def line(name: str, value: float, unit: str) -> None:
     print(f"{name}: {value:,.6g} {unit}", flush=True)
 
 
+def tune_malloc() -> None:
+    """Give this process the map workers' glibc thresholds (:data:`~pipeline.jobs.mapping.WORKER_MALLOC_MMAP`):
+    freed blocks are kept for reuse instead of being unmapped and faulted in again. No-op
+    without glibc."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        mallopt = libc.mallopt if libc is not None else None
+    except (OSError, AttributeError):
+        return
+    if mallopt is not None:
+        M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+        mallopt(M_TRIM_THRESHOLD, WORKER_MALLOC_TRIM)
+        mallopt(M_MMAP_THRESHOLD, WORKER_MALLOC_MMAP)
+
+
+def _best_rate(count: int, run, repeats: int = 3) -> float:
+    """count / the smallest CPU time of ``repeats`` calls of ``run()`` (after one warm-up call)."""
+    run()
+    best = np.inf
+    for _ in range(repeats):
+        t = time.process_time()
+        run()
+        best = min(best, time.process_time() - t)
+    return count / best
+
+
 def _q(robot, n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return robot.lower + (robot.upper - robot.lower) * rng.random((n, robot.n))
 
 
 def floor(robot, q) -> float:
+    """Configurations/s of the three Pinocchio calls the static DCE need, one configuration at a time."""
     model, data, fid = robot.model, robot.model.createData(), robot.frame_id
-    t = time.perf_counter()
-    for qk in q:
-        pin.crba(model, data, qk)
-        pin.computeGeneralizedGravity(model, data, qk)
-        pin.computeFrameJacobian(model, data, qk, fid, pin.LOCAL_WORLD_ALIGNED)
-    return len(q) / (time.perf_counter() - t)
+
+    def run():
+        for qk in q:
+            pin.crba(model, data, qk)
+            pin.computeGeneralizedGravity(model, data, qk)
+            pin.computeFrameJacobian(model, data, qk, fid, pin.LOCAL_WORLD_ALIGNED)
+
+    return _best_rate(len(q), run)
 
 
-def dce_rate(robot, q, velocity: bool, chunk: int = EVAL_BLOCK) -> float:
+def dce_rate(robot, q, velocity: bool, chunk: int = EVAL_BLOCK, levels=(), points=()) -> float:
     """Configurations/s of :func:`evaluate` in the blocks a map task uses."""
-    t = time.perf_counter()
-    for s in range(0, len(q), chunk):
-        evaluate(robot, q[s : s + chunk], velocity=velocity)
-    return len(q) / (time.perf_counter() - t)
+
+    def run():
+        for s in range(0, len(q), chunk):
+            evaluate(robot, q[s : s + chunk], velocity=velocity, levels=levels, points=points)
+
+    return _best_rate(len(q), run)
 
 
 def pycapacity_rate(robot, q) -> tuple[float, float]:
@@ -67,7 +110,7 @@ def pycapacity_rate(robot, q) -> tuple[float, float]:
     tb = robot.actuators.peak_torque * np.abs(G)
     model, data = robot.model, robot.model.createData()
     rotor = np.diag(robot.actuators.rotor_inertia * G**2)
-    t = time.perf_counter()
+    t = time.process_time()
     radius = []
     for qk in q:
         M = pin.crba(model, data, qk)
@@ -77,7 +120,7 @@ def pycapacity_rate(robot, q) -> tuple[float, float]:
         P = acceleration_polytope(J, M, tb, -tb, t_bias=g)
         H, d = np.asarray(P.H), np.asarray(P.d).ravel()
         radius.append(np.min(d / np.linalg.norm(H[:, :3], axis=1)))
-    rate = len(q) / (time.perf_counter() - t)
+    rate = len(q) / (time.process_time() - t)
     rel = np.max(np.abs(np.array(radius) - cap.acc.x_intercept) / cap.acc.x_intercept)
     return rate, rel
 
@@ -114,13 +157,19 @@ def main() -> None:
     N = 100_000
     q = _q(robot, N)
     print(f"# dcmap bench: PUMA 560, {os.cpu_count()} cores; per-core figures are one process", flush=True)
-    fl = floor(robot, q)
+    tune_malloc()
+    cfg = load_config("puma560")
+    fl = floor(robot, q[:40000])
     line("floor_pinocchio_calls", fl, "cfg/s/core")
-    st = dce_rate(robot, q, velocity=False)
+    st = dce_rate(robot, q[:40000], velocity=False)
     line("static_dce", st, "cfg/s/core")
-    line("static_dce_vs_floor", st / fl, "ratio")
     wc = dce_rate(robot, q[:20000], velocity=True)
     line("dce_with_C", wc, "cfg/s/core")
+    lp = dce_rate(robot, q[:20000], velocity=True, levels=cfg.levels, points=cfg.points)
+    line("dce_levels_points", lp, "cfg/s/core")
+    line("static_dce_ratio", st / fl, "x")
+    line("dce_with_C_ratio", wc / fl, "x")
+    line("dce_levels_points_ratio", lp / fl, "x")
     try:
         pr, rel = pycapacity_rate(robot, q[:300])
         line("pycapacity_acc_polytope", pr, "cfg/s/core")
@@ -128,6 +177,8 @@ def main() -> None:
         line("static_dce_vs_pycapacity", st / pr, "ratio")
     except ImportError:
         print("pycapacity: not installed (pip install -e '.[bench]')")
+    if "--no-map" in sys.argv:
+        return
     for count in (100_000, 1_000_000):
         rate, peak = map_run(count, ["--no-velocity", "--columns", "summary"])
         line(f"map_static_summary_{count}", rate, "cfg/s end to end")

@@ -69,6 +69,9 @@ def _config(robot: str, config: str | None) -> RunConfig:
 
 #: glibc's trim threshold in local worker processes, bytes (see :func:`dask_client`).
 WORKER_MALLOC_TRIM = 1 << 30
+#: glibc's mmap threshold there, bytes (its maximum): setting the trim threshold switches off
+#: glibc's adaptive mmap threshold, which would leave every temporary above 128 KiB to mmap.
+WORKER_MALLOC_MMAP = 32 << 20
 
 #: Configurations evaluated at once inside a task: bounds a worker's memory whatever the chunk.
 EVAL_BLOCK = 4096
@@ -180,8 +183,11 @@ def dask_client(scheduler: str, workers: int):
 
     processes = scheduler == "processes"
     # Dask's nanny makes glibc return freed memory to the OS at 64 KiB; the DCE's per-block
-    # temporaries are larger, so every block paid its page faults again (~25 % of a task).
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM}):
+    # temporaries are larger, so every block paid its page faults again (~25 % of a task). Both
+    # thresholds are set: with the trim threshold alone, glibc's mmap threshold stays at 128 KiB
+    # and every larger temporary is mapped and faulted in anew.
+    env = "distributed.nanny.pre-spawn-environ."
+    with dask.config.set({env + "MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM, env + "MALLOC_MMAP_THRESHOLD_": WORKER_MALLOC_MMAP}):
         return Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
                       processes=processes, dashboard_address=":0", silence_logs=40)
 
