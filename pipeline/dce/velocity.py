@@ -66,13 +66,13 @@ def coriolis_forms(
         J_inv: (N, n, n).
         transmission: G, (n, n).
     """
-    N, n = J_inv.shape[:2]
+    N, n, m = J_inv.shape
     G_inv_T = np.linalg.inv(transmission).T
     gam = np.moveaxis(christoffel, 0, -1)
     dj = np.moveaxis(jacobian_derivative, 0, -1)
     AJ = component_major(mass_matrix @ J_inv)  # [k, a, N] = (A J⁻¹)_ka
     Y = component_major(J_inv)  # [i, b, N] = (J⁻¹)_ib
-    H = np.empty((n, n, n, N))
+    H = np.empty((n, m, m, N))
     for s in range(0, N, BLOCK):
         b = slice(s, min(s + BLOCK, N))
         H[..., b] = _forms_block(gam[..., b], dj[..., b], AJ[..., b], Y[..., b], G_inv_T)
