@@ -119,12 +119,16 @@ def test_numpy_engine_declines_other_joints(joint):
     assert rigid.tree_from_model(model, fid) is None
 
 
-def test_tree_cache_follows_the_model_object(puma):
+def test_tree_cache_follows_the_model_object_and_the_motor_masses(puma):
     t1 = rigid.tree_of(puma.model, puma.frame_id)
     assert rigid.tree_of(puma.model, puma.frame_id) is t1
     copy = puma.model.copy()
     t2 = rigid.tree_of(copy, puma.frame_id)
     assert t2 is not t1 and np.array_equal(t2.mass, t1.mass)
+    heavy = ActuatorSet("heavy", tuple(replace(a, mass=2.0) for a in puma.actuators.actuators))
+    t3 = rigid.tree_of(puma.model, puma.frame_id, lambda _: puma.model_for(heavy), heavy.mass.tobytes())
+    assert t3 is not t1 and t3.mass.sum() == pytest.approx(t1.mass.sum() + 2.0 * 5)
+    assert rigid.tree_of(puma.model, puma.frame_id, lambda _: puma.model_for(heavy), heavy.mass.tobytes()) is t3
 
 
 def test_coriolis_forms_match_the_matmul_formula(puma):

@@ -78,9 +78,10 @@ def compute(
         raise ValueError(f"engine must be 'auto', 'numpy' or 'pinocchio', got {engine!r}")
     actuators = actuators or robot.actuators
     q = np.ascontiguousarray(q, dtype=float)
-    model = robot.model_for(actuators)
     rows = list(robot.task_rows)
-    tree = rigid.tree_of(model, robot.frame_id) if engine != "pinocchio" else None
+    tree = None
+    if engine != "pinocchio":  # cached per robot model and motor masses (they move link masses)
+        tree = rigid.tree_of(robot.model, robot.frame_id, lambda _: robot.model_for(actuators), actuators.mass.tobytes())
     if tree is None and engine == "numpy":
         raise ValueError(f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only")
     gam = dj = None
@@ -92,6 +93,7 @@ def compute(
             gam_c, dj_c = rigid.velocity_terms(tree, st, rows)
             gam, dj = np.moveaxis(gam_c, -1, 0), np.moveaxis(dj_c, -1, 0)
     else:
+        model = robot.model_for(actuators)
         M, g, J, p = _static_pinocchio(model, q, robot.frame_id, rows)
         if velocity:
             gam, dj = _velocity_terms(model, model.createData(), q, robot.frame_id, rows)

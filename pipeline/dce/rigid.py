@@ -40,7 +40,9 @@ joint (3, 3, n, N).
 
 from __future__ import annotations
 
+import threading
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,22 +154,26 @@ def tree_from_model(model: pin.Model, frame_id: int) -> Tree | None:
     return Tree(tuple(parent), tuple(prismatic), R0, t0, mass, com, inertia, f, origin, np.array(model.gravity.linear), anc)
 
 
-_TREES: dict[tuple[int, int], tuple[weakref.ref, Tree | None]] = {}
+_TREES: dict[tuple, tuple[weakref.ref, Tree | None]] = {}
+_TREES_LOCK = threading.Lock()
 
 
-def tree_of(model: pin.Model, frame_id: int) -> Tree | None:
-    """:func:`tree_from_model`, cached per live model object (building one takes milliseconds).
+def tree_of(model: pin.Model, frame_id: int, variant: Callable[[pin.Model], pin.Model] | None = None, key: tuple = ()) -> Tree | None:
+    """:func:`tree_from_model` of ``model`` (or of ``variant(model)``, a derived model such as
+    one with motor masses added, told apart by ``key``), cached while ``model`` lives: building
+    a tree takes milliseconds.
 
     The model must not be modified in place after its first use (dcmap copies models to change them)."""
-    key = (id(model), frame_id)
-    hit = _TREES.get(key)
+    k = (id(model), frame_id, key)
+    hit = _TREES.get(k)
     if hit is not None and hit[0]() is model:
         return hit[1]
-    if len(_TREES) > 64:
-        for k in [k for k, (ref, _) in _TREES.items() if ref() is None]:
-            del _TREES[k]
-    tree = tree_from_model(model, frame_id)
-    _TREES[key] = (weakref.ref(model), tree)
+    tree = tree_from_model(variant(model) if variant is not None else model, frame_id)
+    with _TREES_LOCK:
+        if len(_TREES) > 64:
+            for dead in [d for d, (ref, _) in _TREES.items() if ref() is None]:
+                del _TREES[dead]
+        _TREES[k] = (weakref.ref(model), tree)
     return tree
 
 
