@@ -1,4 +1,4 @@
-"""The dynamics layer: the only place that calls Pinocchio, batched over configurations.
+"""The dynamics layer: the only place that uses Pinocchio (with its numpy engine), batched over configurations.
 
 For q of shape (N, n) it returns the quantities the DCE need (seed 000 eq. 1–2, seed 001
 eq. A.1–A.7), all SI, world-frame (Pinocchio ``LOCAL_WORLD_ALIGNED``) for task quantities:
