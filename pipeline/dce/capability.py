@@ -21,10 +21,11 @@ from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.matrices import DCE, dce_matrices
 from pipeline.dce import payload as pl
 from pipeline.dce.efficiency import actuation_efficiency
+from pipeline.dce.linalg import norm_last
 from pipeline.dce.points import PointResult, point_scale, point_terms
 from pipeline.model.levels import Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
-from pipeline.dce.velocity import coriolis_bound, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
+from pipeline.dce.velocity import coriolis_at, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
 
 @dataclass(frozen=True)
 class Capability:
@@ -97,19 +98,34 @@ def worst_direction(M: np.ndarray, row: np.ndarray, cols: slice, spatial_rows: l
     valid = row >= 0
     act = np.where(valid, row % n, 0)
     vec = M[np.arange(N), act][:, cols]
-    norm = np.linalg.norm(vec, axis=1, keepdims=True)
+    norm = norm_last(vec)[:, None]
     sign = np.where(row < n, 1.0, -1.0)[:, None]
     unit = np.divide(vec, norm, out=np.zeros_like(vec), where=norm > 0) * sign
     unit[~valid] = 0.0
     return _embed(unit, spatial_rows)
 
 
-def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level) -> np.ndarray:
+def _linear(base: np.ndarray | None, sign: float, terms) -> np.ndarray:
+    """base + sign Σ coef · array over (array, coef) terms, summed left to right, skipping zero
+    coefficients (the arrays are finite, so a skipped term only ever added ±0)."""
+    out = None if base is None else np.array(base, dtype=float)
+    for arr, coef in terms:
+        if coef:
+            term = arr * coef
+            if out is None:
+                out = term if sign > 0 else -term
+            elif sign > 0:
+                out += term
+            else:
+                out -= term
+    return out if out is not None else np.zeros(terms[0][0].shape)
+
+
+def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level, C_v=None, C_w=None) -> np.ndarray:
     """𝕋 minus the force, speed–torque and Coriolis terms of a level, (N, 2n) N·m (eq. 3)."""
-    t = cap_T - F[..., 0] * level.force - F[..., 1] * level.moment
-    t = t - S_v * level.vel_lin - S_w * level.vel_ang
+    t = _linear(cap_T, -1.0, ((F[..., 0], level.force), (F[..., 1], level.moment), (S_v, level.vel_lin), (S_w, level.vel_ang)))
     if level.vel_lin or level.vel_ang:
-        t = t - coriolis_bound(H, r, level.vel_lin, level.vel_ang)
+        t = t - coriolis_at(H, r, level.vel_lin, level.vel_ang, C_v, C_w)
     return t
 
 
@@ -141,10 +157,11 @@ def evaluate(
     # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
     # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
     # null where the arm has no angular rows), like every other degenerate row.
-    A = np.where(sing[:, None, None], [1.0, 1.0 if n > r else 0.0], dce.A)
+    any_sing = bool(sing.any())
+    A = np.where(sing[:, None, None], [1.0, 1.0 if n > r else 0.0], dce.A) if any_sing else dce.A
 
     def acc_curve(t: np.ndarray) -> Curve:
-        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t))
+        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t) if any_sing else t)
 
     acc = acc_curve(dce.T)
     force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
@@ -156,7 +173,7 @@ def evaluate(
         C_v, C_w = coriolis_per_unit(H, r)
     level_curves = []
     for lv in levels:
-        t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv)
+        t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
         level_curves.append(acc_curve(t))
     results = []
     parts = None
@@ -166,9 +183,9 @@ def evaluate(
             lin, quad, t = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload)
             res = point_scale(lin, quad, t)
         else:
-            lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values)
+            lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values, C_v, C_w)
             res = point_scale(lin[:, 0], quad[:, 0], dce.T)
-        if p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang:  # needs J⁻¹: no capability at a singular configuration
+        if any_sing and (p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang):  # needs J⁻¹: no capability at a singular configuration
             res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))
         results.append(res)
     lin_rows = [k for k in robot.task_rows if k < 3]

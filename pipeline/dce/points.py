@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.dce.velocity import coriolis_bound
+from pipeline.dce.velocity import coriolis_at
 
 
 @dataclass(frozen=True)
@@ -32,14 +32,16 @@ class PointResult:
 
 
 def point_terms(A: np.ndarray, F: np.ndarray, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None,
-                n_linear: int, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                n_linear: int, P: np.ndarray, C_v: np.ndarray | None = None,
+                C_w: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """lin and quad of the module docstring, (N, R, 2n) [N·m], for R performance points P (R, 6) SI.
 
     The one place these terms are formed (the map's points, the hypersurface rays, the optimiser).
     ``A``, ``F`` (N, 2n, 2) are 𝔸 and 𝔽; ``S_v``, ``S_w`` (N, 2n) the speed–torque losses; ``H``
     (N, n, n, n) the Coriolis forms (None when no point has a speed). quad is
     ℂ(‖v‖, ‖ω‖) of :func:`pipeline.dce.velocity.coriolis_bound`: exact when one speed is zero,
-    the conservative mixed bound when both are nonzero.
+    the conservative mixed bound when both are nonzero. ``C_v``, ``C_w`` (N, 2n), ℂ per unit speed²
+    when already computed, spare the eigenvalues for points with one speed.
     """
     P = np.asarray(P, dtype=float).reshape(-1, 6)
     lin = (np.einsum("nkc,rc->nrk", A, P[:, 0:2]) + np.einsum("nkc,rc->nrk", F, P[:, 2:4])
@@ -48,7 +50,7 @@ def point_terms(A: np.ndarray, F: np.ndarray, S_v: np.ndarray, S_w: np.ndarray, 
     for k in np.nonzero((P[:, 4] > 0) | (P[:, 5] > 0))[0]:
         if H is None:
             raise ValueError("velocity terms are needed: evaluate(..., velocity=True)")
-        quad[:, k] = coriolis_bound(H, n_linear, P[k, 4], P[k, 5])
+        quad[:, k] = coriolis_at(H, n_linear, P[k, 4], P[k, 5], C_v, C_w)
     return lin, quad
 
 

@@ -107,7 +107,9 @@ def ray_distances(cap, P: np.ndarray, block_elems: int = 2_000_000) -> np.ndarra
     for a in range(0, N, step):
         b = min(N, a + step)
         H = cap.H[a:b] if cap.H is not None else None
-        lin, quad = point_terms(dce.A[a:b], dce.F[a:b], cap.S_v[a:b], cap.S_w[a:b], H, dce.n_linear, P)
+        C_v = cap.C_v[a:b] if cap.C_v is not None else None
+        C_w = cap.C_w[a:b] if cap.C_w is not None else None
+        lin, quad = point_terms(dce.A[a:b], dce.F[a:b], cap.S_v[a:b], cap.S_w[a:b], H, dce.n_linear, P, C_v, C_w)
         T = np.broadcast_to(dce.T[a:b, None, :], lin.shape)
         res = point_scale(lin.reshape(-1, m), quad.reshape(-1, m), T.reshape(-1, m))
         out[a:b] = res.scale.reshape(b - a, R)
