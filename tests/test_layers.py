@@ -26,7 +26,7 @@ FORBIDDEN = {
 }
 MODULES = {
     "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
-    "pipeline.dce": ["dynamics", "matrices", "velocity", "curve", "efficiency", "points", "capability"],
+    "pipeline.dce": ["dynamics", "matrices", "facets", "velocity", "curve", "efficiency", "points", "capability"],
     "pipeline.hypersurface": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
     "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json"],

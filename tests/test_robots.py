@@ -95,7 +95,10 @@ BAD = {
     "G wrong shape": (GOOD.replace("gear_ratios = [50.0, 50.0, 50.0]", "transmission = [[1.0, 0.0], [0.0, 1.0]]"), "robot.transmission"),
     "actuator count": (GOOD.replace("             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]", "]").replace("1e-5},\n]", "1e-5}]"), "robot.actuators"),
     "negative torque": (GOOD.replace("{peak_torque = 1.0", "{peak_torque = -1.0", 1), "peak_torque"),
-    "redundant arm": (GOOD.replace('["x", "z", "wy"]', '["x", "z"]'), "robot.task"),
+    "more task rows than joints": (GOOD.replace('["x", "z", "wy"]', '["x", "y", "z", "wy"]'), "robot.task"),
+    "unknown locked joint": (GOOD.replace("[robot]", "[robot]\nlocked_joints = { joint9 = 0.0 }"), "robot.locked_joints.joint9"),
+    "locked joint value": (GOOD.replace("[robot]", '[robot]\nlocked_joints = { joint1 = "up" }'), "robot.locked_joints.joint1"),
+    "unknown redundancy": (GOOD.replace("[robot]", '[robot]\nredundancy = "null-space"'), "robot.redundancy"),
     "malformed toml": (GOOD.replace("[robot]", "[robot"), "bad.toml"),
 }
 
@@ -119,3 +122,48 @@ def test_bad_spec_cli_exit_code_2(tmp_path):
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "robot.frame" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_task_subsets_and_locked_joints(tmp_path):
+    """A position-only task (planar3 x, z: m = 2 < n = 3) loads; locking joint 3 leaves 2 joints."""
+    r = load_robot(_spec(tmp_path, GOOD.replace('["x", "z", "wy"]', '["x", "z"]')))
+    assert (r.n, r.n_task, r.n_linear, r.n_angular, r.redundant, r.redundancy) == (3, 2, 2, 0, True, "exact")
+    body = GOOD.replace("[robot]", "[robot]\nlocked_joints = { joint3 = 0.5 }\nredundancy = \"dce\"").replace(
+        '["x", "z", "wy"]', '["x", "z"]').replace("[50.0, 50.0, 50.0]", "[50.0, 50.0]").replace(
+        ",\n             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]", "]")
+    r = load_robot(_spec(tmp_path, body))
+    assert (r.n, r.n_task, r.redundant, r.locked_joints, r.joint_names) == (2, 2, False, (("joint3", 0.5),), ["joint1", "joint2"])
+
+
+def test_panda_spec():
+    """configs/panda.toml: 7 joints (fingers locked), flange frame, Franka's torque limits."""
+    r = load_robot("panda")
+    assert (r.n, r.n_task, r.redundant, r.frame_name) == (7, 6, True, "panda_link8")
+    assert [n for n, _ in r.locked_joints] == ["panda_finger_joint1", "panda_finger_joint2"]
+    assert np.array_equal(r.actuators.peak_torque, [87, 87, 87, 87, 12, 12, 12])
+    assert np.allclose(r.actuators.max_speed, [2.175] * 4 + [2.61] * 3)
+
+
+def test_too_many_joints_for_the_facets(tmp_path, capsys):
+    """12 joints and a 6-row task: C(12, 5) = 792 facet subsets, refused in one line, exit 2."""
+    from pipeline.model.urdf import Joint, Link, Urdf
+
+    from tests.conftest import run_cli
+
+    u = Urdf("chain12")
+    u.links.append(Link("base"))
+    parent = "base"
+    for j in range(1, 13):
+        u.links.append(Link(f"l{j}", mass=1.0, com=(0.05, 0, 0), inertia=(0.01, 0.01, 0.01, 0, 0, 0)))
+        u.joints.append(Joint(f"j{j}", parent, f"l{j}", (0.1, 0, 0), (0, 0, 0), axis=((0, 0, 1), (0, 1, 0), (1, 0, 0))[j % 3]))
+        parent = f"l{j}"
+    (tmp_path / "chain12.urdf").write_text(u.to_xml())
+    spec = tmp_path / "chain12.toml"
+    acts = ", ".join(["{peak_torque = 10.0, max_speed = 3.0, rotor_inertia = 0.0}"] * 12)
+    spec.write_text(f'[robot]\nurdf = "chain12.urdf"\nframe = "l12"\ntask = ["x", "y", "z", "wx", "wy", "wz"]\n'
+                    f"gear_ratios = [{', '.join(['1.0'] * 12)}]\nactuators = [{acts}]\n")
+    with pytest.raises(InputError, match="792 facet subsets") as err:
+        load_robot(spec)
+    assert "\n" not in str(err.value)
+    code, _, errtext = run_cli(["inspect", str(spec), "--q", ",".join(["0"] * 12)], capsys)
+    assert code == 2 and len(errtext.strip().splitlines()) == 1 and "792 facet subsets" in errtext

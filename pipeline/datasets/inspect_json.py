@@ -8,6 +8,11 @@ joint side); ``jacobian`` J task rows (m/rad, rad/rad); ``transmission`` G; ``op
 ``x0 y0 x1 y1 m c actuator bound``); ``acc_lin_max`` m/s², ``acc_ang_max`` rad/s², ``force_max`` N,
 ``moment_max`` N·m, ``alpha_pct`` %, ``limiting_*`` (1-based), ``worst_case`` unit vectors,
 ``point`` (with ``--point``). The names agree with the ``capability`` table's columns.
+
+With m task rows and n joints, ``jacobian`` is m × n and ``mass_matrix`` n × n. For m < n
+(pipeline.dce.facets) the ``dce`` rows are the R facet rows, ``E`` their R/2 upper normals
+(R/2 × m), and ``redundancy`` (the mode), ``row_actuator`` (signed 1-based per row, 0 for a
+repeated row), ``saturated_lin`` and ``saturated_ang`` are added; ``alpha_pct`` is null.
 """
 
 from __future__ import annotations
@@ -32,20 +37,23 @@ def _vec(v: np.ndarray) -> list:
     return [_f(x) for x in v]
 
 
-def _act(row: int, n: int) -> int | None:
-    return int(row % n + 1) if row >= 0 else None
-
-
 def inspect_dict(cap: Capability) -> dict:
     """The JSON document for configuration 0 of ``cap``."""
-    k, n = 0, cap.n
+    k = 0
     d, dce, acc, fc = cap.dynamics, cap.dce, cap.acc, cap.force_curve
     acts = cap.actuators
+
+    def _act(row: int) -> int | None:
+        return int(dce.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
+
+    def _upper(row: int) -> bool:
+        return bool(dce.upper_of(np.array([row]))[0])
+
     segs = []
     for s in range(int(acc.n_segments[k])):
         row = int(acc.seg_row[k, s])
         segs.append({"x0": _f(acc.seg_x0[k, s]), "y0": _f(acc.seg_y0[k, s]), "x1": _f(acc.seg_x1[k, s]), "y1": _f(acc.seg_y1[k, s]),
-                     "m": _f(acc.seg_m[k, s]), "c": _f(acc.seg_c[k, s]), "actuator": _act(row, n), "bound": "upper" if row < n else "lower"})
+                     "m": _f(acc.seg_m[k, s]), "c": _f(acc.seg_c[k, s]), "actuator": _act(row), "bound": "upper" if _upper(row) else "lower"})
     nv = int(acc.n_vertices[k])
     out = {
         "units": "SI: m, rad, s, kg, N, N*m; torques motor side",
@@ -72,14 +80,22 @@ def inspect_dict(cap: Capability) -> dict:
         "force_max": _f(fc.x_intercept[k]),
         "moment_max": _f(fc.y_intercept[k]),
         "alpha_pct": _f(cap.alpha_pct[k]),
-        "limiting_lin": _act(int(acc.x_row[k]), n),
-        "limiting_ang": _act(int(acc.y_row[k]), n),
-        "limiting_force": _act(int(fc.x_row[k]), n),
-        "limiting_moment": _act(int(fc.y_row[k]), n),
+        "limiting_lin": _act(int(acc.x_row[k])),
+        "limiting_ang": _act(int(acc.y_row[k])),
+        "limiting_force": _act(int(fc.x_row[k])),
+        "limiting_moment": _act(int(fc.y_row[k])),
         "worst_case": {name: _vec(v[k]) for name, v in cap.worst.items()},
     }
+    if cap.robot.redundant:
+        R = dce.T.shape[1]
+        rows = np.arange(R)[None, :]
+        signed = np.where(dce.upper_of(rows), 1, -1) * (dce.actuator_of(rows) + 1) * dce.valid[k : k + 1]
+        out["redundancy"] = dce.mode
+        out["row_actuator"] = [int(v) for v in signed[0]]
+        out["saturated_lin"] = dce.saturated_of(acc.x_row[k : k + 1])[0]
+        out["saturated_ang"] = dce.saturated_of(acc.y_row[k : k + 1])[0]
     if cap.points:
         p, res = cap.points[0], cap.point_results[0]
         out["point"] = {"values": _vec(p.values), "scale": _f(res.scale[k]), "satisfied": bool(res.satisfied[k]),
-                        "actuator": _act(int(res.row[k]), n), "mixed_bound": p.mixed_velocity}
+                        "actuator": _act(int(res.row[k])), "mixed_bound": p.mixed_velocity}
     return out

@@ -72,7 +72,7 @@ def schema_markdown(robot: str) -> str:
 
     cfg = load_config(robot)
     buf = io.StringIO()
-    for title, cols in (("capability", capability_columns(cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points)), ("dcc", dcc_columns())):
+    for title, cols in (("capability", capability_columns(cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points, m=cfg.robot.n_task)), ("dcc", dcc_columns())):
         buf.write(f"\n`{title}/` ({cfg.robot.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
         for c in cols:
             buf.write(f"| `{c.name}` | {c.type} | {c.unit} | {c.description} |\n")

@@ -28,9 +28,14 @@ class Column:
         return pa.field(self.name, self.type, metadata={"unit": self.unit, "description": self.description})
 
 
-def capability_columns(n: int, n_linear: int, levels=(), points=()) -> list[Column]:
-    """Columns of ``capability/``: one row per configuration × actuator set."""
-    ang = "rad/s^2" if n > n_linear else "-"
+def capability_columns(n: int, n_linear: int, levels=(), points=(), m: int | None = None) -> list[Column]:
+    """Columns of ``capability/``: one row per configuration × actuator set.
+
+    n joints, r = n_linear linear task rows, m task rows (None: m = n). For m < n (pipeline.dce.facets)
+    the DCE list columns hold R rows (2 C(n, m - 1) facets, or 2n in "dce" mode) in place of 2n,
+    and ``saturated_lin``, ``saturated_ang``, ``dce_row_actuator`` are added."""
+    m = n if m is None else m
+    ang = "rad/s^2" if m > n_linear else "-"
     cols = [
         Column("config_id", I64, "-", "row of the configuration grid (0-based)"),
         Column("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])"),
@@ -55,6 +60,11 @@ def capability_columns(n: int, n_linear: int, levels=(), points=()) -> list[Colu
         Column("limiting_moment", I32, "-", "actuator (1-based) limiting moment_max"),
         Column("n_segments", I32, "-", "segments of the DCC at rest"),
     ]
+    if m < n:
+        cols.insert(cols.index(next(c for c in cols if c.name == "n_segments")), Column(
+            "saturated_lin", LI32, "-", "actuators at a torque bound on the facet limiting acc_lin_max, signed 1-based (+j upper, -j lower)"))
+        cols.insert(cols.index(next(c for c in cols if c.name == "n_segments")), Column(
+            "saturated_ang", LI32, "-", "actuators at a torque bound on the facet limiting acc_ang_max, signed 1-based"))
     for w, unit in (("worst_acc_lin", "-"), ("worst_acc_ang", "-"), ("worst_force", "-"), ("worst_moment", "-")):
         for ax in "xyz":
             cols.append(Column(f"{w}_{ax}", F64, unit, f"{w.replace('_', ' ')} direction (unit vector, world {ax}) saturating the limiting actuator"))
@@ -76,13 +86,21 @@ def capability_columns(n: int, n_linear: int, levels=(), points=()) -> list[Colu
         Column("dce_C_w", LF64, "N*m/(rad/s)^2", "C per unit |w|^2 (|v| = 0), 2n (seed 001 A.21-A.22)", False),
         Column("speed_torque_v", LF64, "N*m/(m/s)", "torque capacity lost per unit |v| (linear speed-torque curve, worst direction), 2n", False),
         Column("speed_torque_w", LF64, "N*m/(rad/s)", "torque capacity lost per unit |w|, 2n", False),
-        Column("E", LF64, "N*m/(m/s^2) | N*m/(rad/s^2)", "E = G^-T A J^-1, n x n row-major (linear columns first)", False),
+        Column("E", LF64, "N*m/(m/s^2) | N*m/(rad/s^2)", "E = G^-T A J^-1, n x n row-major (linear columns first)"
+               if m == n else "the upper rows' normals nu (facets, or G^-T J^T Lambda in 'dce' mode), R/2 x m row-major", False),
         Column("dcc_x", LF64, "m/s^2", "DCC vertices at rest, |v'| coordinates, from (0, |w'|_b) to (|v'|_b, 0)", False),
         Column("dcc_y", LF64, "rad/s^2", "DCC vertices at rest, |w'| coordinates", False),
         Column("dcc_actuator", LI32, "-", "limiting actuator (1-based) of each DCC segment at rest", False),
         Column("fcc_x", LF64, "N", "force capability curve vertices, |F| coordinates", False),
         Column("fcc_y", LF64, "N*m", "force capability curve vertices, |M| coordinates", False),
     ]
+    if m < n:
+        lists = [Column(c.name, c.type, c.unit, c.description.replace("2n", "R").replace(
+            "rows |E_v,i|, |E_w,i|", "rows |nu_lin|, |nu_ang| of the facet normals").replace(
+            "rows |calE_F,i|, |calE_M,i|", "rows |(Lambda^-1 nu)_F|, |(Lambda^-1 nu)_M|").replace(
+            "[G^-T g; -G^-T g] (motor side)", "[nu.J A^-1 g; -nu.J A^-1 g]").replace(
+            "[Y_bound; Y_bound] - G", "h(nu) - G, h = sum_j |nu.k_j| Y_bound,j"), c.summary) for c in lists]
+        lists.append(Column("dce_row_actuator", LI32, "-", "limiting actuator of each DCE row, signed 1-based (+j upper, -j lower); 0: a repeated row, not a distinct facet", False))
     return cols + lists
 
 

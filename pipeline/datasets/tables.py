@@ -10,12 +10,17 @@ from pipeline.dce.curve import Curve
 from pipeline.datasets.schema import arrow_schema, capability_columns, dcc_columns
 
 
-def _one_based(row: np.ndarray, n: int) -> pa.Array:
-    return pa.array(np.where(row >= 0, row % n + 1, 0).astype(np.int32), mask=row < 0)
+def _one_based(row: np.ndarray, dce) -> pa.Array:
+    """Limiting rows (N,) -> 1-based actuators (row mod n, or the facet's limiting actuator)."""
+    return pa.array((dce.actuator_of(row) + 1).astype(np.int32), mask=row < 0)
 
 
-def _bound(row: np.ndarray, n: int) -> pa.Array:
-    return pa.array(np.where(row < n, "upper", "lower"), mask=row < 0)
+def _bound(row: np.ndarray, dce) -> pa.Array:
+    return pa.array(np.where(dce.upper_of(row), "upper", "lower"), mask=row < 0)
+
+
+def _signed_lists(lists: list[list[int]]) -> pa.Array:
+    return pa.array(lists, pa.list_(pa.int32()))
 
 
 def _nullable(x: np.ndarray) -> pa.Array:
@@ -40,7 +45,7 @@ def _ragged(values: np.ndarray, counts: np.ndarray) -> pa.Array:
 
 def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray, metadata: dict, summary: bool = False) -> pa.Table:
     """One row per configuration of ``cap``; columns as :func:`pipeline.datasets.schema.capability_columns`."""
-    n, r = cap.n, cap.robot.n_linear
+    n, r, m = cap.n, cap.robot.n_linear, cap.robot.n_task
     N = len(config_ids)
     d, acc, fc = cap.dce, cap.acc, cap.force_curve
     cols: dict[str, pa.Array] = {
@@ -59,13 +64,16 @@ def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray
     cols["acc_ang_max"] = _nullable(acc.y_intercept)
     cols["force_max"] = _nullable(fc.x_intercept)
     cols["moment_max"] = _nullable(fc.y_intercept)
-    cols["alpha_pct"] = pa.array(cap.alpha_pct)
-    cols["limiting_lin"] = _one_based(acc.x_row, n)
-    cols["limiting_lin_bound"] = _bound(acc.x_row, n)
-    cols["limiting_ang"] = _one_based(acc.y_row, n)
-    cols["limiting_ang_bound"] = _bound(acc.y_row, n)
-    cols["limiting_force"] = _one_based(fc.x_row, n)
-    cols["limiting_moment"] = _one_based(fc.y_row, n)
+    cols["alpha_pct"] = _nullable(cap.alpha_pct)  # NaN (null) for m < n: not defined
+    cols["limiting_lin"] = _one_based(acc.x_row, d)
+    cols["limiting_lin_bound"] = _bound(acc.x_row, d)
+    cols["limiting_ang"] = _one_based(acc.y_row, d)
+    cols["limiting_ang_bound"] = _bound(acc.y_row, d)
+    cols["limiting_force"] = _one_based(fc.x_row, d)
+    cols["limiting_moment"] = _one_based(fc.y_row, d)
+    if m < n:  # the facet's saturated actuators (signed 1-based: +j upper, -j lower bound)
+        cols["saturated_lin"] = _signed_lists(d.saturated_of(acc.x_row))
+        cols["saturated_ang"] = _signed_lists(d.saturated_of(acc.y_row))
     cols["n_segments"] = pa.array(acc.n_segments.astype(np.int32))
     for w, vec in cap.worst.items():
         for i, ax in enumerate("xyz"):
@@ -73,15 +81,15 @@ def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray
     for lv, c in zip(cap.levels, cap.level_curves):
         cols[f"acc_lin_max_{lv.tag}"] = _nullable(c.x_intercept)
         cols[f"acc_ang_max_{lv.tag}"] = _nullable(c.y_intercept)
-        cols[f"limiting_lin_{lv.tag}"] = _one_based(c.x_row, n)
+        cols[f"limiting_lin_{lv.tag}"] = _one_based(c.x_row, d)
     for p, res in zip(cap.points, cap.point_results):
         cols[f"point_{p.name}_scale"] = pa.array(res.scale)
         cols[f"point_{p.name}_satisfied"] = pa.array(res.satisfied)
-        cols[f"point_{p.name}_actuator"] = _one_based(res.row, n)
+        cols[f"point_{p.name}_actuator"] = _one_based(res.row, d)
         cols[f"point_{p.name}_mixed_bound"] = pa.array(np.full(N, p.mixed_velocity))
-    specs = capability_columns(n, r, cap.levels, cap.points)
+    specs = capability_columns(n, r, cap.levels, cap.points, m=m)
     if not summary:
-        zeros = np.zeros((N, 2 * n))
+        zeros = np.zeros(d.T.shape)
         cols["dce_A"] = _fixed_lists(d.A)
         cols["dce_F"] = _fixed_lists(d.F)
         cols["dce_G"] = _fixed_lists(d.G)
@@ -94,7 +102,12 @@ def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray
         nv = np.where(np.isnan(acc.vertices[..., 0]), 0, 1).sum(axis=1)
         cols["dcc_x"] = _ragged(acc.vertices[..., 0], nv)
         cols["dcc_y"] = _ragged(np.nan_to_num(acc.vertices[..., 1], nan=0.0), nv)
-        cols["dcc_actuator"] = _ragged((acc.seg_actuator + 1).astype(np.int32), acc.n_segments)
+        cols["dcc_actuator"] = _ragged((d.actuator_of(acc.seg_row) + 1).astype(np.int32), acc.n_segments)
+        if m < n:
+            R = d.T.shape[1]
+            rows = np.broadcast_to(np.arange(R), (N, R))
+            signed = np.where(d.upper_of(rows), 1, -1) * (d.actuator_of(rows) + 1) * d.valid
+            cols["dce_row_actuator"] = _fixed_lists(signed.astype(np.int32))
         fv = np.where(np.isnan(fc.vertices[..., 0]), 0, 1).sum(axis=1)
         cols["fcc_x"] = _ragged(fc.vertices[..., 0], fv)
         cols["fcc_y"] = _ragged(np.nan_to_num(fc.vertices[..., 1], nan=0.0), fv)
@@ -115,15 +128,17 @@ def dcc_table(cap: Capability, config_ids: np.ndarray, metadata: dict) -> pa.Tab
 
 def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray) -> dict[str, pa.Array]:
 
-    n, r = cap.n, cap.robot.n_linear
+    r, m = cap.robot.n_linear, cap.robot.n_task
     valid = curve.seg_row >= 0
     cfg, seg = np.nonzero(valid)
     row = curve.seg_row[valid]
+    act = cap.dce.actuator_of(curve.seg_row)[valid]
+    upper = cap.dce.upper_of(curve.seg_row)[valid]
     E = cap.dce.E[cfg]
     lin_rows = [k for k in cap.robot.task_rows if k < 3]
     ang_rows = [k for k in cap.robot.task_rows if k >= 3]
     dv = worst_direction(E, row, slice(0, r), lin_rows)
-    dw = worst_direction(E, row, slice(r, n), ang_rows)
+    dw = worst_direction(E, row, slice(r, m), ang_rows)
     m = curve.seg_m[valid]
     c = curve.seg_c[valid]
     out = {
@@ -137,8 +152,8 @@ def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray)
         "acc_ang_1": pa.array(curve.seg_y1[valid]),
         "slope": pa.array(m),
         "intercept": pa.array(c, mask=np.isnan(c)),
-        "actuator": pa.array((row % n + 1).astype(np.int32)),
-        "bound": pa.array(np.where(row < n, "upper", "lower")),
+        "actuator": pa.array((act + 1).astype(np.int32)),
+        "bound": pa.array(np.where(upper, "upper", "lower")),
     }
     for name, vec in (("dir_acc_lin", dv), ("dir_acc_ang", dw)):
         for i, ax in enumerate("xyz"):

@@ -89,7 +89,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
     chunk = opts.get("chunk") or cfg.chunk
     summary_cols = opts.get("columns") == "summary"
-    cap_cols = capability_columns(cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points)
+    cap_cols = capability_columns(cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points, m=cfg.robot.n_task)
     if summary_cols:
         cap_cols = [c for c in cap_cols if c.summary]
     float_cols = [c.name for c in cap_cols if c.type == pa.float64()]

@@ -7,6 +7,12 @@ Degenerate physics is flagged, never raised: where J is singular (``singular``) 
 acceleration quantities are 0 (no balanced acceleration exists), α = 0, and E/𝔸/ℂ are zeros;
 force capability needs no J⁻¹ and stays meaningful. Where gravity exceeds an actuator
 (``gravity_feasible`` False: some 𝕋 row ≤ 0), every capability is 0 and α = 0.
+
+Arms with fewer task rows than joints (m < n: redundant arms, position-only tasks) take their
+DCE rows from :mod:`pipeline.dce.facets` (the facets of the acceleration zonotope, or the seeds'
+E = G⁻ᵀ Jᵀ Λ with ``robot.redundancy = "dce"``): 2F rows in place of 2n, each with a limiting
+actuator (``dce.actuator_of``); α is NaN there (not defined, see that module). For m = n this
+module's path is today's, unchanged (the facet path is proven equal to it in tests/test_facets.py).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import numpy as np
 from pipeline.dce import dynamics as dyn
 from pipeline.model.actuators import ActuatorSet
 from pipeline.dce.curve import Curve, capability_curve
+from pipeline.dce.facets import facet_dce
 from pipeline.dce.matrices import DCE, dce_matrices
 from pipeline.dce.efficiency import actuation_efficiency
 from pipeline.dce.points import PointResult, point_scale
@@ -104,24 +111,33 @@ def evaluate(
     actuators = actuators or robot.actuators
     needs_velocity = velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
     d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
-    r, n = robot.n_linear, robot.n
-    dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
+    r, n, n_task = robot.n_linear, robot.n, robot.n_task
+    if robot.redundant:
+        dce = facet_dce(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque,
+                        actuators.max_speed, r, robot.redundancy, d.christoffel, d.jacobian_derivative)
+    else:
+        dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
     sing = dce.singular
     # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
     # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
     # null where the arm has no angular rows), like every other degenerate row.
-    A = np.where(sing[:, None, None], [1.0, 1.0 if n > r else 0.0], dce.A)
+    A = np.where(sing[:, None, None], [1.0, 1.0 if n_task > r else 0.0], dce.A)
 
     def acc_curve(t: np.ndarray) -> Curve:
         return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t))
 
     acc = acc_curve(dce.T)
     force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
-    alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
-    S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
     H = C_v = C_w = None
+    if robot.redundant:
+        alpha = np.full(len(q), np.nan)  # α needs a square E (pipeline.dce.facets)
+        S_v, S_w, H = dce.S_v, dce.S_w, dce.H
+    else:
+        alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
+        S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
+        if needs_velocity:
+            H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
     if needs_velocity:
-        H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
         C_v, C_w = coriolis_per_unit(H, r)
     level_curves = []
     for lv in levels:
@@ -140,9 +156,9 @@ def evaluate(
     ang_rows = [k for k in robot.task_rows if k >= 3]
     worst = {
         "worst_acc_lin": worst_direction(dce.E, acc.x_row, slice(0, r), lin_rows),
-        "worst_acc_ang": worst_direction(dce.E, acc.y_row, slice(r, n), ang_rows),
+        "worst_acc_ang": worst_direction(dce.E, acc.y_row, slice(r, n_task), ang_rows),
         "worst_force": worst_direction(dce.calE, force_curve.x_row, slice(0, r), lin_rows),
-        "worst_moment": worst_direction(dce.calE, force_curve.y_row, slice(r, n), ang_rows),
+        "worst_moment": worst_direction(dce.calE, force_curve.y_row, slice(r, n_task), ang_rows),
     }
     return Capability(robot, actuators, d, dce, acc, force_curve, alpha, C_v, C_w, S_v, S_w, H,
                       tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst)

@@ -60,6 +60,15 @@ class DCE:
         """(N,) |det E|, the volume scale from task accelerations to torques."""
         return np.abs(np.linalg.det(self.E))
 
+    def actuator_of(self, row: np.ndarray) -> np.ndarray:
+        """0-based actuator of row indices ``row`` (N, ...) of this batch, -1 where row < 0:
+        row mod n (rows n + i are actuator i's lower bound). Redundant arms: pipeline.dce.facets."""
+        return np.where(row >= 0, row % self.n, -1)
+
+    def upper_of(self, row: np.ndarray) -> np.ndarray:
+        """(N, ...) bool: row index ``row`` is an upper torque bound (row < n)."""
+        return row < self.n
+
 
 def row_norms(M: np.ndarray, r: int) -> np.ndarray:
     """(N, n, n) -> (N, 2n, 2): Euclidean norms of each row's first r and last n − r entries,

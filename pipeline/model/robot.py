@@ -14,17 +14,23 @@ one actuator per motor and an optional payload at the operational point. The ``[
     transmission = [[...], ...]         # a full n x n G (coupled drives)
     catalog = "../catalogs/seed001_table2.csv"
     actuators = ["puma-1.46", ...]      # catalogue names, or inline tables
+    redundancy = "exact"                # "exact" (default) or "dce": only used when task rows < joints
+    locked_joints = { finger = 0.0 }    # optional: joints fixed at a value (rad or m), removed from the model
     [robot.payload]                     # optional, at the operational frame
     mass = 0.0                          # kg
     com = [0.0, 0.0, 0.0]               # m, in the operational frame
     inertia = [ixx, iyy, izz, ixy, ixz, iyz]   # kg m^2 about the com
 
-Units: m, kg, kg·m², rad, N·m, rad/s (SI). Only non-redundant arms: as many task rows as joints.
+Units: m, kg, kg·m², rad, N·m, rad/s (SI). The task has m <= n rows (n joints): m = n is the
+seeds' non-redundant case; m < n (a redundant arm such as the Panda, or a position-only task) is
+handled by :mod:`pipeline.dce.facets`, whose work grows as C(n, m − 1): beyond
+``MAX_FACET_SUBSETS`` subsets the spec is refused.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +43,13 @@ from pipeline.errors import RobotSpecError
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
 TASK_ROWS = {"x": 0, "y": 1, "z": 2, "wx": 3, "wy": 4, "wz": 5}
+#: Redundancy formulations for m < n (pipeline.dce.facets): every torque of the box ("exact") or
+#: the seeds' dynamically consistent torque without null-space component ("dce").
+REDUNDANCY = ("exact", "dce")
+#: Largest number C(n, m − 1) of generator subsets the facet enumeration accepts: 7 → 6 joints
+#: gives 21, 8 → 6 56, 9 → 6 126, 10 → 6 252; 11 → 6 (462) is refused. Work and memory per
+#: configuration grow linearly with it (2 C(n, m − 1) DCE rows).
+MAX_FACET_SUBSETS = 256
 
 #: Repository layout: built-in robot specs live in configs/<name>.toml.
 REPO = Path(__file__).resolve().parents[2]
@@ -62,12 +75,14 @@ class Robot:
         model: Pinocchio model of the links, payload included (rotor inertia is *not* in it:
             :mod:`pipeline.dce.dynamics` adds Gᵀ diag(I_rotor) G).
         frame_id: Pinocchio frame id of the operational point.
-        task_rows: (n,) indices into the spatial Jacobian rows [vx vy vz ωx ωy ωz].
+        task_rows: (m,) indices into the spatial Jacobian rows [vx vy vz ωx ωy ωz], m <= n.
         n_linear: r, the number of linear task rows (they come first).
         transmission: G, (n, n), rotor rates = G · joint rates (dimensionless or rad/rad).
         actuators: the default actuator set (one per motor).
         catalog: the catalogue the actuators came from, if any.
         source: the TOML file.
+        redundancy: "exact" or "dce" (used only when m < n, see pipeline.dce.facets).
+        locked_joints: (name, value) pairs removed from the URDF model (rad or m).
     """
 
     name: str
@@ -80,10 +95,22 @@ class Robot:
     source: str
     frame_name: str
     urdf: str
+    redundancy: str = "exact"
+    locked_joints: tuple[tuple[str, float], ...] = ()
 
     @property
     def n(self) -> int:
         return self.model.nv
+
+    @property
+    def n_task(self) -> int:
+        """m, the number of task rows (= n for a non-redundant arm)."""
+        return len(self.task_rows)
+
+    @property
+    def redundant(self) -> bool:
+        """Fewer task rows than joints: the DCE rows are facets (pipeline.dce.facets)."""
+        return self.n_task < self.n
 
     @property
     def n_linear(self) -> int:
@@ -91,7 +118,7 @@ class Robot:
 
     @property
     def n_angular(self) -> int:
-        return self.n - self.n_linear
+        return self.n_task - self.n_linear
 
     @property
     def joint_names(self) -> list[str]:
@@ -191,7 +218,8 @@ def robot_from_table(t, path: Path) -> Robot:
     src = str(path)
     if not isinstance(t, dict):
         raise RobotSpecError("missing [robot] table", src, "robot")
-    known = {"name", "urdf", "frame", "task", "gear_ratios", "transmission", "catalog", "actuators", "payload", "description"}
+    known = {"name", "urdf", "frame", "task", "gear_ratios", "transmission", "catalog", "actuators", "payload", "description",
+             "redundancy", "locked_joints"}
     for k in t:
         if k not in known:
             raise RobotSpecError(f"unknown key; expected one of {', '.join(sorted(known))}", src, f"robot.{k}")
@@ -201,6 +229,7 @@ def robot_from_table(t, path: Path) -> Robot:
         model = pin.buildModelFromUrdf(str(urdf))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError on bad URDF
         raise RobotSpecError(f"Pinocchio cannot parse the URDF ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})", src, "robot.urdf") from None
+    model, locked = _lock_joints(model, t.get("locked_joints", {}), src)
     n = model.nv
     if model.nq != n or any(model.joints[i].nq != 1 for i in range(1, model.njoints)):
         raise RobotSpecError("only 1-DOF joints (revolute/prismatic) are supported", src, "robot.urdf")
@@ -217,10 +246,16 @@ def robot_from_table(t, path: Path) -> Robot:
     rows = tuple(TASK_ROWS[r] for r in task)
     if list(rows) != sorted(rows):
         raise RobotSpecError("task rows must be linear first, then angular, in x y z order", src, "robot.task")
-    if len(rows) != n:
+    if not rows or len(rows) > n:
+        raise RobotSpecError(f"the arm has {n} joints but {len(rows)} task rows: expected 1 to {n} task rows (no more rows than joints)",
+                             src, "robot.task")
+    if len(rows) < n and math.comb(n, len(rows) - 1) > MAX_FACET_SUBSETS:
         raise RobotSpecError(
-            f"the arm has {n} joints but {len(rows)} task rows: only non-redundant arms (task rows = joints) are supported, as in the seeds",
-            src, "robot.task")
+            f"{n} joints and {len(rows)} task rows give C({n},{len(rows) - 1}) = {math.comb(n, len(rows) - 1)} facet subsets "
+            f"(more than {MAX_FACET_SUBSETS}): the facet enumeration is not practical; lock joints or add task rows", src, "robot.task")
+    redundancy = t.get("redundancy", "exact")
+    if redundancy not in REDUNDANCY:
+        raise RobotSpecError(f"expected one of {', '.join(REDUNDANCY)}, got {redundancy!r}", src, "robot.redundancy")
 
     if ("gear_ratios" in t) == ("transmission" in t):
         raise RobotSpecError("give exactly one of 'gear_ratios' (diagonal G) or 'transmission' (full G)", src, "robot")
@@ -248,7 +283,33 @@ def robot_from_table(t, path: Path) -> Robot:
 
     if "payload" in t:
         model = _with_payload(model, frame_id, t["payload"], src)
-    return Robot(str(name), model, frame_id, rows, G, actuators, catalog, src, frame, str(urdf))
+    return Robot(str(name), model, frame_id, rows, G, actuators, catalog, src, frame, str(urdf), redundancy, locked)
+
+
+def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
+    """The model with the joints of ``spec`` ({name: value}, rad or m) fixed at their values
+    (pin.buildReducedModel: the bodies they carry become rigid parts of their parents)."""
+    if not isinstance(spec, dict):
+        raise RobotSpecError("expected a table { joint_name = value, ... }", src, "robot.locked_joints")
+    if not spec:
+        return model, ()
+    names = [model.names[i] for i in range(1, model.njoints)]
+    q0 = pin.neutral(model)
+    ids, locked = [], []
+    for name, value in spec.items():
+        if name not in names:
+            raise RobotSpecError(f"no joint named {name!r}; the URDF has: {', '.join(names)}", src, f"robot.locked_joints.{name}")
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            raise RobotSpecError("expected a finite number (rad or m)", src, f"robot.locked_joints.{name}")
+        jid = model.getJointId(name)
+        if model.joints[jid].nq != 1:
+            raise RobotSpecError("only 1-DOF joints can be locked", src, f"robot.locked_joints.{name}")
+        q0[model.joints[jid].idx_q] = float(value)
+        ids.append(jid)
+        locked.append((name, float(value)))
+    if len(ids) == len(names):
+        raise RobotSpecError("every joint is locked: nothing is left to actuate", src, "robot.locked_joints")
+    return pin.buildReducedModel(model, ids, q0), tuple(locked)
 
 
 def _with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:

@@ -112,8 +112,13 @@ class _Objective:
       differences of those rows only, all y_k stepped at once (valid because each row depends on
       one y_k, see above; one-sided at a bound), 2 evaluations of the mixed points;
     - **fallback** to :func:`fd_jacobian` of all constraints (2n evaluations): mode ``average``
-      (piecewise smooth: α_ij capped at ALPHA_CAP, mins over rows), and catalogues whose mass
-      varies with Υ at y (motor masses change link inertias and gravity; not implemented).
+      (piecewise smooth: α_ij capped at ALPHA_CAP, mins over rows), catalogues whose mass
+      varies with Υ at y (motor masses change link inertias and gravity; not implemented), and
+      arms with fewer task rows than joints (pipeline.dce.facets: a facet row depends on every
+      saturated actuator through h(ν) = Σ_j |ν·k_j| Υ_b,j, so the one-nonzero structure above
+      does not hold). Their rows are scaled by h(ν) instead of Υ_min,j: every term of a facet
+      row is linear in ν, so c = (𝕋 − φ)/h does not depend on the normal's scale (which jumps
+      when the limiting actuator changes), and is smooth in y.
     """
 
     def __init__(self, problem: Problem, catalog: Catalog, ymin: np.ndarray):
@@ -130,7 +135,12 @@ class _Objective:
         return evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points if points is None else points)
 
     def _rows(self, cap, points) -> np.ndarray:
-        scale = np.concatenate([self.umin, self.umin])[None, :]
+        if cap.robot.redundant:  # h(ν) of each facet row (class docstring)
+            F = cap.dce.T.shape[1] // 2
+            h = 0.5 * (cap.dce.T[:, :F] + cap.dce.T[:, F:])
+            scale = np.concatenate([h, h], axis=1)
+        else:
+            scale = np.concatenate([self.umin, self.umin])[None, :]
         rows = []
         for p in points:
             lin, quad, t = point_terms(cap, p)
@@ -158,12 +168,12 @@ class _Objective:
 
     def analytic(self, y: np.ndarray) -> bool:
         """Whether :meth:`jacobian` is (at least partly) analytic at y (see the class docstring)."""
-        if self.problem.mode == "average":
+        if self.problem.mode == "average" or self.problem.robot.redundant:
             return False
         return not np.any(segment_slopes(self.catalog, np.asarray(y, dtype=float) * self.umin)["mass"] != 0)
 
     def _mixed(self, p: PerformancePoint) -> bool:
-        return bool(p.vel_lin and p.vel_ang and self.problem.robot.n > self.problem.robot.n_linear)
+        return bool(p.vel_lin and p.vel_ang and self.problem.robot.n_task > self.problem.robot.n_linear)
 
     def jacobian(self, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=None) -> np.ndarray:
         """∂constraints/∂y, (m, n): analytic, FD for mixed-velocity rows, or :func:`fd_jacobian`
@@ -248,6 +258,8 @@ def _gradient_note(obj: _Objective, problem: Problem, y: np.ndarray, rel_step: f
     """What the constraint Jacobian of this run was (see :class:`_Objective`)."""
     if problem.mode == "average":
         return "cost exact; constraints central finite differences (rel. step %g; mode average)" % rel_step
+    if problem.robot.redundant:
+        return "cost exact; constraints central finite differences (rel. step %g; facet rows of a redundant arm)" % rel_step
     if not obj.analytic(y):
         return "cost exact; constraints central finite differences (rel. step %g; motor mass varies with torque)" % rel_step
     mixed = [p.name for p in problem.points if obj._mixed(p)]

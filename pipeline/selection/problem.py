@@ -160,20 +160,23 @@ class PointsBatch:
     row: np.ndarray  # (k, N) limiting row
     singular: np.ndarray  # (N,)
     gravity_feasible: np.ndarray  # (N,)
-    T: np.ndarray  # (N, 2n) 𝕋
+    T: np.ndarray  # (N, R) 𝕋, R = 2n rows (or the facet rows of an arm with m < n)
+    row_actuator: np.ndarray  # (N, R) 0-based limiting actuator of each row (row mod n when m = n)
 
     @classmethod
     def concat(cls, parts: list["PointsBatch"]) -> "PointsBatch":
         return cls(np.concatenate([p.scale for p in parts], axis=1), np.concatenate([p.row for p in parts], axis=1),
                    np.concatenate([p.singular for p in parts]), np.concatenate([p.gravity_feasible for p in parts]),
-                   np.concatenate([p.T for p in parts]))
+                   np.concatenate([p.T for p in parts]), np.concatenate([p.row_actuator for p in parts]))
 
 
 def points_batch(robot: Robot, q: np.ndarray, acts: ActuatorSet, points: tuple[PerformancePoint, ...]) -> PointsBatch:
     """Evaluate the points at configurations q (a Dask task in workspace mode)."""
     cap = evaluate(robot, q, acts, velocity=False, points=points)
+    N, R = cap.dce.T.shape
+    row_act = cap.dce.actuator_of(np.broadcast_to(np.arange(R), (N, R)))
     return PointsBatch(np.stack([r.scale for r in cap.point_results]), np.stack([r.row for r in cap.point_results]),
-                       cap.dce.singular, cap.dce.gravity_feasible, cap.dce.T)
+                       cap.dce.singular, cap.dce.gravity_feasible, cap.dce.T, row_act)
 
 
 def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
@@ -218,13 +221,16 @@ def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:
 
 
 def _limiting_at(cap: PointsBatch, row: int, j: int, n: int) -> int:
+    """The actuator to move up for configuration j: the limiting row's actuator (for a facet,
+    the saturated actuator with the largest share of h, pipeline.dce.facets), else the actuator
+    of the most violated row when gravity is beyond the actuators; -1 if none."""
     if row >= 0:
-        return int(row) % n
+        return int(cap.row_actuator[j, row])
     if cap.singular[j]:
         return -1
     T = cap.T[j]
     if np.any(T <= 0):  # gravity beyond an actuator
-        return int(np.argmin(T)) % n
+        return int(cap.row_actuator[j, np.argmin(T)])
     return -1
 
 
@@ -232,4 +238,6 @@ def gravity_need(robot: Robot, q: np.ndarray) -> np.ndarray:
     """|G⁻ᵀ g|_i (n,) [N·m], max over the configurations, with zero actuator mass and inertia."""
     zero = ActuatorSet("zero", tuple(Actuator(f"zero{i}", 1.0, 1.0, 0.0, 0.0) for i in range(robot.n)))
     cap = evaluate(robot, np.atleast_2d(q), zero, velocity=False)
+    if robot.redundant:  # 𝔾 has facet rows: the torque holding every joint still is G⁻ᵀ g
+        return np.abs(cap.dynamics.gravity @ np.linalg.inv(robot.transmission)).max(axis=0)
     return np.abs(cap.dce.G[:, : robot.n]).max(axis=0)

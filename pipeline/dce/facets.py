@@ -1,0 +1,543 @@
+"""DCE rows for redundant and task-reduced arms: the facets of the acceleration zonotope.
+
+Notation (SI): n actuators/joints, m task rows (r linear first, then s = m − r angular), q̇ and
+q̈ joint rates [rad/s, rad/s²], ϑ = [v; ω] = J q̇ the task velocity [m/s; rad/s], ϑ̇ = J q̈ + J̇ q̇
+the task acceleration [m/s²; rad/s²], Υ the actuator torques [N·m, motor side], Γ = Gᵀ Υ the
+joint torques, A the mass matrix (rotor inertia included), g gravity, b(q̇) Coriolis/centrifugal
+torques, 𝓕 = [F; M] the wrench the arm exerts on the environment [N; N·m].
+
+**Reachable accelerations ("exact" mode).** From A q̈ + b + g + Jᵀ 𝓕 = Gᵀ Υ,
+
+    ϑ̇ = K Υ + c,   K = J A⁻¹ Gᵀ  (m × n),
+    c = −J A⁻¹ g − J A⁻¹ Jᵀ 𝓕 + (J̇ q̇ − J A⁻¹ b(q̇)),
+
+so with |Υ_j| ≤ Υ_b,j the task accelerations the arm can reach form the zonotope
+P = {K Υ : |Υ| ≤ Υ_b} + c, null-space torques included. Its generators are k_j Υ_b,j (k_j the
+columns of K).
+
+**Facets (hyperplane shifting).** Every facet of a full-dimensional zonotope in R^m lies in a
+plane spanned by m − 1 independent generators. For each (m − 1)-subset S of {0 … n − 1} with
+independent {k_j}_{j∈S}, let ν ⊥ span{k_j : j ∈ S}; then
+
+    max_{|Υ|≤Υ_b} ν·K Υ = Σ_j |ν·k_j| Υ_b,j =: h(ν),
+
+attained at Υ_j = Υ_b,j sign(ν·k_j) for every j with ν·k_j ≠ 0 (the *saturated* actuators: the
+n − m + 1 actuators outside S in general position) and with the actuators of S free. The set of
+inequalities {ν·(ϑ̇ − c) ≤ h(ν)} over all subsets S and both signs ±ν is the H-representation of
+P (a zonotope has at most 2 C(n, m − 1) facets). Two subsets give the same plane exactly when a
+generator outside S lies in S's plane (ν·k_j = 0, j ∉ S): such duplicates are removed, and the
+in-plane generators are free (not saturated) on the facet. Dependent subsets give no facet.
+
+**Scale and orientation.** The inequality is homogeneous in ν. We scale ν so that |ν·k_l| = 1 for
+the *limiting actuator* l: the saturated actuator with the largest share |ν·k_j| Υ_b,j of h(ν)
+(ties to the lowest index), and orient it so that ν·k_l > 0 ("upper" row of l; −ν is l's
+"lower" row). h is then in N·m of actuator l: h = Υ_b,l + Σ_{j≠l} |ν·k_j| Υ_b,j.
+
+**Reduction to the DCE (n = m).** K is invertible and S = {0 … n−1} \\ {i}: ν ⊥ k_j (j ≠ i)
+with ν·k_i = 1 is row i of K⁻¹ = G⁻ᵀ A J⁻¹ = E (seed 001 A.9), l = i, h = Υ_b,i: the 2n facets
+are the 2n DCE rows, upper first. Subsets are enumerated in the order of their complements
+(itertools.combinations of the saturated set), so that facet i is actuator i's row when n = m.
+
+**Balanced rows.** Requiring ν·ϑ̇ ≤ h(ν) + ν·c for *every* direction of v̇, ω̇ (and 𝓕, 𝓜, v, ω)
+of given magnitudes gives, per facet, one row of the form of seed 001 eq. (3):
+
+    𝔸_ν (‖v̇‖, ‖ω̇‖) + 𝔽_ν (‖𝓕‖, ‖𝓜‖) + 𝕊_ν (‖v‖, ‖ω‖) + ℂ_ν(v, ω) ≤ 𝕋_ν = h(ν) − 𝔾_ν,
+
+- 𝔸_ν = (‖ν_lin‖, ‖ν_ang‖)  [N·m/(m/s²), N·m/(rad/s²)], → (‖E_v,i‖, ‖E_ω,i‖) (A.14);
+- 𝔾_ν = ν·J A⁻¹ g  [N·m], → (G⁻ᵀ g)_i (A.16); lower rows −𝔾_ν;
+- 𝔽_ν = block norms of J A⁻¹ Jᵀ ν = Λ⁻¹ ν  [N·m/N, N·m/(N·m)], → ℰ_i = (G⁻ᵀ Jᵀ)_i (A.15),
+  since E Λ⁻¹ = G⁻ᵀ A J⁻¹ J A⁻¹ Jᵀ = G⁻ᵀ Jᵀ;
+- 𝕊_ν (speed–torque): actuator j's capacity falls to Υ_b,j (1 − |θ̇_j| / θ̇_max,j), so h(ν) falls
+  by Σ_j |ν·k_j| Υ_b,j |θ̇_j| / θ̇_max,j with θ̇ = G q̇. Velocity assumption: q̇ = J⁺ ϑ with the
+  dynamically consistent inverse J⁺ = A⁻¹ Jᵀ Λ, Λ = (J A⁻¹ Jᵀ)⁻¹ (no null-space velocity);
+  J⁺ = J⁻¹ when n = m. With R = G J⁺ (n × m), |θ̇_j| ≤ ‖R_j,v‖ ‖v‖ + ‖R_j,ω‖ ‖ω‖, so
+  𝕊_ν = Σ_j |ν·k_j| (Υ_b,j / θ̇_max,j) (‖R_j,v‖, ‖R_j,ω‖), a bound (the actuators' worst
+  directions differ when n > m) that is exact and equal to S_i when n = m (one j only);
+- ℂ_ν: −ν·(J̇ q̇ − J A⁻¹ b(q̇)) = q̇ᵀ B_ν q̇ with B_ν = Σ_k w_k Γ_k − Σ_a ν_a ½(D_a + D_aᵀ),
+  w = (J A⁻¹)ᵀ ν, Γ_k the Christoffel forms (b_k = q̇ᵀ Γ_k q̇) and D_a[j, i] = ∂J_aj/∂q_i; with
+  q̇ = J⁺ ϑ it is ϑᵀ H_ν ϑ, H_ν = J⁺ᵀ B_ν J⁺ (m × m), bounded by the eigenvalues of its blocks as
+  ℂ is today (pipeline.velocity.coriolis_bound takes H_ν unchanged). For n = m, w = (G⁻ᵀ)_i and
+  ν = E_i, which is seed 001 A.17's H_i.
+
+**"dce" mode (seed 001 A.8–A.13 without the non-redundant simplification).** The
+minimum-norm, dynamically consistent torque with no null-space component,
+Γ = Jᵀ (Λ ϑ̇ + μ + p + 𝓕) with p = Λ J A⁻¹ g and μ = Λ (J A⁻¹ b − J̇ q̇), gives
+
+    Υ = E ϑ̇ + ℰ 𝓕 + h + 𝔾,   E = G⁻ᵀ Jᵀ Λ (n × m),   ℰ = G⁻ᵀ Jᵀ,   𝔾 = E J A⁻¹ g,
+
+and 2n rows as today: (‖E_i,v‖, ‖E_i,ω‖) ≤ Υ_b,i ∓ 𝔾_i. That torque is one element of the box
+producing ϑ̇ (J A⁻¹ (Gᵀ Υ − g) = J A⁻¹ Jᵀ Λ ϑ̇ = ϑ̇), so the "dce" region is inside P: an inner
+bound, never above "exact". Its velocity rows are the same formula with ν = E_i.
+
+**What the results hold for m < n** (:class:`FacetDCE`, used by
+:func:`pipeline.dce.capability.evaluate` whenever the task has fewer rows than the arm joints):
+
+- ``A, F, G, T, S_v, S_w`` and ℂ: 2F rows (R = 2F "exact", 2n "dce"), upper rows first; with
+  duplicates and dependent subsets as repeated rows (``valid`` marks the distinct facets);
+- ``E``: the R/2 upper row normals ν (R/2 × m; "dce": G⁻ᵀ Jᵀ Λ, n × m); ``calE``: the force
+  rows Λ⁻¹ ν (R/2 × m; "dce": G⁻ᵀ Jᵀ); ``J_inv``: J⁺ (n × m);
+- ``row_actuator``: each row's limiting actuator (largest share of h, ties to the lowest index);
+  ``saturated``: per row, the actuators at a bound (+1 upper, −1 lower, 0 free);
+- ``cond_j``: σ_max/σ_min of J (singular values; the 1-norm condition number when m = n),
+  ``singular``: cond_j >= 1e8, as pipeline.dce.matrices;
+- α is not defined: seed 000's α compares n-volumes in torque space, and for m < n the useful
+  set E(R) is m-dimensional (zero n-volume), while the reachable set in the "exact" sense is not
+  the image of a square E. α is NaN (written as null); no generalisation is claimed.
+
+At a singular configuration K has rank < m and P has no facets: the rows are zeros (T = 0), so
+every capability, force capability included, is 0 there (m = n keeps force capability).
+
+**Size.** There are F = C(n, m − 1) subsets and 2F rows per configuration; the work per
+configuration is one QR of Kᵀ (n × m) for all subsets (:func:`_unit_normals`), O(F n m) for
+the rows and dots, plus O(F n³) with velocity terms.
+pipeline.model.robot.MAX_FACET_SUBSETS bounds F (specs beyond are refused).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.dce.matrices import DCE, SINGULAR_COND
+from pipeline.model.robot import MAX_FACET_SUBSETS as MAX_SUBSETS
+
+#: A subset is dependent when its normal's minor vector (:func:`_unit_normals`, <= 1) is below this.
+DEPENDENT_TOL = 1e-9
+#: A generator lies in a facet's plane when its share of h is below this fraction of h.
+PLANE_TOL = 1e-10
+
+
+class FacetCountError(ValueError):
+    """Too many (m − 1)-subsets of the generators for the facet enumeration."""
+
+
+def check_size(n: int, m: int) -> int:
+    """F = C(n, m − 1), the number of generator subsets; raises FacetCountError beyond MAX_SUBSETS
+    and ValueError unless 1 <= m <= n."""
+    if not 1 <= m <= n:
+        raise ValueError(f"need 1 <= m <= n task rows, got m={m}, n={n}")
+    f = math.comb(n, m - 1)
+    if f > MAX_SUBSETS:
+        raise FacetCountError(
+            f"{n} joints and {m} task rows give C({n},{m - 1}) = {f} generator subsets "
+            f"(> {MAX_SUBSETS}): the facet enumeration is not practical")
+    return f
+
+
+def subsets(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (m − 1)-subsets S (F, m − 1) and their complements (F, n − m + 1), int, ordered by
+    the complement (itertools.combinations order): when n = m, subset i leaves out actuator i."""
+    check_size(n, m)
+    comp = np.array(list(itertools.combinations(range(n), n - m + 1)), dtype=np.intp)
+    sub = np.array([[j for j in range(n) if j not in c] for c in comp], dtype=np.intp).reshape(len(comp), m - 1)
+    return sub, comp
+
+
+@dataclass(frozen=True)
+class Facets:
+    """The facets of {K Υ : |Υ| <= Υ_b} for N configurations: F subsets, 2F rows (row f: ν_f,
+    "upper"; row F + f: −ν_f, "lower").
+
+    Not every row is a distinct facet: a duplicate (same plane as an earlier subset) holds its
+    own, equal up to round-off, values; a dependent subset (no facet) holds a copy of the first
+    valid facet of its configuration. Both are harmless in minima over rows (they repeat a row);
+    ``valid`` marks the distinct facets and ``canonical`` (N, 2F) maps every row to its
+    representative (itself when valid), e.g. for reporting limiting rows.
+    """
+
+    nu: np.ndarray  # (N, F, m) normals, |ν·k_l| = 1 and ν·k_l > 0
+    dots: np.ndarray  # (N, F, n) ν·k_j, 0 where k_j lies in the plane (free actuator)
+    h: np.ndarray  # (N, F) Σ_j |ν·k_j| Υ_b,j [N·m of actuator l]
+    limiting: np.ndarray  # (N, F) int, actuator l
+    valid: np.ndarray  # (N, 2F) bool: a facet, first of its duplicates
+    canonical: np.ndarray  # (N, 2F) int
+    subsets: np.ndarray  # (F, m − 1)
+
+    @property
+    def n_facets(self) -> np.ndarray:
+        """(N,) number of distinct facets (both signs counted)."""
+        return self.valid.sum(axis=1)
+
+    @property
+    def row_nu(self) -> np.ndarray:
+        """(N, 2F, m): ν (upper rows), −ν (lower rows)."""
+        return np.concatenate([self.nu, -self.nu], axis=1)
+
+    @property
+    def row_dots(self) -> np.ndarray:
+        """(N, 2F, n): ν·k_j of each row."""
+        return np.concatenate([self.dots, -self.dots], axis=1)
+
+    @property
+    def row_h(self) -> np.ndarray:
+        """(N, 2F) h of each row [N·m]."""
+        return np.concatenate([self.h, self.h], axis=1)
+
+    @property
+    def row_actuator(self) -> np.ndarray:
+        """(N, 2F) int: the limiting actuator of each row."""
+        return np.concatenate([self.limiting, self.limiting], axis=1)
+
+
+def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals (N, F, m) of span{Kw[:, :, j] : j ∉ C} for every complement C, and a
+    (N, F) bool 'independent'.
+
+    Kw (N, m, n) holds unit-normalised generators of rank m. With the complete QR
+    Kwᵀ = [Q₁ Q₂] [R; 0], Z = Q₂ (n × (n − m), orthonormal) spans the null space of Kw and
+    Kw⁺ = Q₁ R⁻ᵀ. A normal ν of subset S has νᵀ Kw = dᵀ with d_S = 0 and d in the row space
+    (Zᵀ d = 0), so d is supported on C with Z_Cᵀ d_C = 0: d_C is the generalised cross product
+    of the n − m columns of Z_C ((n − m + 1) × (n − m)), i.e. its signed maximal minors, and
+    ν = Kw⁺ᵀ d = R⁻¹ Q₁ᵀ d. One QR per configuration serves all F subsets. S is dependent
+    exactly when d_C = 0 (all minors vanish); since Z is orthonormal, ‖d_C‖ <= 1 is a
+    scale-free measure. For n = m, d = e_i and ν is row i of Kw⁻¹."""
+    N, m, n = Kw.shape
+    F, c = comp.shape  # c = n − m + 1
+    Q, R = np.linalg.qr(np.swapaxes(Kw, 1, 2), mode="complete")  # Q (N, n, n), R (N, n, m)
+    Rinv = _batched_inv(R[:, :m, :])
+    Kw_pinv_T = Q[:, :, :m] @ np.swapaxes(Rinv, 1, 2)  # (N, n, m) = Kw⁺ᵀ
+    Z = Q[:, :, m:]  # (N, n, c − 1)
+    ZC = Z[:, comp]  # (N, F, c, c − 1)
+    d = np.zeros((N, F, n))
+    rows = np.arange(F)[:, None]
+    if c == 1:
+        d[:, rows, comp] = 1.0
+    else:
+        for p in range(c):  # signed minors: d_p = (−1)^p det(Z_C without row p)
+            minor = np.delete(ZC, p, axis=2)
+            d[:, rows[:, 0], comp[:, p]] = (-1) ** p * (np.linalg.det(minor) if c > 2 else minor[..., 0, 0])
+    size = np.linalg.norm(d, axis=2)
+    nu = d @ Kw_pinv_T  # (N, F, m)
+    norm = np.linalg.norm(nu, axis=2)
+    indep = (size > DEPENDENT_TOL) & (norm > 0) & np.all(np.isfinite(nu), axis=2)
+    u = np.divide(nu, norm[..., None], out=np.zeros_like(nu), where=indep[..., None])
+    return u, indep
+
+
+def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
+    """The facets of {K Υ : |Υ_j| <= Υ_b,j}, batched over N configurations.
+
+    Args:
+        K: (N, m, n) = J A⁻¹ Gᵀ [task acceleration per N·m].
+        peak_torque: Υ_b, (n,) [N·m], > 0.
+
+    Returns:
+        :class:`Facets`; see the module docstring for the scaling and orientation.
+    """
+    K = np.asarray(K, dtype=float)
+    _, m, n = K.shape
+    peak = np.asarray(peak_torque, dtype=float)
+    sub, comp = subsets(n, m)
+    gen = K * peak  # generators k_j Υ_b,j
+    norm = np.linalg.norm(gen, axis=1, keepdims=True)
+    Kw = np.divide(gen, norm, out=np.zeros_like(gen), where=norm > 0)
+    u, indep = _unit_normals(Kw, comp)  # (N, F, m)
+    dots = u @ K  # (N, F, n) û·k_j
+    share = np.abs(dots) * peak
+    lim = np.argmax(share, axis=2)  # ties: lowest index
+    top = np.take_along_axis(dots, lim[..., None], axis=2)[..., 0]
+    indep &= np.abs(top) > 0
+    scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
+    nu = u * scale[..., None]  # independent of the sign of û
+    dots = dots * scale[..., None]
+    h = (share * np.abs(scale)[..., None]).sum(axis=2)
+    in_plane = np.abs(dots) * peak <= PLANE_TOL * h[..., None]
+    dots = np.where(in_plane, 0.0, dots)
+    valid, canonical = _deduplicate(u * np.sign(scale)[..., None], indep, in_plane, sub)
+    dep = np.flatnonzero(~indep.all(axis=1))
+    if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
+        F = sub.shape[0]
+        src = canonical[dep, :F]
+        for a in (nu, dots, h, lim):
+            a[dep] = np.take_along_axis(a[dep], src.reshape(src.shape + (1,) * (a.ndim - 2)), axis=1)
+    return Facets(nu, dots, h, lim, valid, canonical, sub)
+
+
+def _deduplicate(u, indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
+    """(valid (N, 2F), canonical (N, 2F)) from the oriented unit normals u (N, F, m), the
+    independence flags (N, F) and the in-plane flags (N, F, n) (members of S included).
+
+    Two independent subsets s, s' give the same plane exactly when their in-plane sets are
+    equal: same plane ⇒ same generators in it; equal sets ⇒ S' ⊂ plane(s), and span S' (of
+    dimension m − 1) is then plane(s). A combinatorial test, consistent with the in-plane
+    tolerance. Duplicates need more than m − 1 generators in a plane, so only configurations
+    with such a facet are looked at; there the in-plane sets, as bit masks, are sorted (stably)
+    and equal neighbours found. A duplicate's representative is the earliest equal facet, with
+    the matching sign; a dependent subset's is the first valid facet (same half).
+    Configurations without any facet keep canonical = itself."""
+    N, F, n = in_plane.shape
+    keep = indep.copy()
+    canon = np.tile(np.arange(F), (N, 1))
+    flip = np.zeros((N, F), dtype=bool)
+    cand = np.flatnonzero(np.any(indep & (in_plane.sum(axis=2) > sub.shape[1]), axis=1))
+    if cand.size:
+        bits = np.left_shift(1, np.arange(n, dtype=np.int64))
+        mask = (in_plane[cand] * bits).sum(axis=2)  # (Nc, F)
+        mask = np.where(indep[cand], mask, -1 - np.arange(F))  # dependent: never equal
+        order = np.argsort(mask, axis=1, kind="stable")
+        sm = np.take_along_axis(mask, order, axis=1)
+        dup_sorted = np.zeros(sm.shape, dtype=bool)
+        dup_sorted[:, 1:] = sm[:, 1:] == sm[:, :-1]
+        # representative in sorted order: the start of each run of equal masks
+        start = np.where(dup_sorted, 0, np.arange(F))
+        start = np.maximum.accumulate(start, axis=1)
+        rep = np.empty_like(order)
+        np.put_along_axis(rep, order, np.take_along_axis(order, start, axis=1), axis=1)
+        dup = rep != np.arange(F)
+        keep[cand] &= ~dup
+        canon[cand] = rep
+        uc = u[cand]
+        cos = np.einsum("nfm,nfm->nf", uc, np.take_along_axis(uc, rep[..., None], axis=1))
+        flip[cand] = dup & (cos < 0)
+    has = keep.any(axis=1)
+    dep = ~indep & has[:, None]
+    canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
+    flip &= ~dep
+    upper = np.where(flip, canon + F, canon)
+    lower = np.where(flip, canon, canon + F)
+    return np.concatenate([keep, keep], axis=1), np.concatenate([upper, lower], axis=1)
+
+
+def _block_norms(V: np.ndarray, r: int) -> np.ndarray:
+    """(..., m) -> (..., 2): norms of the first r and the last m − r entries."""
+    sq = V * V
+    return np.sqrt(np.stack([sq[..., :r].sum(axis=-1), sq[..., r:].sum(axis=-1)], axis=-1))
+
+
+def _twice(x: np.ndarray) -> np.ndarray:
+    return np.concatenate([x, x], axis=1)
+
+
+def _batched_inv(M: np.ndarray) -> np.ndarray:
+    """Inverse of (N, k, k), zeros where a matrix is exactly singular (no batch-wide failure)."""
+    try:
+        return np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        out = np.zeros_like(M)
+        for i, Mi in enumerate(M):
+            try:
+                out[i] = np.linalg.inv(Mi)
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def jacobian_condition(J: np.ndarray) -> np.ndarray:
+    """(N,) cond of J: the 1-norm ‖J‖₁‖J⁻¹‖₁ when square (as pipeline.dce), σ_max/σ_min of its
+    singular values otherwise; inf where singular."""
+    _, m, n = J.shape
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if m == n:
+            Ji = _batched_inv(J)
+            c = np.abs(J).sum(axis=1).max(axis=1) * np.abs(Ji).sum(axis=1).max(axis=1)
+            c = np.where(np.all(Ji == 0, axis=(1, 2)), np.inf, c)
+        else:
+            s = np.linalg.svd(J, compute_uv=False)
+            c = s[:, 0] / s[:, -1]
+    return np.where(np.isfinite(c), c, np.inf)
+
+
+@dataclass(frozen=True)
+class Kinetics:
+    """Task-space quantities shared by both modes, (N, …), SI."""
+
+    K: np.ndarray  # (N, m, n) J A⁻¹ Gᵀ
+    JAinv: np.ndarray  # (N, m, n) J A⁻¹
+    Linv: np.ndarray  # (N, m, m) Λ⁻¹ = J A⁻¹ Jᵀ
+    J_pinv: np.ndarray  # (N, n, m) dynamically consistent J⁺ (J⁻¹ when n = m)
+    grav: np.ndarray  # (N, m) J A⁻¹ g  [m/s², rad/s²]
+    cond_j: np.ndarray  # (N,)
+    singular: np.ndarray  # (N,) bool
+
+
+def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float = SINGULAR_COND) -> Kinetics:
+    """K, J A⁻¹, Λ⁻¹, J⁺, J A⁻¹ g for a batch: A (N, n, n), g (N, n), J (N, m, n), G (n, n)."""
+    J = np.asarray(jacobian, dtype=float)
+    _, m, n = J.shape
+    JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
+    K = JAinv @ np.asarray(transmission, dtype=float).T
+    Linv = JAinv @ np.swapaxes(J, 1, 2)
+    cond = jacobian_condition(J)
+    singular = ~(cond < singular_cond)
+    if m == n:
+        J_pinv = _batched_inv(J)
+    else:
+        J_pinv = np.swapaxes(JAinv, 1, 2) @ _batched_inv(Linv)
+    J_pinv[singular] = 0.0
+    grav = (JAinv @ gravity[..., None])[..., 0]
+    return Kinetics(K, JAinv, Linv, J_pinv, grav, cond, singular)
+
+
+def coriolis_row_forms(nu: np.ndarray, dots: np.ndarray, transmission, kin: Kinetics,
+                       christoffel: np.ndarray, jacobian_derivative: np.ndarray) -> np.ndarray:
+    """H_ν (N, R, m, m) for row normals ν (N, R, m): ϑᵀ H_ν ϑ = −ν·(J̇ q̇ − J A⁻¹ b(q̇)), q̇ = J⁺ ϑ.
+
+    The joint-torque weights w = (J A⁻¹)ᵀ ν are formed as G⁻¹ (Kᵀ ν) from dots = Kᵀ ν (N, R, n)
+    with the in-plane entries zeroed: for n = m, dots = e_i and w = (G⁻ᵀ)_i without round-off,
+    as in pipeline.velocity.
+
+    Args:
+        christoffel: Γ (N, n, n, n), b_k = Σ Γ[k, i, l] q̇_i q̇_l [kg·m²].
+        jacobian_derivative: D (N, m, n, n), D[:, a, j, i] = ∂J_aj/∂q_i.
+    """
+    N, R, m = nu.shape
+    n = christoffel.shape[1]
+    w = dots @ np.linalg.inv(np.asarray(transmission, dtype=float))  # (N, R, n): (G⁻ᵀ)ᵀ rows
+    D = jacobian_derivative.reshape(N, m, n * n)
+    B = w @ christoffel.reshape(N, n, n * n) - nu @ D
+    B = B.reshape(N, R, n, n)
+    B = 0.5 * (B + np.swapaxes(B, 2, 3))
+    P = kin.J_pinv[:, None]
+    H = np.swapaxes(P, 2, 3) @ B @ P
+    return 0.5 * (H + np.swapaxes(H, 2, 3))
+
+
+def speed_torque_rows(dots: np.ndarray, kin: Kinetics, transmission, peak_torque, max_speed, r: int) -> np.ndarray:
+    """𝕊 per unit (‖v‖, ‖ω‖), (N, R, 2) [N·m/(m/s), N·m/(rad/s)], for rows with ν·k_j = dots (N, R, n)."""
+    Rm = np.asarray(transmission, dtype=float) @ kin.J_pinv  # (N, n, m) rotor speed per task velocity
+    per = (np.asarray(peak_torque) / np.asarray(max_speed))[None, :, None] * _block_norms(Rm, r)  # (N, n, 2)
+    return np.abs(dots) @ per
+
+
+@dataclass(frozen=True)
+class FacetDCE(DCE):
+    """The DCE rows of an arm with m < n task rows, R rows per configuration (module docstring):
+    the fields of :class:`~pipeline.dce.matrices.DCE` with R rows in place of 2n, plus these."""
+
+    row_actuator: np.ndarray  # (N, R) int, 0-based limiting actuator of each row
+    saturated: np.ndarray  # (N, R, n) int8: +1 upper bound, −1 lower bound, 0 free
+    valid: np.ndarray  # (N, R) bool: a distinct facet (all True in "dce" mode)
+    canonical: np.ndarray  # (N, R) int: the row each row repeats (itself when valid)
+    S_v: np.ndarray  # (N, R) 𝕊 per unit ‖v‖ [N·m/(m/s)]
+    S_w: np.ndarray  # (N, R) per unit ‖ω‖ [N·m/(rad/s)]
+    H: np.ndarray | None  # (N, R/2, m, m) Coriolis forms of the upper rows (lower rows: −H)
+    mode: str  # "exact" or "dce"
+    n_actuators: int
+
+    @property
+    def n(self) -> int:
+        return self.n_actuators
+
+    @property
+    def n_rows(self) -> int:
+        return self.T.shape[1]
+
+    @property
+    def nu(self) -> np.ndarray:
+        """(N, R, m) the row normals: E for the upper rows, −E for the lower rows."""
+        return np.concatenate([self.E, -self.E], axis=1)
+
+    @property
+    def det_E(self) -> np.ndarray:
+        """Not defined for m < n (α is NaN, module docstring)."""
+        return np.full(self.T.shape[0], np.nan)
+
+    def actuator_of(self, row: np.ndarray) -> np.ndarray:
+        """0-based limiting actuator of row indices ``row`` (N, ...), -1 where row < 0."""
+        N = row.shape[0]
+        safe = np.where(row >= 0, row, 0).reshape(N, -1)
+        act = np.take_along_axis(self.row_actuator, safe, axis=1).reshape(row.shape)
+        return np.where(row >= 0, act, -1)
+
+    def upper_of(self, row: np.ndarray) -> np.ndarray:
+        """(N, ...) bool: row index ``row`` is an upper row (its limiting actuator at its upper bound)."""
+        return row < self.n_rows // 2
+
+    def saturated_of(self, row: np.ndarray) -> list[list[int]]:
+        """Per configuration, the saturated actuators of row ``row`` (N,) as signed 1-based
+        indices (+j: upper bound of actuator j, −j: lower bound); [] where row < 0."""
+        out = []
+        for k, rr in enumerate(row):
+            if rr < 0:
+                out.append([])
+                continue
+            sat = self.saturated[k, rr]
+            j = np.flatnonzero(sat)
+            out.append([int(sat[i]) * int(i + 1) for i in j])
+        return out
+
+
+def _velocity(nu_up, dots_up, transmission, kin, christoffel, jacobian_derivative):
+    if christoffel is None:
+        return None
+    return coriolis_row_forms(nu_up, dots_up, transmission, kin, christoffel, jacobian_derivative)
+
+
+def facet_dce(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear: int, mode: str = "exact",
+              christoffel=None, jacobian_derivative=None) -> FacetDCE:
+    """The DCE rows of a batch with m <= n task rows.
+
+    Args:
+        mass_matrix: A (N, n, n) [kg·m²], rotor inertia included.
+        gravity: g (N, n) [N·m].
+        jacobian: J (N, m, n), task rows, world frame.
+        transmission: G (n, n).
+        peak_torque: Υ_b (n,) [N·m]; max_speed: θ̇_max (n,) [rad/s].
+        n_linear: r.
+        mode: "exact" (facets of the zonotope) or "dce" (E = G⁻ᵀ Jᵀ Λ).
+        christoffel, jacobian_derivative: Γ (N, n, n, n), D (N, m, n, n) for ℂ, or None.
+    """
+    if mode not in ("exact", "dce"):
+        raise ValueError(f"mode must be 'exact' or 'dce', got {mode!r}")
+    f = exact_rows if mode == "exact" else dce_rows
+    return f(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear, christoffel, jacobian_derivative)
+
+
+def exact_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear: int,
+               christoffel=None, jacobian_derivative=None) -> FacetDCE:
+    """"exact" mode: one row per facet of P (module docstring), R = 2F rows."""
+    kin = kinetics(mass_matrix, gravity, jacobian, transmission)
+    fac = enumerate_facets(kin.K, peak_torque)
+    r = n_linear
+    g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
+    S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
+    sat = np.sign(fac.dots).astype(np.int8)
+    force = fac.nu @ kin.Linv  # rows (Λ⁻¹ ν)ᵀ = νᵀ Λ⁻¹ (Λ⁻¹ symmetric)
+    return FacetDCE(
+        E=fac.nu, calE=force,
+        A=_twice(_block_norms(fac.nu, r)),
+        F=_twice(_block_norms(force, r)),
+        G=np.concatenate([g, -g], axis=1),
+        T=np.concatenate([fac.h - g, fac.h + g], axis=1),
+        J_inv=kin.J_pinv, cond_j=kin.cond_j, singular=kin.singular, n_linear=r,
+        row_actuator=fac.row_actuator,
+        saturated=np.concatenate([sat, -sat], axis=1),
+        valid=fac.valid, canonical=fac.canonical,
+        S_v=_twice(S[..., 0]), S_w=_twice(S[..., 1]),
+        H=_velocity(fac.nu, fac.dots, transmission, kin, christoffel, jacobian_derivative),
+        mode="exact", n_actuators=kin.K.shape[2],
+    )
+
+
+def dce_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear: int,
+             christoffel=None, jacobian_derivative=None) -> FacetDCE:
+    """"dce" mode: E = G⁻ᵀ Jᵀ Λ, R = 2n rows (module docstring)."""
+    kin = kinetics(mass_matrix, gravity, jacobian, transmission)
+    N, _, n = kin.K.shape
+    GinvT = np.linalg.inv(np.asarray(transmission, dtype=float)).T
+    # E = G⁻ᵀ Jᵀ Λ = G⁻ᵀ A J⁺ (J⁺ = A⁻¹ Jᵀ Λ), = G⁻ᵀ A J⁻¹ when n = m as in pipeline.dce.matrices.
+    E = GinvT @ mass_matrix @ kin.J_pinv  # (N, n, m)
+    r = n_linear
+    g = np.einsum("nim,nm->ni", E, kin.grav)  # 𝔾 = E J A⁻¹ g = G⁻ᵀ Jᵀ p
+    peak = np.asarray(peak_torque, dtype=float)
+    eye = np.broadcast_to(np.eye(n), (N, n, n))
+    # row i is actuator i's torque: its speed–torque loss involves actuator i only
+    S = speed_torque_rows(eye, kin, transmission, peak, max_speed, r)
+    calE = GinvT @ np.swapaxes(jacobian, 1, 2)
+    sat = np.concatenate([eye, -eye], axis=1).astype(np.int8)
+    idx = np.tile(np.arange(2 * n), (N, 1))
+    return FacetDCE(
+        E=E, calE=calE,
+        A=_twice(_block_norms(E, r)),
+        F=_twice(_block_norms(calE, r)),
+        G=np.concatenate([g, -g], axis=1),
+        T=np.concatenate([peak, peak])[None, :] - np.concatenate([g, -g], axis=1),
+        J_inv=kin.J_pinv, cond_j=kin.cond_j, singular=kin.singular, n_linear=r,
+        row_actuator=idx % n, saturated=sat, valid=np.ones((N, 2 * n), dtype=bool), canonical=idx,
+        S_v=_twice(S[..., 0]), S_w=_twice(S[..., 1]),
+        H=_velocity(E, E @ kin.K, transmission, kin, christoffel, jacobian_derivative),
+        mode="dce", n_actuators=n,
+    )
