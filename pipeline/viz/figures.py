@@ -3,7 +3,8 @@
 - ``dcc_<SET>_<which>.{png,svg}``: the DCC at rest of a selected configuration (seed 000
   Fig. 4, 7c), segments coloured and labelled by limiting actuator, with the other actuator sets'
   curves of the same configuration dashed. ``which`` is ``worst_alpha``, ``median_alpha`` or
-  ``best_alpha`` (α of that actuator set).
+  ``best_alpha`` (α of that actuator set); for arms with fewer task rows than joints, where α is
+  not defined (null), ``worst_acc_lin``, ``median_acc_lin``, ``best_acc_lin`` (‖v̇‖_b).
 - ``dcc_<which>.{png,svg}``: every actuator set's DCC of that configuration overlaid.
 - ``hypersurface_<SET>_<A>_<B>.{png,svg}``: the statistical hypersurfaces (min, mean − σ, mean,
   mean + σ, max and the 5–95 % quantile band, seed 001 Fig. 5) cut by the coordinate plane of two
@@ -72,7 +73,8 @@ def plot_dcc(dcc, cap_row: dict, set_name: str, others: dict, path: Path, title:
     ax.set_xlim(left=0)
     ax.set_ylim(bottom=0)
     ax.set_title(title, fontsize=10)
-    ax.text(0.98, 0.98, f"alpha = {cap_row['alpha_pct']:.2f} %\nlabels: limiting actuator (+ upper, - lower bound)",
+    alpha = "n/a (fewer task rows than joints)" if cap_row["alpha_pct"] is None else f"{cap_row['alpha_pct']:.2f} %"
+    ax.text(0.98, 0.98, f"alpha = {alpha}\nlabels: limiting actuator (+ upper, - lower bound)",
             transform=ax.transAxes, ha="right", va="top", fontsize=8)
     _legend(ax, loc="lower left")
     ax.grid(alpha=0.3)
@@ -132,15 +134,18 @@ def run_plot(out: str | Path) -> list[Path]:
         figdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"), columns=["config_id", "actuator_set", "alpha_pct", "singular"])
+    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"),
+                          columns=["config_id", "actuator_set", "alpha_pct", "acc_lin_max", "singular"])
     sets = list(dict.fromkeys(cap.sort("actuator_set")["actuator_set"].to_list()))
+    # α is null for arms with fewer task rows than joints: rank by |v'|_b there
+    key, tag = ("alpha_pct", "alpha") if cap["alpha_pct"].null_count() < cap.height else ("acc_lin_max", "acc_lin")
     chosen: dict[str, list[tuple[str, int]]] = {}
     for s in sets:
-        c = cap.filter((pl.col("actuator_set") == s) & ~pl.col("singular")).sort(["alpha_pct", "config_id"])
+        c = cap.filter((pl.col("actuator_set") == s) & ~pl.col("singular")).sort([key, "config_id"])
         if c.height == 0:
             continue
         ids = c["config_id"].to_list()
-        chosen[s] = [("worst_alpha", ids[0]), ("median_alpha", ids[len(ids) // 2]), ("best_alpha", ids[-1])]
+        chosen[s] = [(f"worst_{tag}", ids[0]), (f"median_{tag}", ids[len(ids) // 2]), (f"best_{tag}", ids[-1])]
     want = sorted({i for v in chosen.values() for _, i in v})
     dcc = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet")).filter((pl.col("level") == "rest") & pl.col("config_id").is_in(want))
            .collect().sort(["actuator_set", "config_id", "segment"]))
