@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -178,3 +179,45 @@ def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkey
     assert (tmp_path / default_out(str(spec)) / "manifest.json").is_file()
     code, out, _ = run_cli(["verify", str(spec)], capsys)
     assert code == 0 and out.startswith("ok:")
+
+
+def _task_variant(tmp_path: Path, robot: str, task: str, grid: str | None = None) -> Path:
+    """configs/<robot>.toml with another task line (and grid), as a file in tmp_path."""
+    text = (REPO / "configs" / f"{robot}.toml").read_text()
+    text = "\n".join(f"task = {task}" if line.startswith("task = ") else line for line in text.splitlines()) + "\n"
+    text = text.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('catalog = "../', f'catalog = "{REPO}/')
+    if grid:
+        head, rest = text.split("[grid]", 1)
+        text = head + grid + rest[rest.index("\n[[") :]
+    p = tmp_path / f"{robot}_variant.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("robot, task, grid", [
+    ("ur5", '["x", "y", "z"]', None),
+    ("planar3", '["x", "z"]', "[grid]\nkind = 'random'\ncount = 200\nseed = 1\n"),
+    ("panda", '["x", "y", "z", "wx", "wy", "wz"]', "[grid]\nkind = 'random'\ncount = 120\nseed = 2\n"),
+])
+def test_task_reduced_and_redundant_maps(tmp_path, robot, task, grid):
+    """m < n arms map end to end: facet rows in the list columns, alpha null, values as evaluate."""
+    spec = _task_variant(tmp_path, robot, task, grid)
+    s = run_map(str(spec), out=tmp_path / "out", scheduler="sync", progress=False)
+    cfg = load_config(str(spec))
+    assert cfg.robot.redundant
+    df = pl.read_parquet(tmp_path / "out" / "capability" / "*.parquet").filter(pl.col("actuator_set") == cfg.actuator_sets[0].name).sort("config_id")
+    assert df.height == cfg.grid.size and s.rows == cfg.grid.size * len(cfg.actuator_sets)
+    assert df["alpha_pct"].null_count() == df.height
+    floats = [c for c, t in df.schema.items() if t == pl.Float64]
+    assert all(df[c].is_nan().sum() == 0 for c in floats)
+    cap = evaluate(cfg.robot, cfg.grid.chunk(0, cfg.grid.size), cfg.actuator_set(cfg.actuator_sets[0].name),
+                   levels=cfg.levels, points=cfg.points)
+    assert np.allclose(df["acc_lin_max"].to_numpy(), cap.acc.x_intercept)
+    R = cap.dce.T.shape[1]
+    assert R == 2 * math.comb(cfg.robot.n, cfg.robot.n_task - 1)
+    assert np.allclose(np.stack(df["dce_T"].to_list()), cap.dce.T)
+    lim = df["limiting_lin"].to_numpy()
+    sat = df["saturated_lin"].to_list()
+    assert all(int(a) in [abs(x) for x in s_] for a, s_ in zip(lim, sat))  # the limiting actuator is saturated
+    signed = np.stack(df["dce_row_actuator"].to_list())
+    assert signed.shape == (df.height, R) and np.all(np.abs(signed) <= cfg.robot.n)
