@@ -5,6 +5,8 @@ configurations within the joint limits, this machine):
 
 - ``floor``: the Pinocchio calls alone (crba, gravity, frame Jacobian), one process;
 - ``static``: the static DCE (𝔸, 𝔽, 𝔾, 𝕋, DCC, limiting actuators, α), one process;
+- ``static_dce_panda``: the same for the Franka Panda (7 joints, 6 task rows: 2·C(7, 5) = 42
+  facet rows, pipeline.dce.facets), in the same run, and its ratio to the PUMA figure;
 - ``with_C``: the same plus ℂ (Christoffel symbols, J̇, H_j, eigenvalues), one process;
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
 - ``map``: end-to-end ``python -m pipeline map`` (Dask, Parquet writing) and its peak memory
@@ -119,6 +121,10 @@ def main() -> None:
     st = dce_rate(robot, q, velocity=False)
     line("static_dce", st, "cfg/s/core")
     line("static_dce_vs_floor", st / fl, "ratio")
+    panda = load_robot("panda")
+    sp = dce_rate(panda, _q(panda, N // 2), velocity=False)
+    line("static_dce_panda", sp, "cfg/s/core")
+    line("static_dce_panda_vs_puma", sp / st, "ratio")
     wc = dce_rate(robot, q[:20000], velocity=True)
     line("dce_with_C", wc, "cfg/s/core")
     try:

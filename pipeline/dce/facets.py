@@ -78,8 +78,8 @@ bound, never above "exact". Its velocity rows are the same formula with ν = E_i
   rows Λ⁻¹ ν (R/2 × m; "dce": G⁻ᵀ Jᵀ); ``J_inv``: J⁺ (n × m);
 - ``row_actuator``: each row's limiting actuator (largest share of h, ties to the lowest index);
   ``saturated``: per row, the actuators at a bound (+1 upper, −1 lower, 0 free);
-- ``cond_j``: σ_max/σ_min of J (singular values; the 1-norm condition number when m = n),
-  ``singular``: cond_j >= 1e8, as pipeline.dce.matrices;
+- ``cond_j``: ‖J‖₁ ‖J⁺‖₁ with the dynamically consistent J⁺ (:func:`jacobian_condition`; the
+  1-norm condition number of pipeline.dce.matrices when m = n), ``singular``: cond_j >= 1e8;
 - α is not defined: seed 000's α compares n-volumes in torque space, and for m < n the useful
   set E(R) is m-dimensional (zero n-volume), while the reachable set in the "exact" sense is not
   the image of a square E. α is NaN (written as null); no generalisation is claimed.
@@ -200,17 +200,16 @@ def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndar
     Rinv = _batched_inv(R[:, :m, :])
     Kw_pinv_T = Q[:, :, :m] @ np.swapaxes(Rinv, 1, 2)  # (N, n, m) = Kw⁺ᵀ
     Z = Q[:, :, m:]  # (N, n, c − 1)
-    ZC = Z[:, comp]  # (N, F, c, c − 1)
-    d = np.zeros((N, F, n))
-    rows = np.arange(F)[:, None]
+    # ν = Σ_p d_p Kw⁺ᵀ[comp_p] with d_p = (−1)^p det(Z_C without row p), the signed minors
     if c == 1:
-        d[:, rows, comp] = 1.0
+        minors = [np.ones((N, F))]
+    elif c == 2:
+        minors = [Z[:, comp[:, 1], 0], -Z[:, comp[:, 0], 0]]
     else:
-        for p in range(c):  # signed minors: d_p = (−1)^p det(Z_C without row p)
-            minor = np.delete(ZC, p, axis=2)
-            d[:, rows[:, 0], comp[:, p]] = (-1) ** p * (np.linalg.det(minor) if c > 2 else minor[..., 0, 0])
-    size = np.linalg.norm(d, axis=2)
-    nu = d @ Kw_pinv_T  # (N, F, m)
+        ZC = Z[:, comp]  # (N, F, c, c − 1)
+        minors = [(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)]
+    nu = sum(dp[..., None] * Kw_pinv_T[:, comp[:, p]] for p, dp in enumerate(minors))  # (N, F, m)
+    size = np.sqrt(sum(dp * dp for dp in minors))
     norm = np.linalg.norm(nu, axis=2)
     indep = (size > DEPENDENT_TOL) & (norm > 0) & np.all(np.isfinite(nu), axis=2)
     u = np.divide(nu, norm[..., None], out=np.zeros_like(nu), where=indep[..., None])
@@ -232,20 +231,20 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
     peak = np.asarray(peak_torque, dtype=float)
     sub, comp = subsets(n, m)
     gen = K * peak  # generators k_j Υ_b,j
-    norm = np.linalg.norm(gen, axis=1, keepdims=True)
+    norm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))[:, None, :]
     Kw = np.divide(gen, norm, out=np.zeros_like(gen), where=norm > 0)
     u, indep = _unit_normals(Kw, comp)  # (N, F, m)
     dots = u @ K  # (N, F, n) û·k_j
     share = np.abs(dots) * peak
+    total = share.sum(axis=2)  # h(û)
     lim = np.argmax(share, axis=2)  # ties: lowest index
     top = np.take_along_axis(dots, lim[..., None], axis=2)[..., 0]
     indep &= np.abs(top) > 0
     scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
     nu = u * scale[..., None]  # independent of the sign of û
-    dots = dots * scale[..., None]
-    h = (share * np.abs(scale)[..., None]).sum(axis=2)
-    in_plane = np.abs(dots) * peak <= PLANE_TOL * h[..., None]
-    dots = np.where(in_plane, 0.0, dots)
+    h = total * np.abs(scale)
+    in_plane = share <= PLANE_TOL * total[..., None]  # scale-free
+    dots = np.where(in_plane, 0.0, dots * scale[..., None])
     valid, canonical = _deduplicate(u * np.sign(scale)[..., None], indep, in_plane, sub)
     dep = np.flatnonzero(~indep.all(axis=1))
     if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
@@ -264,8 +263,7 @@ def _deduplicate(u, indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
     equal: same plane ⇒ same generators in it; equal sets ⇒ S' ⊂ plane(s), and span S' (of
     dimension m − 1) is then plane(s). A combinatorial test, consistent with the in-plane
     tolerance. Duplicates need more than m − 1 generators in a plane, so only configurations
-    with such a facet are looked at; there the in-plane sets, as bit masks, are sorted (stably)
-    and equal neighbours found. A duplicate's representative is the earliest equal facet, with
+    with such a facet are looked at; there the in-plane sets, as bit masks, are compared pairwise. A duplicate's representative is the earliest equal facet, with
     the matching sign; a dependent subset's is the first valid facet (same half).
     Configurations without any facet keep canonical = itself."""
     N, F, n = in_plane.shape
@@ -273,19 +271,14 @@ def _deduplicate(u, indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
     canon = np.tile(np.arange(F), (N, 1))
     flip = np.zeros((N, F), dtype=bool)
     cand = np.flatnonzero(np.any(indep & (in_plane.sum(axis=2) > sub.shape[1]), axis=1))
-    if cand.size:
-        bits = np.left_shift(1, np.arange(n, dtype=np.int64))
-        mask = (in_plane[cand] * bits).sum(axis=2)  # (Nc, F)
-        mask = np.where(indep[cand], mask, -1 - np.arange(F))  # dependent: never equal
-        order = np.argsort(mask, axis=1, kind="stable")
-        sm = np.take_along_axis(mask, order, axis=1)
-        dup_sorted = np.zeros(sm.shape, dtype=bool)
-        dup_sorted[:, 1:] = sm[:, 1:] == sm[:, :-1]
-        # representative in sorted order: the start of each run of equal masks
-        start = np.where(dup_sorted, 0, np.arange(F))
-        start = np.maximum.accumulate(start, axis=1)
-        rep = np.empty_like(order)
-        np.put_along_axis(rep, order, np.take_along_axis(order, start, axis=1), axis=1)
+    if cand.size == N:  # e.g. a structural in-plane generator (the Panda's joint 7): no gathers
+        cand = slice(None)
+    if not isinstance(cand, np.ndarray) or cand.size:
+        bits = np.exp2(np.arange(n))  # exact in float64 for n <= 53
+        mask = in_plane[cand].astype(float) @ bits  # (Nc, F) in-plane sets as bit masks
+        mask = np.where(indep[cand], mask, -1.0 - np.arange(F))  # dependent: never equal
+        same = (mask[:, :, None] == mask[:, None, :]) & np.tri(F, k=-1, dtype=bool)  # f' < f
+        rep = np.where(same.any(axis=2), np.argmax(same, axis=2), np.arange(F))
         dup = rep != np.arange(F)
         keep[cand] &= ~dup
         canon[cand] = rep
@@ -325,18 +318,15 @@ def _batched_inv(M: np.ndarray) -> np.ndarray:
         return out
 
 
-def jacobian_condition(J: np.ndarray) -> np.ndarray:
-    """(N,) cond of J: the 1-norm ‖J‖₁‖J⁻¹‖₁ when square (as pipeline.dce), σ_max/σ_min of its
-    singular values otherwise; inf where singular."""
-    _, m, n = J.shape
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        if m == n:
-            Ji = _batched_inv(J)
-            c = np.abs(J).sum(axis=1).max(axis=1) * np.abs(Ji).sum(axis=1).max(axis=1)
-            c = np.where(np.all(Ji == 0, axis=(1, 2)), np.inf, c)
-        else:
-            s = np.linalg.svd(J, compute_uv=False)
-            c = s[:, 0] / s[:, -1]
+def jacobian_condition(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
+    """(N,) cond_j = ‖J‖₁ ‖J⁺‖₁ for a generalised inverse J⁺ (J J⁺ = I; zeros or non-finite
+    where it does not exist): a numerical flag in SI units, like pipeline.dce.matrices'. With
+    J⁺ = J⁻¹ (m = n) it is that 1-norm condition number; for m < n we use the dynamically
+    consistent inverse A⁻¹ Jᵀ Λ (the one the velocity terms use), which exists exactly when J
+    has full row rank; inf where singular."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        c = np.abs(J).sum(axis=1).max(axis=1) * np.abs(J_pinv).sum(axis=1).max(axis=1)
+        c = np.where(np.all(J_pinv == 0, axis=(1, 2)), np.inf, c)
     return np.where(np.isfinite(c), c, np.inf)
 
 
@@ -360,12 +350,12 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
     JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
     K = JAinv @ np.asarray(transmission, dtype=float).T
     Linv = JAinv @ np.swapaxes(J, 1, 2)
-    cond = jacobian_condition(J)
-    singular = ~(cond < singular_cond)
     if m == n:
         J_pinv = _batched_inv(J)
     else:
         J_pinv = np.swapaxes(JAinv, 1, 2) @ _batched_inv(Linv)
+    cond = jacobian_condition(J, J_pinv)
+    singular = ~(cond < singular_cond)
     J_pinv[singular] = 0.0
     grav = (JAinv @ gravity[..., None])[..., 0]
     return Kinetics(K, JAinv, Linv, J_pinv, grav, cond, singular)
