@@ -420,3 +420,22 @@ def test_facets_equal_convex_hull(case):
         z_up = np.flatnonzero((np.abs(fac.nu[0, :, :2]).max(axis=1) < 1e-12) & fac.valid[0, : fac.nu.shape[1]])
         assert z_up.size == 1  # one facet ±z, both signs
         assert set(np.flatnonzero(dots[z_up[0]])) == {4, 5}
+
+
+def test_panda_q2_zero_parallel_generators():
+    """Panda at q2 = 0 (joints 1 and 3 coaxial): k_1 ∥ k_2, so every subset holding both is
+    dependent and the zonotope has 6 facet pairs (12 rows); its H-representation still equals
+    the LP ray lengths."""
+    robot = load_robot("panda")
+    q = np.deg2rad([[0, 0, -150, -170, -150, 105, 45], [30, 0, 40, -90, 20, 60, -30]])
+    d, rows = _rows(robot, q)
+    assert np.all(rows.valid.sum(axis=1) == 12)
+    Kall, grav = _kg(d, robot)
+    rng = np.random.default_rng(6)
+    for k in range(len(q)):
+        for u in rng.standard_normal((20, 6)):
+            u /= np.linalg.norm(u)
+            t_lp, _ = _ray_lp(Kall[k], -grav[k], robot.actuators.peak_torque, u)
+            nu_u = rows.nu[k] @ u
+            t_f = np.min(np.where(nu_u > 0, rows.T[k] / np.where(nu_u > 0, nu_u, 1.0), np.inf))
+            assert t_f == pytest.approx(t_lp, rel=1e-7)
