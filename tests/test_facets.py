@@ -134,6 +134,7 @@ def _ray_lp(K, bias, peak, u) -> tuple[float, np.ndarray]:
 
 REDUNDANT = {
     "panda": lambda: load_robot("panda"),
+    "xarm7": lambda: load_robot("xarm7"),
     "ur5-xyz": lambda: with_task(load_robot("ur5"), ["x", "y", "z"]),
     "planar3-xz": lambda: with_task(load_robot("planar3"), ["x", "z"]),
 }
