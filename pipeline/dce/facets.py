@@ -210,10 +210,10 @@ def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndar
         minors = [(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)]
     nu = sum(dp[..., None] * Kw_pinv_T[:, comp[:, p]] for p, dp in enumerate(minors))  # (N, F, m)
     size = np.sqrt(sum(dp * dp for dp in minors))
-    norm = np.linalg.norm(nu, axis=2)
-    indep = (size > DEPENDENT_TOL) & (norm > 0) & np.all(np.isfinite(nu), axis=2)
-    u = np.divide(nu, norm[..., None], out=np.zeros_like(nu), where=indep[..., None])
-    return u, indep
+    norm = np.sqrt(np.einsum("nfm,nfm->nf", nu, nu))
+    indep = (size > DEPENDENT_TOL) & (norm > 0) & np.isfinite(norm)
+    inv = np.divide(1.0, norm, out=np.zeros_like(norm), where=indep)
+    return nu * inv[..., None], indep
 
 
 def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
@@ -245,7 +245,7 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
     h = total * np.abs(scale)
     in_plane = share <= PLANE_TOL * total[..., None]  # scale-free
     dots = np.where(in_plane, 0.0, dots * scale[..., None])
-    valid, canonical = _deduplicate(u * np.sign(scale)[..., None], indep, in_plane, sub)
+    valid, canonical = _deduplicate(indep, in_plane, sub)
     dep = np.flatnonzero(~indep.all(axis=1))
     if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
         F = sub.shape[0]
@@ -255,21 +255,22 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
     return Facets(nu, dots, h, lim, valid, canonical, sub)
 
 
-def _deduplicate(u, indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
-    """(valid (N, 2F), canonical (N, 2F)) from the oriented unit normals u (N, F, m), the
-    independence flags (N, F) and the in-plane flags (N, F, n) (members of S included).
+def _deduplicate(indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
+    """(valid (N, 2F), canonical (N, 2F)) from the independence flags (N, F) and the in-plane
+    flags (N, F, n) (members of S included).
 
     Two independent subsets s, s' give the same plane exactly when their in-plane sets are
     equal: same plane ⇒ same generators in it; equal sets ⇒ S' ⊂ plane(s), and span S' (of
     dimension m − 1) is then plane(s). A combinatorial test, consistent with the in-plane
     tolerance. Duplicates need more than m − 1 generators in a plane, so only configurations
-    with such a facet are looked at; there the in-plane sets, as bit masks, are compared pairwise. A duplicate's representative is the earliest equal facet, with
-    the matching sign; a dependent subset's is the first valid facet (same half).
-    Configurations without any facet keep canonical = itself."""
+    with such a facet are looked at; there the in-plane sets, as bit masks, are compared
+    pairwise. A duplicate's representative is the earliest equal facet, in the same half
+    (duplicates share the limiting actuator, hence the orientation, except at exact share
+    ties); a dependent subset's is the first valid facet (same half). Configurations without
+    any facet keep canonical = itself."""
     N, F, n = in_plane.shape
     keep = indep.copy()
     canon = np.tile(np.arange(F), (N, 1))
-    flip = np.zeros((N, F), dtype=bool)
     cand = np.flatnonzero(np.any(indep & (in_plane.sum(axis=2) > sub.shape[1]), axis=1))
     if cand.size == N:  # e.g. a structural in-plane generator (the Panda's joint 7): no gathers
         cand = slice(None)
@@ -279,19 +280,11 @@ def _deduplicate(u, indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
         mask = np.where(indep[cand], mask, -1.0 - np.arange(F))  # dependent: never equal
         same = (mask[:, :, None] == mask[:, None, :]) & np.tri(F, k=-1, dtype=bool)  # f' < f
         rep = np.where(same.any(axis=2), np.argmax(same, axis=2), np.arange(F))
-        dup = rep != np.arange(F)
-        keep[cand] &= ~dup
+        keep[cand] &= rep == np.arange(F)
         canon[cand] = rep
-        uc = u[cand]
-        cos = np.einsum("nfm,nfm->nf", uc, np.take_along_axis(uc, rep[..., None], axis=1))
-        flip[cand] = dup & (cos < 0)
-    has = keep.any(axis=1)
-    dep = ~indep & has[:, None]
+    dep = ~indep & keep.any(axis=1)[:, None]
     canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
-    flip &= ~dep
-    upper = np.where(flip, canon + F, canon)
-    lower = np.where(flip, canon, canon + F)
-    return np.concatenate([keep, keep], axis=1), np.concatenate([upper, lower], axis=1)
+    return np.concatenate([keep, keep], axis=1), np.concatenate([canon, canon + F], axis=1)
 
 
 def _block_norms(V: np.ndarray, r: int) -> np.ndarray:
@@ -348,7 +341,8 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
     J = np.asarray(jacobian, dtype=float)
     _, m, n = J.shape
     JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
-    K = JAinv @ np.asarray(transmission, dtype=float).T
+    G = np.asarray(transmission, dtype=float)
+    K = JAinv if np.array_equal(G, np.eye(n)) else JAinv @ G.T
     Linv = JAinv @ np.swapaxes(J, 1, 2)
     if m == n:
         J_pinv = _batched_inv(J)
@@ -398,7 +392,7 @@ class FacetDCE(DCE):
     the fields of :class:`~pipeline.dce.matrices.DCE` with R rows in place of 2n, plus these."""
 
     row_actuator: np.ndarray  # (N, R) int, 0-based limiting actuator of each row
-    saturated: np.ndarray  # (N, R, n) int8: +1 upper bound, −1 lower bound, 0 free
+    dots: np.ndarray  # (N, R/2, n) ν·k_j of the upper rows, 0 for free actuators (identity: "dce")
     valid: np.ndarray  # (N, R) bool: a distinct facet (all True in "dce" mode)
     canonical: np.ndarray  # (N, R) int: the row each row repeats (itself when valid)
     S_v: np.ndarray  # (N, R) 𝕊 per unit ‖v‖ [N·m/(m/s)]
@@ -419,6 +413,12 @@ class FacetDCE(DCE):
     def nu(self) -> np.ndarray:
         """(N, R, m) the row normals: E for the upper rows, −E for the lower rows."""
         return np.concatenate([self.E, -self.E], axis=1)
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """(N, R, n) int8: per row, +1 actuator at its upper bound, −1 lower bound, 0 free."""
+        s = np.sign(self.dots).astype(np.int8)
+        return np.concatenate([s, -s], axis=1)
 
     @property
     def det_E(self) -> np.ndarray:
@@ -444,7 +444,8 @@ class FacetDCE(DCE):
             if rr < 0:
                 out.append([])
                 continue
-            sat = self.saturated[k, rr]
+            half = self.dots.shape[1]
+            sat = np.sign(self.dots[k, rr % half]) * (1 if rr < half else -1)
             j = np.flatnonzero(sat)
             out.append([int(sat[i]) * int(i + 1) for i in j])
         return out
@@ -484,7 +485,6 @@ def exact_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_sp
     r = n_linear
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
     S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
-    sat = np.sign(fac.dots).astype(np.int8)
     force = fac.nu @ kin.Linv  # rows (Λ⁻¹ ν)ᵀ = νᵀ Λ⁻¹ (Λ⁻¹ symmetric)
     return FacetDCE(
         E=fac.nu, calE=force,
@@ -493,8 +493,7 @@ def exact_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_sp
         G=np.concatenate([g, -g], axis=1),
         T=np.concatenate([fac.h - g, fac.h + g], axis=1),
         J_inv=kin.J_pinv, cond_j=kin.cond_j, singular=kin.singular, n_linear=r,
-        row_actuator=fac.row_actuator,
-        saturated=np.concatenate([sat, -sat], axis=1),
+        row_actuator=fac.row_actuator, dots=fac.dots,
         valid=fac.valid, canonical=fac.canonical,
         S_v=_twice(S[..., 0]), S_w=_twice(S[..., 1]),
         H=_velocity(fac.nu, fac.dots, transmission, kin, christoffel, jacobian_derivative),
@@ -517,7 +516,6 @@ def dce_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_spee
     # row i is actuator i's torque: its speed–torque loss involves actuator i only
     S = speed_torque_rows(eye, kin, transmission, peak, max_speed, r)
     calE = GinvT @ np.swapaxes(jacobian, 1, 2)
-    sat = np.concatenate([eye, -eye], axis=1).astype(np.int8)
     idx = np.tile(np.arange(2 * n), (N, 1))
     return FacetDCE(
         E=E, calE=calE,
@@ -526,7 +524,7 @@ def dce_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_spee
         G=np.concatenate([g, -g], axis=1),
         T=np.concatenate([peak, peak])[None, :] - np.concatenate([g, -g], axis=1),
         J_inv=kin.J_pinv, cond_j=kin.cond_j, singular=kin.singular, n_linear=r,
-        row_actuator=idx % n, saturated=sat, valid=np.ones((N, 2 * n), dtype=bool), canonical=idx,
+        row_actuator=idx % n, dots=eye, valid=np.ones((N, 2 * n), dtype=bool), canonical=idx,
         S_v=_twice(S[..., 0]), S_w=_twice(S[..., 1]),
         H=_velocity(E, E @ kin.K, transmission, kin, christoffel, jacobian_derivative),
         mode="dce", n_actuators=n,
