@@ -44,3 +44,24 @@ def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):
 def test_inspect_bad_input(capsys, argv, expect):
     code, out, err = run_cli(argv, capsys)
     assert code == 2 and expect in err and err.strip().count("\n") == 0 and out == ""
+
+
+def test_inspect_panda_redundant_arm(capsys):
+    """A 7-joint arm with a 6-row task: J is 6 x 7, A is 7 x 7, 42 facet rows, alpha null,
+    the limiting actuator among the saturated ones; the same numbers as evaluate."""
+    from pipeline.dce.capability import evaluate
+    from pipeline.model.robot import load_robot
+
+    q = [0.0, -0.7854, 0.0, -2.3562, 0.0, 1.5708, 0.7854]
+    code, text, _ = run_cli(["inspect", "panda", "--q", ",".join(map(str, q)), "--json"], capsys)
+    assert code == 0
+    d = json.loads(text)
+    assert np.array(d["jacobian"]).shape == (6, 7) and np.array(d["mass_matrix"]).shape == (7, 7)
+    assert np.array(d["dce"]["A"]).shape == (42, 2) and np.array(d["E"]).shape == (21, 6)
+    assert d["alpha_pct"] is None and d["redundancy"] == "exact" and len(d["row_actuator"]) == 42
+    assert d["limiting_lin"] in [abs(j) for j in d["saturated_lin"]]
+    assert d["limiting_ang"] in [abs(j) for j in d["saturated_ang"]]
+    cap = evaluate(load_robot("panda"), np.array([q]))
+    assert d["acc_lin_max"] == pytest.approx(cap.acc.x_intercept[0], rel=1e-12)
+    assert d["acc_ang_max"] == pytest.approx(cap.acc.y_intercept[0], rel=1e-12)
+    assert sum(1 for v in d["row_actuator"] if v == 0) == 10  # 5 duplicate facets x 2 signs

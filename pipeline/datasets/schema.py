@@ -61,6 +61,8 @@ def capability_columns(n: int, n_linear: int, levels=(), points=(), m: int | Non
         Column("n_segments", I32, "-", "segments of the DCC at rest"),
     ]
     if m < n:
+        i = next(k for k, c in enumerate(cols) if c.name == "alpha_pct")
+        cols[i] = Column("alpha_pct", F64, "%", "actuation efficiency: null, not defined with fewer task rows than joints (pipeline.dce.facets)")
         cols.insert(cols.index(next(c for c in cols if c.name == "n_segments")), Column(
             "saturated_lin", LI32, "-", "actuators at a torque bound on the facet limiting acc_lin_max, signed 1-based (+j upper, -j lower)"))
         cols.insert(cols.index(next(c for c in cols if c.name == "n_segments")), Column(
