@@ -95,6 +95,7 @@ pipeline.model.robot.MAX_FACET_SUBSETS bounds F (specs beyond are refused).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -127,12 +128,15 @@ def check_size(n: int, m: int) -> int:
     return f
 
 
+@functools.lru_cache(maxsize=64)
 def subsets(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     """The (m − 1)-subsets S (F, m − 1) and their complements (F, n − m + 1), int, ordered by
-    the complement (itertools.combinations order): when n = m, subset i leaves out actuator i."""
+    the complement (itertools.combinations order): when n = m, subset i leaves out actuator i.
+    Cached; the arrays are read-only."""
     check_size(n, m)
     comp = np.array(list(itertools.combinations(range(n), n - m + 1)), dtype=np.intp)
     sub = np.array([[j for j in range(n) if j not in c] for c in comp], dtype=np.intp).reshape(len(comp), m - 1)
+    comp.flags.writeable = sub.flags.writeable = False
     return sub, comp
 
 
@@ -288,9 +292,12 @@ def _deduplicate(indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _block_norms(V: np.ndarray, r: int) -> np.ndarray:
-    """(..., m) -> (..., 2): norms of the first r and the last m − r entries."""
-    sq = V * V
-    return np.sqrt(np.stack([sq[..., :r].sum(axis=-1), sq[..., r:].sum(axis=-1)], axis=-1))
+    """(N, R, m) -> (N, R, 2): norms of the first r and the last m − r entries."""
+    out = np.empty(V.shape[:-1] + (2,))
+    lin, ang = V[..., :r], V[..., r:]
+    out[..., 0] = np.einsum("nfi,nfi->nf", lin, lin)
+    out[..., 1] = np.einsum("nfi,nfi->nf", ang, ang)
+    return np.sqrt(out, out=out)
 
 
 def _twice(x: np.ndarray) -> np.ndarray:
