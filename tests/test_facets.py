@@ -440,3 +440,38 @@ def test_panda_q2_zero_parallel_generators():
             nu_u = rows.nu[k] @ u
             t_f = np.min(np.where(nu_u > 0, rows.T[k] / np.where(nu_u > 0, nu_u, 1.0), np.inf))
             assert t_f == pytest.approx(t_lp, rel=1e-7)
+
+
+def test_panda_performance_point_equals_lp():
+    """Point p = (‖v̇‖, ‖ω̇‖) = (2 m/s², 20 rad/s²) scaled by α (seed 001 eq. 10–12): every LP
+    direction (α·2 u_v, α·20 u_ω) is reachable, and along the limiting facet's direction the LP
+    ray ends exactly at α; also with a force α·30 N in that facet's worst direction (the force
+    is scaled with the point: its bias −J A⁻¹ Jᵀ 𝓕 joins the ray direction)."""
+    from pipeline.model.levels import PerformancePoint
+
+    robot = load_robot("panda")
+    q = random_q(robot, 4, seed=17)
+    rng = np.random.default_rng(7)
+    for force in (0.0, 30.0):
+        p = PerformancePoint(acc_lin=2.0, acc_ang=20.0, force=force, name="p")
+        cap = evaluate(robot, q, velocity=False, points=(p,))
+        d = cap.dynamics
+        Kall, grav = _kg(d, robot)
+        JAinv = np.swapaxes(np.linalg.solve(d.mass_matrix, np.swapaxes(d.jacobian, 1, 2)), 1, 2)
+        res = cap.point_results[0]
+        for k in range(len(q)):
+            a, row = res.scale[k], res.row[k]
+            nu = cap.dce.nu[k, row]
+            Fdir = np.zeros(6)
+            if force:  # the worst force for this facet: −(Λ⁻¹ν)_F direction, as 𝔽 assumes
+                lf = (JAinv[k] @ d.jacobian[k].T @ nu)[:3]
+                Fdir[:3] = force * lf / np.linalg.norm(lf)
+            bias = -grav[k]
+            w = np.concatenate([2.0 * nu[:3] / np.linalg.norm(nu[:3]), 20.0 * nu[3:] / np.linalg.norm(nu[3:])])
+            t, _ = _ray_lp(Kall[k], bias, robot.actuators.peak_torque, w + JAinv[k] @ d.jacobian[k].T @ Fdir)
+            assert t == pytest.approx(a, rel=1e-7)
+            if not force:
+                for _ in range(30):
+                    v, om = rng.standard_normal(3), rng.standard_normal(3)
+                    w = np.concatenate([2.0 * v / np.linalg.norm(v), 20.0 * om / np.linalg.norm(om)])
+                    assert _ray_lp(Kall[k], bias, robot.actuators.peak_torque, w)[0] >= a * (1 - 1e-8)
