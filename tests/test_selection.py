@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.model.actuators import load_catalog
+from pipeline.model.actuators import ActuatorSet, load_catalog
 from pipeline.model.levels import PerformancePoint
 from pipeline.cli import main
 from pipeline.model.config import load_config
@@ -354,3 +354,27 @@ def test_workspace_evaluation_on_a_real_dask_cluster_equals_in_process(cfg):
     assert np.array_equal(dist.peak_torque, local.peak_torque)
     assert np.allclose(dist.alpha_after, local.alpha_after, rtol=1e-12)
     assert len(dist.history) == len(local.history)
+
+
+def test_heuristic_on_the_redundant_panda():
+    """Panda (7 joints, 6 task rows): the heuristic moves, at each step, the facet's saturated
+    actuator with the largest share |ν·k_j| Υ_b,j of h(ν) (recomputed here from K = J A⁻¹ and ν),
+    and ends with every point satisfied."""
+    from pipeline.dce.capability import evaluate
+    from pipeline.model.robot import load_robot
+
+    robot = load_robot("panda")
+    q = np.deg2rad([[0, -45, 0, -135, 0, 90, 45]])
+    points = (PerformancePoint(acc_lin=12.0, name="fast"),)
+    res = heuristic(Problem(robot, q, points, mode="single"), robot.catalog)
+    assert res.status == "ok" and np.all(res.alpha_after >= 1.0)
+    moved = [h for h in res.history if "moved" in h]
+    assert moved
+    for h in moved:
+        acts = ActuatorSet("h", tuple(robot.catalog[name] for name in h["actuators"]))
+        cap = evaluate(robot, q, acts, velocity=False, points=points)
+        row = cap.point_results[0].row[0]
+        nu = cap.dce.nu[0, row]
+        K = np.linalg.solve(cap.dynamics.mass_matrix[0], cap.dynamics.jacobian[0].T).T
+        share = np.abs(nu @ K) * acts.peak_torque
+        assert h["moved"] == int(np.argmax(share)) + 1
