@@ -4,13 +4,12 @@ convex hulls (qhull), pycapacity's polytope, Pinocchio's RNEA/ABA."""
 from __future__ import annotations
 
 import zlib
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.optimize import linprog
-
-from dataclasses import replace
 
 from pipeline.dce import dynamics as dyn
 from pipeline.dce import facets as fc
@@ -123,7 +122,7 @@ def test_square_arm_dce_mode_is_todays_dce(name):
 
 def _ray_lp(K, bias, peak, u) -> tuple[float, np.ndarray]:
     """max t s.t. t u = K Υ + bias, |Υ| <= Υ_b (HiGHS). Returns (t, Υ)."""
-    m, n = K.shape
+    _, n = K.shape
     c = np.zeros(n + 1)
     c[0] = -1.0
     res = linprog(c, A_eq=np.hstack([u[:, None], -K]), b_eq=bias,
@@ -221,7 +220,7 @@ def test_balanced_intercepts_equal_lp(redundant):
 def test_curve_vertices_reachable_in_every_direction(redundant):
     """Every vertex (x, y) of the DCC is reachable along all sampled balanced directions, and
     exactly reachable (t = 1) along its limiting facet's direction."""
-    robot, q, d, rows = redundant
+    robot, _, d, rows = redundant
     Kall, grav = _kg(d, robot)
     cur = _curve(rows)
     rng = np.random.default_rng(2)
@@ -291,7 +290,7 @@ def test_dce_mode_direct_and_inner(name):
     model = robot.model.copy()  # rotor inertia as Pinocchio armature (G diagonal here)
     model.armature = np.diag(dyn.reflected_rotor_inertia(G, robot.actuators.rotor_inertia)).copy()
     for k in range(5):
-        A, J, g = d.mass_matrix[k], d.jacobian[k], d.gravity[k]
+        A, J = d.mass_matrix[k], d.jacobian[k]
         Lam = np.linalg.inv(J @ np.linalg.inv(A) @ J.T)
         E = np.linalg.inv(G).T @ J.T @ Lam
         np.testing.assert_allclose(dm.nu[k, : robot.n], E, rtol=1e-10, atol=1e-12 * np.abs(E).max())
@@ -375,7 +374,7 @@ def _hull_facets(K, peak):
     """Distinct facets (unit normal, offset) of {K Υ : |Υ| <= Υ_b} from qhull on its 2ⁿ vertices."""
     from scipy.spatial import ConvexHull
 
-    m, n = K.shape
+    _, n = K.shape
     corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * n, indexing="ij")).reshape(n, -1).T * peak
     hull = ConvexHull(corners @ K.T)
     eq = hull.equations  # a·x + b <= 0, ‖a‖ = 1
@@ -408,7 +407,7 @@ def test_facets_equal_convex_hull(case):
         K[2, :4] = 0.0
     else:
         K = rng.standard_normal((4, 4))
-    m, n = K.shape
+    _, n = K.shape
     peak = rng.uniform(0.5, 3.0, n)
     ref = _hull_facets(K, peak)
     mine, fac = _my_facets(K, peak)

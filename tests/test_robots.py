@@ -14,7 +14,7 @@ import pytest
 from pipeline.errors import InputError
 from pipeline.model import load_robot
 from pipeline.model.puma560 import build
-from tests.conftest import random_q
+from tests.conftest import random_q, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -147,8 +147,6 @@ def test_panda_spec():
 def test_too_many_joints_for_the_facets(tmp_path, capsys):
     """12 joints and a 6-row task: C(12, 5) = 792 facet subsets, refused in one line, exit 2."""
     from pipeline.model.urdf import Joint, Link, Urdf
-
-    from tests.conftest import run_cli
 
     u = Urdf("chain12")
     u.links.append(Link("base"))

@@ -198,7 +198,7 @@ def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndar
     ν = Kw⁺ᵀ d = R⁻¹ Q₁ᵀ d. One QR per configuration serves all F subsets. S is dependent
     exactly when d_C = 0 (all minors vanish); since Z is orthonormal, ‖d_C‖ <= 1 is a
     scale-free measure. For n = m, d = e_i and ν is row i of Kw⁻¹."""
-    N, m, n = Kw.shape
+    N, m, _ = Kw.shape
     F, c = comp.shape  # c = n − m + 1
     Q, R = np.linalg.qr(np.swapaxes(Kw, 1, 2), mode="complete")  # Q (N, n, n), R (N, n, m)
     Rinv = _batched_inv(R[:, :m, :])
