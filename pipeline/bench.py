@@ -6,6 +6,8 @@ configurations within the joint limits, this machine):
 - ``floor_pinocchio_calls``: the Pinocchio calls alone (crba, gravity, frame Jacobian), one process;
 - ``static_dce``: the static DCE (𝔸, 𝔽, 𝔾, 𝕋, DCC, limiting actuators, α), one process;
 - ``dce_with_C``: the same plus ℂ (Christoffel symbols, ∂J/∂q, H_j, eigenvalues), one process;
+- ``static_dce_panda``: the static DCE of the Franka Panda (7 joints, 6 task rows: 2·C(7, 5) = 42
+  facet rows, pipeline.dce.facets), in the same run, and its ratio to the PUMA figure;
 - ``dce_levels_points``: the same plus the puma560 config's levels and performance points;
 - ``*_ratio``: each of these over ``floor_pinocchio_calls`` (measured in the same run; absolute
   figures drift up to 2x between runs on a shared machine, their ratios much less);
@@ -206,6 +208,10 @@ def main() -> None:
     line("floor_pinocchio_calls", fl, "cfg/s/core")
     st = dce_rate(robot, q[:40000], velocity=False)
     line("static_dce", st, "cfg/s/core")
+    panda = load_robot("panda")
+    sp = dce_rate(panda, _q(panda, N // 2), velocity=False)
+    line("static_dce_panda", sp, "cfg/s/core")
+    line("static_dce_panda_vs_puma", sp / st, "ratio")
     wc = dce_rate(robot, q[:20000], velocity=True)
     line("dce_with_C", wc, "cfg/s/core")
     lp = dce_rate(robot, q[:20000], velocity=True, levels=cfg.levels, points=cfg.points)

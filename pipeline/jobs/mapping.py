@@ -96,8 +96,8 @@ class Summary:
 @dataclass(frozen=True)
 class RobotSpec:
     """A resolved robot, rebuilt on a worker without any file: the URDF as text (XML), the
-    operational frame, task rows, transmission G (n × n), the default actuators and the payload
-    table (kg, m, kg·m²) of the spec."""
+    operational frame, task rows, transmission G (n × n), the default actuators, the payload
+    table (kg, m, kg·m²) of the spec, the redundancy mode and the locked joints (rad or m)."""
 
     name: str
     urdf_xml: str
@@ -108,25 +108,28 @@ class RobotSpec:
     payload: dict | None
     source: str
     urdf_path: str
+    redundancy: str = "exact"
+    locked_joints: tuple[tuple[str, float], ...] = ()
 
     @classmethod
     def of(cls, robot: Robot, raw: dict) -> RobotSpec:
         return cls(robot.name, Path(robot.urdf).read_text(), robot.frame_name, tuple(robot.task_rows),
                    tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())), robot.actuators,
-                   (raw.get("robot") or {}).get("payload"), robot.source, robot.urdf)
+                   (raw.get("robot") or {}).get("payload"), robot.source, robot.urdf, robot.redundancy,
+                   tuple(robot.locked_joints))
 
     def build(self) -> Robot:
         """The :class:`Robot`: Pinocchio model from the URDF text, payload added."""
         import pinocchio as pin
 
-        from pipeline.model.robot import _with_payload
+        from pipeline.model.robot import _lock_joints, _with_payload
 
-        model = pin.buildModelFromXML(self.urdf_xml)
+        model, _ = _lock_joints(pin.buildModelFromXML(self.urdf_xml), dict(self.locked_joints), self.source)
         frame_id = model.getFrameId(self.frame)
         if self.payload is not None:
             model = _with_payload(model, frame_id, self.payload, self.source)
         return Robot(self.name, model, frame_id, self.task_rows, np.array(self.transmission), self.actuators, None,
-                     self.source, self.frame, self.urdf_path)
+                     self.source, self.frame, self.urdf_path, self.redundancy, self.locked_joints)
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,8 @@
   ``which`` is ``worst_alpha``, ``median_alpha`` or ``best_alpha`` (α of SET). Robots without
   angular task rows (planar2) have no DCC segments: the 1-D case is drawn, the interval
   [0, ‖v̇‖_b] per actuator set, coloured by its limiting actuator.
+  For arms with fewer task rows than joints, where α is not defined (null), ``which`` is
+  ``worst_acc_lin``, ``median_acc_lin`` or ``best_acc_lin`` (‖v̇‖_b).
 - ``hypersurface_<SET>_<A>_<B>.{png,svg}``: the statistical hypersurfaces (min, mean − σ, mean,
   mean + σ, max and the 5–95 % quantile band, seed 001 Fig. 5) cut by the coordinate plane of two
   section axes (the third = 0), in SI units (surface point = distance · dir · ref). Colour = the statistic.
@@ -114,7 +116,8 @@ def dcc_figure(curves: dict[str, dict], rows: dict[str, dict], set_name: str, ti
         ax.set_ylim(-0.6, len(order) - 0.4)
         ax.set_ylabel("actuator set (no angular task rows: 1-D case)")
     alpha = rows[set_name]["alpha_pct"]
-    ax.set_title(title + "\n" + rf"$\alpha$ = {alpha:.2f} % ({set_name}); labels: limiting actuator, + upper / $-$ lower bound")
+    alpha_text = "n/a (fewer task rows than joints)" if alpha is None else f"{alpha:.2f} %"
+    ax.set_title(title + "\n" + rf"$\alpha$ = {alpha_text} ({set_name}); labels: limiting actuator, + upper / $-$ lower bound")
     ax.grid(alpha=0.3)
     acts = [Line2D([], [], color=actuator_color(a), lw=2.5, label=f"actuator {a}") for a in sorted(used)]
     sets = [Line2D([], [], color="k", ls=SET_STYLES[k % len(SET_STYLES)], lw=1.5, label=s) for k, s in enumerate(order)]
@@ -191,13 +194,15 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
     cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"), columns=cols)
     angular = bool(cap["acc_ang_max"].is_not_null().any())
     sets = list(dict.fromkeys(cap.sort("actuator_set")["actuator_set"].to_list()))
+    # α is null for arms with fewer task rows than joints: rank by |v'|_b there
+    key, tag = ("alpha_pct", "alpha") if cap["alpha_pct"].null_count() < cap.height else ("acc_lin_max", "acc_lin")
     chosen: dict[str, list[tuple[str, int]]] = {}
     for s in sets:
-        c = cap.filter((pl.col("actuator_set") == s) & ~pl.col("singular")).sort(["alpha_pct", "config_id"])
+        c = cap.filter((pl.col("actuator_set") == s) & ~pl.col("singular")).sort([key, "config_id"])
         if c.height == 0:
             continue
         ids = c["config_id"].to_list()
-        chosen[s] = [("worst_alpha", ids[0]), ("median_alpha", ids[len(ids) // 2]), ("best_alpha", ids[-1])]
+        chosen[s] = [(f"worst_{tag}", ids[0]), (f"median_{tag}", ids[len(ids) // 2]), (f"best_{tag}", ids[-1])]
     want = sorted({i for v in chosen.values() for _, i in v})
     dcc = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet")).filter((pl.col("level") == "rest") & pl.col("config_id").is_in(want))
            .collect().sort(["actuator_set", "config_id", "segment"]))
