@@ -1,6 +1,7 @@
 # dcmap: manipulator dynamic capability maps.
 #   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid
 #   make test                bootstrap .venv if missing, run the whole test suite
+#   make lint                bootstrap .venv if missing, run ruff and mypy
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
 ROBOT ?= puma560
 # Extra options of `pipeline map`, e.g. MAP_ARGS=--overwrite after a code or config change.
@@ -10,7 +11,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup map test bench clean urdf
+.PHONY: setup map test lint bench clean urdf
 
 setup: $(STAMP)
 
@@ -29,6 +30,11 @@ map: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
+lint: $(STAMP)
+	$(PY) -m ruff check pipeline tests examples
+	$(PY) -m mypy
 
 bench: $(STAMP)
 	$(PY) -m pipeline.bench

@@ -1,6 +1,6 @@
 """Evaluate the DCE of the PUMA 560 at one configuration and print its capability row.
 
-    python examples/evaluate_one.py
+python examples/evaluate_one.py
 """
 
 import numpy as np

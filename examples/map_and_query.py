@@ -1,6 +1,6 @@
 """Map a small PUMA 560 grid, then query it lazily with Polars.
 
-    python examples/map_and_query.py OUT_DIR
+python examples/map_and_query.py OUT_DIR
 """
 
 import sys
@@ -15,6 +15,11 @@ cfg = dc.load_config("puma560")
 result = dc.run_map(cfg, out, scheduler="sync", actuator_sets=["original"], overwrite=True)
 run = result.open()
 print(f"{result.summary.configurations} configurations, complete: {run.complete}")
-best = (run.capability.filter(~pl.col("singular")).sort("acc_lin_max", descending=True)
-        .select("config_id", "acc_lin_max", "alpha_pct").head(3).collect())
+best = (
+    run.capability.filter(~pl.col("singular"))
+    .sort("acc_lin_max", descending=True)
+    .select("config_id", "acc_lin_max", "alpha_pct")
+    .head(3)
+    .collect()
+)
 print(best)

@@ -61,8 +61,15 @@ def evaluate(
     run config (``cfg.levels``, ``cfg.points``, ``cfg.payload_capacity``). Use
     :meth:`Capability.to_polars` for the capability dataset's rows."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    return _evaluate(robot, q, actuators, velocity=velocity, levels=tuple(levels), points=tuple(points),
-                     payload_capacity=payload_capacity)
+    return _evaluate(
+        robot,
+        q,
+        actuators,
+        velocity=velocity,
+        levels=tuple(levels),
+        points=tuple(points),
+        payload_capacity=payload_capacity,
+    )
 
 
 @dataclass(frozen=True)
@@ -154,13 +161,25 @@ def run_map(
     if client is not None:
         scheduler = client.scheduler.address
     target = Path(out) if out is not None else default_out(str(cfg.path))
-    summary = _run_map(str(cfg.path), None, target, actuator_sets, scheduler or "processes", None, chunk,
-                       velocity, columns == "summary", overwrite, progress)
+    summary = _run_map(
+        str(cfg.path),
+        None,
+        target,
+        actuator_sets,
+        scheduler or "processes",
+        None,
+        chunk,
+        velocity,
+        columns == "summary",
+        overwrite,
+        progress,
+    )
     return MapResult(target, summary)
 
 
-def hypersurface(out: str | Path | Run, *, config: str | Path | None = None, scheduler: str = "threads",
-                 workers: int | None = None) -> pl.DataFrame:
+def hypersurface(
+    out: str | Path | Run, *, config: str | Path | None = None, scheduler: str = "threads", workers: int | None = None
+) -> pl.DataFrame:
     """Compute (or recompute) the statistical hypersurfaces of a finished map and return the
     ``stats`` dataset: one row per actuator set × ray (see ``pipeline schema``)."""
     import polars as pl
@@ -172,15 +191,32 @@ def hypersurface(out: str | Path | Run, *, config: str | Path | None = None, sch
     return pl.read_parquet(sorted(str(p) for p in s.path.glob("part-*.parquet")))
 
 
-def select(config: RunConfig | str | Path, *, method: str = "heuristic", catalog: str | Path | None = None,
-           points: tuple[PerformancePoint, ...] | None = None, q: np.ndarray | None = None,
-           workspace: bool = False, mode: str | None = None, scheduler: str = "processes",
-           client: Any = None) -> SelectionResult:
+def select(
+    config: RunConfig | str | Path,
+    *,
+    method: str = "heuristic",
+    catalog: str | Path | None = None,
+    points: tuple[PerformancePoint, ...] | None = None,
+    q: np.ndarray | None = None,
+    workspace: bool = False,
+    mode: str | None = None,
+    scheduler: str = "processes",
+    client: Any = None,
+) -> SelectionResult:
     """Actuator selection (seed 001 §3): ``heuristic`` or ``optimize``, at ``q`` [rad] or over the
     config's grid (``workspace=True``). Returns the chosen method's result; see
     :func:`pipeline.jobs.selection.run_selection` for the heuristic start and the problem too."""
     from pipeline.jobs.selection import run_selection
 
     cfg = config if isinstance(config, RunConfig) else load_config(config)
-    return run_selection(cfg, method=method, catalog=catalog, points=points, q=q, workspace=workspace,
-                         mode=mode, scheduler=scheduler, client=client).result
+    return run_selection(
+        cfg,
+        method=method,
+        catalog=catalog,
+        points=points,
+        q=q,
+        workspace=workspace,
+        mode=mode,
+        scheduler=scheduler,
+        client=client,
+    ).result

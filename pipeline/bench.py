@@ -148,11 +148,25 @@ def map_run(count: int, extra: list[str]) -> tuple[float, float]:
     import psutil
 
     robot_table = (REPO / "configs/puma560.toml").read_text().split("[grid]")[0]
-    robot_table = robot_table.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('"../catalogs/', f'"{REPO}/catalogs/')
+    robot_table = robot_table.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace(
+        '"../catalogs/', f'"{REPO}/catalogs/'
+    )
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "bench.toml"
         cfg.write_text(robot_table + f"\n[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n[run]\nchunk = 25000\n")
-        cmd = [sys.executable, "-m", "pipeline", "map", str(cfg), "--config", str(cfg), "--out", f"{tmp}/out", "--quiet", *extra]
+        cmd = [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "map",
+            str(cfg),
+            "--config",
+            str(cfg),
+            "--out",
+            f"{tmp}/out",
+            "--quiet",
+            *extra,
+        ]
         t = time.perf_counter()
         proc = psutil.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         peak = 0
@@ -177,14 +191,36 @@ def loopback_cluster_rate(count: int, extra: list[str]) -> float:
     dask = str(Path(sys.executable).parent / "dask")
     with tempfile.TemporaryDirectory() as tmp:
         sched = Path(tmp) / "scheduler.json"
-        procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", str(sched)],
-                                  cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+        procs = [
+            subprocess.Popen(
+                [
+                    dask,
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    "0",
+                    "--no-dashboard",
+                    "--scheduler-file",
+                    str(sched),
+                ],
+                cwd=tmp,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        ]
         try:
             while not sched.exists():
                 time.sleep(0.1)
             address = json.loads(sched.read_text())["address"]
-            procs.append(subprocess.Popen([dask, "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
-                                          cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            procs.append(
+                subprocess.Popen(
+                    [dask, "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
+                    cwd=tmp,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
             from dask.distributed import Client
 
             with Client(address, timeout=30) as c:

@@ -58,6 +58,7 @@ def dumps(obj: Any, *, indent: int | None = 2, sort_keys: bool = False) -> str:
 
 def loads_strict(text: str) -> Any:
     """Parse JSON, refusing the non-standard constants NaN, Infinity and -Infinity."""
+
     def refuse(name: str):
         raise ValueError(f"non-standard JSON constant {name}")
 

@@ -71,16 +71,31 @@ class CLI:
         """Run to completion (in ``cwd`` if given): a CompletedProcess with text stdout/stderr."""
         import subprocess
 
-        return subprocess.run(self.argv(*args), cwd=str(cwd or self.cwd), env={**self.env, **(env or {})}, capture_output=True,
-                              text=True, timeout=timeout, **kw)
+        return subprocess.run(
+            self.argv(*args),
+            cwd=str(cwd or self.cwd),
+            env={**self.env, **(env or {})},
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            **kw,
+        )
 
     def start(self, *args, env: dict | None = None, **kw):
         """Start without waiting: a Popen with stdout/stderr pipes, in its own session (so that a
         signal can be sent to the whole process group, as a terminal's Ctrl-C is)."""
         import subprocess
 
-        return subprocess.Popen(self.argv(*args), cwd=self.cwd, env={**self.env, **(env or {})}, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+        return subprocess.Popen(
+            self.argv(*args),
+            cwd=self.cwd,
+            env={**self.env, **(env or {})},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            **kw,
+        )
 
 
 @pytest.fixture

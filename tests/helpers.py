@@ -26,8 +26,12 @@ def small_config(tmp: Path, stats: str = "") -> Path:
     head = src.split("[grid]")[0]
     rest = src.split("[[actuator_sets]]", 1)[1]
     head = head.replace('urdf = "urdf/puma560.urdf"', f'urdf = "{ROOT / "configs" / "urdf" / "puma560.urdf"}"')
-    head = head.replace('catalog = "../catalogs/seed001_table2.csv"', f'catalog = "{ROOT / "catalogs" / "seed001_table2.csv"}"')
-    assert str(ROOT / "configs" / "urdf") in head and str(ROOT / "catalogs") in head, "configs/puma560.toml layout changed"
+    head = head.replace(
+        'catalog = "../catalogs/seed001_table2.csv"', f'catalog = "{ROOT / "catalogs" / "seed001_table2.csv"}"'
+    )
+    assert str(ROOT / "configs" / "urdf") in head and str(ROOT / "catalogs") in head, (
+        "configs/puma560.toml layout changed"
+    )
     rest = re.sub(r"chunk\s*=\s*\d+", "chunk = 5", rest)
     p = tmp / "small.toml"
     p.write_text(head + SMALL_GRID + "\n[[actuator_sets]]" + rest + "\n" + stats)

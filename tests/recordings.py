@@ -44,8 +44,13 @@ def urdf_joints(urdf: Path) -> dict[str, tuple]:
     out = {}
     for j in ET.parse(urdf).getroot().iterfind("joint"):
         o, ax = j.find("origin"), j.find("axis")
-        out[j.get("name")] = (j.find("parent").get("link"), j.find("child").get("link"), _floats(o.get("xyz"), 3),
-                              _floats(o.get("rpy"), 3), _floats(ax.get("xyz") if ax is not None else "1 0 0", 3))
+        out[j.get("name")] = (
+            j.find("parent").get("link"),
+            j.find("child").get("link"),
+            _floats(o.get("xyz"), 3),
+            _floats(o.get("rpy"), 3),
+            _floats(ax.get("xyz") if ax is not None else "1 0 0", 3),
+        )
     return out
 
 
@@ -56,9 +61,12 @@ def visual_specs(urdf: Path) -> list[tuple]:
     for link in ET.parse(urdf).getroot().iterfind("link"):
         for k, v in enumerate(link.iterfind("visual")):
             g = v.find("geometry")[0]
-            size = {"cylinder": lambda g: (float(g.get("radius")), float(g.get("length"))),
-                    "box": lambda g: tuple(_floats(g.get("size"), 3)), "sphere": lambda g: (float(g.get("radius")),),
-                    "mesh": lambda g: g.get("filename")}[g.tag](g)
+            size = {
+                "cylinder": lambda g: (float(g.get("radius")), float(g.get("length"))),
+                "box": lambda g: tuple(_floats(g.get("size"), 3)),
+                "sphere": lambda g: (float(g.get("radius")),),
+                "mesh": lambda g: g.get("filename"),
+            }[g.tag](g)
             o = v.find("origin")
             out.append((link.get("name"), k, g.tag, size, _floats(o.get("xyz") if o is not None else None, 3)))
     return out

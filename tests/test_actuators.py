@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.model.actuators import load_catalog
 from pipeline.errors import CatalogError
+from pipeline.model.actuators import load_catalog
 from tests.conftest import run_cli
 
 REPO = Path(__file__).resolve().parents[1]

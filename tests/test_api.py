@@ -39,8 +39,15 @@ def test_evaluate_with_the_config_equals_the_map_rows(small_map):
     cfg, result = small_map
     rows = map_rows(result, "original")
     q = rows.select([f"q{i}" for i in range(1, 7)]).to_numpy()
-    df = dc.evaluate(cfg.robot, q, cfg.actuator_set("original"), velocity=True, levels=cfg.levels,
-                     points=cfg.points, payload_capacity=cfg.payload_capacity).to_polars()
+    df = dc.evaluate(
+        cfg.robot,
+        q,
+        cfg.actuator_set("original"),
+        velocity=True,
+        levels=cfg.levels,
+        points=cfg.points,
+        payload_capacity=cfg.payload_capacity,
+    ).to_polars()
     assert cfg.payload_capacity is not None and "payload_max_hold" in df.columns
     assert df.columns == rows.columns
     assert df.schema == rows.schema
@@ -56,8 +63,11 @@ def test_evaluate_with_defaults_equals_the_map_on_static_columns(small_map):
     tags = [lv.tag for lv in cfg.levels] + [f"point_{p.name}" for p in cfg.points] + ["payload_"]
     # The robot's own actuators are the set "default"; the config names the same motors "original".
     assert set(df["actuator_set"]) == {"default"}
-    static = [c for c in df.columns if c not in ("config_id", "actuator_set") and not c.startswith("dce_C_")
-              and not any(t in c for t in tags)]
+    static = [
+        c
+        for c in df.columns
+        if c not in ("config_id", "actuator_set") and not c.startswith("dce_C_") and not any(t in c for t in tags)
+    ]
     assert len(static) > 30 and set(static) <= set(rows.columns)
     assert_frames_equal(df, rows, static)
     assert df["dce_C_v"].null_count() == len(df)  # no velocity terms asked for
@@ -90,17 +100,34 @@ def test_select_returns_the_result(small_map):
 
 
 def test_import_is_light_and_lists_the_api():
-    code = "import sys, pipeline; print(sorted(m for m in ('pinocchio', 'polars', 'dask', 'rerun') if m in sys.modules))"
+    code = (
+        "import sys, pipeline; print(sorted(m for m in ('pinocchio', 'polars', 'dask', 'rerun') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert json.loads(out.replace("'", '"')) == []
-    for name in ("load_robot", "load_config", "evaluate", "run_map", "open_run", "hypersurface", "select",
-                 "Capability", "InputError", "SCHEMA_VERSION"):
+    for name in (
+        "load_robot",
+        "load_config",
+        "evaluate",
+        "run_map",
+        "open_run",
+        "hypersurface",
+        "select",
+        "Capability",
+        "InputError",
+        "SCHEMA_VERSION",
+    ):
         assert name in dc.__all__ and getattr(dc, name) is not None
 
 
 @pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("*.py")))
 def test_examples_run(script, tmp_path):
-    res = subprocess.run([sys.executable, str(ROOT / "examples" / script), str(tmp_path / "out")],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / script), str(tmp_path / "out")],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     assert "acc_lin_max" in res.stdout

@@ -11,11 +11,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.model.actuators import ActuatorSet
 from pipeline.dce.capability import evaluate
-from pipeline.model.levels import PerformancePoint
-from pipeline.model.config import load_config
 from pipeline.model import load_robot
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.config import load_config
+from pipeline.model.levels import PerformancePoint
 from tests.conftest import random_q
 from tests.independent import directions, torque_map
 
@@ -80,8 +80,10 @@ def test_dcc_vertices_touch_the_torque_box(case):
             use = np.maximum((x * tu.max(0) + y * tw.max(0)) / up, (x * (-tu).max(0) + y * (-tw).max(0)) / lo).max()
             assert use <= 1 + 1e-9
             assert use >= 1 - 3e-3
-            assert max(1.01 * x * tu.max(0) / up + 1.01 * y * tw.max(0) / up) > 1 or \
-                max((1.01 * x * (-tu).max(0) + 1.01 * y * (-tw).max(0)) / lo) > 1
+            assert (
+                max(1.01 * x * tu.max(0) / up + 1.01 * y * tw.max(0) / up) > 1
+                or max((1.01 * x * (-tu).max(0) + 1.01 * y * (-tw).max(0)) / lo) > 1
+            )
 
 
 def test_limiting_actuator_moves_its_segment_only(case):
@@ -121,8 +123,18 @@ def test_force_capability_against_brute_force(case):
     for k in range(len(q)):
         if not cap.dce.gravity_feasible[k]:
             continue
-        J = pin.computeFrameJacobian(robot.model, data, q[k], robot.frame_id, pin.LOCAL_WORLD_ALIGNED)[list(robot.task_rows)]
-        _, g, _ = torque_map(robot, q[k]) if not cap.dce.singular[k] else (None, np.linalg.solve(robot.transmission.T, pin.computeGeneralizedGravity(robot.model, data, q[k])), None)
+        J = pin.computeFrameJacobian(robot.model, data, q[k], robot.frame_id, pin.LOCAL_WORLD_ALIGNED)[
+            list(robot.task_rows)
+        ]
+        _, g, _ = (
+            torque_map(robot, q[k])
+            if not cap.dce.singular[k]
+            else (
+                None,
+                np.linalg.solve(robot.transmission.T, pin.computeGeneralizedGravity(robot.model, data, q[k])),
+                None,
+            )
+        )
         up, lo = _margins(robot, g)
         per_force = np.linalg.solve(robot.transmission.T, J.T[:, :r] @ U.T).T  # Υ = G⁻ᵀ Jᵀ F
         brute = (1.0 / _max_ratio(per_force, up, lo)).min()
@@ -191,9 +203,9 @@ def test_point_scale_against_bisection_on_brute_force_feasibility():
         tv, tw, tf = U @ E[:, :3].T, W @ E[:, 3:].T, U @ cal[:, :3].T
 
         def feasible(s):
-            hi = s * (5.0 * tv.max(0) + 30.0 * tw.max(0) + 20.0 * tf.max(0))
-            lo_ = s * (5.0 * (-tv).max(0) + 30.0 * (-tw).max(0) + 20.0 * (-tf).max(0))
-            return np.all(hi <= up) and np.all(lo_ <= lo)
+            hi = s * (5.0 * tv.max(0) + 30.0 * tw.max(0) + 20.0 * tf.max(0))  # noqa: B023 (called within the iteration)
+            lo_ = s * (5.0 * (-tv).max(0) + 30.0 * (-tw).max(0) + 20.0 * (-tf).max(0))  # noqa: B023 (called within the iteration)
+            return np.all(hi <= up) and np.all(lo_ <= lo)  # noqa: B023 (called within the iteration)
 
         a, b = 0.0, 100.0
         for _ in range(60):
@@ -248,7 +260,9 @@ def test_singular_and_gravity_infeasible_rows_are_flagged_not_nan(puma):
     weak = ActuatorSet("weak", tuple(replace(a, peak_torque=1e-3) for a in puma.actuators.actuators))
     cap2 = evaluate(puma, random_q(puma, 4, seed=3), weak)
     assert not cap2.dce.gravity_feasible.any()
-    assert np.all(cap2.acc.x_intercept == 0) and np.all(cap2.alpha_pct == 0) and np.all(cap2.force_curve.x_intercept == 0)
+    assert (
+        np.all(cap2.acc.x_intercept == 0) and np.all(cap2.alpha_pct == 0) and np.all(cap2.force_curve.x_intercept == 0)
+    )
 
 
 def test_dcc_against_linear_program_on_raw_rows(case):

@@ -50,8 +50,13 @@ def s3(tmp_path_factory):
     port = _free_port()
     log = open(tmp_path_factory.mktemp("moto") / "moto.log", "w")
     proc = subprocess.Popen(_server_cmd(port), stdout=log, stderr=log)
-    aws = {"AWS_ENDPOINT_URL": f"http://127.0.0.1:{port}", "AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing",
-           "AWS_DEFAULT_REGION": "us-east-1", "AWS_EC2_METADATA_DISABLED": "true"}
+    aws = {
+        "AWS_ENDPOINT_URL": f"http://127.0.0.1:{port}",
+        "AWS_ACCESS_KEY_ID": "testing",
+        "AWS_SECRET_ACCESS_KEY": "testing",
+        "AWS_DEFAULT_REGION": "us-east-1",
+        "AWS_EC2_METADATA_DISABLED": "true",
+    }
     saved = {k: os.environ.get(k) for k in aws}
     os.environ.update(aws)
     try:
@@ -119,10 +124,23 @@ def small(tmp_path_factory):
 
 
 def map_argv(cfg: Path, out: str, chunk: int, scheduler: str = "sync") -> list[str]:
-    return ["map", "planar3", "--config", str(cfg), "--out", out, "--scheduler", scheduler, "--chunk", str(chunk), "--quiet"]
+    return [
+        "map",
+        "planar3",
+        "--config",
+        str(cfg),
+        "--out",
+        out,
+        "--scheduler",
+        scheduler,
+        "--chunk",
+        str(chunk),
+        "--quiet",
+    ]
 
 
 # map, verify, query ----------------------------------------------------------------------------
+
 
 def test_map_verify_query_on_s3(s3, small, capsys):
     cfg, refs = small
@@ -136,15 +154,23 @@ def test_map_verify_query_on_s3(s3, small, capsys):
     assert_same_data(out, refs[24])
     code, o, e = run_cli(["verify", "planar3", "--out", out], capsys)
     assert code == 0 and o.startswith(f"ok: {out}: planar3, 20 parts") and "480 capability rows" in o, e
-    sql = "SELECT actuator_set, COUNT(*) AS n, MIN(alpha_pct) AS a FROM capability GROUP BY actuator_set ORDER BY actuator_set"
+    sql = (
+        "SELECT actuator_set, COUNT(*) AS n, MIN(alpha_pct) AS a FROM capability GROUP BY actuator_set ORDER BY "
+        "actuator_set"
+    )
     code, o, e = run_cli(["query", sql, "--out", out, "--format", "json"], capsys)
     assert code == 0, e
     ref = pl.read_parquet(sorted((refs[24] / "capability").glob("part-*.parquet")))
-    want = ref.group_by("actuator_set").agg(pl.len().alias("n"), pl.col("alpha_pct").min().alias("a")).sort("actuator_set")
+    want = (
+        ref.group_by("actuator_set").agg(pl.len().alias("n"), pl.col("alpha_pct").min().alias("a")).sort("actuator_set")
+    )
     assert json.loads(o) == want.to_dicts()
     code, o, e = run_cli(["stats", "planar3", "--out", out, "--scheduler", "sync"], capsys)
     assert code == 0 and f"-> {out}/stats" in o, e
-    assert sorted(p.name for p in (out_location(out) / "stats").glob("part-*.parquet")) == ["part-half.parquet", "part-original.parquet"]
+    assert sorted(p.name for p in (out_location(out) / "stats").glob("part-*.parquet")) == [
+        "part-half.parquet",
+        "part-original.parquet",
+    ]
     code, o, e = run_cli(["plot", "planar3", "--out", out], capsys)
     assert code == 2 and "needs a local output directory" in e and len(e.strip().splitlines()) == 1
     # a resume of the complete run writes nothing
@@ -173,6 +199,7 @@ def test_unknown_or_mangled_schemes_refused(s3, small, tmp_path, capsys, monkeyp
 
 
 # SIGKILL then resume ----------------------------------------------------------------------------
+
 
 def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys):
     cfg, refs = small
@@ -208,11 +235,17 @@ def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys):
 
 # the run lock on an object store ----------------------------------------------------------------
 
+
 def test_concurrent_run_refused_on_s3(s3, small, capsys):
     cfg, refs = small
     out = f"s3://{BUCKET}/runs/concurrent"
-    first = subprocess.Popen([PY, "-m", "pipeline", *map_argv(cfg, out, 4)], cwd=ROOT, env=child_env(s3),
-                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    first = subprocess.Popen(
+        [PY, "-m", "pipeline", *map_argv(cfg, out, 4)],
+        cwd=ROOT,
+        env=child_env(s3),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:
         t0 = time.monotonic()
         while len(visible_parts(out)) < 4 and first.poll() is None and time.monotonic() - t0 < 60:
@@ -267,18 +300,55 @@ def test_lock_object_lease(s3, monkeypatch):
 
 # a loopback cluster whose workers see only the package ------------------------------------------
 
+
 def _start_cluster(tmp: Path, env: dict, nworkers: int = 2):
     """``dask scheduler`` and ``dask worker`` processes started in the empty directory ``tmp``."""
     sched_file = tmp / "scheduler.json"
     log = open(tmp / "dask.log", "w")
-    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(_free_port()), "--no-dashboard",
-                               "--scheduler-file", str(sched_file)], cwd=tmp, env=env, stdout=log, stderr=log)]
+    procs = [
+        subprocess.Popen(
+            [
+                DASK,
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(_free_port()),
+                "--no-dashboard",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            cwd=tmp,
+            env=env,
+            stdout=log,
+            stderr=log,
+        )
+    ]
     t0 = time.monotonic()
     while not sched_file.exists() and time.monotonic() - t0 < 30:
         time.sleep(0.05)
     address = json.loads(sched_file.read_text())["address"]
-    procs += [subprocess.Popen([DASK, "worker", address, "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
-                                "--local-directory", str(tmp)], cwd=tmp, env=env, stdout=log, stderr=log) for _ in range(nworkers)]
+    procs += [
+        subprocess.Popen(
+            [
+                DASK,
+                "worker",
+                address,
+                "--nthreads",
+                "1",
+                "--host",
+                "127.0.0.1",
+                "--no-dashboard",
+                "--local-directory",
+                str(tmp),
+            ],
+            cwd=tmp,
+            env=env,
+            stdout=log,
+            stderr=log,
+        )
+        for _ in range(nworkers)
+    ]
     return address, procs, log
 
 
@@ -288,11 +358,15 @@ def test_loopback_cluster_from_empty_directory_writes_verified_s3_dataset(s3, sm
     (client_dir / "configs").mkdir(parents=True)
     empty.mkdir()
     (client_dir / "configs" / "planar3.urdf").write_bytes((ROOT / "configs" / "urdf" / "planar3.urdf").read_bytes())
-    write_config(client_dir / "configs", 240, name="my.toml", urdf=Path("planar3.urdf"))  # relative paths, as a user writes them
+    write_config(
+        client_dir / "configs", 240, name="my.toml", urdf=Path("planar3.urdf")
+    )  # relative paths, as a user writes them
     rows = pl.DataFrame({"q1": [0.1 * i for i in range(50)], "q2": [0.3] * 50, "q3": [-0.2] * 50})
     rows.write_csv(client_dir / "configs" / "rows.csv")
-    (client_dir / "configs" / "file.toml").write_text(ROBOT.replace(str(ROOT / "configs" / "urdf" / "planar3.urdf"), "planar3.urdf")
-                                                       + '\n[grid]\nkind = "file"\npath = "rows.csv"\n')
+    (client_dir / "configs" / "file.toml").write_text(
+        ROBOT.replace(str(ROOT / "configs" / "urdf" / "planar3.urdf"), "planar3.urdf")
+        + '\n[grid]\nkind = "file"\npath = "rows.csv"\n'
+    )
     hidden = tmp_path / ".moved-away"
     orig = mapping.make_job
 
@@ -309,9 +383,26 @@ def test_loopback_cluster_from_empty_directory_writes_verified_s3_dataset(s3, sm
             c.wait_for_workers(2, timeout=60)
         monkeypatch.chdir(client_dir)
         monkeypatch.setattr(mapping, "make_job", make_job_then_hide)
-        for name, out, chunk in (("my", f"s3://{BUCKET}/cluster/random", 24), ("file", f"s3://{BUCKET}/cluster/file", 7)):
-            code, o, e = run_cli(["map", "planar3", "--config", f"configs/{name}.toml", "--out", out, "--scheduler", address,
-                                  "--chunk", str(chunk), "--quiet"], capsys)
+        for name, out, chunk in (
+            ("my", f"s3://{BUCKET}/cluster/random", 24),
+            ("file", f"s3://{BUCKET}/cluster/file", 7),
+        ):
+            code, o, e = run_cli(
+                [
+                    "map",
+                    "planar3",
+                    "--config",
+                    f"configs/{name}.toml",
+                    "--out",
+                    out,
+                    "--scheduler",
+                    address,
+                    "--chunk",
+                    str(chunk),
+                    "--quiet",
+                ],
+                capsys,
+            )
             hidden.rename(client_dir / "configs")
             assert code == 0, e
             assert manifest(out)["status"] == "complete"
@@ -320,7 +411,12 @@ def test_loopback_cluster_from_empty_directory_writes_verified_s3_dataset(s3, sm
         assert_same_data(f"s3://{BUCKET}/cluster/random", refs[24])
         got = frames(f"s3://{BUCKET}/cluster/file")["capability"].filter(pl.col("actuator_set") == "original")
         assert got["q1"].to_list() == rows["q1"].to_list() and got.height == 50
-        assert sorted(p.name for p in empty.iterdir() if not p.name.startswith(("dask-scratch", "scheduler.json", "dask.log"))) == []
+        assert (
+            sorted(
+                p.name for p in empty.iterdir() if not p.name.startswith(("dask-scratch", "scheduler.json", "dask.log"))
+            )
+            == []
+        )
     finally:
         for p in procs:
             p.send_signal(signal.SIGKILL)

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
+from pipeline.model.config import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -20,11 +20,19 @@ def test_puma_config_reproduces_the_seeds():
     assert np.allclose(half.peak_torque, [1.46, 1.69, 0.81, 0.30, 0.26, 0.26])  # seed 000 §4
     assert np.allclose(orig.max_speed, [90, 100, 114, 302, 302, 302])
     assert [(p.name, *p.values) for p in cfg.points] == [
-        ("p1", 9.8, 0, 0, 0, 0, 0), ("p2", 0, 75.0, 0, 0, 0, 0), ("p3", 0, 0, 0, 0, 1.0, 0)]  # seed 001 eq. 15-17
+        ("p1", 9.8, 0, 0, 0, 0, 0),
+        ("p2", 0, 75.0, 0, 0, 0, 0),
+        ("p3", 0, 0, 0, 0, 1.0, 0),
+    ]  # seed 001 eq. 15-17
 
 
 def _cfg(tmp_path, body):
-    robot = (REPO / "configs/planar3.toml").read_text().split("[grid]")[0].replace('"urdf/planar3.urdf"', f'"{REPO}/configs/urdf/planar3.urdf"')
+    robot = (
+        (REPO / "configs/planar3.toml")
+        .read_text()
+        .split("[grid]")[0]
+        .replace('"urdf/planar3.urdf"', f'"{REPO}/configs/urdf/planar3.urdf"')
+    )
     p = tmp_path / "c.toml"
     p.write_text(robot + "\n[grid]\nkind = 'random'\ncount = 3\n" + body)
     return p
@@ -48,20 +56,23 @@ force = 3.0
     assert cfg.levels[0].vel_lin == 0.2 and cfg.levels[0].force == 3.0 and cfg.levels[0].tag == "v0p2_w0_f3_m0"
 
 
-@pytest.mark.parametrize("body,key", [
-    ("[[actuator_sets]]\nname = 'a'\nscale_peak_torque = [1, -1, 1]\n", "scale_peak_torque"),
-    ("[[actuator_sets]]\nname = 'a/b'\n", "actuator_sets[0].name"),
-    ("[[actuator_sets]]\nname = 'a'\n[[actuator_sets]]\nname = 'a'\n", "duplicate actuator set"),
-    ("[[actuator_sets]]\nname = 'a'\nactuators = [1, 2]\n", "actuator_sets[0].actuators"),
-    ("[[levels]]\nvel_lin = -1.0\n", "levels[0].vel_lin"),
-    ("[[levels]]\nspeed = 1.0\n", "levels[0]"),
-    ("[[points]]\nname = 'p'\n", "nonzero component"),
-    ("[[points]]\nname = 'p'\nacc_lin = 1.0\njerk = 2.0\n", "jerk"),
-    ("[[points]]\nname = 'p q'\nacc_lin = 1.0\n", "points[0].name"),
-    ("[[points]]\nname = 'p'\nacc_lin = 1.0\n[[points]]\nname = 'p'\nacc_ang = 1.0\n", "unique"),
-    ("[run]\nchunk = 0\n", "run.chunk"),
-    ("[wat]\nx = 1\n", "wat"),
-])
+@pytest.mark.parametrize(
+    "body,key",
+    [
+        ("[[actuator_sets]]\nname = 'a'\nscale_peak_torque = [1, -1, 1]\n", "scale_peak_torque"),
+        ("[[actuator_sets]]\nname = 'a/b'\n", "actuator_sets[0].name"),
+        ("[[actuator_sets]]\nname = 'a'\n[[actuator_sets]]\nname = 'a'\n", "duplicate actuator set"),
+        ("[[actuator_sets]]\nname = 'a'\nactuators = [1, 2]\n", "actuator_sets[0].actuators"),
+        ("[[levels]]\nvel_lin = -1.0\n", "levels[0].vel_lin"),
+        ("[[levels]]\nspeed = 1.0\n", "levels[0]"),
+        ("[[points]]\nname = 'p'\n", "nonzero component"),
+        ("[[points]]\nname = 'p'\nacc_lin = 1.0\njerk = 2.0\n", "jerk"),
+        ("[[points]]\nname = 'p q'\nacc_lin = 1.0\n", "points[0].name"),
+        ("[[points]]\nname = 'p'\nacc_lin = 1.0\n[[points]]\nname = 'p'\nacc_ang = 1.0\n", "unique"),
+        ("[run]\nchunk = 0\n", "run.chunk"),
+        ("[wat]\nx = 1\n", "wat"),
+    ],
+)
 def test_bad_config_values(tmp_path, body, key):
     with pytest.raises(ConfigError) as err:
         load_config("planar3", _cfg(tmp_path, body))

@@ -215,7 +215,9 @@ def test_limiting_rows_move_the_curve_others_do_not(angular_arm):
     cfg, row = np.divmod(np.arange(N * M), M)
     limiting = np.array([row[j] in curve.seg_row[cfg[j]] for j in range(N * M)])
     v = curve.vertices[cfg]
-    slack = np.nanmin(1 - (a[cfg, row][:, None] * v[:, :, 0] + b[cfg, row][:, None] * v[:, :, 1]) / t[cfg, row][:, None], axis=1)
+    slack = np.nanmin(
+        1 - (a[cfg, row][:, None] * v[:, :, 0] + b[cfg, row][:, None] * v[:, :, 1]) / t[cfg, row][:, None], axis=1
+    )
     assert np.all(slack[limiting] < 1e-10) and np.all(slack[~limiting] > 1e-9)
 
     # Tighten limiting rows by 1%, non-limiting ones by half their slack; then loosen by 10%.

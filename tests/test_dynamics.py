@@ -30,10 +30,12 @@ def test_gravity_is_gradient_of_potential_energy(robot):
     d = dynamics.compute(robot, q)
     h = 1e-6
     for k in range(len(q)):
-        grad = np.array([
-            (_full_model_energy(robot, q[k] + h * e) - _full_model_energy(robot, q[k] - h * e)) / (2 * h)
-            for e in np.eye(robot.n)
-        ])
+        grad = np.array(
+            [
+                (_full_model_energy(robot, q[k] + h * e) - _full_model_energy(robot, q[k] - h * e)) / (2 * h)
+                for e in np.eye(robot.n)
+            ]
+        )
         assert np.allclose(d.gravity[k], grad, atol=1e-6 * max(1.0, np.abs(grad).max()))
 
 
@@ -104,7 +106,9 @@ def test_coriolis_forms_match_direct_pinocchio_evaluation(robot):
     q = random_q(robot, 6, seed=6)
     rng = np.random.default_rng(6)
     d = dynamics.compute(robot, q, velocity=True)
-    dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, robot.actuators.peak_torque, robot.n_linear)
+    dce = dce_matrices(
+        d.mass_matrix, d.gravity, d.jacobian, robot.transmission, robot.actuators.peak_torque, robot.n_linear
+    )
     H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
     model, data = robot.model, robot.model.createData()
     rotor = dynamics.reflected_rotor_inertia(robot.transmission, robot.actuators.rotor_inertia)
@@ -130,6 +134,7 @@ def test_reflected_rotor_inertia_on_diagonal(puma):
     from dataclasses import replace
 
     from pipeline.model.actuators import ActuatorSet
+
     no_rotor = ActuatorSet("bare", tuple(replace(a, rotor_inertia=0.0) for a in bare.actuators))
     without = dynamics.compute(puma, q, no_rotor).mass_matrix
     gear = np.diag(puma.transmission)
@@ -146,6 +151,7 @@ def test_motor_mass_moves_link_masses(puma):
     from dataclasses import replace
 
     from pipeline.model.actuators import ActuatorSet
+
     heavy = ActuatorSet("heavy", tuple(replace(a, mass=1.0) for a in puma.actuators.actuators))
     total = sum(i.mass for i in puma.model_for(heavy).inertias)
     # motor 1 sits on the base and adds nothing; motors 2..6 add 1 kg each.

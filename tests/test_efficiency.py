@@ -70,14 +70,16 @@ def test_useful_volume_quadrature(r, s):
             expect = unit_ball_volume(r) * x_b**r
         else:
             kinks = sorted({v for v in curve.vertices[i, :, 0] if np.isfinite(v)})
-            h = lambda rho: np.min((t[i] - a[i] * rho) / b[i])  # noqa: E731
-            f = lambda rho: r * unit_ball_volume(r) * rho ** (r - 1) * unit_ball_volume(s) * h(rho) ** s  # noqa: E731
+            h = lambda rho: np.min((t[i] - a[i] * rho) / b[i])  # noqa: E731, B023
+            f = lambda rho: r * unit_ball_volume(r) * rho ** (r - 1) * unit_ball_volume(s) * h(rho) ** s  # noqa: E731, B023
             expect = quad(f, 0, x_b, points=kinks[1:-1] or None, epsabs=0, epsrel=1e-12, limit=200)[0]
         assert closed[i] == pytest.approx(expect, rel=1e-10)
 
 
 SEED_F = {  # seed 000 eq. (21), (24) as printed, with λ1…λn = 1
-    (3, 3): lambda v, m, c: 8 * math.pi**2 / 3 * v**3 * (m**3 / 6 * v**3 + 3 * m**2 * c / 5 * v**2 + 3 * m * c**2 / 4 * v + c**3 / 3),
+    (3, 3): lambda v, m, c: (
+        8 * math.pi**2 / 3 * v**3 * (m**3 / 6 * v**3 + 3 * m**2 * c / 5 * v**2 + 3 * m * c**2 / 4 * v + c**3 / 3)
+    ),
     (3, 2): lambda v, m, c: 4 * math.pi**2 * v**3 * (m**2 / 5 * v**2 + m * c / 2 * v + c**2 / 3),
     (3, 1): lambda v, m, c: 8 * math.pi * v**3 * (m / 4 * v + c / 3),
     (2, 2): lambda v, m, c: 4 * math.pi**2 * v**2 * (m**2 / 4 * v**2 + 2 * m * c / 3 * v + c**2 / 2),
@@ -157,7 +159,9 @@ def test_halving_an_oversized_actuator_raises_alpha():
     t_half = np.hstack([half - g, half + g])
     det = np.linalg.det(E)
     before, after = capability_curve(a, b, t), capability_curve(a, b, t_half)
-    same = np.all(np.isclose(before.vertices, after.vertices, rtol=1e-13, atol=0) | np.isnan(before.vertices), axis=(1, 2))
+    same = np.all(
+        np.isclose(before.vertices, after.vertices, rtol=1e-13, atol=0) | np.isnan(before.vertices), axis=(1, 2)
+    )
     same &= np.all(before.seg_row == after.seg_row, axis=1)
     assert same.sum() > N // 2
     alpha0 = actuation_efficiency(det, before, t, r, s)[same]

@@ -72,9 +72,15 @@ def _synthetic_tree() -> tuple[pin.Model, int]:
     operational frame on a middle body of one branch."""
     rng = np.random.default_rng(5)
     model = pin.Model()
-    kinds = [pin.JointModelRZ(), pin.JointModelRevoluteUnaligned(np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])),
-             pin.JointModelPX(), pin.JointModelRY(), pin.JointModelPrismaticUnaligned(np.array([0.6, 0.0, 0.8])),
-             pin.JointModelRX(), pin.JointModelRZ()]
+    kinds = [
+        pin.JointModelRZ(),
+        pin.JointModelRevoluteUnaligned(np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])),
+        pin.JointModelPX(),
+        pin.JointModelRY(),
+        pin.JointModelPrismaticUnaligned(np.array([0.6, 0.0, 0.8])),
+        pin.JointModelRX(),
+        pin.JointModelRZ(),
+    ]
     parents = [0, 1, 2, 3, 4, 2, 6]  # depth-first (as Pinocchio requires): joint 6 branches off joint 2
     for i, (jm, parent) in enumerate(zip(kinds, parents, strict=True), start=1):
         placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.3)
@@ -82,7 +88,11 @@ def _synthetic_tree() -> tuple[pin.Model, int]:
         A = rng.normal(size=(3, 3))
         inertia = pin.Inertia(float(rng.uniform(0.5, 3.0)), rng.normal(size=3) * 0.2, A @ A.T * 0.05 + 0.01 * np.eye(3))
         model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
-    frame = model.addFrame(pin.Frame("tool", 4, 0, pin.SE3(pin.exp3(rng.normal(size=3)), np.array([0.1, -0.2, 0.3])), pin.FrameType.OP_FRAME))
+    frame = model.addFrame(
+        pin.Frame(
+            "tool", 4, 0, pin.SE3(pin.exp3(rng.normal(size=3)), np.array([0.1, -0.2, 0.3])), pin.FrameType.OP_FRAME
+        )
+    )
     return model, frame
 
 
@@ -135,7 +145,9 @@ def test_coriolis_forms_match_the_matmul_formula(puma):
     q = _q(puma, 200, seed=13)
     for engine in ("numpy", "pinocchio"):  # component-major views, and plain N-first arrays
         d = dynamics.compute(puma, q, velocity=True, engine=engine)
-        dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, puma.transmission, puma.actuators.peak_torque, puma.n_linear)
+        dce = dce_matrices(
+            d.mass_matrix, d.gravity, d.jacobian, puma.transmission, puma.actuators.peak_torque, puma.n_linear
+        )
         H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, puma.transmission)
         ref = coriolis_forms_matmul(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, puma.transmission)
         ok = ~dce.singular
@@ -174,7 +186,12 @@ def _arrays(obj, prefix: str = "") -> dict[str, np.ndarray]:
 #: limiting-row arrays -> the float they select, which must agree where the rows differ.
 TIES = {"x_row": "x_intercept", "y_row": "y_intercept", "row": "scale"}
 #: worst directions follow a limiting row.
-WORST = {"worst_acc_lin": ".acc.x_row", "worst_acc_ang": ".acc.y_row", "worst_force": ".force_curve.x_row", "worst_moment": ".force_curve.y_row"}
+WORST = {
+    "worst_acc_lin": ".acc.x_row",
+    "worst_acc_ang": ".acc.y_row",
+    "worst_force": ".force_curve.x_row",
+    "worst_moment": ".force_curve.y_row",
+}
 
 
 @pytest.mark.parametrize("name", ["puma560", "ur5", "planar3"])
@@ -182,7 +199,11 @@ def test_evaluate_agrees_on_both_engines(name, monkeypatch):
     robot = load_robot(name)
     q = _q(robot, 400, seed=15)
     levels = (Level(vel_lin=0.1), Level(vel_ang=2.0, force=1.0), Level(vel_lin=0.05, vel_ang=0.3))
-    points = (PerformancePoint(acc_lin=9.8), PerformancePoint(acc_ang=20.0, vel_lin=0.5), PerformancePoint(vel_lin=0.1, vel_ang=0.2))
+    points = (
+        PerformancePoint(acc_lin=9.8),
+        PerformancePoint(acc_ang=20.0, vel_lin=0.5),
+        PerformancePoint(vel_lin=0.1, vel_ang=0.2),
+    )
     new = capability.evaluate(robot, q, levels=levels, points=points)
     monkeypatch.setattr(dynamics, "compute", partial(dynamics.compute, engine="pinocchio"))
     old = capability.evaluate(robot, q, levels=levels, points=points)
@@ -207,7 +228,9 @@ def test_evaluate_agrees_on_both_engines(name, monkeypatch):
             fin = np.isfinite(yy)
             scale = np.where(fin, np.abs(yy), 0.0).max(axis=1, initial=0.0)
             err = np.abs(np.where(fin, xx, 0.0) - np.where(fin, yy, 0.0)).max(axis=1, initial=0.0)
-            assert np.all(err <= 1e-10 * c * np.maximum(scale, 1e-300)), f"{key}: {np.max(err / c / np.maximum(scale, 1e-300)):.1e}"
+            assert np.all(err <= 1e-10 * c * np.maximum(scale, 1e-300)), (
+                f"{key}: {np.max(err / c / np.maximum(scale, 1e-300)):.1e}"
+            )
         elif leaf in ("seg_row",) + tuple(TIES):
             differ = x != y
             # a tie: the two rows are the upper and lower bound of one actuator, and what they
@@ -216,6 +239,8 @@ def test_evaluate_agrees_on_both_engines(name, monkeypatch):
             if leaf in TIES:
                 parent = key.rsplit(".", 1)[0]
                 i = np.flatnonzero(differ)
-                assert np.allclose(a[f"{parent}.{TIES[leaf]}"][i], b[f"{parent}.{TIES[leaf]}"][i], rtol=1e-10, atol=0), key
+                assert np.allclose(
+                    a[f"{parent}.{TIES[leaf]}"][i], b[f"{parent}.{TIES[leaf]}"][i], rtol=1e-10, atol=0
+                ), key
         else:
             assert np.array_equal(x, y), key

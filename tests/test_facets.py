@@ -32,8 +32,18 @@ def random_q(robot, N, seed=0):
 def _rows(robot, q, velocity=False, mode="exact"):
     d = dyn.compute(robot, q, velocity=velocity)
     a = robot.actuators
-    rows = fc.facet_dce(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, a.peak_torque, a.max_speed,
-             robot.n_linear, mode, d.christoffel, d.jacobian_derivative)
+    rows = fc.facet_dce(
+        d.mass_matrix,
+        d.gravity,
+        d.jacobian,
+        robot.transmission,
+        a.peak_torque,
+        a.max_speed,
+        robot.n_linear,
+        mode,
+        d.christoffel,
+        d.jacobian_derivative,
+    )
     return d, rows
 
 
@@ -57,8 +67,17 @@ def test_square_arm_facets_are_dce_rows(name):
     cap = evaluate(robot, q, velocity=True)
     d = cap.dynamics
     a = robot.actuators
-    rows = fc.exact_rows(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, a.peak_torque, a.max_speed,
-                         robot.n_linear, d.christoffel, d.jacobian_derivative)
+    rows = fc.exact_rows(
+        d.mass_matrix,
+        d.gravity,
+        d.jacobian,
+        robot.transmission,
+        a.peak_torque,
+        a.max_speed,
+        robot.n_linear,
+        d.christoffel,
+        d.jacobian_derivative,
+    )
     n = robot.n
     cond = cap.dce.cond_j
     ok = cond < 1e4
@@ -125,8 +144,9 @@ def _ray_lp(K, bias, peak, u) -> tuple[float, np.ndarray]:
     _, n = K.shape
     c = np.zeros(n + 1)
     c[0] = -1.0
-    res = linprog(c, A_eq=np.hstack([u[:, None], -K]), b_eq=bias,
-                  bounds=[(0, None)] + [(-p, p) for p in peak], method="highs")
+    res = linprog(
+        c, A_eq=np.hstack([u[:, None], -K]), b_eq=bias, bounds=[(0, None)] + [(-p, p) for p in peak], method="highs"
+    )
     assert res.status == 0, res.message
     return res.x[0], res.x[1:]
 
@@ -192,8 +212,9 @@ def test_balanced_intercepts_equal_lp(redundant):
     r, m = robot.n_linear, rows.nu.shape[2]
     K, peak = Kall, robot.actuators.peak_torque
     for k in range(len(q)):
-        for axis, (b, row, sl) in enumerate(((cur.x_intercept[k], cur.x_row[k], slice(0, r)),
-                                              (cur.y_intercept[k], cur.y_row[k], slice(r, m)))):
+        for axis, (b, row, sl) in enumerate(
+            ((cur.x_intercept[k], cur.x_row[k], slice(0, r)), (cur.y_intercept[k], cur.y_row[k], slice(r, m)))
+        ):
             if sl.start == sl.stop:  # no angular task rows: the y intercept is unbounded
                 assert np.isnan(b)
                 continue

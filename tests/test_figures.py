@@ -41,11 +41,18 @@ def legends(fig) -> dict[str, list[str]]:
 def test_files_written(figs):
     out, files = figs
     names = {p.name for p in files}
-    for base in ("dcc_original_worst_alpha", "dcc_original_best_alpha", "dcc_redesign_j3_half_median_alpha",
-                 "hypersurface_original_acc_lin_acc_ang", "hypersurface_redesign_j3_half_acc_ang_vel_lin"):
+    for base in (
+        "dcc_original_worst_alpha",
+        "dcc_original_best_alpha",
+        "dcc_redesign_j3_half_median_alpha",
+        "hypersurface_original_acc_lin_acc_ang",
+        "hypersurface_redesign_j3_half_acc_ang_vel_lin",
+    ):
         assert {base + ".png", base + ".svg"} <= names
     assert all(p.parent == out / "figures" and p.stat().st_size > 1000 for p in files)
-    assert len(files) == 2 * (3 * 2 + 3 * 2 + 2) and len(names) == len(files)  # no duplicate all-sets DCC; + payload_map_<set>
+    assert len(files) == 2 * (3 * 2 + 3 * 2 + 2) and len(names) == len(
+        files
+    )  # no duplicate all-sets DCC; + payload_map_<set>
     assert not list((out / "figures").glob("dcc_worst_alpha.*"))
     png = out / "figures" / "dcc_original_worst_alpha.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png_dpi(png) == pytest.approx(200, abs=0.5)
@@ -55,9 +62,13 @@ def test_files_written(figs):
 def test_dcc_legends_colour_is_the_limiting_actuator_style_is_the_set(figs):
     out, _ = figs
     cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter(pl.col("config_id") == 5)
-    dcc = pl.read_parquet(str(out / "dcc" / "part-*.parquet")).filter((pl.col("level") == "rest") & (pl.col("config_id") == 5))
+    dcc = pl.read_parquet(str(out / "dcc" / "part-*.parquet")).filter(
+        (pl.col("level") == "rest") & (pl.col("config_id") == 5)
+    )
     rows = {r["actuator_set"]: r for r in cap.iter_rows(named=True)}
-    curves = {s: {c: dcc.filter(pl.col("actuator_set") == s).sort("segment")[c].to_list() for c in SEG_COLUMNS} for s in rows}
+    curves = {
+        s: {c: dcc.filter(pl.col("actuator_set") == s).sort("segment")[c].to_list() for c in SEG_COLUMNS} for s in rows
+    }
     fig = dcc_figure(curves, rows, "original", "t")
     leg = legends(fig)
     acts = sorted(set(dcc["actuator"].to_list()))
@@ -67,7 +78,11 @@ def test_dcc_legends_colour_is_the_limiting_actuator_style_is_the_set(figs):
     assert ax.get_xlabel() == DCC_X and ax.get_ylabel() == DCC_Y and r"$\|\dot{v}\|_b$" in DCC_X
     # colour = actuator, style = set: one line per segment, its colour C(a-1), its style the set's
     lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2]
-    want = [(f"C{(a - 1) % 10}", ls) for s, ls in (("original", "-"), ("redesign_j3_half", "--")) for a in curves[s]["actuator"]]
+    want = [
+        (f"C{(a - 1) % 10}", ls)
+        for s, ls in (("original", "-"), ("redesign_j3_half", "--"))
+        for a in curves[s]["actuator"]
+    ]
     assert [(ln.get_color(), ln.get_linestyle()) for ln in lines] == want
     # the legends sit outside the axes: they cover no curve
     fig.canvas.draw()
@@ -81,19 +96,31 @@ def test_labels_and_units_in_svg(figs):
     out, _ = figs
     svg = (out / "figures" / "hypersurface_original_acc_lin_acc_ang.svg").read_text()
     assert "m/s" in svg and "rad/s" in svg and "statistic over the configurations" in svg and "maximum" in svg
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter((pl.col("actuator_set") == "original") & ~pl.col("singular"))
+    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter(
+        (pl.col("actuator_set") == "original") & ~pl.col("singular")
+    )
     worst = cap.sort(["alpha_pct", "config_id"])["config_id"][0]
     svg = (out / "figures" / "dcc_original_worst_alpha.svg").read_text()
-    assert f"config {worst}" in svg and "balanced linear acceleration" in svg and "limiting actuator" in svg and "actuator set" in svg
+    assert (
+        f"config {worst}" in svg
+        and "balanced linear acceleration" in svg
+        and "limiting actuator" in svg
+        and "actuator set" in svg
+    )
 
 
 def test_one_dimensional_case_is_drawn():
-    rows = {"a": {"alpha_pct": 10.0, "acc_lin_max": 5.0, "limiting_lin": 2, "limiting_lin_bound": "upper"},
-            "b": {"alpha_pct": 9.0, "acc_lin_max": 3.0, "limiting_lin": 1, "limiting_lin_bound": "lower"}}
+    rows = {
+        "a": {"alpha_pct": 10.0, "acc_lin_max": 5.0, "limiting_lin": 2, "limiting_lin_bound": "upper"},
+        "b": {"alpha_pct": 9.0, "acc_lin_max": 3.0, "limiting_lin": 1, "limiting_lin_bound": "lower"},
+    }
     fig = dcc_figure({"a": {}, "b": {}}, rows, "a", "t", angular=False)
     ax = fig.axes[0]
     bars = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2]
-    assert [(list(ln.get_xdata()), ln.get_color(), ln.get_linestyle()) for ln in bars] == [([0, 5.0], "C1", "-"), ([0, 3.0], "C0", "--")]
+    assert [(list(ln.get_xdata()), ln.get_color(), ln.get_linestyle()) for ln in bars] == [
+        ([0, 5.0], "C1", "-"),
+        ([0, 3.0], "C0", "--"),
+    ]
     assert legends(fig) == {"limiting actuator": ["actuator 1", "actuator 2"], "actuator set": ["a", "b"]}
     assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b"]
 
@@ -113,12 +140,18 @@ def test_plot_and_show_one_configuration(figs, capsys):
     svg = (out / "figures" / "arm_5.svg").read_text()
     assert "operational point (wrist_center)" in svg and "configuration 5" in svg and "actuator" in svg
     code, text, _ = run_cli(["show", "puma560", "--out", str(out), "--config-id", "5"], capsys)
-    row = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter(
-        (pl.col("config_id") == 5) & (pl.col("actuator_set") == "original")).row(0, named=True)
+    row = (
+        pl.read_parquet(str(out / "capability" / "part-*.parquet"))
+        .filter((pl.col("config_id") == 5) & (pl.col("actuator_set") == "original"))
+        .row(0, named=True)
+    )
     assert code == 0 and "puma560, configuration 5" in text
     assert "[" + ", ".join(f"{row[f'op_{a}']:.4f}" for a in "xyz") + "] m (world)" in text
     assert "q = [" + ", ".join(f"{np.rad2deg(row[f'q{i}']):.2f}" for i in range(1, 7)) + "] deg" in text
     d = [row[f"worst_acc_lin_{a}"] for a in "xyz"]
-    assert f"[{d[0]:+.4f}, {d[1]:+.4f}, {d[2]:+.4f}] (world), limited by actuator {row['limiting_lin']} ({row['limiting_lin_bound']} bound)" in text
+    assert (
+        f"[{d[0]:+.4f}, {d[1]:+.4f}, {d[2]:+.4f}] (world), limited by actuator {row['limiting_lin']} "
+        f"({row['limiting_lin_bound']} bound)" in text
+    )
     code, _, err = run_cli(["show", "puma560", "--out", str(out), "--config-id", "999"], capsys)
     assert code == 2 and "no configuration 999" in err and err.count("\n") == 1

@@ -24,7 +24,12 @@ from pipeline.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF3 = str(ROOT / "configs" / "urdf" / "planar3.urdf")
-SETTINGS = settings(max_examples=25, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=25,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 # --- a small TOML writer (tomllib reads only) -------------------------------------------------
 
@@ -48,7 +53,11 @@ def _val(v) -> str:
 def dumps(doc: dict) -> str:
     lines = []
     for k, v in doc.items():
-        if not isinstance(v, (dict, list)) or (isinstance(v, list) and not all(isinstance(x, dict) for x in v)) or (isinstance(v, list) and not v):
+        if (
+            not isinstance(v, (dict, list))
+            or (isinstance(v, list) and not all(isinstance(x, dict) for x in v))
+            or (isinstance(v, list) and not v)
+        ):
             lines.append(f'"{k}" = {_val(v)}')
     for k, v in doc.items():
         if isinstance(v, dict):
@@ -64,7 +73,11 @@ def dumps(doc: dict) -> str:
 def base_config() -> dict:
     return {
         "robot": {
-            "name": "planar3", "urdf": URDF3, "frame": "tip", "task": ["x", "z", "wy"], "gear_ratios": [50.0, 50.0, 50.0],
+            "name": "planar3",
+            "urdf": URDF3,
+            "frame": "tip",
+            "task": ["x", "z", "wy"],
+            "gear_ratios": [50.0, 50.0, 50.0],
             "actuators": [
                 {"name": "m1", "peak_torque": 1.2, "max_speed": 300.0, "rotor_inertia": 2.0e-5},
                 {"name": "m2", "peak_torque": 0.6, "max_speed": 300.0, "rotor_inertia": 1.0e-5},
@@ -80,9 +93,41 @@ def base_config() -> dict:
 
 
 HOSTILE = st.one_of(
-    st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, -0.0, 1e308, -1e308, 5e-324, 0, -1, 2**63 - 1, -(2**63),
-                     "", " ", "x", "../../etc/passwd", "tip", "nan", True, False, [], [1], [1.0, 2.0], [[1, 2], [3, 4]],
-                     {}, {"a": 1}, ["x", "y"], [math.nan, 1.0, 2.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0]]),
+    st.sampled_from(
+        [
+            math.nan,
+            math.inf,
+            -math.inf,
+            -1.0,
+            0.0,
+            -0.0,
+            1e308,
+            -1e308,
+            5e-324,
+            0,
+            -1,
+            2**63 - 1,
+            -(2**63),
+            "",
+            " ",
+            "x",
+            "../../etc/passwd",
+            "tip",
+            "nan",
+            True,
+            False,
+            [],
+            [1],
+            [1.0, 2.0],
+            [[1, 2], [3, 4]],
+            {},
+            {"a": 1},
+            ["x", "y"],
+            [math.nan, 1.0, 2.0],
+            [0.0, 0.0, 0.0],
+            [1.0, 1.0, 1.0, 1.0],
+        ]
+    ),
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-10, max_value=10),
     st.text(max_size=8),
@@ -90,16 +135,41 @@ HOSTILE = st.one_of(
 )
 
 PATHS = [
-    ("robot", "name"), ("robot", "urdf"), ("robot", "frame"), ("robot", "task"), ("robot", "gear_ratios"),
-    ("robot", "gear_ratios", 1), ("robot", "actuators"), ("robot", "actuators", 0), ("robot", "actuators", 1, "peak_torque"),
-    ("robot", "actuators", 2, "max_speed"), ("robot", "actuators", 0, "rotor_inertia"), ("robot", "transmission"),
-    ("robot", "payload"), ("robot", "catalog"), ("robot", "bogus"),
-    ("grid",), ("grid", "kind"), ("grid", "count"), ("grid", "seed"), ("grid", "bogus"),
-    ("actuator_sets",), ("actuator_sets", 0, "name"), ("actuator_sets", 1, "scale_peak_torque"),
-    ("actuator_sets", 1, "scale_peak_torque", 2), ("actuator_sets", 1, "actuators"),
-    ("levels",), ("levels", 0, "vel_lin"), ("levels", 0, "bogus"),
-    ("points",), ("points", 0, "acc_lin"), ("points", 0, "name"), ("points", 0, "vel_ang"),
-    ("run", "chunk"), ("run", "bogus"), ("bogus",),
+    ("robot", "name"),
+    ("robot", "urdf"),
+    ("robot", "frame"),
+    ("robot", "task"),
+    ("robot", "gear_ratios"),
+    ("robot", "gear_ratios", 1),
+    ("robot", "actuators"),
+    ("robot", "actuators", 0),
+    ("robot", "actuators", 1, "peak_torque"),
+    ("robot", "actuators", 2, "max_speed"),
+    ("robot", "actuators", 0, "rotor_inertia"),
+    ("robot", "transmission"),
+    ("robot", "payload"),
+    ("robot", "catalog"),
+    ("robot", "bogus"),
+    ("grid",),
+    ("grid", "kind"),
+    ("grid", "count"),
+    ("grid", "seed"),
+    ("grid", "bogus"),
+    ("actuator_sets",),
+    ("actuator_sets", 0, "name"),
+    ("actuator_sets", 1, "scale_peak_torque"),
+    ("actuator_sets", 1, "scale_peak_torque", 2),
+    ("actuator_sets", 1, "actuators"),
+    ("levels",),
+    ("levels", 0, "vel_lin"),
+    ("levels", 0, "bogus"),
+    ("points",),
+    ("points", 0, "acc_lin"),
+    ("points", 0, "name"),
+    ("points", 0, "vel_ang"),
+    ("run", "chunk"),
+    ("run", "bogus"),
+    ("bogus",),
 ]
 
 
@@ -124,8 +194,10 @@ DELETE = object()
 def snapshot(d: Path) -> dict[str, str]:
     if not d.exists():
         return {}
-    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(d.rglob("*"))}
+    return {
+        str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        for p in sorted(d.rglob("*"))
+    }
 
 
 def cli(argv, capsys) -> tuple[int, str, str]:
@@ -188,8 +260,11 @@ def test_fuzzed_config_refused_cleanly(path, value, capsys, existing):
 
 
 @SETTINGS
-@given(path=st.sampled_from([p for p in PATHS if p[0] == "robot"]), value=st.one_of(HOSTILE, st.just(DELETE)),
-       q=st.sampled_from(["0.1,0.2,0.3", "0,0,0"]))
+@given(
+    path=st.sampled_from([p for p in PATHS if p[0] == "robot"]),
+    value=st.one_of(HOSTILE, st.just(DELETE)),
+    q=st.sampled_from(["0.1,0.2,0.3", "0,0,0"]),
+)
 def test_fuzzed_robot_spec_inspect(path, value, q, capsys):
     with tempfile.TemporaryDirectory() as td:
         spec = Path(td) / "robot.toml"
@@ -200,10 +275,26 @@ def test_fuzzed_robot_spec_inspect(path, value, q, capsys):
 
 
 @SETTINGS
-@given(kind=st.sampled_from(["sets", "ranges", "random", "file"]), value=HOSTILE, where=st.integers(0, 5),
-       unit=st.sampled_from(["deg", "rad", "grad", 3]), csv=st.sampled_from([
-           "q1,q2,q3\n0,0,0\n", "q1,q2\n0,0\n", "q1,q2,q3\nnan,0,0\n", "q1,q2,q3\ninf,1,2\n", "q1,q2,q3\na,b,c\n",
-           "", "\x00\x01garbage", "q1,q2,q3\n", "q1,q2,q3\n1,2\n", "q3,q2,q1\n1e308,-1e308,0\n"]))
+@given(
+    kind=st.sampled_from(["sets", "ranges", "random", "file"]),
+    value=HOSTILE,
+    where=st.integers(0, 5),
+    unit=st.sampled_from(["deg", "rad", "grad", 3]),
+    csv=st.sampled_from(
+        [
+            "q1,q2,q3\n0,0,0\n",
+            "q1,q2\n0,0\n",
+            "q1,q2,q3\nnan,0,0\n",
+            "q1,q2,q3\ninf,1,2\n",
+            "q1,q2,q3\na,b,c\n",
+            "",
+            "\x00\x01garbage",
+            "q1,q2,q3\n",
+            "q1,q2,q3\n1,2\n",
+            "q3,q2,q1\n1e308,-1e308,0\n",
+        ]
+    ),
+)
 def test_fuzzed_grid(kind, value, where, unit, csv, capsys):
     grid: dict = {"kind": kind}
     if kind == "sets":
@@ -228,7 +319,9 @@ def test_fuzzed_grid(kind, value, where, unit, csv, capsys):
         doc["grid"] = grid
         (td / "cfg.toml").write_text(dumps(doc))
         out = td / "out"
-        code, o, e = cli(["map", "planar3", "--config", td / "cfg.toml", "--out", out, "--scheduler", "sync", "--quiet"], capsys)
+        code, o, e = cli(
+            ["map", "planar3", "--config", td / "cfg.toml", "--out", out, "--scheduler", "sync", "--quiet"], capsys
+        )
         assert_ok_or_refused(code, e)
         if code == 2:
             assert not out.exists()
@@ -238,16 +331,30 @@ CAT_HEADER = "name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2]"
 
 
 @SETTINGS
-@given(field=st.integers(0, 3), row=st.integers(0, 2), value=st.one_of(
-    st.sampled_from(["", "nan", "inf", "-inf", "-1", "0", "1e400", "abc", "a,b", '"', "m1", "1e-300"]),
-    st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=6)),
-    header=st.sampled_from([CAT_HEADER, CAT_HEADER + ",mass[kg]", "name,peak_torque,max_speed,rotor_inertia",
-                            "name,peak_torque[N*m],max_speed[rad/s]", CAT_HEADER + ",name", ""]))
+@given(
+    field=st.integers(0, 3),
+    row=st.integers(0, 2),
+    value=st.one_of(
+        st.sampled_from(["", "nan", "inf", "-inf", "-1", "0", "1e400", "abc", "a,b", '"', "m1", "1e-300"]),
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.text(max_size=6),
+    ),
+    header=st.sampled_from(
+        [
+            CAT_HEADER,
+            CAT_HEADER + ",mass[kg]",
+            "name,peak_torque,max_speed,rotor_inertia",
+            "name,peak_torque[N*m],max_speed[rad/s]",
+            CAT_HEADER + ",name",
+            "",
+        ]
+    ),
+)
 def test_fuzzed_catalogue(field, row, value, header, capsys):
     rows = [["m1", "1.2", "300", "2e-5"], ["m2", "0.6", "300", "1e-5"], ["m3", "0.16", "400", "2e-6"]]
     rows[row][field] = value
     ncol = len(header.split(",")) if header else 0
-    text = header + "\n" + "\n".join(",".join((r + ["1.0"] * 2)[:max(ncol, 1)]) for r in rows) + "\n"
+    text = header + "\n" + "\n".join(",".join((r + ["1.0"] * 2)[: max(ncol, 1)]) for r in rows) + "\n"
     with tempfile.TemporaryDirectory() as td:
         td = Path(td)
         (td / "cat.csv").write_text(text)
@@ -259,32 +366,61 @@ def test_fuzzed_catalogue(field, row, value, header, capsys):
         assert_ok_or_refused(code, e)
 
 
-NUM = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                st.sampled_from(["nan", "inf", "-inf", "1e400", "-0", "", "x", "1,,2", "0x10", "1_0", " ", "--1"]))
+NUM = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.sampled_from(["nan", "inf", "-inf", "1e400", "-0", "", "x", "1,,2", "0x10", "1_0", " ", "--1"]),
+)
 
 
 @SETTINGS
-@given(q=st.one_of(st.lists(NUM, min_size=0, max_size=5).map(",".join), st.text(max_size=12)),
-       point=st.one_of(st.none(), st.lists(NUM, min_size=0, max_size=7).map(",".join), st.text(max_size=12)))
+@given(
+    q=st.one_of(st.lists(NUM, min_size=0, max_size=5).map(",".join), st.text(max_size=12)),
+    point=st.one_of(st.none(), st.lists(NUM, min_size=0, max_size=7).map(",".join), st.text(max_size=12)),
+)
 def test_fuzzed_inspect_q_and_point(q, point, capsys):
     argv = ["inspect", "planar3", f"--q={q}"] + ([f"--point={point}"] if point is not None else [])
     code, o, e = cli(argv, capsys)
     assert_ok_or_refused(code, e)
 
 
-SQL_BAD = ["", " ", ";", "SELECT", "SELECT * FROM", "SELECT * FROM nope", "SELECT nope FROM capability",
-           "SELECT * FROM capability WHERE", "DROP TABLE capability", "DELETE FROM capability", "INSERT INTO capability VALUES (1)",
-           "SELECT 1/0", "SELECT * FROM capability JOIN dcc", "SELECT config_id FROM capability GROUP BY nope",
-           "SELECT * FROM read_parquet('/etc/passwd')", "COPY capability TO '/tmp/x.parquet'", "CREATE TABLE t AS SELECT 1",
-           "SELECT count(*) FROM capability; SELECT 1", "SELECT '\x00'", "SELECT * FROM capability LIMIT -1",
-           "SELECT CAST(actuator_set AS INT) FROM capability", "SELECT * FROM capability ORDER BY 99"]
+SQL_BAD = [
+    "",
+    " ",
+    ";",
+    "SELECT",
+    "SELECT * FROM",
+    "SELECT * FROM nope",
+    "SELECT nope FROM capability",
+    "SELECT * FROM capability WHERE",
+    "DROP TABLE capability",
+    "DELETE FROM capability",
+    "INSERT INTO capability VALUES (1)",
+    "SELECT 1/0",
+    "SELECT * FROM capability JOIN dcc",
+    "SELECT config_id FROM capability GROUP BY nope",
+    "SELECT * FROM read_parquet('/etc/passwd')",
+    "COPY capability TO '/tmp/x.parquet'",
+    "CREATE TABLE t AS SELECT 1",
+    "SELECT count(*) FROM capability; SELECT 1",
+    "SELECT '\x00'",
+    "SELECT * FROM capability LIMIT -1",
+    "SELECT CAST(actuator_set AS INT) FROM capability",
+    "SELECT * FROM capability ORDER BY 99",
+]
 
 
 @SETTINGS
-@given(sql=st.one_of(st.sampled_from(SQL_BAD), st.text(max_size=30),
-                     st.tuples(st.sampled_from(["SELECT ", "SELECT * FROM capability WHERE ", "SELECT count(*) FROM dcc "]),
-                               st.text(max_size=15)).map("".join)),
-       fmt=st.sampled_from(["table", "csv", "json", "xml"]))
+@given(
+    sql=st.one_of(
+        st.sampled_from(SQL_BAD),
+        st.text(max_size=30),
+        st.tuples(
+            st.sampled_from(["SELECT ", "SELECT * FROM capability WHERE ", "SELECT count(*) FROM dcc "]),
+            st.text(max_size=15),
+        ).map("".join),
+    ),
+    fmt=st.sampled_from(["table", "csv", "json", "xml"]),
+)
 def test_fuzzed_sql(sql, fmt, existing, capsys):
     before = snapshot(existing)
     code, o, e = cli(["query", "--out", existing, "--format", fmt, "--", sql], capsys)
@@ -337,7 +473,11 @@ def _puma_doc() -> dict:
 
 def test_puma_wrist_singularity_flagged_not_nan(tmp_path, capsys):
     doc = _puma_doc()
-    doc["grid"] = {"kind": "sets", "unit": "deg", "values": [[0], [0, -90], [0, 90], [0, 90], [0.0, 1e-9, -1e-7, 1e-3, 45], [0]]}
+    doc["grid"] = {
+        "kind": "sets",
+        "unit": "deg",
+        "values": [[0], [0, -90], [0, 90], [0, 90], [0.0, 1e-9, -1e-7, 1e-3, 45], [0]],
+    }
     cap = _run(tmp_path, doc, capsys)
     q5 = cap["q5"].to_numpy()
     assert cap.filter(pl.col("q5") == 0)["singular"].all()
@@ -352,8 +492,18 @@ def test_planar_stretched_singularity_and_gravity_beyond_actuators(tmp_path, cap
     doc["grid"] = {"kind": "sets", "unit": "rad", "values": [[0.0, 1e-12, 0.5], [0.0, -1e-9], [0.0, 1e-6]]}
     doc["actuator_sets"] = [
         {"name": "original"},
-        {"name": "tiny", "actuators": [{"name": f"t{i}", "peak_torque": 1e-9, "max_speed": 300.0, "rotor_inertia": 1e-9} for i in range(3)]},
-        {"name": "huge", "actuators": [{"name": f"h{i}", "peak_torque": 1e12, "max_speed": 1e6, "rotor_inertia": 0.0} for i in range(3)]},
+        {
+            "name": "tiny",
+            "actuators": [
+                {"name": f"t{i}", "peak_torque": 1e-9, "max_speed": 300.0, "rotor_inertia": 1e-9} for i in range(3)
+            ],
+        },
+        {
+            "name": "huge",
+            "actuators": [
+                {"name": f"h{i}", "peak_torque": 1e12, "max_speed": 1e6, "rotor_inertia": 0.0} for i in range(3)
+            ],
+        },
         {"name": "scaled", "scale_peak_torque": [1e-12, 1e12, 1.0]},
     ]
     cap = _run(tmp_path, doc, capsys)
@@ -364,25 +514,54 @@ def test_planar_stretched_singularity_and_gravity_beyond_actuators(tmp_path, cap
     assert (tiny.filter(~pl.col("singular"))["acc_lin_max"] == 0).all()
 
 
-@pytest.mark.parametrize("bad", [
-    ("grid", {"kind": "sets", "unit": "rad", "values": [[math.nan], [0.0], [0.0]]}),
-    ("grid", {"kind": "sets", "unit": "rad", "values": [[math.inf], [0.0], [0.0]]}),
-    ("grid", {"kind": "ranges", "unit": "rad", "ranges": [[0, math.inf, 2], [0, 1, 1], [0, 1, 1]]}),
-    ("actuator_sets", [{"name": "z", "actuators": [{"name": "z", "peak_torque": 0.0, "max_speed": 1.0, "rotor_inertia": 0.0}] * 3}]),
-    ("actuator_sets", [{"name": "n", "actuators": [{"name": "n", "peak_torque": math.nan, "max_speed": 1.0, "rotor_inertia": 0.0}] * 3}]),
-    ("actuator_sets", [{"name": "i", "actuators": [{"name": "i", "peak_torque": math.inf, "max_speed": 1.0, "rotor_inertia": 0.0}] * 3}]),
-    ("actuator_sets", [{"name": "s", "scale_peak_torque": [0.0, 1.0, 1.0]}]),
-    ("actuator_sets", [{"name": "s", "scale_peak_torque": [math.nan, 1.0, 1.0]}]),
-    ("levels", [{"vel_lin": math.inf}]),
-    ("points", [{"name": "p", "acc_lin": math.nan}]),
-    ("points", [{"name": "p", "acc_lin": 0.0}]),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        ("grid", {"kind": "sets", "unit": "rad", "values": [[math.nan], [0.0], [0.0]]}),
+        ("grid", {"kind": "sets", "unit": "rad", "values": [[math.inf], [0.0], [0.0]]}),
+        ("grid", {"kind": "ranges", "unit": "rad", "ranges": [[0, math.inf, 2], [0, 1, 1], [0, 1, 1]]}),
+        (
+            "actuator_sets",
+            [
+                {
+                    "name": "z",
+                    "actuators": [{"name": "z", "peak_torque": 0.0, "max_speed": 1.0, "rotor_inertia": 0.0}] * 3,
+                }
+            ],
+        ),
+        (
+            "actuator_sets",
+            [
+                {
+                    "name": "n",
+                    "actuators": [{"name": "n", "peak_torque": math.nan, "max_speed": 1.0, "rotor_inertia": 0.0}] * 3,
+                }
+            ],
+        ),
+        (
+            "actuator_sets",
+            [
+                {
+                    "name": "i",
+                    "actuators": [{"name": "i", "peak_torque": math.inf, "max_speed": 1.0, "rotor_inertia": 0.0}] * 3,
+                }
+            ],
+        ),
+        ("actuator_sets", [{"name": "s", "scale_peak_torque": [0.0, 1.0, 1.0]}]),
+        ("actuator_sets", [{"name": "s", "scale_peak_torque": [math.nan, 1.0, 1.0]}]),
+        ("levels", [{"vel_lin": math.inf}]),
+        ("points", [{"name": "p", "acc_lin": math.nan}]),
+        ("points", [{"name": "p", "acc_lin": 0.0}]),
+    ],
+)
 def test_non_finite_or_zero_inputs_refused(tmp_path, capsys, bad):
     doc = base_config()
     doc[bad[0]] = bad[1]
     (tmp_path / "cfg.toml").write_text(dumps(doc))
     out = tmp_path / "out"
-    code, o, e = cli(["map", "x", "--config", tmp_path / "cfg.toml", "--out", out, "--scheduler", "sync", "--quiet"], capsys)
+    code, o, e = cli(
+        ["map", "x", "--config", tmp_path / "cfg.toml", "--out", out, "--scheduler", "sync", "--quiet"], capsys
+    )
     assert_clean_refusal(code, e)
     assert not out.exists()
 

@@ -9,8 +9,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
+from pipeline.model.config import load_config
 from pipeline.model.grid import grid_from_table
 
 REPO = Path(__file__).resolve().parents[1]
@@ -30,7 +30,9 @@ def test_puma_table_1_grid_is_the_480_permutations():
 
 
 def test_ranges_inclusive_in_degrees():
-    g = grid_from_table({"kind": "ranges", "unit": "deg", "ranges": [[0, 90, 3], [-10, 10, 2], [5, 5, 1]]}, 3, LO, HI, "t.toml", REPO)
+    g = grid_from_table(
+        {"kind": "ranges", "unit": "deg", "ranges": [[0, 90, 3], [-10, 10, 2], [5, 5, 1]]}, 3, LO, HI, "t.toml", REPO
+    )
     expected = np.deg2rad(np.array(list(itertools.product([0, 45, 90], [-10, 10], [5])), dtype=float))
     assert g.size == 6 and np.allclose(_all(g, 4), expected)
 
@@ -42,7 +44,9 @@ def test_random_within_limits_reproducible_per_chunk():
     assert q.shape == (1000, 3)
     assert np.all(q >= [-1, 0, 2]) and np.all(q <= [1, 0.5, 3])
     assert np.array_equal(q[250:500], g.chunk(250, 500, 1))  # a chunk regenerates on its own
-    assert np.array_equal(q, _all(grid_from_table(t, 3, np.array([-1.0, 0.0, 2.0]), np.array([1.0, 0.5, 3.0]), "t.toml", REPO), 250))
+    assert np.array_equal(
+        q, _all(grid_from_table(t, 3, np.array([-1.0, 0.0, 2.0]), np.array([1.0, 0.5, 3.0]), "t.toml", REPO), 250)
+    )
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
@@ -55,17 +59,20 @@ def test_file_grid(tmp_path, suffix):
     assert g.size == 17 and np.allclose(_all(g, 5), q)
 
 
-@pytest.mark.parametrize("table,key", [
-    ({"kind": "cubes"}, "grid.kind"),
-    ({"kind": []}, "grid.kind"),  # unhashable: found by fuzzing
-    ({"kind": "sets", "values": [[0], [0]]}, "grid.values"),
-    ({"kind": "sets", "values": [[0], [], [1]]}, "grid.values[1]"),
-    ({"kind": "ranges", "ranges": [[0, 1, 0], [0, 1, 2], [0, 1, 2]]}, "grid.ranges[0]"),
-    ({"kind": "random", "count": 0}, "grid.count"),
-    ({"kind": "random", "count": 5, "seed": -1}, "grid.seed"),
-    ({"kind": "file", "path": "missing.csv"}, "grid.path"),
-    ({"kind": "sets", "values": [[0], [0], [0]], "colour": 1}, "grid.colour"),
-])
+@pytest.mark.parametrize(
+    "table,key",
+    [
+        ({"kind": "cubes"}, "grid.kind"),
+        ({"kind": []}, "grid.kind"),  # unhashable: found by fuzzing
+        ({"kind": "sets", "values": [[0], [0]]}, "grid.values"),
+        ({"kind": "sets", "values": [[0], [], [1]]}, "grid.values[1]"),
+        ({"kind": "ranges", "ranges": [[0, 1, 0], [0, 1, 2], [0, 1, 2]]}, "grid.ranges[0]"),
+        ({"kind": "random", "count": 0}, "grid.count"),
+        ({"kind": "random", "count": 5, "seed": -1}, "grid.seed"),
+        ({"kind": "file", "path": "missing.csv"}, "grid.path"),
+        ({"kind": "sets", "values": [[0], [0], [0]], "colour": 1}, "grid.colour"),
+    ],
+)
 def test_bad_grids(tmp_path, table, key):
     with pytest.raises(ConfigError) as err:
         grid_from_table(table, 3, LO, HI, "t.toml", tmp_path)

@@ -20,27 +20,52 @@ def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):
     code, text, _ = run_cli(["inspect", "puma560", "--q", q, "--json", "--point", "9.8,0,0,0,0,0"], capsys)
     assert code == 0
     d = json.loads(text)
-    for key in ("q", "mass_matrix", "gravity", "jacobian", "transmission", "op_point", "actuators", "E", "dce", "dcc",
-                "acc_lin_max", "acc_ang_max", "force_max", "moment_max", "alpha_pct", "limiting_lin", "limiting_ang", "worst_case", "point"):
+    for key in (
+        "q",
+        "mass_matrix",
+        "gravity",
+        "jacobian",
+        "transmission",
+        "op_point",
+        "actuators",
+        "E",
+        "dce",
+        "dcc",
+        "acc_lin_max",
+        "acc_ang_max",
+        "force_max",
+        "moment_max",
+        "alpha_pct",
+        "limiting_lin",
+        "limiting_ang",
+        "worst_case",
+        "point",
+    ):
         assert key in d
     for key in ("acc_lin_max", "acc_ang_max", "force_max", "moment_max", "alpha_pct", "limiting_lin", "limiting_ang"):
         assert d[key] == pytest.approx(row[key], rel=1e-12)
     assert np.allclose(np.array(d["dce"]["A"]).ravel(), row["dce_A"])
     assert np.allclose([v[0] for v in d["dcc"]["vertices"]], row["dcc_x"])
     assert [s["actuator"] for s in d["dcc"]["segments"]] == row["dcc_actuator"]
-    assert d["point"]["scale"] == pytest.approx(row["point_p1_scale"]) and d["point"]["satisfied"] == row["point_p1_satisfied"]
+    assert (
+        d["point"]["scale"] == pytest.approx(row["point_p1_scale"])
+        and d["point"]["satisfied"] == row["point_p1_satisfied"]
+    )
     assert d["actuators"]["peak_torque"] == [1.46, 1.69, 1.62, 0.3, 0.26, 0.26]
     assert set(d["dcc"]["segments"][0]) == {"x0", "y0", "x1", "y1", "m", "c", "actuator", "bound"}
 
 
-@pytest.mark.parametrize("argv,expect", [
-    (["inspect", "puma560", "--q", "0,0,0", "--json"], "--q"),
-    (["inspect", "puma560", "--q", "0,0,0,0,0,x", "--json"], "--q"),
-    (["inspect", "puma560", "--q", "0,0,0,0,0.5,0", "--point", "1,2", "--json"], "--point"),
-    (["inspect", "puma560", "--q", "0,0,0,0,0.5,0", "--point", "-1,0,0,0,0,0", "--json"], "--point"),
-    (["inspect", "puma560", "--q", "0,0,0,0,0.5,0", "--actuators", "zzz", "--json"], "zzz"),
-    (["inspect", "nobot", "--q", "0", "--json"], "unknown robot"),
-])
+@pytest.mark.parametrize(
+    "argv,expect",
+    [
+        (["inspect", "puma560", "--q", "0,0,0", "--json"], "--q"),
+        (["inspect", "puma560", "--q", "0,0,0,0,0,x", "--json"], "--q"),
+        (["inspect", "puma560", "--q", "0,0,0,0,0.5,0", "--point", "1,2", "--json"], "--point"),
+        (["inspect", "puma560", "--q", "0,0,0,0,0.5,0", "--point", "-1,0,0,0,0,0", "--json"], "--point"),
+        (["inspect", "puma560", "--q", "0,0,0,0,0.5,0", "--actuators", "zzz", "--json"], "zzz"),
+        (["inspect", "nobot", "--q", "0", "--json"], "unknown robot"),
+    ],
+)
 def test_inspect_bad_input(capsys, argv, expect):
     code, out, err = run_cli(argv, capsys)
     assert code == 2 and expect in err and err.strip().count("\n") == 0 and out == ""

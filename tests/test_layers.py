@@ -28,7 +28,19 @@ FORBIDDEN = {
 }
 MODULES = {
     "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
-    "pipeline.dce": ["linalg", "rigid", "dynamics", "matrices", "facets", "velocity", "curve", "efficiency", "points", "payload", "capability"],
+    "pipeline.dce": [
+        "linalg",
+        "rigid",
+        "dynamics",
+        "matrices",
+        "facets",
+        "velocity",
+        "curve",
+        "efficiency",
+        "points",
+        "payload",
+        "capability",
+    ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
     "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json", "derived"],
@@ -38,8 +50,11 @@ MODULES = {
 
 
 def loaded_after_import(modules: list[str]) -> set[str]:
-    code = ("import json, sys\n" + "".join(f"import {m}\n" for m in modules)
-            + "print(json.dumps(sorted({k.split('.')[0] for k in sys.modules})))")
+    code = (
+        "import json, sys\n"
+        + "".join(f"import {m}\n" for m in modules)
+        + "print(json.dumps(sorted({k.split('.')[0] for k in sys.modules})))"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return set(json.loads(res.stdout))
 
@@ -60,8 +75,11 @@ def test_every_module_is_assigned_to_a_layer():
 
     root = Path(pipeline.__file__).parent
     listed = {f"{layer}.{m}" for layer, ms in MODULES.items() for m in ms}
-    found = {"pipeline." + p.relative_to(root).with_suffix("").as_posix().replace("/", ".")
-             for p in root.rglob("*.py") if p.name != "__init__.py"}
+    found = {
+        "pipeline." + p.relative_to(root).with_suffix("").as_posix().replace("/", ".")
+        for p in root.rglob("*.py")
+        if p.name != "__init__.py"
+    }
     top = {"pipeline.errors", "pipeline.jsonio", "pipeline.__main__", "pipeline.bench", "pipeline.api"}
     found = {m for m in found if m not in top and not m.startswith("pipeline.cli.")}
     assert found <= listed, sorted(found - listed)

@@ -12,11 +12,11 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline.dce.capability import evaluate
 from pipeline.cli import main
-from pipeline.model.config import load_config
-from pipeline.jobs.mapping import run_map
 from pipeline.datasets.schema import capability_columns
+from pipeline.dce.capability import evaluate
+from pipeline.jobs.mapping import run_map
+from pipeline.model.config import load_config
 from tests.conftest import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
@@ -49,7 +49,9 @@ def test_map_values_equal_direct_evaluation(puma_map):
     cfg = load_config("puma560")
     q = cfg.grid.chunk(0, 480)
     cap = evaluate(cfg.robot, q, cfg.actuator_set("original"), levels=cfg.levels, points=cfg.points)
-    df = pl.read_parquet(out / "capability" / "*.parquet").filter(pl.col("actuator_set") == "original").sort("config_id")
+    df = (
+        pl.read_parquet(out / "capability" / "*.parquet").filter(pl.col("actuator_set") == "original").sort("config_id")
+    )
     assert np.allclose(df["acc_lin_max"].to_numpy(), cap.acc.x_intercept)
     assert np.allclose(df["alpha_pct"].to_numpy(), cap.alpha_pct)
     assert np.allclose(np.stack(df["dce_T"].to_list()), cap.dce.T)
@@ -106,8 +108,15 @@ def test_changed_config_is_refused_not_mixed(puma_map, tmp_path, capsys):
 
 
 def test_summary_columns_and_actuator_subset(tmp_path):
-    s = run_map("puma560", out=tmp_path / "s", actuator_sets=["original"], scheduler="threads", workers=2,
-                summary_columns=True, progress=False)
+    s = run_map(
+        "puma560",
+        out=tmp_path / "s",
+        actuator_sets=["original"],
+        scheduler="threads",
+        workers=2,
+        summary_columns=True,
+        progress=False,
+    )
     df = pl.read_parquet(tmp_path / "s" / "capability" / "*.parquet")
     assert df.height == 480 and "dce_A" not in df.columns and "acc_lin_max" in df.columns and s.rows == 480
 
@@ -127,7 +136,10 @@ BAD_CONFIGS = {
     "malformed toml": ("[grid\nkind = 1", "malformed TOML"),
     "unknown key": ("[gird]\nkind='sets'", "gird"),
     "grid wrong dimension": ("[grid]\nkind = 'sets'\nvalues = [[0], [1]]", "grid.values"),
-    "unknown actuator": ("[grid]\nkind='random'\ncount=5\n[[actuator_sets]]\nname='x'\nactuators=['nope','nope','nope']", "nope"),
+    "unknown actuator": (
+        "[grid]\nkind='random'\ncount=5\n[[actuator_sets]]\nname='x'\nactuators=['nope','nope','nope']",
+        "nope",
+    ),
     "bad unit": ("[grid]\nkind='sets'\nunit='grad'\nvalues=[[0],[0],[0]]", "grid.unit"),
     "huge range count": ("[grid]\nkind='ranges'\nranges=[[0,1,1099511627776],[0,1,2],[0,1,2]]", "grid.ranges[0]"),
 }
@@ -136,7 +148,12 @@ BAD_CONFIGS = {
 @pytest.mark.parametrize("case", sorted(BAD_CONFIGS))
 def test_bad_configs_one_line_exit_2_nothing_written(tmp_path, capsys, case):
     body, expect = BAD_CONFIGS[case]
-    robot = (REPO / "configs/planar3.toml").read_text().split("[grid]")[0].replace('"urdf/planar3.urdf"', f'"{REPO}/configs/urdf/planar3.urdf"')
+    robot = (
+        (REPO / "configs/planar3.toml")
+        .read_text()
+        .split("[grid]")[0]
+        .replace('"urdf/planar3.urdf"', f'"{REPO}/configs/urdf/planar3.urdf"')
+    )
     cfg = tmp_path / "c.toml"
     cfg.write_text(robot + "\n" + body + "\n")
     out = tmp_path / "out"
@@ -149,9 +166,11 @@ def test_bad_configs_one_line_exit_2_nothing_written(tmp_path, capsys, case):
 
 
 def test_unknown_robot_and_bad_options(tmp_path, capsys):
-    for argv, expect in ((["map", "nosuchbot", "--out", str(tmp_path / "o")], "unknown robot"),
-                         (["map", "planar2", "--out", str(tmp_path / "o"), "--scheduler", "mpi"], "--scheduler"),
-                         (["map", "planar2", "--out", str(tmp_path / "o"), "--actuators", "zzz"], "zzz")):
+    for argv, expect in (
+        (["map", "nosuchbot", "--out", str(tmp_path / "o")], "unknown robot"),
+        (["map", "planar2", "--out", str(tmp_path / "o"), "--scheduler", "mpi"], "--scheduler"),
+        (["map", "planar2", "--out", str(tmp_path / "o"), "--actuators", "zzz"], "zzz"),
+    ):
         with pytest.raises(SystemExit) as e:
             main(argv)
         assert e.value.code == 2
@@ -182,7 +201,11 @@ def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkey
     from pipeline.datasets.storage import default_out
 
     spec = tmp_path / "my_arm.toml"
-    spec.write_text((REPO / "configs/planar2.toml").read_text().replace('"urdf/planar2.urdf"', f'"{REPO}/configs/urdf/planar2.urdf"'))
+    spec.write_text(
+        (REPO / "configs/planar2.toml")
+        .read_text()
+        .replace('"urdf/planar2.urdf"', f'"{REPO}/configs/urdf/planar2.urdf"')
+    )
     assert default_out(str(spec)) == Path("outputs") / "planar2"  # its [robot] name, not the file stem
     assert default_out("puma560") == Path("outputs") / "puma560"
     monkeypatch.chdir(tmp_path)
@@ -196,7 +219,9 @@ def _task_variant(tmp_path: Path, robot: str, task: str, grid: str | None = None
     """configs/<robot>.toml with another task line (and grid), as a file in tmp_path."""
     text = (REPO / "configs" / f"{robot}.toml").read_text()
     text = "\n".join(f"task = {task}" if line.startswith("task = ") else line for line in text.splitlines()) + "\n"
-    text = text.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('catalog = "../', f'catalog = "{REPO}/')
+    text = text.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace(
+        'catalog = "../', f'catalog = "{REPO}/'
+    )
     if grid:
         head, rest = text.split("[grid]", 1)
         text = head + grid + rest[rest.index("\n[[") :]
@@ -205,24 +230,36 @@ def _task_variant(tmp_path: Path, robot: str, task: str, grid: str | None = None
     return p
 
 
-@pytest.mark.parametrize("robot, task, grid", [
-    ("ur5", '["x", "y", "z"]', None),
-    ("planar3", '["x", "z"]', "[grid]\nkind = 'random'\ncount = 200\nseed = 1\n"),
-    ("panda", '["x", "y", "z", "wx", "wy", "wz"]', "[grid]\nkind = 'random'\ncount = 120\nseed = 2\n"),
-])
+@pytest.mark.parametrize(
+    "robot, task, grid",
+    [
+        ("ur5", '["x", "y", "z"]', None),
+        ("planar3", '["x", "z"]', "[grid]\nkind = 'random'\ncount = 200\nseed = 1\n"),
+        ("panda", '["x", "y", "z", "wx", "wy", "wz"]', "[grid]\nkind = 'random'\ncount = 120\nseed = 2\n"),
+    ],
+)
 def test_task_reduced_and_redundant_maps(tmp_path, robot, task, grid):
     """m < n arms map end to end: facet rows in the list columns, alpha null, values as evaluate."""
     spec = _task_variant(tmp_path, robot, task, grid)
     s = run_map(str(spec), out=tmp_path / "out", scheduler="sync", progress=False)
     cfg = load_config(str(spec))
     assert cfg.robot.redundant
-    df = pl.read_parquet(tmp_path / "out" / "capability" / "*.parquet").filter(pl.col("actuator_set") == cfg.actuator_sets[0].name).sort("config_id")
+    df = (
+        pl.read_parquet(tmp_path / "out" / "capability" / "*.parquet")
+        .filter(pl.col("actuator_set") == cfg.actuator_sets[0].name)
+        .sort("config_id")
+    )
     assert df.height == cfg.grid.size and s.rows == cfg.grid.size * len(cfg.actuator_sets)
     assert df["alpha_pct"].null_count() == df.height
     floats = [c for c, t in df.schema.items() if t == pl.Float64]
     assert all(df[c].is_nan().sum() == 0 for c in floats)
-    cap = evaluate(cfg.robot, cfg.grid.chunk(0, cfg.grid.size), cfg.actuator_set(cfg.actuator_sets[0].name),
-                   levels=cfg.levels, points=cfg.points)
+    cap = evaluate(
+        cfg.robot,
+        cfg.grid.chunk(0, cfg.grid.size),
+        cfg.actuator_set(cfg.actuator_sets[0].name),
+        levels=cfg.levels,
+        points=cfg.points,
+    )
     assert np.allclose(df["acc_lin_max"].to_numpy(), cap.acc.x_intercept)
     R = cap.dce.T.shape[1]
     assert R == 2 * math.comb(cfg.robot.n, cfg.robot.n_task - 1)

@@ -22,39 +22,92 @@ from tests.helpers import ROOT
 def installed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("pkg")
     src = tmp / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "outputs", "build", "*.egg-info",
-                                                             "__pycache__", ".pytest_cache", ".hypothesis"))
+    shutil.copytree(
+        ROOT,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".git", ".venv", "outputs", "build", "*.egg-info", "__pycache__", ".pytest_cache", ".hypothesis"
+        ),
+    )
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                          capture_output=True, text=True, check=True).stdout.strip()
+    site = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     # The test environment's own site-packages (with its .pth files: Pinocchio's cmeel prefix), after the venv's.
     parent = sysconfig.get_paths()["purelib"]
-    (tmp / "venv" / site.split(str(venv) + "/", 1)[1] / "_test_env.pth").write_text(f"import site; site.addsitedir({parent!r})\n")
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet", "--no-deps",
-                    "--no-build-isolation", "--no-index", str(src)], check=True, capture_output=True, text=True)
+    (tmp / "venv" / site.split(str(venv) + "/", 1)[1] / "_test_env.pth").write_text(
+        f"import site; site.addsitedir({parent!r})\n"
+    )
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(py),
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            str(src),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return py
 
 
 def test_installed_package_maps_puma560_from_another_directory(installed, tmp_path):
-    where = subprocess.run([str(installed), "-c", "import pipeline; print(pipeline.__file__)"], cwd=tmp_path,
-                           capture_output=True, text=True, check=True).stdout
+    where = subprocess.run(
+        [str(installed), "-c", "import pipeline; print(pipeline.__file__)"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "site-packages" in where and str(ROOT) not in where
-    res = subprocess.run([str(installed), "-m", "pipeline", "map", "puma560", "--scheduler", "sync",
-                          "--actuators", "original", "--quiet"], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=300)
+    res = subprocess.run(
+        [
+            str(installed),
+            "-m",
+            "pipeline",
+            "map",
+            "puma560",
+            "--scheduler",
+            "sync",
+            "--actuators",
+            "original",
+            "--quiet",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr
     man = json.loads((tmp_path / "outputs" / "puma560" / "manifest.json").read_text())
     assert man["status"] == "complete" and man["rows"]["capability"] == 480
     assert "site-packages" in man["config"]
-    res = subprocess.run([str(installed), "-m", "pipeline", "verify", "puma560"], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [str(installed), "-m", "pipeline", "verify", "puma560"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
 
 
 def test_installed_package_lists_every_builtin_robot(installed, tmp_path):
     code = "from pipeline.model import robot_names; print(' '.join(robot_names()))"
-    names = subprocess.run([str(installed), "-c", code], cwd=tmp_path, capture_output=True, text=True,
-                           check=True).stdout.split()
+    names = subprocess.run(
+        [str(installed), "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    ).stdout.split()
     assert names == sorted(p.stem for p in (ROOT / "configs").glob("*.toml"))

@@ -236,19 +236,25 @@ def test_point_text_and_table_carry_a_payload():
     assert parse_point_text("9.8,0,0,0,0,0", "--point", "p").payload == 0.0
 
 
-@pytest.mark.parametrize("table, key", [
-    ("bound = -1.0", "payload_capacity.bound"),
-    ("com = [0.0, 0.1]", "payload_capacity.com"),
-    ("tolerance = 0.0", "payload_capacity.tolerance"),
-    ("radius_of_gyration = 0.1\ninertia_per_kg = [0, 0, 0, 0, 0, 0]", "payload_capacity"),
-])
+@pytest.mark.parametrize(
+    "table, key",
+    [
+        ("bound = -1.0", "payload_capacity.bound"),
+        ("com = [0.0, 0.1]", "payload_capacity.com"),
+        ("tolerance = 0.0", "payload_capacity.tolerance"),
+        ("radius_of_gyration = 0.1\ninertia_per_kg = [0, 0, 0, 0, 0, 0]", "payload_capacity"),
+    ],
+)
 def test_bad_payload_table_is_one_line_exit_2(tmp_path, capsys, table, key):
     src = (load_config("puma560").path).read_text().split("[payload_capacity]")[0]
     src = src.replace('urdf = "urdf/', f'urdf = "{load_config("puma560").path.parent}/urdf/')
     src = src.replace('"../catalogs/', f'"{load_config("puma560").path.parent.parent}/catalogs/')
     cfg = tmp_path / "bad.toml"
     cfg.write_text(src + "\n[payload_capacity]\n" + table + "\n")
-    code, _, err = run_cli(["map", str(cfg), "--config", str(cfg), "--out", str(tmp_path / "out"), "--scheduler", "sync", "--quiet"], capsys)
+    code, _, err = run_cli(
+        ["map", str(cfg), "--config", str(cfg), "--out", str(tmp_path / "out"), "--scheduler", "sync", "--quiet"],
+        capsys,
+    )
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and key in err
     assert not (tmp_path / "out").exists()

@@ -105,14 +105,14 @@ def test_no_cancellation():
     t = 10.0 ** rng.uniform(-8, 8, N)
     res = point_scale(lin[:, None], quad[:, None], t[:, None])
     for i in range(N):
-        l, q, tt = (Decimal(float(v)) for v in (lin[i], quad[i], t[i]))
-        disc = l * l + 4 * q * tt
+        l_, q, tt = (Decimal(float(v)) for v in (lin[i], quad[i], t[i]))
+        disc = l_ * l_ + 4 * q * tt
         if disc <= 0:
             roots = []
         else:
-            roots = [(-l + sgn * disc.sqrt()) / (2 * q) for sgn in (1, -1)]
+            roots = [(-l_ + sgn * disc.sqrt()) / (2 * q) for sgn in (1, -1)]
         positive = [x for x in roots if x > 0]
-        if q < 0 and l <= 0:
+        if q < 0 and l_ <= 0:
             positive = []
         if not positive:
             assert np.isinf(res.scale[i])

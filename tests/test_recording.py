@@ -13,9 +13,10 @@ import polars as pl
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pipeline.surfaces.rays import ray_directions
 from pipeline.jobs.stats import run_stats
+from pipeline.surfaces.rays import ray_directions
 from pipeline.viz.recording import read_recording, run_record
+from tests.helpers import make_small_run
 from tests.recordings import (
     PUMA_URDF,
     ROOT,
@@ -27,7 +28,6 @@ from tests.recordings import (
     visual_specs,
     visuals,
 )
-from tests.helpers import make_small_run
 
 SETS = ("original", "redesign_j3_half")
 
@@ -81,9 +81,17 @@ def test_counts_and_values_match_the_datasets(rec):
             assert len(segs) == n_seg
             d = dcc.filter((pl.col("actuator_set") == set_) & (pl.col("config_id") == cid)).sort("segment")
             assert labels[cid] == [f"{set_}: A{a} {b}" for a, b in zip(d["actuator"], d["bound"])]
-            np.testing.assert_allclose(np.array(segs).reshape(-1, 4),
-                                       d.select(pl.col("acc_lin_0") / 10, -pl.col("acc_ang_0") / 100,
-                                                pl.col("acc_lin_1") / 10, -pl.col("acc_ang_1") / 100).to_numpy(), rtol=1e-6, atol=1e-6)
+            np.testing.assert_allclose(
+                np.array(segs).reshape(-1, 4),
+                d.select(
+                    pl.col("acc_lin_0") / 10,
+                    -pl.col("acc_ang_0") / 100,
+                    pl.col("acc_lin_1") / 10,
+                    -pl.col("acc_ang_1") / 100,
+                ).to_numpy(),
+                rtol=1e-6,
+                atol=1e-6,
+            )
             assert colors[cid] == [rgba(TAB10_HEX[(a - 1) % 10]) for a in d["actuator"]]
         arrows = dict(rows(r[f"/robot/worst/{set_}/acc_lin"], "Arrows3D:labels"))
         arrow_colors = dict(rows(r[f"/robot/worst/{set_}/acc_lin"], "Arrows3D:colors"))
@@ -97,7 +105,11 @@ def test_joint_transforms_are_the_urdf_joints_at_q(rec):
     """Each recorded joint row = URDF origin (xyz, rpy) then a rotation q about the joint axis,
     rebuilt here from the URDF XML with scipy (not with Rerun's or Pinocchio's kinematics)."""
     out, _, r = rec
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter(pl.col("actuator_set") == "original").sort("config_id")
+    cap = (
+        pl.read_parquet(str(out / "capability" / "part-*.parquet"))
+        .filter(pl.col("actuator_set") == "original")
+        .sort("config_id")
+    )
     joints = urdf_joints(PUMA_URDF)
     for j in range(1, 7):
         parent, child, xyz, rpy, axis = joints[f"joint{j}"]
@@ -116,13 +128,19 @@ def test_arrows_sit_at_the_operational_point_of_each_pose(rec):
     """Compose the recorded transforms from the root link to ``wrist_center`` at every config: the
     arrows' origins and the op point are there, and so are the map's op_x/op_y/op_z (Pinocchio)."""
     out, _, r = rec
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter(pl.col("actuator_set") == "original").sort("config_id")
+    cap = (
+        pl.read_parquet(str(out / "capability" / "part-*.parquet"))
+        .filter(pl.col("actuator_set") == "original")
+        .sort("config_id")
+    )
     poses = compose(r, "wrist_center")
     ids = cap["config_id"].to_list()
     assert sorted(poses) == ids
     op = np.array([poses[i] for i in ids])
     np.testing.assert_allclose(op, cap.select("op_x", "op_y", "op_z").to_numpy(), atol=1e-5)
-    np.testing.assert_allclose(np.array([v[0] for _, v in rows(r["/robot/op_point"], "Points3D:positions")]), op, atol=1e-5)
+    np.testing.assert_allclose(
+        np.array([v[0] for _, v in rows(r["/robot/op_point"], "Points3D:positions")]), op, atol=1e-5
+    )
     for set_ in SETS:
         for k in ("acc_lin", "acc_ang", "force", "moment"):
             e = r[f"/robot/worst/{set_}/{k}"]
@@ -165,7 +183,9 @@ def test_hypersurface_meshes(rec):
 def test_rerun_verify_and_blueprint(rec):
     _, s, _ = rec
     exe = Path(sys.executable).with_name("rerun")
-    res = subprocess.run([str(exe), "rrd", "verify", str(s.path)], capture_output=True, text=True, timeout=60, check=False)
+    res = subprocess.run(
+        [str(exe), "rrd", "verify", str(s.path)], capture_output=True, text=True, timeout=60, check=False
+    )
     assert res.returncode == 0, res.stderr
     from rerun.chunk import RrdReader
 
@@ -227,8 +247,15 @@ def collada_vertex_count(blob: bytes) -> int:
     """Vertices of a COLLADA document: the float count of its position sources / 3 (parsed here)."""
     root = ET.fromstring(blob)
     ns = root.tag.split("}")[0] + "}"
-    return sum(int(fa.get("count")) for src in root.iter(ns + "source") if "position" in (src.get("id") or "").lower()
-               for fa in src.iter(ns + "float_array")) // 3
+    return (
+        sum(
+            int(fa.get("count"))
+            for src in root.iter(ns + "source")
+            if "position" in (src.get("id") or "").lower()
+            for fa in src.iter(ns + "float_array")
+        )
+        // 3
+    )
 
 
 def test_ur5_visual_meshes_carry_their_vertices(ur5):
@@ -249,12 +276,22 @@ def test_ur5_visual_meshes_carry_their_vertices(ur5):
     # one transform row per configuration, arrows at the tool0 point of each pose
     cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).sort("config_id")
     poses = compose(r, "tool0")
-    assert sorted(poses) == cap["config_id"].to_list() == [k for k, _ in rows(r["/robot/joints/elbow_joint"], "Transform3D:quaternion")]
+    assert (
+        sorted(poses)
+        == cap["config_id"].to_list()
+        == [k for k, _ in rows(r["/robot/joints/elbow_joint"], "Transform3D:quaternion")]
+    )
     op = np.array([poses[i] for i in cap["config_id"]])
     np.testing.assert_allclose(op, cap.select("op_x", "op_y", "op_z").to_numpy(), atol=1e-5)
     got = np.array([v[0] for _, v in rows(r["/robot/worst/original/force"], "Arrows3D:origins")])
     np.testing.assert_allclose(got, op, atol=1e-5)
-    res = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(s.path)], capture_output=True, text=True, timeout=60, check=False)
+    res = subprocess.run(
+        [str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(s.path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert res.returncode == 0, res.stderr
 
 
@@ -270,7 +307,9 @@ def test_a_missing_mesh_is_a_one_line_error(tmp_path, monkeypatch, capsys):
         load_arm(bad)
     msg = e.value.one_line()
     assert "no_such_forearm.dae" in msg and "not found" in msg and "ROS_PACKAGE_PATH" in msg and str(bad) in msg
-    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path))  # an unrelated folder first: still found via example-robot-data
+    monkeypatch.setenv(
+        "ROS_PACKAGE_PATH", str(tmp_path)
+    )  # an unrelated folder first: still found via example-robot-data
     assert load_arm(Path(load_robot("ur5").urdf)).root == "world"
 
 
@@ -291,8 +330,16 @@ def test_big_maps_record_the_extremes_and_a_spread(rec, tmp_path):
     assert "of 24 configurations" in s.sample.describe()
     assert len(choose(cap, None).ids) == 24 == len(choose(cap, 100).ids)
     # the spread covers the whole range of config ids
-    big = pl.DataFrame({"config_id": np.arange(1000), "actuator_set": "a", "singular": False, "alpha_pct": np.arange(1000.0),
-                        "acc_lin_max": np.ones(1000), "acc_ang_max": np.ones(1000)})
+    big = pl.DataFrame(
+        {
+            "config_id": np.arange(1000),
+            "actuator_set": "a",
+            "singular": False,
+            "alpha_pct": np.arange(1000.0),
+            "acc_lin_max": np.ones(1000),
+            "acc_ang_max": np.ones(1000),
+        }
+    )
     ids = choose(big, 50).ids
     assert len(ids) == 50 and ids[0] == 0 and ids[-1] == 999 and np.diff(ids).max() <= 2 * 1000 / 49
 
@@ -301,8 +348,12 @@ def test_record_cli_prints_what_it_recorded(rec, tmp_path, capsys):
     from tests.conftest import run_cli
 
     out, _, _ = rec
-    code, text, _ = run_cli(["record", "puma560", "--out", str(out), "--output", str(tmp_path / "k.rrd"), "--max-configs", "6"], capsys)
-    assert code == 0 and "recorded 6 configurations" in text and "6 of 24 configurations" in text and "worst alpha" in text
+    code, text, _ = run_cli(
+        ["record", "puma560", "--out", str(out), "--output", str(tmp_path / "k.rrd"), "--max-configs", "6"], capsys
+    )
+    assert (
+        code == 0 and "recorded 6 configurations" in text and "6 of 24 configurations" in text and "worst alpha" in text
+    )
 
 
 def test_planar2_records_the_1d_case(tmp_path):
@@ -316,4 +367,6 @@ def test_planar2_records_the_1d_case(tmp_path):
     for (_, v), a in zip(strips, cap["acc_lin_max"]):
         np.testing.assert_allclose(np.array(v), [[[0, 0], [a / 10, 0]]], rtol=1e-6, atol=1e-7)
     poses = compose(r, "tip")
-    np.testing.assert_allclose(np.array([poses[i] for i in cap["config_id"]]), cap.select("op_x", "op_y", "op_z").to_numpy(), atol=1e-5)
+    np.testing.assert_allclose(
+        np.array([poses[i] for i in cap["config_id"]]), cap.select("op_x", "op_y", "op_z").to_numpy(), atol=1e-5
+    )

@@ -28,8 +28,8 @@ from polars.testing import assert_frame_equal
 
 import pipeline.jobs.mapping as mapping
 from pipeline.cli import main
-from pipeline.jobs.mapping import run_map
 from pipeline.datasets.storage import DATASETS, run_lock
+from pipeline.jobs.mapping import run_map
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = str(ROOT / ".venv" / "bin" / "python")
@@ -40,7 +40,7 @@ DASK = str(Path(PY).parent / "dask")
 ROBOT = f"""
 [robot]
 name = "planar3"
-urdf = "{ROOT / 'configs' / 'urdf' / 'planar3.urdf'}"
+urdf = "{ROOT / "configs" / "urdf" / "planar3.urdf"}"
 frame = "tip"
 task = ["x", "z", "wy"]
 gear_ratios = [50.0, 50.0, 50.0]
@@ -88,8 +88,22 @@ def env() -> dict:
 
 
 def map_args(cfg: Path, out: Path, chunk: int, scheduler: str = "sync") -> list[str]:
-    return [PY, "-m", "pipeline", "map", "planar3", "--config", str(cfg), "--out", str(out),
-            "--scheduler", scheduler, "--chunk", str(chunk), "--quiet"]
+    return [
+        PY,
+        "-m",
+        "pipeline",
+        "map",
+        "planar3",
+        "--config",
+        str(cfg),
+        "--out",
+        str(out),
+        "--scheduler",
+        scheduler,
+        "--chunk",
+        str(chunk),
+        "--quiet",
+    ]
 
 
 def cli(argv: list[str], capsys) -> tuple[int, str, str]:
@@ -150,6 +164,7 @@ def small(tmp_path_factory):
 
 # 1. SIGKILL at random moments --------------------------------------------------------------
 
+
 def test_sigkill_at_random_moments_then_resume_equals_uninterrupted(small, tmp_path, capsys):
     cfg, refs = small
     chunk, size = 3, 240
@@ -160,7 +175,9 @@ def test_sigkill_at_random_moments_then_resume_equals_uninterrupted(small, tmp_p
     targets = [None, None] + sorted(rng.sample(range(2, total - 4), 10))
     kills, seen_tmp = 0, 0
     for target in targets:
-        proc = subprocess.Popen(map_args(cfg, out, chunk), cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = subprocess.Popen(
+            map_args(cfg, out, chunk), cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        )
         try:
             if target is None:
                 time.sleep(rng.uniform(0.2, 0.8))
@@ -203,6 +220,7 @@ def test_stale_temp_files_removed_at_next_run_start(small, tmp_path):
 
 # 2. A dask distributed worker killed mid-run -----------------------------------------------
 
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -219,23 +237,65 @@ def test_dask_worker_killed_mid_run(small, tmp_path):
     procs: list[subprocess.Popen] = []
     log = open(tmp_path / "dask.log", "w")
     try:
-        procs.append(subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(_free_port()), "--no-dashboard",
-                                       "--scheduler-file", str(sched_file)], cwd=ROOT, env=env(), stdout=log, stderr=log))
+        procs.append(
+            subprocess.Popen(
+                [
+                    DASK,
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    str(_free_port()),
+                    "--no-dashboard",
+                    "--scheduler-file",
+                    str(sched_file),
+                ],
+                cwd=ROOT,
+                env=env(),
+                stdout=log,
+                stderr=log,
+            )
+        )
         t0 = time.monotonic()
         while not sched_file.exists() and time.monotonic() - t0 < 30:
             time.sleep(0.1)
         address = json.loads(sched_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        workers = [subprocess.Popen([DASK, "worker", "--scheduler-file", str(sched_file), "--no-nanny", "--nthreads", "1",
-                                     "--host", "127.0.0.1", "--no-dashboard"], cwd=ROOT, env=env(), stdout=log, stderr=log)
-                   for _ in range(2)]
+        workers = [
+            subprocess.Popen(
+                [
+                    DASK,
+                    "worker",
+                    "--scheduler-file",
+                    str(sched_file),
+                    "--no-nanny",
+                    "--nthreads",
+                    "1",
+                    "--host",
+                    "127.0.0.1",
+                    "--no-dashboard",
+                ],
+                cwd=ROOT,
+                env=env(),
+                stdout=log,
+                stderr=log,
+            )
+            for _ in range(2)
+        ]
         procs += workers
         from dask.distributed import Client
 
         with Client(address, timeout=30) as c:
             c.wait_for_workers(2, timeout=60)
         total = 2 * 2 * 160
-        run = subprocess.Popen(map_args(big, out, 3, address), cwd=ROOT, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        run = subprocess.Popen(
+            map_args(big, out, 3, address),
+            cwd=ROOT,
+            env=env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         procs.append(run)
         t0 = time.monotonic()
         while run.poll() is None and len(part_files(out)) < total // 4 and time.monotonic() - t0 < 120:
@@ -259,25 +319,51 @@ def test_dask_worker_killed_mid_run(small, tmp_path):
 
 # 3. Two runs on one output directory -------------------------------------------------------
 
+
 def test_concurrent_run_refused_and_dead_runs_lock_taken_over(tmp_path, capsys):
     cfg = write_config(tmp_path, 240)
     out = tmp_path / "out"
-    first = subprocess.Popen(map_args(cfg, out, 2), cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    first = subprocess.Popen(
+        map_args(cfg, out, 2), cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     try:
         t0 = time.monotonic()
         while not (len(part_files(out)) > 4) and first.poll() is None and time.monotonic() - t0 < 30:
             time.sleep(0.01)
         assert first.poll() is None
         before = sorted(p.name for p in part_files(out))
-        code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "2", "--quiet"], capsys)
+        code, o, e = cli(
+            [
+                "map",
+                "planar3",
+                "--config",
+                str(cfg),
+                "--out",
+                str(out),
+                "--scheduler",
+                "sync",
+                "--chunk",
+                "2",
+                "--quiet",
+            ],
+            capsys,
+        )
         assert code == 2
-        assert len(e.strip().splitlines()) == 1 and "another map run (pid" in e and str(first.pid) in e and "Traceback" not in e
+        assert (
+            len(e.strip().splitlines()) == 1
+            and "another map run (pid" in e
+            and str(first.pid) in e
+            and "Traceback" not in e
+        )
         assert set(before) <= {p.name for p in part_files(out)}  # the refused run deleted nothing
     finally:
         first.send_signal(signal.SIGKILL)  # a crash: its .lock file stays behind
         first.wait()
     assert (out / ".lock").exists() and json.loads((out / ".lock").read_text())["pid"] == first.pid
-    code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "2", "--quiet"], capsys)
+    code, o, e = cli(
+        ["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "2", "--quiet"],
+        capsys,
+    )
     assert code == 0, e
     assert "already complete" in o and not (out / ".lock").exists()
     assert cli(["verify", "planar3", "--out", str(out)], capsys)[0] == 0
@@ -290,8 +376,12 @@ def test_stale_lock_files_taken_over(small, tmp_path, content):
     out.mkdir()
     dead = subprocess.Popen(["true"])
     dead.wait()
-    text = {"dead-pid": json.dumps({"pid": dead.pid, "host": socket.gethostname(), "started": 0}), "empty": "",
-            "garbage": "{not json", "other-host": json.dumps({"pid": 1, "host": "elsewhere", "started": 0})}[content]
+    text = {
+        "dead-pid": json.dumps({"pid": dead.pid, "host": socket.gethostname(), "started": 0}),
+        "empty": "",
+        "garbage": "{not json",
+        "other-host": json.dumps({"pid": 1, "host": "elsewhere", "started": 0}),
+    }[content]
     (out / ".lock").write_text(text)  # no process holds its flock: it is stale, whatever it says
     run_map("planar3", str(cfg), out, scheduler="sync", chunk=24, progress=False)
     assert not (out / ".lock").exists()
@@ -310,6 +400,7 @@ def test_lock_is_exclusive_in_process(tmp_path):
 
 
 # 4. The output directory becomes unwritable mid-run ----------------------------------------
+
 
 def _sabotage(monkeypatch, after: int, action):
     calls = {"n": 0}
@@ -338,7 +429,10 @@ def test_part_path_taken_by_a_directory_mid_run(small, tmp_path, monkeypatch, ca
     out = tmp_path / "out"
     blocker = out / "capability" / "part-original-000006.parquet"
     _sabotage(monkeypatch, 4, lambda: blocker.mkdir(parents=True))
-    code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"], capsys)
+    code, o, e = cli(
+        ["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"],
+        capsys,
+    )
     assert code == 2
     _assert_clean_failure(out, e)
     assert "Is a directory" in e and "part-original-000006" in e
@@ -347,7 +441,10 @@ def test_part_path_taken_by_a_directory_mid_run(small, tmp_path, monkeypatch, ca
             pq.read_metadata(p)
     monkeypatch.undo()
     blocker.rmdir()  # fixed
-    code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"], capsys)
+    code, o, e = cli(
+        ["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"],
+        capsys,
+    )
     assert code == 0, e
     assert_same_data(out, refs[6])
 
@@ -361,13 +458,19 @@ def test_dataset_folder_replaced_by_a_file_mid_run(small, tmp_path, monkeypatch,
         (out / "dcc").write_text("not a folder")
 
     _sabotage(monkeypatch, 5, replace)
-    code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"], capsys)
+    code, o, e = cli(
+        ["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"],
+        capsys,
+    )
     assert code == 2
     _assert_clean_failure(out, e)
     monkeypatch.undo()
     (out / "dcc").unlink()
     (tmp_path / "dcc-moved").rename(out / "dcc")
-    code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"], capsys)
+    code, o, e = cli(
+        ["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"],
+        capsys,
+    )
     assert code == 0, e
     assert_same_data(out, refs[6])
 
@@ -380,7 +483,9 @@ def test_file_size_limit_efbig(small, tmp_path):
     def limit():
         resource.setrlimit(resource.RLIMIT_FSIZE, (8192, 8192))  # the manifest fits, a part does not
 
-    r = subprocess.run(map_args(cfg, out, 6), cwd=ROOT, env=env(), capture_output=True, text=True, timeout=60, preexec_fn=limit)
+    r = subprocess.run(
+        map_args(cfg, out, 6), cwd=ROOT, env=env(), capture_output=True, text=True, timeout=60, preexec_fn=limit
+    )
     assert r.returncode == 2, r.stderr
     _assert_clean_failure(out, r.stderr)
     assert "File too large" in r.stderr
@@ -395,12 +500,15 @@ def test_unwritable_output_refused_before_work(tmp_path, small, capsys):
     f = tmp_path / "file"
     f.write_text("x")
     for out in (f, f / "sub"):
-        code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--quiet"], capsys)
+        code, o, e = cli(
+            ["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--quiet"], capsys
+        )
         assert code == 2 and len(e.strip().splitlines()) == 1 and "Traceback" not in e, e
     assert f.read_text() == "x"
 
 
 # 5. Code version or config changed between interruption and resume -------------------------
+
 
 def _interrupted(cfg: Path, out: Path, monkeypatch) -> dict[str, float]:
     def boom():
@@ -454,11 +562,15 @@ def test_parts_without_manifest_are_not_mixed(small, tmp_path, capsys):
     out = tmp_path / "out"
     shutil.copytree(refs[6], out)
     (out / "manifest.json").unlink()
-    code, o, e = cli(["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"], capsys)
+    code, o, e = cli(
+        ["map", "planar3", "--config", str(cfg), "--out", str(out), "--scheduler", "sync", "--chunk", "6", "--quiet"],
+        capsys,
+    )
     assert code == 2 and "no manifest" in e
 
 
 # verify -------------------------------------------------------------------------------------
+
 
 def test_verify_ok_and_each_kind_of_damage(small, tmp_path, capsys):
     cfg, refs = small
@@ -477,11 +589,16 @@ def test_verify_ok_and_each_kind_of_damage(small, tmp_path, capsys):
     damaged(lambda out: cap(out).unlink(), "missing")
     damaged(lambda out: (out / "dcc" / cap(out).name).unlink(), "missing")
     damaged(lambda out: cap(out).write_bytes(cap(out).read_bytes()[:500]), "unreadable Parquet")
-    damaged(lambda out: shutil.copy(cap(out), out / "capability" / "part-original-000999.parquet"), "not in the run's plan")
+    damaged(
+        lambda out: shutil.copy(cap(out), out / "capability" / "part-original-000999.parquet"), "not in the run's plan"
+    )
 
     def dup(out):
         t = pq.read_table(cap(out, 1))
-        pq.write_table(t.set_column(0, t.schema.field(0), pa.array(pq.read_table(cap(out, 2)).column("config_id"))), cap(out, 1))
+        pq.write_table(
+            t.set_column(0, t.schema.field(0), pa.array(pq.read_table(cap(out, 2)).column("config_id"))), cap(out, 1)
+        )
+
     damaged(dup, "duplicate (config_id, actuator_set)")
 
     def unit(out):
@@ -489,12 +606,14 @@ def test_verify_ok_and_each_kind_of_damage(small, tmp_path, capsys):
         i = t.schema.get_field_index("acc_lin_max")
         f = t.schema.field(i).with_metadata({"unit": "ft/s^2", "description": "x"})
         pq.write_table(t.cast(t.schema.set(i, f)), cap(out))
+
     damaged(unit, "unit 'ft/s^2'")
 
     def nan(out):
         t = pq.read_table(cap(out))
         i = t.schema.get_field_index("alpha_pct")
         pq.write_table(t.set_column(i, t.schema.field(i), pa.array([float("nan")] * t.num_rows)), cap(out))
+
     damaged(nan, "NaN")
 
     def manifest(key, value):
@@ -502,7 +621,9 @@ def test_verify_ok_and_each_kind_of_damage(small, tmp_path, capsys):
             m = json.loads((out / "manifest.json").read_text())
             m[key] = value
             (out / "manifest.json").write_text(json.dumps(m))
+
         return edit
+
     damaged(manifest("status", "running"), "status is 'running'")
     damaged(manifest("rows", {"capability": 479}), "479")
     damaged(manifest("fingerprint", "0" * 64), "fingerprint differs")

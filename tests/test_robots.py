@@ -28,7 +28,9 @@ def mdh_frames(q):
     for (a, alpha, d), th in zip(DH, q):
         al = np.deg2rad(alpha)
         ca, sa, ct, st = np.cos(al), np.sin(al), np.cos(th), np.sin(th)
-        step = np.array([[ct, -st, 0, a], [st * ca, ct * ca, -sa, -sa * d], [st * sa, ct * sa, ca, ca * d], [0, 0, 0, 1]])
+        step = np.array(
+            [[ct, -st, 0, a], [st * ca, ct * ca, -sa, -sa * d], [st * sa, ct * sa, ca, ca * d], [0, 0, 0, 1]]
+        )
         T = T @ step
         out.append(T.copy())
     return out
@@ -78,7 +80,7 @@ def _spec(tmp_path, body: str) -> Path:
     return p
 
 
-GOOD = '''[robot]
+GOOD = """[robot]
 urdf = "URDF"
 frame = "tip"
 task = ["x", "z", "wy"]
@@ -86,18 +88,32 @@ gear_ratios = [50.0, 50.0, 50.0]
 actuators = [{peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5},
              {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5},
              {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]
-'''
+"""
 
 BAD = {
     "missing urdf": (GOOD.replace('"URDF"', '"nope.urdf"'), "robot.urdf"),
     "unknown frame": (GOOD.replace('"tip"', '"hand"'), "robot.frame"),
     "singular G": (GOOD.replace("[50.0, 50.0, 50.0]", "[50.0, 0.0, 50.0]"), "robot.gear_ratios"),
-    "G wrong shape": (GOOD.replace("gear_ratios = [50.0, 50.0, 50.0]", "transmission = [[1.0, 0.0], [0.0, 1.0]]"), "robot.transmission"),
-    "actuator count": (GOOD.replace("             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]", "]").replace("1e-5},\n]", "1e-5}]"), "robot.actuators"),
+    "G wrong shape": (
+        GOOD.replace("gear_ratios = [50.0, 50.0, 50.0]", "transmission = [[1.0, 0.0], [0.0, 1.0]]"),
+        "robot.transmission",
+    ),
+    "actuator count": (
+        GOOD.replace("             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]", "]").replace(
+            "1e-5},\n]", "1e-5}]"
+        ),
+        "robot.actuators",
+    ),
     "negative torque": (GOOD.replace("{peak_torque = 1.0", "{peak_torque = -1.0", 1), "peak_torque"),
     "more task rows than joints": (GOOD.replace('["x", "z", "wy"]', '["x", "y", "z", "wy"]'), "robot.task"),
-    "unknown locked joint": (GOOD.replace("[robot]", "[robot]\nlocked_joints = { joint9 = 0.0 }"), "robot.locked_joints.joint9"),
-    "locked joint value": (GOOD.replace("[robot]", '[robot]\nlocked_joints = { joint1 = "up" }'), "robot.locked_joints.joint1"),
+    "unknown locked joint": (
+        GOOD.replace("[robot]", "[robot]\nlocked_joints = { joint9 = 0.0 }"),
+        "robot.locked_joints.joint9",
+    ),
+    "locked joint value": (
+        GOOD.replace("[robot]", '[robot]\nlocked_joints = { joint1 = "up" }'),
+        "robot.locked_joints.joint1",
+    ),
     "unknown redundancy": (GOOD.replace("[robot]", '[robot]\nredundancy = "null-space"'), "robot.redundancy"),
     "malformed toml": (GOOD.replace("[robot]", "[robot"), "bad.toml"),
 }
@@ -118,7 +134,11 @@ def test_good_spec_loads(tmp_path):
 
 def test_bad_spec_cli_exit_code_2(tmp_path):
     path = _spec(tmp_path, BAD["unknown frame"][0])
-    res = subprocess.run([sys.executable, "-m", "pipeline", "inspect", str(path), "--q", "0,0,0", "--json"], capture_output=True, text=True)
+    res = subprocess.run(
+        [sys.executable, "-m", "pipeline", "inspect", str(path), "--q", "0,0,0", "--json"],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "robot.frame" in res.stderr
     assert "Traceback" not in res.stderr
@@ -145,13 +165,15 @@ def test_puma_link_cylinders_join_the_joint_origins():
     joints = urdf_joints(PUMA_URDF)
     rpy = {}
     for link in ET.parse(PUMA_URDF).getroot().iterfind("link"):
-        rpy[link.get("name")] = [np.array([float(x) for x in v.find("origin").get("rpy").split()]) for v in link.iterfind("visual")]
+        rpy[link.get("name")] = [
+            np.array([float(x) for x in v.find("origin").get("rpy").split()]) for v in link.iterfind("visual")
+        ]
     for j in range(1, 6):
         specs = [s for s in visual_specs(PUMA_URDF) if s[0] == f"link{j}"]
         housing = specs[0]
         assert housing[2] == "cylinder" and np.allclose(housing[4], 0) and np.allclose(rpy[f"link{j}"][0], 0)
         ends = [np.zeros(3)]
-        for (_, k, kind, size, xyz) in specs[1:]:
+        for _, k, kind, size, xyz in specs[1:]:
             if kind == "box":  # link 2's a_2: a box along x from the origin
                 ends.append(xyz + np.array([size[0] / 2, 0, 0]))
                 continue
@@ -166,11 +188,20 @@ def test_task_subsets_and_locked_joints(tmp_path):
     """A position-only task (planar3 x, z: m = 2 < n = 3) loads; locking joint 3 leaves 2 joints."""
     r = load_robot(_spec(tmp_path, GOOD.replace('["x", "z", "wy"]', '["x", "z"]')))
     assert (r.n, r.n_task, r.n_linear, r.n_angular, r.redundant, r.redundancy) == (3, 2, 2, 0, True, "exact")
-    body = GOOD.replace("[robot]", "[robot]\nlocked_joints = { joint3 = 0.5 }\nredundancy = \"dce\"").replace(
-        '["x", "z", "wy"]', '["x", "z"]').replace("[50.0, 50.0, 50.0]", "[50.0, 50.0]").replace(
-        ",\n             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]", "]")
+    body = (
+        GOOD.replace("[robot]", '[robot]\nlocked_joints = { joint3 = 0.5 }\nredundancy = "dce"')
+        .replace('["x", "z", "wy"]', '["x", "z"]')
+        .replace("[50.0, 50.0, 50.0]", "[50.0, 50.0]")
+        .replace(",\n             {peak_torque = 1.0, max_speed = 300.0, rotor_inertia = 1e-5}]", "]")
+    )
     r = load_robot(_spec(tmp_path, body))
-    assert (r.n, r.n_task, r.redundant, r.locked_joints, r.joint_names) == (2, 2, False, (("joint3", 0.5),), ["joint1", "joint2"])
+    assert (r.n, r.n_task, r.redundant, r.locked_joints, r.joint_names) == (
+        2,
+        2,
+        False,
+        (("joint3", 0.5),),
+        ["joint1", "joint2"],
+    )
 
 
 def test_panda_spec():
@@ -191,13 +222,17 @@ def test_too_many_joints_for_the_facets(tmp_path, capsys):
     parent = "base"
     for j in range(1, 13):
         u.links.append(Link(f"l{j}", mass=1.0, com=(0.05, 0, 0), inertia=(0.01, 0.01, 0.01, 0, 0, 0)))
-        u.joints.append(Joint(f"j{j}", parent, f"l{j}", (0.1, 0, 0), (0, 0, 0), axis=((0, 0, 1), (0, 1, 0), (1, 0, 0))[j % 3]))
+        u.joints.append(
+            Joint(f"j{j}", parent, f"l{j}", (0.1, 0, 0), (0, 0, 0), axis=((0, 0, 1), (0, 1, 0), (1, 0, 0))[j % 3])
+        )
         parent = f"l{j}"
     (tmp_path / "chain12.urdf").write_text(u.to_xml())
     spec = tmp_path / "chain12.toml"
     acts = ", ".join(["{peak_torque = 10.0, max_speed = 3.0, rotor_inertia = 0.0}"] * 12)
-    spec.write_text(f'[robot]\nurdf = "chain12.urdf"\nframe = "l12"\ntask = ["x", "y", "z", "wx", "wy", "wz"]\n'
-                    f"gear_ratios = [{', '.join(['1.0'] * 12)}]\nactuators = [{acts}]\n")
+    spec.write_text(
+        f'[robot]\nurdf = "chain12.urdf"\nframe = "l12"\ntask = ["x", "y", "z", "wx", "wy", "wz"]\n'
+        f"gear_ratios = [{', '.join(['1.0'] * 12)}]\nactuators = [{acts}]\n"
+    )
     with pytest.raises(InputError, match="792 facet subsets") as err:
         load_robot(spec)
     assert "\n" not in str(err.value)

@@ -14,11 +14,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.model.actuators import ActuatorSet, load_catalog
-from pipeline.model.levels import PerformancePoint
 from pipeline.cli import main
-from pipeline.model.config import load_config
 from pipeline.errors import CatalogError, InputError
+from pipeline.model.actuators import ActuatorSet, load_catalog
+from pipeline.model.config import load_config
+from pipeline.model.levels import PerformancePoint
 from pipeline.selection import (
     ALPHA_CAP,
     Problem,
@@ -70,8 +70,9 @@ def _directions(k: int, dim: int, rng) -> np.ndarray:
     return u / np.linalg.norm(u, axis=1, keepdims=True)
 
 
-def sampled_ok(robot, q, acts, point: PerformancePoint, alpha: float = 1.0, samples: int = 400, seed: int = 0,
-               tol: float = 1e-9) -> bool:
+def sampled_ok(
+    robot, q, acts, point: PerformancePoint, alpha: float = 1.0, samples: int = 400, seed: int = 0, tol: float = 1e-9
+) -> bool:
     """True if no sampled task direction at scale α violates an actuator's torque capacity."""
     model = robot.model_for(acts)
     data = model.createData()
@@ -281,8 +282,9 @@ def _cli(args, capsys):
 
 def test_infeasible_catalogue_names_point_and_actuator(single, tmp_path, capsys):
     small = tmp_path / "small.csv"
-    small.write_text("name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2]\n"
-                     "a,0.3,1885,1.6e-7\nb,0.5,1414,2.7e-7\n")
+    small.write_text(
+        "name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2]\na,0.3,1885,1.6e-7\nb,0.5,1414,2.7e-7\n"
+    )
     res = heuristic(single, load_catalog(small))
     assert res.status == "infeasible"
     assert "point p" in res.message and "actuator" in res.message
@@ -297,8 +299,9 @@ def test_infeasible_catalogue_names_point_and_actuator(single, tmp_path, capsys)
 
 
 def test_cli_outputs_and_mixed_point(tmp_path, capsys):
-    code, out, err = _cli(["select", "puma560", "--catalog", FULL, "--points", "2,0,0,0,0.1,0.5",
-                           "--out", str(tmp_path)], capsys)
+    code, out, err = _cli(
+        ["select", "puma560", "--catalog", FULL, "--points", "2,0,0,0,0.1,0.5", "--out", str(tmp_path)], capsys
+    )
     assert code == 0, err
     assert "conservative mixed bound" in err and "(mixed bound)" in out
     doc = json.loads((tmp_path / "heuristic_single.json").read_text())
@@ -307,17 +310,20 @@ def test_cli_outputs_and_mixed_point(tmp_path, capsys):
     assert "| Joint | Original | Heuristic |" in out
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--points", "1,2,3"], "expected 6 or 7 numbers"),
-    (["--points", "a,0,0,0,0,0"], "6 comma-separated numbers"),
-    (["--points", "-1,0,0,0,0,0"], ">= 0"),
-    (["--points", "0,0,0,0,0,0"], "nonzero"),
-    (["--points", "nan,0,0,0,0,1"], "finite"),
-    (["--q", "0,0,0"], "expected 6"),
-    (["--method", "fast"], "heuristic or optimize"),
-    (["--method", "optimize", "--catalog", "catalogs/seed001_table2_new.csv"], "not monotonic"),
-    (["--mode", "all"], "only with --workspace"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--points", "1,2,3"], "expected 6 or 7 numbers"),
+        (["--points", "a,0,0,0,0,0"], "6 comma-separated numbers"),
+        (["--points", "-1,0,0,0,0,0"], ">= 0"),
+        (["--points", "0,0,0,0,0,0"], "nonzero"),
+        (["--points", "nan,0,0,0,0,1"], "finite"),
+        (["--q", "0,0,0"], "expected 6"),
+        (["--method", "fast"], "heuristic or optimize"),
+        (["--method", "optimize", "--catalog", "catalogs/seed001_table2_new.csv"], "not monotonic"),
+        (["--mode", "all"], "only with --workspace"),
+    ],
+)
 def test_cli_malformed_input_exit_2(args, needle, tmp_path, capsys):
     code, out, err = _cli(["select", "puma560", "--out", str(tmp_path)] + args, capsys)
     assert code == 2 and err.count("\n") == 1 and needle in err, err

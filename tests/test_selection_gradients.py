@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from pipeline.model.actuators import load_catalog
-from pipeline.model.levels import PerformancePoint
 from pipeline.model.config import load_config
+from pipeline.model.levels import PerformancePoint
 from pipeline.selection import Problem, fd_jacobian, heuristic, interpolated_set, optimize, parse_selection_table
 from pipeline.selection.optimize import _alpha_star, _Objective, _phi, segment_slopes
 
@@ -135,9 +135,14 @@ def test_fallbacks_are_finite_differences(cfg, cat, tmp_path):
     assert np.array_equal(obj.jacobian(y), fd_jacobian(obj.constraints, y, 1e-6))
     # constant (nonzero) masses do not depend on y: analytic again, and right
     const = tmp_path / "const.csv"
-    const.write_text("name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2],mass[kg]\n"
-                     + "\n".join(f"{a.name},{a.peak_torque},{a.max_speed},{a.rotor_inertia},0.2" for a in cat.entries) + "\n")
-    obj = _Objective(Problem(cfg.robot, _configs(cfg, "single"), (POINTS["p1"], POINTS["p3"])), load_catalog(const), UMIN)
+    const.write_text(
+        "name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2],mass[kg]\n"
+        + "\n".join(f"{a.name},{a.peak_torque},{a.max_speed},{a.rotor_inertia},0.2" for a in cat.entries)
+        + "\n"
+    )
+    obj = _Objective(
+        Problem(cfg.robot, _configs(cfg, "single"), (POINTS["p1"], POINTS["p3"])), load_catalog(const), UMIN
+    )
     assert obj.analytic(y)
     assert max(_rel_errors(obj.jacobian(y), fd_jacobian(obj.constraints, y, 1e-6))) < 1e-5
 

@@ -12,14 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.model.actuators import Actuator, ActuatorSet
-from pipeline.dce.capability import evaluate
-from pipeline.model.levels import POINT_FIELDS, PerformancePoint
 from pipeline.cli import main
+from pipeline.dce.capability import evaluate
+from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.config import load_config
-from pipeline.viz.recording import read_recording
+from pipeline.model.levels import POINT_FIELDS, PerformancePoint
 from pipeline.surfaces.rays import ray_directions
 from pipeline.surfaces.settings import DEFAULT_REFERENCE, DEFAULT_SECTION
+from pipeline.viz.recording import read_recording
 
 MONO = "catalogs/seed001_table2_new_monotone.csv"
 REF = np.array([DEFAULT_REFERENCE[a] for a in DEFAULT_SECTION])  # 10 m/s^2, 100 rad/s^2, 1 m/s
@@ -43,8 +43,10 @@ def component(batches, column: str):
 
 
 def acts_from(doc_acts) -> ActuatorSet:
-    return ActuatorSet("from_json", tuple(Actuator(a["name"], a["peak_torque"], a["max_speed"], a["rotor_inertia"], a["mass"])
-                                          for a in doc_acts))
+    return ActuatorSet(
+        "from_json",
+        tuple(Actuator(a["name"], a["peak_torque"], a["max_speed"], a["rotor_inertia"], a["mass"]) for a in doc_acts),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -55,19 +57,34 @@ def runs(tmp_path_factory):
     res = {}
     for name in ("heuristic_single", "optimize_single"):
         assert (out / f"{name}.json").is_file() and (out / f"{name}.rrd").is_file()
-        res[name] = (json.loads((out / f"{name}.json").read_text()), read_recording(out / f"{name}.rrd"), out / f"{name}.rrd")
+        res[name] = (
+            json.loads((out / f"{name}.json").read_text()),
+            read_recording(out / f"{name}.rrd"),
+            out / f"{name}.rrd",
+        )
     return res
 
 
 def test_entity_paths_and_about(runs):
-    base = {"/about", "/selection/axes", "/selection/points", "/selection/surface/original", "/selection/surface/heuristic"}
+    base = {
+        "/about",
+        "/selection/axes",
+        "/selection/points",
+        "/selection/surface/original",
+        "/selection/surface/heuristic",
+    }
     _, r, _ = runs["heuristic_single"]
     assert set(r) == base
     _, r, _ = runs["optimize_single"]
     assert set(r) == base | {"/selection/surface/optimized"}
     about = component(r["/about"], "TextDocument:text")[0]
-    for p in ("selection/surface/original", "selection/surface/heuristic", "selection/surface/optimized",
-              "selection/points", "selection/axes"):
+    for p in (
+        "selection/surface/original",
+        "selection/surface/heuristic",
+        "selection/surface/optimized",
+        "selection/points",
+        "selection/axes",
+    ):
         assert f"`{p}`" in about
     labels = component(r["/selection/axes"], "Arrows3D:labels")
     assert labels == ["|v'| [x 10 m/s^2]", "|w'| [x 100 rad/s^2]", "|v| [x 1 m/s]"]
@@ -116,8 +133,11 @@ def test_surface_distance_matches_an_independent_point_evaluation(runs):
     pts = tuple(PerformancePoint(*(d[k] * REF)[[0, 1]], 0.0, 0.0, d[k, 2] * REF[2], 0.0, name=f"ray{k}") for k in rays)
     doc, r, _ = runs["optimize_single"]
     q = np.array(doc["configurations"])
-    for s, acts in (("heuristic", acts_from(doc["heuristic"]["actuators"])), ("optimized", acts_from(doc["actuators"])),
-                    ("original", rob.actuators)):
+    for s, acts in (
+        ("heuristic", acts_from(doc["heuristic"]["actuators"])),
+        ("optimized", acts_from(doc["actuators"])),
+        ("original", rob.actuators),
+    ):
         pos = np.array(component(r[f"/selection/surface/{s}"], "Mesh3D:vertex_positions"))
         got = np.linalg.norm(pos[rays], axis=1)
         cap = evaluate(rob, q, acts, points=pts)

@@ -12,15 +12,14 @@ import pytest
 
 from pipeline.dce.capability import evaluate
 from pipeline.dce.points import point_scale
-
-from pipeline.model.levels import PerformancePoint
-from pipeline.model.config import load_config
 from pipeline.errors import ConfigError
-from tests.helpers import make_small_run, small_config
+from pipeline.jobs.stats import run_stats, stats_markdown
+from pipeline.model.config import load_config
+from pipeline.model.levels import PerformancePoint
 from pipeline.surfaces.moments import merge, partial_from, quantile_name
 from pipeline.surfaces.rays import ray_directions, ray_distances, ray_points
 from pipeline.surfaces.settings import HIST_BINS, StatsConfig, parse_stats_table
-from pipeline.jobs.stats import run_stats, stats_markdown
+from tests.helpers import make_small_run, small_config
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +32,11 @@ def run(tmp_path_factory):
 
 def direct(out: Path, cfg_path: Path, scfg: StatsConfig, set_name: str):
     """Distances (N, R) of the non-singular configurations of one set, computed in one batch."""
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter(pl.col("actuator_set") == set_name).sort("config_id")
+    cap = (
+        pl.read_parquet(str(out / "capability" / "part-*.parquet"))
+        .filter(pl.col("actuator_set") == set_name)
+        .sort("config_id")
+    )
     cfg = load_config("puma560", str(cfg_path))
     keep = cap.filter(~pl.col("singular"))
     q = keep.select([f"q{i}" for i in range(1, 7)]).to_numpy()
@@ -45,7 +48,7 @@ def direct(out: Path, cfg_path: Path, scfg: StatsConfig, set_name: str):
 def test_rays_cover_the_orthant_evenly_enough():
     d, tris = ray_directions(3, 500)
     assert len(d) >= 500 and np.all(d >= 0) and np.allclose(np.linalg.norm(d, axis=1), 1)
-    assert tris.max() < len(d) and len(tris) == 31 ** 2
+    assert tris.max() < len(d) and len(tris) == 31**2
     # angular nearest-neighbour spacing varies by less than 3x over the octant
     cos = d @ d.T
     np.fill_diagonal(cos, -1)
@@ -81,7 +84,9 @@ def test_statistics_equal_numpy(run):
         np.testing.assert_allclose(ss["dist_std"], D.std(axis=0), rtol=1e-8, atol=1e-12)
         np.testing.assert_allclose(ss["dist_mean_plus_std"], D.mean(axis=0) + D.std(axis=0), rtol=1e-8)
         np.testing.assert_allclose(ss["dist_mean_minus_std"], D.mean(axis=0) - D.std(axis=0), rtol=1e-8, atol=1e-10)
-        for q in scfg.quantiles:  # histogram quantiles: between the neighbouring order statistics, within one histogram bin (0.9 %)
+        for q in (
+            scfg.quantiles
+        ):  # histogram quantiles: between the neighbouring order statistics, within one histogram bin (0.9 %)
             v = ss[f"dist_{quantile_name(q)}"].to_numpy()
             lo = np.quantile(D, q, axis=0, method="lower")
             hi = np.quantile(D, q, axis=0, method="higher")
@@ -120,14 +125,22 @@ def test_ray_distance_is_on_the_dce_boundary(run):
 def test_weights_and_other_section(tmp_path, run):
     out, _ = run
     extra = tmp_path / "stats.toml"
-    extra.write_text('[stats]\nsection = ["acc_lin", "force"]\nreference = { acc_lin = 5.0, force = 50.0 }\nrays = 40\n'
-                     'quantiles = [0.5]\nweights = "alpha_pct"\n')
+    extra.write_text(
+        '[stats]\nsection = ["acc_lin", "force"]\nreference = { acc_lin = 5.0, force = 50.0 }\nrays = 40\n'
+        'quantiles = [0.5]\nweights = "alpha_pct"\n'
+    )
     run_stats(out, str(extra), scheduler="threads")
     st = pl.read_parquet(str(out / "stats" / "part-original.parquet")).sort("ray")
     assert st.height == 40 and {"dir_acc_lin", "dir_force", "ref_force", "dist_q50"} <= set(st.columns)
     assert pq.read_schema(out / "stats" / "part-original.parquet").field("ref_force").metadata[b"unit"] == b"N"
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).filter((pl.col("actuator_set") == "original") & ~pl.col("singular")).sort("config_id")
-    scfg = parse_stats_table({"section": ["acc_lin", "force"], "reference": {"acc_lin": 5.0, "force": 50.0}, "rays": 40})
+    cap = (
+        pl.read_parquet(str(out / "capability" / "part-*.parquet"))
+        .filter((pl.col("actuator_set") == "original") & ~pl.col("singular"))
+        .sort("config_id")
+    )
+    scfg = parse_stats_table(
+        {"section": ["acc_lin", "force"], "reference": {"acc_lin": 5.0, "force": 50.0}, "rays": 40}
+    )
     cfg = load_config("puma560", str(small_config(tmp_path)))
     q = cap.select([f"q{i}" for i in range(1, 7)]).to_numpy()
     D = ray_distances(evaluate(cfg.robot, q, cfg.actuator_set("original"), velocity=False), ray_points(scfg)[1])
@@ -151,17 +164,20 @@ def test_merge_is_exact_and_order_free():
     assert m.hist.shape == (7, HIST_BINS + 2)
 
 
-@pytest.mark.parametrize("table,key", [
-    ({"section": ["acc_lin"]}, "stats.section"),
-    ({"section": ["acc_lin", "nope"]}, "stats.section"),
-    ({"section": ["vel_lin", "vel_ang"]}, "stats.section"),
-    ({"reference": {"acc_lin": -1}}, "stats.reference.acc_lin"),
-    ({"reference": {"moment": 1.0}}, "stats.reference"),
-    ({"rays": 2}, "stats.rays"),
-    ({"quantiles": [1.5]}, "stats.quantiles"),
-    ({"weights": 3}, "stats.weights"),
-    ({"colour": "red"}, "stats"),
-])
+@pytest.mark.parametrize(
+    "table,key",
+    [
+        ({"section": ["acc_lin"]}, "stats.section"),
+        ({"section": ["acc_lin", "nope"]}, "stats.section"),
+        ({"section": ["vel_lin", "vel_ang"]}, "stats.section"),
+        ({"reference": {"acc_lin": -1}}, "stats.reference.acc_lin"),
+        ({"reference": {"moment": 1.0}}, "stats.reference"),
+        ({"rays": 2}, "stats.rays"),
+        ({"quantiles": [1.5]}, "stats.quantiles"),
+        ({"weights": 3}, "stats.weights"),
+        ({"colour": "red"}, "stats"),
+    ],
+)
 def test_bad_stats_tables(table, key):
     with pytest.raises(ConfigError) as e:
         parse_stats_table(table, "x.toml")
@@ -209,13 +225,17 @@ def test_rays_with_both_speeds_are_conservative(puma):
     for k in np.nonzero(keep)[0]:
         sk = s[k] * (1 - 1e-9)
         lin = (cap.dce.A[k, :, 0] * P[0, 0] + cap.S_v[k] * P[0, 4] + cap.S_w[k] * P[0, 5]) * sk
-        x = rng.normal(size=(2000, 3)); x /= np.linalg.norm(x, axis=1, keepdims=True)
-        y = rng.normal(size=(2000, 3)); y /= np.linalg.norm(y, axis=1, keepdims=True)
+        x = rng.normal(size=(2000, 3))
+        x /= np.linalg.norm(x, axis=1, keepdims=True)
+        y = rng.normal(size=(2000, 3))
+        y /= np.linalg.norm(y, axis=1, keepdims=True)
         th = np.hstack([x * P[0, 4], y * P[0, 5]]) * sk  # ϑ = [v; ω]
         h = np.einsum("si,jil,sl->sj", th, cap.H[k], th)  # actuator torques h_j(ϑ)
         need = np.concatenate([h, -h], axis=1) + lin  # upper rows h_j, lower rows −h_j
         assert np.all(need <= cap.dce.T[k] + 1e-9 * np.abs(cap.dce.T[k]).max()), k
     # The per-unit terms alone (no cross term) would overstate some distances: the mixed bound is used.
     quad_naive = cap.C_v * P[0, 4] ** 2 + cap.C_w * P[0, 5] ** 2
-    naive = point_scale(cap.dce.A[..., 0] * P[0, 0] + cap.S_v * P[0, 4] + cap.S_w * P[0, 5], quad_naive, cap.dce.T).scale
+    naive = point_scale(
+        cap.dce.A[..., 0] * P[0, 0] + cap.S_v * P[0, 4] + cap.S_w * P[0, 5], quad_naive, cap.dce.T
+    ).scale
     assert np.all(s[keep] <= naive[keep] * (1 + 1e-12))

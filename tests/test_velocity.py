@@ -42,14 +42,20 @@ def test_mixed_bound_is_conservative_and_no_looser_than_cauchy_schwarz():
     a, b = 0.7, 1.9
     bound = coriolis_bound(H, r, a, b)
     # sampled velocity pairs never exceed it
-    x = rng.normal(size=(4000, 3)); x /= np.linalg.norm(x, axis=1, keepdims=True)
-    y = rng.normal(size=(4000, 3)); y /= np.linalg.norm(y, axis=1, keepdims=True)
+    x = rng.normal(size=(4000, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = rng.normal(size=(4000, 3))
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
     z = np.concatenate([a * x, b * y], axis=1)
     h = np.einsum("si,njil,sl->snj", z, H, z)
     assert np.all(h.max(axis=0) <= bound[:, :n] + 1e-9)
     assert np.all((-h).max(axis=0) <= bound[:, n:] + 1e-9)
     Hv, Hvw, Hw = H[..., :3, :3], H[..., :3, 3:], H[..., 3:, 3:]
-    cs = np.linalg.eigvalsh(Hv)[..., -1] * a * a + 2 * a * b * np.linalg.norm(Hvw, ord=2, axis=(2, 3)) + np.linalg.eigvalsh(Hw)[..., -1] * b * b
+    cs = (
+        np.linalg.eigvalsh(Hv)[..., -1] * a * a
+        + 2 * a * b * np.linalg.norm(Hvw, ord=2, axis=(2, 3))
+        + np.linalg.eigvalsh(Hw)[..., -1] * b * b
+    )
     assert np.all(bound[:, :n] <= cs + 1e-9)
     # and it is much tighter than Cauchy–Schwarz on average here
     assert np.mean(bound[:, :n] - h.max(axis=0)) < np.mean(cs - h.max(axis=0))

@@ -8,14 +8,13 @@ code. Shell completion: ``dcmap --install-completion`` (bash, zsh, fish, PowerSh
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
 
 import typer
 
-from pipeline.cli.app import allow_partial_option, app, flag, main, quiet, quiet_option
 from pipeline import jsonio
-from pipeline.model.config import parse_numbers
+from pipeline.cli.app import allow_partial_option, app, flag, main, quiet, quiet_option
 from pipeline.errors import InputError
+from pipeline.model.config import parse_numbers
 
 __all__ = ["app", "main"]
 
@@ -29,18 +28,34 @@ def robot_arg(help: str = ROBOT_HELP):
 @app.command("map")
 def map_cmd(
     robot: str = robot_arg("built-in robot (configs/<ROBOT>.toml, see `robots`) or a path to a .toml"),
-    config: Optional[Path] = typer.Option(None, metavar="PATH", help="run config TOML (default: configs/<ROBOT>.toml)"),
-    out: Optional[str] = typer.Option(None, metavar="DIR|URL", help="output directory or object-store URL: s3://BUCKET/PREFIX, gs://, abfs://, file:// (default: outputs/<robot>)"),
-    actuators: Optional[List[str]] = typer.Option(None, "--actuators", metavar="SET",
-                                                  help="actuator set to map, repeatable (default: all in the config)"),
-    scheduler: str = typer.Option("processes", metavar="SCHED",
-                                  help="processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)"),
-    workers: Optional[int] = typer.Option(None, metavar="N", help="local Dask workers (default: CPU count)"),
-    chunk: Optional[int] = typer.Option(None, metavar="N", help="configurations per task (default: the config's run.chunk)"),
+    config: Path | None = typer.Option(None, metavar="PATH", help="run config TOML (default: configs/<ROBOT>.toml)"),
+    out: str | None = typer.Option(
+        None,
+        metavar="DIR|URL",
+        help=(
+            "output directory or object-store URL: s3://BUCKET/PREFIX, gs://, abfs://, file:// (default: "
+            "outputs/<robot>)"
+        ),
+    ),
+    actuators: list[str] | None = typer.Option(
+        None, "--actuators", metavar="SET", help="actuator set to map, repeatable (default: all in the config)"
+    ),
+    scheduler: str = typer.Option(
+        "processes",
+        metavar="SCHED",
+        help="processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)",
+    ),
+    workers: int | None = typer.Option(None, metavar="N", help="local Dask workers (default: CPU count)"),
+    chunk: int | None = typer.Option(
+        None, metavar="N", help="configurations per task (default: the config's run.chunk)"
+    ),
     no_velocity: bool = flag("do not compute the velocity terms C (Coriolis) per configuration", "--no-velocity"),
-    columns: str = typer.Option("full", metavar="full|summary", help="summary drops the list columns, for very large grids"),
-    overwrite: bool = flag("replace an output directory that holds a different run (removes its derived outputs too)",
-                           "--overwrite"),
+    columns: str = typer.Option(
+        "full", metavar="full|summary", help="summary drops the list columns, for very large grids"
+    ),
+    overwrite: bool = flag(
+        "replace an output directory that holds a different run (removes its derived outputs too)", "--overwrite"
+    ),
     quiet_: bool = quiet_option(),
 ):
     """Map the DCE over the configuration grid x actuator sets; write Parquet datasets.
@@ -55,14 +70,34 @@ def map_cmd(
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
     if scheduler.startswith("tcp://") and (not out or "://" not in out or out.startswith("file://")):
-        typer.echo("warning: --out is a local path: on a cluster of several hosts every worker must see it (a shared file system); "
-                   "use an object store, e.g. --out s3://BUCKET/PREFIX", err=True)
-    s = run_map(robot, str(config) if config else None, out, actuators, scheduler, workers, chunk, not no_velocity,
-                columns == "summary", overwrite, not quiet_)
+        typer.echo(
+            "warning: --out is a local path: on a cluster of several hosts every worker must see it (a shared file "
+            "system); "
+            "use an object store, e.g. --out s3://BUCKET/PREFIX",
+            err=True,
+        )
+    s = run_map(
+        robot,
+        str(config) if config else None,
+        out,
+        actuators,
+        scheduler,
+        workers,
+        chunk,
+        not no_velocity,
+        columns == "summary",
+        overwrite,
+        not quiet_,
+    )
     if s.outside_limits:
-        typer.echo(f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column within_limits = false)", err=True)
+        typer.echo(
+            f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "
+            "within_limits = false)",
+            err=True,
+        )
     typer.echo(
-        f"mapped {s.configurations} configurations: {s.tasks} tasks ({s.skipped} already complete), {s.rows} rows written "
+        f"mapped {s.configurations} configurations: {s.tasks} tasks ({s.skipped} already complete), {s.rows} rows "
+        "written "
         f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
         f"{s.gravity_infeasible} gravity-infeasible"
     )
@@ -71,10 +106,18 @@ def map_cmd(
 @app.command("inspect")
 def inspect_cmd(
     robot: str = robot_arg(),
-    q: str = typer.Option(..., "--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad", show_default=False),
-    actuators: Optional[str] = typer.Option(None, "--actuators", metavar="SET", help="actuator set name from the config (default: the robot's)"),
-    point: Optional[str] = typer.Option(None, "--point", metavar="VD,WD,F,M,V,W[,KG]",
-                                        help="performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)"),
+    q: str = typer.Option(
+        ..., "--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad", show_default=False
+    ),
+    actuators: str | None = typer.Option(
+        None, "--actuators", metavar="SET", help="actuator set name from the config (default: the robot's)"
+    ),
+    point: str | None = typer.Option(
+        None,
+        "--point",
+        metavar="VD,WD,F,M,V,W[,KG]",
+        help="performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)",
+    ),
     as_json: bool = flag("print JSON (the only format for now)", "--json"),
     quiet_: bool = quiet_option(),
 ):
@@ -100,12 +143,16 @@ def inspect_cmd(
 
 @app.command("query")
 def query_cmd(
-    args: List[str] = typer.Argument(..., metavar="TARGET SQL", show_default=False,
-                                     help="TARGET: a robot name (outputs/ROBOT), an output directory or a URL; "
-                                          "SQL: a SELECT over the tables capability, dcc and stats (Polars SQL)"),
-    out: Optional[str] = typer.Option(None, "--out", metavar="TARGET", help="the older form: query SQL --out TARGET"),
+    args: list[str] = typer.Argument(
+        ...,
+        metavar="TARGET SQL",
+        show_default=False,
+        help="TARGET: a robot name (outputs/ROBOT), an output directory or a URL; "
+        "SQL: a SELECT over the tables capability, dcc and stats (Polars SQL)",
+    ),
+    out: str | None = typer.Option(None, "--out", metavar="TARGET", help="the older form: query SQL --out TARGET"),
     fmt: str = typer.Option("table", "--format", metavar="FORMAT", help="table | csv | json | parquet"),
-    output: Optional[Path] = typer.Option(None, "--output", metavar="FILE", help="file for --format parquet"),
+    output: Path | None = typer.Option(None, "--output", metavar="FILE", help="file for --format parquet"),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ):

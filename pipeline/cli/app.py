@@ -15,7 +15,6 @@ import sys
 
 import typer
 
-
 HELP = (
     "Manipulator dynamic capability (Bowling & Khatib DCE): maps, datasets, recordings. SI units throughout.\n\n"
     "Exit codes: 0 ok, 1 problems found / selection infeasible, 2 usage or input error, "

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from typing import Optional
 
 import typer
 
@@ -12,8 +11,12 @@ from pipeline.cli.app import app, quiet_option
 
 @app.command("verify")
 def verify_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="built-in robot or a path to a .toml (the config is read from the manifest)"),
-    out: Optional[str] = typer.Option(None, metavar="DIR|URL", help="output directory or object-store URL (default: outputs/<robot>)"),
+    robot: str = typer.Argument(
+        ..., metavar="ROBOT", help="built-in robot or a path to a .toml (the config is read from the manifest)"
+    ),
+    out: str | None = typer.Option(
+        None, metavar="DIR|URL", help="output directory or object-store URL (default: outputs/<robot>)"
+    ),
     quiet_: bool = quiet_option(),
 ):
     """Check a finished output directory: parts readable, schema and units as documented, row
@@ -27,5 +30,7 @@ def verify_cmd(
         for p in problems:
             typer.echo(f"  - {' '.join(p.split())}", err=True)
         sys.exit(1)
-    typer.echo(f"ok: {info['out']}: {info['robot']}, {info['parts']} parts x 2 datasets, {info['rows']} capability rows, "
-               f"schema and units as documented, no duplicate keys, status complete, derived outputs current")
+    typer.echo(
+        f"ok: {info['out']}: {info['robot']}, {info['parts']} parts x 2 datasets, {info['rows']} capability rows, "
+        f"schema and units as documented, no duplicate keys, status complete, derived outputs current"
+    )

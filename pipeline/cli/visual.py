@@ -3,41 +3,46 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
+from pipeline.cli.app import allow_partial_option, app, quiet, quiet_option
 from pipeline.datasets.storage import default_out, out_location
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
-from pipeline.cli.app import allow_partial_option, app, quiet, quiet_option
 
 OUT_HELP = "output directory (or s3://, gs://, abfs:// URL) of the map run (default: outputs/<ROBOT>)"
 
 
-def _out(robot: str, out: Optional[str]):
+def _out(robot: str, out: str | None):
     """The output location: ``--out`` (a path or an object-store URL) or ``outputs/<robot>``."""
     return out_location(out) if out else default_out(robot)
 
 
-def _local_out(robot: str, out: Optional[str], command: str) -> Path:
+def _local_out(robot: str, out: str | None, command: str) -> Path:
     """The output directory of ``record``/``plot``/``show``, which write files next to the run:
     local only for now (one-line exit 2 for an object-store URL)."""
     from pipeline.errors import OutputError
 
     o = _out(robot, out)
     if not isinstance(o, Path):
-        raise OutputError(f"`{command}` needs a local output directory for now; copy the run first "
-                          f"(e.g. `aws s3 sync {o} DIR`) and pass --out DIR", str(o), "--out")
+        raise OutputError(
+            f"`{command}` needs a local output directory for now; copy the run first "
+            f"(e.g. `aws s3 sync {o} DIR`) and pass --out DIR",
+            str(o),
+            "--out",
+        )
     return o
 
 
 @app.command("stats")
 def stats_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: Optional[str] = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
-    config: Optional[Path] = typer.Option(None, "--config", metavar="PATH", help="TOML whose [stats] table to use (default: the map run's config)"),
+    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
+    config: Path | None = typer.Option(
+        None, "--config", metavar="PATH", help="TOML whose [stats] table to use (default: the map run's config)"
+    ),
     scheduler: str = typer.Option("threads", metavar="SCHED", help="Dask scheduler: threads | processes | sync"),
-    workers: Optional[int] = typer.Option(None, metavar="N", help="Dask workers (default: CPU count)"),
+    workers: int | None = typer.Option(None, metavar="N", help="Dask workers (default: CPU count)"),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ):
@@ -54,18 +59,29 @@ def stats_cmd(
     quiet(quiet_)
     s = run_stats(_out(robot, out), str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
-    typer.echo(f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in {s.seconds:.2f} s; "
-               f"singular excluded ({excl}) -> {s.path}")
+    typer.echo(
+        f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in "
+        f"{s.seconds:.2f} s; "
+        f"singular excluded ({excl}) -> {s.path}"
+    )
 
 
 @app.command("record")
 def record_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: Optional[str] = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
-    output: Optional[Path] = typer.Option(None, "--output", metavar="FILE", help="recording file (default: OUT/<robot>.rrd)"),
-    max_configs: int = typer.Option(DEFAULT_MAX_CONFIGS, "--max-configs", metavar="K",
-                                    help="at most K configurations on the timeline: the worst and best per actuator set, then an even spread"),
-    all_configs: bool = typer.Option(False, "--all", help="record every configuration (ignores --max-configs)", show_default=False),
+    out: str | None = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    output: Path | None = typer.Option(
+        None, "--output", metavar="FILE", help="recording file (default: OUT/<robot>.rrd)"
+    ),
+    max_configs: int = typer.Option(
+        DEFAULT_MAX_CONFIGS,
+        "--max-configs",
+        metavar="K",
+        help="at most K configurations on the timeline: the worst and best per actuator set, then an even spread",
+    ),
+    all_configs: bool = typer.Option(
+        False, "--all", help="record every configuration (ignores --max-configs)", show_default=False
+    ),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ):
@@ -86,18 +102,27 @@ def record_cmd(
     quiet(quiet_)
     if max_configs < 1:
         raise InputError("expected a number >= 1", "--max-configs")
-    s = run_record(_local_out(robot, out, 'record'), output, None if all_configs else max_configs, allow_partial=allow_partial)
-    typer.echo(f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in {s.seconds:.2f} s "
-               f"({s.configs / max(s.seconds, 1e-9):,.0f} cfg/s) -> {s.path}")
+    s = run_record(
+        _local_out(robot, out, "record"), output, None if all_configs else max_configs, allow_partial=allow_partial
+    )
+    typer.echo(
+        f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in "
+        f"{s.seconds:.2f} s "
+        f"({s.configs / max(s.seconds, 1e-9):,.0f} cfg/s) -> {s.path}"
+    )
     typer.echo(f"timeline: {s.sample.describe()}")
 
 
 @app.command("plot")
 def plot_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: Optional[str] = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
-    config_id: Optional[int] = typer.Option(None, "--config-id", metavar="K", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"),
-    actuators: Optional[str] = typer.Option(None, "--actuators", metavar="SET", help="actuator set of the arrows with --config-id (default: the first)"),
+    out: str | None = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    config_id: int | None = typer.Option(
+        None, "--config-id", metavar="K", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"
+    ),
+    actuators: str | None = typer.Option(
+        None, "--actuators", metavar="SET", help="actuator set of the arrows with --config-id (default: the first)"
+    ),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ):
@@ -132,8 +157,13 @@ VIEWER_GRACE = 3.0
 @app.command("show")
 def show_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: Optional[str] = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
-    config_id: Optional[int] = typer.Option(None, "--config-id", metavar="K", help="print this configuration instead: pose, capabilities, worst-case directions"),
+    out: str | None = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    config_id: int | None = typer.Option(
+        None,
+        "--config-id",
+        metavar="K",
+        help="print this configuration instead: pose, capabilities, worst-case directions",
+    ),
     quiet_: bool = quiet_option(),
 ):
     """Open OUT/<robot>.rrd in the Rerun viewer when a display is available; otherwise print the
@@ -174,7 +204,9 @@ def show_cmd(
         derived.require_fresh(o, man, [rrd])
     exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not (can_open_viewer() and Path(exe).exists()):
-        typer.echo(f"no display: the recording is {rrd.resolve()} (open it with `rerun {rrd}` on a machine with a display)")
+        typer.echo(
+            f"no display: the recording is {rrd.resolve()} (open it with `rerun {rrd}` on a machine with a display)"
+        )
         return
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen([exe, str(rrd)], start_new_session=True, stdout=subprocess.DEVNULL, stderr=log)
@@ -184,7 +216,14 @@ def show_cmd(
         if proc.returncode is not None:
             log.seek(0)
             lines = [ln for ln in log.read().decode(errors="replace").splitlines() if "error" in ln.lower()]
-            why = " ".join(re.sub(r"\x1b\[[0-9;]*m", "", lines[-1]).split())[:160] if lines else f"exit code {proc.returncode}"
-            raise OutputError(f"the Rerun viewer did not start ({why}); the recording is {rrd.resolve()}: "
-                              f"open it with `rerun {rrd}` where a display works", str(rrd))
+            why = (
+                " ".join(re.sub(r"\x1b\[[0-9;]*m", "", lines[-1]).split())[:160]
+                if lines
+                else f"exit code {proc.returncode}"
+            )
+            raise OutputError(
+                f"the Rerun viewer did not start ({why}); the recording is {rrd.resolve()}: "
+                f"open it with `rerun {rrd}` where a display works",
+                str(rrd),
+            )
     typer.echo(f"opened {rrd} in the Rerun viewer (pid {proc.pid})")

@@ -43,6 +43,7 @@ def _loc(out):
     """A local path or an object-store location (:func:`pipeline.datasets.storage.out_location`)."""
     return out_location(out) if isinstance(out, str) else out
 
+
 CMD = "python -m pipeline"
 PROVENANCE = "provenance.json"
 

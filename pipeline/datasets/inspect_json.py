@@ -49,8 +49,18 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
     segs = []
     for s in range(int(acc.n_segments[k])):
         row = int(acc.seg_row[k, s])
-        segs.append({"x0": _f(acc.seg_x0[k, s]), "y0": _f(acc.seg_y0[k, s]), "x1": _f(acc.seg_x1[k, s]), "y1": _f(acc.seg_y1[k, s]),
-                     "m": _f(acc.seg_m[k, s]), "c": _f(acc.seg_c[k, s]), "actuator": _act(row), "bound": "upper" if _upper(row) else "lower"})
+        segs.append(
+            {
+                "x0": _f(acc.seg_x0[k, s]),
+                "y0": _f(acc.seg_y0[k, s]),
+                "x1": _f(acc.seg_x1[k, s]),
+                "y1": _f(acc.seg_y1[k, s]),
+                "m": _f(acc.seg_m[k, s]),
+                "c": _f(acc.seg_c[k, s]),
+                "actuator": _act(row),
+                "bound": "upper" if _upper(row) else "lower",
+            }
+        )
     nv = int(acc.n_vertices[k])
     out = {
         "units": "SI: m, rad, s, kg, N, N*m; torques motor side",
@@ -62,15 +72,27 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
         "jacobian": _rows(d.jacobian[k]),
         "transmission": _rows(cap.robot.transmission),
         "op_point": _vec(d.op_point[k]),
-        "actuators": {"names": acts.names, "peak_torque": _vec(acts.peak_torque), "max_speed": _vec(acts.max_speed),
-                      "rotor_inertia": _vec(acts.rotor_inertia), "mass": _vec(acts.mass)},
+        "actuators": {
+            "names": acts.names,
+            "peak_torque": _vec(acts.peak_torque),
+            "max_speed": _vec(acts.max_speed),
+            "rotor_inertia": _vec(acts.rotor_inertia),
+            "mass": _vec(acts.mass),
+        },
         "singular": bool(dce.singular[k]),
         "cond_j": _f(dce.cond_j[k]),
         "gravity_feasible": bool(dce.gravity_feasible[k]),
         "E": _rows(dce.E[k]),
-        "dce": {"A": _rows(dce.A[k]), "F": _rows(dce.F[k]), "G": _vec(dce.G[k]), "T": _vec(dce.T[k]),
-                "C_v": _vec(cap.C_v[k]) if cap.C_v is not None else None, "C_w": _vec(cap.C_w[k]) if cap.C_w is not None else None,
-                "speed_torque_v": _vec(cap.S_v[k]), "speed_torque_w": _vec(cap.S_w[k])},
+        "dce": {
+            "A": _rows(dce.A[k]),
+            "F": _rows(dce.F[k]),
+            "G": _vec(dce.G[k]),
+            "T": _vec(dce.T[k]),
+            "C_v": _vec(cap.C_v[k]) if cap.C_v is not None else None,
+            "C_w": _vec(cap.C_w[k]) if cap.C_w is not None else None,
+            "speed_torque_v": _vec(cap.S_v[k]),
+            "speed_torque_w": _vec(cap.S_w[k]),
+        },
         "dcc": {"vertices": [[_f(x), _f(y)] for x, y in acc.vertices[k, :nv]], "segments": segs},
         "acc_lin_max": _f(acc.x_intercept[k]),
         "acc_ang_max": _f(acc.y_intercept[k]),
@@ -93,13 +115,29 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
         out["saturated_ang"] = dce.saturated_of(acc.y_row[k : k + 1])[0]
     if cap.points:
         p, res = cap.points[0], cap.point_results[0]
-        out["point"] = {"values": _vec(p.values), "scale": _f(res.scale[k]), "satisfied": bool(res.satisfied[k]),
-                        "actuator": _act(int(res.row[k])), "mixed_bound": p.mixed_velocity, "payload": _f(p.payload)}
+        out["point"] = {
+            "values": _vec(p.values),
+            "scale": _f(res.scale[k]),
+            "satisfied": bool(res.satisfied[k]),
+            "actuator": _act(int(res.row[k])),
+            "mixed_bound": p.mixed_velocity,
+            "payload": _f(p.payload),
+        }
     if payload is not None:
         g = settings.geometry
-        doc = {"units": "kg", "bound": _f(settings.bound), "tolerance": _f(settings.tolerance),
-               "com": _vec(np.asarray(g.com)), "inertia_per_kg": _vec(np.asarray(g.inertia_per_kg))}
+        doc = {
+            "units": "kg",
+            "bound": _f(settings.bound),
+            "tolerance": _f(settings.tolerance),
+            "com": _vec(np.asarray(g.com)),
+            "inertia_per_kg": _vec(np.asarray(g.inertia_per_kg)),
+        }
         for name, iv in payload.items():
-            doc[name] = {"max": _f(iv.m_max[k]), "min": _f(iv.m_min[k]), "limiting": _act(int(iv.row[k])), "method": iv.method}
+            doc[name] = {
+                "max": _f(iv.m_max[k]),
+                "min": _f(iv.m_min[k]),
+                "limiting": _act(int(iv.row[k])),
+                "method": iv.method,
+            }
         out["payload_capacity"] = doc
     return out

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import polars as pl
 
-from pipeline.errors import QueryError
 from pipeline.datasets.storage import DATASETS, Location, default_out, out_location, scan_parts
+from pipeline.errors import QueryError
 
 FORMATS = ("table", "csv", "json", "parquet")
 
@@ -26,8 +26,9 @@ def resolve_out(out: str) -> Location:
     if isinstance(p, Path) and not p.is_dir():
         p = default_out(out)
     if not (p / "capability").is_dir():
-        raise QueryError("no datasets here; run `python -m pipeline map ROBOT` first (or give an output directory)",
-                         str(p))
+        raise QueryError(
+            "no datasets here; run `python -m pipeline map ROBOT` first (or give an output directory)", str(p)
+        )
     return p
 
 
@@ -85,9 +86,12 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
         msg = " ".join(str(exc).split())
         old = older_schema(frames)
         if old:
-            raise QueryError(f"this output was written by an older schema (columns such as {old[0]!r} need quoting); "
-                             f"rebuild it with `python -m pipeline map ROBOT --out {where} --overwrite` "
-                             f"({type(exc).__name__}: {msg[:150]})", str(where)) from None
+            raise QueryError(
+                f"this output was written by an older schema (columns such as {old[0]!r} need quoting); "
+                f"rebuild it with `python -m pipeline map ROBOT --out {where} --overwrite` "
+                f"({type(exc).__name__}: {msg[:150]})",
+                str(where),
+            ) from None
         raise QueryError(f"{type(exc).__name__}: {msg[:300]}", "query") from None
     if fmt == "parquet":
         try:
@@ -98,7 +102,11 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
     if fmt == "csv":
         nested = [c for c, t in df.schema.items() if t.is_nested()]
         if nested:
-            raise QueryError(f"CSV cannot hold list columns ({', '.join(nested[:5])}); select scalar columns or use --format json|parquet", "--format")
+            raise QueryError(
+                f"CSV cannot hold list columns ({', '.join(nested[:5])}); select scalar columns or use --format "
+                "json|parquet",
+                "--format",
+            )
         return df.write_csv()
     if fmt == "json":
         return df.write_json() + "\n"
@@ -108,12 +116,25 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
 
 def schema_markdown(robot: str) -> str:
     """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config."""
-    from pipeline.model.config import load_config
     from pipeline.datasets.schema import capability_columns, dcc_columns
+    from pipeline.model.config import load_config
 
     cfg = load_config(robot)
     buf = io.StringIO()
-    for title, cols in (("capability", capability_columns(cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=cfg.robot.n_task)), ("dcc", dcc_columns())):
+    for title, cols in (
+        (
+            "capability",
+            capability_columns(
+                cfg.robot.n,
+                cfg.robot.n_linear,
+                cfg.levels,
+                cfg.points,
+                cfg.payload_capacity is not None,
+                m=cfg.robot.n_task,
+            ),
+        ),
+        ("dcc", dcc_columns()),
+    ):
         buf.write(f"\n`{title}/` ({cfg.robot.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
         for c in cols:
             buf.write(f"| `{c.name}` | {c.type} | {c.unit} | {c.description} |\n")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import pyarrow.parquet as pq
 
 from pipeline.datasets.storage import Location, open_input, out_location, scan_parts

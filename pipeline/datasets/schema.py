@@ -28,7 +28,9 @@ class Column:
         return pa.field(self.name, self.type, metadata={"unit": self.unit, "description": self.description})
 
 
-def capability_columns(n: int, n_linear: int, levels=(), points=(), payload: bool = False, m: int | None = None) -> list[Column]:
+def capability_columns(
+    n: int, n_linear: int, levels=(), points=(), payload: bool = False, m: int | None = None
+) -> list[Column]:
     """Columns of ``capability/``: one row per configuration × actuator set (``payload``: the
     config has a ``[payload_capacity]`` table).
 
@@ -46,10 +48,22 @@ def capability_columns(n: int, n_linear: int, levels=(), points=(), payload: boo
         Column("op_z", F64, "m", "operational point, world z"),
         Column("within_limits", BOOL, "-", "every joint angle within the URDF limits"),
         Column("singular", BOOL, "-", "Jacobian 1-norm condition number >= 1e8 (acceleration quantities are 0)"),
-        Column("cond_j", F64, "-", "1-norm condition number of J in SI units (mixes m and rad: a numerical flag, not a metric)"),
-        Column("gravity_feasible", BOOL, "-", "every row of T > 0: the actuators can hold the arm (else capabilities 0)"),
+        Column(
+            "cond_j",
+            F64,
+            "-",
+            "1-norm condition number of J in SI units (mixes m and rad: a numerical flag, not a metric)",
+        ),
+        Column(
+            "gravity_feasible", BOOL, "-", "every row of T > 0: the actuators can hold the arm (else capabilities 0)"
+        ),
         Column("acc_lin_max", F64, "m/s^2", "balanced linear acceleration |v'|_b at rest, angular acceleration 0"),
-        Column("acc_ang_max", F64, ang, "balanced angular acceleration |w'|_b at rest, linear acceleration 0 (null without angular task rows)"),
+        Column(
+            "acc_ang_max",
+            F64,
+            ang,
+            "balanced angular acceleration |w'|_b at rest, linear acceleration 0 (null without angular task rows)",
+        ),
         Column("force_max", F64, "N", "balanced force |F| at rest, moment 0"),
         Column("moment_max", F64, "N*m", "balanced moment |M| at rest, force 0 (null without angular task rows)"),
         Column("alpha_pct", F64, "%", "actuation efficiency (seed 000 eq. 12): useful / available torque-space volume"),
@@ -63,49 +77,152 @@ def capability_columns(n: int, n_linear: int, levels=(), points=(), payload: boo
     ]
     if m < n:
         i = next(k for k, c in enumerate(cols) if c.name == "alpha_pct")
-        cols[i] = Column("alpha_pct", F64, "%", "actuation efficiency: null, not defined with fewer task rows than joints (pipeline.dce.facets)")
-        cols.insert(cols.index(next(c for c in cols if c.name == "n_segments")), Column(
-            "saturated_lin", LI32, "-", "actuators at a torque bound on the facet limiting acc_lin_max, signed 1-based (+j upper, -j lower)"))
-        cols.insert(cols.index(next(c for c in cols if c.name == "n_segments")), Column(
-            "saturated_ang", LI32, "-", "actuators at a torque bound on the facet limiting acc_ang_max, signed 1-based"))
+        cols[i] = Column(
+            "alpha_pct",
+            F64,
+            "%",
+            "actuation efficiency: null, not defined with fewer task rows than joints (pipeline.dce.facets)",
+        )
+        cols.insert(
+            cols.index(next(c for c in cols if c.name == "n_segments")),
+            Column(
+                "saturated_lin",
+                LI32,
+                "-",
+                "actuators at a torque bound on the facet limiting acc_lin_max, signed 1-based (+j upper, -j lower)",
+            ),
+        )
+        cols.insert(
+            cols.index(next(c for c in cols if c.name == "n_segments")),
+            Column(
+                "saturated_ang",
+                LI32,
+                "-",
+                "actuators at a torque bound on the facet limiting acc_ang_max, signed 1-based",
+            ),
+        )
     for w, unit in (("worst_acc_lin", "-"), ("worst_acc_ang", "-"), ("worst_force", "-"), ("worst_moment", "-")):
         for ax in "xyz":
-            cols.append(Column(f"{w}_{ax}", F64, unit, f"{w.replace('_', ' ')} direction (unit vector, world {ax}) saturating the limiting actuator"))
+            cols.append(
+                Column(
+                    f"{w}_{ax}",
+                    F64,
+                    unit,
+                    f"{w.replace('_', ' ')} direction (unit vector, world {ax}) saturating the limiting actuator",
+                )
+            )
     for lv in levels:
-        cols.append(Column(f"acc_lin_max_{lv.tag}", F64, "m/s^2", f"|v'|_b at level {lv.tag} (vel_lin m/s, vel_ang rad/s, force N, moment N*m)"))
+        cols.append(
+            Column(
+                f"acc_lin_max_{lv.tag}",
+                F64,
+                "m/s^2",
+                f"|v'|_b at level {lv.tag} (vel_lin m/s, vel_ang rad/s, force N, moment N*m)",
+            )
+        )
         cols.append(Column(f"acc_ang_max_{lv.tag}", F64, ang, f"|w'|_b at level {lv.tag}"))
         cols.append(Column(f"limiting_lin_{lv.tag}", I32, "-", f"actuator (1-based) limiting |v'|_b at level {lv.tag}"))
     for p in points:
-        cols.append(Column(f"point_{p.name}_scale", F64, "-", f"performance point {p.name}: largest scale alpha_i meeting the DCE (seed 001 eq. 11); inf if unbounded"))
-        cols.append(Column(f"point_{p.name}_satisfied", BOOL, "-", f"performance point {p.name}: scale >= 1 (seed 001 eq. 12)"))
-        cols.append(Column(f"point_{p.name}_actuator", I32, "-", f"performance point {p.name}: limiting actuator (1-based)"))
-        cols.append(Column(f"point_{p.name}_mixed_bound", BOOL, "-", f"performance point {p.name}: uses the conservative mixed-velocity Coriolis bound"))
+        cols.append(
+            Column(
+                f"point_{p.name}_scale",
+                F64,
+                "-",
+                f"performance point {p.name}: largest scale alpha_i meeting the DCE (seed 001 eq. 11); inf if "
+                "unbounded",
+            )
+        )
+        cols.append(
+            Column(f"point_{p.name}_satisfied", BOOL, "-", f"performance point {p.name}: scale >= 1 (seed 001 eq. 12)")
+        )
+        cols.append(
+            Column(f"point_{p.name}_actuator", I32, "-", f"performance point {p.name}: limiting actuator (1-based)")
+        )
+        cols.append(
+            Column(
+                f"point_{p.name}_mixed_bound",
+                BOOL,
+                "-",
+                f"performance point {p.name}: uses the conservative mixed-velocity Coriolis bound",
+            )
+        )
     if payload:
         cols += payload_columns(points)
     lists = [
-        Column("dce_A", LF64, "N*m/(m/s^2) | N*m/(rad/s^2)", "A, 2n x 2 row-major: rows |E_v,i|, |E_w,i| (upper rows then lower rows)", False),
+        Column(
+            "dce_A",
+            LF64,
+            "N*m/(m/s^2) | N*m/(rad/s^2)",
+            "A, 2n x 2 row-major: rows |E_v,i|, |E_w,i| (upper rows then lower rows)",
+            False,
+        ),
         Column("dce_F", LF64, "N*m/N | N*m/(N*m)", "F, 2n x 2 row-major: rows |calE_F,i|, |calE_M,i|", False),
         Column("dce_G", LF64, "N*m", "G, 2n: [G^-T g; -G^-T g] (motor side)", False),
         Column("dce_T", LF64, "N*m", "T, 2n: [Y_bound; Y_bound] - G", False),
-        Column("dce_C_v", LF64, "N*m/(m/s)^2", "C per unit |v|^2 (|w| = 0), 2n (seed 001 A.19-A.20); null when the map ran with --no-velocity", False),
-        Column("dce_C_w", LF64, "N*m/(rad/s)^2", "C per unit |w|^2 (|v| = 0), 2n (seed 001 A.21-A.22); null when the map ran with --no-velocity", False),
-        Column("speed_torque_v", LF64, "N*m/(m/s)", "torque capacity lost per unit |v| (linear speed-torque curve, worst direction), 2n", False),
+        Column(
+            "dce_C_v",
+            LF64,
+            "N*m/(m/s)^2",
+            "C per unit |v|^2 (|w| = 0), 2n (seed 001 A.19-A.20); null when the map ran with --no-velocity",
+            False,
+        ),
+        Column(
+            "dce_C_w",
+            LF64,
+            "N*m/(rad/s)^2",
+            "C per unit |w|^2 (|v| = 0), 2n (seed 001 A.21-A.22); null when the map ran with --no-velocity",
+            False,
+        ),
+        Column(
+            "speed_torque_v",
+            LF64,
+            "N*m/(m/s)",
+            "torque capacity lost per unit |v| (linear speed-torque curve, worst direction), 2n",
+            False,
+        ),
         Column("speed_torque_w", LF64, "N*m/(rad/s)", "torque capacity lost per unit |w|, 2n", False),
-        Column("E", LF64, "N*m/(m/s^2) | N*m/(rad/s^2)", "E = G^-T A J^-1, n x n row-major (linear columns first)"
-               if m == n else "the upper rows' normals nu (facets, or G^-T J^T Lambda in 'dce' mode), R/2 x m row-major", False),
-        Column("dcc_x", LF64, "m/s^2", "DCC vertices at rest, |v'| coordinates, from (0, |w'|_b) to (|v'|_b, 0)", False),
+        Column(
+            "E",
+            LF64,
+            "N*m/(m/s^2) | N*m/(rad/s^2)",
+            "E = G^-T A J^-1, n x n row-major (linear columns first)"
+            if m == n
+            else "the upper rows' normals nu (facets, or G^-T J^T Lambda in 'dce' mode), R/2 x m row-major",
+            False,
+        ),
+        Column(
+            "dcc_x", LF64, "m/s^2", "DCC vertices at rest, |v'| coordinates, from (0, |w'|_b) to (|v'|_b, 0)", False
+        ),
         Column("dcc_y", LF64, "rad/s^2", "DCC vertices at rest, |w'| coordinates", False),
         Column("dcc_actuator", LI32, "-", "limiting actuator (1-based) of each DCC segment at rest", False),
         Column("fcc_x", LF64, "N", "force capability curve vertices, |F| coordinates", False),
         Column("fcc_y", LF64, "N*m", "force capability curve vertices, |M| coordinates", False),
     ]
     if m < n:
-        lists = [Column(c.name, c.type, c.unit, c.description.replace("2n", "R").replace(
-            "rows |E_v,i|, |E_w,i|", "rows |nu_lin|, |nu_ang| of the facet normals").replace(
-            "rows |calE_F,i|, |calE_M,i|", "rows |(Lambda^-1 nu)_F|, |(Lambda^-1 nu)_M|").replace(
-            "[G^-T g; -G^-T g] (motor side)", "[nu.J A^-1 g; -nu.J A^-1 g]").replace(
-            "[Y_bound; Y_bound] - G", "h(nu) - G, h = sum_j |nu.k_j| Y_bound,j"), c.summary) for c in lists]
-        lists.append(Column("dce_row_actuator", LI32, "-", "limiting actuator of each DCE row, signed 1-based (+j upper, -j lower); 0: a repeated row, not a distinct facet", False))
+        lists = [
+            Column(
+                c.name,
+                c.type,
+                c.unit,
+                c.description.replace("2n", "R")
+                .replace("rows |E_v,i|, |E_w,i|", "rows |nu_lin|, |nu_ang| of the facet normals")
+                .replace("rows |calE_F,i|, |calE_M,i|", "rows |(Lambda^-1 nu)_F|, |(Lambda^-1 nu)_M|")
+                .replace("[G^-T g; -G^-T g] (motor side)", "[nu.J A^-1 g; -nu.J A^-1 g]")
+                .replace("[Y_bound; Y_bound] - G", "h(nu) - G, h = sum_j |nu.k_j| Y_bound,j"),
+                c.summary,
+            )
+            for c in lists
+        ]
+        lists.append(
+            Column(
+                "dce_row_actuator",
+                LI32,
+                "-",
+                "limiting actuator of each DCE row, signed 1-based (+j upper, -j lower); 0: a repeated row, not a "
+                "distinct facet",
+                False,
+            )
+        )
     return cols + lists
 
 
@@ -113,14 +230,47 @@ def payload_columns(points=()) -> list[Column]:
     """The payload capacity columns (:mod:`pipeline.dce.payload`), null where no payload in [0, bound] works."""
     body = "payload body of [payload_capacity] on top of [robot.payload]"
     cols = [
-        Column("payload_max_hold", F64, "kg", f"largest payload held against gravity only, |G^-T g(q, m)| <= Y_bound ({body}); the bound if it holds there"),
-        Column("payload_min_hold", F64, "kg", "smallest payload held against gravity only (0 unless a payload is needed to balance a joint)"),
+        Column(
+            "payload_max_hold",
+            F64,
+            "kg",
+            f"largest payload held against gravity only, |G^-T g(q, m)| <= Y_bound ({body}); the bound if it holds "
+            "there",
+        ),
+        Column(
+            "payload_min_hold",
+            F64,
+            "kg",
+            "smallest payload held against gravity only (0 unless a payload is needed to balance a joint)",
+        ),
         Column("payload_limiting_hold", I32, "-", "limiting actuator (1-based) at payload_max_hold; null at the bound"),
     ]
     for p in points:
-        cols.append(Column(f"payload_max_{p.name}", F64, "kg", f"performance point {p.name}: largest payload m with scale(m) >= 1 (m_max; the bound if it holds there)"))
-        cols.append(Column(f"payload_min_{p.name}", F64, "kg", f"performance point {p.name}: smallest such payload (m_min; 0 unless the point fails without payload)"))
-        cols.append(Column(f"payload_limiting_{p.name}", I32, "-", f"performance point {p.name}: limiting actuator (1-based) at payload_max_{p.name}; null at the bound"))
+        cols.append(
+            Column(
+                f"payload_max_{p.name}",
+                F64,
+                "kg",
+                f"performance point {p.name}: largest payload m with scale(m) >= 1 (m_max; the bound if it holds "
+                "there)",
+            )
+        )
+        cols.append(
+            Column(
+                f"payload_min_{p.name}",
+                F64,
+                "kg",
+                f"performance point {p.name}: smallest such payload (m_min; 0 unless the point fails without payload)",
+            )
+        )
+        cols.append(
+            Column(
+                f"payload_limiting_{p.name}",
+                I32,
+                "-",
+                f"performance point {p.name}: limiting actuator (1-based) at payload_max_{p.name}; null at the bound",
+            )
+        )
     return cols
 
 
@@ -129,7 +279,12 @@ def dcc_columns() -> list[Column]:
     cols = [
         Column("config_id", I64, "-", "row of the configuration grid"),
         Column("actuator_set", STR, "-", "actuator set name"),
-        Column("level", STR, "-", "'rest' or the level tag v<m/s>_w<rad/s>_f<N>_m<N*m> (e.g. v0p1_w0_f0_m0: '.' written 'p')"),
+        Column(
+            "level",
+            STR,
+            "-",
+            "'rest' or the level tag v<m/s>_w<rad/s>_f<N>_m<N*m> (e.g. v0p1_w0_f0_m0: '.' written 'p')",
+        ),
         Column("segment", I32, "-", "segment index along the curve, from the |w'| axis (0) to the |v'| axis"),
         Column("acc_lin_0", F64, "m/s^2", "segment start, |v'|"),
         Column("acc_ang_0", F64, "rad/s^2", "segment start, |w'|"),
@@ -142,7 +297,15 @@ def dcc_columns() -> list[Column]:
     ]
     for w in ("dir_acc_lin", "dir_acc_ang"):
         for ax in "xyz":
-            cols.append(Column(f"{w}_{ax}", F64, "-", f"worst-case {'linear' if 'lin' in w else 'angular'} acceleration direction along the segment (unit, world {ax})"))
+            cols.append(
+                Column(
+                    f"{w}_{ax}",
+                    F64,
+                    "-",
+                    f"worst-case {'linear' if 'lin' in w else 'angular'} acceleration direction along the segment "
+                    f"(unit, world {ax})",
+                )
+            )
     return cols
 
 

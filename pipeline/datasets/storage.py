@@ -53,7 +53,6 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 
-
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -96,7 +95,6 @@ class ObjectPath:
 
     def __str__(self) -> str:
         return f"{self.scheme}://{self.key}"
-
 
     def __repr__(self) -> str:
         return f"ObjectPath({str(self)!r})"
@@ -194,8 +192,11 @@ def _filesystem(scheme: str):
     try:
         return fsspec.filesystem(scheme, use_listings_cache=False)
     except ImportError:
-        raise OutputError(f"{scheme}:// needs the {SCHEMES.get(scheme, 'fsspec backend')} package (pip install {SCHEMES.get(scheme, '')})",
-                          "--out") from None
+        raise OutputError(
+            f"{scheme}:// needs the {SCHEMES.get(scheme, 'fsspec backend')} package (pip install "
+            f"{SCHEMES.get(scheme, '')})",
+            "--out",
+        ) from None
 
 
 def out_location(out: str | Path) -> Location:
@@ -217,9 +218,13 @@ def out_location(out: str | Path) -> Location:
             raise OutputError("expected file:///absolute/path", text, "--out")
         return Path(text[7:])
     if scheme not in SCHEMES:
-        raise OutputError(f"unknown URL scheme {scheme!r}; expected a path, file://, or an object store: "
-                          f"{', '.join(s + '://' for s in sorted(SCHEMES))}", text, "--out")
-    if not text[len(scheme):].startswith("://") or not ObjectPath(text).key:
+        raise OutputError(
+            f"unknown URL scheme {scheme!r}; expected a path, file://, or an object store: "
+            f"{', '.join(s + '://' for s in sorted(SCHEMES))}",
+            text,
+            "--out",
+        )
+    if not text[len(scheme) :].startswith("://") or not ObjectPath(text).key:
         raise OutputError(f"expected {scheme}://BUCKET/PREFIX", text, "--out")
     _filesystem(scheme)  # the backend is installed
     return ObjectPath(text)
@@ -249,7 +254,11 @@ TEMP_GLOB = ".*.tmp-*"
 
 def _fs_error(exc: OSError, path) -> OutputError:
     what = exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
-    if isinstance(exc, (IsADirectoryError, NotADirectoryError, FileExistsError)) or exc.errno in (errno.EISDIR, errno.ENOTDIR, errno.EEXIST):
+    if isinstance(exc, (IsADirectoryError, NotADirectoryError, FileExistsError)) or exc.errno in (
+        errno.EISDIR,
+        errno.ENOTDIR,
+        errno.EEXIST,
+    ):
         what = f"{what}: a directory or file is in the way"
     return OutputError(f"cannot write ({what}); fix the output location and re-run to resume", str(path))
 
@@ -286,8 +295,11 @@ def write_bytes_atomic(path: Location, write: Callable[[io.RawIOBase], None]) ->
         except OSError as exc:
             raise _fs_error(exc, path) from None
         except Exception as exc:  # botocore/aiohttp errors that fsspec did not translate
-            raise OutputError(f"cannot write ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); fix the output location and re-run to resume",
-                              str(path)) from None
+            raise OutputError(
+                f"cannot write ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); fix the output location "
+                "and re-run to resume",
+                str(path),
+            ) from None
         return
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
@@ -309,7 +321,9 @@ def write_bytes_atomic(path: Location, write: Callable[[io.RawIOBase], None]) ->
 
 def write_atomic(table: pa.Table, path: Location) -> None:
     """Write ``table`` as Parquet (zstd) to ``path`` atomically (:func:`write_bytes_atomic`)."""
-    write_bytes_atomic(path, lambda fh: pq.write_table(table, fh, compression="zstd", use_dictionary=_dictionary_columns(table)))
+    write_bytes_atomic(
+        path, lambda fh: pq.write_table(table, fh, compression="zstd", use_dictionary=_dictionary_columns(table))
+    )
 
 
 def write_json_atomic(obj: dict, path: Location) -> None:
@@ -359,8 +373,11 @@ def part_sizes(folder: Location) -> dict[str, int]:
     try:
         if isinstance(folder, ObjectPath):
             entries = folder.fs.ls(folder.key, detail=True)
-            return {e["name"].rsplit("/", 1)[-1]: int(e.get("size") or 0) for e in entries
-                    if e.get("type") == "file" and fnmatch.fnmatchcase(e["name"].rsplit("/", 1)[-1], "part-*.parquet")}
+            return {
+                e["name"].rsplit("/", 1)[-1]: int(e.get("size") or 0)
+                for e in entries
+                if e.get("type") == "file" and fnmatch.fnmatchcase(e["name"].rsplit("/", 1)[-1], "part-*.parquet")
+            }
         return {p.name: p.stat().st_size for p in folder.glob("part-*.parquet")} if folder.is_dir() else {}
     except OSError:
         return {}
@@ -427,7 +444,9 @@ def scan_parts(paths: list[Location]):
     return pl.scan_parquet([str(p) for p in paths])
 
 
-def part_problem(path: Location, rows: int | None, fingerprint: str | None = None, size: int | None = None) -> str | None:
+def part_problem(
+    path: Location, rows: int | None, fingerprint: str | None = None, size: int | None = None
+) -> str | None:
     """Why the part at ``path`` is not a complete part of ``rows`` rows (None: it is).
 
     Checks: a regular file, readable Parquet footer, the row count (unless ``rows`` is None: a
@@ -485,7 +504,10 @@ def load_part(path: Location, rows: int | None, fingerprint: str | None = None) 
         return f"unreadable Parquet ({type(exc).__name__})", None
     if rows is not None and md.num_rows != rows:
         return f"{md.num_rows} rows, expected {rows}", None
-    if fingerprint is not None and (md.metadata or {}).get(b"dcmap.fingerprint", b"").decode(errors="replace") != fingerprint:
+    if (
+        fingerprint is not None
+        and (md.metadata or {}).get(b"dcmap.fingerprint", b"").decode(errors="replace") != fingerprint
+    ):
         return "written by a run with another fingerprint", None
     return None, table
 
@@ -513,8 +535,10 @@ class RunLock:
 
     def check(self) -> None:
         if self.lost.is_set():
-            raise OutputError("lost the run lock (its lease expired and another run took it over); stop and re-run to resume",
-                              str(self.path))
+            raise OutputError(
+                "lost the run lock (its lease expired and another run took it over); stop and re-run to resume",
+                str(self.path),
+            )
 
 
 @contextmanager
@@ -544,7 +568,11 @@ def run_lock(out: Location):
                 raise _fs_error(exc, lock) from None
             other = _read_lock(lock)
             pid, host = other.get("pid", "?"), other.get("host", "?")
-            raise OutputError(f"another map run (pid {pid} on {host}) is writing here; wait for it or choose another --out", str(out), ".lock") from None
+            raise OutputError(
+                f"another map run (pid {pid} on {host}) is writing here; wait for it or choose another --out",
+                str(out),
+                ".lock",
+            ) from None
         try:  # the file we locked may have been unlinked by a finishing run meanwhile: retry
             same = os.fstat(fd).st_ino == os.stat(lock).st_ino
         except FileNotFoundError:
@@ -624,9 +652,13 @@ def _object_lock(lock: ObjectPath):
                 lock.unlink(missing_ok=True)
                 continue
             pid, host = other.get("pid", "?"), other.get("host", "?")
-            raise OutputError(f"another map run (pid {pid} on {host}) is writing here (lock lease until "
-                              f"{time.strftime('%H:%M:%S', time.localtime(float(other.get('expires', 0) or 0)))}); "
-                              "wait for it or choose another --out", str(lock.parent), ".lock") from None
+            raise OutputError(
+                f"another map run (pid {pid} on {host}) is writing here (lock lease until "
+                f"{time.strftime('%H:%M:%S', time.localtime(float(other.get('expires', 0) or 0)))}); "
+                "wait for it or choose another --out",
+                str(lock.parent),
+                ".lock",
+            ) from None
         except OSError as exc:
             raise _fs_error(exc, lock) from None
     held = RunLock(lock)
@@ -665,7 +697,9 @@ def check_writable(out: Location) -> None:
             probe.unlink(missing_ok=True)
         except Exception as exc:
             what = exc.strerror if isinstance(exc, OSError) and exc.strerror else " ".join(str(exc).split())[:200]
-            raise OutputError(f"output location is not writable ({type(exc).__name__}: {what})", str(out), "--out") from None
+            raise OutputError(
+                f"output location is not writable ({type(exc).__name__}: {what})", str(out), "--out"
+            ) from None
         return
     try:
         out.mkdir(parents=True, exist_ok=True)

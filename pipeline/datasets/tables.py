@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
+from pipeline.datasets.schema import arrow_schema, capability_columns, dcc_columns
 from pipeline.dce.capability import Capability, worst_direction
 from pipeline.dce.curve import Curve
-from pipeline.datasets.schema import arrow_schema, capability_columns, dcc_columns
 
 
 def _one_based(row: np.ndarray, dce) -> pa.Array:
@@ -43,8 +43,14 @@ def _ragged(values: np.ndarray, counts: np.ndarray) -> pa.Array:
     return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values[keep]))
 
 
-def capability_table(cap: Capability, config_ids: np.ndarray, within: np.ndarray, metadata: dict, summary: bool = False,
-                     payload: dict | None = None) -> pa.Table:
+def capability_table(
+    cap: Capability,
+    config_ids: np.ndarray,
+    within: np.ndarray,
+    metadata: dict,
+    summary: bool = False,
+    payload: dict | None = None,
+) -> pa.Table:
     """One row per configuration of ``cap``; columns as :func:`pipeline.datasets.schema.capability_columns`
     (``payload``: :func:`pipeline.dce.payload.payload_capacity` of ``cap``)."""
     n, r, m = cap.n, cap.robot.n_linear, cap.robot.n_task

@@ -28,9 +28,18 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from pipeline.datasets.storage import (
+    DATASETS,
+    TEMP_GLOB,
+    Location,
+    default_out,
+    load_part,
+    out_location,
+    part_name,
+    part_sizes,
+    read_manifest,
+)
 from pipeline.errors import DcmapError, OutputError
-from pipeline.datasets.storage import (DATASETS, TEMP_GLOB, Location, default_out, load_part, out_location, part_name, part_sizes,
-                                       read_manifest)
 
 MAX_LISTED = 20  # problems of one kind listed before "... and N more"
 
@@ -45,7 +54,9 @@ def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
         missing = [n for n in wn if n not in gn]
         extra = [n for n in gn if n not in wn]
         if missing or extra:
-            return [f"{where}: columns differ from the documented schema (missing {missing[:5]}, unexpected {extra[:5]})"]
+            return [
+                f"{where}: columns differ from the documented schema (missing {missing[:5]}, unexpected {extra[:5]})"
+            ]
         return [f"{where}: columns are not in the documented order"]
     out = []
     for (n, wt, wu), (_, gt, gu) in zip(want, got):
@@ -75,9 +86,9 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     """Problems of the output directory of ``robot`` (``outputs/<robot>`` or ``out``), and a
     summary dict (rows, parts) for the ok line. Raises :class:`OutputError` when ``out`` is not a
     directory at all (bad input, exit 2)."""
-    from pipeline.model.config import load_config
     from pipeline.datasets.plan import plan
     from pipeline.datasets.schema import capability_columns, dcc_columns
+    from pipeline.model.config import load_config
 
     out = out_location(out) if out else default_out(robot)
     if not out.is_dir():
@@ -90,7 +101,10 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     if man is None:
         return [f"{out}: no manifest.json (not a map output, or the run never started)"], {}
     if man.get("status") != "complete":
-        problems.append(f"{out}/manifest.json: status is {man.get('status')!r}, not 'complete' (interrupted run: re-run map to resume)")
+        problems.append(
+            f"{out}/manifest.json: status is {man.get('status')!r}, not 'complete' (interrupted run: re-run map to "
+            "resume)"
+        )
     if (out / ".lock").exists():
         problems.append(f"{out}/.lock: present (a map run is going on, or was killed: re-run map to finish)")
     opts = man.get("options") or {}
@@ -100,21 +114,25 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         return problems + [f"cannot load the run's config: {' '.join(str(exc).split())}"], {}
     fp = man.get("fingerprint")
     if cfg.fingerprint() != fp:
-        problems.append(f"{cfg.path}: config, URDF, catalogue or code version changed since the map (fingerprint differs)")
+        problems.append(
+            f"{cfg.path}: config, URDF, catalogue or code version changed since the map (fingerprint differs)"
+        )
         fp_check = None  # do not flag every part for the same reason
     else:
         fp_check = fp
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
     chunk = opts.get("chunk") or cfg.chunk
     summary_cols = opts.get("columns") == "summary"
-    cap_cols = capability_columns(cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=cfg.robot.n_task)
+    cap_cols = capability_columns(
+        cfg.robot.n, cfg.robot.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=cfg.robot.n_task
+    )
     if summary_cols:
         cap_cols = [c for c in cap_cols if c.summary]
     float_cols = [c.name for c in cap_cols if c.type == pa.float64()]
     try:
         tasks = plan(cfg, sets, chunk)
     except DcmapError as exc:
-        return problems + [' '.join(str(exc).split())], {}
+        return problems + [" ".join(str(exc).split())], {}
     expected_rows = (man.get("rows") or {}).get("capability")
     planned_rows = sum(t.stop - t.start for t in tasks)
     if expected_rows is not None and expected_rows != planned_rows:
@@ -164,7 +182,11 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
 
         def both(t):
             name = part_name(t.actuator_set, t.chunk)
-            return t, load(out / "capability" / name, t.stop - t.start, fp_check), load(out / "dcc" / name, None, fp_check)
+            return (
+                t,
+                load(out / "capability" / name, t.stop - t.start, fp_check),
+                load(out / "dcc" / name, None, fp_check),
+            )
 
         if isinstance(out, Path):
             yield from map(both, tasks)

@@ -22,17 +22,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pipeline.dce import dynamics as dyn
-from pipeline.model.actuators import ActuatorSet
-from pipeline.dce.curve import Curve, capability_curve
-from pipeline.dce.facets import facet_dce
-from pipeline.dce.matrices import DCE, dce_matrices
 from pipeline.dce import payload as pl
+from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.efficiency import actuation_efficiency
+from pipeline.dce.facets import facet_dce
 from pipeline.dce.linalg import norm_last
+from pipeline.dce.matrices import DCE, dce_matrices
 from pipeline.dce.points import PointResult, point_scale, point_terms
+from pipeline.dce.velocity import coriolis_at, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
+from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
-from pipeline.dce.velocity import coriolis_at, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
+
 
 @dataclass(frozen=True)
 class Capability:
@@ -77,8 +78,14 @@ class Capability:
 
         q = self.dynamics.q
         ids = np.arange(len(q)) if config_ids is None else np.asarray(config_ids)
-        return capability_table(self, ids, self.robot.within_limits(q), {"dcmap.robot": self.robot.name,
-                                "dcmap.dataset": "capability"}, summary=summary, payload=self.payload)
+        return capability_table(
+            self,
+            ids,
+            self.robot.within_limits(q),
+            {"dcmap.robot": self.robot.name, "dcmap.dataset": "capability"},
+            summary=summary,
+            payload=self.payload,
+        )
 
     def to_polars(self, config_ids: np.ndarray | None = None, *, summary: bool = False):
         """:meth:`to_arrow` as a ``polars.DataFrame`` (Polars keeps no field metadata: the units are
@@ -130,7 +137,9 @@ def _linear(base: np.ndarray | None, sign: float, terms) -> np.ndarray:
 
 def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level, C_v=None, C_w=None) -> np.ndarray:
     """𝕋 minus the force, speed–torque and Coriolis terms of a level, (N, 2n) N·m (eq. 3)."""
-    t = _linear(cap_T, -1.0, ((F[..., 0], level.force), (F[..., 1], level.moment), (S_v, level.vel_lin), (S_w, level.vel_ang)))
+    t = _linear(
+        cap_T, -1.0, ((F[..., 0], level.force), (F[..., 1], level.moment), (S_v, level.vel_lin), (S_w, level.vel_ang))
+    )
     if level.vel_lin or level.vel_ang:
         t = t - coriolis_at(H, r, level.vel_lin, level.vel_ang, C_v, C_w)
     return t
@@ -156,12 +165,24 @@ def evaluate(
     if payload_capacity is not None:
         payload_geometry = payload_capacity.geometry
     actuators = actuators or robot.actuators
-    needs_velocity = velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
+    needs_velocity = (
+        velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
+    )
     d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
     r, n, n_task = robot.n_linear, robot.n, robot.n_task
     if robot.redundant:
-        dce = facet_dce(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque,
-                        actuators.max_speed, r, robot.redundancy, d.christoffel, d.jacobian_derivative)
+        dce = facet_dce(
+            d.mass_matrix,
+            d.gravity,
+            d.jacobian,
+            robot.transmission,
+            actuators.peak_torque,
+            actuators.max_speed,
+            r,
+            robot.redundancy,
+            d.christoffel,
+            d.jacobian_derivative,
+        )
     else:
         dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
     sing = dce.singular
@@ -195,14 +216,20 @@ def evaluate(
     parts = None
     for p in points:
         if p.payload:
-            parts = parts or pl.payload_parts(robot, d, dce.J_inv, payload_geometry or PayloadGeometry(), needs_velocity)
+            parts = parts or pl.payload_parts(
+                robot, d, dce.J_inv, payload_geometry or PayloadGeometry(), needs_velocity
+            )
             lin, quad, t = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload)
             res = point_scale(lin, quad, t)
         else:
             lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values, C_v, C_w)
             res = point_scale(lin[:, 0], quad[:, 0], dce.T)
-        if any_sing and (p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang):  # needs J⁻¹: no capability at a singular configuration
-            res = PointResult(np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row))
+        if any_sing and (
+            p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang
+        ):  # needs J⁻¹: no capability at a singular configuration
+            res = PointResult(
+                np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row)
+            )
         results.append(res)
     lin_rows = [k for k in robot.task_rows if k < 3]
     ang_rows = [k for k in robot.task_rows if k >= 3]
@@ -212,8 +239,26 @@ def evaluate(
         "worst_force": worst_direction(dce.calE, force_curve.x_row, slice(0, r), lin_rows),
         "worst_moment": worst_direction(dce.calE, force_curve.y_row, slice(r, n_task), ang_rows),
     }
-    cap = Capability(robot, actuators, d, dce, acc, force_curve, alpha, C_v, C_w, S_v, S_w, H,
-                     tuple(levels), tuple(level_curves), tuple(points), tuple(results), worst, parts)
+    cap = Capability(
+        robot,
+        actuators,
+        d,
+        dce,
+        acc,
+        force_curve,
+        alpha,
+        C_v,
+        C_w,
+        S_v,
+        S_w,
+        H,
+        tuple(levels),
+        tuple(level_curves),
+        tuple(points),
+        tuple(results),
+        worst,
+        parts,
+    )
     if payload_capacity is not None:
         cap = replace(cap, payload=pl.payload_capacity(cap, payload_capacity))
     return cap

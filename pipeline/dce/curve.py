@@ -75,9 +75,7 @@ class Curve:
         return np.where(self.seg_row >= 0, upper, "")
 
 
-def capability_curve(
-    a: np.ndarray, b: np.ndarray, t: np.ndarray, *, rtol: float = 1e-12
-) -> Curve:
+def capability_curve(a: np.ndarray, b: np.ndarray, t: np.ndarray, *, rtol: float = 1e-12) -> Curve:
     """Lower-left envelope of the half-planes a_k x + b_k y <= t_k in the positive quadrant.
 
     Seed 000 eq. (10)–(11). The boundary is walked in coordinates normalised so that the

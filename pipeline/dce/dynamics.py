@@ -81,9 +81,13 @@ def compute(
     rows = list(robot.task_rows)
     tree = None
     if engine != "pinocchio":  # cached per robot model and motor masses (they move link masses)
-        tree = rigid.tree_of(robot.model, robot.frame_id, lambda _: robot.model_for(actuators), actuators.mass.tobytes())
+        tree = rigid.tree_of(
+            robot.model, robot.frame_id, lambda _: robot.model_for(actuators), actuators.mass.tobytes()
+        )
     if tree is None and engine == "numpy":
-        raise ValueError(f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only")
+        raise ValueError(
+            f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only"
+        )
     gam = dj = None
     if tree is not None:
         st = rigid.static_terms(tree, np.ascontiguousarray(q.T))
@@ -130,7 +134,11 @@ def _velocity_terms(model, data, q, fid, rows) -> tuple[np.ndarray, np.ndarray]:
     cor_i = np.empty((N, n, n, n))  # [k, i] = C(q_k, e_i)
     dj_i = np.empty((N, n, 6, n))  # [k, i] = J̇(q_k, e_i), all six spatial rows
     eye = np.eye(n)
-    cor, jtv, fjtv = pin.computeCoriolisMatrix, pin.computeJointJacobiansTimeVariation, pin.getFrameJacobianTimeVariation
+    cor, jtv, fjtv = (
+        pin.computeCoriolisMatrix,
+        pin.computeJointJacobiansTimeVariation,
+        pin.getFrameJacobianTimeVariation,
+    )
     for k, qk in enumerate(q):
         ck, dk = cor_i[k], dj_i[k]
         for i in range(n):

@@ -122,9 +122,7 @@ def available_volume(t: np.ndarray) -> np.ndarray:
     return np.where(ok, unit_ball_volume(n) * np.prod(np.where(ok[:, None], semi, 1.0), axis=1), 0.0)
 
 
-def actuation_efficiency(
-    det_e: np.ndarray, curve: Curve, t: np.ndarray, n_linear: int, n_angular: int
-) -> np.ndarray:
+def actuation_efficiency(det_e: np.ndarray, curve: Curve, t: np.ndarray, n_linear: int, n_angular: int) -> np.ndarray:
     """Actuation efficiency α = 100 · V_useful / V_available, seed 000 eq. (12), in percent.
 
     α is a volume ratio, not a fraction of a set inside another: U is inscribed in the torque

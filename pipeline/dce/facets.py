@@ -124,7 +124,8 @@ def check_size(n: int, m: int) -> int:
     if f > MAX_SUBSETS:
         raise FacetCountError(
             f"{n} joints and {m} task rows give C({n},{m - 1}) = {f} generator subsets "
-            f"(> {MAX_SUBSETS}): the facet enumeration is not practical")
+            f"(> {MAX_SUBSETS}): the facet enumeration is not practical"
+        )
     return f
 
 
@@ -362,8 +363,14 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
     return Kinetics(K, JAinv, Linv, J_pinv, grav, cond, singular)
 
 
-def coriolis_row_forms(nu: np.ndarray, dots: np.ndarray, transmission, kin: Kinetics,
-                       christoffel: np.ndarray, jacobian_derivative: np.ndarray) -> np.ndarray:
+def coriolis_row_forms(
+    nu: np.ndarray,
+    dots: np.ndarray,
+    transmission,
+    kin: Kinetics,
+    christoffel: np.ndarray,
+    jacobian_derivative: np.ndarray,
+) -> np.ndarray:
     """H_ν (N, R, m, m) for row normals ν (N, R, m): ϑᵀ H_ν ϑ = −ν·(J̇ q̇ − J A⁻¹ b(q̇)), q̇ = J⁺ ϑ.
 
     The joint-torque weights w = (J A⁻¹)ᵀ ν are formed as G⁻¹ (Kᵀ ν) from dots = Kᵀ ν (N, R, n)
@@ -464,8 +471,18 @@ def _velocity(nu_up, dots_up, transmission, kin, christoffel, jacobian_derivativ
     return coriolis_row_forms(nu_up, dots_up, transmission, kin, christoffel, jacobian_derivative)
 
 
-def facet_dce(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear: int, mode: str = "exact",
-              christoffel=None, jacobian_derivative=None) -> FacetDCE:
+def facet_dce(
+    mass_matrix,
+    gravity,
+    jacobian,
+    transmission,
+    peak_torque,
+    max_speed,
+    n_linear: int,
+    mode: str = "exact",
+    christoffel=None,
+    jacobian_derivative=None,
+) -> FacetDCE:
     """The DCE rows of a batch with m <= n task rows.
 
     Args:
@@ -481,12 +498,23 @@ def facet_dce(mass_matrix, gravity, jacobian, transmission, peak_torque, max_spe
     if mode not in ("exact", "dce"):
         raise ValueError(f"mode must be 'exact' or 'dce', got {mode!r}")
     f = exact_rows if mode == "exact" else dce_rows
-    return f(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear, christoffel, jacobian_derivative)
+    return f(
+        mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear, christoffel, jacobian_derivative
+    )
 
 
-def exact_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear: int,
-               christoffel=None, jacobian_derivative=None) -> FacetDCE:
-    """"exact" mode: one row per facet of P (module docstring), R = 2F rows."""
+def exact_rows(
+    mass_matrix,
+    gravity,
+    jacobian,
+    transmission,
+    peak_torque,
+    max_speed,
+    n_linear: int,
+    christoffel=None,
+    jacobian_derivative=None,
+) -> FacetDCE:
+    """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
     fac = enumerate_facets(kin.K, peak_torque)
     r = n_linear
@@ -494,23 +522,40 @@ def exact_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_sp
     S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
     force = fac.nu @ kin.Linv  # rows (Λ⁻¹ ν)ᵀ = νᵀ Λ⁻¹ (Λ⁻¹ symmetric)
     return FacetDCE(
-        E=fac.nu, calE=force,
+        E=fac.nu,
+        calE=force,
         A=_twice(_block_norms(fac.nu, r)),
         F=_twice(_block_norms(force, r)),
         G=np.concatenate([g, -g], axis=1),
         T=np.concatenate([fac.h - g, fac.h + g], axis=1),
-        J_inv=kin.J_pinv, cond_j=kin.cond_j, singular=kin.singular, n_linear=r,
-        row_actuator=fac.row_actuator, dots=fac.dots,
-        valid=fac.valid, canonical=fac.canonical,
-        S_v=_twice(S[..., 0]), S_w=_twice(S[..., 1]),
+        J_inv=kin.J_pinv,
+        cond_j=kin.cond_j,
+        singular=kin.singular,
+        n_linear=r,
+        row_actuator=fac.row_actuator,
+        dots=fac.dots,
+        valid=fac.valid,
+        canonical=fac.canonical,
+        S_v=_twice(S[..., 0]),
+        S_w=_twice(S[..., 1]),
         H=_velocity(fac.nu, fac.dots, transmission, kin, christoffel, jacobian_derivative),
-        mode="exact", n_actuators=kin.K.shape[2],
+        mode="exact",
+        n_actuators=kin.K.shape[2],
     )
 
 
-def dce_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear: int,
-             christoffel=None, jacobian_derivative=None) -> FacetDCE:
-    """"dce" mode: E = G⁻ᵀ Jᵀ Λ, R = 2n rows (module docstring)."""
+def dce_rows(
+    mass_matrix,
+    gravity,
+    jacobian,
+    transmission,
+    peak_torque,
+    max_speed,
+    n_linear: int,
+    christoffel=None,
+    jacobian_derivative=None,
+) -> FacetDCE:
+    """ "dce" mode: E = G⁻ᵀ Jᵀ Λ, R = 2n rows (module docstring)."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
     N, _, n = kin.K.shape
     GinvT = np.linalg.inv(np.asarray(transmission, dtype=float)).T
@@ -525,14 +570,23 @@ def dce_rows(mass_matrix, gravity, jacobian, transmission, peak_torque, max_spee
     calE = GinvT @ np.swapaxes(jacobian, 1, 2)
     idx = np.tile(np.arange(2 * n), (N, 1))
     return FacetDCE(
-        E=E, calE=calE,
+        E=E,
+        calE=calE,
         A=_twice(_block_norms(E, r)),
         F=_twice(_block_norms(calE, r)),
         G=np.concatenate([g, -g], axis=1),
         T=np.concatenate([peak, peak])[None, :] - np.concatenate([g, -g], axis=1),
-        J_inv=kin.J_pinv, cond_j=kin.cond_j, singular=kin.singular, n_linear=r,
-        row_actuator=idx % n, dots=eye, valid=np.ones((N, 2 * n), dtype=bool), canonical=idx,
-        S_v=_twice(S[..., 0]), S_w=_twice(S[..., 1]),
+        J_inv=kin.J_pinv,
+        cond_j=kin.cond_j,
+        singular=kin.singular,
+        n_linear=r,
+        row_actuator=idx % n,
+        dots=eye,
+        valid=np.ones((N, 2 * n), dtype=bool),
+        canonical=idx,
+        S_v=_twice(S[..., 0]),
+        S_w=_twice(S[..., 1]),
         H=_velocity(E, E @ kin.K, transmission, kin, christoffel, jacobian_derivative),
-        mode="dce", n_actuators=n,
+        mode="dce",
+        n_actuators=n,
     )

@@ -45,7 +45,6 @@ def norm_last(x: np.ndarray) -> np.ndarray:
     return np.sqrt(s)
 
 
-
 def norm1(A: np.ndarray) -> np.ndarray:
     """Matrix 1-norms (largest column sum of |entries|) of a batch (N, m, n): the same numbers
     as ``np.abs(A).sum(axis=1).max(axis=1)`` (same summation order), about 3x faster."""

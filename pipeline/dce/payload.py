@@ -68,9 +68,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.dce import dynamics as dyn
 from pipeline.dce.matrices import row_norms
+from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.dce.velocity import coriolis_bound, coriolis_forms
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.levels import PayloadCapacity, PayloadGeometry, PerformancePoint
@@ -124,7 +124,9 @@ class PayloadParts:
     gravity1: np.ndarray
 
 
-def payload_parts(robot: Robot, d: dyn.Dynamics, J_inv: np.ndarray, geometry: PayloadGeometry, velocity: bool) -> PayloadParts:
+def payload_parts(
+    robot: Robot, d: dyn.Dynamics, J_inv: np.ndarray, geometry: PayloadGeometry, velocity: bool
+) -> PayloadParts:
     """Per-kg parts for the configurations of ``d`` (:class:`~pipeline.dce.dynamics.Dynamics`).
 
     One :func:`~pipeline.dce.dynamics.compute` on :func:`unit_model` with massless, inertia-free
@@ -171,7 +173,9 @@ class _Rows:
         return lin, quad, self.T0[idx] - mm[:, None] * self.G1[idx]
 
 
-def point_rows(dce, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None, parts: PayloadParts, point: PerformancePoint) -> _Rows:
+def point_rows(
+    dce, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None, parts: PayloadParts, point: PerformancePoint
+) -> _Rows:
     """The m-dependent rows of ``point`` from the m-independent DCE (``dce``: a
     :class:`~pipeline.dce.matrices.DCE`), speed–torque losses S_v, S_w (N, 2n), H₀ and the parts."""
     _, _, f, mo, v, w = point.values
@@ -197,8 +201,6 @@ class PayloadInterval:
     m_max: np.ndarray
     row: np.ndarray
     method: str
-
-
 
 
 def _violation(rows: _Rows, m: np.ndarray, idx: np.ndarray, peak2: np.ndarray) -> np.ndarray:
@@ -304,7 +306,9 @@ def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[n
     return m_min, m_max, row
 
 
-def payload_interval(rows: _Rows, settings: PayloadCapacity, peak_torque: np.ndarray, singular: np.ndarray) -> PayloadInterval:
+def payload_interval(
+    rows: _Rows, settings: PayloadCapacity, peak_torque: np.ndarray, singular: np.ndarray
+) -> PayloadInterval:
     """[m_min, m_max] of one point (or hold: the zero point) for a batch; see the module docstring."""
     vd, wd, _, _, v, w = rows.point.values
     bound, tol = settings.bound, settings.tolerance
@@ -315,7 +319,11 @@ def payload_interval(rows: _Rows, settings: PayloadCapacity, peak_torque: np.nda
         m_min, m_max, row = _bisect(rows, bound, tol, np.concatenate([peak_torque, peak_torque])[None, :])
         method = "bisection"
     if vd or wd or v or w:  # needs J⁻¹
-        m_min, m_max, row = np.where(singular, np.nan, m_min), np.where(singular, np.nan, m_max), np.where(singular, -1, row)
+        m_min, m_max, row = (
+            np.where(singular, np.nan, m_min),
+            np.where(singular, np.nan, m_max),
+            np.where(singular, -1, row),
+        )
     return PayloadInterval(m_min, m_max, row, method)
 
 

@@ -31,9 +31,17 @@ class PointResult:
     row: np.ndarray  # (N,) int limiting row (0..2n−1); -1 where scale is inf or infeasible
 
 
-def point_terms(A: np.ndarray, F: np.ndarray, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None,
-                n_linear: int, P: np.ndarray, C_v: np.ndarray | None = None,
-                C_w: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def point_terms(
+    A: np.ndarray,
+    F: np.ndarray,
+    S_v: np.ndarray,
+    S_w: np.ndarray,
+    H: np.ndarray | None,
+    n_linear: int,
+    P: np.ndarray,
+    C_v: np.ndarray | None = None,
+    C_w: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """lin and quad of the module docstring, (N, R, 2n) [N·m], for R performance points P (R, 6) SI.
 
     The one place these terms are formed (the map's points, the hypersurface rays, the optimiser).
@@ -44,8 +52,12 @@ def point_terms(A: np.ndarray, F: np.ndarray, S_v: np.ndarray, S_w: np.ndarray, 
     when already computed, spare the eigenvalues for points with one speed.
     """
     P = np.asarray(P, dtype=float).reshape(-1, 6)
-    lin = (np.einsum("nkc,rc->nrk", A, P[:, 0:2]) + np.einsum("nkc,rc->nrk", F, P[:, 2:4])
-           + S_v[:, None, :] * P[None, :, 4, None] + S_w[:, None, :] * P[None, :, 5, None])
+    lin = (
+        np.einsum("nkc,rc->nrk", A, P[:, 0:2])
+        + np.einsum("nkc,rc->nrk", F, P[:, 2:4])
+        + S_v[:, None, :] * P[None, :, 4, None]
+        + S_w[:, None, :] * P[None, :, 5, None]
+    )
     quad = np.zeros_like(lin)
     for k in np.nonzero((P[:, 4] > 0) | (P[:, 5] > 0))[0]:
         if H is None:

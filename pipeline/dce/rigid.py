@@ -151,14 +151,18 @@ def tree_from_model(model: pin.Model, frame_id: int) -> Tree | None:
         while k >= 0:
             anc[k, j] = True
             k = parent[k]
-    return Tree(tuple(parent), tuple(prismatic), R0, t0, mass, com, inertia, f, origin, np.array(model.gravity.linear), anc)
+    return Tree(
+        tuple(parent), tuple(prismatic), R0, t0, mass, com, inertia, f, origin, np.array(model.gravity.linear), anc
+    )
 
 
 _TREES: dict[tuple, tuple[weakref.ref, Tree | None]] = {}
 _TREES_LOCK = threading.Lock()
 
 
-def tree_of(model: pin.Model, frame_id: int, variant: Callable[[pin.Model], pin.Model] | None = None, key: tuple = ()) -> Tree | None:
+def tree_of(
+    model: pin.Model, frame_id: int, variant: Callable[[pin.Model], pin.Model] | None = None, key: tuple = ()
+) -> Tree | None:
     """:func:`tree_from_model` of ``model`` (or of ``variant(model)``, a derived model such as
     one with motor masses added, told apart by ``key``), cached while ``model`` lives: building
     a tree takes milliseconds.
@@ -224,7 +228,7 @@ class Static:
     w: np.ndarray  # (3, n, N)
     m: np.ndarray  # (n,) subtree masses [kg]
     h: np.ndarray  # (3, n, N) subtree first moments [kg·m]
-    I: np.ndarray  # (3, 3, n, N) subtree rotational inertias about the world origin [kg·m²]
+    I: np.ndarray  # noqa: E741  (3, 3, n, N) subtree rotational inertias about the world origin [kg·m²]
     F: np.ndarray  # (6, n, N) Y_j S_j
 
 
@@ -255,7 +259,11 @@ def forward_kinematics(tree: Tree, qT: np.ndarray) -> tuple[np.ndarray, np.ndarr
             R[:, 1, j] -= b0 * s[j]
             R[:, 2, j] = B[:, 2]
     f = tree.frame_joint
-    p = o[:, f] + np.matmul(tree.frame_origin, R[:, :, f]) if f >= 0 else np.repeat(tree.frame_origin[:, None], N, axis=1)
+    p = (
+        o[:, f] + np.matmul(tree.frame_origin, R[:, :, f])
+        if f >= 0
+        else np.repeat(tree.frame_origin[:, None], N, axis=1)
+    )
     return R, o, p
 
 

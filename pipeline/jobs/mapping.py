@@ -36,13 +36,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import SCHEMA_VERSION, __version__
-from pipeline.dce.capability import evaluate
-from pipeline.model.actuators import ActuatorSet
-from pipeline.model.config import RunConfig, code_hash, load_config
-from pipeline.model.grid import Grid
-from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
-from pipeline.model.robot import Robot
-from pipeline.errors import ConfigError, OutputError
+from pipeline.datasets import derived
+from pipeline.datasets.plan import Task
+from pipeline.datasets.schema import dataset_metadata
 from pipeline.datasets.storage import (
     DATASETS,
     Location,
@@ -60,11 +56,15 @@ from pipeline.datasets.storage import (
     write_atomic,
     write_json_atomic,
 )
-from pipeline.datasets import derived
-from pipeline.datasets.plan import Task
-from pipeline.datasets.schema import dataset_metadata
-from pipeline.jobs import interrupt, resume
 from pipeline.datasets.tables import capability_table, dcc_table
+from pipeline.dce.capability import evaluate
+from pipeline.errors import ConfigError, OutputError
+from pipeline.jobs import interrupt, resume
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.config import RunConfig, code_hash, load_config
+from pipeline.model.grid import Grid
+from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
+from pipeline.model.robot import Robot
 
 SCHEDULERS = ("processes", "threads", "sync")
 MAX_TASKS = 10**7  # a bound on the plan's size (tasks are generated lazily, never held as a list)
@@ -113,10 +113,19 @@ class RobotSpec:
 
     @classmethod
     def of(cls, robot: Robot, raw: dict) -> RobotSpec:
-        return cls(robot.name, Path(robot.urdf).read_text(), robot.frame_name, tuple(robot.task_rows),
-                   tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())), robot.actuators,
-                   (raw.get("robot") or {}).get("payload"), robot.source, robot.urdf, robot.redundancy,
-                   tuple(robot.locked_joints))
+        return cls(
+            robot.name,
+            Path(robot.urdf).read_text(),
+            robot.frame_name,
+            tuple(robot.task_rows),
+            tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
+            robot.actuators,
+            (raw.get("robot") or {}).get("payload"),
+            robot.source,
+            robot.urdf,
+            robot.redundancy,
+            tuple(robot.locked_joints),
+        )
 
     def build(self) -> Robot:
         """The :class:`Robot`: Pinocchio model from the URDF text, payload added."""
@@ -128,8 +137,20 @@ class RobotSpec:
         frame_id = model.getFrameId(self.frame)
         if self.payload is not None:
             model = _with_payload(model, frame_id, self.payload, self.source)
-        return Robot(self.name, model, frame_id, self.task_rows, np.array(self.transmission), self.actuators, None,
-                     self.source, self.frame, self.urdf_path, self.redundancy, self.locked_joints)
+        return Robot(
+            self.name,
+            model,
+            frame_id,
+            self.task_rows,
+            np.array(self.transmission),
+            self.actuators,
+            None,
+            self.source,
+            self.frame,
+            self.urdf_path,
+            self.redundancy,
+            self.locked_joints,
+        )
 
 
 @dataclass(frozen=True)
@@ -161,9 +182,20 @@ class Job:
 def make_job(cfg: RunConfig, sets: list[str], out: Location, velocity: bool, summary_columns: bool) -> Job:
     """Resolve ``cfg`` into a :class:`Job` (reads the URDF; validates the actuator sets)."""
     grid = cfg.grid if cfg.grid.kind != "file" else Grid("file", cfg.grid.n, path=cfg.grid.path)
-    return Job(RobotSpec.of(cfg.robot, cfg.raw), tuple(cfg.actuator_set(s) for s in sets), grid, cfg.levels, cfg.points,
-               velocity, summary_columns, cfg.fingerprint(), code_hash(), str(out),
-               {ds: metadata(cfg, ds) for ds in DATASETS}, cfg.payload_capacity)
+    return Job(
+        RobotSpec.of(cfg.robot, cfg.raw),
+        tuple(cfg.actuator_set(s) for s in sets),
+        grid,
+        cfg.levels,
+        cfg.points,
+        velocity,
+        summary_columns,
+        cfg.fingerprint(),
+        code_hash(),
+        str(out),
+        {ds: metadata(cfg, ds) for ds in DATASETS},
+        cfg.payload_capacity,
+    )
 
 
 _ROBOTS: dict[str, Robot] = {}  # per worker process: fingerprint -> robot built from the job
@@ -195,8 +227,10 @@ def run_task(job: Job, task: Task, q: np.ndarray | None = None) -> dict:
     import pyarrow as pa
 
     if job.code != code_hash():
-        raise RuntimeError(f"this worker's dcmap package differs from the client's (source hash {code_hash()[:12]} vs "
-                           f"{job.code[:12]}): install the same version on every worker")
+        raise RuntimeError(
+            f"this worker's dcmap package differs from the client's (source hash {code_hash()[:12]} vs "
+            f"{job.code[:12]}): install the same version on every worker"
+        )
     if q is None:
         q = job.grid.chunk(task.start, task.stop, task.chunk)
     ids = np.arange(task.start, task.stop)
@@ -208,9 +242,18 @@ def run_task(job: Job, task: Task, q: np.ndarray | None = None) -> dict:
     singular = infeasible = 0
     for s in range(0, len(q), EVAL_BLOCK):
         b = slice(s, s + EVAL_BLOCK)
-        cap = evaluate(rob, q[b], acts, velocity=job.velocity, levels=job.levels, points=job.points,
-                       payload_capacity=job.payload_capacity)
-        caps.append(capability_table(cap, ids[b], within[b], meta_cap, summary=job.summary_columns, payload=cap.payload))
+        cap = evaluate(
+            rob,
+            q[b],
+            acts,
+            velocity=job.velocity,
+            levels=job.levels,
+            points=job.points,
+            payload_capacity=job.payload_capacity,
+        )
+        caps.append(
+            capability_table(cap, ids[b], within[b], meta_cap, summary=job.summary_columns, payload=cap.payload)
+        )
         dccs.append(dcc_table(cap, ids[b], meta_dcc))
         singular += int(cap.dce.singular.sum())
         infeasible += int((~cap.dce.gravity_feasible).sum())
@@ -219,7 +262,12 @@ def run_task(job: Job, task: Task, q: np.ndarray | None = None) -> dict:
     outp = out_location(job.out)
     write_atomic(pa.concat_tables(dccs), outp / "dcc" / name)
     write_atomic(pa.concat_tables(caps), outp / "capability" / name)
-    return {"rows": len(ids), "singular": singular, "gravity_infeasible": infeasible, "outside_limits": int((~within).sum())}
+    return {
+        "rows": len(ids),
+        "singular": singular,
+        "gravity_infeasible": infeasible,
+        "outside_limits": int((~within).sum()),
+    }
 
 
 def metadata(cfg: RunConfig, dataset: str) -> dict[str, str]:
@@ -229,7 +277,12 @@ def metadata(cfg: RunConfig, dataset: str) -> dict[str, str]:
 
 def git_commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip() or "unknown"
+        return (
+            subprocess.run(
+                ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent, timeout=5
+            ).stdout.strip()
+            or "unknown"
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
@@ -265,7 +318,9 @@ class Progress:
 def check_scheduler(scheduler: str) -> None:
     """Refuse anything but the documented schedulers (one-line InputError, exit 2)."""
     if scheduler not in SCHEDULERS and not scheduler.startswith("tcp://"):
-        raise ConfigError(f"expected one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}", "--scheduler")
+        raise ConfigError(
+            f"expected one of {', '.join(SCHEDULERS)} or tcp://HOST:PORT, got {scheduler!r}", "--scheduler"
+        )
 
 
 def dask_client(scheduler: str, workers: int):
@@ -289,9 +344,16 @@ def dask_client(scheduler: str, workers: int):
     # thresholds are set: with the trim threshold alone, glibc's mmap threshold stays at 128 KiB
     # and every larger temporary is mapped and faulted in anew.
     env = "distributed.nanny.pre-spawn-environ."
-    with dask.config.set({env + "MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM, env + "MALLOC_MMAP_THRESHOLD_": WORKER_MALLOC_MMAP}):
-        client = Client(n_workers=workers if processes else 1, threads_per_worker=1 if processes else workers,
-                        processes=processes, dashboard_address=":0", silence_logs=40)
+    with dask.config.set(
+        {env + "MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM, env + "MALLOC_MMAP_THRESHOLD_": WORKER_MALLOC_MMAP}
+    ):
+        client = Client(
+            n_workers=workers if processes else 1,
+            threads_per_worker=1 if processes else workers,
+            processes=processes,
+            dashboard_address=":0",
+            silence_logs=40,
+        )
     if processes:
         interrupt.silence_workers(client)
     return client
@@ -318,15 +380,20 @@ def complete_parts(out: Location, sets: list[str], size: int, chunk: int, finger
     from concurrent.futures import ThreadPoolExecutor
 
     present = {ds: part_sizes(out / ds) for ds in DATASETS}
-    cands = [t for t in iter_tasks(sets, size, chunk) if part_name(t.actuator_set, t.chunk) in present["capability"]
-             and part_name(t.actuator_set, t.chunk) in present["dcc"]]
+    cands = [
+        t
+        for t in iter_tasks(sets, size, chunk)
+        if part_name(t.actuator_set, t.chunk) in present["capability"]
+        and part_name(t.actuator_set, t.chunk) in present["dcc"]
+    ]
     if not cands:
         return set()
 
     def complete(t: Task) -> bool:
         name = part_name(t.actuator_set, t.chunk)
-        return part_complete(out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name]) and part_complete(
-            out / "dcc" / name, None, fingerprint, present["dcc"][name])
+        return part_complete(
+            out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name]
+        ) and part_complete(out / "dcc" / name, None, fingerprint, present["dcc"][name])
 
     with ThreadPoolExecutor(16 if not isinstance(out, Path) else 1) as ex:
         ok = list(ex.map(complete, cands))
@@ -360,15 +427,24 @@ def run_map(
     size = len(qfile) if qfile is not None else cfg.grid.size
     ntasks = len(sets) * -(-size // chunk)
     if ntasks > MAX_TASKS:
-        raise ConfigError(f"{size} configurations x {len(sets)} actuator sets in chunks of {chunk} make {ntasks} tasks; "
-                          f"at most {MAX_TASKS} are supported: use a larger --chunk or a smaller grid", str(cfg.path), "grid")
+        raise ConfigError(
+            f"{size} configurations x {len(sets)} actuator sets in chunks of {chunk} make {ntasks} tasks; "
+            f"at most {MAX_TASKS} are supported: use a larger --chunk or a smaller grid",
+            str(cfg.path),
+            "grid",
+        )
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ConfigError("expected at least 1 worker", "--workers")
     out = out_location(out) if out else default_out(str(cfg.path))
     local = isinstance(out, Path)
     fp = cfg.fingerprint()
-    options = {"actuator_sets": sets, "chunk": chunk, "velocity": velocity, "columns": "summary" if summary_columns else "full"}
+    options = {
+        "actuator_sets": sets,
+        "chunk": chunk,
+        "velocity": velocity,
+        "columns": "summary" if summary_columns else "full",
+    }
     if local and out.exists() and not out.is_dir():
         raise OutputError("exists and is not a directory", str(out), "--out")
     old = read_manifest(out) if not local or out.exists() else None
@@ -382,8 +458,12 @@ def run_map(
         old = read_manifest(out)
         _refuse_mix(old, cfg, inputs, options, overwrite, out)
         if old is None and not overwrite and any(part_names(out / ds) for ds in DATASETS):
-            raise OutputError("holds part files but no manifest.json; refusing to mix with an unknown run. "
-                              "Use another --out, or --overwrite to replace it", str(out), "manifest.json")
+            raise OutputError(
+                "holds part files but no manifest.json; refusing to mix with an unknown run. "
+                "Use another --out, or --overwrite to replace it",
+                str(out),
+                "manifest.json",
+            )
         clean_temp_files(out)  # hidden .part-*.tmp-PID of killed runs/workers
         if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
             for ds in DATASETS:
@@ -393,11 +473,20 @@ def run_map(
             derived.remove_derived(out)  # stats/, figures/, *.rrd, selection/ of the replaced run
         t0 = time.perf_counter()
         manifest = {
-            "status": "running", "fingerprint": fp, "fingerprint_parts": cfg.fingerprint_parts(),
-            "schema_version": SCHEMA_VERSION, "robot": cfg.robot.name, "config": str(cfg.path.resolve()),
-            "options": options, "inputs": inputs, "grid": {"kind": cfg.grid.kind, "size": size},
-            "version": __version__, "git_commit": git_commit(), "packages": _versions(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "out": str(out),
+            "status": "running",
+            "fingerprint": fp,
+            "fingerprint_parts": cfg.fingerprint_parts(),
+            "schema_version": SCHEMA_VERSION,
+            "robot": cfg.robot.name,
+            "config": str(cfg.path.resolve()),
+            "options": options,
+            "inputs": inputs,
+            "grid": {"kind": cfg.grid.kind, "size": size},
+            "version": __version__,
+            "git_commit": git_commit(),
+            "packages": _versions(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "out": str(out),
         }
         manifest["parts"] = ntasks
         write_json_atomic(manifest, out / "manifest.json")
@@ -407,7 +496,7 @@ def run_map(
         todo = iter_tasks(sets, size, chunk, done)
 
         def rows_of(t: Task) -> np.ndarray | None:
-            return None if qfile is None else qfile[t.start:t.stop]
+            return None if qfile is None else qfile[t.start : t.stop]
 
         def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
             return len(complete_parts(out, sets, size, chunk, fp))
@@ -428,9 +517,15 @@ def run_map(
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(out)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (out / ds).glob("part-*.parquet"))
-        manifest.update(status="complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), seconds=summary.seconds,
-                        rows={"capability": size * len(sets)}, parts=ntasks,
-                        parts_written_this_run=ntasks - len(done), rate_cfg_per_s=summary.rate)
+        manifest.update(
+            status="complete",
+            finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            seconds=summary.seconds,
+            rows={"capability": size * len(sets)},
+            parts=ntasks,
+            parts_written_this_run=ntasks - len(done),
+            rate_cfg_per_s=summary.rate,
+        )
         write_json_atomic(manifest, out / "manifest.json")
     return summary
 
@@ -440,15 +535,23 @@ def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, o
     if old is None or overwrite:
         return
     if old.get("schema_version") != SCHEMA_VERSION:
-        raise OutputError(f"holds a run of dataset schema {old.get('schema_version', 1)} (dcmap {old.get('version', '?')}); "
-                          f"this dcmap {__version__} writes schema {SCHEMA_VERSION}: rebuild it with --overwrite, "
-                          "or use another --out", str(out), "manifest.json")
+        raise OutputError(
+            f"holds a run of dataset schema {old.get('schema_version', 1)} (dcmap {old.get('version', '?')}); "
+            f"this dcmap {__version__} writes schema {SCHEMA_VERSION}: rebuild it with --overwrite, "
+            "or use another --out",
+            str(out),
+            "manifest.json",
+        )
     fp = cfg.fingerprint()
     if old.get("fingerprint") == fp and old.get("options") == options:
         return
     diff = resume.differences(old, fp, inputs, options)
-    raise OutputError(f"holds another run; differs: {'; '.join(diff)}; refusing to mix: "
-                      "use another --out, or --overwrite to replace it", str(out), "manifest.json")
+    raise OutputError(
+        f"holds another run; differs: {'; '.join(diff)}; refusing to mix: "
+        "use another --out, or --overwrite to replace it",
+        str(out),
+        "manifest.json",
+    )
 
 
 def task_complete(out: Location, t: Task, fingerprint: str | None = None) -> bool:
@@ -457,7 +560,8 @@ def task_complete(out: Location, t: Task, fingerprint: str | None = None) -> boo
     are checked anyway (a hand-deleted dcc part is rewritten)."""
     name = part_name(t.actuator_set, t.chunk)
     return part_complete(out / "capability" / name, t.stop - t.start, fingerprint) and part_complete(
-        out / "dcc" / name, None, fingerprint)
+        out / "dcc" / name, None, fingerprint
+    )
 
 
 def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> None:
@@ -473,13 +577,19 @@ def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> Non
             try:
                 client.wait_for_workers(1, timeout=60)
             except TimeoutError:
-                raise ConfigError("the Dask scheduler has no workers (waited 60 s); start `dask worker ADDRESS`", "--scheduler", scheduler) from None
+                raise ConfigError(
+                    "the Dask scheduler has no workers (waited 60 s); start `dask worker ADDRESS`",
+                    "--scheduler",
+                    scheduler,
+                ) from None
         window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
         job_f = client.scatter(job, broadcast=True, hash=False)
         token = uuid.uuid4().hex[:8]
 
         def submit(t: Task):
-            return client.submit(run_task, job_f, t, rows_of(t), key=f"dcmap-{t.actuator_set}-{t.chunk}-{token}", retries=2, pure=False)
+            return client.submit(
+                run_task, job_f, t, rows_of(t), key=f"dcmap-{t.actuator_set}-{t.chunk}-{token}", retries=2, pure=False
+            )
 
         ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
         for fut in ac:

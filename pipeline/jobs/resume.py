@@ -13,7 +13,6 @@ import hashlib
 import json
 from pathlib import Path
 
-
 #: manifest option -> the command-line option that sets it.
 OPTION_FLAGS = {
     "actuator_sets": "--actuators",

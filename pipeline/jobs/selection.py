@@ -44,10 +44,14 @@ class Selection:
     def to_dict(self) -> dict:
         """The JSON report: the result with units, the configurations, weights and the start."""
         doc = self.result.to_dict()
-        doc.update(robot=self.problem.robot.name, configurations=self.problem.q.tolist(), where=self.where,
-                   weights=self.problem.weights.tolist(),
-                   original=[a.name for a in self.problem.robot.actuators.actuators],
-                   heuristic=self.heuristic.to_dict() if self.method == "optimize" else None)
+        doc.update(
+            robot=self.problem.robot.name,
+            configurations=self.problem.q.tolist(),
+            where=self.where,
+            weights=self.problem.weights.tolist(),
+            original=[a.name for a in self.problem.robot.actuators.actuators],
+            heuristic=self.heuristic.to_dict() if self.method == "optimize" else None,
+        )
         return doc
 
 
@@ -92,9 +96,12 @@ def run_selection(
         try:
             cat.check_monotonic()
         except CatalogError as exc:
-            raise CatalogError(f"{exc.message}; --method optimize needs a monotonic catalogue: pass --catalog FILE or set "
-                               f"[selection] optimize_catalog in {config.path} (e.g. catalogs/seed001_table2_new_monotone.csv)",
-                               exc.source, exc.key) from None
+            raise CatalogError(
+                f"{exc.message}; --method optimize needs a monotonic catalogue: pass --catalog FILE or set "
+                f"[selection] optimize_catalog in {config.path} (e.g. catalogs/seed001_table2_new_monotone.csv)",
+                exc.source,
+                exc.key,
+            ) from None
     geometry = config.payload_capacity.geometry if config.payload_capacity else None
     with contextlib.ExitStack() as stack:
         if workspace:
@@ -112,9 +119,20 @@ def run_selection(
 
             passes = progress.Passes("select")
             stack.callback(passes.close)
-            problem = Problem(rob, Q, pts, md, settings.weights if md == "average" else None, client=client, chunk=chunk,
-                              payload_geometry=geometry, progress=passes)
-            where = f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
+            problem = Problem(
+                rob,
+                Q,
+                pts,
+                md,
+                settings.weights if md == "average" else None,
+                client=client,
+                chunk=chunk,
+                payload_geometry=geometry,
+                progress=passes,
+            )
+            where = (
+                f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
+            )
         else:
             if q is not None:
                 qv = np.asarray(q, dtype=float).reshape(-1)

@@ -14,15 +14,15 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.dce.capability import evaluate
-from pipeline.model.config import load_config
-from pipeline.errors import ConfigError
-from pipeline.model.robot import read_toml
-from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
 from pipeline.datasets.derived import settings_hash
 from pipeline.datasets.runs import read_run
+from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
 from pipeline.datasets.storage import open_input, out_location, write_atomic
+from pipeline.dce.capability import evaluate
+from pipeline.errors import ConfigError
 from pipeline.jobs import progress
+from pipeline.model.config import load_config
+from pipeline.model.robot import read_toml
 from pipeline.surfaces.moments import finalize, merge_dicts, partial_from, quantile_name
 from pipeline.surfaces.rays import lattice_level, ray_distances, ray_points
 from pipeline.surfaces.settings import (
@@ -36,7 +36,6 @@ from pipeline.surfaces.settings import (
     StatsConfig,
     parse_stats_table,
 )
-
 
 # ---------------------------------------------------------------------------------------------
 # Per-part task and the Dask reduction
@@ -69,10 +68,14 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
         else:
             col = sub.column(scfg.weights)
             if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)) or col.null_count:
-                raise ConfigError(f"weight column {scfg.weights!r} must be numeric without nulls", str(rc.path), "stats.weights")
+                raise ConfigError(
+                    f"weight column {scfg.weights!r} must be numeric without nulls", str(rc.path), "stats.weights"
+                )
             w = col.to_numpy().astype(float)
             if not np.all(np.isfinite(w) & (w >= 0)):
-                raise ConfigError(f"weight column {scfg.weights!r} must be finite and >= 0", str(rc.path), "stats.weights")
+                raise ConfigError(
+                    f"weight column {scfg.weights!r} must be finite and >= 0", str(rc.path), "stats.weights"
+                )
         excluded = 0
         if exclude_singular and sing.any():
             excluded = int(sing.sum())
@@ -123,19 +126,38 @@ def load_stats_config(man: dict, config: str | None = None) -> tuple[StatsConfig
 
 def stats_columns(scfg: StatsConfig) -> list[Column]:
     """Columns of ``stats/``: one row per actuator set × ray."""
-    cols = [Column("actuator_set", STR, "-", "actuator set name"),
-            Column("ray", I32, "-", "ray index (0-based)")]
+    cols = [Column("actuator_set", STR, "-", "actuator set name"), Column("ray", I32, "-", "ray index (0-based)")]
     for a in scfg.section:
-        cols.append(Column(f"dir_{a}", F64, "-", f"ray direction, {AXIS_SYMBOLS[a]} component of the unit vector in reference-scaled coordinates ({a}/ref_{a})"))
+        cols.append(
+            Column(
+                f"dir_{a}",
+                F64,
+                "-",
+                f"ray direction, {AXIS_SYMBOLS[a]} component of the unit vector in reference-scaled coordinates "
+                f"({a}/ref_{a})",
+            )
+        )
     for a in scfg.section:
-        cols.append(Column(f"ref_{a}", F64, AXIS_UNITS[a], f"reference magnitude of {AXIS_SYMBOLS[a]}: the section axis is {a}/ref_{a}"))
+        cols.append(
+            Column(
+                f"ref_{a}",
+                F64,
+                AXIS_UNITS[a],
+                f"reference magnitude of {AXIS_SYMBOLS[a]}: the section axis is {a}/ref_{a}",
+            )
+        )
     cols += [
         Column("n_configs", I64, "-", "configurations included (weight > 0, singular excluded)"),
-        Column("n_excluded", I64, "-", "singular configurations excluded (section has an acceleration or velocity axis)"),
+        Column(
+            "n_excluded", I64, "-", "singular configurations excluded (section has an acceleration or velocity axis)"
+        ),
         Column("n_unbounded", I64, "-", "configurations where no DCE row binds along the ray (distance +inf)"),
         Column("weight_sum", F64, "-", "sum of the weights w_j of the finite distances (seed 001 eq. 18)"),
     ]
-    d = "distance along the ray = performance-point scale of its direction (surface point: distance * dir_i * ref_i in SI)"
+    d = (
+        "distance along the ray = performance-point scale of its direction (surface point: distance * dir_i * ref_i "
+        "in SI)"
+    )
     meaning = {
         "min": "minimum surface: min over configurations of the " + d,
         "max": "maximum surface: max over configurations",
@@ -147,14 +169,28 @@ def stats_columns(scfg: StatsConfig) -> list[Column]:
     for s in STATS:
         cols.append(Column(f"dist_{s}", F64, "-", meaning[s]))
     for q in scfg.quantiles:
-        cols.append(Column(f"dist_{quantile_name(q)}", F64, "-", f"weighted {q:g} quantile of the distance (per-ray log-histogram, rel. error <= 0.9 %)"))
-    cols += [Column("argmin_config_id", I64, "-", "config_id attaining dist_min"),
-             Column("argmax_config_id", I64, "-", "config_id attaining dist_max")]
+        cols.append(
+            Column(
+                f"dist_{quantile_name(q)}",
+                F64,
+                "-",
+                f"weighted {q:g} quantile of the distance (per-ray log-histogram, rel. error <= 0.9 %)",
+            )
+        )
+    cols += [
+        Column("argmin_config_id", I64, "-", "config_id attaining dist_min"),
+        Column("argmax_config_id", I64, "-", "config_id attaining dist_max"),
+    ]
     return cols
 
 
-def run_stats(out: str | Path, config: str | None = None, scheduler: str = "threads", workers: int | None = None,
-              allow_partial: bool = False) -> StatsSummary:
+def run_stats(
+    out: str | Path,
+    config: str | None = None,
+    scheduler: str = "threads",
+    workers: int | None = None,
+    allow_partial: bool = False,
+) -> StatsSummary:
     """Compute ``out/stats/part-<set>.parquet`` from the capability parts of a map run in ``out``
     (an incomplete map only with ``allow_partial``). The parts record the map's fingerprint and
     the hash of the ``[stats]`` settings (:mod:`pipeline.datasets.derived`)."""
@@ -173,7 +209,9 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
         with open_input(out_location(parts[0])) as src:
             names = pq.read_schema(src).names
         if scfg.weights not in names:
-            raise ConfigError(f"weight column {scfg.weights!r} is not in the capability table", cfg_path, "stats.weights")
+            raise ConfigError(
+                f"weight column {scfg.weights!r} is not in the capability table", cfg_path, "stats.weights"
+            )
     tasks = [dask.delayed(part_partial, pure=True)(man["robot"], man["config"], p, scfg) for p in parts]
     kw = {"scheduler": scheduler}
     if workers and scheduler != "sync":
@@ -183,10 +221,17 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
     dirs, _, _ = ray_points(scfg)
     R = len(dirs)
     cols = stats_columns(scfg)
-    meta = dataset_metadata(man["robot"], "stats", str(man.get("fingerprint")), **{
-        "stats": scfg.to_json(), "settings_hash": settings_hash(json.loads(scfg.to_json())),
-        "stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
-        "stats.quantile_method": f"per-ray log-histogram, {HIST_BINS} bins on [1e{HIST_LO:+.0f}, 1e{HIST_HI:+.0f}]"})
+    meta = dataset_metadata(
+        man["robot"],
+        "stats",
+        str(man.get("fingerprint")),
+        **{
+            "stats": scfg.to_json(),
+            "settings_hash": settings_hash(json.loads(scfg.to_json())),
+            "stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
+            "stats.quantile_method": f"per-ray log-histogram, {HIST_BINS} bins on [1e{HIST_LO:+.0f}, 1e{HIST_HI:+.0f}]",
+        },
+    )
     schema = arrow_schema(cols, meta)
     (out / "stats").mkdir(parents=True, exist_ok=True)
     for old in (out / "stats").glob("part-*.parquet"):
@@ -199,14 +244,25 @@ def run_stats(out: str | Path, config: str | None = None, scheduler: str = "thre
             data[f"dir_{a}"] = dirs[:, c]
         for a in scfg.section:
             data[f"ref_{a}"] = np.full(R, scfg.reference[a])
-        data.update(n_configs=np.full(R, p.n, dtype=np.int64), n_excluded=np.full(R, p.excluded, dtype=np.int64),
-                    n_unbounded=p.n_inf.astype(np.int64), weight_sum=p.W)
+        data.update(
+            n_configs=np.full(R, p.n, dtype=np.int64),
+            n_excluded=np.full(R, p.excluded, dtype=np.int64),
+            n_unbounded=p.n_inf.astype(np.int64),
+            weight_sum=p.W,
+        )
         for k, v in st.items():
             data[f"dist_{k}"] = v
         data.update(argmin_config_id=p.argmin, argmax_config_id=p.argmax)
         write_atomic(pa.table(data, schema=schema), out / "stats" / f"part-{name}.parquet")
-    return StatsSummary(out / "stats", R * len(total), sorted(total), R, len(parts),
-                        {k: v.excluded for k, v in total.items()}, time.perf_counter() - t0)
+    return StatsSummary(
+        out / "stats",
+        R * len(total),
+        sorted(total),
+        R,
+        len(parts),
+        {k: v.excluded for k, v in total.items()},
+        time.perf_counter() - t0,
+    )
 
 
 def _compute(graph, kw: dict, pbar):

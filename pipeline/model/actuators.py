@@ -91,7 +91,7 @@ class ActuatorSet:
     def names(self) -> list[str]:
         return [a.name for a in self.actuators]
 
-    def with_peak_torque(self, peak: np.ndarray, name: str | None = None) -> "ActuatorSet":
+    def with_peak_torque(self, peak: np.ndarray, name: str | None = None) -> ActuatorSet:
         """The same set with new peak torques (N·m), e.g. for a redesign."""
         acts = tuple(replace(a, peak_torque=float(p)) for a, p in zip(self.actuators, peak))
         return ActuatorSet(name or self.name, acts)
@@ -126,7 +126,12 @@ class Catalog:
         e = self.entries
         for lo, hi in zip(e, e[1:]):
             if not hi.peak_torque > lo.peak_torque:
-                raise CatalogError(f"peak torques must be strictly increasing for interpolation: {lo.name!r} and {hi.name!r} share {lo.peak_torque} N*m", self.path, "peak_torque[N*m]")
+                raise CatalogError(
+                    f"peak torques must be strictly increasing for interpolation: {lo.name!r} and {hi.name!r} share "
+                    f"{lo.peak_torque} N*m",
+                    self.path,
+                    "peak_torque[N*m]",
+                )
             for f, col in (("rotor_inertia", "rotor_inertia[kg*m^2]"), ("mass", "mass[kg]")):
                 if getattr(hi, f) < getattr(lo, f):
                     raise CatalogError(
@@ -153,7 +158,9 @@ def load_catalog(path: str | Path) -> Catalog:
     header = [h.strip() for h in rows[0]]
     for col in header:
         if col not in COLUMNS:
-            raise CatalogError(f"unknown column {col!r}; expected columns {', '.join(COLUMNS)} (units in brackets)", src, col)
+            raise CatalogError(
+                f"unknown column {col!r}; expected columns {', '.join(COLUMNS)} (units in brackets)", src, col
+            )
     for col in REQUIRED:
         if col not in header:
             raise CatalogError(f"missing column {col!r}", src, col)

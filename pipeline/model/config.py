@@ -35,10 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import SCHEMA_VERSION, __version__
-from pipeline.model.actuators import ActuatorSet, actuator_from_spec
-from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.errors import ConfigError, InputError
+from pipeline.model.actuators import ActuatorSet, actuator_from_spec
 from pipeline.model.grid import Grid, grid_from_table
+from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
 
 DEFAULT_CHUNK = 20000
@@ -63,7 +63,11 @@ class RunConfig:
         for s in self.actuator_sets:
             if s.name == name:
                 return s
-        raise ConfigError(f"unknown actuator set {name!r}; known: {', '.join(s.name for s in self.actuator_sets)}", str(self.path), "actuator_sets")
+        raise ConfigError(
+            f"unknown actuator set {name!r}; known: {', '.join(s.name for s in self.actuator_sets)}",
+            str(self.path),
+            "actuator_sets",
+        )
 
     def fingerprint_parts(self) -> dict[str, str]:
         """What the map's fingerprint covers, one sha256 (or value) per item, so that a refusal can
@@ -77,8 +81,12 @@ class RunConfig:
         def sha(b: bytes) -> str:
             return hashlib.sha256(b).hexdigest()
 
-        parts = {"schema_version": str(SCHEMA_VERSION), "version": __version__, "code": code_hash(),
-                 "chunk": str(self.chunk)}
+        parts = {
+            "schema_version": str(SCHEMA_VERSION),
+            "version": __version__,
+            "code": code_hash(),
+            "chunk": str(self.chunk),
+        }
         for key in MAP_KEYS:
             if key in self.raw:
                 parts[f"config.{key}"] = sha(json.dumps(self.raw[key], sort_keys=True, default=str).encode())
@@ -146,7 +154,11 @@ def _sets(items, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
             raise ConfigError(f"unknown key(s) {sorted(extra)}; expected name, actuators, scale_peak_torque", src, key)
         name = t["name"]
         if not all(ch.isalnum() or ch in "_-." for ch in name):
-            raise ConfigError(f"actuator set name {name!r} may hold only letters, digits, '_', '-', '.' (it names files)", src, f"{key}.name")
+            raise ConfigError(
+                f"actuator set name {name!r} may hold only letters, digits, '_', '-', '.' (it names files)",
+                src,
+                f"{key}.name",
+            )
         if name in seen:
             raise ConfigError(f"duplicate actuator set name {name!r}", src, key)
         seen.add(name)
@@ -189,7 +201,9 @@ def parse_point(t, src: str, key: str) -> PerformancePoint:
         raise ConfigError("expected a table", src, key)
     extra = set(t) - set(POINT_FIELDS) - {"name", "payload"}
     if extra:
-        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected name, payload (kg) and {', '.join(POINT_FIELDS)}", src, key)
+        raise ConfigError(
+            f"unknown key(s) {sorted(extra)}; expected name, payload (kg) and {', '.join(POINT_FIELDS)}", src, key
+        )
     vals = {k: _float(t[k], src, f"{key}.{k}") for k in POINT_FIELDS if k in t}
     if "payload" in t:
         vals["payload"] = _float(t["payload"], src, f"{key}.payload")
@@ -201,8 +215,9 @@ def parse_point(t, src: str, key: str) -> PerformancePoint:
     return PerformancePoint(name=name, **vals)
 
 
-def parse_numbers(text: str, source: str, count: int | tuple[int, ...] | None = None, what: str = "",
-                  form: str = "") -> list[float]:
+def parse_numbers(
+    text: str, source: str, count: int | tuple[int, ...] | None = None, what: str = "", form: str = ""
+) -> list[float]:
     """Comma-separated finite numbers (``count`` of them, or one of the counts, when given; spaces and a trailing
     comma are allowed), else a one-line :class:`InputError` naming ``source`` (a file or option),
     ``what`` was parsed and its ``form`` (e.g. the fields and units). The one parser of number
@@ -265,8 +280,17 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     chunk = run.get("chunk", DEFAULT_CHUNK)
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
-    return RunConfig(path, rob, grid, _sets(raw.get("actuator_sets"), rob, src), _levels(raw.get("levels"), src),
-                     _points(raw.get("points"), src), chunk, raw, _payload_capacity(raw.get("payload_capacity"), src))
+    return RunConfig(
+        path,
+        rob,
+        grid,
+        _sets(raw.get("actuator_sets"), rob, src),
+        _levels(raw.get("levels"), src),
+        _points(raw.get("points"), src),
+        chunk,
+        raw,
+        _payload_capacity(raw.get("payload_capacity"), src),
+    )
 
 
 def _payload_capacity(t, src: str) -> PayloadCapacity | None:
@@ -286,7 +310,9 @@ def _payload_capacity(t, src: str) -> PayloadCapacity | None:
     if "inertia_per_kg" in t:
         v = t["inertia_per_kg"]
         if not isinstance(v, list) or len(v) != 6:
-            raise ConfigError("expected 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] (m^2, kg*m^2 per kg)", src, f"{key}.inertia_per_kg")
+            raise ConfigError(
+                "expected 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] (m^2, kg*m^2 per kg)", src, f"{key}.inertia_per_kg"
+            )
         inertia = tuple(_float(x, src, f"{key}.inertia_per_kg", None) for x in v)
     else:
         rho = _float(t.get("radius_of_gyration", 0.0), src, f"{key}.radius_of_gyration")
@@ -299,5 +325,7 @@ def _payload_capacity(t, src: str) -> PayloadCapacity | None:
         raise ConfigError(f"expected a search bound > 0 kg, got {bound!r}", src, f"{key}.bound")
     tol = _float(t.get("tolerance", PayloadCapacity.tolerance), src, f"{key}.tolerance")
     if not 0 < tol < bound:
-        raise ConfigError(f"expected a tolerance > 0 kg and below the bound ({bound:g} kg), got {tol!r}", src, f"{key}.tolerance")
+        raise ConfigError(
+            f"expected a tolerance > 0 kg and below the bound ({bound:g} kg), got {tol!r}", src, f"{key}.tolerance"
+        )
     return PayloadCapacity(geometry, bound, tol)

@@ -14,9 +14,9 @@ Configuration ids are the 0-based row numbers of the grid in this order.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -81,7 +81,9 @@ def _read_q_file(path: Path, n: int) -> np.ndarray:
     cols = [f"q{i}" for i in range(1, n + 1)]
     missing = [c for c in cols if c not in df.columns]
     if missing:
-        raise ConfigError(f"grid file needs columns {', '.join(cols)} (rad); missing {', '.join(missing)}", src, "grid.path")
+        raise ConfigError(
+            f"grid file needs columns {', '.join(cols)} (rad); missing {', '.join(missing)}", src, "grid.path"
+        )
     try:
         q = df.select(cols).to_numpy().astype(float)
     except Exception:
@@ -105,13 +107,19 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
     if not isinstance(t, dict):
         raise ConfigError("missing [grid] table", src, "grid")
     kind = t.get("kind")
-    allowed = {"sets": {"kind", "unit", "values"}, "ranges": {"kind", "unit", "ranges"},
-               "random": {"kind", "count", "seed"}, "file": {"kind", "path"}}
+    allowed = {
+        "sets": {"kind", "unit", "values"},
+        "ranges": {"kind", "unit", "ranges"},
+        "random": {"kind", "count", "seed"},
+        "file": {"kind", "path"},
+    }
     if not isinstance(kind, str) or kind not in allowed:
         raise ConfigError(f"expected kind = one of {', '.join(allowed)}, got {kind!r}", src, "grid.kind")
     for k in t:
         if k not in allowed[kind]:
-            raise ConfigError(f"unknown key for a {kind} grid; expected {', '.join(sorted(allowed[kind]))}", src, f"grid.{k}")
+            raise ConfigError(
+                f"unknown key for a {kind} grid; expected {', '.join(sorted(allowed[kind]))}", src, f"grid.{k}"
+            )
     scale = 1.0
     if kind in ("sets", "ranges"):
         unit = t.get("unit", "rad")
@@ -121,7 +129,11 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
     if kind == "sets":
         vals = t.get("values")
         if not isinstance(vals, list) or len(vals) != n:
-            raise ConfigError(f"expected {n} value sets (one per joint), got {len(vals) if isinstance(vals, list) else vals!r}", src, "grid.values")
+            raise ConfigError(
+                f"expected {n} value sets (one per joint), got {len(vals) if isinstance(vals, list) else vals!r}",
+                src,
+                "grid.values",
+            )
         values = tuple(tuple(x * scale for x in _numbers(v, src, f"grid.values[{i}]")) for i, v in enumerate(vals))
         return Grid("sets", n, values)
     if kind == "ranges":
@@ -132,7 +144,11 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
         for i, r in enumerate(rs):
             r = _numbers(r, src, f"grid.ranges[{i}]")
             if len(r) != 3 or r[2] < 1 or r[2] != int(r[2]) or r[2] > MAX_PER_JOINT:
-                raise ConfigError(f"expected [start, stop, count] with an integer count from 1 to {MAX_PER_JOINT}", src, f"grid.ranges[{i}]")
+                raise ConfigError(
+                    f"expected [start, stop, count] with an integer count from 1 to {MAX_PER_JOINT}",
+                    src,
+                    f"grid.ranges[{i}]",
+                )
             values.append(tuple(np.linspace(r[0] * scale, r[1] * scale, int(r[2])).tolist()))
         return Grid("ranges", n, tuple(values))
     if kind == "random":

@@ -51,7 +51,8 @@ class Level:
         """``v<‖v‖>_w<‖ω‖>_f<‖𝓕‖>_m<‖𝓜‖>`` (m/s, rad/s, N, N·m), each number as :func:`tag_number`:
         ``vel_lin = 0.1`` → ``v0p1_w0_f0_m0``. Column names and ``dcc.level`` values built from it
         need no quoting in SQL."""
-        return f"v{tag_number(self.vel_lin)}_w{tag_number(self.vel_ang)}_f{tag_number(self.force)}_m{tag_number(self.moment)}"
+        v, w, f, m = (tag_number(x) for x in (self.vel_lin, self.vel_ang, self.force, self.moment))
+        return f"v{v}_w{w}_f{f}_m{m}"
 
 
 def tag_number(x: float) -> str:

@@ -29,8 +29,10 @@ LINK_RGBA, JOINT_RGBA = (0.62, 0.66, 0.72, 1.0), (0.25, 0.27, 0.30, 1.0)
 def link_visuals(length: float) -> tuple[Visual, ...]:
     """A link of ``length`` [m] along x: a box bar from the joint to the next, and the joint housing,
     a cylinder on the joint axis y (rpy = (pi/2, 0, 0) turns the cylinder's z onto -y)."""
-    return (Visual("box", (length, BAR, BAR), (length / 2, 0.0, 0.0), rgba=LINK_RGBA),
-            Visual("cylinder", (HOUSING, 2.5 * BAR), (0.0, 0.0, 0.0), (float(np.pi / 2), 0.0, 0.0), JOINT_RGBA))
+    return (
+        Visual("box", (length, BAR, BAR), (length / 2, 0.0, 0.0), rgba=LINK_RGBA),
+        Visual("cylinder", (HOUSING, 2.5 * BAR), (0.0, 0.0, 0.0), (float(np.pi / 2), 0.0, 0.0), JOINT_RGBA),
+    )
 
 
 def build(name: str) -> Urdf:
@@ -41,8 +43,28 @@ def build(name: str) -> Urdf:
     for j, ((length, mass), effort) in enumerate(zip(links, efforts), start=1):
         izz = mass * length**2 / 12.0
         child = f"link{j}"
-        u.links.append(Link(child, mass=mass, com=(length / 2, 0.0, 0.0), inertia=(0.0, izz, izz, 0, 0, 0), visuals=link_visuals(length)))
-        u.joints.append(Joint(f"joint{j}", parent, child, (offset, 0.0, 0.0), (0.0, 0.0, 0.0), axis=(0.0, 1.0, 0.0), lower=-np.pi, upper=np.pi, effort=effort))
+        u.links.append(
+            Link(
+                child,
+                mass=mass,
+                com=(length / 2, 0.0, 0.0),
+                inertia=(0.0, izz, izz, 0, 0, 0),
+                visuals=link_visuals(length),
+            )
+        )
+        u.joints.append(
+            Joint(
+                f"joint{j}",
+                parent,
+                child,
+                (offset, 0.0, 0.0),
+                (0.0, 0.0, 0.0),
+                axis=(0.0, 1.0, 0.0),
+                lower=-np.pi,
+                upper=np.pi,
+                effort=effort,
+            )
+        )
         parent, offset = child, length
     u.links.append(Link("tip", visuals=(Visual("sphere", (0.015,), rgba=(0.95, 0.75, 0.1, 1.0)),)))
     u.joints.append(Joint("tip_joint", parent, "tip", (offset, 0.0, 0.0), (0, 0, 0), kind="fixed"))

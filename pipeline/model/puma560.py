@@ -90,8 +90,10 @@ def link_visuals(j: int) -> tuple[Visual, ...]:
 
 
 #: Base (illustrative: AKB gives no base geometry): a plate and a short column under joint 1 [m].
-BASE_VISUALS = (Visual("box", (0.3, 0.3, 0.04), (0.0, 0.0, -0.5), rgba=JOINT_RGBA),
-                Visual("cylinder", (0.08, 0.42), (0.0, 0.0, -0.27), rgba=LINK_RGBA))
+BASE_VISUALS = (
+    Visual("box", (0.3, 0.3, 0.04), (0.0, 0.0, -0.5), rgba=JOINT_RGBA),
+    Visual("cylinder", (0.08, 0.42), (0.0, 0.0, -0.27), rgba=LINK_RGBA),
+)
 
 
 def build() -> Urdf:
@@ -102,9 +104,7 @@ def build() -> Urdf:
     )
     u.links.append(Link("base_link", visuals=BASE_VISUALS))
     parent = "base_link"
-    for j, ((a, alpha_deg, d), (m, com, inertia), (lo, hi)) in enumerate(
-        zip(DH, LINKS, LIMITS_DEG), start=1
-    ):
+    for j, ((a, alpha_deg, d), (m, com, inertia), (lo, hi)) in enumerate(zip(DH, LINKS, LIMITS_DEG), start=1):
         alpha = np.deg2rad(alpha_deg)
         child = f"link{j}"
         u.links.append(Link(child, mass=m, com=com, inertia=(*inertia, 0.0, 0.0, 0.0), visuals=link_visuals(j)))

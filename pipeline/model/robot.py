@@ -38,8 +38,8 @@ import numpy as np
 import pinocchio as pin
 import tomllib
 
-from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
 from pipeline.errors import RobotSpecError
+from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
 TASK_ROWS = {"x": 0, "y": 1, "z": 2, "wx": 3, "wy": 4, "wz": 5}
@@ -50,7 +50,6 @@ REDUNDANCY = ("exact", "dce")
 #: gives 21, 8 → 6 56, 9 → 6 126, 10 → 6 252; 11 → 6 (462) is refused. Work and memory per
 #: configuration grow linearly with it (2 C(n, m − 1) DCE rows).
 MAX_FACET_SUBSETS = 256
-
 
 
 def data_dir(name: str) -> Path:
@@ -182,7 +181,10 @@ def spec_path(robot: str) -> Path:
         return p
     p = CONFIGS / f"{robot}.toml"
     if not p.is_file():
-        raise RobotSpecError(f"unknown robot {robot!r}; built-in robots: {', '.join(robot_names())} (or give a path to a .toml spec)", "ROBOT")
+        raise RobotSpecError(
+            f"unknown robot {robot!r}; built-in robots: {', '.join(robot_names())} (or give a path to a .toml spec)",
+            "ROBOT",
+        )
     return p
 
 
@@ -208,8 +210,13 @@ def _resolve_urdf(value, path: Path) -> Path:
     if not isinstance(value, str) or not value:
         raise RobotSpecError("expected a URDF path (string)", src, "robot.urdf")
     if value.startswith("erd:"):
-        root = Path(str(importlib.metadata.distribution("example-robot-data").locate_file(
-            "cmeel.prefix/share/example-robot-data/robots")))
+        root = Path(
+            str(
+                importlib.metadata.distribution("example-robot-data").locate_file(
+                    "cmeel.prefix/share/example-robot-data/robots"
+                )
+            )
+        )
         p = root / value[4:]
     else:
         p = (path.parent / value).resolve()
@@ -235,8 +242,20 @@ def robot_from_table(t, path: Path) -> Robot:
     src = str(path)
     if not isinstance(t, dict):
         raise RobotSpecError("missing [robot] table", src, "robot")
-    known = {"name", "urdf", "frame", "task", "gear_ratios", "transmission", "catalog", "actuators", "payload", "description",
-             "redundancy", "locked_joints"}
+    known = {
+        "name",
+        "urdf",
+        "frame",
+        "task",
+        "gear_ratios",
+        "transmission",
+        "catalog",
+        "actuators",
+        "payload",
+        "description",
+        "redundancy",
+        "locked_joints",
+    }
     for k in t:
         if k not in known:
             raise RobotSpecError(f"unknown key; expected one of {', '.join(sorted(known))}", src, f"robot.{k}")
@@ -245,7 +264,11 @@ def robot_from_table(t, path: Path) -> Robot:
     try:
         model = pin.buildModelFromUrdf(str(urdf))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError on bad URDF
-        raise RobotSpecError(f"Pinocchio cannot parse the URDF ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})", src, "robot.urdf") from None
+        raise RobotSpecError(
+            f"Pinocchio cannot parse the URDF ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
+            src,
+            "robot.urdf",
+        ) from None
     model, locked = _lock_joints(model, t.get("locked_joints", {}), src)
     n = model.nv
     if model.nq != n or any(model.joints[i].nq != 1 for i in range(1, model.njoints)):
@@ -254,22 +277,35 @@ def robot_from_table(t, path: Path) -> Robot:
     frame = t.get("frame")
     if not isinstance(frame, str) or not model.existFrame(frame):
         names = sorted({f.name for f in model.frames})
-        raise RobotSpecError(f"unknown operational frame {frame!r}; the URDF has: {', '.join(names)}", src, "robot.frame")
+        raise RobotSpecError(
+            f"unknown operational frame {frame!r}; the URDF has: {', '.join(names)}", src, "robot.frame"
+        )
     frame_id = model.getFrameId(frame)
 
     task = t.get("task")
-    if not isinstance(task, list) or not all(isinstance(r, str) and r in TASK_ROWS for r in task) or len(set(task)) != len(task):
+    if (
+        not isinstance(task, list)
+        or not all(isinstance(r, str) and r in TASK_ROWS for r in task)
+        or len(set(task)) != len(task)
+    ):
         raise RobotSpecError(f"expected a list of distinct task rows from {list(TASK_ROWS)}", src, "robot.task")
     rows = tuple(TASK_ROWS[r] for r in task)
     if list(rows) != sorted(rows):
         raise RobotSpecError("task rows must be linear first, then angular, in x y z order", src, "robot.task")
     if not rows or len(rows) > n:
-        raise RobotSpecError(f"the arm has {n} joints but {len(rows)} task rows: expected 1 to {n} task rows (no more rows than joints)",
-                             src, "robot.task")
+        raise RobotSpecError(
+            f"the arm has {n} joints but {len(rows)} task rows: expected 1 to {n} task rows (no more rows than joints)",
+            src,
+            "robot.task",
+        )
     if len(rows) < n and math.comb(n, len(rows) - 1) > MAX_FACET_SUBSETS:
         raise RobotSpecError(
-            f"{n} joints and {len(rows)} task rows give C({n},{len(rows) - 1}) = {math.comb(n, len(rows) - 1)} facet subsets "
-            f"(more than {MAX_FACET_SUBSETS}): the facet enumeration is not practical; lock joints or add task rows", src, "robot.task")
+            f"{n} joints and {len(rows)} task rows give C({n},{len(rows) - 1}) = {math.comb(n, len(rows) - 1)} "
+            "facet subsets "
+            f"(more than {MAX_FACET_SUBSETS}): the facet enumeration is not practical; lock joints or add task rows",
+            src,
+            "robot.task",
+        )
     redundancy = t.get("redundancy", "exact")
     if redundancy not in REDUNDANCY:
         raise RobotSpecError(f"expected one of {', '.join(REDUNDANCY)}, got {redundancy!r}", src, "robot.redundancy")
@@ -280,11 +316,22 @@ def robot_from_table(t, path: Path) -> Robot:
         g = t["gear_ratios"]
         if not isinstance(g, list) or len(g) != n:
             raise RobotSpecError(f"expected {n} gear ratios", src, "robot.gear_ratios")
-        G = _matrix(np.diag(np.array(g, dtype=float)) if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in g) else g, n, src, "robot.gear_ratios")
+        G = _matrix(
+            np.diag(np.array(g, dtype=float))
+            if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in g)
+            else g,
+            n,
+            src,
+            "robot.gear_ratios",
+        )
     else:
         G = _matrix(t["transmission"], n, src, "robot.transmission")
     if np.linalg.cond(G) > 1e12:
-        raise RobotSpecError("transmission matrix G is singular (it must be invertible, seed 001 eq. A.6)", src, "robot.gear_ratios" if "gear_ratios" in t else "robot.transmission")
+        raise RobotSpecError(
+            "transmission matrix G is singular (it must be invertible, seed 001 eq. A.6)",
+            src,
+            "robot.gear_ratios" if "gear_ratios" in t else "robot.transmission",
+        )
 
     catalog = None
     if "catalog" in t:
@@ -296,7 +343,9 @@ def robot_from_table(t, path: Path) -> Robot:
         raise RobotSpecError(f"expected a list of {n} actuators", src, "robot.actuators")
     if len(acts) != n:
         raise RobotSpecError(f"expected one actuator per motor: {n}, got {len(acts)}", src, "robot.actuators")
-    actuators = ActuatorSet("default", tuple(actuator_from_spec(a, catalog, src, f"robot.actuators[{i}]") for i, a in enumerate(acts)))
+    actuators = ActuatorSet(
+        "default", tuple(actuator_from_spec(a, catalog, src, f"robot.actuators[{i}]") for i, a in enumerate(acts))
+    )
 
     if "payload" in t:
         model = _with_payload(model, frame_id, t["payload"], src)
@@ -315,7 +364,9 @@ def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tup
     ids, locked = [], []
     for name, value in spec.items():
         if name not in names:
-            raise RobotSpecError(f"no joint named {name!r}; the URDF has: {', '.join(names)}", src, f"robot.locked_joints.{name}")
+            raise RobotSpecError(
+                f"no joint named {name!r}; the URDF has: {', '.join(names)}", src, f"robot.locked_joints.{name}"
+            )
         if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
             raise RobotSpecError("expected a finite number (rad or m)", src, f"robot.locked_joints.{name}")
         jid = model.getJointId(name)
@@ -345,8 +396,16 @@ def _with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
     if inertia.shape == (6,):
         ixx, iyy, izz, ixy, ixz, iyz = inertia
         inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)) or np.linalg.eigvalsh(0.5 * (inertia + inertia.T)).min() < -1e-12:
-        raise RobotSpecError("payload inertia must be [ixx, iyy, izz, ixy, ixz, iyz] or 3x3, symmetric positive semi-definite (kg m^2)", src, "robot.payload.inertia")
+    if (
+        inertia.shape != (3, 3)
+        or not np.all(np.isfinite(inertia))
+        or np.linalg.eigvalsh(0.5 * (inertia + inertia.T)).min() < -1e-12
+    ):
+        raise RobotSpecError(
+            "payload inertia must be [ixx, iyy, izz, ixy, ixz, iyz] or 3x3, symmetric positive semi-definite (kg m^2)",
+            src,
+            "robot.payload.inertia",
+        )
     if mass == 0:
         return model
     model = model.copy()

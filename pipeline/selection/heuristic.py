@@ -24,10 +24,23 @@ def heuristic(problem: Problem, catalog: Catalog, max_iter: int = 10000) -> Sele
         above = np.nonzero(peaks > need[i])[0]
         if not len(above):
             start = _catalog_set(catalog, [len(peaks) - 1] * n, "start")
-            msg = (f"gravity: actuator {i + 1} needs more than {need[i]:.4g} N*m to hold the arm; "
-                   f"the largest catalogue entry {catalog.entries[-1].name!r} has {peaks[-1]:.4g} N*m")
-            return SelectionResult("heuristic", problem.mode, "infeasible", msg, start, start, before,
-                                   np.zeros(len(problem.points)), problem.points, [], info={"gravity_need": need})
+            msg = (
+                f"gravity: actuator {i + 1} needs more than {need[i]:.4g} N*m to hold the arm; "
+                f"the largest catalogue entry {catalog.entries[-1].name!r} has {peaks[-1]:.4g} N*m"
+            )
+            return SelectionResult(
+                "heuristic",
+                problem.mode,
+                "infeasible",
+                msg,
+                start,
+                start,
+                before,
+                np.zeros(len(problem.points)),
+                problem.points,
+                [],
+                info={"gravity_need": need},
+            )
         idx.append(int(above[0]))
     start = _catalog_set(catalog, idx, "start")
     idx0 = list(idx)
@@ -36,8 +49,13 @@ def heuristic(problem: Problem, catalog: Catalog, max_iter: int = 10000) -> Sele
     for it in range(max_iter):
         acts = _catalog_set(catalog, idx, "heuristic")
         ev = evaluate_points(problem, acts)
-        rec = {"iteration": it, "actuators": acts.names, "peak_torque": acts.peak_torque,
-               "alpha": ev.alpha, "limiting": ev.limiting + 1}
+        rec = {
+            "iteration": it,
+            "actuators": acts.names,
+            "peak_torque": acts.peak_torque,
+            "alpha": ev.alpha,
+            "limiting": ev.limiting + 1,
+        }
         history.append(rec)
         if ev.satisfied.all():
             status, msg = "ok", f"all {len(problem.points)} points satisfied after {it} changes"
@@ -47,18 +65,32 @@ def heuristic(problem: Problem, catalog: Catalog, max_iter: int = 10000) -> Sele
         j = int(ev.limiting[worst])
         if j < 0:
             status = "infeasible"
-            msg = (f"point {pname} (alpha {ev.alpha[worst]:.4g}) has no limiting actuator: the "
-                   f"configuration is singular; no actuator can satisfy it")
+            msg = (
+                f"point {pname} (alpha {ev.alpha[worst]:.4g}) has no limiting actuator: the "
+                f"configuration is singular; no actuator can satisfy it"
+            )
             break
         if idx[j] + 1 >= len(peaks):
             status = "infeasible"
-            msg = (f"catalogue ran out: point {pname} (alpha {ev.alpha[worst]:.4g} < 1) is limited by "
-                   f"actuator {j + 1}, already the largest entry {catalog.entries[idx[j]].name!r} "
-                   f"({peaks[idx[j]]:g} N*m)")
+            msg = (
+                f"catalogue ran out: point {pname} (alpha {ev.alpha[worst]:.4g} < 1) is limited by "
+                f"actuator {j + 1}, already the largest entry {catalog.entries[idx[j]].name!r} "
+                f"({peaks[idx[j]]:g} N*m)"
+            )
             break
         rec.update(point=pname, moved=j + 1, from_=catalog.entries[idx[j]].name, to=catalog.entries[idx[j] + 1].name)
         idx[j] += 1
     acts = _catalog_set(catalog, idx, "heuristic")
-    return SelectionResult("heuristic", problem.mode, status, msg, acts, start, before, ev.alpha, problem.points,
-                           history, info={"gravity_need": need, "catalog": catalog.path,
-                                          "catalog_index": list(idx), "start_index": idx0})
+    return SelectionResult(
+        "heuristic",
+        problem.mode,
+        status,
+        msg,
+        acts,
+        start,
+        before,
+        ev.alpha,
+        problem.points,
+        history,
+        info={"gravity_need": need, "catalog": catalog.path, "catalog_index": list(idx), "start_index": idx0},
+    )

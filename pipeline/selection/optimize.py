@@ -7,13 +7,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
+from pipeline.dce import payload as pl
 from pipeline.dce.capability import evaluate
 from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.dce.points import point_terms as _point_terms
-from pipeline.model.levels import PerformancePoint
-from pipeline.dce import payload as pl
 from pipeline.dce.velocity import rotor_speed_map
+from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
+from pipeline.model.levels import PerformancePoint
 from pipeline.selection.heuristic import heuristic
 from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
 from pipeline.selection.result import SelectionResult
@@ -26,12 +26,10 @@ def interpolated_set(catalog: Catalog, peak: np.ndarray, name: str = "optimized"
     P = catalog.peak_torque
     cols = {f: np.array([getattr(a, f) for a in e]) for f in ("max_speed", "rotor_inertia", "mass")}
     acts = []
-    for i, p in enumerate(np.asarray(peak, dtype=float)):
+    for p in np.asarray(peak, dtype=float):
         vals = {f: float(np.interp(p, P, c)) for f, c in cols.items()}
         acts.append(Actuator(f"interp-{p:.4g}", float(p), **vals))
     return ActuatorSet(name, tuple(acts))
-
-
 
 
 def point_terms(cap, p: PerformancePoint):
@@ -128,8 +126,14 @@ class _Objective:
 
     def _capability(self, y: np.ndarray, points=None):
         pr = self.problem
-        return evaluate(pr.robot, pr.q, self.acts(y), velocity=False, points=pr.points if points is None else points,
-                        payload_geometry=pr.payload_geometry)
+        return evaluate(
+            pr.robot,
+            pr.q,
+            self.acts(y),
+            velocity=False,
+            points=pr.points if points is None else points,
+            payload_geometry=pr.payload_geometry,
+        )
 
     def _rows(self, cap, points) -> np.ndarray:
         if cap.robot.redundant:  # h(ν) of each facet row (class docstring)
@@ -256,15 +260,23 @@ class _Objective:
 def _gradient_note(obj: _Objective, problem: Problem, y: np.ndarray, rel_step: float) -> str:
     """What the constraint Jacobian of this run was (see :class:`_Objective`)."""
     if problem.mode == "average":
-        return "cost exact; constraints central finite differences (rel. step %g; mode average)" % rel_step
+        return f"cost exact; constraints central finite differences (rel. step {rel_step:g}; mode average)"
     if problem.robot.redundant:
-        return "cost exact; constraints central finite differences (rel. step %g; facet rows of a redundant arm)" % rel_step
+        return (
+            f"cost exact; constraints central finite differences (rel. step {rel_step:g}; facet rows of a redundant "
+            "arm)"
+        )
     if not obj.analytic(y):
-        return "cost exact; constraints central finite differences (rel. step %g; motor mass varies with torque)" % rel_step
+        return (
+            f"cost exact; constraints central finite differences (rel. step {rel_step:g}; motor mass varies with "
+            "torque)"
+        )
     mixed = [p.name for p in problem.points if obj._mixed(p)]
     if mixed:
-        return ("cost exact; constraints analytic, except rows of mixed-velocity or payload point(s) %s: central finite "
-                "differences (rel. step %g)" % (", ".join(mixed), rel_step))
+        return (
+            f"cost exact; constraints analytic, except rows of mixed-velocity or payload point(s) {', '.join(mixed)}: "
+            f"central finite differences (rel. step {rel_step:g})"
+        )
     return "cost exact; constraints analytic"
 
 
@@ -282,8 +294,15 @@ def fd_jacobian(fun, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=No
     return np.stack(cols, axis=1)
 
 
-def kkt_check(grad_f: np.ndarray, jac_c: np.ndarray, c: np.ndarray, y: np.ndarray, lb: np.ndarray, ub: np.ndarray,
-              act_tol: float = 1e-6) -> dict:
+def kkt_check(
+    grad_f: np.ndarray,
+    jac_c: np.ndarray,
+    c: np.ndarray,
+    y: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    act_tol: float = 1e-6,
+) -> dict:
     """KKT stationarity by non-negative least squares on the active set:
     ∇f = Σ_a λ_a ∇c_a + Σ μ_lb e_i − Σ μ_ub e_i, λ, μ ≥ 0 (minimise f s.t. c ≥ 0, lb ≤ y ≤ ub)."""
     from scipy.optimize import nnls
@@ -298,12 +317,25 @@ def kkt_check(grad_f: np.ndarray, jac_c: np.ndarray, c: np.ndarray, y: np.ndarra
         lam, res = nnls(M, grad_f)
     else:
         lam, res = np.zeros(0), float(np.linalg.norm(grad_f))
-    return {"active_constraints": act, "active_lower": alb, "active_upper": aub,
-            "multipliers": lam, "residual": float(res), "relative_residual": float(res / max(np.linalg.norm(grad_f), 1e-300))}
+    return {
+        "active_constraints": act,
+        "active_lower": alb,
+        "active_upper": aub,
+        "multipliers": lam,
+        "residual": float(res),
+        "relative_residual": float(res / max(np.linalg.norm(grad_f), 1e-300)),
+    }
 
 
-def optimize(problem: Problem, catalog: Catalog, start: SelectionResult | None = None, *,
-             maxiter: int = 200, ftol: float = 1e-10, rel_step: float = 1e-6) -> SelectionResult:
+def optimize(
+    problem: Problem,
+    catalog: Catalog,
+    start: SelectionResult | None = None,
+    *,
+    maxiter: int = 200,
+    ftol: float = 1e-10,
+    rel_step: float = 1e-6,
+) -> SelectionResult:
     """Seed 001 §3.2: continuous Υ_bound, properties interpolated in a monotone catalogue."""
     from scipy.optimize import minimize
 
@@ -325,12 +357,25 @@ def optimize(problem: Problem, catalog: Catalog, start: SelectionResult | None =
 
     def cb(yk, *_):
         c = obj.constraints(yk)
-        hist.append({"iteration": len(hist), "peak_torque": yk * umin, "cost": float(yk.sum()),
-                     "min_constraint": float(c.min())})
+        hist.append(
+            {
+                "iteration": len(hist),
+                "peak_torque": yk * umin,
+                "cost": float(yk.sum()),
+                "min_constraint": float(c.min()),
+            }
+        )
 
-    res = minimize(lambda y: float(np.sum(y)), y0, jac=lambda y: np.ones_like(y), method="SLSQP",
-                   bounds=list(zip(lb, ub)), constraints=[{"type": "ineq", "fun": obj.constraints, "jac": jac}],
-                   callback=cb, options={"maxiter": maxiter, "ftol": ftol})
+    res = minimize(
+        lambda y: float(np.sum(y)),
+        y0,
+        jac=lambda y: np.ones_like(y),
+        method="SLSQP",
+        bounds=list(zip(lb, ub)),
+        constraints=[{"type": "ineq", "fun": obj.constraints, "jac": jac}],
+        callback=cb,
+        options={"maxiter": maxiter, "ftol": ftol},
+    )
     y = np.clip(res.x, lb, ub)
     acts = interpolated_set(catalog, y * umin)
     ev = evaluate_points(problem, acts)
@@ -342,20 +387,45 @@ def optimize(problem: Problem, catalog: Catalog, start: SelectionResult | None =
     elif not feasible:
         worst = int(np.argmin(ev.alpha))
         status = "infeasible"
-        msg = (f"optimiser ended infeasible ({res.message}): point {problem.points[worst].name} alpha "
-               f"{ev.alpha[worst]:.4g} < 1, limited by actuator {ev.limiting[worst] + 1}"
-               + (" at the catalogue maximum" if ev.limiting[worst] >= 0 and y[ev.limiting[worst]] >= ub[0] - 1e-9 else ""))
+        msg = (
+            f"optimiser ended infeasible ({res.message}): point {problem.points[worst].name} alpha "
+            f"{ev.alpha[worst]:.4g} < 1, limited by actuator {ev.limiting[worst] + 1}"
+            + (" at the catalogue maximum" if ev.limiting[worst] >= 0 and y[ev.limiting[worst]] >= ub[0] - 1e-9 else "")
+        )
     else:
         status, msg = "not_converged", f"SLSQP did not converge: {res.message} (result feasible)"
-    info = {"solver": "SLSQP", "success": bool(res.success), "solver_status": int(res.status),
-            "solver_message": str(res.message), "nit": int(res.nit), "constraint_evaluations": obj.evaluations,
-            "peak_torque_min": umin, "peak_torque_max": umax, "start_peak_torque": y0 * umin,
-            "cost_start": float(np.sum(y0)), "heuristic_cost": float(np.sum(start.peak_torque / umin)),
-            "gradients": _gradient_note(obj, problem, y, rel_step),
-            "constraint_form": "rows (smooth)" if problem.mode != "average" else "average alpha per point (eq. 18)",
-            "kkt": kkt, "catalog": catalog.path, "local_optimum_only": True}
+    info = {
+        "solver": "SLSQP",
+        "success": bool(res.success),
+        "solver_status": int(res.status),
+        "solver_message": str(res.message),
+        "nit": int(res.nit),
+        "constraint_evaluations": obj.evaluations,
+        "peak_torque_min": umin,
+        "peak_torque_max": umax,
+        "start_peak_torque": y0 * umin,
+        "cost_start": float(np.sum(y0)),
+        "heuristic_cost": float(np.sum(start.peak_torque / umin)),
+        "gradients": _gradient_note(obj, problem, y, rel_step),
+        "constraint_form": "rows (smooth)" if problem.mode != "average" else "average alpha per point (eq. 18)",
+        "kkt": kkt,
+        "catalog": catalog.path,
+        "local_optimum_only": True,
+    }
     sl = getattr(res, "multipliers", None)
     if sl is not None:
         info["slsqp_multipliers"] = np.asarray(sl, dtype=float)
-    return SelectionResult("optimize", problem.mode, status, msg, acts, start.start, before, ev.alpha, problem.points,
-                           hist, float(np.sum(y)), info)
+    return SelectionResult(
+        "optimize",
+        problem.mode,
+        status,
+        msg,
+        acts,
+        start.start,
+        before,
+        ev.alpha,
+        problem.points,
+        hist,
+        float(np.sum(y)),
+        info,
+    )

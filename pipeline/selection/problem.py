@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.dce.capability import evaluate
-from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, PerformancePoint
-from pipeline.model.config import parse_point_text
 from pipeline.errors import ConfigError, InputError
+from pipeline.model.actuators import Actuator, ActuatorSet
+from pipeline.model.config import parse_point_text
+from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
 
 MODES = ("single", "average", "all")
@@ -55,7 +55,9 @@ class Problem:
         q = np.atleast_2d(np.asarray(self.q, dtype=float))
         object.__setattr__(self, "q", q)
         if q.shape[1] != self.robot.n:
-            raise ConfigError(f"expected {self.robot.n} joint angles per configuration, got {q.shape[1]}", "selection", "q")
+            raise ConfigError(
+                f"expected {self.robot.n} joint angles per configuration, got {q.shape[1]}", "selection", "q"
+            )
         if self.mode not in MODES:
             raise ConfigError(f"unknown mode {self.mode!r}; expected one of {', '.join(MODES)}", "selection", "mode")
         if self.mode == "single" and q.shape[0] != 1:
@@ -64,7 +66,9 @@ class Problem:
             raise ConfigError("no performance points: give [[points]] in the config or --points", "selection", "points")
         w = np.ones(q.shape[0]) if self.weights is None else np.asarray(self.weights, dtype=float)
         if w.shape != (q.shape[0],) or not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
-            raise ConfigError(f"weights must be {q.shape[0]} finite numbers >= 0 with a positive sum", "selection", "weights")
+            raise ConfigError(
+                f"weights must be {q.shape[0]} finite numbers >= 0 with a positive sum", "selection", "weights"
+            )
         object.__setattr__(self, "weights", w)
 
     @property
@@ -98,14 +102,14 @@ class SelectionSettings:
 def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSettings:
     """Validate ``[selection]``::
 
-        [selection]
-        q = [0, -45, 45, 0, 45, 0]     # the single-configuration case, in `unit`
-        unit = "deg"                   # "rad" (default) or "deg"
-        description = "why this q"
-        mode = "average"               # workspace mode: "average" (eq. 18) or "all"
-        weights = [...]                # optional, one per grid configuration (eq. 18), >= 0
-        optimize_catalog = "x.csv"     # optional: the catalogue of --method optimize (monotonic),
-                                       # relative to the config file; default: the robot's
+    [selection]
+    q = [0, -45, 45, 0, 45, 0]     # the single-configuration case, in `unit`
+    unit = "deg"                   # "rad" (default) or "deg"
+    description = "why this q"
+    mode = "average"               # workspace mode: "average" (eq. 18) or "all"
+    weights = [...]                # optional, one per grid configuration (eq. 18), >= 0
+    optimize_catalog = "x.csv"     # optional: the catalogue of --method optimize (monotonic),
+                                   # relative to the config file; default: the robot's
     """
     if t is None:
         return SelectionSettings()
@@ -113,8 +117,11 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
         raise ConfigError("expected a table [selection]", src, "selection")
     extra = set(t) - {"q", "unit", "description", "mode", "weights", "optimize_catalog"}
     if extra:
-        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights, optimize_catalog",
-                          src, "selection")
+        raise ConfigError(
+            f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights, optimize_catalog",
+            src,
+            "selection",
+        )
     unit = t.get("unit", "rad")
     if unit not in ("rad", "deg"):
         raise ConfigError(f"expected 'rad' or 'deg', got {unit!r}", src, "selection.unit")
@@ -143,7 +150,11 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
 
 
 def _numbers(v, n: int, src: str, key: str) -> np.ndarray:
-    if not isinstance(v, list) or len(v) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+    if (
+        not isinstance(v, list)
+        or len(v) != n
+        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+    ):
         raise ConfigError(f"expected a list of {n} numbers", src, key)
     a = np.array(v, dtype=float)
     if not np.all(np.isfinite(a)):
@@ -179,20 +190,36 @@ class PointsBatch:
     row_actuator: np.ndarray  # (N, R) 0-based limiting actuator of each row (row mod n when m = n)
 
     @classmethod
-    def concat(cls, parts: list["PointsBatch"]) -> "PointsBatch":
-        return cls(np.concatenate([p.scale for p in parts], axis=1), np.concatenate([p.row for p in parts], axis=1),
-                   np.concatenate([p.singular for p in parts]), np.concatenate([p.gravity_feasible for p in parts]),
-                   np.concatenate([p.T for p in parts]), np.concatenate([p.row_actuator for p in parts]))
+    def concat(cls, parts: list[PointsBatch]) -> PointsBatch:
+        return cls(
+            np.concatenate([p.scale for p in parts], axis=1),
+            np.concatenate([p.row for p in parts], axis=1),
+            np.concatenate([p.singular for p in parts]),
+            np.concatenate([p.gravity_feasible for p in parts]),
+            np.concatenate([p.T for p in parts]),
+            np.concatenate([p.row_actuator for p in parts]),
+        )
 
 
-def points_batch(robot: Robot, q: np.ndarray, acts: ActuatorSet, points: tuple[PerformancePoint, ...],
-                 payload_geometry: PayloadGeometry | None = None) -> PointsBatch:
+def points_batch(
+    robot: Robot,
+    q: np.ndarray,
+    acts: ActuatorSet,
+    points: tuple[PerformancePoint, ...],
+    payload_geometry: PayloadGeometry | None = None,
+) -> PointsBatch:
     """Evaluate the points at configurations q (a Dask task in workspace mode)."""
     cap = evaluate(robot, q, acts, velocity=False, points=points, payload_geometry=payload_geometry)
     N, R = cap.dce.T.shape
     row_act = cap.dce.actuator_of(np.broadcast_to(np.arange(R), (N, R)))
-    return PointsBatch(np.stack([r.scale for r in cap.point_results]), np.stack([r.row for r in cap.point_results]),
-                       cap.dce.singular, cap.dce.gravity_feasible, cap.dce.T, row_act)
+    return PointsBatch(
+        np.stack([r.scale for r in cap.point_results]),
+        np.stack([r.row for r in cap.point_results]),
+        cap.dce.singular,
+        cap.dce.gravity_feasible,
+        cap.dce.T,
+        row_act,
+    )
 
 
 def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
@@ -208,8 +235,15 @@ def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
             pr.progress.update(len(pr.q))
         return out
     blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
-    futures = pr.client.map(points_batch, [pr.robot] * len(blocks), blocks, [acts] * len(blocks),
-                            [pr.points] * len(blocks), [pr.payload_geometry] * len(blocks), pure=False)
+    futures = pr.client.map(
+        points_batch,
+        [pr.robot] * len(blocks),
+        blocks,
+        [acts] * len(blocks),
+        [pr.points] * len(blocks),
+        [pr.payload_geometry] * len(blocks),
+        pure=False,
+    )
     if pr.progress is not None:
         for f, b in zip(futures, blocks):
             f.add_done_callback(lambda _f, k=len(b): pr.progress.update(k))
@@ -258,7 +292,9 @@ def _limiting_at(cap: PointsBatch, row: int, j: int, n: int) -> int:
     return -1
 
 
-def gravity_need(robot: Robot, q: np.ndarray, payload: float = 0.0, geometry: PayloadGeometry | None = None) -> np.ndarray:
+def gravity_need(
+    robot: Robot, q: np.ndarray, payload: float = 0.0, geometry: PayloadGeometry | None = None
+) -> np.ndarray:
     """|G⁻ᵀ g|_i (n,) [N·m], max over the configurations, with zero actuator mass and inertia,
     carrying ``payload`` kg (the body ``geometry``, default a point mass)."""
     if payload:

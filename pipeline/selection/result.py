@@ -36,9 +36,19 @@ class SelectionResult:
 
     def to_dict(self) -> dict:
         """JSON-ready, units in ``units``."""
+
         def acts(s: ActuatorSet):
-            return [dict(name=a.name, peak_torque=a.peak_torque, max_speed=a.max_speed,
-                         rotor_inertia=a.rotor_inertia, mass=a.mass) for a in s.actuators]
+            return [
+                dict(
+                    name=a.name,
+                    peak_torque=a.peak_torque,
+                    max_speed=a.max_speed,
+                    rotor_inertia=a.rotor_inertia,
+                    mass=a.mass,
+                )
+                for a in s.actuators
+            ]
+
         return {
             "method": self.method,
             "mode": self.mode,
@@ -48,16 +58,20 @@ class SelectionResult:
             "cost": _num(self.cost),
             "actuators": acts(self.actuators),
             "start": acts(self.start),
-            "points": [dict(name=p.name, **dict(zip(POINT_FIELDS, map(float, p.values))),
-                            conservative_mixed_velocity_bound=p.mixed_velocity) for p in self.points],
+            "points": [
+                dict(
+                    name=p.name,
+                    **dict(zip(POINT_FIELDS, map(float, p.values))),
+                    conservative_mixed_velocity_bound=p.mixed_velocity,
+                )
+                for p in self.points
+            ],
             "alpha_before": [_num(x) for x in self.alpha_before],
             "alpha_after": [_num(x) for x in self.alpha_after],
             "history": _jsonable(self.history),
             "info": _jsonable(self.info),
             "units": UNITS,
         }
-
-
 
 
 def _jsonable(v):
@@ -80,14 +94,20 @@ def comparison_rows(original: ActuatorSet, heur: SelectionResult | None, opt: Se
     """(joint, original, heuristic, optimised) peak torques [N·m], seed 001 Table 3 layout."""
     rows = []
     for i in range(original.n):
-        rows.append((i + 1, original.peak_torque[i],
-                     heur.peak_torque[i] if heur is not None else None,
-                     opt.peak_torque[i] if opt is not None else None))
+        rows.append(
+            (
+                i + 1,
+                original.peak_torque[i],
+                heur.peak_torque[i] if heur is not None else None,
+                opt.peak_torque[i] if opt is not None else None,
+            )
+        )
     return rows
 
 
-def comparison_markdown(original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None,
-                        seed: dict | None = None) -> str:
+def comparison_markdown(
+    original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None, seed: dict | None = None
+) -> str:
     """Markdown table of peak torques per joint (N·m); ``seed`` adds columns (name -> values)."""
     cols = ["Joint", "Original"] + (["Heuristic"] if heur else []) + (["Optimisation"] if opt else [])
     seed = seed or {}

@@ -8,7 +8,6 @@ import numpy as np
 
 from pipeline.surfaces.settings import HIST_BINS, HIST_HI, HIST_LO
 
-
 # ---------------------------------------------------------------------------------------------
 # Mergeable partial statistics
 
@@ -31,11 +30,22 @@ class Partial:
     hist: np.ndarray  # (R, HIST_BINS + 2) weights
 
     @staticmethod
-    def empty(R: int) -> "Partial":
+    def empty(R: int) -> Partial:
         z = np.zeros(R)
-        return Partial(0, 0, z.copy(), z.copy(), z.copy(), z.copy(), np.zeros(R, dtype=np.int64), np.full(R, np.inf),
-                       np.full(R, -np.inf), np.full(R, -1, dtype=np.int64), np.full(R, -1, dtype=np.int64),
-                       np.zeros((R, HIST_BINS + 2)))
+        return Partial(
+            0,
+            0,
+            z.copy(),
+            z.copy(),
+            z.copy(),
+            z.copy(),
+            np.zeros(R, dtype=np.int64),
+            np.full(R, np.inf),
+            np.full(R, -np.inf),
+            np.full(R, -1, dtype=np.int64),
+            np.full(R, -1, dtype=np.int64),
+            np.zeros((R, HIST_BINS + 2)),
+        )
 
 
 def hist_index(x: np.ndarray) -> np.ndarray:
@@ -71,7 +81,9 @@ def partial_from(dist: np.ndarray, w: np.ndarray, ids: np.ndarray, excluded: int
     p.min, p.max = dist[amin, cols], dist[amax, cols]
     p.argmin, p.argmax = ids[amin], ids[amax]
     flat = (cols[None, :] * (HIST_BINS + 2) + hist_index(dist)).ravel()
-    p.hist = np.bincount(flat, weights=np.broadcast_to(w[:, None], dist.shape).ravel(), minlength=R * (HIST_BINS + 2)).reshape(R, HIST_BINS + 2)
+    p.hist = np.bincount(
+        flat, weights=np.broadcast_to(w[:, None], dist.shape).ravel(), minlength=R * (HIST_BINS + 2)
+    ).reshape(R, HIST_BINS + 2)
     return p
 
 
@@ -82,12 +94,23 @@ def merge(a: Partial, b: Partial) -> Partial:
         frac = np.where(W > 0, b.W / np.where(W > 0, W, 1.0), 0.0)
     delta = b.mean - a.mean
     mean = a.mean + delta * frac
-    M2 = a.M2 + b.M2 + delta ** 2 * a.W * frac
+    M2 = a.M2 + b.M2 + delta**2 * a.W * frac
     take_b_min = b.min < a.min
     take_b_max = b.max > a.max
-    return Partial(a.n + b.n, a.excluded + b.excluded, W, mean, M2, a.W_inf + b.W_inf, a.n_inf + b.n_inf,
-                   np.where(take_b_min, b.min, a.min), np.where(take_b_max, b.max, a.max),
-                   np.where(take_b_min, b.argmin, a.argmin), np.where(take_b_max, b.argmax, a.argmax), a.hist + b.hist)
+    return Partial(
+        a.n + b.n,
+        a.excluded + b.excluded,
+        W,
+        mean,
+        M2,
+        a.W_inf + b.W_inf,
+        a.n_inf + b.n_inf,
+        np.where(take_b_min, b.min, a.min),
+        np.where(take_b_max, b.max, a.max),
+        np.where(take_b_min, b.argmin, a.argmin),
+        np.where(take_b_max, b.argmax, a.argmax),
+        a.hist + b.hist,
+    )
 
 
 def merge_dicts(a: dict, b: dict) -> dict:
@@ -142,8 +165,12 @@ def finalize(p: Partial, qs) -> dict[str, np.ndarray]:
     std = np.where(unb, np.nan, std)
     none = np.full_like(mean, np.nan)
     res = {
-        "min": np.where(p.n > 0, p.min, none), "max": np.where(p.n > 0, p.max, none), "mean": mean, "std": std,
-        "mean_minus_std": mean - std, "mean_plus_std": mean + std,
+        "min": np.where(p.n > 0, p.min, none),
+        "max": np.where(p.n > 0, p.max, none),
+        "mean": mean,
+        "std": std,
+        "mean_minus_std": mean - std,
+        "mean_plus_std": mean + std,
     }
     for q, v in zip(qs, hist_quantiles(p, qs)):
         res[quantile_name(q)] = v

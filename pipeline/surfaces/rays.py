@@ -35,19 +35,18 @@ min/max with their configuration ids, and per-ray histograms. Quantiles come fro
 histograms: 2048 log-spaced bins on [1e-4, 1e4] plus an underflow and an overflow bin,
 log-linear interpolation inside the bin, clipped to [min, max]: the result lies in the bin of the
 exact (weighted, inverse-CDF) quantile, so the relative error is <= 0.9 % (bin ratio 10^(8/2048))
-for distances in [1e-4, 1e4]; below and above, it is interpolated towards min and max. Memory is bounded by the part size, never the
+for distances in [1e-4, 1e4]; below and above, it is interpolated towards min and max. Memory is bounded by
+the part size, never the
 dataset.
 """
 
 from __future__ import annotations
-
 
 import numpy as np
 
 from pipeline.dce.points import point_scale, point_terms
 from pipeline.model.levels import POINT_FIELDS
 from pipeline.surfaces.settings import StatsConfig
-
 
 # ---------------------------------------------------------------------------------------------
 # Rays

@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
-from dataclasses import dataclass, field
 
 from pipeline.errors import ConfigError
 from pipeline.model.levels import POINT_FIELDS, POINT_UNITS
 
-AXIS_SYMBOLS = {"acc_lin": "|v'|", "acc_ang": "|w'|", "force": "|F|", "moment": "|M|", "vel_lin": "|v|", "vel_ang": "|w|"}
+AXIS_SYMBOLS = {
+    "acc_lin": "|v'|",
+    "acc_ang": "|w'|",
+    "force": "|F|",
+    "moment": "|M|",
+    "vel_lin": "|v|",
+    "vel_ang": "|w|",
+}
 AXIS_UNITS = dict(zip(POINT_FIELDS, POINT_UNITS))
 DEFAULT_SECTION = ("acc_lin", "acc_ang", "vel_lin")  # seed 001 Fig. 3 and 5
 DEFAULT_SECTION_LINEAR = ("acc_lin", "force", "vel_lin")  # robots without angular task rows
@@ -38,11 +45,18 @@ class StatsConfig:
         return np.array([self.reference[a] for a in self.section])
 
     def to_json(self) -> str:
-        return json.dumps({"section": list(self.section), "reference": self.reference, "rays": self.rays,
-                           "quantiles": list(self.quantiles), "weights": self.weights})
+        return json.dumps(
+            {
+                "section": list(self.section),
+                "reference": self.reference,
+                "rays": self.rays,
+                "quantiles": list(self.quantiles),
+                "weights": self.weights,
+            }
+        )
 
     @classmethod
-    def from_json(cls, text: str | bytes) -> "StatsConfig":
+    def from_json(cls, text: str | bytes) -> StatsConfig:
         """The inverse of :meth:`to_json` (the ``dcmap.stats`` schema metadata of ``stats/``)."""
         d = json.loads(text)
         return cls(tuple(d["section"]), d["reference"], d["rays"], tuple(d["quantiles"]), d["weights"])
@@ -68,18 +82,31 @@ def parse_stats_table(t, src: str = "config", angular: bool = True) -> StatsConf
         raise ConfigError("expected a table [stats]", src, "stats")
     extra = set(t) - {"section", "reference", "rays", "quantiles", "weights"}
     if extra:
-        raise ConfigError(f"unknown key(s) {sorted(extra)}; expected section, reference, rays, quantiles, weights", src, "stats")
+        raise ConfigError(
+            f"unknown key(s) {sorted(extra)}; expected section, reference, rays, quantiles, weights", src, "stats"
+        )
     section = t.get("section", list(default))
-    if (not isinstance(section, list) or not 2 <= len(section) <= 3 or not all(isinstance(a, str) and a in POINT_FIELDS for a in section)
-            or len(set(section)) != len(section)):
+    if (
+        not isinstance(section, list)
+        or not 2 <= len(section) <= 3
+        or not all(isinstance(a, str) and a in POINT_FIELDS for a in section)
+        or len(set(section)) != len(section)
+    ):
         raise ConfigError(f"expected 2 or 3 distinct axes out of {', '.join(POINT_FIELDS)}", src, "stats.section")
     if not angular and set(section) & {"acc_ang", "moment", "vel_ang"}:
         raise ConfigError("the robot has no angular task rows: use acc_lin, force, vel_lin only", src, "stats.section")
     if "vel_lin" in section and "vel_ang" in section:
-        raise ConfigError("vel_lin and vel_ang together need the conservative mixed Coriolis bound per ray; use at most one speed axis", src, "stats.section")
+        raise ConfigError(
+            "vel_lin and vel_ang together need the conservative mixed Coriolis bound per ray; use at most one speed "
+            "axis",
+            src,
+            "stats.section",
+        )
     ref_t = t.get("reference", {})
     if not isinstance(ref_t, dict) or set(ref_t) - set(section):
-        raise ConfigError(f"expected a table of reference magnitudes for the section axes {section}", src, "stats.reference")
+        raise ConfigError(
+            f"expected a table of reference magnitudes for the section axes {section}", src, "stats.reference"
+        )
     reference = {}
     for a in section:
         v = ref_t.get(a, DEFAULT_REFERENCE[a])
@@ -90,9 +117,13 @@ def parse_stats_table(t, src: str = "config", angular: bool = True) -> StatsConf
     if isinstance(rays, bool) or not isinstance(rays, int) or not 3 <= rays <= 100_000:
         raise ConfigError(f"expected an integer number of rays in [3, 100000], got {rays!r}", src, "stats.rays")
     qs = t.get("quantiles", list(DEFAULT_QUANTILES))
-    if not isinstance(qs, list) or not all(not isinstance(x, bool) and isinstance(x, (int, float)) and 0 <= x <= 1 for x in qs) or len(set(qs)) != len(qs):
+    if (
+        not isinstance(qs, list)
+        or not all(not isinstance(x, bool) and isinstance(x, (int, float)) and 0 <= x <= 1 for x in qs)
+        or len(set(qs)) != len(qs)
+    ):
         raise ConfigError("expected a list of distinct numbers in [0, 1]", src, "stats.quantiles")
     weights = t.get("weights", "uniform")
     if not isinstance(weights, str) or not weights:
-        raise ConfigError("expected \"uniform\" or a numeric column name of the capability table", src, "stats.weights")
+        raise ConfigError('expected "uniform" or a numeric column name of the capability table', src, "stats.weights")
     return StatsConfig(tuple(section), reference, rays, tuple(float(x) for x in qs), weights)

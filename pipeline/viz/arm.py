@@ -45,16 +45,20 @@ def visual_meshes(urdf: Path, packages: list[Path]) -> dict[str, Path]:
     for mesh in ET.parse(urdf).getroot().iterfind("link/visual/geometry/mesh"):
         uri = mesh.get("filename", "")
         if uri.startswith("package://"):
-            cands = [d / uri[len("package://"):] for d in packages]
+            cands = [d / uri[len("package://") :] for d in packages]
         elif uri.startswith("file://"):
-            cands = [Path(uri[len("file://"):])]
+            cands = [Path(uri[len("file://") :])]
         else:
             cands = [(urdf.parent / uri)]
         hit = next((c for c in cands if c.is_file()), None)
         if hit is None:
             tried = ", ".join(str(c) for c in cands) or "no package folder"
-            raise RobotSpecError(f"visual mesh {uri!r} not found (tried {tried}); set ROS_PACKAGE_PATH to the "
-                                 "folder that holds its package", str(urdf), "link/visual/geometry/mesh")
+            raise RobotSpecError(
+                f"visual mesh {uri!r} not found (tried {tried}); set ROS_PACKAGE_PATH to the "
+                "folder that holds its package",
+                str(urdf),
+                "link/visual/geometry/mesh",
+            )
         out[uri] = hit
     return out
 
@@ -103,7 +107,9 @@ def log_geometry(rec, arm: Arm) -> list[str]:
     """Static: the visual geometry (collision geometry dropped) and the fixed joints' transforms;
     returns the entity paths written."""
     with _ros_package_path(package_dirs()):
-        stream = arm.tree.stream(include_joint_transforms=False).drop(content=f"/robot/{arm.tree.name}/collision_geometries/**")
+        stream = arm.tree.stream(include_joint_transforms=False).drop(
+            content=f"/robot/{arm.tree.name}/collision_geometries/**"
+        )
         rec.send_chunks(stream)
     fixed = [j for j in arm.tree.joints() if j.joint_type == "fixed"]
     for j in fixed:

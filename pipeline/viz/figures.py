@@ -29,13 +29,23 @@ from pipeline.datasets.runs import read_run, read_stats
 from pipeline.errors import OutputError
 
 DPI = 200
-AXIS_LABELS = {"acc_lin": r"$\|\dot{v}\|$ [m/s$^2$]", "acc_ang": r"$\|\dot{\omega}\|$ [rad/s$^2$]", "force": r"$\|F\|$ [N]",
-               "moment": r"$\|M\|$ [N$\cdot$m]", "vel_lin": r"$\|v\|$ [m/s]", "vel_ang": r"$\|\omega\|$ [rad/s]"}
+AXIS_LABELS = {
+    "acc_lin": r"$\|\dot{v}\|$ [m/s$^2$]",
+    "acc_ang": r"$\|\dot{\omega}\|$ [rad/s$^2$]",
+    "force": r"$\|F\|$ [N]",
+    "moment": r"$\|M\|$ [N$\cdot$m]",
+    "vel_lin": r"$\|v\|$ [m/s]",
+    "vel_ang": r"$\|\omega\|$ [rad/s]",
+}
 DCC_X = r"balanced linear acceleration $\|\dot{v}\|_b$ [m/s$^2$]"
 DCC_Y = r"balanced angular acceleration $\|\dot{\omega}\|_b$ [rad/s$^2$]"
-STAT_STYLE = {"min": ("tab:red", "-", "minimum"), "mean_minus_std": ("tab:orange", "--", r"mean $-\ \sigma$"),
-              "mean": ("tab:green", "-", "mean"), "mean_plus_std": ("tab:blue", "--", r"mean $+\ \sigma$"),
-              "max": ("0.4", "-", "maximum")}
+STAT_STYLE = {
+    "min": ("tab:red", "-", "minimum"),
+    "mean_minus_std": ("tab:orange", "--", r"mean $-\ \sigma$"),
+    "mean": ("tab:green", "-", "mean"),
+    "mean_plus_std": ("tab:blue", "--", r"mean $+\ \sigma$"),
+    "max": ("0.4", "-", "maximum"),
+}
 #: line style of the k-th actuator set in a DCC figure (the selected set first)
 SET_STYLES = ("-", "--", ":", "-.")
 SEG_COLUMNS = ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
@@ -48,8 +58,15 @@ def style():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plt.rcParams.update({"svg.fonttype": "none", "font.size": 9, "axes.titlesize": 9, "legend.fontsize": 8,
-                         "mathtext.fontset": "dejavusans"})
+    plt.rcParams.update(
+        {
+            "svg.fonttype": "none",
+            "font.size": 9,
+            "axes.titlesize": 9,
+            "legend.fontsize": 8,
+            "mathtext.fontset": "dejavusans",
+        }
+    )
     return plt
 
 
@@ -68,7 +85,9 @@ def actuator_color(a) -> str:
 
 
 def _outside_legend(ax, handles, title: str, y: float):
-    leg = ax.legend(handles=handles, title=title, loc="upper left", bbox_to_anchor=(1.02, y), borderaxespad=0.0, frameon=False)
+    leg = ax.legend(
+        handles=handles, title=title, loc="upper left", bbox_to_anchor=(1.02, y), borderaxespad=0.0, frameon=False
+    )
     ax.add_artist(leg)  # keep it when the next legend is made; add_artist clips to the axes, undo that
     leg.set_clip_on(False)
     return leg
@@ -95,17 +114,31 @@ def dcc_figure(curves: dict[str, dict], rows: dict[str, dict], set_name: str, ti
                 ax.plot(x, y, ls, color=actuator_color(a), lw=lw)
                 used.add(int(a))
                 if k == 0:
-                    ax.annotate(f"{a}{'+' if seg['bound'][j] == 'upper' else '-'}", (np.mean(x), np.mean(y)),
-                                textcoords="offset points", xytext=(4, 4), fontsize=8, color=actuator_color(a))
+                    ax.annotate(
+                        f"{a}{'+' if seg['bound'][j] == 'upper' else '-'}",
+                        (np.mean(x), np.mean(y)),
+                        textcoords="offset points",
+                        xytext=(4, 4),
+                        fontsize=8,
+                        color=actuator_color(a),
+                    )
         else:  # 1-D: the interval [0, |v'|_b] of each set, one row per set
             r = rows[s]
             a = r.get("limiting_lin")
-            ax.plot([0, r["acc_lin_max"]], [k, k], ls, color=actuator_color(a), lw=3 if k == 0 else 2, solid_capstyle="butt")
+            ax.plot(
+                [0, r["acc_lin_max"]], [k, k], ls, color=actuator_color(a), lw=3 if k == 0 else 2, solid_capstyle="butt"
+            )
             ax.plot([r["acc_lin_max"]], [k], "|", color=actuator_color(a), ms=12, mew=2)
             if a:
                 used.add(int(a))
-                ax.annotate(f"{a}{'+' if r.get('limiting_lin_bound') == 'upper' else '-'}", (r["acc_lin_max"], k),
-                            textcoords="offset points", xytext=(4, 4), fontsize=8, color=actuator_color(a))
+                ax.annotate(
+                    f"{a}{'+' if r.get('limiting_lin_bound') == 'upper' else '-'}",
+                    (r["acc_lin_max"], k),
+                    textcoords="offset points",
+                    xytext=(4, 4),
+                    fontsize=8,
+                    color=actuator_color(a),
+                )
     ax.set_xlabel(DCC_X)
     ax.set_xlim(left=0)
     if angular:
@@ -117,7 +150,9 @@ def dcc_figure(curves: dict[str, dict], rows: dict[str, dict], set_name: str, ti
         ax.set_ylabel("actuator set (no angular task rows: 1-D case)")
     alpha = rows[set_name]["alpha_pct"]
     alpha_text = "n/a (fewer task rows than joints)" if alpha is None else f"{alpha:.2f} %"
-    ax.set_title(title + "\n" + rf"$\alpha$ = {alpha_text} ({set_name}); labels: limiting actuator, + upper / $-$ lower bound")
+    ax.set_title(
+        title + "\n" + rf"$\alpha$ = {alpha_text} ({set_name}); labels: limiting actuator, + upper / $-$ lower bound"
+    )
     ax.grid(alpha=0.3)
     acts = [Line2D([], [], color=actuator_color(a), lw=2.5, label=f"actuator {a}") for a in sorted(used)]
     sets = [Line2D([], [], color="k", ls=SET_STYLES[k % len(SET_STYLES)], lw=1.5, label=s) for k, s in enumerate(order)]
@@ -126,8 +161,9 @@ def dcc_figure(curves: dict[str, dict], rows: dict[str, dict], set_name: str, ti
     return fig
 
 
-def hypersurface_figure(ss, section: tuple[str, ...], reference: dict, a: str, b: str, set_name: str,
-                        quantiles: tuple[str, str] | None):
+def hypersurface_figure(
+    ss, section: tuple[str, ...], reference: dict, a: str, b: str, set_name: str, quantiles: tuple[str, str] | None
+):
     """The plane cut (a, b) of the statistical hypersurfaces of one actuator set (a figure)."""
     import polars as pl
 
@@ -146,8 +182,13 @@ def hypersurface_figure(ss, section: tuple[str, ...], reference: dict, a: str, b
 
     if quantiles:
         (xl, yl), (xh, yh) = (xy(sub[f"dist_{q}"].to_numpy()) for q in quantiles)
-        ax.fill(np.concatenate([xl, xh[::-1]]), np.concatenate([yl, yh[::-1]]), color="tab:green", alpha=0.12,
-                label=f"{quantiles[0]}–{quantiles[1]} quantile band")
+        ax.fill(
+            np.concatenate([xl, xh[::-1]]),
+            np.concatenate([yl, yh[::-1]]),
+            color="tab:green",
+            alpha=0.12,
+            label=f"{quantiles[0]}–{quantiles[1]} quantile band",
+        )
     for stat, (color, ls, label) in STAT_STYLE.items():
         ax.plot(*xy(sub[f"dist_{stat}"].to_numpy()), ls, color=color, label=label)
     ax.set_xlabel(AXIS_LABELS[a])
@@ -158,7 +199,9 @@ def hypersurface_figure(ss, section: tuple[str, ...], reference: dict, a: str, b
     zero = ", ".join(f"{AXIS_LABELS[c].split(' [')[0]} = 0" for c in others)
     ax.set_title(f"statistical hypersurfaces, {set_name}: {n} configurations" + (f" ({zero})" if zero else ""))
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(title="statistic over the configurations", loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+        ax.legend(
+            title="statistic over the configurations", loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False
+        )
     ax.grid(alpha=0.3)
     return fig
 
@@ -190,7 +233,16 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
         figdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
-    cols = ["config_id", "actuator_set", "alpha_pct", "singular", "acc_lin_max", "acc_ang_max", "limiting_lin", "limiting_lin_bound"]
+    cols = [
+        "config_id",
+        "actuator_set",
+        "alpha_pct",
+        "singular",
+        "acc_lin_max",
+        "acc_ang_max",
+        "limiting_lin",
+        "limiting_lin_bound",
+    ]
     cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"), columns=cols)
     angular = bool(cap["acc_ang_max"].is_not_null().any())
     sets = list(dict.fromkeys(cap.sort("actuator_set")["actuator_set"].to_list()))
@@ -204,8 +256,12 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
         ids = c["config_id"].to_list()
         chosen[s] = [(f"worst_{tag}", ids[0]), (f"median_{tag}", ids[len(ids) // 2]), (f"best_{tag}", ids[-1])]
     want = sorted({i for v in chosen.values() for _, i in v})
-    dcc = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet")).filter((pl.col("level") == "rest") & pl.col("config_id").is_in(want))
-           .collect().sort(["actuator_set", "config_id", "segment"]))
+    dcc = (
+        pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
+        .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(want))
+        .collect()
+        .sort(["actuator_set", "config_id", "segment"])
+    )
 
     def segs(s, i):
         d = dcc.filter((pl.col("actuator_set") == s) & (pl.col("config_id") == i))
@@ -220,9 +276,18 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
     for s, picks in chosen.items():
         for which, i in picks:
             pbar.update(1)
-            rows = {o: r for o in sets for r in cap.filter((pl.col("actuator_set") == o) & (pl.col("config_id") == i)).iter_rows(named=True)}
-            fig = dcc_figure({o: segs(o, i) for o in rows}, rows, s,
-                             f"DCC at rest, config {i} ({which.replace('_', ' ')} of {s})", angular)
+            rows = {
+                o: r
+                for o in sets
+                for r in cap.filter((pl.col("actuator_set") == o) & (pl.col("config_id") == i)).iter_rows(named=True)
+            }
+            fig = dcc_figure(
+                {o: segs(o, i) for o in rows},
+                rows,
+                s,
+                f"DCC at rest, config {i} ({which.replace('_', ' ')} of {s})",
+                angular,
+            )
             written += _write(fig, figdir / f"dcc_{s}_{which}")
     if stats is not None:
         st, scfg = stats
@@ -233,15 +298,23 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
             ss = st.filter(pl.col("actuator_set") == s)
             for a, b in itertools.combinations(section, 2):
                 pbar.update(1)
-                written += _write(hypersurface_figure(ss, section, reference, a, b, s, band), figdir / f"hypersurface_{s}_{a}_{b}")
+                written += _write(
+                    hypersurface_figure(ss, section, reference, a, b, s, band), figdir / f"hypersurface_{s}_{a}_{b}"
+                )
     from pipeline.viz.payload_map import plot_payload_map
 
     written += plot_payload_map(out, figdir)
     pbar.close()
-    derived.write_provenance(figdir, derived.provenance(
-        man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"))
+    derived.write_provenance(
+        figdir,
+        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
+    )
     keep = set(written)
-    for old in [*figdir.glob("dcc_*"), *figdir.glob("hypersurface_*"), *figdir.glob("payload_map_*")]:  # figures of an earlier run or section
+    for old in [
+        *figdir.glob("dcc_*"),
+        *figdir.glob("hypersurface_*"),
+        *figdir.glob("payload_map_*"),
+    ]:  # figures of an earlier run or section
         if old.suffix in (".png", ".svg") and old not in keep:
             old.unlink()
     return written

@@ -4,7 +4,8 @@ One panel per case (hold, then each performance point) for each actuator set, th
 point's world x and z [m] on the axes (the seed grid keeps joint 1 at 0, so y = const).
 Configurations that share an operational point (other wrist orientations) are reduced to the
 worst one, an empty interval counting as 0 kg: the colour is the payload guaranteed at that
-point. Grey crosses: some configuration there meets the case with no payload in [0, bound]. Written by ``python -m pipeline plot``
+point. Grey crosses: some configuration there meets the case with no payload in [0, bound]. Written by
+``python -m pipeline plot``
 when the map run has the payload columns (a ``[payload_capacity]`` table).
 """
 
@@ -35,9 +36,13 @@ def plot_payload_map(out: str | Path, figdir: Path) -> list[Path]:
     plt = style()
     written: list[Path] = []
     for s in sorted(cap["actuator_set"].unique().to_list()):
-        c = (cap.filter(pl.col("actuator_set") == s)
-             .with_columns(pl.col("op_x").round(6), pl.col("op_z").round(6))
-             .group_by(["op_x", "op_z"]).agg([pl.col(k).fill_null(-1.0).min() for k in cols]).sort(["op_x", "op_z"]))
+        c = (
+            cap.filter(pl.col("actuator_set") == s)
+            .with_columns(pl.col("op_x").round(6), pl.col("op_z").round(6))
+            .group_by(["op_x", "op_z"])
+            .agg([pl.col(k).fill_null(-1.0).min() for k in cols])
+            .sort(["op_x", "op_z"])
+        )
         x, z = c["op_x"].to_numpy(), c["op_z"].to_numpy()
         fig, axes = plt.subplots(1, len(cols), figsize=(3.3 * len(cols), 3.8), squeeze=False, sharey=True)
         vmax = max(float(np.max(np.r_[c[k].to_numpy(), 0.0])) for k in cols) or 1.0

@@ -15,10 +15,12 @@ from pipeline.errors import InputError, OutputError
 from pipeline.model.config import load_config
 
 #: (name, direction column prefix, limiting actuator column, bound column or None, magnitude column, unit, angular?)
-DIRECTIONS = (("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound", "acc_lin_max", "m/s^2", False),
-              ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound", "acc_ang_max", "rad/s^2", True),
-              ("force", "worst_force", "limiting_force", None, "force_max", "N", False),
-              ("moment", "worst_moment", "limiting_moment", None, "moment_max", "N*m", True))
+DIRECTIONS = (
+    ("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound", "acc_lin_max", "m/s^2", False),
+    ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound", "acc_ang_max", "rad/s^2", True),
+    ("force", "worst_force", "limiting_force", None, "force_max", "N", False),
+    ("moment", "worst_moment", "limiting_moment", None, "moment_max", "N*m", True),
+)
 ARROW_LENGTH = 0.25  # m, as in the recording
 
 
@@ -57,10 +59,19 @@ def load_config_view(out: str | Path, config_id: int) -> ConfigView:
     out = Path(out)
     man = read_run(out)
     robot = load_config(man["robot"], man["config"]).robot
-    cap = (pl.scan_parquet(str(out / "capability" / "part-*.parquet")).filter(pl.col("config_id") == config_id)
-           .collect().sort("actuator_set"))
+    cap = (
+        pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
+        .filter(pl.col("config_id") == config_id)
+        .collect()
+        .sort("actuator_set")
+    )
     if cap.height == 0:
-        n = pl.scan_parquet(str(out / "capability" / "part-*.parquet")).select(pl.col("config_id").max()).collect().item()
+        n = (
+            pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
+            .select(pl.col("config_id").max())
+            .collect()
+            .item()
+        )
         raise InputError(f"no configuration {config_id} in this map (config ids run from 0 to {n})", "--config-id")
     rows = {r["actuator_set"]: r for r in cap.iter_rows(named=True)}
     first = next(iter(rows.values()))
@@ -75,11 +86,17 @@ def _direction(row: dict, prefix: str) -> np.ndarray:
 def describe(view: ConfigView) -> str:
     """The text of ``show --config-id``: pose, capabilities, worst-case directions (world axes)."""
     robot = view.robot
-    lines = [f"{robot.name}, configuration {view.config_id}",
-             "pose: q = [" + ", ".join(f"{np.rad2deg(x):.2f}" for x in view.q) + "] deg",
-             "  operational point (" + robot.frame_name + "): [" + ", ".join(f"{x:.4f}" for x in view.op) + "] m (world)"]
+    lines = [
+        f"{robot.name}, configuration {view.config_id}",
+        "pose: q = [" + ", ".join(f"{np.rad2deg(x):.2f}" for x in view.q) + "] deg",
+        "  operational point (" + robot.frame_name + "): [" + ", ".join(f"{x:.4f}" for x in view.op) + "] m (world)",
+    ]
     for s, r in view.rows.items():
-        flags = [f for f, on in (("singular", r.get("singular")), ("gravity-infeasible", r.get("gravity_feasible") is False)) if on]
+        flags = [
+            f
+            for f, on in (("singular", r.get("singular")), ("gravity-infeasible", r.get("gravity_feasible") is False))
+            if on
+        ]
         lines.append(f"{s}:" + (f" ({', '.join(flags)})" if flags else ""))
         lines.append(f"  alpha = {r['alpha_pct']:.3f} %")
         for name, pre, lim, bnd, mag, unit, ang in DIRECTIONS:
@@ -89,8 +106,10 @@ def describe(view: ConfigView) -> str:
             a = r.get(lim)
             who = f"actuator {a}" + (f" ({r.get(bnd)} bound)" if bnd else "") if a else "no limiting actuator"
             d = _direction(r, pre)
-            lines.append(f"  {name:8s} max {v if v is not None else float('nan'):.4g} {unit}; worst-case direction "
-                         f"[{d[0]:+.4f}, {d[1]:+.4f}, {d[2]:+.4f}] (world), limited by {who}")
+            lines.append(
+                f"  {name:8s} max {v if v is not None else float('nan'):.4g} {unit}; worst-case direction "
+                f"[{d[0]:+.4f}, {d[1]:+.4f}, {d[2]:+.4f}] (world), limited by {who}"
+            )
     return "\n".join(lines)
 
 
@@ -127,7 +146,14 @@ def render_arm(view: ConfigView, path: Path, set_name: str | None = None) -> lis
     for p0, p1 in itertools.pairwise(chain):
         _cylinder(ax, p0, p1, 0.02 * span + 0.01, "0.65")
     ax.scatter(*chain[1:-1].T, color="0.2", s=18, depthshade=False, label="joint origins")
-    ax.scatter(*chain[-1], color="gold", edgecolor="k", s=40, depthshade=False, label=f"operational point ({view.robot.frame_name})")
+    ax.scatter(
+        *chain[-1],
+        color="gold",
+        edgecolor="k",
+        s=40,
+        depthshade=False,
+        label=f"operational point ({view.robot.frame_name})",
+    )
     styles = {"acc_lin": "-", "acc_ang": "--", "force": "-.", "moment": ":"}
     symbols = {"acc_lin": r"$\dot v$", "acc_ang": r"$\dot\omega$", "force": r"$F$", "moment": r"$M$"}
     for name, pre, lim, bnd, _, _, ang in DIRECTIONS:
@@ -137,8 +163,15 @@ def render_arm(view: ConfigView, path: Path, set_name: str | None = None) -> lis
         d = _direction(r, pre) * ARROW_LENGTH
         color = f"C{(a - 1) % 10}" if a else "0.5"
         who = f"actuator {a}" + (f" {r.get(bnd)}" if bnd else "") if a else "none"
-        ax.quiver(*view.op, *d, color=color, linestyle=styles[name], linewidth=2, arrow_length_ratio=0.2,
-                  label=f"worst {symbols[name]}: {who}")
+        ax.quiver(
+            *view.op,
+            *d,
+            color=color,
+            linestyle=styles[name],
+            linewidth=2,
+            arrow_length_ratio=0.2,
+            label=f"worst {symbols[name]}: {who}",
+        )
     lo, hi = chain.min(axis=0) - 0.3, chain.max(axis=0) + 0.3
     c, h = (lo + hi) / 2, float((hi - lo).max()) / 2
     ax.set_xlim(c[0] - h, c[0] + h)
@@ -148,7 +181,9 @@ def render_arm(view: ConfigView, path: Path, set_name: str | None = None) -> lis
     ax.set_xlabel(r"$x$ [m]")
     ax.set_ylabel(r"$y$ [m]")
     ax.set_zlabel(r"$z$ [m]")
-    ax.set_title(f"{view.robot.name}, configuration {view.config_id}, {s}: " + rf"$\alpha$ = {r['alpha_pct']:.2f} %", fontsize=10)
+    ax.set_title(
+        f"{view.robot.name}, configuration {view.config_id}, {s}: " + rf"$\alpha$ = {r['alpha_pct']:.2f} %", fontsize=10
+    )
     fig.legend(loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.subplots_adjust(bottom=0.2)
     try:

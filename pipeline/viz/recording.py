@@ -47,6 +47,8 @@ import numpy as np
 from pipeline.datasets.runs import read_run, read_stats
 from pipeline.dce.capability import evaluate
 from pipeline.errors import OutputError
+from pipeline.model.config import load_config
+from pipeline.model.levels import POINT_FIELDS
 from pipeline.surfaces.moments import finalize, merge, partial_from
 from pipeline.surfaces.rays import ray_directions, ray_distances, ray_points
 from pipeline.surfaces.settings import (
@@ -56,23 +58,41 @@ from pipeline.surfaces.settings import (
     StatsConfig,
     parse_stats_table,
 )
-from pipeline.model.config import load_config
-from pipeline.model.levels import POINT_FIELDS
 from pipeline.viz.arm import load_arm, log_geometry, log_poses
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS, Sample, choose
 
 STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
-STAT_COLORS = {"min": (220, 50, 47, 255), "mean_minus_std": (255, 160, 60, 110), "mean": (60, 160, 80, 255),
-               "mean_plus_std": (90, 140, 255, 110), "max": (120, 120, 120, 70)}
+STAT_COLORS = {
+    "min": (220, 50, 47, 255),
+    "mean_minus_std": (255, 160, 60, 110),
+    "mean": (60, 160, 80, 255),
+    "mean_plus_std": (90, 140, 255, 110),
+    "max": (120, 120, 120, 70),
+}
 ARROW_LENGTH = 0.25  # m
-TAB10 = np.array([(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-                  (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)], dtype=np.uint8)
+TAB10 = np.array(
+    [
+        (31, 119, 180),
+        (255, 127, 14),
+        (44, 160, 44),
+        (214, 39, 40),
+        (148, 103, 189),
+        (140, 86, 75),
+        (227, 119, 194),
+        (127, 127, 127),
+        (188, 189, 34),
+        (23, 190, 207),
+    ],
+    dtype=np.uint8,
+)
 GREY = np.array((160, 160, 160), dtype=np.uint8)
 #: (entity name, direction column prefix, limiting-actuator column, bound column or None, angular?)
-WORST = (("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound", False),
-         ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound", True),
-         ("force", "worst_force", "limiting_force", None, False),
-         ("moment", "worst_moment", "limiting_moment", None, True))
+WORST = (
+    ("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound", False),
+    ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound", True),
+    ("force", "worst_force", "limiting_force", None, False),
+    ("moment", "worst_moment", "limiting_moment", None, True),
+)
 BLOCK = 20_000  # configurations per send_columns call (bounds memory)
 
 
@@ -108,8 +128,11 @@ def worst_labels(c, set_name: str, name: str, lim: str, bnd: str | None):
     import polars as pl
 
     ok = pl.col(lim).is_not_null() & (pl.col(lim) > 0)
-    txt = (pl.format(f"{set_name} {name}: actuator {{}} ({{}})", pl.col(lim), pl.col(bnd)) if bnd
-           else pl.format(f"{set_name} {name}: actuator {{}}", pl.col(lim)))
+    txt = (
+        pl.format(f"{set_name} {name}: actuator {{}} ({{}})", pl.col(lim), pl.col(bnd))
+        if bnd
+        else pl.format(f"{set_name} {name}: actuator {{}}", pl.col(lim))
+    )
     return c.select(pl.when(ok).then(txt).otherwise(pl.lit(f"{set_name} {name}: -")).alias("l"))["l"].to_list()
 
 
@@ -119,19 +142,34 @@ def blueprint(sets: list[str], root: str, has_stats: bool):
     s0 = sets[0]
     world = rrb.SpatialInformation(target_frame=root, show_axes=True)
     arm = rrb.Tabs(
-        rrb.Spatial3DView(name="Arm, worst-case directions, workspace (alpha %)", origin="/",
-                          contents=["+ robot/**", f"+ workspace/{s0}/alpha_pct"], spatial_information=world),
-        rrb.Spatial3DView(name="Arm, workspace (|v'|_b m/s^2)", origin="/",
-                          contents=["+ robot/**", f"+ workspace/{s0}/acc_lin_b"], spatial_information=world),
-        *[rrb.Spatial3DView(name=f"workspace {s}", origin="/", contents=[f"+ workspace/{s}/**"], spatial_information=world)
-          for s in sets[1:]],
+        rrb.Spatial3DView(
+            name="Arm, worst-case directions, workspace (alpha %)",
+            origin="/",
+            contents=["+ robot/**", f"+ workspace/{s0}/alpha_pct"],
+            spatial_information=world,
+        ),
+        rrb.Spatial3DView(
+            name="Arm, workspace (|v'|_b m/s^2)",
+            origin="/",
+            contents=["+ robot/**", f"+ workspace/{s0}/acc_lin_b"],
+            spatial_information=world,
+        ),
+        *[
+            rrb.Spatial3DView(
+                name=f"workspace {s}", origin="/", contents=[f"+ workspace/{s}/**"], spatial_information=world
+            )
+            for s in sets[1:]
+        ],
     )
     series = rrb.Vertical(
         rrb.TimeSeriesView(name="alpha [%]", origin="timeseries/alpha_pct"),
         rrb.TimeSeriesView(name="|v'|_b [m/s^2]", origin="timeseries/acc_lin_b"),
         rrb.TimeSeriesView(name="|w'|_b [rad/s^2]", origin="timeseries/acc_ang_b"),
     )
-    right = [rrb.Spatial2DView(name="DCC at rest, current configuration (x: |v'|/ref, y: -|w'|/ref)", origin="dcc"), series]
+    right = [
+        rrb.Spatial2DView(name="DCC at rest, current configuration (x: |v'|/ref, y: -|w'|/ref)", origin="dcc"),
+        series,
+    ]
     if has_stats:
         right.append(rrb.Spatial3DView(name="Statistical hypersurfaces", origin="hypersurface"))
     return rrb.Blueprint(
@@ -154,7 +192,9 @@ def section_axes(scfg):
 
     k = len(scfg.section)
     labels = [f"{AXIS_SYMBOLS[a]} [x {scfg.reference[a]:g} {AXIS_UNITS[a]}]" for a in scfg.section]
-    return rr.Arrows3D(vectors=np.eye(3)[:k] * 1.2, labels=labels, colors=[(200, 60, 60), (60, 200, 60), (60, 60, 200)][:k])
+    return rr.Arrows3D(
+        vectors=np.eye(3)[:k] * 1.2, labels=labels, colors=[(200, 60, 60), (60, 200, 60), (60, 60, 200)][:k]
+    )
 
 
 def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, color, label: str):
@@ -169,8 +209,12 @@ def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, colo
     return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
 
 
-def run_record(out: str | Path, path: str | Path | None = None, max_configs: int | None = DEFAULT_MAX_CONFIGS,
-               allow_partial: bool = False) -> RecordSummary:
+def run_record(
+    out: str | Path,
+    path: str | Path | None = None,
+    max_configs: int | None = DEFAULT_MAX_CONFIGS,
+    allow_partial: bool = False,
+) -> RecordSummary:
     """Write the recording of the map run (and its stats, if computed) in ``out``.
 
     Args:
@@ -200,10 +244,26 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     path = Path(path) if path else out / f"{robot.name}.rrd"
     qcols = [f"q{i}" for i in range(1, robot.n + 1)]
     worst = [w for w in WORST if angular or not w[4]]
-    need = ["config_id", "actuator_set", "singular", *qcols, "op_x", "op_y", "op_z", "alpha_pct", "acc_lin_max",
-            "acc_ang_max", *[f"{w}_{ax}" for _, w, _, _, _ in worst for ax in "xyz"],
-            *[c for _, _, lim, bnd, _ in worst for c in (lim, bnd) if c]]
-    cap = pl.scan_parquet(str(out / "capability" / "part-*.parquet")).select(need).collect().sort(["actuator_set", "config_id"])
+    need = [
+        "config_id",
+        "actuator_set",
+        "singular",
+        *qcols,
+        "op_x",
+        "op_y",
+        "op_z",
+        "alpha_pct",
+        "acc_lin_max",
+        "acc_ang_max",
+        *[f"{w}_{ax}" for _, w, _, _, _ in worst for ax in "xyz"],
+        *[c for _, _, lim, bnd, _ in worst for c in (lim, bnd) if c],
+    ]
+    cap = (
+        pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
+        .select(need)
+        .collect()
+        .sort(["actuator_set", "config_id"])
+    )
     sets = list(dict.fromkeys(cap["actuator_set"].to_list()))
     sample = choose(cap, max_configs)
     ids = sample.ids
@@ -215,7 +275,9 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.tmp")
-        rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False)
+        rec = rr.RecordingStream(
+            "dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False
+        )
         rec.save(str(tmp), default_blueprint=blueprint(sets, arm.root, st is not None))
     except OSError as exc:
         raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
@@ -235,12 +297,32 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
     for s in sets:
         c = cap.filter(pl.col("actuator_set") == s)
         pts = c.select("op_x", "op_y", "op_z").to_numpy()
-        log(f"workspace/{s}/alpha_pct", rr.Points3D(pts, colors=colormap(c["alpha_pct"].to_numpy()), radii=0.008), static=True)
-        log(f"workspace/{s}/acc_lin_b", rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008), static=True)
+        log(
+            f"workspace/{s}/alpha_pct",
+            rr.Points3D(pts, colors=colormap(c["alpha_pct"].to_numpy()), radii=0.008),
+            static=True,
+        )
+        log(
+            f"workspace/{s}/acc_lin_b",
+            rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008),
+            static=True,
+        )
         for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2"))[: 3 if angular else 2]:
-            log(f"timeseries/{name}/{s}", rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]), static=True)
-    log("dcc/axes", rr.LineStrips2D([[[0, 0], [1.2, 0]], [[0, 0], [0, -1.2]]], colors=[(200, 200, 200)],
-                                    labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"], radii=0.003), static=True)
+            log(
+                f"timeseries/{name}/{s}",
+                rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]),
+                static=True,
+            )
+    log(
+        "dcc/axes",
+        rr.LineStrips2D(
+            [[[0, 0], [1.2, 0]], [[0, 0], [0, -1.2]]],
+            colors=[(200, 200, 200)],
+            labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"],
+            radii=0.003,
+        ),
+        static=True,
+    )
     if st is not None:
         _, tris = ray_directions(len(scfg.section), scfg.rays)
         log("hypersurface/axes", section_axes(scfg), static=True)
@@ -250,19 +332,38 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
                 continue
             d = ss.select([f"dir_{a}" for a in scfg.section]).to_numpy()
             for stat in STAT_SURFACES:
-                log(f"hypersurface/{s}/{stat}", surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat),
-                    static=True)
+                log(
+                    f"hypersurface/{s}/{stat}",
+                    surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat),
+                    static=True,
+                )
     log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
-    for e in ["robot/op_point", *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b")],
-              *[f"robot/worst/{s}/{w[0]}" for s in sets for w in worst]]:
+    for e in [
+        "robot/op_point",
+        *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b")],
+        *[f"robot/worst/{s}/{w[0]}" for s in sets for w in worst],
+    ]:
         rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
 
     # per configuration, columnar, BLOCK configurations at a time
     sel = cap.filter(pl.col("config_id").is_in(ids.tolist()))
-    dcc_all = (pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
-               .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
-               .select("config_id", "actuator_set", "segment", "acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
-               .collect().sort(["actuator_set", "config_id", "segment"]))
+    dcc_all = (
+        pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
+        .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
+        .select(
+            "config_id",
+            "actuator_set",
+            "segment",
+            "acc_lin_0",
+            "acc_ang_0",
+            "acc_lin_1",
+            "acc_ang_1",
+            "actuator",
+            "bound",
+        )
+        .collect()
+        .sort(["actuator_set", "config_id", "segment"])
+    )
     first = sel.filter(pl.col("actuator_set") == sets[0])
     pbar = progress.bar(len(ids), "cfg", "record")
     for a in range(0, len(ids), BLOCK):
@@ -273,27 +374,54 @@ def run_record(out: str | Path, path: str | Path | None = None, max_configs: int
         log_poses(rec, arm, robot.joint_names, times, f.select(qcols).to_numpy())
         entities.update(f"robot/joints/{j}" for j in robot.joint_names)
         op = f.select("op_x", "op_y", "op_z").to_numpy()
-        send("robot/op_point", times, rr.Points3D.columns(positions=op, colors=np.tile((255, 220, 0), (len(op), 1)),
-                                                         radii=np.full(len(op), 0.02)))
+        send(
+            "robot/op_point",
+            times,
+            rr.Points3D.columns(
+                positions=op, colors=np.tile((255, 220, 0), (len(op), 1)), radii=np.full(len(op), 0.02)
+            ),
+        )
         for s in sets:
             c = sel.filter((pl.col("actuator_set") == s) & pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
             t = c["config_id"].to_numpy()
             p = c.select("op_x", "op_y", "op_z").to_numpy()
             for name, w, lim, bnd, _ in worst:
                 vec = np.nan_to_num(c.select([f"{w}_{ax}" for ax in "xyz"]).to_numpy()) * ARROW_LENGTH
-                send(f"robot/worst/{s}/{name}", t, rr.Arrows3D.columns(
-                    vectors=vec, origins=p, colors=actuator_colors(c[lim].to_numpy()), labels=worst_labels(c, s, name, lim, bnd)))
+                send(
+                    f"robot/worst/{s}/{name}",
+                    t,
+                    rr.Arrows3D.columns(
+                        vectors=vec,
+                        origins=p,
+                        colors=actuator_colors(c[lim].to_numpy()),
+                        labels=worst_labels(c, s, name, lim, bnd),
+                    ),
+                )
             send(f"timeseries/alpha_pct/{s}", t, rr.Scalars.columns(scalars=c["alpha_pct"].to_numpy()))
             send(f"timeseries/acc_lin_b/{s}", t, rr.Scalars.columns(scalars=c["acc_lin_max"].to_numpy()))
             if angular:
-                send(f"timeseries/acc_ang_b/{s}", t, rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())))
-            send(f"dcc/{s}", t, dcc_columns(c, dcc_all.filter(pl.col("actuator_set") == s), s, angular, ref_x, ref_y, sets.index(s)))
+                send(
+                    f"timeseries/acc_ang_b/{s}",
+                    t,
+                    rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())),
+                )
+            send(
+                f"dcc/{s}",
+                t,
+                dcc_columns(c, dcc_all.filter(pl.col("actuator_set") == s), s, angular, ref_x, ref_y, sets.index(s)),
+            )
     pbar.close()
     rec.flush()
     rec.disconnect()
     tmp.replace(path)
-    derived.write_provenance(path, derived.provenance(
-        man, {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "record"))
+    derived.write_provenance(
+        path,
+        derived.provenance(
+            man,
+            {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
+            "record",
+        ),
+    )
     return RecordSummary(path, len(ids), sets, sorted(entities), time.perf_counter() - t0, sample)
 
 
@@ -312,23 +440,38 @@ def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, 
         strips[:, 1, 0] = x
         lim = c["limiting_lin"].to_numpy()
         labels = worst_labels(c, set_name, "|v'|_b", "limiting_lin", "limiting_lin_bound")
-        return rr.LineStrips2D.columns(strips=strips, colors=actuator_colors(lim), labels=labels,
-                                       radii=np.full(len(t), radius))
+        return rr.LineStrips2D.columns(
+            strips=strips, colors=actuator_colors(lim), labels=labels, radii=np.full(len(t), radius)
+        )
     d = d.filter(pl.col("config_id").is_between(int(t[0]), int(t[-1])) & pl.col("config_id").is_in(t.tolist()))
     cid = d["config_id"].to_numpy()
     lengths = np.searchsorted(cid, t, side="right") - np.searchsorted(cid, t, side="left")
-    seg = np.stack([d["acc_lin_0"].to_numpy() / ref_x, -d["acc_ang_0"].to_numpy() / ref_y,
-                    d["acc_lin_1"].to_numpy() / ref_x, -d["acc_ang_1"].to_numpy() / ref_y], axis=1).reshape(-1, 2, 2)
-    labels = d.select(pl.format(f"{set_name}: A{{}} {{}}", pl.col("actuator"), pl.col("bound")).alias("l"))["l"].to_list()
-    return rr.LineStrips2D.columns(strips=seg, colors=actuator_colors(d["actuator"].to_numpy()), labels=labels,
-                                   radii=np.full(len(seg), radius)).partition(lengths)
+    seg = np.stack(
+        [
+            d["acc_lin_0"].to_numpy() / ref_x,
+            -d["acc_ang_0"].to_numpy() / ref_y,
+            d["acc_lin_1"].to_numpy() / ref_x,
+            -d["acc_ang_1"].to_numpy() / ref_y,
+        ],
+        axis=1,
+    ).reshape(-1, 2, 2)
+    labels = d.select(pl.format(f"{set_name}: A{{}} {{}}", pl.col("actuator"), pl.col("bound")).alias("l"))[
+        "l"
+    ].to_list()
+    return rr.LineStrips2D.columns(
+        strips=seg, colors=actuator_colors(d["actuator"].to_numpy()), labels=labels, radii=np.full(len(seg), radius)
+    ).partition(lengths)
 
 
 # ---------------------------------------------------------------------------------------------
 # The recording of an actuator selection (``select``): outputs/ROBOT/selection/<method>_<tag>.rrd
 
 SELECTION_SETS = ("original", "heuristic", "optimized")
-SELECTION_COLORS = {"original": (150, 150, 150, 120), "heuristic": (255, 140, 30, 200), "optimized": (60, 120, 255, 200)}
+SELECTION_COLORS = {
+    "original": (150, 150, 150, 120),
+    "heuristic": (255, 140, 30, 200),
+    "optimized": (60, 120, 255, 200),
+}
 SELECTION_MIN_COLORS = {"original": (90, 90, 90, 90), "heuristic": (200, 60, 20, 140), "optimized": (30, 50, 180, 140)}
 
 SELECTION_DOC = """# Actuator selection: capability surfaces before and after (seed 001 Fig. 8-10)
@@ -389,15 +532,18 @@ def selection_blueprint():
     import rerun.blueprint as rrb
 
     return rrb.Blueprint(
-        rrb.Spatial3DView(name="Capability surfaces: original / heuristic / optimised (x: |v'|/ref, y: |w'|/ref, z: |v|/ref)",
-                          origin="selection"),
+        rrb.Spatial3DView(
+            name="Capability surfaces: original / heuristic / optimised (x: |v'|/ref, y: |w'|/ref, z: |v|/ref)",
+            origin="selection",
+        ),
         rrb.TimePanel(state="collapsed"),
         collapse_panels=False,
     )
 
 
-def record_selection(path: str | Path, problem, heuristic, optimized=None, *, stats=None, source: str = "config",
-                     original=None) -> RecordSummary:
+def record_selection(
+    path: str | Path, problem, heuristic, optimized=None, *, stats=None, source: str = "config", original=None
+) -> RecordSummary:
     """Write the Rerun recording (0.41, offline) of an actuator selection to ``path``.
 
     Args:
@@ -446,7 +592,10 @@ def record_selection(path: str | Path, problem, heuristic, optimized=None, *, st
         main = d["surface"] if problem.mode == "single" else d["mean"]
         log(f"selection/surface/{name}", surface_archetype(main, dirs, tris, SELECTION_COLORS[name], name))
         if problem.mode == "all":
-            log(f"selection/surface/{name}/min", surface_archetype(d["min"], dirs, tris, SELECTION_MIN_COLORS[name], f"{name} min"))
+            log(
+                f"selection/surface/{name}/min",
+                surface_archetype(d["min"], dirs, tris, SELECTION_MIN_COLORS[name], f"{name} min"),
+            )
 
     idx = [POINT_FIELDS.index(a) for a in scfg.section]
     pos, labels = [], []
@@ -459,20 +608,30 @@ def record_selection(path: str | Path, problem, heuristic, optimized=None, *, st
         x[: len(idx)] = [v[k] / scfg.reference[a] for k, a in zip(idx, scfg.section)]
         pos.append(x)
         inside = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in zip(idx, scfg.section) if v[k]]
-        off = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in enumerate(POINT_FIELDS) if k not in idx and v[k]]
+        off = [
+            f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in enumerate(POINT_FIELDS) if k not in idx and v[k]
+        ]
         lab = f"{p.name}: " + (", ".join(inside) or "0")
         if off:
             lab += " (off-section, not drawn: " + ", ".join(off) + ")"
         lab += "; alpha " + ", ".join(f"{n} {float(a[i]):.3g}" for n, a in alphas)
         labels.append(lab)
-    log("selection/points", rr.Points3D(np.array(pos).reshape(-1, 3), labels=labels, colors=[(255, 230, 0)], radii=0.02,
-                                        show_labels=True))
+    log(
+        "selection/points",
+        rr.Points3D(np.array(pos).reshape(-1, 3), labels=labels, colors=[(255, 230, 0)], radii=0.02, show_labels=True),
+    )
 
-    where = ("q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad" if problem.mode == "single"
-             else f"workspace: {len(problem.q)} configurations, mode {problem.mode}")
-    info = ["\n## This recording\n", f"- robot: {robot.name}; {where}; method: {'optimize' if optimized is not None else 'heuristic'}",
-            "- section: " + ", ".join(f"{AXIS_SYMBOLS[a]} / {scfg.reference[a]:g} {AXIS_UNITS[a]}" for a in scfg.section),
-            f"- rays: {len(dirs)} (requested {scfg.rays}), triangles: {len(tris)}"]
+    where = (
+        "q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad"
+        if problem.mode == "single"
+        else f"workspace: {len(problem.q)} configurations, mode {problem.mode}"
+    )
+    info = [
+        "\n## This recording\n",
+        f"- robot: {robot.name}; {where}; method: {'optimize' if optimized is not None else 'heuristic'}",
+        "- section: " + ", ".join(f"{AXIS_SYMBOLS[a]} / {scfg.reference[a]:g} {AXIS_UNITS[a]}" for a in scfg.section),
+        f"- rays: {len(dirs)} (requested {scfg.rays}), triangles: {len(tris)}",
+    ]
     for name, acts in sets:
         info.append(f"- {name} peak torques [N*m]: " + ", ".join(f"{t:.4g}" for t in acts.peak_torque))
     log("about", rr.TextDocument(SELECTION_DOC + "\n".join(info) + "\n", media_type="text/markdown"))

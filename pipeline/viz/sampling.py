@@ -26,8 +26,10 @@ class Sample:
         if len(self.ids) == self.total:
             return f"all {self.total} configurations"
         n_ext = len({i for e in self.extremes.values() for i in e.values()})
-        lines = [f"{len(self.ids)} of {self.total} configurations: the worst and best per actuator set, "
-                 + f"plus {len(self.ids) - n_ext} evenly spaced by config_id"]
+        lines = [
+            f"{len(self.ids)} of {self.total} configurations: the worst and best per actuator set, "
+            + f"plus {len(self.ids) - n_ext} evenly spaced by config_id"
+        ]
         for s, e in self.extremes.items():
             lines.append(f"  {s}: " + ", ".join(f"{k} {v}" for k, v in e.items()))
         return "\n".join(lines)
@@ -57,5 +59,7 @@ def choose(cap, max_configs: int | None) -> Sample:
     keep = np.unique([i for e in extremes.values() for i in e.values()]).astype(np.int64)[:max_configs]
     rest = np.setdiff1d(all_ids, keep)
     n = max_configs - len(keep)
-    spread = rest[np.unique(np.linspace(0, len(rest) - 1, n).round().astype(np.int64))] if n > 0 and len(rest) else rest[:0]
+    spread = (
+        rest[np.unique(np.linspace(0, len(rest) - 1, n).round().astype(np.int64))] if n > 0 and len(rest) else rest[:0]
+    )
     return Sample(np.union1d(keep, spread).astype(np.int64), len(all_ids), extremes)
