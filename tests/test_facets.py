@@ -159,12 +159,22 @@ REDUNDANT = {
 }
 
 
-@pytest.fixture(scope="module", params=list(REDUNDANT))
-def redundant(request):
-    robot = REDUNDANT[request.param]()
+def _case(name: str):
+    robot = REDUNDANT[name]()
     q = random_q(robot, 6, seed=11)
     d, rows = _rows(robot, q)
     return robot, q, d, rows
+
+
+@pytest.fixture(scope="module", params=list(REDUNDANT))
+def redundant(request):
+    return _case(request.param)
+
+
+@pytest.fixture(scope="module", params=["panda", "xarm7"])
+def redundant_angular(request):
+    """The redundant arms with angular task rows (a DCC with segments, not one intercept)."""
+    return _case(request.param)
 
 
 def test_h_representation_matches_ray_lp(redundant):
@@ -238,16 +248,16 @@ def test_balanced_intercepts_equal_lp(redundant):
             assert all(e >= -1e-7 * b for e in near) and near[-1] <= 1e-2 * b
 
 
-def test_curve_vertices_reachable_in_every_direction(redundant):
+def test_curve_vertices_reachable_in_every_direction(redundant_angular):
     """Every vertex (x, y) of the DCC is reachable along all sampled balanced directions, and
-    exactly reachable (t = 1) along its limiting facet's direction."""
-    robot, _, d, rows = redundant
+    exactly reachable (t = 1) along its limiting facet's direction. (The position-only tasks have
+    one intercept, checked against the LP in the ray tests above.)"""
+    robot, _, d, rows = redundant_angular
     Kall, grav = _kg(d, robot)
     cur = _curve(rows)
     rng = np.random.default_rng(2)
     r, m = robot.n_linear, rows.nu.shape[2]
-    if m == r:
-        pytest.skip("no angular rows: the DCC is one intercept")
+    assert m > r and cur.n_segments[:3].sum() > 0
     for k in range(3):
         for j in range(cur.n_segments[k]):
             x, y, row = cur.seg_x1[k, j], cur.seg_y1[k, j], cur.seg_row[k, j]
