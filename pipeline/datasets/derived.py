@@ -33,9 +33,9 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from pathlib import Path
+from collections.abc import Sequence
 
-from pipeline.datasets.storage import open_input, out_location, part_names, remove_tree
+from pipeline.datasets.storage import Location, open_input, out_location, part_names, remove_tree
 from pipeline.errors import OutputError
 
 
@@ -72,14 +72,14 @@ def provenance(manifest: dict, settings, command: str) -> dict:
     }
 
 
-def provenance_path(output: Path) -> Path:
+def provenance_path(output: Location) -> Location:
     """Where the provenance of ``output`` lives: ``figures/provenance.json`` for a folder,
     ``<file>.provenance.json`` for a file."""
     output = _loc(output)
     return output / PROVENANCE if output.suffix == "" else output.with_name(output.name + "." + PROVENANCE)
 
 
-def write_provenance(output: Path, prov: dict) -> None:
+def write_provenance(output: Location, prov: dict) -> None:
     from pipeline.datasets.storage import write_json_atomic
 
     p = provenance_path(output)
@@ -87,13 +87,13 @@ def write_provenance(output: Path, prov: dict) -> None:
     write_json_atomic(prov, p)
 
 
-def read_provenance(output: Path) -> dict | None:
+def read_provenance(output: Location) -> dict | None:
     """The provenance of a figures folder, a recording or a stats folder; None when it records none."""
     output = _loc(output)
     if output.name == "stats" and output.is_dir():
         import pyarrow.parquet as pq
 
-        parts = sorted(output.glob("part-*.parquet"))
+        parts: list[Location] = sorted(output.glob("part-*.parquet"))
         if not parts:
             return None
         try:
@@ -111,12 +111,12 @@ def read_provenance(output: Path) -> dict | None:
         return None
 
 
-def rebuild_command(kind: str, robot: str, out: Path) -> str:
+def rebuild_command(kind: str, robot: str, out: Location) -> str:
     sub = {"stats": "stats", "figures": "plot", "recording": "record", "selection": "select"}[kind]
     return f"{CMD} {sub} {robot} --out {out}" + (" --method ..." if kind == "selection" else "")
 
 
-def _kind(output: Path) -> str:
+def _kind(output: Location) -> str:
     output = _loc(output)
     if output.suffix == ".rrd":
         return "selection" if output.parent.name == "selection" else "recording"
@@ -125,7 +125,7 @@ def _kind(output: Path) -> str:
     return {"stats": "stats", "figures": "figures"}.get(output.name, "figures")
 
 
-def stale_reason(output: Path, manifest: dict) -> str | None:
+def stale_reason(output: Location, manifest: dict) -> str | None:
     """Why ``output`` (a stats or figures folder, a recording) does not belong to the map of
     ``manifest``; None when it does (or does not exist)."""
     output = _loc(output)
@@ -140,7 +140,7 @@ def stale_reason(output: Path, manifest: dict) -> str | None:
     return None
 
 
-def require_fresh(out: Path, manifest: dict, outputs: list[Path]) -> None:
+def require_fresh(out: Location, manifest: dict, outputs: Sequence[Location]) -> None:
     """Refuse (OutputError, exit 2) the first of ``outputs`` that is stale, naming it and the
     command that rebuilds it."""
     out = _loc(out)
@@ -151,14 +151,14 @@ def require_fresh(out: Path, manifest: dict, outputs: list[Path]) -> None:
             raise OutputError(f"stale: {why}; rebuild it with `{cmd}`", str(o))
 
 
-def recordings(out: Path) -> list[Path]:
+def recordings(out: Location) -> list[Location]:
     return sorted(_loc(out).glob("*.rrd"))
 
 
-def remove_derived(out: Path) -> list[Path]:
+def remove_derived(out: Location) -> list[Location]:
     """Remove every derived output of ``out`` (``map --overwrite``). Returns what was removed."""
     out = _loc(out)
-    gone = []
+    gone: list[Location] = []
     for d in ("stats", "figures", "selection"):
         if (out / d).exists():
             remove_tree(out / d)
@@ -169,7 +169,7 @@ def remove_derived(out: Path) -> list[Path]:
     return gone
 
 
-def problems(out: Path, manifest: dict, stats_settings_hash: str | None = None) -> list[str]:
+def problems(out: Location, manifest: dict, stats_settings_hash: str | None = None) -> list[str]:
     """Problems of the derived outputs of ``out`` (for ``verify``): stale or unstamped outputs,
     and a ``stats/`` built with other ``[stats]`` settings than ``stats_settings_hash``."""
     out = _loc(out)
@@ -188,7 +188,8 @@ def problems(out: Path, manifest: dict, stats_settings_hash: str | None = None) 
                 f"{st}: built with [stats] settings other than the config's; "
                 f"rebuild it with `{rebuild_command('stats', robot, out)}`"
             )
-    for j in sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []:
+    reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
+    for j in reports:
         try:
             doc = json.loads(j.read_text())
         except (OSError, ValueError):
@@ -206,14 +207,14 @@ def problems(out: Path, manifest: dict, stats_settings_hash: str | None = None) 
 # Partial runs
 
 
-def completeness(out: Path, manifest: dict) -> tuple[int, int | None]:
+def completeness(out: Location, manifest: dict) -> tuple[int, int | None]:
     """(complete capability parts on disk, planned parts or None when the manifest does not say)."""
     done = len(part_names(_loc(out) / "capability"))
     total = manifest.get("parts")
     return done, int(total) if isinstance(total, int) else None
 
 
-def partial_line(out: Path, manifest: dict) -> str:
+def partial_line(out: Location, manifest: dict) -> str:
     """``the map run is 'interrupted': 7 of 40 parts complete (17 %)``."""
     done, total = completeness(out, manifest)
     status = manifest.get("status")
@@ -221,7 +222,7 @@ def partial_line(out: Path, manifest: dict) -> str:
     return f"the map run is {status!r}, not complete: {frac}"
 
 
-def require_complete(out: Path, allow_partial: bool = False) -> tuple[dict, str | None]:
+def require_complete(out: Location, allow_partial: bool = False) -> tuple[dict, str | None]:
     """The manifest of the map in ``out`` and, for an incomplete run allowed by
     ``allow_partial``, the warning to print. An incomplete run without ``allow_partial`` is an
     OutputError (exit 2) saying how complete it is and both ways out."""

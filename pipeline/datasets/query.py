@@ -47,7 +47,7 @@ def scan(out: Location) -> dict[str, pl.LazyFrame]:
     """Lazy frames of the tables ``capability``, ``dcc`` and (when computed) ``stats``."""
     frames = {}
     for ds in TABLES:
-        files = sorted((out / ds).glob("part-*.parquet"))
+        files: list[Location] = sorted((out / ds).glob("part-*.parquet"))
         if files:
             frames[ds] = scan_parts(files)
     return frames
@@ -94,6 +94,7 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
             ) from None
         raise QueryError(f"{type(exc).__name__}: {msg[:300]}", "query") from None
     if fmt == "parquet":
+        assert output is not None  # refused above: --format parquet needs --output
         try:
             df.write_parquet(output)
         except OSError as exc:

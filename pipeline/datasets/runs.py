@@ -20,7 +20,8 @@ def read_run(out: Location, allow_partial: bool = False) -> dict:
     man, warning = require_complete(out, allow_partial)
     if warning:
         print(warning, file=sys.stderr)
-    if not sorted((out / "capability").glob("part-*.parquet")):
+    parts: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
+    if not parts:
         raise OutputError("no capability parts", str(out / "capability"))
     return man
 
@@ -28,7 +29,7 @@ def read_run(out: Location, allow_partial: bool = False) -> dict:
 def read_stats(out: Location):
     """The ``stats/`` dataset of ``out`` and the settings it was computed with, or None if the
     stats stage has not run: ``(polars.DataFrame, StatsConfig)``."""
-    parts = sorted((out_location(out) / "stats").glob("part-*.parquet"))
+    parts: list[Location] = sorted((out_location(out) / "stats").glob("part-*.parquet"))
     if not parts:
         return None
     with open_input(parts[0]) as src:

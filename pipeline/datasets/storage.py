@@ -52,6 +52,7 @@ import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
+from typing import BinaryIO, cast
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -199,7 +200,7 @@ def _filesystem(scheme: str):
         ) from None
 
 
-def out_location(out: str | Path) -> Location:
+def out_location(out: str | Location) -> Location:
     """The output location of ``--out``: a local :class:`Path` (a path or ``file://`` URL) or an
     :class:`ObjectPath` (``s3://``, ``gs://``, ``abfs://`` …). Any other scheme is refused with a
     one-line :class:`OutputError` (exit 2): ``s3:/caps/run`` is never taken for a local folder."""
@@ -277,13 +278,14 @@ def _dictionary_columns(table: pa.Table) -> list[str]:
 
 def _put(p: ObjectPath, data: bytes, create: bool = False) -> None:
     """Upload ``data`` under ``p`` in one PUT (``create``: only if no object has that name)."""
-    fs, kw = p.fs, {"mode": "create"} if create else {}
+    fs = p.fs
+    kw: dict[str, object] = {"mode": "create"} if create else {}
     if p.scheme in ("s3", "s3a"):
         kw["chunksize"] = 1 << 32  # s3fs: a single PUT below 2 * chunksize (S3's PUT limit: 5 GiB)
     fs.pipe_file(p.key, data, **kw)
 
 
-def write_bytes_atomic(path: Location, write: Callable[[io.RawIOBase], None]) -> None:
+def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object]) -> None:
     """Write what ``write(fh)`` writes to ``path`` so that ``path`` either does not exist (or keeps
     its old content) or is complete. Local: temporary file, fsync, rename; object store: one PUT
     of the complete content. Raises :class:`OutputError` (never a bare OSError)."""
@@ -440,7 +442,8 @@ def scan_parts(paths: list[Location]):
     if paths and isinstance(paths[0], ObjectPath):
         import pyarrow.dataset as pads
 
-        return pl.scan_pyarrow_dataset(pads.dataset([p.key for p in paths], format="parquet", filesystem=paths[0].fs))
+        keys = [p.key for p in cast("list[ObjectPath]", paths)]  # parts of one store: all like the first
+        return pl.scan_pyarrow_dataset(pads.dataset(keys, format="parquet", filesystem=paths[0].fs))
     return pl.scan_parquet([str(p) for p in paths])
 
 
@@ -703,8 +706,8 @@ def check_writable(out: Location) -> None:
         return
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".probe-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
+        local_probe = out / f".probe-{os.getpid()}"
+        local_probe.write_bytes(b"")
+        local_probe.unlink()
     except OSError as exc:
         raise OutputError(f"output directory is not writable ({exc.strerror})", str(out), "--out") from None

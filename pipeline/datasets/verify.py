@@ -67,7 +67,7 @@ def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
     return out
 
 
-def _derived_problems(out: Path, man: dict, cfg) -> list[str]:
+def _derived_problems(out: Location, man: dict, cfg) -> list[str]:
     """Stale or unstamped derived outputs (stats, figures, recordings, selection reports)."""
     import json
 
@@ -90,23 +90,23 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     from pipeline.datasets.schema import capability_columns, dcc_columns
     from pipeline.model.config import load_config
 
-    out = out_location(out) if out else default_out(robot)
-    if not out.is_dir():
-        raise OutputError("no such output directory; run `python -m pipeline map ROBOT` first", str(out), "--out")
+    loc: Location = out_location(out) if out else default_out(robot)
+    if not loc.is_dir():
+        raise OutputError("no such output directory; run `python -m pipeline map ROBOT` first", str(loc), "--out")
     problems: list[str] = []
     try:
-        man = read_manifest(out)
+        man = read_manifest(loc)
     except OutputError as exc:
         return [str(exc)], {}
     if man is None:
-        return [f"{out}: no manifest.json (not a map output, or the run never started)"], {}
+        return [f"{loc}: no manifest.json (not a map output, or the run never started)"], {}
     if man.get("status") != "complete":
         problems.append(
-            f"{out}/manifest.json: status is {man.get('status')!r}, not 'complete' (interrupted run: re-run map to "
+            f"{loc}/manifest.json: status is {man.get('status')!r}, not 'complete' (interrupted run: re-run map to "
             "resume)"
         )
-    if (out / ".lock").exists():
-        problems.append(f"{out}/.lock: present (a map run is going on, or was killed: re-run map to finish)")
+    if (loc / ".lock").exists():
+        problems.append(f"{loc}/.lock: present (a map run is going on, or was killed: re-run map to finish)")
     opts = man.get("options") or {}
     try:
         cfg = load_config(man.get("robot") or robot, man.get("config") or None)
@@ -144,16 +144,18 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         kinds.setdefault(kind, []).append(msg)
 
     names = {part_name(t.actuator_set, t.chunk) for t in tasks}
-    sizes = {ds: part_sizes(out / ds) for ds in DATASETS}  # one listing each: no per-part request for a missing part
+    sizes = {ds: part_sizes(loc / ds) for ds in DATASETS}  # one listing each: no per-part request for a missing part
     for ds in DATASETS:
-        folder = out / ds
+        folder = loc / ds
         if not folder.is_dir():
             add("missing", f"{folder}: dataset folder missing")
             continue
-        for p in sorted(folder.glob("part-*.parquet")):
+        parts: list[Location] = sorted(folder.glob("part-*.parquet"))
+        for p in parts:
             if p.name not in names:
                 add("unexpected", f"{p}: part file not in the run's plan")
-        for p in sorted(folder.glob(TEMP_GLOB)):
+        temps: list[Location] = sorted(folder.glob(TEMP_GLOB))
+        for p in temps:
             add("temp", f"{p}: leftover temporary file (removed by the next map run)")
 
     dcc_cols = dcc_columns()
@@ -184,11 +186,11 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
             name = part_name(t.actuator_set, t.chunk)
             return (
                 t,
-                load(out / "capability" / name, t.stop - t.start, fp_check),
-                load(out / "dcc" / name, None, fp_check),
+                load(loc / "capability" / name, t.stop - t.start, fp_check),
+                load(loc / "dcc" / name, None, fp_check),
             )
 
-        if isinstance(out, Path):
+        if isinstance(loc, Path):
             yield from map(both, tasks)
             return
         with ThreadPoolExecutor(8) as ex:
@@ -204,7 +206,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     ids_by_set: dict[str, list[np.ndarray]] = {s: [] for s in sets}
     for t, cap_l, dcc_l in loaded_parts():
         name = part_name(t.actuator_set, t.chunk)
-        cap_p, dcc_p = out / "capability" / name, out / "dcc" / name
+        cap_p, dcc_p = loc / "capability" / name, loc / "dcc" / name
         tab = read_part(cap_p, cap_l, cap_cols)
         if tab is None:
             continue
@@ -245,5 +247,5 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         problems += msgs[:MAX_LISTED]
         if len(msgs) > MAX_LISTED:
             problems.append(f"... and {len(msgs) - MAX_LISTED} more like the above")
-    problems += _derived_problems(out, man, cfg)
-    return problems, {"rows": total, "parts": len(tasks), "out": str(out), "robot": cfg.robot.name}
+    problems += _derived_problems(loc, man, cfg)
+    return problems, {"rows": total, "parts": len(tasks), "out": str(loc), "robot": cfg.robot.name}

@@ -22,7 +22,10 @@ import os
 import signal
 import threading
 from contextlib import contextmanager
-from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pipeline.datasets.storage import Location
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -86,7 +89,7 @@ def quiet_cluster_logs() -> None:
 
 
 @contextmanager
-def on_interrupt(out: Path, manifest: dict, total: int, done, write_manifest, clean):
+def on_interrupt(out: Location, manifest: dict, total: int, done, write_manifest, clean):
     """Around the map's work: on :class:`Interrupted`, remove temp files (``clean(out)``), mark the
     manifest ``interrupted`` (``write_manifest(manifest, path)``) and re-raise with
     ``done()`` of ``total`` parts complete. The caller's own ``finally`` (cluster shutdown) has

@@ -30,6 +30,7 @@ import os
 import subprocess
 import time
 from collections.abc import Iterator
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -301,7 +302,7 @@ class Progress:
     """The map's progress bar (:mod:`pipeline.jobs.progress`): counts configurations (a task of
     one actuator set adds its rows / the number of sets) and parts."""
 
-    def __init__(self, total_configs: int, n_sets: int, enabled: bool = True):
+    def __init__(self, total_configs: float, n_sets: int, enabled: bool = True):
         from pipeline.jobs import progress
 
         self.n_sets, self.tasks = max(1, n_sets), 0
@@ -364,7 +365,9 @@ def _chunks(size: int, chunk: int) -> Iterator[tuple[int, int, int]]:
         yield k, s, min(s + chunk, size)
 
 
-def iter_tasks(sets: list[str], size: int, chunk: int, skip: set[tuple[str, int]] = frozenset()) -> Iterator[Task]:
+def iter_tasks(
+    sets: list[str], size: int, chunk: int, skip: AbstractSet[tuple[str, int]] = frozenset()
+) -> Iterator[Task]:
     """The plan's tasks (actuator sets outer, chunks inner, as :func:`pipeline.datasets.plan.plan`),
     generated lazily, without those in ``skip`` ((set, chunk) pairs)."""
     for s in sets:
@@ -436,8 +439,8 @@ def run_map(
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ConfigError("expected at least 1 worker", "--workers")
-    out = out_location(out) if out else default_out(str(cfg.path))
-    local = isinstance(out, Path)
+    loc: Location = out_location(out) if out else default_out(str(cfg.path))
+    local = isinstance(loc, Path)
     fp = cfg.fingerprint()
     options = {
         "actuator_sets": sets,
@@ -445,32 +448,32 @@ def run_map(
         "velocity": velocity,
         "columns": "summary" if summary_columns else "full",
     }
-    if local and out.exists() and not out.is_dir():
-        raise OutputError("exists and is not a directory", str(out), "--out")
-    old = read_manifest(out) if not local or out.exists() else None
+    if local and loc.exists() and not loc.is_dir():
+        raise OutputError("exists and is not a directory", str(loc), "--out")
+    old = read_manifest(loc) if not local or loc.exists() else None
     inputs = resume.inputs(cfg)
-    _refuse_mix(old, cfg, inputs, options, overwrite, out)
-    check_writable(out)
-    job = make_job(cfg, sets, out.resolve() if local else out, velocity, summary_columns)
+    _refuse_mix(old, cfg, inputs, options, overwrite, loc)
+    check_writable(loc)
+    job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
     summary = Summary(configurations=size)
-    with run_lock(out) as lock:
+    with run_lock(loc) as lock:
         # Re-read under the lock: another run may have finished (or started) since the check above.
-        old = read_manifest(out)
-        _refuse_mix(old, cfg, inputs, options, overwrite, out)
-        if old is None and not overwrite and any(part_names(out / ds) for ds in DATASETS):
+        old = read_manifest(loc)
+        _refuse_mix(old, cfg, inputs, options, overwrite, loc)
+        if old is None and not overwrite and any(part_names(loc / ds) for ds in DATASETS):
             raise OutputError(
                 "holds part files but no manifest.json; refusing to mix with an unknown run. "
                 "Use another --out, or --overwrite to replace it",
-                str(out),
+                str(loc),
                 "manifest.json",
             )
-        clean_temp_files(out)  # hidden .part-*.tmp-PID of killed runs/workers
+        clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
         if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
             for ds in DATASETS:
-                remove_tree(out / ds)
-            (out / "manifest.json").unlink(missing_ok=True)
+                remove_tree(loc / ds)
+            (loc / "manifest.json").unlink(missing_ok=True)
         if overwrite:
-            derived.remove_derived(out)  # stats/, figures/, *.rrd, selection/ of the replaced run
+            derived.remove_derived(loc)  # stats/, figures/, *.rrd, selection/ of the replaced run
         t0 = time.perf_counter()
         manifest = {
             "status": "running",
@@ -486,11 +489,11 @@ def run_map(
             "git_commit": git_commit(),
             "packages": _versions(),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "out": str(out),
+            "out": str(loc),
         }
         manifest["parts"] = ntasks
-        write_json_atomic(manifest, out / "manifest.json")
-        done = complete_parts(out, sets, size, chunk, fp)
+        write_json_atomic(manifest, loc / "manifest.json")
+        done = complete_parts(loc, sets, size, chunk, fp)
         summary.tasks, summary.skipped = ntasks, len(done)
         done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
         todo = iter_tasks(sets, size, chunk, done)
@@ -499,9 +502,9 @@ def run_map(
             return None if qfile is None else qfile[t.start : t.stop]
 
         def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
-            return len(complete_parts(out, sets, size, chunk, fp))
+            return len(complete_parts(loc, sets, size, chunk, fp))
 
-        with interrupt.on_interrupt(out, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
+        with interrupt.on_interrupt(loc, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
             bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), progress)
             try:
                 if scheduler == "sync" or ntasks == len(done):
@@ -515,8 +518,8 @@ def run_map(
             finally:
                 bar.close()
         summary.seconds = time.perf_counter() - t0
-        clean_temp_files(out)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
-        summary.files = sorted(str(p) for ds in DATASETS for p in (out / ds).glob("part-*.parquet"))
+        clean_temp_files(loc)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
+        summary.files = sorted(str(p) for ds in DATASETS for p in (loc / ds).glob("part-*.parquet"))
         manifest.update(
             status="complete",
             finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -526,7 +529,7 @@ def run_map(
             parts_written_this_run=ntasks - len(done),
             rate_cfg_per_s=summary.rate,
         )
-        write_json_atomic(manifest, out / "manifest.json")
+        write_json_atomic(manifest, loc / "manifest.json")
     return summary
 
 

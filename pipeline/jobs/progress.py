@@ -49,7 +49,7 @@ class Bar:
 
     WIDTH = 24
 
-    def __init__(self, total: int, unit: str, label: str = "", on: bool | None = None):
+    def __init__(self, total: float, unit: str, label: str = "", on: bool | None = None):
         self.total, self.unit, self.label = max(0, int(total)), unit, label
         self.on = enabled() if on is None else on
         self.done = 0
@@ -63,7 +63,7 @@ class Bar:
         self.t0 = time.perf_counter()
         self._last = 0.0
 
-    def update(self, k: int = 1) -> None:
+    def update(self, k: float = 1) -> None:
         self.done += int(k)
         if not self.on:
             return

@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 from pipeline.datasets.derived import settings_hash
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
-from pipeline.datasets.storage import open_input, out_location, write_atomic
+from pipeline.datasets.storage import Location, open_input, out_location, write_atomic
 from pipeline.dce.capability import evaluate
 from pipeline.errors import ConfigError
 from pipeline.jobs import progress
@@ -105,7 +105,7 @@ def tree_reduce(items: list, combine):
 
 @dataclass
 class StatsSummary:
-    path: Path
+    path: Location
     rows: int
     sets: list[str]
     rays: int
@@ -199,12 +199,12 @@ def run_stats(
     import dask
 
     t0 = time.perf_counter()
-    out = out_location(out)
-    man = read_run(out, allow_partial)
+    loc = out_location(out)
+    man = read_run(loc, allow_partial)
     scfg, cfg_path = load_stats_config(man, config)
     if scheduler not in ("threads", "processes", "sync"):
         raise ConfigError(f"expected threads, processes or sync, got {scheduler!r}", "--scheduler")
-    parts = sorted(str(p) for p in (out / "capability").glob("part-*.parquet"))
+    parts = sorted(str(p) for p in (loc / "capability").glob("part-*.parquet"))
     if scfg.weights != "uniform":
         with open_input(out_location(parts[0])) as src:
             names = pq.read_schema(src).names
@@ -213,7 +213,7 @@ def run_stats(
                 f"weight column {scfg.weights!r} is not in the capability table", cfg_path, "stats.weights"
             )
     tasks = [dask.delayed(part_partial, pure=True)(man["robot"], man["config"], p, scfg) for p in parts]
-    kw = {"scheduler": scheduler}
+    kw: dict[str, object] = {"scheduler": scheduler}
     if workers and scheduler != "sync":
         kw["num_workers"] = workers
     with progress.bar(len(tasks), "parts", "stats") as pbar:
@@ -233,8 +233,8 @@ def run_stats(
         },
     )
     schema = arrow_schema(cols, meta)
-    (out / "stats").mkdir(parents=True, exist_ok=True)
-    for old in (out / "stats").glob("part-*.parquet"):
+    (loc / "stats").mkdir(parents=True, exist_ok=True)
+    for old in (loc / "stats").glob("part-*.parquet"):
         if old.name[5:-8] not in total:
             old.unlink()
     for name, p in sorted(total.items()):
@@ -253,9 +253,9 @@ def run_stats(
         for k, v in st.items():
             data[f"dist_{k}"] = v
         data.update(argmin_config_id=p.argmin, argmax_config_id=p.argmax)
-        write_atomic(pa.table(data, schema=schema), out / "stats" / f"part-{name}.parquet")
+        write_atomic(pa.table(data, schema=schema), loc / "stats" / f"part-{name}.parquet")
     return StatsSummary(
-        out / "stats",
+        loc / "stats",
         R * len(total),
         sorted(total),
         R,
