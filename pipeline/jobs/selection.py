@@ -44,6 +44,7 @@ class Selection:
     def to_dict(self) -> dict:
         """The JSON report: the result with units, the configurations, weights and the start."""
         doc = self.result.to_dict()
+        assert self.problem.weights is not None  # Problem.__post_init__ replaces None by ones
         doc.update(
             robot=self.problem.robot.name,
             configurations=self.problem.q.tolist(),

@@ -353,7 +353,7 @@ def optimize(
     lb, ub = np.ones(n), umax / umin
     y0 = np.clip(start.peak_torque, umin, umax) / umin
     jac = lambda y: obj.jacobian(y, rel_step, lb, ub)  # noqa: E731
-    hist = []
+    hist: list[dict[str, object]] = []
 
     def cb(yk, *_):
         c = obj.constraints(yk)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.config import parse_point_text
 from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
+
+if TYPE_CHECKING:
+    from dask.distributed import Client
 
 MODES = ("single", "average", "all")
 METHODS = ("heuristic", "optimize")
@@ -35,6 +39,14 @@ UNITS = {
 }
 
 
+class PassProgress(Protocol):
+    """Progress of the evaluation passes (e.g. :class:`pipeline.jobs.progress.Passes`)."""
+
+    def start(self, total: int) -> None: ...
+
+    def update(self, k: int) -> None: ...
+
+
 @dataclass(frozen=True)
 class Problem:
     """What must be satisfied: points at configurations q (N, n) [rad], aggregated by ``mode``."""
@@ -44,12 +56,12 @@ class Problem:
     points: tuple[PerformancePoint, ...]
     mode: str = "single"
     weights: np.ndarray | None = None  # (N,), average mode; None = 1 each
-    client: object | None = field(default=None, compare=False, repr=False)  # dask.distributed.Client
+    client: Client | None = field(default=None, compare=False, repr=False)
     chunk: int = 256  # configurations per Dask task when ``client`` is set
     payload_geometry: PayloadGeometry | None = None  # body of the points' payloads (default: point mass)
     #: optional progress of each evaluation pass: ``progress.start(N)``, then ``progress.update(k)``
     #: per block of k configurations done (the CLI's bar, :mod:`pipeline.jobs.progress`)
-    progress: object | None = field(default=None, compare=False, repr=False)
+    progress: PassProgress | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         q = np.atleast_2d(np.asarray(self.q, dtype=float))
@@ -255,6 +267,7 @@ def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:
     a = cap.scale
     row = cap.row
     w = problem.weights
+    assert w is not None  # __post_init__ replaces None by ones
     if problem.mode == "average":
         agg = (np.minimum(a, ALPHA_CAP) * w).sum(axis=1) / w.sum()
     else:
