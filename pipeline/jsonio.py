@@ -22,7 +22,7 @@ import numpy as np
 INF, NEG_INF = "inf", "-inf"
 
 
-def number(x: float) -> float | str | None:
+def number(x: float | np.floating) -> float | str | None:
     """One float in the encoding above."""
     x = float(x)
     if math.isnan(x):

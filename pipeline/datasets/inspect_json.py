@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.dce.capability import Capability
+from pipeline.dce.facets import FacetDCE
 from pipeline.jsonio import number as _f
 
 
@@ -62,7 +63,7 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
             }
         )
     nv = int(acc.n_vertices[k])
-    out = {
+    out: dict[str, object] = {
         "units": "SI: m, rad, s, kg, N, N*m; torques motor side",
         "robot": cap.robot.name,
         "actuator_set": acts.name,
@@ -106,6 +107,7 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
         "worst_case": {name: _vec(v[k]) for name, v in cap.worst.items()},
     }
     if cap.robot.redundant:
+        assert isinstance(dce, FacetDCE)  # evaluate uses facet_dce for a redundant arm
         R = dce.T.shape[1]
         rows = np.arange(R)[None, :]
         signed = np.where(dce.upper_of(rows), 1, -1) * (dce.actuator_of(rows) + 1) * dce.valid[k : k + 1]
@@ -125,7 +127,7 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
         }
     if payload is not None:
         g = settings.geometry
-        doc = {
+        doc: dict[str, object] = {
             "units": "kg",
             "bound": _f(settings.bound),
             "tolerance": _f(settings.tolerance),

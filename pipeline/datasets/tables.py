@@ -8,6 +8,7 @@ import pyarrow as pa
 from pipeline.datasets.schema import arrow_schema, capability_columns, dcc_columns
 from pipeline.dce.capability import Capability, worst_direction
 from pipeline.dce.curve import Curve
+from pipeline.dce.facets import FacetDCE
 
 
 def _one_based(row: np.ndarray, dce) -> pa.Array:
@@ -80,6 +81,7 @@ def capability_table(
     cols["limiting_force"] = _one_based(fc.x_row, d)
     cols["limiting_moment"] = _one_based(fc.y_row, d)
     if m < n:  # the facet's saturated actuators (signed 1-based: +j upper, -j lower bound)
+        assert isinstance(d, FacetDCE)  # m < n: evaluate uses facet_dce
         cols["saturated_lin"] = _signed_lists(d.saturated_of(acc.x_row))
         cols["saturated_ang"] = _signed_lists(d.saturated_of(acc.y_row))
     cols["n_segments"] = pa.array(acc.n_segments.astype(np.int32))
@@ -117,6 +119,7 @@ def capability_table(
         cols["dcc_y"] = _ragged(np.nan_to_num(acc.vertices[..., 1], nan=0.0), nv)
         cols["dcc_actuator"] = _ragged((d.actuator_of(acc.seg_row) + 1).astype(np.int32), acc.n_segments)
         if m < n:
+            assert isinstance(d, FacetDCE)  # m < n: evaluate uses facet_dce
             R = d.T.shape[1]
             rows = np.broadcast_to(np.arange(R), (N, R))
             signed = np.where(d.upper_of(rows), 1, -1) * (d.actuator_of(rows) + 1) * d.valid
@@ -152,7 +155,7 @@ def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray)
     ang_rows = [k for k in cap.robot.task_rows if k >= 3]
     dv = worst_direction(E, row, slice(0, r), lin_rows)
     dw = worst_direction(E, row, slice(r, m), ang_rows)
-    m = curve.seg_m[valid]
+    slope = curve.seg_m[valid]
     c = curve.seg_c[valid]
     out = {
         "config_id": pa.array(config_ids[cfg], pa.int64()),
@@ -163,7 +166,7 @@ def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray)
         "acc_ang_0": pa.array(curve.seg_y0[valid]),
         "acc_lin_1": pa.array(curve.seg_x1[valid]),
         "acc_ang_1": pa.array(curve.seg_y1[valid]),
-        "slope": pa.array(m),
+        "slope": pa.array(slope),
         "intercept": pa.array(c, mask=np.isnan(c)),
         "actuator": pa.array((act + 1).astype(np.int32)),
         "bound": pa.array(np.where(upper, "upper", "lower")),

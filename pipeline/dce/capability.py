@@ -25,7 +25,7 @@ from pipeline.dce import dynamics as dyn
 from pipeline.dce import payload as pl
 from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.efficiency import actuation_efficiency
-from pipeline.dce.facets import facet_dce
+from pipeline.dce.facets import FacetDCE, facet_dce
 from pipeline.dce.linalg import norm_last
 from pipeline.dce.matrices import DCE, dce_matrices
 from pipeline.dce.points import PointResult, point_scale, point_terms
@@ -170,6 +170,7 @@ def evaluate(
     )
     d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
     r, n, n_task = robot.n_linear, robot.n, robot.n_task
+    dce: DCE
     if robot.redundant:
         dce = facet_dce(
             d.mass_matrix,
@@ -199,14 +200,18 @@ def evaluate(
     force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
     H = C_v = C_w = None
     if robot.redundant:
+        assert isinstance(dce, FacetDCE)  # facet_dce above
         alpha = np.full(len(q), np.nan)  # α needs a square E (pipeline.dce.facets)
         S_v, S_w, H = dce.S_v, dce.S_w, dce.H
     else:
         alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
         S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
         if needs_velocity:
+            # dyn.compute(velocity=True) fills Γ and dJ/dq
+            assert d.christoffel is not None and d.jacobian_derivative is not None
             H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
     if needs_velocity:
+        assert H is not None  # with Γ and dJ/dq, facet_dce computes H too
         C_v, C_w = coriolis_per_unit(H, r)
     level_curves = []
     for lv in levels:

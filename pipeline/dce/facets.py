@@ -276,8 +276,9 @@ def _deduplicate(indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
     N, F, n = in_plane.shape
     keep = indep.copy()
     canon = np.tile(np.arange(F), (N, 1))
-    cand = np.flatnonzero(np.any(indep & (in_plane.sum(axis=2) > sub.shape[1]), axis=1))
-    if cand.size == N:  # e.g. a structural in-plane generator (the Panda's joint 7): no gathers
+    hits = np.flatnonzero(np.any(indep & (in_plane.sum(axis=2) > sub.shape[1]), axis=1))
+    cand: np.ndarray | slice = hits
+    if hits.size == N:  # e.g. a structural in-plane generator (the Panda's joint 7): no gathers
         cand = slice(None)
     if not isinstance(cand, np.ndarray) or cand.size:
         bits = np.exp2(np.arange(n))  # exact in float64 for n <= 53
@@ -453,7 +454,7 @@ class FacetDCE(DCE):
     def saturated_of(self, row: np.ndarray) -> list[list[int]]:
         """Per configuration, the saturated actuators of row ``row`` (N,) as signed 1-based
         indices (+j: upper bound of actuator j, −j: lower bound); [] where row < 0."""
-        out = []
+        out: list[list[int]] = []
         for k, rr in enumerate(row):
             if rr < 0:
                 out.append([])

@@ -140,6 +140,8 @@ def payload_parts(
     g1 = d1.gravity @ G_inv_T.T
     H1 = None
     if velocity:
+        # d1 is computed with velocity; d must have been too (docstring)
+        assert d1.christoffel is not None and d.jacobian_derivative is not None
         H1 = coriolis_forms(d1.christoffel, d.jacobian_derivative, d1.mass_matrix, J_inv, robot.transmission)
     return PayloadParts(geometry, E1, np.concatenate([g1, -g1], axis=1), H1, d1.mass_matrix, d1.gravity)
 
@@ -167,6 +169,8 @@ class _Rows:
             A = row_norms(self.E0[idx] + mm[:, None, None] * self.E1[idx], self.r)
             lin += A[..., 0] * vd + A[..., 1] * wd
         if v or w:
+            # a point with velocities is evaluated with velocity terms: H₀ and the parts' H₁ exist
+            assert self.H0 is not None and self.H1 is not None
             quad = coriolis_bound(self.H0[idx] + mm[:, None, None, None] * self.H1[idx], self.r, v, w)
         else:
             quad = np.zeros_like(lin)

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import threading
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,7 +161,7 @@ _TREES_LOCK = threading.Lock()
 
 
 def tree_of(
-    model: pin.Model, frame_id: int, variant: Callable[[pin.Model], pin.Model] | None = None, key: tuple = ()
+    model: pin.Model, frame_id: int, variant: Callable[[pin.Model], pin.Model] | None = None, key: Hashable = ()
 ) -> Tree | None:
     """:func:`tree_from_model` of ``model`` (or of ``variant(model)``, a derived model such as
     one with motor masses added, told apart by ``key``), cached while ``model`` lives: building
