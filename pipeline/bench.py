@@ -111,6 +111,7 @@ def payload_rate(q, chunk: int = EVAL_BLOCK) -> float:
     """Configurations/s of :func:`evaluate` with the puma560 points and :func:`payload_capacity`."""
     cfg = load_config("puma560")
     pc = cfg.payload_capacity
+    assert pc is not None  # configs/puma560.toml has a [payload_capacity] table
     t = time.perf_counter()
     for s in range(0, len(q), chunk):
         cap = evaluate(cfg.robot, q[s : s + chunk], velocity=True, points=cfg.points, payload_geometry=pc.geometry)

@@ -88,7 +88,7 @@ def quiet(value: bool) -> None:
     progress.configure(value)
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 

@@ -93,7 +93,8 @@ def _absolute_paths(text: str, base: Path) -> str:
 def _replace_grid(text: str, grid: str) -> str:
     """Replace the ``[grid]`` table (up to the next table header) by ``grid``."""
     lines = text.splitlines(keepends=True)
-    out, skip = [], False
+    out: list[str] = []
+    skip = False
     for ln in lines:
         if re.match(r"^\s*\[\[?[A-Za-z_]", ln):
             if re.match(r"^\s*\[grid\]", ln):

@@ -110,6 +110,7 @@ def record_cmd(
         f"{s.seconds:.2f} s "
         f"({s.configs / max(s.seconds, 1e-9):,.0f} cfg/s) -> {s.path}"
     )
+    assert s.sample is not None  # run_record always sets it (a selection recording has none)
     typer.echo(f"timeline: {s.sample.describe()}")
 
 

@@ -247,7 +247,9 @@ def parse_point_text(text: str, source: str, name: str, allow_zero: bool = False
         raise InputError(f"{name}: components are magnitudes and must be >= 0", source)
     if not allow_zero and not any(vals[:6]):
         raise InputError(f"{name}: a performance point needs at least one nonzero component", source)
-    return PerformancePoint(*vals, name=name)
+    vd, wd, f, mo, v, w = vals[:6]
+    payload = vals[6] if len(vals) == 7 else 0.0  # optional, default 0 kg
+    return PerformancePoint(vd, wd, f, mo, v, w, payload, name=name)
 
 
 def _points(items, src: str) -> tuple[PerformancePoint, ...]:
@@ -306,18 +308,20 @@ def _payload_capacity(t, src: str) -> PayloadCapacity | None:
     com = t.get("com", [0.0, 0.0, 0.0])
     if not isinstance(com, list) or len(com) != 3:
         raise ConfigError(f"expected 3 numbers [x, y, z] (m, operational frame), got {com!r}", src, f"{key}.com")
-    com = tuple(_float(x, src, f"{key}.com", None) for x in com)
+    cx, cy, cz = (_float(x, src, f"{key}.com", None) for x in com)
+    inertia: tuple[float, float, float, float, float, float]
     if "inertia_per_kg" in t:
         v = t["inertia_per_kg"]
         if not isinstance(v, list) or len(v) != 6:
             raise ConfigError(
                 "expected 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] (m^2, kg*m^2 per kg)", src, f"{key}.inertia_per_kg"
             )
-        inertia = tuple(_float(x, src, f"{key}.inertia_per_kg", None) for x in v)
+        ixx, iyy, izz, ixy, ixz, iyz = (_float(x, src, f"{key}.inertia_per_kg", None) for x in v)
+        inertia = (ixx, iyy, izz, ixy, ixz, iyz)
     else:
         rho = _float(t.get("radius_of_gyration", 0.0), src, f"{key}.radius_of_gyration")
         inertia = (rho * rho,) * 3 + (0.0,) * 3
-    geometry = PayloadGeometry(com, inertia)
+    geometry = PayloadGeometry((cx, cy, cz), inertia)
     if np.linalg.eigvalsh(geometry.inertia_matrix).min() < -1e-12:
         raise ConfigError("inertia_per_kg must be positive semi-definite", src, f"{key}.inertia_per_kg")
     bound = _float(t.get("bound", PayloadCapacity.bound), src, f"{key}.bound")

@@ -140,7 +140,7 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
         rs = t.get("ranges")
         if not isinstance(rs, list) or len(rs) != n:
             raise ConfigError(f"expected {n} ranges [start, stop, count]", src, "grid.ranges")
-        values = []
+        per_joint: list[tuple[float, ...]] = []
         for i, r in enumerate(rs):
             r = _numbers(r, src, f"grid.ranges[{i}]")
             if len(r) != 3 or r[2] < 1 or r[2] != int(r[2]) or r[2] > MAX_PER_JOINT:
@@ -149,8 +149,8 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
                     src,
                     f"grid.ranges[{i}]",
                 )
-            values.append(tuple(np.linspace(r[0] * scale, r[1] * scale, int(r[2])).tolist()))
-        return Grid("ranges", n, tuple(values))
+            per_joint.append(tuple(np.linspace(r[0] * scale, r[1] * scale, int(r[2])).tolist()))
+        return Grid("ranges", n, tuple(per_joint))
     if kind == "random":
         count, seed = t.get("count"), t.get("seed", 0)
         if not isinstance(count, int) or isinstance(count, bool) or count < 1:

@@ -74,7 +74,7 @@ def link_visuals(j: int) -> tuple[Visual, ...]:
     then cylinders along the DH offsets to the next joint's origin, first a_j along x_j, then d_{j+1}
     along (0, -sin alpha_j, cos alpha_j) (the joint origin of :func:`build`). Link 2's a_2 is a box."""
     r = HOUSING[j - 1]
-    vis = [Visual("cylinder", (r, round(2.2 * r, 6)), rgba=JOINT_RGBA)]
+    vis: list[Visual | None] = [Visual("cylinder", (r, round(2.2 * r, 6)), rgba=JOINT_RGBA)]
     if j < len(DH):
         a, alpha_deg, d = DH[j]
         alpha = np.deg2rad(alpha_deg)

@@ -39,7 +39,8 @@ def segment(p0, p1, radius: float, rgba=(0.7, 0.7, 0.7, 1.0)) -> Visual | None:
     u = d / length
     pitch = float(np.arctan2(np.hypot(u[0], u[1]), u[2]))
     yaw = float(np.arctan2(u[1], u[0])) if np.hypot(u[0], u[1]) > 1e-12 else 0.0
-    mid = tuple(_clean(x) for x in (np.asarray(p0, float) + d / 2))
+    c = np.asarray(p0, float) + d / 2
+    mid = (_clean(c[0]), _clean(c[1]), _clean(c[2]))
     return Visual("cylinder", (radius, length), mid, (0.0, _clean(pitch), _clean(yaw)), rgba)
 
 

@@ -67,7 +67,8 @@ def ray_directions(n_axes: int, rays: int) -> tuple[np.ndarray, np.ndarray]:
         d[np.abs(d) < 1e-15] = 0.0
         return d, np.zeros((0, 3), dtype=np.int64)
     k = lattice_level(rays)
-    idx, pts = {}, []
+    idx: dict[tuple[int, int], int] = {}
+    pts: list[tuple[int, int, int]] = []
     for i in range(k + 1):
         for j in range(k + 1 - i):
             idx[i, j] = len(pts)
