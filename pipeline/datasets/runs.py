@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import pyarrow.parquet as pq
 
 from pipeline.datasets.storage import Location, open_input, out_location, scan_parts
 from pipeline.errors import OutputError
 from pipeline.surfaces.settings import StatsConfig
+
+if TYPE_CHECKING:
+    import polars as pl
 
 
 def read_run(out: Location, allow_partial: bool = False) -> dict:
@@ -26,7 +31,7 @@ def read_run(out: Location, allow_partial: bool = False) -> dict:
     return man
 
 
-def read_stats(out: Location):
+def read_stats(out: Location) -> tuple[pl.DataFrame, StatsConfig] | None:
     """The ``stats/`` dataset of ``out`` and the settings it was computed with, or None if the
     stats stage has not run: ``(polars.DataFrame, StatsConfig)``."""
     parts: list[Location] = sorted((out_location(out) / "stats").glob("part-*.parquet"))

@@ -22,7 +22,9 @@ Checks, from ``manifest.json`` and the config it names:
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -41,7 +43,14 @@ from pipeline.datasets.storage import (
 )
 from pipeline.errors import DcmapError, OutputError
 
+if TYPE_CHECKING:
+    from concurrent.futures import Future
+
+    from pipeline.datasets.plan import Task
+
 MAX_LISTED = 20  # problems of one kind listed before "... and N more"
+#: (problem, table) of one part (:func:`pipeline.datasets.storage.load_part`)
+Loaded = tuple[str | None, pa.Table | None]
 
 
 def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
@@ -160,7 +169,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
 
     dcc_cols = dcc_columns()
 
-    def load(path: Location, rows: int | None, fp: str | None):
+    def load(path: Location, rows: int | None, fp: str | None) -> Loaded:
         """(problem, table): the part's table if it is complete and readable (thread-safe)."""
         if path.name not in sizes[path.parent.name]:
             return "missing", None
@@ -176,13 +185,13 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
             add("schema", msg)
         return table
 
-    def loaded_parts():
+    def loaded_parts() -> Iterator[tuple[Task, Loaded, Loaded]]:
         """(task, capability, dcc) loaded in order; on an object store a few parts ahead, in
         parallel (bounded: memory stays flat in the number of parts)."""
         from collections import deque
         from concurrent.futures import ThreadPoolExecutor
 
-        def both(t):
+        def both(t: Task) -> tuple[Task, Loaded, Loaded]:
             name = part_name(t.actuator_set, t.chunk)
             return (
                 t,
@@ -194,7 +203,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
             yield from map(both, tasks)
             return
         with ThreadPoolExecutor(8) as ex:
-            window: deque = deque()
+            window: deque[Future[tuple[Task, Loaded, Loaded]]] = deque()
             for t in tasks:
                 window.append(ex.submit(both, t))
                 if len(window) >= 16:

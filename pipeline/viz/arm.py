@@ -17,10 +17,14 @@ import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from pipeline.errors import RobotSpecError
+
+if TYPE_CHECKING:
+    from rerun.urdf import UrdfTree
 
 JOINTS = "robot/joints"
 
@@ -80,7 +84,7 @@ def _ros_package_path(dirs: list[Path]):
 class Arm:
     """A URDF tree ready to be logged: its root frame, geometry entities and actuated joints."""
 
-    tree: object  # rerun.urdf.UrdfTree
+    tree: UrdfTree
     root: str  # root link = frame of the world
     geometry: list[str]  # visual geometry entity paths
     meshes: dict[str, Path]  # mesh URI -> file
@@ -100,7 +104,8 @@ def load_arm(urdf: str | Path) -> Arm:
 
 
 def _links(urdf: Path) -> list[str]:
-    return [e.get("name") for e in ET.parse(urdf).getroot().iterfind("link")]
+    # URDF requires a link's name (and load_arm's UrdfTree has parsed the file already)
+    return [cast(str, e.get("name")) for e in ET.parse(urdf).getroot().iterfind("link")]
 
 
 def log_geometry(rec, arm: Arm) -> list[str]:

@@ -7,12 +7,16 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.datasets.runs import read_run
 from pipeline.errors import InputError, OutputError
 from pipeline.model.config import load_config
+
+if TYPE_CHECKING:
+    from pipeline.model.robot import Robot
 
 #: (name, direction column prefix, limiting actuator column, bound column or None, magnitude column, unit, angular?)
 DIRECTIONS = (
@@ -29,7 +33,7 @@ class ConfigView:
     """One configuration: the robot, its joint angles, the chain of joint origins and the rows of
     every actuator set (dicts of the capability columns)."""
 
-    robot: object
+    robot: Robot
     config_id: int
     q: np.ndarray  # (n,) rad
     chain: np.ndarray  # (n + 2, 3) m: base, joint origins 1..n, operational point (Pinocchio FK)

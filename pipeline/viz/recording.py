@@ -166,7 +166,7 @@ def blueprint(sets: list[str], root: str, has_stats: bool):
         rrb.TimeSeriesView(name="|v'|_b [m/s^2]", origin="timeseries/acc_lin_b"),
         rrb.TimeSeriesView(name="|w'|_b [rad/s^2]", origin="timeseries/acc_ang_b"),
     )
-    right = [
+    right: list[rrb.Container | rrb.View] = [
         rrb.Spatial2DView(name="DCC at rest, current configuration (x: |v'|/ref, y: -|w'|/ref)", origin="dcc"),
         series,
     ]
@@ -316,7 +316,7 @@ def run_record(
     log(
         "dcc/axes",
         rr.LineStrips2D(
-            [[[0, 0], [1.2, 0]], [[0, 0], [0, -1.2]]],
+            [[[0.0, 0.0], [1.2, 0.0]], [[0.0, 0.0], [0.0, -1.2]]],
             colors=[(200, 200, 200)],
             labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"],
             radii=0.003,
@@ -324,6 +324,7 @@ def run_record(
         static=True,
     )
     if st is not None:
+        assert scfg is not None  # read_stats returns both or neither
         _, tris = ray_directions(len(scfg.section), scfg.rays)
         log("hypersurface/axes", section_axes(scfg), static=True)
         for s in sets:
@@ -441,7 +442,11 @@ def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, 
         lim = c["limiting_lin"].to_numpy()
         labels = worst_labels(c, set_name, "|v'|_b", "limiting_lin", "limiting_lin_bound")
         return rr.LineStrips2D.columns(
-            strips=strips, colors=actuator_colors(lim), labels=labels, radii=np.full(len(t), radius)
+            # rerun's LineStrip2DArrayLike admits float32 arrays only; it converts float64 ones
+            strips=strips,  # type: ignore[arg-type]
+            colors=actuator_colors(lim),
+            labels=labels,
+            radii=np.full(len(t), radius),
         )
     d = d.filter(pl.col("config_id").is_between(int(t[0]), int(t[-1])) & pl.col("config_id").is_in(t.tolist()))
     cid = d["config_id"].to_numpy()
@@ -524,6 +529,7 @@ def selection_distances(problem, actuators, scfg, block: int = 256) -> dict[str,
         dist = ray_distances(cap, P)[keep] if keep.any() else np.zeros((0, len(P)))
         part = partial_from(dist, wb[keep], np.arange(a, a + len(qb))[keep], int((~keep).sum()))
         total = part if total is None else merge(total, part)
+    assert total is not None  # a Problem has at least one configuration (its weights sum to > 0)
     st = finalize(total, ())
     return {"mean": st["mean"], "min": st["min"]}
 
