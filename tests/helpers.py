@@ -44,3 +44,19 @@ def make_small_run(tmp: Path, stats: str = "") -> tuple[Path, Path]:
     out = tmp / "out"
     run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
     return out, cfg
+
+
+def scheduler_address(sched_file: Path, timeout: float = 30.0) -> str:
+    """The address in a ``dask scheduler --scheduler-file`` file, once it is whole (the scheduler
+    writes it non-atomically: an early read can see a partial file)."""
+    import json
+    import time
+
+    t0 = time.monotonic()
+    while True:
+        try:
+            return json.loads(sched_file.read_text())["address"]
+        except (OSError, ValueError, KeyError):
+            if time.monotonic() - t0 > timeout:
+                raise
+            time.sleep(0.05)

@@ -31,6 +31,7 @@ from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_p
 from pipeline.errors import OutputError  # noqa: E402
 from pipeline.jobs.mapping import run_map  # noqa: E402
 from tests.conftest import run_cli  # noqa: E402
+from tests.helpers import scheduler_address  # noqa: E402
 from tests.test_reliability import DASK, PY, ROBOT, ROOT, _free_port, write_config  # noqa: E402
 
 BUCKET = "dcmap-test"
@@ -324,10 +325,7 @@ def _start_cluster(tmp: Path, env: dict, nworkers: int = 2):
             stderr=log,
         )
     ]
-    t0 = time.monotonic()
-    while not sched_file.exists() and time.monotonic() - t0 < 30:
-        time.sleep(0.05)
-    address = json.loads(sched_file.read_text())["address"]
+    address = scheduler_address(sched_file)
     procs += [
         subprocess.Popen(
             [

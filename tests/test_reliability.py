@@ -30,6 +30,7 @@ import pipeline.jobs.mapping as mapping
 from pipeline.cli import main
 from pipeline.datasets.storage import DATASETS, run_lock
 from pipeline.jobs.mapping import run_map
+from tests.helpers import scheduler_address
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = str(ROOT / ".venv" / "bin" / "python")
@@ -256,10 +257,7 @@ def test_dask_worker_killed_mid_run(small, tmp_path):
                 stderr=log,
             )
         )
-        t0 = time.monotonic()
-        while not sched_file.exists() and time.monotonic() - t0 < 30:
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
+        address = scheduler_address(sched_file)
         assert address.startswith("tcp://127.0.0.1:")
         workers = [
             subprocess.Popen(

@@ -40,12 +40,12 @@ from __future__ import annotations
 import errno
 import fcntl
 import fnmatch
-import io
 import json
 import os
 import re
 import shutil
 import socket
+import tempfile
 import threading
 import time
 import uuid
@@ -285,30 +285,42 @@ def _put(p: ObjectPath, data: bytes, create: bool = False) -> None:
     fs.pipe_file(p.key, data, **kw)
 
 
-def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object]) -> None:
-    """Write what ``write(fh)`` writes to ``path`` so that ``path`` either does not exist (or keeps
-    its old content) or is complete. Local: temporary file, fsync, rename; object store: one PUT
-    of the complete content. Raises :class:`OutputError` (never a bare OSError)."""
+@contextmanager
+def atomic_file(path: Location) -> Iterator[Path]:
+    """The one atomic write of every writer (Parquet, JSON, ``.rrd``): a local temporary file that
+    becomes ``path`` only when the ``with`` block ends without an exception, so ``path`` is either
+    absent (or keeps its old content) or complete.
+
+    - Local: ``.NAME.tmp-PID`` beside ``path`` (:data:`TEMP_GLOB`: :func:`clean_temp_files` removes
+      the leftovers of killed runs), fsync, rename.
+    - Object store (no rename): the temporary file is uploaded under the final name in one PUT.
+
+    Raises :class:`OutputError` (never a bare OSError)."""
     if isinstance(path, ObjectPath):
-        buf = io.BytesIO()
-        write(buf)
+        fd, name = tempfile.mkstemp(prefix=".dcmap-upload-")
+        os.close(fd)
+        tmp = Path(name)
         try:
-            _put(path, buf.getvalue())
-        except OSError as exc:
-            raise _fs_error(exc, path) from None
-        except Exception as exc:  # botocore/aiohttp errors that fsspec did not translate
-            raise OutputError(
-                f"cannot write ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); fix the output location "
-                "and re-run to resume",
-                str(path),
-            ) from None
+            yield tmp
+            data = tmp.read_bytes()
+            try:
+                _put(path, data)
+            except OSError as exc:
+                raise _fs_error(exc, path) from None
+            except Exception as exc:  # botocore/aiohttp errors that fsspec did not translate
+                raise OutputError(
+                    f"cannot write ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}); fix the output "
+                    "location and re-run to resume",
+                    str(path),
+                ) from None
+        finally:
+            _unlink_quiet(tmp)
         return
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            write(fh)
-            fh.flush()
+        yield tmp
+        with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         if path.is_dir():
             raise IsADirectoryError(errno.EISDIR, "Is a directory", str(path))
@@ -319,6 +331,12 @@ def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object]) -> N
     except BaseException:
         _unlink_quiet(tmp)
         raise
+
+
+def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object]) -> None:
+    """Write what ``write(fh)`` writes to ``path`` atomically (:func:`atomic_file`)."""
+    with atomic_file(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
 
 
 def write_atomic(table: pa.Table, path: Location) -> None:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.jsonio import number as _num
+from pipeline.jsonio import plain
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import POINT_FIELDS, PerformancePoint
 from pipeline.selection.problem import UNITS
@@ -68,26 +69,10 @@ class SelectionResult:
             ],
             "alpha_before": [_num(x) for x in self.alpha_before],
             "alpha_after": [_num(x) for x in self.alpha_after],
-            "history": _jsonable(self.history),
-            "info": _jsonable(self.info),
+            "history": plain(self.history),
+            "info": plain(self.info),
             "units": UNITS,
         }
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return _num(v)
-    return v
 
 
 def comparison_rows(original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None):

@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
+from pipeline.datasets.storage import atomic_file
 from pipeline.dce.capability import evaluate
 from pipeline.errors import OutputError
 from pipeline.model.config import load_config
@@ -272,149 +273,153 @@ def run_record(
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
     arm = load_arm(robot.urdf)
 
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        rec = rr.RecordingStream(
-            "dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False
-        )
-        rec.save(str(tmp), default_blueprint=blueprint(sets, arm.root, st is not None))
-    except OSError as exc:
-        raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
-    entities: set[str] = set()
-    world = rr.CoordinateFrame(arm.root)
+    with atomic_file(path) as tmp:
+        try:
+            rec = rr.RecordingStream(
+                "dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False
+            )
+            rec.save(str(tmp), default_blueprint=blueprint(sets, arm.root, st is not None))
+        except OSError as exc:
+            raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
+        entities: set[str] = set()
+        world = rr.CoordinateFrame(arm.root)
 
-    def log(p, obj, static=False):
-        entities.add(p)
-        rec.log(p, obj, static=static)
+        def log(p, obj, static=False):
+            entities.add(p)
+            rec.log(p, obj, static=static)
 
-    def send(p, times, cols):
-        entities.add(p)
-        rec.send_columns(p, indexes=[rr.TimeColumn("config", sequence=times)], columns=cols)
+        def send(p, times, cols):
+            entities.add(p)
+            rec.send_columns(p, indexes=[rr.TimeColumn("config", sequence=times)], columns=cols)
 
-    # static: arm geometry, workspace clouds, series styles, DCC axes, hypersurfaces, about
-    entities.update(log_geometry(rec, arm))
-    for s in sets:
-        c = cap.filter(pl.col("actuator_set") == s)
-        pts = c.select("op_x", "op_y", "op_z").to_numpy()
-        log(
-            f"workspace/{s}/alpha_pct",
-            rr.Points3D(pts, colors=colormap(c["alpha_pct"].to_numpy()), radii=0.008),
-            static=True,
-        )
-        log(
-            f"workspace/{s}/acc_lin_b",
-            rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008),
-            static=True,
-        )
-        for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2"))[: 3 if angular else 2]:
+        # static: arm geometry, workspace clouds, series styles, DCC axes, hypersurfaces, about
+        entities.update(log_geometry(rec, arm))
+        for s in sets:
+            c = cap.filter(pl.col("actuator_set") == s)
+            pts = c.select("op_x", "op_y", "op_z").to_numpy()
             log(
-                f"timeseries/{name}/{s}",
-                rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]),
+                f"workspace/{s}/alpha_pct",
+                rr.Points3D(pts, colors=colormap(c["alpha_pct"].to_numpy()), radii=0.008),
                 static=True,
             )
-    log(
-        "dcc/axes",
-        rr.LineStrips2D(
-            [[[0.0, 0.0], [1.2, 0.0]], [[0.0, 0.0], [0.0, -1.2]]],
-            colors=[(200, 200, 200)],
-            labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"],
-            radii=0.003,
-        ),
-        static=True,
-    )
-    if st is not None:
-        assert scfg is not None  # read_stats returns both or neither
-        _, tris = ray_directions(len(scfg.section), scfg.rays)
-        log("hypersurface/axes", section_axes(scfg), static=True)
-        for s in sets:
-            ss = st.filter(pl.col("actuator_set") == s).sort("ray")
-            if ss.height == 0:
-                continue
-            d = ss.select([f"dir_{a}" for a in scfg.section]).to_numpy()
-            for stat in STAT_SURFACES:
+            log(
+                f"workspace/{s}/acc_lin_b",
+                rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008),
+                static=True,
+            )
+            for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2"))[
+                : 3 if angular else 2
+            ]:
                 log(
-                    f"hypersurface/{s}/{stat}",
-                    surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat),
+                    f"timeseries/{name}/{s}",
+                    rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]),
                     static=True,
                 )
-    log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
-    for e in [
-        "robot/op_point",
-        *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b")],
-        *[f"robot/worst/{s}/{w[0]}" for s in sets for w in worst],
-    ]:
-        rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
-
-    # per configuration, columnar, BLOCK configurations at a time
-    sel = cap.filter(pl.col("config_id").is_in(ids.tolist()))
-    dcc_all = (
-        pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
-        .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
-        .select(
-            "config_id",
-            "actuator_set",
-            "segment",
-            "acc_lin_0",
-            "acc_ang_0",
-            "acc_lin_1",
-            "acc_ang_1",
-            "actuator",
-            "bound",
-        )
-        .collect()
-        .sort(["actuator_set", "config_id", "segment"])
-    )
-    first = sel.filter(pl.col("actuator_set") == sets[0])
-    pbar = progress.bar(len(ids), "cfg", "record")
-    for a in range(0, len(ids), BLOCK):
-        blk = ids[a : a + BLOCK]
-        pbar.update(len(blk))
-        f = first.filter(pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
-        times = f["config_id"].to_numpy()
-        log_poses(rec, arm, robot.joint_names, times, f.select(qcols).to_numpy())
-        entities.update(f"robot/joints/{j}" for j in robot.joint_names)
-        op = f.select("op_x", "op_y", "op_z").to_numpy()
-        send(
-            "robot/op_point",
-            times,
-            rr.Points3D.columns(
-                positions=op, colors=np.tile((255, 220, 0), (len(op), 1)), radii=np.full(len(op), 0.02)
+        log(
+            "dcc/axes",
+            rr.LineStrips2D(
+                [[[0.0, 0.0], [1.2, 0.0]], [[0.0, 0.0], [0.0, -1.2]]],
+                colors=[(200, 200, 200)],
+                labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"],
+                radii=0.003,
             ),
+            static=True,
         )
-        for s in sets:
-            c = sel.filter((pl.col("actuator_set") == s) & pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
-            t = c["config_id"].to_numpy()
-            p = c.select("op_x", "op_y", "op_z").to_numpy()
-            for name, w, lim, bnd, _ in worst:
-                vec = np.nan_to_num(c.select([f"{w}_{ax}" for ax in "xyz"]).to_numpy()) * ARROW_LENGTH
+        if st is not None:
+            assert scfg is not None  # read_stats returns both or neither
+            _, tris = ray_directions(len(scfg.section), scfg.rays)
+            log("hypersurface/axes", section_axes(scfg), static=True)
+            for s in sets:
+                ss = st.filter(pl.col("actuator_set") == s).sort("ray")
+                if ss.height == 0:
+                    continue
+                d = ss.select([f"dir_{a}" for a in scfg.section]).to_numpy()
+                for stat in STAT_SURFACES:
+                    log(
+                        f"hypersurface/{s}/{stat}",
+                        surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat),
+                        static=True,
+                    )
+        log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
+        for e in [
+            "robot/op_point",
+            *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b")],
+            *[f"robot/worst/{s}/{w[0]}" for s in sets for w in worst],
+        ]:
+            rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
+
+        # per configuration, columnar, BLOCK configurations at a time
+        sel = cap.filter(pl.col("config_id").is_in(ids.tolist()))
+        dcc_all = (
+            pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
+            .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
+            .select(
+                "config_id",
+                "actuator_set",
+                "segment",
+                "acc_lin_0",
+                "acc_ang_0",
+                "acc_lin_1",
+                "acc_ang_1",
+                "actuator",
+                "bound",
+            )
+            .collect()
+            .sort(["actuator_set", "config_id", "segment"])
+        )
+        first = sel.filter(pl.col("actuator_set") == sets[0])
+        pbar = progress.bar(len(ids), "cfg", "record")
+        for a in range(0, len(ids), BLOCK):
+            blk = ids[a : a + BLOCK]
+            pbar.update(len(blk))
+            f = first.filter(pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
+            times = f["config_id"].to_numpy()
+            log_poses(rec, arm, robot.joint_names, times, f.select(qcols).to_numpy())
+            entities.update(f"robot/joints/{j}" for j in robot.joint_names)
+            op = f.select("op_x", "op_y", "op_z").to_numpy()
+            send(
+                "robot/op_point",
+                times,
+                rr.Points3D.columns(
+                    positions=op, colors=np.tile((255, 220, 0), (len(op), 1)), radii=np.full(len(op), 0.02)
+                ),
+            )
+            for s in sets:
+                c = sel.filter(
+                    (pl.col("actuator_set") == s) & pl.col("config_id").is_between(int(blk[0]), int(blk[-1]))
+                )
+                t = c["config_id"].to_numpy()
+                p = c.select("op_x", "op_y", "op_z").to_numpy()
+                for name, w, lim, bnd, _ in worst:
+                    vec = np.nan_to_num(c.select([f"{w}_{ax}" for ax in "xyz"]).to_numpy()) * ARROW_LENGTH
+                    send(
+                        f"robot/worst/{s}/{name}",
+                        t,
+                        rr.Arrows3D.columns(
+                            vectors=vec,
+                            origins=p,
+                            colors=actuator_colors(c[lim].to_numpy()),
+                            labels=worst_labels(c, s, name, lim, bnd),
+                        ),
+                    )
+                send(f"timeseries/alpha_pct/{s}", t, rr.Scalars.columns(scalars=c["alpha_pct"].to_numpy()))
+                send(f"timeseries/acc_lin_b/{s}", t, rr.Scalars.columns(scalars=c["acc_lin_max"].to_numpy()))
+                if angular:
+                    send(
+                        f"timeseries/acc_ang_b/{s}",
+                        t,
+                        rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())),
+                    )
                 send(
-                    f"robot/worst/{s}/{name}",
+                    f"dcc/{s}",
                     t,
-                    rr.Arrows3D.columns(
-                        vectors=vec,
-                        origins=p,
-                        colors=actuator_colors(c[lim].to_numpy()),
-                        labels=worst_labels(c, s, name, lim, bnd),
+                    dcc_columns(
+                        c, dcc_all.filter(pl.col("actuator_set") == s), s, angular, ref_x, ref_y, sets.index(s)
                     ),
                 )
-            send(f"timeseries/alpha_pct/{s}", t, rr.Scalars.columns(scalars=c["alpha_pct"].to_numpy()))
-            send(f"timeseries/acc_lin_b/{s}", t, rr.Scalars.columns(scalars=c["acc_lin_max"].to_numpy()))
-            if angular:
-                send(
-                    f"timeseries/acc_ang_b/{s}",
-                    t,
-                    rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())),
-                )
-            send(
-                f"dcc/{s}",
-                t,
-                dcc_columns(c, dcc_all.filter(pl.col("actuator_set") == s), s, angular, ref_x, ref_y, sets.index(s)),
-            )
-    pbar.close()
-    rec.flush()
-    rec.disconnect()
-    tmp.replace(path)
+        pbar.close()
+        rec.flush()
+        rec.disconnect()
     derived.write_provenance(
         path,
         derived.provenance(
@@ -579,71 +584,76 @@ def record_selection(
         sets.append(("optimized", optimized.actuators))
     surfaces = {name: selection_distances(problem, acts, scfg) for name, acts in sets}
 
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False)
-        rec.save(str(tmp), default_blueprint=selection_blueprint())
-    except OSError as exc:
-        raise OutputError(f"cannot write the selection recording ({exc})", str(path)) from None
-    entities: list[str] = []
-
-    def log(p, obj):
-        entities.append(p)
-        rec.log(p, obj, static=True)
-
-    log("selection/axes", section_axes(scfg))
-    for name, _ in sets:
-        d = surfaces[name]
-        main = d["surface"] if problem.mode == "single" else d["mean"]
-        log(f"selection/surface/{name}", surface_archetype(main, dirs, tris, SELECTION_COLORS[name], name))
-        if problem.mode == "all":
-            log(
-                f"selection/surface/{name}/min",
-                surface_archetype(d["min"], dirs, tris, SELECTION_MIN_COLORS[name], f"{name} min"),
+    with atomic_file(path) as tmp:
+        try:
+            rec = rr.RecordingStream(
+                "dcmap", recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False
             )
+            rec.save(str(tmp), default_blueprint=selection_blueprint())
+        except OSError as exc:
+            raise OutputError(f"cannot write the selection recording ({exc})", str(path)) from None
+        entities: list[str] = []
 
-    idx = [POINT_FIELDS.index(a) for a in scfg.section]
-    pos, labels = [], []
-    alphas = [("original", heuristic.alpha_before), ("heuristic", heuristic.alpha_after)]
-    if optimized is not None:
-        alphas.append(("optimized", optimized.alpha_after))
-    for i, p in enumerate(problem.points):
-        v = p.values
-        x = np.zeros(3)
-        x[: len(idx)] = [v[k] / scfg.reference[a] for k, a in zip(idx, scfg.section)]
-        pos.append(x)
-        inside = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in zip(idx, scfg.section) if v[k]]
-        off = [
-            f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in enumerate(POINT_FIELDS) if k not in idx and v[k]
+        def log(p, obj):
+            entities.append(p)
+            rec.log(p, obj, static=True)
+
+        log("selection/axes", section_axes(scfg))
+        for name, _ in sets:
+            d = surfaces[name]
+            main = d["surface"] if problem.mode == "single" else d["mean"]
+            log(f"selection/surface/{name}", surface_archetype(main, dirs, tris, SELECTION_COLORS[name], name))
+            if problem.mode == "all":
+                log(
+                    f"selection/surface/{name}/min",
+                    surface_archetype(d["min"], dirs, tris, SELECTION_MIN_COLORS[name], f"{name} min"),
+                )
+
+        idx = [POINT_FIELDS.index(a) for a in scfg.section]
+        pos, labels = [], []
+        alphas = [("original", heuristic.alpha_before), ("heuristic", heuristic.alpha_after)]
+        if optimized is not None:
+            alphas.append(("optimized", optimized.alpha_after))
+        for i, p in enumerate(problem.points):
+            v = p.values
+            x = np.zeros(3)
+            x[: len(idx)] = [v[k] / scfg.reference[a] for k, a in zip(idx, scfg.section)]
+            pos.append(x)
+            inside = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in zip(idx, scfg.section) if v[k]]
+            off = [
+                f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}"
+                for k, a in enumerate(POINT_FIELDS)
+                if k not in idx and v[k]
+            ]
+            lab = f"{p.name}: " + (", ".join(inside) or "0")
+            if off:
+                lab += " (off-section, not drawn: " + ", ".join(off) + ")"
+            lab += "; alpha " + ", ".join(f"{n} {float(a[i]):.3g}" for n, a in alphas)
+            labels.append(lab)
+        log(
+            "selection/points",
+            rr.Points3D(
+                np.array(pos).reshape(-1, 3), labels=labels, colors=[(255, 230, 0)], radii=0.02, show_labels=True
+            ),
+        )
+
+        where = (
+            "q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad"
+            if problem.mode == "single"
+            else f"workspace: {len(problem.q)} configurations, mode {problem.mode}"
+        )
+        info = [
+            "\n## This recording\n",
+            f"- robot: {robot.name}; {where}; method: {'optimize' if optimized is not None else 'heuristic'}",
+            "- section: "
+            + ", ".join(f"{AXIS_SYMBOLS[a]} / {scfg.reference[a]:g} {AXIS_UNITS[a]}" for a in scfg.section),
+            f"- rays: {len(dirs)} (requested {scfg.rays}), triangles: {len(tris)}",
         ]
-        lab = f"{p.name}: " + (", ".join(inside) or "0")
-        if off:
-            lab += " (off-section, not drawn: " + ", ".join(off) + ")"
-        lab += "; alpha " + ", ".join(f"{n} {float(a[i]):.3g}" for n, a in alphas)
-        labels.append(lab)
-    log(
-        "selection/points",
-        rr.Points3D(np.array(pos).reshape(-1, 3), labels=labels, colors=[(255, 230, 0)], radii=0.02, show_labels=True),
-    )
-
-    where = (
-        "q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad"
-        if problem.mode == "single"
-        else f"workspace: {len(problem.q)} configurations, mode {problem.mode}"
-    )
-    info = [
-        "\n## This recording\n",
-        f"- robot: {robot.name}; {where}; method: {'optimize' if optimized is not None else 'heuristic'}",
-        "- section: " + ", ".join(f"{AXIS_SYMBOLS[a]} / {scfg.reference[a]:g} {AXIS_UNITS[a]}" for a in scfg.section),
-        f"- rays: {len(dirs)} (requested {scfg.rays}), triangles: {len(tris)}",
-    ]
-    for name, acts in sets:
-        info.append(f"- {name} peak torques [N*m]: " + ", ".join(f"{t:.4g}" for t in acts.peak_torque))
-    log("about", rr.TextDocument(SELECTION_DOC + "\n".join(info) + "\n", media_type="text/markdown"))
-    rec.flush()
-    rec.disconnect()
-    tmp.replace(path)
+        for name, acts in sets:
+            info.append(f"- {name} peak torques [N*m]: " + ", ".join(f"{t:.4g}" for t in acts.peak_torque))
+        log("about", rr.TextDocument(SELECTION_DOC + "\n".join(info) + "\n", media_type="text/markdown"))
+        rec.flush()
+        rec.disconnect()
     return RecordSummary(path, len(problem.q), [n for n, _ in sets], sorted(entities), time.perf_counter() - t0)
 
 
