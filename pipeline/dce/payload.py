@@ -159,6 +159,9 @@ class _Rows:
     H1: np.ndarray | None
     point: PerformancePoint
     r: int
+    #: single-speed points with a 3 x 3 speed block: (H₀, H₁) of that block, packed as the six
+    #: entries (00, 11, 22, 01, 02, 12), each (6, N, n) contiguous; see :func:`_packed_blocks`
+    packed: tuple[np.ndarray, np.ndarray] | None = None
 
     def at(self, m: np.ndarray, idx: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """lin, quad, t (len(m), 2n) at payload m (per configuration of ``idx``)."""
@@ -168,13 +171,43 @@ class _Rows:
         if vd or wd:
             A = row_norms(self.E0[idx] + mm[:, None, None] * self.E1[idx], self.r)
             lin += A[..., 0] * vd + A[..., 1] * wd
-        if v or w:
+        if self.packed is not None:
+            P0, P1 = self.packed
+            lo, hi = _eig3_packed(P0[:, idx] + mm[None, :, None] * P1[:, idx])
+            s2 = v * v if v else w * w
+            quad = np.concatenate([hi, -lo], axis=1) * s2
+        elif v or w:
             # a point with velocities is evaluated with velocity terms: H₀ and the parts' H₁ exist
             assert self.H0 is not None and self.H1 is not None
             quad = coriolis_bound(self.H0[idx] + mm[:, None, None, None] * self.H1[idx], self.r, v, w)
         else:
             quad = np.zeros_like(lin)
         return lin, quad, self.T0[idx] - mm[:, None] * self.G1[idx]
+
+
+def _pack3(H: np.ndarray, cols: slice) -> np.ndarray:
+    """The six entries (00, 11, 22, 01, 02, 12) of the symmetric 3 x 3 blocks H[:, j, cols, cols],
+    (6, N, n) contiguous."""
+    B = H[:, :, cols, cols]
+    return np.stack([B[..., 0, 0], B[..., 1, 1], B[..., 2, 2], B[..., 0, 1], B[..., 0, 2], B[..., 1, 2]])
+
+
+def _eig3_packed(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(λ_min, λ_max) of symmetric 3 x 3 matrices given by their six packed entries P (6, ...):
+    the trigonometric solution of :func:`~pipeline.dce.velocity.extreme_eigenvalues`."""
+    a00, a11, a22, a01, a02, a12 = P
+    q = (a00 + a11 + a22) / 3.0
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    d0, d1, d2 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    b00, b11, b22 = d0 / safe, d1 / safe, d2 / safe
+    b01, b02, b12 = a01 / safe, a02 / safe, a12 / safe
+    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    phi = np.arccos(np.clip(0.5 * det, -1.0, 1.0)) / 3.0
+    lmax = q + 2.0 * p * np.cos(phi)
+    lmin = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    return lmin, lmax
 
 
 def point_rows(
@@ -184,7 +217,13 @@ def point_rows(
     :class:`~pipeline.dce.matrices.DCE`), speed–torque losses S_v, S_w (N, 2n), H₀ and the parts."""
     _, _, f, mo, v, w = point.values
     const = dce.F[..., 0] * f + dce.F[..., 1] * mo + S_v * v + S_w * w
-    return _Rows(dce.E, parts.E1, const, dce.T, parts.G1, H, parts.H1, point, dce.n_linear)
+    r = dce.n_linear
+    packed = None
+    if (v or w) and not (v and w) and H is not None and parts.H1 is not None:
+        cols = slice(0, r) if v else slice(r, H.shape[-1])
+        if len(range(*cols.indices(H.shape[-1]))) == 3:
+            packed = (_pack3(H, cols), _pack3(parts.H1, cols))
+    return _Rows(dce.E, parts.E1, const, dce.T, parts.G1, H, parts.H1, point, r, packed)
 
 
 def point_terms(dce, S_v, S_w, H, parts: PayloadParts, point: PerformancePoint, mass: float):
