@@ -289,6 +289,59 @@ def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return np.where(empty, np.nan, m_lo), np.where(empty, np.nan, m_hi), row
 
 
+def _convex_lower_bound(x, f) -> np.ndarray:
+    """A lower bound of a convex function on [x0, x3] from its values f at x0 < x1 < x2 < x3 (4
+    arrays each): on [x0, x1] and [x2, x3] the secant through (x1, x2) extended, on [x1, x2] the
+    larger of the secants through (x0, x1) and (x2, x3) extended (three-slope inequality)."""
+    x0, x1, x2, x3 = x
+    f0, f1, f2, f3 = f
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        s12 = (f2 - f1) / (x2 - x1)
+        sa = (f1 - f0) / (x1 - x0)
+        sb = (f3 - f2) / (x3 - x2)
+        outer = np.minimum(np.minimum(f1, f1 + s12 * (x0 - x1)), np.minimum(f2, f2 + s12 * (x3 - x2)))
+        xc = np.clip((f2 - f1 + sa * x1 - sb * x2) / (sa - sb), x1, x2)
+
+        def env(x):
+            return np.maximum(f1 + sa * (x - x1), f2 + sb * (x - x2))
+
+        mid = np.minimum(np.minimum(env(x1), env(x2)), np.where(np.isfinite(xc), env(xc), np.inf))
+    lb = np.minimum(outer, mid)
+    return np.where(np.isnan(lb), -np.inf, lb)
+
+
+def _golden(F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float, tol: float) -> np.ndarray:
+    """A feasible payload (F ≤ 0) per configuration of ``idx`` where F(0) = f_lo > 0 and
+    F(bound) = f_hi > 0, NaN where none is found: golden-section search of the convex F. A
+    configuration leaves the search as soon as a feasible point is found or the convexity lower
+    bound of F on the bracket (:func:`_convex_lower_bound`; outside the bracket F exceeds a value
+    inside it) is positive: no feasible payload then."""
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    found = np.full(idx.size, np.nan)
+    act = np.arange(idx.size)
+    lo, hi = np.zeros(idx.size), np.full(idx.size, bound)
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    f1, f2 = F(x1, idx), F(x2, idx)
+    for _ in range(int(np.ceil(np.log(bound / tol) / -np.log(g))) + 1):
+        hit1, hit2 = f1 <= 0, f2 <= 0
+        found[act] = np.where(hit1, x1, np.where(hit2, x2, np.nan))
+        keep = ~(hit1 | hit2) & (_convex_lower_bound((lo, x1, x2, hi), (f_lo, f1, f2, f_hi)) <= 0)
+        if not keep.all():
+            act, lo, hi, x1, x2, f_lo, f1, f2, f_hi = (a[keep] for a in (act, lo, hi, x1, x2, f_lo, f1, f2, f_hi))
+        if not act.size:
+            break
+        left = f1 < f2  # the minimum lies in [lo, x2]
+        f_hi, f_lo = np.where(left, f2, f_hi), np.where(left, f_lo, f1)
+        hi, lo = np.where(left, x2, hi), np.where(left, lo, x1)
+        nx = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
+        fn = F(nx, idx[act])
+        x1, x2 = np.where(left, nx, x2), np.where(left, x1, nx)
+        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+    else:
+        found[act] = np.where(f1 <= 0, x1, np.where(f2 <= 0, x2, np.nan))
+    return found
+
+
 def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bisection on the convex F(m) = max_k F_k(m)/Υ_bound,k (module docstring)."""
     N = rows.T0.shape[0]
@@ -305,21 +358,7 @@ def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[n
     # Golden-section search of the convex F for a feasible interior point where both ends fail.
     idx = np.flatnonzero(~feas0 & ~feasM)
     if idx.size:
-        g = (np.sqrt(5.0) - 1.0) / 2.0
-        lo, hi = np.zeros(idx.size), np.full(idx.size, bound)
-        x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-        f1, f2 = F(x1, idx), F(x2, idx)
-        found = np.full(idx.size, np.nan)
-        for _ in range(int(np.ceil(np.log(bound / tol) / -np.log(g))) + 1):
-            found = np.where(np.isnan(found) & (f1 <= 0), x1, found)
-            found = np.where(np.isnan(found) & (f2 <= 0), x2, found)
-            left = f1 < f2  # the minimum lies in [lo, x2]
-            hi, lo = np.where(left, x2, hi), np.where(left, lo, x1)
-            nx = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
-            fn = F(nx, idx)
-            x1, x2 = np.where(left, nx, x2), np.where(left, x1, nx)
-            f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        inner[idx] = found
+        inner[idx] = _golden(F, idx, f0[idx], fM[idx], bound, tol)
     ok = ~np.isnan(inner)
     steps = int(np.ceil(np.log2(2.0 * bound / tol))) + 1
     m_max = np.where(feasM, bound, np.nan)
