@@ -253,31 +253,38 @@ def _violation(rows: _Rows, m: np.ndarray, idx: np.ndarray, peak2: np.ndarray) -
 
 
 def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-row quadratic solution (module docstring) for static points with ≤ 1 acceleration."""
+    """Per-row quadratic solution (module docstring) for static points with ≤ 1 acceleration.
+
+    Rows k and n + k share the row of E: its dot products (u₀·u₀, u₀·u₁, u₁·u₁) are formed once,
+    and ‖u₀ + m u₁‖ at the pieces' midpoints from them."""
     vd, wd = rows.point.values[:2]
-    n = rows.E0.shape[1]
-    r = rows.r
-    cols = slice(0, r) if vd else slice(r, n)
-    wgt = vd if vd else wd
-    u0 = wgt * np.concatenate([rows.E0[:, :, cols]] * 2, axis=1)  # (N, 2n, d); zeros for hold
-    u1 = wgt * np.concatenate([rows.E1[:, :, cols]] * 2, axis=1)
     s0 = rows.T0 - rows.const
     gam = rows.G1
-    a = np.einsum("nkd,nkd->nk", u1, u1) - gam * gam
-    b = np.einsum("nkd,nkd->nk", u0, u1) + s0 * gam
-    c = np.einsum("nkd,nkd->nk", u0, u0) - s0 * s0
+    if vd or wd:
+        n, r = rows.E0.shape[1], rows.r
+        cols = slice(0, r) if vd else slice(r, n)
+        wgt = vd if vd else wd
+        u0, u1 = wgt * rows.E0[:, :, cols], wgt * rows.E1[:, :, cols]
+        p00, p01, p11 = (np.tile(np.einsum("nkd,nkd->nk", x, y), 2) for x, y in ((u0, u0), (u0, u1), (u1, u1)))
+    else:  # hold: no acceleration, affine rows
+        p00 = p01 = p11 = np.zeros_like(s0)
+    a = p11 - gam * gam
+    b = p01 + s0 * gam
+    c = p00 - s0 * s0
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         sq = np.sqrt(np.maximum(b * b - a * c, 0.0))  # clamped: a spurious candidate only splits a piece
         qq = -(b + np.where(b >= 0, sq, -sq))
         r1 = np.where(a != 0, qq / a, -c / (2 * b))
         r2 = np.where(qq != 0, c / qq, np.nan)
         rs = s0 / gam
-    cand = np.stack([np.zeros_like(s0), np.full_like(s0, bound), r1, r2, rs], axis=2)
-    cand = np.clip(np.nan_to_num(cand, nan=0.0, posinf=bound, neginf=0.0), 0.0, bound)
-    cand.sort(axis=2)
-    lo_c, hi_c = cand[..., :-1], cand[..., 1:]
+    c1, c2, c3 = (np.clip(np.nan_to_num(x, nan=0.0, posinf=bound, neginf=0.0), 0.0, bound) for x in (r1, r2, rs))
+    c1, c2 = np.minimum(c1, c2), np.maximum(c1, c2)  # sorting network: c1 ≤ c2 ≤ c3
+    c2, c3 = np.minimum(c2, c3), np.maximum(c2, c3)
+    c1, c2 = np.minimum(c1, c2), np.maximum(c1, c2)
+    lo_c = np.stack([np.zeros_like(s0), c1, c2, c3], axis=2)
+    hi_c = np.stack([c1, c2, c3, np.full_like(s0, bound)], axis=2)
     mid = 0.5 * (lo_c + hi_c)
-    lhs = np.linalg.norm(u0[:, :, None, :] + mid[..., None] * u1[:, :, None, :], axis=3)
+    lhs = np.sqrt(np.maximum(p00[..., None] + mid * (2.0 * p01[..., None] + mid * p11[..., None]), 0.0))
     ok = (hi_c > lo_c) & (lhs <= s0[..., None] - gam[..., None] * mid)
     any_ok = ok.any(axis=2)
     row_lo = np.where(ok, lo_c, np.inf).min(axis=2)
