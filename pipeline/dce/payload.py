@@ -131,7 +131,12 @@ def payload_parts(
 
     One :func:`~pipeline.dce.dynamics.compute` on :func:`unit_model` with massless, inertia-free
     actuators: its mass matrix is A₁, its gravity g₁, its Christoffel symbols Γ₁ (see the module
-    docstring). ``velocity`` also builds H₁ (needs ``d.jacobian_derivative``)."""
+    docstring). ``velocity`` also builds H₁ (needs ``d.jacobian_derivative``). A point mass at the
+    operational point of an arm with the three linear task rows takes the closed form of
+    :func:`_point_mass_parts` instead."""
+    fast = _point_mass_parts(robot, d, J_inv, geometry, velocity)
+    if fast is not None:
+        return fast
     n = robot.n
     zero = ActuatorSet("zero", tuple(Actuator(f"zero{i}", 1.0, 1.0, 0.0, 0.0) for i in range(n)))
     d1 = dyn.compute(replace(robot, model=unit_model(robot, geometry)), d.q, zero, velocity=velocity)
@@ -144,6 +149,32 @@ def payload_parts(
         assert d1.christoffel is not None and d.jacobian_derivative is not None
         H1 = coriolis_forms(d1.christoffel, d.jacobian_derivative, d1.mass_matrix, J_inv, robot.transmission)
     return PayloadParts(geometry, E1, np.concatenate([g1, -g1], axis=1), H1, d1.mass_matrix, d1.gravity)
+
+
+def _point_mass_parts(
+    robot: Robot, d: dyn.Dynamics, J_inv: np.ndarray, geometry: PayloadGeometry, velocity: bool
+) -> PayloadParts | None:
+    """The per-kg parts of a point mass at the operational point in closed form, or None unless
+    the geometry is one (com 0, no inertia) and the task's first rows are the three linear ones
+    (non-redundant arm).
+
+    The payload's velocity is J_v q̇ (J_v the linear rows of the task Jacobian), so
+    A₁ = J_vᵀ J_v and g₁ = −J_vᵀ a_g (a_g the model gravity [m/s²]). Its Coriolis torque is
+    J_vᵀ J̇_v q̇; at zero task acceleration the payload's (classical) acceleration J_v q̈ + J̇_v q̇
+    is zero, so the per-kg Coriolis forms vanish: H₁ = 0 (in :func:`coriolis_forms` terms,
+    Γ₁ = Σ_a J_v[a]ᵀ D_sym[a] and (A₁ J⁻¹)_ka = J_v[a, k] for a < 3, 0 otherwise, cancel)."""
+    if robot.redundant or tuple(robot.task_rows[:3]) != (0, 1, 2) or any(geometry.com) or any(geometry.inertia_per_kg):
+        return None
+    Jv = d.jacobian[:, :3, :]
+    JvT = np.swapaxes(Jv, 1, 2)
+    A1 = JvT @ Jv
+    g1 = -(JvT @ np.asarray(robot.model.gravity.linear, dtype=float))
+    G_inv_T = np.linalg.inv(robot.transmission).T
+    E1 = G_inv_T @ A1 @ J_inv
+    gm = g1 @ G_inv_T.T
+    N, n = g1.shape
+    H1 = np.zeros((N, n, n, n)) if velocity else None
+    return PayloadParts(geometry, E1, np.concatenate([gm, -gm], axis=1), H1, A1, g1)
 
 
 @dataclass(frozen=True)
