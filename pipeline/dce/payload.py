@@ -17,7 +17,8 @@ side, E(m) = G⁻ᵀ A(m) J⁻¹ = E₀ + m E₁, 𝔾(m) = 𝔾₀ + m 𝔾₁,
 :mod:`~pipeline.dce.velocity`, H_j = J⁻ᵀ Σ_k (G⁻ᵀ)_jk (Γ_k − Σ_a (A J⁻¹)_ka D_sym[a]) J⁻¹, are
 affine in (Γ, A), so H(m) = H₀ + m H₁ with H₁ = coriolis_forms(Γ₁, D, A₁) exactly. ℰ = G⁻ᵀ Jᵀ and
 the speed–torque loss 𝕊 do not depend on m. The parts are computed once per batch
-(:func:`payload_parts`: one more :func:`~pipeline.dce.dynamics.compute` on the 1 kg model).
+(:func:`payload_parts`: one more :func:`~pipeline.dce.dynamics.compute` on the 1 kg model; for a
+point mass at the operational point in closed form, :func:`_point_mass_parts`, where H₁ = 0).
 
 **Why the feasible set is an interval.** A point p = (‖v̇‖, ‖ω̇‖, ‖𝓕‖, ‖𝓜‖, ‖v‖, ‖ω‖) is met when
 its scale is ≥ 1 (seed 001 eq. 11–12, :mod:`~pipeline.dce.points`), i.e. when every row k holds
@@ -52,10 +53,14 @@ t_k(m) ≥ 0, affine rows.
 - *bisection*, otherwise (points with speeds, or with both ‖v̇‖ and ‖ω̇‖ nonzero): on the convex
   function F(m) = max_k F_k(m)/Υ_bound,k. Where F(0) ≤ 0, m_min = 0 and m_max is bisected on
   [0, bound]; where F(0) > 0 but F(bound) ≤ 0, m_max = bound and m_min is bisected; where both are
-  > 0, a golden-section search of the (unimodal) F looks for a feasible m first, and the two ends
-  are then bisected on either side of it. Bisection stops at half the tolerance; the reported m_max
-  is feasible and within the tolerance of the true end, m_min likewise. A feasible interval shorter
-  than the tolerance may be missed (reported empty). The limiting row is argmax_k F_k(m_max).
+  > 0, a golden-section search of the (unimodal) F looks for a feasible m first (stopping early
+  where the convexity lower bound of F on its bracket is positive: then no m is feasible), and the
+  two ends are then bisected on either side of it. The "bisection" is a bracketing search that uses
+  the convexity of F (regula falsi and extrapolated secants, with bisection steps as a safeguard,
+  :func:`_boundary`); it stops at a quarter of the tolerance; the reported m_max is feasible and
+  within the tolerance of the true end, m_min likewise. A feasible interval shorter than the
+  tolerance may be missed (reported empty). The limiting row is argmax_k F_k(m_max).
+  Single-speed points read the 3 x 3 speed blocks of H₀ and H₁ packed once per batch.
 
 Singular configurations (J⁻¹ undefined) have an empty set for every point that needs J⁻¹ (any
 acceleration or speed); force-only points and hold do not need it.
@@ -355,7 +360,7 @@ def _golden(F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float
     bound of F on the bracket (:func:`_convex_lower_bound`; outside the bracket F exceeds a value
     inside it) is positive: no feasible payload then."""
     g = (np.sqrt(5.0) - 1.0) / 2.0
-    found = np.full(idx.size, np.nan)
+    found, f_found = np.full(idx.size, np.nan), np.full(idx.size, np.nan)
     act = np.arange(idx.size)
     lo, hi = np.zeros(idx.size), np.full(idx.size, bound)
     x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
@@ -363,6 +368,7 @@ def _golden(F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float
     for _ in range(int(np.ceil(np.log(bound / tol) / -np.log(g))) + 1):
         hit1, hit2 = f1 <= 0, f2 <= 0
         found[act] = np.where(hit1, x1, np.where(hit2, x2, np.nan))
+        f_found[act] = np.where(hit1, f1, np.where(hit2, f2, np.nan))
         keep = ~(hit1 | hit2) & (_convex_lower_bound((lo, x1, x2, hi), (f_lo, f1, f2, f_hi)) <= 0)
         if not keep.all():
             act, lo, hi, x1, x2, f_lo, f1, f2, f_hi = (a[keep] for a in (act, lo, hi, x1, x2, f_lo, f1, f2, f_hi))
@@ -377,7 +383,55 @@ def _golden(F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float
         f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
     else:
         found[act] = np.where(f1 <= 0, x1, np.where(f2 <= 0, x2, np.nan))
-    return found
+        f_found[act] = np.where(f1 <= 0, f1, np.where(f2 <= 0, f2, np.nan))
+    return found, f_found
+
+
+def _boundary(F, idx: np.ndarray, a: np.ndarray, fa: np.ndarray, b: np.ndarray, fb: np.ndarray, tol: float):
+    """The end of the feasible interval between a feasible a (F(a) = fa ≤ 0) and an infeasible b
+    (fb > 0), per configuration of ``idx`` (a < b for the upper end, a > b for the lower one):
+    the last feasible point once |b − a| ≤ tol/4, so within tol/4 of the true end and feasible.
+
+    The steps use the convexity of F. The secant of (a, b) lies above F between them, so its
+    root is feasible (regula falsi: a moves). The line through the last two feasible points lies
+    below F beyond them, so its root is no further than the end (extrapolation: b moves,
+    typically). Alternating the two closes the bracket from both sides, superlinearly for a
+    smooth F. Where two steps did not halve the bracket the next two are bisections, and a step
+    not strictly inside the bracket becomes one, so the bracket at least halves every four steps
+    whatever F looks like (kinks where the limiting row changes, round-off). Each step's point is
+    evaluated: a and b stay proven."""
+    out = a.copy()
+    act = np.arange(idx.size)
+    pa, pfa = np.full(idx.size, np.nan), np.full(idx.size, np.nan)  # the previous feasible point
+    ref = np.abs(b - a)  # the bracket two steps ago
+    slow = np.zeros(idx.size, dtype=bool)
+    it = 0
+    while True:
+        width = np.abs(b - a)
+        done = width <= 0.25 * tol
+        if done.any():
+            out[act[done]] = a[done]
+            keep = ~done
+            act, a, fa, b, fb, pa, pfa, ref, slow, width = (
+                x[keep] for x in (act, a, fa, b, fb, pa, pfa, ref, slow, width)
+            )
+        if not act.size:
+            return out
+        if it % 2 == 0 and it:
+            slow, ref = width > 0.5 * ref, width
+        mid = 0.5 * (a + b)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            x = a - fa * (b - a) / (fb - fa)  # regula falsi
+            if it % 2:
+                ext = a - fa * (a - pa) / (fa - pfa)
+                x = np.where(np.isfinite(ext), ext, x)
+        x = np.where(~slow & np.isfinite(x) & ((x - a) * (x - b) < 0), x, mid)
+        fx = F(x, idx[act])
+        good = fx <= 0
+        pa, pfa = np.where(good, a, pa), np.where(good, fa, pfa)
+        a, fa = np.where(good, x, a), np.where(good, fx, fa)
+        b, fb = np.where(good, b, x), np.where(good, fb, fx)
+        it += 1
 
 
 def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -390,34 +444,24 @@ def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[n
 
     f0, fM = F(np.zeros(N), every), F(np.full(N, bound), every)
     feas0, feasM = f0 <= 0, fM <= 0
-    inner = np.full(N, np.nan)  # a feasible payload per configuration
+    inner = np.full(N, np.nan)  # a feasible payload per configuration, F there
     inner[feas0] = 0.0
     inner[~feas0 & feasM] = bound
+    f_inner = np.where(feas0, f0, fM)
     # Golden-section search of the convex F for a feasible interior point where both ends fail.
     idx = np.flatnonzero(~feas0 & ~feasM)
     if idx.size:
-        inner[idx] = _golden(F, idx, f0[idx], fM[idx], bound, tol)
+        inner[idx], f_inner[idx] = _golden(F, idx, f0[idx], fM[idx], bound, tol)
     ok = ~np.isnan(inner)
-    steps = int(np.ceil(np.log2(2.0 * bound / tol))) + 1
     m_max = np.where(feasM, bound, np.nan)
     m_min = np.where(feas0, 0.0, np.nan)
     # upper end: feasible inner, infeasible bound
     up = np.flatnonzero(ok & ~feasM)
     if up.size:
-        a, b = inner[up].copy(), np.full(up.size, bound)
-        for _ in range(steps):
-            mid = 0.5 * (a + b)
-            good = F(mid, up) <= 0
-            a, b = np.where(good, mid, a), np.where(good, b, mid)
-        m_max[up] = a
+        m_max[up] = _boundary(F, up, inner[up], f_inner[up], np.full(up.size, bound), fM[up], tol)
     down = np.flatnonzero(ok & ~feas0)
     if down.size:
-        a, b = np.zeros(down.size), inner[down].copy()  # a infeasible, b feasible
-        for _ in range(steps):
-            mid = 0.5 * (a + b)
-            good = F(mid, down) <= 0
-            a, b = np.where(good, a, mid), np.where(good, mid, b)
-        m_min[down] = b
+        m_min[down] = _boundary(F, down, inner[down], f_inner[down], np.zeros(down.size), f0[down], tol)
     m_max[~ok], m_min[~ok] = np.nan, np.nan
     row = np.full(N, -1)
     lim = np.flatnonzero(ok & (m_max < bound))
