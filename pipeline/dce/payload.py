@@ -353,9 +353,11 @@ def _convex_lower_bound(x, f) -> np.ndarray:
     return np.where(np.isnan(lb), -np.inf, lb)
 
 
-def _golden(F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float, tol: float) -> np.ndarray:
-    """A feasible payload (F ≤ 0) per configuration of ``idx`` where F(0) = f_lo > 0 and
-    F(bound) = f_hi > 0, NaN where none is found: golden-section search of the convex F. A
+def _golden(
+    F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float, tol: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A feasible payload (F ≤ 0) and F there per configuration of ``idx`` where F(0) = f_lo > 0
+    and F(bound) = f_hi > 0, NaN where none is found: golden-section search of the convex F. A
     configuration leaves the search as soon as a feasible point is found or the convexity lower
     bound of F on the bracket (:func:`_convex_lower_bound`; outside the bracket F exceeds a value
     inside it) is positive: no feasible payload then."""
@@ -387,7 +389,9 @@ def _golden(F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float
     return found, f_found
 
 
-def _boundary(F, idx: np.ndarray, a: np.ndarray, fa: np.ndarray, b: np.ndarray, fb: np.ndarray, tol: float):
+def _boundary(
+    F, idx: np.ndarray, a: np.ndarray, fa: np.ndarray, b: np.ndarray, fb: np.ndarray, tol: float
+) -> np.ndarray:
     """The end of the feasible interval between a feasible a (F(a) = fa ≤ 0) and an infeasible b
     (fb > 0), per configuration of ``idx`` (a < b for the upper end, a > b for the lower one):
     the last feasible point once |b − a| ≤ tol/4, so within tol/4 of the true end and feasible.
