@@ -17,7 +17,8 @@ side, E(m) = G⁻ᵀ A(m) J⁻¹ = E₀ + m E₁, 𝔾(m) = 𝔾₀ + m 𝔾₁,
 :mod:`~pipeline.dce.velocity`, H_j = J⁻ᵀ Σ_k (G⁻ᵀ)_jk (Γ_k − Σ_a (A J⁻¹)_ka D_sym[a]) J⁻¹, are
 affine in (Γ, A), so H(m) = H₀ + m H₁ with H₁ = coriolis_forms(Γ₁, D, A₁) exactly. ℰ = G⁻ᵀ Jᵀ and
 the speed–torque loss 𝕊 do not depend on m. The parts are computed once per batch
-(:func:`payload_parts`: one more :func:`~pipeline.dce.dynamics.compute` on the 1 kg model).
+(:func:`payload_parts`: one more :func:`~pipeline.dce.dynamics.compute` on the 1 kg model; for a
+point mass at the operational point in closed form, :func:`_point_mass_parts`, where H₁ = 0).
 
 **Why the feasible set is an interval.** A point p = (‖v̇‖, ‖ω̇‖, ‖𝓕‖, ‖𝓜‖, ‖v‖, ‖ω‖) is met when
 its scale is ≥ 1 (seed 001 eq. 11–12, :mod:`~pipeline.dce.points`), i.e. when every row k holds
@@ -52,10 +53,14 @@ t_k(m) ≥ 0, affine rows.
 - *bisection*, otherwise (points with speeds, or with both ‖v̇‖ and ‖ω̇‖ nonzero): on the convex
   function F(m) = max_k F_k(m)/Υ_bound,k. Where F(0) ≤ 0, m_min = 0 and m_max is bisected on
   [0, bound]; where F(0) > 0 but F(bound) ≤ 0, m_max = bound and m_min is bisected; where both are
-  > 0, a golden-section search of the (unimodal) F looks for a feasible m first, and the two ends
-  are then bisected on either side of it. Bisection stops at half the tolerance; the reported m_max
-  is feasible and within the tolerance of the true end, m_min likewise. A feasible interval shorter
-  than the tolerance may be missed (reported empty). The limiting row is argmax_k F_k(m_max).
+  > 0, a golden-section search of the (unimodal) F looks for a feasible m first (stopping early
+  where the convexity lower bound of F on its bracket is positive: then no m is feasible), and the
+  two ends are then bisected on either side of it. The "bisection" is a bracketing search that uses
+  the convexity of F (regula falsi and extrapolated secants, with bisection steps as a safeguard,
+  :func:`_boundary`); it stops at a quarter of the tolerance; the reported m_max is feasible and
+  within the tolerance of the true end, m_min likewise. A feasible interval shorter than the
+  tolerance may be missed (reported empty). The limiting row is argmax_k F_k(m_max).
+  Single-speed points read the 3 x 3 speed blocks of H₀ and H₁ packed once per batch.
 
 Singular configurations (J⁻¹ undefined) have an empty set for every point that needs J⁻¹ (any
 acceleration or speed); force-only points and hold do not need it.
@@ -131,7 +136,12 @@ def payload_parts(
 
     One :func:`~pipeline.dce.dynamics.compute` on :func:`unit_model` with massless, inertia-free
     actuators: its mass matrix is A₁, its gravity g₁, its Christoffel symbols Γ₁ (see the module
-    docstring). ``velocity`` also builds H₁ (needs ``d.jacobian_derivative``)."""
+    docstring). ``velocity`` also builds H₁ (needs ``d.jacobian_derivative``). A point mass at the
+    operational point of an arm with the three linear task rows takes the closed form of
+    :func:`_point_mass_parts` instead."""
+    fast = _point_mass_parts(robot, d, J_inv, geometry, velocity)
+    if fast is not None:
+        return fast
     n = robot.n
     zero = ActuatorSet("zero", tuple(Actuator(f"zero{i}", 1.0, 1.0, 0.0, 0.0) for i in range(n)))
     d1 = dyn.compute(replace(robot, model=unit_model(robot, geometry)), d.q, zero, velocity=velocity)
@@ -144,6 +154,32 @@ def payload_parts(
         assert d1.christoffel is not None and d.jacobian_derivative is not None
         H1 = coriolis_forms(d1.christoffel, d.jacobian_derivative, d1.mass_matrix, J_inv, robot.transmission)
     return PayloadParts(geometry, E1, np.concatenate([g1, -g1], axis=1), H1, d1.mass_matrix, d1.gravity)
+
+
+def _point_mass_parts(
+    robot: Robot, d: dyn.Dynamics, J_inv: np.ndarray, geometry: PayloadGeometry, velocity: bool
+) -> PayloadParts | None:
+    """The per-kg parts of a point mass at the operational point in closed form, or None unless
+    the geometry is one (com 0, no inertia) and the task's first rows are the three linear ones
+    (non-redundant arm).
+
+    The payload's velocity is J_v q̇ (J_v the linear rows of the task Jacobian), so
+    A₁ = J_vᵀ J_v and g₁ = −J_vᵀ a_g (a_g the model gravity [m/s²]). Its Coriolis torque is
+    J_vᵀ J̇_v q̇; at zero task acceleration the payload's (classical) acceleration J_v q̈ + J̇_v q̇
+    is zero, so the per-kg Coriolis forms vanish: H₁ = 0 (in :func:`coriolis_forms` terms,
+    Γ₁ = Σ_a J_v[a]ᵀ D_sym[a] and (A₁ J⁻¹)_ka = J_v[a, k] for a < 3, 0 otherwise, cancel)."""
+    if robot.redundant or tuple(robot.task_rows[:3]) != (0, 1, 2) or any(geometry.com) or any(geometry.inertia_per_kg):
+        return None
+    Jv = d.jacobian[:, :3, :]
+    JvT = np.swapaxes(Jv, 1, 2)
+    A1 = JvT @ Jv
+    g1 = -(JvT @ np.asarray(robot.model.gravity.linear, dtype=float))
+    G_inv_T = np.linalg.inv(robot.transmission).T
+    E1 = G_inv_T @ A1 @ J_inv
+    gm = g1 @ G_inv_T.T
+    N, n = g1.shape
+    H1 = np.zeros((N, n, n, n)) if velocity else None
+    return PayloadParts(geometry, E1, np.concatenate([gm, -gm], axis=1), H1, A1, g1)
 
 
 @dataclass(frozen=True)
@@ -159,6 +195,9 @@ class _Rows:
     H1: np.ndarray | None
     point: PerformancePoint
     r: int
+    #: single-speed points with a 3 x 3 speed block: (H₀, H₁) of that block, packed as the six
+    #: entries (00, 11, 22, 01, 02, 12), each (6, N, n) contiguous; see :func:`_packed_blocks`
+    packed: tuple[np.ndarray, np.ndarray] | None = None
 
     def at(self, m: np.ndarray, idx: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """lin, quad, t (len(m), 2n) at payload m (per configuration of ``idx``)."""
@@ -168,13 +207,43 @@ class _Rows:
         if vd or wd:
             A = row_norms(self.E0[idx] + mm[:, None, None] * self.E1[idx], self.r)
             lin += A[..., 0] * vd + A[..., 1] * wd
-        if v or w:
+        if self.packed is not None:
+            P0, P1 = self.packed
+            lo, hi = _eig3_packed(P0[:, idx] + mm[None, :, None] * P1[:, idx])
+            s2 = v * v if v else w * w
+            quad = np.concatenate([hi, -lo], axis=1) * s2
+        elif v or w:
             # a point with velocities is evaluated with velocity terms: H₀ and the parts' H₁ exist
             assert self.H0 is not None and self.H1 is not None
             quad = coriolis_bound(self.H0[idx] + mm[:, None, None, None] * self.H1[idx], self.r, v, w)
         else:
             quad = np.zeros_like(lin)
         return lin, quad, self.T0[idx] - mm[:, None] * self.G1[idx]
+
+
+def _pack3(H: np.ndarray, cols: slice) -> np.ndarray:
+    """The six entries (00, 11, 22, 01, 02, 12) of the symmetric 3 x 3 blocks H[:, j, cols, cols],
+    (6, N, n) contiguous."""
+    B = H[:, :, cols, cols]
+    return np.stack([B[..., 0, 0], B[..., 1, 1], B[..., 2, 2], B[..., 0, 1], B[..., 0, 2], B[..., 1, 2]])
+
+
+def _eig3_packed(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(λ_min, λ_max) of symmetric 3 x 3 matrices given by their six packed entries P (6, ...):
+    the trigonometric solution of :func:`~pipeline.dce.velocity.extreme_eigenvalues`."""
+    a00, a11, a22, a01, a02, a12 = P
+    q = (a00 + a11 + a22) / 3.0
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    d0, d1, d2 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    b00, b11, b22 = d0 / safe, d1 / safe, d2 / safe
+    b01, b02, b12 = a01 / safe, a02 / safe, a12 / safe
+    det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    phi = np.arccos(np.clip(0.5 * det, -1.0, 1.0)) / 3.0
+    lmax = q + 2.0 * p * np.cos(phi)
+    lmin = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    return lmin, lmax
 
 
 def point_rows(
@@ -184,7 +253,13 @@ def point_rows(
     :class:`~pipeline.dce.matrices.DCE`), speed–torque losses S_v, S_w (N, 2n), H₀ and the parts."""
     _, _, f, mo, v, w = point.values
     const = dce.F[..., 0] * f + dce.F[..., 1] * mo + S_v * v + S_w * w
-    return _Rows(dce.E, parts.E1, const, dce.T, parts.G1, H, parts.H1, point, dce.n_linear)
+    r = dce.n_linear
+    packed = None
+    if (v or w) and not (v and w) and H is not None and parts.H1 is not None:
+        cols = slice(0, r) if v else slice(r, H.shape[-1])
+        if len(range(*cols.indices(H.shape[-1]))) == 3:
+            packed = (_pack3(H, cols), _pack3(parts.H1, cols))
+    return _Rows(dce.E, parts.E1, const, dce.T, parts.G1, H, parts.H1, point, r, packed)
 
 
 def point_terms(dce, S_v, S_w, H, parts: PayloadParts, point: PerformancePoint, mass: float):
@@ -214,31 +289,38 @@ def _violation(rows: _Rows, m: np.ndarray, idx: np.ndarray, peak2: np.ndarray) -
 
 
 def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-row quadratic solution (module docstring) for static points with ≤ 1 acceleration."""
+    """Per-row quadratic solution (module docstring) for static points with ≤ 1 acceleration.
+
+    Rows k and n + k share the row of E: its dot products (u₀·u₀, u₀·u₁, u₁·u₁) are formed once,
+    and ‖u₀ + m u₁‖ at the pieces' midpoints from them."""
     vd, wd = rows.point.values[:2]
-    n = rows.E0.shape[1]
-    r = rows.r
-    cols = slice(0, r) if vd else slice(r, n)
-    wgt = vd if vd else wd
-    u0 = wgt * np.concatenate([rows.E0[:, :, cols]] * 2, axis=1)  # (N, 2n, d); zeros for hold
-    u1 = wgt * np.concatenate([rows.E1[:, :, cols]] * 2, axis=1)
     s0 = rows.T0 - rows.const
     gam = rows.G1
-    a = np.einsum("nkd,nkd->nk", u1, u1) - gam * gam
-    b = np.einsum("nkd,nkd->nk", u0, u1) + s0 * gam
-    c = np.einsum("nkd,nkd->nk", u0, u0) - s0 * s0
+    if vd or wd:
+        n, r = rows.E0.shape[1], rows.r
+        cols = slice(0, r) if vd else slice(r, n)
+        wgt = vd if vd else wd
+        u0, u1 = wgt * rows.E0[:, :, cols], wgt * rows.E1[:, :, cols]
+        p00, p01, p11 = (np.tile(np.einsum("nkd,nkd->nk", x, y), 2) for x, y in ((u0, u0), (u0, u1), (u1, u1)))
+    else:  # hold: no acceleration, affine rows
+        p00 = p01 = p11 = np.zeros_like(s0)
+    a = p11 - gam * gam
+    b = p01 + s0 * gam
+    c = p00 - s0 * s0
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         sq = np.sqrt(np.maximum(b * b - a * c, 0.0))  # clamped: a spurious candidate only splits a piece
         qq = -(b + np.where(b >= 0, sq, -sq))
         r1 = np.where(a != 0, qq / a, -c / (2 * b))
         r2 = np.where(qq != 0, c / qq, np.nan)
         rs = s0 / gam
-    cand = np.stack([np.zeros_like(s0), np.full_like(s0, bound), r1, r2, rs], axis=2)
-    cand = np.clip(np.nan_to_num(cand, nan=0.0, posinf=bound, neginf=0.0), 0.0, bound)
-    cand.sort(axis=2)
-    lo_c, hi_c = cand[..., :-1], cand[..., 1:]
+    c1, c2, c3 = (np.clip(np.nan_to_num(x, nan=0.0, posinf=bound, neginf=0.0), 0.0, bound) for x in (r1, r2, rs))
+    c1, c2 = np.minimum(c1, c2), np.maximum(c1, c2)  # sorting network: c1 ≤ c2 ≤ c3
+    c2, c3 = np.minimum(c2, c3), np.maximum(c2, c3)
+    c1, c2 = np.minimum(c1, c2), np.maximum(c1, c2)
+    lo_c = np.stack([np.zeros_like(s0), c1, c2, c3], axis=2)
+    hi_c = np.stack([c1, c2, c3, np.full_like(s0, bound)], axis=2)
     mid = 0.5 * (lo_c + hi_c)
-    lhs = np.linalg.norm(u0[:, :, None, :] + mid[..., None] * u1[:, :, None, :], axis=3)
+    lhs = np.sqrt(np.maximum(p00[..., None] + mid * (2.0 * p01[..., None] + mid * p11[..., None]), 0.0))
     ok = (hi_c > lo_c) & (lhs <= s0[..., None] - gam[..., None] * mid)
     any_ok = ok.any(axis=2)
     row_lo = np.where(ok, lo_c, np.inf).min(axis=2)
@@ -248,6 +330,112 @@ def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
     row = np.argmin(row_hi, axis=1)
     row = np.where(empty | (m_hi >= bound), -1, row)
     return np.where(empty, np.nan, m_lo), np.where(empty, np.nan, m_hi), row
+
+
+def _convex_lower_bound(x, f) -> np.ndarray:
+    """A lower bound of a convex function on [x0, x3] from its values f at x0 < x1 < x2 < x3 (4
+    arrays each): on [x0, x1] and [x2, x3] the secant through (x1, x2) extended, on [x1, x2] the
+    larger of the secants through (x0, x1) and (x2, x3) extended (three-slope inequality)."""
+    x0, x1, x2, x3 = x
+    f0, f1, f2, f3 = f
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        s12 = (f2 - f1) / (x2 - x1)
+        sa = (f1 - f0) / (x1 - x0)
+        sb = (f3 - f2) / (x3 - x2)
+        outer = np.minimum(np.minimum(f1, f1 + s12 * (x0 - x1)), np.minimum(f2, f2 + s12 * (x3 - x2)))
+        xc = np.clip((f2 - f1 + sa * x1 - sb * x2) / (sa - sb), x1, x2)
+
+        def env(x):
+            return np.maximum(f1 + sa * (x - x1), f2 + sb * (x - x2))
+
+        mid = np.minimum(np.minimum(env(x1), env(x2)), np.where(np.isfinite(xc), env(xc), np.inf))
+    lb = np.minimum(outer, mid)
+    return np.where(np.isnan(lb), -np.inf, lb)
+
+
+def _golden(
+    F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float, tol: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A feasible payload (F ≤ 0) and F there per configuration of ``idx`` where F(0) = f_lo > 0
+    and F(bound) = f_hi > 0, NaN where none is found: golden-section search of the convex F. A
+    configuration leaves the search as soon as a feasible point is found or the convexity lower
+    bound of F on the bracket (:func:`_convex_lower_bound`; outside the bracket F exceeds a value
+    inside it) is positive: no feasible payload then."""
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    found, f_found = np.full(idx.size, np.nan), np.full(idx.size, np.nan)
+    act = np.arange(idx.size)
+    lo, hi = np.zeros(idx.size), np.full(idx.size, bound)
+    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    f1, f2 = F(x1, idx), F(x2, idx)
+    for _ in range(int(np.ceil(np.log(bound / tol) / -np.log(g))) + 1):
+        hit1, hit2 = f1 <= 0, f2 <= 0
+        found[act] = np.where(hit1, x1, np.where(hit2, x2, np.nan))
+        f_found[act] = np.where(hit1, f1, np.where(hit2, f2, np.nan))
+        keep = ~(hit1 | hit2) & (_convex_lower_bound((lo, x1, x2, hi), (f_lo, f1, f2, f_hi)) <= 0)
+        if not keep.all():
+            act, lo, hi, x1, x2, f_lo, f1, f2, f_hi = (a[keep] for a in (act, lo, hi, x1, x2, f_lo, f1, f2, f_hi))
+        if not act.size:
+            break
+        left = f1 < f2  # the minimum lies in [lo, x2]
+        f_hi, f_lo = np.where(left, f2, f_hi), np.where(left, f_lo, f1)
+        hi, lo = np.where(left, x2, hi), np.where(left, lo, x1)
+        nx = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
+        fn = F(nx, idx[act])
+        x1, x2 = np.where(left, nx, x2), np.where(left, x1, nx)
+        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+    else:
+        found[act] = np.where(f1 <= 0, x1, np.where(f2 <= 0, x2, np.nan))
+        f_found[act] = np.where(f1 <= 0, f1, np.where(f2 <= 0, f2, np.nan))
+    return found, f_found
+
+
+def _boundary(
+    F, idx: np.ndarray, a: np.ndarray, fa: np.ndarray, b: np.ndarray, fb: np.ndarray, tol: float
+) -> np.ndarray:
+    """The end of the feasible interval between a feasible a (F(a) = fa ≤ 0) and an infeasible b
+    (fb > 0), per configuration of ``idx`` (a < b for the upper end, a > b for the lower one):
+    the last feasible point once |b − a| ≤ tol/4, so within tol/4 of the true end and feasible.
+
+    The steps use the convexity of F. The secant of (a, b) lies above F between them, so its
+    root is feasible (regula falsi: a moves). The line through the last two feasible points lies
+    below F beyond them, so its root is no further than the end (extrapolation: b moves,
+    typically). Alternating the two closes the bracket from both sides, superlinearly for a
+    smooth F. Where two steps did not halve the bracket the next two are bisections, and a step
+    not strictly inside the bracket becomes one, so the bracket at least halves every four steps
+    whatever F looks like (kinks where the limiting row changes, round-off). Each step's point is
+    evaluated: a and b stay proven."""
+    out = a.copy()
+    act = np.arange(idx.size)
+    pa, pfa = np.full(idx.size, np.nan), np.full(idx.size, np.nan)  # the previous feasible point
+    ref = np.abs(b - a)  # the bracket two steps ago
+    slow = np.zeros(idx.size, dtype=bool)
+    it = 0
+    while True:
+        width = np.abs(b - a)
+        done = width <= 0.25 * tol
+        if done.any():
+            out[act[done]] = a[done]
+            keep = ~done
+            act, a, fa, b, fb, pa, pfa, ref, slow, width = (
+                x[keep] for x in (act, a, fa, b, fb, pa, pfa, ref, slow, width)
+            )
+        if not act.size:
+            return out
+        if it % 2 == 0 and it:
+            slow, ref = width > 0.5 * ref, width
+        mid = 0.5 * (a + b)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            x = a - fa * (b - a) / (fb - fa)  # regula falsi
+            if it % 2:
+                ext = a - fa * (a - pa) / (fa - pfa)
+                x = np.where(np.isfinite(ext), ext, x)
+        x = np.where(~slow & np.isfinite(x) & ((x - a) * (x - b) < 0), x, mid)
+        fx = F(x, idx[act])
+        good = fx <= 0
+        pa, pfa = np.where(good, a, pa), np.where(good, fa, pfa)
+        a, fa = np.where(good, x, a), np.where(good, fx, fa)
+        b, fb = np.where(good, b, x), np.where(good, fb, fx)
+        it += 1
 
 
 def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -260,48 +448,24 @@ def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[n
 
     f0, fM = F(np.zeros(N), every), F(np.full(N, bound), every)
     feas0, feasM = f0 <= 0, fM <= 0
-    inner = np.full(N, np.nan)  # a feasible payload per configuration
+    inner = np.full(N, np.nan)  # a feasible payload per configuration, F there
     inner[feas0] = 0.0
     inner[~feas0 & feasM] = bound
+    f_inner = np.where(feas0, f0, fM)
     # Golden-section search of the convex F for a feasible interior point where both ends fail.
     idx = np.flatnonzero(~feas0 & ~feasM)
     if idx.size:
-        g = (np.sqrt(5.0) - 1.0) / 2.0
-        lo, hi = np.zeros(idx.size), np.full(idx.size, bound)
-        x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-        f1, f2 = F(x1, idx), F(x2, idx)
-        found = np.full(idx.size, np.nan)
-        for _ in range(int(np.ceil(np.log(bound / tol) / -np.log(g))) + 1):
-            found = np.where(np.isnan(found) & (f1 <= 0), x1, found)
-            found = np.where(np.isnan(found) & (f2 <= 0), x2, found)
-            left = f1 < f2  # the minimum lies in [lo, x2]
-            hi, lo = np.where(left, x2, hi), np.where(left, lo, x1)
-            nx = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
-            fn = F(nx, idx)
-            x1, x2 = np.where(left, nx, x2), np.where(left, x1, nx)
-            f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        inner[idx] = found
+        inner[idx], f_inner[idx] = _golden(F, idx, f0[idx], fM[idx], bound, tol)
     ok = ~np.isnan(inner)
-    steps = int(np.ceil(np.log2(2.0 * bound / tol))) + 1
     m_max = np.where(feasM, bound, np.nan)
     m_min = np.where(feas0, 0.0, np.nan)
     # upper end: feasible inner, infeasible bound
     up = np.flatnonzero(ok & ~feasM)
     if up.size:
-        a, b = inner[up].copy(), np.full(up.size, bound)
-        for _ in range(steps):
-            mid = 0.5 * (a + b)
-            good = F(mid, up) <= 0
-            a, b = np.where(good, mid, a), np.where(good, b, mid)
-        m_max[up] = a
+        m_max[up] = _boundary(F, up, inner[up], f_inner[up], np.full(up.size, bound), fM[up], tol)
     down = np.flatnonzero(ok & ~feas0)
     if down.size:
-        a, b = np.zeros(down.size), inner[down].copy()  # a infeasible, b feasible
-        for _ in range(steps):
-            mid = 0.5 * (a + b)
-            good = F(mid, down) <= 0
-            a, b = np.where(good, a, mid), np.where(good, mid, b)
-        m_min[down] = b
+        m_min[down] = _boundary(F, down, inner[down], f_inner[down], np.zeros(down.size), f0[down], tol)
     m_max[~ok], m_min[~ok] = np.nan, np.nan
     row = np.full(N, -1)
     lim = np.flatnonzero(ok & (m_max < bound))
