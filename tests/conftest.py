@@ -35,15 +35,17 @@ def random_q(robot, n: int, seed: int = 0) -> np.ndarray:
     return rng.uniform(-np.pi, np.pi, size=(n, robot.n))
 
 
-def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
-    """Run ``python -m pipeline ARGV`` in-process: (exit code, stdout, stderr)."""
+def run_cli(argv: list, capsys) -> tuple[int, str, str]:
+    """Run ``python -m pipeline ARGV`` in-process: (exit code, stdout, stderr). The one in-process
+    runner; the ``cli`` fixture below runs the real command in a subprocess."""
     from pipeline.cli import main
 
+    capsys.readouterr()
     try:
-        main(argv)
+        main([str(a) for a in argv])
         code = 0
     except SystemExit as e:
-        code = e.code
+        code = e.code if isinstance(e.code, int) else 1
     cap = capsys.readouterr()
     return code, cap.out, cap.err
 

@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline.cli import main
+from tests.conftest import run_cli as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF3 = str(ROOT / "configs" / "urdf" / "planar3.urdf")
@@ -198,17 +199,6 @@ def snapshot(d: Path) -> dict[str, str]:
         str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
         for p in sorted(d.rglob("*"))
     }
-
-
-def cli(argv, capsys) -> tuple[int, str, str]:
-    capsys.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
-    o, e = capsys.readouterr()
-    return code, o, e
 
 
 def assert_clean_refusal(code: int, e: str) -> None:

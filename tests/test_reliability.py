@@ -27,9 +27,9 @@ import pytest
 from polars.testing import assert_frame_equal
 
 import pipeline.jobs.mapping as mapping
-from pipeline.cli import main
 from pipeline.datasets.storage import DATASETS, run_lock
 from pipeline.jobs.mapping import run_map
+from tests.conftest import run_cli as cli
 from tests.helpers import scheduler_address
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -105,18 +105,6 @@ def map_args(cfg: Path, out: Path, chunk: int, scheduler: str = "sync") -> list[
         str(chunk),
         "--quiet",
     ]
-
-
-def cli(argv: list[str], capsys) -> tuple[int, str, str]:
-    """Run the CLI in-process; (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    try:
-        main(argv)
-        code = 0
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
-    o, e = capsys.readouterr()
-    return code, o, e
 
 
 def frames(out: Path) -> dict[str, pl.DataFrame]:

@@ -14,7 +14,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pipeline.cli import main
 from pipeline.errors import CatalogError, InputError
 from pipeline.model.actuators import ActuatorSet, load_catalog
 from pipeline.model.config import load_config
@@ -31,6 +30,7 @@ from pipeline.selection import (
     parse_selection_table,
 )
 from pipeline.selection.optimize import _Objective
+from tests.conftest import run_cli as _cli
 
 FULL = "catalogs/seed001_table2.csv"
 MONO = "catalogs/seed001_table2_new_monotone.csv"
@@ -270,14 +270,6 @@ def test_workspace_all_full_grid_infeasible(cfg):
 
 
 # --------------------------------------------------------------------------- errors and CLI
-
-
-def _cli(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(args)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
 
 
 def test_infeasible_catalogue_names_point_and_actuator(single, tmp_path, capsys):
