@@ -30,6 +30,7 @@ from tests.recordings import (
 )
 
 SETS = ("original", "redesign_j3_half")
+PAYLOAD = ("payload_max_hold", "payload_max_p1", "payload_max_p2", "payload_max_p3")
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +49,7 @@ def test_entity_paths(rec):
     want |= {f"/robot/puma560/visual_geometries/{link}/visual_{k}" for link, k in visuals(PUMA_URDF)}
     for set_ in SETS:
         want |= {f"/dcc/{set_}", f"/workspace/{set_}/alpha_pct", f"/workspace/{set_}/acc_lin_b"}
+        want |= {f"/workspace/{set_}/{c}" for c in PAYLOAD}
         want |= {f"/robot/worst/{set_}/{k}" for k in ("acc_lin", "acc_ang", "force", "moment")}
         want |= {f"/timeseries/{k}/{set_}" for k in ("alpha_pct", "acc_lin_b", "acc_ang_b")}
         want |= {f"/hypersurface/{set_}/{k}" for k in ("min", "mean_minus_std", "mean", "mean_plus_std", "max")}
@@ -99,6 +101,36 @@ def test_counts_and_values_match_the_datasets(rec):
             if lim is not None and lim > 0:
                 assert arrows[cid] == [f"{set_} acc_lin: actuator {lim} ({bnd})"]
                 assert arrow_colors[cid] == [rgba(TAB10_HEX[(lim - 1) % 10])]
+
+
+def test_payload_clouds(rec):
+    """One static point per configuration, coloured by m_max (viridis, grey where null), labelled in kg."""
+    out, _, r = rec
+    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet")).sort(["actuator_set", "config_id"])
+    assert set(PAYLOAD) <= set(cap.columns)
+    for set_ in SETS:
+        c = cap.filter(pl.col("actuator_set") == set_)
+        for col in PAYLOAD:
+            e = r[f"/workspace/{set_}/{col}"]
+            pos = np.array(rows(e, "Points3D:positions", None)[0][1])
+            np.testing.assert_allclose(pos, c.select("op_x", "op_y", "op_z").to_numpy(), atol=1e-6)
+            colors = rows(e, "Points3D:colors", None)[0][1]
+            labels = rows(e, "Points3D:labels", None)[0][1]
+            m = c[col].to_list()
+            assert len(colors) == len(labels) == c.height
+            case = col[12:]
+            assert labels == [
+                f"{case} m_max {v:.4g} kg" if v is not None else f"{case} m_max: no feasible payload" for v in m
+            ]
+            grey = rgba("a0a0a0")
+            assert [k for k, v in zip(colors, m) if v is None] == [grey] * m.count(None)
+            fin = [(v, k) for v, k in zip(m, colors) if v is not None]
+            if len({v for v, _ in fin}) < 2:
+                continue
+            # viridis runs dark purple -> yellow: the green channel grows with m_max
+            fin.sort(key=lambda t: t[0])
+            green = [(k >> 16) & 0xFF for _, k in fin]
+            assert green == sorted(green) and green[0] < green[-1]
 
 
 def test_joint_transforms_are_the_urdf_joints_at_q(rec):

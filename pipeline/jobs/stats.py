@@ -1,7 +1,11 @@
 """The stats job: statistical hypersurfaces of a finished map, a Dask tree reduction over its parts.
 
 The maths (sections, rays, mergeable statistics) is :mod:`pipeline.surfaces`; this module reads
-the capability parts, runs one task per part and writes ``stats/part-<set>.parquet``.
+the capability parts, runs one task per part and writes ``stats/part-<set>.parquet``. With
+payload columns in the map (a ``[payload_capacity]`` table) it also writes the payload summary
+``stats/payload-<set>.parquet`` (:func:`payload_summary`): one row per payload column, a Polars
+lazy aggregation over the parts (bounded memory). The stats readers glob ``part-*.parquet`` and
+do not see it.
 """
 
 from __future__ import annotations
@@ -184,6 +188,54 @@ def stats_columns(scfg: StatsConfig) -> list[Column]:
     return cols
 
 
+PAYLOAD_PREFIXES = ("payload_max_", "payload_min_")
+
+
+def payload_stats_columns() -> list[Column]:
+    """Columns of ``stats/payload-<set>.parquet``: one row per payload column of ``capability/``."""
+    return [
+        Column("actuator_set", STR, "-", "actuator set name"),
+        Column("column", STR, "-", "payload column of capability/ (payload_max_<case> = m_max, payload_min_<case>)"),
+        Column("n_configs", I64, "-", "configurations of the actuator set (rows of capability/)"),
+        Column("n_null", I64, "-", "configurations with no feasible payload (null): excluded from min, mean, max"),
+        Column("min", F64, "kg", "minimum over the workspace of the non-null values"),
+        Column("mean", F64, "kg", "mean (unweighted) over the workspace of the non-null values"),
+        Column("max", F64, "kg", "maximum over the workspace of the non-null values"),
+    ]
+
+
+def payload_summary(parts: list[str], names: list[str]):
+    """Per actuator set × payload column (``payload_max_*``, ``payload_min_*`` of ``names``, in
+    schema order): n_configs, n_null and min / mean / max of the non-null values, as a Polars
+    DataFrame sorted by set and column order; None without payload columns."""
+    import polars as pl
+
+    cols = [n for n in names if n.startswith(PAYLOAD_PREFIXES)]
+    if not cols or not parts:
+        return None
+    aggs = [pl.len().cast(pl.Int64).alias("n_configs")]
+    for c in cols:
+        x = pl.col(c).cast(pl.Float64)
+        aggs += [
+            x.null_count().cast(pl.Int64).alias(f"{c}|n_null"),
+            x.min().alias(f"{c}|min"),
+            x.mean().alias(f"{c}|mean"),
+            x.max().alias(f"{c}|max"),
+        ]
+    wide = pl.scan_parquet(parts).select("actuator_set", *cols).group_by("actuator_set").agg(aggs).collect()
+    frames = [
+        wide.select(
+            "actuator_set",
+            pl.lit(c).alias("column"),
+            pl.lit(i).alias("_order"),
+            "n_configs",
+            *[pl.col(f"{c}|{k}").alias(k) for k in ("n_null", "min", "mean", "max")],
+        )
+        for i, c in enumerate(cols)
+    ]
+    return pl.concat(frames).sort("actuator_set", "_order").drop("_order")
+
+
 def run_stats(
     out: str | Path,
     config: str | None = None,
@@ -233,10 +285,24 @@ def run_stats(
         },
     )
     schema = arrow_schema(cols, meta)
+    with open_input(out_location(parts[0])) as src:
+        cap_names = pq.read_schema(src).names
+    payload = payload_summary(parts, cap_names)
     (loc / "stats").mkdir(parents=True, exist_ok=True)
     for old in (loc / "stats").glob("part-*.parquet"):
         if old.name[5:-8] not in total:
             old.unlink()
+    for old in (loc / "stats").glob("payload-*.parquet"):
+        if payload is None or old.name[8:-8] not in total:
+            old.unlink()
+    if payload is not None:
+        pschema = arrow_schema(payload_stats_columns(), {**meta, "dcmap.dataset": "stats_payload"})
+        for name in sorted(total):
+            sub = payload.filter(payload["actuator_set"] == name)
+            write_atomic(
+                pa.Table.from_pydict({f.name: sub[f.name].to_list() for f in pschema}, schema=pschema),
+                loc / "stats" / f"payload-{name}.parquet",
+            )
     for name, p in sorted(total.items()):
         st = finalize(p, scfg.quantiles)
         data = {"actuator_set": [name] * R, "ray": np.arange(R, dtype=np.int32)}

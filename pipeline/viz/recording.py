@@ -15,6 +15,9 @@ Entity paths (SET = actuator set name; URDF = the URDF's robot name; timeline ``
   angular task rows.
 - ``workspace/SET/alpha_pct``          Points3D [m], static: every operational point coloured by α [%] (seed 001 Fig. 6)
 - ``workspace/SET/acc_lin_b``          Points3D [m], static: the same points coloured by ‖v̇‖_b [m/s²]
+- ``workspace/SET/payload_max_CASE``  Points3D [m], static (maps with ``[payload_capacity]``): the
+  same points coloured by m_max [kg] of hold / performance point CASE (viridis over its finite
+  range, grey where no payload is feasible), labelled ``CASE m_max X kg`` (shown on hover)
 - ``dcc/SET``                          LineStrips2D, per config: the DCC at rest, one strip per segment,
   coloured and labelled by its limiting actuator (seed 000 Fig. 4, 7c); coordinates
   (‖v̇‖ / ref_acc_lin, −‖ω̇‖ / ref_acc_ang) (the 2-D view's y axis points down, hence the sign).
@@ -137,7 +140,21 @@ def worst_labels(c, set_name: str, name: str, lim: str, bnd: str | None):
     return c.select(pl.when(ok).then(txt).otherwise(pl.lit(f"{set_name} {name}: -")).alias("l"))["l"].to_list()
 
 
-def blueprint(sets: list[str], root: str, has_stats: bool):
+def payload_label(case: str, v: float | None) -> str:
+    return f"{case} m_max {v:.4g} kg" if v is not None else f"{case} m_max: no feasible payload"
+
+
+def payload_cloud(pts: np.ndarray, values: list, case: str):
+    """Points3D of a workspace cloud coloured by m_max [kg] (:func:`colormap`, grey where null)."""
+    import rerun as rr
+
+    v = np.array([np.nan if x is None else x for x in values], dtype=float)
+    col = colormap(v)
+    col[~np.isfinite(v)] = (*GREY, 255)
+    return rr.Points3D(pts, colors=col, radii=0.008, labels=[payload_label(case, x) for x in values], show_labels=False)
+
+
+def blueprint(sets: list[str], root: str, has_stats: bool, payload: tuple[str, ...] = ()):
     import rerun.blueprint as rrb
 
     s0 = sets[0]
@@ -155,6 +172,15 @@ def blueprint(sets: list[str], root: str, has_stats: bool):
             contents=["+ robot/**", f"+ workspace/{s0}/acc_lin_b"],
             spatial_information=world,
         ),
+        *[
+            rrb.Spatial3DView(
+                name=f"Arm, workspace ({c} m_max kg)",
+                origin="/",
+                contents=["+ robot/**", f"+ workspace/{s0}/{c}"],
+                spatial_information=world,
+            )
+            for c in payload
+        ],
         *[
             rrb.Spatial3DView(
                 name=f"workspace {s}", origin="/", contents=[f"+ workspace/{s}/**"], spatial_information=world
@@ -259,12 +285,9 @@ def run_record(
         *[f"{w}_{ax}" for _, w, _, _, _ in worst for ax in "xyz"],
         *[c for _, _, lim, bnd, _ in worst for c in (lim, bnd) if c],
     ]
-    cap = (
-        pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
-        .select(need)
-        .collect()
-        .sort(["actuator_set", "config_id"])
-    )
+    scan = pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
+    payload = tuple(n for n in scan.collect_schema().names() if n.startswith("payload_max_"))
+    cap = scan.select(*need, *payload).collect().sort(["actuator_set", "config_id"])
     sets = list(dict.fromkeys(cap["actuator_set"].to_list()))
     sample = choose(cap, max_configs)
     ids = sample.ids
@@ -278,7 +301,7 @@ def run_record(
             rec = rr.RecordingStream(
                 "dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False
             )
-            rec.save(str(tmp), default_blueprint=blueprint(sets, arm.root, st is not None))
+            rec.save(str(tmp), default_blueprint=blueprint(sets, arm.root, st is not None, payload))
         except OSError as exc:
             raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
         entities: set[str] = set()
@@ -307,6 +330,8 @@ def run_record(
                 rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008),
                 static=True,
             )
+            for pc in payload:
+                log(f"workspace/{s}/{pc}", payload_cloud(pts, c[pc].to_list(), pc[12:]), static=True)
             for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2"))[
                 : 3 if angular else 2
             ]:
@@ -343,7 +368,7 @@ def run_record(
         log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
         for e in [
             "robot/op_point",
-            *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b")],
+            *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b", *payload)],
             *[f"robot/worst/{s}/{w[0]}" for s in sets for w in worst],
         ]:
             rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
