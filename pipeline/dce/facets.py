@@ -88,7 +88,7 @@ At a singular configuration K has rank < m and P has no facets: the rows are zer
 every capability, force capability included, is 0 there (m = n keeps force capability).
 
 **Size.** There are F = C(n, m − 1) subsets and 2F rows per configuration; the work per
-configuration is one QR of Kᵀ (n × m) for all subsets (:func:`_unit_normals`), O(F n m) for
+configuration is one QR of Kᵀ (n × m) for all subsets (:func:`_normals`), O(F n m) for
 the rows and dots, plus O(F n³) with velocity terms.
 pipeline.model.robot.MAX_FACET_SUBSETS bounds F (specs beyond are refused).
 """
@@ -105,7 +105,7 @@ import numpy as np
 from pipeline.dce.matrices import DCE, SINGULAR_COND
 from pipeline.model.robot import MAX_FACET_SUBSETS as MAX_SUBSETS
 
-#: A subset is dependent when its normal's minor vector (:func:`_unit_normals`, <= 1) is below this.
+#: A subset is dependent when its normal's minor vector (:func:`_normals`, <= 1) is below this.
 DEPENDENT_TOL = 1e-9
 #: A generator lies in a facet's plane when its share of h is below this fraction of h.
 PLANE_TOL = 1e-10
@@ -187,9 +187,9 @@ class Facets:
         return np.concatenate([self.limiting, self.limiting], axis=1)
 
 
-def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit normals (N, F, m) of span{Kw[:, :, j] : j ∉ C} for every complement C, and a
-    (N, F) bool 'independent'.
+def _normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normals (N, F, m) of span{Kw[:, :, j] : j ∉ C} for every complement C, unscaled, and
+    their minor vectors d_C (N, F, c): νᵀ Kw = dᵀ, d supported on C.
 
     Kw (N, m, n) holds unit-normalised generators of rank m. With the complete QR
     Kwᵀ = [Q₁ Q₂] [R; 0], Z = Q₂ (n × (n − m), orthonormal) spans the null space of Kw and
@@ -198,27 +198,82 @@ def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndar
     of the n − m columns of Z_C ((n − m + 1) × (n − m)), i.e. its signed maximal minors, and
     ν = Kw⁺ᵀ d = R⁻¹ Q₁ᵀ d. One QR per configuration serves all F subsets. S is dependent
     exactly when d_C = 0 (all minors vanish); since Z is orthonormal, ‖d_C‖ <= 1 is a
-    scale-free measure. For n = m, d = e_i and ν is row i of Kw⁻¹."""
-    N, m, _ = Kw.shape
+    scale-free measure. For n = m, d = e_i and ν is row i of Kw⁻¹. The dots ν·Kw_j are d itself
+    (zero on S), so callers need not form them.
+
+    The QR and R⁻¹ are computed batch-last (:func:`_householder_qr`, :func:`_triu_inv`): every
+    operation is then on contiguous N-vectors, far cheaper than N small LAPACK calls."""
+    N, m, n = Kw.shape
     F, c = comp.shape  # c = n − m + 1
-    Q, R = np.linalg.qr(np.swapaxes(Kw, 1, 2), mode="complete")  # Q (N, n, n), R (N, n, m)
-    Rinv = _batched_inv(R[:, :m, :])
-    Kw_pinv_T = Q[:, :, :m] @ np.swapaxes(Rinv, 1, 2)  # (N, n, m) = Kw⁺ᵀ
-    Z = Q[:, :, m:]  # (N, n, c − 1)
+    Q, R = _householder_qr(np.ascontiguousarray(np.moveaxis(Kw, 0, -1).swapaxes(0, 1)))  # Kwᵀ
+    Rinv = _triu_inv(R)  # (m, m, N)
+    P = np.einsum("ikn,jkn->ijn", Q[:, :m], Rinv)  # (n, m, N) = Kw⁺ᵀ = Q₁ R⁻ᵀ
     # ν = Σ_p d_p Kw⁺ᵀ[comp_p] with d_p = (−1)^p det(Z_C without row p), the signed minors
     if c == 1:
-        minors = [np.ones((N, F))]
+        d = np.ones((F, 1, N))
     elif c == 2:
-        minors = [Z[:, comp[:, 1], 0], -Z[:, comp[:, 0], 0]]
+        z = Q[:, m]  # (n, N)
+        d = np.stack([z[comp[:, 1]], -z[comp[:, 0]]], axis=1)  # (F, 2, N)
     else:
-        ZC = Z[:, comp]  # (N, F, c, c − 1)
-        minors = [(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)]
-    nu = sum(dp[..., None] * Kw_pinv_T[:, comp[:, p]] for p, dp in enumerate(minors))  # (N, F, m)
-    size = np.sqrt(sum(dp * dp for dp in minors))
-    norm = np.sqrt(np.einsum("nfm,nfm->nf", nu, nu))
-    indep = (size > DEPENDENT_TOL) & (norm > 0) & np.isfinite(norm)
-    inv = np.divide(1.0, norm, out=np.zeros_like(norm), where=indep)
-    return nu * inv[..., None], indep
+        ZC = np.moveaxis(Q[:, m:], -1, 0)[:, comp]  # (N, F, c, c − 1)
+        d = np.stack([(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)])  # (c, N, F)
+        d = np.ascontiguousarray(d.transpose(2, 0, 1))  # (F, c, N)
+    nu = P[comp[:, 0]] * d[:, 0, None, :]  # (F, m, N)
+    for p in range(1, c):
+        nu += P[comp[:, p]] * d[:, p, None, :]
+    return np.ascontiguousarray(np.moveaxis(nu, -1, 0)), np.ascontiguousarray(np.moveaxis(d, -1, 0))
+
+
+def _householder_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Complete QR of a batch stored batch-last, A (n, m, N) with n >= m, by Householder
+    reflections: Q (n, n, N) orthogonal, R (m, m, N) upper triangular, A = Q[:, :m] R per
+    configuration (the algorithm of LAPACK's geqrf, unblocked)."""
+    n, m, N = A.shape
+    A = np.array(A, dtype=float)
+    vs, bs = [], []
+    for k in range(m):
+        x = A[k:, k]  # (n − k, N)
+        nx = np.sqrt(np.einsum("in,in->n", x, x))
+        alpha = np.where(x[0] < 0, nx, -nx)
+        v = x.copy()
+        v[0] -= alpha
+        vn2 = np.einsum("in,in->n", v, v)
+        beta = np.divide(2.0, vn2, out=np.zeros_like(vn2), where=vn2 > 0)
+        if k + 1 < m:
+            S = A[k:, k + 1 :]
+            w = np.einsum("in,ijn->jn", v, S)
+            w *= beta
+            S -= v[:, None, :] * w[None, :, :]
+        A[k, k] = alpha
+        A[k + 1 :, k] = 0.0
+        vs.append(v)
+        bs.append(beta)
+    Q = np.zeros((n, n, N))
+    for i in range(n):
+        Q[i, i] = 1.0
+    for k in range(m - 1, -1, -1):
+        v, Qs = vs[k], Q[k:, k:]
+        w = np.einsum("in,ijn->jn", v, Qs)
+        w *= bs[k]
+        Qs -= v[:, None, :] * w[None, :, :]
+    return Q, A[:m]
+
+
+def _triu_inv(R: np.ndarray) -> np.ndarray:
+    """Inverse of upper triangular R (m, m, N), batch-last, by back substitution; zeros where
+    a diagonal entry is exactly 0 (as :func:`_batched_inv`)."""
+    m, _, N = R.shape
+    diag = R[np.arange(m), np.arange(m)]  # (m, N)
+    ok = np.all(diag != 0, axis=0)
+    dinv = 1.0 / np.where(ok, diag, 1.0)
+    X = np.zeros_like(R)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for i in range(m - 1, -1, -1):
+            X[i, i] = dinv[i]
+            if i + 1 < m:
+                X[i, i + 1 :] = np.einsum("kn,kjn->jn", R[i, i + 1 :], X[i + 1 :, i + 1 :]) * -dinv[i]
+    X[..., ~ok] = 0.0
+    return X
 
 
 def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
@@ -230,62 +285,77 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
 
     Returns:
         :class:`Facets`; see the module docstring for the scaling and orientation.
+
+    Only the n − m + 1 actuators of a subset's complement C can carry a share of h: with the
+    minors d of :func:`_normals`, ν·k_j = d_j ‖k_j Υ_b,j‖ / Υ_b,j (unscaled ν), zero on S. So
+    the shares, the limiting actuator and the in-plane test work on (N, F, c) arrays.
     """
     K = np.asarray(K, dtype=float)
-    _, m, n = K.shape
+    N, m, n = K.shape
     peak = np.asarray(peak_torque, dtype=float)
     sub, comp = subsets(n, m)
+    F, c = comp.shape
     gen = K * peak  # generators k_j Υ_b,j
-    norm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))[:, None, :]
-    Kw = np.divide(gen, norm, out=np.zeros_like(gen), where=norm > 0)
-    u, indep = _unit_normals(Kw, comp)  # (N, F, m)
-    dots = u @ K  # (N, F, n) û·k_j
-    share = np.abs(dots) * peak
-    total = share.sum(axis=2)  # h(û)
-    lim = np.argmax(share, axis=2)  # ties: lowest index
-    top = np.take_along_axis(dots, lim[..., None], axis=2)[..., 0]
-    indep &= np.abs(top) > 0
+    gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
+    Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
+    nu_raw, d = _normals(Kw, comp)  # (N, F, m), (N, F, c)
+    gC = gnorm[:, comp]  # (N, F, c)
+    share = np.abs(d) * gC  # |ν·k_j| Υ_b,j over C (unscaled)
+    total = share.sum(axis=2)
+    pl = np.argmax(share, axis=2)  # ties: lowest index (comp rows ascend)
+    lim = comp[np.arange(F), pl]  # (N, F) actuator l
+    dk = d * (gC / peak[comp])  # ν·k_j over C (unscaled)
+    top = np.take_along_axis(dk, pl[..., None], axis=2)[..., 0]
+    size = np.sqrt(np.einsum("nfc,nfc->nf", d, d))
+    nn = np.einsum("nfm,nfm->nf", nu_raw, nu_raw)
+    indep = (size > DEPENDENT_TOL) & (nn > 0) & np.isfinite(nn) & (np.abs(top) > 0) & np.isfinite(top)
     scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
-    nu = u * scale[..., None]  # independent of the sign of û
+    nu = nu_raw * scale[..., None]  # independent of the sign of d
     h = total * np.abs(scale)
-    in_plane = share <= PLANE_TOL * total[..., None]  # scale-free
-    dots = np.where(in_plane, 0.0, dots * scale[..., None])
-    valid, canonical = _deduplicate(indep, in_plane, sub)
+    in_c = share <= PLANE_TOL * total[..., None]  # scale-free
+    dots = np.zeros((N, F, n))
+    dots[:, np.arange(F)[:, None], comp] = np.where(in_c, 0.0, dk * scale[..., None])
+    valid, canonical = _deduplicate(indep, in_c, sub, comp)
     dep = np.flatnonzero(~indep.all(axis=1))
     if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
-        F = sub.shape[0]
         src = canonical[dep, :F]
         for a in (nu, dots, h, lim):
             a[dep] = np.take_along_axis(a[dep], src.reshape(src.shape + (1,) * (a.ndim - 2)), axis=1)
     return Facets(nu, dots, h, lim, valid, canonical, sub)
 
 
-def _deduplicate(indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
+def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
     """(valid (N, 2F), canonical (N, 2F)) from the independence flags (N, F) and the in-plane
-    flags (N, F, n) (members of S included).
+    flags (N, F, c) of the complements' actuators (the members of S are in the plane).
 
     Two independent subsets s, s' give the same plane exactly when their in-plane sets are
     equal: same plane ⇒ same generators in it; equal sets ⇒ S' ⊂ plane(s), and span S' (of
     dimension m − 1) is then plane(s). A combinatorial test, consistent with the in-plane
     tolerance. Duplicates need more than m − 1 generators in a plane, so only configurations
-    with such a facet are looked at; there the in-plane sets, as bit masks, are compared
-    pairwise. A duplicate's representative is the earliest equal facet, in the same half
-    (duplicates share the limiting actuator, hence the orientation, except at exact share
-    ties); a dependent subset's is the first valid facet (same half). Configurations without
-    any facet keep canonical = itself."""
-    N, F, n = in_plane.shape
+    with such a facet are looked at; there the in-plane sets, as bit masks, are sorted (stably)
+    per configuration, and each one's representative is the first of its run of equal masks.
+    A duplicate's representative is the earliest equal facet, in the same half (duplicates
+    share the limiting actuator, hence the orientation, except at exact share ties); a
+    dependent subset's is the first valid facet (same half). Configurations without any facet
+    keep canonical = itself."""
+    N, F, _ = in_c.shape
     keep = indep.copy()
     canon = np.tile(np.arange(F), (N, 1))
-    hits = np.flatnonzero(np.any(indep & (in_plane.sum(axis=2) > sub.shape[1]), axis=1))
+    hits = np.flatnonzero(np.any(indep & in_c.any(axis=2), axis=1))
     cand: np.ndarray | slice = hits
     if hits.size == N:  # e.g. a structural in-plane generator (the Panda's joint 7): no gathers
         cand = slice(None)
     if not isinstance(cand, np.ndarray) or cand.size:
-        bits = np.exp2(np.arange(n))  # exact in float64 for n <= 53
-        mask = in_plane[cand].astype(float) @ bits  # (Nc, F) in-plane sets as bit masks
+        # in-plane sets as bit masks, exact in float64 for n <= 53
+        mask = np.exp2(sub).sum(axis=1) + (in_c[cand] * np.exp2(comp)).sum(axis=2)  # (Nc, F)
         mask = np.where(indep[cand], mask, -1.0 - np.arange(F))  # dependent: never equal
-        same = (mask[:, :, None] == mask[:, None, :]) & np.tri(F, k=-1, dtype=bool)  # f' < f
-        rep = np.where(same.any(axis=2), np.argmax(same, axis=2), np.arange(F))
+        order = np.argsort(mask, axis=1, kind="stable")
+        sm = np.take_along_axis(mask, order, axis=1)
+        pos = np.broadcast_to(np.arange(F), sm.shape)
+        start = np.where(np.concatenate([np.ones_like(sm[:, :1], dtype=bool), sm[:, 1:] != sm[:, :-1]], axis=1), pos, 0)
+        first = np.take_along_axis(order, np.maximum.accumulate(start, axis=1), axis=1)
+        rep = np.empty_like(order)
+        np.put_along_axis(rep, order, first, axis=1)
         keep[cand] &= rep == np.arange(F)
         canon[cand] = rep
     dep = ~indep & keep.any(axis=1)[:, None]
