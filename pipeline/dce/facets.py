@@ -187,9 +187,10 @@ class Facets:
         return np.concatenate([self.limiting, self.limiting], axis=1)
 
 
-def _normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
     """Normals (N, F, m) of span{Kw[:, :, j] : j ∉ C} for every complement C, unscaled, and
-    their minor vectors d_C (N, F, c): νᵀ Kw = dᵀ, d supported on C.
+    their minor vectors d_C as c arrays (N, F), one per column of ``comp``: νᵀ Kw = dᵀ, d
+    supported on C.
 
     Kw (N, m, n) holds unit-normalised generators of rank m. With the complete QR
     Kwᵀ = [Q₁ Q₂] [R; 0], Z = Q₂ (n × (n − m), orthonormal) spans the null space of Kw and
@@ -221,7 +222,7 @@ def _normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     nu = P[comp[:, 0]] * d[:, 0, None, :]  # (F, m, N)
     for p in range(1, c):
         nu += P[comp[:, p]] * d[:, p, None, :]
-    return np.ascontiguousarray(np.moveaxis(nu, -1, 0)), np.ascontiguousarray(np.moveaxis(d, -1, 0))
+    return np.ascontiguousarray(np.moveaxis(nu, -1, 0)), [np.ascontiguousarray(d[:, p].T) for p in range(c)]
 
 
 def _householder_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -298,23 +299,33 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
     gen = K * peak  # generators k_j Υ_b,j
     gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
     Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
-    nu_raw, d = _normals(Kw, comp)  # (N, F, m), (N, F, c)
-    gC = gnorm[:, comp]  # (N, F, c)
-    share = np.abs(d) * gC  # |ν·k_j| Υ_b,j over C (unscaled)
-    total = share.sum(axis=2)
-    pl = np.argmax(share, axis=2)  # ties: lowest index (comp rows ascend)
-    lim = comp[np.arange(F), pl]  # (N, F) actuator l
-    dk = d * (gC / peak[comp])  # ν·k_j over C (unscaled)
-    top = np.take_along_axis(dk, pl[..., None], axis=2)[..., 0]
-    size = np.sqrt(np.einsum("nfc,nfc->nf", d, d))
+    nu_raw, dl = _normals(Kw, comp)  # (N, F, m), c × (N, F)
+    # per complement position p: (N, F) arrays (c is small, the loops are over p only)
+    gl = [gnorm[:, comp[:, p]] for p in range(c)]
+    share = [np.abs(dp) * gp for dp, gp in zip(dl, gl)]  # |ν·k_j| Υ_b,j over C (unscaled)
+    dk = [dp * (gp / peak[comp[:, p]]) for p, (dp, gp) in enumerate(zip(dl, gl))]  # ν·k_j (unscaled)
+    total, best, top, size = share[0].copy(), share[0], dk[0], dl[0] * dl[0]
+    lim = np.broadcast_to(comp[:, 0], (N, F))
+    for p in range(1, c):  # argmax over p, ties to the lowest index (comp rows ascend)
+        total += share[p]
+        size += dl[p] * dl[p]
+        up = share[p] > best
+        best = np.where(up, share[p], best)
+        top = np.where(up, dk[p], top)
+        lim = np.where(up, comp[:, p], lim)
+    lim = np.array(lim, dtype=np.intp)  # (N, F) actuator l
+    size = np.sqrt(size)
     nn = np.einsum("nfm,nfm->nf", nu_raw, nu_raw)
     indep = (size > DEPENDENT_TOL) & (nn > 0) & np.isfinite(nn) & (np.abs(top) > 0) & np.isfinite(top)
     scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
     nu = nu_raw * scale[..., None]  # independent of the sign of d
     h = total * np.abs(scale)
-    in_c = share <= PLANE_TOL * total[..., None]  # scale-free
+    tol = PLANE_TOL * total
+    in_c = [sp <= tol for sp in share]  # scale-free
     dots = np.zeros((N, F, n))
-    dots[:, np.arange(F)[:, None], comp] = np.where(in_c, 0.0, dk * scale[..., None])
+    flat = dots.reshape(N, F * n)
+    for p in range(c):
+        flat[:, np.arange(F) * n + comp[:, p]] = np.where(in_c[p], 0.0, dk[p] * scale)
     valid, canonical = _deduplicate(indep, in_c, sub, comp)
     dep = np.flatnonzero(~indep.all(axis=1))
     if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
@@ -326,37 +337,54 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
 
 def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
     """(valid (N, 2F), canonical (N, 2F)) from the independence flags (N, F) and the in-plane
-    flags (N, F, c) of the complements' actuators (the members of S are in the plane).
+    flags of the complements' actuators (c arrays (N, F), one per column of ``comp``; the
+    members of S are in the plane).
 
     Two independent subsets s, s' give the same plane exactly when their in-plane sets are
     equal: same plane ⇒ same generators in it; equal sets ⇒ S' ⊂ plane(s), and span S' (of
     dimension m − 1) is then plane(s). A combinatorial test, consistent with the in-plane
     tolerance. Duplicates need more than m − 1 generators in a plane, so only configurations
-    with such a facet are looked at; there the in-plane sets, as bit masks, are sorted (stably)
-    per configuration, and each one's representative is the first of its run of equal masks.
-    A duplicate's representative is the earliest equal facet, in the same half (duplicates
-    share the limiting actuator, hence the orientation, except at exact share ties); a
-    dependent subset's is the first valid facet (same half). Configurations without any facet
-    keep canonical = itself."""
-    N, F, _ = in_c.shape
+    with such a facet are looked at; there the in-plane sets, as bit masks, are looked up in a
+    per-configuration table written in reverse subset order (the first subset with a mask
+    wins), or sorted stably when 2ⁿ is too large for tables. A duplicate's representative is
+    the earliest equal facet, in the same half (duplicates share the limiting actuator, hence
+    the orientation, except at exact share ties); a dependent subset's is the first valid facet
+    (same half). Configurations without any facet keep canonical = itself."""
+    N, F = indep.shape
+    n = sub.shape[1] + comp.shape[1]
     keep = indep.copy()
-    canon = np.tile(np.arange(F), (N, 1))
-    hits = np.flatnonzero(np.any(indep & in_c.any(axis=2), axis=1))
+    canon = np.broadcast_to(np.arange(F), (N, F))
+    any_in = in_c[0].copy()
+    for x in in_c[1:]:
+        any_in |= x
+    hits = np.flatnonzero(np.any(indep & any_in, axis=1))
     cand: np.ndarray | slice = hits
     if hits.size == N:  # e.g. a structural in-plane generator (the Panda's joint 7): no gathers
         cand = slice(None)
     if not isinstance(cand, np.ndarray) or cand.size:
-        # in-plane sets as bit masks, exact in float64 for n <= 53
-        mask = np.exp2(sub).sum(axis=1) + (in_c[cand] * np.exp2(comp)).sum(axis=2)  # (Nc, F)
-        mask = np.where(indep[cand], mask, -1.0 - np.arange(F))  # dependent: never equal
-        order = np.argsort(mask, axis=1, kind="stable")
-        sm = np.take_along_axis(mask, order, axis=1)
-        pos = np.broadcast_to(np.arange(F), sm.shape)
-        start = np.where(np.concatenate([np.ones_like(sm[:, :1], dtype=bool), sm[:, 1:] != sm[:, :-1]], axis=1), pos, 0)
-        first = np.take_along_axis(order, np.maximum.accumulate(start, axis=1), axis=1)
-        rep = np.empty_like(order)
-        np.put_along_axis(rep, order, first, axis=1)
+        # in-plane sets as bit masks (exact integers); dependent subsets get masks of their own
+        mask = np.broadcast_to((2 ** sub.astype(np.int64)).sum(axis=1), (N, F))[cand]
+        for p, x in enumerate(in_c):
+            mask = mask + x[cand] * (np.int64(1) << comp[:, p])
+        mask = np.where(indep[cand], mask, (np.int64(1) << n) + np.arange(F))
+        Nc = mask.shape[0]
+        width = (1 << n) + F
+        if width <= 4096:
+            flat = mask + (np.arange(Nc) * width)[:, None]
+            table = np.empty(Nc * width, dtype=np.intp)  # only written entries are read
+            for f in range(F - 1, -1, -1):
+                table[flat[:, f]] = f
+            rep = table[flat]
+        else:
+            order = np.argsort(mask, axis=1, kind="stable")
+            sm = np.take_along_axis(mask, order, axis=1)
+            new = np.ones(sm.shape, dtype=bool)
+            new[:, 1:] = sm[:, 1:] != sm[:, :-1]
+            first = np.take_along_axis(order, np.maximum.accumulate(np.where(new, np.arange(F), 0), axis=1), axis=1)
+            rep = np.empty_like(order)
+            np.put_along_axis(rep, order, first, axis=1)
         keep[cand] &= rep == np.arange(F)
+        canon = canon.copy()
         canon[cand] = rep
     dep = ~indep & keep.any(axis=1)[:, None]
     canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
