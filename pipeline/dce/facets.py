@@ -418,6 +418,33 @@ def _batched_inv(M: np.ndarray) -> np.ndarray:
         return out
 
 
+def _cholesky(A: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of symmetric positive definite A (k, k, N), batch-last (every
+    operation on N-vectors); NaN where A is not numerically positive definite."""
+    k = A.shape[0]
+    L = np.zeros_like(A)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(k):
+            Lj = L[j, :j]
+            d = np.sqrt(A[j, j] - np.einsum("kn,kn->n", Lj, Lj))
+            L[j, j] = d
+            if j + 1 < k:
+                L[j + 1 :, j] = (A[j + 1 :, j] - np.einsum("ikn,kn->in", L[j + 1 :, :j], Lj)) / d
+    return L
+
+
+def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """X (k, r, N) with L Lᵀ X = B (k, r, N), batch-last, L from :func:`_cholesky`."""
+    k = L.shape[0]
+    Y = np.empty(B.shape)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for i in range(k):
+            Y[i] = (B[i] - np.einsum("kn,krn->rn", L[i, :i], Y[:i])) / L[i, i]
+        for i in range(k - 1, -1, -1):
+            Y[i] = (Y[i] - np.einsum("kn,krn->rn", L[i + 1 :, i], Y[i + 1 :])) / L[i, i]
+    return Y
+
+
 def jacobian_condition(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
     """(N,) cond_j = ‖J‖₁ ‖J⁺‖₁ for a generalised inverse J⁺ (J J⁺ = I; zeros or non-finite
     where it does not exist): a numerical flag in SI units, like pipeline.dce.matrices'. With
@@ -447,14 +474,26 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
     """K, J A⁻¹, Λ⁻¹, J⁺, J A⁻¹ g for a batch: A (N, n, n), g (N, n), J (N, m, n), G (n, n)."""
     J = np.asarray(jacobian, dtype=float)
     _, m, n = J.shape
-    JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
     G = np.asarray(transmission, dtype=float)
-    K = JAinv if np.array_equal(G, np.eye(n)) else JAinv @ G.T
-    Linv = JAinv @ np.swapaxes(J, 1, 2)
     if m == n:
+        JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
+        Linv = JAinv @ np.swapaxes(J, 1, 2)
         J_pinv = _batched_inv(J)
-    else:
-        J_pinv = np.swapaxes(JAinv, 1, 2) @ _batched_inv(Linv)
+    else:  # Cholesky solves, batch-last (A and Λ⁻¹ are symmetric positive definite)
+        Jb = np.ascontiguousarray(J.transpose(1, 2, 0))  # (m, n, N)
+        Xb = _cho_solve(
+            _cholesky(np.ascontiguousarray(np.asarray(mass_matrix, dtype=float).transpose(1, 2, 0))),
+            Jb.transpose(1, 0, 2),
+        )  # A⁻¹ Jᵀ (n, m, N)
+        Linv_b = np.einsum("ain,ibn->abn", Jb, Xb)
+        Linv_b = 0.5 * (Linv_b + Linv_b.transpose(1, 0, 2))
+        Pb = _cho_solve(
+            _cholesky(Linv_b), Xb.transpose(1, 0, 2)
+        )  # Λ (J A⁻¹) = J⁺ᵀ (m, n, N); NaN where Λ⁻¹ is singular
+        JAinv = np.ascontiguousarray(Xb.transpose(2, 1, 0))
+        Linv = np.ascontiguousarray(Linv_b.transpose(2, 0, 1))
+        J_pinv = np.ascontiguousarray(Pb.transpose(2, 1, 0))
+    K = JAinv if np.array_equal(G, np.eye(n)) else JAinv @ G.T
     cond = jacobian_condition(J, J_pinv)
     singular = ~(cond < singular_cond)
     J_pinv[singular] = 0.0
