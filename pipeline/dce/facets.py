@@ -209,20 +209,23 @@ def _normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, list[np.ndar
     Q, R = _householder_qr(np.ascontiguousarray(np.moveaxis(Kw, 0, -1).swapaxes(0, 1)))  # Kwᵀ
     Rinv = _triu_inv(R)  # (m, m, N)
     P = np.einsum("ikn,jkn->ijn", Q[:, :m], Rinv)  # (n, m, N) = Kw⁺ᵀ = Q₁ R⁻ᵀ
+    Pn = np.ascontiguousarray(P.transpose(2, 0, 1))  # (N, n, m)
     # ν = Σ_p d_p Kw⁺ᵀ[comp_p] with d_p = (−1)^p det(Z_C without row p), the signed minors
     if c == 1:
-        d = np.ones((F, 1, N))
-    elif c == 2:
-        z = Q[:, m]  # (n, N)
-        d = np.stack([z[comp[:, 1]], -z[comp[:, 0]]], axis=1)  # (F, 2, N)
+        return Pn[:, comp[:, 0]], [np.ones((N, F))]
+    if c == 2:
+        z = np.ascontiguousarray(Q[:, m].T)  # (N, n)
+        dl = [z[:, comp[:, 1]], -z[:, comp[:, 0]]]
     else:
         ZC = np.moveaxis(Q[:, m:], -1, 0)[:, comp]  # (N, F, c, c − 1)
-        d = np.stack([(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)])  # (c, N, F)
-        d = np.ascontiguousarray(d.transpose(2, 0, 1))  # (F, c, N)
-    nu = P[comp[:, 0]] * d[:, 0, None, :]  # (F, m, N)
+        dl = [(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)]
+    nu = np.take(Pn, comp[:, 0], axis=1)
+    nu *= dl[0][..., None]
     for p in range(1, c):
-        nu += P[comp[:, p]] * d[:, p, None, :]
-    return np.ascontiguousarray(np.moveaxis(nu, -1, 0)), [np.ascontiguousarray(d[:, p].T) for p in range(c)]
+        t = np.take(Pn, comp[:, p], axis=1)
+        t *= dl[p][..., None]
+        nu += t
+    return nu, dl
 
 
 def _householder_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
