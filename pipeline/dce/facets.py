@@ -281,6 +281,11 @@ def _triu_inv(R: np.ndarray) -> np.ndarray:
 
 
 def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
+    """The facets of {K Υ : |Υ_j| <= Υ_b,j}; :func:`_enumerate` without its sparse dots."""
+    return _enumerate(K, peak_torque)[0]
+
+
+def _enumerate(K: np.ndarray, peak_torque: np.ndarray) -> tuple[Facets, list[np.ndarray] | None]:
     """The facets of {K Υ : |Υ_j| <= Υ_b,j}, batched over N configurations.
 
     Args:
@@ -288,7 +293,9 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
         peak_torque: Υ_b, (n,) [N·m], > 0.
 
     Returns:
-        :class:`Facets`; see the module docstring for the scaling and orientation.
+        :class:`Facets` (see the module docstring for the scaling and orientation), and the
+        dots on the complements, c arrays (N, F) (``dots`` at the actuators ``comp[:, p]``),
+        or None where some configuration has a dependent subset (its rows are copies).
 
     Only the n − m + 1 actuators of a subset's complement C can carry a share of h: with the
     minors d of :func:`_normals`, ν·k_j = d_j ‖k_j Υ_b,j‖ / Υ_b,j (unscaled ν), zero on S. So
@@ -321,21 +328,26 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
     nn = np.einsum("nfm,nfm->nf", nu_raw, nu_raw)
     indep = (size > DEPENDENT_TOL) & (nn > 0) & np.isfinite(nn) & (np.abs(top) > 0) & np.isfinite(top)
     scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
-    nu = nu_raw * scale[..., None]  # independent of the sign of d
+    nu = nu_raw
+    nu *= scale[..., None]  # independent of the sign of d
     h = total * np.abs(scale)
     tol = PLANE_TOL * total
     in_c = [sp <= tol for sp in share]  # scale-free
     dots = np.zeros((N, F, n))
     flat = dots.reshape(N, F * n)
+    sparse: list[np.ndarray] | None = []
     for p in range(c):
-        flat[:, np.arange(F) * n + comp[:, p]] = np.where(in_c[p], 0.0, dk[p] * scale)
+        dp = np.where(in_c[p], 0.0, dk[p] * scale)
+        flat[:, np.arange(F) * n + comp[:, p]] = dp
+        sparse.append(dp)
     valid, canonical = _deduplicate(indep, in_c, sub, comp)
     dep = np.flatnonzero(~indep.all(axis=1))
     if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
         src = canonical[dep, :F]
         for a in (nu, dots, h, lim):
             a[dep] = np.take_along_axis(a[dep], src.reshape(src.shape + (1,) * (a.ndim - 2)), axis=1)
-    return Facets(nu, dots, h, lim, valid, canonical, sub)
+        sparse = None
+    return Facets(nu, dots, h, lim, valid, canonical, sub), sparse
 
 
 def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
@@ -394,13 +406,19 @@ def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([keep, keep], axis=1), np.concatenate([canon, canon + F], axis=1)
 
 
-def _block_norms(V: np.ndarray, r: int) -> np.ndarray:
-    """(N, R, m) -> (N, R, 2): norms of the first r and the last m − r entries."""
-    out = np.empty(V.shape[:-1] + (2,))
+def _block_norms(V: np.ndarray, r: int, twice: bool = False) -> np.ndarray:
+    """(N, R, m) -> (N, R, 2): norms of the first r and the last m − r entries; with ``twice``,
+    (N, 2R, 2) holding them twice (:func:`_twice`)."""
+    N, R = V.shape[:2]
+    full = np.empty((N, 2 * R if twice else R, 2))
+    out = full[:, :R]
     lin, ang = V[..., :r], V[..., r:]
-    out[..., 0] = np.einsum("nfi,nfi->nf", lin, lin)
-    out[..., 1] = np.einsum("nfi,nfi->nf", ang, ang)
-    return np.sqrt(out, out=out)
+    np.einsum("nfi,nfi->nf", lin, lin, out=out[..., 0])
+    np.einsum("nfi,nfi->nf", ang, ang, out=out[..., 1])
+    np.sqrt(out, out=out)
+    if twice:
+        full[:, R:] = out
+    return full
 
 
 def _twice(x: np.ndarray) -> np.ndarray:
@@ -496,8 +514,14 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
         JAinv = np.ascontiguousarray(Xb.transpose(2, 1, 0))
         Linv = np.ascontiguousarray(Linv_b.transpose(2, 0, 1))
         J_pinv = np.ascontiguousarray(Pb.transpose(2, 1, 0))
+        # jacobian_condition(J, J_pinv), on the batch-last copies (column sums over N-vectors)
+        with np.errstate(invalid="ignore", over="ignore"):
+            cond = np.abs(Jb).sum(axis=0).max(axis=0) * np.abs(Pb).sum(axis=1).max(axis=0)
+            cond = np.where(np.all(Pb == 0, axis=(0, 1)), np.inf, cond)
+        cond = np.where(np.isfinite(cond), cond, np.inf)
     K = JAinv if np.array_equal(G, np.eye(n)) else JAinv @ G.T
-    cond = jacobian_condition(J, J_pinv)
+    if m == n:
+        cond = jacobian_condition(J, J_pinv)
     singular = ~(cond < singular_cond)
     J_pinv[singular] = 0.0
     grav = (JAinv @ gravity[..., None])[..., 0]
@@ -536,9 +560,13 @@ def coriolis_row_forms(
 
 def speed_torque_rows(dots: np.ndarray, kin: Kinetics, transmission, peak_torque, max_speed, r: int) -> np.ndarray:
     """𝕊 per unit (‖v‖, ‖ω‖), (N, R, 2) [N·m/(m/s), N·m/(rad/s)], for rows with ν·k_j = dots (N, R, n)."""
+    return np.abs(dots) @ _speed_per_actuator(kin, transmission, peak_torque, max_speed, r)
+
+
+def _speed_per_actuator(kin: Kinetics, transmission, peak_torque, max_speed, r: int) -> np.ndarray:
+    """(N, n, 2): actuator j's (Υ_b,j / θ̇_max,j) (‖R_j,v‖, ‖R_j,ω‖), R = G J⁺."""
     Rm = np.asarray(transmission, dtype=float) @ kin.J_pinv  # (N, n, m) rotor speed per task velocity
-    per = (np.asarray(peak_torque) / np.asarray(max_speed))[None, :, None] * _block_norms(Rm, r)  # (N, n, 2)
-    return np.abs(dots) @ per
+    return (np.asarray(peak_torque) / np.asarray(max_speed))[None, :, None] * _block_norms(Rm, r)
 
 
 @dataclass(frozen=True)
@@ -657,16 +685,29 @@ def exact_rows(
 ) -> FacetDCE:
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
-    fac = enumerate_facets(kin.K, peak_torque)
+    fac, sparse = _enumerate(kin.K, peak_torque)
     r = n_linear
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
-    S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
+    if sparse is None:
+        S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
+        S_v, S_w = _twice(S[..., 0]), _twice(S[..., 1])
+    else:  # Σ_j over the complement only (the other dots are 0), both halves at once
+        per = _speed_per_actuator(kin, transmission, peak_torque, max_speed, r)
+        _, comp = subsets(kin.K.shape[2], kin.K.shape[1])
+        F = comp.shape[0]
+        S_v, S_w = np.empty((2, len(g), 2 * F))
+        for out, pk in ((S_v, per[..., 0]), (S_w, per[..., 1])):
+            half = out[:, :F]
+            np.multiply(np.abs(sparse[0]), np.take(pk, comp[:, 0], axis=1), out=half)
+            for p in range(1, len(sparse)):
+                half += np.abs(sparse[p]) * np.take(pk, comp[:, p], axis=1)
+            out[:, F:] = half
     force = fac.nu @ kin.Linv  # rows (Λ⁻¹ ν)ᵀ = νᵀ Λ⁻¹ (Λ⁻¹ symmetric)
     return FacetDCE(
         E=fac.nu,
         calE=force,
-        A=_twice(_block_norms(fac.nu, r)),
-        F=_twice(_block_norms(force, r)),
+        A=_block_norms(fac.nu, r, twice=True),
+        F=_block_norms(force, r, twice=True),
         G=np.concatenate([g, -g], axis=1),
         T=np.concatenate([fac.h - g, fac.h + g], axis=1),
         J_inv=kin.J_pinv,
@@ -677,8 +718,8 @@ def exact_rows(
         dots=fac.dots,
         valid=fac.valid,
         canonical=fac.canonical,
-        S_v=_twice(S[..., 0]),
-        S_w=_twice(S[..., 1]),
+        S_v=S_v,
+        S_w=S_w,
         H=_velocity(fac.nu, fac.dots, transmission, kin, christoffel, jacobian_derivative),
         mode="exact",
         n_actuators=kin.K.shape[2],
