@@ -308,7 +308,10 @@ def _enumerate(K: np.ndarray, peak_torque: np.ndarray) -> tuple[Facets, list[np.
     F, c = comp.shape
     gen = K * peak  # generators k_j Υ_b,j
     gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
-    Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
+    if np.all(gnorm > 0):
+        Kw = gen / gnorm[:, None, :]
+    else:
+        Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
     nu_raw, dl = _normals(Kw, comp)  # (N, F, m), c × (N, F)
     # per complement position p: (N, F) arrays (c is small, the loops are over p only)
     gl = [gnorm[:, comp[:, p]] for p in range(c)]
