@@ -285,7 +285,9 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
     return _enumerate(K, peak_torque)[0]
 
 
-def _enumerate(K: np.ndarray, peak_torque: np.ndarray) -> tuple[Facets, list[np.ndarray] | None]:
+def _enumerate(
+    K: np.ndarray, peak_torque: np.ndarray, r: int | None = None
+) -> tuple[Facets, list[np.ndarray] | None, np.ndarray | None]:
     """The facets of {K Υ : |Υ_j| <= Υ_b,j}, batched over N configurations.
 
     Args:
@@ -295,7 +297,8 @@ def _enumerate(K: np.ndarray, peak_torque: np.ndarray) -> tuple[Facets, list[np.
     Returns:
         :class:`Facets` (see the module docstring for the scaling and orientation), and the
         dots on the complements, c arrays (N, F) (``dots`` at the actuators ``comp[:, p]``),
-        or None where some configuration has a dependent subset (its rows are copies).
+        and with ``r`` the block norms of ν (N, F, 2) (:func:`_block_norms`); both None where
+        some configuration has a dependent subset (its rows are copies).
 
     Only the n − m + 1 actuators of a subset's complement C can carry a share of h: with the
     minors d of :func:`_normals`, ν·k_j = d_j ‖k_j Υ_b,j‖ / Υ_b,j (unscaled ν), zero on S. So
@@ -326,14 +329,26 @@ def _enumerate(K: np.ndarray, peak_torque: np.ndarray) -> tuple[Facets, list[np.
         best = np.where(up, share[p], best)
         top = np.where(up, dk[p], top)
         lim = np.where(up, comp[:, p], lim)
-    lim = np.array(lim, dtype=np.intp)  # (N, F) actuator l
+    lim = np.array(lim, dtype=np.intp, copy=c == 1)  # (N, F) actuator l (a view when c = 1)
     size = np.sqrt(size)
-    nn = np.einsum("nfm,nfm->nf", nu_raw, nu_raw)
+    if r is None:
+        nn = np.einsum("nfm,nfm->nf", nu_raw, nu_raw)
+    else:  # ‖ν‖² from the squared block norms, which give 𝔸 below
+        blocks = np.empty((N, F, 2))
+        lin, ang = nu_raw[..., :r], nu_raw[..., r:]
+        np.einsum("nfi,nfi->nf", lin, lin, out=blocks[..., 0])
+        np.einsum("nfi,nfi->nf", ang, ang, out=blocks[..., 1])
+        nn = blocks[..., 0] + blocks[..., 1]
     indep = (size > DEPENDENT_TOL) & (nn > 0) & np.isfinite(nn) & (np.abs(top) > 0) & np.isfinite(top)
     scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
     nu = nu_raw
     nu *= scale[..., None]  # independent of the sign of d
-    h = total * np.abs(scale)
+    abs_scale = np.abs(scale)
+    h = total * abs_scale
+    norms = None
+    if r is not None:
+        norms = np.sqrt(blocks, out=blocks)
+        norms *= abs_scale[..., None]
     tol = PLANE_TOL * total
     in_c = [sp <= tol for sp in share]  # scale-free
     dots = np.zeros((N, F, n))
@@ -349,8 +364,8 @@ def _enumerate(K: np.ndarray, peak_torque: np.ndarray) -> tuple[Facets, list[np.
         src = canonical[dep, :F]
         for a in (nu, dots, h, lim):
             a[dep] = np.take_along_axis(a[dep], src.reshape(src.shape + (1,) * (a.ndim - 2)), axis=1)
-        sparse = None
-    return Facets(nu, dots, h, lim, valid, canonical, sub), sparse
+        sparse = norms = None
+    return Facets(nu, dots, h, lim, valid, canonical, sub), sparse, norms
 
 
 def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
@@ -404,9 +419,13 @@ def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
         keep[cand] &= rep == np.arange(F)
         canon = canon.copy()
         canon[cand] = rep
-    dep = ~indep & keep.any(axis=1)[:, None]
-    canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
-    return np.concatenate([keep, keep], axis=1), np.concatenate([canon, canon + F], axis=1)
+    if not indep.all():
+        dep = ~indep & keep.any(axis=1)[:, None]
+        canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
+    both = np.empty((N, 2 * F), dtype=np.intp)
+    both[:, :F] = canon
+    np.add(canon, F, out=both[:, F:])
+    return np.concatenate([keep, keep], axis=1), both
 
 
 def _block_norms(V: np.ndarray, r: int, twice: bool = False) -> np.ndarray:
@@ -688,8 +707,8 @@ def exact_rows(
 ) -> FacetDCE:
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
-    fac, sparse = _enumerate(kin.K, peak_torque)
     r = n_linear
+    fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r)
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
     if sparse is None:
         S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
@@ -709,7 +728,7 @@ def exact_rows(
     return FacetDCE(
         E=fac.nu,
         calE=force,
-        A=_block_norms(fac.nu, r, twice=True),
+        A=_block_norms(fac.nu, r, twice=True) if nu_norms is None else np.concatenate([nu_norms, nu_norms], axis=1),
         F=_block_norms(force, r, twice=True),
         G=np.concatenate([g, -g], axis=1),
         T=np.concatenate([fac.h - g, fac.h + g], axis=1),
