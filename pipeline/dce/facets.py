@@ -353,11 +353,10 @@ def _enumerate(
     in_c = [sp <= tol for sp in share]  # scale-free
     dots = np.zeros((N, F, n))
     flat = dots.reshape(N, F * n)
-    sparse: list[np.ndarray] | None = []
-    for p in range(c):
-        dp = np.where(in_c[p], 0.0, dk[p] * scale)
+    on_c = [np.where(in_c[p], 0.0, dk[p] * scale) for p in range(c)]
+    for p, dp in enumerate(on_c):
         flat[:, np.arange(F) * n + comp[:, p]] = dp
-        sparse.append(dp)
+    sparse: list[np.ndarray] | None = on_c
     valid, canonical = _deduplicate(indep, in_c, sub, comp)
     dep = np.flatnonzero(~indep.all(axis=1))
     if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
