@@ -187,7 +187,7 @@ class Facets:
         return np.concatenate([self.limiting, self.limiting], axis=1)
 
 
-def _normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+def _normals(Kw: np.ndarray, comp: np.ndarray, Kw_t: np.ndarray | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
     """Normals (N, F, m) of span{Kw[:, :, j] : j ∉ C} for every complement C, unscaled, and
     their minor vectors d_C as c arrays (N, F), one per column of ``comp``: νᵀ Kw = dᵀ, d
     supported on C.
@@ -204,9 +204,11 @@ def _normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, list[np.ndar
 
     The QR and R⁻¹ are computed batch-last (:func:`_householder_qr`, :func:`_triu_inv`): every
     operation is then on contiguous N-vectors, far cheaper than N small LAPACK calls."""
-    N, m, n = Kw.shape
+    if Kw_t is None:  # Kwᵀ batch-last (n, m, N); Kw is then not used
+        Kw_t = np.ascontiguousarray(np.moveaxis(Kw, 0, -1).swapaxes(0, 1))
+    n, m, N = Kw_t.shape
     F, c = comp.shape  # c = n − m + 1
-    Q, R = _householder_qr(np.ascontiguousarray(np.moveaxis(Kw, 0, -1).swapaxes(0, 1)))  # Kwᵀ
+    Q, R = _householder_qr(Kw_t)
     Rinv = _triu_inv(R)  # (m, m, N)
     P = np.einsum("ikn,jkn->ijn", Q[:, :m], Rinv)  # (n, m, N) = Kw⁺ᵀ = Q₁ R⁻ᵀ
     Pn = np.ascontiguousarray(P.transpose(2, 0, 1))  # (N, n, m)
@@ -286,7 +288,7 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
 
 
 def _enumerate(
-    K: np.ndarray, peak_torque: np.ndarray, r: int | None = None
+    K: np.ndarray, peak_torque: np.ndarray, r: int | None = None, K_t: np.ndarray | None = None
 ) -> tuple[Facets, list[np.ndarray] | None, np.ndarray | None]:
     """The facets of {K Υ : |Υ_j| <= Υ_b,j}, batched over N configurations.
 
@@ -309,13 +311,24 @@ def _enumerate(
     peak = np.asarray(peak_torque, dtype=float)
     sub, comp = subsets(n, m)
     F, c = comp.shape
-    gen = K * peak  # generators k_j Υ_b,j
-    gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
-    if np.all(gnorm > 0):
-        Kw = gen / gnorm[:, None, :]
+    if K_t is not None:  # Kᵀ batch-last (n, m, N), as kinetics computed it
+        gen_t = K_t * peak[:, None, None]
+        gnorm_t = np.sqrt(np.einsum("jin,jin->jn", gen_t, gen_t))  # (n, N)
+        gnorm = np.ascontiguousarray(gnorm_t.T)
+        if np.all(gnorm_t > 0):
+            gen_t /= gnorm_t[:, None, :]
+        else:
+            np.divide(gen_t, gnorm_t[:, None, :], out=gen_t, where=gnorm_t[:, None, :] > 0)
+            gen_t[np.broadcast_to(gnorm_t[:, None, :] == 0, gen_t.shape)] = 0.0
+        nu_raw, dl = _normals(K, comp, gen_t)
     else:
-        Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
-    nu_raw, dl = _normals(Kw, comp)  # (N, F, m), c × (N, F)
+        gen = K * peak  # generators k_j Υ_b,j
+        gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
+        if np.all(gnorm > 0):
+            Kw = gen / gnorm[:, None, :]
+        else:
+            Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
+        nu_raw, dl = _normals(Kw, comp)  # (N, F, m), c × (N, F)
     # per complement position p: (N, F) arrays (c is small, the loops are over p only)
     gl = [gnorm[:, comp[:, p]] for p in range(c)]
     share = [np.abs(dp) * gp for dp, gp in zip(dl, gl)]  # |ν·k_j| Υ_b,j over C (unscaled)
@@ -510,6 +523,7 @@ class Kinetics:
     grav: np.ndarray  # (N, m) J A⁻¹ g  [m/s², rad/s²]
     cond_j: np.ndarray  # (N,)
     singular: np.ndarray  # (N,) bool
+    K_t: np.ndarray | None = None  # (n, m, N) Kᵀ batch-last (m < n), for the facet enumeration
 
 
 def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float = SINGULAR_COND) -> Kinetics:
@@ -546,7 +560,10 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
     singular = ~(cond < singular_cond)
     J_pinv[singular] = 0.0
     grav = (JAinv @ gravity[..., None])[..., 0]
-    return Kinetics(K, JAinv, Linv, J_pinv, grav, cond, singular)
+    K_t = None
+    if m < n:
+        K_t = Xb if np.array_equal(G, np.eye(n)) else np.einsum("jk,kin->jin", G, Xb)
+    return Kinetics(K, JAinv, Linv, J_pinv, grav, cond, singular, K_t)
 
 
 def coriolis_row_forms(
@@ -707,7 +724,7 @@ def exact_rows(
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
     r = n_linear
-    fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r)
+    fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r, kin.K_t)
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
     if sparse is None:
         S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
