@@ -88,7 +88,7 @@ At a singular configuration K has rank < m and P has no facets: the rows are zer
 every capability, force capability included, is 0 there (m = n keeps force capability).
 
 **Size.** There are F = C(n, m − 1) subsets and 2F rows per configuration; the work per
-configuration is one QR of Kᵀ (n × m) for all subsets (:func:`_unit_normals`), O(F n m) for
+configuration is one QR of Kᵀ (n × m) for all subsets (:func:`_normals`), O(F n m) for
 the rows and dots, plus O(F n³) with velocity terms.
 pipeline.model.robot.MAX_FACET_SUBSETS bounds F (specs beyond are refused).
 """
@@ -105,7 +105,7 @@ import numpy as np
 from pipeline.dce.matrices import DCE, SINGULAR_COND
 from pipeline.model.robot import MAX_FACET_SUBSETS as MAX_SUBSETS
 
-#: A subset is dependent when its normal's minor vector (:func:`_unit_normals`, <= 1) is below this.
+#: A subset is dependent when its normal's minor vector (:func:`_normals`, <= 1) is below this.
 DEPENDENT_TOL = 1e-9
 #: A generator lies in a facet's plane when its share of h is below this fraction of h.
 PLANE_TOL = 1e-10
@@ -187,9 +187,10 @@ class Facets:
         return np.concatenate([self.limiting, self.limiting], axis=1)
 
 
-def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit normals (N, F, m) of span{Kw[:, :, j] : j ∉ C} for every complement C, and a
-    (N, F) bool 'independent'.
+def _normals(Kw: np.ndarray, comp: np.ndarray, Kw_t: np.ndarray | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Normals (N, F, m) of span{Kw[:, :, j] : j ∉ C} for every complement C, unscaled, and
+    their minor vectors d_C as c arrays (N, F), one per column of ``comp``: νᵀ Kw = dᵀ, d
+    supported on C.
 
     Kw (N, m, n) holds unit-normalised generators of rank m. With the complete QR
     Kwᵀ = [Q₁ Q₂] [R; 0], Z = Q₂ (n × (n − m), orthonormal) spans the null space of Kw and
@@ -198,30 +199,97 @@ def _unit_normals(Kw: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, np.ndar
     of the n − m columns of Z_C ((n − m + 1) × (n − m)), i.e. its signed maximal minors, and
     ν = Kw⁺ᵀ d = R⁻¹ Q₁ᵀ d. One QR per configuration serves all F subsets. S is dependent
     exactly when d_C = 0 (all minors vanish); since Z is orthonormal, ‖d_C‖ <= 1 is a
-    scale-free measure. For n = m, d = e_i and ν is row i of Kw⁻¹."""
-    N, m, _ = Kw.shape
+    scale-free measure. For n = m, d = e_i and ν is row i of Kw⁻¹. The dots ν·Kw_j are d itself
+    (zero on S), so callers need not form them.
+
+    The QR and R⁻¹ are computed batch-last (:func:`_householder_qr`, :func:`_triu_inv`): every
+    operation is then on contiguous N-vectors, far cheaper than N small LAPACK calls."""
+    if Kw_t is None:  # Kwᵀ batch-last (n, m, N); Kw is then not used
+        Kw_t = np.ascontiguousarray(np.moveaxis(Kw, 0, -1).swapaxes(0, 1))
+    n, m, N = Kw_t.shape
     F, c = comp.shape  # c = n − m + 1
-    Q, R = np.linalg.qr(np.swapaxes(Kw, 1, 2), mode="complete")  # Q (N, n, n), R (N, n, m)
-    Rinv = _batched_inv(R[:, :m, :])
-    Kw_pinv_T = Q[:, :, :m] @ np.swapaxes(Rinv, 1, 2)  # (N, n, m) = Kw⁺ᵀ
-    Z = Q[:, :, m:]  # (N, n, c − 1)
+    Q, R = _householder_qr(Kw_t)
+    Rinv = _triu_inv(R)  # (m, m, N)
+    P = np.einsum("ikn,jkn->ijn", Q[:, :m], Rinv)  # (n, m, N) = Kw⁺ᵀ = Q₁ R⁻ᵀ
+    Pn = np.ascontiguousarray(P.transpose(2, 0, 1))  # (N, n, m)
     # ν = Σ_p d_p Kw⁺ᵀ[comp_p] with d_p = (−1)^p det(Z_C without row p), the signed minors
     if c == 1:
-        minors = [np.ones((N, F))]
-    elif c == 2:
-        minors = [Z[:, comp[:, 1], 0], -Z[:, comp[:, 0], 0]]
+        return Pn[:, comp[:, 0]], [np.ones((N, F))]
+    if c == 2:
+        z = np.ascontiguousarray(Q[:, m].T)  # (N, n)
+        dl = [z[:, comp[:, 1]], -z[:, comp[:, 0]]]
     else:
-        ZC = Z[:, comp]  # (N, F, c, c − 1)
-        minors = [(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)]
-    nu = sum(dp[..., None] * Kw_pinv_T[:, comp[:, p]] for p, dp in enumerate(minors))  # (N, F, m)
-    size = np.sqrt(sum(dp * dp for dp in minors))
-    norm = np.sqrt(np.einsum("nfm,nfm->nf", nu, nu))
-    indep = (size > DEPENDENT_TOL) & (norm > 0) & np.isfinite(norm)
-    inv = np.divide(1.0, norm, out=np.zeros_like(norm), where=indep)
-    return nu * inv[..., None], indep
+        ZC = np.moveaxis(Q[:, m:], -1, 0)[:, comp]  # (N, F, c, c − 1)
+        dl = [(-1) ** p * np.linalg.det(np.delete(ZC, p, axis=2)) for p in range(c)]
+    nu = np.take(Pn, comp[:, 0], axis=1)
+    nu *= dl[0][..., None]
+    for p in range(1, c):
+        t = np.take(Pn, comp[:, p], axis=1)
+        t *= dl[p][..., None]
+        nu += t
+    return nu, dl
+
+
+def _householder_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Complete QR of a batch stored batch-last, A (n, m, N) with n >= m, by Householder
+    reflections: Q (n, n, N) orthogonal, R (m, m, N) upper triangular, A = Q[:, :m] R per
+    configuration (the algorithm of LAPACK's geqrf, unblocked)."""
+    n, m, N = A.shape
+    A = np.array(A, dtype=float)
+    vs, bs = [], []
+    for k in range(m):
+        x = A[k:, k]  # (n − k, N)
+        nx = np.sqrt(np.einsum("in,in->n", x, x))
+        alpha = np.where(x[0] < 0, nx, -nx)
+        v = x.copy()
+        v[0] -= alpha
+        vn2 = np.einsum("in,in->n", v, v)
+        beta = np.divide(2.0, vn2, out=np.zeros_like(vn2), where=vn2 > 0)
+        if k + 1 < m:
+            S = A[k:, k + 1 :]
+            w = np.einsum("in,ijn->jn", v, S)
+            w *= beta
+            S -= v[:, None, :] * w[None, :, :]
+        A[k, k] = alpha
+        A[k + 1 :, k] = 0.0
+        vs.append(v)
+        bs.append(beta)
+    Q = np.zeros((n, n, N))
+    for i in range(n):
+        Q[i, i] = 1.0
+    for k in range(m - 1, -1, -1):
+        v, Qs = vs[k], Q[k:, k:]
+        w = np.einsum("in,ijn->jn", v, Qs)
+        w *= bs[k]
+        Qs -= v[:, None, :] * w[None, :, :]
+    return Q, A[:m]
+
+
+def _triu_inv(R: np.ndarray) -> np.ndarray:
+    """Inverse of upper triangular R (m, m, N), batch-last, by back substitution; zeros where
+    a diagonal entry is exactly 0 (as :func:`_batched_inv`)."""
+    m, _, N = R.shape
+    diag = R[np.arange(m), np.arange(m)]  # (m, N)
+    ok = np.all(diag != 0, axis=0)
+    dinv = 1.0 / np.where(ok, diag, 1.0)
+    X = np.zeros_like(R)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for i in range(m - 1, -1, -1):
+            X[i, i] = dinv[i]
+            if i + 1 < m:
+                X[i, i + 1 :] = np.einsum("kn,kjn->jn", R[i, i + 1 :], X[i + 1 :, i + 1 :]) * -dinv[i]
+    X[..., ~ok] = 0.0
+    return X
 
 
 def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
+    """The facets of {K Υ : |Υ_j| <= Υ_b,j}; :func:`_enumerate` without its sparse dots."""
+    return _enumerate(K, peak_torque)[0]
+
+
+def _enumerate(
+    K: np.ndarray, peak_torque: np.ndarray, r: int | None = None, K_t: np.ndarray | None = None
+) -> tuple[Facets, list[np.ndarray] | None, np.ndarray | None]:
     """The facets of {K Υ : |Υ_j| <= Υ_b,j}, batched over N configurations.
 
     Args:
@@ -229,77 +297,162 @@ def enumerate_facets(K: np.ndarray, peak_torque: np.ndarray) -> Facets:
         peak_torque: Υ_b, (n,) [N·m], > 0.
 
     Returns:
-        :class:`Facets`; see the module docstring for the scaling and orientation.
+        :class:`Facets` (see the module docstring for the scaling and orientation), and the
+        dots on the complements, c arrays (N, F) (``dots`` at the actuators ``comp[:, p]``),
+        and with ``r`` the block norms of ν (N, F, 2) (:func:`_block_norms`); both None where
+        some configuration has a dependent subset (its rows are copies).
+
+    Only the n − m + 1 actuators of a subset's complement C can carry a share of h: with the
+    minors d of :func:`_normals`, ν·k_j = d_j ‖k_j Υ_b,j‖ / Υ_b,j (unscaled ν), zero on S. So
+    the shares, the limiting actuator and the in-plane test work on (N, F, c) arrays.
     """
     K = np.asarray(K, dtype=float)
-    _, m, n = K.shape
+    N, m, n = K.shape
     peak = np.asarray(peak_torque, dtype=float)
     sub, comp = subsets(n, m)
-    gen = K * peak  # generators k_j Υ_b,j
-    norm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))[:, None, :]
-    Kw = np.divide(gen, norm, out=np.zeros_like(gen), where=norm > 0)
-    u, indep = _unit_normals(Kw, comp)  # (N, F, m)
-    dots = u @ K  # (N, F, n) û·k_j
-    share = np.abs(dots) * peak
-    total = share.sum(axis=2)  # h(û)
-    lim = np.argmax(share, axis=2)  # ties: lowest index
-    top = np.take_along_axis(dots, lim[..., None], axis=2)[..., 0]
-    indep &= np.abs(top) > 0
+    F, c = comp.shape
+    if K_t is not None:  # Kᵀ batch-last (n, m, N), as kinetics computed it
+        gen_t = K_t * peak[:, None, None]
+        gnorm_t = np.sqrt(np.einsum("jin,jin->jn", gen_t, gen_t))  # (n, N)
+        gnorm = np.ascontiguousarray(gnorm_t.T)
+        if np.all(gnorm_t > 0):
+            gen_t /= gnorm_t[:, None, :]
+        else:
+            np.divide(gen_t, gnorm_t[:, None, :], out=gen_t, where=gnorm_t[:, None, :] > 0)
+            gen_t[np.broadcast_to(gnorm_t[:, None, :] == 0, gen_t.shape)] = 0.0
+        nu_raw, dl = _normals(K, comp, gen_t)
+    else:
+        gen = K * peak  # generators k_j Υ_b,j
+        gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
+        if np.all(gnorm > 0):
+            Kw = gen / gnorm[:, None, :]
+        else:
+            Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
+        nu_raw, dl = _normals(Kw, comp)  # (N, F, m), c × (N, F)
+    # per complement position p: (N, F) arrays (c is small, the loops are over p only)
+    gl = [gnorm[:, comp[:, p]] for p in range(c)]
+    share = [np.abs(dp) * gp for dp, gp in zip(dl, gl)]  # |ν·k_j| Υ_b,j over C (unscaled)
+    dk = [dp * (gp / peak[comp[:, p]]) for p, (dp, gp) in enumerate(zip(dl, gl))]  # ν·k_j (unscaled)
+    total, best, top, size = share[0].copy(), share[0], dk[0], dl[0] * dl[0]
+    lim = np.broadcast_to(comp[:, 0], (N, F))
+    for p in range(1, c):  # argmax over p, ties to the lowest index (comp rows ascend)
+        total += share[p]
+        size += dl[p] * dl[p]
+        up = share[p] > best
+        best = np.where(up, share[p], best)
+        top = np.where(up, dk[p], top)
+        lim = np.where(up, comp[:, p], lim)
+    lim = np.array(lim, dtype=np.intp, copy=c == 1)  # (N, F) actuator l (a view when c = 1)
+    size = np.sqrt(size)
+    if r is None:
+        nn = np.einsum("nfm,nfm->nf", nu_raw, nu_raw)
+    else:  # ‖ν‖² from the squared block norms, which give 𝔸 below
+        blocks = np.empty((N, F, 2))
+        lin, ang = nu_raw[..., :r], nu_raw[..., r:]
+        np.einsum("nfi,nfi->nf", lin, lin, out=blocks[..., 0])
+        np.einsum("nfi,nfi->nf", ang, ang, out=blocks[..., 1])
+        nn = blocks[..., 0] + blocks[..., 1]
+    indep = (size > DEPENDENT_TOL) & (nn > 0) & np.isfinite(nn) & (np.abs(top) > 0) & np.isfinite(top)
     scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
-    nu = u * scale[..., None]  # independent of the sign of û
-    h = total * np.abs(scale)
-    in_plane = share <= PLANE_TOL * total[..., None]  # scale-free
-    dots = np.where(in_plane, 0.0, dots * scale[..., None])
-    valid, canonical = _deduplicate(indep, in_plane, sub)
+    nu = nu_raw
+    nu *= scale[..., None]  # independent of the sign of d
+    abs_scale = np.abs(scale)
+    h = total * abs_scale
+    norms = None
+    if r is not None:
+        norms = np.sqrt(blocks, out=blocks)
+        norms *= abs_scale[..., None]
+    tol = PLANE_TOL * total
+    in_c = [sp <= tol for sp in share]  # scale-free
+    dots = np.zeros((N, F, n))
+    flat = dots.reshape(N, F * n)
+    on_c = [np.where(in_c[p], 0.0, dk[p] * scale) for p in range(c)]
+    for p, dp in enumerate(on_c):
+        flat[:, np.arange(F) * n + comp[:, p]] = dp
+    sparse: list[np.ndarray] | None = on_c
+    valid, canonical = _deduplicate(indep, in_c, sub, comp)
     dep = np.flatnonzero(~indep.all(axis=1))
     if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
-        F = sub.shape[0]
         src = canonical[dep, :F]
         for a in (nu, dots, h, lim):
             a[dep] = np.take_along_axis(a[dep], src.reshape(src.shape + (1,) * (a.ndim - 2)), axis=1)
-    return Facets(nu, dots, h, lim, valid, canonical, sub)
+        sparse = norms = None
+    return Facets(nu, dots, h, lim, valid, canonical, sub), sparse, norms
 
 
-def _deduplicate(indep, in_plane, sub) -> tuple[np.ndarray, np.ndarray]:
+def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
     """(valid (N, 2F), canonical (N, 2F)) from the independence flags (N, F) and the in-plane
-    flags (N, F, n) (members of S included).
+    flags of the complements' actuators (c arrays (N, F), one per column of ``comp``; the
+    members of S are in the plane).
 
     Two independent subsets s, s' give the same plane exactly when their in-plane sets are
     equal: same plane ⇒ same generators in it; equal sets ⇒ S' ⊂ plane(s), and span S' (of
     dimension m − 1) is then plane(s). A combinatorial test, consistent with the in-plane
     tolerance. Duplicates need more than m − 1 generators in a plane, so only configurations
-    with such a facet are looked at; there the in-plane sets, as bit masks, are compared
-    pairwise. A duplicate's representative is the earliest equal facet, in the same half
-    (duplicates share the limiting actuator, hence the orientation, except at exact share
-    ties); a dependent subset's is the first valid facet (same half). Configurations without
-    any facet keep canonical = itself."""
-    N, F, n = in_plane.shape
+    with such a facet are looked at; there the in-plane sets, as bit masks, are looked up in a
+    per-configuration table written in reverse subset order (the first subset with a mask
+    wins), or sorted stably when 2ⁿ is too large for tables. A duplicate's representative is
+    the earliest equal facet, in the same half (duplicates share the limiting actuator, hence
+    the orientation, except at exact share ties); a dependent subset's is the first valid facet
+    (same half). Configurations without any facet keep canonical = itself."""
+    N, F = indep.shape
+    n = sub.shape[1] + comp.shape[1]
     keep = indep.copy()
-    canon = np.tile(np.arange(F), (N, 1))
-    hits = np.flatnonzero(np.any(indep & (in_plane.sum(axis=2) > sub.shape[1]), axis=1))
+    canon = np.broadcast_to(np.arange(F), (N, F))
+    any_in = in_c[0].copy()
+    for x in in_c[1:]:
+        any_in |= x
+    hits = np.flatnonzero(np.any(indep & any_in, axis=1))
     cand: np.ndarray | slice = hits
     if hits.size == N:  # e.g. a structural in-plane generator (the Panda's joint 7): no gathers
         cand = slice(None)
     if not isinstance(cand, np.ndarray) or cand.size:
-        bits = np.exp2(np.arange(n))  # exact in float64 for n <= 53
-        mask = in_plane[cand].astype(float) @ bits  # (Nc, F) in-plane sets as bit masks
-        mask = np.where(indep[cand], mask, -1.0 - np.arange(F))  # dependent: never equal
-        same = (mask[:, :, None] == mask[:, None, :]) & np.tri(F, k=-1, dtype=bool)  # f' < f
-        rep = np.where(same.any(axis=2), np.argmax(same, axis=2), np.arange(F))
+        # in-plane sets as bit masks (exact integers); dependent subsets get masks of their own
+        mask = np.broadcast_to((2 ** sub.astype(np.int64)).sum(axis=1), (N, F))[cand]
+        for p, x in enumerate(in_c):
+            mask = mask + x[cand] * (np.int64(1) << comp[:, p])
+        mask = np.where(indep[cand], mask, (np.int64(1) << n) + np.arange(F))
+        Nc = mask.shape[0]
+        width = (1 << n) + F
+        if width <= 4096:
+            flat = mask + (np.arange(Nc) * width)[:, None]
+            table = np.empty(Nc * width, dtype=np.intp)  # only written entries are read
+            for f in range(F - 1, -1, -1):
+                table[flat[:, f]] = f
+            rep = table[flat]
+        else:
+            order = np.argsort(mask, axis=1, kind="stable")
+            sm = np.take_along_axis(mask, order, axis=1)
+            new = np.ones(sm.shape, dtype=bool)
+            new[:, 1:] = sm[:, 1:] != sm[:, :-1]
+            first = np.take_along_axis(order, np.maximum.accumulate(np.where(new, np.arange(F), 0), axis=1), axis=1)
+            rep = np.empty_like(order)
+            np.put_along_axis(rep, order, first, axis=1)
         keep[cand] &= rep == np.arange(F)
+        canon = canon.copy()
         canon[cand] = rep
-    dep = ~indep & keep.any(axis=1)[:, None]
-    canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
-    return np.concatenate([keep, keep], axis=1), np.concatenate([canon, canon + F], axis=1)
+    if not indep.all():
+        dep = ~indep & keep.any(axis=1)[:, None]
+        canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
+    both = np.empty((N, 2 * F), dtype=np.intp)
+    both[:, :F] = canon
+    np.add(canon, F, out=both[:, F:])
+    return np.concatenate([keep, keep], axis=1), both
 
 
-def _block_norms(V: np.ndarray, r: int) -> np.ndarray:
-    """(N, R, m) -> (N, R, 2): norms of the first r and the last m − r entries."""
-    out = np.empty(V.shape[:-1] + (2,))
+def _block_norms(V: np.ndarray, r: int, twice: bool = False) -> np.ndarray:
+    """(N, R, m) -> (N, R, 2): norms of the first r and the last m − r entries; with ``twice``,
+    (N, 2R, 2) holding them twice (:func:`_twice`)."""
+    N, R = V.shape[:2]
+    full = np.empty((N, 2 * R if twice else R, 2))
+    out = full[:, :R]
     lin, ang = V[..., :r], V[..., r:]
-    out[..., 0] = np.einsum("nfi,nfi->nf", lin, lin)
-    out[..., 1] = np.einsum("nfi,nfi->nf", ang, ang)
-    return np.sqrt(out, out=out)
+    np.einsum("nfi,nfi->nf", lin, lin, out=out[..., 0])
+    np.einsum("nfi,nfi->nf", ang, ang, out=out[..., 1])
+    np.sqrt(out, out=out)
+    if twice:
+        full[:, R:] = out
+    return full
 
 
 def _twice(x: np.ndarray) -> np.ndarray:
@@ -318,6 +471,33 @@ def _batched_inv(M: np.ndarray) -> np.ndarray:
             except np.linalg.LinAlgError:
                 pass
         return out
+
+
+def _cholesky(A: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of symmetric positive definite A (k, k, N), batch-last (every
+    operation on N-vectors); NaN where A is not numerically positive definite."""
+    k = A.shape[0]
+    L = np.zeros_like(A)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(k):
+            Lj = L[j, :j]
+            d = np.sqrt(A[j, j] - np.einsum("kn,kn->n", Lj, Lj))
+            L[j, j] = d
+            if j + 1 < k:
+                L[j + 1 :, j] = (A[j + 1 :, j] - np.einsum("ikn,kn->in", L[j + 1 :, :j], Lj)) / d
+    return L
+
+
+def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """X (k, r, N) with L Lᵀ X = B (k, r, N), batch-last, L from :func:`_cholesky`."""
+    k = L.shape[0]
+    Y = np.empty(B.shape)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for i in range(k):
+            Y[i] = (B[i] - np.einsum("kn,krn->rn", L[i, :i], Y[:i])) / L[i, i]
+        for i in range(k - 1, -1, -1):
+            Y[i] = (Y[i] - np.einsum("kn,krn->rn", L[i + 1 :, i], Y[i + 1 :])) / L[i, i]
+    return Y
 
 
 def jacobian_condition(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
@@ -343,25 +523,47 @@ class Kinetics:
     grav: np.ndarray  # (N, m) J A⁻¹ g  [m/s², rad/s²]
     cond_j: np.ndarray  # (N,)
     singular: np.ndarray  # (N,) bool
+    K_t: np.ndarray | None = None  # (n, m, N) Kᵀ batch-last (m < n), for the facet enumeration
 
 
 def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float = SINGULAR_COND) -> Kinetics:
     """K, J A⁻¹, Λ⁻¹, J⁺, J A⁻¹ g for a batch: A (N, n, n), g (N, n), J (N, m, n), G (n, n)."""
     J = np.asarray(jacobian, dtype=float)
     _, m, n = J.shape
-    JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
     G = np.asarray(transmission, dtype=float)
-    K = JAinv if np.array_equal(G, np.eye(n)) else JAinv @ G.T
-    Linv = JAinv @ np.swapaxes(J, 1, 2)
     if m == n:
+        JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
+        Linv = JAinv @ np.swapaxes(J, 1, 2)
         J_pinv = _batched_inv(J)
-    else:
-        J_pinv = np.swapaxes(JAinv, 1, 2) @ _batched_inv(Linv)
-    cond = jacobian_condition(J, J_pinv)
+    else:  # Cholesky solves, batch-last (A and Λ⁻¹ are symmetric positive definite)
+        Jb = np.ascontiguousarray(J.transpose(1, 2, 0))  # (m, n, N)
+        Xb = _cho_solve(
+            _cholesky(np.ascontiguousarray(np.asarray(mass_matrix, dtype=float).transpose(1, 2, 0))),
+            Jb.transpose(1, 0, 2),
+        )  # A⁻¹ Jᵀ (n, m, N)
+        Linv_b = np.einsum("ain,ibn->abn", Jb, Xb)
+        Linv_b = 0.5 * (Linv_b + Linv_b.transpose(1, 0, 2))
+        Pb = _cho_solve(
+            _cholesky(Linv_b), Xb.transpose(1, 0, 2)
+        )  # Λ (J A⁻¹) = J⁺ᵀ (m, n, N); NaN where Λ⁻¹ is singular
+        JAinv = np.ascontiguousarray(Xb.transpose(2, 1, 0))
+        Linv = np.ascontiguousarray(Linv_b.transpose(2, 0, 1))
+        J_pinv = np.ascontiguousarray(Pb.transpose(2, 1, 0))
+        # jacobian_condition(J, J_pinv), on the batch-last copies (column sums over N-vectors)
+        with np.errstate(invalid="ignore", over="ignore"):
+            cond = np.abs(Jb).sum(axis=0).max(axis=0) * np.abs(Pb).sum(axis=1).max(axis=0)
+            cond = np.where(np.all(Pb == 0, axis=(0, 1)), np.inf, cond)
+        cond = np.where(np.isfinite(cond), cond, np.inf)
+    K = JAinv if np.array_equal(G, np.eye(n)) else JAinv @ G.T
+    if m == n:
+        cond = jacobian_condition(J, J_pinv)
     singular = ~(cond < singular_cond)
     J_pinv[singular] = 0.0
     grav = (JAinv @ gravity[..., None])[..., 0]
-    return Kinetics(K, JAinv, Linv, J_pinv, grav, cond, singular)
+    K_t = None
+    if m < n:
+        K_t = Xb if np.array_equal(G, np.eye(n)) else np.einsum("jk,kin->jin", G, Xb)
+    return Kinetics(K, JAinv, Linv, J_pinv, grav, cond, singular, K_t)
 
 
 def coriolis_row_forms(
@@ -396,9 +598,13 @@ def coriolis_row_forms(
 
 def speed_torque_rows(dots: np.ndarray, kin: Kinetics, transmission, peak_torque, max_speed, r: int) -> np.ndarray:
     """𝕊 per unit (‖v‖, ‖ω‖), (N, R, 2) [N·m/(m/s), N·m/(rad/s)], for rows with ν·k_j = dots (N, R, n)."""
+    return np.abs(dots) @ _speed_per_actuator(kin, transmission, peak_torque, max_speed, r)
+
+
+def _speed_per_actuator(kin: Kinetics, transmission, peak_torque, max_speed, r: int) -> np.ndarray:
+    """(N, n, 2): actuator j's (Υ_b,j / θ̇_max,j) (‖R_j,v‖, ‖R_j,ω‖), R = G J⁺."""
     Rm = np.asarray(transmission, dtype=float) @ kin.J_pinv  # (N, n, m) rotor speed per task velocity
-    per = (np.asarray(peak_torque) / np.asarray(max_speed))[None, :, None] * _block_norms(Rm, r)  # (N, n, 2)
-    return np.abs(dots) @ per
+    return (np.asarray(peak_torque) / np.asarray(max_speed))[None, :, None] * _block_norms(Rm, r)
 
 
 @dataclass(frozen=True)
@@ -517,16 +723,29 @@ def exact_rows(
 ) -> FacetDCE:
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
-    fac = enumerate_facets(kin.K, peak_torque)
     r = n_linear
+    fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r, kin.K_t)
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
-    S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
+    if sparse is None:
+        S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
+        S_v, S_w = _twice(S[..., 0]), _twice(S[..., 1])
+    else:  # Σ_j over the complement only (the other dots are 0), both halves at once
+        per = _speed_per_actuator(kin, transmission, peak_torque, max_speed, r)
+        _, comp = subsets(kin.K.shape[2], kin.K.shape[1])
+        F = comp.shape[0]
+        S_v, S_w = np.empty((2, len(g), 2 * F))
+        for out, pk in ((S_v, per[..., 0]), (S_w, per[..., 1])):
+            half = out[:, :F]
+            np.multiply(np.abs(sparse[0]), np.take(pk, comp[:, 0], axis=1), out=half)
+            for p in range(1, len(sparse)):
+                half += np.abs(sparse[p]) * np.take(pk, comp[:, p], axis=1)
+            out[:, F:] = half
     force = fac.nu @ kin.Linv  # rows (Λ⁻¹ ν)ᵀ = νᵀ Λ⁻¹ (Λ⁻¹ symmetric)
     return FacetDCE(
         E=fac.nu,
         calE=force,
-        A=_twice(_block_norms(fac.nu, r)),
-        F=_twice(_block_norms(force, r)),
+        A=_block_norms(fac.nu, r, twice=True) if nu_norms is None else np.concatenate([nu_norms, nu_norms], axis=1),
+        F=_block_norms(force, r, twice=True),
         G=np.concatenate([g, -g], axis=1),
         T=np.concatenate([fac.h - g, fac.h + g], axis=1),
         J_inv=kin.J_pinv,
@@ -537,8 +756,8 @@ def exact_rows(
         dots=fac.dots,
         valid=fac.valid,
         canonical=fac.canonical,
-        S_v=_twice(S[..., 0]),
-        S_w=_twice(S[..., 1]),
+        S_v=S_v,
+        S_w=S_w,
         H=_velocity(fac.nu, fac.dots, transmission, kin, christoffel, jacobian_derivative),
         mode="exact",
         n_actuators=kin.K.shape[2],
