@@ -102,6 +102,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.dce.linalg import batched_inv
 from pipeline.dce.matrices import DCE, SINGULAR_COND
 from pipeline.model.robot import MAX_FACET_SUBSETS as MAX_SUBSETS
 
@@ -267,7 +268,7 @@ def _householder_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _triu_inv(R: np.ndarray) -> np.ndarray:
     """Inverse of upper triangular R (m, m, N), batch-last, by back substitution; zeros where
-    a diagonal entry is exactly 0 (as :func:`_batched_inv`)."""
+    a diagonal entry is exactly 0 (as :func:`pipeline.dce.linalg.batched_inv`)."""
     m, _, N = R.shape
     diag = R[np.arange(m), np.arange(m)]  # (m, N)
     ok = np.all(diag != 0, axis=0)
@@ -459,20 +460,6 @@ def _twice(x: np.ndarray) -> np.ndarray:
     return np.concatenate([x, x], axis=1)
 
 
-def _batched_inv(M: np.ndarray) -> np.ndarray:
-    """Inverse of (N, k, k), zeros where a matrix is exactly singular (no batch-wide failure)."""
-    try:
-        return np.linalg.inv(M)
-    except np.linalg.LinAlgError:
-        out = np.zeros_like(M)
-        for i, Mi in enumerate(M):
-            try:
-                out[i] = np.linalg.inv(Mi)
-            except np.linalg.LinAlgError:
-                pass
-        return out
-
-
 def _cholesky(A: np.ndarray) -> np.ndarray:
     """Lower Cholesky factor of symmetric positive definite A (k, k, N), batch-last (every
     operation on N-vectors); NaN where A is not numerically positive definite."""
@@ -534,7 +521,7 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
     if m == n:
         JAinv = np.swapaxes(np.linalg.solve(mass_matrix, np.swapaxes(J, 1, 2)), 1, 2)  # A symmetric
         Linv = JAinv @ np.swapaxes(J, 1, 2)
-        J_pinv = _batched_inv(J)
+        J_pinv = batched_inv(J)
     else:  # Cholesky solves, batch-last (A and Λ⁻¹ are symmetric positive definite)
         Jb = np.ascontiguousarray(J.transpose(1, 2, 0))  # (m, n, N)
         Xb = _cho_solve(

@@ -56,3 +56,20 @@ def norm1(A: np.ndarray) -> np.ndarray:
     for j in range(1, s.shape[1]):
         np.maximum(m, s[:, j], out=m)
     return m
+
+
+def batched_inv(M: np.ndarray, fill: float = 0.0) -> np.ndarray:
+    """Inverses of a batch (N, k, k); a matrix that is exactly singular gets ``fill`` everywhere.
+
+    numpy's batched inverse fails for the whole batch if one matrix is exactly singular; those
+    (rare) batches are redone matrix by matrix."""
+    try:
+        return np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        out = np.empty_like(M)
+        for i, Mi in enumerate(M):
+            try:
+                out[i] = np.linalg.inv(Mi)
+            except np.linalg.LinAlgError:
+                out[i] = fill
+        return out

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.dce.linalg import norm1, norm_last
+from pipeline.dce.linalg import batched_inv, norm1, norm_last
 
 #: J is flagged singular when its 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (SI units) reaches this.
 SINGULAR_COND = 1e8
@@ -84,17 +84,8 @@ def row_norms(M: np.ndarray, r: int) -> np.ndarray:
 def _inverse_and_condition(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """J⁻¹ and the 1-norm condition number ‖J‖₁‖J⁻¹‖₁ (inf where J is exactly singular).
 
-    numpy's batched inverse fails for the whole batch if one matrix is exactly singular; those
-    (rare) batches are redone matrix by matrix."""
-    try:
-        J_inv = np.linalg.inv(J)
-    except np.linalg.LinAlgError:
-        J_inv = np.empty_like(J)
-        for k, Jk in enumerate(J):
-            try:
-                J_inv[k] = np.linalg.inv(Jk)
-            except np.linalg.LinAlgError:
-                J_inv[k] = np.inf
+    An exactly singular J gets J⁻¹ = inf (:func:`pipeline.dce.linalg.batched_inv`), so cond = inf."""
+    J_inv = batched_inv(J, fill=np.inf)
     with np.errstate(invalid="ignore", over="ignore"):
         cond = norm1(J) * norm1(J_inv)
     cond = np.where(np.isfinite(cond), cond, np.inf)
