@@ -60,3 +60,28 @@ def scheduler_address(sched_file: Path, timeout: float = 30.0) -> str:
             if time.monotonic() - t0 > timeout:
                 raise
             time.sleep(0.05)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def dask_scheduler_argv(dask: str, sched_file: Path) -> list[str]:
+    """``dask scheduler`` on a free loopback port, without dashboard, writing ``sched_file``
+    (read it with :func:`scheduler_address`)."""
+    return [
+        dask,
+        "scheduler",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(free_port()),
+        "--no-dashboard",
+        "--scheduler-file",
+        str(sched_file),
+    ]

@@ -31,8 +31,8 @@ from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_p
 from pipeline.errors import OutputError  # noqa: E402
 from pipeline.jobs.mapping import run_map  # noqa: E402
 from tests.conftest import run_cli  # noqa: E402
-from tests.helpers import scheduler_address  # noqa: E402
-from tests.test_reliability import DASK, PY, ROBOT, ROOT, _free_port, write_config  # noqa: E402
+from tests.helpers import dask_scheduler_argv, free_port, scheduler_address  # noqa: E402
+from tests.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
 
 BUCKET = "dcmap-test"
 KEYS = {"capability": ["config_id", "actuator_set"], "dcc": ["config_id", "actuator_set", "level", "segment"]}
@@ -48,7 +48,7 @@ def _server_cmd(port: int) -> list[str]:
 @pytest.fixture(scope="module")
 def s3(tmp_path_factory):
     """A moto S3 server on 127.0.0.1 (separate process) and the environment that points at it."""
-    port = _free_port()
+    port = free_port()
     log = open(tmp_path_factory.mktemp("moto") / "moto.log", "w")
     proc = subprocess.Popen(_server_cmd(port), stdout=log, stderr=log)
     aws = {
@@ -308,17 +308,7 @@ def _start_cluster(tmp: Path, env: dict, nworkers: int = 2):
     log = open(tmp / "dask.log", "w")
     procs = [
         subprocess.Popen(
-            [
-                DASK,
-                "scheduler",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(_free_port()),
-                "--no-dashboard",
-                "--scheduler-file",
-                str(sched_file),
-            ],
+            dask_scheduler_argv(DASK, sched_file),
             cwd=tmp,
             env=env,
             stdout=log,

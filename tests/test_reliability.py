@@ -30,7 +30,7 @@ import pipeline.jobs.mapping as mapping
 from pipeline.datasets.storage import DATASETS, run_lock
 from pipeline.jobs.mapping import run_map
 from tests.conftest import run_cli as cli
-from tests.helpers import scheduler_address
+from tests.helpers import dask_scheduler_argv, scheduler_address
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = str(ROOT / ".venv" / "bin" / "python")
@@ -210,12 +210,6 @@ def test_stale_temp_files_removed_at_next_run_start(small, tmp_path):
 # 2. A dask distributed worker killed mid-run -----------------------------------------------
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_dask_worker_killed_mid_run(small, tmp_path):
     cfg, _ = small
     big = write_config(tmp_path, 480, seed=11, name="big.toml")
@@ -228,17 +222,7 @@ def test_dask_worker_killed_mid_run(small, tmp_path):
     try:
         procs.append(
             subprocess.Popen(
-                [
-                    DASK,
-                    "scheduler",
-                    "--host",
-                    "127.0.0.1",
-                    "--port",
-                    str(_free_port()),
-                    "--no-dashboard",
-                    "--scheduler-file",
-                    str(sched_file),
-                ],
+                dask_scheduler_argv(DASK, sched_file),
                 cwd=ROOT,
                 env=env(),
                 stdout=log,
