@@ -132,10 +132,11 @@ def inspect_cmd(
 
     rob = load_robot(robot)
     qv = np.array([parse_numbers(q, "--q", rob.n)])
-    acts = rob.actuators
-    settings = load_config(robot).payload_capacity if "payload_capacity" in read_toml(spec_path(robot)) else None
-    if actuators:
-        acts = load_config(robot).actuator_set(actuators)
+    # The run config is needed only for a named actuator set or a [payload_capacity] table: load it once.
+    needs_config = bool(actuators) or "payload_capacity" in read_toml(spec_path(robot))
+    cfg = load_config(robot) if needs_config else None
+    settings = cfg.payload_capacity if cfg is not None else None
+    acts = cfg.actuator_set(actuators) if cfg is not None and actuators else rob.actuators
     points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
     cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_capacity=settings)
     typer.echo(jsonio.dumps(inspect_dict(cap, cap.payload, settings)))
