@@ -17,7 +17,7 @@ from pipeline.jobs.stats import run_stats, stats_markdown
 from pipeline.model.config import load_config
 from pipeline.model.levels import PerformancePoint
 from pipeline.surfaces.moments import merge, partial_from, quantile_name
-from pipeline.surfaces.rays import ray_directions, ray_distances, ray_points
+from pipeline.surfaces.rays import RayTerms, ray_directions, ray_distances, ray_points
 from pipeline.surfaces.settings import HIST_BINS, StatsConfig, parse_stats_table
 from tests.helpers import make_small_run, small_config
 
@@ -239,3 +239,49 @@ def test_rays_with_both_speeds_are_conservative(puma):
         cap.dce.A[..., 0] * P[0, 0] + cap.S_v * P[0, 4] + cap.S_w * P[0, 5], quad_naive, cap.dce.T
     ).scale
     assert np.all(s[keep] <= naive[keep] * (1 + 1e-12))
+
+
+def test_ray_inverse_scales_equal_point_scale_on_random_terms():
+    """The rays' closed form (1/α of the smallest positive root) against point_scale, on random
+    terms with negative ℂ rows (concave parabolas, some never binding), zero terms and a
+    configuration whose gravity exceeds an actuator (some 𝕋 <= 0 -> distance 0)."""
+    rng = np.random.default_rng(7)
+    N, m = 300, 12
+    A = rng.uniform(0, 2, (N, m, 2))
+    F = rng.uniform(0, 2, (N, m, 2))
+    T = rng.uniform(0.1, 3, (N, m))
+    S_v, S_w = rng.uniform(0, 1, (N, m)), rng.uniform(0, 1, (N, m))
+    C_v, C_w = rng.normal(0, 2, (N, m)), rng.normal(0, 2, (N, m))
+    A[:5] = 0.0  # no acceleration term: the speed alone decides
+    T[10, 3] = -0.5  # gravity beyond actuator 4
+    terms = RayTerms(A, F, T, S_v, S_w, C_v, C_w, angular=True)
+    scfg = parse_stats_table({"section": ["acc_lin", "acc_ang", "vel_lin"]}, "x", True)
+    P = ray_points(scfg)[1]
+    fast = ray_distances(terms, P)
+    for r in range(0, len(P), 37):
+        lin = A @ P[r, :2] + F @ P[r, 2:4] + S_v * P[r, 4] + S_w * P[r, 5]
+        quad = C_v * P[r, 4] ** 2 + C_w * P[r, 5] ** 2
+        ref = point_scale(lin, quad, T).scale
+        assert np.array_equal(np.isinf(fast[:, r]), np.isinf(ref)) and fast[10, r] == ref[10] == 0.0
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(fast[fin, r], ref[fin], rtol=1e-12)
+    assert np.isinf(fast).any() and (fast > 0).any()  # both kinds of rays occur
+
+
+def test_stats_of_a_summary_map_equal_those_of_a_full_map(tmp_path, run):
+    """A full map's stats read the stored ray terms; a summary map's evaluate the DCE again from
+    q: the two paths give the same surfaces."""
+    out, cfg = run
+    summ = tmp_path / "summary"
+    from pipeline.jobs.mapping import run_map
+
+    run_map("puma560", str(cfg), summ, scheduler="sync", progress=False, summary_columns=True)
+    run_stats(summ, scheduler="sync")
+    a = pl.read_parquet(str(out / "stats" / "part-*.parquet")).sort("actuator_set", "ray")
+    b = pl.read_parquet(str(summ / "stats" / "part-*.parquet")).sort("actuator_set", "ray")
+    assert a.columns == b.columns and a.height == b.height
+    for c in a.columns:
+        if a[c].dtype == pl.Float64:
+            np.testing.assert_allclose(a[c].to_numpy(), b[c].to_numpy(), rtol=1e-12, atol=0, err_msg=c)
+        else:
+            assert a[c].to_list() == b[c].to_list(), c

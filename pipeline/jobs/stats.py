@@ -27,8 +27,8 @@ from pipeline.errors import ConfigError
 from pipeline.jobs import progress
 from pipeline.model.config import load_config
 from pipeline.model.robot import read_toml
-from pipeline.surfaces.moments import finalize, merge_dicts, partial_from, quantile_name
-from pipeline.surfaces.rays import lattice_level, ray_distances, ray_points
+from pipeline.surfaces.moments import finalize, merge, merge_dicts, partial_from, quantile_name
+from pipeline.surfaces.rays import RayTerms, lattice_level, ray_distances, ray_points
 from pipeline.surfaces.settings import (
     ACC_VEL,
     AXIS_SYMBOLS,
@@ -45,8 +45,44 @@ from pipeline.surfaces.settings import (
 # Per-part task and the Dask reduction
 
 
+#: Capability columns holding the terms of the rays (full-column maps, pipeline.datasets.tables).
+TERM_COLUMNS = ("dce_A", "dce_F", "dce_T", "speed_torque_v", "speed_torque_w", "dce_C_v", "dce_C_w")
+#: Configurations evaluated (or read) and reduced at once in a stats task: bounds its memory.
+STATS_BLOCK = 4096
+
+
+def _list_matrix(col: pa.ChunkedArray, N: int, last: int | None = None) -> np.ndarray | None:
+    """A fixed-length list column as (N, k) (or (N, k/last, last)); None if it holds nulls."""
+    arr = col.combine_chunks()
+    if arr.null_count:
+        return None
+    flat = arr.flatten().to_numpy()
+    return flat.reshape(N, -1) if last is None else flat.reshape(N, -1, last)
+
+
+def stored_terms(tab: pa.Table, angular: bool, needs_velocity: bool) -> RayTerms | None:
+    """The ray terms the map stored (full columns: dce_A, dce_F, dce_T, speed_torque_*, dce_C_*),
+    or None when ``tab`` lacks them (a summary map) or, for a section with a speed, the map ran
+    without velocity terms (null dce_C_*)."""
+    if not all(c in tab.column_names for c in TERM_COLUMNS):
+        return None
+    N = tab.num_rows
+    A, F = _list_matrix(tab["dce_A"], N, 2), _list_matrix(tab["dce_F"], N, 2)
+    T, S_v, S_w = (_list_matrix(tab[c], N) for c in ("dce_T", "speed_torque_v", "speed_torque_w"))
+    C_v, C_w = (_list_matrix(tab[c], N) for c in ("dce_C_v", "dce_C_w"))
+    if A is None or F is None or T is None or S_v is None or S_w is None:
+        return None
+    if needs_velocity and (C_v is None or C_w is None):
+        return None
+    return RayTerms(A, F, T, S_v, S_w, C_v, C_w, angular)
+
+
 def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConfig) -> dict:
-    """One Dask task: the partial statistics of one capability part, per actuator set."""
+    """One Dask task: the partial statistics of one capability part, per actuator set.
+
+    The ray terms are read from the part when the map stored them (full columns, velocity terms
+    when the section has a speed: the very numbers of the map), else the DCE are evaluated
+    again from the joint angles; :data:`STATS_BLOCK` configurations at a time."""
 
     rc = load_config(robot_name, config)
     rob = rc.robot
@@ -54,17 +90,20 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
     cols = ["config_id", "actuator_set", "singular", *qcols]
     if scfg.weights != "uniform" and scfg.weights not in cols:
         cols.append(scfg.weights)
-    with open_input(out_location(part)) as src:
-        tab = pq.read_table(src, columns=cols)
     _, P, _ = ray_points(scfg)
     needs_vel = bool(np.any(P[:, 4:] > 0))
+    angular = rob.n_task > rob.n_linear
+    with open_input(out_location(part)) as src:
+        pf = pq.ParquetFile(src)
+        names = pf.schema_arrow.names
+        stored = all(c in names for c in TERM_COLUMNS)
+        tab = pf.read(columns=cols + (list(TERM_COLUMNS) if stored else []))
     exclude_singular = bool(set(scfg.section) & ACC_VEL)
     out = {}
     sets = tab.column("actuator_set").to_numpy(zero_copy_only=False)
     for name in dict.fromkeys(sets.tolist()):
         rows = np.nonzero(sets == name)[0]
-        sub = tab.take(pa.array(rows))
-        q = np.column_stack([sub.column(c).to_numpy() for c in qcols]).astype(float)
+        sub = tab.take(pa.array(rows)) if len(rows) < tab.num_rows else tab
         ids = sub.column("config_id").to_numpy().astype(np.int64)
         sing = sub.column("singular").to_numpy(zero_copy_only=False).astype(bool)
         if scfg.weights == "uniform":
@@ -80,16 +119,22 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
                 raise ConfigError(
                     f"weight column {scfg.weights!r} must be finite and >= 0", str(rc.path), "stats.weights"
                 )
-        excluded = 0
-        if exclude_singular and sing.any():
-            excluded = int(sing.sum())
-            q, ids, w = q[~sing], ids[~sing], w[~sing]
-        if len(ids):
-            cap = evaluate(rob, q, rc.actuator_set(str(name)), velocity=needs_vel)
-            dist = ray_distances(cap, P)
-        else:
-            dist = np.zeros((0, len(P)))
-        out[str(name)] = partial_from(dist, w, ids, excluded)
+        keep = ~sing if exclude_singular else np.ones(len(ids), dtype=bool)
+        excluded = int((~keep).sum())
+        sub, ids, w = sub.filter(pa.array(keep)) if excluded else sub, ids[keep], w[keep]
+        acc = None
+        for a in range(0, max(1, len(ids)), STATS_BLOCK):
+            blk = sub.slice(a, STATS_BLOCK)
+            terms = stored_terms(blk, angular, needs_vel) if stored else None
+            if terms is None and blk.num_rows:
+                q = np.column_stack([blk.column(c).to_numpy() for c in qcols]).astype(float)
+                terms = RayTerms.of(evaluate(rob, q, rc.actuator_set(str(name)), velocity=needs_vel))
+            dist = ray_distances(terms, P) if blk.num_rows else np.zeros((0, len(P)))
+            part_ = partial_from(dist, w[a : a + STATS_BLOCK], ids[a : a + STATS_BLOCK], 0)
+            acc = part_ if acc is None else merge(acc, part_)
+        assert acc is not None  # the loop runs at least once
+        acc.excluded = excluded
+        out[str(name)] = acc
     return out
 
 

@@ -49,46 +49,101 @@ class Partial:
 
 
 def hist_index(x: np.ndarray) -> np.ndarray:
-    """Histogram bin of distances: 0 underflow (< 1e-4, incl. 0), HIST_BINS + 1 overflow (>= 1e4, inf)."""
+    """Histogram bin of distances: 0 underflow (< 1e-4, incl. 0), HIST_BINS + 1 overflow (>= 1e4,
+    inf); NaN counts as underflow. Bin k in 1..HIST_BINS holds [10^(LO + (k−1) Δ), 10^(LO + k Δ)),
+    Δ = (HIST_HI − HIST_LO) / HIST_BINS, computed as ⌊ln(x) / (Δ ln 10)⌋ + 1 − LO/Δ (natural log:
+    twice as fast as log10; a value within rounding of an edge may fall in either bin)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        lg = np.log10(x)
-    b = np.floor((lg - HIST_LO) / (HIST_HI - HIST_LO) * HIST_BINS).astype(np.float64)
-    b = np.where(np.isnan(b), -1, b)
-    return (np.clip(b, -1, HIST_BINS) + 1).astype(np.int64)
+        b = np.log(x)
+    b *= HIST_BINS / ((HIST_HI - HIST_LO) * np.log(10.0))
+    b += 1.0 - HIST_LO * HIST_BINS / (HIST_HI - HIST_LO)
+    np.floor(b, out=b)
+    np.fmax(b, 0.0, out=b)  # -inf (x = 0) and NaN -> underflow
+    np.fmin(b, HIST_BINS + 1.0, out=b)
+    return b.astype(np.int64)
+
+
+#: Configurations per pass of :func:`partial_from` (its temporaries stay in the CPU cache).
+BLOCK = 256
 
 
 def partial_from(dist: np.ndarray, w: np.ndarray, ids: np.ndarray, excluded: int) -> Partial:
-    """Partial statistics of distances (N, R) with weights (N,) >= 0 and config ids (N,)."""
+    """Partial statistics of distances (N, R) with weights (N,) >= 0 and config ids (N,).
+
+    Moments and extremes of :data:`BLOCK` configurations at a time, merged as two partials are
+    (:func:`merge`); one weighted bincount for the histograms."""
     R = dist.shape[1]
     keep = w > 0
-    dist, w, ids = dist[keep], w[keep], ids[keep]
+    if not keep.all():
+        dist, w, ids = dist[keep], w[keep], ids[keep]
     p = Partial.empty(R)
     p.excluded = excluded
     if len(w) == 0:
         return p
-    p.n = len(w)
-    fin = np.isfinite(dist)
-    wf = np.where(fin, w[:, None], 0.0)
-    xf = np.where(fin, dist, 0.0)
-    p.W = wf.sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p.mean = np.where(p.W > 0, (wf * xf).sum(axis=0) / np.where(p.W > 0, p.W, 1.0), 0.0)
-    p.M2 = (wf * (xf - p.mean) ** 2).sum(axis=0)
-    p.W_inf = np.where(fin, 0.0, w[:, None]).sum(axis=0)
-    p.n_inf = (~fin).sum(axis=0)
-    amin, amax = np.argmin(dist, axis=0), np.argmax(dist, axis=0)
-    cols = np.arange(R)
-    p.min, p.max = dist[amin, cols], dist[amax, cols]
-    p.argmin, p.argmax = ids[amin], ids[amax]
-    flat = (cols[None, :] * (HIST_BINS + 2) + hist_index(dist)).ravel()
-    p.hist = np.bincount(
-        flat, weights=np.broadcast_to(w[:, None], dist.shape).ravel(), minlength=R * (HIST_BINS + 2)
-    ).reshape(R, HIST_BINS + 2)
+    uniform = bool(np.all(w == 1.0))
+    bins = np.empty(dist.shape, dtype=np.int64)
+    offset = np.arange(R) * (HIST_BINS + 2)
+    for a in range(0, len(w), BLOCK):
+        b = min(len(w), a + BLOCK)
+        blk = _moments(dist[a:b], w[a:b], ids[a:b], uniform)
+        p = blk if a == 0 else merge(p, blk, hist=False)
+        bins[a:b] = hist_index(dist[a:b])
+        bins[a:b] += offset
+    weights = None if uniform else np.broadcast_to(w[:, None], dist.shape).ravel()
+    p.hist = np.bincount(bins.ravel(), weights=weights, minlength=R * (HIST_BINS + 2)).reshape(R, HIST_BINS + 2)
+    p.hist = p.hist.astype(float, copy=False)
+    p.excluded = excluded
     return p
 
 
-def merge(a: Partial, b: Partial) -> Partial:
-    """Combine two partials (associative, commutative up to ties of min/max ids)."""
+def _moments(dist: np.ndarray, w: np.ndarray, ids: np.ndarray, uniform: bool) -> Partial:
+    """The partial of one block of configurations (weights > 0), without histograms."""
+    R = dist.shape[1]
+    fin = np.isfinite(dist)
+    all_finite = bool(fin.all())
+    xf = dist if all_finite else np.where(fin, dist, 0.0)
+    if uniform:
+        W = np.full(R, float(len(w))) if all_finite else fin.sum(axis=0).astype(float)
+        sw = xf.sum(axis=0)
+    else:
+        wf = np.where(fin, w[:, None], 0.0)
+        W = wf.sum(axis=0)
+        sw = (wf * xf).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(W > 0, sw / np.where(W > 0, W, 1.0), 0.0)
+    dev = xf - mean
+    dev *= dev
+    if uniform:
+        if not all_finite:
+            dev[~fin] = 0.0
+        M2 = dev.sum(axis=0)
+        n_inf = len(w) - W.astype(np.int64)
+        W_inf = n_inf.astype(float)
+    else:
+        M2 = (wf * dev).sum(axis=0)
+        n_inf = (~fin).sum(axis=0)
+        W_inf = np.where(fin, 0.0, w[:, None]).sum(axis=0)
+    amin, amax = np.argmin(dist, axis=0), np.argmax(dist, axis=0)
+    cols = np.arange(R)
+    return Partial(
+        len(w),
+        0,
+        W,
+        mean,
+        M2,
+        W_inf,
+        n_inf,
+        dist[amin, cols],
+        dist[amax, cols],
+        ids[amin],
+        ids[amax],
+        np.zeros((0, 0)),
+    )
+
+
+def merge(a: Partial, b: Partial, hist: bool = True) -> Partial:
+    """Combine two partials (associative, commutative up to ties of min/max ids); ``hist=False``
+    leaves the histograms out (partial_from's blocks have none yet)."""
     W = a.W + b.W
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = np.where(W > 0, b.W / np.where(W > 0, W, 1.0), 0.0)
@@ -109,7 +164,7 @@ def merge(a: Partial, b: Partial) -> Partial:
         np.where(take_b_max, b.max, a.max),
         np.where(take_b_min, b.argmin, a.argmin),
         np.where(take_b_max, b.argmax, a.argmax),
-        a.hist + b.hist,
+        a.hist + b.hist if hist else a.hist,
     )
 
 

@@ -42,6 +42,8 @@ dataset.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pipeline.dce.points import point_scale, point_terms
@@ -93,14 +95,107 @@ def ray_points(cfg: StatsConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return dirs, P, tris
 
 
-def ray_distances(cap, P: np.ndarray, block_elems: int = 2_000_000) -> np.ndarray:
+@dataclass(frozen=True)
+class RayTerms:
+    """The DCE terms a ray's distance needs, for N configurations and m DCE rows (2n, or the 2F
+    facet rows of a redundant arm): 𝔸, 𝔽 (N, m, 2) [N·m/(m/s²), N·m/(rad/s²); N·m/N, N·m/(N·m)],
+    𝕋 (N, m) [N·m], S_v, S_w (N, m) [N·m/(m/s), N·m/(rad/s)], ℂ per unit speed² C_v, C_w (N, m)
+    [N·m/(m/s)², N·m/(rad/s)²] (None without velocity terms), whether the arm has angular task
+    rows, and for rays with both speeds the Coriolis forms H (N, n, m_t, m_t) with r linear rows."""
+
+    A: np.ndarray
+    F: np.ndarray
+    T: np.ndarray
+    S_v: np.ndarray
+    S_w: np.ndarray
+    C_v: np.ndarray | None
+    C_w: np.ndarray | None
+    angular: bool
+    H: np.ndarray | None = None
+    n_linear: int = 3
+
+    @classmethod
+    def of(cls, cap) -> RayTerms:
+        """The terms of a :class:`pipeline.dce.capability.Capability`."""
+        d = cap.dce
+        return cls(
+            d.A, d.F, d.T, cap.S_v, cap.S_w, cap.C_v, cap.C_w, cap.robot.n_task > cap.robot.n_linear, cap.H, d.n_linear
+        )
+
+
+def ray_distances(cap, P: np.ndarray, block: int = 48) -> np.ndarray:
     """Distances (N, R): the DCE scale of each SI performance point P[r] (R, 6) per configuration.
 
-    The point terms are :func:`pipeline.dce.points.point_terms`, as for the map's points (with the
-    conservative mixed Coriolis bound on rays where both speeds are nonzero), in blocks of
-    configurations. Singular configurations are not masked here (the caller excludes them)."""
-    dce = cap.dce
-    N, m, _ = dce.A.shape
+    The scale of :func:`pipeline.dce.points.point_scale` (the smallest positive root over rows of
+    quad α² + lin α = t), computed for all rays at once as its inverse. On a ray lin ≥ 0 (norms
+    times a direction ≥ 0); with t > 0 (every row holds at rest) divide by t: l = lin / t,
+    q = quad / t, and u = 1/α solves u² − l u − q = 0, so
+
+        u = (l + √(l² + 4q)) / 2    where l² + 4q > 0 (a row that binds),
+
+    no crossing otherwise (q < 0 and l² + 4q < 0: the concave parabola stays below t; or l = q = 0),
+    and the distance is 1 / max over rows of u (+inf where no row binds; 0 where some t ≤ 0, or
+    an input is not finite: not feasible at rest). l = (K/t) Pᵀ with K = [𝔸 𝔽 S_v S_w] (N, 2n, 6)
+    and 4q = (4 [ℂ_v ℂ_w]/t) (P_v², P_ω²)ᵀ are two matrix products per block of ``block``
+    configurations; the rest is four elementwise passes, in cache. Equal to point_scale's roots to
+    rounding (the same root, written as 1/α; tests/test_stats.py), except at an exact tangency
+    (l² + 4q = 0 with q < 0), which point_scale counts as holding and this as binding.
+
+    Rays with both speeds nonzero (on an arm with angular task rows) use the conservative mixed
+    Coriolis bound (:func:`pipeline.dce.velocity.coriolis_at`) through point_terms and point_scale,
+    as the map's points. Singular configurations are not masked here (the caller excludes them).
+
+    ``cap``: a :class:`RayTerms`, or a Capability (its terms)."""
+    cap = cap if isinstance(cap, RayTerms) else RayTerms.of(cap)
+    N, m, _ = cap.A.shape
+    P = np.asarray(P, dtype=float).reshape(-1, 6)
+    out = np.empty((N, len(P)))
+    angular = cap.angular
+    mixed = (P[:, 4] > 0) & (P[:, 5] > 0) & angular
+    fast = ~mixed
+    speed = P[:, 4:6] ** 2
+    if not angular:
+        speed[:, 1] = 0.0  # coriolis_at: ℂ_v ‖v‖² when the arm has no angular rows
+    has_quad = bool(np.any(speed[fast] > 0))
+    if has_quad and (cap.C_v is None or (angular and cap.C_w is None)):
+        raise ValueError("velocity terms are needed: evaluate(..., velocity=True)")
+    # only the point components some fast ray uses (a section has 2-3 of the 6)
+    used = np.nonzero(np.any(P[fast] != 0, axis=0))[0]
+    sused = np.nonzero(np.any(speed[fast] != 0, axis=0))[0]
+    Pf, Sf = P[fast][:, used].T.copy(), speed[fast][:, sused].T.copy()
+    for a in range(0, N if fast.any() else 0, block):
+        b = min(N, a + block)
+        t = cap.T[a:b]
+        K = np.concatenate([cap.A[a:b], cap.F[a:b], cap.S_v[a:b, :, None], cap.S_w[a:b, :, None]], axis=2)
+        K = K[..., used]
+        C = None
+        if has_quad:
+            C = np.stack([cap.C_v[a:b], cap.C_w[a:b] if angular else np.zeros_like(t)], axis=2)[..., sused]
+        ok = np.all(np.isfinite(t) & (t > 0), axis=1) & np.all(np.isfinite(K), axis=(1, 2))
+        if C is not None:
+            ok &= np.all(np.isfinite(C), axis=(1, 2))
+        inv_t = 1.0 / np.where(ok[:, None], t, 1.0)
+        lin = ((K * inv_t[..., None]).reshape(-1, len(used)) @ Pf).reshape(b - a, m, -1)
+        if C is not None:
+            disc = lin * lin
+            disc += ((C * (4.0 * inv_t)[..., None]).reshape(-1, len(sused)) @ Sf).reshape(lin.shape)
+            with np.errstate(invalid="ignore"):
+                np.sqrt(disc, out=disc)  # NaN where l² + 4q < 0: that row never binds
+            disc += lin
+            u2 = np.fmax.reduce(disc, axis=1)  # 2u; all NaN -> NaN
+        else:
+            u2 = 2.0 * lin.max(axis=1)  # q = 0: u = max(l, 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = np.where(u2 > 0, 2.0 / u2, np.inf)
+        out[a:b, fast] = np.where(ok[:, None], d, 0.0)
+    if mixed.any():
+        out[:, mixed] = _ray_distances_general(cap, P[mixed])
+    return out
+
+
+def _ray_distances_general(cap: RayTerms, P: np.ndarray, block_elems: int = 2_000_000) -> np.ndarray:
+    """Distances (N, R) by point_terms and point_scale (any ray, the mixed Coriolis bound)."""
+    N, m, _ = cap.A.shape
     R = P.shape[0]
     out = np.empty((N, R))
     step = max(1, block_elems // max(1, R * m))
@@ -109,8 +204,8 @@ def ray_distances(cap, P: np.ndarray, block_elems: int = 2_000_000) -> np.ndarra
         H = cap.H[a:b] if cap.H is not None else None
         C_v = cap.C_v[a:b] if cap.C_v is not None else None
         C_w = cap.C_w[a:b] if cap.C_w is not None else None
-        lin, quad = point_terms(dce.A[a:b], dce.F[a:b], cap.S_v[a:b], cap.S_w[a:b], H, dce.n_linear, P, C_v, C_w)
-        T = np.broadcast_to(dce.T[a:b, None, :], lin.shape)
+        lin, quad = point_terms(cap.A[a:b], cap.F[a:b], cap.S_v[a:b], cap.S_w[a:b], H, cap.n_linear, P, C_v, C_w)
+        T = np.broadcast_to(cap.T[a:b, None, :], lin.shape)
         res = point_scale(lin.reshape(-1, m), quad.reshape(-1, m), T.reshape(-1, m))
         out[a:b] = res.scale.reshape(b - a, R)
     return out
