@@ -269,3 +269,23 @@ def test_task_reduced_and_redundant_maps(tmp_path, robot, task, grid):
     assert all(int(a) in [abs(x) for x in s_] for a, s_ in zip(lim, sat))  # the limiting actuator is saturated
     signed = np.stack(df["dce_row_actuator"].to_list())
     assert signed.shape == (df.height, R) and np.all(np.abs(signed) <= cfg.robot.n)
+
+
+def test_sets_evaluated_together_write_the_parts_of_sets_mapped_alone(tmp_path):
+    """A chunk's actuator sets share the dynamics (run_chunk / evaluate_sets); each part equals
+    the part of a map of that set alone, value for value (config levels, points, full columns)."""
+    from tests.helpers import small_config
+
+    cfg = small_config(tmp_path)
+    together = tmp_path / "together"
+    run_map("puma560", str(cfg), together, scheduler="sync", progress=False)
+    for s in ("original", "redesign_j3_half"):
+        alone = tmp_path / s
+        run_map("puma560", str(cfg), alone, actuator_sets=[s], scheduler="sync", progress=False)
+        for ds in ("capability", "dcc"):
+            names = sorted(p.name for p in (alone / ds).glob("part-*.parquet"))
+            assert names and names == sorted(p.name for p in (together / ds).glob(f"part-{s}-*.parquet"))
+            for name in names:
+                a, b = pq.read_table(alone / ds / name), pq.read_table(together / ds / name)
+                assert a.schema.names == b.schema.names and a.num_rows == b.num_rows
+                assert a.equals(b), f"{ds}/{name} differs"

@@ -374,7 +374,7 @@ def test_lock_is_exclusive_in_process(tmp_path):
 
 def _sabotage(monkeypatch, after: int, action):
     calls = {"n": 0}
-    orig = mapping.run_task
+    orig = mapping.run_chunk
 
     def wrapped(*a, **k):
         calls["n"] += 1
@@ -382,7 +382,7 @@ def _sabotage(monkeypatch, after: int, action):
             action()
         return orig(*a, **k)
 
-    monkeypatch.setattr(mapping, "run_task", wrapped)
+    monkeypatch.setattr(mapping, "run_chunk", wrapped)
     return calls
 
 

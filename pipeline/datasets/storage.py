@@ -340,10 +340,15 @@ def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object]) -> N
 
 
 def write_atomic(table: pa.Table, path: Location) -> None:
-    """Write ``table`` as Parquet (zstd) to ``path`` atomically (:func:`write_bytes_atomic`)."""
+    """Write ``table`` as Parquet (:data:`COMPRESSION`) to ``path`` atomically (:func:`write_bytes_atomic`)."""
     write_bytes_atomic(
-        path, lambda fh: pq.write_table(table, fh, compression="zstd", use_dictionary=_dictionary_columns(table))
+        path, lambda fh: pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary_columns(table))
     )
+
+
+#: Parquet codec of every dataset: Snappy writes a map part in ~0.7 x zstd's time for ~1.1 x its
+#: bytes (the DCE's float columns hardly compress), as fast as LZ4, and every Parquet reader has it.
+COMPRESSION = "snappy"
 
 
 def write_json_atomic(obj: dict, path: Location) -> None:

@@ -16,8 +16,18 @@ def _one_based(row: np.ndarray, dce) -> pa.Array:
     return pa.array((dce.actuator_of(row) + 1).astype(np.int32), mask=row < 0)
 
 
+def _labels(labels: list[str], index: np.ndarray, mask: np.ndarray | None = None) -> pa.Array:
+    """A string column labels[index] (null where ``mask``), built by Arrow's take: no Python
+    string per row."""
+    return pa.array(labels, pa.string()).take(pa.array(index.astype(np.int32), mask=mask))
+
+
+def _constant(label: str, N: int) -> pa.Array:
+    return _labels([label], np.zeros(N, dtype=np.int32))
+
+
 def _bound(row: np.ndarray, dce) -> pa.Array:
-    return pa.array(np.where(dce.upper_of(row), "upper", "lower"), mask=row < 0)
+    return _labels(["lower", "upper"], dce.upper_of(row).astype(np.int32), row < 0)
 
 
 def _signed_lists(lists: list[list[int]]) -> pa.Array:
@@ -59,7 +69,7 @@ def capability_table(
     d, acc, fc = cap.dce, cap.acc, cap.force_curve
     cols: dict[str, pa.Array] = {
         "config_id": pa.array(config_ids, pa.int64()),
-        "actuator_set": pa.array([cap.actuators.name] * N, pa.string()),
+        "actuator_set": _constant(cap.actuators.name, N),
     }
     for i in range(n):
         cols[f"q{i + 1}"] = pa.array(cap.dynamics.q[:, i])
@@ -150,17 +160,16 @@ def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray)
     row = curve.seg_row[valid]
     act = cap.dce.actuator_of(curve.seg_row)[valid]
     upper = cap.dce.upper_of(curve.seg_row)[valid]
-    E = cap.dce.E[cfg]
     lin_rows = [k for k in cap.robot.task_rows if k < 3]
     ang_rows = [k for k in cap.robot.task_rows if k >= 3]
-    dv = worst_direction(E, row, slice(0, r), lin_rows)
-    dw = worst_direction(E, row, slice(r, m), ang_rows)
+    dv = worst_direction(cap.dce.E, row, slice(0, r), lin_rows, batch=cfg)
+    dw = worst_direction(cap.dce.E, row, slice(r, m), ang_rows, batch=cfg)
     slope = curve.seg_m[valid]
     c = curve.seg_c[valid]
     out = {
         "config_id": pa.array(config_ids[cfg], pa.int64()),
-        "actuator_set": pa.array([cap.actuators.name] * len(cfg), pa.string()),
-        "level": pa.array([level] * len(cfg), pa.string()),
+        "actuator_set": _constant(cap.actuators.name, len(cfg)),
+        "level": _constant(level, len(cfg)),
         "segment": pa.array(seg.astype(np.int32)),
         "acc_lin_0": pa.array(curve.seg_x0[valid]),
         "acc_ang_0": pa.array(curve.seg_y0[valid]),
@@ -169,7 +178,7 @@ def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray)
         "slope": pa.array(slope),
         "intercept": pa.array(c, mask=np.isnan(c)),
         "actuator": pa.array((act + 1).astype(np.int32)),
-        "bound": pa.array(np.where(upper, "upper", "lower")),
+        "bound": _labels(["lower", "upper"], upper.astype(np.int32)),
     }
     for name, vec in (("dir_acc_lin", dv), ("dir_acc_ang", dw)):
         for i, ax in enumerate("xyz"):

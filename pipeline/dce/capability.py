@@ -27,7 +27,7 @@ from pipeline.dce.curve import Curve, capability_curve
 from pipeline.dce.efficiency import actuation_efficiency
 from pipeline.dce.facets import FacetDCE, facet_dce
 from pipeline.dce.linalg import norm_last
-from pipeline.dce.matrices import DCE, dce_matrices
+from pipeline.dce.matrices import DCE, dce_matrices, margins
 from pipeline.dce.points import PointResult, point_scale, point_terms
 from pipeline.dce.velocity import coriolis_at, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
 from pipeline.model.actuators import ActuatorSet
@@ -103,15 +103,18 @@ def _embed(vectors: np.ndarray, rows: list[int]) -> np.ndarray:
     return out
 
 
-def worst_direction(M: np.ndarray, row: np.ndarray, cols: slice, spatial_rows: list[int]) -> np.ndarray:
-    """The unit direction that saturates limiting row ``row`` (N,) of a DCE row block.
+def worst_direction(
+    M: np.ndarray, row: np.ndarray, cols: slice, spatial_rows: list[int], batch: np.ndarray | None = None
+) -> np.ndarray:
+    """The unit direction that saturates limiting row ``row`` (K,) of a DCE row block.
 
     Actuator i = row mod n pushes its upper bound (row < n) hardest along +M_i,cols and its lower
-    bound along −M_i,cols (seed 001 Fig. 4). Returns (N, 3), world frame; zeros where row < 0."""
-    N, n, _ = M.shape
+    bound along −M_i,cols (seed 001 Fig. 4). ``M`` (N, n, n); row k refers to matrix ``batch[k]``
+    (default k, K = N). Returns (K, 3), world frame; zeros where row < 0."""
+    n = M.shape[1]
     valid = row >= 0
     act = np.where(valid, row % n, 0)
-    vec = M[np.arange(N), act][:, cols]
+    vec = M[np.arange(len(row)) if batch is None else batch, act][:, cols]
     norm = norm_last(vec)[:, None]
     sign = np.where(row < n, 1.0, -1.0)[:, None]
     unit = np.divide(vec, norm, out=np.zeros_like(vec), where=norm > 0) * sign
@@ -162,13 +165,94 @@ def evaluate(
     (default: a point mass at the operational point), :mod:`pipeline.dce.payload`. With
     ``payload_capacity`` (a config's ``[payload_capacity]``; its geometry then applies), the
     feasible payload intervals of "hold" and of every point are computed too (``payload``)."""
-    if payload_capacity is not None:
-        payload_geometry = payload_capacity.geometry
-    actuators = actuators or robot.actuators
+    return evaluate_sets(
+        robot,
+        q,
+        [actuators or robot.actuators],
+        velocity=velocity,
+        levels=levels,
+        points=points,
+        payload_geometry=payload_geometry,
+        payload_capacity=payload_capacity,
+    )[0]
+
+
+def evaluate_sets(
+    robot: Robot,
+    q: np.ndarray,
+    sets: list[ActuatorSet],
+    *,
+    velocity: bool = True,
+    levels: tuple[Level, ...] = (),
+    points: tuple[PerformancePoint, ...] = (),
+    payload_geometry: PayloadGeometry | None = None,
+    payload_capacity: PayloadCapacity | None = None,
+) -> list[Capability]:
+    """:func:`evaluate` for each actuator set of ``sets`` at the same configurations q (N, n)
+    [rad], computing once what does not depend on the set:
+
+    - the link dynamics (A without rotors, g, J, Γ, ∂J/∂q): once per motor masses (they move
+      the link inertias; the shipped catalogues have none);
+    - for sets with the same rotor inertias and masses (e.g. a redesign that scales torques):
+      A with the rotors, E, ℰ, 𝔸, 𝔽, 𝔾, J⁻¹, cond J and the Coriolis forms H and ℂ; only 𝕋 =
+      [Υ; Υ] − 𝔾 is the set's (arms with m = n; a redundant arm's facets depend on Υ).
+
+    Each result equals ``evaluate(robot, q, set, ...)`` (tests/test_capability.py)."""
     needs_velocity = (
         velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
     )
-    d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
+    links: dict[bytes, dyn.Dynamics] = {}
+    inertial: dict[bytes, tuple] = {}
+    out = []
+    for actuators in sets:
+        mass = actuators.mass.tobytes()
+        if mass not in links:
+            links[mass] = dyn.compute(robot, q, actuators, velocity=needs_velocity, rotors=False)
+        key = mass + actuators.rotor_inertia.tobytes()
+        shared = inertial.get(key)
+        if shared is None:
+            lk = links[mass]
+            d = replace(
+                lk,
+                mass_matrix=lk.mass_matrix + dyn.reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia),
+            )
+            shared = inertial[key] = (d, None, None, None, None)
+        out.append(
+            _evaluate(
+                robot,
+                actuators,
+                shared,
+                inertial,
+                key,
+                needs_velocity,
+                levels,
+                points,
+                payload_geometry,
+                payload_capacity,
+            )
+        )
+    return out
+
+
+def _evaluate(
+    robot: Robot,
+    actuators: ActuatorSet,
+    shared: tuple,
+    inertial: dict,
+    key: bytes,
+    needs_velocity: bool,
+    levels: tuple[Level, ...],
+    points: tuple[PerformancePoint, ...],
+    payload_geometry: PayloadGeometry | None,
+    payload_capacity: PayloadCapacity | None,
+) -> Capability:
+    """One set of :func:`evaluate_sets`; ``shared`` = (dynamics with rotors, DCE, H, C_v, C_w) of
+    its inertia group (None until the group's first set computed them; stored back in
+    ``inertial[key]``)."""
+    if payload_capacity is not None:
+        payload_geometry = payload_capacity.geometry
+    d, dce0, H0, C_v0, C_w0 = shared
+    q = d.q
     r, n, n_task = robot.n_linear, robot.n, robot.n_task
     dce: DCE
     if robot.redundant:
@@ -184,8 +268,10 @@ def evaluate(
             d.christoffel,
             d.jacobian_derivative,
         )
-    else:
+    elif dce0 is None:
         dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
+    else:
+        dce = replace(dce0, T=margins(actuators.peak_torque, dce0.G))
     sing = dce.singular
     # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
     # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
@@ -206,13 +292,17 @@ def evaluate(
     else:
         alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
         S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
-        if needs_velocity:
+        if needs_velocity and H0 is not None:
+            H, C_v, C_w = H0, C_v0, C_w0
+        elif needs_velocity:
             # dyn.compute(velocity=True) fills Γ and dJ/dq
             assert d.christoffel is not None and d.jacobian_derivative is not None
             H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
-    if needs_velocity:
+    if needs_velocity and C_v is None:
         assert H is not None  # with Γ and dJ/dq, facet_dce computes H too
         C_v, C_w = coriolis_per_unit(H, r)
+    if not robot.redundant:
+        inertial[key] = (d, dce, H, C_v, C_w)
     level_curves = []
     for lv in levels:
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)

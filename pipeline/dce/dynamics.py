@@ -67,12 +67,19 @@ def reflected_rotor_inertia(transmission: np.ndarray, rotor_inertia: np.ndarray)
 
 
 def compute(
-    robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *, velocity: bool = False, engine: str = "auto"
+    robot: Robot,
+    q: np.ndarray,
+    actuators: ActuatorSet | None = None,
+    *,
+    velocity: bool = False,
+    engine: str = "auto",
+    rotors: bool = True,
 ) -> Dynamics:
     """Evaluate the dynamics at every row of ``q`` (N, n) [rad] for one actuator set.
 
     ``engine``: ``"auto"``, ``"numpy"`` or ``"pinocchio"`` (module docstring); ``"numpy"`` raises
-    ValueError for a model it does not cover.
+    ValueError for a model it does not cover. ``rotors=False`` leaves the reflected rotor inertia
+    out of ``mass_matrix`` (links only; the motor masses still count).
     """
     if engine not in ("auto", "numpy", "pinocchio"):
         raise ValueError(f"engine must be 'auto', 'numpy' or 'pinocchio', got {engine!r}")
@@ -101,7 +108,8 @@ def compute(
         M, g, J, p = _static_pinocchio(model, q, robot.frame_id, rows)
         if velocity:
             gam, dj = _velocity_terms(model, model.createData(), q, robot.frame_id, rows)
-    M += reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
+    if rotors:
+        M += reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
     return Dynamics(q, M, g, J, p, gam, dj)
 
 

@@ -125,5 +125,11 @@ def dce_matrices(
         calE = G_inv_T @ np.swapaxes(jacobian, 1, 2)
     g_act = gravity @ G_inv_T.T  # G⁻ᵀ g per row
     Gdce = np.concatenate([g_act, -g_act], axis=1)
-    T = np.concatenate([peak_torque, peak_torque])[None, :] - Gdce
+    T = margins(peak_torque, Gdce)
     return DCE(E, calE, row_norms(E, n_linear), row_norms(calE, n_linear), Gdce, T, J_inv, cond, singular, n_linear)
+
+
+def margins(peak_torque: np.ndarray, Gdce: np.ndarray) -> np.ndarray:
+    """𝕋 = [Υ_bound; Υ_bound] − 𝔾, (N, 2n) [N·m] (eq. 3): the only part of the DCE that depends
+    on the actuators' peak torques (:func:`pipeline.dce.capability.evaluate_sets` shares the rest)."""
+    return np.concatenate([peak_torque, peak_torque])[None, :] - Gdce

@@ -4,9 +4,10 @@ The client resolves the run once into a :class:`Job`: the robot (URDF *text*, fr
 transmission, payload, actuators), every actuator set with its catalogue rows already looked up,
 the grid spec, levels, points, options, fingerprint and output URL. The job is scattered to the
 workers once (``client.scatter(..., broadcast=True)``), not pickled into every task; a task is
-``run_task(job, task, q)``. No task opens a config, URDF or catalogue path, so workers need only
-the installed package (and, for object-store outputs, credentials): they may run anywhere, in
-any working directory. A worker whose package source differs from the client's refuses its tasks.
+``run_chunk(job, tasks, q)``: one grid chunk, the parts of all its actuator sets, which share the
+dynamics. No task opens a config, URDF or catalogue path, so workers need only the installed
+package (and, for object-store outputs, credentials): they may run anywhere, in any working
+directory. A worker whose package source differs from the client's refuses its tasks.
 
 Grids: ``sets``, ``ranges`` and ``random`` grids are a few numbers in the job; each worker
 generates its chunk's rows. A ``file`` grid (CSV/Parquet) is read once by the client, and each
@@ -58,7 +59,7 @@ from pipeline.datasets.storage import (
     write_json_atomic,
 )
 from pipeline.datasets.tables import capability_table, dcc_table
-from pipeline.dce.capability import evaluate
+from pipeline.dce.capability import evaluate_sets
 from pipeline.errors import ConfigError, OutputError
 from pipeline.jobs import interrupt, resume
 from pipeline.model.actuators import ActuatorSet
@@ -223,8 +224,16 @@ EVAL_BLOCK = 4096
 
 
 def run_task(job: Job, task: Task, q: np.ndarray | None = None) -> dict:
-    """Evaluate and write one chunk (runs on a Dask worker). ``q`` (rad, (rows, n)): the task's
-    rows of a file grid, else None (generated from ``job.grid``). Returns its counts."""
+    """Evaluate and write one part (:func:`run_chunk` of one task)."""
+    return run_chunk(job, (task,), q)
+
+
+def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) -> dict:
+    """Evaluate and write the parts of one grid chunk, one per actuator set of ``tasks`` (runs
+    on a Dask worker; the tasks share chunk, start and stop). The sets are evaluated together
+    (:func:`pipeline.dce.capability.evaluate_sets`: the dynamics once, and what does not depend
+    on the peak torques once per rotor inertia). ``q`` (rad, (rows, n)): the chunk's rows of a
+    file grid, else None (generated from ``job.grid``). Returns the counts summed over the parts."""
     import pyarrow as pa
 
     if job.code != code_hash():
@@ -232,42 +241,47 @@ def run_task(job: Job, task: Task, q: np.ndarray | None = None) -> dict:
             f"this worker's dcmap package differs from the client's (source hash {code_hash()[:12]} vs "
             f"{job.code[:12]}): install the same version on every worker"
         )
+    task = tasks[0]
     if q is None:
         q = job.grid.chunk(task.start, task.stop, task.chunk)
     ids = np.arange(task.start, task.stop)
     rob = job_robot(job)
-    acts = job.actuator_set(task.actuator_set)
+    sets = [job.actuator_set(t.actuator_set) for t in tasks]
     within = rob.within_limits(q)
     meta_cap, meta_dcc = job.metadata["capability"], job.metadata["dcc"]
-    caps, dccs = [], []
+    caps: list[list] = [[] for _ in tasks]
+    dccs: list[list] = [[] for _ in tasks]
     singular = infeasible = 0
     for s in range(0, len(q), EVAL_BLOCK):
         b = slice(s, s + EVAL_BLOCK)
-        cap = evaluate(
+        results = evaluate_sets(
             rob,
             q[b],
-            acts,
+            sets,
             velocity=job.velocity,
             levels=job.levels,
             points=job.points,
             payload_capacity=job.payload_capacity,
         )
-        caps.append(
-            capability_table(cap, ids[b], within[b], meta_cap, summary=job.summary_columns, payload=cap.payload)
-        )
-        dccs.append(dcc_table(cap, ids[b], meta_dcc))
-        singular += int(cap.dce.singular.sum())
-        infeasible += int((~cap.dce.gravity_feasible).sum())
-        del cap
-    name = part_name(task.actuator_set, task.chunk)
+        for k, cap in enumerate(results):
+            caps[k].append(
+                capability_table(cap, ids[b], within[b], meta_cap, summary=job.summary_columns, payload=cap.payload)
+            )
+            dccs[k].append(dcc_table(cap, ids[b], meta_dcc))
+            singular += int(cap.dce.singular.sum())
+            infeasible += int((~cap.dce.gravity_feasible).sum())
+        del results, cap
     outp = out_location(job.out)
-    write_atomic(pa.concat_tables(dccs), outp / "dcc" / name)
-    write_atomic(pa.concat_tables(caps), outp / "capability" / name)
+    for k, t in enumerate(tasks):
+        name = part_name(t.actuator_set, t.chunk)
+        write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name)
+        write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name)
+        caps[k] = dccs[k] = []  # free this set's tables before the next set's are written
     return {
-        "rows": len(ids),
+        "rows": len(ids) * len(tasks),
         "singular": singular,
         "gravity_infeasible": infeasible,
-        "outside_limits": int((~within).sum()),
+        "outside_limits": int((~within).sum()) * len(tasks),
     }
 
 
@@ -374,6 +388,17 @@ def iter_tasks(
         for k, a, b in _chunks(size, chunk):
             if (s, k) not in skip:
                 yield Task(s, k, a, b)
+
+
+def iter_chunks(
+    sets: list[str], size: int, chunk: int, skip: AbstractSet[tuple[str, int]] = frozenset()
+) -> Iterator[tuple[Task, ...]]:
+    """The work items of a run, generated lazily: per grid chunk in order, the tasks (parts) of
+    its actuator sets not in ``skip``, evaluated together by :func:`run_chunk`."""
+    for k, a, b in _chunks(size, chunk):
+        tasks = tuple(Task(s, k, a, b) for s in sets if (s, k) not in skip)
+        if tasks:
+            yield tasks
 
 
 def complete_parts(out: Location, sets: list[str], size: int, chunk: int, fingerprint: str) -> set[tuple[str, int]]:
@@ -496,7 +521,7 @@ def run_map(
         done = complete_parts(loc, sets, size, chunk, fp)
         summary.tasks, summary.skipped = ntasks, len(done)
         done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
-        todo = iter_tasks(sets, size, chunk, done)
+        todo = iter_chunks(sets, size, chunk, done)
 
         def rows_of(t: Task) -> np.ndarray | None:
             return None if qfile is None else qfile[t.start : t.stop]
@@ -508,8 +533,8 @@ def run_map(
             bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), progress)
             try:
                 if scheduler == "sync" or ntasks == len(done):
-                    for t in todo:
-                        c = run_task(job, t, rows_of(t))
+                    for ts in todo:
+                        c = run_chunk(job, ts, rows_of(ts[0]))
                         summary.add(c)
                         bar.update(c["rows"])
                         lock.check()
@@ -589,9 +614,9 @@ def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> Non
         job_f = client.scatter(job, broadcast=True, hash=False)
         token = uuid.uuid4().hex[:8]
 
-        def submit(t: Task):
+        def submit(ts: tuple[Task, ...]):
             return client.submit(
-                run_task, job_f, t, rows_of(t), key=f"dcmap-{t.actuator_set}-{t.chunk}-{token}", retries=2, pure=False
+                run_chunk, job_f, ts, rows_of(ts[0]), key=f"dcmap-{ts[0].chunk}-{token}", retries=2, pure=False
             )
 
         ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
