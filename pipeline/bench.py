@@ -144,44 +144,63 @@ def pycapacity_rate(robot, q) -> tuple[float, float]:
     return rate, rel
 
 
-def map_run(count: int, extra: list[str]) -> tuple[float, float]:
-    """End-to-end map of ``count`` random PUMA configurations; (cfg/s, peak RSS MiB of the tree)."""
+def bench_config(tmp: str, count: int, full: bool, sets: bool = False) -> Path:
+    """configs/puma560.toml on a random grid of ``count`` configurations (chunk 25 000), paths made
+    absolute. ``full``: with the config's levels and performance points and only the robot's own
+    actuator set ("original"; ``[selection]`` and ``[payload_capacity]`` left out); else the
+    robot table alone (its default actuators, no levels, no points). ``sets``: with the config's
+    two actuator sets too (``make map``'s job on a random grid)."""
+    text = (REPO / "configs/puma560.toml").read_text()
+    head = text[: text.index("[grid]")]
+    body = ""
+    if full:
+        body = text[text.index("[[actuator_sets]]" if sets else "[[levels]]") : text.index("[run]")]
+    head = head.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('"../catalogs/', f'"{REPO}/catalogs/')
+    cfg = Path(tmp) / "bench.toml"
+    cfg.write_text(
+        head + f"[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n" + body + "[run]\nchunk = 25000\n"
+    )
+    return cfg
+
+
+def timed(cmd: list[str]) -> tuple[float, float]:
+    """Run ``cmd``; (wall seconds, peak RSS MiB summed over its process tree, sampled at 10 Hz)."""
     import psutil
 
-    robot_table = (REPO / "configs/puma560.toml").read_text().split("[grid]")[0]
-    robot_table = robot_table.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace(
-        '"../catalogs/', f'"{REPO}/catalogs/'
-    )
+    t = time.perf_counter()
+    proc = psutil.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak = 0
+    while proc.poll() is None:
+        try:
+            rss = proc.memory_info().rss + sum(c.memory_info().rss for c in proc.children(recursive=True))
+            peak = max(peak, rss)
+        except psutil.Error:
+            pass
+        time.sleep(0.1)
+    dt = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd[2:4])} failed: {proc.stderr.read().decode()[-500:]}")
+    return dt, peak / 2**20
+
+
+def map_run(
+    count: int, extra: list[str], full: bool = False, out: str | None = None, sets: bool = False
+) -> tuple[float, float]:
+    """End-to-end ``map`` of ``count`` random PUMA configurations (:func:`bench_config`), 2 local
+    workers (one per core here); (cfg/s, peak RSS MiB of the tree). ``out``: keep the output there."""
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = Path(tmp) / "bench.toml"
-        cfg.write_text(robot_table + f"\n[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n[run]\nchunk = 25000\n")
-        cmd = [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "map",
-            str(cfg),
-            "--config",
-            str(cfg),
-            "--out",
-            f"{tmp}/out",
-            "--quiet",
-            *extra,
-        ]
-        t = time.perf_counter()
-        proc = psutil.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        peak = 0
-        while proc.poll() is None:
-            try:
-                rss = proc.memory_info().rss + sum(c.memory_info().rss for c in proc.children(recursive=True))
-                peak = max(peak, rss)
-            except psutil.Error:
-                pass
-            time.sleep(0.1)
-        dt = time.perf_counter() - t
-        if proc.returncode != 0:
-            raise SystemExit(f"map failed: {proc.stderr.read().decode()[-500:]}")
-    return count / dt, peak / 2**20
+        where = out or f"{tmp}/out"
+        Path(where).mkdir(parents=True)
+        cfg = bench_config(where, count, full, sets)  # beside the output: `stats` reads the run's config
+        cmd = [sys.executable, "-m", "pipeline", "map", str(cfg), "--config", str(cfg)]
+        dt, peak = timed([*cmd, "--out", where, "--quiet", "--workers", "2", *extra])
+    return count / dt, peak
+
+
+def stats_run(out: str, count: int) -> tuple[float, float]:
+    """``stats`` (the default section and 528 rays) of the map in ``out``; (cfg/s, peak RSS MiB)."""
+    dt, peak = timed([sys.executable, "-m", "pipeline", "stats", "bench", "--out", out, "--quiet"])
+    return count / dt, peak
 
 
 def loopback_cluster_rate(count: int, extra: list[str]) -> float:
@@ -274,10 +293,20 @@ def main() -> None:
         line(f"map_static_summary_{count}_peak_rss", peak, "MiB")
     rate = loopback_cluster_rate(1_000_000, ["--no-velocity", "--columns", "summary"])
     line("map_cluster_loopback_1000000", rate, "cfg/s end to end (dask scheduler + 2 worker processes, tcp://)")
-    rate, peak = map_run(100_000, [])
-    line("map_full_100000", rate, "cfg/s end to end (velocity terms, list columns)")
-    line("map_full_100000_peak_rss", peak, "MiB")
-
+    full = "cfg/s end to end (velocity terms, the config's levels and points, full columns, 1 actuator set)"
+    with tempfile.TemporaryDirectory() as keep:
+        for count in (100_000, 1_000_000):
+            rate, peak = map_run(count, [], full=True, out=f"{keep}/full_{count}")
+            line(f"map_full_{count}", rate, full)
+            line(f"map_full_{count}_peak_rss", peak, "MiB")
+            line(f"map_full_{count}_ratio", rate / fl, "x")
+        rate, peak = map_run(100_000, [], full=True, sets=True)
+        line("map_full_2sets_100000", rate, "cfg/s end to end (as map_full, both actuator sets of the config)")
+        line("map_full_2sets_100000_peak_rss", peak, "MiB")
+        rate, peak = stats_run(f"{keep}/full_1000000", 1_000_000)
+        line("stats_1000000", rate, "cfg/s (default section, 528 rays, of map_full_1000000)")
+        line("stats_1000000_peak_rss", peak, "MiB")
+        line("stats_1000000_ratio", rate / fl, "x")
 
 if __name__ == "__main__":
     main()
