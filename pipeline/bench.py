@@ -14,10 +14,15 @@ configurations within the joint limits, this machine):
 - ``payload_capacity``: ``dce_with_C`` for the config's points plus the payload capacity of hold and
   every point (:mod:`pipeline.dce.payload`, the ``[payload_capacity]`` of configs/puma560.toml);
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
-- ``map``: end-to-end ``python -m pipeline map`` (Dask, Parquet writing) and its peak memory
-  (RSS summed over the process tree), at 10⁵ and 10⁶ configurations (skipped with ``--no-map``);
+- ``map_static_summary``: end-to-end ``python -m pipeline map --no-velocity --columns summary``
+  (Dask, 2 local workers, Parquet writing) of the robot table alone and its peak memory (RSS summed
+  over the process tree), at 10⁵ and 10⁶ configurations (all map figures: skipped with ``--no-map``);
 - ``map_cluster_loopback``: the same map on a ``dask scheduler`` and 2 ``dask worker`` processes
-  started by the bench on 127.0.0.1 (``--scheduler tcp://…``).
+  started by the bench on 127.0.0.1 (``--scheduler tcp://…``);
+- ``map_full``: the job users run: velocity terms, the puma560 config's levels and performance
+  points, full columns, one actuator set, at 10⁵ and 10⁶ (peak RSS: flat); ``map_full_2sets``
+  with both actuator sets of the config (they share the dynamics);
+- ``stats_1000000``: ``python -m pipeline stats`` (default section, 528 rays) of map_full_1000000.
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
