@@ -128,6 +128,9 @@ class ObjectPath:
     def with_name(self, name: str) -> ObjectPath:
         return self.parent / name
 
+    def with_suffix(self, suffix: str) -> ObjectPath:
+        return self.parent / (self.stem + suffix)
+
     def info(self) -> dict | None:
         try:
             return self.fs.info(self.key)
@@ -200,10 +203,11 @@ def _filesystem(scheme: str):
         ) from None
 
 
-def out_location(out: str | Location) -> Location:
-    """The output location of ``--out``: a local :class:`Path` (a path or ``file://`` URL) or an
-    :class:`ObjectPath` (``s3://``, ``gs://``, ``abfs://`` …). Any other scheme is refused with a
-    one-line :class:`OutputError` (exit 2): ``s3:/caps/run`` is never taken for a local folder."""
+def out_location(out: str | Location, option: str = "--out") -> Location:
+    """The output location of ``--out`` (or of ``option``, e.g. ``--output``, named in the errors):
+    a local :class:`Path` (a path or ``file://`` URL) or an :class:`ObjectPath` (``s3://``,
+    ``gs://``, ``abfs://`` …). Any other scheme is refused with a one-line :class:`OutputError`
+    (exit 2): ``s3:/caps/run`` is never taken for a local folder."""
     if isinstance(out, (Path, ObjectPath)):
         text = str(out)
         if isinstance(out, ObjectPath):
@@ -216,17 +220,17 @@ def out_location(out: str | Location) -> Location:
     scheme = m.group(1).lower()
     if scheme == "file":
         if not text.lower().startswith("file://"):
-            raise OutputError("expected file:///absolute/path", text, "--out")
+            raise OutputError("expected file:///absolute/path", text, option)
         return Path(text[7:])
     if scheme not in SCHEMES:
         raise OutputError(
             f"unknown URL scheme {scheme!r}; expected a path, file://, or an object store: "
             f"{', '.join(s + '://' for s in sorted(SCHEMES))}",
             text,
-            "--out",
+            option,
         )
     if not text[len(scheme) :].startswith("://") or not ObjectPath(text).key:
-        raise OutputError(f"expected {scheme}://BUCKET/PREFIX", text, "--out")
+        raise OutputError(f"expected {scheme}://BUCKET/PREFIX", text, option)
     _filesystem(scheme)  # the backend is installed
     return ObjectPath(text)
 
@@ -276,6 +280,14 @@ def _dictionary_columns(table: pa.Table) -> list[str]:
     return [f.name for f in table.schema if pa.types.is_string(f.type)]
 
 
+#: Bytes above which :func:`atomic_file` streams a file to an object store from disk (the
+#: backend's ``put_file``; on S3 a multipart upload of :data:`UPLOAD_PART` parts, the object
+#: appearing only when the upload completes) instead of one in-memory PUT.
+STREAM_UPLOAD = 64 << 20
+#: Part size of a streamed upload, bytes (S3: at least 5 MiB).
+UPLOAD_PART = 32 << 20
+
+
 def _put(p: ObjectPath, data: bytes, create: bool = False) -> None:
     """Upload ``data`` under ``p`` in one PUT (``create``: only if no object has that name)."""
     fs = p.fs
@@ -293,7 +305,10 @@ def atomic_file(path: Location) -> Iterator[Path]:
 
     - Local: ``.NAME.tmp-PID`` beside ``path`` (:data:`TEMP_GLOB`: :func:`clean_temp_files` removes
       the leftovers of killed runs), fsync, rename.
-    - Object store (no rename): the temporary file is uploaded under the final name in one PUT.
+    - Object store (no rename): the temporary file is uploaded under the final name in one PUT
+      (above :data:`STREAM_UPLOAD` bytes, e.g. a big recording: streamed from disk by a multipart
+      upload, which is atomic too: the object appears only when it completes, and memory stays
+      bounded by :data:`UPLOAD_PART`).
 
     Raises :class:`OutputError` (never a bare OSError)."""
     if isinstance(path, ObjectPath):
@@ -302,9 +317,12 @@ def atomic_file(path: Location) -> Iterator[Path]:
         tmp = Path(name)
         try:
             yield tmp
-            data = tmp.read_bytes()
             try:
-                _put(path, data)
+                if tmp.stat().st_size > STREAM_UPLOAD:
+                    kw: dict[str, object] = {"chunksize": UPLOAD_PART} if path.scheme in ("s3", "s3a") else {}
+                    path.fs.put_file(str(tmp), path.key, **kw)
+                else:
+                    _put(path, tmp.read_bytes())
             except OSError as exc:
                 raise _fs_error(exc, path) from None
             except Exception as exc:  # botocore/aiohttp errors that fsspec did not translate
@@ -421,6 +439,33 @@ def open_input(path: Location):
             yield fh
     else:
         yield str(path)
+
+
+def read_columns(path: Location, columns: list[str]) -> pa.Table:
+    """Only ``columns`` of one Parquet part. On an object store only their column chunks are
+    fetched (ranged GETs, no read-ahead), not the whole object."""
+    if isinstance(path, ObjectPath):
+        with path.fs.open(path.key, "rb", cache_type="none") as fh:
+            return pq.read_table(fh, columns=columns)
+    return pq.read_table(str(path), columns=columns)
+
+
+def read_schema(path: Location) -> pa.Schema:
+    """The Arrow schema (with its metadata) of one Parquet part, from its footer."""
+    with open_input(path) as src:
+        return pq.read_schema(src)
+
+
+def download(path: ObjectPath, dest: Path) -> Path:
+    """A local copy of the object ``path`` at ``dest`` (streamed to disk), for tools that open
+    local files only (the Rerun viewer). Raises :class:`OutputError`."""
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        path.fs.get_file(path.key, str(dest))
+    except OSError as exc:
+        what = exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise OutputError(f"cannot copy to {dest} ({what})", str(path)) from None
+    return dest
 
 
 #: Bytes fetched from the end of an object to read a Parquet footer in one request.

@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
-from pipeline.datasets.storage import atomic_file
+from pipeline.datasets.storage import Location, atomic_file, out_location, read_columns, read_schema
 from pipeline.dce.capability import evaluate
 from pipeline.errors import OutputError
 from pipeline.model.config import load_config
@@ -63,7 +63,7 @@ from pipeline.surfaces.settings import (
     parse_stats_table,
 )
 from pipeline.viz.arm import load_arm, log_geometry, log_poses
-from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS, Sample, choose
+from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS, Chooser, Sample
 
 STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
 STAT_COLORS = {
@@ -102,7 +102,7 @@ BLOCK = 20_000  # configurations per send_columns call (bounds memory)
 
 @dataclass
 class RecordSummary:
-    path: Path
+    path: Location
     configs: int
     sets: list[str]
     entities: list[str]
@@ -236,46 +236,87 @@ def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, colo
     return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
 
 
+def capability_parts(out: Location) -> dict[str, dict[int, Location]]:
+    """The capability parts of a map run: actuator set -> chunk index -> part, from the part names
+    ``part-<set>-<chunk>.parquet`` (one listing)."""
+    parts: dict[str, dict[int, Location]] = {}
+    found: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
+    for p in found:
+        set_name, _, chunk = p.stem[len("part-") :].rpartition("-")
+        if set_name and chunk.isdigit():
+            parts.setdefault(set_name, {})[int(chunk)] = p
+    return parts
+
+
+def _selected(config_id: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Boolean mask: which of ``config_id`` are in the sorted array ``ids``."""
+    if len(ids) == 0:
+        return np.zeros(len(config_id), dtype=bool)
+    pos = np.minimum(np.searchsorted(ids, config_id), len(ids) - 1)
+    return ids[pos] == config_id
+
+
+def _frame(table, keep: np.ndarray | None = None, by: tuple[str, ...] = ("config_id",)):
+    """A polars frame of an Arrow table, the rows of ``keep`` only (a boolean mask), sorted by ``by``."""
+    import polars as pl
+
+    f = pl.from_arrow(table)
+    assert isinstance(f, pl.DataFrame)
+    if keep is not None:
+        f = f.filter(pl.Series(keep))
+    return f.sort(list(by))
+
+
 def run_record(
-    out: str | Path,
-    path: str | Path | None = None,
+    out: str | Location,
+    path: str | Location | None = None,
     max_configs: int | None = DEFAULT_MAX_CONFIGS,
     allow_partial: bool = False,
 ) -> RecordSummary:
     """Write the recording of the map run (and its stats, if computed) in ``out``.
 
     Args:
-        out: the map run's output directory.
-        path: the ``.rrd`` file (default ``out/<robot>.rrd``), written atomically.
+        out: the map run's output location: a directory or an object-store URL
+            (:func:`pipeline.datasets.storage.out_location`).
+        path: the ``.rrd`` file, a path or an object-store URL (default ``out/<robot>.rrd``),
+            written atomically (:func:`~pipeline.datasets.storage.atomic_file`: on an object store
+            a local temporary file, uploaded when complete).
         max_configs: at most this many configurations on the ``config`` timeline
             (:func:`pipeline.viz.sampling.choose`); None records every configuration.
         allow_partial: record an incomplete map (else OutputError saying how complete it is).
 
-    Refuses stale stats and records its provenance (:mod:`pipeline.datasets.derived`).
-    Everything per configuration is sent columnar (``send_columns``), :data:`BLOCK`
-    configurations at a time. Raises OutputError when the file cannot be written and
-    RobotSpecError when a visual mesh of the URDF cannot be found."""
+    Memory is bounded by a part, not by the grid. A first pass reads, one actuator set at a
+    time, only the columns of the sampling choice (:class:`pipeline.viz.sampling.Chooser`) and
+    of the workspace clouds (which hold every configuration of the set: 3 coordinates [m] and the
+    colouring values). A second pass reads the parts one grid chunk at a time and sends the rows
+    of the chosen configurations columnar (``send_columns``), at most :data:`BLOCK` at a time.
+    Refuses stale stats and records its provenance (:mod:`pipeline.datasets.derived`). Raises
+    OutputError when the file cannot be written and RobotSpecError when a visual mesh of the URDF
+    cannot be found."""
     import polars as pl
+    import pyarrow.compute as pac
     import rerun as rr
 
     from pipeline.datasets import derived
     from pipeline.jobs import progress
 
     t0 = time.perf_counter()
-    out = Path(out)
+    out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
     cfg = load_config(man["robot"], man["config"])
     robot = cfg.robot
     angular = robot.n_angular > 0
-    path = Path(path) if path else out / f"{robot.name}.rrd"
+    path = out_location(path, "--output") if path else out / f"{robot.name}.rrd"
     qcols = [f"q{i}" for i in range(1, robot.n + 1)]
     worst = [w for w in WORST if angular or not w[4]]
-    need = [
+    parts = capability_parts(out)
+    sets = sorted(parts)
+    first_part = next(iter(parts[sets[0]].values()))
+    payload = tuple(n for n in read_schema(first_part).names if n.startswith("payload_max_"))
+    cloud_cols = ["config_id", "singular", "op_x", "op_y", "op_z", "alpha_pct", "acc_lin_max", "acc_ang_max"]
+    row_cols = [
         "config_id",
-        "actuator_set",
-        "singular",
-        *qcols,
         "op_x",
         "op_y",
         "op_z",
@@ -285,12 +326,17 @@ def run_record(
         *[f"{w}_{ax}" for _, w, _, _, _ in worst for ax in "xyz"],
         *[c for _, _, lim, bnd, _ in worst for c in (lim, bnd) if c],
     ]
-    scan = pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
-    payload = tuple(n for n in scan.collect_schema().names() if n.startswith("payload_max_"))
-    cap = scan.select(*need, *payload).collect().sort(["actuator_set", "config_id"])
-    sets = list(dict.fromkeys(cap["actuator_set"].to_list()))
-    sample = choose(cap, max_configs)
-    ids = sample.ids
+    dcc_cols = [
+        "config_id",
+        "level",
+        "segment",
+        "acc_lin_0",
+        "acc_ang_0",
+        "acc_lin_1",
+        "acc_ang_1",
+        "actuator",
+        "bound",
+    ]
     st, scfg = read_stats(out) or (None, None)
     ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
@@ -315,10 +361,18 @@ def run_record(
             entities.add(p)
             rec.send_columns(p, indexes=[rr.TimeColumn("config", sequence=times)], columns=cols)
 
-        # static: arm geometry, workspace clouds, series styles, DCC axes, hypersurfaces, about
+        # static: arm geometry, workspace clouds, series styles, DCC axes, hypersurfaces, about;
+        # first pass, one actuator set at a time: the clouds and the sampling choice
         entities.update(log_geometry(rec, arm))
+        chooser = Chooser()
         for s in sets:
-            c = cap.filter(pl.col("actuator_set") == s)
+            pieces = []
+            for p in parts[s].values():
+                piece = _frame(read_columns(p, [*cloud_cols, *payload]))
+                chooser.add(s, piece)
+                pieces.append(piece.drop("singular", "acc_ang_max"))
+            c = pl.concat(pieces).sort("config_id")
+            del pieces
             pts = c.select("op_x", "op_y", "op_z").to_numpy()
             log(
                 f"workspace/{s}/alpha_pct",
@@ -332,6 +386,7 @@ def run_record(
             )
             for pc in payload:
                 log(f"workspace/{s}/{pc}", payload_cloud(pts, c[pc].to_list(), pc[12:]), static=True)
+            del c, pts
             for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2"))[
                 : 3 if angular else 2
             ]:
@@ -340,6 +395,8 @@ def run_record(
                     rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]),
                     static=True,
                 )
+        sample = chooser.sample(max_configs)
+        ids = sample.ids
         log(
             "dcc/axes",
             rr.LineStrips2D(
@@ -373,75 +430,72 @@ def run_record(
         ]:
             rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
 
-        # per configuration, columnar, BLOCK configurations at a time
-        sel = cap.filter(pl.col("config_id").is_in(ids.tolist()))
-        dcc_all = (
-            pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
-            .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(ids.tolist()))
-            .select(
-                "config_id",
-                "actuator_set",
-                "segment",
-                "acc_lin_0",
-                "acc_ang_0",
-                "acc_lin_1",
-                "acc_ang_1",
-                "actuator",
-                "bound",
+        # second pass, per configuration, columnar: one grid chunk (a part per set) at a time
+        entities.update(["robot/op_point", *[f"robot/joints/{j}" for j in robot.joint_names]])
+        for s in sets:
+            entities.update(f"robot/worst/{s}/{name}" for name, *_ in worst)
+            entities.update(
+                f"timeseries/{k}/{s}" for k in ("alpha_pct", "acc_lin_b", "acc_ang_b")[: 3 if angular else 2]
             )
-            .collect()
-            .sort(["actuator_set", "config_id", "segment"])
-        )
-        first = sel.filter(pl.col("actuator_set") == sets[0])
+            entities.add(f"dcc/{s}")
         pbar = progress.bar(len(ids), "cfg", "record")
-        for a in range(0, len(ids), BLOCK):
-            blk = ids[a : a + BLOCK]
-            pbar.update(len(blk))
-            f = first.filter(pl.col("config_id").is_between(int(blk[0]), int(blk[-1])))
-            times = f["config_id"].to_numpy()
-            log_poses(rec, arm, robot.joint_names, times, f.select(qcols).to_numpy())
-            entities.update(f"robot/joints/{j}" for j in robot.joint_names)
-            op = f.select("op_x", "op_y", "op_z").to_numpy()
-            send(
-                "robot/op_point",
-                times,
-                rr.Points3D.columns(
-                    positions=op, colors=np.tile((255, 220, 0), (len(op), 1)), radii=np.full(len(op), 0.02)
-                ),
-            )
-            for s in sets:
-                c = sel.filter(
-                    (pl.col("actuator_set") == s) & pl.col("config_id").is_between(int(blk[0]), int(blk[-1]))
-                )
-                t = c["config_id"].to_numpy()
-                p = c.select("op_x", "op_y", "op_z").to_numpy()
-                for name, w, lim, bnd, _ in worst:
-                    vec = np.nan_to_num(c.select([f"{w}_{ax}" for ax in "xyz"]).to_numpy()) * ARROW_LENGTH
-                    send(
-                        f"robot/worst/{s}/{name}",
-                        t,
-                        rr.Arrows3D.columns(
-                            vectors=vec,
-                            origins=p,
-                            colors=actuator_colors(c[lim].to_numpy()),
-                            labels=worst_labels(c, s, name, lim, bnd),
-                        ),
-                    )
-                send(f"timeseries/alpha_pct/{s}", t, rr.Scalars.columns(scalars=c["alpha_pct"].to_numpy()))
-                send(f"timeseries/acc_lin_b/{s}", t, rr.Scalars.columns(scalars=c["acc_lin_max"].to_numpy()))
+        for k in sorted({k for by_chunk in parts.values() for k in by_chunk}):
+            done = np.zeros(0, dtype=np.int64)
+            for si, s in enumerate(sets):
+                part = parts[s].get(k)
+                if part is None:
+                    continue
+                table = read_columns(part, [*row_cols, *(qcols if si == 0 else [])])
+                keep = _selected(table.column("config_id").to_numpy(), ids)
+                if not keep.any():
+                    continue
+                c = _frame(table, keep)
+                del table
+                t_all = c["config_id"].to_numpy()
+                done = np.union1d(done, t_all)
+                segs = None
                 if angular:
-                    send(
-                        f"timeseries/acc_ang_b/{s}",
-                        t,
-                        rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())),
-                    )
-                send(
-                    f"dcc/{s}",
-                    t,
-                    dcc_columns(
-                        c, dcc_all.filter(pl.col("actuator_set") == s), s, angular, ref_x, ref_y, sets.index(s)
-                    ),
-                )
+                    dt = read_columns(out / "dcc" / part.name, dcc_cols)
+                    dkeep = _selected(dt.column("config_id").to_numpy(), t_all)
+                    dkeep &= pac.equal(dt.column("level"), "rest").to_numpy()
+                    segs = _frame(dt, dkeep, ("config_id", "segment"))
+                    del dt
+                for a in range(0, c.height, BLOCK):
+                    cb = c.slice(a, BLOCK)
+                    t = cb["config_id"].to_numpy()
+                    if si == 0:
+                        log_poses(rec, arm, robot.joint_names, t, cb.select(qcols).to_numpy())
+                        op = cb.select("op_x", "op_y", "op_z").to_numpy()
+                        send(
+                            "robot/op_point",
+                            t,
+                            rr.Points3D.columns(
+                                positions=op, colors=np.tile((255, 220, 0), (len(op), 1)), radii=np.full(len(op), 0.02)
+                            ),
+                        )
+                    pos = cb.select("op_x", "op_y", "op_z").to_numpy()
+                    for name, w, lim, bnd, _ in worst:
+                        vec = np.nan_to_num(cb.select([f"{w}_{ax}" for ax in "xyz"]).to_numpy()) * ARROW_LENGTH
+                        send(
+                            f"robot/worst/{s}/{name}",
+                            t,
+                            rr.Arrows3D.columns(
+                                vectors=vec,
+                                origins=pos,
+                                colors=actuator_colors(cb[lim].to_numpy()),
+                                labels=worst_labels(cb, s, name, lim, bnd),
+                            ),
+                        )
+                    send(f"timeseries/alpha_pct/{s}", t, rr.Scalars.columns(scalars=cb["alpha_pct"].to_numpy()))
+                    send(f"timeseries/acc_lin_b/{s}", t, rr.Scalars.columns(scalars=cb["acc_lin_max"].to_numpy()))
+                    if angular:
+                        send(
+                            f"timeseries/acc_ang_b/{s}",
+                            t,
+                            rr.Scalars.columns(scalars=np.nan_to_num(cb["acc_ang_max"].to_numpy())),
+                        )
+                    send(f"dcc/{s}", t, dcc_columns(cb, segs, s, angular, ref_x, ref_y, si))
+            pbar.update(len(done))
         pbar.close()
         rec.flush()
         rec.disconnect()
