@@ -35,6 +35,22 @@ def rows(batches, column: str, timeline: str | None = "config") -> list:
     return got
 
 
+def contents(r: dict) -> dict[tuple[str, str], list]:
+    """(entity, component) -> every (config or None for static, value) row of a recording read by
+    :func:`pipeline.viz.recording.read_recording`, sorted: what the recording holds, whatever its
+    chunking."""
+    out: dict[tuple[str, str], list] = {}
+    for e, bs in r.items():
+        for b in bs:
+            keys = b.column("config").to_pylist() if "config" in b.schema.names else [None] * b.num_rows
+            for n in b.schema.names:
+                if n in ("rerun.controls.RowId", "config"):
+                    continue
+                vals = b.column(n).to_pylist()
+                out.setdefault((e, n), []).extend((k, v) for k, v in zip(keys, vals) if v is not None)
+    return {k: sorted(v, key=lambda kv: (kv[0] is not None, kv[0] or 0, repr(kv[1]))) for k, v in out.items()}
+
+
 def _floats(text: str | None, n: int) -> np.ndarray:
     return np.array([float(x) for x in text.split()]) if text else np.zeros(n)
 

@@ -3,7 +3,8 @@
 A real S3-compatible server (``moto`` in server mode) runs as a separate process on 127.0.0.1;
 the code reaches it exactly as it would reach AWS, through s3fs/botocore and the usual
 ``AWS_*`` environment variables. Covered against it: the map, SIGKILL then resume, verify,
-query, refusal of a concurrent run, lock takeover and the lease. The cluster test starts
+query, stats, record, plot and show (the recording and figures uploaded to the bucket and read
+back), stale derived outputs refused, refusal of a concurrent run, lock takeover and the lease. The cluster test starts
 ``dask scheduler`` and ``dask worker`` processes in an empty directory, with the config and URDF
 removed from disk once the client has resolved the job: the workers see only the package.
 """
@@ -172,8 +173,6 @@ def test_map_verify_query_on_s3(s3, small, capsys):
         "part-half.parquet",
         "part-original.parquet",
     ]
-    code, o, e = run_cli(["plot", "planar3", "--out", out], capsys)
-    assert code == 2 and "needs a local output directory" in e and len(e.strip().splitlines()) == 1
     # a resume of the complete run writes nothing
     code, o, e = run_cli(map_argv(cfg, out, 24), capsys)
     assert code == 0 and "20 tasks (20 already complete), 0 rows written" in o, e
@@ -197,6 +196,175 @@ def test_unknown_or_mangled_schemes_refused(s3, small, tmp_path, capsys, monkeyp
     assert code == 2 and "not writable" in e and len(e.strip().splitlines()) == 1
     code, o, e = run_cli(map_argv(cfg, f"file://{tmp_path}/viaurl", 24), capsys)
     assert code == 0 and (tmp_path / "viaurl" / "manifest.json").is_file(), e
+
+
+# record, plot, show ------------------------------------------------------------------------------
+
+
+def _one_line(code: int, e: str) -> str:
+    assert code == 2 and len(e.strip().splitlines()) == 1 and "Traceback" not in e, e
+    return e.strip()
+
+
+@pytest.fixture(scope="module")
+def visual(s3, small, tmp_path_factory):
+    """The same map and its stats on S3 and in a local directory."""
+    from pipeline.jobs.stats import run_stats
+
+    cfg, _ = small
+    local = tmp_path_factory.mktemp("visual") / "local"
+    out = f"s3://{BUCKET}/runs/visual"
+    for o in (out, str(local)):
+        run_map("planar3", str(cfg), o, scheduler="sync", chunk=24, progress=False)
+        run_stats(out_location(o), scheduler="sync")
+    return cfg, out, local
+
+
+def test_record_on_s3_uploads_the_recording_of_the_local_one(visual, tmp_path, capsys):
+    from pipeline.viz.recording import read_recording
+    from tests.recordings import contents
+
+    _, out, local = visual
+    for o in (out, str(local)):
+        code, text, e = run_cli(["record", "planar3", "--out", o], capsys)
+        assert code == 0 and "recorded 240 configurations x 2 actuator sets" in text, e
+        assert f"-> {o}/planar3.rrd" in text
+    loc = out_location(out)
+    got = tmp_path / "from-s3.rrd"
+    got.write_bytes((loc / "planar3.rrd").read_bytes())
+    r_s3, r_local = read_recording(got), read_recording(local / "planar3.rrd")
+    assert set(r_s3) == set(r_local) and "/robot/op_point" in r_s3 and "/hypersurface/original/mean" in r_s3
+    assert contents(r_s3) == contents(r_local)
+    prov = json.loads((loc / "planar3.rrd.provenance.json").read_text())
+    assert prov["map_fingerprint"] == manifest(out)["fingerprint"] and prov["command"] == "record"
+    # --output: a URL (or a path) of its own
+    code, text, e = run_cli(
+        ["record", "planar3", "--out", out, "--output", f"s3://{BUCKET}/copies/k.rrd", "--max-configs", "6"], capsys
+    )
+    assert code == 0 and f"-> s3://{BUCKET}/copies/k.rrd" in text and "6 of 240 configurations" in text, e
+    assert out_location(f"s3://{BUCKET}/copies/k.rrd").read_bytes()[:4] == (local / "planar3.rrd").read_bytes()[:4]
+    code, text, e = run_cli(["record", "planar3", "--out", out, "--output", tmp_path / "k.rrd"], capsys)
+    assert code == 0 and (tmp_path / "k.rrd").is_file() and (tmp_path / "k.rrd.provenance.json").is_file(), e
+    line = _one_line(*run_cli(["record", "planar3", "--out", out, "--output", "ftp://host/k.rrd"], capsys)[::2])
+    assert "--output" in line and "unknown URL scheme 'ftp'" in line
+    line = _one_line(*run_cli(["record", "planar3", "--out", "ftp://host/run"], capsys)[::2])
+    assert "unknown URL scheme 'ftp'" in line
+
+
+def test_plot_on_s3_uploads_the_figures(visual, capsys):
+    _, out, local = visual
+    for o in (out, str(local)):
+        code, text, e = run_cli(["plot", "planar3", "--out", o], capsys)
+        assert code == 0 and f"-> {o}/figures" in text, e
+    figs = out_location(out) / "figures"
+    names = sorted(p.name for p in figs.iterdir())
+    assert names == sorted(p.name for p in (local / "figures").iterdir())
+    assert "provenance.json" in names and any(n.startswith("hypersurface_") for n in names)
+    assert {n.rsplit(".", 1)[-1] for n in names} == {"png", "svg", "json"}
+    assert (figs / "dcc_original_worst_alpha.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert b"<svg" in (figs / "dcc_original_worst_alpha.svg").read_bytes()[:400]
+    code, text, e = run_cli(["plot", "planar3", "--out", out, "--config-id", "17", "--actuators", "half"], capsys)
+    assert code == 0 and f"{out}/figures/arm_17.png" in text, e
+    assert (figs / "arm_17.png").read_bytes()[:4] == b"\x89PNG" and (figs / "arm_17.svg").is_file()
+
+
+def test_show_on_s3(visual, capsys, monkeypatch):
+    _, out, local = visual
+    for o in (out, str(local)):  # a recording to show (the other tests may run alone)
+        assert run_cli(["record", "planar3", "--out", o, "--max-configs", "10"], capsys)[0] == 0
+    code, text, e = run_cli(["show", "planar3", "--out", out, "--config-id", "17"], capsys)
+    assert code == 0, e
+    assert text == run_cli(["show", "planar3", "--out", local, "--config-id", "17"], capsys)[1]
+    assert "half" in text and "alpha" in text
+    line = _one_line(*run_cli(["show", "planar3", "--out", out, "--config-id", "999"], capsys)[::2])
+    assert "no configuration 999" in line
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    code, text, e = run_cli(["show", "planar3", "--out", out], capsys)
+    assert code == 0 and text.startswith(f"no display: the recording is {out}/planar3.rrd;"), (text, e)
+    assert f"show planar3 --out {out}` downloads it" in text and "not s3://" in text
+    line = _one_line(*run_cli(["show", "planar3", "--out", f"s3://{BUCKET}/runs/none"], capsys)[::2])
+    assert "no map output here" in line or "no recording" in line
+
+
+def test_local_recording_downloads_an_object(visual, capsys):
+    from pipeline.viz.recording import find_recording, local_recording
+
+    _, out, local = visual
+    assert run_cli(["record", "planar3", "--out", out, "--max-configs", "10"], capsys)[0] == 0
+    rrd = find_recording(out_location(out), "planar3")
+    assert str(rrd) == f"{out}/planar3.rrd"
+    got = local_recording(rrd)
+    try:
+        assert got.name == "planar3.rrd" and got.read_bytes() == rrd.read_bytes()
+        res = subprocess.run(
+            [str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(got)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+        assert res.returncode == 0, res.stderr
+    finally:
+        got.unlink()
+        got.parent.rmdir()
+    assert local_recording(local / "x.rrd") == local / "x.rrd"  # a local file is opened where it is
+
+
+def test_stale_derived_outputs_on_s3_are_refused(s3, small, tmp_path, capsys):
+    cfg, _ = small
+    out = f"s3://{BUCKET}/runs/stale"
+    loc = out_location(out)
+    fs = loc.fs
+    for argv in (
+        map_argv(cfg, out, 24),
+        ["stats", "planar3", "--out", out, "--scheduler", "sync"],
+        ["record", "planar3", "--out", out, "--max-configs", "10"],
+        ["plot", "planar3", "--out", out],
+    ):
+        code, _, e = run_cli(argv, capsys)
+        assert code == 0, e
+    keep = f"{BUCKET}/runs/stale-kept"
+    for name in ("stats", "figures", "planar3.rrd", "planar3.rrd.provenance.json"):
+        fs.copy(f"{loc.key}/{name}", f"{keep}/{name}", recursive=True)
+    code, _, e = run_cli(map_argv(write_config(tmp_path, 240, seed=8), out, 24) + ["--overwrite"], capsys)
+    assert code == 0, e
+    assert not any((loc / n).exists() for n in ("stats", "figures", "planar3.rrd", "planar3.rrd.provenance.json"))
+    for name in ("stats", "figures", "planar3.rrd", "planar3.rrd.provenance.json"):  # the old run's, put back
+        fs.copy(f"{keep}/{name}", f"{loc.key}/{name}", recursive=True)
+    rebuild = f"`python -m pipeline stats planar3 --out {out}`"
+    for cmd in ("record", "plot"):
+        line = _one_line(*run_cli([cmd, "planar3", "--out", out], capsys)[::2])
+        assert f"{out}/stats: stale: built from another map run" in line and rebuild in line, line
+    line = _one_line(*run_cli(["show", "planar3", "--out", out], capsys)[::2])
+    assert f"{out}/planar3.rrd: stale" in line and f"`python -m pipeline record planar3 --out {out}`" in line
+    code, _, e = run_cli(["verify", "planar3", "--out", out], capsys)
+    assert code == 1 and all(f"{out}/{n}: stale derived output" in e for n in ("stats", "figures", "planar3.rrd")), e
+    # an unstamped recording (an older version's) is stale too
+    (loc / "planar3.rrd.provenance.json").unlink()
+    line = _one_line(*run_cli(["show", "planar3", "--out", out], capsys)[::2])
+    assert "records no map fingerprint" in line
+    # stats rebuilds its own output; then the recording can be rebuilt (the stale figures are
+    # removed here: test_plot_on_s3_uploads_the_figures rebuilds figures), and verify is happy
+    fs.rm(f"{loc.key}/figures", recursive=True)
+    for argv in (
+        ["stats", "planar3", "--out", out, "--scheduler", "sync"],
+        ["record", "planar3", "--out", out, "--max-configs", "10"],
+        ["verify", "planar3", "--out", out],
+    ):
+        code, _, e = run_cli(argv, capsys)
+        assert code == 0, e
+
+
+def test_select_on_s3(s3, capsys):
+    out = f"s3://{BUCKET}/runs/select"
+    code, text, e = run_cli(["select", "puma560", "--method", "heuristic", "--out", out], capsys)
+    assert code == 0, e
+    assert f"wrote {out}/heuristic_single.json" in text and f"wrote {out}/heuristic_single.rrd" in text, text
+    doc = json.loads((out_location(out) / "heuristic_single.json").read_text())
+    assert doc["provenance"]["command"] == "select"
+    assert (out_location(out) / "heuristic_single.rrd").read_bytes()[:4] == b"RRF2"
 
 
 # SIGKILL then resume ----------------------------------------------------------------------------

@@ -55,7 +55,12 @@ def select_cmd(
             "configuration); default: selection.mode of the config"
         ),
     ),
-    out: Path | None = typer.Option(None, "--out", help="output directory (default: outputs/<robot>/selection)"),
+    out: str | None = typer.Option(
+        None,
+        "--out",
+        metavar="DIR|URL",
+        help="output directory or object-store URL (s3://, gs://, abfs://) (default: outputs/<robot>/selection)",
+    ),
     config: Path | None = typer.Option(None, "--config", help="run config TOML (default: configs/<ROBOT>.toml)"),
     scheduler: str = typer.Option(
         "processes",
@@ -70,7 +75,7 @@ def select_cmd(
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
 
-    from pipeline.datasets.storage import default_out, write_json_atomic
+    from pipeline.datasets.storage import default_out, out_location, write_json_atomic
     from pipeline.jobs.selection import run_selection
     from pipeline.model.config import load_config
     from pipeline.selection import comparison_markdown, parse_points_text
@@ -100,7 +105,7 @@ def select_cmd(
     )
     problem, heur, res, where, cat = sel.problem, sel.heuristic, sel.result, sel.where, sel.catalog
     pts = problem.points
-    outdir = Path(out) if out else default_out(robot) / "selection"
+    outdir = out_location(out) if out else default_out(robot) / "selection"
     path = outdir / f"{method}_{sel.tag}.json"
     doc = sel.to_dict()
     doc["provenance"] = derived.provenance(

@@ -18,22 +18,6 @@ def _out(robot: str, out: str | None):
     return out_location(out) if out else default_out(robot)
 
 
-def _local_out(robot: str, out: str | None, command: str) -> Path:
-    """The output directory of ``record``/``plot``/``show``, which write files next to the run:
-    local only for now (one-line exit 2 for an object-store URL)."""
-    from pipeline.errors import OutputError
-
-    o = _out(robot, out)
-    if not isinstance(o, Path):
-        raise OutputError(
-            f"`{command}` needs a local output directory for now; copy the run first "
-            f"(e.g. `aws s3 sync {o} DIR`) and pass --out DIR",
-            str(o),
-            "--out",
-        )
-    return o
-
-
 @app.command("stats")
 def stats_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
@@ -69,9 +53,9 @@ def stats_cmd(
 @app.command("record")
 def record_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
-    output: Path | None = typer.Option(
-        None, "--output", metavar="FILE", help="recording file (default: OUT/<robot>.rrd)"
+    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
+    output: str | None = typer.Option(
+        None, "--output", metavar="FILE|URL", help="recording file or object-store URL (default: OUT/<robot>.rrd)"
     ),
     max_configs: int = typer.Option(
         DEFAULT_MAX_CONFIGS,
@@ -85,7 +69,8 @@ def record_cmd(
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ):
-    """Write the Rerun recording OUT/<robot>.rrd offline (no viewer).
+    """Write the Rerun recording OUT/<robot>.rrd offline (no viewer); on an object store, read
+    the run from it and upload the recording next to the run (or to --output).
 
     The arm from its URDF (visual meshes or primitives, m) posed per configuration on the 'config'
     timeline, with the worst-case directions at the operational point coloured by limiting
@@ -102,9 +87,7 @@ def record_cmd(
     quiet(quiet_)
     if max_configs < 1:
         raise InputError("expected a number >= 1", "--max-configs")
-    s = run_record(
-        _local_out(robot, out, "record"), output, None if all_configs else max_configs, allow_partial=allow_partial
-    )
+    s = run_record(_out(robot, out), output, None if all_configs else max_configs, allow_partial=allow_partial)
     typer.echo(
         f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in "
         f"{s.seconds:.2f} s "
@@ -117,7 +100,7 @@ def record_cmd(
 @app.command("plot")
 def plot_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
     config_id: int | None = typer.Option(
         None, "--config-id", metavar="K", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"
     ),
@@ -127,13 +110,14 @@ def plot_cmd(
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ):
-    """Figures (PNG 200 dpi + SVG) in OUT/figures/: DCCs at rest (|v'| m/s^2, |w'| rad/s^2) of the
-    worst, median and best alpha configurations per actuator set (colour = limiting actuator,
-    line style = actuator set), and plane sections of the statistical hypersurfaces in SI units
-    (if `stats` ran). With --config-id K: the arm of configuration K (links as cylinders, m) and
-    its worst-case arrows, coloured by limiting actuator."""
+    """Figures (PNG 200 dpi + SVG) in OUT/figures/ (uploaded there for an object-store OUT): DCCs
+    at rest (|v'| m/s^2, |w'| rad/s^2) of the worst, median and best alpha configurations per
+    actuator set (colour = limiting actuator, line style = actuator set), and plane sections of
+    the statistical hypersurfaces in SI units (if `stats` ran). With --config-id K: the arm of
+    configuration K (links as cylinders, m) and its worst-case arrows, coloured by limiting
+    actuator."""
     quiet(quiet_)
-    o = _local_out(robot, out, "plot")
+    o = _out(robot, out)
     if config_id is not None:
         from pipeline.errors import InputError
         from pipeline.viz.pose import load_config_view, render_arm
@@ -158,7 +142,7 @@ VIEWER_GRACE = 3.0
 @app.command("show")
 def show_cmd(
     robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR", help=OUT_HELP),
+    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
     config_id: int | None = typer.Option(
         None,
         "--config-id",
@@ -167,8 +151,9 @@ def show_cmd(
     ),
     quiet_: bool = quiet_option(),
 ):
-    """Open OUT/<robot>.rrd in the Rerun viewer when a display is available; otherwise print the
-    file's path (and how to open it) and exit 0. A viewer that fails to start is an error (exit 2).
+    """Open OUT/<robot>.rrd in the Rerun viewer when a display is available (an object-store OUT:
+    downloaded to a temporary file first); otherwise print the file's path or URL (and how to
+    open it) and exit 0. A viewer that fails to start is an error (exit 2).
     A recording of another map run is refused (exit 2): rebuild it with `record`. Units: SI (see
     the recording's 'about' entity).
 
@@ -183,34 +168,33 @@ def show_cmd(
     import tempfile
     import time
 
-    from pipeline.datasets import derived
-    from pipeline.datasets.storage import read_manifest
+    from pipeline.datasets.storage import ObjectPath
     from pipeline.errors import OutputError
-    from pipeline.viz.recording import can_open_viewer
+    from pipeline.viz.recording import can_open_viewer, find_recording, local_recording
 
-    o = _local_out(robot, out, "show")
+    o = _out(robot, out)
     if config_id is not None:
         from pipeline.viz.pose import describe, load_config_view
 
         typer.echo(describe(load_config_view(o, config_id)))
         return
-    rrd = o / f"{Path(robot).stem}.rrd"
-    if not rrd.is_file():
-        found = sorted(o.glob("*.rrd")) if o.is_dir() else []
-        if not found:
-            raise OutputError("no recording; run `python -m pipeline record ROBOT` first", str(rrd))
-        rrd = found[0]
-    man = read_manifest(o)
-    if man is not None:
-        derived.require_fresh(o, man, [rrd])
+    rrd = find_recording(o, Path(robot).stem)
     exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not (can_open_viewer() and Path(exe).exists()):
-        typer.echo(
-            f"no display: the recording is {rrd.resolve()} (open it with `rerun {rrd}` on a machine with a display)"
-        )
+        if isinstance(rrd, ObjectPath):
+            typer.echo(
+                f"no display: the recording is {rrd}; on a machine with a display, `python -m pipeline show "
+                f"{robot} --out {o}` downloads it and opens the viewer (or copy it to a local FILE and run "
+                f"`rerun FILE`: rerun opens local files and http(s) URLs, not {rrd.scheme}://)"
+            )
+        else:
+            typer.echo(
+                f"no display: the recording is {rrd.resolve()} (open it with `rerun {rrd}` on a machine with a display)"
+            )
         return
+    local = local_recording(rrd)
     with tempfile.TemporaryFile() as log:
-        proc = subprocess.Popen([exe, str(rrd)], start_new_session=True, stdout=subprocess.DEVNULL, stderr=log)
+        proc = subprocess.Popen([exe, str(local)], start_new_session=True, stdout=subprocess.DEVNULL, stderr=log)
         t0 = time.monotonic()
         while proc.poll() is None and time.monotonic() - t0 < VIEWER_GRACE:
             time.sleep(0.05)
@@ -223,8 +207,9 @@ def show_cmd(
                 else f"exit code {proc.returncode}"
             )
             raise OutputError(
-                f"the Rerun viewer did not start ({why}); the recording is {rrd.resolve()}: "
-                f"open it with `rerun {rrd}` where a display works",
+                f"the Rerun viewer did not start ({why}); the recording is {local.resolve()}: "
+                f"open it with `rerun {local}` where a display works",
                 str(rrd),
             )
-    typer.echo(f"opened {rrd} in the Rerun viewer (pid {proc.pid})")
+    copy = f", local copy {local}" if local != rrd else ""
+    typer.echo(f"opened {rrd} in the Rerun viewer (pid {proc.pid}{copy})")

@@ -441,13 +441,28 @@ def open_input(path: Location):
         yield str(path)
 
 
-def read_columns(path: Location, columns: list[str]) -> pa.Table:
-    """Only ``columns`` of one Parquet part. On an object store only their column chunks are
-    fetched (ranged GETs, no read-ahead), not the whole object."""
+def read_columns(path: Location, columns: list[str] | None) -> pa.Table:
+    """Only ``columns`` (None: all) of one Parquet part. On an object store only their column
+    chunks are fetched (ranged GETs, no read-ahead), not the whole object."""
     if isinstance(path, ObjectPath):
         with path.fs.open(path.key, "rb", cache_type="none") as fh:
             return pq.read_table(fh, columns=columns)
     return pq.read_table(str(path), columns=columns)
+
+
+def collect_columns(paths: list[Location], columns: list[str] | None = None, where=None):
+    """A polars frame of ``columns`` (None: all) of the parts ``paths``, concatenated in order,
+    each part filtered by the polars expression ``where`` as soon as it is read: memory holds the
+    result and one part, never the whole dataset (:func:`read_columns`: on an object store only
+    those column chunks are fetched)."""
+    import polars as pl
+
+    frames = []
+    for p in paths:
+        f = pl.from_arrow(read_columns(p, columns))
+        assert isinstance(f, pl.DataFrame)
+        frames.append(f.filter(where) if where is not None else f)
+    return pl.concat(frames) if frames else pl.DataFrame()
 
 
 def read_schema(path: Location) -> pa.Schema:

@@ -21,11 +21,10 @@ curve; SVG text stays text (``svg.fonttype = none``).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
+from pipeline.datasets.storage import Location, atomic_file, collect_columns, out_location
 from pipeline.errors import OutputError
 
 DPI = 200
@@ -51,6 +50,12 @@ SET_STYLES = ("-", "--", ":", "-.")
 SEG_COLUMNS = ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
 
 
+def parts(out: Location, dataset: str) -> list[Location]:
+    """The ``part-*.parquet`` files of ``out/dataset`` (``capability`` or ``dcc``), sorted."""
+    found: list[Location] = sorted((out / dataset).glob("part-*.parquet"))
+    return found
+
+
 def style():
     """pyplot with the Agg backend and the figure style (fonts, SVG text as text)."""
     import matplotlib
@@ -70,12 +75,16 @@ def style():
     return plt
 
 
-def save(fig, path: Path) -> list[Path]:
-    """``path.png`` at :data:`DPI` dpi and ``path.svg``; the written paths."""
+def save(fig, path: Location) -> list[Location]:
+    """``path.png`` at :data:`DPI` dpi and ``path.svg`` (``path``: a local path or an object-store
+    key, without the extension), each written atomically
+    (:func:`~pipeline.datasets.storage.atomic_file`: on an object store a local temporary file,
+    then one upload); the written paths."""
     out = []
     for ext in ("png", "svg"):
-        p = path.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=DPI if ext == "png" else None, bbox_inches="tight")
+        p = path.with_name(f"{path.name}.{ext}")
+        with atomic_file(p) as tmp:
+            fig.savefig(tmp, format=ext, dpi=DPI if ext == "png" else None, bbox_inches="tight")
         out.append(p)
     return out
 
@@ -206,18 +215,20 @@ def hypersurface_figure(
     return fig
 
 
-def _write(fig, path: Path) -> list[Path]:
+def _write(fig, path: Location) -> list[Location]:
     plt = style()
     out = save(fig, path)
     plt.close(fig)
     return out
 
 
-def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
-    """Write the figures of the map run (and its stats, when present) in ``out``; remove the
-    ``dcc_*`` / ``hypersurface_*`` figures of an earlier run that this one no longer makes.
-    Refuses an incomplete map (unless ``allow_partial``) and stale stats; records its provenance
-    in ``figures/provenance.json`` (:mod:`pipeline.datasets.derived`)."""
+def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
+    """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
+    an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /
+    ``hypersurface_*`` figures of an earlier run that this one no longer makes. Refuses an
+    incomplete map (unless ``allow_partial``) and stale stats; records its provenance in
+    ``figures/provenance.json`` (:mod:`pipeline.datasets.derived`). Reads only the columns it
+    needs, part by part."""
     import itertools
 
     import polars as pl
@@ -225,7 +236,7 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
     from pipeline.datasets import derived
     from pipeline.jobs import progress
 
-    out = Path(out)
+    out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
     figdir = out / "figures"
@@ -243,7 +254,7 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
         "limiting_lin",
         "limiting_lin_bound",
     ]
-    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"), columns=cols)
+    cap = collect_columns(parts(out, "capability"), cols)
     angular = bool(cap["acc_ang_max"].is_not_null().any())
     sets = list(dict.fromkeys(cap.sort("actuator_set")["actuator_set"].to_list()))
     # α is null for arms with fewer task rows than joints: rank by |v'|_b there
@@ -256,18 +267,17 @@ def run_plot(out: str | Path, allow_partial: bool = False) -> list[Path]:
         ids = c["config_id"].to_list()
         chosen[s] = [(f"worst_{tag}", ids[0]), (f"median_{tag}", ids[len(ids) // 2]), (f"best_{tag}", ids[-1])]
     want = sorted({i for v in chosen.values() for _, i in v})
-    dcc = (
-        pl.scan_parquet(str(out / "dcc" / "part-*.parquet"))
-        .filter((pl.col("level") == "rest") & pl.col("config_id").is_in(want))
-        .collect()
-        .sort(["actuator_set", "config_id", "segment"])
-    )
+    dcc = collect_columns(
+        parts(out, "dcc"),
+        ["config_id", "actuator_set", "level", "segment", *SEG_COLUMNS],
+        (pl.col("level") == "rest") & pl.col("config_id").is_in(want),
+    ).sort(["actuator_set", "config_id", "segment"])
 
     def segs(s, i):
         d = dcc.filter((pl.col("actuator_set") == s) & (pl.col("config_id") == i))
         return {c: d[c].to_list() for c in SEG_COLUMNS}
 
-    written: list[Path] = []
+    written: list[Location] = []
     stats = read_stats(out)
     nfig = sum(len(v) for v in chosen.values())
     if stats is not None:

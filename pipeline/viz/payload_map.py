@@ -11,9 +11,9 @@ when the map run has the payload columns (a ``[payload_capacity]`` table).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
+
+from pipeline.datasets.storage import Location, collect_columns, out_location, read_schema
 
 
 def payload_columns(names: list[str]) -> list[str]:
@@ -22,19 +22,20 @@ def payload_columns(names: list[str]) -> list[str]:
     return sorted(cols, key=lambda c: (c != "payload_max_hold", c))
 
 
-def plot_payload_map(out: str | Path, figdir: Path) -> list[Path]:
-    """Write ``figdir/payload_map_<set>.png|svg``; nothing when the run has no payload columns."""
+def plot_payload_map(out: str | Location, figdir: Location) -> list[Location]:
+    """Write ``figdir/payload_map_<set>.png|svg`` (a directory or an object-store prefix); nothing
+    when the run has no payload columns. Reads only the columns it draws."""
     import polars as pl
 
-    from pipeline.viz.figures import save, style
+    from pipeline.viz.figures import parts, save, style
 
-    scan = pl.scan_parquet(str(Path(out) / "capability" / "part-*.parquet"))
-    cols = payload_columns(scan.collect_schema().names())
+    found = parts(out_location(out), "capability")
+    cols = payload_columns(read_schema(found[0]).names) if found else []
     if not cols:
         return []
-    cap = scan.select(["actuator_set", "op_x", "op_z", *cols]).collect()
+    cap = collect_columns(found, ["actuator_set", "op_x", "op_z", *cols])
     plt = style()
-    written: list[Path] = []
+    written: list[Location] = []
     for s in sorted(cap["actuator_set"].unique().to_list()):
         c = (
             cap.filter(pl.col("actuator_set") == s)

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.datasets.runs import read_run
+from pipeline.datasets.storage import Location, out_location, scan_parts
 from pipeline.errors import InputError, OutputError
 from pipeline.model.config import load_config
 
@@ -56,26 +56,19 @@ def chain_points(robot, q: np.ndarray) -> np.ndarray:
     return np.array([*pts, data.oMf[robot.frame_id].translation])
 
 
-def load_config_view(out: str | Path, config_id: int) -> ConfigView:
-    """The configuration ``config_id`` of the map run in ``out``; InputError if it is not there."""
+def load_config_view(out: str | Location, config_id: int) -> ConfigView:
+    """The configuration ``config_id`` of the map run in ``out`` (a directory or an object-store
+    URL; the parts' footer statistics skip those that cannot hold it); InputError if it is not
+    there."""
     import polars as pl
 
-    out = Path(out)
+    out = out_location(out)
     man = read_run(out)
     robot = load_config(man["robot"], man["config"]).robot
-    cap = (
-        pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
-        .filter(pl.col("config_id") == config_id)
-        .collect()
-        .sort("actuator_set")
-    )
+    found: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
+    cap = scan_parts(found).filter(pl.col("config_id") == config_id).collect().sort("actuator_set")
     if cap.height == 0:
-        n = (
-            pl.scan_parquet(str(out / "capability" / "part-*.parquet"))
-            .select(pl.col("config_id").max())
-            .collect()
-            .item()
-        )
+        n = scan_parts(found).select(pl.col("config_id").max()).collect().item()
         raise InputError(f"no configuration {config_id} in this map (config ids run from 0 to {n})", "--config-id")
     rows = {r["actuator_set"]: r for r in cap.iter_rows(named=True)}
     first = next(iter(rows.values()))
@@ -134,7 +127,7 @@ def _cylinder(ax, p0, p1, radius: float, color) -> None:
     ax.plot_surface(pts[..., 0], pts[..., 1], pts[..., 2], color=color, shade=True, linewidth=0, alpha=0.9)
 
 
-def render_arm(view: ConfigView, path: Path, set_name: str | None = None) -> list[Path]:
+def render_arm(view: ConfigView, path: Location, set_name: str | None = None) -> list[Location]:
     """PNG (200 dpi) + SVG of the arm of ``view`` (links as cylinders between successive joint
     origins, joints as dots) with the worst-case arrows of one actuator set at the operational
     point, coloured by limiting actuator (tab10, actuator i = colour i - 1). Axes in m."""

@@ -632,12 +632,13 @@ def selection_blueprint():
 
 
 def record_selection(
-    path: str | Path, problem, heuristic, optimized=None, *, stats=None, source: str = "config", original=None
+    path: str | Location, problem, heuristic, optimized=None, *, stats=None, source: str = "config", original=None
 ) -> RecordSummary:
     """Write the Rerun recording (0.41, offline) of an actuator selection to ``path``.
 
     Args:
-        path: the ``.rrd`` file (conventionally next to the JSON: ``<method>_<tag>.rrd``).
+        path: the ``.rrd`` file, a path or an object-store URL (conventionally next to the JSON:
+            ``<method>_<tag>.rrd``).
         problem: the :class:`pipeline.selection.Problem` that was solved (robot, q, points, mode, weights).
         heuristic: the heuristic's :class:`~pipeline.selection.SelectionResult` (its ``.actuators``).
         optimized: the optimiser's result, or None (method heuristic).
@@ -656,7 +657,7 @@ def record_selection(
     t0 = time.perf_counter()
     robot = problem.robot
     scfg = stats if isinstance(stats, StatsConfig) else parse_stats_table(stats, source, robot.n_angular > 0)
-    path = Path(path)
+    path = out_location(path)
     dirs, tris = ray_directions(len(scfg.section), scfg.rays)
     sets = [("original", original or robot.actuators), ("heuristic", heuristic.actuators)]
     if optimized is not None:
@@ -744,6 +745,38 @@ def read_recording(path: str | Path) -> dict[str, list]:
     for ch in RrdReader(str(path)).stream():
         out.setdefault(ch.entity_path, []).append(ch.to_record_batch())
     return out
+
+
+def find_recording(out: Location, name: str) -> Location:
+    """The recording of the map run in ``out`` (a directory or an object-store prefix):
+    ``out/<name>.rrd``, else the first ``*.rrd`` there. OutputError (exit 2) when there is none,
+    or when it was built from another map run (:func:`pipeline.datasets.derived.require_fresh`)."""
+    from pipeline.datasets import derived
+    from pipeline.datasets.storage import read_manifest
+
+    rrd = out / f"{name}.rrd"
+    if not rrd.is_file():
+        found: list[Location] = sorted(out.glob("*.rrd")) if out.is_dir() else []
+        if not found:
+            raise OutputError("no recording; run `python -m pipeline record ROBOT` first", str(rrd))
+        rrd = found[0]
+    man = read_manifest(out)
+    if man is not None:
+        derived.require_fresh(out, man, [rrd])
+    return rrd
+
+
+def local_recording(rrd: Location) -> Path:
+    """A local file of the recording ``rrd`` for the Rerun viewer, which opens local files and
+    http(s) URLs only: ``rrd`` itself, or for an object-store key a download to a new temporary
+    directory (``dcmap-show-*``, left for the viewer, which outlives this process)."""
+    import tempfile
+
+    from pipeline.datasets.storage import ObjectPath, download
+
+    if not isinstance(rrd, ObjectPath):
+        return rrd
+    return download(rrd, Path(tempfile.mkdtemp(prefix="dcmap-show-")) / rrd.name)
 
 
 def can_open_viewer() -> bool:
