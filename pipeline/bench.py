@@ -17,7 +17,11 @@ configurations within the joint limits, this machine):
 - ``map``: end-to-end ``python -m pipeline map`` (Dask, Parquet writing) and its peak memory
   (RSS summed over the process tree), at 10⁵ and 10⁶ configurations (skipped with ``--no-map``);
 - ``map_cluster_loopback``: the same map on a ``dask scheduler`` and 2 ``dask worker`` processes
-  started by the bench on 127.0.0.1 (``--scheduler tcp://…``).
+  started by the bench on 127.0.0.1 (``--scheduler tcp://…``);
+- ``record_100000``: end-to-end ``python -m pipeline record … --all`` (every configuration on
+  the timeline) of a 10⁵-configuration map with the puma560 config's levels and points and full
+  columns, its peak memory, the rate of that map itself (``map_full_levels_points_100000``) and
+  the ratio of the two (``record_100000_vs_map_full_100000``; target ≥ 0.5).
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -144,44 +148,63 @@ def pycapacity_rate(robot, q) -> tuple[float, float]:
     return rate, rel
 
 
-def map_run(count: int, extra: list[str]) -> tuple[float, float]:
-    """End-to-end map of ``count`` random PUMA configurations; (cfg/s, peak RSS MiB of the tree)."""
-    import psutil
+def bench_config(count: int, levels_points: bool = False) -> str:
+    """The bench's run config: configs/puma560.toml's robot (absolute paths) and a random grid of
+    ``count`` configurations in chunks of 25 000; with ``levels_points`` also its ``[[levels]]``
+    and ``[[points]]`` (no ``[payload_capacity]``)."""
+    import re
 
-    robot_table = (REPO / "configs/puma560.toml").read_text().split("[grid]")[0]
+    src = (REPO / "configs/puma560.toml").read_text()
+    robot_table = src.split("[grid]")[0]
     robot_table = robot_table.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace(
         '"../catalogs/', f'"{REPO}/catalogs/'
     )
+    extra = "".join(re.findall(r"^\[\[(?:levels|points)\]\]\n(?:(?!\[).*\n)*", src, re.M)) if levels_points else ""
+    return robot_table + extra + f"\n[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n[run]\nchunk = 25000\n"
+
+
+def run_measured(cmd: list[str], what: str) -> tuple[float, float]:
+    """Run ``cmd``; (wall seconds, peak RSS MiB summed over its process tree, sampled every 0.1 s)."""
+    import psutil
+
+    t = time.perf_counter()
+    proc = psutil.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak = 0
+    while proc.poll() is None:
+        try:
+            rss = proc.memory_info().rss + sum(c.memory_info().rss for c in proc.children(recursive=True))
+            peak = max(peak, rss)
+        except psutil.Error:
+            pass
+        time.sleep(0.1)
+    dt = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise SystemExit(f"{what} failed: {proc.stderr.read().decode()[-500:]}")
+    return dt, peak / 2**20
+
+
+def map_run(count: int, extra: list[str]) -> tuple[float, float]:
+    """End-to-end map of ``count`` random PUMA configurations; (cfg/s, peak RSS MiB of the tree)."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "bench.toml"
-        cfg.write_text(robot_table + f"\n[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n[run]\nchunk = 25000\n")
-        cmd = [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "map",
-            str(cfg),
-            "--config",
-            str(cfg),
-            "--out",
-            f"{tmp}/out",
-            "--quiet",
-            *extra,
-        ]
-        t = time.perf_counter()
-        proc = psutil.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        peak = 0
-        while proc.poll() is None:
-            try:
-                rss = proc.memory_info().rss + sum(c.memory_info().rss for c in proc.children(recursive=True))
-                peak = max(peak, rss)
-            except psutil.Error:
-                pass
-            time.sleep(0.1)
-        dt = time.perf_counter() - t
-        if proc.returncode != 0:
-            raise SystemExit(f"map failed: {proc.stderr.read().decode()[-500:]}")
-    return count / dt, peak / 2**20
+        cfg.write_text(bench_config(count))
+        cmd = [sys.executable, "-m", "pipeline", "map", str(cfg), "--config", str(cfg), "--out", f"{tmp}/out"]
+        dt, peak = run_measured([*cmd, "--quiet", *extra], "map")
+    return count / dt, peak
+
+
+def record_run(count: int) -> tuple[float, float, float]:
+    """``python -m pipeline record … --all`` (every configuration on the timeline) of a map of
+    ``count`` random PUMA configurations with the puma560 config's levels and points and full
+    columns, built once in a temporary directory. Returns (record cfg/s, record peak RSS MiB of
+    its process tree, the map's own cfg/s); both rates are wall clock of the whole command."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "bench.toml"
+        cfg.write_text(bench_config(count, levels_points=True))
+        base = [sys.executable, "-m", "pipeline"]
+        map_s, _ = run_measured([*base, "map", str(cfg), "--config", str(cfg), "--out", f"{tmp}/out", "--quiet"], "map")
+        rec_s, peak = run_measured([*base, "record", str(cfg), "--out", f"{tmp}/out", "--all", "--quiet"], "record")
+    return count / rec_s, peak, count / map_s
 
 
 def loopback_cluster_rate(count: int, extra: list[str]) -> float:
@@ -277,6 +300,11 @@ def main() -> None:
     rate, peak = map_run(100_000, [])
     line("map_full_100000", rate, "cfg/s end to end (velocity terms, list columns)")
     line("map_full_100000_peak_rss", peak, "MiB")
+    rec, rec_peak, map_rate = record_run(100_000)
+    line("record_100000", rec, "cfg/s end to end (--all; a map with the puma560 levels and points, full columns)")
+    line("record_100000_peak_rss", rec_peak, "MiB")
+    line("map_full_levels_points_100000", map_rate, "cfg/s end to end (the map that record_100000 records)")
+    line("record_100000_vs_map_full_100000", rec / map_rate, "ratio (record / map of the same map, same run)")
 
 
 if __name__ == "__main__":

@@ -367,6 +367,28 @@ def test_select_on_s3(s3, capsys):
     assert (out_location(out) / "heuristic_single.rrd").read_bytes()[:4] == b"RRF2"
 
 
+def test_a_big_file_is_streamed_to_the_store(s3, monkeypatch):
+    """Above STREAM_UPLOAD bytes atomic_file uploads from disk in parts (S3 multipart upload)."""
+    import fsspec
+
+    from pipeline.datasets import storage
+
+    monkeypatch.setattr(storage, "STREAM_UPLOAD", 1 << 20)
+    monkeypatch.setattr(storage, "UPLOAD_PART", 5 << 20)  # S3's smallest part
+    data = os.urandom(1 << 16) * 192  # 12 MiB: three parts
+    target = out_location(f"s3://{BUCKET}/big/blob.bin")
+    storage.write_bytes_atomic(target, lambda fh: fh.write(data))
+    assert target.read_bytes() == data
+    s3fs = fsspec.filesystem("s3", use_listings_cache=False)
+    etag = s3fs.info(target.key)["ETag"].strip('"')
+    assert etag.endswith("-3")  # a multipart upload of three parts
+    with pytest.raises(RuntimeError):
+        with storage.atomic_file(out_location(f"s3://{BUCKET}/big/never.bin")) as tmp:
+            tmp.write_bytes(data)
+            raise RuntimeError("the writer fails")
+    assert not out_location(f"s3://{BUCKET}/big/never.bin").exists()
+
+
 # SIGKILL then resume ----------------------------------------------------------------------------
 
 

@@ -133,6 +133,28 @@ def test_payload_clouds(rec):
             assert green == sorted(green) and green[0] < green[-1]
 
 
+def test_the_recording_does_not_depend_on_parts_or_blocks(rec, tmp_path, monkeypatch):
+    """record streams the map one part and at most BLOCK configurations at a time: the same grid
+    mapped in one part, recorded in blocks of 7, holds the same rows as the fixture's (5 parts per
+    actuator set); so does a sample. (Stats aside: their sums depend on the part layout.)"""
+    import pipeline.viz.recording as recording
+    from pipeline.jobs.mapping import run_map
+    from tests.helpers import small_config
+    from tests.recordings import contents
+
+    out, s, r = rec
+    assert len(list((out / "capability").glob("part-original-*.parquet"))) == 5
+    one = tmp_path / "one"
+    run_map("puma560", str(small_config(tmp_path)), one, scheduler="sync", chunk=24, progress=False)
+    assert len(list((one / "capability").glob("part-original-*.parquet"))) == 1
+    monkeypatch.setattr(recording, "BLOCK", 7)
+    for k in (None, 9):
+        a = contents(read_recording(run_record(one, tmp_path / f"one{k}.rrd", max_configs=k).path))
+        b = contents(r if k is None else read_recording(run_record(out, tmp_path / f"five{k}.rrd", max_configs=k).path))
+        assert {e for e, _ in a} == {e for e, _ in b if not e.startswith("/hypersurface/")}
+        assert a == {key: v for key, v in b.items() if not key[0].startswith("/hypersurface/")}
+
+
 def test_joint_transforms_are_the_urdf_joints_at_q(rec):
     """Each recorded joint row = URDF origin (xyz, rpy) then a rotation q about the joint axis,
     rebuilt here from the URDF XML with scipy (not with Rerun's or Pinocchio's kinematics)."""
