@@ -128,9 +128,6 @@ class ObjectPath:
     def with_name(self, name: str) -> ObjectPath:
         return self.parent / name
 
-    def with_suffix(self, suffix: str) -> ObjectPath:
-        return self.parent / (self.stem + suffix)
-
     def info(self) -> dict | None:
         try:
             return self.fs.info(self.key)
