@@ -22,7 +22,9 @@ configurations within the joint limits, this machine):
 - ``map_full``: the job users run: velocity terms, the puma560 config's levels and performance
   points, full columns, one actuator set, at 10⁵ and 10⁶ (peak RSS: flat); ``map_full_2sets``
   with both actuator sets of the config (they share the dynamics);
-- ``stats_1000000``: ``python -m pipeline stats`` (default section, 528 rays) of map_full_1000000.
+- ``stats_1000000``: ``python -m pipeline stats`` (default section, 528 rays) of map_full_1000000;
+- ``record_100000``: ``python -m pipeline record … --all`` (every configuration on the timeline)
+  of map_full_100000, its peak memory and its ratio to that map's own rate (target ≥ 0.5).
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -202,6 +204,12 @@ def map_run(
     return count / dt, peak
 
 
+def record_run(out: str, count: int) -> tuple[float, float]:
+    """``record --all`` (every configuration on the timeline) of the map in ``out``; (cfg/s, peak RSS MiB)."""
+    dt, peak = timed([sys.executable, "-m", "pipeline", "record", "bench", "--out", out, "--all", "--quiet"])
+    return count / dt, peak
+
+
 def stats_run(out: str, count: int) -> tuple[float, float]:
     """``stats`` (the default section and 528 rays) of the map in ``out``; (cfg/s, peak RSS MiB)."""
     dt, peak = timed([sys.executable, "-m", "pipeline", "stats", "bench", "--out", out, "--quiet"])
@@ -300,11 +308,17 @@ def main() -> None:
     line("map_cluster_loopback_1000000", rate, "cfg/s end to end (dask scheduler + 2 worker processes, tcp://)")
     full = "cfg/s end to end (velocity terms, the config's levels and points, full columns, 1 actuator set)"
     with tempfile.TemporaryDirectory() as keep:
+        rates = {}
         for count in (100_000, 1_000_000):
             rate, peak = map_run(count, [], full=True, out=f"{keep}/full_{count}")
+            rates[count] = rate
             line(f"map_full_{count}", rate, full)
             line(f"map_full_{count}_peak_rss", peak, "MiB")
             line(f"map_full_{count}_ratio", rate / fl, "x")
+        rate, peak = record_run(f"{keep}/full_100000", 100_000)
+        line("record_100000", rate, "cfg/s end to end (--all: every configuration of map_full_100000)")
+        line("record_100000_peak_rss", peak, "MiB")
+        line("record_100000_vs_map_full_100000", rate / rates[100_000], "ratio")
         rate, peak = map_run(100_000, [], full=True, sets=True)
         line("map_full_2sets_100000", rate, "cfg/s end to end (as map_full, both actuator sets of the config)")
         line("map_full_2sets_100000_peak_rss", peak, "MiB")
