@@ -155,3 +155,18 @@ def test_plot_and_show_one_configuration(figs, capsys):
     )
     code, _, err = run_cli(["show", "puma560", "--out", str(out), "--config-id", "999"], capsys)
     assert code == 2 and "no configuration 999" in err and err.count("\n") == 1
+
+
+def test_picked_configurations_are_those_of_a_sort_of_the_whole_table(figs):
+    """plot's worst / median / best α configurations, found part by part (16 bytes per
+    configuration), equal the picks of one sort of the whole table by (α, config_id)."""
+    from pipeline.viz.figures import _pick_configurations
+
+    out, _ = figs
+    chosen, angular, sets = _pick_configurations(out)
+    cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"))
+    assert sets == sorted(cap["actuator_set"].unique().to_list()) and angular
+    for s in sets:
+        ids = cap.filter((pl.col("actuator_set") == s) & ~pl.col("singular")).sort(["alpha_pct", "config_id"])
+        ids = ids["config_id"].to_list()
+        assert chosen[s] == [("worst_alpha", ids[0]), ("median_alpha", ids[len(ids) // 2]), ("best_alpha", ids[-1])]

@@ -222,6 +222,44 @@ def _write(fig, path: Location) -> list[Location]:
     return out
 
 
+def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]], bool, list[str]]:
+    """Per actuator set, the worst, median and best configuration by α (by ‖v̇‖_b where α is null:
+    arms with fewer task rows than joints) among the non-singular ones, in the order of a sort by
+    (value, config_id) with nulls first; whether the arm has angular rows; the sets, sorted.
+
+    Reads four columns part by part and keeps 16 bytes per configuration (value, id), not the
+    table."""
+    import polars as pl
+
+    cols = ["config_id", "actuator_set", "singular", "alpha_pct", "acc_lin_max", "acc_ang_max"]
+    vals: dict[str, dict[str, list[np.ndarray]]] = {}
+    ids: dict[str, list[np.ndarray]] = {}
+    angular = any_alpha = False
+    sets: set[str] = set()
+    for p in parts(out, "capability"):
+        f = collect_columns([p], cols)
+        sets.update(f["actuator_set"].unique().to_list())
+        angular = angular or bool(f["acc_ang_max"].is_not_null().any())
+        any_alpha = any_alpha or f["alpha_pct"].null_count() < f.height
+        f = f.filter(~pl.col("singular"))
+        for (name,), g in f.group_by(["actuator_set"]):
+            ids.setdefault(str(name), []).append(g["config_id"].to_numpy())
+            per = vals.setdefault(str(name), {"alpha_pct": [], "acc_lin_max": []})
+            for c in per:
+                per[c].append(g[c].cast(pl.Float64).fill_null(np.nan).to_numpy())
+    key, tag = ("alpha_pct", "alpha") if any_alpha else ("acc_lin_max", "acc_lin")
+    chosen: dict[str, list[tuple[str, int]]] = {}
+    for name in sorted(ids):
+        i, v = np.concatenate(ids[name]), np.concatenate(vals[name][key])
+        order = np.lexsort((i, np.nan_to_num(v, nan=-np.inf), ~np.isnan(v)))  # nulls first, then value, id
+        if not len(order):
+            continue
+        srt = i[order]
+        mid = int(srt[len(srt) // 2])
+        chosen[name] = [(f"worst_{tag}", int(srt[0])), (f"median_{tag}", mid), (f"best_{tag}", int(srt[-1]))]
+    return chosen, angular, sorted(sets)
+
+
 def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
     """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
     an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /
@@ -244,29 +282,11 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
         figdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
-    cols = [
-        "config_id",
-        "actuator_set",
-        "alpha_pct",
-        "singular",
-        "acc_lin_max",
-        "acc_ang_max",
-        "limiting_lin",
-        "limiting_lin_bound",
-    ]
-    cap = collect_columns(parts(out, "capability"), cols)
-    angular = bool(cap["acc_ang_max"].is_not_null().any())
-    sets = list(dict.fromkeys(cap.sort("actuator_set")["actuator_set"].to_list()))
-    # α is null for arms with fewer task rows than joints: rank by |v'|_b there
-    key, tag = ("alpha_pct", "alpha") if cap["alpha_pct"].null_count() < cap.height else ("acc_lin_max", "acc_lin")
-    chosen: dict[str, list[tuple[str, int]]] = {}
-    for s in sets:
-        c = cap.filter((pl.col("actuator_set") == s) & ~pl.col("singular")).sort([key, "config_id"])
-        if c.height == 0:
-            continue
-        ids = c["config_id"].to_list()
-        chosen[s] = [(f"worst_{tag}", ids[0]), (f"median_{tag}", ids[len(ids) // 2]), (f"best_{tag}", ids[-1])]
+    chosen, angular, sets = _pick_configurations(out)
     want = sorted({i for v in chosen.values() for _, i in v})
+    cols = ["config_id", "actuator_set", "alpha_pct", "acc_lin_max", "acc_ang_max", "limiting_lin"]
+    cols.append("limiting_lin_bound")
+    cap = collect_columns(parts(out, "capability"), cols, pl.col("config_id").is_in(want))
     dcc = collect_columns(
         parts(out, "dcc"),
         ["config_id", "actuator_set", "level", "segment", *SEG_COLUMNS],
