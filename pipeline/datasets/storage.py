@@ -19,9 +19,13 @@ Layout of an output location::
 **One atomic-write interface** (:func:`write_bytes_atomic`), used by every Parquet and JSON
 writer: the name either does not exist or holds the complete content.
 
-- Local: the bytes go to a hidden temporary name in the same folder, are fsynced, then renamed
-  (atomic on POSIX). Temporary files of killed runs (``.part-*.tmp-PID``) are removed by
-  :func:`clean_temp_files` at the start and end of every run (under the lock).
+- Local: the bytes go to a hidden temporary name in the same folder, then are renamed (atomic on
+  POSIX). JSON (manifest, provenance) and recordings are fsynced before the rename; map parts are
+  not (``durable=False``: an fsync per part cost ~6 % of a map task): a part that a power loss
+  truncates fails resume's footer and row-count check and is computed again, and the map calls
+  ``os.sync()`` before it writes the manifest's ``complete``. Temporary files of killed runs
+  (``.part-*.tmp-PID``) are removed by :func:`clean_temp_files` at the start and end of every run
+  (under the lock).
 - Object stores have no rename: the content is serialised in memory and uploaded under its
   final name in **one PUT** (atomic: a reader sees the old object, no object, or the whole new
   one; S3 allows 5 GiB per PUT, far above a part). A run killed mid-upload leaves nothing.
@@ -295,13 +299,14 @@ def _put(p: ObjectPath, data: bytes, create: bool = False) -> None:
 
 
 @contextmanager
-def atomic_file(path: Location) -> Iterator[Path]:
+def atomic_file(path: Location, durable: bool = True) -> Iterator[Path]:
     """The one atomic write of every writer (Parquet, JSON, ``.rrd``): a local temporary file that
     becomes ``path`` only when the ``with`` block ends without an exception, so ``path`` is either
     absent (or keeps its old content) or complete.
 
     - Local: ``.NAME.tmp-PID`` beside ``path`` (:data:`TEMP_GLOB`: :func:`clean_temp_files` removes
-      the leftovers of killed runs), fsync, rename.
+      the leftovers of killed runs), fsync (unless ``durable=False``, see the module docstring),
+      rename.
     - Object store (no rename): the temporary file is uploaded under the final name in one PUT
       (above :data:`STREAM_UPLOAD` bytes, e.g. a big recording: streamed from disk by a multipart
       upload, which is atomic too: the object appears only when it completes, and memory stays
@@ -335,8 +340,9 @@ def atomic_file(path: Location) -> Iterator[Path]:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         yield tmp
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
+        if durable:
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
         if path.is_dir():
             raise IsADirectoryError(errno.EISDIR, "Is a directory", str(path))
         os.replace(tmp, path)
@@ -348,16 +354,19 @@ def atomic_file(path: Location) -> Iterator[Path]:
         raise
 
 
-def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object]) -> None:
+def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object], durable: bool = True) -> None:
     """Write what ``write(fh)`` writes to ``path`` atomically (:func:`atomic_file`)."""
-    with atomic_file(path) as tmp, open(tmp, "wb") as fh:
+    with atomic_file(path, durable) as tmp, open(tmp, "wb") as fh:
         write(fh)
 
 
-def write_atomic(table: pa.Table, path: Location) -> None:
-    """Write ``table`` as Parquet (:data:`COMPRESSION`) to ``path`` atomically (:func:`write_bytes_atomic`)."""
+def write_atomic(table: pa.Table, path: Location, durable: bool = True) -> None:
+    """Write ``table`` as Parquet (:data:`COMPRESSION`) to ``path`` atomically (:func:`write_bytes_atomic`;
+    ``durable=False``: no fsync, for map parts)."""
     write_bytes_atomic(
-        path, lambda fh: pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary_columns(table))
+        path,
+        lambda fh: pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary_columns(table)),
+        durable,
     )
 
 

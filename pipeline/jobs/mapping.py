@@ -274,8 +274,8 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
     outp = out_location(job.out)
     for k, t in enumerate(tasks):
         name = part_name(t.actuator_set, t.chunk)
-        write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name)
-        write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name)
+        write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name, durable=False)
+        write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name, durable=False)
         caps[k] = dccs[k] = []  # free this set's tables before the next set's are written
     return {
         "rows": len(ids) * len(tasks),
@@ -545,6 +545,8 @@ def run_map(
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(loc)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (loc / ds).glob("part-*.parquet"))
+        if local:
+            os.sync()  # the parts are not fsynced one by one (storage module docstring): before "complete"
         manifest.update(
             status="complete",
             finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
