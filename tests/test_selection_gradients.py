@@ -10,7 +10,8 @@ from pipeline.model.actuators import load_catalog
 from pipeline.model.config import load_config
 from pipeline.model.levels import PerformancePoint
 from pipeline.selection import Problem, fd_jacobian, heuristic, interpolated_set, optimize, parse_selection_table
-from pipeline.selection.optimize import _alpha_star, _Objective, _phi, segment_slopes
+from pipeline.selection.gradients import alpha_star as _alpha_star
+from pipeline.selection.optimize import _Objective, _phi, segment_slopes
 
 MONO = "catalogs/seed001_table2_new_monotone.csv"
 UMIN = np.array([0.0004, 0.4, 0.2, 0.0004, 0.0004, 0.0004])
@@ -120,11 +121,6 @@ def test_segment_slopes(cat):
 
 def test_fallbacks_are_finite_differences(cfg, cat, tmp_path):
     y = PEAKS[0] / UMIN
-    # mode average: piecewise smooth, fd_jacobian
-    pr = Problem(cfg.robot, _configs(cfg, "all"), (POINTS["p1"],), "average")
-    obj = _Objective(pr, cat, UMIN)
-    assert not obj.analytic(y)
-    assert np.array_equal(obj.jacobian(y), fd_jacobian(obj.constraints, y, 1e-6))
     # a catalogue whose motor mass grows with torque: link inertia and gravity change, fd_jacobian
     rows = [f"{a.name},{a.peak_torque},{a.max_speed},{a.rotor_inertia},{0.05 + a.peak_torque}" for a in cat.entries]
     p = tmp_path / "mass.csv"

@@ -1,7 +1,8 @@
 """One configuration batch, one actuator set: everything the DCE say, in one result.
 
-:func:`evaluate` composes the layers (dynamics → dce → velocity → dcc → efficiency → points)
+:func:`evaluate` composes the layers (dynamics → dce → velocity → points → dcc → efficiency)
 for q of shape (N, n). Units are SI throughout; the fields of :class:`Capability` say theirs.
+:func:`point_capability` is its first four layers alone (what actuator selection reads).
 
 Degenerate physics is flagged, never raised: where J is singular (``singular``) the
 acceleration quantities are 0 (no balanced acceleration exists), α = 0, and E/𝔸/ℂ are zeros;
@@ -145,31 +146,47 @@ def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: L
     return t
 
 
-def evaluate(
+@dataclass(frozen=True)
+class PointCapability:
+    """The part of :class:`Capability` the performance points need (:func:`point_capability`):
+    the dynamics, the DCE, the velocity terms and the point scales, without the capability curves,
+    α and the worst-case directions. Fields and units as in :class:`Capability`."""
+
+    robot: Robot
+    actuators: ActuatorSet
+    dynamics: dyn.Dynamics
+    dce: DCE
+    C_v: np.ndarray | None
+    C_w: np.ndarray | None
+    S_v: np.ndarray
+    S_w: np.ndarray
+    H: np.ndarray | None
+    points: tuple[PerformancePoint, ...] = ()
+    point_results: tuple[PointResult, ...] = ()
+    payload_parts: pl.PayloadParts | None = None
+
+    @property
+    def n(self) -> int:
+        return self.dce.n
+
+
+def point_capability(
     robot: Robot,
     q: np.ndarray,
     actuators: ActuatorSet | None = None,
     *,
-    velocity: bool = True,
-    levels: tuple[Level, ...] = (),
+    velocity: bool = False,
     points: tuple[PerformancePoint, ...] = (),
     payload_geometry: PayloadGeometry | None = None,
-    payload_capacity: PayloadCapacity | None = None,
-) -> Capability:
-    """Evaluate the DCE for configurations q (N, n) [rad] and one actuator set.
-
-    A point with ``payload`` > 0 is evaluated carrying that mass in the body ``payload_geometry``
-    (default: a point mass at the operational point), :mod:`pipeline.dce.payload`. With
-    ``payload_capacity`` (a config's ``[payload_capacity]``; its geometry then applies), the
-    feasible payload intervals of "hold" and of every point are computed too (``payload``)."""
-    if payload_capacity is not None:
-        payload_geometry = payload_capacity.geometry
+) -> PointCapability:
+    """The first stages of :func:`evaluate` (dynamics, DCE, velocity terms, performance points),
+    for configurations q (N, n) [rad]: all that actuator selection reads, at about half the cost
+    of :func:`evaluate`. The velocity terms are computed with ``velocity`` or when a point has a
+    speed; the point results are those of :func:`evaluate` (the same code)."""
     actuators = actuators or robot.actuators
-    needs_velocity = (
-        velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
-    )
+    needs_velocity = velocity or any(p.vel_lin or p.vel_ang for p in points)
     d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
-    r, n, n_task = robot.n_linear, robot.n, robot.n_task
+    r = robot.n_linear
     dce: DCE
     if robot.redundant:
         dce = facet_dce(
@@ -187,24 +204,12 @@ def evaluate(
     else:
         dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
     sing = dce.singular
-    # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
-    # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
-    # null where the arm has no angular rows), like every other degenerate row.
     any_sing = bool(sing.any())
-    A = np.where(sing[:, None, None], [1.0, 1.0 if n_task > r else 0.0], dce.A) if any_sing else dce.A
-
-    def acc_curve(t: np.ndarray) -> Curve:
-        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t) if any_sing else t)
-
-    acc = acc_curve(dce.T)
-    force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
     H = C_v = C_w = None
     if robot.redundant:
         assert isinstance(dce, FacetDCE)  # facet_dce above
-        alpha = np.full(len(q), np.nan)  # α needs a square E (pipeline.dce.facets)
         S_v, S_w, H = dce.S_v, dce.S_w, dce.H
     else:
-        alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
         S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
         if needs_velocity:
             # dyn.compute(velocity=True) fills Γ and dJ/dq
@@ -213,10 +218,6 @@ def evaluate(
     if needs_velocity:
         assert H is not None  # with Γ and dJ/dq, facet_dce computes H too
         C_v, C_w = coriolis_per_unit(H, r)
-    level_curves = []
-    for lv in levels:
-        t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
-        level_curves.append(acc_curve(t))
     results = []
     parts = None
     for p in points:
@@ -236,6 +237,60 @@ def evaluate(
                 np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row)
             )
         results.append(res)
+    return PointCapability(robot, actuators, d, dce, C_v, C_w, S_v, S_w, H, tuple(points), tuple(results), parts)
+
+
+def evaluate(
+    robot: Robot,
+    q: np.ndarray,
+    actuators: ActuatorSet | None = None,
+    *,
+    velocity: bool = True,
+    levels: tuple[Level, ...] = (),
+    points: tuple[PerformancePoint, ...] = (),
+    payload_geometry: PayloadGeometry | None = None,
+    payload_capacity: PayloadCapacity | None = None,
+) -> Capability:
+    """Evaluate the DCE for configurations q (N, n) [rad] and one actuator set.
+
+    A point with ``payload`` > 0 is evaluated carrying that mass in the body ``payload_geometry``
+    (default: a point mass at the operational point), :mod:`pipeline.dce.payload`. With
+    ``payload_capacity`` (a config's ``[payload_capacity]``; its geometry then applies), the
+    feasible payload intervals of "hold" and of every point are computed too (``payload``).
+    The dynamics, DCE, velocity terms and points are :func:`point_capability`'s."""
+    if payload_capacity is not None:
+        payload_geometry = payload_capacity.geometry
+    pc = point_capability(
+        robot,
+        q,
+        actuators,
+        velocity=velocity or any(lv.vel_lin or lv.vel_ang for lv in levels),
+        points=points,
+        payload_geometry=payload_geometry,
+    )
+    actuators, d, dce = pc.actuators, pc.dynamics, pc.dce
+    S_v, S_w, H, C_v, C_w = pc.S_v, pc.S_w, pc.H, pc.C_v, pc.C_w
+    r, n, n_task = robot.n_linear, robot.n, robot.n_task
+    sing = dce.singular
+    # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
+    # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
+    # null where the arm has no angular rows), like every other degenerate row.
+    any_sing = bool(sing.any())
+    A = np.where(sing[:, None, None], [1.0, 1.0 if n_task > r else 0.0], dce.A) if any_sing else dce.A
+
+    def acc_curve(t: np.ndarray) -> Curve:
+        return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t) if any_sing else t)
+
+    acc = acc_curve(dce.T)
+    force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
+    if robot.redundant:
+        alpha = np.full(len(q), np.nan)  # α needs a square E (pipeline.dce.facets)
+    else:
+        alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
+    level_curves = []
+    for lv in levels:
+        t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
+        level_curves.append(acc_curve(t))
     lin_rows = [k for k in robot.task_rows if k < 3]
     ang_rows = [k for k in robot.task_rows if k >= 3]
     worst = {
@@ -260,9 +315,9 @@ def evaluate(
         tuple(levels),
         tuple(level_curves),
         tuple(points),
-        tuple(results),
+        pc.point_results,
         worst,
-        parts,
+        pc.payload_parts,
     )
     if payload_capacity is not None:
         cap = replace(cap, payload=pl.payload_capacity(cap, payload_capacity))

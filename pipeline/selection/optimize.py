@@ -7,16 +7,21 @@ from dataclasses import replace
 
 import numpy as np
 
-from pipeline.dce import payload as pl
-from pipeline.dce.capability import evaluate
+from pipeline.dce.capability import point_capability
 from pipeline.dce.points import peak_on_unit_interval as _phi
-from pipeline.dce.points import point_terms as _point_terms
-from pipeline.dce.velocity import rotor_speed_map
 from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
 from pipeline.model.levels import PerformancePoint
+from pipeline.selection.gradients import ScaleGradient, fd_terms, point_terms, row_slopes, segment_slopes, term_slopes
 from pipeline.selection.heuristic import heuristic
 from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
 from pipeline.selection.result import SelectionResult
+
+#: Workspace grids up to this many configurations are evaluated in this process by the optimiser
+#: (values and gradients), with a Dask client too: SLSQP evaluates the constraints several hundred
+#: times, one after the other, and a round trip to the workers costs more than evaluating such a
+#: grid here (480 PUMA configurations, 3 points: ~19 ms in-process, ~45 ms on 2 local workers).
+#: The modes single and all evaluate in-process at any size.
+IN_PROCESS_CONFIGS = 4096
 
 
 def interpolated_set(catalog: Catalog, peak: np.ndarray, name: str = "optimized") -> ActuatorSet:
@@ -32,90 +37,65 @@ def interpolated_set(catalog: Catalog, peak: np.ndarray, name: str = "optimized"
     return ActuatorSet(name, tuple(acts))
 
 
-def point_terms(cap, p: PerformancePoint):
-    """lin, quad, t (N, 2n) of eq. 11 for one point (:func:`pipeline.dce.points.point_terms`)."""
-    d = cap.dce
-    if p.payload:  # the point carries a payload: A, g, H at that mass (pipeline.dce.payload)
-        return pl.point_terms(d, cap.S_v, cap.S_w, cap.H, cap.payload_parts, p, p.payload)
-    lin, quad = _point_terms(d.A, d.F, cap.S_v, cap.S_w, cap.H, d.n_linear, p.values)
-    return lin[:, 0], quad[:, 0], d.T
-
-
-def segment_slopes(catalog: Catalog, peak: np.ndarray) -> dict[str, np.ndarray]:
-    """d(max_speed, rotor_inertia, mass)/dΥ of :func:`interpolated_set` at peak torques ``peak`` (n,).
-
-    The interpolation is piecewise linear; at a catalogue node the slope of the segment *above*
-    the node is used (at the last node, the segment below). That is the one-sided derivative in the
-    only feasible direction at the lower bound y = 1 (Υ_min is a catalogue node) and the one the
-    former one-sided finite differences saw there; at an interior node it is one element of the
-    (two-valued) directional derivative, chosen the same way at every call."""
-    e = catalog.entries
-    P = catalog.peak_torque
-    peak = np.asarray(peak, dtype=float)
-    if len(P) < 2:
-        return {f: np.zeros_like(peak) for f in ("max_speed", "rotor_inertia", "mass")}
-    i = np.clip(np.searchsorted(P, peak, side="right") - 1, 0, len(P) - 2)
-    out = {}
-    for f in ("max_speed", "rotor_inertia", "mass"):
-        c = np.array([getattr(a, f) for a in e])
-        out[f] = (c[i + 1] - c[i]) / (P[i + 1] - P[i])
-    return out
-
-
-def _alpha_star(lin: np.ndarray, quad: np.ndarray) -> np.ndarray:
-    """The maximiser α of :func:`_phi`, branch by branch as _phi takes them: ∂φ/∂lin = α, ∂φ/∂quad = α²."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(quad < 0, lin / (-2.0 * quad), np.inf)
-    return np.where(vertex >= 1.0, 1.0, np.where(lin > 0, vertex, 0.0))
-
-
-def _sym_eigvecs(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit eigenvectors of λ_min and λ_max of symmetric S (..., k, k): two (..., k) arrays."""
-    _, V = np.linalg.eigh(S)
-    return V[..., 0], V[..., -1]
-
-
 class _Objective:
     """Constraint values of the optimisation in y = Υ/Υ_min, cached by y, and their Jacobian.
 
     Constraint rows (modes ``single`` and ``all``): for each point p, configuration i and DCE row j
     (j < n upper, n + j lower bound of actuator j mod n), c = (𝕋 − φ(lin, quad)) / Υ_min,j with
     lin = 𝔸·(‖v̇‖, ‖ω̇‖) + 𝔽·(‖𝓕‖, ‖𝓜‖) + S_v ‖v‖ + S_w ‖ω‖, quad = ℂ(‖v‖, ‖ω‖) and
-    φ = max over α ∈ [0, 1] of quad α² + lin α (eq. 11). Mode ``average``: α per point − 1.
+    φ = max over α ∈ [0, 1] of quad α² + lin α (eq. 11). Mode ``average`` (eq. 18): one constraint
+    per point, c_p = Σ_j w_j min(α_pj, ALPHA_CAP) / Σ_j w_j − 1, α_pj the point scale at
+    configuration j (:func:`pipeline.dce.points.point_scale`).
 
-    :meth:`jacobian` is **analytic** where it can be:
+    :meth:`jacobian` (m, n) is **analytic** where it can be (:meth:`analytic`): a catalogue whose
+    mass does not vary with Υ on the segments in use (the shipped seed catalogues have no mass
+    column) and an arm with as many task rows as joints. Then the dynamics (links, gravity, Γ, J,
+    J̇) do not depend on y; only the rotor inertia I_k enters, through A = A_links + Gᵀ diag(I) G,
+    with the speed–torque slope S_k and Υ_k itself, and each DCE row ℓ depends on
+    y_k (k = ℓ mod n) only. The term slopes ∂t_ℓ/∂Υ_k = 1, ∂lin_ℓ/∂Υ_k, ∂quad_ℓ/∂Υ_k (𝔸 through
+    ∂E/∂I_k = e_k (G J⁻¹)_k,·, S through S_k/Υ_k and dω_k/dΥ_k, ℂ through the extreme eigenvalues
+    of H_k) are :func:`pipeline.selection.gradients.term_slopes`; the derivation is in that
+    module's docstring. From them, with Υ_k = y_k Υ_min,k:
 
-    - modes ``single`` and ``all``, points with at most one nonzero speed, and a catalogue whose
-      mass does not vary with Υ on the segments in use (the shipped seed catalogues have no mass
-      column). Then the dynamics (links, gravity, Γ, J, J̇) do not depend on y; only the rotor
-      inertia I_k enters, through A = A_links + Gᵀ diag(I) G, and each row j depends on y_(j mod n)
-      only (∂E/∂I_k = e_k (G J⁻¹)_k,·, ∂H_j/∂I_k = −δ_jk sym(J⁻ᵀ Σ_a (G J⁻¹)_ka D_sym[a] J⁻¹)), so
-      the Jacobian has one nonzero per row:
+    - modes ``single`` and ``all``: one nonzero per row,
 
-          ∂c_j/∂y_k = 1 − α ∂lin_j/∂Υ_k − α² ∂quad_j/∂Υ_k    (k = j mod n; Υ_k = y_k Υ_min,k
-                                                         cancels the row scale 1/Υ_min,k),
+          ∂c_ℓ/∂y_k = 1 − α* ∂lin_ℓ/∂Υ_k − α*² ∂quad_ℓ/∂Υ_k   (the row scale 1/Υ_min,k cancels
+                                                          Υ_min,k = ∂Υ_k/∂y_k),
 
-      with α the maximiser of φ (∂φ/∂lin = α, ∂φ/∂quad = α²), ∂‖E_k,v‖/∂I_k = E_k,v·(GJ⁻¹)_k,v/‖E_k,v‖
-      (0 where E_k,v = 0, e.g. singular J), ∂S_k/∂Υ_k = S_k/Υ_k − S_k/ω_k · dω_k/dΥ_k and
-      ∂λ_max(H_k,v)/∂I_k = xᵀ (∂H_k,v/∂I_k) x for its unit eigenvector x (λ_min likewise). A
-      repeated extreme eigenvalue has no derivative (only one-sided ones); x is then LAPACK's
-      choice from the eigenspace, one element of the subdifferential. dI/dΥ, dω/dΥ: see
-      :func:`segment_slopes` (segment above a node);
-    - rows of **mixed-velocity** points (‖v‖ and ‖ω‖ both nonzero, the golden-section dual bound of
-      :func:`velocity.coriolis_bound`, whose minimiser can sit at a kink): central finite
-      differences of those rows only, all y_k stepped at once (valid because each row depends on
-      one y_k, see above; one-sided at a bound), 2 evaluations of the mixed points;
-    - **fallback** to :func:`fd_jacobian` of all constraints (2n evaluations): mode ``average``
-      (piecewise smooth: α_ij capped at ALPHA_CAP, mins over rows), catalogues whose mass
-      varies with Υ at y (motor masses change link inertias and gravity; not implemented), and
-      arms with fewer task rows than joints (pipeline.dce.facets: a facet row depends on every
-      saturated actuator through h(ν) = Σ_j |ν·k_j| Υ_b,j, so the one-nonzero structure above
-      does not hold). Their rows are scaled by h(ν) instead of Υ_min,j: every term of a facet
-      row is linear in ν, so c = (𝕋 − φ)/h does not depend on the normal's scale (which jumps
-      when the limiting actuator changes), and is smooth in y.
+      with α* the maximiser of φ (∂φ/∂lin = α*, ∂φ/∂quad = α*²; :func:`gradients.row_slopes`);
+    - mode ``average``: by the implicit function theorem at the limiting row ℓ* of each
+      configuration (:func:`gradients.scale_slopes`),
+
+          ∂α_pj/∂Υ_k = (∂t/∂Υ_k − s ∂lin/∂Υ_k − s² ∂quad/∂Υ_k) / (2 quad s + lin)   (row ℓ*, s = α_pj),
+          ∂c_p/∂y_k = Υ_min,k Σ_j w_j [α_pj < ALPHA_CAP] [ℓ*_pj mod n = k] ∂α_pj/∂Υ_k / Σ_j w_j,
+
+      0 for a configuration where α_pj ≥ ALPHA_CAP or inf (no row binds), where it is singular
+      or gravity-infeasible (α = 0), and at a tangent root (2 quad s + lin ≈ 0). c_p is piecewise
+      smooth (the cap; the limiting row switches between actuators): this is the derivative of
+      the piece at y. The per-configuration ∂α_pj/∂Υ are computed with the values, in the same
+      tasks when the problem has a Dask client (:func:`evaluate_points` with a
+      :class:`gradients.ScaleGradient`), so the Jacobian is the same with or without one;
+    - terms of **mixed-velocity** points (‖v‖ and ‖ω‖ both nonzero, the golden-section dual bound
+      of :func:`velocity.coriolis_bound`, whose minimiser can sit at a kink) and of points
+      **carrying a payload** (:func:`gradients.fd_terms`): central finite differences, all y_k
+      stepped at once (valid because each row depends on one y_k; one-sided at a bound), 2
+      evaluations of those points: of their rows in modes single/all, of their (t, lin, quad) in
+      mode average (then the formula above);
+    - **fallback** to :func:`fd_jacobian` of all constraints (2n evaluations): catalogues whose
+      mass varies with Υ at y (motor masses change link inertias and gravity; not implemented),
+      and arms with fewer task rows than joints (pipeline.dce.facets: a facet row depends on
+      every saturated actuator through h(ν) = Σ_j |ν·k_j| Υ_b,j, so the one-actuator-per-row
+      structure above does not hold). Their rows are scaled by h(ν) instead of Υ_min,j: every
+      term of a facet row is linear in ν, so c = (𝕋 − φ)/h does not depend on the normal's scale
+      (which jumps when the limiting actuator changes), and is smooth in y.
+
+    A repeated extreme eigenvalue of H_k has only one-sided derivatives (the eigenvector is then
+    LAPACK's choice); catalogue nodes use the segment above (:func:`segment_slopes`).
     """
 
     def __init__(self, problem: Problem, catalog: Catalog, ymin: np.ndarray):
+        if problem.client is not None and len(problem.q) <= IN_PROCESS_CONFIGS:
+            problem = replace(problem, client=None)  # a Dask round trip costs more than the grid
         self.problem, self.catalog, self.umin = problem, catalog, ymin
         self._cache: dict = {}
         self._caps: dict = {}
@@ -126,11 +106,10 @@ class _Objective:
 
     def _capability(self, y: np.ndarray, points=None):
         pr = self.problem
-        return evaluate(
+        return point_capability(
             pr.robot,
             pr.q,
             self.acts(y),
-            velocity=False,
             points=pr.points if points is None else points,
             payload_geometry=pr.payload_geometry,
         )
@@ -148,6 +127,12 @@ class _Objective:
             rows.append(((t - _phi(lin, quad)) / scale).ravel())
         return np.concatenate(rows)
 
+    def _store(self, key: bytes, c: np.ndarray) -> np.ndarray:
+        if len(self._cache) > 256:
+            self._cache.clear()
+        self._cache[key] = c
+        return c
+
     def constraints(self, y: np.ndarray) -> np.ndarray:
         key = np.asarray(y, dtype=float).tobytes()
         if key in self._cache:
@@ -162,29 +147,37 @@ class _Objective:
             if len(self._caps) >= 2:  # Capability holds H (N, n, n, n): keep few
                 self._caps.clear()
             self._caps[key] = cap
-        if len(self._cache) > 256:
-            self._cache.clear()
-        self._cache[key] = c
-        return c
+        return self._store(key, c)
 
     def analytic(self, y: np.ndarray) -> bool:
-        """Whether :meth:`jacobian` is (at least partly) analytic at y (see the class docstring)."""
-        if self.problem.mode == "average" or self.problem.robot.redundant:
+        """Whether :meth:`jacobian` is (at least partly) analytic at y: every mode, unless the arm
+        is redundant or the catalogue's mass varies with Υ at y (class docstring)."""
+        if self.problem.robot.redundant:
             return False
         return not np.any(segment_slopes(self.catalog, np.asarray(y, dtype=float) * self.umin)["mass"] != 0)
 
     def _mixed(self, p: PerformancePoint) -> bool:
-        """Rows differentiated by central differences: mixed-velocity points, and points carrying
-        a payload (each row still depends on one y_k: the payload adds to A and g, not to the rotors)."""
-        return bool(p.payload or (p.vel_lin and p.vel_ang and self.problem.robot.n_task > self.problem.robot.n_linear))
+        """Points whose terms are differenced numerically (:func:`gradients.fd_terms`):
+        mixed-velocity points, and points carrying a payload (each row still depends on one y_k:
+        the payload adds to A and g, not to the rotors)."""
+        return fd_terms(self.problem.robot, p)
+
+    def _steps(self, y: np.ndarray, rel_step: float, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+        """y stepped down and up in every coordinate at once (central; one-sided at a bound)."""
+        h = rel_step * np.maximum(1.0, np.abs(y))
+        lo = y - h if lower is None else np.maximum(y - h, lower)
+        hi = y + h if upper is None else np.minimum(y + h, upper)
+        return lo, hi
 
     def jacobian(self, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=None) -> np.ndarray:
-        """∂constraints/∂y, (m, n): analytic, FD for mixed-velocity rows, or :func:`fd_jacobian`
-        as the fallback (class docstring)."""
+        """∂constraints/∂y, (m, n) [1]: analytic, FD of the terms of mixed-velocity and payload
+        points, or :func:`fd_jacobian` as the fallback (class docstring)."""
         y = np.asarray(y, dtype=float)
         if not self.analytic(y):
             return fd_jacobian(self.constraints, y, rel_step, lower, upper)
         pr = self.problem
+        if pr.mode == "average":
+            return self._average_jacobian(y, rel_step, lower, upper)
         key = y.tobytes()
         if key not in self._caps:
             self._cache.pop(key, None)
@@ -199,56 +192,36 @@ class _Objective:
         jac[np.arange(len(d)), np.arange(len(d)) % n] = d  # row (p, i, j) depends on y_(j mod n)
         return jac
 
+    def _average_jacobian(self, y: np.ndarray, rel_step: float, lower, upper) -> np.ndarray:
+        """(k, n): ∂c_p/∂y_k of mode average (class docstring). One evaluation of the points with
+        their scale slopes (its values are kept as the constraints at y), plus 2 of the points
+        whose terms are differenced, in the same tasks."""
+        pr = self.problem
+        slope = segment_slopes(self.catalog, y * self.umin)
+        below = above = None
+        if any(self._mixed(p) for p in pr.points):
+            lo, hi = self._steps(y, rel_step, lower, upper)
+            below, above = self.acts(lo), self.acts(hi)
+            self.evaluations += 2
+        grad = ScaleGradient(slope["rotor_inertia"], slope["max_speed"], below, above)
+        ev = evaluate_points(pr, self.acts(y), grad)
+        key = y.tobytes()
+        if key not in self._cache:
+            self.evaluations += 1
+            self._store(key, ev.alpha - 1.0)
+        assert ev.dalpha is not None  # mode average with a gradient
+        return ev.dalpha * self.umin[None, :]
+
     def _point_diag(self, cap, y: np.ndarray, p: PerformancePoint) -> np.ndarray:
-        """(N, 2n): ∂c_row/∂y_(row mod n) for one point (analytic)."""
-        d = cap.dce
-        r, n = d.n_linear, d.n
-        vd, wd, f, m, v, w = p.values
-        peak = y * self.umin
-        acts = cap.actuators
-        slope = segment_slopes(self.catalog, peak)
-        dI, dw = slope["rotor_inertia"], slope["max_speed"]
+        """(N, 2n): ∂c_row/∂y_(row mod n) for one point (analytic, :func:`gradients.row_slopes`)."""
+        slope = segment_slopes(self.catalog, y * self.umin)
         lin, quad, _ = point_terms(cap, p)
-        alpha = _alpha_star(lin, quad)
-        R = rotor_speed_map(d.J_inv, self.problem.robot.transmission)  # (N, n, n)
-
-        def dnorm(cols):  # ∂‖E_k,cols‖/∂I_k, (N, n)
-            Ec, Rc = d.E[:, :, cols], R[:, :, cols]
-            nrm = np.linalg.norm(Ec, axis=2)
-            return np.divide((Ec * Rc).sum(axis=2), nrm, out=np.zeros_like(nrm), where=nrm > 0)
-
-        lin_, ang_ = slice(0, r), slice(r, n)
-        dlin = np.zeros((d.E.shape[0], n))
-        if vd:
-            dlin += vd * dnorm(lin_) * dI
-        if wd:
-            dlin += wd * dnorm(ang_) * dI
-        ups, om = acts.peak_torque, acts.max_speed
-        for speed, cols in ((v, lin_), (w, ang_)):
-            if speed:
-                Rn = np.linalg.norm(R[:, :, cols], axis=2)  # S_k = Υ_k Rn_k / ω_k
-                dlin += speed * (Rn / om - ups * Rn / om**2 * dw)
-        dlin2 = np.concatenate([dlin, dlin], axis=1)
-        dquad2 = np.zeros_like(dlin2)
-        if v or w:
-            # as coriolis_bound: the linear block when ‖ω‖ = 0 or there are no angular task rows
-            speed, cols = (v, lin_) if (not w or n == r) else (w, ang_)
-            dj = cap.dynamics.jacobian_derivative
-            D_sym = 0.5 * (dj + np.swapaxes(dj, 2, 3))
-            Pm = np.einsum("nma,nail->nmil", R, D_sym)  # Σ_a (G J⁻¹)_ma D_sym[a]
-            dH = -np.einsum("nia,nmil,nlb->nmab", d.J_inv, Pm, d.J_inv)
-            dH = 0.5 * (dH + np.swapaxes(dH, 2, 3))[:, :, cols, cols]  # ∂H_m/∂I_m, the block in use
-            x_lo, x_hi = _sym_eigvecs(cap.H[:, :, cols, cols])
-            d_hi = np.einsum("nma,nmab,nmb->nm", x_hi, dH, x_hi)
-            d_lo = np.einsum("nma,nmab,nmb->nm", x_lo, dH, x_lo)
-            dquad2 = speed * speed * np.concatenate([d_hi, -d_lo], axis=1) * np.concatenate([dI, dI])[None, :]
-        return 1.0 - alpha * dlin2 - alpha * alpha * dquad2
+        dlin, dquad = term_slopes(cap, p, slope["rotor_inertia"], slope["max_speed"])
+        return row_slopes(lin, quad, 1.0, dlin, dquad)
 
     def _mixed_rows_fd(self, y, points, rel_step, lower, upper) -> list:
         """Central differences of the mixed-velocity points' rows, all y_k stepped at once."""
-        h = rel_step * np.maximum(1.0, np.abs(y))
-        lo = y - h if lower is None else np.maximum(y - h, lower)
-        hi = y + h if upper is None else np.minimum(y + h, upper)
+        lo, hi = self._steps(y, rel_step, lower, upper)
         N, n2 = self.problem.q.shape[0], 2 * self.problem.robot.n
         ch = self._rows(self._capability(hi, points), points).reshape(len(points), N, n2)
         cl = self._rows(self._capability(lo, points), points).reshape(len(points), N, n2)
@@ -259,8 +232,6 @@ class _Objective:
 
 def _gradient_note(obj: _Objective, problem: Problem, y: np.ndarray, rel_step: float) -> str:
     """What the constraint Jacobian of this run was (see :class:`_Objective`)."""
-    if problem.mode == "average":
-        return f"cost exact; constraints central finite differences (rel. step {rel_step:g}; mode average)"
     if problem.robot.redundant:
         return (
             f"cost exact; constraints central finite differences (rel. step {rel_step:g}; facet rows of a redundant "
@@ -271,13 +242,17 @@ def _gradient_note(obj: _Objective, problem: Problem, y: np.ndarray, rel_step: f
             f"cost exact; constraints central finite differences (rel. step {rel_step:g}; motor mass varies with "
             "torque)"
         )
+    how = "analytic"
+    if problem.mode == "average":
+        how = "analytic (mode average: implicit-function derivative of each configuration's alpha)"
     mixed = [p.name for p in problem.points if obj._mixed(p)]
     if mixed:
+        what = "rows" if problem.mode != "average" else "terms"
         return (
-            f"cost exact; constraints analytic, except rows of mixed-velocity or payload point(s) {', '.join(mixed)}: "
+            f"cost exact; constraints {how}, except {what} of mixed-velocity or payload point(s) {', '.join(mixed)}: "
             f"central finite differences (rel. step {rel_step:g})"
         )
-    return "cost exact; constraints analytic"
+    return f"cost exact; constraints {how}"
 
 
 def fd_jacobian(fun, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=None) -> np.ndarray:

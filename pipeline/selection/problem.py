@@ -10,12 +10,13 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from pipeline.dce.capability import evaluate
+from pipeline.dce.capability import evaluate, point_capability
 from pipeline.errors import ConfigError, InputError
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.config import parse_point_text
 from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
+from pipeline.selection.gradients import ScaleGradient, fd_terms, point_scale_slopes
 
 if TYPE_CHECKING:
     from dask.distributed import Client
@@ -26,6 +27,8 @@ METHODS = ("heuristic", "optimize")
 ALPHA_CAP = 10.0
 #: Feasibility tolerance on α for the optimiser's result.
 ALPHA_TOL = 1e-6
+#: Configurations per in-process block of :func:`evaluate_points` when the gradient is asked for.
+GRADIENT_BLOCK = 1024
 
 UNITS = {
     "peak_torque": "N*m (motor side)",
@@ -184,6 +187,10 @@ class PointEval:
     limiting: np.ndarray  # (k,) limiting actuator (0-based) of the aggregate, -1 if none can help
     singular: np.ndarray  # (N,) bool
     gravity_ok: np.ndarray  # (N,) bool
+    #: (k, n) [1/(N·m)] ∂alpha/∂Υ_k in mode ``average``, when asked for (``evaluate_points(...,
+    #: gradient=...)``): Σ_j w_j ∂α_ij/∂Υ_k / Σ_j w_j over the configurations with α_ij < ALPHA_CAP
+    #: (the cap and α = inf have derivative 0); None otherwise
+    dalpha: np.ndarray | None = None
 
     @property
     def satisfied(self) -> np.ndarray:
@@ -200,9 +207,14 @@ class PointsBatch:
     gravity_feasible: np.ndarray  # (N,)
     T: np.ndarray  # (N, R) 𝕋, R = 2n rows (or the facet rows of an arm with m < n)
     row_actuator: np.ndarray  # (N, R) 0-based limiting actuator of each row (row mod n when m = n)
+    #: (k, N) [1/(N·m)] ∂α_ij/∂Υ of the limiting row's actuator (pipeline.selection.gradients), when asked for
+    dscale: np.ndarray | None = None
 
     @classmethod
     def concat(cls, parts: list[PointsBatch]) -> PointsBatch:
+        """The batches side by side (configurations in order). Everything is per configuration, so
+        the result does not depend on how the configurations were split."""
+        ds = [p.dscale for p in parts]
         return cls(
             np.concatenate([p.scale for p in parts], axis=1),
             np.concatenate([p.row for p in parts], axis=1),
@@ -210,6 +222,7 @@ class PointsBatch:
             np.concatenate([p.gravity_feasible for p in parts]),
             np.concatenate([p.T for p in parts]),
             np.concatenate([p.row_actuator for p in parts]),
+            None if any(d is None for d in ds) else np.concatenate(ds, axis=1),  # type: ignore[arg-type]
         )
 
 
@@ -219,11 +232,25 @@ def points_batch(
     acts: ActuatorSet,
     points: tuple[PerformancePoint, ...],
     payload_geometry: PayloadGeometry | None = None,
+    gradient: ScaleGradient | None = None,
 ) -> PointsBatch:
-    """Evaluate the points at configurations q (a Dask task in workspace mode)."""
-    cap = evaluate(robot, q, acts, velocity=False, points=points, payload_geometry=payload_geometry)
+    """Evaluate the points at configurations q (a Dask task in workspace mode); with ``gradient``
+    also ∂α_ij/∂Υ (:func:`pipeline.selection.gradients.point_scale_slopes`; the points whose terms
+    are differenced are evaluated at ``gradient.below`` and ``gradient.above`` too)."""
+    cap = point_capability(robot, q, acts, points=points, payload_geometry=payload_geometry)
     N, R = cap.dce.T.shape
     row_act = cap.dce.actuator_of(np.broadcast_to(np.arange(R), (N, R)))
+    dscale = None
+    if gradient is not None:
+        fd = tuple(p for p in points if fd_terms(robot, p))
+        below = above = None
+        if fd:
+            assert gradient.below is not None and gradient.above is not None
+            below, above = (
+                point_capability(robot, q, a, points=fd, payload_geometry=payload_geometry)
+                for a in (gradient.below, gradient.above)
+            )
+        dscale = point_scale_slopes(cap, gradient, below, above)
     return PointsBatch(
         np.stack([r.scale for r in cap.point_results]),
         np.stack([r.row for r in cap.point_results]),
@@ -231,18 +258,30 @@ def points_batch(
         cap.dce.gravity_feasible,
         cap.dce.T,
         row_act,
+        dscale,
     )
 
 
-def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
+def evaluate_points(problem: Problem, acts: ActuatorSet, gradient: ScaleGradient | None = None) -> PointEval:
     """α per point and configuration, aggregated by mode. With ``problem.client`` the
     configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
-    same scheduler as the map job; otherwise in one batched call."""
+    same scheduler as the map job; otherwise in one batched call (in blocks of
+    :data:`GRADIENT_BLOCK` configurations with ``gradient``, whose temporaries are several
+    (N, n, n, n) arrays).
+
+    With ``gradient`` (mode ``average``) the result's ``dalpha`` is ∂alpha/∂Υ: the tasks return
+    ∂α_ij/∂Υ per configuration (k numbers each, like α_ij), summed here, so the result is the same
+    however the configurations were split."""
     pr = problem
     if pr.progress is not None:
         pr.progress.start(len(pr.q))
     if pr.client is None or len(pr.q) <= pr.chunk:
-        out = _point_eval(pr, points_batch(pr.robot, pr.q, acts, pr.points, pr.payload_geometry))
+        step = len(pr.q) if gradient is None else GRADIENT_BLOCK
+        parts = [
+            points_batch(pr.robot, pr.q[s : s + step], acts, pr.points, pr.payload_geometry, gradient)
+            for s in range(0, len(pr.q), step)
+        ]
+        out = _point_eval(pr, parts[0] if len(parts) == 1 else PointsBatch.concat(parts))
         if pr.progress is not None:
             pr.progress.update(len(pr.q))
         return out
@@ -254,6 +293,7 @@ def evaluate_points(problem: Problem, acts: ActuatorSet) -> PointEval:
         [acts] * len(blocks),
         [pr.points] * len(blocks),
         [pr.payload_geometry] * len(blocks),
+        [gradient] * len(blocks),
         pure=False,
     )
     if pr.progress is not None:
@@ -274,13 +314,21 @@ def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:
         agg = a.min(axis=1)
     sing = cap.singular
     gok = cap.gravity_feasible
+    dalpha = None
+    if problem.mode == "average" and cap.dscale is not None:
+        # ∂/∂Υ_k of Σ_j w_j min(α_ij, ALPHA_CAP) / Σ_j w_j: α_ij depends on its limiting row's actuator
+        dalpha = np.zeros((len(problem.points), n))
+        for i in range(len(problem.points)):
+            on = (row[i] >= 0) & (a[i] < ALPHA_CAP)
+            act = cap.row_actuator[np.nonzero(on)[0], row[i][on]]
+            dalpha[i] = np.bincount(act, weights=(w * cap.dscale[i])[on], minlength=n) / w.sum()
     lim = np.full(len(problem.points), -1)
     for i in range(len(problem.points)):
         if problem.mode == "average":
             sel = a[i] < 1.0
             if not sel.any():
                 sel = np.ones_like(sel)
-            acts_ij = np.array([_limiting_at(cap, row[i, j], j, n) for j in range(a.shape[1])])
+            acts_ij = _limiting_all(cap, row[i])
             ok = sel & (acts_ij >= 0)
             if ok.any():
                 share = np.bincount(acts_ij[ok], weights=w[ok], minlength=n)
@@ -288,7 +336,16 @@ def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:
         else:
             j = int(np.argmin(a[i]))
             lim[i] = _limiting_at(cap, row[i, j], j, n)
-    return PointEval(a, row, agg, lim, sing, gok)
+    return PointEval(a, row, agg, lim, sing, gok, dalpha)
+
+
+def _limiting_all(cap: PointsBatch, row: np.ndarray) -> np.ndarray:
+    """:func:`_limiting_at` of every configuration at once, for limiting rows ``row`` (N,)."""
+    idx = np.arange(len(row))
+    by_row = cap.row_actuator[idx, np.maximum(row, 0)]
+    by_gravity = cap.row_actuator[idx, np.argmin(cap.T, axis=1)]
+    gravity = ~cap.singular & np.any(cap.T <= 0, axis=1)
+    return np.where(row >= 0, by_row, np.where(gravity, by_gravity, -1))
 
 
 def _limiting_at(cap: PointsBatch, row: int, j: int, n: int) -> int:
