@@ -1,16 +1,31 @@
 """Analytic constraint Jacobian of the optimiser (pipeline.selection.optimize._Objective.jacobian)
-against central finite differences of the constraint values, its fallbacks, and the optimum."""
+against central finite differences of the constraint values, its fallbacks, and the optimum, in
+modes single/all (one row per DCE row) and average (one constraint per point)."""
 
 from __future__ import annotations
+
+import importlib
 
 import numpy as np
 import pytest
 
+from pipeline.dce.points import point_scale
 from pipeline.model.actuators import load_catalog
 from pipeline.model.config import load_config
 from pipeline.model.levels import PerformancePoint
-from pipeline.selection import Problem, fd_jacobian, heuristic, interpolated_set, optimize, parse_selection_table
+from pipeline.selection import (
+    ALPHA_CAP,
+    ALPHA_TOL,
+    Problem,
+    evaluate_points,
+    fd_jacobian,
+    heuristic,
+    interpolated_set,
+    optimize,
+    parse_selection_table,
+)
 from pipeline.selection.gradients import alpha_star as _alpha_star
+from pipeline.selection.gradients import scale_slopes
 from pipeline.selection.optimize import _Objective, _phi, segment_slopes
 
 MONO = "catalogs/seed001_table2_new_monotone.csv"
@@ -159,4 +174,122 @@ def test_seed_optimum_unchanged(cfg, cat, monkeypatch):
     assert fd.status == "ok"
     assert abs(res.cost - fd.cost) <= 1e-6 * fd.cost
     assert np.allclose(res.peak_torque, fd.peak_torque, rtol=1e-6)
+    assert res.info["constraint_evaluations"] < fd.info["constraint_evaluations"]
+
+
+# --------------------------------------------------------------------------- mode average
+
+#: Peak torques [N·m] between catalogue nodes; the third holds joint 2 below the gravity torque of
+#: some configurations (α = 0 there).
+AVG_PEAKS = [*PEAKS, np.array([0.9, 0.41, 0.3, 0.003, 0.0021, 0.0007])]
+AVG_POINTS = {
+    "config": None,  # the config's p1, p2, p3
+    "speed_w": (PerformancePoint(0, 0, 0, 0, 0, 2.0, name="pw"),),  # Coriolis: angular block
+    "combo": (POINTS["combo"],),  # acceleration, force, moment and ‖v‖
+    "mixed": (POINTS["mixed"],),  # terms by finite differences
+    "payload": (PerformancePoint(9.8, 0, 0, 0, 0.5, 0, payload=0.5, name="pl"),),  # likewise
+}
+
+
+def _avg_configs(cfg, count: int = 40):
+    """``count`` random Table-1 configurations and a wrist-singular one (q5 = 0: α = 0)."""
+    Q = cfg.grid.chunk(0, cfg.grid.size)
+    sub = Q[np.sort(np.random.default_rng(0).choice(len(Q), count, replace=False))]
+    return np.concatenate([sub, np.deg2rad([[0, 0, 45, 0, 0, 0]])])
+
+
+@pytest.mark.parametrize("points", list(AVG_POINTS))
+def test_average_jacobian_matches_central_differences(cfg, cat, points):
+    """Mode average: the implicit-function Jacobian against central differences of the
+    constraint values (the weighted, capped mean of α over the configurations), with weights, a
+    singular configuration, gravity-infeasible ones and capped ones among them."""
+    pts = AVG_POINTS[points] or cfg.points
+    Q = _avg_configs(cfg)
+    pr = Problem(cfg.robot, Q, pts, "average", np.linspace(0.5, 2.0, len(Q)))
+    obj = _Objective(pr, cat, UMIN)
+    for peaks in AVG_PEAKS if points != "mixed" else AVG_PEAKS[2:]:  # the mixed bound is slow
+        y = peaks / UMIN
+        assert obj.analytic(y)
+        Ja = obj.jacobian(y)
+        Jf = fd_jacobian(obj.constraints, y, 1e-6)
+        assert Ja.shape == Jf.shape == (len(pts), 6)
+        assert np.abs(Jf).max() > 0
+        err = np.abs(Ja - Jf).max() / np.abs(Jf).max()
+        assert err < 1e-5, (peaks, err)
+    ev = evaluate_points(pr, obj.acts(AVG_PEAKS[2] / UMIN))
+    assert ev.singular.sum() == 1 and (~ev.gravity_ok).sum() >= 1  # α = 0 cases were in the mean
+    if points == "config":
+        assert np.all(evaluate_points(pr, obj.acts(AVG_PEAKS[1] / UMIN)).alpha_cfg[1, :-1] >= ALPHA_CAP)  # p2 capped
+
+
+def test_scale_slopes_implicit_function_theorem():
+    """∂α/∂(t, lin, quad) of the limiting row (gradients.scale_slopes) against central differences
+    of point_scale itself, on random rows of every branch; 0 where α is inf or 0 and at a tangent root."""
+    rng = np.random.default_rng(3)
+    N = 400
+    lin = rng.normal(0.5, 1.0, (N, 4))
+    quad = rng.normal(0.0, 1.0, (N, 4))
+    t = rng.uniform(0.2, 2.0, (N, 4))
+    t[:5, 1] = -0.1  # gravity beyond an actuator: α = 0
+    res = point_scale(lin, quad, t)
+    assert np.any(np.isinf(res.scale)) and np.any(res.scale == 0) and np.any(np.isfinite(res.scale) & (res.scale > 0))
+    one, zero = np.ones_like(lin), np.zeros_like(lin)
+    h = 1e-7
+    for k, (dt, dl, dq) in enumerate(((one, zero, zero), (zero, one, zero), (zero, zero, one))):
+        d = scale_slopes(lin, quad, res.scale, res.row, dt, dl, dq)
+        args_hi = [lin + h * dl, quad + h * dq, t + h * dt]
+        args_lo = [lin - h * dl, quad - h * dq, t - h * dt]
+        hi, lo = point_scale(*args_hi).scale, point_scale(*args_lo).scale
+        ok = np.isfinite(hi) & np.isfinite(lo) & (res.scale > 0)
+        fd = (hi[ok] - lo[ok]) / (2 * h)
+        assert np.allclose(d[ok], fd, rtol=1e-5, atol=1e-6), k
+        assert np.all(d[~np.isfinite(res.scale) | (res.scale == 0)] == 0)
+    # tangent root of quad s² + lin s − t (lin² = 4 |quad| t): s = 1, 2 quad s + lin = 0
+    L, Qd = np.array([[2.0]]), np.array([[-1.0]])
+    assert scale_slopes(L, Qd, np.array([1.0]), np.array([0]), np.ones((1, 1)), L, Qd)[0] == 0.0
+
+
+def test_average_gradient_is_the_same_on_dask_blocks(cfg, cat, monkeypatch):
+    """The per-configuration slopes are computed in the evaluation tasks and summed on the
+    client: the same Jacobian with a Dask client in blocks of 7 configurations as in-process."""
+    from dask.distributed import Client
+
+    opt = importlib.import_module("pipeline.selection.optimize")  # the module, not the function
+
+    Q = _avg_configs(cfg, 12)
+    pts = (*cfg.points, POINTS["mixed"])
+    y = AVG_PEAKS[0] / UMIN
+    local = _Objective(Problem(cfg.robot, Q, pts, "average", np.linspace(0.5, 2.0, len(Q))), cat, UMIN)
+    J_local, c_local = local.jacobian(y), local.constraints(y)
+    monkeypatch.setattr(opt, "IN_PROCESS_CONFIGS", 0)  # evaluate on the client
+    with Client(processes=False, n_workers=2, threads_per_worker=1, dashboard_address=":0") as client:
+        pr = Problem(cfg.robot, Q, pts, "average", np.linspace(0.5, 2.0, len(Q)), client=client, chunk=7)
+        dist = _Objective(pr, cat, UMIN)
+        assert dist.problem.client is client and dist.links(dist.acts(y)) is None
+        J_dist, c_dist = dist.jacobian(y), dist.constraints(y)
+    assert np.array_equal(J_dist, J_local) and np.array_equal(c_dist, c_local)
+
+
+@pytest.mark.parametrize("sl, points", [(slice(96, 112, 4), ("p1", "p2", "p3")), (slice(224, 240, 3), ("p2", "p3"))])
+def test_average_optimum_unchanged_vs_finite_differences(cfg, cat, monkeypatch, sl, points):
+    """Mode average on a few Table-1 configurations: the analytic Jacobian reaches the optimum of a
+    run forced onto finite differences (cost, peak torques, feasibility, the KKT active sets), in
+    fewer constraint evaluations. (The constraints are piecewise smooth; the optimum sits on kinks,
+    where the two Jacobians pick different one-sided derivatives, so the KKT residuals differ.)"""
+    Q = cfg.grid.chunk(0, cfg.grid.size)[sl]
+    pts = tuple(p for p in cfg.points if p.name in points)
+    pr = Problem(cfg.robot, Q, pts, "average")
+    start = heuristic(pr, cat)
+    res = optimize(pr, cat, start)
+    assert res.info["gradients"].startswith("cost exact; constraints analytic (mode average")
+    monkeypatch.setattr(_Objective, "analytic", lambda self, y: False)
+    fd = optimize(pr, cat, start)
+    assert "central finite differences" in fd.info["gradients"]
+    assert res.status == fd.status == "ok", (res.message, fd.message)
+    assert abs(res.cost - fd.cost) <= 1e-6 * fd.cost
+    assert np.allclose(res.peak_torque, fd.peak_torque, rtol=1e-4)
+    for r in (res, fd):
+        assert np.all(r.alpha_after >= 1 - ALPHA_TOL)
+    for k in ("active_constraints", "active_lower", "active_upper"):
+        assert np.array_equal(res.info["kkt"][k], fd.info["kkt"][k]), k
     assert res.info["constraint_evaluations"] < fd.info["constraint_evaluations"]

@@ -178,14 +178,16 @@ def point_capability(
     velocity: bool = False,
     points: tuple[PerformancePoint, ...] = (),
     payload_geometry: PayloadGeometry | None = None,
+    links: dyn.Dynamics | None = None,
 ) -> PointCapability:
     """The first stages of :func:`evaluate` (dynamics, DCE, velocity terms, performance points),
-    for configurations q (N, n) [rad]: all that actuator selection reads, at about half the cost
-    of :func:`evaluate`. The velocity terms are computed with ``velocity`` or when a point has a
-    speed; the point results are those of :func:`evaluate` (the same code)."""
+    for configurations q (N, n) [rad]: all that actuator selection reads, at about two thirds of
+    the cost of :func:`evaluate`. The velocity terms are computed with ``velocity`` or when a point
+    has a speed; the point results are those of :func:`evaluate` (the same code). ``links``: the
+    rotor-free dynamics of q, when known (:func:`pipeline.dce.dynamics.compute`)."""
     actuators = actuators or robot.actuators
     needs_velocity = velocity or any(p.vel_lin or p.vel_ang for p in points)
-    d = dyn.compute(robot, q, actuators, velocity=needs_velocity)
+    d = dyn.compute(robot, q, actuators, velocity=needs_velocity, links=links)
     r = robot.n_linear
     dce: DCE
     if robot.redundant:

@@ -31,7 +31,7 @@ so it adds no Coriolis terms.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -60,6 +60,19 @@ class Dynamics:
     def n(self) -> int:
         return self.q.shape[1]
 
+    def block(self, s: slice) -> Dynamics:
+        """The configurations ``s`` of this batch."""
+        gam, dj = self.christoffel, self.jacobian_derivative
+        return Dynamics(
+            self.q[s],
+            self.mass_matrix[s],
+            self.gravity[s],
+            self.jacobian[s],
+            self.op_point[s],
+            None if gam is None else gam[s],
+            None if dj is None else dj[s],
+        )
+
 
 def reflected_rotor_inertia(transmission: np.ndarray, rotor_inertia: np.ndarray) -> np.ndarray:
     """Gᵀ diag(I_rotor) G, (n, n) [kg·m²]: the rotors' kinetic energy ½ (G q̇)ᵀ I (G q̇)."""
@@ -67,16 +80,33 @@ def reflected_rotor_inertia(transmission: np.ndarray, rotor_inertia: np.ndarray)
 
 
 def compute(
-    robot: Robot, q: np.ndarray, actuators: ActuatorSet | None = None, *, velocity: bool = False, engine: str = "auto"
+    robot: Robot,
+    q: np.ndarray,
+    actuators: ActuatorSet | None = None,
+    *,
+    velocity: bool = False,
+    engine: str = "auto",
+    links: Dynamics | None = None,
 ) -> Dynamics:
     """Evaluate the dynamics at every row of ``q`` (N, n) [rad] for one actuator set.
 
     ``engine``: ``"auto"``, ``"numpy"`` or ``"pinocchio"`` (module docstring); ``"numpy"`` raises
     ValueError for a model it does not cover.
+
+    ``links``: the result of this function for the same ``q`` and an actuator set with the same
+    motor masses but zero rotor inertia (with the velocity terms when ``velocity``), when already
+    known: only the rotor inertia is added to it, as nothing else depends on the rotors, the peak
+    torques or the speeds (the same numbers as computing afresh). The caller vouches for q and the
+    masses (the actuator optimiser, whose masses do not change with the peak torques).
     """
     if engine not in ("auto", "numpy", "pinocchio"):
         raise ValueError(f"engine must be 'auto', 'numpy' or 'pinocchio', got {engine!r}")
     actuators = actuators or robot.actuators
+    if links is not None and (not velocity or links.christoffel is not None):
+        if links.q.shape != np.shape(q):
+            raise ValueError(f"links are for {links.q.shape[0]} configurations, q has {np.shape(q)[0]}")
+        M = links.mass_matrix + reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
+        return replace(links, mass_matrix=M)
     q = np.ascontiguousarray(q, dtype=float)
     rows = list(robot.task_rows)
     tree = None

@@ -7,7 +7,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from pipeline.dce import dynamics as dyn
 from pipeline.dce.capability import point_capability
+from pipeline.dce.dynamics import Dynamics
 from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
 from pipeline.model.levels import PerformancePoint
@@ -99,19 +101,38 @@ class _Objective:
         self.problem, self.catalog, self.umin = problem, catalog, ymin
         self._cache: dict = {}
         self._caps: dict = {}
+        self._links: dict[bytes, Dynamics] = {}
         self.evaluations = 0
 
     def acts(self, y):
         return interpolated_set(self.catalog, np.asarray(y) * self.umin)
 
+    def links(self, acts: ActuatorSet) -> Dynamics | None:
+        """The rotor-free dynamics of the grid for the motor masses of ``acts``, computed once per
+        mass vector (links, gravity, J, Γ, ∂J/∂q depend on nothing else the optimiser varies;
+        :func:`pipeline.dce.dynamics.compute`); None for grids evaluated on a Dask client."""
+        pr = self.problem
+        if pr.client is not None or len(pr.q) > IN_PROCESS_CONFIGS:
+            return None
+        key = acts.mass.tobytes()
+        if key not in self._links:
+            if len(self._links) >= 2:  # (N, n, n, n) arrays: keep few
+                self._links.clear()
+            free = ActuatorSet("rotor-free", tuple(replace(a, rotor_inertia=0.0) for a in acts.actuators))
+            velocity = any(p.vel_lin or p.vel_ang for p in pr.points)
+            self._links[key] = dyn.compute(pr.robot, pr.q, free, velocity=velocity)
+        return self._links[key]
+
     def _capability(self, y: np.ndarray, points=None):
         pr = self.problem
+        acts = self.acts(y)
         return point_capability(
             pr.robot,
             pr.q,
-            self.acts(y),
+            acts,
             points=pr.points if points is None else points,
             payload_geometry=pr.payload_geometry,
+            links=self.links(acts),
         )
 
     def _rows(self, cap, points) -> np.ndarray:
@@ -140,7 +161,8 @@ class _Objective:
         self.evaluations += 1
         pr = self.problem
         if pr.mode == "average":
-            c = evaluate_points(pr, self.acts(y)).alpha - 1.0
+            acts = self.acts(y)
+            c = evaluate_points(pr, acts, links=self.links(acts)).alpha - 1.0
         else:
             cap = self._capability(y)
             c = self._rows(cap, pr.points)
@@ -204,7 +226,8 @@ class _Objective:
             below, above = self.acts(lo), self.acts(hi)
             self.evaluations += 2
         grad = ScaleGradient(slope["rotor_inertia"], slope["max_speed"], below, above)
-        ev = evaluate_points(pr, self.acts(y), grad)
+        acts = self.acts(y)
+        ev = evaluate_points(pr, acts, grad, self.links(acts))
         key = y.tobytes()
         if key not in self._cache:
             self.evaluations += 1

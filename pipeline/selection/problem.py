@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from pipeline.dce.capability import evaluate, point_capability
+from pipeline.dce.dynamics import Dynamics
 from pipeline.errors import ConfigError, InputError
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.config import parse_point_text
@@ -233,11 +234,14 @@ def points_batch(
     points: tuple[PerformancePoint, ...],
     payload_geometry: PayloadGeometry | None = None,
     gradient: ScaleGradient | None = None,
+    links: Dynamics | None = None,
 ) -> PointsBatch:
     """Evaluate the points at configurations q (a Dask task in workspace mode); with ``gradient``
     also ∂α_ij/∂Υ (:func:`pipeline.selection.gradients.point_scale_slopes`; the points whose terms
-    are differenced are evaluated at ``gradient.below`` and ``gradient.above`` too)."""
-    cap = point_capability(robot, q, acts, points=points, payload_geometry=payload_geometry)
+    are differenced are evaluated at ``gradient.below`` and ``gradient.above`` too). ``links``: the
+    rotor-free dynamics of q for the motor masses of ``acts``, when known
+    (:func:`pipeline.dce.dynamics.compute`)."""
+    cap = point_capability(robot, q, acts, points=points, payload_geometry=payload_geometry, links=links)
     N, R = cap.dce.T.shape
     row_act = cap.dce.actuator_of(np.broadcast_to(np.arange(R), (N, R)))
     dscale = None
@@ -247,7 +251,14 @@ def points_batch(
         if fd:
             assert gradient.below is not None and gradient.above is not None
             below, above = (
-                point_capability(robot, q, a, points=fd, payload_geometry=payload_geometry)
+                point_capability(
+                    robot,
+                    q,
+                    a,
+                    points=fd,
+                    payload_geometry=payload_geometry,
+                    links=links if np.array_equal(a.mass, acts.mass) else None,
+                )
                 for a in (gradient.below, gradient.above)
             )
         dscale = point_scale_slopes(cap, gradient, below, above)
@@ -262,7 +273,9 @@ def points_batch(
     )
 
 
-def evaluate_points(problem: Problem, acts: ActuatorSet, gradient: ScaleGradient | None = None) -> PointEval:
+def evaluate_points(
+    problem: Problem, acts: ActuatorSet, gradient: ScaleGradient | None = None, links: Dynamics | None = None
+) -> PointEval:
     """α per point and configuration, aggregated by mode. With ``problem.client`` the
     configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
     same scheduler as the map job; otherwise in one batched call (in blocks of
@@ -271,14 +284,24 @@ def evaluate_points(problem: Problem, acts: ActuatorSet, gradient: ScaleGradient
 
     With ``gradient`` (mode ``average``) the result's ``dalpha`` is ∂alpha/∂Υ: the tasks return
     ∂α_ij/∂Υ per configuration (k numbers each, like α_ij), summed here, so the result is the same
-    however the configurations were split."""
+    however the configurations were split. ``links``: the rotor-free dynamics of ``problem.q`` for
+    the motor masses of ``acts`` (:func:`pipeline.dce.dynamics.compute`); in-process only (they
+    are evaluated here, with or without a client)."""
     pr = problem
     if pr.progress is not None:
         pr.progress.start(len(pr.q))
-    if pr.client is None or len(pr.q) <= pr.chunk:
+    if pr.client is None or len(pr.q) <= pr.chunk or links is not None:
         step = len(pr.q) if gradient is None else GRADIENT_BLOCK
         parts = [
-            points_batch(pr.robot, pr.q[s : s + step], acts, pr.points, pr.payload_geometry, gradient)
+            points_batch(
+                pr.robot,
+                pr.q[s : s + step],
+                acts,
+                pr.points,
+                pr.payload_geometry,
+                gradient,
+                None if links is None else links.block(slice(s, s + step)),
+            )
             for s in range(0, len(pr.q), step)
         ]
         out = _point_eval(pr, parts[0] if len(parts) == 1 else PointsBatch.concat(parts))
