@@ -14,6 +14,10 @@ configurations within the joint limits, this machine):
 - ``payload_capacity``: ``dce_with_C`` for the config's points plus the payload capacity of hold and
   every point (:mod:`pipeline.dce.payload`, the ``[payload_capacity]`` of configs/puma560.toml);
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
+- ``select_workspace``: end-to-end ``python -m pipeline select puma560 --workspace`` (the seed 001
+  Table 1 grid of 480 configurations, mode average of configs/puma560.toml, the default processes
+  scheduler): wall time of the heuristic and of ``--method optimize`` (SLSQP from the heuristic's
+  result, analytic constraint gradients), one command each in the same run, and their ratio;
 - ``map``: end-to-end ``python -m pipeline map`` (Dask, Parquet writing) and its peak memory
   (RSS summed over the process tree), at 10⁵ and 10⁶ configurations (skipped with ``--no-map``);
 - ``map_cluster_loopback``: the same map on a ``dask scheduler`` and 2 ``dask worker`` processes
@@ -144,6 +148,23 @@ def pycapacity_rate(robot, q) -> tuple[float, float]:
     return rate, rel
 
 
+def select_workspace_times() -> tuple[float, float]:
+    """Wall time [s] of ``python -m pipeline select puma560 --workspace -q`` with the heuristic
+    (the default method) and with ``--method optimize``, one subprocess each, one after the other."""
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for method, out in (("heuristic", "h"), ("optimize", "o")):
+            cmd = [sys.executable, "-m", "pipeline", "select", "puma560", "--workspace", "-q", "--out", f"{tmp}/{out}"]
+            if method == "optimize":
+                cmd += ["--method", "optimize"]
+            t = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            times.append(time.perf_counter() - t)
+            if proc.returncode != 0:
+                raise SystemExit(f"select --method {method} failed: {proc.stderr.decode()[-500:]}")
+    return times[0], times[1]
+
+
 def map_run(count: int, extra: list[str]) -> tuple[float, float]:
     """End-to-end map of ``count`` random PUMA configurations; (cfg/s, peak RSS MiB of the tree)."""
     import psutil
@@ -266,6 +287,10 @@ def main() -> None:
         line("static_dce_vs_pycapacity", st / pr, "ratio")
     except ImportError:
         print("pycapacity: not installed (pip install -e '.[bench]')")
+    heur, opt = select_workspace_times()
+    line("select_workspace_heuristic", heur, "s")
+    line("select_workspace_optimize", opt, "s")
+    line("select_workspace_optimize_vs_heuristic", opt / heur, "ratio")
     if "--no-map" in sys.argv:
         return
     for count in (100_000, 1_000_000):

@@ -34,12 +34,15 @@ Decisions (documented, see also the report in the module's tests):
   ᾱ_i − 1 ≥ 0 (piecewise smooth: a min over rows inside an average). Variables y = Υ/Υ_min, cost
   Σ y (eq. 14), bounds 1 ≤ y ≤ Υ_max/Υ_min (eq. 13). SLSQP with the exact cost gradient and
   analytic constraint gradients (𝕋, 𝔸 through the reflected rotor inertia, speed–torque, ℂ
-  eigenvalue derivatives) in single/all modes, checked against central finite differences;
-  finite differences (:func:`fd_jacobian`) for mixed-velocity points, the average mode and
-  catalogues whose mass varies with torque. The optimum is local.
+  eigenvalue derivatives; in average mode the implicit-function derivative of each
+  configuration's α at its limiting row), checked against central finite differences; finite
+  differences of the terms of mixed-velocity and payload points, and of all constraints
+  (:func:`fd_jacobian`) for redundant arms and catalogues whose mass varies with torque. The
+  optimum is local.
 
 Modules: :mod:`.problem` (problem, parsing, evaluation), :mod:`.heuristic`, :mod:`.optimize`,
-:mod:`.result` (the result type and its reports).
+:mod:`.gradients` (derivatives of the point terms and scales in Υ), :mod:`.result` (the result
+type and its reports).
 """
 
 from pipeline.selection.heuristic import heuristic

@@ -93,6 +93,10 @@ class _Objective:
 
     A repeated extreme eigenvalue of H_k has only one-sided derivatives (the eigenvector is then
     LAPACK's choice); catalogue nodes use the segment above (:func:`segment_slopes`).
+
+    Workspace grids of up to :data:`IN_PROCESS_CONFIGS` configurations are evaluated in this
+    process even when the problem has a Dask client, with the rotor-free dynamics computed once
+    per motor-mass vector (:meth:`links`); the values are the same numbers either way.
     """
 
     def __init__(self, problem: Problem, catalog: Catalog, ymin: np.ndarray):
@@ -102,7 +106,8 @@ class _Objective:
         self._cache: dict = {}
         self._caps: dict = {}
         self._links: dict[bytes, Dynamics] = {}
-        self.evaluations = 0
+        self.evaluations = 0  # constraint values at a new y (and the steps of finite differences)
+        self.jacobians = 0  # analytic Jacobians (mode average: one more pass over the grid each)
 
     def acts(self, y):
         return interpolated_set(self.catalog, np.asarray(y) * self.umin)
@@ -198,6 +203,7 @@ class _Objective:
         if not self.analytic(y):
             return fd_jacobian(self.constraints, y, rel_step, lower, upper)
         pr = self.problem
+        self.jacobians += 1
         if pr.mode == "average":
             return self._average_jacobian(y, rel_step, lower, upper)
         key = y.tobytes()
@@ -399,6 +405,7 @@ def optimize(
         "solver_message": str(res.message),
         "nit": int(res.nit),
         "constraint_evaluations": obj.evaluations,
+        "analytic_jacobians": obj.jacobians,
         "peak_torque_min": umin,
         "peak_torque_max": umax,
         "start_peak_torque": y0 * umin,

@@ -215,7 +215,7 @@ class PointsBatch:
     def concat(cls, parts: list[PointsBatch]) -> PointsBatch:
         """The batches side by side (configurations in order). Everything is per configuration, so
         the result does not depend on how the configurations were split."""
-        ds = [p.dscale for p in parts]
+        ds = [p.dscale for p in parts if p.dscale is not None]
         return cls(
             np.concatenate([p.scale for p in parts], axis=1),
             np.concatenate([p.row for p in parts], axis=1),
@@ -223,7 +223,7 @@ class PointsBatch:
             np.concatenate([p.gravity_feasible for p in parts]),
             np.concatenate([p.T for p in parts]),
             np.concatenate([p.row_actuator for p in parts]),
-            None if any(d is None for d in ds) else np.concatenate(ds, axis=1),  # type: ignore[arg-type]
+            np.concatenate(ds, axis=1) if ds and len(ds) == len(parts) else None,
         )
 
 
