@@ -42,7 +42,7 @@ MODULES = {
         "capability",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
-    "pipeline.selection": ["problem", "heuristic", "optimize", "result"],
+    "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
     "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json", "derived"],
     "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
     "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map"],
