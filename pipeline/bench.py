@@ -14,6 +14,10 @@ configurations within the joint limits, this machine):
 - ``payload_capacity``: ``dce_with_C`` for the config's points plus the payload capacity of hold and
   every point (:mod:`pipeline.dce.payload`, the ``[payload_capacity]`` of configs/puma560.toml);
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
+- ``select_workspace``: end-to-end ``python -m pipeline select puma560 --workspace`` (the seed 001
+  Table 1 grid of 480 configurations, mode average of configs/puma560.toml, the default processes
+  scheduler): wall time of the heuristic and of ``--method optimize`` (SLSQP from the heuristic's
+  result, analytic constraint gradients), one command each in the same run, and their ratio;
 - ``map_static_summary``: end-to-end ``python -m pipeline map --no-velocity --columns summary``
   (Dask, 2 local workers, Parquet writing) of the robot table alone and its peak memory (RSS summed
   over the process tree), at 10⁵ and 10⁶ configurations (all map figures: skipped with ``--no-map``);
@@ -149,6 +153,24 @@ def pycapacity_rate(robot, q) -> tuple[float, float]:
     rate = len(q) / (time.process_time() - t)
     rel = np.max(np.abs(np.array(radius) - cap.acc.x_intercept) / cap.acc.x_intercept)
     return rate, rel
+
+
+def select_workspace_times() -> tuple[float, float]:
+    """Wall time [s] of ``python -m pipeline select puma560 --workspace -q`` with the heuristic
+    (the default method) and with ``--method optimize``, one subprocess each, one after the other."""
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for method, out in (("heuristic", "h"), ("optimize", "o")):
+            cmd = [sys.executable, "-m", "pipeline", "select", "puma560", "--workspace", "-q", "--out", f"{tmp}/{out}"]
+            if method == "optimize":
+                cmd += ["--method", "optimize"]
+            t = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            times.append(time.perf_counter() - t)
+            if proc.returncode != 0:
+                raise SystemExit(f"select --method {method} failed: {proc.stderr.decode()[-500:]}")
+    return times[0], times[1]
+
 
 
 def bench_config(tmp: str, count: int, full: bool, sets: bool = False) -> Path:
@@ -298,6 +320,10 @@ def main() -> None:
         line("static_dce_vs_pycapacity", st / pr, "ratio")
     except ImportError:
         print("pycapacity: not installed (pip install -e '.[bench]')")
+    heur, opt = select_workspace_times()
+    line("select_workspace_heuristic", heur, "s")
+    line("select_workspace_optimize", opt, "s")
+    line("select_workspace_optimize_vs_heuristic", opt / heur, "ratio")
     if "--no-map" in sys.argv:
         return
     for count in (100_000, 1_000_000):

@@ -1,7 +1,9 @@
 """One configuration batch, one actuator set: everything the DCE say, in one result.
 
-:func:`evaluate` composes the layers (dynamics → dce → velocity → dcc → efficiency → points)
+:func:`evaluate` composes the layers (dynamics → dce → velocity → points → dcc → efficiency)
 for q of shape (N, n). Units are SI throughout; the fields of :class:`Capability` say theirs.
+:func:`point_capability` is its first four layers alone (what actuator selection reads);
+:func:`evaluate_sets` evaluates several actuator sets of the same configurations at once.
 
 Degenerate physics is flagged, never raised: where J is singular (``singular``) the
 acceleration quantities are 0 (no balanced acceleration exists), α = 0, and E/𝔸/ℂ are zeros;
@@ -148,6 +150,121 @@ def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: L
     return t
 
 
+@dataclass(frozen=True)
+class PointCapability:
+    """The part of :class:`Capability` the performance points need (:func:`point_capability`):
+    the dynamics, the DCE, the velocity terms and the point scales, without the capability curves,
+    α and the worst-case directions. Fields and units as in :class:`Capability`."""
+
+    robot: Robot
+    actuators: ActuatorSet
+    dynamics: dyn.Dynamics
+    dce: DCE
+    C_v: np.ndarray | None
+    C_w: np.ndarray | None
+    S_v: np.ndarray
+    S_w: np.ndarray
+    H: np.ndarray | None
+    points: tuple[PerformancePoint, ...] = ()
+    point_results: tuple[PointResult, ...] = ()
+    payload_parts: pl.PayloadParts | None = None
+
+    @property
+    def n(self) -> int:
+        return self.dce.n
+
+
+def point_capability(
+    robot: Robot,
+    q: np.ndarray,
+    actuators: ActuatorSet | None = None,
+    *,
+    velocity: bool = False,
+    points: tuple[PerformancePoint, ...] = (),
+    payload_geometry: PayloadGeometry | None = None,
+    links: dyn.Dynamics | None = None,
+) -> PointCapability:
+    """The first stages of :func:`evaluate` (dynamics, DCE, velocity terms, performance points),
+    for configurations q (N, n) [rad]: all that actuator selection reads, at about two thirds of
+    the cost of :func:`evaluate`. The velocity terms are computed with ``velocity`` or when a point
+    has a speed; the point results are those of :func:`evaluate` (the same code). ``links``: the
+    rotor-free dynamics of q, when known (:func:`pipeline.dce.dynamics.compute`)."""
+    actuators = actuators or robot.actuators
+    needs_velocity = velocity or any(p.vel_lin or p.vel_ang for p in points)
+    d = dyn.compute(robot, q, actuators, velocity=needs_velocity, links=links)
+    return _point_stage(robot, actuators, d, None, needs_velocity, points, payload_geometry)
+
+
+def _point_stage(
+    robot: Robot,
+    actuators: ActuatorSet,
+    d: dyn.Dynamics,
+    shared: tuple | None,
+    needs_velocity: bool,
+    points: tuple[PerformancePoint, ...],
+    payload_geometry: PayloadGeometry | None,
+) -> PointCapability:
+    """DCE, velocity terms and points of one actuator set from its dynamics ``d`` (rotors in).
+    ``shared``: (DCE, H, C_v, C_w) of a set with the same rotor inertias and masses (arms with
+    m = n), of which only 𝕋 is recomputed (:func:`evaluate_sets`); None computes everything."""
+    r = robot.n_linear
+    dce: DCE
+    if robot.redundant:
+        dce = facet_dce(
+            d.mass_matrix,
+            d.gravity,
+            d.jacobian,
+            robot.transmission,
+            actuators.peak_torque,
+            actuators.max_speed,
+            r,
+            robot.redundancy,
+            d.christoffel,
+            d.jacobian_derivative,
+        )
+    elif shared is None:
+        dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
+    else:
+        dce = replace(shared[0], T=margins(actuators.peak_torque, shared[0].G))
+    sing = dce.singular
+    any_sing = bool(sing.any())
+    H = C_v = C_w = None
+    if robot.redundant:
+        assert isinstance(dce, FacetDCE)  # facet_dce above
+        S_v, S_w, H = dce.S_v, dce.S_w, dce.H
+    else:
+        S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
+        if needs_velocity and shared is not None and shared[1] is not None:
+            H, C_v, C_w = shared[1:]
+        elif needs_velocity:
+            # dyn.compute(velocity=True) fills Γ and dJ/dq
+            assert d.christoffel is not None and d.jacobian_derivative is not None
+            H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
+    if needs_velocity and C_v is None:
+        assert H is not None  # with Γ and dJ/dq, facet_dce computes H too
+        C_v, C_w = coriolis_per_unit(H, r)
+    results = []
+    parts = None
+    for p in points:
+        if p.payload:
+            parts = parts or pl.payload_parts(
+                robot, d, dce.J_inv, payload_geometry or PayloadGeometry(), needs_velocity
+            )
+            lin, quad, t = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload)
+            res = point_scale(lin, quad, t)
+        else:
+            lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values, C_v, C_w)
+            res = point_scale(lin[:, 0], quad[:, 0], dce.T)
+        if any_sing and (
+            p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang
+        ):  # needs J⁻¹: no capability at a singular configuration
+            res = PointResult(
+                np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row)
+            )
+        results.append(res)
+    return PointCapability(robot, actuators, d, dce, C_v, C_w, S_v, S_w, H, tuple(points), tuple(results), parts)
+
+
 def evaluate(
     robot: Robot,
     q: np.ndarray,
@@ -164,7 +281,8 @@ def evaluate(
     A point with ``payload`` > 0 is evaluated carrying that mass in the body ``payload_geometry``
     (default: a point mass at the operational point), :mod:`pipeline.dce.payload`. With
     ``payload_capacity`` (a config's ``[payload_capacity]``; its geometry then applies), the
-    feasible payload intervals of "hold" and of every point are computed too (``payload``)."""
+    feasible payload intervals of "hold" and of every point are computed too (``payload``).
+    The dynamics, DCE, velocity terms and points are :func:`point_capability`'s."""
     return evaluate_sets(
         robot,
         q,
@@ -198,80 +316,39 @@ def evaluate_sets(
       [Υ; Υ] − 𝔾 is the set's (arms with m = n; a redundant arm's facets depend on Υ).
 
     Each result equals ``evaluate(robot, q, set, ...)`` (tests/test_capability.py)."""
+    if payload_capacity is not None:
+        payload_geometry = payload_capacity.geometry
     needs_velocity = (
         velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
     )
     links: dict[bytes, dyn.Dynamics] = {}
-    inertial: dict[bytes, tuple] = {}
+    inertial: dict[bytes, tuple[dyn.Dynamics, tuple]] = {}
     out = []
     for actuators in sets:
         mass = actuators.mass.tobytes()
         if mass not in links:
             links[mass] = dyn.compute(robot, q, actuators, velocity=needs_velocity, rotors=False)
         key = mass + actuators.rotor_inertia.tobytes()
-        shared = inertial.get(key)
-        if shared is None:
-            lk = links[mass]
-            d = replace(
-                lk,
-                mass_matrix=lk.mass_matrix + dyn.reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia),
-            )
-            shared = inertial[key] = (d, None, None, None, None)
-        out.append(
-            _evaluate(
-                robot,
-                actuators,
-                shared,
-                inertial,
-                key,
-                needs_velocity,
-                levels,
-                points,
-                payload_geometry,
-                payload_capacity,
-            )
-        )
+        if key in inertial:
+            d, shared = inertial[key]
+            pc = _point_stage(robot, actuators, d, shared, needs_velocity, points, payload_geometry)
+        else:
+            d = dyn.compute(robot, q, actuators, velocity=needs_velocity, links=links[mass])
+            pc = _point_stage(robot, actuators, d, None, needs_velocity, points, payload_geometry)
+            if not robot.redundant:
+                inertial[key] = (d, (pc.dce, pc.H, pc.C_v, pc.C_w))
+        out.append(_complete(robot, pc, levels, payload_capacity))
     return out
 
 
-def _evaluate(
-    robot: Robot,
-    actuators: ActuatorSet,
-    shared: tuple,
-    inertial: dict,
-    key: bytes,
-    needs_velocity: bool,
-    levels: tuple[Level, ...],
-    points: tuple[PerformancePoint, ...],
-    payload_geometry: PayloadGeometry | None,
-    payload_capacity: PayloadCapacity | None,
+def _complete(
+    robot: Robot, pc: PointCapability, levels: tuple[Level, ...], payload_capacity: PayloadCapacity | None
 ) -> Capability:
-    """One set of :func:`evaluate_sets`; ``shared`` = (dynamics with rotors, DCE, H, C_v, C_w) of
-    its inertia group (None until the group's first set computed them; stored back in
-    ``inertial[key]``)."""
-    if payload_capacity is not None:
-        payload_geometry = payload_capacity.geometry
-    d, dce0, H0, C_v0, C_w0 = shared
-    q = d.q
+    """The rest of :func:`evaluate` after :func:`_point_stage`: the DCC at rest and at each level,
+    the force capability curve, α, the worst-case directions and the payload intervals."""
+    actuators, d, dce = pc.actuators, pc.dynamics, pc.dce
+    S_v, S_w, H, C_v, C_w = pc.S_v, pc.S_w, pc.H, pc.C_v, pc.C_w
     r, n, n_task = robot.n_linear, robot.n, robot.n_task
-    dce: DCE
-    if robot.redundant:
-        dce = facet_dce(
-            d.mass_matrix,
-            d.gravity,
-            d.jacobian,
-            robot.transmission,
-            actuators.peak_torque,
-            actuators.max_speed,
-            r,
-            robot.redundancy,
-            d.christoffel,
-            d.jacobian_derivative,
-        )
-    elif dce0 is None:
-        dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
-    else:
-        dce = replace(dce0, T=margins(actuators.peak_torque, dce0.G))
     sing = dce.singular
     # Singular J: no balanced acceleration. Rows of the column structure of a regular arm with
     # non-finite margins make the curve report them as infeasible (intercepts 0, no segment;
@@ -284,48 +361,14 @@ def _evaluate(
 
     acc = acc_curve(dce.T)
     force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
-    H = C_v = C_w = None
     if robot.redundant:
-        assert isinstance(dce, FacetDCE)  # facet_dce above
-        alpha = np.full(len(q), np.nan)  # α needs a square E (pipeline.dce.facets)
-        S_v, S_w, H = dce.S_v, dce.S_w, dce.H
+        alpha = np.full(len(d.q), np.nan)  # α needs a square E (pipeline.dce.facets)
     else:
         alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
-        S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
-        if needs_velocity and H0 is not None:
-            H, C_v, C_w = H0, C_v0, C_w0
-        elif needs_velocity:
-            # dyn.compute(velocity=True) fills Γ and dJ/dq
-            assert d.christoffel is not None and d.jacobian_derivative is not None
-            H = coriolis_forms(d.christoffel, d.jacobian_derivative, d.mass_matrix, dce.J_inv, robot.transmission)
-    if needs_velocity and C_v is None:
-        assert H is not None  # with Γ and dJ/dq, facet_dce computes H too
-        C_v, C_w = coriolis_per_unit(H, r)
-    if not robot.redundant:
-        inertial[key] = (d, dce, H, C_v, C_w)
     level_curves = []
     for lv in levels:
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
         level_curves.append(acc_curve(t))
-    results = []
-    parts = None
-    for p in points:
-        if p.payload:
-            parts = parts or pl.payload_parts(
-                robot, d, dce.J_inv, payload_geometry or PayloadGeometry(), needs_velocity
-            )
-            lin, quad, t = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload)
-            res = point_scale(lin, quad, t)
-        else:
-            lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values, C_v, C_w)
-            res = point_scale(lin[:, 0], quad[:, 0], dce.T)
-        if any_sing and (
-            p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang
-        ):  # needs J⁻¹: no capability at a singular configuration
-            res = PointResult(
-                np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row)
-            )
-        results.append(res)
     lin_rows = [k for k in robot.task_rows if k < 3]
     ang_rows = [k for k in robot.task_rows if k >= 3]
     worst = {
@@ -349,10 +392,10 @@ def _evaluate(
         H,
         tuple(levels),
         tuple(level_curves),
-        tuple(points),
-        tuple(results),
+        pc.points,
+        pc.point_results,
         worst,
-        parts,
+        pc.payload_parts,
     )
     if payload_capacity is not None:
         cap = replace(cap, payload=pl.payload_capacity(cap, payload_capacity))
