@@ -303,3 +303,50 @@ def test_singular_rows_of_an_arm_without_angular_rows_keep_null_angular_capabili
     assert cap.dce.singular.tolist() == [True, False]
     assert cap.acc.x_intercept[0] == 0 and cap.acc.x_intercept[1] > 0
     assert np.isnan(cap.acc.y_intercept).all() and cap.alpha_pct[0] == 0
+
+
+def _same(a, b, path: str = "") -> None:
+    """Every array of two results equal, element for element (NaN equal to NaN)."""
+    import dataclasses
+
+    if isinstance(a, np.ndarray):
+        assert np.array_equal(a, b, equal_nan=True), path
+    elif dataclasses.is_dataclass(a) and not isinstance(a, type):
+        for f in dataclasses.fields(a):
+            if f.name != "robot":
+                _same(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same(x, y, f"{path}[{i}]")
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _same(a[k], b[k], f"{path}/{k}")
+    else:
+        assert a == b, (path, a, b)
+
+
+def test_sets_evaluated_together_equal_each_set_evaluated_alone():
+    """evaluate_sets shares the link dynamics and, between sets of equal rotor inertia, E, 𝔸, 𝔽,
+    H, ℂ; each result equals a fresh evaluate of its set (a set with other rotor inertias among
+    them; the config's levels and points; a singular configuration)."""
+    from pipeline.dce.capability import evaluate_sets
+    from pipeline.dce.dynamics import compute
+
+    cfg = load_config("puma560")
+    rob = cfg.robot
+    q = random_q(rob, 60, seed=3)
+    q[0] = 0.0  # wrist singular
+    sets = [cfg.actuator_set(s.name) for s in cfg.actuator_sets]
+    heavy = tuple(replace(a, rotor_inertia=2 * a.rotor_inertia) for a in sets[0].actuators)
+    sets.append(ActuatorSet("heavy_rotors", heavy))
+    together = evaluate_sets(rob, q, sets, velocity=True, levels=cfg.levels, points=cfg.points)
+    for s, c in zip(sets, together):
+        d = compute(rob, q, s, velocity=True)  # fresh dynamics, rotors added by compute itself
+        assert np.array_equal(d.mass_matrix, c.dynamics.mass_matrix)
+        _same(evaluate(rob, q, s, velocity=True, levels=cfg.levels, points=cfg.points), c, s.name)
+    assert not np.array_equal(together[0].dce.E, together[2].dce.E)  # the rotors count
+    assert np.array_equal(together[0].dce.E, together[1].dce.E) and not np.array_equal(
+        together[0].dce.T, together[1].dce.T
+    )
