@@ -21,9 +21,12 @@ writer: the name either does not exist or holds the complete content.
 
 - Local: the bytes go to a hidden temporary name in the same folder, then are renamed (atomic on
   POSIX). JSON (manifest, provenance) and recordings are fsynced before the rename; map parts are
-  not (``durable=False``: an fsync per part cost ~6 % of a map task): a part that a power loss
-  truncates fails resume's footer and row-count check and is computed again, and the map calls
-  ``os.sync()`` before it writes the manifest's ``complete``. Temporary files of killed runs
+  not (``durable=False``), like the Parquet writers of Dask, Spark or Polars: flushing a 10⁶-row
+  map's 1.1 GB cost 10 % of the job on this machine (whether part by part or by one ``sync``
+  before ``complete``). A killed process never leaves a partial part under its final name; a
+  power loss can lose the last parts the kernel had not written yet, which then fail the footer,
+  row-count and fingerprint check of resume and ``verify``: re-running ``map`` computes them again
+  (a manifest that says ``complete`` does not exempt them). Temporary files of killed runs
   (``.part-*.tmp-PID``) are removed by :func:`clean_temp_files` at the start and end of every run
   (under the lock).
 - Object stores have no rename: the content is serialised in memory and uploaded under its

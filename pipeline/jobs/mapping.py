@@ -545,8 +545,6 @@ def run_map(
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(loc)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (loc / ds).glob("part-*.parquet"))
-        if local:
-            os.sync()  # the parts are not fsynced one by one (storage module docstring): before "complete"
         manifest.update(
             status="complete",
             finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
