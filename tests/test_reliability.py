@@ -201,8 +201,14 @@ def test_stale_temp_files_removed_at_next_run_start(small, tmp_path):
     for ds in DATASETS:
         (out / ds / ".part-original-000001.parquet.tmp-999999").write_bytes(b"PAR1 partial")
     (out / "capability" / "part-original-000002.parquet").write_bytes(b"truncated")  # e.g. a disk glitch
+    (out / "dcc" / "part-original-000003.parquet").write_bytes(b"")  # a power loss: parts are not fsynced
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+    from pipeline.datasets.verify import verify
+
+    problems, _ = verify("planar3", out)
+    assert any("000002" in p for p in problems) and any("000003" in p for p in problems)  # under "complete"
     s = run_map("planar3", str(cfg), out, scheduler="sync", chunk=4, progress=False)
-    assert s.skipped == s.tasks - 1  # only the bad part is redone
+    assert s.skipped == s.tasks - 2  # only the bad parts are redone
     assert temp_files(out) == []
     assert_same_data(out, refs[4])
 
