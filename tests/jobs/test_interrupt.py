@@ -122,8 +122,9 @@ def test_other_commands_interrupted_exit_at_once_with_130(cli, tmp_path):
     cfg = starter(cli, tmp_path, 24000, 4000)
     out = tmp_path / "out"
     assert cli("map", cfg, "--out", out, "--scheduler", "sync").returncode == 0
-    p = cli.start("stats", "planar3", "--out", out)
-    time.sleep(4.0)  # loading, then the per-part tasks (tens of seconds for this grid)
+    cfg.write_text(cfg.read_text() + "\n[stats]\nrays = 5000\n")  # ~10 s of per-part tasks (528 rays: ~1 s)
+    p = cli.start("stats", "planar3", "--out", out, "--config", cfg)
+    time.sleep(4.0)  # loading, then the per-part tasks
     assert p.poll() is None
     t0 = time.monotonic()
     p.send_signal(signal.SIGINT)
