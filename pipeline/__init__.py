@@ -29,6 +29,7 @@ _API = {
     "load_robot": "pipeline.api",
     "load_config": "pipeline.api",
     "evaluate": "pipeline.api",
+    "evaluate_sets": "pipeline.api",
     "run_map": "pipeline.api",
     "open_run": "pipeline.api",
     "hypersurface": "pipeline.api",

@@ -21,6 +21,7 @@ import numpy as np
 
 from pipeline.dce.capability import Capability
 from pipeline.dce.capability import evaluate as _evaluate
+from pipeline.dce.capability import evaluate_sets as _evaluate_sets
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import RunConfig
 from pipeline.model.config import load_config as _load_config
@@ -65,6 +66,31 @@ def evaluate(
         robot,
         q,
         actuators,
+        velocity=velocity,
+        levels=tuple(levels),
+        points=tuple(points),
+        payload_capacity=payload_capacity,
+    )
+
+
+def evaluate_sets(
+    robot: Robot,
+    q: np.ndarray,
+    sets: list[ActuatorSet],
+    *,
+    velocity: bool = False,
+    levels: tuple[Level, ...] = (),
+    points: tuple[PerformancePoint, ...] = (),
+    payload_capacity: PayloadCapacity | None = None,
+) -> list[Capability]:
+    """:func:`evaluate` for several actuator sets of the same configurations (e.g.
+    ``[cfg.actuator_set(s.name) for s in cfg.actuator_sets]``), one :class:`Capability` per set, in
+    order; the dynamics are computed once (as the map does). Each equals ``evaluate`` of its set."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    return _evaluate_sets(
+        robot,
+        q,
+        list(sets),
         velocity=velocity,
         levels=tuple(levels),
         points=tuple(points),

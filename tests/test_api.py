@@ -54,6 +54,27 @@ def test_evaluate_with_the_config_equals_the_map_rows(small_map):
     assert_frames_equal(df, rows, [c for c in df.columns if c != "config_id"])
 
 
+def test_evaluate_sets_equals_the_map_rows_of_every_set(small_map):
+    cfg, result = small_map
+    names = [s.name for s in cfg.actuator_sets]
+    rows = {s: map_rows(result, s) for s in names}
+    q = rows[names[0]].select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    caps = dc.evaluate_sets(
+        cfg.robot,
+        q,
+        [cfg.actuator_set(s) for s in names],
+        velocity=True,
+        levels=cfg.levels,
+        points=cfg.points,
+        payload_capacity=cfg.payload_capacity,
+    )
+    assert [c.actuators.name for c in caps] == names
+    for s, cap in zip(names, caps):
+        df = cap.to_polars()
+        assert df.columns == rows[s].columns
+        assert_frames_equal(df, rows[s], [c for c in df.columns if c != "config_id"])
+
+
 def test_evaluate_with_defaults_equals_the_map_on_static_columns(small_map):
     cfg, result = small_map
     rows = map_rows(result, "original")
