@@ -149,7 +149,7 @@ def test_map_verify_query_on_s3(s3, small, capsys):
     out = f"s3://{BUCKET}/runs/plain"
     code, o, e = run_cli(map_argv(cfg, out, 24, "threads") + ["--workers", "2"], capsys)
     assert code == 0, e
-    assert "20 tasks (0 already complete)" in o
+    assert "20 parts (0 already complete)" in o
     m = manifest(out)
     assert m["status"] == "complete" and m["out"] == out and m["rows"] == {"capability": 480}
     assert not (out_location(out) / ".lock").exists()
@@ -175,7 +175,7 @@ def test_map_verify_query_on_s3(s3, small, capsys):
     ]
     # a resume of the complete run writes nothing
     code, o, e = run_cli(map_argv(cfg, out, 24), capsys)
-    assert code == 0 and "20 tasks (20 already complete), 0 rows written" in o, e
+    assert code == 0 and "20 parts (20 already complete), 0 rows written" in o, e
     # verify sees damage on the store too
     p = out_location(out) / "capability" / "part-half-000003.parquet"
     p.write_bytes(p.read_bytes()[:300])

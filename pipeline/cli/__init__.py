@@ -96,7 +96,7 @@ def map_cmd(
             err=True,
         )
     typer.echo(
-        f"mapped {s.configurations} configurations: {s.tasks} tasks ({s.skipped} already complete), {s.rows} rows "
+        f"mapped {s.configurations} configurations: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
         "written "
         f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
         f"{s.gravity_infeasible} gravity-infeasible"
