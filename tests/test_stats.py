@@ -19,6 +19,7 @@ from pipeline.model.levels import PerformancePoint
 from pipeline.surfaces.moments import merge, partial_from, quantile_name
 from pipeline.surfaces.rays import RayTerms, ray_directions, ray_distances, ray_points
 from pipeline.surfaces.settings import HIST_BINS, StatsConfig, parse_stats_table
+from tests.conftest import run_cli
 from tests.helpers import make_small_run, small_config
 
 
@@ -285,3 +286,25 @@ def test_stats_of_a_summary_map_equal_those_of_a_full_map(tmp_path, run):
             np.testing.assert_allclose(a[c].to_numpy(), b[c].to_numpy(), rtol=1e-12, atol=0, err_msg=c)
         else:
             assert a[c].to_list() == b[c].to_list(), c
+
+
+def test_stored_ray_terms_of_a_redundant_arm_equal_its_evaluation(tmp_path, capsys):
+    """The Panda's facet rows (2F of them, not 2n) read back from a full map give the stats of
+    the same map evaluated again from q."""
+    import re
+
+    cfg = tmp_path / "panda.toml"
+    assert run_cli(["init", "panda", "--to", str(cfg)], capsys)[0] == 0
+    cfg.write_text(re.sub(r"^count = \d+", "count = 120", cfg.read_text(), flags=re.M))
+    stats = {}
+    for cols in ("full", "summary"):
+        out = tmp_path / cols
+        code, _, err = run_cli(["map", str(cfg), "--out", str(out), "--scheduler", "sync", "--columns", cols], capsys)
+        assert code == 0, err
+        run_stats(out, scheduler="sync")
+        stats[cols] = pl.read_parquet(str(out / "stats" / "part-*.parquet")).sort("actuator_set", "ray")
+    a, b = stats["full"], stats["summary"]
+    assert a.height == b.height > 0
+    for c in a.columns:
+        if a[c].dtype == pl.Float64:
+            np.testing.assert_allclose(a[c].to_numpy(), b[c].to_numpy(), rtol=1e-12, atol=0, err_msg=c)
