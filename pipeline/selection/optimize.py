@@ -123,9 +123,8 @@ class _Objective:
         if key not in self._links:
             if len(self._links) >= 2:  # (N, n, n, n) arrays: keep few
                 self._links.clear()
-            free = ActuatorSet("rotor-free", tuple(replace(a, rotor_inertia=0.0) for a in acts.actuators))
             velocity = any(p.vel_lin or p.vel_ang for p in pr.points)
-            self._links[key] = dyn.compute(pr.robot, pr.q, free, velocity=velocity)
+            self._links[key] = dyn.compute(pr.robot, pr.q, acts, velocity=velocity, rotors=False)
         return self._links[key]
 
     def _capability(self, y: np.ndarray, points=None):
