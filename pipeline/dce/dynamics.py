@@ -27,10 +27,21 @@ Two engines compute the same quantities, both exact (no finite differences):
 
 ``"auto"`` (the default) takes the numpy engine whenever it applies. Rotor inertia is constant,
 so it adds no Coriolis terms.
+
+Testing aid: with the environment variable ``DCMAP_JITTER=REL`` set (off by default; unset, it costs
+one dictionary look-up per call), :func:`compute` multiplies every rigid-body term of the block it
+returns (the links' mass matrix, symmetrically; gravity; the Jacobian; Γ, symmetrically in its last
+two axes; D) elementwise by 1 + REL·u, u uniform in [−1, 1] from a generator seeded by the block's
+length and first configuration. The same block gives the same numbers (a resumed map still equals
+a clean run bit for bit), while blocks of other lengths differ in the last bits, as they do between
+machines whose BLAS kernels round differently (OpenBLAS's AVX-512 kernels change the last bits with
+the batch length). ``make test`` must pass with ``DCMAP_JITTER=1e-14``.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -42,6 +53,7 @@ from pipeline.model.actuators import ActuatorSet
 from pipeline.model.robot import Robot
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+JITTER_ENV = "DCMAP_JITTER"  # the testing aid of the module docstring
 
 
 @dataclass(frozen=True)
@@ -134,9 +146,28 @@ def compute(
         M, g, J, p = _static_pinocchio(model, q, robot.frame_id, rows)
         if velocity:
             gam, dj = _velocity_terms(model, model.createData(), q, robot.frame_id, rows)
+    jitter = os.environ.get(JITTER_ENV)
+    if jitter:
+        _jitter(q, float(jitter), (M, g, J, gam, dj))
     if rotors:
         M += reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
     return Dynamics(q, M, g, J, p, gam, dj)
+
+
+def _jitter(q: np.ndarray, rel: float, terms: tuple[np.ndarray | None, ...]) -> None:
+    """Multiply each of ``terms`` (M, g, J, Γ, D of one block) in place by 1 + rel·u (the testing aid
+    of the module docstring). In place, so that Γ and D keep their component-major layout."""
+    if q.shape[0] == 0:
+        return
+    key = hashlib.blake2b(np.int64(q.shape[0]).tobytes() + q[0].tobytes(), digest_size=8).digest()
+    rng = np.random.default_rng(int.from_bytes(key, "little"))
+    for k, x in enumerate(terms):
+        if x is None:
+            continue
+        u = rng.uniform(-1.0, 1.0, size=x.shape)
+        if k in (0, 3):  # M (N, n, n) symmetric; Γ (N, n, n, n) symmetric in its last two axes
+            u = 0.5 * (u + np.swapaxes(u, -1, -2))
+        x *= 1.0 + rel * u
 
 
 def _static_pinocchio(model, q, fid, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
