@@ -46,6 +46,28 @@ def make_small_run(tmp: Path, stats: str = "") -> tuple[Path, Path]:
     return out, cfg
 
 
+def wait_for(event, what: str, deadline: float = 120.0, poll: float = 0.01) -> None:
+    """Poll ``event()`` until it is true: tests wait for events (a file, a manifest status, a
+    marker of :mod:`pipeline.faults`), never for durations; ``deadline`` [s] only bounds a hang."""
+    import time
+
+    t0 = time.monotonic()
+    while not event():
+        assert time.monotonic() - t0 < deadline, f"timed out after {deadline} s waiting for {what}"
+        time.sleep(poll)
+
+
+def wait_for_path(path: Path, proc, what: str, deadline: float = 120.0, poll: float = 0.01) -> None:
+    """Wait until ``path`` exists or the child ``proc`` (a Popen) has exited."""
+    wait_for(lambda: path.exists() or proc.poll() is not None, what, deadline, poll)
+
+
+def pause_at(marks: Path, step: str, k: int) -> dict[str, str]:
+    """Environment that makes a child process pause at the ``k``-th ``step`` (pipeline.faults):
+    the marker ``marks/STEP.K`` appears, then the process blocks until signalled or killed."""
+    return {"DCMAP_FAULT": f"{step}@{k}:pause", "DCMAP_FAULT_DIR": str(marks)}
+
+
 def scheduler_address(sched_file: Path, timeout: float = 30.0) -> str:
     """The address in a ``dask scheduler --scheduler-file`` file, once it is whole (the scheduler
     writes it non-atomically: an early read can see a partial file)."""

@@ -32,7 +32,7 @@ from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_p
 from pipeline.errors import OutputError  # noqa: E402
 from pipeline.jobs.mapping import run_map  # noqa: E402
 from tests.conftest import run_cli  # noqa: E402
-from tests.helpers import dask_scheduler_argv, free_port, scheduler_address  # noqa: E402
+from tests.helpers import dask_scheduler_argv, free_port, pause_at, scheduler_address, wait_for_path  # noqa: E402
 from tests.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
 
 BUCKET = "dcmap-test"
@@ -392,18 +392,18 @@ def test_a_big_file_is_streamed_to_the_store(s3, monkeypatch):
 # SIGKILL then resume ----------------------------------------------------------------------------
 
 
-def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys):
+def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys, tmp_path):
     cfg, refs = small
-    chunk = 8  # 2 actuator sets x 30 chunks: 60 tasks, 120 part files
+    chunk = 8  # 30 chunks (a task each) x 2 actuator sets x 2 datasets: 120 part files
     out = f"s3://{BUCKET}/runs/killed"
     argv = [PY, "-m", "pipeline", *map_argv(cfg, out, chunk)]
     kills = 0
-    for target in (4, 40, 90):
-        proc = subprocess.Popen(argv, cwd=ROOT, env=child_env(s3), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    for k in (1, 9, 12):  # paused (pipeline.faults) after k more chunks: 4, 40 and 88 of 120 part files
+        marks = tmp_path / f"marks{k}"
+        env = child_env(s3, **pause_at(marks, "map.chunk_done", k))
+        proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         try:
-            t0 = time.monotonic()
-            while proc.poll() is None and len(visible_parts(out)) < target and time.monotonic() - t0 < 60:
-                time.sleep(0.05)
+            wait_for_path(marks / f"map.chunk_done.{k}", proc, "the paused run")
         finally:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGKILL)
@@ -427,20 +427,19 @@ def test_sigkill_mid_run_then_resume_on_s3(s3, small, capsys):
 # the run lock on an object store ----------------------------------------------------------------
 
 
-def test_concurrent_run_refused_on_s3(s3, small, capsys):
+def test_concurrent_run_refused_on_s3(s3, small, capsys, tmp_path):
     cfg, refs = small
     out = f"s3://{BUCKET}/runs/concurrent"
+    marks = tmp_path / "marks"
     first = subprocess.Popen(
         [PY, "-m", "pipeline", *map_argv(cfg, out, 4)],
         cwd=ROOT,
-        env=child_env(s3),
+        env=child_env(s3, **pause_at(marks, "map.chunk_done", 2)),  # holds the lock, 4 parts written
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
     try:
-        t0 = time.monotonic()
-        while len(visible_parts(out)) < 4 and first.poll() is None and time.monotonic() - t0 < 60:
-            time.sleep(0.05)
+        wait_for_path(marks / "map.chunk_done.2", first, "the paused first run")
         assert first.poll() is None
         before = {str(p) for p in visible_parts(out)}
         code, o, e = run_cli(map_argv(cfg, out, 4), capsys)
@@ -466,11 +465,14 @@ def test_lock_object_lease(s3, monkeypatch):
         with run_lock(loc):
             pass
     lock.write_bytes(json.dumps({"owner": "x", "pid": 1, "host": "elsewhere", "expires": time.time() - 1}).encode())
-    monkeypatch.setenv("DCMAP_LOCK_LEASE_S", "0.6")
+    monkeypatch.setenv("DCMAP_LOCK_LEASE_S", "3")  # renewed every second
     with run_lock(loc) as held:
         mine = json.loads(lock.read_text())
         assert mine["pid"] == os.getpid() and mine["owner"] != "x"
-        time.sleep(1.0)  # longer than the lease: renewed meanwhile
+        t0 = time.monotonic()
+        while json.loads(lock.read_text())["expires"] == mine["expires"]:  # the event: a renewal
+            assert time.monotonic() - t0 < 60, "the lease was never renewed"
+            time.sleep(0.05)
         again = json.loads(lock.read_text())
         assert again["owner"] == mine["owner"] and again["expires"] > mine["expires"]
         with pytest.raises(OutputError, match="another map run"):
@@ -479,7 +481,10 @@ def test_lock_object_lease(s3, monkeypatch):
         held.check()
         # another run took the lock over (e.g. after this one was paused beyond its lease)
         lock.write_bytes(json.dumps({**again, "owner": "thief"}).encode())
-        time.sleep(0.5)
+        t0 = time.monotonic()
+        while not held.lost.is_set():  # the event: the next renewal finds the thief's lock
+            assert time.monotonic() - t0 < 60, "the lost lock was never noticed"
+            time.sleep(0.05)
         with pytest.raises(OutputError, match="lost the run lock"):
             held.check()
     assert json.loads(lock.read_text())["owner"] == "thief"  # not deleted: not ours

@@ -30,7 +30,7 @@ import pipeline.jobs.mapping as mapping
 from pipeline.datasets.storage import DATASETS, run_lock
 from pipeline.jobs.mapping import run_map
 from tests.conftest import run_cli as cli
-from tests.helpers import dask_scheduler_argv, scheduler_address
+from tests.helpers import dask_scheduler_argv, pause_at, scheduler_address, wait_for_path
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = str(ROOT / ".venv" / "bin" / "python")
@@ -160,29 +160,45 @@ def test_sigkill_at_random_moments_then_resume_equals_uninterrupted(small, tmp_p
     out = tmp_path / "out"
     total = 2 * 2 * (size // chunk)  # visible part files when complete
     rng = random.Random(20240611)
-    # kill moments: 2 by time (startup, manifest, first parts), then at increasing file counts
-    targets = [None, None] + sorted(rng.sample(range(2, total - 4), 10))
-    kills, seen_tmp = 0, 0
-    for target in targets:
+    marks = tmp_path / "marks"
+    # Kill moments, each an event, never a duration: as soon as the run holds its lock, as soon as
+    # its manifest is written, then ten runs paused (pipeline.faults) after 1-3 more chunks (a
+    # deterministic kill count) and ten killed as soon as a random number of part files is visible
+    # (mid-write moments; those may race with the run, so they are not counted).
+    runs: list[tuple[str, int]] = [("lock", 0), ("manifest", 0)]
+    runs += [kind for _ in range(10) for kind in (("pause", rng.randint(1, 3)), ("files", rng.randint(1, 6)))]
+    paused, seen_tmp = 0, 0
+    for kind, k in runs:
+        extra = pause_at(marks, "map.chunk_done", k) if kind == "pause" else {}
+        want = len(part_files(out)) + k
         proc = subprocess.Popen(
-            map_args(cfg, out, chunk), cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+            map_args(cfg, out, chunk),
+            cwd=ROOT,
+            env={**env(), **extra},
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
         )
         try:
-            if target is None:
-                time.sleep(rng.uniform(0.2, 0.8))
+            if kind in ("lock", "manifest"):
+                wait_for_path(out / (".lock" if kind == "lock" else "manifest.json"), proc, kind, poll=0.001)
+            elif kind == "pause":
+                wait_for_path(marks / f"map.chunk_done.{k}", proc, "the paused run")
+                assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+                (marks / f"map.chunk_done.{k}").unlink()
+                paused += 1
             else:
                 t0 = time.monotonic()
-                while proc.poll() is None and len(part_files(out)) < target and time.monotonic() - t0 < 60:
-                    time.sleep(0.002)
-                time.sleep(rng.uniform(0.0, 0.01))
+                while len(part_files(out)) < want and proc.poll() is None:
+                    assert time.monotonic() - t0 < 120, "no parts written"
+                    time.sleep(0.001)
         finally:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGKILL)
-                kills += 1
             proc.wait()
         seen_tmp += len(temp_files(out))
         assert_no_partial_parts(out, chunk, size)  # what a reader globbing part-*.parquet would see
-    assert kills >= 10, f"only {kills} runs were killed before finishing"
+    assert paused == 10
+    assert len(part_files(out)) < total, "the killed runs finished the map: the kills proved nothing"
     r = subprocess.run(map_args(cfg, out, chunk), cwd=ROOT, env=env(), capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "already complete" in r.stdout

@@ -113,10 +113,10 @@ def main(argv: list[str] | None = None) -> None:
     from pipeline.errors import DcmapError, InputError
     from pipeline.jobs import interrupt
 
-    interrupt.install()
     code = 0
     try:
-        rv = app(args=argv, standalone_mode=False)
+        with interrupt.installed():
+            rv = app(args=argv, standalone_mode=False)
         code = rv if isinstance(rv, int) else 0
     except interrupt.Interrupted as exc:
         typer.echo(exc.one_line(), err=True)

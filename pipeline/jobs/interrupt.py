@@ -1,6 +1,6 @@
 """Ctrl-C and SIGTERM: a clean stop that a re-run resumes.
 
-The command line installs :func:`install` once: SIGINT and SIGTERM then raise :class:`Interrupted`
+The command line runs each command within :func:`installed`: SIGINT and SIGTERM then raise :class:`Interrupted`
 in the main thread (a ``BaseException``, so no ``except Exception`` swallows it). A second signal
 while cleaning up exits at once (``os._exit``), as users expect from a second Ctrl-C.
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
@@ -59,13 +60,23 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
-def install() -> None:
-    """SIGINT and SIGTERM raise :class:`Interrupted` (main thread only; elsewhere a no-op)."""
+@contextmanager
+def installed() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM raise :class:`Interrupted` (main thread only; elsewhere
+    a no-op). The caller's handlers are restored when the block exits, however it exits, so that a
+    command run as a library call (the API, an in-process CLI test) leaves them as they were."""
     if threading.current_thread() is not threading.main_thread():
+        yield
         return
     _state["raised"] = False
+    old = {s: signal.getsignal(s) for s in SIGNALS}
     for s in SIGNALS:
         signal.signal(s, _handler)
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
 
 
 def _ignore_sigint() -> None:
@@ -80,12 +91,24 @@ def silence_workers(client) -> None:
         pass
 
 
-def quiet_cluster_logs() -> None:
-    """After a signal, the local scheduler's complaints about the tasks it is told to forget
-    ("Couldn't gather keys") are noise: only the one ``interrupted:`` line is printed."""
+def _quiet_logs() -> None:
     import logging
 
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+def quiet_cluster_logs(client=None) -> None:
+    """After a signal, the cluster's complaints are noise: only the one ``interrupted:`` line is
+    printed. Here, the local scheduler's about the tasks it is told to forget ("Couldn't gather
+    keys"); on the workers of ``client`` (local worker processes share the terminal), their
+    heartbeat and connection errors while the cluster shuts down under them."""
+    _quiet_logs()
+    if client is not None:
+        try:
+            client.run(_quiet_logs, wait=True, on_error="ignore")
+        except Exception:  # a worker already gone has nothing left to print
+            pass
 
 
 @contextmanager

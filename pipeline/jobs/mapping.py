@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import SCHEMA_VERSION, __version__
+from pipeline import SCHEMA_VERSION, __version__, faults
 from pipeline.datasets import derived
 from pipeline.datasets.plan import Task
 from pipeline.datasets.schema import dataset_metadata
@@ -538,6 +538,7 @@ def run_map(
                         summary.add(c)
                         bar.update(c["rows"])
                         lock.check()
+                        faults.at("map.chunk_done")
                 else:
                     _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock)
             finally:
@@ -626,11 +627,12 @@ def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> Non
             bar.update(res["rows"])
             fut.release()
             lock.check()
+            faults.at("map.chunk_done")
             nxt = next(todo, None)
             if nxt is not None:
                 ac.add(submit(nxt))
     except interrupt.Interrupted:
-        interrupt.quiet_cluster_logs()
+        interrupt.quiet_cluster_logs(client)
         raise
     finally:
         client.close()

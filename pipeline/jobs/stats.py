@@ -18,6 +18,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline import faults
 from pipeline.datasets.derived import settings_hash
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
@@ -385,6 +386,7 @@ def _compute(graph, kw: dict, pbar):
         name = key[0] if isinstance(key, tuple) else key
         if str(name).startswith("part_partial"):
             pbar.update(1)
+            faults.at("stats.part_done")
 
     with Callback(posttask=done):
         return dask.compute(graph, **kw)[0]

@@ -14,6 +14,8 @@ import polars as pl
 import pytest
 from polars.testing import assert_frame_equal
 
+from tests.helpers import wait_for
+
 LINE = re.compile(r"^interrupted: (\d+) of (\d+) parts complete; run the same command again to resume$")
 
 
@@ -123,9 +125,11 @@ def test_other_commands_interrupted_exit_at_once_with_130(cli, tmp_path):
     out = tmp_path / "out"
     assert cli("map", cfg, "--out", out, "--scheduler", "sync").returncode == 0
     cfg.write_text(cfg.read_text() + "\n[stats]\nrays = 5000\n")  # ~10 s of per-part tasks (528 rays: ~1 s)
-    p = cli.start("stats", "planar3", "--out", out, "--config", cfg)
-    time.sleep(4.0)  # loading, then the per-part tasks
-    assert p.poll() is None
+    marks = tmp_path / "marks"
+    fault = {"DCMAP_FAULT": "stats.part_done@1:mark", "DCMAP_FAULT_DIR": str(marks)}
+    p = cli.start("stats", "planar3", "--out", out, "--config", cfg, env=fault)
+    wait_for(lambda: (marks / "stats.part_done.1").exists() or p.poll() is not None, "the first per-part task")
+    assert p.poll() is None, "stats finished before it could be interrupted: make its work larger"
     t0 = time.monotonic()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
