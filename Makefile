@@ -1,6 +1,8 @@
 # dcmap: manipulator dynamic capability maps.
 #   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid
 #   make test                bootstrap .venv if missing, run the whole test suite
+#   make test-fast           the suite without its slow tier (the inner loop, under 5 minutes)
+#   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
 #   make lint                bootstrap .venv if missing, run ruff and mypy
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
 ROBOT ?= puma560
@@ -11,7 +13,11 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup map test lint bench clean urdf
+# Shuffled order: modules and the tests within each module (pytest-random-order; it does not
+# reseed the global RNGs, and no test relies on them).
+SEED ?= $(shell date +%s)
+
+.PHONY: setup map test test-fast test-random lint bench clean urdf
 
 setup: $(STAMP)
 
@@ -30,6 +36,12 @@ map: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow"
+
+test-random: $(STAMP)
+	$(PY) -m pytest --random-order-bucket=module --random-order-seed=$(SEED)
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
 lint: $(STAMP)

@@ -20,6 +20,19 @@ values = [[0], [45, -90], [0, 90], [0, 90], [0, 45, 90], [0]]
 """
 
 
+def tracked_robot_names() -> list[str]:
+    """The built-in robots as the repository tracks them (``git ls-files configs/*.toml``), not as
+    the working tree's glob sees them (a stray hidden or untracked ``.toml`` there is not one)."""
+    import subprocess
+
+    out = subprocess.run(
+        ["git", "ls-files", "--", "configs/*.toml"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    names = sorted(Path(p).stem for p in out if Path(p).parent == Path("configs"))
+    assert names, "no tracked configs/*.toml: not a git checkout?"
+    return names
+
+
 def small_config(tmp: Path, stats: str = "") -> Path:
     """configs/puma560.toml with absolute paths, a 24-configuration grid and an optional [stats] table."""
     src = (ROOT / "configs" / "puma560.toml").read_text()

@@ -12,6 +12,7 @@ import pytest
 
 import pipeline as dc
 from tests.helpers import ROOT, small_config
+from tests.tolerance import assert_close, assert_frames_close
 
 
 @pytest.fixture(scope="module")
@@ -25,14 +26,10 @@ def map_rows(result, set_name: str) -> pl.DataFrame:
     return result.open().capability.filter(pl.col("actuator_set") == set_name).sort("config_id").collect()
 
 
-def assert_frames_equal(a: pl.DataFrame, b: pl.DataFrame, columns) -> None:
-    for c in columns:
-        x, y = a[c], b[c]
-        if x.dtype.is_float():
-            np.testing.assert_allclose(x.to_numpy(), y.to_numpy(), rtol=1e-12, atol=0, equal_nan=True, err_msg=c)
-            assert x.is_null().to_list() == y.is_null().to_list(), c
-        else:
-            assert x.to_list() == y.to_list(), c
+def regular(rows: pl.DataFrame) -> dict:
+    """cond_j is compared off the singular rows (there it is round-off; ``singular`` itself is
+    compared exactly)."""
+    return {"cond_j": ~rows["singular"].to_numpy()}
 
 
 def test_evaluate_with_the_config_equals_the_map_rows(small_map):
@@ -51,7 +48,7 @@ def test_evaluate_with_the_config_equals_the_map_rows(small_map):
     assert cfg.payload_capacity is not None and "payload_max_hold" in df.columns
     assert df.columns == rows.columns
     assert df.schema == rows.schema
-    assert_frames_equal(df, rows, [c for c in df.columns if c != "config_id"])
+    assert_frames_close(df, rows, [c for c in df.columns if c != "config_id"], where=regular(rows))
 
 
 def test_evaluate_sets_equals_the_map_rows_of_every_set(small_map):
@@ -72,7 +69,7 @@ def test_evaluate_sets_equals_the_map_rows_of_every_set(small_map):
     for s, cap in zip(names, caps):
         df = cap.to_polars()
         assert df.columns == rows[s].columns
-        assert_frames_equal(df, rows[s], [c for c in df.columns if c != "config_id"])
+        assert_frames_close(df, rows[s], [c for c in df.columns if c != "config_id"], where=regular(rows[s]))
 
 
 def test_evaluate_with_defaults_equals_the_map_on_static_columns(small_map):
@@ -90,7 +87,7 @@ def test_evaluate_with_defaults_equals_the_map_on_static_columns(small_map):
         if c not in ("config_id", "actuator_set") and not c.startswith("dce_C_") and not any(t in c for t in tags)
     ]
     assert len(static) > 30 and set(static) <= set(rows.columns)
-    assert_frames_equal(df, rows, static)
+    assert_frames_close(df, rows, static, where=regular(rows))
     assert df["dce_C_v"].null_count() == len(df)  # no velocity terms asked for
 
 
@@ -113,11 +110,40 @@ def test_open_run_and_hypersurface(small_map):
     assert dc.open_run(result.out).stats.select(pl.len()).collect().item() == len(stats)
 
 
+def brute_force_scale(robot, q, actuators, point) -> float:
+    """The largest α with which every direction of the static acceleration ``point`` (one of
+    ‖v̇‖, ‖ω̇‖ nonzero) is within the torque box: E and g from RNEA (tests/independent.py),
+    20 000 directions. An upper bound of the true scale, within ~1e-3 of it."""
+    from tests.independent import fibonacci_sphere, torque_map
+
+    E, g, _ = torque_map(robot, q, actuators)
+    r = 3
+    cols, size = (E[:, :r], point.acc_lin) if point.acc_lin else (E[:, r:], point.acc_ang)
+    a = size * (fibonacci_sphere(20000) @ cols.T)  # (directions, n) torque per unit α
+    ups = actuators.peak_torque
+    with np.errstate(divide="ignore"):
+        bound = np.where(a > 0, (ups - g) / a, np.where(a < 0, (-ups - g) / a, np.inf))
+    return float(bound.min())
+
+
 def test_select_returns_the_result(small_map):
+    """The heuristic at the [selection] configuration (seed 001 §3): status, mode and the point
+    scales before and after, the static ones against a brute force over directions in torque space."""
     cfg, _ = small_map
     res = dc.select(cfg, method="heuristic")
     assert isinstance(res, dc.SelectionResult)
-    assert res.status in ("ok", "infeasible") and len(res.alpha_after) == len(cfg.points)
+    assert (res.status, res.mode) == ("ok", "single")
+    assert len(res.alpha_after) == len(cfg.points) == 3
+    assert np.all(res.alpha_after >= 1.0) and np.all(res.alpha_before[[0, 2]] < 1.0)  # p1, p3 were missed
+    assert res.actuators.names != cfg.robot.actuators.names  # motors of the catalogue were chosen
+    q = np.deg2rad([0, 0, 45, 0, 45, 0])
+    for k in (0, 1):  # p1 (‖v̇‖ = 9.8 m/s²), p2 (‖ω̇‖ = 75 rad/s²): static
+        for acts, got in ((cfg.robot.actuators, res.alpha_before[k]), (res.actuators, res.alpha_after[k])):
+            ref = brute_force_scale(cfg.robot, q, acts, cfg.points[k])
+            assert got <= ref * (1 + 1e-9) and ref <= got * (1 + 2e-3), (k, got, ref)
+    # p3 (‖v‖ = 1 m/s): the same scale as evaluate of the chosen set at q
+    cap = dc.evaluate(cfg.robot, q[None], res.actuators, velocity=True, points=cfg.points)
+    assert_close(cap.to_polars()["point_p3_scale"][0], res.alpha_after[2])
 
 
 def test_import_is_light_and_lists_the_api():

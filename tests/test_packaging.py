@@ -15,7 +15,7 @@ import sysconfig
 
 import pytest
 
-from tests.helpers import ROOT
+from tests.helpers import ROOT, tracked_robot_names
 
 
 @pytest.fixture(scope="module")
@@ -110,4 +110,4 @@ def test_installed_package_lists_every_builtin_robot(installed, tmp_path):
     names = subprocess.run(
         [str(installed), "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
     ).stdout.split()
-    assert names == sorted(p.stem for p in (ROOT / "configs").glob("*.toml"))
+    assert names == tracked_robot_names()

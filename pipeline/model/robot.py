@@ -169,7 +169,7 @@ class Robot:
 
 def robot_names() -> list[str]:
     """Names of the built-in robot specs (``configs/*.toml``)."""
-    return sorted(p.stem for p in CONFIGS.glob("*.toml"))
+    return sorted(p.stem for p in CONFIGS.glob("*.toml") if not p.name.startswith("."))  # not editor/hidden files
 
 
 def spec_path(robot: str) -> Path:

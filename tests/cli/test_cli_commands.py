@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from tests.datasets.test_derived import ok, one_line_refusal, small_config
+from tests.helpers import tracked_robot_names
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,7 +38,7 @@ def run(tmp_path_factory):
 def test_robots_lists_every_builtin_robot_on_one_line(cli):
     r = ok(cli("robots"))
     lines = r.stdout.strip().splitlines()
-    names = sorted(p.stem for p in (ROOT / "configs").glob("*.toml"))
+    names = tracked_robot_names()
     assert [ln.split()[0] for ln in lines] == names
     puma = next(ln for ln in lines if ln.startswith("puma560 "))
     assert "6 joints" in puma and "480 configurations" in puma and "redesign_j3_half" in puma
