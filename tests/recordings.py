@@ -51,6 +51,35 @@ def contents(r: dict) -> dict[tuple[str, str], list]:
     return {k: sorted(v, key=lambda kv: (kv[0] is not None, kv[0] or 0, repr(kv[1]))) for k, v in out.items()}
 
 
+def _numeric(v) -> bool:
+    """A number, or a (nested) list of numbers only (a vector, a point list, a colour is not: ints
+    compare exactly anyway)."""
+    if isinstance(v, bool) or v is None:
+        return False
+    if isinstance(v, float):
+        return True
+    if isinstance(v, (list, tuple)):
+        return bool(v) and all(_numeric(x) or isinstance(x, int) for x in v) and any(_numeric(x) for x in v)
+    return False
+
+
+def assert_contents_close(a: dict, b: dict) -> None:
+    """Two :func:`contents` hold the same entities, components, rows and values: floats within the
+    suite's tolerance (tests/tolerance.py: the same numbers computed in other blocks differ in the
+    last bits), everything else (ids, strings, colours, flags) exactly."""
+    from tests.tolerance import assert_close
+
+    assert a.keys() == b.keys(), sorted(set(a) ^ set(b))
+    for key in a:
+        ra, rb = a[key], b[key]
+        assert [k for k, _ in ra] == [k for k, _ in rb], (key, len(ra), len(rb), ra[:3], rb[:3])
+        for (k, u), (_, v) in zip(ra, rb):
+            if _numeric(u) and _numeric(v):
+                assert_close(u, v, floor=1.0, what=f"{key} at {k}")
+            else:
+                assert u == v, (key, k, u, v)
+
+
 def _floats(text: str | None, n: int) -> np.ndarray:
     return np.array([float(x) for x in text.split()]) if text else np.zeros(n)
 

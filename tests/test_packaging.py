@@ -8,6 +8,7 @@ downloaded. The test checks that ``pipeline`` then comes from that venv, not fro
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -16,6 +17,9 @@ import sysconfig
 import pytest
 
 from tests.helpers import ROOT, tracked_robot_names
+
+#: The installed interpreter's environment: no PYTHONPATH, which would import a checkout instead.
+CLEAN_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +72,7 @@ def test_installed_package_maps_puma560_from_another_directory(installed, tmp_pa
     where = subprocess.run(
         [str(installed), "-c", "import pipeline; print(pipeline.__file__)"],
         cwd=tmp_path,
+        env=CLEAN_ENV,
         capture_output=True,
         text=True,
         check=True,
@@ -87,6 +92,7 @@ def test_installed_package_maps_puma560_from_another_directory(installed, tmp_pa
             "--quiet",
         ],
         cwd=tmp_path,
+        env=CLEAN_ENV,
         capture_output=True,
         text=True,
         timeout=300,
@@ -98,6 +104,7 @@ def test_installed_package_maps_puma560_from_another_directory(installed, tmp_pa
     res = subprocess.run(
         [str(installed), "-m", "pipeline", "verify", "puma560"],
         cwd=tmp_path,
+        env=CLEAN_ENV,
         capture_output=True,
         text=True,
         timeout=120,
@@ -108,6 +115,6 @@ def test_installed_package_maps_puma560_from_another_directory(installed, tmp_pa
 def test_installed_package_lists_every_builtin_robot(installed, tmp_path):
     code = "from pipeline.model import robot_names; print(' '.join(robot_names()))"
     names = subprocess.run(
-        [str(installed), "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+        [str(installed), "-c", code], cwd=tmp_path, env=CLEAN_ENV, capture_output=True, text=True, check=True
     ).stdout.split()
     assert names == tracked_robot_names()

@@ -28,6 +28,7 @@ from tests.recordings import (
     visual_specs,
     visuals,
 )
+from tests.tolerance import assert_close
 
 SETS = ("original", "redesign_j3_half")
 PAYLOAD = ("payload_max_hold", "payload_max_p1", "payload_max_p2", "payload_max_p3")
@@ -140,7 +141,7 @@ def test_the_recording_does_not_depend_on_parts_or_blocks(rec, tmp_path, monkeyp
     import pipeline.viz.recording as recording
     from pipeline.jobs.mapping import run_map
     from tests.helpers import small_config
-    from tests.recordings import contents
+    from tests.recordings import assert_contents_close, contents
 
     out, s, r = rec
     assert len(list((out / "capability").glob("part-original-*.parquet"))) == 5
@@ -151,8 +152,42 @@ def test_the_recording_does_not_depend_on_parts_or_blocks(rec, tmp_path, monkeyp
     for k in (None, 9):
         a = contents(read_recording(run_record(one, tmp_path / f"one{k}.rrd", max_configs=k).path))
         b = contents(r if k is None else read_recording(run_record(out, tmp_path / f"five{k}.rrd", max_configs=k).path))
-        assert {e for e, _ in a} == {e for e, _ in b if not e.startswith("/hypersurface/")}
-        assert a == {key: v for key, v in b.items() if not key[0].startswith("/hypersurface/")}
+        b = {key: v for key, v in b.items() if not key[0].startswith("/hypersurface/")}
+        assert {e for e, _ in a} == {e for e, _ in b}
+        if k is not None:  # a sample: its extremes may differ on near-ties (the two maps round differently)
+            common = samples_within_tie(one, out, k)
+            a, b = only_configs(a, common), only_configs(b, common)
+        assert_contents_close(a, b)
+
+
+def _capability(out: Path) -> pl.DataFrame:
+    return pl.read_parquet(str(out / "capability" / "part-*.parquet"))
+
+
+def samples_within_tie(out_a: Path, out_b: Path, k: int) -> set[int]:
+    """The samples of ``k`` configurations of two maps of the same grid: where their extremes
+    (worst/best per set and column) differ, both configurations have the extreme value within the
+    suite's tolerance. Returns the configurations in both samples."""
+    from pipeline.viz.sampling import EXTREMES, choose
+
+    ca, cb = _capability(out_a), _capability(out_b)
+    sa, sb = choose(ca, k), choose(cb, k)
+    col = {label: c for c, label in EXTREMES}
+    for s, ext in sa.extremes.items():
+        rows = ca.filter(pl.col("actuator_set") == s)
+        for what, ia in ext.items():
+            ib = sb.extremes[s][what]
+            if ia != ib:
+                c = col[what.split(" ", 1)[1]]
+                va, vb = (rows.filter(pl.col("config_id") == i)[c].item() for i in (ia, ib))
+                assert_close(va, vb, what=f"{s}: {what}: configurations {ia} and {ib}")
+    return set(sa.ids.tolist()) & set(sb.ids.tolist())
+
+
+def only_configs(c: dict, keep: set[int]) -> dict:
+    """:func:`tests.recordings.contents` restricted to the rows of the configurations ``keep``
+    (static rows, config None, are kept)."""
+    return {key: [(i, v) for i, v in rows if i is None or i in keep] for key, rows in c.items()}
 
 
 def test_joint_transforms_are_the_urdf_joints_at_q(rec):

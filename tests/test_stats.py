@@ -21,6 +21,7 @@ from pipeline.surfaces.rays import RayTerms, ray_directions, ray_distances, ray_
 from pipeline.surfaces.settings import HIST_BINS, StatsConfig, parse_stats_table
 from tests.conftest import run_cli
 from tests.helpers import make_small_run, small_config
+from tests.tolerance import RTOL, assert_close, assert_frames_close, assert_label_within_tie
 
 
 @pytest.fixture(scope="module")
@@ -79,9 +80,9 @@ def test_statistics_equal_numpy(run):
         keep, _, _, D = direct(out, cfg, scfg, s)
         ss = st.filter(pl.col("actuator_set") == s).sort("ray")
         assert ss.height == D.shape[1] and (ss["n_configs"] == len(keep)).all() and (ss["n_excluded"] == 8).all()
-        np.testing.assert_allclose(ss["dist_min"], D.min(axis=0), rtol=1e-12)
-        np.testing.assert_allclose(ss["dist_max"], D.max(axis=0), rtol=1e-12)
-        np.testing.assert_allclose(ss["dist_mean"], D.mean(axis=0), rtol=1e-10)
+        assert_close(ss["dist_min"], D.min(axis=0), what="dist_min")
+        assert_close(ss["dist_max"], D.max(axis=0), what="dist_max")
+        assert_close(ss["dist_mean"], D.mean(axis=0), what="dist_mean")
         np.testing.assert_allclose(ss["dist_std"], D.std(axis=0), rtol=1e-8, atol=1e-12)
         np.testing.assert_allclose(ss["dist_mean_plus_std"], D.mean(axis=0) + D.std(axis=0), rtol=1e-8)
         np.testing.assert_allclose(ss["dist_mean_minus_std"], D.mean(axis=0) - D.std(axis=0), rtol=1e-8, atol=1e-10)
@@ -99,11 +100,20 @@ def test_minimum_surface_is_the_per_configuration_minimum(run):
     st = pl.read_parquet(str(out / "stats" / "part-original.parquet")).sort("ray")
     keep, _, _, D = direct(out, cfg, StatsConfig(), "original")
     ids = keep["config_id"].to_numpy()
-    np.testing.assert_array_equal(st["argmin_config_id"], ids[D.argmin(axis=0)])
+    assert_argext_within_tie(st["argmin_config_id"].to_numpy(), ids, D, best="min")
     # the minimum surface lies on or inside every configuration's surface, and touches the argmin's
-    assert np.all(st["dist_min"].to_numpy()[None, :] <= D + 1e-15)
+    assert np.all(st["dist_min"].to_numpy()[None, :] <= D * (1 + RTOL))
     rows = np.searchsorted(ids, st["argmin_config_id"].to_numpy())
-    np.testing.assert_allclose(D[rows, np.arange(D.shape[1])], st["dist_min"], rtol=1e-12)
+    assert_close(D[rows, np.arange(D.shape[1])], st["dist_min"])
+
+
+def assert_argext_within_tie(got: np.ndarray, ids: np.ndarray, D: np.ndarray, best: str) -> None:
+    """Per ray, the reported arg-extremum configuration ``got`` (config ids) is the direct one or a
+    near-tie of it: its distance D[·, ray] (D: configurations × rays) is the extremum within RTOL."""
+    want = ids[D.argmin(axis=0) if best == "min" else D.argmax(axis=0)]
+    for r in np.flatnonzero(got != want):
+        values = dict(zip(ids.tolist(), D[:, r].tolist()))
+        assert_label_within_tie(int(got[r]), int(want[r]), values, best=best, what=f"ray {r}")
 
 
 def test_ray_distance_is_on_the_dce_boundary(run):
@@ -281,11 +291,16 @@ def test_stats_of_a_summary_map_equal_those_of_a_full_map(tmp_path, run):
     a = pl.read_parquet(str(out / "stats" / "part-*.parquet")).sort("actuator_set", "ray")
     b = pl.read_parquet(str(summ / "stats" / "part-*.parquet")).sort("actuator_set", "ray")
     assert a.columns == b.columns and a.height == b.height
-    for c in a.columns:
-        if a[c].dtype == pl.Float64:
-            np.testing.assert_allclose(a[c].to_numpy(), b[c].to_numpy(), rtol=1e-12, atol=0, err_msg=c)
-        else:
-            assert a[c].to_list() == b[c].to_list(), c
+    labels = [c for c in a.columns if c.startswith("arg")]
+    for s in ("original", "redesign_j3_half"):
+        sa, sb = (x.filter(pl.col("actuator_set") == s) for x in (a, b))
+        assert_frames_close(sa, sb, [c for c in a.columns if c not in labels])
+        keep, _, _, D = direct(out, cfg, StatsConfig(), s)  # the distances that decide the labels
+        ids = keep["config_id"].to_numpy()
+        for c in labels:
+            best = "min" if c.startswith("argmin") else "max"
+            for got in (sa[c].to_numpy(), sb[c].to_numpy()):
+                assert_argext_within_tie(got, ids, D, best)
 
 
 def test_stored_ray_terms_of_a_redundant_arm_equal_its_evaluation(tmp_path, capsys):
