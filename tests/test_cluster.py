@@ -35,6 +35,9 @@ from tests.conftest import run_cli  # noqa: E402
 from tests.helpers import dask_scheduler_argv, free_port, pause_at, scheduler_address, wait_for_path  # noqa: E402
 from tests.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
 
+#: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
+pytestmark = pytest.mark.slow
+
 BUCKET = "dcmap-test"
 KEYS = {"capability": ["config_id", "actuator_set"], "dcc": ["config_id", "actuator_set", "level", "segment"]}
 

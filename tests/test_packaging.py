@@ -18,6 +18,9 @@ import pytest
 
 from tests.helpers import ROOT, tracked_robot_names
 
+#: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
+pytestmark = pytest.mark.slow
+
 #: The installed interpreter's environment: no PYTHONPATH, which would import a checkout instead.
 CLEAN_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
 

@@ -32,6 +32,9 @@ from pipeline.jobs.mapping import run_map
 from tests.conftest import run_cli as cli
 from tests.helpers import dask_scheduler_argv, pause_at, scheduler_address, wait_for_path
 
+#: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 PY = str(ROOT / ".venv" / "bin" / "python")
 if not Path(PY).exists():

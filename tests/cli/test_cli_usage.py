@@ -83,3 +83,23 @@ def test_every_command_has_quiet(cli):
 def test_shell_completion_is_available(cli):
     r = cli("--show-completion", env={"SHELL": "/bin/bash"})
     assert r.returncode == 0 and "complete" in r.stdout.lower()
+
+
+@pytest.mark.parametrize("argv", [["robots"], ["map", "no-such-robot"], ["--version"]])
+def test_a_command_leaves_the_callers_signal_handlers_as_they_were(argv, capsys):
+    """The CLI as a library call (the API, a notebook, an in-process test): its SIGINT/SIGTERM
+    handlers live only while the command runs, however it ends (ok, an error, an exit)."""
+    import signal
+
+    from tests.conftest import run_cli
+
+    def mine(signum, frame):  # the caller's own handler
+        pass
+
+    old = {s: signal.signal(s, mine) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        run_cli(argv, capsys)
+        assert signal.getsignal(signal.SIGINT) is mine and signal.getsignal(signal.SIGTERM) is mine
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)

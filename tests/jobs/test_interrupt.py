@@ -16,6 +16,9 @@ from polars.testing import assert_frame_equal
 
 from tests.helpers import wait_for
 
+#: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
+pytestmark = pytest.mark.slow
+
 LINE = re.compile(r"^interrupted: (\d+) of (\d+) parts complete; run the same command again to resume$")
 
 
