@@ -40,6 +40,7 @@ MODULES = {
         "points",
         "payload",
         "capability",
+        "trajectory",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],

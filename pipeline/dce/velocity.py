@@ -201,6 +201,26 @@ def rotor_speed_map(J_inv: np.ndarray, transmission: np.ndarray) -> np.ndarray:
     return transmission @ J_inv
 
 
+def speed_torque_slope(peak_torque: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
+    """k_j [N·m per rad/s of rotor speed], (n,): the torque capacity lost per unit rotor speed,
+    below the rotor speed limit θ̇_max,j (module docstring: the linear curve, k = Υ_bound / θ̇_max).
+
+    The one definition of the speed–torque curve's shape: :func:`torque_capacity` and
+    :func:`speed_torque_per_unit` read it. (A "flat" curve, full torque up to θ̇_max and none
+    beyond, is k = 0 here: one line, the θ̇_max cut-off is already in :func:`torque_capacity`.)
+    """
+    return np.asarray(peak_torque, dtype=float) / np.asarray(max_speed, dtype=float)
+
+
+def torque_capacity(peak_torque: np.ndarray, max_speed: np.ndarray, rotor_speed: np.ndarray) -> np.ndarray:
+    """The torque each motor can give at its rotor speed, (..., n) [N·m], for rotor speeds
+    θ̇ (..., n) [rad/s]: Υ_bound − k |θ̇| up to |θ̇| = θ̇_max, and 0 beyond (the motor cannot run
+    faster), with k of :func:`speed_torque_slope`. Symmetric in the signs of speed and torque."""
+    w = np.abs(rotor_speed)
+    cap = peak_torque - speed_torque_slope(peak_torque, max_speed) * w
+    return np.where(w <= max_speed, np.maximum(cap, 0.0), 0.0)
+
+
 def speed_torque_per_unit(
     J_inv: np.ndarray, transmission: np.ndarray, peak_torque: np.ndarray, max_speed: np.ndarray, n_linear: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -211,7 +231,7 @@ def speed_torque_per_unit(
     """
     r = n_linear
     R = rotor_speed_map(J_inv, transmission)
-    k = (peak_torque / max_speed)[None, :]
+    k = speed_torque_slope(peak_torque, max_speed)[None, :]
     sv = k * norm_last(R[:, :, :r])
     sw = k * norm_last(R[:, :, r:])
     return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)

@@ -2,8 +2,9 @@
 
 An actuator is the motor that drives one rotor of the transmission (seed 001 §3): peak torque
 Υ_bound [N·m] (motor side), maximum rotor speed [rad/s] (no-load point of a linear speed–torque
-curve), rotor inertia [kg·m²] and, optionally, mass [kg]. An :class:`ActuatorSet` is one
-actuator per motor, in motor order.
+curve), rotor inertia [kg·m²] and, optionally, mass [kg] and continuous (rated, thermal) torque
+[N·m] (motor side; None: not given, then no thermal check, see :mod:`pipeline.dce.trajectory`). An
+:class:`ActuatorSet` is one actuator per motor, in motor order.
 """
 
 from __future__ import annotations
@@ -17,26 +18,30 @@ import numpy as np
 
 from pipeline.errors import CatalogError, ConfigError
 
-#: Catalogue columns: header spelling (with unit) -> field name. ``mass[kg]`` is optional.
+#: Catalogue columns: header spelling (with unit) -> field name. ``mass[kg]`` and
+#: ``continuous_torque[N*m]`` are optional (an empty ``continuous_torque`` cell: not given).
 COLUMNS = {
     "name": "name",
     "peak_torque[N*m]": "peak_torque",
     "max_speed[rad/s]": "max_speed",
     "rotor_inertia[kg*m^2]": "rotor_inertia",
     "mass[kg]": "mass",
+    "continuous_torque[N*m]": "continuous_torque",
 }
 REQUIRED = ("name", "peak_torque[N*m]", "max_speed[rad/s]", "rotor_inertia[kg*m^2]")
 
 
 @dataclass(frozen=True)
 class Actuator:
-    """One motor. Units: N·m (motor side), rad/s (rotor), kg·m², kg."""
+    """One motor. Units: N·m (motor side), rad/s (rotor), kg·m², kg; ``continuous_torque`` [N·m]
+    (motor side, the rated torque it can give without overheating), None when not given."""
 
     name: str
     peak_torque: float
     max_speed: float
     rotor_inertia: float
     mass: float = 0.0
+    continuous_torque: float | None = None
 
     def check(self, source: str, key: str) -> None:
         """Raise :class:`CatalogError` unless every value is finite and in range."""
@@ -51,6 +56,13 @@ class Actuator:
             if not ok:
                 rel = ">" if strict else ">="
                 raise CatalogError(f"{fname} must be a finite number {rel} 0, got {v!r}", source, f"{key}.{fname}")
+        c = self.continuous_torque
+        if c is not None and not (isinstance(c, (int, float)) and math.isfinite(c) and c > 0):
+            raise CatalogError(
+                f"continuous_torque must be a finite number > 0 (or empty: not given), got {c!r}",
+                source,
+                f"{key}.continuous_torque",
+            )
 
 
 @dataclass(frozen=True)
@@ -86,6 +98,11 @@ class ActuatorSet:
     def mass(self) -> np.ndarray:
         """(n,) kg."""
         return self._arr("mass")
+
+    @property
+    def continuous_torque(self) -> np.ndarray:
+        """(n,) N·m, motor side; NaN where not given."""
+        return np.array([math.nan if a.continuous_torque is None else a.continuous_torque for a in self.actuators])
 
     @property
     def names(self) -> list[str]:
@@ -184,6 +201,8 @@ def load_catalog(path: str | Path) -> Catalog:
         for col, f in COLUMNS.items():
             if col == "name" or col not in rec:
                 continue
+            if f == "continuous_torque" and not rec[col]:
+                continue  # optional cell: not given
             try:
                 vals[f] = float(rec[col])
             except ValueError:
@@ -199,14 +218,15 @@ def load_catalog(path: str | Path) -> Catalog:
 
 def actuator_from_spec(item, catalog: Catalog | None, source: str, key: str) -> Actuator:
     """An actuator from a spec entry: a catalogue name, or an inline table with the fields of
-    :class:`Actuator` (``peak_torque`` N·m, ``max_speed`` rad/s, ``rotor_inertia`` kg·m², ``mass`` kg)."""
+    :class:`Actuator` (``peak_torque`` N·m, ``max_speed`` rad/s, ``rotor_inertia`` kg·m², ``mass`` kg,
+    ``continuous_torque`` N·m)."""
     if isinstance(item, str):
         if catalog is None:
             raise ConfigError(f"actuator {item!r} names a catalogue entry but no 'catalog' is given", source, key)
         act = catalog[item]
         return act
     if isinstance(item, dict):
-        allowed = {"name", "peak_torque", "max_speed", "rotor_inertia", "mass"}
+        allowed = {"name", "peak_torque", "max_speed", "rotor_inertia", "mass", "continuous_torque"}
         extra = set(item) - allowed
         if extra:
             raise ConfigError(f"unknown actuator field(s) {sorted(extra)}; expected {sorted(allowed)}", source, key)
@@ -220,6 +240,7 @@ def actuator_from_spec(item, catalog: Catalog | None, source: str, key: str) -> 
                 max_speed=_num(item["max_speed"]),
                 rotor_inertia=_num(item["rotor_inertia"]),
                 mass=_num(item.get("mass", 0.0)),
+                continuous_torque=_num(item["continuous_torque"]) if "continuous_torque" in item else None,
             )
         except (TypeError, ValueError):
             raise ConfigError("actuator fields must be numbers", source, key) from None
