@@ -34,6 +34,8 @@ _API = {
     "open_run": "pipeline.api",
     "hypersurface": "pipeline.api",
     "select": "pipeline.api",
+    "check_trajectory": "pipeline.api",
+    "TrajectoryCheck": "pipeline.dce.trajectory",
     "Run": "pipeline.api",
     "MapResult": "pipeline.api",
     "Robot": "pipeline.model.robot",

@@ -32,6 +32,7 @@ from pipeline.model.robot import load_robot as _load_robot
 if TYPE_CHECKING:
     import polars as pl
 
+    from pipeline.dce.trajectory import TrajectoryCheck
     from pipeline.jobs.mapping import Summary
     from pipeline.selection import SelectionResult
 
@@ -96,6 +97,41 @@ def evaluate_sets(
         points=tuple(points),
         payload_capacity=payload_capacity,
     )
+
+
+def check_trajectory(
+    robot: Robot,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray | None = None,
+    qdd: np.ndarray | None = None,
+    *,
+    actuators: ActuatorSet | list[ActuatorSet] | None = None,
+    payload: float | None = None,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    source: str = "trajectory",
+) -> TrajectoryCheck:
+    """Can the actuators execute this motion? Samples t (N,) [s], q (N, n) [rad or m], optional
+    q̇ [rad/s], q̈ [rad/s²] (missing ones from the cubic spline of q: not-a-knot, or clamped with
+    ``start_velocity``/``end_velocity``); ``actuators``: one set or a list (default: the robot's);
+    ``payload`` [kg]: a point mass at the operational point. Returns a
+    :class:`~pipeline.dce.trajectory.TrajectoryCheck` (``feasible``, ``sets``, ``summary()``,
+    ``to_polars()``: one row per sample × set). Bad input raises :class:`~pipeline.errors.InputError`
+    naming ``source``. The method and its limits: :mod:`pipeline.dce.trajectory`."""
+    from pipeline.dce import trajectory as tr
+    from pipeline.errors import InputError
+
+    if actuators is None:
+        actuators = robot.actuators
+    sets = [actuators] if isinstance(actuators, ActuatorSet) else list(actuators)
+    if not sets:
+        raise InputError("expected at least one actuator set", "actuators")
+    m = 0.0 if payload is None else float(payload)
+    if not (np.isfinite(m) and m >= 0):
+        raise InputError(f"expected a payload mass >= 0 kg, got {payload!r}", "payload")
+    samples = tr.prepare(robot, t, q, qd, qdd, start_velocity=start_velocity, end_velocity=end_velocity, source=source)
+    return tr.check(robot, samples, sets, payload=m)
 
 
 @dataclass(frozen=True)

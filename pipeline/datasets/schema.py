@@ -329,3 +329,36 @@ def dataset_metadata(robot: str, dataset: str, fingerprint: str, **extra: str) -
     }
     meta.update({f"dcmap.{k}": v for k, v in extra.items()})
     return meta
+
+
+def check_columns(n: int) -> list[Column]:
+    """Columns of ``check/`` (``dcmap check``): one row per trajectory sample × actuator set, motor
+    side where it says so (pipeline.dce.trajectory). Joint angles in rad (m for a prismatic joint)."""
+    per_joint = [
+        ("q", "rad", "joint {i} position (unwrapped on continuous joints)"),
+        ("qd", "rad/s", "joint {i} velocity (given, or from the cubic spline of q)"),
+        ("qdd", "rad/s^2", "joint {i} acceleration (given, or from the cubic spline of q)"),
+        ("rotor_speed", "rad/s", "rotor speed of motor {i}, (G qd)_{i}"),
+        ("torque", "N*m", "motor {i} torque needed, G^-T (RNEA + G^T J_m G qdd), motor side"),
+        ("capacity", "N*m", "torque motor {i} can give at its rotor speed (speed-torque curve), motor side"),
+        ("margin", "N*m", "capacity - |torque| of motor {i} (negative: infeasible)"),
+        ("usage", "-", "|torque| / capacity of motor {i} (above 1: infeasible)"),
+    ]
+    cols = [
+        Column("actuator_set", STR, "-", "actuator set name"),
+        Column("sample", I64, "-", "trajectory sample (0-based row of the input)"),
+        Column("t", F64, "s", "sample time"),
+    ]
+    for prefix, unit, text in per_joint:
+        cols += [Column(f"{prefix}{i}", F64, unit, text.format(i=i)) for i in range(1, n + 1)]
+    cols += [
+        Column("feasible", BOOL, "-", "every usage <= 1 and every rotor and joint speed within its limit"),
+        Column("speed_ok", BOOL, "-", "every rotor speed <= max_speed and joint speed <= the URDF limit"),
+        Column("limiting_joint", I32, "-", "motor (1-based) of the largest usage at this sample"),
+        Column("usage_max", F64, "-", "largest usage at this sample"),
+        Column("vel_lin", F64, "m/s", "|v| of the operational point (null without linear task rows)"),
+        Column("vel_ang", F64, "rad/s", "|w| of the operational point (null without angular task rows)"),
+        Column("acc_lin", F64, "m/s^2", "|v'| = |(J qdd + J' qd)_lin| (null without linear task rows)"),
+        Column("acc_ang", F64, "rad/s^2", "|w'| of the operational point (null without angular task rows)"),
+    ]
+    return cols

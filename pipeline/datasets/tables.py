@@ -184,3 +184,38 @@ def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray)
         for i, ax in enumerate("xyz"):
             out[f"{name}_{ax}"] = pa.array(vec[:, i])
     return out
+
+
+def check_table(res, actuator_set: int, metadata: dict | None = None) -> pa.Table:
+    """The ``check`` rows of one actuator set (index into ``res.sets``) of a
+    :class:`pipeline.dce.trajectory.TrajectoryCheck`; columns as :func:`pipeline.datasets.schema.check_columns`."""
+    from pipeline.datasets.schema import check_columns
+
+    s, c = res.samples, res.sets[actuator_set]
+    N, n = s.q.shape
+    cols: dict[str, pa.Array] = {
+        "actuator_set": _constant(c.actuators.name, N),
+        "sample": pa.array(np.arange(N), pa.int64()),
+        "t": pa.array(s.t),
+    }
+    per_joint = {
+        "q": s.q,
+        "qd": s.qd,
+        "qdd": s.qdd,
+        "rotor_speed": c.rotor_speed,
+        "torque": c.torque,
+        "capacity": c.capacity,
+        "margin": c.margin,
+        "usage": c.usage,
+    }
+    for prefix, x in per_joint.items():
+        for i in range(n):
+            cols[f"{prefix}{i + 1}"] = pa.array(x[:, i])
+    cols["feasible"] = pa.array(c.sample_feasible)
+    cols["speed_ok"] = pa.array(c.speed_ok)
+    cols["limiting_joint"] = pa.array((c.limiting + 1).astype(np.int32))
+    cols["usage_max"] = pa.array(c.usage.max(axis=1))
+    for name in ("vel_lin", "vel_ang", "acc_lin", "acc_ang"):
+        cols[name] = _nullable(getattr(res.task, name))
+    meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "check", **(metadata or {})}
+    return pa.Table.from_arrays(list(cols.values()), schema=arrow_schema(check_columns(n), meta))

@@ -191,17 +191,75 @@ class TrajectoryCheck:
         """Feasible for every actuator set."""
         return all(s.feasible for s in self.sets)
 
+    def summary(self) -> dict:
+        """The verdict as plain values (:func:`set_summary` per set), SI."""
+        s = self.samples
+        return {
+            "robot": self.robot.name,
+            "samples": len(s.t),
+            "duration": float(s.t[-1] - s.t[0]),
+            "derived": list(s.derived),
+            "payload": self.payload,
+            "feasible": self.feasible,
+            "sets": [set_summary(c, s.t) for c in self.sets],
+        }
+
     def to_arrow(self):
-        """The ``check`` dataset: one row per sample × actuator set, units in the field metadata."""
+        """The ``check`` dataset: one row per sample × actuator set, units in the field metadata
+        (pyarrow is imported here, lazily: the maths package loads no I/O library)."""
+        import pyarrow as pa
+
         from pipeline.datasets.tables import check_table
 
-        return check_table(self)
+        return pa.concat_tables([check_table(self, i) for i in range(len(self.sets))])
 
     def to_polars(self):
         """:meth:`to_arrow` as a ``polars.DataFrame`` (units: :meth:`to_arrow`'s schema)."""
         import polars as pl
 
         return pl.from_arrow(self.to_arrow())
+
+
+def _limit_dict(lim: Limit | None, t: np.ndarray) -> dict | None:
+    if lim is None:
+        return None
+    return {"sample": lim.sample, "t": float(t[lim.sample]), "joint": lim.joint + 1, "kind": lim.kind}
+
+
+def set_summary(c: SetCheck, t: np.ndarray) -> dict:
+    """One actuator set's verdict as plain values (joints 1-based; s, N·m, -): what ``dcmap check
+    --json`` prints per set. ``time_scale_max``: s_hi when feasible, else the largest feasible
+    s < 1 (None if none; inf if unbounded); ``time_scale_min``: s_lo (None when 1 ∉ S)."""
+    ts = c.time_scale
+    k, j = c.worst
+    thermal = None
+    if np.isfinite(c.continuous).any():
+        thermal = {
+            "ok": c.thermal_ok,
+            "rms": c.rms,
+            "continuous": c.continuous,
+            "usage": c.thermal_usage,
+            "limiting_joint": int(np.nanargmax(c.thermal_usage)) + 1,
+        }
+    return {
+        "actuator_set": c.actuators.name,
+        "feasible": c.feasible,
+        "infeasible_samples": int(np.count_nonzero(~c.sample_feasible)),
+        "worst": {
+            "sample": k,
+            "t": float(t[k]),
+            "joint": j + 1,
+            "usage": float(c.usage[k, j]),
+            "margin": float(c.margin[k, j]),
+        },
+        "limiting_joint": j + 1,
+        "time_scale_max": None if np.isnan(ts.max) else float(ts.max),
+        "time_scale_min": float(ts.lo) if ts.contains_one else None,
+        "time_scale_limit": _limit_dict(ts.limit_hi, t),
+        "time_scale_components": ts.components,
+        "rms_torque": c.rms,
+        "thermal": thermal,
+    }
 
 
 def continuous_joints(robot: Robot) -> np.ndarray:
