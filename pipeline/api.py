@@ -135,6 +135,65 @@ def check_trajectory(
 
 
 @dataclass(frozen=True)
+class CheckResult:
+    """What :func:`check_file` did: the check and the files it wrote (``out``: their folder)."""
+
+    check: TrajectoryCheck
+    out: Path
+    files: list[Path]
+
+
+def check_file(
+    robot: str | Path,
+    trajectory: str | Path,
+    *,
+    actuator_sets: list[str] | None = None,
+    payload: float | None = None,
+    out: str | Path | None = None,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    figure: bool = True,
+    recording: bool = True,
+) -> CheckResult:
+    """``dcmap check``: read a trajectory file (CSV/Parquet: ``t`` [s], ``q1..qn``, optional
+    ``qd1..qdn``, ``qdd1..qddn``, :mod:`pipeline.datasets.trajectory_io`), check it with the
+    config's actuator sets (``actuator_sets``: names, default all) and write, under ``out``
+    (default ``outputs/check/<robot>-<file stem>``): ``check/`` Parquet (one part per set, units
+    in the field metadata) and ``check/summary.json``; with ``figure``, ``check.png``/``.svg``;
+    with ``recording``, ``check.rrd``. Everything is validated before anything is written."""
+    from pipeline.datasets.schema import dataset_metadata
+    from pipeline.datasets.trajectory_io import read_trajectory, write_check
+
+    cfg = load_config(robot)
+    sets = [cfg.actuator_set(name) for name in actuator_sets] if actuator_sets else list(cfg.actuator_sets)
+    t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
+    res = check_trajectory(
+        cfg.robot,
+        t,
+        q,
+        qd,
+        qdd,
+        actuators=sets,
+        payload=payload,
+        start_velocity=start_velocity,
+        end_velocity=end_velocity,
+        source=str(trajectory),
+    )
+    target = Path(out) if out is not None else Path("outputs") / "check" / f"{cfg.robot.name}-{Path(trajectory).stem}"
+    meta = dataset_metadata(cfg.robot.name, "check", "-", trajectory=str(trajectory), payload_kg=f"{res.payload:g}")
+    files = write_check(res, target, meta)
+    if figure:
+        from pipeline.viz.check import check_figure
+
+        files += check_figure(res, target / "check")
+    if recording:
+        from pipeline.viz.check import check_recording
+
+        files.append(check_recording(res, target / "check.rrd"))
+    return CheckResult(res, target, files)
+
+
+@dataclass(frozen=True)
 class Run:
     """A map output: its manifest and lazy Polars frames of its datasets (``stats`` is None until
     the stats stage has run). ``complete`` is False for an interrupted or running map."""

@@ -44,9 +44,20 @@ MODULES = {
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
-    "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json", "derived"],
+    "pipeline.datasets": [
+        "schema",
+        "tables",
+        "plan",
+        "storage",
+        "runs",
+        "verify",
+        "query",
+        "inspect_json",
+        "derived",
+        "trajectory_io",
+    ],
     "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check"],
 }
 
 

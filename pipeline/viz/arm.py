@@ -122,16 +122,20 @@ def log_geometry(rec, arm: Arm) -> list[str]:
     return [p.lstrip("/") for p in arm.geometry] + [f"{JOINTS}/{j.name}" for j in fixed]
 
 
-def log_poses(rec, arm: Arm, joint_names: list[str], config_ids: np.ndarray, q: np.ndarray) -> None:
+def log_poses(
+    rec, arm: Arm, joint_names: list[str], config_ids: np.ndarray | None, q: np.ndarray, *, index=None
+) -> None:
     """Per configuration: one ``Transform3D`` row per actuated joint at ``config`` = config_ids[k].
 
     Args:
         joint_names: (n,) URDF names of the actuated joints, in the order of the columns of ``q``.
         config_ids: (N,) int, the ``config`` timeline values.
-        q: (N, n) joint angles [rad] (prismatic joints: [m])."""
+        q: (N, n) joint angles [rad] (prismatic joints: [m]).
+        index: another timeline instead (a list of ``rr.TimeColumn`` of N values, e.g. a
+            trajectory's own time ``rr.TimeColumn("t", duration=t)``); config_ids is then unused."""
     import rerun as rr
 
-    idx = [rr.TimeColumn("config", sequence=np.asarray(config_ids, dtype=np.int64))]
+    idx = index or [rr.TimeColumn("config", sequence=np.asarray(config_ids, dtype=np.int64))]
     for i, name in enumerate(joint_names):
         joint = arm.tree.get_joint_by_name(name)
         if joint is None:

@@ -1,0 +1,127 @@
+"""Command: ``check`` (can the actuators execute a trajectory?)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from pipeline import jsonio
+from pipeline.cli.app import app, flag, quiet, quiet_option
+
+
+def _velocity(text: str | None, option: str, robot: str):
+    if text is None:
+        return None
+    import numpy as np
+
+    from pipeline.model.config import parse_numbers
+    from pipeline.model.robot import load_robot
+
+    return np.array(parse_numbers(text, option, load_robot(robot).n, "joint velocities", "(rad/s or m/s)"))
+
+
+def _scale_text(s: dict) -> str:
+    hi, lo, lim = s["time_scale_max"], s["time_scale_min"], s["time_scale_limit"]
+    by = f" (limited by joint {lim['joint']} {lim['kind']} at t = {lim['t']:.4g} s)" if lim else ""
+    if s["feasible"] and lo is not None:
+        top = "unbounded" if hi == float("inf") else f"{hi:.4g}x"
+        return f"time scale s in [{lo:.4g}, {top}]{by}"
+    if hi is None:
+        return "no slower run is feasible either"
+    return f"must run at most {hi:.4g}x as fast{by}"
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """The stdout summary of ``dcmap check``: one line for the trajectory, one per actuator set."""
+    d = summary
+    spline = f"; {', '.join(d['derived'])} from the cubic spline of q" if d["derived"] else ""
+    load = f"; payload {d['payload']:g} kg" if d["payload"] else ""
+    lines = [
+        f"{d['robot']}: {d['samples']} samples over {d['duration']:.4g} s (checked at the samples only{spline}{load})"
+    ]
+    for s in d["sets"]:
+        w = s["worst"]
+        verdict = (
+            "feasible" if s["feasible"] else f"NOT feasible at {s['infeasible_samples']} of {d['samples']} samples"
+        )
+        th = s["thermal"]
+        thermal = ""
+        if th is not None:
+            worst = max(u for u in th["usage"] if u == u)  # NaN: no continuous torque given
+            verdict_t = "ok" if th["ok"] else "OVER"
+            thermal = f"; thermal {verdict_t} (RMS {worst:.0%} of continuous, joint {th['limiting_joint']})"
+        lines.append(
+            f"{s['actuator_set']}: {verdict}; worst usage {w['usage']:.1%} (joint {w['joint']} at t = {w['t']:.4g} s, "
+            f"margin {w['margin']:.4g} N*m); {_scale_text(s)}{thermal}"
+        )
+    return lines
+
+
+@app.command("check")
+def check_cmd(
+    robot: str = typer.Argument(..., metavar="ROBOT", help="built-in robot (see `robots`) or a path to a .toml"),
+    traj: Path = typer.Argument(
+        ...,
+        metavar="TRAJ",
+        show_default=False,
+        help="CSV or Parquet: t [s], q1..qn [rad or m]; optional qd1..qdn [rad/s], qdd1..qddn [rad/s^2]",
+    ),
+    actuators: list[str] | None = typer.Option(
+        None, "--actuators", metavar="SET", help="actuator set of the config, repeatable (default: all)"
+    ),
+    payload: float | None = typer.Option(
+        None, "--payload", metavar="KG", help="point mass at the operational point [kg]"
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", metavar="DIR", help="output directory (default: outputs/check/<robot>-<TRAJ stem>)"
+    ),
+    start_velocity: str | None = typer.Option(
+        None,
+        "--start-velocity",
+        metavar="V1,...,VN",
+        help="clamped spline: joint velocities at the first sample [rad/s]",
+    ),
+    end_velocity: str | None = typer.Option(
+        None, "--end-velocity", metavar="V1,...,VN", help="clamped spline: joint velocities at the last sample [rad/s]"
+    ),
+    as_json: bool = flag(
+        "print the verdict as JSON (per set: feasible, time_scale_max, time_scale_min, ...)", "--json"
+    ),
+    no_figure: bool = flag("do not draw check.png/.svg", "--no-figure"),
+    no_recording: bool = flag("do not write check.rrd", "--no-recording"),
+    quiet_: bool = quiet_option(),
+):
+    """Can the actuators execute this trajectory, with what margin, and how much faster could it go?
+
+    Per sample and actuator set: motor torques G^-T (RNEA + G^T J_m G qdd) [N*m], the torque the
+    motor can give at its rotor speed (speed-torque curve), margins and the limiting joint; the
+    exact time-scaling margin (the run s times faster: the component of feasible s containing 1);
+    the RMS torque against a continuous torque where the catalogue gives one. Missing qd, qdd come
+    from a not-a-knot cubic spline of q (clamped with --start/--end-velocity); a spline amplifies
+    noise in q by about 1/dt^2 in qdd, and the check holds at the samples only. Writes OUT/check/
+    (Parquet, units in the field metadata; summary.json), OUT/check.png/.svg, OUT/check.rrd.
+    Exit 0: feasible for every set; 1: not for at least one; 2: bad input.
+    """
+    from pipeline.api import check_file
+
+    quiet(quiet_)
+    res = check_file(
+        robot,
+        traj,
+        actuator_sets=actuators,
+        payload=payload,
+        out=out,
+        start_velocity=_velocity(start_velocity, "--start-velocity", robot),
+        end_velocity=_velocity(end_velocity, "--end-velocity", robot),
+        figure=not no_figure,
+        recording=not no_recording,
+    )
+    summary = res.check.summary()
+    if as_json:
+        typer.echo(jsonio.dumps(summary))
+    else:
+        for line in summary_lines(summary):
+            typer.echo(line)
+        typer.echo(f"wrote {res.out}: {', '.join(str(p.relative_to(res.out)) for p in res.files)}")
+    return 0 if res.check.feasible else 1
