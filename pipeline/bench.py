@@ -13,6 +13,9 @@ configurations within the joint limits, this machine):
   figures drift up to 2x between runs on a shared machine, their ratios much less);
 - ``payload_capacity``: ``dce_with_C`` for the config's points plus the payload capacity of hold and
   every point (:mod:`pipeline.dce.payload`, the ``[payload_capacity]`` of configs/puma560.toml);
+- ``check_100000``: ``dcmap check``'s work for a 10⁵-sample PUMA 560 trajectory (t, q: the cubic
+  spline, both actuator sets, check/ Parquet written; no figure or recording), samples/s, and its
+  ratio to ``dce_with_C`` (target ≥ 0.5);
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
 - ``select_workspace``: end-to-end ``python -m pipeline select puma560 --workspace`` (the seed 001
   Table 1 grid of 480 configurations, mode average of configs/puma560.toml, the default processes
@@ -128,6 +131,34 @@ def payload_rate(q, chunk: int = EVAL_BLOCK) -> float:
         cap = evaluate(cfg.robot, q[s : s + chunk], velocity=True, points=cfg.points, payload_geometry=pc.geometry)
         payload_capacity(cap, pc)
     return len(q) / (time.perf_counter() - t)
+
+
+def long_trajectory(robot, count: int, rate: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
+    """t (count,) [s] at ``rate`` Hz and q (count, n) [rad]: a sum of slow sinusoids about the middle
+    of the joint ranges, within the limits (the ``check_*`` figures)."""
+    t = np.arange(count) / rate
+    mid, half = 0.5 * (robot.lower + robot.upper), 0.5 * (robot.upper - robot.lower)
+    w = np.linspace(0.3, 0.9, robot.n)
+    q = mid + 0.3 * half * (np.sin(w * t[:, None]) + 0.5 * np.sin(2.3 * w * t[:, None] + 1.0)) / 1.5
+    return t, q
+
+
+def check_rate(count: int) -> float:
+    """Samples/s of ``dcmap check``'s work, end to end in one process: read a Parquet trajectory of
+    ``count`` samples (t, q only: the spline), check it with both actuator sets of the puma560
+    config, write check/ (figure and recording off)."""
+    import polars as pl
+
+    from pipeline.api import check_file
+
+    robot = load_robot("puma560")
+    t, q = long_trajectory(robot, count)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "traj.parquet"
+        pl.DataFrame({"t": t, **{f"q{i + 1}": q[:, i] for i in range(robot.n)}}).write_parquet(path)
+        return _best_rate(
+            count, lambda: check_file("puma560", path, out=Path(tmp) / "out", figure=False, recording=False), 2
+        )
 
 
 def pycapacity_rate(robot, q) -> tuple[float, float]:
@@ -313,6 +344,9 @@ def main() -> None:
     pc = payload_rate(q[:20000])
     line("payload_capacity", pc, "cfg/s/core")
     line("payload_capacity_vs_dce_with_C", pc / wc, "ratio")
+    ck = check_rate(100_000)
+    line("check_100000", ck, "samples/s/core end to end (2 actuator sets, spline, check/ written)")
+    line("check_100000_vs_dce_with_C", ck / wc, "ratio")
     try:
         pr, rel = pycapacity_rate(robot, q[:300])
         line("pycapacity_acc_polytope", pr, "cfg/s/core")
