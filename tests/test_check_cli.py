@@ -113,7 +113,7 @@ def test_summary_text_and_exit_one_when_a_set_fails(tmp_path, capsys):
     assert code == 1, err
     lines = out.splitlines()
     assert lines[0].startswith("puma560: 151 samples over 1.875 s")
-    assert "original: NOT feasible at" in lines[1] and "must run at most 0.89" in lines[1]
+    assert "original: NOT feasible at" in lines[1] and "largest feasible time scale below 1: s = 0.89" in lines[1]
     code, out, _ = run_cli([*argv, "--json", "--actuators", "original"], capsys)
     d = json.loads(out)
     assert code == 1 and d["sets"][0]["feasible"] is False
@@ -200,3 +200,18 @@ def test_nan_in_a_file_is_refused(tmp_path, capsys):
     p.write_text("\n".join(text) + "\n")
     code, _, err = run_cli(["check", "puma560", p, "--out", tmp_path / "o"], capsys)
     assert code == 2 and err.startswith(f"error: {p}: q2: sample 3: expected a finite number")
+
+
+def test_readme_example_output_is_what_check_prints(tmp_path, capsys):
+    """The summary lines of the README's "Check a trajectory" example are the command's own."""
+    text = (ROOT / "README.md").read_text().split("## Check a trajectory", 1)[1].split("```text", 1)[1].split("```")[0]
+    runs = [r for r in text.split("$ python -m pipeline ")[1:]]
+    assert len(runs) == 2
+    for k, run in enumerate(runs):
+        lines = run.strip().splitlines()
+        argv = lines[0].split()
+        code, out, _ = run_cli([*argv, "--out", tmp_path / str(k), "--no-recording"], capsys)
+        got = out.splitlines()
+        want = [ln for ln in lines[1:] if not ln.startswith(("wrote", "$", "1"))]
+        assert got[: len(want)] == want
+        assert code == (0 if k == 0 else 1)

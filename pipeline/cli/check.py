@@ -29,7 +29,7 @@ def _scale_text(s: dict) -> str:
         return f"time scale s in [{lo:.4g}, {top}]{by}"
     if hi is None:
         return "no slower run is feasible either"
-    return f"must run at most {hi:.4g}x as fast{by}"
+    return f"largest feasible time scale below 1: s = {hi:.4g}{by}"
 
 
 def summary_lines(summary: dict) -> list[str]:
@@ -51,10 +51,13 @@ def summary_lines(summary: dict) -> list[str]:
             worst = max(u for u in th["usage"] if u == u)  # NaN: no continuous torque given
             verdict_t = "ok" if th["ok"] else "OVER"
             thermal = f"; thermal {verdict_t} (RMS {worst:.0%} of continuous, joint {th['limiting_joint']})"
-        lines.append(
-            f"{s['actuator_set']}: {verdict}; worst usage {w['usage']:.1%} (joint {w['joint']} at t = {w['t']:.4g} s, "
-            f"margin {w['margin']:.4g} N*m); {_scale_text(s)}{thermal}"
-        )
+        where = f"joint {w['joint']} at t = {w['t']:.4g} s"
+        if w["usage"] == float("inf"):
+            worst_text = f"worst: {where}, beyond its rotor speed limit (no torque left)"
+        else:
+            worst_text = f"worst usage {w['usage']:.1%} ({where}, margin {w['margin']:.4g} N*m)"
+        speed = f" ({s['over_speed_samples']} over a speed limit)" if s["over_speed_samples"] else ""
+        lines.append(f"{s['actuator_set']}: {verdict}{speed}; {worst_text}; {_scale_text(s)}{thermal}")
     return lines
 
 

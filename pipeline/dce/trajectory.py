@@ -245,6 +245,7 @@ def set_summary(c: SetCheck, t: np.ndarray) -> dict:
         "actuator_set": c.actuators.name,
         "feasible": c.feasible,
         "infeasible_samples": int(np.count_nonzero(~c.sample_feasible)),
+        "over_speed_samples": int(np.count_nonzero(~c.speed_ok)),
         "worst": {
             "sample": k,
             "t": float(t[k]),

@@ -2,7 +2,7 @@
 
 - ``check.{png,svg}``: per actuator set, each joint's margin 1 − |τ_m| / capacity [-] over the
   trajectory's time t [s] (0: the motor is at its capacity; below 0: infeasible; clipped at −1),
-  with the infeasible samples' spans shaded.
+  with the infeasible samples' spans shaded; the title gives the time-scaling margin.
 - ``check.rrd``: the arm moving on the trajectory's own timeline ``t`` (a duration, s); per set
   the margins as time series (``margins/<set>/joint<j>``), a 0/1 series ``feasible/<set>``, and the
   limiting joint highlighted in 3-D (``robot/limiting/<set>``: a point at that joint's origin,
@@ -45,9 +45,12 @@ def check_figure(res, path: Path) -> list[Path]:
             ax.fill_between(t, 0, 1, where=bad, step="mid", color="red", alpha=0.15, lw=0,
                             transform=ax.get_xaxis_transform(), label="infeasible")  # fmt: skip
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_ylim(MARGIN_FLOOR - 0.05, 1.05)
+        ax.set_ylim(min(-0.1, float(m.min()) - 0.05), 1.05)
         ts = c.time_scale
-        scale = f"s ≤ {ts.hi:.3g}" if ts.contains_one else (f"run ≤ {ts.slower:.3g}x" if np.isfinite(ts.slower) else "")
+        if ts.contains_one:
+            scale = f"time scale s ≤ {ts.hi:.3g}"
+        else:
+            scale = f"largest feasible s < 1: {ts.slower:.3g}" if np.isfinite(ts.slower) else "no feasible s < 1"
         ax.set_title(f"{c.actuators.name}: {'feasible' if c.feasible else 'NOT feasible'}  {scale}", loc="left")
         ax.set_ylabel(r"margin $1 - |\tau_m|/\tau_{cap}$ [-]")
         ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
