@@ -351,3 +351,51 @@ def test_catalogue_continuous_torque_column(tmp_path):
     p.write_text(head + "a,1.0,100,1e-4,-1\n")
     with pytest.raises(CatalogError, match="continuous_torque"):
         load_catalog(p)
+
+
+def test_task_motion_matches_pinocchio_frame_velocity_and_acceleration(puma):
+    robot, sets = puma
+    t, q, qd, qdd = smooth_move(robot, N=9)
+    res = tr.check(robot, tr.prepare(robot, t, q, qd, qdd), sets[:1])
+    model, data = robot.model, robot.model.createData()
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for k in range(len(t)):
+        pin.forwardKinematics(model, data, q[k], qd[k], qdd[k])
+        pin.updateFramePlacements(model, data)
+        v = pin.getFrameVelocity(model, data, robot.frame_id, lwa)
+        a = pin.getFrameClassicalAcceleration(model, data, robot.frame_id, lwa)
+        assert res.task.vel_lin[k] == pytest.approx(np.linalg.norm(v.linear), rel=1e-9, abs=1e-12)
+        assert res.task.vel_ang[k] == pytest.approx(np.linalg.norm(v.angular), rel=1e-9, abs=1e-12)
+        assert res.task.acc_lin[k] == pytest.approx(np.linalg.norm(a.linear), rel=1e-9, abs=1e-12)
+        assert res.task.acc_ang[k] == pytest.approx(np.linalg.norm(a.angular), rel=1e-9, abs=1e-12)
+
+
+def test_point_utilisation_is_one_over_the_dce_point_scale():
+    """planar2 (no angular rows: the Coriolis bound is exact) against evaluate() with each sample's point."""
+    from pipeline.dce.capability import evaluate
+    from pipeline.model.levels import PerformancePoint
+
+    robot = load_robot("planar2")
+    t = np.linspace(0, 1, 6)
+    q = np.column_stack([0.3 + 0.5 * t, 0.8 - 0.4 * t**2])
+    res = tr.check(robot, tr.prepare(robot, t, q), [robot.actuators])
+    c = res.sets[0]
+    for k in range(len(t)):
+        p = PerformancePoint(acc_lin=res.task.acc_lin[k], vel_lin=res.task.vel_lin[k])
+        cap = evaluate(robot, q[k : k + 1], velocity=True, points=(p,))
+        assert c.point_utilisation[k] == pytest.approx(1 / cap.point_results[0].scale[0], rel=1e-9)
+
+
+def test_point_utilisation_with_both_speeds_is_conservative(puma):
+    """PUMA: both speeds nonzero; the per-sample Cauchy–Schwarz bound is at least the map's bound."""
+    from pipeline.dce.capability import evaluate
+    from pipeline.model.levels import PerformancePoint
+
+    robot, sets = puma
+    t, q, qd, qdd = smooth_move(robot, N=7)
+    res = tr.check(robot, tr.prepare(robot, t, q, qd, qdd), sets[:1])
+    task, u = res.task, res.sets[0].point_utilisation
+    for k in range(1, len(t) - 1):
+        p = PerformancePoint(task.acc_lin[k], task.acc_ang[k], 0, 0, task.vel_lin[k], task.vel_ang[k])
+        ref = 1 / evaluate(robot, q[k : k + 1], sets[0], velocity=True, points=(p,)).point_results[0].scale[0]
+        assert ref * (1 - 1e-9) <= u[k] <= 1.5 * ref

@@ -360,5 +360,12 @@ def check_columns(n: int) -> list[Column]:
         Column("vel_ang", F64, "rad/s", "|w| of the operational point (null without angular task rows)"),
         Column("acc_lin", F64, "m/s^2", "|v'| = |(J qdd + J' qd)_lin| (null without linear task rows)"),
         Column("acc_ang", F64, "rad/s^2", "|w'| of the operational point (null without angular task rows)"),
+        Column(
+            "point_utilisation",
+            F64,
+            "-",
+            "1/alpha_p of p = (|v'|, |w'|, 0, 0, |v|, |w|) at q (indicative: the DCE bound holds for every "
+            "direction, so above 1 is possible for a feasible sample; null where J is singular)",
+        ),
     ]
     return cols

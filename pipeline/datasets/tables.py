@@ -217,5 +217,6 @@ def check_table(res, actuator_set: int, metadata: dict | None = None) -> pa.Tabl
     cols["usage_max"] = pa.array(c.usage.max(axis=1))
     for name in ("vel_lin", "vel_ang", "acc_lin", "acc_ang"):
         cols[name] = _nullable(getattr(res.task, name))
+    cols["point_utilisation"] = _nullable(c.point_utilisation)
     meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "check", **(metadata or {})}
     return pa.Table.from_arrays(list(cols.values()), schema=arrow_schema(check_columns(n), meta))

@@ -318,10 +318,29 @@ def evaluate_sets(
     Each result equals ``evaluate(robot, q, set, ...)`` (tests/test_capability.py)."""
     if payload_capacity is not None:
         payload_geometry = payload_capacity.geometry
-    needs_velocity = (
-        velocity or any(lv.vel_lin or lv.vel_ang for lv in levels) or any(p.vel_lin or p.vel_ang for p in points)
+    needs_velocity = velocity or any(lv.vel_lin or lv.vel_ang for lv in levels)
+    pcs = point_capability_sets(
+        robot, q, sets, velocity=needs_velocity, points=points, payload_geometry=payload_geometry
     )
-    links: dict[bytes, dyn.Dynamics] = {}
+    return [_complete(robot, pc, levels, payload_capacity) for pc in pcs]
+
+
+def point_capability_sets(
+    robot: Robot,
+    q: np.ndarray,
+    sets: list[ActuatorSet],
+    *,
+    velocity: bool = False,
+    points: tuple[PerformancePoint, ...] = (),
+    payload_geometry: PayloadGeometry | None = None,
+    links: dict[bytes, dyn.Dynamics] | None = None,
+) -> list[PointCapability]:
+    """:func:`point_capability` for each set of ``sets``, sharing what does not depend on the set
+    (:func:`evaluate_sets`, whose first stages these are). ``links``: rotor-free dynamics of q
+    already known, keyed by the motor masses (``ActuatorSet.mass.tobytes()``; with the velocity
+    terms when needed); the ones missing are computed."""
+    needs_velocity = velocity or any(p.vel_lin or p.vel_ang for p in points)
+    links = dict(links or {})
     inertial: dict[bytes, tuple[dyn.Dynamics, tuple]] = {}
     out = []
     for actuators in sets:
@@ -337,7 +356,7 @@ def evaluate_sets(
             pc = _point_stage(robot, actuators, d, None, needs_velocity, points, payload_geometry)
             if not robot.redundant:
                 inertial[key] = (d, (pc.dce, pc.H, pc.C_v, pc.C_w))
-        out.append(_complete(robot, pc, levels, payload_capacity))
+        out.append(pc)
     return out
 
 

@@ -44,7 +44,11 @@ ever bounds.
 √(∫ τ_m² dt / T) (trapezoidal rule over the samples, T = t_N − t_1), against the continuous torque.
 
 **Task space (indicative).** ϑ = J q̇ and ϑ̇ = J q̈ + J̇ q̇ at each sample: ‖v‖ [m/s], ‖ω‖
-[rad/s], ‖v̇‖ [m/s²], ‖ω̇‖ [rad/s²] of the operational point (NaN for rows the task does not have).
+[rad/s], ‖v̇‖ [m/s²], ‖ω̇‖ [rad/s²] of the operational point (NaN for rows the task does not have),
+and the capability utilisation 1/α_p of the performance point p = (‖v̇‖, ‖ω̇‖, 0, 0, ‖v‖, ‖ω‖) at
+that q (:func:`point_utilisation`). Above 100 % is possible for a feasible trajectory: the DCE bound
+holds for *every* direction of acceleration and velocity of those magnitudes, the trajectory needs
+one. For redundant arms the DCE assume q̇ = J⁺ϑ (no null-space motion), not the trajectory's own q̇.
 """
 
 from __future__ import annotations
@@ -54,7 +58,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.dce import dynamics as dyn
+from pipeline.dce.capability import PointCapability, point_capability_sets
 from pipeline.dce.payload import with_payload
+from pipeline.dce.points import point_scale
 from pipeline.dce.velocity import speed_torque_slope, torque_capacity
 from pipeline.errors import InputError
 from pipeline.model.actuators import ActuatorSet
@@ -131,6 +137,7 @@ class SetCheck:
     time_scale: TimeScale
     rms: np.ndarray  # (n,) RMS τ_m over the cycle [N·m]
     continuous: np.ndarray  # (n,) continuous torque [N·m], NaN where not given
+    point_utilisation: np.ndarray  # (N,) 1/α_p of the task point at each sample [-] (indicative)
 
     @property
     def sample_feasible(self) -> np.ndarray:
@@ -226,6 +233,11 @@ def _limit_dict(lim: Limit | None, t: np.ndarray) -> dict | None:
     return {"sample": lim.sample, "t": float(t[lim.sample]), "joint": lim.joint + 1, "kind": lim.kind}
 
 
+def _nanmax(x: np.ndarray) -> float | None:
+    """The largest non-NaN value (None if all are NaN)."""
+    return float(np.nanmax(x)) if (~np.isnan(x)).any() else None
+
+
 def set_summary(c: SetCheck, t: np.ndarray) -> dict:
     """One actuator set's verdict as plain values (joints 1-based; s, N·m, -): what ``dcmap check
     --json`` prints per set. ``time_scale_max``: s_hi when feasible, else the largest feasible
@@ -258,6 +270,7 @@ def set_summary(c: SetCheck, t: np.ndarray) -> dict:
         "time_scale_min": float(ts.lo) if ts.contains_one else None,
         "time_scale_limit": _limit_dict(ts.limit_hi, t),
         "time_scale_components": ts.components,
+        "point_utilisation_max": _nanmax(c.point_utilisation),
         "rms_torque": c.rms,
         "thermal": thermal,
     }
@@ -379,24 +392,47 @@ def _task_motion(d: dyn.Dynamics, qd: np.ndarray, qdd: np.ndarray, n_linear: int
     return np.column_stack([*norms(vel), *norms(acc)])
 
 
+def point_utilisation(pc: PointCapability, task: np.ndarray) -> np.ndarray:
+    """1/α_p, (N,) [-]: the DCE scale α_p (seed 001 eq. 10–12) of the point p = (‖v̇‖, ‖ω̇‖, 0, 0,
+    ‖v‖, ‖ω‖) of each sample (``task`` (N, 4): ‖v‖, ‖ω‖, ‖v̇‖, ‖ω̇‖; NaN rows count as 0), from
+    :func:`~pipeline.dce.capability.point_capability_sets` at the samples' q. Its Coriolis term when
+    both speeds are nonzero is the Cauchy–Schwarz bound C_v ‖v‖² + C_w ‖ω‖² + 2 ‖H_vω‖_F ‖v‖ ‖ω‖
+    (more conservative than the map's Lagrangian-dual bound: a per-sample speed pair). 0 where no
+    DCE row binds, NaN at a singular configuration."""
+    assert pc.C_v is not None and pc.C_w is not None and pc.H is not None
+    v, w, dv, dw = np.nan_to_num(task).T
+    A, r = pc.dce.A, pc.robot.n_linear
+    lin = A[..., 0] * dv[:, None] + A[..., 1] * dw[:, None] + pc.S_v * v[:, None] + pc.S_w * w[:, None]
+    cross = np.linalg.norm(pc.H[:, :, :r, r:], axis=(2, 3)) if pc.H.shape[-1] > r else np.zeros(pc.H.shape[:2])
+    quad = pc.C_v * (v * v)[:, None] + pc.C_w * (w * w)[:, None] + np.tile(2 * cross, 2) * (v * w)[:, None]
+    scale = point_scale(lin, quad, pc.dce.T).scale
+    with np.errstate(divide="ignore"):
+        return np.where(pc.dce.singular, np.nan, 1.0 / scale)
+
+
 def _joint_terms(robot: Robot, samples: Samples, sets: list[ActuatorSet]):
-    """Link inertial torque and gravity per motor-mass group, and the task motion, in blocks."""
+    """Per motor-mass group the link inertial torque and gravity, the task motion, and per set the
+    point utilisation (:func:`point_utilisation`), in blocks of :data:`BLOCK` samples."""
     N = len(samples.t)
     groups = {s.mass.tobytes(): s for s in sets}
     inertial = {k: np.empty((N, robot.n)) for k in groups}
     gravity = {k: np.empty((N, robot.n)) for k in groups}
     task = np.empty((N, 4))
+    util = np.empty((len(sets), N))
     for s in range(0, N, BLOCK):
         b = slice(s, min(s + BLOCK, N))
         q, qd, qdd = samples.q[b], samples.qd[b], samples.qdd[b]
+        links = {}
         for i, (key, acts) in enumerate(groups.items()):
-            d = dyn.compute(robot, q, acts, velocity=True, rotors=False)
+            d = links[key] = dyn.compute(robot, q, acts, velocity=True, rotors=False)
             assert d.christoffel is not None
             inertial[key][b] = np.einsum("Nij,Nj->Ni", d.mass_matrix, qdd) + _coriolis(d.christoffel, qd)
             gravity[key][b] = d.gravity
             if i == 0:
                 task[b] = _task_motion(d, qd, qdd, robot.n_linear)
-    return {k: _JointTerms(inertial[k], gravity[k]) for k in groups}, TaskMotion(*task.T)
+        for k, pc in enumerate(point_capability_sets(robot, q, sets, velocity=True, links=links)):
+            util[k, b] = point_utilisation(pc, task[b])
+    return {k: _JointTerms(inertial[k], gravity[k]) for k in groups}, TaskMotion(*task.T), util
 
 
 def rms_torque(t: np.ndarray, torque: np.ndarray) -> np.ndarray:
@@ -414,14 +450,14 @@ def check(
     """Check a prepared trajectory (:func:`prepare`) against each actuator set (module docstring);
     ``payload`` [kg] is a point mass at the operational point."""
     rob = with_payload(robot, PayloadGeometry(), payload) if payload > 0 else robot
-    terms, task = _joint_terms(rob, samples, sets)
+    terms, task, util = _joint_terms(rob, samples, sets)
     G = robot.transmission
     G_inv = np.linalg.inv(G)
     rotor = samples.qd @ G.T
     vmax = joint_speed_limit(robot)
     joint_ok = np.all(np.abs(samples.qd) <= vmax, axis=1)
     out = []
-    for acts in sets:
+    for i, acts in enumerate(sets):
         jt = terms[acts.mass.tobytes()]
         R = dyn.reflected_rotor_inertia(G, acts.rotor_inertia)
         a = (jt.inertial + samples.qdd @ R) @ G_inv  # τ_m − g_m = G⁻ᵀ (A q̈ + b); A, R symmetric
@@ -444,7 +480,7 @@ def check(
         out.append(
             SetCheck(
                 acts, tau, g, rotor, cap, cap - np.abs(tau), usage, speed_ok, ts,
-                rms_torque(samples.t, tau), acts.continuous_torque,
+                rms_torque(samples.t, tau), acts.continuous_torque, util[i],
             )
         )  # fmt: skip
     return TrajectoryCheck(robot, samples, tuple(out), task, float(payload))
