@@ -399,3 +399,22 @@ def test_point_utilisation_with_both_speeds_is_conservative(puma):
         p = PerformancePoint(task.acc_lin[k], task.acc_ang[k], 0, 0, task.vel_lin[k], task.vel_ang[k])
         ref = 1 / evaluate(robot, q[k : k + 1], sets[0], velocity=True, points=(p,)).point_results[0].scale[0]
         assert ref * (1 - 1e-9) <= u[k] <= 1.5 * ref
+
+
+def test_joint_speed_limits_cap_the_time_scale(puma):
+    """URDF velocity limits (the PUMA's URDF gives none: set here) bound s at v_lim / max |q̇|."""
+    from dataclasses import replace
+
+    robot, sets = puma
+    model = robot.model.copy()
+    model.velocityLimit = np.array([1.0, 5, 5, 5, 5, 5.0])
+    limited = replace(robot, model=model)
+    t, q, qd, qdd = smooth_move(robot)
+    c = tr.check(limited, tr.prepare(limited, t, q, qd, qdd), sets[:1]).sets[0]
+    ts = c.time_scale
+    cap = 1.0 / np.abs(qd[:, 0]).max()  # about 1.2, below the torque bound (about 1.69)
+    assert ts.hi == pytest.approx(cap, rel=1e-12) and ts.limit_hi is not None
+    assert ts.limit_hi.kind == "joint speed" and ts.limit_hi.joint == 0
+    assert ts.limit_hi.sample == int(np.argmax(np.abs(qd[:, 0])))
+    fast = tr.check(limited, tr.prepare(limited, t, q, 1.2 * cap * qd, (1.2 * cap) ** 2 * qdd), sets[:1]).sets[0]
+    assert not fast.feasible and not fast.speed_ok.all() and np.all(fast.usage <= 1)
