@@ -280,7 +280,7 @@ def continuous_joints(robot: Robot) -> np.ndarray:
     """(n,) bool: revolute joints whose limits span a full turn (2π rad) or more."""
     model = robot.model
     revolute = np.array(
-        ["P" not in model.joints[i].shortname().replace("JointModel", "") for i in range(1, model.njoints)]
+        [not model.joints[i].shortname().replace("JointModel", "").startswith("P") for i in range(1, model.njoints)]
     )
     return revolute & (robot.upper - robot.lower >= 2 * np.pi)
 
@@ -292,11 +292,22 @@ def joint_speed_limit(robot: Robot) -> np.ndarray:
 
 
 def _check_finite(name: str, x: np.ndarray, source: str) -> None:
+    """InputError naming the first sample (and column ``name<j>``) of x (N,) or (N, n) that is not finite."""
     bad = ~np.isfinite(x)
     if bad.any():
-        k, j = np.argwhere(bad)[0] if x.ndim == 2 else (np.argwhere(bad)[0][0], None)
-        col = name if j is None else f"{name}{j + 1}"
-        raise InputError(f"sample {k}: expected a finite number, got {x[(k, j) if j is not None else k]}", source, col)
+        where = np.argwhere(bad)[0]
+        col = name if x.ndim == 1 else f"{name}{where[1] + 1}"
+        raise InputError(f"sample {where[0]}: expected a finite number, got {x[tuple(where)]}", source, col)
+
+
+def _end_velocity(v: np.ndarray | None, n: int, key: str, source: str) -> np.ndarray:
+    """A clamped spline end: (n,) finite [rad/s or m/s]; 0 when not given."""
+    if v is None:
+        return np.zeros(n)
+    v = np.asarray(v, dtype=float)
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise InputError(f"expected {n} finite joint velocities (rad/s or m/s), got {v.tolist()}", source, key)
+    return v
 
 
 def prepare(
@@ -352,8 +363,8 @@ def prepare(
         if start_velocity is None and end_velocity is None:
             bc: object = "not-a-knot"
         else:
-            v0 = np.zeros(n) if start_velocity is None else np.asarray(start_velocity, dtype=float)
-            v1 = np.zeros(n) if end_velocity is None else np.asarray(end_velocity, dtype=float)
+            v0 = _end_velocity(start_velocity, n, "start_velocity", source)
+            v1 = _end_velocity(end_velocity, n, "end_velocity", source)
             bc = ((1, v0), (1, v1))
         spline = CubicSpline(t, q, axis=0, bc_type=bc)
         qd = spline(t, 1) if qd is None else qd
