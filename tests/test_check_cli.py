@@ -10,6 +10,7 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
+from pipeline import jsonio
 from pipeline.model.config import load_config
 from pipeline.viz.recording import read_recording
 from tests.conftest import run_cli
@@ -215,3 +216,28 @@ def test_readme_example_output_is_what_check_prints(tmp_path, capsys):
         want = [ln for ln in lines[1:] if not ln.startswith(("wrote", "$", "1"))]
         assert got[: len(want)] == want
         assert code == (0 if k == 0 else 1)
+
+
+def test_summary_lines_report_the_thermal_check():
+    import pipeline as dc
+    from pipeline.cli.check import summary_lines
+    from pipeline.model.actuators import Actuator, ActuatorSet
+
+    cfg = load_config("puma560")
+    acts = cfg.actuator_set("original")
+    rated = ActuatorSet(
+        "rated",
+        tuple(
+            Actuator(a.name, a.peak_torque, a.max_speed, a.rotor_inertia, continuous_torque=c)
+            for a, c in zip(acts.actuators, [0.5, 0.3, 0.5, None, None, None])
+        ),
+    )
+    df = pl.read_csv(TRAJ / "puma560_pick.csv")
+    res = dc.check_trajectory(cfg.robot, df["t"].to_numpy(), df.select(df.columns[1:]).to_numpy(), actuators=rated)
+    s = res.summary()["sets"][0]
+    rms2 = float(res.sets[0].rms[1])
+    assert s["thermal"]["ok"] is (rms2 <= 0.3) and s["thermal"]["limiting_joint"] == 2
+    line = summary_lines(res.summary())[1]
+    assert f"thermal {'ok' if rms2 <= 0.3 else 'OVER'} (RMS {rms2 / 0.3:.0%} of continuous, joint 2)" in line
+    thermal = json.loads(jsonio.dumps(res.summary()))["sets"][0]["thermal"]
+    assert thermal["continuous"] == [0.5, 0.3, 0.5, None, None, None]  # NaN: not given -> null
