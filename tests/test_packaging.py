@@ -111,3 +111,12 @@ def test_installed_package_lists_every_builtin_robot(installed, tmp_path):
         [str(installed), "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
     ).stdout.split()
     assert names == sorted(p.stem for p in (ROOT / "configs").glob("*.toml"))
+
+
+def test_installed_package_ships_the_example_trajectories(installed, tmp_path):
+    code = (
+        "from pipeline.model.robot import data_dir; d = data_dir('configs') / 'trajectories'; "
+        "print(d, sorted(p.name for p in d.glob('*.csv')))"
+    )
+    out = subprocess.run([str(installed), "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+    assert "site-packages" in out and "['panda_reach.csv', 'puma560_pick.csv']" in out
