@@ -32,6 +32,7 @@ from pipeline.model.robot import load_robot as _load_robot
 if TYPE_CHECKING:
     import polars as pl
 
+    from pipeline.dce.trajectory import TrajectoryCheck
     from pipeline.jobs.mapping import Summary
     from pipeline.selection import SelectionResult
 
@@ -96,6 +97,100 @@ def evaluate_sets(
         points=tuple(points),
         payload_capacity=payload_capacity,
     )
+
+
+def check_trajectory(
+    robot: Robot,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray | None = None,
+    qdd: np.ndarray | None = None,
+    *,
+    actuators: ActuatorSet | list[ActuatorSet] | None = None,
+    payload: float | None = None,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    source: str = "trajectory",
+) -> TrajectoryCheck:
+    """Can the actuators execute this motion? Samples t (N,) [s], q (N, n) [rad or m], optional
+    q̇ [rad/s], q̈ [rad/s²] (missing ones from the cubic spline of q: not-a-knot, or clamped with
+    ``start_velocity``/``end_velocity``); ``actuators``: one set or a list (default: the robot's);
+    ``payload`` [kg]: a point mass at the operational point. Returns a
+    :class:`~pipeline.dce.trajectory.TrajectoryCheck` (``feasible``, ``sets``, ``summary()``,
+    ``to_polars()``: one row per sample × set). Bad input raises :class:`~pipeline.errors.InputError`
+    naming ``source``. The method and its limits: :mod:`pipeline.dce.trajectory`."""
+    from pipeline.dce import trajectory as tr
+    from pipeline.errors import InputError
+
+    if actuators is None:
+        actuators = robot.actuators
+    sets = [actuators] if isinstance(actuators, ActuatorSet) else list(actuators)
+    if not sets:
+        raise InputError("expected at least one actuator set", "actuators")
+    m = 0.0 if payload is None else float(payload)
+    if not (np.isfinite(m) and m >= 0):
+        raise InputError(f"expected a payload mass >= 0 kg, got {payload!r}", "payload")
+    samples = tr.prepare(robot, t, q, qd, qdd, start_velocity=start_velocity, end_velocity=end_velocity, source=source)
+    return tr.check(robot, samples, sets, payload=m)
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What :func:`check_file` did: the check and the files it wrote (``out``: their folder)."""
+
+    check: TrajectoryCheck
+    out: Path
+    files: list[Path]
+
+
+def check_file(
+    robot: str | Path,
+    trajectory: str | Path,
+    *,
+    actuator_sets: list[str] | None = None,
+    payload: float | None = None,
+    out: str | Path | None = None,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    figure: bool = True,
+    recording: bool = True,
+) -> CheckResult:
+    """``dcmap check``: read a trajectory file (CSV/Parquet: ``t`` [s], ``q1..qn``, optional
+    ``qd1..qdn``, ``qdd1..qddn``, :mod:`pipeline.datasets.trajectory_io`), check it with the
+    config's actuator sets (``actuator_sets``: names, default all) and write, under ``out``
+    (default ``outputs/check/<robot>-<file stem>``): ``check/`` Parquet (one part per set, units
+    in the field metadata) and ``check/summary.json``; with ``figure``, ``check.png``/``.svg``;
+    with ``recording``, ``check.rrd``. Everything is validated before anything is written."""
+    from pipeline.datasets.schema import dataset_metadata
+    from pipeline.datasets.trajectory_io import read_trajectory, write_check
+
+    cfg = load_config(robot)
+    sets = [cfg.actuator_set(name) for name in actuator_sets] if actuator_sets else list(cfg.actuator_sets)
+    t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
+    res = check_trajectory(
+        cfg.robot,
+        t,
+        q,
+        qd,
+        qdd,
+        actuators=sets,
+        payload=payload,
+        start_velocity=start_velocity,
+        end_velocity=end_velocity,
+        source=str(trajectory),
+    )
+    target = Path(out) if out is not None else Path("outputs") / "check" / f"{cfg.robot.name}-{Path(trajectory).stem}"
+    meta = dataset_metadata(cfg.robot.name, "check", "-", trajectory=str(trajectory), payload_kg=f"{res.payload:g}")
+    files = write_check(res, target, meta)
+    if figure:
+        from pipeline.viz.check import check_figure
+
+        files += check_figure(res, target / "check")
+    if recording:
+        from pipeline.viz.check import check_recording
+
+        files.append(check_recording(res, target / "check.rrd"))
+    return CheckResult(res, target, files)
 
 
 @dataclass(frozen=True)
