@@ -20,7 +20,7 @@ def test_point_mass_parts_equal_the_unit_model(puma):
     q = puma.lower + (puma.upper - puma.lower) * rng.random((64, puma.n))
     geom = PayloadGeometry()
     cap = evaluate(puma, q)
-    fast = pl._point_mass_parts(puma, cap.dynamics, cap.dce.J_inv, geom, True)
+    fast = pl._point_mass_parts(puma, cap.dynamics, cap.dce, geom, True)
     assert fast is not None
     zero = ActuatorSet("zero", tuple(Actuator(f"z{i}", 1.0, 1.0, 0.0, 0.0) for i in range(puma.n)))
     d1 = dyn.compute(replace(puma, model=pl.unit_model(puma, geom)), q, zero, velocity=True)
@@ -34,4 +34,4 @@ def test_point_mass_parts_equal_the_unit_model(puma):
     scale = np.abs(cap.H).max(axis=(1, 2, 3), keepdims=True)
     assert np.all(np.abs(H1) <= 1e-9 * scale) and not fast.H1.any()
     # other geometries take the general path
-    assert pl._point_mass_parts(puma, cap.dynamics, cap.dce.J_inv, PayloadGeometry(com=(0.0, 0.0, 0.1)), True) is None
+    assert pl._point_mass_parts(puma, cap.dynamics, cap.dce, PayloadGeometry(com=(0.0, 0.0, 0.1)), True) is None

@@ -44,6 +44,9 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
     def _act(row: int) -> int | None:
         return int(dce.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
 
+    def _static_act(row: int) -> int | None:  # force rows at rest: the static rows, row mod n
+        return int(dce.static.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
+
     def _upper(row: int) -> bool:
         return bool(dce.upper_of(np.array([row]))[0])
 
@@ -102,8 +105,8 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
         "alpha_pct": _f(cap.alpha_pct[k]),
         "limiting_lin": _act(int(acc.x_row[k])),
         "limiting_ang": _act(int(acc.y_row[k])),
-        "limiting_force": _act(int(fc.x_row[k])),
-        "limiting_moment": _act(int(fc.y_row[k])),
+        "limiting_force": _static_act(int(fc.x_row[k])),
+        "limiting_moment": _static_act(int(fc.y_row[k])),
         "worst_case": {name: _vec(v[k]) for name, v in cap.worst.items()},
     }
     if cap.robot.redundant:
@@ -115,6 +118,9 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
         out["row_actuator"] = [int(v) for v in signed[0]]
         out["saturated_lin"] = dce.saturated_of(acc.x_row[k : k + 1])[0]
         out["saturated_ang"] = dce.saturated_of(acc.y_row[k : k + 1])[0]
+        if cap.force_curve_moving is not None:
+            out["force_max_moving"] = _f(cap.force_curve_moving.x_intercept[k])
+            out["moment_max_moving"] = _f(cap.force_curve_moving.y_intercept[k])
     if cap.points:
         p, res = cap.points[0], cap.point_results[0]
         out["point"] = {
@@ -138,8 +144,10 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
             doc[name] = {
                 "max": _f(iv.m_max[k]),
                 "min": _f(iv.m_min[k]),
-                "limiting": _act(int(iv.row[k])),
+                "limiting": int(iv.actuator[k]) + 1 if iv.actuator is not None and iv.actuator[k] >= 0 else None,
                 "method": iv.method,
             }
+            if iv.gap is not None and cap.robot.redundant:
+                doc[name]["gap"] = bool(iv.gap[k])  # type: ignore[index]
         out["payload_capacity"] = doc
     return out

@@ -55,7 +55,11 @@ def capability_columns(
             "1-norm condition number of J in SI units (mixes m and rad: a numerical flag, not a metric)",
         ),
         Column(
-            "gravity_feasible", BOOL, "-", "every row of T > 0: the actuators can hold the arm (else capabilities 0)"
+            "gravity_feasible",
+            BOOL,
+            "-",
+            "the actuators can hold the arm at rest (qdd = 0: |G^-T g|_j < Y_bound,j) and every row of T > 0 "
+            "(else capabilities 0)",
         ),
         Column("acc_lin_max", F64, "m/s^2", "balanced linear acceleration |v'|_b at rest, angular acceleration 0"),
         Column(
@@ -64,8 +68,18 @@ def capability_columns(
             ang,
             "balanced angular acceleration |w'|_b at rest, linear acceleration 0 (null without angular task rows)",
         ),
-        Column("force_max", F64, "N", "balanced force |F| at rest, moment 0"),
-        Column("moment_max", F64, "N*m", "balanced moment |M| at rest, force 0 (null without angular task rows)"),
+        Column(
+            "force_max",
+            F64,
+            "N",
+            "balanced force |F| sustained at rest (qdd = 0: |G^-T (g + J_v^T F)|_j <= Y_bound,j), moment 0",
+        ),
+        Column(
+            "moment_max",
+            F64,
+            "N*m",
+            "balanced moment |M| sustained at rest (qdd = 0), force 0 (null without angular task rows)",
+        ),
         Column("alpha_pct", F64, "%", "actuation efficiency (seed 000 eq. 12): useful / available torque-space volume"),
         Column("limiting_lin", I32, "-", "actuator (1-based) limiting acc_lin_max"),
         Column("limiting_lin_bound", STR, "-", "'upper' or 'lower' torque bound hit for acc_lin_max"),
@@ -83,6 +97,22 @@ def capability_columns(
             "%",
             "actuation efficiency: null, not defined with fewer task rows than joints (pipeline.dce.facets)",
         )
+        i = next(k for k, c in enumerate(cols) if c.name == "alpha_pct")
+        cols[i:i] = [
+            Column(
+                "force_max_moving",
+                F64,
+                "N",
+                "balanced force |F| of the mode's DCE rows at rest, moment 0: the arm may accelerate in the null "
+                "space while it pushes (exact mode: >= force_max)",
+            ),
+            Column(
+                "moment_max_moving",
+                F64,
+                "N*m",
+                "balanced moment |M| of the mode's DCE rows at rest, force 0 (null without angular task rows)",
+            ),
+        ]
         cols.insert(
             cols.index(next(c for c in cols if c.name == "n_segments")),
             Column(
@@ -122,6 +152,16 @@ def capability_columns(
         )
         cols.append(Column(f"acc_ang_max_{lv.tag}", F64, ang, f"|w'|_b at level {lv.tag}"))
         cols.append(Column(f"limiting_lin_{lv.tag}", I32, "-", f"actuator (1-based) limiting |v'|_b at level {lv.tag}"))
+    for lv in levels:
+        cols.append(
+            Column(
+                f"speed_infeasible_{lv.tag}",
+                BOOL,
+                "-",
+                f"at level {lv.tag} some joint's worst-case rotor speed exceeds its limit: the state is infeasible, "
+                "capabilities 0",
+            )
+        )
     for p in points:
         cols.append(
             Column(
@@ -147,7 +187,7 @@ def capability_columns(
             )
         )
     if payload:
-        cols += payload_columns(points)
+        cols += payload_columns(points, gap=m < n)
     lists = [
         Column(
             "dce_A",
@@ -226,16 +266,17 @@ def capability_columns(
     return cols + lists
 
 
-def payload_columns(points=()) -> list[Column]:
-    """The payload capacity columns (:mod:`pipeline.dce.payload`), null where no payload in [0, bound] works."""
+def payload_columns(points=(), gap: bool = False) -> list[Column]:
+    """The payload capacity columns (:mod:`pipeline.dce.payload`), null where no payload in [0, bound] works;
+    ``gap`` (arms with m < n) adds ``payload_gap_<case>``."""
     body = "payload body of [payload_capacity] on top of [robot.payload]"
     cols = [
         Column(
             "payload_max_hold",
             F64,
             "kg",
-            f"largest payload held against gravity only, |G^-T g(q, m)| <= Y_bound ({body}); the bound if it holds "
-            "there",
+            f"largest payload held at rest against gravity only (qdd = 0), |G^-T g(q, m)| <= Y_bound ({body}); the "
+            "bound if it holds there",
         ),
         Column(
             "payload_min_hold",
@@ -245,6 +286,17 @@ def payload_columns(points=()) -> list[Column]:
         ),
         Column("payload_limiting_hold", I32, "-", "limiting actuator (1-based) at payload_max_hold; null at the bound"),
     ]
+    gaps = []
+    for name in ("hold", *(p.name for p in points)):
+        gaps.append(
+            Column(
+                f"payload_gap_{name}",
+                BOOL,
+                "-",
+                f"{name}: the feasible payloads found by the search are not one interval (payload_min/max_{name} "
+                "then bound their hull); always false where the task rows fix the payload's acceleration",
+            )
+        )
     for p in points:
         cols.append(
             Column(
@@ -271,7 +323,7 @@ def payload_columns(points=()) -> list[Column]:
                 f"performance point {p.name}: limiting actuator (1-based) at payload_max_{p.name}; null at the bound",
             )
         )
-    return cols
+    return cols + gaps if gap else cols
 
 
 def dcc_columns() -> list[Column]:

@@ -88,8 +88,11 @@ def capability_table(
     cols["limiting_lin_bound"] = _bound(acc.x_row, d)
     cols["limiting_ang"] = _one_based(acc.y_row, d)
     cols["limiting_ang_bound"] = _bound(acc.y_row, d)
-    cols["limiting_force"] = _one_based(fc.x_row, d)
-    cols["limiting_moment"] = _one_based(fc.y_row, d)
+    cols["limiting_force"] = _one_based(fc.x_row, d.static)
+    cols["limiting_moment"] = _one_based(fc.y_row, d.static)
+    if cap.force_curve_moving is not None:  # m < n: the mode's force intercepts (null-space acceleration)
+        cols["force_max_moving"] = _nullable(cap.force_curve_moving.x_intercept)
+        cols["moment_max_moving"] = _nullable(cap.force_curve_moving.y_intercept)
     if m < n:  # the facet's saturated actuators (signed 1-based: +j upper, -j lower bound)
         assert isinstance(d, FacetDCE)  # m < n: evaluate uses facet_dce
         cols["saturated_lin"] = _signed_lists(d.saturated_of(acc.x_row))
@@ -102,6 +105,8 @@ def capability_table(
         cols[f"acc_lin_max_{lv.tag}"] = _nullable(c.x_intercept)
         cols[f"acc_ang_max_{lv.tag}"] = _nullable(c.y_intercept)
         cols[f"limiting_lin_{lv.tag}"] = _one_based(c.x_row, d)
+    for lv, out in zip(cap.levels, cap.level_speed_infeasible):
+        cols[f"speed_infeasible_{lv.tag}"] = pa.array(out)
     for p, res in zip(cap.points, cap.point_results):
         cols[f"point_{p.name}_scale"] = pa.array(res.scale)
         cols[f"point_{p.name}_satisfied"] = pa.array(res.satisfied)
@@ -111,7 +116,9 @@ def capability_table(
         for name, iv in payload.items():
             cols[f"payload_max_{name}"] = _nullable(iv.m_max)
             cols[f"payload_min_{name}"] = _nullable(iv.m_min)
-            cols[f"payload_limiting_{name}"] = _one_based(iv.row, d)
+            cols[f"payload_limiting_{name}"] = pa.array((iv.actuator + 1).astype(np.int32), mask=iv.actuator < 0)
+            if m < n:
+                cols[f"payload_gap_{name}"] = pa.array(iv.gap)
     specs = capability_columns(n, r, cap.levels, cap.points, payload is not None, m=m)
     if not summary:
         none = pa.nulls(N, pa.list_(pa.float64()))  # velocity terms not computed (--no-velocity)

@@ -30,8 +30,14 @@ from pipeline.dce.efficiency import actuation_efficiency
 from pipeline.dce.facets import FacetDCE, facet_dce
 from pipeline.dce.linalg import norm_last
 from pipeline.dce.matrices import DCE, dce_matrices, margins
-from pipeline.dce.points import PointResult, point_scale, point_terms
-from pipeline.dce.velocity import coriolis_at, coriolis_forms, coriolis_per_unit, speed_torque_per_unit
+from pipeline.dce.points import PointResult, point_result
+from pipeline.dce.velocity import (
+    beyond_speed_limit,
+    coriolis_at,
+    coriolis_forms,
+    coriolis_per_unit,
+    speed_torque_per_unit,
+)
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
@@ -42,9 +48,10 @@ class Capability:
     """Results for N configurations and one actuator set (n actuators, r linear task dims).
 
     Curves: ``acc`` is the DCC (x = ‖v̇‖ m/s², y = ‖ω̇‖ rad/s²) at zero velocity and force;
-    ``force_curve`` the force capability curve (x = ‖𝓕‖ N, y = ‖𝓜‖ N·m) at rest; ``level_curves``
-    the DCC at each requested :class:`Level`. Worst-case directions are unit 3-vectors in the
-    world frame (zero where not applicable).
+    ``force_curve`` the force capability curve (x = ‖𝓕‖ N, y = ‖𝓜‖ N·m) at rest, holding (q̈ = 0,
+    the static rows ``dce.static``: a sustained push); ``level_curves`` the DCC at each requested
+    :class:`Level` (zero where a joint's speed is beyond its limit, ``level_speed_infeasible``).
+    Worst-case directions are unit 3-vectors in the world frame (zero where not applicable).
     """
 
     robot: Robot
@@ -66,6 +73,11 @@ class Capability:
     worst: dict = field(default_factory=dict)  # name -> (N, 3)
     payload_parts: pl.PayloadParts | None = None  # per-kg parts, when a point carries a payload
     payload: dict | None = None  # "hold" and point name -> pl.PayloadInterval, with payload_capacity
+    #: m < n: the force capability curve of the mode's rows (the arm accelerates in the null space
+    #: while it pushes); ``force_curve`` is the static one (at rest, holding), None for m = n
+    force_curve_moving: Curve | None = None
+    #: per level, (N,) bool: some joint's worst-case rotor speed is beyond its limit (capability 0)
+    level_speed_infeasible: tuple[np.ndarray, ...] = ()
 
     @property
     def n(self) -> int:
@@ -226,8 +238,6 @@ def _point_stage(
         dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
     else:
         dce = replace(shared[0], T=margins(actuators.peak_torque, shared[0].G))
-    sing = dce.singular
-    any_sing = bool(sing.any())
     H = C_v = C_w = None
     if robot.redundant:
         assert isinstance(dce, FacetDCE)  # facet_dce above
@@ -246,23 +256,34 @@ def _point_stage(
     results = []
     parts = None
     for p in points:
+        terms = None
         if p.payload:
-            parts = parts or pl.payload_parts(
-                robot, d, dce.J_inv, payload_geometry or PayloadGeometry(), needs_velocity
-            )
-            lin, quad, t = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload)
-            res = point_scale(lin, quad, t)
-        else:
-            lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, r, p.values, C_v, C_w)
-            res = point_scale(lin[:, 0], quad[:, 0], dce.T)
-        if any_sing and (
-            p.acc_lin or p.acc_ang or p.vel_lin or p.vel_ang
-        ):  # needs J⁻¹: no capability at a singular configuration
-            res = PointResult(
-                np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row)
-            )
+            parts = parts or pl.payload_parts(robot, d, dce, payload_geometry or PayloadGeometry(), needs_velocity)
+            pc = _Owner(robot, d, actuators)
+            terms = pl.point_terms(dce, S_v, S_w, H, parts, p, p.payload, pc)
+        res = point_result(
+            dce,
+            S_v,
+            S_w,
+            H,
+            p,
+            transmission=robot.transmission,
+            max_speed=actuators.max_speed,
+            C_v=C_v,
+            C_w=C_w,
+            terms=terms,
+        )
         results.append(res)
     return PointCapability(robot, actuators, d, dce, C_v, C_w, S_v, S_w, H, tuple(points), tuple(results), parts)
+
+
+@dataclass(frozen=True)
+class _Owner:
+    """What :func:`pipeline.dce.payload.point_terms` reads to rebuild a redundant arm's rows per mass."""
+
+    robot: Robot
+    dynamics: dyn.Dynamics
+    actuators: ActuatorSet
 
 
 def evaluate(
@@ -360,22 +381,28 @@ def _complete(
         return capability_curve(A[..., 0], A[..., 1], np.where(sing[:, None], np.nan, t) if any_sing else t)
 
     acc = acc_curve(dce.T)
-    force_curve = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T)
+    st = dce.static  # at rest, holding: q̈ = 0, full gravity (the mode's rows for m = n)
+    force_curve = capability_curve(st.F[..., 0], st.F[..., 1], st.T)
+    moving = capability_curve(dce.F[..., 0], dce.F[..., 1], dce.T) if robot.redundant else None
     if robot.redundant:
         alpha = np.full(len(d.q), np.nan)  # α needs a square E (pipeline.dce.facets)
     else:
         alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
-    level_curves = []
+    level_curves, beyond = [], []
     for lv in levels:
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
+        out = beyond_speed_limit(dce.J_inv, robot.transmission, actuators.max_speed, r, lv.vel_lin, lv.vel_ang)
+        if out.any():  # beyond a joint's speed limit: infeasible, whatever the others' margins
+            t = np.where(out[:, None], 0.0, t)
         level_curves.append(acc_curve(t))
+        beyond.append(out)
     lin_rows = [k for k in robot.task_rows if k < 3]
     ang_rows = [k for k in robot.task_rows if k >= 3]
     worst = {
         "worst_acc_lin": worst_direction(dce.E, acc.x_row, slice(0, r), lin_rows),
         "worst_acc_ang": worst_direction(dce.E, acc.y_row, slice(r, n_task), ang_rows),
-        "worst_force": worst_direction(dce.calE, force_curve.x_row, slice(0, r), lin_rows),
-        "worst_moment": worst_direction(dce.calE, force_curve.y_row, slice(r, n_task), ang_rows),
+        "worst_force": worst_direction(st.calE, force_curve.x_row, slice(0, r), lin_rows),
+        "worst_moment": worst_direction(st.calE, force_curve.y_row, slice(r, n_task), ang_rows),
     }
     cap = Capability(
         robot,
@@ -396,6 +423,8 @@ def _complete(
         pc.point_results,
         worst,
         pc.payload_parts,
+        force_curve_moving=moving,
+        level_speed_infeasible=tuple(beyond),
     )
     if payload_capacity is not None:
         cap = replace(cap, payload=pl.payload_capacity(cap, payload_capacity))

@@ -103,7 +103,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.dce.linalg import batched_inv
-from pipeline.dce.matrices import DCE, SINGULAR_COND
+from pipeline.dce.matrices import DCE, SINGULAR_COND, StaticRows, static_rows
 from pipeline.model.robot import MAX_FACET_SUBSETS as MAX_SUBSETS
 
 #: A subset is dependent when its normal's minor vector (:func:`_normals`, <= 1) is below this.
@@ -608,10 +608,24 @@ class FacetDCE(DCE):
     H: np.ndarray | None  # (N, R/2, m, m) Coriolis forms of the upper rows (lower rows: −H)
     mode: str  # "exact" or "dce"
     n_actuators: int
+    static_rows: StaticRows  # the 2n rows at rest, holding (q̈ = 0, full gravity)
 
     @property
     def n(self) -> int:
         return self.n_actuators
+
+    @property
+    def static(self) -> StaticRows:
+        """The rows at rest, holding: Υ = G⁻ᵀ (g + Jᵀ 𝓕), full gravity, no null-space
+        acceleration (:class:`~pipeline.dce.matrices.StaticRows`): force_max, moment_max and
+        the payload hold read these, not the mode's rows."""
+        return self.static_rows
+
+    @property
+    def gravity_feasible(self) -> np.ndarray:
+        """(N,) True where the arm holds itself at rest (|G⁻ᵀ g|_j < Υ_bound,j, the static rows)
+        and, away from a singular J, every row of the mode's 𝕋 is > 0."""
+        return self.static_rows.gravity_feasible & (self.singular | np.all(self.T > 0, axis=1))
 
     @property
     def n_rows(self) -> int:
@@ -748,6 +762,7 @@ def exact_rows(
         H=_velocity(fac.nu, fac.dots, transmission, kin, christoffel, jacobian_derivative),
         mode="exact",
         n_actuators=kin.K.shape[2],
+        static_rows=static_rows(gravity, jacobian, transmission, peak_torque, r),
     )
 
 
@@ -796,4 +811,5 @@ def dce_rows(
         H=_velocity(E, E @ kin.K, transmission, kin, christoffel, jacobian_derivative),
         mode="dce",
         n_actuators=n,
+        static_rows=static_rows(gravity, jacobian, transmission, peak, r),
     )

@@ -34,6 +34,51 @@ SINGULAR_COND = 1e8
 
 
 @dataclass(frozen=True)
+class StaticRows:
+    """The DCE rows of the arm at rest, holding (q̇ = 0, q̈ = 0): Υ = G⁻ᵀ (g + Jᵀ 𝓕), so that
+    |Υ_j| <= Υ_bound,j for every wrench direction of given magnitudes reads, row by row,
+    𝔽 (‖𝓕‖, ‖𝓜‖) <= 𝕋 = [Υ_bound; Υ_bound] − [G⁻ᵀ g; −G⁻ᵀ g] (2n rows, row i < n the upper
+    bound of actuator i, n + i its lower bound). The balanced force is then in closed form,
+    ‖𝓕‖_b = min_j (Υ_bound,j − |(G⁻ᵀ g)_j|) / ‖(G⁻ᵀ J_vᵀ)_j‖ (and ‖𝓜‖_b with J_ω), 0 where
+    some |(G⁻ᵀ g)_j| >= Υ_bound,j (the arm cannot hold itself). For n = m these are the rows of
+    :class:`DCE` itself; for m < n they differ from the mode's rows (pipeline.dce.facets), which
+    let the arm accelerate in the null space while it pushes.
+
+    Shapes: ``calE`` (N, n, m) = G⁻ᵀ Jᵀ [N·m/N, N·m/(N·m)], ``F`` (N, 2n, 2), ``G`` and ``T``
+    (N, 2n) [N·m, motor side]."""
+
+    calE: np.ndarray
+    F: np.ndarray
+    G: np.ndarray
+    T: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.calE.shape[1]
+
+    @property
+    def gravity_feasible(self) -> np.ndarray:
+        """(N,) True where every row of 𝕋 is > 0: the arm holds itself at rest."""
+        return np.all(self.T > 0, axis=1)
+
+    def actuator_of(self, row: np.ndarray) -> np.ndarray:
+        """0-based actuator of row indices ``row`` (row mod n), -1 where row < 0."""
+        return np.where(row >= 0, row % self.n, -1)
+
+    def upper_of(self, row: np.ndarray) -> np.ndarray:
+        return row < self.n
+
+
+def static_rows(gravity: np.ndarray, jacobian: np.ndarray, transmission, peak_torque, n_linear: int) -> StaticRows:
+    """:class:`StaticRows` for a batch: g (N, n) [N·m], J (N, m, n), G (n, n), Υ_bound (n,) [N·m]."""
+    G_inv_T = np.linalg.inv(np.asarray(transmission, dtype=float)).T
+    calE = G_inv_T @ np.swapaxes(jacobian, 1, 2)
+    g_act = gravity @ G_inv_T.T
+    Gs = np.concatenate([g_act, -g_act], axis=1)
+    return StaticRows(calE, row_norms(calE, n_linear), Gs, margins(peak_torque, Gs))
+
+
+@dataclass(frozen=True)
 class DCE:
     """The DCE of a batch. Shapes: N configurations, n actuators, r linear task dims."""
 
@@ -58,6 +103,11 @@ class DCE:
         return np.all(self.T > 0, axis=1)
 
     @property
+    def static(self) -> StaticRows:
+        """The rows at rest, holding (:class:`StaticRows`): for n = m, 𝔽, 𝔾 and 𝕋 themselves."""
+        return StaticRows(self.calE, self.F, self.G, self.T)
+
+    @property
     def det_E(self) -> np.ndarray:
         """(N,) |det E|, the volume scale from task accelerations to torques."""
         return np.abs(np.linalg.det(self.E))
@@ -73,7 +123,7 @@ class DCE:
 
 
 def row_norms(M: np.ndarray, r: int) -> np.ndarray:
-    """(N, n, n) -> (N, 2n, 2): Euclidean norms of each row's first r and last n − r entries,
+    """(N, n, m) -> (N, 2n, 2): Euclidean norms of each row's first r and last n − r entries,
     stacked twice (upper and lower rows), eq. A.14–A.15."""
     lin = norm_last(M[:, :, :r])
     ang = norm_last(M[:, :, r:])

@@ -76,7 +76,8 @@ import pinocchio as pin
 from pipeline.dce import dynamics as dyn
 from pipeline.dce.matrices import row_norms
 from pipeline.dce.points import peak_on_unit_interval as _phi
-from pipeline.dce.velocity import coriolis_bound, coriolis_forms
+from pipeline.dce.points import point_terms as _point_terms
+from pipeline.dce.velocity import beyond_speed_limit, coriolis_bound, coriolis_forms
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.levels import PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
@@ -113,73 +114,125 @@ def unit_model(robot: Robot, geometry: PayloadGeometry) -> pin.Model:
 
 @dataclass(frozen=True)
 class PayloadParts:
-    """The per-kg parts of one batch (N configurations, n actuators), motor side.
+    """The per-kg parts of one batch (N configurations, n actuators, R mode rows), motor side.
 
-    ``E1`` (N, n, n) [N·m per (m/s²) or (rad/s²), per kg]: E(m) = E₀ + m E1 (zeros where J is
-    singular); ``G1`` (N, 2n) [N·m/kg]: 𝔾(m) = 𝔾₀ + m G1; ``H1`` (N, n, n, n) or None
-    [N·m per (m/s)² or (rad/s)², per kg]: H(m) = H₀ + m H1; ``mass_matrix1`` (N, n, n) [kg·m²/kg]
-    and ``gravity1`` (N, n) [N·m/kg], joint side.
-    """
+    ``E1`` (N, R/2, m) [N·m per (m/s²) or (rad/s²), per kg]: E(m) = E₀ + m E1 (the mode's upper
+    rows; for n = m, E = G⁻ᵀ A J⁻¹ and R = 2n); ``G1`` (N, R) [N·m/kg]: 𝔾(m) = 𝔾₀ + m G1;
+    ``H1`` (N, R/2, m, m) or None [N·m per (m/s)² or (rad/s)², per kg]: H(m) = H₀ + m H1;
+    ``G1_static`` (N, 2n) [N·m/kg]: the static rows' [G⁻ᵀ g₁; −G⁻ᵀ g₁] (hold);
+    ``mass_matrix1`` (N, n, n) [kg·m²/kg], ``gravity1`` (N, n) [N·m/kg] and ``christoffel1``
+    (N, n, n, n) or None, joint side. ``affine`` is False for an arm with m < n whose payload
+    acceleration the task rows do not fix (module docstring): E1, G1 and H1 are then None and
+    the rows are rebuilt at each mass (:func:`rows_at_mass`)."""
 
     geometry: PayloadGeometry
-    E1: np.ndarray
-    G1: np.ndarray
+    E1: np.ndarray | None
+    G1: np.ndarray | None
     H1: np.ndarray | None
     mass_matrix1: np.ndarray
     gravity1: np.ndarray
+    G1_static: np.ndarray
+    affine: bool = True
+    christoffel1: np.ndarray | None = None
 
 
-def payload_parts(
-    robot: Robot, d: dyn.Dynamics, J_inv: np.ndarray, geometry: PayloadGeometry, velocity: bool
-) -> PayloadParts:
-    """Per-kg parts for the configurations of ``d`` (:class:`~pipeline.dce.dynamics.Dynamics`).
+def _twice_signed(x: np.ndarray) -> np.ndarray:
+    return np.concatenate([x, -x], axis=1)
+
+
+def payload_parts(robot: Robot, d: dyn.Dynamics, dce, geometry: PayloadGeometry, velocity: bool) -> PayloadParts:
+    """Per-kg parts for the configurations of ``d`` (:class:`~pipeline.dce.dynamics.Dynamics`)
+    and their DCE rows ``dce`` (:class:`~pipeline.dce.matrices.DCE` or, m < n, FacetDCE).
 
     One :func:`~pipeline.dce.dynamics.compute` on :func:`unit_model` with massless, inertia-free
     actuators: its mass matrix is A₁, its gravity g₁, its Christoffel symbols Γ₁ (see the module
     docstring). ``velocity`` also builds H₁ (needs ``d.jacobian_derivative``). A point mass at the
     operational point of an arm with the three linear task rows takes the closed form of
     :func:`_point_mass_parts` instead."""
-    fast = _point_mass_parts(robot, d, J_inv, geometry, velocity)
+    fast = _point_mass_parts(robot, d, dce, geometry, velocity)
     if fast is not None:
         return fast
     n = robot.n
     zero = ActuatorSet("zero", tuple(Actuator(f"zero{i}", 1.0, 1.0, 0.0, 0.0) for i in range(n)))
     d1 = dyn.compute(replace(robot, model=unit_model(robot, geometry)), d.q, zero, velocity=velocity)
     G_inv_T = np.linalg.inv(robot.transmission).T
+    g1 = _twice_signed(d1.gravity @ G_inv_T.T)
+    if robot.redundant:  # K(m) = J A(m)⁻¹ Gᵀ moves with m: rows rebuilt per mass (rows_at_mass)
+        return PayloadParts(
+            geometry, None, None, None, d1.mass_matrix, d1.gravity, g1, affine=False, christoffel1=d1.christoffel
+        )
+    J_inv = dce.J_inv
     E1 = G_inv_T @ d1.mass_matrix @ J_inv
-    g1 = d1.gravity @ G_inv_T.T
     H1 = None
     if velocity:
         # d1 is computed with velocity; d must have been too (docstring)
         assert d1.christoffel is not None and d.jacobian_derivative is not None
         H1 = coriolis_forms(d1.christoffel, d.jacobian_derivative, d1.mass_matrix, J_inv, robot.transmission)
-    return PayloadParts(geometry, E1, np.concatenate([g1, -g1], axis=1), H1, d1.mass_matrix, d1.gravity)
+    return PayloadParts(geometry, E1, g1, H1, d1.mass_matrix, d1.gravity, g1)
 
 
 def _point_mass_parts(
-    robot: Robot, d: dyn.Dynamics, J_inv: np.ndarray, geometry: PayloadGeometry, velocity: bool
+    robot: Robot, d: dyn.Dynamics, dce, geometry: PayloadGeometry, velocity: bool
 ) -> PayloadParts | None:
     """The per-kg parts of a point mass at the operational point in closed form, or None unless
-    the geometry is one (com 0, no inertia) and the task's first rows are the three linear ones
-    (non-redundant arm).
+    the geometry is one (com 0, no inertia) and the task's first rows are the three linear ones.
 
     The payload's velocity is J_v q̇ (J_v the linear rows of the task Jacobian), so
-    A₁ = J_vᵀ J_v and g₁ = −J_vᵀ a_g (a_g the model gravity [m/s²]). Its Coriolis torque is
-    J_vᵀ J̇_v q̇; at zero task acceleration the payload's (classical) acceleration J_v q̈ + J̇_v q̇
-    is zero, so the per-kg Coriolis forms vanish: H₁ = 0 (in :func:`coriolis_forms` terms,
-    Γ₁ = Σ_a J_v[a]ᵀ D_sym[a] and (A₁ J⁻¹)_ka = J_v[a, k] for a < 3, 0 otherwise, cancel)."""
-    if robot.redundant or tuple(robot.task_rows[:3]) != (0, 1, 2) or any(geometry.com) or any(geometry.inertia_per_kg):
+    A₁ = J_vᵀ J_v and g₁ = −J_vᵀ a_g (a_g the model gravity [m/s²]). Its acceleration is the
+    task's linear acceleration v̇ = J_v q̈ + J̇_v q̇ (the task rows fix it), so the payload acts on
+    the arm exactly as the wrench m (v̇ − a_g; 0) would: every DCE row k gains
+    m ℓ_k,v·(v̇ − a_g), ℓ_k the row's force coefficients (``dce.calE``: G⁻ᵀ Jᵀ for n = m and in
+    "dce" mode, Λ⁻¹ν for a facet ν). Hence E₁ = ℓ_v in the linear columns (0 in the angular
+    ones), 𝔾₁ = −ℓ_v·a_g, and no Coriolis part: H₁ = 0 (the payload's Coriolis torque
+    J_vᵀ J̇_v q̇ is inside m v̇). For n = m, E₁ = G⁻ᵀ A₁ J⁻¹ (J_v J⁻¹ = [I 0]). For m < n this
+    also leaves the dynamically consistent inverse unchanged: A(m) J⁺₀ = Jᵀ Λ₀ + m J_vᵀ [I 0]
+    = Jᵀ Λ(m), so J⁺(m) = J⁺₀, and the speed terms do not depend on m either. The facets of
+    the payload-free arm stay exact: the feasible set is an interval as for n = m."""
+    if tuple(robot.task_rows[:3]) != (0, 1, 2) or any(geometry.com) or any(geometry.inertia_per_kg):
         return None
     Jv = d.jacobian[:, :3, :]
     JvT = np.swapaxes(Jv, 1, 2)
-    A1 = JvT @ Jv
-    g1 = -(JvT @ np.asarray(robot.model.gravity.linear, dtype=float))
-    G_inv_T = np.linalg.inv(robot.transmission).T
-    E1 = G_inv_T @ A1 @ J_inv
-    gm = g1 @ G_inv_T.T
-    N, n = g1.shape
-    H1 = np.zeros((N, n, n, n)) if velocity else None
-    return PayloadParts(geometry, E1, np.concatenate([gm, -gm], axis=1), H1, A1, g1)
+    a_g = np.asarray(robot.model.gravity.linear, dtype=float)
+    E1 = np.zeros_like(dce.E)
+    E1[..., :3] = dce.calE[..., :3]
+    G1 = _twice_signed(-(E1[..., :3] @ a_g))
+    G1_static = _twice_signed(-(dce.static.calE[..., :3] @ a_g))
+    N, rows, m = dce.E.shape
+    H1 = np.zeros((N, rows, m, m)) if velocity else None
+    return PayloadParts(geometry, E1, G1, H1, JvT @ Jv, -(JvT @ a_g), G1_static)
+
+
+def rows_at_mass(
+    robot: Robot,
+    d: dyn.Dynamics,
+    actuators: ActuatorSet,
+    parts: PayloadParts,
+    mass: np.ndarray,
+    idx: np.ndarray | slice = slice(None),
+):
+    """The mode's DCE rows (FacetDCE) of the configurations ``idx`` of an arm with m < n, each
+    carrying ``mass`` (len(idx),) [kg] of the payload body: the dynamics A₀ + m A₁, g₀ + m g₁,
+    Γ₀ + m Γ₁ of ``d`` and ``parts`` (exact, linear in the inertias), rebuilt into facets (or
+    "dce" rows) for that mass."""
+    from pipeline.dce.facets import facet_dce
+
+    mm = np.asarray(mass, dtype=float)
+    d = d.block(idx)  # type: ignore[arg-type]
+    gam = None
+    if d.christoffel is not None and parts.christoffel1 is not None:
+        gam = d.christoffel + mm[:, None, None, None] * parts.christoffel1[idx]
+    return facet_dce(
+        d.mass_matrix + mm[:, None, None] * parts.mass_matrix1[idx],
+        d.gravity + mm[:, None] * parts.gravity1[idx],
+        d.jacobian,
+        robot.transmission,
+        actuators.peak_torque,
+        actuators.max_speed,
+        robot.n_linear,
+        robot.redundancy,
+        gam,
+        d.jacobian_derivative if gam is not None else None,
+    )
 
 
 @dataclass(frozen=True)
@@ -250,7 +303,9 @@ def point_rows(
     dce, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None, parts: PayloadParts, point: PerformancePoint
 ) -> _Rows:
     """The m-dependent rows of ``point`` from the m-independent DCE (``dce``: a
-    :class:`~pipeline.dce.matrices.DCE`), speed–torque losses S_v, S_w (N, 2n), H₀ and the parts."""
+    :class:`~pipeline.dce.matrices.DCE` or FacetDCE), speed–torque losses S_v, S_w (N, R), H₀ and
+    the (affine) parts."""
+    assert parts.E1 is not None and parts.G1 is not None  # affine parts (payload_parts)
     _, _, f, mo, v, w = point.values
     const = dce.F[..., 0] * f + dce.F[..., 1] * mo + S_v * v + S_w * w
     r = dce.n_linear
@@ -262,10 +317,26 @@ def point_rows(
     return _Rows(dce.E, parts.E1, const, dce.T, parts.G1, H, parts.H1, point, r, packed)
 
 
-def point_terms(dce, S_v, S_w, H, parts: PayloadParts, point: PerformancePoint, mass: float):
-    """lin, quad, t (N, 2n) of eq. 11 for ``point`` carrying ``mass`` kg of payload."""
+def hold_rows(dce, parts: PayloadParts) -> _Rows:
+    """The rows of "hold" (the arm at rest holding the payload, q̈ = 0): the static rows
+    |G⁻ᵀ (g₀ + m g₁)| <= Υ_bound, affine in m for every arm and geometry."""
+    st = dce.static
+    zero = np.zeros_like(st.T)
+    return _Rows(st.calE, st.calE, zero, st.T, parts.G1_static, None, None, PerformancePoint(name=HOLD), dce.n_linear)
+
+
+def point_terms(dce, S_v, S_w, H, parts: PayloadParts, point: PerformancePoint, mass: float, pc=None):
+    """lin, quad, t (N, R) of eq. 11 for ``point`` carrying ``mass`` kg of payload. Parts that are
+    not affine (m < n, :func:`rows_at_mass`) need ``pc``, an object with the fields ``robot``,
+    ``dynamics`` and ``actuators`` (a Capability or PointCapability)."""
     N = dce.E.shape[0]
-    return point_rows(dce, S_v, S_w, H, parts, point).at(np.full(N, float(mass)))
+    if parts.affine:
+        return point_rows(dce, S_v, S_w, H, parts, point).at(np.full(N, float(mass)))
+    if pc is None:
+        raise ValueError("a redundant arm's payload rows are rebuilt per mass: pass pc")
+    f = rows_at_mass(pc.robot, pc.dynamics, pc.actuators, parts, np.full(N, float(mass)))
+    lin, quad = _point_terms(f.A, f.F, f.S_v, f.S_w, f.H, f.n_linear, point.values)
+    return lin[:, 0], quad[:, 0], f.T
 
 
 @dataclass(frozen=True)
@@ -273,32 +344,36 @@ class PayloadInterval:
     """The feasible payloads [m_min, m_max] ⊂ [0, bound] of one point over a batch.
 
     ``m_min``, ``m_max`` (N,) [kg], NaN where the set is empty; ``row`` (N,) the limiting DCE row
-    at m_max (actuator row mod n; -1 where empty or where m_max is the bound); ``method``
-    "exact" or "bisection"."""
+    at m_max (-1 where empty or where m_max is the bound), ``actuator`` (N,) its 0-based actuator
+    (-1 likewise); ``method`` "exact", "bisection" or "search"; ``gap`` (N,) bool: the search
+    found feasible payloads that are not one interval ([m_min, m_max] is then their hull)."""
 
     m_min: np.ndarray
     m_max: np.ndarray
     row: np.ndarray
     method: str
+    actuator: np.ndarray | None = None
+    gap: np.ndarray | None = None
 
 
 def _violation(rows: _Rows, m: np.ndarray, idx: np.ndarray, peak2: np.ndarray) -> np.ndarray:
-    """(len(idx), 2n) F_k(m)/Υ_bound,k: ≤ 0 where row k meets the point at payload m."""
+    """(len(idx), R) F_k(m)/Υ_bound,k: ≤ 0 where row k meets the point at payload m (``peak2``
+    (N, R): each row's scale, the peak torque of its limiting actuator)."""
     lin, quad, t = rows.at(m, idx)
-    return (_phi(lin, quad) - t) / peak2
+    return (_phi(lin, quad) - t) / peak2[idx]
 
 
 def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-row quadratic solution (module docstring) for static points with ≤ 1 acceleration.
 
-    Rows k and n + k share the row of E: its dot products (u₀·u₀, u₀·u₁, u₁·u₁) are formed once,
-    and ‖u₀ + m u₁‖ at the pieces' midpoints from them."""
+    Rows k and R/2 + k share the row of E: its dot products (u₀·u₀, u₀·u₁, u₁·u₁) are formed
+    once, and ‖u₀ + m u₁‖ at the pieces' midpoints from them."""
     vd, wd = rows.point.values[:2]
     s0 = rows.T0 - rows.const
     gam = rows.G1
     if vd or wd:
-        n, r = rows.E0.shape[1], rows.r
-        cols = slice(0, r) if vd else slice(r, n)
+        m, r = rows.E0.shape[2], rows.r
+        cols = slice(0, r) if vd else slice(r, m)
         wgt = vd if vd else wd
         u0, u1 = wgt * rows.E0[:, :, cols], wgt * rows.E1[:, :, cols]
         p00, p01, p11 = (np.tile(np.einsum("nkd,nkd->nk", x, y), 2) for x, y in ((u0, u0), (u0, u1), (u1, u1)))
@@ -475,16 +550,17 @@ def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[n
 
 
 def payload_interval(
-    rows: _Rows, settings: PayloadCapacity, peak_torque: np.ndarray, singular: np.ndarray
+    rows: _Rows, settings: PayloadCapacity, row_peak: np.ndarray, singular: np.ndarray
 ) -> PayloadInterval:
-    """[m_min, m_max] of one point (or hold: the zero point) for a batch; see the module docstring."""
+    """[m_min, m_max] of one point (or hold: the zero point) for a batch; see the module docstring.
+    ``row_peak`` (N, R): each row's scale [N·m], the peak torque of its limiting actuator."""
     vd, wd, _, _, v, w = rows.point.values
     bound, tol = settings.bound, settings.tolerance
     if not (v or w) and not (vd and wd):
         m_min, m_max, row = _exact(rows, bound)
         method = "exact"
     else:
-        m_min, m_max, row = _bisect(rows, bound, tol, np.concatenate([peak_torque, peak_torque])[None, :])
+        m_min, m_max, row = _bisect(rows, bound, tol, row_peak)
         method = "bisection"
     if vd or wd or v or w:  # needs J⁻¹
         m_min, m_max, row = (
@@ -495,16 +571,111 @@ def payload_interval(
     return PayloadInterval(m_min, m_max, row, method)
 
 
+#: Payload masses sampled on [0, bound] by the search of :func:`search_interval`.
+SEARCH_POINTS = 17
+
+
+def search_interval(feasible, N: int, bound: float, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The feasible payloads of a batch where no interval argument holds (m < n with rows rebuilt
+    per mass): ``feasible(m, idx)`` -> (len(idx),) bool at payloads m (len(idx),) [kg].
+
+    The search samples SEARCH_POINTS masses evenly on [0, bound]; m_min and m_max are then
+    bisected to tol/4 between the first (last) feasible sample and its infeasible neighbour,
+    and are feasible payloads. ``gap`` (N,) is True where an infeasible sample lies between two
+    feasible ones: the set is not an interval, and [m_min, m_max] is its hull. Limits: a feasible
+    piece or a gap narrower than bound/(SEARCH_POINTS − 1) can be missed, and one boundary is
+    assumed between two neighbouring samples. Returns m_min, m_max (NaN where nothing is
+    feasible), gap."""
+    grid = np.linspace(0.0, bound, SEARCH_POINTS)
+    every = np.arange(N)
+    ok = np.stack([feasible(np.full(N, m), every) for m in grid], axis=1)  # (N, K)
+    anyf = ok.any(axis=1)
+    first = np.argmax(ok, axis=1)
+    last = SEARCH_POINTS - 1 - np.argmax(ok[:, ::-1], axis=1)
+    k = np.arange(SEARCH_POINTS)[None, :]
+    gap = anyf & np.any(~ok & (k > first[:, None]) & (k < last[:, None]), axis=1)
+
+    def refine(good_i: np.ndarray, bad_i: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        a, b = grid[good_i], grid[bad_i]
+        while True:
+            open_ = np.abs(b - a) > 0.25 * tol
+            if not open_.any():
+                return a
+            mid = 0.5 * (a + b)
+            f = np.ones(len(a), dtype=bool)
+            f[open_] = feasible(mid[open_], idx[open_])
+            a = np.where(open_ & f, mid, a)
+            b = np.where(open_ & ~f, mid, b)
+
+    m_min = np.where(anyf, 0.0, np.nan)
+    m_max = np.where(anyf, bound, np.nan)
+    lo = np.flatnonzero(anyf & (first > 0))
+    if lo.size:
+        m_min[lo] = refine(first[lo], first[lo] - 1, lo)
+    hi = np.flatnonzero(anyf & (last < SEARCH_POINTS - 1))
+    if hi.size:
+        m_max[hi] = refine(last[hi], last[hi] + 1, hi)
+    return m_min, m_max, gap
+
+
 def payload_capacity(cap, settings: PayloadCapacity) -> dict[str, PayloadInterval]:
     """Hold and every point of ``cap`` (a :class:`~pipeline.dce.capability.Capability` evaluated with
     ``payload_geometry=settings.geometry``): name -> :class:`PayloadInterval`. A point's own
-    ``payload`` plays no part: m is the total mass of the payload body."""
+    ``payload`` plays no part: m is the total mass of the payload body.
+
+    Hold is static (the arm at rest, q̈ = 0: :func:`hold_rows`) for every arm. A point whose speed
+    puts a joint beyond its speed limit has no feasible payload (the speed does not depend on m,
+    :func:`_point_mass_parts`; rebuilt rows include it per mass)."""
     parts = cap.payload_parts
     needs_velocity = any(p.vel_lin or p.vel_ang for p in cap.points)
-    if parts is None or parts.geometry != settings.geometry or (needs_velocity and parts.H1 is None):
-        parts = payload_parts(cap.robot, cap.dynamics, cap.dce.J_inv, settings.geometry, needs_velocity)
-    out = {}
-    for p in (PerformancePoint(name=HOLD), *cap.points):
-        rows = point_rows(cap.dce, cap.S_v, cap.S_w, cap.H, parts, p)
-        out[p.name] = payload_interval(rows, settings, cap.actuators.peak_torque, cap.dce.singular)
+    if parts is None or parts.geometry != settings.geometry or (needs_velocity and parts.affine and parts.H1 is None):
+        parts = payload_parts(cap.robot, cap.dynamics, cap.dce, settings.geometry, needs_velocity)
+    dce, peak = cap.dce, cap.actuators.peak_torque
+    st = dce.static
+    m_lo, m_hi, row = _exact(hold_rows(dce, parts), settings.bound)
+    out = {HOLD: PayloadInterval(m_lo, m_hi, row, "exact", st.actuator_of(row), np.zeros(len(row), dtype=bool))}
+    R = dce.T.shape[1]
+    row_peak = np.broadcast_to(peak[dce.actuator_of(np.broadcast_to(np.arange(R), dce.T.shape))], dce.T.shape)
+    for p in cap.points:
+        if parts.affine:
+            iv = payload_interval(point_rows(dce, cap.S_v, cap.S_w, cap.H, parts, p), settings, row_peak, dce.singular)
+            beyond = beyond_speed_limit(
+                dce.J_inv, cap.robot.transmission, cap.actuators.max_speed, dce.n_linear, p.vel_lin, p.vel_ang
+            )
+            m_min, m_max, prow = (
+                np.where(beyond, np.nan, iv.m_min),
+                np.where(beyond, np.nan, iv.m_max),
+                np.where(beyond, -1, iv.row),
+            )
+            out[p.name] = PayloadInterval(
+                m_min, m_max, prow, iv.method, dce.actuator_of(prow), np.zeros(len(prow), dtype=bool)
+            )
+        else:
+            out[p.name] = _searched(cap, parts, p, settings)
     return out
+
+
+def _searched(cap, parts: PayloadParts, p: PerformancePoint, settings: PayloadCapacity) -> PayloadInterval:
+    """:func:`search_interval` of point ``p`` with the rows rebuilt per mass (:func:`rows_at_mass`);
+    the limiting actuator is the point's at m_max."""
+    from pipeline.dce.points import point_result
+
+    robot, d, acts = cap.robot, cap.dynamics, cap.actuators
+
+    def result(m, idx):
+        f = rows_at_mass(robot, d, acts, parts, m, idx)
+        return f, point_result(f, f.S_v, f.S_w, f.H, p, transmission=robot.transmission, max_speed=acts.max_speed)
+
+    def feasible(m, idx):
+        return result(m, idx)[1].satisfied
+
+    N = len(d.q)
+    m_min, m_max, gap = search_interval(feasible, N, settings.bound, settings.tolerance)
+    row = np.full(N, -1)
+    lim = np.flatnonzero(np.isfinite(m_max) & (m_max < settings.bound))
+    act = np.full(N, -1)
+    if lim.size:
+        f, res = result(m_max[lim], lim)
+        row[lim] = res.row
+        act[lim] = f.actuator_of(res.row[:, None])[:, 0]
+    return PayloadInterval(m_min, m_max, row, "search", act, gap)

@@ -11,6 +11,13 @@ with t_k the gravity-shifted margin (N·m). ℂ_k is the Coriolis/centrifugal bo
 negative. 𝕊_k is the speed–torque loss per unit speed: it is linear in speed, hence scaled by α
 and not by α². This departs on purpose from eq. (11), which puts every velocity term in the α²
 term. The point is satisfied when the smallest positive root is >= 1 (eq. 12).
+
+**Speed limits.** The rows hold for joint speeds within the limits only. At scale α the worst-case
+rotor speed of joint j is α s_j θ̇_max,j (s_j of :func:`pipeline.dce.velocity.speed_ratio` at the
+point's speeds); beyond α = 1 / max_j s_j the state is infeasible, so the scale is capped there
+(:func:`point_result`; the limiting actuator is then null). For n = m the rows already enforce
+it (the two rows of joint j would need opposite torques beyond its limit); for m < n the facet
+rows would let the other joints' margins cover a joint past its limit.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.dce.velocity import coriolis_at
+from pipeline.dce.velocity import coriolis_at, speed_ratio
 
 
 @dataclass(frozen=True)
@@ -121,3 +128,36 @@ def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult
     scale = np.where(feasible, scale, 0.0)
     row = np.where(feasible & np.isfinite(scale), row, -1)
     return PointResult(scale=scale, satisfied=scale >= 1.0, row=row)
+
+
+def speed_capped(
+    res: PointResult, J_inv, transmission, max_speed, n_linear: int, speed_lin: float, speed_ang: float
+) -> PointResult:
+    """``res`` with the scale capped at the speed limit (module docstring): α <= 1 / max_j s_j.
+    Where the cap binds strictly the row is -1 (no DCE row limits; a joint's speed does)."""
+    if not (speed_lin or speed_ang):
+        return res
+    s = speed_ratio(J_inv, transmission, max_speed, n_linear, speed_lin, speed_ang).max(axis=1)
+    with np.errstate(divide="ignore"):
+        cap = np.where(s > 0, 1.0 / s, np.inf)
+    capped = cap < res.scale
+    scale = np.where(capped, cap, res.scale)
+    return PointResult(scale, scale >= 1.0, np.where(capped, -1, res.row))
+
+
+def point_result(dce, S_v, S_w, H, point, *, transmission, max_speed, C_v=None, C_w=None, terms=None) -> PointResult:
+    """The scale of one performance point (``point``: a PerformancePoint) over a batch: the rows of
+    ``dce`` (a DCE or FacetDCE; ``terms`` = (lin, quad, t) (N, R) when already formed, e.g. with a
+    payload), capped at the speed limits (:func:`speed_capped`), and 0 at a singular J for a
+    point that needs J⁻¹ (an acceleration or a speed)."""
+    if terms is None:
+        lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, dce.n_linear, point.values, C_v, C_w)
+        terms = (lin[:, 0], quad[:, 0], dce.T)
+    res = point_scale(*terms)
+    res = speed_capped(res, dce.J_inv, transmission, max_speed, dce.n_linear, point.vel_lin, point.vel_ang)
+    sing = dce.singular
+    if sing.any() and (point.acc_lin or point.acc_ang or point.vel_lin or point.vel_ang):
+        res = PointResult(
+            np.where(sing, 0.0, res.scale), np.where(sing, False, res.satisfied), np.where(sing, -1, res.row)
+        )
+    return res

@@ -217,6 +217,47 @@ def speed_torque_per_unit(
     return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)
 
 
+def speed_ratio(
+    J_inv: np.ndarray,
+    transmission: np.ndarray,
+    max_speed: np.ndarray,
+    n_linear: int,
+    speed_lin: float,
+    speed_ang: float,
+) -> np.ndarray:
+    """Worst-case rotor speed over the balanced velocity's directions per rotor speed limit,
+    |θ̇_j| / θ̇_max,j = (‖(G J⁺)_j,v‖ ‖v‖ + ‖(G J⁺)_j,ω‖ ‖ω‖) / θ̇_max,j, (N, n) [-], with
+    ‖v‖ = speed_lin [m/s], ‖ω‖ = speed_ang [rad/s] and J⁺ = ``J_inv`` (N, n, m): J⁻¹, or the
+    dynamically consistent inverse for m < n (no self-motion).
+
+    Above 1 for some j the state is beyond joint j's speed limit: no torque is left there, and
+    the velocity is infeasible whatever the other joints' margins. The test reads the speed limit
+    only, not the torque it costs (the speed–torque slope), so it holds for any speed–torque model
+    that keeps θ̇_max as a hard limit."""
+    r = n_linear
+    R = rotor_speed_map(J_inv, transmission)
+    s = np.zeros(R.shape[:2])
+    if speed_lin:
+        s += norm_last(R[:, :, :r]) * speed_lin
+    if speed_ang and R.shape[2] > r:
+        s += norm_last(R[:, :, r:]) * speed_ang
+    return s / np.asarray(max_speed, dtype=float)[None, :]
+
+
+def beyond_speed_limit(
+    J_inv: np.ndarray,
+    transmission: np.ndarray,
+    max_speed: np.ndarray,
+    n_linear: int,
+    speed_lin: float,
+    speed_ang: float,
+) -> np.ndarray:
+    """(N,) bool: some joint's worst-case rotor speed exceeds its limit (:func:`speed_ratio` > 1)."""
+    if not (speed_lin or speed_ang):
+        return np.zeros(J_inv.shape[0], dtype=bool)
+    return np.any(speed_ratio(J_inv, transmission, max_speed, n_linear, speed_lin, speed_ang) > 1.0, axis=1)
+
+
 def coriolis_at(H, r: int, speed_lin: float, speed_ang: float, C_v=None, C_w=None) -> np.ndarray:
     """ℂ(‖v‖, ‖ω‖), (N, 2n) N·m: :func:`coriolis_bound`, from ℂ per unit speed² when one speed
     is zero and ``C_v``, ``C_w`` (:func:`coriolis_per_unit` of H) are given (the same numbers,

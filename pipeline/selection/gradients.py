@@ -53,7 +53,7 @@ def point_terms(cap, p: PerformancePoint) -> tuple[np.ndarray, np.ndarray, np.nd
     a point with a payload: :func:`pipeline.dce.payload.point_terms`)."""
     d = cap.dce
     if p.payload:  # the point carries a payload: A, g, H at that mass (pipeline.dce.payload)
-        return pl.point_terms(d, cap.S_v, cap.S_w, cap.H, cap.payload_parts, p, p.payload)
+        return pl.point_terms(d, cap.S_v, cap.S_w, cap.H, cap.payload_parts, p, p.payload, cap)
     lin, quad = _point_terms(d.A, d.F, cap.S_v, cap.S_w, cap.H, d.n_linear, p.values, cap.C_v, cap.C_w)
     return lin[:, 0], quad[:, 0], d.T
 

@@ -76,6 +76,12 @@ def load_config_view(out: str | Location, config_id: int) -> ConfigView:
     return ConfigView(robot, config_id, q, chain_points(robot, q), rows)
 
 
+def alpha_text(value: float | None, digits: int) -> str:
+    """α [%] for a caption: "n/a" where it is null (not defined for arms with fewer task rows than
+    joints), as the DCC figures print it."""
+    return "n/a" if value is None or not np.isfinite(value) else f"{value:.{digits}f} %"
+
+
 def _direction(row: dict, prefix: str) -> np.ndarray:
     return np.nan_to_num(np.array([row.get(f"{prefix}_{ax}") or 0.0 for ax in "xyz"], dtype=float))
 
@@ -95,7 +101,7 @@ def describe(view: ConfigView) -> str:
             if on
         ]
         lines.append(f"{s}:" + (f" ({', '.join(flags)})" if flags else ""))
-        lines.append(f"  alpha = {r['alpha_pct']:.3f} %")
+        lines.append(f"  alpha = {alpha_text(r.get('alpha_pct'), 3)}")
         for name, pre, lim, bnd, mag, unit, ang in DIRECTIONS:
             if ang and robot.n_angular == 0:
                 continue
@@ -179,7 +185,9 @@ def render_arm(view: ConfigView, path: Location, set_name: str | None = None) ->
     ax.set_ylabel(r"$y$ [m]")
     ax.set_zlabel(r"$z$ [m]")
     ax.set_title(
-        f"{view.robot.name}, configuration {view.config_id}, {s}: " + rf"$\alpha$ = {r['alpha_pct']:.2f} %", fontsize=10
+        f"{view.robot.name}, configuration {view.config_id}, {s}: "
+        + rf"$\alpha$ = {alpha_text(r.get('alpha_pct'), 2)}",
+        fontsize=10,
     )
     fig.legend(loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.subplots_adjust(bottom=0.2)
