@@ -69,7 +69,10 @@ ARMS = {
     "ur5-locked": Arm(
         "ur5",
         (
-            ('task = ["x", "y", "z", "wx", "wy", "wz"]', 'task = ["x", "y", "z"]\nlocked_joints = { wrist_3_joint = 0.0 }'),
+            (
+                'task = ["x", "y", "z", "wx", "wy", "wz"]',
+                'task = ["x", "y", "z"]\nlocked_joints = { wrist_3_joint = 0.0 }',
+            ),
             ('  { name = "ur-size1", peak_torque = 28.0, max_speed = 3.2, rotor_inertia = 0.0 },\n]', "]"),
             ("gear_ratios = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]", "gear_ratios = [1.0, 1.0, 1.0, 1.0, 1.0]"),
         ),
@@ -309,7 +312,9 @@ def test_inspect_point_with_and_without_payload(case):
 
 
 def _select(case: Case, *extra) -> tuple[int, str, str]:
-    return cli("select", case.config, "--config", case.config, "--catalog", CATALOG, "--out", case.out / "sel", "-q", *extra)
+    return cli(
+        "select", case.config, "--config", case.config, "--catalog", CATALOG, "--out", case.out / "sel", "-q", *extra
+    )
 
 
 def test_select_heuristic(case):

@@ -277,3 +277,22 @@ def test_inspect_xarm7_with_payload_capacity_and_a_carried_payload(tmp_path, cap
     p = PerformancePoint(acc_lin=2.0, name="p")
     ref = evaluate(_rebuilt(robot, 1.5, PayloadGeometry()), qa[None], points=(p,)).point_results[0].scale[0]
     assert doc["point"]["scale"] == pytest.approx(ref, rel=1e-9)
+
+
+def test_search_flags_a_set_that_is_not_an_interval():
+    """pipeline.dce.payload.search_interval on known feasible sets (one interval, two pieces,
+    empty): ends within tol/4 and feasible, the gap flagged only for two pieces."""
+    from pipeline.dce.payload import search_interval
+
+    sets = [[(1.3, 4.7)], [(0.0, 2.2), (6.1, 8.9)], [], [(3.0, 12.0)]]
+
+    def feasible(m, idx):
+        return np.array([any(lo <= x <= hi for lo, hi in sets[i]) for x, i in zip(m, idx)])
+
+    tol = 1e-3
+    m_min, m_max, gap = search_interval(feasible, len(sets), 12.0, tol)
+    assert list(gap) == [False, True, False, False]
+    assert np.isnan(m_min[2]) and np.isnan(m_max[2])
+    for i, want in ((0, (1.3, 4.7)), (1, (0.0, 8.9)), (3, (3.0, 12.0))):
+        assert abs(m_min[i] - want[0]) <= tol / 4 and abs(m_max[i] - want[1]) <= tol / 4
+        assert feasible(np.array([m_min[i], m_max[i]]), np.array([i, i])).all()

@@ -59,7 +59,7 @@ def capability_columns(
             BOOL,
             "-",
             "the actuators can hold the arm at rest (qdd = 0: |G^-T g|_j < Y_bound,j) and every row of T > 0 "
-            "(else capabilities 0)",
+            "(else capabilities 0; m < n: force and hold 0, the mode's accelerations may stay positive)",
         ),
         Column("acc_lin_max", F64, "m/s^2", "balanced linear acceleration |v'|_b at rest, angular acceleration 0"),
         Column(

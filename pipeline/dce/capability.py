@@ -8,7 +8,12 @@ for q of shape (N, n). Units are SI throughout; the fields of :class:`Capability
 Degenerate physics is flagged, never raised: where J is singular (``singular``) the
 acceleration quantities are 0 (no balanced acceleration exists), α = 0, and E/𝔸/ℂ are zeros;
 force capability needs no J⁻¹ and stays meaningful. Where gravity exceeds an actuator
-(``gravity_feasible`` False: some 𝕋 row ≤ 0), every capability is 0 and α = 0.
+(``gravity_feasible`` False: some 𝕋 row ≤ 0, or the static hold fails), every capability is 0
+and α = 0 (for m < n the static force and hold; the mode's acceleration rows may stay positive).
+The force capability at rest is static (q̈ = 0, :class:`~pipeline.dce.matrices.StaticRows`) for
+every arm; for m < n the mode's force curve is ``force_curve_moving``. A joint beyond its speed
+limit makes a level's state infeasible (capability 0, ``level_speed_infeasible``) and caps a
+point's scale (:func:`pipeline.dce.points.speed_capped`).
 
 Arms with fewer task rows than joints (m < n: redundant arms, position-only tasks) take their
 DCE rows from :mod:`pipeline.dce.facets` (the facets of the acceleration zonotope, or the seeds'

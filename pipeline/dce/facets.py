@@ -53,6 +53,10 @@ of given magnitudes gives, per facet, one row of the form of seed 001 eq. (3):
   J⁺ = J⁻¹ when n = m. With R = G J⁺ (n × m), |θ̇_j| ≤ ‖R_j,v‖ ‖v‖ + ‖R_j,ω‖ ‖ω‖, so
   𝕊_ν = Σ_j |ν·k_j| (Υ_b,j / θ̇_max,j) (‖R_j,v‖, ‖R_j,ω‖), a bound (the actuators' worst
   directions differ when n > m) that is exact and equal to S_i when n = m (one j only);
+  it holds while every joint is within its speed limit (‖R_j,v‖ ‖v‖ + ‖R_j,ω‖ ‖ω‖ <= θ̇_max,j,
+  a joint at its limit contributing no torque); beyond, the state is infeasible and the callers
+  report zero capability (pipeline.dce.velocity.beyond_speed_limit): summed over the facet, the
+  negative capacity of a joint past its limit would otherwise be covered by the others' margins;
 - ℂ_ν: −ν·(J̇ q̇ − J A⁻¹ b(q̇)) = q̇ᵀ B_ν q̇ with B_ν = Σ_k w_k Γ_k − Σ_a ν_a ½(D_a + D_aᵀ),
   w = (J A⁻¹)ᵀ ν, Γ_k the Christoffel forms (b_k = q̇ᵀ Γ_k q̇) and D_a[j, i] = ∂J_aj/∂q_i; with
   q̇ = J⁺ ϑ it is ϑᵀ H_ν ϑ, H_ν = J⁺ᵀ B_ν J⁺ (m × m), bounded by the eigenvalues of its blocks as
@@ -85,7 +89,11 @@ bound, never above "exact". Its velocity rows are the same formula with ν = E_i
   the image of a square E. α is NaN (written as null); no generalisation is claimed.
 
 At a singular configuration K has rank < m and P has no facets: the rows are zeros (T = 0), so
-every capability, force capability included, is 0 there (m = n keeps force capability).
+every acceleration capability is 0 there; the force capability at rest comes from the static
+rows (:class:`~pipeline.dce.matrices.StaticRows`, no J⁻¹ needed) and is kept, as for m = n.
+The static rows (``static``) also give ``force_max``/``moment_max`` and the payload hold for
+m < n: at rest, holding, q̈ = 0 with the full gravity torque; the facet rows' own force
+intercepts (null-space acceleration allowed) are reported as ``force_max_moving``.
 
 **Size.** There are F = C(n, m − 1) subsets and 2F rows per configuration; the work per
 configuration is one QR of Kᵀ (n × m) for all subsets (:func:`_normals`), O(F n m) for
