@@ -219,13 +219,16 @@ POINTS = (
 
 
 @pytest.mark.parametrize(
-    "geometry", [PayloadGeometry(), PayloadGeometry(com=(0.0, 0.03, 0.06))], ids=["point", "offset"]
+    "geometry, mode",
+    [(PayloadGeometry(), "exact"), (PayloadGeometry(com=(0.0, 0.03, 0.06)), "exact"), (PayloadGeometry(), "dce")],
+    ids=["point", "offset", "point-dce"],
 )
-def test_payload_ends_against_rebuilt_models(arm, geometry):
+def test_payload_ends_against_rebuilt_models(arm, geometry, mode):
     """m_max (and m_min) against models rebuilt with the payload at m ± 2 tol; hold against the
     static closed form from RNEA. The point mass is exact (the task rows fix its acceleration),
     an offset centre of mass is searched."""
     tol, bound = 1e-3, 12.0
+    arm = replace(arm, redundancy=mode)
     settings = PayloadCapacity(geometry, bound, tol)
     q = _q(arm, 4, seed=21)
     cap = evaluate(arm, q, points=POINTS, payload_capacity=settings)
