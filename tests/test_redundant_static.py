@@ -299,3 +299,21 @@ def test_search_flags_a_set_that_is_not_an_interval():
     for i, want in ((0, (1.3, 4.7)), (1, (0.0, 8.9)), (3, (3.0, 12.0))):
         assert abs(m_min[i] - want[0]) <= tol / 4 and abs(m_max[i] - want[1]) <= tol / 4
         assert feasible(np.array([m_min[i], m_max[i]]), np.array([i, i])).all()
+
+
+def test_hypersurface_rays_stop_at_the_speed_limit(arm):
+    """A ray with a speed (stats) never goes past ‖v‖_crit: along the pure ‖v‖ ray the distance
+    (m/s) is at most ‖v‖_crit, and along a mixed ray the speed at the distance is too."""
+    from pipeline.surfaces.rays import RayTerms, ray_distances
+
+    q = _q(arm, 8, seed=31)
+    cap = evaluate(arm, q)
+    P = np.array([[0, 0, 0, 0, 1.0, 0], [1.0, 0, 0, 0, 0.2, 0]])
+    d = ray_distances(RayTerms.of(cap), P)
+    vc = np.array([_v_crit(arm, qk) for qk in q])
+    assert np.all(d[:, 0] <= vc * (1 + 1e-12)) and np.all(d[:, 1] * 0.2 <= vc * (1 + 1e-12))
+    # and equal to the map's point scale of the same direction (capped the same way)
+    pts = tuple(PerformancePoint(acc_lin=p[0], vel_lin=p[4], name=f"r{i}") for i, p in enumerate(P))
+    ref = evaluate(arm, q, points=pts).point_results
+    for i in range(len(P)):
+        np.testing.assert_allclose(d[:, i], ref[i].scale, rtol=1e-9)

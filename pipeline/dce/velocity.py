@@ -234,14 +234,22 @@ def speed_ratio(
     the velocity is infeasible whatever the other joints' margins. The test reads the speed limit
     only, not the torque it costs (the speed–torque slope), so it holds for any speed–torque model
     that keeps θ̇_max as a hard limit."""
+    per = speed_ratio_per_unit(J_inv, transmission, max_speed, n_linear)
+    return per[..., 0] * speed_lin + per[..., 1] * speed_ang
+
+
+def speed_ratio_per_unit(
+    J_inv: np.ndarray, transmission: np.ndarray, max_speed: np.ndarray, n_linear: int
+) -> np.ndarray:
+    """(N, n, 2): :func:`speed_ratio` per unit ‖v‖ [1/(m/s)] and per unit ‖ω‖ [1/(rad/s)],
+    ‖(G J⁺)_j,v‖ / θ̇_max,j and ‖(G J⁺)_j,ω‖ / θ̇_max,j (0 without angular task rows)."""
     r = n_linear
     R = rotor_speed_map(J_inv, transmission)
-    s = np.zeros(R.shape[:2])
-    if speed_lin:
-        s += norm_last(R[:, :, :r]) * speed_lin
-    if speed_ang and R.shape[2] > r:
-        s += norm_last(R[:, :, r:]) * speed_ang
-    return s / np.asarray(max_speed, dtype=float)[None, :]
+    out = np.zeros((*R.shape[:2], 2))
+    out[..., 0] = norm_last(R[:, :, :r])
+    if R.shape[2] > r:
+        out[..., 1] = norm_last(R[:, :, r:])
+    return out / np.asarray(max_speed, dtype=float)[None, :, None]
 
 
 def beyond_speed_limit(

@@ -82,7 +82,9 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
 
     The ray terms are read from the part when the map stored them (full columns, velocity terms
     when the section has a speed: the very numbers of the map), else the DCE are evaluated
-    again from the joint angles; :data:`STATS_BLOCK` configurations at a time."""
+    again from the joint angles; :data:`STATS_BLOCK` configurations at a time. A section with a
+    speed on an arm with m < n is always evaluated again: its rays are capped at the joints'
+    speed limits, which need J⁺ (not stored)."""
 
     rc = load_config(robot_name, config)
     rob = rc.robot
@@ -125,7 +127,8 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
         acc = None
         for a in range(0, max(1, len(ids)), STATS_BLOCK):
             blk = sub.slice(a, STATS_BLOCK)
-            terms = stored_terms(blk, angular, needs_vel) if stored else None
+            # the stored terms hold no rotor speeds: a redundant arm's speed limits need J⁺ again
+            terms = stored_terms(blk, angular, needs_vel) if stored and not (needs_vel and rob.redundant) else None
             if terms is None and blk.num_rows:
                 q = np.column_stack([blk.column(c).to_numpy() for c in qcols]).astype(float)
                 terms = RayTerms.of(evaluate(rob, q, rc.actuator_set(str(name)), velocity=needs_vel))

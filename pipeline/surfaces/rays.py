@@ -113,13 +113,22 @@ class RayTerms:
     angular: bool
     H: np.ndarray | None = None
     n_linear: int = 3
+    #: (N, n, 2) worst-case rotor speed per speed limit, per unit ‖v‖ and ‖ω‖ [1/(m/s), 1/(rad/s)]
+    #: (pipeline.dce.velocity.speed_ratio_per_unit): caps a ray's distance at the speed limit.
+    #: None for m = n, where the DCE rows already enforce it.
+    speed_ratio: np.ndarray | None = None
 
     @classmethod
     def of(cls, cap) -> RayTerms:
         """The terms of a :class:`pipeline.dce.capability.Capability`."""
-        d = cap.dce
+        from pipeline.dce.velocity import speed_ratio_per_unit
+
+        d, rob = cap.dce, cap.robot
+        ratio = None
+        if rob.redundant:
+            ratio = speed_ratio_per_unit(d.J_inv, rob.transmission, cap.actuators.max_speed, d.n_linear)
         return cls(
-            d.A, d.F, d.T, cap.S_v, cap.S_w, cap.C_v, cap.C_w, cap.robot.n_task > cap.robot.n_linear, cap.H, d.n_linear
+            d.A, d.F, d.T, cap.S_v, cap.S_w, cap.C_v, cap.C_w, rob.n_task > rob.n_linear, cap.H, d.n_linear, ratio
         )
 
 
@@ -140,6 +149,9 @@ def ray_distances(cap, P: np.ndarray, block: int = 48) -> np.ndarray:
     configurations; the rest is four elementwise passes, in cache. Equal to point_scale's roots to
     rounding (the same root, written as 1/α; tests/test_stats.py), except at an exact tangency
     (l² + 4q = 0 with q < 0), which point_scale counts as holding and this as binding.
+
+    With ``speed_ratio`` (arms with m < n) the distance is capped where a joint reaches its speed
+    limit, as the map's points are (:func:`pipeline.dce.points.speed_capped`).
 
     Rays with both speeds nonzero (on an arm with angular task rows) use the conservative mixed
     Coriolis bound (:func:`pipeline.dce.velocity.coriolis_at`) through point_terms and point_scale,
@@ -190,6 +202,11 @@ def ray_distances(cap, P: np.ndarray, block: int = 48) -> np.ndarray:
         out[a:b, fast] = np.where(ok[:, None], d, 0.0)
     if mixed.any():
         out[:, mixed] = _ray_distances_general(cap, P[mixed])
+    if cap.speed_ratio is not None and np.any(P[:, 4:6] > 0):
+        # beyond a joint's speed limit the state is infeasible (pipeline.dce.points.speed_capped)
+        s = np.einsum("njc,rc->nrj", cap.speed_ratio, P[:, 4:6]).max(axis=2)
+        with np.errstate(divide="ignore"):
+            np.minimum(out, np.where(s > 0, 1.0 / s, np.inf), out=out)
     return out
 
 
