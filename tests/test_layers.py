@@ -27,7 +27,7 @@ FORBIDDEN = {
     "pipeline.viz": SCHED + ("typer", "click"),
 }
 MODULES = {
-    "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
+    "pipeline.model": ["robot", "urdf", "urdf_load", "puma560", "planar", "actuators", "grid", "levels", "config"],
     "pipeline.dce": [
         "linalg",
         "rigid",

@@ -89,7 +89,9 @@ def compute(
     links: Dynamics | None = None,
     rotors: bool = True,
 ) -> Dynamics:
-    """Evaluate the dynamics at every row of ``q`` (N, n) [rad] for one actuator set.
+    """Evaluate the dynamics at every row of ``q`` (N, n) [rad] for one actuator set. The angles
+    of continuous joints are wrapped into [−π, π) (:meth:`pipeline.model.robot.Robot.wrap`): the
+    result's ``q`` holds them so.
 
     ``engine``: ``"auto"``, ``"numpy"`` or ``"pinocchio"`` (module docstring); ``"numpy"`` raises
     ValueError for a model it does not cover.
@@ -110,7 +112,7 @@ def compute(
             raise ValueError(f"links are for {links.q.shape[0]} configurations, q has {np.shape(q)[0]}")
         M = links.mass_matrix + reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
         return replace(links, mass_matrix=M)
-    q = np.ascontiguousarray(q, dtype=float)
+    q = np.ascontiguousarray(robot.wrap(np.asarray(q, dtype=float)))  # continuous joints into [-pi, pi)
     rows = list(robot.task_rows)
     tree = None
     if engine != "pinocchio":  # cached per robot model and motor masses (they move link masses)

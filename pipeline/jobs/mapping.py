@@ -112,6 +112,7 @@ class RobotSpec:
     urdf_path: str
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
+    frame_type: str | None = None
 
     @classmethod
     def of(cls, robot: Robot, raw: dict) -> RobotSpec:
@@ -127,18 +128,20 @@ class RobotSpec:
             robot.urdf,
             robot.redundancy,
             tuple(robot.locked_joints),
+            robot.frame_type,
         )
 
     def build(self) -> Robot:
-        """The :class:`Robot`: Pinocchio model from the URDF text, payload added."""
-        import pinocchio as pin
+        """The :class:`Robot`: Pinocchio model from the URDF text (read and checked as on the
+        client, :func:`pipeline.model.robot.urdf_model`), payload added."""
+        from pipeline.model.robot import _with_payload, urdf_model
+        from pipeline.model.urdf_load import resolve_frame
 
-        from pipeline.model.robot import _lock_joints, _with_payload
-
-        model, _ = _lock_joints(pin.buildModelFromXML(self.urdf_xml), dict(self.locked_joints), self.source)
-        frame_id = model.getFrameId(self.frame)
+        model, _, info = urdf_model(self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source)
+        frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
             model = _with_payload(model, frame_id, self.payload, self.source)
+        names = list(model.names)[1:]
         return Robot(
             self.name,
             model,
@@ -152,6 +155,8 @@ class RobotSpec:
             self.urdf_path,
             self.redundancy,
             self.locked_joints,
+            frame_type=self.frame_type,
+            continuous_joints=tuple(j for j in names if j in info.continuous),
         )
 
 

@@ -42,8 +42,11 @@ DH = (
 )
 
 #: (mass [kg], com [m], (Ixx, Iyy, Izz) [kg m^2]) of links 1..6 in their own DH frame (AKB).
+#: AKB give link 1 only Izz = 0.35 (it turns about the fixed base axis z, so Ixx and Iyy never
+#: enter the dynamics); they are set to Izz / 2, the least values with which the tensor meets the
+#: triangle inequalities that the URDF check demands (a thin disc).
 LINKS = (
-    (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.35)),
+    (0.0, (0.0, 0.0, 0.0), (0.175, 0.175, 0.35)),
     (17.4, (0.068, 0.006, -0.016), (0.13, 0.524, 0.539)),
     (4.8, (0.0, -0.070, 0.014), (0.066, 0.0125, 0.066)),
     (0.82, (0.0, 0.0, -0.019), (1.8e-3, 1.8e-3, 1.3e-3)),

@@ -9,6 +9,8 @@ one actuator per motor and an optional payload at the operational point. The ``[
     name = "puma560"
     urdf = "urdf/puma560.urdf"          # relative to the TOML, or "erd:<path>" in example-robot-data
     frame = "wrist_center"              # operational frame (URDF link or frame name)
+    frame_type = "body"                 # optional: which frame a name shared by a link and a joint
+                                        # means (body, joint, fixed_joint, op, sensor; default body)
     task = ["x", "y", "z", "wx", "wy", "wz"]   # world-frame rows; linear first
     gear_ratios = [-62.6111, ...]       # G = diag(gear_ratios), or
     transmission = [[...], ...]         # a full n x n G (coupled drives)
@@ -20,6 +22,10 @@ one actuator per motor and an optional payload at the operational point. The ``[
     mass = 0.0                          # kg
     com = [0.0, 0.0, 0.0]               # m, in the operational frame
     inertia = [ixx, iyy, izz, ixy, ixz, iyz]   # kg m^2 about the com
+
+The URDF is read strictly and its physics checked (:mod:`pipeline.model.urdf_load`). Continuous
+joints are revolute joints on [−π, π): angles given for them are wrapped into that interval
+(:meth:`Robot.wrap`) and never outside their limits.
 
 Units: m, kg, kg·m², rad, N·m, rad/s (SI). The task has m <= n rows (n joints): m = n is the
 seeds' non-redundant case; m < n (a redundant arm such as the Panda, or a position-only task) is
@@ -40,6 +46,7 @@ import tomllib
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
+from pipeline.model.urdf_load import UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
 TASK_ROWS = {"x": 0, "y": 1, "z": 2, "wx": 3, "wy": 4, "wz": 5}
@@ -95,6 +102,12 @@ class Robot:
         source: the TOML file.
         redundancy: "exact" or "dce" (used only when m < n, see pipeline.dce.facets).
         locked_joints: (name, value) pairs removed from the URDF model (rad or m).
+        frame_type: the ``robot.frame_type`` of the spec (None: the default resolution).
+        continuous_joints: names of the joints that are continuous in the URDF (angles wrapped
+            into [−π, π)).
+        urdf_effort, urdf_velocity: (n,) the URDF ``<limit>`` effort [N·m or N] and velocity
+            [rad/s or m/s] of each joint, NaN where the file gives none.
+        warnings: lines to show the user (a normalised joint axis, drives beyond the URDF limits).
     """
 
     name: str
@@ -109,6 +122,11 @@ class Robot:
     urdf: str
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
+    frame_type: str | None = None
+    continuous_joints: tuple[str, ...] = ()
+    urdf_effort: tuple[float, ...] = ()
+    urdf_velocity: tuple[float, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -144,9 +162,28 @@ class Robot:
     def upper(self) -> np.ndarray:
         return np.asarray(self.model.upperPositionLimit, dtype=float)
 
+    @property
+    def continuous(self) -> np.ndarray:
+        """(n,) bool: the continuous joints (no position limits; angles wrapped into [−π, π))."""
+        return np.array([name in self.continuous_joints for name in self.joint_names], dtype=bool)
+
+    def wrap(self, q: np.ndarray) -> np.ndarray:
+        """q (N, n) [rad] with the continuous joints' angles wrapped into [−π, π) (q itself when
+        the arm has none): q and q + 2πk give the same configuration."""
+        if not self.continuous_joints:
+            return q
+        cont = self.continuous
+        q = np.array(q, dtype=float)
+        q[..., cont] = wrap_angle(q[..., cont])
+        return q
+
     def within_limits(self, q: np.ndarray, tol: float = 1e-12) -> np.ndarray:
-        """(N,) bool: every joint angle of q (N, n) [rad] within the URDF limits (± ``tol`` rad)."""
-        return np.all((q >= self.lower - tol) & (q <= self.upper + tol), axis=1)
+        """(N,) bool: every joint angle of q (N, n) [rad] within the URDF limits (± ``tol`` rad);
+        continuous joints are always within."""
+        ok = (q >= self.lower - tol) & (q <= self.upper + tol)
+        if self.continuous_joints:
+            ok |= self.continuous
+        return np.all(ok, axis=1)
 
     def model_for(self, actuators: ActuatorSet) -> pin.Model:
         """The link model with each motor's mass added (seed 001 eq. 7–9).
@@ -165,6 +202,12 @@ class Robot:
                 point = pin.Inertia(float(m), np.zeros(3), np.zeros((3, 3)))
                 model.inertias[parent] = model.inertias[parent] + model.jointPlacements[i].act(point)
         return model
+
+
+def wrap_angle(q: np.ndarray) -> np.ndarray:
+    """Angles [rad] wrapped into the half-open interval [−π, π)."""
+    w = np.mod(np.asarray(q, dtype=float) + math.pi, 2 * math.pi) - math.pi
+    return np.where(w >= math.pi, -math.pi, w)  # mod may round up to 2π
 
 
 def robot_names() -> list[str]:
@@ -255,6 +298,7 @@ def robot_from_table(t, path: Path) -> Robot:
         "description",
         "redundancy",
         "locked_joints",
+        "frame_type",
     }
     for k in t:
         if k not in known:
@@ -262,25 +306,13 @@ def robot_from_table(t, path: Path) -> Robot:
     name = t.get("name", path.stem)
     urdf = _resolve_urdf(t.get("urdf"), path)
     try:
-        model = pin.buildModelFromUrdf(str(urdf))
-    except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError on bad URDF
-        raise RobotSpecError(
-            f"Pinocchio cannot parse the URDF ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
-            src,
-            "robot.urdf",
-        ) from None
-    model, locked = _lock_joints(model, t.get("locked_joints", {}), src)
+        xml = urdf.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotSpecError(f"cannot read the URDF ({exc})", str(urdf)) from None
+    model, locked, info = urdf_model(xml, str(urdf), t.get("locked_joints", {}), src)
     n = model.nv
-    if model.nq != n or any(model.joints[i].nq != 1 for i in range(1, model.njoints)):
-        raise RobotSpecError("only 1-DOF joints (revolute/prismatic) are supported", src, "robot.urdf")
-
     frame = t.get("frame")
-    if not isinstance(frame, str) or not model.existFrame(frame):
-        names = sorted({f.name for f in model.frames})
-        raise RobotSpecError(
-            f"unknown operational frame {frame!r}; the URDF has: {', '.join(names)}", src, "robot.frame"
-        )
-    frame_id = model.getFrameId(frame)
+    frame_id = resolve_frame(model, frame, t.get("frame_type"), src)
 
     task = t.get("task")
     if (
@@ -349,7 +381,51 @@ def robot_from_table(t, path: Path) -> Robot:
 
     if "payload" in t:
         model = _with_payload(model, frame_id, t["payload"], src)
-    return Robot(str(name), model, frame_id, rows, G, actuators, catalog, src, frame, str(urdf), redundancy, locked)
+    names = list(model.names)[1:]
+    joints = [info.joints.get(j) for j in names]
+    return Robot(
+        str(name),
+        model,
+        frame_id,
+        rows,
+        G,
+        actuators,
+        catalog,
+        src,
+        str(frame),
+        str(urdf),
+        redundancy,
+        locked,
+        frame_type=t.get("frame_type"),
+        continuous_joints=tuple(j for j in names if j in info.continuous),
+        urdf_effort=tuple(_or_nan(j.effort if j else None) for j in joints),
+        urdf_velocity=tuple(_or_nan(j.velocity if j else None) for j in joints),
+        warnings=info.warnings,
+    )
+
+
+def _or_nan(v: float | None) -> float:
+    return math.nan if v is None else float(v)
+
+
+def urdf_model(
+    xml: str, urdf_src: str, locked_spec, src: str
+) -> tuple[pin.Model, tuple[tuple[str, float], ...], UrdfInfo]:
+    """The checked Pinocchio model of URDF text ``xml`` (named ``urdf_src`` in errors) with the
+    joints of ``locked_spec`` ({name: value}, from spec file ``src``) locked; every joint left must
+    have one degree of freedom."""
+    info = parse_urdf(xml, urdf_src)
+    model, locked = _lock_joints(build_model(info), locked_spec, src)
+    for j in range(1, model.njoints):
+        if model.joints[j].nq != 1 or model.joints[j].nv != 1:
+            kind = info.joints[model.names[j]].kind if model.names[j] in info.joints else "multi-DoF"
+            raise RobotSpecError(
+                f"a {kind} joint: only one-DoF joints (revolute, continuous, prismatic) can be mapped; lock it "
+                "(robot.locked_joints) or start the chain below it",
+                urdf_src,
+                f"joint {model.names[j]}",
+            )
+    return model, locked, info
 
 
 def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
@@ -377,7 +453,7 @@ def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tup
         locked.append((name, float(value)))
     if len(ids) == len(names):
         raise RobotSpecError("every joint is locked: nothing is left to actuate", src, "robot.locked_joints")
-    return pin.buildReducedModel(model, ids, q0), tuple(locked)
+    return reduce_model(model, ids, q0), tuple(locked)
 
 
 def _with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
