@@ -68,3 +68,38 @@ def test_single_speed_bounds_are_the_extreme_eigenvalues():
     bv = coriolis_bound(H, 3, 0.5, 0.0)
     e = np.linalg.eigvalsh(H[..., :3, :3])
     assert np.allclose(bv, np.concatenate([e[..., -1], -e[..., 0]], axis=1) * 0.25)
+
+
+def test_flat_speed_torque_loses_no_torque_below_the_limit():
+    """speed_torque = "flat" (a URDF speed limit): k_j = 0, so 𝕊 = 0 for those actuators, the
+    linear ones keep Υ_j/θ̇_max,j ‖(G J⁻¹)_j‖ (recomputed here from J), and ‖v̇‖_b at a speed level
+    is the rest capability with 𝕋 reduced by ℂ v² only (UR5, m = n; Panda, facets)."""
+    from dataclasses import replace
+
+    from pipeline.dce.capability import evaluate
+    from pipeline.model.actuators import ActuatorSet
+    from pipeline.model.config import load_config
+    from pipeline.model.levels import Level
+
+    cfg = load_config("ur5")
+    rob = cfg.robot
+    acts = rob.actuators.actuators
+    mixed = ActuatorSet("mixed", tuple(replace(a, speed_torque="flat") if i < 3 else a for i, a in enumerate(acts)))
+    q = np.deg2rad([[10, -60, 80, -40, 60, 20], [0, -90, 45, 30, -70, 0]])
+    cap = evaluate(rob, q, mixed, velocity=True, levels=(Level(vel_lin=0.5),))
+    R = rob.transmission @ np.linalg.inv(cap.dynamics.jacobian)  # rotor speed per task velocity
+    k = np.array([0, 0, 0] + [a.peak_torque / a.max_speed for a in acts[3:]])
+    expect = k * np.linalg.norm(R[:, :, :3], axis=2)
+    np.testing.assert_allclose(cap.S_v, np.concatenate([expect, expect], axis=1), rtol=1e-9, atol=1e-12)
+    flat = ActuatorSet("flat", tuple(replace(a, speed_torque="flat") for a in acts))
+    cap = evaluate(rob, q, flat, velocity=True, levels=(Level(vel_lin=0.5),))
+    assert not np.any(cap.S_v) and not np.any(cap.S_w)
+    A_v = cap.dce.A[:, :, 0]
+    slack = cap.dce.T - cap.C_v * 0.25
+    intercept = np.min(np.where(A_v > 0, slack / np.where(A_v > 0, A_v, 1), np.inf), axis=1)
+    np.testing.assert_allclose(cap.level_curves[0].x_intercept, intercept, rtol=1e-9)
+    panda = load_config("panda").robot
+    pflat = ActuatorSet("flat", tuple(replace(a, speed_torque="flat") for a in panda.actuators.actuators))
+    pcap = evaluate(panda, np.full((2, 7), 0.4), pflat, velocity=True)
+    assert not np.any(pcap.S_v) and not np.any(pcap.S_w)
+    assert np.any(evaluate(panda, np.full((2, 7), 0.4), velocity=True).S_v)

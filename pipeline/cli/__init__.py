@@ -89,6 +89,8 @@ def map_cmd(
         overwrite,
         not quiet_,
     )
+    for line in s.warnings:
+        typer.echo(f"warning: {line}", err=True)
     if s.outside_limits:
         typer.echo(
             f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "

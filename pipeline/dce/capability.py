@@ -221,6 +221,7 @@ def _point_stage(
             robot.redundancy,
             d.christoffel,
             d.jacobian_derivative,
+            flat=actuators.flat_speed_torque,
         )
     elif shared is None:
         dce = dce_matrices(d.mass_matrix, d.gravity, d.jacobian, robot.transmission, actuators.peak_torque, r)
@@ -233,7 +234,14 @@ def _point_stage(
         assert isinstance(dce, FacetDCE)  # facet_dce above
         S_v, S_w, H = dce.S_v, dce.S_w, dce.H
     else:
-        S_v, S_w = speed_torque_per_unit(dce.J_inv, robot.transmission, actuators.peak_torque, actuators.max_speed, r)
+        S_v, S_w = speed_torque_per_unit(
+            dce.J_inv,
+            robot.transmission,
+            actuators.peak_torque,
+            actuators.max_speed,
+            r,
+            flat=actuators.flat_speed_torque,
+        )
         if needs_velocity and shared is not None and shared[1] is not None:
             H, C_v, C_w = shared[1:]
         elif needs_velocity:

@@ -104,6 +104,7 @@ import numpy as np
 
 from pipeline.dce.linalg import batched_inv
 from pipeline.dce.matrices import DCE, SINGULAR_COND
+from pipeline.dce.velocity import speed_torque_slope
 from pipeline.model.robot import MAX_FACET_SUBSETS as MAX_SUBSETS
 
 #: A subset is dependent when its normal's minor vector (:func:`_normals`, <= 1) is below this.
@@ -583,15 +584,18 @@ def coriolis_row_forms(
     return 0.5 * (H + np.swapaxes(H, 2, 3))
 
 
-def speed_torque_rows(dots: np.ndarray, kin: Kinetics, transmission, peak_torque, max_speed, r: int) -> np.ndarray:
+def speed_torque_rows(
+    dots: np.ndarray, kin: Kinetics, transmission, peak_torque, max_speed, r: int, *, flat=None
+) -> np.ndarray:
     """𝕊 per unit (‖v‖, ‖ω‖), (N, R, 2) [N·m/(m/s), N·m/(rad/s)], for rows with ν·k_j = dots (N, R, n)."""
-    return np.abs(dots) @ _speed_per_actuator(kin, transmission, peak_torque, max_speed, r)
+    return np.abs(dots) @ _speed_per_actuator(kin, transmission, peak_torque, max_speed, r, flat=flat)
 
 
-def _speed_per_actuator(kin: Kinetics, transmission, peak_torque, max_speed, r: int) -> np.ndarray:
-    """(N, n, 2): actuator j's (Υ_b,j / θ̇_max,j) (‖R_j,v‖, ‖R_j,ω‖), R = G J⁺."""
+def _speed_per_actuator(kin: Kinetics, transmission, peak_torque, max_speed, r: int, *, flat=None) -> np.ndarray:
+    """(N, n, 2): actuator j's k_j (‖R_j,v‖, ‖R_j,ω‖), R = G J⁺, k_j = Υ_b,j / θ̇_max,j (0 for a
+    flat speed–torque model, ``flat`` (n,) bool: :func:`pipeline.dce.velocity.speed_torque_slope`)."""
     Rm = np.asarray(transmission, dtype=float) @ kin.J_pinv  # (N, n, m) rotor speed per task velocity
-    return (np.asarray(peak_torque) / np.asarray(max_speed))[None, :, None] * _block_norms(Rm, r)
+    return speed_torque_slope(peak_torque, max_speed, flat)[None, :, None] * _block_norms(Rm, r)
 
 
 @dataclass(frozen=True)
@@ -676,6 +680,8 @@ def facet_dce(
     mode: str = "exact",
     christoffel=None,
     jacobian_derivative=None,
+    *,
+    flat=None,
 ) -> FacetDCE:
     """The DCE rows of a batch with m <= n task rows.
 
@@ -688,12 +694,22 @@ def facet_dce(
         n_linear: r.
         mode: "exact" (facets of the zonotope) or "dce" (E = G⁻ᵀ Jᵀ Λ).
         christoffel, jacobian_derivative: Γ (N, n, n, n), D (N, m, n, n) for ℂ, or None.
+        flat: (n,) bool, actuators with a flat speed–torque model, or None (all linear).
     """
     if mode not in ("exact", "dce"):
         raise ValueError(f"mode must be 'exact' or 'dce', got {mode!r}")
     f = exact_rows if mode == "exact" else dce_rows
     return f(
-        mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear, christoffel, jacobian_derivative
+        mass_matrix,
+        gravity,
+        jacobian,
+        transmission,
+        peak_torque,
+        max_speed,
+        n_linear,
+        christoffel,
+        jacobian_derivative,
+        flat=flat,
     )
 
 
@@ -707,6 +723,8 @@ def exact_rows(
     n_linear: int,
     christoffel=None,
     jacobian_derivative=None,
+    *,
+    flat=None,
 ) -> FacetDCE:
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
@@ -714,10 +732,10 @@ def exact_rows(
     fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r, kin.K_t)
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
     if sparse is None:
-        S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r)
+        S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r, flat=flat)
         S_v, S_w = _twice(S[..., 0]), _twice(S[..., 1])
     else:  # Σ_j over the complement only (the other dots are 0), both halves at once
-        per = _speed_per_actuator(kin, transmission, peak_torque, max_speed, r)
+        per = _speed_per_actuator(kin, transmission, peak_torque, max_speed, r, flat=flat)
         _, comp = subsets(kin.K.shape[2], kin.K.shape[1])
         F = comp.shape[0]
         S_v, S_w = np.empty((2, len(g), 2 * F))
@@ -761,6 +779,8 @@ def dce_rows(
     n_linear: int,
     christoffel=None,
     jacobian_derivative=None,
+    *,
+    flat=None,
 ) -> FacetDCE:
     """ "dce" mode: E = G⁻ᵀ Jᵀ Λ, R = 2n rows (module docstring)."""
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
@@ -773,7 +793,7 @@ def dce_rows(
     peak = np.asarray(peak_torque, dtype=float)
     eye = np.broadcast_to(np.eye(n), (N, n, n))
     # row i is actuator i's torque: its speed–torque loss involves actuator i only
-    S = speed_torque_rows(eye, kin, transmission, peak, max_speed, r)
+    S = speed_torque_rows(eye, kin, transmission, peak, max_speed, r, flat=flat)
     calE = GinvT @ np.swapaxes(jacobian, 1, 2)
     idx = np.tile(np.arange(2 * n), (N, 1))
     return FacetDCE(

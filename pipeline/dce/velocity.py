@@ -202,19 +202,35 @@ def rotor_speed_map(J_inv: np.ndarray, transmission: np.ndarray) -> np.ndarray:
 
 
 def speed_torque_per_unit(
-    J_inv: np.ndarray, transmission: np.ndarray, peak_torque: np.ndarray, max_speed: np.ndarray, n_linear: int
+    J_inv: np.ndarray,
+    transmission: np.ndarray,
+    peak_torque: np.ndarray,
+    max_speed: np.ndarray,
+    n_linear: int,
+    *,
+    flat: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Torque capacity lost per unit ‖v‖ [N·m/(m/s)] and per unit ‖ω‖ [N·m/(rad/s)], (N, 2n) each.
 
-    S_j = Υ_bound,j ‖(G J⁻¹)_j,·‖ / θ̇_max,j over the linear (resp. angular) columns, repeated for
-    the lower rows (the linear speed–torque model of the module docstring).
+    S_j = k_j ‖(G J⁻¹)_j,·‖ over the linear (resp. angular) columns, repeated for the lower rows,
+    with k_j = Υ_bound,j / θ̇_max,j (the linear speed–torque model of the module docstring), or
+    k_j = 0 where ``flat`` (n,) bool marks a flat model (full torque up to θ̇_max,j). That a rotor
+    speed beyond θ̇_max,j is infeasible is a separate check (issue "redundant arms", branch i21),
+    not part of this per-unit loss.
     """
     r = n_linear
     R = rotor_speed_map(J_inv, transmission)
-    k = (peak_torque / max_speed)[None, :]
+    k = speed_torque_slope(peak_torque, max_speed, flat)[None, :]
     sv = k * norm_last(R[:, :, :r])
     sw = k * norm_last(R[:, :, r:])
     return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)
+
+
+def speed_torque_slope(peak_torque, max_speed, flat=None) -> np.ndarray:
+    """k_j = Υ_bound,j / θ̇_max,j [N·m/(rad/s)], (n,): torque capacity lost per unit rotor speed;
+    0 for the actuators ``flat`` (n,) bool marks (flat speed–torque model)."""
+    k = np.asarray(peak_torque, dtype=float) / np.asarray(max_speed, dtype=float)
+    return k if flat is None or not np.any(flat) else np.where(flat, 0.0, k)
 
 
 def coriolis_at(H, r: int, speed_lin: float, speed_ang: float, C_v=None, C_w=None) -> np.ndarray:

@@ -83,6 +83,7 @@ class Summary:
     outside_limits: int = 0
     seconds: float = 0.0
     files: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # of the config (also in the manifest)
 
     @property
     def rate(self) -> float:
@@ -485,7 +486,7 @@ def run_map(
     _refuse_mix(old, cfg, inputs, options, overwrite, loc)
     check_writable(loc)
     job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
-    summary = Summary(configurations=size)
+    summary = Summary(configurations=size, warnings=list(cfg.warnings))
     with run_lock(loc) as lock:
         # Re-read under the lock: another run may have finished (or started) since the check above.
         old = read_manifest(loc)
@@ -521,6 +522,8 @@ def run_map(
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "out": str(loc),
         }
+        if cfg.warnings or cfg.notes:
+            manifest.update(warnings=list(cfg.warnings), notes=list(cfg.notes))
         manifest["parts"] = ntasks
         write_json_atomic(manifest, loc / "manifest.json")
         done = complete_parts(loc, sets, size, chunk, fp)

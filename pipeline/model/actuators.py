@@ -1,9 +1,14 @@
 """Actuators, actuator sets and catalogues.
 
 An actuator is the motor that drives one rotor of the transmission (seed 001 §3): peak torque
-Υ_bound [N·m] (motor side), maximum rotor speed [rad/s] (no-load point of a linear speed–torque
-curve), rotor inertia [kg·m²] and, optionally, mass [kg]. An :class:`ActuatorSet` is one
-actuator per motor, in motor order.
+Υ_bound [N·m] (motor side), maximum rotor speed [rad/s], rotor inertia [kg·m²] and, optionally,
+mass [kg]. Its speed–torque model (``speed_torque``) is ``"linear"`` (the default: the torque
+capacity falls linearly from Υ_bound at rest to 0 at the no-load speed θ̇_max, a motor's
+datasheet curve) or ``"flat"`` (full torque up to θ̇_max: what a URDF's ``<limit velocity>``, a
+speed *limit*, says). An :class:`ActuatorSet` is one actuator per motor, in motor order.
+
+Values must lie in a physical range (:data:`RANGES`): peak torque in (0, 1e6] N·m, speed in
+(0, 1e5] rad/s, rotor inertia in [0, 1e2] kg·m², mass in [0, 1e5] kg.
 """
 
 from __future__ import annotations
@@ -24,8 +29,19 @@ COLUMNS = {
     "max_speed[rad/s]": "max_speed",
     "rotor_inertia[kg*m^2]": "rotor_inertia",
     "mass[kg]": "mass",
+    "speed_torque": "speed_torque",
 }
 REQUIRED = ("name", "peak_torque[N*m]", "max_speed[rad/s]", "rotor_inertia[kg*m^2]")
+#: Speed–torque models (module docstring).
+SPEED_TORQUE = ("linear", "flat")
+#: Physical range of each numeric field: (lower, lower bound included, upper), SI units.
+RANGES = {
+    "peak_torque": (0.0, False, 1e6),  # N·m
+    "max_speed": (0.0, False, 1e5),  # rad/s
+    "rotor_inertia": (0.0, True, 1e2),  # kg·m²
+    "mass": (0.0, True, 1e5),  # kg
+}
+UNITS = {"peak_torque": "N*m", "max_speed": "rad/s", "rotor_inertia": "kg*m^2", "mass": "kg"}
 
 
 @dataclass(frozen=True)
@@ -37,20 +53,24 @@ class Actuator:
     max_speed: float
     rotor_inertia: float
     mass: float = 0.0
+    speed_torque: str = "linear"
 
     def check(self, source: str, key: str) -> None:
-        """Raise :class:`CatalogError` unless every value is finite and in range."""
-        for fname, lo, strict in (
-            ("peak_torque", 0.0, True),
-            ("max_speed", 0.0, True),
-            ("rotor_inertia", 0.0, False),
-            ("mass", 0.0, False),
-        ):
+        """Raise :class:`CatalogError` unless every value is finite and in its :data:`RANGES`."""
+        for fname, (lo, closed, hi) in RANGES.items():
             v = getattr(self, fname)
-            ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if strict else v >= lo)
+            ok = isinstance(v, (int, float)) and math.isfinite(v) and (v >= lo if closed else v > lo) and v <= hi
             if not ok:
-                rel = ">" if strict else ">="
-                raise CatalogError(f"{fname} must be a finite number {rel} 0, got {v!r}", source, f"{key}.{fname}")
+                interval = f"{'[' if closed else '('}{lo:g}, {hi:g}]"
+                raise CatalogError(
+                    f"{fname} must be a finite number in {interval} {UNITS[fname]}, got {v!r}", source, f"{key}.{fname}"
+                )
+        if self.speed_torque not in SPEED_TORQUE:
+            raise CatalogError(
+                f"speed_torque must be one of {', '.join(SPEED_TORQUE)}, got {self.speed_torque!r}",
+                source,
+                f"{key}.speed_torque",
+            )
 
 
 @dataclass(frozen=True)
@@ -86,6 +106,11 @@ class ActuatorSet:
     def mass(self) -> np.ndarray:
         """(n,) kg."""
         return self._arr("mass")
+
+    @property
+    def flat_speed_torque(self) -> np.ndarray:
+        """(n,) bool: actuators with the flat speed–torque model (no torque lost below θ̇_max)."""
+        return np.array([a.speed_torque == "flat" for a in self.actuators], dtype=bool)
 
     @property
     def names(self) -> list[str]:
@@ -180,9 +205,11 @@ def load_catalog(path: str | Path) -> Catalog:
         if name in seen:
             raise CatalogError(f"duplicate actuator name {name!r}", src, f"line {lineno}")
         seen.add(name)
-        vals = {}
+        vals: dict = {}
+        if "speed_torque" in rec:
+            vals["speed_torque"] = rec["speed_torque"] or "linear"
         for col, f in COLUMNS.items():
-            if col == "name" or col not in rec:
+            if col in ("name", "speed_torque") or col not in rec:
                 continue
             try:
                 vals[f] = float(rec[col])
@@ -199,14 +226,15 @@ def load_catalog(path: str | Path) -> Catalog:
 
 def actuator_from_spec(item, catalog: Catalog | None, source: str, key: str) -> Actuator:
     """An actuator from a spec entry: a catalogue name, or an inline table with the fields of
-    :class:`Actuator` (``peak_torque`` N·m, ``max_speed`` rad/s, ``rotor_inertia`` kg·m², ``mass`` kg)."""
+    :class:`Actuator` (``peak_torque`` N·m, ``max_speed`` rad/s, ``rotor_inertia`` kg·m², ``mass`` kg,
+    ``speed_torque`` "linear" or "flat")."""
     if isinstance(item, str):
         if catalog is None:
             raise ConfigError(f"actuator {item!r} names a catalogue entry but no 'catalog' is given", source, key)
         act = catalog[item]
         return act
     if isinstance(item, dict):
-        allowed = {"name", "peak_torque", "max_speed", "rotor_inertia", "mass"}
+        allowed = {"name", "peak_torque", "max_speed", "rotor_inertia", "mass", "speed_torque"}
         extra = set(item) - allowed
         if extra:
             raise ConfigError(f"unknown actuator field(s) {sorted(extra)}; expected {sorted(allowed)}", source, key)
@@ -220,6 +248,7 @@ def actuator_from_spec(item, catalog: Catalog | None, source: str, key: str) -> 
                 max_speed=_num(item["max_speed"]),
                 rotor_inertia=_num(item["rotor_inertia"]),
                 mass=_num(item.get("mass", 0.0)),
+                speed_torque=str(item.get("speed_torque", "linear")),
             )
         except (TypeError, ValueError):
             raise ConfigError("actuator fields must be numbers", source, key) from None

@@ -57,6 +57,8 @@ class RunConfig:
     chunk: int
     raw: dict
     payload_capacity: PayloadCapacity | None = None
+    warnings: tuple[str, ...] = ()  # one line each, for stderr and the manifest
+    notes: tuple[str, ...] = ()  # facts worth keeping with a run (the manifest), not warnings
     _memo: dict = field(default_factory=dict, compare=False, repr=False)
 
     def actuator_set(self, name: str) -> ActuatorSet:
@@ -282,17 +284,51 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     chunk = run.get("chunk", DEFAULT_CHUNK)
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
+    sets = _sets(raw.get("actuator_sets"), rob, src)
     return RunConfig(
         path,
         rob,
         grid,
-        _sets(raw.get("actuator_sets"), rob, src),
+        sets,
         _levels(raw.get("levels"), src),
         _points(raw.get("points"), src),
         chunk,
         raw,
         _payload_capacity(raw.get("payload_capacity"), src),
+        warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
+        notes=tuple(
+            f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
+            "the link inertia only"
+            for s in sets
+            if not np.any(s.rotor_inertia)
+        ),
     )
+
+
+def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) -> tuple[str, ...]:
+    """One line per actuator set whose drives exceed the URDF ``<limit>`` of some joint, compared on
+    the joint side: the joint torque the drives can give, Σ_k |G_kj| Υ_b,k [N·m], against
+    ``effort_j``, and the joint speed the rotors allow alone, min_k θ̇_max,k / |G_kj| [rad/s], against
+    ``velocity_j``. Joints whose URDF gives no (or a zero) value are not compared. A warning, not an
+    error: the user may know better than the URDF."""
+    eff, vel = np.asarray(robot.urdf_effort, dtype=float), np.asarray(robot.urdf_velocity, dtype=float)
+    if eff.shape != (robot.n,) or vel.shape != (robot.n,):
+        return ()
+    G = np.abs(np.asarray(robot.transmission, dtype=float))
+    out = []
+    for s in sets:
+        torque = G.T @ s.peak_torque  # (n,) joint side
+        with np.errstate(divide="ignore"):
+            speed = np.min(np.where(G > 0, s.max_speed[:, None] / G, np.inf), axis=0)
+        over = []
+        for j, name in enumerate(robot.joint_names):
+            if eff[j] > 0 and torque[j] > eff[j] * (1 + 1e-9):
+                over.append(f"{name} {torque[j]:.4g} N*m > effort {eff[j]:.4g}")
+            if vel[j] > 0 and speed[j] > vel[j] * (1 + 1e-9):
+                over.append(f"{name} {speed[j]:.4g} rad/s > velocity {vel[j]:.4g}")
+        if over:
+            out.append(f"{src}: actuator set {s.name!r}: drives exceed the URDF limits (joint side): {'; '.join(over)}")
+    return tuple(out)
 
 
 def _payload_capacity(t, src: str) -> PayloadCapacity | None:

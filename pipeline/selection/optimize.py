@@ -35,7 +35,15 @@ def interpolated_set(catalog: Catalog, peak: np.ndarray, name: str = "optimized"
     acts = []
     for p in np.asarray(peak, dtype=float):
         vals = {f: float(np.interp(p, P, c)) for f, c in cols.items()}
-        acts.append(Actuator(f"interp-{p:.4g}", float(p), **vals))
+        acts.append(
+            Actuator(
+                f"interp-{p:.4g}",
+                float(p),
+                max_speed=vals["max_speed"],
+                rotor_inertia=vals["rotor_inertia"],
+                mass=vals["mass"],
+            )
+        )
     return ActuatorSet(name, tuple(acts))
 
 
