@@ -44,7 +44,7 @@ MODULES = {
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
     "pipeline.datasets": ["schema", "tables", "plan", "storage", "runs", "verify", "query", "inspect_json", "derived"],
-    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
+    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume", "init_urdf"],
     "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map"],
 }
 

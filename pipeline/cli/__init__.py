@@ -200,17 +200,55 @@ def robots_cmd(quiet_: bool = quiet_option()):
 
 @app.command("init")
 def init_cmd(
-    robot: str = robot_arg("built-in robot to start from (see `robots`)"),
-    to: Path = typer.Option(..., "--to", metavar="FILE", help="the config file to write (.toml)", show_default=False),
+    robot: str | None = typer.Argument(
+        None, metavar="[ROBOT]", help="built-in robot or config to start from (see `robots`); or use --urdf"
+    ),
+    to: Path | None = typer.Option(
+        None, "--to", metavar="FILE", help="the config file to write (.toml; with --urdf default ./<robot>.toml)"
+    ),
+    urdf: str | None = typer.Option(
+        None, "--urdf", metavar="FILE", help="write a complete config for this URDF (a path or erd:PACKAGE/...)"
+    ),
+    frame: str | None = typer.Option(None, "--frame", metavar="NAME", help="with --urdf: the operational frame"),
+    root: str | None = typer.Option(None, "--root", metavar="LINK", help="with --urdf: the chain's root link"),
+    lock: list[str] | None = typer.Option(
+        None, "--lock", metavar="NAME=VALUE", help="with --urdf: lock a joint at VALUE (rad or m), repeatable"
+    ),
+    free: list[str] | None = typer.Option(
+        None, "--free", metavar="NAME", help="with --urdf: keep a joint above the root free, repeatable"
+    ),
+    samples: int | None = typer.Option(
+        None, "--samples", metavar="N", help="with --urdf: configurations of the random grid (default ~10 s of map)"
+    ),
+    srdf: str | None = typer.Option(None, "--srdf", metavar="FILE", help="with --urdf: SRDF with rotor parameters"),
     force: bool = flag("replace FILE if it exists", "--force"),
     quiet_: bool = quiet_option(),
 ):
-    """Write an annotated run config to start from: the robot's spec, a random-grid example,
-    actuator sets, levels and points. Map it with `map FILE`."""
+    """Write a run config to start from: `init ROBOT --to FILE` (a built-in robot's spec, a random-grid
+    example), or `init --urdf FILE --frame NAME` (a complete config for any arm: the chain to the
+    frame, the other joints locked, the URDF's effort/velocity limits as actuators). Map it with `map FILE`."""
     from pipeline.cli.starter import write_starter
 
-    path = write_starter(robot, to, force)
-    typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
+    if urdf is None:
+        if robot is None or to is None:
+            raise InputError("give ROBOT --to FILE, or --urdf FILE --frame NAME", "init")
+        path = write_starter(robot, to, force)
+        typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
+        return
+    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
+
+    if robot is not None:
+        raise InputError("give ROBOT or --urdf, not both", "init")
+    locks = []
+    for item in lock or []:
+        name, sep, value = item.partition("=")
+        vals = parse_numbers(value, "--lock", 1, name, "NAME=VALUE (rad or m)") if sep else None
+        if not vals:
+            raise InputError(f"expected NAME=VALUE (rad or m), got {item!r}", "--lock")
+        locks.append((name, vals[0]))
+    opts = InitOptions(urdf, frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force)
+    path, summary = write_urdf_starter(opts)
+    typer.echo(f"wrote {path}: {summary}; map it: dcmap map {path}")
 
 
 # The other command groups register on the same app, after the core commands (help order).

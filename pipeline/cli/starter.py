@@ -77,9 +77,13 @@ def robots_lines() -> list[str]:
     return lines
 
 
+#: Keys whose values are file paths relative to the config file (urdf, catalogues, a grid file).
+PATH_KEYS = ("urdf", "catalog", "path", "optimize_catalog")
+
+
 def _absolute_paths(text: str, base: Path) -> str:
-    """Make the relative ``urdf = "..."``, ``catalog = "..."`` and grid ``path = "..."`` values
-    absolute (relative to ``base``): the new file may live anywhere."""
+    """Make every relative path value (:data:`PATH_KEYS`) absolute (relative to ``base``): the new
+    file may live anywhere. ``erd:`` paths are kept (valid from anywhere)."""
 
     def fix(m: re.Match) -> str:
         key, val = m.group(1), m.group(2)
@@ -87,7 +91,18 @@ def _absolute_paths(text: str, base: Path) -> str:
             return m.group(0)
         return f'{key} = "{(base / val).resolve()}"'
 
-    return re.sub(r'^(urdf|catalog|path)\s*=\s*"([^"]+)"', fix, text, flags=re.M)
+    return re.sub(rf'^({"|".join(PATH_KEYS)})\s*=\s*"([^"]+)"', fix, text, flags=re.M)
+
+
+def _strip_header(text: str) -> str:
+    """``text`` without a header written by ``init`` (so that ``init FILE --to FILE2`` writes one)."""
+    first = HEADER.splitlines()[0].split("{robot}")[0]
+    if not text.startswith(first):
+        return text
+    lines = text.splitlines(keepends=True)
+    while lines and lines[0].startswith("#"):
+        lines.pop(0)
+    return "".join(lines).lstrip("\n")
 
 
 def _replace_grid(text: str, grid: str) -> str:
@@ -123,7 +138,7 @@ def write_starter(robot: str, to: Path, force: bool = False) -> Path:
         raise OutputError("expected a file name ending in .toml", str(to), "--to")
     if to.exists() and not force:
         raise OutputError("exists; use --force to replace it", str(to), "--to")
-    text = src.read_text()
+    text = _strip_header(src.read_text())
     text = _absolute_paths(text, src.parent)
     text = _replace_grid(text, GRID_EXAMPLE.format(count=1000))
     raw = read_toml(src)

@@ -253,19 +253,18 @@ def _resolve_urdf(value, path: Path) -> Path:
     if not isinstance(value, str) or not value:
         raise RobotSpecError("expected a URDF path (string)", src, "robot.urdf")
     if value.startswith("erd:"):
-        root = Path(
-            str(
-                importlib.metadata.distribution("example-robot-data").locate_file(
-                    "cmeel.prefix/share/example-robot-data/robots"
-                )
-            )
-        )
-        p = root / value[4:]
+        p = erd_root() / value[4:]
     else:
         p = (path.parent / value).resolve()
     if not p.is_file():
         raise RobotSpecError(f"URDF file not found: {p}", src, "robot.urdf")
     return p
+
+
+def erd_root() -> Path:
+    """example-robot-data's ``robots/`` folder (``erd:<path>`` URDF paths are relative to it)."""
+    dist = importlib.metadata.distribution("example-robot-data")
+    return Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
 
 
 def _matrix(value, n: int, src: str, key: str) -> np.ndarray:
@@ -330,17 +329,18 @@ def robot_from_table(t, path: Path) -> Robot:
             src,
             "robot.task",
         )
-    if len(rows) < n and math.comb(n, len(rows) - 1) > MAX_FACET_SUBSETS:
-        raise RobotSpecError(
-            f"{n} joints and {len(rows)} task rows give C({n},{len(rows) - 1}) = {math.comb(n, len(rows) - 1)} "
-            "facet subsets "
-            f"(more than {MAX_FACET_SUBSETS}): the facet enumeration is not practical; lock joints or add task rows",
-            src,
-            "robot.task",
-        )
     redundancy = t.get("redundancy", "exact")
     if redundancy not in REDUNDANCY:
         raise RobotSpecError(f"expected one of {', '.join(REDUNDANCY)}, got {redundancy!r}", src, "robot.redundancy")
+    if redundancy == "exact" and len(rows) < n and math.comb(n, len(rows) - 1) > MAX_FACET_SUBSETS:
+        raise RobotSpecError(
+            f"{n} joints and {len(rows)} task rows give C({n},{len(rows) - 1}) = {math.comb(n, len(rows) - 1)} "
+            "facet subsets "
+            f"(more than {MAX_FACET_SUBSETS}): the facet enumeration is not practical; lock joints, add task rows "
+            'or set redundancy = "dce"',
+            src,
+            "robot.task",
+        )
 
     if ("gear_ratios" in t) == ("transmission" in t):
         raise RobotSpecError("give exactly one of 'gear_ratios' (diagonal G) or 'transmission' (full G)", src, "robot")
