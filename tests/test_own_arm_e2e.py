@@ -107,11 +107,8 @@ def _check_against_lp(arm: str, out: Path, model: pin.Model, frame: str) -> None
         J = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         K = J @ np.linalg.inv(A)  # task acceleration per joint torque, at rest
 
-        def lp(d: np.ndarray) -> float:
-            return _lp_max(K, g, box, d)
-
         worst = np.array([row["worst_acc_lin_x"], row["worst_acc_lin_y"], row["worst_acc_lin_z"]])
-        assert lp(worst) == pytest.approx(row["acc_lin_max"], rel=1e-7)
+        assert _lp_max(K, g, box, worst) == pytest.approx(row["acc_lin_max"], rel=1e-7)
         for _ in range(20):
             d = rng.normal(size=3)
-            assert lp(d / np.linalg.norm(d)) >= row["acc_lin_max"] * (1 - 1e-9)
+            assert _lp_max(K, g, box, d / np.linalg.norm(d)) >= row["acc_lin_max"] * (1 - 1e-9)

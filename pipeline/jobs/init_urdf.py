@@ -160,8 +160,8 @@ def _actuators(chain: list[UrdfJoint], armature: dict[str, float], src: str) -> 
         for attr, value, unit in (("effort", j.effort, "N*m or N"), ("velocity", j.velocity, "rad/s or m/s")):
             if value is None or value <= 0:
                 raise RobotSpecError(
-                    f"limit {attr}: {'missing' if value is None else 'zero'}; set <limit {attr}=...> ({unit}) in the URDF "
-                    "(it becomes the joint's actuator)",
+                    f"limit {attr}: {'missing' if value is None else 'zero'}; set <limit {attr}=...> ({unit}) in the "
+                    "URDF (it becomes the joint's actuator)",
                     src,
                     f"joint {j.name}",
                 )
