@@ -137,14 +137,15 @@ def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str)
             )
     out: dict[str, tuple[float, str]] = {}
     for j in info.joints.values():
-        if not j.moving or j.name in names or j.name in opts.free:
+        if j.kind == "fixed" or j.name in names or j.name in opts.free:
             continue
+        where = "above the root" if j.name in above else "off the chain"
         if j.kind in ("floating", "planar"):
-            raise RobotSpecError(f"a {j.kind} joint off the chain cannot be locked", src, f"joint {j.name}")
+            out[j.name] = (0.0, f"{where}; a {j.kind} joint, locked at its neutral placement (identity)")
+            continue
         lo = -math.inf if j.lower is None else j.lower
         hi = math.inf if j.upper is None else j.upper
         value = min(max(0.0, lo), hi)
-        where = "above the root" if j.name in above else "off the chain"
         note = "neutral 0" if value == 0.0 else f"neutral 0 clamped into [{lo:.6g}, {hi:.6g}]"
         out[j.name] = (value, f"{where}; {note}")
     for name, value in opts.lock:

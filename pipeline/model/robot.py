@@ -18,6 +18,7 @@ one actuator per motor and an optional payload at the operational point. The ``[
     actuators = ["puma-1.46", ...]      # catalogue names, or inline tables
     redundancy = "exact"                # "exact" (default) or "dce": only used when task rows < joints
     locked_joints = { finger = 0.0 }    # optional: joints fixed at a value (rad or m), removed from the model
+                                        # (a floating or planar joint: 0 only, its neutral placement)
     [robot.payload]                     # optional, at the operational frame
     mass = 0.0                          # kg
     com = [0.0, 0.0, 0.0]               # m, in the operational frame
@@ -430,7 +431,8 @@ def urdf_model(
 
 def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
     """The model with the joints of ``spec`` ({name: value}, rad or m) fixed at their values
-    (pin.buildReducedModel: the bodies they carry become rigid parts of their parents)."""
+    (pin.buildReducedModel: the bodies they carry become rigid parts of their parents). A floating
+    or planar joint is locked at 0 only: its neutral placement (identity)."""
     if not isinstance(spec, dict):
         raise RobotSpecError("expected a table { joint_name = value, ... }", src, "robot.locked_joints")
     if not spec:
@@ -446,9 +448,14 @@ def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tup
         if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
             raise RobotSpecError("expected a finite number (rad or m)", src, f"robot.locked_joints.{name}")
         jid = model.getJointId(name)
-        if model.joints[jid].nq != 1:
-            raise RobotSpecError("only 1-DOF joints can be locked", src, f"robot.locked_joints.{name}")
-        q0[model.joints[jid].idx_q] = float(value)
+        if model.joints[jid].nq != 1 and value != 0:
+            raise RobotSpecError(
+                "a multi-DoF (floating or planar) joint is locked only at 0, its neutral placement",
+                src,
+                f"robot.locked_joints.{name}",
+            )
+        if model.joints[jid].nq == 1:
+            q0[model.joints[jid].idx_q] = float(value)
         ids.append(jid)
         locked.append((name, float(value)))
     if len(ids) == len(names):
