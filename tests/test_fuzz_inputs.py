@@ -491,10 +491,11 @@ def test_planar_stretched_singularity_and_gravity_beyond_actuators(tmp_path, cap
         {
             "name": "huge",
             "actuators": [
-                {"name": f"h{i}", "peak_torque": 1e12, "max_speed": 1e6, "rotor_inertia": 0.0} for i in range(3)
+                # the top of the physical range (pipeline.model.actuators.RANGES); beyond is refused
+                {"name": f"h{i}", "peak_torque": 1e6, "max_speed": 1e5, "rotor_inertia": 0.0} for i in range(3)
             ],
         },
-        {"name": "scaled", "scale_peak_torque": [1e-12, 1e12, 1.0]},
+        {"name": "scaled", "scale_peak_torque": [1e-12, 1e5, 1.0]},
     ]
     cap = _run(tmp_path, doc, capsys)
     zeros = cap.filter((pl.col("q1") == 0) & (pl.col("q2") == 0) & (pl.col("q3") == 0))
@@ -538,6 +539,16 @@ def test_planar_stretched_singularity_and_gravity_beyond_actuators(tmp_path, cap
             ],
         ),
         ("actuator_sets", [{"name": "s", "scale_peak_torque": [0.0, 1.0, 1.0]}]),
+        ("actuator_sets", [{"name": "s", "scale_peak_torque": [1.0, 1e12, 1.0]}]),
+        (
+            "actuator_sets",
+            [
+                {
+                    "name": "h",
+                    "actuators": [{"name": "h", "peak_torque": 1e12, "max_speed": 1e6, "rotor_inertia": 0.0}] * 3,
+                }
+            ],
+        ),
         ("actuator_sets", [{"name": "s", "scale_peak_torque": [math.nan, 1.0, 1.0]}]),
         ("levels", [{"vel_lin": math.inf}]),
         ("points", [{"name": "p", "acc_lin": math.nan}]),

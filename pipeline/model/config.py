@@ -179,6 +179,8 @@ def _sets(items, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
             if np.any(k <= 0):
                 raise ConfigError("factors must be > 0", src, f"{key}.scale_peak_torque")
             s = s.with_peak_torque(s.peak_torque * k)
+            for j, a in enumerate(s.actuators):  # the scaled torques stay in the physical range
+                a.check(src, f"{key}.scale_peak_torque[{j}]")
         out.append(s)
     return tuple(out)
 
