@@ -492,7 +492,8 @@ def test_planar_stretched_singularity_and_gravity_beyond_actuators(tmp_path, cap
             "name": "huge",
             "actuators": [
                 # the top of the physical range (pipeline.model.actuators.RANGES); beyond is refused
-                {"name": f"h{i}", "peak_torque": 1e6, "max_speed": 1e5, "rotor_inertia": 0.0} for i in range(3)
+                {"name": f"h{i}", "peak_torque": 1e6, "max_speed": 1e5, "rotor_inertia": 0.0}
+                for i in range(3)
             ],
         },
         {"name": "scaled", "scale_peak_torque": [1e-12, 1e5, 1.0]},
