@@ -228,9 +228,8 @@ def _round(x: float) -> float:
 
 
 def _robot_table(
-    opts: InitOptions, info: UrdfInfo, urdf_value: str, chain, locked, acts, task, redundancy, notes
+    opts: InitOptions, name: str, info: UrdfInfo, urdf_value: str, chain, locked, acts, task, redundancy, notes
 ) -> str:
-    name = re.sub(r"[^A-Za-z0-9_-]", "_", info.name or Path(urdf_value).stem) or "arm"
     n = len(chain)
     lines = [
         "[robot]",
@@ -367,7 +366,7 @@ def write_urdf_starter(opts: InitOptions) -> tuple[Path, str]:
     samples = opts.samples or default_samples(len(joints), len(task[0]) < len(joints))
     if samples < 1:
         raise RobotSpecError("expected a number of configurations >= 1", str(samples), "--samples")
-    to = Path(opts.to) if opts.to else Path(f"{re.sub(r'[^A-Za-z0-9_-]', '_', info.name or urdf.stem)}.toml")
+    to = Path(opts.to) if opts.to else Path(f"{_name(info.name or urdf.stem)}.toml")
     if to.suffix != ".toml":
         raise OutputError("expected a file name ending in .toml", str(to), "--to")
     if to.exists() and not opts.force:
@@ -378,7 +377,16 @@ def write_urdf_starter(opts: InitOptions) -> tuple[Path, str]:
         HEADER.format(urdf=opts.urdf, frame=opts.frame, extra=extra, to=to)
         + "\n"
         + _robot_table(
-            opts, info, urdf_value, joints, locked, acts, task, _redundancy(len(joints), len(task[0])), notes
+            opts,
+            _name(to.stem),
+            info,
+            urdf_value,
+            joints,
+            locked,
+            acts,
+            task,
+            _redundancy(len(joints), len(task[0])),
+            notes,
         )
         + "\n"
         + _grid_table(samples, max(100, -(-samples // 4)), info, joints)
@@ -396,6 +404,11 @@ def write_urdf_starter(opts: InitOptions) -> tuple[Path, str]:
         f"{','.join(task[0])}, {samples} configurations"
     )
     return to, summary
+
+
+def _name(text: str) -> str:
+    """A robot name (letters, digits, '-', '_'): the config file's stem, as outputs/<name>/."""
+    return re.sub(r"[^A-Za-z0-9_-]", "_", text) or "arm"
 
 
 def _write(to: Path, text: str) -> None:
