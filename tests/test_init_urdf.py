@@ -177,3 +177,49 @@ def test_init_paths_valid_anywhere_and_one_header(tmp_path, capsys):
     assert run_cli(["init", to, "--to", to2], capsys)[0] == 0
     assert to2.read_text().count("# dcmap run configuration, written by") == 1
     load_config(str(to2))
+
+
+def test_many_joints_get_redundancy_dce_and_map(tmp_path, capsys):
+    """11 joints and 6 task rows: C(11, 5) = 462 facet subsets, beyond the exact enumeration, so
+    init writes redundancy = "dce" (said in a comment) and the config maps and verifies."""
+    from pipeline.model.urdf import Joint, Link, Urdf
+
+    u = Urdf("snake")
+    u.links.append(Link("base"))
+    parent = "base"
+    for k in range(11):
+        child = f"l{k}"
+        u.links.append(Link(child, mass=0.5, com=(0.05, 0.0, 0.0), inertia=(1e-3, 2e-3, 2e-3, 0.0, 0.0, 0.0)))
+        axis = ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0))[k % 3]
+        xyz = (0.1, 0.0, 0.0) if k else (0.0, 0.0, 0.0)
+        u.joints.append(Joint(f"j{k}", parent, child, xyz, (0, 0, 0), axis=axis, effort=80.0, velocity=2.0))
+        parent = child
+    u.links.append(Link("tip"))
+    u.joints.append(Joint("tip_joint", parent, "tip", (0.1, 0.0, 0.0), (0, 0, 0), kind="fixed"))
+    (tmp_path / "snake.urdf").write_text(u.to_xml())
+    to, out = tmp_path / "snake.toml", tmp_path / "out"
+    code, _, err = run_cli(
+        ["init", "--urdf", tmp_path / "snake.urdf", "--frame", "tip", "--to", to, "--samples", "20"], capsys
+    )
+    assert code == 0, err
+    raw = tomllib.loads(to.read_text())["robot"]
+    assert raw["redundancy"] == "dce" and len(raw["task"]) == 6 and "C(11,5) = 462" in to.read_text()
+    assert run_cli(["map", to, "--out", out, "--scheduler", "sync", "-q"], capsys)[0] == 0
+    assert run_cli(["verify", to, "--out", out], capsys)[0] == 0
+
+
+def test_count_mismatch_names_the_joints(tmp_path, capsys):
+    """A spec for the Z1 with 6 actuators and its gripper joint left free says which joints count."""
+    text = (
+        '[robot]\nurdf = "erd:z1_description/urdf/z1.urdf"\nframe = "gripperStator"\n'
+        'task = ["x", "y", "z", "wx", "wy", "wz"]\ngear_ratios = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n'
+        "actuators = []\n"
+    )
+    (tmp_path / "z1.toml").write_text(text)
+    _refused(
+        ["inspect", tmp_path / "z1.toml", "--q", "0,0,0,0,0,0"],
+        capsys,
+        "expected 7 gear ratios",
+        "jointGripper",
+        "robot.locked_joints",
+    )

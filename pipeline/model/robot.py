@@ -47,7 +47,7 @@ import tomllib
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
-from pipeline.model.urdf_load import UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
+from pipeline.model.urdf_load import MAX_MASS, UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
 TASK_ROWS = {"x": 0, "y": 1, "z": 2, "wx": 3, "wy": 4, "wz": 5}
@@ -348,7 +348,7 @@ def robot_from_table(t, path: Path) -> Robot:
     if "gear_ratios" in t:
         g = t["gear_ratios"]
         if not isinstance(g, list) or len(g) != n:
-            raise RobotSpecError(f"expected {n} gear ratios", src, "robot.gear_ratios")
+            raise RobotSpecError(f"expected {n} gear ratios{_joints_hint(model)}", src, "robot.gear_ratios")
         G = _matrix(
             np.diag(np.array(g, dtype=float))
             if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in g)
@@ -375,7 +375,9 @@ def robot_from_table(t, path: Path) -> Robot:
     if not isinstance(acts, list):
         raise RobotSpecError(f"expected a list of {n} actuators", src, "robot.actuators")
     if len(acts) != n:
-        raise RobotSpecError(f"expected one actuator per motor: {n}, got {len(acts)}", src, "robot.actuators")
+        raise RobotSpecError(
+            f"expected one actuator per motor: {n}, got {len(acts)}{_joints_hint(model)}", src, "robot.actuators"
+        )
     actuators = ActuatorSet(
         "default", tuple(actuator_from_spec(a, catalog, src, f"robot.actuators[{i}]") for i, a in enumerate(acts))
     )
@@ -403,6 +405,12 @@ def robot_from_table(t, path: Path) -> Robot:
         urdf_velocity=tuple(_or_nan(j.velocity if j else None) for j in joints),
         warnings=info.warnings,
     )
+
+
+def _joints_hint(model: pin.Model) -> str:
+    """Which joints the count is about, and how to leave one out (a gripper, another arm)."""
+    names = list(model.names)[1:]
+    return f" (one per joint: {', '.join(names)}; lock the others in robot.locked_joints, or use `dcmap init --urdf`)"
 
 
 def _or_nan(v: float | None) -> float:
@@ -472,8 +480,8 @@ def _with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
         inertia = np.array(p.get("inertia", [0, 0, 0, 0, 0, 0]), dtype=float)
     except (TypeError, ValueError):
         raise RobotSpecError("payload values must be numbers", src, "robot.payload") from None
-    if not (np.isfinite(mass) and mass >= 0):
-        raise RobotSpecError("payload mass must be finite and >= 0 kg", src, "robot.payload.mass")
+    if not (np.isfinite(mass) and 0 <= mass <= MAX_MASS):
+        raise RobotSpecError(f"payload mass must be finite, in [0, {MAX_MASS:g}] kg", src, "robot.payload.mass")
     if com.shape != (3,) or not np.all(np.isfinite(com)):
         raise RobotSpecError("payload com must be 3 finite numbers (m)", src, "robot.payload.com")
     if inertia.shape == (6,):
