@@ -31,6 +31,7 @@ What it writes (every choice stated in a comment of the file):
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -220,6 +221,11 @@ def _task(robot_model, frame_id: int, n: int) -> tuple[list[str], str]:
     return rows, f"{n} joints (fewer than 6): the {len(rows)} linear task rows only"
 
 
+def _q(text) -> str:
+    """A TOML basic string (JSON's escapes are TOML's)."""
+    return json.dumps(str(text))
+
+
 def _fmt(x: float) -> str:
     return repr(float(x))
 
@@ -235,13 +241,18 @@ def _robot_table(
     n = len(chain)
     lines = [
         "[robot]",
-        f'name = "{name}"',
-        f'description = "{name}, frame {opts.frame}, URDF effort/velocity limits as joint-side drives"',
-        f'urdf = "{urdf_value}"',
-        f'frame = "{opts.frame}"',
+        f"name = {_q(name)}",
+        f"description = {_q(f'{name}, frame {opts.frame}, URDF effort/velocity limits as joint-side drives')}",
+        f"urdf = {_q(urdf_value)}",
+        f"frame = {_q(opts.frame)}",
+        *(
+            [f"# {opts.frame!r} names a link and a joint: the link's (body) frame.", 'frame_type = "body"']
+            if opts.frame in info.joints and opts.frame in info.inertials
+            else []
+        ),
         f"# The chain {opts.root or info.root} -> {opts.frame}: {n} joints, {', '.join(j.name for j in chain)}.",
         f"# Task rows: {task[1]}.",
-        f"task = [{', '.join(f'{r!r}'.replace(chr(39), chr(34)) for r in task[0])}]",
+        f"task = {json.dumps(task[0])}",
     ]
     if redundancy:
         lines += [f"# {redundancy[1]}", f'redundancy = "{redundancy[0]}"']
@@ -254,7 +265,7 @@ def _robot_table(
     ]
     for a in acts:
         lines.append(
-            f'  {{ name = "{a["name"]}", peak_torque = {_fmt(a["peak_torque"])}, max_speed = {_fmt(a["max_speed"])}, '
+            f"  {{ name = {_q(a['name'])}, peak_torque = {_fmt(a['peak_torque'])}, max_speed = {_fmt(a['max_speed'])}, "
             f'rotor_inertia = {_fmt(a["rotor_inertia"])}, speed_torque = "flat" }},'
         )
     lines.append("]")
@@ -265,7 +276,7 @@ def _robot_table(
         ]
         lines.append("[robot.locked_joints]")
         for jn, (value, why) in locked.items():
-            lines.append(f'"{jn}" = {_fmt(value)}  # {why}')
+            lines.append(f"{_q(jn)} = {_fmt(value)}  # {why}")
     return "\n".join(lines) + "\n"
 
 
