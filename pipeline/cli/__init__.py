@@ -133,6 +133,8 @@ def inspect_cmd(
     from pipeline.model.robot import load_robot, read_toml, spec_path
 
     rob = load_robot(robot)
+    for line in rob.warnings:
+        typer.echo(f"warning: {line}", err=True)
     qv = np.array([parse_numbers(q, "--q", rob.n)])
     # The run config is needed only for a named actuator set or a [payload_capacity] table: load it once.
     needs_config = bool(actuators) or "payload_capacity" in read_toml(spec_path(robot))
