@@ -121,13 +121,18 @@ def test_written_config_for_so100_and_baxter(tmp_path, capsys):
 
 def test_locked_value_clamped_into_limits(tmp_path, capsys):
     """A joint off the chain whose limits exclude 0 is locked at the nearest limit, and says so."""
-    text = _planar3()
-    text = re.sub(r'(<joint name="joint3".*?lower=")[^"]*(" upper=")[^"]*', r"\g<1>0.2\g<2>1.0", text, flags=re.S)
-    (tmp_path / "p.urdf").write_text(text)
+    side = (
+        '  <link name="side"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.5"/>'
+        '<inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>\n'
+        '  <joint name="side_joint" type="revolute"><parent link="link1"/><child link="side"/>'
+        '<origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 1 0"/>'
+        '<limit lower="0.2" upper="1.0" effort="5" velocity="1"/></joint>\n</robot>'
+    )
+    (tmp_path / "p.urdf").write_text(_planar3().replace("</robot>", side))
     to = tmp_path / "p.toml"
-    code, _, err = run_cli(["init", "--urdf", tmp_path / "p.urdf", "--frame", "link2", "--to", to], capsys)
+    code, _, err = run_cli(["init", "--urdf", tmp_path / "p.urdf", "--frame", "tip", "--to", to], capsys)
     assert code == 0, err
-    assert dict(load_config(str(to)).robot.locked_joints) == {"joint3": 0.2}
+    assert dict(load_config(str(to)).robot.locked_joints) == {"side_joint": 0.2}
     assert "neutral 0 clamped into [0.2, 1]" in to.read_text()
 
 
@@ -223,3 +228,28 @@ def test_count_mismatch_names_the_joints(tmp_path, capsys):
         "jointGripper",
         "robot.locked_joints",
     )
+
+
+def test_task_rows_singular_over_the_grid_refused(tmp_path, capsys):
+    """A 3-joint chain whose joints all turn about one world axis but whose frame sits on that axis
+    cannot move it: init refuses (one line), and leaves no file."""
+    from pipeline.model.urdf import Joint, Link, Urdf
+
+    u = Urdf("spinner")
+    u.links += [
+        Link("base"),
+        Link("a", mass=1.0, inertia=(1e-2, 1e-2, 1e-2, 0, 0, 0)),
+        Link("b", mass=1.0, inertia=(1e-2, 1e-2, 1e-2, 0, 0, 0)),
+        Link("c", mass=1.0, inertia=(1e-2, 1e-2, 1e-2, 0, 0, 0)),
+    ]
+    for k, (p, c) in enumerate((("base", "a"), ("a", "b"), ("b", "c"))):
+        u.joints.append(Joint(f"j{k}", p, c, (0.0, 0.0, 0.1), (0, 0, 0), axis=(0, 0, 1), effort=10.0, velocity=2.0))
+    (tmp_path / "s.urdf").write_text(u.to_xml())
+    to = tmp_path / "s.toml"
+    _refused(
+        ["init", "--urdf", tmp_path / "s.urdf", "--frame", "c", "--to", to, "--samples", "30"],
+        capsys,
+        "robot.task: the task rows",
+        "are singular in 30 of 30",
+    )
+    assert not to.exists()

@@ -2,7 +2,7 @@
 
 Keys and units (SI): ``q`` rad; ``mass_matrix`` A incl. rotor inertia (kg·m²); ``gravity`` g (N·m,
 joint side); ``jacobian`` J task rows (m/rad, rad/rad); ``transmission`` G; ``op_point`` m;
-``actuators`` (peak_torque N·m, max_speed rad/s, rotor_inertia kg·m², mass kg); ``E``; ``dce``
+``actuators`` (peak_torque N·m, max_speed rad/s, rotor_inertia kg·m², mass kg, speed_torque); ``E``; ``dce``
 (``A``, ``F``, ``G``, ``T``, ``C_v`` N·m/(m/s)², ``C_w`` N·m/(rad/s)², ``speed_torque_v``,
 ``speed_torque_w``: lists of rows); ``dcc`` (vertices [[‖v̇‖, ‖ω̇‖], ...], segments with
 ``x0 y0 x1 y1 m c actuator bound``); ``acc_lin_max`` m/s², ``acc_ang_max`` rad/s², ``force_max`` N,
@@ -79,6 +79,7 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
             "max_speed": _vec(acts.max_speed),
             "rotor_inertia": _vec(acts.rotor_inertia),
             "mass": _vec(acts.mass),
+            "speed_torque": [a.speed_torque for a in acts.actuators],
         },
         "singular": bool(dce.singular[k]),
         "cond_j": _f(dce.cond_j[k]),

@@ -41,7 +41,7 @@ import numpy as np
 
 from pipeline.errors import OutputError, RobotSpecError
 from pipeline.model.actuators import Actuator
-from pipeline.model.robot import MAX_FACET_SUBSETS, erd_root
+from pipeline.model.robot import MAX_FACET_SUBSETS, TASK_ROWS, erd_root
 from pipeline.model.urdf_load import UrdfInfo, UrdfJoint, build_model, parse_urdf
 
 #: Configurations evaluated to scale the levels and points and to check cond_j.
@@ -318,6 +318,15 @@ def _scaled_tables(cfg, chain: list[UrdfJoint]) -> str:
     speed = float(np.median([j.velocity for j in chain]))
     vel = _round(0.25 * reach * speed)
     cond = np.median(cap.dce.cond_j)
+    if cap.dce.singular.mean() > 0.5:
+        raise RobotSpecError(
+            f"the task rows {','.join(k for r in rob.task_rows for k, v in TASK_ROWS.items() if v == r)} are "
+            "singular in "
+            f"{int(cap.dce.singular.sum())} of {len(q)} sampled configurations (cond_j median {cond:.3g}): the chain "
+            "cannot move the frame along them; choose another --frame or --root",
+            str(cfg.path),
+            "robot.task",
+        )
     out = [
         f"# Scaled to the arm from {len(q)} configurations of the grid: reach {reach:.3g} m (operational point from",
         f"# joint 1's origin), median joint speed limit {speed:.3g} rad/s; cond_j median {cond:.3g}, "
@@ -404,7 +413,7 @@ def write_urdf_starter(opts: InitOptions) -> tuple[Path, str]:
         + "\n"
         + _grid_table(samples, max(100, -(-samples // 4)), info, joints)
     )
-    _write(to, text)
+    _write(to, text)  # removed again below if the scaled tables or the check fail
     try:
         text += "\n" + _scaled_tables(load_config(str(to)), joints)
         _write(to, text)
