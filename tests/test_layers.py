@@ -28,7 +28,7 @@ FORBIDDEN = {
     "pipeline.viz": SCHED + ("typer", "click"),
 }
 MODULES = {
-    "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
+    "pipeline.model": ["robot", "urdf", "urdf_load", "puma560", "planar", "actuators", "grid", "levels", "config"],
     "pipeline.dce": [
         "linalg",
         "rigid",
@@ -57,7 +57,7 @@ MODULES = {
         "derived",
         "trajectory_io",
     ],
-    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
+    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume", "init_urdf"],
     "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check"],
 }
 

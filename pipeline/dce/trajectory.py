@@ -474,7 +474,7 @@ def check(
         a = (jt.inertial + samples.qdd @ R) @ G_inv  # τ_m − g_m = G⁻ᵀ (A q̈ + b); A, R symmetric
         g = jt.gravity @ G_inv
         tau = a + g
-        cap = torque_capacity(acts.peak_torque, acts.max_speed, rotor)
+        cap = torque_capacity(acts.peak_torque, acts.max_speed, rotor, acts.flat_speed_torque)
         with np.errstate(divide="ignore", invalid="ignore"):
             usage = np.where(cap > 0, np.abs(tau) / cap, np.where(tau == 0, 0.0, np.inf))
         speed_ok = joint_ok & np.all(np.abs(rotor) <= acts.max_speed, axis=1)
@@ -482,7 +482,7 @@ def check(
             a,
             g,
             peak=acts.peak_torque,
-            slope=speed_torque_slope(acts.peak_torque, acts.max_speed),
+            slope=speed_torque_slope(acts.peak_torque, acts.max_speed, acts.flat_speed_torque),
             rotor_speed=rotor,
             max_speed=acts.max_speed,
             joint_speed=samples.qd,

@@ -201,37 +201,52 @@ def rotor_speed_map(J_inv: np.ndarray, transmission: np.ndarray) -> np.ndarray:
     return transmission @ J_inv
 
 
-def speed_torque_slope(peak_torque: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
+def speed_torque_slope(peak_torque: np.ndarray, max_speed: np.ndarray, flat: np.ndarray | None = None) -> np.ndarray:
     """k_j [N·m per rad/s of rotor speed], (n,): the torque capacity lost per unit rotor speed,
-    below the rotor speed limit θ̇_max,j (module docstring: the linear curve, k = Υ_bound / θ̇_max).
+    below the rotor speed limit θ̇_max,j: k = Υ_bound / θ̇_max for the linear curve (module
+    docstring), 0 for the actuators ``flat`` (n,) bool marks (the flat model: full torque up to
+    θ̇_max, none beyond; the θ̇_max cut-off is in :func:`torque_capacity` and
+    :func:`beyond_speed_limit`).
 
-    The one definition of the speed–torque curve's shape: :func:`torque_capacity` and
-    :func:`speed_torque_per_unit` read it. (A "flat" curve, full torque up to θ̇_max and none
-    beyond, is k = 0 here: one line, the θ̇_max cut-off is already in :func:`torque_capacity`.)
+    The one definition of the speed–torque curve's shape: :func:`torque_capacity`,
+    :func:`speed_torque_per_unit` and the facet rows read it.
     """
-    return np.asarray(peak_torque, dtype=float) / np.asarray(max_speed, dtype=float)
+    k = np.asarray(peak_torque, dtype=float) / np.asarray(max_speed, dtype=float)
+    return k if flat is None or not np.any(flat) else np.where(flat, 0.0, k)
 
 
-def torque_capacity(peak_torque: np.ndarray, max_speed: np.ndarray, rotor_speed: np.ndarray) -> np.ndarray:
+def torque_capacity(
+    peak_torque: np.ndarray, max_speed: np.ndarray, rotor_speed: np.ndarray, flat: np.ndarray | None = None
+) -> np.ndarray:
     """The torque each motor can give at its rotor speed, (..., n) [N·m], for rotor speeds
     θ̇ (..., n) [rad/s]: Υ_bound − k |θ̇| up to |θ̇| = θ̇_max, and 0 beyond (the motor cannot run
-    faster), with k of :func:`speed_torque_slope`. Symmetric in the signs of speed and torque."""
+    faster), with k of :func:`speed_torque_slope` (``flat``: see there). Symmetric in the signs of
+    speed and torque."""
     w = np.abs(rotor_speed)
-    cap = peak_torque - speed_torque_slope(peak_torque, max_speed) * w
+    cap = peak_torque - speed_torque_slope(peak_torque, max_speed, flat) * w
     return np.where(w <= max_speed, np.maximum(cap, 0.0), 0.0)
 
 
 def speed_torque_per_unit(
-    J_inv: np.ndarray, transmission: np.ndarray, peak_torque: np.ndarray, max_speed: np.ndarray, n_linear: int
+    J_inv: np.ndarray,
+    transmission: np.ndarray,
+    peak_torque: np.ndarray,
+    max_speed: np.ndarray,
+    n_linear: int,
+    *,
+    flat: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Torque capacity lost per unit ‖v‖ [N·m/(m/s)] and per unit ‖ω‖ [N·m/(rad/s)], (N, 2n) each.
 
-    S_j = Υ_bound,j ‖(G J⁻¹)_j,·‖ / θ̇_max,j over the linear (resp. angular) columns, repeated for
-    the lower rows (the linear speed–torque model of the module docstring).
+    S_j = k_j ‖(G J⁻¹)_j,·‖ over the linear (resp. angular) columns, repeated for the lower rows,
+    with k_j = Υ_bound,j / θ̇_max,j (the linear speed–torque model of the module docstring), or
+    k_j = 0 where ``flat`` (n,) bool marks a flat model (full torque up to θ̇_max,j). That a rotor
+    speed beyond θ̇_max,j is infeasible is a separate check (issue "redundant arms", branch i21),
+    not part of this per-unit loss.
     """
     r = n_linear
     R = rotor_speed_map(J_inv, transmission)
-    k = speed_torque_slope(peak_torque, max_speed)[None, :]
+    k = speed_torque_slope(peak_torque, max_speed, flat)[None, :]
     sv = k * norm_last(R[:, :, :r])
     sw = k * norm_last(R[:, :, r:])
     return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)

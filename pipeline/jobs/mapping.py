@@ -83,6 +83,7 @@ class Summary:
     outside_limits: int = 0
     seconds: float = 0.0
     files: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # of the config (also in the manifest)
 
     @property
     def rate(self) -> float:
@@ -112,6 +113,7 @@ class RobotSpec:
     urdf_path: str
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
+    frame_type: str | None = None
 
     @classmethod
     def of(cls, robot: Robot, raw: dict) -> RobotSpec:
@@ -127,18 +129,20 @@ class RobotSpec:
             robot.urdf,
             robot.redundancy,
             tuple(robot.locked_joints),
+            robot.frame_type,
         )
 
     def build(self) -> Robot:
-        """The :class:`Robot`: Pinocchio model from the URDF text, payload added."""
-        import pinocchio as pin
+        """The :class:`Robot`: Pinocchio model from the URDF text (read and checked as on the
+        client, :func:`pipeline.model.robot.urdf_model`), payload added."""
+        from pipeline.model.robot import _with_payload, urdf_model
+        from pipeline.model.urdf_load import resolve_frame
 
-        from pipeline.model.robot import _lock_joints, _with_payload
-
-        model, _ = _lock_joints(pin.buildModelFromXML(self.urdf_xml), dict(self.locked_joints), self.source)
-        frame_id = model.getFrameId(self.frame)
+        model, _, info = urdf_model(self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source)
+        frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
             model = _with_payload(model, frame_id, self.payload, self.source)
+        names = list(model.names)[1:]
         return Robot(
             self.name,
             model,
@@ -152,6 +156,8 @@ class RobotSpec:
             self.urdf_path,
             self.redundancy,
             self.locked_joints,
+            frame_type=self.frame_type,
+            continuous_joints=tuple(j for j in names if j in info.continuous),
         )
 
 
@@ -480,7 +486,7 @@ def run_map(
     _refuse_mix(old, cfg, inputs, options, overwrite, loc)
     check_writable(loc)
     job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
-    summary = Summary(configurations=size)
+    summary = Summary(configurations=size, warnings=list(cfg.warnings))
     with run_lock(loc) as lock:
         # Re-read under the lock: another run may have finished (or started) since the check above.
         old = read_manifest(loc)
@@ -516,6 +522,8 @@ def run_map(
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "out": str(loc),
         }
+        if cfg.warnings or cfg.notes:
+            manifest.update(warnings=list(cfg.warnings), notes=list(cfg.notes))
         manifest["parts"] = ntasks
         write_json_atomic(manifest, loc / "manifest.json")
         done = complete_parts(loc, sets, size, chunk, fp)
