@@ -97,7 +97,13 @@ def test_flat_speed_torque_loses_no_torque_below_the_limit():
     A_v = cap.dce.A[:, :, 0]
     slack = cap.dce.T - cap.C_v * 0.25
     intercept = np.min(np.where(A_v > 0, slack / np.where(A_v > 0, A_v, 1), np.inf), axis=1)
-    np.testing.assert_allclose(cap.level_curves[0].x_intercept, intercept, rtol=1e-9)
+    # θ̇_max stays a hard limit: beyond it (worst-case rotor speed over the directions of ‖v‖) the
+    # level reports 0 (speed_infeasible), flat or not
+    max_speed = np.array([a.max_speed for a in acts])
+    beyond = np.any(np.linalg.norm(R[:, :, :3], axis=2) * 0.5 > max_speed, axis=1)
+    assert beyond.tolist() == [False, True]  # both cases
+    np.testing.assert_allclose(cap.level_curves[0].x_intercept, np.where(beyond, 0.0, intercept), rtol=1e-9)
+    assert cap.level_speed_infeasible[0].tolist() == beyond.tolist()
     panda = load_config("panda").robot
     pflat = ActuatorSet("flat", tuple(replace(a, speed_torque="flat") for a in panda.actuators.actuators))
     pcap = evaluate(panda, np.full((2, 7), 0.4), pflat, velocity=True)
