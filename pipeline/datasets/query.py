@@ -116,27 +116,19 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
 
 
 def schema_markdown(robot: str) -> str:
-    """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config."""
-    from pipeline.datasets.schema import capability_columns, dcc_columns
+    """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config, and
+    the table of the quantities the code, the columns and the recording name differently."""
+    from pipeline.datasets.schema import capability_columns, dcc_columns, names_markdown
     from pipeline.model.config import load_config
 
     cfg = load_config(robot)
+    r = cfg.robot
     buf = io.StringIO()
-    for title, cols in (
-        (
-            "capability",
-            capability_columns(
-                cfg.robot.n,
-                cfg.robot.n_linear,
-                cfg.levels,
-                cfg.points,
-                cfg.payload_capacity is not None,
-                m=cfg.robot.n_task,
-            ),
-        ),
-        ("dcc", dcc_columns()),
-    ):
-        buf.write(f"\n`{title}/` ({cfg.robot.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
+    cap = capability_columns(r.n, r.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=r.n_task)
+    for title, cols in (("capability", cap), ("dcc", dcc_columns())):
+        buf.write(f"\n`{title}/` ({r.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
         for c in cols:
             buf.write(f"| `{c.name}` | {c.type} | {c.unit} | {c.description} |\n")
+    buf.write("\nOne quantity, three names (the code's result field, the column, the Rerun entity leaf)\n\n")
+    buf.write(names_markdown())
     return buf.getvalue()

@@ -1,14 +1,22 @@
-"""The datasets' schemas: every column with its Arrow type, SI unit and meaning.
+"""The datasets' column spec: every column once, with its Arrow type, SI unit, meaning, source and conditions.
+
+:data:`CAPABILITY` and :data:`DCC` are the spec. Each :class:`Spec` names one column (a template
+where it repeats over joints, axes, levels, points or payload cases), the result field it is read
+from (``source``, built by :mod:`pipeline.datasets.tables`) and when it is present (``when``,
+``full``). :func:`capability_columns` and :func:`dcc_columns` expand the spec for one robot and
+config; the table builders, ``verify``, the ``schema`` command and the README's tables read them,
+so code, files and documentation agree.
 
 The unit and description of each column travel in the Parquet field metadata (keys ``unit``,
 ``description``); the schema metadata carries ``dcmap.version``, ``dcmap.robot``,
-``dcmap.fingerprint`` and ``dcmap.dataset``. The README's tables are generated from here
-(``python -m pipeline schema``), so code, files and documentation agree.
+``dcmap.fingerprint`` and ``dcmap.dataset``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import pyarrow as pa
 
@@ -18,347 +26,585 @@ LF64, LI32 = pa.list_(pa.float64()), pa.list_(pa.int32())
 
 @dataclass(frozen=True)
 class Column:
+    """One concrete column: what a Parquet field carries (name, type, unit, description), whether
+    ``--columns summary`` keeps it, and (for spec'd datasets) the spec source and expansion key
+    the table builder reads it with."""
+
     name: str
     type: pa.DataType
     unit: str
     description: str
     summary: bool = True  # kept with --columns summary
+    source: str = field(default="", compare=False)
+    key: Any = field(default=None, compare=False)
 
     def field(self) -> pa.Field:
         return pa.field(self.name, self.type, metadata={"unit": self.unit, "description": self.description})
+
+
+#: Expansion dimensions of a templated name: the placeholder each fills.
+OVER = {"joint": "{i}", "axis": "{ax}", "level": "{tag}", "point": "{p}", "case": "{case}"}
+#: Presence conditions: ``always``; ``m<n`` (redundant or task-reduced arms, pipeline.dce.facets);
+#: ``payload`` (the config has [payload_capacity]); ``payload m<n`` (both).
+WHEN = ("always", "m<n", "payload", "payload m<n")
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One column of the spec.
+
+    ``name`` holds the placeholder of ``over`` ({i} joint 1..n, {ax} x/y/z, {tag} level tag, {p}
+    point name, {case} payload case: ``hold`` then the points), and ``description`` may too.
+    ``source`` is the result field it is read from (``Capability.acc.x_intercept``: the code's name
+    of the quantity). ``full``: only with ``--columns full``. ``redundant``: the description for
+    m < n where it differs. ``angular_unit``: the unit is ``-`` without angular task rows.
+    ``entity``: the Rerun entity leaf where the recording names it differently. ``null``: when the
+    value is null."""
+
+    name: str
+    type: pa.DataType
+    unit: str
+    description: str
+    source: str
+    over: str = ""
+    when: str = "always"
+    full: bool = False
+    redundant: str = ""
+    angular_unit: bool = False
+    entity: str = ""
+    null: str = ""
+
+
+@dataclass(frozen=True)
+class Group:
+    """Specs expanded together over one dimension, interleaved (level 1's columns, then level 2's)."""
+
+    over: str
+    specs: tuple[Spec, ...]
+
+
+_WORST = "{w} direction (unit vector, world {ax}) saturating the limiting actuator"
+_NO_ANG = "null without angular task rows"
+_NO_VEL = "null when the map ran with --no-velocity"
+
+CAPABILITY: tuple[Spec | Group, ...] = (
+    Spec("config_id", I64, "-", "row of the configuration grid (0-based)", "config_ids"),
+    Spec("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])", "Capability.actuators.name"),
+    Spec("q{i}", F64, "rad", "joint {i} angle", "Capability.dynamics.q", over="joint"),
+    Spec("op_{ax}", F64, "m", "operational point, world {ax}", "Capability.dynamics.op_point", over="axis"),
+    Spec("within_limits", BOOL, "-", "every joint angle within the URDF limits", "Grid.within_limits"),
+    Spec(
+        "singular",
+        BOOL,
+        "-",
+        "Jacobian 1-norm condition number >= 1e8 (acceleration quantities are 0)",
+        "Capability.dce.singular",
+    ),
+    Spec(
+        "cond_j",
+        F64,
+        "-",
+        "1-norm condition number of J in SI units (mixes m and rad: a numerical flag, not a metric)",
+        "Capability.dce.cond_j",
+    ),
+    Spec(
+        "gravity_feasible",
+        BOOL,
+        "-",
+        "the actuators can hold the arm at rest (qdd = 0: |G^-T g|_j < Y_bound,j) and every row of T > 0 "
+        "(else capabilities 0; m < n: force and hold 0, the mode's accelerations may stay positive)",
+        "Capability.dce.gravity_feasible",
+    ),
+    Spec(
+        "acc_lin_max",
+        F64,
+        "m/s^2",
+        "balanced linear acceleration |v'|_b at rest, angular acceleration 0",
+        "Capability.acc.x_intercept",
+        entity="acc_lin_b",
+    ),
+    Spec(
+        "acc_ang_max",
+        F64,
+        "rad/s^2",
+        f"balanced angular acceleration |w'|_b at rest, linear acceleration 0 ({_NO_ANG})",
+        "Capability.acc.y_intercept",
+        angular_unit=True,
+        entity="acc_ang_b",
+        null="no angular task rows",
+    ),
+    Spec(
+        "force_max",
+        F64,
+        "N",
+        "balanced force |F| sustained at rest (qdd = 0: |G^-T (g + J_v^T F)|_j <= Y_bound,j), moment 0",
+        "Capability.force_curve.x_intercept",
+    ),
+    Spec(
+        "moment_max",
+        F64,
+        "N*m",
+        f"balanced moment |M| sustained at rest (qdd = 0), force 0 ({_NO_ANG})",
+        "Capability.force_curve.y_intercept",
+        null="no angular task rows",
+    ),
+    Spec(
+        "force_max_moving",
+        F64,
+        "N",
+        "balanced force |F| of the mode's DCE rows at rest, moment 0: the arm may accelerate in the null "
+        "space while it pushes (exact mode: >= force_max)",
+        "Capability.force_curve_moving.x_intercept",
+        when="m<n",
+    ),
+    Spec(
+        "moment_max_moving",
+        F64,
+        "N*m",
+        f"balanced moment |M| of the mode's DCE rows at rest, force 0 ({_NO_ANG})",
+        "Capability.force_curve_moving.y_intercept",
+        when="m<n",
+    ),
+    Spec(
+        "alpha_pct",
+        F64,
+        "%",
+        "actuation efficiency (seed 000 eq. 12): useful / available torque-space volume",
+        "Capability.alpha_pct",
+        redundant="actuation efficiency: null, not defined with fewer task rows than joints (pipeline.dce.facets)",
+        entity="alpha_pct",
+        null="m < n",
+    ),
+    Spec("limiting_lin", I32, "-", "actuator (1-based) limiting acc_lin_max", "Capability.acc.x_row"),
+    Spec(
+        "limiting_lin_bound",
+        STR,
+        "-",
+        "'upper' or 'lower' torque bound hit for acc_lin_max",
+        "Capability.acc.x_row:bound",
+    ),
+    Spec("limiting_ang", I32, "-", "actuator (1-based) limiting acc_ang_max", "Capability.acc.y_row"),
+    Spec(
+        "limiting_ang_bound",
+        STR,
+        "-",
+        "'upper' or 'lower' torque bound hit for acc_ang_max",
+        "Capability.acc.y_row:bound",
+    ),
+    Spec("limiting_force", I32, "-", "actuator (1-based) limiting force_max", "Capability.force_curve.x_row"),
+    Spec("limiting_moment", I32, "-", "actuator (1-based) limiting moment_max", "Capability.force_curve.y_row"),
+    Spec(
+        "saturated_lin",
+        LI32,
+        "-",
+        "actuators at a torque bound on the facet limiting acc_lin_max, signed 1-based (+j upper, -j lower)",
+        "FacetDCE.saturated_of(acc.x_row)",
+        when="m<n",
+    ),
+    Spec(
+        "saturated_ang",
+        LI32,
+        "-",
+        "actuators at a torque bound on the facet limiting acc_ang_max, signed 1-based",
+        "FacetDCE.saturated_of(acc.y_row)",
+        when="m<n",
+    ),
+    Spec("n_segments", I32, "-", "segments of the DCC at rest", "Capability.acc.n_segments"),
+    *(
+        Spec(f"{w}_{{ax}}", F64, "-", _WORST.replace("{w}", w.replace("_", " ")), f"Capability.worst[{w}]", over="axis")
+        for w in ("worst_acc_lin", "worst_acc_ang", "worst_force", "worst_moment")
+    ),
+    Group(
+        "level",
+        (
+            Spec(
+                "acc_lin_max_{tag}",
+                F64,
+                "m/s^2",
+                "|v'|_b at level {tag} (vel_lin m/s, vel_ang rad/s, force N, moment N*m)",
+                "Capability.level_curves[k].x_intercept",
+            ),
+            Spec(
+                "acc_ang_max_{tag}",
+                F64,
+                "rad/s^2",
+                "|w'|_b at level {tag}",
+                "Capability.level_curves[k].y_intercept",
+                angular_unit=True,
+            ),
+            Spec(
+                "limiting_lin_{tag}",
+                I32,
+                "-",
+                "actuator (1-based) limiting |v'|_b at level {tag}",
+                "Capability.level_curves[k].x_row",
+            ),
+        ),
+    ),
+    Spec(
+        "speed_infeasible_{tag}",
+        BOOL,
+        "-",
+        "at level {tag} some joint's worst-case rotor speed exceeds its limit: the state is infeasible, "
+        "capabilities 0",
+        "Capability.level_speed_infeasible[k]",
+        over="level",
+    ),
+    Group(
+        "point",
+        (
+            Spec(
+                "point_{p}_scale",
+                F64,
+                "-",
+                "performance point {p}: largest scale alpha_i meeting the DCE (seed 001 eq. 11); inf if unbounded",
+                "Capability.point_results[k].scale",
+            ),
+            Spec(
+                "point_{p}_satisfied",
+                BOOL,
+                "-",
+                "performance point {p}: scale >= 1 (seed 001 eq. 12)",
+                "Capability.point_results[k].satisfied",
+            ),
+            Spec(
+                "point_{p}_actuator",
+                I32,
+                "-",
+                "performance point {p}: limiting actuator (1-based)",
+                "Capability.point_results[k].row",
+            ),
+            Spec(
+                "point_{p}_mixed_bound",
+                BOOL,
+                "-",
+                "performance point {p}: uses the conservative mixed-velocity Coriolis bound",
+                "PerformancePoint.mixed_velocity",
+            ),
+        ),
+    ),
+    Spec(
+        "payload_max_hold",
+        F64,
+        "kg",
+        "largest payload held at rest against gravity only (qdd = 0), |G^-T g(q, m)| <= Y_bound (payload body of "
+        "[payload_capacity] on top of [robot.payload]); the bound if it holds there",
+        "PayloadInterval[hold].m_max",
+        when="payload",
+    ),
+    Spec(
+        "payload_min_hold",
+        F64,
+        "kg",
+        "smallest payload held against gravity only (0 unless a payload is needed to balance a joint)",
+        "PayloadInterval[hold].m_min",
+        when="payload",
+    ),
+    Spec(
+        "payload_limiting_hold",
+        I32,
+        "-",
+        "limiting actuator (1-based) at payload_max_hold; null at the bound",
+        "PayloadInterval[hold].actuator",
+        when="payload",
+    ),
+    Group(
+        "point",
+        (
+            Spec(
+                "payload_max_{p}",
+                F64,
+                "kg",
+                "performance point {p}: largest payload m with scale(m) >= 1 (m_max; the bound if it holds there)",
+                "PayloadInterval[point].m_max",
+                when="payload",
+            ),
+            Spec(
+                "payload_min_{p}",
+                F64,
+                "kg",
+                "performance point {p}: smallest such payload (m_min; 0 unless the point fails without payload)",
+                "PayloadInterval[point].m_min",
+                when="payload",
+            ),
+            Spec(
+                "payload_limiting_{p}",
+                I32,
+                "-",
+                "performance point {p}: limiting actuator (1-based) at payload_max_{p}; null at the bound",
+                "PayloadInterval[point].actuator",
+                when="payload",
+            ),
+        ),
+    ),
+    Spec(
+        "payload_gap_{case}",
+        BOOL,
+        "-",
+        "{case}: the feasible payloads found by the search are not one interval (payload_min/max_{case} then "
+        "bound their hull); always false where the task rows fix the payload's acceleration",
+        "PayloadInterval[case].gap",
+        over="case",
+        when="payload m<n",
+    ),
+    Spec(
+        "dce_A",
+        LF64,
+        "N*m/(m/s^2) | N*m/(rad/s^2)",
+        "A, 2n x 2 row-major: rows |E_v,i|, |E_w,i| (upper rows then lower rows)",
+        "Capability.dce.A",
+        full=True,
+        redundant="A, R x 2 row-major: rows |nu_lin|, |nu_ang| of the facet normals (upper rows then lower rows)",
+    ),
+    Spec(
+        "dce_F",
+        LF64,
+        "N*m/N | N*m/(N*m)",
+        "F, 2n x 2 row-major: rows |calE_F,i|, |calE_M,i|",
+        "Capability.dce.F",
+        full=True,
+        redundant="F, R x 2 row-major: rows |(Lambda^-1 nu)_F|, |(Lambda^-1 nu)_M|",
+    ),
+    Spec(
+        "dce_G",
+        LF64,
+        "N*m",
+        "G, 2n: [G^-T g; -G^-T g] (motor side)",
+        "Capability.dce.G",
+        full=True,
+        redundant="G, R: [nu.J A^-1 g; -nu.J A^-1 g]",
+    ),
+    Spec(
+        "dce_T",
+        LF64,
+        "N*m",
+        "T, 2n: [Y_bound; Y_bound] - G",
+        "Capability.dce.T",
+        full=True,
+        redundant="T, R: h(nu) - G, h = sum_j |nu.k_j| Y_bound,j",
+    ),
+    Spec(
+        "dce_C_v",
+        LF64,
+        "N*m/(m/s)^2",
+        f"C per unit |v|^2 (|w| = 0), 2n (seed 001 A.19-A.20); {_NO_VEL}",
+        "Capability.C_v",
+        full=True,
+        redundant=f"C per unit |v|^2 (|w| = 0), R (seed 001 A.19-A.20); {_NO_VEL}",
+        null="--no-velocity",
+    ),
+    Spec(
+        "dce_C_w",
+        LF64,
+        "N*m/(rad/s)^2",
+        f"C per unit |w|^2 (|v| = 0), 2n (seed 001 A.21-A.22); {_NO_VEL}",
+        "Capability.C_w",
+        full=True,
+        redundant=f"C per unit |w|^2 (|v| = 0), R (seed 001 A.21-A.22); {_NO_VEL}",
+        null="--no-velocity",
+    ),
+    Spec(
+        "speed_torque_v",
+        LF64,
+        "N*m/(m/s)",
+        "torque capacity lost per unit |v| (linear speed-torque curve, worst direction), 2n",
+        "Capability.S_v",
+        full=True,
+        redundant="torque capacity lost per unit |v| (linear speed-torque curve, worst direction), R",
+    ),
+    Spec(
+        "speed_torque_w",
+        LF64,
+        "N*m/(rad/s)",
+        "torque capacity lost per unit |w|, 2n",
+        "Capability.S_w",
+        full=True,
+        redundant="torque capacity lost per unit |w|, R",
+    ),
+    Spec(
+        "E",
+        LF64,
+        "N*m/(m/s^2) | N*m/(rad/s^2)",
+        "E = G^-T A J^-1, n x n row-major (linear columns first)",
+        "Capability.dce.E",
+        full=True,
+        redundant="the upper rows' normals nu (facets, or G^-T J^T Lambda in 'dce' mode), R/2 x m row-major",
+    ),
+    Spec(
+        "dcc_x",
+        LF64,
+        "m/s^2",
+        "DCC vertices at rest, |v'| coordinates, from (0, |w'|_b) to (|v'|_b, 0)",
+        "Capability.acc.vertices[..., 0]",
+        full=True,
+    ),
+    Spec(
+        "dcc_y", LF64, "rad/s^2", "DCC vertices at rest, |w'| coordinates", "Capability.acc.vertices[..., 1]", full=True
+    ),
+    Spec(
+        "dcc_actuator",
+        LI32,
+        "-",
+        "limiting actuator (1-based) of each DCC segment at rest",
+        "Capability.acc.seg_row",
+        full=True,
+    ),
+    Spec(
+        "fcc_x",
+        LF64,
+        "N",
+        "force capability curve vertices, |F| coordinates",
+        "Capability.force_curve.vertices[..., 0]",
+        full=True,
+    ),
+    Spec(
+        "fcc_y",
+        LF64,
+        "N*m",
+        "force capability curve vertices, |M| coordinates",
+        "Capability.force_curve.vertices[..., 1]",
+        full=True,
+    ),
+    Spec(
+        "dce_row_actuator",
+        LI32,
+        "-",
+        "limiting actuator of each DCE row, signed 1-based (+j upper, -j lower); 0: a repeated row, not a "
+        "distinct facet",
+        "FacetDCE.actuator_of/upper_of/valid",
+        when="m<n",
+        full=True,
+    ),
+)
+
+DCC: tuple[Spec | Group, ...] = (
+    Spec("config_id", I64, "-", "row of the configuration grid", "config_ids"),
+    Spec("actuator_set", STR, "-", "actuator set name", "Capability.actuators.name"),
+    Spec(
+        "level",
+        STR,
+        "-",
+        "'rest' or the level tag v<m/s>_w<rad/s>_f<N>_m<N*m> (e.g. v0p1_w0_f0_m0: '.' written 'p')",
+        "Level.tag",
+    ),
+    Spec(
+        "segment",
+        I32,
+        "-",
+        "segment index along the curve, from the |w'| axis (0) to the |v'| axis",
+        "Curve.seg_row (position)",
+    ),
+    Spec("acc_lin_0", F64, "m/s^2", "segment start, |v'|", "Curve.seg_x0"),
+    Spec("acc_ang_0", F64, "rad/s^2", "segment start, |w'|", "Curve.seg_y0"),
+    Spec("acc_lin_1", F64, "m/s^2", "segment end, |v'|", "Curve.seg_x1"),
+    Spec("acc_ang_1", F64, "rad/s^2", "segment end, |w'|", "Curve.seg_y1"),
+    Spec(
+        "slope", F64, "(rad/s^2)/(m/s^2)", "m of the segment's line |w'| = m |v'| + c (-inf: vertical)", "Curve.seg_m"
+    ),
+    Spec("intercept", F64, "rad/s^2", "c of the segment's line (null: vertical)", "Curve.seg_c"),
+    Spec("actuator", I32, "-", "limiting actuator (1-based)", "Curve.seg_row:actuator"),
+    Spec("bound", STR, "-", "'upper' or 'lower' torque bound", "Curve.seg_row:bound"),
+    *(
+        Spec(
+            f"{w}_{{ax}}",
+            F64,
+            "-",
+            f"worst-case {kind} acceleration direction along the segment (unit, world {{ax}})",
+            f"worst_direction({kind})",
+            over="axis",
+        )
+        for w, kind in (("dir_acc_lin", "linear"), ("dir_acc_ang", "angular"))
+    ),
+)
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """What a dataset's columns depend on: n joints, r linear and m task rows, the config's levels
+    and points, whether it has [payload_capacity]."""
+
+    n: int
+    n_linear: int
+    m: int
+    levels: Sequence[Any] = ()
+    points: Sequence[Any] = ()
+    payload: bool = False
+
+    def present(self, when: str) -> bool:
+        return {
+            "always": True,
+            "m<n": self.m < self.n,
+            "payload": self.payload,
+            "payload m<n": self.payload and self.m < self.n,
+        }[when]
+
+    def values(self, over: str) -> list[tuple[Any, dict[str, str]]]:
+        """(key, placeholder values) of each expansion of ``over``."""
+        if over == "joint":
+            return [(i, {"i": str(i + 1)}) for i in range(self.n)]
+        if over == "axis":
+            return [(i, {"ax": ax}) for i, ax in enumerate("xyz")]
+        if over == "level":
+            return [(k, {"tag": lv.tag}) for k, lv in enumerate(self.levels)]
+        if over == "point":
+            return [(k, {"p": p.name}) for k, p in enumerate(self.points)]
+        if over == "case":
+            return [(c, {"case": c}) for c in ("hold", *(p.name for p in self.points))]
+        return [(None, {})]
+
+
+def _fill(text: str, subs: dict[str, str]) -> str:
+    for k, v in subs.items():
+        text = text.replace("{" + k + "}", v)
+    return text
+
+
+def _column(s: Spec, cond: Conditions, key: Any, subs: dict[str, str]) -> Column:
+    desc = s.redundant if (s.redundant and cond.m < cond.n) else s.description
+    unit = "-" if (s.angular_unit and cond.m <= cond.n_linear) else s.unit
+    return Column(_fill(s.name, subs), s.type, unit, _fill(desc, subs), not s.full, s.source, key)
+
+
+def expand(spec: Sequence[Spec | Group], cond: Conditions) -> Iterator[Column]:
+    """The concrete columns of ``spec`` under ``cond``, in the dataset's order."""
+    for item in spec:
+        group = item if isinstance(item, Group) else Group(item.over, (item,))
+        specs = [s for s in group.specs if cond.present(s.when)]
+        for key, subs in cond.values(group.over):
+            for s in specs:
+                yield _column(s, cond, key, subs)
 
 
 def capability_columns(
     n: int, n_linear: int, levels=(), points=(), payload: bool = False, m: int | None = None
 ) -> list[Column]:
     """Columns of ``capability/``: one row per configuration × actuator set (``payload``: the
-    config has a ``[payload_capacity]`` table).
+    config has a ``[payload_capacity]`` table), expanded from :data:`CAPABILITY`.
 
     n joints, r = n_linear linear task rows, m task rows (None: m = n). For m < n (pipeline.dce.facets)
     the DCE list columns hold R rows (2 C(n, m - 1) facets, or 2n in "dce" mode) in place of 2n,
     and ``saturated_lin``, ``saturated_ang``, ``dce_row_actuator`` are added."""
-    m = n if m is None else m
-    ang = "rad/s^2" if m > n_linear else "-"
-    cols = [
-        Column("config_id", I64, "-", "row of the configuration grid (0-based)"),
-        Column("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])"),
-        *[Column(f"q{i}", F64, "rad", f"joint {i} angle") for i in range(1, n + 1)],
-        Column("op_x", F64, "m", "operational point, world x"),
-        Column("op_y", F64, "m", "operational point, world y"),
-        Column("op_z", F64, "m", "operational point, world z"),
-        Column("within_limits", BOOL, "-", "every joint angle within the URDF limits"),
-        Column("singular", BOOL, "-", "Jacobian 1-norm condition number >= 1e8 (acceleration quantities are 0)"),
-        Column(
-            "cond_j",
-            F64,
-            "-",
-            "1-norm condition number of J in SI units (mixes m and rad: a numerical flag, not a metric)",
-        ),
-        Column(
-            "gravity_feasible",
-            BOOL,
-            "-",
-            "the actuators can hold the arm at rest (qdd = 0: |G^-T g|_j < Y_bound,j) and every row of T > 0 "
-            "(else capabilities 0; m < n: force and hold 0, the mode's accelerations may stay positive)",
-        ),
-        Column("acc_lin_max", F64, "m/s^2", "balanced linear acceleration |v'|_b at rest, angular acceleration 0"),
-        Column(
-            "acc_ang_max",
-            F64,
-            ang,
-            "balanced angular acceleration |w'|_b at rest, linear acceleration 0 (null without angular task rows)",
-        ),
-        Column(
-            "force_max",
-            F64,
-            "N",
-            "balanced force |F| sustained at rest (qdd = 0: |G^-T (g + J_v^T F)|_j <= Y_bound,j), moment 0",
-        ),
-        Column(
-            "moment_max",
-            F64,
-            "N*m",
-            "balanced moment |M| sustained at rest (qdd = 0), force 0 (null without angular task rows)",
-        ),
-        Column("alpha_pct", F64, "%", "actuation efficiency (seed 000 eq. 12): useful / available torque-space volume"),
-        Column("limiting_lin", I32, "-", "actuator (1-based) limiting acc_lin_max"),
-        Column("limiting_lin_bound", STR, "-", "'upper' or 'lower' torque bound hit for acc_lin_max"),
-        Column("limiting_ang", I32, "-", "actuator (1-based) limiting acc_ang_max"),
-        Column("limiting_ang_bound", STR, "-", "'upper' or 'lower' torque bound hit for acc_ang_max"),
-        Column("limiting_force", I32, "-", "actuator (1-based) limiting force_max"),
-        Column("limiting_moment", I32, "-", "actuator (1-based) limiting moment_max"),
-        Column("n_segments", I32, "-", "segments of the DCC at rest"),
-    ]
-    if m < n:
-        i = next(k for k, c in enumerate(cols) if c.name == "alpha_pct")
-        cols[i] = Column(
-            "alpha_pct",
-            F64,
-            "%",
-            "actuation efficiency: null, not defined with fewer task rows than joints (pipeline.dce.facets)",
-        )
-        i = next(k for k, c in enumerate(cols) if c.name == "alpha_pct")
-        cols[i:i] = [
-            Column(
-                "force_max_moving",
-                F64,
-                "N",
-                "balanced force |F| of the mode's DCE rows at rest, moment 0: the arm may accelerate in the null "
-                "space while it pushes (exact mode: >= force_max)",
-            ),
-            Column(
-                "moment_max_moving",
-                F64,
-                "N*m",
-                "balanced moment |M| of the mode's DCE rows at rest, force 0 (null without angular task rows)",
-            ),
-        ]
-        cols.insert(
-            cols.index(next(c for c in cols if c.name == "n_segments")),
-            Column(
-                "saturated_lin",
-                LI32,
-                "-",
-                "actuators at a torque bound on the facet limiting acc_lin_max, signed 1-based (+j upper, -j lower)",
-            ),
-        )
-        cols.insert(
-            cols.index(next(c for c in cols if c.name == "n_segments")),
-            Column(
-                "saturated_ang",
-                LI32,
-                "-",
-                "actuators at a torque bound on the facet limiting acc_ang_max, signed 1-based",
-            ),
-        )
-    for w, unit in (("worst_acc_lin", "-"), ("worst_acc_ang", "-"), ("worst_force", "-"), ("worst_moment", "-")):
-        for ax in "xyz":
-            cols.append(
-                Column(
-                    f"{w}_{ax}",
-                    F64,
-                    unit,
-                    f"{w.replace('_', ' ')} direction (unit vector, world {ax}) saturating the limiting actuator",
-                )
-            )
-    for lv in levels:
-        cols.append(
-            Column(
-                f"acc_lin_max_{lv.tag}",
-                F64,
-                "m/s^2",
-                f"|v'|_b at level {lv.tag} (vel_lin m/s, vel_ang rad/s, force N, moment N*m)",
-            )
-        )
-        cols.append(Column(f"acc_ang_max_{lv.tag}", F64, ang, f"|w'|_b at level {lv.tag}"))
-        cols.append(Column(f"limiting_lin_{lv.tag}", I32, "-", f"actuator (1-based) limiting |v'|_b at level {lv.tag}"))
-    for lv in levels:
-        cols.append(
-            Column(
-                f"speed_infeasible_{lv.tag}",
-                BOOL,
-                "-",
-                f"at level {lv.tag} some joint's worst-case rotor speed exceeds its limit: the state is infeasible, "
-                "capabilities 0",
-            )
-        )
-    for p in points:
-        cols.append(
-            Column(
-                f"point_{p.name}_scale",
-                F64,
-                "-",
-                f"performance point {p.name}: largest scale alpha_i meeting the DCE (seed 001 eq. 11); inf if "
-                "unbounded",
-            )
-        )
-        cols.append(
-            Column(f"point_{p.name}_satisfied", BOOL, "-", f"performance point {p.name}: scale >= 1 (seed 001 eq. 12)")
-        )
-        cols.append(
-            Column(f"point_{p.name}_actuator", I32, "-", f"performance point {p.name}: limiting actuator (1-based)")
-        )
-        cols.append(
-            Column(
-                f"point_{p.name}_mixed_bound",
-                BOOL,
-                "-",
-                f"performance point {p.name}: uses the conservative mixed-velocity Coriolis bound",
-            )
-        )
-    if payload:
-        cols += payload_columns(points, gap=m < n)
-    lists = [
-        Column(
-            "dce_A",
-            LF64,
-            "N*m/(m/s^2) | N*m/(rad/s^2)",
-            "A, 2n x 2 row-major: rows |E_v,i|, |E_w,i| (upper rows then lower rows)",
-            False,
-        ),
-        Column("dce_F", LF64, "N*m/N | N*m/(N*m)", "F, 2n x 2 row-major: rows |calE_F,i|, |calE_M,i|", False),
-        Column("dce_G", LF64, "N*m", "G, 2n: [G^-T g; -G^-T g] (motor side)", False),
-        Column("dce_T", LF64, "N*m", "T, 2n: [Y_bound; Y_bound] - G", False),
-        Column(
-            "dce_C_v",
-            LF64,
-            "N*m/(m/s)^2",
-            "C per unit |v|^2 (|w| = 0), 2n (seed 001 A.19-A.20); null when the map ran with --no-velocity",
-            False,
-        ),
-        Column(
-            "dce_C_w",
-            LF64,
-            "N*m/(rad/s)^2",
-            "C per unit |w|^2 (|v| = 0), 2n (seed 001 A.21-A.22); null when the map ran with --no-velocity",
-            False,
-        ),
-        Column(
-            "speed_torque_v",
-            LF64,
-            "N*m/(m/s)",
-            "torque capacity lost per unit |v| (linear speed-torque curve, worst direction), 2n",
-            False,
-        ),
-        Column("speed_torque_w", LF64, "N*m/(rad/s)", "torque capacity lost per unit |w|, 2n", False),
-        Column(
-            "E",
-            LF64,
-            "N*m/(m/s^2) | N*m/(rad/s^2)",
-            "E = G^-T A J^-1, n x n row-major (linear columns first)"
-            if m == n
-            else "the upper rows' normals nu (facets, or G^-T J^T Lambda in 'dce' mode), R/2 x m row-major",
-            False,
-        ),
-        Column(
-            "dcc_x", LF64, "m/s^2", "DCC vertices at rest, |v'| coordinates, from (0, |w'|_b) to (|v'|_b, 0)", False
-        ),
-        Column("dcc_y", LF64, "rad/s^2", "DCC vertices at rest, |w'| coordinates", False),
-        Column("dcc_actuator", LI32, "-", "limiting actuator (1-based) of each DCC segment at rest", False),
-        Column("fcc_x", LF64, "N", "force capability curve vertices, |F| coordinates", False),
-        Column("fcc_y", LF64, "N*m", "force capability curve vertices, |M| coordinates", False),
-    ]
-    if m < n:
-        lists = [
-            Column(
-                c.name,
-                c.type,
-                c.unit,
-                c.description.replace("2n", "R")
-                .replace("rows |E_v,i|, |E_w,i|", "rows |nu_lin|, |nu_ang| of the facet normals")
-                .replace("rows |calE_F,i|, |calE_M,i|", "rows |(Lambda^-1 nu)_F|, |(Lambda^-1 nu)_M|")
-                .replace("[G^-T g; -G^-T g] (motor side)", "[nu.J A^-1 g; -nu.J A^-1 g]")
-                .replace("[Y_bound; Y_bound] - G", "h(nu) - G, h = sum_j |nu.k_j| Y_bound,j"),
-                c.summary,
-            )
-            for c in lists
-        ]
-        lists.append(
-            Column(
-                "dce_row_actuator",
-                LI32,
-                "-",
-                "limiting actuator of each DCE row, signed 1-based (+j upper, -j lower); 0: a repeated row, not a "
-                "distinct facet",
-                False,
-            )
-        )
-    return cols + lists
-
-
-def payload_columns(points=(), gap: bool = False) -> list[Column]:
-    """The payload capacity columns (:mod:`pipeline.dce.payload`), null where no payload in [0, bound] works;
-    ``gap`` (arms with m < n) adds ``payload_gap_<case>``."""
-    body = "payload body of [payload_capacity] on top of [robot.payload]"
-    cols = [
-        Column(
-            "payload_max_hold",
-            F64,
-            "kg",
-            f"largest payload held at rest against gravity only (qdd = 0), |G^-T g(q, m)| <= Y_bound ({body}); the "
-            "bound if it holds there",
-        ),
-        Column(
-            "payload_min_hold",
-            F64,
-            "kg",
-            "smallest payload held against gravity only (0 unless a payload is needed to balance a joint)",
-        ),
-        Column("payload_limiting_hold", I32, "-", "limiting actuator (1-based) at payload_max_hold; null at the bound"),
-    ]
-    gaps = []
-    for name in ("hold", *(p.name for p in points)):
-        gaps.append(
-            Column(
-                f"payload_gap_{name}",
-                BOOL,
-                "-",
-                f"{name}: the feasible payloads found by the search are not one interval (payload_min/max_{name} "
-                "then bound their hull); always false where the task rows fix the payload's acceleration",
-            )
-        )
-    for p in points:
-        cols.append(
-            Column(
-                f"payload_max_{p.name}",
-                F64,
-                "kg",
-                f"performance point {p.name}: largest payload m with scale(m) >= 1 (m_max; the bound if it holds "
-                "there)",
-            )
-        )
-        cols.append(
-            Column(
-                f"payload_min_{p.name}",
-                F64,
-                "kg",
-                f"performance point {p.name}: smallest such payload (m_min; 0 unless the point fails without payload)",
-            )
-        )
-        cols.append(
-            Column(
-                f"payload_limiting_{p.name}",
-                I32,
-                "-",
-                f"performance point {p.name}: limiting actuator (1-based) at payload_max_{p.name}; null at the bound",
-            )
-        )
-    return cols + gaps if gap else cols
+    cond = Conditions(n, n_linear, n if m is None else m, tuple(levels), tuple(points), payload)
+    return list(expand(CAPABILITY, cond))
 
 
 def dcc_columns() -> list[Column]:
-    """Columns of ``dcc/``: one row per DCC segment (rest and every level)."""
-    cols = [
-        Column("config_id", I64, "-", "row of the configuration grid"),
-        Column("actuator_set", STR, "-", "actuator set name"),
-        Column(
-            "level",
-            STR,
-            "-",
-            "'rest' or the level tag v<m/s>_w<rad/s>_f<N>_m<N*m> (e.g. v0p1_w0_f0_m0: '.' written 'p')",
-        ),
-        Column("segment", I32, "-", "segment index along the curve, from the |w'| axis (0) to the |v'| axis"),
-        Column("acc_lin_0", F64, "m/s^2", "segment start, |v'|"),
-        Column("acc_ang_0", F64, "rad/s^2", "segment start, |w'|"),
-        Column("acc_lin_1", F64, "m/s^2", "segment end, |v'|"),
-        Column("acc_ang_1", F64, "rad/s^2", "segment end, |w'|"),
-        Column("slope", F64, "(rad/s^2)/(m/s^2)", "m of the segment's line |w'| = m |v'| + c (-inf: vertical)"),
-        Column("intercept", F64, "rad/s^2", "c of the segment's line (null: vertical)"),
-        Column("actuator", I32, "-", "limiting actuator (1-based)"),
-        Column("bound", STR, "-", "'upper' or 'lower' torque bound"),
-    ]
-    for w in ("dir_acc_lin", "dir_acc_ang"):
-        for ax in "xyz":
-            cols.append(
-                Column(
-                    f"{w}_{ax}",
-                    F64,
-                    "-",
-                    f"worst-case {'linear' if 'lin' in w else 'angular'} acceleration direction along the segment "
-                    f"(unit, world {ax})",
-                )
-            )
-    return cols
+    """Columns of ``dcc/``: one row per DCC segment (rest and every level), expanded from :data:`DCC`."""
+    return list(expand(DCC, Conditions(0, 0, 0)))
+
+
+def specs(spec: Sequence[Spec | Group]) -> list[Spec]:
+    """The specs of ``spec``, groups flattened."""
+    return [s for item in spec for s in (item.specs if isinstance(item, Group) else (item,))]
+
+
+def names_markdown() -> str:
+    """The table of a quantity's names: code (result field), column, Rerun entity leaf."""
+    rows = ["| code (result field) | column | Rerun entity |", "|---|---|---|"]
+    for s in specs(CAPABILITY):
+        if s.entity:
+            rows.append(f"| `{s.source}` | `{s.name}` | `{s.entity}` |")
+    return "\n".join(rows) + "\n"
 
 
 def arrow_schema(columns: list[Column], metadata: dict[str, str]) -> pa.Schema:

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
 import numpy as np
 import pyarrow as pa
 
@@ -54,6 +59,125 @@ def _ragged(values: np.ndarray, counts: np.ndarray) -> pa.Array:
     return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values[keep]))
 
 
+@dataclass(frozen=True)
+class _Rows:
+    """What the ``capability/`` builders read: the result, its grid rows and payload intervals."""
+
+    cap: Capability
+    config_ids: np.ndarray
+    within: np.ndarray
+    payload: dict
+
+    @property
+    def N(self) -> int:
+        return len(self.config_ids)
+
+    @property
+    def moving(self) -> Curve:
+        assert self.cap.force_curve_moving is not None  # m < n: the mode's force curve
+        return self.cap.force_curve_moving
+
+    @property
+    def facets(self) -> FacetDCE:
+        assert isinstance(self.cap.dce, FacetDCE)  # m < n: evaluate uses facet_dce
+        return self.cap.dce
+
+
+def _point_payload(t: _Rows, k: int):
+    return t.payload[t.cap.points[k].name]
+
+
+def _vertices(curve: Curve, axis: int) -> pa.Array:
+    nv = np.where(np.isnan(curve.vertices[..., 0]), 0, 1).sum(axis=1)
+    v = curve.vertices[..., axis]
+    return _ragged(v if axis == 0 else np.nan_to_num(v, nan=0.0), nv)
+
+
+def _row_actuators(d: FacetDCE, N: int) -> pa.Array:
+    R = d.T.shape[1]
+    rows = np.broadcast_to(np.arange(R), (N, R))
+    signed = np.where(d.upper_of(rows), 1, -1) * (d.actuator_of(rows) + 1) * d.valid
+    return _fixed_lists(signed.astype(np.int32))
+
+
+def _optional_lists(M: np.ndarray | None, N: int) -> pa.Array:
+    """Velocity terms: null lists where they were not computed (--no-velocity)."""
+    return _fixed_lists(M) if M is not None else pa.nulls(N, pa.list_(pa.float64()))
+
+
+def _worst(w: str) -> Callable[[_Rows, int], pa.Array]:
+    return lambda t, i: pa.array(t.cap.worst[w][:, i])
+
+
+#: source of :data:`pipeline.datasets.schema.CAPABILITY` -> builder (rows, expansion key) -> column.
+CAPABILITY_BUILDERS: dict[str, Callable[[_Rows, Any], pa.Array]] = {
+    "config_ids": lambda t, _: pa.array(t.config_ids, pa.int64()),
+    "Capability.actuators.name": lambda t, _: _constant(t.cap.actuators.name, t.N),
+    "Capability.dynamics.q": lambda t, i: pa.array(t.cap.dynamics.q[:, i]),
+    "Capability.dynamics.op_point": lambda t, i: pa.array(t.cap.dynamics.op_point[:, i]),
+    "Grid.within_limits": lambda t, _: pa.array(t.within),
+    "Capability.dce.singular": lambda t, _: pa.array(t.cap.dce.singular),
+    "Capability.dce.cond_j": lambda t, _: pa.array(
+        np.where(np.isfinite(t.cap.dce.cond_j), t.cap.dce.cond_j, np.finfo(float).max)
+    ),
+    "Capability.dce.gravity_feasible": lambda t, _: pa.array(t.cap.dce.gravity_feasible),
+    "Capability.acc.x_intercept": lambda t, _: _nullable(t.cap.acc.x_intercept),
+    "Capability.acc.y_intercept": lambda t, _: _nullable(t.cap.acc.y_intercept),
+    "Capability.force_curve.x_intercept": lambda t, _: _nullable(t.cap.force_curve.x_intercept),
+    "Capability.force_curve.y_intercept": lambda t, _: _nullable(t.cap.force_curve.y_intercept),
+    "Capability.force_curve_moving.x_intercept": lambda t, _: _nullable(t.moving.x_intercept),
+    "Capability.force_curve_moving.y_intercept": lambda t, _: _nullable(t.moving.y_intercept),
+    "Capability.alpha_pct": lambda t, _: _nullable(t.cap.alpha_pct),  # NaN (null) for m < n: not defined
+    "Capability.acc.x_row": lambda t, _: _one_based(t.cap.acc.x_row, t.cap.dce),
+    "Capability.acc.x_row:bound": lambda t, _: _bound(t.cap.acc.x_row, t.cap.dce),
+    "Capability.acc.y_row": lambda t, _: _one_based(t.cap.acc.y_row, t.cap.dce),
+    "Capability.acc.y_row:bound": lambda t, _: _bound(t.cap.acc.y_row, t.cap.dce),
+    "Capability.force_curve.x_row": lambda t, _: _one_based(t.cap.force_curve.x_row, t.cap.dce.static),
+    "Capability.force_curve.y_row": lambda t, _: _one_based(t.cap.force_curve.y_row, t.cap.dce.static),
+    "FacetDCE.saturated_of(acc.x_row)": lambda t, _: _signed_lists(t.facets.saturated_of(t.cap.acc.x_row)),
+    "FacetDCE.saturated_of(acc.y_row)": lambda t, _: _signed_lists(t.facets.saturated_of(t.cap.acc.y_row)),
+    "Capability.acc.n_segments": lambda t, _: pa.array(t.cap.acc.n_segments.astype(np.int32)),
+    **{f"Capability.worst[{w}]": _worst(w) for w in ("worst_acc_lin", "worst_acc_ang", "worst_force", "worst_moment")},
+    "Capability.level_curves[k].x_intercept": lambda t, k: _nullable(t.cap.level_curves[k].x_intercept),
+    "Capability.level_curves[k].y_intercept": lambda t, k: _nullable(t.cap.level_curves[k].y_intercept),
+    "Capability.level_curves[k].x_row": lambda t, k: _one_based(t.cap.level_curves[k].x_row, t.cap.dce),
+    "Capability.level_speed_infeasible[k]": lambda t, k: pa.array(t.cap.level_speed_infeasible[k]),
+    "Capability.point_results[k].scale": lambda t, k: pa.array(t.cap.point_results[k].scale),
+    "Capability.point_results[k].satisfied": lambda t, k: pa.array(t.cap.point_results[k].satisfied),
+    "Capability.point_results[k].row": lambda t, k: _one_based(t.cap.point_results[k].row, t.cap.dce),
+    "PerformancePoint.mixed_velocity": lambda t, k: pa.array(np.full(t.N, t.cap.points[k].mixed_velocity)),
+    "PayloadInterval[hold].m_max": lambda t, _: _nullable(t.payload["hold"].m_max),
+    "PayloadInterval[hold].m_min": lambda t, _: _nullable(t.payload["hold"].m_min),
+    "PayloadInterval[hold].actuator": lambda t, _: _actuator(t.payload["hold"].actuator),
+    "PayloadInterval[point].m_max": lambda t, k: _nullable(_point_payload(t, k).m_max),
+    "PayloadInterval[point].m_min": lambda t, k: _nullable(_point_payload(t, k).m_min),
+    "PayloadInterval[point].actuator": lambda t, k: _actuator(_point_payload(t, k).actuator),
+    "PayloadInterval[case].gap": lambda t, case: pa.array(t.payload[case].gap),
+    "Capability.dce.A": lambda t, _: _fixed_lists(t.cap.dce.A),
+    "Capability.dce.F": lambda t, _: _fixed_lists(t.cap.dce.F),
+    "Capability.dce.G": lambda t, _: _fixed_lists(t.cap.dce.G),
+    "Capability.dce.T": lambda t, _: _fixed_lists(t.cap.dce.T),
+    "Capability.C_v": lambda t, _: _optional_lists(t.cap.C_v, t.N),
+    "Capability.C_w": lambda t, _: _optional_lists(t.cap.C_w, t.N),
+    "Capability.S_v": lambda t, _: _fixed_lists(t.cap.S_v),
+    "Capability.S_w": lambda t, _: _fixed_lists(t.cap.S_w),
+    "Capability.dce.E": lambda t, _: _fixed_lists(t.cap.dce.E),
+    "Capability.acc.vertices[..., 0]": lambda t, _: _vertices(t.cap.acc, 0),
+    "Capability.acc.vertices[..., 1]": lambda t, _: _vertices(t.cap.acc, 1),
+    "Capability.acc.seg_row": lambda t, _: _ragged(
+        (t.cap.dce.actuator_of(t.cap.acc.seg_row) + 1).astype(np.int32), t.cap.acc.n_segments
+    ),
+    "Capability.force_curve.vertices[..., 0]": lambda t, _: _vertices(t.cap.force_curve, 0),
+    "Capability.force_curve.vertices[..., 1]": lambda t, _: _vertices(t.cap.force_curve, 1),
+    "FacetDCE.actuator_of/upper_of/valid": lambda t, _: _row_actuators(t.facets, t.N),
+}
+
+
+def _actuator(a: np.ndarray) -> pa.Array:
+    """0-based actuators (-1: none) -> 1-based, null where none."""
+    return pa.array((a + 1).astype(np.int32), mask=a < 0)
+
+
 def capability_table(
     cap: Capability,
     config_ids: np.ndarray,
@@ -62,135 +186,84 @@ def capability_table(
     summary: bool = False,
     payload: dict | None = None,
 ) -> pa.Table:
-    """One row per configuration of ``cap``; columns as :func:`pipeline.datasets.schema.capability_columns`
-    (``payload``: :func:`pipeline.dce.payload.payload_capacity` of ``cap``)."""
+    """One row per configuration of ``cap``; the columns of :data:`pipeline.datasets.schema.CAPABILITY`
+    (:func:`~pipeline.datasets.schema.capability_columns`), each built from its source by
+    :data:`CAPABILITY_BUILDERS` (``payload``: :func:`pipeline.dce.payload.payload_capacity` of ``cap``)."""
     n, r, m = cap.n, cap.robot.n_linear, cap.robot.n_task
-    N = len(config_ids)
-    d, acc, fc = cap.dce, cap.acc, cap.force_curve
-    cols: dict[str, pa.Array] = {
-        "config_id": pa.array(config_ids, pa.int64()),
-        "actuator_set": _constant(cap.actuators.name, N),
-    }
-    for i in range(n):
-        cols[f"q{i + 1}"] = pa.array(cap.dynamics.q[:, i])
-    for i, ax in enumerate("xyz"):
-        cols[f"op_{ax}"] = pa.array(cap.dynamics.op_point[:, i])
-    cols["within_limits"] = pa.array(within)
-    cols["singular"] = pa.array(d.singular)
-    cols["cond_j"] = pa.array(np.where(np.isfinite(d.cond_j), d.cond_j, np.finfo(float).max))
-    cols["gravity_feasible"] = pa.array(d.gravity_feasible)
-    cols["acc_lin_max"] = _nullable(acc.x_intercept)
-    cols["acc_ang_max"] = _nullable(acc.y_intercept)
-    cols["force_max"] = _nullable(fc.x_intercept)
-    cols["moment_max"] = _nullable(fc.y_intercept)
-    cols["alpha_pct"] = _nullable(cap.alpha_pct)  # NaN (null) for m < n: not defined
-    cols["limiting_lin"] = _one_based(acc.x_row, d)
-    cols["limiting_lin_bound"] = _bound(acc.x_row, d)
-    cols["limiting_ang"] = _one_based(acc.y_row, d)
-    cols["limiting_ang_bound"] = _bound(acc.y_row, d)
-    cols["limiting_force"] = _one_based(fc.x_row, d.static)
-    cols["limiting_moment"] = _one_based(fc.y_row, d.static)
-    if cap.force_curve_moving is not None:  # m < n: the mode's force intercepts (null-space acceleration)
-        cols["force_max_moving"] = _nullable(cap.force_curve_moving.x_intercept)
-        cols["moment_max_moving"] = _nullable(cap.force_curve_moving.y_intercept)
-    if m < n:  # the facet's saturated actuators (signed 1-based: +j upper, -j lower bound)
-        assert isinstance(d, FacetDCE)  # m < n: evaluate uses facet_dce
-        cols["saturated_lin"] = _signed_lists(d.saturated_of(acc.x_row))
-        cols["saturated_ang"] = _signed_lists(d.saturated_of(acc.y_row))
-    cols["n_segments"] = pa.array(acc.n_segments.astype(np.int32))
-    for w, vec in cap.worst.items():
-        for i, ax in enumerate("xyz"):
-            cols[f"{w}_{ax}"] = pa.array(vec[:, i])
-    for lv, c in zip(cap.levels, cap.level_curves):
-        cols[f"acc_lin_max_{lv.tag}"] = _nullable(c.x_intercept)
-        cols[f"acc_ang_max_{lv.tag}"] = _nullable(c.y_intercept)
-        cols[f"limiting_lin_{lv.tag}"] = _one_based(c.x_row, d)
-    for lv, out in zip(cap.levels, cap.level_speed_infeasible):
-        cols[f"speed_infeasible_{lv.tag}"] = pa.array(out)
-    for p, res in zip(cap.points, cap.point_results):
-        cols[f"point_{p.name}_scale"] = pa.array(res.scale)
-        cols[f"point_{p.name}_satisfied"] = pa.array(res.satisfied)
-        cols[f"point_{p.name}_actuator"] = _one_based(res.row, d)
-        cols[f"point_{p.name}_mixed_bound"] = pa.array(np.full(N, p.mixed_velocity))
-    if payload is not None:
-        for name, iv in payload.items():
-            cols[f"payload_max_{name}"] = _nullable(iv.m_max)
-            cols[f"payload_min_{name}"] = _nullable(iv.m_min)
-            cols[f"payload_limiting_{name}"] = pa.array((iv.actuator + 1).astype(np.int32), mask=iv.actuator < 0)
-            if m < n:
-                cols[f"payload_gap_{name}"] = pa.array(iv.gap)
     specs = capability_columns(n, r, cap.levels, cap.points, payload is not None, m=m)
-    if not summary:
-        none = pa.nulls(N, pa.list_(pa.float64()))  # velocity terms not computed (--no-velocity)
-        cols["dce_A"] = _fixed_lists(d.A)
-        cols["dce_F"] = _fixed_lists(d.F)
-        cols["dce_G"] = _fixed_lists(d.G)
-        cols["dce_T"] = _fixed_lists(d.T)
-        cols["dce_C_v"] = _fixed_lists(cap.C_v) if cap.C_v is not None else none
-        cols["dce_C_w"] = _fixed_lists(cap.C_w) if cap.C_w is not None else none
-        cols["speed_torque_v"] = _fixed_lists(cap.S_v)
-        cols["speed_torque_w"] = _fixed_lists(cap.S_w)
-        cols["E"] = _fixed_lists(d.E)
-        nv = np.where(np.isnan(acc.vertices[..., 0]), 0, 1).sum(axis=1)
-        cols["dcc_x"] = _ragged(acc.vertices[..., 0], nv)
-        cols["dcc_y"] = _ragged(np.nan_to_num(acc.vertices[..., 1], nan=0.0), nv)
-        cols["dcc_actuator"] = _ragged((d.actuator_of(acc.seg_row) + 1).astype(np.int32), acc.n_segments)
-        if m < n:
-            assert isinstance(d, FacetDCE)  # m < n: evaluate uses facet_dce
-            R = d.T.shape[1]
-            rows = np.broadcast_to(np.arange(R), (N, R))
-            signed = np.where(d.upper_of(rows), 1, -1) * (d.actuator_of(rows) + 1) * d.valid
-            cols["dce_row_actuator"] = _fixed_lists(signed.astype(np.int32))
-        fv = np.where(np.isnan(fc.vertices[..., 0]), 0, 1).sum(axis=1)
-        cols["fcc_x"] = _ragged(fc.vertices[..., 0], fv)
-        cols["fcc_y"] = _ragged(np.nan_to_num(fc.vertices[..., 1], nan=0.0), fv)
-    else:
+    if summary:
         specs = [c for c in specs if c.summary]
-    schema = arrow_schema(specs, metadata)
-    return pa.table([cols[c.name] for c in specs], schema=schema)
+    rows = _Rows(cap, config_ids, within, payload or {})
+    cols = [CAPABILITY_BUILDERS[c.source](rows, c.key) for c in specs]
+    return pa.table(cols, schema=arrow_schema(specs, metadata))
 
 
 def dcc_table(cap: Capability, config_ids: np.ndarray, metadata: dict) -> pa.Table:
-    """One row per DCC segment, at rest and at every level of ``cap``."""
-    parts = [_segments(cap, cap.acc, "rest", config_ids)]
-    parts += [_segments(cap, c, lv.tag, config_ids) for lv, c in zip(cap.levels, cap.level_curves)]
+    """One row per DCC segment, at rest and at every level of ``cap``; the columns of
+    :data:`pipeline.datasets.schema.DCC`, each built from its source by :data:`DCC_BUILDERS`."""
     specs = dcc_columns()
-    cols = {c.name: pa.concat_arrays([p[c.name] for p in parts]) for c in specs}
-    return pa.table([cols[c.name] for c in specs], schema=arrow_schema(specs, metadata))
+    parts = [_Segments.of(cap, cap.acc, "rest", config_ids)]
+    parts += [_Segments.of(cap, c, lv.tag, config_ids) for lv, c in zip(cap.levels, cap.level_curves)]
+    cols = [pa.concat_arrays([DCC_BUILDERS[c.source](p, c.key) for p in parts]) for c in specs]
+    return pa.table(cols, schema=arrow_schema(specs, metadata))
 
 
-def _segments(cap: Capability, curve: Curve, level: str, config_ids: np.ndarray) -> dict[str, pa.Array]:
+@dataclass(frozen=True)
+class _Segments:
+    """What the ``dcc/`` builders read: the valid segments of one curve (one level) of ``cap``."""
 
-    r, m = cap.robot.n_linear, cap.robot.n_task
-    valid = curve.seg_row >= 0
-    cfg, seg = np.nonzero(valid)
-    row = curve.seg_row[valid]
-    act = cap.dce.actuator_of(curve.seg_row)[valid]
-    upper = cap.dce.upper_of(curve.seg_row)[valid]
-    lin_rows = [k for k in cap.robot.task_rows if k < 3]
-    ang_rows = [k for k in cap.robot.task_rows if k >= 3]
-    dv = worst_direction(cap.dce.E, row, slice(0, r), lin_rows, batch=cfg)
-    dw = worst_direction(cap.dce.E, row, slice(r, m), ang_rows, batch=cfg)
-    slope = curve.seg_m[valid]
-    c = curve.seg_c[valid]
-    out = {
-        "config_id": pa.array(config_ids[cfg], pa.int64()),
-        "actuator_set": _constant(cap.actuators.name, len(cfg)),
-        "level": _constant(level, len(cfg)),
-        "segment": pa.array(seg.astype(np.int32)),
-        "acc_lin_0": pa.array(curve.seg_x0[valid]),
-        "acc_ang_0": pa.array(curve.seg_y0[valid]),
-        "acc_lin_1": pa.array(curve.seg_x1[valid]),
-        "acc_ang_1": pa.array(curve.seg_y1[valid]),
-        "slope": pa.array(slope),
-        "intercept": pa.array(c, mask=np.isnan(c)),
-        "actuator": pa.array((act + 1).astype(np.int32)),
-        "bound": _labels(["lower", "upper"], upper.astype(np.int32)),
-    }
-    for name, vec in (("dir_acc_lin", dv), ("dir_acc_ang", dw)):
-        for i, ax in enumerate("xyz"):
-            out[f"{name}_{ax}"] = pa.array(vec[:, i])
-    return out
+    cap: Capability
+    curve: Curve
+    level: str
+    config_ids: np.ndarray
+    valid: np.ndarray
+    cfg: np.ndarray
+    seg: np.ndarray
+
+    @classmethod
+    def of(cls, cap: Capability, curve: Curve, level: str, config_ids: np.ndarray) -> _Segments:
+        valid = curve.seg_row >= 0
+        cfg, seg = np.nonzero(valid)
+        return cls(cap, curve, level, config_ids, valid, cfg, seg)
+
+    def at(self, x: np.ndarray) -> np.ndarray:
+        return x[self.valid]
+
+    @cached_property
+    def dir_lin(self) -> np.ndarray:
+        """Worst-case linear acceleration direction along each segment, (S, 3)."""
+        r, rows = self.cap.robot.n_linear, [k for k in self.cap.robot.task_rows if k < 3]
+        return worst_direction(self.cap.dce.E, self.at(self.curve.seg_row), slice(0, r), rows, batch=self.cfg)
+
+    @cached_property
+    def dir_ang(self) -> np.ndarray:
+        """Worst-case angular acceleration direction along each segment, (S, 3)."""
+        r, m = self.cap.robot.n_linear, self.cap.robot.n_task
+        rows = [k for k in self.cap.robot.task_rows if k >= 3]
+        return worst_direction(self.cap.dce.E, self.at(self.curve.seg_row), slice(r, m), rows, batch=self.cfg)
+
+
+#: source of :data:`pipeline.datasets.schema.DCC` -> builder (segments, expansion key) -> column.
+DCC_BUILDERS: dict[str, Callable[[_Segments, Any], pa.Array]] = {
+    "config_ids": lambda s, _: pa.array(s.config_ids[s.cfg], pa.int64()),
+    "Capability.actuators.name": lambda s, _: _constant(s.cap.actuators.name, len(s.cfg)),
+    "Level.tag": lambda s, _: _constant(s.level, len(s.cfg)),
+    "Curve.seg_row (position)": lambda s, _: pa.array(s.seg.astype(np.int32)),
+    "Curve.seg_x0": lambda s, _: pa.array(s.at(s.curve.seg_x0)),
+    "Curve.seg_y0": lambda s, _: pa.array(s.at(s.curve.seg_y0)),
+    "Curve.seg_x1": lambda s, _: pa.array(s.at(s.curve.seg_x1)),
+    "Curve.seg_y1": lambda s, _: pa.array(s.at(s.curve.seg_y1)),
+    "Curve.seg_m": lambda s, _: pa.array(s.at(s.curve.seg_m)),
+    "Curve.seg_c": lambda s, _: _nullable(s.at(s.curve.seg_c)),
+    "Curve.seg_row:actuator": lambda s, _: pa.array(
+        (s.at(s.cap.dce.actuator_of(s.curve.seg_row)) + 1).astype(np.int32)
+    ),
+    "Curve.seg_row:bound": lambda s, _: _labels(
+        ["lower", "upper"], s.at(s.cap.dce.upper_of(s.curve.seg_row)).astype(np.int32)
+    ),
+    "worst_direction(linear)": lambda s, i: pa.array(s.dir_lin[:, i]),
+    "worst_direction(angular)": lambda s, i: pa.array(s.dir_ang[:, i]),
+}
 
 
 def check_table(res, actuator_set: int, metadata: dict | None = None) -> pa.Table:

@@ -1,0 +1,65 @@
+"""The column spec (pipeline.datasets.schema.CAPABILITY, DCC) is the one place a column is defined:
+every specified column is built, every builder is specified, and the README's tables are the spec's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline import api
+from pipeline.datasets import schema
+from pipeline.datasets.query import schema_markdown
+from pipeline.datasets.tables import CAPABILITY_BUILDERS, DCC_BUILDERS, capability_table, dcc_table
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize(
+    ("spec", "builders"), [(schema.CAPABILITY, CAPABILITY_BUILDERS), (schema.DCC, DCC_BUILDERS)], ids=["cap", "dcc"]
+)
+def test_every_specified_column_has_a_builder_and_every_builder_a_column(spec, builders):
+    sources = [s.source for s in schema.specs(spec)]
+    assert len(sources) == len(set(sources)), "two columns read the same source"
+    assert set(sources) - set(builders) == set(), "specified but not built"
+    assert set(builders) - set(sources) == set(), "built but not specified"
+
+
+def test_spec_fields_are_valid():
+    for s in schema.specs(schema.CAPABILITY) + schema.specs(schema.DCC):
+        assert s.when in schema.WHEN, s.name
+        assert s.over == "" or s.over in schema.OVER, s.name
+        if s.over:
+            assert schema.OVER[s.over] in s.name, f"{s.name}: a column over {s.over} names it"
+    names = [s.name for s in schema.specs(schema.CAPABILITY)]
+    assert len(names) == len(set(names)), "a column is specified twice"
+
+
+@pytest.mark.parametrize("robot", ["puma560", "planar2", "panda"])
+@pytest.mark.parametrize("summary", [False, True])
+def test_built_tables_hold_exactly_the_specified_columns(robot, summary):
+    """Every condition the built-in configs reach (levels, points, payload, m < n, summary/full)."""
+    cfg = api.load_config(robot)
+    rob = cfg.robot
+    q = np.random.default_rng(1).uniform(-1.0, 1.0, size=(4, rob.n))
+    cap = api.evaluate(
+        rob, q, velocity=True, levels=cfg.levels, points=cfg.points, payload_capacity=cfg.payload_capacity
+    )
+    t = capability_table(cap, np.arange(4), np.ones(4, bool), {}, summary=summary, payload=cap.payload)
+    want = schema.capability_columns(
+        rob.n, rob.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=rob.n_task
+    )
+    want = [c for c in want if c.summary or not summary]
+    assert t.schema.names == [c.name for c in want]
+    assert [f.type for f in t.schema] == [c.type for c in want]
+    assert dcc_table(cap, np.arange(4), {}).schema.names == [c.name for c in schema.dcc_columns()]
+
+
+def test_readme_column_tables_are_the_schema_command_output():
+    assert schema_markdown("puma560") in (ROOT / "README.md").read_text()
+
+
+def test_one_quantity_names_table():
+    md = schema.names_markdown()
+    assert "| `Capability.acc.x_intercept` | `acc_lin_max` | `acc_lin_b` |" in md
