@@ -24,6 +24,12 @@ __version__ = "0.2.0"
 #: 1: dcmap 0.1; 2: dcmap 0.2 (layered package, fingerprint parts).
 SCHEMA_VERSION = 2
 
+#: Version of the numbers: bump it by hand when a change to the compute code changes the numbers on
+#: purpose. It is part of every run's fingerprint (with the compute code's token stream and the
+#: inputs, pipeline.model.code); the package version is recorded in the manifest, not hashed.
+#: 1: dcmap 0.2 (the first fingerprint without the package version).
+COMPUTE_VERSION = 1
+
 #: The public API (PEP 562: loaded on first use, so ``import pipeline`` stays light).
 _API = {
     "load_robot": "pipeline.api",
@@ -57,7 +63,7 @@ _API = {
     "SelectionError": "pipeline.errors",
 }
 
-__all__ = ["SCHEMA_VERSION", "__version__", *_API]
+__all__ = ["COMPUTE_VERSION", "SCHEMA_VERSION", "__version__", *_API]
 
 
 def __getattr__(name: str):

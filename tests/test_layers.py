@@ -28,7 +28,7 @@ FORBIDDEN = {
     "pipeline.viz": SCHED + ("typer", "click"),
 }
 MODULES = {
-    "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
+    "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config", "code"],
     "pipeline.dce": [
         "linalg",
         "rigid",

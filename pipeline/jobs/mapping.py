@@ -63,7 +63,8 @@ from pipeline.dce.capability import evaluate_sets
 from pipeline.errors import ConfigError, OutputError
 from pipeline.jobs import interrupt, resume
 from pipeline.model.actuators import ActuatorSet
-from pipeline.model.config import RunConfig, code_hash, load_config
+from pipeline.model.code import code_hash
+from pipeline.model.config import RunConfig, load_config
 from pipeline.model.grid import Grid
 from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
 from pipeline.model.robot import Robot
@@ -568,6 +569,13 @@ def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, o
             f"holds a run of dataset schema {old.get('schema_version', 1)} (dcmap {old.get('version', '?')}); "
             f"this dcmap {__version__} writes schema {SCHEMA_VERSION}: rebuild it with --overwrite, "
             "or use another --out",
+            str(out),
+            "manifest.json",
+        )
+    if "compute_version" not in (old.get("fingerprint_parts") or {}):
+        raise OutputError(
+            f"holds a run of dcmap {old.get('version', '?')}, written before the fingerprint of what changes the "
+            "numbers (COMPUTE_VERSION): rebuild it with --overwrite, or use another --out",
             str(out),
             "manifest.json",
         )

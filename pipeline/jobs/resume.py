@@ -28,8 +28,9 @@ def _h(data: bytes) -> str:
 
 def inputs(cfg) -> dict:
     """What the map of ``cfg`` (a RunConfig) reads: ``config`` (its tables, as parsed),
-    ``files`` (short sha256 per URDF, catalogue, grid file), ``version`` and ``code``."""
-    from pipeline import __version__
+    ``files`` (short sha256 per URDF, catalogue, grid file), ``compute_version`` and ``code``
+    (the package version is in the manifest, not among what must match)."""
+    from pipeline import COMPUTE_VERSION
     from pipeline.model.config import MAP_KEYS, code_hash
 
     files = {f"URDF {cfg.robot.urdf}": _h(Path(cfg.robot.urdf).read_bytes())}
@@ -42,7 +43,7 @@ def inputs(cfg) -> dict:
         "config_path": str(cfg.path),
         "config": config,
         "files": files,
-        "version": __version__,
+        "compute_version": COMPUTE_VERSION,
         "code": code_hash()[:16],
     }
 
@@ -87,8 +88,8 @@ def differences(old: dict, fingerprint: str, new: dict, options: dict) -> list[s
             of, nf = rec.get("files") or {}, new["files"]
             diff += [f"{k} changed" for k in nf if k in of and of[k] != nf[k]]
             diff += [f"{k} (new)" for k in nf if k not in of] + [f"{k} (no longer used)" for k in of if k not in nf]
-            if rec.get("version") != new["version"]:
-                diff.append(f"package version (was {rec.get('version')}, now {new['version']})")
+            if rec.get("compute_version") != new["compute_version"]:
+                diff.append(f"COMPUTE_VERSION (was {rec.get('compute_version')}, now {new['compute_version']})")
             if rec.get("code") != new["code"]:
                 diff.append("the code version (pipeline source changed since the run)")
             if not diff:

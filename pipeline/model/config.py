@@ -25,7 +25,6 @@ performance points. Units are SI (angles in the grid as its ``unit`` says)::
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import math
@@ -34,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import SCHEMA_VERSION, __version__
+from pipeline import COMPUTE_VERSION, SCHEMA_VERSION
 from pipeline.errors import ConfigError, InputError
 from pipeline.model.actuators import ActuatorSet, actuator_from_spec
+from pipeline.model.code import code_hash
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
@@ -71,9 +71,9 @@ class RunConfig:
 
     def fingerprint_parts(self) -> dict[str, str]:
         """What the map's fingerprint covers, one sha256 (or value) per item, so that a refusal can
-        say *what* differs: the schema and package versions, the compute code
-        (:data:`COMPUTE_SOURCES`), each config table the map uses (:data:`MAP_KEYS`), the URDF, the
-        catalogue, a grid file, and the chunk size. Editing ``[stats]`` or ``[selection]``, the CLI
+        say *what* differs: the schema and compute versions, the compute code as a token stream
+        (:func:`~pipeline.model.code.code_hash`), each config table the map uses (:data:`MAP_KEYS`),
+        the URDF, the catalogue, a grid file, and the chunk size. Editing ``[stats]`` or ``[selection]``, the CLI
         or the viz code does not change it."""
         if "parts" in self._memo:
             return self._memo["parts"]
@@ -83,7 +83,7 @@ class RunConfig:
 
         parts = {
             "schema_version": str(SCHEMA_VERSION),
-            "version": __version__,
+            "compute_version": str(COMPUTE_VERSION),
             "code": code_hash(),
             "chunk": str(self.chunk),
         }
@@ -109,27 +109,6 @@ class RunConfig:
 
 #: Config tables that the map uses (the fingerprint covers these, not [stats] or [selection]).
 MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity")
-
-#: The compute code the fingerprint covers, relative to ``pipeline/``: the layers that change the
-#: numbers or the columns of a map. The CLI, viz, jobs and the stats code are not covered.
-COMPUTE_SOURCES = ("model", "dce", "datasets/schema.py", "datasets/tables.py", "datasets/plan.py")
-
-
-@functools.lru_cache(maxsize=1)
-def code_hash() -> str:
-    """sha256 of the :data:`COMPUTE_SOURCES` (file names and contents): a change to the maths
-    without a version bump still changes the run fingerprint; a refactor of the CLI does not."""
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parents[1]
-    files = []
-    for src in COMPUTE_SOURCES:
-        p = root / src
-        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
-    for f in files:
-        h.update(f.relative_to(root).as_posix().encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
-
 
 def _float(v, src: str, key: str, minimum: float | None = 0.0) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
