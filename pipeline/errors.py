@@ -1,5 +1,7 @@
 """Domain exceptions, in one place.
 
+Every error this package raises on purpose is a :class:`DcmapError` (one root, as qpsolvers'
+``exceptions.py``: no abstraction leakage of NumPy's ``IndexError`` or a bare ``RuntimeError``).
 Every error a user can cause by bad input is an :class:`InputError`: the CLI turns it into one
 line on stderr (``error: <file>: <key>: <what was expected>``) and exit code 2, before anything is
 written. Degenerate *physics* (a singular Jacobian, gravity beyond the actuators) is never an
@@ -13,8 +15,9 @@ class DcmapError(Exception):
     """Base class of every error this package raises on purpose."""
 
 
-class InputError(DcmapError):
-    """Bad user input: a file, key or value that is not what was expected.
+class InputError(DcmapError, ValueError):
+    """Bad user input: a file, key or value that is not what was expected (also a
+    :class:`ValueError`, so that code catching the standard error keeps working).
 
     Args:
         message: what was expected, in plain words.
@@ -55,6 +58,10 @@ class OutputError(InputError):
 
 class QueryError(InputError):
     """An SQL query that Polars cannot run on the datasets."""
+
+
+class WorkerError(DcmapError, RuntimeError):
+    """A Dask worker that cannot run a map task: its dcmap compute code differs from the client's."""
 
 
 class SelectionError(DcmapError):

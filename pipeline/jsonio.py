@@ -55,11 +55,3 @@ def dumps(obj: Any, *, indent: int | None = 2, sort_keys: bool = False) -> str:
     """Strict JSON text of ``obj`` (raises if anything non-finite slipped through)."""
     return json.dumps(plain(obj), indent=indent, sort_keys=sort_keys, allow_nan=False)
 
-
-def loads_strict(text: str) -> Any:
-    """Parse JSON, refusing the non-standard constants NaN, Infinity and -Infinity."""
-
-    def refuse(name: str):
-        raise ValueError(f"non-standard JSON constant {name}")
-
-    return json.loads(text, parse_constant=refuse)

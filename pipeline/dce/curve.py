@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.errors import InputError
+
 
 @dataclass(frozen=True)
 class Curve:
@@ -99,12 +101,14 @@ def capability_curve(a: np.ndarray, b: np.ndarray, t: np.ndarray, *, rtol: float
         emits NaN outside the documented padding.
 
     Raises:
-        ValueError: if shapes differ, the row count is not even and positive, or some a or b
-            is negative (row norms cannot be).
+        InputError: (a ValueError) if shapes differ, the row count is not even and positive, some
+            a or b is negative (row norms cannot be), or rtol < 0 (the walk must end).
     """
     a, b, t = (np.asarray(v, dtype=float) for v in (a, b, t))
     if a.ndim != 2 or a.shape != b.shape or a.shape != t.shape or a.shape[1] % 2 or not a.shape[1]:
-        raise ValueError(f"a, b, t must share a shape (N, 2n), got {a.shape}, {b.shape}, {t.shape}")
+        raise InputError(f"expected a, b, t of one shape (N, 2n), got {a.shape}, {b.shape}, {t.shape}", key="a, b, t")
+    if not rtol >= 0:
+        raise InputError(f"expected a tolerance >= 0, got {rtol!r}", key="rtol")
     N, M = a.shape
     K, S = M + 1, M
     # The float outputs are disjoint views of one NaN-filled allocation (their padding).
@@ -150,7 +154,7 @@ def _fill(curve: Curve, lo: int, a: np.ndarray, b: np.ndarray, t: np.ndarray, rt
     # Adding 0.0 maps -0.0 to +0.0, so that t / a = +inf where a = 0.
     aT, bT, tT = (np.add(v.T, 0.0, out=np.empty((M, N))) for v in (a, b, t))
     if (np.fmin.reduce(aT, axis=0) < 0).any() or (np.fmin.reduce(bT, axis=0) < 0).any():
-        raise ValueError("a and b are row norms and must be >= 0")
+        raise InputError("expected row norms >= 0 (some a or b is negative)", key="a, b")
     # Maxima propagate NaN, so with a, b >= 0: finite and all > 0 <=> min > 0 and max < inf.
     a_max, b_max = np.maximum.reduce(aT, axis=0), np.maximum.reduce(bT, axis=0)
     feasible = (a_max < np.inf) & (b_max < np.inf)
@@ -197,8 +201,7 @@ def _fill(curve: Curve, lo: int, a: np.ndarray, b: np.ndarray, t: np.ndarray, rt
         aT, bT, tT = (np.take(v, idx, axis=1) for v in (aT, bT, tT))
     xb, yb = x_b[idx], y_b[idx]
     cfg, j, k, x0, y0, x1, y1, nseg = _walk(_normalise(aT, tT), _normalise(bT, tT), rtol)
-    if j.size and j.max() >= S:  # only with rtol < 0: the walk is then not guaranteed to end
-        raise IndexError(f"index {S} is out of bounds for axis 2 with size {S}")
+    # rtol >= 0 (checked above): the normal angle strictly decreases, so j < S = 2n steps.
     # Scatter the walk's records through flat indices: segment j of configuration idx[cfg],
     # limited by row k, runs from vertex j = (x0, y0) to vertex j + 1 = (x1, y1) (scaled by
     # the intercepts).

@@ -49,6 +49,7 @@ import pinocchio as pin
 
 from pipeline.dce import rigid
 from pipeline.dce.linalg import batch_first
+from pipeline.errors import InputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.robot import Robot
 
@@ -115,11 +116,13 @@ def compute(
     reflected rotor inertia left out of ``mass_matrix`` (the motor masses still count).
     """
     if engine not in ("auto", "numpy", "pinocchio"):
-        raise ValueError(f"engine must be 'auto', 'numpy' or 'pinocchio', got {engine!r}")
+        raise InputError(f"expected 'auto', 'numpy' or 'pinocchio', got {engine!r}", key="engine")
     actuators = actuators or robot.actuators
     if links is not None and (not velocity or links.christoffel is not None):
         if links.q.shape != np.shape(q):
-            raise ValueError(f"links are for {links.q.shape[0]} configurations, q has {np.shape(q)[0]}")
+            raise InputError(
+                f"expected the links of q, got {links.q.shape[0]} configurations for {np.shape(q)[0]}", key="links"
+            )
         M = links.mass_matrix + reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
         return replace(links, mass_matrix=M)
     q = np.ascontiguousarray(q, dtype=float)
@@ -130,8 +133,10 @@ def compute(
             robot.model, robot.frame_id, lambda _: robot.model_for(actuators), actuators.mass.tobytes()
         )
     if tree is None and engine == "numpy":
-        raise ValueError(
-            f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only"
+        raise InputError(
+            f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only; "
+            "use engine='pinocchio'",
+            key="engine",
         )
     gam = dj = None
     if tree is not None:

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from pipeline.dce.curve import Curve
+from pipeline.errors import InputError
 
 
 def unit_ball_volume(k: int) -> float:
@@ -29,7 +30,7 @@ def unit_ball_volume(k: int) -> float:
         ω_k: 1, 2, π, 4π/3, π²/2, 8π²/15, π³/6 for k = 0 … 6.
     """
     if k < 0:
-        raise ValueError(f"dimension must be >= 0, got {k}")
+        raise InputError(f"expected a dimension >= 0, got {k}", key="k")
     return math.pi ** (k / 2) / math.gamma(k / 2 + 1)
 
 
@@ -70,7 +71,7 @@ def useful_volume(det_e: np.ndarray, curve: Curve, n_linear: int, n_angular: int
     """
     r, s = n_linear, n_angular
     if r < 0 or s < 0 or r + s == 0:
-        raise ValueError(f"need r, s >= 0 and r + s >= 1, got r={r}, s={s}")
+        raise InputError(f"expected r, s >= 0 and r + s >= 1, got r={r}, s={s}", key="r, s")
     det = np.abs(np.asarray(det_e, dtype=float))
     with np.errstate(invalid="ignore", over="ignore"):
         if s == 0:
@@ -115,7 +116,7 @@ def available_volume(t: np.ndarray) -> np.ndarray:
     """
     t = np.asarray(t, dtype=float)
     if t.ndim != 2 or t.shape[1] % 2 or not t.shape[1]:
-        raise ValueError(f"t must have shape (N, 2n), got {t.shape}")
+        raise InputError(f"expected t of shape (N, 2n), got {t.shape}", key="t")
     n = t.shape[1] // 2
     ok = np.all(t > 0, axis=1)
     semi = np.minimum(t[:, :n], t[:, n:])
@@ -140,7 +141,7 @@ def actuation_efficiency(det_e: np.ndarray, curve: Curve, t: np.ndarray, n_linea
     """
     t = np.asarray(t, dtype=float)
     if t.ndim != 2 or t.shape[1] != 2 * (n_linear + n_angular):
-        raise ValueError(f"t must have shape (N, {2 * (n_linear + n_angular)}), got {t.shape}")
+        raise InputError(f"expected t of shape (N, {2 * (n_linear + n_angular)}), got {t.shape}", key="t")
     v_useful = useful_volume(det_e, curve, n_linear, n_angular)
     v_available = available_volume(t)
     ok = curve.feasible & (v_available > 0) & (np.abs(np.asarray(det_e, dtype=float)) != 0)

@@ -112,6 +112,7 @@ import numpy as np
 
 from pipeline.dce.linalg import batched_inv
 from pipeline.dce.matrices import DCE, SINGULAR_COND, StaticRows, static_rows
+from pipeline.errors import InputError, RobotSpecError
 from pipeline.model.robot import MAX_FACET_SUBSETS as MAX_SUBSETS
 
 #: A subset is dependent when its normal's minor vector (:func:`_normals`, <= 1) is below this.
@@ -120,20 +121,22 @@ DEPENDENT_TOL = 1e-9
 PLANE_TOL = 1e-10
 
 
-class FacetCountError(ValueError):
-    """Too many (m − 1)-subsets of the generators for the facet enumeration."""
+class FacetCountError(RobotSpecError):
+    """Too many (m − 1)-subsets of the generators for the facet enumeration (a robot spec whose
+    joints and task rows the exact mode cannot enumerate)."""
 
 
 def check_size(n: int, m: int) -> int:
     """F = C(n, m − 1), the number of generator subsets; raises FacetCountError beyond MAX_SUBSETS
-    and ValueError unless 1 <= m <= n."""
+    and :class:`~pipeline.errors.RobotSpecError` unless 1 <= m <= n."""
     if not 1 <= m <= n:
-        raise ValueError(f"need 1 <= m <= n task rows, got m={m}, n={n}")
+        raise RobotSpecError(f"expected 1 <= m <= n task rows, got m={m}, n={n}", key="task_rows")
     f = math.comb(n, m - 1)
     if f > MAX_SUBSETS:
         raise FacetCountError(
             f"{n} joints and {m} task rows give C({n},{m - 1}) = {f} generator subsets "
-            f"(> {MAX_SUBSETS}): the facet enumeration is not practical"
+            f"(> {MAX_SUBSETS}): the facet enumeration is not practical; use fewer joints or more task rows",
+            key="task_rows",
         )
     return f
 
@@ -712,7 +715,7 @@ def facet_dce(
         christoffel, jacobian_derivative: Γ (N, n, n, n), D (N, m, n, n) for ℂ, or None.
     """
     if mode not in ("exact", "dce"):
-        raise ValueError(f"mode must be 'exact' or 'dce', got {mode!r}")
+        raise InputError(f"expected 'exact' or 'dce', got {mode!r}", key="mode")
     f = exact_rows if mode == "exact" else dce_rows
     return f(
         mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear, christoffel, jacobian_derivative

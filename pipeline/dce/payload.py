@@ -78,6 +78,7 @@ from pipeline.dce.matrices import row_norms
 from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.dce.points import point_terms as _point_terms
 from pipeline.dce.velocity import beyond_speed_limit, coriolis_bound, coriolis_forms
+from pipeline.errors import InputError
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.levels import PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
@@ -333,7 +334,7 @@ def point_terms(dce, S_v, S_w, H, parts: PayloadParts, point: PerformancePoint, 
     if parts.affine:
         return point_rows(dce, S_v, S_w, H, parts, point).at(np.full(N, float(mass)))
     if pc is None:
-        raise ValueError("a redundant arm's payload rows are rebuilt per mass: pass pc")
+        raise InputError("expected pc: a redundant arm's payload rows are rebuilt per mass", key="pc")
     f = rows_at_mass(pc.robot, pc.dynamics, pc.actuators, parts, np.full(N, float(mass)))
     lin, quad = _point_terms(f.A, f.F, f.S_v, f.S_w, f.H, f.n_linear, point.values)
     return lin[:, 0], quad[:, 0], f.T

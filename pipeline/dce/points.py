@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.dce.velocity import coriolis_at, speed_ratio
+from pipeline.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,7 @@ def point_terms(
     quad = np.zeros_like(lin)
     for k in np.nonzero((P[:, 4] > 0) | (P[:, 5] > 0))[0]:
         if H is None:
-            raise ValueError("velocity terms are needed: evaluate(..., velocity=True)")
+            raise InputError("expected velocity terms: evaluate(..., velocity=True)", key="velocity")
         quad[:, k] = coriolis_at(H, n_linear, P[k, 4], P[k, 5], C_v, C_w)
     return lin, quad
 
@@ -107,7 +108,9 @@ def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult
     """
     lin, quad, t = (np.asarray(v, dtype=float) for v in (lin, quad, t))
     if lin.ndim != 2 or lin.shape != quad.shape or lin.shape != t.shape:
-        raise ValueError(f"lin, quad, t must share a shape (N, 2n), got {lin.shape}, {quad.shape}, {t.shape}")
+        raise InputError(
+            f"expected lin, quad, t of one shape (N, 2n), got {lin.shape}, {quad.shape}, {t.shape}", key="lin, quad, t"
+        )
     finite = np.all(np.isfinite(lin) & np.isfinite(quad) & np.isfinite(t), axis=1)
     feasible = finite & np.all(t > 0, axis=1)
     tt = np.where(feasible[:, None], t, 1.0)

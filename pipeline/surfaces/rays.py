@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.dce.points import point_scale, point_terms
+from pipeline.errors import InputError
 from pipeline.model.levels import POINT_FIELDS
 from pipeline.surfaces.settings import StatsConfig
 
@@ -170,7 +171,7 @@ def ray_distances(cap, P: np.ndarray, block: int = 48) -> np.ndarray:
         speed[:, 1] = 0.0  # coriolis_at: ℂ_v ‖v‖² when the arm has no angular rows
     has_quad = bool(np.any(speed[fast] > 0))
     if has_quad and (cap.C_v is None or (angular and cap.C_w is None)):
-        raise ValueError("velocity terms are needed: evaluate(..., velocity=True)")
+        raise InputError("expected velocity terms: evaluate(..., velocity=True)", key="velocity")
     # only the point components some fast ray uses (a section has 2-3 of the 6)
     used = np.nonzero(np.any(P[fast] != 0, axis=0))[0]
     sused = np.nonzero(np.any(speed[fast] != 0, axis=0))[0]
