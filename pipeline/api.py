@@ -13,15 +13,17 @@ Every function here is also what the command line calls; the CLI only parses, ca
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.dce.capability import Capability
+from pipeline.dce import capability as _capability
+from pipeline.dce import trajectory as _trajectory
 from pipeline.dce.capability import evaluate as _evaluate
 from pipeline.dce.capability import evaluate_sets as _evaluate_sets
+from pipeline.errors import OutputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import RunConfig
 from pipeline.model.config import load_config as _load_config
@@ -31,10 +33,59 @@ from pipeline.model.robot import load_robot as _load_robot
 
 if TYPE_CHECKING:
     import polars as pl
+    import pyarrow as pa
 
-    from pipeline.dce.trajectory import TrajectoryCheck
+    from pipeline.datasets.storage import Location
     from pipeline.jobs.mapping import Summary
+    from pipeline.jobs.selection import Selection
     from pipeline.selection import SelectionResult
+
+
+class Capability(_capability.Capability):
+    """:class:`pipeline.dce.capability.Capability` with the dataset conversions. The conversion lives
+    above ``dce/`` (:func:`pipeline.datasets.tables.capability_rows`): the maths package imports no
+    layer above it and loads no I/O library."""
+
+    def to_arrow(self, config_ids: np.ndarray | None = None, *, summary: bool = False) -> pa.Table:
+        """The ``capability`` dataset's rows for this batch as a ``pyarrow.Table``: the same column
+        names, types and units (Arrow field metadata ``unit``) as a map writes. ``config_ids``
+        defaults to 0..N-1."""
+        from pipeline.datasets.tables import capability_rows
+
+        return capability_rows(self, config_ids, summary=summary)
+
+    def to_polars(self, config_ids: np.ndarray | None = None, *, summary: bool = False) -> pl.DataFrame:
+        """:meth:`to_arrow` as a ``polars.DataFrame`` (Polars keeps no field metadata: the units are
+        in :meth:`to_arrow`'s schema, in ``pipeline schema`` and in the README's tables)."""
+        import polars as pl
+
+        out = pl.from_arrow(self.to_arrow(config_ids, summary=summary))
+        assert isinstance(out, pl.DataFrame)
+        return out
+
+
+class TrajectoryCheck(_trajectory.TrajectoryCheck):
+    """:class:`pipeline.dce.trajectory.TrajectoryCheck` with the dataset conversions
+    (:func:`pipeline.datasets.tables.check_rows`)."""
+
+    def to_arrow(self) -> pa.Table:
+        """The ``check`` dataset: one row per sample × actuator set, units in the field metadata."""
+        from pipeline.datasets.tables import check_rows
+
+        return check_rows(self)
+
+    def to_polars(self) -> pl.DataFrame:
+        """:meth:`to_arrow` as a ``polars.DataFrame`` (units: :meth:`to_arrow`'s schema)."""
+        import polars as pl
+
+        out = pl.from_arrow(self.to_arrow())
+        assert isinstance(out, pl.DataFrame)
+        return out
+
+
+def _as(cls, obj):
+    """``obj`` (a dce result dataclass) as the API's subclass ``cls``: the same fields, not copied."""
+    return cls(**{f.name: getattr(obj, f.name) for f in fields(obj)})
 
 
 def load_robot(name_or_path: str | Path) -> Robot:
@@ -53,17 +104,18 @@ def evaluate(
     q: np.ndarray,
     actuators: ActuatorSet | None = None,
     *,
-    velocity: bool = False,
+    velocity: bool = True,
     levels: tuple[Level, ...] = (),
     points: tuple[PerformancePoint, ...] = (),
     payload_capacity: PayloadCapacity | None = None,
 ) -> Capability:
     """The DCE of configurations ``q`` (N, n) [rad] (or one (n,)) for one actuator set (default:
-    the robot's). ``velocity=True`` adds ℂ; ``levels``, ``points`` and ``payload_capacity`` as in a
-    run config (``cfg.levels``, ``cfg.points``, ``cfg.payload_capacity``). Use
-    :meth:`Capability.to_polars` for the capability dataset's rows."""
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    return _evaluate(
+    the robot's). ``velocity`` (default True, as :func:`pipeline.dce.capability.evaluate` and
+    ``map``) adds ℂ (``velocity=False``: the rest quantities only, faster); ``levels``,
+    ``points`` and ``payload_capacity`` as in a run config (``cfg.levels``, ``cfg.points``,
+    ``cfg.payload_capacity``). Use :meth:`Capability.to_polars` for the capability dataset's
+    rows. Bad ``q`` (another length, NaN, inf) raises :class:`~pipeline.errors.InputError`."""
+    cap = _evaluate(
         robot,
         q,
         actuators,
@@ -72,6 +124,7 @@ def evaluate(
         points=tuple(points),
         payload_capacity=payload_capacity,
     )
+    return _as(Capability, cap)
 
 
 def evaluate_sets(
@@ -79,7 +132,7 @@ def evaluate_sets(
     q: np.ndarray,
     sets: list[ActuatorSet],
     *,
-    velocity: bool = False,
+    velocity: bool = True,
     levels: tuple[Level, ...] = (),
     points: tuple[PerformancePoint, ...] = (),
     payload_capacity: PayloadCapacity | None = None,
@@ -87,8 +140,7 @@ def evaluate_sets(
     """:func:`evaluate` for several actuator sets of the same configurations (e.g.
     ``[cfg.actuator_set(s.name) for s in cfg.actuator_sets]``), one :class:`Capability` per set, in
     order; the dynamics are computed once (as the map does). Each equals ``evaluate`` of its set."""
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    return _evaluate_sets(
+    caps = _evaluate_sets(
         robot,
         q,
         list(sets),
@@ -97,6 +149,7 @@ def evaluate_sets(
         points=tuple(points),
         payload_capacity=payload_capacity,
     )
+    return [_as(Capability, c) for c in caps]
 
 
 def check_trajectory(
@@ -131,7 +184,7 @@ def check_trajectory(
     if not (np.isfinite(m) and m >= 0):
         raise InputError(f"expected a payload mass >= 0 kg, got {payload!r}", "payload")
     samples = tr.prepare(robot, t, q, qd, qdd, start_velocity=start_velocity, end_velocity=end_velocity, source=source)
-    return tr.check(robot, samples, sets, payload=m)
+    return _as(TrajectoryCheck, tr.check(robot, samples, sets, payload=m))
 
 
 @dataclass(frozen=True)
@@ -193,36 +246,43 @@ def check_file(
     return CheckResult(res, target, files)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Run:
-    """A map output: its manifest and lazy Polars frames of its datasets (``stats`` is None until
-    the stats stage has run). ``complete`` is False for an interrupted or running map."""
+    """A map output (a local directory or an object-store prefix): its manifest and lazy Polars
+    frames of its datasets (``stats`` is None until the stats stage has run). ``complete`` is False
+    for an interrupted or running map. The parts are read by the storage layer
+    (:func:`pipeline.datasets.storage.scan_parts`), as every command reads them."""
 
-    path: Path
+    path: Location
     manifest: dict
+
+    def __repr__(self) -> str:
+        m = self.manifest
+        rows = (m.get("rows") or {}).get("capability", "?")
+        return f"Run({str(self.path)!r}, robot={m.get('robot')!r}, status={m.get('status')!r}, rows={rows})"
 
     @property
     def complete(self) -> bool:
         return self.manifest.get("status") == "complete"
 
     def _scan(self, dataset: str) -> pl.LazyFrame | None:
-        import polars as pl
+        from pipeline.datasets.storage import scan_parts
 
-        parts = sorted((self.path / dataset).glob("part-*.parquet"))
-        return pl.scan_parquet([str(p) for p in parts]) if parts else None
+        parts: list[Location] = sorted((self.path / dataset).glob("part-*.parquet"))
+        return scan_parts(parts) if parts else None
 
     @property
     def capability(self) -> pl.LazyFrame:
         lf = self._scan("capability")
         if lf is None:
-            raise FileNotFoundError(f"{self.path}: no capability parts")
+            raise OutputError("no capability parts (run `python -m pipeline map ROBOT` first)", str(self.path))
         return lf
 
     @property
     def dcc(self) -> pl.LazyFrame:
         lf = self._scan("dcc")
         if lf is None:
-            raise FileNotFoundError(f"{self.path}: no dcc parts")
+            raise OutputError("no dcc parts (run `python -m pipeline map ROBOT` first)", str(self.path))
         return lf
 
     @property
@@ -232,35 +292,36 @@ class Run:
 
 @dataclass(frozen=True)
 class MapResult:
-    """What :func:`run_map` did (``summary``: counts, flags, seconds) and where (``out``)."""
+    """What :func:`run_map` did (``summary``: counts, flags, seconds) and where (``out``: a local
+    directory or an object-store prefix)."""
 
-    out: Path
+    out: Location
     summary: Summary
 
     def open(self) -> Run:
         return open_run(self.out)
 
 
-def open_run(out: str | Path) -> Run:
-    """The map output in directory ``out`` (or a built-in robot's default ``outputs/<name>``)."""
-    from pipeline.datasets.storage import default_out, read_manifest
-    from pipeline.errors import OutputError
+def open_run(out: str | Path | Location) -> Run:
+    """The map output at ``out``: a directory, a ``file://``/``s3://``/``gs://``/``abfs://`` URL, or
+    a built-in robot's name (its default ``outputs/<name>``)."""
+    from pipeline.datasets.storage import default_out, out_location, read_manifest
 
-    path = Path(out)
-    if not path.is_dir():
-        path = default_out(str(out))
-    man = read_manifest(path) if path.is_dir() else None
+    text = str(out)
+    loc = out_location(out) if "://" in text or Path(text).is_dir() else default_out(text)
+    man = read_manifest(loc) if loc.is_dir() else None
     if man is None:
-        raise OutputError("no map output here (manifest.json missing)", str(path))
-    return Run(path, man)
+        raise OutputError("no map output here (manifest.json missing)", str(loc))
+    return Run(loc, man)
 
 
 def run_map(
     config: RunConfig | str | Path,
-    out: str | Path | None = None,
+    out: str | Path | Location | None = None,
     *,
     scheduler: str | None = None,
     client: Any = None,
+    workers: int | None = None,
     actuator_sets: list[str] | None = None,
     chunk: int | None = None,
     velocity: bool = True,
@@ -268,32 +329,33 @@ def run_map(
     overwrite: bool = False,
     progress: bool = False,
 ) -> MapResult:
-    """Map a run configuration (object, built-in name or TOML path) to Parquet in ``out`` (default
-    ``outputs/<robot>``); resumes a run of the same fingerprint, refuses to mix with another.
-    ``client`` is a ``dask.distributed.Client`` to run on; else ``scheduler`` (processes | threads
-    | sync | tcp://HOST:PORT, default processes)."""
-    from pipeline.datasets.storage import default_out
+    """Map a run configuration (object, built-in name or TOML path) to Parquet in ``out`` (a path or
+    a ``file://``/``s3://``/``gs://``/``abfs://`` URL; default ``outputs/<robot>``); resumes a run
+    of the same fingerprint, refuses to mix with another. A :class:`RunConfig` object is mapped as
+    it is (edits made in memory included: they are in its fingerprint). ``client`` is a
+    ``dask.distributed.Client`` to run on; else ``scheduler`` (processes | threads | sync |
+    tcp://HOST:PORT, default processes) with ``workers`` local workers. ``dcmap map`` calls this."""
+    from pipeline.datasets.storage import default_out, out_location
     from pipeline.errors import InputError
     from pipeline.jobs.mapping import run_map as _run_map
 
     cfg = config if isinstance(config, RunConfig) else load_config(config)
     if columns not in ("full", "summary"):
-        raise InputError(f"expected full or summary, got {columns!r}", "columns")
+        raise InputError(f"expected full or summary, got {columns!r}", "--columns")
     if client is not None:
         scheduler = client.scheduler.address
-    target = Path(out) if out is not None else default_out(str(cfg.path))
+    target = out_location(out) if out is not None else default_out(str(cfg.path))
     summary = _run_map(
-        str(cfg.path),
-        None,
-        target,
-        actuator_sets,
-        scheduler or "processes",
-        None,
-        chunk,
-        velocity,
-        columns == "summary",
-        overwrite,
-        progress,
+        cfg,
+        out=target,
+        actuator_sets=actuator_sets,
+        scheduler=scheduler or "processes",
+        workers=workers,
+        chunk=chunk,
+        velocity=velocity,
+        summary_columns=columns == "summary",
+        overwrite=overwrite,
+        progress=progress,
     )
     return MapResult(target, summary)
 
@@ -303,13 +365,12 @@ def hypersurface(
 ) -> pl.DataFrame:
     """Compute (or recompute) the statistical hypersurfaces of a finished map and return the
     ``stats`` dataset: one row per actuator set × ray (see ``pipeline schema``)."""
-    import polars as pl
-
+    from pipeline.datasets.storage import scan_parts
     from pipeline.jobs.stats import run_stats
 
     path = out.path if isinstance(out, Run) else open_run(out).path
-    s = run_stats(path, str(config) if config else None, scheduler, workers)
-    return pl.read_parquet(sorted(str(p) for p in s.path.glob("part-*.parquet")))
+    s = run_stats(str(path), str(config) if config else None, scheduler, workers)
+    return scan_parts(sorted(s.path.glob("part-*.parquet"))).collect()
 
 
 def select(
@@ -322,15 +383,20 @@ def select(
     workspace: bool = False,
     mode: str | None = None,
     scheduler: str = "processes",
+    workers: int | None = None,
     client: Any = None,
+    write: bool = False,
+    out: str | Path | Location | None = None,
 ) -> SelectionResult:
     """Actuator selection (seed 001 §3): ``heuristic`` or ``optimize``, at ``q`` [rad] or over the
     config's grid (``workspace=True``). Returns the chosen method's result; see
-    :func:`pipeline.jobs.selection.run_selection` for the heuristic start and the problem too."""
+    :func:`pipeline.jobs.selection.run_selection` for the heuristic start and the problem too.
+    With ``write`` (or an ``out``), also writes what ``dcmap select`` writes
+    (:func:`write_selection`)."""
     from pipeline.jobs.selection import run_selection
 
     cfg = config if isinstance(config, RunConfig) else load_config(config)
-    return run_selection(
+    sel = run_selection(
         cfg,
         method=method,
         catalog=catalog,
@@ -339,5 +405,43 @@ def select(
         workspace=workspace,
         mode=mode,
         scheduler=scheduler,
+        workers=workers,
         client=client,
-    ).result
+    )
+    if write or out is not None:
+        write_selection(sel, cfg, out=out)
+    return sel.result
+
+
+def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Location | None = None) -> list[Location]:
+    """Write a selection as ``dcmap select`` does, under ``out`` (a directory or an object-store
+    URL; default ``outputs/<robot>/selection``): ``<method>_<tag>.json`` (the report, with its
+    provenance: the map's fingerprint and the settings) and ``<method>_<tag>.rrd`` (the Rerun
+    recording). Returns the two paths."""
+    from pipeline.datasets import derived
+    from pipeline.datasets.storage import default_out, out_location, write_json_atomic
+    from pipeline.viz.recording import record_selection
+
+    problem, optimised = sel.problem, sel.result if sel.method == "optimize" else None
+    outdir = out_location(out) if out is not None else default_out(str(cfg.path)) / "selection"
+    path = outdir / f"{sel.method}_{sel.tag}.json"
+    doc = sel.to_dict()
+    settings = {
+        "method": sel.method,
+        "mode": problem.mode,
+        "catalog": str(sel.catalog.path),
+        "points": [p.values.tolist() for p in problem.points],
+        "q": problem.q.tolist() if problem.mode == "single" else None,
+        "selection": cfg.raw.get("selection"),
+    }
+    doc["provenance"] = derived.provenance({"fingerprint": cfg.fingerprint()}, settings, "select")
+    write_json_atomic(doc, path)
+    rrd = record_selection(
+        outdir / f"{sel.method}_{sel.tag}.rrd",
+        problem,
+        sel.heuristic,
+        optimised,
+        stats=cfg.raw.get("stats"),
+        source=str(cfg.path),
+    )
+    return [path, rrd.path]

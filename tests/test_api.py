@@ -88,7 +88,11 @@ def test_evaluate_with_defaults_equals_the_map_on_static_columns(small_map):
     ]
     assert len(static) > 30 and set(static) <= set(rows.columns)
     assert_frames_close(df, rows, static, where=regular(rows))
-    assert df["dce_C_v"].null_count() == len(df)  # no velocity terms asked for
+    # velocity=True by default, as dce.capability.evaluate and the map: the Coriolis terms are the map's
+    assert df["dce_C_v"].null_count() == 0
+    assert_frames_close(df, rows, ["dce_C_v", "dce_C_w"], where=regular(rows))
+    rest = dc.evaluate(dc.load_robot("puma560"), q[:3], velocity=False).to_polars()
+    assert rest["dce_C_v"].null_count() == len(rest)  # no velocity terms asked for
 
 
 def test_to_arrow_carries_the_units(small_map):

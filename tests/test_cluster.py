@@ -29,7 +29,7 @@ pytest.importorskip("moto")
 
 import pipeline.jobs.mapping as mapping  # noqa: E402
 from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_problem, scan_parts  # noqa: E402
-from pipeline.errors import OutputError  # noqa: E402
+from pipeline.errors import OutputError, WorkerError  # noqa: E402
 from pipeline.jobs.mapping import run_map  # noqa: E402
 from tests.conftest import run_cli  # noqa: E402
 from tests.helpers import dask_scheduler_argv, free_port, pause_at, scheduler_address, wait_for_path  # noqa: E402
@@ -619,7 +619,7 @@ def test_worker_with_other_code_refuses(s3, small, tmp_path):
     job = mapping.make_job(c, ["original"], tmp_path, True, False)
     import dataclasses
 
-    with pytest.raises(RuntimeError, match="differs from the client's"):
-        mapping.run_task(dataclasses.replace(job, code="0" * 64), Task("original", 0, 0, 3))
-    assert mapping.run_task(job, Task("original", 0, 0, 3))["rows"] == 3
+    with pytest.raises(WorkerError, match="differs from the client's"):
+        mapping.run_chunk(dataclasses.replace(job, code="0" * 64), (Task("original", 0, 0, 3),))
+    assert mapping.run_chunk(job, (Task("original", 0, 0, 3),))["rows"] == 3
     assert sys.modules["pipeline.jobs.mapping"] is mapping

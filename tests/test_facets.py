@@ -67,7 +67,7 @@ def test_square_arm_facets_are_dce_rows(name):
     cap = evaluate(robot, q, velocity=True)
     d = cap.dynamics
     a = robot.actuators
-    rows = fc.exact_rows(
+    rows = fc.facet_dce(
         d.mass_matrix,
         d.gravity,
         d.jacobian,
@@ -75,6 +75,7 @@ def test_square_arm_facets_are_dce_rows(name):
         a.peak_torque,
         a.max_speed,
         robot.n_linear,
+        "exact",
         d.christoffel,
         d.jacobian_derivative,
     )

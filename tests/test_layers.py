@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -58,7 +60,7 @@ MODULES = {
         "trajectory_io",
     ],
     "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "canvas"],
 }
 
 
@@ -103,3 +105,174 @@ def test_every_module_is_assigned_to_a_layer():
     }
     found = {m for m in found if m not in top and not m.startswith("pipeline.cli.")}
     assert found <= listed, sorted(found - listed)
+
+
+# --- The code itself, read with ast: every import, lazy ones (inside functions) included. ---------
+
+#: rank of each layer: a module imports only modules of a lower rank, or of its own package.
+RANK = {
+    "pipeline": 0,  # the package root: versions and the lazy API table (names, not imports)
+    "errors": 0,
+    "faults": 0,
+    "jsonio": 0,
+    "model": 1,
+    "dce": 2,
+    "surfaces": 3,
+    "selection": 4,
+    "datasets": 5,
+    "jobs": 6,
+    "viz": 7,
+    "api": 8,
+    "cli": 9,
+    "__main__": 10,
+    "bench": 10,
+}
+
+#: The third-party libraries each layer may import (anywhere in its code, lazily or not). The
+#: import-time rule (FORBIDDEN above) is stricter where a library is imported lazily.
+THIRD_PARTY = {
+    "pipeline": set(),
+    "errors": set(),
+    "faults": set(),
+    "jsonio": {"numpy"},  # plain(): numpy scalars and arrays to JSON
+    "model": {
+        "numpy",
+        "pinocchio",  # the robot model (URDF -> pin.Model)
+        "polars",  # lazily, in model/grid.py: reading a CSV/Parquet grid file
+    },
+    "dce": {
+        "numpy",
+        "pinocchio",  # dce/dynamics.py is the one Pinocchio layer of the maths
+        "scipy",  # lazily, in dce/trajectory.py: the cubic spline of a trajectory's q
+    },
+    "surfaces": {"numpy"},
+    "selection": {"numpy", "scipy"},  # scipy.optimize (SLSQP, NNLS), lazily in selection/optimize.py
+    "datasets": {"numpy", "polars", "pyarrow", "fsspec"},  # fsspec: the object stores (lazily)
+    "jobs": {
+        "numpy",
+        "polars",
+        "pyarrow",
+        "dask",  # the schedulers: jobs/ is the one layer that distributes
+        "pinocchio",  # lazily, in jobs/mapping.py: a worker rebuilds the robot from its URDF text
+    },
+    "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm
+    "api": {"numpy", "polars", "pyarrow"},  # lazily: Run's frames, Capability.to_arrow/to_polars
+    "cli": {"numpy", "typer"},
+    "__main__": set(),
+    "bench": {"numpy", "pinocchio", "polars", "dask", "psutil", "pycapacity"},  # `make bench` only
+}
+
+
+def _modules() -> dict[str, Path]:
+    import pipeline
+
+    root = Path(pipeline.__file__).resolve().parent
+    out = {}
+    for p in sorted(root.rglob("*.py")):
+        rel = p.relative_to(root.parent).with_suffix("").as_posix().replace("/", ".")
+        out[rel.removesuffix(".__init__")] = p
+    return out
+
+
+def _imports(mod: str, path: Path) -> list[tuple[str, str | None, int]]:
+    """(module imported, name imported from it or None, line) of every import statement of ``mod``."""
+    is_pkg = path.name == "__init__.py"
+    pkg = mod if is_pkg else mod.rsplit(".", 1)[0]
+    out: list[tuple[str, str | None, int]] = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out += [(a.name, None, node.lineno) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            out += [(target, a.name, node.lineno) for a in node.names]
+    return out
+
+
+def _layer(mod: str) -> str:
+    parts = mod.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def test_every_module_has_a_rank_and_an_allow_list():
+    layers = {_layer(m) for m in _modules()}
+    assert layers <= set(RANK) and layers <= set(THIRD_PARTY), sorted(layers - set(RANK))
+
+
+def test_ast_no_import_of_a_higher_layer_lazy_ones_included():
+    bad = []
+    for mod, path in _modules().items():
+        for target, _name, line in _imports(mod, path):
+            if target.split(".")[0] != "pipeline" or target == "pipeline":
+                continue
+            lm, lt = _layer(mod), _layer(target)
+            if RANK[lt] > RANK[lm] or (RANK[lt] == RANK[lm] and lt != lm and RANK[lm] != 0):
+                bad.append(f"{path.name}:{line}: {mod} imports {target} ({lm} -> {lt})")
+    assert not bad, "\n".join(bad)
+
+
+def test_ast_third_party_imports_are_on_the_layer_allow_list():
+    std = set(sys.stdlib_module_names) | {"__future__"}
+    bad = []
+    for mod, path in _modules().items():
+        for target, _name, line in _imports(mod, path):
+            top = target.split(".")[0]
+            if top in std or top == "pipeline":
+                continue
+            if top not in THIRD_PARTY[_layer(mod)]:
+                bad.append(f"{mod}:{line}: {top} (not on the allow-list of {_layer(mod)})")
+    assert not bad, "\n".join(bad)
+
+
+def test_ast_no_private_names_imported_across_packages():
+    bad = []
+    for mod, path in _modules().items():
+        for target, name, line in _imports(mod, path):
+            if not target.startswith("pipeline.") or name is None or not name.startswith("_"):
+                continue
+            if name.startswith("__") or _layer(target) == _layer(mod):
+                continue
+            bad.append(f"{mod}:{line}: from {target} import {name}")
+    assert not bad, bad
+
+
+def test_ast_no_import_cycles_between_modules():
+    """Tarjan's strongly connected components of the module import graph (lazy imports included)."""
+    mods = _modules()
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for mod, path in mods.items():
+        for target, name, _line in _imports(mod, path):
+            t = f"{target}.{name}" if name and f"{target}.{name}" in mods else target
+            if t in mods and t != mod and not mod.startswith(t + "."):  # a package's own __init__
+                graph[mod].add(t)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    assert not cycles, cycles

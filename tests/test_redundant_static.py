@@ -15,9 +15,11 @@ from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
+import polars as pl
 import pytest
 from scipy.optimize import linprog
 
+from pipeline.datasets.tables import capability_rows
 from pipeline.dce.capability import evaluate
 from pipeline.model.config import load_config
 from pipeline.model.levels import Level, PayloadCapacity, PayloadGeometry, PerformancePoint
@@ -114,7 +116,7 @@ def test_force_max_is_the_static_push_at_rest(arm):
             u /= np.linalg.norm(u)
             assert _moving_lp(arm, q[k], u) >= moving * (1 - 1e-7)
     assert worst_dev <= 1e-9
-    t = cap.to_polars()
+    t = pl.from_arrow(capability_rows(cap))
     np.testing.assert_allclose(t["force_max"].to_numpy(), fmax)
     np.testing.assert_allclose(t["force_max_moving"].to_numpy(), cap.force_curve_moving.x_intercept)
 
@@ -181,7 +183,7 @@ def test_velocity_level_beyond_a_speed_limit_is_infeasible(arm, slow):
                 points=(pt,),
                 payload_capacity=PayloadCapacity(PayloadGeometry(), 5.0, 1e-3),
             )
-            row = cap.to_polars().row(0, named=True)
+            row = pl.from_arrow(capability_rows(cap)).row(0, named=True)
             assert row[f"speed_infeasible_{lv.tag}"] is beyond, (k, f)
             if beyond:
                 assert row[f"acc_lin_max_{lv.tag}"] == 0.0 and row[f"acc_ang_max_{lv.tag}"] == 0.0

@@ -340,6 +340,7 @@ def test_workspace_evaluation_on_a_real_dask_cluster_equals_in_process(cfg):
 
     from dask.distributed import Client
 
+    from pipeline.jobs.selection import DaskRunner
     from pipeline.selection import Problem, heuristic
 
     Q = cfg.grid.chunk(0, 60)
@@ -347,7 +348,7 @@ def test_workspace_evaluation_on_a_real_dask_cluster_equals_in_process(cfg):
     local = heuristic(Problem(cfg.robot, Q, cfg.points, "average"), cat)
     with Client(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40) as client:
         assert all(addr.startswith("tcp://127.0.0.1") for addr in client.scheduler_info()["workers"])
-        dist = heuristic(Problem(cfg.robot, Q, cfg.points, "average", client=client, chunk=16), cat)
+        dist = heuristic(Problem(cfg.robot, Q, cfg.points, "average", runner=DaskRunner(client), chunk=16), cat)
     assert dist.status == local.status == "ok"
     assert np.array_equal(dist.peak_torque, local.peak_torque)
     assert np.allclose(dist.alpha_after, local.alpha_after, rtol=1e-12)

@@ -256,6 +256,8 @@ def test_average_gradient_is_the_same_on_dask_blocks(cfg, cat, monkeypatch):
     client in blocks of 7 configurations as in-process."""
     from dask.distributed import Client
 
+    from pipeline.jobs.selection import DaskRunner
+
     opt = importlib.import_module("pipeline.selection.optimize")  # the module, not the function
 
     Q = _avg_configs(cfg, 12)
@@ -265,9 +267,9 @@ def test_average_gradient_is_the_same_on_dask_blocks(cfg, cat, monkeypatch):
     J_local, c_local = local.jacobian(y), local.constraints(y)
     monkeypatch.setattr(opt, "IN_PROCESS_CONFIGS", 0)  # evaluate on the client
     with Client(processes=False, n_workers=2, threads_per_worker=1, dashboard_address=":0") as client:
-        pr = Problem(cfg.robot, Q, pts, "average", np.linspace(0.5, 2.0, len(Q)), client=client, chunk=7)
+        pr = Problem(cfg.robot, Q, pts, "average", np.linspace(0.5, 2.0, len(Q)), runner=DaskRunner(client), chunk=7)
         dist = _Objective(pr, cat, UMIN)
-        assert dist.problem.client is client and dist.links(dist.acts(y)) is None
+        assert dist.problem.runner is pr.runner and dist.links(dist.acts(y)) is None
         J_dist, c_dist = dist.jacobian(y), dist.constraints(y)
     assert_close(J_dist, J_local, what="constraint Jacobian")
     assert_close(c_dist, c_local, what="constraints")

@@ -64,7 +64,7 @@ def map_cmd(
     per DCC segment), manifest.json. Units: SI, in each Parquet field's metadata. A re-run resumes;
     Ctrl-C stops cleanly (exit 130) and the same command resumes.
     """
-    from pipeline.jobs.mapping import run_map
+    from pipeline import api
 
     quiet(quiet_)
     if columns not in ("full", "summary"):
@@ -76,19 +76,18 @@ def map_cmd(
             "use an object store, e.g. --out s3://BUCKET/PREFIX",
             err=True,
         )
-    s = run_map(
-        robot,
-        str(config) if config else None,
+    s = api.run_map(
+        api.load_config(robot, config),
         out,
-        actuators,
-        scheduler,
-        workers,
-        chunk,
-        not no_velocity,
-        columns == "summary",
-        overwrite,
-        not quiet_,
-    )
+        scheduler=scheduler,
+        workers=workers,
+        actuator_sets=actuators,
+        chunk=chunk,
+        velocity=not no_velocity,
+        columns=columns,
+        overwrite=overwrite,
+        progress=not quiet_,
+    ).summary
     if s.outside_limits:
         typer.echo(
             f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "

@@ -14,7 +14,6 @@ from pathlib import Path
 import typer
 
 from pipeline.cli.app import app, quiet, quiet_option
-from pipeline.datasets import derived
 from pipeline.errors import SelectionError
 from pipeline.model.config import parse_numbers
 
@@ -64,10 +63,7 @@ def select_cmd(
     config: Path | None = typer.Option(None, "--config", help="run config TOML (default: configs/<ROBOT>.toml)"),
     scheduler: str = typer.Option(
         "processes",
-        help=(
-            "workspace mode: where configurations are evaluated: processes | threads | sync | tcp://HOST:PORT (as "
-            "for map)"
-        ),
+        help="workspace mode: where configurations are evaluated: processes | threads | sync | tcp://HOST:PORT",
     ),
     workers: int | None = typer.Option(None, help="local Dask workers for --workspace (default: CPU count)"),
     quiet_: bool = quiet_option(),
@@ -75,85 +71,64 @@ def select_cmd(
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
 
-    from pipeline.datasets.storage import default_out, out_location, write_json_atomic
+    from pipeline import api
+    from pipeline.datasets.storage import default_out
     from pipeline.jobs.selection import run_selection
     from pipeline.model.config import load_config
-    from pipeline.selection import comparison_markdown, parse_points_text
+    from pipeline.selection import parse_points_text
 
     quiet(quiet_)
     cfg = load_config(robot, str(config) if config else None)
-    rob = cfg.robot
     pts = parse_points_text(points) if points is not None else None
-    qv = np.array(parse_numbers(q, "--q", rob.n)) if q is not None else None
-    for p in pts if pts is not None else cfg.points:
+    qv = np.array(parse_numbers(q, "--q", cfg.robot.n)) if q is not None else None
+    _warn_mixed(pts if pts is not None else cfg.points)
+    sel = run_selection(
+        cfg, method=method, catalog=catalog, points=pts, q=qv, workspace=workspace, mode=mode, scheduler=scheduler,
+        workers=workers,
+    )
+    files = api.write_selection(sel, cfg, out=out if out else default_out(robot) / "selection")
+    _print_report(sel, files)
+    res = sel.result
+    if res.status == "infeasible":
+        raise SelectionError(f"selection infeasible: {res.message}")
+
+
+def _warn_mixed(points) -> None:
+    for p in points:
         if p.mixed_velocity:
             typer.echo(
                 f"warning: point {p.name} has both |v| and |w| nonzero: the Coriolis term uses the conservative "
                 "mixed bound (beyond seed 001)",
                 err=True,
             )
-    sel = run_selection(
-        cfg,
-        method=method,
-        catalog=catalog,
-        points=pts,
-        q=qv,
-        workspace=workspace,
-        mode=mode,
-        scheduler=scheduler,
-        workers=workers,
-    )
-    problem, heur, res, where, cat = sel.problem, sel.heuristic, sel.result, sel.where, sel.catalog
-    pts = problem.points
-    outdir = out_location(out) if out else default_out(robot) / "selection"
-    path = outdir / f"{method}_{sel.tag}.json"
-    doc = sel.to_dict()
-    doc["provenance"] = derived.provenance(
-        {"fingerprint": cfg.fingerprint()},
-        {
-            "method": method,
-            "mode": problem.mode,
-            "catalog": str(cat.path),
-            "points": [p.values.tolist() for p in pts],
-            "q": problem.q.tolist() if problem.mode == "single" else None,
-            "selection": cfg.raw.get("selection"),
-        },
-        "select",
-    )
-    write_json_atomic(doc, path)
-    from pipeline.viz.recording import record_selection
 
-    rrd = record_selection(
-        outdir / f"{method}_{sel.tag}.rrd",
-        problem,
-        heur,
-        res if method == "optimize" else None,
-        stats=cfg.raw.get("stats"),
-        source=str(cfg.path),
-    )
 
-    typer.echo(f"{rob.name}: {method}, {where}, catalogue {cat.path}")
-    typer.echo(comparison_markdown(rob.actuators, heur, res if method == "optimize" else None))
+def _print_report(sel, files: list) -> None:
+    """The report of ``dcmap select``: the seed 001 Table 3 comparison, α per point, cost, status
+    and the files written."""
+    from pipeline.selection import comparison_markdown
+
+    rob, method, heur, res = sel.problem.robot, sel.method, sel.heuristic, sel.result
+    opt = method == "optimize"
+    typer.echo(f"{rob.name}: {method}, {sel.where}, catalogue {sel.catalog.path}")
+    typer.echo(comparison_markdown(rob.actuators, heur, res if opt else None))
     typer.echo("")
-    hdr = "| point | alpha original | alpha heuristic" + (" | alpha optimised |" if method == "optimize" else " |")
-    typer.echo(hdr)
-    typer.echo("|---|---|---|" + ("---|" if method == "optimize" else ""))
-    for i, p in enumerate(pts):
+    typer.echo("| point | alpha original | alpha heuristic" + (" | alpha optimised |" if opt else " |"))
+    typer.echo("|---|---|---|" + ("---|" if opt else ""))
+    for i, p in enumerate(sel.problem.points):
         cells = [
             p.name + (" (mixed bound)" if p.mixed_velocity else ""),
             f"{res.alpha_before[i]:.4g}",
             f"{heur.alpha_after[i]:.4g}",
         ]
-        if method == "optimize":
+        if opt:
             cells.append(f"{res.alpha_after[i]:.4g}")
         typer.echo("| " + " | ".join(cells) + " |")
-    if method == "optimize":
+    if opt:
         typer.echo(
             f"cost (eq. 14): optimised {res.cost:.6g}, heuristic "
             f"{res.info.get('heuristic_cost', float('nan')):.6g}; local optimum only"
         )
     typer.echo(f"status: {res.status}: {res.message}")
-    typer.echo(f"wrote {path}")
-    typer.echo(f"wrote {rrd.path}")
-    if res.status == "infeasible":
-        raise SelectionError(f"selection infeasible: {res.message}")
+    for f in files:
+        typer.echo(f"wrote {f}")

@@ -239,10 +239,6 @@ def out_location(out: str | Location, option: str = "--out") -> Location:
     return ObjectPath(text)
 
 
-def is_remote(p) -> bool:
-    return isinstance(p, ObjectPath)
-
-
 def default_out(robot: str) -> Path:
     """``outputs/<name>`` of a built-in robot name or of a spec path (its ``[robot] name``, else
     the file's stem): the directory ``map`` writes by default and the other commands read."""

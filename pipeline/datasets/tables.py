@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from pipeline.datasets.schema import arrow_schema, capability_columns, dcc_columns
+from pipeline.datasets.schema import arrow_schema, capability_columns, check_columns, dcc_columns
 from pipeline.dce.capability import Capability, worst_direction
 from pipeline.dce.curve import Curve
 from pipeline.dce.facets import FacetDCE
@@ -269,8 +269,6 @@ DCC_BUILDERS: dict[str, Callable[[_Segments, Any], pa.Array]] = {
 def check_table(res, actuator_set: int, metadata: dict | None = None) -> pa.Table:
     """The ``check`` rows of one actuator set (index into ``res.sets``) of a
     :class:`pipeline.dce.trajectory.TrajectoryCheck`; columns as :func:`pipeline.datasets.schema.check_columns`."""
-    from pipeline.datasets.schema import check_columns
-
     s, c = res.samples, res.sets[actuator_set]
     N, n = s.q.shape
     cols: dict[str, pa.Array] = {
@@ -300,3 +298,19 @@ def check_table(res, actuator_set: int, metadata: dict | None = None) -> pa.Tabl
     cols["point_utilisation"] = _nullable(c.point_utilisation)
     meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "check", **(metadata or {})}
     return pa.Table.from_arrays(list(cols.values()), schema=arrow_schema(check_columns(n), meta))
+
+
+def capability_rows(cap: Capability, config_ids: np.ndarray | None = None, *, summary: bool = False) -> pa.Table:
+    """The ``capability`` dataset's rows of one evaluated batch as a ``pyarrow.Table``: the same
+    column names, types and units (Arrow field metadata ``unit``) as a map writes. ``config_ids``
+    defaults to 0..N-1 (``pipeline.api.Capability.to_arrow``)."""
+    q = cap.dynamics.q
+    ids = np.arange(len(q)) if config_ids is None else np.asarray(config_ids)
+    meta = {"dcmap.robot": cap.robot.name, "dcmap.dataset": "capability"}
+    return capability_table(cap, ids, cap.robot.within_limits(q), meta, summary=summary, payload=cap.payload)
+
+
+def check_rows(res) -> pa.Table:
+    """The ``check`` dataset of a :class:`pipeline.dce.trajectory.TrajectoryCheck`: one row per
+    sample × actuator set, units in the field metadata (``pipeline.api.TrajectoryCheck.to_arrow``)."""
+    return pa.concat_tables([check_table(res, i) for i in range(len(res.sets))])

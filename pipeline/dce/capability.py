@@ -43,6 +43,7 @@ from pipeline.dce.velocity import (
     coriolis_per_unit,
     speed_torque_per_unit,
 )
+from pipeline.errors import InputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
@@ -87,31 +88,6 @@ class Capability:
     @property
     def n(self) -> int:
         return self.dce.n
-
-    def to_arrow(self, config_ids: np.ndarray | None = None, *, summary: bool = False):
-        """The ``capability`` dataset's rows for this batch as a ``pyarrow.Table``: the same column
-        names, types and units (Arrow field metadata ``unit``) as a map writes. ``config_ids``
-        defaults to 0..N-1. (pyarrow is imported here, lazily: the maths package loads no I/O
-        library.)"""
-        from pipeline.datasets.tables import capability_table
-
-        q = self.dynamics.q
-        ids = np.arange(len(q)) if config_ids is None else np.asarray(config_ids)
-        return capability_table(
-            self,
-            ids,
-            self.robot.within_limits(q),
-            {"dcmap.robot": self.robot.name, "dcmap.dataset": "capability"},
-            summary=summary,
-            payload=self.payload,
-        )
-
-    def to_polars(self, config_ids: np.ndarray | None = None, *, summary: bool = False):
-        """:meth:`to_arrow` as a ``polars.DataFrame`` (Polars keeps no field metadata: the units are
-        in :meth:`to_arrow`'s schema, in ``pipeline units`` and in the README's tables)."""
-        import polars as pl
-
-        return pl.from_arrow(self.to_arrow(config_ids, summary=summary))
 
 
 def _embed(vectors: np.ndarray, rows: list[int]) -> np.ndarray:
@@ -291,6 +267,31 @@ class _Owner:
     actuators: ActuatorSet
 
 
+def joint_configurations(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """``q`` as configurations (N, n) of ``robot`` [rad, m for a prismatic joint] (one (n,) is one
+    row). Raises :class:`~pipeline.errors.InputError` on another length, or on NaN or inf (no
+    configuration: not a flagged row)."""
+    try:
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+    except (TypeError, ValueError):
+        raise InputError(f"expected numbers, shape (N, {robot.n}) [rad]", key="q") from None
+    if q.ndim != 2 or q.shape[1] != robot.n:
+        raise InputError(
+            f"expected {robot.n} joint values per configuration ({robot.name}: shape (N, {robot.n}) [rad]), "
+            f"got shape {np.shape(q)}",
+            key="q",
+        )
+    bad = ~np.isfinite(q).all(axis=1)
+    if bad.any():
+        rows = np.flatnonzero(bad)
+        raise InputError(
+            f"expected finite joint values, got NaN or inf in {bad.sum()} configuration(s) (rows "
+            f"{', '.join(map(str, rows[:5]))}{', ...' if rows.size > 5 else ''})",
+            key="q",
+        )
+    return q
+
+
 def evaluate(
     robot: Robot,
     q: np.ndarray,
@@ -364,7 +365,9 @@ def point_capability_sets(
     """:func:`point_capability` for each set of ``sets``, sharing what does not depend on the set
     (:func:`evaluate_sets`, whose first stages these are). ``links``: rotor-free dynamics of q
     already known, keyed by the motor masses (``ActuatorSet.mass.tobytes()``; with the velocity
-    terms when needed); the ones missing are computed."""
+    terms when needed); the ones missing are computed. Bad ``q`` (length, NaN, inf) raises
+    :class:`~pipeline.errors.InputError` (:func:`joint_configurations`)."""
+    q = joint_configurations(robot, q)
     needs_velocity = velocity or any(p.vel_lin or p.vel_ang for p in points)
     links = dict(links or {})
     inertial: dict[bytes, tuple[dyn.Dynamics, tuple]] = {}

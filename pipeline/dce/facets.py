@@ -107,6 +107,7 @@ import functools
 import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -172,26 +173,6 @@ class Facets:
     valid: np.ndarray  # (N, 2F) bool: a facet, first of its duplicates
     canonical: np.ndarray  # (N, 2F) int
     subsets: np.ndarray  # (F, m − 1)
-
-    @property
-    def n_facets(self) -> np.ndarray:
-        """(N,) number of distinct facets (both signs counted)."""
-        return self.valid.sum(axis=1)
-
-    @property
-    def row_nu(self) -> np.ndarray:
-        """(N, 2F, m): ν (upper rows), −ν (lower rows)."""
-        return np.concatenate([self.nu, -self.nu], axis=1)
-
-    @property
-    def row_dots(self) -> np.ndarray:
-        """(N, 2F, n): ν·k_j of each row."""
-        return np.concatenate([self.dots, -self.dots], axis=1)
-
-    @property
-    def row_h(self) -> np.ndarray:
-        """(N, 2F) h of each row [N·m]."""
-        return np.concatenate([self.h, self.h], axis=1)
 
     @property
     def row_actuator(self) -> np.ndarray:
@@ -711,31 +692,60 @@ def facet_dce(
         transmission: G (n, n).
         peak_torque: Υ_b (n,) [N·m]; max_speed: θ̇_max (n,) [rad/s].
         n_linear: r.
-        mode: "exact" (facets of the zonotope) or "dce" (E = G⁻ᵀ Jᵀ Λ).
+        mode: "exact" (facets of the zonotope, :func:`_exact_rows`: R = 2F rows) or "dce"
+            (E = G⁻ᵀ Jᵀ Λ, :func:`_dce_rows`: R = 2n rows).
         christoffel, jacobian_derivative: Γ (N, n, n, n), D (N, m, n, n) for ℂ, or None.
     """
     if mode not in ("exact", "dce"):
         raise InputError(f"expected 'exact' or 'dce', got {mode!r}", key="mode")
-    f = exact_rows if mode == "exact" else dce_rows
-    return f(
-        mass_matrix, gravity, jacobian, transmission, peak_torque, max_speed, n_linear, christoffel, jacobian_derivative
+    kin = kinetics(mass_matrix, gravity, jacobian, transmission)
+    peak = np.asarray(peak_torque, dtype=float)
+    build = _exact_rows if mode == "exact" else _dce_rows
+    rows = build(kin, mass_matrix, jacobian, transmission, peak, max_speed, n_linear)
+    return FacetDCE(
+        E=rows.E,
+        calE=rows.calE,
+        A=rows.A,
+        F=rows.F,
+        G=np.concatenate([rows.g, -rows.g], axis=1),
+        T=rows.T,
+        J_inv=kin.J_pinv,
+        cond_j=kin.cond_j,
+        singular=kin.singular,
+        n_linear=n_linear,
+        row_actuator=rows.row_actuator,
+        dots=rows.dots,
+        valid=rows.valid,
+        canonical=rows.canonical,
+        S_v=rows.S_v,
+        S_w=rows.S_w,
+        H=_velocity(rows.E, rows.coriolis_dots, transmission, kin, christoffel, jacobian_derivative),
+        mode=mode,
+        n_actuators=kin.K.shape[2],
+        static_rows=static_rows(gravity, jacobian, transmission, peak, n_linear),
     )
 
 
-def exact_rows(
-    mass_matrix,
-    gravity,
-    jacobian,
-    transmission,
-    peak_torque,
-    max_speed,
-    n_linear: int,
-    christoffel=None,
-    jacobian_derivative=None,
-) -> FacetDCE:
+class _ModeRows(NamedTuple):
+    """What a mode's rows differ in (:func:`facet_dce` builds the rest once)."""
+
+    E: np.ndarray  # (N, R/2, m) upper rows' normals
+    calE: np.ndarray  # (N, R/2, m) their force rows
+    A: np.ndarray  # (N, R, 2)
+    F: np.ndarray  # (N, R, 2)
+    g: np.ndarray  # (N, R/2) the upper rows' gravity torque
+    T: np.ndarray  # (N, R)
+    row_actuator: np.ndarray
+    dots: np.ndarray
+    valid: np.ndarray
+    canonical: np.ndarray
+    S_v: np.ndarray
+    S_w: np.ndarray
+    coriolis_dots: np.ndarray  # the second argument of the Coriolis row forms
+
+
+def _exact_rows(kin, mass_matrix, jacobian, transmission, peak_torque, max_speed, r: int) -> _ModeRows:
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
-    kin = kinetics(mass_matrix, gravity, jacobian, transmission)
-    r = n_linear
     fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r, kin.K_t)
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
     if sparse is None:
@@ -753,74 +763,47 @@ def exact_rows(
                 half += np.abs(sparse[p]) * np.take(pk, comp[:, p], axis=1)
             out[:, F:] = half
     force = fac.nu @ kin.Linv  # rows (Λ⁻¹ ν)ᵀ = νᵀ Λ⁻¹ (Λ⁻¹ symmetric)
-    return FacetDCE(
+    return _ModeRows(
         E=fac.nu,
         calE=force,
         A=_block_norms(fac.nu, r, twice=True) if nu_norms is None else np.concatenate([nu_norms, nu_norms], axis=1),
         F=_block_norms(force, r, twice=True),
-        G=np.concatenate([g, -g], axis=1),
+        g=g,
         T=np.concatenate([fac.h - g, fac.h + g], axis=1),
-        J_inv=kin.J_pinv,
-        cond_j=kin.cond_j,
-        singular=kin.singular,
-        n_linear=r,
         row_actuator=fac.row_actuator,
         dots=fac.dots,
         valid=fac.valid,
         canonical=fac.canonical,
         S_v=S_v,
         S_w=S_w,
-        H=_velocity(fac.nu, fac.dots, transmission, kin, christoffel, jacobian_derivative),
-        mode="exact",
-        n_actuators=kin.K.shape[2],
-        static_rows=static_rows(gravity, jacobian, transmission, peak_torque, r),
+        coriolis_dots=fac.dots,
     )
 
 
-def dce_rows(
-    mass_matrix,
-    gravity,
-    jacobian,
-    transmission,
-    peak_torque,
-    max_speed,
-    n_linear: int,
-    christoffel=None,
-    jacobian_derivative=None,
-) -> FacetDCE:
+def _dce_rows(kin, mass_matrix, jacobian, transmission, peak_torque, max_speed, r: int) -> _ModeRows:
     """ "dce" mode: E = G⁻ᵀ Jᵀ Λ, R = 2n rows (module docstring)."""
-    kin = kinetics(mass_matrix, gravity, jacobian, transmission)
     N, _, n = kin.K.shape
     GinvT = np.linalg.inv(np.asarray(transmission, dtype=float)).T
     # E = G⁻ᵀ Jᵀ Λ = G⁻ᵀ A J⁺ (J⁺ = A⁻¹ Jᵀ Λ), = G⁻ᵀ A J⁻¹ when n = m as in pipeline.dce.matrices.
     E = GinvT @ mass_matrix @ kin.J_pinv  # (N, n, m)
-    r = n_linear
     g = np.einsum("nim,nm->ni", E, kin.grav)  # 𝔾 = E J A⁻¹ g = G⁻ᵀ Jᵀ p
-    peak = np.asarray(peak_torque, dtype=float)
     eye = np.broadcast_to(np.eye(n), (N, n, n))
     # row i is actuator i's torque: its speed–torque loss involves actuator i only
-    S = speed_torque_rows(eye, kin, transmission, peak, max_speed, r)
+    S = speed_torque_rows(eye, kin, transmission, peak_torque, max_speed, r)
     calE = GinvT @ np.swapaxes(jacobian, 1, 2)
     idx = np.tile(np.arange(2 * n), (N, 1))
-    return FacetDCE(
+    return _ModeRows(
         E=E,
         calE=calE,
         A=_twice(_block_norms(E, r)),
         F=_twice(_block_norms(calE, r)),
-        G=np.concatenate([g, -g], axis=1),
-        T=np.concatenate([peak, peak])[None, :] - np.concatenate([g, -g], axis=1),
-        J_inv=kin.J_pinv,
-        cond_j=kin.cond_j,
-        singular=kin.singular,
-        n_linear=r,
+        g=g,
+        T=np.concatenate([peak_torque, peak_torque])[None, :] - np.concatenate([g, -g], axis=1),
         row_actuator=idx % n,
         dots=eye,
         valid=np.ones((N, 2 * n), dtype=bool),
         canonical=idx,
         S_v=_twice(S[..., 0]),
         S_w=_twice(S[..., 1]),
-        H=_velocity(E, E @ kin.K, transmission, kin, christoffel, jacobian_derivative),
-        mode="dce",
-        n_actuators=n,
-        static_rows=static_rows(gravity, jacobian, transmission, peak, r),
+        coriolis_dots=E @ kin.K,
     )

@@ -211,21 +211,6 @@ class TrajectoryCheck:
             "sets": [set_summary(c, s.t) for c in self.sets],
         }
 
-    def to_arrow(self):
-        """The ``check`` dataset: one row per sample × actuator set, units in the field metadata
-        (pyarrow is imported here, lazily: the maths package loads no I/O library)."""
-        import pyarrow as pa
-
-        from pipeline.datasets.tables import check_table
-
-        return pa.concat_tables([check_table(self, i) for i in range(len(self.sets))])
-
-    def to_polars(self):
-        """:meth:`to_arrow` as a ``polars.DataFrame`` (units: :meth:`to_arrow`'s schema)."""
-        import polars as pl
-
-        return pl.from_arrow(self.to_arrow())
-
 
 def _limit_dict(lim: Limit | None, t: np.ndarray) -> dict | None:
     if lim is None:

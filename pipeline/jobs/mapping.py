@@ -60,7 +60,7 @@ from pipeline.datasets.storage import (
 )
 from pipeline.datasets.tables import capability_table, dcc_table
 from pipeline.dce.capability import evaluate_sets
-from pipeline.errors import ConfigError, OutputError
+from pipeline.errors import ConfigError, OutputError, WorkerError
 from pipeline.jobs import interrupt, resume
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.code import code_hash
@@ -134,12 +134,12 @@ class RobotSpec:
         """The :class:`Robot`: Pinocchio model from the URDF text, payload added."""
         import pinocchio as pin
 
-        from pipeline.model.robot import _lock_joints, _with_payload
+        from pipeline.model.robot import lock_joints, with_payload
 
-        model, _ = _lock_joints(pin.buildModelFromXML(self.urdf_xml), dict(self.locked_joints), self.source)
+        model, _ = lock_joints(pin.buildModelFromXML(self.urdf_xml), dict(self.locked_joints), self.source)
         frame_id = model.getFrameId(self.frame)
         if self.payload is not None:
-            model = _with_payload(model, frame_id, self.payload, self.source)
+            model = with_payload(model, frame_id, self.payload, self.source)
         return Robot(
             self.name,
             model,
@@ -224,11 +224,6 @@ WORKER_MALLOC_MMAP = 32 << 20
 EVAL_BLOCK = 4096
 
 
-def run_task(job: Job, task: Task, q: np.ndarray | None = None) -> dict:
-    """Evaluate and write one part (:func:`run_chunk` of one task)."""
-    return run_chunk(job, (task,), q)
-
-
 def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) -> dict:
     """Evaluate and write the parts of one grid chunk, one per actuator set of ``tasks`` (runs
     on a Dask worker; the tasks share chunk, start and stop). The sets are evaluated together
@@ -238,7 +233,7 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
     import pyarrow as pa
 
     if job.code != code_hash():
-        raise RuntimeError(
+        raise WorkerError(
             f"this worker's dcmap package differs from the client's (source hash {code_hash()[:12]} vs "
             f"{job.code[:12]}): install the same version on every worker"
         )
@@ -430,9 +425,10 @@ def complete_parts(out: Location, sets: list[str], size: int, chunk: int, finger
 
 
 def run_map(
-    robot: str,
+    robot: str | RunConfig,
     config: str | None = None,
-    out: str | Path | None = None,
+    out: str | Location | None = None,
+    *,
     actuator_sets: list[str] | None = None,
     scheduler: str = "processes",
     workers: int | None = None,
@@ -442,9 +438,10 @@ def run_map(
     overwrite: bool = False,
     progress: bool = True,
 ) -> Summary:
-    """Run (or resume) the map of ``robot``; see the module docstring. ``out``: a path or a
-    ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL (:func:`pipeline.datasets.storage.out_location`)."""
-    cfg = load_config(robot, config)
+    """Run (or resume) the map of ``robot`` (a built-in name or spec path, with ``config``; or a
+    :class:`RunConfig` as it is); see the module docstring. ``out``: a path or a ``file://``,
+    ``s3://``, ``gs://``, ``abfs://`` URL (:func:`pipeline.datasets.storage.out_location`)."""
+    cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
     check_scheduler(scheduler)
     sets = actuator_sets or [s.name for s in cfg.actuator_sets]
     for s in sets:
@@ -452,7 +449,7 @@ def run_map(
     chunk = chunk or cfg.chunk
     if chunk < 1:
         raise ConfigError("expected a chunk size >= 1", "--chunk")
-    qfile = cfg.grid._file_q() if cfg.grid.kind == "file" else None  # read once; rows travel with the tasks
+    qfile = cfg.grid.file_rows() if cfg.grid.kind == "file" else None  # read once; rows travel with the tasks
     size = len(qfile) if qfile is not None else cfg.grid.size
     ntasks = len(sets) * -(-size // chunk)
     if ntasks > MAX_TASKS:
@@ -588,16 +585,6 @@ def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, o
         "use another --out, or --overwrite to replace it",
         str(out),
         "manifest.json",
-    )
-
-
-def task_complete(out: Location, t: Task, fingerprint: str | None = None) -> bool:
-    """Both parts of task ``t`` are stored and complete (resume skips it). The dcc part is
-    written before the capability part, so a complete capability part implies a dcc part; both
-    are checked anyway (a hand-deleted dcc part is rewritten)."""
-    name = part_name(t.actuator_set, t.chunk)
-    return part_complete(out / "capability" / name, t.stop - t.start, fingerprint) and part_complete(
-        out / "dcc" / name, None, fingerprint
     )
 
 

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +24,21 @@ from pipeline.model.levels import PerformancePoint
 from pipeline.selection import Problem, SelectionResult, heuristic, optimize, parse_selection_table
 
 METHODS = ("heuristic", "optimize")
+
+
+@dataclass(frozen=True)
+class DaskRunner:
+    """A :class:`pipeline.selection.problem.BlockRunner` on a Dask client: one task per block, on
+    the same scheduler as the map job (the selection layer itself knows no scheduler)."""
+
+    client: Any
+
+    def run(self, fn: Callable[..., Any], args: list[tuple], done: Callable[[int], None] | None = None) -> list:
+        futures = self.client.map(fn, *(list(col) for col in zip(*args)), pure=False)
+        if done is not None:
+            for i, f in enumerate(futures):
+                f.add_done_callback(lambda _f, i=i: done(i))
+        return self.client.gather(futures)
 
 
 @dataclass
@@ -126,7 +143,7 @@ def run_selection(
                 pts,
                 md,
                 settings.weights if md == "average" else None,
-                client=client,
+                runner=DaskRunner(client) if client is not None else None,
                 chunk=chunk,
                 payload_geometry=geometry,
                 progress=passes,

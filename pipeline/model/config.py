@@ -28,13 +28,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pipeline import COMPUTE_VERSION, SCHEMA_VERSION
 from pipeline.errors import ConfigError, InputError
+from pipeline.jsonio import plain
 from pipeline.model.actuators import ActuatorSet, actuator_from_spec
 from pipeline.model.code import code_hash
 from pipeline.model.grid import Grid, grid_from_table
@@ -57,7 +58,8 @@ class RunConfig:
     chunk: int
     raw: dict
     payload_capacity: PayloadCapacity | None = None
-    _memo: dict = field(default_factory=dict, compare=False, repr=False)
+    #: not an init field: ``dataclasses.replace`` (an edit in memory) starts with a fresh memo
+    _memo: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def actuator_set(self, name: str) -> ActuatorSet:
         for s in self.actuator_sets:
@@ -90,6 +92,7 @@ class RunConfig:
         for key in MAP_KEYS:
             if key in self.raw:
                 parts[f"config.{key}"] = sha(json.dumps(self.raw[key], sort_keys=True, default=str).encode())
+        parts["parsed"] = sha(json.dumps(plain(self.map_inputs()), sort_keys=True).encode())
         parts["urdf"] = sha(Path(self.robot.urdf).read_bytes())
         if self.robot.catalog is not None:
             parts["catalog"] = sha(Path(self.robot.catalog.path).read_bytes())
@@ -97,6 +100,28 @@ class RunConfig:
             parts["grid_file"] = sha(Path(self.grid.path).read_bytes())
         self._memo["parts"] = parts
         return parts
+
+    def map_inputs(self) -> dict:
+        """The parsed values the map uses (grid, actuator sets, levels, points, payload capacity,
+        the robot's task rows, transmission and frame, chunk): a config edited in memory
+        (``dataclasses.replace``) changes its fingerprint as an edited file does."""
+        r = self.robot
+        return {
+            "grid": asdict(self.grid),
+            "actuator_sets": [asdict(s) for s in self.actuator_sets],
+            "levels": [asdict(lv) for lv in self.levels],
+            "points": [asdict(p) for p in self.points],
+            "payload_capacity": None if self.payload_capacity is None else asdict(self.payload_capacity),
+            "robot": {
+                "task_rows": r.task_rows,
+                "transmission": r.transmission,
+                "frame": r.frame_name,
+                "redundancy": r.redundancy,
+                "locked_joints": r.locked_joints,
+                "actuators": asdict(r.actuators),
+            },
+            "chunk": self.chunk,
+        }
 
     def fingerprint(self) -> str:
         """sha256 over :meth:`fingerprint_parts`: a resumed run must match it exactly. Computed

@@ -45,7 +45,7 @@ class Grid:
             return math.prod(len(v) for v in self.values)
         if self.kind == "random":
             return self.count
-        return len(self._file_q())
+        return len(self.file_rows())
 
     def chunk(self, start: int, stop: int, index: int = 0) -> np.ndarray:
         """Rows ``start:stop`` of the grid, (stop − start, n) [rad]."""
@@ -57,14 +57,15 @@ class Grid:
             rng = np.random.default_rng([self.seed, index])
             lo, hi = np.asarray(self.lower), np.asarray(self.upper)
             return lo + (hi - lo) * rng.random((stop - start, self.n))
-        return self._file_q()[start:stop]
+        return self.file_rows()[start:stop]
 
     def chunks(self, chunk: int) -> Iterator[tuple[int, int, int]]:
         """(index, start, stop) of each chunk of at most ``chunk`` rows."""
         for k, s in enumerate(range(0, self.size, chunk)):
             yield k, s, min(s + chunk, self.size)
 
-    def _file_q(self) -> np.ndarray:
+    def file_rows(self) -> np.ndarray:
+        """Every row of a ``file`` grid, (size, n) [rad] (read from ``path`` on each call)."""
         return _read_q_file(Path(self.path), self.n)
 
 

@@ -269,7 +269,7 @@ def robot_from_table(t, path: Path) -> Robot:
             src,
             "robot.urdf",
         ) from None
-    model, locked = _lock_joints(model, t.get("locked_joints", {}), src)
+    model, locked = lock_joints(model, t.get("locked_joints", {}), src)
     n = model.nv
     if model.nq != n or any(model.joints[i].nq != 1 for i in range(1, model.njoints)):
         raise RobotSpecError("only 1-DOF joints (revolute/prismatic) are supported", src, "robot.urdf")
@@ -348,11 +348,11 @@ def robot_from_table(t, path: Path) -> Robot:
     )
 
     if "payload" in t:
-        model = _with_payload(model, frame_id, t["payload"], src)
+        model = with_payload(model, frame_id, t["payload"], src)
     return Robot(str(name), model, frame_id, rows, G, actuators, catalog, src, frame, str(urdf), redundancy, locked)
 
 
-def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
+def lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
     """The model with the joints of ``spec`` ({name: value}, rad or m) fixed at their values
     (pin.buildReducedModel: the bodies they carry become rigid parts of their parents)."""
     if not isinstance(spec, dict):
@@ -380,7 +380,9 @@ def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tup
     return pin.buildReducedModel(model, ids, q0), tuple(locked)
 
 
-def _with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
+def with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
+    """The model with the ``[robot.payload]`` table ``p`` (mass kg, com m, inertia kg*m^2) added to
+    the body of frame ``frame_id``."""
     if not isinstance(p, dict) or set(p) - {"mass", "com", "inertia"}:
         raise RobotSpecError("expected a table with mass, com, inertia", src, "robot.payload")
     try:

@@ -19,7 +19,7 @@ from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
 from pipeline.selection.result import SelectionResult
 
 #: Workspace grids up to this many configurations are evaluated in this process by the optimiser
-#: (values and gradients), with a Dask client too: SLSQP evaluates the constraints several hundred
+#: (values and gradients), with a block runner (Dask) too: SLSQP evaluates the constraints several hundred
 #: times, one after the other, and a round trip to the workers costs more than evaluating such a
 #: grid here (480 PUMA configurations, 3 points: ~19 ms in-process, ~45 ms on 2 local workers).
 #: The modes single and all evaluate in-process at any size.
@@ -75,7 +75,7 @@ class _Objective:
       or gravity-infeasible (α = 0), and at a tangent root (2 quad s + lin ≈ 0). c_p is piecewise
       smooth (the cap; the limiting row switches between actuators): this is the derivative of
       the piece at y. The per-configuration ∂α_pj/∂Υ are computed with the values, in the same
-      tasks when the problem has a Dask client (:func:`evaluate_points` with a
+      tasks when the problem has a block runner (:func:`evaluate_points` with a
       :class:`gradients.ScaleGradient`), so the Jacobian is the same with or without one;
     - terms of **mixed-velocity** points (‖v‖ and ‖ω‖ both nonzero, the golden-section dual bound
       of :func:`velocity.coriolis_bound`, whose minimiser can sit at a kink) and of points
@@ -95,13 +95,13 @@ class _Objective:
     LAPACK's choice); catalogue nodes use the segment above (:func:`segment_slopes`).
 
     Workspace grids of up to :data:`IN_PROCESS_CONFIGS` configurations are evaluated in this
-    process even when the problem has a Dask client, with the rotor-free dynamics computed once
+    process even when the problem has a block runner, with the rotor-free dynamics computed once
     per motor-mass vector (:meth:`links`); the values are the same numbers either way.
     """
 
     def __init__(self, problem: Problem, catalog: Catalog, ymin: np.ndarray):
-        if problem.client is not None and len(problem.q) <= IN_PROCESS_CONFIGS:
-            problem = replace(problem, client=None)  # a Dask round trip costs more than the grid
+        if problem.runner is not None and len(problem.q) <= IN_PROCESS_CONFIGS:
+            problem = replace(problem, runner=None)  # a Dask round trip costs more than the grid
         self.problem, self.catalog, self.umin = problem, catalog, ymin
         self._cache: dict = {}
         self._caps: dict = {}
@@ -115,9 +115,9 @@ class _Objective:
     def links(self, acts: ActuatorSet) -> Dynamics | None:
         """The rotor-free dynamics of the grid for the motor masses of ``acts``, computed once per
         mass vector (links, gravity, J, Γ, ∂J/∂q depend on nothing else the optimiser varies;
-        :func:`pipeline.dce.dynamics.compute`); None for grids evaluated on a Dask client."""
+        :func:`pipeline.dce.dynamics.compute`); None for grids evaluated on a block runner."""
         pr = self.problem
-        if pr.client is not None or len(pr.q) > IN_PROCESS_CONFIGS:
+        if pr.runner is not None or len(pr.q) > IN_PROCESS_CONFIGS:
             return None
         key = acts.mass.tobytes()
         if key not in self._links:

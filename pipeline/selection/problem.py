@@ -1,12 +1,14 @@
 """What actuator selection must satisfy: a :class:`Problem` (robot, configurations, performance
 points, aggregation mode) and the batched evaluation of its points for one actuator set
-(seed 001 eq. 10–12, 18), in-process or as Dask tasks."""
+(seed 001 eq. 10–12, 18), in-process or in blocks on a :class:`BlockRunner` (Dask tasks,
+:mod:`pipeline.jobs.selection`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -19,8 +21,13 @@ from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, Pe
 from pipeline.model.robot import Robot
 from pipeline.selection.gradients import ScaleGradient, fd_terms, point_scale_slopes
 
-if TYPE_CHECKING:
-    from dask.distributed import Client
+
+class BlockRunner(Protocol):
+    """Runs ``fn(*args)`` for each argument tuple of ``args``, possibly elsewhere, and returns the
+    results in order; calls ``done(i)`` when block i is done. The selection layer knows no
+    scheduler: :class:`pipeline.jobs.selection.DaskRunner` runs the blocks as Dask tasks."""
+
+    def run(self, fn: Callable[..., Any], args: list[tuple], done: Callable[[int], None] | None = None) -> list: ...
 
 MODES = ("single", "average", "all")
 METHODS = ("heuristic", "optimize")
@@ -60,8 +67,9 @@ class Problem:
     points: tuple[PerformancePoint, ...]
     mode: str = "single"
     weights: np.ndarray | None = None  # (N,), average mode; None = 1 each
-    client: Client | None = field(default=None, compare=False, repr=False)
-    chunk: int = 256  # configurations per Dask task when ``client`` is set
+    #: where blocks of ``chunk`` configurations are evaluated (None: in this process)
+    runner: BlockRunner | None = field(default=None, compare=False, repr=False)
+    chunk: int = 256  # configurations per block when ``runner`` is set
     payload_geometry: PayloadGeometry | None = None  # body of the points' payloads (default: point mass)
     #: optional progress of each evaluation pass: ``progress.start(N)``, then ``progress.update(k)``
     #: per block of k configurations done (the CLI's bar, :mod:`pipeline.jobs.progress`)
@@ -86,11 +94,6 @@ class Problem:
                 f"weights must be {q.shape[0]} finite numbers >= 0 with a positive sum", "selection", "weights"
             )
         object.__setattr__(self, "weights", w)
-
-    @property
-    def mixed_points(self) -> list[str]:
-        """Points with both ‖v‖ and ‖ω‖ nonzero: ℂ is the conservative mixed bound there."""
-        return [p.name for p in self.points if p.mixed_velocity]
 
 
 def parse_points_text(text: str, source: str = "--points") -> tuple[PerformancePoint, ...]:
@@ -276,11 +279,11 @@ def points_batch(
 def evaluate_points(
     problem: Problem, acts: ActuatorSet, gradient: ScaleGradient | None = None, links: Dynamics | None = None
 ) -> PointEval:
-    """α per point and configuration, aggregated by mode. With ``problem.client`` the
-    configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
-    same scheduler as the map job; otherwise in one batched call (in blocks of
-    :data:`GRADIENT_BLOCK` configurations with ``gradient``, whose temporaries are several
-    (N, n, n, n) arrays).
+    """α per point and configuration, aggregated by mode. With ``problem.runner`` the
+    configurations are evaluated in blocks of ``problem.chunk`` configurations each (Dask tasks on
+    the same scheduler as the map job, :class:`pipeline.jobs.selection.DaskRunner`); otherwise in
+    one batched call (in blocks of :data:`GRADIENT_BLOCK` configurations with ``gradient``, whose
+    temporaries are several (N, n, n, n) arrays).
 
     With ``gradient`` (mode ``average``) the result's ``dalpha`` is ∂alpha/∂Υ: the tasks return
     ∂α_ij/∂Υ per configuration (k numbers each, like α_ij), summed here, so the result is the same
@@ -290,7 +293,7 @@ def evaluate_points(
     pr = problem
     if pr.progress is not None:
         pr.progress.start(len(pr.q))
-    if pr.client is None or len(pr.q) <= pr.chunk or links is not None:
+    if pr.runner is None or len(pr.q) <= pr.chunk or links is not None:
         step = len(pr.q) if gradient is None else GRADIENT_BLOCK
         parts = [
             points_batch(
@@ -309,20 +312,10 @@ def evaluate_points(
             pr.progress.update(len(pr.q))
         return out
     blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
-    futures = pr.client.map(
-        points_batch,
-        [pr.robot] * len(blocks),
-        blocks,
-        [acts] * len(blocks),
-        [pr.points] * len(blocks),
-        [pr.payload_geometry] * len(blocks),
-        [gradient] * len(blocks),
-        pure=False,
-    )
-    if pr.progress is not None:
-        for f, b in zip(futures, blocks):
-            f.add_done_callback(lambda _f, k=len(b): pr.progress.update(k))
-    return _point_eval(pr, PointsBatch.concat(pr.client.gather(futures)))
+    args = [(pr.robot, b, acts, pr.points, pr.payload_geometry, gradient) for b in blocks]
+    progress = pr.progress
+    done = None if progress is None else (lambda i: progress.update(len(blocks[i])))
+    return _point_eval(pr, PointsBatch.concat(pr.runner.run(points_batch, args, done)))
 
 
 def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:

@@ -14,7 +14,7 @@ from pipeline.model.levels import POINT_FIELDS, PerformancePoint
 from pipeline.selection.problem import UNITS
 
 
-@dataclass
+@dataclass(repr=False)
 class SelectionResult:
     """A selection: status ``ok`` | ``infeasible`` | ``not_converged``, and everything to report."""
 
@@ -34,6 +34,16 @@ class SelectionResult:
     @property
     def peak_torque(self) -> np.ndarray:
         return self.actuators.peak_torque
+
+    def __repr__(self) -> str:
+        """One line: method, mode, status, the chosen motors and the smallest α after; not the
+        history (``history``, ``to_dict()`` hold everything)."""
+        names = ", ".join(a.name for a in self.actuators.actuators)
+        low = float(np.min(self.alpha_after)) if len(self.alpha_after) else float("nan")
+        return (
+            f"SelectionResult(method={self.method!r}, mode={self.mode!r}, status={self.status!r}, "
+            f"actuators=[{names}], min_alpha_after={low:.4g}, steps={len(self.history)})"
+        )
 
     def to_dict(self) -> dict:
         """JSON-ready, units in ``units``."""

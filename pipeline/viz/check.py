@@ -30,7 +30,7 @@ def margins(c) -> np.ndarray:
 
 def check_figure(res, path: Path) -> list[Path]:
     """Draw ``path.png`` and ``path.svg`` (see the module docstring); returns the files."""
-    from pipeline.viz.figures import save, style
+    from pipeline.viz.canvas import save, style
 
     plt = style()
     t = res.samples.t

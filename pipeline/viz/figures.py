@@ -1,4 +1,4 @@
-"""Figures (matplotlib, Agg backend): PNG (:data:`DPI` dpi) + SVG in ``outputs/ROBOT/figures/``.
+"""Figures (matplotlib, Agg backend): PNG (:data:`pipeline.viz.canvas.DPI` dpi) + SVG in ``outputs/ROBOT/figures/``.
 
 - ``dcc_<SET>_<which>.{png,svg}``: the DCC at rest of a selected configuration (seed 000 Fig. 4,
   7c), with every other actuator set's DCC of the same configuration. Colour = the limiting
@@ -24,10 +24,11 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
-from pipeline.datasets.storage import Location, atomic_file, collect_columns, out_location
+from pipeline.datasets.storage import Location, collect_columns, out_location
 from pipeline.errors import OutputError
+from pipeline.viz.canvas import parts, save, style
+from pipeline.viz.payload_map import plot_payload_map
 
-DPI = 200
 AXIS_LABELS = {
     "acc_lin": r"$\|\dot{v}\|$ [m/s$^2$]",
     "acc_ang": r"$\|\dot{\omega}\|$ [rad/s$^2$]",
@@ -48,45 +49,6 @@ STAT_STYLE = {
 #: line style of the k-th actuator set in a DCC figure (the selected set first)
 SET_STYLES = ("-", "--", ":", "-.")
 SEG_COLUMNS = ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
-
-
-def parts(out: Location, dataset: str) -> list[Location]:
-    """The ``part-*.parquet`` files of ``out/dataset`` (``capability`` or ``dcc``), sorted."""
-    found: list[Location] = sorted((out / dataset).glob("part-*.parquet"))
-    return found
-
-
-def style():
-    """pyplot with the Agg backend and the figure style (fonts, SVG text as text)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    plt.rcParams.update(
-        {
-            "svg.fonttype": "none",
-            "font.size": 9,
-            "axes.titlesize": 9,
-            "legend.fontsize": 8,
-            "mathtext.fontset": "dejavusans",
-        }
-    )
-    return plt
-
-
-def save(fig, path: Location) -> list[Location]:
-    """``path.png`` at :data:`DPI` dpi and ``path.svg`` (``path``: a local path or an object-store
-    key, without the extension), each written atomically
-    (:func:`~pipeline.datasets.storage.atomic_file`: on an object store a local temporary file,
-    then one upload); the written paths."""
-    out = []
-    for ext in ("png", "svg"):
-        p = path.with_name(f"{path.name}.{ext}")
-        with atomic_file(p) as tmp:
-            fig.savefig(tmp, format=ext, dpi=DPI if ext == "png" else None, bbox_inches="tight")
-        out.append(p)
-    return out
 
 
 def actuator_color(a) -> str:
@@ -331,8 +293,6 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
                 written += _write(
                     hypersurface_figure(ss, section, reference, a, b, s, band), figdir / f"hypersurface_{s}_{a}_{b}"
                 )
-    from pipeline.viz.payload_map import plot_payload_map
-
     written += plot_payload_map(out, figdir)
     pbar.close()
     derived.write_provenance(

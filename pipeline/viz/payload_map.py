@@ -27,7 +27,7 @@ def plot_payload_map(out: str | Location, figdir: Location) -> list[Location]:
     when the run has no payload columns. Reads only the columns it draws."""
     import polars as pl
 
-    from pipeline.viz.figures import parts, save, style
+    from pipeline.viz.canvas import parts, save, style
 
     found = parts(out_location(out), "capability")
     cols = payload_columns(read_schema(found[0]).names) if found else []

@@ -137,7 +137,7 @@ def render_arm(view: ConfigView, path: Location, set_name: str | None = None) ->
     """PNG (200 dpi) + SVG of the arm of ``view`` (links as cylinders between successive joint
     origins, joints as dots) with the worst-case arrows of one actuator set at the operational
     point, coloured by limiting actuator (tab10, actuator i = colour i - 1). Axes in m."""
-    from pipeline.viz.figures import save, style
+    from pipeline.viz.canvas import save, style
 
     plt = style()
     s = set_name or next(iter(view.rows))

@@ -1,0 +1,58 @@
+"""No function in pipeline/ is longer than MAX_LINES (the anchors: pink's longest is 96 lines, mink's
+56), except the listed ones, each with the reason it is not split yet."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pipeline
+
+MAX_LINES = 80
+
+#: "path:function" -> why it is still longer (remove the entry when the function is split).
+ALLOWED = {
+    # issue 24 (later round): the recording's stages (sampling, arm, arrows, curves, surfaces,
+    # blueprint) become their own functions when recording.py is split; not this round.
+    "viz/recording.py:run_record": "two passes with log/send closures; split with recording.py",
+    "viz/recording.py:record_selection": "split with recording.py",
+    # issue 23 owns these files this round (storage reliability): the checks of a run.
+    "datasets/verify.py:verify": "one check per paragraph; split with issue 23's verify changes",
+    "jobs/mapping.py:run_map": "validation, manifest, lock and scheduling in one flow; issue 23 owns it",
+    "jobs/stats.py:run_stats": "issue 23 owns jobs/stats.py this round",
+    # issue 22 owns model/robot.py this round (URDF and model validation).
+    "model/robot.py:robot_from_table": "one validation per key of [robot]; issue 22 owns it",
+    # hot loops of the maths, kept whole so that their temporaries stay in one frame (bench ratios)
+    "dce/curve.py:_fill": "the DCC walk's block: splitting it moves its (2n, block) work arrays",
+    "dce/facets.py:_enumerate": "the facet enumeration's block loop, as _fill",
+    # one public entry each, long because of its option handling
+    "datasets/inspect_json.py:inspect_dict": "the inspect command's JSON document, field by field",
+    "jobs/selection.py:run_selection": "the heuristic/optimise flow with the catalogue checks",
+    "selection/heuristic.py:heuristic": "seed 001 §3.2's steps in order, one comment per step",
+    "selection/optimize.py:optimize": "the SLSQP set-up, run and result in one frame",
+    "viz/figures.py:run_plot": "the figure list of a run (DCC, hypersurfaces, payload map)",
+}
+
+
+def _long_functions() -> dict[str, int]:
+    root = Path(pipeline.__file__).resolve().parent
+    out = {}
+    for p in sorted(root.rglob("*.py")):
+        rel = p.relative_to(root).as_posix()
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > MAX_LINES:
+                    out[f"{rel}:{node.name}"] = n
+    return out
+
+
+def test_no_function_is_longer_than_the_limit():
+    long = _long_functions()
+    new = {k: v for k, v in long.items() if k not in ALLOWED}
+    assert not new, f"functions over {MAX_LINES} lines (split them, or list them with a reason): {new}"
+
+
+def test_the_allow_list_has_no_stale_entry():
+    stale = sorted(set(ALLOWED) - set(_long_functions()))
+    assert not stale, f"these are {MAX_LINES} lines or shorter now: remove them from ALLOWED: {stale}"
