@@ -13,9 +13,11 @@ Every function here is also what the command line calls; the CLI only parses, ca
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ParamSpec
 
 import numpy as np
 
@@ -27,9 +29,11 @@ from pipeline.errors import OutputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import RunConfig
 from pipeline.model.config import load_config as _load_config
-from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
+from pipeline.model.levels import PerformancePoint
 from pipeline.model.robot import Robot
 from pipeline.model.robot import load_robot as _load_robot
+
+P = ParamSpec("P")
 
 if TYPE_CHECKING:
     import polars as pl
@@ -99,57 +103,35 @@ def load_config(name_or_path: str | Path, config: str | Path | None = None) -> R
     return _load_config(str(name_or_path), config)
 
 
-def evaluate(
-    robot: Robot,
-    q: np.ndarray,
-    actuators: ActuatorSet | None = None,
-    *,
-    velocity: bool = True,
-    levels: tuple[Level, ...] = (),
-    points: tuple[PerformancePoint, ...] = (),
-    payload_capacity: PayloadCapacity | None = None,
-) -> Capability:
-    """The DCE of configurations ``q`` (N, n) [rad] (or one (n,)) for one actuator set (default:
-    the robot's). ``velocity`` (default True, as :func:`pipeline.dce.capability.evaluate` and
-    ``map``) adds ℂ (``velocity=False``: the rest quantities only, faster); ``levels``,
-    ``points`` and ``payload_capacity`` as in a run config (``cfg.levels``, ``cfg.points``,
-    ``cfg.payload_capacity``). Use :meth:`Capability.to_polars` for the capability dataset's
-    rows. Bad ``q`` (another length, NaN, inf) raises :class:`~pipeline.errors.InputError`."""
-    cap = _evaluate(
-        robot,
-        q,
-        actuators,
-        velocity=velocity,
-        levels=tuple(levels),
-        points=tuple(points),
-        payload_capacity=payload_capacity,
-    )
-    return _as(Capability, cap)
+def _one(fn: Callable[P, _capability.Capability]) -> Callable[P, Capability]:
+    """``fn`` (a dce evaluation) returning the API's :class:`Capability` (``to_arrow``/``to_polars``):
+    the same signature, defaults (``velocity=True``) and docstring: one definition of each."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> Capability:
+        return _as(Capability, fn(*args, **kwargs))
+
+    return wrapper
 
 
-def evaluate_sets(
-    robot: Robot,
-    q: np.ndarray,
-    sets: list[ActuatorSet],
-    *,
-    velocity: bool = True,
-    levels: tuple[Level, ...] = (),
-    points: tuple[PerformancePoint, ...] = (),
-    payload_capacity: PayloadCapacity | None = None,
-) -> list[Capability]:
-    """:func:`evaluate` for several actuator sets of the same configurations (e.g.
-    ``[cfg.actuator_set(s.name) for s in cfg.actuator_sets]``), one :class:`Capability` per set, in
-    order; the dynamics are computed once (as the map does). Each equals ``evaluate`` of its set."""
-    caps = _evaluate_sets(
-        robot,
-        q,
-        list(sets),
-        velocity=velocity,
-        levels=tuple(levels),
-        points=tuple(points),
-        payload_capacity=payload_capacity,
-    )
-    return [_as(Capability, c) for c in caps]
+def _many(fn: Callable[P, list[_capability.Capability]]) -> Callable[P, list[Capability]]:
+    """:func:`_one` for an evaluation of several actuator sets."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> list[Capability]:
+        return [_as(Capability, c) for c in fn(*args, **kwargs)]
+
+    return wrapper
+
+
+#: :func:`pipeline.dce.capability.evaluate`, returning the API's :class:`Capability`: the DCE of
+#: configurations q (N, n) [rad] (or one (n,)) for one actuator set (default: the robot's);
+#: ``velocity=True`` by default adds ℂ; ``levels``, ``points`` and ``payload_capacity`` as in a run
+#: config. Bad q (another length, NaN, inf) raises :class:`~pipeline.errors.InputError`.
+evaluate = _one(_evaluate)
+#: :func:`pipeline.dce.capability.evaluate_sets`, returning the API's :class:`Capability` per set
+#: (the dynamics computed once, as the map does; each equals ``evaluate`` of its set).
+evaluate_sets = _many(_evaluate_sets)
 
 
 def check_trajectory(
@@ -271,19 +253,19 @@ class Run:
         parts: list[Location] = sorted((self.path / dataset).glob("part-*.parquet"))
         return scan_parts(parts) if parts else None
 
-    @property
-    def capability(self) -> pl.LazyFrame:
-        lf = self._scan("capability")
+    def _require(self, dataset: str) -> pl.LazyFrame:
+        lf = self._scan(dataset)
         if lf is None:
-            raise OutputError("no capability parts (run `python -m pipeline map ROBOT` first)", str(self.path))
+            raise OutputError(f"no {dataset} parts (run `python -m pipeline map ROBOT` first)", str(self.path))
         return lf
 
     @property
+    def capability(self) -> pl.LazyFrame:
+        return self._require("capability")
+
+    @property
     def dcc(self) -> pl.LazyFrame:
-        lf = self._scan("dcc")
-        if lf is None:
-            raise OutputError("no dcc parts (run `python -m pipeline map ROBOT` first)", str(self.path))
-        return lf
+        return self._require("dcc")
 
     @property
     def stats(self) -> pl.LazyFrame | None:

@@ -118,6 +118,14 @@ class SelectionSettings:
     optimize_catalog: Path | None = None  # the optimiser's catalogue (must be monotonic)
 
 
+def _choice(t: dict, key: str, allowed: tuple[str, ...], src: str) -> str:
+    """``t[key]`` (default: the first of ``allowed``), one of ``allowed``, else ConfigError."""
+    v = t.get(key, allowed[0])
+    if v not in allowed:
+        raise ConfigError(f"expected {' or '.join(map(repr, allowed))}, got {v!r}", src, f"selection.{key}")
+    return v
+
+
 def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSettings:
     """Validate ``[selection]``::
 
@@ -141,9 +149,7 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
             src,
             "selection",
         )
-    unit = t.get("unit", "rad")
-    if unit not in ("rad", "deg"):
-        raise ConfigError(f"expected 'rad' or 'deg', got {unit!r}", src, "selection.unit")
+    unit = _choice(t, "unit", ("rad", "deg"), src)
     q = None
     if "q" in t:
         q = _numbers(t["q"], n, src, "selection.q")
@@ -152,9 +158,7 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
     desc = t.get("description", "")
     if not isinstance(desc, str):
         raise ConfigError("expected a string", src, "selection.description")
-    mode = t.get("mode", "average")
-    if mode not in ("average", "all"):
-        raise ConfigError(f"expected 'average' or 'all', got {mode!r}", src, "selection.mode")
+    mode = _choice(t, "mode", ("average", "all"), src)
     w = None
     if "weights" in t:
         w = _numbers(t["weights"], grid_size, src, "selection.weights")
