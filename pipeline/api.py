@@ -29,7 +29,6 @@ from pipeline.errors import OutputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import RunConfig
 from pipeline.model.config import load_config as _load_config
-from pipeline.model.levels import PerformancePoint
 from pipeline.model.robot import Robot
 from pipeline.model.robot import load_robot as _load_robot
 
@@ -356,40 +355,18 @@ def hypersurface(
 
 
 def select(
-    config: RunConfig | str | Path,
-    *,
-    method: str = "heuristic",
-    catalog: str | Path | None = None,
-    points: tuple[PerformancePoint, ...] | None = None,
-    q: np.ndarray | None = None,
-    workspace: bool = False,
-    mode: str | None = None,
-    scheduler: str = "processes",
-    workers: int | None = None,
-    client: Any = None,
-    write: bool = False,
-    out: str | Path | Location | None = None,
+    config: RunConfig | str | Path, *, write: bool = False, out: str | Path | Location | None = None, **options: Any
 ) -> SelectionResult:
-    """Actuator selection (seed 001 §3): ``heuristic`` or ``optimize``, at ``q`` [rad] or over the
-    config's grid (``workspace=True``). Returns the chosen method's result; see
-    :func:`pipeline.jobs.selection.run_selection` for the heuristic start and the problem too.
-    With ``write`` (or an ``out``), also writes what ``dcmap select`` writes
-    (:func:`write_selection`)."""
+    """Actuator selection (seed 001 §3); ``options`` are those of
+    :func:`pipeline.jobs.selection.run_selection`: ``method`` (heuristic | optimize), ``catalog``,
+    ``points``, ``q`` [rad] or ``workspace=True`` (the config's grid) with ``mode``, ``scheduler``,
+    ``workers``, ``client``. Returns the chosen method's result (``run_selection`` gives the
+    heuristic start and the problem too). With ``write`` (or an ``out``), also writes what
+    ``dcmap select`` writes (:func:`write_selection`)."""
     from pipeline.jobs.selection import run_selection
 
     cfg = config if isinstance(config, RunConfig) else load_config(config)
-    sel = run_selection(
-        cfg,
-        method=method,
-        catalog=catalog,
-        points=points,
-        q=q,
-        workspace=workspace,
-        mode=mode,
-        scheduler=scheduler,
-        workers=workers,
-        client=client,
-    )
+    sel = run_selection(cfg, **options)
     if write or out is not None:
         write_selection(sel, cfg, out=out)
     return sel.result

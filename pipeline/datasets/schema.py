@@ -629,41 +629,74 @@ def dataset_metadata(robot: str, dataset: str, fingerprint: str, **extra: str) -
     return meta
 
 
+_PER_JOINT = (
+    ("q", "rad", "joint {i} position (unwrapped on continuous joints)", "Samples.q"),
+    ("qd", "rad/s", "joint {i} velocity (given, or from the cubic spline of q)", "Samples.qd"),
+    ("qdd", "rad/s^2", "joint {i} acceleration (given, or from the cubic spline of q)", "Samples.qdd"),
+    ("rotor_speed", "rad/s", "rotor speed of motor {i}, (G qd)_{i}", "SetCheck.rotor_speed"),
+    ("torque", "N*m", "motor {i} torque needed, G^-T (RNEA + G^T J_m G qdd), motor side", "SetCheck.torque"),
+    (
+        "capacity",
+        "N*m",
+        "torque motor {i} can give at its rotor speed (speed-torque curve), motor side",
+        "SetCheck.capacity",
+    ),
+    ("margin", "N*m", "capacity - |torque| of motor {i} (negative: infeasible)", "SetCheck.margin"),
+    ("usage", "-", "|torque| / capacity of motor {i} (above 1: infeasible)", "SetCheck.usage"),
+)
+
+CHECK: tuple[Spec | Group, ...] = (
+    Spec("actuator_set", STR, "-", "actuator set name", "SetCheck.actuators.name"),
+    Spec("sample", I64, "-", "trajectory sample (0-based row of the input)", "sample index"),
+    Spec("t", F64, "s", "sample time", "Samples.t"),
+    *(Spec(f"{p}{{i}}", F64, unit, text, src, over="joint") for p, unit, text, src in _PER_JOINT),
+    Spec(
+        "feasible",
+        BOOL,
+        "-",
+        "every usage <= 1 and every rotor and joint speed within its limit",
+        "SetCheck.sample_feasible",
+    ),
+    Spec(
+        "speed_ok",
+        BOOL,
+        "-",
+        "every rotor speed <= max_speed and joint speed <= the URDF limit",
+        "SetCheck.speed_ok",
+    ),
+    Spec("limiting_joint", I32, "-", "motor (1-based) of the largest usage at this sample", "SetCheck.limiting"),
+    Spec("usage_max", F64, "-", "largest usage at this sample", "SetCheck.usage:max"),
+    Spec("vel_lin", F64, "m/s", "|v| of the operational point (null without linear task rows)", "TaskMotion.vel_lin"),
+    Spec(
+        "vel_ang", F64, "rad/s", "|w| of the operational point (null without angular task rows)", "TaskMotion.vel_ang"
+    ),
+    Spec(
+        "acc_lin",
+        F64,
+        "m/s^2",
+        "|v'| = |(J qdd + J' qd)_lin| (null without linear task rows)",
+        "TaskMotion.acc_lin",
+    ),
+    Spec(
+        "acc_ang",
+        F64,
+        "rad/s^2",
+        "|w'| of the operational point (null without angular task rows)",
+        "TaskMotion.acc_ang",
+    ),
+    Spec(
+        "point_utilisation",
+        F64,
+        "-",
+        "1/alpha_p of p = (|v'|, |w'|, 0, 0, |v|, |w|) at q (indicative: the DCE bound holds for every "
+        "direction, so above 1 is possible for a feasible sample; null where J is singular)",
+        "SetCheck.point_utilisation",
+    ),
+)
+
+
 def check_columns(n: int) -> list[Column]:
     """Columns of ``check/`` (``dcmap check``): one row per trajectory sample × actuator set, motor
-    side where it says so (pipeline.dce.trajectory). Joint angles in rad (m for a prismatic joint)."""
-    per_joint = [
-        ("q", "rad", "joint {i} position (unwrapped on continuous joints)"),
-        ("qd", "rad/s", "joint {i} velocity (given, or from the cubic spline of q)"),
-        ("qdd", "rad/s^2", "joint {i} acceleration (given, or from the cubic spline of q)"),
-        ("rotor_speed", "rad/s", "rotor speed of motor {i}, (G qd)_{i}"),
-        ("torque", "N*m", "motor {i} torque needed, G^-T (RNEA + G^T J_m G qdd), motor side"),
-        ("capacity", "N*m", "torque motor {i} can give at its rotor speed (speed-torque curve), motor side"),
-        ("margin", "N*m", "capacity - |torque| of motor {i} (negative: infeasible)"),
-        ("usage", "-", "|torque| / capacity of motor {i} (above 1: infeasible)"),
-    ]
-    cols = [
-        Column("actuator_set", STR, "-", "actuator set name"),
-        Column("sample", I64, "-", "trajectory sample (0-based row of the input)"),
-        Column("t", F64, "s", "sample time"),
-    ]
-    for prefix, unit, text in per_joint:
-        cols += [Column(f"{prefix}{i}", F64, unit, text.format(i=i)) for i in range(1, n + 1)]
-    cols += [
-        Column("feasible", BOOL, "-", "every usage <= 1 and every rotor and joint speed within its limit"),
-        Column("speed_ok", BOOL, "-", "every rotor speed <= max_speed and joint speed <= the URDF limit"),
-        Column("limiting_joint", I32, "-", "motor (1-based) of the largest usage at this sample"),
-        Column("usage_max", F64, "-", "largest usage at this sample"),
-        Column("vel_lin", F64, "m/s", "|v| of the operational point (null without linear task rows)"),
-        Column("vel_ang", F64, "rad/s", "|w| of the operational point (null without angular task rows)"),
-        Column("acc_lin", F64, "m/s^2", "|v'| = |(J qdd + J' qd)_lin| (null without linear task rows)"),
-        Column("acc_ang", F64, "rad/s^2", "|w'| of the operational point (null without angular task rows)"),
-        Column(
-            "point_utilisation",
-            F64,
-            "-",
-            "1/alpha_p of p = (|v'|, |w'|, 0, 0, |v|, |w|) at q (indicative: the DCE bound holds for every "
-            "direction, so above 1 is possible for a feasible sample; null where J is singular)",
-        ),
-    ]
-    return cols
+    side where it says so (pipeline.dce.trajectory), expanded from :data:`CHECK`. Joint angles in
+    rad (m for a prismatic joint)."""
+    return list(expand(CHECK, Conditions(n, 0, n)))

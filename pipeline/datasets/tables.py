@@ -266,38 +266,56 @@ DCC_BUILDERS: dict[str, Callable[[_Segments, Any], pa.Array]] = {
 }
 
 
+@dataclass(frozen=True)
+class _CheckRows:
+    """What the ``check/`` builders read: a :class:`pipeline.dce.trajectory.TrajectoryCheck` and one
+    of its actuator sets."""
+
+    res: Any
+    c: Any  # the set's SetCheck
+
+    @property
+    def N(self) -> int:
+        return len(self.res.samples.t)
+
+
+def _per_joint(x: Callable[[_CheckRows], np.ndarray]) -> Callable[[_CheckRows, int], pa.Array]:
+    return lambda t, i: pa.array(x(t)[:, i])
+
+
+#: source of :data:`pipeline.datasets.schema.CHECK` -> builder (rows, expansion key) -> column.
+CHECK_BUILDERS: dict[str, Callable[[_CheckRows, Any], pa.Array]] = {
+    "SetCheck.actuators.name": lambda t, _: _constant(t.c.actuators.name, t.N),
+    "sample index": lambda t, _: pa.array(np.arange(t.N), pa.int64()),
+    "Samples.t": lambda t, _: pa.array(t.res.samples.t),
+    "Samples.q": _per_joint(lambda t: t.res.samples.q),
+    "Samples.qd": _per_joint(lambda t: t.res.samples.qd),
+    "Samples.qdd": _per_joint(lambda t: t.res.samples.qdd),
+    "SetCheck.rotor_speed": _per_joint(lambda t: t.c.rotor_speed),
+    "SetCheck.torque": _per_joint(lambda t: t.c.torque),
+    "SetCheck.capacity": _per_joint(lambda t: t.c.capacity),
+    "SetCheck.margin": _per_joint(lambda t: t.c.margin),
+    "SetCheck.usage": _per_joint(lambda t: t.c.usage),
+    "SetCheck.sample_feasible": lambda t, _: pa.array(t.c.sample_feasible),
+    "SetCheck.speed_ok": lambda t, _: pa.array(t.c.speed_ok),
+    "SetCheck.limiting": lambda t, _: pa.array((t.c.limiting + 1).astype(np.int32)),
+    "SetCheck.usage:max": lambda t, _: pa.array(t.c.usage.max(axis=1)),
+    "TaskMotion.vel_lin": lambda t, _: _nullable(t.res.task.vel_lin),
+    "TaskMotion.vel_ang": lambda t, _: _nullable(t.res.task.vel_ang),
+    "TaskMotion.acc_lin": lambda t, _: _nullable(t.res.task.acc_lin),
+    "TaskMotion.acc_ang": lambda t, _: _nullable(t.res.task.acc_ang),
+    "SetCheck.point_utilisation": lambda t, _: _nullable(t.c.point_utilisation),
+}
+
+
 def check_table(res, actuator_set: int, metadata: dict | None = None) -> pa.Table:
     """The ``check`` rows of one actuator set (index into ``res.sets``) of a
-    :class:`pipeline.dce.trajectory.TrajectoryCheck`; columns as :func:`pipeline.datasets.schema.check_columns`."""
-    s, c = res.samples, res.sets[actuator_set]
-    N, n = s.q.shape
-    cols: dict[str, pa.Array] = {
-        "actuator_set": _constant(c.actuators.name, N),
-        "sample": pa.array(np.arange(N), pa.int64()),
-        "t": pa.array(s.t),
-    }
-    per_joint = {
-        "q": s.q,
-        "qd": s.qd,
-        "qdd": s.qdd,
-        "rotor_speed": c.rotor_speed,
-        "torque": c.torque,
-        "capacity": c.capacity,
-        "margin": c.margin,
-        "usage": c.usage,
-    }
-    for prefix, x in per_joint.items():
-        for i in range(n):
-            cols[f"{prefix}{i + 1}"] = pa.array(x[:, i])
-    cols["feasible"] = pa.array(c.sample_feasible)
-    cols["speed_ok"] = pa.array(c.speed_ok)
-    cols["limiting_joint"] = pa.array((c.limiting + 1).astype(np.int32))
-    cols["usage_max"] = pa.array(c.usage.max(axis=1))
-    for name in ("vel_lin", "vel_ang", "acc_lin", "acc_ang"):
-        cols[name] = _nullable(getattr(res.task, name))
-    cols["point_utilisation"] = _nullable(c.point_utilisation)
+    :class:`pipeline.dce.trajectory.TrajectoryCheck`; the columns of
+    :data:`pipeline.datasets.schema.CHECK`, each built from its source by :data:`CHECK_BUILDERS`."""
+    specs = check_columns(res.samples.q.shape[1])
+    rows = _CheckRows(res, res.sets[actuator_set])
     meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "check", **(metadata or {})}
-    return pa.Table.from_arrays(list(cols.values()), schema=arrow_schema(check_columns(n), meta))
+    return pa.table([CHECK_BUILDERS[c.source](rows, c.key) for c in specs], schema=arrow_schema(specs, meta))
 
 
 def capability_rows(cap: Capability, config_ids: np.ndarray | None = None, *, summary: bool = False) -> pa.Table:

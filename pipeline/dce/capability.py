@@ -309,7 +309,12 @@ def evaluate(
     (default: a point mass at the operational point), :mod:`pipeline.dce.payload`. With
     ``payload_capacity`` (a config's ``[payload_capacity]``; its geometry then applies), the
     feasible payload intervals of "hold" and of every point are computed too (``payload``).
-    The dynamics, DCE, velocity terms and points are :func:`point_capability`'s."""
+    The dynamics, DCE, velocity terms and points are :func:`point_capability`'s. ``velocity``
+    (default True, as ``map``) adds ℂ; False leaves the rest quantities only (faster).
+
+    Bad ``q`` (another length than n, NaN, inf) raises :class:`~pipeline.errors.InputError`.
+    ``pipeline.evaluate`` is this function returning ``pipeline.Capability``, which adds
+    ``to_arrow``/``to_polars`` (the capability dataset's rows, :mod:`pipeline.datasets`)."""
     return evaluate_sets(
         robot,
         q,

@@ -11,13 +11,15 @@ import pytest
 from pipeline import api
 from pipeline.datasets import schema
 from pipeline.datasets.query import schema_markdown
-from pipeline.datasets.tables import CAPABILITY_BUILDERS, DCC_BUILDERS, capability_table, dcc_table
+from pipeline.datasets.tables import CAPABILITY_BUILDERS, CHECK_BUILDERS, DCC_BUILDERS, capability_table, dcc_table
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize(
-    ("spec", "builders"), [(schema.CAPABILITY, CAPABILITY_BUILDERS), (schema.DCC, DCC_BUILDERS)], ids=["cap", "dcc"]
+    ("spec", "builders"),
+    [(schema.CAPABILITY, CAPABILITY_BUILDERS), (schema.DCC, DCC_BUILDERS), (schema.CHECK, CHECK_BUILDERS)],
+    ids=["capability", "dcc", "check"],
 )
 def test_every_specified_column_has_a_builder_and_every_builder_a_column(spec, builders):
     sources = [s.source for s in schema.specs(spec)]
@@ -27,7 +29,7 @@ def test_every_specified_column_has_a_builder_and_every_builder_a_column(spec, b
 
 
 def test_spec_fields_are_valid():
-    for s in schema.specs(schema.CAPABILITY) + schema.specs(schema.DCC):
+    for s in schema.specs(schema.CAPABILITY) + schema.specs(schema.DCC) + schema.specs(schema.CHECK):
         assert s.when in schema.WHEN, s.name
         assert s.over == "" or s.over in schema.OVER, s.name
         if s.over:
@@ -63,3 +65,12 @@ def test_readme_column_tables_are_the_schema_command_output():
 def test_one_quantity_names_table():
     md = schema.names_markdown()
     assert "| `Capability.acc.x_intercept` | `acc_lin_max` | `acc_lin_b` |" in md
+
+
+def test_check_table_holds_exactly_the_specified_columns(puma):
+    t = np.linspace(0.0, 1.0, 11)
+    q = np.outer(t, np.full(puma.n, 0.3))
+    res = api.check_trajectory(puma, t, q)
+    tab = res.to_arrow()
+    assert tab.schema.names == [c.name for c in schema.check_columns(puma.n)]
+    assert tab.num_rows == 11 and tab.schema.field("torque1").metadata[b"unit"] == b"N*m"
