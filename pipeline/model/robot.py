@@ -383,7 +383,7 @@ def robot_from_table(t, path: Path) -> Robot:
     )
 
     if "payload" in t:
-        model = _with_payload(model, frame_id, t["payload"], src)
+        model = with_payload(model, frame_id, t["payload"], src)
     names = list(model.names)[1:]
     joints = [info.joints.get(j) for j in names]
     return Robot(
@@ -424,7 +424,7 @@ def urdf_model(
     joints of ``locked_spec`` ({name: value}, from spec file ``src``) locked; every joint left must
     have one degree of freedom."""
     info = parse_urdf(xml, urdf_src)
-    model, locked = _lock_joints(build_model(info), locked_spec, src)
+    model, locked = lock_joints(build_model(info), locked_spec, src)
     for j in range(1, model.njoints):
         if model.joints[j].nq != 1 or model.joints[j].nv != 1:
             kind = info.joints[model.names[j]].kind if model.names[j] in info.joints else "multi-DoF"
@@ -437,7 +437,7 @@ def urdf_model(
     return model, locked, info
 
 
-def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
+def lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
     """The model with the joints of ``spec`` ({name: value}, rad or m) fixed at their values
     (pin.buildReducedModel: the bodies they carry become rigid parts of their parents). A floating
     or planar joint is locked at 0 only: its neutral placement (identity)."""
@@ -471,7 +471,9 @@ def _lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tup
     return reduce_model(model, ids, q0), tuple(locked)
 
 
-def _with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
+def with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
+    """The model with the ``[robot.payload]`` table ``p`` (mass kg, com m, inertia kg*m^2) added to
+    the body of frame ``frame_id``."""
     if not isinstance(p, dict) or set(p) - {"mass", "com", "inertia"}:
         raise RobotSpecError("expected a table with mass, com, inertia", src, "robot.payload")
     try:

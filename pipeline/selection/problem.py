@@ -1,12 +1,14 @@
 """What actuator selection must satisfy: a :class:`Problem` (robot, configurations, performance
 points, aggregation mode) and the batched evaluation of its points for one actuator set
-(seed 001 eq. 10–12, 18), in-process or as Dask tasks."""
+(seed 001 eq. 10–12, 18), in-process or in blocks on a :class:`BlockRunner` (Dask tasks,
+:mod:`pipeline.jobs.selection`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -19,8 +21,13 @@ from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, Pe
 from pipeline.model.robot import Robot
 from pipeline.selection.gradients import ScaleGradient, fd_terms, point_scale_slopes
 
-if TYPE_CHECKING:
-    from dask.distributed import Client
+
+class BlockRunner(Protocol):
+    """Runs ``fn(*args)`` for each argument tuple of ``args``, possibly elsewhere, and returns the
+    results in order; calls ``done(i)`` when block i is done. The selection layer knows no
+    scheduler: :class:`pipeline.jobs.selection.DaskRunner` runs the blocks as Dask tasks."""
+
+    def run(self, fn: Callable[..., Any], args: list[tuple], done: Callable[[int], None] | None = None) -> list: ...
 
 MODES = ("single", "average", "all")
 METHODS = ("heuristic", "optimize")
@@ -60,8 +67,9 @@ class Problem:
     points: tuple[PerformancePoint, ...]
     mode: str = "single"
     weights: np.ndarray | None = None  # (N,), average mode; None = 1 each
-    client: Client | None = field(default=None, compare=False, repr=False)
-    chunk: int = 256  # configurations per Dask task when ``client`` is set
+    #: where blocks of ``chunk`` configurations are evaluated (None: in this process)
+    runner: BlockRunner | None = field(default=None, compare=False, repr=False)
+    chunk: int = 256  # configurations per block when ``runner`` is set
     payload_geometry: PayloadGeometry | None = None  # body of the points' payloads (default: point mass)
     #: optional progress of each evaluation pass: ``progress.start(N)``, then ``progress.update(k)``
     #: per block of k configurations done (the CLI's bar, :mod:`pipeline.jobs.progress`)
@@ -87,11 +95,6 @@ class Problem:
             )
         object.__setattr__(self, "weights", w)
 
-    @property
-    def mixed_points(self) -> list[str]:
-        """Points with both ‖v‖ and ‖ω‖ nonzero: ℂ is the conservative mixed bound there."""
-        return [p.name for p in self.points if p.mixed_velocity]
-
 
 def parse_points_text(text: str, source: str = "--points") -> tuple[PerformancePoint, ...]:
     """``"vd,wd,F,M,v,w[,payload];..."`` (m/s², rad/s², N, N·m, m/s, rad/s, kg) -> points p1, p2, ...
@@ -113,6 +116,14 @@ class SelectionSettings:
     mode: str = "average"
     weights: np.ndarray | None = None
     optimize_catalog: Path | None = None  # the optimiser's catalogue (must be monotonic)
+
+
+def _choice(t: dict, key: str, allowed: tuple[str, ...], src: str) -> str:
+    """``t[key]`` (default: the first of ``allowed``), one of ``allowed``, else ConfigError."""
+    v = t.get(key, allowed[0])
+    if v not in allowed:
+        raise ConfigError(f"expected {' or '.join(map(repr, allowed))}, got {v!r}", src, f"selection.{key}")
+    return v
 
 
 def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSettings:
@@ -138,9 +149,7 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
             src,
             "selection",
         )
-    unit = t.get("unit", "rad")
-    if unit not in ("rad", "deg"):
-        raise ConfigError(f"expected 'rad' or 'deg', got {unit!r}", src, "selection.unit")
+    unit = _choice(t, "unit", ("rad", "deg"), src)
     q = None
     if "q" in t:
         q = _numbers(t["q"], n, src, "selection.q")
@@ -149,9 +158,7 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
     desc = t.get("description", "")
     if not isinstance(desc, str):
         raise ConfigError("expected a string", src, "selection.description")
-    mode = t.get("mode", "average")
-    if mode not in ("average", "all"):
-        raise ConfigError(f"expected 'average' or 'all', got {mode!r}", src, "selection.mode")
+    mode = _choice(t, "mode", ("average", "all"), src)
     w = None
     if "weights" in t:
         w = _numbers(t["weights"], grid_size, src, "selection.weights")
@@ -276,11 +283,11 @@ def points_batch(
 def evaluate_points(
     problem: Problem, acts: ActuatorSet, gradient: ScaleGradient | None = None, links: Dynamics | None = None
 ) -> PointEval:
-    """α per point and configuration, aggregated by mode. With ``problem.client`` the
-    configurations are evaluated as Dask tasks of ``problem.chunk`` configurations each, on the
-    same scheduler as the map job; otherwise in one batched call (in blocks of
-    :data:`GRADIENT_BLOCK` configurations with ``gradient``, whose temporaries are several
-    (N, n, n, n) arrays).
+    """α per point and configuration, aggregated by mode. With ``problem.runner`` the
+    configurations are evaluated in blocks of ``problem.chunk`` configurations each (Dask tasks on
+    the same scheduler as the map job, :class:`pipeline.jobs.selection.DaskRunner`); otherwise in
+    one batched call (in blocks of :data:`GRADIENT_BLOCK` configurations with ``gradient``, whose
+    temporaries are several (N, n, n, n) arrays).
 
     With ``gradient`` (mode ``average``) the result's ``dalpha`` is ∂alpha/∂Υ: the tasks return
     ∂α_ij/∂Υ per configuration (k numbers each, like α_ij), summed here, so the result is the same
@@ -290,7 +297,7 @@ def evaluate_points(
     pr = problem
     if pr.progress is not None:
         pr.progress.start(len(pr.q))
-    if pr.client is None or len(pr.q) <= pr.chunk or links is not None:
+    if pr.runner is None or len(pr.q) <= pr.chunk or links is not None:
         step = len(pr.q) if gradient is None else GRADIENT_BLOCK
         parts = [
             points_batch(
@@ -309,20 +316,10 @@ def evaluate_points(
             pr.progress.update(len(pr.q))
         return out
     blocks = [pr.q[s : s + pr.chunk] for s in range(0, len(pr.q), pr.chunk)]
-    futures = pr.client.map(
-        points_batch,
-        [pr.robot] * len(blocks),
-        blocks,
-        [acts] * len(blocks),
-        [pr.points] * len(blocks),
-        [pr.payload_geometry] * len(blocks),
-        [gradient] * len(blocks),
-        pure=False,
-    )
-    if pr.progress is not None:
-        for f, b in zip(futures, blocks):
-            f.add_done_callback(lambda _f, k=len(b): pr.progress.update(k))
-    return _point_eval(pr, PointsBatch.concat(pr.client.gather(futures)))
+    args = [(pr.robot, b, acts, pr.points, pr.payload_geometry, gradient) for b in blocks]
+    progress = pr.progress
+    done = None if progress is None else (lambda i: progress.update(len(blocks[i])))
+    return _point_eval(pr, PointsBatch.concat(pr.runner.run(points_batch, args, done)))
 
 
 def _point_eval(problem: Problem, cap: PointsBatch) -> PointEval:
