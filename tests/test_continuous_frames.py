@@ -16,8 +16,8 @@ import pinocchio as pin
 import polars as pl
 import pytest
 
+from pipeline.api import evaluate  # the API result: to_polars()
 from pipeline.dce import dynamics as dyn
-from pipeline.dce.capability import evaluate
 from pipeline.errors import RobotSpecError
 from pipeline.model.robot import load_robot, wrap_angle
 from pipeline.model.urdf_load import reduce_model, resolve_frame
