@@ -172,7 +172,6 @@ def select_workspace_times() -> tuple[float, float]:
     return times[0], times[1]
 
 
-
 def bench_config(tmp: str, count: int, full: bool, sets: bool = False) -> Path:
     """configs/puma560.toml on a random grid of ``count`` configurations (chunk 25 000), paths made
     absolute. ``full``: with the config's levels and performance points and only the robot's own
@@ -186,9 +185,7 @@ def bench_config(tmp: str, count: int, full: bool, sets: bool = False) -> Path:
         body = text[text.index("[[actuator_sets]]" if sets else "[[levels]]") : text.index("[run]")]
     head = head.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('"../catalogs/', f'"{REPO}/catalogs/')
     cfg = Path(tmp) / "bench.toml"
-    cfg.write_text(
-        head + f"[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n" + body + "[run]\nchunk = 25000\n"
-    )
+    cfg.write_text(head + f"[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n" + body + "[run]\nchunk = 25000\n")
     return cfg
 
 
@@ -352,6 +349,7 @@ def main() -> None:
         line("stats_1000000", rate, "cfg/s (default section, 528 rays, of map_full_1000000)")
         line("stats_1000000_peak_rss", peak, "MiB")
         line("stats_1000000_ratio", rate / fl, "x")
+
 
 if __name__ == "__main__":
     main()

@@ -17,6 +17,7 @@ FORBIDDEN = {
     "pipeline": IO + SCHED + UI + ("pinocchio", "scipy"),
     "pipeline.errors": IO + SCHED + UI + ("pinocchio", "numpy"),
     "pipeline.jsonio": IO + SCHED + UI + ("pinocchio",),
+    "pipeline.faults": IO + SCHED + UI + ("pinocchio", "numpy"),
     "pipeline.api": IO + SCHED + UI,
     "pipeline.model": IO + SCHED + UI,
     "pipeline.dce": IO + SCHED + UI,
@@ -80,6 +81,7 @@ def test_every_module_is_assigned_to_a_layer():
         for p in root.rglob("*.py")
         if p.name != "__init__.py"
     }
-    top = {"pipeline.errors", "pipeline.jsonio", "pipeline.__main__", "pipeline.bench", "pipeline.api"}
+    top = {"pipeline.errors", "pipeline.faults", "pipeline.jsonio", "pipeline.__main__", "pipeline.bench"}
+    top.add("pipeline.api")
     found = {m for m in found if m not in top and not m.startswith("pipeline.cli.")}
     assert found <= listed, sorted(found - listed)

@@ -20,7 +20,15 @@ Rules:
   (``dcmap.fingerprint``, ``dcmap.settings_hash``); figures and recordings in a provenance file
   next to them (``figures/provenance.json``, ``<file>.rrd.provenance.json``); selection reports in
   their JSON (``provenance``).
-- ``map --overwrite`` removes every derived output (:func:`remove_derived`).
+- Every derived output has a **manifest of its own** (its provenance file; for ``stats/``:
+  ``stats/provenance.json``), written *last*, fsynced and renamed into place, naming every file
+  the command wrote with its size and (local files) CRC-32 (:func:`write_output_manifest`). The
+  command removes the old manifest *first*, so an output cut short (disk full, SIGKILL) has
+  none: it is absent, never a mix of two runs. Readers and ``verify`` check every file against it
+  (:func:`stale_reason`); outputs without one (older versions) are stale, with the rebuild hint.
+  ``stats --allow-partial`` records the capability parts it read (``map_parts``): once the map's
+  parts differ, the stats are stale.
+- ``map --overwrite`` removes only dcmap's files (:func:`overwrite_plan`).
 - ``record``, ``plot`` and ``show`` refuse an input whose map fingerprint is not the map's
   (:func:`require_fresh`): exit 2, one line naming the stale output and the command that
   rebuilds it. ``stats`` rebuilds its own output. ``verify`` checks them all (:func:`problems`).
@@ -35,7 +43,7 @@ import json
 import time
 from collections.abc import Sequence
 
-from pipeline.datasets.storage import Location, open_input, out_location, part_names, remove_tree
+from pipeline.datasets.storage import Location, out_location, part_names
 from pipeline.errors import OutputError
 
 
@@ -72,6 +80,50 @@ def provenance(manifest: dict, settings, command: str) -> dict:
     }
 
 
+def file_record(path: Location) -> dict:
+    """``{"bytes": size, "crc32": hex}`` of a written file (object store: size only; a CRC
+    would mean downloading it again)."""
+    import zlib
+
+    from pipeline.datasets.storage import ObjectPath
+
+    if isinstance(path, ObjectPath):
+        return {"bytes": _size(path)}
+    crc = 0
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 22):
+            crc = zlib.crc32(block, crc)
+    return {"bytes": path.stat().st_size, "crc32": f"{crc:08x}"}
+
+
+def _rel(out: Location, p: Location) -> str:
+    """``p`` relative to ``out`` (``out / _rel(out, p)`` is ``p``); a local path outside ``out``
+    stays absolute."""
+    o, f = str(out).rstrip("/"), str(p)
+    return f[len(o) + 1 :] if f.startswith(o + "/") else f
+
+
+def write_output_manifest(out: Location, output: Location, prov: dict, files: Sequence[Location]) -> None:
+    """Write the manifest of a derived output, last: ``prov`` (:func:`provenance`) plus
+    ``files``, every file the command wrote (relative to ``out``) with :func:`file_record`.
+    Atomic, fsynced, directory fsynced (:func:`pipeline.datasets.storage.write_json_atomic`)."""
+    out = _loc(out)
+    write_provenance(output, {**prov, "files": {_rel(out, f): file_record(f) for f in files}})
+
+
+def drop_output_manifest(output: Location) -> None:
+    """Remove the manifest of ``output`` before rewriting it: until the new one is written last,
+    the output is incomplete (absent), never a mix of the old and the new files."""
+    from pipeline.datasets.storage import fsync_dir
+
+    p = provenance_path(output)
+    try:
+        p.unlink(missing_ok=True)
+    except OSError:
+        return
+    fsync_dir(p.parent)
+
+
 def provenance_path(output: Location) -> Location:
     """Where the provenance of ``output`` lives: ``figures/provenance.json`` for a folder,
     ``<file>.provenance.json`` for a file."""
@@ -89,26 +141,12 @@ def write_provenance(output: Location, prov: dict) -> None:
 
 def read_provenance(output: Location) -> dict | None:
     """The provenance of a figures folder, a recording or a stats folder; None when it records none."""
-    output = _loc(output)
-    if output.name == "stats" and output.is_dir():
-        import pyarrow.parquet as pq
-
-        parts: list[Location] = sorted(output.glob("part-*.parquet"))
-        if not parts:
-            return None
-        try:
-            with open_input(parts[0]) as src:
-                meta = pq.read_schema(src).metadata or {}
-        except Exception:
-            return None
-        fp = meta.get(b"dcmap.fingerprint")
-        sh = meta.get(b"dcmap.settings_hash") or b""
-        return {"map_fingerprint": fp.decode() if fp else "", "settings_hash": sh.decode()}
-    p = provenance_path(output)
+    p = provenance_path(_loc(output))
     try:
-        return json.loads(p.read_text())
+        doc = json.loads(p.read_text())
     except (OSError, ValueError):
         return None
+    return doc if isinstance(doc, dict) else None
 
 
 def rebuild_command(kind: str, robot: str, out: Location) -> str:
@@ -125,18 +163,69 @@ def _kind(output: Location) -> str:
     return {"stats": "stats", "figures": "figures"}.get(output.name, "figures")
 
 
-def stale_reason(output: Location, manifest: dict) -> str | None:
-    """Why ``output`` (a stats or figures folder, a recording) does not belong to the map of
-    ``manifest``; None when it does (or does not exist)."""
+def _own_files(output: Location) -> list[Location]:
+    """The files that make up ``output`` besides its manifest (what must be listed in it)."""
+    from pipeline.datasets.storage import walk_files
+
+    output = _loc(output)
+    if output.suffix:  # a recording: the file itself
+        return [output] if output.exists() else []
+    files = walk_files(output)
+    if output.name == "stats":
+        return [f for f in files if f.suffix == ".parquet"]
+    return [f for f in files if f.name != PROVENANCE and not f.name.startswith(".")]
+
+
+def _files_problem(out: Location, output: Location, listed: dict, deep: bool) -> str | None:
+    """A file of ``output`` missing, changed, or not listed in its manifest ``listed``."""
+    for rel, rec in sorted(listed.items()):
+        f = out / rel
+        if not f.exists():
+            return f"{rel} is missing (the command was cut short, or the file was removed)"
+        got = file_record(f) if deep else {"bytes": _size(f)}
+        if got["bytes"] != rec.get("bytes") or ("crc32" in got and "crc32" in rec and got["crc32"] != rec["crc32"]):
+            return f"{rel} differs from its manifest (damaged, or rewritten by a run cut short)"
+    for f in _own_files(output):
+        if _rel(out, f) not in listed:
+            return f"{_rel(out, f)} is not in its manifest (left by another run)"
+    return None
+
+
+def _size(path: Location) -> int:
+    from pipeline.datasets.storage import ObjectPath
+
+    if isinstance(path, ObjectPath):
+        return int((path.info() or {}).get("size") or 0)
+    return path.stat().st_size
+
+
+def stale_reason(output: Location, manifest: dict, deep: bool = False, out: Location | None = None) -> str | None:
+    """Why ``output`` (a stats or figures folder, a recording) does not belong, whole, to the map
+    of ``manifest``; None when it does (or does not exist). Checks its manifest: the map
+    fingerprint, every file listed (size; ``deep``, as ``verify`` does, and always for the small
+    stats files: the CRC-32 too), no file unlisted, and for stats built with ``--allow-partial``
+    the capability parts they read against the map's parts now. ``out``: the map's output
+    location (default: the parent of ``output``)."""
     output = _loc(output)
     if not output.exists():
         return None
+    root = _loc(out) if out is not None else output.parent
     prov = read_provenance(output)
     if prov is None or not prov.get("map_fingerprint"):
-        return "records no map fingerprint (built by an older version)"
+        return "has no manifest (built by an older version, or cut short)"
     got, want = prov["map_fingerprint"], map_fingerprint(manifest)
     if got != want:
         return f"built from another map run (fingerprint {got[:12]}, the map's is {want[:12]})"
+    if not isinstance(prov.get("files"), dict):
+        return "its manifest lists no files (built by an older version)"
+    why = _files_problem(root, output, prov["files"], deep or output.name == "stats")
+    if why:
+        return why
+    read = prov.get("map_parts")
+    if isinstance(read, list):
+        now = sorted(part_names(root / "capability"))
+        if now != sorted(read):
+            return f"built with --allow-partial from {len(read)} capability parts; the map now has {len(now)}"
     return None
 
 
@@ -145,7 +234,7 @@ def require_fresh(out: Location, manifest: dict, outputs: Sequence[Location]) ->
     command that rebuilds it."""
     out = _loc(out)
     for o in outputs:
-        why = stale_reason(o, manifest)
+        why = stale_reason(o, manifest, out=out)
         if why:
             cmd = rebuild_command(_kind(o), str(manifest.get("robot", "ROBOT")), out)
             raise OutputError(f"stale: {why}; rebuild it with `{cmd}`", str(o))
@@ -155,29 +244,104 @@ def recordings(out: Location) -> list[Location]:
     return sorted(_loc(out).glob("*.rrd"))
 
 
-def remove_derived(out: Location) -> list[Location]:
-    """Remove every derived output of ``out`` (``map --overwrite``). Returns what was removed."""
+def _doc(p: Location) -> object:
+    try:
+        return json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _is_dcmap_parquet(p: Location) -> bool:
+    """A Parquet file carrying dcmap's schema metadata (``dcmap.dataset``, ``dcmap.fingerprint``)."""
+    from pipeline.datasets.storage import read_parquet_metadata
+
+    try:
+        meta = read_parquet_metadata(p).metadata or {}
+    except Exception:
+        return False
+    return b"dcmap.dataset" in meta and b"dcmap.fingerprint" in meta
+
+
+def _is_dcmap_json(doc: object) -> bool:
+    """A derived output's manifest (provenance file) or a selection report carrying one."""
+    if isinstance(doc, dict) and isinstance(doc.get("provenance"), dict):
+        doc = doc["provenance"]
+    return isinstance(doc, dict) and all(k in doc for k in ("map_fingerprint", "settings_hash", "command"))
+
+
+def _listed(out: Location, files: list[Location]) -> set[str]:
+    """Files (relative to ``out``) named by the derived outputs' manifests among ``files``."""
+    names: set[str] = set()
+    for f in files:
+        if f.suffix == ".json":
+            doc = _doc(f)
+            if _is_dcmap_json(doc):
+                assert isinstance(doc, dict)
+                prov = doc.get("provenance", doc)
+                names.update(prov.get("files") or {})
+    return names
+
+
+def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], list[Location]]:
+    """``(dcmap's files, the others)`` of ``out``, for ``map --overwrite``, which removes only the
+    first. A file is dcmap's when it is verifiably so, never by its name alone: a Parquet file
+    with dcmap's metadata; the map manifest (``has_manifest``: ``out/manifest.json`` is one) or
+    a derived output's manifest; a file listed in one of those; a hidden temporary file
+    (``.NAME.tmp-PID``) of a directory that has a dcmap manifest. ``out/.lock`` (held by the
+    caller) is in neither list. An unreadable ``manifest.json`` counts as dcmap's (damaged) when
+    the directory holds dcmap parts, so that a damaged manifest has a way out."""
+    import fnmatch
+
+    from pipeline.datasets.storage import TEMP_GLOB, walk_files
+
     out = _loc(out)
-    gone: list[Location] = []
-    for d in ("stats", "figures", "selection"):
-        if (out / d).exists():
-            remove_tree(out / d)
-            gone.append(out / d)
-    for f in [*out.glob("*.rrd"), *out.glob("*.rrd." + PROVENANCE), *out.glob(".*.rrd.tmp*")]:
+    files = [f for f in walk_files(out) if _rel(out, f) != ".lock"]
+    listed = _listed(out, files)
+    ours: list[Location] = []
+    others: list[Location] = []
+    for f in files:
+        rel = _rel(out, f)
+        if rel == "manifest.json":
+            continue  # decided below, once the parts are known
+        mine = (
+            rel in listed
+            or (f.suffix == ".parquet" and _is_dcmap_parquet(f))
+            or (f.suffix == ".json" and _is_dcmap_json(_doc(f)))
+            or (has_manifest and fnmatch.fnmatchcase(f.name, TEMP_GLOB))
+        )
+        (ours if mine else others).append(f)
+    man = out / "manifest.json"
+    if man.exists():
+        damaged = _doc(man) is None and any(_rel(out, f).startswith(("capability/", "dcc/")) for f in ours)
+        (ours if has_manifest or damaged else others).append(man)
+    return ours, others
+
+
+def remove_files(out: Location, files: Sequence[Location]) -> None:
+    """Remove ``files`` (dcmap's, :func:`overwrite_plan`), then the local folders they leave empty."""
+    from pathlib import Path
+
+    out = _loc(out)
+    for f in files:
         f.unlink(missing_ok=True)
-        gone.append(f)
-    return gone
+    if isinstance(out, Path):
+        for d in sorted({f.parent for f in files if isinstance(f, Path)}, key=lambda p: -len(p.parts)):
+            while d != out and d.is_dir() and not any(d.iterdir()):
+                d.rmdir()
+                d = d.parent
 
 
 def problems(out: Location, manifest: dict, stats_settings_hash: str | None = None) -> list[str]:
     """Problems of the derived outputs of ``out`` (for ``verify``): stale or unstamped outputs,
     and a ``stats/`` built with other ``[stats]`` settings than ``stats_settings_hash``."""
+    from pipeline.datasets.storage import TEMP_GLOB
+
     out = _loc(out)
     robot = str(manifest.get("robot", "ROBOT"))
     found = [p for p in (out / "stats", out / "figures") if p.is_dir()] + recordings(out)
     msgs = []
     for o in found:
-        why = stale_reason(o, manifest)
+        why = stale_reason(o, manifest, deep=True, out=out)
         if why:
             msgs.append(f"{o}: stale derived output: {why}; rebuild it with `{rebuild_command(_kind(o), robot, out)}`")
     st = out / "stats"
@@ -188,6 +352,11 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
                 f"{st}: built with [stats] settings other than the config's; "
                 f"rebuild it with `{rebuild_command('stats', robot, out)}`"
             )
+    for folder in (out / "stats", out / "figures", out / "selection"):
+        for t in sorted(folder.glob(TEMP_GLOB)) if folder.is_dir() else []:
+            msgs.append(f"{t}: leftover temporary file of a killed command (removed by its next run)")
+    for t in sorted(out.glob(".*.rrd.tmp-*")):
+        msgs.append(f"{t}: leftover temporary file of a killed `record` (removed by its next run)")
     reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
     for j in reports:
         try:

@@ -43,6 +43,21 @@ def _check_complete(out: Location, allow_partial: bool) -> None:
         print(warning, file=sys.stderr)
 
 
+def _stats_current(where: Location, frames: dict, sql: str) -> None:
+    """Refuse (one line, exit 2) a query naming the ``stats`` table when the stats are stale or
+    incomplete (:func:`pipeline.datasets.derived.require_fresh`); otherwise a stale ``stats``
+    is only left out of the tables."""
+    from pipeline.datasets.derived import require_fresh, stale_reason
+    from pipeline.datasets.storage import read_manifest
+
+    man = read_manifest(where) or {}
+    if stale_reason(where / "stats", man, out=where) is None:
+        return
+    if re.search(r"\bstats\b", sql, re.I):
+        require_fresh(where, man, [where / "stats"])
+    del frames["stats"]
+
+
 def scan(out: Location) -> dict[str, pl.LazyFrame]:
     """Lazy frames of the tables ``capability``, ``dcc`` and (when computed) ``stats``."""
     frames = {}
@@ -79,6 +94,8 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
     where = resolve_out(out)
     _check_complete(where, allow_partial)
     frames = scan(where)
+    if "stats" in frames:
+        _stats_current(where, frames, sql)
     try:
         ctx = pl.SQLContext(frames=frames, eager=False)
         df = ctx.execute(sql).collect()

@@ -80,7 +80,9 @@ SCHEMES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "abfs": "
 #: environment variable ``DCMAP_LOCK_LEASE_S``.
 LOCK_LEASE_S = 60.0
 
-_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):/")
+#: A scheme-like prefix ``name:`` (two letters or more: ``C:`` stays a drive letter), with or
+#: without ``//``: ``s3:bucket/p`` is refused, never taken for a local folder named ``s3:bucket``.
+_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):")
 
 
 class ObjectPath:
@@ -349,6 +351,8 @@ def atomic_file(path: Location, durable: bool = True) -> Iterator[Path]:
         if path.is_dir():
             raise IsADirectoryError(errno.EISDIR, "Is a directory", str(path))
         os.replace(tmp, path)
+        if durable:
+            fsync_dir(path.parent)
     except OSError as exc:  # pyarrow's IO errors are OSError subclasses too
         _unlink_quiet(tmp)
         raise _fs_error(exc, path) from None
@@ -404,6 +408,28 @@ def clean_temp_files(out: Location) -> int:
     return n
 
 
+def temp_owner_alive(p: Location) -> bool:
+    """The process that writes the temporary file ``p`` (``.NAME.tmp-PID``) is alive on this
+    host (object stores have no temporary files: False)."""
+    if isinstance(p, ObjectPath):
+        return False
+    return _pid_alive(p.name.rsplit("-", 1)[-1]) if p.name.rsplit("-", 1)[-1].isdigit() else False
+
+
+def clean_dead_temps(folder: Location, pattern: str = TEMP_GLOB) -> list[Location]:
+    """Remove the temporary files (``pattern``) in ``folder`` whose writing process is dead: the
+    leftovers of a killed ``stats``, ``plot``, ``record`` or ``select`` (run by the next run of
+    that command; a live run's temporary file is left alone). Returns what was removed."""
+    if isinstance(folder, ObjectPath) or not folder.is_dir():
+        return []
+    gone: list[Location] = []
+    for p in folder.glob(pattern):
+        if p.is_file() and not temp_owner_alive(p):
+            _unlink_quiet(p)
+            gone.append(p)
+    return gone
+
+
 def remove_tree(p: Location) -> None:
     """Delete a dataset folder (prefix) and everything in it, if present."""
     if isinstance(p, ObjectPath):
@@ -435,14 +461,89 @@ def part_sizes(folder: Location) -> dict[str, int]:
         return {}
 
 
+#: Keys every map manifest has: a ``manifest.json`` without them is not dcmap's.
+MANIFEST_KEYS = ("fingerprint", "schema_version", "options", "status")
+
+
+def is_map_manifest(doc: object) -> bool:
+    """``doc`` (parsed JSON) is a dcmap map manifest: an object with :data:`MANIFEST_KEYS`."""
+    return isinstance(doc, dict) and all(k in doc for k in MANIFEST_KEYS)
+
+
 def read_manifest(out: Location) -> dict | None:
+    """The map manifest of ``out`` (None when there is none). A ``manifest.json`` that is not
+    JSON, not an object, or not a dcmap manifest is an :class:`OutputError` (one line, exit 2)
+    saying so: ``map --overwrite`` replaces it only when every other file there is dcmap's
+    (:func:`pipeline.datasets.derived.overwrite_plan`)."""
     p = out / "manifest.json"
     try:
         if not p.exists():
             return None
-        return json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise OutputError(f"unreadable manifest ({exc}); remove the directory or use --overwrite", str(p)) from None
+        doc = json.loads(p.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise OutputError(
+            f"unreadable manifest ({' '.join(str(exc).split())[:120]}); if this is a dcmap output, map it again "
+            "with --overwrite",
+            str(p),
+        ) from None
+    except OSError as exc:
+        raise storage_error(exc, p, "read") from None
+    if not is_map_manifest(doc):
+        what = "a JSON object" if not isinstance(doc, dict) else f"a dcmap manifest (keys {', '.join(MANIFEST_KEYS)})"
+        raise OutputError(f"not a dcmap manifest: expected {what}; choose another --out", str(p))
+    return cast(dict, doc)
+
+
+def storage_error(exc: BaseException, path, doing: str = "write") -> OutputError:
+    """One line for a failure of the storage, with the advice that fits its cause: endpoint
+    unreachable, no or wrong credentials, permission denied, no space left (exit 2)."""
+    text = " ".join(str(exc).split())[:200]
+    low = f"{type(exc).__name__} {text}".lower()
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        advice = "no space left on the device; free some space and re-run"
+    elif "could not connect" in low or "endpointconnectionerror" in low or "connect timeout" in low:
+        advice = "cannot reach the storage endpoint; check AWS_ENDPOINT_URL (or the backend's endpoint) and the network"
+    elif "nocredentials" in low or "unable to locate credentials" in low:
+        advice = "no credentials; set AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY (or AWS_PROFILE)"
+    elif any(k in low for k in ("invalidaccesskeyid", "signaturedoesnotmatch", "invalidtoken", "expiredtoken")):
+        advice = "the storage refused the credentials (wrong or expired key); check AWS_ACCESS_KEY_ID/SECRET"
+    elif isinstance(exc, PermissionError) or "accessdenied" in low or "forbidden" in low or "403" in low:
+        advice = "permission denied; check the credentials' rights on this location, or the file permissions"
+    elif isinstance(exc, OSError):
+        return _fs_error(exc, path)
+    else:
+        advice = "storage error; fix the output location and re-run"
+    return OutputError(f"cannot {doing} ({advice}: {text or type(exc).__name__})", str(path))
+
+
+def fsync_dir(folder: Location) -> None:
+    """fsync a local directory (a rename in it is durable); nothing on an object store."""
+    if isinstance(folder, ObjectPath):
+        return
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def walk_files(root: Location) -> list[Location]:
+    """Every file under ``root``, recursively (object store: one listing), sorted."""
+    if isinstance(root, ObjectPath):
+        try:
+            keys = root.fs.find(root.key)
+        except FileNotFoundError:
+            return []
+        return sorted(ObjectPath(f"{root.scheme}://{k}") for k in keys)
+    found: list[Location] = []
+    for d, _, names in os.walk(root):
+        found += [Path(d) / n for n in names]
+    return sorted(found)
 
 
 @contextmanager

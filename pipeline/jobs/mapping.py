@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import SCHEMA_VERSION, __version__
+from pipeline import SCHEMA_VERSION, __version__, faults
 from pipeline.datasets import derived
 from pipeline.datasets.plan import Task
 from pipeline.datasets.schema import dataset_metadata
@@ -53,7 +53,6 @@ from pipeline.datasets.storage import (
     part_names,
     part_sizes,
     read_manifest,
-    remove_tree,
     run_lock,
     write_atomic,
     write_json_atomic,
@@ -475,7 +474,7 @@ def run_map(
     }
     if local and loc.exists() and not loc.is_dir():
         raise OutputError("exists and is not a directory", str(loc), "--out")
-    old = read_manifest(loc) if not local or loc.exists() else None
+    old = _old_manifest(loc, overwrite) if not local or loc.exists() else None
     inputs = resume.inputs(cfg)
     _refuse_mix(old, cfg, inputs, options, overwrite, loc)
     check_writable(loc)
@@ -483,7 +482,7 @@ def run_map(
     summary = Summary(configurations=size)
     with run_lock(loc) as lock:
         # Re-read under the lock: another run may have finished (or started) since the check above.
-        old = read_manifest(loc)
+        old = _old_manifest(loc, overwrite)
         _refuse_mix(old, cfg, inputs, options, overwrite, loc)
         if old is None and not overwrite and any(part_names(loc / ds) for ds in DATASETS):
             raise OutputError(
@@ -492,13 +491,10 @@ def run_map(
                 str(loc),
                 "manifest.json",
             )
-        clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
-        if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
-            for ds in DATASETS:
-                remove_tree(loc / ds)
-            (loc / "manifest.json").unlink(missing_ok=True)
         if overwrite:
-            derived.remove_derived(loc)  # stats/, figures/, *.rrd, selection/ of the replaced run
+            keep_parts = old is not None and old.get("fingerprint") == fp and old.get("options") == options
+            _remove_for_overwrite(loc, old is not None, keep_parts)
+        clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
         t0 = time.perf_counter()
         manifest = {
             "status": "running",
@@ -556,6 +552,42 @@ def run_map(
         )
         write_json_atomic(manifest, loc / "manifest.json")
     return summary
+
+
+def _old_manifest(loc: Location, overwrite: bool) -> dict | None:
+    """The map manifest in ``loc``; with ``overwrite`` a damaged or foreign ``manifest.json``
+    is None (:func:`_remove_for_overwrite` then decides whether it may go)."""
+    try:
+        return read_manifest(loc)
+    except OutputError:
+        if overwrite:
+            return None
+        raise
+
+
+def _remove_for_overwrite(loc: Location, has_manifest: bool, keep_parts: bool) -> None:
+    """``--overwrite``: remove dcmap's files only (:func:`pipeline.datasets.derived.overwrite_plan`):
+    all of them, or (``keep_parts``: same fingerprint and options) the derived outputs. A
+    directory without a dcmap manifest that holds any file not verifiably dcmap's is refused,
+    naming it, and so is a foreign file where the map writes its parts."""
+    ours, others = derived.overwrite_plan(loc, has_manifest)
+
+    def rel(p: Location) -> str:
+        return str(p)[len(str(loc)) :].lstrip("/")
+
+    in_the_way = [f for f in others if rel(f).startswith(("capability/", "dcc/")) and f.name.startswith("part-")]
+    if others and (not has_manifest or in_the_way):
+        f = (in_the_way or others)[0]
+        more = f" (and {len(others) - 1} more)" if len(others) > 1 else ""
+        raise OutputError(
+            f"not a file dcmap wrote{more}, and --overwrite removes only dcmap's files (Parquet with dcmap's "
+            "metadata, files listed in a dcmap manifest): move it away or choose another --out",
+            str(f),
+        )
+    if keep_parts:
+        ours = [f for f in ours if not rel(f).startswith(("capability/", "dcc/")) and rel(f) != "manifest.json"]
+    faults.point("overwrite.before-remove")
+    derived.remove_files(loc, ours)
 
 
 def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, overwrite: bool, out: Location) -> None:

@@ -18,10 +18,19 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline import faults
+from pipeline.datasets import derived
 from pipeline.datasets.derived import settings_hash
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
-from pipeline.datasets.storage import Location, open_input, out_location, write_atomic
+from pipeline.datasets.storage import (
+    Location,
+    clean_dead_temps,
+    open_input,
+    out_location,
+    storage_error,
+    write_atomic,
+)
 from pipeline.dce.capability import evaluate
 from pipeline.errors import ConfigError
 from pipeline.jobs import progress
@@ -125,7 +134,7 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
         acc = None
         for a in range(0, max(1, len(ids)), STATS_BLOCK):
             blk = sub.slice(a, STATS_BLOCK)
-            terms = stored_terms(blk, angular, needs_vel) if stored else None
+            terms = stored_terms(blk, angular, needs_vel) if stored and blk.num_rows else None
             if terms is None and blk.num_rows:
                 q = np.column_stack([blk.column(c).to_numpy() for c in qcols]).astype(float)
                 terms = RayTerms.of(evaluate(rob, q, rc.actuator_set(str(name)), velocity=needs_vel))
@@ -333,22 +342,54 @@ def run_stats(
     with open_input(out_location(parts[0])) as src:
         cap_names = pq.read_schema(src).names
     payload = payload_summary(parts, cap_names)
-    (loc / "stats").mkdir(parents=True, exist_ok=True)
-    for old in (loc / "stats").glob("part-*.parquet"):
-        if old.name[5:-8] not in total:
+    folder = loc / "stats"
+    prov = derived.provenance(man, json.loads(scfg.to_json()), "stats")
+    if man.get("status") != "complete":
+        prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        derived.drop_output_manifest(folder)  # from here until the manifest is written last: no stats
+        clean_dead_temps(folder)
+        for old in [*folder.glob("part-*.parquet"), *folder.glob("payload-*.parquet")]:
             old.unlink()
-    for old in (loc / "stats").glob("payload-*.parquet"):
-        if payload is None or old.name[8:-8] not in total:
-            old.unlink()
-    if payload is not None:
-        pschema = arrow_schema(payload_stats_columns(), {**meta, "dcmap.dataset": "stats_payload"})
-        for name in sorted(total):
-            sub = payload.filter(payload["actuator_set"] == name)
-            write_atomic(
-                pa.Table.from_pydict({f.name: sub[f.name].to_list() for f in pschema}, schema=pschema),
-                loc / "stats" / f"payload-{name}.parquet",
-            )
-    for name, p in sorted(total.items()):
+        written = _write_payload_parts(folder, total, payload, meta)
+        written += _write_stats_parts(folder, total, scfg, schema)
+        derived.write_output_manifest(loc, folder, prov, written)
+    except OSError as exc:
+        raise storage_error(exc, folder) from None
+    return StatsSummary(
+        folder,
+        R * len(total),
+        sorted(total),
+        R,
+        len(parts),
+        {k: v.excluded for k, v in total.items()},
+        time.perf_counter() - t0,
+    )
+
+
+def _write_payload_parts(folder: Location, total: dict, payload, meta: dict) -> list[Location]:
+    """Write ``stats/payload-<set>.parquet`` of every actuator set (none without payload columns)."""
+    if payload is None:
+        return []
+    pschema = arrow_schema(payload_stats_columns(), {**meta, "dcmap.dataset": "stats_payload"})
+    written: list[Location] = []
+    for name in sorted(total):
+        sub = payload.filter(payload["actuator_set"] == name)
+        written.append(folder / f"payload-{name}.parquet")
+        table = pa.Table.from_pydict({f.name: sub[f.name].to_list() for f in pschema}, schema=pschema)
+        write_atomic(table, written[-1])
+    return written
+
+
+def _write_stats_parts(folder: Location, total: dict, scfg: StatsConfig, schema: pa.Schema) -> list[Location]:
+    """Write ``stats/part-<set>.parquet`` of every actuator set of ``total`` (finalised partials)."""
+    dirs, _, _ = ray_points(scfg)
+    R = len(dirs)
+    written: list[Location] = []
+    for i, (name, p) in enumerate(sorted(total.items())):
+        if i:
+            faults.point("stats.between-sets")
         st = finalize(p, scfg.quantiles)
         data = {"actuator_set": [name] * R, "ray": np.arange(R, dtype=np.int32)}
         for c, a in enumerate(scfg.section):
@@ -364,16 +405,9 @@ def run_stats(
         for k, v in st.items():
             data[f"dist_{k}"] = v
         data.update(argmin_config_id=p.argmin, argmax_config_id=p.argmax)
-        write_atomic(pa.table(data, schema=schema), loc / "stats" / f"part-{name}.parquet")
-    return StatsSummary(
-        loc / "stats",
-        R * len(total),
-        sorted(total),
-        R,
-        len(parts),
-        {k: v.excluded for k, v in total.items()},
-        time.perf_counter() - t0,
-    )
+        written.append(folder / f"part-{name}.parquet")
+        write_atomic(pa.table(data, schema=schema), written[-1])
+    return written
 
 
 def _compute(graph, kw: dict, pbar):

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
-from pipeline.datasets.storage import Location, atomic_file, collect_columns, out_location
+from pipeline.datasets.storage import Location, atomic_file, clean_dead_temps, collect_columns, out_location
 from pipeline.errors import OutputError
 
 DPI = 200
@@ -280,6 +280,8 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     figdir = out / "figures"
     try:
         figdir.mkdir(parents=True, exist_ok=True)
+        derived.drop_output_manifest(figdir)  # until the new one is written last: no figures
+        clean_dead_temps(figdir)
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
     chosen, angular, sets = _pick_configurations(out)
@@ -335,10 +337,6 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
 
     written += plot_payload_map(out, figdir)
     pbar.close()
-    derived.write_provenance(
-        figdir,
-        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
-    )
     keep = set(written)
     for old in [
         *figdir.glob("dcc_*"),
@@ -347,4 +345,10 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     ]:  # figures of an earlier run or section
         if old.suffix in (".png", ".svg") and old not in keep:
             old.unlink()
+    derived.write_output_manifest(
+        out,
+        figdir,
+        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
+        written,
+    )
     return written

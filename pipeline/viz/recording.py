@@ -48,7 +48,14 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
-from pipeline.datasets.storage import Location, atomic_file, out_location, read_columns, read_schema
+from pipeline.datasets.storage import (
+    Location,
+    atomic_file,
+    clean_dead_temps,
+    out_location,
+    read_columns,
+    read_schema,
+)
 from pipeline.dce.capability import evaluate
 from pipeline.errors import OutputError
 from pipeline.model.config import load_config
@@ -342,6 +349,8 @@ def run_record(
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
     arm = load_arm(robot.urdf)
 
+    derived.drop_output_manifest(path)  # until the new one is written last: no recording
+    clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
         try:
             rec = rr.RecordingStream(
@@ -499,13 +508,15 @@ def run_record(
         pbar.close()
         rec.flush()
         rec.disconnect()
-    derived.write_provenance(
+    derived.write_output_manifest(
+        out,
         path,
         derived.provenance(
             man,
             {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
             "record",
         ),
+        [path],
     )
     return RecordSummary(path, len(ids), sets, sorted(entities), time.perf_counter() - t0, sample)
 
@@ -664,6 +675,7 @@ def record_selection(
         sets.append(("optimized", optimized.actuators))
     surfaces = {name: selection_distances(problem, acts, scfg) for name, acts in sets}
 
+    clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
         try:
             rec = rr.RecordingStream(

@@ -108,7 +108,7 @@ def test_unstamped_outputs_of_an_older_version_are_stale(cli, built):
     _, out = built
     (out / "planar3.rrd.provenance.json").unlink()
     line = one_line_refusal(cli("show", "planar3", "--out", out))
-    assert "records no map fingerprint" in line
+    assert "has no manifest" in line
 
 
 def test_editing_stats_settings_does_not_invalidate_the_map(cli, built):
