@@ -176,6 +176,24 @@ def _own_files(output: Location) -> list[Location]:
     return [f for f in files if f.name != PROVENANCE and not f.name.startswith(".")]
 
 
+#: Names of the figures ``plot`` writes: a figures folder without a manifest holding one of
+#: them is reported stale (names decide a warning only, never a deletion).
+FIGURE_GLOBS = ("dcc_*", "hypersurface_*", "payload_map_*")
+
+
+def _looks_built(output: Location) -> bool:
+    """Without a manifest: does ``output`` hold what a derived command wrote (a recording; stats
+    Parquet with dcmap metadata; figures named as :data:`FIGURE_GLOBS`)?"""
+    import fnmatch
+
+    files = _own_files(output)
+    if output.suffix:
+        return bool(files)
+    if output.name == "stats":
+        return any(_is_dcmap_parquet(f) for f in files)
+    return any(fnmatch.fnmatch(f.name, g) for f in files for g in FIGURE_GLOBS)
+
+
 def _files_problem(out: Location, output: Location, listed: dict, deep: bool) -> str | None:
     """A file of ``output`` missing, changed, or not listed in its manifest ``listed``."""
     for rel, rec in sorted(listed.items()):
@@ -211,6 +229,8 @@ def stale_reason(output: Location, manifest: dict, deep: bool = False, out: Loca
         return None
     root = _loc(out) if out is not None else output.parent
     prov = read_provenance(output)
+    if prov is None and not _looks_built(output):
+        return None  # nothing of dcmap's here (e.g. a user's file in stats/): absent, not stale
     if prov is None or not prov.get("map_fingerprint"):
         return "has no manifest (built by an older version, or cut short)"
     got, want = prov["map_fingerprint"], map_fingerprint(manifest)
