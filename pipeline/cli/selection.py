@@ -75,7 +75,8 @@ def select_cmd(
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
 
-    from pipeline.datasets.storage import default_out, out_location, write_json_atomic
+    from pipeline import faults
+    from pipeline.datasets.storage import default_out, out_location
     from pipeline.jobs.selection import run_selection
     from pipeline.model.config import load_config
     from pipeline.selection import comparison_markdown, parse_points_text
@@ -120,9 +121,9 @@ def select_cmd(
         },
         "select",
     )
-    write_json_atomic(doc, path)
     from pipeline.viz.recording import record_selection
 
+    derived.drop_output_manifest(path)  # the report is the selection's manifest: written last
     rrd = record_selection(
         outdir / f"{method}_{sel.tag}.rrd",
         problem,
@@ -131,6 +132,8 @@ def select_cmd(
         stats=cfg.raw.get("stats"),
         source=str(cfg.path),
     )
+    faults.point("select.before-report")
+    derived.write_selection_report(path, doc, [rrd.path])
 
     typer.echo(f"{rob.name}: {method}, {where}, catalogue {cat.path}")
     typer.echo(comparison_markdown(rob.actuators, heur, res if method == "optimize" else None))

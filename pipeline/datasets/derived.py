@@ -111,12 +111,23 @@ def write_output_manifest(out: Location, output: Location, prov: dict, files: Se
     write_provenance(output, {**prov, "files": {_rel(out, f): file_record(f) for f in files}})
 
 
+def write_selection_report(path: Location, doc: dict, files: Sequence[Location]) -> None:
+    """Write a selection report (JSON, ``doc["provenance"]`` from :func:`provenance`), last: it is
+    the selection output's manifest, naming the files written with it (relative to its folder)."""
+    from pipeline.datasets.storage import write_json_atomic
+
+    path = _loc(path)
+    doc["provenance"]["files"] = {_rel(path.parent, f): file_record(f) for f in files}
+    write_json_atomic(doc, path)
+
+
 def drop_output_manifest(output: Location) -> None:
     """Remove the manifest of ``output`` before rewriting it: until the new one is written last,
     the output is incomplete (absent), never a mix of the old and the new files."""
     from pipeline.datasets.storage import fsync_dir
 
-    p = provenance_path(output)
+    output = _loc(output)
+    p = output if output.suffix == ".json" else provenance_path(output)
     try:
         p.unlink(missing_ok=True)
     except OSError:
@@ -194,8 +205,8 @@ def _looks_built(output: Location) -> bool:
     return any(fnmatch.fnmatch(f.name, g) for f in files for g in FIGURE_GLOBS)
 
 
-def _files_problem(out: Location, output: Location, listed: dict, deep: bool) -> str | None:
-    """A file of ``output`` missing, changed, or not listed in its manifest ``listed``."""
+def _files_problem(out: Location, output: Location, listed: dict, deep: bool, unlisted: bool = True) -> str | None:
+    """A file of ``output`` missing, changed, or (``unlisted``) not listed in its manifest ``listed``."""
     for rel, rec in sorted(listed.items()):
         f = out / rel
         if not f.exists():
@@ -203,7 +214,7 @@ def _files_problem(out: Location, output: Location, listed: dict, deep: bool) ->
         got = file_record(f) if deep else {"bytes": _size(f)}
         if got["bytes"] != rec.get("bytes") or ("crc32" in got and "crc32" in rec and got["crc32"] != rec["crc32"]):
             return f"{rel} differs from its manifest (damaged, or rewritten by a run cut short)"
-    for f in _own_files(output):
+    for f in _own_files(output) if unlisted else []:
         if _rel(out, f) not in listed:
             return f"{_rel(out, f)} is not in its manifest (left by another run)"
     return None
@@ -297,8 +308,9 @@ def _listed(out: Location, files: list[Location]) -> set[str]:
             doc = _doc(f)
             if _is_dcmap_json(doc):
                 assert isinstance(doc, dict)
-                prov = doc.get("provenance", doc)
-                names.update(prov.get("files") or {})
+                report = isinstance(doc.get("provenance"), dict)  # a selection report: names relative to it
+                listed = (doc["provenance"] if report else doc).get("files") or {}
+                names.update(_rel(out, f.parent / n) if report else n for n in listed)
     return names
 
 
@@ -384,9 +396,14 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
         except (OSError, ValueError):
             msgs.append(f"{j}: unreadable selection report")
             continue
-        fp = (doc.get("provenance") or {}).get("map_fingerprint")
+        prov = (doc.get("provenance") or {}) if isinstance(doc, dict) else {}
+        fp = prov.get("map_fingerprint")
+        why = None
         if fp != map_fingerprint(manifest):
             why = "records no map fingerprint" if not fp else "built for another map config (fingerprint differs)"
+        elif isinstance(prov.get("files"), dict):
+            why = _files_problem(j.parent, j.parent / "-", prov["files"], deep=True, unlisted=False)
+        if why:
             cmd = rebuild_command("selection", robot, out)
             msgs.append(f"{j}: stale derived output: {why}; rebuild it with `{cmd}`")
     return msgs

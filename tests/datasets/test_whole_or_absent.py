@@ -155,3 +155,27 @@ def test_stats_of_a_part_with_only_singular_rows(tmp_path):
     assert s.rows > 0 and all(v == 8 for v in s.excluded.values())
     tab = pq.read_table(tmp_path / "out" / "stats" / f"part-{s.sets[0]}.parquet")
     assert set(tab["n_configs"].to_pylist()) == {0} and set(tab["n_excluded"].to_pylist()) == {8}
+
+
+def test_select_writes_its_report_last_naming_its_recording(cli, tmp_path):
+    ok(cli("select", "puma560", "--method", "heuristic", "--out", tmp_path / "selection"))
+    doc = json.loads((tmp_path / "selection" / "heuristic_single.json").read_text())
+    rrd = tmp_path / "selection" / "heuristic_single.rrd"
+    assert doc["provenance"]["files"] == {
+        rrd.name: {"bytes": rrd.stat().st_size, "crc32": doc["provenance"]["files"][rrd.name]["crc32"]}
+    }
+    rrd.write_bytes(rrd.read_bytes()[:-10])  # cut short after the report was written
+    from pipeline.datasets.derived import problems
+
+    msgs = problems(tmp_path, {"fingerprint": doc["provenance"]["map_fingerprint"], "robot": "puma560"})
+    assert msgs and "heuristic_single.rrd differs from its manifest" in msgs[0]
+    r = cli(
+        "select",
+        "puma560",
+        "--method",
+        "heuristic",
+        "--out",
+        tmp_path / "selection",
+        env={"DCMAP_FAULT": "select.before-report:kill"},
+    )
+    assert r.returncode == -signal.SIGKILL and not (tmp_path / "selection" / "heuristic_single.json").exists()
