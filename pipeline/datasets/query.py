@@ -10,6 +10,7 @@ import polars as pl
 
 from pipeline.datasets.storage import DATASETS, Location, default_out, out_location, scan_parts
 from pipeline.errors import QueryError
+from pipeline.model.robot import SIMPLE_NAME
 
 FORMATS = ("table", "csv", "json", "parquet")
 
@@ -23,7 +24,7 @@ PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 def resolve_out(out: str) -> Location:
     """A robot name (``outputs/<name>``), a path to an output directory, or an object-store URL."""
     p = out_location(out)
-    if isinstance(p, Path) and not p.is_dir():
+    if isinstance(p, Path) and not p.is_dir() and (SIMPLE_NAME.fullmatch(out) or out.endswith(".toml")):
         p = default_out(out)
     if not (p / "capability").is_dir():
         raise QueryError(

@@ -66,7 +66,7 @@ import pyarrow.parquet as pq
 
 from pipeline import jsonio
 from pipeline.errors import OutputError
-from pipeline.model.robot import read_toml
+from pipeline.model.robot import SIMPLE_NAME, read_toml, robot_name
 
 DATASETS = ("capability", "dcc")
 
@@ -251,8 +251,9 @@ def default_out(robot: str) -> Path:
     p = Path(robot)
     if p.suffix == ".toml" and p.is_file():
         table = read_toml(p).get("robot")
-        name = table.get("name", p.stem) if isinstance(table, dict) else p.stem
-        return OUTPUTS / str(name)
+        return OUTPUTS / robot_name(table if isinstance(table, dict) else {}, p)
+    if not SIMPLE_NAME.fullmatch(robot):
+        raise OutputError("expected a built-in robot name or a path to a .toml", robot, "ROBOT")
     return OUTPUTS / robot
 
 

@@ -76,6 +76,34 @@ def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
     return out
 
 
+def capability_value_columns(robot) -> list[str]:
+    """The capability values every row that is neither singular nor gravity-infeasible has, finite:
+    ``acc_lin_max`` (with linear task rows), ``acc_ang_max`` (with angular rows), ``alpha_pct``
+    (square task: m = n)."""
+    cols = ["acc_lin_max"] if robot.n_linear else []
+    if robot.n_angular:
+        cols.append("acc_ang_max")
+    if robot.n_task == robot.n:
+        cols.append("alpha_pct")
+    return cols
+
+
+def unflagged_nonfinite(tab: pa.Table, columns: list[str]) -> dict[str, int]:
+    """``{column: rows}``: rows not flagged (``singular`` false, ``gravity_feasible`` true) whose
+    value in ``column`` is null, NaN or infinite, a defect: a non-finite value needs a flag."""
+    if "singular" not in tab.column_names or "gravity_feasible" not in tab.column_names:
+        return {}
+    plain = pc.and_(pc.invert(tab.column("singular")), tab.column("gravity_feasible"))
+    found = {}
+    for c in columns:
+        if c in tab.column_names:
+            ok = pc.fill_null(pc.is_finite(tab.column(c)), False)
+            n = int(pc.sum(pc.and_(plain, pc.invert(ok))).as_py() or 0)
+            if n:
+                found[c] = n
+    return found
+
+
 def _derived_problems(out: Location, man: dict, cfg) -> list[str]:
     """Stale or unstamped derived outputs (stats, figures, recordings, selection reports)."""
     import json
@@ -138,6 +166,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     if summary_cols:
         cap_cols = [c for c in cap_cols if c.summary]
     float_cols = [c.name for c in cap_cols if c.type == pa.float64()]
+    capability_values = capability_value_columns(cfg.robot)
     try:
         tasks = plan(cfg, sets, chunk)
     except DcmapError as exc:
@@ -233,6 +262,11 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
                 nan = int(pc.sum(pc.is_nan(tab.column(c))).as_py() or 0)
                 if nan:
                     add("nan", f"{cap_p}: {nan} NaN value(s) in column {c} (not-applicable values must be null)")
+        for c, bad in unflagged_nonfinite(tab, capability_values).items():
+            add(
+                "nonfinite",
+                f"{cap_p}: {bad} row(s) neither singular nor gravity-infeasible with a null or infinite {c}",
+            )
         # dcc part
         dtab = read_part(dcc_p, dcc_l, dcc_cols)
         if dtab is None:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -237,6 +238,23 @@ def _matrix(value, n: int, src: str, key: str) -> np.ndarray:
     return m
 
 
+#: A robot name: letters, digits, ``-`` and ``_`` (it names files and folders: ``outputs/<name>``,
+#: ``<name>.rrd``; no ``/``, ``..`` or absolute path can put an output elsewhere).
+SIMPLE_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+
+
+def robot_name(t: dict, path: Path) -> str:
+    """``[robot] name`` of the spec ``path`` (default: the file's stem), refused unless it is a
+    :data:`SIMPLE_NAME` (RobotSpecError, one line, exit 2)."""
+    name = t.get("name", path.stem)
+    if not isinstance(name, str) or not SIMPLE_NAME.fullmatch(name):
+        key = "robot.name" if "name" in t else "robot.name (default: the file name)"
+        raise RobotSpecError(
+            f"expected a simple name (letters, digits, - and _, at most 64), got {name!r}", str(path), key
+        )
+    return name
+
+
 def robot_from_table(t, path: Path) -> Robot:
     """Build a :class:`Robot` from the parsed ``[robot]`` table of ``path``."""
     src = str(path)
@@ -259,7 +277,7 @@ def robot_from_table(t, path: Path) -> Robot:
     for k in t:
         if k not in known:
             raise RobotSpecError(f"unknown key; expected one of {', '.join(sorted(known))}", src, f"robot.{k}")
-    name = t.get("name", path.stem)
+    name = robot_name(t, path)
     urdf = _resolve_urdf(t.get("urdf"), path)
     try:
         model = pin.buildModelFromUrdf(str(urdf))
