@@ -40,6 +40,7 @@ from pipeline.datasets.storage import (
     part_name,
     part_sizes,
     read_manifest,
+    storage_errors,
 )
 from pipeline.errors import DcmapError, OutputError
 
@@ -119,6 +120,7 @@ def _derived_problems(out: Location, man: dict, cfg) -> list[str]:
     return problems(out, man, want)
 
 
+@storage_errors
 def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     """Problems of the output directory of ``robot`` (``outputs/<robot>`` or ``out``), and a
     summary dict (rows, parts) for the ok line. Raises :class:`OutputError` when ``out`` is not a

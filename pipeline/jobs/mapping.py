@@ -54,6 +54,7 @@ from pipeline.datasets.storage import (
     part_sizes,
     read_manifest,
     run_lock,
+    storage_errors,
     write_atomic,
     write_json_atomic,
 )
@@ -427,6 +428,7 @@ def complete_parts(out: Location, sets: list[str], size: int, chunk: int, finger
     return {(t.actuator_set, t.chunk) for t, good in zip(cands, ok) if good}
 
 
+@storage_errors
 def run_map(
     robot: str,
     config: str | None = None,

@@ -29,6 +29,7 @@ from pipeline.datasets.storage import (
     open_input,
     out_location,
     storage_error,
+    storage_errors,
     write_atomic,
 )
 from pipeline.dce.capability import evaluate
@@ -290,6 +291,7 @@ def payload_summary(parts: list[str], names: list[str]):
     return pl.concat(frames).sort("actuator_set", "_order").drop("_order")
 
 
+@storage_errors
 def run_stats(
     out: str | Path,
     config: str | None = None,

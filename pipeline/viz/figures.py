@@ -24,7 +24,14 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
-from pipeline.datasets.storage import Location, atomic_file, clean_dead_temps, collect_columns, out_location
+from pipeline.datasets.storage import (
+    Location,
+    atomic_file,
+    clean_dead_temps,
+    collect_columns,
+    out_location,
+    storage_errors,
+)
 from pipeline.errors import OutputError
 
 DPI = 200
@@ -260,6 +267,7 @@ def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]
     return chosen, angular, sorted(sets)
 
 
+@storage_errors
 def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
     """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
     an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /

@@ -41,6 +41,7 @@ go on the timeline (the worst and best per actuator set, then an even spread;
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,7 @@ from pipeline.datasets.storage import (
     out_location,
     read_columns,
     read_schema,
+    storage_errors,
 )
 from pipeline.dce.capability import evaluate
 from pipeline.errors import OutputError
@@ -274,6 +276,7 @@ def _frame(table, keep: np.ndarray | None = None, by: tuple[str, ...] = ("config
     return f.sort(list(by))
 
 
+@storage_errors
 def run_record(
     out: str | Location,
     path: str | Location | None = None,
@@ -302,6 +305,7 @@ def run_record(
     cannot be found."""
     import polars as pl
     import pyarrow.compute as pac
+    os.environ.setdefault("RUST_LOG", "off")  # before Rerun starts: its own log lines on a write failure, unless asked
     import rerun as rr
 
     from pipeline.datasets import derived
@@ -506,8 +510,7 @@ def run_record(
                     send(f"dcc/{s}", t, dcc_columns(cb, segs, s, angular, ref_x, ref_y, si))
             pbar.update(len(done))
         pbar.close()
-        rec.flush()
-        rec.disconnect()
+        finish_recording(rec, path)
     derived.write_output_manifest(
         out,
         path,
@@ -519,6 +522,27 @@ def run_record(
         [path],
     )
     return RecordSummary(path, len(ids), sets, sorted(entities), time.perf_counter() - t0, sample)
+
+
+def finish_recording(rec, path: Location) -> None:
+    """Flush and close ``rec``; a writer that stopped (disk full, file size limit, file not
+    writable: Rerun says only ``File-writer thread shut down prematurely``) is one OutputError
+    line (exit 2) with the space left on the device."""
+    import shutil
+
+    try:
+        rec.flush()
+        rec.disconnect()
+    except RuntimeError as exc:
+        try:
+            free = f"{shutil.disk_usage(Path(str(path)).parent).free / 2**20:.0f} MiB free on its device"
+        except OSError:
+            free = "free space unknown"
+        raise OutputError(
+            f"cannot write the recording: the writer stopped ({exc}; {free}): the disk is full, a file size limit "
+            "was reached or the file is not writable; free some space and re-run `record`",
+            str(path),
+        ) from None
 
 
 def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int):
