@@ -104,3 +104,19 @@ def test_full_disk_in_record_stats_plot_is_one_line(cli, tmp_path):
         assert what in line and "Traceback" not in line, (args, line)
     leftovers = [p for p in out.rglob("*") if ".tmp-" in p.name]
     assert leftovers == []
+
+
+def test_worker_failures_go_to_the_worker_log_not_the_terminal(cli, tmp_path):
+    """Worker-side failures printed 50+ lines of `distributed.worker - ERROR` before the right
+    final line (issue 23). A fault injected where a worker writes its part: one line on stderr,
+    the tracebacks in OUT/map-workers.log (named in the manifest)."""
+    cfg = small_config(cli, tmp_path, count=600, chunk=100)
+    out = tmp_path / "out"
+    r = cli("map", cfg, "--out", out, "--workers", "2", env={"DCMAP_FAULT": "map.write-part:fail"})
+    line = one_line_refusal(r)
+    assert "no space left on the device" in line
+    log = (out / "map-workers.log").read_text()
+    assert "Compute Failed" in log and "injected at map.write-part" in log
+    ok(cli("map", cfg, "--out", out, "--workers", "2"))
+    man = __import__("json").loads((out / "manifest.json").read_text())
+    assert man["status"] == "complete" and man["worker_log"] == "map-workers.log"

@@ -329,6 +329,9 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
     out = _loc(out)
     files = [f for f in walk_files(out) if _rel(out, f) != ".lock"]
     listed = _listed(out, files)
+    map_doc = _doc(out / "manifest.json") if has_manifest else None
+    if isinstance(map_doc, dict) and isinstance(map_doc.get("worker_log"), str):
+        listed.add(map_doc["worker_log"])  # named in the map manifest
     ours: list[Location] = []
     others: list[Location] = []
     for f in files:

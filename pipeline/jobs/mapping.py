@@ -274,6 +274,7 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
     outp = out_location(job.out)
     for k, t in enumerate(tasks):
         name = part_name(t.actuator_set, t.chunk)
+        faults.point("map.write-part")
         write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name, durable=False)
         write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name, durable=False)
         caps[k] = dccs[k] = []  # free this set's tables before the next set's are written
@@ -514,6 +515,8 @@ def run_map(
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "out": str(loc),
         }
+        if local and scheduler in ("processes", "threads"):
+            manifest["worker_log"] = WORKER_LOG  # a file of this run: --overwrite removes it
         manifest["parts"] = ntasks
         write_json_atomic(manifest, loc / "manifest.json")
         done = complete_parts(loc, sets, size, chunk, fp)
@@ -626,6 +629,59 @@ def task_complete(out: Location, t: Task, fingerprint: str | None = None) -> boo
     )
 
 
+#: Local workers' log (``distributed.*`` loggers) in a local output: next to its parts, named
+#: in the manifest (``worker_log``); for an object-store output, in the temporary directory.
+WORKER_LOG = "map-workers.log"
+
+
+def worker_log_path(out: Location) -> Path:
+    """Where the local Dask workers of a map of ``out`` log (:data:`WORKER_LOG`)."""
+    import tempfile
+
+    return (
+        out / WORKER_LOG if isinstance(out, Path) else Path(tempfile.gettempdir()) / f"dcmap-{os.getpid()}-{WORKER_LOG}"
+    )
+
+
+def route_worker_logs(client, path: Path) -> None:
+    """Send the local workers' ``distributed`` log records to ``path`` (appended), not the
+    terminal: a failing task would otherwise print its traceback once per worker before the
+    one ``error:`` line. A worker plugin, so that a worker started again later logs there too."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class WorkerLog(WorkerPlugin):
+        name = "dcmap-worker-log"
+
+        def __init__(self, file: str):
+            self.file = file
+            self.saved: list = []
+
+        def setup(self, worker):
+            import logging
+
+            class QuietFileHandler(logging.FileHandler):
+                def handleError(self, record):  # a full disk: lose the log line, not the run's one error line
+                    pass
+
+            handler = QuietFileHandler(self.file)
+            handler.setFormatter(logging.Formatter("%(asctime)s %(process)d %(name)s %(levelname)s %(message)s"))
+            lg = logging.getLogger("distributed")
+            self.saved = [lg.handlers[:], lg.propagate]
+            lg.handlers, lg.propagate = [handler], False
+
+        def teardown(self, worker):
+            import logging
+
+            if self.saved:
+                lg = logging.getLogger("distributed")
+                lg.handlers, lg.propagate = self.saved
+
+    try:
+        client.register_plugin(WorkerLog(str(path)))
+    except Exception:  # logging is not worth failing the run for
+        pass
+
+
 def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> None:
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` tasks in flight): the scheduler
     never holds more, whatever the grid size. The job is scattered once to every worker."""
@@ -634,6 +690,8 @@ def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> Non
     from dask.distributed import as_completed
 
     client = dask_client(scheduler, workers)
+    if not scheduler.startswith("tcp://"):
+        route_worker_logs(client, worker_log_path(out_location(job.out)))
     try:
         if not client.scheduler_info().get("workers"):
             try:

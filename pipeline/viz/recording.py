@@ -305,6 +305,7 @@ def run_record(
     cannot be found."""
     import polars as pl
     import pyarrow.compute as pac
+
     os.environ.setdefault("RUST_LOG", "off")  # before Rerun starts: its own log lines on a write failure, unless asked
     import rerun as rr
 
