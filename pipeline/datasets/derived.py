@@ -324,10 +324,10 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
     the directory holds dcmap parts, so that a damaged manifest has a way out."""
     import fnmatch
 
-    from pipeline.datasets.storage import TEMP_GLOB, walk_files
+    from pipeline.datasets.storage import READERS_LOCK, TEMP_GLOB, walk_files
 
     out = _loc(out)
-    files = [f for f in walk_files(out) if _rel(out, f) != ".lock"]
+    files = [f for f in walk_files(out) if _rel(out, f) not in (".lock", READERS_LOCK)]
     listed = _listed(out, files)
     map_doc = _doc(out / "manifest.json") if has_manifest else None
     if isinstance(map_doc, dict) and isinstance(map_doc.get("worker_log"), str):

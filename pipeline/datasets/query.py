@@ -8,7 +8,15 @@ from pathlib import Path
 
 import polars as pl
 
-from pipeline.datasets.storage import DATASETS, Location, default_out, out_location, scan_parts, storage_errors
+from pipeline.datasets.storage import (
+    DATASETS,
+    Location,
+    default_out,
+    out_location,
+    reads_output,
+    scan_parts,
+    storage_errors,
+)
 from pipeline.errors import QueryError
 from pipeline.model.robot import SIMPLE_NAME
 
@@ -82,6 +90,7 @@ def older_schema(frames: dict[str, pl.LazyFrame]) -> list[str]:
 
 
 @storage_errors
+@reads_output
 def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None, allow_partial: bool = False) -> str:
     """Run ``sql`` against the tables ``capability``, ``dcc`` and ``stats`` of the output
     ``out`` (robot name, directory or URL) and render it as ``fmt``. An incomplete map is

@@ -64,7 +64,7 @@ from typing import BinaryIO, TypeVar, cast
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline import jsonio
+from pipeline import faults, jsonio
 from pipeline.errors import OutputError
 from pipeline.model.robot import SIMPLE_NAME, read_toml, robot_name
 
@@ -847,6 +847,79 @@ def run_lock(out: Location):
         except OSError:
             pass
         os.close(fd)
+
+
+#: Readers' lock of a local output: readers (stats, query, record, plot) hold a shared
+#: ``flock`` on it while they read; ``map --overwrite`` takes it exclusively before it removes
+#: anything and holds it for its run. Each side refuses the other with one line.
+READERS_LOCK = ".readers.lock"
+
+
+def _flock(path: Path, mode: int) -> int | None:
+    """An fd of ``path`` (created) holding ``flock(mode | LOCK_NB)``, or None if another holds it."""
+    try:
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    except OSError as exc:
+        raise _fs_error(exc, path) from None
+    try:
+        fcntl.flock(fd, mode | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+@contextmanager
+def overwrite_lock(out: Location) -> Iterator[None]:
+    """Exclusive readers' lock (:data:`READERS_LOCK`) for ``map --overwrite``: refused with one
+    line while a reader reads ``out``. Object stores: nothing (no lock; see the README)."""
+    if isinstance(out, ObjectPath) or not out.is_dir():
+        yield
+        return
+    fd = _flock(out / READERS_LOCK, fcntl.LOCK_EX)
+    if fd is None:
+        raise OutputError(
+            "a reader (stats, query, record or plot) is reading this output; wait for it to finish, then re-run "
+            "map --overwrite",
+            str(out),
+            READERS_LOCK,
+        )
+    try:
+        yield
+    finally:
+        os.close(fd)
+
+
+def reads_output(func: F) -> F:
+    """Decorate a reader (``run_stats``, ``run_query``, ``run_record``, ``run_plot``): while it
+    runs it holds a shared readers' lock on its local ``out`` (:data:`READERS_LOCK`); a
+    ``map --overwrite`` replacing ``out`` makes it refuse with one line instead of failing
+    halfway with a missing file."""
+    import functools
+    import inspect
+
+    sig = inspect.signature(func)
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        where = sig.bind_partial(*args, **kwargs).arguments.get("out")
+        loc = out_location(where) if isinstance(where, (str, Path)) else where
+        if isinstance(loc, Path) and not loc.is_dir() and SIMPLE_NAME.fullmatch(str(where)):
+            loc = default_out(str(where))  # query ROBOT
+        if not isinstance(loc, Path) or not (loc / "manifest.json").is_file():
+            return func(*args, **kwargs)
+        fd = _flock(loc / READERS_LOCK, fcntl.LOCK_SH)
+        if fd is None:
+            raise OutputError(
+                "a `map --overwrite` is replacing this output; wait for it to finish", str(loc), READERS_LOCK
+            )
+        try:
+            faults.point("reader.locked")
+            return func(*args, **kwargs)
+        finally:
+            os.close(fd)
+
+    return cast(F, wrapper)
 
 
 def _pid_alive(pid) -> bool:

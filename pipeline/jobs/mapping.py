@@ -32,6 +32,7 @@ import subprocess
 import time
 from collections.abc import Iterator
 from collections.abc import Set as AbstractSet
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +49,7 @@ from pipeline.datasets.storage import (
     clean_temp_files,
     default_out,
     out_location,
+    overwrite_lock,
     part_complete,
     part_name,
     part_names,
@@ -483,7 +485,7 @@ def run_map(
     check_writable(loc)
     job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
     summary = Summary(configurations=size)
-    with run_lock(loc) as lock:
+    with run_lock(loc) as lock, ExitStack() as held:
         # Re-read under the lock: another run may have finished (or started) since the check above.
         old = _old_manifest(loc, overwrite)
         _refuse_mix(old, cfg, inputs, options, overwrite, loc)
@@ -495,6 +497,7 @@ def run_map(
                 "manifest.json",
             )
         if overwrite:
+            held.enter_context(overwrite_lock(loc))  # no reader while the output is replaced
             keep_parts = old is not None and old.get("fingerprint") == fp and old.get("options") == options
             _remove_for_overwrite(loc, old is not None, keep_parts)
         clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers

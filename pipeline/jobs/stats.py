@@ -28,6 +28,7 @@ from pipeline.datasets.storage import (
     clean_dead_temps,
     open_input,
     out_location,
+    reads_output,
     storage_error,
     storage_errors,
     write_atomic,
@@ -292,6 +293,7 @@ def payload_summary(parts: list[str], names: list[str]):
 
 
 @storage_errors
+@reads_output
 def run_stats(
     out: str | Path,
     config: str | None = None,

@@ -30,6 +30,7 @@ from pipeline.datasets.storage import (
     clean_dead_temps,
     collect_columns,
     out_location,
+    reads_output,
     storage_errors,
 )
 from pipeline.errors import OutputError
@@ -268,6 +269,7 @@ def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]
 
 
 @storage_errors
+@reads_output
 def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
     """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
     an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /

@@ -56,6 +56,7 @@ from pipeline.datasets.storage import (
     out_location,
     read_columns,
     read_schema,
+    reads_output,
     storage_errors,
 )
 from pipeline.dce.capability import evaluate
@@ -277,6 +278,7 @@ def _frame(table, keep: np.ndarray | None = None, by: tuple[str, ...] = ("config
 
 
 @storage_errors
+@reads_output
 def run_record(
     out: str | Location,
     path: str | Location | None = None,
