@@ -27,6 +27,9 @@ configurations within the joint limits, this machine):
   points, full columns, one actuator set, at 10⁵ and 10⁶ (peak RSS: flat); ``map_full_2sets``
   with both actuator sets of the config (they share the dynamics);
 - ``stats_1000000``: ``python -m pipeline stats`` (default section, 528 rays) of map_full_1000000;
+- ``part_checksums_1000000``: seconds to check the CRC-32 of every part of map_full_1000000
+  (resume and ``verify``), and ``part_checksums_vs_map_full_1000000``: twice that (the same CRC
+  is computed while writing) over that map's wall time (target < 0.1);
 - ``record_100000``: ``python -m pipeline record … --all`` (every configuration on the timeline)
   of map_full_100000, its peak memory and its ratio to that map's own rate (target ≥ 0.5).
 
@@ -235,6 +238,24 @@ def stats_run(out: str, count: int) -> tuple[float, float]:
     return count / dt, peak
 
 
+def checksum_seconds(out: str) -> float:
+    """Wall seconds to check the bytes of every part of the map in ``out`` against the CRC-32
+    its manifest records (:func:`pipeline.datasets.storage.checksum_problem`, what resume and
+    ``verify`` do). Writing computes the same CRC on the same bytes, so the checksums cost about
+    twice this per map (write, then one resume or verify)."""
+    import json
+
+    from pipeline.datasets.storage import checksum_problem
+
+    sums = json.loads((Path(out) / "manifest.json").read_text())["checksums"]
+    t = time.perf_counter()
+    bad = [n for n, rec in sums.items() if checksum_problem(Path(out) / n, rec) is not None]
+    dt = time.perf_counter() - t
+    if bad:
+        raise SystemExit(f"checksum mismatch in {bad[:3]}")
+    return dt
+
+
 def loopback_cluster_rate(count: int, extra: list[str]) -> float:
     """``map`` of ``count`` configurations on a ``dask scheduler`` + 2 single-threaded ``dask
     worker`` processes on 127.0.0.1, started here (cfg/s, wall time of the map command)."""
@@ -338,6 +359,9 @@ def main() -> None:
             line(f"map_full_{count}", rate, full)
             line(f"map_full_{count}_peak_rss", peak, "MiB")
             line(f"map_full_{count}_ratio", rate / fl, "x")
+        crc = checksum_seconds(f"{keep}/full_1000000")
+        line("part_checksums_1000000", crc, "s to check every part's CRC-32 of map_full_1000000 (resume, verify)")
+        line("part_checksums_vs_map_full_1000000", 2 * crc / (1_000_000 / rates[1_000_000]), "ratio (write + check)")
         rate, peak = record_run(f"{keep}/full_100000", 100_000)
         line("record_100000", rate, "cfg/s end to end (--all: every configuration of map_full_100000)")
         line("record_100000_peak_rss", peak, "MiB")

@@ -344,7 +344,7 @@ def test_stale_derived_outputs_on_s3_are_refused(s3, small, tmp_path, capsys):
     # an unstamped recording (an older version's) is stale too
     (loc / "planar3.rrd.provenance.json").unlink()
     line = _one_line(*run_cli(["show", "planar3", "--out", out], capsys)[::2])
-    assert "records no map fingerprint" in line
+    assert "has no manifest" in line
     # stats rebuilds its own output; then the recording can be rebuilt (the stale figures are
     # removed here: test_plot_on_s3_uploads_the_figures rebuilds figures), and verify is happy
     fs.rm(f"{loc.key}/figures", recursive=True)

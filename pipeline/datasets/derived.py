@@ -83,17 +83,11 @@ def provenance(manifest: dict, settings, command: str) -> dict:
 def file_record(path: Location) -> dict:
     """``{"bytes": size, "crc32": hex}`` of a written file (object store: size only; a CRC
     would mean downloading it again)."""
-    import zlib
-
-    from pipeline.datasets.storage import ObjectPath
+    from pipeline.datasets.storage import ObjectPath, file_crc32
 
     if isinstance(path, ObjectPath):
         return {"bytes": _size(path)}
-    crc = 0
-    with open(path, "rb") as fh:
-        while block := fh.read(1 << 22):
-            crc = zlib.crc32(block, crc)
-    return {"bytes": path.stat().st_size, "crc32": f"{crc:08x}"}
+    return {"bytes": path.stat().st_size, "crc32": file_crc32(path)}
 
 
 def _rel(out: Location, p: Location) -> str:

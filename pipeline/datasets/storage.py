@@ -56,6 +56,7 @@ import tempfile
 import threading
 import time
 import uuid
+import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
@@ -362,20 +363,90 @@ def atomic_file(path: Location, durable: bool = True) -> Iterator[Path]:
         raise
 
 
-def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object], durable: bool = True) -> None:
-    """Write what ``write(fh)`` writes to ``path`` atomically (:func:`atomic_file`)."""
+class _Checksummed:
+    """A binary file wrapper that computes the checksums of what is written through it: CRC-32
+    always, MD5 too when ``md5`` (an object store's ETag of a single PUT is the MD5 of the object)."""
+
+    def __init__(self, fh: BinaryIO, md5: bool):
+        import hashlib
+
+        self.fh, self.crc = fh, 0
+        self.md5 = hashlib.md5(usedforsecurity=False) if md5 else None
+
+    def write(self, data) -> int:
+        self.crc = zlib.crc32(data, self.crc)
+        if self.md5 is not None:
+            self.md5.update(data)
+        return self.fh.write(data)
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+    def tell(self) -> int:
+        return self.fh.tell()
+
+    @property
+    def closed(self) -> bool:
+        return self.fh.closed
+
+    def close(self) -> None:
+        """The ``with`` of :func:`write_bytes_atomic` closes the file."""
+
+    def record(self) -> dict[str, str]:
+        rec = {"crc32": f"{self.crc:08x}"}
+        if self.md5 is not None:
+            rec["md5"] = self.md5.hexdigest()
+        return rec
+
+
+def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object], durable: bool = True) -> dict[str, str]:
+    """Write what ``write(fh)`` writes to ``path`` atomically (:func:`atomic_file`); returns the
+    checksums of the bytes written (``{"crc32": hex}``, plus ``"md5"`` on an object store),
+    computed while writing: no second read."""
     with atomic_file(path, durable) as tmp, open(tmp, "wb") as fh:
-        write(fh)
+        sums = _Checksummed(fh, isinstance(path, ObjectPath))
+        write(cast(BinaryIO, sums))
+    return sums.record()
 
 
-def write_atomic(table: pa.Table, path: Location, durable: bool = True) -> None:
+def write_atomic(table: pa.Table, path: Location, durable: bool = True) -> dict[str, str]:
     """Write ``table`` as Parquet (:data:`COMPRESSION`) to ``path`` atomically (:func:`write_bytes_atomic`;
-    ``durable=False``: no fsync, for map parts)."""
-    write_bytes_atomic(
+    ``durable=False``: no fsync, for map parts); returns the checksums of its bytes."""
+    return write_bytes_atomic(
         path,
         lambda fh: pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary_columns(table)),
         durable,
     )
+
+
+def file_crc32(path: Location) -> str:
+    """CRC-32 (8 hex digits) of the bytes of ``path`` (an object is downloaded, streamed)."""
+    crc = 0
+    with path.open("rb") if isinstance(path, ObjectPath) else open(path, "rb") as fh:
+        while block := fh.read(1 << 22):
+            crc = zlib.crc32(block, crc)
+    return f"{crc:08x}"
+
+
+def checksum_problem(path: Location, want: dict | None, etag: str | None = None) -> str | None:
+    """Why the bytes of the part ``path`` are not those recorded when it was written (``want``,
+    from the manifest's ``checksums``); None when they are. No record: the part cannot be
+    vouched for (written by a run killed before it recorded it). On an object store the MD5 is
+    compared with the object's ETag (``etag``, from a listing, else one HEAD request): nothing is
+    downloaded; an ETag that is not an MD5 (multipart upload) falls back to the CRC-32."""
+    if not isinstance(want, dict) or not want.get("crc32"):
+        return "no checksum recorded for it"
+    if isinstance(path, ObjectPath) and want.get("md5"):
+        if etag is None:
+            etag = str((path.info() or {}).get("ETag") or "")
+        etag = etag.strip('"')
+        if re.fullmatch(r"[0-9a-f]{32}", etag):
+            return None if etag == want["md5"] else "bytes differ from those written (checksum mismatch)"
+    try:
+        got = file_crc32(path)
+    except OSError as exc:
+        return f"unreadable ({type(exc).__name__})"
+    return None if got == want["crc32"] else "bytes differ from those written (checksum mismatch)"
 
 
 #: Parquet codec of every dataset: Snappy writes a map part in ~0.7 x zstd's time for ~1.1 x its

@@ -11,6 +11,8 @@ Checks, from ``manifest.json`` and the config it names:
   :func:`~pipeline.datasets.schema.dcc_columns`): names, Arrow types and the ``unit`` field metadata;
 - capability row counts per part and in total match the plan and ``manifest["rows"]``; no
   duplicate ``(config_id, actuator_set)`` key; config ids of a part are its chunk's ids;
+- each part's bytes are those written (the CRC-32 or, on an object store, the MD5/ETag recorded
+  in the manifest's ``checksums``: a part damaged behind an intact footer is found);
 - no NaN in a float column of ``capability`` (not-applicable values are null, never NaN);
 - dcc rows refer to config ids of their own chunk;
 - every derived output (``stats/``, ``figures/``, ``*.rrd``, ``selection/``) carries the map's
@@ -34,6 +36,7 @@ from pipeline.datasets.storage import (
     DATASETS,
     TEMP_GLOB,
     Location,
+    checksum_problem,
     default_out,
     load_part,
     out_location,
@@ -242,11 +245,16 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
             while window:
                 yield window.popleft().result()
 
+    sums = man.get("checksums") if isinstance(man.get("checksums"), dict) else None  # None: an older version's map
     total = 0
     ids_by_set: dict[str, list[np.ndarray]] = {s: [] for s in sets}
     for t, cap_l, dcc_l in loaded_parts():
         name = part_name(t.actuator_set, t.chunk)
         cap_p, dcc_p = loc / "capability" / name, loc / "dcc" / name
+        for ds, p in (("capability", cap_p), ("dcc", dcc_p)):
+            why = checksum_problem(p, sums.get(f"{ds}/{name}")) if sums is not None and p.name in sizes[ds] else None
+            if why:
+                add("checksum", f"{p}: {why}")
         tab = read_part(cap_p, cap_l, cap_cols)
         if tab is None:
             continue

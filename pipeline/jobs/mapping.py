@@ -46,6 +46,7 @@ from pipeline.datasets.storage import (
     DATASETS,
     Location,
     check_writable,
+    checksum_problem,
     clean_temp_files,
     default_out,
     out_location,
@@ -71,6 +72,8 @@ from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
 from pipeline.model.robot import Robot
 
 SCHEDULERS = ("processes", "threads", "sync")
+#: Seconds between two rewrites of the manifest with the checksums of the parts written so far.
+CHECKPOINT_S = 2.0
 MAX_TASKS = 10**7  # a bound on the plan's size (tasks are generated lazily, never held as a list)
 
 
@@ -274,13 +277,15 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
             infeasible += int((~cap.dce.gravity_feasible).sum())
         del results, cap
     outp = out_location(job.out)
+    sums = {}
     for k, t in enumerate(tasks):
         name = part_name(t.actuator_set, t.chunk)
         faults.point("map.write-part")
-        write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name, durable=False)
-        write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name, durable=False)
+        sums[f"dcc/{name}"] = write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name, durable=False)
+        sums[f"capability/{name}"] = write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name, durable=False)
         caps[k] = dccs[k] = []  # free this set's tables before the next set's are written
     return {
+        "checksums": sums,
         "rows": len(ids) * len(tasks),
         "singular": singular,
         "gravity_infeasible": infeasible,
@@ -404,10 +409,14 @@ def iter_chunks(
             yield tasks
 
 
-def complete_parts(out: Location, sets: list[str], size: int, chunk: int, fingerprint: str) -> set[tuple[str, int]]:
-    """(set, chunk) of the tasks whose parts are complete (resume skips them). One listing per
-    dataset; footers are read only for parts that exist (in parallel: object stores answer each
-    read in ~10–50 ms)."""
+def complete_parts(
+    out: Location, sets: list[str], size: int, chunk: int, fingerprint: str, checksums: dict
+) -> set[tuple[str, int]]:
+    """(set, chunk) of the tasks whose parts are complete (resume skips them): footer, row count
+    and fingerprint right, and the bytes those recorded in ``checksums`` (the manifest's, from
+    the run that wrote them: :func:`pipeline.datasets.storage.checksum_problem`; a part with no
+    record is computed again). One listing per dataset; parts are read only if they exist (in
+    parallel: object stores answer each read in ~10–50 ms)."""
     from concurrent.futures import ThreadPoolExecutor
 
     present = {ds: part_sizes(out / ds) for ds in DATASETS}
@@ -422,9 +431,11 @@ def complete_parts(out: Location, sets: list[str], size: int, chunk: int, finger
 
     def complete(t: Task) -> bool:
         name = part_name(t.actuator_set, t.chunk)
-        return part_complete(
-            out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name]
-        ) and part_complete(out / "dcc" / name, None, fingerprint, present["dcc"][name])
+        return (
+            part_complete(out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name])
+            and part_complete(out / "dcc" / name, None, fingerprint, present["dcc"][name])
+            and all(checksum_problem(out / ds / name, checksums.get(f"{ds}/{name}")) is None for ds in DATASETS)
+        )
 
     with ThreadPoolExecutor(16 if not isinstance(out, Path) else 1) as ex:
         ok = list(ex.map(complete, cands))
@@ -521,8 +532,11 @@ def run_map(
         if local and scheduler in ("processes", "threads"):
             manifest["worker_log"] = WORKER_LOG  # a file of this run: --overwrite removes it
         manifest["parts"] = ntasks
+        old_sums = (old or {}).get("checksums") or {}
+        done = complete_parts(loc, sets, size, chunk, fp, old_sums)
+        kept = {f"{ds}/{part_name(s_, k)}" for s_, k in done for ds in DATASETS}
+        sums = manifest["checksums"] = {n: v for n, v in old_sums.items() if n in kept}
         write_json_atomic(manifest, loc / "manifest.json")
-        done = complete_parts(loc, sets, size, chunk, fp)
         summary.tasks, summary.skipped = ntasks, len(done)
         done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
         todo = iter_chunks(sets, size, chunk, done)
@@ -531,19 +545,30 @@ def run_map(
             return None if qfile is None else qfile[t.start : t.stop]
 
         def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
-            return len(complete_parts(loc, sets, size, chunk, fp))
+            return len(complete_parts(loc, sets, size, chunk, fp, sums))
+
+        checkpoint = [time.monotonic()]
+
+        def on_result(c: dict) -> None:
+            """A task's parts are written: count them, record their checksums (the manifest is
+            rewritten at most every CHECKPOINT_S: a SIGKILL loses only the latest records, and
+            resume computes those parts again)."""
+            summary.add(c)
+            bar.update(c["rows"])
+            sums.update(c["checksums"])
+            if time.monotonic() - checkpoint[0] > CHECKPOINT_S:
+                write_json_atomic(manifest, loc / "manifest.json")
+                checkpoint[0] = time.monotonic()
+            lock.check()
 
         with interrupt.on_interrupt(loc, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
             bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), progress)
             try:
                 if scheduler == "sync" or ntasks == len(done):
                     for ts in todo:
-                        c = run_chunk(job, ts, rows_of(ts[0]))
-                        summary.add(c)
-                        bar.update(c["rows"])
-                        lock.check()
+                        on_result(run_chunk(job, ts, rows_of(ts[0])))
                 else:
-                    _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock)
+                    _run_dask(scheduler, workers, job, todo, rows_of, on_result)
             finally:
                 bar.close()
         summary.seconds = time.perf_counter() - t0
@@ -685,7 +710,7 @@ def route_worker_logs(client, path: Path) -> None:
         pass
 
 
-def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> None:
+def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` tasks in flight): the scheduler
     never holds more, whatever the grid size. The job is scattered once to every worker."""
     import uuid
@@ -717,10 +742,8 @@ def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> Non
         ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
         for fut in ac:
             res = fut.result()
-            summary.add(res)
-            bar.update(res["rows"])
             fut.release()
-            lock.check()
+            on_result(res)
             nxt = next(todo, None)
             if nxt is not None:
                 ac.add(submit(nxt))

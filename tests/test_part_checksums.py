@@ -1,0 +1,62 @@
+"""Resume and verify check a part's bytes, not only its footer (issue 23): a checksum of each part,
+computed while it is written, in the manifest."""
+
+from __future__ import annotations
+
+import json
+
+import pyarrow.parquet as pq
+
+from pipeline.jobs.mapping import run_map
+from tests.conftest import run_cli
+from tests.helpers import make_small_run
+
+
+def _damage_data_pages(part) -> None:
+    """Flip bytes inside the data pages: same size, footer intact (its metadata still reads)."""
+    data = bytearray(part.read_bytes())
+    for i in range(8, 40):
+        data[i] ^= 0x5A
+    part.write_bytes(bytes(data))
+    assert pq.read_metadata(part).num_rows > 0  # the footer check alone would keep it
+
+
+def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(tmp_path, capsys):
+    out, cfg = make_small_run(tmp_path)
+    man = json.loads((out / "manifest.json").read_text())
+    assert len(man["checksums"]) == 2 * man["parts"] and all(len(v["crc32"]) == 8 for v in man["checksums"].values())
+    part = sorted((out / "capability").glob("part-*.parquet"))[1]
+    good = part.read_bytes()
+    _damage_data_pages(part)
+    code, _, err = run_cli(["verify", "puma560", "--out", out], capsys)
+    assert code == 1 and f"{part}: bytes differ from those written (checksum mismatch)" in err, err
+    s = run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
+    assert s.skipped == s.tasks - 1
+    assert part.read_bytes() == good  # the same block computed again: bit-identical
+    code, _, err = run_cli(["verify", "puma560", "--out", out], capsys)
+    assert code == 0, err
+
+
+def test_parts_with_no_recorded_checksum_are_computed_again(tmp_path):
+    """A SIGKILLed run loses the checksums recorded since its last manifest checkpoint: those
+    parts cannot be vouched for and are computed again."""
+    out, cfg = make_small_run(tmp_path)
+    man = json.loads((out / "manifest.json").read_text())
+    names = sorted(man["checksums"])[:2]
+    for n in names:
+        del man["checksums"][n]
+    man["status"] = "running"
+    (out / "manifest.json").write_text(json.dumps(man))
+    s = run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
+    assert s.tasks - s.skipped == len({n.split("/", 1)[1] for n in names})
+    assert sorted(json.loads((out / "manifest.json").read_text())["checksums"]) == sorted(
+        {**man["checksums"], **dict.fromkeys(names)}
+    )
+
+
+def test_bench_checksum_seconds_on_a_small_map(tmp_path):
+    """The bench line's function (make bench runs it on the 10⁶ full map), on 24 configurations."""
+    from pipeline.bench import checksum_seconds
+
+    out, _ = make_small_run(tmp_path)
+    assert 0 < checksum_seconds(str(out)) < 5
