@@ -59,3 +59,11 @@ class QueryError(InputError):
 
 class SelectionError(DcmapError):
     """Actuator selection that cannot meet the performance points with the given catalogue."""
+
+
+class RunFailed(DcmapError):
+    """A map run that cannot go on (its Dask workers gone, a task that killed every worker it ran
+    on): the manifest says ``failed`` with the reason; exit code 2. Complete parts are kept and
+    the same command resumes."""
+
+    exit_code = 2

@@ -5,6 +5,9 @@
 
 - ``fail``: raise ``OSError(ENOSPC)``, as a full disk would, through the normal error paths;
 - ``kill``: SIGKILL the process at once (a crash: no cleanup, no ``finally``);
+- ``ACTION-once`` (``kill-once``, ``fail-once``): ACTION in the first process only to get there,
+  once (the one that creates the file named by ``DCMAP_FAULT_ONCE``; e.g. one Dask worker of
+  several, or the first of several attempts);
 - ``pause``: print ``dcmap-fault: paused at STEP (pid N)`` on stderr and wait until the file
   named by ``DCMAP_FAULT_RESUME`` exists (default: wait until killed). Tests wait for that line,
   never for a duration.
@@ -37,6 +40,12 @@ def point(step: str) -> None:
     action = _action(step)
     if action is None:
         return
+    if action.endswith("-once"):
+        try:
+            os.close(os.open(os.environ["DCMAP_FAULT_ONCE"], os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return
+        action = action[: -len("-once")]
     if action == "kill":
         os.kill(os.getpid(), signal.SIGKILL)
     if action == "pause":

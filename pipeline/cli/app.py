@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> None:
         code = 2
     except DcmapError as exc:
         typer.echo(f"error: {_one_line(exc)}", err=True)
-        code = 1
+        code = getattr(exc, "exit_code", 1)  # RunFailed: 2
     except cx.ClickException as exc:  # e.g. FileError
         typer.echo(f"error: {_one_line(exc.format_message())}", err=True)
         code = 2

@@ -2,9 +2,11 @@
 
 The client resolves the run once into a :class:`Job`: the robot (URDF *text*, frame, task rows,
 transmission, payload, actuators), every actuator set with its catalogue rows already looked up,
-the grid spec, levels, points, options, fingerprint and output URL. The job is scattered to the
-workers once (``client.scatter(..., broadcast=True)``), not pickled into every task; a task is
-``run_chunk(job, tasks, q)``: one grid chunk, the parts of all its actuator sets, which share the
+the grid spec, levels, points, options, fingerprint and output URL. The job travels with each
+task (a few kB plus the URDF text; at most ``2 × workers + 2`` tasks are in flight), so that a
+task re-run after its worker died needs nothing that died with it (a scattered job could be lost
+with the worker holding it); a task is ``run_chunk(job, tasks, q)``: one grid chunk, the parts
+of all its actuator sets, which share the
 dynamics. No task opens a config, URDF or catalogue path, so workers need only the installed
 package (and, for object-store outputs, credentials): they may run anywhere, in any working
 directory. A worker whose package source differs from the client's refuses its tasks.
@@ -63,7 +65,7 @@ from pipeline.datasets.storage import (
 )
 from pipeline.datasets.tables import capability_table, dcc_table
 from pipeline.dce.capability import evaluate_sets
-from pipeline.errors import ConfigError, OutputError
+from pipeline.errors import ConfigError, OutputError, RunFailed
 from pipeline.jobs import interrupt, resume
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import RunConfig, code_hash, load_config
@@ -246,6 +248,7 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
             f"this worker's dcmap package differs from the client's (source hash {code_hash()[:12]} vs "
             f"{job.code[:12]}): install the same version on every worker"
         )
+    faults.point("map.task-start")
     task = tasks[0]
     if q is None:
         q = job.grid.chunk(task.start, task.stop, task.chunk)
@@ -370,16 +373,38 @@ def dask_client(scheduler: str, workers: int):
     with dask.config.set(
         {env + "MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM, env + "MALLOC_MMAP_THRESHOLD_": WORKER_MALLOC_MMAP}
     ):
-        client = Client(
-            n_workers=workers if processes else 1,
-            threads_per_worker=1 if processes else workers,
-            processes=processes,
-            dashboard_address=":0",
-            silence_logs=40,
-        )
+        client = _start_local_cluster(workers, processes)
     if processes:
         interrupt.silence_workers(client)
     return client
+
+
+#: Attempts at starting the local cluster (a worker killed while it starts: "Nanny failed to start").
+CLUSTER_STARTS = 3
+
+
+def _start_local_cluster(workers: int, processes: bool):
+    """A client owning a local cluster; started again (up to :data:`CLUSTER_STARTS` times) when a
+    worker fails to start. Still failing: :class:`RunFailed`."""
+    from dask.distributed import Client
+
+    for attempt in range(CLUSTER_STARTS):
+        try:
+            faults.point("map.cluster-start")
+            return Client(
+                n_workers=workers if processes else 1,
+                threads_per_worker=1 if processes else workers,
+                processes=processes,
+                dashboard_address=":0",
+                silence_logs=40,
+            )
+        except (OSError, RuntimeError, TimeoutError) as exc:
+            if attempt == CLUSTER_STARTS - 1:
+                raise RunFailed(
+                    f"the local Dask cluster did not start ({CLUSTER_STARTS} attempts): {type(exc).__name__}: "
+                    f"{' '.join(str(exc).split())[:200]}"
+                ) from None
+    raise AssertionError("unreachable")
 
 
 def _chunks(size: int, chunk: int) -> Iterator[tuple[int, int, int]]:
@@ -569,6 +594,9 @@ def run_map(
                         on_result(run_chunk(job, ts, rows_of(ts[0])))
                 else:
                     _run_dask(scheduler, workers, job, todo, rows_of, on_result)
+            except Exception as exc:
+                _mark_failed(loc, manifest, exc)
+                raise
             finally:
                 bar.close()
         summary.seconds = time.perf_counter() - t0
@@ -585,6 +613,16 @@ def run_map(
         )
         write_json_atomic(manifest, loc / "manifest.json")
     return summary
+
+
+def _mark_failed(loc: Location, manifest: dict, exc: Exception) -> None:
+    """The run stops on ``exc``: the manifest says ``failed`` with the reason (best effort: the
+    storage may be what failed). A re-run resumes from the complete parts."""
+    manifest.update(status="failed", failure=" ".join(str(exc).split())[:300] or type(exc).__name__)
+    try:
+        write_json_atomic(manifest, loc / "manifest.json")
+    except Exception:
+        pass
 
 
 def _old_manifest(loc: Location, overwrite: bool) -> dict | None:
@@ -671,10 +709,35 @@ def worker_log_path(out: Location) -> Path:
     )
 
 
+def log_distributed_to(path: str) -> list:
+    """Send this process's ``distributed`` log records to ``path`` (appended; a failed write of a
+    log line is dropped, as on a full disk); returns what :func:`restore_distributed_log` needs."""
+    import logging
+
+    class QuietFileHandler(logging.FileHandler):
+        def handleError(self, record):  # a full disk: lose the log line, not the run's one error line
+            pass
+
+    handler = QuietFileHandler(path)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(process)d %(name)s %(levelname)s %(message)s"))
+    lg = logging.getLogger("distributed")
+    saved = [lg.handlers[:], lg.propagate, handler]
+    lg.handlers, lg.propagate = [handler], False
+    return saved
+
+
+def restore_distributed_log(saved: list) -> None:
+    import logging
+
+    lg = logging.getLogger("distributed")
+    lg.handlers, lg.propagate = saved[0], saved[1]
+    saved[2].close()
+
+
 def route_worker_logs(client, path: Path) -> None:
-    """Send the local workers' ``distributed`` log records to ``path`` (appended), not the
-    terminal: a failing task would otherwise print its traceback once per worker before the
-    one ``error:`` line. A worker plugin, so that a worker started again later logs there too."""
+    """Send the local workers' ``distributed`` log records to ``path``, not the terminal: a
+    failing task would otherwise print its traceback once per worker before the one ``error:``
+    line. A worker plugin, so that a worker started again later logs there too."""
     from distributed.diagnostics.plugin import WorkerPlugin
 
     class WorkerLog(WorkerPlugin):
@@ -685,24 +748,11 @@ def route_worker_logs(client, path: Path) -> None:
             self.saved: list = []
 
         def setup(self, worker):
-            import logging
-
-            class QuietFileHandler(logging.FileHandler):
-                def handleError(self, record):  # a full disk: lose the log line, not the run's one error line
-                    pass
-
-            handler = QuietFileHandler(self.file)
-            handler.setFormatter(logging.Formatter("%(asctime)s %(process)d %(name)s %(levelname)s %(message)s"))
-            lg = logging.getLogger("distributed")
-            self.saved = [lg.handlers[:], lg.propagate]
-            lg.handlers, lg.propagate = [handler], False
+            self.saved = log_distributed_to(self.file)
 
         def teardown(self, worker):
-            import logging
-
             if self.saved:
-                lg = logging.getLogger("distributed")
-                lg.handlers, lg.propagate = self.saved
+                restore_distributed_log(self.saved)
 
     try:
         client.register_plugin(WorkerLog(str(path)))
@@ -712,14 +762,23 @@ def route_worker_logs(client, path: Path) -> None:
 
 def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` tasks in flight): the scheduler
-    never holds more, whatever the grid size. The job is scattered once to every worker."""
+    never holds more, whatever the grid size. The job travels with each task (module docstring):
+    a task lost with its worker is re-run elsewhere (``retries=2``). A run that cannot go on
+    (tasks that killed every worker they ran on, the workers gone) is :class:`RunFailed`."""
     import uuid
 
     from dask.distributed import as_completed
 
-    client = dask_client(scheduler, workers)
-    if not scheduler.startswith("tcp://"):
-        route_worker_logs(client, worker_log_path(out_location(job.out)))
+    log = str(worker_log_path(out_location(job.out)))
+    saved = log_distributed_to(log) if not scheduler.startswith("tcp://") else None  # the local scheduler's too
+    try:
+        client = dask_client(scheduler, workers)
+    except BaseException:
+        if saved:
+            restore_distributed_log(saved)
+        raise
+    if saved:
+        route_worker_logs(client, Path(log))
     try:
         if not client.scheduler_info().get("workers"):
             try:
@@ -731,12 +790,11 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
                     scheduler,
                 ) from None
         window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
-        job_f = client.scatter(job, broadcast=True, hash=False)
         token = uuid.uuid4().hex[:8]
 
         def submit(ts: tuple[Task, ...]):
             return client.submit(
-                run_chunk, job_f, ts, rows_of(ts[0]), key=f"dcmap-{ts[0].chunk}-{token}", retries=2, pure=False
+                run_chunk, job, ts, rows_of(ts[0]), key=f"dcmap-{ts[0].chunk}-{token}", retries=2, pure=False
             )
 
         ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
@@ -750,5 +808,21 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
     except interrupt.Interrupted:
         interrupt.quiet_cluster_logs()
         raise
+    except Exception as exc:
+        if not _cluster_failure(exc):
+            raise
+        interrupt.quiet_cluster_logs()
+        raise RunFailed(f"the map run failed: {type(exc).__name__}: {' '.join(str(exc).split())[:200]}") from None
     finally:
         client.close()
+        if saved:
+            restore_distributed_log(saved)
+
+
+def _cluster_failure(exc: BaseException) -> bool:
+    """An exception of the Dask cluster itself (a task that killed every worker it ran on, a
+    cancelled future, a lost connection), not of a task's own code or storage."""
+    import concurrent.futures
+
+    mod = type(exc).__module__.split(".")[0]
+    return mod == "distributed" or isinstance(exc, (concurrent.futures.CancelledError, TimeoutError))
