@@ -396,7 +396,8 @@ def _assert_clean_failure(out: Path, e: str, chunk: int = 6, size: int = 240) ->
     lines = e.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "cannot write" in lines[0] and "Traceback" not in e, e
     assert temp_files(out) == []
-    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "failed" and "cannot write" in man["failure"]  # a run that stopped says so
     assert not (out / ".lock").exists()
 
 

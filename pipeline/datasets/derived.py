@@ -317,6 +317,7 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
     caller) is in neither list. An unreadable ``manifest.json`` counts as dcmap's (damaged) when
     the directory holds dcmap parts, so that a damaged manifest has a way out."""
     import fnmatch
+    from pathlib import Path
 
     from pipeline.datasets.storage import READERS_LOCK, TEMP_GLOB, walk_files
 
@@ -326,19 +327,21 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
     map_doc = _doc(out / "manifest.json") if has_manifest else None
     if isinstance(map_doc, dict) and isinstance(map_doc.get("worker_log"), str):
         listed.add(map_doc["worker_log"])  # named in the map manifest
-    ours: list[Location] = []
-    others: list[Location] = []
-    for f in files:
-        rel = _rel(out, f)
-        if rel == "manifest.json":
-            continue  # decided below, once the parts are known
-        mine = (
-            rel in listed
+    from concurrent.futures import ThreadPoolExecutor
+
+    def mine(f: Location) -> bool:
+        return (
+            _rel(out, f) in listed
             or (f.suffix == ".parquet" and _is_dcmap_parquet(f))
             or (f.suffix == ".json" and _is_dcmap_json(_doc(f)))
             or (has_manifest and fnmatch.fnmatchcase(f.name, TEMP_GLOB))
         )
-        (ours if mine else others).append(f)
+
+    files = [f for f in files if _rel(out, f) != "manifest.json"]  # decided below, once the parts are known
+    with ThreadPoolExecutor(1 if isinstance(out, Path) else 16) as ex:  # object stores: footers in parallel
+        verdicts = list(ex.map(mine, files))
+    ours = [f for f, m in zip(files, verdicts) if m]
+    others = [f for f, m in zip(files, verdicts) if not m]
     man = out / "manifest.json"
     if man.exists():
         damaged = _doc(man) is None and any(_rel(out, f).startswith(("capability/", "dcc/")) for f in ours)

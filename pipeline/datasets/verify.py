@@ -202,11 +202,17 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
             add("temp", f"{p}: leftover temporary file (removed by the next map run)")
 
     dcc_cols = dcc_columns()
+    sums = man.get("checksums") if isinstance(man.get("checksums"), dict) else None  # None: an older version's map
 
     def load(path: Location, rows: int | None, fp: str | None) -> Loaded:
-        """(problem, table): the part's table if it is complete and readable (thread-safe)."""
+        """(problem, table): the part's table if it is complete, readable and has the bytes
+        recorded in the manifest (thread-safe)."""
         if path.name not in sizes[path.parent.name]:
             return "missing", None
+        if sums is not None:
+            why = checksum_problem(path, sums.get(f"{path.parent.name}/{path.name}"))
+            if why:
+                return why, None
         return load_part(path, rows, fp)
 
     def read_part(path: Location, loaded, columns):
@@ -245,16 +251,11 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
             while window:
                 yield window.popleft().result()
 
-    sums = man.get("checksums") if isinstance(man.get("checksums"), dict) else None  # None: an older version's map
     total = 0
     ids_by_set: dict[str, list[np.ndarray]] = {s: [] for s in sets}
     for t, cap_l, dcc_l in loaded_parts():
         name = part_name(t.actuator_set, t.chunk)
         cap_p, dcc_p = loc / "capability" / name, loc / "dcc" / name
-        for ds, p in (("capability", cap_p), ("dcc", dcc_p)):
-            why = checksum_problem(p, sums.get(f"{ds}/{name}")) if sums is not None and p.name in sizes[ds] else None
-            if why:
-                add("checksum", f"{p}: {why}")
         tab = read_part(cap_p, cap_l, cap_cols)
         if tab is None:
             continue
