@@ -495,7 +495,7 @@ def _interrupted(cfg: Path, out: Path, monkeypatch) -> dict[str, float]:
     with pytest.raises(RuntimeError):
         run_map("planar3", str(cfg), out, scheduler="sync", chunk=6, progress=False)
     monkeypatch.undo()
-    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    assert json.loads((out / "manifest.json").read_text())["status"] == "failed"  # stopped by an exception
     return {str(p): p.stat().st_mtime_ns for p in part_files(out)}
 
 

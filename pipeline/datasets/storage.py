@@ -471,6 +471,8 @@ def clean_temp_files(out: Location) -> int:
         if not folder.is_dir():
             continue
         for p in folder.glob(TEMP_GLOB):
+            if folder == out and temp_owner_alive(p):
+                continue  # e.g. a live `record`'s .ROBOT.rrd.tmp-PID: not the map's to remove
             try:
                 if p.is_file():
                     p.unlink()
