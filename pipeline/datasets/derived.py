@@ -16,10 +16,9 @@ Rules:
 
 - Every derived output records the **fingerprint of the map** it was built from
   (:func:`map_fingerprint`) and a **hash of its own settings** (``[stats]``, ``[selection]``, the
-  recording options; :func:`settings_hash`). ``stats/`` keeps both in its Parquet schema metadata
-  (``dcmap.fingerprint``, ``dcmap.settings_hash``); figures and recordings in a provenance file
-  next to them (``figures/provenance.json``, ``<file>.rrd.provenance.json``); selection reports in
-  their JSON (``provenance``).
+  recording options; :func:`settings_hash`) in its manifest (provenance file):
+  ``stats/provenance.json`` (the stats Parquet metadata carry them too), ``figures/provenance.json``,
+  ``<file>.rrd.provenance.json``; selection reports in their JSON (``provenance``).
 - Every derived output has a **manifest of its own** (its provenance file; for ``stats/``:
   ``stats/provenance.json``), written *last*, fsynced and renamed into place, naming every file
   the command wrote with its size and (local files) CRC-32 (:func:`write_output_manifest`). The
@@ -29,7 +28,7 @@ Rules:
   ``stats --allow-partial`` records the capability parts it read (``map_parts``): once the map's
   parts differ, the stats are stale.
 - ``map --overwrite`` removes only dcmap's files (:func:`overwrite_plan`).
-- ``record``, ``plot`` and ``show`` refuse an input whose map fingerprint is not the map's
+- ``record``, ``plot``, ``show`` (and ``query`` naming ``stats``) refuse a stale input
   (:func:`require_fresh`): exit 2, one line naming the stale output and the command that
   rebuilds it. ``stats`` rebuilds its own output. ``verify`` checks them all (:func:`problems`).
 - A map that is not complete (interrupted, killed, or still running) is refused by ``query``,

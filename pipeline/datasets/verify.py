@@ -209,11 +209,11 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         recorded in the manifest (thread-safe)."""
         if path.name not in sizes[path.parent.name]:
             return "missing", None
-        if sums is not None:
-            why = checksum_problem(path, sums.get(f"{path.parent.name}/{path.name}"))
-            if why:
-                return why, None
-        return load_part(path, rows, fp)
+        why = checksum_problem(path, sums.get(f"{path.parent.name}/{path.name}")) if sums is not None else None
+        loaded = load_part(path, rows, fp)
+        if why and loaded[0] is None:  # readable, but not the bytes written: reported with the other checks
+            add("checksum", f"{path}: {why}")
+        return loaded
 
     def read_part(path: Location, loaded, columns):
         """The loaded part's table (schema problems are recorded), else None (problem recorded)."""
