@@ -13,12 +13,21 @@ from tests.helpers import make_small_run
 
 
 def _damage_data_pages(part) -> None:
-    """Flip bytes inside the data pages: same size, footer intact (its metadata still reads)."""
-    data = bytearray(part.read_bytes())
-    for i in range(8, 40):
-        data[i] ^= 0x5A
-    part.write_bytes(bytes(data))
-    assert pq.read_metadata(part).num_rows > 0  # the footer check alone would keep it
+    """Flip one byte inside the data pages so that the part still reads, with other values: same
+    size, footer intact. Only the checksum can tell."""
+    good = part.read_bytes()
+    ref = pq.read_table(part)
+    end = len(good) - 8 - int.from_bytes(good[-8:-4], "little")  # where the footer starts
+    for i in range(end // 2, end):
+        data = bytearray(good)
+        data[i] ^= 0x01
+        part.write_bytes(bytes(data))
+        try:
+            if not pq.read_table(part).equals(ref):
+                return
+        except Exception:
+            pass
+    raise AssertionError("no silent damage found")
 
 
 def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(tmp_path, capsys):
