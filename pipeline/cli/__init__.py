@@ -54,7 +54,9 @@ def map_cmd(
         "full", metavar="full|summary", help="summary drops the list columns, for very large grids"
     ),
     overwrite: bool = flag(
-        "replace an output directory that holds a different run (removes its derived outputs too)", "--overwrite"
+        "replace an output directory that holds a different run: removes only dcmap's files there (parts, manifest, "
+        "derived outputs); refused where other files are not verifiably dcmap's",
+        "--overwrite",
     ),
     quiet_: bool = quiet_option(),
 ):

@@ -2,7 +2,8 @@
 
 Exit codes (README "Exit codes"): 0 success; 1 a result that is not what was asked (``verify``
 found problems, ``select`` infeasible); 2 a user error (bad input, usage mistake, refused
-output) — one line ``error: …`` on stderr and at most one hint line, never a traceback;
+output), a storage failure or a failed map run (:class:`~pipeline.errors.RunFailed`)
+— one line ``error: …`` on stderr and at most one hint line, never a traceback;
 130 / 143 interrupted by SIGINT / SIGTERM (``128 + signal``).
 
 Typer 0.29 bundles its own copy of click as ``typer._click``: its exceptions are caught here, not
