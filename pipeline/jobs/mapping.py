@@ -467,6 +467,23 @@ def complete_parts(
     return {(t.actuator_set, t.chunk) for t, good in zip(cands, ok) if good}
 
 
+def adopt_unrecorded(out: Location, sets: list[str], size: int, chunk: int, fingerprint: str, checksums: dict) -> None:
+    """On an interrupt (this process alive: no crash since the parts were written), record the
+    checksums of the complete parts whose task result never reached the client (written by a
+    worker just before the signal), from their bytes now, so that the resume keeps them. After
+    a crash nothing is adopted: resume computes unrecorded parts again."""
+    from pipeline.datasets.storage import file_crc32
+
+    present = {ds: part_sizes(out / ds) for ds in DATASETS}
+    for t in iter_tasks(sets, size, chunk):
+        name = part_name(t.actuator_set, t.chunk)
+        rels = [f"{ds}/{name}" for ds in DATASETS]
+        if all(r in checksums for r in rels) or not all(name in present[ds] for ds in DATASETS):
+            continue
+        if task_complete(out, t, fingerprint):
+            checksums.update({r: {"crc32": file_crc32(out / r)} for r in rels})
+
+
 @storage_errors
 def run_map(
     robot: str,
@@ -570,6 +587,7 @@ def run_map(
             return None if qfile is None else qfile[t.start : t.stop]
 
         def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
+            adopt_unrecorded(loc, sets, size, chunk, fp, sums)
             return len(complete_parts(loc, sets, size, chunk, fp, sums))
 
         checkpoint = [time.monotonic()]
