@@ -50,7 +50,6 @@ import fnmatch
 import json
 import os
 import re
-import shutil
 import socket
 import tempfile
 import threading
@@ -502,17 +501,6 @@ def clean_dead_temps(folder: Location, pattern: str = TEMP_GLOB) -> list[Locatio
             _unlink_quiet(p)
             gone.append(p)
     return gone
-
-
-def remove_tree(p: Location) -> None:
-    """Delete a dataset folder (prefix) and everything in it, if present."""
-    if isinstance(p, ObjectPath):
-        try:
-            p.fs.rm(p.key, recursive=True)
-        except FileNotFoundError:
-            pass
-    else:
-        shutil.rmtree(p, ignore_errors=True)
 
 
 def part_names(folder: Location) -> set[str]:
