@@ -615,3 +615,29 @@ def test_worker_with_other_code_refuses(s3, small, tmp_path):
         mapping.run_task(dataclasses.replace(job, code="0" * 64), Task("original", 0, 0, 3))
     assert mapping.run_task(job, Task("original", 0, 0, 3))["rows"] == 3
     assert sys.modules["pipeline.jobs.mapping"] is mapping
+
+
+def test_overwrite_on_s3_removes_only_dcmaps_objects(s3, tmp_path, capsys):
+    """`--overwrite` on an object-store prefix (issue 23): a prefix of the user's objects is
+    refused and untouched; in a dcmap output, the user's objects stay."""
+    import fsspec
+
+    fs = fsspec.filesystem("s3", use_listings_cache=False)
+    out = f"s3://{BUCKET}/runs/ow"
+    fs.pipe_file(f"{BUCKET}/runs/ow/notes/todo.txt", b"keep")
+    cfg = write_config(tmp_path, 240)
+    line = _one_line(*run_cli(map_argv(cfg, out, 24) + ["--overwrite"], capsys)[::2])
+    assert f"{out}/notes/todo.txt: not a file dcmap wrote" in line
+    fs.rm(f"{BUCKET}/runs/ow/notes/todo.txt")
+    code, _, e = run_cli(map_argv(cfg, out, 24), capsys)
+    assert code == 0, e
+    fs.pipe_file(f"{BUCKET}/runs/ow/notes/todo.txt", b"keep")
+    code, _, e = run_cli(
+        map_argv(write_config(tmp_path, 240, seed=9, name="cfg9.toml"), out, 24) + ["--overwrite"], capsys
+    )
+    assert code == 0, e
+    assert fs.cat_file(f"{BUCKET}/runs/ow/notes/todo.txt") == b"keep"
+    man = json.loads(fs.cat_file(f"{BUCKET}/runs/ow/manifest.json"))
+    assert man["status"] == "complete" and all("md5" in v for v in man["checksums"].values())
+    code, o, e = run_cli(["verify", "planar3", "--out", out], capsys)
+    assert code == 0, e

@@ -41,6 +41,7 @@ import hashlib
 import json
 import time
 from collections.abc import Sequence
+from typing import cast
 
 from pipeline.datasets.storage import Location, out_location, part_names
 from pipeline.errors import OutputError
@@ -352,7 +353,13 @@ def remove_files(out: Location, files: Sequence[Location]) -> None:
     """Remove ``files`` (dcmap's, :func:`overwrite_plan`), then the local folders they leave empty."""
     from pathlib import Path
 
+    from pipeline.datasets.storage import ObjectPath
+
     out = _loc(out)
+    if isinstance(out, ObjectPath):
+        if files:
+            out.fs.rm([cast(ObjectPath, f).key for f in files])  # batched deletes (s3fs: 1 000 a request)
+        return
     for f in files:
         f.unlink(missing_ok=True)
     if isinstance(out, Path):
