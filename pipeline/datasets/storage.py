@@ -510,15 +510,22 @@ def part_names(folder: Location) -> set[str]:
 
 def part_sizes(folder: Location) -> dict[str, int]:
     """``{name: size in bytes}`` of the ``part-*.parquet`` files in ``folder`` (one listing)."""
+    return {name: size for name, (size, _) in part_listing(folder).items()}
+
+
+def part_listing(folder: Location) -> dict[str, tuple[int, str | None]]:
+    """``{name: (size in bytes, ETag or None)}`` of the ``part-*.parquet`` files in ``folder``
+    (one listing; an object store's ETag lets :func:`checksum_problem` check a part's MD5 without
+    another request)."""
     try:
         if isinstance(folder, ObjectPath):
             entries = folder.fs.ls(folder.key, detail=True)
             return {
-                e["name"].rsplit("/", 1)[-1]: int(e.get("size") or 0)
+                e["name"].rsplit("/", 1)[-1]: (int(e.get("size") or 0), e.get("ETag"))
                 for e in entries
                 if e.get("type") == "file" and fnmatch.fnmatchcase(e["name"].rsplit("/", 1)[-1], "part-*.parquet")
             }
-        return {p.name: p.stat().st_size for p in folder.glob("part-*.parquet")} if folder.is_dir() else {}
+        return {p.name: (p.stat().st_size, None) for p in folder.glob("part-*.parquet")} if folder.is_dir() else {}
     except OSError:
         return {}
 

@@ -54,6 +54,7 @@ from pipeline.datasets.storage import (
     out_location,
     overwrite_lock,
     part_complete,
+    part_listing,
     part_name,
     part_names,
     part_sizes,
@@ -444,7 +445,8 @@ def complete_parts(
     parallel: object stores answer each read in ~10–50 ms)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    present = {ds: part_sizes(out / ds) for ds in DATASETS}
+    listed = {ds: part_listing(out / ds) for ds in DATASETS}
+    present = {ds: {n: size for n, (size, _) in listed[ds].items()} for ds in DATASETS}
     cands = [
         t
         for t in iter_tasks(sets, size, chunk)
@@ -459,7 +461,10 @@ def complete_parts(
         return (
             part_complete(out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name])
             and part_complete(out / "dcc" / name, None, fingerprint, present["dcc"][name])
-            and all(checksum_problem(out / ds / name, checksums.get(f"{ds}/{name}")) is None for ds in DATASETS)
+            and all(
+                checksum_problem(out / ds / name, checksums.get(f"{ds}/{name}"), listed[ds][name][1]) is None
+                for ds in DATASETS
+            )
         )
 
     with ThreadPoolExecutor(16 if not isinstance(out, Path) else 1) as ex:
