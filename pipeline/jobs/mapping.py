@@ -560,22 +560,7 @@ def run_map(
             _remove_for_overwrite(loc, old is not None, keep_parts)
         clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
         t0 = time.perf_counter()
-        manifest = {
-            "status": "running",
-            "fingerprint": fp,
-            "fingerprint_parts": cfg.fingerprint_parts(),
-            "schema_version": SCHEMA_VERSION,
-            "robot": cfg.robot.name,
-            "config": str(cfg.path.resolve()),
-            "options": options,
-            "inputs": inputs,
-            "grid": {"kind": cfg.grid.kind, "size": size},
-            "version": __version__,
-            "git_commit": git_commit(),
-            "packages": _versions(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "out": str(loc),
-        }
+        manifest = _running_manifest(cfg, loc, options, inputs, size)
         if local and scheduler in ("processes", "threads"):
             manifest["worker_log"] = WORKER_LOG  # a file of this run: --overwrite removes it
         manifest["parts"] = ntasks
@@ -595,22 +580,9 @@ def run_map(
             adopt_unrecorded(loc, sets, size, chunk, fp, sums)
             return len(complete_parts(loc, sets, size, chunk, fp, sums))
 
-        checkpoint = [time.monotonic()]
-
-        def on_result(c: dict) -> None:
-            """A task's parts are written: count them, record their checksums (the manifest is
-            rewritten at most every CHECKPOINT_S: a SIGKILL loses only the latest records, and
-            resume computes those parts again)."""
-            summary.add(c)
-            bar.update(c["rows"])
-            sums.update(c["checksums"])
-            if time.monotonic() - checkpoint[0] > CHECKPOINT_S:
-                write_json_atomic(manifest, loc / "manifest.json")
-                checkpoint[0] = time.monotonic()
-            lock.check()
-
         with interrupt.on_interrupt(loc, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
             bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), progress)
+            on_result = ResultRecorder(summary, bar, manifest, loc, lock)
             try:
                 if scheduler == "sync" or ntasks == len(done):
                     for ts in todo:
@@ -636,6 +608,46 @@ def run_map(
         )
         write_json_atomic(manifest, loc / "manifest.json")
     return summary
+
+
+def _running_manifest(cfg: RunConfig, loc: Location, options: dict, inputs: dict, size: int) -> dict:
+    """The manifest a run writes first (status ``running``): what it maps, with what, where."""
+    return {
+        "status": "running",
+        "fingerprint": cfg.fingerprint(),
+        "fingerprint_parts": cfg.fingerprint_parts(),
+        "schema_version": SCHEMA_VERSION,
+        "robot": cfg.robot.name,
+        "config": str(cfg.path.resolve()),
+        "options": options,
+        "inputs": inputs,
+        "grid": {"kind": cfg.grid.kind, "size": size},
+        "version": __version__,
+        "git_commit": git_commit(),
+        "packages": _versions(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "out": str(loc),
+    }
+
+
+class ResultRecorder:
+    """Called with each finished task's result: counts it (summary, progress bar), records the
+    checksums of its parts in ``manifest["checksums"]`` and rewrites the manifest at most every
+    :data:`CHECKPOINT_S` (a SIGKILL loses only the latest records; resume computes those parts
+    again); then checks that the run lock is still held."""
+
+    def __init__(self, summary: Summary, bar: Progress, manifest: dict, loc: Location, lock):
+        self.summary, self.bar, self.manifest, self.loc, self.lock = summary, bar, manifest, loc, lock
+        self.last = time.monotonic()
+
+    def __call__(self, c: dict) -> None:
+        self.summary.add(c)
+        self.bar.update(c["rows"])
+        self.manifest["checksums"].update(c["checksums"])
+        if time.monotonic() - self.last > CHECKPOINT_S:
+            write_json_atomic(self.manifest, self.loc / "manifest.json")
+            self.last = time.monotonic()
+        self.lock.check()
 
 
 def _mark_failed(loc: Location, manifest: dict, exc: Exception) -> None:
