@@ -319,10 +319,10 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
     import fnmatch
     from pathlib import Path
 
-    from pipeline.datasets.storage import READERS_LOCK, TEMP_GLOB, walk_files
+    from pipeline.datasets.storage import TEMP_GLOB, walk_files
 
     out = _loc(out)
-    files = [f for f in walk_files(out) if _rel(out, f) not in (".lock", READERS_LOCK)]
+    files = [f for f in walk_files(out) if _rel(out, f) != ".lock"]
     listed = _listed(out, files)
     map_doc = _doc(out / "manifest.json") if has_manifest else None
     if isinstance(map_doc, dict) and isinstance(map_doc.get("worker_log"), str):

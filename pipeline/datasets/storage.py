@@ -917,16 +917,14 @@ def run_lock(out: Location):
         os.close(fd)
 
 
-#: Readers' lock of a local output: readers (stats, query, record, plot) hold a shared
-#: ``flock`` on it while they read; ``map --overwrite`` takes it exclusively before it removes
-#: anything and holds it for its run. Each side refuses the other with one line.
-READERS_LOCK = ".readers.lock"
-
-
+#: The readers' lock of a local output is a ``flock`` on the output directory itself (it outlives
+#: every file in it, and readers create nothing): readers (stats, query, record, plot) hold it
+#: shared while they read; ``map --overwrite`` takes it exclusively before it removes anything and
+#: holds it for its run. Each side refuses the other with one line.
 def _flock(path: Path, mode: int) -> int | None:
-    """An fd of ``path`` (created) holding ``flock(mode | LOCK_NB)``, or None if another holds it."""
+    """An fd of the directory ``path`` holding ``flock(mode | LOCK_NB)``, or None if another holds it."""
     try:
-        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+        fd = os.open(path, os.O_RDONLY)
     except OSError as exc:
         raise _fs_error(exc, path) from None
     try:
@@ -939,18 +937,18 @@ def _flock(path: Path, mode: int) -> int | None:
 
 @contextmanager
 def overwrite_lock(out: Location) -> Iterator[None]:
-    """Exclusive readers' lock (:data:`READERS_LOCK`) for ``map --overwrite``: refused with one
-    line while a reader reads ``out``. Object stores: nothing (no lock; see the README)."""
+    """Exclusive readers' lock (a ``flock`` on the directory ``out``) for ``map --overwrite``:
+    refused with one line while a reader reads ``out``. Object stores: nothing (no lock; see the
+    README)."""
     if isinstance(out, ObjectPath) or not out.is_dir():
         yield
         return
-    fd = _flock(out / READERS_LOCK, fcntl.LOCK_EX)
+    fd = _flock(out, fcntl.LOCK_EX)
     if fd is None:
         raise OutputError(
             "a reader (stats, query, record or plot) is reading this output; wait for it to finish, then re-run "
             "map --overwrite",
             str(out),
-            READERS_LOCK,
         )
     try:
         yield
@@ -960,7 +958,7 @@ def overwrite_lock(out: Location) -> Iterator[None]:
 
 def reads_output(func: F) -> F:
     """Decorate a reader (``run_stats``, ``run_query``, ``run_record``, ``run_plot``): while it
-    runs it holds a shared readers' lock on its local ``out`` (:data:`READERS_LOCK`); a
+    runs it holds a shared ``flock`` on its local ``out`` directory (:func:`overwrite_lock`); a
     ``map --overwrite`` replacing ``out`` makes it refuse with one line instead of failing
     halfway with a missing file."""
     import functools
@@ -976,11 +974,9 @@ def reads_output(func: F) -> F:
             loc = default_out(str(where))  # query ROBOT
         if not isinstance(loc, Path) or not (loc / "manifest.json").is_file():
             return func(*args, **kwargs)
-        fd = _flock(loc / READERS_LOCK, fcntl.LOCK_SH)
+        fd = _flock(loc, fcntl.LOCK_SH)
         if fd is None:
-            raise OutputError(
-                "a `map --overwrite` is replacing this output; wait for it to finish", str(loc), READERS_LOCK
-            )
+            raise OutputError("a `map --overwrite` is replacing this output; wait for it to finish", str(loc))
         try:
             faults.point("reader.locked")
             return func(*args, **kwargs)
