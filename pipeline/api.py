@@ -376,9 +376,11 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
     """Write a selection as ``dcmap select`` does, under ``out`` (a directory or an object-store
     URL; default ``outputs/<robot>/selection``): ``<method>_<tag>.json`` (the report, with its
     provenance: the map's fingerprint and the settings) and ``<method>_<tag>.rrd`` (the Rerun
-    recording). Returns the two paths."""
+    recording, written first: the report is the selection's manifest, written last and naming it).
+    Returns the two paths."""
+    from pipeline import faults
     from pipeline.datasets import derived
-    from pipeline.datasets.storage import default_out, out_location, write_json_atomic
+    from pipeline.datasets.storage import default_out, out_location
     from pipeline.viz.recording import record_selection
 
     problem, optimised = sel.problem, sel.result if sel.method == "optimize" else None
@@ -394,7 +396,7 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
         "selection": cfg.raw.get("selection"),
     }
     doc["provenance"] = derived.provenance({"fingerprint": cfg.fingerprint()}, settings, "select")
-    write_json_atomic(doc, path)
+    derived.drop_output_manifest(path)  # the report is the selection's manifest: written last
     rrd = record_selection(
         outdir / f"{sel.method}_{sel.tag}.rrd",
         problem,
@@ -403,4 +405,6 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
         stats=cfg.raw.get("stats"),
         source=str(cfg.path),
     )
+    faults.at("select.before-report")
+    derived.write_selection_report(path, doc, [rrd.path])
     return [path, rrd.path]

@@ -415,7 +415,8 @@ def _assert_clean_failure(out: Path, e: str, chunk: int = 6, size: int = 240) ->
     lines = e.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "cannot write" in lines[0] and "Traceback" not in e, e
     assert temp_files(out) == []
-    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "failed" and "cannot write" in man["failure"]  # a run that stopped says so
     assert not (out / ".lock").exists()
 
 
@@ -513,7 +514,7 @@ def _interrupted(cfg: Path, out: Path, monkeypatch) -> dict[str, float]:
     with pytest.raises(RuntimeError):
         run_map("planar3", str(cfg), out, scheduler="sync", chunk=6, progress=False)
     monkeypatch.undo()
-    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    assert json.loads((out / "manifest.json").read_text())["status"] == "failed"  # stopped by an exception
     return {str(p): p.stat().st_mtime_ns for p in part_files(out)}
 
 

@@ -8,8 +8,17 @@ from pathlib import Path
 
 import polars as pl
 
-from pipeline.datasets.storage import DATASETS, Location, default_out, out_location, scan_parts
+from pipeline.datasets.storage import (
+    DATASETS,
+    Location,
+    default_out,
+    out_location,
+    reads_output,
+    scan_parts,
+    storage_errors,
+)
 from pipeline.errors import QueryError
+from pipeline.model.robot import SIMPLE_NAME
 
 FORMATS = ("table", "csv", "json", "parquet")
 
@@ -23,7 +32,7 @@ PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 def resolve_out(out: str) -> Location:
     """A robot name (``outputs/<name>``), a path to an output directory, or an object-store URL."""
     p = out_location(out)
-    if isinstance(p, Path) and not p.is_dir():
+    if isinstance(p, Path) and not p.is_dir() and (SIMPLE_NAME.fullmatch(out) or out.endswith(".toml")):
         p = default_out(out)
     if not (p / "capability").is_dir():
         raise QueryError(
@@ -41,6 +50,21 @@ def _check_complete(out: Location, allow_partial: bool) -> None:
     _, warning = require_complete(out, allow_partial)
     if warning:
         print(warning, file=sys.stderr)
+
+
+def _stats_current(where: Location, frames: dict, sql: str) -> None:
+    """Refuse (one line, exit 2) a query naming the ``stats`` table when the stats are stale or
+    incomplete (:func:`pipeline.datasets.derived.require_fresh`); otherwise a stale ``stats``
+    is only left out of the tables."""
+    from pipeline.datasets.derived import require_fresh, stale_reason
+    from pipeline.datasets.storage import read_manifest
+
+    man = read_manifest(where) or {}
+    if stale_reason(where / "stats", man, out=where) is None:
+        return
+    if re.search(r"\bstats\b", sql, re.I):
+        require_fresh(where, man, [where / "stats"])
+    del frames["stats"]
 
 
 def scan(out: Location) -> dict[str, pl.LazyFrame]:
@@ -65,6 +89,8 @@ def older_schema(frames: dict[str, pl.LazyFrame]) -> list[str]:
     return bad
 
 
+@storage_errors
+@reads_output
 def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None, allow_partial: bool = False) -> str:
     """Run ``sql`` against the tables ``capability``, ``dcc`` and ``stats`` of the output
     ``out`` (robot name, directory or URL) and render it as ``fmt``. An incomplete map is
@@ -79,6 +105,8 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
     where = resolve_out(out)
     _check_complete(where, allow_partial)
     frames = scan(where)
+    if "stats" in frames:
+        _stats_current(where, frames, sql)
     try:
         ctx = pl.SQLContext(frames=frames, eager=False)
         df = ctx.execute(sql).collect()

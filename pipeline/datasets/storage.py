@@ -50,23 +50,23 @@ import fnmatch
 import json
 import os
 import re
-import shutil
 import socket
 import tempfile
 import threading
 import time
 import uuid
+import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
-from typing import BinaryIO, cast
+from typing import BinaryIO, TypeVar, cast
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline import jsonio
+from pipeline import faults, jsonio
 from pipeline.errors import OutputError
-from pipeline.model.robot import read_toml
+from pipeline.model.robot import SIMPLE_NAME, read_toml, robot_name
 
 DATASETS = ("capability", "dcc")
 
@@ -80,7 +80,9 @@ SCHEMES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "abfs": "
 #: environment variable ``DCMAP_LOCK_LEASE_S``.
 LOCK_LEASE_S = 60.0
 
-_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):/")
+#: A scheme-like prefix ``name:`` (two letters or more: ``C:`` stays a drive letter), with or
+#: without ``//``: ``s3:bucket/p`` is refused, never taken for a local folder named ``s3:bucket``.
+_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):")
 
 
 class ObjectPath:
@@ -245,8 +247,9 @@ def default_out(robot: str) -> Path:
     p = Path(robot)
     if p.suffix == ".toml" and p.is_file():
         table = read_toml(p).get("robot")
-        name = table.get("name", p.stem) if isinstance(table, dict) else p.stem
-        return OUTPUTS / str(name)
+        return OUTPUTS / robot_name(table if isinstance(table, dict) else {}, p)
+    if not SIMPLE_NAME.fullmatch(robot):
+        raise OutputError("expected a built-in robot name or a path to a .toml", robot, "ROBOT")
     return OUTPUTS / robot
 
 
@@ -345,6 +348,8 @@ def atomic_file(path: Location, durable: bool = True) -> Iterator[Path]:
         if path.is_dir():
             raise IsADirectoryError(errno.EISDIR, "Is a directory", str(path))
         os.replace(tmp, path)
+        if durable:
+            fsync_dir(path.parent)
     except OSError as exc:  # pyarrow's IO errors are OSError subclasses too
         _unlink_quiet(tmp)
         raise _fs_error(exc, path) from None
@@ -353,20 +358,90 @@ def atomic_file(path: Location, durable: bool = True) -> Iterator[Path]:
         raise
 
 
-def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object], durable: bool = True) -> None:
-    """Write what ``write(fh)`` writes to ``path`` atomically (:func:`atomic_file`)."""
+class _Checksummed:
+    """A binary file wrapper that computes the checksums of what is written through it: CRC-32
+    always, MD5 too when ``md5`` (an object store's ETag of a single PUT is the MD5 of the object)."""
+
+    def __init__(self, fh: BinaryIO, md5: bool):
+        import hashlib
+
+        self.fh, self.crc = fh, 0
+        self.md5 = hashlib.md5(usedforsecurity=False) if md5 else None
+
+    def write(self, data) -> int:
+        self.crc = zlib.crc32(data, self.crc)
+        if self.md5 is not None:
+            self.md5.update(data)
+        return self.fh.write(data)
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+    def tell(self) -> int:
+        return self.fh.tell()
+
+    @property
+    def closed(self) -> bool:
+        return self.fh.closed
+
+    def close(self) -> None:
+        """The ``with`` of :func:`write_bytes_atomic` closes the file."""
+
+    def record(self) -> dict[str, str]:
+        rec = {"crc32": f"{self.crc:08x}"}
+        if self.md5 is not None:
+            rec["md5"] = self.md5.hexdigest()
+        return rec
+
+
+def write_bytes_atomic(path: Location, write: Callable[[BinaryIO], object], durable: bool = True) -> dict[str, str]:
+    """Write what ``write(fh)`` writes to ``path`` atomically (:func:`atomic_file`); returns the
+    checksums of the bytes written (``{"crc32": hex}``, plus ``"md5"`` on an object store),
+    computed while writing: no second read."""
     with atomic_file(path, durable) as tmp, open(tmp, "wb") as fh:
-        write(fh)
+        sums = _Checksummed(fh, isinstance(path, ObjectPath))
+        write(cast(BinaryIO, sums))
+    return sums.record()
 
 
-def write_atomic(table: pa.Table, path: Location, durable: bool = True) -> None:
+def write_atomic(table: pa.Table, path: Location, durable: bool = True) -> dict[str, str]:
     """Write ``table`` as Parquet (:data:`COMPRESSION`) to ``path`` atomically (:func:`write_bytes_atomic`;
-    ``durable=False``: no fsync, for map parts)."""
-    write_bytes_atomic(
+    ``durable=False``: no fsync, for map parts); returns the checksums of its bytes."""
+    return write_bytes_atomic(
         path,
         lambda fh: pq.write_table(table, fh, compression=COMPRESSION, use_dictionary=_dictionary_columns(table)),
         durable,
     )
+
+
+def file_crc32(path: Location) -> str:
+    """CRC-32 (8 hex digits) of the bytes of ``path`` (an object is downloaded, streamed)."""
+    crc = 0
+    with path.open("rb") if isinstance(path, ObjectPath) else open(path, "rb") as fh:
+        while block := fh.read(1 << 22):
+            crc = zlib.crc32(block, crc)
+    return f"{crc:08x}"
+
+
+def checksum_problem(path: Location, want: dict | None, etag: str | None = None) -> str | None:
+    """Why the bytes of the part ``path`` are not those recorded when it was written (``want``,
+    from the manifest's ``checksums``); None when they are. No record: the part cannot be
+    vouched for (written by a run killed before it recorded it). On an object store the MD5 is
+    compared with the object's ETag (``etag``, from a listing, else one HEAD request): nothing is
+    downloaded; an ETag that is not an MD5 (multipart upload) falls back to the CRC-32."""
+    if not isinstance(want, dict) or not want.get("crc32"):
+        return "no checksum recorded for it"
+    if isinstance(path, ObjectPath) and want.get("md5"):
+        if etag is None:
+            etag = str((path.info() or {}).get("ETag") or "")
+        etag = etag.strip('"')
+        if re.fullmatch(r"[0-9a-f]{32}", etag):
+            return None if etag == want["md5"] else "bytes differ from those written (checksum mismatch)"
+    try:
+        got = file_crc32(path)
+    except OSError as exc:
+        return f"unreadable ({type(exc).__name__})"
+    return None if got == want["crc32"] else "bytes differ from those written (checksum mismatch)"
 
 
 #: Parquet codec of every dataset: Snappy writes a map part in ~0.7 x zstd's time for ~1.1 x its
@@ -391,6 +466,8 @@ def clean_temp_files(out: Location) -> int:
         if not folder.is_dir():
             continue
         for p in folder.glob(TEMP_GLOB):
+            if folder == out and temp_owner_alive(p):
+                continue  # e.g. a live `record`'s .ROBOT.rrd.tmp-PID: not the map's to remove
             try:
                 if p.is_file():
                     p.unlink()
@@ -400,15 +477,26 @@ def clean_temp_files(out: Location) -> int:
     return n
 
 
-def remove_tree(p: Location) -> None:
-    """Delete a dataset folder (prefix) and everything in it, if present."""
+def temp_owner_alive(p: Location) -> bool:
+    """The process that writes the temporary file ``p`` (``.NAME.tmp-PID``) is alive on this
+    host (object stores have no temporary files: False)."""
     if isinstance(p, ObjectPath):
-        try:
-            p.fs.rm(p.key, recursive=True)
-        except FileNotFoundError:
-            pass
-    else:
-        shutil.rmtree(p, ignore_errors=True)
+        return False
+    return _pid_alive(p.name.rsplit("-", 1)[-1]) if p.name.rsplit("-", 1)[-1].isdigit() else False
+
+
+def clean_dead_temps(folder: Location, pattern: str = TEMP_GLOB) -> list[Location]:
+    """Remove the temporary files (``pattern``) in ``folder`` whose writing process is dead: the
+    leftovers of a killed ``stats``, ``plot``, ``record`` or ``select`` (run by the next run of
+    that command; a live run's temporary file is left alone). Returns what was removed."""
+    if isinstance(folder, ObjectPath) or not folder.is_dir():
+        return []
+    gone: list[Location] = []
+    for p in folder.glob(pattern):
+        if p.is_file() and not temp_owner_alive(p):
+            _unlink_quiet(p)
+            gone.append(p)
+    return gone
 
 
 def part_names(folder: Location) -> set[str]:
@@ -418,27 +506,163 @@ def part_names(folder: Location) -> set[str]:
 
 def part_sizes(folder: Location) -> dict[str, int]:
     """``{name: size in bytes}`` of the ``part-*.parquet`` files in ``folder`` (one listing)."""
+    return {name: size for name, (size, _) in part_listing(folder).items()}
+
+
+def part_listing(folder: Location) -> dict[str, tuple[int, str | None]]:
+    """``{name: (size in bytes, ETag or None)}`` of the ``part-*.parquet`` files in ``folder``
+    (one listing; an object store's ETag lets :func:`checksum_problem` check a part's MD5 without
+    another request)."""
     try:
         if isinstance(folder, ObjectPath):
             entries = folder.fs.ls(folder.key, detail=True)
             return {
-                e["name"].rsplit("/", 1)[-1]: int(e.get("size") or 0)
+                e["name"].rsplit("/", 1)[-1]: (int(e.get("size") or 0), e.get("ETag"))
                 for e in entries
                 if e.get("type") == "file" and fnmatch.fnmatchcase(e["name"].rsplit("/", 1)[-1], "part-*.parquet")
             }
-        return {p.name: p.stat().st_size for p in folder.glob("part-*.parquet")} if folder.is_dir() else {}
+        return {p.name: (p.stat().st_size, None) for p in folder.glob("part-*.parquet")} if folder.is_dir() else {}
     except OSError:
         return {}
 
 
+#: Keys every map manifest has: a ``manifest.json`` without them is not dcmap's.
+MANIFEST_KEYS = ("fingerprint", "schema_version", "options", "status")
+
+
+def is_map_manifest(doc: object) -> bool:
+    """``doc`` (parsed JSON) is a dcmap map manifest: an object with :data:`MANIFEST_KEYS`."""
+    return isinstance(doc, dict) and all(k in doc for k in MANIFEST_KEYS)
+
+
 def read_manifest(out: Location) -> dict | None:
+    """The map manifest of ``out`` (None when there is none). A ``manifest.json`` that is not
+    JSON, not an object, or not a dcmap manifest is an :class:`OutputError` (one line, exit 2)
+    saying so: ``map --overwrite`` replaces it only when every other file there is dcmap's
+    (:func:`pipeline.datasets.derived.overwrite_plan`)."""
     p = out / "manifest.json"
     try:
         if not p.exists():
             return None
-        return json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise OutputError(f"unreadable manifest ({exc}); remove the directory or use --overwrite", str(p)) from None
+        doc = json.loads(p.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise OutputError(
+            f"unreadable manifest ({' '.join(str(exc).split())[:120]}); if this is a dcmap output, map it again "
+            "with --overwrite",
+            str(p),
+        ) from None
+    except OSError as exc:
+        raise storage_error(exc, p, "read") from None
+    if not is_map_manifest(doc):
+        what = "a JSON object" if not isinstance(doc, dict) else f"a dcmap manifest (keys {', '.join(MANIFEST_KEYS)})"
+        raise OutputError(f"not a dcmap manifest: expected {what}; choose another --out", str(p))
+    return cast(dict, doc)
+
+
+def storage_error(exc: BaseException, path, doing: str = "write") -> OutputError:
+    """One line for a failure of the storage, with the advice that fits its cause: endpoint
+    unreachable, no or wrong credentials, permission denied, no space left (exit 2)."""
+    text = " ".join(str(exc).split())[:200]
+    low = f"{type(exc).__name__} {text} {type(exc.__cause__).__name__ if exc.__cause__ else ''}".lower()
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        advice = "no space left on the device; free some space and re-run"
+    elif "could not connect" in low or "endpointconnectionerror" in low or "connect timeout" in low:
+        advice = "cannot reach the storage endpoint; check AWS_ENDPOINT_URL (or the backend's endpoint) and the network"
+    elif "nocredentials" in low or "unable to locate credentials" in low:
+        advice = "no credentials; set AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY (or AWS_PROFILE)"
+    elif any(
+        k in low
+        for k in (
+            "invalidaccesskeyid",
+            "signaturedoesnotmatch",
+            "invalidtoken",
+            "expiredtoken",
+            "access key id you provided",
+            "signature we calculated",
+        )
+    ):
+        advice = "the storage refused the credentials (wrong or expired key); check AWS_ACCESS_KEY_ID/SECRET"
+    elif "://" in str(path) and (isinstance(exc, PermissionError) or "accessdenied" in low or "forbidden" in low):
+        advice = (
+            "access denied: the credentials are wrong or lack rights on this location; check AWS_ACCESS_KEY_ID, "
+            "AWS_SECRET_ACCESS_KEY and the bucket's policy"
+        )
+    elif isinstance(exc, PermissionError):
+        advice = "permission denied; check the file permissions"
+    elif isinstance(exc, OSError):
+        return _fs_error(exc, path)
+    else:
+        advice = "storage error; fix the output location and re-run"
+    return OutputError(f"cannot {doing} ({advice}: {text or type(exc).__name__})", str(path))
+
+
+#: Top-level packages whose exceptions are failures of the storage (object-store clients).
+STORAGE_PACKAGES = ("botocore", "aiobotocore", "aiohttp", "s3fs", "gcsfs", "adlfs", "azure", "google", "fsspec")
+
+
+def is_storage_failure(exc: BaseException) -> bool:
+    """An exception of an object-store client (:data:`STORAGE_PACKAGES`) or an OSError: a
+    failure of the storage, not a bug of dcmap."""
+    mod = type(exc).__module__.split(".")[0]
+    return isinstance(exc, OSError) or mod in STORAGE_PACKAGES
+
+
+F = TypeVar("F", bound=Callable)
+
+
+def storage_errors(func: F) -> F:
+    """Decorate an entry point (``run_map``, ``verify``, ``run_query``, ``run_stats``,
+    ``run_record``, ``run_plot``): a failure of the storage anywhere below it (a client's error
+    or an OSError, also re-raised from a Dask worker) becomes one :func:`storage_error` line
+    about its ``out`` argument (exit 2), never a traceback."""
+    import functools
+    import inspect
+
+    sig = inspect.signature(func)
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except OutputError:
+            raise
+        except Exception as exc:
+            if not is_storage_failure(exc):
+                raise
+            where = sig.bind_partial(*args, **kwargs).arguments.get("out") or "--out"
+            raise storage_error(exc, where, "use the output location") from None
+
+    return cast(F, wrapper)
+
+
+def fsync_dir(folder: Location) -> None:
+    """fsync a local directory (a rename in it is durable); nothing on an object store."""
+    if isinstance(folder, ObjectPath):
+        return
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def walk_files(root: Location) -> list[Location]:
+    """Every file under ``root``, recursively (object store: one listing), sorted."""
+    if isinstance(root, ObjectPath):
+        try:
+            keys = root.fs.find(root.key)
+        except FileNotFoundError:
+            return []
+        return sorted(ObjectPath(f"{root.scheme}://{k}") for k in keys)
+    found: list[Location] = []
+    for d, _, names in os.walk(root):
+        found += [Path(d) / n for n in names]
+    return sorted(found)
 
 
 @contextmanager
@@ -687,6 +911,75 @@ def run_lock(out: Location):
         except OSError:
             pass
         os.close(fd)
+
+
+#: The readers' lock of a local output is a ``flock`` on the output directory itself (it outlives
+#: every file in it, and readers create nothing): readers (stats, query, record, plot) hold it
+#: shared while they read; ``map --overwrite`` takes it exclusively before it removes anything and
+#: holds it for its run. Each side refuses the other with one line.
+def _flock(path: Path, mode: int) -> int | None:
+    """An fd of the directory ``path`` holding ``flock(mode | LOCK_NB)``, or None if another holds it."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError as exc:
+        raise _fs_error(exc, path) from None
+    try:
+        fcntl.flock(fd, mode | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+@contextmanager
+def overwrite_lock(out: Location) -> Iterator[None]:
+    """Exclusive readers' lock (a ``flock`` on the directory ``out``) for ``map --overwrite``:
+    refused with one line while a reader reads ``out``. Object stores: nothing (no lock; see the
+    README)."""
+    if isinstance(out, ObjectPath) or not out.is_dir():
+        yield
+        return
+    fd = _flock(out, fcntl.LOCK_EX)
+    if fd is None:
+        raise OutputError(
+            "a reader (stats, query, record or plot) is reading this output; wait for it to finish, then re-run "
+            "map --overwrite",
+            str(out),
+        )
+    try:
+        yield
+    finally:
+        os.close(fd)
+
+
+def reads_output(func: F) -> F:
+    """Decorate a reader (``run_stats``, ``run_query``, ``run_record``, ``run_plot``): while it
+    runs it holds a shared ``flock`` on its local ``out`` directory (:func:`overwrite_lock`); a
+    ``map --overwrite`` replacing ``out`` makes it refuse with one line instead of failing
+    halfway with a missing file."""
+    import functools
+    import inspect
+
+    sig = inspect.signature(func)
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        where = sig.bind_partial(*args, **kwargs).arguments.get("out")
+        loc = out_location(where) if isinstance(where, (str, Path)) else where
+        if isinstance(loc, Path) and not loc.is_dir() and SIMPLE_NAME.fullmatch(str(where)):
+            loc = default_out(str(where))  # query ROBOT
+        if not isinstance(loc, Path) or not (loc / "manifest.json").is_file():
+            return func(*args, **kwargs)
+        fd = _flock(loc, fcntl.LOCK_SH)
+        if fd is None:
+            raise OutputError("a `map --overwrite` is replacing this output; wait for it to finish", str(loc))
+        try:
+            faults.at("reader.locked")
+            return func(*args, **kwargs)
+        finally:
+            os.close(fd)
+
+    return cast(F, wrapper)
 
 
 def _pid_alive(pid) -> bool:

@@ -11,6 +11,8 @@ Checks, from ``manifest.json`` and the config it names:
   :func:`~pipeline.datasets.schema.dcc_columns`): names, Arrow types and the ``unit`` field metadata;
 - capability row counts per part and in total match the plan and ``manifest["rows"]``; no
   duplicate ``(config_id, actuator_set)`` key; config ids of a part are its chunk's ids;
+- each part's bytes are those written (the CRC-32 or, on an object store, the MD5/ETag recorded
+  in the manifest's ``checksums``: a part damaged behind an intact footer is found);
 - no NaN in a float column of ``capability`` (not-applicable values are null, never NaN);
 - dcc rows refer to config ids of their own chunk;
 - every derived output (``stats/``, ``figures/``, ``*.rrd``, ``selection/``) carries the map's
@@ -34,12 +36,14 @@ from pipeline.datasets.storage import (
     DATASETS,
     TEMP_GLOB,
     Location,
+    checksum_problem,
     default_out,
     load_part,
     out_location,
     part_name,
     part_sizes,
     read_manifest,
+    storage_errors,
 )
 from pipeline.errors import DcmapError, OutputError
 
@@ -76,6 +80,34 @@ def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
     return out
 
 
+def capability_value_columns(robot) -> list[str]:
+    """The capability values every row that is neither singular nor gravity-infeasible has, finite:
+    ``acc_lin_max`` (with linear task rows), ``acc_ang_max`` (with angular rows), ``alpha_pct``
+    (square task: m = n)."""
+    cols = ["acc_lin_max"] if robot.n_linear else []
+    if robot.n_angular:
+        cols.append("acc_ang_max")
+    if robot.n_task == robot.n:
+        cols.append("alpha_pct")
+    return cols
+
+
+def unflagged_nonfinite(tab: pa.Table, columns: list[str]) -> dict[str, int]:
+    """``{column: rows}``: rows not flagged (``singular`` false, ``gravity_feasible`` true) whose
+    value in ``column`` is null, NaN or infinite, a defect: a non-finite value needs a flag."""
+    if "singular" not in tab.column_names or "gravity_feasible" not in tab.column_names:
+        return {}
+    plain = pc.and_(pc.invert(tab.column("singular")), tab.column("gravity_feasible"))
+    found = {}
+    for c in columns:
+        if c in tab.column_names:
+            ok = pc.fill_null(pc.is_finite(tab.column(c)), False)
+            n = int(pc.sum(pc.and_(plain, pc.invert(ok))).as_py() or 0)
+            if n:
+                found[c] = n
+    return found
+
+
 def _derived_problems(out: Location, man: dict, cfg) -> list[str]:
     """Stale or unstamped derived outputs (stats, figures, recordings, selection reports)."""
     import json
@@ -91,6 +123,7 @@ def _derived_problems(out: Location, man: dict, cfg) -> list[str]:
     return problems(out, man, want)
 
 
+@storage_errors
 def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     """Problems of the output directory of ``robot`` (``outputs/<robot>`` or ``out``), and a
     summary dict (rows, parts) for the ok line. Raises :class:`OutputError` when ``out`` is not a
@@ -138,6 +171,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     if summary_cols:
         cap_cols = [c for c in cap_cols if c.summary]
     float_cols = [c.name for c in cap_cols if c.type == pa.float64()]
+    capability_values = capability_value_columns(cfg.robot)
     try:
         tasks = plan(cfg, sets, chunk)
     except DcmapError as exc:
@@ -168,12 +202,18 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
             add("temp", f"{p}: leftover temporary file (removed by the next map run)")
 
     dcc_cols = dcc_columns()
+    sums = man.get("checksums") if isinstance(man.get("checksums"), dict) else None  # None: an older version's map
 
     def load(path: Location, rows: int | None, fp: str | None) -> Loaded:
-        """(problem, table): the part's table if it is complete and readable (thread-safe)."""
+        """(problem, table): the part's table if it is complete, readable and has the bytes
+        recorded in the manifest (thread-safe)."""
         if path.name not in sizes[path.parent.name]:
             return "missing", None
-        return load_part(path, rows, fp)
+        why = checksum_problem(path, sums.get(f"{path.parent.name}/{path.name}")) if sums is not None else None
+        loaded = load_part(path, rows, fp)
+        if why and loaded[0] is None:  # readable, but not the bytes written: reported with the other checks
+            add("checksum", f"{path}: {why}")
+        return loaded
 
     def read_part(path: Location, loaded, columns):
         """The loaded part's table (schema problems are recorded), else None (problem recorded)."""
@@ -233,6 +273,11 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
                 nan = int(pc.sum(pc.is_nan(tab.column(c))).as_py() or 0)
                 if nan:
                     add("nan", f"{cap_p}: {nan} NaN value(s) in column {c} (not-applicable values must be null)")
+        for c, bad in unflagged_nonfinite(tab, capability_values).items():
+            add(
+                "nonfinite",
+                f"{cap_p}: {bad} row(s) neither singular nor gravity-infeasible with a null or infinite {c}",
+            )
         # dcc part
         dtab = read_part(dcc_p, dcc_l, dcc_cols)
         if dtab is None:

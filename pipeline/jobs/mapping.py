@@ -2,9 +2,11 @@
 
 The client resolves the run once into a :class:`Job`: the robot (URDF *text*, frame, task rows,
 transmission, payload, actuators), every actuator set with its catalogue rows already looked up,
-the grid spec, levels, points, options, fingerprint and output URL. The job is scattered to the
-workers once (``client.scatter(..., broadcast=True)``), not pickled into every task; a task is
-``run_chunk(job, tasks, q)``: one grid chunk, the parts of all its actuator sets, which share the
+the grid spec, levels, points, options, fingerprint and output URL. The job travels with each
+task (a few kB plus the URDF text; at most ``2 × workers + 2`` tasks are in flight), so that a
+task re-run after its worker died needs nothing that died with it (a scattered job could be lost
+with the worker holding it); a task is ``run_chunk(job, tasks, q)``: one grid chunk, the parts
+of all its actuator sets, which share the
 dynamics. No task opens a config, URDF or catalogue path, so workers need only the installed
 package (and, for object-store outputs, credentials): they may run anywhere, in any working
 directory. A worker whose package source differs from the client's refuses its tasks.
@@ -32,6 +34,7 @@ import subprocess
 import time
 from collections.abc import Iterator
 from collections.abc import Set as AbstractSet
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,22 +48,25 @@ from pipeline.datasets.storage import (
     DATASETS,
     Location,
     check_writable,
+    checksum_problem,
     clean_temp_files,
     default_out,
     out_location,
+    overwrite_lock,
     part_complete,
+    part_listing,
     part_name,
     part_names,
     part_sizes,
     read_manifest,
-    remove_tree,
     run_lock,
+    storage_errors,
     write_atomic,
     write_json_atomic,
 )
 from pipeline.datasets.tables import capability_table, dcc_table
 from pipeline.dce.capability import evaluate_sets
-from pipeline.errors import ConfigError, OutputError, WorkerError
+from pipeline.errors import ConfigError, OutputError, RunFailed, WorkerError
 from pipeline.jobs import interrupt, resume
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.code import code_hash
@@ -70,6 +76,8 @@ from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
 from pipeline.model.robot import Robot
 
 SCHEDULERS = ("processes", "threads", "sync")
+#: Seconds between two rewrites of the manifest with the checksums of the parts written so far.
+CHECKPOINT_S = 2.0
 MAX_TASKS = 10**7  # a bound on the plan's size (tasks are generated lazily, never held as a list)
 
 
@@ -243,6 +251,7 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
             f"this worker's dcmap package differs from the client's (source hash {code_hash()[:12]} vs "
             f"{job.code[:12]}): install the same version on every worker"
         )
+    faults.at("map.task-start")
     task = tasks[0]
     if q is None:
         q = job.grid.chunk(task.start, task.stop, task.chunk)
@@ -274,12 +283,15 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
             infeasible += int((~cap.dce.gravity_feasible).sum())
         del results, cap
     outp = out_location(job.out)
+    sums = {}
     for k, t in enumerate(tasks):
         name = part_name(t.actuator_set, t.chunk)
-        write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name, durable=False)
-        write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name, durable=False)
+        faults.at("map.write-part")
+        sums[f"dcc/{name}"] = write_atomic(pa.concat_tables(dccs[k]), outp / "dcc" / name, durable=False)
+        sums[f"capability/{name}"] = write_atomic(pa.concat_tables(caps[k]), outp / "capability" / name, durable=False)
         caps[k] = dccs[k] = []  # free this set's tables before the next set's are written
     return {
+        "checksums": sums,
         "rows": len(ids) * len(tasks),
         "singular": singular,
         "gravity_infeasible": infeasible,
@@ -364,16 +376,38 @@ def dask_client(scheduler: str, workers: int):
     with dask.config.set(
         {env + "MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM, env + "MALLOC_MMAP_THRESHOLD_": WORKER_MALLOC_MMAP}
     ):
-        client = Client(
-            n_workers=workers if processes else 1,
-            threads_per_worker=1 if processes else workers,
-            processes=processes,
-            dashboard_address=":0",
-            silence_logs=40,
-        )
+        client = _start_local_cluster(workers, processes)
     if processes:
         interrupt.silence_workers(client)
     return client
+
+
+#: Attempts at starting the local cluster (a worker killed while it starts: "Nanny failed to start").
+CLUSTER_STARTS = 3
+
+
+def _start_local_cluster(workers: int, processes: bool):
+    """A client owning a local cluster; started again (up to :data:`CLUSTER_STARTS` times) when a
+    worker fails to start. Still failing: :class:`RunFailed`."""
+    from dask.distributed import Client
+
+    for attempt in range(CLUSTER_STARTS):
+        try:
+            faults.at("map.cluster-start")
+            return Client(
+                n_workers=workers if processes else 1,
+                threads_per_worker=1 if processes else workers,
+                processes=processes,
+                dashboard_address=":0",
+                silence_logs=40,
+            )
+        except (OSError, RuntimeError, TimeoutError) as exc:
+            if attempt == CLUSTER_STARTS - 1:
+                raise RunFailed(
+                    f"the local Dask cluster did not start ({CLUSTER_STARTS} attempts): {type(exc).__name__}: "
+                    f"{' '.join(str(exc).split())[:200]}"
+                ) from None
+    raise AssertionError("unreachable")
 
 
 def _chunks(size: int, chunk: int) -> Iterator[tuple[int, int, int]]:
@@ -403,13 +437,18 @@ def iter_chunks(
             yield tasks
 
 
-def complete_parts(out: Location, sets: list[str], size: int, chunk: int, fingerprint: str) -> set[tuple[str, int]]:
-    """(set, chunk) of the tasks whose parts are complete (resume skips them). One listing per
-    dataset; footers are read only for parts that exist (in parallel: object stores answer each
-    read in ~10–50 ms)."""
+def complete_parts(
+    out: Location, sets: list[str], size: int, chunk: int, fingerprint: str, checksums: dict
+) -> set[tuple[str, int]]:
+    """(set, chunk) of the tasks whose parts are complete (resume skips them): footer, row count
+    and fingerprint right, and the bytes those recorded in ``checksums`` (the manifest's, from
+    the run that wrote them: :func:`pipeline.datasets.storage.checksum_problem`; a part with no
+    record is computed again). One listing per dataset; parts are read only if they exist (in
+    parallel: object stores answer each read in ~10–50 ms)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    present = {ds: part_sizes(out / ds) for ds in DATASETS}
+    listed = {ds: part_listing(out / ds) for ds in DATASETS}
+    present = {ds: {n: size for n, (size, _) in listed[ds].items()} for ds in DATASETS}
     cands = [
         t
         for t in iter_tasks(sets, size, chunk)
@@ -421,15 +460,38 @@ def complete_parts(out: Location, sets: list[str], size: int, chunk: int, finger
 
     def complete(t: Task) -> bool:
         name = part_name(t.actuator_set, t.chunk)
-        return part_complete(
-            out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name]
-        ) and part_complete(out / "dcc" / name, None, fingerprint, present["dcc"][name])
+        return (
+            part_complete(out / "capability" / name, t.stop - t.start, fingerprint, present["capability"][name])
+            and part_complete(out / "dcc" / name, None, fingerprint, present["dcc"][name])
+            and all(
+                checksum_problem(out / ds / name, checksums.get(f"{ds}/{name}"), listed[ds][name][1]) is None
+                for ds in DATASETS
+            )
+        )
 
     with ThreadPoolExecutor(16 if not isinstance(out, Path) else 1) as ex:
         ok = list(ex.map(complete, cands))
     return {(t.actuator_set, t.chunk) for t, good in zip(cands, ok) if good}
 
 
+def adopt_unrecorded(out: Location, sets: list[str], size: int, chunk: int, fingerprint: str, checksums: dict) -> None:
+    """On an interrupt (this process alive: no crash since the parts were written), record the
+    checksums of the complete parts whose task result never reached the client (written by a
+    worker just before the signal), from their bytes now, so that the resume keeps them. After
+    a crash nothing is adopted: resume computes unrecorded parts again."""
+    from pipeline.datasets.storage import file_crc32
+
+    present = {ds: part_sizes(out / ds) for ds in DATASETS}
+    for t in iter_tasks(sets, size, chunk):
+        name = part_name(t.actuator_set, t.chunk)
+        rels = [f"{ds}/{name}" for ds in DATASETS]
+        if all(r in checksums for r in rels) or not all(name in present[ds] for ds in DATASETS):
+            continue
+        if task_complete(out, t, fingerprint):
+            checksums.update({r: {"crc32": file_crc32(out / r)} for r in rels})
+
+
+@storage_errors
 def run_map(
     robot: str | RunConfig,
     config: str | None = None,
@@ -479,15 +541,15 @@ def run_map(
     }
     if local and loc.exists() and not loc.is_dir():
         raise OutputError("exists and is not a directory", str(loc), "--out")
-    old = read_manifest(loc) if not local or loc.exists() else None
+    old = _old_manifest(loc, overwrite) if not local or loc.exists() else None
     inputs = resume.inputs(cfg)
     _refuse_mix(old, cfg, inputs, options, overwrite, loc)
     check_writable(loc)
     job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
     summary = Summary(configurations=size, warnings=list(cfg.warnings))
-    with run_lock(loc) as lock:
+    with run_lock(loc) as lock, ExitStack() as held:
         # Re-read under the lock: another run may have finished (or started) since the check above.
-        old = read_manifest(loc)
+        old = _old_manifest(loc, overwrite)
         _refuse_mix(old, cfg, inputs, options, overwrite, loc)
         if old is None and not overwrite and any(part_names(loc / ds) for ds in DATASETS):
             raise OutputError(
@@ -496,35 +558,23 @@ def run_map(
                 str(loc),
                 "manifest.json",
             )
-        clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
-        if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
-            for ds in DATASETS:
-                remove_tree(loc / ds)
-            (loc / "manifest.json").unlink(missing_ok=True)
         if overwrite:
-            derived.remove_derived(loc)  # stats/, figures/, *.rrd, selection/ of the replaced run
+            held.enter_context(overwrite_lock(loc))  # no reader while the output is replaced
+            keep_parts = old is not None and old.get("fingerprint") == fp and old.get("options") == options
+            _remove_for_overwrite(loc, old is not None, keep_parts)
+        clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
         t0 = time.perf_counter()
-        manifest = {
-            "status": "running",
-            "fingerprint": fp,
-            "fingerprint_parts": cfg.fingerprint_parts(),
-            "schema_version": SCHEMA_VERSION,
-            "robot": cfg.robot.name,
-            "config": str(cfg.path.resolve()),
-            "options": options,
-            "inputs": inputs,
-            "grid": {"kind": cfg.grid.kind, "size": size},
-            "version": __version__,
-            "git_commit": git_commit(),
-            "packages": _versions(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "out": str(loc),
-        }
+        manifest = _running_manifest(cfg, loc, options, inputs, size)
+        if local and scheduler in ("processes", "threads"):
+            manifest["worker_log"] = WORKER_LOG  # a file of this run: --overwrite removes it
         if cfg.warnings or cfg.notes:
             manifest.update(warnings=list(cfg.warnings), notes=list(cfg.notes))
         manifest["parts"] = ntasks
+        old_sums = (old or {}).get("checksums") or {}
+        done = complete_parts(loc, sets, size, chunk, fp, old_sums)
+        kept = {f"{ds}/{part_name(s_, k)}" for s_, k in done for ds in DATASETS}
+        sums = manifest["checksums"] = {n: v for n, v in old_sums.items() if n in kept}
         write_json_atomic(manifest, loc / "manifest.json")
-        done = complete_parts(loc, sets, size, chunk, fp)
         summary.tasks, summary.skipped = ntasks, len(done)
         done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
         todo = iter_chunks(sets, size, chunk, done)
@@ -533,20 +583,21 @@ def run_map(
             return None if qfile is None else qfile[t.start : t.stop]
 
         def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
-            return len(complete_parts(loc, sets, size, chunk, fp))
+            adopt_unrecorded(loc, sets, size, chunk, fp, sums)
+            return len(complete_parts(loc, sets, size, chunk, fp, sums))
 
         with interrupt.on_interrupt(loc, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
             bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), progress)
+            on_result = ResultRecorder(summary, bar, manifest, loc, lock)
             try:
                 if scheduler == "sync" or ntasks == len(done):
                     for ts in todo:
-                        c = run_chunk(job, ts, rows_of(ts[0]))
-                        summary.add(c)
-                        bar.update(c["rows"])
-                        lock.check()
-                        faults.at("map.chunk_done")
+                        on_result(run_chunk(job, ts, rows_of(ts[0])))
                 else:
-                    _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock)
+                    _run_dask(scheduler, workers, job, todo, rows_of, on_result)
+            except Exception as exc:
+                _mark_failed(loc, manifest, exc)
+                raise
             finally:
                 bar.close()
         summary.seconds = time.perf_counter() - t0
@@ -563,6 +614,93 @@ def run_map(
         )
         write_json_atomic(manifest, loc / "manifest.json")
     return summary
+
+
+def _running_manifest(cfg: RunConfig, loc: Location, options: dict, inputs: dict, size: int) -> dict:
+    """The manifest a run writes first (status ``running``): what it maps, with what, where."""
+    return {
+        "status": "running",
+        "fingerprint": cfg.fingerprint(),
+        "fingerprint_parts": cfg.fingerprint_parts(),
+        "schema_version": SCHEMA_VERSION,
+        "robot": cfg.robot.name,
+        "config": str(cfg.path.resolve()),
+        "options": options,
+        "inputs": inputs,
+        "grid": {"kind": cfg.grid.kind, "size": size},
+        "version": __version__,
+        "git_commit": git_commit(),
+        "packages": _versions(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "out": str(loc),
+    }
+
+
+class ResultRecorder:
+    """Called with each finished task's result: counts it (summary, progress bar), records the
+    checksums of its parts in ``manifest["checksums"]`` and rewrites the manifest at most every
+    :data:`CHECKPOINT_S` (a SIGKILL loses only the latest records; resume computes those parts
+    again); then checks that the run lock is still held."""
+
+    def __init__(self, summary: Summary, bar: Progress, manifest: dict, loc: Location, lock):
+        self.summary, self.bar, self.manifest, self.loc, self.lock = summary, bar, manifest, loc, lock
+        self.last = time.monotonic()
+
+    def __call__(self, c: dict) -> None:
+        self.summary.add(c)
+        self.bar.update(c["rows"])
+        self.manifest["checksums"].update(c["checksums"])
+        if time.monotonic() - self.last > CHECKPOINT_S:
+            write_json_atomic(self.manifest, self.loc / "manifest.json")
+            self.last = time.monotonic()
+        self.lock.check()
+        faults.at("map.chunk_done")
+
+
+def _mark_failed(loc: Location, manifest: dict, exc: Exception) -> None:
+    """The run stops on ``exc``: the manifest says ``failed`` with the reason (best effort: the
+    storage may be what failed). A re-run resumes from the complete parts."""
+    manifest.update(status="failed", failure=" ".join(str(exc).split())[:300] or type(exc).__name__)
+    try:
+        write_json_atomic(manifest, loc / "manifest.json")
+    except Exception:
+        pass
+
+
+def _old_manifest(loc: Location, overwrite: bool) -> dict | None:
+    """The map manifest in ``loc``; with ``overwrite`` a damaged or foreign ``manifest.json``
+    is None (:func:`_remove_for_overwrite` then decides whether it may go)."""
+    try:
+        return read_manifest(loc)
+    except OutputError:
+        if overwrite:
+            return None
+        raise
+
+
+def _remove_for_overwrite(loc: Location, has_manifest: bool, keep_parts: bool) -> None:
+    """``--overwrite``: remove dcmap's files only (:func:`pipeline.datasets.derived.overwrite_plan`):
+    all of them, or (``keep_parts``: same fingerprint and options) the derived outputs. A
+    directory without a dcmap manifest that holds any file not verifiably dcmap's is refused,
+    naming it, and so is a foreign file where the map writes its parts."""
+    ours, others = derived.overwrite_plan(loc, has_manifest)
+
+    def rel(p: Location) -> str:
+        return str(p)[len(str(loc)) :].lstrip("/")
+
+    in_the_way = [f for f in others if rel(f).startswith(("capability/", "dcc/")) and f.name.startswith("part-")]
+    if others and (not has_manifest or in_the_way):
+        f = (in_the_way or others)[0]
+        more = f" (and {len(others) - 1} more)" if len(others) > 1 else ""
+        raise OutputError(
+            f"not a file dcmap wrote{more}, and --overwrite removes only dcmap's files (Parquet with dcmap's "
+            "metadata, files listed in a dcmap manifest): move it away or choose another --out",
+            str(f),
+        )
+    if keep_parts:
+        ours = [f for f in ours if not rel(f).startswith(("capability/", "dcc/")) and rel(f) != "manifest.json"]
+    faults.at("overwrite.before-remove")
+    derived.remove_files(loc, ours)
 
 
 def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, overwrite: bool, out: Location) -> None:
@@ -596,14 +734,100 @@ def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, o
     )
 
 
-def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> None:
+def task_complete(out: Location, t: Task, fingerprint: str | None = None) -> bool:
+    """Both parts of task ``t`` are stored and complete (resume skips it). The dcc part is
+    written before the capability part, so a complete capability part implies a dcc part; both
+    are checked anyway (a hand-deleted dcc part is rewritten)."""
+    name = part_name(t.actuator_set, t.chunk)
+    return part_complete(out / "capability" / name, t.stop - t.start, fingerprint) and part_complete(
+        out / "dcc" / name, None, fingerprint
+    )
+
+
+#: Local workers' log (``distributed.*`` loggers) in a local output: next to its parts, named
+#: in the manifest (``worker_log``); for an object-store output, in the temporary directory.
+WORKER_LOG = "map-workers.log"
+
+
+def worker_log_path(out: Location) -> Path:
+    """Where the local Dask workers of a map of ``out`` log (:data:`WORKER_LOG`)."""
+    import tempfile
+
+    return (
+        out / WORKER_LOG if isinstance(out, Path) else Path(tempfile.gettempdir()) / f"dcmap-{os.getpid()}-{WORKER_LOG}"
+    )
+
+
+def log_distributed_to(path: str) -> list:
+    """Send this process's ``distributed`` log records to ``path`` (appended; a failed write of a
+    log line is dropped, as on a full disk); returns what :func:`restore_distributed_log` needs."""
+    import logging
+
+    class QuietFileHandler(logging.FileHandler):
+        def handleError(self, record):  # a full disk: lose the log line, not the run's one error line
+            pass
+
+    handler = QuietFileHandler(path)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(process)d %(name)s %(levelname)s %(message)s"))
+    lg = logging.getLogger("distributed")
+    saved = [lg.handlers[:], lg.propagate, handler]
+    lg.handlers, lg.propagate = [handler], False
+    return saved
+
+
+def restore_distributed_log(saved: list) -> None:
+    import logging
+
+    lg = logging.getLogger("distributed")
+    lg.handlers, lg.propagate = saved[0], saved[1]
+    saved[2].close()
+
+
+def route_worker_logs(client, path: Path) -> None:
+    """Send the local workers' ``distributed`` log records to ``path``, not the terminal: a
+    failing task would otherwise print its traceback once per worker before the one ``error:``
+    line. A worker plugin, so that a worker started again later logs there too."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class WorkerLog(WorkerPlugin):
+        name = "dcmap-worker-log"
+
+        def __init__(self, file: str):
+            self.file = file
+            self.saved: list = []
+
+        def setup(self, worker):
+            self.saved = log_distributed_to(self.file)
+
+        def teardown(self, worker):
+            if self.saved:
+                restore_distributed_log(self.saved)
+
+    try:
+        client.register_plugin(WorkerLog(str(path)))
+    except Exception:  # logging is not worth failing the run for
+        pass
+
+
+def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` tasks in flight): the scheduler
-    never holds more, whatever the grid size. The job is scattered once to every worker."""
+    never holds more, whatever the grid size. The job travels with each task (module docstring):
+    a task lost with its worker is re-run elsewhere (``retries=2``). A run that cannot go on
+    (tasks that killed every worker they ran on, the workers gone) is :class:`RunFailed`."""
     import uuid
 
     from dask.distributed import as_completed
 
-    client = dask_client(scheduler, workers)
+    log = str(worker_log_path(out_location(job.out)))
+    saved = log_distributed_to(log) if not scheduler.startswith("tcp://") else None  # the local scheduler's too
+    try:
+        client = dask_client(scheduler, workers)
+    except BaseException:
+        if saved:
+            restore_distributed_log(saved)
+        raise
+    if saved:
+        route_worker_logs(client, Path(log))
     try:
         if not client.scheduler_info().get("workers"):
             try:
@@ -615,27 +839,39 @@ def _run_dask(scheduler, workers, job, todo, rows_of, bar, summary, lock) -> Non
                     scheduler,
                 ) from None
         window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
-        job_f = client.scatter(job, broadcast=True, hash=False)
         token = uuid.uuid4().hex[:8]
 
         def submit(ts: tuple[Task, ...]):
             return client.submit(
-                run_chunk, job_f, ts, rows_of(ts[0]), key=f"dcmap-{ts[0].chunk}-{token}", retries=2, pure=False
+                run_chunk, job, ts, rows_of(ts[0]), key=f"dcmap-{ts[0].chunk}-{token}", retries=2, pure=False
             )
 
         ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
         for fut in ac:
             res = fut.result()
-            summary.add(res)
-            bar.update(res["rows"])
             fut.release()
-            lock.check()
-            faults.at("map.chunk_done")
+            on_result(res)
             nxt = next(todo, None)
             if nxt is not None:
                 ac.add(submit(nxt))
     except interrupt.Interrupted:
         interrupt.quiet_cluster_logs(client)
         raise
+    except Exception as exc:
+        if not _cluster_failure(exc):
+            raise
+        interrupt.quiet_cluster_logs()
+        raise RunFailed(f"the map run failed: {type(exc).__name__}: {' '.join(str(exc).split())[:200]}") from None
     finally:
         client.close()
+        if saved:
+            restore_distributed_log(saved)
+
+
+def _cluster_failure(exc: BaseException) -> bool:
+    """An exception of the Dask cluster itself (a task that killed every worker it ran on, a
+    cancelled future, a lost connection), not of a task's own code or storage."""
+    import concurrent.futures
+
+    mod = type(exc).__module__.split(".")[0]
+    return mod == "distributed" or isinstance(exc, (concurrent.futures.CancelledError, TimeoutError))

@@ -24,7 +24,14 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
-from pipeline.datasets.storage import Location, collect_columns, out_location
+from pipeline.datasets.storage import (
+    Location,
+    clean_dead_temps,
+    collect_columns,
+    out_location,
+    reads_output,
+    storage_errors,
+)
 from pipeline.errors import OutputError
 from pipeline.viz.canvas import parts, save, style
 from pipeline.viz.payload_map import plot_payload_map
@@ -222,6 +229,8 @@ def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]
     return chosen, angular, sorted(sets)
 
 
+@storage_errors
+@reads_output
 def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
     """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
     an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /
@@ -242,6 +251,8 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     figdir = out / "figures"
     try:
         figdir.mkdir(parents=True, exist_ok=True)
+        derived.drop_output_manifest(figdir)  # until the new one is written last: no figures
+        clean_dead_temps(figdir)
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
     chosen, angular, sets = _pick_configurations(out)
@@ -295,10 +306,6 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
                 )
     written += plot_payload_map(out, figdir)
     pbar.close()
-    derived.write_provenance(
-        figdir,
-        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
-    )
     keep = set(written)
     for old in [
         *figdir.glob("dcc_*"),
@@ -307,4 +314,10 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     ]:  # figures of an earlier run or section
         if old.suffix in (".png", ".svg") and old not in keep:
             old.unlink()
+    derived.write_output_manifest(
+        out,
+        figdir,
+        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
+        written,
+    )
     return written

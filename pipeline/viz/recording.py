@@ -41,6 +41,7 @@ go on the timeline (the worst and best per actuator set, then an even spread;
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,7 +49,16 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
-from pipeline.datasets.storage import Location, atomic_file, out_location, read_columns, read_schema
+from pipeline.datasets.storage import (
+    Location,
+    atomic_file,
+    clean_dead_temps,
+    out_location,
+    read_columns,
+    read_schema,
+    reads_output,
+    storage_errors,
+)
 from pipeline.dce.capability import evaluate
 from pipeline.errors import OutputError
 from pipeline.model.config import load_config
@@ -267,6 +277,8 @@ def _frame(table, keep: np.ndarray | None = None, by: tuple[str, ...] = ("config
     return f.sort(list(by))
 
 
+@storage_errors
+@reads_output
 def run_record(
     out: str | Location,
     path: str | Location | None = None,
@@ -295,6 +307,8 @@ def run_record(
     cannot be found."""
     import polars as pl
     import pyarrow.compute as pac
+
+    os.environ.setdefault("RUST_LOG", "off")  # before Rerun starts: its own log lines on a write failure, unless asked
     import rerun as rr
 
     from pipeline.datasets import derived
@@ -342,6 +356,8 @@ def run_record(
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
     arm = load_arm(robot.urdf)
 
+    derived.drop_output_manifest(path)  # until the new one is written last: no recording
+    clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
         try:
             rec = rr.RecordingStream(
@@ -497,17 +513,39 @@ def run_record(
                     send(f"dcc/{s}", t, dcc_columns(cb, segs, s, angular, ref_x, ref_y, si))
             pbar.update(len(done))
         pbar.close()
-        rec.flush()
-        rec.disconnect()
-    derived.write_provenance(
+        finish_recording(rec, path)
+    derived.write_output_manifest(
+        out,
         path,
         derived.provenance(
             man,
             {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
             "record",
         ),
+        [path],
     )
     return RecordSummary(path, len(ids), sets, sorted(entities), time.perf_counter() - t0, sample)
+
+
+def finish_recording(rec, path: Location) -> None:
+    """Flush and close ``rec``; a writer that stopped (disk full, file size limit, file not
+    writable: Rerun says only ``File-writer thread shut down prematurely``) is one OutputError
+    line (exit 2) with the space left on the device."""
+    import shutil
+
+    try:
+        rec.flush()
+        rec.disconnect()
+    except RuntimeError as exc:
+        try:
+            free = f"{shutil.disk_usage(Path(str(path)).parent).free / 2**20:.0f} MiB free on its device"
+        except OSError:
+            free = "free space unknown"
+        raise OutputError(
+            f"cannot write the recording: the writer stopped ({exc}; {free}): the disk is full, a file size limit "
+            "was reached or the file is not writable; free some space and re-run `record`",
+            str(path),
+        ) from None
 
 
 def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int):
@@ -664,6 +702,7 @@ def record_selection(
         sets.append(("optimized", optimized.actuators))
     surfaces = {name: selection_distances(problem, acts, scfg) for name, acts in sets}
 
+    clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
         try:
             rec = rr.RecordingStream(
