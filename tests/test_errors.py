@@ -46,7 +46,8 @@ def test_bad_q_is_an_input_error_saying_what_to_fix(puma, evaluate):
 
 
 def test_run_without_parts_is_an_output_error(tmp_path):
-    (tmp_path / "manifest.json").write_text(json.dumps({"status": "running"}))
+    man = {"status": "running", "fingerprint": "x", "schema_version": pipeline.SCHEMA_VERSION, "options": {}}
+    (tmp_path / "manifest.json").write_text(json.dumps(man))
     run = pipeline.open_run(tmp_path)
     with pytest.raises(OutputError, match="no capability parts"):
         _ = run.capability
@@ -87,6 +88,10 @@ def test_every_exception_raised_in_pipeline_is_a_dcmap_error():
         # and reported): issue 22 owns these files.
         ("model/urdf.py", "ValueError"),
         ("model/actuators.py", "TypeError"),
+        # storage_error(exc, path) builds the OutputError for a failure of the storage (one line
+        # with the advice that fits its cause): a DcmapError, raised through a function
+        ("datasets/storage.py", "storage_error"),
+        ("jobs/stats.py", "storage_error"),
     }
     root = Path(pipeline.__file__).resolve().parent
     bad = []

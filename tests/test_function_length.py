@@ -19,7 +19,6 @@ ALLOWED = {
     # issue 23 owns these files this round (storage reliability): the checks of a run.
     "datasets/verify.py:verify": "one check per paragraph; split with issue 23's verify changes",
     "jobs/mapping.py:run_map": "validation, manifest, lock and scheduling in one flow; issue 23 owns it",
-    "jobs/stats.py:run_stats": "issue 23 owns jobs/stats.py this round",
     # issue 22 owns model/robot.py this round (URDF and model validation).
     "model/robot.py:robot_from_table": "one validation per key of [robot]; issue 22 owns it",
     # hot loops of the maths, kept whole so that their temporaries stay in one frame (bench ratios)

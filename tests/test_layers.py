@@ -164,6 +164,7 @@ THIRD_PARTY = {
         "polars",
         "pyarrow",
         "dask",  # the schedulers: jobs/ is the one layer that distributes
+        "distributed",  # dask.distributed's worker plugin (jobs/mapping.py: the workers' log file)
         "pinocchio",  # lazily, in jobs/mapping.py: a worker rebuilds the robot from its URDF text
     },
     "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm

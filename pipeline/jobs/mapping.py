@@ -391,7 +391,8 @@ def _start_local_cluster(workers: int, processes: bool):
     worker fails to start. Still failing: :class:`RunFailed`."""
     from dask.distributed import Client
 
-    for attempt in range(CLUSTER_STARTS):
+    last: BaseException | None = None
+    for _ in range(CLUSTER_STARTS):
         try:
             faults.at("map.cluster-start")
             return Client(
@@ -402,12 +403,11 @@ def _start_local_cluster(workers: int, processes: bool):
                 silence_logs=40,
             )
         except (OSError, RuntimeError, TimeoutError) as exc:
-            if attempt == CLUSTER_STARTS - 1:
-                raise RunFailed(
-                    f"the local Dask cluster did not start ({CLUSTER_STARTS} attempts): {type(exc).__name__}: "
-                    f"{' '.join(str(exc).split())[:200]}"
-                ) from None
-    raise AssertionError("unreachable")
+            last = exc
+    raise RunFailed(
+        f"the local Dask cluster did not start ({CLUSTER_STARTS} attempts): {type(last).__name__}: "
+        f"{' '.join(str(last).split())[:200]}"
+    )
 
 
 def _chunks(size: int, chunk: int) -> Iterator[tuple[int, int, int]]:
