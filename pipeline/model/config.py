@@ -93,7 +93,7 @@ class RunConfig:
         parts["urdf"] = sha(Path(self.robot.urdf).read_bytes())
         if self.robot.catalog is not None:
             parts["catalog"] = sha(Path(self.robot.catalog.path).read_bytes())
-        if self.grid.kind == "file":
+        if self.grid.kind in ("file", "task") and self.grid.path:
             parts["grid_file"] = sha(Path(self.grid.path).read_bytes())
         self._memo["parts"] = parts
         return parts
@@ -276,6 +276,11 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
             raise ConfigError(f"unknown table; expected {', '.join(sorted(known))}", src, k)
     rob = robot_from_table(raw.get("robot"), path)
     grid = grid_from_table(raw.get("grid"), rob.n, rob.lower, rob.upper, src, path.parent)
+    if grid.kind == "task":  # orientations and continuum depend on the task rows
+        from pipeline.model.taskgrid import TaskGrid, for_task
+
+        assert isinstance(grid, TaskGrid)
+        grid = for_task(grid, raw["grid"], rob.task_rows, src)
     run = raw.get("run", {})
     if not isinstance(run, dict) or set(run) - {"chunk"}:
         raise ConfigError("expected [run] with chunk", src, "run")

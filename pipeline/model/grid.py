@@ -6,7 +6,8 @@ Kinds (``[grid]`` of ``configs/<robot>.toml``; angles in ``unit`` = "deg" or "ra
 - ``ranges``: per joint ``[start, stop, count]`` (inclusive, like numpy.linspace), all combinations;
 - ``random``: ``count`` samples uniform within the joint limits, ``seed`` for reproducibility
   (chunk k draws from ``default_rng([seed, k])``, so a chunk is reproducible on its own);
-- ``file``: an explicit list from CSV or Parquet with columns ``q1..qn`` in radians.
+- ``file``: an explicit list from CSV or Parquet with columns ``q1..qn`` in radians;
+- ``task``: target poses in task space, solved by inverse kinematics (:mod:`pipeline.model.taskgrid`).
 
 Configuration ids are the 0-based row numbers of the grid in this order.
 """
@@ -107,6 +108,10 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
     if not isinstance(t, dict):
         raise ConfigError("missing [grid] table", src, "grid")
     kind = t.get("kind")
+    if kind == "task":  # target poses in task space (pipeline.model.taskgrid)
+        from pipeline.model.taskgrid import task_grid_from_table
+
+        return task_grid_from_table(t, n, src, base)
     allowed = {
         "sets": {"kind", "unit", "values"},
         "ranges": {"kind", "unit", "ranges"},
@@ -114,7 +119,7 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
         "file": {"kind", "path"},
     }
     if not isinstance(kind, str) or kind not in allowed:
-        raise ConfigError(f"expected kind = one of {', '.join(allowed)}, got {kind!r}", src, "grid.kind")
+        raise ConfigError(f"expected kind = one of {', '.join(allowed)}, task, got {kind!r}", src, "grid.kind")
     for k in t:
         if k not in allowed[kind]:
             raise ConfigError(

@@ -1,0 +1,251 @@
+"""Batched inverse kinematics: every IK branch within the joint limits of a batch of target poses.
+
+**Method.** Damped least squares (Levenberg–Marquardt) on the batched forward kinematics and
+Jacobian of :mod:`pipeline.dce.rigid`, iterated on the whole batch at once (leading axis N =
+targets × seeds; no Python loop per pose). Per iteration, for each problem still running:
+e = [p* − p; log(R* Rᵀ)] (world frame, m and rad, the task rows only), Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e
+with λ² = λ₀² min(1, ‖e‖²) (λ₀ = :data:`DAMPING`: damped far away and near singularities,
+Gauss–Newton close to a regular solution), the step clipped to :data:`MAX_STEP` rad. Revolute
+joints iterate unconstrained and are then shifted by multiples of 2π into their limits
+(:func:`into_limits`; a solution that no shift brings within them is not reached): clamping them
+during the iterations stalls half of the seeds on a limit (measured on the PUMA 560: 45 % of seeds
+converge with clamping, > 99.8 % without). Prismatic joints are clamped. A problem stops when
+its errors are below a tenth of the tolerances, or after ``max_iter`` iterations.
+
+**Seeds.** ``seeds`` random configurations per target, uniform within the joint limits
+(``numpy.random.default_rng([seed, chunk])``: reproducible per chunk). Random seeds, not a coarse
+joint-space map: they need no precomputation, and their spread over the whole joint box is what
+finds the branches; the tests measure the completeness that this gives.
+
+**Reached.** A target is reached by a solution when ‖p* − p‖ ≤ 1e-6 m and the rotation angle of
+R* Rᵀ ≤ 1e-6 rad (position-only tasks: the position alone), recomputed by forward kinematics after
+the last step, within the joint limits (q is clamped to them).
+
+**Branches.** The reached solutions of a target, told apart modulo 2π on each revolute joint (two
+solutions whose every revolute joint differs by a multiple of 2π, within :data:`BRANCH_TOL` rad,
+and every prismatic joint by less than it, in m, are one branch: PUMA joints 4 and 6 span more
+than a turn). The first solution found of a branch (lowest seed index) represents it.
+
+**Continuum** (fewer task rows m than joints n: a 7-joint arm at a 6-D pose, a 6-joint arm at a
+position): the solutions form an (n − m)-dimensional family. It is sampled by holding the n − m
+``fixed`` joints at each row of ``fixed_values`` (a grid over their limits,
+:meth:`pipeline.model.taskgrid.TaskGrid.continuum_values`) and solving for the other m joints
+from ``seeds`` seeds each; each distinct solution is a branch. The best capability over these
+samples is a **lower bound** of the best over the continuum.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from pipeline.dce import rigid
+from pipeline.model.robot import Robot
+
+#: Pose tolerances: position [m] and rotation angle [rad].
+TOL_POS, TOL_ROT = 1e-6, 1e-6
+#: λ₀ of the damping λ² = λ₀² min(1, ‖e‖²) [m or rad].
+DAMPING = 0.05
+#: Largest step per iteration, max-norm [rad or m].
+MAX_STEP = 0.5
+#: Two solutions closer than this (modulo 2π on revolute joints) are one branch [rad or m].
+BRANCH_TOL = 1e-4
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """What the IK needs of a robot: the numpy tree, the operational frame's rotation in its
+    joint's (re-expressed) frame, the task rows and the joint limits (rad or m)."""
+
+    tree: rigid.Tree
+    frame_rotation: np.ndarray  # (3, 3)
+    rows: tuple[int, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    revolute: np.ndarray  # (n,) bool
+
+    @classmethod
+    def of(cls, robot: Robot) -> Kinematics:
+        tree = rigid.tree_of(robot.model, robot.frame_id)
+        if tree is None:
+            raise ValueError(f"{robot.name}: IK needs a chain of one-DoF revolute/prismatic joints")
+        q0 = np.zeros(robot.n)
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, q0)
+        R_pin = np.asarray(data.oMf[robot.frame_id].rotation)
+        R, _, _ = rigid.forward_kinematics(tree, q0[:, None])
+        f = tree.frame_joint
+        Rj = R[:, :, f, 0] if f >= 0 else np.eye(3)
+        lo, hi = robot.lower.copy(), robot.upper.copy()
+        lo[~np.isfinite(lo)], hi[~np.isfinite(hi)] = -np.pi, np.pi
+        rev = np.array([not p for p in tree.prismatic])
+        return cls(tree, Rj.T @ R_pin, tuple(robot.task_rows), lo, hi, rev)
+
+
+def pose_jacobian(kin: Kinematics, qT: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Operational frame position p (3, N) [m], rotation R (3, 3, N) and task Jacobian J
+    (6, n, N) (LOCAL_WORLD_ALIGNED: rows [v; ω]) at configurations qT (n, N)."""
+    tree = kin.tree
+    R, o, p = rigid.forward_kinematics(tree, qT)
+    f = tree.frame_joint
+    Rf = np.einsum("abN,bc->acN", R[:, :, f], kin.frame_rotation) if f >= 0 else np.repeat(
+        kin.frame_rotation[:, :, None], qT.shape[1], axis=2
+    )
+    z = R[:, 2]
+    on = tree.on_path[:, None]
+    rev = kin.revolute[:, None]
+    w = np.where(rev, z, 0.0) * on
+    v = np.where(rev, rigid.cross(z, p[:, None] - o), z) * on
+    return p, Rf, np.concatenate([v, w])
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """The rotation vectors (3, N) [rad] of rotation matrices R (3, 3, N): angle θ ∈ [0, π] times
+    the unit axis (exact near 0 and near π)."""
+    vee = 0.5 * np.stack([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin θ · u
+    c = np.clip(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0, 1.0)
+    s = np.linalg.norm(vee, axis=0)
+    th = np.arctan2(s, c)
+    small = s < 1e-7
+    scale = np.where(small, 1.0 + th * th / 6.0, th / np.where(small, 1.0, s))
+    out = vee * scale
+    near_pi = (c < -0.99) & ~small
+    near_pi |= small & (c < 0)
+    if near_pi.any():  # u uᵀ = (R + I)/2 at θ = π: the column of the largest diagonal
+        Rp = R[:, :, near_pi]
+        B = 0.5 * (Rp + np.eye(3)[:, :, None])
+        k = np.argmax(np.stack([B[0, 0], B[1, 1], B[2, 2]]), axis=0)
+        col = B[:, k, np.arange(len(k))]
+        u = col / np.sqrt(np.maximum(B[k, k, np.arange(len(k))], 1e-300))
+        u *= np.where(np.sum(u * vee[:, near_pi], axis=0) < 0, -1.0, 1.0)  # the sign of sin θ · u
+        out[:, near_pi] = u * th[near_pi]
+    return out
+
+
+def pose_error(kin: Kinematics, qT: np.ndarray, p_t: np.ndarray, R_t: np.ndarray | None):
+    """(error e (6, N) world [m; rad], position error (N,) m, rotation angle (N,) rad, J (6, n, N))."""
+    p, R, J = pose_jacobian(kin, qT)
+    e = np.zeros((6, qT.shape[1]))
+    e[:3] = p_t - p
+    if R_t is not None:
+        e[3:] = rotation_log(np.einsum("abN,cbN->acN", R_t, R))
+    return e, np.linalg.norm(e[:3], axis=0), np.linalg.norm(e[3:], axis=0), J
+
+
+@dataclass(frozen=True)
+class Solutions:
+    """IK result for P targets: the rows of ``taskspace/`` (one per target and branch; a target
+    with no branch has one row, its best attempt, with ``branch`` = -1)."""
+
+    target: np.ndarray  # (S,) target index 0..P-1
+    branch: np.ndarray  # (S,) 0-based branch number within the target, -1 when not reached
+    q: np.ndarray  # (S, n) rad or m
+    pos_err: np.ndarray  # (S,) m
+    rot_err: np.ndarray  # (S,) rad (0 for position-only tasks)
+
+    @property
+    def reached(self) -> np.ndarray:
+        return self.branch >= 0
+
+
+def solve(
+    kin: Kinematics,
+    p_t: np.ndarray,
+    R_t: np.ndarray | None,
+    *,
+    seeds: int = 16,
+    rng: np.random.Generator,
+    fixed: tuple[int, ...] = (),
+    fixed_values: np.ndarray | None = None,
+    max_iter: int = 100,
+) -> Solutions:
+    """Every branch found for targets p_t (P, 3) [m], R_t (P, 3, 3) (None: position-only) from
+    ``seeds`` random seeds per target and per row of ``fixed_values`` (C, len(fixed)) (module
+    docstring)."""
+    n = kin.tree.n
+    P = len(p_t)
+    fv = np.zeros((1, 0)) if fixed_values is None else np.asarray(fixed_values)
+    C = len(fv)
+    B = C * seeds  # problems per target
+    q = kin.lower + (kin.upper - kin.lower) * rng.random((P, C, seeds, n))
+    if fixed:
+        q[..., list(fixed)] = fv[None, :, None, :]
+    qT = np.ascontiguousarray(q.reshape(P * B, n).T)
+    tgt = np.repeat(np.arange(P), B)
+    pT = p_t[tgt].T
+    RT = None if R_t is None else np.moveaxis(R_t[tgt], 0, -1)
+    free = np.ones(n, dtype=bool)
+    free[list(fixed)] = False
+    qT, inside = into_limits(kin, _iterate(kin, qT, pT, RT, free, max_iter))
+    _, pe, re, _ = pose_error(kin, qT, pT, RT)
+    if RT is None:
+        re = np.zeros_like(re)
+    return _branches(kin, qT.T.reshape(P, B, n), pe.reshape(P, B), re.reshape(P, B), inside.reshape(P, B))
+
+
+def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np.ndarray:
+    """Damped least-squares iterations on the columns of qT (n, N) still running (module docstring)."""
+    rows = list(kin.rows)
+    act = np.arange(qT.shape[1])
+    pri = ~kin.revolute
+    lo, hi = kin.lower[pri, None], kin.upper[pri, None]
+    for _ in range(max_iter):
+        if act.size == 0:
+            break
+        q = qT[:, act]
+        Rt = None if RT is None else RT[:, :, act]
+        e, pe, re, J = pose_error(kin, q, pT[:, act], Rt)
+        done = (pe <= 0.1 * TOL_POS) & ((re <= 0.1 * TOL_ROT) | (Rt is None))
+        if done.any():
+            keep = ~done
+            act, q, e, J = act[keep], q[:, keep], e[:, keep], J[:, :, keep]
+            if act.size == 0:
+                break
+        Jb = np.moveaxis(J[rows][:, free], -1, 0)  # (N, m, f)
+        eb = e[rows].T  # (N, m)
+        lam = DAMPING**2 * np.minimum(1.0, np.sum(eb * eb, axis=1))
+        A = Jb @ np.swapaxes(Jb, 1, 2)
+        A += lam[:, None, None] * np.eye(len(rows))
+        y = np.linalg.solve(A, eb[:, :, None])
+        dq = (np.swapaxes(Jb, 1, 2) @ y)[:, :, 0].T  # (f, N)
+        big = np.max(np.abs(dq), axis=0)
+        dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
+        q[free] += dq
+        if pri.any():
+            q[pri] = np.clip(q[pri], lo, hi)
+        qT[:, act] = q
+    return qT
+
+
+def into_limits(kin: Kinematics, qT: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each revolute joint of qT (n, N) shifted by a multiple of 2π to its lowest value ≥ its
+    lower limit; (shifted qT, (N,) bool: every joint then within its limits ± 1e-12)."""
+    rev = kin.revolute
+    lo, hi = kin.lower[:, None], kin.upper[:, None]
+    out = qT.copy()
+    k = np.ceil((lo[rev] - qT[rev]) / (2 * np.pi) - 1e-12)
+    out[rev] = qT[rev] + 2 * np.pi * k
+    ok = np.all((out >= lo - 1e-12) & (out <= hi + 1e-12), axis=0)
+    return out, ok
+
+
+def _branches(kin: Kinematics, q: np.ndarray, pe: np.ndarray, re: np.ndarray, inside: np.ndarray) -> Solutions:
+    """Distinct reached solutions per target (modulo 2π on revolute joints), else its best attempt."""
+    P, B, n = q.shape
+    ok = (pe <= TOL_POS) & (re <= TOL_ROT) & inside
+    d = q[:, :, None, :] - q[:, None, :, :]  # (P, B, B, n)
+    rev = kin.revolute
+    d[..., rev] = (d[..., rev] + np.pi) % (2 * np.pi) - np.pi
+    same = np.max(np.abs(d), axis=-1) < BRANCH_TOL
+    earlier = np.tril(np.ones((B, B), dtype=bool), -1)  # [i, j]: j < i
+    dup = np.any(same & earlier[None] & ok[:, None, :], axis=2)
+    keep = ok & ~dup
+    none = ~keep.any(axis=1)
+    best = np.argmin(pe + re + np.where(inside, 0.0, 1e3), axis=1)
+    keep[np.flatnonzero(none), best[none]] = True
+    t, s = np.nonzero(keep)
+    branch = np.cumsum(keep, axis=1)[t, s] - 1
+    branch = np.where(ok[t, s], branch, -1)
+    return Solutions(t, branch.astype(np.int64), q[t, s], pe[t, s], re[t, s])
