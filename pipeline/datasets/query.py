@@ -14,7 +14,7 @@ from pipeline.errors import QueryError
 FORMATS = ("table", "csv", "json", "parquet")
 
 
-TABLES = (*DATASETS, "stats")
+TABLES = (*DATASETS, "stats", "taskspace", "voxels")  # the last two: task-space maps (pipeline.datasets.taskspace)
 
 #: A column name that Polars SQL and DuckDB accept without quotes.
 PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -44,7 +44,8 @@ def _check_complete(out: Location, allow_partial: bool) -> None:
 
 
 def scan(out: Location) -> dict[str, pl.LazyFrame]:
-    """Lazy frames of the tables ``capability``, ``dcc`` and (when computed) ``stats``."""
+    """Lazy frames of the tables ``capability``, ``dcc`` and (when computed) ``stats``; of a
+    task-space map also ``taskspace`` and ``voxels``."""
     frames = {}
     for ds in TABLES:
         files: list[Location] = sorted((out / ds).glob("part-*.parquet"))

@@ -90,8 +90,10 @@ def pose_jacobian(kin: Kinematics, qT: np.ndarray) -> tuple[np.ndarray, np.ndarr
     tree = kin.tree
     R, o, p = rigid.forward_kinematics(tree, qT)
     f = tree.frame_joint
-    Rf = np.einsum("abN,bc->acN", R[:, :, f], kin.frame_rotation) if f >= 0 else np.repeat(
-        kin.frame_rotation[:, :, None], qT.shape[1], axis=2
+    Rf = (
+        np.einsum("abN,bc->acN", R[:, :, f], kin.frame_rotation)
+        if f >= 0
+        else np.repeat(kin.frame_rotation[:, :, None], qT.shape[1], axis=2)
     )
     z = R[:, 2]
     on = tree.on_path[:, None]

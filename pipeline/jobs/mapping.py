@@ -83,6 +83,8 @@ class Summary:
     outside_limits: int = 0
     seconds: float = 0.0
     files: list[str] = field(default_factory=list)
+    #: task-space maps only (pipeline.jobs.taskspace): targets, reached_targets, solutions, ik_seconds, dce_seconds
+    task: dict | None = None
 
     @property
     def rate(self) -> float:
@@ -451,6 +453,13 @@ def run_map(
     chunk = chunk or cfg.chunk
     if chunk < 1:
         raise ConfigError("expected a chunk size >= 1", "--chunk")
+    if cfg.grid.kind == "task":  # target poses: IK, then the DCE per solution
+        from pipeline.jobs.taskspace import default_workers, run_task_map
+
+        return run_task_map(
+            cfg, out=out, sets=sets, scheduler=scheduler, workers=default_workers(workers), chunk=chunk,
+            velocity=velocity, summary_columns=summary_columns, overwrite=overwrite, progress=progress,
+        )  # fmt: skip
     qfile = cfg.grid._file_q() if cfg.grid.kind == "file" else None  # read once; rows travel with the tasks
     size = len(qfile) if qfile is not None else cfg.grid.size
     ntasks = len(sets) * -(-size // chunk)

@@ -175,8 +175,14 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
         if i == 3:
             w = 0.5 * np.sqrt(1 + tr[m])
             q[m] = np.stack(
-                [(Rm[:, 2, 1] - Rm[:, 1, 2]) / (4 * w), (Rm[:, 0, 2] - Rm[:, 2, 0]) / (4 * w),
-                 (Rm[:, 1, 0] - Rm[:, 0, 1]) / (4 * w), w], axis=1)  # fmt: skip
+                [
+                    (Rm[:, 2, 1] - Rm[:, 1, 2]) / (4 * w),
+                    (Rm[:, 0, 2] - Rm[:, 2, 0]) / (4 * w),
+                    (Rm[:, 1, 0] - Rm[:, 0, 1]) / (4 * w),
+                    w,
+                ],
+                axis=1,
+            )
         else:
             a, b, c = i, (i + 1) % 3, (i + 2) % 3
             v = np.empty((m.sum(), 4))
@@ -233,7 +239,9 @@ def _read_pose_file(path: Path, with_quat: bool) -> tuple[np.ndarray, np.ndarray
         norm = np.linalg.norm(quat, axis=1)
         bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-6)
         if bad.size:
-            raise ConfigError(f"row {bad[0]}: quaternion norm {norm[bad[0]]:.6g}, expected 1 (±1e-6)", src, "grid.poses")
+            raise ConfigError(
+                f"row {bad[0]}: quaternion norm {norm[bad[0]]:.6g}, expected 1 (±1e-6)", src, "grid.poses"
+            )
         quat = quat / norm[:, None]
     return pos, quat
 
@@ -256,7 +264,11 @@ def _box(b, src: str) -> tuple[tuple[float, ...], float, tuple[int, ...]]:
     origin, shape = [], []
     for ax in "xyz":
         r = b[ax]
-        ok = isinstance(r, list) and len(r) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
+        ok = (
+            isinstance(r, list)
+            and len(r) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
+        )
         if not ok or not all(math.isfinite(v) for v in r) or r[1] < r[0]:
             raise ConfigError(f"expected [lo, hi] (m) with lo <= hi, got {r!r}", src, f"{key}.{ax}")
         origin.append(float(r[0]))
@@ -276,8 +288,11 @@ def _orientations(t: dict, src: str) -> tuple[tuple[float, ...], ...]:
         return tuple(map(tuple, super_fibonacci(k).tolist()))
     if isinstance(o, list):
         q = np.asarray(o, dtype=object)
-        if not o or q.ndim != 2 or q.shape[1] != 4 or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in q.ravel()
+        if (
+            not o
+            or q.ndim != 2
+            or q.shape[1] != 4
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in q.ravel())
         ):
             raise ConfigError("expected a non-empty list of quaternions [qx, qy, qz, qw]", src, key)
         qf = q.astype(float)
@@ -291,7 +306,11 @@ def _orientations(t: dict, src: str) -> tuple[tuple[float, ...], ...]:
                 "expected { axis = [x, y, z], spin_samples = K } (an axis alone is not an orientation)", src, key
             )
         a = o["axis"]
-        if not (isinstance(a, list) and len(a) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in a)):
+        if not (
+            isinstance(a, list)
+            and len(a) == 3
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in a)
+        ):
             raise ConfigError("expected axis = [x, y, z] (world frame, nonzero)", src, f"{key}.axis")
         av = np.asarray(a, dtype=float)
         if not np.all(np.isfinite(av)) or np.linalg.norm(av) < 1e-12:
@@ -315,7 +334,9 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
     cj = t.get("continuum_joints")
     joints: tuple[int, ...] = ()
     if cj is not None:
-        if not isinstance(cj, list) or not all(isinstance(j, int) and not isinstance(j, bool) and 1 <= j <= n for j in cj):
+        if not isinstance(cj, list) or not all(
+            isinstance(j, int) and not isinstance(j, bool) and 1 <= j <= n for j in cj
+        ):
             raise ConfigError(f"expected a list of joint numbers from 1 to {n}", src, "grid.continuum_joints")
         if len(set(cj)) != len(cj):
             raise ConfigError("joint numbers must be distinct", src, "grid.continuum_joints")
@@ -334,7 +355,9 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
         if per_row:
             _read_pose_file(path, True)
             if "orientations" in t:
-                raise ConfigError("the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations")
+                raise ConfigError(
+                    "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
+                )
         quats = () if per_row else _orientations(t, src)
         return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, **common)  # type: ignore[arg-type]
     origin, step, shape = _box(t["box"], src)
@@ -350,7 +373,9 @@ def for_task(grid: TaskGrid, raw_grid: dict, task_rows: tuple[int, ...], src: st
     m, n = len(task_rows), grid.n
     pos_only = not any(r >= 3 for r in task_rows)
     if pos_only and "orientations" in raw_grid:
-        raise ConfigError("a position-only task ([robot] task without wx, wy, wz): no orientations", src, "grid.orientations")
+        raise ConfigError(
+            "a position-only task ([robot] task without wx, wy, wz): no orientations", src, "grid.orientations"
+        )
     d = n - m
     joints = grid.continuum_joints
     if d == 0 and joints:
@@ -362,6 +387,8 @@ def for_task(grid: TaskGrid, raw_grid: dict, task_rows: tuple[int, ...], src: st
             raise ConfigError(f"expected {d} joints (n − m = {n} − {m})", src, "grid.continuum_joints")
         if grid.continuum_samples**d > MAX_CONTINUUM:
             raise ConfigError(
-                f"{grid.continuum_samples}^{d} continuum samples; at most {MAX_CONTINUUM}", src, "grid.continuum_samples"
+                f"{grid.continuum_samples}^{d} continuum samples; at most {MAX_CONTINUUM}",
+                src,
+                "grid.continuum_samples",
             )
     return replace(grid, position_only=pos_only, continuum_joints=joints)

@@ -1,0 +1,421 @@
+"""The task-space map job: target poses → batched IK → DCE per solution → voxel aggregates.
+
+``map ROBOT`` dispatches here when the config's ``[grid]`` has ``kind = "task"``
+(:mod:`pipeline.model.taskgrid`). One task = one chunk of whole voxels (about ``run.chunk``
+target poses): the IK of its targets (:mod:`pipeline.dce.ik`, the whole chunk at once, in blocks
+of :data:`IK_BLOCK` targets), :func:`pipeline.dce.capability.evaluate_sets` on every reached
+solution (every column, set, level, point and payload of the joint map), then atomic Parquet
+parts: per actuator set ``capability/`` and ``dcc/`` (rows keyed by ``config_id``) and
+``voxels/``, and last ``taskspace/`` (:mod:`pipeline.datasets.taskspace`). Tasks are submitted in
+a bounded window, so memory is flat in the number of voxels. Resume, refusal to mix runs,
+interruption, object-store outputs and the manifest are the joint map's
+(:mod:`pipeline.jobs.mapping`); a chunk is complete when all its parts carry the run's
+fingerprint.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import SCHEMA_VERSION, __version__, faults
+from pipeline.datasets import derived
+from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
+from pipeline.datasets.storage import (
+    Location,
+    check_writable,
+    clean_temp_files,
+    default_out,
+    out_location,
+    part_complete,
+    part_name,
+    part_names,
+    read_manifest,
+    remove_tree,
+    run_lock,
+    write_atomic,
+    write_json_atomic,
+)
+from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
+from pipeline.errors import ConfigError, OutputError
+from pipeline.jobs import interrupt, resume
+from pipeline.jobs.mapping import Job, Progress, Summary, _refuse_mix, _versions, git_commit, job_robot, make_job
+from pipeline.model.config import RunConfig, code_hash
+from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
+
+#: Every dataset of a task-space map.
+TASK_DATASETS = ("capability", "dcc", "voxels", "taskspace")
+#: Pairs of IK problems held at once (targets × problems per target): bounds the pairwise branch test.
+IK_BLOCK = 1 << 16
+#: Solutions evaluated at once by the DCE.
+EVAL_BLOCK = 4096
+
+
+def taskspace_part(chunk: int) -> str:
+    return f"part-{chunk:06d}.parquet"
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Voxels [start, stop) of the grid: task ``index``."""
+
+    index: int
+    start: int
+    stop: int
+
+
+def problems_per_target(grid: TaskGrid, n: int) -> int:
+    """B: IK problems (and so most branches) per target: seeds × continuum samples."""
+    return grid.seeds * max(1, grid.continuum_samples ** len(grid.continuum_joints))
+
+
+_KIN: dict[str, object] = {}
+
+
+def _kinematics(job: Job, rob):
+    from pipeline.dce.ik import Kinematics
+
+    kin = _KIN.get(job.fingerprint)
+    if kin is None:
+        _KIN.clear()
+        kin = _KIN[job.fingerprint] = Kinematics.of(rob)
+    return kin
+
+
+def solve_chunk(job: Job, ch: Chunk):
+    """IK of the targets of one chunk: (targets dict, :class:`pipeline.dce.ik.Solutions`, config ids)."""
+    from pipeline.dce import ik
+
+    grid = job.grid
+    assert isinstance(grid, TaskGrid)
+    rob = job_robot(job)
+    kin = _kinematics(job, rob)
+    vox, ori, pos, quat = grid.poses(ch.start, ch.stop)
+    K = grid.n_orientations
+    pose_id = vox * K + ori
+    R = None if quat is None else quat_to_matrix(quat)
+    fv = grid.continuum_values(kin.lower, kin.upper)
+    B = problems_per_target(grid, rob.n)
+    rng = np.random.default_rng([grid.ik_seed, ch.index])
+    per = max(1, IK_BLOCK // (B * B // 16 + B))
+    parts = []
+    for s in range(0, len(pos), per):
+        b = slice(s, s + per)
+        sol = ik.solve(
+            kin,
+            pos[b],
+            None if R is None else R[b],
+            seeds=grid.seeds,
+            rng=rng,
+            fixed=grid.continuum_joints,
+            fixed_values=fv,
+        )
+        parts.append((s, sol))
+    sol = ik.Solutions(
+        np.concatenate([p.target + s for s, p in parts]),
+        np.concatenate([p.branch for _, p in parts]),
+        np.concatenate([p.q for _, p in parts]),
+        np.concatenate([p.pos_err for _, p in parts]),
+        np.concatenate([p.rot_err for _, p in parts]),
+    )
+    config_id = np.where(sol.branch >= 0, pose_id[sol.target] * B + sol.branch, -1)
+    targets = {"pose_id": pose_id, "voxel_id": vox, "orientation_id": ori, "position": pos, "quat": quat}
+    return targets, sol, config_id
+
+
+def _meta(job: Job, dataset: str) -> dict[str, str]:
+    return dataset_metadata(job.robot.name, dataset, job.fingerprint)
+
+
+def run_task_chunk(job: Job, ch: Chunk) -> dict:
+    """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK and
+    DCE seconds."""
+    import pyarrow as pa
+
+    from pipeline.datasets.tables import capability_table, dcc_table
+    from pipeline.dce.capability import evaluate_sets
+
+    if job.code != code_hash():
+        raise RuntimeError("this worker's dcmap package differs from the client's: install the same version")
+    grid = job.grid
+    assert isinstance(grid, TaskGrid)
+    t0 = time.perf_counter()
+    targets, sol, config_id = solve_chunk(job, ch)
+    t_ik = time.perf_counter() - t0
+    rob = job_robot(job)
+    ok = sol.branch >= 0
+    q, ids = sol.q[ok], config_id[ok]
+    sets = list(job.actuator_sets)
+    caps: list[list] = [[] for _ in sets]
+    dccs: list[list] = [[] for _ in sets]
+    for s in range(0, len(q), EVAL_BLOCK):
+        b = slice(s, s + EVAL_BLOCK)
+        res = evaluate_sets(
+            rob,
+            q[b],
+            sets,
+            velocity=job.velocity,
+            levels=job.levels,
+            points=job.points,
+            payload_capacity=job.payload_capacity,
+        )
+        for k, cap in enumerate(res):
+            caps[k].append(
+                capability_table(
+                    cap,
+                    ids[b],
+                    rob.within_limits(q[b]),
+                    job.metadata["capability"],
+                    summary=job.summary_columns,
+                    payload=cap.payload,
+                )
+            )
+            dccs[k].append(dcc_table(cap, ids[b], job.metadata["dcc"]))
+    t_dce = time.perf_counter() - t0 - t_ik
+    out = out_location(job.out)
+    vcols = voxel_columns(rob.n_angular, job.points, job.payload_capacity is not None)
+    K = grid.n_orientations
+    vox_ids = np.arange(ch.start, ch.stop)
+    name = f"part-{{}}-{ch.index:06d}.parquet"
+    for k, aset in enumerate(sets):
+        cap_t = pa.concat_tables(caps[k]) if caps[k] else _empty_capability(job, rob)
+        dcc_t = pa.concat_tables(dccs[k]) if dccs[k] else None
+        vals = {
+            c: column_values(cap_t, c)
+            for c, _ in aggregated(rob.n_angular, job.points, job.payload_capacity is not None)
+        }
+        vt = voxel_table(
+            voxel_ids=vox_ids,
+            positions=grid.voxel_positions(ch.start, ch.stop),
+            K=K,
+            sol_voxel=targets["voxel_id"][sol.target[ok]],
+            sol_orientation=targets["orientation_id"][sol.target[ok]],
+            sol_config=ids,
+            values=vals,
+            actuator_set=aset.name,
+            columns=vcols,
+            metadata=_meta(job, "voxels"),
+        )
+        if dcc_t is not None:
+            write_atomic(dcc_t, out / "dcc" / name.format(aset.name), durable=False)
+        write_atomic(cap_t, out / "capability" / name.format(aset.name), durable=False)
+        write_atomic(vt, out / "voxels" / name.format(aset.name), durable=False)
+    tt = taskspace_table(
+        pose_id=targets["pose_id"],
+        voxel_id=targets["voxel_id"],
+        orientation_id=targets["orientation_id"],
+        position=targets["position"],
+        quat=targets["quat"],
+        sol=sol,
+        config_id=config_id,
+        metadata=_meta(job, "taskspace"),
+    )
+    write_atomic(tt, out / "taskspace" / taskspace_part(ch.index), durable=False)
+    reached_targets = np.unique(sol.target[ok]).size
+    return {
+        "rows": int(ok.sum()) * len(sets),
+        "targets": len(targets["pose_id"]),
+        "reached_targets": reached_targets,
+        "solutions": int(ok.sum()),
+        "ik_seconds": t_ik,
+        "dce_seconds": t_dce,
+        "singular": 0,
+        "gravity_infeasible": 0,
+        "outside_limits": 0,
+    }
+
+
+def _empty_capability(job: Job, rob):
+    cols = capability_columns(
+        rob.n, rob.n_linear, job.levels, job.points, job.payload_capacity is not None, m=rob.n_task
+    )
+    if job.summary_columns:
+        cols = [c for c in cols if c.summary]
+    return arrow_schema(cols, job.metadata["capability"]).empty_table()
+
+
+def chunk_complete(out: Location, job: Job, ch: Chunk, sets: list[str], fp: str) -> bool:
+    """Every part of chunk ``ch`` is stored, readable and of this run (dcc parts may be absent
+    when no target of the chunk was reached)."""
+    if not part_complete(out / "taskspace" / taskspace_part(ch.index), None, fp):
+        return False
+    for s in sets:
+        name = part_name(s, ch.index)
+        if not part_complete(out / "capability" / name, None, fp):
+            return False
+        if not part_complete(out / "voxels" / name, ch.stop - ch.start, fp):
+            return False
+    return True
+
+
+def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
+    for k, a, b in grid.voxel_chunks(chunk):
+        yield Chunk(k, a, b)
+
+
+def run_task_map(
+    cfg: RunConfig,
+    *,
+    out: str | Path | None,
+    sets: list[str],
+    scheduler: str,
+    workers: int,
+    chunk: int,
+    velocity: bool,
+    summary_columns: bool,
+    overwrite: bool,
+    progress: bool,
+) -> Summary:
+    """Run (or resume) the task-space map of ``cfg`` (module docstring); arguments as
+    :func:`pipeline.jobs.mapping.run_map`, ``chunk`` in target poses per task."""
+    grid = cfg.grid
+    assert isinstance(grid, TaskGrid)
+    loc: Location = out_location(out) if out else default_out(str(cfg.path))
+    local = isinstance(loc, Path)
+    fp = cfg.fingerprint()
+    options = {
+        "actuator_sets": sets,
+        "chunk": chunk,
+        "velocity": velocity,
+        "columns": "summary" if summary_columns else "full",
+    }
+    if local and loc.exists() and not loc.is_dir():
+        raise OutputError("exists and is not a directory", str(loc), "--out")
+    old = read_manifest(loc) if not local or loc.exists() else None
+    inputs = resume.inputs(cfg)
+    _refuse_mix(old, cfg, inputs, options, overwrite, loc)
+    check_writable(loc)
+    job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
+    chunks = list(chunks_of(grid, chunk))
+    summary = Summary(configurations=grid.size)
+    with run_lock(loc) as lock:
+        old = read_manifest(loc)
+        _refuse_mix(old, cfg, inputs, options, overwrite, loc)
+        if old is None and not overwrite and any(part_names(loc / ds) for ds in TASK_DATASETS):
+            raise OutputError(
+                "holds part files but no manifest.json; refusing to mix with an unknown run. "
+                "Use another --out, or --overwrite to replace it",
+                str(loc),
+                "manifest.json",
+            )
+        clean_temp_files(loc)
+        if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
+            for ds in TASK_DATASETS:
+                remove_tree(loc / ds)
+            (loc / "manifest.json").unlink(missing_ok=True)
+        if overwrite:
+            derived.remove_derived(loc)
+        t0 = time.perf_counter()
+        ntasks = len(chunks) * len(sets)
+        manifest = {
+            "status": "running",
+            "fingerprint": fp,
+            "fingerprint_parts": cfg.fingerprint_parts(),
+            "schema_version": SCHEMA_VERSION,
+            "robot": cfg.robot.name,
+            "config": str(cfg.path.resolve()),
+            "options": options,
+            "inputs": inputs,
+            "grid": {
+                "kind": "task",
+                "size": grid.size,
+                "voxels": grid.n_voxels,
+                "orientations": grid.n_orientations,
+                "chunks": len(chunks),
+                "problems_per_target": problems_per_target(grid, cfg.robot.n),
+            },
+            "version": __version__,
+            "git_commit": git_commit(),
+            "packages": _versions(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "out": str(loc),
+            "parts": ntasks,
+        }
+        write_json_atomic(manifest, loc / "manifest.json")
+        done = {c.index for c in chunks if chunk_complete(loc, job, c, sets, fp)}
+        summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
+        todo = iter([c for c in chunks if c.index not in done])
+        totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
+
+        def add(res: dict) -> None:
+            summary.add(res)
+            for k in totals:
+                totals[k] += res[k]
+            bar.update(res["targets"] * len(sets))
+
+        def parts_stored() -> int:
+            return len(part_names(loc / "capability"))
+
+        with interrupt.on_interrupt(loc, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
+            bar = Progress(
+                sum(c.stop - c.start for c in chunks if c.index not in done) * grid.n_orientations, len(sets), progress
+            )
+            try:
+                if scheduler == "sync" or not len(chunks) - len(done):
+                    for c in todo:
+                        add(run_task_chunk(job, c))
+                        lock.check()
+                        faults.at("map.chunk_done")
+                else:
+                    _run_dask(scheduler, workers, job, todo, add, lock)
+            finally:
+                bar.close()
+        summary.seconds = time.perf_counter() - t0
+        clean_temp_files(loc)
+        summary.files = sorted(str(p) for ds in TASK_DATASETS for p in (loc / ds).glob("part-*.parquet"))
+        summary.task = totals
+        manifest.update(
+            status="complete",
+            finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            seconds=summary.seconds,
+            parts=ntasks,
+            parts_written_this_run=ntasks - len(done) * len(sets),
+            taskspace_this_run=totals,
+        )
+        write_json_atomic(manifest, loc / "manifest.json")
+    return summary
+
+
+def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add, lock) -> None:
+    """Submit ``todo`` in a bounded window (``2 × workers + 2`` chunks in flight)."""
+    import uuid
+
+    from dask.distributed import as_completed
+
+    from pipeline.jobs.mapping import dask_client
+
+    client = dask_client(scheduler, workers)
+    try:
+        window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
+        job_f = client.scatter(job, broadcast=True, hash=False)
+        token = uuid.uuid4().hex[:8]
+
+        def submit(c: Chunk):
+            return client.submit(run_task_chunk, job_f, c, key=f"dcmap-task-{c.index}-{token}", retries=2, pure=False)
+
+        ac = as_completed([submit(c) for _, c in zip(range(window), todo)])
+        for fut in ac:
+            add(fut.result())
+            fut.release()
+            lock.check()
+            faults.at("map.chunk_done")
+            nxt = next(todo, None)
+            if nxt is not None:
+                ac.add(submit(nxt))
+    except interrupt.Interrupted:
+        interrupt.quiet_cluster_logs(client)
+        raise
+    finally:
+        client.close()
+
+
+def default_workers(workers: int | None) -> int:
+    w = workers or os.cpu_count() or 1
+    if w < 1:
+        raise ConfigError("expected at least 1 worker", "--workers")
+    return w
