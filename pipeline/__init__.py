@@ -32,6 +32,8 @@ _API = {
     "evaluate_sets": "pipeline.api",
     "run_map": "pipeline.api",
     "open_run": "pipeline.api",
+    "taskspace_map": "pipeline.api",
+    "TaskspaceRun": "pipeline.api",
     "hypersurface": "pipeline.api",
     "select": "pipeline.api",
     "check_trajectory": "pipeline.api",

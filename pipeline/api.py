@@ -341,3 +341,49 @@ def select(
         scheduler=scheduler,
         client=client,
     ).result
+
+
+@dataclass(frozen=True)
+class TaskspaceRun(Run):
+    """A task-space map output (``[grid] kind = "task"``): :class:`Run`'s frames plus ``taskspace``
+    (one row per target pose × IK branch) and ``voxels`` (one row per voxel × actuator set), lazy
+    Polars frames (:mod:`pipeline.datasets.taskspace`)."""
+
+    @property
+    def taskspace(self) -> pl.LazyFrame:
+        lf = self._scan("taskspace")
+        if lf is None:
+            raise FileNotFoundError(f"{self.path}: no taskspace parts")
+        return lf
+
+    @property
+    def voxels(self) -> pl.LazyFrame:
+        lf = self._scan("voxels")
+        if lf is None:
+            raise FileNotFoundError(f"{self.path}: no voxels parts")
+        return lf
+
+
+def taskspace_map(
+    config: RunConfig | str | Path,
+    out: str | Path | None = None,
+    *,
+    scheduler: str | None = None,
+    actuator_sets: list[str] | None = None,
+    chunk: int | None = None,
+    overwrite: bool = False,
+    progress: bool = False,
+) -> TaskspaceRun:
+    """Map a config with a task grid (``[grid] kind = "task"``) into ``out`` (default
+    ``outputs/<robot>``; resumes, refuses to mix, like :func:`run_map`) and return its lazy frames:
+    ``run.voxels.filter(pl.col("reachable_fraction") > 0.5).collect()``."""
+    from pipeline.errors import ConfigError
+
+    cfg = config if isinstance(config, RunConfig) else load_config(config)
+    if cfg.grid.kind != "task":
+        raise ConfigError(f'expected [grid] kind = "task", got {cfg.grid.kind!r}', str(cfg.path), "grid.kind")
+    res = run_map(
+        cfg, out, scheduler=scheduler, actuator_sets=actuator_sets, chunk=chunk, overwrite=overwrite, progress=progress
+    )
+    run = open_run(res.out)
+    return TaskspaceRun(run.path, run.manifest)

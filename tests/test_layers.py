@@ -28,7 +28,7 @@ FORBIDDEN = {
     "pipeline.viz": SCHED + ("typer", "click"),
 }
 MODULES = {
-    "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "levels", "config"],
+    "pipeline.model": ["robot", "urdf", "puma560", "planar", "actuators", "grid", "taskgrid", "levels", "config"],
     "pipeline.dce": [
         "linalg",
         "rigid",
@@ -42,6 +42,7 @@ MODULES = {
         "payload",
         "capability",
         "trajectory",
+        "ik",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -56,8 +57,9 @@ MODULES = {
         "inspect_json",
         "derived",
         "trajectory_io",
+        "taskspace",
     ],
-    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
+    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume", "taskspace"],
     "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check"],
 }
 

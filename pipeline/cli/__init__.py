@@ -101,6 +101,13 @@ def map_cmd(
         f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
         f"{s.gravity_infeasible} gravity-infeasible"
     )
+    if s.task is not None:  # a task-space map (pipeline.jobs.taskspace)
+        t = s.task
+        pct = 100 * t["reached_targets"] / t["targets"] if t["targets"] else 0.0
+        typer.echo(
+            f"task space: {t['targets']} target poses solved this run, {t['reached_targets']} reached ({pct:.1f} %), "
+            f"{t['solutions']} IK branches; IK {t['ik_seconds']:.2f} s, DCE {t['dce_seconds']:.2f} s (worker time)"
+        )
 
 
 @app.command("inspect")

@@ -13,7 +13,9 @@ target can have; pose index = ``voxel_id``·K + ``orientation_id``) keys the sol
 2. over the voxel's K orientations: ``reachable_fraction`` = (orientations with a branch) / K, and
    for each aggregated quantity Q (:func:`aggregated`) ``Q_min`` and ``Q_mean`` of the best
    branches over the **reachable orientations only**: an unreachable orientation counts in the
-   fraction, not in the min/mean (null where no orientation is reachable, or Q is null).
+   fraction, not in the min/mean. Null where no orientation is reachable, and where Q is null at
+   some reachable orientation's best branch (m_max is null where no payload meets the point: the
+   voxel then cannot carry one in every orientation; α is null for m < n).
 
 Where the IK samples a continuum (fewer task rows than joints, :mod:`pipeline.dce.ik`), the best
 branch is the best *sample*: a lower bound of the best over the continuum.

@@ -161,7 +161,7 @@ def solve(
     rng: np.random.Generator,
     fixed: tuple[int, ...] = (),
     fixed_values: np.ndarray | None = None,
-    max_iter: int = 100,
+    max_iter: int = 30,
 ) -> Solutions:
     """Every branch found for targets p_t (P, 3) [m], R_t (P, 3, 3) (None: position-only) from
     ``seeds`` random seeds per target and per row of ``fixed_values`` (C, len(fixed)) (module
@@ -222,13 +222,15 @@ def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np
 
 
 def into_limits(kin: Kinematics, qT: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each revolute joint of qT (n, N) shifted by a multiple of 2π to its lowest value ≥ its
-    lower limit; (shifted qT, (N,) bool: every joint then within its limits ± 1e-12)."""
+    """Each revolute joint of qT (n, N) outside its limits shifted by a multiple of 2π to its
+    lowest value ≥ its lower limit (kept where it is within them); (shifted qT, (N,) bool: every
+    joint then within its limits ± 1e-12)."""
     rev = kin.revolute
     lo, hi = kin.lower[:, None], kin.upper[:, None]
     out = qT.copy()
     k = np.ceil((lo[rev] - qT[rev]) / (2 * np.pi) - 1e-12)
-    out[rev] = qT[rev] + 2 * np.pi * k
+    inside = (qT[rev] >= lo[rev] - 1e-12) & (qT[rev] <= hi[rev] + 1e-12)
+    out[rev] = np.where(inside, qT[rev], qT[rev] + 2 * np.pi * k)
     ok = np.all((out >= lo - 1e-12) & (out <= hi + 1e-12), axis=0)
     return out, ok
 

@@ -1,0 +1,376 @@
+"""Task-space capability maps (issue 25): task grids, batched IK, taskspace/ and voxels/ datasets.
+
+Every number is checked against an independent computation: Pinocchio's forward kinematics for
+the IK solutions, :func:`pipeline.dce.capability.evaluate` at the solutions for the capability
+rows, SQL (``python -m pipeline query``) for the voxel aggregates.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import polars as pl
+import pytest
+
+from pipeline.datasets.query import run_query
+from pipeline.datasets.verify import verify
+from pipeline.dce.capability import evaluate
+from pipeline.errors import ConfigError
+from pipeline.jobs.mapping import run_map
+from pipeline.model.config import load_config
+from pipeline.model.taskgrid import axis_spin, matrix_to_quat, quat_to_matrix, super_fibonacci
+from tests.conftest import run_cli
+from tests.tolerance import assert_close, assert_frames_close
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def task_config(tmp: Path, grid: str, robot: str = "puma560_task", task: str | None = None, name: str = "c") -> Path:
+    """configs/<robot>.toml with absolute paths and ``grid`` in place of its [grid] table."""
+    src = (ROOT / "configs" / f"{robot}.toml").read_text()
+    head, rest = src.split("[grid]", 1)
+    rest = "[[actuator_sets]]" + rest.split("[[actuator_sets]]", 1)[1]
+    head = head.replace('urdf = "urdf/', f'urdf = "{ROOT}/configs/urdf/').replace(
+        'catalog = "../', f'catalog = "{ROOT}/'
+    )
+    if task is not None:
+        head = head.replace('task = ["x", "y", "z", "wx", "wy", "wz"]', f"task = {task}")
+    p = tmp / f"{name}.toml"
+    p.write_text(head + grid + "\n" + rest)
+    return p
+
+
+def fk(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio's operational frame position (N, 3) and rotation (N, 3, 3): the independent FK."""
+    data = robot.model.createData()
+    P, R = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
+    for i, qi in enumerate(q):
+        pin.framesForwardKinematics(robot.model, data, qi)
+        P[i], R[i] = data.oMf[robot.frame_id].translation, data.oMf[robot.frame_id].rotation
+    return P, R
+
+
+def rot_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """Angle of Ra Rbᵀ per row [rad], by Pinocchio's log3."""
+    return np.array([np.linalg.norm(pin.log3(a @ b.T)) for a, b in zip(Ra, Rb)])
+
+
+# --------------------------------------------------------------------------------------- config
+
+
+BAD = {
+    "no box or poses": ('[grid]\nkind = "task"\n', "grid: a task grid needs exactly one of box"),
+    "bad step": (
+        '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0 }\n',
+        "grid.box.step: expected a step > 0 (m)",
+    ),
+    "hi below lo": (
+        '[grid]\nkind = "task"\nbox = { x = [1, 0], y = [0, 1], z = [0, 1], step = 0.1 }\n',
+        "grid.box.x: expected [lo, hi] (m) with lo <= hi",
+    ),
+    "axis alone": (
+        '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0.5 }\n'
+        "orientations = { axis = [0, 0, -1] }\n",
+        "grid.orientations: expected { axis = [x, y, z], spin_samples = K } (an axis alone is not an orientation)",
+    ),
+    "not unit": (
+        '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0.5 }\n'
+        "orientations = [[0, 0, 0, 2]]\n",
+        "grid.orientations: quaternions must be unit",
+    ),
+    "unknown key": (
+        '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0.5 }\nspin = 3\n',
+        "grid.spin: unknown key for a task grid",
+    ),
+    "missing file": ('[grid]\nkind = "task"\nposes = "nope.csv"\n', "grid.poses: poses file not found"),
+    "continuum on a square task": (
+        '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0.5 }\ncontinuum_joints = [6]\n',
+        "grid.continuum_joints: the task has as many rows as joints",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_task_grid_is_one_line_error(tmp_path, case):
+    body, expect = BAD[case]
+    cfg = task_config(tmp_path, body)
+    with pytest.raises(ConfigError) as e:
+        load_config("x", cfg)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(str(tmp_path)) and expect in msg, msg  # the config or the poses file
+
+
+def test_bad_task_grid_cli_exit_2_and_nothing_written(tmp_path, capsys):
+    cfg = task_config(tmp_path, BAD["bad step"][0])
+    code, out, err = run_cli(["map", "puma560", "--config", cfg, "--out", tmp_path / "o"], capsys)
+    assert code == 2 and err.startswith("error: ") and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_position_only_task_refuses_orientations(tmp_path):
+    grid = '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0.5 }\norientations = "any"\n'
+    cfg = task_config(tmp_path, grid, task='["x", "y", "z"]')
+    with pytest.raises(ConfigError, match="grid.orientations: a position-only task"):
+        load_config("x", cfg)
+
+
+# --------------------------------------------------------------------------------- orientations
+
+
+def test_quaternions_agree_with_pinocchio():
+    q = super_fibonacci(50)
+    assert_close(np.linalg.norm(q, axis=1), np.ones(50))
+    R = quat_to_matrix(q)
+    want = np.array([pin.Quaternion(w, x, y, z).toRotationMatrix() for x, y, z, w in q])
+    assert_close(R, want, atol=1e-14)
+    back = matrix_to_quat(R)
+    assert_close(np.abs(np.sum(back * q, axis=1)), np.ones(50), atol=1e-12)  # q and −q: one rotation
+
+
+def test_super_fibonacci_covers_so3_evenly():
+    """K = 24: every rotation's nearest neighbour lies within the same band of angles (no cluster,
+    no hole), and the mean rotation matrix is near 0 (uniform in the Haar measure has mean 0)."""
+    R = quat_to_matrix(super_fibonacci(240))
+    ang = np.array([[np.linalg.norm(pin.log3(a @ b.T)) for b in R] for a in R])
+    np.fill_diagonal(ang, np.inf)
+    nn = ang.min(axis=1)
+    assert nn.max() / nn.min() < 3.0
+    assert np.abs(R.mean(axis=0)).max() < 0.05
+
+
+def test_axis_spin_points_tool_z_along_the_axis_and_spins_30_degrees():
+    axis = np.array([0.0, 0.0, -1.0])
+    R = quat_to_matrix(axis_spin(axis, 12))
+    assert_close(R[:, :, 2], np.tile(axis, (12, 1)), atol=1e-14)
+    steps = rot_angle(R[1:], R[:-1])
+    assert_close(steps, np.full(11, np.deg2rad(30.0)), atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------ IK checks
+
+
+@pytest.fixture(scope="module")
+def sampled(tmp_path_factory):
+    """Joint configurations q_s of the PUMA 560 within the limits and away from singularities
+    (cond J < 50 in SI units), their poses FK(q_s) as a poses file, mapped."""
+    tmp = tmp_path_factory.mktemp("sampled")
+    rob = load_config("puma560").robot
+    rng = np.random.default_rng(7)
+    q = rob.lower + (rob.upper - rob.lower) * rng.random((900, rob.n))
+    data = rob.model.createData()
+    cond = np.empty(len(q))
+    for i, qi in enumerate(q):
+        J = pin.computeFrameJacobian(rob.model, data, qi, rob.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        cond[i] = np.linalg.cond(J)
+    keep = cond < 50
+    q, cond = q[keep][:400], cond[keep][:400]
+    P, R = fk(rob, q)
+    quat = matrix_to_quat(R)
+    pl.DataFrame(
+        {
+            "x": P[:, 0],
+            "y": P[:, 1],
+            "z": P[:, 2],
+            "qx": quat[:, 0],
+            "qy": quat[:, 1],
+            "qz": quat[:, 2],
+            "qw": quat[:, 3],
+        }
+    ).write_csv(tmp / "poses.csv")
+    cfg = task_config(tmp, '[grid]\nkind = "task"\nposes = "poses.csv"\nseeds = 48\n')
+    out = tmp / "out"
+    run_map("x", str(cfg), out, scheduler="sync", chunk=200, progress=False)
+    return q, cond, P, R, cfg, out
+
+
+def test_every_solution_reaches_its_target_by_pinocchio_fk(sampled):
+    _, _, P, R, cfg, out = sampled
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    rob = load_config("x", cfg).robot
+    q = ts.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    Pq, Rq = fk(rob, q)
+    vox = ts["voxel_id"].to_numpy()
+    assert np.linalg.norm(Pq - P[vox], axis=1).max() <= 1e-6
+    assert rot_angle(Rq, R[vox]).max() <= 1e-6
+    assert rob.within_limits(q).all()
+    assert_close(ts["pos_err_m"].to_numpy(), np.linalg.norm(Pq - P[vox], axis=1), atol=1e-9)
+
+
+def test_ik_completeness_on_reachable_poses(sampled):
+    """≥ 99.5 % of the poses FK(q_s) are reached, and q_s (modulo 2π) is among the branches of
+    ≥ 99 % of them; the misses are listed with cond J and the distance to the nearest limit."""
+    q, cond, _, _, cfg, out = sampled
+    rob = load_config("x", cfg).robot
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet")
+    reached = ts.group_by("voxel_id").agg(pl.col("reached").any()).sort("voxel_id")["reached"].to_numpy()
+    sols = ts.filter(pl.col("reached"))
+    found = np.zeros(len(q), dtype=bool)
+    sq, sv = sols.select([f"q{i}" for i in range(1, 7)]).to_numpy(), sols["voxel_id"].to_numpy()
+    d = sq - q[sv]
+    d = (d + np.pi) % (2 * np.pi) - np.pi
+    found[sv[np.abs(d).max(axis=1) < 1e-4]] = True
+    margin = np.minimum(q - rob.lower, rob.upper - q).min(axis=1)
+    misses = [f"pose {i}: cond {cond[i]:.1f}, limit distance {margin[i]:.3f} rad" for i in np.flatnonzero(~found)]
+    print(f"IK completeness: reached {reached.mean():.2%}, q_s among branches {found.mean():.2%}; misses: {misses}")
+    assert reached.mean() >= 0.995, misses
+    assert found.mean() >= 0.99, misses
+
+
+def test_capability_rows_equal_evaluate_at_the_solutions(sampled):
+    _, _, _, _, cfg_path, out = sampled
+    cfg = load_config("x", cfg_path)
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached")).sort("config_id").head(60)
+    q = ts.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    for s in cfg.actuator_sets:
+        want = evaluate(
+            cfg.robot, q, s, levels=cfg.levels, points=cfg.points, payload_capacity=cfg.payload_capacity
+        ).to_polars(ts["config_id"].to_numpy())
+        got = (
+            pl.read_parquet(out / "capability" / f"part-{s.name}-*.parquet")
+            .filter(pl.col("config_id").is_in(ts["config_id"].implode()))
+            .sort("config_id")
+        )
+        assert got.columns == want.columns
+        assert_frames_close(got, want, where={"cond_j": ~got["singular"].to_numpy()})
+
+
+# ------------------------------------------------------------------------------ box map, voxels
+
+
+@pytest.fixture(scope="module")
+def box_map(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("box")
+    grid = (
+        '[grid]\nkind = "task"\nbox = { x = [0.3, 0.5], y = [-0.1, 0.1], z = [0.0, 0.2], step = 0.1 }\n'
+        'orientations = "any"\norientation_count = 6\nseeds = 16\n'
+    )
+    cfg = task_config(tmp, grid)
+    out = tmp / "out"
+    s = run_map("x", str(cfg), out, scheduler="sync", chunk=30, progress=False)
+    return cfg, out, s
+
+
+def test_box_map_datasets_units_and_summary(box_map):
+    cfg, out, s = box_map
+    import pyarrow.parquet as pq
+
+    assert s.task is not None and s.task["targets"] == 27 * 6
+    vox = pl.read_parquet(out / "voxels" / "*.parquet")
+    assert vox.height == 27 * 2 and vox.select(["voxel_id", "actuator_set"]).is_unique().all()
+    md = pq.read_schema(next((out / "voxels").glob("part-*.parquet")))
+    unit = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in md}
+    assert unit["x"] == "m" and unit["acc_lin_max_mean"] == "m/s^2" and unit["payload_max_p1_min"] == "kg"
+    md = pq.read_schema(next((out / "taskspace").glob("part-*.parquet")))
+    unit = {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in md}
+    assert unit["pos_err_m"] == "m" and unit["rot_err_rad"] == "rad" and unit["q1"] == "rad"
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "complete" and man["grid"]["kind"] == "task" and man["grid"]["voxels"] == 27
+
+
+def test_voxel_aggregates_recomputed_by_sql(box_map):
+    _, out, _ = box_map
+    sql = """
+    WITH best AS (
+      SELECT t.voxel_id, t.orientation_id, c.actuator_set, MAX(c.acc_lin_max) AS a
+      FROM taskspace t JOIN capability c ON t.config_id = c.config_id
+      WHERE t.reached GROUP BY t.voxel_id, t.orientation_id, c.actuator_set)
+    SELECT voxel_id, actuator_set, COUNT(*) AS k, MIN(a) AS amin, AVG(a) AS amean
+    FROM best GROUP BY voxel_id, actuator_set ORDER BY actuator_set, voxel_id
+    """
+    got = pl.read_json(run_query(sql, str(out), "json").encode())
+    vox = pl.read_parquet(out / "voxels" / "*.parquet").sort("actuator_set", "voxel_id")
+    j = vox.join(got, on=["voxel_id", "actuator_set"], how="left").sort("actuator_set", "voxel_id")
+    assert_close(j["reachable_fraction"].to_numpy(), j["k"].fill_null(0).to_numpy() / 6)
+    assert_close(j["acc_lin_max_min"].to_list(), j["amin"].to_list())
+    assert_close(j["acc_lin_max_mean"].to_list(), j["amean"].to_list())
+    assert (j["reachable_fraction"] > 0).any()
+
+
+def test_other_aggregates_are_those_of_the_best_branch(box_map):
+    """force_max, alpha, the point scale and m_max of the best branch (highest acc_lin_max, lowest
+    config id on ties), min and mean over the reachable orientations, recomputed with Polars (null
+    where a reachable orientation's value is null: no payload meets p1 there)."""
+    _, out, _ = box_map
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    cap = pl.read_parquet(out / "capability" / "*.parquet")
+    j = ts.join(cap, on="config_id")
+    best = (
+        j.sort(["acc_lin_max", "config_id"], descending=[True, False])
+        .group_by(["voxel_id", "orientation_id", "actuator_set"], maintain_order=True)
+        .first()
+    )
+    cols = ["force_max", "alpha_pct", "point_p1_scale", "payload_max_p1", "acc_ang_max"]
+
+    def stat(c: str, f: str) -> pl.Expr:  # null if any reachable orientation's value is null
+        return pl.when(pl.col(c).null_count() > 0).then(None).otherwise(getattr(pl.col(c), f)()).alias(f"{c}_{f}")
+
+    agg = best.group_by(["voxel_id", "actuator_set"]).agg([stat(c, f) for c in cols for f in ("min", "mean")])
+    vox = pl.read_parquet(out / "voxels" / "*.parquet").filter(pl.col("reachable_fraction") > 0)
+    cmp = vox.join(agg, on=["voxel_id", "actuator_set"], suffix="_re").sort("actuator_set", "voxel_id")
+    assert cmp.height == vox.height
+    for c in cols:
+        for s in ("min", "mean"):
+            assert_close(cmp[f"{c}_{s}"].to_list(), cmp[f"{c}_{s}_re"].to_list(), what=f"{c}_{s}")
+
+
+def test_verify_and_resume(box_map, tmp_path):
+    import shutil
+
+    cfg, out, _ = box_map
+    problems, _ = verify("x", str(out))
+    assert problems == []
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    man = json.loads((copy / "manifest.json").read_text())
+    man["out"] = str(copy)
+    (copy / "manifest.json").write_text(json.dumps(man))
+    victim = sorted((copy / "voxels").glob("part-*.parquet"))[1]
+    victim.unlink()
+    problems, _ = verify("x", str(copy))
+    assert any("missing" in p for p in problems), problems
+    s = run_map("x", str(cfg), copy, scheduler="sync", chunk=30, progress=False)
+    assert s.skipped == s.tasks - 2  # the chunk of the missing part is redone (both sets)
+    assert verify("x", str(copy))[0] == []
+    for ds in ("taskspace", "voxels", "capability"):
+        a = pl.read_parquet(out / ds / "*.parquet")
+        b = pl.read_parquet(copy / ds / "*.parquet")
+        assert a.equals(b), ds
+
+
+def test_api_taskspace_map_returns_lazy_frames(box_map):
+    import pipeline as dc
+
+    cfg, out, _ = box_map
+    run = dc.taskspace_map(cfg, out, scheduler="sync", chunk=30)  # complete: resumes with nothing to do
+    assert isinstance(run.voxels, pl.LazyFrame) and isinstance(run.taskspace, pl.LazyFrame)
+    assert run.voxels.select(pl.len()).collect().item() == 54
+    with pytest.raises(ConfigError, match='kind = "task"'):
+        dc.taskspace_map("puma560", out)
+
+
+# ------------------------------------------------------------------------- continuum sampling
+
+
+def test_position_only_task_samples_the_wrist_continuum(tmp_path):
+    """PUMA with task x, y, z: joints 4–6 are held on a grid (2 values each), 8 samples per
+    target; every solution puts the wrist centre on the target (Pinocchio FK)."""
+    grid = (
+        '[grid]\nkind = "task"\nbox = { x = [0.4, 0.5], y = [0.1, 0.1], z = [0.1, 0.1], step = 0.1 }\n'
+        "seeds = 6\ncontinuum_samples = 2\n"
+    )
+    cfg_path = task_config(tmp_path, grid, task='["x", "y", "z"]')
+    out = tmp_path / "out"
+    run_map("x", str(cfg_path), out, scheduler="sync", progress=False)
+    cfg = load_config("x", cfg_path)
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    q = ts.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    P, _ = fk(cfg.robot, q)
+    assert_close(P, ts.select(["x", "y", "z"]).to_numpy(), atol=1e-6)
+    lo, hi = cfg.robot.lower[3:], cfg.robot.upper[3:]
+    held = np.unique(np.round(q[:, 3:], 9), axis=0)
+    assert len(held) == 8  # 2 x 2 x 2 samples of joints 4-6, each reaching both voxels
+    assert np.all(np.isin(np.round(held, 9), np.round(np.stack([lo + (hi - lo) / 4, lo + 3 * (hi - lo) / 4]), 9)))
+    assert ts["rot_err_rad"].null_count() == ts.height and ts["qw"].null_count() == ts.height
