@@ -374,3 +374,116 @@ def test_position_only_task_samples_the_wrist_continuum(tmp_path):
     assert len(held) == 8  # 2 x 2 x 2 samples of joints 4-6, each reaching both voxels
     assert np.all(np.isin(np.round(held, 9), np.round(np.stack([lo + (hi - lo) / 4, lo + 3 * (hi - lo) / 4]), 9)))
     assert ts["rot_err_rad"].null_count() == ts.height and ts["qw"].null_count() == ts.height
+
+
+# ------------------------------------------------------------------ PUMA 560: analytic branches
+
+
+def _sub1(w: np.ndarray, x: np.ndarray, y: np.ndarray) -> float:
+    """Paden–Kahan subproblem 1: the angle θ about unit axis w with Rot(w, θ) x = y (x, y relative to
+    a point of the axis)."""
+    xp, yp = x - w * (w @ x), y - w * (w @ y)
+    return float(np.arctan2(w @ np.cross(xp, yp), xp @ yp))
+
+
+def _sub2(w1: np.ndarray, w2: np.ndarray, p: np.ndarray, q: np.ndarray) -> list[tuple[float, float]]:
+    """Paden–Kahan subproblem 2: every (θ1, θ2) with Rot(w1, θ1) Rot(w2, θ2) p = q (intersecting axes)."""
+    c = w1 @ w2
+    a = (c * (w2 @ p) - w1 @ q) / (c * c - 1)
+    b = (c * (w1 @ q) - w2 @ p) / (c * c - 1)
+    n = np.cross(w1, w2)
+    g2 = (p @ p - a * a - b * b - 2 * a * b * c) / (n @ n)
+    out = []
+    for g in (np.sqrt(max(g2, 0.0)), -np.sqrt(max(g2, 0.0))):
+        z = a * w1 + b * w2 + g * n
+        out.append((_sub1(w1, z, q), _sub1(w2, p, z)))
+    return out
+
+
+def _axes(rob, q: np.ndarray) -> np.ndarray:
+    """World joint axes (n, 3) at q, from Pinocchio's Jacobian (angular rows)."""
+    data = rob.model.createData()
+    J = pin.computeFrameJacobian(rob.model, data, q, rob.frame_id, pin.LOCAL_WORLD_ALIGNED)
+    return (J[3:] / np.linalg.norm(J[3:], axis=0)).T
+
+
+def puma_analytic_branches(rob, p: np.ndarray, R: np.ndarray) -> tuple[list[np.ndarray], float, float]:
+    """The ≤ 8 analytic IK solutions of the PUMA 560 (Pieper: the wrist axes meet at the wrist
+    centre) from Pinocchio's FK alone: q3 from |W − S| (S the shoulder, where axes 1 and 2 meet),
+    q1 from the constant offset of W along axis 2, q2 by subproblem 1, (q4, q5) by subproblem 2
+    on axis 6, q6 by subproblem 1. Returns the solutions and the margins to the elbow and
+    shoulder singularities (|cos| of the q3 and q1 equations away from 1)."""
+    data = rob.model.createData()
+    z = np.zeros(rob.n)
+
+    def wc(q):
+        pin.framesForwardKinematics(rob.model, data, q)
+        return data.oMf[rob.frame_id].translation.copy(), data.oMf[rob.frame_id].rotation.copy()
+
+    pin.forwardKinematics(rob.model, data, z)
+    ax = _axes(rob, z)
+    o1, o2 = data.oMi[1].translation, data.oMi[2].translation
+    # S: the point of axis 1 closest to axis 2 (they meet for the PUMA)
+    u1, u2 = ax[0], ax[1]
+    d = o2 - o1
+    A = np.array([[u1 @ u1, -(u1 @ u2)], [u1 @ u2, -(u2 @ u2)]])
+    s, t = np.linalg.solve(A, [d @ u1, d @ u2])
+    S = o1 + s * u1
+    assert np.linalg.norm(S - (o2 + t * u2)) < 1e-9, "axes 1 and 2 must meet"
+    f = [np.sum((wc(np.r_[0, 0, a, 0, 0, 0])[0] - S) ** 2) for a in (0.0, np.pi / 2, np.pi)]
+    A0, B0, C0 = (f[0] + f[2]) / 2, (f[0] - f[2]) / 2, f[1] - (f[0] + f[2]) / 2
+    r3 = (np.sum((p - S) ** 2) - A0) / np.hypot(B0, C0)
+    h = (wc(z)[0] - S) @ u2
+    x = p - S
+    a, b, c = x @ u2 - (u1 @ x) * (u1 @ u2), x @ np.cross(u1, u2), (u1 @ x) * (u1 @ u2)
+    r1 = (h - c) / np.hypot(a, b)
+    sols = []
+    for q3 in np.arctan2(C0, B0) + np.array([1, -1]) * np.arccos(np.clip(r3, -1, 1)):
+        for q1 in np.arctan2(b, a) + np.array([1, -1]) * np.arccos(np.clip(r1, -1, 1)):
+            w2 = _axes(rob, np.r_[q1, 0, q3, 0, 0, 0])[1]
+            q2 = _sub1(w2, wc(np.r_[q1, 0, q3, 0, 0, 0])[0] - S, p - S)
+            qa = np.r_[q1, q2, q3, 0, 0, 0]
+            axq = _axes(rob, qa)
+            R0 = wc(qa)[1]
+            z6 = R0.T @ axq[5]  # axis 6 in the end frame: constant
+            for q4, q5 in _sub2(axq[3], axq[4], axq[5], R @ z6):
+                qb = np.r_[q1, q2, q3, q4, q5, 0]
+                Rb = wc(qb)[1]
+                e = np.array([1.0, 0, 0]) if abs(z6[0]) < 0.9 else np.array([0, 1.0, 0])
+                q6 = _sub1(_axes(rob, qb)[5], Rb @ e, R @ e)
+                sols.append(np.r_[q1, q2, q3, q4, q5, q6])
+    return sols, 1 - abs(r3), 1 - abs(r1)
+
+
+def test_puma_every_analytic_branch_within_the_limits_is_found(sampled):
+    """At poses with |q5| ≥ 10° away from the shoulder and elbow singularities, each of the 8
+    analytic branches that lies within the joint limits (modulo 2π) is among the IK's branches."""
+    q, _, P, R, cfg, out = sampled
+    rob = load_config("x", cfg).robot
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    checked = total = 0
+    for i in range(len(q)):
+        if abs(q[i, 4]) < np.deg2rad(10):
+            continue
+        sols, elbow, shoulder = puma_analytic_branches(rob, P[i], R[i])
+        if elbow < 0.05 or shoulder < 0.05:
+            continue
+        inside = []
+        for s in sols:
+            Ps, Rs = fk(rob, s[None])
+            assert np.linalg.norm(Ps[0] - P[i]) < 1e-9 and rot_angle(Rs, R[i][None])[0] < 1e-9  # a true solution
+            k = np.ceil((rob.lower - s) / (2 * np.pi) - 1e-12)
+            w = s + 2 * np.pi * k  # lowest representative >= the lower limit
+            if np.all(w <= rob.upper):
+                inside.append(w)
+        found = ts.filter(pl.col("voxel_id") == i).select([f"q{j}" for j in range(1, 7)]).to_numpy()
+        for s in inside:
+            d = (found - s + np.pi) % (2 * np.pi) - np.pi
+            assert (np.abs(d).max(axis=1) < 1e-4).any(), f"pose {i}: analytic branch {s} not found"
+        assert len(found) == len(inside), f"pose {i}: {len(found)} branches found, {len(inside)} analytic"
+        checked += 1
+        total += len(inside)
+        if checked == 12:
+            break
+    assert checked == 12
+    print(f"PUMA analytic branches: {total} within the limits at {checked} poses, all found")
