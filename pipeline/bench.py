@@ -31,7 +31,14 @@ configurations within the joint limits, this machine):
   with both actuator sets of the config (they share the dynamics);
 - ``stats_1000000``: ``python -m pipeline stats`` (default section, 528 rays) of map_full_1000000;
 - ``record_100000``: ``python -m pipeline record … --all`` (every configuration on the timeline)
-  of map_full_100000, its peak memory and its ratio to that map's own rate (target ≥ 0.5).
+  of map_full_100000, its peak memory and its ratio to that map's own rate (target ≥ 0.5);
+- ``taskspace_map_10000``: end-to-end ``map`` of configs/puma560_task.toml on a box of 22³ ≈ 10⁴
+  voxels over the whole reach (±0.8 m) × K = 24 orientations, 2 local workers: target poses/s,
+  peak RSS (also at 10³ voxels: flat) and the ratio of the workers' IK time to their DCE time of
+  the same solutions (target ≤ 4);
+- ``taskspace_ur5_2p5cm_hours``: the UR5's whole reach (box ±0.95 m × [−0.85, 1.05] m) at 2.5 cm
+  voxels (77³) × 24 orientations, **extrapolated** from a measured map of the same box at 0.2 m
+  (10³ voxels spread over the whole reach like the fine grid's), time ∝ voxels (target < 1 h).
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -203,7 +210,6 @@ def select_workspace_times() -> tuple[float, float]:
     return times[0], times[1]
 
 
-
 def bench_config(tmp: str, count: int, full: bool, sets: bool = False) -> Path:
     """configs/puma560.toml on a random grid of ``count`` configurations (chunk 25 000), paths made
     absolute. ``full``: with the config's levels and performance points and only the robot's own
@@ -217,9 +223,7 @@ def bench_config(tmp: str, count: int, full: bool, sets: bool = False) -> Path:
         body = text[text.index("[[actuator_sets]]" if sets else "[[levels]]") : text.index("[run]")]
     head = head.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('"../catalogs/', f'"{REPO}/catalogs/')
     cfg = Path(tmp) / "bench.toml"
-    cfg.write_text(
-        head + f"[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n" + body + "[run]\nchunk = 25000\n"
-    )
+    cfg.write_text(head + f"[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n" + body + "[run]\nchunk = 25000\n")
     return cfg
 
 
@@ -318,6 +322,54 @@ def loopback_cluster_rate(count: int, extra: list[str]) -> float:
                 proc.wait()
 
 
+def task_bench_config(tmp: str, robot: str, box: str, orientations: int = 24, seeds: int = 32) -> Path:
+    """configs/<robot>.toml with absolute paths and a task grid ``box`` (TOML inline table), K
+    orientations ("any"), ``seeds`` IK seeds; the config's first actuator set, levels and points."""
+    text = (REPO / "configs" / f"{robot}.toml").read_text()
+    head = text[: text.index("[grid]")]
+    rest = text[text.index("[[actuator_sets]]") :]
+    rest = rest[: rest.index("[run]")] if "[run]" in rest else rest
+    rest = rest.split("[selection]")[0].split('[[actuator_sets]]\nname = "redesign')[0]
+    head = head.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('"../catalogs/', f'"{REPO}/catalogs/')
+    grid = f'[grid]\nkind = "task"\nbox = {box}\norientations = "any"\norientation_count = {orientations}\n'
+    cfg = Path(tmp) / f"{robot}_task_bench.toml"
+    cfg.write_text(head + grid + f"seeds = {seeds}\n\n" + rest + "\n[run]\nchunk = 2400\n")
+    return cfg
+
+
+def taskspace_run(robot: str, box: str, seeds: int = 32) -> tuple[float, float, dict]:
+    """End-to-end task-space ``map`` (2 local workers); (wall s, peak RSS MiB, the manifest)."""
+    import json
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = task_bench_config(tmp, robot, box, seeds=seeds)
+        cmd = [sys.executable, "-m", "pipeline", "map", robot, "--config", str(cfg), "--out", f"{tmp}/out"]
+        dt, peak = timed([*cmd, "--quiet", "--workers", "2"])
+        man = json.loads(Path(f"{tmp}/out/manifest.json").read_text())
+    return dt, peak, man
+
+
+def taskspace_bench(voxels_per_axis: int = 22, small_per_axis: int = 10, ur5_step: float = 0.2) -> None:
+    """The ``taskspace_*`` lines of the module docstring (``voxels_per_axis``: 22 for 10⁴ voxels)."""
+    for per_axis, tag in ((small_per_axis, "small"), (voxels_per_axis, "main")):
+        step = 1.6 / (per_axis - 1)
+        box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-0.8, 0.8], step = {step:.9g} }}"
+        dt, peak, man = taskspace_run("puma560", box)
+        nv = man["grid"]["voxels"]
+        t = man["taskspace_this_run"]
+        name = f"taskspace_map_{nv}"
+        line(name, man["grid"]["size"] / dt, f"target poses/s end to end (PUMA 560, {nv} voxels x 24, 2 workers)")
+        line(f"{name}_peak_rss", peak, "MiB")
+        if tag == "main":
+            line(f"{name}_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), "ratio (target <= 4)")
+            line(f"{name}_reached", 100 * t["reached_targets"] / t["targets"], "% of target poses")
+    box = f"{{ x = [-0.95, 0.95], y = [-0.95, 0.95], z = [-0.85, 1.05], step = {ur5_step:g} }}"
+    dt, _, man = taskspace_run("ur5", box)
+    fine = (round(1.9 / 0.025) + 1) ** 3
+    hours = dt * fine / man["grid"]["voxels"] / 3600
+    line("taskspace_ur5_2p5cm_hours", hours, f"h EXTRAPOLATED from {man['grid']['voxels']} voxels at {ur5_step:g} m")
+
+
 def main() -> None:
     os.environ.setdefault("PYTHONHASHSEED", "0")
     robot = load_robot("puma560")
@@ -386,6 +438,8 @@ def main() -> None:
         line("stats_1000000", rate, "cfg/s (default section, 528 rays, of map_full_1000000)")
         line("stats_1000000_peak_rss", peak, "MiB")
         line("stats_1000000_ratio", rate / fl, "x")
+    taskspace_bench()
+
 
 if __name__ == "__main__":
     main()

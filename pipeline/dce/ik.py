@@ -13,7 +13,9 @@ converge with clamping, > 99.8 % without). Prismatic joints are clamped. A probl
 its errors are below a tenth of the tolerances, or after ``max_iter`` iterations.
 
 **Seeds.** ``seeds`` random configurations per target, uniform within the joint limits
-(``numpy.random.default_rng([seed, chunk])``: reproducible per chunk). Random seeds, not a coarse
+(``numpy.random.default_rng([seed, chunk])``: reproducible per chunk). The first
+:data:`PROBE_SEEDS` run first; the others only for the targets that one of them reached or left
+within :data:`PROBE_RESIDUAL` (so an unreachable target costs 8 problems, not ``seeds``). Random seeds, not a coarse
 joint-space map: they need no precomputation, and their spread over the whole joint box is what
 finds the branches; the tests measure the completeness that this gives.
 
@@ -50,6 +52,11 @@ TOL_POS, TOL_ROT = 1e-6, 1e-6
 DAMPING = 0.05
 #: Largest step per iteration, max-norm [rad or m].
 MAX_STEP = 0.5
+#: Stall rule of the iterations (:func:`_iterate`): error ratio per iteration, and how many in a row.
+STALL, STALL_STEPS = 0.9, 3
+#: Seeds tried first per target (and continuum sample); the rest only for targets reached by one of
+#: them or left within PROBE_RESIDUAL (m + rad) of it: an unreachable target costs PROBE_SEEDS problems.
+PROBE_SEEDS, PROBE_RESIDUAL = 8, 0.05
 #: Two solutions closer than this (modulo 2π on revolute joints) are one branch [rad or m].
 BRANCH_TOL = 1e-4
 
@@ -174,37 +181,61 @@ def solve(
     q = kin.lower + (kin.upper - kin.lower) * rng.random((P, C, seeds, n))
     if fixed:
         q[..., list(fixed)] = fv[None, :, None, :]
-    qT = np.ascontiguousarray(q.reshape(P * B, n).T)
-    tgt = np.repeat(np.arange(P), B)
-    pT = p_t[tgt].T
-    RT = None if R_t is None else np.moveaxis(R_t[tgt], 0, -1)
     free = np.ones(n, dtype=bool)
     free[list(fixed)] = False
-    qT, inside = into_limits(kin, _iterate(kin, qT, pT, RT, free, max_iter))
-    _, pe, re, _ = pose_error(kin, qT, pT, RT)
-    if RT is None:
-        re = np.zeros_like(re)
-    return _branches(kin, qT.T.reshape(P, B, n), pe.reshape(P, B), re.reshape(P, B), inside.reshape(P, B))
+    pe, re = np.full((P, C, seeds), np.inf), np.full((P, C, seeds), np.inf)
+    inside = np.zeros((P, C, seeds), dtype=bool)
+    first = min(seeds, PROBE_SEEDS)
+    todo = np.arange(P)
+    for sl in (slice(0, first), slice(first, seeds)):
+        if sl.start >= sl.stop or todo.size == 0:
+            continue
+        k = sl.stop - sl.start
+        qT = np.ascontiguousarray(q[todo, :, sl].reshape(-1, n).T)
+        tgt = np.repeat(todo, C * k)
+        pT = p_t[tgt].T
+        RT = None if R_t is None else np.moveaxis(R_t[tgt], 0, -1)
+        qT, ins = into_limits(kin, _iterate(kin, qT, pT, RT, free, max_iter))
+        _, e_p, e_r, _ = pose_error(kin, qT, pT, RT)
+        if RT is None:
+            e_r = np.zeros_like(e_r)
+        q[todo, :, sl] = qT.T.reshape(len(todo), C, k, n)
+        pe[todo, :, sl], re[todo, :, sl] = e_p.reshape(len(todo), C, k), e_r.reshape(len(todo), C, k)
+        inside[todo, :, sl] = ins.reshape(len(todo), C, k)
+        # after the probe: only targets reached, or nearly (residual < PROBE_RESIDUAL), get the other seeds
+        hit = ((pe[todo] <= TOL_POS) & (re[todo] <= TOL_ROT) & inside[todo]).any(axis=(1, 2))
+        near = (pe[todo] + re[todo]).min(axis=(1, 2)) < PROBE_RESIDUAL
+        todo = todo[hit | near]
+    return _branches(kin, q.reshape(P, B, n), pe.reshape(P, B), re.reshape(P, B), inside.reshape(P, B))
 
 
 def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np.ndarray:
-    """Damped least-squares iterations on the columns of qT (n, N) still running (module docstring)."""
+    """Damped least-squares iterations on the columns of qT (n, N) still running (module docstring).
+    A problem also stops when it stalls: its error ‖e‖ fell by less than :data:`STALL` in each of
+    :data:`STALL_STEPS` consecutive iterations while above 1e3 × the tolerance (a least-squares
+    point of an unreachable target, or a local minimum; a converging problem shrinks its error
+    much faster)."""
     rows = list(kin.rows)
     act = np.arange(qT.shape[1])
     pri = ~kin.revolute
     lo, hi = kin.lower[pri, None], kin.upper[pri, None]
+    prev = np.full(act.size, np.inf)
+    stalls = np.zeros(act.size, dtype=np.int8)
     for _ in range(max_iter):
         if act.size == 0:
             break
         q = qT[:, act]
         Rt = None if RT is None else RT[:, :, act]
         e, pe, re, J = pose_error(kin, q, pT[:, act], Rt)
-        done = (pe <= 0.1 * TOL_POS) & ((re <= 0.1 * TOL_ROT) | (Rt is None))
+        err = np.sqrt(pe * pe + (0.0 if Rt is None else re * re))
+        stalls = np.where((err > STALL * prev) & (err > 1e3 * TOL_POS), stalls + 1, 0).astype(np.int8)
+        done = ((pe <= 0.1 * TOL_POS) & ((re <= 0.1 * TOL_ROT) | (Rt is None))) | (stalls >= STALL_STEPS)
         if done.any():
             keep = ~done
-            act, q, e, J = act[keep], q[:, keep], e[:, keep], J[:, :, keep]
+            act, q, e, J, err, stalls = act[keep], q[:, keep], e[:, keep], J[:, :, keep], err[keep], stalls[keep]
             if act.size == 0:
                 break
+        prev = err
         Jb = np.moveaxis(J[rows][:, free], -1, 0)  # (N, m, f)
         eb = e[rows].T  # (N, m)
         lam = DAMPING**2 * np.minimum(1.0, np.sum(eb * eb, axis=1))
@@ -239,13 +270,32 @@ def _branches(kin: Kinematics, q: np.ndarray, pe: np.ndarray, re: np.ndarray, in
     """Distinct reached solutions per target (modulo 2π on revolute joints), else its best attempt."""
     P, B, n = q.shape
     ok = (pe <= TOL_POS) & (re <= TOL_ROT) & inside
-    d = q[:, :, None, :] - q[:, None, :, :]  # (P, B, B, n)
     rev = kin.revolute
-    d[..., rev] = (d[..., rev] + np.pi) % (2 * np.pi) - np.pi
-    same = np.max(np.abs(d), axis=-1) < BRANCH_TOL
-    earlier = np.tril(np.ones((B, B), dtype=bool), -1)  # [i, j]: j < i
-    dup = np.any(same & earlier[None] & ok[:, None, :], axis=2)
-    keep = ok & ~dup
+
+    def wrap(x: np.ndarray) -> np.ndarray:
+        x = x.copy()
+        x[..., rev] = (x[..., rev] + np.pi) % (2 * np.pi) - np.pi
+        return x
+
+    # candidates: one per (target, q rounded to BRANCH_TOL, modulo 2π), in seed order ...
+    t, s = np.nonzero(ok)
+    key = np.round(wrap(q[t, s]) / BRANCH_TOL).astype(np.int64)
+    _, first = np.unique(np.column_stack([t, key]), axis=0, return_index=True)
+    first = np.sort(first)
+    t1, s1 = t[first], s[first]
+    # ... then merged pairwise within BRANCH_TOL (neighbours across a rounding boundary)
+    cnt = np.bincount(t1, minlength=P)
+    U = int(cnt.max()) if t1.size else 0
+    slot = np.arange(t1.size) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    pad = np.zeros((P, U, n))
+    pad[t1, slot] = q[t1, s1]
+    valid = np.zeros((P, U), dtype=bool)
+    valid[t1, slot] = True
+    same = np.max(np.abs(wrap(pad[:, :, None, :] - pad[:, None, :, :])), axis=-1) < BRANCH_TOL
+    earlier = np.tril(np.ones((U, U), dtype=bool), -1)  # [i, j]: j < i
+    dup = np.any(same & earlier[None] & valid[:, None, :], axis=2)
+    keep = np.zeros((P, B), dtype=bool)
+    keep[t1, s1] = ~dup[t1, slot]
     none = ~keep.any(axis=1)
     best = np.argmin(pe + re + np.where(inside, 0.0, 1e3), axis=1)
     keep[np.flatnonzero(none), best[none]] = True
