@@ -60,7 +60,7 @@ MODULES = {
         "taskspace",
     ],
     "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume", "taskspace"],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "taskspace"],
 }
 
 

@@ -487,3 +487,34 @@ def test_puma_every_analytic_branch_within_the_limits_is_found(sampled):
             break
     assert checked == 12
     print(f"PUMA analytic branches: {total} within the limits at {checked} poses, all found")
+
+
+# ------------------------------------------------------------------------------------- pictures
+
+
+def test_voxels_command_writes_slices_and_recording(box_map, tmp_path, capsys):
+    import shutil
+
+    _, out, _ = box_map
+    copy = tmp_path / "o"
+    shutil.copytree(out, copy)
+    code, stdout, err = run_cli(["voxels", "x", "--out", copy, "--aggregate", "force_max_min", "--z", "0.1"], capsys)
+    assert code == 0, err
+    figs = sorted(p.name for p in (copy / "figures").glob("taskspace_*.png"))
+    assert figs == ["taskspace_force_max_min_original_xy_z0p100.png", "taskspace_force_max_min_original_xz_y0p000.png"]
+    rrd = copy / "puma560_taskspace.rrd"
+    assert rrd.stat().st_size > 1000 and (copy / "puma560_taskspace.rrd.provenance.json").is_file()
+    from pipeline.viz.recording import read_recording
+    from tests.recordings import rows
+
+    r = read_recording(rrd)
+    assert "/voxels" in r and "/selected_voxel" in r
+    vox = pl.read_parquet(copy / "voxels" / "part-original-*.parquet")
+    pts = rows(r["/voxels"], "Points3D:positions", timeline=None)
+    assert len(pts[0][1]) == vox.height  # the whole cloud, static
+    sel = rows(r["/selected_voxel"], "Points3D:positions", timeline="voxel")
+    reach = vox.filter(pl.col("best_config_id").is_not_null()).sort("voxel_id")
+    assert [k for k, _ in sel] == reach["voxel_id"].to_list()  # one step per reachable voxel
+    assert_close([v[0] for _, v in sel], reach.select(["x", "y", "z"]).to_numpy().tolist(), atol=1e-7)  # float32
+    code, _, err = run_cli(["voxels", "x", "--out", copy, "--aggregate", "nope"], capsys)
+    assert code == 2 and "unknown aggregate 'nope'" in err and len(err.strip().splitlines()) == 1

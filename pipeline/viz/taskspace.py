@@ -1,0 +1,165 @@
+"""Pictures of a task-space map (``voxels/``, :mod:`pipeline.datasets.taskspace`).
+
+- :func:`voxel_slices`: heat maps of one voxel aggregate on the x–z slice at a given y and the
+  x–y slice at a given z (the voxel layer nearest to it), colour bar in the column's unit,
+  unreachable voxels blank; ``figures/taskspace_<aggregate>_<set>_xz_y<…>.png|svg``.
+- :func:`record_voxels`: a Rerun recording ``<robot>_taskspace.rrd``: the voxel cloud coloured by
+  the aggregate (grey: no orientation reachable), and on the ``voxel`` timeline (one step per
+  reachable voxel, by ``voxel_id``) the arm posed at that voxel's best branch
+  (``best_config_id``) and the voxel highlighted: select a step to see it.
+
+Both record their provenance (the map's fingerprint) like ``plot`` and ``record``
+(:mod:`pipeline.datasets.derived`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.datasets import derived
+from pipeline.datasets.storage import Location, atomic_file, out_location
+from pipeline.errors import OutputError
+
+
+def _voxels(out: Location, aggregate: str, actuator_set: str | None):
+    """(voxels frame of one set, the set, the aggregate's unit, the manifest)."""
+    import polars as pl
+    import pyarrow.parquet as pq
+
+    man, _ = derived.require_complete(out)
+    if (man.get("grid") or {}).get("kind") != "task":
+        raise OutputError("not a task-space map (its [grid] kind is not 'task')", str(out), "manifest.json")
+    parts = sorted((out / "voxels").glob("part-*.parquet"))
+    schema = pq.read_schema(str(parts[0]))
+    if aggregate not in schema.names:
+        opts = [n for n in schema.names if n.endswith(("_min", "_mean")) or n == "reachable_fraction"]
+        raise OutputError(
+            f"unknown aggregate {aggregate!r}; expected one of {', '.join(opts)}", str(out), "--aggregate"
+        )
+    unit = (schema.field(aggregate).metadata or {}).get(b"unit", b"-").decode()
+    df = pl.read_parquet([str(p) for p in parts])
+    sets = (man.get("options") or {}).get("actuator_sets") or sorted(set(df["actuator_set"]))
+    s = actuator_set or sets[0]
+    if s not in sets:
+        raise OutputError(f"unknown actuator set {s!r}; expected one of {', '.join(sets)}", str(out), "--actuators")
+    return df.filter(pl.col("actuator_set") == s), s, unit, man
+
+
+def _layer(values: np.ndarray, want: float | None) -> float:
+    """The voxel coordinate nearest ``want`` (default: the middle layer)."""
+    u = np.unique(values)
+    return float(u[len(u) // 2] if want is None else u[np.argmin(np.abs(u - want))])
+
+
+def _heat(plt, df, a: str, b: str, aggregate: str, unit: str, title: str):
+    xs, ys = np.unique(df[a].to_numpy()), np.unique(df[b].to_numpy())
+    grid = np.full((len(ys), len(xs)), np.nan)
+    ix = np.searchsorted(xs, df[a].to_numpy())
+    iy = np.searchsorted(ys, df[b].to_numpy())
+    grid[iy, ix] = df[aggregate].to_numpy().astype(float)
+    fig, ax = plt.subplots(figsize=(4.6, 3.8))
+    step = (xs[1] - xs[0]) if len(xs) > 1 else 0.1
+    stepy = (ys[1] - ys[0]) if len(ys) > 1 else 0.1
+    ext = (xs[0] - step / 2, xs[-1] + step / 2, ys[0] - stepy / 2, ys[-1] + stepy / 2)
+    im = ax.imshow(np.ma.masked_invalid(grid), origin="lower", extent=ext, cmap="viridis", aspect="equal")
+    fig.colorbar(im, ax=ax, label=f"{aggregate} [{unit}]")
+    ax.set_xlabel(f"{a} [m]")
+    ax.set_ylabel(f"{b} [m]")
+    ax.set_title(title)
+    return fig
+
+
+def voxel_slices(
+    out: str | Location,
+    aggregate: str = "acc_lin_max_mean",
+    *,
+    actuator_set: str | None = None,
+    y: float | None = None,
+    z: float | None = None,
+) -> list[Location]:
+    """The x–z slice at ``y`` and the x–y slice at ``z`` [m] (nearest voxel layers; default the
+    middle ones) of ``aggregate`` as heat maps (module docstring); the written paths."""
+    from pipeline.viz.figures import save, style
+
+    out = out_location(out)
+    df, s, unit, man = _voxels(out, aggregate, actuator_set)
+    import polars as pl
+
+    plt = style()
+    figdir = out / "figures"
+    written: list[Location] = []
+    robot = man.get("robot", "")
+    for a, b, c, want in (("x", "z", "y", y), ("x", "y", "z", z)):
+        at = _layer(df[c].to_numpy(), want)
+        sl = df.filter((pl.col(c) - at).abs() < 1e-9)
+        title = f"{robot} ({s}): {aggregate}, {a}-{b} slice at {c} = {at:.3g} m"
+        fig = _heat(plt, sl, a, b, aggregate, unit, title)
+        tag = f"{at:+.3f}".replace(".", "p").replace("+", "").replace("-", "m")
+        written += save(fig, figdir / f"taskspace_{aggregate}_{s}_{a}{b}_{c}{tag}")
+        plt.close(fig)
+    derived.write_provenance(figdir, derived.provenance(man, {"taskspace": aggregate}, "taskspace figures"))
+    return written
+
+
+def _colors(v: np.ndarray) -> np.ndarray:
+    """RGBA uint8 (N, 4): viridis over the finite range of v, grey where v is NaN."""
+    import matplotlib
+
+    finite = np.isfinite(v)
+    lo, hi = (np.min(v[finite]), np.max(v[finite])) if finite.any() else (0.0, 1.0)
+    t = np.clip((v - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
+    rgba = (matplotlib.colormaps["viridis"](np.nan_to_num(t)) * 255).astype(np.uint8)
+    rgba[~finite] = (128, 128, 128, 60)
+    return rgba
+
+
+def record_voxels(
+    out: str | Location, aggregate: str = "acc_lin_max_mean", *, actuator_set: str | None = None
+) -> Location:
+    """``<robot>_taskspace.rrd`` (module docstring); returns its path."""
+    import polars as pl
+    import rerun as rr
+
+    from pipeline.model.config import load_config
+    from pipeline.viz.arm import load_arm, log_geometry, log_poses
+
+    out = out_location(out)
+    df, s, unit, man = _voxels(out, aggregate, actuator_set)
+    cfg = load_config(man["robot"], man["config"])
+    rob = cfg.robot
+    step = float(np.min(np.diff(np.unique(df["x"].to_numpy())))) if df.height > 1 else 0.05
+    pos = df.select(["x", "y", "z"]).to_numpy()
+    v = df[aggregate].cast(pl.Float64).fill_null(float("nan")).to_numpy()
+    best = df.filter(pl.col("best_config_id").is_not_null()).sort("voxel_id")
+    caps = pl.scan_parquet(str(out / "capability" / f"part-{s}-*.parquet"))
+    qcols = [f"q{i}" for i in range(1, rob.n + 1)]
+    q = (
+        best.select("voxel_id", "best_config_id", "x", "y", "z")
+        .join(caps.select(["config_id", *qcols]).collect(), left_on="best_config_id", right_on="config_id")
+        .sort("voxel_id")
+    )
+    arm = load_arm(rob.urdf)
+    path = out / f"{rob.name}_taskspace.rrd"
+    with atomic_file(path) as tmp:
+        rec = rr.RecordingStream("dcmap-taskspace", send_properties=False)
+        rec.save(str(tmp))
+        log_geometry(rec, arm)
+        rec.log(
+            "voxels",
+            rr.Points3D(pos, colors=_colors(v), radii=step * 0.35, labels=[f"{aggregate} [{unit}]"] * len(pos)),
+            static=True,
+        )
+        ids = q["voxel_id"].to_numpy()
+        if len(ids):
+            idx = [rr.TimeColumn("voxel", sequence=ids)]
+            log_poses(rec, arm, rob.joint_names, None, q.select(qcols).to_numpy(), index=idx)
+            rec.send_columns(
+                "selected_voxel",
+                indexes=idx,
+                columns=rr.Points3D.columns(
+                    positions=q.select(["x", "y", "z"]).to_numpy(), radii=[step * 0.6] * len(ids)
+                ),
+            )
+        rec.flush()
+    derived.write_provenance(path, derived.provenance(man, {"taskspace": aggregate, "set": s}, "taskspace record"))
+    return path
