@@ -518,3 +518,25 @@ def test_voxels_command_writes_slices_and_recording(box_map, tmp_path, capsys):
     assert_close([v[0] for _, v in sel], reach.select(["x", "y", "z"]).to_numpy().tolist(), atol=1e-7)  # float32
     code, _, err = run_cli(["voxels", "x", "--out", copy, "--aggregate", "nope"], capsys)
     assert code == 2 and "unknown aggregate 'nope'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_voxel_coverage_of_a_random_joint_space_sample_is_reported(box_map):
+    """Random q within the limits whose pose falls in a voxel (within step/2) is binned to its
+    nearest orientation of the K; the fraction of those (voxel, orientation) bins that the map
+    reached is printed, not asserted (orientation bins and boundary voxels make it < 100 %)."""
+    cfg_path, out, _ = box_map
+    cfg = load_config("x", cfg_path)
+    g, rob = cfg.grid, cfg.robot
+    q = rob.lower + (rob.upper - rob.lower) * np.random.default_rng(3).random((4000, rob.n))
+    P, R = fk(rob, q)
+    idx = np.round((P - np.asarray(g.origin)) / g.step).astype(int)
+    inside = np.all((idx >= 0) & (idx < np.asarray(g.shape)), axis=1)
+    vox = np.ravel_multi_index(idx[inside].T, g.shape)
+    Rk = quat_to_matrix(np.asarray(g.quats))
+    ori = np.array([np.argmin(rot_angle(np.repeat(r[None], len(Rk), 0), Rk)) for r in R[inside]])
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    hit = set(zip(ts["voxel_id"].to_list(), ts["orientation_id"].to_list()))
+    bins = set(zip(vox.tolist(), ori.tolist()))
+    cov = len(bins & hit) / max(1, len(bins))
+    print(f"voxel coverage of a random joint-space sample: {cov:.1%} of {len(bins)} (voxel, orientation) bins")
+    assert bins

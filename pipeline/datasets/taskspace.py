@@ -218,14 +218,14 @@ def _float_nan(table: pa.Table, where: str) -> list[str]:
     return out
 
 
-def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> list[str]:
+def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> tuple[list[str], int]:
     """Problems of a task-space map's parts (``verify``; the manifest, lock, fingerprint and
     derived outputs are checked by :func:`pipeline.datasets.verify.verify`): every chunk's
     ``taskspace/`` part and, per actuator set, its ``capability/`` and ``voxels/`` parts exist, are
     readable, of this run (``fp``, None: not checked) and of the documented schema; no unexpected
     part; each voxels part holds exactly its chunk's voxels, each taskspace part exactly its
     chunk's targets; the reached solutions' config ids are unique and are exactly the capability
-    rows of every set; no NaN in a float column."""
+    rows of every set; no NaN in a float column. Returns (problems, capability rows read)."""
     from pipeline.datasets.schema import capability_columns
     from pipeline.datasets.storage import load_part, part_name
     from pipeline.datasets.verify import _schema_problems
@@ -245,6 +245,7 @@ def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> list[str]:
         "taskspace": taskspace_columns(rob.n, grid.position_only),
     }
     probs: list[str] = []
+    cap_rows = 0
     expected: dict[str, set[str]] = {ds: set() for ds in (*schemas, "dcc")}
 
     def part(ds: str, name: str, rows: int | None) -> pa.Table | None:
@@ -275,6 +276,7 @@ def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> list[str]:
             for ds in ("capability", "voxels", "dcc"):
                 expected[ds].add(name)
             ct = part("capability", name, None)
+            cap_rows += ct.num_rows if ct is not None else 0
             if (
                 ct is not None
                 and ids is not None
@@ -288,4 +290,4 @@ def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> list[str]:
         for p in sorted((loc / ds).glob("part-*.parquet")):
             if p.name not in names:
                 probs.append(f"{p}: part file not in the run's plan")
-    return probs
+    return probs, cap_rows

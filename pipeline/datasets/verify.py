@@ -132,9 +132,9 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
     if (man.get("grid") or {}).get("kind") == "task":  # a task-space map (pipeline.datasets.taskspace)
         from pipeline.datasets.taskspace import verify_taskspace
 
-        problems += verify_taskspace(loc, man, cfg, fp_check) + _derived_problems(loc, man, cfg)
-        return problems, {"rows": (man.get("grid") or {}).get("size"), "parts": man.get("parts"), "out": str(loc),
-                          "robot": cfg.robot.name}  # fmt: skip
+        found, rows = verify_taskspace(loc, man, cfg, fp_check)
+        problems += found + _derived_problems(loc, man, cfg)
+        return problems, {"rows": rows, "parts": man.get("parts"), "out": str(loc), "robot": cfg.robot.name}
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
     chunk = opts.get("chunk") or cfg.chunk
     summary_cols = opts.get("columns") == "summary"
