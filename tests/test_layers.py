@@ -43,6 +43,7 @@ MODULES = {
         "capability",
         "trajectory",
         "ik",
+        "ik_pieper",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],

@@ -180,14 +180,27 @@ def sampled(tmp_path_factory):
             "qw": quat[:, 3],
         }
     ).write_csv(tmp / "poses.csv")
-    cfg = task_config(tmp, '[grid]\nkind = "task"\nposes = "poses.csv"\nseeds = 48\n')
+    cfg = task_config(tmp, '[grid]\nkind = "task"\nposes = "poses.csv"\nseeds = 48\nik = "numeric"\n')
     out = tmp / "out"
     run_map("x", str(cfg), out, scheduler="sync", chunk=200, progress=False)
     return q, cond, P, R, cfg, out
 
 
-def test_every_solution_reaches_its_target_by_pinocchio_fk(sampled):
-    _, _, P, R, cfg, out = sampled
+@pytest.fixture(scope="module")
+def sampled_closed_form(sampled, tmp_path_factory):
+    """The same poses, mapped with the closed form (ik = "auto" on the PUMA 560)."""
+    tmp = tmp_path_factory.mktemp("closed")
+    q, cond, P, R, cfg_numeric, _ = sampled
+    (tmp / "poses.csv").write_bytes((cfg_numeric.parent / "poses.csv").read_bytes())
+    cfg = task_config(tmp, '[grid]\nkind = "task"\nposes = "poses.csv"\n')
+    out = tmp / "out"
+    run_map("x", str(cfg), out, scheduler="sync", chunk=200, progress=False)
+    return q, cond, P, R, cfg, out
+
+
+@pytest.mark.parametrize("which", ["sampled", "sampled_closed_form"])
+def test_every_solution_reaches_its_target_by_pinocchio_fk(which, request):
+    _, _, P, R, cfg, out = request.getfixturevalue(which)
     ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
     rob = load_config("x", cfg).robot
     q = ts.select([f"q{i}" for i in range(1, 7)]).to_numpy()
@@ -199,10 +212,12 @@ def test_every_solution_reaches_its_target_by_pinocchio_fk(sampled):
     assert_close(ts["pos_err_m"].to_numpy(), np.linalg.norm(Pq - P[vox], axis=1), atol=1e-9)
 
 
-def test_ik_completeness_on_reachable_poses(sampled):
+@pytest.mark.parametrize("which", ["sampled", "sampled_closed_form"])
+def test_ik_completeness_on_reachable_poses(which, request):
     """≥ 99.5 % of the poses FK(q_s) are reached, and q_s (modulo 2π) is among the branches of
-    ≥ 99 % of them; the misses are listed with cond J and the distance to the nearest limit."""
-    q, cond, _, _, cfg, out = sampled
+    ≥ 99 % of them, by the numeric IK (48 seeds) and by the closed form; the misses are listed with
+    cond J and the distance to the nearest limit."""
+    q, cond, _, _, cfg, out = request.getfixturevalue(which)
     rob = load_config("x", cfg).robot
     ts = pl.read_parquet(out / "taskspace" / "*.parquet")
     reached = ts.group_by("voxel_id").agg(pl.col("reached").any()).sort("voxel_id")["reached"].to_numpy()
@@ -214,7 +229,10 @@ def test_ik_completeness_on_reachable_poses(sampled):
     found[sv[np.abs(d).max(axis=1) < 1e-4]] = True
     margin = np.minimum(q - rob.lower, rob.upper - q).min(axis=1)
     misses = [f"pose {i}: cond {cond[i]:.1f}, limit distance {margin[i]:.3f} rad" for i in np.flatnonzero(~found)]
-    print(f"IK completeness: reached {reached.mean():.2%}, q_s among branches {found.mean():.2%}; misses: {misses}")
+    print(
+        f"IK completeness ({which}): reached {reached.mean():.2%}, q_s among branches {found.mean():.2%}; "
+        f"misses: {misses}"
+    )
     assert reached.mean() >= 0.995, misses
     assert found.mean() >= 0.99, misses
 
@@ -455,10 +473,13 @@ def puma_analytic_branches(rob, p: np.ndarray, R: np.ndarray) -> tuple[list[np.n
     return sols, 1 - abs(r3), 1 - abs(r1)
 
 
-def test_puma_every_analytic_branch_within_the_limits_is_found(sampled):
+@pytest.mark.parametrize("which", ["sampled", "sampled_closed_form"])
+def test_puma_every_analytic_branch_within_the_limits_is_found(which, request):
     """At poses with |q5| ≥ 10° away from the shoulder and elbow singularities, each of the 8
-    analytic branches that lies within the joint limits (modulo 2π) is among the IK's branches."""
-    q, _, P, R, cfg, out = sampled
+    analytic branches that lies within the joint limits (modulo 2π) is among the IK's branches
+    (numeric and closed form: pipeline.dce.ik_pieper is vectorised code written apart from this
+    test's scalar construction), and no other."""
+    q, _, P, R, cfg, out = request.getfixturevalue(which)
     rob = load_config("x", cfg).robot
     ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
     checked = total = 0
@@ -540,3 +561,25 @@ def test_voxel_coverage_of_a_random_joint_space_sample_is_reported(box_map):
     cov = len(bins & hit) / max(1, len(bins))
     print(f"voxel coverage of a random joint-space sample: {cov:.1%} of {len(bins)} (voxel, orientation) bins")
     assert bins
+
+
+def test_closed_form_finds_every_numeric_branch(sampled, sampled_closed_form):
+    """On every sampled pose the closed form finds each branch the numeric IK found (modulo 2π)."""
+    cols = [f"q{i}" for i in range(1, 7)]
+    a = pl.read_parquet(sampled[5] / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    b = pl.read_parquet(sampled_closed_form[5] / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    for v in range(len(sampled[0])):
+        qa = a.filter(pl.col("voxel_id") == v).select(cols).to_numpy()
+        qb = b.filter(pl.col("voxel_id") == v).select(cols).to_numpy()
+        for s in qa:
+            d = (qb - s + np.pi) % (2 * np.pi) - np.pi
+            assert (np.abs(d).max(axis=1) < 1e-4).any(), f"pose {v}: numeric branch {s} missing from the closed form"
+    assert b.height >= a.height
+
+
+def test_closed_form_applies_to_the_puma_only():
+    from pipeline.dce.ik import Kinematics
+
+    assert Kinematics.of(load_config("puma560").robot).pieper is not None
+    for r in ("ur5", "panda", "planar3"):
+        assert Kinematics.of(load_config(r).robot).pieper is None, r

@@ -72,6 +72,7 @@ class Kinematics:
     lower: np.ndarray
     upper: np.ndarray
     revolute: np.ndarray  # (n,) bool
+    pieper: object = None  # pipeline.dce.ik_pieper.Pieper: the closed form applies (6-joint Pieper arms)
 
     @classmethod
     def of(cls, robot: Robot) -> Kinematics:
@@ -88,7 +89,12 @@ class Kinematics:
         lo, hi = robot.lower.copy(), robot.upper.copy()
         lo[~np.isfinite(lo)], hi[~np.isfinite(hi)] = -np.pi, np.pi
         rev = np.array([not p for p in tree.prismatic])
-        return cls(tree, Rj.T @ R_pin, tuple(robot.task_rows), lo, hi, rev)
+        kin = cls(tree, Rj.T @ R_pin, tuple(robot.task_rows), lo, hi, rev)
+        from dataclasses import replace
+
+        from pipeline.dce.ik_pieper import pieper_of
+
+        return replace(kin, pieper=pieper_of(kin))
 
 
 def pose_jacobian(kin: Kinematics, qT: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -169,12 +175,16 @@ def solve(
     fixed: tuple[int, ...] = (),
     fixed_values: np.ndarray | None = None,
     max_iter: int = 30,
+    analytic: bool = True,
 ) -> Solutions:
     """Every branch found for targets p_t (P, 3) [m], R_t (P, 3, 3) (None: position-only) from
     ``seeds`` random seeds per target and per row of ``fixed_values`` (C, len(fixed)) (module
-    docstring)."""
+    docstring). ``analytic``: use the closed form of :mod:`pipeline.dce.ik_pieper` where the arm
+    has its geometry (6-D pose tasks, no held joints): 8 candidates per target, no seeds."""
     n = kin.tree.n
     P = len(p_t)
+    if analytic and kin.pieper is not None and R_t is not None and not fixed:
+        return _solve_closed_form(kin, p_t, R_t)
     fv = np.zeros((1, 0)) if fixed_values is None else np.asarray(fixed_values)
     C = len(fv)
     B = C * seeds  # problems per target
@@ -207,6 +217,20 @@ def solve(
         near = (pe[todo] + re[todo]).min(axis=(1, 2)) < PROBE_RESIDUAL
         todo = todo[hit | near]
     return _branches(kin, q.reshape(P, B, n), pe.reshape(P, B), re.reshape(P, B), inside.reshape(P, B))
+
+
+def _solve_closed_form(kin: Kinematics, p_t: np.ndarray, R_t: np.ndarray) -> Solutions:
+    """The 8 closed-form candidates per target, checked like numeric solutions (:func:`solve`)."""
+    from pipeline.dce.ik_pieper import Pieper, candidates
+
+    assert isinstance(kin.pieper, Pieper)
+    P = len(p_t)
+    q = candidates(kin, kin.pieper, p_t, R_t).reshape(P * 8, -1)
+    tgt = np.repeat(np.arange(P), 8)
+    pT, RT = p_t[tgt].T, np.moveaxis(R_t[tgt], 0, -1)
+    qT, inside = into_limits(kin, np.ascontiguousarray(q.T))
+    _, pe, re, _ = pose_error(kin, qT, pT, RT)
+    return _branches(kin, qT.T.reshape(P, 8, -1), pe.reshape(P, 8), re.reshape(P, 8), inside.reshape(P, 8))
 
 
 def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np.ndarray:

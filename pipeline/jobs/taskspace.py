@@ -114,6 +114,7 @@ def solve_chunk(job: Job, ch: Chunk):
             rng=rng,
             fixed=grid.continuum_joints,
             fixed_values=fv,
+            analytic=grid.ik == "auto",
         )
         parts.append((s, sol))
     sol = ik.Solutions(

@@ -16,6 +16,8 @@
     seed = 0                      # their random seed
     continuum_joints = [7]        # redundant tasks only: joints held on a grid (1-based; default: the last n − m)
     continuum_samples = 8         # values per held joint, midpoints of equal bins of its limits
+    ik = "auto"                   # "auto": the closed form for 6-joint Pieper arms (PUMA 560), else
+                                  #   numeric; "numeric": damped least squares for every arm
 
 **Voxels.** A box's voxel centres are ``lo + i·step`` (i = 0, 1, … while ≤ hi + 1e-9 m) per
 axis; ``voxel_id = (ix·ny + iy)·nz + iz`` (x slowest). A ``poses`` file's rows are its voxels
@@ -53,6 +55,7 @@ TASK_KEYS = {
     "seed",
     "continuum_joints",
     "continuum_samples",
+    "ik",
 }
 #: Largest number of voxels of a box (ids are int64; the plan is lazy, but a bound catches typos).
 MAX_VOXELS = 10**9
@@ -78,6 +81,7 @@ class TaskGrid(Grid):
     ik_seed: int = 0
     continuum_joints: tuple[int, ...] = ()  # 0-based
     continuum_samples: int = 8
+    ik: str = "auto"
 
     @property
     def n_orientations(self) -> int:
@@ -341,7 +345,10 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
         if len(set(cj)) != len(cj):
             raise ConfigError("joint numbers must be distinct", src, "grid.continuum_joints")
         joints = tuple(j - 1 for j in cj)
-    common = dict(seeds=seeds, ik_seed=seed, continuum_joints=joints, continuum_samples=samples)
+    ik = t.get("ik", "auto")
+    if ik not in ("auto", "numeric"):
+        raise ConfigError(f'expected ik = "auto" or "numeric", got {ik!r}', src, "grid.ik")
+    common = dict(seeds=seeds, ik_seed=seed, continuum_joints=joints, continuum_samples=samples, ik=ik)
     if "poses" in t:
         p = t["poses"]
         if not isinstance(p, str):
@@ -359,9 +366,9 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
                     "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
                 )
         quats = () if per_row else _orientations(t, src)
-        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, **common)  # type: ignore[arg-type]
+        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, **common)
     origin, step, shape = _box(t["box"], src)
-    return TaskGrid("task", n, origin=origin, step=step, shape=shape, quats=_orientations(t, src), **common)  # type: ignore[arg-type]
+    return TaskGrid("task", n, origin=origin, step=step, shape=shape, quats=_orientations(t, src), **common)
 
 
 def for_task(grid: TaskGrid, raw_grid: dict, task_rows: tuple[int, ...], src: str) -> TaskGrid:
