@@ -583,3 +583,32 @@ def test_closed_form_applies_to_the_puma_only():
     assert Kinematics.of(load_config("puma560").robot).pieper is not None
     for r in ("ur5", "panda", "planar3"):
         assert Kinematics.of(load_config(r).robot).pieper is None, r
+
+
+def test_panda_task_config_maps_a_continuum_end_to_end(tmp_path):
+    """configs/panda_task.toml on 2 voxels: joint 7 held at its 8 sample values, the other joints
+    solved; every reported solution reaches its target (Pinocchio FK) with q7 on the grid."""
+    src = (ROOT / "configs" / "panda_task.toml").read_text()
+    src = src.replace(
+        "x = [0.3, 0.7], y = [-0.3, 0.3], z = [0.1, 0.5]", "x = [0.4, 0.5], y = [0.0, 0.0], z = [0.3, 0.3]"
+    )
+    cfg_path = tmp_path / "panda_task.toml"
+    cfg_path.write_text(src.replace('"../catalogs/', f'"{ROOT}/catalogs/'))
+    cfg = load_config("x", cfg_path)
+    assert cfg.grid.continuum_joints == (6,) and cfg.grid.n_voxels == 2 and cfg.grid.n_orientations == 4
+    out = tmp_path / "out"
+    run_map("x", str(cfg_path), out, scheduler="sync", progress=False)
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    q = ts.select([f"q{i}" for i in range(1, 8)]).to_numpy()
+    P, R = fk(cfg.robot, q)
+    assert np.linalg.norm(P - ts.select(["x", "y", "z"]).to_numpy(), axis=1).max() <= 1e-6
+    Rt = quat_to_matrix(ts.select(["qx", "qy", "qz", "qw"]).to_numpy())
+    assert rot_angle(R, Rt).max() <= 1e-6
+    lo, hi = cfg.robot.lower[6], cfg.robot.upper[6]
+    grid7 = lo + (np.arange(8) + 0.5) * (hi - lo) / 8
+    assert np.abs(q[:, 6, None] - grid7[None]).min(axis=1).max() < 1e-12
+    assert_close(R[:, :, 2], np.tile([0.0, 0.0, -1.0], (len(R), 1)), atol=1e-6)  # tool z down
+    vox = pl.read_parquet(out / "voxels" / "*.parquet")
+    assert vox.height == 2 and (vox["reachable_fraction"] == 1.0).all()
+    assert vox["alpha_pct_mean"].null_count() == 2  # alpha is not defined for m < n
+    assert verify("x", str(out))[0] == []
