@@ -32,10 +32,10 @@ configurations within the joint limits, this machine):
 - ``stats_1000000``: ``python -m pipeline stats`` (default section, 528 rays) of map_full_1000000;
 - ``record_100000``: ``python -m pipeline record … --all`` (every configuration on the timeline)
   of map_full_100000, its peak memory and its ratio to that map's own rate (target ≥ 0.5);
-- ``taskspace_map_10000``: end-to-end ``map`` of configs/puma560_task.toml on a box of 22³ ≈ 10⁴
-  voxels over the whole reach (±0.8 m) × K = 24 orientations, 2 local workers: target poses/s,
-  peak RSS (also at 10³ voxels: flat) and the ratio of the workers' IK time to their DCE time of
-  the same solutions (target ≤ 4);
+- ``taskspace_map_10000``: end-to-end ``map`` of the PUMA 560 (closed-form IK) on a box of
+  25·25·16 = 10⁴ voxels over the reach (±0.8 m, z ±0.5 m) × K = 24 orientations, 2 local workers:
+  target poses/s, peak RSS (also ``taskspace_map_1000``: flat) and the ratio of the workers' IK
+  time to their DCE time of the same solutions (target ≤ 4);
 - ``taskspace_ur5_2p5cm_hours``: the UR5's whole reach (box ±0.95 m × [−0.85, 1.05] m) at 2.5 cm
   voxels (77³) × 24 orientations, **extrapolated** from a measured map of the same box at 0.2 m
   (10³ voxels spread over the whole reach like the fine grid's), time ∝ voxels (target < 1 h).
@@ -349,11 +349,11 @@ def taskspace_run(robot: str, box: str, seeds: int = 32) -> tuple[float, float, 
     return dt, peak, man
 
 
-def taskspace_bench(voxels_per_axis: int = 22, small_per_axis: int = 10, ur5_step: float = 0.2) -> None:
-    """The ``taskspace_*`` lines of the module docstring (``voxels_per_axis``: 22 for 10⁴ voxels)."""
-    for per_axis, tag in ((small_per_axis, "small"), (voxels_per_axis, "main")):
-        step = 1.6 / (per_axis - 1)
-        box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-0.8, 0.8], step = {step:.9g} }}"
+def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur5_step: float = 0.2) -> None:
+    """The ``taskspace_*`` lines of the module docstring. Defaults: the PUMA boxes of 25·25·16 = 10⁴
+    and 10³ voxels, the UR5's at 0.2 m; larger steps for a quick check."""
+    for step, z, tag in ((small_step, 0.8, "small"), (main_step, 0.5, "main")):
+        box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-{z}, {z}], step = {step:.15g} }}"
         dt, peak, man = taskspace_run("puma560", box)
         nv = man["grid"]["voxels"]
         t = man["taskspace_this_run"]
