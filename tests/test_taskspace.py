@@ -612,3 +612,45 @@ def test_panda_task_config_maps_a_continuum_end_to_end(tmp_path):
     assert vox.height == 2 and (vox["reachable_fraction"] == 1.0).all()
     assert vox["alpha_pct_mean"].null_count() == 2  # alpha is not defined for m < n
     assert verify("x", str(out))[0] == []
+
+
+# --------------------------------------------------------------------------------- object store
+
+
+@pytest.fixture()
+def s3_env():
+    """A moto S3 server (tests/test_cluster.py's) for one test."""
+    pytest.importorskip("s3fs")
+    pytest.importorskip("moto")
+    from tests.test_cluster import s3 as s3_fixture
+
+    gen = s3_fixture.__wrapped__(_Factory())  # the module fixture's body, once
+    env = next(gen)
+    yield env
+    gen.close()
+
+
+class _Factory:
+    def mktemp(self, name: str) -> Path:
+        import tempfile
+
+        return Path(tempfile.mkdtemp(prefix=name))
+
+
+def test_taskspace_map_on_an_object_store(box_map, s3_env, capsys):
+    from tests.test_cluster import BUCKET
+
+    cfg, ref, _ = box_map
+    out = f"s3://{BUCKET}/taskspace"
+    code, _, err = run_cli(
+        ["map", "x", "--config", cfg, "--out", out, "--scheduler", "sync", "--chunk", "30", "-q"], capsys
+    )
+    assert code == 0, err
+    code, o, err = run_cli(["verify", "x", "--out", out], capsys)
+    assert code == 0 and o.startswith("ok:"), o + err
+    sql = "SELECT voxel_id, actuator_set, reachable_fraction, acc_lin_max_mean FROM voxels ORDER BY actuator_set, voxel_id"
+    code, o, err = run_cli(["query", out, sql, "--format", "json"], capsys)
+    assert code == 0, err
+    got = pl.read_json(o.encode())
+    want = pl.read_parquet(ref / "voxels" / "*.parquet").sort("actuator_set", "voxel_id").select(got.columns)
+    assert got.equals(want)  # the same blocks, the same bits
