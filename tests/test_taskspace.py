@@ -648,7 +648,10 @@ def test_taskspace_map_on_an_object_store(box_map, s3_env, capsys):
     assert code == 0, err
     code, o, err = run_cli(["verify", "x", "--out", out], capsys)
     assert code == 0 and o.startswith("ok:"), o + err
-    sql = "SELECT voxel_id, actuator_set, reachable_fraction, acc_lin_max_mean FROM voxels ORDER BY actuator_set, voxel_id"
+    sql = (
+        "SELECT voxel_id, actuator_set, reachable_fraction, acc_lin_max_mean FROM voxels "
+        "ORDER BY actuator_set, voxel_id"
+    )
     code, o, err = run_cli(["query", out, sql, "--format", "json"], capsys)
     assert code == 0, err
     got = pl.read_json(o.encode())
