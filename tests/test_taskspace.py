@@ -657,3 +657,32 @@ def test_taskspace_map_on_an_object_store(box_map, s3_env, capsys):
     got = pl.read_json(o.encode())
     want = pl.read_parquet(ref / "voxels" / "*.parquet").sort("actuator_set", "voxel_id").select(got.columns)
     assert got.equals(want)  # the same blocks, the same bits
+
+
+def test_resume_after_a_kill_gives_the_clean_run(box_map, tmp_path):
+    """SIGKILL the map after its 2nd chunk (a fault-injection pause, tests/helpers.pause_at), run it
+    again: the complete chunks are kept, the rest done, and the datasets equal the clean run's."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from tests.helpers import pause_at, wait_for_path
+
+    cfg, ref, _ = box_map
+    out, marks = tmp_path / "out", tmp_path / "marks"
+    marks.mkdir()
+    argv = [sys.executable, "-m", "pipeline", "map", "x", "--config", str(cfg), "--out", str(out)]
+    argv += ["--scheduler", "sync", "--chunk", "30", "-q"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **pause_at(marks, "map.chunk_done", 2))
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    wait_for_path(marks / "map.chunk_done.2", proc, "the 2nd chunk")
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    assert verify("x", str(out))[0]  # incomplete: problems
+    s = run_map("x", str(cfg), out, scheduler="sync", chunk=30, progress=False)
+    assert s.skipped == 2 * 2  # 2 chunks x 2 actuator sets kept
+    assert verify("x", str(out))[0] == []
+    for ds in ("taskspace", "voxels", "capability", "dcc"):
+        assert pl.read_parquet(out / ds / "*.parquet").equals(pl.read_parquet(ref / ds / "*.parquet")), ds
