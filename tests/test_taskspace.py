@@ -523,8 +523,8 @@ def test_voxels_command_writes_slices_and_recording(box_map, tmp_path, capsys):
     assert code == 0, err
     figs = sorted(p.name for p in (copy / "figures").glob("taskspace_*.png"))
     assert figs == ["taskspace_force_max_min_original_xy_z0p100.png", "taskspace_force_max_min_original_xz_y0p000.png"]
-    rrd = copy / "puma560_taskspace.rrd"
-    assert rrd.stat().st_size > 1000 and (copy / "puma560_taskspace.rrd.provenance.json").is_file()
+    rrd = copy / "puma560_task_taskspace.rrd"
+    assert rrd.stat().st_size > 1000 and (copy / "puma560_task_taskspace.rrd.provenance.json").is_file()
     from pipeline.viz.recording import read_recording
     from tests.recordings import rows
 
