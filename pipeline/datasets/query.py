@@ -116,6 +116,19 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
         return str(df) + "\n"
 
 
+def _task_tables(cfg) -> list[tuple[str, list]]:
+    """The ``taskspace`` and ``voxels`` columns of a task-space map's config (none otherwise)."""
+    if cfg.grid.kind != "task":
+        return []
+    from pipeline.datasets.taskspace import taskspace_columns, voxel_columns
+
+    rob = cfg.robot
+    return [
+        ("taskspace", taskspace_columns(rob.n, cfg.grid.position_only)),
+        ("voxels", voxel_columns(rob.n_angular, cfg.points, cfg.payload_capacity is not None)),
+    ]
+
+
 def schema_markdown(robot: str) -> str:
     """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config."""
     from pipeline.datasets.schema import capability_columns, dcc_columns
@@ -136,6 +149,7 @@ def schema_markdown(robot: str) -> str:
             ),
         ),
         ("dcc", dcc_columns()),
+        *_task_tables(cfg),
     ):
         buf.write(f"\n`{title}/` ({cfg.robot.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
         for c in cols:

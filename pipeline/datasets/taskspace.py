@@ -92,7 +92,7 @@ def voxel_columns(n_angular: int, points=(), payload: bool = False) -> list[Colu
                     F64,
                     unit,
                     f"{stat} over the reachable orientations of the best branch's {name} (best = highest {BEST_BY}); "
-                    "null where none is reachable",
+                    "null where none is reachable or the value is null at one of them",
                 )
             )
     return cols

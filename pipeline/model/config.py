@@ -112,7 +112,14 @@ MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payloa
 
 #: The compute code the fingerprint covers, relative to ``pipeline/``: the layers that change the
 #: numbers or the columns of a map. The CLI, viz, jobs and the stats code are not covered.
-COMPUTE_SOURCES = ("model", "dce", "datasets/schema.py", "datasets/tables.py", "datasets/plan.py")
+COMPUTE_SOURCES = (
+    "model",
+    "dce",
+    "datasets/schema.py",
+    "datasets/tables.py",
+    "datasets/plan.py",
+    "datasets/taskspace.py",  # the task-space columns and voxel aggregates
+)
 
 
 @functools.lru_cache(maxsize=1)
