@@ -686,3 +686,17 @@ def test_resume_after_a_kill_gives_the_clean_run(box_map, tmp_path):
     assert verify("x", str(out))[0] == []
     for ds in ("taskspace", "voxels", "capability", "dcc"):
         assert pl.read_parquet(out / ds / "*.parquet").equals(pl.read_parquet(ref / ds / "*.parquet")), ds
+
+
+def test_config_ids_are_unique_with_fewer_seeds_than_closed_form_branches(tmp_path):
+    """seeds = 2 with the closed form (up to 8 branches per target): config ids stay unique."""
+    grid = (
+        '[grid]\nkind = "task"\nbox = { x = [0.4, 0.5], y = [0.1, 0.1], z = [0.1, 0.1], step = 0.1 }\n'
+        "orientation_count = 3\nseeds = 2\n"
+    )
+    cfg = task_config(tmp_path, grid)
+    out = tmp_path / "out"
+    run_map("x", str(cfg), out, scheduler="sync", progress=False)
+    ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
+    assert ts["branch"].max() >= 2 and ts["config_id"].n_unique() == ts.height
+    assert verify("x", str(out))[0] == []

@@ -2,8 +2,8 @@
 
 ``taskspace/part-<chunk>.parquet``: one row per (target pose, IK branch); a target with no branch
 has one row (``reached`` false, its best attempt's q and errors, ``branch`` and ``config_id``
-null). ``config_id`` = pose index · B + branch (B = seeds × continuum samples, the most branches a
-target can have; pose index = ``voxel_id``·K + ``orientation_id``) keys the solution's rows in
+null). ``config_id`` = pose index · B + branch (B = max(8, seeds × continuum samples), the most
+branches a target can have; pose index = ``voxel_id``·K + ``orientation_id``) keys the solution's rows in
 ``capability/`` and ``dcc/``, which hold the reached solutions only.
 
 ``voxels/part-<set>-<chunk>.parquet``: one row per voxel and actuator set. Aggregates:

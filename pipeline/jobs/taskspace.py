@@ -70,8 +70,9 @@ class Chunk:
 
 
 def problems_per_target(grid: TaskGrid, n: int) -> int:
-    """B: IK problems (and so most branches) per target: seeds × continuum samples."""
-    return grid.seeds * max(1, grid.continuum_samples ** len(grid.continuum_joints))
+    """B, the most branches a target can have: seeds × continuum samples (numeric IK), and at least
+    the closed form's 8 candidates (:mod:`pipeline.dce.ik_pieper`)."""
+    return max(8, grid.seeds * max(1, grid.continuum_samples ** len(grid.continuum_joints)))
 
 
 _KIN: dict[str, object] = {}
