@@ -37,8 +37,9 @@ configurations within the joint limits, this machine):
   target poses/s, peak RSS (also ``taskspace_map_1000``: flat) and the ratio of the workers' IK
   time to their DCE time of the same solutions (target ≤ 4);
 - ``taskspace_ur5_2p5cm_hours``: the UR5's whole reach (box ±0.95 m × [−0.85, 1.05] m) at 2.5 cm
-  voxels (77³) × 24 orientations, **extrapolated** from a measured map of the same box at 0.2 m
-  (10³ voxels spread over the whole reach like the fine grid's), time ∝ voxels (target < 1 h).
+  voxels (77³) × 24 orientations, **extrapolated** linearly from two measured maps of the same box
+  at 0.225 m and 0.15 m (9³ and 13³ voxels spread over the whole reach like the fine grid's; the line
+  through both separates the fixed start-up cost from the cost per voxel) (target < 1 h).
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -349,9 +350,9 @@ def taskspace_run(robot: str, box: str, seeds: int = 32) -> tuple[float, float, 
     return dt, peak, man
 
 
-def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur5_step: float = 0.2) -> None:
+def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur5_step: float = 0.15) -> None:
     """The ``taskspace_*`` lines of the module docstring. Defaults: the PUMA boxes of 25·25·16 = 10⁴
-    and 10³ voxels, the UR5's at 0.2 m; larger steps for a quick check."""
+    and 10³ voxels, the UR5's at 0.225 and 0.15 m; larger steps for a quick check."""
     for step, z, tag in ((small_step, 0.8, "small"), (main_step, 0.5, "main")):
         box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-{z}, {z}], step = {step:.15g} }}"
         dt, peak, man = taskspace_run("puma560", box)
@@ -363,11 +364,20 @@ def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur
         if tag == "main":
             line(f"{name}_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), "ratio (target <= 4)")
             line(f"{name}_reached", 100 * t["reached_targets"] / t["targets"], "% of target poses")
-    box = f"{{ x = [-0.95, 0.95], y = [-0.95, 0.95], z = [-0.85, 1.05], step = {ur5_step:g} }}"
-    dt, _, man = taskspace_run("ur5", box)
+    runs = []
+    for st in (ur5_step * 1.5, ur5_step):  # two sizes: the fixed start-up cost is fitted, not scaled
+        box = f"{{ x = [-0.95, 0.95], y = [-0.95, 0.95], z = [-0.85, 1.05], step = {st:.6g} }}"
+        dt, _, man = taskspace_run("ur5", box)
+        runs.append((man["grid"]["voxels"], dt))
+    (v1, t1), (v2, t2) = runs
+    slope = (t2 - t1) / (v2 - v1) if v2 != v1 else t2 / v2
     fine = (round(1.9 / 0.025) + 1) ** 3
-    hours = dt * fine / man["grid"]["voxels"] / 3600
-    line("taskspace_ur5_2p5cm_hours", hours, f"h EXTRAPOLATED from {man['grid']['voxels']} voxels at {ur5_step:g} m")
+    hours = (t1 + slope * (fine - v1)) / 3600
+    line(
+        "taskspace_ur5_2p5cm_hours",
+        hours,
+        f"h EXTRAPOLATED linearly to {fine} voxels from measured maps of {v1} and {v2} voxels ({t1:.1f} s, {t2:.1f} s)",
+    )
 
 
 def main() -> None:
