@@ -700,3 +700,15 @@ def test_config_ids_are_unique_with_fewer_seeds_than_closed_form_branches(tmp_pa
     ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
     assert ts["branch"].max() >= 2 and ts["config_id"].n_unique() == ts.height
     assert verify("x", str(out))[0] == []
+
+
+def test_spd_solve_equals_lapack():
+    from pipeline.dce.ik import spd_solve
+
+    rng = np.random.default_rng(0)
+    for m in (2, 3, 6):
+        J = rng.normal(size=(200, m, m + 1))
+        A = J @ J.transpose(0, 2, 1) + 1e-3 * np.eye(m)
+        b = rng.normal(size=(200, m))
+        x = spd_solve(np.ascontiguousarray(np.moveaxis(A, 0, -1)), np.ascontiguousarray(b.T)).T
+        assert_close(x, np.linalg.solve(A, b[:, :, None])[:, :, 0], rtol=1e-8, atol=1e-8)

@@ -260,13 +260,11 @@ def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np
             if act.size == 0:
                 break
         prev = err
-        Jb = np.moveaxis(J[rows][:, free], -1, 0)  # (N, m, f)
-        eb = e[rows].T  # (N, m)
-        lam = DAMPING**2 * np.minimum(1.0, np.sum(eb * eb, axis=1))
-        A = Jb @ np.swapaxes(Jb, 1, 2)
-        A += lam[:, None, None] * np.eye(len(rows))
-        y = np.linalg.solve(A, eb[:, :, None])
-        dq = (np.swapaxes(Jb, 1, 2) @ y)[:, :, 0].T  # (f, N)
+        Jm = J[rows][:, free]  # (m, f, N), component-major
+        em = e[rows]  # (m, N)
+        A = np.einsum("ikN,jkN->ijN", Jm, Jm)
+        A[np.arange(len(rows)), np.arange(len(rows))] += DAMPING**2 * np.minimum(1.0, np.sum(em * em, axis=0))
+        dq = np.einsum("ikN,iN->kN", Jm, spd_solve(A, em))  # (f, N)
         big = np.max(np.abs(dq), axis=0)
         dq *= np.minimum(1.0, MAX_STEP / np.maximum(big, 1e-300))
         q[free] += dq
@@ -274,6 +272,26 @@ def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np
             q[pri] = np.clip(q[pri], lo, hi)
         qT[:, act] = q
     return qT
+
+
+def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with A x = b for N symmetric positive definite m × m systems, component-major: A (m, m, N),
+    b (m, N). Cholesky over the N-vectors (m ≤ 6: a few dozen vector operations, no per-matrix
+    LAPACK call); a pivot below 1e-300 is taken as 1e-300."""
+    m = len(b)
+    L = np.zeros_like(A)
+    for j in range(m):
+        d = A[j, j] - np.sum(L[j, :j] ** 2, axis=0)
+        L[j, j] = np.sqrt(np.maximum(d, 1e-300))
+        for i in range(j + 1, m):
+            L[i, j] = (A[i, j] - np.sum(L[i, :j] * L[j, :j], axis=0)) / L[j, j]
+    y = np.empty_like(b)
+    for i in range(m):
+        y[i] = (b[i] - np.sum(L[i, :i] * y[:i], axis=0)) / L[i, i]
+    x = np.empty_like(b)
+    for i in range(m - 1, -1, -1):
+        x[i] = (y[i] - np.sum(L[i + 1 :, i] * x[i + 1 :], axis=0)) / L[i, i]
+    return x
 
 
 def into_limits(kin: Kinematics, qT: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
