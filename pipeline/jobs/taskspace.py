@@ -137,76 +137,19 @@ def _meta(job: Job, dataset: str) -> dict[str, str]:
 def run_task_chunk(job: Job, ch: Chunk) -> dict:
     """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK and
     DCE seconds."""
-    import pyarrow as pa
-
-    from pipeline.datasets.tables import capability_table, dcc_table
-    from pipeline.dce.capability import evaluate_sets
-
     if job.code != code_hash():
         raise RuntimeError("this worker's dcmap package differs from the client's: install the same version")
-    grid = job.grid
-    assert isinstance(grid, TaskGrid)
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
     t_ik = time.perf_counter() - t0
     rob = job_robot(job)
     ok = sol.branch >= 0
-    q, ids = sol.q[ok], config_id[ok]
-    sets = list(job.actuator_sets)
-    caps: list[list] = [[] for _ in sets]
-    dccs: list[list] = [[] for _ in sets]
-    for s in range(0, len(q), EVAL_BLOCK):
-        b = slice(s, s + EVAL_BLOCK)
-        res = evaluate_sets(
-            rob,
-            q[b],
-            sets,
-            velocity=job.velocity,
-            levels=job.levels,
-            points=job.points,
-            payload_capacity=job.payload_capacity,
-        )
-        for k, cap in enumerate(res):
-            caps[k].append(
-                capability_table(
-                    cap,
-                    ids[b],
-                    rob.within_limits(q[b]),
-                    job.metadata["capability"],
-                    summary=job.summary_columns,
-                    payload=cap.payload,
-                )
-            )
-            dccs[k].append(dcc_table(cap, ids[b], job.metadata["dcc"]))
+    caps, dccs, flags = _evaluate(job, rob, sol.q[ok], config_id[ok])
     t_dce = time.perf_counter() - t0 - t_ik
-    out = out_location(job.out)
-    vcols = voxel_columns(rob.n_angular, job.points, job.payload_capacity is not None)
-    K = grid.n_orientations
-    vox_ids = np.arange(ch.start, ch.stop)
-    name = f"part-{{}}-{ch.index:06d}.parquet"
-    for k, aset in enumerate(sets):
-        cap_t = pa.concat_tables(caps[k]) if caps[k] else _empty_capability(job, rob)
-        dcc_t = pa.concat_tables(dccs[k]) if dccs[k] else None
-        vals = {
-            c: column_values(cap_t, c)
-            for c, _ in aggregated(rob.n_angular, job.points, job.payload_capacity is not None)
-        }
-        vt = voxel_table(
-            voxel_ids=vox_ids,
-            positions=grid.voxel_positions(ch.start, ch.stop),
-            K=K,
-            sol_voxel=targets["voxel_id"][sol.target[ok]],
-            sol_orientation=targets["orientation_id"][sol.target[ok]],
-            sol_config=ids,
-            values=vals,
-            actuator_set=aset.name,
-            columns=vcols,
-            metadata=_meta(job, "voxels"),
-        )
-        if dcc_t is not None:
-            write_atomic(dcc_t, out / "dcc" / name.format(aset.name), durable=False)
-        write_atomic(cap_t, out / "capability" / name.format(aset.name), durable=False)
-        write_atomic(vt, out / "voxels" / name.format(aset.name), durable=False)
+    for k, aset in enumerate(job.actuator_sets):
+        _write_set_parts(job, rob, ch, aset.name, caps[k], dccs[k], targets["voxel_id"][sol.target[ok]],
+                         targets["orientation_id"][sol.target[ok]], config_id[ok])  # fmt: skip
+        caps[k] = dccs[k] = []
     tt = taskspace_table(
         pose_id=targets["pose_id"],
         voxel_id=targets["voxel_id"],
@@ -217,19 +160,75 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         config_id=config_id,
         metadata=_meta(job, "taskspace"),
     )
-    write_atomic(tt, out / "taskspace" / taskspace_part(ch.index), durable=False)
-    reached_targets = np.unique(sol.target[ok]).size
+    write_atomic(tt, out_location(job.out) / "taskspace" / taskspace_part(ch.index), durable=False)
     return {
-        "rows": int(ok.sum()) * len(sets),
+        "rows": int(ok.sum()) * len(job.actuator_sets),
         "targets": len(targets["pose_id"]),
-        "reached_targets": reached_targets,
+        "reached_targets": np.unique(sol.target[ok]).size,
         "solutions": int(ok.sum()),
         "ik_seconds": t_ik,
         "dce_seconds": t_dce,
-        "singular": 0,
-        "gravity_infeasible": 0,
-        "outside_limits": 0,
+        **flags,
     }
+
+
+def _evaluate(job: Job, rob, q: np.ndarray, ids: np.ndarray) -> tuple[list[list], list[list], dict]:
+    """``capability`` and ``dcc`` tables of the solutions q (S, n) per actuator set, in blocks of
+    :data:`EVAL_BLOCK` (:func:`pipeline.dce.capability.evaluate_sets`), and the flag counts."""
+    from pipeline.datasets.tables import capability_table, dcc_table
+    from pipeline.dce.capability import evaluate_sets
+
+    sets = list(job.actuator_sets)
+    caps: list[list] = [[] for _ in sets]
+    dccs: list[list] = [[] for _ in sets]
+    flags = {"singular": 0, "gravity_infeasible": 0, "outside_limits": 0}
+    for s in range(0, len(q), EVAL_BLOCK):
+        b = slice(s, s + EVAL_BLOCK)
+        res = evaluate_sets(
+            rob, q[b], sets, velocity=job.velocity, levels=job.levels, points=job.points,
+            payload_capacity=job.payload_capacity,
+        )  # fmt: skip
+        within = rob.within_limits(q[b])
+        for k, cap in enumerate(res):
+            meta = job.metadata["capability"]
+            caps[k].append(
+                capability_table(cap, ids[b], within, meta, summary=job.summary_columns, payload=cap.payload)
+            )
+            dccs[k].append(dcc_table(cap, ids[b], job.metadata["dcc"]))
+            flags["singular"] += int(cap.dce.singular.sum())
+            flags["gravity_infeasible"] += int((~cap.dce.gravity_feasible).sum())
+            flags["outside_limits"] += int((~within).sum())
+    return caps, dccs, flags
+
+
+def _write_set_parts(job: Job, rob, ch: Chunk, aset: str, caps: list, dccs: list, sol_voxel, sol_ori, ids) -> None:
+    """The ``dcc``, ``capability`` and ``voxels`` parts of one actuator set of chunk ``ch`` (a
+    ``dcc`` part only when some target was reached)."""
+    import pyarrow as pa
+
+    grid = job.grid
+    assert isinstance(grid, TaskGrid)
+    out = out_location(job.out)
+    name = part_name(aset, ch.index)
+    cap_t = pa.concat_tables(caps) if caps else _empty_capability(job, rob)
+    payload = job.payload_capacity is not None
+    vals = {c: column_values(cap_t, c) for c, _ in aggregated(rob.n_angular, job.points, payload)}
+    vt = voxel_table(
+        voxel_ids=np.arange(ch.start, ch.stop),
+        positions=grid.voxel_positions(ch.start, ch.stop),
+        K=grid.n_orientations,
+        sol_voxel=sol_voxel,
+        sol_orientation=sol_ori,
+        sol_config=ids,
+        values=vals,
+        actuator_set=aset,
+        columns=voxel_columns(rob.n_angular, job.points, payload),
+        metadata=_meta(job, "voxels"),
+    )
+    if dccs:
+        write_atomic(pa.concat_tables(dccs), out / "dcc" / name, durable=False)
+    write_atomic(cap_t, out / "capability" / name, durable=False)
+    write_atomic(vt, out / "voxels" / name, durable=False)
 
 
 def _empty_capability(job: Job, rob):
@@ -296,48 +295,10 @@ def run_task_map(
     chunks = list(chunks_of(grid, chunk))
     summary = Summary(configurations=grid.size)
     with run_lock(loc) as lock:
-        old = read_manifest(loc)
-        _refuse_mix(old, cfg, inputs, options, overwrite, loc)
-        if old is None and not overwrite and any(part_names(loc / ds) for ds in TASK_DATASETS):
-            raise OutputError(
-                "holds part files but no manifest.json; refusing to mix with an unknown run. "
-                "Use another --out, or --overwrite to replace it",
-                str(loc),
-                "manifest.json",
-            )
-        clean_temp_files(loc)
-        if overwrite and (old is None or old.get("fingerprint") != fp or old.get("options") != options):
-            for ds in TASK_DATASETS:
-                remove_tree(loc / ds)
-            (loc / "manifest.json").unlink(missing_ok=True)
-        if overwrite:
-            derived.remove_derived(loc)
+        _prepare(loc, cfg, inputs, options, overwrite)
         t0 = time.perf_counter()
         ntasks = len(chunks) * len(sets)
-        manifest = {
-            "status": "running",
-            "fingerprint": fp,
-            "fingerprint_parts": cfg.fingerprint_parts(),
-            "schema_version": SCHEMA_VERSION,
-            "robot": cfg.robot.name,
-            "config": str(cfg.path.resolve()),
-            "options": options,
-            "inputs": inputs,
-            "grid": {
-                "kind": "task",
-                "size": grid.size,
-                "voxels": grid.n_voxels,
-                "orientations": grid.n_orientations,
-                "chunks": len(chunks),
-                "problems_per_target": problems_per_target(grid, cfg.robot.n),
-            },
-            "version": __version__,
-            "git_commit": git_commit(),
-            "packages": _versions(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "out": str(loc),
-            "parts": ntasks,
-        }
+        manifest = _manifest(cfg, options, inputs, loc, len(chunks), ntasks)
         write_json_atomic(manifest, loc / "manifest.json")
         done = {c.index for c in chunks if chunk_complete(loc, job, c, sets, fp)}
         summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
@@ -381,6 +342,57 @@ def run_task_map(
         )
         write_json_atomic(manifest, loc / "manifest.json")
     return summary
+
+
+def _prepare(loc: Location, cfg: RunConfig, inputs: dict, options: dict, overwrite: bool) -> None:
+    """Under the run lock: refuse another run or unknown parts, clean temporary files, and with
+    ``overwrite`` remove the replaced run's datasets and derived outputs (as the joint map)."""
+    old = read_manifest(loc)
+    _refuse_mix(old, cfg, inputs, options, overwrite, loc)
+    if old is None and not overwrite and any(part_names(loc / ds) for ds in TASK_DATASETS):
+        raise OutputError(
+            "holds part files but no manifest.json; refusing to mix with an unknown run. "
+            "Use another --out, or --overwrite to replace it",
+            str(loc),
+            "manifest.json",
+        )
+    clean_temp_files(loc)
+    if overwrite and (old is None or old.get("fingerprint") != cfg.fingerprint() or old.get("options") != options):
+        for ds in TASK_DATASETS:
+            remove_tree(loc / ds)
+        (loc / "manifest.json").unlink(missing_ok=True)
+    if overwrite:
+        derived.remove_derived(loc)
+
+
+def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks: int, ntasks: int) -> dict:
+    """The running manifest of a task-space map (the joint map's keys; ``grid`` says kind "task")."""
+    grid = cfg.grid
+    assert isinstance(grid, TaskGrid)
+    return {
+        "status": "running",
+        "fingerprint": cfg.fingerprint(),
+        "fingerprint_parts": cfg.fingerprint_parts(),
+        "schema_version": SCHEMA_VERSION,
+        "robot": cfg.robot.name,
+        "config": str(cfg.path.resolve()),
+        "options": options,
+        "inputs": inputs,
+        "grid": {
+            "kind": "task",
+            "size": grid.size,
+            "voxels": grid.n_voxels,
+            "orientations": grid.n_orientations,
+            "chunks": chunks,
+            "problems_per_target": problems_per_target(grid, cfg.robot.n),
+        },
+        "version": __version__,
+        "git_commit": git_commit(),
+        "packages": _versions(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "out": str(loc),
+        "parts": ntasks,
+    }
 
 
 def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add, lock) -> None:
