@@ -712,3 +712,18 @@ def test_spd_solve_equals_lapack():
         b = rng.normal(size=(200, m))
         x = spd_solve(np.ascontiguousarray(np.moveaxis(A, 0, -1)), np.ascontiguousarray(b.T)).T
         assert_close(x, np.linalg.solve(A, b[:, :, None])[:, :, 0], rtol=1e-8, atol=1e-8)
+
+
+def test_map_cli_lines_of_a_task_map(box_map, tmp_path, capsys):
+    import shutil
+
+    cfg, out, _ = box_map
+    copy = tmp_path / "o"
+    shutil.copytree(out, copy)
+    code, o, err = run_cli(["map", "x", "--config", cfg, "--out", copy, "--scheduler", "sync", "--chunk", "30"], capsys)
+    assert code == 0, err
+    first, second = o.strip().splitlines()
+    assert first.startswith(
+        "mapped 162 target poses: 12 parts (12 already complete), 0 rows written"
+    )  # 6 chunks x 2 sets
+    assert second.startswith("task space: 0 target poses solved this run")

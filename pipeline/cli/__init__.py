@@ -95,8 +95,9 @@ def map_cmd(
             "within_limits = false)",
             err=True,
         )
+    what = "target poses" if s.task is not None else "configurations"
     typer.echo(
-        f"mapped {s.configurations} configurations: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
+        f"mapped {s.configurations} {what}: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
         "written "
         f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
         f"{s.gravity_infeasible} gravity-infeasible"
