@@ -34,7 +34,15 @@ configurations within the joint limits, this machine):
   (resume and ``verify``), and ``part_checksums_vs_map_full_1000000``: twice that (the same CRC
   is computed while writing) over that map's wall time (target < 0.1);
 - ``record_100000``: ``python -m pipeline record … --all`` (every configuration on the timeline)
-  of map_full_100000, its peak memory and its ratio to that map's own rate (target ≥ 0.5).
+  of map_full_100000, its peak memory and its ratio to that map's own rate (target ≥ 0.5);
+- ``taskspace_map_10000``: end-to-end ``map`` of the PUMA 560 (closed-form IK) on a box of
+  25·25·16 = 10⁴ voxels over the reach (±0.8 m, z ±0.5 m) × K = 24 orientations, 2 local workers:
+  target poses/s, peak RSS (also ``taskspace_map_1000``: flat) and the ratio of the workers' IK
+  time to their DCE time of the same solutions (target ≤ 4);
+- ``taskspace_ur5_2p5cm_hours``: the UR5's whole reach (box ±0.95 m × [−0.85, 1.05] m) at 2.5 cm
+  voxels (77³) × 24 orientations, **extrapolated** linearly from two measured maps of the same box
+  at 0.225 m and 0.15 m (9³ and 13³ voxels spread over the whole reach like the fine grid's; the line
+  through both separates the fixed start-up cost from the cost per voxel) (target < 1 h).
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -336,6 +344,63 @@ def loopback_cluster_rate(count: int, extra: list[str]) -> float:
                 proc.wait()
 
 
+def task_bench_config(tmp: str, robot: str, box: str, orientations: int = 24, seeds: int = 32) -> Path:
+    """configs/<robot>.toml with absolute paths and a task grid ``box`` (TOML inline table), K
+    orientations ("any"), ``seeds`` IK seeds; the config's first actuator set, levels and points."""
+    text = (REPO / "configs" / f"{robot}.toml").read_text()
+    head = text[: text.index("[grid]")]
+    rest = text[text.index("[[actuator_sets]]") :]
+    rest = rest[: rest.index("[run]")] if "[run]" in rest else rest
+    rest = rest.split("[selection]")[0].split('[[actuator_sets]]\nname = "redesign')[0]
+    head = head.replace('urdf = "urdf/', f'urdf = "{REPO}/configs/urdf/').replace('"../catalogs/', f'"{REPO}/catalogs/')
+    grid = f'[grid]\nkind = "task"\nbox = {box}\norientations = "any"\norientation_count = {orientations}\n'
+    cfg = Path(tmp) / f"{robot}_task_bench.toml"
+    cfg.write_text(head + grid + f"seeds = {seeds}\n\n" + rest + "\n[run]\nchunk = 2400\n")
+    return cfg
+
+
+def taskspace_run(robot: str, box: str, seeds: int = 32) -> tuple[float, float, dict]:
+    """End-to-end task-space ``map`` (2 local workers); (wall s, peak RSS MiB, the manifest)."""
+    import json
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = task_bench_config(tmp, robot, box, seeds=seeds)
+        cmd = [sys.executable, "-m", "pipeline", "map", robot, "--config", str(cfg), "--out", f"{tmp}/out"]
+        dt, peak = timed([*cmd, "--quiet", "--workers", "2"])
+        man = json.loads(Path(f"{tmp}/out/manifest.json").read_text())
+    return dt, peak, man
+
+
+def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur5_step: float = 0.15) -> None:
+    """The ``taskspace_*`` lines of the module docstring. Defaults: the PUMA boxes of 25·25·16 = 10⁴
+    and 10³ voxels, the UR5's at 0.225 and 0.15 m; larger steps for a quick check."""
+    for step, z, tag in ((small_step, 0.8, "small"), (main_step, 0.5, "main")):
+        box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-{z}, {z}], step = {step:.15g} }}"
+        dt, peak, man = taskspace_run("puma560", box)
+        nv = man["grid"]["voxels"]
+        t = man["taskspace_this_run"]
+        name = f"taskspace_map_{nv}"
+        line(name, man["grid"]["size"] / dt, f"target poses/s end to end (PUMA 560, {nv} voxels x 24, 2 workers)")
+        line(f"{name}_peak_rss", peak, "MiB")
+        if tag == "main":
+            line(f"{name}_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), "ratio (target <= 4)")
+            line(f"{name}_reached", 100 * t["reached_targets"] / t["targets"], "% of target poses")
+    runs = []
+    for st in (ur5_step * 1.5, ur5_step):  # two sizes: the fixed start-up cost is fitted, not scaled
+        box = f"{{ x = [-0.95, 0.95], y = [-0.95, 0.95], z = [-0.85, 1.05], step = {st:.6g} }}"
+        dt, _, man = taskspace_run("ur5", box)
+        runs.append((man["grid"]["voxels"], dt))
+    (v1, t1), (v2, t2) = runs
+    slope = (t2 - t1) / (v2 - v1) if v2 != v1 else t2 / v2
+    fine = (round(1.9 / 0.025) + 1) ** 3
+    hours = (t1 + slope * (fine - v1)) / 3600
+    line(
+        "taskspace_ur5_2p5cm_hours",
+        hours,
+        f"h EXTRAPOLATED linearly to {fine} voxels from measured maps of {v1} and {v2} voxels ({t1:.1f} s, {t2:.1f} s)",
+    )
+
+
 def main() -> None:
     os.environ.setdefault("PYTHONHASHSEED", "0")
     robot = load_robot("puma560")
@@ -407,6 +472,8 @@ def main() -> None:
         line("stats_1000000", rate, "cfg/s (default section, 528 rays, of map_full_1000000)")
         line("stats_1000000_peak_rss", peak, "MiB")
         line("stats_1000000_ratio", rate / fl, "x")
+    taskspace_bench()
+
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ MODULES = {
         "planar",
         "actuators",
         "grid",
+        "taskgrid",
         "levels",
         "config",
         "code",
@@ -55,6 +56,8 @@ MODULES = {
         "payload",
         "capability",
         "trajectory",
+        "ik",
+        "ik_pieper",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -69,9 +72,10 @@ MODULES = {
         "inspect_json",
         "derived",
         "trajectory_io",
+        "taskspace",
     ],
-    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume", "init_urdf"],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "canvas"],
+    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume", "init_urdf", "taskspace"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "canvas", "taskspace"],
 }
 
 

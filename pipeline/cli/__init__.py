@@ -98,12 +98,20 @@ def map_cmd(
             "within_limits = false)",
             err=True,
         )
+    what = "target poses" if s.task is not None else "configurations"
     typer.echo(
-        f"mapped {s.configurations} configurations: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
+        f"mapped {s.configurations} {what}: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
         "written "
         f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
         f"{s.gravity_infeasible} gravity-infeasible"
     )
+    if s.task is not None:  # a task-space map (pipeline.jobs.taskspace)
+        t = s.task
+        pct = 100 * t["reached_targets"] / t["targets"] if t["targets"] else 0.0
+        typer.echo(
+            f"task space: {t['targets']} target poses solved this run, {t['reached_targets']} reached ({pct:.1f} %), "
+            f"{t['solutions']} IK branches; IK {t['ik_seconds']:.2f} s, DCE {t['dce_seconds']:.2f} s (worker time)"
+        )
 
 
 @app.command("inspect")
@@ -255,4 +263,4 @@ def init_cmd(
 
 
 # The other command groups register on the same app, after the core commands (help order).
-from pipeline.cli import check, reliability, selection, visual  # noqa: E402,F401
+from pipeline.cli import check, reliability, selection, taskspace, visual  # noqa: E402,F401

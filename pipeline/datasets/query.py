@@ -23,7 +23,7 @@ from pipeline.model.robot import SIMPLE_NAME
 FORMATS = ("table", "csv", "json", "parquet")
 
 
-TABLES = (*DATASETS, "stats")
+TABLES = (*DATASETS, "stats", "taskspace", "voxels")  # the last two: task-space maps (pipeline.datasets.taskspace)
 
 #: A column name that Polars SQL and DuckDB accept without quotes.
 PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -68,7 +68,8 @@ def _stats_current(where: Location, frames: dict, sql: str) -> None:
 
 
 def scan(out: Location) -> dict[str, pl.LazyFrame]:
-    """Lazy frames of the tables ``capability``, ``dcc`` and (when computed) ``stats``."""
+    """Lazy frames of the tables ``capability``, ``dcc`` and (when computed) ``stats``; of a
+    task-space map also ``taskspace`` and ``voxels``."""
     frames = {}
     for ds in TABLES:
         files: list[Location] = sorted((out / ds).glob("part-*.parquet"))
@@ -143,6 +144,19 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
         return str(df) + "\n"
 
 
+def _task_tables(cfg) -> list[tuple[str, list]]:
+    """The ``taskspace`` and ``voxels`` columns of a task-space map's config (none otherwise)."""
+    if cfg.grid.kind != "task":
+        return []
+    from pipeline.datasets.taskspace import taskspace_columns, voxel_columns
+
+    rob = cfg.robot
+    return [
+        ("taskspace", taskspace_columns(rob.n, cfg.grid.position_only)),
+        ("voxels", voxel_columns(rob.n_angular, cfg.points, cfg.payload_capacity is not None)),
+    ]
+
+
 def schema_markdown(robot: str) -> str:
     """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config, and
     the table of the quantities the code, the columns and the recording name differently."""
@@ -150,11 +164,23 @@ def schema_markdown(robot: str) -> str:
     from pipeline.model.config import load_config
 
     cfg = load_config(robot)
-    r = cfg.robot
     buf = io.StringIO()
-    cap = capability_columns(r.n, r.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=r.n_task)
-    for title, cols in (("capability", cap), ("dcc", dcc_columns())):
-        buf.write(f"\n`{title}/` ({r.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
+    for title, cols in (
+        (
+            "capability",
+            capability_columns(
+                cfg.robot.n,
+                cfg.robot.n_linear,
+                cfg.levels,
+                cfg.points,
+                cfg.payload_capacity is not None,
+                m=cfg.robot.n_task,
+            ),
+        ),
+        ("dcc", dcc_columns()),
+        *_task_tables(cfg),
+    ):
+        buf.write(f"\n`{title}/` ({cfg.robot.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
         for c in cols:
             buf.write(f"| `{c.name}` | {c.type} | {c.unit} | {c.description} |\n")
     buf.write("\nOne quantity, three names (the code's result field, the column, the Rerun entity leaf)\n\n")

@@ -93,6 +93,8 @@ class Summary:
     seconds: float = 0.0
     files: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # of the config (also in the manifest)
+    #: task-space maps only (pipeline.jobs.taskspace): targets, reached_targets, solutions, ik_seconds, dce_seconds
+    task: dict | None = None
 
     @property
     def rate(self) -> float:
@@ -517,6 +519,13 @@ def run_map(
     chunk = chunk or cfg.chunk
     if chunk < 1:
         raise ConfigError("expected a chunk size >= 1", "--chunk")
+    if cfg.grid.kind == "task":  # target poses: IK, then the DCE per solution
+        from pipeline.jobs.taskspace import default_workers, run_task_map
+
+        return run_task_map(
+            cfg, out=out, sets=sets, scheduler=scheduler, workers=default_workers(workers), chunk=chunk,
+            velocity=velocity, summary_columns=summary_columns, overwrite=overwrite, progress=progress,
+        )  # fmt: skip
     qfile = cfg.grid.file_rows() if cfg.grid.kind == "file" else None  # read once; rows travel with the tasks
     size = len(qfile) if qfile is not None else cfg.grid.size
     ntasks = len(sets) * -(-size // chunk)
@@ -561,7 +570,7 @@ def run_map(
         if overwrite:
             held.enter_context(overwrite_lock(loc))  # no reader while the output is replaced
             keep_parts = old is not None and old.get("fingerprint") == fp and old.get("options") == options
-            _remove_for_overwrite(loc, old is not None, keep_parts)
+            remove_for_overwrite(loc, old is not None, keep_parts)
         clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
         t0 = time.perf_counter()
         manifest = _running_manifest(cfg, loc, options, inputs, size)
@@ -669,7 +678,7 @@ def _mark_failed(loc: Location, manifest: dict, exc: Exception) -> None:
 
 def _old_manifest(loc: Location, overwrite: bool) -> dict | None:
     """The map manifest in ``loc``; with ``overwrite`` a damaged or foreign ``manifest.json``
-    is None (:func:`_remove_for_overwrite` then decides whether it may go)."""
+    is None (:func:`remove_for_overwrite` then decides whether it may go)."""
     try:
         return read_manifest(loc)
     except OutputError:
@@ -678,17 +687,21 @@ def _old_manifest(loc: Location, overwrite: bool) -> dict | None:
         raise
 
 
-def _remove_for_overwrite(loc: Location, has_manifest: bool, keep_parts: bool) -> None:
+def remove_for_overwrite(
+    loc: Location, has_manifest: bool, keep_parts: bool, datasets: tuple[str, ...] = DATASETS
+) -> None:
     """``--overwrite``: remove dcmap's files only (:func:`pipeline.datasets.derived.overwrite_plan`):
     all of them, or (``keep_parts``: same fingerprint and options) the derived outputs. A
     directory without a dcmap manifest that holds any file not verifiably dcmap's is refused,
-    naming it, and so is a foreign file where the map writes its parts."""
+    naming it, and so is a foreign file where the map writes its parts (the folders ``datasets``:
+    a task-space map adds its own)."""
     ours, others = derived.overwrite_plan(loc, has_manifest)
+    mine = tuple(f"{ds}/" for ds in datasets)
 
     def rel(p: Location) -> str:
         return str(p)[len(str(loc)) :].lstrip("/")
 
-    in_the_way = [f for f in others if rel(f).startswith(("capability/", "dcc/")) and f.name.startswith("part-")]
+    in_the_way = [f for f in others if rel(f).startswith(mine) and f.name.startswith("part-")]
     if others and (not has_manifest or in_the_way):
         f = (in_the_way or others)[0]
         more = f" (and {len(others) - 1} more)" if len(others) > 1 else ""
@@ -698,7 +711,7 @@ def _remove_for_overwrite(loc: Location, has_manifest: bool, keep_parts: bool) -
             str(f),
         )
     if keep_parts:
-        ours = [f for f in ours if not rel(f).startswith(("capability/", "dcc/")) and rel(f) != "manifest.json"]
+        ours = [f for f in ours if not rel(f).startswith(mine) and rel(f) != "manifest.json"]
     faults.at("overwrite.before-remove")
     derived.remove_files(loc, ours)
 

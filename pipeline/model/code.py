@@ -17,7 +17,14 @@ from pathlib import Path
 
 #: The compute code the fingerprint covers, relative to ``pipeline/``: the layers that change the
 #: numbers or the columns of a map. The CLI, viz, jobs and the stats code are not covered.
-COMPUTE_SOURCES = ("model", "dce", "datasets/schema.py", "datasets/tables.py", "datasets/plan.py")
+COMPUTE_SOURCES = (
+    "model",
+    "dce",
+    "datasets/schema.py",
+    "datasets/tables.py",
+    "datasets/plan.py",
+    "datasets/taskspace.py",  # the task-space columns and voxel aggregates
+)
 
 _SKIP = {tokenize.COMMENT, tokenize.NL, tokenize.ENCODING, tokenize.ENDMARKER}
 _LAYOUT = {tokenize.NEWLINE: "<newline>", tokenize.INDENT: "<indent>", tokenize.DEDENT: "<dedent>"}
