@@ -318,7 +318,7 @@ def run_map(
     tcp://HOST:PORT, default processes) with ``workers`` local workers. ``dcmap map`` calls this."""
     from pipeline.datasets.storage import default_out, out_location
     from pipeline.errors import InputError
-    from pipeline.jobs.mapping import run_map as _run_map
+    from pipeline.jobs.maps import run_map as _run_map
 
     cfg = config if isinstance(config, RunConfig) else load_config(config)
     if columns not in ("full", "summary"):

@@ -12,6 +12,8 @@ MAX_LINES = 80
 
 #: "path:function" -> why it is still longer (remove the entry when the function is split).
 ALLOWED = {
+    "cli/__init__.py:map_cmd": "its typer options are most of its lines (one per option); the body calls the API",
+    "jobs/taskspace.py:run_task_map": "the task-space job (issue 25), merged the same day: to split like run_map",
     # issue 24 (later round): the recording's stages (sampling, arm, arrows, curves, surfaces,
     # blueprint) become their own functions when recording.py is split; not this round.
     "viz/recording.py:run_record": "two passes with log/send closures; split with recording.py",

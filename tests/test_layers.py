@@ -58,6 +58,7 @@ MODULES = {
         "trajectory",
         "ik",
         "ik_pieper",
+        "ik_pose",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -74,7 +75,17 @@ MODULES = {
         "trajectory_io",
         "taskspace",
     ],
-    "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume", "init_urdf", "taskspace"],
+    "pipeline.jobs": [
+        "mapping",
+        "stats",
+        "selection",
+        "progress",
+        "interrupt",
+        "resume",
+        "init_urdf",
+        "taskspace",
+        "maps",
+    ],
     "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "canvas", "taskspace"],
 }
 

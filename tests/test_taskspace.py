@@ -15,11 +15,11 @@ import pinocchio as pin
 import polars as pl
 import pytest
 
+from pipeline.api import evaluate  # the API result: to_polars()
 from pipeline.datasets.query import run_query
 from pipeline.datasets.verify import verify
-from pipeline.dce.capability import evaluate
 from pipeline.errors import ConfigError
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.maps import run_map  # every kind of grid
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import axis_spin, matrix_to_quat, quat_to_matrix, super_fibonacci
 from tests.conftest import run_cli

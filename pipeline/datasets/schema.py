@@ -245,8 +245,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "speed_infeasible_{tag}",
         BOOL,
         "-",
-        "at level {tag} some joint's worst-case rotor speed exceeds its limit: the state is infeasible, "
-        "capabilities 0",
+        "at level {tag} some joint's worst-case rotor speed exceeds its limit: the state is infeasible, capabilities 0",
         "Capability.level_speed_infeasible[k]",
         over="level",
     ),
@@ -700,3 +699,28 @@ def check_columns(n: int) -> list[Column]:
     side where it says so (pipeline.dce.trajectory), expanded from :data:`CHECK`. Joint angles in
     rad (m for a prismatic joint)."""
     return list(expand(CHECK, Conditions(n, 0, n)))
+
+
+def schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
+    """What differs between a part's Arrow ``schema`` and the documented ``columns`` (names and
+    order, types, units), one line each, prefixed with ``where``; empty when they agree."""
+    want = [(c.name, c.type, c.unit) for c in columns]
+    got = [(f.name, f.type, (f.metadata or {}).get(b"unit", b"").decode(errors="replace")) for f in schema]
+    if want == got:
+        return []
+    wn, gn = [w[0] for w in want], [g[0] for g in got]
+    if wn != gn:
+        missing = [n for n in wn if n not in gn]
+        extra = [n for n in gn if n not in wn]
+        if missing or extra:
+            return [
+                f"{where}: columns differ from the documented schema (missing {missing[:5]}, unexpected {extra[:5]})"
+            ]
+        return [f"{where}: columns are not in the documented order"]
+    out = []
+    for (n, wt, wu), (_, gt, gu) in zip(want, got):
+        if wt != gt:
+            out.append(f"{where}: column {n} has type {gt}, documented {wt}")
+        elif wu != gu:
+            out.append(f"{where}: column {n} has unit {gu!r}, documented {wu!r}")
+    return out

@@ -226,9 +226,8 @@ def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> tuple[list[str], in
     part; each voxels part holds exactly its chunk's voxels, each taskspace part exactly its
     chunk's targets; the reached solutions' config ids are unique and are exactly the capability
     rows of every set; no NaN in a float column. Returns (problems, capability rows read)."""
-    from pipeline.datasets.schema import capability_columns
+    from pipeline.datasets.schema import capability_columns, schema_problems
     from pipeline.datasets.storage import load_part, part_name
-    from pipeline.datasets.verify import _schema_problems
 
     opts = man.get("options") or {}
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
@@ -254,7 +253,7 @@ def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> tuple[list[str], in
             probs.append(f"{loc / ds / name}: {why}")
             return None
         assert table is not None
-        probs.extend(_schema_problems(table.schema, schemas[ds], str(loc / ds / name)))
+        probs.extend(schema_problems(table.schema, schemas[ds], str(loc / ds / name)))
         probs.extend(_float_nan(table, str(loc / ds / name)))
         return table
 

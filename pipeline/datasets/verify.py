@@ -32,6 +32,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from pipeline.datasets.schema import schema_problems
 from pipeline.datasets.storage import (
     DATASETS,
     TEMP_GLOB,
@@ -55,29 +56,6 @@ if TYPE_CHECKING:
 MAX_LISTED = 20  # problems of one kind listed before "... and N more"
 #: (problem, table) of one part (:func:`pipeline.datasets.storage.load_part`)
 Loaded = tuple[str | None, pa.Table | None]
-
-
-def _schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
-    want = [(c.name, c.type, c.unit) for c in columns]
-    got = [(f.name, f.type, (f.metadata or {}).get(b"unit", b"").decode(errors="replace")) for f in schema]
-    if want == got:
-        return []
-    wn, gn = [w[0] for w in want], [g[0] for g in got]
-    if wn != gn:
-        missing = [n for n in wn if n not in gn]
-        extra = [n for n in gn if n not in wn]
-        if missing or extra:
-            return [
-                f"{where}: columns differ from the documented schema (missing {missing[:5]}, unexpected {extra[:5]})"
-            ]
-        return [f"{where}: columns are not in the documented order"]
-    out = []
-    for (n, wt, wu), (_, gt, gu) in zip(want, got):
-        if wt != gt:
-            out.append(f"{where}: column {n} has type {gt}, documented {wt}")
-        elif wu != gu:
-            out.append(f"{where}: column {n} has unit {gu!r}, documented {wu!r}")
-    return out
 
 
 def capability_value_columns(robot) -> list[str]:
@@ -227,7 +205,7 @@ def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
         if why is not None:
             add("part", f"{path}: {why}")
             return None
-        for msg in _schema_problems(table.schema, columns, str(path)):
+        for msg in schema_problems(table.schema, columns, str(path)):
             add("schema", msg)
         return table
 

@@ -11,7 +11,7 @@ Then |W − S|² = A + B cos q3 + C sin q3 depends on q3 alone (two roots); the 
 axis 2 is a constant h, so x·Rot(u1, q1) u2 = h gives two q1; q2 rotates W about axis 2 into
 place (Paden–Kahan subproblem 1); (q4, q5) put axis 6 on R z6 (subproblem 2, two roots); q6 by
 subproblem 1. At most 8 candidates per target, evaluated for all targets at once with the
-numpy forward kinematics (:func:`pipeline.dce.ik.pose_jacobian`); every candidate is then
+numpy forward kinematics (:func:`pipeline.dce.ik_pose.pose_jacobian`); every candidate is then
 checked by forward kinematics like a numeric solution (reached at 1e-6 m / 1e-6 rad, shifted by
 2π into the joint limits, branches told apart modulo 2π).
 """
@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.dce import rigid
+from pipeline.dce.ik_pose import pose_error, pose_jacobian
 
 #: Geometry tolerance of :func:`pieper_of` [m, rad].
 GEOMETRY_TOL = 1e-9
@@ -58,8 +59,6 @@ def _closest_point(points: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, fl
 
 def frames(kin, q: np.ndarray):
     """(p (N, 3), R (N, 3, 3), axes (N, 6, 3), origins (N, 6, 3)) at q (N, 6)."""
-    from pipeline.dce.ik import pose_jacobian
-
     qT = np.ascontiguousarray(q.T)
     p, R, J = pose_jacobian(kin, qT)
     _, o, _ = rigid.forward_kinematics(kin.tree, qT)
@@ -73,8 +72,6 @@ def pieper_of(kin, checks: int = 32) -> Pieper | None:
     pp = _constants(kin)
     if pp is None:
         return None
-    from pipeline.dce.ik import pose_error
-
     q = kin.lower + (kin.upper - kin.lower) * np.random.default_rng(12345).random((checks, 6))
     p, R, _, _ = frames(kin, q)
     cand = candidates(kin, pp, p, R).reshape(-1, 6)

@@ -494,6 +494,21 @@ def adopt_unrecorded(out: Location, sets: list[str], size: int, chunk: int, fing
 
 
 @storage_errors
+def map_options(
+    cfg: RunConfig, actuator_sets: list[str] | None, scheduler: str, chunk: int | None
+) -> tuple[list[str], int]:
+    """The actuator sets and chunk size of a map of ``cfg`` (defaults from the config), checked
+    with the scheduler before anything is written."""
+    check_scheduler(scheduler)
+    sets = actuator_sets or [s.name for s in cfg.actuator_sets]
+    for s in sets:
+        cfg.actuator_set(s)
+    chunk = chunk or cfg.chunk
+    if chunk < 1:
+        raise ConfigError("expected a chunk size >= 1", "--chunk")
+    return sets, chunk
+
+
 def run_map(
     robot: str | RunConfig,
     config: str | None = None,
@@ -512,20 +527,13 @@ def run_map(
     :class:`RunConfig` as it is); see the module docstring. ``out``: a path or a ``file://``,
     ``s3://``, ``gs://``, ``abfs://`` URL (:func:`pipeline.datasets.storage.out_location`)."""
     cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
-    check_scheduler(scheduler)
-    sets = actuator_sets or [s.name for s in cfg.actuator_sets]
-    for s in sets:
-        cfg.actuator_set(s)
-    chunk = chunk or cfg.chunk
-    if chunk < 1:
-        raise ConfigError("expected a chunk size >= 1", "--chunk")
-    if cfg.grid.kind == "task":  # target poses: IK, then the DCE per solution
-        from pipeline.jobs.taskspace import default_workers, run_task_map
-
-        return run_task_map(
-            cfg, out=out, sets=sets, scheduler=scheduler, workers=default_workers(workers), chunk=chunk,
-            velocity=velocity, summary_columns=summary_columns, overwrite=overwrite, progress=progress,
-        )  # fmt: skip
+    if cfg.grid.kind == "task":
+        raise ConfigError(
+            'a task grid (kind = "task"): map it with pipeline.run_map or `dcmap map` (pipeline.jobs.maps)',
+            str(cfg.path),
+            "grid.kind",
+        )
+    sets, chunk = map_options(cfg, actuator_sets, scheduler, chunk)
     qfile = cfg.grid.file_rows() if cfg.grid.kind == "file" else None  # read once; rows travel with the tasks
     size = len(qfile) if qfile is not None else cfg.grid.size
     ntasks = len(sets) * -(-size // chunk)

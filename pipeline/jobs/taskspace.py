@@ -271,7 +271,7 @@ def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
 def run_task_map(
     cfg: RunConfig,
     *,
-    out: str | Path | None,
+    out: str | Location | None,
     sets: list[str],
     scheduler: str,
     workers: int,

@@ -41,6 +41,7 @@ from pipeline.model.code import code_hash
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
+from pipeline.model.taskgrid import task_grid_from_table
 
 DEFAULT_CHUNK = 20000
 
@@ -136,6 +137,7 @@ class RunConfig:
 
 #: Config tables that the map uses (the fingerprint covers these, not [stats] or [selection]).
 MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity")
+
 
 def _float(v, src: str, key: str, minimum: float | None = 0.0) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -283,7 +285,11 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         if k not in known:
             raise ConfigError(f"unknown table; expected {', '.join(sorted(known))}", src, k)
     rob = robot_from_table(raw.get("robot"), path)
-    grid = grid_from_table(raw.get("grid"), rob.n, rob.lower, rob.upper, src, path.parent)
+    gt = raw.get("grid")
+    if isinstance(gt, dict) and gt.get("kind") == "task":  # target poses in task space
+        grid: Grid = task_grid_from_table(gt, rob.n, src, path.parent)
+    else:
+        grid = grid_from_table(gt, rob.n, rob.lower, rob.upper, src, path.parent)
     if grid.kind == "task":  # orientations and continuum depend on the task rows
         from pipeline.model.taskgrid import TaskGrid, for_task
 

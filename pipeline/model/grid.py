@@ -109,10 +109,6 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
     if not isinstance(t, dict):
         raise ConfigError("missing [grid] table", src, "grid")
     kind = t.get("kind")
-    if kind == "task":  # target poses in task space (pipeline.model.taskgrid)
-        from pipeline.model.taskgrid import task_grid_from_table
-
-        return task_grid_from_table(t, n, src, base)
     allowed = {
         "sets": {"kind", "unit", "values"},
         "ranges": {"kind", "unit", "ranges"},
