@@ -35,6 +35,7 @@ _API = {
     "hypersurface": "pipeline.api",
     "select": "pipeline.api",
     "check_trajectory": "pipeline.api",
+    "compare": "pipeline.api",
     "TrajectoryCheck": "pipeline.dce.trajectory",
     "Run": "pipeline.api",
     "MapResult": "pipeline.api",

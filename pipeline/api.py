@@ -32,6 +32,7 @@ from pipeline.model.robot import load_robot as _load_robot
 if TYPE_CHECKING:
     import polars as pl
 
+    from pipeline.datasets.compare import Comparison
     from pipeline.dce.trajectory import TrajectoryCheck
     from pipeline.jobs.mapping import Summary
     from pipeline.selection import SelectionResult
@@ -341,3 +342,30 @@ def select(
         scheduler=scheduler,
         client=client,
     ).result
+
+
+def compare(
+    out: str | Path,
+    out2: str | Path | None = None,
+    *,
+    sets: tuple[str, str] | None = None,
+    tolerance: float | None = None,
+    write: bool = True,
+    figures: bool = True,
+) -> Comparison:
+    """``dcmap compare``: two actuator sets of the run in ``out`` (``sets``, default its first
+    two), or set A of ``out`` and B of ``out2`` (two runs of the same robot and grid), joined on
+    ``config_id``. Returns a :class:`~pipeline.datasets.compare.Comparison`: ``frame`` (Polars,
+    one row per configuration: ``Q_a``, ``Q_b``, ``Q_diff``, ``Q_ratio`` per quantity, the
+    limiting actuators) and ``summary`` (``summary["quantities"]["alpha_pct"]["ratio"]["median"]``
+    …). With ``write``, also writes ``out/compare/`` (and, with ``figures``, the hypersurface
+    overlay and the ratio histogram). ``tolerance``: relative, default 0.01."""
+    from pipeline.datasets.compare import TOLERANCE, compare_runs
+
+    pair = (str(sets[0]), str(sets[1])) if sets else None
+    second = None if out2 is None else str(out2)
+    if write:
+        from pipeline.viz.compare import run_compare
+
+        return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
+    return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)

@@ -56,9 +56,10 @@ MODULES = {
         "inspect_json",
         "derived",
         "trajectory_io",
+        "compare",
     ],
     "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "compare"],
 }
 
 

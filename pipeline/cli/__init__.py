@@ -212,4 +212,4 @@ def init_cmd(
 
 
 # The other command groups register on the same app, after the core commands (help order).
-from pipeline.cli import check, reliability, selection, visual  # noqa: E402,F401
+from pipeline.cli import check, compare, reliability, selection, visual  # noqa: E402,F401

@@ -10,6 +10,8 @@ stats         ``stats/part-<set>.parquet``              ``python -m pipeline sta
 figures       ``figures/*.png|svg``                     ``python -m pipeline plot ROBOT``
 recording     ``<robot>.rrd``                           ``python -m pipeline record ROBOT``
 selection     ``selection/<method>_<mode>.json|.rrd``   ``python -m pipeline select ROBOT ...``
+compare       ``compare/part-<A>--<B>.parquet``, …      ``python -m pipeline compare OUT ...``
+report        ``report.html``                           ``python -m pipeline report OUT``
 ============  =======================================  ====================================
 
 Rules:
@@ -17,8 +19,10 @@ Rules:
 - Every derived output records the **fingerprint of the map** it was built from
   (:func:`map_fingerprint`) and a **hash of its own settings** (``[stats]``, ``[selection]``, the
   recording options; :func:`settings_hash`). ``stats/`` keeps both in its Parquet schema metadata
-  (``dcmap.fingerprint``, ``dcmap.settings_hash``); figures and recordings in a provenance file
-  next to them (``figures/provenance.json``, ``<file>.rrd.provenance.json``); selection reports in
+  (``dcmap.fingerprint``, ``dcmap.settings_hash``), and so does ``compare/``; figures, the
+  report and recordings in a provenance file
+  next to them (``figures/provenance.json``, ``<file>.rrd.provenance.json``,
+  ``report.html.provenance.json``); selection reports in
   their JSON (``provenance``).
 - ``map --overwrite`` removes every derived output (:func:`remove_derived`).
 - ``record``, ``plot`` and ``show`` refuse an input whose map fingerprint is not the map's
@@ -46,6 +50,8 @@ def _loc(out):
 
 CMD = "python -m pipeline"
 PROVENANCE = "provenance.json"
+#: The run report (``python -m pipeline report OUT``), in OUT.
+REPORT = "report.html"
 
 
 def map_fingerprint(manifest: dict) -> str:
@@ -90,7 +96,7 @@ def write_provenance(output: Location, prov: dict) -> None:
 def read_provenance(output: Location) -> dict | None:
     """The provenance of a figures folder, a recording or a stats folder; None when it records none."""
     output = _loc(output)
-    if output.name == "stats" and output.is_dir():
+    if output.name in ("stats", "compare") and output.is_dir():
         import pyarrow.parquet as pq
 
         parts: list[Location] = sorted(output.glob("part-*.parquet"))
@@ -112,6 +118,8 @@ def read_provenance(output: Location) -> dict | None:
 
 
 def rebuild_command(kind: str, robot: str, out: Location) -> str:
+    if kind in ("compare", "report"):
+        return f"{CMD} {kind} {out}" + (" --sets A,B" if kind == "compare" else "")
     sub = {"stats": "stats", "figures": "plot", "recording": "record", "selection": "select"}[kind]
     return f"{CMD} {sub} {robot} --out {out}" + (" --method ..." if kind == "selection" else "")
 
@@ -122,7 +130,9 @@ def _kind(output: Location) -> str:
         return "selection" if output.parent.name == "selection" else "recording"
     if output.suffix == ".json":
         return "selection"
-    return {"stats": "stats", "figures": "figures"}.get(output.name, "figures")
+    if output.suffix == ".html":
+        return "report"
+    return {"stats": "stats", "figures": "figures", "compare": "compare"}.get(output.name, "figures")
 
 
 def stale_reason(output: Location, manifest: dict) -> str | None:
@@ -159,11 +169,12 @@ def remove_derived(out: Location) -> list[Location]:
     """Remove every derived output of ``out`` (``map --overwrite``). Returns what was removed."""
     out = _loc(out)
     gone: list[Location] = []
-    for d in ("stats", "figures", "selection"):
+    for d in ("stats", "figures", "selection", "compare"):
         if (out / d).exists():
             remove_tree(out / d)
             gone.append(out / d)
-    for f in [*out.glob("*.rrd"), *out.glob("*.rrd." + PROVENANCE), *out.glob(".*.rrd.tmp*")]:
+    reports = [r for r in (out / REPORT, out / f"{REPORT}.{PROVENANCE}") if r.exists()]
+    for f in [*out.glob("*.rrd"), *out.glob("*.rrd." + PROVENANCE), *out.glob(".*.rrd.tmp*"), *reports]:
         f.unlink(missing_ok=True)
         gone.append(f)
     return gone
@@ -174,7 +185,8 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
     and a ``stats/`` built with other ``[stats]`` settings than ``stats_settings_hash``."""
     out = _loc(out)
     robot = str(manifest.get("robot", "ROBOT"))
-    found = [p for p in (out / "stats", out / "figures") if p.is_dir()] + recordings(out)
+    found = [p for p in (out / "stats", out / "figures", out / "compare") if p.is_dir()] + recordings(out)
+    found += [out / REPORT] if (out / REPORT).exists() else []
     msgs = []
     for o in found:
         why = stale_reason(o, manifest)

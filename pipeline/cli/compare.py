@@ -1,0 +1,122 @@
+"""Commands that show results: ``compare`` (two designs) and ``report`` (one HTML page per run)."""
+
+from __future__ import annotations
+
+import typer
+
+from pipeline import jsonio
+from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.errors import InputError
+
+#: (summary key, label) of the printed summary, in order.
+PRINTED = (
+    ("alpha_pct", "alpha"),
+    ("acc_lin_max", "|v'|_b"),
+    ("acc_ang_max", "|w'|_b"),
+    ("force_max", "|F|_b"),
+    ("moment_max", "|M|_b"),
+)
+
+
+def _sets(text: str | None) -> tuple[str, str] | None:
+    if text is None:
+        return None
+    names = [s.strip() for s in text.split(",")]
+    if len(names) != 2 or not all(names):
+        raise InputError(f"expected two actuator set names A,B, got {text!r}", "--sets")
+    return names[0], names[1]
+
+
+def _fmt(v, unit: str = "") -> str:
+    return "-" if v is None else f"{v:.4g}{' ' + unit if unit and unit != '-' else ''}"
+
+
+def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
+    """The printed summary: per quantity the shares improved / worsened, the median ratio and its
+    5-95 % quantiles, the worst case of each set; the limiting actuators that changed; ``rows``."""
+    a, b = summary["a"]["label"], summary["b"]["label"]
+    tol = summary["tolerance"]
+    lines = [f"compare {a} -> {b}: {summary['configurations']} configurations (tolerance {100 * tol:g} %)"]
+    names = dict(PRINTED) | {q: q for q in summary["quantities"] if q not in dict(PRINTED)}
+    for q, label in names.items():
+        s = summary["quantities"].get(q)
+        if s is None or not s["n_compared"]:
+            continue
+        r, w = s["ratio"], s["worst_case"]
+        lines.append(
+            f"  {label:<16} improved {100 * s['improved']['share']:5.1f} %,"
+            f" worsened {100 * s['worsened']['share']:5.1f} %;"
+            f" ratio median {_fmt(r['median'])} [q05 {_fmt(r['q05'])}, q95 {_fmt(r['q95'])}];"
+            f" worst {_fmt(w['a']['value'], s['unit'])} (config {w['a']['config_id']}) -> "
+            f"{_fmt(w['b']['value'], s['unit'])} (config {w['b']['config_id']})"
+        )
+    for c, s in summary["limiting"].items():
+        if s["changed"]:
+            tr = ", ".join(f"{t['a'] or '-'}->{t['b'] or '-'}: {t['count']}" for t in s["transitions"][:4])
+            lines.append(f"  {c}: changed in {s['changed']} configurations ({tr})")
+    for row in rows:
+        parts = [f"{q} {_fmt(row[q]['a'])} -> {_fmt(row[q]['b'])}" for q in dict(PRINTED) if q in row]
+        lines.append(f"  config {row['config_id']}: " + ", ".join(parts))
+    if summary.get("overlay"):
+        lines.append(f"  no hypersurface overlay: {summary['overlay']}")
+    return lines
+
+
+@app.command("compare")
+def compare_cmd(
+    out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
+    out2: str | None = typer.Argument(None, metavar="[OUT2]", help="a second run of the same robot and grid"),
+    sets: str | None = typer.Option(
+        None,
+        "--sets",
+        metavar="A,B",
+        help="actuator sets to compare (one run: default its first two; two runs: A of OUT, B of OUT2)",
+    ),
+    tolerance: float = typer.Option(
+        0.01, "--tolerance", metavar="TOL", help="relative tolerance of improved / worsened"
+    ),
+    config_ids: list[int] | None = typer.Option(
+        None, "--config-id", metavar="K", help="also print configuration K's values, repeatable"
+    ),
+    as_json: bool = flag("print the summary as JSON (key path e.g. quantities.alpha_pct.ratio.median)", "--json"),
+    no_figures: bool = flag("skip the figures (hypersurface overlay, ratio histogram)", "--no-figures"),
+    quiet_: bool = quiet_option(),
+):
+    """Compare two designs: two actuator sets of one run, or two runs of the same robot and grid
+    (joined on config_id). Per configuration the ratio B/A and difference B-A of |v'|_b (m/s^2),
+    |w'|_b (rad/s^2), |F|_b (N), |M|_b (N*m), alpha (%), each point's scale and m_max (kg), and
+    the limiting actuators; a summary (shares improved / worsened beyond the tolerance, median and
+    quantiles of each ratio, worst cases, changed limiting actuators). Writes OUT/compare/:
+    part-A--B.parquet (units in the field metadata), summary-A--B.json, the hypersurface overlay
+    and the ratio histogram (PNG + SVG)."""
+    from pipeline.viz.compare import run_compare
+
+    quiet(quiet_)
+    cmp, files, _ = run_compare(out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
+    rows = config_rows(cmp, config_ids or [])
+    if as_json:
+        typer.echo(jsonio.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))
+        return
+    for line in summary_lines(cmp.summary, rows):
+        typer.echo(line)
+    typer.echo(f"wrote {len(files)} files -> {cmp.a.out / 'compare'}")
+
+
+def config_rows(cmp, ids: list[int]) -> list[dict]:
+    """Per configuration ``ids``: {quantity: {a, b, diff, ratio}}; an unknown id is an error."""
+    import polars as pl
+
+    rows = []
+    for k in ids:
+        f = cmp.frame.filter(pl.col("config_id") == k)
+        if not f.height:
+            raise InputError(
+                f"configuration {k} is not in the comparison (config_id 0..{cmp.frame['config_id'].max()})",
+                "--config-id",
+            )
+        r = f.row(0, named=True)
+        row: dict = {"config_id": k}
+        for q in cmp.quantities:
+            row[q] = {s: r[f"{q}_{s}"] for s in ("a", "b", "diff", "ratio")}
+        rows.append(row)
+    return rows
