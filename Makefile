@@ -1,5 +1,5 @@
 # dcmap: manipulator dynamic capability maps.
-#   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid
+#   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid (and its report)
 #   make test                bootstrap .venv if missing, run the whole test suite
 #   make test-fast           the suite without its slow tier (the inner loop, under 5 minutes)
 #   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
@@ -33,6 +33,7 @@ map: $(STAMP)
 	$(PY) -m pipeline stats $(ROBOT)
 	$(PY) -m pipeline record $(ROBOT)
 	$(PY) -m pipeline plot $(ROBOT)
+	$(PY) -m pipeline report $(ROBOT)
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -36,6 +36,7 @@ _API = {
     "select": "pipeline.api",
     "check_trajectory": "pipeline.api",
     "compare": "pipeline.api",
+    "report": "pipeline.api",
     "TrajectoryCheck": "pipeline.dce.trajectory",
     "Run": "pipeline.api",
     "MapResult": "pipeline.api",

@@ -369,3 +369,13 @@ def compare(
 
         return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
     return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
+
+
+def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:
+    """``dcmap report``: write ``out/report.html``, one self-contained HTML page of the run
+    (:mod:`pipeline.viz.report`; ``out``: a robot name, an output directory or an object-store
+    URL); returns its path (a URL string on an object store)."""
+    from pipeline.viz.report import run_report
+
+    path, _ = run_report(str(out), allow_partial=allow_partial)
+    return path if isinstance(path, Path) else str(path)

@@ -271,6 +271,25 @@ def test_plot_on_s3_uploads_the_figures(visual, capsys):
     assert (figs / "arm_17.png").read_bytes()[:4] == b"\x89PNG" and (figs / "arm_17.svg").is_file()
 
 
+def test_report_on_s3_equals_the_local_one(visual, capsys):
+    """`report` reads the run and its figures from the bucket and uploads report.html there."""
+    from tests.test_report import Page
+
+    _, out, local = visual
+    for o in (out, str(local)):
+        code, text, e = run_cli(["plot", "planar3", "--out", o], capsys)
+        assert code == 0, e
+        code, text, e = run_cli(["report", o], capsys)
+        assert code == 0 and f"wrote {o}/report.html" in text, e
+    pages = []
+    for html in ((out_location(out) / "report.html").read_text(), (local / "report.html").read_text()):
+        page = Page()
+        page.feed(html)
+        pages.append(page)
+    assert pages[0].numbers == pages[1].numbers and len(pages[0].numbers) > 20
+    assert (out_location(out) / "report.html.provenance.json").is_file()
+
+
 def test_show_on_s3(visual, capsys, monkeypatch):
     _, out, local = visual
     for o in (out, str(local)):  # a recording to show (the other tests may run alone)

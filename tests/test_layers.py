@@ -59,7 +59,7 @@ MODULES = {
         "compare",
     ],
     "pipeline.jobs": ["mapping", "stats", "selection", "progress", "interrupt", "resume"],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "compare"],
+    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "compare", "report"],
 }
 
 

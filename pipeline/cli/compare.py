@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from pipeline import jsonio
-from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.cli.app import allow_partial_option, app, flag, quiet, quiet_option
 from pipeline.errors import InputError
 
 #: (summary key, label) of the printed summary, in order.
@@ -120,3 +120,20 @@ def config_rows(cmp, ids: list[int]) -> list[dict]:
             row[q] = {s: r[f"{q}_{s}"] for s in ("a", "b", "diff", "ratio")}
         rows.append(row)
     return rows
+
+
+@app.command("report")
+def report_cmd(
+    out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
+    allow_partial: bool = allow_partial_option(),
+    quiet_: bool = quiet_option(),
+):
+    """One self-contained HTML page of the run, OUT/report.html (no network needed to open it):
+    the run (robot, grid, sets, levels, points, provenance), the headline numbers per set, the
+    figures of OUT/figures (embedded), the comparison of the sets, the worst configurations with
+    their limiting actuators, how to open the recording."""
+    from pipeline.viz.report import run_report
+
+    quiet(quiet_)
+    path, n = run_report(out, allow_partial=allow_partial)
+    typer.echo(f"wrote {path} ({n} figures embedded)")

@@ -112,10 +112,10 @@ class Comparison:
 
 
 def run_sets(man: dict) -> list[str]:
-    """The actuator sets of a run, in the config's order."""
+    """The actuator sets a run mapped (``map --actuators``, default all), in the config's order."""
     sets = ((man.get("inputs") or {}).get("config") or {}).get("actuator_sets") or []
     names = [str(s.get("name")) for s in sets if isinstance(s, dict)]
-    chosen = man.get("actuator_sets")
+    chosen = (man.get("options") or {}).get("actuator_sets")
     if isinstance(chosen, list) and chosen:
         names = [n for n in names if n in chosen] or [str(c) for c in chosen]
     return names
