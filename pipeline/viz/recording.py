@@ -1,8 +1,9 @@
 """The Rerun recording of a map run: ``outputs/ROBOT/ROBOT.rrd`` (rerun-sdk 0.41, written offline).
 
-Entity paths (SET = actuator set name; URDF = the URDF's robot name; timeline ``config`` = config_id):
+Entity paths (SET = actuator set name; timeline ``config`` = config_id):
 
-- ``robot/URDF/visual_geometries/LINK/visual_K``  static: the URDF's visual geometry (meshes as
+- ``robot/ROBOT/visual_geometries/LINK/visual_K`` (ROBOT: the URDF's robot name, e.g.
+  ``robot/puma560/…``, ``robot/ur5/…``)  static: the URDF's visual geometry (meshes as
   Asset3D, primitives as Boxes3D / Cylinders3D / Ellipsoids3D) in the link's frame, loaded by
   Rerun's URDF support (:mod:`pipeline.viz.arm`)
 - ``robot/joints/JOINT``               Transform3D (parent link frame -> child link frame): static for
