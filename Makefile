@@ -5,6 +5,7 @@
 #   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
 #   make lint                bootstrap .venv if missing, run ruff and mypy
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
+#   make docs                bootstrap .venv, build the docs site offline in strict mode -> docs/_build/html
 ROBOT ?= puma560
 # Extra options of `pipeline map`, e.g. MAP_ARGS=--overwrite after a code or config change.
 MAP_ARGS ?=
@@ -17,7 +18,7 @@ STAMP := $(VENV)/.installed
 # reseed the global RNGs, and no test relies on them).
 SEED ?= $(shell date +%s)
 
-.PHONY: setup map test test-fast test-random lint bench clean urdf
+.PHONY: setup map test test-fast test-random lint bench clean urdf docs
 
 setup: $(STAMP)
 
@@ -25,7 +26,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[dev,bench]"
+	$(PY) -m pip install --quiet -e ".[dev,bench,docs]"
 	touch $(STAMP)
 
 map: $(STAMP)
@@ -48,6 +49,11 @@ test-random: $(STAMP)
 lint: $(STAMP)
 	$(PY) -m ruff check pipeline tests examples
 	$(PY) -m mypy
+
+# Strict: any warning (a broken link, a missing page, a failing notebook cell) fails the build.
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
 
 bench: $(STAMP)
 	$(PY) -m pipeline.bench

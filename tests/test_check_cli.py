@@ -205,7 +205,8 @@ def test_nan_in_a_file_is_refused(tmp_path, capsys):
 
 def test_readme_example_output_is_what_check_prints(tmp_path, capsys):
     """The summary lines of the README's "Check a trajectory" example are the command's own."""
-    text = (ROOT / "README.md").read_text().split("## Check a trajectory", 1)[1].split("```text", 1)[1].split("```")[0]
+    page = (ROOT / "docs" / "check.md").read_text()
+    text = page.split("# Check a trajectory", 1)[1].split("```text", 1)[1].split("```")[0]
     runs = [r for r in text.split("$ python -m pipeline ")[1:]]
     assert len(runs) == 2
     for k, run in enumerate(runs):
