@@ -1,6 +1,6 @@
 """The Typer application, its shared options, and the entry point that keeps the CLI's promises.
 
-Exit codes (README "Exit codes"): 0 success; 1 a result that is not what was asked (``verify``
+Exit codes (docs/getting-started.md, "Exit codes"): 0 success; 1 a result that is not what was asked (``verify``
 found problems, ``select`` infeasible); 2 a user error (bad input, usage mistake, refused
 output) — one line ``error: …`` on stderr and at most one hint line, never a traceback;
 130 / 143 interrupted by SIGINT / SIGTERM (``128 + signal``).

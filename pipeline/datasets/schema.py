@@ -2,7 +2,7 @@
 
 The unit and description of each column travel in the Parquet field metadata (keys ``unit``,
 ``description``); the schema metadata carries ``dcmap.version``, ``dcmap.robot``,
-``dcmap.fingerprint`` and ``dcmap.dataset``. The README's tables are generated from here
+``dcmap.fingerprint`` and ``dcmap.dataset``. The docs' dataset reference (docs/datasets.md) is generated from here
 (``python -m pipeline schema``), so code, files and documentation agree.
 """
 

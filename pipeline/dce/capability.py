@@ -108,7 +108,7 @@ class Capability:
 
     def to_polars(self, config_ids: np.ndarray | None = None, *, summary: bool = False):
         """:meth:`to_arrow` as a ``polars.DataFrame`` (Polars keeps no field metadata: the units are
-        in :meth:`to_arrow`'s schema, in ``pipeline units`` and in the README's tables)."""
+        in :meth:`to_arrow`'s schema, in ``pipeline units`` and in the docs' dataset reference)."""
         import polars as pl
 
         return pl.from_arrow(self.to_arrow(config_ids, summary=summary))

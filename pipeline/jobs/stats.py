@@ -396,7 +396,7 @@ def _compute(graph, kw: dict, pbar):
 
 
 def stats_markdown(scfg: StatsConfig | None = None) -> str:
-    """The stats dataset's columns as a Markdown table (for the README)."""
+    """The stats dataset's columns as a Markdown table (for the docs' dataset reference)."""
     lines = ["| column | type | unit | meaning |", "|---|---|---|---|"]
     for c in stats_columns(scfg or StatsConfig()):
         lines.append(f"| `{c.name}` | {c.type} | {c.unit} | {c.description.replace('|', chr(92) + '|')} |")
