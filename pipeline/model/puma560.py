@@ -11,7 +11,8 @@ translation ``(a, -d sin(alpha), d cos(alpha))`` with ``rpy = (alpha, 0, 0)`` an
 is z of the child frame, which *is* the modified-DH frame j. Link inertial data (AKB) are given in
 that frame, so they go into the URDF unchanged.
 
-Joint limits (a choice, see docs/concepts.md, "Models and decisions"): the Wang & Chen limits are quoted for standard-DH angles.
+Joint limits (a choice, see docs/concepts.md, "Models and decisions"): the Wang & Chen limits are
+quoted for standard-DH angles.
 AKB's alpha_1 = -90 deg has the opposite sign of the standard model's +90 deg, which flips the
 z axes of joints 2 and 3; both models share qz, and the named poses qr (standard [0, pi/2, -pi/2])
 and AKB qr ([0, -pi/2, pi/2]) confirm q2 and q3 change sign. So the limits used here are
