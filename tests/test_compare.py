@@ -158,6 +158,14 @@ def test_two_runs_of_the_same_grid_equal_the_one_run_comparison(run, compared, t
     two = pl.read_parquet(run / "compare" / f"part-puma560.{A}--redesign.{B}.parquet")
     cols = [c for c in frame.columns if c not in ("set_a", "set_b")]
     assert two.select(cols).equals(frame.select(cols))
+    # verify: the comparison is stale once the second run holds another map
+    code, _, err = run_cli(["verify", "puma560", "--out", run], capsys)
+    assert code == 0, err
+    shutil.rmtree(other)
+    code, _, err = run_cli(["verify", "puma560", "--out", run], capsys)
+    assert code == 1 and f"the compared run {other} is gone" in err, err
+    for p in (run / "compare").glob("*redesign.*"):
+        p.unlink()
 
 
 @pytest.mark.parametrize(

@@ -200,6 +200,7 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
                 f"{st}: built with [stats] settings other than the config's; "
                 f"rebuild it with `{rebuild_command('stats', robot, out)}`"
             )
+    msgs += _other_run_problems(out)
     reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
     for j in reports:
         try:
@@ -212,6 +213,35 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
             why = "records no map fingerprint" if not fp else "built for another map config (fingerprint differs)"
             cmd = rebuild_command("selection", robot, out)
             msgs.append(f"{j}: stale derived output: {why}; rebuild it with `{cmd}`")
+    return msgs
+
+
+def _other_run_problems(out: Location) -> list[str]:
+    """A ``compare/`` part of two runs whose second run (``dcmap.other_run``) now holds another
+    map than the one it was compared with (``dcmap.other_fingerprint``)."""
+    import pyarrow.parquet as pq
+
+    from pipeline.datasets.storage import read_manifest
+
+    msgs = []
+    parts: list[Location] = sorted((out / "compare").glob("part-*.parquet")) if (out / "compare").is_dir() else []
+    for p in parts:
+        try:
+            with open_input(p) as src:
+                meta = pq.read_schema(src).metadata or {}
+        except Exception:
+            continue
+        other, fp = meta.get(b"dcmap.other_run"), meta.get(b"dcmap.other_fingerprint")
+        if other is None or fp is None:
+            continue
+        loc = _loc(other.decode())
+        man = read_manifest(loc) if loc.is_dir() else None
+        if man is None or map_fingerprint(man) != fp.decode():
+            why = "is gone" if man is None else "holds another map run now"
+            msgs.append(
+                f"{p}: stale derived output: the compared run {loc} {why}; "
+                f"rebuild it with `{CMD} compare {out} {loc} --sets A,B`"
+            )
     return msgs
 
 
