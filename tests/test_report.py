@@ -157,3 +157,13 @@ def test_report_is_a_derived_output(run, tmp_path, capsys):
 def test_no_map_here_is_one_error_line(tmp_path, capsys):
     code, _, err = run_cli(["report", tmp_path / "nothing"], capsys)
     assert code == 2 and err.startswith("error: ") and err.count("\n") <= 2, err
+
+
+def test_make_map_writes_the_report():
+    """`make map ROBOT=...` ends with `report` (after plot, whose figures it embeds)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "Makefile").read_text()
+    recipe = text.split("\nmap: ", 1)[1].split("\n\n", 1)[0].splitlines()
+    cmds = [ln.split("-m pipeline ", 1)[1].split()[0] for ln in recipe if "-m pipeline " in ln]
+    assert cmds == ["map", "stats", "record", "plot", "report"]
