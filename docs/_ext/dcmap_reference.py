@@ -3,7 +3,8 @@
 - ``_generated/cli.md``: every command of the Typer app with its ``--help`` text (the CLI's own
   words: what ``python -m pipeline COMMAND -h`` prints);
 - ``_generated/schema.md``: the datasets' columns, what ``python -m pipeline schema puma560``
-  prints, plus the ``stats/`` and ``compare/`` tables.
+  prints, plus the ``stats/`` and ``compare/`` tables;
+- ``_generated/derivations.md``: the docstrings of the maths modules (:data:`DERIVATIONS`).
 
 ``python docs/_ext/dcmap_reference.py`` writes them without Sphinx (the tests do).
 """
@@ -83,10 +84,38 @@ def schema_markdown() -> str:
     )
 
 
+#: Modules whose docstrings hold the derivations (the concepts page shows them as plain text).
+DERIVATIONS = (
+    "pipeline.dce.matrices",
+    "pipeline.dce.curve",
+    "pipeline.dce.efficiency",
+    "pipeline.dce.points",
+    "pipeline.dce.velocity",
+    "pipeline.dce.payload",
+    "pipeline.dce.facets",
+    "pipeline.surfaces.rays",
+    "pipeline.surfaces.moments",
+    "pipeline.selection.gradients",
+)
+
+
+def derivations_markdown() -> str:
+    import importlib
+    import inspect
+
+    fence = "`" * 3
+    parts = []
+    for name in DERIVATIONS:
+        doc = inspect.getdoc(importlib.import_module(name)) or ""
+        parts += [f"### `{name}`", "", fence + "text", doc.replace(fence, "~~~"), fence, ""]
+    return "\n".join(parts)
+
+
 def write_all() -> list[Path]:
     GENERATED.mkdir(exist_ok=True)
     out = []
-    for name, text in (("cli.md", cli_markdown()), ("schema.md", schema_markdown())):
+    pages = (("cli.md", cli_markdown()), ("schema.md", schema_markdown()), ("derivations.md", derivations_markdown()))
+    for name, text in pages:
         p = GENERATED / name
         if not p.exists() or p.read_text() != text:
             p.write_text(text)
