@@ -290,6 +290,20 @@ def test_report_on_s3_equals_the_local_one(visual, capsys):
     assert (out_location(out) / "report.html.provenance.json").is_file()
 
 
+
+def test_compare_on_s3_equals_the_local_one(visual, capsys):
+    """`compare` reads both sets from the bucket and uploads compare/ there."""
+    _, out, local = visual
+    for o in (out, str(local)):
+        code, text, e = run_cli(["compare", o, "--sets", "original,half", "--json"], capsys)
+        assert code == 0, e
+    remote = out_location(out) / "compare" / "part-original--half.parquet"
+    got = pl.read_parquet(remote.read_bytes())
+    want = pl.read_parquet(local / "compare" / "part-original--half.parquet")
+    assert_frame_equal(got, want)
+    names = {p.name for p in (out_location(out) / "compare").iterdir()}
+    assert "summary-original--half.json" in names and "ratio_hist_original--half.png" in names
+
 def test_show_on_s3(visual, capsys, monkeypatch):
     _, out, local = visual
     for o in (out, str(local)):  # a recording to show (the other tests may run alone)
