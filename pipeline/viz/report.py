@@ -242,7 +242,14 @@ def worst_section(worst: pl.DataFrame) -> str:
                 v = math.degrees(v)
             cells.append(num_cell(f"worst/{s}/{k}/{c}", v))
         rows.append(f'<tr><td class="l">{esc(s)}</td>{"".join(cells)}</tr>')
-    head = ["set"] + [f"{c} [deg]" if c.startswith("q") and c[1:].isdigit() else c for c in cols]
+    def label(c: str) -> str:
+        if c.startswith("q") and c[1:].isdigit():
+            return f"{c} [deg]"
+        if c in HEADLINE:
+            return f"{HEADLINE[c][0]} [{HEADLINE[c][1]}]"
+        return c.replace("limiting_", "limiting actuator, ") if c.startswith("limiting_") else c
+
+    head = ["set"] + [label(c) for c in cols]
     return "<h2>Worst configurations</h2><p>Lowest α (‖v̇‖_b where α is null) per set.</p>" + _table(head, rows)
 
 
