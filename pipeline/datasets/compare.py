@@ -125,7 +125,8 @@ def _pick(man: dict, name: str | None, default: int, where: str) -> str:
     known = run_sets(man)
     if name is None:
         if len(known) <= default:
-            raise InputError(f"the run has {len(known)} actuator set(s) ({', '.join(known)}): give --sets A,B", where)
+            hint = "give a second run: compare OUT OUT2" if len(known) < 2 else "give --sets A,B"
+            raise InputError(f"the run has {len(known)} actuator set(s) ({', '.join(known)}); {hint}", where)
         return known[default]
     if name not in known:
         raise InputError(f"unknown actuator set {name!r}; known: {', '.join(known)}", "--sets")
