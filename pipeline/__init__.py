@@ -43,6 +43,8 @@ _API = {
     "hypersurface": "pipeline.api",
     "select": "pipeline.api",
     "check_trajectory": "pipeline.api",
+    "compare": "pipeline.api",
+    "report": "pipeline.api",
     "TrajectoryCheck": "pipeline.api",
     "Run": "pipeline.api",
     "MapResult": "pipeline.api",

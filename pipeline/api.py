@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     import polars as pl
     import pyarrow as pa
 
+    from pipeline.datasets.compare import Comparison
     from pipeline.datasets.storage import Location
     from pipeline.jobs.mapping import Summary
     from pipeline.jobs.selection import Selection
@@ -454,3 +455,40 @@ def taskspace_map(
     )
     run = open_run(res.out)
     return TaskspaceRun(run.path, run.manifest)
+
+
+def compare(
+    out: str | Path,
+    out2: str | Path | None = None,
+    *,
+    sets: tuple[str, str] | None = None,
+    tolerance: float | None = None,
+    write: bool = True,
+    figures: bool = True,
+) -> Comparison:
+    """``dcmap compare``: two actuator sets of the run in ``out`` (``sets``, default its first
+    two), or set A of ``out`` and B of ``out2`` (two runs of the same robot and grid), joined on
+    ``config_id``. Returns a :class:`~pipeline.datasets.compare.Comparison`: ``frame`` (Polars,
+    one row per configuration: ``Q_a``, ``Q_b``, ``Q_diff``, ``Q_ratio`` per quantity, the
+    limiting actuators) and ``summary`` (``summary["quantities"]["alpha_pct"]["ratio"]["median"]``
+    …). With ``write``, also writes ``out/compare/`` (and, with ``figures``, the hypersurface
+    overlay and the ratio histogram). ``tolerance``: relative, default 0.01."""
+    from pipeline.datasets.compare import TOLERANCE, compare_runs
+
+    pair = (str(sets[0]), str(sets[1])) if sets else None
+    second = None if out2 is None else str(out2)
+    if write:
+        from pipeline.viz.compare import run_compare
+
+        return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
+    return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
+
+
+def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:
+    """``dcmap report``: write ``out/report.html``, one self-contained HTML page of the run
+    (:mod:`pipeline.viz.report`; ``out``: a robot name, an output directory or an object-store
+    URL); returns its path (a URL string on an object store)."""
+    from pipeline.viz.report import run_report
+
+    path, _ = run_report(str(out), allow_partial=allow_partial)
+    return path if isinstance(path, Path) else str(path)

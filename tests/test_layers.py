@@ -74,6 +74,7 @@ MODULES = {
         "derived",
         "trajectory_io",
         "taskspace",
+        "compare",
     ],
     "pipeline.jobs": [
         "mapping",
@@ -86,7 +87,19 @@ MODULES = {
         "taskspace",
         "maps",
     ],
-    "pipeline.viz": ["arm", "sampling", "recording", "pose", "figures", "payload_map", "check", "canvas", "taskspace"],
+    "pipeline.viz": [
+        "arm",
+        "sampling",
+        "recording",
+        "pose",
+        "figures",
+        "payload_map",
+        "check",
+        "canvas",
+        "taskspace",
+        "compare",
+        "report",
+    ],
 }
 
 

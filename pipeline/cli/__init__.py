@@ -194,7 +194,7 @@ def query_cmd(
 
 @app.command("schema")
 def schema_cmd(robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()):
-    """Print the datasets' columns with types and units as Markdown tables (for the README)."""
+    """Print the datasets' columns with types and units as Markdown tables (the docs' dataset reference)."""
     from pipeline.datasets.query import schema_markdown
 
     typer.echo(schema_markdown(robot))
@@ -263,4 +263,4 @@ def init_cmd(
 
 
 # The other command groups register on the same app, after the core commands (help order).
-from pipeline.cli import check, reliability, selection, taskspace, visual  # noqa: E402,F401
+from pipeline.cli import check, compare, reliability, selection, taskspace, visual  # noqa: E402,F401

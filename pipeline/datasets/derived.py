@@ -10,6 +10,8 @@ stats         ``stats/part-<set>.parquet``              ``python -m pipeline sta
 figures       ``figures/*.png|svg``                     ``python -m pipeline plot ROBOT``
 recording     ``<robot>.rrd``                           ``python -m pipeline record ROBOT``
 selection     ``selection/<method>_<mode>.json|.rrd``   ``python -m pipeline select ROBOT ...``
+compare       ``compare/part-<A>--<B>.parquet``, …      ``python -m pipeline compare OUT ...``
+report        ``report.html``                           ``python -m pipeline report OUT``
 ============  =======================================  ====================================
 
 Rules:
@@ -18,7 +20,9 @@ Rules:
   (:func:`map_fingerprint`) and a **hash of its own settings** (``[stats]``, ``[selection]``, the
   recording options; :func:`settings_hash`) in its manifest (provenance file):
   ``stats/provenance.json`` (the stats Parquet metadata carry them too), ``figures/provenance.json``,
-  ``<file>.rrd.provenance.json``; selection reports in their JSON (``provenance``).
+  ``<file>.rrd.provenance.json``, ``report.html.provenance.json``; ``compare/`` keeps them in its
+  Parquet schema metadata (``dcmap.fingerprint``, ``dcmap.settings_hash``); selection reports in
+  their JSON (``provenance``).
 - Every derived output has a **manifest of its own** (its provenance file; for ``stats/``:
   ``stats/provenance.json``), written *last*, fsynced and renamed into place, naming every file
   the command wrote with its size and (local files) CRC-32 (:func:`write_output_manifest`). The
@@ -43,7 +47,7 @@ import time
 from collections.abc import Sequence
 from typing import cast
 
-from pipeline.datasets.storage import Location, out_location, part_names
+from pipeline.datasets.storage import Location, open_input, out_location, part_names
 from pipeline.errors import OutputError
 
 
@@ -54,6 +58,8 @@ def _loc(out):
 
 CMD = "python -m pipeline"
 PROVENANCE = "provenance.json"
+#: The run report (``python -m pipeline report OUT``), in OUT.
+REPORT = "report.html"
 
 
 def map_fingerprint(manifest: dict) -> str:
@@ -146,7 +152,22 @@ def write_provenance(output: Location, prov: dict) -> None:
 
 def read_provenance(output: Location) -> dict | None:
     """The provenance of a figures folder, a recording or a stats folder; None when it records none."""
-    p = provenance_path(_loc(output))
+    output = _loc(output)
+    if output.name == "compare" and output.is_dir():  # its provenance is in its Parquet metadata
+        import pyarrow.parquet as pq
+
+        parts: list[Location] = sorted(output.glob("part-*.parquet"))
+        if not parts:
+            return None
+        try:
+            with open_input(parts[0]) as src:
+                meta = pq.read_schema(src).metadata or {}
+        except Exception:
+            return None
+        fp = meta.get(b"dcmap.fingerprint")
+        sh = meta.get(b"dcmap.settings_hash") or b""
+        return {"map_fingerprint": fp.decode() if fp else "", "settings_hash": sh.decode()}
+    p = provenance_path(output)
     try:
         doc = json.loads(p.read_text())
     except (OSError, ValueError):
@@ -155,6 +176,8 @@ def read_provenance(output: Location) -> dict | None:
 
 
 def rebuild_command(kind: str, robot: str, out: Location) -> str:
+    if kind in ("compare", "report"):
+        return f"{CMD} {kind} {out}" + (" --sets A,B" if kind == "compare" else "")
     sub = {"stats": "stats", "figures": "plot", "recording": "record", "selection": "select"}[kind]
     return f"{CMD} {sub} {robot} --out {out}" + (" --method ..." if kind == "selection" else "")
 
@@ -165,7 +188,9 @@ def _kind(output: Location) -> str:
         return "selection" if output.parent.name == "selection" else "recording"
     if output.suffix == ".json":
         return "selection"
-    return {"stats": "stats", "figures": "figures"}.get(output.name, "figures")
+    if output.suffix == ".html":
+        return "report"
+    return {"stats": "stats", "figures": "figures", "compare": "compare"}.get(output.name, "figures")
 
 
 def _own_files(output: Location) -> list[Location]:
@@ -376,7 +401,8 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
 
     out = _loc(out)
     robot = str(manifest.get("robot", "ROBOT"))
-    found = [p for p in (out / "stats", out / "figures") if p.is_dir()] + recordings(out)
+    found = [p for p in (out / "stats", out / "figures", out / "compare") if p.is_dir()] + recordings(out)
+    found += [out / REPORT] if (out / REPORT).exists() else []
     msgs = []
     for o in found:
         why = stale_reason(o, manifest, deep=True, out=out)
@@ -395,6 +421,7 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
             msgs.append(f"{t}: leftover temporary file of a killed command (removed by its next run)")
     for t in sorted(out.glob(".*.rrd.tmp-*")):
         msgs.append(f"{t}: leftover temporary file of a killed `record` (removed by its next run)")
+    msgs += _other_run_problems(out)
     reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
     for j in reports:
         try:
@@ -412,6 +439,35 @@ def problems(out: Location, manifest: dict, stats_settings_hash: str | None = No
         if why:
             cmd = rebuild_command("selection", robot, out)
             msgs.append(f"{j}: stale derived output: {why}; rebuild it with `{cmd}`")
+    return msgs
+
+
+def _other_run_problems(out: Location) -> list[str]:
+    """A ``compare/`` part of two runs whose second run (``dcmap.other_run``) now holds another
+    map than the one it was compared with (``dcmap.other_fingerprint``)."""
+    import pyarrow.parquet as pq
+
+    from pipeline.datasets.storage import read_manifest
+
+    msgs = []
+    parts: list[Location] = sorted((out / "compare").glob("part-*.parquet")) if (out / "compare").is_dir() else []
+    for p in parts:
+        try:
+            with open_input(p) as src:
+                meta = pq.read_schema(src).metadata or {}
+        except Exception:
+            continue
+        other, fp = meta.get(b"dcmap.other_run"), meta.get(b"dcmap.other_fingerprint")
+        if other is None or fp is None:
+            continue
+        loc = _loc(other.decode())
+        man = read_manifest(loc) if loc.is_dir() else None
+        if man is None or map_fingerprint(man) != fp.decode():
+            why = "is gone" if man is None else "holds another map run now"
+            msgs.append(
+                f"{p}: stale derived output: the compared run {loc} {why}; "
+                f"rebuild it with `{CMD} compare {out} {loc} --sets A,B`"
+            )
     return msgs
 
 
