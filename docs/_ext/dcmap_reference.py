@@ -3,7 +3,8 @@
 - ``_generated/cli.md``: every command of the Typer app with its ``--help`` text (the CLI's own
   words: what ``python -m pipeline COMMAND -h`` prints);
 - ``_generated/schema.md``: the datasets' columns, what ``python -m pipeline schema puma560``
-  prints, plus the ``stats/`` and ``compare/`` tables;
+  prints, the ``taskspace/`` and ``voxels/`` tables of ``schema puma560_task``, plus the ``stats/``
+  and ``compare/`` tables;
 - ``_generated/derivations.md``: the docstrings of the maths modules (:data:`DERIVATIONS`).
 
 ``python docs/_ext/dcmap_reference.py`` writes them without Sphinx (the tests do).
@@ -57,6 +58,16 @@ def cli_markdown() -> str:
     return "\n".join(parts) + "\n"
 
 
+def task_tables(robot: str) -> str:
+    """The ``taskspace/`` and ``voxels/`` tables of what ``python -m pipeline schema ROBOT`` prints."""
+    from pipeline.datasets.query import schema_markdown as tables
+
+    text = tables(robot)
+    start = text.index("\n`taskspace/`")
+    end = text.index("\nOne quantity, three names")
+    return text[start:end].strip("\n")
+
+
 def schema_markdown() -> str:
     from pipeline.datasets.compare import compare_markdown
     from pipeline.datasets.query import schema_markdown as tables
@@ -71,6 +82,13 @@ def schema_markdown() -> str:
             "What `python -m pipeline schema puma560` prints:",
             "",
             tables("puma560"),
+            "",
+            "## taskspace/ and voxels/ (a task-space map)",
+            "",
+            "What `python -m pipeline schema puma560_task` prints for the two task-space tables (its",
+            "`capability/` and `dcc/` are the joint map's, keyed by solution):",
+            "",
+            task_tables("puma560_task"),
             "",
             "## stats/ (default section)",
             "",
