@@ -58,8 +58,17 @@ def test_built_tables_hold_exactly_the_specified_columns(robot, summary):
     assert dcc_table(cap, np.arange(4), {}).schema.names == [c.name for c in schema.dcc_columns()]
 
 
-def test_readme_column_tables_are_the_schema_command_output():
-    assert schema_markdown("puma560") in (ROOT / "README.md").read_text()
+def test_docs_column_tables_are_the_schema_command_output():
+    """The dataset reference of the docs site (docs/datasets.md) includes the page the docs build
+    generates, and that page holds what `python -m pipeline schema puma560` prints."""
+    import importlib.util
+
+    assert "```{include} _generated/schema.md" in (ROOT / "docs" / "datasets.md").read_text()
+    spec = importlib.util.spec_from_file_location("dcmap_reference", ROOT / "docs" / "_ext" / "dcmap_reference.py")
+    assert spec is not None and spec.loader is not None
+    ref = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ref)
+    assert schema_markdown("puma560") in ref.schema_markdown()
 
 
 def test_one_quantity_names_table():
