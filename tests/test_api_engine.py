@@ -35,10 +35,10 @@ def test_run_map_takes_urls_as_the_cli_does(tmp_path, monkeypatch):
     assert res.out == tmp_path / "u" and (tmp_path / "u" / "manifest.json").is_file()
     assert dc.open_run(f"file://{tmp_path}/u").complete
 
-    import pipeline.jobs.mapping as mapping
+    import pipeline.jobs.maps as maps  # the map job's entry point for every kind of grid
 
     seen = {}
-    monkeypatch.setattr(mapping, "run_map", lambda cfg, **kw: seen.setdefault("out", kw["out"]))
+    monkeypatch.setattr(maps, "run_map", lambda cfg, **kw: seen.setdefault("out", kw["out"]))
     dc.run_map("planar2", "s3://bucket/prefix", scheduler="sync")
     assert str(seen["out"]) == "s3://bucket/prefix"  # not Path("s3:/bucket/prefix")
 

@@ -536,7 +536,7 @@ def test_changes_between_interruption_and_resume_are_refused(small, tmp_path, mo
 
     import pipeline.model.config
 
-    monkeypatch.setattr(pipeline.model.config, "__version__", "999.0.0")  # a code upgrade
+    monkeypatch.setattr(pipeline.model.config, "COMPUTE_VERSION", 999)  # an upgrade that changes the numbers
     refused(base + ["--chunk", "6"])
     monkeypatch.undo()
     refused(base + ["--chunk", "4"])  # another chunking

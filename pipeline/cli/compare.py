@@ -93,33 +93,13 @@ def compare_cmd(
 
     quiet(quiet_)
     cmp, files, _ = run_compare(out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
-    rows = config_rows(cmp, config_ids or [])
+    rows = cmp.config_rows(config_ids or [])
     if as_json:
         typer.echo(jsonio.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))
         return
     for line in summary_lines(cmp.summary, rows):
         typer.echo(line)
     typer.echo(f"wrote {len(files)} files -> {cmp.a.out / 'compare'}")
-
-
-def config_rows(cmp, ids: list[int]) -> list[dict]:
-    """Per configuration ``ids``: {quantity: {a, b, diff, ratio}}; an unknown id is an error."""
-    import polars as pl
-
-    rows = []
-    for k in ids:
-        f = cmp.frame.filter(pl.col("config_id") == k)
-        if not f.height:
-            raise InputError(
-                f"configuration {k} is not in the comparison (config_id 0..{cmp.frame['config_id'].max()})",
-                "--config-id",
-            )
-        r = f.row(0, named=True)
-        row: dict = {"config_id": k}
-        for q in cmp.quantities:
-            row[q] = {s: r[f"{q}_{s}"] for s in ("a", "b", "diff", "ratio")}
-        rows.append(row)
-    return rows
 
 
 @app.command("report")

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 
 import pyarrow as pa
 
+from pipeline.datasets import derived
 from pipeline.datasets.derived import provenance, settings_hash
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import BOOL, F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
@@ -109,6 +110,26 @@ class Comparison:
     def name(self) -> str:
         """``<A>--<B>``: the stem of this comparison's files in ``compare/``."""
         return f"{self.a.label}--{self.b.label}"
+
+    def config_rows(self, ids: list[int]) -> list[dict]:
+        """Per configuration ``ids``: {quantity: {a, b, diff, ratio}}; an unknown id is an error."""
+        import polars as pl
+
+        last = self.frame["config_id"].max()
+        rows = []
+        for k in ids:
+            f = self.frame.filter(pl.col("config_id") == k)
+            if not f.height:
+                raise InputError(
+                    f"configuration {k} is not in the comparison (config_id 0..{str(last)})",
+                    "--config-id",
+                )
+            r = f.row(0, named=True)
+            row: dict = {"config_id": k}
+            for q in self.quantities:
+                row[q] = {s: r[f"{q}_{s}"] for s in ("a", "b", "diff", "ratio")}
+            rows.append(row)
+        return rows
 
 
 def run_sets(man: dict) -> list[str]:
@@ -323,7 +344,7 @@ def write_compare(cmp: Comparison, figures: list[Location] | None = None) -> lis
     """Write a comparison into ``compare/`` of the first run: ``part-<A>--<B>.parquet`` (units in
     the field metadata, provenance in the schema metadata) and ``summary-<A>--<B>.json`` (the
     summary, its provenance, the figure files). The one function that writes ``compare/``."""
-    folder = cmp.a.out / "compare"
+    folder: Location = cmp.a.out / "compare"
     folder.mkdir(parents=True, exist_ok=True)
     settings = compare_settings(cmp)
     extra = {"settings_hash": settings_hash(settings), "compare": json.dumps(settings, sort_keys=True)}
@@ -341,6 +362,13 @@ def write_compare(cmp: Comparison, figures: list[Location] | None = None) -> lis
     doc["figures"] = [str(Path(str(f)).name) for f in figures or []]
     summary = folder / f"summary-{cmp.name}.json"
     write_json_atomic(doc, summary)
+    # the folder's manifest, last (pipeline.datasets.derived): every file in compare/, this
+    # comparison's and those of other pairs of sets compared before with the same map
+    listed: list[Location] = [
+        f for f in folder.iterdir() if f.is_file() and not f.name.startswith(".") and f.name != derived.PROVENANCE
+    ]
+    prov = provenance(cmp.a.manifest, {"compare": "folder"}, "compare")
+    derived.write_output_manifest(cmp.a.out, folder, prov, sorted(listed, key=str))
     return [part, summary]
 
 

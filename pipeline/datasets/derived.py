@@ -153,20 +153,6 @@ def write_provenance(output: Location, prov: dict) -> None:
 def read_provenance(output: Location) -> dict | None:
     """The provenance of a figures folder, a recording or a stats folder; None when it records none."""
     output = _loc(output)
-    if output.name == "compare" and output.is_dir():  # its provenance is in its Parquet metadata
-        import pyarrow.parquet as pq
-
-        parts: list[Location] = sorted(output.glob("part-*.parquet"))
-        if not parts:
-            return None
-        try:
-            with open_input(parts[0]) as src:
-                meta = pq.read_schema(src).metadata or {}
-        except Exception:
-            return None
-        fp = meta.get(b"dcmap.fingerprint")
-        sh = meta.get(b"dcmap.settings_hash") or b""
-        return {"map_fingerprint": fp.decode() if fp else "", "settings_hash": sh.decode()}
     p = provenance_path(output)
     try:
         doc = json.loads(p.read_text())

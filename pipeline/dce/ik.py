@@ -45,6 +45,7 @@ import pinocchio as pin
 
 from pipeline.dce import rigid
 from pipeline.dce.ik_pose import pose_error
+from pipeline.errors import RobotSpecError
 from pipeline.model.robot import Robot
 
 #: Pose tolerances: position [m] and rotation angle [rad].
@@ -79,7 +80,7 @@ class Kinematics:
     def of(cls, robot: Robot) -> Kinematics:
         tree = rigid.tree_of(robot.model, robot.frame_id)
         if tree is None:
-            raise ValueError(f"{robot.name}: IK needs a chain of one-DoF revolute/prismatic joints")
+            raise RobotSpecError("IK needs a chain of one-DoF revolute/prismatic joints", robot.name, "robot")
         q0 = np.zeros(robot.n)
         data = robot.model.createData()
         pin.framesForwardKinematics(robot.model, data, q0)

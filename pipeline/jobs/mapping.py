@@ -493,7 +493,6 @@ def adopt_unrecorded(out: Location, sets: list[str], size: int, chunk: int, fing
             checksums.update({r: {"crc32": file_crc32(out / r)} for r in rels})
 
 
-@storage_errors
 def map_options(
     cfg: RunConfig, actuator_sets: list[str] | None, scheduler: str, chunk: int | None
 ) -> tuple[list[str], int]:
@@ -509,6 +508,7 @@ def map_options(
     return sets, chunk
 
 
+@storage_errors
 def run_map(
     robot: str | RunConfig,
     config: str | None = None,

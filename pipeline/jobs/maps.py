@@ -4,13 +4,14 @@ inverse kinematics, then the DCE per solution). ``pipeline.run_map`` and ``dcmap
 
 from __future__ import annotations
 
-from pipeline.datasets.storage import Location
+from pipeline.datasets.storage import Location, storage_errors
 from pipeline.jobs.mapping import Summary, map_options
 from pipeline.jobs.mapping import run_map as run_joint_map
 from pipeline.jobs.taskspace import default_workers, run_task_map
 from pipeline.model.config import RunConfig, load_config
 
 
+@storage_errors
 def run_map(
     robot: str | RunConfig,
     config: str | None = None,

@@ -41,7 +41,7 @@ from pipeline.datasets.storage import (
     write_json_atomic,
 )
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
-from pipeline.errors import ConfigError, OutputError
+from pipeline.errors import ConfigError, OutputError, WorkerError
 from pipeline.jobs import interrupt, resume
 from pipeline.jobs.mapping import (
     Job,
@@ -147,7 +147,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
     """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK and
     DCE seconds."""
     if job.code != code_hash():
-        raise RuntimeError("this worker's dcmap package differs from the client's: install the same version")
+        raise WorkerError("this worker's dcmap package differs from the client's: install the same version")
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
     t_ik = time.perf_counter() - t0

@@ -317,10 +317,11 @@ def write_report(text: str, out: Location, man: dict) -> Location:
     from pipeline.datasets.storage import write_bytes_atomic
 
     path = out / derived.REPORT
+    derived.drop_output_manifest(path)  # absent until its manifest is written last
     data = text.encode("utf-8")
     write_bytes_atomic(path, lambda fh: fh.write(data))
     stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
-    derived.write_provenance(path, derived.provenance(man, {"stats": stats_hash}, "report"))
+    derived.write_output_manifest(out, path, derived.provenance(man, {"stats": stats_hash}, "report"), [path])
     return path
 
 
