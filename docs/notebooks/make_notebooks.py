@@ -136,10 +136,67 @@ PANDA = [
     ),
 ]
 
+OWN_ARM = [
+    new_markdown_cell(
+        "# Your own arm from a URDF\n\n"
+        "An arm that is not built in: Universal Robots' UR3 from example-robot-data (installed with "
+        "dcmap, no download). `init --urdf` writes a run config that maps with no edit (the URDF's "
+        "`effort`/`velocity` limits as the actuators), then `map`, `stats` and a query of the "
+        "capability, the commands of [Your own arm](../own-arm.md) with a small grid "
+        "(`--samples 500`; the written default is 20 000). Each command runs as `python -m pipeline` "
+        "in a temporary directory."
+    ),
+    new_code_cell(
+        "import subprocess\n"
+        "import sys\n"
+        "import tempfile\n\n"
+        "work = tempfile.mkdtemp()\n\n\n"
+        "def dcmap(*args):\n"
+        '    """python -m pipeline ARGS in the work directory; prints what it prints."""\n'
+        "    r = subprocess.run([sys.executable, '-m', 'pipeline', *args], cwd=work, capture_output=True, text=True)\n"
+        "    print(r.stdout + r.stderr, end='')\n"
+        "    r.check_returncode()\n\n\n"
+        "dcmap('init', '--urdf', 'erd:ur_description/urdf/ur3_robot.urdf', '--frame', 'tool0',\n"
+        "      '--to', 'ur3.toml', '--samples', '500')"
+    ),
+    new_code_cell(
+        "dcmap('map', 'ur3.toml', '--out', 'out', '--scheduler', 'sync', '-q')\n"
+        "dcmap('stats', 'ur3.toml', '--out', 'out', '--scheduler', 'sync', '-q')"
+    ),
+    new_markdown_cell(
+        "The median over the configurations of the largest linear acceleration the arm reaches in "
+        "every direction at rest, ‖v̇‖_b [m/s²], and of the largest force in every direction, "
+        "‖F‖_b [N] (SQL over the `capability` dataset)."
+    ),
+    new_code_cell(
+        "dcmap('query', 'out', 'SELECT count(*) AS configs, round(median(acc_lin_max), 1) AS acc_lin_median_m_s2, '\n"
+        "      'round(median(force_max), 0) AS force_median_N FROM capability')"
+    ),
+    new_markdown_cell(
+        "The actuators came from the URDF's `<limit effort velocity>`: peak torque [N·m] and speed "
+        "limit [rad/s] joint by joint, joint-side (gear ratio 1), full torque up to the limit "
+        "(`flat`). The limiting actuator of ‖v̇‖_b, counted over the configurations, says which of "
+        "them to upgrade first."
+    ),
+    new_code_cell(
+        "import polars as pl\n"
+        "import pipeline as dc\n\n"
+        "cfg = dc.load_config(f'{work}/ur3.toml')\n"
+        "acts = pl.DataFrame(\n"
+        "    [(a.name, a.peak_torque, a.max_speed, a.speed_torque) for a in cfg.robot.actuators.actuators],\n"
+        "    schema=['joint', 'peak_torque_Nm', 'max_speed_rad_s', 'speed_torque'], orient='row')\n"
+        "cap = dc.open_run(f'{work}/out').capability\n"
+        "limiting = cap.group_by('limiting_lin').agg(pl.len().alias('limits_acc_lin')).collect()\n"
+        "(acts.with_row_index('actuator', offset=1).with_columns(pl.col('actuator').cast(pl.Int32))\n"
+        " .join(limiting, left_on='actuator', right_on='limiting_lin', how='left')\n"
+        " .with_columns(pl.col('limits_acc_lin').fill_null(0)))"
+    ),
+]
+
 
 def write() -> list[Path]:
     out = []
-    for name, cells in (("seed000_redesign", SEED000), ("panda_payload", PANDA)):
+    for name, cells in (("seed000_redesign", SEED000), ("panda_payload", PANDA), ("own_arm_urdf", OWN_ARM)):
         nb = new_notebook(cells=cells)
         nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
         p = HERE / f"{name}.ipynb"

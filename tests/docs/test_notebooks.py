@@ -1,5 +1,6 @@
 """The notebooks of the docs run from top to bottom (nbclient, the slow tier), and show what
-they promise: the seed 000 redesign's 39.1 → 78.5 % configuration, the Panda payload map."""
+they promise: the seed 000 redesign's 39.1 → 78.5 % configuration, the Panda payload map, an arm
+from a URDF (UR3: init --urdf, map, stats, query)."""
 
 from __future__ import annotations
 
@@ -52,7 +53,7 @@ def test_the_committed_notebooks_are_the_generated_ones():
     spec = importlib.util.spec_from_file_location("make_notebooks", NOTEBOOKS / "make_notebooks.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    for name, cells in (("seed000_redesign", mod.SEED000), ("panda_payload", mod.PANDA)):
+    for name, cells in (("seed000_redesign", mod.SEED000), ("panda_payload", mod.PANDA), ("own_arm_urdf", mod.OWN_ARM)):
         nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
         assert [c.source for c in nb.cells] == [c.source for c in cells], name
         assert not any(c.get("outputs") for c in nb.cells), f"{name}: commit it without outputs"
@@ -69,3 +70,12 @@ def test_panda_payload_notebook():
     text, images = outputs(execute("panda_payload"))
     assert "payload_max_lift" in text and "payload_limiting_lift" in text
     assert images == 1
+
+
+def test_own_arm_urdf_notebook():
+    text, images = outputs(execute("own_arm_urdf"))
+    assert "wrote ur3.toml: 6 joints" in text and "500 configurations" in text
+    assert "mapped 500 configurations" in text and "stats: " in text
+    assert "acc_lin_median_m_s2" in text and "force_median_N" in text
+    assert "shoulder_pan_joint" in text and "330.0" in text and "flat" in text  # the URDF's effort
+    assert images == 0
