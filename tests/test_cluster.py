@@ -75,7 +75,7 @@ def s3(tmp_path_factory):
                 time.sleep(0.05)
         import fsspec
 
-        fsspec.filesystem("s3", use_listings_cache=False).mkdir(BUCKET)
+        fsspec.filesystem("s3", use_listings_cache=False, skip_instance_cache=True).mkdir(BUCKET)
         yield aws
     finally:
         for k, v in saved.items():
@@ -415,7 +415,7 @@ def test_a_big_file_is_streamed_to_the_store(s3, monkeypatch):
     target = out_location(f"s3://{BUCKET}/big/blob.bin")
     storage.write_bytes_atomic(target, lambda fh: fh.write(data))
     assert target.read_bytes() == data
-    s3fs = fsspec.filesystem("s3", use_listings_cache=False)
+    s3fs = fsspec.filesystem("s3", use_listings_cache=False, skip_instance_cache=True)
     etag = s3fs.info(target.key)["ETag"].strip('"')
     assert etag.endswith("-3")  # a multipart upload of three parts
     with pytest.raises(RuntimeError):
@@ -663,7 +663,7 @@ def test_overwrite_on_s3_removes_only_dcmaps_objects(s3, tmp_path, capsys):
     refused and untouched; in a dcmap output, the user's objects stay."""
     import fsspec
 
-    fs = fsspec.filesystem("s3", use_listings_cache=False)
+    fs = fsspec.filesystem("s3", use_listings_cache=False, skip_instance_cache=True)
     out = f"s3://{BUCKET}/runs/ow"
     fs.pipe_file(f"{BUCKET}/runs/ow/notes/todo.txt", b"keep")
     cfg = write_config(tmp_path, 240)

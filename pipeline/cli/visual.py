@@ -126,6 +126,9 @@ def plot_cmd(
         if actuators is not None and actuators not in view.rows:
             raise InputError(f"unknown actuator set {actuators!r}; known: {', '.join(view.rows)}", "--actuators")
         files = render_arm(view, o / "figures" / f"arm_{config_id}", actuators)
+        from pipeline.datasets.derived import add_to_output_manifest
+
+        add_to_output_manifest(o, o / "figures", files)  # figures/ stays whole: its manifest lists them
         typer.echo(f"wrote {', '.join(str(f) for f in files)}")
         return
     from pipeline.viz.figures import run_plot

@@ -111,6 +111,18 @@ def write_output_manifest(out: Location, output: Location, prov: dict, files: Se
     write_provenance(output, {**prov, "files": {_rel(out, f): file_record(f) for f in files}})
 
 
+def add_to_output_manifest(out: Location, output: Location, files: Sequence[Location]) -> None:
+    """Add ``files``, written into the derived output ``output`` by a later command (``plot
+    --config-id`` into ``figures/``), to its manifest, if it has one (without, the output is
+    stale or absent anyway: the next full command rewrites it)."""
+    out = _loc(out)
+    prov = read_provenance(output)
+    if prov is None or not isinstance(prov.get("files"), dict):
+        return
+    prov["files"].update({_rel(out, f): file_record(f) for f in files})
+    write_provenance(output, prov)
+
+
 def write_selection_report(path: Location, doc: dict, files: Sequence[Location]) -> None:
     """Write a selection report (JSON, ``doc["provenance"]`` from :func:`provenance`), last: it is
     the selection output's manifest, naming the files written with it (relative to its folder)."""

@@ -195,12 +195,24 @@ class ObjectPath:
 Location = Path | ObjectPath
 
 
+#: The object stores' configuring environment (endpoint, credentials, project): a filesystem is
+#: cached per scheme and per these variables, so that a change of them (another endpoint, other
+#: credentials in a long-lived process) gets a new client instead of fsspec's cached one.
+STORE_ENV_PREFIXES = ("AWS_", "GOOGLE_", "GCS", "AZURE_", "FSSPEC_")
+_FILESYSTEMS: dict[tuple, object] = {}
+
+
 def _filesystem(scheme: str):
-    """The fsspec filesystem of ``scheme`` (cached by fsspec), listings cache off."""
+    """The fsspec filesystem of ``scheme`` (cached per :data:`STORE_ENV_PREFIXES` environment),
+    listings cache off."""
     import fsspec
 
+    key = (scheme, tuple(sorted((k, v) for k, v in os.environ.items() if k.startswith(STORE_ENV_PREFIXES))))
     try:
-        return fsspec.filesystem(scheme, use_listings_cache=False)
+        fs = _FILESYSTEMS.get(key)
+        if fs is None:
+            fs = _FILESYSTEMS[key] = fsspec.filesystem(scheme, use_listings_cache=False, skip_instance_cache=True)
+        return fs
     except ImportError:
         raise OutputError(
             f"{scheme}:// needs the {SCHEMES.get(scheme, 'fsspec backend')} package (pip install "

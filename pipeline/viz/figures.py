@@ -311,7 +311,8 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
         *figdir.glob("dcc_*"),
         *figdir.glob("hypersurface_*"),
         *figdir.glob("payload_map_*"),
-    ]:  # figures of an earlier run or section
+        *figdir.glob("arm_*"),
+    ]:  # figures of an earlier run or section, and `plot --config-id` renders (the folder is rebuilt whole)
         if old.suffix in (".png", ".svg") and old not in keep:
             old.unlink()
     derived.write_output_manifest(
