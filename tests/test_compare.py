@@ -111,10 +111,14 @@ def test_summary_equals_a_direct_computation(run, compared):
             for level in (0.05, 0.25, 0.75, 0.95):
                 key = f"q{round(100 * level):02d}"
                 assert s["ratio"][key] == pytest.approx(np.quantile(r, level), rel=1e-12), (q, key)
-        # the worst case of each set: min over configurations and where (smallest id on ties)
+        # the worst case of each set: min over configurations and where (the smallest id among
+        # the values within 1e-9 of the minimum: ties of symmetric configurations, up to round-off)
         ids = d["config_id"].to_numpy()
         for side, v, other in (("a", x, y), ("b", y, x)):
-            k = np.lexsort((ids, v))[0]
+            fin = np.isfinite(v)
+            lo = v[fin].min()
+            k = np.flatnonzero(fin & (np.abs(v - lo) <= 1e-9 * abs(lo)))
+            k = k[np.argmin(ids[k])]
             w = s["worst_case"][side]
             assert w["value"] == pytest.approx(v[k]) and w["config_id"] == ids[k]
             assert w["other"] == pytest.approx(other[k])

@@ -39,7 +39,7 @@ SEED000 = [
         "frame = cmp.frame.select('config_id', 'alpha_pct_a', 'alpha_pct_b', 'alpha_pct_ratio', "
         "'limiting_lin_a', 'limiting_lin_b')\n"
         "gap = (pl.col('alpha_pct_a') - 38).abs() + (pl.col('alpha_pct_b') - 78).abs()   # percentage points\n"
-        "best = frame.with_columns(gap.alias('gap')).sort('gap', 'config_id')\n"
+        "best = frame.with_columns(gap.round(6).alias('gap')).sort('gap', 'config_id')  # ties: lowest id\n"
         "k = int(best['config_id'][0])\n"
         "best.head(4)"
     ),

@@ -15,7 +15,7 @@ The summary (:func:`summarize`), per quantity:
 - ``ratio``: ``n`` (rows with a ratio), ``median``, ``min``, ``max`` and the quantiles
   :data:`QUANTILES` (``q05`` …, linear interpolation) of ``Q_ratio``; ``diff``: the same of
   ``Q_diff``;
-- ``worst_case`` / ``best_case``: per set, the min / max over the configurations (ties: the
+- ``worst_case`` / ``best_case``: per set, the min / max over the configurations (ties up to 1e-9 relative: the
   smallest ``config_id``), where (``config_id``), and the other set's value there; ``change`` =
   worst_b − worst_a.
 
@@ -249,7 +249,11 @@ def _extreme(frame: pl.DataFrame, c: str, side: str, other: str, best: bool) -> 
     f = frame.filter(pl.col(f"{c}_{side}").is_not_null() & pl.col(f"{c}_{side}").is_not_nan())
     if not f.height:
         return {"value": None, "config_id": None, "other": None}
-    row = f.sort([f"{c}_{side}", "config_id"], descending=[best, False]).row(0, named=True)
+    col = f[f"{c}_{side}"]
+    ext = float(col.max() if best else col.min())  # type: ignore[arg-type]
+    # ties, up to round-off (1e-9 relative: symmetric configurations of a grid), go to the lowest id
+    near = f.filter((pl.col(f"{c}_{side}") - ext).abs() <= 1e-9 * abs(ext))
+    row = near.sort("config_id").row(0, named=True)
     return {"value": _num(row[f"{c}_{side}"]), "config_id": int(row["config_id"]), "other": _num(row[f"{c}_{other}"])}
 
 
