@@ -581,7 +581,7 @@ def run_map(
             remove_for_overwrite(loc, old is not None, keep_parts)
         clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
         t0 = time.perf_counter()
-        manifest = _running_manifest(cfg, loc, options, inputs, size)
+        manifest = running_manifest(cfg, loc, options, inputs, size)
         if local and scheduler in ("processes", "threads"):
             manifest["worker_log"] = WORKER_LOG  # a file of this run: --overwrite removes it
         if cfg.warnings or cfg.notes:
@@ -633,7 +633,7 @@ def run_map(
     return summary
 
 
-def _running_manifest(cfg: RunConfig, loc: Location, options: dict, inputs: dict, size: int) -> dict:
+def running_manifest(cfg: RunConfig, loc: Location, options: dict, inputs: dict, size: int) -> dict:
     """The manifest a run writes first (status ``running``): what it maps, with what, where."""
     return {
         "status": "running",

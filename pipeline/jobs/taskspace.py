@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import SCHEMA_VERSION, __version__, faults
+from pipeline import faults
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
 from pipeline.datasets.storage import (
     Location,
@@ -48,11 +48,10 @@ from pipeline.jobs.mapping import (
     Progress,
     Summary,
     _refuse_mix,
-    _versions,
-    git_commit,
     job_robot,
     make_job,
     remove_for_overwrite,
+    running_manifest,
 )
 from pipeline.model.config import RunConfig, code_hash
 from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
@@ -373,33 +372,20 @@ def _prepare(loc: Location, cfg: RunConfig, inputs: dict, options: dict, overwri
 
 
 def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks: int, ntasks: int) -> dict:
-    """The running manifest of a task-space map (the joint map's keys; ``grid`` says kind "task")."""
+    """The running manifest of a task-space map: the joint map's (:func:`running_manifest`), its
+    ``grid`` saying kind "task" with the voxel, orientation and chunk counts."""
     grid = cfg.grid
     assert isinstance(grid, TaskGrid)
-    return {
-        "status": "running",
-        "fingerprint": cfg.fingerprint(),
-        "fingerprint_parts": cfg.fingerprint_parts(),
-        "schema_version": SCHEMA_VERSION,
-        "robot": cfg.robot.name,
-        "config": str(cfg.path.resolve()),
-        "options": options,
-        "inputs": inputs,
-        "grid": {
-            "kind": "task",
-            "size": grid.size,
-            "voxels": grid.n_voxels,
-            "orientations": grid.n_orientations,
-            "chunks": chunks,
-            "problems_per_target": problems_per_target(grid, cfg.robot.n),
-        },
-        "version": __version__,
-        "git_commit": git_commit(),
-        "packages": _versions(),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "out": str(loc),
-        "parts": ntasks,
-    }
+    man = running_manifest(cfg, loc, options, inputs, grid.size)
+    man["grid"].update(
+        kind="task",
+        voxels=grid.n_voxels,
+        orientations=grid.n_orientations,
+        chunks=chunks,
+        problems_per_target=problems_per_target(grid, cfg.robot.n),
+    )
+    man["parts"] = ntasks
+    return man
 
 
 def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add, lock) -> None:
