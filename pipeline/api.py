@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     import pyarrow as pa
 
     from pipeline.datasets.compare import Comparison
+    from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
     from pipeline.jobs.mapping import Summary
     from pipeline.jobs.selection import Selection
@@ -236,16 +237,16 @@ class Run:
     (:func:`pipeline.datasets.storage.scan_parts`), as every command reads them."""
 
     path: Location
-    manifest: dict
+    manifest: Manifest
 
     def __repr__(self) -> str:
         m = self.manifest
-        rows = (m.get("rows") or {}).get("capability", "?")
-        return f"Run({str(self.path)!r}, robot={m.get('robot')!r}, status={m.get('status')!r}, rows={rows})"
+        rows = (m.rows or {}).get("capability", "?")
+        return f"Run({str(self.path)!r}, robot={m.robot!r}, status={m.status!r}, rows={rows})"
 
     @property
     def complete(self) -> bool:
-        return self.manifest.get("status") == "complete"
+        return self.manifest.complete
 
     def _scan(self, dataset: str) -> pl.LazyFrame | None:
         from pipeline.datasets.storage import scan_parts
@@ -287,11 +288,12 @@ class MapResult:
 def open_run(out: str | Path | Location) -> Run:
     """The map output at ``out``: a directory, a ``file://``/``s3://``/``gs://``/``abfs://`` URL, or
     a built-in robot's name (its default ``outputs/<name>``)."""
-    from pipeline.datasets.storage import default_out, out_location, read_manifest
+    from pipeline.datasets.manifest import Manifest
+    from pipeline.datasets.storage import default_out, out_location
 
     text = str(out)
     loc = out_location(out) if "://" in text or Path(text).is_dir() else default_out(text)
-    man = read_manifest(loc) if loc.is_dir() else None
+    man = Manifest.load(loc) if loc.is_dir() else None
     if man is None:
         raise OutputError("no map output here (manifest.json missing)", str(loc))
     return Run(loc, man)
@@ -319,6 +321,7 @@ def run_map(
     tcp://HOST:PORT, default processes) with ``workers`` local workers. ``dcmap map`` calls this."""
     from pipeline.datasets.storage import default_out, out_location
     from pipeline.errors import InputError
+    from pipeline.jobs.mapping import MapOptions
     from pipeline.jobs.maps import run_map as _run_map
 
     cfg = config if isinstance(config, RunConfig) else load_config(config)
@@ -327,9 +330,7 @@ def run_map(
     if client is not None:
         scheduler = client.scheduler.address
     target = out_location(out) if out is not None else default_out(str(cfg.path))
-    summary = _run_map(
-        cfg,
-        out=target,
+    options = MapOptions(
         actuator_sets=actuator_sets,
         scheduler=scheduler or "processes",
         workers=workers,
@@ -339,6 +340,7 @@ def run_map(
         overwrite=overwrite,
         progress=progress,
     )
+    summary = _run_map(cfg, out=target, options=options)
     return MapResult(target, summary)
 
 

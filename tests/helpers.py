@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.mapping import MapOptions, run_map
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,7 +55,7 @@ def make_small_run(tmp: Path, stats: str = "") -> tuple[Path, Path]:
     """Map the small grid into tmp/out (5 parts per actuator set); returns (out, config)."""
     cfg = small_config(tmp, stats)
     out = tmp / "out"
-    run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
+    run_map("puma560", str(cfg), out, options=MapOptions(scheduler="sync", progress=False))
     return out, cfg
 
 

@@ -30,7 +30,10 @@ pytest.importorskip("moto")
 import pipeline.jobs.mapping as mapping  # noqa: E402
 from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_problem, scan_parts  # noqa: E402
 from pipeline.errors import OutputError, WorkerError  # noqa: E402
-from pipeline.jobs.mapping import run_map  # noqa: E402
+from pipeline.jobs.mapping import (
+    MapOptions,
+    run_map,  # noqa: E402
+)
 from tests.conftest import run_cli  # noqa: E402
 from tests.helpers import dask_scheduler_argv, free_port, pause_at, scheduler_address, wait_for_path  # noqa: E402
 from tests.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
@@ -124,7 +127,7 @@ def small(tmp_path_factory):
     cfg = write_config(d, 240)
     refs = {c: d / f"ref{c}" for c in (8, 24)}
     for c, r in refs.items():
-        run_map("planar3", str(cfg), r, scheduler="sync", chunk=c, progress=False)
+        run_map("planar3", str(cfg), r, options=MapOptions(scheduler="sync", chunk=c, progress=False))
     return cfg, refs
 
 
@@ -218,7 +221,7 @@ def visual(s3, small, tmp_path_factory):
     local = tmp_path_factory.mktemp("visual") / "local"
     out = f"s3://{BUCKET}/runs/visual"
     for o in (out, str(local)):
-        run_map("planar3", str(cfg), o, scheduler="sync", chunk=24, progress=False)
+        run_map("planar3", str(cfg), o, options=MapOptions(scheduler="sync", chunk=24, progress=False))
         run_stats(out_location(o), scheduler="sync")
     return cfg, out, local
 
@@ -649,7 +652,7 @@ def test_worker_with_other_code_refuses(s3, small, tmp_path):
     from pipeline.model.config import load_config
 
     c = load_config("planar3", str(cfg))
-    job = mapping.make_job(c, ["original"], tmp_path, True, False)
+    job = mapping.make_job(c, ["original"], tmp_path, velocity=True, summary_columns=False)
     import dataclasses
 
     with pytest.raises(WorkerError, match="differs from the client's"):

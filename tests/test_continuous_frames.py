@@ -138,13 +138,13 @@ def test_inspect_wraps_continuous_angles(tmp_path, capsys):
 
 
 def test_file_grid_with_continuous_angles_maps_wrapped(tmp_path):
-    from pipeline.jobs.mapping import run_map
+    from pipeline.jobs.mapping import MapOptions, run_map
 
     q = np.array([[0.3, 3.0, 3.0, 0.2, 3.0, 0.1], [0.3 + 2 * np.pi, 3.0, 3.0, 0.2 - 4 * np.pi, 3.0, 0.1 + 2 * np.pi]])
     pl.DataFrame({f"q{i + 1}": q[:, i] for i in range(6)}).write_csv(tmp_path / "grid.csv")
     spec = arm_toml(tmp_path, KINOVA, "j2s6s200_end_effector", 6, grid='\n[grid]\nkind = "file"\npath = "grid.csv"\n')
     out = tmp_path / "out"
-    s = run_map("arm", str(spec), out, scheduler="sync", progress=False)
+    s = run_map("arm", str(spec), out, options=MapOptions(scheduler="sync", progress=False))
     assert s.outside_limits == 0
     cap = pl.read_parquet(out / "capability").sort("config_id")
     a, b = cap.row(0, named=True), cap.row(1, named=True)

@@ -11,7 +11,7 @@ import pytest
 
 import pipeline
 from pipeline.cli import main
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.mapping import MapOptions, run_map
 from pipeline.model import code
 from pipeline.model.config import load_config
 
@@ -76,7 +76,7 @@ def test_package_version_is_not_hashed_compute_version_is(monkeypatch):
 
 def test_output_written_before_the_compute_fingerprint_is_refused_once(tmp_path, capsys):
     out = tmp_path / "o"
-    run_map("planar2", out=out, scheduler="sync", progress=False)
+    run_map("planar2", out=out, options=MapOptions(scheduler="sync", progress=False))
     man = json.loads((out / "manifest.json").read_text())
     del man["fingerprint_parts"]["compute_version"]  # as dcmap 0.2.0 wrote it
     man["fingerprint_parts"]["version"] = "0.2.0"

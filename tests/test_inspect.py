@@ -8,13 +8,13 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.mapping import MapOptions, run_map
 from tests.conftest import run_cli
 
 
 def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):
     out = tmp_path / "o"
-    run_map("puma560", out=out, actuator_sets=["original"], scheduler="sync", progress=False)
+    run_map("puma560", out=out, options=MapOptions(actuator_sets=["original"], scheduler="sync", progress=False))
     row = pl.read_parquet(out / "capability" / "*.parquet").filter(pl.col("config_id") == 7).to_dicts()[0]
     q = ",".join(repr(row[f"q{i}"]) for i in range(1, 7))
     code, text, _ = run_cli(["inspect", "puma560", "--q", q, "--json", "--point", "9.8,0,0,0,0,0"], capsys)

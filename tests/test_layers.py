@@ -67,6 +67,7 @@ MODULES = {
         "tables",
         "plan",
         "storage",
+        "manifest",
         "runs",
         "verify",
         "query",

@@ -15,7 +15,7 @@ import pytest
 from pipeline.cli import main
 from pipeline.datasets.schema import capability_columns
 from pipeline.dce.capability import evaluate
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.mapping import MapOptions, run_map
 from pipeline.model.config import load_config
 from tests.conftest import run_cli
 
@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def puma_map(tmp_path_factory):
     out = tmp_path_factory.mktemp("map") / "puma560"
-    s = run_map("puma560", out=out, scheduler="processes", workers=2, chunk=100, progress=False)
+    s = run_map("puma560", out=out, options=MapOptions(scheduler="processes", workers=2, chunk=100, progress=False))
     return out, s
 
 
@@ -87,7 +87,7 @@ def test_rerun_resumes_and_skips_complete_parts(puma_map, tmp_path):
     shutil.copytree(out, copy)
     victim = sorted((copy / "capability").glob("part-*.parquet"))[3]
     victim.unlink()
-    s = run_map("puma560", out=copy, scheduler="sync", chunk=100, progress=False)
+    s = run_map("puma560", out=copy, options=MapOptions(scheduler="sync", chunk=100, progress=False))
     assert s.skipped == s.tasks - 1 and s.rows == 100
     a = pl.read_parquet(out / "capability" / "*.parquet").sort(["actuator_set", "config_id"])
     b = pl.read_parquet(copy / "capability" / "*.parquet").sort(["actuator_set", "config_id"])
@@ -111,11 +111,9 @@ def test_summary_columns_and_actuator_subset(tmp_path):
     s = run_map(
         "puma560",
         out=tmp_path / "s",
-        actuator_sets=["original"],
-        scheduler="threads",
-        workers=2,
-        summary_columns=True,
-        progress=False,
+        options=MapOptions(
+            actuator_sets=["original"], scheduler="threads", workers=2, summary_columns=True, progress=False
+        ),
     )
     df = pl.read_parquet(tmp_path / "s" / "capability" / "*.parquet")
     assert df.height == 480 and "dce_A" not in df.columns and "acc_lin_max" in df.columns and s.rows == 480
@@ -123,7 +121,7 @@ def test_summary_columns_and_actuator_subset(tmp_path):
 
 def test_ur5_and_planar_maps(tmp_path):
     for robot in ("ur5", "planar2"):
-        s = run_map(robot, out=tmp_path / robot, scheduler="sync", progress=False)
+        s = run_map(robot, out=tmp_path / robot, options=MapOptions(scheduler="sync", progress=False))
         df = pl.read_parquet(tmp_path / robot / "capability" / "*.parquet")
         assert df.height == load_config(robot).grid.size == s.rows
         if robot == "planar2":  # no angular task rows: not applicable, written as null
@@ -209,7 +207,7 @@ def test_default_output_directory_is_the_same_for_every_command(tmp_path, monkey
     assert default_out(str(spec)) == Path("outputs") / "planar2"  # its [robot] name, not the file stem
     assert default_out("puma560") == Path("outputs") / "puma560"
     monkeypatch.chdir(tmp_path)
-    run_map(str(spec), config=str(spec), scheduler="sync", progress=False)
+    run_map(str(spec), config=str(spec), options=MapOptions(scheduler="sync", progress=False))
     assert (tmp_path / default_out(str(spec)) / "manifest.json").is_file()
     code, out, _ = run_cli(["verify", str(spec)], capsys)
     assert code == 0 and out.startswith("ok:")
@@ -241,7 +239,7 @@ def _task_variant(tmp_path: Path, robot: str, task: str, grid: str | None = None
 def test_task_reduced_and_redundant_maps(tmp_path, robot, task, grid):
     """m < n arms map end to end: facet rows in the list columns, alpha null, values as evaluate."""
     spec = _task_variant(tmp_path, robot, task, grid)
-    s = run_map(str(spec), out=tmp_path / "out", scheduler="sync", progress=False)
+    s = run_map(str(spec), out=tmp_path / "out", options=MapOptions(scheduler="sync", progress=False))
     cfg = load_config(str(spec))
     assert cfg.robot.redundant
     df = (
@@ -278,10 +276,10 @@ def test_sets_evaluated_together_write_the_parts_of_sets_mapped_alone(tmp_path):
 
     cfg = small_config(tmp_path)
     together = tmp_path / "together"
-    run_map("puma560", str(cfg), together, scheduler="sync", progress=False)
+    run_map("puma560", str(cfg), together, options=MapOptions(scheduler="sync", progress=False))
     for s in ("original", "redesign_j3_half"):
         alone = tmp_path / s
-        run_map("puma560", str(cfg), alone, actuator_sets=[s], scheduler="sync", progress=False)
+        run_map("puma560", str(cfg), alone, options=MapOptions(actuator_sets=[s], scheduler="sync", progress=False))
         for ds in ("capability", "dcc"):
             names = sorted(p.name for p in (alone / ds).glob("part-*.parquet"))
             assert names and names == sorted(p.name for p in (together / ds).glob(f"part-{s}-*.parquet"))

@@ -7,7 +7,7 @@ import json
 
 import pyarrow.parquet as pq
 
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.mapping import MapOptions, run_map
 from tests.conftest import run_cli
 from tests.helpers import make_small_run
 
@@ -39,7 +39,7 @@ def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(tmp_path, caps
     _damage_data_pages(part)
     code, _, err = run_cli(["verify", "puma560", "--out", out], capsys)
     assert code == 1 and f"{part}: bytes differ from those written (checksum mismatch)" in err, err
-    s = run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
+    s = run_map("puma560", str(cfg), out, options=MapOptions(scheduler="sync", progress=False))
     assert s.skipped == s.tasks - 1
     assert part.read_bytes() == good  # the same block computed again: bit-identical
     code, _, err = run_cli(["verify", "puma560", "--out", out], capsys)
@@ -56,7 +56,7 @@ def test_parts_with_no_recorded_checksum_are_computed_again(tmp_path):
         del man["checksums"][n]
     man["status"] = "running"
     (out / "manifest.json").write_text(json.dumps(man))
-    s = run_map("puma560", str(cfg), out, scheduler="sync", progress=False)
+    s = run_map("puma560", str(cfg), out, options=MapOptions(scheduler="sync", progress=False))
     assert s.tasks - s.skipped == len({n.split("/", 1)[1] for n in names})
     assert sorted(json.loads((out / "manifest.json").read_text())["checksums"]) == sorted(
         {**man["checksums"], **dict.fromkeys(names)}

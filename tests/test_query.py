@@ -8,7 +8,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.mapping import MapOptions, run_map
 from tests.conftest import run_cli
 
 README_QUERIES = {
@@ -35,7 +35,7 @@ README_QUERIES = {
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     o = tmp_path_factory.mktemp("q") / "puma560"
-    run_map("puma560", out=o, scheduler="sync", progress=False)
+    run_map("puma560", out=o, options=MapOptions(scheduler="sync", progress=False))
     return o
 
 

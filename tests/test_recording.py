@@ -139,14 +139,14 @@ def test_the_recording_does_not_depend_on_parts_or_blocks(rec, tmp_path, monkeyp
     mapped in one part, recorded in blocks of 7, holds the same rows as the fixture's (5 parts per
     actuator set); so does a sample. (Stats aside: their sums depend on the part layout.)"""
     import pipeline.viz.recording as recording
-    from pipeline.jobs.mapping import run_map
+    from pipeline.jobs.mapping import MapOptions, run_map
     from tests.helpers import small_config
     from tests.recordings import assert_contents_close, contents
 
     out, s, r = rec
     assert len(list((out / "capability").glob("part-original-*.parquet"))) == 5
     one = tmp_path / "one"
-    run_map("puma560", str(small_config(tmp_path)), one, scheduler="sync", chunk=24, progress=False)
+    run_map("puma560", str(small_config(tmp_path)), one, options=MapOptions(scheduler="sync", chunk=24, progress=False))
     assert len(list((one / "capability").glob("part-original-*.parquet"))) == 1
     monkeypatch.setattr(recording, "BLOCK", 7)
     for k in (None, 9):
@@ -313,7 +313,7 @@ ranges = [[0, 90, 2], [-150, -30, 2], [-135, 135, 2], [-90, 90, 1], [-135, 135, 
 
 
 def _map(tmp: Path, robot: str, grid: str | None = None) -> Path:
-    from pipeline.jobs.mapping import run_map
+    from pipeline.jobs.mapping import MapOptions, run_map
 
     src = (ROOT / "configs" / f"{robot}.toml").read_text()
     if grid:
@@ -321,7 +321,7 @@ def _map(tmp: Path, robot: str, grid: str | None = None) -> Path:
     src = src.replace('urdf = "urdf/', f'urdf = "{ROOT / "configs" / "urdf"}/')
     cfg = tmp / f"{robot}.toml"
     cfg.write_text(src)
-    run_map(robot, str(cfg), tmp / "out", scheduler="sync", progress=False)
+    run_map(robot, str(cfg), tmp / "out", options=MapOptions(scheduler="sync", progress=False))
     return tmp / "out"
 
 

@@ -28,7 +28,7 @@ from polars.testing import assert_frame_equal
 
 import pipeline.jobs.mapping as mapping
 from pipeline.datasets.storage import DATASETS, run_lock
-from pipeline.jobs.mapping import run_map
+from pipeline.jobs.mapping import MapOptions, run_map
 from tests.conftest import run_cli as cli
 from tests.helpers import dask_scheduler_argv, pause_at, scheduler_address, wait_for_path
 
@@ -150,7 +150,7 @@ def small(tmp_path_factory):
     refs = {}
     for chunk in (3, 4, 6, 24):
         refs[chunk] = d / f"ref{chunk}"
-        run_map("planar3", str(cfg), refs[chunk], scheduler="sync", chunk=chunk, progress=False)
+        run_map("planar3", str(cfg), refs[chunk], options=MapOptions(scheduler="sync", chunk=chunk, progress=False))
     return cfg, refs
 
 
@@ -226,7 +226,7 @@ def test_stale_temp_files_removed_at_next_run_start(small, tmp_path):
 
     problems, _ = verify("planar3", out)
     assert any("000002" in p for p in problems) and any("000003" in p for p in problems)  # under "complete"
-    s = run_map("planar3", str(cfg), out, scheduler="sync", chunk=4, progress=False)
+    s = run_map("planar3", str(cfg), out, options=MapOptions(scheduler="sync", chunk=4, progress=False))
     assert s.skipped == s.tasks - 2  # only the bad parts are redone
     assert temp_files(out) == []
     assert_same_data(out, refs[4])
@@ -239,7 +239,7 @@ def test_dask_worker_killed_mid_run(small, tmp_path):
     cfg, _ = small
     big = write_config(tmp_path, 480, seed=11, name="big.toml")
     ref = tmp_path / "ref"
-    run_map("planar3", str(big), ref, scheduler="sync", chunk=3, progress=False)
+    run_map("planar3", str(big), ref, options=MapOptions(scheduler="sync", chunk=3, progress=False))
     out = tmp_path / "out"
     sched_file = tmp_path / "scheduler.json"
     procs: list[subprocess.Popen] = []
@@ -378,7 +378,7 @@ def test_stale_lock_files_taken_over(small, tmp_path, content):
         "other-host": json.dumps({"pid": 1, "host": "elsewhere", "started": 0}),
     }[content]
     (out / ".lock").write_text(text)  # no process holds its flock: it is stale, whatever it says
-    run_map("planar3", str(cfg), out, scheduler="sync", chunk=24, progress=False)
+    run_map("planar3", str(cfg), out, options=MapOptions(scheduler="sync", chunk=24, progress=False))
     assert not (out / ".lock").exists()
     assert_same_data(out, refs[24])
 
@@ -512,7 +512,7 @@ def _interrupted(cfg: Path, out: Path, monkeypatch) -> dict[str, float]:
 
     _sabotage(monkeypatch, 6, boom)
     with pytest.raises(RuntimeError):
-        run_map("planar3", str(cfg), out, scheduler="sync", chunk=6, progress=False)
+        run_map("planar3", str(cfg), out, options=MapOptions(scheduler="sync", chunk=6, progress=False))
     monkeypatch.undo()
     assert json.loads((out / "manifest.json").read_text())["status"] == "failed"  # stopped by an exception
     return {str(p): p.stat().st_mtime_ns for p in part_files(out)}

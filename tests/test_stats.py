@@ -284,9 +284,9 @@ def test_stats_of_a_summary_map_equal_those_of_a_full_map(tmp_path, run):
     q: the two paths give the same surfaces."""
     out, cfg = run
     summ = tmp_path / "summary"
-    from pipeline.jobs.mapping import run_map
+    from pipeline.jobs.mapping import MapOptions, run_map
 
-    run_map("puma560", str(cfg), summ, scheduler="sync", progress=False, summary_columns=True)
+    run_map("puma560", str(cfg), summ, options=MapOptions(scheduler="sync", progress=False, summary_columns=True))
     run_stats(summ, scheduler="sync")
     a = pl.read_parquet(str(out / "stats" / "part-*.parquet")).sort("actuator_set", "ray")
     b = pl.read_parquet(str(summ / "stats" / "part-*.parquet")).sort("actuator_set", "ray")

@@ -19,6 +19,7 @@ from pipeline.api import evaluate  # the API result: to_polars()
 from pipeline.datasets.query import run_query
 from pipeline.datasets.verify import verify
 from pipeline.errors import ConfigError
+from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map  # every kind of grid
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import axis_spin, matrix_to_quat, quat_to_matrix, super_fibonacci
@@ -182,7 +183,7 @@ def sampled(tmp_path_factory):
     ).write_csv(tmp / "poses.csv")
     cfg = task_config(tmp, '[grid]\nkind = "task"\nposes = "poses.csv"\nseeds = 48\nik = "numeric"\n')
     out = tmp / "out"
-    run_map("x", str(cfg), out, scheduler="sync", chunk=200, progress=False)
+    run_map("x", str(cfg), out, options=MapOptions(scheduler="sync", chunk=200, progress=False))
     return q, cond, P, R, cfg, out
 
 
@@ -194,7 +195,7 @@ def sampled_closed_form(sampled, tmp_path_factory):
     (tmp / "poses.csv").write_bytes((cfg_numeric.parent / "poses.csv").read_bytes())
     cfg = task_config(tmp, '[grid]\nkind = "task"\nposes = "poses.csv"\n')
     out = tmp / "out"
-    run_map("x", str(cfg), out, scheduler="sync", chunk=200, progress=False)
+    run_map("x", str(cfg), out, options=MapOptions(scheduler="sync", chunk=200, progress=False))
     return q, cond, P, R, cfg, out
 
 
@@ -267,7 +268,7 @@ def box_map(tmp_path_factory):
     )
     cfg = task_config(tmp, grid)
     out = tmp / "out"
-    s = run_map("x", str(cfg), out, scheduler="sync", chunk=30, progress=False)
+    s = run_map("x", str(cfg), out, options=MapOptions(scheduler="sync", chunk=30, progress=False))
     return cfg, out, s
 
 
@@ -349,7 +350,7 @@ def test_verify_and_resume(box_map, tmp_path):
     victim.unlink()
     problems, _ = verify("x", str(copy))
     assert any("missing" in p for p in problems), problems
-    s = run_map("x", str(cfg), copy, scheduler="sync", chunk=30, progress=False)
+    s = run_map("x", str(cfg), copy, options=MapOptions(scheduler="sync", chunk=30, progress=False))
     assert s.skipped == s.tasks - 2  # the chunk of the missing part is redone (both sets)
     assert verify("x", str(copy))[0] == []
     for ds in ("taskspace", "voxels", "capability"):
@@ -381,7 +382,7 @@ def test_position_only_task_samples_the_wrist_continuum(tmp_path):
     )
     cfg_path = task_config(tmp_path, grid, task='["x", "y", "z"]')
     out = tmp_path / "out"
-    run_map("x", str(cfg_path), out, scheduler="sync", progress=False)
+    run_map("x", str(cfg_path), out, options=MapOptions(scheduler="sync", progress=False))
     cfg = load_config("x", cfg_path)
     ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
     q = ts.select([f"q{i}" for i in range(1, 7)]).to_numpy()
@@ -597,7 +598,7 @@ def test_panda_task_config_maps_a_continuum_end_to_end(tmp_path):
     cfg = load_config("x", cfg_path)
     assert cfg.grid.continuum_joints == (6,) and cfg.grid.n_voxels == 2 and cfg.grid.n_orientations == 4
     out = tmp_path / "out"
-    run_map("x", str(cfg_path), out, scheduler="sync", progress=False)
+    run_map("x", str(cfg_path), out, options=MapOptions(scheduler="sync", progress=False))
     ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
     q = ts.select([f"q{i}" for i in range(1, 8)]).to_numpy()
     P, R = fk(cfg.robot, q)
@@ -681,7 +682,7 @@ def test_resume_after_a_kill_gives_the_clean_run(box_map, tmp_path):
     proc.wait()
     assert json.loads((out / "manifest.json").read_text())["status"] == "running"
     assert verify("x", str(out))[0]  # incomplete: problems
-    s = run_map("x", str(cfg), out, scheduler="sync", chunk=30, progress=False)
+    s = run_map("x", str(cfg), out, options=MapOptions(scheduler="sync", chunk=30, progress=False))
     assert s.skipped == 2 * 2  # 2 chunks x 2 actuator sets kept
     assert verify("x", str(out))[0] == []
     for ds in ("taskspace", "voxels", "capability", "dcc"):
@@ -696,7 +697,7 @@ def test_config_ids_are_unique_with_fewer_seeds_than_closed_form_branches(tmp_pa
     )
     cfg = task_config(tmp_path, grid)
     out = tmp_path / "out"
-    run_map("x", str(cfg), out, scheduler="sync", progress=False)
+    run_map("x", str(cfg), out, options=MapOptions(scheduler="sync", progress=False))
     ts = pl.read_parquet(out / "taskspace" / "*.parquet").filter(pl.col("reached"))
     assert ts["branch"].max() >= 2 and ts["config_id"].n_unique() == ts.height
     assert verify("x", str(out))[0] == []

@@ -80,7 +80,7 @@ def map_cmd(
         )
     s = api.run_map(
         api.load_config(robot, config),
-        out,
+        out=out,
         scheduler=scheduler,
         workers=workers,
         actuator_sets=actuators,

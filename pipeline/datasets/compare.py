@@ -41,6 +41,7 @@ import pyarrow as pa
 
 from pipeline.datasets import derived
 from pipeline.datasets.derived import provenance, settings_hash
+from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import BOOL, F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
 from pipeline.datasets.storage import Location, collect_columns, write_atomic, write_json_atomic
@@ -88,7 +89,7 @@ class Side:
     """One side of a comparison: a run (``out``, its manifest) and one of its actuator sets."""
 
     out: Location
-    manifest: dict
+    manifest: Manifest
     set: str
     label: str
 
@@ -132,17 +133,17 @@ class Comparison:
         return rows
 
 
-def run_sets(man: dict) -> list[str]:
+def run_sets(man: Manifest) -> list[str]:
     """The actuator sets a run mapped (``map --actuators``, default all), in the config's order."""
-    sets = ((man.get("inputs") or {}).get("config") or {}).get("actuator_sets") or []
+    sets = man.config_tables.get("actuator_sets") or []
     names = [str(s.get("name")) for s in sets if isinstance(s, dict)]
-    chosen = (man.get("options") or {}).get("actuator_sets")
-    if isinstance(chosen, list) and chosen:
+    chosen = man.actuator_sets
+    if chosen:
         names = [n for n in names if n in chosen] or [str(c) for c in chosen]
     return names
 
 
-def _pick(man: dict, name: str | None, default: int, where: str) -> str:
+def _pick(man: Manifest, name: str | None, default: int, where: str) -> str:
     known = run_sets(man)
     if name is None:
         if len(known) <= default:
@@ -171,9 +172,9 @@ def resolve_sides(out: str, out2: str | None = None, sets: tuple[str, str] | Non
         return Side(loc, man, a, a), Side(loc, man, b, b)
     loc2 = resolve_out(out2)
     man2 = read_run(loc2)
-    if man.get("robot") != man2.get("robot"):
-        raise OutputError(f"another robot ({man2.get('robot')!r}, the first run maps {man.get('robot')!r})", str(loc2))
-    p1, p2 = man.get("fingerprint_parts") or {}, man2.get("fingerprint_parts") or {}
+    if man.robot != man2.robot:
+        raise OutputError(f"another robot ({man2.robot!r}, the first run maps {man.robot!r})", str(loc2))
+    p1, p2 = man.fingerprint_parts or {}, man2.fingerprint_parts or {}
     differ = [k for k in GRID_PARTS if p1.get(k) != p2.get(k)]
     if differ:
         raise OutputError(f"another grid ({', '.join(differ)} differ): runs are compared on the same grid", str(loc2))
@@ -314,7 +315,7 @@ def summarize(cmp: Comparison) -> dict:
     return {
         "a": {"run": str(cmp.a.out), "set": cmp.a.set, "label": cmp.a.label},
         "b": {"run": str(cmp.b.out), "set": cmp.b.set, "label": cmp.b.label},
-        "robot": cmp.a.manifest.get("robot"),
+        "robot": cmp.a.manifest.robot,
         "configurations": f.height,
         "tolerance": cmp.tolerance,
         "quantiles": list(QUANTILES),
@@ -340,7 +341,7 @@ def compare_runs(
 
 def compare_settings(cmp: Comparison) -> dict:
     """The settings a ``compare/`` output is built with (their hash is its settings hash)."""
-    other = None if cmp.a.out == cmp.b.out else str(cmp.b.manifest.get("fingerprint") or "")
+    other = None if cmp.a.out == cmp.b.out else cmp.b.manifest.fingerprint
     return {"a": cmp.a.set, "b": cmp.b.set, "tolerance": cmp.tolerance, "other_fingerprint": other}
 
 
@@ -354,9 +355,7 @@ def write_compare(cmp: Comparison, figures: list[Location] | None = None) -> lis
     extra = {"settings_hash": settings_hash(settings), "compare": json.dumps(settings, sort_keys=True)}
     if settings["other_fingerprint"] is not None:
         extra |= {"other_fingerprint": settings["other_fingerprint"], "other_run": str(cmp.b.out)}
-    meta = dataset_metadata(
-        str(cmp.a.manifest.get("robot")), "compare", str(cmp.a.manifest.get("fingerprint")), **extra
-    )
+    meta = dataset_metadata(str(cmp.a.manifest.robot), "compare", cmp.a.manifest.fingerprint, **extra)
     schema = arrow_schema(cmp.columns, meta)
     table = pa.Table.from_pydict({c.name: cmp.frame[c.name].to_list() for c in cmp.columns}, schema=schema)
     part = folder / f"part-{cmp.name}.parquet"

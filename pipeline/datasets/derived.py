@@ -47,6 +47,7 @@ import time
 from collections.abc import Sequence
 from typing import cast
 
+from pipeline.datasets.manifest import Manifest, as_manifest
 from pipeline.datasets.storage import Location, open_input, out_location, part_names
 from pipeline.errors import OutputError
 
@@ -62,10 +63,11 @@ PROVENANCE = "provenance.json"
 REPORT = "report.html"
 
 
-def map_fingerprint(manifest: dict) -> str:
+def map_fingerprint(manifest: Manifest | dict) -> str:
     """The fingerprint a derived output must carry: the map's, from its manifest. (Its scope,
-    what the map uses, is defined by :meth:`pipeline.model.config.RunConfig.fingerprint`.)"""
-    return str(manifest.get("fingerprint") or "")
+    what the map uses, is defined by :meth:`pipeline.model.config.RunConfig.fingerprint`.) A plain
+    dict is a manifest as :func:`pipeline.datasets.storage.read_manifest` returns it."""
+    return as_manifest(manifest).fingerprint or ""
 
 
 def settings_hash(settings) -> str:
@@ -75,7 +77,7 @@ def settings_hash(settings) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def provenance(manifest: dict, settings, command: str) -> dict:
+def provenance(manifest: Manifest | dict, settings, command: str) -> dict:
     """The provenance record of a derived output built from the map of ``manifest``."""
     return {
         "map_fingerprint": map_fingerprint(manifest),
@@ -245,7 +247,9 @@ def _size(path: Location) -> int:
     return path.stat().st_size
 
 
-def stale_reason(output: Location, manifest: dict, deep: bool = False, out: Location | None = None) -> str | None:
+def stale_reason(
+    output: Location, manifest: Manifest | dict, deep: bool = False, out: Location | None = None
+) -> str | None:
     """Why ``output`` (a stats or figures folder, a recording) does not belong, whole, to the map
     of ``manifest``; None when it does (or does not exist). Checks its manifest: the map
     fingerprint, every file listed (size; ``deep``, as ``verify`` does, and always for the small
@@ -277,15 +281,25 @@ def stale_reason(output: Location, manifest: dict, deep: bool = False, out: Loca
     return None
 
 
-def require_fresh(out: Location, manifest: dict, outputs: Sequence[Location]) -> None:
+def require_fresh(out: Location, manifest: Manifest | dict, outputs: Sequence[Location]) -> None:
     """Refuse (OutputError, exit 2) the first of ``outputs`` that is stale, naming it and the
     command that rebuilds it."""
     out = _loc(out)
+    man = as_manifest(manifest)
     for o in outputs:
-        why = stale_reason(o, manifest, out=out)
+        why = stale_reason(o, man, out=out)
         if why:
-            cmd = rebuild_command(_kind(o), str(manifest.get("robot", "ROBOT")), out)
+            cmd = rebuild_command(_kind(o), man.robot or "ROBOT", out)
             raise OutputError(f"stale: {why}; rebuild it with `{cmd}`", str(o))
+
+
+def _worker_log(out: Location) -> str | None:
+    """The worker log named in the map manifest of ``out`` (None: none, or a damaged manifest)."""
+    try:
+        man = Manifest.load(out)
+    except OutputError:
+        return None
+    return man.worker_log if man is not None else None
 
 
 def recordings(out: Location) -> list[Location]:
@@ -347,9 +361,9 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
     out = _loc(out)
     files = [f for f in walk_files(out) if _rel(out, f) != ".lock"]
     listed = _listed(out, files)
-    map_doc = _doc(out / "manifest.json") if has_manifest else None
-    if isinstance(map_doc, dict) and isinstance(map_doc.get("worker_log"), str):
-        listed.add(map_doc["worker_log"])  # named in the map manifest
+    worker_log = _worker_log(out) if has_manifest else None
+    if worker_log:
+        listed.add(worker_log)  # named in the map manifest
     from concurrent.futures import ThreadPoolExecutor
 
     def mine(f: Location) -> bool:
@@ -392,13 +406,13 @@ def remove_files(out: Location, files: Sequence[Location]) -> None:
                 d = d.parent
 
 
-def problems(out: Location, manifest: dict, stats_settings_hash: str | None = None) -> list[str]:
+def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None = None) -> list[str]:
     """Problems of the derived outputs of ``out`` (for ``verify``): stale or unstamped outputs,
     and a ``stats/`` built with other ``[stats]`` settings than ``stats_settings_hash``."""
     from pipeline.datasets.storage import TEMP_GLOB
 
     out = _loc(out)
-    robot = str(manifest.get("robot", "ROBOT"))
+    robot = manifest.robot or "ROBOT"
     found = [p for p in (out / "stats", out / "figures", out / "compare") if p.is_dir()] + recordings(out)
     found += [out / REPORT] if (out / REPORT).exists() else []
     msgs = []
@@ -445,8 +459,6 @@ def _other_run_problems(out: Location) -> list[str]:
     map than the one it was compared with (``dcmap.other_fingerprint``)."""
     import pyarrow.parquet as pq
 
-    from pipeline.datasets.storage import read_manifest
-
     msgs = []
     parts: list[Location] = sorted((out / "compare").glob("part-*.parquet")) if (out / "compare").is_dir() else []
     for p in parts:
@@ -459,8 +471,8 @@ def _other_run_problems(out: Location) -> list[str]:
         if other is None or fp is None:
             continue
         loc = _loc(other.decode())
-        man = read_manifest(loc) if loc.is_dir() else None
-        if man is None or map_fingerprint(man) != fp.decode():
+        man = Manifest.load(loc) if loc.is_dir() else None
+        if man is None or man.fingerprint != fp.decode():
             why = "is gone" if man is None else "holds another map run now"
             msgs.append(
                 f"{p}: stale derived output: the compared run {loc} {why}; "
@@ -473,34 +485,31 @@ def _other_run_problems(out: Location) -> list[str]:
 # Partial runs
 
 
-def completeness(out: Location, manifest: dict) -> tuple[int, int | None]:
+def completeness(out: Location, manifest: Manifest) -> tuple[int, int | None]:
     """(complete capability parts on disk, planned parts or None when the manifest does not say)."""
     done = len(part_names(_loc(out) / "capability"))
-    total = manifest.get("parts")
-    return done, int(total) if isinstance(total, int) else None
+    return done, manifest.parts
 
 
-def partial_line(out: Location, manifest: dict) -> str:
+def partial_line(out: Location, manifest: Manifest) -> str:
     """``the map run is 'interrupted': 7 of 40 parts complete (17 %)``."""
     done, total = completeness(out, manifest)
-    status = manifest.get("status")
+    status = manifest.status
     frac = f"{done} of {total} parts complete ({100 * done / total:.0f} %)" if total else f"{done} parts on disk"
     return f"the map run is {status!r}, not complete: {frac}"
 
 
-def require_complete(out: Location, allow_partial: bool = False) -> tuple[dict, str | None]:
+def require_complete(out: Location, allow_partial: bool = False) -> tuple[Manifest, str | None]:
     """The manifest of the map in ``out`` and, for an incomplete run allowed by
     ``allow_partial``, the warning to print. An incomplete run without ``allow_partial`` is an
     OutputError (exit 2) saying how complete it is and both ways out."""
-    from pipeline.datasets.storage import read_manifest
-
     out = _loc(out)
-    man = read_manifest(out) if out.is_dir() else None
+    man = Manifest.load(out) if out.is_dir() else None
     if man is None:
         raise OutputError(
             f"no map output here (manifest.json missing); run `{CMD} map ROBOT --out DIR` first", str(out)
         )
-    if man.get("status") == "complete":
+    if man.complete:
         return man, None
     line = partial_line(out, man)
     if not allow_partial:

@@ -57,10 +57,10 @@ def _stats_current(where: Location, frames: dict, sql: str) -> None:
     incomplete (:func:`pipeline.datasets.derived.require_fresh`); otherwise a stale ``stats``
     is only left out of the tables."""
     from pipeline.datasets.derived import require_fresh, stale_reason
-    from pipeline.datasets.storage import read_manifest
+    from pipeline.datasets.manifest import Manifest
 
-    man = read_manifest(where) or {}
-    if stale_reason(where / "stats", man, out=where) is None:
+    man = Manifest.load(where)
+    if man is None or stale_reason(where / "stats", man, out=where) is None:  # None: refused by _check_complete
         return
     if re.search(r"\bstats\b", sql, re.I):
         require_fresh(where, man, [where / "stats"])

@@ -13,8 +13,10 @@ from pipeline.surfaces.settings import StatsConfig
 if TYPE_CHECKING:
     import polars as pl
 
+    from pipeline.datasets.manifest import Manifest
 
-def read_run(out: Location, allow_partial: bool = False) -> dict:
+
+def read_run(out: Location, allow_partial: bool = False) -> Manifest:
     """The manifest of a complete map run in ``out``, else OutputError; an incomplete run only
     with ``allow_partial`` (the warning is printed on stderr, see
     :func:`pipeline.datasets.derived.require_complete`)."""

@@ -23,10 +23,15 @@ branch is the best *sample*: a lower bound of the best over the continuum.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pyarrow as pa
 
 from pipeline.datasets.schema import BOOL, F64, I32, I64, STR, Column, arrow_schema
+
+if TYPE_CHECKING:
+    from pipeline.datasets.manifest import Manifest
 
 #: The quantity that picks the best branch of a (voxel, orientation).
 BEST_BY = "acc_lin_max"
@@ -218,7 +223,7 @@ def _float_nan(table: pa.Table, where: str) -> list[str]:
     return out
 
 
-def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> tuple[list[str], int]:
+def verify_taskspace(loc, man: Manifest, cfg, fp: str | None) -> tuple[list[str], int]:
     """Problems of a task-space map's parts (``verify``; the manifest, lock, fingerprint and
     derived outputs are checked by :func:`pipeline.datasets.verify.verify`): every chunk's
     ``taskspace/`` part and, per actuator set, its ``capability/`` and ``voxels/`` parts exist, are
@@ -229,7 +234,7 @@ def verify_taskspace(loc, man: dict, cfg, fp: str | None) -> tuple[list[str], in
     from pipeline.datasets.schema import capability_columns, schema_problems
     from pipeline.datasets.storage import load_part, part_name
 
-    opts = man.get("options") or {}
+    opts = man.options
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
     grid, rob = cfg.grid, cfg.robot
     K = grid.n_orientations

@@ -26,6 +26,7 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -112,9 +113,9 @@ def quiet_cluster_logs(client=None) -> None:
 
 
 @contextmanager
-def on_interrupt(out: Location, manifest: dict, total: int, done, write_manifest, clean):
+def on_interrupt(out: Location, manifest: Manifest, total: int, done, clean):
     """Around the map's work: on :class:`Interrupted`, remove temp files (``clean(out)``), mark the
-    manifest ``interrupted`` (``write_manifest(manifest, path)``) and re-raise with
+    manifest ``interrupted`` (saved in ``out``, best effort) and re-raise with
     ``done()`` of ``total`` parts complete. The caller's own ``finally`` (cluster shutdown) has
     run by then."""
     try:
@@ -122,9 +123,9 @@ def on_interrupt(out: Location, manifest: dict, total: int, done, write_manifest
     except Interrupted as exc:
         k = done()
         clean(out)
-        manifest.update(status="interrupted", parts=total, parts_complete=k)
+        manifest.status, manifest.parts, manifest.parts_complete = "interrupted", total, k
         try:
-            write_manifest(manifest, out / "manifest.json")
+            manifest.save(out)
         except Exception:
             pass
         exc.done, exc.total = k, total

@@ -32,7 +32,7 @@ import importlib.metadata
 import os
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from collections.abc import Set as AbstractSet
 from contextlib import ExitStack
 from dataclasses import dataclass, field
@@ -42,6 +42,7 @@ import numpy as np
 
 from pipeline import SCHEMA_VERSION, __version__, faults
 from pipeline.datasets import derived
+from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.plan import Task
 from pipeline.datasets.schema import dataset_metadata
 from pipeline.datasets.storage import (
@@ -58,11 +59,9 @@ from pipeline.datasets.storage import (
     part_name,
     part_names,
     part_sizes,
-    read_manifest,
     run_lock,
     storage_errors,
     write_atomic,
-    write_json_atomic,
 )
 from pipeline.datasets.tables import capability_table, dcc_table
 from pipeline.dce.capability import evaluate_sets
@@ -107,7 +106,7 @@ class Summary:
         self.outside_limits += counts["outside_limits"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RobotSpec:
     """A resolved robot, rebuilt on a worker without any file: the URDF as text (XML), the
     operational frame, task rows, transmission G (n × n), the default actuators, the payload
@@ -129,18 +128,18 @@ class RobotSpec:
     @classmethod
     def of(cls, robot: Robot, raw: dict) -> RobotSpec:
         return cls(
-            robot.name,
-            Path(robot.urdf).read_text(),
-            robot.frame_name,
-            tuple(robot.task_rows),
-            tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
-            robot.actuators,
-            (raw.get("robot") or {}).get("payload"),
-            robot.source,
-            robot.urdf,
-            robot.redundancy,
-            tuple(robot.locked_joints),
-            robot.frame_type,
+            name=robot.name,
+            urdf_xml=Path(robot.urdf).read_text(),
+            frame=robot.frame_name,
+            task_rows=tuple(robot.task_rows),
+            transmission=tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
+            actuators=robot.actuators,
+            payload=(raw.get("robot") or {}).get("payload"),
+            source=robot.source,
+            urdf_path=robot.urdf,
+            redundancy=robot.redundancy,
+            locked_joints=tuple(robot.locked_joints),
+            frame_type=robot.frame_type,
         )
 
     def build(self) -> Robot:
@@ -155,24 +154,24 @@ class RobotSpec:
             model = with_payload(model, frame_id, self.payload, self.source)
         names = list(model.names)[1:]
         return Robot(
-            self.name,
-            model,
-            frame_id,
-            self.task_rows,
-            np.array(self.transmission),
-            self.actuators,
-            None,
-            self.source,
-            self.frame,
-            self.urdf_path,
-            self.redundancy,
-            self.locked_joints,
+            name=self.name,
+            model=model,
+            frame_id=frame_id,
+            task_rows=self.task_rows,
+            transmission=np.array(self.transmission),
+            actuators=self.actuators,
+            catalog=None,
+            source=self.source,
+            frame_name=self.frame,
+            urdf=self.urdf_path,
+            redundancy=self.redundancy,
+            locked_joints=self.locked_joints,
             frame_type=self.frame_type,
             continuous_joints=tuple(j for j in names if j in info.continuous),
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Job:
     """Everything a task needs, resolved once by the client (picklable, a few kB + the URDF).
 
@@ -198,22 +197,22 @@ class Job:
         return next(s for s in self.actuator_sets if s.name == name)
 
 
-def make_job(cfg: RunConfig, sets: list[str], out: Location, velocity: bool, summary_columns: bool) -> Job:
+def make_job(cfg: RunConfig, sets: list[str], out: Location, *, velocity: bool, summary_columns: bool) -> Job:
     """Resolve ``cfg`` into a :class:`Job` (reads the URDF; validates the actuator sets)."""
     grid = cfg.grid if cfg.grid.kind != "file" else Grid("file", cfg.grid.n, path=cfg.grid.path)
     return Job(
-        RobotSpec.of(cfg.robot, cfg.raw),
-        tuple(cfg.actuator_set(s) for s in sets),
-        grid,
-        cfg.levels,
-        cfg.points,
-        velocity,
-        summary_columns,
-        cfg.fingerprint(),
-        code_hash(),
-        str(out),
-        {ds: metadata(cfg, ds) for ds in DATASETS},
-        cfg.payload_capacity,
+        robot=RobotSpec.of(cfg.robot, cfg.raw),
+        actuator_sets=tuple(cfg.actuator_set(s) for s in sets),
+        grid=grid,
+        levels=cfg.levels,
+        points=cfg.points,
+        velocity=velocity,
+        summary_columns=summary_columns,
+        fingerprint=cfg.fingerprint(),
+        code=code_hash(),
+        out=str(out),
+        metadata={ds: metadata(cfg, ds) for ds in DATASETS},
+        payload_capacity=cfg.payload_capacity,
     )
 
 
@@ -493,47 +492,139 @@ def adopt_unrecorded(out: Location, sets: list[str], size: int, chunk: int, fing
             checksums.update({r: {"crc32": file_crc32(out / r)} for r in rels})
 
 
-def map_options(
-    cfg: RunConfig, actuator_sets: list[str] | None, scheduler: str, chunk: int | None
-) -> tuple[list[str], int]:
-    """The actuator sets and chunk size of a map of ``cfg`` (defaults from the config), checked
-    with the scheduler before anything is written."""
-    check_scheduler(scheduler)
-    sets = actuator_sets or [s.name for s in cfg.actuator_sets]
+@dataclass(frozen=True, kw_only=True)
+class MapOptions:
+    """The options of a map run (``dcmap map``'s flags; :func:`pipeline.api.run_map`'s keywords),
+    for either kind of grid. None: the config's (``actuator_sets``: all its sets; ``chunk``: its
+    ``run.chunk``) or the machine's (``workers``: one per CPU)."""
+
+    #: the actuator sets to map (names of the config's ``[[actuator_sets]]``).
+    actuator_sets: Sequence[str] | None = None
+    #: processes | threads | sync | tcp://HOST:PORT (an existing Dask scheduler).
+    scheduler: str = "processes"
+    #: local Dask workers (processes or threads).
+    workers: int | None = None
+    #: configurations (joint grid) or target poses (task grid) per task.
+    chunk: int | None = None
+    #: evaluate the velocity terms (Coriolis/centrifugal) and speed levels.
+    velocity: bool = True
+    #: write only the summary columns of ``capability`` (``--columns summary``).
+    summary_columns: bool = False
+    #: replace a different run in the output (dcmap's own files only: :func:`remove_for_overwrite`).
+    overwrite: bool = False
+    #: show a progress bar.
+    progress: bool = True
+
+
+def map_options(cfg: RunConfig, opts: MapOptions) -> tuple[list[str], int, int]:
+    """The actuator sets, chunk size and worker count of a map of ``cfg`` (defaults from the config
+    and the machine), checked with the scheduler before anything is written."""
+    check_scheduler(opts.scheduler)
+    sets = list(opts.actuator_sets or [s.name for s in cfg.actuator_sets])
     for s in sets:
         cfg.actuator_set(s)
-    chunk = chunk or cfg.chunk
+    chunk = opts.chunk or cfg.chunk
     if chunk < 1:
         raise ConfigError("expected a chunk size >= 1", "--chunk")
-    return sets, chunk
+    workers = opts.workers or os.cpu_count() or 1
+    if workers < 1:
+        raise ConfigError("expected at least 1 worker", "--workers")
+    return sets, chunk, workers
 
 
-@storage_errors
-def run_map(
-    robot: str | RunConfig,
-    config: str | None = None,
-    out: str | Location | None = None,
-    *,
-    actuator_sets: list[str] | None = None,
-    scheduler: str = "processes",
-    workers: int | None = None,
-    chunk: int | None = None,
-    velocity: bool = True,
-    summary_columns: bool = False,
-    overwrite: bool = False,
-    progress: bool = True,
-) -> Summary:
-    """Run (or resume) the map of ``robot`` (a built-in name or spec path, with ``config``; or a
-    :class:`RunConfig` as it is); see the module docstring. ``out``: a path or a ``file://``,
-    ``s3://``, ``gs://``, ``abfs://`` URL (:func:`pipeline.datasets.storage.out_location`)."""
-    cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
-    if cfg.grid.kind == "task":
-        raise ConfigError(
-            'a task grid (kind = "task"): map it with pipeline.run_map or `dcmap map` (pipeline.jobs.maps)',
-            str(cfg.path),
-            "grid.kind",
+@dataclass(frozen=True, kw_only=True)
+class MapStart:
+    """A map run resolved and checked before anything is written (:func:`start_map`), shared by the
+    joint map and the task-space map (:mod:`pipeline.jobs.taskspace`)."""
+
+    cfg: RunConfig
+    opts: MapOptions
+    sets: list[str]
+    chunk: int
+    workers: int
+    loc: Location
+    #: the options as the manifest records them (what must match on resume).
+    options: dict
+    #: what the map reads (:func:`pipeline.jobs.resume.inputs`).
+    inputs: dict
+    job: Job
+
+    @property
+    def fingerprint(self) -> str:
+        return self.job.fingerprint
+
+    @property
+    def local(self) -> bool:
+        return isinstance(self.loc, Path)
+
+
+def start_map(
+    cfg: RunConfig, out: str | Location | None, opts: MapOptions, sets: list[str], chunk: int, workers: int
+) -> MapStart:
+    """Resolve the output (default ``outputs/<robot>``), refuse a file there or another run
+    (:func:`_refuse_mix`), check that it is writable and resolve the :class:`Job`."""
+    loc: Location = out_location(out) if out else default_out(str(cfg.path))
+    options = {
+        "actuator_sets": sets,
+        "chunk": chunk,
+        "velocity": opts.velocity,
+        "columns": "summary" if opts.summary_columns else "full",
+    }
+    local = isinstance(loc, Path)
+    if local and loc.exists() and not loc.is_dir():
+        raise OutputError("exists and is not a directory", str(loc), "--out")
+    old = _old_manifest(loc, opts.overwrite) if not local or loc.exists() else None
+    inputs = resume.inputs(cfg)
+    _refuse_mix(old, cfg, inputs, options, opts.overwrite, loc)
+    check_writable(loc)
+    job = make_job(
+        cfg,
+        sets,
+        loc.resolve() if isinstance(loc, Path) else loc,
+        velocity=opts.velocity,
+        summary_columns=opts.summary_columns,
+    )
+    return MapStart(
+        cfg=cfg, opts=opts, sets=sets, chunk=chunk, workers=workers, loc=loc, options=options, inputs=inputs, job=job
+    )
+
+
+def prepare_output(st: MapStart, datasets: tuple[str, ...], held: ExitStack) -> Manifest | None:
+    """Under the run lock: re-read the manifest (another run may have finished or started since
+    :func:`start_map`) and refuse another run or unknown parts in ``datasets``; with ``--overwrite``
+    take the readers' lock for the rest of the run (into ``held``) and remove the replaced run's
+    files (:func:`remove_for_overwrite`); remove temporary files of killed runs. Returns the old
+    manifest (None: a new output, or one being replaced)."""
+    loc, overwrite = st.loc, st.opts.overwrite
+    old = _old_manifest(loc, overwrite)
+    _refuse_mix(old, st.cfg, st.inputs, st.options, overwrite, loc)
+    if old is None and not overwrite and any(part_names(loc / ds) for ds in datasets):
+        raise OutputError(
+            "holds part files but no manifest.json; refusing to mix with an unknown run. "
+            "Use another --out, or --overwrite to replace it",
+            str(loc),
+            "manifest.json",
         )
-    sets, chunk = map_options(cfg, actuator_sets, scheduler, chunk)
+    if overwrite:
+        held.enter_context(overwrite_lock(loc))  # no reader while the output is replaced
+        keep_parts = old is not None and old.same_run(st.fingerprint, st.options)
+        remove_for_overwrite(loc, old is not None, keep_parts, datasets)
+    clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
+    return old
+
+
+def finish_manifest(manifest: Manifest, loc: Location, seconds: float, parts: int, written: int) -> None:
+    """Mark the run ``complete`` (finish time, ``seconds`` s, ``parts`` planned, ``written`` by it) and save it."""
+    manifest.status = "complete"
+    manifest.finished = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    manifest.seconds = seconds
+    manifest.parts = parts
+    manifest.parts_written_this_run = written
+    manifest.save(loc)
+
+
+def _joint_plan(cfg: RunConfig, sets: list[str], chunk: int) -> tuple[np.ndarray | None, int, int]:
+    """(the file grid's rows or None, configurations, tasks) of a joint map; too many tasks are refused."""
     qfile = cfg.grid.file_rows() if cfg.grid.kind == "file" else None  # read once; rows travel with the tasks
     size = len(qfile) if qfile is not None else cfg.grid.size
     ntasks = len(sets) * -(-size // chunk)
@@ -544,151 +635,168 @@ def run_map(
             str(cfg.path),
             "grid",
         )
-    workers = workers or os.cpu_count() or 1
-    if workers < 1:
-        raise ConfigError("expected at least 1 worker", "--workers")
-    loc: Location = out_location(out) if out else default_out(str(cfg.path))
-    local = isinstance(loc, Path)
-    fp = cfg.fingerprint()
-    options = {
-        "actuator_sets": sets,
-        "chunk": chunk,
-        "velocity": velocity,
-        "columns": "summary" if summary_columns else "full",
-    }
-    if local and loc.exists() and not loc.is_dir():
-        raise OutputError("exists and is not a directory", str(loc), "--out")
-    old = _old_manifest(loc, overwrite) if not local or loc.exists() else None
-    inputs = resume.inputs(cfg)
-    _refuse_mix(old, cfg, inputs, options, overwrite, loc)
-    check_writable(loc)
-    job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
-    summary = Summary(configurations=size, warnings=list(cfg.warnings))
+    return qfile, size, ntasks
+
+
+@storage_errors
+def run_map(
+    robot: str | RunConfig,
+    config: str | None = None,
+    out: str | Location | None = None,
+    options: MapOptions | None = None,
+) -> Summary:
+    """Run (or resume) the map of ``robot`` (a built-in name or spec path, with ``config``; or a
+    :class:`RunConfig` as it is) with ``options`` (default :class:`MapOptions`); see the module
+    docstring. ``out``: a path or a ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL
+    (:func:`pipeline.datasets.storage.out_location`). A task grid: :func:`pipeline.jobs.maps.run_map`."""
+    cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
+    if cfg.grid.kind == "task":
+        raise ConfigError(
+            'a task grid (kind = "task"): map it with pipeline.run_map or `dcmap map` (pipeline.jobs.maps)',
+            str(cfg.path),
+            "grid.kind",
+        )
+    opts = options or MapOptions()
+    sets, chunk, workers = map_options(cfg, opts)
+    qfile, size, ntasks = _joint_plan(cfg, sets, chunk)
+    return _run_joint(start_map(cfg, out, opts, sets, chunk, workers), qfile, size, ntasks)
+
+
+def _run_joint(st: MapStart, qfile: np.ndarray | None, size: int, ntasks: int) -> Summary:
+    """The joint map of :func:`run_map` once started: under the run lock, the manifest, the tasks, the end."""
+    loc, sets, chunk = st.loc, st.sets, st.chunk
+    summary = Summary(configurations=size, warnings=list(st.cfg.warnings))
     with run_lock(loc) as lock, ExitStack() as held:
-        # Re-read under the lock: another run may have finished (or started) since the check above.
-        old = _old_manifest(loc, overwrite)
-        _refuse_mix(old, cfg, inputs, options, overwrite, loc)
-        if old is None and not overwrite and any(part_names(loc / ds) for ds in DATASETS):
-            raise OutputError(
-                "holds part files but no manifest.json; refusing to mix with an unknown run. "
-                "Use another --out, or --overwrite to replace it",
-                str(loc),
-                "manifest.json",
-            )
-        if overwrite:
-            held.enter_context(overwrite_lock(loc))  # no reader while the output is replaced
-            keep_parts = old is not None and old.get("fingerprint") == fp and old.get("options") == options
-            remove_for_overwrite(loc, old is not None, keep_parts)
-        clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
+        old = prepare_output(st, DATASETS, held)
         t0 = time.perf_counter()
-        manifest = running_manifest(cfg, loc, options, inputs, size)
-        if local and scheduler in ("processes", "threads"):
-            manifest["worker_log"] = WORKER_LOG  # a file of this run: --overwrite removes it
-        if cfg.warnings or cfg.notes:
-            manifest.update(warnings=list(cfg.warnings), notes=list(cfg.notes))
-        manifest["parts"] = ntasks
-        old_sums = (old or {}).get("checksums") or {}
-        done = complete_parts(loc, sets, size, chunk, fp, old_sums)
+        manifest = _joint_manifest(st, size, ntasks)
+        old_sums = (old.checksums if old is not None else None) or {}
+        done = complete_parts(loc, sets, size, chunk, st.fingerprint, old_sums)
         kept = {f"{ds}/{part_name(s_, k)}" for s_, k in done for ds in DATASETS}
-        sums = manifest["checksums"] = {n: v for n, v in old_sums.items() if n in kept}
-        write_json_atomic(manifest, loc / "manifest.json")
+        manifest.checksums = {n: v for n, v in old_sums.items() if n in kept}
+        manifest.save(loc)
         summary.tasks, summary.skipped = ntasks, len(done)
-        done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
-        todo = iter_chunks(sets, size, chunk, done)
-
-        def rows_of(t: Task) -> np.ndarray | None:
-            return None if qfile is None else qfile[t.start : t.stop]
-
-        def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
-            adopt_unrecorded(loc, sets, size, chunk, fp, sums)
-            return len(complete_parts(loc, sets, size, chunk, fp, sums))
-
-        with interrupt.on_interrupt(loc, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
-            bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), progress)
-            on_result = ResultRecorder(summary, bar, manifest, loc, lock)
-            try:
-                if scheduler == "sync" or ntasks == len(done):
-                    for ts in todo:
-                        on_result(run_chunk(job, ts, rows_of(ts[0])))
-                else:
-                    _run_dask(scheduler, workers, job, todo, rows_of, on_result)
-            except Exception as exc:
-                _mark_failed(loc, manifest, exc)
-                raise
-            finally:
-                bar.close()
+        _run_tasks(st, manifest, summary, lock, qfile, size, done)
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(loc)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (loc / ds).glob("part-*.parquet"))
-        manifest.update(
-            status="complete",
-            finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            seconds=summary.seconds,
-            rows={"capability": size * len(sets)},
-            parts=ntasks,
-            parts_written_this_run=ntasks - len(done),
-            rate_cfg_per_s=summary.rate,
-        )
-        write_json_atomic(manifest, loc / "manifest.json")
+        manifest.rows = {"capability": size * len(sets)}
+        manifest.rate_cfg_per_s = summary.rate
+        finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done))
     return summary
 
 
-def running_manifest(cfg: RunConfig, loc: Location, options: dict, inputs: dict, size: int) -> dict:
+def _joint_manifest(st: MapStart, size: int, ntasks: int) -> Manifest:
+    """The running manifest of a joint map: :func:`running_manifest`, the worker log of a local
+    cluster, the config's warnings and notes, and the planned parts."""
+    cfg = st.cfg
+    manifest = running_manifest(cfg, st.loc, st.options, st.inputs, size)
+    if st.local and st.opts.scheduler in ("processes", "threads"):
+        manifest.worker_log = WORKER_LOG  # a file of this run: --overwrite removes it
+    if cfg.warnings or cfg.notes:
+        manifest.warnings, manifest.notes = list(cfg.warnings), list(cfg.notes)
+    manifest.parts = ntasks
+    return manifest
+
+
+def _run_tasks(
+    st: MapStart,
+    manifest: Manifest,
+    summary: Summary,
+    lock,
+    qfile: np.ndarray | None,
+    size: int,
+    done: set[tuple[str, int]],
+) -> None:
+    """Evaluate the tasks not ``done`` (in this process for ``sync``, else on Dask), recording each
+    result (:class:`ResultRecorder`); an interrupt marks the manifest ``interrupted``, a failure ``failed``."""
+    loc, sets, chunk, fp = st.loc, st.sets, st.chunk, st.fingerprint
+    sums = manifest.checksums if manifest.checksums is not None else {}
+    done_rows = sum(min(chunk, size - k * chunk) for _, k in done)
+    todo = iter_chunks(sets, size, chunk, done)
+
+    def rows_of(t: Task) -> np.ndarray | None:
+        return None if qfile is None else qfile[t.start : t.stop]
+
+    def parts_stored() -> int:  # for the interrupt message: the complete parts in the store
+        adopt_unrecorded(loc, sets, size, chunk, fp, sums)
+        return len(complete_parts(loc, sets, size, chunk, fp, sums))
+
+    with interrupt.on_interrupt(loc, manifest, summary.tasks, parts_stored, clean_temp_files):
+        bar = Progress((size * len(sets) - done_rows) / len(sets), len(sets), st.opts.progress)
+        on_result = ResultRecorder(summary, bar, manifest, loc, lock)
+        try:
+            if st.opts.scheduler == "sync" or summary.tasks == len(done):
+                for ts in todo:
+                    on_result(run_chunk(st.job, ts, rows_of(ts[0])))
+            else:
+                _run_dask(st.opts.scheduler, st.workers, st.job, todo, rows_of, on_result)
+        except Exception as exc:
+            _mark_failed(loc, manifest, exc)
+            raise
+        finally:
+            bar.close()
+
+
+def running_manifest(cfg: RunConfig, loc: Location, options: dict, inputs: dict, size: int) -> Manifest:
     """The manifest a run writes first (status ``running``): what it maps, with what, where."""
-    return {
-        "status": "running",
-        "fingerprint": cfg.fingerprint(),
-        "fingerprint_parts": cfg.fingerprint_parts(),
-        "schema_version": SCHEMA_VERSION,
-        "robot": cfg.robot.name,
-        "config": str(cfg.path.resolve()),
-        "options": options,
-        "inputs": inputs,
-        "grid": {"kind": cfg.grid.kind, "size": size},
-        "version": __version__,
-        "git_commit": git_commit(),
-        "packages": _versions(),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "out": str(loc),
-    }
+    return Manifest(
+        status="running",
+        fingerprint=cfg.fingerprint(),
+        fingerprint_parts=cfg.fingerprint_parts(),
+        schema_version=SCHEMA_VERSION,
+        robot=cfg.robot.name,
+        config=str(cfg.path.resolve()),
+        options=options,
+        inputs=inputs,
+        grid=GridInfo(kind=cfg.grid.kind, size=size),
+        version=__version__,
+        git_commit=git_commit(),
+        packages=_versions(),
+        started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        out=str(loc),
+    )
 
 
 class ResultRecorder:
     """Called with each finished task's result: counts it (summary, progress bar), records the
-    checksums of its parts in ``manifest["checksums"]`` and rewrites the manifest at most every
+    checksums of its parts in ``manifest.checksums`` and rewrites the manifest at most every
     :data:`CHECKPOINT_S` (a SIGKILL loses only the latest records; resume computes those parts
     again); then checks that the run lock is still held."""
 
-    def __init__(self, summary: Summary, bar: Progress, manifest: dict, loc: Location, lock):
+    def __init__(self, summary: Summary, bar: Progress, manifest: Manifest, loc: Location, lock):
         self.summary, self.bar, self.manifest, self.loc, self.lock = summary, bar, manifest, loc, lock
         self.last = time.monotonic()
 
     def __call__(self, c: dict) -> None:
         self.summary.add(c)
         self.bar.update(c["rows"])
-        self.manifest["checksums"].update(c["checksums"])
+        if self.manifest.checksums is None:
+            self.manifest.checksums = {}
+        self.manifest.checksums.update(c["checksums"])
         if time.monotonic() - self.last > CHECKPOINT_S:
-            write_json_atomic(self.manifest, self.loc / "manifest.json")
+            self.manifest.save(self.loc)
             self.last = time.monotonic()
         self.lock.check()
         faults.at("map.chunk_done")
 
 
-def _mark_failed(loc: Location, manifest: dict, exc: Exception) -> None:
+def _mark_failed(loc: Location, manifest: Manifest, exc: Exception) -> None:
     """The run stops on ``exc``: the manifest says ``failed`` with the reason (best effort: the
     storage may be what failed). A re-run resumes from the complete parts."""
-    manifest.update(status="failed", failure=" ".join(str(exc).split())[:300] or type(exc).__name__)
+    manifest.status = "failed"
+    manifest.failure = " ".join(str(exc).split())[:300] or type(exc).__name__
     try:
-        write_json_atomic(manifest, loc / "manifest.json")
+        manifest.save(loc)
     except Exception:
         pass
 
 
-def _old_manifest(loc: Location, overwrite: bool) -> dict | None:
+def _old_manifest(loc: Location, overwrite: bool) -> Manifest | None:
     """The map manifest in ``loc``; with ``overwrite`` a damaged or foreign ``manifest.json``
     is None (:func:`remove_for_overwrite` then decides whether it may go)."""
     try:
-        return read_manifest(loc)
+        return Manifest.load(loc)
     except OutputError:
         if overwrite:
             return None
@@ -724,27 +832,29 @@ def remove_for_overwrite(
     derived.remove_files(loc, ours)
 
 
-def _refuse_mix(old: dict | None, cfg: RunConfig, inputs: dict, options: dict, overwrite: bool, out: Location) -> None:
+def _refuse_mix(
+    old: Manifest | None, cfg: RunConfig, inputs: dict, options: dict, overwrite: bool, out: Location
+) -> None:
     """Refuse to write into ``out`` when it holds another run; the message names what differs."""
     if old is None or overwrite:
         return
-    if old.get("schema_version") != SCHEMA_VERSION:
+    if old.schema_version != SCHEMA_VERSION:
         raise OutputError(
-            f"holds a run of dataset schema {old.get('schema_version', 1)} (dcmap {old.get('version', '?')}); "
+            f"holds a run of dataset schema {old.schema_version} (dcmap {old.version or '?'}); "
             f"this dcmap {__version__} writes schema {SCHEMA_VERSION}: rebuild it with --overwrite, "
             "or use another --out",
             str(out),
             "manifest.json",
         )
-    if "compute_version" not in (old.get("fingerprint_parts") or {}):
+    if "compute_version" not in (old.fingerprint_parts or {}):
         raise OutputError(
-            f"holds a run of dcmap {old.get('version', '?')}, written before the fingerprint of what changes the "
+            f"holds a run of dcmap {old.version or '?'}, written before the fingerprint of what changes the "
             "numbers (COMPUTE_VERSION): rebuild it with --overwrite, or use another --out",
             str(out),
             "manifest.json",
         )
     fp = cfg.fingerprint()
-    if old.get("fingerprint") == fp and old.get("options") == options:
+    if old.same_run(fp, options):
         return
     diff = resume.differences(old, fp, inputs, options)
     raise OutputError(

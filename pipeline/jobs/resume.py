@@ -12,6 +12,10 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pipeline.datasets.manifest import Manifest
 
 #: manifest option -> the command-line option that sets it.
 OPTION_FLAGS = {
@@ -71,12 +75,12 @@ def _key_diff(a, b, key: str) -> list[str]:
     return [f"{key} (was {_show(a)}, now {_show(b)})"]
 
 
-def differences(old: dict, fingerprint: str, new: dict, options: dict) -> list[str]:
+def differences(old: Manifest, fingerprint: str, new: dict, options: dict) -> list[str]:
     """Human-readable differences between the manifest ``old`` and the run asked for (empty:
     same run). A manifest that recorded no inputs (older version) gives one generic item."""
     diff: list[str] = []
-    if old.get("fingerprint") != fingerprint:
-        rec = old.get("inputs")
+    if old.fingerprint != fingerprint:
+        rec = old.inputs
         if isinstance(rec, dict) and "config" in rec:
             keys = _key_diff(rec.get("config"), new["config"], "")
             if keys:
@@ -97,7 +101,7 @@ def differences(old: dict, fingerprint: str, new: dict, options: dict) -> list[s
         else:
             diff.append("the config, URDF, catalogue or code version (the old manifest does not record which)")
     for k, v in options.items():
-        was = (old.get("options") or {}).get(k)
+        was = old.options.get(k)
         if was != v:
             diff.append(f"option {OPTION_FLAGS.get(k, k)} (was {_show(was)}, now {_show(v)})")
     return diff

@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 from pipeline import faults
 from pipeline.datasets import derived
 from pipeline.datasets.derived import settings_hash
+from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
 from pipeline.datasets.storage import (
@@ -181,13 +182,13 @@ class StatsSummary:
     seconds: float
 
 
-def load_stats_config(man: dict, config: str | None = None) -> tuple[StatsConfig, str]:
+def load_stats_config(man: Manifest, config: str | None = None) -> tuple[StatsConfig, str]:
     """The [stats] table of ``config`` (default: the run's own config file) -> (StatsConfig, path)."""
-
-    path = Path(config) if config else Path(man["config"])
+    robot, run_config = man.robot_config()
+    path = Path(config) if config else Path(run_config)
     if not path.is_file():
         raise ConfigError("config file not found", str(path))
-    angular = load_config(man["robot"], man["config"]).robot.n_angular > 0
+    angular = load_config(robot, run_config).robot.n_angular > 0
     return parse_stats_table(read_toml(path).get("stats"), str(path), angular), str(path)
 
 
@@ -329,7 +330,8 @@ def run_stats(
             raise ConfigError(
                 f"weight column {scfg.weights!r} is not in the capability table", cfg_path, "stats.weights"
             )
-    tasks = [dask.delayed(part_partial, pure=True)(man["robot"], man["config"], p, scfg) for p in parts]
+    robot, run_config = man.robot_config()
+    tasks = [dask.delayed(part_partial, pure=True)(robot, run_config, p, scfg) for p in parts]
     kw: dict[str, object] = {"scheduler": scheduler}
     if workers and scheduler != "sync":
         kw["num_workers"] = workers
@@ -339,9 +341,9 @@ def run_stats(
     R = len(dirs)
     cols = stats_columns(scfg)
     meta = dataset_metadata(
-        man["robot"],
+        robot,
         "stats",
-        str(man.get("fingerprint")),
+        man.fingerprint,
         **{
             "stats": scfg.to_json(),
             "settings_hash": settings_hash(json.loads(scfg.to_json())),
@@ -355,7 +357,7 @@ def run_stats(
     payload = payload_summary(parts, cap_names)
     folder = loc / "stats"
     prov = derived.provenance(man, json.loads(scfg.to_json()), "stats")
-    if man.get("status") != "complete":
+    if not man.complete:
         prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
     try:
         folder.mkdir(parents=True, exist_ok=True)

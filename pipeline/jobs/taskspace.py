@@ -15,43 +15,41 @@ fingerprint.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Iterator
+from contextlib import ExitStack
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from pipeline import faults
+from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
 from pipeline.datasets.storage import (
     Location,
-    check_writable,
     clean_temp_files,
-    default_out,
     out_location,
-    overwrite_lock,
     part_complete,
     part_name,
     part_names,
-    read_manifest,
     run_lock,
     write_atomic,
-    write_json_atomic,
 )
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
-from pipeline.errors import ConfigError, OutputError, WorkerError
-from pipeline.jobs import interrupt, resume
+from pipeline.errors import WorkerError
+from pipeline.jobs import interrupt
 from pipeline.jobs.mapping import (
     Job,
+    MapOptions,
+    MapStart,
     Progress,
     Summary,
-    _refuse_mix,
+    finish_manifest,
     job_robot,
-    make_job,
-    remove_for_overwrite,
+    map_options,
+    prepare_output,
     running_manifest,
+    start_map,
 )
 from pipeline.model.config import RunConfig, code_hash
 from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
@@ -267,124 +265,82 @@ def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
         yield Chunk(k, a, b)
 
 
-def run_task_map(
-    cfg: RunConfig,
-    *,
-    out: str | Location | None,
-    sets: list[str],
-    scheduler: str,
-    workers: int,
-    chunk: int,
-    velocity: bool,
-    summary_columns: bool,
-    overwrite: bool,
-    progress: bool,
-) -> Summary:
-    """Run (or resume) the task-space map of ``cfg`` (module docstring); arguments as
-    :func:`pipeline.jobs.mapping.run_map`, ``chunk`` in target poses per task."""
+def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -> Summary:
+    """Run (or resume) the task-space map of ``cfg`` (module docstring) with ``opts`` (as the joint
+    map's, :class:`pipeline.jobs.mapping.MapOptions`; ``chunk`` in target poses per task)."""
     grid = cfg.grid
     assert isinstance(grid, TaskGrid)
-    loc: Location = out_location(out) if out else default_out(str(cfg.path))
-    local = isinstance(loc, Path)
-    fp = cfg.fingerprint()
-    options = {
-        "actuator_sets": sets,
-        "chunk": chunk,
-        "velocity": velocity,
-        "columns": "summary" if summary_columns else "full",
-    }
-    if local and loc.exists() and not loc.is_dir():
-        raise OutputError("exists and is not a directory", str(loc), "--out")
-    old = read_manifest(loc) if not local or loc.exists() else None
-    inputs = resume.inputs(cfg)
-    _refuse_mix(old, cfg, inputs, options, overwrite, loc)
-    check_writable(loc)
-    job = make_job(cfg, sets, loc.resolve() if isinstance(loc, Path) else loc, velocity, summary_columns)
+    sets, chunk, workers = map_options(cfg, opts)
+    st = start_map(cfg, out, opts, sets, chunk, workers)
+    loc = st.loc
     chunks = list(chunks_of(grid, chunk))
     summary = Summary(configurations=grid.size)
-    with run_lock(loc) as lock:
-        _prepare(loc, cfg, inputs, options, overwrite)
+    with run_lock(loc) as lock, ExitStack() as held:
+        prepare_output(st, TASK_DATASETS, held)
         t0 = time.perf_counter()
         ntasks = len(chunks) * len(sets)
-        manifest = _manifest(cfg, options, inputs, loc, len(chunks), ntasks)
-        write_json_atomic(manifest, loc / "manifest.json")
-        done = {c.index for c in chunks if chunk_complete(loc, job, c, sets, fp)}
+        manifest = _manifest(cfg, st.options, st.inputs, loc, len(chunks), ntasks)
+        manifest.save(loc)
+        done = {c.index for c in chunks if chunk_complete(loc, st.job, c, sets, st.fingerprint)}
         summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
-        todo = iter([c for c in chunks if c.index not in done])
-        totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
-
-        def add(res: dict) -> None:
-            summary.add(res)
-            for k in totals:
-                totals[k] += res[k]
-            bar.update(res["targets"] * len(sets))
-
-        def parts_stored() -> int:
-            return len(part_names(loc / "capability"))
-
-        with interrupt.on_interrupt(loc, manifest, ntasks, parts_stored, write_json_atomic, clean_temp_files):
-            bar = Progress(
-                sum(c.stop - c.start for c in chunks if c.index not in done) * grid.n_orientations, len(sets), progress
-            )
-            try:
-                if scheduler == "sync" or not len(chunks) - len(done):
-                    for c in todo:
-                        add(run_task_chunk(job, c))
-                        lock.check()
-                        faults.at("map.chunk_done")
-                else:
-                    _run_dask(scheduler, workers, job, todo, add, lock)
-            finally:
-                bar.close()
+        totals = _run_chunks(st, manifest, summary, lock, [c for c in chunks if c.index not in done])
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(loc)
         summary.files = sorted(str(p) for ds in TASK_DATASETS for p in (loc / ds).glob("part-*.parquet"))
         summary.task = totals
-        manifest.update(
-            status="complete",
-            finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            seconds=summary.seconds,
-            parts=ntasks,
-            parts_written_this_run=ntasks - len(done) * len(sets),
-            taskspace_this_run=totals,
-        )
-        write_json_atomic(manifest, loc / "manifest.json")
+        manifest.taskspace_this_run = totals
+        finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done) * len(sets))
     return summary
 
 
-def _prepare(loc: Location, cfg: RunConfig, inputs: dict, options: dict, overwrite: bool) -> None:
-    """Under the run lock: refuse another run or unknown parts, clean temporary files, and with
-    ``overwrite`` remove the replaced run's datasets and derived outputs (as the joint map)."""
-    old = read_manifest(loc)
-    _refuse_mix(old, cfg, inputs, options, overwrite, loc)
-    if old is None and not overwrite and any(part_names(loc / ds) for ds in TASK_DATASETS):
-        raise OutputError(
-            "holds part files but no manifest.json; refusing to mix with an unknown run. "
-            "Use another --out, or --overwrite to replace it",
-            str(loc),
-            "manifest.json",
-        )
-    if overwrite:  # dcmap's own files only, and no reader while the output is replaced (as the joint map)
-        with overwrite_lock(loc):
-            keep = old is not None and old.get("fingerprint") == cfg.fingerprint() and old.get("options") == options
-            remove_for_overwrite(loc, old is not None, keep, TASK_DATASETS)
-    clean_temp_files(loc)
+def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock, todo_chunks: list[Chunk]) -> dict:
+    """Evaluate ``todo_chunks`` (in this process for ``sync``, else on Dask), counting each result;
+    an interrupt marks the manifest ``interrupted``. Returns the IK totals of this run."""
+    loc, sets = st.loc, st.sets
+    grid = st.cfg.grid
+    assert isinstance(grid, TaskGrid)
+    todo = iter(todo_chunks)
+    totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
+
+    def add(res: dict) -> None:
+        summary.add(res)
+        for k in totals:
+            totals[k] += res[k]
+        bar.update(res["targets"] * len(sets))
+
+    def parts_stored() -> int:
+        return len(part_names(loc / "capability"))
+
+    with interrupt.on_interrupt(loc, manifest, summary.tasks, parts_stored, clean_temp_files):
+        bar = Progress(sum(c.stop - c.start for c in todo_chunks) * grid.n_orientations, len(sets), st.opts.progress)
+        try:
+            if st.opts.scheduler == "sync" or not todo_chunks:
+                for c in todo:
+                    add(run_task_chunk(st.job, c))
+                    lock.check()
+                    faults.at("map.chunk_done")
+            else:
+                _run_dask(st.opts.scheduler, st.workers, st.job, todo, add, lock)
+        finally:
+            bar.close()
+    return totals
 
 
-def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks: int, ntasks: int) -> dict:
+def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks: int, ntasks: int) -> Manifest:
     """The running manifest of a task-space map: the joint map's (:func:`running_manifest`), its
     ``grid`` saying kind "task" with the voxel, orientation and chunk counts."""
     grid = cfg.grid
     assert isinstance(grid, TaskGrid)
     man = running_manifest(cfg, loc, options, inputs, grid.size)
-    man["grid"].update(
+    man.grid = GridInfo(
         kind="task",
+        size=grid.size,
         voxels=grid.n_voxels,
         orientations=grid.n_orientations,
         chunks=chunks,
         problems_per_target=problems_per_target(grid, cfg.robot.n),
     )
-    man["parts"] = ntasks
+    man.parts = ntasks
     return man
 
 
@@ -419,10 +375,3 @@ def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add
         raise
     finally:
         client.close()
-
-
-def default_workers(workers: int | None) -> int:
-    w = workers or os.cpu_count() or 1
-    if w < 1:
-        raise ConfigError("expected at least 1 worker", "--workers")
-    return w

@@ -64,7 +64,7 @@ def load_config_view(out: str | Location, config_id: int) -> ConfigView:
 
     out = out_location(out)
     man = read_run(out)
-    robot = load_config(man["robot"], man["config"]).robot
+    robot = load_config(*man.robot_config()).robot
     found: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
     cap = scan_parts(found).filter(pl.col("config_id") == config_id).collect().sort("actuator_set")
     if cap.height == 0:

@@ -26,6 +26,7 @@ import base64
 import html
 from typing import TYPE_CHECKING
 
+from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.storage import Location, out_location
 
 if TYPE_CHECKING:
@@ -113,22 +114,22 @@ def _table(head: list[str], rows: list[str]) -> str:
     return f"<table><tr>{ths}</tr>{''.join(rows)}</table>"
 
 
-def run_section(man: dict) -> str:
+def run_section(man: Manifest) -> str:
     """Robot, grid, sets, levels, points and provenance of the run."""
-    cfg = (man.get("inputs") or {}).get("config") or {}
+    cfg = man.config_tables
     rob = cfg.get("robot") or {}
-    grid = man.get("grid") or {}
+    grid = man.grid or GridInfo()
     rows = [
-        ("robot", f"{man.get('robot')}: {rob.get('description', '')}"),
-        ("grid", f"{grid.get('kind')}, {grid.get('size')} configurations"),
+        ("robot", f"{man.robot}: {rob.get('description', '')}"),
+        ("grid", f"{grid.kind}, {grid.size} configurations"),
         ("actuator sets", "; ".join(_set_text(s) for s in cfg.get("actuator_sets") or [])),
         ("levels", "; ".join(_kv(lv) for lv in cfg.get("levels") or []) or "none"),
         ("points", "; ".join(_kv(p) for p in cfg.get("points") or []) or "none"),
-        ("map fingerprint", man.get("fingerprint")),
-        ("dcmap version / schema", f"{man.get('version')} / {man.get('schema_version')}"),
-        ("git commit", man.get("git_commit")),
-        ("mapped", f"{man.get('started')} – {man.get('finished')} ({man.get('status')})"),
-        ("config", man.get("config")),
+        ("map fingerprint", man.fingerprint),
+        ("dcmap version / schema", f"{man.version} / {man.schema_version}"),
+        ("git commit", man.git_commit),
+        ("mapped", f"{man.started} – {man.finished} ({man.status})"),
+        ("config", man.config),
     ]
     body = "".join(f'<tr><th class="l">{esc(k)}</th><td class="l">{esc(v)}</td></tr>' for k, v in rows)
     return f"<h2>The run</h2><table>{body}</table>"
@@ -267,7 +268,7 @@ def recording_section(out: Location, robot: str) -> str:
     )
 
 
-def build_report(out: Location, allow_partial: bool = False) -> tuple[str, dict, int]:
+def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manifest, int]:
     """The report's HTML text, the run's manifest and the number of embedded figures."""
     from pipeline.datasets import derived
     from pipeline.datasets.compare import compare_runs, run_sets
@@ -275,13 +276,13 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, dict,
 
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats", out / "figures"])
-    robot = str(man.get("robot"))
+    robot = str(man.robot)
     head = headline(out)
-    n_joints = len(((man.get("inputs") or {}).get("config") or {}).get("robot", {}).get("actuators") or []) or None
+    n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None
     if n_joints is None:
         from pipeline.model.config import load_config
 
-        n_joints = load_config(robot, man.get("config")).robot.n
+        n_joints = load_config(robot, man.config).robot.n
     figs, count = figures_section(out)
     sets = [s for s in run_sets(man) if s in head] or sorted(head)
     comparisons = ""
@@ -302,7 +303,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, dict,
     ]
     doc = (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f'<meta name="dcmap-fingerprint" content="{esc(man.get("fingerprint"))}">'
+        f'<meta name="dcmap-fingerprint" content="{esc(man.fingerprint)}">'
         f"<title>dcmap report: {esc(robot)}</title><style>{STYLE}</style></head><body>"
         + "".join(parts)
         + "</body></html>\n"
@@ -310,7 +311,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, dict,
     return doc, man, count
 
 
-def write_report(text: str, out: Location, man: dict) -> Location:
+def write_report(text: str, out: Location, man: Manifest) -> Location:
     """Write ``OUT/report.html`` atomically and its provenance next to it (the one function that
     writes the report)."""
     from pipeline.datasets import derived

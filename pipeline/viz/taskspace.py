@@ -27,7 +27,7 @@ def _voxels(out: Location, aggregate: str, actuator_set: str | None):
     import pyarrow.parquet as pq
 
     man, _ = derived.require_complete(out)
-    if (man.get("grid") or {}).get("kind") != "task":
+    if not man.is_task_map:
         raise OutputError("not a task-space map (its [grid] kind is not 'task')", str(out), "manifest.json")
     parts = sorted((out / "voxels").glob("part-*.parquet"))
     schema = pq.read_schema(str(parts[0]))
@@ -38,7 +38,7 @@ def _voxels(out: Location, aggregate: str, actuator_set: str | None):
         )
     unit = (schema.field(aggregate).metadata or {}).get(b"unit", b"-").decode()
     df = pl.read_parquet([str(p) for p in parts])
-    sets = (man.get("options") or {}).get("actuator_sets") or sorted(set(df["actuator_set"]))
+    sets = man.actuator_sets or sorted(set(df["actuator_set"]))
     s = actuator_set or sets[0]
     if s not in sets:
         raise OutputError(f"unknown actuator set {s!r}; expected one of {', '.join(sets)}", str(out), "--actuators")
@@ -88,7 +88,7 @@ def voxel_slices(
     plt = style()
     figdir = out / "figures"
     written: list[Location] = []
-    robot = man.get("robot", "")
+    robot = man.robot or ""
     for a, b, c, want in (("x", "z", "y", y), ("x", "y", "z", z)):
         at = _layer(df[c].to_numpy(), want)
         sl = df.filter((pl.col(c) - at).abs() < 1e-9)
@@ -125,7 +125,7 @@ def record_voxels(
 
     out = out_location(out)
     df, s, unit, man = _voxels(out, aggregate, actuator_set)
-    cfg = load_config(man["robot"], man["config"])
+    cfg = load_config(*man.robot_config())
     rob = cfg.robot
     step = float(np.min(np.diff(np.unique(df["x"].to_numpy())))) if df.height > 1 else 0.05
     pos = df.select(["x", "y", "z"]).to_numpy()

@@ -143,14 +143,14 @@ def test_killed_record_leaves_a_temp_file_reported_then_cleaned(cli, built):
 
 def test_stats_of_a_part_with_only_singular_rows(tmp_path):
     """The issue's finding: `cannot reshape array of size 0 into shape (0,newaxis,2)`."""
-    from pipeline.jobs.mapping import run_map
+    from pipeline.jobs.mapping import MapOptions, run_map
     from pipeline.jobs.stats import run_stats
 
     cfg = puma_config(tmp_path)
     grid = "values = [[0], [45, -90], [0, 90], [0, 90], [0, 45, 90], [0]]"
     assert grid in cfg.read_text()
     cfg.write_text(cfg.read_text().replace(grid, "values = [[0], [45, -90], [0, 90], [0, 90], [0], [0]]"))
-    run_map("puma560", str(cfg), tmp_path / "out", scheduler="sync", progress=False)
+    run_map("puma560", str(cfg), tmp_path / "out", options=MapOptions(scheduler="sync", progress=False))
     s = run_stats(tmp_path / "out", scheduler="sync")
     assert s.rows > 0 and all(v == 8 for v in s.excluded.values())
     tab = pq.read_table(tmp_path / "out" / "stats" / f"part-{s.sets[0]}.parquet")
