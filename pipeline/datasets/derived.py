@@ -47,7 +47,7 @@ import time
 from collections.abc import Sequence
 from typing import cast
 
-from pipeline.datasets.manifest import Manifest, as_manifest
+from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, open_input, out_location, part_names
 from pipeline.errors import OutputError
 
@@ -63,11 +63,21 @@ PROVENANCE = "provenance.json"
 REPORT = "report.html"
 
 
-def map_fingerprint(manifest: Manifest | dict) -> str:
+#: A map's manifest, or a plain dict with its ``fingerprint`` (and ``robot``): a manifest as
+#: :func:`pipeline.datasets.storage.read_manifest` returns it (modules not converted to
+#: :class:`Manifest` yet), or the fingerprint of a config that was not mapped (``select``).
+MapRef = Manifest | dict
+
+
+def _map_field(manifest: MapRef, key: str) -> str:
+    value = getattr(manifest, key) if isinstance(manifest, Manifest) else manifest.get(key)
+    return str(value or "")
+
+
+def map_fingerprint(manifest: MapRef) -> str:
     """The fingerprint a derived output must carry: the map's, from its manifest. (Its scope,
-    what the map uses, is defined by :meth:`pipeline.model.config.RunConfig.fingerprint`.) A plain
-    dict is a manifest as :func:`pipeline.datasets.storage.read_manifest` returns it."""
-    return as_manifest(manifest).fingerprint or ""
+    what the map uses, is defined by :meth:`pipeline.model.config.RunConfig.fingerprint`.)"""
+    return _map_field(manifest, "fingerprint")
 
 
 def settings_hash(settings) -> str:
@@ -77,7 +87,7 @@ def settings_hash(settings) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def provenance(manifest: Manifest | dict, settings, command: str) -> dict:
+def provenance(manifest: MapRef, settings, command: str) -> dict:
     """The provenance record of a derived output built from the map of ``manifest``."""
     return {
         "map_fingerprint": map_fingerprint(manifest),
@@ -247,9 +257,7 @@ def _size(path: Location) -> int:
     return path.stat().st_size
 
 
-def stale_reason(
-    output: Location, manifest: Manifest | dict, deep: bool = False, out: Location | None = None
-) -> str | None:
+def stale_reason(output: Location, manifest: MapRef, deep: bool = False, out: Location | None = None) -> str | None:
     """Why ``output`` (a stats or figures folder, a recording) does not belong, whole, to the map
     of ``manifest``; None when it does (or does not exist). Checks its manifest: the map
     fingerprint, every file listed (size; ``deep``, as ``verify`` does, and always for the small
@@ -281,15 +289,14 @@ def stale_reason(
     return None
 
 
-def require_fresh(out: Location, manifest: Manifest | dict, outputs: Sequence[Location]) -> None:
+def require_fresh(out: Location, manifest: MapRef, outputs: Sequence[Location]) -> None:
     """Refuse (OutputError, exit 2) the first of ``outputs`` that is stale, naming it and the
     command that rebuilds it."""
     out = _loc(out)
-    man = as_manifest(manifest)
     for o in outputs:
-        why = stale_reason(o, man, out=out)
+        why = stale_reason(o, manifest, out=out)
         if why:
-            cmd = rebuild_command(_kind(o), man.robot or "ROBOT", out)
+            cmd = rebuild_command(_kind(o), _map_field(manifest, "robot") or "ROBOT", out)
             raise OutputError(f"stale: {why}; rebuild it with `{cmd}`", str(o))
 
 
@@ -406,13 +413,13 @@ def remove_files(out: Location, files: Sequence[Location]) -> None:
                 d = d.parent
 
 
-def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None = None) -> list[str]:
+def problems(out: Location, manifest: MapRef, stats_settings_hash: str | None = None) -> list[str]:
     """Problems of the derived outputs of ``out`` (for ``verify``): stale or unstamped outputs,
     and a ``stats/`` built with other ``[stats]`` settings than ``stats_settings_hash``."""
     from pipeline.datasets.storage import TEMP_GLOB
 
     out = _loc(out)
-    robot = manifest.robot or "ROBOT"
+    robot = _map_field(manifest, "robot") or "ROBOT"
     found = [p for p in (out / "stats", out / "figures", out / "compare") if p.is_dir()] + recordings(out)
     found += [out / REPORT] if (out / REPORT).exists() else []
     msgs = []

@@ -254,9 +254,3 @@ class Manifest(_Record):
 
     def get(self, key: str, default: Any = None) -> Any:
         return self.to_dict().get(key, default)
-
-
-def as_manifest(man: Manifest | dict) -> Manifest:
-    """``man`` as a :class:`Manifest` (a plain dict from :func:`~pipeline.datasets.storage.read_manifest`,
-    as the modules not converted yet pass, is parsed)."""
-    return man if isinstance(man, Manifest) else Manifest.from_dict(man)
