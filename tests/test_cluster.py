@@ -35,7 +35,13 @@ from pipeline.jobs.mapping import (
     run_map,  # noqa: E402
 )
 from tests.conftest import run_cli  # noqa: E402
-from tests.helpers import dask_scheduler_argv, free_port, pause_at, scheduler_address, wait_for_path  # noqa: E402
+from tests.helpers import (  # noqa: E402
+    dask_scheduler_argv,
+    moto_s3,
+    pause_at,
+    scheduler_address,
+    wait_for_path,
+)
 from tests.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
 
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
@@ -45,50 +51,11 @@ BUCKET = "dcmap-test"
 KEYS = {"capability": ["config_id", "actuator_set"], "dcc": ["config_id", "actuator_set", "level", "segment"]}
 
 
-def _server_cmd(port: int) -> list[str]:
-    exe = Path(PY).parent / "moto_server"
-    if exe.exists():
-        return [str(exe), "-H", "127.0.0.1", "-p", str(port)]
-    return [PY, "-m", "moto.server", "-H", "127.0.0.1", "-p", str(port)]
-
-
 @pytest.fixture(scope="module")
 def s3(tmp_path_factory):
     """A moto S3 server on 127.0.0.1 (separate process) and the environment that points at it."""
-    port = free_port()
-    log = open(tmp_path_factory.mktemp("moto") / "moto.log", "w")
-    proc = subprocess.Popen(_server_cmd(port), stdout=log, stderr=log)
-    aws = {
-        "AWS_ENDPOINT_URL": f"http://127.0.0.1:{port}",
-        "AWS_ACCESS_KEY_ID": "testing",
-        "AWS_SECRET_ACCESS_KEY": "testing",
-        "AWS_DEFAULT_REGION": "us-east-1",
-        "AWS_EC2_METADATA_DISABLED": "true",
-    }
-    saved = {k: os.environ.get(k) for k in aws}
-    os.environ.update(aws)
-    try:
-        t0 = time.monotonic()
-        while True:
-            try:
-                socket.create_connection(("127.0.0.1", port), 0.2).close()
-                break
-            except OSError:
-                assert proc.poll() is None and time.monotonic() - t0 < 30, "moto server did not start"
-                time.sleep(0.05)
-        import fsspec
-
-        fsspec.filesystem("s3", use_listings_cache=False, skip_instance_cache=True).mkdir(BUCKET)
+    with moto_s3(tmp_path_factory.mktemp("moto"), BUCKET) as aws:
         yield aws
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-        proc.kill()
-        proc.wait()
-        log.close()
 
 
 def child_env(s3: dict, **extra) -> dict:

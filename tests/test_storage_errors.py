@@ -4,18 +4,12 @@ size limit) in record, stats and plot."""
 
 from __future__ import annotations
 
-import os
 import resource
-import socket
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import pytest
 
 from tests.datasets.test_derived import ok, one_line_refusal, small_config
-from tests.helpers import free_port
+from tests.helpers import free_port, moto_server
 
 pytest.importorskip("s3fs")
 pytest.importorskip("moto")
@@ -54,29 +48,8 @@ def test_no_credentials(cli, tmp_path):
 @pytest.fixture
 def moto_with_auth(tmp_path):
     """A moto S3 server that checks credentials (INITIAL_NO_AUTH_ACTION_COUNT=0)."""
-    port = free_port()
-    exe = Path(sys.executable).parent / "moto_server"
-    log = open(tmp_path / "moto.log", "w")
-    proc = subprocess.Popen(
-        [str(exe), "-H", "127.0.0.1", "-p", str(port)],
-        stdout=log,
-        stderr=log,
-        env={**os.environ, "INITIAL_NO_AUTH_ACTION_COUNT": "0"},
-    )
-    try:
-        t0 = time.monotonic()
-        while True:
-            try:
-                socket.create_connection(("127.0.0.1", port), 0.2).close()
-                break
-            except OSError:
-                assert proc.poll() is None and time.monotonic() - t0 < 30, "moto server did not start"
-                time.sleep(0.05)
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        proc.kill()
-        proc.wait()
-        log.close()
+    with moto_server(tmp_path, {"INITIAL_NO_AUTH_ACTION_COUNT": "0"}) as endpoint:
+        yield endpoint
 
 
 def test_wrong_credentials_say_so_not_use_overwrite(cli, moto_with_auth):

@@ -619,23 +619,15 @@ def test_panda_task_config_maps_a_continuum_end_to_end(tmp_path):
 
 
 @pytest.fixture()
-def s3_env():
-    """A moto S3 server (tests/test_cluster.py's) for one test."""
+def s3_env(tmp_path):
+    """A moto S3 server holding the bucket of tests/test_cluster.py, for one test."""
     pytest.importorskip("s3fs")
     pytest.importorskip("moto")
-    from tests.test_cluster import s3 as s3_fixture
+    from tests.helpers import moto_s3
+    from tests.test_cluster import BUCKET
 
-    gen = s3_fixture.__wrapped__(_Factory())  # the module fixture's body, once
-    env = next(gen)
-    yield env
-    gen.close()
-
-
-class _Factory:
-    def mktemp(self, name: str) -> Path:
-        import tempfile
-
-        return Path(tempfile.mkdtemp(prefix=name))
+    with moto_s3(tmp_path, BUCKET) as env:
+        yield env
 
 
 def test_taskspace_map_on_an_object_store(box_map, s3_env, capsys):
