@@ -8,7 +8,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from pipeline.jobs.mapping import MapOptions, run_map
+from pipeline.jobs.mapping import MapOptions
+from pipeline.jobs.maps import run_map
 
 ROOT = Path(__file__).resolve().parents[1]
 

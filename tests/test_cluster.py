@@ -30,10 +30,8 @@ pytest.importorskip("moto")
 import pipeline.jobs.mapping as mapping  # noqa: E402
 from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_problem, scan_parts  # noqa: E402
 from pipeline.errors import OutputError, WorkerError  # noqa: E402
-from pipeline.jobs.mapping import (
-    MapOptions,
-    run_map,  # noqa: E402
-)
+from pipeline.jobs.mapping import MapOptions  # noqa: E402
+from pipeline.jobs.maps import run_map  # noqa: E402
 from tests.conftest import run_cli  # noqa: E402
 from tests.helpers import (  # noqa: E402
     dask_scheduler_argv,

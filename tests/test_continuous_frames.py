@@ -138,7 +138,8 @@ def test_inspect_wraps_continuous_angles(tmp_path, capsys):
 
 
 def test_file_grid_with_continuous_angles_maps_wrapped(tmp_path):
-    from pipeline.jobs.mapping import MapOptions, run_map
+    from pipeline.jobs.mapping import MapOptions
+    from pipeline.jobs.maps import run_map
 
     q = np.array([[0.3, 3.0, 3.0, 0.2, 3.0, 0.1], [0.3 + 2 * np.pi, 3.0, 3.0, 0.2 - 4 * np.pi, 3.0, 0.1 + 2 * np.pi]])
     pl.DataFrame({f"q{i + 1}": q[:, i] for i in range(6)}).write_csv(tmp_path / "grid.csv")

@@ -11,7 +11,8 @@ import pytest
 
 import pipeline
 from pipeline.cli import main
-from pipeline.jobs.mapping import MapOptions, run_map
+from pipeline.jobs.mapping import MapOptions
+from pipeline.jobs.maps import run_map
 from pipeline.model import code
 from pipeline.model.config import load_config
 

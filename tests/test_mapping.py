@@ -15,7 +15,8 @@ import pytest
 from pipeline.cli import main
 from pipeline.datasets.schema import capability_columns
 from pipeline.dce.capability import evaluate
-from pipeline.jobs.mapping import MapOptions, run_map
+from pipeline.jobs.mapping import MapOptions
+from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from tests.conftest import run_cli
 

@@ -7,7 +7,8 @@ import json
 
 import pyarrow.parquet as pq
 
-from pipeline.jobs.mapping import MapOptions, run_map
+from pipeline.jobs.mapping import MapOptions
+from pipeline.jobs.maps import run_map
 from tests.conftest import run_cli
 from tests.helpers import make_small_run
 

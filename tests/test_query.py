@@ -8,7 +8,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.jobs.mapping import MapOptions, run_map
+from pipeline.jobs.mapping import MapOptions
+from pipeline.jobs.maps import run_map
 from tests.conftest import run_cli
 
 README_QUERIES = {

@@ -139,7 +139,8 @@ def test_the_recording_does_not_depend_on_parts_or_blocks(rec, tmp_path, monkeyp
     mapped in one part, recorded in blocks of 7, holds the same rows as the fixture's (5 parts per
     actuator set); so does a sample. (Stats aside: their sums depend on the part layout.)"""
     import pipeline.viz.recording as recording
-    from pipeline.jobs.mapping import MapOptions, run_map
+    from pipeline.jobs.mapping import MapOptions
+    from pipeline.jobs.maps import run_map
     from tests.helpers import small_config
     from tests.recordings import assert_contents_close, contents
 
@@ -313,7 +314,8 @@ ranges = [[0, 90, 2], [-150, -30, 2], [-135, 135, 2], [-90, 90, 1], [-135, 135, 
 
 
 def _map(tmp: Path, robot: str, grid: str | None = None) -> Path:
-    from pipeline.jobs.mapping import MapOptions, run_map
+    from pipeline.jobs.mapping import MapOptions
+    from pipeline.jobs.maps import run_map
 
     src = (ROOT / "configs" / f"{robot}.toml").read_text()
     if grid:

@@ -28,7 +28,8 @@ from polars.testing import assert_frame_equal
 
 import pipeline.jobs.mapping as mapping
 from pipeline.datasets.storage import DATASETS, run_lock
-from pipeline.jobs.mapping import MapOptions, run_map
+from pipeline.jobs.mapping import MapOptions
+from pipeline.jobs.maps import run_map
 from tests.conftest import run_cli as cli
 from tests.helpers import dask_scheduler_argv, pause_at, scheduler_address, wait_for_path
 

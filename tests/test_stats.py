@@ -284,7 +284,8 @@ def test_stats_of_a_summary_map_equal_those_of_a_full_map(tmp_path, run):
     q: the two paths give the same surfaces."""
     out, cfg = run
     summ = tmp_path / "summary"
-    from pipeline.jobs.mapping import MapOptions, run_map
+    from pipeline.jobs.mapping import MapOptions
+    from pipeline.jobs.maps import run_map
 
     run_map("puma560", str(cfg), summ, options=MapOptions(scheduler="sync", progress=False, summary_columns=True))
     run_stats(summ, scheduler="sync")

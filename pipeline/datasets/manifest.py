@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 from pipeline.datasets.storage import Location, read_manifest, write_json_atomic
 from pipeline.errors import OutputError
@@ -50,12 +50,17 @@ def _kind(f: dataclasses.Field) -> str:
     return {"GridInfo": "dict"}.get(head, head)
 
 
+R = TypeVar("R", bound="_Record")
+
+
 class _Record:
     """Shared load/dump of :class:`Manifest` and :class:`GridInfo`: known keys typed, unknown keys in
     ``extra``; a known key is dumped when it is not None or was present when loaded."""
 
     #: Keys that must be present (and not null).
     REQUIRED: ClassVar[tuple[str, ...]] = ()
+    #: Keys that hold a record of their own.
+    NESTED: ClassVar[dict[str, type[_Record]]] = {}
     extra: dict[str, Any]
     _loaded: frozenset[str]
 
@@ -84,6 +89,18 @@ class _Record:
                 )
             values[f.name] = v
         return values
+
+    @classmethod
+    def from_dict(cls: type[R], doc: dict, where: str = "manifest.json", key_prefix: str = "") -> R:
+        """The record of the parsed JSON ``doc`` (an :class:`OutputError` naming ``where`` and the
+        key for a known key missing or of the wrong type); unknown keys go to ``extra``."""
+        values = cls._values(doc, where, key_prefix)
+        for name, kind in cls.NESTED.items():
+            if isinstance(values.get(name), dict):
+                values[name] = kind.from_dict(values[name], where, f"{key_prefix}{name}.")
+        known = {f.name for f in cls._fields()}
+        extra = {k: v for k, v in doc.items() if k not in known}
+        return cls(**values, extra=extra, _loaded=frozenset(values))  # type: ignore[call-arg]
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object: unknown keys as loaded, then every known key that is set or was loaded."""
@@ -116,13 +133,6 @@ class GridInfo(_Record):
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
     _loaded: frozenset[str] = field(default=frozenset(), repr=False, compare=False)
 
-    @classmethod
-    def from_dict(cls, doc: dict, where: str = "manifest.json") -> GridInfo:
-        values = cls._values(doc, where, "grid.")
-        known = {f.name for f in cls._fields()}
-        extra = {k: v for k, v in doc.items() if k not in known}
-        return cls(**values, extra=extra, _loaded=frozenset(values))
-
 
 @dataclass(kw_only=True)
 class Manifest(_Record):
@@ -131,6 +141,7 @@ class Manifest(_Record):
     (:data:`pipeline.datasets.storage.MANIFEST_KEYS`) are None when an older run did not write them."""
 
     REQUIRED: ClassVar[tuple[str, ...]] = ("status", "fingerprint", "schema_version", "options")
+    NESTED: ClassVar[dict[str, type[_Record]]] = {"grid": GridInfo}
 
     # -- written first (status "running"), by pipeline.jobs.mapping.running_manifest
     #: one of :data:`STATUSES`.
@@ -194,17 +205,6 @@ class Manifest(_Record):
     #: keys this dcmap does not know, kept as loaded (written back unchanged).
     extra: dict[str, Any] = field(default_factory=dict, repr=False)
     _loaded: frozenset[str] = field(default=frozenset(), repr=False, compare=False)
-
-    @classmethod
-    def from_dict(cls, doc: dict, where: str = "manifest.json") -> Manifest:
-        """The manifest of the parsed JSON ``doc`` (an :class:`OutputError` naming ``where`` and the
-        key for a known key of the wrong type)."""
-        values = cls._values(doc, where)
-        if isinstance(values.get("grid"), dict):
-            values["grid"] = GridInfo.from_dict(values["grid"], where)
-        known = {f.name for f in cls._fields()}
-        extra = {k: v for k, v in doc.items() if k not in known}
-        return cls(**values, extra=extra, _loaded=frozenset(values))
 
     @classmethod
     def load(cls, out: Location) -> Manifest | None:

@@ -221,14 +221,8 @@ class PartChecks:
         from pipeline.datasets.schema import capability_columns, dcc_columns
 
         self.loc, self.fp, self.found = loc, fp, found
-        cap_cols = capability_columns(
-            cfg.robot.n,
-            cfg.robot.n_linear,
-            cfg.levels,
-            cfg.points,
-            cfg.payload_capacity is not None,
-            m=cfg.robot.n_task,
-        )
+        rob, payload = cfg.robot, cfg.payload_capacity is not None
+        cap_cols = capability_columns(rob.n, rob.n_linear, cfg.levels, cfg.points, payload, m=rob.n_task)
         self.cap_cols = [c for c in cap_cols if c.summary] if summary_cols else cap_cols
         self.dcc_cols = dcc_columns()
         self.float_cols = [c.name for c in self.cap_cols if c.type == pa.float64()]

@@ -60,7 +60,6 @@ from pipeline.datasets.storage import (
     part_names,
     part_sizes,
     run_lock,
-    storage_errors,
     write_atomic,
 )
 from pipeline.datasets.tables import capability_table, dcc_table
@@ -69,7 +68,7 @@ from pipeline.errors import ConfigError, OutputError, RunFailed, WorkerError
 from pipeline.jobs import interrupt, resume
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.code import code_hash
-from pipeline.model.config import RunConfig, load_config
+from pipeline.model.config import RunConfig
 from pipeline.model.grid import Grid
 from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
 from pipeline.model.robot import Robot
@@ -80,30 +79,39 @@ CHECKPOINT_S = 2.0
 MAX_TASKS = 10**7  # a bound on the plan's size (tasks are generated lazily, never held as a list)
 
 
-@dataclass
+#: The row counts a task returns and :class:`Summary` sums: rows written, and those flagged singular,
+#: gravity-infeasible, or outside the URDF's joint limits.
+ROW_COUNTS = ("rows", "singular", "gravity_infeasible", "outside_limits")
+
+
+@dataclass(kw_only=True)
 class Summary:
+    """What a map run did: its plan (configurations, or target poses; tasks; tasks kept from an
+    earlier run), its time (s), the part files, the config's warnings, and the row counts
+    (:data:`ROW_COUNTS`) of this run."""
+
     configurations: int = 0
     tasks: int = 0
     skipped: int = 0
+    files: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # of the config (also in the manifest)
     rows: int = 0
     singular: int = 0
     gravity_infeasible: int = 0
     outside_limits: int = 0
     seconds: float = 0.0
-    files: list[str] = field(default_factory=list)
-    warnings: list[str] = field(default_factory=list)  # of the config (also in the manifest)
     #: task-space maps only (pipeline.jobs.taskspace): targets, reached_targets, solutions, ik_seconds, dce_seconds
     task: dict | None = None
 
     @property
     def rate(self) -> float:
+        """Rows written per second."""
         return self.rows / self.seconds if self.seconds > 0 else float("nan")
 
     def add(self, counts: dict) -> None:
-        self.rows += counts["rows"]
-        self.singular += counts["singular"]
-        self.gravity_infeasible += counts["gravity_infeasible"]
-        self.outside_limits += counts["outside_limits"]
+        """Add a task's :data:`ROW_COUNTS`."""
+        for k in ROW_COUNTS:
+            setattr(self, k, getattr(self, k) + counts[k])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -154,21 +162,11 @@ class RobotSpec:
             model = with_payload(model, frame_id, self.payload, self.source)
         names = list(model.names)[1:]
         return Robot(
-            name=self.name,
-            model=model,
-            frame_id=frame_id,
-            task_rows=self.task_rows,
-            transmission=np.array(self.transmission),
-            actuators=self.actuators,
-            catalog=None,
-            source=self.source,
-            frame_name=self.frame,
-            urdf=self.urdf_path,
-            redundancy=self.redundancy,
-            locked_joints=self.locked_joints,
-            frame_type=self.frame_type,
-            continuous_joints=tuple(j for j in names if j in info.continuous),
-        )
+            name=self.name, model=model, frame_id=frame_id, task_rows=self.task_rows,
+            transmission=np.array(self.transmission), actuators=self.actuators, catalog=None, source=self.source,
+            frame_name=self.frame, urdf=self.urdf_path, redundancy=self.redundancy, locked_joints=self.locked_joints,
+            frame_type=self.frame_type, continuous_joints=tuple(j for j in names if j in info.continuous),
+        )  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -638,32 +636,24 @@ def _joint_plan(cfg: RunConfig, sets: list[str], chunk: int) -> tuple[np.ndarray
     return qfile, size, ntasks
 
 
-@storage_errors
-def run_map(
-    robot: str | RunConfig,
-    config: str | None = None,
-    out: str | Location | None = None,
-    options: MapOptions | None = None,
-) -> Summary:
-    """Run (or resume) the map of ``robot`` (a built-in name or spec path, with ``config``; or a
-    :class:`RunConfig` as it is) with ``options`` (default :class:`MapOptions`); see the module
-    docstring. ``out``: a path or a ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL
-    (:func:`pipeline.datasets.storage.out_location`). A task grid: :func:`pipeline.jobs.maps.run_map`."""
-    cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
+def run_joint_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -> Summary:
+    """Run (or resume) the joint-space map of ``cfg`` with ``opts`` (see the module docstring).
+    ``out``: a path or a ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL
+    (:func:`pipeline.datasets.storage.out_location`). The entry point for every kind of grid is
+    :func:`pipeline.jobs.maps.run_map`."""
     if cfg.grid.kind == "task":
         raise ConfigError(
             'a task grid (kind = "task"): map it with pipeline.run_map or `dcmap map` (pipeline.jobs.maps)',
             str(cfg.path),
             "grid.kind",
         )
-    opts = options or MapOptions()
     sets, chunk, workers = map_options(cfg, opts)
     qfile, size, ntasks = _joint_plan(cfg, sets, chunk)
     return _run_joint(start_map(cfg, out, opts, sets, chunk, workers), qfile, size, ntasks)
 
 
 def _run_joint(st: MapStart, qfile: np.ndarray | None, size: int, ntasks: int) -> Summary:
-    """The joint map of :func:`run_map` once started: under the run lock, the manifest, the tasks, the end."""
+    """The joint map of :func:`run_joint_map` once started: under the run lock, the manifest, the tasks, the end."""
     loc, sets, chunk = st.loc, st.sets, st.chunk
     summary = Summary(configurations=size, warnings=list(st.cfg.warnings))
     with run_lock(loc) as lock, ExitStack() as held:
@@ -947,8 +937,6 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
     (tasks that killed every worker they ran on, the workers gone) is :class:`RunFailed`."""
     import uuid
 
-    from dask.distributed import as_completed
-
     log = str(worker_log_path(out_location(job.out)))
     saved = log_distributed_to(log) if not scheduler.startswith("tcp://") else None  # the local scheduler's too
     try:
@@ -969,7 +957,6 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
                     "--scheduler",
                     scheduler,
                 ) from None
-        window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
         token = uuid.uuid4().hex[:8]
 
         def submit(ts: tuple[Task, ...]):
@@ -977,14 +964,7 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
                 run_chunk, job, ts, rows_of(ts[0]), key=f"dcmap-{ts[0].chunk}-{token}", retries=2, pure=False
             )
 
-        ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
-        for fut in ac:
-            res = fut.result()
-            fut.release()
-            on_result(res)
-            nxt = next(todo, None)
-            if nxt is not None:
-                ac.add(submit(nxt))
+        run_windowed(client, workers, todo, submit, on_result)
     except interrupt.Interrupted:
         interrupt.quiet_cluster_logs(client)
         raise
@@ -997,6 +977,23 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
         client.close()
         if saved:
             restore_distributed_log(saved)
+
+
+def run_windowed(client, workers: int, todo: Iterator, submit, on_result) -> None:
+    """Submit the items of ``todo`` (``submit(item)``: a future) in a bounded window of
+    ``2 × workers + 2`` in flight (workers: the cluster's, else ``workers``), passing each result to
+    ``on_result`` as it completes: the scheduler never holds more, whatever the grid size."""
+    from dask.distributed import as_completed
+
+    window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
+    ac = as_completed([submit(t) for _, t in zip(range(window), todo)])
+    for fut in ac:
+        res = fut.result()
+        fut.release()
+        on_result(res)
+        nxt = next(todo, None)
+        if nxt is not None:
+            ac.add(submit(nxt))
 
 
 def _cluster_failure(exc: BaseException) -> bool:

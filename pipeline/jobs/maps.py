@@ -5,8 +5,7 @@ inverse kinematics, then the DCE per solution). ``pipeline.run_map`` and ``dcmap
 from __future__ import annotations
 
 from pipeline.datasets.storage import Location, storage_errors
-from pipeline.jobs.mapping import MapOptions, Summary
-from pipeline.jobs.mapping import run_map as run_joint_map
+from pipeline.jobs.mapping import MapOptions, Summary, run_joint_map
 from pipeline.jobs.taskspace import run_task_map
 from pipeline.model.config import RunConfig, load_config
 
@@ -18,11 +17,12 @@ def run_map(
     out: str | Location | None = None,
     options: MapOptions | None = None,
 ) -> Summary:
-    """Run (or resume) the map of ``robot`` (a name or spec path with ``config``, or a
-    :class:`RunConfig`), whatever its grid, with ``options`` (:class:`MapOptions`; ``chunk``:
-    configurations, or target poses for a task grid, per task)."""
+    """Run (or resume) the map of ``robot`` (a built-in name or spec path, with ``config``; or a
+    :class:`RunConfig` as it is), whatever its grid, with ``options`` (default :class:`MapOptions`;
+    ``chunk``: configurations, or target poses for a task grid, per task). ``out``: a path or a
+    ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL (default ``outputs/<robot>``)."""
     cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
     opts = options or MapOptions()
     if cfg.grid.kind != "task":
-        return run_joint_map(cfg, out=out, options=opts)
+        return run_joint_map(cfg, out, opts)
     return run_task_map(cfg, out, opts)

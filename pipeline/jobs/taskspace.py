@@ -348,28 +348,23 @@ def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` chunks in flight)."""
     import uuid
 
-    from dask.distributed import as_completed
-
-    from pipeline.jobs.mapping import dask_client
+    from pipeline.jobs.mapping import dask_client, run_windowed
 
     client = dask_client(scheduler, workers)
+
+    def on_result(res: dict) -> None:
+        add(res)
+        lock.check()
+        faults.at("map.chunk_done")
+
     try:
-        window = 2 * max(1, len(client.scheduler_info().get("workers", {})) or workers) + 2
         job_f = client.scatter(job, broadcast=True, hash=False)
         token = uuid.uuid4().hex[:8]
 
         def submit(c: Chunk):
             return client.submit(run_task_chunk, job_f, c, key=f"dcmap-task-{c.index}-{token}", retries=2, pure=False)
 
-        ac = as_completed([submit(c) for _, c in zip(range(window), todo)])
-        for fut in ac:
-            add(fut.result())
-            fut.release()
-            lock.check()
-            faults.at("map.chunk_done")
-            nxt = next(todo, None)
-            if nxt is not None:
-                ac.add(submit(nxt))
+        run_windowed(client, workers, todo, submit, on_result)
     except interrupt.Interrupted:
         interrupt.quiet_cluster_logs(client)
         raise

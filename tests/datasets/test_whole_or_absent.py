@@ -143,7 +143,8 @@ def test_killed_record_leaves_a_temp_file_reported_then_cleaned(cli, built):
 
 def test_stats_of_a_part_with_only_singular_rows(tmp_path):
     """The issue's finding: `cannot reshape array of size 0 into shape (0,newaxis,2)`."""
-    from pipeline.jobs.mapping import MapOptions, run_map
+    from pipeline.jobs.mapping import MapOptions
+    from pipeline.jobs.maps import run_map
     from pipeline.jobs.stats import run_stats
 
     cfg = puma_config(tmp_path)
