@@ -45,9 +45,8 @@ _EXPECTED = {"str": "a string", "int": "an integer", "float": "a number", "dict"
 
 
 def _kind(f: dataclasses.Field) -> str:
-    """The JSON kind a field holds, from its annotation's first type (``dict[...] | None`` → dict)."""
-    head = str(f.type).split("|")[0].strip().split("[")[0]
-    return {"GridInfo": "dict"}.get(head, head)
+    """The JSON kind a plain field holds, from its annotation's first type (``dict[...] | None`` → dict)."""
+    return str(f.type).split("|")[0].strip().split("[")[0]
 
 
 R = TypeVar("R", bound="_Record")
@@ -77,7 +76,7 @@ class _Record:
                     raise OutputError(f"not a dcmap manifest: key {key_prefix}{f.name!r} missing", where)
                 continue
             v = doc[f.name]
-            kind = _kind(f)
+            kind = "dict" if f.name in cls.NESTED else _kind(f)
             if v is None and f.name not in cls.REQUIRED:
                 values[f.name] = None
                 continue

@@ -937,6 +937,8 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
     (tasks that killed every worker they ran on, the workers gone) is :class:`RunFailed`."""
     import uuid
 
+    import distributed  # noqa: F401  (its import sets up its loggers: before they are sent to the log file)
+
     log = str(worker_log_path(out_location(job.out)))
     saved = log_distributed_to(log) if not scheduler.startswith("tcp://") else None  # the local scheduler's too
     try:

@@ -44,10 +44,12 @@ from pipeline.jobs.mapping import (
     MapStart,
     Progress,
     Summary,
+    dask_client,
     finish_manifest,
     job_robot,
     map_options,
     prepare_output,
+    run_windowed,
     running_manifest,
     start_map,
 )
@@ -347,8 +349,6 @@ def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks
 def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add, lock) -> None:
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` chunks in flight)."""
     import uuid
-
-    from pipeline.jobs.mapping import dask_client, run_windowed
 
     client = dask_client(scheduler, workers)
 
