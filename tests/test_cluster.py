@@ -407,7 +407,7 @@ def test_a_big_file_is_streamed_to_the_store(s3, monkeypatch):
     """Above STREAM_UPLOAD bytes atomic_file uploads from disk in parts (S3 multipart upload)."""
     import fsspec
 
-    from pipeline.datasets import storage
+    from pipeline.datasets.storage import atomic as storage  # its module reads STREAM_UPLOAD, UPLOAD_PART
 
     monkeypatch.setattr(storage, "STREAM_UPLOAD", 1 << 20)
     monkeypatch.setattr(storage, "UPLOAD_PART", 5 << 20)  # S3's smallest part

@@ -77,12 +77,13 @@ def test_every_exception_raised_in_pipeline_is_a_dcmap_error():
         ("cli/app.py", "Exit"),  # typer's exit: the CLI's way to set the exit code
         ("faults.py", "InjectedFault"),  # test-only fault injection (DCMAP_FAULTS)
         ("jobs/interrupt.py", "Interrupted"),  # SIGINT/SIGTERM: exit 130/143, not an error of dcmap
-        # storage.py: OS errors of the object store (the CLI reports them as OutputError where a
-        # user path is involved) and Parquet footer parsing, caught by its callers. Not split or
-        # routed this round (issue 23 owns storage.py).
-        ("datasets/storage.py", "IsADirectoryError"),
-        ("datasets/storage.py", "_fs_error"),
-        ("datasets/storage.py", "ValueError"),
+        # storage/: OS errors of the object store (the CLI reports them as OutputError where a
+        # user path is involved) and Parquet footer parsing, caught by their callers. Not routed
+        # this round (issue 23 owns the storage).
+        ("datasets/storage/atomic.py", "IsADirectoryError"),
+        ("datasets/storage/atomic.py", "_fs_error"),
+        ("datasets/storage/lock.py", "_fs_error"),
+        ("datasets/storage/reading.py", "ValueError"),
         # model/urdf.py (an unknown visual kind: a programming error, the parser makes only known
         # kinds) and model/actuators.py (a value type the catalogue reader does not know, caught
         # and reported): issue 22 owns these files.
@@ -90,7 +91,8 @@ def test_every_exception_raised_in_pipeline_is_a_dcmap_error():
         ("model/actuators.py", "TypeError"),
         # storage_error(exc, path) builds the OutputError for a failure of the storage (one line
         # with the advice that fits its cause): a DcmapError, raised through a function
-        ("datasets/storage.py", "storage_error"),
+        ("datasets/storage/reading.py", "storage_error"),
+        ("datasets/storage/errors.py", "storage_error"),
         ("jobs/stats.py", "storage_error"),
     }
     root = Path(pipeline.__file__).resolve().parent
