@@ -14,10 +14,6 @@ MAX_LINES = 80
 ALLOWED = {
     "cli/__init__.py:map_cmd": "its typer options are most of its lines (one per option); the body calls the API",
     "jobs/taskspace.py:run_task_map": "the task-space job (issue 25), merged the same day: to split like run_map",
-    # issue 24 (later round): the recording's stages (sampling, arm, arrows, curves, surfaces,
-    # blueprint) become their own functions when recording.py is split; not this round.
-    "viz/recording.py:run_record": "two passes with log/send closures; split with recording.py",
-    "viz/recording.py:record_selection": "split with recording.py",
     # issue 23 owns these files this round (storage reliability): the checks of a run.
     "datasets/verify.py:verify": "one check per paragraph; split with issue 23's verify changes",
     "jobs/mapping.py:run_map": "validation, manifest, lock and scheduling in one flow; issue 23 owns it",

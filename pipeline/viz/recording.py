@@ -60,191 +60,71 @@ from pipeline.datasets.storage import (
     reads_output,
     storage_errors,
 )
-from pipeline.dce.capability import evaluate
 from pipeline.errors import OutputError
 from pipeline.model.config import load_config
-from pipeline.model.levels import POINT_FIELDS
-from pipeline.surfaces.moments import finalize, merge, partial_from
-from pipeline.surfaces.rays import ray_directions, ray_distances, ray_points
-from pipeline.surfaces.settings import (
-    ACC_VEL,
-    AXIS_SYMBOLS,
-    AXIS_UNITS,
-    StatsConfig,
-    parse_stats_table,
-)
-from pipeline.viz.arm import load_arm, log_geometry, log_poses
+from pipeline.model.robot import Robot
+from pipeline.surfaces.settings import StatsConfig
+from pipeline.viz.arm import Arm, load_arm, log_geometry, log_poses
+from pipeline.viz.arrows import ARROW_LENGTH, OP_COLUMNS, WORST, arrow_columns, send_arrows, worst_labels, worst_rows
+from pipeline.viz.blueprints import blueprint, selection_blueprint
+from pipeline.viz.clouds import log_clouds, log_payload_cloud, payload_cloud, payload_label
+from pipeline.viz.curves import DCC_COLUMNS, dcc_columns, log_dcc_axes
+from pipeline.viz.hypersurfaces import STAT_COLORS, STAT_SURFACES, log_hypersurfaces, section_axes, surface_archetype
+from pipeline.viz.palette import GREY, TAB10, actuator_colors, colormap
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS, Chooser, Sample
+from pipeline.viz.selection_recording import (
+    SELECTION_COLORS,
+    SELECTION_DOC,
+    SELECTION_MIN_COLORS,
+    SELECTION_SETS,
+    record_selection,
+    selection_distances,
+)
+from pipeline.viz.series import log_series_styles, send_series, series_names
+from pipeline.viz.stream import RecordSummary, Stream
 
-STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
-STAT_COLORS = {
-    "min": (220, 50, 47, 255),
-    "mean_minus_std": (255, 160, 60, 110),
-    "mean": (60, 160, 80, 255),
-    "mean_plus_std": (90, 140, 255, 110),
-    "max": (120, 120, 120, 70),
-}
-ARROW_LENGTH = 0.25  # m
-TAB10 = np.array(
-    [
-        (31, 119, 180),
-        (255, 127, 14),
-        (44, 160, 44),
-        (214, 39, 40),
-        (148, 103, 189),
-        (140, 86, 75),
-        (227, 119, 194),
-        (127, 127, 127),
-        (188, 189, 34),
-        (23, 190, 207),
-    ],
-    dtype=np.uint8,
-)
-GREY = np.array((160, 160, 160), dtype=np.uint8)
-#: (entity name, direction column prefix, limiting-actuator column, bound column or None, angular?)
-WORST = (
-    ("acc_lin", "worst_acc_lin", "limiting_lin", "limiting_lin_bound", False),
-    ("acc_ang", "worst_acc_ang", "limiting_ang", "limiting_ang_bound", True),
-    ("force", "worst_force", "limiting_force", None, False),
-    ("moment", "worst_moment", "limiting_moment", None, True),
-)
+#: The stages' names, re-exported: ``from pipeline.viz.recording import X`` keeps working.
+__all__ = [
+    "ARROW_LENGTH",
+    "BLOCK",
+    "GREY",
+    "SELECTION_COLORS",
+    "SELECTION_DOC",
+    "SELECTION_MIN_COLORS",
+    "SELECTION_SETS",
+    "STAT_COLORS",
+    "STAT_SURFACES",
+    "TAB10",
+    "WORST",
+    "RecordSummary",
+    "actuator_colors",
+    "blueprint",
+    "can_open_viewer",
+    "capability_parts",
+    "colormap",
+    "dcc_columns",
+    "find_recording",
+    "finish_recording",
+    "local_recording",
+    "payload_cloud",
+    "payload_label",
+    "read_recording",
+    "record_selection",
+    "run_record",
+    "section_axes",
+    "selection_blueprint",
+    "selection_distances",
+    "surface_archetype",
+    "worst_labels",
+]
+
 BLOCK = 20_000  # configurations per send_columns call (bounds memory)
-
-
-@dataclass
-class RecordSummary:
-    path: Location
-    configs: int
-    sets: list[str]
-    entities: list[str]
-    seconds: float
-    sample: Sample | None = None
-
-
-def actuator_colors(actuator: np.ndarray) -> np.ndarray:
-    """(N, 3) uint8: tab10 colour of 1-based actuator i (colour i - 1), grey where null / 0."""
-    a = np.nan_to_num(np.asarray(actuator, dtype=float), nan=0.0).astype(np.int64)
-    return np.where((a > 0)[:, None], TAB10[(a - 1) % 10], GREY)
-
-
-def colormap(values: np.ndarray, name: str = "viridis") -> np.ndarray:
-    """RGBA uint8 (N, 4) of values scaled to their finite range."""
-    import matplotlib
-
-    v = np.asarray(values, dtype=float)
-    fin = np.isfinite(v)
-    lo, hi = (np.min(v[fin]), np.max(v[fin])) if fin.any() else (0.0, 1.0)
-    t = np.where(fin, (v - lo) / (hi - lo) if hi > lo else 0.5, 0.0)
-    return (matplotlib.colormaps[name](t) * 255).astype(np.uint8)
-
-
-def worst_labels(c, set_name: str, name: str, lim: str, bnd: str | None):
-    """``SET name: actuator i (bound)`` per row of ``c`` (``SET name: -`` when nothing limits)."""
-    import polars as pl
-
-    ok = pl.col(lim).is_not_null() & (pl.col(lim) > 0)
-    txt = (
-        pl.format(f"{set_name} {name}: actuator {{}} ({{}})", pl.col(lim), pl.col(bnd))
-        if bnd
-        else pl.format(f"{set_name} {name}: actuator {{}}", pl.col(lim))
-    )
-    return c.select(pl.when(ok).then(txt).otherwise(pl.lit(f"{set_name} {name}: -")).alias("l"))["l"].to_list()
-
-
-def payload_label(case: str, v: float | None) -> str:
-    return f"{case} m_max {v:.4g} kg" if v is not None else f"{case} m_max: no feasible payload"
-
-
-def payload_cloud(pts: np.ndarray, values: list, case: str):
-    """Points3D of a workspace cloud coloured by m_max [kg] (:func:`colormap`, grey where null)."""
-    import rerun as rr
-
-    v = np.array([np.nan if x is None else x for x in values], dtype=float)
-    col = colormap(v)
-    col[~np.isfinite(v)] = (*GREY, 255)
-    return rr.Points3D(pts, colors=col, radii=0.008, labels=[payload_label(case, x) for x in values], show_labels=False)
-
-
-def blueprint(sets: list[str], root: str, has_stats: bool, payload: tuple[str, ...] = ()):
-    import rerun.blueprint as rrb
-
-    s0 = sets[0]
-    world = rrb.SpatialInformation(target_frame=root, show_axes=True)
-    arm = rrb.Tabs(
-        rrb.Spatial3DView(
-            name="Arm, worst-case directions, workspace (alpha %)",
-            origin="/",
-            contents=["+ robot/**", f"+ workspace/{s0}/alpha_pct"],
-            spatial_information=world,
-        ),
-        rrb.Spatial3DView(
-            name="Arm, workspace (|v'|_b m/s^2)",
-            origin="/",
-            contents=["+ robot/**", f"+ workspace/{s0}/acc_lin_b"],
-            spatial_information=world,
-        ),
-        *[
-            rrb.Spatial3DView(
-                name=f"Arm, workspace ({c} m_max kg)",
-                origin="/",
-                contents=["+ robot/**", f"+ workspace/{s0}/{c}"],
-                spatial_information=world,
-            )
-            for c in payload
-        ],
-        *[
-            rrb.Spatial3DView(
-                name=f"workspace {s}", origin="/", contents=[f"+ workspace/{s}/**"], spatial_information=world
-            )
-            for s in sets[1:]
-        ],
-    )
-    series = rrb.Vertical(
-        rrb.TimeSeriesView(name="alpha [%]", origin="timeseries/alpha_pct"),
-        rrb.TimeSeriesView(name="|v'|_b [m/s^2]", origin="timeseries/acc_lin_b"),
-        rrb.TimeSeriesView(name="|w'|_b [rad/s^2]", origin="timeseries/acc_ang_b"),
-    )
-    right: list[rrb.Container | rrb.View] = [
-        rrb.Spatial2DView(name="DCC at rest, current configuration (x: |v'|/ref, y: -|w'|/ref)", origin="dcc"),
-        series,
-    ]
-    if has_stats:
-        right.append(rrb.Spatial3DView(name="Statistical hypersurfaces", origin="hypersurface"))
-    return rrb.Blueprint(
-        rrb.Horizontal(arm, *right, column_shares=[4, 2, 2, 2][: 1 + len(right)]),
-        rrb.TimePanel(state="expanded"),
-        collapse_panels=False,
-    )
-
-
-def _finite(x: np.ndarray) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    fin = x[np.isfinite(x)]
-    big = float(fin.max()) if fin.size else 0.0
-    return np.nan_to_num(x, nan=0.0, posinf=big, neginf=0.0)
-
-
-def section_axes(scfg):
-    """Arrows3D: the unit axes of a hypersurface section, labelled ``symbol [x ref unit]``."""
-    import rerun as rr
-
-    k = len(scfg.section)
-    labels = [f"{AXIS_SYMBOLS[a]} [x {scfg.reference[a]:g} {AXIS_UNITS[a]}]" for a in scfg.section]
-    return rr.Arrows3D(
-        vectors=np.eye(3)[:k] * 1.2, labels=labels, colors=[(200, 60, 60), (60, 200, 60), (60, 60, 200)][:k]
-    )
-
-
-def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, color, label: str):
-    """A sampled hypersurface in reference-scaled coordinates: vertex r = dist[r] · dirs[r]
-    (non-finite distances clipped by :func:`_finite`). 3 axes: Mesh3D over the ray lattice's
-    triangles; 2 axes: one LineStrips3D in the z = 0 plane."""
-    import rerun as rr
-
-    r = _finite(dist)[:, None] * dirs
-    if dirs.shape[1] == 3:
-        return rr.Mesh3D(vertex_positions=r, triangle_indices=tris, albedo_factor=color)
-    return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
+#: The capability columns of the first pass: the sampling choice (:class:`Chooser`: ``singular``,
+#: α, ‖v̇‖_b, ‖ω̇‖_b) and the workspace clouds (the operational point, α, ‖v̇‖_b).
+CLOUD_COLUMNS = ["config_id", "singular", *OP_COLUMNS, "alpha_pct", "acc_lin_max", "acc_ang_max"]
+#: The capability columns of the second pass (each recorded configuration), besides the arrows'
+#: (:func:`pipeline.viz.arrows.arrow_columns`) and the first set's joint values.
+ROW_COLUMNS = ["config_id", *OP_COLUMNS, "alpha_pct", "acc_lin_max", "acc_ang_max"]
 
 
 def capability_parts(out: Location) -> dict[str, dict[int, Location]]:
@@ -278,6 +158,51 @@ def _frame(table, keep: np.ndarray | None = None, by: tuple[str, ...] = ("config
     return f.sort(list(by))
 
 
+@dataclass
+class RecordPlan:
+    """What a map recording is made of, read before it is written: the robot and its arm, the
+    capability parts per actuator set (:func:`capability_parts`), the payload columns, the stats
+    (frame and settings, or None) and the DCC view's reference scales [m/s², rad/s²]."""
+
+    out: Location
+    robot: Robot
+    arm: Arm
+    parts: dict[str, dict[int, Location]]
+    payload: tuple[str, ...]
+    st: object | None
+    scfg: StatsConfig | None
+    ref_x: float
+    ref_y: float
+
+    @property
+    def sets(self) -> list[str]:
+        return sorted(self.parts)
+
+    @property
+    def angular(self) -> bool:
+        return self.robot.n_angular > 0
+
+    @property
+    def worst(self) -> list[tuple]:
+        return worst_rows(self.angular)
+
+    @property
+    def qcols(self) -> list[str]:
+        return [f"q{i}" for i in range(1, self.robot.n + 1)]
+
+
+def record_plan(out: Location, robot: Robot) -> RecordPlan:
+    """The :class:`RecordPlan` of the map run in ``out`` (RobotSpecError when a visual mesh of the
+    URDF cannot be found)."""
+    parts = capability_parts(out)
+    first_part = next(iter(parts[sorted(parts)[0]].values()))
+    payload = tuple(n for n in read_schema(first_part).names if n.startswith("payload_max_"))
+    st, scfg = read_stats(out) or (None, None)
+    ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
+    ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
+    return RecordPlan(out, robot, load_arm(robot.urdf), parts, payload, st, scfg, ref_x, ref_y)
+
+
 @storage_errors
 @reads_output
 def run_record(
@@ -298,22 +223,19 @@ def run_record(
             (:func:`pipeline.viz.sampling.choose`); None records every configuration.
         allow_partial: record an incomplete map (else OutputError saying how complete it is).
 
-    Memory is bounded by a part, not by the grid. A first pass reads, one actuator set at a
-    time, only the columns of the sampling choice (:class:`pipeline.viz.sampling.Chooser`) and
-    of the workspace clouds (which hold every configuration of the set: 3 coordinates [m] and the
-    colouring values). A second pass reads the parts one grid chunk at a time and sends the rows
-    of the chosen configurations columnar (``send_columns``), at most :data:`BLOCK` at a time.
+    Memory is bounded by a part, not by the grid. A first pass (:func:`log_static`) reads, one
+    actuator set at a time, only the columns of the sampling choice
+    (:class:`pipeline.viz.sampling.Chooser`) and of the workspace clouds (which hold every
+    configuration of the set: 3 coordinates [m] and the colouring values). A second pass
+    (:func:`log_configs`) reads the parts one grid chunk at a time and sends the rows of the
+    chosen configurations columnar (``send_columns``), at most :data:`BLOCK` at a time.
     Refuses stale stats and records its provenance (:mod:`pipeline.datasets.derived`). Raises
     OutputError when the file cannot be written and RobotSpecError when a visual mesh of the URDF
     cannot be found."""
-    import polars as pl
-    import pyarrow.compute as pac
-
     os.environ.setdefault("RUST_LOG", "off")  # before Rerun starts: its own log lines on a write failure, unless asked
     import rerun as rr
 
     from pipeline.datasets import derived
-    from pipeline.jobs import progress
 
     t0 = time.perf_counter()
     out = out_location(out)
@@ -321,41 +243,8 @@ def run_record(
     derived.require_fresh(out, man, [out / "stats"])
     cfg = load_config(man["robot"], man["config"])
     robot = cfg.robot
-    angular = robot.n_angular > 0
     path = out_location(path, "--output") if path else out / f"{robot.name}.rrd"
-    qcols = [f"q{i}" for i in range(1, robot.n + 1)]
-    worst = [w for w in WORST if angular or not w[4]]
-    parts = capability_parts(out)
-    sets = sorted(parts)
-    first_part = next(iter(parts[sets[0]].values()))
-    payload = tuple(n for n in read_schema(first_part).names if n.startswith("payload_max_"))
-    cloud_cols = ["config_id", "singular", "op_x", "op_y", "op_z", "alpha_pct", "acc_lin_max", "acc_ang_max"]
-    row_cols = [
-        "config_id",
-        "op_x",
-        "op_y",
-        "op_z",
-        "alpha_pct",
-        "acc_lin_max",
-        "acc_ang_max",
-        *[f"{w}_{ax}" for _, w, _, _, _ in worst for ax in "xyz"],
-        *[c for _, _, lim, bnd, _ in worst for c in (lim, bnd) if c],
-    ]
-    dcc_cols = [
-        "config_id",
-        "level",
-        "segment",
-        "acc_lin_0",
-        "acc_ang_0",
-        "acc_lin_1",
-        "acc_ang_1",
-        "actuator",
-        "bound",
-    ]
-    st, scfg = read_stats(out) or (None, None)
-    ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
-    ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
-    arm = load_arm(robot.urdf)
+    plan = record_plan(out, robot)
 
     derived.drop_output_manifest(path)  # until the new one is written last: no recording
     clean_dead_temps(path.parent, f".{path.name}.tmp-*")
@@ -364,156 +253,13 @@ def run_record(
             rec = rr.RecordingStream(
                 "dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False
             )
-            rec.save(str(tmp), default_blueprint=blueprint(sets, arm.root, st is not None, payload))
+            layout = blueprint(plan.sets, plan.arm.root, plan.st is not None, plan.payload)
+            rec.save(str(tmp), default_blueprint=layout)
         except OSError as exc:
             raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
-        entities: set[str] = set()
-        world = rr.CoordinateFrame(arm.root)
-
-        def log(p, obj, static=False):
-            entities.add(p)
-            rec.log(p, obj, static=static)
-
-        def send(p, times, cols):
-            entities.add(p)
-            rec.send_columns(p, indexes=[rr.TimeColumn("config", sequence=times)], columns=cols)
-
-        # static: arm geometry, workspace clouds, series styles, DCC axes, hypersurfaces, about;
-        # first pass, one actuator set at a time: the clouds and the sampling choice
-        entities.update(log_geometry(rec, arm))
-        chooser = Chooser()
-        for s in sets:
-            pieces = []
-            for p in parts[s].values():
-                piece = _frame(read_columns(p, [*cloud_cols, *payload]))
-                chooser.add(s, piece)
-                pieces.append(piece.drop("singular", "acc_ang_max"))
-            c = pl.concat(pieces).sort("config_id")
-            del pieces
-            pts = c.select("op_x", "op_y", "op_z").to_numpy()
-            log(
-                f"workspace/{s}/alpha_pct",
-                rr.Points3D(pts, colors=colormap(c["alpha_pct"].to_numpy()), radii=0.008),
-                static=True,
-            )
-            log(
-                f"workspace/{s}/acc_lin_b",
-                rr.Points3D(pts, colors=colormap(c["acc_lin_max"].to_numpy(), "plasma"), radii=0.008),
-                static=True,
-            )
-            for pc in payload:
-                log(f"workspace/{s}/{pc}", payload_cloud(pts, c[pc].to_list(), pc[12:]), static=True)
-            del c, pts
-            for name, unit in (("alpha_pct", "%"), ("acc_lin_b", "m/s^2"), ("acc_ang_b", "rad/s^2"))[
-                : 3 if angular else 2
-            ]:
-                log(
-                    f"timeseries/{name}/{s}",
-                    rr.SeriesLines(names=f"{s} [{unit}]", colors=TAB10[sets.index(s) % 10]),
-                    static=True,
-                )
-        sample = chooser.sample(max_configs)
-        ids = sample.ids
-        log(
-            "dcc/axes",
-            rr.LineStrips2D(
-                [[[0.0, 0.0], [1.2, 0.0]], [[0.0, 0.0], [0.0, -1.2]]],
-                colors=[(200, 200, 200)],
-                labels=[f"|v'| [x {ref_x:g} m/s^2]", f"|w'| [x {ref_y:g} rad/s^2]"],
-                radii=0.003,
-            ),
-            static=True,
-        )
-        if st is not None:
-            assert scfg is not None  # read_stats returns both or neither
-            _, tris = ray_directions(len(scfg.section), scfg.rays)
-            log("hypersurface/axes", section_axes(scfg), static=True)
-            for s in sets:
-                ss = st.filter(pl.col("actuator_set") == s).sort("ray")
-                if ss.height == 0:
-                    continue
-                d = ss.select([f"dir_{a}" for a in scfg.section]).to_numpy()
-                for stat in STAT_SURFACES:
-                    log(
-                        f"hypersurface/{s}/{stat}",
-                        surface_archetype(ss[f"dist_{stat}"].to_numpy(), d, tris, STAT_COLORS[stat], stat),
-                        static=True,
-                    )
-        log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
-        for e in [
-            "robot/op_point",
-            *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b", *payload)],
-            *[f"robot/worst/{s}/{w[0]}" for s in sets for w in worst],
-        ]:
-            rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
-
-        # second pass, per configuration, columnar: one grid chunk (a part per set) at a time
-        entities.update(["robot/op_point", *[f"robot/joints/{j}" for j in robot.joint_names]])
-        for s in sets:
-            entities.update(f"robot/worst/{s}/{name}" for name, *_ in worst)
-            entities.update(
-                f"timeseries/{k}/{s}" for k in ("alpha_pct", "acc_lin_b", "acc_ang_b")[: 3 if angular else 2]
-            )
-            entities.add(f"dcc/{s}")
-        pbar = progress.bar(len(ids), "cfg", "record")
-        for k in sorted({k for by_chunk in parts.values() for k in by_chunk}):
-            done = np.zeros(0, dtype=np.int64)
-            for si, s in enumerate(sets):
-                part = parts[s].get(k)
-                if part is None:
-                    continue
-                table = read_columns(part, [*row_cols, *(qcols if si == 0 else [])])
-                keep = _selected(table.column("config_id").to_numpy(), ids)
-                if not keep.any():
-                    continue
-                c = _frame(table, keep)
-                del table
-                t_all = c["config_id"].to_numpy()
-                done = np.union1d(done, t_all)
-                segs = None
-                if angular:
-                    dt = read_columns(out / "dcc" / part.name, dcc_cols)
-                    dkeep = _selected(dt.column("config_id").to_numpy(), t_all)
-                    dkeep &= pac.equal(dt.column("level"), "rest").to_numpy()
-                    segs = _frame(dt, dkeep, ("config_id", "segment"))
-                    del dt
-                for a in range(0, c.height, BLOCK):
-                    cb = c.slice(a, BLOCK)
-                    t = cb["config_id"].to_numpy()
-                    if si == 0:
-                        log_poses(rec, arm, robot.joint_names, t, cb.select(qcols).to_numpy())
-                        op = cb.select("op_x", "op_y", "op_z").to_numpy()
-                        send(
-                            "robot/op_point",
-                            t,
-                            rr.Points3D.columns(
-                                positions=op, colors=np.tile((255, 220, 0), (len(op), 1)), radii=np.full(len(op), 0.02)
-                            ),
-                        )
-                    pos = cb.select("op_x", "op_y", "op_z").to_numpy()
-                    for name, w, lim, bnd, _ in worst:
-                        vec = np.nan_to_num(cb.select([f"{w}_{ax}" for ax in "xyz"]).to_numpy()) * ARROW_LENGTH
-                        send(
-                            f"robot/worst/{s}/{name}",
-                            t,
-                            rr.Arrows3D.columns(
-                                vectors=vec,
-                                origins=pos,
-                                colors=actuator_colors(cb[lim].to_numpy()),
-                                labels=worst_labels(cb, s, name, lim, bnd),
-                            ),
-                        )
-                    send(f"timeseries/alpha_pct/{s}", t, rr.Scalars.columns(scalars=cb["alpha_pct"].to_numpy()))
-                    send(f"timeseries/acc_lin_b/{s}", t, rr.Scalars.columns(scalars=cb["acc_lin_max"].to_numpy()))
-                    if angular:
-                        send(
-                            f"timeseries/acc_ang_b/{s}",
-                            t,
-                            rr.Scalars.columns(scalars=np.nan_to_num(cb["acc_ang_max"].to_numpy())),
-                        )
-                    send(f"dcc/{s}", t, dcc_columns(cb, segs, s, angular, ref_x, ref_y, si))
-            pbar.update(len(done))
-        pbar.close()
+        stream = Stream(rec)
+        sample = log_static(stream, plan, max_configs)
+        log_configs(stream, plan, sample.ids)
         finish_recording(rec, path)
     derived.write_output_manifest(
         out,
@@ -525,7 +271,121 @@ def run_record(
         ),
         [path],
     )
-    return RecordSummary(path, len(ids), sets, sorted(entities), time.perf_counter() - t0, sample)
+    return RecordSummary(path, len(sample.ids), plan.sets, sorted(stream.entities), time.perf_counter() - t0, sample)
+
+
+def read_clouds(parts, payload: tuple[str, ...], chooser: Chooser, set_name: str):
+    """The workspace cloud rows of one actuator set (a polars frame sorted by config_id: the
+    operational point, α, ‖v̇‖_b and the ``payload`` columns), read part by part from ``parts``;
+    each part is offered to ``chooser`` (the sampling choice) as it is read."""
+    import polars as pl
+
+    pieces = []
+    for p in parts:
+        piece = _frame(read_columns(p, [*CLOUD_COLUMNS, *payload]))
+        chooser.add(set_name, piece)
+        pieces.append(piece.drop("singular", "acc_ang_max"))
+    return pl.concat(pieces).sort("config_id")
+
+
+def log_static(stream: Stream, plan: RecordPlan, max_configs: int | None) -> Sample:
+    """The static entities: the arm's geometry, then (first pass, one actuator set at a time) the
+    workspace clouds and the series styles, then the DCC axes, the hypersurfaces, ``about`` and
+    the world frame of every 3-D entity. Returns the sampling choice of ``max_configs``."""
+    import rerun as rr
+
+    stream.entities.update(log_geometry(stream.rec, plan.arm))
+    chooser = Chooser()
+    sets = plan.sets
+    for s in sets:
+        c = read_clouds(plan.parts[s].values(), plan.payload, chooser, s)
+        pts = c.select(OP_COLUMNS).to_numpy()
+        log_clouds(stream, s, pts, c["alpha_pct"].to_numpy(), c["acc_lin_max"].to_numpy())
+        for pc in plan.payload:
+            log_payload_cloud(stream, s, pts, pc, c[pc].to_list())
+        del c, pts
+        log_series_styles(stream, s, TAB10[sets.index(s) % 10], plan.angular)
+    sample = chooser.sample(max_configs)
+    log_dcc_axes(stream, plan.ref_x, plan.ref_y)
+    if plan.st is not None:
+        assert plan.scfg is not None  # read_stats returns both or neither
+        log_hypersurfaces(stream, plan.st, plan.scfg, sets)
+    stream.log("about", rr.TextDocument(__doc__ or "", media_type="text/markdown"), static=True)
+    world = rr.CoordinateFrame(plan.arm.root)
+    for e in [
+        "robot/op_point",
+        *[f"workspace/{s}/{k}" for s in sets for k in ("alpha_pct", "acc_lin_b", *plan.payload)],
+        *[f"robot/worst/{s}/{w[0]}" for s in sets for w in plan.worst],
+    ]:
+        stream.rec.log(e, world, static=True)  # a frame is per entity: children do not inherit it
+    return sample
+
+
+def log_configs(stream: Stream, plan: RecordPlan, ids: np.ndarray) -> None:
+    """Second pass, per configuration of ``ids`` (sorted), columnar: one grid chunk (a part per
+    set) at a time, at most :data:`BLOCK` configurations per ``send_columns``
+    (:func:`log_block`)."""
+    from pipeline.jobs import progress
+
+    stream.entities.update(["robot/op_point", *[f"robot/joints/{j}" for j in plan.robot.joint_names]])
+    for s in plan.sets:
+        stream.entities.update(f"robot/worst/{s}/{name}" for name, *_ in plan.worst)
+        stream.entities.update(f"timeseries/{k}/{s}" for k in series_names(plan.angular))
+        stream.entities.add(f"dcc/{s}")
+    pbar = progress.bar(len(ids), "cfg", "record")
+    for k in sorted({k for by_chunk in plan.parts.values() for k in by_chunk}):
+        done = np.zeros(0, dtype=np.int64)
+        for si, s in enumerate(plan.sets):
+            part = plan.parts[s].get(k)
+            if part is None:
+                continue
+            cols = [*ROW_COLUMNS, *arrow_columns(plan.worst), *(plan.qcols if si == 0 else [])]
+            table = read_columns(part, cols)
+            keep = _selected(table.column("config_id").to_numpy(), ids)
+            if not keep.any():
+                continue
+            c = _frame(table, keep)
+            del table
+            t_all = c["config_id"].to_numpy()
+            done = np.union1d(done, t_all)
+            segs = rest_segments(plan.out / "dcc" / part.name, t_all) if plan.angular else None
+            for a in range(0, c.height, BLOCK):
+                log_block(stream, plan, c.slice(a, BLOCK), segs, s, si)
+        pbar.update(len(done))
+    pbar.close()
+
+
+def rest_segments(dcc_part: Location, config_ids: np.ndarray):
+    """The DCC segments at rest of the configurations ``config_ids`` (sorted) in one ``dcc`` part,
+    sorted by (config_id, segment)."""
+    import pyarrow.compute as pac
+
+    dt = read_columns(dcc_part, DCC_COLUMNS)
+    dkeep = _selected(dt.column("config_id").to_numpy(), config_ids)
+    dkeep &= pac.equal(dt.column("level"), "rest").to_numpy()
+    return _frame(dt, dkeep, ("config_id", "segment"))
+
+
+def log_block(stream: Stream, plan: RecordPlan, cb, segs, s: str, si: int) -> None:
+    """Send one block ``cb`` of capability rows of actuator set ``s`` (the ``si``-th): for the
+    first set the arm's pose and the operational point, then the worst-case arrows, the series
+    and the DCC at rest (``segs``: :func:`rest_segments`, None without angular rows)."""
+    import rerun as rr
+
+    t = cb["config_id"].to_numpy()
+    if si == 0:
+        log_poses(stream.rec, plan.arm, plan.robot.joint_names, t, cb.select(plan.qcols).to_numpy())
+        op = cb.select(OP_COLUMNS).to_numpy()
+        stream.send(
+            "robot/op_point",
+            t,
+            rr.Points3D.columns(
+                positions=op, colors=np.tile((255, 220, 0), (len(op), 1)), radii=np.full(len(op), 0.02)
+            ),
+        )
+    send_arrows(stream, s, cb, plan.worst)
+    send_series(stream, s, cb, plan.angular)
+    stream.send(f"dcc/{s}", t, dcc_columns(cb, segs, s, plan.angular, plan.ref_x, plan.ref_y, si))
 
 
 def finish_recording(rec, path: Location) -> None:
@@ -547,234 +407,6 @@ def finish_recording(rec, path: Location) -> None:
             "was reached or the file is not writable; free some space and re-run `record`",
             str(path),
         ) from None
-
-
-def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int):
-    """LineStrips2D columns of the DCC at rest of the rows of ``c`` (one config each, sorted):
-    the segments of ``d`` (sorted by config_id, segment), or without angular rows the interval
-    [0, ‖v̇‖_b / ref_x] on the x axis, coloured by the limiting actuator."""
-    import polars as pl
-    import rerun as rr
-
-    t = c["config_id"].to_numpy()
-    radius = 0.006 if si == 0 else 0.003
-    if not angular:
-        x = c["acc_lin_max"].to_numpy() / ref_x
-        strips = np.zeros((len(t), 2, 2))
-        strips[:, 1, 0] = x
-        lim = c["limiting_lin"].to_numpy()
-        labels = worst_labels(c, set_name, "|v'|_b", "limiting_lin", "limiting_lin_bound")
-        return rr.LineStrips2D.columns(
-            # rerun's LineStrip2DArrayLike admits float32 arrays only; it converts float64 ones
-            strips=strips,  # type: ignore[arg-type]
-            colors=actuator_colors(lim),
-            labels=labels,
-            radii=np.full(len(t), radius),
-        )
-    d = d.filter(pl.col("config_id").is_between(int(t[0]), int(t[-1])) & pl.col("config_id").is_in(t.tolist()))
-    cid = d["config_id"].to_numpy()
-    lengths = np.searchsorted(cid, t, side="right") - np.searchsorted(cid, t, side="left")
-    seg = np.stack(
-        [
-            d["acc_lin_0"].to_numpy() / ref_x,
-            -d["acc_ang_0"].to_numpy() / ref_y,
-            d["acc_lin_1"].to_numpy() / ref_x,
-            -d["acc_ang_1"].to_numpy() / ref_y,
-        ],
-        axis=1,
-    ).reshape(-1, 2, 2)
-    labels = d.select(pl.format(f"{set_name}: A{{}} {{}}", pl.col("actuator"), pl.col("bound")).alias("l"))[
-        "l"
-    ].to_list()
-    return rr.LineStrips2D.columns(
-        strips=seg, colors=actuator_colors(d["actuator"].to_numpy()), labels=labels, radii=np.full(len(seg), radius)
-    ).partition(lengths)
-
-
-# ---------------------------------------------------------------------------------------------
-# The recording of an actuator selection (``select``): outputs/ROBOT/selection/<method>_<tag>.rrd
-
-SELECTION_SETS = ("original", "heuristic", "optimized")
-SELECTION_COLORS = {
-    "original": (150, 150, 150, 120),
-    "heuristic": (255, 140, 30, 200),
-    "optimized": (60, 120, 255, 200),
-}
-SELECTION_MIN_COLORS = {"original": (90, 90, 90, 90), "heuristic": (200, 60, 20, 140), "optimized": (30, 50, 180, 140)}
-
-SELECTION_DOC = """# Actuator selection: capability surfaces before and after (seed 001 Fig. 8-10)
-
-Entity paths (all static; coordinates are reference-scaled, axis i = p_i / ref_i, exactly as
-``hypersurface/...`` of the map recording):
-
-- `selection/surface/original`   Mesh3D: the Dynamic Capability Hypersurface section with the robot's own actuators
-- `selection/surface/heuristic`  Mesh3D: the same with the heuristic's actuators (seed 001 §3.1)
-- `selection/surface/optimized`  Mesh3D: the same with the optimised actuators (method optimize only, §3.2)
-- `selection/surface/SET/min`    Mesh3D: the minimum surface over the configurations (workspace mode `all` only)
-- `selection/points`             Points3D: the performance points p_i / ref_i, labelled with their SI values and α
-- `selection/axes`               Arrows3D: unit axes labelled with symbol, reference magnitude and unit
-- `about`                        TextDocument: this text
-
-A surface vertex along ray u (unit vector in the scaled coordinates) is s(u)·u, s(u) the
-performance-point scale of the SI direction (u_i ref_i) (:func:`pipeline.jobs.stats.ray_distances`).
-Single mode: the surface of the selection's configuration. Workspace modes: the mean surface over
-the configurations (weights of the selection, eq. 18) and, for mode `all`, also the minimum surface;
-as in ``stats/``, singular configurations are left out and a ray that never binds (+inf) is drawn at
-the largest finite distance. A point whose direction lies in the section is on the single-mode
-surface exactly when its α is 1 (inside when α > 1). Points with components outside the section are
-drawn by their in-section components (their label says so).
-"""
-
-
-def selection_distances(problem, actuators, scfg, block: int = 256) -> dict[str, np.ndarray]:
-    """Surface distances (R,) per ray of ``scfg`` for one actuator set over a selection problem.
-
-    Single mode: ``{"surface": s}`` (zeros at a singular configuration when the section has an
-    acceleration or velocity axis). Workspace modes: ``{"mean", "min"}`` over the configurations with
-    the problem's weights, via :func:`pipeline.jobs.stats.partial_from` / :func:`~pipeline.jobs.stats.finalize`
-    (singular configurations excluded, as in ``stats``), evaluated ``block`` configurations at a time."""
-
-    _, P, _ = ray_points(scfg)
-    needs_vel = bool(np.any(P[:, 4:] > 0))
-    exclude = bool(set(scfg.section) & ACC_VEL)
-    q, w = problem.q, problem.weights
-    if problem.mode == "single":
-        cap = evaluate(problem.robot, q, actuators, velocity=needs_vel)
-        d = ray_distances(cap, P)[0]
-        if exclude and bool(cap.dce.singular[0]):
-            d = np.zeros_like(d)
-        return {"surface": d}
-    total = None
-    for a in range(0, len(q), block):
-        qb, wb = q[a : a + block], w[a : a + block]
-        cap = evaluate(problem.robot, qb, actuators, velocity=needs_vel)
-        keep = ~cap.dce.singular if exclude else np.ones(len(qb), dtype=bool)
-        dist = ray_distances(cap, P)[keep] if keep.any() else np.zeros((0, len(P)))
-        part = partial_from(dist, wb[keep], np.arange(a, a + len(qb))[keep], int((~keep).sum()))
-        total = part if total is None else merge(total, part)
-    assert total is not None  # a Problem has at least one configuration (its weights sum to > 0)
-    st = finalize(total, ())
-    return {"mean": st["mean"], "min": st["min"]}
-
-
-def selection_blueprint():
-    import rerun.blueprint as rrb
-
-    return rrb.Blueprint(
-        rrb.Spatial3DView(
-            name="Capability surfaces: original / heuristic / optimised (x: |v'|/ref, y: |w'|/ref, z: |v|/ref)",
-            origin="selection",
-        ),
-        rrb.TimePanel(state="collapsed"),
-        collapse_panels=False,
-    )
-
-
-def record_selection(
-    path: str | Location, problem, heuristic, optimized=None, *, stats=None, source: str = "config", original=None
-) -> RecordSummary:
-    """Write the Rerun recording (0.41, offline) of an actuator selection to ``path``.
-
-    Args:
-        path: the ``.rrd`` file, a path or an object-store URL (conventionally next to the JSON:
-            ``<method>_<tag>.rrd``).
-        problem: the :class:`pipeline.selection.Problem` that was solved (robot, q, points, mode, weights).
-        heuristic: the heuristic's :class:`~pipeline.selection.SelectionResult` (its ``.actuators``).
-        optimized: the optimiser's result, or None (method heuristic).
-        stats: the section, reference magnitudes and rays: a :class:`pipeline.jobs.stats.StatsConfig`, or
-            the raw ``[stats]`` table of the run config (None = defaults), validated by
-            :func:`pipeline.jobs.stats.parse_stats_table`.
-        source: where ``stats`` came from (for error messages).
-        original: the "before" actuators (default: the robot's own).
-
-    Entity paths: see :data:`SELECTION_DOC` (also logged as ``about``). Raises OutputError when the
-    file cannot be written."""
-    import time
-
-    import rerun as rr
-
-    t0 = time.perf_counter()
-    robot = problem.robot
-    scfg = stats if isinstance(stats, StatsConfig) else parse_stats_table(stats, source, robot.n_angular > 0)
-    path = out_location(path)
-    dirs, tris = ray_directions(len(scfg.section), scfg.rays)
-    sets = [("original", original or robot.actuators), ("heuristic", heuristic.actuators)]
-    if optimized is not None:
-        sets.append(("optimized", optimized.actuators))
-    surfaces = {name: selection_distances(problem, acts, scfg) for name, acts in sets}
-
-    clean_dead_temps(path.parent, f".{path.name}.tmp-*")
-    with atomic_file(path) as tmp:
-        try:
-            rec = rr.RecordingStream(
-                "dcmap", recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False
-            )
-            rec.save(str(tmp), default_blueprint=selection_blueprint())
-        except OSError as exc:
-            raise OutputError(f"cannot write the selection recording ({exc})", str(path)) from None
-        entities: list[str] = []
-
-        def log(p, obj):
-            entities.append(p)
-            rec.log(p, obj, static=True)
-
-        log("selection/axes", section_axes(scfg))
-        for name, _ in sets:
-            d = surfaces[name]
-            main = d["surface"] if problem.mode == "single" else d["mean"]
-            log(f"selection/surface/{name}", surface_archetype(main, dirs, tris, SELECTION_COLORS[name], name))
-            if problem.mode == "all":
-                log(
-                    f"selection/surface/{name}/min",
-                    surface_archetype(d["min"], dirs, tris, SELECTION_MIN_COLORS[name], f"{name} min"),
-                )
-
-        idx = [POINT_FIELDS.index(a) for a in scfg.section]
-        pos, labels = [], []
-        alphas = [("original", heuristic.alpha_before), ("heuristic", heuristic.alpha_after)]
-        if optimized is not None:
-            alphas.append(("optimized", optimized.alpha_after))
-        for i, p in enumerate(problem.points):
-            v = p.values
-            x = np.zeros(3)
-            x[: len(idx)] = [v[k] / scfg.reference[a] for k, a in zip(idx, scfg.section)]
-            pos.append(x)
-            inside = [f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}" for k, a in zip(idx, scfg.section) if v[k]]
-            off = [
-                f"{AXIS_SYMBOLS[a]} {v[k]:g} {AXIS_UNITS[a]}"
-                for k, a in enumerate(POINT_FIELDS)
-                if k not in idx and v[k]
-            ]
-            lab = f"{p.name}: " + (", ".join(inside) or "0")
-            if off:
-                lab += " (off-section, not drawn: " + ", ".join(off) + ")"
-            lab += "; alpha " + ", ".join(f"{n} {float(a[i]):.3g}" for n, a in alphas)
-            labels.append(lab)
-        log(
-            "selection/points",
-            rr.Points3D(
-                np.array(pos).reshape(-1, 3), labels=labels, colors=[(255, 230, 0)], radii=0.02, show_labels=True
-            ),
-        )
-
-        where = (
-            "q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad"
-            if problem.mode == "single"
-            else f"workspace: {len(problem.q)} configurations, mode {problem.mode}"
-        )
-        info = [
-            "\n## This recording\n",
-            f"- robot: {robot.name}; {where}; method: {'optimize' if optimized is not None else 'heuristic'}",
-            "- section: "
-            + ", ".join(f"{AXIS_SYMBOLS[a]} / {scfg.reference[a]:g} {AXIS_UNITS[a]}" for a in scfg.section),
-            f"- rays: {len(dirs)} (requested {scfg.rays}), triangles: {len(tris)}",
-        ]
-        for name, acts in sets:
-            info.append(f"- {name} peak torques [N*m]: " + ", ".join(f"{t:.4g}" for t in acts.peak_torque))
-        log("about", rr.TextDocument(SELECTION_DOC + "\n".join(info) + "\n", media_type="text/markdown"))
-        rec.flush()
-        rec.disconnect()
-    return RecordSummary(path, len(problem.q), [n for n, _ in sets], sorted(entities), time.perf_counter() - t0)
 
 
 def read_recording(path: str | Path) -> dict[str, list]:

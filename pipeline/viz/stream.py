@@ -1,0 +1,50 @@
+"""A Rerun recording being written: the stream and the entity paths logged to it.
+
+The stages of a recording (:mod:`pipeline.viz.clouds`, :mod:`~pipeline.viz.arrows`,
+:mod:`~pipeline.viz.curves`, :mod:`~pipeline.viz.series`, :mod:`~pipeline.viz.hypersurfaces`)
+log through a :class:`Stream`, which remembers every entity path it was given: the
+:class:`RecordSummary` lists them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pipeline.datasets.storage import Location
+from pipeline.viz.sampling import Sample
+
+#: Name of the timeline of a map recording: the configuration id.
+TIMELINE = "config"
+
+
+@dataclass
+class RecordSummary:
+    path: Location
+    configs: int
+    sets: list[str]
+    entities: list[str]
+    seconds: float
+    sample: Sample | None = None
+
+
+@dataclass
+class Stream:
+    """A ``rerun.RecordingStream`` and the entity paths logged to it (:attr:`entities`)."""
+
+    rec: Any
+    entities: set[str] = field(default_factory=set)
+
+    def log(self, path: str, obj, static: bool = False) -> None:
+        """``rec.log(path, obj)``: one row (``static``: for every time)."""
+        self.entities.add(path)
+        self.rec.log(path, obj, static=static)
+
+    def send(self, path: str, times: np.ndarray, cols) -> None:
+        """``rec.send_columns``: one row per value of ``times`` on the ``config`` timeline."""
+        import rerun as rr
+
+        self.entities.add(path)
+        self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, sequence=times)], columns=cols)
