@@ -46,6 +46,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -82,6 +83,9 @@ from pipeline.viz.selection_recording import (
 )
 from pipeline.viz.series import log_series_styles, send_series, series_names
 from pipeline.viz.stream import RecordSummary, Stream
+
+if TYPE_CHECKING:
+    import polars as pl
 
 #: The stages' names, re-exported: ``from pipeline.viz.recording import X`` keeps working.
 __all__ = [
@@ -169,7 +173,7 @@ class RecordPlan:
     arm: Arm
     parts: dict[str, dict[int, Location]]
     payload: tuple[str, ...]
-    st: object | None
+    st: pl.DataFrame | None
     scfg: StatsConfig | None
     ref_x: float
     ref_y: float
