@@ -75,6 +75,7 @@ class Kinematics:
     upper: np.ndarray
     revolute: np.ndarray  # (n,) bool
     pieper: object = None  # pipeline.dce.ik_pieper.Pieper: the closed form applies (6-joint Pieper arms)
+    ur: object = None  # pipeline.dce.ik_ur.URArm: the UR arms' closed form applies (and no Pieper form)
 
     @classmethod
     def of(cls, robot: Robot) -> Kinematics:
@@ -95,8 +96,10 @@ class Kinematics:
         from dataclasses import replace
 
         from pipeline.dce.ik_pieper import pieper_of
+        from pipeline.dce.ik_ur import ur_of
 
-        return replace(kin, pieper=pieper_of(kin))
+        pp = pieper_of(kin)
+        return replace(kin, pieper=pp, ur=None if pp is not None else ur_of(kin))
 
 
 @dataclass(frozen=True)
@@ -129,11 +132,13 @@ def solve(
 ) -> Solutions:
     """Every branch found for targets p_t (P, 3) [m], R_t (P, 3, 3) (None: position-only) from
     ``seeds`` random seeds per target and per row of ``fixed_values`` (C, len(fixed)) (module
-    docstring). ``analytic``: use the closed form of :mod:`pipeline.dce.ik_pieper` where the arm
-    has its geometry (6-D pose tasks, no held joints): 8 candidates per target, no seeds."""
+    docstring). ``analytic``: use the closed form of :mod:`pipeline.dce.ik_pieper` or
+    :mod:`pipeline.dce.ik_ur` where the arm has its geometry (6-D pose tasks, no held joints): 8
+    candidates per target, no seeds."""
     n = kin.tree.n
     P = len(p_t)
-    if analytic and kin.pieper is not None and R_t is not None and not fixed:
+    closed = kin.pieper is not None or kin.ur is not None
+    if analytic and closed and R_t is not None and not fixed:
         return _solve_closed_form(kin, p_t, R_t)
     fv = np.zeros((1, 0)) if fixed_values is None else np.asarray(fixed_values)
     C = len(fv)
@@ -170,17 +175,38 @@ def solve(
 
 
 def _solve_closed_form(kin: Kinematics, p_t: np.ndarray, R_t: np.ndarray) -> Solutions:
-    """The 8 closed-form candidates per target, checked like numeric solutions (:func:`solve`)."""
-    from pipeline.dce.ik_pieper import Pieper, candidates
+    """The 8 closed-form candidates per target (Pieper's or the UR arms'), checked like numeric
+    solutions (:func:`solve`); an approximate UR form's candidates are first polished
+    (:func:`_polish`)."""
+    from pipeline.dce import ik_pieper, ik_ur
 
-    assert isinstance(kin.pieper, Pieper)
     P = len(p_t)
-    q = candidates(kin, kin.pieper, p_t, R_t).reshape(P * 8, -1)
+    polish = False
+    if isinstance(kin.pieper, ik_pieper.Pieper):
+        q = ik_pieper.candidates(kin, kin.pieper, p_t, R_t).reshape(P * 8, -1)
+    else:
+        assert isinstance(kin.ur, ik_ur.URArm)
+        q = ik_ur.candidates(kin.ur, p_t, R_t).reshape(P * 8, -1)
+        polish = not kin.ur.exact
     tgt = np.repeat(np.arange(P), 8)
     pT, RT = p_t[tgt].T, np.moveaxis(R_t[tgt], 0, -1)
-    qT, inside = into_limits(kin, np.ascontiguousarray(q.T))
+    qT = np.ascontiguousarray(q.T)
+    if polish:
+        qT = _polish(kin, qT, pT, RT, ik_ur.POLISH_RESIDUAL)
+    qT, inside = into_limits(kin, qT)
     _, pe, re, _ = pose_error(kin, qT, pT, RT)
     return _branches(kin, qT.T.reshape(P, 8, -1), pe.reshape(P, 8), re.reshape(P, 8), inside.reshape(P, 8))
+
+
+def _polish(kin: Kinematics, qT: np.ndarray, pT: np.ndarray, RT: np.ndarray, residual: float) -> np.ndarray:
+    """The candidates qT (n, N) of an approximate closed form not yet at their targets but within
+    ``residual`` (m + rad) of them, iterated by :func:`_iterate` (every joint free)."""
+    _, pe, re, _ = pose_error(kin, qT, pT, RT)
+    sel = np.flatnonzero(((pe > 0.1 * TOL_POS) | (re > 0.1 * TOL_ROT)) & (pe + re < residual))
+    if sel.size:
+        sub = np.ascontiguousarray(qT[:, sel])
+        qT[:, sel] = _iterate(kin, sub, pT[:, sel], RT[:, :, sel], np.ones(kin.tree.n, dtype=bool), 30)
+    return qT
 
 
 def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np.ndarray:

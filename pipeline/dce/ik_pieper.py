@@ -128,6 +128,16 @@ def _sub2(w1, w2, p, q, sign: float) -> tuple[np.ndarray, np.ndarray]:
     return _sub1(w1, z, q), _sub1(w2, p, z)
 
 
+def shoulder_roots(x: np.ndarray, u1: np.ndarray, u2: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The two q1 = base ± acos with x·Rot(u1, q1) u2 = h, batched: x (…, 3) [m], u1, u2 (3,) unit
+    axes at q = 0, h [m]; the arccos argument is clipped to [−1, 1] (the nearest solution where
+    none exists)."""
+    ux, u12 = x @ u1, u1 @ u2
+    a, b, c = x @ u2 - ux * u12, x @ np.cross(u1, u2), ux * u12
+    r1 = (h - c) / np.maximum(np.hypot(a, b), 1e-300)
+    return np.arctan2(b, a), np.arccos(np.clip(r1, -1, 1))
+
+
 def candidates(kin, pp: Pieper, p_t: np.ndarray, R_t: np.ndarray) -> np.ndarray:
     """The 8 closed-form candidates (P, 8, 6) [rad] for targets p_t (P, 3), R_t (P, 3, 3)."""
     P = len(p_t)
@@ -136,10 +146,7 @@ def candidates(kin, pp: Pieper, p_t: np.ndarray, R_t: np.ndarray) -> np.ndarray:
     r3 = (np.sum(x * x, axis=1) - pp.A) / np.hypot(pp.B, pp.C)
     base3 = np.arctan2(pp.C, pp.B)
     acos3 = np.arccos(np.clip(r3, -1, 1))
-    ux, u12 = x @ pp.u1, pp.u1 @ pp.u2
-    a, b, c = x @ pp.u2 - ux * u12, x @ np.cross(pp.u1, pp.u2), ux * u12
-    r1 = (pp.h - c) / np.maximum(np.hypot(a, b), 1e-300)
-    base1, acos1 = np.arctan2(b, a), np.arccos(np.clip(r1, -1, 1))
+    base1, acos1 = shoulder_roots(x, pp.u1, pp.u2, pp.h)
     q = np.zeros((P, 2, 2, 2, 6))
     for i, s3 in enumerate((1.0, -1.0)):
         for j, s1 in enumerate((1.0, -1.0)):
