@@ -68,13 +68,17 @@ def taskspace_part(chunk: int) -> str:
     return f"part-{chunk:06d}.parquet"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Chunk:
-    """Voxels [start, stop) of the grid: task ``index``."""
+    """Voxels [start, stop) of the grid: task ``index``. A poses file's grid: the voxels' rows
+    travel with the task, ``positions`` (k, 3) [m] and ``quats`` (k, 4) [qx, qy, qz, qw] (None
+    without quaternion columns), read once by the client (:func:`chunks_of`); None for a box."""
 
     index: int
     start: int
     stop: int
+    positions: np.ndarray | None = None
+    quats: np.ndarray | None = None
 
 
 def problems_per_target(grid: TaskGrid, n: int) -> int:
@@ -104,7 +108,7 @@ def solve_chunk(job: Job, ch: Chunk):
     assert isinstance(grid, TaskGrid)
     rob = job_robot(job)
     kin = _kinematics(job, rob)
-    vox, ori, pos, quat = grid.poses(ch.start, ch.stop)
+    vox, ori, pos, quat = grid.poses(ch.start, ch.stop, ch.positions, ch.quats)
     K = grid.n_orientations
     pose_id = vox * K + ori
     R = None if quat is None else quat_to_matrix(quat)
@@ -223,7 +227,7 @@ def _write_set_parts(job: Job, rob, ch: Chunk, aset: str, caps: list, dccs: list
     vals = {c: column_values(cap_t, c) for c, _ in aggregated(rob.n_angular, job.points, payload)}
     vt = voxel_table(
         voxel_ids=np.arange(ch.start, ch.stop),
-        positions=grid.voxel_positions(ch.start, ch.stop),
+        positions=grid.voxel_positions(ch.start, ch.stop, ch.positions),
         K=grid.n_orientations,
         sol_voxel=sol_voxel,
         sol_orientation=sol_ori,
@@ -263,8 +267,13 @@ def chunk_complete(out: Location, job: Job, ch: Chunk, sets: list[str], fp: str)
 
 
 def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
+    """The tasks of ``grid`` in chunks of about ``chunk`` target poses; a poses file is read here,
+    once, and each task gets its voxels' rows (workers never open it)."""
+    pos, quat = grid.targets() if grid.path else (None, None)
+    if pos is not None and len(pos) != grid.n_voxels:
+        raise ConfigError(f"has {len(pos)} rows, {grid.n_voxels} when the config was read", grid.path, "grid.poses")
     for k, a, b in grid.voxel_chunks(chunk):
-        yield Chunk(k, a, b)
+        yield Chunk(k, a, b, None if pos is None else pos[a:b], None if quat is None else quat[a:b])
 
 
 def run_task_map(

@@ -34,7 +34,7 @@ class Grid:
     kind: str
     n: int
     values: tuple[tuple[float, ...], ...] = ()  # sets/ranges: per-joint values, rad
-    count: int = 0
+    count: int = 0  # random: samples; file: rows, counted when the config was read (0: not known)
     seed: int = 0
     lower: tuple[float, ...] = ()
     upper: tuple[float, ...] = ()
@@ -44,7 +44,7 @@ class Grid:
     def size(self) -> int:
         if self.kind in ("sets", "ranges"):
             return math.prod(len(v) for v in self.values)
-        if self.kind == "random":
+        if self.kind == "random" or (self.kind == "file" and self.count):
             return self.count
         return len(self.file_rows())
 
@@ -66,7 +66,8 @@ class Grid:
             yield k, s, min(s + chunk, self.size)
 
     def file_rows(self) -> np.ndarray:
-        """Every row of a ``file`` grid, (size, n) [rad] (read from ``path`` on each call)."""
+        """Every row of a ``file`` grid, (size, n) [rad] (read from ``path`` on each call: the client
+        reads it once per run, and the rows travel with the tasks, :func:`pipeline.jobs.mapping.run_map`)."""
         return _read_q_file(Path(self.path), self.n)
 
 
@@ -166,6 +167,4 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
     if not isinstance(p, str):
         raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.path")
     path = (base / p).resolve()
-    g = Grid("file", n, path=str(path))
-    _read_q_file(path, n)  # validate now
-    return g
+    return Grid("file", n, path=str(path), count=len(_read_q_file(path, n)))  # validated now

@@ -82,6 +82,7 @@ class TaskGrid(Grid):
     continuum_joints: tuple[int, ...] = ()  # 0-based
     continuum_samples: int = 8
     ik: str = "auto"
+    file_voxels: int = 0  # rows of the poses file, counted when the config was read
 
     @property
     def n_orientations(self) -> int:
@@ -90,33 +91,47 @@ class TaskGrid(Grid):
     @property
     def n_voxels(self) -> int:
         if self.path:
-            return len(_read_pose_file(Path(self.path), False)[0])
+            return self.file_voxels or len(self.targets()[0])
         return math.prod(self.shape)
 
     @property
     def size(self) -> int:
         return self.n_voxels * self.n_orientations
 
-    def voxel_positions(self, start: int, stop: int) -> np.ndarray:
-        """Centres of voxels ``start:stop``, (k, 3) [m]."""
+    def targets(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Every row of a poses file: positions (N, 3) [m] and, with ``per_row``, unit quaternions
+        (N, 4) [qx, qy, qz, qw] (else None), read and validated once. The client calls it; each
+        task carries its voxels' rows (:class:`pipeline.jobs.taskspace.Chunk`), so that workers
+        never open the file (they may not share the client's file system)."""
+        return _read_pose_file(Path(self.path), self.per_row)
+
+    def voxel_positions(self, start: int, stop: int, rows: np.ndarray | None = None) -> np.ndarray:
+        """Centres of voxels ``start:stop``, (k, 3) [m]. A poses file's are its rows ``rows``
+        (k, 3), the task's (read from the file, :meth:`targets`, only when not given)."""
         if self.path:
-            return _read_pose_file(Path(self.path), False)[0][start:stop]
+            return self.targets()[0][start:stop] if rows is None else rows
         idx = np.unravel_index(np.arange(start, stop), self.shape)
         return np.asarray(self.origin)[None, :] + self.step * np.stack(idx, axis=1).astype(float)
 
-    def poses(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    def poses(
+        self, start: int, stop: int, rows: np.ndarray | None = None, row_quats: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """Targets of voxels ``start:stop``: (voxel_id (P,), orientation_id (P,), position (P, 3) m,
-        quaternion (P, 4) [qx, qy, qz, qw] or None for position-only tasks), P = k·K, voxel-major."""
+        quaternion (P, 4) [qx, qy, qz, qw] or None for position-only tasks), P = k·K, voxel-major.
+        ``rows``, ``row_quats``: a poses file's rows ``start:stop`` (:meth:`voxel_positions`)."""
         K = self.n_orientations
         vox = np.repeat(np.arange(start, stop), K)
         ori = np.tile(np.arange(K), stop - start)
-        pos = np.repeat(self.voxel_positions(start, stop), K, axis=0)
+        pos = np.repeat(self.voxel_positions(start, stop, rows), K, axis=0)
         if self.position_only:
             return vox, ori, pos, None
         if self.per_row:
-            quat = _read_pose_file(Path(self.path), True)[1]
-            assert quat is not None
-            return vox, ori, pos, quat[start:stop]
+            quat = row_quats
+            if quat is None:
+                every = self.targets()[1]
+                assert every is not None
+                quat = every[start:stop]
+            return vox, ori, pos, quat
         return vox, ori, pos, np.tile(np.asarray(self.quats), (stop - start, 1))
 
     def voxel_chunks(self, poses_per_task: int):
@@ -356,7 +371,7 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
         path = (base / p).resolve()
         import polars as pl
 
-        _read_pose_file(path, False)
+        rows = len(_read_pose_file(path, False)[0])
         cols = set(pl.read_parquet_schema(path) if path.suffix == ".parquet" else pl.read_csv(path, n_rows=1).columns)
         per_row = {"qx", "qy", "qz", "qw"} <= cols
         if per_row:
@@ -366,7 +381,7 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
                     "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
                 )
         quats = () if per_row else _orientations(t, src)
-        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, **common)
+        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, file_voxels=rows, **common)
     origin, step, shape = _box(t["box"], src)
     return TaskGrid("task", n, origin=origin, step=step, shape=shape, quats=_orientations(t, src), **common)
 
