@@ -39,10 +39,16 @@ configurations within the joint limits, this machine):
   25·25·16 = 10⁴ voxels over the reach (±0.8 m, z ±0.5 m) × K = 24 orientations, 2 local workers:
   target poses/s, peak RSS (also ``taskspace_map_1000``: flat) and the ratio of the workers' IK
   time to their DCE time of the same solutions (target ≤ 4);
+- ``taskspace_rss_k4_*``: peak RSS of the PUMA 560 map at 10⁴ (the 25·25·16 box) and 10⁵ voxels
+  (50·50·40 over ±0.8 m, z ±0.64 m) with **K = 4** orientations, not 24 (10⁵ × 24 poses would take
+  most of an hour here; the chunks hold whole voxels, so K changes the voxels per task, not what a
+  task holds), and their ratio (target: flat, ≈ 1);
 - ``taskspace_ur5_2p5cm_hours``: the UR5's whole reach (box ±0.95 m × [−0.85, 1.05] m) at 2.5 cm
   voxels (77³) × 24 orientations, **extrapolated** linearly from two measured maps of the same box
-  at 0.225 m and 0.15 m (9³ and 13³ voxels spread over the whole reach like the fine grid's; the line
-  through both separates the fixed start-up cost from the cost per voxel) (target < 1 h).
+  at 0.15 m and 0.075 m (13³ and 26³ voxels spread over the whole reach like the fine grid's; the
+  line through both separates the fixed start-up cost from the cost per voxel) (target < 1 h), with
+  the UR arms' closed-form IK (:mod:`pipeline.dce.ik_ur`); ``taskspace_ur5_ik_vs_dce``: the ratio of
+  the workers' IK time to their DCE time in the larger map (target ≤ 4).
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -359,21 +365,25 @@ def task_bench_config(tmp: str, robot: str, box: str, orientations: int = 24, se
     return cfg
 
 
-def taskspace_run(robot: str, box: str, seeds: int = 32) -> tuple[float, float, dict]:
-    """End-to-end task-space ``map`` (2 local workers); (wall s, peak RSS MiB, the manifest)."""
+def taskspace_run(robot: str, box: str, seeds: int = 32, orientations: int = 24) -> tuple[float, float, dict]:
+    """End-to-end task-space ``map`` (2 local workers, K ``orientations``); (wall s, peak RSS MiB,
+    the manifest)."""
     import json
 
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = task_bench_config(tmp, robot, box, seeds=seeds)
+        cfg = task_bench_config(tmp, robot, box, orientations=orientations, seeds=seeds)
         cmd = [sys.executable, "-m", "pipeline", "map", robot, "--config", str(cfg), "--out", f"{tmp}/out"]
         dt, peak = timed([*cmd, "--quiet", "--workers", "2"])
         man = json.loads(Path(f"{tmp}/out/manifest.json").read_text())
     return dt, peak, man
 
 
-def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur5_step: float = 0.15) -> None:
+def taskspace_bench(
+    main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur5_step: float = 0.075, rss_step: float = 1.6 / 49
+) -> None:
     """The ``taskspace_*`` lines of the module docstring. Defaults: the PUMA boxes of 25·25·16 = 10⁴
-    and 10³ voxels, the UR5's at 0.225 and 0.15 m; larger steps for a quick check."""
+    and 10³ voxels (and 50·50·40 = 10⁵ for the RSS pair), the UR5's at 0.15 and 0.075 m; larger
+    steps for a quick check."""
     for step, z, tag in ((small_step, 0.8, "small"), (main_step, 0.5, "main")):
         box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-{z}, {z}], step = {step:.15g} }}"
         dt, peak, man = taskspace_run("puma560", box)
@@ -385,12 +395,16 @@ def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur
         if tag == "main":
             line(f"{name}_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), "ratio (target <= 4)")
             line(f"{name}_reached", 100 * t["reached_targets"] / t["targets"], "% of target poses")
+    taskspace_rss_pair(main_step, rss_step)
     runs = []
-    for st in (ur5_step * 1.5, ur5_step):  # two sizes: the fixed start-up cost is fitted, not scaled
+    for st in (ur5_step * 2, ur5_step):  # two sizes: the fixed start-up cost is fitted, not scaled
         box = f"{{ x = [-0.95, 0.95], y = [-0.95, 0.95], z = [-0.85, 1.05], step = {st:.6g} }}"
         dt, _, man = taskspace_run("ur5", box)
         runs.append((man["grid"]["voxels"], dt))
     (v1, t1), (v2, t2) = runs
+    t = man["taskspace_this_run"]
+    line("taskspace_ur5_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), f"ratio ({v2} voxels; target <= 4)")
+    line("taskspace_ur5_poses_per_s", man["grid"]["size"] / t2, f"target poses/s end to end ({v2} voxels x 24)")
     slope = (t2 - t1) / (v2 - v1) if v2 != v1 else t2 / v2
     fine = (round(1.9 / 0.025) + 1) ** 3
     hours = (t1 + slope * (fine - v1)) / 3600
@@ -398,6 +412,25 @@ def taskspace_bench(main_step: float = 1.6 / 24, small_step: float = 1.6 / 9, ur
         "taskspace_ur5_2p5cm_hours",
         hours,
         f"h EXTRAPOLATED linearly to {fine} voxels from measured maps of {v1} and {v2} voxels ({t1:.1f} s, {t2:.1f} s)",
+    )
+
+
+def taskspace_rss_pair(step_10k: float, step_100k: float, orientations: int = 4) -> None:
+    """The ``taskspace_rss_k4_*`` lines: peak RSS of PUMA 560 maps of 10⁴ and 10⁵ voxels with K =
+    ``orientations`` (module docstring), and their ratio."""
+    peaks = []
+    for step, z in ((step_10k, 0.5), (step_100k, 39 * step_100k / 2)):
+        box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-{z:.15g}, {z:.15g}], step = {step:.15g} }}"
+        dt, peak, man = taskspace_run("puma560", box, orientations=orientations)
+        nv = man["grid"]["voxels"]
+        peaks.append(peak)
+        line(
+            f"taskspace_rss_k{orientations}_{nv}_peak_rss",
+            peak,
+            f"MiB (PUMA 560, {nv} voxels x K = {orientations}, {dt:.0f} s)",
+        )
+    line(
+        f"taskspace_rss_k{orientations}_flatness", peaks[1] / peaks[0], "ratio of peak RSS, 10x the voxels (target ~1)"
     )
 
 
@@ -473,7 +506,6 @@ def main() -> None:
         line("stats_1000000_peak_rss", peak, "MiB")
         line("stats_1000000_ratio", rate / fl, "x")
     taskspace_bench()
-
 
 
 if __name__ == "__main__":

@@ -58,6 +58,7 @@ MODULES = {
         "trajectory",
         "ik",
         "ik_pieper",
+        "ik_ur",
         "ik_pose",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],

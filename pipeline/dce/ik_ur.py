@@ -54,12 +54,12 @@ POLISH_RESIDUAL = 0.05
 
 @dataclass(frozen=True)
 class URArm:
-    """Constants of the closed form: joint origins O (6, 3) [m] and unit axes u (6, 3) at q = 0
+    """Constants of the closed form: joint origins o (6, 3) [m] and unit axes u (6, 3) at q = 0
     (world frame), the operational frame's pose p0 [m], R0 at q = 0, c [m] and a6 (the point P and
     axis 6 in the operational frame), h [m], the q3 and q5 equations' (A, B, C) and the senses s3,
     s4 of axes 3, 4 along u2; ``exact``: the structure holds to :data:`GEOMETRY_TOL`."""
 
-    O: np.ndarray
+    o: np.ndarray
     u: np.ndarray
     p0: np.ndarray
     R0: np.ndarray
@@ -111,9 +111,9 @@ def _constants(kin) -> URArm | None:
     st = _structure(kin)
     if st is None:
         return None
-    p, R, u, O, dev = st
-    P, _ = _closest_point(O[4:], u[4:])
-    d, e = O[3] - O[2], O[2] - O[1]
+    p, R, u, o, dev = st
+    P, _ = _closest_point(o[4:], u[4:])
+    d, e = o[3] - o[2], o[2] - o[1]
     dpar = u[2] * (u[2] @ d)
     abc3 = (float(d @ d + e @ e + 2 * e @ dpar), float(2 * e @ (d - dpar)), float(2 * e @ np.cross(u[2], d)))
     a5 = float((u[1] @ u[4]) * (u[4] @ u[5]))
@@ -121,7 +121,7 @@ def _constants(kin) -> URArm | None:
     if np.hypot(abc5[1], abc5[2]) < 0.1 or np.hypot(abc3[1], abc3[2]) < 1e-6:
         return None
     return URArm(
-        O, u, p, R, R.T @ (P - p), R.T @ u[5], float(u[1] @ (P - O[0])), abc3, abc5,
+        o, u, p, R, R.T @ (P - p), R.T @ u[5], float(u[1] @ (P - o[0])), abc3, abc5,
         float(np.sign(u[1] @ u[2])), float(np.sign(u[1] @ u[3])), dev <= GEOMETRY_TOL,
     )  # fmt: skip
 
@@ -148,21 +148,21 @@ def candidates(ur: URArm, p_t: np.ndarray, R_t: np.ndarray) -> np.ndarray:
     """The 8 closed-form candidates (P, 8, 6) [rad] for targets p_t (P, 3) [m], R_t (P, 3, 3):
     axis 1 of the 8 = (q1 root, q5 root, q3 root), 2 × 2 × 2 (module docstring)."""
     P = len(p_t)
-    O, u = ur.O, ur.u
-    q1 = np.stack(shoulder_roots(p_t + R_t @ ur.c - O[0], u[0], u[1], ur.h), axis=-1) @ np.array([[1, 1], [1, -1]])
+    o, u = ur.o, ur.u
+    q1 = np.stack(shoulder_roots(p_t + R_t @ ur.c - o[0], u[0], u[1], ur.h), axis=-1) @ np.array([[1, 1], [1, -1]])
     u2q = _rot(u[0], q1, u[1])  # (P, 2, 3): axis 2 at q1
     q5 = _roots(np.einsum("pkj,pj->pk", u2q, R_t @ ur.a6), ur.abc5)  # (P, 2, 2)
     u6q = _rot(u[4], q5, u[5])
     h_t = np.einsum("pji,pkj->pki", R_t, u2q)  # R*ᵀ u2(q1), (P, 2, 3)
     q6 = _sub1(u6q, _rot(u[4], q5, (h_t @ ur.R0.T)[:, :, None]), u[1])
     # joint 4's origin in the operational frame, then at the target, then brought back by g1⁻¹
-    X = _rot(u[4], -q5, O[3] - O[4]) + O[4]
-    y = (_rot(u[5], -q6, X - O[5]) + O[5] - ur.p0) @ ur.R0
+    X = _rot(u[4], -q5, o[3] - o[4]) + o[4]
+    y = (_rot(u[5], -q6, X - o[5]) + o[5] - ur.p0) @ ur.R0
     Yt = p_t[:, None, None] + np.einsum("pij,pabj->pabi", R_t, y)
-    Y = _rot(u[0], -q1[:, :, None], Yt - O[0]) + O[0]  # (P, 2, 2, 3)
-    q3 = _roots(np.sum((Y - O[1]) ** 2, axis=-1), ur.abc3)  # (P, 2, 2, 2)
-    V = _rot(u[2], q3, O[3] - O[2]) + O[2]
-    q2 = _sub1(u[1], V - O[1], Y[:, :, :, None] - O[1])
+    Y = _rot(u[0], -q1[:, :, None], Yt - o[0]) + o[0]  # (P, 2, 2, 3)
+    q3 = _roots(np.sum((Y - o[1]) ** 2, axis=-1), ur.abc3)  # (P, 2, 2, 2)
+    V = _rot(u[2], q3, o[3] - o[2]) + o[2]
+    q2 = _sub1(u[1], V - o[1], Y[:, :, :, None] - o[1])
     # θ, the total turn about u2: Rot(u2, θ) w = Rot(u1, −q1) R* M(q5, q6)ᵀ w, w ⊥ u2
     w = np.cross(u[1], np.eye(3)[int(np.argmin(np.abs(u[1])))])
     w /= np.linalg.norm(w)

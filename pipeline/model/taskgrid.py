@@ -16,8 +16,9 @@
     seed = 0                      # their random seed
     continuum_joints = [7]        # redundant tasks only: joints held on a grid (1-based; default: the last n − m)
     continuum_samples = 8         # values per held joint, midpoints of equal bins of its limits
-    ik = "auto"                   # "auto": the closed form for 6-joint Pieper arms (PUMA 560), else
-                                  #   numeric; "numeric": damped least squares for every arm
+    ik = "auto"                   # "auto": a closed form for 6-joint Pieper arms (PUMA 560) and UR
+                                  #   arms (axes 2-4 parallel, 5 and 6 meeting), else numeric;
+                                  #   "numeric": damped least squares for every arm
 
 **Voxels.** A box's voxel centres are ``lo + i·step`` (i = 0, 1, … while ≤ hi + 1e-9 m) per
 axis; ``voxel_id = (ix·ny + iy)·nz + iz`` (x slowest). A ``poses`` file's rows are its voxels
