@@ -48,6 +48,21 @@ def among(found: np.ndarray, q: np.ndarray) -> bool:
     return bool((np.abs(d).max(axis=1) < 1e-4).any())
 
 
+def solve_at_fk_poses(rob, kin: Kinematics, q: np.ndarray):
+    """The IK (ik = "auto") of the poses FK(q); asserts that Pinocchio's FK of every reached
+    solution equals its target (1e-6 m, 1e-6 rad) within the limits. (solutions, (N,) bool: q
+    modulo 2π among its target's branches)."""
+    P, R = fk(rob, q)
+    sol = solve(kin, P, R, rng=np.random.default_rng(0))
+    ok = sol.reached
+    Pq, Rq = fk(rob, sol.q[ok])
+    t = sol.target[ok]
+    assert np.linalg.norm(Pq - P[t], axis=1).max() <= 1e-6
+    assert rot_angle(Rq, R[t]).max() <= 1e-6
+    assert rob.within_limits(sol.q[ok]).all()
+    return sol, np.array([among(sol.q[ok][t == i], q[i]) for i in range(len(q))])
+
+
 @pytest.fixture(scope="module")
 def robots(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ur3")
@@ -68,18 +83,9 @@ def test_detected_from_the_structure_not_the_name(robots):
 def test_fk_of_ik_equals_the_target_and_q_is_among_the_branches(robots, arm):
     rob = robots[arm]
     kin = Kinematics.of(rob)
-    q = regular_sample(rob, 300, 3)
-    P, R = fk(rob, q)
-    sol = solve(kin, P, R, rng=np.random.default_rng(0))
-    ok = sol.reached
-    Pq, Rq = fk(rob, sol.q[ok])
-    t = sol.target[ok]
-    assert np.linalg.norm(Pq - P[t], axis=1).max() <= 1e-6
-    assert rot_angle(Rq, R[t]).max() <= 1e-6
-    assert rob.within_limits(sol.q[ok]).all()
-    found = [among(sol.q[ok][t == i], q[i]) for i in range(len(q))]
-    assert np.mean(found) >= 0.99, np.flatnonzero(~np.array(found))
-    assert np.bincount(t, minlength=len(q)).max() <= 8
+    sol, found = solve_at_fk_poses(rob, kin, regular_sample(rob, 300, 3))
+    assert np.mean(found) >= 0.99, np.flatnonzero(~found)
+    assert np.bincount(sol.target[sol.reached]).max() <= 8
 
 
 def test_branch_count_equals_a_brute_force_numeric_count(robots):
@@ -113,14 +119,7 @@ def test_an_approximate_geometry_is_polished_to_the_tolerance(robots):
     bent = replace(rob, model=model)
     kin = Kinematics.of(bent)
     assert kin.ur is not None and not kin.ur.exact
-    q = regular_sample(bent, 200, 5)
-    P, R = fk(bent, q)
-    sol = solve(kin, P, R, rng=np.random.default_rng(0))
-    ok = sol.reached
-    Pq, Rq = fk(bent, sol.q[ok])
-    t = sol.target[ok]
-    assert np.linalg.norm(Pq - P[t], axis=1).max() <= 1e-6 and rot_angle(Rq, R[t]).max() <= 1e-6
-    found = [among(sol.q[ok][t == i], q[i]) for i in range(len(q))]
+    _, found = solve_at_fk_poses(bent, kin, regular_sample(bent, 200, 5))
     assert np.mean(found) >= 0.99
 
 
