@@ -7,7 +7,9 @@ of :data:`IK_BLOCK` targets), :func:`pipeline.dce.capability.evaluate_sets` on e
 solution (every column, set, level, point and payload of the joint map), then atomic Parquet
 parts: per actuator set ``capability/`` and ``dcc/`` (rows keyed by ``config_id``) and
 ``voxels/``, and last ``taskspace/`` (:mod:`pipeline.datasets.taskspace`). Tasks are submitted in
-a bounded window, so memory is flat in the number of voxels. Resume, refusal to mix runs,
+a bounded window, so memory is flat in the number of voxels. A ``poses`` file is read once, by
+the client: each task carries its voxels' targets (:class:`Chunk`), so that workers, which may not
+share the client's file system, never open it. Resume, refusal to mix runs,
 interruption, object-store outputs and the manifest are the joint map's
 (:mod:`pipeline.jobs.mapping`); a chunk is complete when all its parts carry the run's
 fingerprint.
@@ -83,7 +85,7 @@ class Chunk:
 
 def problems_per_target(grid: TaskGrid, n: int) -> int:
     """B, the most branches a target can have: seeds × continuum samples (numeric IK), and at least
-    the closed form's 8 candidates (:mod:`pipeline.dce.ik_pieper`)."""
+    the closed forms' 8 candidates (:mod:`pipeline.dce.ik_pieper`, :mod:`pipeline.dce.ik_ur`)."""
     return max(8, grid.seeds * max(1, grid.continuum_samples ** len(grid.continuum_joints)))
 
 
