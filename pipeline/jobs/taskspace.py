@@ -7,7 +7,9 @@ of :data:`IK_BLOCK` targets), :func:`pipeline.dce.capability.evaluate_sets` on e
 solution (every column, set, level, point and payload of the joint map), then atomic Parquet
 parts: per actuator set ``capability/`` and ``dcc/`` (rows keyed by ``config_id``) and
 ``voxels/``, and last ``taskspace/`` (:mod:`pipeline.datasets.taskspace`). Tasks are submitted in
-a bounded window, so memory is flat in the number of voxels. Resume, refusal to mix runs,
+a bounded window, so memory is flat in the number of voxels. A ``poses`` file is read once, by
+the client: each task carries its voxels' targets (:class:`Chunk`), so that workers, which may not
+share the client's file system, never open it. Resume, refusal to mix runs,
 interruption, object-store outputs and the manifest are the joint map's
 (:mod:`pipeline.jobs.mapping`); a chunk is complete when all its parts carry the run's
 fingerprint.
@@ -68,18 +70,22 @@ def taskspace_part(chunk: int) -> str:
     return f"part-{chunk:06d}.parquet"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Chunk:
-    """Voxels [start, stop) of the grid: task ``index``."""
+    """Voxels [start, stop) of the grid: task ``index``. A poses file's grid: the voxels' rows
+    travel with the task, ``positions`` (k, 3) [m] and ``quats`` (k, 4) [qx, qy, qz, qw] (None
+    without quaternion columns), read once by the client (:func:`chunks_of`); None for a box."""
 
     index: int
     start: int
     stop: int
+    positions: np.ndarray | None = None
+    quats: np.ndarray | None = None
 
 
 def problems_per_target(grid: TaskGrid, n: int) -> int:
     """B, the most branches a target can have: seeds × continuum samples (numeric IK), and at least
-    the closed form's 8 candidates (:mod:`pipeline.dce.ik_pieper`)."""
+    the closed forms' 8 candidates (:mod:`pipeline.dce.ik_pieper`, :mod:`pipeline.dce.ik_ur`)."""
     return max(8, grid.seeds * max(1, grid.continuum_samples ** len(grid.continuum_joints)))
 
 
@@ -104,7 +110,7 @@ def solve_chunk(job: Job, ch: Chunk):
     assert isinstance(grid, TaskGrid)
     rob = job_robot(job)
     kin = _kinematics(job, rob)
-    vox, ori, pos, quat = grid.poses(ch.start, ch.stop)
+    vox, ori, pos, quat = grid.poses(ch.start, ch.stop, ch.positions, ch.quats)
     K = grid.n_orientations
     pose_id = vox * K + ori
     R = None if quat is None else quat_to_matrix(quat)
@@ -223,7 +229,7 @@ def _write_set_parts(job: Job, rob, ch: Chunk, aset: str, caps: list, dccs: list
     vals = {c: column_values(cap_t, c) for c, _ in aggregated(rob.n_angular, job.points, payload)}
     vt = voxel_table(
         voxel_ids=np.arange(ch.start, ch.stop),
-        positions=grid.voxel_positions(ch.start, ch.stop),
+        positions=grid.voxel_positions(ch.start, ch.stop, ch.positions),
         K=grid.n_orientations,
         sol_voxel=sol_voxel,
         sol_orientation=sol_ori,
@@ -263,8 +269,13 @@ def chunk_complete(out: Location, job: Job, ch: Chunk, sets: list[str], fp: str)
 
 
 def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
+    """The tasks of ``grid`` in chunks of about ``chunk`` target poses; a poses file is read here,
+    once, and each task gets its voxels' rows (workers never open it)."""
+    pos, quat = grid.targets() if grid.path else (None, None)
+    if pos is not None and len(pos) != grid.n_voxels:
+        raise ConfigError(f"has {len(pos)} rows, {grid.n_voxels} when the config was read", grid.path, "grid.poses")
     for k, a, b in grid.voxel_chunks(chunk):
-        yield Chunk(k, a, b)
+        yield Chunk(k, a, b, None if pos is None else pos[a:b], None if quat is None else quat[a:b])
 
 
 def run_task_map(
