@@ -14,6 +14,7 @@ serves force capability (x = ‖F‖ in N, y = ‖M‖ in N·m), hence the gener
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -143,18 +144,48 @@ def capability_curve(a: np.ndarray, b: np.ndarray, t: np.ndarray, *, rtol: float
 _BLOCK = 8192
 
 
+class _Ends(NamedTuple):
+    """The per-configuration ends of a block's curves, (N,) each, and the ratios t_k / a_k,
+    t_k / b_k, (M, N), that give them."""
+
+    feasible: np.ndarray
+    x_b: np.ndarray  # min_k t_k / a_k [the unit of t / a]
+    y_b: np.ndarray
+    has_x: np.ndarray  # feasible with a finite intercept
+    has_y: np.ndarray
+    x_zero: np.ndarray  # column of a all zero
+    y_zero: np.ndarray
+    qa: np.ndarray
+    qb: np.ndarray
+
+
 def _fill(curve: Curve, lo: int, a: np.ndarray, b: np.ndarray, t: np.ndarray, rtol: float) -> None:
     """Compute configurations lo … lo + N − 1 of ``curve`` (NaN / −1 / 0 initialised) in place.
 
     The work is done rows-first, on (M, N) C-contiguous copies of a, b, t: every reduction over
     the M = 2n rows is then an element-wise operation between N-vectors.
     """
+    aT, bT, tT = _rows_first(a, b, t)
+    ends = _ends(aT, bT, tT)
+    _write_ends(curve, lo, ends)
+    idx = np.flatnonzero(ends.has_x & ends.has_y)
+    if idx.size:
+        _write_walk(curve, lo, idx, aT, bT, tT, ends=ends, rtol=rtol)
+
+
+def _rows_first(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, N) C-contiguous copies of the (N, M) a, b, t, −0.0 made +0.0; a, b checked >= 0."""
     N, M = a.shape
-    K, S = M + 1, M
     # Adding 0.0 maps -0.0 to +0.0, so that t / a = +inf where a = 0.
     aT, bT, tT = (np.add(v.T, 0.0, out=np.empty((M, N))) for v in (a, b, t))
     if (np.fmin.reduce(aT, axis=0) < 0).any() or (np.fmin.reduce(bT, axis=0) < 0).any():
         raise InputError("expected row norms >= 0 (some a or b is negative)", key="a, b")
+    return aT, bT, tT
+
+
+def _ends(aT: np.ndarray, bT: np.ndarray, tT: np.ndarray) -> _Ends:
+    """Feasibility and intercepts of each column; an infeasible column's a, b, t are set to 0, 0, 1
+    in place (so that the ratios stay finite)."""
     # Maxima propagate NaN, so with a, b >= 0: finite and all > 0 <=> min > 0 and max < inf.
     a_max, b_max = np.maximum.reduce(aT, axis=0), np.maximum.reduce(bT, axis=0)
     feasible = (a_max < np.inf) & (b_max < np.inf)
@@ -171,35 +202,53 @@ def _fill(curve: Curve, lo: int, a: np.ndarray, b: np.ndarray, t: np.ndarray, rt
     y_b = np.minimum.reduce(qb, axis=0)
     has_x = feasible & np.isfinite(x_b)
     has_y = feasible & np.isfinite(y_b)
+    return _Ends(feasible, x_b, y_b, has_x, has_y, x_zero, y_zero, qa, qb)
 
-    hi = lo + N
+
+def _write_ends(curve: Curve, lo: int, e: _Ends) -> None:
+    """Write feasibility and intercepts of the block at ``lo``, and the one-vertex curves of the
+    infeasible configurations and of those with one intercept only."""
+    feasible, has_x, has_y = e.feasible, e.has_x, e.has_y
+    hi = lo + feasible.size
     curve.feasible[lo:hi] = feasible
-    curve.x_intercept[lo:hi] = np.where(has_x, x_b, np.where(x_zero | feasible, np.nan, 0.0))
-    curve.y_intercept[lo:hi] = np.where(has_y, y_b, np.where(y_zero | feasible, np.nan, 0.0))
+    curve.x_intercept[lo:hi] = np.where(has_x, e.x_b, np.where(e.x_zero | feasible, np.nan, 0.0))
+    curve.y_intercept[lo:hi] = np.where(has_y, e.y_b, np.where(e.y_zero | feasible, np.nan, 0.0))
     vertices = curve.vertices[lo:hi]
     n_vertices = curve.n_vertices[lo:hi]
-    x_row, y_row = curve.x_row[lo:hi], curve.y_row[lo:hi]
     vertices[~feasible, 0] = 0.0
     n_vertices[~feasible] = 1
     only_x = has_x & ~has_y
     only_y = has_y & ~has_x
     if only_x.any():
-        x_row[only_x] = np.argmin(qa[:, only_x], axis=0)
-        vertices[only_x, 0, 0] = x_b[only_x]
+        curve.x_row[lo:hi][only_x] = np.argmin(e.qa[:, only_x], axis=0)
+        vertices[only_x, 0, 0] = e.x_b[only_x]
         vertices[only_x, 0, 1] = 0.0
     if only_y.any():
-        y_row[only_y] = np.argmin(qb[:, only_y], axis=0)
+        curve.y_row[lo:hi][only_y] = np.argmin(e.qb[:, only_y], axis=0)
         vertices[only_y, 0, 0] = 0.0
-        vertices[only_y, 0, 1] = y_b[only_y]
+        vertices[only_y, 0, 1] = e.y_b[only_y]
     n_vertices[only_x | only_y] = 1
 
-    idx = np.flatnonzero(has_x & has_y)
-    if not idx.size:
-        return
-    R = idx.size
-    if R < N:
+
+def _write_walk(
+    curve: Curve,
+    lo: int,
+    idx: np.ndarray,
+    aT: np.ndarray,
+    bT: np.ndarray,
+    tT: np.ndarray,
+    *,
+    ends: _Ends,
+    rtol: float,
+) -> None:
+    """Walk the curves of the block's columns ``idx`` (both intercepts finite) and scatter their
+    vertices, segments and limiting rows into the block at ``lo``."""
+    N = aT.shape[1]
+    hi = lo + N
+    K, S = aT.shape[0] + 1, aT.shape[0]
+    if idx.size < N:
         aT, bT, tT = (np.take(v, idx, axis=1) for v in (aT, bT, tT))
-    xb, yb = x_b[idx], y_b[idx]
+    xb, yb = ends.x_b[idx], ends.y_b[idx]
     cfg, j, k, x0, y0, x1, y1, nseg = _walk(_normalise(aT, tT), _normalise(bT, tT), rtol)
     # rtol >= 0 (checked above): the normal angle strictly decreases, so j < S = 2n steps.
     # Scatter the walk's records through flat indices: segment j of configuration idx[cfg],
@@ -207,7 +256,7 @@ def _fill(curve: Curve, lo: int, a: np.ndarray, b: np.ndarray, t: np.ndarray, rt
     # the intercepts).
     c = idx[cfg]
     xs, ys = xb[cfg], yb[cfg]
-    vflat = vertices.reshape(-1)
+    vflat = curve.vertices[lo:hi].reshape(-1)
     vflat[2 * K * idx] = 0.0 * xb
     vflat[2 * K * idx + 1] = 1.0 * yb
     v1 = 2 * (K * c + j + 1)
@@ -219,14 +268,13 @@ def _fill(curve: Curve, lo: int, a: np.ndarray, b: np.ndarray, t: np.ndarray, rt
         getattr(curve, name)[lo:hi].reshape(-1)[s] = v
     curve.seg_row[lo:hi].reshape(-1)[s] = k
     curve.n_segments[lo + idx] = nseg
-    n_vertices[idx] = nseg + 1
+    curve.n_vertices[lo:hi][idx] = nseg + 1
     first = j == 0
-    y_row[c[first]] = k[first]
+    curve.y_row[lo:hi][c[first]] = k[first]
     last = j == nseg[cfg] - 1
-    x_row[c[last]] = k[last]
-
+    curve.x_row[lo:hi][c[last]] = k[last]
     # Line of each segment's limiting row, y = m x + c.
-    a_s, b_s, t_s = (v.reshape(-1)[R * k + cfg] for v in (aT, bT, tT))
+    a_s, b_s, t_s = (v.reshape(-1)[idx.size * k + cfg] for v in (aT, bT, tT))
     with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
         curve.seg_m[lo:hi].reshape(-1)[s] = np.where(b_s > 0, np.where(a_s > 0, -a_s / b_s, 0.0), -np.inf)
         curve.seg_c[lo:hi].reshape(-1)[s] = np.where(b_s > 0, t_s / b_s, np.nan)
