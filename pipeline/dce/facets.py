@@ -304,7 +304,43 @@ def _enumerate(
     N, m, n = K.shape
     peak = np.asarray(peak_torque, dtype=float)
     sub, comp = subsets(n, m)
-    F, c = comp.shape
+    F = comp.shape[0]
+    nu_raw, dl, gnorm = _raw_normals(K, peak, comp, K_t)
+    sh = _shares(dl, gnorm, peak, comp)
+    nn, blocks = _squared_norms(nu_raw, r)
+    indep = (sh.size > DEPENDENT_TOL) & (nn > 0) & np.isfinite(nn) & (np.abs(sh.top) > 0) & np.isfinite(sh.top)
+    scale = np.divide(1.0, sh.top, out=np.zeros_like(sh.top), where=indep)
+    nu = nu_raw
+    nu *= scale[..., None]  # independent of the sign of d
+    abs_scale = np.abs(scale)
+    h = sh.total * abs_scale
+    norms = None
+    if blocks is not None:
+        norms = np.sqrt(blocks, out=blocks)
+        norms *= abs_scale[..., None]
+    tol = PLANE_TOL * sh.total
+    in_c = [sp <= tol for sp in sh.share]  # scale-free
+    dots = np.zeros((N, F, n))
+    flat = dots.reshape(N, F * n)
+    on_c = [np.where(in_c[p], 0.0, dkp * scale) for p, dkp in enumerate(sh.dk)]
+    for p, dp in enumerate(on_c):
+        flat[:, np.arange(F) * n + comp[:, p]] = dp
+    sparse: list[np.ndarray] | None = on_c
+    valid, canonical = _deduplicate(indep, in_c, sub, comp)
+    dep = np.flatnonzero(~indep.all(axis=1))
+    if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
+        src = canonical[dep, :F]
+        for a in (nu, dots, h, sh.lim):
+            a[dep] = np.take_along_axis(a[dep], src.reshape(src.shape + (1,) * (a.ndim - 2)), axis=1)
+        sparse = norms = None
+    return Facets(nu, dots, h, sh.lim, valid, canonical, sub), sparse, norms
+
+
+def _raw_normals(
+    K: np.ndarray, peak: np.ndarray, comp: np.ndarray, K_t: np.ndarray | None
+) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """The unscaled normals ν (N, F, m), their minors d over the complements (c arrays (N, F),
+    :func:`_normals`) and the generators' norms ‖k_j Υ_b,j‖ (N, n), from unit generators."""
     if K_t is not None:  # Kᵀ batch-last (n, m, N), as kinetics computed it
         gen_t = K_t * peak[:, None, None]
         gnorm_t = np.sqrt(np.einsum("jin,jin->jn", gen_t, gen_t))  # (n, N)
@@ -315,21 +351,38 @@ def _enumerate(
             np.divide(gen_t, gnorm_t[:, None, :], out=gen_t, where=gnorm_t[:, None, :] > 0)
             gen_t[np.broadcast_to(gnorm_t[:, None, :] == 0, gen_t.shape)] = 0.0
         nu_raw, dl = _normals(K, comp, gen_t)
+        return nu_raw, dl, gnorm
+    gen = K * peak  # generators k_j Υ_b,j
+    gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
+    if np.all(gnorm > 0):
+        Kw = gen / gnorm[:, None, :]
     else:
-        gen = K * peak  # generators k_j Υ_b,j
-        gnorm = np.sqrt(np.einsum("nij,nij->nj", gen, gen))
-        if np.all(gnorm > 0):
-            Kw = gen / gnorm[:, None, :]
-        else:
-            Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
-        nu_raw, dl = _normals(Kw, comp)  # (N, F, m), c × (N, F)
-    # per complement position p: (N, F) arrays (c is small, the loops are over p only)
+        Kw = np.divide(gen, gnorm[:, None, :], out=np.zeros_like(gen), where=gnorm[:, None, :] > 0)
+    nu_raw, dl = _normals(Kw, comp)  # (N, F, m), c × (N, F)
+    return nu_raw, dl, gnorm
+
+
+class _Shares(NamedTuple):
+    """Per complement position p, (N, F) arrays (c is small, the loops are over p only)."""
+
+    share: list[np.ndarray]  # |ν·k_j| Υ_b,j over C (unscaled) [N·m per unit of ν]
+    dk: list[np.ndarray]  # ν·k_j (unscaled)
+    total: np.ndarray  # Σ_p share: h of the unscaled ν
+    top: np.ndarray  # ν·k_l of the largest share
+    size: np.ndarray  # ‖d‖ over C
+    lim: np.ndarray  # (N, F) the limiting actuator l (intp)
+
+
+def _shares(dl: list[np.ndarray], gnorm: np.ndarray, peak: np.ndarray, comp: np.ndarray) -> _Shares:
+    """The complement actuators' shares of h, their total and the limiting actuator (argmax over
+    p, ties to the lowest index: comp rows ascend)."""
+    c = comp.shape[1]
     gl = [gnorm[:, comp[:, p]] for p in range(c)]
     share = [np.abs(dp) * gp for dp, gp in zip(dl, gl)]  # |ν·k_j| Υ_b,j over C (unscaled)
     dk = [dp * (gp / peak[comp[:, p]]) for p, (dp, gp) in enumerate(zip(dl, gl))]  # ν·k_j (unscaled)
     total, best, top, size = share[0].copy(), share[0], dk[0], dl[0] * dl[0]
-    lim = np.broadcast_to(comp[:, 0], (N, F))
-    for p in range(1, c):  # argmax over p, ties to the lowest index (comp rows ascend)
+    lim = np.broadcast_to(comp[:, 0], total.shape)
+    for p in range(1, c):
         total += share[p]
         size += dl[p] * dl[p]
         up = share[p] > best
@@ -337,41 +390,20 @@ def _enumerate(
         top = np.where(up, dk[p], top)
         lim = np.where(up, comp[:, p], lim)
     lim = np.array(lim, dtype=np.intp, copy=c == 1)  # (N, F) actuator l (a view when c = 1)
-    size = np.sqrt(size)
+    return _Shares(share, dk, total, top, np.sqrt(size), lim)
+
+
+def _squared_norms(nu_raw: np.ndarray, r: int | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """‖ν‖² (N, F), and with ``r`` the squared block norms (N, F, 2) (linear rows, angular rows),
+    which give 𝔸 (their sum is ‖ν‖²)."""
     if r is None:
-        nn = np.einsum("nfm,nfm->nf", nu_raw, nu_raw)
-    else:  # ‖ν‖² from the squared block norms, which give 𝔸 below
-        blocks = np.empty((N, F, 2))
-        lin, ang = nu_raw[..., :r], nu_raw[..., r:]
-        np.einsum("nfi,nfi->nf", lin, lin, out=blocks[..., 0])
-        np.einsum("nfi,nfi->nf", ang, ang, out=blocks[..., 1])
-        nn = blocks[..., 0] + blocks[..., 1]
-    indep = (size > DEPENDENT_TOL) & (nn > 0) & np.isfinite(nn) & (np.abs(top) > 0) & np.isfinite(top)
-    scale = np.divide(1.0, top, out=np.zeros_like(top), where=indep)
-    nu = nu_raw
-    nu *= scale[..., None]  # independent of the sign of d
-    abs_scale = np.abs(scale)
-    h = total * abs_scale
-    norms = None
-    if r is not None:
-        norms = np.sqrt(blocks, out=blocks)
-        norms *= abs_scale[..., None]
-    tol = PLANE_TOL * total
-    in_c = [sp <= tol for sp in share]  # scale-free
-    dots = np.zeros((N, F, n))
-    flat = dots.reshape(N, F * n)
-    on_c = [np.where(in_c[p], 0.0, dk[p] * scale) for p in range(c)]
-    for p, dp in enumerate(on_c):
-        flat[:, np.arange(F) * n + comp[:, p]] = dp
-    sparse: list[np.ndarray] | None = on_c
-    valid, canonical = _deduplicate(indep, in_c, sub, comp)
-    dep = np.flatnonzero(~indep.all(axis=1))
-    if dep.size:  # dependent subsets copy the first valid facet (canonical says which)
-        src = canonical[dep, :F]
-        for a in (nu, dots, h, lim):
-            a[dep] = np.take_along_axis(a[dep], src.reshape(src.shape + (1,) * (a.ndim - 2)), axis=1)
-        sparse = norms = None
-    return Facets(nu, dots, h, lim, valid, canonical, sub), sparse, norms
+        return np.einsum("nfm,nfm->nf", nu_raw, nu_raw), None
+    N, F = nu_raw.shape[:2]
+    blocks = np.empty((N, F, 2))
+    lin, ang = nu_raw[..., :r], nu_raw[..., r:]
+    np.einsum("nfi,nfi->nf", lin, lin, out=blocks[..., 0])
+    np.einsum("nfi,nfi->nf", ang, ang, out=blocks[..., 1])
+    return blocks[..., 0] + blocks[..., 1], blocks
 
 
 def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
