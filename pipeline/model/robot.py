@@ -87,7 +87,7 @@ class Payload:
     inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class Robot:
     """A non-redundant robot arm ready for the DCE.
 
@@ -298,12 +298,9 @@ def robot_name(t: dict, path: Path) -> str:
     return name
 
 
-def robot_from_table(t, path: Path) -> Robot:
-    """Build a :class:`Robot` from the parsed ``[robot]`` table of ``path``."""
-    src = str(path)
-    if not isinstance(t, dict):
-        raise RobotSpecError("missing [robot] table", src, "robot")
-    known = {
+#: The keys of a spec's ``[robot]`` table.
+ROBOT_KEYS = frozenset(
+    {
         "name",
         "urdf",
         "frame",
@@ -318,9 +315,17 @@ def robot_from_table(t, path: Path) -> Robot:
         "locked_joints",
         "frame_type",
     }
+)
+
+
+def robot_from_table(t, path: Path) -> Robot:
+    """Build a :class:`Robot` from the parsed ``[robot]`` table of ``path``."""
+    src = str(path)
+    if not isinstance(t, dict):
+        raise RobotSpecError("missing [robot] table", src, "robot")
     for k in t:
-        if k not in known:
-            raise RobotSpecError(f"unknown key; expected one of {', '.join(sorted(known))}", src, f"robot.{k}")
+        if k not in ROBOT_KEYS:
+            raise RobotSpecError(f"unknown key; expected one of {', '.join(sorted(ROBOT_KEYS))}", src, f"robot.{k}")
     name = robot_name(t, path)
     urdf = _resolve_urdf(t.get("urdf"), path)
     try:
@@ -328,11 +333,45 @@ def robot_from_table(t, path: Path) -> Robot:
     except (OSError, UnicodeDecodeError) as exc:
         raise RobotSpecError(f"cannot read the URDF ({exc})", str(urdf)) from None
     model, locked, info = urdf_model(xml, str(urdf), t.get("locked_joints", {}), src)
-    n = model.nv
     frame = t.get("frame")
     frame_id = resolve_frame(model, frame, t.get("frame_type"), src)
+    rows = _task_rows(t.get("task"), model.nv, src)
+    redundancy = _redundancy(t.get("redundancy", "exact"), n=model.nv, m=len(rows), src=src)
+    G = _transmission(t, model, src)
+    catalog = None
+    if "catalog" in t:
+        if not isinstance(t["catalog"], str):
+            raise RobotSpecError("expected a catalogue path", src, "robot.catalog")
+        catalog = load_catalog((path.parent / t["catalog"]).resolve())
+    actuators = _default_actuators(t.get("actuators"), model, catalog=catalog, src=src)
+    if "payload" in t:
+        model = with_payload(model, frame_id, t["payload"], src)
+    names = list(model.names)[1:]
+    joints = [info.joints.get(j) for j in names]
+    return Robot(
+        name=str(name),
+        model=model,
+        frame_id=frame_id,
+        task_rows=rows,
+        transmission=G,
+        actuators=actuators,
+        catalog=catalog,
+        source=src,
+        frame_name=str(frame),
+        urdf=str(urdf),
+        redundancy=redundancy,
+        locked_joints=locked,
+        frame_type=t.get("frame_type"),
+        continuous_joints=tuple(j for j in names if j in info.continuous),
+        urdf_effort=tuple(_or_nan(j.effort if j else None) for j in joints),
+        urdf_velocity=tuple(_or_nan(j.velocity if j else None) for j in joints),
+        warnings=info.warnings,
+    )
 
-    task = t.get("task")
+
+def _task_rows(task, n: int, src: str) -> tuple[int, ...]:
+    """``robot.task``: the distinct task rows, linear first, then angular (x y z order), 1 to n of
+    them, as indices into the spatial Jacobian rows (:data:`TASK_ROWS`)."""
     if (
         not isinstance(task, list)
         or not all(isinstance(r, str) and r in TASK_ROWS for r in task)
@@ -348,19 +387,30 @@ def robot_from_table(t, path: Path) -> Robot:
             src,
             "robot.task",
         )
-    redundancy = t.get("redundancy", "exact")
+    return rows
+
+
+def _redundancy(redundancy, *, n: int, m: int, src: str) -> str:
+    """``robot.redundancy`` (one of :data:`REDUNDANCY`), refused for ``exact`` where the facet
+    enumeration of n joints and m task rows has more than :data:`MAX_FACET_SUBSETS` subsets."""
     if redundancy not in REDUNDANCY:
         raise RobotSpecError(f"expected one of {', '.join(REDUNDANCY)}, got {redundancy!r}", src, "robot.redundancy")
-    if redundancy == "exact" and len(rows) < n and math.comb(n, len(rows) - 1) > MAX_FACET_SUBSETS:
+    if redundancy == "exact" and m < n and math.comb(n, m - 1) > MAX_FACET_SUBSETS:
         raise RobotSpecError(
-            f"{n} joints and {len(rows)} task rows give C({n},{len(rows) - 1}) = {math.comb(n, len(rows) - 1)} "
+            f"{n} joints and {m} task rows give C({n},{m - 1}) = {math.comb(n, m - 1)} "
             "facet subsets "
             f"(more than {MAX_FACET_SUBSETS}): the facet enumeration is not practical; lock joints, add task rows "
             'or set redundancy = "dce"',
             src,
             "robot.task",
         )
+    return redundancy
 
+
+def _transmission(t: dict, model: pin.Model, src: str) -> np.ndarray:
+    """G, (n, n), from exactly one of ``robot.gear_ratios`` (diagonal) or ``robot.transmission``
+    (full), refused unless invertible (seed 001 eq. A.6)."""
+    n = model.nv
     if ("gear_ratios" in t) == ("transmission" in t):
         raise RobotSpecError("give exactly one of 'gear_ratios' (diagonal G) or 'transmission' (full G)", src, "robot")
     if "gear_ratios" in t:
@@ -383,45 +433,20 @@ def robot_from_table(t, path: Path) -> Robot:
             src,
             "robot.gear_ratios" if "gear_ratios" in t else "robot.transmission",
         )
+    return G
 
-    catalog = None
-    if "catalog" in t:
-        if not isinstance(t["catalog"], str):
-            raise RobotSpecError("expected a catalogue path", src, "robot.catalog")
-        catalog = load_catalog((path.parent / t["catalog"]).resolve())
-    acts = t.get("actuators")
+
+def _default_actuators(acts, model: pin.Model, *, catalog: Catalog | None, src: str) -> ActuatorSet:
+    """``robot.actuators``: the default set, one actuator per motor (names resolved in ``catalog``)."""
+    n = model.nv
     if not isinstance(acts, list):
         raise RobotSpecError(f"expected a list of {n} actuators", src, "robot.actuators")
     if len(acts) != n:
         raise RobotSpecError(
             f"expected one actuator per motor: {n}, got {len(acts)}{_joints_hint(model)}", src, "robot.actuators"
         )
-    actuators = ActuatorSet(
+    return ActuatorSet(
         "default", tuple(actuator_from_spec(a, catalog, src, f"robot.actuators[{i}]") for i, a in enumerate(acts))
-    )
-
-    if "payload" in t:
-        model = with_payload(model, frame_id, t["payload"], src)
-    names = list(model.names)[1:]
-    joints = [info.joints.get(j) for j in names]
-    return Robot(
-        str(name),
-        model,
-        frame_id,
-        rows,
-        G,
-        actuators,
-        catalog,
-        src,
-        str(frame),
-        str(urdf),
-        redundancy,
-        locked,
-        frame_type=t.get("frame_type"),
-        continuous_joints=tuple(j for j in names if j in info.continuous),
-        urdf_effort=tuple(_or_nan(j.effort if j else None) for j in joints),
-        urdf_velocity=tuple(_or_nan(j.velocity if j else None) for j in joints),
-        warnings=info.warnings,
     )
 
 
