@@ -34,22 +34,96 @@ def _vec(v: np.ndarray) -> list:
     return [_f(x) for x in v]
 
 
+def _act(dce, row: int) -> int | None:
+    """The 1-based actuator of DCE row ``row`` (None for -1: no row)."""
+    return int(dce.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
+
+
+def _static_act(dce, row: int) -> int | None:
+    """As :func:`_act` for a force row at rest: the static rows, row mod n."""
+    return int(dce.static.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
+
+
 def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) -> dict:
     """The JSON document for configuration 0 of ``cap`` (``payload``: its
     :func:`pipeline.dce.payload.payload_capacity` under ``settings``)."""
     k = 0
     d, dce, acc, fc = cap.dynamics, cap.dce, cap.acc, cap.force_curve
-    acts = cap.actuators
+    out: dict[str, object] = {
+        "units": "SI: m, rad, s, kg, N, N*m; torques motor side",
+        "robot": cap.robot.name,
+        "actuator_set": cap.actuators.name,
+        "q": _vec(d.q[k]),
+        "mass_matrix": _rows(d.mass_matrix[k]),
+        "gravity": _vec(d.gravity[k]),
+        "jacobian": _rows(d.jacobian[k]),
+        "transmission": _rows(cap.robot.transmission),
+        "op_point": _vec(d.op_point[k]),
+        "actuators": _actuators(cap.actuators),
+        "singular": bool(dce.singular[k]),
+        "cond_j": _f(dce.cond_j[k]),
+        "gravity_feasible": bool(dce.gravity_feasible[k]),
+        "E": _rows(dce.E[k]),
+        "dce": _dce_rows(cap, k),
+        "dcc": _dcc(cap, k),
+        "acc_lin_max": _f(acc.x_intercept[k]),
+        "acc_ang_max": _f(acc.y_intercept[k]),
+        "force_max": _f(fc.x_intercept[k]),
+        "moment_max": _f(fc.y_intercept[k]),
+        "alpha_pct": _f(cap.alpha_pct[k]),
+        "limiting_lin": _act(dce, int(acc.x_row[k])),
+        "limiting_ang": _act(dce, int(acc.y_row[k])),
+        "limiting_force": _static_act(dce, int(fc.x_row[k])),
+        "limiting_moment": _static_act(dce, int(fc.y_row[k])),
+        "worst_case": {name: _vec(v[k]) for name, v in cap.worst.items()},
+    }
+    if cap.robot.redundant:
+        out.update(_redundant(cap, k))
+    if cap.points:
+        p, res = cap.points[0], cap.point_results[0]
+        out["point"] = {
+            "values": _vec(p.values),
+            "scale": _f(res.scale[k]),
+            "satisfied": bool(res.satisfied[k]),
+            "actuator": _act(dce, int(res.row[k])),
+            "mixed_bound": p.mixed_velocity,
+            "payload": _f(p.payload),
+        }
+    if payload is not None:
+        out["payload_capacity"] = _payload(payload, settings, k=k, redundant=cap.robot.redundant)
+    return out
 
-    def _act(row: int) -> int | None:
-        return int(dce.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
 
-    def _static_act(row: int) -> int | None:  # force rows at rest: the static rows, row mod n
-        return int(dce.static.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
+def _actuators(acts) -> dict[str, object]:
+    """The actuator set's names and parameters (peak_torque N·m, max_speed rad/s, rotor_inertia kg·m², mass kg)."""
+    return {
+        "names": acts.names,
+        "peak_torque": _vec(acts.peak_torque),
+        "max_speed": _vec(acts.max_speed),
+        "rotor_inertia": _vec(acts.rotor_inertia),
+        "mass": _vec(acts.mass),
+        "speed_torque": [a.speed_torque for a in acts.actuators],
+    }
 
-    def _upper(row: int) -> bool:
-        return bool(dce.upper_of(np.array([row]))[0])
 
+def _dce_rows(cap: Capability, k: int) -> dict[str, object]:
+    """The DCE's A, F, G, T, C_v, C_w and speed-torque rows of configuration ``k``."""
+    dce = cap.dce
+    return {
+        "A": _rows(dce.A[k]),
+        "F": _rows(dce.F[k]),
+        "G": _vec(dce.G[k]),
+        "T": _vec(dce.T[k]),
+        "C_v": _vec(cap.C_v[k]) if cap.C_v is not None else None,
+        "C_w": _vec(cap.C_w[k]) if cap.C_w is not None else None,
+        "speed_torque_v": _vec(cap.S_v[k]),
+        "speed_torque_w": _vec(cap.S_w[k]),
+    }
+
+
+def _dcc(cap: Capability, k: int) -> dict[str, object]:
+    """The DCC at rest of configuration ``k``: vertices [[|v'| m/s², |w'| rad/s²], ...] and segments."""
+    acc, dce = cap.acc, cap.dce
     segs = []
     for s in range(int(acc.n_segments[k])):
         row = int(acc.seg_row[k, s])
@@ -61,94 +135,52 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
                 "y1": _f(acc.seg_y1[k, s]),
                 "m": _f(acc.seg_m[k, s]),
                 "c": _f(acc.seg_c[k, s]),
-                "actuator": _act(row),
-                "bound": "upper" if _upper(row) else "lower",
+                "actuator": _act(dce, row),
+                "bound": "upper" if bool(dce.upper_of(np.array([row]))[0]) else "lower",
             }
         )
     nv = int(acc.n_vertices[k])
+    return {"vertices": [[_f(x), _f(y)] for x, y in acc.vertices[k, :nv]], "segments": segs}
+
+
+def _redundant(cap: Capability, k: int) -> dict[str, object]:
+    """The keys added for m < n: the mode, each row's signed actuator, the saturated sets and the
+    moving force/moment."""
+    dce, acc = cap.dce, cap.acc
+    assert isinstance(dce, FacetDCE)  # evaluate uses facet_dce for a redundant arm
+    R = dce.T.shape[1]
+    rows = np.arange(R)[None, :]
+    signed = np.where(dce.upper_of(rows), 1, -1) * (dce.actuator_of(rows) + 1) * dce.valid[k : k + 1]
     out: dict[str, object] = {
-        "units": "SI: m, rad, s, kg, N, N*m; torques motor side",
-        "robot": cap.robot.name,
-        "actuator_set": acts.name,
-        "q": _vec(d.q[k]),
-        "mass_matrix": _rows(d.mass_matrix[k]),
-        "gravity": _vec(d.gravity[k]),
-        "jacobian": _rows(d.jacobian[k]),
-        "transmission": _rows(cap.robot.transmission),
-        "op_point": _vec(d.op_point[k]),
-        "actuators": {
-            "names": acts.names,
-            "peak_torque": _vec(acts.peak_torque),
-            "max_speed": _vec(acts.max_speed),
-            "rotor_inertia": _vec(acts.rotor_inertia),
-            "mass": _vec(acts.mass),
-            "speed_torque": [a.speed_torque for a in acts.actuators],
-        },
-        "singular": bool(dce.singular[k]),
-        "cond_j": _f(dce.cond_j[k]),
-        "gravity_feasible": bool(dce.gravity_feasible[k]),
-        "E": _rows(dce.E[k]),
-        "dce": {
-            "A": _rows(dce.A[k]),
-            "F": _rows(dce.F[k]),
-            "G": _vec(dce.G[k]),
-            "T": _vec(dce.T[k]),
-            "C_v": _vec(cap.C_v[k]) if cap.C_v is not None else None,
-            "C_w": _vec(cap.C_w[k]) if cap.C_w is not None else None,
-            "speed_torque_v": _vec(cap.S_v[k]),
-            "speed_torque_w": _vec(cap.S_w[k]),
-        },
-        "dcc": {"vertices": [[_f(x), _f(y)] for x, y in acc.vertices[k, :nv]], "segments": segs},
-        "acc_lin_max": _f(acc.x_intercept[k]),
-        "acc_ang_max": _f(acc.y_intercept[k]),
-        "force_max": _f(fc.x_intercept[k]),
-        "moment_max": _f(fc.y_intercept[k]),
-        "alpha_pct": _f(cap.alpha_pct[k]),
-        "limiting_lin": _act(int(acc.x_row[k])),
-        "limiting_ang": _act(int(acc.y_row[k])),
-        "limiting_force": _static_act(int(fc.x_row[k])),
-        "limiting_moment": _static_act(int(fc.y_row[k])),
-        "worst_case": {name: _vec(v[k]) for name, v in cap.worst.items()},
+        "redundancy": dce.mode,
+        "row_actuator": [int(v) for v in signed[0]],
+        "saturated_lin": dce.saturated_of(acc.x_row[k : k + 1])[0],
+        "saturated_ang": dce.saturated_of(acc.y_row[k : k + 1])[0],
     }
-    if cap.robot.redundant:
-        assert isinstance(dce, FacetDCE)  # evaluate uses facet_dce for a redundant arm
-        R = dce.T.shape[1]
-        rows = np.arange(R)[None, :]
-        signed = np.where(dce.upper_of(rows), 1, -1) * (dce.actuator_of(rows) + 1) * dce.valid[k : k + 1]
-        out["redundancy"] = dce.mode
-        out["row_actuator"] = [int(v) for v in signed[0]]
-        out["saturated_lin"] = dce.saturated_of(acc.x_row[k : k + 1])[0]
-        out["saturated_ang"] = dce.saturated_of(acc.y_row[k : k + 1])[0]
-        if cap.force_curve_moving is not None:
-            out["force_max_moving"] = _f(cap.force_curve_moving.x_intercept[k])
-            out["moment_max_moving"] = _f(cap.force_curve_moving.y_intercept[k])
-    if cap.points:
-        p, res = cap.points[0], cap.point_results[0]
-        out["point"] = {
-            "values": _vec(p.values),
-            "scale": _f(res.scale[k]),
-            "satisfied": bool(res.satisfied[k]),
-            "actuator": _act(int(res.row[k])),
-            "mixed_bound": p.mixed_velocity,
-            "payload": _f(p.payload),
-        }
-    if payload is not None:
-        g = settings.geometry
-        doc: dict[str, object] = {
-            "units": "kg",
-            "bound": _f(settings.bound),
-            "tolerance": _f(settings.tolerance),
-            "com": _vec(np.asarray(g.com)),
-            "inertia_per_kg": _vec(np.asarray(g.inertia_per_kg)),
-        }
-        for name, iv in payload.items():
-            doc[name] = {
-                "max": _f(iv.m_max[k]),
-                "min": _f(iv.m_min[k]),
-                "limiting": int(iv.actuator[k]) + 1 if iv.actuator is not None and iv.actuator[k] >= 0 else None,
-                "method": iv.method,
-            }
-            if iv.gap is not None and cap.robot.redundant:
-                doc[name]["gap"] = bool(iv.gap[k])  # type: ignore[index]
-        out["payload_capacity"] = doc
+    if cap.force_curve_moving is not None:
+        out["force_max_moving"] = _f(cap.force_curve_moving.x_intercept[k])
+        out["moment_max_moving"] = _f(cap.force_curve_moving.y_intercept[k])
     return out
+
+
+def _payload(payload: dict, settings, *, k: int, redundant: bool) -> dict[str, object]:
+    """The payload capacity [kg] of hold and the point under ``settings`` (its bound, tolerance and geometry)."""
+    g = settings.geometry
+    doc: dict[str, object] = {
+        "units": "kg",
+        "bound": _f(settings.bound),
+        "tolerance": _f(settings.tolerance),
+        "com": _vec(np.asarray(g.com)),
+        "inertia_per_kg": _vec(np.asarray(g.inertia_per_kg)),
+    }
+    for name, iv in payload.items():
+        entry: dict[str, object] = {
+            "max": _f(iv.m_max[k]),
+            "min": _f(iv.m_min[k]),
+            "limiting": int(iv.actuator[k]) + 1 if iv.actuator is not None and iv.actuator[k] >= 0 else None,
+            "method": iv.method,
+        }
+        if iv.gap is not None and redundant:
+            entry["gap"] = bool(iv.gap[k])
+        doc[name] = entry
+    return doc
