@@ -89,17 +89,50 @@ def run_selection(
     """Choose actuators from ``catalog`` (default: the robot's) that meet ``points`` (default: the
     config's ``[[points]]``) at ``q`` [rad] (default: ``[selection] q``), or over the config's grid
     with ``workspace=True`` (``mode`` average | all, default ``[selection] mode``)."""
+    _check_options(method=method, mode=mode, workspace=workspace)
+    rob = config.robot
+    settings = parse_selection_table(config.raw.get("selection"), rob.n, config.grid.size, str(config.path))
+    pts = tuple(points) if points is not None else config.points
+    if not pts:
+        raise InputError("no performance points: give --points or [[points]] in the config", "--points")
+    cat = _catalog(config, catalog, method=method, settings=settings)
+    geometry = config.payload_capacity.geometry if config.payload_capacity else None
+    with contextlib.ExitStack() as stack:
+        if workspace:
+            if q is not None:
+                raise InputError("--q and --workspace exclude each other (the workspace is the config's grid)", "--q")
+            problem, where = _workspace_problem(
+                config,
+                pts,
+                mode=mode or settings.mode,
+                weights=settings.weights,
+                geometry=geometry,
+                scheduler=scheduler,
+                workers=workers,
+                client=client,
+                stack=stack,
+            )
+        else:
+            problem, where = _single_problem(rob, pts, q if q is not None else settings.q, geometry=geometry)
+        heur = heuristic(problem, cat)
+        res = heur if method == "heuristic" else optimize(problem, cat, heur)
+    return Selection(method, problem, cat, heur, res, where)
+
+
+def _check_options(*, method: str, mode: str | None, workspace: bool) -> None:
+    """``--method`` one of :data:`METHODS`; ``--mode`` average or all, and only with ``--workspace``."""
     if method not in METHODS:
         raise InputError(f"expected heuristic or optimize, got {method!r}", "--method")
     if mode is not None and mode not in ("average", "all"):
         raise InputError(f"expected average or all, got {mode!r}", "--mode")
     if mode is not None and not workspace:
         raise InputError("--mode applies only with --workspace", "--mode")
+
+
+def _catalog(config: RunConfig, catalog: str | Path | Catalog | None, *, method: str, settings) -> Catalog:
+    """The catalogue to choose from: ``catalog``, else (optimize) ``[selection] optimize_catalog``,
+    else the robot's; monotonic for ``optimize``."""
     rob = config.robot
-    settings = parse_selection_table(config.raw.get("selection"), rob.n, config.grid.size, str(config.path))
-    pts = tuple(points) if points is not None else config.points
-    if not pts:
-        raise InputError("no performance points: give --points or [[points]] in the config", "--points")
     if isinstance(catalog, Catalog):
         cat = catalog
     elif catalog is not None:
@@ -120,48 +153,56 @@ def run_selection(
                 exc.source,
                 exc.key,
             ) from None
-    geometry = config.payload_capacity.geometry if config.payload_capacity else None
-    with contextlib.ExitStack() as stack:
-        if workspace:
-            if q is not None:
-                raise InputError("--q and --workspace exclude each other (the workspace is the config's grid)", "--q")
-            Q = config.grid.chunk(0, config.grid.size)
-            md = mode or settings.mode
-            if client is None and scheduler != "sync":
-                from pipeline.jobs.mapping import dask_client
+    return cat
 
-                client = stack.enter_context(dask_client(scheduler, workers or os.cpu_count() or 1))
-            nw = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
-            chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
-            from pipeline.jobs import progress
 
-            passes = progress.Passes("select")
-            stack.callback(passes.close)
-            problem = Problem(
-                rob,
-                Q,
-                pts,
-                md,
-                settings.weights if md == "average" else None,
-                runner=DaskRunner(client) if client is not None else None,
-                chunk=chunk,
-                payload_geometry=geometry,
-                progress=passes,
-            )
-            where = (
-                f"workspace ({len(Q)} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
-            )
-        else:
-            if q is not None:
-                qv = np.asarray(q, dtype=float).reshape(-1)
-            elif settings.q is not None:
-                qv = settings.q
-            else:
-                raise InputError("no configuration: give --q (rad) or [selection] q in the config", "--q")
-            if qv.shape != (rob.n,):
-                raise InputError(f"expected {rob.n} joint angles, got {qv.size}", "--q")
-            problem = Problem(rob, qv[None], pts, "single", payload_geometry=geometry)
-            where = "q = [" + ", ".join(f"{v:.4g}" for v in qv) + "] rad"
-        heur = heuristic(problem, cat)
-        res = heur if method == "heuristic" else optimize(problem, cat, heur)
-    return Selection(method, problem, cat, heur, res, where)
+def _workspace_problem(
+    config: RunConfig,
+    pts: tuple[PerformancePoint, ...],
+    *,
+    mode: str,
+    weights: np.ndarray | None,
+    geometry,
+    scheduler: str,
+    workers: int | None,
+    client,
+    stack: contextlib.ExitStack,
+) -> tuple[Problem, str]:
+    """The problem over the config's whole grid (``weights`` for mode average), evaluated on
+    ``client`` or a local Dask cluster entered on ``stack`` (none for ``sync``), and its
+    description."""
+    Q = config.grid.chunk(0, config.grid.size)
+    if client is None and scheduler != "sync":
+        from pipeline.jobs.mapping import dask_client
+
+        client = stack.enter_context(dask_client(scheduler, workers or os.cpu_count() or 1))
+    nw = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
+    chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
+    from pipeline.jobs import progress
+
+    passes = progress.Passes("select")
+    stack.callback(passes.close)
+    problem = Problem(
+        config.robot,
+        Q,
+        pts,
+        mode,
+        weights if mode == "average" else None,
+        runner=DaskRunner(client) if client is not None else None,
+        chunk=chunk,
+        payload_geometry=geometry,
+        progress=passes,
+    )
+    where = f"workspace ({len(Q)} configurations of the grid, mode {mode}, evaluated on the {scheduler} scheduler)"
+    return problem, where
+
+
+def _single_problem(rob, pts: tuple[PerformancePoint, ...], q, *, geometry) -> tuple[Problem, str]:
+    """The problem at one configuration ``q`` [rad] (``--q`` or ``[selection] q``), and its description."""
+    if q is None:
+        raise InputError("no configuration: give --q (rad) or [selection] q in the config", "--q")
+    qv = np.asarray(q, dtype=float).reshape(-1)
+    if qv.shape != (rob.n,):
+        raise InputError(f"expected {rob.n} joint angles, got {qv.size}", "--q")
+    problem = Problem(rob, qv[None], pts, "single", payload_geometry=geometry)
+    return problem, "q = [" + ", ".join(f"{v:.4g}" for v in qv) + "] rad"
