@@ -44,6 +44,31 @@ def heuristic(problem: Problem, catalog: Catalog, max_iter: int = 10000) -> Sele
         idx.append(int(above[0]))
     start = _catalog_set(catalog, idx, "start")
     idx0 = list(idx)
+    status, msg, history, alpha = _upsize(problem, catalog, idx, max_iter=max_iter)
+    acts = _catalog_set(catalog, idx, "heuristic")
+    return SelectionResult(
+        "heuristic",
+        problem.mode,
+        status,
+        msg,
+        acts,
+        start,
+        before,
+        alpha,
+        problem.points,
+        history,
+        info={"gravity_need": need, "catalog": catalog.path, "catalog_index": list(idx), "start_index": idx0},
+    )
+
+
+def _upsize(
+    problem: Problem, catalog: Catalog, idx: list[int], *, max_iter: int
+) -> tuple[str, str, list[dict], np.ndarray]:
+    """Seed 001 Fig. 7's loop from the catalogue indices ``idx`` (moved in place): the limiting
+    actuator of the worst point moves one catalogue entry up until every point is satisfied, a point
+    has no limiting actuator or the catalogue runs out. Returns (status, message, history, the
+    points' alpha at the last set evaluated)."""
+    peaks = catalog.peak_torque
     history = []
     status, msg = "not_converged", f"stopped after {max_iter} iterations"
     for it in range(max_iter):
@@ -80,17 +105,4 @@ def heuristic(problem: Problem, catalog: Catalog, max_iter: int = 10000) -> Sele
             break
         rec.update(point=pname, moved=j + 1, from_=catalog.entries[idx[j]].name, to=catalog.entries[idx[j] + 1].name)
         idx[j] += 1
-    acts = _catalog_set(catalog, idx, "heuristic")
-    return SelectionResult(
-        "heuristic",
-        problem.mode,
-        status,
-        msg,
-        acts,
-        start,
-        before,
-        ev.alpha,
-        problem.points,
-        history,
-        info={"gravity_need": need, "catalog": catalog.path, "catalog_index": list(idx), "start_index": idx0},
-    )
+    return status, msg, history, ev.alpha

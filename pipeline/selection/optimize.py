@@ -3,7 +3,9 @@ properties interpolated linearly, SLSQP from the heuristic's result; a local opt
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +17,7 @@ from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
 from pipeline.model.levels import PerformancePoint
 from pipeline.selection.gradients import ScaleGradient, fd_terms, point_terms, row_slopes, segment_slopes, term_slopes
 from pipeline.selection.heuristic import heuristic
-from pipeline.selection.problem import ALPHA_TOL, Problem, evaluate_points
+from pipeline.selection.problem import ALPHA_TOL, PointEval, Problem, evaluate_points
 from pipeline.selection.result import SelectionResult
 
 #: Workspace grids up to this many configurations are evaluated in this process by the optimiser
@@ -348,13 +350,10 @@ def optimize(
     rel_step: float = 1e-6,
 ) -> SelectionResult:
     """Seed 001 §3.2: continuous Υ_bound, properties interpolated in a monotone catalogue."""
-    from scipy.optimize import minimize
-
     catalog.check_monotonic()
     n = problem.robot.n
     if start is None:
         start = heuristic(problem, catalog)
-    before = start.alpha_before
     P = catalog.peak_torque
     umin = np.clip(start.start.peak_torque, P[0], P[-1])
     umax = np.full(n, P[-1])
@@ -364,47 +363,12 @@ def optimize(
     lb, ub = np.ones(n), umax / umin
     y0 = np.clip(start.peak_torque, umin, umax) / umin
     jac = lambda y: obj.jacobian(y, rel_step, lb, ub)  # noqa: E731
-    hist: list[dict[str, object]] = []
-
-    def cb(yk, *_):
-        c = obj.constraints(yk)
-        hist.append(
-            {
-                "iteration": len(hist),
-                "peak_torque": yk * umin,
-                "cost": float(yk.sum()),
-                "min_constraint": float(c.min()),
-            }
-        )
-
-    res = minimize(
-        lambda y: float(np.sum(y)),
-        y0,
-        jac=lambda y: np.ones_like(y),
-        method="SLSQP",
-        bounds=list(zip(lb, ub)),
-        constraints=[{"type": "ineq", "fun": obj.constraints, "jac": jac}],
-        callback=cb,
-        options={"maxiter": maxiter, "ftol": ftol},
-    )
+    res, hist = _slsqp(obj, y0, lb=lb, ub=ub, jac=jac, umin=umin, maxiter=maxiter, ftol=ftol)
     y = np.clip(res.x, lb, ub)
     acts = interpolated_set(catalog, y * umin)
     ev = evaluate_points(problem, acts)
-    c = obj.constraints(y)
-    kkt = kkt_check(np.ones(n), jac(y), c, y, lb, ub, act_tol=1e-6)
-    feasible = bool(np.all(ev.alpha >= 1.0 - ALPHA_TOL))
-    if res.success and feasible:
-        status, msg = "ok", f"SLSQP converged (local optimum) in {res.nit} iterations: {res.message}"
-    elif not feasible:
-        worst = int(np.argmin(ev.alpha))
-        status = "infeasible"
-        msg = (
-            f"optimiser ended infeasible ({res.message}): point {problem.points[worst].name} alpha "
-            f"{ev.alpha[worst]:.4g} < 1, limited by actuator {ev.limiting[worst] + 1}"
-            + (" at the catalogue maximum" if ev.limiting[worst] >= 0 and y[ev.limiting[worst]] >= ub[0] - 1e-9 else "")
-        )
-    else:
-        status, msg = "not_converged", f"SLSQP did not converge: {res.message} (result feasible)"
+    kkt = kkt_check(np.ones(n), jac(y), obj.constraints(y), y, lb, ub, act_tol=1e-6)
+    status, msg = _verdict(res, ev, problem=problem, y=y, ub=ub)
     info = {
         "solver": "SLSQP",
         "success": bool(res.success),
@@ -434,10 +398,67 @@ def optimize(
         msg,
         acts,
         start.start,
-        before,
+        start.alpha_before,
         ev.alpha,
         problem.points,
         hist,
         float(np.sum(y)),
         info,
     )
+
+
+def _slsqp(
+    obj: _Objective,
+    y0: np.ndarray,
+    *,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    jac: Callable[[np.ndarray], np.ndarray],
+    umin: np.ndarray,
+    maxiter: int,
+    ftol: float,
+) -> tuple[Any, list[dict[str, object]]]:
+    """SLSQP of the cost Σ y (y = Υ_bound / umin, dimensionless) from ``y0`` within [lb, ub] under
+    the constraints of ``obj``; returns scipy's result and one record per iteration (peak torque N·m)."""
+    from scipy.optimize import minimize
+
+    hist: list[dict[str, object]] = []
+
+    def cb(yk, *_):
+        c = obj.constraints(yk)
+        hist.append(
+            {
+                "iteration": len(hist),
+                "peak_torque": yk * umin,
+                "cost": float(yk.sum()),
+                "min_constraint": float(c.min()),
+            }
+        )
+
+    res = minimize(
+        lambda y: float(np.sum(y)),
+        y0,
+        jac=lambda y: np.ones_like(y),
+        method="SLSQP",
+        bounds=list(zip(lb, ub)),
+        constraints=[{"type": "ineq", "fun": obj.constraints, "jac": jac}],
+        callback=cb,
+        options={"maxiter": maxiter, "ftol": ftol},
+    )
+    return res, hist
+
+
+def _verdict(res: Any, ev: PointEval, *, problem: Problem, y: np.ndarray, ub: np.ndarray) -> tuple[str, str]:
+    """(status, message) of the optimiser's end ``res`` with the points evaluated at its result."""
+    feasible = bool(np.all(ev.alpha >= 1.0 - ALPHA_TOL))
+    if res.success and feasible:
+        return "ok", f"SLSQP converged (local optimum) in {res.nit} iterations: {res.message}"
+    if not feasible:
+        worst = int(np.argmin(ev.alpha))
+        msg = (
+            f"optimiser ended infeasible ({res.message}): point {problem.points[worst].name} alpha "
+            f"{ev.alpha[worst]:.4g} < 1, limited by actuator {ev.limiting[worst] + 1}"
+            + (" at the catalogue maximum" if ev.limiting[worst] >= 0 and y[ev.limiting[worst]] >= ub[0] - 1e-9 else "")
+        )
+        return "infeasible", msg
+    return "not_converged", f"SLSQP did not converge: {res.message} (result feasible)"
