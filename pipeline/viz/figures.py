@@ -240,8 +240,6 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     needs, part by part."""
     import itertools
 
-    import polars as pl
-
     from pipeline.datasets import derived
     from pipeline.jobs import progress
 
@@ -256,6 +254,39 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
     chosen, angular, sets = _pick_configurations(out)
+    stats = read_stats(out)
+    nfig = sum(len(v) for v in chosen.values())
+    if stats is not None:
+        nfig += stats[0]["actuator_set"].n_unique() * len(list(itertools.combinations(stats[1].section, 2)))
+    pbar = progress.bar(nfig, "figures", "plot")
+    written = _dcc_figures(out, figdir, chosen=chosen, angular=angular, sets=sets, pbar=pbar)
+    if stats is not None:
+        written += _hypersurface_figures(*stats, figdir=figdir, pbar=pbar)
+    written += plot_payload_map(out, figdir)
+    pbar.close()
+    _remove_stale(figdir, keep=set(written))
+    derived.write_output_manifest(
+        out,
+        figdir,
+        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
+        written,
+    )
+    return written
+
+
+def _dcc_figures(
+    out: Location,
+    figdir: Location,
+    *,
+    chosen: dict[str, list[tuple[str, int]]],
+    angular: bool,
+    sets: list[str],
+    pbar,
+) -> list[Location]:
+    """The ``dcc_<SET>_<which>`` figures of the chosen configurations, every actuator set's DCC at rest
+    in each (read from ``out``'s capability and dcc parts, only those configurations)."""
+    import polars as pl
+
     want = sorted({i for v in chosen.values() for _, i in v})
     cols = ["config_id", "actuator_set", "alpha_pct", "acc_lin_max", "acc_ang_max", "limiting_lin"]
     cols.append("limiting_lin_bound")
@@ -271,11 +302,6 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
         return {c: d[c].to_list() for c in SEG_COLUMNS}
 
     written: list[Location] = []
-    stats = read_stats(out)
-    nfig = sum(len(v) for v in chosen.values())
-    if stats is not None:
-        nfig += stats[0]["actuator_set"].n_unique() * len(list(itertools.combinations(stats[1].section, 2)))
-    pbar = progress.bar(nfig, "figures", "plot")
     for s, picks in chosen.items():
         for which, i in picks:
             pbar.update(1)
@@ -292,33 +318,38 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
                 angular,
             )
             written += _write(fig, figdir / f"dcc_{s}_{which}")
-    if stats is not None:
-        st, scfg = stats
-        section, reference = scfg.section, scfg.reference
-        qs = sorted(c[5:] for c in st.columns if c.startswith("dist_q"))
-        band = (qs[0], qs[-1]) if len(qs) >= 2 else None
-        for s in sorted(st["actuator_set"].unique().to_list()):
-            ss = st.filter(pl.col("actuator_set") == s)
-            for a, b in itertools.combinations(section, 2):
-                pbar.update(1)
-                written += _write(
-                    hypersurface_figure(ss, section, reference, a, b, s, band), figdir / f"hypersurface_{s}_{a}_{b}"
-                )
-    written += plot_payload_map(out, figdir)
-    pbar.close()
-    keep = set(written)
+    return written
+
+
+def _hypersurface_figures(st, scfg, *, figdir: Location, pbar) -> list[Location]:
+    """The ``hypersurface_<SET>_<A>_<B>`` figures of the stats table ``st`` (settings ``scfg``): one
+    per actuator set and pair of section axes."""
+    import itertools
+
+    import polars as pl
+
+    section, reference = scfg.section, scfg.reference
+    qs = sorted(c[5:] for c in st.columns if c.startswith("dist_q"))
+    band = (qs[0], qs[-1]) if len(qs) >= 2 else None
+    written: list[Location] = []
+    for s in sorted(st["actuator_set"].unique().to_list()):
+        ss = st.filter(pl.col("actuator_set") == s)
+        for a, b in itertools.combinations(section, 2):
+            pbar.update(1)
+            written += _write(
+                hypersurface_figure(ss, section, reference, a, b, s, band), figdir / f"hypersurface_{s}_{a}_{b}"
+            )
+    return written
+
+
+def _remove_stale(figdir: Location, *, keep: set[Location]) -> None:
+    """Remove the figures of an earlier run or section, and ``plot --config-id`` renders, that are
+    not in ``keep`` (the folder is rebuilt whole)."""
     for old in [
         *figdir.glob("dcc_*"),
         *figdir.glob("hypersurface_*"),
         *figdir.glob("payload_map_*"),
         *figdir.glob("arm_*"),
-    ]:  # figures of an earlier run or section, and `plot --config-id` renders (the folder is rebuilt whole)
+    ]:
         if old.suffix in (".png", ".svg") and old not in keep:
             old.unlink()
-    derived.write_output_manifest(
-        out,
-        figdir,
-        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
-        written,
-    )
-    return written
