@@ -8,6 +8,7 @@ code. Shell completion: ``dcmap --install-completion`` (bash, zsh, fish, PowerSh
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -25,39 +26,51 @@ def robot_arg(help: str = ROBOT_HELP):
     return typer.Argument(..., metavar="ROBOT", help=help, show_default=False)
 
 
+_MAP_OUT = (
+    "output directory or object-store URL: s3://BUCKET/PREFIX, gs://, abfs://, file:// (default: outputs/<robot>)"
+)
+_MAP_SCHEDULER = "processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)"
+_MAP_OVERWRITE = (
+    "replace an output directory that holds a different run: removes only dcmap's files there (parts, manifest, "
+    "derived outputs); refused where other files are not verifiably dcmap's"
+)
+# map's options, one line each in map_cmd's signature
+_MapRobot = Annotated[str, robot_arg("built-in robot (configs/<ROBOT>.toml, see `robots`) or a path to a .toml")]
+_Config = Annotated[Path | None, typer.Option(metavar="PATH", help="run config TOML (default: configs/<ROBOT>.toml)")]
+_Out = Annotated[str | None, typer.Option(metavar="DIR|URL", help=_MAP_OUT)]
+_Actuators = Annotated[
+    list[str] | None,
+    typer.Option("--actuators", metavar="SET", help="actuator set to map, repeatable (default: all in the config)"),
+]
+_Scheduler = Annotated[str, typer.Option(metavar="SCHED", help=_MAP_SCHEDULER)]
+_Workers = Annotated[int | None, typer.Option(metavar="N", help="local Dask workers (default: CPU count)")]
+_Chunk = Annotated[
+    int | None, typer.Option(metavar="N", help="configurations per task (default: the config's run.chunk)")
+]
+_NoVelocity = Annotated[
+    bool,
+    typer.Option(
+        "--no-velocity", help="do not compute the velocity terms C (Coriolis) per configuration", show_default=False
+    ),
+]
+_Columns = Annotated[
+    str, typer.Option(metavar="full|summary", help="summary drops the list columns, for very large grids")
+]
+_Overwrite = Annotated[bool, typer.Option("--overwrite", help=_MAP_OVERWRITE, show_default=False)]
+
+
 @app.command("map")
 def map_cmd(
-    robot: str = robot_arg("built-in robot (configs/<ROBOT>.toml, see `robots`) or a path to a .toml"),
-    config: Path | None = typer.Option(None, metavar="PATH", help="run config TOML (default: configs/<ROBOT>.toml)"),
-    out: str | None = typer.Option(
-        None,
-        metavar="DIR|URL",
-        help=(
-            "output directory or object-store URL: s3://BUCKET/PREFIX, gs://, abfs://, file:// (default: "
-            "outputs/<robot>)"
-        ),
-    ),
-    actuators: list[str] | None = typer.Option(
-        None, "--actuators", metavar="SET", help="actuator set to map, repeatable (default: all in the config)"
-    ),
-    scheduler: str = typer.Option(
-        "processes",
-        metavar="SCHED",
-        help="processes | threads | sync | tcp://HOST:PORT (an existing dask distributed scheduler)",
-    ),
-    workers: int | None = typer.Option(None, metavar="N", help="local Dask workers (default: CPU count)"),
-    chunk: int | None = typer.Option(
-        None, metavar="N", help="configurations per task (default: the config's run.chunk)"
-    ),
-    no_velocity: bool = flag("do not compute the velocity terms C (Coriolis) per configuration", "--no-velocity"),
-    columns: str = typer.Option(
-        "full", metavar="full|summary", help="summary drops the list columns, for very large grids"
-    ),
-    overwrite: bool = flag(
-        "replace an output directory that holds a different run: removes only dcmap's files there (parts, manifest, "
-        "derived outputs); refused where other files are not verifiably dcmap's",
-        "--overwrite",
-    ),
+    robot: _MapRobot,
+    config: _Config = None,
+    out: _Out = None,
+    actuators: _Actuators = None,
+    scheduler: _Scheduler = "processes",
+    workers: _Workers = None,
+    chunk: _Chunk = None,
+    no_velocity: _NoVelocity = False,
+    columns: _Columns = "full",
+    overwrite: _Overwrite = False,
     quiet_: bool = quiet_option(),
 ):
     """Map the DCE over the configuration grid x actuator sets; write Parquet datasets.
@@ -98,37 +111,45 @@ def map_cmd(
             "within_limits = false)",
             err=True,
         )
+    for line in map_summary_lines(s):
+        typer.echo(line)
+
+
+def map_summary_lines(s) -> list[str]:
+    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): counts, time, flags,
+    and the IK figures of a task-space map."""
     what = "target poses" if s.task is not None else "configurations"
-    typer.echo(
+    lines = [
         f"mapped {s.configurations} {what}: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
         "written "
         f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
         f"{s.gravity_infeasible} gravity-infeasible"
-    )
+    ]
     if s.task is not None:  # a task-space map (pipeline.jobs.taskspace)
         t = s.task
         pct = 100 * t["reached_targets"] / t["targets"] if t["targets"] else 0.0
-        typer.echo(
+        lines.append(
             f"task space: {t['targets']} target poses solved this run, {t['reached_targets']} reached ({pct:.1f} %), "
             f"{t['solutions']} IK branches; IK {t['ik_seconds']:.2f} s, DCE {t['dce_seconds']:.2f} s (worker time)"
         )
+    return lines
+
+
+# inspect's options
+_Robot = Annotated[str, robot_arg()]
+_Q = Annotated[str, typer.Option("--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad")]
+_ACTUATOR_SET = "actuator set name from the config (default: the robot's)"
+_ActuatorSet = Annotated[str | None, typer.Option("--actuators", metavar="SET", help=_ACTUATOR_SET)]
+_POINT = "performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)"
+_Point = Annotated[str | None, typer.Option("--point", metavar="VD,WD,F,M,V,W[,KG]", help=_POINT)]
 
 
 @app.command("inspect")
 def inspect_cmd(
-    robot: str = robot_arg(),
-    q: str = typer.Option(
-        ..., "--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad", show_default=False
-    ),
-    actuators: str | None = typer.Option(
-        None, "--actuators", metavar="SET", help="actuator set name from the config (default: the robot's)"
-    ),
-    point: str | None = typer.Option(
-        None,
-        "--point",
-        metavar="VD,WD,F,M,V,W[,KG]",
-        help="performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)",
-    ),
+    robot: _Robot,
+    q: _Q,
+    actuators: _ActuatorSet = None,
+    point: _Point = None,
     as_json: bool = flag("print JSON (the only format for now)", "--json"),
     quiet_: bool = quiet_option(),
 ):

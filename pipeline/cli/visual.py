@@ -7,10 +7,14 @@ from pathlib import Path
 import typer
 
 from pipeline.cli.app import allow_partial_option, app, quiet, quiet_option
+from pipeline.cli.options import MapOut, MapRobot
 from pipeline.datasets.storage import default_out, out_location
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
 
-OUT_HELP = "output directory (or s3://, gs://, abfs:// URL) of the map run (default: outputs/<ROBOT>)"
+_STATS_CONFIG = "TOML whose [stats] table to use (default: the map run's config)"
+_RECORD_OUTPUT = "recording file or object-store URL (default: OUT/<robot>.rrd)"
+_PLOT_CONFIG_ID = "render the arm of this configuration instead (OUT/figures/arm_<K>)"
+_SHOW_CONFIG_ID = "print this configuration instead: pose, capabilities, worst-case directions"
 
 
 def _out(robot: str, out: str | None):
@@ -20,11 +24,9 @@ def _out(robot: str, out: str | None):
 
 @app.command("stats")
 def stats_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
-    config: Path | None = typer.Option(
-        None, "--config", metavar="PATH", help="TOML whose [stats] table to use (default: the map run's config)"
-    ),
+    robot: MapRobot,
+    out: MapOut = None,
+    config: Path | None = typer.Option(None, "--config", metavar="PATH", help=_STATS_CONFIG),
     scheduler: str = typer.Option("threads", metavar="SCHED", help="Dask scheduler: threads | processes | sync"),
     workers: int | None = typer.Option(None, metavar="N", help="Dask workers (default: CPU count)"),
     allow_partial: bool = allow_partial_option(),
@@ -52,11 +54,9 @@ def stats_cmd(
 
 @app.command("record")
 def record_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
-    output: str | None = typer.Option(
-        None, "--output", metavar="FILE|URL", help="recording file or object-store URL (default: OUT/<robot>.rrd)"
-    ),
+    robot: MapRobot,
+    out: MapOut = None,
+    output: str | None = typer.Option(None, "--output", metavar="FILE|URL", help=_RECORD_OUTPUT),
     max_configs: int = typer.Option(
         DEFAULT_MAX_CONFIGS,
         "--max-configs",
@@ -99,11 +99,9 @@ def record_cmd(
 
 @app.command("plot")
 def plot_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
-    config_id: int | None = typer.Option(
-        None, "--config-id", metavar="K", help="render the arm of this configuration instead (OUT/figures/arm_<K>)"
-    ),
+    robot: MapRobot,
+    out: MapOut = None,
+    config_id: int | None = typer.Option(None, "--config-id", metavar="K", help=_PLOT_CONFIG_ID),
     actuators: str | None = typer.Option(
         None, "--actuators", metavar="SET", help="actuator set of the arrows with --config-id (default: the first)"
     ),
@@ -144,14 +142,9 @@ VIEWER_GRACE = 3.0
 
 @app.command("show")
 def show_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
-    config_id: int | None = typer.Option(
-        None,
-        "--config-id",
-        metavar="K",
-        help="print this configuration instead: pose, capabilities, worst-case directions",
-    ),
+    robot: MapRobot,
+    out: MapOut = None,
+    config_id: int | None = typer.Option(None, "--config-id", metavar="K", help=_SHOW_CONFIG_ID),
     quiet_: bool = quiet_option(),
 ):
     """Open OUT/<robot>.rrd in the Rerun viewer when a display is available (an object-store OUT:

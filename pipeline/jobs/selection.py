@@ -101,17 +101,12 @@ def run_selection(
         if workspace:
             if q is not None:
                 raise InputError("--q and --workspace exclude each other (the workspace is the config's grid)", "--q")
-            problem, where = _workspace_problem(
-                config,
-                pts,
-                mode=mode or settings.mode,
-                weights=settings.weights,
-                geometry=geometry,
-                scheduler=scheduler,
-                workers=workers,
-                client=client,
-                stack=stack,
-            )
+            md = mode or settings.mode
+            client = _dask_client(stack, scheduler=scheduler, workers=workers, client=client)
+            weights = settings.weights if md == "average" else None
+            problem = _workspace_problem(config, pts, md, weights, geometry=geometry, client=client, stack=stack)
+            n_q = len(problem.q)
+            where = f"workspace ({n_q} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
         else:
             problem, where = _single_problem(rob, pts, q if q is not None else settings.q, geometry=geometry)
         heur = heuristic(problem, cat)
@@ -156,45 +151,45 @@ def _catalog(config: RunConfig, catalog: str | Path | Catalog | None, *, method:
     return cat
 
 
-def _workspace_problem(
-    config: RunConfig,
-    pts: tuple[PerformancePoint, ...],
-    *,
-    mode: str,
-    weights: np.ndarray | None,
-    geometry,
-    scheduler: str,
-    workers: int | None,
-    client,
-    stack: contextlib.ExitStack,
-) -> tuple[Problem, str]:
-    """The problem over the config's whole grid (``weights`` for mode average), evaluated on
-    ``client`` or a local Dask cluster entered on ``stack`` (none for ``sync``), and its
-    description."""
-    Q = config.grid.chunk(0, config.grid.size)
+def _dask_client(stack: contextlib.ExitStack, *, scheduler: str, workers: int | None, client):
+    """``client``, else a local Dask cluster of ``scheduler`` entered on ``stack`` (None for ``sync``)."""
     if client is None and scheduler != "sync":
         from pipeline.jobs.mapping import dask_client
 
         client = stack.enter_context(dask_client(scheduler, workers or os.cpu_count() or 1))
+    return client
+
+
+def _workspace_problem(
+    config: RunConfig,
+    pts: tuple[PerformancePoint, ...],
+    mode: str,
+    weights: np.ndarray | None,
+    *,
+    geometry,
+    client,
+    stack: contextlib.ExitStack,
+) -> Problem:
+    """The problem over the config's whole grid (``weights``: mode average's), evaluated in blocks on
+    ``client`` (one per worker; in this process without one), its progress closed with ``stack``."""
+    Q = config.grid.chunk(0, config.grid.size)
     nw = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
     chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
     from pipeline.jobs import progress
 
     passes = progress.Passes("select")
     stack.callback(passes.close)
-    problem = Problem(
+    return Problem(
         config.robot,
         Q,
         pts,
         mode,
-        weights if mode == "average" else None,
+        weights,
         runner=DaskRunner(client) if client is not None else None,
         chunk=chunk,
         payload_geometry=geometry,
         progress=passes,
     )
-    where = f"workspace ({len(Q)} configurations of the grid, mode {mode}, evaluated on the {scheduler} scheduler)"
-    return problem, where
 
 
 def _single_problem(rob, pts: tuple[PerformancePoint, ...], q, *, geometry) -> tuple[Problem, str]:
