@@ -70,16 +70,23 @@ class Grid:
         return _read_q_file(Path(self.path), self.n)
 
 
-def _read_q_file(path: Path, n: int) -> np.ndarray:
+def read_table_file(path: Path, what: str, key: str):
+    """The Polars frame of a CSV or (``.parquet``) Parquet file that a config names at ``key``;
+    ConfigError ("{what} file not found", "cannot read {what} file") otherwise."""
     import polars as pl
 
     src = str(path)
     if not path.is_file():
-        raise ConfigError("grid file not found", src, "grid.path")
+        raise ConfigError(f"{what} file not found", src, key)
     try:
-        df = pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
+        return pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
     except Exception as exc:  # polars raises many kinds
-        raise ConfigError(f"cannot read grid file ({type(exc).__name__})", src, "grid.path") from None
+        raise ConfigError(f"cannot read {what} file ({type(exc).__name__})", src, key) from None
+
+
+def _read_q_file(path: Path, n: int) -> np.ndarray:
+    src = str(path)
+    df = read_table_file(path, "grid", "grid.path")
     cols = [f"q{i}" for i in range(1, n + 1)]
     missing = [c for c in cols if c not in df.columns]
     if missing:

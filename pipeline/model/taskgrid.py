@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.model.grid import Grid
+from pipeline.model.grid import Grid, read_table_file
 
 #: Keys of a task grid table.
 TASK_KEYS = {
@@ -220,15 +220,8 @@ def axis_spin(axis: np.ndarray, samples: int) -> np.ndarray:
 
 def _read_pose_file(path: Path, with_quat: bool) -> tuple[np.ndarray, np.ndarray | None]:
     """(positions (N, 3) m, quaternions (N, 4) or None) of a poses CSV/Parquet file."""
-    import polars as pl
-
     src = str(path)
-    if not path.is_file():
-        raise ConfigError("poses file not found", src, "grid.poses")
-    try:
-        df = pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
-    except Exception as exc:  # polars raises many kinds
-        raise ConfigError(f"cannot read poses file ({type(exc).__name__})", src, "grid.poses") from None
+    df = read_table_file(path, "poses", "grid.poses")
     missing = [c for c in ("x", "y", "z") if c not in df.columns]
     if missing or df.height == 0:
         raise ConfigError("expected columns x, y, z (m) and at least one row", src, "grid.poses")
