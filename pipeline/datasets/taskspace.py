@@ -45,6 +45,11 @@ def aggregated(n_angular: int, points=(), payload: bool = False) -> list[tuple[s
     return out
 
 
+def _base_xyz(what: str) -> list[Column]:
+    """The x, y, z columns [m] of a position in the base frame."""
+    return [Column(a, F64, "m", f"{what}, base frame {a}") for a in "xyz"]
+
+
 def taskspace_columns(n: int, position_only: bool) -> list[Column]:
     """Columns of ``taskspace/`` (module docstring)."""
     qd = "null for a position-only task" if position_only else "unit quaternion, scalar last"
@@ -52,9 +57,7 @@ def taskspace_columns(n: int, position_only: bool) -> list[Column]:
         Column("pose_id", I64, "-", "target pose index: voxel_id * K + orientation_id"),
         Column("voxel_id", I64, "-", "voxel of the target (grid box: (ix*ny + iy)*nz + iz; poses file: row)"),
         Column("orientation_id", I32, "-", "orientation of the target, 0..K-1"),
-        Column("x", F64, "m", "target position, base frame x"),
-        Column("y", F64, "m", "target position, base frame y"),
-        Column("z", F64, "m", "target position, base frame z"),
+        *_base_xyz("target position"),
         *[Column(f"q{a}", F64, "-", f"target orientation quaternion {a} ({qd})") for a in ("x", "y", "z", "w")],
         Column("branch", I32, "-", "IK branch of the target, 0-based (null when not reached)"),
         Column("reached", BOOL, "-", "FK(q) is the target within 1e-6 m and 1e-6 rad, q within the joint limits"),
@@ -71,9 +74,7 @@ def voxel_columns(n_angular: int, points=(), payload: bool = False) -> list[Colu
     cols = [
         Column("voxel_id", I64, "-", "voxel (as in taskspace/)"),
         Column("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])"),
-        Column("x", F64, "m", "voxel centre, base frame x"),
-        Column("y", F64, "m", "voxel centre, base frame y"),
-        Column("z", F64, "m", "voxel centre, base frame z"),
+        *_base_xyz("voxel centre"),
         Column("n_orientations", I32, "-", "K, the orientations required at the voxel"),
         Column("reachable_orientations", I32, "-", "orientations with at least one IK branch"),
         Column("reachable_fraction", F64, "-", "reachable_orientations / K (unreachable ones count here only)"),
