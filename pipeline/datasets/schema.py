@@ -645,6 +645,14 @@ _PER_JOINT = (
     ("usage", "-", "|torque| / capacity of motor {i} (above 1: infeasible)", "SetCheck.usage"),
 )
 
+#: (column, unit, quantity, the task rows it needs) of the operational point's motion in check/.
+_TASK_MOTION = (
+    ("vel_lin", "m/s", "|v| of the operational point", "linear"),
+    ("vel_ang", "rad/s", "|w| of the operational point", "angular"),
+    ("acc_lin", "m/s^2", "|v'| = |(J qdd + J' qd)_lin|", "linear"),
+    ("acc_ang", "rad/s^2", "|w'| of the operational point", "angular"),
+)
+
 CHECK: tuple[Spec | Group, ...] = (
     Spec("actuator_set", STR, "-", "actuator set name", "SetCheck.actuators.name"),
     Spec("sample", I64, "-", "trajectory sample (0-based row of the input)", "sample index"),
@@ -666,23 +674,9 @@ CHECK: tuple[Spec | Group, ...] = (
     ),
     Spec("limiting_joint", I32, "-", "motor (1-based) of the largest usage at this sample", "SetCheck.limiting"),
     Spec("usage_max", F64, "-", "largest usage at this sample", "SetCheck.usage:max"),
-    Spec("vel_lin", F64, "m/s", "|v| of the operational point (null without linear task rows)", "TaskMotion.vel_lin"),
-    Spec(
-        "vel_ang", F64, "rad/s", "|w| of the operational point (null without angular task rows)", "TaskMotion.vel_ang"
-    ),
-    Spec(
-        "acc_lin",
-        F64,
-        "m/s^2",
-        "|v'| = |(J qdd + J' qd)_lin| (null without linear task rows)",
-        "TaskMotion.acc_lin",
-    ),
-    Spec(
-        "acc_ang",
-        F64,
-        "rad/s^2",
-        "|w'| of the operational point (null without angular task rows)",
-        "TaskMotion.acc_ang",
+    *(
+        Spec(name, F64, unit, f"{text} (null without {rows} task rows)", f"TaskMotion.{name}")
+        for name, unit, text, rows in _TASK_MOTION
     ),
     Spec(
         "point_utilisation",
