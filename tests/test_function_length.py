@@ -12,7 +12,6 @@ MAX_LINES = 80
 
 #: "path:function" -> why it is still longer (remove the entry when the function is split).
 ALLOWED = {
-    "cli/__init__.py:map_cmd": "its typer options are most of its lines (one per option); the body calls the API",
     "jobs/taskspace.py:run_task_map": "the task-space job (issue 25), merged the same day: to split like run_map",
     # issue 24 (later round): the recording's stages (sampling, arm, arrows, curves, surfaces,
     # blueprint) become their own functions when recording.py is split; not this round.
@@ -21,17 +20,6 @@ ALLOWED = {
     # issue 23 owns these files this round (storage reliability): the checks of a run.
     "datasets/verify.py:verify": "one check per paragraph; split with issue 23's verify changes",
     "jobs/mapping.py:run_map": "validation, manifest, lock and scheduling in one flow; issue 23 owns it",
-    # issue 22 owns model/robot.py this round (URDF and model validation).
-    "model/robot.py:robot_from_table": "one validation per key of [robot]; issue 22 owns it",
-    # hot loops of the maths, kept whole so that their temporaries stay in one frame (bench ratios)
-    "dce/curve.py:_fill": "the DCC walk's block: splitting it moves its (2n, block) work arrays",
-    "dce/facets.py:_enumerate": "the facet enumeration's block loop, as _fill",
-    # one public entry each, long because of its option handling
-    "datasets/inspect_json.py:inspect_dict": "the inspect command's JSON document, field by field",
-    "jobs/selection.py:run_selection": "the heuristic/optimise flow with the catalogue checks",
-    "selection/heuristic.py:heuristic": "seed 001 §3.2's steps in order, one comment per step",
-    "selection/optimize.py:optimize": "the SLSQP set-up, run and result in one frame",
-    "viz/figures.py:run_plot": "the figure list of a run (DCC, hypersurfaces, payload map)",
 }
 
 
