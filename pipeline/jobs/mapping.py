@@ -162,11 +162,21 @@ class RobotSpec:
             model = with_payload(model, frame_id, self.payload, self.source)
         names = list(model.names)[1:]
         return Robot(
-            name=self.name, model=model, frame_id=frame_id, task_rows=self.task_rows,
-            transmission=np.array(self.transmission), actuators=self.actuators, catalog=None, source=self.source,
-            frame_name=self.frame, urdf=self.urdf_path, redundancy=self.redundancy, locked_joints=self.locked_joints,
-            frame_type=self.frame_type, continuous_joints=tuple(j for j in names if j in info.continuous),
-        )  # fmt: skip
+            name=self.name,
+            model=model,
+            frame_id=frame_id,
+            task_rows=self.task_rows,
+            transmission=np.array(self.transmission),
+            actuators=self.actuators,
+            catalog=None,
+            source=self.source,
+            frame_name=self.frame,
+            urdf=self.urdf_path,
+            redundancy=self.redundancy,
+            locked_joints=self.locked_joints,
+            frame_type=self.frame_type,
+            continuous_joints=tuple(j for j in names if j in info.continuous),
+        )
 
 
 @dataclass(frozen=True, kw_only=True)

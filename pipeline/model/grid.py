@@ -34,7 +34,7 @@ class Grid:
     kind: str
     n: int
     values: tuple[tuple[float, ...], ...] = ()  # sets/ranges: per-joint values, rad
-    count: int = 0
+    count: int = 0  # random: samples; file: rows, counted when the config was read (0: not known)
     seed: int = 0
     lower: tuple[float, ...] = ()
     upper: tuple[float, ...] = ()
@@ -44,7 +44,7 @@ class Grid:
     def size(self) -> int:
         if self.kind in ("sets", "ranges"):
             return math.prod(len(v) for v in self.values)
-        if self.kind == "random":
+        if self.kind == "random" or (self.kind == "file" and self.count):
             return self.count
         return len(self.file_rows())
 
@@ -66,20 +66,28 @@ class Grid:
             yield k, s, min(s + chunk, self.size)
 
     def file_rows(self) -> np.ndarray:
-        """Every row of a ``file`` grid, (size, n) [rad] (read from ``path`` on each call)."""
+        """Every row of a ``file`` grid, (size, n) [rad] (read from ``path`` on each call: the client
+        reads it once per run, and the rows travel with the tasks, :func:`pipeline.jobs.mapping.run_map`)."""
         return _read_q_file(Path(self.path), self.n)
 
 
-def _read_q_file(path: Path, n: int) -> np.ndarray:
+def read_table_file(path: Path, what: str, key: str):
+    """The Polars frame of a CSV or (``.parquet``) Parquet file that a config names at ``key``;
+    ConfigError ("{what} file not found", "cannot read {what} file") otherwise."""
     import polars as pl
 
     src = str(path)
     if not path.is_file():
-        raise ConfigError("grid file not found", src, "grid.path")
+        raise ConfigError(f"{what} file not found", src, key)
     try:
-        df = pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
+        return pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
     except Exception as exc:  # polars raises many kinds
-        raise ConfigError(f"cannot read grid file ({type(exc).__name__})", src, "grid.path") from None
+        raise ConfigError(f"cannot read {what} file ({type(exc).__name__})", src, key) from None
+
+
+def _read_q_file(path: Path, n: int) -> np.ndarray:
+    src = str(path)
+    df = read_table_file(path, "grid", "grid.path")
     cols = [f"q{i}" for i in range(1, n + 1)]
     missing = [c for c in cols if c not in df.columns]
     if missing:
@@ -166,6 +174,4 @@ def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, b
     if not isinstance(p, str):
         raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.path")
     path = (base / p).resolve()
-    g = Grid("file", n, path=str(path))
-    _read_q_file(path, n)  # validate now
-    return g
+    return Grid("file", n, path=str(path), count=len(_read_q_file(path, n)))  # validated now

@@ -16,8 +16,9 @@
     seed = 0                      # their random seed
     continuum_joints = [7]        # redundant tasks only: joints held on a grid (1-based; default: the last n − m)
     continuum_samples = 8         # values per held joint, midpoints of equal bins of its limits
-    ik = "auto"                   # "auto": the closed form for 6-joint Pieper arms (PUMA 560), else
-                                  #   numeric; "numeric": damped least squares for every arm
+    ik = "auto"                   # "auto": a closed form for 6-joint Pieper arms (PUMA 560) and UR
+                                  #   arms (axes 2-4 parallel, 5 and 6 meeting), else numeric;
+                                  #   "numeric": damped least squares for every arm
 
 **Voxels.** A box's voxel centres are ``lo + i·step`` (i = 0, 1, … while ≤ hi + 1e-9 m) per
 axis; ``voxel_id = (ix·ny + iy)·nz + iz`` (x slowest). A ``poses`` file's rows are its voxels
@@ -42,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import ConfigError
-from pipeline.model.grid import Grid
+from pipeline.model.grid import Grid, read_table_file
 
 #: Keys of a task grid table.
 TASK_KEYS = {
@@ -82,6 +83,7 @@ class TaskGrid(Grid):
     continuum_joints: tuple[int, ...] = ()  # 0-based
     continuum_samples: int = 8
     ik: str = "auto"
+    file_voxels: int = 0  # rows of the poses file, counted when the config was read
 
     @property
     def n_orientations(self) -> int:
@@ -90,33 +92,47 @@ class TaskGrid(Grid):
     @property
     def n_voxels(self) -> int:
         if self.path:
-            return len(_read_pose_file(Path(self.path), False)[0])
+            return self.file_voxels or len(self.targets()[0])
         return math.prod(self.shape)
 
     @property
     def size(self) -> int:
         return self.n_voxels * self.n_orientations
 
-    def voxel_positions(self, start: int, stop: int) -> np.ndarray:
-        """Centres of voxels ``start:stop``, (k, 3) [m]."""
+    def targets(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Every row of a poses file: positions (N, 3) [m] and, with ``per_row``, unit quaternions
+        (N, 4) [qx, qy, qz, qw] (else None), read and validated once. The client calls it; each
+        task carries its voxels' rows (:class:`pipeline.jobs.taskspace.Chunk`), so that workers
+        never open the file (they may not share the client's file system)."""
+        return _read_pose_file(Path(self.path), self.per_row)
+
+    def voxel_positions(self, start: int, stop: int, rows: np.ndarray | None = None) -> np.ndarray:
+        """Centres of voxels ``start:stop``, (k, 3) [m]. A poses file's are its rows ``rows``
+        (k, 3), the task's (read from the file, :meth:`targets`, only when not given)."""
         if self.path:
-            return _read_pose_file(Path(self.path), False)[0][start:stop]
+            return self.targets()[0][start:stop] if rows is None else rows
         idx = np.unravel_index(np.arange(start, stop), self.shape)
         return np.asarray(self.origin)[None, :] + self.step * np.stack(idx, axis=1).astype(float)
 
-    def poses(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    def poses(
+        self, start: int, stop: int, rows: np.ndarray | None = None, row_quats: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """Targets of voxels ``start:stop``: (voxel_id (P,), orientation_id (P,), position (P, 3) m,
-        quaternion (P, 4) [qx, qy, qz, qw] or None for position-only tasks), P = k·K, voxel-major."""
+        quaternion (P, 4) [qx, qy, qz, qw] or None for position-only tasks), P = k·K, voxel-major.
+        ``rows``, ``row_quats``: a poses file's rows ``start:stop`` (:meth:`voxel_positions`)."""
         K = self.n_orientations
         vox = np.repeat(np.arange(start, stop), K)
         ori = np.tile(np.arange(K), stop - start)
-        pos = np.repeat(self.voxel_positions(start, stop), K, axis=0)
+        pos = np.repeat(self.voxel_positions(start, stop, rows), K, axis=0)
         if self.position_only:
             return vox, ori, pos, None
         if self.per_row:
-            quat = _read_pose_file(Path(self.path), True)[1]
-            assert quat is not None
-            return vox, ori, pos, quat[start:stop]
+            quat = row_quats
+            if quat is None:
+                every = self.targets()[1]
+                assert every is not None
+                quat = every[start:stop]
+            return vox, ori, pos, quat
         return vox, ori, pos, np.tile(np.asarray(self.quats), (stop - start, 1))
 
     def voxel_chunks(self, poses_per_task: int):
@@ -220,15 +236,8 @@ def axis_spin(axis: np.ndarray, samples: int) -> np.ndarray:
 
 def _read_pose_file(path: Path, with_quat: bool) -> tuple[np.ndarray, np.ndarray | None]:
     """(positions (N, 3) m, quaternions (N, 4) or None) of a poses CSV/Parquet file."""
-    import polars as pl
-
     src = str(path)
-    if not path.is_file():
-        raise ConfigError("poses file not found", src, "grid.poses")
-    try:
-        df = pl.read_parquet(path) if path.suffix == ".parquet" else pl.read_csv(path)
-    except Exception as exc:  # polars raises many kinds
-        raise ConfigError(f"cannot read poses file ({type(exc).__name__})", src, "grid.poses") from None
+    df = read_table_file(path, "poses", "grid.poses")
     missing = [c for c in ("x", "y", "z") if c not in df.columns]
     if missing or df.height == 0:
         raise ConfigError("expected columns x, y, z (m) and at least one row", src, "grid.poses")
@@ -356,7 +365,7 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
         path = (base / p).resolve()
         import polars as pl
 
-        _read_pose_file(path, False)
+        rows = len(_read_pose_file(path, False)[0])
         cols = set(pl.read_parquet_schema(path) if path.suffix == ".parquet" else pl.read_csv(path, n_rows=1).columns)
         per_row = {"qx", "qy", "qz", "qw"} <= cols
         if per_row:
@@ -366,7 +375,7 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
                     "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
                 )
         quats = () if per_row else _orientations(t, src)
-        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, **common)
+        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, file_voxels=rows, **common)
     origin, step, shape = _box(t["box"], src)
     return TaskGrid("task", n, origin=origin, step=step, shape=shape, quats=_orientations(t, src), **common)
 
