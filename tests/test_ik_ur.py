@@ -13,6 +13,7 @@ import polars as pl
 import pytest
 
 from pipeline.dce.ik import Kinematics, solve
+from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import matrix_to_quat
@@ -134,7 +135,7 @@ def test_ik_completeness_of_the_ur5_through_the_map(robots, tmp_path):
     cols = dict(zip(["x", "y", "z", "qx", "qy", "qz", "qw"], np.column_stack([P, quat]).T))
     pl.DataFrame(cols).write_csv(tmp_path / "poses.csv")
     cfg = task_config(tmp_path, '[grid]\nkind = "task"\nposes = "poses.csv"\n', robot="ur5")
-    run_map("x", str(cfg), tmp_path / "out", scheduler="sync", chunk=200, progress=False)
+    run_map("x", str(cfg), tmp_path / "out", options=MapOptions(scheduler="sync", chunk=200, progress=False))
     ts = pl.read_parquet(tmp_path / "out" / "taskspace" / "*.parquet")
     reached = ts.group_by("voxel_id").agg(pl.col("reached").any()).sort("voxel_id")["reached"].to_numpy()
     sols = ts.filter(pl.col("reached"))

@@ -14,6 +14,7 @@ import pytest
 from polars.testing import assert_frame_equal
 
 import pipeline.jobs.taskspace as taskspace
+from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import matrix_to_quat
@@ -53,7 +54,7 @@ def test_poses_file_map_on_a_cluster_whose_workers_cannot_open_the_file(tmp_path
     empty.mkdir()
     pl.DataFrame(cols).write_csv(cfg_dir / "poses.csv")
     cfg = task_config(cfg_dir, '[grid]\nkind = "task"\nposes = "poses.csv"\n')
-    run_map("x", str(cfg), tmp_path / "local", scheduler="sync", chunk=5, progress=False)
+    run_map("x", str(cfg), tmp_path / "local", options=MapOptions(scheduler="sync", chunk=5, progress=False))
 
     hidden = tmp_path / "moved-away.csv"
     orig = taskspace.chunks_of
@@ -67,7 +68,9 @@ def test_poses_file_map_on_a_cluster_whose_workers_cannot_open_the_file(tmp_path
         address, procs = _cluster(empty, log)
         try:
             monkeypatch.setattr(taskspace, "chunks_of", read_then_hide)
-            summary = run_map("x", str(cfg), tmp_path / "cluster", scheduler=address, chunk=5, progress=False)
+            summary = run_map(
+                "x", str(cfg), tmp_path / "cluster", options=MapOptions(scheduler=address, chunk=5, progress=False)
+            )
         finally:
             for p in procs:
                 p.terminate()
