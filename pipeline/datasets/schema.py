@@ -44,7 +44,15 @@ class Column:
 
 
 #: Expansion dimensions of a templated name: the placeholder each fills.
-OVER = {"joint": "{i}", "axis": "{ax}", "level": "{tag}", "point": "{p}", "case": "{case}"}
+OVER = {
+    "joint": "{i}",
+    "axis": "{ax}",
+    "quaternion": "{ax}",
+    "level": "{tag}",
+    "point": "{p}",
+    "case": "{case}",
+    "aggregate": "{a}",
+}
 #: Presence conditions: ``always``; ``m<n`` (redundant or task-reduced arms, pipeline.dce.facets);
 #: ``payload`` (the config has [payload_capacity]); ``payload m<n`` (both).
 WHEN = ("always", "m<n", "payload", "payload m<n")
@@ -60,7 +68,8 @@ class Spec:
     of the quantity). ``full``: only with ``--columns full``. ``redundant``: the description for
     m < n where it differs. ``angular_unit``: the unit is ``-`` without angular task rows.
     ``entity``: the Rerun entity leaf where the recording names it differently. ``null``: when the
-    value is null."""
+    value is null. ``position_only``: the description for a position-only task grid where it differs.
+    ``unit`` may hold ``{unit}`` (filled by the ``aggregate`` expansion)."""
 
     name: str
     type: pa.DataType
@@ -74,6 +83,7 @@ class Spec:
     angular_unit: bool = False
     entity: str = ""
     null: str = ""
+    position_only: str = ""
 
 
 @dataclass(frozen=True)
@@ -521,7 +531,7 @@ DCC: tuple[Spec | Group, ...] = (
 @dataclass(frozen=True)
 class Conditions:
     """What a dataset's columns depend on: n joints, r linear and m task rows, the config's levels
-    and points, whether it has [payload_capacity]."""
+    and points, whether it has [payload_capacity], whether the task grid is position-only."""
 
     n: int
     n_linear: int
@@ -529,6 +539,7 @@ class Conditions:
     levels: Sequence[Any] = ()
     points: Sequence[Any] = ()
     payload: bool = False
+    position_only: bool = False
 
     def present(self, when: str) -> bool:
         return {
@@ -542,14 +553,20 @@ class Conditions:
         """(key, placeholder values) of each expansion of ``over``."""
         if over == "joint":
             return [(i, {"i": str(i + 1)}) for i in range(self.n)]
-        if over == "axis":
-            return [(i, {"ax": ax}) for i, ax in enumerate("xyz")]
+        if over in ("axis", "quaternion"):
+            return [(i, {"ax": ax}) for i, ax in enumerate("xyz" if over == "axis" else "xyzw")]
         if over == "level":
             return [(k, {"tag": lv.tag}) for k, lv in enumerate(self.levels)]
         if over == "point":
             return [(k, {"p": p.name}) for k, p in enumerate(self.points)]
         if over == "case":
             return [(c, {"case": c}) for c in ("hold", *(p.name for p in self.points))]
+        if over == "aggregate":
+            return [
+                ((a, stat), {"a": a, "unit": unit, "stat": stat})
+                for a, unit in voxel_aggregates(self)
+                for stat in ("min", "mean")
+            ]
         return [(None, {})]
 
 
@@ -561,7 +578,9 @@ def _fill(text: str, subs: dict[str, str]) -> str:
 
 def _column(s: Spec, cond: Conditions, key: Any, subs: dict[str, str]) -> Column:
     desc = s.redundant if (s.redundant and cond.m < cond.n) else s.description
-    unit = "-" if (s.angular_unit and cond.m <= cond.n_linear) else s.unit
+    if s.position_only and cond.position_only:
+        desc = s.position_only
+    unit = "-" if (s.angular_unit and cond.m <= cond.n_linear) else _fill(s.unit, subs)
     return Column(_fill(s.name, subs), s.type, unit, _fill(desc, subs), not s.full, s.source, key)
 
 
@@ -694,6 +713,127 @@ def check_columns(n: int) -> list[Column]:
     side where it says so (pipeline.dce.trajectory), expanded from :data:`CHECK`. Joint angles in
     rad (m for a prismatic joint)."""
     return list(expand(CHECK, Conditions(n, 0, n)))
+
+
+#: The capability quantity that picks the best IK branch of a (voxel, orientation) (pipeline.datasets.taskspace).
+BEST_BY = "acc_lin_max"
+
+_QUAT = "target orientation quaternion {ax}"
+
+TASKSPACE: tuple[Spec | Group, ...] = (
+    Spec("pose_id", I64, "-", "target pose index: voxel_id * K + orientation_id", "pose_id"),
+    Spec("voxel_id", I64, "-", "voxel of the target (grid box: (ix*ny + iy)*nz + iz; poses file: row)", "voxel_id"),
+    Spec("orientation_id", I32, "-", "orientation of the target, 0..K-1", "orientation_id"),
+    Spec("{ax}", F64, "m", "target position, base frame {ax}", "position", over="axis"),
+    Spec(
+        "q{ax}",
+        F64,
+        "-",
+        f"{_QUAT} (unit quaternion, scalar last)",
+        "quaternion",
+        over="quaternion",
+        position_only=f"{_QUAT} (null for a position-only task)",
+    ),
+    Spec("branch", I32, "-", "IK branch of the target, 0-based (null when not reached)", "Solutions.branch"),
+    Spec(
+        "reached",
+        BOOL,
+        "-",
+        "FK(q) is the target within 1e-6 m and 1e-6 rad, q within the joint limits",
+        "Solutions.branch:reached",
+    ),
+    Spec("pos_err_m", F64, "m", "|p_target - p(q)|", "Solutions.pos_err"),
+    Spec(
+        "rot_err_rad",
+        F64,
+        "rad",
+        "rotation angle of R_target R(q)^T (null for a position-only task)",
+        "Solutions.rot_err",
+    ),
+    Spec("q{i}", F64, "rad", "joint {i} angle of the solution (or best attempt)", "Solutions.q", over="joint"),
+    Spec(
+        "config_id",
+        I64,
+        "-",
+        "key into capability/ and dcc/: pose_id * B + branch (null when not reached)",
+        "config_ids",
+    ),
+)
+
+VOXELS: tuple[Spec | Group, ...] = (
+    Spec("voxel_id", I64, "-", "voxel (as in taskspace/)", "voxel_ids"),
+    Spec("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])", "actuator_set"),
+    Spec("{ax}", F64, "m", "voxel centre, base frame {ax}", "positions", over="axis"),
+    Spec("n_orientations", I32, "-", "K, the orientations required at the voxel", "K"),
+    Spec("reachable_orientations", I32, "-", "orientations with at least one IK branch", "reach"),
+    Spec(
+        "reachable_fraction",
+        F64,
+        "-",
+        "reachable_orientations / K (unreachable ones count here only)",
+        "reach / K",
+    ),
+    Spec(
+        "best_config_id",
+        I64,
+        "-",
+        f"config_id of the voxel's best solution (highest {BEST_BY} over its orientations' best branches)",
+        "best branch config_id",
+    ),
+    Spec(
+        "{a}_{stat}",
+        F64,
+        "{unit}",
+        f"{{stat}} over the reachable orientations of the best branch's {{a}} (best = highest {BEST_BY}); "
+        "null where none is reachable or the value is null at one of them",
+        "best branch aggregate",
+        over="aggregate",
+    ),
+)
+
+
+def voxel_aggregates(cond: Conditions) -> list[tuple[str, str]]:
+    """(capability column, unit) of the quantities ``voxels/`` aggregates: |v'|_b, |w'|_b (with
+    angular task rows, m > r), |F|_b, alpha, each point's scale and, with [payload_capacity], m_max."""
+    out = [("acc_lin_max", "m/s^2")]
+    if cond.m > cond.n_linear:
+        out.append(("acc_ang_max", "rad/s^2"))
+    out += [("force_max", "N"), ("alpha_pct", "%")]
+    out += [(f"point_{p.name}_scale", "-") for p in cond.points]
+    if cond.payload:
+        out += [(f"payload_max_{p.name}", "kg") for p in cond.points]
+    return out
+
+
+def taskspace_columns(n: int, position_only: bool) -> list[Column]:
+    """Columns of ``taskspace/`` (pipeline.datasets.taskspace): one row per (target pose, IK branch)
+    of an n-joint arm, expanded from :data:`TASKSPACE`."""
+    return list(expand(TASKSPACE, Conditions(n, 0, n, position_only=position_only)))
+
+
+def voxel_columns(n_angular: int, points: Sequence[Any] = (), payload: bool = False) -> list[Column]:
+    """Columns of ``voxels/`` (pipeline.datasets.taskspace): one row per voxel and actuator set,
+    expanded from :data:`VOXELS` (``n_angular`` angular task rows)."""
+    return list(expand(VOXELS, Conditions(0, 0, n_angular, points=tuple(points), payload=payload)))
+
+
+#: (column, type, unit, meaning) of ``stats/payload-<set>.parquet`` (pipeline.jobs.stats.payload_summary).
+_PAYLOAD_STATS = (
+    ("actuator_set", STR, "-", "actuator set name"),
+    ("column", STR, "-", "payload column of capability/ (payload_max_<case> = m_max, payload_min_<case>)"),
+    ("n_configs", I64, "-", "configurations of the actuator set (rows of capability/)"),
+    ("n_null", I64, "-", "configurations with no feasible payload (null): excluded from min, mean, max"),
+    ("min", F64, "kg", "minimum over the workspace of the non-null values"),
+    ("mean", F64, "kg", "mean (unweighted) over the workspace of the non-null values"),
+    ("max", F64, "kg", "maximum over the workspace of the non-null values"),
+)
+PAYLOAD_STATS: tuple[Spec | Group, ...] = tuple(Spec(*row, f"payload_summary.{row[0]}") for row in _PAYLOAD_STATS)
+
+
+def payload_stats_columns() -> list[Column]:
+    """Columns of ``stats/payload-<set>.parquet``: one row per payload column of ``capability/``,
+    expanded from :data:`PAYLOAD_STATS`."""
+    return list(expand(PAYLOAD_STATS, Conditions(0, 0, 0)))
 
 
 def schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:

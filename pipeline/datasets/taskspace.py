@@ -23,89 +23,78 @@ branch is the best *sample*: a lower bound of the best over the continuum.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 
-from pipeline.datasets.schema import BOOL, F64, I32, I64, STR, Column, arrow_schema
+from pipeline.datasets.schema import (
+    BEST_BY,
+    Column,
+    Conditions,
+    arrow_schema,
+    taskspace_columns,
+    voxel_aggregates,
+    voxel_columns,
+)
 
 if TYPE_CHECKING:
     from pipeline.datasets.manifest import Manifest
 
-#: The quantity that picks the best branch of a (voxel, orientation).
-BEST_BY = "acc_lin_max"
 
-
-def aggregated(n_angular: int, points=(), payload: bool = False) -> list[tuple[str, str]]:
+def aggregated(n_angular: int, points: Sequence[Any] = (), payload: bool = False) -> list[tuple[str, str]]:
     """(capability column, unit) of the quantities aggregated per voxel: ‖v̇‖_b, ‖ω̇‖_b (with
-    angular task rows), ‖𝓕‖_b, α, each point's scale and, with ``[payload_capacity]``, m_max."""
-    out = [("acc_lin_max", "m/s^2")]
-    if n_angular:
-        out.append(("acc_ang_max", "rad/s^2"))
-    out += [("force_max", "N"), ("alpha_pct", "%")]
-    out += [(f"point_{p.name}_scale", "-") for p in points]
-    if payload:
-        out += [(f"payload_max_{p.name}", "kg") for p in points]
-    return out
-
-
-def _base_xyz(what: str) -> list[Column]:
-    """The x, y, z columns [m] of a position in the base frame."""
-    return [Column(a, F64, "m", f"{what}, base frame {a}") for a in "xyz"]
-
-
-def taskspace_columns(n: int, position_only: bool) -> list[Column]:
-    """Columns of ``taskspace/`` (module docstring)."""
-    qd = "null for a position-only task" if position_only else "unit quaternion, scalar last"
-    cols = [
-        Column("pose_id", I64, "-", "target pose index: voxel_id * K + orientation_id"),
-        Column("voxel_id", I64, "-", "voxel of the target (grid box: (ix*ny + iy)*nz + iz; poses file: row)"),
-        Column("orientation_id", I32, "-", "orientation of the target, 0..K-1"),
-        *_base_xyz("target position"),
-        *[Column(f"q{a}", F64, "-", f"target orientation quaternion {a} ({qd})") for a in ("x", "y", "z", "w")],
-        Column("branch", I32, "-", "IK branch of the target, 0-based (null when not reached)"),
-        Column("reached", BOOL, "-", "FK(q) is the target within 1e-6 m and 1e-6 rad, q within the joint limits"),
-        Column("pos_err_m", F64, "m", "|p_target - p(q)|"),
-        Column("rot_err_rad", F64, "rad", "rotation angle of R_target R(q)^T (null for a position-only task)"),
-        *[Column(f"q{i}", F64, "rad", f"joint {i} angle of the solution (or best attempt)") for i in range(1, n + 1)],
-        Column("config_id", I64, "-", "key into capability/ and dcc/: pose_id * B + branch (null when not reached)"),
-    ]
-    return cols
-
-
-def voxel_columns(n_angular: int, points=(), payload: bool = False) -> list[Column]:
-    """Columns of ``voxels/`` (module docstring)."""
-    cols = [
-        Column("voxel_id", I64, "-", "voxel (as in taskspace/)"),
-        Column("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])"),
-        *_base_xyz("voxel centre"),
-        Column("n_orientations", I32, "-", "K, the orientations required at the voxel"),
-        Column("reachable_orientations", I32, "-", "orientations with at least one IK branch"),
-        Column("reachable_fraction", F64, "-", "reachable_orientations / K (unreachable ones count here only)"),
-        Column(
-            "best_config_id",
-            I64,
-            "-",
-            f"config_id of the voxel's best solution (highest {BEST_BY} over its orientations' best branches)",
-        ),
-    ]
-    for name, unit in aggregated(n_angular, points, payload):
-        for stat in ("min", "mean"):
-            cols.append(
-                Column(
-                    f"{name}_{stat}",
-                    F64,
-                    unit,
-                    f"{stat} over the reachable orientations of the best branch's {name} (best = highest {BEST_BY}); "
-                    "null where none is reachable or the value is null at one of them",
-                )
-            )
-    return cols
+    angular task rows), ‖𝓕‖_b, α, each point's scale and, with ``[payload_capacity]``, m_max
+    (:func:`pipeline.datasets.schema.voxel_aggregates`)."""
+    return voxel_aggregates(Conditions(0, 0, n_angular, points=tuple(points), payload=payload))
 
 
 def _nullable(x: np.ndarray) -> pa.Array:
     return pa.array(x, pa.float64(), mask=np.isnan(x))
+
+
+@dataclass(frozen=True)
+class _Targets:
+    """What the ``taskspace/`` builders read: the chunk's per-target arrays and its IK solutions."""
+
+    pose_id: np.ndarray
+    voxel_id: np.ndarray
+    orientation_id: np.ndarray
+    position: np.ndarray
+    quat: np.ndarray | None
+    sol: Any  # pipeline.dce.ik.Solutions
+    config_id: np.ndarray
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.sol.target
+
+    @property
+    def reached(self) -> np.ndarray:
+        return self.sol.branch >= 0
+
+    def oriented(self, x: Callable[[], np.ndarray]) -> pa.Array:
+        """x() where the targets have an orientation, null for a position-only task."""
+        return pa.nulls(len(self.t), pa.float64()) if self.quat is None else pa.array(x())
+
+
+#: source of :data:`pipeline.datasets.schema.TASKSPACE` -> builder (targets, expansion key) -> column.
+TASKSPACE_BUILDERS: dict[str, Callable[[_Targets, Any], pa.Array]] = {
+    "pose_id": lambda r, _: pa.array(r.pose_id[r.t], pa.int64()),
+    "voxel_id": lambda r, _: pa.array(r.voxel_id[r.t], pa.int64()),
+    "orientation_id": lambda r, _: pa.array(r.orientation_id[r.t].astype(np.int32)),
+    "position": lambda r, i: pa.array(r.position[r.t, i]),
+    "quaternion": lambda r, i: r.oriented(lambda: r.quat[r.t, i]),
+    "Solutions.branch": lambda r, _: pa.array(r.sol.branch.astype(np.int32), mask=~r.reached),
+    "Solutions.branch:reached": lambda r, _: pa.array(r.reached),
+    "Solutions.pos_err": lambda r, _: pa.array(r.sol.pos_err),
+    "Solutions.rot_err": lambda r, _: r.oriented(lambda: r.sol.rot_err),
+    "Solutions.q": lambda r, i: pa.array(r.sol.q[:, i]),
+    "config_ids": lambda r, _: pa.array(r.config_id, pa.int64(), mask=~r.reached),
+}
 
 
 def taskspace_table(
@@ -120,33 +109,80 @@ def taskspace_table(
     metadata: dict,
 ) -> pa.Table:
     """``taskspace/`` rows of one chunk: per-target arrays indexed by ``sol.target``
-    (:class:`pipeline.dce.ik.Solutions`), ``config_id`` (S,) for the solutions."""
-    t = sol.target
-    n = sol.q.shape[1]
-    reached = sol.branch >= 0
-    cols: dict[str, pa.Array] = {
-        "pose_id": pa.array(pose_id[t], pa.int64()),
-        "voxel_id": pa.array(voxel_id[t], pa.int64()),
-        "orientation_id": pa.array(orientation_id[t].astype(np.int32)),
-    }
-    for i, ax in enumerate("xyz"):
-        cols[ax] = pa.array(position[t, i])
-    for i, ax in enumerate("xyzw"):
-        cols[f"q{ax}"] = pa.nulls(len(t), pa.float64()) if quat is None else pa.array(quat[t, i])
-    cols["branch"] = pa.array(sol.branch.astype(np.int32), mask=~reached)
-    cols["reached"] = pa.array(reached)
-    cols["pos_err_m"] = pa.array(sol.pos_err)
-    cols["rot_err_rad"] = pa.nulls(len(t), pa.float64()) if quat is None else pa.array(sol.rot_err)
-    for i in range(n):
-        cols[f"q{i + 1}"] = pa.array(sol.q[:, i])
-    cols["config_id"] = pa.array(config_id, pa.int64(), mask=~reached)
-    schema = arrow_schema(taskspace_columns(n, quat is None), metadata)
-    return pa.table([cols[f.name] for f in schema], schema=schema)
+    (:class:`pipeline.dce.ik.Solutions`), ``config_id`` (S,) for the solutions; the columns of
+    :data:`pipeline.datasets.schema.TASKSPACE`, each built from its source by :data:`TASKSPACE_BUILDERS`."""
+    rows = _Targets(pose_id, voxel_id, orientation_id, position, quat, sol, config_id)
+    specs = taskspace_columns(sol.q.shape[1], quat is None)
+    return pa.table([TASKSPACE_BUILDERS[c.source](rows, c.key) for c in specs], schema=arrow_schema(specs, metadata))
 
 
 def column_values(table: pa.Table, name: str) -> np.ndarray:
     """A capability column as float64 (null → NaN)."""
     return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=float)
+
+
+@dataclass(frozen=True)
+class _Voxels:
+    """What the ``voxels/`` builders read: V consecutive voxels, K orientations each, and the best
+    branch of each reached (voxel, orientation): its flat slot voxel·K + orientation and its index
+    into the solutions' ``config`` and capability ``values`` (NaN = null)."""
+
+    ids: np.ndarray
+    positions: np.ndarray
+    K: int
+    actuator_set: str
+    slot: np.ndarray
+    best: np.ndarray
+    config: np.ndarray
+    values: dict[str, np.ndarray]
+
+    @property
+    def V(self) -> int:
+        return len(self.ids)
+
+    def grid(self, x: np.ndarray, fill: float) -> np.ndarray:
+        """(V, K): x of each (voxel, orientation)'s best branch, ``fill`` where none is reached."""
+        flat = np.full(self.V * self.K, fill, dtype=x.dtype)
+        flat[self.slot] = x[self.best]
+        return flat.reshape(self.V, self.K)
+
+    @cached_property
+    def has(self) -> np.ndarray:
+        """(V, K): the orientation has a branch."""
+        return self.grid(np.ones(len(self.config), dtype=bool), False)
+
+    @cached_property
+    def reach(self) -> np.ndarray:
+        return self.has.sum(axis=1)
+
+    def best_config(self) -> pa.Array:
+        arg = np.argmax(self.grid(self.values[BEST_BY], -np.inf), axis=1)
+        bc = self.grid(self.config.astype(np.int64), -1)[np.arange(self.V), arg]
+        return pa.array(bc, pa.int64(), mask=self.reach == 0)
+
+    def aggregate(self, name: str, stat: str) -> pa.Array:
+        """``stat`` (min or mean) of the best branches' ``name`` over the reachable orientations."""
+        g, ok = self.grid(self.values[name], np.nan), self.has
+        cnt = ok.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            if stat == "min":
+                x = np.where(ok, g, np.inf).min(axis=1)
+            else:
+                x = np.where(ok, g, 0.0).sum(axis=1) / cnt
+        return _nullable(np.where(cnt > 0, x, np.nan))
+
+
+#: source of :data:`pipeline.datasets.schema.VOXELS` -> builder (voxels, expansion key) -> column.
+VOXEL_BUILDERS: dict[str, Callable[[_Voxels, Any], pa.Array]] = {
+    "voxel_ids": lambda v, _: pa.array(v.ids, pa.int64()),
+    "actuator_set": lambda v, _: pa.array([v.actuator_set] * v.V, pa.string()),
+    "positions": lambda v, i: pa.array(v.positions[:, i]),
+    "K": lambda v, _: pa.array(np.full(v.V, v.K, dtype=np.int32)),
+    "reach": lambda v, _: pa.array(v.reach.astype(np.int32)),
+    "reach / K": lambda v, _: pa.array(v.reach / v.K),
+    "best branch config_id": lambda v, _: v.best_config(),
+    "best branch aggregate": lambda v, key: v.aggregate(*key),
+}
 
 
 def voxel_table(
@@ -164,52 +200,15 @@ def voxel_table(
 ) -> pa.Table:
     """``voxels/`` rows of the V voxels ``voxel_ids`` (consecutive) from the S reached solutions
     (their voxel, orientation, config_id and capability ``values`` by column name, NaN = null;
-    module docstring)."""
-    V = len(voxel_ids)
+    module docstring); the ``columns`` of :data:`pipeline.datasets.schema.VOXELS`, each built from its
+    source by :data:`VOXEL_BUILDERS`."""
     key = (sol_voxel - voxel_ids[0]) * K + sol_orientation
-    score = values[BEST_BY]
-    order = np.lexsort((sol_config, -score, key))  # per key: best score first, then lowest branch
+    order = np.lexsort((sol_config, -values[BEST_BY], key))  # per key: best score first, then lowest branch
     first = np.ones(len(order), dtype=bool)
     first[1:] = key[order][1:] != key[order][:-1]
     best = order[first]
-    has = np.zeros(V * K, dtype=bool)
-    has[key[best]] = True
-    reach = has.reshape(V, K).sum(axis=1)
-    cols: dict[str, pa.Array] = {
-        "voxel_id": pa.array(voxel_ids, pa.int64()),
-        "actuator_set": pa.array([actuator_set] * V, pa.string()),
-        "x": pa.array(positions[:, 0]),
-        "y": pa.array(positions[:, 1]),
-        "z": pa.array(positions[:, 2]),
-        "n_orientations": pa.array(np.full(V, K, dtype=np.int32)),
-        "reachable_orientations": pa.array(reach.astype(np.int32)),
-        "reachable_fraction": pa.array(reach / K),
-    }
-    grid_score = np.full(V * K, -np.inf)
-    grid_score[key[best]] = score[best]
-    grid_cfg = np.full(V * K, -1, dtype=np.int64)
-    grid_cfg[key[best]] = sol_config[best]
-    arg = np.argmax(grid_score.reshape(V, K), axis=1)
-    bc = grid_cfg.reshape(V, K)[np.arange(V), arg]
-    cols["best_config_id"] = pa.array(bc, pa.int64(), mask=reach == 0)
-    for c in columns:
-        if c.name in cols:
-            continue
-        name, stat = c.name.rsplit("_", 1)
-        flat = np.full(V * K, np.nan)
-        flat[key[best]] = values[name][best]
-        g = flat.reshape(V, K)
-        ok = has.reshape(V, K)
-        cnt = ok.sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            if stat == "min":
-                x = np.where(ok, g, np.inf).min(axis=1)
-            else:
-                x = np.where(ok, g, 0.0).sum(axis=1) / cnt
-        x = np.where(cnt > 0, x, np.nan)
-        cols[c.name] = _nullable(x)
-    schema = arrow_schema(columns, metadata)
-    return pa.table([cols[f.name] for f in schema], schema=schema)
+    vox = _Voxels(voxel_ids, positions, K, actuator_set, key[best], best, sol_config, values)
+    return pa.table([VOXEL_BUILDERS[c.source](vox, c.key) for c in columns], schema=arrow_schema(columns, metadata))
 
 
 def _float_nan(table: pa.Table, where: str) -> list[str]:

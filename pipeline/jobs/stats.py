@@ -23,7 +23,7 @@ from pipeline.datasets import derived
 from pipeline.datasets.derived import settings_hash
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.runs import read_run
-from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
+from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata, payload_stats_columns
 from pipeline.datasets.storage import (
     Location,
     clean_dead_temps,
@@ -253,19 +253,6 @@ def stats_columns(scfg: StatsConfig) -> list[Column]:
 
 
 PAYLOAD_PREFIXES = ("payload_max_", "payload_min_")
-
-
-def payload_stats_columns() -> list[Column]:
-    """Columns of ``stats/payload-<set>.parquet``: one row per payload column of ``capability/``."""
-    return [
-        Column("actuator_set", STR, "-", "actuator set name"),
-        Column("column", STR, "-", "payload column of capability/ (payload_max_<case> = m_max, payload_min_<case>)"),
-        Column("n_configs", I64, "-", "configurations of the actuator set (rows of capability/)"),
-        Column("n_null", I64, "-", "configurations with no feasible payload (null): excluded from min, mean, max"),
-        Column("min", F64, "kg", "minimum over the workspace of the non-null values"),
-        Column("mean", F64, "kg", "mean (unweighted) over the workspace of the non-null values"),
-        Column("max", F64, "kg", "maximum over the workspace of the non-null values"),
-    ]
 
 
 def payload_summary(parts: list[str], names: list[str]):

@@ -1,5 +1,6 @@
-"""The column spec (pipeline.datasets.schema.CAPABILITY, DCC) is the one place a column is defined:
-every specified column is built, every builder is specified, and the README's tables are the spec's."""
+"""The column spec (pipeline.datasets.schema.CAPABILITY, DCC, CHECK, TASKSPACE, VOXELS, PAYLOAD_STATS) is the
+one place a column is defined: every specified column is built, every builder is specified, and the README's tables
+are the spec's."""
 
 from __future__ import annotations
 
@@ -12,14 +13,21 @@ from pipeline import api
 from pipeline.datasets import schema
 from pipeline.datasets.query import schema_markdown
 from pipeline.datasets.tables import CAPABILITY_BUILDERS, CHECK_BUILDERS, DCC_BUILDERS, capability_table, dcc_table
+from pipeline.datasets.taskspace import TASKSPACE_BUILDERS, VOXEL_BUILDERS
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize(
     ("spec", "builders"),
-    [(schema.CAPABILITY, CAPABILITY_BUILDERS), (schema.DCC, DCC_BUILDERS), (schema.CHECK, CHECK_BUILDERS)],
-    ids=["capability", "dcc", "check"],
+    [
+        (schema.CAPABILITY, CAPABILITY_BUILDERS),
+        (schema.DCC, DCC_BUILDERS),
+        (schema.CHECK, CHECK_BUILDERS),
+        (schema.TASKSPACE, TASKSPACE_BUILDERS),
+        (schema.VOXELS, VOXEL_BUILDERS),
+    ],
+    ids=["capability", "dcc", "check", "taskspace", "voxels"],
 )
 def test_every_specified_column_has_a_builder_and_every_builder_a_column(spec, builders):
     sources = [s.source for s in schema.specs(spec)]
@@ -28,13 +36,17 @@ def test_every_specified_column_has_a_builder_and_every_builder_a_column(spec, b
     assert set(builders) - set(sources) == set(), "built but not specified"
 
 
-def test_spec_fields_are_valid():
-    for s in schema.specs(schema.CAPABILITY) + schema.specs(schema.DCC) + schema.specs(schema.CHECK):
+SPECS = (schema.CAPABILITY, schema.DCC, schema.CHECK, schema.TASKSPACE, schema.VOXELS, schema.PAYLOAD_STATS)
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=["capability", "dcc", "check", "taskspace", "voxels", "payload_stats"])
+def test_spec_fields_are_valid(spec):
+    for s in schema.specs(spec):
         assert s.when in schema.WHEN, s.name
         assert s.over == "" or s.over in schema.OVER, s.name
         if s.over:
             assert schema.OVER[s.over] in s.name, f"{s.name}: a column over {s.over} names it"
-    names = [s.name for s in schema.specs(schema.CAPABILITY)]
+    names = [s.name for s in schema.specs(spec)]
     assert len(names) == len(set(names)), "a column is specified twice"
 
 
@@ -83,3 +95,18 @@ def test_check_table_holds_exactly_the_specified_columns(puma):
     tab = res.to_arrow()
     assert tab.schema.names == [c.name for c in schema.check_columns(puma.n)]
     assert tab.num_rows == 11 and tab.schema.field("torque1").metadata[b"unit"] == b"N*m"
+
+
+def test_voxel_columns_aggregate_the_capability_columns():
+    """Each voxels/ aggregate (min, mean) is of a capability column with the capability column's unit."""
+    cfg = api.load_config("puma560")
+    rob = cfg.robot
+    payload = cfg.payload_capacity is not None
+    cap = {c.name: c for c in schema.capability_columns(rob.n, rob.n_linear, (), cfg.points, payload, m=rob.n_task)}
+    agg = [c for c in schema.voxel_columns(rob.n_angular, cfg.points, payload) if c.source == "best branch aggregate"]
+    want = ["acc_lin_max", "acc_ang_max", "force_max", "alpha_pct", *(f"point_{p.name}_scale" for p in cfg.points)]
+    want += [f"payload_max_{p.name}" for p in cfg.points] if payload else []
+    assert [c.name for c in agg] == [f"{a}_{s}" for a in want for s in ("min", "mean")]
+    for c in agg:
+        name, stat = c.key
+        assert c.name == f"{name}_{stat}" and c.unit == cap[name].unit
