@@ -62,11 +62,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from pipeline.datasets.manifest import Manifest
 from pipeline.dce.capability import evaluate
 from pipeline.dce.payload import payload_capacity
 from pipeline.jobs.mapping import EVAL_BLOCK, WORKER_MALLOC_MMAP, WORKER_MALLOC_TRIM
@@ -288,11 +290,9 @@ def checksum_seconds(out: str) -> float:
     its manifest records (:func:`pipeline.datasets.storage.checksum_problem`, what resume and
     ``verify`` do). Writing computes the same CRC on the same bytes, so the checksums cost about
     twice this per map (write, then one resume or verify)."""
-    import json
-
     from pipeline.datasets.storage import checksum_problem
 
-    sums = json.loads((Path(out) / "manifest.json").read_text())["checksums"]
+    sums = _manifest(Path(out)).checksums or {}
     t = time.perf_counter()
     bad = [n for n, rec in sums.items() if checksum_problem(Path(out) / n, rec) is not None]
     dt = time.perf_counter() - t
@@ -365,17 +365,37 @@ def task_bench_config(tmp: str, robot: str, box: str, orientations: int = 24, se
     return cfg
 
 
-def taskspace_run(robot: str, box: str, seeds: int = 32, orientations: int = 24) -> tuple[float, float, dict]:
-    """End-to-end task-space ``map`` (2 local workers, K ``orientations``); (wall s, peak RSS MiB,
-    the manifest)."""
-    import json
+def _manifest(out: Path) -> Manifest:
+    """The manifest of the map the bench just wrote in ``out``."""
+    man = Manifest.load(out)
+    if man is None:
+        raise SystemExit(f"{out}: no manifest.json")
+    return man
 
+
+@dataclass(frozen=True)
+class TaskRun:
+    """What a bench task-space map measured: wall s, peak RSS [MiB], its voxels and target poses
+    (manifest ``grid``) and its ``taskspace_this_run`` timings and counts."""
+
+    seconds: float
+    peak: float
+    voxels: int
+    poses: int
+    this_run: dict[str, float]
+
+
+def taskspace_run(robot: str, box: str, seeds: int = 32, orientations: int = 24) -> TaskRun:
+    """End-to-end task-space ``map`` (2 local workers, K ``orientations``), measured."""
     with tempfile.TemporaryDirectory() as tmp:
         cfg = task_bench_config(tmp, robot, box, orientations=orientations, seeds=seeds)
         cmd = [sys.executable, "-m", "pipeline", "map", robot, "--config", str(cfg), "--out", f"{tmp}/out"]
         dt, peak = timed([*cmd, "--quiet", "--workers", "2"])
-        man = json.loads(Path(f"{tmp}/out/manifest.json").read_text())
-    return dt, peak, man
+        man = _manifest(Path(f"{tmp}/out"))
+    grid = man.grid
+    if grid is None or grid.voxels is None or grid.size is None or man.taskspace_this_run is None:
+        raise SystemExit(f"{robot}: the task-space map's manifest has no grid voxels, size or taskspace_this_run")
+    return TaskRun(dt, peak, grid.voxels, grid.size, man.taskspace_this_run)
 
 
 def taskspace_bench(
@@ -386,12 +406,11 @@ def taskspace_bench(
     steps for a quick check."""
     for step, z, tag in ((small_step, 0.8, "small"), (main_step, 0.5, "main")):
         box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-{z}, {z}], step = {step:.15g} }}"
-        dt, peak, man = taskspace_run("puma560", box)
-        nv = man["grid"]["voxels"]
-        t = man["taskspace_this_run"]
+        r = taskspace_run("puma560", box)
+        nv, t = r.voxels, r.this_run
         name = f"taskspace_map_{nv}"
-        line(name, man["grid"]["size"] / dt, f"target poses/s end to end (PUMA 560, {nv} voxels x 24, 2 workers)")
-        line(f"{name}_peak_rss", peak, "MiB")
+        line(name, r.poses / r.seconds, f"target poses/s end to end (PUMA 560, {nv} voxels x 24, 2 workers)")
+        line(f"{name}_peak_rss", r.peak, "MiB")
         if tag == "main":
             line(f"{name}_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), "ratio (target <= 4)")
             line(f"{name}_reached", 100 * t["reached_targets"] / t["targets"], "% of target poses")
@@ -399,12 +418,11 @@ def taskspace_bench(
     runs = []
     for st in (ur5_step * 2, ur5_step):  # two sizes: the fixed start-up cost is fitted, not scaled
         box = f"{{ x = [-0.95, 0.95], y = [-0.95, 0.95], z = [-0.85, 1.05], step = {st:.6g} }}"
-        dt, _, man = taskspace_run("ur5", box)
-        runs.append((man["grid"]["voxels"], dt))
-    (v1, t1), (v2, t2) = runs
-    t = man["taskspace_this_run"]
+        runs.append(taskspace_run("ur5", box))
+    (v1, t1), (v2, t2) = ((r.voxels, r.seconds) for r in runs)
+    t = runs[-1].this_run
     line("taskspace_ur5_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), f"ratio ({v2} voxels; target <= 4)")
-    line("taskspace_ur5_poses_per_s", man["grid"]["size"] / t2, f"target poses/s end to end ({v2} voxels x 24)")
+    line("taskspace_ur5_poses_per_s", runs[-1].poses / t2, f"target poses/s end to end ({v2} voxels x 24)")
     slope = (t2 - t1) / (v2 - v1) if v2 != v1 else t2 / v2
     fine = (round(1.9 / 0.025) + 1) ** 3
     hours = (t1 + slope * (fine - v1)) / 3600
@@ -421,13 +439,12 @@ def taskspace_rss_pair(step_10k: float, step_100k: float, orientations: int = 4)
     peaks = []
     for step, z in ((step_10k, 0.5), (step_100k, 39 * step_100k / 2)):
         box = f"{{ x = [-0.8, 0.8], y = [-0.8, 0.8], z = [-{z:.15g}, {z:.15g}], step = {step:.15g} }}"
-        dt, peak, man = taskspace_run("puma560", box, orientations=orientations)
-        nv = man["grid"]["voxels"]
-        peaks.append(peak)
+        r = taskspace_run("puma560", box, orientations=orientations)
+        peaks.append(r.peak)
         line(
-            f"taskspace_rss_k{orientations}_{nv}_peak_rss",
-            peak,
-            f"MiB (PUMA 560, {nv} voxels x K = {orientations}, {dt:.0f} s)",
+            f"taskspace_rss_k{orientations}_{r.voxels}_peak_rss",
+            r.peak,
+            f"MiB (PUMA 560, {r.voxels} voxels x K = {orientations}, {r.seconds:.0f} s)",
         )
     line(
         f"taskspace_rss_k{orientations}_flatness", peaks[1] / peaks[0], "ratio of peak RSS, 10x the voxels (target ~1)"

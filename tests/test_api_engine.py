@@ -26,7 +26,7 @@ def test_run_map_honours_an_in_memory_config_edit(tmp_path):
     assert res.summary.rows == 40
     run = res.open()
     assert run.capability.select(pl.len()).collect().item() == 40
-    assert run.manifest["fingerprint"] == cfg.fingerprint()
+    assert run.manifest.fingerprint == cfg.fingerprint()
     assert repr(run) == f"Run({str(tmp_path / 'o')!r}, robot='planar2', status='complete', rows=40)"
 
 

@@ -245,11 +245,3 @@ class Manifest(_Record):
     def config_tables(self) -> dict[str, Any]:
         """The config tables the map read, as parsed (``inputs.config``; empty if not recorded)."""
         return dict((self.inputs or {}).get("config") or {})
-
-    # Transitional mapping access, for the modules not converted yet (pipeline/viz/recording.py,
-    # pipeline/bench.py): new code uses the attributes.
-    def __getitem__(self, key: str) -> Any:
-        return self.to_dict()[key]
-
-    def get(self, key: str, default: Any = None) -> Any:
-        return self.to_dict().get(key, default)

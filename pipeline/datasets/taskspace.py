@@ -76,9 +76,9 @@ class _Targets:
     def reached(self) -> np.ndarray:
         return self.sol.branch >= 0
 
-    def oriented(self, x: Callable[[], np.ndarray]) -> pa.Array:
-        """x() where the targets have an orientation, null for a position-only task."""
-        return pa.nulls(len(self.t), pa.float64()) if self.quat is None else pa.array(x())
+    def oriented(self, x: Callable[[np.ndarray], np.ndarray]) -> pa.Array:
+        """x(quat) where the targets have an orientation (quat (T, 4)), null for a position-only task."""
+        return pa.nulls(len(self.t), pa.float64()) if self.quat is None else pa.array(x(self.quat))
 
 
 #: source of :data:`pipeline.datasets.schema.TASKSPACE` -> builder (targets, expansion key) -> column.
@@ -87,11 +87,11 @@ TASKSPACE_BUILDERS: dict[str, Callable[[_Targets, Any], pa.Array]] = {
     "voxel_id": lambda r, _: pa.array(r.voxel_id[r.t], pa.int64()),
     "orientation_id": lambda r, _: pa.array(r.orientation_id[r.t].astype(np.int32)),
     "position": lambda r, i: pa.array(r.position[r.t, i]),
-    "quaternion": lambda r, i: r.oriented(lambda: r.quat[r.t, i]),
+    "quaternion": lambda r, i: r.oriented(lambda quat: quat[r.t, i]),
     "Solutions.branch": lambda r, _: pa.array(r.sol.branch.astype(np.int32), mask=~r.reached),
     "Solutions.branch:reached": lambda r, _: pa.array(r.reached),
     "Solutions.pos_err": lambda r, _: pa.array(r.sol.pos_err),
-    "Solutions.rot_err": lambda r, _: r.oriented(lambda: r.sol.rot_err),
+    "Solutions.rot_err": lambda r, _: r.oriented(lambda _: r.sol.rot_err),
     "Solutions.q": lambda r, i: pa.array(r.sol.q[:, i]),
     "config_ids": lambda r, _: pa.array(r.config_id, pa.int64(), mask=~r.reached),
 }

@@ -245,7 +245,7 @@ def run_record(
     out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
-    cfg = load_config(man["robot"], man["config"])
+    cfg = load_config(*man.robot_config())
     robot = cfg.robot
     path = out_location(path, "--output") if path else out / f"{robot.name}.rrd"
     plan = record_plan(out, robot)
@@ -255,7 +255,7 @@ def run_record(
     with atomic_file(path) as tmp:
         try:
             rec = rr.RecordingStream(
-                "dcmap", recording_id=f"dcmap-{robot.name}-{man.get('fingerprint', '')[:16]}", send_properties=False
+                "dcmap", recording_id=f"dcmap-{robot.name}-{man.fingerprint[:16]}", send_properties=False
             )
             layout = blueprint(plan.sets, plan.arm.root, plan.st is not None, plan.payload)
             rec.save(str(tmp), default_blueprint=layout)
@@ -428,7 +428,7 @@ def find_recording(out: Location, name: str) -> Location:
     ``out/<name>.rrd``, else the first ``*.rrd`` there. OutputError (exit 2) when there is none,
     or when it was built from another map run (:func:`pipeline.datasets.derived.require_fresh`)."""
     from pipeline.datasets import derived
-    from pipeline.datasets.storage import read_manifest
+    from pipeline.datasets.manifest import Manifest
 
     rrd = out / f"{name}.rrd"
     if not rrd.is_file():
@@ -436,7 +436,7 @@ def find_recording(out: Location, name: str) -> Location:
         if not found:
             raise OutputError("no recording; run `python -m pipeline record ROBOT` first", str(rrd))
         rrd = found[0]
-    man = read_manifest(out)
+    man = Manifest.load(out)
     if man is not None:
         derived.require_fresh(out, man, [rrd])
     return rrd
