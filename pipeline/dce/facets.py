@@ -107,7 +107,7 @@ import functools
 import itertools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -741,23 +741,14 @@ def facet_dce(
     peak = np.asarray(peak_torque, dtype=float)
     build = _exact_rows if mode == "exact" else _dce_rows
     rows = build(kin, mass_matrix, jacobian, transmission, peak, max_speed, n_linear, flat)
+    same: dict[str, Any] = {k: v for k, v in rows._asdict().items() if k not in _MODE_ONLY}  # as FacetDCE names them
     return FacetDCE(
-        E=rows.E,
-        calE=rows.calE,
-        A=rows.A,
-        F=rows.F,
+        **same,
         G=np.concatenate([rows.g, -rows.g], axis=1),
-        T=rows.T,
         J_inv=kin.J_pinv,
         cond_j=kin.cond_j,
         singular=kin.singular,
         n_linear=n_linear,
-        row_actuator=rows.row_actuator,
-        dots=rows.dots,
-        valid=rows.valid,
-        canonical=rows.canonical,
-        S_v=rows.S_v,
-        S_w=rows.S_w,
         H=_velocity(rows.E, rows.coriolis_dots, transmission, kin, christoffel, jacobian_derivative),
         mode=mode,
         n_actuators=kin.K.shape[2],
@@ -766,7 +757,8 @@ def facet_dce(
 
 
 class _ModeRows(NamedTuple):
-    """What a mode's rows differ in (:func:`facet_dce` builds the rest once)."""
+    """What a mode's rows differ in (:func:`facet_dce` builds the rest once); every field but
+    :data:`_MODE_ONLY` is the :class:`FacetDCE` field of the same name."""
 
     E: np.ndarray  # (N, R/2, m) upper rows' normals
     calE: np.ndarray  # (N, R/2, m) their force rows
@@ -781,6 +773,10 @@ class _ModeRows(NamedTuple):
     S_v: np.ndarray
     S_w: np.ndarray
     coriolis_dots: np.ndarray  # the second argument of the Coriolis row forms
+
+
+#: The :class:`_ModeRows` fields that are not :class:`FacetDCE` fields of the same name.
+_MODE_ONLY = ("g", "coriolis_dots")
 
 
 def _exact_rows(kin, mass_matrix, jacobian, transmission, peak_torque, max_speed, r: int, flat=None) -> _ModeRows:
