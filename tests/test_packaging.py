@@ -132,3 +132,18 @@ def test_installed_package_ships_the_example_trajectories(installed, tmp_path):
         [str(installed), "-c", code], cwd=tmp_path, env=CLEAN_ENV, capture_output=True, text=True, check=True
     ).stdout
     assert "site-packages" in out and "['panda_reach.csv', 'puma560_pick.csv']" in out
+
+
+def test_every_code_package_is_listed_for_setuptools():
+    """pyproject's explicit ``packages`` list names every folder of pipeline/ that has an
+    ``__init__.py`` (a new subpackage left out installs without its modules: ModuleNotFoundError
+    only outside the source tree)."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for p in (ROOT / "pipeline").rglob("__init__.py")
+        if "_data" not in p.parts
+    }
+    assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"
