@@ -17,6 +17,13 @@ Architecture: the folders are layers; each imports only the layers below it (tes
 - ``errors``         the exception hierarchy;  ``bench``  ``make bench``
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from typing import Any
+
 __version__ = "0.2.0"
 
 #: Version of the datasets' layout (columns, names, metadata). Every output records it; an output of
@@ -70,7 +77,7 @@ _API = {
 __all__ = ["COMPUTE_VERSION", "SCHEMA_VERSION", "__version__", *_API]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:  # the API's heterogeneous names (functions, classes)
     if name in _API:
         import importlib
 

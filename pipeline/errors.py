@@ -27,7 +27,7 @@ class InputError(DcmapError, ValueError):
 
     exit_code = 2
 
-    def __init__(self, message: str, source: str | None = None, key: str | None = None):
+    def __init__(self, message: str, source: str | None = None, key: str | None = None) -> None:
         self.message = message
         self.source = source
         self.key = key

@@ -152,7 +152,7 @@ def inspect_cmd(
     point: _Point = None,
     as_json: bool = flag("print JSON (the only format for now)", "--json"),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
     the payload capacity in kg when the config has a [payload_capacity] table)."""
     import numpy as np
@@ -214,7 +214,7 @@ def query_cmd(
 
 
 @app.command("schema")
-def schema_cmd(robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()):
+def schema_cmd(robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()) -> None:
     """Print the datasets' columns with types and units as Markdown tables (the docs' dataset reference)."""
     from pipeline.datasets.query import schema_markdown
 
@@ -222,7 +222,7 @@ def schema_cmd(robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBO
 
 
 @app.command("robots")
-def robots_cmd(quiet_: bool = quiet_option()):
+def robots_cmd(quiet_: bool = quiet_option()) -> None:
     """List the built-in robots, one line each: name, joints, task, grid size, actuator sets."""
     from pipeline.cli.starter import robots_lines
 

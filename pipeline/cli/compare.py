@@ -81,7 +81,7 @@ def compare_cmd(
     as_json: bool = flag("print the summary as JSON (key path e.g. quantities.alpha_pct.ratio.median)", "--json"),
     no_figures: bool = flag("skip the figures (hypersurface overlay, ratio histogram)", "--no-figures"),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Compare two designs: two actuator sets of one run, or two runs of the same robot and grid
     (joined on config_id). Per configuration the ratio B/A and difference B-A of |v'|_b (m/s^2),
     |w'|_b (rad/s^2), |F|_b (N), |M|_b (N*m), alpha (%), each point's scale and m_max (kg), and
@@ -107,7 +107,7 @@ def report_cmd(
     out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """One self-contained HTML page of the run, OUT/report.html (no network needed to open it):
     the run (robot, grid, sets, levels, points, provenance), the headline numbers per set, the
     figures of OUT/figures (embedded), the comparison of the sets, the worst configurations with

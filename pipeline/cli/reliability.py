@@ -18,7 +18,7 @@ def verify_cmd(
         None, metavar="DIR|URL", help="output directory or object-store URL (default: outputs/<robot>)"
     ),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Check a finished output directory: parts readable, schema and units as documented, row
     counts as in the manifest, no duplicate keys, status complete. Exit 0 (ok) or 1 (problems)."""
     from pipeline.datasets.storage import default_out

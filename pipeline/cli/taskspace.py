@@ -23,7 +23,7 @@ def voxels_cmd(
     z: float | None = typer.Option(None, "--z", metavar="M", help="z of the x-y slice, m (default: the middle layer)"),
     no_record: bool = flag("figures only, no Rerun recording", "--no-record"),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Heat maps of a voxel aggregate (x-z slice at y, x-y slice at z, colour bar in its unit) in
     OUT/figures/taskspace_*.png|svg, and the Rerun recording OUT/ROBOT_taskspace.rrd: the voxel
     cloud coloured by the aggregate, the arm at each voxel's best IK branch on the `voxel` timeline."""

@@ -31,7 +31,7 @@ def stats_cmd(
     workers: int | None = typer.Option(None, metavar="N", help="Dask workers (default: CPU count)"),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Statistical Dynamic Capability Hypersurfaces over the configurations of a map run.
 
     Per actuator set and ray of the section (default |v'| m/s^2, |w'| rad/s^2, |v| m/s; each axis

@@ -217,7 +217,7 @@ class PartChecks:
     """The checks of every part of a joint map (:func:`verify`): present, readable, of the run, the
     bytes written, the documented schema, the keys of its chunk, no NaN, no unflagged non-finite value."""
 
-    def __init__(self, loc: Location, man: Manifest, cfg, fp: str | None, summary_cols: bool, found: Findings):
+    def __init__(self, loc: Location, man: Manifest, cfg, fp: str | None, summary_cols: bool, found: Findings) -> None:
         from pipeline.datasets.schema import capability_columns, dcc_columns
 
         self.loc, self.fp, self.found = loc, fp, found

@@ -37,7 +37,7 @@ class Interrupted(BaseException):
 
     ``done``/``total``: complete parts of the map when known (for the message)."""
 
-    def __init__(self, signum: int, done: int | None = None, total: int | None = None):
+    def __init__(self, signum: int, done: int | None = None, total: int | None = None) -> None:
         self.signum, self.done, self.total = signum, done, total
         super().__init__(signal.Signals(signum).name)
 

@@ -49,7 +49,7 @@ class Bar:
 
     WIDTH = 24
 
-    def __init__(self, total: float, unit: str, label: str = "", on: bool | None = None):
+    def __init__(self, total: float, unit: str, label: str = "", on: bool | None = None) -> None:
         self.total, self.unit, self.label = max(0, int(total)), unit, label
         self.on = enabled() if on is None else on
         self.done = 0
@@ -116,7 +116,7 @@ class Passes:
     """Progress of repeated passes over the same configurations (``select --workspace``): the
     :class:`~pipeline.selection.problem.Problem` calls ``start(N)`` per pass, ``update(k)`` per block."""
 
-    def __init__(self, label: str):
+    def __init__(self, label: str) -> None:
         self.label, self.passes = label, 0
         self.bar = Bar(0, "cfg", label)
 

@@ -19,6 +19,7 @@ import csv
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -244,7 +245,7 @@ def load_catalog(path: str | Path) -> Catalog:
     return Catalog(src, tuple(entries), "mass[kg]" in header, {a.name: a for a in entries})
 
 
-def actuator_from_spec(item, catalog: Catalog | None, source: str, key: str) -> Actuator:
+def actuator_from_spec(item: Any, catalog: Catalog | None, source: str, key: str) -> Actuator:
     """An actuator from a spec entry: a catalogue name, or an inline table with the fields of
     :class:`Actuator` (``peak_torque`` N·m, ``max_speed`` rad/s, ``rotor_inertia`` kg·m², ``mass`` kg,
     ``continuous_torque`` N·m, ``speed_torque`` "linear" or "flat")."""
@@ -278,7 +279,7 @@ def actuator_from_spec(item, catalog: Catalog | None, source: str, key: str) -> 
     raise ConfigError(f"expected a catalogue name or an inline table, got {item!r}", source, key)
 
 
-def _num(v) -> float:
+def _num(v: object) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise TypeError(v)
     return float(v)

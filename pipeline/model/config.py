@@ -30,6 +30,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -139,7 +140,7 @@ class RunConfig:
 MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity")
 
 
-def _float(v, src: str, key: str, minimum: float | None = 0.0) -> float:
+def _float(v: object, src: str, key: str, minimum: float | None = 0.0) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ConfigError(f"expected a finite number, got {v!r}", src, key)
     if minimum is not None and v < minimum:
@@ -147,7 +148,7 @@ def _float(v, src: str, key: str, minimum: float | None = 0.0) -> float:
     return float(v)
 
 
-def _sets(items, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
+def _sets(items: Any, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
     if items is None:
         return (ActuatorSet("original", robot.actuators.actuators),)
     if not isinstance(items, list) or not items:
@@ -191,7 +192,7 @@ def _sets(items, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
     return tuple(out)
 
 
-def _levels(items, src: str) -> tuple[Level, ...]:
+def _levels(items: Any, src: str) -> tuple[Level, ...]:
     if items is None:
         return ()
     if not isinstance(items, list):
@@ -205,7 +206,7 @@ def _levels(items, src: str) -> tuple[Level, ...]:
     return tuple(out)
 
 
-def parse_point(t, src: str, key: str) -> PerformancePoint:
+def parse_point(t: Any, src: str, key: str) -> PerformancePoint:
     """A performance point from a table with any of ``POINT_FIELDS`` (SI, ≥ 0) and a name."""
     if not isinstance(t, dict):
         raise ConfigError("expected a table", src, key)
@@ -262,7 +263,7 @@ def parse_point_text(text: str, source: str, name: str, allow_zero: bool = False
     return PerformancePoint(vd, wd, f, mo, v, w, payload, name=name)
 
 
-def _points(items, src: str) -> tuple[PerformancePoint, ...]:
+def _points(items: Any, src: str) -> tuple[PerformancePoint, ...]:
     if items is None:
         return ()
     if not isinstance(items, list):
@@ -348,7 +349,7 @@ def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) 
     return tuple(out)
 
 
-def _payload_capacity(t, src: str) -> PayloadCapacity | None:
+def _payload_capacity(t: Any, src: str) -> PayloadCapacity | None:
     """Validate ``[payload_capacity]`` (see the module docstring); None when absent."""
     if t is None:
         return None

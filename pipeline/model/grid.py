@@ -18,10 +18,14 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.errors import ConfigError
+
+if TYPE_CHECKING:
+    import polars as pl
 
 #: Largest value count of one joint in a ``ranges`` grid (its values are held in memory).
 MAX_PER_JOINT = 10**6
@@ -71,7 +75,7 @@ class Grid:
         return _read_q_file(Path(self.path), self.n)
 
 
-def read_table_file(path: Path, what: str, key: str):
+def read_table_file(path: Path, what: str, key: str) -> pl.DataFrame:
     """The Polars frame of a CSV or (``.parquet``) Parquet file that a config names at ``key``;
     ConfigError ("{what} file not found", "cannot read {what} file") otherwise."""
     import polars as pl
@@ -103,7 +107,7 @@ def _read_q_file(path: Path, n: int) -> np.ndarray:
     return q
 
 
-def _numbers(v, src: str, key: str) -> list[float]:
+def _numbers(v: Any, src: str, key: str) -> list[float]:
     if not isinstance(v, list) or not v or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
         raise ConfigError("expected a non-empty list of numbers", src, key)
     out = [float(x) for x in v]
@@ -112,7 +116,7 @@ def _numbers(v, src: str, key: str) -> list[float]:
     return out
 
 
-def grid_from_table(t, n: int, lower: np.ndarray, upper: np.ndarray, src: str, base: Path) -> Grid:
+def grid_from_table(t: Any, n: int, lower: np.ndarray, upper: np.ndarray, src: str, base: Path) -> Grid:
     """Parse and validate a ``[grid]`` table for an n-joint robot."""
     if not isinstance(t, dict):
         raise ConfigError("missing [grid] table", src, "grid")

@@ -41,6 +41,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -250,7 +251,7 @@ def load_robot(robot: str | Path) -> Robot:
     return robot_from_table(read_toml(path).get("robot"), path)
 
 
-def _resolve_urdf(value, path: Path) -> Path:
+def _resolve_urdf(value: object, path: Path) -> Path:
     src = str(path)
     if not isinstance(value, str) or not value:
         raise RobotSpecError("expected a URDF path (string)", src, "robot.urdf")
@@ -269,7 +270,7 @@ def erd_root() -> Path:
     return Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
 
 
-def _matrix(value, n: int, src: str, key: str) -> np.ndarray:
+def _matrix(value: object, n: int, src: str, key: str) -> np.ndarray:
     try:
         m = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -318,7 +319,7 @@ ROBOT_KEYS = frozenset(
 )
 
 
-def robot_from_table(t, path: Path) -> Robot:
+def robot_from_table(t: Any, path: Path) -> Robot:
     """Build a :class:`Robot` from the parsed ``[robot]`` table of ``path``."""
     src = str(path)
     if not isinstance(t, dict):
@@ -369,7 +370,7 @@ def robot_from_table(t, path: Path) -> Robot:
     )
 
 
-def _task_rows(task, n: int, src: str) -> tuple[int, ...]:
+def _task_rows(task: object, n: int, src: str) -> tuple[int, ...]:
     """``robot.task``: the distinct task rows, linear first, then angular (x y z order), 1 to n of
     them, as indices into the spatial Jacobian rows (:data:`TASK_ROWS`)."""
     if (
@@ -390,7 +391,7 @@ def _task_rows(task, n: int, src: str) -> tuple[int, ...]:
     return rows
 
 
-def _redundancy(redundancy, *, n: int, m: int, src: str) -> str:
+def _redundancy(redundancy: Any, *, n: int, m: int, src: str) -> str:
     """``robot.redundancy`` (one of :data:`REDUNDANCY`), refused for ``exact`` where the facet
     enumeration of n joints and m task rows has more than :data:`MAX_FACET_SUBSETS` subsets."""
     if redundancy not in REDUNDANCY:
@@ -436,7 +437,7 @@ def _transmission(t: dict, model: pin.Model, src: str) -> np.ndarray:
     return G
 
 
-def _default_actuators(acts, model: pin.Model, *, catalog: Catalog | None, src: str) -> ActuatorSet:
+def _default_actuators(acts: object, model: pin.Model, *, catalog: Catalog | None, src: str) -> ActuatorSet:
     """``robot.actuators``: the default set, one actuator per motor (names resolved in ``catalog``)."""
     n = model.nv
     if not isinstance(acts, list):
@@ -461,7 +462,7 @@ def _or_nan(v: float | None) -> float:
 
 
 def urdf_model(
-    xml: str, urdf_src: str, locked_spec, src: str
+    xml: str, urdf_src: str, locked_spec: object, src: str
 ) -> tuple[pin.Model, tuple[tuple[str, float], ...], UrdfInfo]:
     """The checked Pinocchio model of URDF text ``xml`` (named ``urdf_src`` in errors) with the
     joints of ``locked_spec`` ({name: value}, from spec file ``src``) locked; every joint left must
@@ -480,7 +481,7 @@ def urdf_model(
     return model, locked, info
 
 
-def lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
+def lock_joints(model: pin.Model, spec: object, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
     """The model with the joints of ``spec`` ({name: value}, rad or m) fixed at their values
     (pin.buildReducedModel: the bodies they carry become rigid parts of their parents). A floating
     or planar joint is locked at 0 only: its neutral placement (identity)."""
@@ -514,7 +515,7 @@ def lock_joints(model: pin.Model, spec, src: str) -> tuple[pin.Model, tuple[tupl
     return reduce_model(model, ids, q0), tuple(locked)
 
 
-def with_payload(model: pin.Model, frame_id: int, p, src: str) -> pin.Model:
+def with_payload(model: pin.Model, frame_id: int, p: object, src: str) -> pin.Model:
     """The model with the ``[robot.payload]`` table ``p`` (mass kg, com m, inertia kg*m^2) added to
     the body of frame ``frame_id``."""
     if not isinstance(p, dict) or set(p) - {"mass", "com", "inertia"}:

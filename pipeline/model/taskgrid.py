@@ -37,8 +37,10 @@ positions count (K = 1, no ``orientations`` key, quaternion columns of a poses f
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -135,7 +137,7 @@ class TaskGrid(Grid):
             return vox, ori, pos, quat
         return vox, ori, pos, np.tile(np.asarray(self.quats), (stop - start, 1))
 
-    def voxel_chunks(self, poses_per_task: int):
+    def voxel_chunks(self, poses_per_task: int) -> Iterator[tuple[int, int, int]]:
         """(index, first voxel, stop voxel) of each task: whole voxels, about ``poses_per_task``
         target poses each (at least one voxel)."""
         per = max(1, poses_per_task // self.n_orientations)
@@ -267,7 +269,7 @@ def _int(t: dict, key: str, default: int, lo: int, src: str, hi: int | None = No
     return v
 
 
-def _box(b, src: str) -> tuple[tuple[float, ...], float, tuple[int, ...]]:
+def _box(b: Any, src: str) -> tuple[tuple[float, ...], float, tuple[int, ...]]:
     key = "grid.box"
     if not isinstance(b, dict) or set(b) != {"x", "y", "z", "step"}:
         raise ConfigError("expected { x = [lo, hi], y = [lo, hi], z = [lo, hi], step = STEP } (m)", src, key)

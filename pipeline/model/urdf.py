@@ -6,10 +6,12 @@ arms) so that every URDF in ``configs/urdf/`` can be regenerated from published 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+import numpy.typing as npt
 
 
 @dataclass(frozen=True)
@@ -27,7 +29,9 @@ class Visual:
     rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
 
 
-def segment(p0, p1, radius: float, rgba=(0.7, 0.7, 0.7, 1.0)) -> Visual | None:
+def segment(
+    p0: npt.ArrayLike, p1: npt.ArrayLike, radius: float, rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+) -> Visual | None:
     """A cylinder of ``radius`` [m] from point ``p0`` to ``p1`` [m] (link frame); None if they coincide.
 
     Its rpy turns the cylinder's z axis onto u = (p1 - p0) / |p1 - p0|: pitch = atan2(√(ux² + uy²), uz)
@@ -138,5 +142,5 @@ def _num(x: float) -> str:
     return repr(float(x)) if x != 0 else "0"
 
 
-def _fmt(v) -> str:
+def _fmt(v: Iterable[float]) -> str:
     return " ".join(_num(x) for x in v)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -131,7 +132,9 @@ class UrdfInfo:
         return out[::-1]
 
 
-def _floats(text: str | None, count: int, default: tuple[float, ...] | None, what: str, src: str, key: str):
+def _floats(
+    text: str | None, count: int, default: tuple[float, ...] | None, what: str, src: str, key: str
+) -> tuple[float, ...]:
     if text is None:
         if default is None:
             raise RobotSpecError(f"{what}: missing; expected {count} number(s)", src, key)
@@ -164,7 +167,9 @@ def _inertial(el: ET.Element, src: str, key: str) -> UrdfInertial:
     if i_el is None:
         raise RobotSpecError("inertial: missing <inertia ixx iyy izz ixy ixz iyz> (kg*m^2)", src, key)
     vals = tuple(_floats(i_el.get(a), 1, None, f"inertia {a} (kg*m^2)", src, key)[0] for a in names)
-    inertial = UrdfInertial(mass, xyz, rpy, vals)
+    # _floats checked the counts (3, 3 and 6 numbers)
+    xyz3, rpy3 = cast("tuple[float, float, float]", xyz), cast("tuple[float, float, float]", rpy)
+    inertial = UrdfInertial(mass, xyz3, rpy3, cast("tuple[float, float, float, float, float, float]", vals))
     check_inertia(inertial.matrix(), src, key)
     return inertial
 
@@ -318,7 +323,7 @@ def _compare_inertias(model: pin.Model, info: UrdfInfo) -> None:
             )
 
 
-def resolve_frame(model: pin.Model, name, frame_type, src: str, key: str = "robot.frame") -> int:
+def resolve_frame(model: pin.Model, name: object, frame_type: str | None, src: str, key: str = "robot.frame") -> int:
     """The frame id of ``name``: the only frame of that name, else its body (link) frame, else the
     frame of type ``frame_type`` (a key of :data:`FRAME_TYPES`); an unknown or ambiguous name is
     one error line."""
@@ -350,7 +355,7 @@ def resolve_frame(model: pin.Model, name, frame_type, src: str, key: str = "robo
     return ids[0]
 
 
-def _type_name(t) -> str:
+def _type_name(t: pin.FrameType) -> str:
     return next(k for k, v in FRAME_TYPES.items() if v == t)
 
 

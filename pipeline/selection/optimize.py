@@ -109,7 +109,7 @@ class _Objective:
     per motor-mass vector (:meth:`links`); the values are the same numbers either way.
     """
 
-    def __init__(self, problem: Problem, catalog: Catalog, ymin: np.ndarray):
+    def __init__(self, problem: Problem, catalog: Catalog, ymin: np.ndarray) -> None:
         if problem.runner is not None and len(problem.q) <= IN_PROCESS_CONFIGS:
             problem = replace(problem, runner=None)  # a Dask round trip costs more than the grid
         self.problem, self.catalog, self.umin = problem, catalog, ymin
@@ -424,7 +424,7 @@ def _slsqp(
 
     hist: list[dict[str, object]] = []
 
-    def cb(yk, *_):
+    def cb(yk, *_) -> None:
         c = obj.constraints(yk)
         hist.append(
             {

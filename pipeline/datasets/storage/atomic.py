@@ -133,7 +133,7 @@ class _Checksummed:
     """A binary file wrapper that computes the checksums of what is written through it: CRC-32
     always, MD5 too when ``md5`` (an object store's ETag of a single PUT is the MD5 of the object)."""
 
-    def __init__(self, fh: BinaryIO, md5: bool):
+    def __init__(self, fh: BinaryIO, md5: bool) -> None:
         import hashlib
 
         self.fh, self.crc = fh, 0

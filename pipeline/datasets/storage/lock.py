@@ -47,7 +47,7 @@ class RunLock:
     """A held run lock. :meth:`check` raises :class:`OutputError` if it was lost (an object-store
     lease that another run took over after this one failed to renew it)."""
 
-    def __init__(self, path: Location):
+    def __init__(self, path: Location) -> None:
         self.path, self.lost = path, threading.Event()
 
     def check(self) -> None:

@@ -36,7 +36,7 @@ class ObjectPath:
 
     __slots__ = ("key", "scheme")
 
-    def __init__(self, url: str):
+    def __init__(self, url: str) -> None:
         scheme, _, rest = url.partition("://")
         self.scheme = scheme.lower()
         self.key = "/".join(p for p in rest.split("/") if p)
