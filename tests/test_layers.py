@@ -230,12 +230,25 @@ def _modules() -> dict[str, Path]:
     return out
 
 
-def _imports(mod: str, path: Path) -> list[tuple[str, str | None, int]]:
-    """(module imported, name imported from it or None, line) of every import statement of ``mod``."""
+def _imports(mod: str, path: Path, typing_only: bool = True) -> list[tuple[str, str | None, int]]:
+    """(module imported, name imported from it or None, line) of every import statement of ``mod``;
+    without those under ``if TYPE_CHECKING:`` (never run) when not ``typing_only``."""
     is_pkg = path.name == "__init__.py"
     pkg = mod if is_pkg else mod.rsplit(".", 1)[0]
     out: list[tuple[str, str | None, int]] = []
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    skip = {
+        id(n)
+        for node in ast.walk(tree)
+        if not typing_only
+        and isinstance(node, ast.If)
+        and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING")
+        for stmt in node.body
+        for n in ast.walk(stmt)
+    }
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
         if isinstance(node, ast.Import):
             out += [(a.name, None, node.lineno) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -296,11 +309,12 @@ def test_ast_no_private_names_imported_across_packages():
 
 
 def test_ast_no_import_cycles_between_modules():
-    """Tarjan's strongly connected components of the module import graph (lazy imports included)."""
+    """Tarjan's strongly connected components of the module import graph (lazy imports included;
+    typing-only ones, under ``if TYPE_CHECKING:``, are not run, so they make no cycle)."""
     mods = _modules()
     graph: dict[str, set[str]] = {m: set() for m in mods}
     for mod, path in mods.items():
-        for target, name, _line in _imports(mod, path):
+        for target, name, _line in _imports(mod, path, typing_only=False):
             t = f"{target}.{name}" if name and f"{target}.{name}" in mods else target
             if t in mods and t != mod and not mod.startswith(t + "."):  # a package's own __init__
                 graph[mod].add(t)

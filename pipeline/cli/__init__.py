@@ -214,7 +214,9 @@ def query_cmd(
 
 
 @app.command("schema")
-def schema_cmd(robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()) -> None:
+def schema_cmd(
+    robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()
+) -> None:
     """Print the datasets' columns with types and units as Markdown tables (the docs' dataset reference)."""
     from pipeline.datasets.query import schema_markdown
 

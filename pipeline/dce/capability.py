@@ -24,6 +24,7 @@ module's path is today's, unchanged (the facet path is proven equal to it in tes
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -117,7 +118,7 @@ def worst_direction(
     return _embed(unit, spatial_rows)
 
 
-def _linear(base: np.ndarray | None, sign: float, terms) -> np.ndarray:
+def _linear(base: np.ndarray | None, sign: float, terms: Sequence[tuple[np.ndarray, float]]) -> np.ndarray:
     """base + sign Σ coef · array over (array, coef) terms, summed left to right, skipping zero
     coefficients (the arrays are finite, so a skipped term only ever added ±0)."""
     out = None if base is None else np.array(base, dtype=float)
@@ -133,12 +134,23 @@ def _linear(base: np.ndarray | None, sign: float, terms) -> np.ndarray:
     return out if out is not None else np.zeros(terms[0][0].shape)
 
 
-def level_margin(cap_T: np.ndarray, F: np.ndarray, S_v, S_w, H, r: int, level: Level, C_v=None, C_w=None) -> np.ndarray:
+def level_margin(
+    cap_T: np.ndarray,
+    F: np.ndarray,
+    S_v: np.ndarray,
+    S_w: np.ndarray,
+    H: np.ndarray | None,
+    r: int,
+    level: Level,
+    C_v: np.ndarray | None = None,
+    C_w: np.ndarray | None = None,
+) -> np.ndarray:
     """𝕋 minus the force, speed–torque and Coriolis terms of a level, (N, 2n) N·m (eq. 3)."""
     t = _linear(
         cap_T, -1.0, ((F[..., 0], level.force), (F[..., 1], level.moment), (S_v, level.vel_lin), (S_w, level.vel_ang))
     )
     if level.vel_lin or level.vel_ang:
+        assert H is not None  # evaluate builds the velocity terms for a level with a speed
         t = t - coriolis_at(H, r, level.vel_lin, level.vel_ang, C_v, C_w)
     return t
 

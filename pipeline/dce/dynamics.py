@@ -177,7 +177,9 @@ def _jitter(q: np.ndarray, rel: float, terms: tuple[np.ndarray | None, ...]) -> 
         x *= 1.0 + rel * u
 
 
-def _static_pinocchio(model, q, fid, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _static_pinocchio(
+    model: pin.Model, q: np.ndarray, fid: int, rows: list[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """M (links only), g, J (task rows) and p by one Pinocchio call each per configuration."""
     N, n = q.shape
     data = model.createData()
@@ -199,7 +201,9 @@ def _static_pinocchio(model, q, fid, rows) -> tuple[np.ndarray, np.ndarray, np.n
     return M, g, J, p
 
 
-def _velocity_terms(model, data, q, fid, rows) -> tuple[np.ndarray, np.ndarray]:
+def _velocity_terms(
+    model: pin.Model, data: pin.Data, q: np.ndarray, fid: int, rows: list[int]
+) -> tuple[np.ndarray, np.ndarray]:
     """Γ (N, n, n, n) and D (N, len(rows), n, n) by 2n Pinocchio calls per configuration (the
     reference engine, see the module docstring)."""
     N, n = q.shape

@@ -209,7 +209,9 @@ def _polish(kin: Kinematics, qT: np.ndarray, pT: np.ndarray, RT: np.ndarray, res
     return qT
 
 
-def _iterate(kin: Kinematics, qT, pT, RT, free: np.ndarray, max_iter: int) -> np.ndarray:
+def _iterate(
+    kin: Kinematics, qT: np.ndarray, pT: np.ndarray, RT: np.ndarray | None, free: np.ndarray, max_iter: int
+) -> np.ndarray:
     """Damped least-squares iterations on the columns of qT (n, N) still running (module docstring).
     A problem also stops when it stalls: its error ‖e‖ fell by less than :data:`STALL` in each of
     :data:`STALL_STEPS` consecutive iterations while above 1e3 × the tolerance (a least-squares

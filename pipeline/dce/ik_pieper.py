@@ -19,11 +19,15 @@ checked by forward kinematics like a numeric solution (reached at 1e-6 m / 1e-6 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.dce import rigid
 from pipeline.dce.ik_pose import pose_error, pose_jacobian
+
+if TYPE_CHECKING:  # pipeline.dce.ik imports this module
+    from pipeline.dce.ik import Kinematics
 
 #: Geometry tolerance of :func:`pieper_of` [m, rad].
 GEOMETRY_TOL = 1e-9
@@ -57,7 +61,7 @@ def _closest_point(points: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, fl
     return x, dist
 
 
-def frames(kin, q: np.ndarray):
+def frames(kin: Kinematics, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(p (N, 3), R (N, 3, 3), axes (N, 6, 3), origins (N, 6, 3)) at q (N, 6)."""
     qT = np.ascontiguousarray(q.T)
     p, R, J = pose_jacobian(kin, qT)
@@ -65,7 +69,7 @@ def frames(kin, q: np.ndarray):
     return p.T, np.moveaxis(R, -1, 0), np.moveaxis(J[3:], -1, 0).swapaxes(1, 2), np.moveaxis(o, -1, 0).swapaxes(1, 2)
 
 
-def pieper_of(kin, checks: int = 32) -> Pieper | None:
+def pieper_of(kin: Kinematics, checks: int = 32) -> Pieper | None:
     """The closed form's constants, or None when the arm does not have the geometry (module
     docstring) or when the closed form fails to reproduce the poses of ``checks`` random
     configurations within the limits (to 1e-8 m and rad)."""
@@ -82,7 +86,7 @@ def pieper_of(kin, checks: int = 32) -> Pieper | None:
     return pp if np.all(best < 1e-8) else None
 
 
-def _constants(kin) -> Pieper | None:
+def _constants(kin: Kinematics) -> Pieper | None:
     """:func:`pieper_of`'s constants from the geometry at q = 0."""
     tree = kin.tree
     if (
@@ -114,7 +118,7 @@ def _sub1(w: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sum(w * np.cross(xp, yp), axis=-1), np.sum(xp * yp, axis=-1))
 
 
-def _sub2(w1, w2, p, q, sign: float) -> tuple[np.ndarray, np.ndarray]:
+def _sub2(w1: np.ndarray, w2: np.ndarray, p: np.ndarray, q: np.ndarray, sign: float) -> tuple[np.ndarray, np.ndarray]:
     """Paden–Kahan subproblem 2, batched: (θ1, θ2) with Rot(w1, θ1) Rot(w2, θ2) p = q, the root of
     ``sign`` (±1); the discriminant is clipped at 0 (the nearest solution where none exists)."""
     c = np.sum(w1 * w2, axis=-1)
@@ -138,7 +142,7 @@ def shoulder_roots(x: np.ndarray, u1: np.ndarray, u2: np.ndarray, h: float) -> t
     return np.arctan2(b, a), np.arccos(np.clip(r1, -1, 1))
 
 
-def candidates(kin, pp: Pieper, p_t: np.ndarray, R_t: np.ndarray) -> np.ndarray:
+def candidates(kin: Kinematics, pp: Pieper, p_t: np.ndarray, R_t: np.ndarray) -> np.ndarray:
     """The 8 closed-form candidates (P, 8, 6) [rad] for targets p_t (P, 3), R_t (P, 3, 3)."""
     P = len(p_t)
     W = p_t + np.einsum("nij,j->ni", R_t, pp.c)

@@ -54,7 +54,9 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
     return out
 
 
-def pose_error(kin: Any, qT: np.ndarray, p_t: np.ndarray, R_t: np.ndarray | None):
+def pose_error(
+    kin: Any, qT: np.ndarray, p_t: np.ndarray, R_t: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(error e (6, N) world [m; rad], position error (N,) m, rotation angle (N,) rad, J (6, n, N))."""
     p, R, J = pose_jacobian(kin, qT)
     e = np.zeros((6, qT.shape[1]))

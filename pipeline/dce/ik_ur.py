@@ -38,11 +38,15 @@ geometry departs from the ideal structure by more than :data:`GEOMETRY_TOL` but 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.dce.ik_pieper import _closest_point, _sub1, frames, shoulder_roots
 from pipeline.dce.ik_pose import pose_error
+
+if TYPE_CHECKING:  # pipeline.dce.ik imports this module
+    from pipeline.dce.ik import Kinematics
 
 #: Departure from the ideal structure below which the closed form is exact [m, rad].
 GEOMETRY_TOL = 1e-9
@@ -87,7 +91,7 @@ def _roots(value: np.ndarray, abc: tuple[float, float, float]) -> np.ndarray:
     return np.arctan2(C, B) + np.arccos(r)[..., None] * np.array([1.0, -1.0])
 
 
-def _structure(kin) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
+def _structure(kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
     """(p, R, axes (6, 3), origins (6, 3) at q = 0, the structure's largest departure [m, rad]),
     or None when the arm is not a 6-joint revolute chain with a 6-D task and the UR's axes."""
     tree = kin.tree
@@ -106,7 +110,7 @@ def _structure(kin) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, flo
     return (p, R, ax, o, dev) if dev <= STRUCTURE_TOL else None
 
 
-def _constants(kin) -> URArm | None:
+def _constants(kin: Kinematics) -> URArm | None:
     """:func:`ur_of`'s constants from the geometry at q = 0."""
     st = _structure(kin)
     if st is None:
@@ -126,7 +130,7 @@ def _constants(kin) -> URArm | None:
     )  # fmt: skip
 
 
-def ur_of(kin, checks: int = 32) -> URArm | None:
+def ur_of(kin: Kinematics, checks: int = 32) -> URArm | None:
     """The closed form's constants, or None when the arm does not have the geometry (module
     docstring) or when the closed form fails to reproduce the poses of ``checks`` random
     configurations within the limits (to 1e-8 m + rad; an approximate form to

@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from pipeline.dce.linalg import batched_inv, norm1, norm_last
 
@@ -69,7 +70,9 @@ class StaticRows:
         return row < self.n
 
 
-def static_rows(gravity: np.ndarray, jacobian: np.ndarray, transmission, peak_torque, n_linear: int) -> StaticRows:
+def static_rows(
+    gravity: np.ndarray, jacobian: np.ndarray, transmission: npt.ArrayLike, peak_torque: np.ndarray, n_linear: int
+) -> StaticRows:
     """:class:`StaticRows` for a batch: g (N, n) [N·m], J (N, m, n), G (n, n), Υ_bound (n,) [N·m]."""
     G_inv_T = np.linalg.inv(np.asarray(transmission, dtype=float)).T
     calE = G_inv_T @ np.swapaxes(jacobian, 1, 2)

@@ -68,13 +68,15 @@ acceleration or speed); force-only points and hold do not need it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from pipeline.dce import dynamics as dyn
-from pipeline.dce.matrices import row_norms
+from pipeline.dce.matrices import DCE, row_norms
 from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.dce.points import point_terms as _point_terms
 from pipeline.dce.velocity import beyond_speed_limit, coriolis_bound, coriolis_forms
@@ -82,6 +84,14 @@ from pipeline.errors import InputError
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.levels import PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
+
+if TYPE_CHECKING:  # capability imports this module; facets and points are imported lazily here
+    from pipeline.dce.capability import Capability, PointCapability, _Owner
+    from pipeline.dce.facets import FacetDCE
+    from pipeline.dce.points import PointResult
+
+#: A function of payload masses m (len(idx),) [kg] at configurations idx: F(m, idx) (len(idx),).
+MassFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 #: Name of the gravity-only case in :func:`payload_capacity`'s result.
 HOLD = "hold"
@@ -141,7 +151,7 @@ def _twice_signed(x: np.ndarray) -> np.ndarray:
     return np.concatenate([x, -x], axis=1)
 
 
-def payload_parts(robot: Robot, d: dyn.Dynamics, dce, geometry: PayloadGeometry, velocity: bool) -> PayloadParts:
+def payload_parts(robot: Robot, d: dyn.Dynamics, dce: DCE, geometry: PayloadGeometry, velocity: bool) -> PayloadParts:
     """Per-kg parts for the configurations of ``d`` (:class:`~pipeline.dce.dynamics.Dynamics`)
     and their DCE rows ``dce`` (:class:`~pipeline.dce.matrices.DCE` or, m < n, FacetDCE).
 
@@ -173,7 +183,7 @@ def payload_parts(robot: Robot, d: dyn.Dynamics, dce, geometry: PayloadGeometry,
 
 
 def _point_mass_parts(
-    robot: Robot, d: dyn.Dynamics, dce, geometry: PayloadGeometry, velocity: bool
+    robot: Robot, d: dyn.Dynamics, dce: DCE, geometry: PayloadGeometry, velocity: bool
 ) -> PayloadParts | None:
     """The per-kg parts of a point mass at the operational point in closed form, or None unless
     the geometry is one (com 0, no inertia) and the task's first rows are the three linear ones.
@@ -210,7 +220,7 @@ def rows_at_mass(
     parts: PayloadParts,
     mass: np.ndarray,
     idx: np.ndarray | slice = slice(None),
-):
+) -> FacetDCE:
     """The mode's DCE rows (FacetDCE) of the configurations ``idx`` of an arm with m < n, each
     carrying ``mass`` (len(idx),) [kg] of the payload body: the dynamics A₀ + m A₁, g₀ + m g₁,
     Γ₀ + m Γ₁ of ``d`` and ``parts`` (exact, linear in the inertias), rebuilt into facets (or
@@ -301,7 +311,7 @@ def _eig3_packed(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def point_rows(
-    dce, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None, parts: PayloadParts, point: PerformancePoint
+    dce: DCE, S_v: np.ndarray, S_w: np.ndarray, H: np.ndarray | None, parts: PayloadParts, point: PerformancePoint
 ) -> _Rows:
     """The m-dependent rows of ``point`` from the m-independent DCE (``dce``: a
     :class:`~pipeline.dce.matrices.DCE` or FacetDCE), speed–torque losses S_v, S_w (N, R), H₀ and
@@ -318,7 +328,7 @@ def point_rows(
     return _Rows(dce.E, parts.E1, const, dce.T, parts.G1, H, parts.H1, point, r, packed)
 
 
-def hold_rows(dce, parts: PayloadParts) -> _Rows:
+def hold_rows(dce: DCE, parts: PayloadParts) -> _Rows:
     """The rows of "hold" (the arm at rest holding the payload, q̈ = 0): the static rows
     |G⁻ᵀ (g₀ + m g₁)| <= Υ_bound, affine in m for every arm and geometry."""
     st = dce.static
@@ -326,7 +336,16 @@ def hold_rows(dce, parts: PayloadParts) -> _Rows:
     return _Rows(st.calE, st.calE, zero, st.T, parts.G1_static, None, None, PerformancePoint(name=HOLD), dce.n_linear)
 
 
-def point_terms(dce, S_v, S_w, H, parts: PayloadParts, point: PerformancePoint, mass: float, pc=None):
+def point_terms(
+    dce: DCE,
+    S_v: np.ndarray,
+    S_w: np.ndarray,
+    H: np.ndarray | None,
+    parts: PayloadParts,
+    point: PerformancePoint,
+    mass: float,
+    pc: Capability | PointCapability | _Owner | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """lin, quad, t (N, R) of eq. 11 for ``point`` carrying ``mass`` kg of payload. Parts that are
     not affine (m < n, :func:`rows_at_mass`) need ``pc``, an object with the fields ``robot``,
     ``dynamics`` and ``actuators`` (a Capability or PointCapability)."""
@@ -408,7 +427,7 @@ def _exact(rows: _Rows, bound: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return np.where(empty, np.nan, m_lo), np.where(empty, np.nan, m_hi), row
 
 
-def _convex_lower_bound(x, f) -> np.ndarray:
+def _convex_lower_bound(x: tuple[np.ndarray, ...], f: tuple[np.ndarray, ...]) -> np.ndarray:
     """A lower bound of a convex function on [x0, x3] from its values f at x0 < x1 < x2 < x3 (4
     arrays each): on [x0, x1] and [x2, x3] the secant through (x1, x2) extended, on [x1, x2] the
     larger of the secants through (x0, x1) and (x2, x3) extended (three-slope inequality)."""
@@ -421,7 +440,7 @@ def _convex_lower_bound(x, f) -> np.ndarray:
         outer = np.minimum(np.minimum(f1, f1 + s12 * (x0 - x1)), np.minimum(f2, f2 + s12 * (x3 - x2)))
         xc = np.clip((f2 - f1 + sa * x1 - sb * x2) / (sa - sb), x1, x2)
 
-        def env(x):
+        def env(x: np.ndarray) -> np.ndarray:
             return np.maximum(f1 + sa * (x - x1), f2 + sb * (x - x2))
 
         mid = np.minimum(np.minimum(env(x1), env(x2)), np.where(np.isfinite(xc), env(xc), np.inf))
@@ -430,7 +449,7 @@ def _convex_lower_bound(x, f) -> np.ndarray:
 
 
 def _golden(
-    F, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float, tol: float
+    F: MassFunction, idx: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray, bound: float, tol: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """A feasible payload (F ≤ 0) and F there per configuration of ``idx`` where F(0) = f_lo > 0
     and F(bound) = f_hi > 0, NaN where none is found: golden-section search of the convex F. A
@@ -439,7 +458,9 @@ def _golden(
     inside it) is positive: no feasible payload then."""
     g = (np.sqrt(5.0) - 1.0) / 2.0
     found, f_found = np.full(idx.size, np.nan), np.full(idx.size, np.nan)
-    act = np.arange(idx.size)
+    act: np.ndarray = np.arange(idx.size)
+    lo: np.ndarray
+    hi: np.ndarray
     lo, hi = np.zeros(idx.size), np.full(idx.size, bound)
     x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
     f1, f2 = F(x1, idx), F(x2, idx)
@@ -466,7 +487,7 @@ def _golden(
 
 
 def _boundary(
-    F, idx: np.ndarray, a: np.ndarray, fa: np.ndarray, b: np.ndarray, fb: np.ndarray, tol: float
+    F: MassFunction, idx: np.ndarray, a: np.ndarray, fa: np.ndarray, b: np.ndarray, fb: np.ndarray, tol: float
 ) -> np.ndarray:
     """The end of the feasible interval between a feasible a (F(a) = fa ≤ 0) and an infeasible b
     (fb > 0), per configuration of ``idx`` (a < b for the upper end, a > b for the lower one):
@@ -519,7 +540,7 @@ def _bisect(rows: _Rows, bound: float, tol: float, peak2: np.ndarray) -> tuple[n
     N = rows.T0.shape[0]
     every = np.arange(N)
 
-    def F(m, idx):
+    def F(m: np.ndarray, idx: np.ndarray) -> np.ndarray:
         return _violation(rows, m, idx, peak2).max(axis=1)
 
     f0, fM = F(np.zeros(N), every), F(np.full(N, bound), every)
@@ -576,7 +597,9 @@ def payload_interval(
 SEARCH_POINTS = 17
 
 
-def search_interval(feasible, N: int, bound: float, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def search_interval(
+    feasible: MassFunction, N: int, bound: float, tol: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The feasible payloads of a batch where no interval argument holds (m < n with rows rebuilt
     per mass): ``feasible(m, idx)`` -> (len(idx),) bool at payloads m (len(idx),) [kg].
 
@@ -619,7 +642,7 @@ def search_interval(feasible, N: int, bound: float, tol: float) -> tuple[np.ndar
     return m_min, m_max, gap
 
 
-def payload_capacity(cap, settings: PayloadCapacity) -> dict[str, PayloadInterval]:
+def payload_capacity(cap: Capability, settings: PayloadCapacity) -> dict[str, PayloadInterval]:
     """Hold and every point of ``cap`` (a :class:`~pipeline.dce.capability.Capability` evaluated with
     ``payload_geometry=settings.geometry``): name -> :class:`PayloadInterval`. A point's own
     ``payload`` plays no part: m is the total mass of the payload body.
@@ -656,18 +679,18 @@ def payload_capacity(cap, settings: PayloadCapacity) -> dict[str, PayloadInterva
     return out
 
 
-def _searched(cap, parts: PayloadParts, p: PerformancePoint, settings: PayloadCapacity) -> PayloadInterval:
+def _searched(cap: Capability, parts: PayloadParts, p: PerformancePoint, settings: PayloadCapacity) -> PayloadInterval:
     """:func:`search_interval` of point ``p`` with the rows rebuilt per mass (:func:`rows_at_mass`);
     the limiting actuator is the point's at m_max."""
     from pipeline.dce.points import point_result
 
     robot, d, acts = cap.robot, cap.dynamics, cap.actuators
 
-    def result(m, idx):
+    def result(m: np.ndarray, idx: np.ndarray) -> tuple[FacetDCE, PointResult]:
         f = rows_at_mass(robot, d, acts, parts, m, idx)
         return f, point_result(f, f.S_v, f.S_w, f.H, p, transmission=robot.transmission, max_speed=acts.max_speed)
 
-    def feasible(m, idx):
+    def feasible(m: np.ndarray, idx: np.ndarray) -> np.ndarray:
         return result(m, idx)[1].satisfied
 
     N = len(d.q)

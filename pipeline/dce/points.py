@@ -23,11 +23,16 @@ rows would let the other joints' margins cover a joint past its limit.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.dce.velocity import coriolis_at, speed_ratio
 from pipeline.errors import InputError
+
+if TYPE_CHECKING:
+    from pipeline.dce.matrices import DCE
+    from pipeline.model.levels import PerformancePoint
 
 
 @dataclass(frozen=True)
@@ -134,7 +139,13 @@ def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult
 
 
 def speed_capped(
-    res: PointResult, J_inv, transmission, max_speed, n_linear: int, speed_lin: float, speed_ang: float
+    res: PointResult,
+    J_inv: np.ndarray,
+    transmission: np.ndarray,
+    max_speed: np.ndarray,
+    n_linear: int,
+    speed_lin: float,
+    speed_ang: float,
 ) -> PointResult:
     """``res`` with the scale capped at the speed limit (module docstring): α <= 1 / max_j s_j.
     Where the cap binds strictly the row is -1 (no DCE row limits; a joint's speed does)."""
@@ -148,7 +159,19 @@ def speed_capped(
     return PointResult(scale, scale >= 1.0, np.where(capped, -1, res.row))
 
 
-def point_result(dce, S_v, S_w, H, point, *, transmission, max_speed, C_v=None, C_w=None, terms=None) -> PointResult:
+def point_result(
+    dce: DCE,
+    S_v: np.ndarray,
+    S_w: np.ndarray,
+    H: np.ndarray | None,
+    point: PerformancePoint,
+    *,
+    transmission: np.ndarray,
+    max_speed: np.ndarray,
+    C_v: np.ndarray | None = None,
+    C_w: np.ndarray | None = None,
+    terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> PointResult:
     """The scale of one performance point (``point``: a PerformancePoint) over a batch: the rows of
     ``dce`` (a DCE or FacetDCE; ``terms`` = (lin, quad, t) (N, R) when already formed, e.g. with a
     payload), capped at the speed limits (:func:`speed_capped`), and 0 at a singular J for a

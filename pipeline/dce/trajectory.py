@@ -406,7 +406,9 @@ def point_utilisation(pc: PointCapability, task: np.ndarray) -> np.ndarray:
         return np.where(pc.dce.singular, np.nan, 1.0 / scale)
 
 
-def _joint_terms(robot: Robot, samples: Samples, sets: list[ActuatorSet]):
+def _joint_terms(
+    robot: Robot, samples: Samples, sets: list[ActuatorSet]
+) -> tuple[dict[bytes, _JointTerms], TaskMotion, np.ndarray]:
     """Per motor-mass group the link inertial torque and gravity, the task motion, and per set the
     point utilisation (:func:`point_utilisation`), in blocks of :data:`BLOCK` samples."""
     N = len(samples.t)
@@ -482,7 +484,9 @@ def check(
     return TrajectoryCheck(robot, samples, tuple(out), task, float(payload))
 
 
-def _infeasible_parts(A: np.ndarray, B: np.ndarray, C: np.ndarray):
+def _infeasible_parts(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Where p(s) = A s² + B s + C > 0, elementwise (B ≥ 0): (left, right, lo, hi) with p > 0 on
     (−∞, left) ∪ (right, ∞) ∪ (lo, hi); left = −∞, right = +∞, lo = hi = NaN when absent (left =
     +∞: p > 0 everywhere). Roots by the cancellation-free formula q = −(B + √disc)/2, r = q/A, C/q."""
@@ -535,7 +539,7 @@ def time_scale(
     hi = np.concatenate([p[3].ravel() for p in parts])
     start = max(L, 0.0)
 
-    def limit(kind: int, flat) -> Limit:
+    def limit(kind: int, flat: int | np.integer) -> Limit:
         k, j = divmod(int(flat), n)
         return Limit(k, j, KINDS[kind])
 

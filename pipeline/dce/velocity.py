@@ -89,7 +89,7 @@ def _packing(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return iu, il, full
 
 
-def _forms_block(gam, dj, AJ, Y, G_inv_T) -> np.ndarray:
+def _forms_block(gam: np.ndarray, dj: np.ndarray, AJ: np.ndarray, Y: np.ndarray, G_inv_T: np.ndarray) -> np.ndarray:
     """H (n, n, n, N) of one block, component-major inputs (see :func:`coriolis_forms`).
 
     The symmetric joint-space forms B[k] and Hq[j] are held by their upper triangles (i ≤ l)."""
@@ -173,7 +173,7 @@ def coriolis_bound(H: np.ndarray, n_linear: int, speed_lin: float, speed_ang: fl
     spec = np.linalg.norm(K, ord=2, axis=(2, 3))
     lo, hi = -2.0 * spec - 1.0, 2.0 * spec + 1.0
 
-    def f(d):
+    def f(d: np.ndarray) -> np.ndarray:
         return 2.0 * np.linalg.eigvalsh(K - (d[..., None] * sign)[..., None] * np.eye(n))[..., -1]
 
     x1 = hi - GOLDEN * (hi - lo)
@@ -293,7 +293,14 @@ def beyond_speed_limit(
     return np.any(speed_ratio(J_inv, transmission, max_speed, n_linear, speed_lin, speed_ang) > 1.0, axis=1)
 
 
-def coriolis_at(H, r: int, speed_lin: float, speed_ang: float, C_v=None, C_w=None) -> np.ndarray:
+def coriolis_at(
+    H: np.ndarray,
+    r: int,
+    speed_lin: float,
+    speed_ang: float,
+    C_v: np.ndarray | None = None,
+    C_w: np.ndarray | None = None,
+) -> np.ndarray:
     """ℂ(‖v‖, ‖ω‖), (N, 2n) N·m: :func:`coriolis_bound`, from ℂ per unit speed² when one speed
     is zero and ``C_v``, ``C_w`` (:func:`coriolis_per_unit` of H) are given (the same numbers,
     without recomputing the eigenvalues)."""
