@@ -185,7 +185,7 @@ def point_capability(
     actuators: ActuatorSet | None = None,
     *,
     velocity: bool = False,
-    points: tuple[PerformancePoint, ...] = (),
+    points: Sequence[PerformancePoint] = (),
     payload_geometry: PayloadGeometry | None = None,
     links: dyn.Dynamics | None = None,
 ) -> PointCapability:
@@ -206,7 +206,7 @@ def _point_stage(
     d: dyn.Dynamics,
     shared: tuple | None,
     needs_velocity: bool,
-    points: tuple[PerformancePoint, ...],
+    points: Sequence[PerformancePoint],
     payload_geometry: PayloadGeometry | None,
 ) -> PointCapability:
     """DCE, velocity terms and points of one actuator set from its dynamics ``d`` (rotors in).

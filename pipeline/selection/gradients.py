@@ -32,6 +32,7 @@ sit at a kink) and points carrying a payload. Their terms are differenced centra
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -42,17 +43,21 @@ from pipeline.model.actuators import ActuatorSet, Catalog
 from pipeline.model.levels import PerformancePoint
 from pipeline.model.robot import Robot
 
+if TYPE_CHECKING:
+    from pipeline.dce.capability import Capability, PointCapability
+
 #: A root s of quad s² + lin s − t is taken as tangent (no derivative: the scale is a square-root
 #: function of the terms there) when |2 quad s + lin| is below this fraction of |lin| + 2 |quad| s;
 #: its gradient is then 0.
 TANGENT_TOL = 1e-9
 
 
-def point_terms(cap, p: PerformancePoint) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def point_terms(cap: Capability | PointCapability, p: PerformancePoint) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """lin, quad, t (N, 2n) [N·m] of eq. 11 for one point (:func:`pipeline.dce.points.point_terms`;
     a point with a payload: :func:`pipeline.dce.payload.point_terms`)."""
     d = cap.dce
     if p.payload:  # the point carries a payload: A, g, H at that mass (pipeline.dce.payload)
+        assert cap.payload_parts is not None  # built by point_capability / evaluate for such a point
         return pl.point_terms(d, cap.S_v, cap.S_w, cap.H, cap.payload_parts, p, p.payload, cap)
     lin, quad = _point_terms(d.A, d.F, cap.S_v, cap.S_w, cap.H, d.n_linear, p.values, cap.C_v, cap.C_w)
     return lin[:, 0], quad[:, 0], d.T
@@ -94,7 +99,7 @@ def _sym_eigvecs(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def term_slopes(
-    cap,
+    cap: Capability | PointCapability,
     p: PerformancePoint,
     rotor_inertia_slope: np.ndarray,
     max_speed_slope: np.ndarray,
@@ -138,6 +143,7 @@ def term_slopes(
         # as coriolis_bound: the linear block when ‖ω‖ = 0 or there are no angular task rows
         speed, cols = (v, lin_) if (not w or n == r) else (w, ang_)
         dj = cap.dynamics.jacobian_derivative  # (N, n, n, n), D[:, a, i, l] = ∂J_ai/∂q_l
+        assert dj is not None and cap.H is not None  # evaluated with the point: velocity terms
         D_sym = 0.5 * (dj + np.swapaxes(dj, 2, 3))
         if rows is None:  # every actuator m
             Rm, Hm = R, cap.H[:, :, cols, cols]
@@ -158,7 +164,9 @@ def term_slopes(
     return dlin2, dquad2
 
 
-def fd_term_slopes(below, above, p: PerformancePoint, step: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fd_term_slopes(
+    below: Capability | PointCapability, above: Capability | PointCapability, p: PerformancePoint, step: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Central differences of (t, lin, quad) of point p, (N, 2n) each [1]: ``below`` and
     ``above`` are the capabilities with every Υ_k stepped down and up at once (by ``step`` (n,)
     [N·m] in all, valid because row ℓ depends on Υ_(ℓ mod n) only)."""
@@ -168,7 +176,9 @@ def fd_term_slopes(below, above, p: PerformancePoint, step: np.ndarray) -> tuple
     return t, lin, quad
 
 
-def row_slopes(lin, quad, dt, dlin, dquad) -> np.ndarray:
+def row_slopes(
+    lin: np.ndarray, quad: np.ndarray, dt: np.ndarray | float, dlin: np.ndarray, dquad: np.ndarray
+) -> np.ndarray:
     """∂(t − φ(lin, quad))/∂Υ_k of each row ℓ, (N, 2n) [1], k = ℓ mod n, with φ = max over α ∈ [0, 1]
     of quad α² + lin α (:func:`pipeline.dce.points.peak_on_unit_interval`; ∂φ/∂lin = α*,
     ∂φ/∂quad = α*² at its maximiser α*)."""
@@ -184,7 +194,15 @@ def alpha_star(lin: np.ndarray, quad: np.ndarray) -> np.ndarray:
     return np.where(vertex >= 1.0, 1.0, np.where(lin > 0, vertex, 0.0))
 
 
-def scale_slopes(lin, quad, scale, row, dt, dlin, dquad) -> np.ndarray:
+def scale_slopes(
+    lin: np.ndarray,
+    quad: np.ndarray,
+    scale: np.ndarray,
+    row: np.ndarray,
+    dt: np.ndarray,
+    dlin: np.ndarray,
+    dquad: np.ndarray,
+) -> np.ndarray:
     """∂α/∂Υ_k of the point scale α (:func:`pipeline.dce.points.point_scale`), (N,) [1/(N·m)], for
     k the actuator of the limiting row ℓ* (``row``; α depends on no other actuator locally).
 
@@ -227,7 +245,12 @@ class ScaleGradient:
         return self.above.peak_torque - self.below.peak_torque
 
 
-def point_scale_slopes(cap, grad: ScaleGradient, below=None, above=None) -> np.ndarray:
+def point_scale_slopes(
+    cap: Capability | PointCapability,
+    grad: ScaleGradient,
+    below: Capability | PointCapability | None = None,
+    above: Capability | PointCapability | None = None,
+) -> np.ndarray:
     """(k, N) [1/(N·m)]: ∂α_pj/∂Υ of each point p of ``cap.points`` at each configuration j,
     with respect to the peak torque of the actuator of the limiting row (:func:`scale_slopes`).
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 from pipeline.model.actuators import ActuatorSet, Catalog
@@ -9,7 +11,7 @@ from pipeline.selection.problem import Problem, evaluate_points, gravity_need
 from pipeline.selection.result import SelectionResult
 
 
-def _catalog_set(catalog: Catalog, idx, name: str) -> ActuatorSet:
+def _catalog_set(catalog: Catalog, idx: Iterable[int], name: str) -> ActuatorSet:
     return ActuatorSet(name, tuple(catalog.entries[i] for i in idx))
 
 

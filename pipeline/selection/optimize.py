@@ -3,14 +3,15 @@ properties interpolated linearly, SLSQP from the heuristic's result; a local opt
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from pipeline.dce import dynamics as dyn
-from pipeline.dce.capability import point_capability
+from pipeline.dce.capability import PointCapability, point_capability
 from pipeline.dce.dynamics import Dynamics
 from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.model.actuators import Actuator, ActuatorSet, Catalog
@@ -119,7 +120,7 @@ class _Objective:
         self.evaluations = 0  # constraint values at a new y (and the steps of finite differences)
         self.jacobians = 0  # analytic Jacobians (mode average: one more pass over the grid each)
 
-    def acts(self, y):
+    def acts(self, y: npt.ArrayLike) -> ActuatorSet:
         return interpolated_set(self.catalog, np.asarray(y) * self.umin)
 
     def links(self, acts: ActuatorSet) -> Dynamics | None:
@@ -137,7 +138,7 @@ class _Objective:
             self._links[key] = dyn.compute(pr.robot, pr.q, acts, velocity=velocity, rotors=False)
         return self._links[key]
 
-    def _capability(self, y: np.ndarray, points=None):
+    def _capability(self, y: np.ndarray, points: Sequence[PerformancePoint] | None = None) -> PointCapability:
         pr = self.problem
         acts = self.acts(y)
         return point_capability(
@@ -149,7 +150,7 @@ class _Objective:
             links=self.links(acts),
         )
 
-    def _rows(self, cap, points) -> np.ndarray:
+    def _rows(self, cap: PointCapability, points: Sequence[PerformancePoint]) -> np.ndarray:
         if cap.robot.redundant:  # h(ν) of each facet row (class docstring)
             F = cap.dce.T.shape[1] // 2
             h = 0.5 * (cap.dce.T[:, :F] + cap.dce.T[:, F:])
@@ -198,14 +199,18 @@ class _Objective:
         the payload adds to A and g, not to the rotors)."""
         return fd_terms(self.problem.robot, p)
 
-    def _steps(self, y: np.ndarray, rel_step: float, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+    def _steps(
+        self, y: np.ndarray, rel_step: float, lower: np.ndarray | None, upper: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """y stepped down and up in every coordinate at once (central; one-sided at a bound)."""
         h = rel_step * np.maximum(1.0, np.abs(y))
         lo = y - h if lower is None else np.maximum(y - h, lower)
         hi = y + h if upper is None else np.minimum(y + h, upper)
         return lo, hi
 
-    def jacobian(self, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=None) -> np.ndarray:
+    def jacobian(
+        self, y: np.ndarray, rel_step: float = 1e-6, lower: np.ndarray | None = None, upper: np.ndarray | None = None
+    ) -> np.ndarray:
         """∂constraints/∂y, (m, n) [1]: analytic, FD of the terms of mixed-velocity and payload
         points, or :func:`fd_jacobian` as the fallback (class docstring)."""
         y = np.asarray(y, dtype=float)
@@ -229,7 +234,9 @@ class _Objective:
         jac[np.arange(len(d)), np.arange(len(d)) % n] = d  # row (p, i, j) depends on y_(j mod n)
         return jac
 
-    def _average_jacobian(self, y: np.ndarray, rel_step: float, lower, upper) -> np.ndarray:
+    def _average_jacobian(
+        self, y: np.ndarray, rel_step: float, lower: np.ndarray | None, upper: np.ndarray | None
+    ) -> np.ndarray:
         """(k, n): ∂c_p/∂y_k of mode average (class docstring). One evaluation of the points with
         their scale slopes (its values are kept as the constraints at y), plus 2 of the points
         whose terms are differenced, in the same tasks."""
@@ -250,14 +257,21 @@ class _Objective:
         assert ev.dalpha is not None  # mode average with a gradient
         return ev.dalpha * self.umin[None, :]
 
-    def _point_diag(self, cap, y: np.ndarray, p: PerformancePoint) -> np.ndarray:
+    def _point_diag(self, cap: PointCapability, y: np.ndarray, p: PerformancePoint) -> np.ndarray:
         """(N, 2n): ∂c_row/∂y_(row mod n) for one point (analytic, :func:`gradients.row_slopes`)."""
         slope = segment_slopes(self.catalog, y * self.umin)
         lin, quad, _ = point_terms(cap, p)
         dlin, dquad = term_slopes(cap, p, slope["rotor_inertia"], slope["max_speed"])
         return row_slopes(lin, quad, 1.0, dlin, dquad)
 
-    def _mixed_rows_fd(self, y, points, rel_step, lower, upper) -> list:
+    def _mixed_rows_fd(
+        self,
+        y: np.ndarray,
+        points: Sequence[PerformancePoint],
+        rel_step: float,
+        lower: np.ndarray | None,
+        upper: np.ndarray | None,
+    ) -> list:
         """Central differences of the mixed-velocity points' rows, all y_k stepped at once."""
         lo, hi = self._steps(y, rel_step, lower, upper)
         N, n2 = self.problem.q.shape[0], 2 * self.problem.robot.n
@@ -293,7 +307,13 @@ def _gradient_note(obj: _Objective, problem: Problem, y: np.ndarray, rel_step: f
     return f"cost exact; constraints {how}"
 
 
-def fd_jacobian(fun, y: np.ndarray, rel_step: float = 1e-6, lower=None, upper=None) -> np.ndarray:
+def fd_jacobian(
+    fun: Callable[[np.ndarray], np.ndarray],
+    y: np.ndarray,
+    rel_step: float = 1e-6,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+) -> np.ndarray:
     """Central finite differences of fun at y (one-sided at a bound), (m, len(y))."""
     y = np.asarray(y, dtype=float)
     cols = []
@@ -424,7 +444,7 @@ def _slsqp(
 
     hist: list[dict[str, object]] = []
 
-    def cb(yk, *_) -> None:
+    def cb(yk: np.ndarray, *_: object) -> None:
         c = obj.constraints(yk)
         hist.append(
             {

@@ -75,7 +75,7 @@ class Problem:
     #: per block of k configurations done (the CLI's bar, :mod:`pipeline.jobs.progress`)
     progress: PassProgress | None = field(default=None, compare=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         q = np.atleast_2d(np.asarray(self.q, dtype=float))
         object.__setattr__(self, "q", q)
         if q.shape[1] != self.robot.n:
@@ -126,7 +126,7 @@ def _choice(t: dict, key: str, allowed: tuple[str, ...], src: str) -> str:
     return v
 
 
-def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSettings:
+def parse_selection_table(t: Any, n: int, grid_size: int, src: str) -> SelectionSettings:
     """Validate ``[selection]``::
 
     [selection]
@@ -172,7 +172,7 @@ def parse_selection_table(t, n: int, grid_size: int, src: str) -> SelectionSetti
     return SelectionSettings(q, desc, mode, w, cat)
 
 
-def _numbers(v, n: int, src: str, key: str) -> np.ndarray:
+def _numbers(v: Any, n: int, src: str, key: str) -> np.ndarray:
     if (
         not isinstance(v, list)
         or len(v) != n

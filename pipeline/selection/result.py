@@ -4,6 +4,7 @@ reports: JSON with units, the seed 001 Table 3 comparison."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +49,7 @@ class SelectionResult:
     def to_dict(self) -> dict:
         """JSON-ready, units in ``units``."""
 
-        def acts(s: ActuatorSet):
+        def acts(s: ActuatorSet) -> list[dict[str, Any]]:
             return [
                 dict(
                     name=a.name,
@@ -85,7 +86,9 @@ class SelectionResult:
         }
 
 
-def comparison_rows(original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None):
+def comparison_rows(
+    original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None
+) -> list[tuple[int, float, float | None, float | None]]:
     """(joint, original, heuristic, optimised) peak torques [N·m], seed 001 Table 3 layout."""
     rows = []
     for i in range(original.n):

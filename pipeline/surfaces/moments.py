@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -175,7 +176,7 @@ def merge_dicts(a: dict, b: dict) -> dict:
     return out
 
 
-def hist_quantiles(p: Partial, qs) -> np.ndarray:
+def hist_quantiles(p: Partial, qs: Sequence[float]) -> np.ndarray:
     """Quantiles (Q, R) from the per-ray histograms (see module doc for the error bound)."""
     R = p.hist.shape[0]
     out = np.full((len(qs), R), np.nan)
@@ -210,7 +211,7 @@ def hist_quantiles(p: Partial, qs) -> np.ndarray:
     return out
 
 
-def finalize(p: Partial, qs) -> dict[str, np.ndarray]:
+def finalize(p: Partial, qs: Sequence[float]) -> dict[str, np.ndarray]:
     """The statistics of a merged partial: min, max, mean, std, mean ± std, quantiles."""
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = np.where(p.W > 0, p.mean, np.nan)

@@ -43,6 +43,7 @@ dataset.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -50,6 +51,9 @@ from pipeline.dce.points import point_scale, point_terms
 from pipeline.errors import InputError
 from pipeline.model.levels import POINT_FIELDS
 from pipeline.surfaces.settings import StatsConfig
+
+if TYPE_CHECKING:
+    from pipeline.dce.capability import Capability, PointCapability
 
 # ---------------------------------------------------------------------------------------------
 # Rays
@@ -120,7 +124,7 @@ class RayTerms:
     speed_ratio: np.ndarray | None = None
 
     @classmethod
-    def of(cls, cap) -> RayTerms:
+    def of(cls, cap: Capability | PointCapability) -> RayTerms:
         """The terms of a :class:`pipeline.dce.capability.Capability`."""
         from pipeline.dce.velocity import speed_ratio_per_unit
 
@@ -133,7 +137,7 @@ class RayTerms:
         )
 
 
-def ray_distances(cap, P: np.ndarray, block: int = 48) -> np.ndarray:
+def ray_distances(cap: Capability | PointCapability | RayTerms, P: np.ndarray, block: int = 48) -> np.ndarray:
     """Distances (N, R): the DCE scale of each SI performance point P[r] (R, 6) per configuration.
 
     The scale of :func:`pipeline.dce.points.point_scale` (the smallest positive root over rows of
@@ -183,7 +187,10 @@ def ray_distances(cap, P: np.ndarray, block: int = 48) -> np.ndarray:
         K = K[..., used]
         C = None
         if has_quad:
-            C = np.stack([cap.C_v[a:b], cap.C_w[a:b] if angular else np.zeros_like(t)], axis=2)[..., sused]
+            assert cap.C_v is not None  # checked above (InputError)
+            C = np.stack([cap.C_v[a:b], cap.C_w[a:b] if angular and cap.C_w is not None else np.zeros_like(t)], axis=2)[
+                ..., sused
+            ]
         ok = np.all(np.isfinite(t) & (t > 0), axis=1) & np.all(np.isfinite(K), axis=(1, 2))
         if C is not None:
             ok &= np.all(np.isfinite(C), axis=(1, 2))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,7 @@ class StatsConfig:
         return cls(tuple(d["section"]), d["reference"], d["rays"], tuple(d["quantiles"]), d["weights"])
 
 
-def parse_stats_table(t, src: str = "config", angular: bool = True) -> StatsConfig:
+def parse_stats_table(t: Any, src: str = "config", angular: bool = True) -> StatsConfig:
     """Validate a ``[stats]`` table::
 
         [stats]
