@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 
@@ -240,7 +240,7 @@ def compare_frame(a: Side, b: Side) -> tuple[pl.DataFrame, list[Column], dict[st
     return frame, cols, qs, lims
 
 
-def _num(v) -> float | None:
+def _num(v: Any) -> float | None:  # a Polars scalar
     return None if v is None else float(v)
 
 

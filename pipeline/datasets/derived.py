@@ -45,14 +45,14 @@ import hashlib
 import json
 import time
 from collections.abc import Sequence
-from typing import cast
+from typing import Any, cast
 
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, open_input, out_location, part_names
 from pipeline.errors import OutputError
 
 
-def _loc(out):
+def _loc(out: str | Location) -> Location:
     """A local path or an object-store location (:func:`pipeline.datasets.storage.out_location`)."""
     return out_location(out) if isinstance(out, str) else out
 
@@ -80,14 +80,14 @@ def map_fingerprint(manifest: MapRef) -> str:
     return _map_field(manifest, "fingerprint")
 
 
-def settings_hash(settings) -> str:
+def settings_hash(settings: Any) -> str:
     """sha256 (16 hex digits) of a JSON-able settings object, keys sorted: the identity of a
     derived output's own settings."""
     text = json.dumps(settings, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def provenance(manifest: MapRef, settings, command: str) -> dict:
+def provenance(manifest: MapRef, settings: Any, command: str) -> dict:
     """The provenance record of a derived output built from the map of ``manifest``."""
     return {
         "map_fingerprint": map_fingerprint(manifest),

@@ -23,7 +23,10 @@ import numpy as np
 
 from pipeline.dce.capability import Capability
 from pipeline.dce.facets import FacetDCE
+from pipeline.dce.matrices import DCE
 from pipeline.jsonio import number as _f
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.levels import PayloadCapacity
 
 
 def _rows(M: np.ndarray) -> list:
@@ -34,17 +37,17 @@ def _vec(v: np.ndarray) -> list:
     return [_f(x) for x in v]
 
 
-def _act(dce, row: int) -> int | None:
+def _act(dce: DCE, row: int) -> int | None:
     """The 1-based actuator of DCE row ``row`` (None for -1: no row)."""
     return int(dce.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
 
 
-def _static_act(dce, row: int) -> int | None:
+def _static_act(dce: DCE, row: int) -> int | None:
     """As :func:`_act` for a force row at rest: the static rows, row mod n."""
     return int(dce.static.actuator_of(np.array([row]))[0] + 1) if row >= 0 else None
 
 
-def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) -> dict:
+def inspect_dict(cap: Capability, payload: dict | None = None, settings: PayloadCapacity | None = None) -> dict:
     """The JSON document for configuration 0 of ``cap`` (``payload``: its
     :func:`pipeline.dce.payload.payload_capacity` under ``settings``)."""
     k = 0
@@ -90,11 +93,12 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings=None) ->
             "payload": _f(p.payload),
         }
     if payload is not None:
+        assert settings is not None  # the payload capacity is computed under settings
         out["payload_capacity"] = _payload(payload, settings, k=k, redundant=cap.robot.redundant)
     return out
 
 
-def _actuators(acts) -> dict[str, object]:
+def _actuators(acts: ActuatorSet) -> dict[str, object]:
     """The actuator set's names and parameters (peak_torque N·m, max_speed rad/s, rotor_inertia kg·m², mass kg)."""
     return {
         "names": acts.names,
@@ -163,7 +167,7 @@ def _redundant(cap: Capability, k: int) -> dict[str, object]:
     return out
 
 
-def _payload(payload: dict, settings, *, k: int, redundant: bool) -> dict[str, object]:
+def _payload(payload: dict, settings: PayloadCapacity, *, k: int, redundant: bool) -> dict[str, object]:
     """The payload capacity [kg] of hold and the point under ``settings`` (its bound, tolerance and geometry)."""
     g = settings.geometry
     doc: dict[str, object] = {

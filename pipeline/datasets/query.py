@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import polars as pl
 
@@ -18,7 +19,11 @@ from pipeline.datasets.storage import (
     storage_errors,
 )
 from pipeline.errors import QueryError
+from pipeline.model.config import RunConfig
 from pipeline.model.robot import SIMPLE_NAME
+
+if TYPE_CHECKING:
+    from pipeline.model.taskgrid import TaskGrid
 
 FORMATS = ("table", "csv", "json", "parquet")
 
@@ -144,7 +149,7 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
         return str(df) + "\n"
 
 
-def _task_tables(cfg) -> list[tuple[str, list]]:
+def _task_tables(cfg: RunConfig) -> list[tuple[str, list]]:
     """The ``taskspace`` and ``voxels`` columns of a task-space map's config (none otherwise)."""
     if cfg.grid.kind != "task":
         return []
@@ -152,7 +157,7 @@ def _task_tables(cfg) -> list[tuple[str, list]]:
 
     rob = cfg.robot
     return [
-        ("taskspace", taskspace_columns(rob.n, cfg.grid.position_only)),
+        ("taskspace", taskspace_columns(rob.n, cast("TaskGrid", cfg.grid).position_only)),
         ("voxels", voxel_columns(rob.n_angular, cfg.points, cfg.payload_capacity is not None)),
     ]
 

@@ -14,9 +14,12 @@ from pipeline.datasets.schema import arrow_schema, capability_columns, check_col
 from pipeline.dce.capability import Capability, worst_direction
 from pipeline.dce.curve import Curve
 from pipeline.dce.facets import FacetDCE
+from pipeline.dce.matrices import DCE, StaticRows
+from pipeline.dce.payload import PayloadInterval
+from pipeline.dce.trajectory import TrajectoryCheck
 
 
-def _one_based(row: np.ndarray, dce) -> pa.Array:
+def _one_based(row: np.ndarray, dce: DCE | StaticRows) -> pa.Array:
     """Limiting rows (N,) -> 1-based actuators (row mod n, or the facet's limiting actuator)."""
     return pa.array((dce.actuator_of(row) + 1).astype(np.int32), mask=row < 0)
 
@@ -31,7 +34,7 @@ def _constant(label: str, N: int) -> pa.Array:
     return _labels([label], np.zeros(N, dtype=np.int32))
 
 
-def _bound(row: np.ndarray, dce) -> pa.Array:
+def _bound(row: np.ndarray, dce: DCE) -> pa.Array:
     return _labels(["lower", "upper"], dce.upper_of(row).astype(np.int32), row < 0)
 
 
@@ -83,7 +86,7 @@ class _Rows:
         return self.cap.dce
 
 
-def _point_payload(t: _Rows, k: int):
+def _point_payload(t: _Rows, k: int) -> PayloadInterval:
     return t.payload[t.cap.points[k].name]
 
 
@@ -173,8 +176,9 @@ CAPABILITY_BUILDERS: dict[str, Callable[[_Rows, Any], pa.Array]] = {
 }
 
 
-def _actuator(a: np.ndarray) -> pa.Array:
+def _actuator(a: np.ndarray | None) -> pa.Array:
     """0-based actuators (-1: none) -> 1-based, null where none."""
+    assert a is not None  # payload_capacity sets every interval's actuators
     return pa.array((a + 1).astype(np.int32), mask=a < 0)
 
 
@@ -308,7 +312,7 @@ CHECK_BUILDERS: dict[str, Callable[[_CheckRows, Any], pa.Array]] = {
 }
 
 
-def check_table(res, actuator_set: int, metadata: dict | None = None) -> pa.Table:
+def check_table(res: TrajectoryCheck, actuator_set: int, metadata: dict | None = None) -> pa.Table:
     """The ``check`` rows of one actuator set (index into ``res.sets``) of a
     :class:`pipeline.dce.trajectory.TrajectoryCheck`; the columns of
     :data:`pipeline.datasets.schema.CHECK`, each built from its source by :data:`CHECK_BUILDERS`."""
@@ -328,7 +332,7 @@ def capability_rows(cap: Capability, config_ids: np.ndarray | None = None, *, su
     return capability_table(cap, ids, cap.robot.within_limits(q), meta, summary=summary, payload=cap.payload)
 
 
-def check_rows(res) -> pa.Table:
+def check_rows(res: TrajectoryCheck) -> pa.Table:
     """The ``check`` dataset of a :class:`pipeline.dce.trajectory.TrajectoryCheck`: one row per
     sample × actuator set, units in the field metadata (``pipeline.api.TrajectoryCheck.to_arrow``)."""
     return pa.concat_tables([check_table(res, i) for i in range(len(res.sets))])

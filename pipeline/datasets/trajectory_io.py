@@ -8,12 +8,18 @@ none). Other columns are ignored. Rows are samples, in time order.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.datasets.storage import part_name, write_atomic, write_json_atomic
 from pipeline.datasets.tables import check_table
 from pipeline.errors import InputError, OutputError
+
+if TYPE_CHECKING:
+    import polars as pl
+
+    from pipeline.dce.trajectory import TrajectoryCheck
 
 SUFFIXES = (".csv", ".parquet", ".pq")
 
@@ -53,7 +59,7 @@ def read_trajectory(path: str | Path, n: int) -> tuple[np.ndarray, np.ndarray, n
     return _floats(df, "t", src), q, block("qd", False), block("qdd", False)
 
 
-def _floats(df, column: str, src: str) -> np.ndarray:
+def _floats(df: pl.DataFrame, column: str, src: str) -> np.ndarray:
     import polars as pl
 
     s = df[column]
@@ -65,7 +71,7 @@ def _floats(df, column: str, src: str) -> np.ndarray:
     return s.cast(pl.Float64).to_numpy()
 
 
-def write_check(res, out: str | Path, metadata: dict[str, str]) -> list[Path]:
+def write_check(res: TrajectoryCheck, out: str | Path, metadata: dict[str, str]) -> list[Path]:
     """Write ``check/part-<set>-000000.parquet`` (one per actuator set, atomically) and
     ``check/summary.json`` under ``out``, replacing an earlier check there. Returns the files."""
 

@@ -33,7 +33,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pipeline.datasets.manifest import Manifest
-from pipeline.datasets.schema import schema_problems
+from pipeline.datasets.schema import Column, schema_problems
 from pipeline.datasets.storage import (
     DATASETS,
     TEMP_GLOB,
@@ -52,13 +52,15 @@ if TYPE_CHECKING:
     from concurrent.futures import Future
 
     from pipeline.datasets.plan import Task
+    from pipeline.model.config import RunConfig
+    from pipeline.model.robot import Robot
 
 MAX_LISTED = 20  # problems of one kind listed before "... and N more"
 #: (problem, table) of one part (:func:`pipeline.datasets.storage.load_part`)
 Loaded = tuple[str | None, pa.Table | None]
 
 
-def capability_value_columns(robot) -> list[str]:
+def capability_value_columns(robot: Robot) -> list[str]:
     """The capability values every row that is neither singular nor gravity-infeasible has, finite:
     ``acc_lin_max`` (with linear task rows), ``acc_ang_max`` (with angular rows), ``alpha_pct``
     (square task: m = n)."""
@@ -86,7 +88,7 @@ def unflagged_nonfinite(tab: pa.Table, columns: list[str]) -> dict[str, int]:
     return found
 
 
-def _derived_problems(out: Location, man: Manifest, cfg) -> list[str]:
+def _derived_problems(out: Location, man: Manifest, cfg: RunConfig) -> list[str]:
     """Stale or unstamped derived outputs (stats, figures, recordings, selection reports)."""
     import json
 
@@ -171,7 +173,7 @@ def _state_problems(loc: Location, man: Manifest) -> list[str]:
 
 
 def _verify_joint(
-    loc: Location, man: Manifest, cfg, fp_check: str | None, problems: list[str]
+    loc: Location, man: Manifest, cfg: RunConfig, fp_check: str | None, problems: list[str]
 ) -> tuple[list[str], dict]:
     """:func:`verify` of a joint map: the plan, the folders, every part, the row counts, the derived outputs."""
     from pipeline.datasets.plan import plan
@@ -217,7 +219,9 @@ class PartChecks:
     """The checks of every part of a joint map (:func:`verify`): present, readable, of the run, the
     bytes written, the documented schema, the keys of its chunk, no NaN, no unflagged non-finite value."""
 
-    def __init__(self, loc: Location, man: Manifest, cfg, fp: str | None, summary_cols: bool, found: Findings) -> None:
+    def __init__(
+        self, loc: Location, man: Manifest, cfg: RunConfig, fp: str | None, summary_cols: bool, found: Findings
+    ) -> None:
         from pipeline.datasets.schema import capability_columns, dcc_columns
 
         self.loc, self.fp, self.found = loc, fp, found
@@ -261,7 +265,7 @@ class PartChecks:
             self.found.add("checksum", f"{path}: {why}")
         return loaded
 
-    def read_part(self, path: Location, loaded: Loaded, columns) -> pa.Table | None:
+    def read_part(self, path: Location, loaded: Loaded, columns: list[Column]) -> pa.Table | None:
         """The loaded part's table (schema problems are recorded), else None (problem recorded)."""
         why, table = loaded
         if why is not None or table is None:

@@ -139,7 +139,7 @@ class _Checksummed:
         self.fh, self.crc = fh, 0
         self.md5 = hashlib.md5(usedforsecurity=False) if md5 else None
 
-    def write(self, data) -> int:
+    def write(self, data: bytes) -> int:
         self.crc = zlib.crc32(data, self.crc)
         if self.md5 is not None:
             self.md5.update(data)

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import errno
 from collections.abc import Callable
-from typing import TypeVar, cast
+from typing import Any, TypeVar, cast
 
 from pipeline.errors import OutputError
 
 
-def _fs_error(exc: OSError, path) -> OutputError:
+def _fs_error(exc: OSError, path: object) -> OutputError:
     what = exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
     if isinstance(exc, (IsADirectoryError, NotADirectoryError, FileExistsError)) or exc.errno in (
         errno.EISDIR,
@@ -26,7 +26,7 @@ def _fs_error(exc: OSError, path) -> OutputError:
     return OutputError(f"cannot write ({what}); fix the output location and re-run to resume", str(path))
 
 
-def storage_error(exc: BaseException, path, doing: str = "write") -> OutputError:
+def storage_error(exc: BaseException, path: object, doing: str = "write") -> OutputError:
     """One line for a failure of the storage, with the advice that fits its cause: endpoint
     unreachable, no or wrong credentials, permission denied, no space left (exit 2)."""
     text = " ".join(str(exc).split())[:200]
@@ -88,7 +88,7 @@ def storage_errors(func: F) -> F:
     sig = inspect.signature(func)
 
     @functools.wraps(func)
-    def wrapper(*args, **kwargs):
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
         except OutputError:

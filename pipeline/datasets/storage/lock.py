@@ -21,7 +21,7 @@ import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 from pipeline import faults
 from pipeline.datasets.storage.errors import F, _fs_error
@@ -59,7 +59,7 @@ class RunLock:
 
 
 @contextmanager
-def run_lock(out: Location):
+def run_lock(out: Location) -> Iterator[RunLock]:
     """Exclusive lock on an output location for a run's lifetime; yields a :class:`RunLock`.
 
     Local: ``out/.lock`` holds a kernel ``flock`` plus the run's pid, host and start time. The
@@ -165,7 +165,7 @@ def reads_output(func: F) -> F:
     sig = inspect.signature(func)
 
     @functools.wraps(func)
-    def wrapper(*args, **kwargs):
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
         where = sig.bind_partial(*args, **kwargs).arguments.get("out")
         loc = out_location(where) if isinstance(where, (str, Path)) else where
         if isinstance(loc, Path) and not loc.is_dir() and SIMPLE_NAME.fullmatch(str(where)):
@@ -184,7 +184,7 @@ def reads_output(func: F) -> F:
     return cast(F, wrapper)
 
 
-def _pid_alive(pid) -> bool:
+def _pid_alive(pid: Any) -> bool:  # a lock file's JSON value
     try:
         os.kill(int(pid), 0)
     except (ProcessLookupError, ValueError, TypeError):
@@ -206,7 +206,7 @@ def _stale(other: dict, now: float) -> bool:
 
 
 @contextmanager
-def _object_lock(lock: ObjectPath):
+def _object_lock(lock: ObjectPath) -> Iterator[RunLock]:
     """The run lock on an object store: a lock object created with a conditional PUT
     (``If-None-Match: *``, exclusive create) holding an owner token, pid, host and a lease
     (``expires``, Unix time). A thread renews the lease every third of

@@ -20,8 +20,12 @@ import fnmatch
 import os
 from collections.abc import Iterator
 from pathlib import Path, PurePosixPath
+from typing import TYPE_CHECKING, BinaryIO
 
 from pipeline.errors import OutputError
+
+if TYPE_CHECKING:
+    from fsspec import AbstractFileSystem
 
 #: URL schemes of object stores -> the fsspec backend package that serves them.
 SCHEMES = {"s3": "s3fs", "s3a": "s3fs", "gs": "gcsfs", "gcs": "gcsfs", "abfs": "adlfs", "abfss": "adlfs", "az": "adlfs"}
@@ -42,7 +46,7 @@ class ObjectPath:
         self.key = "/".join(p for p in rest.split("/") if p)
 
     @property
-    def fs(self):
+    def fs(self) -> AbstractFileSystem:
         return _filesystem(self.scheme)
 
     def __str__(self) -> str:
@@ -51,7 +55,7 @@ class ObjectPath:
     def __repr__(self) -> str:
         return f"ObjectPath({str(self)!r})"
 
-    def __eq__(self, other) -> bool:
+    def __eq__(self, other: object) -> bool:
         return isinstance(other, ObjectPath) and str(self) == str(other)
 
     def __hash__(self) -> int:
@@ -120,7 +124,7 @@ class ObjectPath:
         """One PUT (see :func:`write_bytes_atomic`)."""
         _put(self, data)
 
-    def open(self, mode: str = "rb"):
+    def open(self, mode: str = "rb") -> BinaryIO:
         return self.fs.open(self.key, mode)
 
     def unlink(self, missing_ok: bool = False) -> None:
@@ -143,7 +147,7 @@ STORE_ENV_PREFIXES = ("AWS_", "GOOGLE_", "GCS", "AZURE_", "FSSPEC_")
 _FILESYSTEMS: dict[tuple, object] = {}
 
 
-def _filesystem(scheme: str):
+def _filesystem(scheme: str) -> AbstractFileSystem:
     """The fsspec filesystem of ``scheme`` (cached per :data:`STORE_ENV_PREFIXES` environment),
     listings cache off."""
     import fsspec

@@ -12,9 +12,10 @@ from __future__ import annotations
 import fnmatch
 import json
 import os
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, BinaryIO, cast
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -23,6 +24,9 @@ from pipeline.datasets.storage.errors import storage_error
 from pipeline.datasets.storage.location import Location
 from pipeline.datasets.storage.objects import ObjectPath
 from pipeline.errors import OutputError
+
+if TYPE_CHECKING:
+    import polars as pl
 
 
 def part_names(folder: Location) -> set[str]:
@@ -100,7 +104,7 @@ def walk_files(root: Location) -> list[Location]:
 
 
 @contextmanager
-def open_input(path: Location):
+def open_input(path: Location) -> Iterator[BinaryIO | str]:
     """Something pyarrow and polars read: the path string (local) or an open fsspec file."""
     if isinstance(path, ObjectPath):
         with path.fs.open(path.key, "rb") as fh:
@@ -118,7 +122,9 @@ def read_columns(path: Location, columns: list[str] | None) -> pa.Table:
     return pq.read_table(str(path), columns=columns)
 
 
-def collect_columns(paths: list[Location], columns: list[str] | None = None, where=None):
+def collect_columns(
+    paths: list[Location], columns: list[str] | None = None, where: pl.Expr | None = None
+) -> pl.DataFrame:
     """A polars frame of ``columns`` (None: all) of the parts ``paths``, concatenated in order,
     each part filtered by the polars expression ``where`` as soon as it is read: memory holds the
     result and one part, never the whole dataset (:func:`read_columns`: on an object store only
@@ -169,7 +175,7 @@ def read_parquet(path: Location, columns: list[str] | None = None) -> pa.Table:
     return pq.read_table(str(path), columns=columns)
 
 
-def scan_parts(paths: list[Location]):
+def scan_parts(paths: list[Location]) -> pl.LazyFrame:
     """A Polars LazyFrame over Parquet parts (local paths or object-store keys of one store)."""
     import polars as pl
 
