@@ -36,6 +36,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,6 +44,11 @@ from pipeline.errors import OutputError, RobotSpecError
 from pipeline.model.actuators import Actuator
 from pipeline.model.robot import MAX_FACET_SUBSETS, TASK_ROWS, erd_root
 from pipeline.model.urdf_load import UrdfInfo, UrdfJoint, build_model, parse_urdf
+
+if TYPE_CHECKING:
+    import pinocchio as pin
+
+    from pipeline.model.config import RunConfig
 
 #: Configurations evaluated to scale the levels and points and to check cond_j.
 PROBE = 200
@@ -202,7 +208,7 @@ def _srdf_armature(urdf: Path, srdf: str | None, info: UrdfInfo) -> tuple[dict[s
     return {}, None
 
 
-def _task(robot_model, frame_id: int, n: int) -> tuple[list[str], str]:
+def _task(robot_model: pin.Model, frame_id: int, n: int) -> tuple[list[str], str]:
     """Task rows fitting an n-joint chain, and the comment saying why."""
     import pinocchio as pin
 
@@ -221,7 +227,7 @@ def _task(robot_model, frame_id: int, n: int) -> tuple[list[str], str]:
     return rows, f"{n} joints (fewer than 6): the {len(rows)} linear task rows only"
 
 
-def _q(text) -> str:
+def _q(text: object) -> str:
     """A TOML basic string (JSON's escapes are TOML's)."""
     return json.dumps(str(text))
 
@@ -236,7 +242,16 @@ def _round(x: float) -> float:
 
 
 def _robot_table(
-    opts: InitOptions, name: str, info: UrdfInfo, urdf_value: str, chain, locked, acts, task, redundancy, notes
+    opts: InitOptions,
+    name: str,
+    info: UrdfInfo,
+    urdf_value: str,
+    chain: list[UrdfJoint],
+    locked: dict[str, tuple[float, str]],
+    acts: list[dict],
+    task: tuple[list[str], str],
+    redundancy: tuple[str, str] | None,
+    notes: str,
 ) -> str:
     n = len(chain)
     lines = [
@@ -302,7 +317,7 @@ def _grid_table(samples: int, chunk: int, info: UrdfInfo, chain: list[UrdfJoint]
     )
 
 
-def _scaled_tables(cfg, chain: list[UrdfJoint]) -> str:
+def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> str:
     """[[levels]] and [[points]] scaled to the arm from :data:`PROBE` configurations of its grid."""
     import pinocchio as pin
 

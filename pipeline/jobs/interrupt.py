@@ -21,11 +21,15 @@ from __future__ import annotations
 import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from types import FrameType
+
+    from distributed import Client
+
     from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
 
@@ -54,7 +58,7 @@ class Interrupted(BaseException):
 _state = {"raised": False}
 
 
-def _handler(signum, frame):
+def _handler(signum: int, frame: FrameType | None) -> None:
     if _state["raised"]:  # second signal while cleaning up: stop now
         os._exit(128 + signum)
     _state["raised"] = True
@@ -84,7 +88,7 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def silence_workers(client) -> None:
+def silence_workers(client: Client) -> None:
     """Local worker processes ignore SIGINT (the terminal sends it to the whole process group)."""
     try:
         client.run(_ignore_sigint)
@@ -99,7 +103,7 @@ def _quiet_logs() -> None:
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
-def quiet_cluster_logs(client=None) -> None:
+def quiet_cluster_logs(client: Client | None = None) -> None:
     """After a signal, the cluster's complaints are noise: only the one ``interrupted:`` line is
     printed. Here, the local scheduler's about the tasks it is told to forget ("Couldn't gather
     keys"); on the workers of ``client`` (local worker processes share the terminal), their
@@ -113,7 +117,9 @@ def quiet_cluster_logs(client=None) -> None:
 
 
 @contextmanager
-def on_interrupt(out: Location, manifest: Manifest, total: int, done, clean):
+def on_interrupt(
+    out: Location, manifest: Manifest, total: int, done: Callable[[], int], clean: Callable[[Location], object]
+) -> Iterator[None]:
     """Around the map's work: on :class:`Interrupted`, remove temp files (``clean(out)``), mark the
     manifest ``interrupted`` (saved in ``out``, best effort) and re-raise with
     ``done()`` of ``total`` parts complete. The caller's own ``finally`` (cluster shutdown) has

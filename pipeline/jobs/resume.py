@@ -12,10 +12,11 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from pipeline.datasets.manifest import Manifest
+    from pipeline.model.config import RunConfig
 
 #: manifest option -> the command-line option that sets it.
 OPTION_FLAGS = {
@@ -30,7 +31,7 @@ def _h(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def inputs(cfg) -> dict:
+def inputs(cfg: RunConfig) -> dict:
     """What the map of ``cfg`` (a RunConfig) reads: ``config`` (its tables, as parsed),
     ``files`` (short sha256 per URDF, catalogue, grid file), ``compute_version`` and ``code``
     (the package version is in the manifest, not among what must match)."""
@@ -52,14 +53,14 @@ def inputs(cfg) -> dict:
     }
 
 
-def _show(v) -> str:
+def _show(v: Any) -> str:  # a config value (TOML)
     if isinstance(v, list):
         return ",".join(map(str, v))
     text = json.dumps(v, default=str) if isinstance(v, dict) else str(v)
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _key_diff(a, b, key: str) -> list[str]:
+def _key_diff(a: Any, b: Any, key: str) -> list[str]:
     """Dotted keys where the config values ``a`` (old) and ``b`` (new) differ."""
     if isinstance(a, dict) and isinstance(b, dict):
         out = []

@@ -13,15 +13,27 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from pipeline.errors import CatalogError, InputError
 from pipeline.model.actuators import Catalog, load_catalog
 from pipeline.model.config import RunConfig
-from pipeline.model.levels import PerformancePoint
-from pipeline.selection import Problem, SelectionResult, heuristic, optimize, parse_selection_table
+from pipeline.model.levels import PayloadGeometry, PerformancePoint
+from pipeline.model.robot import Robot
+from pipeline.selection import (
+    Problem,
+    SelectionResult,
+    SelectionSettings,
+    heuristic,
+    optimize,
+    parse_selection_table,
+)
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 METHODS = ("heuristic", "optimize")
 
@@ -84,7 +96,7 @@ def run_selection(
     mode: str | None = None,
     scheduler: str = "processes",
     workers: int | None = None,
-    client=None,
+    client: Client | None = None,
 ) -> Selection:
     """Choose actuators from ``catalog`` (default: the robot's) that meet ``points`` (default: the
     config's ``[[points]]``) at ``q`` [rad] (default: ``[selection] q``), or over the config's grid
@@ -124,7 +136,9 @@ def _check_options(*, method: str, mode: str | None, workspace: bool) -> None:
         raise InputError("--mode applies only with --workspace", "--mode")
 
 
-def _catalog(config: RunConfig, catalog: str | Path | Catalog | None, *, method: str, settings) -> Catalog:
+def _catalog(
+    config: RunConfig, catalog: str | Path | Catalog | None, *, method: str, settings: SelectionSettings
+) -> Catalog:
     """The catalogue to choose from: ``catalog``, else (optimize) ``[selection] optimize_catalog``,
     else the robot's; monotonic for ``optimize``."""
     rob = config.robot
@@ -151,7 +165,9 @@ def _catalog(config: RunConfig, catalog: str | Path | Catalog | None, *, method:
     return cat
 
 
-def _dask_client(stack: contextlib.ExitStack, *, scheduler: str, workers: int | None, client):
+def _dask_client(
+    stack: contextlib.ExitStack, *, scheduler: str, workers: int | None, client: Client | None
+) -> Client | None:
     """``client``, else a local Dask cluster of ``scheduler`` entered on ``stack`` (None for ``sync``)."""
     if client is None and scheduler != "sync":
         from pipeline.jobs.mapping import dask_client
@@ -166,8 +182,8 @@ def _workspace_problem(
     mode: str,
     weights: np.ndarray | None,
     *,
-    geometry,
-    client,
+    geometry: PayloadGeometry | None,
+    client: Client | None,
     stack: contextlib.ExitStack,
 ) -> Problem:
     """The problem over the config's whole grid (``weights``: mode average's), evaluated in blocks on
@@ -192,7 +208,9 @@ def _workspace_problem(
     )
 
 
-def _single_problem(rob, pts: tuple[PerformancePoint, ...], q, *, geometry) -> tuple[Problem, str]:
+def _single_problem(
+    rob: Robot, pts: tuple[PerformancePoint, ...], q: npt.ArrayLike | None, *, geometry: PayloadGeometry | None
+) -> tuple[Problem, str]:
     """The problem at one configuration ``q`` [rad] (``--q`` or ``[selection] q``), and its description."""
     if q is None:
         raise InputError("no configuration: give --q (rad) or [selection] q in the config", "--q")

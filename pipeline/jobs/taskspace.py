@@ -18,9 +18,10 @@ fingerprint.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -58,6 +59,14 @@ from pipeline.jobs.mapping import (
 from pipeline.model.config import RunConfig, code_hash
 from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
 
+if TYPE_CHECKING:
+    import pyarrow as pa
+    from distributed import Future
+
+    from pipeline.datasets.storage import RunLock
+    from pipeline.dce.ik import Kinematics, Solutions
+    from pipeline.model.robot import Robot
+
 #: Every dataset of a task-space map.
 TASK_DATASETS = ("capability", "dcc", "voxels", "taskspace")
 #: Pairs of IK problems held at once (targets × problems per target): bounds the pairwise branch test.
@@ -89,10 +98,10 @@ def problems_per_target(grid: TaskGrid, n: int) -> int:
     return max(8, grid.seeds * max(1, grid.continuum_samples ** len(grid.continuum_joints)))
 
 
-_KIN: dict[str, object] = {}
+_KIN: dict[str, Kinematics] = {}
 
 
-def _kinematics(job: Job, rob):
+def _kinematics(job: Job, rob: Robot) -> Kinematics:
     from pipeline.dce.ik import Kinematics
 
     kin = _KIN.get(job.fingerprint)
@@ -102,7 +111,7 @@ def _kinematics(job: Job, rob):
     return kin
 
 
-def solve_chunk(job: Job, ch: Chunk):
+def solve_chunk(job: Job, ch: Chunk) -> tuple[dict[str, np.ndarray], Solutions, np.ndarray]:
     """IK of the targets of one chunk: (targets dict, :class:`pipeline.dce.ik.Solutions`, config ids)."""
     from pipeline.dce import ik
 
@@ -186,7 +195,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
     }
 
 
-def _evaluate(job: Job, rob, q: np.ndarray, ids: np.ndarray) -> tuple[list[list], list[list], dict]:
+def _evaluate(job: Job, rob: Robot, q: np.ndarray, ids: np.ndarray) -> tuple[list[list], list[list], dict]:
     """``capability`` and ``dcc`` tables of the solutions q (S, n) per actuator set, in blocks of
     :data:`EVAL_BLOCK` (:func:`pipeline.dce.capability.evaluate_sets`), and the flag counts."""
     from pipeline.datasets.tables import capability_table, dcc_table
@@ -215,7 +224,17 @@ def _evaluate(job: Job, rob, q: np.ndarray, ids: np.ndarray) -> tuple[list[list]
     return caps, dccs, flags
 
 
-def _write_set_parts(job: Job, rob, ch: Chunk, aset: str, caps: list, dccs: list, sol_voxel, sol_ori, ids) -> None:
+def _write_set_parts(
+    job: Job,
+    rob: Robot,
+    ch: Chunk,
+    aset: str,
+    caps: list,
+    dccs: list,
+    sol_voxel: np.ndarray,
+    sol_ori: np.ndarray,
+    ids: np.ndarray,
+) -> None:
     """The ``dcc``, ``capability`` and ``voxels`` parts of one actuator set of chunk ``ch`` (a
     ``dcc`` part only when some target was reached)."""
     import pyarrow as pa
@@ -245,7 +264,7 @@ def _write_set_parts(job: Job, rob, ch: Chunk, aset: str, caps: list, dccs: list
     write_atomic(vt, out / "voxels" / name, durable=False)
 
 
-def _empty_capability(job: Job, rob):
+def _empty_capability(job: Job, rob: Robot) -> pa.Table:
     cols = capability_columns(
         rob.n, rob.n_linear, job.levels, job.points, job.payload_capacity is not None, m=rob.n_task
     )
@@ -306,7 +325,7 @@ def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -
     return summary
 
 
-def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock, todo_chunks: list[Chunk]) -> dict:
+def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLock, todo_chunks: list[Chunk]) -> dict:
     """Evaluate ``todo_chunks`` (in this process for ``sync``, else on Dask), counting each result;
     an interrupt marks the manifest ``interrupted``. Returns the IK totals of this run."""
     loc, sets = st.loc, st.sets
@@ -357,7 +376,9 @@ def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks
     return man
 
 
-def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add, lock) -> None:
+def _run_dask(
+    scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add: Callable[[dict], None], lock: RunLock
+) -> None:
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` chunks in flight)."""
     import uuid
 
@@ -372,7 +393,7 @@ def _run_dask(scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add
         job_f = client.scatter(job, broadcast=True, hash=False)
         token = uuid.uuid4().hex[:8]
 
-        def submit(c: Chunk):
+        def submit(c: Chunk) -> Future:
             return client.submit(run_task_chunk, job_f, c, key=f"dcmap-task-{c.index}-{token}", retries=2, pure=False)
 
         run_windowed(client, workers, todo, submit, on_result)
