@@ -15,6 +15,7 @@ import contextlib
 import importlib.metadata
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
@@ -24,6 +25,7 @@ import numpy as np
 from pipeline.errors import RobotSpecError
 
 if TYPE_CHECKING:
+    import rerun as rr
     from rerun.urdf import UrdfTree
 
 JOINTS = "robot/joints"
@@ -68,7 +70,7 @@ def visual_meshes(urdf: Path, packages: list[Path]) -> dict[str, Path]:
 
 
 @contextlib.contextmanager
-def _ros_package_path(dirs: list[Path]):
+def _ros_package_path(dirs: list[Path]) -> Iterator[None]:
     old = os.environ.get("ROS_PACKAGE_PATH")
     os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(str(d) for d in dirs)
     try:
@@ -108,7 +110,7 @@ def _links(urdf: Path) -> list[str]:
     return [cast(str, e.get("name")) for e in ET.parse(urdf).getroot().iterfind("link")]
 
 
-def log_geometry(rec, arm: Arm) -> list[str]:
+def log_geometry(rec: rr.RecordingStream, arm: Arm) -> list[str]:
     """Static: the visual geometry (collision geometry dropped) and the fixed joints' transforms;
     returns the entity paths written."""
     with _ros_package_path(package_dirs()):
@@ -123,7 +125,13 @@ def log_geometry(rec, arm: Arm) -> list[str]:
 
 
 def log_poses(
-    rec, arm: Arm, joint_names: list[str], config_ids: np.ndarray | None, q: np.ndarray, *, index=None
+    rec: rr.RecordingStream,
+    arm: Arm,
+    joint_names: list[str],
+    config_ids: np.ndarray | None,
+    q: np.ndarray,
+    *,
+    index: list[rr.TimeColumn] | None = None,
 ) -> None:
     """Per configuration: one ``Transform3D`` row per actuated joint at ``config`` = config_ids[k].
 

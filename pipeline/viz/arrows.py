@@ -4,10 +4,19 @@ coloured and labelled by the limiting actuator (seed 001 Fig. 4)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pipeline.viz.palette import actuator_colors
 from pipeline.viz.stream import Stream
+
+if TYPE_CHECKING:
+    import polars as pl
+
+#: A row of :data:`WORST`.
+Worst = tuple[str, str, str, str | None, bool]
 
 ARROW_LENGTH = 0.25  # m
 #: (entity name, direction column prefix, limiting-actuator column, bound column or None, angular?)
@@ -25,7 +34,7 @@ def worst_rows(angular: bool) -> list[tuple]:
     return [w for w in WORST if angular or not w[4]]
 
 
-def arrow_columns(worst) -> list[str]:
+def arrow_columns(worst: Sequence[Worst]) -> list[str]:
     """The capability columns the arrows of ``worst`` (rows of :data:`WORST`) read, besides the
     operational point: the three direction components, then the limiting actuator and bound."""
     return [
@@ -34,7 +43,7 @@ def arrow_columns(worst) -> list[str]:
     ]
 
 
-def worst_labels(c, set_name: str, name: str, lim: str, bnd: str | None):
+def worst_labels(c: pl.DataFrame, set_name: str, name: str, lim: str, bnd: str | None) -> list[str]:
     """``SET name: actuator i (bound)`` per row of ``c`` (``SET name: -`` when nothing limits)."""
     import polars as pl
 
@@ -47,7 +56,7 @@ def worst_labels(c, set_name: str, name: str, lim: str, bnd: str | None):
     return c.select(pl.when(ok).then(txt).otherwise(pl.lit(f"{set_name} {name}: -")).alias("l"))["l"].to_list()
 
 
-def send_arrows(stream: Stream, set_name: str, c, worst) -> None:
+def send_arrows(stream: Stream, set_name: str, c: pl.DataFrame, worst: Sequence[Worst]) -> None:
     """Send ``robot/worst/SET/NAME`` for each row of ``worst`` over the configurations of the
     polars frame ``c`` (capability rows, one per config_id): the unit worst-case direction
     (NaN as 0) times :data:`ARROW_LENGTH` [m] from the operational point ``op_x, op_y, op_z``

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def blueprint(sets: list[str], root: str, has_stats: bool, payload: tuple[str, ...] = ()):
+if TYPE_CHECKING:
+    import rerun.blueprint as rrb
+
+
+def blueprint(sets: list[str], root: str, has_stats: bool, payload: tuple[str, ...] = ()) -> rrb.Blueprint:
     import rerun.blueprint as rrb
 
     s0 = sets[0]
@@ -55,7 +60,7 @@ def blueprint(sets: list[str], root: str, has_stats: bool, payload: tuple[str, .
     )
 
 
-def selection_blueprint():
+def selection_blueprint() -> rrb.Blueprint:
     import rerun.blueprint as rrb
 
     return rrb.Blueprint(

@@ -4,7 +4,13 @@ dataset parts a figure reads. Shared by :mod:`pipeline.viz.figures`, :mod:`~pipe
 
 from __future__ import annotations
 
+from types import ModuleType
+from typing import TYPE_CHECKING
+
 from pipeline.datasets.storage import Location, atomic_file
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DPI = 200
 
@@ -15,7 +21,7 @@ def parts(out: Location, dataset: str) -> list[Location]:
     return found
 
 
-def style():
+def style() -> ModuleType:
     """pyplot with the Agg backend and the figure style (fonts, SVG text as text)."""
     import matplotlib
 
@@ -34,7 +40,7 @@ def style():
     return plt
 
 
-def save(fig, path: Location) -> list[Location]:
+def save(fig: Figure, path: Location) -> list[Location]:
     """``path.png`` at :data:`DPI` dpi and ``path.svg`` (``path``: a local path or an object-store
     key, without the extension), each written atomically
     (:func:`~pipeline.datasets.storage.atomic_file`: on an object store a local temporary file,

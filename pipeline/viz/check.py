@@ -12,10 +12,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.datasets.storage import atomic_file
+
+if TYPE_CHECKING:
+    from pipeline.dce.trajectory import SetCheck, TrajectoryCheck
+    from pipeline.model.robot import Robot
 from pipeline.errors import OutputError
 
 #: Margins are drawn and recorded clipped at this value (−1: twice the capacity needed, or more).
@@ -23,12 +28,12 @@ MARGIN_FLOOR = -1.0
 RED, AMBER = np.array([214, 39, 40, 255], dtype=np.uint8), np.array([255, 160, 0, 255], dtype=np.uint8)
 
 
-def margins(c) -> np.ndarray:
+def margins(c: SetCheck) -> np.ndarray:
     """(N, n) 1 − usage of a :class:`~pipeline.dce.trajectory.SetCheck`, clipped at :data:`MARGIN_FLOOR`."""
     return np.maximum(1.0 - c.usage, MARGIN_FLOOR)
 
 
-def check_figure(res, path: Path) -> list[Path]:
+def check_figure(res: TrajectoryCheck, path: Path) -> list[Path]:
     """Draw ``path.png`` and ``path.svg`` (see the module docstring); returns the files."""
     from pipeline.viz.canvas import save, style
 
@@ -62,7 +67,7 @@ def check_figure(res, path: Path) -> list[Path]:
         plt.close(fig)
 
 
-def _joint_origins(robot, q: np.ndarray) -> np.ndarray:
+def _joint_origins(robot: Robot, q: np.ndarray) -> np.ndarray:
     """(N, n, 3) world positions [m] of the joint origins (Pinocchio forward kinematics)."""
     import pinocchio as pin
 
@@ -75,7 +80,7 @@ def _joint_origins(robot, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def check_recording(res, path: Path) -> Path:
+def check_recording(res: TrajectoryCheck, path: Path) -> Path:
     """Write the Rerun recording ``path`` (module docstring) atomically; returns it."""
     import rerun as rr
 

@@ -3,10 +3,15 @@ set, coloured by α [%], by ‖v̇‖_b [m/s²] and by each payload case's m_max
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pipeline.viz.palette import GREY, colormap
 from pipeline.viz.stream import Stream
+
+if TYPE_CHECKING:
+    import rerun as rr
 
 #: Radius of a cloud point, m.
 POINT_RADIUS = 0.008
@@ -16,7 +21,7 @@ def payload_label(case: str, v: float | None) -> str:
     return f"{case} m_max {v:.4g} kg" if v is not None else f"{case} m_max: no feasible payload"
 
 
-def payload_cloud(pts: np.ndarray, values: list, case: str):
+def payload_cloud(pts: np.ndarray, values: list, case: str) -> rr.Points3D:
     """Points3D of a workspace cloud coloured by m_max [kg] (:func:`colormap`, grey where null)."""
     import rerun as rr
 

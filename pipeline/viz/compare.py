@@ -11,12 +11,19 @@
 from __future__ import annotations
 
 import itertools
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pipeline.datasets.compare import Comparison
 from pipeline.datasets.storage import Location
 from pipeline.viz.figures import AXIS_LABELS, style
+
+if TYPE_CHECKING:
+    import polars as pl
+    from matplotlib.figure import Figure
+
+    from pipeline.surfaces.settings import StatsConfig
 
 #: (stat, line style) of the overlay; colours: one per set.
 OVERLAY_STATS = (("mean", "-"), ("min", "--"), ("max", ":"))
@@ -31,7 +38,7 @@ HIST_LABELS = {
 }
 
 
-def _stats_of(cmp: Comparison):
+def _stats_of(cmp: Comparison) -> tuple[pl.DataFrame | None, pl.DataFrame | None, StatsConfig | str]:
     """(stats frame of A, of B, StatsConfig) or (None, None, reason)."""
     import polars as pl
 
@@ -54,7 +61,9 @@ def _stats_of(cmp: Comparison):
     return sa, sb, ca
 
 
-def overlay_figure(sa, sb, scfg, a: str, b: str, labels: tuple[str, str]):
+def overlay_figure(
+    sa: pl.DataFrame, sb: pl.DataFrame, scfg: StatsConfig, a: str, b: str, labels: tuple[str, str]
+) -> Figure:
     """The plane cut (a, b) of both sets' hypersurfaces on one figure."""
     import polars as pl
 
@@ -82,7 +91,7 @@ def overlay_figure(sa, sb, scfg, a: str, b: str, labels: tuple[str, str]):
     return fig
 
 
-def ratio_histogram(cmp: Comparison):
+def ratio_histogram(cmp: Comparison) -> Figure:
     """Histograms of the ratios B / A (log-spaced bins) of :data:`HIST_QUANTITIES`."""
     plt = style()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
@@ -105,12 +114,12 @@ def ratio_histogram(cmp: Comparison):
     return fig
 
 
-def compare_figures(cmp: Comparison) -> tuple[list[tuple[str, object]], str | None]:
+def compare_figures(cmp: Comparison) -> tuple[list[tuple[str, Figure]], str | None]:
     """The figures of a comparison as (file stem, matplotlib figure), and why the hypersurface
     overlay is missing (None when it is drawn)."""
-    figs: list[tuple[str, object]] = [(f"ratio_hist_{cmp.name}", ratio_histogram(cmp))]
+    figs: list[tuple[str, Figure]] = [(f"ratio_hist_{cmp.name}", ratio_histogram(cmp))]
     sa, sb, scfg = _stats_of(cmp)
-    if sa is None:
+    if sa is None or sb is None or isinstance(scfg, str):  # (None, None, the reason)
         return figs, str(scfg)
     for a, b in itertools.combinations(scfg.section, 2):
         figs.append(
@@ -131,7 +140,7 @@ def write_compare_figures(cmp: Comparison, folder: Location) -> tuple[list[Locat
     return files, note
 
 
-def png_bytes(fig, dpi: int = 110) -> bytes:
+def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     """A figure as PNG bytes (closed afterwards): for embedding."""
     import io
 

@@ -3,11 +3,17 @@ at rest in the 2-D view (seed 000 Fig. 4, 7c), and its static axes."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pipeline.viz.arrows import worst_labels
 from pipeline.viz.palette import actuator_colors
 from pipeline.viz.stream import Stream
+
+if TYPE_CHECKING:
+    import polars as pl
+    from rerun import ComponentColumnList
 
 #: The columns of a ``dcc`` part that a DCC at rest is drawn from.
 DCC_COLUMNS = [
@@ -40,7 +46,9 @@ def log_dcc_axes(stream: Stream, ref_x: float, ref_y: float) -> None:
     )
 
 
-def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int):
+def dcc_columns(
+    c: pl.DataFrame, d: pl.DataFrame, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int
+) -> ComponentColumnList:
     """LineStrips2D columns of the DCC at rest of the rows of ``c`` (one config each, sorted):
     the segments of ``d`` (sorted by config_id, segment), or without angular rows the interval
     [0, ‖v̇‖_b / ref_x] on the x axis, coloured by the limiting actuator."""
@@ -65,7 +73,7 @@ def dcc_columns(c, d, set_name: str, angular: bool, ref_x: float, ref_y: float, 
     d = d.filter(pl.col("config_id").is_between(int(t[0]), int(t[-1])) & pl.col("config_id").is_in(t.tolist()))
     cid = d["config_id"].to_numpy()
     lengths = np.searchsorted(cid, t, side="right") - np.searchsorted(cid, t, side="left")
-    seg = np.stack(
+    seg: np.ndarray = np.stack(
         [
             d["acc_lin_0"].to_numpy() / ref_x,
             -d["acc_ang_0"].to_numpy() / ref_y,

@@ -21,6 +21,9 @@ curve; SVG text stays text (``svg.fonttype = none``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
@@ -35,6 +38,16 @@ from pipeline.datasets.storage import (
 from pipeline.errors import OutputError
 from pipeline.viz.canvas import parts, save, style
 from pipeline.viz.payload_map import plot_payload_map
+
+if TYPE_CHECKING:
+    import polars as pl
+    from matplotlib.artist import Artist
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.legend import Legend
+
+    from pipeline.jobs.progress import Bar
+    from pipeline.surfaces.settings import StatsConfig
 
 AXIS_LABELS = {
     "acc_lin": r"$\|\dot{v}\|$ [m/s$^2$]",
@@ -58,11 +71,11 @@ SET_STYLES = ("-", "--", ":", "-.")
 SEG_COLUMNS = ("acc_lin_0", "acc_ang_0", "acc_lin_1", "acc_ang_1", "actuator", "bound")
 
 
-def actuator_color(a) -> str:
+def actuator_color(a: int | None) -> str:
     return f"C{(int(a) - 1) % 10}" if a else "0.5"
 
 
-def _outside_legend(ax, handles, title: str, y: float):
+def _outside_legend(ax: Axes, handles: Sequence[Artist], title: str, y: float) -> Legend:
     leg = ax.legend(
         handles=handles, title=title, loc="upper left", bbox_to_anchor=(1.02, y), borderaxespad=0.0, frameon=False
     )
@@ -71,7 +84,9 @@ def _outside_legend(ax, handles, title: str, y: float):
     return leg
 
 
-def dcc_figure(curves: dict[str, dict], rows: dict[str, dict], set_name: str, title: str, angular: bool = True):
+def dcc_figure(
+    curves: dict[str, dict], rows: dict[str, dict], set_name: str, title: str, angular: bool = True
+) -> Figure:
     """The DCC figure of one configuration: ``curves[SET]`` = segment columns (lists of
     :data:`SEG_COLUMNS`), ``rows[SET]`` = its capability row; ``set_name`` first. Returns the figure
     (the caller saves it); its legends are ``limiting actuator`` (colours) and ``actuator set``
@@ -140,8 +155,14 @@ def dcc_figure(curves: dict[str, dict], rows: dict[str, dict], set_name: str, ti
 
 
 def hypersurface_figure(
-    ss, section: tuple[str, ...], reference: dict, a: str, b: str, set_name: str, quantiles: tuple[str, str] | None
-):
+    ss: pl.DataFrame,
+    section: tuple[str, ...],
+    reference: dict,
+    a: str,
+    b: str,
+    set_name: str,
+    quantiles: tuple[str, str] | None,
+) -> Figure:
     """The plane cut (a, b) of the statistical hypersurfaces of one actuator set (a figure)."""
     import polars as pl
 
@@ -154,7 +175,9 @@ def hypersurface_figure(
     da, db = sub[f"dir_{a}"].to_numpy(), sub[f"dir_{b}"].to_numpy()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
 
-    def xy(d):  # surface points in SI; unbounded (inf) distances are not drawn
+    def xy(
+        d: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:  # surface points in SI; unbounded (inf) distances are not drawn
         d = np.where(np.isfinite(d), d, np.nan)
         return d * da * reference[a], d * db * reference[b]
 
@@ -184,7 +207,7 @@ def hypersurface_figure(
     return fig
 
 
-def _write(fig, path: Location) -> list[Location]:
+def _write(fig: Figure, path: Location) -> list[Location]:
     plt = style()
     out = save(fig, path)
     plt.close(fig)
@@ -281,7 +304,7 @@ def _dcc_figures(
     chosen: dict[str, list[tuple[str, int]]],
     angular: bool,
     sets: list[str],
-    pbar,
+    pbar: Bar,
 ) -> list[Location]:
     """The ``dcc_<SET>_<which>`` figures of the chosen configurations, every actuator set's DCC at rest
     in each (read from ``out``'s capability and dcc parts, only those configurations)."""
@@ -297,7 +320,7 @@ def _dcc_figures(
         (pl.col("level") == "rest") & pl.col("config_id").is_in(want),
     ).sort(["actuator_set", "config_id", "segment"])
 
-    def segs(s, i):
+    def segs(s: str, i: int) -> dict[str, list]:
         d = dcc.filter((pl.col("actuator_set") == s) & (pl.col("config_id") == i))
         return {c: d[c].to_list() for c in SEG_COLUMNS}
 
@@ -321,7 +344,7 @@ def _dcc_figures(
     return written
 
 
-def _hypersurface_figures(st, scfg, *, figdir: Location, pbar) -> list[Location]:
+def _hypersurface_figures(st: pl.DataFrame, scfg: StatsConfig, *, figdir: Location, pbar: Bar) -> list[Location]:
     """The ``hypersurface_<SET>_<A>_<B>`` figures of the stats table ``st`` (settings ``scfg``): one
     per actuator set and pair of section axes."""
     import itertools

@@ -3,11 +3,17 @@ coordinates (axis i = p_i / ref_i): the meshes of a sampled hypersurface and the
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pipeline.surfaces.rays import ray_directions
-from pipeline.surfaces.settings import AXIS_SYMBOLS, AXIS_UNITS
+from pipeline.surfaces.settings import AXIS_SYMBOLS, AXIS_UNITS, StatsConfig
 from pipeline.viz.stream import Stream
+
+if TYPE_CHECKING:
+    import polars as pl
+    import rerun as rr
 
 STAT_SURFACES = ("min", "mean_minus_std", "mean", "mean_plus_std", "max")
 STAT_COLORS = {
@@ -26,7 +32,7 @@ def _finite(x: np.ndarray) -> np.ndarray:
     return np.nan_to_num(x, nan=0.0, posinf=big, neginf=0.0)
 
 
-def section_axes(scfg):
+def section_axes(scfg: StatsConfig) -> rr.Arrows3D:
     """Arrows3D: the unit axes of a hypersurface section, labelled ``symbol [x ref unit]``."""
     import rerun as rr
 
@@ -37,7 +43,9 @@ def section_axes(scfg):
     )
 
 
-def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, color, label: str):
+def surface_archetype(
+    dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, color: tuple[int, ...], label: str
+) -> rr.Mesh3D | rr.LineStrips3D:
     """A sampled hypersurface in reference-scaled coordinates: vertex r = dist[r] · dirs[r]
     (non-finite distances clipped by :func:`_finite`). 3 axes: Mesh3D over the ray lattice's
     triangles; 2 axes: one LineStrips3D in the z = 0 plane."""
@@ -49,7 +57,7 @@ def surface_archetype(dist: np.ndarray, dirs: np.ndarray, tris: np.ndarray, colo
     return rr.LineStrips3D([np.column_stack([r, np.zeros(len(r))])], colors=[color], labels=[label])
 
 
-def log_hypersurfaces(stream: Stream, st, scfg, sets: list[str]) -> None:
+def log_hypersurfaces(stream: Stream, st: pl.DataFrame, scfg: StatsConfig, sets: list[str]) -> None:
     """Static ``hypersurface/axes`` and ``hypersurface/SET/STAT`` (:data:`STAT_SURFACES`) of each
     actuator set with rows in ``st``, the stats frame (``actuator_set``, ``ray``, ``dir_AXIS``,
     ``dist_STAT``) computed with the settings ``scfg``."""

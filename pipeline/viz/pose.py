@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,7 +44,7 @@ class ConfigView:
         return self.chain[-1]
 
 
-def chain_points(robot, q: np.ndarray) -> np.ndarray:
+def chain_points(robot: Robot, q: np.ndarray) -> np.ndarray:
     """(n + 2, 3) [m]: the base origin, the n joint origins and the operational point in world axes."""
     import pinocchio as pin
 
@@ -116,7 +116,7 @@ def describe(view: ConfigView) -> str:
     return "\n".join(lines)
 
 
-def _cylinder(ax, p0, p1, radius: float, color) -> None:
+def _cylinder(ax: Any, p0: np.ndarray, p1: np.ndarray, radius: float, color: str) -> None:  # ax: a 3-D Axes
     """A cylinder surface of ``radius`` [m] between the points p0 and p1 [m]."""
     d = np.asarray(p1) - np.asarray(p0)
     length = np.linalg.norm(d)

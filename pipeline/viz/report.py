@@ -24,13 +24,15 @@ from __future__ import annotations
 
 import base64
 import html
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.storage import Location, out_location
 
 if TYPE_CHECKING:
     import polars as pl
+
+    from pipeline.datasets.compare import Comparison
 
 #: Headline quantities: column -> (label, unit).
 HEADLINE = {
@@ -49,11 +51,11 @@ figure{margin:0 0 1rem}figcaption{font-size:.85rem;color:#555}code{background:#f
 """
 
 
-def esc(x) -> str:
+def esc(x: object) -> str:
     return html.escape(str(x), quote=True)
 
 
-def num_cell(key: str, v) -> str:
+def num_cell(key: str, v: Any) -> str:  # a JSON number or None
     """A number cell: the value shown to 4 significant digits, in full in ``data-value``."""
     if v is None:
         return f'<td data-key="{esc(key)}" data-value="null">–</td>'
@@ -158,7 +160,7 @@ def headline_section(head: dict[str, dict]) -> str:
             spec += [(f"{label} {st} [{unit}]", [c, st]) for st in ("min", "median", "max")]
     spec += [(f"point {p} met (share of configurations)", ["point", p, "share"]) for p in first["points"]]
 
-    def value(d: dict, path: list[str]):
+    def value(d: dict, path: list[str]) -> Any:
         if path[0] == "point":
             return d["points"][path[1]]
         return d[path[0]] if len(path) == 1 else d[path[0]][path[1]]
@@ -187,7 +189,7 @@ def figures_section(out: Location) -> tuple[str, int]:
     return "<h2>Figures</h2>" + "".join(img(p.read_bytes(), p.stem) for p in pngs), len(pngs)
 
 
-def comparison_section(cmp) -> tuple[str, int]:
+def comparison_section(cmp: Comparison) -> tuple[str, int]:
     """One comparison (:class:`~pipeline.datasets.compare.Comparison`): its summary table and
     figures; (html, figure count)."""
     from pipeline.viz.compare import compare_figures, png_bytes

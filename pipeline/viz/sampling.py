@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import polars as pl
 
 #: Default number of configurations put on the ``config`` timeline of a recording.
 DEFAULT_MAX_CONFIGS = 5000
@@ -48,7 +52,7 @@ class Chooser:
         self._ids: list[np.ndarray] = []
         self._ext: dict[str, dict[str, list[tuple[float, int]]]] = {}
 
-    def add(self, set_name: str, rows) -> None:
+    def add(self, set_name: str, rows: pl.DataFrame) -> None:
         """Rows of actuator set ``set_name``: a polars frame with ``config_id``, ``singular`` and
         the :data:`EXTREMES` columns (any row order)."""
         ids = rows["config_id"].to_numpy()
@@ -92,7 +96,7 @@ class Chooser:
         return Sample(np.union1d(keep, spread).astype(np.int64), len(all_ids), extremes)
 
 
-def choose(cap, max_configs: int | None) -> Sample:
+def choose(cap: pl.DataFrame, max_configs: int | None) -> Sample:
     """At most ``max_configs`` config ids of the capability table ``cap`` (polars; all if None).
 
     The worst (min) and best (max) configuration of each :data:`EXTREMES` column per actuator set,

@@ -8,6 +8,8 @@ hypersurfaces (:data:`SELECTION_DOC` lists the entity paths).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +23,11 @@ from pipeline.surfaces.settings import ACC_VEL, AXIS_SYMBOLS, AXIS_UNITS, StatsC
 from pipeline.viz.blueprints import selection_blueprint
 from pipeline.viz.hypersurfaces import section_axes, surface_archetype
 from pipeline.viz.stream import RecordSummary, Stream
+
+if TYPE_CHECKING:
+    from pipeline.model.actuators import ActuatorSet
+    from pipeline.model.levels import PerformancePoint
+    from pipeline.selection import Problem, SelectionResult
 
 SELECTION_SETS = ("original", "heuristic", "optimized")
 SELECTION_COLORS = {
@@ -54,7 +61,9 @@ drawn by their in-section components (their label says so).
 """
 
 
-def selection_distances(problem, actuators, scfg, block: int = 256) -> dict[str, np.ndarray]:
+def selection_distances(
+    problem: Problem, actuators: ActuatorSet, scfg: StatsConfig, block: int = 256
+) -> dict[str, np.ndarray]:
     """Surface distances (R,) per ray of ``scfg`` for one actuator set over a selection problem.
 
     Single mode: ``{"surface": s}`` (zeros at a singular configuration when the section has an
@@ -66,6 +75,7 @@ def selection_distances(problem, actuators, scfg, block: int = 256) -> dict[str,
     needs_vel = bool(np.any(P[:, 4:] > 0))
     exclude = bool(set(scfg.section) & ACC_VEL)
     q, w = problem.q, problem.weights
+    assert w is not None  # Problem.__post_init__ sets the weights (1 each by default)
     if problem.mode == "single":
         cap = evaluate(problem.robot, q, actuators, velocity=needs_vel)
         d = ray_distances(cap, P)[0]
@@ -105,7 +115,9 @@ def log_selection_surfaces(stream: Stream, mode: str, surfaces: dict, dirs: np.n
             )
 
 
-def selection_points(points, scfg, alphas: list[tuple[str, np.ndarray]]) -> tuple[np.ndarray, list[str]]:
+def selection_points(
+    points: Sequence[PerformancePoint], scfg: StatsConfig, alphas: list[tuple[str, np.ndarray]]
+) -> tuple[np.ndarray, list[str]]:
     """``(positions (P, 3), labels)`` of the performance points ``points``: p_i / ref_i of the
     section's axes (zeros past them), labelled with their SI values, the components off the
     section (not drawn) and the α of each actuator set of ``alphas`` ((name, α per point))."""
@@ -128,7 +140,7 @@ def selection_points(points, scfg, alphas: list[tuple[str, np.ndarray]]) -> tupl
     return np.array(pos).reshape(-1, 3), labels
 
 
-def selection_about(problem, scfg, sets: list, n_rays: int, n_triangles: int, method: str) -> str:
+def selection_about(problem: Problem, scfg: StatsConfig, sets: list, n_rays: int, n_triangles: int, method: str) -> str:
     """The ``about`` text: :data:`SELECTION_DOC` and this recording's robot, configurations,
     method, section, rays and the peak torques [N·m] of each actuator set of ``sets``."""
     where = (
@@ -148,7 +160,14 @@ def selection_about(problem, scfg, sets: list, n_rays: int, n_triangles: int, me
 
 
 def record_selection(
-    path: str | Location, problem, heuristic, optimized=None, *, stats=None, source: str = "config", original=None
+    path: str | Location,
+    problem: Problem,
+    heuristic: SelectionResult,
+    optimized: SelectionResult | None = None,
+    *,
+    stats: StatsConfig | dict | None = None,
+    source: str = "config",
+    original: ActuatorSet | None = None,
 ) -> RecordSummary:
     """Write the Rerun recording (0.41, offline) of an actuator selection to ``path``.
 

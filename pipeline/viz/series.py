@@ -3,9 +3,14 @@ set over the ``config`` timeline."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pipeline.viz.stream import Stream
+
+if TYPE_CHECKING:
+    import polars as pl
 
 #: (entity name, unit, capability column): ``timeseries/NAME/SET``.
 SERIES = (
@@ -20,7 +25,7 @@ def series_names(angular: bool) -> list[str]:
     return [name for name, _, _ in SERIES[: 3 if angular else 2]]
 
 
-def log_series_styles(stream: Stream, set_name: str, color, angular: bool) -> None:
+def log_series_styles(stream: Stream, set_name: str, color: np.ndarray, angular: bool) -> None:
     """Static: the line style of each series of one actuator set (its name with the unit, ``color``)."""
     import rerun as rr
 
@@ -30,7 +35,7 @@ def log_series_styles(stream: Stream, set_name: str, color, angular: bool) -> No
         )
 
 
-def send_series(stream: Stream, set_name: str, c, angular: bool) -> None:
+def send_series(stream: Stream, set_name: str, c: pl.DataFrame, angular: bool) -> None:
     """Send the values of the polars frame ``c`` (capability rows, one per config_id) to the
     series of ``set_name`` (‖ω̇‖_b: NaN as 0)."""
     import rerun as rr

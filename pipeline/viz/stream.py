@@ -8,13 +8,17 @@ log through a :class:`Stream`, which remembers every entity path it was given: t
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.datasets.storage import Location
 from pipeline.viz.sampling import Sample
+
+if TYPE_CHECKING:
+    from rerun import AsComponents, ComponentColumn
 
 #: Name of the timeline of a map recording: the configuration id.
 TIMELINE = "config"
@@ -37,12 +41,12 @@ class Stream:
     rec: Any
     entities: set[str] = field(default_factory=set)
 
-    def log(self, path: str, obj, static: bool = False) -> None:
+    def log(self, path: str, obj: AsComponents, static: bool = False) -> None:
         """``rec.log(path, obj)``: one row (``static``: for every time)."""
         self.entities.add(path)
         self.rec.log(path, obj, static=static)
 
-    def send(self, path: str, times: np.ndarray, cols) -> None:
+    def send(self, path: str, times: np.ndarray, cols: Iterable[ComponentColumn]) -> None:
         """``rec.send_columns``: one row per value of ``times`` on the ``config`` timeline."""
         import rerun as rr
 

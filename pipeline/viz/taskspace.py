@@ -14,14 +14,23 @@ Both record their provenance (the map's fingerprint) like ``plot`` and ``record`
 
 from __future__ import annotations
 
+from types import ModuleType
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pipeline.datasets import derived
 from pipeline.datasets.storage import Location, atomic_file, out_location
 from pipeline.errors import OutputError
 
+if TYPE_CHECKING:
+    import polars as pl
+    from matplotlib.figure import Figure
 
-def _voxels(out: Location, aggregate: str, actuator_set: str | None):
+    from pipeline.datasets.manifest import Manifest
+
+
+def _voxels(out: Location, aggregate: str, actuator_set: str | None) -> tuple[pl.DataFrame, str, str, Manifest]:
     """(voxels frame of one set, the set, the aggregate's unit, the manifest)."""
     import polars as pl
     import pyarrow.parquet as pq
@@ -51,7 +60,7 @@ def _layer(values: np.ndarray, want: float | None) -> float:
     return float(u[len(u) // 2] if want is None else u[np.argmin(np.abs(u - want))])
 
 
-def _heat(plt, df, a: str, b: str, aggregate: str, unit: str, title: str):
+def _heat(plt: ModuleType, df: pl.DataFrame, a: str, b: str, aggregate: str, unit: str, title: str) -> Figure:
     xs, ys = np.unique(df[a].to_numpy()), np.unique(df[b].to_numpy())
     grid = np.full((len(ys), len(xs)), np.nan)
     ix = np.searchsorted(xs, df[a].to_numpy())
