@@ -17,7 +17,7 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ParamSpec
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
@@ -34,9 +34,12 @@ from pipeline.model.robot import load_robot as _load_robot
 
 P = ParamSpec("P")
 
+_T = TypeVar("_T")
+
 if TYPE_CHECKING:
     import polars as pl
     import pyarrow as pa
+    from _typeshed import DataclassInstance
 
     from pipeline.datasets.compare import Comparison
     from pipeline.datasets.manifest import Manifest
@@ -88,7 +91,7 @@ class TrajectoryCheck(_trajectory.TrajectoryCheck):
         return out
 
 
-def _as(cls, obj):
+def _as(cls: type[_T], obj: DataclassInstance) -> _T:
     """``obj`` (a dce result dataclass) as the API's subclass ``cls``: the same fields, not copied."""
     return cls(**{f.name: getattr(obj, f.name) for f in fields(obj)})
 

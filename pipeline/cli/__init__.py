@@ -8,7 +8,7 @@ code. Shell completion: ``dcmap --install-completion`` (bash, zsh, fish, PowerSh
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -17,12 +17,15 @@ from pipeline.cli.app import allow_partial_option, app, flag, main, quiet, quiet
 from pipeline.errors import InputError
 from pipeline.model.config import parse_numbers
 
+if TYPE_CHECKING:
+    from pipeline.jobs.mapping import Summary
+
 __all__ = ["app", "main"]
 
 ROBOT_HELP = "built-in robot (see `robots`) or a path to a .toml"
 
 
-def robot_arg(help: str = ROBOT_HELP):
+def robot_arg(help: str = ROBOT_HELP) -> Any:  # typer.Argument's parameter info
     return typer.Argument(..., metavar="ROBOT", help=help, show_default=False)
 
 
@@ -72,7 +75,7 @@ def map_cmd(
     columns: _Columns = "full",
     overwrite: _Overwrite = False,
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Map the DCE over the configuration grid x actuator sets; write Parquet datasets.
 
     Output (outputs/ROBOT/): capability/ (one row per configuration x actuator set), dcc/ (one row
@@ -115,7 +118,7 @@ def map_cmd(
         typer.echo(line)
 
 
-def map_summary_lines(s) -> list[str]:
+def map_summary_lines(s: Summary) -> list[str]:
     """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): counts, time, flags,
     and the IK figures of a task-space map."""
     what = "target poses" if s.task is not None else "configurations"
@@ -190,7 +193,7 @@ def query_cmd(
     output: Path | None = typer.Option(None, "--output", metavar="FILE", help="file for --format parquet"),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Run SQL over the datasets with Polars (lazy scans: large datasets are not loaded whole).
 
     Example: query puma560 "SELECT actuator_set, AVG(alpha_pct) FROM capability GROUP BY actuator_set"
@@ -257,7 +260,7 @@ def init_cmd(
     srdf: str | None = typer.Option(None, "--srdf", metavar="FILE", help="with --urdf: SRDF with rotor parameters"),
     force: bool = flag("replace FILE if it exists", "--force"),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Write a run config to start from: `init ROBOT --to FILE` (a built-in robot's spec, a random-grid
     example), or `init --urdf FILE --frame NAME` (a complete config for any arm: the chain to the
     frame, the other joints locked, the URDF's effort/velocity limits as actuators). Map it with `map FILE`."""

@@ -13,8 +13,12 @@ Typer 0.29 bundles its own copy of click as ``typer._click``: its exceptions are
 from __future__ import annotations
 
 import sys
+from typing import TYPE_CHECKING
 
 import typer
+
+if TYPE_CHECKING:
+    from typer._click import Context  # typer 0.29's bundled click
 
 HELP = (
     "Manipulator dynamic capability (Bowling & Khatib DCE): maps, datasets, recordings. SI units throughout.\n\n"
@@ -93,7 +97,7 @@ def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 
-def _usage_hint(ctx) -> str | None:
+def _usage_hint(ctx: Context | None) -> str | None:
     """``usage: python -m pipeline map [OPTIONS] ROBOT  (-h for help)``: one line."""
     if ctx is None:
         return None

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from pipeline import jsonio
 from pipeline.cli.app import app, flag, quiet, quiet_option
 
+if TYPE_CHECKING:
+    import numpy as np
 
-def _velocity(text: str | None, option: str, robot: str):
+
+def _velocity(text: str | None, option: str, robot: str) -> np.ndarray | None:
     if text is None:
         return None
     import numpy as np
@@ -94,7 +98,7 @@ def check_cmd(
     no_figure: bool = flag("do not draw check.png/.svg", "--no-figure"),
     no_recording: bool = flag("do not write check.rrd", "--no-recording"),
     quiet_: bool = quiet_option(),
-):
+) -> int:
     """Can the actuators execute this trajectory, with what margin, and how much faster could it go?
 
     Per sample and actuator set: motor torques G^-T (RNEA + G^T J_m G qdd) [N*m], the torque the

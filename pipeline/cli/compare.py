@@ -27,7 +27,7 @@ def _sets(text: str | None) -> tuple[str, str] | None:
     return names[0], names[1]
 
 
-def _fmt(v, unit: str = "") -> str:
+def _fmt(v: float | None, unit: str = "") -> str:
     return "-" if v is None else f"{v:.4g}{' ' + unit if unit and unit != '-' else ''}"
 
 

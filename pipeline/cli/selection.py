@@ -9,13 +9,19 @@ them (outputs are still written, the reason in one line); 2 on malformed input.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from pipeline.cli.app import app, quiet, quiet_option
 from pipeline.errors import SelectionError
 from pipeline.model.config import parse_numbers
+
+if TYPE_CHECKING:
+    from pipeline.jobs.selection import Selection
+    from pipeline.model.levels import PerformancePoint
 
 
 @app.command("select")
@@ -67,7 +73,7 @@ def select_cmd(
     ),
     workers: int | None = typer.Option(None, help="local Dask workers for --workspace (default: CPU count)"),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
 
@@ -93,7 +99,7 @@ def select_cmd(
         raise SelectionError(f"selection infeasible: {res.message}")
 
 
-def _warn_mixed(points) -> None:
+def _warn_mixed(points: Iterable[PerformancePoint]) -> None:
     for p in points:
         if p.mixed_velocity:
             typer.echo(
@@ -103,7 +109,7 @@ def _warn_mixed(points) -> None:
             )
 
 
-def _print_report(sel, files: list) -> None:
+def _print_report(sel: Selection, files: list) -> None:
     """The report of ``dcmap select``: the seed 001 Table 3 comparison, α per point, cost, status
     and the files written."""
     from pipeline.selection import comparison_markdown

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
@@ -11,13 +12,16 @@ from pipeline.cli.options import MapOut, MapRobot
 from pipeline.datasets.storage import default_out, out_location
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
 
+if TYPE_CHECKING:
+    from pipeline.datasets.storage import Location
+
 _STATS_CONFIG = "TOML whose [stats] table to use (default: the map run's config)"
 _RECORD_OUTPUT = "recording file or object-store URL (default: OUT/<robot>.rrd)"
 _PLOT_CONFIG_ID = "render the arm of this configuration instead (OUT/figures/arm_<K>)"
 _SHOW_CONFIG_ID = "print this configuration instead: pose, capabilities, worst-case directions"
 
 
-def _out(robot: str, out: str | None):
+def _out(robot: str, out: str | None) -> Location:
     """The output location: ``--out`` (a path or an object-store URL) or ``outputs/<robot>``."""
     return out_location(out) if out else default_out(robot)
 
@@ -43,7 +47,8 @@ def stats_cmd(
     from pipeline.jobs.stats import run_stats
 
     quiet(quiet_)
-    s = run_stats(_out(robot, out), str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
+    loc = _out(robot, out)  # a Location; run_stats (jobs/stats.py, annotated later) says str | Path
+    s = run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)  # type: ignore[arg-type]
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
     typer.echo(
         f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in "
@@ -68,7 +73,7 @@ def record_cmd(
     ),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Write the Rerun recording OUT/<robot>.rrd offline (no viewer); on an object store, read
     the run from it and upload the recording next to the run (or to --output).
 
@@ -107,7 +112,7 @@ def plot_cmd(
     ),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Figures (PNG 200 dpi + SVG) in OUT/figures/ (uploaded there for an object-store OUT): DCCs
     at rest (|v'| m/s^2, |w'| rad/s^2) of the worst, median and best alpha configurations per
     actuator set (colour = limiting actuator, line style = actuator set), and plane sections of
@@ -146,7 +151,7 @@ def show_cmd(
     out: MapOut = None,
     config_id: int | None = typer.Option(None, "--config-id", metavar="K", help=_SHOW_CONFIG_ID),
     quiet_: bool = quiet_option(),
-):
+) -> None:
     """Open OUT/<robot>.rrd in the Rerun viewer when a display is available (an object-store OUT:
     downloaded to a temporary file first); otherwise print the file's path or URL (and how to
     open it) and exit 0. A viewer that fails to start is an error (exit 2).
