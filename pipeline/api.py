@@ -39,7 +39,6 @@ _T = TypeVar("_T")
 if TYPE_CHECKING:
     import polars as pl
     import pyarrow as pa
-    from _typeshed import DataclassInstance
 
     from pipeline.datasets.compare import Comparison
     from pipeline.datasets.manifest import Manifest
@@ -91,7 +90,7 @@ class TrajectoryCheck(_trajectory.TrajectoryCheck):
         return out
 
 
-def _as(cls: type[_T], obj: DataclassInstance) -> _T:
+def _as(cls: type[_T], obj: Any) -> _T:  # obj: a dataclass instance
     """``obj`` (a dce result dataclass) as the API's subclass ``cls``: the same fields, not copied."""
     return cls(**{f.name: getattr(obj, f.name) for f in fields(obj)})
 
