@@ -62,8 +62,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -74,6 +76,10 @@ from pipeline.dce.payload import payload_capacity
 from pipeline.jobs.mapping import EVAL_BLOCK, WORKER_MALLOC_MMAP, WORKER_MALLOC_TRIM
 from pipeline.model import load_robot
 from pipeline.model.config import load_config
+
+if TYPE_CHECKING:
+    from pipeline.model.levels import Level, PerformancePoint
+    from pipeline.model.robot import Robot
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -101,7 +107,7 @@ def tune_malloc() -> None:
         mallopt(M_MMAP_THRESHOLD, WORKER_MALLOC_MMAP)
 
 
-def _best_rate(count: int, run, repeats: int = 3) -> float:
+def _best_rate(count: int, run: Callable[[], object], repeats: int = 3) -> float:
     """count / the smallest CPU time of ``repeats`` calls of ``run()`` (after one warm-up call)."""
     run()
     best = np.inf
@@ -112,16 +118,16 @@ def _best_rate(count: int, run, repeats: int = 3) -> float:
     return count / best
 
 
-def _q(robot, n: int, seed: int = 0) -> np.ndarray:
+def _q(robot: Robot, n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return robot.lower + (robot.upper - robot.lower) * rng.random((n, robot.n))
 
 
-def floor(robot, q) -> float:
+def floor(robot: Robot, q: np.ndarray) -> float:
     """Configurations/s of the three Pinocchio calls the static DCE need, one configuration at a time."""
     model, data, fid = robot.model, robot.model.createData(), robot.frame_id
 
-    def run():
+    def run() -> None:
         for qk in q:
             pin.crba(model, data, qk)
             pin.computeGeneralizedGravity(model, data, qk)
@@ -130,17 +136,24 @@ def floor(robot, q) -> float:
     return _best_rate(len(q), run)
 
 
-def dce_rate(robot, q, velocity: bool, chunk: int = EVAL_BLOCK, levels=(), points=()) -> float:
+def dce_rate(
+    robot: Robot,
+    q: np.ndarray,
+    velocity: bool,
+    chunk: int = EVAL_BLOCK,
+    levels: tuple[Level, ...] = (),
+    points: tuple[PerformancePoint, ...] = (),
+) -> float:
     """Configurations/s of :func:`evaluate` in the blocks a map task uses."""
 
-    def run():
+    def run() -> None:
         for s in range(0, len(q), chunk):
             evaluate(robot, q[s : s + chunk], velocity=velocity, levels=levels, points=points)
 
     return _best_rate(len(q), run)
 
 
-def payload_rate(q, chunk: int = EVAL_BLOCK) -> float:
+def payload_rate(q: np.ndarray, chunk: int = EVAL_BLOCK) -> float:
     """Configurations/s of :func:`evaluate` with the puma560 points and :func:`payload_capacity`."""
     cfg = load_config("puma560")
     pc = cfg.payload_capacity
@@ -152,7 +165,7 @@ def payload_rate(q, chunk: int = EVAL_BLOCK) -> float:
     return len(q) / (time.perf_counter() - t)
 
 
-def long_trajectory(robot, count: int, rate: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
+def long_trajectory(robot: Robot, count: int, rate: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
     """t (count,) [s] at ``rate`` Hz and q (count, n) [rad]: a sum of slow sinusoids about the middle
     of the joint ranges, within the limits (the ``check_*`` figures)."""
     t = np.arange(count) / rate
@@ -180,7 +193,7 @@ def check_rate(count: int) -> float:
         )
 
 
-def pycapacity_rate(robot, q) -> tuple[float, float]:
+def pycapacity_rate(robot: Robot, q: np.ndarray) -> tuple[float, float]:
     """pycapacity's acceleration polytope (joint-space box, diagonal G) -> ‖v̇‖_b in the ω̇ = 0
     slice; returns (configurations/s, max relative difference to dcmap)."""
     from pycapacity.robot import acceleration_polytope

@@ -10,19 +10,6 @@ import pipeline
 
 ROOT = Path(pipeline.__file__).resolve().parent
 
-#: Being restructured: annotated after the column-spec change merges (then this set is emptied and
-#: disallow_untyped_defs / disallow_incomplete_defs move to pyproject.toml's [tool.mypy]).
-EXCLUDED = {
-    "datasets/schema.py",
-    "datasets/taskspace.py",
-    "jobs/stats.py",
-    "dce/facets.py",
-    "jobs/mapping.py",
-    "viz/recording.py",
-    "bench.py",
-    "datasets/manifest.py",
-}
-
 
 def missing_annotations(source: str) -> list[tuple[int, str, list[str]]]:
     """(line, function name, what is missing: argument names and/or "return") of every function of
@@ -47,16 +34,9 @@ def test_every_function_is_fully_annotated():
     bad = []
     for path in sorted(ROOT.rglob("*.py")):
         rel = path.relative_to(ROOT).as_posix()
-        if rel in EXCLUDED:
-            continue
         for line, name, missing in missing_annotations(path.read_text(encoding="utf-8")):
             bad.append(f"pipeline/{rel}:{line}: {name} lacks annotations of {', '.join(missing)}")
     assert not bad, "\n".join(bad)
-
-
-def test_the_excluded_files_exist():
-    """An excluded file that was moved or removed leaves the set (so that it cannot hide a new one)."""
-    assert sorted(p for p in EXCLUDED if not (ROOT / p).is_file()) == []
 
 
 def test_missing_annotations_finds_each_gap():

@@ -47,8 +47,8 @@ def stats_cmd(
     from pipeline.jobs.stats import run_stats
 
     quiet(quiet_)
-    loc = _out(robot, out)  # a Location; run_stats (jobs/stats.py, annotated later) says str | Path
-    s = run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)  # type: ignore[arg-type]
+    loc = _out(robot, out)
+    s = run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
     typer.echo(
         f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in "

@@ -17,9 +17,12 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
+
+if TYPE_CHECKING:
+    from pipeline.model.levels import Level, PerformancePoint
 
 F64, I32, I64, STR, BOOL = pa.float64(), pa.int32(), pa.int64(), pa.string(), pa.bool_()
 LF64, LI32 = pa.list_(pa.float64()), pa.list_(pa.int32())
@@ -595,7 +598,12 @@ def expand(spec: Sequence[Spec | Group], cond: Conditions) -> Iterator[Column]:
 
 
 def capability_columns(
-    n: int, n_linear: int, levels=(), points=(), payload: bool = False, m: int | None = None
+    n: int,
+    n_linear: int,
+    levels: Sequence[Level] = (),
+    points: Sequence[PerformancePoint] = (),
+    payload: bool = False,
+    m: int | None = None,
 ) -> list[Column]:
     """Columns of ``capability/``: one row per configuration × actuator set (``payload``: the
     config has a ``[payload_capacity]`` table), expanded from :data:`CAPABILITY`.
@@ -836,7 +844,7 @@ def payload_stats_columns() -> list[Column]:
     return list(expand(PAYLOAD_STATS, Conditions(0, 0, 0)))
 
 
-def schema_problems(schema: pa.Schema, columns, where: str) -> list[str]:
+def schema_problems(schema: pa.Schema, columns: Sequence[Column], where: str) -> list[str]:
     """What differs between a part's Arrow ``schema`` and the documented ``columns`` (names and
     order, types, units), one line each, prefixed with ``where``; empty when they agree."""
     want = [(c.name, c.type, c.unit) for c in columns]

@@ -26,7 +26,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import pyarrow as pa
@@ -43,6 +43,10 @@ from pipeline.datasets.schema import (
 
 if TYPE_CHECKING:
     from pipeline.datasets.manifest import Manifest
+    from pipeline.datasets.storage import Location
+    from pipeline.dce.ik import Solutions
+    from pipeline.model.config import RunConfig
+    from pipeline.model.taskgrid import TaskGrid
 
 
 def aggregated(n_angular: int, points: Sequence[Any] = (), payload: bool = False) -> list[tuple[str, str]]:
@@ -65,7 +69,7 @@ class _Targets:
     orientation_id: np.ndarray
     position: np.ndarray
     quat: np.ndarray | None
-    sol: Any  # pipeline.dce.ik.Solutions
+    sol: Solutions
     config_id: np.ndarray
 
     @property
@@ -104,7 +108,7 @@ def taskspace_table(
     orientation_id: np.ndarray,
     position: np.ndarray,
     quat: np.ndarray | None,
-    sol,
+    sol: Solutions,
     config_id: np.ndarray,
     metadata: dict,
 ) -> pa.Table:
@@ -223,7 +227,7 @@ def _float_nan(table: pa.Table, where: str) -> list[str]:
     return out
 
 
-def verify_taskspace(loc, man: Manifest, cfg, fp: str | None) -> tuple[list[str], int]:
+def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | None) -> tuple[list[str], int]:
     """Problems of a task-space map's parts (``verify``; the manifest, lock, fingerprint and
     derived outputs are checked by :func:`pipeline.datasets.verify.verify`): every chunk's
     ``taskspace/`` part and, per actuator set, its ``capability/`` and ``voxels/`` parts exist, are
@@ -236,7 +240,7 @@ def verify_taskspace(loc, man: Manifest, cfg, fp: str | None) -> tuple[list[str]
 
     opts = man.options
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
-    grid, rob = cfg.grid, cfg.robot
+    grid, rob = cast("TaskGrid", cfg.grid), cfg.robot  # a task-space map's config has a task grid
     K = grid.n_orientations
     cap_cols = capability_columns(
         rob.n, rob.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=rob.n_task
@@ -291,7 +295,8 @@ def verify_taskspace(loc, man: Manifest, cfg, fp: str | None) -> tuple[list[str]
             if vt is not None and not np.array_equal(vt.column("voxel_id").to_numpy(), np.arange(a, b)):
                 probs.append(f"{loc / 'voxels' / name}: voxel ids are not exactly {a}..{b - 1}")
     for ds, names in expected.items():
-        for p in sorted((loc / ds).glob("part-*.parquet")):
+        found: list[Location] = sorted((loc / ds).glob("part-*.parquet"))
+        for p in found:
             if p.name not in names:
                 probs.append(f"{p}: part file not in the run's plan")
     return probs, cap_rows

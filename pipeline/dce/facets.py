@@ -110,6 +110,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from pipeline.dce.linalg import batched_inv
 from pipeline.dce.matrices import DCE, SINGULAR_COND, StaticRows, static_rows
@@ -406,7 +407,9 @@ def _squared_norms(nu_raw: np.ndarray, r: int | None) -> tuple[np.ndarray, np.nd
     return blocks[..., 0] + blocks[..., 1], blocks
 
 
-def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
+def _deduplicate(
+    indep: np.ndarray, in_c: list[np.ndarray], sub: np.ndarray, comp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(valid (N, 2F), canonical (N, 2F)) from the independence flags (N, F) and the in-plane
     flags of the complements' actuators (c arrays (N, F), one per column of ``comp``; the
     members of S are in the plane).
@@ -458,7 +461,7 @@ def _deduplicate(indep, in_c, sub, comp) -> tuple[np.ndarray, np.ndarray]:
         canon = canon.copy()
         canon[cand] = rep
     if not indep.all():
-        dep = ~indep & keep.any(axis=1)[:, None]
+        dep = ~indep & keep.any(axis=1, keepdims=True)
         canon = np.where(dep, np.argmax(keep, axis=1)[:, None], canon)
     both = np.empty((N, 2 * F), dtype=np.intp)
     both[:, :F] = canon
@@ -538,7 +541,13 @@ class Kinetics:
     K_t: np.ndarray | None = None  # (n, m, N) Kᵀ batch-last (m < n), for the facet enumeration
 
 
-def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float = SINGULAR_COND) -> Kinetics:
+def kinetics(
+    mass_matrix: np.ndarray,
+    gravity: np.ndarray,
+    jacobian: np.ndarray,
+    transmission: npt.ArrayLike,
+    singular_cond: float = SINGULAR_COND,
+) -> Kinetics:
     """K, J A⁻¹, Λ⁻¹, J⁺, J A⁻¹ g for a batch: A (N, n, n), g (N, n), J (N, m, n), G (n, n)."""
     J = np.asarray(jacobian, dtype=float)
     _, m, n = J.shape
@@ -581,7 +590,7 @@ def kinetics(mass_matrix, gravity, jacobian, transmission, singular_cond: float 
 def coriolis_row_forms(
     nu: np.ndarray,
     dots: np.ndarray,
-    transmission,
+    transmission: npt.ArrayLike,
     kin: Kinetics,
     christoffel: np.ndarray,
     jacobian_derivative: np.ndarray,
@@ -609,13 +618,28 @@ def coriolis_row_forms(
 
 
 def speed_torque_rows(
-    dots: np.ndarray, kin: Kinetics, transmission, peak_torque, max_speed, r: int, *, flat=None
+    dots: np.ndarray,
+    kin: Kinetics,
+    transmission: npt.ArrayLike,
+    peak_torque: np.ndarray,
+    max_speed: np.ndarray,
+    r: int,
+    *,
+    flat: np.ndarray | None = None,
 ) -> np.ndarray:
     """𝕊 per unit (‖v‖, ‖ω‖), (N, R, 2) [N·m/(m/s), N·m/(rad/s)], for rows with ν·k_j = dots (N, R, n)."""
     return np.abs(dots) @ _speed_per_actuator(kin, transmission, peak_torque, max_speed, r, flat=flat)
 
 
-def _speed_per_actuator(kin: Kinetics, transmission, peak_torque, max_speed, r: int, *, flat=None) -> np.ndarray:
+def _speed_per_actuator(
+    kin: Kinetics,
+    transmission: npt.ArrayLike,
+    peak_torque: np.ndarray,
+    max_speed: np.ndarray,
+    r: int,
+    *,
+    flat: np.ndarray | None = None,
+) -> np.ndarray:
     """(N, n, 2): actuator j's k_j (‖R_j,v‖, ‖R_j,ω‖), R = G J⁺, k_j = Υ_b,j / θ̇_max,j (0 for a
     flat speed–torque model, ``flat`` (n,) bool: :func:`pipeline.dce.velocity.speed_torque_slope`)."""
     Rm = np.asarray(transmission, dtype=float) @ kin.J_pinv  # (N, n, m) rotor speed per task velocity
@@ -701,25 +725,33 @@ class FacetDCE(DCE):
         return out
 
 
-def _velocity(nu_up, dots_up, transmission, kin, christoffel, jacobian_derivative):
+def _velocity(
+    nu_up: np.ndarray,
+    dots_up: np.ndarray,
+    transmission: npt.ArrayLike,
+    kin: Kinetics,
+    christoffel: np.ndarray | None,
+    jacobian_derivative: np.ndarray | None,
+) -> np.ndarray | None:
     if christoffel is None:
         return None
+    assert jacobian_derivative is not None  # given with christoffel (facet_dce's docstring)
     return coriolis_row_forms(nu_up, dots_up, transmission, kin, christoffel, jacobian_derivative)
 
 
 def facet_dce(
-    mass_matrix,
-    gravity,
-    jacobian,
-    transmission,
-    peak_torque,
-    max_speed,
+    mass_matrix: np.ndarray,
+    gravity: np.ndarray,
+    jacobian: np.ndarray,
+    transmission: npt.ArrayLike,
+    peak_torque: npt.ArrayLike,
+    max_speed: np.ndarray,
     n_linear: int,
     mode: str = "exact",
-    christoffel=None,
-    jacobian_derivative=None,
+    christoffel: np.ndarray | None = None,
+    jacobian_derivative: np.ndarray | None = None,
     *,
-    flat=None,
+    flat: np.ndarray | None = None,
 ) -> FacetDCE:
     """The DCE rows of a batch with m <= n task rows.
 
@@ -779,7 +811,16 @@ class _ModeRows(NamedTuple):
 _MODE_ONLY = ("g", "coriolis_dots")
 
 
-def _exact_rows(kin, mass_matrix, jacobian, transmission, peak_torque, max_speed, r: int, flat=None) -> _ModeRows:
+def _exact_rows(
+    kin: Kinetics,
+    mass_matrix: np.ndarray,
+    jacobian: np.ndarray,
+    transmission: npt.ArrayLike,
+    peak_torque: np.ndarray,
+    max_speed: np.ndarray,
+    r: int,
+    flat: np.ndarray | None = None,
+) -> _ModeRows:
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
     fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r, kin.K_t)
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
@@ -815,7 +856,16 @@ def _exact_rows(kin, mass_matrix, jacobian, transmission, peak_torque, max_speed
     )
 
 
-def _dce_rows(kin, mass_matrix, jacobian, transmission, peak_torque, max_speed, r: int, flat=None) -> _ModeRows:
+def _dce_rows(
+    kin: Kinetics,
+    mass_matrix: np.ndarray,
+    jacobian: np.ndarray,
+    transmission: npt.ArrayLike,
+    peak_torque: np.ndarray,
+    max_speed: np.ndarray,
+    r: int,
+    flat: np.ndarray | None = None,
+) -> _ModeRows:
     """ "dce" mode: E = G⁻ᵀ Jᵀ Λ, R = 2n rows (module docstring)."""
     N, _, n = kin.K.shape
     GinvT = np.linalg.inv(np.asarray(transmission, dtype=float)).T

@@ -11,8 +11,10 @@ do not see it.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -52,6 +54,10 @@ from pipeline.surfaces.settings import (
     StatsConfig,
     parse_stats_table,
 )
+
+if TYPE_CHECKING:
+    import polars as pl
+    from dask.delayed import Delayed
 
 # ---------------------------------------------------------------------------------------------
 # Per-part task and the Dask reduction
@@ -148,7 +154,7 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
             if terms is None and blk.num_rows:
                 q = np.column_stack([blk.column(c).to_numpy() for c in qcols]).astype(float)
                 terms = RayTerms.of(evaluate(rob, q, rc.actuator_set(str(name)), velocity=needs_vel))
-            dist = ray_distances(terms, P) if blk.num_rows else np.zeros((0, len(P)))
+            dist = ray_distances(terms, P) if terms is not None else np.zeros((0, len(P)))  # None: no rows
             part_ = partial_from(dist, w[a : a + STATS_BLOCK], ids[a : a + STATS_BLOCK], 0)
             acc = part_ if acc is None else merge(acc, part_)
         assert acc is not None  # the loop runs at least once
@@ -157,7 +163,7 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
     return out
 
 
-def tree_reduce(items: list, combine):
+def tree_reduce(items: list[Delayed], combine: Callable[[dict, dict], dict]) -> Delayed:
     """Binary tree of ``combine`` over Dask delayed items (depth log2 of the count)."""
     import dask
 
@@ -255,7 +261,7 @@ def stats_columns(scfg: StatsConfig) -> list[Column]:
 PAYLOAD_PREFIXES = ("payload_max_", "payload_min_")
 
 
-def payload_summary(parts: list[str], names: list[str]):
+def payload_summary(parts: list[str], names: list[str]) -> pl.DataFrame | None:
     """Per actuator set × payload column (``payload_max_*``, ``payload_min_*`` of ``names``, in
     schema order): n_configs, n_null and min / mean / max of the non-null values, as a Polars
     DataFrame sorted by set and column order; None without payload columns."""
@@ -290,7 +296,7 @@ def payload_summary(parts: list[str], names: list[str]):
 @storage_errors
 @reads_output
 def run_stats(
-    out: str | Path,
+    out: str | Location,
     config: str | None = None,
     scheduler: str = "threads",
     workers: int | None = None,
@@ -368,7 +374,7 @@ def run_stats(
     )
 
 
-def _write_payload_parts(folder: Location, total: dict, payload, meta: dict) -> list[Location]:
+def _write_payload_parts(folder: Location, total: dict, payload: pl.DataFrame | None, meta: dict) -> list[Location]:
     """Write ``stats/payload-<set>.parquet`` of every actuator set (none without payload columns)."""
     if payload is None:
         return []
@@ -410,12 +416,12 @@ def _write_stats_parts(folder: Location, total: dict, scfg: StatsConfig, schema:
     return written
 
 
-def _compute(graph, kw: dict, pbar):
+def _compute(graph: Delayed, kw: dict, pbar: progress.Bar) -> dict:
     """``dask.compute(graph)``, advancing ``pbar`` by one per finished per-part task."""
     import dask
     from dask.callbacks import Callback
 
-    def done(key, result, dsk, state, worker_id):
+    def done(key: str | tuple, result: object, dsk: dict, state: dict, worker_id: object) -> None:
         name = key[0] if isinstance(key, tuple) else key
         if str(name).startswith("part_partial"):
             pbar.update(1)
