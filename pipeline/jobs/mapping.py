@@ -32,11 +32,12 @@ import importlib.metadata
 import os
 import subprocess
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from collections.abc import Set as AbstractSet
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -72,6 +73,16 @@ from pipeline.model.config import RunConfig
 from pipeline.model.grid import Grid
 from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
 from pipeline.model.robot import Robot
+
+if TYPE_CHECKING:
+    import logging
+
+    from distributed import Client, Future, Worker
+
+    from pipeline.datasets.storage import RunLock
+
+#: A work item of :func:`run_windowed`.
+Item = TypeVar("Item")
 
 SCHEDULERS = ("processes", "threads", "sync")
 #: Seconds between two rewrites of the manifest with the checksums of the parts written so far.
@@ -339,7 +350,7 @@ class Progress:
     """The map's progress bar (:mod:`pipeline.jobs.progress`): counts configurations (a task of
     one actuator set adds its rows / the number of sets) and parts."""
 
-    def __init__(self, total_configs: float, n_sets: int, enabled: bool = True):
+    def __init__(self, total_configs: float, n_sets: int, enabled: bool = True) -> None:
         from pipeline.jobs import progress
 
         self.n_sets, self.tasks = max(1, n_sets), 0
@@ -361,7 +372,7 @@ def check_scheduler(scheduler: str) -> None:
         )
 
 
-def dask_client(scheduler: str, workers: int):
+def dask_client(scheduler: str, workers: int) -> Client:
     """A dask.distributed client for ``scheduler`` (not ``sync``): of an existing scheduler
     (tcp://), or owning a local cluster of worker processes (or threads) that it shuts down when
     closed."""
@@ -395,7 +406,7 @@ def dask_client(scheduler: str, workers: int):
 CLUSTER_STARTS = 3
 
 
-def _start_local_cluster(workers: int, processes: bool):
+def _start_local_cluster(workers: int, processes: bool) -> Client:
     """A client owning a local cluster; started again (up to :data:`CLUSTER_STARTS` times) when a
     worker fails to start. Still failing: :class:`RunFailed`."""
     from dask.distributed import Client
@@ -703,7 +714,7 @@ def _run_tasks(
     st: MapStart,
     manifest: Manifest,
     summary: Summary,
-    lock,
+    lock: RunLock,
     qfile: np.ndarray | None,
     size: int,
     done: set[tuple[str, int]],
@@ -764,7 +775,7 @@ class ResultRecorder:
     :data:`CHECKPOINT_S` (a SIGKILL loses only the latest records; resume computes those parts
     again); then checks that the run lock is still held."""
 
-    def __init__(self, summary: Summary, bar: Progress, manifest: Manifest, loc: Location, lock):
+    def __init__(self, summary: Summary, bar: Progress, manifest: Manifest, loc: Location, lock: RunLock) -> None:
         self.summary, self.bar, self.manifest, self.loc, self.lock = summary, bar, manifest, loc, lock
         self.last = time.monotonic()
 
@@ -895,7 +906,7 @@ def log_distributed_to(path: str) -> list:
     import logging
 
     class QuietFileHandler(logging.FileHandler):
-        def handleError(self, record):  # a full disk: lose the log line, not the run's one error line
+        def handleError(self, record: logging.LogRecord) -> None:  # a full disk: lose the log line, not the error line
             pass
 
     handler = QuietFileHandler(path)
@@ -914,7 +925,7 @@ def restore_distributed_log(saved: list) -> None:
     saved[2].close()
 
 
-def route_worker_logs(client, path: Path) -> None:
+def route_worker_logs(client: Client, path: Path) -> None:
     """Send the local workers' ``distributed`` log records to ``path``, not the terminal: a
     failing task would otherwise print its traceback once per worker before the one ``error:``
     line. A worker plugin, so that a worker started again later logs there too."""
@@ -923,14 +934,14 @@ def route_worker_logs(client, path: Path) -> None:
     class WorkerLog(WorkerPlugin):
         name = "dcmap-worker-log"
 
-        def __init__(self, file: str):
+        def __init__(self, file: str) -> None:
             self.file = file
             self.saved: list = []
 
-        def setup(self, worker):
+        def setup(self, worker: Worker) -> None:
             self.saved = log_distributed_to(self.file)
 
-        def teardown(self, worker):
+        def teardown(self, worker: Worker) -> None:
             if self.saved:
                 restore_distributed_log(self.saved)
 
@@ -940,7 +951,14 @@ def route_worker_logs(client, path: Path) -> None:
         pass
 
 
-def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
+def _run_dask(
+    scheduler: str,
+    workers: int,
+    job: Job,
+    todo: Iterator[tuple[Task, ...]],
+    rows_of: Callable[[Task], np.ndarray | None],
+    on_result: Callable[[dict], None],
+) -> None:
     """Submit ``todo`` in a bounded window (``2 × workers + 2`` tasks in flight): the scheduler
     never holds more, whatever the grid size. The job travels with each task (module docstring):
     a task lost with its worker is re-run elsewhere (``retries=2``). A run that cannot go on
@@ -971,7 +989,7 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
                 ) from None
         token = uuid.uuid4().hex[:8]
 
-        def submit(ts: tuple[Task, ...]):
+        def submit(ts: tuple[Task, ...]) -> Future:
             return client.submit(
                 run_chunk, job, ts, rows_of(ts[0]), key=f"dcmap-{ts[0].chunk}-{token}", retries=2, pure=False
             )
@@ -991,7 +1009,13 @@ def _run_dask(scheduler, workers, job, todo, rows_of, on_result) -> None:
             restore_distributed_log(saved)
 
 
-def run_windowed(client, workers: int, todo: Iterator, submit, on_result) -> None:
+def run_windowed(
+    client: Client,
+    workers: int,
+    todo: Iterator[Item],
+    submit: Callable[[Item], Future],
+    on_result: Callable[[dict], None],
+) -> None:
     """Submit the items of ``todo`` (``submit(item)``: a future) in a bounded window of
     ``2 × workers + 2`` in flight (workers: the cluster's, else ``workers``), passing each result to
     ``on_result`` as it completes: the scheduler never holds more, whatever the grid size."""

@@ -47,7 +47,7 @@ def log_dcc_axes(stream: Stream, ref_x: float, ref_y: float) -> None:
 
 
 def dcc_columns(
-    c: pl.DataFrame, d: pl.DataFrame, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int
+    c: pl.DataFrame, d: pl.DataFrame | None, set_name: str, angular: bool, ref_x: float, ref_y: float, si: int
 ) -> ComponentColumnList:
     """LineStrips2D columns of the DCC at rest of the rows of ``c`` (one config each, sorted):
     the segments of ``d`` (sorted by config_id, segment), or without angular rows the interval
@@ -70,6 +70,7 @@ def dcc_columns(
             labels=labels,
             radii=np.full(len(t), radius),
         )
+    assert d is not None  # with angular rows: the segments at rest (viz.recording.rest_segments)
     d = d.filter(pl.col("config_id").is_between(int(t[0]), int(t[-1])) & pl.col("config_id").is_in(t.tolist()))
     cid = d["config_id"].to_numpy()
     lengths = np.searchsorted(cid, t, side="right") - np.searchsorted(cid, t, side="left")

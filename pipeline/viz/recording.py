@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -86,6 +87,8 @@ from pipeline.viz.stream import RecordSummary, Stream
 
 if TYPE_CHECKING:
     import polars as pl
+    import pyarrow as pa
+    import rerun as rr
 
 #: The stages' names, re-exported: ``from pipeline.viz.recording import X`` keeps working.
 __all__ = [
@@ -151,7 +154,7 @@ def _selected(config_id: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return ids[pos] == config_id
 
 
-def _frame(table, keep: np.ndarray | None = None, by: tuple[str, ...] = ("config_id",)):
+def _frame(table: pa.Table, keep: np.ndarray | None = None, by: tuple[str, ...] = ("config_id",)) -> pl.DataFrame:
     """A polars frame of an Arrow table, the rows of ``keep`` only (a boolean mask), sorted by ``by``."""
     import polars as pl
 
@@ -278,7 +281,7 @@ def run_record(
     return RecordSummary(path, len(sample.ids), plan.sets, sorted(stream.entities), time.perf_counter() - t0, sample)
 
 
-def read_clouds(parts, payload: tuple[str, ...], chooser: Chooser, set_name: str):
+def read_clouds(parts: Iterable[Location], payload: tuple[str, ...], chooser: Chooser, set_name: str) -> pl.DataFrame:
     """The workspace cloud rows of one actuator set (a polars frame sorted by config_id: the
     operational point, α, ‖v̇‖_b and the ``payload`` columns), read part by part from ``parts``;
     each part is offered to ``chooser`` (the sampling choice) as it is read."""
@@ -359,7 +362,7 @@ def log_configs(stream: Stream, plan: RecordPlan, ids: np.ndarray) -> None:
     pbar.close()
 
 
-def rest_segments(dcc_part: Location, config_ids: np.ndarray):
+def rest_segments(dcc_part: Location, config_ids: np.ndarray) -> pl.DataFrame:
     """The DCC segments at rest of the configurations ``config_ids`` (sorted) in one ``dcc`` part,
     sorted by (config_id, segment)."""
     import pyarrow.compute as pac
@@ -370,7 +373,7 @@ def rest_segments(dcc_part: Location, config_ids: np.ndarray):
     return _frame(dt, dkeep, ("config_id", "segment"))
 
 
-def log_block(stream: Stream, plan: RecordPlan, cb, segs, s: str, si: int) -> None:
+def log_block(stream: Stream, plan: RecordPlan, cb: pl.DataFrame, segs: pl.DataFrame | None, s: str, si: int) -> None:
     """Send one block ``cb`` of capability rows of actuator set ``s`` (the ``si``-th): for the
     first set the arm's pose and the operational point, then the worst-case arrows, the series
     and the DCC at rest (``segs``: :func:`rest_segments`, None without angular rows)."""
@@ -392,7 +395,7 @@ def log_block(stream: Stream, plan: RecordPlan, cb, segs, s: str, si: int) -> No
     stream.send(f"dcc/{s}", t, dcc_columns(cb, segs, s, plan.angular, plan.ref_x, plan.ref_y, si))
 
 
-def finish_recording(rec, path: Location) -> None:
+def finish_recording(rec: rr.RecordingStream, path: Location) -> None:
     """Flush and close ``rec``; a writer that stopped (disk full, file size limit, file not
     writable: Rerun says only ``File-writer thread shut down prematurely``) is one OutputError
     line (exit 2) with the space left on the device."""
