@@ -617,33 +617,16 @@ def coriolis_row_forms(
     return 0.5 * (H + np.swapaxes(H, 2, 3))
 
 
-def speed_torque_rows(
-    dots: np.ndarray,
-    kin: Kinetics,
-    transmission: npt.ArrayLike,
-    peak_torque: np.ndarray,
-    max_speed: np.ndarray,
-    r: int,
-    *,
-    flat: np.ndarray | None = None,
-) -> np.ndarray:
+def speed_torque_rows(dots: np.ndarray, x: _ModeInputs) -> np.ndarray:
     """𝕊 per unit (‖v‖, ‖ω‖), (N, R, 2) [N·m/(m/s), N·m/(rad/s)], for rows with ν·k_j = dots (N, R, n)."""
-    return np.abs(dots) @ _speed_per_actuator(kin, transmission, peak_torque, max_speed, r, flat=flat)
+    return np.abs(dots) @ _speed_per_actuator(x)
 
 
-def _speed_per_actuator(
-    kin: Kinetics,
-    transmission: npt.ArrayLike,
-    peak_torque: np.ndarray,
-    max_speed: np.ndarray,
-    r: int,
-    *,
-    flat: np.ndarray | None = None,
-) -> np.ndarray:
+def _speed_per_actuator(x: _ModeInputs) -> np.ndarray:
     """(N, n, 2): actuator j's k_j (‖R_j,v‖, ‖R_j,ω‖), R = G J⁺, k_j = Υ_b,j / θ̇_max,j (0 for a
-    flat speed–torque model, ``flat`` (n,) bool: :func:`pipeline.dce.velocity.speed_torque_slope`)."""
-    Rm = np.asarray(transmission, dtype=float) @ kin.J_pinv  # (N, n, m) rotor speed per task velocity
-    return speed_torque_slope(peak_torque, max_speed, flat)[None, :, None] * _block_norms(Rm, r)
+    flat speed–torque model, ``x.flat`` (n,) bool: :func:`pipeline.dce.velocity.speed_torque_slope`)."""
+    Rm = np.asarray(x.transmission, dtype=float) @ x.kin.J_pinv  # (N, n, m) rotor speed per task velocity
+    return speed_torque_slope(x.peak, x.max_speed, x.flat)[None, :, None] * _block_norms(Rm, x.r)
 
 
 @dataclass(frozen=True)
@@ -772,7 +755,7 @@ def facet_dce(
     kin = kinetics(mass_matrix, gravity, jacobian, transmission)
     peak = np.asarray(peak_torque, dtype=float)
     build = _exact_rows if mode == "exact" else _dce_rows
-    rows = build(kin, mass_matrix, jacobian, transmission, peak, max_speed, n_linear, flat)
+    rows = build(_ModeInputs(kin, mass_matrix, jacobian, transmission, peak, max_speed, n_linear, flat))
     same: dict[str, Any] = {k: v for k, v in rows._asdict().items() if k not in _MODE_ONLY}  # as FacetDCE names them
     return FacetDCE(
         **same,
@@ -786,6 +769,21 @@ def facet_dce(
         n_actuators=kin.K.shape[2],
         static_rows=static_rows(gravity, jacobian, transmission, peak, n_linear),
     )
+
+
+class _ModeInputs(NamedTuple):
+    """What both modes' row builders read: the batch's kinetics and its A (N, n, n) [kg·m²] and J
+    (N, m, n), the drive (G (n, n), Υ_b (n,) [N·m], θ̇_max (n,) [rad/s], flat (n,) bool or None)
+    and r, the linear task rows."""
+
+    kin: Kinetics
+    mass_matrix: np.ndarray
+    jacobian: np.ndarray
+    transmission: npt.ArrayLike
+    peak: np.ndarray
+    max_speed: np.ndarray
+    r: int
+    flat: np.ndarray | None
 
 
 class _ModeRows(NamedTuple):
@@ -811,24 +809,16 @@ class _ModeRows(NamedTuple):
 _MODE_ONLY = ("g", "coriolis_dots")
 
 
-def _exact_rows(
-    kin: Kinetics,
-    mass_matrix: np.ndarray,
-    jacobian: np.ndarray,
-    transmission: npt.ArrayLike,
-    peak_torque: np.ndarray,
-    max_speed: np.ndarray,
-    r: int,
-    flat: np.ndarray | None = None,
-) -> _ModeRows:
+def _exact_rows(x: _ModeInputs) -> _ModeRows:
     """ "exact" mode: one row per facet of P (module docstring), R = 2F rows."""
+    kin, peak_torque, r = x.kin, x.peak, x.r
     fac, sparse, nu_norms = _enumerate(kin.K, peak_torque, r, kin.K_t)
     g = (fac.nu @ kin.grav[..., None])[..., 0]  # (N, F) ν·J A⁻¹ g
     if sparse is None:
-        S = speed_torque_rows(fac.dots, kin, transmission, peak_torque, max_speed, r, flat=flat)
+        S = speed_torque_rows(fac.dots, x)
         S_v, S_w = _twice(S[..., 0]), _twice(S[..., 1])
     else:  # Σ_j over the complement only (the other dots are 0), both halves at once
-        per = _speed_per_actuator(kin, transmission, peak_torque, max_speed, r, flat=flat)
+        per = _speed_per_actuator(x)
         _, comp = subsets(kin.K.shape[2], kin.K.shape[1])
         F = comp.shape[0]
         S_v, S_w = np.empty((2, len(g), 2 * F))
@@ -856,17 +846,10 @@ def _exact_rows(
     )
 
 
-def _dce_rows(
-    kin: Kinetics,
-    mass_matrix: np.ndarray,
-    jacobian: np.ndarray,
-    transmission: npt.ArrayLike,
-    peak_torque: np.ndarray,
-    max_speed: np.ndarray,
-    r: int,
-    flat: np.ndarray | None = None,
-) -> _ModeRows:
+def _dce_rows(x: _ModeInputs) -> _ModeRows:
     """ "dce" mode: E = G⁻ᵀ Jᵀ Λ, R = 2n rows (module docstring)."""
+    kin, transmission, peak_torque, r = x.kin, x.transmission, x.peak, x.r
+    mass_matrix, jacobian = x.mass_matrix, x.jacobian
     N, _, n = kin.K.shape
     GinvT = np.linalg.inv(np.asarray(transmission, dtype=float)).T
     # E = G⁻ᵀ Jᵀ Λ = G⁻ᵀ A J⁺ (J⁺ = A⁻¹ Jᵀ Λ), = G⁻ᵀ A J⁻¹ when n = m as in pipeline.dce.matrices.
@@ -874,7 +857,7 @@ def _dce_rows(
     g = np.einsum("nim,nm->ni", E, kin.grav)  # 𝔾 = E J A⁻¹ g = G⁻ᵀ Jᵀ p
     eye = np.broadcast_to(np.eye(n), (N, n, n))
     # row i is actuator i's torque: its speed–torque loss involves actuator i only
-    S = speed_torque_rows(eye, kin, transmission, peak_torque, max_speed, r, flat=flat)
+    S = speed_torque_rows(eye, x)
     calE = GinvT @ np.swapaxes(jacobian, 1, 2)
     idx = np.tile(np.arange(2 * n), (N, 1))
     return _ModeRows(
