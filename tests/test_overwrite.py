@@ -7,7 +7,7 @@ import shutil
 
 import pytest
 
-from tests.datasets.test_derived import ok, one_line_refusal, small_config
+from tests.datasets.test_derived import ok, one_line_refusal, small_config, small_run
 
 
 def _user_tree(p):
@@ -30,13 +30,7 @@ def base(tmp_path_factory):
     from tests.conftest import CLI
 
     tmp = tmp_path_factory.mktemp("ow")
-    cli = CLI(tmp)
-    cfg = small_config(cli, tmp)
-    out = tmp / "out"
-    ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
-    ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync"))
-    ok(cli("plot", "planar3", "--out", out))
-    return cfg, out
+    return small_run(CLI(tmp), tmp, derived=("stats", "plot"))
 
 
 def test_overwrite_refuses_a_folder_that_is_not_a_dcmap_output(cli, base, tmp_path):

@@ -15,7 +15,7 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from tests.datasets.test_derived import ok, one_line_refusal, small_config
+from tests.datasets.test_derived import ok, one_line_refusal, small_config, small_run
 from tests.helpers import tracked_robot_names
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -27,12 +27,7 @@ def run(tmp_path_factory):
     from tests.conftest import CLI
 
     d = tmp_path_factory.mktemp("run")
-    c = CLI(d)
-    cfg = small_config(c, d)
-    out = d / "out"
-    ok(c("map", cfg, "--out", out, "--scheduler", "sync"))
-    ok(c("stats", "planar3", "--out", out, "--scheduler", "sync"))
-    return cfg, out
+    return small_run(CLI(d), d, derived=("stats",))
 
 
 def test_robots_lists_every_builtin_robot_on_one_line(cli):

@@ -50,16 +50,21 @@ def one_line_refusal(r) -> str:
     return line
 
 
-@pytest.fixture
-def built(cli, tmp_path):
-    """A map with every derived output: stats, figures, recording."""
+def small_run(cli, tmp_path: Path, derived: tuple[str, ...] = ("stats", "record", "plot")) -> tuple[Path, Path]:
+    """(config, out) of a :func:`small_config` planar3 map in ``tmp_path/out`` (sync scheduler),
+    with the ``derived`` outputs built after it, in that order (stats, record, plot)."""
     cfg = small_config(cli, tmp_path)
     out = tmp_path / "out"
     ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
-    ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync"))
-    ok(cli("record", "planar3", "--out", out))
-    ok(cli("plot", "planar3", "--out", out))
+    for cmd in derived:
+        ok(cli(cmd, "planar3", "--out", out, *(("--scheduler", "sync") if cmd == "stats" else ())))
     return cfg, out
+
+
+@pytest.fixture
+def built(cli, tmp_path):
+    """A map with every derived output: stats, figures, recording."""
+    return small_run(cli, tmp_path)
 
 
 def test_every_derived_output_records_the_map_fingerprint_and_its_settings(cli, built):

@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from tests.conftest import CLI
-from tests.datasets.test_derived import ok, one_line_refusal, small_config
+from tests.datasets.test_derived import ok, one_line_refusal, small_run
 from tests.helpers import small_config as puma_config
 
 
@@ -21,14 +21,7 @@ from tests.helpers import small_config as puma_config
 def base(tmp_path_factory):
     """A planar3 map (two actuator sets) with stats, a recording and figures: built once."""
     tmp = tmp_path_factory.mktemp("whole")
-    cli = CLI(tmp)
-    cfg = small_config(cli, tmp)
-    out = tmp / "out"
-    ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
-    ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync"))
-    ok(cli("record", "planar3", "--out", out))
-    ok(cli("plot", "planar3", "--out", out))
-    return cfg, out
+    return small_run(CLI(tmp), tmp)
 
 
 @pytest.fixture
