@@ -258,7 +258,6 @@ def test_report_on_s3_equals_the_local_one(visual, capsys):
     assert (out_location(out) / "report.html.provenance.json").is_file()
 
 
-
 def test_compare_on_s3_equals_the_local_one(visual, capsys):
     """`compare` reads both sets from the bucket and uploads compare/ there."""
     _, out, local = visual
@@ -271,6 +270,7 @@ def test_compare_on_s3_equals_the_local_one(visual, capsys):
     assert_frame_equal(got, want)
     names = {p.name for p in (out_location(out) / "compare").iterdir()}
     assert "summary-original--half.json" in names and "ratio_hist_original--half.png" in names
+
 
 def test_show_on_s3(visual, capsys, monkeypatch):
     _, out, local = visual
