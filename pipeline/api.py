@@ -400,7 +400,7 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
         "q": problem.q.tolist() if problem.mode == "single" else None,
         "selection": cfg.raw.get("selection"),
     }
-    doc["provenance"] = derived.provenance({"fingerprint": cfg.fingerprint()}, settings, "select")
+    doc["provenance"] = derived.provenance(cfg.fingerprint(), settings, "select")
     derived.drop_output_manifest(path)  # the report is the selection's manifest: written last
     rrd = record_selection(
         outdir / f"{sel.method}_{sel.tag}.rrd",

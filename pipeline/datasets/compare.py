@@ -361,7 +361,7 @@ def write_compare(cmp: Comparison, figures: list[Location] | None = None) -> lis
     part = folder / f"part-{cmp.name}.parquet"
     write_atomic(table, part)
     doc = dict(cmp.summary)
-    doc["provenance"] = provenance(cmp.a.manifest, settings, "compare")
+    doc["provenance"] = provenance(cmp.a.manifest.fingerprint, settings, "compare")
     doc["figures"] = [str(Path(str(f)).name) for f in figures or []]
     summary = folder / f"summary-{cmp.name}.json"
     write_json_atomic(doc, summary)
@@ -370,7 +370,7 @@ def write_compare(cmp: Comparison, figures: list[Location] | None = None) -> lis
     listed: list[Location] = [
         f for f in folder.iterdir() if f.is_file() and not f.name.startswith(".") and f.name != derived.PROVENANCE
     ]
-    prov = provenance(cmp.a.manifest, {"compare": "folder"}, "compare")
+    prov = provenance(cmp.a.manifest.fingerprint, {"compare": "folder"}, "compare")
     derived.write_output_manifest(cmp.a.out, folder, prov, sorted(listed, key=str))
     return [part, summary]
 

@@ -63,21 +63,10 @@ PROVENANCE = "provenance.json"
 REPORT = "report.html"
 
 
-#: A map's manifest, or a plain dict with its ``fingerprint`` (and ``robot``): a manifest as
-#: :func:`pipeline.datasets.storage.read_manifest` returns it (modules not converted to
-#: :class:`Manifest` yet), or the fingerprint of a config that was not mapped (``select``).
-MapRef = Manifest | dict
-
-
-def _map_field(manifest: MapRef, key: str) -> str:
-    value = getattr(manifest, key) if isinstance(manifest, Manifest) else manifest.get(key)
-    return str(value or "")
-
-
-def map_fingerprint(manifest: MapRef) -> str:
+def map_fingerprint(manifest: Manifest) -> str:
     """The fingerprint a derived output must carry: the map's, from its manifest. (Its scope,
     what the map uses, is defined by :meth:`pipeline.model.config.RunConfig.fingerprint`.)"""
-    return _map_field(manifest, "fingerprint")
+    return manifest.fingerprint
 
 
 def settings_hash(settings: Any) -> str:
@@ -87,10 +76,11 @@ def settings_hash(settings: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def provenance(manifest: MapRef, settings: Any, command: str) -> dict:
-    """The provenance record of a derived output built from the map of ``manifest``."""
+def provenance(fingerprint: str, settings: Any, command: str) -> dict:
+    """The provenance record of a derived output built from the map of ``fingerprint`` (its
+    manifest's, :func:`map_fingerprint`; ``select`` without a map: its config's)."""
     return {
-        "map_fingerprint": map_fingerprint(manifest),
+        "map_fingerprint": fingerprint,
         "settings_hash": settings_hash(settings),
         "settings": settings,
         "command": command,
@@ -257,7 +247,7 @@ def _size(path: Location) -> int:
     return path.stat().st_size
 
 
-def stale_reason(output: Location, manifest: MapRef, deep: bool = False, out: Location | None = None) -> str | None:
+def stale_reason(output: Location, manifest: Manifest, deep: bool = False, out: Location | None = None) -> str | None:
     """Why ``output`` (a stats or figures folder, a recording) does not belong, whole, to the map
     of ``manifest``; None when it does (or does not exist). Checks its manifest: the map
     fingerprint, every file listed (size; ``deep``, as ``verify`` does, and always for the small
@@ -289,14 +279,14 @@ def stale_reason(output: Location, manifest: MapRef, deep: bool = False, out: Lo
     return None
 
 
-def require_fresh(out: Location, manifest: MapRef, outputs: Sequence[Location]) -> None:
+def require_fresh(out: Location, manifest: Manifest, outputs: Sequence[Location]) -> None:
     """Refuse (OutputError, exit 2) the first of ``outputs`` that is stale, naming it and the
     command that rebuilds it."""
     out = _loc(out)
     for o in outputs:
         why = stale_reason(o, manifest, out=out)
         if why:
-            cmd = rebuild_command(_kind(o), _map_field(manifest, "robot") or "ROBOT", out)
+            cmd = rebuild_command(_kind(o), manifest.robot or "ROBOT", out)
             raise OutputError(f"stale: {why}; rebuild it with `{cmd}`", str(o))
 
 
@@ -413,13 +403,13 @@ def remove_files(out: Location, files: Sequence[Location]) -> None:
                 d = d.parent
 
 
-def problems(out: Location, manifest: MapRef, stats_settings_hash: str | None = None) -> list[str]:
+def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None = None) -> list[str]:
     """Problems of the derived outputs of ``out`` (for ``verify``): stale or unstamped outputs,
     and a ``stats/`` built with other ``[stats]`` settings than ``stats_settings_hash``."""
     from pipeline.datasets.storage import TEMP_GLOB
 
     out = _loc(out)
-    robot = _map_field(manifest, "robot") or "ROBOT"
+    robot = manifest.robot or "ROBOT"
     found = [p for p in (out / "stats", out / "figures", out / "compare") if p.is_dir()] + recordings(out)
     found += [out / REPORT] if (out / REPORT).exists() else []
     msgs = []

@@ -349,7 +349,7 @@ def run_stats(
         cap_names = pq.read_schema(src).names
     payload = payload_summary(parts, cap_names)
     folder = loc / "stats"
-    prov = derived.provenance(man, json.loads(scfg.to_json()), "stats")
+    prov = derived.provenance(man.fingerprint, json.loads(scfg.to_json()), "stats")
     if not man.complete:
         prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
     try:

@@ -291,7 +291,9 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     derived.write_output_manifest(
         out,
         figdir,
-        derived.provenance(man, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"),
+        derived.provenance(
+            man.fingerprint, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"
+        ),
         written,
     )
     return written

@@ -272,7 +272,7 @@ def run_record(
         out,
         path,
         derived.provenance(
-            man,
+            man.fingerprint,
             {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
             "record",
         ),

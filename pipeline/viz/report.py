@@ -245,6 +245,7 @@ def worst_section(worst: pl.DataFrame) -> str:
                 v = math.degrees(v)
             cells.append(num_cell(f"worst/{s}/{k}/{c}", v))
         rows.append(f'<tr><td class="l">{esc(s)}</td>{"".join(cells)}</tr>')
+
     def label(c: str) -> str:
         if c.startswith("q") and c[1:].isdigit():
             return f"{c} [deg]"
@@ -324,7 +325,9 @@ def write_report(text: str, out: Location, man: Manifest) -> Location:
     data = text.encode("utf-8")
     write_bytes_atomic(path, lambda fh: fh.write(data))
     stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
-    derived.write_output_manifest(out, path, derived.provenance(man, {"stats": stats_hash}, "report"), [path])
+    derived.write_output_manifest(
+        out, path, derived.provenance(man.fingerprint, {"stats": stats_hash}, "report"), [path]
+    )
     return path
 
 

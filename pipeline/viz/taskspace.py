@@ -106,7 +106,7 @@ def voxel_slices(
         tag = f"{at:+.3f}".replace(".", "p").replace("+", "").replace("-", "m")
         written += save(fig, figdir / f"taskspace_{aggregate}_{s}_{a}{b}_{c}{tag}")
         plt.close(fig)
-    derived.write_provenance(figdir, derived.provenance(man, {"taskspace": aggregate}, "taskspace figures"))
+    derived.write_provenance(figdir, derived.provenance(man.fingerprint, {"taskspace": aggregate}, "taskspace figures"))
     return written
 
 
@@ -170,5 +170,7 @@ def record_voxels(
                 ),
             )
         rec.flush()
-    derived.write_provenance(path, derived.provenance(man, {"taskspace": aggregate, "set": s}, "taskspace record"))
+    derived.write_provenance(
+        path, derived.provenance(man.fingerprint, {"taskspace": aggregate, "set": s}, "taskspace record")
+    )
     return path

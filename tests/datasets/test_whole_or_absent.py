@@ -159,9 +159,18 @@ def test_select_writes_its_report_last_naming_its_recording(cli, tmp_path):
         rrd.name: {"bytes": rrd.stat().st_size, "crc32": doc["provenance"]["files"][rrd.name]["crc32"]}
     }
     rrd.write_bytes(rrd.read_bytes()[:-10])  # cut short after the report was written
+    from pipeline import SCHEMA_VERSION
     from pipeline.datasets.derived import problems
+    from pipeline.datasets.manifest import Manifest
 
-    msgs = problems(tmp_path, {"fingerprint": doc["provenance"]["map_fingerprint"], "robot": "puma560"})
+    man = Manifest(
+        status="complete",
+        fingerprint=doc["provenance"]["map_fingerprint"],
+        schema_version=SCHEMA_VERSION,
+        options={},
+        robot="puma560",
+    )
+    msgs = problems(tmp_path, man)
     assert msgs and "heuristic_single.rrd differs from its manifest" in msgs[0]
     r = cli(
         "select",
