@@ -54,6 +54,7 @@ one. For redundant arms the DCE assume q̇ = J⁺ϑ (no null-space motion), not 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -66,6 +67,9 @@ from pipeline.errors import InputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import PayloadGeometry
 from pipeline.model.robot import Robot
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 #: Samples per block of the dynamics (keeps the (n, n, n, block) Christoffel arrays small).
 BLOCK = 4096
@@ -311,8 +315,6 @@ def prepare(
     Raises :class:`InputError` (``source``: the file) for fewer than 4 samples, a wrong shape, a
     NaN, t not strictly increasing, or q outside the joint limits (naming the sample and joint).
     ``start_velocity``/``end_velocity`` (n,) give clamped spline ends (a missing one is 0)."""
-    from scipy.interpolate import CubicSpline
-
     t = np.asarray(t, dtype=float).reshape(-1)
     q = np.atleast_2d(np.asarray(q, dtype=float))
     n, N = robot.n, len(t)
@@ -345,16 +347,33 @@ def prepare(
         )
     derived = tuple(name for name, x in (("qd", qd), ("qdd", qdd)) if x is None)
     if derived:
-        if start_velocity is None and end_velocity is None:
-            bc: object = "not-a-knot"
-        else:
-            v0 = _end_velocity(start_velocity, n, "start_velocity", source)
-            v1 = _end_velocity(end_velocity, n, "end_velocity", source)
-            bc = ((1, v0), (1, v1))
-        spline = CubicSpline(t, q, axis=0, bc_type=bc)
+        spline = cubic_spline(t, q, start_velocity, end_velocity, source=source)
         qd = spline(t, 1) if qd is None else qd
         qdd = spline(t, 2) if qdd is None else qdd
     return Samples(t, q, np.asarray(qd, dtype=float), np.asarray(qdd, dtype=float), derived)
+
+
+def cubic_spline(
+    t: np.ndarray,
+    q: np.ndarray,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    *,
+    source: str = "trajectory",
+) -> CubicSpline:
+    """The cubic spline of q (N, n) over t (N,) [s] that ``check`` derives q̇, q̈ from (module
+    docstring): *not-a-knot* ends when neither end velocity is given, else clamped ends
+    (``start_velocity``/``end_velocity`` (n,) [rad/s or m/s], a missing one is 0)."""
+    from scipy.interpolate import CubicSpline
+
+    n = q.shape[1]
+    if start_velocity is None and end_velocity is None:
+        bc: object = "not-a-knot"
+    else:
+        v0 = _end_velocity(start_velocity, n, "start_velocity", source)
+        v1 = _end_velocity(end_velocity, n, "end_velocity", source)
+        bc = ((1, v0), (1, v1))
+    return CubicSpline(t, q, axis=0, bc_type=bc)
 
 
 @dataclass(frozen=True)
@@ -365,7 +384,7 @@ class _JointTerms:
     gravity: np.ndarray  # (N, n) [N·m]
 
 
-def _coriolis(christoffel: np.ndarray, qd: np.ndarray) -> np.ndarray:
+def coriolis_torque(christoffel: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """b_k = Σ_ij Γ[k, i, j] q̇_i q̇_j, (N, n) [N·m], component-major (Γ is an N-first view)."""
     gam = np.moveaxis(christoffel, 0, -1)  # (k, i, j, N)
     qT = np.ascontiguousarray(qd.T)
@@ -424,7 +443,7 @@ def _joint_terms(
         for i, (key, acts) in enumerate(groups.items()):
             d = links[key] = dyn.compute(robot, q, acts, velocity=True, rotors=False)
             assert d.christoffel is not None
-            inertial[key][b] = np.einsum("Nij,Nj->Ni", d.mass_matrix, qdd) + _coriolis(d.christoffel, qd)
+            inertial[key][b] = np.einsum("Nij,Nj->Ni", d.mass_matrix, qdd) + coriolis_torque(d.christoffel, qd)
             gravity[key][b] = d.gravity
             if i == 0:
                 task[b] = _task_motion(d, qd, qdd, robot.n_linear)

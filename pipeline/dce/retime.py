@@ -1,0 +1,498 @@
+"""Time-optimal retiming of a path: the shortest time in which these actuators can run this geometry.
+
+**The path.** The input samples t (N,) [s], q (N, n) [rad or m] define the cubic spline q(t) that
+``check`` uses (:func:`pipeline.dce.trajectory.cubic_spline`), clamped to the end velocities v₀,
+v₁ (rest to rest, v = 0, by default). Its timing is dropped: the path is that curve
+parameterised by its joint-space arc length s, ds = ‖q̇(t)‖ dt (Gauss–Legendre quadrature of the
+spline, 8 pieces of 8 nodes per sample interval; t(s) by safeguarded Newton). s is a parameter
+only: for a revolute arm it is in rad; with prismatic joints it sums rad and m in one norm, which
+places the stages but enters no reported quantity except the s, ṡ, s̈ columns. Along the path
+
+    q′ = q̇/‖q̇‖,   q″ = (q̈ − q′ (q′·q̈)) / ‖q̇‖²,
+
+and q̇ = q′ ṡ, q̈ = q′ s̈ + q″ ṡ². At a rest end (q̇ = 0) q′ is the limit q̈/‖q̈‖ and q″ is set to 0:
+it is multiplied by ṡ² = 0 there. A path that stops inside (‖q̇‖ = 0 between its ends) is refused.
+The boundary speeds are ṡ = ‖v₀‖, ‖v₁‖.
+
+**Constraints** in (u, x) = (s̈, ṡ²) at each stage s_i (i = 0..M−1, uniform):
+
+- motor torques τ_m = G⁻ᵀ(RNEA(q, q̇, q̈) + Gᵀ J_m G q̈) = a(s) u + b(s) x + c(s) [N·m] with
+  a = G⁻ᵀ A q′, b = G⁻ᵀ (A q″ + Σ_ij Γ_·ij q′_i q′_j), c = G⁻ᵀ g (A: link mass matrix plus the
+  reflected rotor inertia and an optional payload; Γ: Christoffel symbols; batched,
+  :mod:`pipeline.dce.dynamics`); |τ_m,j| ≤ τ_p,j (1 − |(G q′)_j| ṡ / θ̇_max,j) (linear
+  speed–torque curve) or ≤ τ_p,j (flat);
+- rotor speeds |(G q′)_j| ṡ ≤ θ̇_max,j and joint speeds |q′_j| ṡ ≤ q̇_max,j (URDF): x ≤ x_max(s);
+- optional joint accelerations |q′_j u + q″_j x| ≤ q̈_max,j.
+
+**Solver** (TOPP-RA, Pham & Pham 2018, collocation): stage i holds at (u_i, x_i), and
+x_{i+1} = x_i + 2Δ u_i (s̈ constant within a stage, Δ = s_{i+1} − s_i). The backward pass
+computes the controllable sets K_i = [lo_i, hi_i] from K_{M−1} = {x_end}; the forward pass
+starts at x_start ∈ K_0 and takes the largest u_i whose x_{i+1} stays in K_{i+1}. Each K_i is a
+two-variable LP, solved exactly: in (x, y = x_{i+1}) every row is a line, the stage's feasible
+y form an interval I_i and, for y ∈ I_i, x ∈ [g_i(y), f_i(y)] with f_i concave, g_i convex
+(piecewise linear). Their extremes over I_i are at pairwise intersections of the lines
+(computed for all stages at once, :func:`_stage_lines`); max_{y∈J} f_i for J = I_i ∩ K_{i+1} is
+then f_i at the projection of argmax f_i onto J (concavity), min g_i likewise. The cycle time is
+T = Σ 2Δ / (ṡ_i + ṡ_{i+1}), exact for the constant s̈ of each stage.
+
+**The linear speed–torque curve** (not linear in x: ±τ_m + k |G q′| √x ≤ τ_p) is replaced by the
+tangent of √ at x₀ > 0, T(x) = √x₀/2 + x/(2√x₀). *Conservative*: (√x − √x₀)² ≥ 0 gives √x ≤ T(x)
+for every x ≥ 0, and κ = k |G q′| ≥ 0 multiplies √x on the left of both rows, so every (u, x)
+that meets ±τ_m + κ T(x) ≤ τ_p meets the true constraint. Each stage carries the row twice, with
+x₀ at x_i and with the tangent of x_{i+1} = x + 2Δu: x is linear in s within a stage and T is
+increasing, so the speed term holds across the whole stage (the torque term at its start, as every
+collocation row). Tangent points: first the flat-model profile (an upper bound), then the profile
+just found, floored at :data:`FLOOR_REL` × its largest x; iterate until T changes by less than
+``rtol`` (relative). Once an iterate is feasible, the next one has T no larger: its tangents are
+exact at the current profile, which therefore stays feasible (up to the floor). Every iterate is
+feasible for the true curve; the result is the last one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.dce import dynamics as dyn
+from pipeline.dce.payload import with_payload
+from pipeline.dce.trajectory import BLOCK, coriolis_torque, cubic_spline, joint_speed_limit
+from pipeline.dce.velocity import speed_torque_slope, torque_capacity
+from pipeline.errors import DcmapError, InputError
+from pipeline.model.actuators import ActuatorSet
+from pipeline.model.levels import PayloadGeometry
+from pipeline.model.robot import Robot
+
+#: Kinds of the constraint active at a stage (``active_kind`` indexes this).
+KINDS = ("torque", "motor speed", "joint speed", "acceleration")
+#: Tangent points of √ are floored at this fraction of the profile's largest x = ṡ².
+FLOOR_REL = 1e-10
+#: Most tangent-line iterations.
+MAX_ITER = 40
+_GAUSS = np.polynomial.legendre.leggauss(8)
+_PIECES = 8  # quadrature pieces per sample interval
+_TOL = 1e-10  # relative slack of the LP feasibility tests
+
+
+class PathInfeasible(DcmapError):
+    """The path cannot be run at all with these actuators (exit code 1): ``stage``, ``joint``
+    (0-based) and the input time ``t`` [s] of the first stage where no speed is feasible."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, stage: int, joint: int, t: float) -> None:
+        self.stage, self.joint, self.t = stage, joint, t
+        super().__init__(message)
+
+
+@dataclass(frozen=True)
+class Path:
+    """The path at M stages: s (M,) [rad], the input time t (M,) [s] there, q, q′, q″ (M, n)."""
+
+    s: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+
+
+def _speed(spline: object, t: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(spline(t, 1), axis=-1)  # type: ignore[operator]
+
+
+def _arc_table(spline: object, knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, s) at :data:`_PIECES` pieces per sample interval: s(t) = ∫ ‖q̇‖ dt (Gauss–Legendre)."""
+    x, w = _GAUSS
+    tt = np.concatenate([np.linspace(a, b, _PIECES + 1)[:-1] for a, b in zip(knots[:-1], knots[1:])] + [knots[-1:]])
+    h = np.diff(tt)
+    nodes = tt[:-1, None] + 0.5 * h[:, None] * (x + 1.0)
+    piece = 0.5 * h * (_speed(spline, nodes.ravel()).reshape(nodes.shape) @ w)
+    return tt, np.concatenate([[0.0], np.cumsum(piece)])
+
+
+def _invert(spline: object, tt: np.ndarray, ss: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """t (K,) with s(t) = target (K,): safeguarded Newton inside the table piece of each target."""
+    x, w = _GAUSS
+    k = np.clip(np.searchsorted(ss, target, side="right") - 1, 0, len(ss) - 2)
+    lo, hi, s0 = tt[k].copy(), tt[k + 1].copy(), ss[k]
+    t = lo + (target - s0) / np.maximum(ss[k + 1] - s0, 1e-300) * (hi - lo)
+    for _ in range(60):
+        h = t - tt[k]
+        nodes = tt[k][:, None] + 0.5 * h[:, None] * (x + 1.0)
+        F = s0 + 0.5 * h * (_speed(spline, nodes.ravel()).reshape(nodes.shape) @ w) - target
+        if np.max(np.abs(F)) <= 1e-14 * max(ss[-1], 1e-300):
+            break
+        hi = np.where(F > 0, t, hi)
+        lo = np.where(F <= 0, t, lo)
+        v = _speed(spline, t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = t - F / v
+        t = np.where((new > lo) & (new < hi), new, 0.5 * (lo + hi))
+    return t
+
+
+def path_stages(
+    t: np.ndarray,
+    q: np.ndarray,
+    stages: int,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    *,
+    source: str = "trajectory",
+) -> Path:
+    """The path of the samples t (N,) [s], q (N, n) (validated, unwrapped) at ``stages`` stages
+    uniform in arc length (module docstring); end velocities (n,) [rad/s], default rest."""
+    n = q.shape[1]
+    v0 = np.zeros(n) if start_velocity is None else np.asarray(start_velocity, dtype=float)
+    v1 = np.zeros(n) if end_velocity is None else np.asarray(end_velocity, dtype=float)
+    spline = cubic_spline(t, q, v0, v1, source=source)
+    tt, ss = _arc_table(spline, t)
+    inner = tt[(tt > t[1]) & (tt < t[-2])]
+    speed_inner = _speed(spline, inner) if len(inner) else np.zeros(0)
+    top = float(_speed(spline, tt).max())
+    if top <= 0 or ss[-1] <= 0:
+        raise InputError("the path does not move (every q the same): nothing to retime", source, "q")
+    if len(speed_inner) and speed_inner.min() <= 1e-9 * top:
+        k = int(np.argmin(speed_inner))
+        raise InputError(
+            f"the path stops near t = {inner[k]:.6g} s (q̇ = 0 between its ends); retime needs a path that "
+            "keeps moving (split it at the stop)",
+            source,
+            "q",
+        )
+    s = np.linspace(0.0, ss[-1], stages)
+    ts = np.concatenate([[t[0]], _invert(spline, tt, ss, s[1:-1]), [t[-1]]])
+    qs, qd, qdd = spline(ts), spline(ts, 1), spline(ts, 2)
+    sigma = np.linalg.norm(qd, axis=1)
+    rest = sigma <= 1e-12 * top
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dq = np.where(rest[:, None], 0.0, qd / sigma[:, None])
+        ddq = (qdd - dq * np.sum(dq * qdd, axis=1, keepdims=True)) / (sigma**2)[:, None]
+    ddq[rest] = 0.0
+    for i in np.flatnonzero(rest):
+        acc = np.linalg.norm(qdd[i])
+        chord = qs[min(i + 1, stages - 1)] - qs[max(i - 1, 0)]
+        dq[i] = qdd[i] / acc * (1 if i == 0 else -1) if acc > 0 else chord / np.linalg.norm(chord)
+    return Path(s, ts, qs, dq, ddq)
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    """Motor torques τ_m = a u + b x + c (M, n) [N·m; N·m per rad/s² of s̈; per (rad/s)² of ṡ²];
+    ``rotor`` (M, n): G q′ (rotor speed per unit ṡ); ``x_max`` (M,): the speed bound on ṡ² with its
+    kind (:data:`KINDS` index) and joint (0-based)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    rotor: np.ndarray
+    x_max: np.ndarray
+    x_max_kind: np.ndarray
+    x_max_joint: np.ndarray
+
+
+def coefficients(robot: Robot, path: Path, actuators: ActuatorSet, *, payload: float = 0.0) -> Coefficients:
+    """The torque coefficients a, b, c along ``path`` (module docstring), batched in blocks of
+    :data:`~pipeline.dce.trajectory.BLOCK` stages, and the speed bounds x_max."""
+    rob = with_payload(robot, PayloadGeometry(), payload) if payload > 0 else robot
+    M, n = path.q.shape
+    a, b, c = np.empty((M, n)), np.empty((M, n)), np.empty((M, n))
+    for k in range(0, M, BLOCK):
+        s = slice(k, min(k + BLOCK, M))
+        d = dyn.compute(rob, path.q[s], actuators, velocity=True)
+        assert d.christoffel is not None
+        dq, ddq = path.dq[s], path.ddq[s]
+        a[s] = np.einsum("Nij,Nj->Ni", d.mass_matrix, dq)
+        b[s] = np.einsum("Nij,Nj->Ni", d.mass_matrix, ddq) + coriolis_torque(d.christoffel, dq)
+        c[s] = d.gravity
+    G = robot.transmission
+    G_inv = np.linalg.inv(G)
+    rotor = path.dq @ G.T
+    with np.errstate(divide="ignore"):
+        motor = (actuators.max_speed / np.abs(rotor)) ** 2
+        joint = (joint_speed_limit(robot) / np.abs(path.dq)) ** 2
+    both = np.concatenate([motor, joint], axis=1)
+    at = np.argmin(both, axis=1)
+    kind = np.where(at < n, 1, 2)
+    return Coefficients(a @ G_inv, b @ G_inv, c @ G_inv, rotor, both[np.arange(M), at], kind, at % n)
+
+
+@dataclass(frozen=True)
+class Rows:
+    """The stage constraints as one-sided rows p u + r x ≤ w, (M, R) each, with their kind
+    (:data:`KINDS` index) and joint (0-based) (R,); plus x ≤ x_max (M,)."""
+
+    p: np.ndarray
+    r: np.ndarray
+    w: np.ndarray
+    kind: np.ndarray
+    joint: np.ndarray
+    x_max: np.ndarray
+
+
+def constraint_rows(
+    coef: Coefficients,
+    path: Path,
+    actuators: ActuatorSet,
+    *,
+    acc_limit: np.ndarray | None = None,
+    tangent: np.ndarray | None = None,
+) -> Rows:
+    """The rows of every stage. ``tangent`` (M,): the tangent points x₀ of √ for the linear
+    speed–torque actuators (module docstring; row pairs at x_i and at x_{i+1} = x + 2Δu, the tangent
+    of stage i+1); None: the flat model for all (k = 0). ``acc_limit`` (n,) [rad/s²]: joint
+    acceleration limits (inf: none)."""
+    M, n = coef.a.shape
+    peak = actuators.peak_torque
+    rows = [(coef.a, coef.b, peak - coef.c), (-coef.a, -coef.b, peak + coef.c)]
+    kinds, joints = [0, 0], [np.arange(n)] * 2
+    if tangent is not None:
+        kappa = speed_torque_slope(peak, actuators.max_speed, actuators.flat_speed_torque) * np.abs(coef.rotor)
+        delta = np.append(np.diff(path.s), 0.0)
+        r0 = np.sqrt(tangent)[:, None]
+        r1 = np.append(r0[1:], r0[-1:], axis=0)
+        for sign in (1.0, -1.0):
+            rows.append((sign * coef.a, sign * coef.b + kappa / (2 * r0), peak - sign * coef.c - kappa * r0 / 2))
+            p1 = sign * coef.a + kappa * delta[:, None] / r1
+            rows.append((p1, sign * coef.b + kappa / (2 * r1), peak - sign * coef.c - kappa * r1 / 2))
+        kinds += [0] * 4
+        joints += [np.arange(n)] * 4
+    if acc_limit is not None and np.isfinite(acc_limit).any():
+        lim = np.where(np.isfinite(acc_limit), acc_limit, 1e300)
+        rows += [(path.dq, path.ddq, np.broadcast_to(lim, (M, n))), (-path.dq, -path.ddq, np.broadcast_to(lim, (M, n)))]
+        kinds += [3, 3]
+        joints += [np.arange(n)] * 2
+    p, r, w = (np.concatenate([row[i] for row in rows], axis=1) for i in range(3))
+    kind = np.concatenate([np.full(n, k) for k in kinds])
+    return Rows(p, r, w, kind, np.concatenate(joints), coef.x_max)
+
+
+@dataclass(frozen=True)
+class _Lines:
+    """Stage LPs in (x, y = x_{i+1}) for stages 0..M−2: per stage the upper lines x ≤ e + d y and
+    the lower lines x ≥ e + d y as Python lists of (e, d) (x ≥ 0 and x ≤ x_max included); the
+    stage's feasible y interval [I_lo, I_hi] (NaN: empty); argmax f (``y_hi``) and argmin g
+    (``y_lo``) over it."""
+
+    upper: list[tuple[list[float], list[float]]]
+    lower: list[tuple[list[float], list[float]]]
+    I_lo: list[float]
+    I_hi: list[float]
+    y_hi: list[float]
+    y_lo: list[float]
+
+
+def _line_sets(rows: Rows, delta: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(E, D, up, ylo, yhi) of stages 0..M−2: line k is x ≤ E + D y (``up``) or x ≥ E + D y,
+    NaN where row k does not involve x (it bounds y: [ylo, yhi]); the last two lines are x ≤ x_max
+    and x ≥ 0."""
+    m = len(delta)
+    alpha = rows.p[:m] / (2 * delta[:, None])
+    beta = rows.r[:m] - alpha
+    gam = rows.w[:m]
+    flat = np.abs(beta) <= 1e-13 * (np.abs(rows.r[:m]) + np.abs(alpha))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.where(flat, np.nan, gam / beta)
+        d = np.where(flat, np.nan, -alpha / beta)
+        ybound = gam / alpha
+    E = np.concatenate([e, rows.x_max[:m, None], np.zeros((m, 1))], axis=1)
+    D = np.concatenate([d, np.zeros((m, 2))], axis=1)
+    up = np.concatenate([beta > 0, np.ones((m, 1), bool), np.zeros((m, 1), bool)], axis=1)
+    yhi = np.min(np.where(flat & (alpha > 0), ybound, np.inf), axis=1)
+    yhi = np.minimum(yhi, rows.x_max[1 : m + 1])
+    ylo = np.max(np.where(flat & (alpha < 0), ybound, 0.0), axis=1)
+    bad = np.any(flat & (alpha == 0) & (gam < 0), axis=1)
+    return E, D, up, ylo, np.where(bad, -np.inf, yhi)
+
+
+def _envelopes(E: np.ndarray, D: np.ndarray, up: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """f(y) = min of the upper lines, g(y) = max of the lower lines at y (m, P) -> (m, P) each."""
+    v = E[:, None, :] + D[:, None, :] * y[..., None]
+    act = np.isfinite(E)[:, None, :]
+    f = np.min(np.where(up[:, None, :] & act, v, np.inf), axis=2)
+    g = np.max(np.where(~up[:, None, :] & act, v, -np.inf), axis=2)
+    return f, g
+
+
+def _stage_lines(rows: Rows, delta: np.ndarray) -> _Lines:
+    """Every stage's LP data (:class:`_Lines`), all stages at once: the candidates are the
+    pairwise intersections of the stage's lines and its y bounds (module docstring)."""
+    E, D, up, ylo, yhi = _line_sets(rows, delta)
+    i, j = np.triu_indices(E.shape[1], 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        y = (E[:, j] - E[:, i]) / (D[:, i] - D[:, j])
+    y = np.concatenate([y, ylo[:, None], yhi[:, None]], axis=1)
+    y = np.where(np.isfinite(y), y, np.nan)
+    f, g = _envelopes(E, D, up, np.nan_to_num(y))
+    span = (_TOL * np.maximum(1.0, np.abs(np.where(np.isfinite(yhi), yhi, 0.0))))[:, None]
+    ok = np.isfinite(y) & (y >= ylo[:, None] - span) & (y <= yhi[:, None] + span)
+    ok &= f - g >= -_TOL * (1.0 + np.abs(f) + np.abs(g))
+    any_ok = ok.any(axis=1)
+    yk = np.where(ok, y, np.inf)
+    I_lo = np.where(any_ok, np.min(yk, axis=1), np.nan)
+    I_hi = np.where(any_ok, np.max(np.where(ok, y, -np.inf), axis=1), np.nan)
+    k = np.arange(len(y))
+    y_hi = y[k, np.argmax(np.where(ok, f, -np.inf), axis=1)]
+    y_lo = y[k, np.argmin(np.where(ok, g, np.inf), axis=1)]
+    act = np.isfinite(E)
+    upper = list(zip(np.where(up & act, E, np.inf).tolist(), np.where(up & act, D, 0.0).tolist()))
+    lower = list(zip(np.where(~up & act, E, -np.inf).tolist(), np.where(~up & act, D, 0.0).tolist()))
+    return _Lines(upper, lower, I_lo.tolist(), I_hi.tolist(), y_hi.tolist(), y_lo.tolist())
+
+
+def _u_bounds(rows: Rows) -> tuple[list, list]:
+    """Per stage the upper bounds u ≤ A − B x (rows with p > 0) and the lower bounds u ≥ A − B x
+    (p < 0), as lists of (A, B) = (w/p, r/p)."""
+    p = rows.p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        A, B = rows.w / p, rows.r / p
+    hi = list(zip(np.where(p > 0, A, np.inf).tolist(), np.where(p > 0, B, 0.0).tolist()))
+    lo = list(zip(np.where(p < 0, A, -np.inf).tolist(), np.where(p < 0, B, 0.0).tolist()))
+    return lo, hi
+
+
+def _u_interval(bounds: tuple[list, list], i: int, x: float) -> tuple[float, float]:
+    """[u_lo, u_hi] of stage i's rows at ṡ² = x (rows free of u are not checked here)."""
+    lo = max([a - b * x for a, b in zip(*bounds[0][i])])
+    hi = min([a - b * x for a, b in zip(*bounds[1][i])])
+    return lo, hi
+
+
+def _static_check(rows: Rows, path: Path, x: float, i: int) -> None:
+    """Raise :class:`PathInfeasible` at stage i: no u meets its rows at ṡ² = x."""
+    over = np.where(rows.kind == 0, rows.w[i] - rows.r[i] * x, np.inf)
+    j = int(rows.joint[np.argmin(over)])
+    raise PathInfeasible(
+        f"the path cannot be run: no feasible speed at stage {i} of {len(path.s)} (s = {path.s[i]:.6g} rad, "
+        f"input t = {path.t[i]:.6g} s), limited by joint {j + 1}",
+        i,
+        j,
+        float(path.t[i]),
+    )
+
+
+def static_overload(coef: Coefficients, path: Path, actuators: ActuatorSet) -> None:
+    """Raise :class:`PathInfeasible` at the first stage and joint where gravity alone needs more
+    than the peak torque, |c_j| > τ_p,j (the arm cannot even hold still there)."""
+    over = np.abs(coef.c) > actuators.peak_torque
+    if over.any():
+        i, j = (int(v) for v in np.argwhere(over)[0])
+        raise PathInfeasible(
+            f"static overload: at stage {i} (s = {path.s[i]:.6g} rad, input t = {path.t[i]:.6g} s) gravity needs "
+            f"{abs(coef.c[i, j]):.6g} N*m of motor {j + 1}, more than its peak torque "
+            f"{actuators.peak_torque[j]:.6g} N*m",
+            i,
+            j,
+            float(path.t[i]),
+        )
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A solved profile: x = ṡ² (M,) [(rad/s)²], u = s̈ (M,) [rad/s²] (u[-1]: the last stage's,
+    :func:`solve`), t (M,) [s] and the cycle time [s]."""
+
+    x: np.ndarray
+    u: np.ndarray
+    t: np.ndarray
+    cycle_time: float
+
+
+def _backward(lines: _Lines, bounds: tuple[list, list], rows: Rows, path: Path, x_end: float) -> tuple[list, list]:
+    """The controllable sets K_i = [lo_i, hi_i] (M,) each (module docstring)."""
+    M = len(path.s)
+    lo, hi = [0.0] * M, [0.0] * M
+    u0, u1 = _u_interval(bounds, M - 1, x_end)
+    if u0 > u1 + _TOL * (1 + abs(u1)) or x_end > rows.x_max[-1] * (1 + _TOL):
+        _static_check(rows, path, x_end, M - 1)
+    lo[-1] = hi[-1] = x_end
+    I_lo, I_hi, y_hi, y_lo = lines.I_lo, lines.I_hi, lines.y_hi, lines.y_lo
+    for i in range(M - 2, -1, -1):
+        a, b = max(I_lo[i], lo[i + 1]), min(I_hi[i], hi[i + 1])
+        if not a <= b + _TOL * (1 + abs(b)):  # also NaN: the stage alone is infeasible
+            _static_check(rows, path, 0.0, i)
+        b = max(a, b)
+        y = min(max(y_hi[i], a), b)
+        top = min([e + d * y for e, d in zip(*lines.upper[i])])
+        y = min(max(y_lo[i], a), b)
+        bottom = max([e + d * y for e, d in zip(*lines.lower[i])])
+        hi[i], lo[i] = top, min(max(bottom, 0.0), top)
+    return lo, hi
+
+
+def _forward(
+    bounds: tuple[list, list], rows: Rows, path: Path, K: tuple[list, list], x_start: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The greedy profile (x, u) from x_start: the largest u_i keeping x_{i+1} in K_{i+1}."""
+    lo, hi = K
+    M = len(path.s)
+    delta = np.diff(path.s).tolist()
+    if x_start > hi[0] * (1 + 1e-9) + 1e-300:
+        _static_check(rows, path, x_start, 0)
+    x, u = [0.0] * M, [0.0] * M
+    x[0] = xi = x_start
+    up = bounds[1]
+    for i in range(M - 1):
+        u_hi = min([a - b * xi for a, b in zip(*up[i])])
+        y = min(xi + 2 * delta[i] * u_hi, hi[i + 1])
+        y = max(y, lo[i + 1], 0.0)
+        u[i] = (y - xi) / (2 * delta[i])
+        x[i + 1] = xi = y
+    u_lo, u_hi = _u_interval(bounds, M - 1, xi)
+    u[-1] = min(max(u[-2], u_lo), u_hi)
+    return np.array(x), np.array(u)
+
+
+def solve(rows: Rows, path: Path, x_start: float, x_end: float) -> Profile:
+    """The time-optimal profile under ``rows`` (TOPP-RA, module docstring), from ṡ² = x_start to
+    x_end. u[-1] (the last stage, where s̈ is not defined) is the u of U_{M−1}(x_{M−1}) nearest
+    the last stage's u[-2]. Raises :class:`PathInfeasible`."""
+    delta = np.diff(path.s)
+    lines = _stage_lines(rows, delta)
+    bounds = _u_bounds(rows)
+    K = _backward(lines, bounds, rows, path, x_end)
+    x, u = _forward(bounds, rows, path, K, x_start)
+    sd = np.sqrt(np.maximum(x, 0.0))
+    with np.errstate(divide="ignore"):
+        dt = 2 * delta / (sd[:-1] + sd[1:])
+    if not np.all(np.isfinite(dt)):
+        k = int(np.argmax(~np.isfinite(dt)))
+        _static_check(rows, path, 0.0, k)
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    return Profile(x, u, t, float(t[-1]))
+
+
+def retime_profile(
+    coef: Coefficients,
+    path: Path,
+    actuators: ActuatorSet,
+    *,
+    x_start: float,
+    x_end: float,
+    acc_limit: np.ndarray | None = None,
+    rtol: float = 1e-7,
+) -> tuple[Profile, int]:
+    """The time-optimal profile and the number of tangent iterations (0: every actuator flat):
+    exact for flat actuators, the conservative tangent iteration of the module docstring for
+    linear ones (stopped when T changes by less than ``rtol`` relative)."""
+    static_overload(coef, path, actuators)
+    prof = solve(constraint_rows(coef, path, actuators, acc_limit=acc_limit), path, x_start, x_end)
+    if np.all(actuators.flat_speed_torque):
+        return prof, 0
+    cur: Profile | None = None
+    x_ref = prof.x
+    floor = FLOOR_REL * max(float(prof.x.max()), x_start, x_end)
+    for it in range(1, MAX_ITER + 1):
+        rows = constraint_rows(coef, path, actuators, acc_limit=acc_limit, tangent=np.maximum(x_ref, floor))
+        try:
+            new = solve(rows, path, x_start, x_end)
+        except PathInfeasible:
+            if cur is not None:
+                raise
+            x_ref = x_ref / 4  # the flat profile's tangents cut too much at low speed: lower them
+            continue
+        if cur is not None and abs(new.cycle_time - cur.cycle_time) <= rtol * new.cycle_time:
+            return new, it
+        cur, x_ref = new, new.x
+    assert cur is not None
+    return cur, MAX_ITER
