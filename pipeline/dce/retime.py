@@ -282,62 +282,92 @@ class _Lines:
     y_lo: list[float]
 
 
-def _line_sets(rows: Rows, delta: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(E, D, up, ylo, yhi) of stages 0..M−2: line k is x ≤ E + D y (``up``) or x ≥ E + D y,
-    NaN where row k does not involve x (it bounds y: [ylo, yhi]); the last two lines are x ≤ x_max
-    and x ≥ 0."""
+def _halfplanes(rows: Rows, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stages 0..M−2 as half-planes α y + β x ≤ γ in (x, y = x_{i+1}), (M−1, R + 4) each, rows
+    scaled to unit ‖(α, β)‖: the rows (u = (y − x)/(2Δ)), then x ≥ 0, x ≤ x_max,i, y ≥ 0 and
+    y ≤ x_max,i+1."""
     m = len(delta)
     alpha = rows.p[:m] / (2 * delta[:, None])
     beta = rows.r[:m] - alpha
-    gam = rows.w[:m]
-    flat = np.abs(beta) <= 1e-13 * (np.abs(rows.r[:m]) + np.abs(alpha))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        e = np.where(flat, np.nan, gam / beta)
-        d = np.where(flat, np.nan, -alpha / beta)
-        ybound = gam / alpha
-    E = np.concatenate([e, rows.x_max[:m, None], np.zeros((m, 1))], axis=1)
-    D = np.concatenate([d, np.zeros((m, 2))], axis=1)
-    up = np.concatenate([beta > 0, np.ones((m, 1), bool), np.zeros((m, 1), bool)], axis=1)
-    yhi = np.min(np.where(flat & (alpha > 0), ybound, np.inf), axis=1)
-    yhi = np.minimum(yhi, rows.x_max[1 : m + 1])
-    ylo = np.max(np.where(flat & (alpha < 0), ybound, 0.0), axis=1)
-    bad = np.any(flat & (alpha == 0) & (gam < 0), axis=1)
-    return E, D, up, ylo, np.where(bad, -np.inf, yhi)
+    one, zero = np.ones((m, 1)), np.zeros((m, 1))
+    A = np.concatenate([alpha, zero, zero, -one, one], axis=1)
+    B = np.concatenate([beta, -one, one, zero, zero], axis=1)
+    C = np.concatenate([rows.w[:m], zero, rows.x_max[:m, None], zero, rows.x_max[1:, None]], axis=1)
+    norm = np.hypot(A, B)
+    norm = np.where(norm > 0, norm, 1.0)
+    return A / norm, B / norm, C / norm
 
 
-def _envelopes(E: np.ndarray, D: np.ndarray, up: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """f(y) = min of the upper lines, g(y) = max of the lower lines at y (m, P) -> (m, P) each."""
-    v = E[:, None, :] + D[:, None, :] * y[..., None]
-    act = np.isfinite(E)[:, None, :]
-    f = np.min(np.where(up[:, None, :] & act, v, np.inf), axis=2)
-    g = np.max(np.where(~up[:, None, :] & act, v, -np.inf), axis=2)
-    return f, g
+#: Tilt of the LP objectives (a tie-break: max x + ε y picks one end of a flat top, so the dual
+#: basis of the optimum has both multipliers > 0 and its vertex is the optimum).
+_TILT = 1e-9
+
+
+def _pair_lp(pairs: tuple[np.ndarray, ...], cost: tuple[float, float]) -> np.ndarray:
+    """The y of the vertex maximising c·(x, y) over each stage's polygon, (m,). By LP duality the
+    optimum is the least c·v_kl over the pairs (k, l) of lines whose dual multipliers λ
+    (n_k λ_k + n_l λ_l = c, n = (β, α)) are ≥ 0, and with both λ > 0 (a tilted c, :data:`_TILT`)
+    v_kl is the optimal vertex (complementary slackness). NaN where no pair is dual feasible."""
+    ak, bk, al, bl, x, y = pairs
+    c1, c2 = cost
+    with np.errstate(invalid="ignore"):
+        lk = c1 * al - c2 * bl  # al, bl, ak, bk come divided by the pair's determinant
+        ll = c2 * bk - c1 * ak
+    finite = np.isfinite(x) & np.isfinite(y)
+    val = c1 * np.where(finite, x, 0.0) + c2 * np.where(finite, y, 0.0)
+    dual = (lk >= 0) & (ll >= 0) & finite
+    k = np.argmin(np.where(dual, val, np.inf), axis=1)
+    rng = np.arange(len(k))
+    return np.where(dual[rng, k], y[rng, k], np.nan)
+
+
+def _extremes(A: np.ndarray, B: np.ndarray, C: np.ndarray, block: int = 128) -> np.ndarray:
+    """(4, m): the y of the top vertex, of the bottom vertex, and the least and largest y of each
+    stage's polygon (:func:`_pair_lp`), in blocks of ``block`` stages (cache-sized arrays)."""
+    i, j = np.triu_indices(A.shape[1], 1)
+    out = np.empty((4, len(A)))
+    for s in range(0, len(A), block):
+        b = slice(s, s + block)
+        ak, bk, ck, al, bl, cl = A[b][:, i], B[b][:, i], C[b][:, i], A[b][:, j], B[b][:, j], C[b][:, j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / (bk * al - bl * ak)  # inf for parallel lines: their pairs drop out
+            x = (ck * al - cl * ak) * inv
+            y = (bk * cl - bl * ck) * inv
+            pairs = (ak * inv, bk * inv, al * inv, bl * inv, x, y)
+        for k, cost in enumerate(((1.0, _TILT), (-1.0, _TILT), (_TILT, -1.0), (_TILT, 1.0))):
+            out[k, b] = _pair_lp(pairs, cost)
+    return out
 
 
 def _stage_lines(rows: Rows, delta: np.ndarray) -> _Lines:
-    """Every stage's LP data (:class:`_Lines`), all stages at once: the candidates are the
-    pairwise intersections of the stage's lines and its y bounds (module docstring)."""
-    E, D, up, ylo, yhi = _line_sets(rows, delta)
-    i, j = np.triu_indices(E.shape[1], 1)
+    """Every stage's LP data (:class:`_Lines`), all stages at once: the four LPs max/min x and
+    max/min y over each stage's polygon by :func:`_pair_lp`; a stage whose optimal vertices break
+    one of its half-planes is infeasible (NaN)."""
+    A, B, C = _halfplanes(rows, delta)
+    y_hi, y_lo, I_lo, I_hi = _extremes(A, B, C)
+    ok = np.isfinite(I_lo) & np.isfinite(I_hi) & np.isfinite(y_hi) & (I_lo <= I_hi + _TOL * (1 + np.abs(I_hi)))
+    for yv in (y_hi, y_lo):  # the top and bottom vertices must be feasible: else the polygon is empty
+        yc = np.nan_to_num(np.clip(yv, I_lo, I_hi))
+        f = np.min(np.where(B > 0, (C - A * yc[:, None]) / np.where(B > 0, B, 1.0), np.inf), axis=1)
+        g = np.max(np.where(B < 0, (C - A * yc[:, None]) / np.where(B < 0, B, 1.0), -np.inf), axis=1)
+        ybad = np.any((B == 0) & (A * yc[:, None] > C + _TOL), axis=1)
+        ok &= (f >= g - _TOL * (1 + np.abs(f) + np.abs(g))) & ~ybad
+    nan = np.where(ok, 1.0, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
-        y = (E[:, j] - E[:, i]) / (D[:, i] - D[:, j])
-    y = np.concatenate([y, ylo[:, None], yhi[:, None]], axis=1)
-    y = np.where(np.isfinite(y), y, np.nan)
-    f, g = _envelopes(E, D, up, np.nan_to_num(y))
-    span = (_TOL * np.maximum(1.0, np.abs(np.where(np.isfinite(yhi), yhi, 0.0))))[:, None]
-    ok = np.isfinite(y) & (y >= ylo[:, None] - span) & (y <= yhi[:, None] + span)
-    ok &= f - g >= -_TOL * (1.0 + np.abs(f) + np.abs(g))
-    any_ok = ok.any(axis=1)
-    yk = np.where(ok, y, np.inf)
-    I_lo = np.where(any_ok, np.min(yk, axis=1), np.nan)
-    I_hi = np.where(any_ok, np.max(np.where(ok, y, -np.inf), axis=1), np.nan)
-    k = np.arange(len(y))
-    y_hi = y[k, np.argmax(np.where(ok, f, -np.inf), axis=1)]
-    y_lo = y[k, np.argmin(np.where(ok, g, np.inf), axis=1)]
-    act = np.isfinite(E)
-    upper = list(zip(np.where(up & act, E, np.inf).tolist(), np.where(up & act, D, 0.0).tolist()))
-    lower = list(zip(np.where(~up & act, E, -np.inf).tolist(), np.where(~up & act, D, 0.0).tolist()))
-    return _Lines(upper, lower, I_lo.tolist(), I_hi.tolist(), y_hi.tolist(), y_lo.tolist())
+        e, d = C / B, -A / B
+    upper, lower = _compact(B > 0, e, d, np.inf), _compact(B < 0, e, d, -np.inf)
+    return _Lines(upper, lower, (I_lo * nan).tolist(), (I_hi * nan).tolist(), y_hi.tolist(), y_lo.tolist())
+
+
+def _compact(mask: np.ndarray, e: np.ndarray, d: np.ndarray, fill: float) -> list:
+    """Per stage the lines (e, d) where ``mask`` (m, L), as a pair of Python lists padded with
+    (``fill``, 0) to the largest count over the stages (the sequential passes read them)."""
+    width = max(int(mask.sum(axis=1).max()), 1) if mask.size else 1
+    order = np.argsort(~mask, axis=1, kind="stable")[:, :width]
+    keep = np.take_along_axis(mask, order, axis=1)
+    ee = np.where(keep, np.take_along_axis(e, order, axis=1), fill)
+    dd = np.where(keep, np.take_along_axis(d, order, axis=1), 0.0)
+    return list(zip(ee.tolist(), dd.tolist()))
 
 
 def _u_bounds(rows: Rows) -> tuple[list, list]:
@@ -346,9 +376,7 @@ def _u_bounds(rows: Rows) -> tuple[list, list]:
     p = rows.p
     with np.errstate(divide="ignore", invalid="ignore"):
         A, B = rows.w / p, rows.r / p
-    hi = list(zip(np.where(p > 0, A, np.inf).tolist(), np.where(p > 0, B, 0.0).tolist()))
-    lo = list(zip(np.where(p < 0, A, -np.inf).tolist(), np.where(p < 0, B, 0.0).tolist()))
-    return lo, hi
+    return _compact(p < 0, A, B, -np.inf), _compact(p > 0, A, B, np.inf)
 
 
 def _u_interval(bounds: tuple[list, list], i: int, x: float) -> tuple[float, float]:
