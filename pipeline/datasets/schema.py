@@ -867,3 +867,49 @@ def schema_problems(schema: pa.Schema, columns: Sequence[Column], where: str) ->
         elif wu != gu:
             out.append(f"{where}: column {n} has unit {gu!r}, documented {wu!r}")
     return out
+
+
+# --- retime/ (dcmap retime: the time-optimal parameterization of a path, pipeline.dce.retime) ---
+
+RETIME: tuple[Spec | Group, ...] = (
+    Spec("actuator_set", STR, "-", "actuator set name", "Retime.actuators.name"),
+    Spec("stage", I64, "-", "path stage (0-based)", "stage index"),
+    Spec("s", F64, "rad", "path parameter: joint-space arc length of the input path", "Path.s"),
+    Spec("sd", F64, "rad/s", "path speed ds/dt", "Retime.sd"),
+    Spec(
+        "sdd",
+        F64,
+        "rad/s^2",
+        "path acceleration d2s/dt2, constant over the stage to the next (last stage: see docs/retime.md)",
+        "Retime.sdd",
+    ),
+    Spec("sd_max", F64, "rad/s", "maximum velocity curve: the largest feasible ds/dt at this stage alone", "Retime.sd_max"),
+    Spec("t", F64, "s", "time of the retimed trajectory", "Retime.t"),
+    Spec("t_input", F64, "s", "time of the input trajectory at this point of the path", "Path.t"),
+    Spec("q{i}", F64, "rad", "joint {i} position", "Path.q", over="joint"),
+    Spec("qd{i}", F64, "rad/s", "joint {i} velocity q' sd", "Retime.qd", over="joint"),
+    Spec("qdd{i}", F64, "rad/s^2", "joint {i} acceleration q' sdd + q'' sd^2", "Retime.qdd", over="joint"),
+    Spec(
+        "torque{i}",
+        F64,
+        "N*m",
+        "motor {i} torque, G^-T (RNEA + G^T J_m G qdd), motor side",
+        "Retime.torque",
+        over="joint",
+    ),
+    Spec("usage{i}", F64, "-", "|torque| / capacity of motor {i} at its rotor speed", "Retime.usage", over="joint"),
+    Spec(
+        "active_kind",
+        STR,
+        "-",
+        "the constraint on its limit at this stage: torque, motor speed, joint speed, acceleration (null: none; "
+        "the stage runs at the speed a later stage allows)",
+        "Retime.active_kind",
+    ),
+    Spec("active_joint", I32, "-", "joint (1-based) of the active constraint (null: none)", "Retime.active_joint"),
+)
+
+
+def retime_columns(n: int) -> list[Column]:
+    """Columns of ``retime/`` (``dcmap retime``): one row per path stage, expanded from :data:`RETIME`."""
+    return list(expand(RETIME, Conditions(n, 0, n)))

@@ -56,7 +56,8 @@ import numpy as np
 
 from pipeline.dce import dynamics as dyn
 from pipeline.dce.payload import with_payload
-from pipeline.dce.trajectory import BLOCK, coriolis_torque, cubic_spline, joint_speed_limit
+from pipeline.dce import trajectory as tr
+from pipeline.dce.trajectory import BLOCK, coriolis_torque, cubic_spline, joint_speed_limit, rms_torque
 from pipeline.dce.velocity import speed_torque_slope, torque_capacity
 from pipeline.errors import DcmapError, InputError
 from pipeline.model.actuators import ActuatorSet
@@ -228,6 +229,7 @@ class Rows:
     kind: np.ndarray
     joint: np.ndarray
     x_max: np.ndarray
+    scale: np.ndarray  # (R,) the row's limit (peak torque, acceleration limit): slack / scale is its margin
 
 
 def constraint_rows(
@@ -264,7 +266,10 @@ def constraint_rows(
         joints += [np.arange(n)] * 2
     p, r, w = (np.concatenate([row[i] for row in rows], axis=1) for i in range(3))
     kind = np.concatenate([np.full(n, k) for k in kinds])
-    return Rows(p, r, w, kind, np.concatenate(joints), coef.x_max)
+    joint = np.concatenate(joints)
+    acc = np.ones(n) if acc_limit is None else np.where(np.isfinite(acc_limit), acc_limit, 1.0)
+    scale = np.where(kind == 3, acc[joint], peak[joint])
+    return Rows(p, r, w, kind, joint, coef.x_max, scale)
 
 
 @dataclass(frozen=True)
@@ -303,7 +308,7 @@ def _halfplanes(rows: Rows, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
 _TILT = 1e-9
 
 
-def _pair_lp(pairs: tuple[np.ndarray, ...], cost: tuple[float, float]) -> np.ndarray:
+def _pair_lp(pairs: tuple[np.ndarray, ...], cost: tuple[float, float], want_x: bool = False) -> np.ndarray:
     """The y of the vertex maximising c·(x, y) over each stage's polygon, (m,). By LP duality the
     optimum is the least c·v_kl over the pairs (k, l) of lines whose dual multipliers λ
     (n_k λ_k + n_l λ_l = c, n = (β, α)) are ≥ 0, and with both λ > 0 (a tilted c, :data:`_TILT`)
@@ -318,12 +323,13 @@ def _pair_lp(pairs: tuple[np.ndarray, ...], cost: tuple[float, float]) -> np.nda
     dual = (lk >= 0) & (ll >= 0) & finite
     k = np.argmin(np.where(dual, val, np.inf), axis=1)
     rng = np.arange(len(k))
-    return np.where(dual[rng, k], y[rng, k], np.nan)
+    return np.where(dual[rng, k], (x if want_x else y)[rng, k], np.nan)
 
 
-def _extremes(A: np.ndarray, B: np.ndarray, C: np.ndarray, block: int = 128) -> np.ndarray:
+def _extremes(A: np.ndarray, B: np.ndarray, C: np.ndarray, block: int = 128, top_only: bool = False) -> np.ndarray:
     """(4, m): the y of the top vertex, of the bottom vertex, and the least and largest y of each
-    stage's polygon (:func:`_pair_lp`), in blocks of ``block`` stages (cache-sized arrays)."""
+    stage's polygon α y + β x ≤ γ (A, B, C (m, L); :func:`_pair_lp`), in blocks of ``block``
+    stages (cache-sized arrays); ``top_only``: (1, m), the largest x."""
     i, j = np.triu_indices(A.shape[1], 1)
     out = np.empty((4, len(A)))
     for s in range(0, len(A), block):
@@ -334,9 +340,12 @@ def _extremes(A: np.ndarray, B: np.ndarray, C: np.ndarray, block: int = 128) -> 
             x = (ck * al - cl * ak) * inv
             y = (bk * cl - bl * ck) * inv
             pairs = (ak * inv, bk * inv, al * inv, bl * inv, x, y)
+        if top_only:
+            out[0, b] = _pair_lp(pairs, (1.0, _TILT), want_x=True)
+            continue
         for k, cost in enumerate(((1.0, _TILT), (-1.0, _TILT), (_TILT, -1.0), (_TILT, 1.0))):
             out[k, b] = _pair_lp(pairs, cost)
-    return out
+    return out[:1] if top_only else out
 
 
 def _stage_lines(rows: Rows, delta: np.ndarray) -> _Lines:
@@ -499,15 +508,17 @@ def retime_profile(
     x_end: float,
     acc_limit: np.ndarray | None = None,
     rtol: float = 1e-7,
-) -> tuple[Profile, int]:
-    """The time-optimal profile and the number of tangent iterations (0: every actuator flat):
+) -> tuple[Profile, int, Rows]:
+    """The time-optimal profile, the number of tangent iterations (0: every actuator flat) and the
+    rows it was solved under:
     exact for flat actuators, the conservative tangent iteration of the module docstring for
     linear ones (stopped when T changes by less than ``rtol`` relative)."""
     static_overload(coef, path, actuators)
-    prof = solve(constraint_rows(coef, path, actuators, acc_limit=acc_limit), path, x_start, x_end)
+    rows = constraint_rows(coef, path, actuators, acc_limit=acc_limit)
+    prof = solve(rows, path, x_start, x_end)
     if np.all(actuators.flat_speed_torque):
-        return prof, 0
-    cur: Profile | None = None
+        return prof, 0, rows
+    cur: tuple[Profile, Rows] | None = None
     x_ref = prof.x
     floor = FLOOR_REL * max(float(prof.x.max()), x_start, x_end)
     for it in range(1, MAX_ITER + 1):
@@ -519,8 +530,222 @@ def retime_profile(
                 raise
             x_ref = x_ref / 4  # the flat profile's tangents cut too much at low speed: lower them
             continue
-        if cur is not None and abs(new.cycle_time - cur.cycle_time) <= rtol * new.cycle_time:
-            return new, it
-        cur, x_ref = new, new.x
+        if cur is not None and abs(new.cycle_time - cur[0].cycle_time) <= rtol * new.cycle_time:
+            return new, it, rows
+        cur, x_ref = (new, rows), new.x
     assert cur is not None
-    return cur, MAX_ITER
+    return cur[0], MAX_ITER, cur[1]
+
+
+def max_velocity_curve(rows: Rows) -> np.ndarray:
+    """(M,) the largest ṡ² of each stage alone, max{x : ∃u, p u + r x ≤ w, 0 ≤ x ≤ x_max}
+    [(rad/s)²] (the maximum velocity curve; NaN where no x is feasible)."""
+    M = len(rows.x_max)
+    one, zero = np.ones((M, 1)), np.zeros((M, 1))
+    A = np.concatenate([rows.p, zero, zero], axis=1)
+    B = np.concatenate([rows.r, -one, one], axis=1)
+    C = np.concatenate([rows.w, zero, rows.x_max[:, None]], axis=1)
+    norm = np.hypot(A, B)
+    norm = np.where(norm > 0, norm, 1.0)
+    return _extremes(A / norm, B / norm, C / norm, top_only=True)[0]
+
+
+@dataclass(frozen=True)
+class Retime:
+    """A retimed path (module docstring): M stages, n actuators, SI.
+
+    ``sd``, ``sdd``, ``t`` (M,): ṡ [rad/s], s̈ [rad/s²] (at the last stage: :func:`solve`), time
+    [s]; ``qd``, ``qdd`` (M, n); ``torque`` τ_m, ``capacity`` (true speed–torque curve at
+    θ̇ = G q̇) [N·m] and ``usage`` |τ_m|/capacity [-] (M, n); ``active_kind`` (M,) index into
+    :data:`KINDS` (−1: no constraint of the stage is active: it runs at the speed a later stage
+    allows) and ``active_joint`` (M,, 0-based; −1 with it); ``sd_max`` (M,): the maximum velocity
+    curve [rad/s]. ``uniform_scale``: the largest feasible time scale of ``check``'s feasible set
+    for the input (NaN: none); ``rms``: the RMS motor torque of the retimed cycle [N·m]."""
+
+    robot: Robot
+    actuators: ActuatorSet
+    path: Path
+    sd: np.ndarray
+    sdd: np.ndarray
+    t: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    torque: np.ndarray
+    capacity: np.ndarray
+    usage: np.ndarray
+    active_kind: np.ndarray
+    active_joint: np.ndarray
+    sd_max: np.ndarray
+    input_duration: float
+    uniform_scale: float
+    iterations: int
+    payload: float = 0.0
+
+    @property
+    def cycle_time(self) -> float:
+        """The time-optimal cycle time [s]."""
+        return float(self.t[-1])
+
+    @property
+    def uniform_cycle_time(self) -> float:
+        """The input duration / the largest feasible uniform time scale [s] (NaN: none)."""
+        return self.input_duration / self.uniform_scale if self.uniform_scale > 0 else float("nan")
+
+    @property
+    def rms(self) -> np.ndarray:
+        return rms_torque(self.t, self.torque)
+
+    def limiting(self) -> list[dict]:
+        """The active constraints: kind, joint (1-based) and how many stages, most stages first."""
+        on = self.active_kind >= 0
+        keys, counts = np.unique(np.column_stack([self.active_kind[on], self.active_joint[on]]), axis=0, return_counts=True)
+        order = np.argsort(-counts, kind="stable")
+        return [{"kind": KINDS[keys[k][0]], "joint": int(keys[k][1]) + 1, "stages": int(counts[k])} for k in order]
+
+    def summary(self) -> dict:
+        """The result as plain values, SI: cycle_time, input_duration, uniform_cycle_time (input
+        duration / largest feasible s of ``check``), limiting constraints, RMS torques, thermal."""
+        cont = self.actuators.continuous_torque
+        rms = self.rms
+        thermal = None
+        if np.isfinite(cont).any():
+            usage = rms / cont
+            thermal = {"ok": bool(np.all(usage[np.isfinite(usage)] <= 1.0)), "continuous": cont, "usage": usage}
+        flat = self.actuators.flat_speed_torque
+        uniform = self.uniform_cycle_time
+        return {
+            "robot": self.robot.name,
+            "actuator_set": self.actuators.name,
+            "payload": self.payload,
+            "stages": len(self.t),
+            "path_length": float(self.path.s[-1]),
+            "speed_torque": "flat" if flat.all() else ("linear" if not flat.any() else "mixed"),
+            "tangent_iterations": self.iterations,
+            "cycle_time": self.cycle_time,
+            "input_duration": self.input_duration,
+            "uniform_time_scale": None if np.isnan(self.uniform_scale) else float(self.uniform_scale),
+            "uniform_cycle_time": None if np.isnan(uniform) else float(uniform),
+            "usage_max": float(np.max(self.usage)),
+            "limiting": self.limiting(),
+            "rms_torque": rms,
+            "thermal": thermal,
+        }
+
+
+def _active(rows: Rows, prof: Profile) -> tuple[np.ndarray, np.ndarray]:
+    """(kind, joint) (M,) each of the tightest row at each stage of ``prof`` (the rows it was
+    solved under; :data:`KINDS` index, 0-based joint), or of the speed bound x ≤ x_max; (−1, −1)
+    where no margin is below 1e-6 (the stage runs at the speed a later stage allows)."""
+    slack = (rows.w - rows.p * prof.u[:, None] - rows.r * prof.x[:, None]) / rows.scale
+    at = np.argmin(slack, axis=1)
+    least = slack[np.arange(len(at)), at]
+    kind, joint = rows.kind[at], rows.joint[at]
+    speed = prof.x >= rows.x_max * (1 - 1e-6)
+    on = least <= 1e-6
+    return np.where(speed, -2, np.where(on, kind, -1)), np.where(speed | on, joint, -1)
+
+
+def stage_values(coef: Coefficients, path: Path, actuators: ActuatorSet, prof: Profile, rows: Rows, robot: Robot) -> dict:
+    """q̇, q̈, τ_m, capacity, usage and the active constraint at every stage of ``prof``."""
+    sd = np.sqrt(np.maximum(prof.x, 0.0))
+    qd = path.dq * sd[:, None]
+    qdd = path.dq * prof.u[:, None] + path.ddq * prof.x[:, None]
+    torque = coef.a * prof.u[:, None] + coef.b * prof.x[:, None] + coef.c
+    cap = torque_capacity(actuators.peak_torque, actuators.max_speed, qd @ robot.transmission.T,
+                          actuators.flat_speed_torque)  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        usage = np.where(cap > 0, np.abs(torque) / cap, np.where(torque == 0, 0.0, np.inf))
+    kind, joint = _active(rows, prof)
+    speed = kind == -2  # the speed bound: its kind and joint from x_max
+    kind = np.where(speed, coef.x_max_kind, kind)
+    joint = np.where(speed, coef.x_max_joint, joint)
+    return {"sd": sd, "qd": qd, "qdd": qdd, "torque": torque, "capacity": cap, "usage": usage,
+            "active_kind": kind, "active_joint": joint}  # fmt: skip
+
+
+def uniform_scale(robot: Robot, samples: tr.Samples, actuators: ActuatorSet, payload: float) -> float:
+    """The largest feasible time scale of ``check``'s feasible set S for the input (NaN: S is
+    empty; inf: unbounded)."""
+    comps = tr.check(robot, samples, [actuators], payload=payload).sets[0].time_scale.components
+    return float(comps[:, 1].max()) if len(comps) else float("nan")
+
+
+@dataclass(frozen=True)
+class Options:
+    """How to retime: ``stages`` (≥ 3), ``payload`` [kg], ``acc_limit`` (n,) [rad/s²] or None,
+    boundary velocities (n,) [rad/s] (None: rest), ``rtol`` of the tangent iteration."""
+
+    stages: int = 1000
+    payload: float = 0.0
+    acc_limit: np.ndarray | None = None
+    start_velocity: np.ndarray | None = None
+    end_velocity: np.ndarray | None = None
+    rtol: float = 1e-7
+
+
+def retime(robot: Robot, samples: tr.Samples, actuators: ActuatorSet, options: Options, source: str = "trajectory") -> Retime:
+    """Retime the path of ``samples`` (:func:`pipeline.dce.trajectory.prepare`d, its q̇ and q̈
+    unused) for ``actuators`` (module docstring). Raises :class:`PathInfeasible`."""
+    o = options
+    path = path_stages(samples.t, samples.q, o.stages, o.start_velocity, o.end_velocity, source=source)
+    coef = coefficients(robot, path, actuators, payload=o.payload)
+    x0 = float(np.sum(np.zeros(robot.n) if o.start_velocity is None else np.square(o.start_velocity)))
+    x1 = float(np.sum(np.zeros(robot.n) if o.end_velocity is None else np.square(o.end_velocity)))
+    prof, iterations, rows = retime_profile(
+        coef, path, actuators, x_start=x0, x_end=x1, acc_limit=o.acc_limit, rtol=o.rtol
+    )
+    mvc = max_velocity_curve(rows)
+    vals = stage_values(coef, path, actuators, prof, rows, robot)
+    scale = uniform_scale(robot, samples, actuators, o.payload)
+    return Retime(
+        robot, actuators, path, sd=vals.pop("sd"), sdd=prof.u, t=prof.t, **vals, sd_max=np.sqrt(mvc),
+        input_duration=float(samples.t[-1] - samples.t[0]), uniform_scale=scale, iterations=iterations,
+        payload=float(o.payload),
+    )  # fmt: skip
+
+
+def _vector(v: np.ndarray | None, n: int, key: str, source: str, *, positive: bool = False) -> np.ndarray | None:
+    """(n,) finite floats (> 0 with ``positive``; inf allowed there: no limit), or None."""
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=float).reshape(-1)
+    good = a.shape == (n,) and not np.isnan(a).any() and (np.all(a > 0) if positive else np.all(np.isfinite(a)))
+    if not good:
+        what = "positive numbers (inf: no limit)" if positive else "finite numbers"
+        raise InputError(f"expected {n} {what}, got {np.asarray(v).tolist()}", source, key)
+    return a
+
+
+def retime_trajectory(
+    robot: Robot,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray | None,
+    actuators: ActuatorSet,
+    options: Options,
+    *,
+    source: str = "trajectory",
+) -> Retime:
+    """Validate and retime samples t (N,) [s], q (N, n): bad input raises :class:`InputError`
+    (naming ``source``), as ``check`` does (:func:`pipeline.dce.trajectory.prepare`); the boundary
+    velocities default to the input's qd at its ends when given, else rest. Raises
+    :class:`PathInfeasible` when the path cannot be run."""
+    o = options
+    n = robot.n
+    if not (isinstance(o.stages, (int, np.integer)) and o.stages >= 3):
+        raise InputError(f"expected an integer number of stages >= 3, got {o.stages!r}", "--samples")
+    if not (np.isfinite(o.payload) and o.payload >= 0):
+        raise InputError(f"expected a payload mass >= 0 kg, got {o.payload!r}", "--payload")
+    acc = _vector(o.acc_limit, n, "acc_limit", "--acc-limit", positive=True)
+    v0 = _vector(o.start_velocity, n, "start_velocity", source)
+    v1 = _vector(o.end_velocity, n, "end_velocity", source)
+    if qd is not None:
+        qd = np.asarray(qd, dtype=float)
+        tr.prepare(robot, t, q, qd, source=source)  # the shape and NaN checks of the given qd
+        v0 = qd[0] if v0 is None else v0
+        v1 = qd[-1] if v1 is None else v1
+    v0 = np.zeros(n) if v0 is None else v0
+    v1 = np.zeros(n) if v1 is None else v1
+    samples = tr.prepare(robot, t, q, start_velocity=v0, end_velocity=v1, source=source)
+    opts = Options(o.stages, float(o.payload), acc, v0, v1, o.rtol)
+    return retime(robot, samples, actuators, opts, source=source)
