@@ -22,10 +22,11 @@ from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 import numpy as np
 
 from pipeline.dce import capability as _capability
+from pipeline.dce import retime as _retime
 from pipeline.dce import trajectory as _trajectory
 from pipeline.dce.capability import evaluate as _evaluate
 from pipeline.dce.capability import evaluate_sets as _evaluate_sets
-from pipeline.errors import OutputError
+from pipeline.errors import InputError, OutputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import RunConfig
 from pipeline.model.config import load_config as _load_config
@@ -229,6 +230,106 @@ def check_file(
 
         files.append(check_recording(res, target / "check.rrd"))
     return CheckResult(res, target, files)
+
+
+class Retime(_retime.Retime):
+    """:class:`pipeline.dce.retime.Retime` (``cycle_time``, ``summary()``) with the dataset
+    conversions (:func:`pipeline.datasets.retime_io.retime_table`)."""
+
+    def to_arrow(self) -> pa.Table:
+        """The ``retime`` dataset: one row per path stage, units in the field metadata."""
+        from pipeline.datasets.retime_io import retime_table
+
+        return retime_table(self)
+
+    def to_polars(self) -> pl.DataFrame:
+        """:meth:`to_arrow` as a ``polars.DataFrame`` (units: :meth:`to_arrow`'s schema)."""
+        import polars as pl
+
+        out = pl.from_arrow(self.to_arrow())
+        assert isinstance(out, pl.DataFrame)
+        return out
+
+
+def retime(
+    config: RunConfig | Robot | str | Path,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray | None = None,
+    *,
+    actuators: ActuatorSet | str | None = None,
+    stages: int = 1000,
+    payload: float | None = None,
+    acc_limit: np.ndarray | None = None,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    source: str = "trajectory",
+) -> Retime:
+    """The fastest these actuators can run the path of samples t (N,) [s], q (N, n) [rad]: its
+    geometry (the cubic spline ``check`` uses) parameterised by joint-space arc length, retimed at
+    ``stages`` stages under the motor torques (rotor inertia, Coriolis, gravity, ``payload`` [kg]),
+    the speed–torque curves, the rotor and joint speed limits and optional joint acceleration
+    limits ``acc_limit`` (n,) [rad/s²] (default: a config's ``[retime] acc_limit``). Boundary
+    velocities: ``start_velocity``/``end_velocity`` (n,) [rad/s], else the ends of ``qd`` when
+    given, else rest. ``actuators``: a set or a set name (default: the config's first set, or
+    the robot's). Returns a :class:`Retime` (``cycle_time``, ``summary()``, ``to_polars()``). Bad
+    input raises :class:`~pipeline.errors.InputError`; a path that cannot be run (a static
+    overload) :class:`~pipeline.dce.retime.PathInfeasible`. The method: :mod:`pipeline.dce.retime`."""
+    from pipeline.jobs.retime import config_acc_limit
+
+    cfg = config if isinstance(config, RunConfig) else None
+    if isinstance(config, (str, Path)):
+        cfg = load_config(config)
+    robot = cfg.robot if cfg is not None else config
+    assert isinstance(robot, Robot)
+    if isinstance(actuators, str):
+        if cfg is None:
+            raise InputError("an actuator set name needs a config, not a Robot", "actuators")
+        actuators = cfg.actuator_set(actuators)
+    acts = actuators or (cfg.actuator_sets[0] if cfg is not None else robot.actuators)
+    if acc_limit is None and cfg is not None:
+        acc_limit = config_acc_limit(cfg)
+    m = 0.0 if payload is None else float(payload)
+    opts = _retime.Options(stages, m, acc_limit, start_velocity, end_velocity)
+    return _as(Retime, _retime.retime_trajectory(robot, t, q, qd, acts, opts, source=source))
+
+
+@dataclass(frozen=True)
+class RetimeResult:
+    """What :func:`retime_file` did: the retime and the files it wrote (``out``: their folder)."""
+
+    retime: Retime
+    out: Path
+    files: list[Path]
+
+
+def retime_file(
+    config: str | Path,
+    trajectory: str | Path,
+    *,
+    actuator_set: str | None = None,
+    stages: int = 1000,
+    payload: float | None = None,
+    acc_limit: np.ndarray | None = None,
+    out: str | Path | None = None,
+    figure: bool = True,
+) -> RetimeResult:
+    """``dcmap retime``: read a trajectory file (as ``check`` does), retime its path
+    (:func:`retime`) and write, under ``out`` (default ``outputs/retime/<robot>-<file stem>``),
+    ``retime/`` Parquet (one row per stage), ``retime/summary.json``, ``retimed.csv`` (check's
+    format) and with ``figure`` ``retime.png``/``.svg``: one derived output with its manifest
+    (:mod:`pipeline.datasets.retime_io`). Nothing is written for bad input or a path that cannot
+    be run."""
+    from pipeline.jobs.retime import FileOptions
+    from pipeline.jobs.retime import retime_file as _retime_file
+
+    draw = None
+    if figure:
+        from pipeline.viz.retime import retime_figure
+
+        draw = retime_figure
+    res = _retime_file(config, trajectory, FileOptions(actuator_set, stages, payload, acc_limit, out), draw)
+    return RetimeResult(_as(Retime, res.retime), res.out, res.files)
 
 
 @dataclass(frozen=True, repr=False)

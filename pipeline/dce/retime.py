@@ -68,6 +68,9 @@ from pipeline.model.robot import Robot
 KINDS = ("torque", "motor speed", "joint speed", "acceleration")
 #: Tangent points of √ are floored at this fraction of the profile's largest x = ṡ².
 FLOOR_REL = 1e-10
+#: Every limit is tightened by this relative margin, so that the retimed trajectory stays within
+#: it after rounding (``check`` of ``retimed.csv`` finds usage ≤ 1, not 1 + 1e-13).
+MARGIN = 1e-9
 #: Most tangent-line iterations.
 MAX_ITER = 40
 _GAUSS = np.polynomial.legendre.leggauss(8)
@@ -245,7 +248,7 @@ def constraint_rows(
     of stage i+1); None: the flat model for all (k = 0). ``acc_limit`` (n,) [rad/s²]: joint
     acceleration limits (inf: none)."""
     M, n = coef.a.shape
-    peak = actuators.peak_torque
+    peak = actuators.peak_torque * (1 - MARGIN)
     rows = [(coef.a, coef.b, peak - coef.c), (-coef.a, -coef.b, peak + coef.c)]
     kinds, joints = [0, 0], [np.arange(n)] * 2
     if tangent is not None:
@@ -260,7 +263,7 @@ def constraint_rows(
         kinds += [0] * 4
         joints += [np.arange(n)] * 4
     if acc_limit is not None and np.isfinite(acc_limit).any():
-        lim = np.where(np.isfinite(acc_limit), acc_limit, 1e300)
+        lim = np.where(np.isfinite(acc_limit), acc_limit * (1 - MARGIN), 1e300)
         rows += [(path.dq, path.ddq, np.broadcast_to(lim, (M, n))), (-path.dq, -path.ddq, np.broadcast_to(lim, (M, n)))]
         kinds += [3, 3]
         joints += [np.arange(n)] * 2
@@ -269,7 +272,7 @@ def constraint_rows(
     joint = np.concatenate(joints)
     acc = np.ones(n) if acc_limit is None else np.where(np.isfinite(acc_limit), acc_limit, 1.0)
     scale = np.where(kind == 3, acc[joint], peak[joint])
-    return Rows(p, r, w, kind, joint, coef.x_max, scale)
+    return Rows(p, r, w, kind, joint, coef.x_max * (1 - 2 * MARGIN), scale)
 
 
 @dataclass(frozen=True)
