@@ -13,9 +13,15 @@ from pipeline.cli.app import app, flag, quiet, quiet_option
 def summary_lines(d: dict) -> list[str]:
     """The stdout summary of ``dcmap retime``: the times, then the limiting constraints."""
     uni = d["uniform_cycle_time"]
-    uniform = f"uniform scaling {uni:.4g} s (x{d['uniform_time_scale']:.4g})" if uni is not None else "no uniform scaling is feasible"
+    uniform = (
+        f"uniform scaling {uni:.4g} s (x{d['uniform_time_scale']:.4g})"
+        if uni is not None
+        else "no uniform scaling is feasible"
+    )
     load = f"; payload {d['payload']:g} kg" if d["payload"] else ""
-    method = "" if d["speed_torque"] == "flat" else f"; linear speed-torque: {d['tangent_iterations']} tangent iterations"
+    method = (
+        "" if d["speed_torque"] == "flat" else f"; linear speed-torque: {d['tangent_iterations']} tangent iterations"
+    )
     lines = [
         f"{d['robot']} ({d['actuator_set']}): cycle time {d['cycle_time']:.4g} s; input {d['input_duration']:.4g} s; "
         f"{uniform} ({d['stages']} stages{load}{method})"
@@ -25,7 +31,9 @@ def summary_lines(d: dict) -> list[str]:
     th = d["thermal"]
     if th is not None:
         worst = max(u for u in th["usage"] if u == u)  # NaN: no continuous torque given
-        lines.append(f"thermal {'ok' if th['ok'] else 'OVER'}: RMS up to {worst:.0%} of continuous torque over the cycle")
+        lines.append(
+            f"thermal {'ok' if th['ok'] else 'OVER'}: RMS up to {worst:.0%} of continuous torque over the cycle"
+        )
     return lines
 
 
@@ -49,10 +57,15 @@ def retime_cmd(
     actuator_set: str | None = typer.Option(
         None, "--set", "--actuators", metavar="SET", help="actuator set of the config (default: its first)"
     ),
-    payload: float | None = typer.Option(None, "--payload", metavar="KG", help="point mass at the operational point [kg]"),
+    payload: float | None = typer.Option(
+        None, "--payload", metavar="KG", help="point mass at the operational point [kg]"
+    ),
     samples: int = typer.Option(1000, "--samples", metavar="N", help="number of path stages (uniform in arc length)"),
     acc_limit: str | None = typer.Option(
-        None, "--acc-limit", metavar="A1,...,AN", help="joint acceleration limits [rad/s^2] (default: [retime] acc_limit)"
+        None,
+        "--acc-limit",
+        metavar="A1,...,AN",
+        help="joint acceleration limits [rad/s^2] (default: [retime] acc_limit)",
     ),
     out: Path | None = typer.Option(
         None, "--out", metavar="DIR", help="output directory (default: outputs/retime/<robot>-<PATH stem>)"

@@ -55,8 +55,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.dce import dynamics as dyn
-from pipeline.dce.payload import with_payload
 from pipeline.dce import trajectory as tr
+from pipeline.dce.payload import with_payload
 from pipeline.dce.trajectory import BLOCK, coriolis_torque, cubic_spline, joint_speed_limit, rms_torque
 from pipeline.dce.velocity import speed_torque_slope, torque_capacity
 from pipeline.errors import DcmapError, InputError
@@ -601,7 +601,9 @@ class Retime:
     def limiting(self) -> list[dict]:
         """The active constraints: kind, joint (1-based) and how many stages, most stages first."""
         on = self.active_kind >= 0
-        keys, counts = np.unique(np.column_stack([self.active_kind[on], self.active_joint[on]]), axis=0, return_counts=True)
+        keys, counts = np.unique(
+            np.column_stack([self.active_kind[on], self.active_joint[on]]), axis=0, return_counts=True
+        )
         order = np.argsort(-counts, kind="stable")
         return [{"kind": KINDS[keys[k][0]], "joint": int(keys[k][1]) + 1, "stages": int(counts[k])} for k in order]
 
@@ -648,7 +650,9 @@ def _active(rows: Rows, prof: Profile) -> tuple[np.ndarray, np.ndarray]:
     return np.where(speed, -2, np.where(on, kind, -1)), np.where(speed | on, joint, -1)
 
 
-def stage_values(coef: Coefficients, path: Path, actuators: ActuatorSet, prof: Profile, rows: Rows, robot: Robot) -> dict:
+def stage_values(
+    coef: Coefficients, path: Path, actuators: ActuatorSet, prof: Profile, rows: Rows, robot: Robot
+) -> dict:
     """q̇, q̈, τ_m, capacity, usage and the active constraint at every stage of ``prof``."""
     sd = np.sqrt(np.maximum(prof.x, 0.0))
     qd = path.dq * sd[:, None]
@@ -686,7 +690,9 @@ class Options:
     rtol: float = 1e-7
 
 
-def retime(robot: Robot, samples: tr.Samples, actuators: ActuatorSet, options: Options, source: str = "trajectory") -> Retime:
+def retime(
+    robot: Robot, samples: tr.Samples, actuators: ActuatorSet, options: Options, source: str = "trajectory"
+) -> Retime:
     """Retime the path of ``samples`` (:func:`pipeline.dce.trajectory.prepare`d, its q̇ and q̈
     unused) for ``actuators`` (module docstring). Raises :class:`PathInfeasible`."""
     o = options

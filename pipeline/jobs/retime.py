@@ -58,7 +58,10 @@ class FileOptions:
 
 
 def retime_file(
-    config: str | Path, trajectory: str | Path, options: FileOptions, figure: Callable[[Retime, Path], list[Path]] | None
+    config: str | Path,
+    trajectory: str | Path,
+    options: FileOptions,
+    figure: Callable[[Retime, Path], list[Path]] | None,
 ) -> RetimeFile:
     """Read ``trajectory`` (CSV/Parquet, as ``check`` reads it), retime it for the config's
     actuator set and write, under ``out`` (default ``outputs/retime/<robot>-<file stem>``), the
@@ -77,7 +80,9 @@ def retime_file(
     payload = 0.0 if o.payload is None else float(o.payload)
     opts = Options(stages=o.stages, payload=payload, acc_limit=acc)
     res = retime_trajectory(cfg.robot, t, q, qd, acts, opts, source=str(trajectory))
-    target = Path(o.out) if o.out is not None else Path("outputs") / "retime" / f"{cfg.robot.name}-{Path(trajectory).stem}"
+    target = (
+        Path(o.out) if o.out is not None else Path("outputs") / "retime" / f"{cfg.robot.name}-{Path(trajectory).stem}"
+    )
     meta = dataset_metadata(cfg.robot.name, "retime", "-", trajectory=str(trajectory), payload_kg=f"{payload:g}")
     settings = {
         "config": str(cfg.path),

@@ -281,7 +281,18 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         raise ConfigError("config file not found", str(path))
     raw = read_toml(path)
     src = str(path)
-    known = {"robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats", "payload_capacity", "retime"}
+    known = {
+        "robot",
+        "grid",
+        "actuator_sets",
+        "levels",
+        "points",
+        "run",
+        "selection",
+        "stats",
+        "payload_capacity",
+        "retime",
+    }
     for k in raw:
         if k not in known:
             raise ConfigError(f"unknown table; expected {', '.join(sorted(known))}", src, k)

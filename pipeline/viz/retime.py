@@ -24,7 +24,9 @@ def retime_figure(res: Retime, path: Path) -> list[Path]:
     top.plot(s, res.sd, color="C0", lw=1.5, label="time-optimal $\\dot s$")
     top.set_xlabel("s, joint-space arc length [rad]")
     top.set_ylabel("$\\dot s$ [rad/s]")
-    top.set_ylim(0, 1.15 * float(np.nanmax(np.where(np.isfinite(res.sd_max), np.minimum(res.sd_max, 3 * res.sd.max()), 0))))
+    top.set_ylim(
+        0, 1.15 * float(np.nanmax(np.where(np.isfinite(res.sd_max), np.minimum(res.sd_max, 3 * res.sd.max()), 0)))
+    )
     top.legend(loc="lower center", frameon=False)
     for j in range(res.robot.n):
         bottom.plot(res.t, res.usage[:, j], color=f"C{j % 10}", lw=1.1, label=f"motor {j + 1}")

@@ -4,8 +4,6 @@ the linear speed–torque treatment under a dense speed search."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -15,24 +13,8 @@ import pipeline as dc
 from pipeline.dce import dynamics as dyn
 from pipeline.dce import retime as rt
 from pipeline.dce import trajectory as tr
-from pipeline.model.actuators import ActuatorSet
+from tests.dce.retime_paths import curved
 from tests.tolerance import assert_close
-
-
-def curved(robot, N: int = 31, T: float = 2.0, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """A rest-to-rest joint path that bends: a minimum-jerk move plus a lateral wave, within the limits."""
-    rng = np.random.default_rng(seed)
-    t = np.linspace(0, T, N)
-    u = t / T
-    a, b = rng.uniform(-0.8, 0.8, robot.n), rng.uniform(-0.3, 0.3, robot.n)
-    mj = 10 * u**3 - 15 * u**4 + 6 * u**5
-    mid = np.where(np.isfinite(robot.lower + robot.upper), (robot.lower + robot.upper) / 2, 0.0)
-    q = mid + a * mj[:, None] + b * (np.sin(np.pi * u) ** 2 * np.sin(2 * np.pi * u))[:, None]
-    return t, np.clip(q, robot.lower + 1e-3, robot.upper - 1e-3)
-
-
-def flat(acts: ActuatorSet) -> ActuatorSet:
-    return ActuatorSet(acts.name, tuple(dataclasses.replace(a, speed_torque="flat") for a in acts.actuators))
 
 
 @pytest.fixture(scope="module")
@@ -161,6 +143,8 @@ def test_static_overload_names_the_first_stage_and_joint():
     model = with_payload(rob, PayloadGeometry(), 60.0).model_for(acts)
     data = model.createData()
     G = rob.transmission
-    over = [np.abs(np.linalg.solve(G.T, pin.computeGeneralizedGravity(model, data, x))) > acts.peak_torque for x in path.q]
+    over = [
+        np.abs(np.linalg.solve(G.T, pin.computeGeneralizedGravity(model, data, x))) > acts.peak_torque for x in path.q
+    ]
     first = next(i for i, o in enumerate(over) if o.any())
     assert (err.value.stage, err.value.joint) == (first, int(np.argmax(over[first])))
