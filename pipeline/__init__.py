@@ -52,7 +52,6 @@ _API = {
     "check_trajectory": "pipeline.api",
     "retime": "pipeline.api",
     "Retime": "pipeline.api",
-    "PathInfeasible": "pipeline.dce.retime",
     "compare": "pipeline.api",
     "report": "pipeline.api",
     "TrajectoryCheck": "pipeline.api",
@@ -75,6 +74,7 @@ _API = {
     "OutputError": "pipeline.errors",
     "QueryError": "pipeline.errors",
     "SelectionError": "pipeline.errors",
+    "PathInfeasible": "pipeline.errors",
 }
 
 __all__ = ["COMPUTE_VERSION", "SCHEMA_VERSION", "__version__", *_API]

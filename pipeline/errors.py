@@ -74,3 +74,15 @@ class RunFailed(DcmapError):
     the same command resumes."""
 
     exit_code = 2
+
+
+class PathInfeasible(DcmapError):
+    """A path the actuators cannot run at all (``dcmap retime``; a static overload, or no feasible
+    speed at some stage): exit code 1. ``stage``, ``joint`` (0-based) and the input time ``t``
+    [s] of the first such stage."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, stage: int, joint: int, t: float) -> None:
+        self.stage, self.joint, self.t = stage, joint, t
+        super().__init__(message)

@@ -59,7 +59,7 @@ from pipeline.dce import trajectory as tr
 from pipeline.dce.payload import with_payload
 from pipeline.dce.trajectory import BLOCK, coriolis_torque, cubic_spline, joint_speed_limit, rms_torque
 from pipeline.dce.velocity import speed_torque_slope, torque_capacity
-from pipeline.errors import DcmapError, InputError
+from pipeline.errors import InputError, PathInfeasible
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import PayloadGeometry
 from pipeline.model.robot import Robot
@@ -76,17 +76,6 @@ MAX_ITER = 40
 _GAUSS = np.polynomial.legendre.leggauss(8)
 _PIECES = 8  # quadrature pieces per sample interval
 _TOL = 1e-10  # relative slack of the LP feasibility tests
-
-
-class PathInfeasible(DcmapError):
-    """The path cannot be run at all with these actuators (exit code 1): ``stage``, ``joint``
-    (0-based) and the input time ``t`` [s] of the first stage where no speed is feasible."""
-
-    exit_code = 1
-
-    def __init__(self, message: str, stage: int, joint: int, t: float) -> None:
-        self.stage, self.joint, self.t = stage, joint, t
-        super().__init__(message)
 
 
 @dataclass(frozen=True)
