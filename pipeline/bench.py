@@ -17,6 +17,12 @@ configurations within the joint limits, this machine):
   spline, both actuator sets, check/ Parquet written; no figure or recording), samples/s, and its
   ratio to ``dce_with_C`` (target ≥ 0.5);
 - ``pycapacity``: pycapacity's acceleration polytope for the same ‖v̇‖_b (checked equal);
+- ``retime_ur5_2000``: ``dcmap retime``'s work on a 2 000-stage UR5 path (a curved rest-to-rest
+  move, flat speed–torque actuators): the torque coefficients (batched dynamics) and the TOPP-RA
+  passes, best CPU time of 3; ``toppra_ur5_2000``: the same problem through toppra (its
+  ``JointTorqueConstraint`` calling Pinocchio's RNEA per stage, seidel solver, the same stages
+  and path), and ``retime_vs_toppra_ur5_2000`` their ratio (target ≤ 1); the path itself (arc
+  length, shared by both) is not timed;
 - ``select_workspace``: end-to-end ``python -m pipeline select puma560 --workspace`` (the seed 001
   Table 1 grid of 480 configurations, mode average of configs/puma560.toml, the default processes
   scheduler): wall time of the heuristic and of ``--method optimize`` (SLSQP from the heuristic's
@@ -216,6 +222,74 @@ def pycapacity_rate(robot: Robot, q: np.ndarray) -> tuple[float, float]:
     rate = len(q) / (time.process_time() - t)
     rel = np.max(np.abs(np.array(radius) - cap.acc.x_intercept) / cap.acc.x_intercept)
     return rate, rel
+
+
+def _best_seconds(run: Callable[[], object], repeats: int = 3) -> float:
+    """The smallest CPU time [s] of ``repeats`` calls of ``run()`` (after one warm-up call)."""
+    return 1.0 / _best_rate(1, run, repeats)
+
+
+def retime_vs_toppra(stages: int = 2000) -> tuple[float, float, float]:
+    """(dcmap s, toppra s, |T_dcmap/T_toppra − 1|) retiming a curved UR5 path (module docstring)."""
+    import dataclasses
+
+    import pinocchio as pin
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as tc
+
+    from pipeline.dce import retime as rt
+    from pipeline.dce.dynamics import reflected_rotor_inertia
+    from pipeline.dce.trajectory import joint_speed_limit, prepare
+    from pipeline.model.actuators import ActuatorSet
+
+    ta.setup_logging("WARNING")
+    cfg = load_config("ur5")
+    rob, base = cfg.robot, cfg.actuator_sets[0]
+    acts = ActuatorSet(base.name, tuple(dataclasses.replace(a, speed_torque="flat") for a in base.actuators))
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 2.0, 41)
+    u = t / 2.0
+    a, b = rng.uniform(-1, 1, rob.n), rng.uniform(-0.3, 0.3, rob.n)
+    q = a * (10 * u**3 - 15 * u**4 + 6 * u**5)[:, None] + b * (np.sin(np.pi * u) ** 2 * np.sin(2 * np.pi * u))[:, None]
+    sm = prepare(rob, t, q)
+    path = rt.path_stages(sm.t, sm.q, stages)
+    result: dict[str, float] = {}
+
+    def ours() -> None:
+        coef = rt.coefficients(rob, path, acts)
+        result["ours"] = rt.retime_profile(coef, path, acts, x_start=0.0, x_end=0.0)[0].cycle_time
+
+    model = rob.model_for(acts)
+    data = model.createData()
+    G = rob.transmission
+    G_inv_T, R = np.linalg.inv(G).T, reflected_rotor_inertia(G, acts.rotor_inertia)
+    vlim = np.minimum(acts.max_speed / np.abs(np.diag(G)), joint_speed_limit(rob))
+
+    class StagePath(ta.interpolator.AbstractGeometricPath):
+        def __call__(self, ss: np.ndarray, order: int = 0) -> np.ndarray:
+            return (path.q, path.dq, path.ddq)[order][np.searchsorted(path.s, ss)]
+
+        dof = rob.n
+        path_interval = np.array([path.s[0], path.s[-1]])
+
+    def theirs() -> None:
+        def inv_dyn(qq: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+            return G_inv_T @ (pin.rnea(model, data, qq, qd, qdd) + R @ qdd)
+
+        tau = np.column_stack([-acts.peak_torque, acts.peak_torque])
+        cons = [
+            tc.JointTorqueConstraint(
+                inv_dyn, tau, np.zeros(rob.n), discretization_scheme=tc.DiscretizationType.Collocation
+            ),
+            tc.JointVelocityConstraint(np.column_stack([-vlim, vlim])),
+        ]
+        inst = algo.TOPPRA(cons, StagePath(), gridpoints=path.s, solver_wrapper="seidel")
+        _, sd, _ = inst.compute_parameterization(0.0, 0.0)
+        result["theirs"] = float(np.sum(2 * np.diff(path.s) / (sd[:-1] + sd[1:])))
+
+    mine, other = _best_seconds(ours), _best_seconds(theirs)
+    return mine, other, abs(result["ours"] / result["theirs"] - 1)
 
 
 def select_workspace_times() -> tuple[float, float]:
@@ -500,6 +574,14 @@ def main() -> None:
         line("static_dce_vs_pycapacity", st / pr, "ratio")
     except ImportError:
         print("pycapacity: not installed (pip install -e '.[bench]')")
+    try:
+        mine, other, rel = retime_vs_toppra()
+        line("retime_ur5_2000", mine, "s (2 000 stages: torque coefficients + TOPP-RA passes)")
+        line("toppra_ur5_2000", other, "s (the same problem through toppra: RNEA per stage, seidel)")
+        line("retime_vs_toppra_ur5_2000", mine / other, "ratio (target <= 1)")
+        line("retime_vs_toppra_cycle_time_rel_diff", rel, "-")
+    except ImportError:
+        print("toppra: not installed (pip install -e '.[bench]')")
     heur, opt = select_workspace_times()
     line("select_workspace_heuristic", heur, "s")
     line("select_workspace_optimize", opt, "s")
