@@ -310,7 +310,7 @@ def retime_file(
     actuator_set: str | None = None,
     stages: int = 1000,
     payload: float | None = None,
-    acc_limit: np.ndarray | None = None,
+    acc_limit: np.ndarray | str | None = None,
     out: str | Path | None = None,
     figure: bool = True,
 ) -> RetimeResult:
@@ -318,8 +318,8 @@ def retime_file(
     (:func:`retime`) and write, under ``out`` (default ``outputs/retime/<robot>-<file stem>``),
     ``retime/`` Parquet (one row per stage), ``retime/summary.json``, ``retimed.csv`` (check's
     format) and with ``figure`` ``retime.png``/``.svg``: one derived output with its manifest
-    (:mod:`pipeline.datasets.retime_io`). Nothing is written for bad input or a path that cannot
-    be run."""
+    (:mod:`pipeline.datasets.retime_io`). ``acc_limit``: (n,) [rad/s²] or the text of
+    ``--acc-limit`` ("a1,...,an"). Nothing is written for bad input or a path that cannot be run."""
     from pipeline.jobs.retime import FileOptions
     from pipeline.jobs.retime import retime_file as _retime_file
 

@@ -37,14 +37,6 @@ def summary_lines(d: dict) -> list[str]:
     return lines
 
 
-def _acc(text: str | None) -> list[float] | None:
-    if text is None:
-        return None
-    from pipeline.model.config import parse_numbers
-
-    return parse_numbers(text, "--acc-limit", None, "joint acceleration limits", "(rad/s^2)")
-
-
 @app.command("retime")
 def retime_cmd(
     config: str = typer.Argument(..., metavar="CONFIG", help="built-in robot (see `robots`) or a path to a .toml"),
@@ -84,19 +76,16 @@ def retime_cmd(
     the field metadata; summary.json), OUT/retimed.csv (check's format: `check` reads it) and
     OUT/retime.png/.svg. Exit 0; 1: the path cannot be run at all (static overload); 2: bad input.
     """
-    import numpy as np
-
     from pipeline.api import retime_file
 
     quiet(quiet_)
-    acc = _acc(acc_limit)
     res = retime_file(
         config,
         traj,
         actuator_set=actuator_set,
         stages=samples,
         payload=payload,
-        acc_limit=None if acc is None else np.array(acc),
+        acc_limit=acc_limit,
         out=out,
         figure=not no_figure,
     )

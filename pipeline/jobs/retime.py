@@ -15,7 +15,7 @@ import numpy as np
 
 from pipeline.dce.retime import Options, Retime, retime_trajectory
 from pipeline.errors import ConfigError
-from pipeline.model.config import RunConfig, load_config
+from pipeline.model.config import RunConfig, load_config, parse_numbers
 
 
 def config_acc_limit(cfg: RunConfig) -> np.ndarray | None:
@@ -53,7 +53,7 @@ class FileOptions:
     actuator_set: str | None = None
     stages: int = 1000
     payload: float | None = None
-    acc_limit: np.ndarray | None = None
+    acc_limit: np.ndarray | str | None = None  # a str: "a1,...,an" as typed after --acc-limit
     out: str | Path | None = None
 
 
@@ -75,7 +75,10 @@ def retime_file(
     cfg = load_config(str(config))
     o = options
     acts = cfg.actuator_set(o.actuator_set) if o.actuator_set else cfg.actuator_sets[0]
-    acc = o.acc_limit if o.acc_limit is not None else config_acc_limit(cfg)
+    acc = config_acc_limit(cfg) if o.acc_limit is None else o.acc_limit
+    if isinstance(acc, str):
+        n = cfg.robot.n
+        acc = np.array(parse_numbers(acc, "--acc-limit", n, "joint acceleration limits", "(rad/s^2)"))
     t, q, qd, _ = read_trajectory(trajectory, cfg.robot.n)
     payload = 0.0 if o.payload is None else float(o.payload)
     opts = Options(stages=o.stages, payload=payload, acc_limit=acc)
