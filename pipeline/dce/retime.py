@@ -251,16 +251,17 @@ def constraint_rows(
             rows.append((p1, sign * coef.b + kappa / (2 * r1), peak - sign * coef.c - kappa * r1 / 2))
         kinds += [0] * 4
         joints += [np.arange(n)] * 4
-    if acc_limit is not None and np.isfinite(acc_limit).any():
-        lim = np.where(np.isfinite(acc_limit), acc_limit * (1 - MARGIN), 1e300)
-        rows += [(path.dq, path.ddq, np.broadcast_to(lim, (M, n))), (-path.dq, -path.ddq, np.broadcast_to(lim, (M, n)))]
+    lim = np.full(n, np.inf) if acc_limit is None else np.asarray(acc_limit, dtype=float)
+    js = np.flatnonzero(np.isfinite(lim))  # joints with an acceleration limit
+    if len(js):
+        w_acc = np.broadcast_to(lim[js] * (1 - MARGIN), (M, len(js)))
+        rows += [(path.dq[:, js], path.ddq[:, js], w_acc), (-path.dq[:, js], -path.ddq[:, js], w_acc)]
         kinds += [3, 3]
-        joints += [np.arange(n)] * 2
+        joints += [js, js]
     p, r, w = (np.concatenate([row[i] for row in rows], axis=1) for i in range(3))
-    kind = np.concatenate([np.full(n, k) for k in kinds])
     joint = np.concatenate(joints)
-    acc = np.ones(n) if acc_limit is None else np.where(np.isfinite(acc_limit), acc_limit, 1.0)
-    scale = np.where(kind == 3, acc[joint], peak[joint])
+    kind = np.concatenate([np.full(len(j), k) for k, j in zip(kinds, joints)])
+    scale = np.where(kind == 3, np.where(np.isfinite(lim), lim, 1.0)[joint], peak[joint])
     return Rows(p, r, w, kind, joint, coef.x_max * (1 - 2 * MARGIN), scale)
 
 

@@ -148,3 +148,40 @@ def test_static_overload_names_the_first_stage_and_joint():
     ]
     first = next(i for i, o in enumerate(over) if o.any())
     assert (err.value.stage, err.value.joint) == (first, int(np.argmax(over[first])))
+
+
+def test_boundary_speeds_come_from_the_end_velocities(planar2):
+    """A path that starts moving: the clamped spline's start velocity v0 is the retimed q̇ at the
+    first stage (ṡ_0 = ‖v0‖ along q′(0) = v0/‖v0‖); too fast a start cannot be run."""
+    rob = planar2.robot
+    t, q = curved(rob, seed=3)
+    v0 = np.array([0.2, -0.1])
+    r = dc.retime(planar2, t, q, stages=300, start_velocity=v0)
+    assert_close(r.qd[0], v0, rtol=1e-9)
+    assert_close(r.qd[-1], np.zeros(2), atol=1e-12)
+    rest = dc.retime(planar2, t, q, stages=300)
+    assert r.cycle_time < rest.cycle_time
+    with pytest.raises(rt.PathInfeasible):
+        dc.retime(planar2, t, q, stages=300, start_velocity=v0 * 1e3)
+
+
+def test_acceleration_limits_hold_and_an_infinite_one_is_none(planar2):
+    t, q = curved(planar2.robot, seed=3)
+    free = dc.retime(planar2, t, q, stages=300)
+    a1 = 0.5 * float(np.abs(free.qdd[:, 0]).max())
+    r = dc.retime(planar2, t, q, stages=300, acc_limit=np.array([a1, np.inf]))
+    assert np.abs(r.qdd[:, 0]).max() <= a1 * (1 + 1e-9)
+    assert r.cycle_time > free.cycle_time
+    assert "acceleration" in {x["kind"] for x in r.summary()["limiting"]}
+    same = dc.retime(planar2.robot, t, q, stages=300, acc_limit=np.array([np.inf, np.inf]),
+                     actuators=planar2.actuator_sets[0])  # fmt: skip
+    assert_close(same.cycle_time, free.cycle_time, rtol=1e-12)
+
+
+def test_to_polars_has_one_row_per_stage_with_consistent_torques(planar2):
+    t, q = curved(planar2.robot, seed=3)
+    r = dc.retime(planar2, t, q, stages=120)
+    df = r.to_polars()
+    assert df.height == 120 and df["t"][-1] == pytest.approx(r.cycle_time, rel=1e-15)
+    check = dc.check_trajectory(planar2.robot, r.t, r.path.q, r.qd, r.qdd, actuators=planar2.actuator_sets[0])
+    assert_close(df.select("torque1", "torque2").to_numpy(), check.sets[0].torque, rtol=1e-9, atol=1e-12)
