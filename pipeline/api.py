@@ -256,6 +256,7 @@ def retime(
     t: np.ndarray,
     q: np.ndarray,
     qd: np.ndarray | None = None,
+    qdd: np.ndarray | None = None,
     *,
     actuators: ActuatorSet | str | None = None,
     stages: int = 1000,
@@ -271,7 +272,8 @@ def retime(
     the speed–torque curves, the rotor and joint speed limits and optional joint acceleration
     limits ``acc_limit`` (n,) [rad/s²] (default: a config's ``[retime] acc_limit``). Boundary
     velocities: ``start_velocity``/``end_velocity`` (n,) [rad/s], else the ends of ``qd`` when
-    given, else rest. ``actuators``: a set or a set name (default: the config's first set, or
+    given, else rest (``qd``, ``qdd`` enter only the uniform-scaling comparison: ``check`` of the
+    input). ``actuators``: a set or a set name (default: the config's first set, or
     the robot's). Returns a :class:`Retime` (``cycle_time``, ``summary()``, ``to_polars()``). Bad
     input raises :class:`~pipeline.errors.InputError`; a path that cannot be run (a static
     overload) :class:`~pipeline.dce.retime.PathInfeasible`. The method: :mod:`pipeline.dce.retime`."""
@@ -291,7 +293,7 @@ def retime(
         acc_limit = config_acc_limit(cfg)
     m = 0.0 if payload is None else float(payload)
     opts = _retime.Options(stages, m, acc_limit, start_velocity, end_velocity)
-    return _as(Retime, _retime.retime_trajectory(robot, t, q, qd, acts, opts, source=source))
+    return _as(Retime, _retime.retime_trajectory(robot, t, q, qd, qdd, acts, opts, source=source))
 
 
 @dataclass(frozen=True)

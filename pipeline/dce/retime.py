@@ -683,8 +683,9 @@ class Options:
 def retime(
     robot: Robot, samples: tr.Samples, actuators: ActuatorSet, options: Options, source: str = "trajectory"
 ) -> Retime:
-    """Retime the path of ``samples`` (:func:`pipeline.dce.trajectory.prepare`d, its q̇ and q̈
-    unused) for ``actuators`` (module docstring). Raises :class:`PathInfeasible`."""
+    """Retime the path of ``samples`` (:func:`pipeline.dce.trajectory.prepare`d; its q̇ and q̈
+    enter only ``uniform_scale``, ``check`` of the input) for ``actuators`` (module docstring).
+    Raises :class:`PathInfeasible`."""
     o = options
     path = path_stages(samples.t, samples.q, o.stages, o.start_velocity, o.end_velocity, source=source)
     coef = coefficients(robot, path, actuators, payload=o.payload)
@@ -720,6 +721,7 @@ def retime_trajectory(
     t: np.ndarray,
     q: np.ndarray,
     qd: np.ndarray | None,
+    qdd: np.ndarray | None,
     actuators: ActuatorSet,
     options: Options,
     *,
@@ -727,8 +729,9 @@ def retime_trajectory(
 ) -> Retime:
     """Validate and retime samples t (N,) [s], q (N, n): bad input raises :class:`InputError`
     (naming ``source``), as ``check`` does (:func:`pipeline.dce.trajectory.prepare`); the boundary
-    velocities default to the input's qd at its ends when given, else rest. Raises
-    :class:`PathInfeasible` when the path cannot be run."""
+    velocities default to the input's qd at its ends when given, else rest. The given qd, qdd
+    [rad/s, rad/s²] enter only the uniform-scaling comparison (``check`` of the input reads them);
+    the path is the clamped spline of q. Raises :class:`PathInfeasible` when the path cannot be run."""
     o = options
     n = robot.n
     if not (isinstance(o.stages, (int, np.integer)) and o.stages >= 3):
@@ -740,11 +743,11 @@ def retime_trajectory(
     v1 = _vector(o.end_velocity, n, "end_velocity", source)
     if qd is not None:
         qd = np.asarray(qd, dtype=float)
-        tr.prepare(robot, t, q, qd, source=source)  # the shape and NaN checks of the given qd
+        tr.prepare(robot, t, q, qd, qdd, source=source)  # the shape and NaN checks of the given qd, qdd
         v0 = qd[0] if v0 is None else v0
         v1 = qd[-1] if v1 is None else v1
     v0 = np.zeros(n) if v0 is None else v0
     v1 = np.zeros(n) if v1 is None else v1
-    samples = tr.prepare(robot, t, q, start_velocity=v0, end_velocity=v1, source=source)
+    samples = tr.prepare(robot, t, q, qd, qdd, start_velocity=v0, end_velocity=v1, source=source)
     opts = Options(o.stages, float(o.payload), acc, v0, v1, o.rtol)
     return retime(robot, samples, actuators, opts, source=source)

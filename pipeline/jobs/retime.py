@@ -79,10 +79,10 @@ def retime_file(
     if isinstance(acc, str):
         n = cfg.robot.n
         acc = np.array(parse_numbers(acc, "--acc-limit", n, "joint acceleration limits", "(rad/s^2)"))
-    t, q, qd, _ = read_trajectory(trajectory, cfg.robot.n)
+    t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
     payload = 0.0 if o.payload is None else float(o.payload)
     opts = Options(stages=o.stages, payload=payload, acc_limit=acc)
-    res = retime_trajectory(cfg.robot, t, q, qd, acts, opts, source=str(trajectory))
+    res = retime_trajectory(cfg.robot, t, q, qd, qdd, acts, opts, source=str(trajectory))
     target = (
         Path(o.out) if o.out is not None else Path("outputs") / "retime" / f"{cfg.robot.name}-{Path(trajectory).stem}"
     )
