@@ -219,7 +219,7 @@ THIRD_PARTY = {
     "api": {"numpy", "polars", "pyarrow"},  # lazily: Run's frames, Capability.to_arrow/to_polars
     "cli": {"numpy", "typer"},
     "__main__": set(),
-    "bench": {"numpy", "pinocchio", "polars", "dask", "psutil", "pycapacity"},  # `make bench` only
+    "bench": {"numpy", "pinocchio", "polars", "dask", "psutil", "pycapacity", "toppra"},  # `make bench` only
 }
 
 

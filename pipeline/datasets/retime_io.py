@@ -21,12 +21,11 @@ import pyarrow as pa
 from pipeline.datasets.derived import drop_output_manifest, provenance, write_output_manifest
 from pipeline.datasets.schema import arrow_schema, retime_columns
 from pipeline.datasets.storage import part_name, write_atomic, write_bytes_atomic, write_json_atomic
+from pipeline.dce.retime import KINDS
 from pipeline.errors import OutputError
 
 if TYPE_CHECKING:
     from pipeline.dce.retime import Retime
-
-KINDS = ("torque", "motor speed", "joint speed", "acceleration")  # pipeline.dce.retime.KINDS, by index
 
 
 def _nullable_int(x: np.ndarray) -> pa.Array:
