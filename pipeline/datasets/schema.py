@@ -887,7 +887,8 @@ RETIME: tuple[Spec | Group, ...] = (
         "sd_max",
         F64,
         "rad/s",
-        "maximum velocity curve: the largest feasible ds/dt at this stage alone",
+        "maximum velocity curve: the largest feasible ds/dt at this stage alone (linear speed-torque curves: "
+        "under the final tangent lines)",
         "Retime.sd_max",
     ),
     Spec("t", F64, "s", "time of the retimed trajectory", "Retime.t"),
