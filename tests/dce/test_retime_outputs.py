@@ -74,3 +74,16 @@ def test_cycle_rms_torque_is_that_of_check_on_the_result(ur5):
     r = dc.retime(cfg, t, q, stages=200)
     ck = dc.check_trajectory(cfg.robot, r.t, r.path.q, r.qd, r.qdd, actuators=cfg.actuator_sets[0])
     assert_close(np.asarray(r.summary()["rms_torque"]), ck.sets[0].rms, rtol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("model", ["linear", "flat"])
+def test_planar3_paths_are_feasible_and_tight(seed, model):
+    """Other paths, sample counts and stage counts: check of the result is feasible and on its limit."""
+    cfg = dc.load_config("planar3")
+    acts = cfg.actuator_sets[0] if model == "linear" else flat(cfg.actuator_sets[0])
+    t, q = curved(cfg.robot, seed=seed, N=15 + 5 * seed)
+    r = dc.retime(cfg, t, q, actuators=acts, stages=150 + 37 * seed)
+    ck = dc.check_trajectory(cfg.robot, r.t, r.path.q, r.qd, r.qdd, actuators=acts)
+    s = ck.summary()["sets"][0]
+    assert ck.feasible and 0.99 <= s["worst"]["usage"] <= 1 + 1e-6 and 1 <= s["time_scale_max"] <= 1.01
