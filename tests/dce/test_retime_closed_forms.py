@@ -46,7 +46,12 @@ def test_speed_limit_gives_the_trapezoid():
 
 
 def lambert_time(d: float, inertia: float, peak: float, w0: float) -> float:
-    """T = 2 T_m [1 + c + W₀(−e^{−(1+c)})], T_m = I ω₀/τ_p, c = d τ_p/(2 I ω₀²) (the issue's form)."""
+    """T = 2 T_m [1 + c + W₀(−e^{−(1+c)})], T_m = I ω₀/τ_p, c = d τ_p/(2 I ω₀²).
+
+    Derivation: full torque I ω̇ = τ_p (1 − ω/ω₀) from rest gives ω = ω₀ (1 − e^{−t/T_m}) and
+    θ = ω₀ (t − T_m (1 − e^{−t/T_m})); braking mirrors it, so θ(t₁) = d/2 at t₁ = T/2. With
+    τ = t₁/T_m: τ − 1 + e^{−τ} = c. Then w = τ − 1 − c satisfies w = −e^{−(1+c)} e^{−w}, i.e.
+    w e^w = −e^{−(1+c)} ∈ (−1/e, 0), and τ > c (so w > −1) picks the principal branch W₀."""
     tm, c = inertia * w0 / peak, d * peak / (2 * inertia * w0**2)
     return float(2 * tm * (1 + c + lambertw(-np.exp(-(1 + c)), 0).real))
 
