@@ -87,3 +87,46 @@ def test_linear_speed_torque_is_conservative_and_close(d, inertia, peak, w0):
         gaps.append(T / exact - 1)
     assert gaps[1] <= 2.5e-3
     assert gaps[1] < gaps[0] / 2.5
+
+
+def horizontal_planar2(model: str, peak: float, speed: float):
+    """planar2 with gravity off (a horizontal arm), joint 1 driven by (peak [N·m], speed [rad/s],
+    ``model``), joint 2 held by a motor too strong to bind; and the joint-1 inertia seen from
+    joint 1 with joint 2 at 0.7 rad: Pinocchio's M₁₁ plus the reflected rotor inertia G₁₁² J_m."""
+    import dataclasses
+
+    import pinocchio as pin
+
+    import pipeline as dc
+
+    cfg = dc.load_config("planar2")
+    rob = cfg.robot
+    model_ = pin.Model(rob.model)
+    model_.gravity = pin.Motion.Zero()
+    rob = dataclasses.replace(rob, model=model_)
+    a1, a2 = cfg.actuator_sets[0].actuators
+    acts = ActuatorSet("h", (dataclasses.replace(a1, peak_torque=peak, max_speed=speed, speed_torque=model),
+                             dataclasses.replace(a2, peak_torque=1e3, max_speed=1e4, speed_torque="flat")))  # fmt: skip
+    m = rob.model_for(acts)
+    G = rob.transmission[0, 0]
+    inertia = pin.crba(m, m.createData(), np.array([0.0, 0.7]))[0, 0] + G**2 * a1.rotor_inertia
+    return rob, acts, inertia, G
+
+
+@pytest.mark.parametrize("model", ["flat", "linear"])
+def test_one_joint_of_a_horizontal_arm_end_to_end(model):
+    """The same closed forms through dcmap's dynamics: joint 1 of a horizontal planar2 moves d
+    (joint 2 still): joint-side peak G τ_p, no-load speed θ̇_max/G."""
+    import pipeline as dc
+
+    peak, speed, d = 0.5, 200.0, 1.2
+    rob, acts, inertia, G = horizontal_planar2(model, peak, speed if model == "linear" else 1e5)
+    t = np.linspace(0.0, 2.0, 21)
+    u = t / 2.0
+    q = np.column_stack([d * (10 * u**3 - 15 * u**4 + 6 * u**5), np.full_like(t, 0.7)])
+    r = dc.retime(rob, t, q, actuators=acts, stages=1001)
+    if model == "flat":
+        assert_close(r.cycle_time, 2 * np.sqrt(d * inertia / (G * peak)), rtol=1e-6)
+    else:
+        exact = lambert_time(d, inertia, G * peak, speed / G)
+        assert exact * (1 - 1e-12) <= r.cycle_time <= exact * (1 + 2.5e-3)
