@@ -87,3 +87,18 @@ def test_planar3_paths_are_feasible_and_tight(seed, model):
     ck = dc.check_trajectory(cfg.robot, r.t, r.path.q, r.qd, r.qdd, actuators=acts)
     s = ck.summary()["sets"][0]
     assert ck.feasible and 0.99 <= s["worst"]["usage"] <= 1 + 1e-6 and 1 <= s["time_scale_max"] <= 1.01
+
+
+def test_payload_is_carried_as_check_carries_it():
+    """With a payload, check (given the same payload) finds the result feasible and on its limit;
+    without the payload in check, the same motion has margin left."""
+    cfg = dc.load_config("puma560")
+    acts = cfg.actuator_sets[0]
+    t, q = curved(cfg.robot, seed=1)
+    r = dc.retime(cfg, t, q, stages=200, payload=5.0)
+    loaded = dc.check_trajectory(cfg.robot, r.t, r.path.q, r.qd, r.qdd, actuators=acts, payload=5.0)
+    s = loaded.summary()["sets"][0]
+    assert loaded.feasible and 0.99 <= s["worst"]["usage"] <= 1 + 1e-6 and 1 <= s["time_scale_max"] <= 1.01
+    empty = dc.check_trajectory(cfg.robot, r.t, r.path.q, r.qd, r.qdd, actuators=acts)
+    assert empty.summary()["sets"][0]["time_scale_max"] > 1.01
+    assert r.cycle_time > dc.retime(cfg, t, q, stages=200).cycle_time
