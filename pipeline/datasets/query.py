@@ -17,8 +17,9 @@ from pipeline.datasets.storage import (
     reads_output,
     scan_parts,
     storage_errors,
+    write_atomic,
 )
-from pipeline.errors import QueryError
+from pipeline.errors import OutputError, QueryError
 from pipeline.model.config import RunConfig
 from pipeline.model.robot import SIMPLE_NAME
 
@@ -57,19 +58,60 @@ def _check_complete(out: Location, allow_partial: bool) -> None:
         print(warning, file=sys.stderr)
 
 
-def _stats_current(where: Location, frames: dict, sql: str) -> None:
+def _stats_current(where: Location, frames: dict, sql: str) -> dict[str, OutputError]:
     """Refuse (one line, exit 2) a query naming the ``stats`` table when the stats are stale or
     incomplete (:func:`pipeline.datasets.derived.require_fresh`); otherwise a stale ``stats``
-    is only left out of the tables."""
+    is left out of the tables, and the refusal returned (``{"stats": error}``), raised when the
+    query fails on the missing table however it was spelled."""
     from pipeline.datasets.derived import require_fresh, stale_reason
     from pipeline.datasets.manifest import Manifest
 
     man = Manifest.load(where)
     if man is None or stale_reason(where / "stats", man, out=where) is None:  # None: refused by _check_complete
-        return
-    if re.search(r"\bstats\b", sql, re.I):
-        require_fresh(where, man, [where / "stats"])
+        return {}
     del frames["stats"]
+    try:
+        require_fresh(where, man, [where / "stats"])
+    except OutputError as exc:
+        if re.search(r"\bstats\b", sql, re.I):
+            raise
+        return {"stats": exc}
+    return {}
+
+
+#: Polars' refusal of a file-reading table function or COPY in a sandboxed :class:`pl.SQLContext`.
+FILES_DISABLED = re.compile(r"(reading|writing) files is disabled", re.I)
+
+
+def sandboxed(frames: dict[str, pl.LazyFrame]) -> pl.SQLContext:
+    """A SQL context over ``frames`` only: Polars' file-reading table functions (``read_csv``,
+    ``read_parquet``, ``read_json``, ``read_ipc``, quoted file paths as tables) and ``COPY ... TO``
+    are disabled by Polars itself (``allow_file_reads=False, allow_file_writes=False``), however the
+    query spells them (spaces, subqueries, joins, CTEs): no string matching."""
+    return pl.SQLContext(frames=frames, eager=False, allow_file_reads=False, allow_file_writes=False)
+
+
+def error_line(exc: BaseException) -> str:
+    """One line of a Polars error: its first paragraph (Polars appends the SQL statement and a
+    caret diagram; the query is the user's own, not worth repeating)."""
+    text = str(exc).split("\n\n")[0]
+    text = re.split(r"\s*(In the SQL statement:|SQL at line \d)", text)[0]
+    return " ".join(text.split())
+
+
+def output_file(output: str | Location, run: Location) -> Location:
+    """The ``--output`` file, through the one input gate (:func:`out_location`): refused inside any
+    map run folder (``run`` itself, or a folder with a ``manifest.json`` above it), where it could
+    replace the run's manifest or a part."""
+    from pipeline.datasets.storage import inside_run
+
+    loc = out_location(output, "--output")
+    holder = inside_run(loc, run)
+    if holder is not None:
+        raise QueryError(
+            f"is inside the map run folder {holder}; write the result outside any run folder", str(loc), "--output"
+        )
+    return loc
 
 
 def scan(out: Location) -> dict[str, pl.LazyFrame]:
@@ -97,7 +139,9 @@ def older_schema(frames: dict[str, pl.LazyFrame]) -> list[str]:
 
 @storage_errors
 @reads_output
-def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None, allow_partial: bool = False) -> str:
+def run_query(
+    sql: str, out: str, fmt: str = "table", output: str | Location | None = None, allow_partial: bool = False
+) -> str:
     """Run ``sql`` against the tables ``capability``, ``dcc`` and ``stats`` of the output
     ``out`` (robot name, directory or URL) and render it as ``fmt``. An incomplete map is
     refused unless ``allow_partial``."""
@@ -111,13 +155,20 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
     where = resolve_out(out)
     _check_complete(where, allow_partial)
     frames = scan(where)
-    if "stats" in frames:
-        _stats_current(where, frames, sql)
+    stale = _stats_current(where, frames, sql) if "stats" in frames else {}
+    target = None if output is None else output_file(output, where)
     try:
-        ctx = pl.SQLContext(frames=frames, eager=False)
-        df = ctx.execute(sql).collect()
+        df = sandboxed(frames).execute(sql).collect()
     except Exception as exc:  # polars raises SQLInterfaceError, ColumnNotFoundError, ComputeError...
-        msg = " ".join(str(exc).split())
+        msg = error_line(exc)
+        if FILES_DISABLED.search(msg):
+            raise QueryError(
+                f"the query reads only this run's tables ({', '.join(sorted(frames))}); file-reading table "
+                "functions (read_csv, read_parquet, ...), quoted file paths and COPY are refused",
+                "query",
+            ) from None
+        if "stats" in stale and re.search(r"\bstats\b", msg):
+            raise stale["stats"] from None
         old = older_schema(frames)
         if old:
             raise QueryError(
@@ -128,12 +179,9 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
             ) from None
         raise QueryError(f"{type(exc).__name__}: {msg[:300]}", "query") from None
     if fmt == "parquet":
-        assert output is not None  # refused above: --format parquet needs --output
-        try:
-            df.write_parquet(output)
-        except OSError as exc:
-            raise QueryError(f"cannot write ({exc.strerror or exc})", str(output), "--output") from None
-        return f"wrote {df.height} rows to {output}\n"
+        assert target is not None  # refused above: --format parquet needs --output
+        write_atomic(df.to_arrow(), target)
+        return f"wrote {df.height} rows to {target}\n"
     if fmt == "csv":
         nested = [c for c, t in df.schema.items() if t.is_nested()]
         if nested:

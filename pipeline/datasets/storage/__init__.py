@@ -45,7 +45,15 @@ from pipeline.datasets.storage.atomic import (
     write_json_atomic,
 )
 from pipeline.datasets.storage.errors import STORAGE_PACKAGES, F, is_storage_failure, storage_error, storage_errors
-from pipeline.datasets.storage.location import DATASETS, OUTPUTS, Location, default_out, out_location, part_name
+from pipeline.datasets.storage.location import (
+    DATASETS,
+    OUTPUTS,
+    Location,
+    default_out,
+    inside_run,
+    out_location,
+    part_name,
+)
 from pipeline.datasets.storage.lock import LOCK_LEASE_S, RunLock, overwrite_lock, reads_output, run_lock
 from pipeline.datasets.storage.objects import SCHEMES, STORE_ENV_PREFIXES, ObjectPath, download
 from pipeline.datasets.storage.reading import (
@@ -93,6 +101,7 @@ __all__ = [
     "clean_temp_files",
     "collect_columns",
     "default_out",
+    "inside_run",
     "download",
     "file_crc32",
     "fsync_dir",

@@ -15,6 +15,7 @@ Layout of an output location::
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -29,9 +30,14 @@ DATASETS = ("capability", "dcc")
 OUTPUTS = Path("outputs")
 
 
-#: A scheme-like prefix ``name:`` (two letters or more: ``C:`` stays a drive letter), with or
-#: without ``//``: ``s3:bucket/p`` is refused, never taken for a local folder named ``s3:bucket``.
-_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):")
+#: A scheme-like prefix ``name:`` (RFC 3986: a letter, then letters, digits, ``+``, ``-``, ``.``),
+#: with or without ``//``: ``s3:bucket/p``, ``s:bucket/p`` and ``a:b/c`` are refused, never taken
+#: for a local folder named ``s3:bucket`` (a drive letter ``C:\`` only on Windows).
+_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*):")
+
+#: Characters no path or URL the user gives may hold: ASCII control characters (a newline, a
+#: tab, NUL ...): they would be kept silently in a folder name, or cut a log line.
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 #: An output location: a local folder or file, or an object-store key.
@@ -43,14 +49,12 @@ def out_location(out: str | Location, option: str = "--out") -> Location:
     a local :class:`Path` (a path or ``file://`` URL) or an :class:`ObjectPath` (``s3://``,
     ``gs://``, ``abfs://`` …). Any other scheme is refused with a one-line :class:`OutputError`
     (exit 2): ``s3:/caps/run`` is never taken for a local folder."""
-    if isinstance(out, (Path, ObjectPath)):
-        text = str(out)
-        if isinstance(out, ObjectPath):
-            return out
-    else:
-        text = str(out)
+    if isinstance(out, ObjectPath):
+        return out
+    text = str(out)
+    _plain(text, option)
     m = _URL.match(text)
-    if not m:
+    if not m or (os.name == "nt" and len(m.group(1)) == 1 and text[2:3] in ("\\", "/")):
         return Path(text)
     scheme = m.group(1).lower()
     if scheme == "file":
@@ -68,6 +72,40 @@ def out_location(out: str | Location, option: str = "--out") -> Location:
         raise OutputError(f"expected {scheme}://BUCKET/PREFIX", text, option)
     _filesystem(scheme)  # the backend is installed
     return ObjectPath(text)
+
+
+def _plain(text: str, option: str) -> None:
+    """Refuse (one line) what the gate would otherwise have to strip or keep silently: an empty
+    location, leading or trailing white space (``" s3://b/p"`` is not a local folder named
+    ``" s3:"``), control characters."""
+    if not text:
+        raise OutputError("expected a path or URL, got an empty string", repr(text), option)
+    if text != text.strip():
+        raise OutputError("expected a path or URL without leading or trailing spaces", repr(text), option)
+    if _CONTROL.search(text):
+        raise OutputError("expected a path or URL without control characters (newline, tab, NUL)", repr(text), option)
+
+
+def inside_run(loc: Location, run: Location | None = None) -> Location | None:
+    """The map run folder ``loc`` lies in (``run`` itself or below it, or below any folder holding a
+    ``manifest.json``), None when it lies in none: a named output file (``query --output``) must
+    never replace a run's manifest or part. Local paths are resolved (symlinks followed) first."""
+    if isinstance(loc, Path):
+        target = loc.resolve()
+        base = run.resolve() if isinstance(run, Path) else None
+        for d in target.parents:
+            if d == base or (d / "manifest.json").is_file():
+                return d
+        return None
+    if run is not None and (str(loc) + "/").startswith(str(run).rstrip("/") + "/"):
+        return run
+    key = loc.key
+    while "/" in key:
+        key = key.rsplit("/", 1)[0]
+        folder = ObjectPath(f"{loc.scheme}://{key}")
+        if (folder / "manifest.json").exists():
+            return folder
+    return None
 
 
 def default_out(robot: str) -> Path:
