@@ -200,9 +200,10 @@ def check_file(
     in the field metadata) and ``check/summary.json``; with ``figure``, ``check.png``/``.svg``;
     with ``recording``, ``check.rrd``. Everything is validated before anything is written."""
     from pipeline.datasets.schema import dataset_metadata
-    from pipeline.datasets.trajectory_io import read_trajectory, write_check
+    from pipeline.datasets.trajectory_io import read_trajectory
 
     cfg = load_config(robot)
+    target = check_target(out, cfg.robot.name, trajectory)
     sets = [cfg.actuator_set(name) for name in actuator_sets] if actuator_sets else list(cfg.actuator_sets)
     t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
     res = check_trajectory(
@@ -217,18 +218,65 @@ def check_file(
         end_velocity=end_velocity,
         source=str(trajectory),
     )
-    target = Path(out) if out is not None else Path("outputs") / "check" / f"{cfg.robot.name}-{Path(trajectory).stem}"
     meta = dataset_metadata(cfg.robot.name, "check", "-", trajectory=str(trajectory), payload_kg=f"{res.payload:g}")
-    files = write_check(res, target, meta)
-    if figure:
-        from pipeline.viz.check import check_figure
-
-        files += check_figure(res, target / "check")
-    if recording:
-        from pipeline.viz.check import check_recording
-
-        files.append(check_recording(res, target / "check.rrd"))
+    files = _write_check(res, cfg, target, meta, trajectory, figure=figure, recording=recording)
     return CheckResult(res, target, files)
+
+
+def check_target(out: str | Path | None, robot: str, trajectory: str | Path) -> Path:
+    """The folder ``check`` writes: ``out`` through the one input gate
+    (:func:`pipeline.datasets.storage.out_location`: ``s3://caps/chk`` is never a local
+    ``./s3:/caps/chk``); ``check`` writes a local folder only, so an object-store URL is refused
+    with one line. Default ``outputs/check/<robot>-<TRAJ stem>``."""
+    from pipeline.datasets.storage import out_location
+
+    if out is None:
+        return Path("outputs") / "check" / f"{robot}-{Path(trajectory).stem}"
+    loc = out_location(out)
+    if not isinstance(loc, Path):
+        raise OutputError("check writes a local folder; give a local --out (then copy it to the store)", str(loc), "--out")
+    return loc
+
+
+def _write_check(
+    res: _trajectory.TrajectoryCheck,
+    cfg: RunConfig,
+    target: Path,
+    meta: dict[str, str],
+    trajectory: str | Path,
+    *,
+    figure: bool,
+    recording: bool,
+) -> list[Path]:
+    """Write a check's outputs through the derived-output protocol
+    (:func:`pipeline.datasets.derived.rewrite_output`): locked, nothing foreign touched, the old
+    check removed first, the manifest ``check/provenance.json`` last; returns the files."""
+    from pipeline.datasets import derived
+    from pipeline.datasets.storage import file_crc32
+    from pipeline.datasets.trajectory_io import check_files, write_check
+
+    settings = {
+        "trajectory": str(trajectory),
+        "trajectory_crc32": file_crc32(Path(trajectory)),
+        "sets": [c.actuators.name for c in res.sets],
+        "payload": res.payload,
+        "figure": figure,
+        "recording": recording,
+    }
+    planned = check_files(res, target)
+    planned += [target / "check.png", target / "check.svg", target / "check.rrd"] if figure or recording else []
+    prov = derived.provenance(cfg.fingerprint(), settings, "check")
+    with derived.rewrite_output(target, target / "check", prov, planned, "check") as files:
+        files += write_check(res, target, meta)
+        if figure:
+            from pipeline.viz.check import check_figure
+
+            files += check_figure(res, target / "check")
+        if recording:
+            from pipeline.viz.check import check_recording
+
+            files.append(check_recording(res, target / "check.rrd"))
+    return [Path(str(f)) for f in files]
 
 
 @dataclass(frozen=True, repr=False)

@@ -190,7 +190,9 @@ def query_cmd(
     ),
     out: str | None = typer.Option(None, "--out", metavar="TARGET", help="the older form: query SQL --out TARGET"),
     fmt: str = typer.Option("table", "--format", metavar="FORMAT", help="table | csv | json | parquet"),
-    output: Path | None = typer.Option(None, "--output", metavar="FILE", help="file for --format parquet"),
+    output: str | None = typer.Option(
+        None, "--output", metavar="FILE", help="file for --format parquet (outside any run folder)"
+    ),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ) -> None:

@@ -80,8 +80,8 @@ def check_cmd(
     payload: float | None = typer.Option(
         None, "--payload", metavar="KG", help="point mass at the operational point [kg]"
     ),
-    out: Path | None = typer.Option(
-        None, "--out", metavar="DIR", help="output directory (default: outputs/check/<robot>-<TRAJ stem>)"
+    out: str | None = typer.Option(
+        None, "--out", metavar="DIR", help="local output directory (default: outputs/check/<robot>-<TRAJ stem>)"
     ),
     start_velocity: str | None = typer.Option(
         None,

@@ -44,12 +44,15 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from collections.abc import Sequence
-from typing import Any, cast
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any, TypeVar, cast
 
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, open_input, out_location, part_names
 from pipeline.errors import OutputError
+
+F = TypeVar("F", bound=Callable)
 
 
 def _loc(out: str | Location) -> Location:
@@ -76,16 +79,117 @@ def settings_hash(settings: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def provenance(fingerprint: str, settings: Any, command: str) -> dict:
+def provenance(fingerprint: str, settings: Any, command: str, inputs: dict[str, str] | None = None) -> dict:
     """The provenance record of a derived output built from the map of ``fingerprint`` (its
-    manifest's, :func:`map_fingerprint`; ``select`` without a map: its config's)."""
-    return {
+    manifest's, :func:`map_fingerprint`; ``select`` without a map: its config's). ``inputs``: the
+    exact inputs it read (:func:`input_records`, taken when the command started); once any of them
+    differs, the output is stale (:func:`stale_reason`)."""
+    prov = {
         "map_fingerprint": fingerprint,
         "settings_hash": settings_hash(settings),
         "settings": settings,
         "command": command,
         "built": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+    if inputs is not None:
+        prov["inputs"] = inputs
+    return prov
+
+
+def _part_token(rel: str, checksums: dict, sizes: dict[str, int]) -> str:
+    """What identifies the map part ``rel`` (``capability/part-….parquet``) now: its checksum as
+    the map manifest records it (``crc32:…``), else its size (``bytes:…``), else ``absent``."""
+    rec = checksums.get(rel)
+    if isinstance(rec, dict) and rec.get("crc32"):
+        return f"crc32:{rec['crc32']}"
+    name = rel.split("/", 1)[1]
+    return f"bytes:{sizes[name]}" if name in sizes else "absent"
+
+
+def _derived_token(output: Location) -> str:
+    """What identifies an upstream derived output (``stats``) now: a hash of its manifest's
+    settings and files (not of its build time: the same stats rebuilt alike stay the same input),
+    or ``absent``."""
+    prov = read_provenance(output)
+    if prov is None:
+        return "absent"
+    return "sha256:" + settings_hash({"settings": prov.get("settings_hash"), "files": prov.get("files")})
+
+
+def input_records(
+    out: Location, manifest: Manifest, parts: Sequence[str] | None = None, upstream: Sequence[str] = ()
+) -> dict[str, str]:
+    """The exact inputs of a derived output, taken when its command starts: per capability part it
+    reads (``parts``: names; default every part on disk) its checksum in the map manifest (or
+    size), and per ``upstream`` derived output (``"stats"``) a hash of its manifest. Recorded in
+    the output's provenance (:func:`provenance`) and compared again by :func:`stale_reason`:
+    ``stats --allow-partial`` on 3 of 10 parts is stale once the map has the 10."""
+    from pipeline.datasets.storage import part_sizes
+
+    out = _loc(out)
+    sizes = part_sizes(out / "capability")
+    names = sorted(sizes) if parts is None else sorted(parts)
+    checks = manifest.checksums or {}
+    rec = {f"capability/{n}": _part_token(f"capability/{n}", checks, sizes) for n in names}
+    rec |= {name: _derived_token(out / name) for name in upstream}
+    return rec
+
+
+def inputs_problem(out: Location, manifest: Manifest, recorded: dict) -> str | None:
+    """How the inputs ``recorded`` in a derived output's provenance differ from the inputs now
+    (None when they are the same): a part changed, missing or added, an upstream output rebuilt."""
+    parts = sorted(k.split("/", 1)[1] for k in recorded if k.startswith("capability/"))
+    upstream = [k for k in recorded if "/" not in k]
+    now = input_records(out, manifest, parts, upstream)
+    for k in sorted(recorded):
+        if now.get(k) != recorded[k]:
+            what = "was rebuilt since" if "/" not in k else "changed since"
+            return f"its input {k} {what} (recorded {recorded[k]}, now {now.get(k)})"
+    added = sorted(set(input_records(out, manifest)) - set(recorded)) if parts else []
+    if added:
+        return f"built from {len(parts)} capability parts; the map now has {len(parts) + len(added)}"
+    return None
+
+
+#: The lock file of a derived output's writer in its output folder: ``.stats.lock`` ...
+OUTPUT_LOCK = ".{command}.lock"
+
+
+@contextmanager
+def output_lock(out: Location, command: str) -> Iterator[None]:
+    """Exclusive lock of ``command``'s output in ``out`` while it writes: a second writer of the
+    same output is refused with one line naming the holder (pid and host), exit 2. A kernel
+    ``flock`` locally (dropped however the holder dies), a leased object on an object store
+    (:func:`pipeline.datasets.storage.run_lock`)."""
+    from pipeline.datasets.storage import run_lock
+
+    with run_lock(_loc(out), OUTPUT_LOCK.format(command=command), f"`{command}`"):
+        yield
+
+
+def writes_output(command: str) -> Callable[[F], F]:
+    """Decorate a derived output's writer (``run_stats`` …): it holds :func:`output_lock` on its
+    ``out`` argument (an existing output folder or an object store) while it runs."""
+
+    def deco(func: F) -> F:
+        import functools
+        import inspect
+
+        from pipeline.datasets.storage import ObjectPath, target_of
+
+        sig = inspect.signature(func)
+
+        @functools.wraps(func)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            loc = target_of(sig.bind_partial(*args, **kwargs).arguments.get("out"))
+            if loc is None or not (isinstance(loc, ObjectPath) or loc.is_dir()):
+                return func(*args, **kwargs)
+            with output_lock(loc, command):
+                return func(*args, **kwargs)
+
+        return cast(F, wrapper)
+
+    return deco
 
 
 def file_record(path: Location) -> dict:
@@ -271,6 +375,8 @@ def stale_reason(output: Location, manifest: Manifest, deep: bool = False, out: 
     why = _files_problem(root, output, prov["files"], deep or output.name == "stats")
     if why:
         return why
+    if isinstance(prov.get("inputs"), dict):
+        return inputs_problem(root, manifest, prov["inputs"])
     read = prov.get("map_parts")
     if isinstance(read, list):
         now = sorted(part_names(root / "capability"))
@@ -369,6 +475,7 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
             or (f.suffix == ".parquet" and _is_dcmap_parquet(f))
             or (f.suffix == ".json" and _is_dcmap_json(_doc(f)))
             or (has_manifest and fnmatch.fnmatchcase(f.name, TEMP_GLOB))
+            or (has_manifest and fnmatch.fnmatchcase(f.name, OUTPUT_LOCK.format(command="*")))
         )
 
     files = [f for f in files if _rel(out, f) != "manifest.json"]  # decided below, once the parts are known
@@ -381,6 +488,65 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
         damaged = _doc(man) is None and any(_rel(out, f).startswith(("capability/", "dcc/")) for f in ours)
         (ours if has_manifest or damaged else others).append(man)
     return ours, others
+
+
+def _previous(out: Location, output: Location) -> set[str]:
+    """The files (relative to ``out``) the manifest of ``output`` lists: what its last run wrote."""
+    prov = read_provenance(output)
+    files = prov.get("files") if _is_dcmap_json(prov) and prov is not None else None
+    names = files if isinstance(files, dict) else {}
+    return {r for r in names if not r.startswith("/") and ".." not in r.split("/")}  # never outside ``out``
+
+
+def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> list[Location]:
+    """The files that a rewrite of ``output`` would replace or leave mixed with its own but cannot
+    prove are dcmap's: among ``planned`` (the files the command writes) and the files in the output
+    folder, those neither listed in its manifest nor Parquet with dcmap's metadata. A user's
+    ``check.png``, ``summary.json`` or ``part-my-experiment-2024.parquet`` is one."""
+    out, output = _loc(out), _loc(output)
+    listed = _previous(out, output)
+    present = [f for f in planned if f.exists()] + ([] if output.suffix else _own_files(output))
+    return [
+        f
+        for f in dict.fromkeys(present)
+        if _rel(out, f) not in listed and not (f.suffix == ".parquet" and _is_dcmap_parquet(f))
+    ]
+
+
+@contextmanager
+def rewrite_output(
+    out: Location, output: Location, prov: dict, planned: Sequence[Location], command: str
+) -> Iterator[list[Location]]:
+    """The derived-output protocol for one output of ``command`` (``check`` …), as a block:
+
+    1. the writer's exclusive lock (:func:`output_lock`): a concurrent writer is refused;
+    2. anything in the way that is not dcmap's (:func:`in_the_way`) is one ``error:`` line,
+       nothing touched;
+    3. the old manifest is removed first, then the old run's files (those it listed, dcmap's
+       Parquet): from here on a run cut short leaves the output *absent*, never the old
+       summary beside the new parts;
+    4. the block writes its files (atomically) and appends them to the list it is given;
+    5. the manifest is written last, naming them with their sizes and CRC-32.
+    """
+    out, output = _loc(out), _loc(output)
+    out.mkdir(parents=True, exist_ok=True)
+    with output_lock(out, command):
+        foreign = in_the_way(out, output, planned)
+        if foreign:
+            more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+            raise OutputError(
+                f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, no dcmap "
+                "metadata); move it away or choose another --out",
+                str(out),
+            )
+        old = [out / r for r in sorted(_previous(out, output))]
+        old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
+        drop_output_manifest(output)
+        for f in dict.fromkeys(old):
+            f.unlink(missing_ok=True)
+        written: list[Location] = []
+        yield written
+        write_output_manifest(out, output, prov, written)
 
 
 def remove_files(out: Location, files: Sequence[Location]) -> None:

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.datasets.storage import part_name, write_atomic, write_json_atomic
+from pipeline.datasets.storage import Location, part_name, write_atomic, write_json_atomic
 from pipeline.datasets.tables import check_table
 from pipeline.errors import InputError, OutputError
 
@@ -41,6 +41,8 @@ def read_trajectory(path: str | Path, n: int) -> tuple[np.ndarray, np.ndarray, n
     except Exception as exc:  # polars raises several error types for a malformed file
         raise InputError(f"cannot read ({' '.join(str(exc).split())[:200]})", src) from None
 
+    _refuse_duplicates(df.columns, src)
+
     def block(prefix: str, required: bool) -> np.ndarray | None:
         names = [f"{prefix}{i}" for i in range(1, n + 1)]
         have = [c for c in names if c in df.columns]
@@ -59,6 +61,17 @@ def read_trajectory(path: str | Path, n: int) -> tuple[np.ndarray, np.ndarray, n
     return _floats(df, "t", src), q, block("qd", False), block("qdd", False)
 
 
+def _refuse_duplicates(columns: list[str], src: str) -> None:
+    """A column named twice (Polars reads the second ``q1`` of a CSV header as
+    ``q1_duplicated_0``) is refused: which one is meant is not for dcmap to guess."""
+    import re
+
+    for c in columns:
+        m = re.fullmatch(r"(.+)_duplicated_\d+", c)
+        if m and m.group(1) in columns:
+            raise InputError("the column appears more than once in the header; keep one", src, m.group(1))
+
+
 def _floats(df: pl.DataFrame, column: str, src: str) -> np.ndarray:
     import polars as pl
 
@@ -71,24 +84,23 @@ def _floats(df: pl.DataFrame, column: str, src: str) -> np.ndarray:
     return s.cast(pl.Float64).to_numpy()
 
 
-def write_check(res: TrajectoryCheck, out: str | Path, metadata: dict[str, str]) -> list[Path]:
+def check_files(res: TrajectoryCheck, out: Location) -> list[Location]:
+    """The Parquet parts and the summary :func:`write_check` writes under ``out``."""
+    folder = out / "check"
+    return [*(folder / part_name(c.actuators.name, 0) for c in res.sets), folder / "summary.json"]
+
+
+def write_check(res: TrajectoryCheck, out: Location, metadata: dict[str, str]) -> list[Location]:
     """Write ``check/part-<set>-000000.parquet`` (one per actuator set, atomically) and
-    ``check/summary.json`` under ``out``, replacing an earlier check there. Returns the files."""
-
-    folder = Path(out) / "check"
+    ``check/summary.json`` under ``out``; the caller runs the derived-output protocol around it
+    (:func:`pipeline.datasets.derived.rewrite_output`: the old check's files removed, the manifest
+    written last). Returns the files."""
+    *parts, summary = check_files(res, out)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        for old in folder.glob("part-*.parquet"):
-            old.unlink()
+        (out / "check").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise OutputError(f"cannot write ({exc.strerror or exc})", str(folder)) from None
-    files = []
-    for i, c in enumerate(res.sets):
-        path = folder / part_name(c.actuators.name, 0)
-
+        raise OutputError(f"cannot write ({exc.strerror or exc})", str(out / "check")) from None
+    for i, path in enumerate(parts):
         write_atomic(check_table(res, i, metadata), path)
-        files.append(path)
-    summary = folder / "summary.json"
     write_json_atomic(res.summary(), summary)
-    files.append(summary)
-    return files
+    return [*parts, summary]

@@ -6,9 +6,11 @@ only**: between two samples nothing is checked.
 
 **Derivatives.** A missing q̇ or q̈ is taken from the cubic spline through every sample of q
 (``scipy.interpolate.CubicSpline``): *not-a-knot* ends by default, or *clamped* ends when the end
-velocities are given. Continuous joints (revolute joints whose limits span a full turn or more,
-:func:`continuous_joints`) are unwrapped first (``np.unwrap``: a jump of more than π rad between
-two samples is read as the angle wrapping, not as motion). For a smooth q(t) sampled at spacing h
+velocities are given. Joints that are continuous in the URDF (no stops,
+:attr:`pipeline.model.robot.Robot.continuous`) are unwrapped first and have no limit test; a
+joint with stops, even stops wider than 2π (PUMA joints 4 and 6), keeps its q as given and is
+tested against them. Unwrapping (``np.unwrap``) reads a jump of more than π rad between two
+samples as the angle wrapping, not as motion. For a smooth q(t) sampled at spacing h
 the interior error is O(h⁴) in q, O(h³) in q̇ and O(h²) in q̈ (about 4x smaller per halving of h).
 The spline interpolates: measurement noise ε in q becomes noise of about ε/h² in q̈, so filter noisy
 data first, or give q̇ and q̈.
@@ -261,28 +263,49 @@ def set_summary(c: SetCheck, t: np.ndarray) -> dict:
     }
 
 
-def continuous_joints(robot: Robot) -> np.ndarray:
-    """(n,) bool: revolute joints whose limits span a full turn (2π rad) or more."""
-    model = robot.model
-    revolute = np.array(
-        [not model.joints[i].shortname().replace("JointModel", "").startswith("P") for i in range(1, model.njoints)]
-    )
-    return revolute & (robot.upper - robot.lower >= 2 * np.pi)
-
-
 def joint_speed_limit(robot: Robot) -> np.ndarray:
     """(n,) the URDF joint speed limits [rad/s or m/s]; inf where the URDF gives none (0)."""
     v = np.asarray(robot.model.velocityLimit, dtype=float)
     return np.where((v > 0) & np.isfinite(v), v, np.inf)
 
 
+#: The stated ranges of a trajectory's columns, checked before anything is computed: |t| [s],
+#: |q| [rad or m], |q̇| [rad/s or m/s], |q̈| [rad/s² or m/s²]; a time step between samples
+#: [s]. Far beyond any arm (q̈ = 10⁶ rad/s² is 10⁵ g at a 1 m lever), far inside float range:
+#: torques and time scales stay finite (q̈ = 1e308 would overflow to inf).
+RANGES = {"t": 1e9, "q": 1e3, "qd": 1e4, "qdd": 1e6}
+#: The time steps between samples, [s]: (0, 10⁶] (a step of 1e300 s is refused, one line).
+MAX_STEP = 1e6
+
+
 def _check_finite(name: str, x: np.ndarray, source: str) -> None:
-    """InputError naming the first sample (and column ``name<j>``) of x (N,) or (N, n) that is not finite."""
+    """InputError naming the first sample (and column ``name<j>``) of x (N,) or (N, n) that is not
+    finite or beyond its stated range ``|x| <= RANGES[name]``."""
     bad = ~np.isfinite(x)
     if bad.any():
         where = np.argwhere(bad)[0]
         col = name if x.ndim == 1 else f"{name}{where[1] + 1}"
         raise InputError(f"sample {where[0]}: expected a finite number, got {x[tuple(where)]}", source, col)
+    big = np.abs(x) > RANGES[name]
+    if big.any():
+        where = np.argwhere(big)[0]
+        col = name if x.ndim == 1 else f"{name}{where[1] + 1}"
+        raise InputError(
+            f"sample {where[0]}: expected |{name}| <= {RANGES[name]:g} (SI), got {x[tuple(where)]:g}", source, col
+        )
+
+
+def _check_steps(t: np.ndarray, source: str) -> None:
+    """t strictly increasing, every step in (0, :data:`MAX_STEP`] s (InputError naming the sample)."""
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0)) + 1
+        raise InputError(
+            f"t must be strictly increasing: sample {k} has t = {t[k]:g} s after {t[k - 1]:g} s", source, "t"
+        )
+    if np.any(steps > MAX_STEP):
+        k = int(np.argmax(steps > MAX_STEP)) + 1
+        raise InputError(f"sample {k}: expected a time step <= {MAX_STEP:g} s, got {steps[k - 1]:g} s", source, "t")
 
 
 def _end_velocity(v: np.ndarray | None, n: int, key: str, source: str) -> np.ndarray:
@@ -322,19 +345,14 @@ def prepare(
         if x is not None and np.shape(x) != (N, n):
             raise InputError(f"expected {N} samples of {n} joints, got shape {np.shape(x)}", source, name)
     _check_finite("t", t, source)
-    steps = np.diff(t)
-    if np.any(steps <= 0):
-        k = int(np.argmax(steps <= 0)) + 1
-        raise InputError(
-            f"t must be strictly increasing: sample {k} has t = {t[k]:g} s after {t[k - 1]:g} s", source, "t"
-        )
+    _check_steps(t, source)
     for name, x in (("q", q), ("qd", qd), ("qdd", qdd)):
         if x is not None:
             _check_finite(name, np.asarray(x, dtype=float), source)
-    cont = continuous_joints(robot)
+    cont = robot.continuous  # continuous in the URDF: no stops; a joint with stops keeps its q
     q = q.copy()
     q[:, cont] = np.unwrap(q[:, cont], axis=0)
-    out = (q < robot.lower - 1e-12) | (q > robot.upper + 1e-12)
+    out = ((q < robot.lower - 1e-12) | (q > robot.upper + 1e-12)) & ~cont
     if out.any():
         k, j = np.argwhere(out)[0]
         raise InputError(

@@ -295,6 +295,7 @@ def payload_summary(parts: list[str], names: list[str]) -> pl.DataFrame | None:
 
 @storage_errors
 @reads_output
+@derived.writes_output("stats")
 def run_stats(
     out: str | Location,
     config: str | None = None,
@@ -316,6 +317,7 @@ def run_stats(
     if scheduler not in ("threads", "processes", "sync"):
         raise ConfigError(f"expected threads, processes or sync, got {scheduler!r}", "--scheduler")
     parts = sorted(str(p) for p in (loc / "capability").glob("part-*.parquet"))
+    inputs = derived.input_records(loc, man, [Path(p).name for p in parts])  # the exact parts read
     if scfg.weights != "uniform":
         with open_input(out_location(parts[0])) as src:
             names = pq.read_schema(src).names
@@ -349,9 +351,7 @@ def run_stats(
         cap_names = pq.read_schema(src).names
     payload = payload_summary(parts, cap_names)
     folder = loc / "stats"
-    prov = derived.provenance(man.fingerprint, json.loads(scfg.to_json()), "stats")
-    if not man.complete:
-        prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
+    prov = derived.provenance(man.fingerprint, json.loads(scfg.to_json()), "stats", inputs)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         derived.drop_output_manifest(folder)  # from here until the manifest is written last: no stats

@@ -269,6 +269,7 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
+    inputs = derived.input_records(out, man, upstream=("stats",))
     figdir = out / "figures"
     try:
         figdir.mkdir(parents=True, exist_ok=True)
@@ -292,7 +293,10 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
         out,
         figdir,
         derived.provenance(
-            man.fingerprint, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"
+            man.fingerprint,
+            {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
+            "plot",
+            inputs,
         ),
         written,
     )

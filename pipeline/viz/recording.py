@@ -248,6 +248,7 @@ def run_record(
     out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
+    inputs = derived.input_records(out, man, upstream=("stats",))
     cfg = load_config(*man.robot_config())
     robot = cfg.robot
     path = out_location(path, "--output") if path else out / f"{robot.name}.rrd"
@@ -275,6 +276,7 @@ def run_record(
             man.fingerprint,
             {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
             "record",
+            inputs,
         ),
         [path],
     )

@@ -326,7 +326,12 @@ def write_report(text: str, out: Location, man: Manifest) -> Location:
     write_bytes_atomic(path, lambda fh: fh.write(data))
     stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
     derived.write_output_manifest(
-        out, path, derived.provenance(man.fingerprint, {"stats": stats_hash}, "report"), [path]
+        out,
+        path,
+        derived.provenance(
+            man.fingerprint, {"stats": stats_hash}, "report", derived.input_records(out, man, upstream=("stats", "figures"))
+        ),
+        [path],
     )
     return path
 

@@ -67,6 +67,10 @@ def test_stats_cut_between_sets_is_refused_not_mixed(cli, built):
     assert "stale" in line
     ok(cli("query", out, "SELECT COUNT(*) AS n FROM capability"))  # the map itself is fine
     ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync"))
+    r = cli("verify", "planar3", "--out", out)  # the figures and recording were built from the old stats
+    assert r.returncode == 1 and "figures: stale derived output: its input stats was rebuilt" in r.stderr, r.stderr
+    ok(cli("plot", "planar3", "--out", out))
+    ok(cli("record", "planar3", "--out", out))
     assert "derived outputs current" in ok(cli("verify", "planar3", "--out", out)).stdout
 
 

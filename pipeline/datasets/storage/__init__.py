@@ -54,7 +54,7 @@ from pipeline.datasets.storage.location import (
     out_location,
     part_name,
 )
-from pipeline.datasets.storage.lock import LOCK_LEASE_S, RunLock, overwrite_lock, reads_output, run_lock
+from pipeline.datasets.storage.lock import LOCK_LEASE_S, RunLock, overwrite_lock, reads_output, run_lock, target_of
 from pipeline.datasets.storage.objects import SCHEMES, STORE_ENV_PREFIXES, ObjectPath, download
 from pipeline.datasets.storage.reading import (
     FOOTER_SAMPLE,
@@ -127,6 +127,7 @@ __all__ = [
     "scan_parts",
     "storage_error",
     "storage_errors",
+    "target_of",
     "temp_owner_alive",
     "walk_files",
     "write_atomic",

@@ -59,18 +59,21 @@ class RunLock:
 
 
 @contextmanager
-def run_lock(out: Location) -> Iterator[RunLock]:
+def run_lock(out: Location, name: str = ".lock", holder: str = "map run") -> Iterator[RunLock]:
     """Exclusive lock on an output location for a run's lifetime; yields a :class:`RunLock`.
+    ``name``: the lock file in ``out`` (a derived output's writer: ``.stats.lock`` …,
+    :func:`pipeline.datasets.derived.writes_output`); ``holder``: what the refusal calls the
+    other writer.
 
     Local: ``out/.lock`` holds a kernel ``flock`` plus the run's pid, host and start time. The
     kernel drops the lock when the process dies, however it dies (SIGKILL included), so a lock
     file left by a dead run is simply taken over; a live run's lock is refused with
     :class:`OutputError`. Object store: :func:`_object_lock`."""
     if isinstance(out, ObjectPath):
-        with _object_lock(out / ".lock") as held:
+        with _object_lock(out / name, holder) as held:
             yield held
         return
-    lock = out / ".lock"
+    lock = out / name
     me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
     for _ in range(20):
         try:
@@ -86,9 +89,9 @@ def run_lock(out: Location) -> Iterator[RunLock]:
             other = _read_lock(lock)
             pid, host = other.get("pid", "?"), other.get("host", "?")
             raise OutputError(
-                f"another map run (pid {pid} on {host}) is writing here; wait for it or choose another --out",
+                f"another {holder} (pid {pid} on {host}) is writing here; wait for it or choose another --out",
                 str(out),
-                ".lock",
+                name,
             ) from None
         try:  # the file we locked may have been unlinked by a finishing run meanwhile: retry
             same = os.fstat(fd).st_ino == os.stat(lock).st_ino
@@ -98,7 +101,7 @@ def run_lock(out: Location) -> Iterator[RunLock]:
             break
         os.close(fd)
     else:
-        raise OutputError("cannot take the run lock", str(out), ".lock")
+        raise OutputError("cannot take the run lock", str(out), name)
     try:
         os.ftruncate(fd, 0)
         os.write(fd, json.dumps(me).encode())
@@ -154,6 +157,17 @@ def overwrite_lock(out: Location) -> Iterator[None]:
         os.close(fd)
 
 
+def target_of(where: object) -> Location | None:
+    """The output location an entry point's ``out`` argument names: a path, a URL, or a robot
+    name (``outputs/<name>``, when no such folder exists); None when it names none."""
+    if not isinstance(where, (str, Path, ObjectPath)):
+        return None
+    loc = out_location(where) if isinstance(where, (str, Path)) else where
+    if isinstance(loc, Path) and not loc.is_dir() and SIMPLE_NAME.fullmatch(str(where)):
+        loc = default_out(str(where))  # query ROBOT
+    return loc
+
+
 def reads_output(func: F) -> F:
     """Decorate a reader (``run_stats``, ``run_query``, ``run_record``, ``run_plot``): while it
     runs it holds a shared ``flock`` on its local ``out`` directory (:func:`overwrite_lock`); a
@@ -166,10 +180,7 @@ def reads_output(func: F) -> F:
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        where = sig.bind_partial(*args, **kwargs).arguments.get("out")
-        loc = out_location(where) if isinstance(where, (str, Path)) else where
-        if isinstance(loc, Path) and not loc.is_dir() and SIMPLE_NAME.fullmatch(str(where)):
-            loc = default_out(str(where))  # query ROBOT
+        loc = target_of(sig.bind_partial(*args, **kwargs).arguments.get("out"))
         if not isinstance(loc, Path) or not (loc / "manifest.json").is_file():
             return func(*args, **kwargs)
         fd = _flock(loc, fcntl.LOCK_SH)
@@ -206,7 +217,7 @@ def _stale(other: dict, now: float) -> bool:
 
 
 @contextmanager
-def _object_lock(lock: ObjectPath) -> Iterator[RunLock]:
+def _object_lock(lock: ObjectPath, holder: str = "map run") -> Iterator[RunLock]:
     """The run lock on an object store: a lock object created with a conditional PUT
     (``If-None-Match: *``, exclusive create) holding an owner token, pid, host and a lease
     (``expires``, Unix time). A thread renews the lease every third of
@@ -239,11 +250,11 @@ def _object_lock(lock: ObjectPath) -> Iterator[RunLock]:
                 continue
             pid, host = other.get("pid", "?"), other.get("host", "?")
             raise OutputError(
-                f"another map run (pid {pid} on {host}) is writing here (lock lease until "
+                f"another {holder} (pid {pid} on {host}) is writing here (lock lease until "
                 f"{time.strftime('%H:%M:%S', time.localtime(float(other.get('expires', 0) or 0)))}); "
                 "wait for it or choose another --out",
                 str(lock.parent),
-                ".lock",
+                lock.name,
             ) from None
         except OSError as exc:
             raise _fs_error(exc, lock) from None
