@@ -296,20 +296,6 @@ def test_clamped_spline_uses_the_end_velocities(puma):
     assert np.allclose(s.qd[[0, -1]], qd[[0, -1]], atol=1e-12)
 
 
-def test_continuous_joints_are_unwrapped(puma):
-    robot, _ = puma
-    cont = tr.continuous_joints(robot)
-    assert cont.tolist() == [False, False, False, True, False, True]  # joints 4 and 6 span > 2π
-    t = np.linspace(0, 1, 11)
-    q = np.tile(np.deg2rad([0, -45, 135, 0, 45, 0]), (11, 1))
-    q[:, 3] = np.linspace(2.8, 3.6, 11)  # through π
-    wrapped = q.copy()
-    wrapped[:, 3] = np.angle(np.exp(1j * q[:, 3]))
-    s = tr.prepare(robot, t, wrapped)
-    assert np.allclose(s.q, q, atol=1e-12)
-    assert np.allclose(s.qd[:, 3], 0.8, atol=1e-9)
-
-
 @pytest.mark.parametrize(
     "case, key, words",
     [

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline import faults
 from pipeline.datasets.storage import Location, part_name, write_atomic, write_json_atomic
 from pipeline.datasets.tables import check_table
 from pipeline.errors import InputError, OutputError
@@ -102,5 +103,6 @@ def write_check(res: TrajectoryCheck, out: Location, metadata: dict[str, str]) -
         raise OutputError(f"cannot write ({exc.strerror or exc})", str(out / "check")) from None
     for i, path in enumerate(parts):
         write_atomic(check_table(res, i, metadata), path)
+    faults.at("check.after-parts")
     write_json_atomic(res.summary(), summary)
     return [*parts, summary]
