@@ -44,7 +44,7 @@ from pipeline.datasets.derived import provenance, settings_hash
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import BOOL, F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
-from pipeline.datasets.storage import Location, collect_columns, write_atomic, write_json_atomic
+from pipeline.datasets.storage import Location, collect_columns, storage_errors, write_atomic, write_json_atomic
 from pipeline.errors import InputError, OutputError
 
 if TYPE_CHECKING:
@@ -324,6 +324,7 @@ def summarize(cmp: Comparison) -> dict:
     }
 
 
+@storage_errors
 def compare_runs(
     out: str, out2: str | None = None, *, sets: tuple[str, str] | None = None, tolerance: float = TOLERANCE
 ) -> Comparison:

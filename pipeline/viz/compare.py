@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets.compare import Comparison
-from pipeline.datasets.storage import Location
+from pipeline.datasets.derived import writes_output
+from pipeline.datasets.storage import Location, storage_errors
 from pipeline.viz.figures import AXIS_LABELS, style
 
 if TYPE_CHECKING:
@@ -151,6 +152,8 @@ def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     return buf.getvalue()
 
 
+@storage_errors
+@writes_output("compare")
 def run_compare(
     out: str,
     out2: str | None = None,

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
+from pipeline.datasets.derived import writes_output
 from pipeline.datasets.storage import (
     Location,
     clean_dead_temps,
@@ -254,6 +255,7 @@ def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]
 
 @storage_errors
 @reads_output
+@writes_output("plot")
 def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
     """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
     an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /

@@ -52,6 +52,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets.runs import read_run, read_stats
+from pipeline.datasets.derived import writes_output
 from pipeline.datasets.storage import (
     Location,
     atomic_file,
@@ -212,6 +213,7 @@ def record_plan(out: Location, robot: Robot) -> RecordPlan:
 
 @storage_errors
 @reads_output
+@writes_output("record")
 def run_record(
     out: str | Location,
     path: str | Location | None = None,

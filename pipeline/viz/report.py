@@ -26,8 +26,9 @@ import base64
 import html
 from typing import TYPE_CHECKING, Any
 
+from pipeline.datasets.derived import writes_output
 from pipeline.datasets.manifest import GridInfo, Manifest
-from pipeline.datasets.storage import Location, out_location
+from pipeline.datasets.storage import Location, out_location, storage_errors
 
 if TYPE_CHECKING:
     import polars as pl
@@ -336,6 +337,8 @@ def write_report(text: str, out: Location, man: Manifest) -> Location:
     return path
 
 
+@storage_errors
+@writes_output("report")
 def run_report(out: str | Location, allow_partial: bool = False) -> tuple[Location, int]:
     """``dcmap report OUT``: build and write the report; (its path, the embedded figure count).
     ``OUT``: a robot name (``outputs/<name>``), an output directory or an object-store URL."""

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets import derived
-from pipeline.datasets.storage import Location, atomic_file, out_location
+from pipeline.datasets.storage import Location, atomic_file, out_location, storage_errors
 from pipeline.errors import OutputError
 
 if TYPE_CHECKING:
@@ -78,6 +78,7 @@ def _heat(plt: ModuleType, df: pl.DataFrame, a: str, b: str, aggregate: str, uni
     return fig
 
 
+@storage_errors
 def voxel_slices(
     out: str | Location,
     aggregate: str = "acc_lin_max_mean",
@@ -122,6 +123,7 @@ def _colors(v: np.ndarray) -> np.ndarray:
     return rgba
 
 
+@storage_errors
 def record_voxels(
     out: str | Location, aggregate: str = "acc_lin_max_mean", *, actuator_set: str | None = None
 ) -> Location:
