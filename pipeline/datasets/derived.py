@@ -29,8 +29,18 @@ Rules:
   command removes the old manifest *first*, so an output cut short (disk full, SIGKILL) has
   none: it is absent, never a mix of two runs. Readers and ``verify`` check every file against it
   (:func:`stale_reason`); outputs without one (older versions) are stale, with the rebuild hint.
-  ``stats --allow-partial`` records the capability parts it read (``map_parts``): once the map's
-  parts differ, the stats are stale.
+- Every derived output records its **exact inputs** (``inputs``, :func:`input_records`, taken when
+  its command starts): the checksum (in the map manifest) of every capability part it read, and
+  for ``record``/``plot``/``report`` a hash of the ``stats/`` (and ``figures/``) manifest they
+  drew from. Once a part changed, went, or a part was added, or the stats were rebuilt with other
+  settings or results, the output is stale (:func:`inputs_problem`): ``stats --allow-partial`` on
+  3 of 10 parts, and the figures drawn from them, are stale once the map has its 10. (Older
+  outputs recorded ``map_parts``, the names only; still read.)
+- One writer per output: ``stats``, ``record``, ``plot``, ``report``, ``compare`` and ``check``
+  hold an exclusive lock (``OUT/.<command>.lock``, :func:`output_lock`) while they write; a
+  second writer is refused, one line naming the holder's pid and host.
+- ``check`` writes through :func:`rewrite_output` (the protocol as one block: lock, nothing
+  foreign touched, old manifest and files removed first, manifest last).
 - ``map --overwrite`` removes only dcmap's files (:func:`overwrite_plan`).
 - ``record``, ``plot``, ``show`` (and ``query`` naming ``stats``) refuse a stale input
   (:func:`require_fresh`): exit 2, one line naming the stale output and the command that

@@ -111,12 +111,13 @@ def test_partial_stats_are_stale_once_the_map_has_more_parts(cli, built):
     (out / "manifest.json").write_text(json.dumps(man))
     ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync", "--allow-partial"))
     prov = json.loads((out / "stats" / "provenance.json").read_text())
-    assert removed.name not in prov["map_parts"] and len(prov["map_parts"]) == 5
+    read = [k.split("/", 1)[1] for k in prov["inputs"] if k.startswith("capability/")]
+    assert removed.name not in read and len(read) == 5
     (out / "kept.parquet").rename(removed)  # the map run completes
     man["status"] = "complete"
     (out / "manifest.json").write_text(json.dumps(man))
     r = cli("verify", "planar3", "--out", out)
-    assert r.returncode == 1 and "built with --allow-partial from 5 capability parts; the map now has 6" in r.stderr
+    assert r.returncode == 1 and "built from 5 capability parts; the map now has 6" in r.stderr
     assert "stale" in one_line_refusal(cli("record", "planar3", "--out", out))
 
 
