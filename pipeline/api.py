@@ -517,6 +517,7 @@ def compare(
     tolerance: float | None = None,
     write: bool = True,
     figures: bool = True,
+    allow_different_models: bool = False,
 ) -> Comparison:
     """``dcmap compare``: two actuator sets of the run in ``out`` (``sets``, default its first
     two), or set A of ``out`` and B of ``out2`` (two runs of the same robot and grid), joined on
@@ -524,7 +525,9 @@ def compare(
     one row per configuration: ``Q_a``, ``Q_b``, ``Q_diff``, ``Q_ratio`` per quantity, the
     limiting actuators) and ``summary`` (``summary["quantities"]["alpha_pct"]["ratio"]["median"]``
     …). With ``write``, also writes ``out/compare/`` (and, with ``figures``, the hypersurface
-    overlay and the ratio histogram). ``tolerance``: relative, default 0.01."""
+    overlay and the ratio histogram). ``tolerance``: relative, default 0.01. Two runs must map the
+    same robot model on the same grid, with the same q per ``config_id``;
+    ``allow_different_models`` compares two models anyway, joined on q (``summary["joined_on"]``)."""
     from pipeline.datasets.compare import TOLERANCE, compare_runs
 
     pair = (str(sets[0]), str(sets[1])) if sets else None
@@ -532,8 +535,11 @@ def compare(
     if write:
         from pipeline.viz.compare import run_compare
 
-        return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
-    return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
+        return run_compare(
+            str(out), second, sets=pair, tolerance=tolerance, figures=figures, allow_different_models=allow_different_models
+        )[0]
+    tol = TOLERANCE if tolerance is None else tolerance
+    return compare_runs(str(out), second, sets=pair, tolerance=tol, allow_different_models=allow_different_models)
 
 
 def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:

@@ -37,6 +37,9 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
     a, b = summary["a"]["label"], summary["b"]["label"]
     tol = summary["tolerance"]
     lines = [f"compare {a} -> {b}: {summary['configurations']} configurations (tolerance {100 * tol:g} %)"]
+    if summary.get("joined_on") == "q":
+        differ = "; ".join(summary.get("models_differ") or []) or "-"
+        lines.append(f"  joined on q, not config_id (--allow-different-models); the models differ: {differ[:300]}")
     names = dict(PRINTED) | {q: q for q in summary["quantities"] if q not in dict(PRINTED)}
     for q, label in names.items():
         s = summary["quantities"].get(q)
@@ -80,6 +83,11 @@ def compare_cmd(
     ),
     as_json: bool = flag("print the summary as JSON (key path e.g. quantities.alpha_pct.ratio.median)", "--json"),
     no_figures: bool = flag("skip the figures (hypersurface overlay, ratio histogram)", "--no-figures"),
+    allow_different_models: bool = flag(
+        "compare two runs of different robot models (joints, limits, inertias, task rows): rows joined on q, not "
+        "config_id",
+        "--allow-different-models",
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Compare two designs: two actuator sets of one run, or two runs of the same robot and grid
@@ -92,7 +100,14 @@ def compare_cmd(
     from pipeline.viz.compare import run_compare
 
     quiet(quiet_)
-    cmp, files, _ = run_compare(out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
+    cmp, files, _ = run_compare(
+        out,
+        out2,
+        sets=_sets(sets),
+        tolerance=tolerance,
+        figures=not no_figures,
+        allow_different_models=allow_different_models,
+    )
     rows = cmp.config_rows(config_ids or [])
     if as_json:
         typer.echo(jsonio.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))

@@ -21,8 +21,17 @@ The summary (:func:`summarize`), per quantity:
 
 Per limiting column: how many configurations changed actuator, and the transitions (a → b, count).
 
-Two runs are compared only when they map the same robot on the same grid (the manifests' robot
-and grid fingerprint parts, ``config.grid`` and ``grid_file``, agree); otherwise refused (exit 2).
+Two runs are compared like with like, or refused with one line naming what differs (exit 2):
+
+- the robot: its name, and its model (:func:`model_signature`: the joints, their types, limits,
+  speed and effort limits, placements, every link's mass, centre of mass and inertia, the
+  operational frame and the task rows; a 6-joint config named "planar3" is not the 3-joint arm);
+- the grid: its config (``config.grid``, ``grid_file``) and, row by row, the **actual q** of each
+  ``config_id`` (two grids of one config but other joint limits put other q under one id).
+
+``--allow-different-models`` compares two models anyway, joining the rows **on q** (each joint
+angle rounded to :data:`Q_DECIMALS` decimals) instead of ``config_id``, and says so (the
+summary's ``joined_on`` and ``models_differ``, the first printed line).
 
 ``compare/`` is a derived output of the first run (:mod:`pipeline.datasets.derived`): its
 Parquet schema metadata carries that run's map fingerprint (``dcmap.fingerprint``), the settings
@@ -63,6 +72,57 @@ FIXED = {
 }
 FIXED_LIMITING = ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment")
 GRID_PARTS = ("config.grid", "grid_file")
+#: Decimals of the joint angles [rad or m] that join two runs on q (--allow-different-models), and
+#: the largest |Δq| two runs may have under one config_id to be joined on it.
+Q_DECIMALS = 9
+Q_TOL = 1e-9
+
+
+def _num_text(x: Any) -> str:
+    """Numbers as text, 12 significant digits (round-off of a URDF reader does not differ)."""
+    import numpy as np
+
+    return " ".join(f"{v:.12g}" for v in np.ravel(np.asarray(x, dtype=float)))
+
+
+def model_signature(robot: Any) -> dict[str, str]:
+    """What makes a robot model (``robot``: a :class:`pipeline.model.robot.Robot`), item by item:
+    ``joints`` (names and types), per joint its ``limits`` (lower, upper [rad or m], speed, effort)
+    and ``placement``, per link its ``inertia`` (mass [kg], centre of mass [m], inertia [kg·m²]),
+    the operational ``frame`` and the ``task rows``. Two runs' signatures are compared item by item
+    (:func:`model_differences`)."""
+    m = robot.model
+    names = list(m.names)[1:]
+    sig = {"joints": " ".join(f"{n}:{m.joints[i + 1].shortname()}" for i, n in enumerate(names))}
+    for i, n in enumerate(names, start=1):
+        idx = m.joints[i].idx_q
+        lim = [m.lowerPositionLimit[idx], m.upperPositionLimit[idx], m.velocityLimit[idx], m.effortLimit[idx]]
+        sig[f"joint {n} limits"] = _num_text(lim)
+        sig[f"joint {n} placement"] = _num_text(m.jointPlacements[i].homogeneous)
+        y = m.inertias[i]
+        sig[f"link of {n} inertia"] = _num_text([y.mass, *y.lever, *y.inertia.ravel()])
+    sig["frame"] = str(robot.frame_name)
+    sig["task rows"] = " ".join(map(str, robot.task_rows))
+    return sig
+
+
+def model_differences(a: dict[str, str], b: dict[str, str]) -> list[str]:
+    """The items of two :func:`model_signature` that differ, each as ``item (A vs B)``."""
+    keys = list(dict.fromkeys([*a, *b]))
+    return [f"{k} ({a.get(k, '-')} vs {b.get(k, '-')})" for k in keys if a.get(k) != b.get(k)]
+
+
+def _signature(man: Manifest, where: Location) -> dict[str, str]:
+    """The model signature of a run's robot, from its config as the manifest names it."""
+    from pipeline.errors import DcmapError
+    from pipeline.model.config import load_config
+
+    try:
+        return model_signature(load_config(*man.robot_config()).robot)
+    except DcmapError as exc:
+        raise OutputError(
+            f"cannot load the run's robot to compare its model ({' '.join(str(exc).split())[:200]})", str(where)
+        ) from None
 
 
 def quantities(names: list[str]) -> dict[str, tuple[str, str]]:
@@ -106,6 +166,8 @@ class Comparison:
     quantities: dict[str, tuple[str, str]] = field(default_factory=dict)
     limiting: list[str] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
+    joined_on: str = "config_id"
+    models_differ: list[str] = field(default_factory=list)
 
     @property
     def name(self) -> str:
@@ -155,10 +217,13 @@ def _pick(man: Manifest, name: str | None, default: int, where: str) -> str:
     return name
 
 
-def resolve_sides(out: str, out2: str | None = None, sets: tuple[str, str] | None = None) -> tuple[Side, Side]:
-    """The two sides: with one run, sets A and B of it (default: its first two); with two runs,
-    set A of the first and B of the second (default: the first set of each), after checking they
-    map the same robot on the same grid."""
+def resolve_sides(
+    out: str, out2: str | None = None, sets: tuple[str, str] | None = None, allow_different_models: bool = False
+) -> tuple[Side, Side, list[str]]:
+    """The two sides and how their models differ: with one run, sets A and B of it (default: its
+    first two); with two runs, set A of the first and B of the second (default: the first set of
+    each), after checking they map the same robot model on the same grid (module docstring);
+    ``allow_different_models``: another model is compared (joined on q), its differences returned."""
     from pipeline.datasets.query import resolve_out
 
     loc = resolve_out(out)
@@ -169,17 +234,25 @@ def resolve_sides(out: str, out2: str | None = None, sets: tuple[str, str] | Non
         b = _pick(man, b_name, 1, "--sets")
         if a == b:
             raise InputError(f"compare two different actuator sets, got {a!r} twice", "--sets")
-        return Side(loc, man, a, a), Side(loc, man, b, b)
+        return Side(loc, man, a, a), Side(loc, man, b, b), []
     loc2 = resolve_out(out2)
     man2 = read_run(loc2)
+    a, b = _pick(man, a_name, 0, "--sets"), _pick(man2, b_name, 0, "--sets")
+    models = model_differences(_signature(man, loc), _signature(man2, loc2))
     if man.robot != man2.robot:
-        raise OutputError(f"another robot ({man2.robot!r}, the first run maps {man.robot!r})", str(loc2))
+        models.insert(0, f"robot name ({man.robot} vs {man2.robot})")
+    if models and not allow_different_models:
+        more = f" (and {len(models) - 1} more)" if len(models) > 1 else ""
+        raise OutputError(
+            f"another robot model: {models[0]}{more}; compare like with like, or pass --allow-different-models "
+            "(joins the rows on q, not config_id)",
+            str(loc2),
+        )
     p1, p2 = man.fingerprint_parts or {}, man2.fingerprint_parts or {}
     differ = [k for k in GRID_PARTS if p1.get(k) != p2.get(k)]
-    if differ:
+    if differ and not allow_different_models:
         raise OutputError(f"another grid ({', '.join(differ)} differ): runs are compared on the same grid", str(loc2))
-    a, b = _pick(man, a_name, 0, "--sets"), _pick(man2, b_name, 0, "--sets")
-    return Side(loc, man, a, f"{loc.name}.{a}"), Side(loc2, man2, b, f"{loc2.name}.{b}")
+    return Side(loc, man, a, f"{loc.name}.{a}"), Side(loc2, man2, b, f"{loc2.name}.{b}"), models
 
 
 def _read_side(side: Side, cols: list[str]) -> pl.DataFrame:
@@ -189,9 +262,45 @@ def _read_side(side: Side, cols: list[str]) -> pl.DataFrame:
     return collect_columns(parts, ["actuator_set", *cols], pl.col("actuator_set") == side.set).drop("actuator_set")
 
 
-def compare_frame(a: Side, b: Side) -> tuple[pl.DataFrame, list[Column], dict[str, tuple[str, str]], list[str]]:
-    """The per-configuration comparison frame of two sides, its columns (with units), the
-    compared quantities and the limiting columns."""
+def _q_columns(names: list[str]) -> list[str]:
+    """The joint-angle columns ``q1..qn`` among ``names``, in joint order."""
+    import re
+
+    return sorted((c for c in names if re.fullmatch(r"q\d+", c)), key=lambda c: int(c[1:]))
+
+
+def _join(fa: pl.DataFrame, fb: pl.DataFrame, qa: list[str], on_q: bool, where: Location) -> pl.DataFrame:
+    """Join the two sides' rows: on ``config_id`` after checking that each id has the same q on
+    both sides (|Δq| <= :data:`Q_TOL`; refused, naming the first id and joint, otherwise), or
+    (``on_q``) on q rounded to :data:`Q_DECIMALS` decimals (the id of side A kept)."""
+    import polars as pl
+
+    if on_q:
+        keys = [f"_k{c}" for c in qa]
+        ka = fa.with_columns(pl.col(c).round(Q_DECIMALS).alias(k) for c, k in zip(qa, keys))
+        kb = fb.drop("config_id").with_columns(pl.col(f"{c}_q").round(Q_DECIMALS).alias(k) for c, k in zip(qa, keys))
+        kb = kb.drop(f"{c}_q" for c in qa)
+        return ka.join(kb, on=keys, how="inner").drop(keys).unique("config_id", keep="first").sort("config_id")
+    j = fa.join(fb, on="config_id", how="inner").sort("config_id")
+    for c in qa:
+        bad = j.filter((pl.col(c) - pl.col(f"{c}_q")).abs() > Q_TOL)
+        if bad.height:
+            r = bad.row(0, named=True)
+            raise OutputError(
+                f"the grids put another q under one config_id: config {r['config_id']}, {c} = {r[c]:.9g} vs "
+                f"{r[f'{c}_q']:.9g} (other joint limits or grid); compare like with like, or pass "
+                "--allow-different-models (joins the rows on q)",
+                str(where),
+            )
+    return j.drop(f"{c}_q" for c in qa)
+
+
+def compare_frame(
+    a: Side, b: Side, on_q: bool = False
+) -> tuple[pl.DataFrame, list[Column], dict[str, tuple[str, str]], list[str]]:
+    """The per-configuration comparison frame of two sides (joined on ``config_id``, checking q;
+    ``on_q``: on q, :func:`_join`), its columns (with units), the compared quantities and the
+    limiting columns."""
     import polars as pl
 
     from pipeline.datasets.storage import read_schema
@@ -202,10 +311,12 @@ def compare_frame(a: Side, b: Side) -> tuple[pl.DataFrame, list[Column], dict[st
     common = [c for c in names_a if c in names_b]
     qs, lims = quantities(common), limiting(common)
     pos = [c for c in ("op_x", "op_y", "op_z") if c in common]
-    fa = _read_side(a, ["config_id", *pos, *qs, *lims])
-    fb = _read_side(b, ["config_id", *qs, *lims]).rename({c: f"{c}_b" for c in [*qs, *lims]})
+    qa = _q_columns(common) if a.out != b.out else []  # two sets of one run: one grid
+    fa = _read_side(a, ["config_id", *qa, *pos, *qs, *lims])
+    fb = _read_side(b, ["config_id", *qa, *qs, *lims]).rename({c: f"{c}_b" for c in [*qs, *lims]})
+    fb = fb.rename({c: f"{c}_q" for c in qa})
     fa = fa.rename({c: f"{c}_a" for c in [*qs, *lims]})
-    j = fa.join(fb, on="config_id", how="inner").sort("config_id")
+    j = _join(fa, fb, qa, on_q, b.out)
     cols = [
         Column("config_id", I64, "-", "row of the configuration grid (0-based; the join key)"),
         Column("set_a", STR, "-", "actuator set A"),
@@ -317,6 +428,8 @@ def summarize(cmp: Comparison) -> dict:
         "b": {"run": str(cmp.b.out), "set": cmp.b.set, "label": cmp.b.label},
         "robot": cmp.a.manifest.robot,
         "configurations": f.height,
+        "joined_on": cmp.joined_on,
+        "models_differ": cmp.models_differ,
         "tolerance": cmp.tolerance,
         "quantiles": list(QUANTILES),
         "quantities": {q: quantity_summary(f, q, u, cmp.tolerance) for q, (u, _) in cmp.quantities.items()},
@@ -326,16 +439,25 @@ def summarize(cmp: Comparison) -> dict:
 
 @storage_errors
 def compare_runs(
-    out: str, out2: str | None = None, *, sets: tuple[str, str] | None = None, tolerance: float = TOLERANCE
+    out: str,
+    out2: str | None = None,
+    *,
+    sets: tuple[str, str] | None = None,
+    tolerance: float = TOLERANCE,
+    allow_different_models: bool = False,
 ) -> Comparison:
-    """Compare two sides (:func:`resolve_sides`) in memory: the frame, its columns, the summary."""
+    """Compare two sides (:func:`resolve_sides`) in memory: the frame, its columns, the summary.
+    ``allow_different_models``: two runs of different robot models, joined on q."""
     if not (0 <= tolerance < 1):
         raise InputError(f"expected a relative tolerance in [0, 1), got {tolerance!r}", "--tolerance")
-    a, b = resolve_sides(out, out2, sets)
-    frame, cols, qs, lims = compare_frame(a, b)
+    a, b, models = resolve_sides(out, out2, sets, allow_different_models)
+    on_q = allow_different_models and out2 is not None
+    frame, cols, qs, lims = compare_frame(a, b, on_q)
+    joined = "q" if on_q else "config_id"
     if not frame.height:
-        raise OutputError("no configuration in common (joined on config_id)", str(b.out))
+        raise OutputError(f"no configuration in common (joined on {joined})", str(b.out))
     cmp = Comparison(a, b, tolerance, frame, cols, qs, lims)
+    cmp.joined_on, cmp.models_differ = joined, models
     cmp.summary = summarize(cmp)
     return cmp
 
@@ -343,7 +465,8 @@ def compare_runs(
 def compare_settings(cmp: Comparison) -> dict:
     """The settings a ``compare/`` output is built with (their hash is its settings hash)."""
     other = None if cmp.a.out == cmp.b.out else cmp.b.manifest.fingerprint
-    return {"a": cmp.a.set, "b": cmp.b.set, "tolerance": cmp.tolerance, "other_fingerprint": other}
+    settings = {"a": cmp.a.set, "b": cmp.b.set, "tolerance": cmp.tolerance, "other_fingerprint": other}
+    return settings | ({"joined_on": "q"} if cmp.joined_on == "q" else {})
 
 
 def write_compare(cmp: Comparison, figures: list[Location] | None = None) -> list[Location]:
