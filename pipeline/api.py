@@ -362,13 +362,16 @@ def run_map(
     columns: str = "full",
     overwrite: bool = False,
     progress: bool = False,
+    yes: bool = False,
 ) -> MapResult:
     """Map a run configuration (object, built-in name or TOML path) to Parquet in ``out`` (a path or
     a ``file://``/``s3://``/``gs://``/``abfs://`` URL; default ``outputs/<robot>``); resumes a run
     of the same fingerprint, refuses to mix with another. A :class:`RunConfig` object is mapped as
     it is (edits made in memory included: they are in its fingerprint). ``client`` is a
     ``dask.distributed.Client`` to run on; else ``scheduler`` (processes | threads | sync |
-    tcp://HOST:PORT, default processes) with ``workers`` local workers. ``dcmap map`` calls this."""
+    tcp://HOST:PORT, default processes) with ``workers`` local workers. ``yes``: map even above the
+    estimate's memory or time limits (:func:`pipeline.datasets.plan.require_affordable`).
+    ``dcmap map`` calls this."""
     from pipeline.datasets.storage import default_out, out_location
     from pipeline.errors import InputError
     from pipeline.jobs.mapping import MapOptions
@@ -390,7 +393,7 @@ def run_map(
         overwrite=overwrite,
         progress=progress,
     )
-    summary = _run_map(cfg, out=target, options=options)
+    summary = _run_map(cfg, out=target, options=options, yes=yes)
     return MapResult(target, summary)
 
 

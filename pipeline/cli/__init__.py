@@ -74,6 +74,9 @@ def map_cmd(
     no_velocity: _NoVelocity = False,
     columns: _Columns = "full",
     overwrite: _Overwrite = False,
+    yes: bool = typer.Option(
+        False, "--yes", help="map even when the estimate is above 4 GiB of memory or 2 h", show_default=False
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Map the DCE over the configuration grid x actuator sets; write Parquet datasets.
@@ -105,6 +108,7 @@ def map_cmd(
         columns=columns,
         overwrite=overwrite,
         progress=not quiet_,
+        yes=yes,
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)

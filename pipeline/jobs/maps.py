@@ -4,6 +4,7 @@ inverse kinematics, then the DCE per solution). ``pipeline.run_map`` and ``dcmap
 
 from __future__ import annotations
 
+from pipeline.datasets.plan import require_affordable
 from pipeline.datasets.storage import Location, storage_errors
 from pipeline.jobs.mapping import MapOptions, Summary, run_joint_map
 from pipeline.jobs.taskspace import run_task_map
@@ -16,13 +17,17 @@ def run_map(
     config: str | None = None,
     out: str | Location | None = None,
     options: MapOptions | None = None,
+    yes: bool = False,
 ) -> Summary:
     """Run (or resume) the map of ``robot`` (a built-in name or spec path, with ``config``; or a
     :class:`RunConfig` as it is), whatever its grid, with ``options`` (default :class:`MapOptions`;
     ``chunk``: configurations, or target poses for a task grid, per task). ``out``: a path or a
-    ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL (default ``outputs/<robot>``)."""
+    ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL (default ``outputs/<robot>``). Before anything
+    is allocated the map is estimated (:func:`pipeline.datasets.plan.require_affordable`): above the
+    stated memory or time it is refused unless ``yes``."""
     cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
     opts = options or MapOptions()
+    require_affordable(cfg, opts.actuator_sets, opts.chunk, yes)
     if cfg.grid.kind != "task":
         return run_joint_map(cfg, out, opts)
     return run_task_map(cfg, out, opts)

@@ -45,6 +45,8 @@ from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
 from pipeline.model.taskgrid import task_grid_from_table
 
 DEFAULT_CHUNK = 20000
+#: Stated range of ``[run] chunk`` and ``--chunk`` (rows per task; a worker holds one chunk at a time).
+MAX_CHUNK = 10**7
 
 
 @dataclass(frozen=True)
@@ -300,8 +302,8 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     if not isinstance(run, dict) or set(run) - {"chunk"}:
         raise ConfigError("expected [run] with chunk", src, "run")
     chunk = run.get("chunk", DEFAULT_CHUNK)
-    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
-        raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
+    if not isinstance(chunk, int) or isinstance(chunk, bool) or not 1 <= chunk <= MAX_CHUNK:
+        raise ConfigError(f"expected an integer chunk from 1 to {MAX_CHUNK} (rows per task)", src, "run.chunk")
     sets = _sets(raw.get("actuator_sets"), rob, src)
     return RunConfig(
         path,

@@ -27,6 +27,8 @@ from pipeline.errors import ConfigError
 if TYPE_CHECKING:
     import polars as pl
 
+#: Stated range of a ``random`` grid's ``count`` (the map's estimate asks before a large one).
+MAX_COUNT = 10**12
 #: Largest value count of one joint in a ``ranges`` grid (its values are held in memory).
 MAX_PER_JOINT = 10**6
 
@@ -167,8 +169,8 @@ def grid_from_table(t: Any, n: int, lower: np.ndarray, upper: np.ndarray, src: s
         return Grid("ranges", n, tuple(per_joint))
     if kind == "random":
         count, seed = t.get("count"), t.get("seed", 0)
-        if not isinstance(count, int) or isinstance(count, bool) or count < 1:
-            raise ConfigError("expected an integer count >= 1", src, "grid.count")
+        if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= MAX_COUNT:
+            raise ConfigError(f"expected an integer count from 1 to {MAX_COUNT:.0e}", src, "grid.count")
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise ConfigError("expected an integer seed >= 0", src, "grid.seed")
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):

@@ -62,6 +62,10 @@ TASK_KEYS = {
 }
 #: Largest number of voxels of a box (ids are int64; the plan is lazy, but a bound catches typos).
 MAX_VOXELS = 10**9
+#: Stated ranges of a box (m): every coordinate within ±MAX_COORD, the step in [MIN_STEP, MAX_COORD]
+#: (a box of ±1e308 is one line, never an overflow in the voxel count).
+MAX_COORD = 1e3
+MIN_STEP = 1e-6
 #: Largest number of continuum samples (product over the held joints).
 MAX_CONTINUUM = 4096
 
@@ -274,8 +278,8 @@ def _box(b: Any, src: str) -> tuple[tuple[float, ...], float, tuple[int, ...]]:
     if not isinstance(b, dict) or set(b) != {"x", "y", "z", "step"}:
         raise ConfigError("expected { x = [lo, hi], y = [lo, hi], z = [lo, hi], step = STEP } (m)", src, key)
     step = b["step"]
-    if isinstance(step, bool) or not isinstance(step, (int, float)) or not (math.isfinite(step) and step > 0):
-        raise ConfigError(f"expected a step > 0 (m), got {step!r}", src, f"{key}.step")
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not (MIN_STEP <= step <= MAX_COORD):
+        raise ConfigError(f"expected a step from {MIN_STEP:g} to {MAX_COORD:g} (m), got {step!r}", src, f"{key}.step")
     origin, shape = [], []
     for ax in "xyz":
         r = b[ax]
@@ -284,8 +288,10 @@ def _box(b: Any, src: str) -> tuple[tuple[float, ...], float, tuple[int, ...]]:
             and len(r) == 2
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
         )
-        if not ok or not all(math.isfinite(v) for v in r) or r[1] < r[0]:
-            raise ConfigError(f"expected [lo, hi] (m) with lo <= hi, got {r!r}", src, f"{key}.{ax}")
+        if not ok or not all(abs(v) <= MAX_COORD for v in r) or r[1] < r[0]:
+            raise ConfigError(
+                f"expected [lo, hi] (m) with lo <= hi, within ±{MAX_COORD:g} m, got {r!r}", src, f"{key}.{ax}"
+            )
         origin.append(float(r[0]))
         shape.append(int(math.floor((r[1] - r[0]) / step + 1e-9)) + 1)
     if math.prod(shape) > MAX_VOXELS:
