@@ -672,6 +672,21 @@ def partial_line(out: Location, manifest: Manifest) -> str:
     return f"the map run is {status!r}, not complete: {frac}"
 
 
+def require_rows(out: Location, command: str) -> None:
+    """Refuse (one line, exit 2) to draw a map without a single capability row (a task-space map
+    that reached no target pose), read from the parts' footers: nothing to ``command``."""
+    from pipeline.datasets.storage import read_parquet_metadata
+
+    out = _loc(out)
+    parts: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
+    if sum(read_parquet_metadata(p).num_rows for p in parts) == 0:
+        raise OutputError(
+            f"the map has no capability rows (a task-space map that reached no target pose): nothing to {command}; "
+            f"`{CMD} voxels ROBOT --out {out}` draws what was reached",
+            str(out / "capability"),
+        )
+
+
 def require_complete(out: Location, allow_partial: bool = False) -> tuple[Manifest, str | None]:
     """The manifest of the map in ``out`` and, for an incomplete run allowed by
     ``allow_partial``, the warning to print. An incomplete run without ``allow_partial`` is an

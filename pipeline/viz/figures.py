@@ -271,6 +271,7 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
+    derived.require_rows(out, "plot")
     inputs = derived.input_records(out, man, upstream=("stats",))
     figdir = out / "figures"
     try:

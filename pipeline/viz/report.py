@@ -280,6 +280,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
 
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats", out / "figures"])
+    derived.require_rows(out, "report")
     robot = str(man.robot)
     head = headline(out)
     n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None

@@ -79,6 +79,7 @@ def _heat(plt: ModuleType, df: pl.DataFrame, a: str, b: str, aggregate: str, uni
 
 
 @storage_errors
+@derived.writes_output("voxels")
 def voxel_slices(
     out: str | Location,
     aggregate: str = "acc_lin_max_mean",
@@ -107,7 +108,11 @@ def voxel_slices(
         tag = f"{at:+.3f}".replace(".", "p").replace("+", "").replace("-", "m")
         written += save(fig, figdir / f"taskspace_{aggregate}_{s}_{a}{b}_{c}{tag}")
         plt.close(fig)
-    derived.write_provenance(figdir, derived.provenance(man.fingerprint, {"taskspace": aggregate}, "taskspace figures"))
+    if derived.read_provenance(figdir) is not None:  # plot's figures/: listed in its manifest beside them
+        derived.add_to_output_manifest(out, figdir, written)
+    else:
+        prov = derived.provenance(man.fingerprint, {"taskspace": aggregate}, "taskspace figures")
+        derived.write_output_manifest(out, figdir, prov, written)
     return written
 
 
@@ -124,6 +129,7 @@ def _colors(v: np.ndarray) -> np.ndarray:
 
 
 @storage_errors
+@derived.writes_output("voxels")
 def record_voxels(
     out: str | Location, aggregate: str = "acc_lin_max_mean", *, actuator_set: str | None = None
 ) -> Location:
@@ -133,6 +139,7 @@ def record_voxels(
 
     from pipeline.model.config import load_config
     from pipeline.viz.arm import load_arm, log_geometry, log_poses
+    from pipeline.viz.recording import finish_recording
 
     out = out_location(out)
     df, s, unit, man = _voxels(out, aggregate, actuator_set)
@@ -151,6 +158,7 @@ def record_voxels(
     )
     arm = load_arm(rob.urdf)
     path = out / f"{rob.name}_taskspace.rrd"
+    derived.drop_output_manifest(path)  # until the new one is written last: no recording
     with atomic_file(path) as tmp:
         rec = rr.RecordingStream("dcmap-taskspace", send_properties=False)
         rec.save(str(tmp))
@@ -171,8 +179,8 @@ def record_voxels(
                     positions=q.select(["x", "y", "z"]).to_numpy(), radii=[step * 0.6] * len(ids)
                 ),
             )
-        rec.flush()
-    derived.write_provenance(
-        path, derived.provenance(man.fingerprint, {"taskspace": aggregate, "set": s}, "taskspace record")
+        finish_recording(rec, path)  # closed before the rename: the bytes the manifest records are final
+    derived.write_output_manifest(
+        out, path, derived.provenance(man.fingerprint, {"taskspace": aggregate, "set": s}, "taskspace record"), [path]
     )
     return path
