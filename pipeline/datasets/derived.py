@@ -538,25 +538,37 @@ def rewrite_output(
     4. the block writes its files (atomically) and appends them to the list it is given;
     5. the manifest is written last, naming them with their sizes and CRC-32.
     """
+    from pipeline.datasets.storage import storage_error
+
     out, output = _loc(out), _loc(output)
-    out.mkdir(parents=True, exist_ok=True)
-    with output_lock(out, command):
-        foreign = in_the_way(out, output, planned)
-        if foreign:
-            more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
-            raise OutputError(
-                f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, no dcmap "
-                "metadata); move it away or choose another --out",
-                str(out),
-            )
-        old = [out / r for r in sorted(_previous(out, output))]
-        old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
-        drop_output_manifest(output)
-        for f in dict.fromkeys(old):
-            f.unlink(missing_ok=True)
-        written: list[Location] = []
-        yield written
-        write_output_manifest(out, output, prov, written)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with output_lock(out, command):
+            yield from _rewrite(out, output, prov, planned, command)
+    except OSError as exc:  # a full disk, a path taken, an unwritable folder: one line
+        raise storage_error(exc, out) from None
+
+
+def _rewrite(
+    out: Location, output: Location, prov: dict, planned: Sequence[Location], command: str
+) -> Iterator[list[Location]]:
+    """The body of :func:`rewrite_output` under its lock."""
+    foreign = in_the_way(out, output, planned)
+    if foreign:
+        more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+        raise OutputError(
+            f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, no dcmap "
+            "metadata); move it away or choose another --out",
+            str(out),
+        )
+    old = [out / r for r in sorted(_previous(out, output))]
+    old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
+    drop_output_manifest(output)
+    for f in dict.fromkeys(old):
+        f.unlink(missing_ok=True)
+    written: list[Location] = []
+    yield written
+    write_output_manifest(out, output, prov, written)
 
 
 def remove_files(out: Location, files: Sequence[Location]) -> None:
