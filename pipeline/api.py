@@ -234,7 +234,9 @@ def check_target(out: str | Path | None, robot: str, trajectory: str | Path) -> 
         return Path("outputs") / "check" / f"{robot}-{Path(trajectory).stem}"
     loc = out_location(out)
     if not isinstance(loc, Path):
-        raise OutputError("check writes a local folder; give a local --out (then copy it to the store)", str(loc), "--out")
+        raise OutputError(
+            "check writes a local folder; give a local --out (then copy it to the store)", str(loc), "--out"
+        )
     return loc
 
 
@@ -539,7 +541,12 @@ def compare(
         from pipeline.viz.compare import run_compare
 
         return run_compare(
-            str(out), second, sets=pair, tolerance=tolerance, figures=figures, allow_different_models=allow_different_models
+            str(out),
+            second,
+            sets=pair,
+            tolerance=tolerance,
+            figures=figures,
+            allow_different_models=allow_different_models,
         )[0]
     tol = TOLERANCE if tolerance is None else tolerance
     return compare_runs(str(out), second, sets=pair, tolerance=tol, allow_different_models=allow_different_models)

@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.datasets.runs import read_run, read_stats
 from pipeline.datasets.derived import writes_output
+from pipeline.datasets.runs import read_run, read_stats
 from pipeline.datasets.storage import (
     Location,
     clean_dead_temps,

@@ -331,7 +331,10 @@ def write_report(text: str, out: Location, man: Manifest) -> Location:
         out,
         path,
         derived.provenance(
-            man.fingerprint, {"stats": stats_hash}, "report", derived.input_records(out, man, upstream=("stats", "figures"))
+            man.fingerprint,
+            {"stats": stats_hash},
+            "report",
+            derived.input_records(out, man, upstream=("stats", "figures")),
         ),
         [path],
     )

@@ -12,8 +12,9 @@ from tests.helpers import ROOT
 def test_plot_and_report_of_a_map_that_reached_nothing_are_one_line(tmp_path, capsys):
     text = (ROOT / "configs" / "puma560_task.toml").read_text()
     text = text.replace('"urdf/', f'"{ROOT / "configs" / "urdf"}/').replace('"../catalogs/', f'"{ROOT / "catalogs"}/')
-    text = re.sub(r"^box = .*$", "box = { x = [5.0, 5.1], y = [0.0, 0.1], z = [0.0, 0.1], step = 0.1 }", text,
-                  count=1, flags=re.M)  # fmt: skip  (5 m away: out of the PUMA's reach)
+    text = re.sub(
+        r"^box = .*$", "box = { x = [5.0, 5.1], y = [0.0, 0.1], z = [0.0, 0.1], step = 0.1 }", text, count=1, flags=re.M
+    )  # fmt: skip  (5 m away: out of the PUMA's reach)
     cfg = tmp_path / "far.toml"
     cfg.write_text(text)
     out = tmp_path / "o"

@@ -29,7 +29,9 @@ def variant(tmp: Path, name: str, *, values: str = A_VALUES, urdf_edit=None, rob
     urdf = (ROOT / "configs" / "urdf" / f"{robot}.urdf").read_text()
     (tmp / f"{name}.urdf").write_text(urdf_edit(urdf) if urdf_edit else urdf)
     text = (ROOT / "configs" / f"{robot}.toml").read_text()
-    text = text.replace(f'"urdf/{robot}.urdf"', f'"{tmp / (name + ".urdf")}"').replace(f'name = "{robot}"', 'name = "planar2"')
+    text = text.replace(f'"urdf/{robot}.urdf"', f'"{tmp / (name + ".urdf")}"').replace(
+        f'name = "{robot}"', 'name = "planar2"'
+    )
     head, rest = text.split("[grid]", 1)
     rest = rest.split("[[actuator_sets]]", 1)[1]
     grid = GRID.format(a=values)

@@ -25,8 +25,12 @@ def test_a_scheme_like_or_padded_location_is_refused_not_a_local_folder(text):
 
 @pytest.mark.parametrize(
     "text, want",
-    [("outputs/x", Path("outputs/x")), ("/abs/p", Path("/abs/p")), ("file:///abs/p", Path("/abs/p")),
-     ("./a:b", Path("./a:b"))],  # fmt: skip
+    [
+        ("outputs/x", Path("outputs/x")),
+        ("/abs/p", Path("/abs/p")),
+        ("file:///abs/p", Path("/abs/p")),
+        ("./a:b", Path("./a:b")),
+    ],  # fmt: skip
 )
 def test_paths_and_file_urls_are_local(text, want):
     assert out_location(text) == want
