@@ -500,6 +500,26 @@ def overwrite_plan(out: Location, has_manifest: bool) -> tuple[list[Location], l
     return ours, others
 
 
+def named_output(path: str | Location, run: Location, suffix: str, option: str = "--output") -> Location:
+    """A named output file of a command reading ``run`` (``record --output``), through the input
+    gate: it must end in ``suffix`` (so it never replaces a manifest or a part), and lie in no map
+    run folder other than ``run`` (where it would replace another run's outputs)."""
+    from pathlib import Path
+
+    from pipeline.datasets.storage import inside_run
+
+    loc = out_location(path, option)
+    if loc.suffix != suffix:
+        raise OutputError(f"expected a file name ending in {suffix}", str(loc), option)
+    holder = inside_run(loc)
+    same = holder is not None and (
+        holder == run or (isinstance(holder, Path) and isinstance(run, Path) and holder.resolve() == run.resolve())
+    )
+    if holder is not None and not same:
+        raise OutputError(f"is inside another map run folder ({holder}); write it outside any run", str(loc), option)
+    return loc
+
+
 def _previous(out: Location, output: Location) -> set[str]:
     """The files (relative to ``out``) the manifest of ``output`` lists: what its last run wrote."""
     prov = read_provenance(output)

@@ -253,7 +253,7 @@ def run_record(
     inputs = derived.input_records(out, man, upstream=("stats",))
     cfg = load_config(*man.robot_config())
     robot = cfg.robot
-    path = out_location(path, "--output") if path else out / f"{robot.name}.rrd"
+    path = derived.named_output(path, out, ".rrd") if path else out / f"{robot.name}.rrd"
     plan = record_plan(out, robot)
 
     derived.drop_output_manifest(path)  # until the new one is written last: no recording

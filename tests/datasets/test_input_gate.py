@@ -63,3 +63,21 @@ def test_every_command_refuses_it_and_creates_nothing(tmp_path, monkeypatch, cap
     code, _, err = run_cli([a.format(bad=bad) for a in argv], capsys)
     assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
     assert list(tmp_path.iterdir()) == []  # no ./s3:/..., ./s:bucket/p, ./a:b/c
+
+
+def test_record_output_never_replaces_a_runs_manifest_or_another_runs_files(tmp_path, capsys):
+    from pipeline.jobs.mapping import MapOptions
+    from pipeline.jobs.maps import run_map
+    from tests.datasets.test_query_sandbox import planar2_config
+
+    runs = {}
+    for k in ("a", "b"):
+        runs[k] = tmp_path / k
+        run_map(planar2_config(tmp_path), out=runs[k], options=MapOptions(scheduler="sync", progress=False))
+    man = (runs["b"] / "manifest.json").read_bytes()
+    for target, words in ((runs["b"] / "manifest.json", "ending in .rrd"), (runs["b"] / "x.rrd", "another map run")):
+        code, _, err = run_cli(["record", "planar2", "--out", runs["a"], "--output", target], capsys)
+        assert code == 2 and words in err and err.count("\n") == 1, err
+    assert (runs["b"] / "manifest.json").read_bytes() == man and not (runs["b"] / "x.rrd").exists()
+    code, _, err = run_cli(["record", "planar2", "--out", runs["a"], "--output", tmp_path / "elsewhere.rrd"], capsys)
+    assert code == 0 and (tmp_path / "elsewhere.rrd").exists(), err
