@@ -166,8 +166,10 @@ def check_trajectory(
     if not sets:
         raise InputError("expected at least one actuator set", "actuators")
     m = 0.0 if payload is None else float(payload)
-    if not (np.isfinite(m) and m >= 0):
-        raise InputError(f"expected a payload mass >= 0 kg, got {payload!r}", "payload")
+    from pipeline.model.urdf_load import MAX_MASS
+
+    if not (np.isfinite(m) and 0 <= m <= MAX_MASS):
+        raise InputError(f"expected a payload mass from 0 to {MAX_MASS:g} kg, got {payload!r}", "payload")
     samples = tr.prepare(robot, t, q, qd, qdd, start_velocity=start_velocity, end_velocity=end_velocity, source=source)
     return _as(TrajectoryCheck, tr.check(robot, samples, sets, payload=m))
 

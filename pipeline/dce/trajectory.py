@@ -313,8 +313,10 @@ def _end_velocity(v: np.ndarray | None, n: int, key: str, source: str) -> np.nda
     if v is None:
         return np.zeros(n)
     v = np.asarray(v, dtype=float)
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise InputError(f"expected {n} finite joint velocities (rad/s or m/s), got {v.tolist()}", source, key)
+    if v.shape != (n,) or not np.all(np.abs(v) <= RANGES["qd"]):  # NaN fails the test too
+        raise InputError(
+            f"expected {n} joint velocities within ±{RANGES['qd']:g} (rad/s or m/s), got {v.tolist()}", source, key
+        )
     return v
 
 

@@ -177,3 +177,16 @@ def test_a_killed_check_leaves_no_summary_that_disagrees_with_its_parts(cli, tra
     assert r.returncode in (0, 1), r.stderr
     assert json.loads((out / "check" / "summary.json").read_text())["payload"] == 5
     assert not any(n.startswith(".") for n in os.listdir(out))  # no lock or temp file left
+
+
+@pytest.mark.parametrize(
+    "args, key",
+    [
+        (["--payload", "1e308"], "payload"),
+        (["--payload", "-1"], "payload"),
+        (["--start-velocity", "1e308,0"], "start_velocity"),
+    ],  # fmt: skip
+)
+def test_absurd_check_options_are_one_line(traj, tmp_path, args, key, capsys):
+    err = one_line(*run_cli(["check", "planar2", traj, "--out", tmp_path / "o", *args], capsys)[::2])
+    assert f"{key}: " in err and not (tmp_path / "o").exists()
