@@ -66,7 +66,7 @@ BAD = {
     "no box or poses": ('[grid]\nkind = "task"\n', "grid: a task grid needs exactly one of box"),
     "bad step": (
         '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0 }\n',
-        "grid.box.step: expected a step > 0 (m)",
+        "grid.box.step: expected a step from 1e-06 to 1000 (m)",
     ),
     "hi below lo": (
         '[grid]\nkind = "task"\nbox = { x = [1, 0], y = [0, 1], z = [0, 1], step = 0.1 }\n',
