@@ -167,8 +167,10 @@ def check_trajectory(
     if not sets:
         raise InputError("expected at least one actuator set", "actuators")
     m = 0.0 if payload is None else float(payload)
-    if not (np.isfinite(m) and m >= 0):
-        raise InputError(f"expected a payload mass >= 0 kg, got {payload!r}", "payload")
+    from pipeline.model.urdf_load import MAX_MASS
+
+    if not (np.isfinite(m) and 0 <= m <= MAX_MASS):
+        raise InputError(f"expected a payload mass from 0 to {MAX_MASS:g} kg, got {payload!r}", "payload")
     samples = tr.prepare(robot, t, q, qd, qdd, start_velocity=start_velocity, end_velocity=end_velocity, source=source)
     return _as(TrajectoryCheck, tr.check(robot, samples, sets, payload=m))
 
@@ -201,9 +203,10 @@ def check_file(
     in the field metadata) and ``check/summary.json``; with ``figure``, ``check.png``/``.svg``;
     with ``recording``, ``check.rrd``. Everything is validated before anything is written."""
     from pipeline.datasets.schema import dataset_metadata
-    from pipeline.datasets.trajectory_io import read_trajectory, write_check
+    from pipeline.datasets.trajectory_io import read_trajectory
 
     cfg = load_config(robot)
+    target = check_target(out, cfg.robot.name, trajectory)
     sets = [cfg.actuator_set(name) for name in actuator_sets] if actuator_sets else list(cfg.actuator_sets)
     t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
     res = check_trajectory(
@@ -218,17 +221,8 @@ def check_file(
         end_velocity=end_velocity,
         source=str(trajectory),
     )
-    target = Path(out) if out is not None else Path("outputs") / "check" / f"{cfg.robot.name}-{Path(trajectory).stem}"
     meta = dataset_metadata(cfg.robot.name, "check", "-", trajectory=str(trajectory), payload_kg=f"{res.payload:g}")
-    files = write_check(res, target, meta)
-    if figure:
-        from pipeline.viz.check import check_figure
-
-        files += check_figure(res, target / "check")
-    if recording:
-        from pipeline.viz.check import check_recording
-
-        files.append(check_recording(res, target / "check.rrd"))
+    files = _write_check(res, cfg, target, meta, trajectory, figure=figure, recording=recording)
     return CheckResult(res, target, files)
 
 
@@ -332,6 +326,62 @@ def retime_file(
         draw = retime_figure
     res = _retime_file(config, trajectory, FileOptions(actuator_set, stages, payload, acc_limit, out), draw)
     return RetimeResult(_as(Retime, res.retime), res.out, res.files)
+def check_target(out: str | Path | None, robot: str, trajectory: str | Path) -> Path:
+    """The folder ``check`` writes: ``out`` through the one input gate
+    (:func:`pipeline.datasets.storage.out_location`: ``s3://caps/chk`` is never a local
+    ``./s3:/caps/chk``); ``check`` writes a local folder only, so an object-store URL is refused
+    with one line. Default ``outputs/check/<robot>-<TRAJ stem>``."""
+    from pipeline.datasets.storage import out_location
+
+    if out is None:
+        return Path("outputs") / "check" / f"{robot}-{Path(trajectory).stem}"
+    loc = out_location(out)
+    if not isinstance(loc, Path):
+        raise OutputError(
+            "check writes a local folder; give a local --out (then copy it to the store)", str(loc), "--out"
+        )
+    return loc
+
+
+def _write_check(
+    res: _trajectory.TrajectoryCheck,
+    cfg: RunConfig,
+    target: Path,
+    meta: dict[str, str],
+    trajectory: str | Path,
+    *,
+    figure: bool,
+    recording: bool,
+) -> list[Path]:
+    """Write a check's outputs through the derived-output protocol
+    (:func:`pipeline.datasets.derived.rewrite_output`): locked, nothing foreign touched, the old
+    check removed first, the manifest ``check/provenance.json`` last; returns the files."""
+    from pipeline.datasets import derived
+    from pipeline.datasets.storage import file_crc32
+    from pipeline.datasets.trajectory_io import check_files, write_check
+
+    settings = {
+        "trajectory": str(trajectory),
+        "trajectory_crc32": file_crc32(Path(trajectory)),
+        "sets": [c.actuators.name for c in res.sets],
+        "payload": res.payload,
+        "figure": figure,
+        "recording": recording,
+    }
+    planned = check_files(res, target)
+    planned += [target / "check.png", target / "check.svg", target / "check.rrd"] if figure or recording else []
+    prov = derived.provenance(cfg.fingerprint(), settings, "check")
+    with derived.rewrite_output(target, target / "check", prov, planned, "check") as files:
+        files += write_check(res, target, meta)
+        if figure:
+            from pipeline.viz.check import check_figure
+
+            files += check_figure(res, target / "check")
+        if recording:
+            from pipeline.viz.check import check_recording
+
+            files.append(check_recording(res, target / "check.rrd"))
+    return [Path(str(f)) for f in files]
 
 
 @dataclass(frozen=True, repr=False)
@@ -417,13 +467,16 @@ def run_map(
     columns: str = "full",
     overwrite: bool = False,
     progress: bool = False,
+    yes: bool = False,
 ) -> MapResult:
     """Map a run configuration (object, built-in name or TOML path) to Parquet in ``out`` (a path or
     a ``file://``/``s3://``/``gs://``/``abfs://`` URL; default ``outputs/<robot>``); resumes a run
     of the same fingerprint, refuses to mix with another. A :class:`RunConfig` object is mapped as
     it is (edits made in memory included: they are in its fingerprint). ``client`` is a
     ``dask.distributed.Client`` to run on; else ``scheduler`` (processes | threads | sync |
-    tcp://HOST:PORT, default processes) with ``workers`` local workers. ``dcmap map`` calls this."""
+    tcp://HOST:PORT, default processes) with ``workers`` local workers. ``yes``: map even above the
+    estimate's memory or time limits (:func:`pipeline.datasets.plan.require_affordable`).
+    ``dcmap map`` calls this."""
     from pipeline.datasets.storage import default_out, out_location
     from pipeline.errors import InputError
     from pipeline.jobs.mapping import MapOptions
@@ -445,7 +498,7 @@ def run_map(
         overwrite=overwrite,
         progress=progress,
     )
-    summary = _run_map(cfg, out=target, options=options)
+    summary = _run_map(cfg, out=target, options=options, yes=yes)
     return MapResult(target, summary)
 
 
@@ -572,6 +625,7 @@ def compare(
     tolerance: float | None = None,
     write: bool = True,
     figures: bool = True,
+    allow_different_models: bool = False,
 ) -> Comparison:
     """``dcmap compare``: two actuator sets of the run in ``out`` (``sets``, default its first
     two), or set A of ``out`` and B of ``out2`` (two runs of the same robot and grid), joined on
@@ -579,7 +633,9 @@ def compare(
     one row per configuration: ``Q_a``, ``Q_b``, ``Q_diff``, ``Q_ratio`` per quantity, the
     limiting actuators) and ``summary`` (``summary["quantities"]["alpha_pct"]["ratio"]["median"]``
     …). With ``write``, also writes ``out/compare/`` (and, with ``figures``, the hypersurface
-    overlay and the ratio histogram). ``tolerance``: relative, default 0.01."""
+    overlay and the ratio histogram). ``tolerance``: relative, default 0.01. Two runs must map the
+    same robot model on the same grid, with the same q per ``config_id``;
+    ``allow_different_models`` compares two models anyway, joined on q (``summary["joined_on"]``)."""
     from pipeline.datasets.compare import TOLERANCE, compare_runs
 
     pair = (str(sets[0]), str(sets[1])) if sets else None
@@ -587,8 +643,16 @@ def compare(
     if write:
         from pipeline.viz.compare import run_compare
 
-        return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
-    return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
+        return run_compare(
+            str(out),
+            second,
+            sets=pair,
+            tolerance=tolerance,
+            figures=figures,
+            allow_different_models=allow_different_models,
+        )[0]
+    tol = TOLERANCE if tolerance is None else tolerance
+    return compare_runs(str(out), second, sets=pair, tolerance=tol, allow_different_models=allow_different_models)
 
 
 def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:

@@ -26,8 +26,9 @@ import base64
 import html
 from typing import TYPE_CHECKING, Any
 
+from pipeline.datasets.derived import writes_output
 from pipeline.datasets.manifest import GridInfo, Manifest
-from pipeline.datasets.storage import Location, out_location
+from pipeline.datasets.storage import Location, out_location, storage_errors
 
 if TYPE_CHECKING:
     import polars as pl
@@ -279,6 +280,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
 
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats", out / "figures"])
+    derived.require_rows(out, "report")
     robot = str(man.robot)
     head = headline(out)
     n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None
@@ -326,11 +328,21 @@ def write_report(text: str, out: Location, man: Manifest) -> Location:
     write_bytes_atomic(path, lambda fh: fh.write(data))
     stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
     derived.write_output_manifest(
-        out, path, derived.provenance(man.fingerprint, {"stats": stats_hash}, "report"), [path]
+        out,
+        path,
+        derived.provenance(
+            man.fingerprint,
+            {"stats": stats_hash},
+            "report",
+            derived.input_records(out, man, upstream=("stats", "figures")),
+        ),
+        [path],
     )
     return path
 
 
+@storage_errors
+@writes_output("report")
 def run_report(out: str | Location, allow_partial: bool = False) -> tuple[Location, int]:
     """``dcmap report OUT``: build and write the report; (its path, the embedded figure count).
     ``OUT``: a robot name (``outputs/<name>``), an output directory or an object-store URL."""

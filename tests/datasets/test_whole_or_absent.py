@@ -67,6 +67,10 @@ def test_stats_cut_between_sets_is_refused_not_mixed(cli, built):
     assert "stale" in line
     ok(cli("query", out, "SELECT COUNT(*) AS n FROM capability"))  # the map itself is fine
     ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync"))
+    r = cli("verify", "planar3", "--out", out)  # the figures and recording were built from the old stats
+    assert r.returncode == 1 and "figures: stale derived output: its input stats was rebuilt" in r.stderr, r.stderr
+    ok(cli("plot", "planar3", "--out", out))
+    ok(cli("record", "planar3", "--out", out))
     assert "derived outputs current" in ok(cli("verify", "planar3", "--out", out)).stdout
 
 
@@ -107,12 +111,13 @@ def test_partial_stats_are_stale_once_the_map_has_more_parts(cli, built):
     (out / "manifest.json").write_text(json.dumps(man))
     ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync", "--allow-partial"))
     prov = json.loads((out / "stats" / "provenance.json").read_text())
-    assert removed.name not in prov["map_parts"] and len(prov["map_parts"]) == 5
+    read = [k.split("/", 1)[1] for k in prov["inputs"] if k.startswith("capability/")]
+    assert removed.name not in read and len(read) == 5
     (out / "kept.parquet").rename(removed)  # the map run completes
     man["status"] = "complete"
     (out / "manifest.json").write_text(json.dumps(man))
     r = cli("verify", "planar3", "--out", out)
-    assert r.returncode == 1 and "built with --allow-partial from 5 capability parts; the map now has 6" in r.stderr
+    assert r.returncode == 1 and "built from 5 capability parts; the map now has 6" in r.stderr
     assert "stale" in one_line_refusal(cli("record", "planar3", "--out", out))
 
 
