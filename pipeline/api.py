@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from pipeline.datasets.compare import Comparison
     from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
-    from pipeline.jobs.mapping import Summary
+    from pipeline.jobs.maprun import Summary
     from pipeline.jobs.selection import Selection
     from pipeline.selection import SelectionResult
 
@@ -323,7 +323,7 @@ def run_map(
     tcp://HOST:PORT, default processes) with ``workers`` local workers. ``dcmap map`` calls this."""
     from pipeline.datasets.storage import default_out, out_location
     from pipeline.errors import InputError
-    from pipeline.jobs.mapping import MapOptions
+    from pipeline.jobs.maprun import MapOptions
     from pipeline.jobs.maps import run_map as _run_map
 
     cfg = config if isinstance(config, RunConfig) else load_config(config)

@@ -73,7 +73,8 @@ import pinocchio as pin
 from pipeline.datasets.manifest import Manifest
 from pipeline.dce.capability import evaluate
 from pipeline.dce.payload import payload_capacity
-from pipeline.jobs.mapping import EVAL_BLOCK, WORKER_MALLOC_MMAP, WORKER_MALLOC_TRIM
+from pipeline.jobs.job import EVAL_BLOCK
+from pipeline.jobs.runner import WORKER_MALLOC_MMAP, WORKER_MALLOC_TRIM
 from pipeline.model import load_robot
 from pipeline.model.config import load_config
 
@@ -89,7 +90,7 @@ def line(name: str, value: float, unit: str) -> None:
 
 
 def tune_malloc() -> None:
-    """Give this process the map workers' glibc thresholds (:data:`~pipeline.jobs.mapping.WORKER_MALLOC_MMAP`):
+    """Give this process the map workers' glibc thresholds (:data:`~pipeline.jobs.runner.WORKER_MALLOC_MMAP`):
     freed blocks are kept for reuse instead of being unmapped and faulted in again. No-op
     without glibc."""
     import ctypes

@@ -28,6 +28,7 @@ pytest.importorskip("s3fs")
 pytest.importorskip("moto")
 
 import pipeline.jobs.mapping as mapping  # noqa: E402
+import pipeline.jobs.maprun as maprun  # noqa: E402
 from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_problem, scan_parts  # noqa: E402
 from pipeline.errors import OutputError, WorkerError  # noqa: E402
 from pipeline.jobs.mapping import MapOptions  # noqa: E402
@@ -555,7 +556,7 @@ def test_loopback_cluster_from_empty_directory_writes_verified_s3_dataset(s3, sm
         + '\n[grid]\nkind = "file"\npath = "rows.csv"\n'
     )
     hidden = tmp_path / ".moved-away"
-    orig = mapping.make_job
+    orig = maprun.make_job
 
     def make_job_then_hide(*a, **k):
         job = orig(*a, **k)
@@ -569,7 +570,7 @@ def test_loopback_cluster_from_empty_directory_writes_verified_s3_dataset(s3, sm
         with Client(address, timeout=30) as c:
             c.wait_for_workers(2, timeout=60)
         monkeypatch.chdir(client_dir)
-        monkeypatch.setattr(mapping, "make_job", make_job_then_hide)
+        monkeypatch.setattr(maprun, "make_job", make_job_then_hide)
         for name, out, chunk in (
             ("my", f"s3://{BUCKET}/cluster/random", 24),
             ("file", f"s3://{BUCKET}/cluster/file", 7),
@@ -617,7 +618,7 @@ def test_worker_with_other_code_refuses(s3, small, tmp_path):
     from pipeline.model.config import load_config
 
     c = load_config("planar3", str(cfg))
-    job = mapping.make_job(c, ["original"], tmp_path, velocity=True, summary_columns=False)
+    job = maprun.make_job(c, ["original"], tmp_path, velocity=True, summary_columns=False)
     import dataclasses
 
     with pytest.raises(WorkerError, match="differs from the client's"):

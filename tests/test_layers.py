@@ -85,6 +85,10 @@ MODULES = {
     ],
     "pipeline.jobs": [
         "mapping",
+        "job",
+        "runner",
+        "protocol",
+        "maprun",
         "stats",
         "selection",
         "progress",
@@ -208,8 +212,8 @@ THIRD_PARTY = {
         "polars",
         "pyarrow",
         "dask",  # the schedulers: jobs/ is the one layer that distributes
-        "distributed",  # dask.distributed's worker plugin (jobs/mapping.py: the workers' log file)
-        "pinocchio",  # lazily, in jobs/mapping.py: a worker rebuilds the robot from its URDF text
+        "distributed",  # dask.distributed's worker plugin (jobs/runner.py: the workers' log file)
+        "pinocchio",  # lazily, in jobs/job.py: a worker rebuilds the robot from its URDF text
     },
     "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm
     "api": {"numpy", "polars", "pyarrow"},  # lazily: Run's frames, Capability.to_arrow/to_polars

@@ -18,7 +18,7 @@ from pipeline.errors import InputError
 from pipeline.model.config import parse_numbers
 
 if TYPE_CHECKING:
-    from pipeline.jobs.mapping import Summary
+    from pipeline.jobs.maprun import Summary
 
 __all__ = ["app", "main"]
 

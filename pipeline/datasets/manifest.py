@@ -142,7 +142,7 @@ class Manifest(_Record):
     REQUIRED: ClassVar[tuple[str, ...]] = ("status", "fingerprint", "schema_version", "options")
     NESTED: ClassVar[dict[str, type[_Record]]] = {"grid": GridInfo}
 
-    # -- written first (status "running"), by pipeline.jobs.mapping.running_manifest
+    # -- written first (status "running"), by pipeline.jobs.protocol.running_manifest
     #: one of :data:`STATUSES`.
     status: str
     #: sha256 of what changes the numbers (:meth:`pipeline.model.config.RunConfig.fingerprint`);
@@ -176,7 +176,7 @@ class Manifest(_Record):
     #: planned parts: tasks (grid chunks × actuator sets).
     parts: int | None = None
     #: ``dataset/part-….parquet`` → its checksum record (``crc32``, and ``md5`` on an object store),
-    #: checked on resume and by ``verify``; rewritten every :data:`pipeline.jobs.mapping.CHECKPOINT_S`.
+    #: checked on resume and by ``verify``; rewritten every :data:`pipeline.jobs.protocol.CHECKPOINT_S`.
     checksums: dict[str, dict[str, str]] | None = None
     #: the local workers' log file (relative to the output), when the run had local workers.
     worker_log: str | None = None

@@ -4,7 +4,7 @@ The command line runs each command within :func:`installed`: SIGINT and SIGTERM 
 in the main thread (a ``BaseException``, so no ``except Exception`` swallows it). A second signal
 while cleaning up exits at once (``os._exit``), as users expect from a second Ctrl-C.
 
-The map job (:mod:`pipeline.jobs.mapping`) catches it through :func:`on_interrupt`: it closes the
+The map jobs (:func:`pipeline.jobs.maprun.execute`) catch it through :func:`on_interrupt`: it closes the
 Dask cluster, removes the temporary files, sets the manifest's ``status`` to ``interrupted`` and
 re-raises with the count of complete parts. The CLI prints one line on stderr and exits with
 ``128 + signal``: 130 for SIGINT, 143 for SIGTERM::

@@ -5,7 +5,8 @@ inverse kinematics, then the DCE per solution). ``pipeline.run_map`` and ``dcmap
 from __future__ import annotations
 
 from pipeline.datasets.storage import Location, storage_errors
-from pipeline.jobs.mapping import MapOptions, Summary, run_joint_map
+from pipeline.jobs.mapping import run_joint_map
+from pipeline.jobs.maprun import MapOptions, Summary
 from pipeline.jobs.taskspace import run_task_map
 from pipeline.model.config import RunConfig, load_config
 

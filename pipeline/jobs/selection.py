@@ -170,7 +170,7 @@ def _dask_client(
 ) -> Client | None:
     """``client``, else a local Dask cluster of ``scheduler`` entered on ``stack`` (None for ``sync``)."""
     if client is None and scheduler != "sync":
-        from pipeline.jobs.mapping import dask_client
+        from pipeline.jobs.runner import dask_client
 
         client = stack.enter_context(dask_client(scheduler, workers or os.cpu_count() or 1))
     return client

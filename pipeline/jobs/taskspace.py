@@ -9,23 +9,24 @@ parts: per actuator set ``capability/`` and ``dcc/`` (rows keyed by ``config_id`
 ``voxels/``, and last ``taskspace/`` (:mod:`pipeline.datasets.taskspace`). Tasks are submitted in
 a bounded window, so memory is flat in the number of voxels. A ``poses`` file is read once, by
 the client: each task carries its voxels' targets (:class:`Chunk`), so that workers, which may not
-share the client's file system, never open it. Resume, refusal to mix runs,
-interruption, object-store outputs and the manifest are the joint map's
-(:mod:`pipeline.jobs.mapping`); a chunk is complete when all its parts carry the run's
-fingerprint.
+share the client's file system, never open it. The job travels with each task, as the joint
+map's, so a task lost with its worker is re-run elsewhere. The loop, the Dask runner and the output
+protocol (resume, refusal to mix runs, interruption, object-store outputs, the manifest, the lock,
+``--overwrite`` and the checksums of the parts) are the joint map's (:mod:`pipeline.jobs.maprun`,
+:mod:`pipeline.jobs.runner`, :mod:`pipeline.jobs.protocol`); a chunk is complete when all its
+parts carry the run's fingerprint and the bytes recorded for them.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline import faults
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
 from pipeline.datasets.storage import (
@@ -39,29 +40,25 @@ from pipeline.datasets.storage import (
     write_atomic,
 )
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
-from pipeline.errors import ConfigError, WorkerError
-from pipeline.jobs import interrupt
-from pipeline.jobs.mapping import (
-    Job,
+from pipeline.errors import ConfigError
+from pipeline.jobs.job import Job, check_code, job_robot
+from pipeline.jobs.maprun import (
+    Loop,
     MapOptions,
     MapStart,
-    Progress,
     Summary,
-    dask_client,
-    finish_manifest,
-    job_robot,
+    execute,
+    map_manifest,
     map_options,
-    prepare_output,
-    run_windowed,
-    running_manifest,
+    part_files,
     start_map,
 )
-from pipeline.model.config import RunConfig, code_hash
+from pipeline.jobs.protocol import finish_manifest, prepare_output
+from pipeline.model.config import RunConfig
 from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
 
 if TYPE_CHECKING:
     import pyarrow as pa
-    from distributed import Future
 
     from pipeline.datasets.storage import RunLock
     from pipeline.dce.ik import Kinematics, Solutions
@@ -160,8 +157,7 @@ def _meta(job: Job, dataset: str) -> dict[str, str]:
 def run_task_chunk(job: Job, ch: Chunk) -> dict:
     """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK and
     DCE seconds."""
-    if job.code != code_hash():
-        raise WorkerError("this worker's dcmap package differs from the client's: install the same version")
+    check_code(job)
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
     t_ik = time.perf_counter() - t0
@@ -299,7 +295,7 @@ def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
 
 def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -> Summary:
     """Run (or resume) the task-space map of ``cfg`` (module docstring) with ``opts`` (as the joint
-    map's, :class:`pipeline.jobs.mapping.MapOptions`; ``chunk`` in target poses per task)."""
+    map's, :class:`pipeline.jobs.maprun.MapOptions`; ``chunk`` in target poses per task)."""
     grid = cfg.grid
     assert isinstance(grid, TaskGrid)
     sets, chunk, workers = map_options(cfg, opts)
@@ -308,17 +304,17 @@ def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -
     chunks = list(chunks_of(grid, chunk))
     summary = Summary(configurations=grid.size)
     with run_lock(loc) as lock, ExitStack() as held:
-        prepare_output(st, TASK_DATASETS, held)
+        prepare_output(loc, st.identity, overwrite=opts.overwrite, datasets=TASK_DATASETS, held=held)
         t0 = time.perf_counter()
         ntasks = len(chunks) * len(sets)
-        manifest = _manifest(cfg, st.options, st.inputs, loc, len(chunks), ntasks)
+        manifest = _manifest(st, len(chunks), ntasks)
         manifest.save(loc)
         done = {c.index for c in chunks if chunk_complete(loc, st.job, c, sets, st.fingerprint)}
         summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
         totals = _run_chunks(st, manifest, summary, lock, [c for c in chunks if c.index not in done])
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(loc)
-        summary.files = sorted(str(p) for ds in TASK_DATASETS for p in (loc / ds).glob("part-*.parquet"))
+        summary.files = part_files(loc, TASK_DATASETS)
         summary.task = totals
         manifest.taskspace_this_run = totals
         finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done) * len(sets))
@@ -326,79 +322,47 @@ def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -
 
 
 def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLock, todo_chunks: list[Chunk]) -> dict:
-    """Evaluate ``todo_chunks`` (in this process for ``sync``, else on Dask), counting each result;
-    an interrupt marks the manifest ``interrupted``. Returns the IK totals of this run."""
-    loc, sets = st.loc, st.sets
+    """Evaluate ``todo_chunks`` (:func:`pipeline.jobs.maprun.execute`: in this process for ``sync``,
+    else on Dask), counting each result; an interrupt marks the manifest ``interrupted``. Returns
+    the IK totals of this run."""
+    loc = st.loc
     grid = st.cfg.grid
     assert isinstance(grid, TaskGrid)
-    todo = iter(todo_chunks)
     totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
 
     def add(res: dict) -> None:
-        summary.add(res)
         for k in totals:
             totals[k] += res[k]
-        bar.update(res["targets"] * len(sets))
 
     def parts_stored() -> int:
         return len(part_names(loc / "capability"))
 
-    with interrupt.on_interrupt(loc, manifest, summary.tasks, parts_stored, clean_temp_files):
-        bar = Progress(sum(c.stop - c.start for c in todo_chunks) * grid.n_orientations, len(sets), st.opts.progress)
-        try:
-            if st.opts.scheduler == "sync" or not todo_chunks:
-                for c in todo:
-                    add(run_task_chunk(st.job, c))
-                    lock.check()
-                    faults.at("map.chunk_done")
-            else:
-                _run_dask(st.opts.scheduler, st.workers, st.job, todo, add, lock)
-        finally:
-            bar.close()
+    loop = Loop(
+        todo=iter(todo_chunks),
+        fn=run_task_chunk,
+        args_of=lambda c: (st.job, c),
+        key_of=lambda c: f"task-{c.index}",
+        total=sum(c.stop - c.start for c in todo_chunks) * grid.n_orientations,
+        units=lambda res: res["targets"],
+        parts_stored=parts_stored,
+        extra=add,
+    )
+    execute(st, manifest, summary, lock, loop)
     return totals
 
 
-def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks: int, ntasks: int) -> Manifest:
-    """The running manifest of a task-space map: the joint map's (:func:`running_manifest`), its
-    ``grid`` saying kind "task" with the voxel, orientation and chunk counts."""
-    grid = cfg.grid
+def _manifest(st: MapStart, chunks: int, ntasks: int) -> Manifest:
+    """The running manifest of a task-space map: a map's (:func:`pipeline.jobs.maprun.map_manifest`),
+    its ``grid`` saying kind "task" with the voxel, orientation and chunk counts."""
+    grid = st.cfg.grid
     assert isinstance(grid, TaskGrid)
-    man = running_manifest(cfg, loc, options, inputs, grid.size)
+    man = map_manifest(st, grid.size, ntasks)
     man.grid = GridInfo(
         kind="task",
         size=grid.size,
         voxels=grid.n_voxels,
         orientations=grid.n_orientations,
         chunks=chunks,
-        problems_per_target=problems_per_target(grid, cfg.robot.n),
+        problems_per_target=problems_per_target(grid, st.cfg.robot.n),
     )
-    man.parts = ntasks
     return man
-
-
-def _run_dask(
-    scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add: Callable[[dict], None], lock: RunLock
-) -> None:
-    """Submit ``todo`` in a bounded window (``2 × workers + 2`` chunks in flight)."""
-    import uuid
-
-    client = dask_client(scheduler, workers)
-
-    def on_result(res: dict) -> None:
-        add(res)
-        lock.check()
-        faults.at("map.chunk_done")
-
-    try:
-        job_f = client.scatter(job, broadcast=True, hash=False)
-        token = uuid.uuid4().hex[:8]
-
-        def submit(c: Chunk) -> Future:
-            return client.submit(run_task_chunk, job_f, c, key=f"dcmap-task-{c.index}-{token}", retries=2, pure=False)
-
-        run_windowed(client, workers, todo, submit, on_result)
-    except interrupt.Interrupted:
-        interrupt.quiet_cluster_logs(client)
-        raise
-    finally:
-        client.close()

@@ -71,7 +71,7 @@ class Grid:
 
     def file_rows(self) -> np.ndarray:
         """Every row of a ``file`` grid, (size, n) [rad] (read from ``path`` on each call: the client
-        reads it once per run, and the rows travel with the tasks, :func:`pipeline.jobs.mapping.run_map`)."""
+        reads it once per run, and the rows travel with the tasks, :func:`pipeline.jobs.maps.run_map`)."""
         return _read_q_file(Path(self.path), self.n)
 
 

@@ -194,7 +194,7 @@ def part_problem(
 
     Checks: a regular file, readable Parquet footer, the row count (unless ``rows`` is None: a
     ``dcc`` part has as many rows as segments) and, when given, the ``dcmap.fingerprint`` of its
-    schema metadata. Shared by resume (:mod:`pipeline.jobs.mapping`)
+    schema metadata. Shared by resume (:mod:`pipeline.jobs.protocol`)
     and :mod:`pipeline.datasets.verify`. ``size`` (bytes, from a listing) saves an object
     store one request per part."""
     if isinstance(path, ObjectPath) and size is None:
