@@ -20,10 +20,8 @@ model and the datasets layers.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from collections.abc import Set as AbstractSet
-from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,16 +29,7 @@ import numpy as np
 
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.plan import Task
-from pipeline.datasets.storage import (
-    DATASETS,
-    Location,
-    clean_temp_files,
-    part_complete,
-    part_listing,
-    part_name,
-    part_sizes,
-    run_lock,
-)
+from pipeline.datasets.storage import DATASETS, Location, part_complete, part_listing, part_name, part_sizes
 from pipeline.errors import ConfigError
 from pipeline.jobs.job import run_chunk
 from pipeline.jobs.maprun import (
@@ -51,10 +40,11 @@ from pipeline.jobs.maprun import (
     execute,
     map_manifest,
     map_options,
-    part_files,
     start_map,
+    tasks_done,
+    writing,
 )
-from pipeline.jobs.protocol import finish_manifest, parts_intact, prepare_output
+from pipeline.jobs.protocol import finish_manifest, parts_intact
 from pipeline.model.config import RunConfig
 
 if TYPE_CHECKING:
@@ -175,20 +165,16 @@ def _run_joint(st: MapStart, qfile: np.ndarray | None, size: int, ntasks: int) -
     """The joint map of :func:`run_joint_map` once started: under the run lock, the manifest, the tasks, the end."""
     loc, sets, chunk = st.loc, st.sets, st.chunk
     summary = Summary(configurations=size, warnings=list(st.cfg.warnings))
-    with run_lock(loc) as lock, ExitStack() as held:
-        old = prepare_output(loc, st.identity, overwrite=st.opts.overwrite, datasets=DATASETS, held=held)
-        t0 = time.perf_counter()
+    with writing(st, DATASETS) as w:
         manifest = map_manifest(st, size, ntasks)
-        old_sums = (old.checksums if old is not None else None) or {}
+        old_sums = (w.old.checksums if w.old is not None else None) or {}
         done = complete_parts(loc, sets, size, chunk, st.fingerprint, old_sums)
         kept = {f"{ds}/{part_name(s_, k)}" for s_, k in done for ds in DATASETS}
         manifest.checksums = {n: v for n, v in old_sums.items() if n in kept}
         manifest.save(loc)
         summary.tasks, summary.skipped = ntasks, len(done)
-        _run_tasks(st, manifest, summary, lock, qfile, size, done)
-        summary.seconds = time.perf_counter() - t0
-        clean_temp_files(loc)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
-        summary.files = part_files(loc, DATASETS)
+        _run_tasks(st, manifest, summary, w.lock, qfile, size, done)
+        tasks_done(st, w, summary)
         manifest.rows = {"capability": size * len(sets)}
         manifest.rate_cfg_per_s = summary.rate
         finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done))

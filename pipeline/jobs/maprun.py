@@ -16,18 +16,27 @@ and datasets layers; no UI.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pipeline import faults
 from pipeline.datasets.manifest import Manifest
-from pipeline.datasets.storage import Location, clean_temp_files, default_out, out_location
+from pipeline.datasets.storage import Location, clean_temp_files, default_out, out_location, run_lock
 from pipeline.errors import ConfigError
 from pipeline.jobs import interrupt, progress, resume
 from pipeline.jobs.job import Job, make_job
-from pipeline.jobs.protocol import Checkpoints, RunIdentity, check_output, mark_failed, running_manifest
+from pipeline.jobs.protocol import (
+    Checkpoints,
+    RunIdentity,
+    check_output,
+    mark_failed,
+    prepare_output,
+    running_manifest,
+)
 from pipeline.jobs.runner import WORKER_LOG, Work, check_scheduler, run_items, worker_log_path
 from pipeline.model.config import RunConfig
 
@@ -239,6 +248,30 @@ def execute(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLock, l
             bar.close()
 
 
-def part_files(loc: Location, datasets: Sequence[str]) -> list[str]:
-    """The part files of ``datasets`` in ``loc`` (the summary's ``files``)."""
-    return sorted(str(p) for ds in datasets for p in (loc / ds).glob("part-*.parquet"))
+@dataclass(frozen=True, kw_only=True)
+class Writing:
+    """A map writing its output (:func:`writing`): the run lock it holds, the manifest it replaces
+    or resumes (None: a new output, or one being replaced), its datasets and its start (s,
+    ``time.perf_counter``)."""
+
+    lock: RunLock
+    old: Manifest | None
+    datasets: tuple[str, ...]
+    t0: float
+
+
+@contextmanager
+def writing(st: MapStart, datasets: tuple[str, ...]) -> Iterator[Writing]:
+    """Hold the run lock (and, with ``--overwrite``, the readers' lock) while the map writes its
+    ``datasets`` in its output, once :func:`pipeline.jobs.protocol.prepare_output` has checked it."""
+    with run_lock(st.loc) as lock, ExitStack() as held:
+        old = prepare_output(st.loc, st.identity, overwrite=st.opts.overwrite, datasets=datasets, held=held)
+        yield Writing(lock=lock, old=old, datasets=datasets, t0=time.perf_counter())
+
+
+def tasks_done(st: MapStart, w: Writing, summary: Summary) -> None:
+    """Once every task has run: the summary's time and part files; temporary files are removed
+    (e.g. left by a worker killed mid-write whose task was re-run elsewhere)."""
+    summary.seconds = time.perf_counter() - w.t0
+    clean_temp_files(st.loc)
+    summary.files = sorted(str(p) for ds in w.datasets for p in (st.loc / ds).glob("part-*.parquet"))

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
-from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -29,31 +28,12 @@ import numpy as np
 
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
-from pipeline.datasets.storage import (
-    Location,
-    clean_temp_files,
-    out_location,
-    part_complete,
-    part_name,
-    part_names,
-    run_lock,
-    write_atomic,
-)
+from pipeline.datasets.storage import Location, out_location, part_complete, part_name, part_names, write_atomic
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
 from pipeline.errors import ConfigError
+from pipeline.jobs import maprun
 from pipeline.jobs.job import Job, check_code, job_robot
-from pipeline.jobs.maprun import (
-    Loop,
-    MapOptions,
-    MapStart,
-    Summary,
-    execute,
-    map_manifest,
-    map_options,
-    part_files,
-    start_map,
-)
-from pipeline.jobs.protocol import finish_manifest, prepare_output
+from pipeline.jobs.protocol import finish_manifest
 from pipeline.model.config import RunConfig
 from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
 
@@ -293,35 +273,33 @@ def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
         yield Chunk(k, a, b, None if pos is None else pos[a:b], None if quat is None else quat[a:b])
 
 
-def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -> Summary:
+def run_task_map(cfg: RunConfig, out: str | Location | None, opts: maprun.MapOptions) -> maprun.Summary:
     """Run (or resume) the task-space map of ``cfg`` (module docstring) with ``opts`` (as the joint
     map's, :class:`pipeline.jobs.maprun.MapOptions`; ``chunk`` in target poses per task)."""
     grid = cfg.grid
     assert isinstance(grid, TaskGrid)
-    sets, chunk, workers = map_options(cfg, opts)
-    st = start_map(cfg, out, opts, sets, chunk, workers)
+    sets, chunk, workers = maprun.map_options(cfg, opts)
+    st = maprun.start_map(cfg, out, opts, sets, chunk, workers)
     loc = st.loc
     chunks = list(chunks_of(grid, chunk))
-    summary = Summary(configurations=grid.size)
-    with run_lock(loc) as lock, ExitStack() as held:
-        prepare_output(loc, st.identity, overwrite=opts.overwrite, datasets=TASK_DATASETS, held=held)
-        t0 = time.perf_counter()
+    summary = maprun.Summary(configurations=grid.size)
+    with maprun.writing(st, TASK_DATASETS) as w:
         ntasks = len(chunks) * len(sets)
         manifest = _manifest(st, len(chunks), ntasks)
         manifest.save(loc)
         done = {c.index for c in chunks if chunk_complete(loc, st.job, c, sets, st.fingerprint)}
         summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
-        totals = _run_chunks(st, manifest, summary, lock, [c for c in chunks if c.index not in done])
-        summary.seconds = time.perf_counter() - t0
-        clean_temp_files(loc)
-        summary.files = part_files(loc, TASK_DATASETS)
+        totals = _run_chunks(st, manifest, summary, w.lock, [c for c in chunks if c.index not in done])
+        maprun.tasks_done(st, w, summary)
         summary.task = totals
         manifest.taskspace_this_run = totals
         finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done) * len(sets))
     return summary
 
 
-def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLock, todo_chunks: list[Chunk]) -> dict:
+def _run_chunks(
+    st: maprun.MapStart, manifest: Manifest, summary: maprun.Summary, lock: RunLock, todo_chunks: list[Chunk]
+) -> dict:
     """Evaluate ``todo_chunks`` (:func:`pipeline.jobs.maprun.execute`: in this process for ``sync``,
     else on Dask), counting each result; an interrupt marks the manifest ``interrupted``. Returns
     the IK totals of this run."""
@@ -337,7 +315,7 @@ def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLoc
     def parts_stored() -> int:
         return len(part_names(loc / "capability"))
 
-    loop = Loop(
+    loop = maprun.Loop(
         todo=iter(todo_chunks),
         fn=run_task_chunk,
         args_of=lambda c: (st.job, c),
@@ -347,16 +325,16 @@ def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLoc
         parts_stored=parts_stored,
         extra=add,
     )
-    execute(st, manifest, summary, lock, loop)
+    maprun.execute(st, manifest, summary, lock, loop)
     return totals
 
 
-def _manifest(st: MapStart, chunks: int, ntasks: int) -> Manifest:
+def _manifest(st: maprun.MapStart, chunks: int, ntasks: int) -> Manifest:
     """The running manifest of a task-space map: a map's (:func:`pipeline.jobs.maprun.map_manifest`),
     its ``grid`` saying kind "task" with the voxel, orientation and chunk counts."""
     grid = st.cfg.grid
     assert isinstance(grid, TaskGrid)
-    man = map_manifest(st, grid.size, ntasks)
+    man = maprun.map_manifest(st, grid.size, ntasks)
     man.grid = GridInfo(
         kind="task",
         size=grid.size,
