@@ -482,17 +482,42 @@ def compare(
     pair = (str(sets[0]), str(sets[1])) if sets else None
     second = None if out2 is None else str(out2)
     if write:
-        from pipeline.viz.compare import run_compare
-
-        return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
+        return write_comparison(out, out2, sets=pair, tolerance=tolerance, figures=figures)[0]
     return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
+
+
+def write_comparison(
+    out: str | Path,
+    out2: str | Path | None = None,
+    *,
+    sets: tuple[str, str] | None = None,
+    tolerance: float | None = None,
+    figures: bool = True,
+) -> tuple[Comparison, list[Location], str | None]:
+    """:func:`compare` with ``write``, as ``dcmap compare`` runs it: the workflow
+    (:func:`pipeline.jobs.compare.run_compare`) with the figures of :mod:`pipeline.viz.compare`;
+    (comparison, files written, the overlay note or None)."""
+    from pipeline.jobs.compare import run_compare
+    from pipeline.viz.compare import write_compare_figures
+
+    pair = (str(sets[0]), str(sets[1])) if sets else None
+    second = None if out2 is None else str(out2)
+    draw = write_compare_figures if figures else None
+    return run_compare(str(out), second, sets=pair, tolerance=tolerance, write_figures=draw)
 
 
 def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:
     """``dcmap report``: write ``out/report.html``, one self-contained HTML page of the run
-    (:mod:`pipeline.viz.report`; ``out``: a robot name, an output directory or an object-store
-    URL); returns its path (a URL string on an object store)."""
-    from pipeline.viz.report import run_report
-
-    path, _ = run_report(str(out), allow_partial=allow_partial)
+    (:mod:`pipeline.jobs.report`, drawn by :mod:`pipeline.viz.report`; ``out``: a robot name, an
+    output directory or an object-store URL); returns its path (a URL string on an object store)."""
+    path, _ = write_report(out, allow_partial=allow_partial)
     return path if isinstance(path, Path) else str(path)
+
+
+def write_report(out: str | Path | Location, *, allow_partial: bool = False) -> tuple[Location, int]:
+    """:func:`report` as ``dcmap report`` runs it: the workflow (:func:`pipeline.jobs.report.run_report`)
+    with the page drawn by :func:`pipeline.viz.report.render_report`; (its path, the embedded figure count)."""
+    from pipeline.jobs.report import run_report
+    from pipeline.viz.report import render_report
+
+    return run_report(out if not isinstance(out, Path) else str(out), allow_partial, render=render_report)

@@ -89,6 +89,8 @@ MODULES = {
         "runner",
         "protocol",
         "maprun",
+        "report",
+        "compare",
         "stats",
         "selection",
         "progress",

@@ -89,10 +89,10 @@ def compare_cmd(
     quantiles of each ratio, worst cases, changed limiting actuators). Writes OUT/compare/:
     part-A--B.parquet (units in the field metadata), summary-A--B.json, the hypersurface overlay
     and the ratio histogram (PNG + SVG)."""
-    from pipeline.viz.compare import run_compare
+    from pipeline.api import write_comparison
 
     quiet(quiet_)
-    cmp, files, _ = run_compare(out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
+    cmp, files, _ = write_comparison(out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
     rows = cmp.config_rows(config_ids or [])
     if as_json:
         typer.echo(jsonio.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))
@@ -112,8 +112,8 @@ def report_cmd(
     the run (robot, grid, sets, levels, points, provenance), the headline numbers per set, the
     figures of OUT/figures (embedded), the comparison of the sets, the worst configurations with
     their limiting actuators, how to open the recording."""
-    from pipeline.viz.report import run_report
+    from pipeline.api import write_report
 
     quiet(quiet_)
-    path, n = run_report(out, allow_partial=allow_partial)
+    path, n = write_report(out, allow_partial=allow_partial)
     typer.echo(f"wrote {path} ({n} figures embedded)")

@@ -149,24 +149,3 @@ def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
-
-
-def run_compare(
-    out: str,
-    out2: str | None = None,
-    *,
-    sets: tuple[str, str] | None = None,
-    tolerance: float | None = None,
-    figures: bool = True,
-) -> tuple[Comparison, list[Location], str | None]:
-    """``dcmap compare``: compare (:func:`pipeline.datasets.compare.compare_runs`), write the
-    figures and the ``compare/`` dataset into the first run; (comparison, files, overlay note)."""
-    from pipeline.datasets import derived
-    from pipeline.datasets.compare import TOLERANCE, compare_runs, write_compare
-
-    cmp = compare_runs(out, out2, sets=sets, tolerance=TOLERANCE if tolerance is None else tolerance)
-    derived.drop_output_manifest(cmp.a.out / "compare")  # absent until write_compare writes it last
-    files, note = write_compare_figures(cmp, cmp.a.out / "compare") if figures else ([], None)
-    if note:
-        cmp.summary["overlay"] = note
-    return cmp, write_compare(cmp, files) + files, note

@@ -15,9 +15,10 @@ style inline, no script; plain links to the docs only):
 - how to open the recording.
 
 Every number cell carries ``data-key`` and ``data-value`` (full precision), so that the page can
-be checked against the datasets. The report is a derived output
-(:mod:`pipeline.datasets.derived`): ``report.html.provenance.json`` records the map fingerprint;
-``stats/`` and ``figures/`` of another map run are refused.
+be checked against the datasets. This module only draws (:func:`render_report`: the HTML and its
+embedded figures, from the data :func:`pipeline.jobs.report.report_inputs` read); the workflow
+(reading the run, refusing stale inputs, writing the page as a derived output with its
+provenance) is :mod:`pipeline.jobs.report`.
 """
 
 from __future__ import annotations
@@ -27,22 +28,15 @@ import html
 from typing import TYPE_CHECKING, Any
 
 from pipeline.datasets.manifest import GridInfo, Manifest
-from pipeline.datasets.storage import Location, out_location
+from pipeline.datasets.storage import Location
+from pipeline.jobs.report import HEADLINE
 
 if TYPE_CHECKING:
     import polars as pl
 
     from pipeline.datasets.compare import Comparison
+    from pipeline.jobs.report import ReportInputs
 
-#: Headline quantities: column -> (label, unit).
-HEADLINE = {
-    "alpha_pct": ("α", "%"),
-    "acc_lin_max": ("‖v̇‖_b", "m/s²"),
-    "acc_ang_max": ("‖ω̇‖_b", "rad/s²"),
-    "force_max": ("‖F‖_b", "N"),
-    "moment_max": ("‖M‖_b", "N·m"),
-}
-WORST = 5
 STYLE = """
 body{font-family:system-ui,sans-serif;max-width:72rem;margin:2rem auto;padding:0 1rem;color:#222}
 table{border-collapse:collapse;margin:.5rem 0 1rem}td,th{border:1px solid #ccc;padding:.2rem .5rem;text-align:right}
@@ -60,55 +54,6 @@ def num_cell(key: str, v: Any) -> str:  # a JSON number or None
     if v is None:
         return f'<td data-key="{esc(key)}" data-value="null">–</td>'
     return f'<td data-key="{esc(key)}" data-value="{float(v)!r}">{float(v):.4g}</td>'
-
-
-def headline(out: Location) -> dict[str, dict]:
-    """Per actuator set: ``n``, ``singular``, ``gravity_infeasible``, per quantity of
-    :data:`HEADLINE` min / median / max (null values left out), per point the share satisfied."""
-    import polars as pl
-
-    from pipeline.datasets.storage import read_schema, scan_parts
-
-    parts: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
-    names = read_schema(parts[0]).names
-    qs = [c for c in HEADLINE if c in names]
-    pts = [c for c in names if c.startswith("point_") and c.endswith("_satisfied")]
-    aggs = [
-        pl.len().alias("n"),
-        pl.col("singular").sum().alias("singular"),
-        (~pl.col("gravity_feasible")).sum().alias("gravity_infeasible"),
-    ]
-    for c in qs:
-        aggs += [pl.col(c).min().alias(f"{c}|min"), pl.col(c).median().alias(f"{c}|median")]
-        aggs.append(pl.col(c).max().alias(f"{c}|max"))
-    aggs += [pl.col(c).cast(pl.Float64).mean().alias(f"{c}|share") for c in pts]
-    frame = scan_parts(parts).group_by("actuator_set").agg(aggs).collect().sort("actuator_set")
-    out_: dict[str, dict] = {}
-    for row in frame.iter_rows(named=True):
-        d: dict = {k: int(row[k]) for k in ("n", "singular", "gravity_infeasible")}
-        for c in qs:
-            d[c] = {s: row[f"{c}|{s}"] for s in ("min", "median", "max")}
-        d["points"] = {c[6:-10]: row[f"{c}|share"] for c in pts}
-        out_[str(row["actuator_set"])] = d
-    return out_
-
-
-def worst_configurations(out: Location, n_joints: int, k: int = WORST) -> pl.DataFrame:
-    """Per set the ``k`` lowest-α configurations (‖v̇‖_b where α is null), ties by config_id."""
-    import polars as pl
-
-    from pipeline.datasets.storage import scan_parts
-
-    parts: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
-    q = [f"q{i}" for i in range(1, n_joints + 1)]
-    lf = scan_parts(parts)
-    names = lf.collect_schema().names()
-    lim = [c for c in ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment") if c in names]
-    cols = ["actuator_set", "config_id", *q, *[c for c in HEADLINE if c in names], *lim]
-    key = pl.coalesce(pl.col("alpha_pct"), pl.col("acc_lin_max")) if "alpha_pct" in names else pl.col("acc_lin_max")
-    f = lf.select(cols).with_columns(key.alias("_key")).collect()
-    f = f.sort(["actuator_set", "_key", "config_id"], nulls_last=True)
-    return f.group_by("actuator_set", maintain_order=True).head(k).drop("_key")
 
 
 def _table(head: list[str], rows: list[str]) -> str:
@@ -271,26 +216,15 @@ def recording_section(out: Location, robot: str) -> str:
     )
 
 
-def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manifest, int]:
-    """The report's HTML text, the run's manifest and the number of embedded figures."""
-    from pipeline.datasets import derived
-    from pipeline.datasets.compare import compare_runs, run_sets
-    from pipeline.datasets.runs import read_run
-
-    man = read_run(out, allow_partial)
-    derived.require_fresh(out, man, [out / "stats", out / "figures"])
+def render_report(inputs: ReportInputs) -> tuple[str, int]:
+    """The report's HTML text and the number of embedded figures, from what
+    :func:`pipeline.jobs.report.report_inputs` read."""
+    out, man = inputs.out, inputs.manifest
     robot = str(man.robot)
-    head = headline(out)
-    n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None
-    if n_joints is None:
-        from pipeline.model.config import load_config
-
-        n_joints = load_config(robot, man.config).robot.n
     figs, count = figures_section(out)
-    sets = [s for s in run_sets(man) if s in head] or sorted(head)
     comparisons = ""
-    for other in sets[1:]:
-        text, k = comparison_section(compare_runs(str(out), sets=(sets[0], other)))
+    for cmp in inputs.comparisons:
+        text, k = comparison_section(cmp)
         comparisons += text
         count += k
     parts = [
@@ -298,10 +232,10 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
         f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code>, then <code>site/index.html</code>"
         " · the method: Bowling &amp; Khatib's Dynamic Capability Equations.</p>",
         run_section(man),
-        headline_section(head),
+        headline_section(inputs.headline),
         figs,
         f"<h2>Comparison of the sets</h2>{comparisons}" if comparisons else "",
-        worst_section(worst_configurations(out, n_joints)),
+        worst_section(inputs.worst),
         recording_section(out, robot),
     ]
     doc = (
@@ -311,31 +245,4 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
         + "".join(parts)
         + "</body></html>\n"
     )
-    return doc, man, count
-
-
-def write_report(text: str, out: Location, man: Manifest) -> Location:
-    """Write ``OUT/report.html`` atomically and its provenance next to it (the one function that
-    writes the report)."""
-    from pipeline.datasets import derived
-    from pipeline.datasets.storage import write_bytes_atomic
-
-    path = out / derived.REPORT
-    derived.drop_output_manifest(path)  # absent until its manifest is written last
-    data = text.encode("utf-8")
-    write_bytes_atomic(path, lambda fh: fh.write(data))
-    stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
-    derived.write_output_manifest(
-        out, path, derived.provenance(man.fingerprint, {"stats": stats_hash}, "report"), [path]
-    )
-    return path
-
-
-def run_report(out: str | Location, allow_partial: bool = False) -> tuple[Location, int]:
-    """``dcmap report OUT``: build and write the report; (its path, the embedded figure count).
-    ``OUT``: a robot name (``outputs/<name>``), an output directory or an object-store URL."""
-    from pipeline.datasets.query import resolve_out
-
-    loc = resolve_out(out) if isinstance(out, str) else out_location(out)
-    text, man, count = build_report(loc, allow_partial)
-    return write_report(text, loc, man), count
+    return doc, count
