@@ -204,14 +204,17 @@ def test_another_grid_or_robot_is_refused(run, tmp_path, capsys):
 
 
 def test_compare_is_a_derived_output(run, tmp_path, capsys):
-    """--overwrite removes compare/; verify reports a compare/ of another map run as stale."""
+    """verify reports a compare/ of another map run as stale; --overwrite of the unchanged run
+    refuses those parts (another fingerprint: not provably this run's), and once they are the
+    run's again deletes nothing (issue 32)."""
     out = tmp_path / "p"
     shutil.copytree(run, out)
     code, _, err = run_cli(["verify", "puma560", "--out", out], capsys)
     assert code == 0, err
     man = json.loads((out / "manifest.json").read_text())
     fp = man["fingerprint"]
-    for p in (out / "compare").glob("part-*.parquet"):  # stamp it as built from another run
+    stamped = sorted((out / "compare").glob("part-*.parquet"))
+    for p in stamped:  # stamp it as built from another run
         t = pq.read_table(p)
         meta = dict(t.schema.metadata)
         meta[b"dcmap.fingerprint"] = b"f" * 64
@@ -220,5 +223,11 @@ def test_compare_is_a_derived_output(run, tmp_path, capsys):
     assert code == 1 and f"{out / 'compare'}: stale derived output" in err and "compare" in err, err
     assert fp != "f" * 64
     code, _, err = run_cli(["map", "puma560", "--out", out, "--overwrite", "--scheduler", "sync", "-q"], capsys)
+    assert code == 2 and "not a file dcmap wrote for this run" in err and str(stamped[0]) in err, err
+    assert all(p.exists() for p in stamped)
+    for p in stamped:  # the run's fingerprint again
+        t = pq.read_table(p)
+        pq.write_table(t.replace_schema_metadata(dict(t.schema.metadata) | {b"dcmap.fingerprint": fp.encode()}), p)
+    code, _, err = run_cli(["map", "puma560", "--out", out, "--overwrite", "--scheduler", "sync", "-q"], capsys)
     assert code == 0, err
-    assert not (out / "compare").exists()
+    assert all(p.exists() for p in stamped)  # an unchanged run: --overwrite deletes nothing

@@ -151,7 +151,7 @@ def test_report_is_a_derived_output(run, tmp_path, capsys):
     code, _, err = run_cli(["verify", "puma560", "--out", out], capsys)
     assert code == 1 and f"{out / 'report.html'}: stale derived output" in err and "pipeline report" in err, err
     code, _, err = run_cli(["map", "puma560", "--out", out, "--overwrite", "--scheduler", "sync", "-q"], capsys)
-    assert code == 0 and not (out / "report.html").exists() and not rp.exists(), err
+    assert code == 0 and (out / "report.html").exists() and rp.exists(), err  # an unchanged run: nothing deleted
 
 
 def test_no_map_here_is_one_error_line(tmp_path, capsys):

@@ -672,10 +672,21 @@ def test_resume_after_a_kill_gives_the_clean_run(box_map, tmp_path):
     wait_for_path(marks / "map.chunk_done.2", proc, "the 2nd chunk")
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["status"] == "running"
     assert verify("x", str(out))[0]  # incomplete: problems
+    # a chunk is kept when its parts' checksums reached the manifest before the kill (a checkpoint
+    # at most every 2 s): the others cannot be vouched for and are computed again
+    sums, sets = man.get("checksums") or {}, man["options"]["actuator_sets"]
+
+    def parts(k: int) -> list[str]:
+        return [f"taskspace/part-{k:06d}.parquet"] + [
+            f"{ds}/part-{a}-{k:06d}.parquet" for ds in ("capability", "voxels") for a in sets
+        ]
+
+    recorded = [k for k in range(2) if all(n in sums for n in parts(k))]
     s = run_map("x", str(cfg), out, options=MapOptions(scheduler="sync", chunk=30, progress=False))
-    assert s.skipped == 2 * 2  # 2 chunks x 2 actuator sets kept
+    assert s.skipped == len(recorded) * 2  # chunks kept x 2 actuator sets
     assert verify("x", str(out))[0] == []
     for ds in ("taskspace", "voxels", "capability", "dcc"):
         assert pl.read_parquet(out / ds / "*.parquet").equals(pl.read_parquet(ref / ds / "*.parquet")), ds

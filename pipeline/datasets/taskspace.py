@@ -231,14 +231,16 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
     """Problems of a task-space map's parts (``verify``; the manifest, lock, fingerprint and
     derived outputs are checked by :func:`pipeline.datasets.verify.verify`): every chunk's
     ``taskspace/`` part and, per actuator set, its ``capability/`` and ``voxels/`` parts exist, are
-    readable, of this run (``fp``, None: not checked) and of the documented schema; no unexpected
+    readable, of this run (``fp``, None: not checked), of the bytes recorded in the manifest's
+    ``checksums`` (a ``dcc/`` part: when recorded) and of the documented schema; no unexpected
     part; each voxels part holds exactly its chunk's voxels, each taskspace part exactly its
     chunk's targets; the reached solutions' config ids are unique and are exactly the capability
     rows of every set; no NaN in a float column. Returns (problems, capability rows read)."""
     from pipeline.datasets.schema import capability_columns, schema_problems
-    from pipeline.datasets.storage import load_part, part_name
+    from pipeline.datasets.storage import checksum_problem, load_part, part_name
 
     opts = man.options
+    sums = man.checksums  # None: a task-space map of a version that recorded none
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
     grid, rob = cast("TaskGrid", cfg.grid), cfg.robot  # a task-space map's config has a task grid
     K = grid.n_orientations
@@ -261,6 +263,9 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
         if why is not None:
             probs.append(f"{loc / ds / name}: {why}")
             return None
+        bytes_why = checksum_problem(loc / ds / name, sums.get(f"{ds}/{name}")) if sums is not None else None
+        if bytes_why is not None:  # readable, but not the bytes written (or never recorded)
+            probs.append(f"{loc / ds / name}: {bytes_why}")
         assert table is not None
         probs.extend(schema_problems(table.schema, schemas[ds], str(loc / ds / name)))
         probs.extend(_float_nan(table, str(loc / ds / name)))
@@ -283,6 +288,10 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
             name = part_name(s, k)
             for ds in ("capability", "voxels", "dcc"):
                 expected[ds].add(name)
+            dcc_rec = sums.get(f"dcc/{name}") if sums is not None else None
+            dcc_why = checksum_problem(loc / "dcc" / name, dcc_rec) if dcc_rec is not None else None
+            if dcc_why is not None:
+                probs.append(f"{loc / 'dcc' / name}: {dcc_why}")
             ct = part("capability", name, None)
             cap_rows += ct.num_rows if ct is not None else 0
             if (

@@ -169,31 +169,86 @@ def old_manifest(loc: Location, overwrite: bool) -> Manifest | None:
         raise
 
 
+def _footer_fingerprint(path: Location) -> str | None:
+    """The ``dcmap.fingerprint`` of a Parquet file's schema metadata (None: none, or not Parquet)."""
+    from pipeline.datasets.storage import read_parquet_metadata
+
+    try:
+        meta = read_parquet_metadata(path).metadata or {}
+    except Exception:
+        return None
+    fp = meta.get(b"dcmap.fingerprint")
+    return fp.decode(errors="replace") if fp is not None else None
+
+
+def _unprovable(loc: Location, ours: list[Location], old: Manifest | None, fingerprints: set[str]) -> list[Location]:
+    """The files of ``ours`` (dcmap's by :func:`pipeline.datasets.derived.overwrite_plan`) that
+    ``--overwrite`` cannot prove belong to the run being replaced: a symlink (never removed, nor
+    anything through it), or a Parquet file that neither carries one of ``fingerprints`` (the
+    replaced run's, the new run's) nor is listed in the replaced manifest's ``checksums`` with its
+    bytes."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    listed = (old.checksums if old is not None else None) or {}
+
+    def rel(p: Location) -> str:
+        return str(p)[len(str(loc)) :].lstrip("/")
+
+    def unprovable(f: Location) -> bool:
+        if isinstance(f, Path) and f.is_symlink():
+            return True
+        if f.suffix != ".parquet" or _footer_fingerprint(f) in fingerprints:
+            return False
+        return rel(f) not in listed or checksum_problem(f, listed[rel(f)]) is not None
+
+    with ThreadPoolExecutor(1 if isinstance(loc, Path) else 16) as ex:  # object stores: footers in parallel
+        verdicts = list(ex.map(unprovable, ours))
+    return [f for f, bad in zip(ours, verdicts) if bad]
+
+
+def _refuse_foreign(f: Location, more: int, why: str) -> None:
+    extra = f" (and {more} more)" if more else ""
+    raise OutputError(
+        f"{why}{extra}, and --overwrite removes only dcmap's files (Parquet with dcmap's metadata and the "
+        "replaced run's fingerprint, files listed in a dcmap manifest; never a symlink): move it away or "
+        "choose another --out",
+        str(f),
+    )
+
+
 def remove_for_overwrite(
-    loc: Location, has_manifest: bool, keep_parts: bool, datasets: tuple[str, ...] = DATASETS
+    loc: Location,
+    old: Manifest | None,
+    keep_parts: bool,
+    datasets: tuple[str, ...] = DATASETS,
+    fingerprint: str | None = None,
 ) -> None:
-    """``--overwrite``: remove dcmap's files only (:func:`pipeline.datasets.derived.overwrite_plan`):
-    all of them, or (``keep_parts``: same fingerprint and options) the derived outputs. A
-    directory without a dcmap manifest that holds any file not verifiably dcmap's is refused,
-    naming it, and so is a foreign file where the map writes its parts (the folders ``datasets``:
-    a task-space map adds its own)."""
-    ours, others = derived.overwrite_plan(loc, has_manifest)
+    """``--overwrite``: remove only the files it can prove are dcmap's and of the run being replaced
+    (``old``, None: a damaged or foreign ``manifest.json``; ``fingerprint``: the new run's):
+    :func:`pipeline.datasets.derived.overwrite_plan`, less what :func:`_unprovable` finds. Anything
+    in the way is refused, one line naming it, nothing touched: a file not verifiably dcmap's in a
+    directory without a dcmap manifest, a foreign file where the map writes its parts (the folders
+    ``datasets``: a task-space map adds its own), a symlinked dataset folder, and a dcmap-looking
+    file it cannot prove. ``keep_parts`` (an unchanged run: same fingerprint and options): nothing
+    is removed at all; the resume keeps every intact part and the derived outputs stay."""
+    linked = [loc / ds for ds in datasets if isinstance(loc, Path) and (loc / ds).is_symlink()]
+    if linked:
+        _refuse_foreign(linked[0], len(linked) - 1, "a symlink where the map writes its parts")
+    ours, others = derived.overwrite_plan(loc, old is not None)
+    accepted = {fp for fp in (fingerprint, old.fingerprint if old is not None else None) if fp}
+    foreign = _unprovable(loc, ours, old, accepted)
     mine = tuple(f"{ds}/" for ds in datasets)
 
     def rel(p: Location) -> str:
         return str(p)[len(str(loc)) :].lstrip("/")
 
-    in_the_way = [f for f in others if rel(f).startswith(mine) and f.name.startswith("part-")]
-    if others and (not has_manifest or in_the_way):
-        f = (in_the_way or others)[0]
-        more = f" (and {len(others) - 1} more)" if len(others) > 1 else ""
-        raise OutputError(
-            f"not a file dcmap wrote{more}, and --overwrite removes only dcmap's files (Parquet with dcmap's "
-            "metadata, files listed in a dcmap manifest): move it away or choose another --out",
-            str(f),
-        )
+    in_the_way = foreign + [f for f in others if rel(f).startswith(mine) and f.name.startswith("part-")]
+    if in_the_way:
+        _refuse_foreign(in_the_way[0], len(in_the_way) - 1, "not a file dcmap wrote for this run")
+    if others and old is None:
+        _refuse_foreign(others[0], len(others) - 1, "not a file dcmap wrote")
     if keep_parts:
-        ours = [f for f in ours if not rel(f).startswith(mine) and rel(f) != "manifest.json"]
+        return
     faults.at("overwrite.before-remove")
     derived.remove_files(loc, ours)
 
@@ -259,6 +314,6 @@ def prepare_output(
     if overwrite:
         held.enter_context(overwrite_lock(loc))  # no reader while the output is replaced
         keep_parts = old is not None and old.same_run(run.fingerprint, run.options)
-        remove_for_overwrite(loc, old is not None, keep_parts, datasets)
+        remove_for_overwrite(loc, old, keep_parts, datasets, run.fingerprint)
     clean_temp_files(loc)  # hidden .part-*.tmp-PID of killed runs/workers
     return old

@@ -26,14 +26,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline import faults
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
-from pipeline.datasets.storage import Location, out_location, part_complete, part_name, part_names, write_atomic
+from pipeline.datasets.storage import Location, out_location, part_name, part_names, write_atomic
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
 from pipeline.errors import ConfigError
 from pipeline.jobs import maprun
 from pipeline.jobs.job import Job, check_code, job_robot
-from pipeline.jobs.protocol import finish_manifest
+from pipeline.jobs.protocol import finish_manifest, parts_intact
 from pipeline.model.config import RunConfig
 from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
 
@@ -138,6 +139,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
     """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK and
     DCE seconds."""
     check_code(job)
+    faults.at("map.task-start")
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
     t_ik = time.perf_counter() - t0
@@ -145,9 +147,10 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
     ok = sol.branch >= 0
     caps, dccs, flags = _evaluate(job, rob, sol.q[ok], config_id[ok])
     t_dce = time.perf_counter() - t0 - t_ik
+    sums: dict[str, dict[str, str]] = {}
     for k, aset in enumerate(job.actuator_sets):
-        _write_set_parts(job, rob, ch, aset.name, caps[k], dccs[k], targets["voxel_id"][sol.target[ok]],
-                         targets["orientation_id"][sol.target[ok]], config_id[ok])  # fmt: skip
+        sums |= _write_set_parts(job, rob, ch, aset.name, caps[k], dccs[k], targets["voxel_id"][sol.target[ok]],
+                                 targets["orientation_id"][sol.target[ok]], config_id[ok])  # fmt: skip
         caps[k] = dccs[k] = []
     tt = taskspace_table(
         pose_id=targets["pose_id"],
@@ -159,8 +162,11 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         config_id=config_id,
         metadata=_meta(job, "taskspace"),
     )
-    write_atomic(tt, out_location(job.out) / "taskspace" / taskspace_part(ch.index), durable=False)
+    name = f"taskspace/{taskspace_part(ch.index)}"
+    faults.at("map.write-part")
+    sums[name] = write_atomic(tt, out_location(job.out) / name, durable=False)
     return {
+        "checksums": sums,
         "rows": int(ok.sum()) * len(job.actuator_sets),
         "targets": len(targets["pose_id"]),
         "reached_targets": np.unique(sol.target[ok]).size,
@@ -210,9 +216,9 @@ def _write_set_parts(
     sol_voxel: np.ndarray,
     sol_ori: np.ndarray,
     ids: np.ndarray,
-) -> None:
+) -> dict[str, dict[str, str]]:
     """The ``dcc``, ``capability`` and ``voxels`` parts of one actuator set of chunk ``ch`` (a
-    ``dcc`` part only when some target was reached)."""
+    ``dcc`` part only when some target was reached); their checksums by ``dataset/name``."""
     import pyarrow as pa
 
     grid = job.grid
@@ -234,10 +240,13 @@ def _write_set_parts(
         columns=voxel_columns(rob.n_angular, job.points, payload),
         metadata=_meta(job, "voxels"),
     )
+    sums = {}
+    faults.at("map.write-part")
     if dccs:
-        write_atomic(pa.concat_tables(dccs), out / "dcc" / name, durable=False)
-    write_atomic(cap_t, out / "capability" / name, durable=False)
-    write_atomic(vt, out / "voxels" / name, durable=False)
+        sums[f"dcc/{name}"] = write_atomic(pa.concat_tables(dccs), out / "dcc" / name, durable=False)
+    sums[f"capability/{name}"] = write_atomic(cap_t, out / "capability" / name, durable=False)
+    sums[f"voxels/{name}"] = write_atomic(vt, out / "voxels" / name, durable=False)
+    return sums
 
 
 def _empty_capability(job: Job, rob: Robot) -> pa.Table:
@@ -249,18 +258,24 @@ def _empty_capability(job: Job, rob: Robot) -> pa.Table:
     return arrow_schema(cols, job.metadata["capability"]).empty_table()
 
 
-def chunk_complete(out: Location, job: Job, ch: Chunk, sets: list[str], fp: str) -> bool:
-    """Every part of chunk ``ch`` is stored, readable and of this run (dcc parts may be absent
-    when no target of the chunk was reached)."""
-    if not part_complete(out / "taskspace" / taskspace_part(ch.index), None, fp):
-        return False
+def chunk_parts(ch: Chunk, sets: list[str], checksums: dict) -> list[tuple[str, int | None]]:
+    """The parts of chunk ``ch`` as ``(dataset/name, rows or None)``: its ``taskspace/`` part and per
+    set its ``capability/`` and ``voxels/`` parts, and its ``dcc/`` part when one was recorded
+    (none is written when no target of the chunk was reached)."""
+    parts: list[tuple[str, int | None]] = [(f"taskspace/{taskspace_part(ch.index)}", None)]
     for s in sets:
         name = part_name(s, ch.index)
-        if not part_complete(out / "capability" / name, None, fp):
-            return False
-        if not part_complete(out / "voxels" / name, ch.stop - ch.start, fp):
-            return False
-    return True
+        parts += [(f"capability/{name}", None), (f"voxels/{name}", ch.stop - ch.start)]
+        if f"dcc/{name}" in checksums:
+            parts.append((f"dcc/{name}", None))
+    return parts
+
+
+def chunk_complete(out: Location, ch: Chunk, sets: list[str], fp: str, checksums: dict) -> bool:
+    """Every part of chunk ``ch`` (:func:`chunk_parts`) is stored, readable, of this run (``fp``)
+    and has the bytes recorded in ``checksums`` (the manifest's): resume keeps it
+    (:func:`pipeline.jobs.protocol.parts_intact`)."""
+    return parts_intact(out, chunk_parts(ch, sets, checksums), fp, checksums)
 
 
 def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
@@ -286,8 +301,11 @@ def run_task_map(cfg: RunConfig, out: str | Location | None, opts: maprun.MapOpt
     with maprun.writing(st, TASK_DATASETS) as w:
         ntasks = len(chunks) * len(sets)
         manifest = _manifest(st, len(chunks), ntasks)
+        old_sums = (w.old.checksums if w.old is not None else None) or {}
+        done = {c.index for c in chunks if chunk_complete(loc, c, sets, st.fingerprint, old_sums)}
+        kept = {rel for c in chunks if c.index in done for rel, _ in chunk_parts(c, sets, old_sums)}
+        manifest.checksums = {n: v for n, v in old_sums.items() if n in kept}
         manifest.save(loc)
-        done = {c.index for c in chunks if chunk_complete(loc, st.job, c, sets, st.fingerprint)}
         summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
         totals = _run_chunks(st, manifest, summary, w.lock, [c for c in chunks if c.index not in done])
         maprun.tasks_done(st, w, summary)

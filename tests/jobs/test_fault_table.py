@@ -1,0 +1,336 @@
+"""The map writers (joint and task-space) through one fault table (issue 32): kill mid-write, a full
+disk, a foreign file in the way, a concurrent writer; and the output protocol's promises that go
+with them: an unchanged ``--overwrite`` touches nothing, three flipped bytes are caught, a worker
+SIGKILLed mid-run is survived.
+
+The table is data: :data:`WRITERS` (one :class:`Writer` per writing command: how to run it, which
+``pipeline.faults`` step it reaches before each part and while it holds its lock, how to check
+its output) times :data:`FAULTS` (what the fault does, what the command must then do). Another
+writing command (stats, record, plot, report, compare, check, voxels, select, init, query
+--output) joins by adding a row, once it goes through the output protocol. Faults are events
+(``DCMAP_FAULT``), never sleeps; the writer runs in its own process (a kill must kill it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+from polars.testing import assert_frame_equal
+
+from pipeline.jobs.maprun import MapOptions
+from pipeline.jobs.maps import run_map
+from tests.helpers import small_config, wait_for_path
+from tests.test_taskspace import task_config
+
+pytestmark = pytest.mark.slow
+
+TASK_GRID = (
+    '[grid]\nkind = "task"\nbox = { x = [0.3, 0.5], y = [-0.1, 0.1], z = [0.0, 0.2], step = 0.1 }\n'
+    'orientations = "any"\norientation_count = 2\nseeds = 4\n'
+)
+
+
+@dataclass(frozen=True)
+class Writer:
+    """A writing command of the fault table.
+
+    ``build(tmp)``: its config, written into ``tmp``; ``argv(cfg, out)``: the command; ``verify``:
+    the robot name ``verify`` takes; ``keys``: per dataset it writes, the columns that order its
+    rows (the frames compared with a clean run); ``write_step``: the ``pipeline.faults`` step
+    reached before each part is written; ``hold_step``: a step reached while it holds its lock,
+    after its first task; ``replace``: extra arguments that make it another run (so that
+    ``--overwrite`` replaces the output); ``chunk``: its chunk option."""
+
+    name: str
+    build: Callable[[Path], Path]
+    argv: Callable[[Path, Path], list]
+    verify: str
+    keys: dict[str, list[str]]
+    write_step: str
+    hold_step: str
+    replace: tuple[str, ...]
+    chunk: int
+
+
+def _joint_config(tmp: Path) -> Path:
+    return small_config(tmp)  # PUMA 560, 24 configurations, chunk 5: 5 chunks x 2 sets
+
+
+def _task_config(tmp: Path) -> Path:
+    return task_config(tmp, TASK_GRID)  # 27 voxels x 2 orientations
+
+
+WRITERS = [
+    Writer(
+        name="map-joint",
+        build=_joint_config,
+        argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--quiet"],
+        verify="puma560",
+        keys={"capability": ["actuator_set", "config_id"], "dcc": ["actuator_set", "config_id"]},
+        write_step="map.write-part",
+        hold_step="map.chunk_done",
+        replace=("--chunk", "4"),
+        chunk=5,
+    ),
+    Writer(
+        name="map-task",
+        build=_task_config,
+        argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--chunk", "18", "--quiet"],
+        verify="puma560_task",
+        keys={
+            "capability": ["actuator_set", "config_id"],
+            "voxels": ["actuator_set", "voxel_id"],
+            "taskspace": ["pose_id", "branch"],
+        },
+        write_step="map.write-part",
+        hold_step="map.chunk_done",
+        replace=("--chunk", "24"),
+        chunk=18,
+    ),
+]
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault of the table: ``env(writer, tmp)`` sets it off in the writer's process;
+    ``returncode`` is what the writer then exits with (-9: SIGKILLed) and ``status`` what its
+    manifest says; ``line`` (if given) must be in its one ``error:`` line."""
+
+    env: Callable[[Writer, Path], dict[str, str]]
+    returncode: int
+    status: str
+    line: str | None = None
+
+
+FAULTS = {
+    "kill mid-write": Fault(
+        env=lambda w, tmp: {"DCMAP_FAULT": f"{w.write_step}@4:kill"}, returncode=-9, status="running"
+    ),
+    "full disk": Fault(
+        env=lambda w, tmp: {"DCMAP_FAULT": f"{w.write_step}@4:fail"},
+        returncode=2,
+        status="failed",
+        line="no space left on the device",
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
+    """Per writer: (its config, a complete output written in-process, with no fault)."""
+    runs = {}
+    for w in WRITERS:
+        tmp = tmp_path_factory.mktemp(w.name)
+        cfg = w.build(tmp)
+        run_map(w.verify, str(cfg), tmp / "out", options=MapOptions(scheduler="sync", chunk=w.chunk, progress=False))
+        runs[w.name] = (cfg, tmp / "out")
+    return runs
+
+
+def _frames(w: Writer, out: Path) -> dict[str, pl.DataFrame]:
+    return {ds: pl.read_parquet(sorted((out / ds).glob("part-*.parquet"))).sort(k) for ds, k in w.keys.items()}
+
+
+def _tree(out: Path) -> dict[str, tuple[int, int, bytes]]:
+    """Every file under ``out`` (symlinks as links) but the run lock: its size, mtime (ns) and bytes."""
+    got = {}
+    for p in sorted(out.rglob("*")):
+        if p.name != ".lock" and (p.is_symlink() or p.is_file()):  # .lock: each run's pid
+            st = p.lstat()
+            got[str(p.relative_to(out))] = (st.st_size, st.st_mtime_ns, b"" if p.is_symlink() else p.read_bytes())
+    return got
+
+
+def _one_line(r) -> str:
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    line = r.stderr.strip()
+    assert line.startswith("error: ") and "\n" not in line and "Traceback" not in line, r.stderr
+    return line
+
+
+def _status(out: Path) -> str:
+    return json.loads((out / "manifest.json").read_text())["status"]
+
+
+def _temp_files(out: Path) -> list[Path]:
+    return [p for p in out.rglob(".*") if ".tmp-" in p.name]
+
+
+def _complete_and_verified(cli, w: Writer, out: Path, ref: Path) -> None:
+    assert _status(out) == "complete"
+    r = cli("verify", w.verify, "--out", out)
+    assert r.returncode == 0, r.stderr
+    for ds, frame in _frames(w, out).items():
+        assert_frame_equal(frame, _frames(w, ref)[ds], check_exact=True)
+
+
+@pytest.mark.parametrize("fault", sorted(FAULTS))
+@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+def test_a_fault_mid_write_leaves_an_output_the_same_command_completes(cli, clean, tmp_path, w, fault):
+    """A crash or a full disk between two parts: the output says so (``running``: crashed;
+    ``failed`` with the reason), holds no temporary file once re-run, and the same command
+    completes it, equal to a run without the fault."""
+    cfg, ref = clean[w.name]
+    f = FAULTS[fault]
+    out = tmp_path / "out"
+    r = cli(*w.argv(cfg, out), env=f.env(w, tmp_path))
+    assert r.returncode == f.returncode, r.stderr
+    if f.line is not None:
+        assert f.line in _one_line(r)
+        assert _temp_files(out) == []
+    assert _status(out) == f.status
+    r = cli(*w.argv(cfg, out))
+    assert r.returncode == 0, r.stderr
+    assert _temp_files(out) == []
+    _complete_and_verified(cli, w, out, ref)
+
+
+def _foreign_parquet(out: Path, w: Writer) -> Path:
+    """A user's plain Polars Parquet file named like a part, where the map writes its parts."""
+    p = out / "capability" / "part-mine-000000.parquet"
+    pl.DataFrame({"a": [1.0, 2.0]}).write_parquet(p)
+    return p
+
+
+def _other_run_backup(out: Path, w: Writer) -> Path:
+    """A user's backup of a part of another run (dcmap's metadata, another fingerprint)."""
+    src = sorted((out / "capability").glob("part-*.parquet"))[0]
+    t = pq.read_table(src)
+    dst = out / "mybackup" / "part-original-000000.parquet"
+    dst.parent.mkdir()
+    pq.write_table(t.replace_schema_metadata(dict(t.schema.metadata) | {b"dcmap.fingerprint": b"0" * 64}), dst)
+    return dst
+
+
+def _symlinked_part(out: Path, w: Writer) -> Path:
+    """A part replaced by a symlink to a file elsewhere (another run's part, the user's)."""
+    part = sorted((out / "capability").glob("part-*.parquet"))[0]
+    target = out.parent / "elsewhere.parquet"
+    shutil.copyfile(part, target)
+    part.unlink()
+    part.symlink_to(target)
+    return part
+
+
+@pytest.mark.parametrize("plant", [_foreign_parquet, _other_run_backup, _symlinked_part], ids=lambda f: f.__name__)
+@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cli, clean, tmp_path, w, plant):
+    """``--overwrite`` of another run removed a user's files it could not prove were dcmap's (a
+    backup of another run's part; data lost). Now: one line naming the file, exit 2, every byte
+    of the output as it was."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    foreign = plant(out, w)
+    before = _tree(out)
+    line = _one_line(cli(*w.argv(cfg, out), *w.replace, "--overwrite"))
+    assert str(foreign) in line and "not a file dcmap wrote" in line, line
+    assert _tree(out) == before
+
+
+@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+def test_a_concurrent_writer_is_refused_naming_the_holder(cli, clean, tmp_path, w):
+    """Two writers on one output: the second refuses at once, naming the first (pid), and the
+    first completes undisturbed."""
+    cfg, ref = clean[w.name]
+    out, marks, go = tmp_path / "out", tmp_path / "marks", tmp_path / "go"
+    marks.mkdir()
+    env = {"DCMAP_FAULT": f"{w.hold_step}@1:pause", "DCMAP_FAULT_DIR": str(marks), "DCMAP_FAULT_RESUME": str(go)}
+    holder = cli.start(*w.argv(cfg, out), env=env)
+    try:
+        wait_for_path(marks / f"{w.hold_step}.1", holder, "the first writer to hold its lock")
+        assert holder.poll() is None, holder.communicate()
+        line = _one_line(cli(*w.argv(cfg, out)))
+        assert f"another map run (pid {holder.pid} " in line, line
+        go.touch()
+        _, err = holder.communicate(timeout=300)
+        assert holder.returncode == 0, err
+    finally:
+        if holder.poll() is None:
+            os.killpg(holder.pid, signal.SIGKILL)
+            holder.wait()
+    _complete_and_verified(cli, w, out, ref)
+
+
+@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+def test_overwrite_of_an_unchanged_run_recomputes_nothing_and_deletes_nothing(cli, clean, tmp_path, w):
+    """``map --overwrite`` of the same run deleted the derived outputs and kept the parts. Now it
+    deletes nothing and rewrites no part: only the manifest is saved again."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    (out / "notes.txt").write_text("the user's")
+    if w.name == "map-joint":  # a derived output too
+        assert cli("stats", w.verify, "--out", out, "--scheduler", "sync").returncode == 0
+    before = {k: v for k, v in _tree(out).items() if k != "manifest.json"}
+    r = cli(*w.argv(cfg, out), "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert {k: v for k, v in _tree(out).items() if k != "manifest.json"} == before
+    assert cli("verify", w.verify, "--out", out).returncode == 0
+
+
+def _flip_three_bytes_in_a_value(part: Path, column: str) -> None:
+    """Flip three consecutive bytes inside ``column``'s data so that the part still reads, same
+    size and footer, with another value in that column only: what a bad disk or copy does."""
+    good = part.read_bytes()
+    ref = pq.read_table(part)
+    meta = pq.ParquetFile(part).metadata.row_group(0)
+    col = next(meta.column(i) for i in range(meta.num_columns) if meta.column(i).path_in_schema == column)
+    start, end = col.data_page_offset, col.data_page_offset + col.total_compressed_size
+    for i in range(end - 3, start + (end - start) // 2, -1):
+        data = bytearray(good)
+        for k in range(3):
+            data[i + k] ^= 0x5A
+        part.write_bytes(bytes(data))
+        try:
+            got = pq.read_table(part)
+        except Exception:
+            continue
+        others = [c for c in ref.column_names if c != column]
+        if not got.column(column).equals(ref.column(column)) and got.select(others).equals(ref.select(others)):
+            return
+    raise AssertionError(f"no readable damage found in {part}:{column}")
+
+
+@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+def test_three_flipped_bytes_in_a_value_are_caught_by_verify_and_recomputed_by_resume(cli, clean, tmp_path, w):
+    """Task-space maps recorded no checksums: three flipped bytes in ``acc_lin_max`` passed
+    ``verify`` and resume kept the part. Now every part has a checksum in the manifest."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    man = json.loads((out / "manifest.json").read_text())
+    parts = sorted(str(p.relative_to(out)) for ds in w.keys for p in (out / ds).glob("part-*.parquet"))
+    assert set(parts) <= set(man["checksums"])
+    part = max(sorted((out / "capability").glob("part-*.parquet")), key=lambda p: pq.read_metadata(p).num_rows)
+    good = part.read_bytes()
+    _flip_three_bytes_in_a_value(part, "acc_lin_max")
+    r = cli("verify", w.verify, "--out", out)
+    assert r.returncode == 1 and f"{part}: bytes differ from those written (checksum mismatch)" in r.stderr, r.stderr
+    r = cli(*w.argv(cfg, out))
+    assert r.returncode == 0, r.stderr
+    assert part.read_bytes() == good  # computed again, bit-identical
+    _complete_and_verified(cli, w, out, ref)
+
+
+@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+def test_a_worker_sigkilled_at_its_first_task_is_survived(cli, clean, tmp_path, w):
+    """A SIGKILLed worker aborted a task-space map (exit 1, manifest left ``running``): its job was
+    scattered, and lost with the worker. Both maps now send the job with each task."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    argv = [a for a in w.argv(cfg, out) if a not in ("--scheduler", "sync")]
+    env = {"DCMAP_FAULT": "map.task-start:kill-once", "DCMAP_FAULT_ONCE": str(tmp_path / "killed")}
+    r = cli(*argv, "--workers", "2", env=env, timeout=600)
+    assert (tmp_path / "killed").exists(), "the fault did not fire"
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    _complete_and_verified(cli, w, out, ref)
