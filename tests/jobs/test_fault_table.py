@@ -28,6 +28,7 @@ from polars.testing import assert_frame_equal
 
 from pipeline.jobs.maprun import MapOptions
 from pipeline.jobs.maps import run_map
+from tests.datasets.test_derived import one_line_refusal
 from tests.helpers import small_config, wait_for_path
 from tests.test_taskspace import task_config
 
@@ -150,13 +151,6 @@ def _tree(out: Path) -> dict[str, tuple[int, int, bytes]]:
     return got
 
 
-def _one_line(r) -> str:
-    assert r.returncode == 2, (r.returncode, r.stderr)
-    line = r.stderr.strip()
-    assert line.startswith("error: ") and "\n" not in line and "Traceback" not in line, r.stderr
-    return line
-
-
 def _status(out: Path) -> str:
     return json.loads((out / "manifest.json").read_text())["status"]
 
@@ -185,7 +179,7 @@ def test_a_fault_mid_write_leaves_an_output_the_same_command_completes(cli, clea
     r = cli(*w.argv(cfg, out), env=f.env(w, tmp_path))
     assert r.returncode == f.returncode, r.stderr
     if f.line is not None:
-        assert f.line in _one_line(r)
+        assert f.line in one_line_refusal(r)
         assert _temp_files(out) == []
     assert _status(out) == f.status
     r = cli(*w.argv(cfg, out))
@@ -232,7 +226,7 @@ def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cl
     shutil.copytree(ref, out)
     foreign = plant(out, w)
     before = _tree(out)
-    line = _one_line(cli(*w.argv(cfg, out), *w.replace, "--overwrite"))
+    line = one_line_refusal(cli(*w.argv(cfg, out), *w.replace, "--overwrite"))
     assert str(foreign) in line and "not a file dcmap wrote" in line, line
     assert _tree(out) == before
 
@@ -249,7 +243,7 @@ def test_a_concurrent_writer_is_refused_naming_the_holder(cli, clean, tmp_path, 
     try:
         wait_for_path(marks / f"{w.hold_step}.1", holder, "the first writer to hold its lock")
         assert holder.poll() is None, holder.communicate()
-        line = _one_line(cli(*w.argv(cfg, out)))
+        line = one_line_refusal(cli(*w.argv(cfg, out)))
         assert f"another map run (pid {holder.pid} " in line, line
         go.touch()
         _, err = holder.communicate(timeout=300)
