@@ -227,6 +227,18 @@ def _float_nan(table: pa.Table, where: str) -> list[str]:
     return out
 
 
+def _bytes_problems(loc: Location, sums: dict | None, rel: str, recorded_only: bool = False) -> list[str]:
+    """The part ``rel`` of ``loc`` when its bytes are not those recorded in the manifest's
+    ``checksums`` (``sums``; None: a map of a version that recorded none, not checked), or have no
+    record (``recorded_only``: such a part is not checked)."""
+    from pipeline.datasets.storage import checksum_problem
+
+    if sums is None or (recorded_only and rel not in sums):
+        return []
+    why = checksum_problem(loc / rel, sums.get(rel))
+    return [] if why is None else [f"{loc / rel}: {why}"]
+
+
 def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | None) -> tuple[list[str], int]:
     """Problems of a task-space map's parts (``verify``; the manifest, lock, fingerprint and
     derived outputs are checked by :func:`pipeline.datasets.verify.verify`): every chunk's
@@ -237,7 +249,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
     chunk's targets; the reached solutions' config ids are unique and are exactly the capability
     rows of every set; no NaN in a float column. Returns (problems, capability rows read)."""
     from pipeline.datasets.schema import capability_columns, schema_problems
-    from pipeline.datasets.storage import checksum_problem, load_part, part_name
+    from pipeline.datasets.storage import load_part, part_name
 
     opts = man.options
     sums = man.checksums  # None: a task-space map of a version that recorded none
@@ -263,9 +275,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
         if why is not None:
             probs.append(f"{loc / ds / name}: {why}")
             return None
-        bytes_why = checksum_problem(loc / ds / name, sums.get(f"{ds}/{name}")) if sums is not None else None
-        if bytes_why is not None:  # readable, but not the bytes written (or never recorded)
-            probs.append(f"{loc / ds / name}: {bytes_why}")
+        probs.extend(_bytes_problems(loc, sums, f"{ds}/{name}"))
         assert table is not None
         probs.extend(schema_problems(table.schema, schemas[ds], str(loc / ds / name)))
         probs.extend(_float_nan(table, str(loc / ds / name)))
@@ -288,10 +298,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
             name = part_name(s, k)
             for ds in ("capability", "voxels", "dcc"):
                 expected[ds].add(name)
-            dcc_rec = sums.get(f"dcc/{name}") if sums is not None else None
-            dcc_why = checksum_problem(loc / "dcc" / name, dcc_rec) if dcc_rec is not None else None
-            if dcc_why is not None:
-                probs.append(f"{loc / 'dcc' / name}: {dcc_why}")
+            probs.extend(_bytes_problems(loc, sums, f"dcc/{name}", recorded_only=True))
             ct = part("capability", name, None)
             cap_rows += ct.num_rows if ct is not None else 0
             if (

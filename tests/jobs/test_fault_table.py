@@ -1,14 +1,16 @@
-"""The map writers (joint and task-space) through one fault table (issue 32): kill mid-write, a full
-disk, a foreign file in the way, a concurrent writer; and the output protocol's promises that go
-with them: an unchanged ``--overwrite`` touches nothing, three flipped bytes are caught, a worker
-SIGKILLed mid-run is survived.
+"""The writers through one fault table (issue 32): the map (joint and task-space) and ``stats`` (a
+derived output), killed mid-write and on a full disk; the maps also with a foreign file in the way
+and a concurrent writer; and the output protocol's promises that go with them: an unchanged
+``--overwrite`` touches nothing, three flipped bytes are caught, a worker SIGKILLed mid-run is
+survived.
 
-The table is data: :data:`WRITERS` (one :class:`Writer` per writing command: how to run it, which
-``pipeline.faults`` step it reaches before each part and while it holds its lock, how to check
-its output) times :data:`FAULTS` (what the fault does, what the command must then do). Another
-writing command (stats, record, plot, report, compare, check, voxels, select, init, query
---output) joins by adding a row, once it goes through the output protocol. Faults are events
-(``DCMAP_FAULT``), never sleeps; the writer runs in its own process (a kill must kill it).
+The table is data: :data:`WRITERS` (one :class:`Writer` per writing command: how to run it, the
+``pipeline.faults`` step it reaches between two part writes and while it holds its lock, what its
+output must say after each fault) times :data:`FAULTS`. Another writing command (record, plot,
+report, compare, check, voxels, select, init, query --output) joins by adding a row with its
+fault step, once it goes through the output protocol; ``stats`` joins the foreign-file and
+concurrent-writer columns with its per-output lock. Faults are events (``DCMAP_FAULT``), never
+sleeps; the writer runs in its own process (a kill must kill it).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from polars.testing import assert_frame_equal
 
 from pipeline.jobs.maprun import MapOptions
 from pipeline.jobs.maps import run_map
+from pipeline.jobs.stats import run_stats
 from tests.datasets.test_derived import one_line_refusal
 from tests.helpers import small_config, wait_for_path
 from tests.test_taskspace import task_config
@@ -44,22 +47,31 @@ TASK_GRID = (
 class Writer:
     """A writing command of the fault table.
 
-    ``build(tmp)``: its config, written into ``tmp``; ``argv(cfg, out)``: the command; ``verify``:
-    the robot name ``verify`` takes; ``keys``: per dataset it writes, the columns that order its
-    rows (the frames compared with a clean run); ``write_step``: the ``pipeline.faults`` step
-    reached before each part is written; ``hold_step``: a step reached while it holds its lock,
-    after its first task; ``replace``: extra arguments that make it another run (so that
-    ``--overwrite`` replaces the output); ``chunk``: its chunk option."""
+    ``build(tmp)``: its config, written into ``tmp``; ``clean(cfg, out)``: writes its complete
+    output in-process, with no fault (the reference); ``prepare(ref, out)``: what ``out`` holds
+    before the command runs (its inputs: a map for a derived output); ``argv(cfg, out)``: the
+    command; ``verify``: the robot name ``verify`` takes; ``keys``: per dataset it writes, the
+    columns that order its rows (compared with the reference); ``write_step``: the
+    ``pipeline.faults`` step it reaches between two part writes, ``fault_at`` the time it reaches
+    it there; ``state(out)``: what its output says; ``after``: per fault of :data:`FAULTS` it
+    goes through, the ``state`` its output must then be in. A map (``kind == "map"``) also has
+    ``hold_step``, a step reached while it holds its lock after its first task, and
+    ``replace``, extra arguments that make it another run (so that ``--overwrite`` replaces)."""
 
     name: str
+    kind: str
     build: Callable[[Path], Path]
+    clean: Callable[[Path, Path], None]
+    prepare: Callable[[Path, Path], None]
     argv: Callable[[Path, Path], list]
     verify: str
     keys: dict[str, list[str]]
     write_step: str
-    hold_step: str
-    replace: tuple[str, ...]
-    chunk: int
+    fault_at: int
+    state: Callable[[Path], str]
+    after: dict[str, str]
+    hold_step: str = ""
+    replace: tuple[str, ...] = ()
 
 
 def _joint_config(tmp: Path) -> Path:
@@ -70,21 +82,60 @@ def _task_config(tmp: Path) -> Path:
     return task_config(tmp, TASK_GRID)  # 27 voxels x 2 orientations
 
 
+def _map(robot: str, chunk: int) -> Callable[[Path, Path], None]:
+    def clean(cfg: Path, out: Path) -> None:
+        run_map(robot, str(cfg), out, options=MapOptions(scheduler="sync", chunk=chunk, progress=False))
+
+    return clean
+
+
+def _map_then_stats(cfg: Path, out: Path) -> None:
+    _map("puma560", 5)(cfg, out)
+    run_stats(out, scheduler="sync")
+
+
+def _nothing(ref: Path, out: Path) -> None:
+    pass
+
+
+def _the_map_without_stats(ref: Path, out: Path) -> None:
+    shutil.copytree(ref, out, ignore=shutil.ignore_patterns("stats"))
+
+
+def _map_status(out: Path) -> str:
+    return json.loads((out / "manifest.json").read_text())["status"]
+
+
+def _stats_state(out: Path) -> str:
+    """Whole or absent: stats/ counts only with its manifest (written last)."""
+    return "present" if (out / "stats" / "provenance.json").exists() else "absent"
+
+
+MAP_AFTER = {"kill mid-write": "running", "full disk": "failed"}
+
 WRITERS = [
     Writer(
         name="map-joint",
+        kind="map",
         build=_joint_config,
+        clean=_map("puma560", 5),
+        prepare=_nothing,
         argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--quiet"],
         verify="puma560",
         keys={"capability": ["actuator_set", "config_id"], "dcc": ["actuator_set", "config_id"]},
         write_step="map.write-part",
+        fault_at=4,
+        state=_map_status,
+        after=MAP_AFTER,
         hold_step="map.chunk_done",
         replace=("--chunk", "4"),
-        chunk=5,
     ),
     Writer(
         name="map-task",
+        kind="map",
         build=_task_config,
+        clean=_map("puma560_task", 18),
+        prepare=_nothing,
         argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--chunk", "18", "--quiet"],
         verify="puma560_task",
         keys={
@@ -93,46 +144,60 @@ WRITERS = [
             "taskspace": ["pose_id", "branch"],
         },
         write_step="map.write-part",
+        fault_at=4,
+        state=_map_status,
+        after=MAP_AFTER,
         hold_step="map.chunk_done",
         replace=("--chunk", "24"),
-        chunk=18,
+    ),
+    # A derived output (the protocol of pipeline/datasets/derived.py). Not yet in the table's
+    # foreign-file and concurrent-writer columns: its per-output lock is issue 32's other branch.
+    Writer(
+        name="stats",
+        kind="derived",
+        build=_joint_config,
+        clean=_map_then_stats,
+        prepare=_the_map_without_stats,
+        argv=lambda cfg, out: ["stats", "puma560", "--out", out, "--scheduler", "sync", "--quiet"],
+        verify="puma560",
+        keys={"stats": ["actuator_set", "ray"]},
+        write_step="stats.between-sets",
+        fault_at=1,
+        state=_stats_state,
+        after={"kill mid-write": "absent", "full disk": "absent"},
     ),
 ]
+MAPS = [w for w in WRITERS if w.kind == "map"]
 
 
 @dataclass(frozen=True)
 class Fault:
-    """A fault of the table: ``env(writer, tmp)`` sets it off in the writer's process;
-    ``returncode`` is what the writer then exits with (-9: SIGKILLed) and ``status`` what its
-    manifest says; ``line`` (if given) must be in its one ``error:`` line."""
+    """A fault of the table: ``action`` (of ``pipeline.faults``) at the writer's ``write_step``;
+    ``returncode`` is what the writer then exits with (-9: SIGKILLed); ``line`` (if given) must be
+    in its one ``error:`` line."""
 
-    env: Callable[[Writer, Path], dict[str, str]]
+    action: str
     returncode: int
-    status: str
     line: str | None = None
+
+    def env(self, w: Writer) -> dict[str, str]:
+        return {"DCMAP_FAULT": f"{w.write_step}@{w.fault_at}:{self.action}"}
 
 
 FAULTS = {
-    "kill mid-write": Fault(
-        env=lambda w, tmp: {"DCMAP_FAULT": f"{w.write_step}@4:kill"}, returncode=-9, status="running"
-    ),
-    "full disk": Fault(
-        env=lambda w, tmp: {"DCMAP_FAULT": f"{w.write_step}@4:fail"},
-        returncode=2,
-        status="failed",
-        line="no space left on the device",
-    ),
+    "kill mid-write": Fault(action="kill", returncode=-9),
+    "full disk": Fault(action="fail", returncode=2, line="no space left on the device"),
 }
 
 
 @pytest.fixture(scope="module")
 def clean(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
-    """Per writer: (its config, a complete output written in-process, with no fault)."""
+    """Per writer: (its config, its complete output written in-process, with no fault)."""
     runs = {}
     for w in WRITERS:
         tmp = tmp_path_factory.mktemp(w.name)
         cfg = w.build(tmp)
-        run_map(w.verify, str(cfg), tmp / "out", options=MapOptions(scheduler="sync", chunk=w.chunk, progress=False))
+        w.clean(cfg, tmp / "out")
         runs[w.name] = (cfg, tmp / "out")
     return runs
 
@@ -151,37 +216,38 @@ def _tree(out: Path) -> dict[str, tuple[int, int, bytes]]:
     return got
 
 
-def _status(out: Path) -> str:
-    return json.loads((out / "manifest.json").read_text())["status"]
-
-
 def _temp_files(out: Path) -> list[Path]:
     return [p for p in out.rglob(".*") if ".tmp-" in p.name]
 
 
 def _complete_and_verified(cli, w: Writer, out: Path, ref: Path) -> None:
-    assert _status(out) == "complete"
+    assert _map_status(out) == "complete"
     r = cli("verify", w.verify, "--out", out)
     assert r.returncode == 0, r.stderr
     for ds, frame in _frames(w, out).items():
         assert_frame_equal(frame, _frames(w, ref)[ds], check_exact=True)
 
 
-@pytest.mark.parametrize("fault", sorted(FAULTS))
-@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+@pytest.mark.parametrize(
+    ("w", "fault"),
+    [(w, f) for w in WRITERS for f in sorted(FAULTS) if f in w.after],
+    ids=lambda x: getattr(x, "name", x),
+)
 def test_a_fault_mid_write_leaves_an_output_the_same_command_completes(cli, clean, tmp_path, w, fault):
-    """A crash or a full disk between two parts: the output says so (``running``: crashed;
-    ``failed`` with the reason), holds no temporary file once re-run, and the same command
-    completes it, equal to a run without the fault."""
+    """A crash or a full disk between two part writes: the output says so (a map: ``running``
+    when crashed, ``failed`` with the reason; a derived output: absent, never half new), no
+    temporary file is left once re-run, and the same command completes it, equal to a run
+    without the fault."""
     cfg, ref = clean[w.name]
     f = FAULTS[fault]
     out = tmp_path / "out"
-    r = cli(*w.argv(cfg, out), env=f.env(w, tmp_path))
+    w.prepare(ref, out)
+    r = cli(*w.argv(cfg, out), env=f.env(w))
     assert r.returncode == f.returncode, r.stderr
     if f.line is not None:
         assert f.line in one_line_refusal(r)
         assert _temp_files(out) == []
-    assert _status(out) == f.status
+    assert w.state(out) == w.after[fault]
     r = cli(*w.argv(cfg, out))
     assert r.returncode == 0, r.stderr
     assert _temp_files(out) == []
@@ -216,7 +282,7 @@ def _symlinked_part(out: Path, w: Writer) -> Path:
 
 
 @pytest.mark.parametrize("plant", [_foreign_parquet, _other_run_backup, _symlinked_part], ids=lambda f: f.__name__)
-@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
 def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cli, clean, tmp_path, w, plant):
     """``--overwrite`` of another run removed a user's files it could not prove were dcmap's (a
     backup of another run's part; data lost). Now: one line naming the file, exit 2, every byte
@@ -231,7 +297,7 @@ def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cl
     assert _tree(out) == before
 
 
-@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
 def test_a_concurrent_writer_is_refused_naming_the_holder(cli, clean, tmp_path, w):
     """Two writers on one output: the second refuses at once, naming the first (pid), and the
     first completes undisturbed."""
@@ -255,7 +321,7 @@ def test_a_concurrent_writer_is_refused_naming_the_holder(cli, clean, tmp_path, 
     _complete_and_verified(cli, w, out, ref)
 
 
-@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
 def test_overwrite_of_an_unchanged_run_recomputes_nothing_and_deletes_nothing(cli, clean, tmp_path, w):
     """``map --overwrite`` of the same run deleted the derived outputs and kept the parts. Now it
     deletes nothing and rewrites no part: only the manifest is saved again."""
@@ -295,7 +361,7 @@ def _flip_three_bytes_in_a_value(part: Path, column: str) -> None:
     raise AssertionError(f"no readable damage found in {part}:{column}")
 
 
-@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
 def test_three_flipped_bytes_in_a_value_are_caught_by_verify_and_recomputed_by_resume(cli, clean, tmp_path, w):
     """Task-space maps recorded no checksums: three flipped bytes in ``acc_lin_max`` passed
     ``verify`` and resume kept the part. Now every part has a checksum in the manifest."""
@@ -316,7 +382,7 @@ def test_three_flipped_bytes_in_a_value_are_caught_by_verify_and_recomputed_by_r
     _complete_and_verified(cli, w, out, ref)
 
 
-@pytest.mark.parametrize("w", WRITERS, ids=lambda w: w.name)
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
 def test_a_worker_sigkilled_at_its_first_task_is_survived(cli, clean, tmp_path, w):
     """A SIGKILLed worker aborted a task-space map (exit 1, manifest left ``running``): its job was
     scattered, and lost with the worker. Both maps now send the job with each task."""
