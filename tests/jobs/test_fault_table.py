@@ -111,44 +111,39 @@ def _stats_state(out: Path) -> str:
     return "present" if (out / "stats" / "provenance.json").exists() else "absent"
 
 
-MAP_AFTER = {"kill mid-write": "running", "full disk": "failed"}
+def _map_writer(
+    name: str, build: Callable[[Path], Path], robot: str, chunk: int, keys: dict[str, list[str]], other_chunk: int
+) -> Writer:
+    """A row of the map command (``--chunk chunk``; ``--chunk other_chunk`` is another run)."""
+    return Writer(
+        name=name,
+        kind="map",
+        build=build,
+        clean=_map(robot, chunk),
+        prepare=_nothing,
+        argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--chunk", str(chunk), "--quiet"],
+        verify=robot,
+        keys=keys,
+        write_step="map.write-part",
+        fault_at=4,
+        state=_map_status,
+        after={"kill mid-write": "running", "full disk": "failed"},
+        hold_step="map.chunk_done",
+        replace=("--chunk", str(other_chunk)),
+    )
+
+
+BY_CONFIG = ["actuator_set", "config_id"]
 
 WRITERS = [
-    Writer(
-        name="map-joint",
-        kind="map",
-        build=_joint_config,
-        clean=_map("puma560", 5),
-        prepare=_nothing,
-        argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--quiet"],
-        verify="puma560",
-        keys={"capability": ["actuator_set", "config_id"], "dcc": ["actuator_set", "config_id"]},
-        write_step="map.write-part",
-        fault_at=4,
-        state=_map_status,
-        after=MAP_AFTER,
-        hold_step="map.chunk_done",
-        replace=("--chunk", "4"),
-    ),
-    Writer(
-        name="map-task",
-        kind="map",
-        build=_task_config,
-        clean=_map("puma560_task", 18),
-        prepare=_nothing,
-        argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--chunk", "18", "--quiet"],
-        verify="puma560_task",
-        keys={
-            "capability": ["actuator_set", "config_id"],
-            "voxels": ["actuator_set", "voxel_id"],
-            "taskspace": ["pose_id", "branch"],
-        },
-        write_step="map.write-part",
-        fault_at=4,
-        state=_map_status,
-        after=MAP_AFTER,
-        hold_step="map.chunk_done",
-        replace=("--chunk", "24"),
+    _map_writer("map-joint", _joint_config, "puma560", 5, {"capability": BY_CONFIG, "dcc": BY_CONFIG}, 4),
+    _map_writer(
+        "map-task",
+        _task_config,
+        "puma560_task",
+        18,
+        {"capability": BY_CONFIG, "voxels": ["actuator_set", "voxel_id"], "taskspace": ["pose_id", "branch"]},
+        24,
     ),
     # A derived output (the protocol of pipeline/datasets/derived.py). Not yet in the table's
     # foreign-file and concurrent-writer columns: its per-output lock is issue 32's other branch.
@@ -281,7 +276,19 @@ def _symlinked_part(out: Path, w: Writer) -> Path:
     return part
 
 
-@pytest.mark.parametrize("plant", [_foreign_parquet, _other_run_backup, _symlinked_part], ids=lambda f: f.__name__)
+def _symlinked_dataset_folder(out: Path, w: Writer) -> Path:
+    """A dataset folder that is a symlink to another directory (the map would write through it)."""
+    folder = out / "capability"
+    target = out.parent / "elsewhere"
+    shutil.move(folder, target)
+    folder.symlink_to(target, target_is_directory=True)
+    return folder
+
+
+PLANTS = [_foreign_parquet, _other_run_backup, _symlinked_part, _symlinked_dataset_folder]
+
+
+@pytest.mark.parametrize("plant", PLANTS, ids=lambda f: f.__name__)
 @pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
 def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cli, clean, tmp_path, w, plant):
     """``--overwrite`` of another run removed a user's files it could not prove were dcmap's (a
@@ -291,10 +298,11 @@ def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cl
     out = tmp_path / "out"
     shutil.copytree(ref, out)
     foreign = plant(out, w)
-    before = _tree(out)
+    before, elsewhere = _tree(out), _tree(out.parent / "elsewhere") if (out.parent / "elsewhere").exists() else {}
     line = one_line_refusal(cli(*w.argv(cfg, out), *w.replace, "--overwrite"))
-    assert str(foreign) in line and "not a file dcmap wrote" in line, line
+    assert str(foreign) in line and ("not a file dcmap wrote" in line or "symlink" in line), line
     assert _tree(out) == before
+    assert (_tree(out.parent / "elsewhere") if elsewhere else {}) == elsewhere
 
 
 @pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
