@@ -9,17 +9,18 @@ parts: per actuator set ``capability/`` and ``dcc/`` (rows keyed by ``config_id`
 ``voxels/``, and last ``taskspace/`` (:mod:`pipeline.datasets.taskspace`). Tasks are submitted in
 a bounded window, so memory is flat in the number of voxels. A ``poses`` file is read once, by
 the client: each task carries its voxels' targets (:class:`Chunk`), so that workers, which may not
-share the client's file system, never open it. Resume, refusal to mix runs,
-interruption, object-store outputs and the manifest are the joint map's
-(:mod:`pipeline.jobs.mapping`); a chunk is complete when all its parts carry the run's
-fingerprint.
+share the client's file system, never open it. The job travels with each task, as the joint
+map's, so a task lost with its worker is re-run elsewhere. The loop, the Dask runner and the output
+protocol (resume, refusal to mix runs, interruption, object-store outputs, the manifest, the lock,
+``--overwrite`` and the checksums of the parts) are the joint map's (:mod:`pipeline.jobs.maprun`,
+:mod:`pipeline.jobs.runner`, :mod:`pipeline.jobs.protocol`); a chunk is complete when all its
+parts carry the run's fingerprint and the bytes recorded for them.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
-from contextlib import ExitStack
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -28,40 +29,17 @@ import numpy as np
 from pipeline import faults
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
-from pipeline.datasets.storage import (
-    Location,
-    clean_temp_files,
-    out_location,
-    part_complete,
-    part_name,
-    part_names,
-    run_lock,
-    write_atomic,
-)
+from pipeline.datasets.storage import Location, out_location, part_name, part_names, write_atomic
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
-from pipeline.errors import ConfigError, WorkerError
-from pipeline.jobs import interrupt
-from pipeline.jobs.mapping import (
-    Job,
-    MapOptions,
-    MapStart,
-    Progress,
-    Summary,
-    dask_client,
-    finish_manifest,
-    job_robot,
-    map_options,
-    prepare_output,
-    run_windowed,
-    running_manifest,
-    start_map,
-)
-from pipeline.model.config import RunConfig, code_hash
+from pipeline.errors import ConfigError
+from pipeline.jobs import maprun
+from pipeline.jobs.job import Job, check_code, job_robot
+from pipeline.jobs.protocol import finish_manifest, parts_intact
+from pipeline.model.config import RunConfig
 from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
 
 if TYPE_CHECKING:
     import pyarrow as pa
-    from distributed import Future
 
     from pipeline.datasets.storage import RunLock
     from pipeline.dce.ik import Kinematics, Solutions
@@ -160,8 +138,8 @@ def _meta(job: Job, dataset: str) -> dict[str, str]:
 def run_task_chunk(job: Job, ch: Chunk) -> dict:
     """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK and
     DCE seconds."""
-    if job.code != code_hash():
-        raise WorkerError("this worker's dcmap package differs from the client's: install the same version")
+    check_code(job)
+    faults.at("map.task-start")
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
     t_ik = time.perf_counter() - t0
@@ -169,9 +147,10 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
     ok = sol.branch >= 0
     caps, dccs, flags = _evaluate(job, rob, sol.q[ok], config_id[ok])
     t_dce = time.perf_counter() - t0 - t_ik
+    sums: dict[str, dict[str, str]] = {}
     for k, aset in enumerate(job.actuator_sets):
-        _write_set_parts(job, rob, ch, aset.name, caps[k], dccs[k], targets["voxel_id"][sol.target[ok]],
-                         targets["orientation_id"][sol.target[ok]], config_id[ok])  # fmt: skip
+        sums |= _write_set_parts(job, rob, ch, aset.name, caps[k], dccs[k], targets["voxel_id"][sol.target[ok]],
+                                 targets["orientation_id"][sol.target[ok]], config_id[ok])  # fmt: skip
         caps[k] = dccs[k] = []
     tt = taskspace_table(
         pose_id=targets["pose_id"],
@@ -183,8 +162,11 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         config_id=config_id,
         metadata=_meta(job, "taskspace"),
     )
-    write_atomic(tt, out_location(job.out) / "taskspace" / taskspace_part(ch.index), durable=False)
+    name = f"taskspace/{taskspace_part(ch.index)}"
+    faults.at("map.write-part")
+    sums[name] = write_atomic(tt, out_location(job.out) / name, durable=False)
     return {
+        "checksums": sums,
         "rows": int(ok.sum()) * len(job.actuator_sets),
         "targets": len(targets["pose_id"]),
         "reached_targets": np.unique(sol.target[ok]).size,
@@ -234,9 +216,9 @@ def _write_set_parts(
     sol_voxel: np.ndarray,
     sol_ori: np.ndarray,
     ids: np.ndarray,
-) -> None:
+) -> dict[str, dict[str, str]]:
     """The ``dcc``, ``capability`` and ``voxels`` parts of one actuator set of chunk ``ch`` (a
-    ``dcc`` part only when some target was reached)."""
+    ``dcc`` part only when some target was reached); their checksums by ``dataset/name``."""
     import pyarrow as pa
 
     grid = job.grid
@@ -258,10 +240,13 @@ def _write_set_parts(
         columns=voxel_columns(rob.n_angular, job.points, payload),
         metadata=_meta(job, "voxels"),
     )
+    sums = {}
+    faults.at("map.write-part")
     if dccs:
-        write_atomic(pa.concat_tables(dccs), out / "dcc" / name, durable=False)
-    write_atomic(cap_t, out / "capability" / name, durable=False)
-    write_atomic(vt, out / "voxels" / name, durable=False)
+        sums[f"dcc/{name}"] = write_atomic(pa.concat_tables(dccs), out / "dcc" / name, durable=False)
+    sums[f"capability/{name}"] = write_atomic(cap_t, out / "capability" / name, durable=False)
+    sums[f"voxels/{name}"] = write_atomic(vt, out / "voxels" / name, durable=False)
+    return sums
 
 
 def _empty_capability(job: Job, rob: Robot) -> pa.Table:
@@ -273,18 +258,24 @@ def _empty_capability(job: Job, rob: Robot) -> pa.Table:
     return arrow_schema(cols, job.metadata["capability"]).empty_table()
 
 
-def chunk_complete(out: Location, job: Job, ch: Chunk, sets: list[str], fp: str) -> bool:
-    """Every part of chunk ``ch`` is stored, readable and of this run (dcc parts may be absent
-    when no target of the chunk was reached)."""
-    if not part_complete(out / "taskspace" / taskspace_part(ch.index), None, fp):
-        return False
+def chunk_parts(ch: Chunk, sets: list[str], checksums: dict) -> list[tuple[str, int | None]]:
+    """The parts of chunk ``ch`` as ``(dataset/name, rows or None)``: its ``taskspace/`` part and per
+    set its ``capability/`` and ``voxels/`` parts, and its ``dcc/`` part when one was recorded
+    (none is written when no target of the chunk was reached)."""
+    parts: list[tuple[str, int | None]] = [(f"taskspace/{taskspace_part(ch.index)}", None)]
     for s in sets:
         name = part_name(s, ch.index)
-        if not part_complete(out / "capability" / name, None, fp):
-            return False
-        if not part_complete(out / "voxels" / name, ch.stop - ch.start, fp):
-            return False
-    return True
+        parts += [(f"capability/{name}", None), (f"voxels/{name}", ch.stop - ch.start)]
+        if f"dcc/{name}" in checksums:
+            parts.append((f"dcc/{name}", None))
+    return parts
+
+
+def chunk_complete(out: Location, ch: Chunk, sets: list[str], fp: str, checksums: dict) -> bool:
+    """Every part of chunk ``ch`` (:func:`chunk_parts`) is stored, readable, of this run (``fp``)
+    and has the bytes recorded in ``checksums`` (the manifest's): resume keeps it
+    (:func:`pipeline.jobs.protocol.parts_intact`)."""
+    return parts_intact(out, chunk_parts(ch, sets, checksums), fp, checksums)
 
 
 def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
@@ -297,108 +288,77 @@ def chunks_of(grid: TaskGrid, chunk: int) -> Iterator[Chunk]:
         yield Chunk(k, a, b, None if pos is None else pos[a:b], None if quat is None else quat[a:b])
 
 
-def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -> Summary:
+def run_task_map(cfg: RunConfig, out: str | Location | None, opts: maprun.MapOptions) -> maprun.Summary:
     """Run (or resume) the task-space map of ``cfg`` (module docstring) with ``opts`` (as the joint
-    map's, :class:`pipeline.jobs.mapping.MapOptions`; ``chunk`` in target poses per task)."""
+    map's, :class:`pipeline.jobs.maprun.MapOptions`; ``chunk`` in target poses per task)."""
     grid = cfg.grid
     assert isinstance(grid, TaskGrid)
-    sets, chunk, workers = map_options(cfg, opts)
-    st = start_map(cfg, out, opts, sets, chunk, workers)
+    sets, chunk, workers = maprun.map_options(cfg, opts)
+    st = maprun.start_map(cfg, out, opts, sets, chunk, workers)
     loc = st.loc
     chunks = list(chunks_of(grid, chunk))
-    summary = Summary(configurations=grid.size)
-    with run_lock(loc) as lock, ExitStack() as held:
-        prepare_output(st, TASK_DATASETS, held)
-        t0 = time.perf_counter()
+    summary = maprun.Summary(configurations=grid.size)
+    with maprun.writing(st, TASK_DATASETS) as w:
         ntasks = len(chunks) * len(sets)
-        manifest = _manifest(cfg, st.options, st.inputs, loc, len(chunks), ntasks)
+        manifest = _manifest(st, len(chunks), ntasks)
+        old_sums = (w.old.checksums if w.old is not None else None) or {}
+        done = {c.index for c in chunks if chunk_complete(loc, c, sets, st.fingerprint, old_sums)}
+        kept = {rel for c in chunks if c.index in done for rel, _ in chunk_parts(c, sets, old_sums)}
+        manifest.checksums = {n: v for n, v in old_sums.items() if n in kept}
         manifest.save(loc)
-        done = {c.index for c in chunks if chunk_complete(loc, st.job, c, sets, st.fingerprint)}
         summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
-        totals = _run_chunks(st, manifest, summary, lock, [c for c in chunks if c.index not in done])
-        summary.seconds = time.perf_counter() - t0
-        clean_temp_files(loc)
-        summary.files = sorted(str(p) for ds in TASK_DATASETS for p in (loc / ds).glob("part-*.parquet"))
+        totals = _run_chunks(st, manifest, summary, w.lock, [c for c in chunks if c.index not in done])
+        maprun.tasks_done(st, w, summary)
         summary.task = totals
         manifest.taskspace_this_run = totals
         finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done) * len(sets))
     return summary
 
 
-def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLock, todo_chunks: list[Chunk]) -> dict:
-    """Evaluate ``todo_chunks`` (in this process for ``sync``, else on Dask), counting each result;
-    an interrupt marks the manifest ``interrupted``. Returns the IK totals of this run."""
-    loc, sets = st.loc, st.sets
+def _run_chunks(
+    st: maprun.MapStart, manifest: Manifest, summary: maprun.Summary, lock: RunLock, todo_chunks: list[Chunk]
+) -> dict:
+    """Evaluate ``todo_chunks`` (:func:`pipeline.jobs.maprun.execute`: in this process for ``sync``,
+    else on Dask), counting each result; an interrupt marks the manifest ``interrupted``. Returns
+    the IK totals of this run."""
+    loc = st.loc
     grid = st.cfg.grid
     assert isinstance(grid, TaskGrid)
-    todo = iter(todo_chunks)
     totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
 
     def add(res: dict) -> None:
-        summary.add(res)
         for k in totals:
             totals[k] += res[k]
-        bar.update(res["targets"] * len(sets))
 
     def parts_stored() -> int:
         return len(part_names(loc / "capability"))
 
-    with interrupt.on_interrupt(loc, manifest, summary.tasks, parts_stored, clean_temp_files):
-        bar = Progress(sum(c.stop - c.start for c in todo_chunks) * grid.n_orientations, len(sets), st.opts.progress)
-        try:
-            if st.opts.scheduler == "sync" or not todo_chunks:
-                for c in todo:
-                    add(run_task_chunk(st.job, c))
-                    lock.check()
-                    faults.at("map.chunk_done")
-            else:
-                _run_dask(st.opts.scheduler, st.workers, st.job, todo, add, lock)
-        finally:
-            bar.close()
+    loop = maprun.Loop(
+        todo=iter(todo_chunks),
+        fn=run_task_chunk,
+        args_of=lambda c: (st.job, c),
+        key_of=lambda c: f"task-{c.index}",
+        total=sum(c.stop - c.start for c in todo_chunks) * grid.n_orientations,
+        units=lambda res: res["targets"],
+        parts_stored=parts_stored,
+        extra=add,
+    )
+    maprun.execute(st, manifest, summary, lock, loop)
     return totals
 
 
-def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks: int, ntasks: int) -> Manifest:
-    """The running manifest of a task-space map: the joint map's (:func:`running_manifest`), its
-    ``grid`` saying kind "task" with the voxel, orientation and chunk counts."""
-    grid = cfg.grid
+def _manifest(st: maprun.MapStart, chunks: int, ntasks: int) -> Manifest:
+    """The running manifest of a task-space map: a map's (:func:`pipeline.jobs.maprun.map_manifest`),
+    its ``grid`` saying kind "task" with the voxel, orientation and chunk counts."""
+    grid = st.cfg.grid
     assert isinstance(grid, TaskGrid)
-    man = running_manifest(cfg, loc, options, inputs, grid.size)
+    man = maprun.map_manifest(st, grid.size, ntasks)
     man.grid = GridInfo(
         kind="task",
         size=grid.size,
         voxels=grid.n_voxels,
         orientations=grid.n_orientations,
         chunks=chunks,
-        problems_per_target=problems_per_target(grid, cfg.robot.n),
+        problems_per_target=problems_per_target(grid, st.cfg.robot.n),
     )
-    man.parts = ntasks
     return man
-
-
-def _run_dask(
-    scheduler: str, workers: int, job: Job, todo: Iterator[Chunk], add: Callable[[dict], None], lock: RunLock
-) -> None:
-    """Submit ``todo`` in a bounded window (``2 × workers + 2`` chunks in flight)."""
-    import uuid
-
-    client = dask_client(scheduler, workers)
-
-    def on_result(res: dict) -> None:
-        add(res)
-        lock.check()
-        faults.at("map.chunk_done")
-
-    try:
-        job_f = client.scatter(job, broadcast=True, hash=False)
-        token = uuid.uuid4().hex[:8]
-
-        def submit(c: Chunk) -> Future:
-            return client.submit(run_task_chunk, job_f, c, key=f"dcmap-task-{c.index}-{token}", retries=2, pure=False)
-
-        run_windowed(client, workers, todo, submit, on_result)
-    except interrupt.Interrupted:
-        interrupt.quiet_cluster_logs(client)
-        raise
-    finally:
-        client.close()
