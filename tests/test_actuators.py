@@ -9,7 +9,7 @@ import pytest
 
 from pipeline.errors import CatalogError
 from pipeline.model.actuators import load_catalog
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 HEADER = "name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2]"

@@ -16,7 +16,7 @@ from pipeline.model import load_robot
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.config import load_config
 from pipeline.model.levels import PerformancePoint
-from tests.conftest import random_q
+from tests.helpers import random_q
 from tests.independent import directions, torque_map
 
 ARMS = ("puma560", "ur5", "planar3")

@@ -13,8 +13,7 @@ import pytest
 from pipeline import jsonio
 from pipeline.model.config import load_config
 from pipeline.viz.recording import read_recording
-from tests.conftest import run_cli
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 TRAJ = ROOT / "configs" / "trajectories"
 

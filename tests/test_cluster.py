@@ -32,11 +32,11 @@ from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_p
 from pipeline.errors import OutputError, WorkerError  # noqa: E402
 from pipeline.jobs.mapping import MapOptions  # noqa: E402
 from pipeline.jobs.maps import run_map  # noqa: E402
-from tests.conftest import run_cli  # noqa: E402
 from tests.helpers import (  # noqa: E402
     dask_scheduler_argv,
     moto_s3,
     pause_at,
+    run_cli,  # noqa: E402
     scheduler_address,
     wait_for_path,
 )

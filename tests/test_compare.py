@@ -12,7 +12,7 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 A, B = "original", "redesign_j3_half"
 QS = ["acc_lin_max", "acc_ang_max", "force_max", "moment_max", "alpha_pct", "point_p1_scale", "payload_max_p1"]

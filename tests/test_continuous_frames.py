@@ -21,7 +21,7 @@ from pipeline.dce import dynamics as dyn
 from pipeline.errors import RobotSpecError
 from pipeline.model.robot import load_robot, wrap_angle
 from pipeline.model.urdf_load import reduce_model, resolve_frame
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 ERD = Path(
     str(

@@ -10,7 +10,7 @@ import pytest
 import pipeline.dce.dynamics as dynamics
 from pipeline.dce.matrices import dce_matrices
 from pipeline.dce.velocity import coriolis_forms
-from tests.conftest import random_q
+from tests.helpers import random_q
 
 
 def _full_model_energy(robot, q):

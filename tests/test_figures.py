@@ -11,14 +11,13 @@ import pytest
 
 from pipeline.jobs.stats import run_stats
 from pipeline.viz.figures import DCC_X, DCC_Y, SEG_COLUMNS, dcc_figure, run_plot
-from tests.conftest import run_cli
-from tests.helpers import make_small_run
+from tests.helpers import run_cli, small_run
 
 
 @pytest.fixture(scope="module")
 def figs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fig")
-    out, _ = make_small_run(tmp)
+    _, out = small_run(tmp)
     run_stats(out, scheduler="sync")
     return out, run_plot(out)
 

@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline.cli import main
-from tests.conftest import run_cli as cli
+from tests.helpers import run_cli as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF3 = str(ROOT / "configs" / "urdf" / "planar3.urdf")

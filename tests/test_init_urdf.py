@@ -13,7 +13,7 @@ import tomllib
 
 from pipeline.model.config import load_config
 from pipeline.model.robot import erd_root
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 UR3 = erd_root() / "ur_description/urdf/ur3_robot.urdf"

@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 
 def test_inspect_keys_and_values_agree_with_table(tmp_path, capsys):

@@ -18,7 +18,7 @@ from pipeline.dce.capability import evaluate
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -10,8 +10,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 
-from tests.conftest import run_cli
-from tests.helpers import make_small_run, small_config
+from tests.helpers import run_cli, small_config, small_run
 
 
 @pytest.mark.parametrize(
@@ -47,7 +46,7 @@ def test_robot_names_are_simple(tmp_path, capsys, monkeypatch, name):
 def test_verify_reports_a_non_finite_value_in_an_unflagged_row(tmp_path, capsys):
     """Huge finite torques gave inf/null alpha_pct and null acc_lin_max on rows neither singular
     nor gravity-infeasible, and verify passed them (issue 23)."""
-    out, _ = make_small_run(tmp_path)
+    _, out = small_run(tmp_path)
     code, _, err = run_cli(["verify", "puma560", "--out", out], capsys)
     assert code == 0, err
     part = sorted((out / "capability").glob("part-*.parquet"))[0]

@@ -7,7 +7,7 @@ import shutil
 
 import pytest
 
-from tests.datasets.test_derived import ok, one_line_refusal, small_config, small_run
+from tests.helpers import ok, one_line_refusal, small_config, small_run
 
 
 def _user_tree(p):
@@ -27,10 +27,8 @@ def _user_tree(p):
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    from tests.conftest import CLI
-
     tmp = tmp_path_factory.mktemp("ow")
-    return small_run(CLI(tmp), tmp, derived=("stats", "plot"))
+    return small_run(tmp, "planar3", derived=("stats", "plot"))
 
 
 def test_overwrite_refuses_a_folder_that_is_not_a_dcmap_output(cli, base, tmp_path):
@@ -79,7 +77,7 @@ def test_overwrite_of_a_dcmap_output_removes_only_dcmaps_files(cli, base, tmp_pa
     for rel, data in mine.items():
         (p / rel).parent.mkdir(parents=True, exist_ok=True)
         (p / rel).write_bytes(data)
-    cfg2 = small_config(cli, tmp_path, seed=2, name="p3b.toml")
+    cfg2 = small_config(tmp_path, "planar3", grid={"seed": 2}, name="p3b.toml")
     ok(cli("map", cfg2, "--out", p, "--overwrite", "--scheduler", "sync"))
     for rel, data in mine.items():
         assert (p / rel).read_bytes() == data, rel

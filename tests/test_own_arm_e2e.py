@@ -20,7 +20,7 @@ import pytest
 from scipy.optimize import linprog
 
 from pipeline.model.robot import erd_root
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 ARMS = {
     "ur3": ("erd:ur_description/urdf/ur3_robot.urdf", "tool0"),

@@ -9,8 +9,7 @@ import pyarrow.parquet as pq
 
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.conftest import run_cli
-from tests.helpers import make_small_run
+from tests.helpers import run_cli, small_run
 
 
 def _damage_data_pages(part) -> None:
@@ -32,7 +31,7 @@ def _damage_data_pages(part) -> None:
 
 
 def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(tmp_path, capsys):
-    out, cfg = make_small_run(tmp_path)
+    cfg, out = small_run(tmp_path)
     man = json.loads((out / "manifest.json").read_text())
     assert len(man["checksums"]) == 2 * man["parts"] and all(len(v["crc32"]) == 8 for v in man["checksums"].values())
     part = sorted((out / "capability").glob("part-*.parquet"))[1]
@@ -50,7 +49,7 @@ def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(tmp_path, caps
 def test_parts_with_no_recorded_checksum_are_computed_again(tmp_path):
     """A SIGKILLed run loses the checksums recorded since its last manifest checkpoint: those
     parts cannot be vouched for and are computed again."""
-    out, cfg = make_small_run(tmp_path)
+    cfg, out = small_run(tmp_path)
     man = json.loads((out / "manifest.json").read_text())
     names = sorted(man["checksums"])[:2]
     for n in names:
@@ -68,5 +67,5 @@ def test_bench_checksum_seconds_on_a_small_map(tmp_path):
     """The bench line's function (make bench runs it on the 10⁶ full map), on 24 configurations."""
     from pipeline.bench import checksum_seconds
 
-    out, _ = make_small_run(tmp_path)
+    _, out = small_run(tmp_path)
     assert 0 < checksum_seconds(str(out)) < 5

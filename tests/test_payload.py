@@ -16,7 +16,7 @@ from pipeline.dce.capability import evaluate
 from pipeline.dce.payload import HOLD, payload_capacity
 from pipeline.model.config import load_config, parse_point_text
 from pipeline.model.levels import PayloadCapacity, PayloadGeometry, PerformancePoint
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 from tests.independent import torque_map
 
 GEOM = PayloadGeometry(com=(0.05, -0.02, 0.08), inertia_per_kg=(0.004, 0.003, 0.002, 0.0005, 0.0, -0.0004))

@@ -9,11 +9,11 @@ import pyarrow.parquet as pq
 
 from pipeline.datasets.runs import read_stats
 from pipeline.jobs.stats import run_stats
-from tests.helpers import make_small_run
+from tests.helpers import small_run
 
 
 def test_payload_summary_matches_numpy(tmp_path):
-    out, cfg = make_small_run(tmp_path)
+    cfg, out = small_run(tmp_path)
     assert "[payload_capacity]" in cfg.read_text()
     run_stats(out, scheduler="sync")
     cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"))

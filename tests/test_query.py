@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 README_QUERIES = {
     "worst_alpha": "SELECT config_id, actuator_set, alpha_pct, acc_lin_max FROM capability ORDER BY alpha_pct, "

@@ -6,7 +6,16 @@ from __future__ import annotations
 import select
 import time
 
-from tests.datasets.test_derived import ok, one_line_refusal, small_config
+import pytest
+
+from tests.helpers import ok, one_line_refusal, small_config
+
+
+@pytest.fixture
+def cli(proc_cli):
+    """This module is about processes (two commands racing, one paused at a fault marker):
+    its command line runs in a subprocess."""
+    return proc_cli
 
 
 def wait_paused(proc, step: str, deadline: float = 120.0) -> None:
@@ -26,7 +35,7 @@ def wait_paused(proc, step: str, deadline: float = 120.0) -> None:
 
 
 def test_overwrite_refused_while_a_reader_reads(cli, tmp_path):
-    cfg = small_config(cli, tmp_path)
+    cfg = small_config(tmp_path, "planar3")
     out = tmp_path / "out"
     ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
     go = tmp_path / "go"
@@ -34,7 +43,7 @@ def test_overwrite_refused_while_a_reader_reads(cli, tmp_path):
     reader = cli.start("stats", "planar3", "--out", out, "--scheduler", "sync", env=env)
     try:
         wait_paused(reader, "reader.locked")
-        cfg2 = small_config(cli, tmp_path, seed=2, name="p3b.toml")
+        cfg2 = small_config(tmp_path, "planar3", grid={"seed": 2}, name="p3b.toml")
         line = one_line_refusal(cli("map", cfg2, "--out", out, "--scheduler", "sync", "--overwrite"))
         assert "a reader (stats, query, record or plot) is reading this output" in line
         go.touch()
@@ -47,12 +56,12 @@ def test_overwrite_refused_while_a_reader_reads(cli, tmp_path):
 
 
 def test_readers_refused_while_overwrite_replaces_the_output(cli, tmp_path):
-    cfg = small_config(cli, tmp_path)
+    cfg = small_config(tmp_path, "planar3")
     out = tmp_path / "out"
     ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
     ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync"))
     go = tmp_path / "go"
-    cfg2 = small_config(cli, tmp_path, seed=2, name="p3b.toml")
+    cfg2 = small_config(tmp_path, "planar3", grid={"seed": 2}, name="p3b.toml")
     env = {"DCMAP_FAULT": "overwrite.before-remove:pause", "DCMAP_FAULT_RESUME": str(go)}
     writer = cli.start("map", cfg2, "--out", out, "--scheduler", "sync", "--overwrite", env=env)
     try:

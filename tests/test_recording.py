@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from pipeline.jobs.stats import run_stats
 from pipeline.surfaces.rays import ray_directions
 from pipeline.viz.recording import read_recording, run_record
-from tests.helpers import make_small_run
+from tests.helpers import small_run
 from tests.recordings import (
     PUMA_URDF,
     ROOT,
@@ -37,7 +37,7 @@ PAYLOAD = ("payload_max_hold", "payload_max_p1", "payload_max_p2", "payload_max_
 @pytest.fixture(scope="module")
 def rec(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
-    out, _ = make_small_run(tmp)
+    _, out = small_run(tmp)
     run_stats(out, scheduler="sync")
     s = run_record(out)
     return out, s, read_recording(s.path)
@@ -436,7 +436,7 @@ def test_big_maps_record_the_extremes_and_a_spread(rec, tmp_path):
 
 
 def test_record_cli_prints_what_it_recorded(rec, tmp_path, capsys):
-    from tests.conftest import run_cli
+    from tests.helpers import run_cli
 
     out, _, _ = rec
     code, text, _ = run_cli(

@@ -23,8 +23,7 @@ from pipeline.datasets.tables import capability_rows
 from pipeline.dce.capability import evaluate
 from pipeline.model.config import load_config
 from pipeline.model.levels import Level, PayloadCapacity, PayloadGeometry, PerformancePoint
-from tests.conftest import run_cli
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 ARMS = ("panda", "xarm7")
 

@@ -30,8 +30,8 @@ import pipeline.jobs.mapping as mapping
 from pipeline.datasets.storage import DATASETS, run_lock
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.conftest import run_cli as cli
 from tests.helpers import dask_scheduler_argv, pause_at, scheduler_address, wait_for_path
+from tests.helpers import run_cli as cli
 
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
 pytestmark = pytest.mark.slow

@@ -13,7 +13,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 from tests.test_compare import main
 
 A, B = "original", "redesign_j3_half"

@@ -14,7 +14,7 @@ import pytest
 from pipeline.errors import InputError
 from pipeline.model import load_robot
 from pipeline.model.puma560 import build
-from tests.conftest import random_q, run_cli
+from tests.helpers import random_q, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -30,7 +30,7 @@ from pipeline.selection import (
     parse_selection_table,
 )
 from pipeline.selection.optimize import _Objective
-from tests.conftest import run_cli as _cli
+from tests.helpers import run_cli as _cli
 
 FULL = "catalogs/seed001_table2.csv"
 MONO = "catalogs/seed001_table2_new_monotone.csv"

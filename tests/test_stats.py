@@ -19,15 +19,14 @@ from pipeline.model.levels import PerformancePoint
 from pipeline.surfaces.moments import merge, partial_from, quantile_name
 from pipeline.surfaces.rays import RayTerms, ray_directions, ray_distances, ray_points
 from pipeline.surfaces.settings import HIST_BINS, StatsConfig, parse_stats_table
-from tests.conftest import run_cli
-from tests.helpers import make_small_run, small_config
+from tests.helpers import run_cli, small_config, small_run
 from tests.tolerance import RTOL, assert_close, assert_frames_close, assert_label_within_tie
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("stats")
-    out, cfg = make_small_run(tmp)
+    cfg, out = small_run(tmp)
     run_stats(out, scheduler="sync")
     return out, cfg
 

@@ -8,11 +8,18 @@ import resource
 
 import pytest
 
-from tests.datasets.test_derived import ok, one_line_refusal, small_config
-from tests.helpers import free_port, moto_server
+from tests.helpers import free_port, moto_server, ok, one_line_refusal, small_config
 
 pytest.importorskip("s3fs")
 pytest.importorskip("moto")
+
+
+@pytest.fixture
+def cli(proc_cli):
+    """This module is about processes (a process environment without credentials and a file size limit (setrlimit in the child)):
+    its command line runs in a subprocess."""
+    return proc_cli
+
 
 S3 = {"AWS_DEFAULT_REGION": "us-east-1", "AWS_EC2_METADATA_DISABLED": "true", "AWS_MAX_ATTEMPTS": "2"}
 COMMANDS = [
@@ -61,7 +68,7 @@ def test_wrong_credentials_say_so_not_use_overwrite(cli, moto_with_auth):
 
 def test_full_disk_in_record_stats_plot_is_one_line(cli, tmp_path):
     """RLIMIT_FSIZE (EFBIG, as ENOSPC: the write fails) in the derived commands."""
-    cfg = small_config(cli, tmp_path, count=1000, chunk=1000)
+    cfg = small_config(tmp_path, "planar3", grid={"count": 1000}, run={"chunk": 1000})
     out = tmp_path / "out"
     ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
 
@@ -83,7 +90,7 @@ def test_worker_failures_go_to_the_worker_log_not_the_terminal(cli, tmp_path):
     """Worker-side failures printed 50+ lines of `distributed.worker - ERROR` before the right
     final line (issue 23). A fault injected where a worker writes its part: one line on stderr,
     the tracebacks in OUT/map-workers.log (named in the manifest)."""
-    cfg = small_config(cli, tmp_path, count=600, chunk=100)
+    cfg = small_config(tmp_path, "planar3", grid={"count": 600}, run={"chunk": 100})
     out = tmp_path / "out"
     r = cli("map", cfg, "--out", out, "--workers", "2", env={"DCMAP_FAULT": "map.write-part:fail"})
     line = one_line_refusal(r)

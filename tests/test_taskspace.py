@@ -23,7 +23,7 @@ from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map  # every kind of grid
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import axis_spin, matrix_to_quat, quat_to_matrix, super_fibonacci
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 from tests.tolerance import assert_close, assert_frames_close
 
 ROOT = Path(__file__).resolve().parents[1]

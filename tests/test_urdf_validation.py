@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from pipeline.errors import RobotSpecError
 from pipeline.model.robot import load_robot
 from pipeline.model.urdf_load import _compare_inertias, parse_urdf
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 PUMA_URDF = (ROOT / "configs" / "urdf" / "puma560.urdf").read_text()

@@ -7,9 +7,18 @@ from __future__ import annotations
 import json
 
 import polars as pl
+import pytest
 from polars.testing import assert_frame_equal
 
-from tests.datasets.test_derived import ok, small_config
+from tests.helpers import ok, small_config
+
+
+@pytest.fixture
+def cli(proc_cli):
+    """This module is about processes (Dask worker processes killed mid-run):
+    its command line runs in a subprocess."""
+    return proc_cli
+
 
 KEYS = ["config_id", "actuator_set"]
 
@@ -21,7 +30,7 @@ def _frame(out):
 def test_a_worker_killed_at_its_first_task_is_survived(cli, tmp_path):
     """Killing one local worker early aborted the whole map, exit 1, manifest `running`
     (`FutureCancelledError … lost dependencies`: the scattered job was lost with the worker)."""
-    cfg = small_config(cli, tmp_path, count=600, chunk=100)
+    cfg = small_config(tmp_path, "planar3", grid={"count": 600}, run={"chunk": 100})
     ref = tmp_path / "ref"
     ok(cli("map", cfg, "--out", ref, "--scheduler", "sync"))
     out = tmp_path / "out"
@@ -35,7 +44,7 @@ def test_a_worker_killed_at_its_first_task_is_survived(cli, tmp_path):
 
 
 def test_a_worker_that_fails_to_start_is_retried(cli, tmp_path):
-    cfg = small_config(cli, tmp_path, count=300, chunk=100)
+    cfg = small_config(tmp_path, "planar3", grid={"count": 300}, run={"chunk": 100})
     out = tmp_path / "out"
     env = {"DCMAP_FAULT": "map.cluster-start:fail-once", "DCMAP_FAULT_ONCE": str(tmp_path / "failed")}
     ok(cli("map", cfg, "--out", out, "--workers", "2", env=env))
@@ -44,7 +53,7 @@ def test_a_worker_that_fails_to_start_is_retried(cli, tmp_path):
 
 
 def test_every_worker_gone_ends_failed_with_the_reason(cli, tmp_path):
-    cfg = small_config(cli, tmp_path, count=300, chunk=100)
+    cfg = small_config(tmp_path, "planar3", grid={"count": 300}, run={"chunk": 100})
     out = tmp_path / "out"
     r = cli("map", cfg, "--out", out, "--workers", "2", env={"DCMAP_FAULT": "map.task-start:kill"}, timeout=600)
     assert r.returncode == 2, r.stderr

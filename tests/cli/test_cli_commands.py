@@ -15,8 +15,7 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from tests.datasets.test_derived import ok, one_line_refusal, small_config, small_run
-from tests.helpers import tracked_robot_names
+from tests.helpers import copy_run, ok, one_line_refusal, small_config, small_run, tracked_robot_names
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -24,10 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """A small planar3 map (2 actuator sets, a level, a point) with stats."""
-    from tests.conftest import CLI
-
     d = tmp_path_factory.mktemp("run")
-    return small_run(CLI(d), d, derived=("stats",))
+    return small_run(d, "planar3", derived=("stats",))
 
 
 def test_robots_lists_every_builtin_robot_on_one_line(cli):
@@ -117,17 +114,12 @@ def test_older_schema_output_gets_a_clear_message(cli, run, tmp_path):
 
 
 def test_resume_refusal_names_what_differs(cli, run, tmp_path):
-    cfg, out = run
-    copy = tmp_path / "copy"
-    import shutil
-
-    shutil.copytree(out, copy)
+    cfg, copy = copy_run(run, tmp_path / "copy")
     line = one_line_refusal(cli("map", cfg, "--out", copy, "--scheduler", "sync", "--actuators", "original"))
     assert "option --actuators (was original,half, now original)" in line
     line = one_line_refusal(cli("map", cfg, "--out", copy, "--scheduler", "sync", "--chunk", "50"))
     assert "option --chunk (was 100, now 50)" in line
-    changed = tmp_path / "p3c.toml"
-    changed.write_text(re.sub(r"^seed = 1$", "seed = 5", cfg.read_text(), flags=re.M))
+    changed = small_config(tmp_path, "planar3", grid={"seed": 5}, name="p3c.toml")
     line = one_line_refusal(cli("map", changed, "--out", copy, "--scheduler", "sync"))
     assert "p3c.toml: grid.seed (was 1, now 5)" in line and "--overwrite" in line
 
@@ -157,7 +149,7 @@ def test_select_optimize_non_monotonic_catalogue_names_the_way_out(cli, tmp_path
 
 
 def test_show_detects_a_viewer_that_fails_to_start(cli, run, tmp_path):
-    _, out = run
+    _, out = copy_run(run, tmp_path / "run")
     ok(cli("record", "planar3", "--out", out))
     r = cli("show", "planar3", "--out", out, env={"DISPLAY": ":97", "WAYLAND_DISPLAY": ""})
     line = one_line_refusal(r)
@@ -167,13 +159,13 @@ def test_show_detects_a_viewer_that_fails_to_start(cli, run, tmp_path):
     assert "no display" in r.stdout and str(rrd) in r.stdout
 
 
-def test_progress_bar_on_a_terminal_counts_configurations(cli, tmp_path):
-    cfg = small_config(cli, tmp_path, count=400, chunk=100)
+def test_progress_bar_on_a_terminal_counts_configurations(proc_cli, tmp_path):
+    cfg = small_config(tmp_path, "planar3", grid={"count": 400}, run={"chunk": 100})
     master, slave = pty.openpty()
     p = subprocess.Popen(
-        cli.argv("map", cfg, "--out", tmp_path / "o", "--scheduler", "sync"),
-        cwd=cli.cwd,
-        env=cli.env,
+        proc_cli.argv("map", cfg, "--out", tmp_path / "o", "--scheduler", "sync"),
+        cwd=proc_cli.cwd,
+        env=proc_cli.env,
         stdout=subprocess.PIPE,
         stderr=slave,
         text=True,
@@ -196,9 +188,9 @@ def test_progress_bar_on_a_terminal_counts_configurations(cli, tmp_path):
     # --quiet: nothing on the terminal
     master, slave = pty.openpty()
     p = subprocess.run(
-        cli.argv("map", cfg, "--out", tmp_path / "o2", "--scheduler", "sync", "--quiet"),
-        cwd=cli.cwd,
-        env=cli.env,
+        proc_cli.argv("map", cfg, "--out", tmp_path / "o2", "--scheduler", "sync", "--quiet"),
+        cwd=proc_cli.cwd,
+        env=proc_cli.env,
         stdout=subprocess.PIPE,
         stderr=slave,
         timeout=120,

@@ -91,7 +91,7 @@ def test_a_command_leaves_the_callers_signal_handlers_as_they_were(argv, capsys)
     handlers live only while the command runs, however it ends (ok, an error, an exit)."""
     import signal
 
-    from tests.conftest import run_cli
+    from tests.helpers import run_cli
 
     def mine(signum, frame):  # the caller's own handler
         pass

@@ -4,67 +4,24 @@
 from __future__ import annotations
 
 import json
-import re
 import shutil
-from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 
-LEVELS = """
-[[levels]]
-vel_lin = 0.1
-
-[[points]]
-name = "p1"
-acc_lin = 2.0
-"""
+from tests.helpers import copy_run, ok, one_line_refusal, small_config, small_run
 
 
-def small_config(cli, tmp_path: Path, count: int = 300, chunk: int = 100, seed: int = 1, name: str = "p3.toml") -> Path:
-    cfg = tmp_path / name
-    assert cli("init", "planar3", "--to", cfg, "--force").returncode == 0
-    text = cfg.read_text()
-    text = re.sub(r"^count = \d+", f"count = {count}", text, flags=re.M)
-    text = re.sub(r"^seed = \d+", f"seed = {seed}", text, flags=re.M)
-    text = re.sub(r"^chunk = \d+", f"chunk = {chunk}", text, flags=re.M)
-    text = text.replace(
-        '[[actuator_sets]]\nname = "original"\n',
-        '[[actuator_sets]]\nname = "original"\n\n'
-        '[[actuator_sets]]\nname = "half"\nscale_peak_torque = [0.5, 0.5, 0.5]\n',
-        1,
-    )
-    cfg.write_text(text + LEVELS)
-    return cfg
-
-
-def ok(r):
-    assert r.returncode == 0, r.stderr
-    return r
-
-
-def one_line_refusal(r) -> str:
-    assert r.returncode == 2, (r.stdout, r.stderr)
-    line = r.stderr.strip()
-    assert line.startswith("error: ") and "\n" not in line and "Traceback" not in line, r.stderr
-    return line
-
-
-def small_run(cli, tmp_path: Path, derived: tuple[str, ...] = ("stats", "record", "plot")) -> tuple[Path, Path]:
-    """(config, out) of a :func:`small_config` planar3 map in ``tmp_path/out`` (sync scheduler),
-    with the ``derived`` outputs built after it, in that order (stats, record, plot)."""
-    cfg = small_config(cli, tmp_path)
-    out = tmp_path / "out"
-    ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
-    for cmd in derived:
-        ok(cli(cmd, "planar3", "--out", out, *(("--scheduler", "sync") if cmd == "stats" else ())))
-    return cfg, out
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """A map with every derived output: stats, figures, recording (built once, never changed)."""
+    return small_run(tmp_path_factory.mktemp("derived"), "planar3", derived=("stats", "record", "plot"))
 
 
 @pytest.fixture
-def built(cli, tmp_path):
-    """A map with every derived output: stats, figures, recording."""
-    return small_run(cli, tmp_path)
+def built(base, tmp_path):
+    """This test's own copy of :func:`base` (config and outputs), to change."""
+    return copy_run(base, tmp_path / "run")
 
 
 def test_every_derived_output_records_the_map_fingerprint_and_its_settings(cli, built):
@@ -86,7 +43,7 @@ def test_overwrite_removes_derived_outputs_and_stale_ones_are_refused(cli, built
         shutil.copytree(out / p, keep / p)
     for p in ("planar3.rrd", "planar3.rrd.provenance.json"):
         shutil.copy(out / p, keep / p)
-    cfg2 = small_config(cli, tmp_path, seed=2, name="p3b.toml")
+    cfg2 = small_config(tmp_path, "planar3", grid={"seed": 2}, name="p3b.toml")
     ok(cli("map", cfg2, "--out", out, "--scheduler", "sync", "--overwrite"))
     assert not any((out / p).exists() for p in ("stats", "figures", "planar3.rrd", "planar3.rrd.provenance.json"))
     # the old run's derived outputs put back: every consumer refuses them

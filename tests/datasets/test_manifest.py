@@ -13,18 +13,18 @@ from pipeline import SCHEMA_VERSION
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.storage import MANIFEST_KEYS, write_json_atomic
 from pipeline.errors import OutputError
-from tests.helpers import make_small_run
+from tests.helpers import small_run
 
 
 @pytest.fixture(scope="module")
-def small_run(tmp_path_factory):
+def puma_run(tmp_path_factory):
     """A complete map of the 24-configuration PUMA grid (2 actuator sets, chunks of 5)."""
-    out, cfg = make_small_run(tmp_path_factory.mktemp("manifest"))
+    cfg, out = small_run(tmp_path_factory.mktemp("manifest"))
     return out, cfg
 
 
-def test_the_manifest_the_map_writes_loads_field_by_field(small_run):
-    out, cfg = small_run
+def test_the_manifest_the_map_writes_loads_field_by_field(puma_run):
+    out, cfg = puma_run
     doc = json.loads((out / "manifest.json").read_text())
     man = Manifest.load(out)
     assert man is not None and man.extra == {}  # every key the map writes is a field
@@ -45,8 +45,8 @@ def test_the_manifest_the_map_writes_loads_field_by_field(small_run):
     assert man.robot_config() == ("puma560", str(cfg.resolve()))
 
 
-def test_load_then_save_rewrites_the_same_json(small_run, tmp_path):
-    out, _ = small_run
+def test_load_then_save_rewrites_the_same_json(puma_run, tmp_path):
+    out, _ = puma_run
     doc = json.loads((out / "manifest.json").read_text())
     # what a newer (or older) dcmap may have written: unknown keys, a known key as null, a grid key
     doc["a_future_key"] = {"nested": [1, 2.5, None, "inf"]}

@@ -12,23 +12,20 @@ import signal
 import pyarrow.parquet as pq
 import pytest
 
-from tests.conftest import CLI
-from tests.datasets.test_derived import ok, one_line_refusal, small_run
-from tests.helpers import small_config as puma_config
+from tests.helpers import copy_run, ok, one_line_refusal, small_config, small_run
 
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     """A planar3 map (two actuator sets) with stats, a recording and figures: built once."""
     tmp = tmp_path_factory.mktemp("whole")
-    return small_run(CLI(tmp), tmp)
+    return small_run(tmp, "planar3", derived=("stats", "record", "plot"))
 
 
 @pytest.fixture
 def built(base, tmp_path):
-    cfg, out = base
-    shutil.copytree(out, tmp_path / "out")
-    return cfg, tmp_path / "out"
+    """This test's own copy of :func:`base`."""
+    return copy_run(base, tmp_path / "run")
 
 
 def test_each_derived_output_has_a_manifest_naming_every_file(built):
@@ -46,7 +43,7 @@ def test_each_derived_output_has_a_manifest_naming_every_file(built):
     assert list(rec["files"]) == ["planar3.rrd"]
 
 
-def test_stats_cut_between_sets_is_refused_not_mixed(cli, built):
+def test_stats_cut_between_sets_is_refused_not_mixed(cli, proc_cli, built):
     """The issue's finding: stats killed between its per-set writes left one set new and one old,
     and verify said current. Now the old manifest is gone first: the stats are absent."""
     cfg, out = built
@@ -56,7 +53,9 @@ def test_stats_cut_between_sets_is_refused_not_mixed(cli, built):
     cfg = out.parent / "own.toml"
     shutil.copy(built[0], cfg)
     cfg.write_text(cfg.read_text() + "\n[stats]\nrays = 66\n")
-    r = cli("stats", "planar3", "--out", out, "--scheduler", "sync", env={"DCMAP_FAULT": "stats.between-sets:kill"})
+    r = proc_cli(
+        "stats", "planar3", "--out", out, "--scheduler", "sync", env={"DCMAP_FAULT": "stats.between-sets:kill"}
+    )
     assert r.returncode == -signal.SIGKILL, r.stderr
     assert (out / "stats" / "part-half.parquet").exists() and not (out / "stats" / "provenance.json").exists()
     r = cli("verify", "planar3", "--out", out)
@@ -140,10 +139,7 @@ def test_stats_of_a_part_with_only_singular_rows(tmp_path):
     from pipeline.jobs.maps import run_map
     from pipeline.jobs.stats import run_stats
 
-    cfg = puma_config(tmp_path)
-    grid = "values = [[0], [45, -90], [0, 90], [0, 90], [0, 45, 90], [0]]"
-    assert grid in cfg.read_text()
-    cfg.write_text(cfg.read_text().replace(grid, "values = [[0], [45, -90], [0, 90], [0, 90], [0], [0]]"))
+    cfg = small_config(tmp_path, grid={"values": [[0], [45, -90], [0, 90], [0, 90], [0], [0]]})
     run_map("puma560", str(cfg), tmp_path / "out", options=MapOptions(scheduler="sync", progress=False))
     s = run_stats(tmp_path / "out", scheduler="sync")
     assert s.rows > 0 and all(v == 8 for v in s.excluded.values())
@@ -151,7 +147,7 @@ def test_stats_of_a_part_with_only_singular_rows(tmp_path):
     assert set(tab["n_configs"].to_pylist()) == {0} and set(tab["n_excluded"].to_pylist()) == {8}
 
 
-def test_select_writes_its_report_last_naming_its_recording(cli, tmp_path):
+def test_select_writes_its_report_last_naming_its_recording(cli, proc_cli, tmp_path):
     ok(cli("select", "puma560", "--method", "heuristic", "--out", tmp_path / "selection"))
     doc = json.loads((tmp_path / "selection" / "heuristic_single.json").read_text())
     rrd = tmp_path / "selection" / "heuristic_single.rrd"
@@ -172,7 +168,7 @@ def test_select_writes_its_report_last_naming_its_recording(cli, tmp_path):
     )
     msgs = problems(tmp_path, man)
     assert msgs and "heuristic_single.rrd differs from its manifest" in msgs[0]
-    r = cli(
+    r = proc_cli(
         "select",
         "puma560",
         "--method",

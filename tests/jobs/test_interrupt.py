@@ -16,6 +16,14 @@ from polars.testing import assert_frame_equal
 
 from tests.helpers import wait_for
 
+
+@pytest.fixture
+def cli(proc_cli):
+    """This module is about processes (signals sent to a running command):
+    its command line runs in a subprocess."""
+    return proc_cli
+
+
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
 pytestmark = pytest.mark.slow
 
