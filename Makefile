@@ -1,7 +1,7 @@
 # dcmap: manipulator dynamic capability maps.
 #   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid (and its report)
 #   make test                bootstrap .venv if missing, run the whole test suite
-#   make test-fast           the suite without its slow tier (the inner loop, under 5 minutes)
+#   make test-fast           the suite without its slow tier (the inner loop, under 3 minutes)
 #   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
 #   make lint                bootstrap .venv if missing, run ruff and mypy
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
@@ -13,6 +13,12 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+
+# The suite runs on WORKERS pytest-xdist workers (a whole test file per worker, so that a file's
+# module-scoped runs are built once); WORKERS=0 runs it in this process. A single file runs
+# simply: `.venv/bin/python -m pytest tests/model/test_grid.py`.
+WORKERS ?= 2
+XDIST := $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
 
 # Shuffled order: modules and the tests within each module (pytest-random-order; it does not
 # reseed the global RNGs, and no test relies on them).
@@ -37,13 +43,13 @@ map: $(STAMP)
 	$(PY) -m pipeline report $(ROBOT)
 
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest $(XDIST)
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+	$(PY) -m pytest $(XDIST) -m "not slow"
 
 test-random: $(STAMP)
-	$(PY) -m pytest --random-order-bucket=module --random-order-seed=$(SEED)
+	$(PY) -m pytest $(XDIST) --random-order-bucket=module --random-order-seed=$(SEED)
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
 lint: $(STAMP)

@@ -33,10 +33,7 @@ def test_scheme_like_out_that_is_not_a_url_is_refused(tmp_path, capsys, monkeypa
 @pytest.mark.parametrize("name", ["../../../somewhere/ESCAPED", "/tmp/abs", "a b", "x.y", ""])
 def test_robot_names_are_simple(tmp_path, capsys, monkeypatch, name):
     monkeypatch.chdir(tmp_path)
-    cfg = small_config(tmp_path)
-    text = cfg.read_text()
-    assert 'name = "puma560"' in text
-    cfg.write_text(text.replace('name = "puma560"', f"name = {name!r}".replace("'", '"'), 1))
+    cfg = small_config(tmp_path, robot={"name": name})
     code, _, err = run_cli(["map", cfg, "--scheduler", "sync", "-q"], capsys)
     assert code == 2 and "robot.name" in err and "simple name" in err and err.count("\n") == 1, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["small.toml"]

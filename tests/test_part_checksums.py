@@ -6,10 +6,17 @@ from __future__ import annotations
 import json
 
 import pyarrow.parquet as pq
+import pytest
 
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.helpers import run_cli, small_run
+from tests.helpers import copy_run, run_cli, small_run
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """The small PUMA run (24 configurations, 5 parts per set), built once; tests change copies."""
+    return small_run(tmp_path_factory.mktemp("checksums"))
 
 
 def _damage_data_pages(part) -> None:
@@ -30,8 +37,8 @@ def _damage_data_pages(part) -> None:
     raise AssertionError("no silent damage found")
 
 
-def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(tmp_path, capsys):
-    cfg, out = small_run(tmp_path)
+def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(base, tmp_path, capsys):
+    cfg, out = copy_run(base, tmp_path / "run")
     man = json.loads((out / "manifest.json").read_text())
     assert len(man["checksums"]) == 2 * man["parts"] and all(len(v["crc32"]) == 8 for v in man["checksums"].values())
     part = sorted((out / "capability").glob("part-*.parquet"))[1]
@@ -46,10 +53,10 @@ def test_a_part_damaged_behind_its_footer_is_found_and_recomputed(tmp_path, caps
     assert code == 0, err
 
 
-def test_parts_with_no_recorded_checksum_are_computed_again(tmp_path):
+def test_parts_with_no_recorded_checksum_are_computed_again(base, tmp_path):
     """A SIGKILLed run loses the checksums recorded since its last manifest checkpoint: those
     parts cannot be vouched for and are computed again."""
-    cfg, out = small_run(tmp_path)
+    cfg, out = copy_run(base, tmp_path / "run")
     man = json.loads((out / "manifest.json").read_text())
     names = sorted(man["checksums"])[:2]
     for n in names:
@@ -63,9 +70,9 @@ def test_parts_with_no_recorded_checksum_are_computed_again(tmp_path):
     )
 
 
-def test_bench_checksum_seconds_on_a_small_map(tmp_path):
+def test_bench_checksum_seconds_on_a_small_map(base):
     """The bench line's function (make bench runs it on the 10⁶ full map), on 24 configurations."""
     from pipeline.bench import checksum_seconds
 
-    _, out = small_run(tmp_path)
+    _, out = base
     assert 0 < checksum_seconds(str(out)) < 5

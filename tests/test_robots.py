@@ -3,8 +3,6 @@ reference facts, and bad specs refused with one-line errors."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -134,11 +132,7 @@ def test_good_spec_loads(tmp_path):
 
 def test_bad_spec_cli_exit_code_2(tmp_path):
     path = _spec(tmp_path, BAD["unknown frame"][0])
-    res = subprocess.run(
-        [sys.executable, "-m", "pipeline", "inspect", str(path), "--q", "0,0,0", "--json"],
-        capture_output=True,
-        text=True,
-    )
+    res = run_cli(["inspect", path, "--q", "0,0,0", "--json"])
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "robot.frame" in res.stderr
     assert "Traceback" not in res.stderr

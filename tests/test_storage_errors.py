@@ -16,7 +16,7 @@ pytest.importorskip("moto")
 
 @pytest.fixture
 def cli(proc_cli):
-    """This module is about processes (a process environment without credentials and a file size limit (setrlimit in the child)):
+    """This module is about processes (an environment without credentials, setrlimit in the child):
     its command line runs in a subprocess."""
     return proc_cli
 

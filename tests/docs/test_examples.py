@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from tests.docs.blocks import ROOT, Example, all_examples
+from tests.helpers import run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -46,12 +47,18 @@ def skipped(e: Example) -> str | None:
     return None
 
 
-def argv(command: str) -> list[str]:
+def run_example(command: str, cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
+    """``dcmap ARGS`` and ``python -m pipeline ARGS`` in-process (:func:`run_cli`); any other
+    ``python ...`` (a module's generator, an example script) in a subprocess."""
     words = shlex.split(command)
     if words[0] == "dcmap":
-        return [sys.executable, "-m", "pipeline", *words[1:]]
+        return run_cli(words[1:], cwd=cwd, env=env)
     assert words[0] == "python", command
-    return [sys.executable, *words[1:]]
+    if words[1:3] == ["-m", "pipeline"]:
+        return run_cli(words[3:], cwd=cwd, env=env)
+    return subprocess.run(
+        [sys.executable, *words[1:]], cwd=cwd, env={**os.environ, **env}, capture_output=True, text=True, timeout=600
+    )
 
 
 def normalise(text: str, cwd: Path) -> list[str]:
@@ -74,13 +81,12 @@ def workspace(tmp_path_factory) -> Path:
     cwd = tmp_path_factory.mktemp("docs")
     for d in ("configs", "catalogs"):
         shutil.copytree(ROOT / d, cwd / d)
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
     for cmd in (
         "map puma560 --scheduler sync -q",
         "stats puma560 --scheduler sync -q",
         "map panda --scheduler sync -q",
     ):
-        r = subprocess.run([sys.executable, "-m", "pipeline", *cmd.split()], cwd=cwd, env=env, capture_output=True)
+        r = run_cli(cmd.split(), cwd=cwd)
         assert r.returncode == 0, r.stderr
     return cwd
 
@@ -92,7 +98,7 @@ def test_no_run_entries_are_all_used():
 
 
 def test_every_example_runs_and_prints_what_the_page_shows(workspace):
-    env = dict(os.environ, PYTHONPATH=str(ROOT), COLUMNS="100")
+    env = {"PYTHONPATH": str(ROOT), "COLUMNS": "100"}
     failures, ran, last_code = [], 0, 0
     for e in all_examples():
         if skipped(e):
@@ -100,7 +106,7 @@ def test_every_example_runs_and_prints_what_the_page_shows(workspace):
         if e.command == "echo $?":
             got = [str(last_code)]
         else:
-            r = subprocess.run(argv(e.command), cwd=workspace, env=env, capture_output=True, text=True, timeout=600)
+            r = run_example(e.command, workspace, env)
             last_code, ran = r.returncode, ran + 1
             got = normalise(r.stdout, workspace)
             if e.output is None and r.returncode != 0:
