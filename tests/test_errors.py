@@ -56,7 +56,7 @@ def test_run_without_parts_is_an_output_error(tmp_path):
 
 
 def test_worker_error_is_in_the_hierarchy():
-    """Raised by run_chunk when a worker's compute code differs (tests/test_cluster.py runs it)."""
+    """Raised by run_chunk when a worker's compute code differs (tests/jobs/test_cluster.py runs it)."""
     assert issubclass(WorkerError, DcmapError) and issubclass(WorkerError, RuntimeError)
     assert issubclass(InputError, ValueError)  # code catching ValueError keeps working
 

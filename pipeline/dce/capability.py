@@ -19,7 +19,7 @@ Arms with fewer task rows than joints (m < n: redundant arms, position-only task
 DCE rows from :mod:`pipeline.dce.facets` (the facets of the acceleration zonotope, or the seeds'
 E = G⁻ᵀ Jᵀ Λ with ``robot.redundancy = "dce"``): 2F rows in place of 2n, each with a limiting
 actuator (``dce.actuator_of``); α is NaN there (not defined, see that module). For m = n this
-module's path is today's, unchanged (the facet path is proven equal to it in tests/test_facets.py).
+module's path is today's, unchanged (the facet path is proven equal to it in tests/dce/test_facets.py).
 """
 
 from __future__ import annotations
@@ -367,7 +367,7 @@ def evaluate_sets(
       A with the rotors, E, ℰ, 𝔸, 𝔽, 𝔾, J⁻¹, cond J and the Coriolis forms H and ℂ; only 𝕋 =
       [Υ; Υ] − 𝔾 is the set's (arms with m = n; a redundant arm's facets depend on Υ).
 
-    Each result equals ``evaluate(robot, q, set, ...)`` (tests/test_capability.py)."""
+    Each result equals ``evaluate(robot, q, set, ...)`` (tests/dce/test_capability.py)."""
     if payload_capacity is not None:
         payload_geometry = payload_capacity.geometry
     needs_velocity = velocity or any(lv.vel_lin or lv.vel_ang for lv in levels)

@@ -152,7 +152,7 @@ def ray_distances(cap: Capability | PointCapability | RayTerms, P: np.ndarray, b
     an input is not finite: not feasible at rest). l = (K/t) Pᵀ with K = [𝔸 𝔽 S_v S_w] (N, 2n, 6)
     and 4q = (4 [ℂ_v ℂ_w]/t) (P_v², P_ω²)ᵀ are two matrix products per block of ``block``
     configurations; the rest is four elementwise passes, in cache. Equal to point_scale's roots to
-    rounding (the same root, written as 1/α; tests/test_stats.py), except at an exact tangency
+    rounding (the same root, written as 1/α; tests/surfaces/test_stats.py), except at an exact tangency
     (l² + 4q = 0 with q < 0), which point_scale counts as holding and this as binding.
 
     With ``speed_ratio`` (arms with m < n) the distance is capped where a joint reaches its speed

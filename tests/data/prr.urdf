@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- A test-only vertical-plane arm with a prismatic first joint: a lift along z (m), then two
-     revolute joints about y (rad). Slender-rod links; used by tests/test_feature_matrix.py. -->
+     revolute joints about y (rad). Slender-rod links; used by tests/e2e/test_feature_matrix.py. -->
 <robot name="prr">
   <link name="base_link">
     <inertial><origin xyz="0 0 0"/><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>

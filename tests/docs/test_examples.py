@@ -28,7 +28,7 @@ NO_RUN = {
     "make ": "make bootstraps .venv/: CI runs make lint, make test and make docs itself, and "
     "`make map ROBOT=puma560` is map + stats + record + plot + report, which the fixture runs",
     "pip install": "installs from the network",
-    "dask scheduler": "starts a cluster scheduler (tests/test_cluster.py starts one on 127.0.0.1)",
+    "dask scheduler": "starts a cluster scheduler (tests/jobs/test_cluster.py starts one on 127.0.0.1)",
     "dask worker": "starts cluster workers on other hosts",
     "python -m pipeline map puma560 --config configs/my.toml --scheduler tcp://HEAD:8786": "a cluster, a real bucket",
     "python -m pipeline verify puma560 --out s3://my-bucket": "a real S3 bucket",

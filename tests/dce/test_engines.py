@@ -24,7 +24,7 @@ from pipeline.dce.velocity import coriolis_forms
 from pipeline.model import load_robot
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import Level, PerformancePoint
-from tests.reference import coriolis_forms_matmul
+from tests.helpers.reference import coriolis_forms_matmul
 
 FIELDS = ("mass_matrix", "gravity", "jacobian", "op_point", "christoffel", "jacobian_derivative")
 

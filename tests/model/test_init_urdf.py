@@ -15,7 +15,7 @@ from pipeline.model.config import load_config
 from pipeline.model.robot import erd_root
 from tests.helpers import run_cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 UR3 = erd_root() / "ur_description/urdf/ur3_robot.urdf"
 
 

@@ -40,7 +40,7 @@ from tests.helpers import (  # noqa: E402
     scheduler_address,
     wait_for_path,
 )
-from tests.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
+from tests.jobs.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
 
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
 pytestmark = pytest.mark.slow
@@ -193,7 +193,7 @@ def visual(s3, small, tmp_path_factory):
 
 def test_record_on_s3_uploads_the_recording_of_the_local_one(visual, tmp_path, capsys):
     from pipeline.viz.recording import read_recording
-    from tests.recordings import contents
+    from tests.helpers.recordings import contents
 
     _, out, local = visual
     for o in (out, str(local)):
@@ -241,7 +241,7 @@ def test_plot_on_s3_uploads_the_figures(visual, capsys):
 
 def test_report_on_s3_equals_the_local_one(visual, capsys):
     """`report` reads the run and its figures from the bucket and uploads report.html there."""
-    from tests.test_report import Page
+    from tests.viz.test_report import Page
 
     _, out, local = visual
     for o in (out, str(local)):

@@ -29,7 +29,7 @@ from scipy.optimize import linprog
 
 from tests.helpers import ROOT
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 #: A catalogue spanning every class's torques (motor side, 0.05 ... 2000 N·m), monotone for the optimiser.
 CATALOG = DATA / "matrix_catalog.csv"
 

@@ -14,7 +14,7 @@ import polars as pl
 import pytest
 
 from tests.helpers import run_cli
-from tests.test_compare import main
+from tests.viz.test_compare import main
 
 A, B = "original", "redesign_j3_half"
 
@@ -163,7 +163,7 @@ def test_make_map_writes_the_report():
     """`make map ROBOT=...` ends with `report` (after plot, whose figures it embeds)."""
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "Makefile").read_text()
+    text = (Path(__file__).resolve().parents[2] / "Makefile").read_text()
     recipe = text.split("\nmap: ", 1)[1].split("\n\n", 1)[0].splitlines()
     cmds = [ln.split("-m pipeline ", 1)[1].split()[0] for ln in recipe if "-m pipeline " in ln]
     assert cmds == ["map", "stats", "record", "plot", "report"]

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from pipeline.cli import main
 from tests.helpers import run_cli as cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 URDF3 = str(ROOT / "configs" / "urdf" / "planar3.urdf")
 SETTINGS = settings(
     max_examples=25,

@@ -19,12 +19,12 @@ from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import matrix_to_quat
 from tests.helpers import dask_scheduler_argv, scheduler_address
-from tests.test_reliability import DASK
-from tests.test_taskspace import fk, task_config
+from tests.jobs.test_reliability import DASK
+from tests.jobs.test_taskspace import fk, task_config
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cluster(tmp: Path, log) -> tuple[str, list[subprocess.Popen]]:

@@ -13,7 +13,7 @@ from pipeline.errors import ConfigError
 from pipeline.model.config import load_config
 from pipeline.model.grid import grid_from_table
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LO, HI = -np.ones(3), np.ones(3)
 
 

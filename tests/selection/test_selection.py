@@ -344,7 +344,7 @@ def test_workspace_evaluation_on_a_real_dask_cluster_equals_in_process(cfg):
     from pipeline.selection import Problem, heuristic
 
     Q = cfg.grid.chunk(0, 60)
-    cat = load_catalog(Path(__file__).resolve().parents[1] / "catalogs/seed001_table2.csv")
+    cat = load_catalog(Path(__file__).resolve().parents[2] / "catalogs/seed001_table2.csv")
     local = heuristic(Problem(cfg.robot, Q, cfg.points, "average"), cat)
     with Client(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40) as client:
         assert all(addr.startswith("tcp://127.0.0.1") for addr in client.scheduler_info()["workers"])

@@ -1,7 +1,7 @@
 """Model validation (issue "No data loss and no silent wrong answer"): a URDF that urdfdom cannot
 read, or whose physics is impossible, is one ``error:`` line and exit 2, before anything is
 written; actuators outside the physical ranges are refused the same way. Includes the hypothesis
-fuzzing of URDF inertial and joint elements (beside tests/test_fuzz_inputs.py)."""
+fuzzing of URDF inertial and joint elements (beside tests/cli/test_fuzz_inputs.py)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from pipeline.model.robot import load_robot
 from pipeline.model.urdf_load import _compare_inertias, parse_urdf
 from tests.helpers import run_cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PUMA_URDF = (ROOT / "configs" / "urdf" / "puma560.urdf").read_text()
 PLANAR_URDF = (ROOT / "configs" / "urdf" / "planar3.urdf").read_text()
 

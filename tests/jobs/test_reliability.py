@@ -36,7 +36,7 @@ from tests.helpers import run_cli as cli
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PY = str(ROOT / ".venv" / "bin" / "python")
 if not Path(PY).exists():
     PY = sys.executable

@@ -17,7 +17,7 @@ from pipeline.jobs.stats import run_stats
 from pipeline.surfaces.rays import ray_directions
 from pipeline.viz.recording import read_recording, run_record
 from tests.helpers import small_run
-from tests.recordings import (
+from tests.helpers.recordings import (
     PUMA_URDF,
     ROOT,
     TAB10_HEX,
@@ -142,7 +142,7 @@ def test_the_recording_does_not_depend_on_parts_or_blocks(rec, tmp_path, monkeyp
     from pipeline.jobs.mapping import MapOptions
     from pipeline.jobs.maps import run_map
     from tests.helpers import small_config
-    from tests.recordings import assert_contents_close, contents
+    from tests.helpers.recordings import assert_contents_close, contents
 
     out, s, r = rec
     assert len(list((out / "capability").glob("part-original-*.parquet"))) == 5
@@ -186,7 +186,7 @@ def samples_within_tie(out_a: Path, out_b: Path, k: int) -> set[int]:
 
 
 def only_configs(c: dict, keep: set[int]) -> dict:
-    """:func:`tests.recordings.contents` restricted to the rows of the configurations ``keep``
+    """:func:`tests.helpers.recordings.contents` restricted to the rows of the configurations ``keep``
     (static rows, config None, are kept)."""
     return {key: [(i, v) for i, v in rows if i is None or i in keep] for key, rows in c.items()}
 

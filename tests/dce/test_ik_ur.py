@@ -17,9 +17,9 @@ from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import matrix_to_quat
-from tests.test_taskspace import fk, rot_angle, task_config
+from tests.jobs.test_taskspace import fk, rot_angle, task_config
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def ur3_config(tmp: Path) -> Path:

@@ -23,7 +23,7 @@ from pipeline.viz.recording import read_recording
 from pipeline.viz.selection_recording import selection_points
 from pipeline.viz.series import log_series_styles, send_series, series_names
 from pipeline.viz.stream import Stream
-from tests.recordings import TAB10_HEX, rgba, rows
+from tests.helpers.recordings import TAB10_HEX, rgba, rows
 
 F32 = {"rtol": 2e-7, "atol": 1e-7}  # float32 storage: half an ulp relative, and an ulp near 0
 Q3 = np.array([[0, 0.3, 0.5, 0, 0.7, 0], [0.1, -0.5, 0.2, 0.3, 0.4, 0.5], [0, 0, 0, 0, 0, 0]])  # the last singular

@@ -11,7 +11,7 @@ from pipeline.errors import CatalogError
 from pipeline.model.actuators import load_catalog
 from tests.helpers import run_cli
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HEADER = "name,peak_torque[N*m],max_speed[rad/s],rotor_inertia[kg*m^2]"
 
 

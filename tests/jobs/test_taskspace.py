@@ -26,7 +26,7 @@ from pipeline.model.taskgrid import axis_spin, matrix_to_quat, quat_to_matrix, s
 from tests.helpers import run_cli
 from tests.tolerance import assert_close, assert_frames_close
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def task_config(tmp: Path, grid: str, robot: str = "puma560_task", task: str | None = None, name: str = "c") -> Path:
@@ -527,7 +527,7 @@ def test_voxels_command_writes_slices_and_recording(box_map, tmp_path, capsys):
     rrd = copy / "puma560_task_taskspace.rrd"
     assert rrd.stat().st_size > 1000 and (copy / "puma560_task_taskspace.rrd.provenance.json").is_file()
     from pipeline.viz.recording import read_recording
-    from tests.recordings import rows
+    from tests.helpers.recordings import rows
 
     r = read_recording(rrd)
     assert "/voxels" in r and "/selected_voxel" in r
@@ -620,18 +620,18 @@ def test_panda_task_config_maps_a_continuum_end_to_end(tmp_path):
 
 @pytest.fixture()
 def s3_env(tmp_path):
-    """A moto S3 server holding the bucket of tests/test_cluster.py, for one test."""
+    """A moto S3 server holding the bucket of tests/jobs/test_cluster.py, for one test."""
     pytest.importorskip("s3fs")
     pytest.importorskip("moto")
     from tests.helpers import moto_s3
-    from tests.test_cluster import BUCKET
+    from tests.jobs.test_cluster import BUCKET
 
     with moto_s3(tmp_path, BUCKET) as env:
         yield env
 
 
 def test_taskspace_map_on_an_object_store(box_map, s3_env, capsys):
-    from tests.test_cluster import BUCKET
+    from tests.jobs.test_cluster import BUCKET
 
     cfg, ref, _ = box_map
     out = f"s3://{BUCKET}/taskspace"

@@ -14,7 +14,7 @@ from pipeline.model import load_robot
 from pipeline.model.puma560 import build
 from tests.helpers import random_q, run_cli
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 # Modified DH from shared/reference/PUMA560.md, transcribed here independently of the generator.
 DH = [(0, 0, 0), (0, -90, 0.2435), (0.4318, 0, -0.0934), (-0.0203, 90, 0.4331), (0, -90, 0), (0, 90, 0)]
@@ -154,7 +154,7 @@ def test_puma_link_cylinders_join_the_joint_origins():
 
     from scipy.spatial.transform import Rotation
 
-    from tests.recordings import PUMA_URDF, urdf_joints, visual_specs
+    from tests.helpers.recordings import PUMA_URDF, urdf_joints, visual_specs
 
     joints = urdf_joints(PUMA_URDF)
     rpy = {}

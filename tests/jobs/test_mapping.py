@@ -20,7 +20,7 @@ from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from tests.helpers import run_cli
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
