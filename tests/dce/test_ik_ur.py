@@ -17,7 +17,8 @@ from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import matrix_to_quat
-from tests.jobs.test_taskspace import fk, rot_angle, task_config
+from tests.helpers import task_config
+from tests.helpers.kinematics import fk, rot_angle
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -7,21 +7,25 @@ from conftest). ``from tests.helpers import X`` reads every name below; the modu
 - :mod:`tests.helpers.cli`: the in-process CLI (:func:`run_cli`), the subprocess CLI (:class:`CLI`);
 - :mod:`tests.helpers.events`: waiting for events, never durations;
 - :mod:`tests.helpers.servers`: a Dask scheduler, a moto S3 server on free loopback ports;
-- :mod:`tests.helpers.robots`: random configurations.
+- :mod:`tests.helpers.robots`: random configurations;
+- :mod:`tests.helpers.kinematics`, :mod:`tests.helpers.recordings`, :mod:`tests.helpers.reference`:
+  independent FK, Rerun recordings read back, the reference Coriolis forms (import them from there).
 """
 
 from __future__ import annotations
 
 from tests.helpers.cli import CLI, InProcessCLI, ok, one_line_refusal, run_cli
-from tests.helpers.configs import SMALL, merged, robot_config, small_config, write_config
+from tests.helpers.configs import SMALL, merged, planar3_config, robot_config, small_config, task_config, write_config
 from tests.helpers.events import pause_at, wait_for, wait_for_path
 from tests.helpers.paths import ROOT, tracked_robot_names
 from tests.helpers.robots import random_q
 from tests.helpers.runs import Run, copy_run, small_run
-from tests.helpers.servers import dask_scheduler_argv, free_port, moto_s3, moto_server, scheduler_address
+from tests.helpers.servers import DASK, PY, dask_scheduler_argv, free_port, moto_s3, moto_server, scheduler_address
 
 __all__ = [
     "CLI",
+    "DASK",
+    "PY",
     "InProcessCLI",
     "ROOT",
     "SMALL",
@@ -35,12 +39,14 @@ __all__ = [
     "ok",
     "one_line_refusal",
     "pause_at",
+    "planar3_config",
     "random_q",
     "robot_config",
     "run_cli",
     "scheduler_address",
     "small_config",
     "small_run",
+    "task_config",
     "tracked_robot_names",
     "wait_for",
     "wait_for_path",

@@ -5,12 +5,15 @@ TOML (tomli_w). No test edits a config's text.
   dict can be written anywhere;
 - :func:`merged` changes a config table by table (nested dicts merge, anything else replaces);
 - :func:`write_config` writes a dict as TOML;
-- :func:`small_config` writes one of the suite's small runs (:data:`SMALL`), optionally changed.
+- :func:`small_config` writes one of the suite's small runs (:data:`SMALL`), optionally changed;
+- :func:`planar3_config` writes the planar3 run of the reliability and cluster tests;
+- :func:`task_config` writes a task-space config with another ``[grid]`` table.
 """
 
 from __future__ import annotations
 
 import copy
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -50,7 +53,7 @@ def robot_config(name: str) -> dict[str, Any]:
     data = tomllib.loads((CONFIGS / f"{name}.toml").read_text())
     for table, key in PATH_KEYS:
         value = data.get(table, {}).get(key)
-        if isinstance(value, str) and not Path(value).is_absolute() and "://" not in value:
+        if isinstance(value, str) and not Path(value).is_absolute() and not re.match(r"^[a-z][a-z0-9+]*:", value):
             data[table][key] = str((CONFIGS / value).resolve())
     return data
 
@@ -81,3 +84,39 @@ def small_config(tmp: Path, arm: str = "puma560", *, name: str | None = None, **
     ``small_config(tmp, "planar3", grid={"seed": 2}, stats={"rays": 66})``."""
     data = merged(merged(robot_config(arm), SMALL[arm]), changes)
     return write_config(tmp / (name or {"planar3": "p3.toml"}.get(arm, "small.toml")), data)
+
+
+def planar3_config(
+    tmp: Path, count: int, *, seed: int = 7, name: str = "cfg.toml", urdf: Path | str | None = None
+) -> Path:
+    """``tmp/NAME``: planar3 on ``count`` random configurations (``seed``), two actuator sets
+    (original, half), a speed level and a point: the run of the reliability and cluster tests.
+    ``urdf``: another URDF path (e.g. a relative one, as a user writes it)."""
+    robot = robot_config("planar3")["robot"]
+    if urdf is not None:
+        robot["urdf"] = str(urdf)
+    data = {
+        "robot": robot,
+        "grid": {"kind": "random", "count": count, "seed": seed},
+        "actuator_sets": [{"name": "original"}, {"name": "half", "scale_peak_torque": [0.5, 0.5, 0.5]}],
+        "levels": [{"vel_lin": 0.2}],
+        "points": [{"name": "p1", "acc_lin": 2.0}],
+    }
+    return write_config(tmp / name, data)
+
+
+def task_config(
+    tmp: Path,
+    grid: str | Mapping[str, Any],
+    robot: str = "puma560_task",
+    task: list[str] | None = None,
+    name: str = "c",
+) -> Path:
+    """``tmp/NAME.toml``: ``configs/ROBOT.toml`` with ``grid`` in place of its ``[grid]`` table (a
+    dict, or the TOML text of a ``[grid]`` table, parsed) and, if given, the task rows ``task``."""
+    table = tomllib.loads(grid)["grid"] if isinstance(grid, str) else dict(grid)
+    data = robot_config(robot)
+    data["grid"] = table
+    if task is not None:
+        data["robot"]["task"] = list(task)
+    return write_config(tmp / f"{name}.toml", data)

@@ -5,11 +5,19 @@ xdist workers never collide)."""
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from tests.helpers.events import wait_for
+from tests.helpers.paths import ROOT
+
+#: The Python of the checkout's .venv (else this interpreter), and its ``dask`` command.
+PY = str(ROOT / ".venv" / "bin" / "python")
+if not Path(PY).exists():
+    PY = sys.executable
+DASK = str(Path(PY).parent / "dask")
 
 
 def scheduler_address(sched_file: Path, timeout: float = 30.0) -> str:

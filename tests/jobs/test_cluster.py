@@ -32,15 +32,20 @@ from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_p
 from pipeline.errors import OutputError, WorkerError  # noqa: E402
 from pipeline.jobs.mapping import MapOptions  # noqa: E402
 from pipeline.jobs.maps import run_map  # noqa: E402
-from tests.helpers import (  # noqa: E402
+from tests.helpers import (  # noqa: E402  # noqa: E402
+    DASK,
+    PY,
+    ROOT,
     dask_scheduler_argv,
     moto_s3,
     pause_at,
+    planar3_config,
+    robot_config,
     run_cli,  # noqa: E402
     scheduler_address,
     wait_for_path,
+    write_config,
 )
-from tests.jobs.test_reliability import DASK, PY, ROBOT, ROOT, write_config  # noqa: E402
 
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
 pytestmark = pytest.mark.slow
@@ -89,7 +94,7 @@ def manifest(out: str) -> dict:
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     d = tmp_path_factory.mktemp("ref")
-    cfg = write_config(d, 240)
+    cfg = planar3_config(d, 240)
     refs = {c: d / f"ref{c}" for c in (8, 24)}
     for c, r in refs.items():
         run_map("planar3", str(cfg), r, options=MapOptions(scheduler="sync", chunk=c, progress=False))
@@ -332,7 +337,7 @@ def test_stale_derived_outputs_on_s3_are_refused(s3, small, tmp_path, capsys):
     keep = f"{BUCKET}/runs/stale-kept"
     for name in ("stats", "figures", "planar3.rrd", "planar3.rrd.provenance.json"):
         fs.copy(f"{loc.key}/{name}", f"{keep}/{name}", recursive=True)
-    code, _, e = run_cli(map_argv(write_config(tmp_path, 240, seed=8), out, 24) + ["--overwrite"], capsys)
+    code, _, e = run_cli(map_argv(planar3_config(tmp_path, 240, seed=8), out, 24) + ["--overwrite"], capsys)
     assert code == 0, e
     assert not any((loc / n).exists() for n in ("stats", "figures", "planar3.rrd", "planar3.rrd.provenance.json"))
     for name in ("stats", "figures", "planar3.rrd", "planar3.rrd.provenance.json"):  # the old run's, put back
@@ -545,15 +550,13 @@ def test_loopback_cluster_from_empty_directory_writes_verified_s3_dataset(s3, sm
     (client_dir / "configs").mkdir(parents=True)
     empty.mkdir()
     (client_dir / "configs" / "planar3.urdf").write_bytes((ROOT / "configs" / "urdf" / "planar3.urdf").read_bytes())
-    write_config(
+    planar3_config(
         client_dir / "configs", 240, name="my.toml", urdf=Path("planar3.urdf")
     )  # relative paths, as a user writes them
     rows = pl.DataFrame({"q1": [0.1 * i for i in range(50)], "q2": [0.3] * 50, "q3": [-0.2] * 50})
     rows.write_csv(client_dir / "configs" / "rows.csv")
-    (client_dir / "configs" / "file.toml").write_text(
-        ROBOT.replace(str(ROOT / "configs" / "urdf" / "planar3.urdf"), "planar3.urdf")
-        + '\n[grid]\nkind = "file"\npath = "rows.csv"\n'
-    )
+    robot = robot_config("planar3")["robot"] | {"urdf": "planar3.urdf"}
+    write_config(client_dir / "configs" / "file.toml", {"robot": robot, "grid": {"kind": "file", "path": "rows.csv"}})
     hidden = tmp_path / ".moved-away"
     orig = mapping.make_job
 
@@ -634,7 +637,7 @@ def test_overwrite_on_s3_removes_only_dcmaps_objects(s3, tmp_path, capsys):
     fs = fsspec.filesystem("s3", use_listings_cache=False, skip_instance_cache=True)
     out = f"s3://{BUCKET}/runs/ow"
     fs.pipe_file(f"{BUCKET}/runs/ow/notes/todo.txt", b"keep")
-    cfg = write_config(tmp_path, 240)
+    cfg = planar3_config(tmp_path, 240)
     line = _one_line(*run_cli(map_argv(cfg, out, 24) + ["--overwrite"], capsys)[::2])
     assert f"{out}/notes/todo.txt: not a file dcmap wrote" in line
     fs.rm(f"{BUCKET}/runs/ow/notes/todo.txt")
@@ -642,7 +645,7 @@ def test_overwrite_on_s3_removes_only_dcmaps_objects(s3, tmp_path, capsys):
     assert code == 0, e
     fs.pipe_file(f"{BUCKET}/runs/ow/notes/todo.txt", b"keep")
     code, _, e = run_cli(
-        map_argv(write_config(tmp_path, 240, seed=9, name="cfg9.toml"), out, 24) + ["--overwrite"], capsys
+        map_argv(planar3_config(tmp_path, 240, seed=9, name="cfg9.toml"), out, 24) + ["--overwrite"], capsys
     )
     assert code == 0, e
     assert fs.cat_file(f"{BUCKET}/runs/ow/notes/todo.txt") == b"keep"

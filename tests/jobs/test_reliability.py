@@ -16,7 +16,6 @@ import shutil
 import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -30,60 +29,20 @@ import pipeline.jobs.mapping as mapping
 from pipeline.datasets.storage import DATASETS, run_lock
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.helpers import dask_scheduler_argv, pause_at, scheduler_address, wait_for_path
+from tests.helpers import (
+    DASK,
+    PY,
+    ROOT,
+    dask_scheduler_argv,
+    pause_at,
+    planar3_config,
+    scheduler_address,
+    wait_for_path,
+)
 from tests.helpers import run_cli as cli
 
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
 pytestmark = pytest.mark.slow
-
-ROOT = Path(__file__).resolve().parents[2]
-PY = str(ROOT / ".venv" / "bin" / "python")
-if not Path(PY).exists():
-    PY = sys.executable
-DASK = str(Path(PY).parent / "dask")
-
-ROBOT = f"""
-[robot]
-name = "planar3"
-urdf = "{ROOT / "configs" / "urdf" / "planar3.urdf"}"
-frame = "tip"
-task = ["x", "z", "wy"]
-gear_ratios = [50.0, 50.0, 50.0]
-actuators = [
-  {{ name = "m1", peak_torque = 1.2, max_speed = 300.0, rotor_inertia = 2.0e-5 }},
-  {{ name = "m2", peak_torque = 0.6, max_speed = 300.0, rotor_inertia = 1.0e-5 }},
-  {{ name = "m3", peak_torque = 0.16, max_speed = 400.0, rotor_inertia = 2.0e-6 }},
-]
-"""
-
-
-def write_config(tmp_path: Path, count: int, seed: int = 7, name: str = "cfg.toml", urdf: Path | None = None) -> Path:
-    text = ROBOT
-    if urdf is not None:
-        text = text.replace(str(ROOT / "configs" / "urdf" / "planar3.urdf"), str(urdf))
-    text += f"""
-[grid]
-kind = "random"
-count = {count}
-seed = {seed}
-
-[[actuator_sets]]
-name = "original"
-
-[[actuator_sets]]
-name = "half"
-scale_peak_torque = [0.5, 0.5, 0.5]
-
-[[levels]]
-vel_lin = 0.2
-
-[[points]]
-name = "p1"
-acc_lin = 2.0
-"""
-    p = tmp_path / name
-    p.write_text(text)
-    return p
 
 
 def env() -> dict:
@@ -147,7 +106,7 @@ def assert_no_partial_parts(out: Path, chunk: int, size: int) -> None:
 def small(tmp_path_factory):
     """A config of 240 configurations x 2 actuator sets and its uninterrupted reference runs."""
     d = tmp_path_factory.mktemp("ref")
-    cfg = write_config(d, 240)
+    cfg = planar3_config(d, 240)
     refs = {}
     for chunk in (3, 4, 6, 24):
         refs[chunk] = d / f"ref{chunk}"
@@ -238,7 +197,7 @@ def test_stale_temp_files_removed_at_next_run_start(small, tmp_path):
 
 def test_dask_worker_killed_mid_run(small, tmp_path):
     cfg, _ = small
-    big = write_config(tmp_path, 480, seed=11, name="big.toml")
+    big = planar3_config(tmp_path, 480, seed=11, name="big.toml")
     ref = tmp_path / "ref"
     run_map("planar3", str(big), ref, options=MapOptions(scheduler="sync", chunk=3, progress=False))
     out = tmp_path / "out"
@@ -317,7 +276,7 @@ def test_dask_worker_killed_mid_run(small, tmp_path):
 
 
 def test_concurrent_run_refused_and_dead_runs_lock_taken_over(tmp_path, capsys):
-    cfg = write_config(tmp_path, 240)
+    cfg = planar3_config(tmp_path, 240)
     out = tmp_path / "out"
     first = subprocess.Popen(
         map_args(cfg, out, 2), cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE

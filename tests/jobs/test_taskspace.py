@@ -23,40 +23,11 @@ from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map  # every kind of grid
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import axis_spin, matrix_to_quat, quat_to_matrix, super_fibonacci
-from tests.helpers import run_cli
+from tests.helpers import robot_config, run_cli, task_config, write_config
+from tests.helpers.kinematics import fk, rot_angle
 from tests.tolerance import assert_close, assert_frames_close
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def task_config(tmp: Path, grid: str, robot: str = "puma560_task", task: str | None = None, name: str = "c") -> Path:
-    """configs/<robot>.toml with absolute paths and ``grid`` in place of its [grid] table."""
-    src = (ROOT / "configs" / f"{robot}.toml").read_text()
-    head, rest = src.split("[grid]", 1)
-    rest = "[[actuator_sets]]" + rest.split("[[actuator_sets]]", 1)[1]
-    head = head.replace('urdf = "urdf/', f'urdf = "{ROOT}/configs/urdf/').replace(
-        'catalog = "../', f'catalog = "{ROOT}/'
-    )
-    if task is not None:
-        head = head.replace('task = ["x", "y", "z", "wx", "wy", "wz"]', f"task = {task}")
-    p = tmp / f"{name}.toml"
-    p.write_text(head + grid + "\n" + rest)
-    return p
-
-
-def fk(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pinocchio's operational frame position (N, 3) and rotation (N, 3, 3): the independent FK."""
-    data = robot.model.createData()
-    P, R = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
-    for i, qi in enumerate(q):
-        pin.framesForwardKinematics(robot.model, data, qi)
-        P[i], R[i] = data.oMf[robot.frame_id].translation, data.oMf[robot.frame_id].rotation
-    return P, R
-
-
-def rot_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """Angle of Ra Rbᵀ per row [rad], by Pinocchio's log3."""
-    return np.array([np.linalg.norm(pin.log3(a @ b.T)) for a, b in zip(Ra, Rb)])
 
 
 # --------------------------------------------------------------------------------------- config
@@ -113,7 +84,7 @@ def test_bad_task_grid_cli_exit_2_and_nothing_written(tmp_path, capsys):
 
 def test_position_only_task_refuses_orientations(tmp_path):
     grid = '[grid]\nkind = "task"\nbox = { x = [0, 1], y = [0, 1], z = [0, 1], step = 0.5 }\norientations = "any"\n'
-    cfg = task_config(tmp_path, grid, task='["x", "y", "z"]')
+    cfg = task_config(tmp_path, grid, task=["x", "y", "z"])
     with pytest.raises(ConfigError, match="grid.orientations: a position-only task"):
         load_config("x", cfg)
 
@@ -380,7 +351,7 @@ def test_position_only_task_samples_the_wrist_continuum(tmp_path):
         '[grid]\nkind = "task"\nbox = { x = [0.4, 0.5], y = [0.1, 0.1], z = [0.1, 0.1], step = 0.1 }\n'
         "seeds = 6\ncontinuum_samples = 2\n"
     )
-    cfg_path = task_config(tmp_path, grid, task='["x", "y", "z"]')
+    cfg_path = task_config(tmp_path, grid, task=["x", "y", "z"])
     out = tmp_path / "out"
     run_map("x", str(cfg_path), out, options=MapOptions(scheduler="sync", progress=False))
     cfg = load_config("x", cfg_path)
@@ -589,12 +560,10 @@ def test_closed_form_applies_to_the_puma_only():
 def test_panda_task_config_maps_a_continuum_end_to_end(tmp_path):
     """configs/panda_task.toml on 2 voxels: joint 7 held at its 8 sample values, the other joints
     solved; every reported solution reaches its target (Pinocchio FK) with q7 on the grid."""
-    src = (ROOT / "configs" / "panda_task.toml").read_text()
-    src = src.replace(
-        "x = [0.3, 0.7], y = [-0.3, 0.3], z = [0.1, 0.5]", "x = [0.4, 0.5], y = [0.0, 0.0], z = [0.3, 0.3]"
-    )
-    cfg_path = tmp_path / "panda_task.toml"
-    cfg_path.write_text(src.replace('"../catalogs/', f'"{ROOT}/catalogs/'))
+    data = robot_config("panda_task")
+    assert data["grid"]["box"] | {"x": [0.3, 0.7], "y": [-0.3, 0.3], "z": [0.1, 0.5]} == data["grid"]["box"]
+    data["grid"]["box"] |= {"x": [0.4, 0.5], "y": [0.0, 0.0], "z": [0.3, 0.3]}
+    cfg_path = write_config(tmp_path / "panda_task.toml", data)
     cfg = load_config("x", cfg_path)
     assert cfg.grid.continuum_joints == (6,) and cfg.grid.n_voxels == 2 and cfg.grid.n_orientations == 4
     out = tmp_path / "out"

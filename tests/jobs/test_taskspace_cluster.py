@@ -18,9 +18,8 @@ from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import matrix_to_quat
-from tests.helpers import dask_scheduler_argv, scheduler_address
-from tests.jobs.test_reliability import DASK
-from tests.jobs.test_taskspace import fk, task_config
+from tests.helpers import DASK, dask_scheduler_argv, scheduler_address, task_config
+from tests.helpers.kinematics import fk
 
 pytestmark = pytest.mark.slow
 
