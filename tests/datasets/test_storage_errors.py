@@ -4,6 +4,7 @@ size limit) in record, stats and plot."""
 
 from __future__ import annotations
 
+import os
 import resource
 
 import pytest
@@ -12,13 +13,6 @@ from tests.helpers import free_port, moto_server, ok, one_line_refusal, small_co
 
 pytest.importorskip("s3fs")
 pytest.importorskip("moto")
-
-
-@pytest.fixture
-def cli(proc_cli):
-    """This module is about processes (an environment without credentials, setrlimit in the child):
-    its command line runs in a subprocess."""
-    return proc_cli
 
 
 S3 = {"AWS_DEFAULT_REGION": "us-east-1", "AWS_EC2_METADATA_DISABLED": "true", "AWS_MAX_ATTEMPTS": "2"}
@@ -45,8 +39,8 @@ def test_unreachable_endpoint(cli):
 
 
 def test_no_credentials(cli, tmp_path):
-    cli.env = {k: v for k, v in cli.env.items() if not k.startswith("AWS_")}
-    env = {**S3, "AWS_ENDPOINT_URL": f"http://127.0.0.1:{free_port()}", "AWS_SHARED_CREDENTIALS_FILE": "/dev/null"}
+    env = {k: None for k in os.environ if k.startswith("AWS_")}
+    env |= {**S3, "AWS_ENDPOINT_URL": f"http://127.0.0.1:{free_port()}", "AWS_SHARED_CREDENTIALS_FILE": "/dev/null"}
     env["AWS_CONFIG_FILE"] = str(tmp_path / "none")
     for args in COMMANDS[:3]:
         assert "no credentials" in _no_traceback(cli(*args, env=env)), args
@@ -66,8 +60,10 @@ def test_wrong_credentials_say_so_not_use_overwrite(cli, moto_with_auth):
         assert "access denied: the credentials are wrong" in line, (args, line)
 
 
-def test_full_disk_in_record_stats_plot_is_one_line(cli, tmp_path):
-    """RLIMIT_FSIZE (EFBIG, as ENOSPC: the write fails) in the derived commands."""
+def test_full_disk_in_record_stats_plot_is_one_line(proc_cli, tmp_path):
+    """RLIMIT_FSIZE (EFBIG, as ENOSPC: the write fails) in the derived commands (set in the child
+    process: ``proc_cli``)."""
+    cli = proc_cli
     cfg = small_config(tmp_path, "planar3", grid={"count": 1000}, run={"chunk": 1000})
     out = tmp_path / "out"
     ok(cli("map", cfg, "--out", out, "--scheduler", "sync"))
@@ -86,10 +82,12 @@ def test_full_disk_in_record_stats_plot_is_one_line(cli, tmp_path):
     assert leftovers == []
 
 
-def test_worker_failures_go_to_the_worker_log_not_the_terminal(cli, tmp_path):
+def test_worker_failures_go_to_the_worker_log_not_the_terminal(proc_cli, tmp_path):
     """Worker-side failures printed 50+ lines of `distributed.worker - ERROR` before the right
     final line (issue 23). A fault injected where a worker writes its part: one line on stderr,
-    the tracebacks in OUT/map-workers.log (named in the manifest)."""
+    the tracebacks in OUT/map-workers.log (named in the manifest). What reaches the terminal of a
+    real command with local worker processes: ``proc_cli``."""
+    cli = proc_cli
     cfg = small_config(tmp_path, "planar3", grid={"count": 600}, run={"chunk": 100})
     out = tmp_path / "out"
     r = cli("map", cfg, "--out", out, "--workers", "2", env={"DCMAP_FAULT": "map.write-part:fail"})

@@ -4,7 +4,7 @@
   :class:`subprocess.CompletedProcess` (``returncode``, ``stdout``, ``stderr``), exactly what the
   subprocess runner returns, so that a test reads the same either way. It isolates what a command
   changes in the process: the environment (``env=`` is applied for the call and restored), the
-  working directory (``cwd=``), the fault counters of :mod:`pipeline.faults`, the progress
+  working directory (``cwd=``; ``env`` values of ``None`` unset a variable), the fault counters of :mod:`pipeline.faults`, the progress
   setting of :mod:`pipeline.jobs.progress`, and the SIGINT/SIGTERM handlers (the CLI installs its
   own within :func:`pipeline.jobs.interrupt.installed`, which restores the caller's; this runner
   checks that it did).
@@ -32,7 +32,7 @@ _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 @contextlib.contextmanager
-def _isolated(env: Mapping[str, str] | None, cwd: str | Path | None) -> Iterator[None]:
+def _isolated(env: Mapping[str, str | None] | None, cwd: str | Path | None) -> Iterator[None]:
     """Apply ``env`` and ``cwd`` for the block; restore them, the fault counters and the progress
     setting after it, and check that the signal handlers are the caller's again."""
     from pipeline import faults
@@ -43,7 +43,11 @@ def _isolated(env: Mapping[str, str] | None, cwd: str | Path | None) -> Iterator
     saved_quiet = dict(progress._state)
     handlers = {s: signal.getsignal(s) for s in _SIGNALS}
     faults._counts.clear()
-    os.environ.update({k: str(v) for k, v in (env or {}).items()})
+    for k, v in (env or {}).items():  # None: unset
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = str(v)
     if cwd is not None:
         os.chdir(cwd)
     try:
@@ -62,7 +66,7 @@ def _isolated(env: Mapping[str, str] | None, cwd: str | Path | None) -> Iterator
 
 
 def run_cli(
-    argv: list | tuple, capsys: object = None, *, env: Mapping[str, str] | None = None, cwd: str | Path | None = None
+    argv: list | tuple, capsys: object = None, *, env: Mapping[str, str | None] | None = None, cwd: str | Path | None = None
 ) -> subprocess.CompletedProcess:
     """Run ``python -m pipeline ARGV`` in-process: a CompletedProcess (returncode, stdout, stderr).
 
