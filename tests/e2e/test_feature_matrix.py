@@ -15,8 +15,6 @@ both from Pinocchio directly.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +25,7 @@ import polars as pl
 import pytest
 from scipy.optimize import linprog
 
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 #: A catalogue spanning every class's torques (motor side, 0.05 ... 2000 N·m), monotone for the optimiser.
@@ -142,16 +140,8 @@ def robot_section(arm: Arm) -> tuple[str, str]:
 
 def cli(*argv) -> tuple[int, str, str]:
     """``python -m pipeline ARGV`` in-process (real parsing, real files): (exit code, stdout, stderr)."""
-    from pipeline.cli import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            main([str(a) for a in argv])
-            code = 0
-        except SystemExit as e:
-            code = e.code if isinstance(e.code, int) else 1
-    return code, out.getvalue(), err.getvalue()
+    code, out, err = run_cli(list(argv))
+    return code, out, err
 
 
 @dataclass

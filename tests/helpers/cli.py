@@ -3,11 +3,12 @@
 - :func:`run_cli` runs ``python -m pipeline ARGV`` in this process and returns a
   :class:`subprocess.CompletedProcess` (``returncode``, ``stdout``, ``stderr``), exactly what the
   subprocess runner returns, so that a test reads the same either way. It isolates what a command
-  changes in the process: the environment (``env=`` is applied for the call and restored), the
-  working directory (``cwd=``; ``env`` values of ``None`` unset a variable), the fault counters of :mod:`pipeline.faults`, the progress
-  setting of :mod:`pipeline.jobs.progress`, and the SIGINT/SIGTERM handlers (the CLI installs its
-  own within :func:`pipeline.jobs.interrupt.installed`, which restores the caller's; this runner
-  checks that it did).
+  changes in the process: the environment (``env=`` is applied for the call and restored; a
+  value ``None`` unsets a variable), the working directory (``cwd=``), the fault counters of
+  :mod:`pipeline.faults`, the progress setting of :mod:`pipeline.jobs.progress`, and the
+  SIGINT/SIGTERM handlers (the CLI installs its own within
+  :func:`pipeline.jobs.interrupt.installed`, which restores the caller's; this runner checks that
+  it did).
 - :class:`InProcessCLI` is the ``cli`` fixture: ``cli("map", cfg, "--out", out)`` in ``tmp_path``.
 - :class:`CLI` runs the real command in a subprocess (real exit codes, real signals, a real
   SIGKILL): the ``proc_cli`` fixture, for the tests about processes (interrupts, kills, installed
@@ -66,7 +67,11 @@ def _isolated(env: Mapping[str, str | None] | None, cwd: str | Path | None) -> I
 
 
 def run_cli(
-    argv: list | tuple, capsys: object = None, *, env: Mapping[str, str | None] | None = None, cwd: str | Path | None = None
+    argv: list | tuple,
+    capsys: object = None,
+    *,
+    env: Mapping[str, str | None] | None = None,
+    cwd: str | Path | None = None,
 ) -> subprocess.CompletedProcess:
     """Run ``python -m pipeline ARGV`` in-process: a CompletedProcess (returncode, stdout, stderr).
 

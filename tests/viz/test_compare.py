@@ -12,20 +12,15 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from tests.helpers import run_cli
+from tests.helpers import ok, run_cli
 
 A, B = "original", "redesign_j3_half"
 QS = ["acc_lin_max", "acc_ang_max", "force_max", "moment_max", "alpha_pct", "point_p1_scale", "payload_max_p1"]
 
 
-def main(argv: list) -> None:
-    """``python -m pipeline ARGV`` in-process; fails unless it exits 0."""
-    from pipeline.cli import main as cli_main
-
-    try:
-        cli_main([str(a) for a in argv])
-    except SystemExit as e:
-        assert e.code in (0, None), e.code
+def main(argv: list) -> str:
+    """``python -m pipeline ARGV`` in-process (:func:`run_cli`); fails unless it exits 0; its stdout."""
+    return ok(run_cli(argv)).stdout
 
 
 @pytest.fixture(scope="module")
@@ -40,13 +35,7 @@ def run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def compared(run):
     """The JSON of `compare OUT --sets original,redesign_j3_half --json` and the compare/ frame."""
-    import contextlib
-    import io
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        main(["compare", run, "--sets", f"{A},{B}", "--json", "--config-id", "67"])
-    doc = json.loads(buf.getvalue())
+    doc = json.loads(main(["compare", run, "--sets", f"{A},{B}", "--json", "--config-id", "67"]))
     return doc, pl.read_parquet(run / "compare" / f"part-{A}--{B}.parquet")
 
 
