@@ -19,6 +19,9 @@ if not Path(PY).exists():
     PY = sys.executable
 DASK = str(Path(PY).parent / "dask")
 
+#: The bucket of the tests on a moto S3 server (each server is its own: no two workers share one).
+BUCKET = "dcmap-test"
+
 
 def scheduler_address(sched_file: Path, timeout: float = 30.0) -> str:
     """The address in a ``dask scheduler --scheduler-file`` file, once it is whole (the scheduler

@@ -32,7 +32,7 @@ from pipeline.datasets.storage import DATASETS, ObjectPath, out_location, part_p
 from pipeline.errors import OutputError, WorkerError  # noqa: E402
 from pipeline.jobs.mapping import MapOptions  # noqa: E402
 from pipeline.jobs.maps import run_map  # noqa: E402
-from tests.helpers import (  # noqa: E402  # noqa: E402
+from tests.helpers import (  # noqa: E402
     DASK,
     PY,
     ROOT,
@@ -46,11 +46,11 @@ from tests.helpers import (  # noqa: E402  # noqa: E402
     wait_for_path,
     write_config,
 )
+from tests.helpers.servers import BUCKET  # noqa: E402
 
 #: Subprocesses, kills and clusters: the slow tier (`make test-fast` leaves it out).
 pytestmark = pytest.mark.slow
 
-BUCKET = "dcmap-test"
 KEYS = {"capability": ["config_id", "actuator_set"], "dcc": ["config_id", "actuator_set", "level", "segment"]}
 
 
@@ -246,7 +246,7 @@ def test_plot_on_s3_uploads_the_figures(visual, capsys):
 
 def test_report_on_s3_equals_the_local_one(visual, capsys):
     """`report` reads the run and its figures from the bucket and uploads report.html there."""
-    from tests.viz.test_report import Page
+    from tests.helpers.html import Page
 
     _, out, local = visual
     for o in (out, str(local)):

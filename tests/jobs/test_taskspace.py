@@ -593,14 +593,14 @@ def s3_env(tmp_path):
     pytest.importorskip("s3fs")
     pytest.importorskip("moto")
     from tests.helpers import moto_s3
-    from tests.jobs.test_cluster import BUCKET
+    from tests.helpers.servers import BUCKET
 
     with moto_s3(tmp_path, BUCKET) as env:
         yield env
 
 
 def test_taskspace_map_on_an_object_store(box_map, s3_env, capsys):
-    from tests.jobs.test_cluster import BUCKET
+    from tests.helpers.servers import BUCKET
 
     cfg, ref, _ = box_map
     out = f"s3://{BUCKET}/taskspace"

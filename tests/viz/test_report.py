@@ -7,52 +7,24 @@ from __future__ import annotations
 import base64
 import json
 import shutil
-from html.parser import HTMLParser
 
 import numpy as np
 import polars as pl
 import pytest
 
-from tests.helpers import run_cli
-from tests.viz.test_compare import main
+from tests.helpers import ok, run_cli
+from tests.helpers.html import parse
 
 A, B = "original", "redesign_j3_half"
-
-
-class Page(HTMLParser):
-    """Every tag with its attributes, the number cells (data-key -> data-value), the text."""
-
-    def __init__(self):
-        super().__init__()
-        self.tags: list[tuple[str, dict]] = []
-        self.numbers: dict[str, float | None] = {}
-        self.text: list[str] = []
-
-    def handle_starttag(self, tag, attrs):
-        a = dict(attrs)
-        self.tags.append((tag, a))
-        if "data-key" in a:
-            assert a["data-key"] not in self.numbers, a["data-key"]
-            self.numbers[a["data-key"]] = None if a["data-value"] == "null" else float(a["data-value"])
-
-    def handle_data(self, data):
-        self.text.append(data)
-
-
-def parse(path) -> Page:
-    p = Page()
-    p.feed(path.read_text(encoding="utf-8"))
-    return p
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """PUMA 560 mapped with both sets, stats and figures; then the report."""
     out = tmp_path_factory.mktemp("rep") / "puma560"
-    main(["map", "puma560", "--out", out, "--scheduler", "sync", "-q"])
-    main(["stats", "puma560", "--out", out, "-q"])
-    main(["plot", "puma560", "--out", out, "-q"])
-    main(["report", out, "-q"])
+    for argv in (["map", "puma560", "--scheduler", "sync"], ["stats", "puma560"], ["plot", "puma560"]):
+        ok(run_cli([*argv, "--out", out, "-q"]))
+    ok(run_cli(["report", out, "-q"]))
     return out
 
 
