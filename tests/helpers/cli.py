@@ -5,10 +5,10 @@
   subprocess runner returns, so that a test reads the same either way. It isolates what a command
   changes in the process: the environment (``env=`` is applied for the call and restored; a
   value ``None`` unsets a variable), the working directory (``cwd=``), the fault counters of
-  :mod:`pipeline.faults`, the progress setting of :mod:`pipeline.jobs.progress`, and the
-  SIGINT/SIGTERM handlers (the CLI installs its own within
-  :func:`pipeline.jobs.interrupt.installed`, which restores the caller's; this runner checks that
-  it did).
+  :mod:`pipeline.faults`, the progress setting of :mod:`pipeline.jobs.progress`, the levels of the
+  cluster's loggers, and the SIGINT/SIGTERM handlers (the CLI installs its own within
+  :func:`pipeline.jobs.interrupt.installed`, which restores the caller's; this runner checks
+  that it did).
 - :class:`InProcessCLI` is the ``cli`` fixture: ``cli("map", cfg, "--out", out)`` in ``tmp_path``.
 - :class:`CLI` runs the real command in a subprocess (real exit codes, real signals, a real
   SIGKILL): the ``proc_cli`` fixture, for the tests about processes (interrupts, kills, installed
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 import os
 import signal
 import subprocess
@@ -30,6 +31,7 @@ from pathlib import Path
 from tests.helpers.paths import ROOT
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_LOGGERS = ("distributed", "tornado", "asyncio")
 
 
 @contextlib.contextmanager
@@ -43,6 +45,7 @@ def _isolated(env: Mapping[str, str | None] | None, cwd: str | Path | None) -> I
     saved_cwd = os.getcwd()
     saved_quiet = dict(progress._state)
     handlers = {s: signal.getsignal(s) for s in _SIGNALS}
+    levels = {n: logging.getLogger(n).level for n in _LOGGERS}
     faults._counts.clear()
     for k, v in (env or {}).items():  # None: unset
         if v is None:
@@ -58,6 +61,8 @@ def _isolated(env: Mapping[str, str | None] | None, cwd: str | Path | None) -> I
         os.environ.clear()
         os.environ.update(saved_env)
         faults._counts.clear()
+        for n, level in levels.items():  # an interrupted command quietens them (pipeline.jobs.interrupt)
+            logging.getLogger(n).setLevel(level)
         progress._state.clear()
         progress._state.update(saved_quiet)
         leaked = {s: h for s, h in handlers.items() if signal.getsignal(s) is not h}
