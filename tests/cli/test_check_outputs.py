@@ -17,8 +17,7 @@ import pytest
 
 from pipeline.api import check_trajectory, load_config
 from pipeline.errors import InputError
-from tests.conftest import run_cli
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 
 def write_traj(path: Path, q: np.ndarray, t: np.ndarray | None = None, extra: dict | None = None) -> Path:

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import re
 
-from tests.conftest import run_cli
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 
 def test_plot_and_report_of_a_map_that_reached_nothing_are_one_line(tmp_path, capsys):

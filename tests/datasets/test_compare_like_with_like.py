@@ -16,8 +16,7 @@ import pytest
 
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.conftest import run_cli
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 GRID = '[grid]\nkind = "sets"\nunit = "rad"\nvalues = [{a}, [0.3, 1.0]]\n'
 A_VALUES = "[-0.5, 0.0, 0.5]"

@@ -15,9 +15,7 @@ import pytest
 
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.conftest import run_cli
-from tests.datasets.test_query_sandbox import planar2_config
-from tests.helpers import pause_at, wait_for
+from tests.helpers import pause_at, planar2_config, run_cli, wait_for
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.datasets.storage import ObjectPath, out_location
 from pipeline.errors import OutputError
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 REFUSED = [" s3://b/p", "s3://b/p ", "s:bucket/p", "a:b/c", "s3:/caps/chk", "s3:bucket/p", "file:relative",
            "ftp://host/p", "http://host/p", "", "out\nput", "out\tput", "out\x00put"]  # fmt: skip
@@ -68,7 +68,7 @@ def test_every_command_refuses_it_and_creates_nothing(tmp_path, monkeypatch, cap
 def test_record_output_never_replaces_a_runs_manifest_or_another_runs_files(tmp_path, capsys):
     from pipeline.jobs.mapping import MapOptions
     from pipeline.jobs.maps import run_map
-    from tests.datasets.test_query_sandbox import planar2_config
+    from tests.helpers import planar2_config
 
     runs = {}
     for k in ("a", "b"):

@@ -12,20 +12,9 @@ import pytest
 
 from pipeline.jobs.mapping import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.conftest import run_cli
-from tests.helpers import ROOT
+from tests.helpers import planar2_config, run_cli
 
 SECRET = "TOPSECRET-7f3a9c"
-
-
-def planar2_config(tmp: Path, count: int = 12, chunk: int = 6) -> Path:
-    """configs/planar2.toml with an absolute URDF path and a small random grid."""
-    text = (ROOT / "configs" / "planar2.toml").read_text()
-    text = text.replace('urdf = "urdf/', f'urdf = "{ROOT / "configs" / "urdf"}/')
-    text = text.replace("count = 2000", f"count = {count}") + f"\n[run]\nchunk = {chunk}\n"
-    p = tmp / "p2.toml"
-    p.write_text(text)
-    return p
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,16 @@ from conftest). ``from tests.helpers import X`` reads every name below; the modu
 from __future__ import annotations
 
 from tests.helpers.cli import CLI, InProcessCLI, ok, one_line_refusal, run_cli
-from tests.helpers.configs import SMALL, merged, planar3_config, robot_config, small_config, task_config, write_config
+from tests.helpers.configs import (
+    SMALL,
+    merged,
+    planar2_config,
+    planar3_config,
+    robot_config,
+    small_config,
+    task_config,
+    write_config,
+)
 from tests.helpers.events import pause_at, wait_for, wait_for_path
 from tests.helpers.paths import ROOT, tracked_robot_names
 from tests.helpers.robots import random_q
@@ -39,6 +48,7 @@ __all__ = [
     "ok",
     "one_line_refusal",
     "pause_at",
+    "planar2_config",
     "planar3_config",
     "random_q",
     "robot_config",

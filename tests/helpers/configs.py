@@ -86,6 +86,13 @@ def small_config(tmp: Path, arm: str = "puma560", *, name: str | None = None, **
     return write_config(tmp / (name or {"planar3": "p3.toml"}.get(arm, "small.toml")), data)
 
 
+def planar2_config(tmp: Path, count: int = 12, chunk: int = 6, *, name: str = "p2.toml") -> Path:
+    """``tmp/NAME``: planar2 (the built-in config) on ``count`` random configurations in chunks of
+    ``chunk``: the small run of the query-sandbox and input-gate tests."""
+    changes = {"grid": {"count": count}, "run": {"chunk": chunk}}
+    return write_config(tmp / name, merged(robot_config("planar2"), changes))
+
+
 def planar3_config(
     tmp: Path, count: int, *, seed: int = 7, name: str = "cfg.toml", urdf: Path | str | None = None
 ) -> Path:

@@ -31,9 +31,7 @@ from polars.testing import assert_frame_equal
 from pipeline.jobs.maprun import MapOptions
 from pipeline.jobs.maps import run_map
 from pipeline.jobs.stats import run_stats
-from tests.datasets.test_derived import one_line_refusal
-from tests.helpers import small_config, wait_for_path
-from tests.test_taskspace import task_config
+from tests.helpers import one_line_refusal, small_config, task_config, wait_for_path
 
 pytestmark = pytest.mark.slow
 

@@ -12,8 +12,7 @@ import pytest
 from pipeline.datasets import plan
 from pipeline.errors import ConfigError
 from pipeline.model.config import load_config
-from tests.conftest import run_cli
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 
 def task_config(tmp: Path, box: str, chunk: int = 2400) -> Path:
