@@ -161,18 +161,18 @@ def test_check_replaces_its_own_output_and_lists_it_in_its_manifest(traj, tmp_pa
     assert man["command"] == "check" and man["settings"]["payload"] == 0
 
 
-def test_a_killed_check_leaves_no_summary_that_disagrees_with_its_parts(cli, traj, tmp_path):
+def test_a_killed_check_leaves_no_summary_that_disagrees_with_its_parts(proc_cli, traj, tmp_path):
     out = tmp_path / "results"
-    r = cli("check", "planar2", traj, "--out", out, "--no-figure", "--no-recording")
+    r = proc_cli("check", "planar2", traj, "--out", out, "--no-figure", "--no-recording")
     assert r.returncode in (0, 1), r.stderr
-    r = cli("check", "planar2", traj, "--out", out, "--payload", "5", "--no-figure", "--no-recording",
+    r = proc_cli("check", "planar2", traj, "--out", out, "--payload", "5", "--no-figure", "--no-recording",
             env={"DCMAP_FAULT": "check.after-parts:kill"})  # fmt: skip
     assert r.returncode == -signal.SIGKILL, r.stderr
     part = out / "check" / "part-original-000000.parquet"
     assert pq.read_schema(part).metadata[b"dcmap.payload_kg"] == b"5"  # the new parts
     assert not (out / "check" / "summary.json").exists()  # the old summary (payload 0) is gone
     assert not (out / "check" / "provenance.json").exists()  # the output is absent, not mixed
-    r = cli("check", "planar2", traj, "--out", out, "--payload", "5", "--no-figure", "--no-recording")
+    r = proc_cli("check", "planar2", traj, "--out", out, "--payload", "5", "--no-figure", "--no-recording")
     assert r.returncode in (0, 1), r.stderr
     assert json.loads((out / "check" / "summary.json").read_text())["payload"] == 5
     assert not any(n.startswith(".") for n in os.listdir(out))  # no lock or temp file left

@@ -86,12 +86,12 @@ def test_a_part_rewritten_with_other_bytes_makes_its_stats_stale(full, tmp_path,
     assert code == 2 and f"its input {key} changed since" in err
 
 
-def test_a_second_stats_on_one_folder_is_refused_naming_the_holder(cli, full, tmp_path, capsys):
+def test_a_second_stats_on_one_folder_is_refused_naming_the_holder(proc_cli, full, tmp_path, capsys):
     out = tmp_path / "run"
     shutil.copytree(full, out)
     marks = tmp_path / "marks"
     marks.mkdir()
-    first = cli.start("stats", "planar2", "--out", out, "--scheduler", "sync",
+    first = proc_cli.start("stats", "planar2", "--out", out, "--scheduler", "sync",
                       env=pause_at(marks, "stats.part_done", 1))  # fmt: skip
     try:
         wait_for(lambda: (marks / "stats.part_done.1").exists() or first.poll() is not None, "the first stats")

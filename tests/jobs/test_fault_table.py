@@ -41,6 +41,13 @@ TASK_GRID = (
 )
 
 
+
+@pytest.fixture
+def cli(proc_cli):
+    """The writers of the fault table run as real processes (kills, pauses, a concurrent holder)."""
+    return proc_cli
+
+
 @dataclass(frozen=True)
 class Writer:
     """A writing command of the fault table.
