@@ -3,6 +3,7 @@
 #   make test                bootstrap .venv if missing, run the whole test suite
 #   make test-fast           the suite without its slow tier (the inner loop, under 5 minutes)
 #   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
+#   make test-browser        the report and the docs site in headless Chromium (apt-get install -y chromium)
 #   make lint                bootstrap .venv if missing, run ruff and mypy
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
 #   make docs                bootstrap .venv, build the docs site offline in strict mode -> docs/_build/html
@@ -18,7 +19,7 @@ STAMP := $(VENV)/.installed
 # reseed the global RNGs, and no test relies on them).
 SEED ?= $(shell date +%s)
 
-.PHONY: setup map test test-fast test-random lint bench clean urdf docs
+.PHONY: setup map test test-fast test-random test-browser lint bench clean urdf docs
 
 setup: $(STAMP)
 
@@ -36,14 +37,20 @@ map: $(STAMP)
 	$(PY) -m pipeline plot $(ROBOT)
 	$(PY) -m pipeline report $(ROBOT)
 
+# The browser tier (marker `browser`) runs only in `make test-browser`.
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -m "not browser"
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+	$(PY) -m pytest -m "not slow and not browser"
 
 test-random: $(STAMP)
-	$(PY) -m pytest --random-order-bucket=module --random-order-seed=$(SEED)
+	$(PY) -m pytest -m "not browser" --random-order-bucket=module --random-order-seed=$(SEED)
+
+# report.html and the docs site in Debian's headless Chromium: no console error, no network
+# request, every figure loaded. Chromium missing is a failure, not a skip.
+test-browser: $(STAMP)
+	$(PY) -m pytest -m browser
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
 lint: $(STAMP)

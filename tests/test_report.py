@@ -108,7 +108,8 @@ def test_worst_configurations_and_their_limiting_actuators(run):
     page = parse(run / "report.html")
     cap = pl.read_parquet(str(run / "capability" / "*.parquet"))
     for s in (A, B):
-        f = cap.filter(pl.col("actuator_set") == s).sort(["alpha_pct", "config_id"]).head(5)
+        f = cap.filter(pl.col("actuator_set") == s)
+        f = f.filter(pl.col("gravity_feasible") & ~pl.col("singular")).sort(["alpha_pct", "config_id"]).head(5)
         for r in f.iter_rows(named=True):
             k = r["config_id"]
             assert page.numbers[f"worst/{s}/{k}/alpha_pct"] == pytest.approx(r["alpha_pct"], rel=1e-12)
@@ -124,7 +125,7 @@ def test_run_section_and_recording_hint(run):
     for words in (
         man["fingerprint"],
         "480 configurations",
-        "scale_peak_torque = [1, 1, 0.5, 1, 1, 1]",
+        "p1: acc_lin = 9.8",
         "vel_lin = 0.1",
     ):
         assert words in text, words

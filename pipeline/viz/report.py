@@ -24,15 +24,19 @@ from __future__ import annotations
 
 import base64
 import html
+import math
+import numbers
 from typing import TYPE_CHECKING, Any
 
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.storage import Location, out_location
+from pipeline.errors import OutputError
 
 if TYPE_CHECKING:
     import polars as pl
 
     from pipeline.datasets.compare import Comparison
+    from pipeline.model.config import RunConfig
 
 #: Headline quantities: column -> (label, unit).
 HEADLINE = {
@@ -43,6 +47,10 @@ HEADLINE = {
     "moment_max": ("‖M‖_b", "N·m"),
 }
 WORST = 5
+#: A missing value, as the CLI prints it.
+MISSING = "–"
+#: Where the documentation site is, once built (``make docs`` in the dcmap source tree).
+DOCS = "docs/_build/html/index.html"
 STYLE = """
 body{font-family:system-ui,sans-serif;max-width:72rem;margin:2rem auto;padding:0 1rem;color:#222}
 table{border-collapse:collapse;margin:.5rem 0 1rem}td,th{border:1px solid #ccc;padding:.2rem .5rem;text-align:right}
@@ -56,15 +64,30 @@ def esc(x: object) -> str:
 
 
 def num_cell(key: str, v: Any) -> str:  # a JSON number or None
-    """A number cell: the value shown to 4 significant digits, in full in ``data-value``."""
-    if v is None:
-        return f'<td data-key="{esc(key)}" data-value="null">–</td>'
+    """A number cell: a count as an integer, a float to 4 significant digits (in full in
+    ``data-value``), a missing value as "–" (as the CLI prints it)."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return f'<td data-key="{esc(key)}" data-value="null">{MISSING}</td>'
+    if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+        return f'<td data-key="{esc(key)}" data-value="{int(v)}">{int(v)}</td>'
     return f'<td data-key="{esc(key)}" data-value="{float(v)!r}">{float(v):.4g}</td>'
 
 
-def headline(out: Location) -> dict[str, dict]:
-    """Per actuator set: ``n``, ``singular``, ``gravity_infeasible``, per quantity of
-    :data:`HEADLINE` min / median / max (null values left out), per point the share satisfied."""
+def text_of(v: object) -> str:
+    """A config value as the CLI prints it: "–" when missing, a list as ``a, b, c``."""
+    if v is None:
+        return MISSING
+    if isinstance(v, (list, tuple)):
+        return ", ".join(text_of(x) for x in v)
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def headline(out: Location, order: list[str] | None = None) -> dict[str, dict]:
+    """Per actuator set (in ``order``, the config's; sets not in it after, by name): ``n``,
+    ``singular``, ``gravity_infeasible``, per quantity of :data:`HEADLINE` min / median / max (null
+    values left out), per point the share satisfied."""
     import polars as pl
 
     from pipeline.datasets.storage import read_schema, scan_parts
@@ -90,11 +113,22 @@ def headline(out: Location) -> dict[str, dict]:
             d[c] = {s: row[f"{c}|{s}"] for s in ("min", "median", "max")}
         d["points"] = {c[6:-10]: row[f"{c}|share"] for c in pts}
         out_[str(row["actuator_set"])] = d
-    return out_
+    return {s: out_[s] for s in in_order(list(out_), order)}
 
 
-def worst_configurations(out: Location, n_joints: int, k: int = WORST) -> pl.DataFrame:
-    """Per set the ``k`` lowest-α configurations (‖v̇‖_b where α is null), ties by config_id."""
+def in_order(names: list[str], order: list[str] | None) -> list[str]:
+    """``names`` in ``order`` (the config's set order), the others after them by name."""
+    first = [s for s in order or [] if s in names]
+    return first + sorted(s for s in names if s not in first)
+
+
+def worst_configurations(
+    out: Location, n_joints: int, k: int = WORST, order: list[str] | None = None
+) -> tuple[pl.DataFrame, dict[str, int]]:
+    """Per set (in ``order``) the ``k`` lowest-α configurations (‖v̇‖_b where α is null, as for
+    m < n), ties by config_id, among the rows where capability is defined: gravity-feasible, not
+    singular and the key not null (the others have capabilities 0 or null by definition); and per
+    set the count of those other rows."""
     import polars as pl
 
     from pipeline.datasets.storage import scan_parts
@@ -106,9 +140,15 @@ def worst_configurations(out: Location, n_joints: int, k: int = WORST) -> pl.Dat
     lim = [c for c in ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment") if c in names]
     cols = ["actuator_set", "config_id", *q, *[c for c in HEADLINE if c in names], *lim]
     key = pl.coalesce(pl.col("alpha_pct"), pl.col("acc_lin_max")) if "alpha_pct" in names else pl.col("acc_lin_max")
-    f = lf.select(cols).with_columns(key.alias("_key")).collect()
-    f = f.sort(["actuator_set", "_key", "config_id"], nulls_last=True)
-    return f.group_by("actuator_set", maintain_order=True).head(k).drop("_key")
+    defined = pl.col("gravity_feasible") & ~pl.col("singular") & key.is_not_null()
+    f = lf.select([*cols, "gravity_feasible", "singular"]).with_columns(key.alias("_key"), defined.alias("_ok"))
+    f = f.collect()
+    others = {str(r[0]): int(r[1]) for r in f.group_by("actuator_set").agg((~pl.col("_ok")).sum()).iter_rows()}
+    sets = in_order(list(others), order)
+    rank = pl.col("actuator_set").replace_strict(sets, list(range(len(sets))), return_dtype=pl.Int64)
+    f = f.filter(pl.col("_ok")).with_columns(rank.alias("_set")).sort(["_set", "_key", "config_id"])
+    worst = f.group_by("_set", maintain_order=True).head(k).drop("_key", "_ok", "_set", "gravity_feasible", "singular")
+    return worst.select(cols), {s: others[s] for s in sets}
 
 
 def _table(head: list[str], rows: list[str]) -> str:
@@ -117,33 +157,73 @@ def _table(head: list[str], rows: list[str]) -> str:
 
 
 def run_section(man: Manifest) -> str:
-    """Robot, grid, sets, levels, points and provenance of the run."""
+    """Robot, grid, levels, points and provenance of the run."""
     cfg = man.config_tables
     rob = cfg.get("robot") or {}
     grid = man.grid or GridInfo()
     rows = [
         ("robot", f"{man.robot}: {rob.get('description', '')}"),
-        ("grid", f"{grid.kind}, {grid.size} configurations"),
-        ("actuator sets", "; ".join(_set_text(s) for s in cfg.get("actuator_sets") or [])),
+        ("grid", f"{grid.kind}, {text_of(grid.size)} configurations"),
         ("levels", "; ".join(_kv(lv) for lv in cfg.get("levels") or []) or "none"),
-        ("points", "; ".join(_kv(p) for p in cfg.get("points") or []) or "none"),
+        ("points", "; ".join(_point_text(p) for p in cfg.get("points") or []) or "none"),
         ("map fingerprint", man.fingerprint),
         ("dcmap version / schema", f"{man.version} / {man.schema_version}"),
-        ("git commit", man.git_commit),
-        ("mapped", f"{man.started} – {man.finished} ({man.status})"),
-        ("config", man.config),
+        ("git commit", text_of(man.git_commit)),
+        ("mapped", f"{text_of(man.started)} – {text_of(man.finished)} ({man.status})"),
+        ("config", text_of(man.config)),
     ]
     body = "".join(f'<tr><th class="l">{esc(k)}</th><td class="l">{esc(v)}</td></tr>' for k, v in rows)
     return f"<h2>The run</h2><table>{body}</table>"
 
 
 def _kv(d: dict) -> str:
-    return ", ".join(f"{k} = {v}" for k, v in d.items())
+    return ", ".join(f"{k} = {text_of(v)}" for k, v in d.items())
 
 
-def _set_text(s: dict) -> str:
-    rest = {k: v for k, v in s.items() if k != "name"}
-    return f"{s.get('name')}" + (f" ({_kv(rest)})" if rest else "")
+def _point_text(p: dict) -> str:
+    rest = {k: v for k, v in p.items() if k != "name"}
+    return f"{text_of(p.get('name'))}: {_kv(rest)}"
+
+
+def actuator_sets_section(man: Manifest, cfg: RunConfig | None, order: list[str]) -> str:
+    """The actuator sets, in the config's order: per joint and set the actuator, its peak torque
+    (N·m, after ``scale_peak_torque``) and its maximum speed (rad/s), from the run's config when
+    its parsed inputs are the mapped ones; otherwise the config tables the map recorded."""
+    if cfg is None:
+        return "<h2>Actuator sets</h2>" + _raw_sets_table(man.config_tables.get("actuator_sets") or [], order)
+    sets = [cfg.actuator_set(s) for s in order if s in {x.name for x in cfg.actuator_sets}]
+    head = ["joint"]
+    for s in sets:
+        head += [f"{s.name}: actuator", "τ_peak [N·m]", "ω_max [rad/s]"]
+    rows = []
+    for j in range(cfg.robot.n):
+        cells = [f'<td class="l">{j + 1}</td>']
+        for s in sets:
+            act = s.actuators[j]
+            cells += [
+                f'<td class="l">{esc(act.name)}</td>',
+                num_cell(f"sets/{s.name}/{j + 1}/peak_torque", act.peak_torque),
+                num_cell(f"sets/{s.name}/{j + 1}/max_speed", act.max_speed),
+            ]
+        rows.append(f"<tr>{''.join(cells)}</tr>")
+    return "<h2>Actuator sets</h2>" + _table(head, rows)
+
+
+def _raw_sets_table(tables: list, order: list[str]) -> str:
+    """The ``[[actuator_sets]]`` tables as recorded: one row per set, one column per key."""
+    by_name = {str(t.get("name")): t for t in tables if isinstance(t, dict)}
+    names = in_order(list(by_name), order)
+    keys = sorted({k for t in by_name.values() for k in t if k != "name"})
+
+    def cell(v: object) -> str:
+        if isinstance(v, list):  # actuators: catalogue names or inline tables
+            v = [x.get("name", "inline") if isinstance(x, dict) else x for x in v]
+        return f'<td class="l">{esc(text_of(v))}</td>'
+
+    rows = [
+        f'<tr><td class="l">{esc(n)}</td>{"".join(cell(by_name[n].get(k)) for k in keys)}</tr>' for n in names
+    ]
+    return _table(["set", *keys], rows)
 
 
 def headline_section(head: dict[str, dict]) -> str:
@@ -181,12 +261,24 @@ def img(png: bytes, caption: str) -> str:
     return f'<figure><img alt="{cap}" src="data:image/png;base64,{data}"><figcaption>{cap}</figcaption></figure>'
 
 
-def figures_section(out: Location) -> tuple[str, int]:
-    """The PNG figures of ``figures/`` embedded; (html, count)."""
+def figures_section(out: Location, sets: list[str]) -> tuple[str, int]:
+    """The PNG figures of ``figures/`` embedded, by kind and then in the order of ``sets``; (html, count)."""
     pngs: list[Location] = sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else []
+    pngs.sort(key=lambda p: figure_key(p.stem, sets))
     if not pngs:
         return f"<h2>Figures</h2><p>No figures: run <code>python -m pipeline plot ROBOT --out {esc(out)}</code>.</p>", 0
     return "<h2>Figures</h2>" + "".join(img(p.read_bytes(), p.stem) for p in pngs), len(pngs)
+
+
+def figure_key(stem: str, sets: list[str]) -> tuple[str, int, str]:
+    """Sort key of a figure named ``<kind>_<set>_<rest>``: the kind, the set's rank in ``sets``
+    (figures of no set first), the rest."""
+    for rank, name in sorted(enumerate(sets), key=lambda x: -len(x[1])):  # the longest name that fits
+        token = f"_{name}_"
+        if token in f"_{stem}_":
+            kind, _, rest = f"_{stem}_".partition(token)
+            return kind, rank, rest
+    return stem, -1, ""
 
 
 def comparison_section(cmp: Comparison) -> tuple[str, int]:
@@ -211,7 +303,7 @@ def comparison_section(cmp: Comparison) -> tuple[str, int]:
     head = ["quantity", "median ratio B/A", "q05", "q95", "improved (share)", "worsened (share)", "worst A", "worst B"]
     changed = [
         f"<li><code>{esc(c)}</code>: {d['changed']} configurations ("
-        + ", ".join(f"{t['a']} → {t['b']}: {t['count']}" for t in d["transitions"][:4])
+        + ", ".join(f"{text_of(t['a'])} → {text_of(t['b'])}: {t['count']}" for t in d["transitions"][:4])
         + ")</li>"
         for c, d in s["limiting"].items()
         if d["changed"]
@@ -230,8 +322,9 @@ def comparison_section(cmp: Comparison) -> tuple[str, int]:
     return text, len(figs)
 
 
-def worst_section(worst: pl.DataFrame) -> str:
-    """The worst configurations per set with their limiting actuators."""
+def worst_section(worst: pl.DataFrame, others: dict[str, int]) -> str:
+    """The worst configurations per set with their limiting actuators, among the rows where
+    capability is defined (``others``: per set, how many rows are not)."""
     cols = [c for c in worst.columns if c != "actuator_set"]
     rows = []
     for r in worst.iter_rows(named=True):
@@ -254,7 +347,12 @@ def worst_section(worst: pl.DataFrame) -> str:
         return c.replace("limiting_", "limiting actuator, ") if c.startswith("limiting_") else c
 
     head = ["set"] + [label(c) for c in cols]
-    return "<h2>Worst configurations</h2><p>Lowest α (‖v̇‖_b where α is null) per set.</p>" + _table(head, rows)
+    left = "; ".join(f"{esc(s)}: {n}" for s, n in others.items())
+    return (
+        "<h2>Worst configurations</h2><p>Lowest α (‖v̇‖_b where α is null) per set, among the configurations "
+        "where capability is defined (gravity-feasible and not singular). Left out, their capabilities being 0 "
+        f"or null by definition: {left}.</p>" + _table(head, rows)
+    )
 
 
 def recording_section(out: Location, robot: str) -> str:
@@ -280,14 +378,12 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats", out / "figures"])
     robot = str(man.robot)
-    head = headline(out)
-    n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None
-    if n_joints is None:
-        from pipeline.model.config import load_config
-
-        n_joints = load_config(robot, man.config).robot.n
-    figs, count = figures_section(out)
-    sets = [s for s in run_sets(man) if s in head] or sorted(head)
+    cfg = mapped_config(man)
+    order = run_sets(man)
+    head = headline(out, order)
+    sets = list(head)
+    n_joints = cfg.robot.n if cfg is not None else _n_joints(man)
+    figs, count = figures_section(out, sets)
     comparisons = ""
     for other in sets[1:]:
         text, k = comparison_section(compare_runs(str(out), sets=(sets[0], other)))
@@ -295,13 +391,14 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
         count += k
     parts = [
         f"<h1>dcmap run report: {esc(robot)}</h1>",
-        f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code>, then <code>site/index.html</code>"
-        " · the method: Bowling &amp; Khatib's Dynamic Capability Equations.</p>",
+        f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code> in the dcmap source tree, then "
+        f"<code>{DOCS}</code> · the method: Bowling &amp; Khatib's Dynamic Capability Equations.</p>",
         run_section(man),
+        actuator_sets_section(man, cfg, sets),
         headline_section(head),
         figs,
         f"<h2>Comparison of the sets</h2>{comparisons}" if comparisons else "",
-        worst_section(worst_configurations(out, n_joints)),
+        worst_section(*worst_configurations(out, n_joints, order=sets)),
         recording_section(out, robot),
     ]
     doc = (
@@ -312,6 +409,32 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
         + "</body></html>\n"
     )
     return doc, man, count
+
+
+def mapped_config(man: Manifest) -> RunConfig | None:
+    """The run's config, loaded again, when what it parses to is what the map used (the
+    fingerprint part ``parsed``); else None (the file moved, or was edited since)."""
+    from pipeline.errors import DcmapError
+    from pipeline.model.config import load_config
+
+    try:
+        cfg = load_config(*man.robot_config())
+    except DcmapError:
+        return None
+    same = cfg.fingerprint_parts().get("parsed") == (man.fingerprint_parts or {}).get("parsed")
+    return cfg if same else None
+
+
+def _n_joints(man: Manifest) -> int:
+    """The number of joints from the recorded config tables (its robot's actuators, else a set's
+    scale factors)."""
+    tables = man.config_tables
+    n = len((tables.get("robot") or {}).get("actuators") or [])
+    for t in tables.get("actuator_sets") or []:
+        n = n or len(t.get("scale_peak_torque") or t.get("actuators") or [])
+    if not n:
+        raise OutputError("the manifest records no joint count and its config does not load", "manifest.json")
+    return n
 
 
 def write_report(text: str, out: Location, man: Manifest) -> Location:
