@@ -43,6 +43,7 @@ import numpy as np
 
 from pipeline import SCHEMA_VERSION, __version__, faults
 from pipeline.datasets import derived
+from pipeline.datasets.counts import RunCounts, run_counts
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.plan import Task
 from pipeline.datasets.schema import dataset_metadata
@@ -113,6 +114,8 @@ class Summary:
     seconds: float = 0.0
     #: task-space maps only (pipeline.jobs.taskspace): targets, reached_targets, solutions, ik_seconds, dce_seconds
     task: dict | None = None
+    #: the whole run's counts, over every part on disk once the run ends (pipeline.datasets.counts)
+    run: RunCounts | None = None
 
     @property
     def rate(self) -> float:
@@ -691,6 +694,7 @@ def _run_joint(st: MapStart, qfile: np.ndarray | None, size: int, ntasks: int) -
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(loc)  # e.g. left by a worker killed mid-write whose task was re-run elsewhere
         summary.files = sorted(str(p) for ds in DATASETS for p in (loc / ds).glob("part-*.parquet"))
+        summary.run = run_counts(loc)
         manifest.rows = {"capability": size * len(sets)}
         manifest.rate_cfg_per_s = summary.rate
         finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done))

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline import faults
+from pipeline.datasets.counts import run_counts
 from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
 from pipeline.datasets.storage import (
@@ -319,6 +320,7 @@ def run_task_map(cfg: RunConfig, out: str | Location | None, opts: MapOptions) -
         summary.seconds = time.perf_counter() - t0
         clean_temp_files(loc)
         summary.files = sorted(str(p) for ds in TASK_DATASETS for p in (loc / ds).glob("part-*.parquet"))
+        summary.run = run_counts(loc)
         summary.task = totals
         manifest.taskspace_this_run = totals
         finish_manifest(manifest, loc, summary.seconds, ntasks, ntasks - len(done) * len(sets))

@@ -80,7 +80,8 @@ def test_the_report_renders_with_its_figures(browser: Browser, report: Path, tmp
     html = report.read_text(encoding="utf-8")
     assert len(page.images) == html.count("<img ") >= 18  # figures/ and the comparison's
     assert all(src.startswith("data:image/png") for src, _, _ in page.images)
-    assert page.requests == [report.as_uri()]  # the page itself and nothing else
+    # the page itself, then only its own data: URIs
+    assert [u for u in page.requests if not u.startswith("data:")] == [report.as_uri()]
 
 
 def test_the_docs_site_renders_with_its_figures(browser: Browser, site: Path, tmp_path: Path) -> None:
