@@ -715,8 +715,7 @@ def test_map_cli_lines_of_a_task_map(box_map, tmp_path, capsys):
     shutil.copytree(out, copy)
     code, o, err = run_cli(["map", "x", "--config", cfg, "--out", copy, "--scheduler", "sync", "--chunk", "30"], capsys)
     assert code == 0, err
-    first, second = o.strip().splitlines()
-    assert first.startswith(
-        "mapped 162 target poses: 12 parts (12 already complete), 0 rows written"
-    )  # 6 chunks x 2 sets
-    assert second.startswith("task space: 0 target poses solved this run")
+    first, second, third = o.strip().splitlines()
+    assert first.startswith("mapped 162 target poses x 2 actuator sets: ")  # the whole run
+    assert second.startswith("this call: 12 parts (12 already complete), 0 rows written")  # 6 chunks x 2 sets
+    assert third.startswith("task space: 0 target poses solved this run")

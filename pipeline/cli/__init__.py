@@ -119,15 +119,25 @@ def map_cmd(
 
 
 def map_summary_lines(s: Summary) -> list[str]:
-    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): counts, time, flags,
-    and the IK figures of a task-space map."""
+    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): the whole run's
+    counts (over every part on disk, also after a resume), then what this call wrote (parts, rows,
+    time, flags), and the IK figures of a task-space map."""
     what = "target poses" if s.task is not None else "configurations"
-    lines = [
-        f"mapped {s.configurations} {what}: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
-        "written "
-        f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
-        f"{s.gravity_infeasible} gravity-infeasible"
-    ]
+    run = s.run
+    lines = []
+    if run is not None:
+        colliding = "" if run.colliding is None else f", {run.colliding} colliding"
+        lines.append(
+            f"mapped {s.configurations} {what} x {len(run.sets)} actuator set{'' if len(run.sets) == 1 else 's'}: "
+            f"{run.rows} rows in {run.parts} "
+            f"capability parts; flagged: {run.singular} singular, {run.gravity_infeasible} gravity-infeasible, "
+            f"{run.outside_limits} outside the joint limits{colliding}"
+        )
+    lines.append(
+        f"this call: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows written in {s.seconds:.2f} s "
+        f"({s.rate:,.0f} rows/s); flagged: {s.singular} singular, {s.gravity_infeasible} gravity-infeasible; "
+        f"{len(s.files)} part files in the run"
+    )
     if s.task is not None:  # a task-space map (pipeline.jobs.taskspace)
         t = s.task
         pct = 100 * t["reached_targets"] / t["targets"] if t["targets"] else 0.0
