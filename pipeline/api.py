@@ -14,7 +14,7 @@ Every function here is also what the command line calls; the CLI only parses, ca
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from pipeline.datasets.compare import Comparison
     from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
+    from pipeline.jobs.inspect import Inspection
     from pipeline.jobs.mapping import Summary
     from pipeline.jobs.selection import Selection
     from pipeline.selection import SelectionResult
@@ -486,6 +487,18 @@ def compare(
 
         return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
     return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
+
+
+def inspect(
+    robot: str | Path, q: Sequence[float] | np.ndarray, *, actuators: str | None = None, point: str | None = None
+) -> Inspection:
+    """``dcmap inspect``: every intermediate of configuration ``q`` (n,) [rad] of ``robot``, with
+    the config's actuator set ``actuators`` (default: its first) and an optional ``point``
+    (``"vd,wd,F,M,v,w[,kg]"``): the JSON document (its ``actuator_set``, ``within_limits`` and
+    ``outside_limits`` fields) and the warning lines (:mod:`pipeline.jobs.inspect`)."""
+    from pipeline.jobs.inspect import inspect_configuration
+
+    return inspect_configuration(str(robot), np.asarray(q, dtype=float), actuators, point)
 
 
 def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:

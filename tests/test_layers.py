@@ -82,6 +82,7 @@ MODULES = {
         "trajectory_io",
         "taskspace",
         "compare",
+        "counts",
     ],
     "pipeline.jobs": [
         "mapping",
@@ -93,6 +94,7 @@ MODULES = {
         "init_urdf",
         "taskspace",
         "maps",
+        "inspect",
     ],
     "pipeline.viz": [
         "arm",

@@ -151,7 +151,7 @@ def map_summary_lines(s: Summary) -> list[str]:
 # inspect's options
 _Robot = Annotated[str, robot_arg()]
 _Q = Annotated[str, typer.Option("--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad")]
-_ACTUATOR_SET = "actuator set name from the config (default: the robot's)"
+_ACTUATOR_SET = "actuator set name from the config (default: its first [[actuator_sets]] entry)"
 _ActuatorSet = Annotated[str | None, typer.Option("--actuators", metavar="SET", help=_ACTUATOR_SET)]
 _POINT = "performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)"
 _Point = Annotated[str | None, typer.Option("--point", metavar="VD,WD,F,M,V,W[,KG]", help=_POINT)]
@@ -167,26 +167,16 @@ def inspect_cmd(
     quiet_: bool = quiet_option(),
 ) -> None:
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
-    the payload capacity in kg when the config has a [payload_capacity] table)."""
-    import numpy as np
+    the payload capacity in kg when the config has a [payload_capacity] table). The JSON names the
+    actuator set used (its config name) and whether q is within the URDF joint limits (a warning
+    line on stderr when not)."""
+    from pipeline import api
 
-    from pipeline.datasets.inspect_json import inspect_dict
-    from pipeline.dce.capability import evaluate
-    from pipeline.model.config import load_config, parse_point_text
-    from pipeline.model.robot import load_robot, read_toml, spec_path
-
-    rob = load_robot(robot)
-    for line in rob.warnings:
+    n = api.load_robot(robot).n
+    got = api.inspect(robot, parse_numbers(q, "--q", n), actuators=actuators, point=point)
+    for line in got.warnings:
         typer.echo(f"warning: {line}", err=True)
-    qv = np.array([parse_numbers(q, "--q", rob.n)])
-    # The run config is needed only for a named actuator set or a [payload_capacity] table: load it once.
-    needs_config = bool(actuators) or "payload_capacity" in read_toml(spec_path(robot))
-    cfg = load_config(robot) if needs_config else None
-    settings = cfg.payload_capacity if cfg is not None else None
-    acts = cfg.actuator_set(actuators) if cfg is not None and actuators else rob.actuators
-    points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
-    cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_capacity=settings)
-    typer.echo(jsonio.dumps(inspect_dict(cap, cap.payload, settings)))
+    typer.echo(jsonio.dumps(got.doc))
 
 
 @app.command("query")
