@@ -56,6 +56,7 @@ MODULES = {
         "payload",
         "capability",
         "trajectory",
+        "binding",
         "ik",
         "ik_pieper",
         "ik_ur",

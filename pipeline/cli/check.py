@@ -36,8 +36,32 @@ def _scale_text(s: dict) -> str:
     return f"largest feasible time scale below 1: s = {hi:.4g}{by}"
 
 
+def _constraint_text(c: dict, payload: float) -> str:
+    """One limit at the given timing: joint, cause, usage, where, value of limit."""
+    what = "its capacity" if c["kind"] == "torque" else "its limit"
+    load = f" holding {payload:g} kg" if payload and c["kind"] == "torque" else ""
+    usage = "no torque left" if c["usage"] == float("inf") else f"{c['usage']:.1%} of {what}"
+    return (
+        f"joint {c['joint']} {c['kind']} at {usage}{load} (sample {c['sample']}, t = {c['t']:.4g} s: "
+        f"{c['value']:.4g} of {c['limit']:.4g} {c['unit']})"
+    )
+
+
+def binding_text(s: dict, payload: float) -> str:
+    """The binding constraint of the trajectory as given (s = 1), then any other kind of limit it
+    also exceeds (:mod:`pipeline.dce.binding`)."""
+    b = s.get("binding")
+    if b is None:
+        return "no limit binds"
+    also = [c for c in s["constraints"][1:] if c["violated"]]
+    more = "".join(f"; also over: {_constraint_text(c, payload)}" for c in also)
+    return f"binding as given: {_constraint_text(b, payload)}{more}"
+
+
 def summary_lines(summary: dict) -> list[str]:
-    """The stdout summary of ``dcmap check``: one line for the trajectory, one per actuator set."""
+    """The stdout summary of ``dcmap check``: one line for the trajectory, one per actuator set:
+    the verdict, the binding constraint of the trajectory as given (sample, joint, cause, usage),
+    and only then what time scaling would allow."""
     d = summary
     spline = f"; {', '.join(d['derived'])} from the cubic spline of q" if d["derived"] else ""
     load = f"; payload {d['payload']:g} kg" if d["payload"] else ""
@@ -45,7 +69,6 @@ def summary_lines(summary: dict) -> list[str]:
         f"{d['robot']}: {d['samples']} samples over {d['duration']:.4g} s (checked at the samples only{spline}{load})"
     ]
     for s in d["sets"]:
-        w = s["worst"]
         verdict = (
             "feasible" if s["feasible"] else f"NOT feasible at {s['infeasible_samples']} of {d['samples']} samples"
         )
@@ -55,13 +78,10 @@ def summary_lines(summary: dict) -> list[str]:
             worst = max(u for u in th["usage"] if u == u)  # NaN: no continuous torque given
             verdict_t = "ok" if th["ok"] else "OVER"
             thermal = f"; thermal {verdict_t} (RMS {worst:.0%} of continuous, joint {th['limiting_joint']})"
-        where = f"joint {w['joint']} at t = {w['t']:.4g} s"
-        if w["usage"] == float("inf"):
-            worst_text = f"worst: {where}, beyond its rotor speed limit (no torque left)"
-        else:
-            worst_text = f"worst usage {w['usage']:.1%} ({where}, margin {w['margin']:.4g} N*m)"
         speed = f" ({s['over_speed_samples']} over a speed limit)" if s["over_speed_samples"] else ""
-        lines.append(f"{s['actuator_set']}: {verdict}{speed}; {worst_text}; {_scale_text(s)}{thermal}")
+        lines.append(
+            f"{s['actuator_set']}: {verdict}{speed}; {binding_text(s, d['payload'])}; {_scale_text(s)}{thermal}"
+        )
     return lines
 
 

@@ -208,7 +208,7 @@ class TrajectoryCheck:
             "derived": list(s.derived),
             "payload": self.payload,
             "feasible": self.feasible,
-            "sets": [set_summary(c, s.t) for c in self.sets],
+            "sets": [set_summary(c, s.t) | given_timing(c, s, joint_speed_limit(self.robot)) for c in self.sets],
         }
 
 
@@ -221,6 +221,19 @@ def _limit_dict(lim: Limit | None, t: np.ndarray) -> dict | None:
 def _nanmax(x: np.ndarray) -> float | None:
     """The largest non-NaN value (None if all are NaN)."""
     return float(np.nanmax(x)) if (~np.isnan(x)).any() else None
+
+
+def given_timing(c: SetCheck, samples: Samples, joint_limit: np.ndarray) -> dict:
+    """The trajectory as given (s = 1), :mod:`pipeline.dce.binding`: ``binding`` (the limit it
+    comes closest to or exceeds most: kind, sample, t, joint, usage, value, limit, unit,
+    violated) and ``constraints`` (the worst of each kind, largest usage first)."""
+    from pipeline.dce.binding import constraint_dicts, constraints
+
+    acts = c.actuators
+    cons = constraint_dicts(
+        constraints(c.torque, c.capacity, c.rotor_speed, acts.max_speed, samples.qd, joint_limit), samples.t
+    )
+    return {"binding": cons[0] if cons else None, "constraints": cons}
 
 
 def set_summary(c: SetCheck, t: np.ndarray) -> dict:

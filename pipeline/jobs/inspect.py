@@ -35,7 +35,9 @@ def outside_limits(rob: Robot, q: np.ndarray, tol: float = 1e-12) -> list[dict]:
     lo, hi = np.asarray(rob.lower, float), np.asarray(rob.upper, float)
     cont = np.asarray(rob.continuous, bool) if rob.continuous_joints else np.zeros(rob.n, bool)
     bad = ((q < lo - tol) | (q > hi + tol)) & ~cont
-    return [{"joint": j + 1, "q": float(q[j]), "lower": float(lo[j]), "upper": float(hi[j])} for j in np.flatnonzero(bad)]
+    return [
+        {"joint": j + 1, "q": float(q[j]), "lower": float(lo[j]), "upper": float(hi[j])} for j in np.flatnonzero(bad)
+    ]
 
 
 def limits_warning(out: list[dict]) -> str:
@@ -47,7 +49,9 @@ def limits_warning(out: list[dict]) -> str:
     )
 
 
-def inspect_configuration(robot: str, q: np.ndarray, actuators: str | None = None, point: str | None = None) -> Inspection:
+def inspect_configuration(
+    robot: str, q: np.ndarray, actuators: str | None = None, point: str | None = None
+) -> Inspection:
     """Evaluate q (n,) [rad] of ``robot`` (a built-in name or a config path) with its config's set
     ``actuators`` (default: the first) and the optional ``--point`` text; see the module docstring."""
     from pipeline.datasets.inspect_json import inspect_dict

@@ -220,9 +220,7 @@ def _raw_sets_table(tables: list, order: list[str]) -> str:
             v = [x.get("name", "inline") if isinstance(x, dict) else x for x in v]
         return f'<td class="l">{esc(text_of(v))}</td>'
 
-    rows = [
-        f'<tr><td class="l">{esc(n)}</td>{"".join(cell(by_name[n].get(k)) for k in keys)}</tr>' for n in names
-    ]
+    rows = [f'<tr><td class="l">{esc(n)}</td>{"".join(cell(by_name[n].get(k)) for k in keys)}</tr>' for n in names]
     return _table(["set", *keys], rows)
 
 

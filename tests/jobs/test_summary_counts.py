@@ -14,7 +14,7 @@ from pipeline.datasets.counts import RunCounts, part_counts, run_counts
 from tests.helpers import small_config
 
 #: joint 2's peak torque at 15 %: some configurations cannot be held against gravity.
-WEAK = "[[actuator_sets]]\nname = \"weak_j2\"\nscale_peak_torque = [1, 0.15, 1, 1, 1, 1]\n\n"
+WEAK = '[[actuator_sets]]\nname = "weak_j2"\nscale_peak_torque = [1, 0.15, 1, 1, 1, 1]\n\n'
 
 
 def map_cli(capsys: pytest.CaptureFixture[str], cfg: Path, out: Path) -> list[str]:

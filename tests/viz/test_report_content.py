@@ -86,7 +86,8 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     text = cfg.read_text()
     head, rest = text.split("[[actuator_sets]]", 1)
     rest = rest.split("[[levels]]", 1)[1]
-    sets = f'[[actuator_sets]]\nname = "{SETS[0]}"\nscale_peak_torque = {WEAK}\n\n[[actuator_sets]]\nname = "{SETS[1]}"\n\n'
+    sets = f'[[actuator_sets]]\nname = "{SETS[0]}"\nscale_peak_torque = {WEAK}\n\n'
+    sets += f'[[actuator_sets]]\nname = "{SETS[1]}"\n\n'
     cfg.write_text(head + sets + "[[levels]]" + rest)
     out = tmp / "out"
     cli("map", "puma560", "--config", cfg, "--out", out, "--scheduler", "sync", "-q")
