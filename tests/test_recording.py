@@ -169,11 +169,12 @@ def samples_within_tie(out_a: Path, out_b: Path, k: int) -> set[int]:
     """The samples of ``k`` configurations of two maps of the same grid: where their extremes
     (worst/best per set and column) differ, both configurations have the extreme value within the
     suite's tolerance. Returns the configurations in both samples."""
+    from pipeline.datasets.schema import symbol_of
     from pipeline.viz.sampling import EXTREMES, choose
 
     ca, cb = _capability(out_a), _capability(out_b)
     sa, sb = choose(ca, k), choose(cb, k)
-    col = {label: c for c, label in EXTREMES}
+    col = {symbol_of(c): c for c in EXTREMES}
     for s, ext in sa.extremes.items():
         rows = ca.filter(pl.col("actuator_set") == s)
         for what, ia in ext.items():
@@ -415,7 +416,7 @@ def test_big_maps_record_the_extremes_and_a_spread(rec, tmp_path):
     assert got == sorted(got) and len(got) == s.configs <= 8 and list(s.sample.ids) == got
     for set_ in SETS:  # brute force: the min and max of each column among the non-singular rows
         c = [row for row in cap.filter(pl.col("actuator_set") == set_).iter_rows(named=True) if not row["singular"]]
-        for col, _ in EXTREMES:
+        for col in EXTREMES:
             vals = [(row[col], row["config_id"]) for row in c if row[col] is not None]
             assert min(vals)[1] in got and max(vals)[1] in got
     assert "of 24 configurations" in s.sample.describe()

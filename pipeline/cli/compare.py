@@ -8,16 +8,6 @@ from pipeline import jsonio
 from pipeline.cli.app import allow_partial_option, app, flag, quiet, quiet_option
 from pipeline.errors import InputError
 
-#: (summary key, label) of the printed summary, in order.
-PRINTED = (
-    ("alpha_pct", "alpha"),
-    ("acc_lin_max", "|v'|_b"),
-    ("acc_ang_max", "|w'|_b"),
-    ("force_max", "|F|_b"),
-    ("moment_max", "|M|_b"),
-)
-
-
 def _sets(text: str | None) -> tuple[str, str] | None:
     if text is None:
         return None
@@ -37,10 +27,9 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
     a, b = summary["a"]["label"], summary["b"]["label"]
     tol = summary["tolerance"]
     lines = [f"compare {a} -> {b}: {summary['configurations']} configurations (tolerance {100 * tol:g} %)"]
-    names = dict(PRINTED) | {q: q for q in summary["quantities"] if q not in dict(PRINTED)}
-    for q, label in names.items():
-        s = summary["quantities"].get(q)
-        if s is None or not s["n_compared"]:
+    for q, s in summary["quantities"].items():  # in the summary's order
+        label = s["symbol"] if s.get("headline") else q  # headline symbols (the column spec), else the column
+        if not s["n_compared"]:
             continue
         r, w = s["ratio"], s["worst_case"]
         lines.append(
@@ -55,7 +44,8 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
             tr = ", ".join(f"{t['a'] or '-'}->{t['b'] or '-'}: {t['count']}" for t in s["transitions"][:4])
             lines.append(f"  {c}: changed in {s['changed']} configurations ({tr})")
     for row in rows:
-        parts = [f"{q} {_fmt(row[q]['a'])} -> {_fmt(row[q]['b'])}" for q in dict(PRINTED) if q in row]
+        heads = [q for q, s in summary["quantities"].items() if s.get("headline")]
+        parts = [f"{q} {_fmt(row[q]['a'])} -> {_fmt(row[q]['b'])}" for q in heads if q in row]
         lines.append(f"  config {row['config_id']}: " + ", ".join(parts))
     if summary.get("overlay"):
         lines.append(f"  no hypersurface overlay: {summary['overlay']}")

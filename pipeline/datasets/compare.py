@@ -43,7 +43,19 @@ from pipeline.datasets import derived
 from pipeline.datasets.derived import provenance, settings_hash
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.runs import read_run
-from pipeline.datasets.schema import BOOL, F64, I32, I64, STR, Column, arrow_schema, dataset_metadata
+from pipeline.datasets.schema import (
+    BOOL,
+    F64,
+    HEADLINE,
+    I32,
+    I64,
+    STR,
+    Column,
+    arrow_schema,
+    dataset_metadata,
+    symbol_of,
+    unit_of,
+)
 from pipeline.datasets.storage import Location, collect_columns, write_atomic, write_json_atomic
 from pipeline.errors import InputError, OutputError
 
@@ -53,27 +65,16 @@ if TYPE_CHECKING:
 #: Relative tolerance of "improved" / "worsened" (1 %).
 TOLERANCE = 0.01
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
-#: Fixed compared quantities: column -> (unit, symbol).
-FIXED = {
-    "acc_lin_max": ("m/s^2", "|v'|_b"),
-    "acc_ang_max": ("rad/s^2", "|w'|_b"),
-    "force_max": ("N", "|F|_b"),
-    "moment_max": ("N*m", "|M|_b"),
-    "alpha_pct": ("%", "alpha"),
-}
 FIXED_LIMITING = ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment")
 GRID_PARTS = ("config.grid", "grid_file")
 
 
 def quantities(names: list[str]) -> dict[str, tuple[str, str]]:
-    """The compared quantities among the capability columns ``names``: column -> (unit, symbol)."""
-    out = {c: v for c, v in FIXED.items() if c in names}
-    for c in names:
-        if c.startswith("point_") and c.endswith("_scale"):
-            out[c] = ("-", f"scale of point {c[6:-6]}")
-        elif c.startswith("payload_max_"):
-            out[c] = ("kg", f"m_max ({c[12:]})")
-    return out
+    """The compared quantities among the capability columns ``names``: column -> (unit, plain
+    symbol), both from the column spec: the headline quantities
+    (:data:`pipeline.datasets.schema.HEADLINE`), then each point's scale and each m_max."""
+    extra = [c for c in names if (c.startswith("point_") and c.endswith("_scale")) or c.startswith("payload_max_")]
+    return {c: (unit_of(c), symbol_of(c)) for c in [*(c for c in HEADLINE if c in names), *extra]}
 
 
 def limiting(names: list[str]) -> list[str]:
@@ -319,7 +320,10 @@ def summarize(cmp: Comparison) -> dict:
         "configurations": f.height,
         "tolerance": cmp.tolerance,
         "quantiles": list(QUANTILES),
-        "quantities": {q: quantity_summary(f, q, u, cmp.tolerance) for q, (u, _) in cmp.quantities.items()},
+        "quantities": {
+            q: quantity_summary(f, q, u, cmp.tolerance) | {"symbol": sym, "headline": q in HEADLINE}
+            for q, (u, sym) in cmp.quantities.items()
+        },
         "limiting": {q: limiting_summary(f, q) for q in cmp.limiting},
     }
 

@@ -15,6 +15,8 @@ The unit and description of each column travel in the Parquet field metadata (ke
 
 from __future__ import annotations
 
+import functools
+import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -62,6 +64,20 @@ WHEN = ("always", "m<n", "payload", "payload m<n")
 
 
 @dataclass(frozen=True)
+class Symbol:
+    """A quantity's display symbol in three notations: ``plain`` (ASCII: the CLI, logs),
+    ``unicode`` (the report, recordings) and ``latex`` (matplotlib mathtext: the figures). Each
+    may hold the placeholder of its spec's ``over`` ({p}: a point name)."""
+
+    plain: str
+    unicode: str
+    latex: str
+
+    def fill(self, subs: dict[str, str]) -> Symbol:
+        return Symbol(_fill(self.plain, subs), _fill(self.unicode, subs), _fill(self.latex, subs))
+
+
+@dataclass(frozen=True)
 class Spec:
     """One column of the spec.
 
@@ -72,7 +88,8 @@ class Spec:
     m < n where it differs. ``angular_unit``: the unit is ``-`` without angular task rows.
     ``entity``: the Rerun entity leaf where the recording names it differently. ``null``: when the
     value is null. ``position_only``: the description for a position-only task grid where it differs.
-    ``unit`` may hold ``{unit}`` (filled by the ``aggregate`` expansion)."""
+    ``unit`` may hold ``{unit}`` (filled by the ``aggregate`` expansion). ``symbol``: how the CLI,
+    the report and the figures show the quantity (:func:`symbol_of`)."""
 
     name: str
     type: pa.DataType
@@ -87,6 +104,7 @@ class Spec:
     entity: str = ""
     null: str = ""
     position_only: str = ""
+    symbol: Symbol | None = None
 
 
 @dataclass(frozen=True)
@@ -136,6 +154,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "balanced linear acceleration |v'|_b at rest, angular acceleration 0",
         "Capability.acc.x_intercept",
         entity="acc_lin_b",
+        symbol=Symbol("|v'|_b", "‖v̇‖_b", r"$\|\dot{v}\|_b$"),
     ),
     Spec(
         "acc_ang_max",
@@ -146,6 +165,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         angular_unit=True,
         entity="acc_ang_b",
         null="no angular task rows",
+        symbol=Symbol("|w'|_b", "‖ω̇‖_b", r"$\|\dot{\omega}\|_b$"),
     ),
     Spec(
         "force_max",
@@ -153,6 +173,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "N",
         "balanced force |F| sustained at rest (qdd = 0: |G^-T (g + J_v^T F)|_j <= Y_bound,j), moment 0",
         "Capability.force_curve.x_intercept",
+        symbol=Symbol("|F|_b", "‖F‖_b", r"$\|F\|_b$"),
     ),
     Spec(
         "moment_max",
@@ -161,6 +182,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         f"balanced moment |M| sustained at rest (qdd = 0), force 0 ({_NO_ANG})",
         "Capability.force_curve.y_intercept",
         null="no angular task rows",
+        symbol=Symbol("|M|_b", "‖M‖_b", r"$\|M\|_b$"),
     ),
     Spec(
         "force_max_moving",
@@ -188,6 +210,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         redundant="actuation efficiency: null, not defined with fewer task rows than joints (pipeline.dce.facets)",
         entity="alpha_pct",
         null="m < n",
+        symbol=Symbol("alpha", "α", r"$\alpha$"),
     ),
     Spec("limiting_lin", I32, "-", "actuator (1-based) limiting acc_lin_max", "Capability.acc.x_row"),
     Spec(
@@ -272,6 +295,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
                 "-",
                 "performance point {p}: largest scale alpha_i meeting the DCE (seed 001 eq. 11); inf if unbounded",
                 "Capability.point_results[k].scale",
+                symbol=Symbol("scale of point {p}", "scale of point {p}", "scale of point {p}"),
             ),
             Spec(
                 "point_{p}_satisfied",
@@ -304,6 +328,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "[payload_capacity] on top of [robot.payload]); the bound if it holds there",
         "PayloadInterval[hold].m_max",
         when="payload",
+        symbol=Symbol("m_max (hold)", "m_max (hold)", r"$m_{\max}$ (hold)"),
     ),
     Spec(
         "payload_min_hold",
@@ -331,6 +356,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
                 "performance point {p}: largest payload m with scale(m) >= 1 (m_max; the bound if it holds there)",
                 "PayloadInterval[point].m_max",
                 when="payload",
+                symbol=Symbol("m_max ({p})", "m_max ({p})", r"$m_{\max}$ ({p})"),
             ),
             Spec(
                 "payload_min_{p}",
@@ -867,3 +893,57 @@ def schema_problems(schema: pa.Schema, columns: Sequence[Column], where: str) ->
         elif wu != gu:
             out.append(f"{where}: column {n} has unit {gu!r}, documented {wu!r}")
     return out
+
+
+# --- Display symbols (issue 33): each quantity's plain, Unicode and LaTeX symbol lives on its spec
+# entry (``Spec.symbol``); the CLI, the report, the recordings and the figures read them here.
+
+#: The headline quantities, in the order every summary shows them (α first: the seeds' headline).
+HEADLINE = ("alpha_pct", "acc_lin_max", "acc_ang_max", "force_max", "moment_max")
+
+NOTATIONS = ("plain", "unicode", "latex")
+
+
+def _template(name: str) -> re.Pattern[str]:
+    """A spec name with placeholders ({p}, {i}, ...) as a regex whose groups are the placeholders."""
+    parts = re.split(r"\{(\w+)\}", name)
+    rx = "".join(re.escape(x) if k % 2 == 0 else f"(?P<{x}>.+)" for k, x in enumerate(parts))
+    return re.compile(f"^{rx}$")
+
+
+@functools.cache
+def _symbol_specs() -> tuple[tuple[re.Pattern[str], Spec], ...]:
+    return tuple((_template(s.name), s) for s in specs(CAPABILITY) if s.symbol is not None)
+
+
+def spec_of(column: str) -> Spec | None:
+    """The spec entry of a concrete capability column with a symbol (``point_p1_scale`` matches
+    ``point_{p}_scale``), or None."""
+    for rx, s in _symbol_specs():
+        if rx.match(column):
+            return s
+    return None
+
+
+def symbol_of(column: str, notation: str = "plain") -> str:
+    """The display symbol of a concrete capability column in ``notation`` (:data:`NOTATIONS`),
+    placeholders filled; the column name itself when its spec has no symbol."""
+    if notation not in NOTATIONS:
+        raise ValueError(f"notation {notation!r}; expected one of {NOTATIONS}")
+    for rx, s in _symbol_specs():
+        m = rx.match(column)
+        if m and s.symbol is not None:
+            return str(getattr(s.symbol.fill(m.groupdict()), notation))
+    return column
+
+
+def unit_of(column: str) -> str:
+    """The SI unit (ASCII, as in the Parquet metadata) of a concrete capability column with a
+    symbol; ``-`` when unknown."""
+    s = spec_of(column)
+    return s.unit if s is not None else "-"
+
+
+def unit_text(unit: str) -> str:
+    """An ASCII unit as the report prints it: ``m/s^2`` -> ``m/s²``, ``N*m`` -> ``N·m``."""
+    return unit.replace("^2", "²").replace("^3", "³").replace("*", "·")

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets.compare import Comparison
+from pipeline.datasets.schema import HEADLINE, symbol_of
 from pipeline.datasets.storage import Location
 from pipeline.viz.figures import AXIS_LABELS, style
 
@@ -28,14 +29,8 @@ if TYPE_CHECKING:
 #: (stat, line style) of the overlay; colours: one per set.
 OVERLAY_STATS = (("mean", "-"), ("min", "--"), ("max", ":"))
 SET_COLORS = ("tab:blue", "tab:red")
-HIST_QUANTITIES = ("alpha_pct", "acc_lin_max", "acc_ang_max", "force_max", "moment_max")
-HIST_LABELS = {
-    "alpha_pct": r"$\alpha$",
-    "acc_lin_max": r"$\|\dot{v}\|_b$",
-    "acc_ang_max": r"$\|\dot{\omega}\|_b$",
-    "force_max": r"$\|F\|_b$",
-    "moment_max": r"$\|M\|_b$",
-}
+#: The quantities whose ratio B / A is drawn (their LaTeX symbols: the column spec).
+HIST_QUANTITIES = HEADLINE
 
 
 def _stats_of(cmp: Comparison) -> tuple[pl.DataFrame | None, pl.DataFrame | None, StatsConfig | str]:
@@ -103,7 +98,7 @@ def ratio_histogram(cmp: Comparison) -> Figure:
     bins = np.geomspace(lo, hi, 41)
     for q, r in series.items():
         if r.size:
-            ax.hist(r, bins=bins, histtype="step", linewidth=1.4, label=f"{HIST_LABELS[q]} (median {np.median(r):.3g})")
+            ax.hist(r, bins=bins, histtype="step", linewidth=1.4, label=f"{symbol_of(q, 'latex')} (median {np.median(r):.3g})")
     ax.axvline(1.0, color="0.3", lw=0.8, ls="--")
     ax.set_xscale("log")
     ax.set_xlabel(f"ratio {cmp.b.label} / {cmp.a.label} (dimensionless)")

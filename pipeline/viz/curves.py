@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.datasets.schema import symbol_of
 from pipeline.viz.arrows import worst_labels
 from pipeline.viz.palette import actuator_colors
 from pipeline.viz.stream import Stream
@@ -62,7 +63,7 @@ def dcc_columns(
         strips = np.zeros((len(t), 2, 2))
         strips[:, 1, 0] = x
         lim = c["limiting_lin"].to_numpy()
-        labels = worst_labels(c, set_name, "|v'|_b", "limiting_lin", "limiting_lin_bound")
+        labels = worst_labels(c, set_name, symbol_of("acc_lin_max"), "limiting_lin", "limiting_lin_bound")
         return rr.LineStrips2D.columns(
             # rerun's LineStrip2DArrayLike admits float32 arrays only; it converts float64 ones
             strips=strips,  # type: ignore[arg-type]

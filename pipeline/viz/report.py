@@ -29,6 +29,7 @@ import numbers
 from typing import TYPE_CHECKING, Any
 
 from pipeline.datasets.manifest import GridInfo, Manifest
+from pipeline.datasets.schema import HEADLINE, symbol_of, unit_of, unit_text
 from pipeline.datasets.storage import Location, out_location
 from pipeline.errors import OutputError
 
@@ -38,14 +39,6 @@ if TYPE_CHECKING:
     from pipeline.datasets.compare import Comparison
     from pipeline.model.config import RunConfig
 
-#: Headline quantities: column -> (label, unit).
-HEADLINE = {
-    "alpha_pct": ("α", "%"),
-    "acc_lin_max": ("‖v̇‖_b", "m/s²"),
-    "acc_ang_max": ("‖ω̇‖_b", "rad/s²"),
-    "force_max": ("‖F‖_b", "N"),
-    "moment_max": ("‖M‖_b", "N·m"),
-}
 WORST = 5
 #: A missing value, as the CLI prints it.
 MISSING = "–"
@@ -233,7 +226,8 @@ def headline_section(head: dict[str, dict]) -> str:
         ("singular", ["singular"]),
         ("gravity-infeasible", ["gravity_infeasible"]),
     ]
-    for c, (label, unit) in HEADLINE.items():
+    for c in HEADLINE:
+        label, unit = symbol_of(c, "unicode"), unit_text(unit_of(c))
         if c in first:
             spec += [(f"{label} {st} [{unit}]", [c, st]) for st in ("min", "median", "max")]
     spec += [(f"point {p} met (share of configurations)", ["point", p, "share"]) for p in first["points"]]
@@ -341,7 +335,7 @@ def worst_section(worst: pl.DataFrame, others: dict[str, int]) -> str:
         if c.startswith("q") and c[1:].isdigit():
             return f"{c} [deg]"
         if c in HEADLINE:
-            return f"{HEADLINE[c][0]} [{HEADLINE[c][1]}]"
+            return f"{symbol_of(c, 'unicode')} [{unit_text(unit_of(c))}]"
         return c.replace("limiting_", "limiting actuator, ") if c.startswith("limiting_") else c
 
     head = ["set"] + [label(c) for c in cols]

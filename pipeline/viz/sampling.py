@@ -7,14 +7,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.datasets.schema import HEADLINE, symbol_of
+
 if TYPE_CHECKING:
     import polars as pl
 
 #: Default number of configurations put on the ``config`` timeline of a recording.
 DEFAULT_MAX_CONFIGS = 5000
 
-#: (column, label) whose worst (min) and best (max) configuration per actuator set is always recorded.
-EXTREMES = (("alpha_pct", "alpha"), ("acc_lin_max", "|v'|_b"), ("acc_ang_max", "|w'|_b"))
+#: The columns whose worst (min) and best (max) configuration per actuator set is always recorded
+#: (named by their plain symbols: the column spec).
+EXTREMES = HEADLINE[:3]
 
 
 @dataclass
@@ -59,7 +62,7 @@ class Chooser:
         self._ids.append(np.unique(ids))
         ext = self._ext.setdefault(set_name, {})
         ok = ~rows["singular"].fill_null(True).to_numpy()  # as polars: a null flag is not "non-singular"
-        for col, _ in EXTREMES:
+        for col in EXTREMES:
             v = rows[col].cast(float).to_numpy()
             m = ok & np.isfinite(v)
             if not m.any():
@@ -80,7 +83,8 @@ class Chooser:
         extremes: dict[str, dict[str, int]] = {}
         for s, ext in self._ext.items():
             e: dict[str, int] = {}
-            for col, label in EXTREMES:
+            for col in EXTREMES:
+                label = symbol_of(col)
                 if col in ext:
                     e[f"worst {label}"] = ext[col][0][1]
                     e[f"best {label}"] = ext[col][1][1]

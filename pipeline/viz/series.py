@@ -7,29 +7,34 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.datasets.schema import HEADLINE, spec_of
 from pipeline.viz.stream import Stream
 
 if TYPE_CHECKING:
     import polars as pl
 
-#: (entity name, unit, capability column): ``timeseries/NAME/SET``.
-SERIES = (
-    ("alpha_pct", "%", "alpha_pct"),
-    ("acc_lin_b", "m/s^2", "acc_lin_max"),
-    ("acc_ang_b", "rad/s^2", "acc_ang_max"),
-)
+#: The capability columns drawn as series ``timeseries/ENTITY/SET`` (entity name and unit: the
+#: column spec); ‖ω̇‖_b only with angular task rows.
+SERIES = HEADLINE[:3]
+
+
+def _entity(column: str) -> tuple[str, str]:
+    """(Rerun entity leaf, unit) of a series column, from its spec entry."""
+    s = spec_of(column)
+    assert s is not None, column
+    return s.entity or s.name, s.unit
 
 
 def series_names(angular: bool) -> list[str]:
     """The series a robot has: ``acc_ang_b`` only with angular task rows."""
-    return [name for name, _, _ in SERIES[: 3 if angular else 2]]
+    return [_entity(c)[0] for c in SERIES[: 3 if angular else 2]]
 
 
 def log_series_styles(stream: Stream, set_name: str, color: np.ndarray, angular: bool) -> None:
     """Static: the line style of each series of one actuator set (its name with the unit, ``color``)."""
     import rerun as rr
 
-    for name, unit, _ in SERIES[: 3 if angular else 2]:
+    for name, unit in (_entity(c) for c in SERIES[: 3 if angular else 2]):
         stream.log(
             f"timeseries/{name}/{set_name}", rr.SeriesLines(names=f"{set_name} [{unit}]", colors=color), static=True
         )
@@ -41,11 +46,7 @@ def send_series(stream: Stream, set_name: str, c: pl.DataFrame, angular: bool) -
     import rerun as rr
 
     t = c["config_id"].to_numpy()
-    stream.send(f"timeseries/alpha_pct/{set_name}", t, rr.Scalars.columns(scalars=c["alpha_pct"].to_numpy()))
-    stream.send(f"timeseries/acc_lin_b/{set_name}", t, rr.Scalars.columns(scalars=c["acc_lin_max"].to_numpy()))
-    if angular:
-        stream.send(
-            f"timeseries/acc_ang_b/{set_name}",
-            t,
-            rr.Scalars.columns(scalars=np.nan_to_num(c["acc_ang_max"].to_numpy())),
-        )
+    for col in SERIES[: 3 if angular else 2]:
+        v = c[col].to_numpy()
+        v = np.nan_to_num(v) if col == "acc_ang_max" else v  # no angular rows on some sets: 0, not a gap
+        stream.send(f"timeseries/{_entity(col)[0]}/{set_name}", t, rr.Scalars.columns(scalars=v))
