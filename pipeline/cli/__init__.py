@@ -88,12 +88,7 @@ def map_cmd(
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
     if scheduler.startswith("tcp://") and (not out or "://" not in out or out.startswith("file://")):
-        typer.echo(
-            "warning: --out is a local path: on a cluster of several hosts every worker must see it (a shared file "
-            "system); "
-            "use an object store, e.g. --out s3://BUCKET/PREFIX",
-            err=True,
-        )
+        typer.echo(f"warning: {LOCAL_OUT}", err=True)
     s = api.run_map(
         api.load_config(robot, config),
         out=out,
@@ -108,14 +103,28 @@ def map_cmd(
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
-    if s.outside_limits:
-        typer.echo(
-            f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "
-            "within_limits = false)",
-            err=True,
-        )
+    outside, rows = (s.run.outside_limits, s.run.rows) if s.run is not None else (s.outside_limits, s.rows)
+    if outside:
+        typer.echo(f"warning: {outside_limits_line(outside, rows)}", err=True)
     for line in map_summary_lines(s):
         typer.echo(line)
+
+
+#: The warning of a cluster map written to a local path: what it means, and whether to act.
+LOCAL_OUT = (
+    "--out is a local path: on a cluster of several hosts every worker writes there and must see it. No action "
+    "needed on one host or on a shared file system; otherwise use an object store, e.g. --out s3://BUCKET/PREFIX"
+)
+
+
+def outside_limits_line(outside: int, rows: int) -> str:
+    """The warning of a map whose grid reaches past the URDF joint limits: what it means, and
+    whether to act."""
+    return (
+        f"{outside} of {rows} rows have joint angles outside the URDF joint limits: the grid spans angles the URDF "
+        "does not allow; they are computed anyway and flagged (column within_limits = false). No action needed if "
+        "the grid is meant to span them; otherwise narrow [grid] or filter on within_limits"
+    )
 
 
 def map_summary_lines(s: Summary) -> list[str]:

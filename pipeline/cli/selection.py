@@ -104,7 +104,8 @@ def _warn_mixed(points: Iterable[PerformancePoint]) -> None:
         if p.mixed_velocity:
             typer.echo(
                 f"warning: point {p.name} has both |v| and |w| nonzero: the Coriolis term uses the conservative "
-                "mixed bound (beyond seed 001)",
+                "mixed bound (beyond seed 001), so the capability at this point may be understated. No action needed "
+                "unless you need seed 001's equations: then give |v| or |w| alone",
                 err=True,
             )
 

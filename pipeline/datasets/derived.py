@@ -513,4 +513,7 @@ def require_complete(out: Location, allow_partial: bool = False) -> tuple[Manife
         raise OutputError(
             f"{line}; run the same `map` command again to finish it, or pass --allow-partial", str(out), "manifest.json"
         )
-    return man, f"warning: {out}: {line}; using the parts on disk (--allow-partial)"
+    return man, (
+        f"warning: {out}: {line}; using the parts on disk (--allow-partial): the result covers those parts only. "
+        "No action needed if that is what you want; otherwise run the same `map` command again to finish it"
+    )

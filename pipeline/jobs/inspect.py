@@ -45,7 +45,8 @@ def limits_warning(out: list[dict]) -> str:
     joints = ", ".join(f"joint {d['joint']}: {d['q']:.6g} not in [{d['lower']:.6g}, {d['upper']:.6g}]" for d in out)
     return (
         f"q is outside the URDF joint limits ({joints}; rad, m for a prismatic joint): computed anyway, as the map "
-        "does for such rows (within_limits = false); check --q if this is not the pose you meant"
+        "does for such rows (within_limits = false). No action needed if this is the pose you meant; otherwise "
+        "check --q"
     )
 
 

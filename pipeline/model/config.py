@@ -345,7 +345,11 @@ def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) 
             if vel[j] > 0 and speed[j] > vel[j] * (1 + 1e-9):
                 over.append(f"{name} {speed[j]:.4g} rad/s > velocity {vel[j]:.4g}")
         if over:
-            out.append(f"{src}: actuator set {s.name!r}: drives exceed the URDF limits (joint side): {'; '.join(over)}")
+            out.append(
+                f"{src}: actuator set {s.name!r}: drives exceed the URDF limits (joint side): {'; '.join(over)}. "
+                "The map uses the drives' torque and speed, not the URDF's effort and velocity: no action needed if "
+                "the drives are right; otherwise lower them in [[actuator_sets]] (or correct the URDF)"
+            )
     return tuple(out)
 
 

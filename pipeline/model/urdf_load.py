@@ -216,7 +216,11 @@ def _joint(el: ET.Element, src: str, warnings: list[str]) -> UrdfJoint:
             raise RobotSpecError(f"axis: expected a nonzero direction, got {ax_el.get('xyz')!r}", src, key)  # type: ignore[union-attr]
         if abs(norm - 1.0) > 1e-9:
             axis = axis / norm
-            warnings.append(f"{src}: {key}: axis of norm {norm:.6g} normalised to {' '.join(f'{a:.9g}' for a in axis)}")
+            unit = " ".join(f"{a:.9g}" for a in axis)
+            warnings.append(
+                f"{src}: {key}: axis of norm {norm:.6g} normalised to {unit}: the direction is kept, so the model is "
+                "the same: no action needed unless you want this line gone (then normalise the axis in the URDF)"
+            )
             ax_el.set("xyz", " ".join(repr(float(a)) for a in axis))  # type: ignore[union-attr]
         lim = el.find("limit")
         if lim is not None:
