@@ -58,6 +58,7 @@ MODULES = {
         "trajectory",
         "binding",
         "ik",
+        "ik_continuum",
         "ik_pieper",
         "ik_ur",
         "ik_pose",

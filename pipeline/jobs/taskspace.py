@@ -58,7 +58,7 @@ from pipeline.jobs.mapping import (
     start_map,
 )
 from pipeline.model.config import RunConfig, code_hash
-from pipeline.model.taskgrid import TaskGrid, quat_to_matrix
+from pipeline.model.taskgrid import MAX_CONTINUUM, TaskGrid, quat_to_matrix
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -115,6 +115,7 @@ def _kinematics(job: Job, rob: Robot) -> Kinematics:
 def solve_chunk(job: Job, ch: Chunk) -> tuple[dict[str, np.ndarray], Solutions, np.ndarray]:
     """IK of the targets of one chunk: (targets dict, :class:`pipeline.dce.ik.Solutions`, config ids)."""
     from pipeline.dce import ik
+    from pipeline.dce.ik_continuum import solve_refined
 
     grid = job.grid
     assert isinstance(grid, TaskGrid)
@@ -131,16 +132,12 @@ def solve_chunk(job: Job, ch: Chunk) -> tuple[dict[str, np.ndarray], Solutions, 
     parts = []
     for s in range(0, len(pos), per):
         b = slice(s, s + per)
-        sol = ik.solve(
-            kin,
-            pos[b],
-            None if R is None else R[b],
-            seeds=grid.seeds,
-            rng=rng,
-            fixed=grid.continuum_joints,
-            fixed_values=fv,
-            analytic=grid.ik == "auto",
-        )
+        Rb = None if R is None else R[b]
+        if grid.continuum_joints:  # a continuum: the grid, then the refinement rule (pipeline.dce.ik_continuum)
+            sol = solve_refined(kin, pos[b], Rb, seeds=grid.seeds, rng=rng, fixed=grid.continuum_joints,
+                                samples=grid.continuum_samples, max_values=MAX_CONTINUUM)  # fmt: skip
+        else:
+            sol = ik.solve(kin, pos[b], Rb, seeds=grid.seeds, rng=rng, fixed_values=fv, analytic=grid.ik == "auto")
         parts.append((s, sol))
     sol = ik.Solutions(
         np.concatenate([p.target + s for s, p in parts]),
