@@ -33,7 +33,9 @@ position): the solutions form an (n − m)-dimensional family. It is sampled by 
 ``fixed`` joints at each row of ``fixed_values`` (a grid over their limits,
 :meth:`pipeline.model.taskgrid.TaskGrid.continuum_values`) and solving for the other m joints
 from ``seeds`` seeds each; each distinct solution is a branch. The best capability over these
-samples is a **lower bound** of the best over the continuum.
+samples is a **lower bound** of the best over the continuum. A task map samples it by the run-time
+rule of :mod:`pipeline.dce.ik_continuum` (the grid, then every joint free and nested refinements
+for the targets the grid misses).
 """
 
 from __future__ import annotations

@@ -112,10 +112,24 @@ def _kinematics(job: Job, rob: Robot) -> Kinematics:
     return kin
 
 
+def solve_targets(
+    kin: Kinematics, grid: TaskGrid, pos: np.ndarray, R: np.ndarray | None, rng: np.random.Generator
+) -> Solutions:
+    """The IK of targets pos (P, 3) [m], R (P, 3, 3) (None: position-only) under the grid's
+    settings: with a continuum (held joints), its grid and the refinement rule
+    (:func:`pipeline.dce.ik_continuum.solve_refined`), else :func:`pipeline.dce.ik.solve`."""
+    from pipeline.dce import ik
+    from pipeline.dce.ik_continuum import solve_refined
+
+    if grid.continuum_joints:
+        return solve_refined(kin, pos, R, seeds=grid.seeds, rng=rng, fixed=grid.continuum_joints,
+                             samples=grid.continuum_samples, max_values=MAX_CONTINUUM)  # fmt: skip
+    return ik.solve(kin, pos, R, seeds=grid.seeds, rng=rng, analytic=grid.ik == "auto")
+
+
 def solve_chunk(job: Job, ch: Chunk) -> tuple[dict[str, np.ndarray], Solutions, np.ndarray]:
     """IK of the targets of one chunk: (targets dict, :class:`pipeline.dce.ik.Solutions`, config ids)."""
     from pipeline.dce import ik
-    from pipeline.dce.ik_continuum import solve_refined
 
     grid = job.grid
     assert isinstance(grid, TaskGrid)
@@ -125,19 +139,13 @@ def solve_chunk(job: Job, ch: Chunk) -> tuple[dict[str, np.ndarray], Solutions, 
     K = grid.n_orientations
     pose_id = vox * K + ori
     R = None if quat is None else quat_to_matrix(quat)
-    fv = grid.continuum_values(kin.lower, kin.upper)
     B = problems_per_target(grid, rob.n)
     rng = np.random.default_rng([grid.ik_seed, ch.index])
     per = max(1, IK_BLOCK // (B * B // 16 + B))
     parts = []
     for s in range(0, len(pos), per):
         b = slice(s, s + per)
-        Rb = None if R is None else R[b]
-        if grid.continuum_joints:  # a continuum: the grid, then the refinement rule (pipeline.dce.ik_continuum)
-            sol = solve_refined(kin, pos[b], Rb, seeds=grid.seeds, rng=rng, fixed=grid.continuum_joints,
-                                samples=grid.continuum_samples, max_values=MAX_CONTINUUM)  # fmt: skip
-        else:
-            sol = ik.solve(kin, pos[b], Rb, seeds=grid.seeds, rng=rng, fixed_values=fv, analytic=grid.ik == "auto")
+        sol = solve_targets(kin, grid, pos[b], None if R is None else R[b], rng)
         parts.append((s, sol))
     sol = ik.Solutions(
         np.concatenate([p.target + s for s, p in parts]),
