@@ -34,8 +34,9 @@ SCHEMA_VERSION = 2
 #: Version of the numbers: bump it by hand when a change to the compute code changes the numbers on
 #: purpose. It is part of every run's fingerprint (with the compute code's token stream and the
 #: inputs, pipeline.model.code); the package version is recorded in the manifest, not hashed.
-#: 1: dcmap 0.2 (the first fingerprint without the package version).
-COMPUTE_VERSION = 1
+#: 1: dcmap 0.2 (the first fingerprint without the package version). 2: the continuum of a
+#: redundant task map follows a run-time refinement rule (pipeline.dce.ik_continuum, issue 33).
+COMPUTE_VERSION = 2
 
 #: The public API (PEP 562: loaded on first use, so ``import pipeline`` stays light).
 _API = {
