@@ -8,6 +8,7 @@ from pipeline import jsonio
 from pipeline.cli.app import allow_partial_option, app, flag, quiet, quiet_option
 from pipeline.errors import InputError
 
+
 def _sets(text: str | None) -> tuple[str, str] | None:
     if text is None:
         return None

@@ -95,6 +95,7 @@ def add(a: RunCounts, b: RunCounts) -> RunCounts:
 def run_counts(out: Location) -> RunCounts:
     """:class:`RunCounts` of the run in ``out``: over its complete ``capability/part-*.parquet``."""
     total = RunCounts()
-    for p in sorted((out / "capability").glob("part-*.parquet")):
+    parts: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
+    for p in parts:
         total = add(total, part_counts(p))
     return total

@@ -98,7 +98,8 @@ def ratio_histogram(cmp: Comparison) -> Figure:
     bins = np.geomspace(lo, hi, 41)
     for q, r in series.items():
         if r.size:
-            ax.hist(r, bins=bins, histtype="step", linewidth=1.4, label=f"{symbol_of(q, 'latex')} (median {np.median(r):.3g})")
+            label = f"{symbol_of(q, 'latex')} (median {np.median(r):.3g})"
+            ax.hist(r, bins=bins, histtype="step", linewidth=1.4, label=label)
     ax.axvline(1.0, color="0.3", lw=0.8, ls="--")
     ax.set_xscale("log")
     ax.set_xlabel(f"ratio {cmp.b.label} / {cmp.a.label} (dimensionless)")

@@ -134,8 +134,8 @@ def worst_configurations(
     cols = ["actuator_set", "config_id", *q, *[c for c in HEADLINE if c in names], *lim]
     key = pl.coalesce(pl.col("alpha_pct"), pl.col("acc_lin_max")) if "alpha_pct" in names else pl.col("acc_lin_max")
     defined = pl.col("gravity_feasible") & ~pl.col("singular") & key.is_not_null()
-    f = lf.select([*cols, "gravity_feasible", "singular"]).with_columns(key.alias("_key"), defined.alias("_ok"))
-    f = f.collect()
+    flags = lf.select([*cols, "gravity_feasible", "singular"]).with_columns(key.alias("_key"), defined.alias("_ok"))
+    f = flags.collect()
     others = {str(r[0]): int(r[1]) for r in f.group_by("actuator_set").agg((~pl.col("_ok")).sum()).iter_rows()}
     sets = in_order(list(others), order)
     rank = pl.col("actuator_set").replace_strict(sets, list(range(len(sets))), return_dtype=pl.Int64)
