@@ -929,7 +929,9 @@ def symbol_of(column: str, notation: str = "plain") -> str:
     """The display symbol of a concrete capability column in ``notation`` (:data:`NOTATIONS`),
     placeholders filled; the column name itself when its spec has no symbol."""
     if notation not in NOTATIONS:
-        raise ValueError(f"notation {notation!r}; expected one of {NOTATIONS}")
+        from pipeline.errors import InputError
+
+        raise InputError(f"unknown notation {notation!r}; expected one of {', '.join(NOTATIONS)}", "notation")
     for rx, s in _symbol_specs():
         m = rx.match(column)
         if m and s.symbol is not None:

@@ -35,7 +35,9 @@ def test_every_headline_quantity_has_three_notations() -> None:
     assert symbol_of("payload_max_hold", "latex") == r"$m_{\max}$ (hold)"
     assert symbol_of("payload_max_p2") == "m_max (p2)" and unit_of("payload_max_p2") == "kg"
     assert symbol_of("q1") == "q1"  # no symbol: the column itself
-    with pytest.raises(ValueError):
+    from pipeline.errors import InputError
+
+    with pytest.raises(InputError):
         symbol_of("alpha_pct", "html")
 
 
