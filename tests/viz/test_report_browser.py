@@ -95,3 +95,9 @@ def test_the_docs_site_renders_with_its_figures(browser: Browser, site: Path, tm
         figures += len(page.images)
     md_images = sum(t.count("![") for t in (f.read_text() for f in (ROOT / "docs").glob("*.md")))
     assert figures >= md_images > 0  # every Markdown figure (and the notebooks' plots) loaded
+
+
+def test_a_missing_chromium_fails_it_does_not_skip(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("DCMAP_CHROMIUM", str(tmp_path / "no-chromium"))
+    with pytest.raises(RuntimeError, match="apt-get install -y chromium"):
+        chromium()
