@@ -186,3 +186,33 @@ def test_one_set_order_the_configs_everywhere(page: Page) -> None:
     worst = next(t for t in page.tables if t[0][0] == "set")
     assert _sets_in([r[0] for r in worst[1:]]) == list(SETS)
     assert any(tag == "h3" and x == f"{SETS[1]} compared with {SETS[0]}" for tag, x in page.order)
+
+
+def test_a_seven_joint_arm_ranks_its_worst_by_acceleration(tmp_path: Path) -> None:
+    """The Panda (alpha null for m < n): the worst configurations by ‖v̇‖_b among the defined rows,
+    α shown as "–", and a joint weakened so that some rows cannot hold the arm (left out, counted)."""
+    text = (ROOT / "configs" / "panda.toml").read_text().replace('"../catalogs/', f'"{ROOT}/catalogs/')
+    head, _, rest = text.partition("\n[grid]\n")
+    rest = rest[rest.index("\n[") :]
+    grid = '\n[grid]\nkind = "random"\ncount = 24\nseed = 3\n'
+    weak = '\n[[actuator_sets]]\nname = "weak_j2"\nscale_peak_torque = [1, 0.2, 1, 1, 1, 1, 1]\n'
+    cfg = tmp_path / "panda.toml"
+    cfg.write_text(head + grid + weak + rest)
+    out = tmp_path / "out"
+    cli("map", "panda", "--config", cfg, "--out", out, "--scheduler", "sync", "-q")
+    cli("report", out, "-q")
+    p = Page()
+    p.feed((out / "report.html").read_text(encoding="utf-8"))
+    cap = pl.read_parquet(str(out / "capability" / "*.parquet"))
+    f = cap.filter(pl.col("actuator_set") == "weak_j2")
+    ok = f.filter(pl.col("gravity_feasible") & ~pl.col("singular"))
+    assert 0 < ok.height < f.height
+    expect = ok.sort(["acc_lin_max", "config_id"]).head(5)
+    shown = [k.split("/")[2] for k in p.cells if k.startswith("worst/weak_j2/") and k.endswith("/config_id")]
+    assert shown == [str(k) for k in expect["config_id"]]
+    for r in expect.iter_rows(named=True):
+        k = r["config_id"]
+        got = float(p.values[f"worst/weak_j2/{k}/acc_lin_max"])
+        assert got == pytest.approx(r["acc_lin_max"], rel=1e-12) and got > 0
+        assert p.cells[f"worst/weak_j2/{k}/alpha_pct"] == "–"
+    assert f"weak_j2: {f.height - ok.height}" in " ".join(p.text)
