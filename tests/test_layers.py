@@ -57,7 +57,9 @@ MODULES = {
         "capability",
         "trajectory",
         "retime",
+        "binding",
         "ik",
+        "ik_continuum",
         "ik_pieper",
         "ik_ur",
         "ik_pose",
@@ -84,6 +86,7 @@ MODULES = {
         "retime_io",
         "taskspace",
         "compare",
+        "counts",
     ],
     "pipeline.jobs": [
         "mapping",
@@ -102,6 +105,7 @@ MODULES = {
         "taskspace",
         "maps",
         "retime",
+        "inspect",
     ],
     "pipeline.viz": [
         "arm",

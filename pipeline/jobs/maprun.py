@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pipeline import faults
+from pipeline.datasets.counts import RunCounts, run_counts
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, clean_temp_files, default_out, out_location, run_lock
 from pipeline.errors import ConfigError
@@ -66,6 +67,8 @@ class Summary:
     seconds: float = 0.0
     #: task-space maps only (pipeline.jobs.taskspace): targets, reached_targets, solutions, ik_seconds, dce_seconds
     task: dict | None = None
+    #: the whole run's counts, over every part on disk once the run ends (pipeline.datasets.counts)
+    run: RunCounts | None = None
 
     @property
     def rate(self) -> float:
@@ -270,8 +273,9 @@ def writing(st: MapStart, datasets: tuple[str, ...]) -> Iterator[Writing]:
 
 
 def tasks_done(st: MapStart, w: Writing, summary: Summary) -> None:
-    """Once every task has run: the summary's time and part files; temporary files are removed
+    """Once every task has run: the summary's time, part files and whole-run counts; temporary files are removed
     (e.g. left by a worker killed mid-write whose task was re-run elsewhere)."""
     summary.seconds = time.perf_counter() - w.t0
     clean_temp_files(st.loc)
     summary.files = sorted(str(p) for ds in w.datasets for p in (st.loc / ds).glob("part-*.parquet"))
+    summary.run = run_counts(st.loc)

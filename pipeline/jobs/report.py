@@ -19,27 +19,23 @@ from typing import TYPE_CHECKING
 
 from pipeline.datasets.derived import writes_output
 from pipeline.datasets.manifest import Manifest
+from pipeline.datasets.schema import HEADLINE
 from pipeline.datasets.storage import Location, out_location, storage_errors
+from pipeline.errors import OutputError
 
 if TYPE_CHECKING:
     import polars as pl
 
     from pipeline.datasets.compare import Comparison
+    from pipeline.model.config import RunConfig
 
-#: Headline quantities: column -> (label, unit).
-HEADLINE = {
-    "alpha_pct": ("α", "%"),
-    "acc_lin_max": ("‖v̇‖_b", "m/s²"),
-    "acc_ang_max": ("‖ω̇‖_b", "rad/s²"),
-    "force_max": ("‖F‖_b", "N"),
-    "moment_max": ("‖M‖_b", "N·m"),
-}
 WORST = 5
 
 
-def headline(out: Location) -> dict[str, dict]:
-    """Per actuator set: ``n``, ``singular``, ``gravity_infeasible``, per quantity of
-    :data:`HEADLINE` min / median / max (null values left out), per point the share satisfied."""
+def headline(out: Location, order: list[str] | None = None) -> dict[str, dict]:
+    """Per actuator set (in ``order``, the config's; sets not in it after, by name): ``n``,
+    ``singular``, ``gravity_infeasible``, per quantity of :data:`HEADLINE` min / median / max (null
+    values left out), per point the share satisfied."""
     import polars as pl
 
     from pipeline.datasets.storage import read_schema, scan_parts
@@ -65,11 +61,22 @@ def headline(out: Location) -> dict[str, dict]:
             d[c] = {s: row[f"{c}|{s}"] for s in ("min", "median", "max")}
         d["points"] = {c[6:-10]: row[f"{c}|share"] for c in pts}
         out_[str(row["actuator_set"])] = d
-    return out_
+    return {s: out_[s] for s in in_order(list(out_), order)}
 
 
-def worst_configurations(out: Location, n_joints: int, k: int = WORST) -> pl.DataFrame:
-    """Per set the ``k`` lowest-α configurations (‖v̇‖_b where α is null), ties by config_id."""
+def in_order(names: list[str], order: list[str] | None) -> list[str]:
+    """``names`` in ``order`` (the config's set order), the others after them by name."""
+    first = [s for s in order or [] if s in names]
+    return first + sorted(s for s in names if s not in first)
+
+
+def worst_configurations(
+    out: Location, n_joints: int, k: int = WORST, order: list[str] | None = None
+) -> tuple[pl.DataFrame, dict[str, int]]:
+    """Per set (in ``order``) the ``k`` lowest-α configurations (‖v̇‖_b where α is null, as for
+    m < n), ties by config_id, among the rows where capability is defined: gravity-feasible, not
+    singular and the key not null (the others have capabilities 0 or null by definition); and per
+    set the count of those other rows."""
     import polars as pl
 
     from pipeline.datasets.storage import scan_parts
@@ -81,9 +88,41 @@ def worst_configurations(out: Location, n_joints: int, k: int = WORST) -> pl.Dat
     lim = [c for c in ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment") if c in names]
     cols = ["actuator_set", "config_id", *q, *[c for c in HEADLINE if c in names], *lim]
     key = pl.coalesce(pl.col("alpha_pct"), pl.col("acc_lin_max")) if "alpha_pct" in names else pl.col("acc_lin_max")
-    f = lf.select(cols).with_columns(key.alias("_key")).collect()
-    f = f.sort(["actuator_set", "_key", "config_id"], nulls_last=True)
-    return f.group_by("actuator_set", maintain_order=True).head(k).drop("_key")
+    defined = pl.col("gravity_feasible") & ~pl.col("singular") & key.is_not_null()
+    flags = lf.select([*cols, "gravity_feasible", "singular"]).with_columns(key.alias("_key"), defined.alias("_ok"))
+    f = flags.collect()
+    others = {str(r[0]): int(r[1]) for r in f.group_by("actuator_set").agg((~pl.col("_ok")).sum()).iter_rows()}
+    sets = in_order(list(others), order)
+    rank = pl.col("actuator_set").replace_strict(sets, list(range(len(sets))), return_dtype=pl.Int64)
+    f = f.filter(pl.col("_ok")).with_columns(rank.alias("_set")).sort(["_set", "_key", "config_id"])
+    worst = f.group_by("_set", maintain_order=True).head(k).drop("_key", "_ok", "_set", "gravity_feasible", "singular")
+    return worst.select(cols), {s: others[s] for s in sets}
+
+
+def mapped_config(man: Manifest) -> RunConfig | None:
+    """The run's config, loaded again, when what it parses to is what the map used (the
+    fingerprint part ``parsed``); else None (the file moved, or was edited since)."""
+    from pipeline.errors import DcmapError
+    from pipeline.model.config import load_config
+
+    try:
+        cfg = load_config(*man.robot_config())
+    except DcmapError:
+        return None
+    same = cfg.fingerprint_parts().get("parsed") == (man.fingerprint_parts or {}).get("parsed")
+    return cfg if same else None
+
+
+def _n_joints(man: Manifest) -> int:
+    """The number of joints from the recorded config tables (its robot's actuators, else a set's
+    scale factors)."""
+    tables = man.config_tables
+    n = len((tables.get("robot") or {}).get("actuators") or [])
+    for t in tables.get("actuator_sets") or []:
+        n = n or len(t.get("scale_peak_torque") or t.get("actuators") or [])
+    if not n:
+        raise OutputError("the manifest records no joint count and its config does not load", "manifest.json")
+    return n
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,8 +132,14 @@ class ReportInputs:
 
     out: Location
     manifest: Manifest
+    #: the run's config loaded again when it parses to what the map used (:func:`mapped_config`), else None
+    cfg: RunConfig | None
+    #: the actuator sets, in the config's order
+    sets: list[str]
     headline: dict[str, dict]
     worst: pl.DataFrame
+    #: per set, the rows where capability is not defined (left out of :attr:`worst`)
+    others: dict[str, int]
     comparisons: list[Comparison]
 
 
@@ -108,16 +153,21 @@ def report_inputs(out: Location, allow_partial: bool = False) -> ReportInputs:
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats", out / "figures"])
     derived.require_rows(out, "report")
-    head = headline(out)
-    n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None
-    if n_joints is None:
-        from pipeline.model.config import load_config
-
-        n_joints = load_config(str(man.robot), man.config).robot.n
-    sets = [s for s in run_sets(man) if s in head] or sorted(head)
+    cfg = mapped_config(man)
+    head = headline(out, run_sets(man))
+    sets = list(head)
+    n_joints = cfg.robot.n if cfg is not None else _n_joints(man)
+    worst, others = worst_configurations(out, n_joints, order=sets)
     comparisons = [compare_runs(str(out), sets=(sets[0], other)) for other in sets[1:]]
     return ReportInputs(
-        out=out, manifest=man, headline=head, worst=worst_configurations(out, n_joints), comparisons=comparisons
+        out=out,
+        manifest=man,
+        cfg=cfg,
+        sets=sets,
+        headline=head,
+        worst=worst,
+        others=others,
+        comparisons=comparisons,
     )
 
 

@@ -5,7 +5,7 @@ style inline, no script; plain links to the docs only):
 
 - the run: robot, grid, actuator sets, levels, points and provenance (fingerprint, version,
   git commit, dates);
-- the headline numbers per actuator set (:func:`headline`): configurations, singular and
+- the headline numbers per actuator set (:func:`pipeline.jobs.report.headline`): configurations, singular and
   gravity-infeasible counts, min / median / max of α, ‖v̇‖_b, ‖ω̇‖_b, ‖F‖_b, ‖M‖_b, and the share
   of configurations meeting each performance point;
 - the figures of ``figures/`` (``plot``; PNG), embedded;
@@ -25,18 +25,26 @@ from __future__ import annotations
 
 import base64
 import html
+import math
+import numbers
 from typing import TYPE_CHECKING, Any
 
 from pipeline.datasets.manifest import GridInfo, Manifest
+from pipeline.datasets.schema import HEADLINE, symbol_of, unit_of, unit_text
 from pipeline.datasets.storage import Location
-from pipeline.jobs.report import HEADLINE
+from pipeline.jobs.report import in_order
 
 if TYPE_CHECKING:
     import polars as pl
 
     from pipeline.datasets.compare import Comparison
     from pipeline.jobs.report import ReportInputs
+    from pipeline.model.config import RunConfig
 
+#: A missing value, as the CLI prints it.
+MISSING = "–"
+#: Where the documentation site is, once built (``make docs`` in the dcmap source tree).
+DOCS = "docs/_build/html/index.html"
 STYLE = """
 body{font-family:system-ui,sans-serif;max-width:72rem;margin:2rem auto;padding:0 1rem;color:#222}
 table{border-collapse:collapse;margin:.5rem 0 1rem}td,th{border:1px solid #ccc;padding:.2rem .5rem;text-align:right}
@@ -50,10 +58,24 @@ def esc(x: object) -> str:
 
 
 def num_cell(key: str, v: Any) -> str:  # a JSON number or None
-    """A number cell: the value shown to 4 significant digits, in full in ``data-value``."""
-    if v is None:
-        return f'<td data-key="{esc(key)}" data-value="null">–</td>'
+    """A number cell: a count as an integer, a float to 4 significant digits (in full in
+    ``data-value``), a missing value as "–" (as the CLI prints it)."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return f'<td data-key="{esc(key)}" data-value="null">{MISSING}</td>'
+    if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+        return f'<td data-key="{esc(key)}" data-value="{int(v)}">{int(v)}</td>'
     return f'<td data-key="{esc(key)}" data-value="{float(v)!r}">{float(v):.4g}</td>'
+
+
+def text_of(v: object) -> str:
+    """A config value as the CLI prints it: "–" when missing, a list as ``a, b, c``."""
+    if v is None:
+        return MISSING
+    if isinstance(v, (list, tuple)):
+        return ", ".join(text_of(x) for x in v)
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
 
 
 def _table(head: list[str], rows: list[str]) -> str:
@@ -62,33 +84,71 @@ def _table(head: list[str], rows: list[str]) -> str:
 
 
 def run_section(man: Manifest) -> str:
-    """Robot, grid, sets, levels, points and provenance of the run."""
+    """Robot, grid, levels, points and provenance of the run."""
     cfg = man.config_tables
     rob = cfg.get("robot") or {}
     grid = man.grid or GridInfo()
     rows = [
         ("robot", f"{man.robot}: {rob.get('description', '')}"),
-        ("grid", f"{grid.kind}, {grid.size} configurations"),
-        ("actuator sets", "; ".join(_set_text(s) for s in cfg.get("actuator_sets") or [])),
+        ("grid", f"{grid.kind}, {text_of(grid.size)} configurations"),
         ("levels", "; ".join(_kv(lv) for lv in cfg.get("levels") or []) or "none"),
-        ("points", "; ".join(_kv(p) for p in cfg.get("points") or []) or "none"),
+        ("points", "; ".join(_point_text(p) for p in cfg.get("points") or []) or "none"),
         ("map fingerprint", man.fingerprint),
         ("dcmap version / schema", f"{man.version} / {man.schema_version}"),
-        ("git commit", man.git_commit),
-        ("mapped", f"{man.started} – {man.finished} ({man.status})"),
-        ("config", man.config),
+        ("git commit", text_of(man.git_commit)),
+        ("mapped", f"{text_of(man.started)} – {text_of(man.finished)} ({man.status})"),
+        ("config", text_of(man.config)),
     ]
     body = "".join(f'<tr><th class="l">{esc(k)}</th><td class="l">{esc(v)}</td></tr>' for k, v in rows)
     return f"<h2>The run</h2><table>{body}</table>"
 
 
 def _kv(d: dict) -> str:
-    return ", ".join(f"{k} = {v}" for k, v in d.items())
+    return ", ".join(f"{k} = {text_of(v)}" for k, v in d.items())
 
 
-def _set_text(s: dict) -> str:
-    rest = {k: v for k, v in s.items() if k != "name"}
-    return f"{s.get('name')}" + (f" ({_kv(rest)})" if rest else "")
+def _point_text(p: dict) -> str:
+    rest = {k: v for k, v in p.items() if k != "name"}
+    return f"{text_of(p.get('name'))}: {_kv(rest)}"
+
+
+def actuator_sets_section(man: Manifest, cfg: RunConfig | None, order: list[str]) -> str:
+    """The actuator sets, in the config's order: per joint and set the actuator, its peak torque
+    (N·m, after ``scale_peak_torque``) and its maximum speed (rad/s), from the run's config when
+    its parsed inputs are the mapped ones; otherwise the config tables the map recorded."""
+    if cfg is None:
+        return "<h2>Actuator sets</h2>" + _raw_sets_table(man.config_tables.get("actuator_sets") or [], order)
+    sets = [cfg.actuator_set(s) for s in order if s in {x.name for x in cfg.actuator_sets}]
+    head = ["joint"]
+    for s in sets:
+        head += [f"{s.name}: actuator", "τ_peak [N·m]", "ω_max [rad/s]"]
+    rows = []
+    for j in range(cfg.robot.n):
+        cells = [f'<td class="l">{j + 1}</td>']
+        for s in sets:
+            act = s.actuators[j]
+            cells += [
+                f'<td class="l">{esc(act.name)}</td>',
+                num_cell(f"sets/{s.name}/{j + 1}/peak_torque", act.peak_torque),
+                num_cell(f"sets/{s.name}/{j + 1}/max_speed", act.max_speed),
+            ]
+        rows.append(f"<tr>{''.join(cells)}</tr>")
+    return "<h2>Actuator sets</h2>" + _table(head, rows)
+
+
+def _raw_sets_table(tables: list, order: list[str]) -> str:
+    """The ``[[actuator_sets]]`` tables as recorded: one row per set, one column per key."""
+    by_name = {str(t.get("name")): t for t in tables if isinstance(t, dict)}
+    names = in_order(list(by_name), order)
+    keys = sorted({k for t in by_name.values() for k in t if k != "name"})
+
+    def cell(v: object) -> str:
+        if isinstance(v, list):  # actuators: catalogue names or inline tables
+            v = [x.get("name", "inline") if isinstance(x, dict) else x for x in v]
+        return f'<td class="l">{esc(text_of(v))}</td>'
+
+    rows = [f'<tr><td class="l">{esc(n)}</td>{"".join(cell(by_name[n].get(k)) for k in keys)}</tr>' for n in names]
+    return _table(["set", *keys], rows)
 
 
 def headline_section(head: dict[str, dict]) -> str:
@@ -100,7 +160,8 @@ def headline_section(head: dict[str, dict]) -> str:
         ("singular", ["singular"]),
         ("gravity-infeasible", ["gravity_infeasible"]),
     ]
-    for c, (label, unit) in HEADLINE.items():
+    for c in HEADLINE:
+        label, unit = symbol_of(c, "unicode"), unit_text(unit_of(c))
         if c in first:
             spec += [(f"{label} {st} [{unit}]", [c, st]) for st in ("min", "median", "max")]
     spec += [(f"point {p} met (share of configurations)", ["point", p, "share"]) for p in first["points"]]
@@ -126,12 +187,24 @@ def img(png: bytes, caption: str) -> str:
     return f'<figure><img alt="{cap}" src="data:image/png;base64,{data}"><figcaption>{cap}</figcaption></figure>'
 
 
-def figures_section(out: Location) -> tuple[str, int]:
-    """The PNG figures of ``figures/`` embedded; (html, count)."""
+def figures_section(out: Location, sets: list[str]) -> tuple[str, int]:
+    """The PNG figures of ``figures/`` embedded, by kind and then in the order of ``sets``; (html, count)."""
     pngs: list[Location] = sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else []
+    pngs.sort(key=lambda p: figure_key(p.stem, sets))
     if not pngs:
         return f"<h2>Figures</h2><p>No figures: run <code>python -m pipeline plot ROBOT --out {esc(out)}</code>.</p>", 0
     return "<h2>Figures</h2>" + "".join(img(p.read_bytes(), p.stem) for p in pngs), len(pngs)
+
+
+def figure_key(stem: str, sets: list[str]) -> tuple[str, int, str]:
+    """Sort key of a figure named ``<kind>_<set>_<rest>``: the kind, the set's rank in ``sets``
+    (figures of no set first), the rest."""
+    for rank, name in sorted(enumerate(sets), key=lambda x: -len(x[1])):  # the longest name that fits
+        token = f"_{name}_"
+        if token in f"_{stem}_":
+            kind, _, rest = f"_{stem}_".partition(token)
+            return kind, rank, rest
+    return stem, -1, ""
 
 
 def comparison_section(cmp: Comparison) -> tuple[str, int]:
@@ -156,7 +229,7 @@ def comparison_section(cmp: Comparison) -> tuple[str, int]:
     head = ["quantity", "median ratio B/A", "q05", "q95", "improved (share)", "worsened (share)", "worst A", "worst B"]
     changed = [
         f"<li><code>{esc(c)}</code>: {d['changed']} configurations ("
-        + ", ".join(f"{t['a']} → {t['b']}: {t['count']}" for t in d["transitions"][:4])
+        + ", ".join(f"{text_of(t['a'])} → {text_of(t['b'])}: {t['count']}" for t in d["transitions"][:4])
         + ")</li>"
         for c, d in s["limiting"].items()
         if d["changed"]
@@ -175,8 +248,9 @@ def comparison_section(cmp: Comparison) -> tuple[str, int]:
     return text, len(figs)
 
 
-def worst_section(worst: pl.DataFrame) -> str:
-    """The worst configurations per set with their limiting actuators."""
+def worst_section(worst: pl.DataFrame, others: dict[str, int]) -> str:
+    """The worst configurations per set with their limiting actuators, among the rows where
+    capability is defined (``others``: per set, how many rows are not)."""
     cols = [c for c in worst.columns if c != "actuator_set"]
     rows = []
     for r in worst.iter_rows(named=True):
@@ -195,11 +269,16 @@ def worst_section(worst: pl.DataFrame) -> str:
         if c.startswith("q") and c[1:].isdigit():
             return f"{c} [deg]"
         if c in HEADLINE:
-            return f"{HEADLINE[c][0]} [{HEADLINE[c][1]}]"
+            return f"{symbol_of(c, 'unicode')} [{unit_text(unit_of(c))}]"
         return c.replace("limiting_", "limiting actuator, ") if c.startswith("limiting_") else c
 
     head = ["set"] + [label(c) for c in cols]
-    return "<h2>Worst configurations</h2><p>Lowest α (‖v̇‖_b where α is null) per set.</p>" + _table(head, rows)
+    left = "; ".join(f"{esc(s)}: {n}" for s, n in others.items())
+    return (
+        "<h2>Worst configurations</h2><p>Lowest α (‖v̇‖_b where α is null) per set, among the configurations "
+        "where capability is defined (gravity-feasible and not singular). Left out, their capabilities being 0 "
+        f"or null by definition: {left}.</p>" + _table(head, rows)
+    )
 
 
 def recording_section(out: Location, robot: str) -> str:
@@ -218,10 +297,10 @@ def recording_section(out: Location, robot: str) -> str:
 
 def render_report(inputs: ReportInputs) -> tuple[str, int]:
     """The report's HTML text and the number of embedded figures, from what
-    :func:`pipeline.jobs.report.report_inputs` read."""
-    out, man = inputs.out, inputs.manifest
+    :func:`pipeline.jobs.report.report_inputs` read (its sets in the config's order)."""
+    out, man, sets = inputs.out, inputs.manifest, inputs.sets
     robot = str(man.robot)
-    figs, count = figures_section(out)
+    figs, count = figures_section(out, sets)
     comparisons = ""
     for cmp in inputs.comparisons:
         text, k = comparison_section(cmp)
@@ -229,13 +308,14 @@ def render_report(inputs: ReportInputs) -> tuple[str, int]:
         count += k
     parts = [
         f"<h1>dcmap run report: {esc(robot)}</h1>",
-        f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code>, then <code>site/index.html</code>"
-        " · the method: Bowling &amp; Khatib's Dynamic Capability Equations.</p>",
+        f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code> in the dcmap source tree, then "
+        f"<code>{DOCS}</code> · the method: Bowling &amp; Khatib's Dynamic Capability Equations.</p>",
         run_section(man),
+        actuator_sets_section(man, inputs.cfg, sets),
         headline_section(inputs.headline),
         figs,
         f"<h2>Comparison of the sets</h2>{comparisons}" if comparisons else "",
-        worst_section(inputs.worst),
+        worst_section(inputs.worst, inputs.others),
         recording_section(out, robot),
     ]
     doc = (
