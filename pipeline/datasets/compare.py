@@ -77,7 +77,7 @@ QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 FIXED_LIMITING = ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment")
 GRID_PARTS = ("config.grid", "grid_file")
 #: Decimals of the joint angles [rad or m] that join two runs on q (--allow-different-models), and
-#: the largest |Δq| two runs may have under one config_id to be joined on it.
+#: the largest ``|Δq|`` two runs may have under one config_id to be joined on it.
 Q_DECIMALS = 9
 Q_TOL = 1e-9
 
@@ -272,7 +272,7 @@ def _q_columns(names: list[str]) -> list[str]:
 
 def _join(fa: pl.DataFrame, fb: pl.DataFrame, qa: list[str], on_q: bool, where: Location) -> pl.DataFrame:
     """Join the two sides' rows: on ``config_id`` after checking that each id has the same q on
-    both sides (|Δq| <= :data:`Q_TOL`; refused, naming the first id and joint, otherwise), or
+    both sides (``|Δq|`` <= :data:`Q_TOL`; refused, naming the first id and joint, otherwise), or
     (``on_q``) on q rounded to :data:`Q_DECIMALS` decimals (the id of side A kept)."""
     import polars as pl
 

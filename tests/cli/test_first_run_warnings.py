@@ -41,12 +41,14 @@ def check_line(line: str) -> None:
 def config(tmp_path: Path) -> Path:
     """The small PUMA grid with joint 2 at 60 deg (URDF upper limit 45 deg) and a set whose joint-1
     drive gives twice the URDF's effort."""
-    cfg = small_config(tmp_path)
-    text = cfg.read_text().replace("[0], [45, -90], [0, 90]", "[0], [60, -90], [0, 90]", 1)
-    head, rest = text.split("[[actuator_sets]]", 1)
-    strong = '[[actuator_sets]]\nname = "strong_j1"\nscale_peak_torque = [2, 1, 1, 1, 1, 1]\n\n'
-    cfg.write_text(head + strong + "[[actuator_sets]]" + rest)
-    assert "[60, -90]" in cfg.read_text()
+    sets = [
+        {"name": "strong_j1", "scale_peak_torque": [2, 1, 1, 1, 1, 1]},
+        {"name": "original"},
+        {"name": "redesign_j3_half", "scale_peak_torque": [1, 1, 0.5, 1, 1, 1]},
+    ]
+    values = [[0], [60, -90], [0, 90], [0, 90], [0, 45, 90], [0]]
+    cfg = small_config(tmp_path, grid={"values": values}, actuator_sets=sets)
+    assert "60" in cfg.read_text()
     return cfg
 
 

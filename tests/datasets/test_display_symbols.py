@@ -69,9 +69,9 @@ def test_the_cli_report_and_figures_read_the_spec(tmp_path: Path) -> None:
     from pipeline.cli.compare import summary_lines
     from pipeline.viz.compare import ratio_histogram
     from pipeline.viz.report import headline_section
-    from tests.helpers import make_small_run
+    from tests.helpers import small_run
 
-    out, _ = make_small_run(tmp_path)
+    out = small_run(tmp_path).out
     cmp = compare(out)
     lines = summary_lines(cmp.summary, [])
     for c in HEADLINE:

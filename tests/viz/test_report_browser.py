@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from tests.browser import Browser, Rendered, chromium, png_size
-from tests.helpers import ROOT, make_small_run
+from tests.helpers import ROOT, small_run
 
 pytestmark = pytest.mark.browser
 
@@ -42,7 +42,7 @@ def browser() -> Iterator[Browser]:
 @pytest.fixture(scope="session")
 def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """report.html of a 24-configuration PUMA 560 map with two sets, its stats and its figures."""
-    out, _ = make_small_run(tmp_path_factory.mktemp("browser-report"))
+    out = small_run(tmp_path_factory.mktemp("browser-report")).out
     cli("stats", "puma560", "--out", out, "--scheduler", "sync", "-q")
     cli("plot", "puma560", "--out", out, "-q")
     cli("report", out, "-q")

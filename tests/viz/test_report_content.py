@@ -82,13 +82,7 @@ class Page(HTMLParser):
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     tmp = tmp_path_factory.mktemp("report")
-    cfg = small_config(tmp)
-    text = cfg.read_text()
-    head, rest = text.split("[[actuator_sets]]", 1)
-    rest = rest.split("[[levels]]", 1)[1]
-    sets = f'[[actuator_sets]]\nname = "{SETS[0]}"\nscale_peak_torque = {WEAK}\n\n'
-    sets += f'[[actuator_sets]]\nname = "{SETS[1]}"\n\n'
-    cfg.write_text(head + sets + "[[levels]]" + rest)
+    cfg = small_config(tmp, actuator_sets=[{"name": SETS[0], "scale_peak_torque": WEAK}, {"name": SETS[1]}])
     out = tmp / "out"
     cli("map", "puma560", "--config", cfg, "--out", out, "--scheduler", "sync", "-q")
     cli("stats", "puma560", "--out", out, "--scheduler", "sync", "-q")
