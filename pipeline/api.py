@@ -398,7 +398,7 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
         "catalog": str(sel.catalog.path),
         "points": [p.values.tolist() for p in problem.points],
         "q": problem.q.tolist() if problem.mode == "single" else None,
-        "selection": cfg.raw.get("selection"),
+        "selection": cfg.written("selection"),
     }
     doc["provenance"] = derived.provenance(cfg.fingerprint(), settings, "select")
     derived.drop_output_manifest(path)  # the report is the selection's manifest: written last
@@ -407,7 +407,7 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
         problem,
         sel.heuristic,
         optimised,
-        stats=cfg.raw.get("stats"),
+        stats=cfg.stats,
         source=str(cfg.path),
     )
     faults.at("select.before-report")

@@ -22,7 +22,6 @@ from pipeline.selection import (
     heuristic,
     interpolated_set,
     optimize,
-    parse_selection_table,
 )
 from pipeline.selection.gradients import alpha_star as _alpha_star
 from pipeline.selection.gradients import scale_slopes
@@ -162,7 +161,7 @@ def test_fallbacks_are_finite_differences(cfg, cat, tmp_path):
 def test_seed_optimum_unchanged(cfg, cat, monkeypatch):
     """The seed example (puma560, the config's [selection] q, the monotone catalogue): the same
     optimum with the analytic Jacobian as with the former finite-difference one."""
-    sel = parse_selection_table(cfg.raw["selection"], cfg.robot.n, cfg.grid.size, "puma560.toml")
+    sel = cfg.selection
     pr = Problem(cfg.robot, sel.q[None], cfg.points)
     start = heuristic(pr, cat)
     res = optimize(pr, cat, start)

@@ -186,7 +186,7 @@ def test_merge_is_exact_and_order_free():
         ({"rays": 2}, "stats.rays"),
         ({"quantiles": [1.5]}, "stats.quantiles"),
         ({"weights": 3}, "stats.weights"),
-        ({"colour": "red"}, "stats"),
+        ({"colour": "red"}, "stats.colour"),  # the unknown key itself (issue 33)
     ],
 )
 def test_bad_stats_tables(table, key):

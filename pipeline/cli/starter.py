@@ -66,8 +66,8 @@ def robots_lines() -> list[str]:
     for name in robot_names():
         cfg = load_config(name)
         rob = cfg.robot
-        desc = (cfg.raw.get("robot") or {}).get("description", "")
-        task = ",".join(cfg.raw["robot"].get("task", [])) if isinstance(cfg.raw.get("robot"), dict) else ""
+        table = cfg.written("robot") or {}
+        desc, task = table.get("description", ""), ",".join(table.get("task", []))
         sets = ", ".join(s.name for s in cfg.actuator_sets)
         line = (
             f"{name:<8} {rob.n} joints, task {task or '?'}; grid {cfg.grid.kind}, {cfg.grid.size} configurations; "

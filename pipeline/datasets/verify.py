@@ -93,10 +93,9 @@ def _derived_problems(out: Location, man: Manifest, cfg: RunConfig) -> list[str]
     import json
 
     from pipeline.datasets.derived import problems, settings_hash
-    from pipeline.surfaces.settings import parse_stats_table
 
     try:
-        scfg = parse_stats_table(cfg.raw.get("stats"), str(cfg.path), cfg.robot.n_angular > 0)
+        scfg = cfg.stats
         want = settings_hash(json.loads(scfg.to_json()))
     except DcmapError:
         want = None

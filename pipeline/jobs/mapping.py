@@ -72,7 +72,7 @@ from pipeline.model.code import code_hash
 from pipeline.model.config import RunConfig
 from pipeline.model.grid import Grid
 from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
-from pipeline.model.robot import Robot
+from pipeline.model.robot import Payload, Robot
 
 if TYPE_CHECKING:
     import logging
@@ -137,7 +137,7 @@ class RobotSpec:
     task_rows: tuple[int, ...]
     transmission: tuple[tuple[float, ...], ...]
     actuators: ActuatorSet
-    payload: dict | None
+    payload: Payload | None
     source: str
     urdf_path: str
     redundancy: str = "exact"
@@ -145,7 +145,7 @@ class RobotSpec:
     frame_type: str | None = None
 
     @classmethod
-    def of(cls, robot: Robot, raw: dict) -> RobotSpec:
+    def of(cls, robot: Robot) -> RobotSpec:
         return cls(
             name=robot.name,
             urdf_xml=Path(robot.urdf).read_text(),
@@ -153,7 +153,7 @@ class RobotSpec:
             task_rows=tuple(robot.task_rows),
             transmission=tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
             actuators=robot.actuators,
-            payload=(raw.get("robot") or {}).get("payload"),
+            payload=robot.payload,
             source=robot.source,
             urdf_path=robot.urdf,
             redundancy=robot.redundancy,
@@ -220,7 +220,7 @@ def make_job(cfg: RunConfig, sets: list[str], out: Location, *, velocity: bool, 
     """Resolve ``cfg`` into a :class:`Job` (reads the URDF; validates the actuator sets)."""
     grid = cfg.grid if cfg.grid.kind != "file" else Grid("file", cfg.grid.n, path=cfg.grid.path)
     return Job(
-        robot=RobotSpec.of(cfg.robot, cfg.raw),
+        robot=RobotSpec.of(cfg.robot),
         actuator_sets=tuple(cfg.actuator_set(s) for s in sets),
         grid=grid,
         levels=cfg.levels,

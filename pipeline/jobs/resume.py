@@ -43,7 +43,7 @@ def inputs(cfg: RunConfig) -> dict:
         files[f"catalogue {cfg.robot.catalog.path}"] = _h(Path(cfg.robot.catalog.path).read_bytes())
     if cfg.grid.kind == "file":
         files[f"grid file {cfg.grid.path}"] = _h(Path(cfg.grid.path).read_bytes())
-    config = json.loads(json.dumps({t: cfg.raw.get(t) for t in MAP_KEYS}, default=str))
+    config = {t: cfg.written(t) for t in MAP_KEYS}
     return {
         "config_path": str(cfg.path),
         "config": config,

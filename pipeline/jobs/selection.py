@@ -29,7 +29,6 @@ from pipeline.selection import (
     SelectionSettings,
     heuristic,
     optimize,
-    parse_selection_table,
 )
 
 if TYPE_CHECKING:
@@ -103,7 +102,7 @@ def run_selection(
     with ``workspace=True`` (``mode`` average | all, default ``[selection] mode``)."""
     _check_options(method=method, mode=mode, workspace=workspace)
     rob = config.robot
-    settings = parse_selection_table(config.raw.get("selection"), rob.n, config.grid.size, str(config.path))
+    settings = config.selection
     pts = tuple(points) if points is not None else config.points
     if not pts:
         raise InputError("no performance points: give --points or [[points]] in the config", "--points")

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import CatalogError, ConfigError
+from pipeline.model.fields import table
 
 #: Catalogue columns: header spelling (with unit) -> field name. ``mass[kg]`` and
 #: ``continuous_torque[N*m]`` are optional (an empty ``continuous_torque`` cell: not given).
@@ -186,10 +187,8 @@ class Catalog:
                     )
 
 
-def load_catalog(path: str | Path) -> Catalog:
-    """Read and validate an actuator catalogue CSV (units in the header, see catalogs/README.md)."""
-    p = Path(path)
-    src = str(p)
+def _csv_rows(p: Path, src: str) -> list[list[str]]:
+    """The rows of the catalogue CSV ``p``, or a CatalogError (not found, unreadable, empty)."""
     if not p.is_file():
         raise CatalogError("catalogue file not found", src)
     try:
@@ -199,45 +198,63 @@ def load_catalog(path: str | Path) -> Catalog:
         raise CatalogError(f"cannot read as CSV ({exc})", src) from None
     if not rows:
         raise CatalogError("empty file; expected a header " + ",".join(REQUIRED), src)
-    header = [h.strip() for h in rows[0]]
-    for col in header:
-        if col not in COLUMNS:
-            raise CatalogError(
-                f"unknown column {col!r}; expected columns {', '.join(COLUMNS)} (units in brackets)", src, col
-            )
-    for col in REQUIRED:
-        if col not in header:
-            raise CatalogError(f"missing column {col!r}", src, col)
+    return rows
+
+
+def _catalog_header(row: list[str], src: str) -> list[str]:
+    """The header's column names: each one of :data:`COLUMNS`, every :data:`REQUIRED` one, no duplicate."""
+    header = [h.strip() for h in row]
+    unknown = [col for col in header if col not in COLUMNS]
+    if unknown:
+        raise CatalogError(
+            f"unknown column {unknown[0]!r}; expected columns {', '.join(COLUMNS)} (units in brackets)", src, unknown[0]
+        )
+    missing = [col for col in REQUIRED if col not in header]
+    if missing:
+        raise CatalogError(f"missing column {missing[0]!r}", src, missing[0])
     if len(set(header)) != len(header):
         raise CatalogError("duplicate column", src)
+    return header
+
+
+def _catalog_values(rec: dict[str, str], src: str, where: str) -> dict:
+    """The :class:`Actuator` fields of one catalogue row (numbers in SI; ``speed_torque`` default linear)."""
+    vals: dict = {}
+    if "speed_torque" in rec:
+        vals["speed_torque"] = rec["speed_torque"] or "linear"
+    for col, f in COLUMNS.items():
+        if col in ("name", "speed_torque") or col not in rec:
+            continue
+        if f == "continuous_torque" and not rec[col]:
+            continue  # optional cell: not given
+        try:
+            vals[f] = float(rec[col])
+        except ValueError:
+            raise CatalogError(f"{col} must be a number, got {rec[col]!r}", src, where) from None
+    return vals
+
+
+def load_catalog(path: str | Path) -> Catalog:
+    """Read and validate an actuator catalogue CSV (units in the header, see catalogs/README.md)."""
+    p = Path(path)
+    src = str(p)
+    rows = _csv_rows(p, src)
+    header = _catalog_header(rows[0], src)
     entries: list[Actuator] = []
     seen: set[str] = set()
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
+        where = f"line {lineno}"
         if len(row) != len(header):
-            raise CatalogError(f"expected {len(header)} fields, got {len(row)}", src, f"line {lineno}")
+            raise CatalogError(f"expected {len(header)} fields, got {len(row)}", src, where)
         rec = dict(zip(header, (c.strip() for c in row)))
         name = rec["name"]
-        if not name:
-            raise CatalogError("empty name", src, f"line {lineno}")
-        if name in seen:
-            raise CatalogError(f"duplicate actuator name {name!r}", src, f"line {lineno}")
+        if not name or name in seen:
+            raise CatalogError(f"duplicate actuator name {name!r}" if name else "empty name", src, where)
         seen.add(name)
-        vals: dict = {}
-        if "speed_torque" in rec:
-            vals["speed_torque"] = rec["speed_torque"] or "linear"
-        for col, f in COLUMNS.items():
-            if col in ("name", "speed_torque") or col not in rec:
-                continue
-            if f == "continuous_torque" and not rec[col]:
-                continue  # optional cell: not given
-            try:
-                vals[f] = float(rec[col])
-            except ValueError:
-                raise CatalogError(f"{col} must be a number, got {rec[col]!r}", src, f"line {lineno}") from None
-        act = Actuator(name=name, **vals)
-        act.check(src, f"line {lineno}")
+        act = Actuator(name=name, **_catalog_values(rec, src, where))
+        act.check(src, where)
         entries.append(act)
     if not entries:
         raise CatalogError("no actuators in catalogue", src)
@@ -256,9 +273,7 @@ def actuator_from_spec(item: Any, catalog: Catalog | None, source: str, key: str
         return act
     if isinstance(item, dict):
         allowed = {"name", "peak_torque", "max_speed", "rotor_inertia", "mass", "continuous_torque", "speed_torque"}
-        extra = set(item) - allowed
-        if extra:
-            raise ConfigError(f"unknown actuator field(s) {sorted(extra)}; expected {sorted(allowed)}", source, key)
+        table(item, key, sorted(allowed), source)
         for f in ("peak_torque", "max_speed", "rotor_inertia"):
             if f not in item:
                 raise ConfigError(f"inline actuator needs '{f}'", source, key)

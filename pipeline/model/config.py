@@ -39,9 +39,12 @@ from pipeline.errors import ConfigError, InputError
 from pipeline.jsonio import plain
 from pipeline.model.actuators import ActuatorSet, actuator_from_spec
 from pipeline.model.code import code_hash
+from pipeline.model.fields import integer, table
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
+from pipeline.model.selection_config import SelectionSettings, parse_selection_table
+from pipeline.model.stats_config import StatsConfig, parse_stats_table
 from pipeline.model.taskgrid import task_grid_from_table
 
 DEFAULT_CHUNK = 20000
@@ -58,8 +61,13 @@ class RunConfig:
     levels: tuple[Level, ...]
     points: tuple[PerformancePoint, ...]
     chunk: int
-    raw: dict
+    #: the canonical JSON text (sorted keys) of each table as written in the file, for the
+    #: fingerprint, the resume diff and the provenance of derived outputs (:meth:`written`); the
+    #: values the code uses are the parsed fields
+    written_tables: tuple[tuple[str, str], ...] = ()
     payload_capacity: PayloadCapacity | None = None
+    stats: StatsConfig = field(default_factory=StatsConfig)
+    selection: SelectionSettings = field(default_factory=SelectionSettings)
     warnings: tuple[str, ...] = ()  # one line each, for stderr and the manifest
     notes: tuple[str, ...] = ()  # facts worth keeping with a run (the manifest), not warnings
     #: not an init field: ``dataclasses.replace`` (an edit in memory) starts with a fresh memo
@@ -74,6 +82,12 @@ class RunConfig:
             str(self.path),
             "actuator_sets",
         )
+
+    def written(self, table: str) -> Any:
+        """The table ``table`` as written in the file (a fresh copy of its JSON form: TOML dates
+        as strings), or None when the file has no such table."""
+        text = dict(self.written_tables).get(table)
+        return None if text is None else json.loads(text)
 
     def fingerprint_parts(self) -> dict[str, str]:
         """What the map's fingerprint covers, one sha256 (or value) per item, so that a refusal can
@@ -93,9 +107,10 @@ class RunConfig:
             "code": code_hash(),
             "chunk": str(self.chunk),
         }
+        written = dict(self.written_tables)
         for key in MAP_KEYS:
-            if key in self.raw:
-                parts[f"config.{key}"] = sha(json.dumps(self.raw[key], sort_keys=True, default=str).encode())
+            if key in written:
+                parts[f"config.{key}"] = sha(written[key].encode())
         parts["parsed"] = sha(json.dumps(plain(self.map_inputs()), sort_keys=True).encode())
         parts["urdf"] = sha(Path(self.robot.urdf).read_bytes())
         if self.robot.catalog is not None:
@@ -148,6 +163,56 @@ def _float(v: object, src: str, key: str, minimum: float | None = 0.0) -> float:
     return float(v)
 
 
+#: The keys of an ``[[actuator_sets]]`` entry.
+SET_KEYS = ("name", "actuators", "scale_peak_torque", "description")
+
+
+def _set_name(t: Any, key: str, seen: set[str], src: str) -> str:
+    """The name of the actuator set table ``t``: letters, digits, ``_``, ``-``, ``.``, unique."""
+    if not isinstance(t, dict) or not isinstance(t.get("name"), str) or not t["name"]:
+        raise ConfigError("each actuator set needs a name", src, key)
+    table(t, key, SET_KEYS, src)
+    name = t["name"]
+    if not all(ch.isalnum() or ch in "_-." for ch in name):
+        raise ConfigError(
+            f"actuator set name {name!r} may hold only letters, digits, '_', '-', '.' (it names files)",
+            src,
+            f"{key}.name",
+        )
+    if name in seen:
+        raise ConfigError(f"duplicate actuator set name {name!r}", src, key)
+    return name
+
+
+def _scaled(s: ActuatorSet, k: Any, n: int, src: str, key: str) -> ActuatorSet:
+    """``s`` with its peak torques times the positive factors ``k`` (one per motor), still in the
+    physical range of each actuator."""
+    if not isinstance(k, list) or len(k) != n:
+        raise ConfigError(f"expected {n} positive factors", src, key)
+    f = np.array([_float(x, src, key, None) for x in k])
+    if np.any(f <= 0):
+        raise ConfigError("factors must be > 0", src, key)
+    s = s.with_peak_torque(s.peak_torque * f)
+    for j, a in enumerate(s.actuators):  # the scaled torques stay in the physical range
+        a.check(src, f"{key}[{j}]")
+    return s
+
+
+def _one_set(t: dict, robot: Robot, src: str, key: str) -> ActuatorSet:
+    """One ``[[actuator_sets]]`` entry: the robot's actuators, or ``actuators`` (catalogue names or
+    inline tables), optionally with ``scale_peak_torque``."""
+    acts = robot.actuators.actuators
+    if "actuators" in t:
+        a = t["actuators"]
+        if not isinstance(a, list) or len(a) != robot.n:
+            raise ConfigError(f"expected {robot.n} actuators (one per motor)", src, f"{key}.actuators")
+        acts = tuple(actuator_from_spec(x, robot.catalog, src, f"{key}.actuators[{j}]") for j, x in enumerate(a))
+    s = ActuatorSet(t["name"], tuple(acts))
+    if "scale_peak_torque" in t:
+        s = _scaled(s, t["scale_peak_torque"], robot.n, src, f"{key}.scale_peak_torque")
+    return s
+
+
 def _sets(items: Any, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
     if items is None:
         return (ActuatorSet("original", robot.actuators.actuators),)
@@ -156,40 +221,13 @@ def _sets(items: Any, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
     out, seen = [], set()
     for i, t in enumerate(items):
         key = f"actuator_sets[{i}]"
-        if not isinstance(t, dict) or not isinstance(t.get("name"), str) or not t["name"]:
-            raise ConfigError("each actuator set needs a name", src, key)
-        extra = set(t) - {"name", "actuators", "scale_peak_torque", "description"}
-        if extra:
-            raise ConfigError(f"unknown key(s) {sorted(extra)}; expected name, actuators, scale_peak_torque", src, key)
-        name = t["name"]
-        if not all(ch.isalnum() or ch in "_-." for ch in name):
-            raise ConfigError(
-                f"actuator set name {name!r} may hold only letters, digits, '_', '-', '.' (it names files)",
-                src,
-                f"{key}.name",
-            )
-        if name in seen:
-            raise ConfigError(f"duplicate actuator set name {name!r}", src, key)
-        seen.add(name)
-        acts = robot.actuators.actuators
-        if "actuators" in t:
-            a = t["actuators"]
-            if not isinstance(a, list) or len(a) != robot.n:
-                raise ConfigError(f"expected {robot.n} actuators (one per motor)", src, f"{key}.actuators")
-            acts = tuple(actuator_from_spec(x, robot.catalog, src, f"{key}.actuators[{j}]") for j, x in enumerate(a))
-        s = ActuatorSet(name, tuple(acts))
-        if "scale_peak_torque" in t:
-            k = t["scale_peak_torque"]
-            if not isinstance(k, list) or len(k) != robot.n:
-                raise ConfigError(f"expected {robot.n} positive factors", src, f"{key}.scale_peak_torque")
-            k = np.array([_float(x, src, f"{key}.scale_peak_torque", None) for x in k])
-            if np.any(k <= 0):
-                raise ConfigError("factors must be > 0", src, f"{key}.scale_peak_torque")
-            s = s.with_peak_torque(s.peak_torque * k)
-            for j, a in enumerate(s.actuators):  # the scaled torques stay in the physical range
-                a.check(src, f"{key}.scale_peak_torque[{j}]")
-        out.append(s)
+        seen.add(_set_name(t, key, seen, src))
+        out.append(_one_set(t, robot, src, key))
     return tuple(out)
+
+
+#: The keys of a ``[[levels]]`` entry: vel_lin m/s, vel_ang rad/s, force N, moment N*m.
+LEVEL_KEYS = ("vel_lin", "vel_ang", "force", "moment")
 
 
 def _levels(items: Any, src: str) -> tuple[Level, ...]:
@@ -200,8 +238,9 @@ def _levels(items: Any, src: str) -> tuple[Level, ...]:
     out = []
     for i, t in enumerate(items):
         key = f"levels[{i}]"
-        if not isinstance(t, dict) or set(t) - {"vel_lin", "vel_ang", "force", "moment"}:
+        if not isinstance(t, dict):
             raise ConfigError("expected a table with vel_lin (m/s), vel_ang (rad/s), force (N), moment (N*m)", src, key)
+        table(t, key, LEVEL_KEYS, src)
         out.append(Level(**{k: _float(v, src, f"{key}.{k}") for k, v in t.items()}))
     return tuple(out)
 
@@ -210,11 +249,7 @@ def parse_point(t: Any, src: str, key: str) -> PerformancePoint:
     """A performance point from a table with any of ``POINT_FIELDS`` (SI, ≥ 0) and a name."""
     if not isinstance(t, dict):
         raise ConfigError("expected a table", src, key)
-    extra = set(t) - set(POINT_FIELDS) - {"name", "payload"}
-    if extra:
-        raise ConfigError(
-            f"unknown key(s) {sorted(extra)}; expected name, payload (kg) and {', '.join(POINT_FIELDS)}", src, key
-        )
+    table(t, key, ("name", *POINT_FIELDS, "payload"), src)
     vals = {k: _float(t[k], src, f"{key}.{k}") for k in POINT_FIELDS if k in t}
     if "payload" in t:
         vals["payload"] = _float(t["payload"], src, f"{key}.payload")
@@ -274,34 +309,34 @@ def _points(items: Any, src: str) -> tuple[PerformancePoint, ...]:
     return pts
 
 
-def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
-    """Load the run configuration of a robot (``configs/<robot>.toml``, or ``config``)."""
-    path = Path(config) if config else spec_path(robot)
-    if config and not path.is_file():
-        raise ConfigError("config file not found", str(path))
-    raw = read_toml(path)
-    src = str(path)
-    known = {"robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats", "payload_capacity"}
-    for k in raw:
-        if k not in known:
-            raise ConfigError(f"unknown table; expected {', '.join(sorted(known))}", src, k)
-    rob = robot_from_table(raw.get("robot"), path)
-    gt = raw.get("grid")
-    if isinstance(gt, dict) and gt.get("kind") == "task":  # target poses in task space
-        grid: Grid = task_grid_from_table(gt, rob.n, src, path.parent)
-    else:
-        grid = grid_from_table(gt, rob.n, rob.lower, rob.upper, src, path.parent)
-    if grid.kind == "task":  # orientations and continuum depend on the task rows
-        from pipeline.model.taskgrid import TaskGrid, for_task
+#: Every table a config may hold, each parsed when the config is loaded (:func:`load_config`): a
+#: new table (``[place]``, ``[scene]``) gets an entry here, a typed field in :class:`RunConfig`
+#: and a parser called from :func:`_parse_tables`.
+TABLES = ("robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats", "payload_capacity")
 
-        assert isinstance(grid, TaskGrid)
-        grid = for_task(grid, raw["grid"], rob.task_rows, src)
-    run = raw.get("run", {})
-    if not isinstance(run, dict) or set(run) - {"chunk"}:
-        raise ConfigError("expected [run] with chunk", src, "run")
-    chunk = run.get("chunk", DEFAULT_CHUNK)
-    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
-        raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
+
+def _grid(raw: dict, rob: Robot, path: Path) -> Grid:
+    """The ``[grid]`` table: joint-space kinds (:mod:`pipeline.model.grid`) or target poses
+    (``kind = "task"``, :mod:`pipeline.model.taskgrid`, completed for the robot's task rows)."""
+    src = str(path)
+    gt = raw.get("grid")
+    if not (isinstance(gt, dict) and gt.get("kind") == "task"):
+        return grid_from_table(gt, rob.n, rob.lower, rob.upper, src, path.parent)
+    from pipeline.model.taskgrid import for_task
+
+    return for_task(task_grid_from_table(gt, rob.n, src, path.parent), gt, rob.task_rows, src)
+
+
+def _chunk(t: Any, src: str) -> int:
+    """``[run] chunk``: configurations per task, an integer >= 1."""
+    return integer(table(t, "run", ("chunk",), src), "chunk", src, "run", default=DEFAULT_CHUNK, low=1)
+
+
+def _parse_tables(raw: dict, path: Path) -> RunConfig:
+    """Every table of ``raw`` (the file ``path``, read) parsed into :class:`RunConfig`'s records."""
+    src = str(path)
+    rob = robot_from_table(raw.get("robot"), path)
+    grid = _grid(raw, rob, path)
     sets = _sets(raw.get("actuator_sets"), rob, src)
     return RunConfig(
         path,
@@ -310,9 +345,11 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         sets,
         _levels(raw.get("levels"), src),
         _points(raw.get("points"), src),
-        chunk,
-        raw,
+        _chunk(raw.get("run"), src),
+        tuple((k, json.dumps(v, sort_keys=True, default=str)) for k, v in raw.items()),
         _payload_capacity(raw.get("payload_capacity"), src),
+        parse_stats_table(raw.get("stats"), src, rob.n_angular > 0),
+        parse_selection_table(raw.get("selection"), rob.n, grid.size, src),
         warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
         notes=tuple(
             f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
@@ -321,6 +358,20 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
             if not np.any(s.rotor_inertia)
         ),
     )
+
+
+def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
+    """Load the run configuration of a robot (``configs/<robot>.toml``, or ``config``): every
+    table (:data:`TABLES`) is parsed and checked now, before anything runs; a bad key or value is
+    one :class:`~pipeline.errors.ConfigError` naming the file, the key and what it accepts."""
+    path = Path(config) if config else spec_path(robot)
+    if config and not path.is_file():
+        raise ConfigError("config file not found", str(path))
+    raw = read_toml(path)
+    for k in raw:
+        if k not in TABLES:
+            raise ConfigError(f"unknown table; expected {', '.join(sorted(TABLES))}", str(path), k)
+    return _parse_tables(raw, path)
 
 
 def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) -> tuple[str, ...]:
@@ -354,9 +405,7 @@ def _payload_capacity(t: Any, src: str) -> PayloadCapacity | None:
     if t is None:
         return None
     key = "payload_capacity"
-    known = {"com", "radius_of_gyration", "inertia_per_kg", "bound", "tolerance"}
-    if not isinstance(t, dict) or set(t) - known:
-        raise ConfigError(f"expected a table with {', '.join(sorted(known))}", src, key)
+    table(t, key, ("com", "radius_of_gyration", "inertia_per_kg", "bound", "tolerance"), src)
     if "radius_of_gyration" in t and "inertia_per_kg" in t:
         raise ConfigError("give radius_of_gyration (m) or inertia_per_kg (m^2), not both", src, key)
     com = t.get("com", [0.0, 0.0, 0.0])

@@ -116,66 +116,103 @@ def _numbers(v: Any, src: str, key: str) -> list[float]:
     return out
 
 
+#: The keys of each joint-space grid kind (``task``: :mod:`pipeline.model.taskgrid`).
+GRID_KEYS = {
+    "sets": ("kind", "unit", "values"),
+    "ranges": ("kind", "unit", "ranges"),
+    "random": ("kind", "count", "seed"),
+    "file": ("kind", "path"),
+}
+
+
+@dataclass(frozen=True)
+class _GridTable:
+    """What a grid kind's parser reads: the table, the joint count and limits [rad], the config
+    file (``src``) and its folder (``base``, for a relative grid file)."""
+
+    t: dict
+    n: int
+    lower: np.ndarray
+    upper: np.ndarray
+    src: str
+    base: Path
+
+    @property
+    def scale(self) -> float:
+        """rad per unit of the table's ``unit`` (deg or rad)."""
+        unit = self.t.get("unit", "rad")
+        if unit not in ("deg", "rad"):
+            raise ConfigError(f"expected unit = 'deg' or 'rad', got {unit!r}", self.src, "grid.unit")
+        return math.pi / 180.0 if unit == "deg" else 1.0
+
+
+def _sets_grid(g: _GridTable) -> Grid:
+    vals, scale = g.t.get("values"), g.scale
+    if not isinstance(vals, list) or len(vals) != g.n:
+        raise ConfigError(
+            f"expected {g.n} value sets (one per joint), got {len(vals) if isinstance(vals, list) else vals!r}",
+            g.src,
+            "grid.values",
+        )
+    values = tuple(tuple(x * scale for x in _numbers(v, g.src, f"grid.values[{i}]")) for i, v in enumerate(vals))
+    return Grid("sets", g.n, values)
+
+
+def _ranges_grid(g: _GridTable) -> Grid:
+    rs, scale = g.t.get("ranges"), g.scale
+    if not isinstance(rs, list) or len(rs) != g.n:
+        raise ConfigError(f"expected {g.n} ranges [start, stop, count]", g.src, "grid.ranges")
+    per_joint: list[tuple[float, ...]] = []
+    for i, r in enumerate(rs):
+        r = _numbers(r, g.src, f"grid.ranges[{i}]")
+        if len(r) != 3 or r[2] < 1 or r[2] != int(r[2]) or r[2] > MAX_PER_JOINT:
+            raise ConfigError(
+                f"expected [start, stop, count] with an integer count from 1 to {MAX_PER_JOINT}",
+                g.src,
+                f"grid.ranges[{i}]",
+            )
+        per_joint.append(tuple(np.linspace(r[0] * scale, r[1] * scale, int(r[2])).tolist()))
+    return Grid("ranges", g.n, tuple(per_joint))
+
+
+def _is_int(v: object, minimum: int) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= minimum
+
+
+def _random_grid(g: _GridTable) -> Grid:
+    count, seed = g.t.get("count"), g.t.get("seed", 0)
+    if not _is_int(count, 1):
+        raise ConfigError(f"expected an integer count >= 1, got {count!r}", g.src, "grid.count")
+    if not _is_int(seed, 0):
+        raise ConfigError(f"expected an integer seed >= 0, got {seed!r}", g.src, "grid.seed")
+    if not (np.all(np.isfinite(g.lower)) and np.all(np.isfinite(g.upper))):
+        raise ConfigError("a random grid needs finite joint limits in the URDF", g.src, "grid.kind")
+    return Grid("random", g.n, count=count, seed=seed, lower=tuple(g.lower), upper=tuple(g.upper))
+
+
+def _file_grid(g: _GridTable) -> Grid:
+    p = g.t.get("path")
+    if not isinstance(p, str):
+        raise ConfigError("expected a path to a CSV or Parquet file", g.src, "grid.path")
+    path = (g.base / p).resolve()
+    return Grid("file", g.n, path=str(path), count=len(_read_q_file(path, g.n)))  # validated now
+
+
+_GRID_KINDS = {"sets": _sets_grid, "ranges": _ranges_grid, "random": _random_grid, "file": _file_grid}
+
+
 def grid_from_table(t: Any, n: int, lower: np.ndarray, upper: np.ndarray, src: str, base: Path) -> Grid:
-    """Parse and validate a ``[grid]`` table for an n-joint robot."""
+    """Parse and validate a ``[grid]`` table for an n-joint robot (kinds: :data:`GRID_KEYS`)."""
     if not isinstance(t, dict):
         raise ConfigError("missing [grid] table", src, "grid")
     kind = t.get("kind")
-    allowed = {
-        "sets": {"kind", "unit", "values"},
-        "ranges": {"kind", "unit", "ranges"},
-        "random": {"kind", "count", "seed"},
-        "file": {"kind", "path"},
-    }
-    if not isinstance(kind, str) or kind not in allowed:
-        raise ConfigError(f"expected kind = one of {', '.join(allowed)}, task, got {kind!r}", src, "grid.kind")
+    if not isinstance(kind, str) or kind not in GRID_KEYS:
+        raise ConfigError(f"expected kind = one of {', '.join(GRID_KEYS)}, task, got {kind!r}", src, "grid.kind")
     for k in t:
-        if k not in allowed[kind]:
+        if k not in GRID_KEYS[kind]:
             raise ConfigError(
-                f"unknown key for a {kind} grid; expected {', '.join(sorted(allowed[kind]))}", src, f"grid.{k}"
-            )
-    scale = 1.0
-    if kind in ("sets", "ranges"):
-        unit = t.get("unit", "rad")
-        if unit not in ("deg", "rad"):
-            raise ConfigError(f"expected unit = 'deg' or 'rad', got {unit!r}", src, "grid.unit")
-        scale = math.pi / 180.0 if unit == "deg" else 1.0
-    if kind == "sets":
-        vals = t.get("values")
-        if not isinstance(vals, list) or len(vals) != n:
-            raise ConfigError(
-                f"expected {n} value sets (one per joint), got {len(vals) if isinstance(vals, list) else vals!r}",
+                f"unknown key for a {kind} grid; expected {', '.join(sorted(GRID_KEYS[kind]))}",
                 src,
-                "grid.values",
+                f"grid.{k}",
             )
-        values = tuple(tuple(x * scale for x in _numbers(v, src, f"grid.values[{i}]")) for i, v in enumerate(vals))
-        return Grid("sets", n, values)
-    if kind == "ranges":
-        rs = t.get("ranges")
-        if not isinstance(rs, list) or len(rs) != n:
-            raise ConfigError(f"expected {n} ranges [start, stop, count]", src, "grid.ranges")
-        per_joint: list[tuple[float, ...]] = []
-        for i, r in enumerate(rs):
-            r = _numbers(r, src, f"grid.ranges[{i}]")
-            if len(r) != 3 or r[2] < 1 or r[2] != int(r[2]) or r[2] > MAX_PER_JOINT:
-                raise ConfigError(
-                    f"expected [start, stop, count] with an integer count from 1 to {MAX_PER_JOINT}",
-                    src,
-                    f"grid.ranges[{i}]",
-                )
-            per_joint.append(tuple(np.linspace(r[0] * scale, r[1] * scale, int(r[2])).tolist()))
-        return Grid("ranges", n, tuple(per_joint))
-    if kind == "random":
-        count, seed = t.get("count"), t.get("seed", 0)
-        if not isinstance(count, int) or isinstance(count, bool) or count < 1:
-            raise ConfigError("expected an integer count >= 1", src, "grid.count")
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise ConfigError("expected an integer seed >= 0", src, "grid.seed")
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
-            raise ConfigError("a random grid needs finite joint limits in the URDF", src, "grid.kind")
-        return Grid("random", n, count=count, seed=seed, lower=tuple(lower), upper=tuple(upper))
-    p = t.get("path")
-    if not isinstance(p, str):
-        raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.path")
-    path = (base / p).resolve()
-    return Grid("file", n, path=str(path), count=len(_read_q_file(path, n)))  # validated now
+    return _GRID_KINDS[kind](_GridTable(t, n, lower, upper, src, base))

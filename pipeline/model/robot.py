@@ -39,7 +39,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,7 @@ import tomllib
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
+from pipeline.model.fields import table
 from pipeline.model.urdf_load import MAX_MASS, UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
@@ -85,7 +86,7 @@ class Payload:
 
     mass: float = 0.0
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    inertia: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    inertia: tuple[tuple[float, float, float], ...] = ((0.0,) * 3,) * 3
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -130,6 +131,7 @@ class Robot:
     urdf_effort: tuple[float, ...] = ()
     urdf_velocity: tuple[float, ...] = ()
     warnings: tuple[str, ...] = ()
+    payload: Payload | None = None  # the [robot.payload] table, already in ``model``
 
     @property
     def n(self) -> int:
@@ -324,9 +326,7 @@ def robot_from_table(t: Any, path: Path) -> Robot:
     src = str(path)
     if not isinstance(t, dict):
         raise RobotSpecError("missing [robot] table", src, "robot")
-    for k in t:
-        if k not in ROBOT_KEYS:
-            raise RobotSpecError(f"unknown key; expected one of {', '.join(sorted(ROBOT_KEYS))}", src, f"robot.{k}")
+    table(t, "robot", sorted(ROBOT_KEYS), src, RobotSpecError)
     name = robot_name(t, path)
     urdf = _resolve_urdf(t.get("urdf"), path)
     try:
@@ -345,8 +345,9 @@ def robot_from_table(t: Any, path: Path) -> Robot:
             raise RobotSpecError("expected a catalogue path", src, "robot.catalog")
         catalog = load_catalog((path.parent / t["catalog"]).resolve())
     actuators = _default_actuators(t.get("actuators"), model, catalog=catalog, src=src)
-    if "payload" in t:
-        model = with_payload(model, frame_id, t["payload"], src)
+    payload = parse_payload(t["payload"], src) if "payload" in t else None
+    if payload is not None:
+        model = with_payload(model, frame_id, payload, src)
     names = list(model.names)[1:]
     joints = [info.joints.get(j) for j in names]
     return Robot(
@@ -367,6 +368,7 @@ def robot_from_table(t: Any, path: Path) -> Robot:
         urdf_effort=tuple(_or_nan(j.effort if j else None) for j in joints),
         urdf_velocity=tuple(_or_nan(j.velocity if j else None) for j in joints),
         warnings=info.warnings,
+        payload=payload,
     )
 
 
@@ -515,11 +517,13 @@ def lock_joints(model: pin.Model, spec: object, src: str) -> tuple[pin.Model, tu
     return reduce_model(model, ids, q0), tuple(locked)
 
 
-def with_payload(model: pin.Model, frame_id: int, p: object, src: str) -> pin.Model:
-    """The model with the ``[robot.payload]`` table ``p`` (mass kg, com m, inertia kg*m^2) added to
-    the body of frame ``frame_id``."""
-    if not isinstance(p, dict) or set(p) - {"mass", "com", "inertia"}:
+def parse_payload(p: object, src: str) -> Payload:
+    """The ``[robot.payload]`` table ``p``: mass [kg] in [0, MAX_MASS], com [m] (operational
+    frame), inertia about the com [kg·m²] as [ixx, iyy, izz, ixy, ixz, iyz] or 3 × 3, symmetric
+    positive semi-definite."""
+    if not isinstance(p, dict):
         raise RobotSpecError("expected a table with mass, com, inertia", src, "robot.payload")
+    table(p, "robot.payload", ("mass", "com", "inertia"), src, RobotSpecError)
     try:
         mass = float(p.get("mass", 0.0))
         com = np.array(p.get("com", [0, 0, 0]), dtype=float)
@@ -543,10 +547,18 @@ def with_payload(model: pin.Model, frame_id: int, p: object, src: str) -> pin.Mo
             src,
             "robot.payload.inertia",
         )
-    if mass == 0:
+    x, y, z = com.tolist()
+    return Payload(mass, (x, y, z), tuple(tuple(r) for r in inertia.tolist()))
+
+
+def with_payload(model: pin.Model, frame_id: int, p: Payload | object, src: str) -> pin.Model:
+    """The model with the payload ``p`` (a :class:`Payload`, or a ``[robot.payload]`` table:
+    :func:`parse_payload`) added to the body of frame ``frame_id``."""
+    pl = p if isinstance(p, Payload) else parse_payload(p, src)
+    if pl.mass == 0:
         return model
     model = model.copy()
     f = model.frames[frame_id]
-    inert = f.placement.act(pin.Inertia(mass, com, inertia))
+    inert = f.placement.act(pin.Inertia(pl.mass, np.array(pl.com), np.array(pl.inertia)))
     model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + inert
     return model

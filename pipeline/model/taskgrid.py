@@ -335,6 +335,38 @@ def _orientations(t: dict, src: str) -> tuple[tuple[float, ...], ...]:
     raise ConfigError('expected "any", a list of quaternions, or { axis = [...], spin_samples = K }', src, key)
 
 
+def _continuum_joints(cj: Any, n: int, src: str) -> tuple[int, ...]:
+    """``grid.continuum_joints`` (1-based joint numbers) as 0-based indices; () when not given."""
+    if cj is None:
+        return ()
+    if not isinstance(cj, list) or not all(isinstance(j, int) and not isinstance(j, bool) and 1 <= j <= n for j in cj):
+        raise ConfigError(f"expected a list of joint numbers from 1 to {n}", src, "grid.continuum_joints")
+    if len(set(cj)) != len(cj):
+        raise ConfigError("joint numbers must be distinct", src, "grid.continuum_joints")
+    return tuple(j - 1 for j in cj)
+
+
+def _poses_grid(t: dict, n: int, src: str, base: Path, common: dict) -> TaskGrid:
+    """A task grid of the target poses of a file (``grid.poses``), with the ``common`` settings."""
+    import polars as pl
+
+    p = t["poses"]
+    if not isinstance(p, str):
+        raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.poses")
+    path = (base / p).resolve()
+    rows = len(_read_pose_file(path, False)[0])
+    cols = set(pl.read_parquet_schema(path) if path.suffix == ".parquet" else pl.read_csv(path, n_rows=1).columns)
+    per_row = {"qx", "qy", "qz", "qw"} <= cols
+    if per_row:
+        _read_pose_file(path, True)
+        if "orientations" in t:
+            raise ConfigError(
+                "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
+            )
+    quats = () if per_row else _orientations(t, src)
+    return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, file_voxels=rows, **common)
+
+
 def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
     """Parse and validate a ``[grid] kind = "task"`` table (module docstring). The orientation and
     continuum settings depend on the robot's task rows: :func:`for_task` completes them."""
@@ -346,38 +378,13 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
     seeds = _int(t, "seeds", 16, 1, src, 4096)
     seed = _int(t, "seed", 0, 0, src)
     samples = _int(t, "continuum_samples", 8, 1, src, MAX_CONTINUUM)
-    cj = t.get("continuum_joints")
-    joints: tuple[int, ...] = ()
-    if cj is not None:
-        if not isinstance(cj, list) or not all(
-            isinstance(j, int) and not isinstance(j, bool) and 1 <= j <= n for j in cj
-        ):
-            raise ConfigError(f"expected a list of joint numbers from 1 to {n}", src, "grid.continuum_joints")
-        if len(set(cj)) != len(cj):
-            raise ConfigError("joint numbers must be distinct", src, "grid.continuum_joints")
-        joints = tuple(j - 1 for j in cj)
+    joints = _continuum_joints(t.get("continuum_joints"), n, src)
     ik = t.get("ik", "auto")
     if ik not in ("auto", "numeric"):
         raise ConfigError(f'expected ik = "auto" or "numeric", got {ik!r}', src, "grid.ik")
     common = dict(seeds=seeds, ik_seed=seed, continuum_joints=joints, continuum_samples=samples, ik=ik)
     if "poses" in t:
-        p = t["poses"]
-        if not isinstance(p, str):
-            raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.poses")
-        path = (base / p).resolve()
-        import polars as pl
-
-        rows = len(_read_pose_file(path, False)[0])
-        cols = set(pl.read_parquet_schema(path) if path.suffix == ".parquet" else pl.read_csv(path, n_rows=1).columns)
-        per_row = {"qx", "qy", "qz", "qw"} <= cols
-        if per_row:
-            _read_pose_file(path, True)
-            if "orientations" in t:
-                raise ConfigError(
-                    "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
-                )
-        quats = () if per_row else _orientations(t, src)
-        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, file_voxels=rows, **common)
+        return _poses_grid(t, n, src, base, common)
     origin, step, shape = _box(t["box"], src)
     return TaskGrid("task", n, origin=origin, step=step, shape=shape, quats=_orientations(t, src), **common)
 

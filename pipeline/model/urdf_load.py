@@ -211,32 +211,49 @@ def _joint(el: ET.Element, src: str, warnings: list[str]) -> UrdfJoint:
     axis = np.array(_floats(None if ax_el is None else ax_el.get("xyz"), 3, (1.0, 0.0, 0.0), "axis xyz", src, key))
     lower = upper = effort = velocity = None
     if kind in ("revolute", "continuous", "prismatic"):
-        norm = float(np.linalg.norm(axis))
-        if norm < 1e-12:
-            raise RobotSpecError(f"axis: expected a nonzero direction, got {ax_el.get('xyz')!r}", src, key)  # type: ignore[union-attr]
-        if abs(norm - 1.0) > 1e-9:
-            axis = axis / norm
-            warnings.append(f"{src}: {key}: axis of norm {norm:.6g} normalised to {' '.join(f'{a:.9g}' for a in axis)}")
-            ax_el.set("xyz", " ".join(repr(float(a)) for a in axis))  # type: ignore[union-attr]
-        lim = el.find("limit")
-        if lim is not None:
-            effort, velocity = (_limit(lim, a, src, key) for a in ("effort", "velocity"))
-            if kind != "continuous":
-                lower, upper = (_limit(lim, a, src, key, signed=True) for a in ("lower", "upper"))
-                lower, upper = lower or 0.0, upper or 0.0
-                if lower > upper:
-                    raise RobotSpecError(f"limit: expected lower <= upper, got {lower!r} > {upper!r}", src, key)
-        elif kind != "continuous":
-            raise RobotSpecError("expected a <limit lower upper effort velocity> element", src, key)
-        if kind == "continuous":  # Pinocchio gets a revolute joint on [-pi, pi] (module docstring)
-            el.set("type", "revolute")
-            if lim is None:
-                lim = ET.SubElement(el, "limit", {"effort": "0", "velocity": "0"})
-            lim.set("lower", repr(-math.pi))
-            lim.set("upper", repr(math.pi))
+        axis = _unit_axis(axis, ax_el, src, key, warnings)
+        effort, velocity, lower, upper = _joint_limits(el, kind, src, key)
     return UrdfJoint(
         name, kind, parent.get("link") or "", child.get("link") or "", tuple(axis), lower, upper, effort, velocity
     )
+
+
+def _unit_axis(axis: np.ndarray, ax_el: ET.Element | None, src: str, key: str, warnings: list[str]) -> np.ndarray:
+    """The joint axis as a unit vector: a zero axis is refused, another norm is normalised (with a
+    warning, and written back into the URDF element that Pinocchio reads)."""
+    norm = float(np.linalg.norm(axis))
+    if norm < 1e-12:
+        raise RobotSpecError(f"axis: expected a nonzero direction, got {ax_el.get('xyz')!r}", src, key)  # type: ignore[union-attr]
+    if abs(norm - 1.0) > 1e-9:
+        axis = axis / norm
+        warnings.append(f"{src}: {key}: axis of norm {norm:.6g} normalised to {' '.join(f'{a:.9g}' for a in axis)}")
+        ax_el.set("xyz", " ".join(repr(float(a)) for a in axis))  # type: ignore[union-attr]
+    return axis
+
+
+def _joint_limits(
+    el: ET.Element, kind: str, src: str, key: str
+) -> tuple[float | None, float | None, float | None, float | None]:
+    """(effort, velocity, lower, upper) of a moving joint's ``<limit>`` (SI; None where not given;
+    a continuous joint has no lower/upper and gets the revolute limits [-pi, pi] in the element)."""
+    effort = velocity = lower = upper = None
+    lim = el.find("limit")
+    if lim is not None:
+        effort, velocity = (_limit(lim, a, src, key) for a in ("effort", "velocity"))
+        if kind != "continuous":
+            lower, upper = (_limit(lim, a, src, key, signed=True) for a in ("lower", "upper"))
+            lower, upper = lower or 0.0, upper or 0.0
+            if lower > upper:
+                raise RobotSpecError(f"limit: expected lower <= upper, got {lower!r} > {upper!r}", src, key)
+    elif kind != "continuous":
+        raise RobotSpecError("expected a <limit lower upper effort velocity> element", src, key)
+    if kind == "continuous":  # Pinocchio gets a revolute joint on [-pi, pi] (module docstring)
+        el.set("type", "revolute")
+        if lim is None:
+            lim = ET.SubElement(el, "limit", {"effort": "0", "velocity": "0"})
+        lim.set("lower", repr(-math.pi))
+        lim.set("upper", repr(math.pi))
+    return effort, velocity, lower, upper
 
 
 def _limit(lim: ET.Element, attr: str, src: str, key: str, signed: bool = False) -> float | None:

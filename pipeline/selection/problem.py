@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -19,6 +18,7 @@ from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.config import parse_point_text
 from pipeline.model.levels import POINT_FIELDS, POINT_UNITS, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot
+from pipeline.model.selection_config import SelectionSettings, parse_selection_table  # noqa: F401  (re-exported)
 from pipeline.selection.gradients import ScaleGradient, fd_terms, point_scale_slopes
 
 
@@ -28,6 +28,7 @@ class BlockRunner(Protocol):
     scheduler: :class:`pipeline.jobs.selection.DaskRunner` runs the blocks as Dask tasks."""
 
     def run(self, fn: Callable[..., Any], args: list[tuple], done: Callable[[int], None] | None = None) -> list: ...
+
 
 MODES = ("single", "average", "all")
 METHODS = ("heuristic", "optimize")
@@ -105,84 +106,6 @@ def parse_points_text(text: str, source: str = "--points") -> tuple[PerformanceP
     if not parts:
         raise InputError("expected at least one point 'vd,wd,F,M,v,w'", source)
     return tuple(parse_point_text(s, source, f"p{i}") for i, s in enumerate(parts, start=1))
-
-
-@dataclass(frozen=True)
-class SelectionSettings:
-    """The validated ``[selection]`` table of a run config."""
-
-    q: np.ndarray | None = None  # (n,) rad
-    description: str = ""
-    mode: str = "average"
-    weights: np.ndarray | None = None
-    optimize_catalog: Path | None = None  # the optimiser's catalogue (must be monotonic)
-
-
-def _choice(t: dict, key: str, allowed: tuple[str, ...], src: str) -> str:
-    """``t[key]`` (default: the first of ``allowed``), one of ``allowed``, else ConfigError."""
-    v = t.get(key, allowed[0])
-    if v not in allowed:
-        raise ConfigError(f"expected {' or '.join(map(repr, allowed))}, got {v!r}", src, f"selection.{key}")
-    return v
-
-
-def parse_selection_table(t: Any, n: int, grid_size: int, src: str) -> SelectionSettings:
-    """Validate ``[selection]``::
-
-    [selection]
-    q = [0, -45, 45, 0, 45, 0]     # the single-configuration case, in `unit`
-    unit = "deg"                   # "rad" (default) or "deg"
-    description = "why this q"
-    mode = "average"               # workspace mode: "average" (eq. 18) or "all"
-    weights = [...]                # optional, one per grid configuration (eq. 18), >= 0
-    optimize_catalog = "x.csv"     # optional: the catalogue of --method optimize (monotonic),
-                                   # relative to the config file; default: the robot's
-    """
-    if t is None:
-        return SelectionSettings()
-    if not isinstance(t, dict):
-        raise ConfigError("expected a table [selection]", src, "selection")
-    extra = set(t) - {"q", "unit", "description", "mode", "weights", "optimize_catalog"}
-    if extra:
-        raise ConfigError(
-            f"unknown key(s) {sorted(extra)}; expected q, unit, description, mode, weights, optimize_catalog",
-            src,
-            "selection",
-        )
-    unit = _choice(t, "unit", ("rad", "deg"), src)
-    q = None
-    if "q" in t:
-        q = _numbers(t["q"], n, src, "selection.q")
-        if unit == "deg":
-            q = np.deg2rad(q)
-    desc = t.get("description", "")
-    if not isinstance(desc, str):
-        raise ConfigError("expected a string", src, "selection.description")
-    mode = _choice(t, "mode", ("average", "all"), src)
-    w = None
-    if "weights" in t:
-        w = _numbers(t["weights"], grid_size, src, "selection.weights")
-        if np.any(w < 0) or not w.sum() > 0:
-            raise ConfigError("weights must be >= 0 with a positive sum", src, "selection.weights")
-    cat = t.get("optimize_catalog")
-    if cat is not None:
-        if not isinstance(cat, str) or not cat:
-            raise ConfigError("expected a path to a catalogue CSV", src, "selection.optimize_catalog")
-        cat = Path(cat) if Path(cat).is_absolute() else Path(src).parent / cat
-    return SelectionSettings(q, desc, mode, w, cat)
-
-
-def _numbers(v: Any, n: int, src: str, key: str) -> np.ndarray:
-    if (
-        not isinstance(v, list)
-        or len(v) != n
-        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
-    ):
-        raise ConfigError(f"expected a list of {n} numbers", src, key)
-    a = np.array(v, dtype=float)
-    if not np.all(np.isfinite(a)):
-        raise ConfigError("values must be finite", src, key)
-    return a
 
 
 @dataclass(frozen=True)
