@@ -21,20 +21,42 @@ from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
+from pipeline import __version__ as version
 from pipeline.dce import capability as _capability
 from pipeline.dce import trajectory as _trajectory
 from pipeline.dce.capability import evaluate as _evaluate
 from pipeline.dce.capability import evaluate_sets as _evaluate_sets
 from pipeline.errors import OutputError
+from pipeline.jobs.interrupt import Interrupted
+from pipeline.jobs.interrupt import installed as interrupt_handlers
+from pipeline.jobs.progress import configure as configure_progress
+from pipeline.jsonio import dumps
 from pipeline.model.actuators import ActuatorSet
-from pipeline.model.config import RunConfig
+from pipeline.model.config import RunConfig, parse_numbers, parse_point_text
 from pipeline.model.config import load_config as _load_config
-from pipeline.model.robot import Robot
+from pipeline.model.levels import PerformancePoint
+from pipeline.model.robot import Robot, robot_names
 from pipeline.model.robot import load_robot as _load_robot
+from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
 
 P = ParamSpec("P")
 
 _T = TypeVar("_T")
+
+#: What the command line uses from here besides the workflows (re-exported: the CLI imports only
+#: this module, :mod:`pipeline.errors` and its own helpers; tests/test_layers.py holds the rule).
+__all__ = [
+    "DEFAULT_MAX_CONFIGS",
+    "Interrupted",
+    "PerformancePoint",
+    "configure_progress",
+    "dumps",
+    "interrupt_handlers",
+    "parse_numbers",
+    "parse_point_text",
+    "robot_names",
+    "version",
+]
 
 if TYPE_CHECKING:
     import polars as pl
@@ -43,9 +65,12 @@ if TYPE_CHECKING:
     from pipeline.datasets.compare import Comparison
     from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
+    from pipeline.datasets.target import Target
     from pipeline.jobs.mapping import Summary
     from pipeline.jobs.selection import Selection
+    from pipeline.jobs.stats import StatsSummary
     from pipeline.selection import SelectionResult
+    from pipeline.viz.stream import RecordSummary
 
 
 class Capability(_capability.Capability):
@@ -182,7 +207,7 @@ class CheckResult:
 
 
 def check_file(
-    robot: str | Path,
+    robot: RunLike,
     trajectory: str | Path,
     *,
     actuator_sets: list[str] | None = None,
@@ -202,7 +227,7 @@ def check_file(
     from pipeline.datasets.schema import dataset_metadata
     from pipeline.datasets.trajectory_io import read_trajectory, write_check
 
-    cfg = load_config(robot)
+    cfg = resolve_target(robot).load_config()
     sets = [cfg.actuator_set(name) for name in actuator_sets] if actuator_sets else list(cfg.actuator_sets)
     t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
     res = check_trajectory(
@@ -275,6 +300,12 @@ class Run:
         return self._scan("stats")
 
 
+if TYPE_CHECKING:
+    #: What every API function that reads a run takes: a :class:`Run`, a resolved TARGET, a path
+    #: (an output directory, a config file, a robot or run name) or a URL.
+    RunLike = Run | Target | str | Path | Location
+
+
 @dataclass(frozen=True)
 class MapResult:
     """What :func:`run_map` did (``summary``: counts, flags, seconds) and where (``out``: a local
@@ -287,14 +318,37 @@ class MapResult:
         return open_run(self.out)
 
 
-def open_run(out: str | Path | Location) -> Run:
-    """The map output at ``out``: a directory, a ``file://``/``s3://``/``gs://``/``abfs://`` URL, or
-    a built-in robot's name (its default ``outputs/<name>``)."""
-    from pipeline.datasets.manifest import Manifest
-    from pipeline.datasets.storage import default_out, out_location
+def resolve_target(target: RunLike, out: str | Path | Location | None = None) -> Target:
+    """TARGET (a built-in robot, a run's name under outputs/, a config file, an output directory or
+    a URL; a :class:`Run`: its output) resolved in the stated order of
+    :mod:`pipeline.datasets.target`; ``out`` (``--out``) is the run's location when given."""
+    from pipeline.datasets.target import Target, resolve_target
 
-    text = str(out)
-    loc = out_location(out) if "://" in text or Path(text).is_dir() else default_out(text)
+    if isinstance(target, Target) and out is None:
+        return target
+    if isinstance(target, Run):
+        target = target.path
+    elif isinstance(target, Target):
+        target = target.given
+    return resolve_target(target, out)
+
+
+def where(target: RunLike, out: str | Path | Location | None = None) -> Location:
+    """The output location of a run: a :class:`Run`'s, or TARGET's (:func:`resolve_target`)."""
+    if isinstance(target, Run) and out is None:
+        return target.path
+    return resolve_target(target, out).out
+
+
+def open_run(out: RunLike) -> Run:
+    """The map output of ``out``: a :class:`Run`, a directory, a ``file://``/``s3://``/``gs://``/
+    ``abfs://`` URL, a run's name under outputs/ or a built-in robot's name (its ``outputs/<name>``),
+    or a config file (its ``outputs/<robot name>``)."""
+    from pipeline.datasets.manifest import Manifest
+
+    if isinstance(out, Run):
+        return out
+    loc = where(out)
     man = Manifest.load(loc) if loc.is_dir() else None
     if man is None:
         raise OutputError("no map output here (manifest.json missing)", str(loc))
@@ -347,16 +401,32 @@ def run_map(
 
 
 def hypersurface(
-    out: str | Path | Run, *, config: str | Path | None = None, scheduler: str = "threads", workers: int | None = None
+    out: RunLike, *, config: str | Path | None = None, scheduler: str = "threads", workers: int | None = None
 ) -> pl.DataFrame:
     """Compute (or recompute) the statistical hypersurfaces of a finished map and return the
     ``stats`` dataset: one row per actuator set × ray (see ``pipeline schema``)."""
     from pipeline.datasets.storage import scan_parts
+
+    s = compute_stats(open_run(out), config=config, scheduler=scheduler, workers=workers)
+    return scan_parts(sorted(s.path.glob("part-*.parquet"))).collect()
+
+
+def compute_stats(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    config: str | Path | None = None,
+    scheduler: str = "threads",
+    workers: int | None = None,
+    allow_partial: bool = False,
+) -> StatsSummary:
+    """``dcmap stats``: write ``stats/`` (the statistical hypersurfaces) of the run of ``target``
+    (``config``: a TOML whose ``[stats]`` table to use, default the run's); returns the summary
+    (rows, sets, rays, parts, seconds, the rows excluded as singular, ``path``)."""
     from pipeline.jobs.stats import run_stats
 
-    path = out.path if isinstance(out, Run) else open_run(out).path
-    s = run_stats(str(path), str(config) if config else None, scheduler, workers)
-    return scan_parts(sorted(s.path.glob("part-*.parquet"))).collect()
+    loc = where(target, out)
+    return run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
 
 
 def select(
@@ -462,8 +532,8 @@ def taskspace_map(
 
 
 def compare(
-    out: str | Path,
-    out2: str | Path | None = None,
+    out: RunLike,
+    out2: RunLike | None = None,
     *,
     sets: tuple[str, str] | None = None,
     tolerance: float | None = None,
@@ -480,19 +550,243 @@ def compare(
     from pipeline.datasets.compare import TOLERANCE, compare_runs
 
     pair = (str(sets[0]), str(sets[1])) if sets else None
-    second = None if out2 is None else str(out2)
     if write:
-        from pipeline.viz.compare import run_compare
+        return compare_files(out, out2, sets=pair, tolerance=tolerance, figures=figures)[0]
+    second = None if out2 is None else str(where(out2))
+    return compare_runs(str(where(out)), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
 
-        return run_compare(str(out), second, sets=pair, tolerance=tolerance, figures=figures)[0]
-    return compare_runs(str(out), second, sets=pair, tolerance=TOLERANCE if tolerance is None else tolerance)
+
+def compare_files(
+    out: RunLike,
+    out2: RunLike | None = None,
+    *,
+    sets: tuple[str, str] | None = None,
+    tolerance: float | None = None,
+    figures: bool = True,
+) -> tuple[Comparison, list[Location]]:
+    """:func:`compare` with ``write``: the comparison and the files it wrote under
+    ``<first run>/compare/``."""
+    from pipeline.viz.compare import run_compare
+
+    second = None if out2 is None else str(where(out2))
+    cmp, files, _ = run_compare(str(where(out)), second, sets=sets, tolerance=tolerance, figures=figures)
+    return cmp, files
 
 
-def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:
+def report(out: RunLike, *, allow_partial: bool = False) -> Path | str:
     """``dcmap report``: write ``out/report.html``, one self-contained HTML page of the run
-    (:mod:`pipeline.viz.report`; ``out``: a robot name, an output directory or an object-store
-    URL); returns its path (a URL string on an object store)."""
+    (:mod:`pipeline.viz.report`; ``out``: a :class:`Run`, a robot or run name, a config file, an
+    output directory or an object-store URL); returns its path (a URL string on an object store)."""
+    path, _ = write_report(out, allow_partial=allow_partial)
+    return path if isinstance(path, Path) else str(path)
+
+
+def write_report(
+    target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False
+) -> tuple[Location, int]:
+    """:func:`report`: the page's location and the number of figures embedded in it."""
     from pipeline.viz.report import run_report
 
-    path, _ = run_report(str(out), allow_partial=allow_partial)
-    return path if isinstance(path, Path) else str(path)
+    return run_report(where(target, out), allow_partial=allow_partial)
+
+
+def record(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    output: str | Location | None = None,
+    max_configs: int | None = DEFAULT_MAX_CONFIGS,
+    allow_partial: bool = False,
+) -> RecordSummary:
+    """``dcmap record``: the Rerun recording of the run (``output``, default ``OUT/<robot>.rrd``),
+    at most ``max_configs`` configurations on the timeline (None: every one)."""
+    from pipeline.viz.recording import run_record
+
+    return run_record(where(target, out), output, max_configs, allow_partial=allow_partial)
+
+
+def plot(target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False) -> list[Location]:
+    """``dcmap plot``: the figures (PNG + SVG) of the run in ``OUT/figures/``; the written files."""
+    from pipeline.viz.figures import run_plot
+
+    return run_plot(where(target, out), allow_partial=allow_partial)
+
+
+def plot_configuration(
+    target: RunLike, config_id: int, *, out: str | Path | Location | None = None, actuators: str | None = None
+) -> list[Location]:
+    """``dcmap plot --config-id K``: the arm of configuration K and its worst-case arrows
+    (``actuators``: the set of the arrows, default the first) in ``OUT/figures/arm_<K>``, added to
+    the figures' own manifest (``figures/`` stays whole)."""
+    from pipeline.datasets.derived import add_to_output_manifest
+    from pipeline.errors import InputError
+    from pipeline.viz.pose import load_config_view, render_arm
+
+    o = where(target, out)
+    view = load_config_view(o, config_id)
+    if actuators is not None and actuators not in view.rows:
+        raise InputError(f"unknown actuator set {actuators!r}; known: {', '.join(view.rows)}", "--actuators")
+    files = render_arm(view, o / "figures" / f"arm_{config_id}", actuators)
+    add_to_output_manifest(o, o / "figures", files)
+    return files
+
+
+def describe_configuration(target: RunLike, config_id: int, *, out: str | Path | Location | None = None) -> str:
+    """``dcmap show --config-id K``: configuration K's pose (deg, m) and, per actuator set, its
+    capabilities (SI) and worst-case directions, as text."""
+    from pipeline.viz.pose import describe, load_config_view
+
+    return describe(load_config_view(where(target, out), config_id))
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Where a run's recording is (``path``: local or on an object store, ``remote``), and whether
+    a Rerun viewer can open here (``viewer``: a display and the ``rerun`` executable)."""
+
+    path: Location
+    remote: bool
+    viewer: bool
+
+
+def find_recording(target: RunLike, *, out: str | Path | Location | None = None) -> Recording:
+    """The recording ``OUT/<robot>.rrd`` of a run (refused when it records another map run)."""
+    from pipeline.datasets.storage import ObjectPath
+    from pipeline.viz.recording import can_open_viewer
+    from pipeline.viz.recording import find_recording as _find
+
+    t = resolve_target(target, out)
+    rrd = _find(t.out, Path(t.robot).stem)
+    return Recording(rrd, isinstance(rrd, ObjectPath), can_open_viewer())
+
+
+def local_recording(rrd: Location) -> Path:
+    """A local file of the recording ``rrd`` (an object-store one downloaded to a temporary file)."""
+    from pipeline.viz.recording import local_recording as _local
+
+    return _local(rrd)
+
+
+def verify(target: RunLike, *, out: str | Path | Location | None = None) -> tuple[list[str], dict]:
+    """``dcmap verify``: the problems of a run's output (parts, schema, row counts, keys, status,
+    derived outputs) and a summary dict (``out``, ``robot``, ``parts``, ``rows``)."""
+    from pipeline.datasets.verify import verify as _verify
+
+    t = resolve_target(target, out)
+    return _verify(t.robot if t.config is None else t.config, t.out)
+
+
+def query(
+    target: RunLike, sql: str, *, fmt: str = "table", output: Path | None = None, allow_partial: bool = False
+) -> str:
+    """``dcmap query``: ``sql`` (a SELECT over ``capability``, ``dcc`` and ``stats``, Polars SQL)
+    over the run of ``target``, rendered as ``fmt`` (table, csv, json; parquet into ``output``)."""
+    from pipeline.datasets.query import run_query
+
+    return run_query(sql, str(where(target)), fmt, output, allow_partial=allow_partial)
+
+
+def schema(target: RunLike = "puma560") -> str:
+    """``dcmap schema``: the datasets' columns (name, type, unit, meaning) of a target's config as
+    Markdown tables."""
+    from pipeline.datasets.query import schema_markdown
+
+    return schema_markdown(resolve_target(target).load_config())
+
+
+@dataclass(frozen=True)
+class Inspection:
+    """What :func:`inspect` computed: ``doc`` (every intermediate, JSON-ready, SI) and the
+    ``warnings`` of the robot spec (one line each)."""
+
+    doc: dict
+    warnings: tuple[str, ...]
+
+
+def inspect(
+    target: RunLike, q: np.ndarray | str, *, actuators: str | None = None, point: PerformancePoint | None = None
+) -> Inspection:
+    """``dcmap inspect``: every intermediate of one configuration q (n,) [rad] (or its text
+    ``"q1,...,qn"``, as ``--q``) of the target's robot (A, g, J, G, E, DCE, DCC, α, ...; the
+    payload capacity when the config has a ``[payload_capacity]`` table); ``actuators``: a set of
+    the config (default: the robot's)."""
+    from pipeline.datasets.inspect_json import inspect_dict
+
+    cfg = resolve_target(target).load_config()
+    rob, settings = cfg.robot, cfg.payload_capacity
+    qv = np.atleast_2d(parse_numbers(q, "--q", rob.n) if isinstance(q, str) else np.asarray(q, dtype=float))
+    acts = cfg.actuator_set(actuators) if actuators else rob.actuators
+    cap = _evaluate(rob, qv, acts, velocity=True, points=(point,) if point else (), payload_capacity=settings)
+    return Inspection(inspect_dict(cap, cap.payload, settings), rob.warnings)
+
+
+def voxel_figures(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    aggregate: str = "acc_lin_max_mean",
+    actuators: str | None = None,
+    y: float | None = None,
+    z: float | None = None,
+    recording: bool = True,
+) -> list[Location]:
+    """``dcmap voxels``: heat maps of a voxel aggregate of a task-space map (x–z slice at ``y``,
+    x–y slice at ``z``, m) and, with ``recording``, the voxel recording; the written files."""
+    from pipeline.viz.taskspace import record_voxels, voxel_slices
+
+    o = where(target, out)
+    files = voxel_slices(o, aggregate, actuator_set=actuators, y=y, z=z)
+    if recording:
+        files.append(record_voxels(o, aggregate, actuator_set=actuators))
+    return files
+
+
+def run_selection(config: RunConfig | str | Path, **options: Any) -> Selection:
+    """:func:`pipeline.jobs.selection.run_selection` (what :func:`select` returns the result of):
+    the heuristic start, the chosen method's result and the problem."""
+    from pipeline.jobs.selection import run_selection as _run
+
+    cfg = config if isinstance(config, RunConfig) else load_config(config)
+    return _run(cfg, **options)
+
+
+def parse_points_text(text: str, source: str = "--points") -> tuple[PerformancePoint, ...]:
+    """``"vd,wd,F,M,v,w[,payload];..."`` (m/s², rad/s², N, N·m, m/s, rad/s, kg) -> points p1, p2, ..."""
+    from pipeline.selection import parse_points_text as _parse
+
+    return _parse(text, source)
+
+
+def write_starter(robot: str, to: str | Path, force: bool = False) -> Path:
+    """``dcmap init ROBOT --to FILE``: the annotated starter config of a built-in robot."""
+    from pipeline.jobs.starter import write_starter as _write
+
+    return _write(robot, Path(to), force)
+
+
+def init_urdf(
+    urdf: str,
+    *,
+    frame: str | None = None,
+    to: Path | None = None,
+    root: str | None = None,
+    locks: tuple[tuple[str, float], ...] = (),
+    free: tuple[str, ...] = (),
+    samples: int | None = None,
+    srdf: str | None = None,
+    force: bool = False,
+) -> tuple[Path, str]:
+    """``dcmap init --urdf FILE``: a complete config for any arm (:mod:`pipeline.jobs.init_urdf`);
+    the file written and a one-line summary."""
+    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
+
+    return write_urdf_starter(InitOptions(urdf, frame, to, root, locks, free, samples, srdf, force))
+
+
+def comparison_markdown(
+    original: ActuatorSet, heuristic: SelectionResult | None, optimised: SelectionResult | None = None
+) -> str:
+    """The seed 001 Table 3 comparison of a selection (:func:`pipeline.selection.comparison_markdown`)."""
+    from pipeline.selection import comparison_markdown as _table
+
+    return _table(original, heuristic, optimised)

@@ -42,6 +42,9 @@ MODULES = {
         "levels",
         "config",
         "code",
+        "fields",
+        "stats_config",
+        "selection_config",
     ],
     "pipeline.dce": [
         "linalg",
@@ -82,6 +85,7 @@ MODULES = {
         "trajectory_io",
         "taskspace",
         "compare",
+        "target",
     ],
     "pipeline.jobs": [
         "mapping",
@@ -93,6 +97,7 @@ MODULES = {
         "init_urdf",
         "taskspace",
         "maps",
+        "starter",
     ],
     "pipeline.viz": [
         "arm",
@@ -346,3 +351,25 @@ def test_ast_no_import_cycles_between_modules():
         if v not in index:
             visit(v)
     assert not cycles, cycles
+
+
+#: What the command line may import of the package: the API, the errors and its own helpers
+#: (issue 31: the CLI only parses, calls a ``pipeline.api`` function and prints).
+CLI_ALLOWED = ("pipeline.api", "pipeline.errors")
+
+
+def test_ast_the_cli_imports_only_the_api_the_errors_and_its_own_helpers():
+    """Every import of every module of ``pipeline.cli`` (lazy ones and typing-only ones included)
+    is of :data:`CLI_ALLOWED` or of ``pipeline.cli``; ``from pipeline import api`` counts as the API."""
+    bad = []
+    for mod, path in _modules().items():
+        if _layer(mod) != "cli":
+            continue
+        for target, name, line in _imports(mod, path):
+            if target.split(".")[0] != "pipeline":
+                continue
+            full = f"{target}.{name}" if target == "pipeline" and name else target
+            if full in CLI_ALLOWED or full == "pipeline.cli" or full.startswith("pipeline.cli."):
+                continue
+            bad.append(f"{path.name}:{line}: {mod} imports {full}")
+    assert not bad, "\n".join(bad)

@@ -12,13 +12,14 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from pipeline import jsonio
-from pipeline.cli.app import allow_partial_option, app, flag, main, quiet, quiet_option
+from pipeline import api
+from pipeline.api import parse_numbers
+from pipeline.cli.app import allow_partial_option, app, flag, main, note, quiet, quiet_option
+from pipeline.cli.options import TARGET_HELP, target
 from pipeline.errors import InputError
-from pipeline.model.config import parse_numbers
 
 if TYPE_CHECKING:
-    from pipeline.jobs.mapping import Summary
+    from pipeline.api import Summary
 
 __all__ = ["app", "main"]
 
@@ -82,8 +83,6 @@ def map_cmd(
     per DCC segment), manifest.json. Units: SI, in each Parquet field's metadata. A re-run resumes;
     Ctrl-C stops cleanly (exit 130) and the same command resumes.
     """
-    from pipeline import api
-
     quiet(quiet_)
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
@@ -94,9 +93,11 @@ def map_cmd(
             "use an object store, e.g. --out s3://BUCKET/PREFIX",
             err=True,
         )
+    t = target(robot)
+    here = out is not None or config is not None or t.kind in ("robot", "config")  # else resume TARGET's run
     s = api.run_map(
-        api.load_config(robot, config),
-        out=out,
+        api.load_config(t.robot, config or t.config),
+        out=out if here else t.out,
         scheduler=scheduler,
         workers=workers,
         actuator_sets=actuators,
@@ -104,7 +105,7 @@ def map_cmd(
         velocity=not no_velocity,
         columns=columns,
         overwrite=overwrite,
-        progress=not quiet_,
+        progress=True,  # drawn only on a terminal, and not with --quiet (the app's or the command's)
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
@@ -139,7 +140,7 @@ def map_summary_lines(s: Summary) -> list[str]:
 
 
 # inspect's options
-_Robot = Annotated[str, robot_arg()]
+_Robot = Annotated[str, typer.Argument(..., metavar="TARGET", help=TARGET_HELP, show_default=False)]
 _Q = Annotated[str, typer.Option("--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad")]
 _ACTUATOR_SET = "actuator set name from the config (default: the robot's)"
 _ActuatorSet = Annotated[str | None, typer.Option("--actuators", metavar="SET", help=_ACTUATOR_SET)]
@@ -158,25 +159,11 @@ def inspect_cmd(
 ) -> None:
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
     the payload capacity in kg when the config has a [payload_capacity] table)."""
-    import numpy as np
-
-    from pipeline.datasets.inspect_json import inspect_dict
-    from pipeline.dce.capability import evaluate
-    from pipeline.model.config import load_config, parse_point_text
-    from pipeline.model.robot import load_robot, read_toml, spec_path
-
-    rob = load_robot(robot)
-    for line in rob.warnings:
+    pt = api.parse_point_text(point, "--point", "point", allow_zero=True) if point else None
+    res = api.inspect(target(robot), q, actuators=actuators, point=pt)
+    for line in res.warnings:
         typer.echo(f"warning: {line}", err=True)
-    qv = np.array([parse_numbers(q, "--q", rob.n)])
-    # The run config is needed only for a named actuator set or a [payload_capacity] table: load it once.
-    needs_config = bool(actuators) or "payload_capacity" in read_toml(spec_path(robot))
-    cfg = load_config(robot) if needs_config else None
-    settings = cfg.payload_capacity if cfg is not None else None
-    acts = cfg.actuator_set(actuators) if cfg is not None and actuators else rob.actuators
-    points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
-    cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_capacity=settings)
-    typer.echo(jsonio.dumps(inspect_dict(cap, cap.payload, settings)))
+    typer.echo(api.dumps(res.doc))
 
 
 @app.command("query")
@@ -198,32 +185,30 @@ def query_cmd(
 
     Example: query puma560 "SELECT actuator_set, AVG(alpha_pct) FROM capability GROUP BY actuator_set"
     """
-    from pipeline.datasets.query import run_query
-
     hint = 'give the target first: query ROBOT "SELECT ..." (ROBOT, an output directory or a URL)'
     if out is not None:
         if len(args) != 1:
             raise InputError(f"with --out, give only the SQL; {hint}", "query")
-        target, sql = out, args[0]
+        text, sql = out, args[0]
     elif len(args) == 2:
-        target, sql = args
+        text, sql = args
     elif len(args) == 1:
         words = args[0].split(None, 1)
         looks_sql = bool(words) and words[0].upper().lstrip("(") in ("SELECT", "WITH", "")
         raise InputError(f"{'no target' if looks_sql or ' ' in args[0] else 'no SQL'}; {hint}", "query")
     else:
         raise InputError(f"expected TARGET and SQL, got {len(args)} arguments; {hint}", "query")
-    typer.echo(run_query(sql, target, fmt, output, allow_partial=allow_partial), nl=False)
+    typer.echo(api.query(target(text), sql, fmt=fmt, output=output, allow_partial=allow_partial), nl=False)
+    if out is not None:  # after the result: an error stays one line
+        note(f'`query SQL --out TARGET` is deprecated: give the target first, `query {out} "SQL"`')
 
 
 @app.command("schema")
 def schema_cmd(
-    robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()
+    robot: str = typer.Argument("puma560", metavar="[TARGET]", help=TARGET_HELP), quiet_: bool = quiet_option()
 ) -> None:
     """Print the datasets' columns with types and units as Markdown tables (the docs' dataset reference)."""
-    from pipeline.datasets.query import schema_markdown
-
-    typer.echo(schema_markdown(robot))
+    typer.echo(api.schema(target(robot)))
 
 
 @app.command("robots")
@@ -264,16 +249,12 @@ def init_cmd(
     """Write a run config to start from: `init ROBOT --to FILE` (a built-in robot's spec, a random-grid
     example), or `init --urdf FILE --frame NAME` (a complete config for any arm: the chain to the
     frame, the other joints locked, the URDF's effort/velocity limits as actuators). Map it with `map FILE`."""
-    from pipeline.cli.starter import write_starter
-
     if urdf is None:
         if robot is None or to is None:
             raise InputError("give ROBOT --to FILE, or --urdf FILE --frame NAME", "init")
-        path = write_starter(robot, to, force)
+        path = api.write_starter(robot, to, force)
         typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
         return
-    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
-
     if robot is not None:
         raise InputError("give ROBOT or --urdf, not both", "init")
     locks = []
@@ -283,8 +264,17 @@ def init_cmd(
         if not vals:
             raise InputError(f"expected NAME=VALUE (rad or m), got {item!r}", "--lock")
         locks.append((name, vals[0]))
-    opts = InitOptions(urdf, frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force)
-    path, summary = write_urdf_starter(opts)
+    path, summary = api.init_urdf(
+        urdf,
+        frame=frame,
+        to=to,
+        root=root,
+        locks=tuple(locks),
+        free=tuple(free or ()),
+        samples=samples,
+        srdf=srdf,
+        force=force,
+    )
     typer.echo(f"wrote {path}: {summary}; map it: dcmap map {path}")
 
 

@@ -40,10 +40,36 @@ app = typer.Typer(
 
 def _version(value: bool) -> None:
     if value:
-        from pipeline import __version__
+        from pipeline.api import version
 
-        typer.echo(f"dcmap {__version__}")
+        typer.echo(f"dcmap {version}")
         raise typer.Exit(0)
+
+
+#: ``--quiet`` of this invocation (the app option, or the command's own).
+_QUIET = {"on": False}
+QUIET_HELP = "no progress bars and no notes on stderr (warning: and error: lines are always printed)"
+
+
+def quiet(value: bool) -> None:
+    """Apply ``--quiet`` (the app option ``dcmap --quiet CMD`` or the command's ``CMD --quiet``):
+    no progress bar, no ``note:`` line; ``warning:`` and ``error:`` lines stay."""
+    from pipeline.api import configure_progress
+
+    _QUIET["on"] = bool(value)
+    configure_progress(bool(value))
+
+
+def _quiet_callback(value: bool) -> bool:
+    if value:
+        quiet(True)
+    return value
+
+
+def note(line: str) -> None:
+    """A ``note:`` line on stderr (what was resolved, a deprecated form), unless ``--quiet``."""
+    if not _QUIET["on"]:
+        typer.echo(f"note: {line}", err=True)
 
 
 @app.callback()
@@ -57,8 +83,10 @@ def _root(
         callback=_version,
         show_default=False,
     ),
+    quiet_: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP, show_default=False),
 ) -> None:
     """Manipulator dynamic capability (Bowling & Khatib DCE): maps, datasets, recordings."""
+    quiet(quiet_)
 
 
 def flag(help: str, *names: str) -> bool:
@@ -67,14 +95,8 @@ def flag(help: str, *names: str) -> bool:
 
 
 def quiet_option() -> bool:
-    """``--quiet`` / ``-q``: no progress bar (bars are off anyway when stderr is not a terminal)."""
-    return typer.Option(
-        False,
-        "--quiet",
-        "-q",
-        help="no progress bar (bars go to stderr, only when it is a terminal)",
-        show_default=False,
-    )
+    """``CMD --quiet`` / ``-q``: the same as the app option ``dcmap --quiet CMD`` (:func:`quiet`)."""
+    return typer.Option(False, "--quiet", "-q", help=QUIET_HELP, show_default=False, callback=_quiet_callback)
 
 
 def allow_partial_option() -> bool:
@@ -84,13 +106,6 @@ def allow_partial_option() -> bool:
         show_default=False,
         help="use an interrupted (incomplete) map run: warn on stderr instead of refusing",
     )
-
-
-def quiet(value: bool) -> None:
-    """Apply a command's ``--quiet`` to every progress bar it draws."""
-    from pipeline.jobs import progress
-
-    progress.configure(value)
 
 
 def _one_line(text: object) -> str:
@@ -110,20 +125,64 @@ def _usage_hint(ctx: Context | None) -> str | None:
     return f"usage: {usage}  (see: {ctx.command_path} --help)"
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Entry point (``dcmap``, ``python -m pipeline``): run the app and map every outcome to its
-    exit code and at most two lines on stderr (module docstring)."""
+def _exit_code(exc: BaseException) -> int | None:
+    """The exit code of an outcome of the app (module docstring), its line(s) written to stderr;
+    None for an exception that is not one of the CLI's outcomes (a bug: re-raised)."""
     from typer._click import exceptions as cx  # typer 0.29's bundled click
 
     from pipeline.errors import DcmapError, InputError
-    from pipeline.jobs import interrupt
 
-    code = 0
+    if isinstance(exc, KeyboardInterrupt):  # raised by a library before our handler was installed
+        typer.echo("interrupted (SIGINT)", err=True)
+        return 130
+    if isinstance(exc, cx.NoArgsIsHelpError):  # bare `dcmap`: the help, on stderr, exit 2 (as click)
+        typer.echo(exc.format_message(), err=True)
+        return 2
+    if isinstance(exc, cx.UsageError):  # NoSuchOption, BadParameter, MissingParameter, unknown command
+        typer.echo(f"error: {_one_line(exc.format_message())}", err=True)
+        hint = _usage_hint(exc.ctx)
+        if hint:
+            typer.echo(hint, err=True)
+        return 2
+    if isinstance(exc, InputError):
+        typer.echo(f"error: {exc.one_line()}", err=True)
+        return 2
+    if isinstance(exc, DcmapError):
+        typer.echo(f"error: {_one_line(exc)}", err=True)
+        return getattr(exc, "exit_code", 1)  # RunFailed: 2
+    return _other_exit_code(exc)
+
+
+def _other_exit_code(exc: BaseException) -> int | None:
+    """:func:`_exit_code` of click's own outcomes (a file error, Exit, Abort) and a closed pipe."""
+    from typer._click import exceptions as cx
+
+    if isinstance(exc, cx.ClickException):  # e.g. FileError
+        typer.echo(f"error: {_one_line(exc.format_message())}", err=True)
+        return 2
+    if isinstance(exc, typer.Exit):
+        return getattr(exc, "exit_code", 0) or 0
+    if isinstance(exc, typer.Abort):
+        typer.echo("aborted", err=True)
+        return 130
+    if isinstance(exc, BrokenPipeError):  # `dcmap query ... | head`
+        sys.stderr.close()
+        return 0
+    return None
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point (``dcmap``, ``python -m pipeline``): run the app and map every outcome to its
+    exit code and at most two lines on stderr (module docstring)."""
+    from pipeline.api import Interrupted, interrupt_handlers
+
+    _QUIET["on"] = False  # one invocation's --quiet does not carry over to the next (in-process calls)
+    code: int | None = 0
     try:
-        with interrupt.installed():
+        with interrupt_handlers():
             rv = app(args=argv, standalone_mode=False)
         code = rv if isinstance(rv, int) else 0
-    except interrupt.Interrupted as exc:
+    except Interrupted as exc:
         typer.echo(exc.one_line(), err=True)
         code = exc.exit_code
         if argv is None:  # the real command line: do not wait for worker threads still finishing a task
@@ -132,34 +191,9 @@ def main(argv: list[str] | None = None) -> None:
             sys.stdout.flush()
             sys.stderr.flush()
             os._exit(code)
-    except KeyboardInterrupt:  # raised by a library before our handler was installed
-        typer.echo("interrupted (SIGINT)", err=True)
-        code = 130
-    except cx.NoArgsIsHelpError as exc:  # bare `dcmap`: the help, on stderr, exit 2 (as click)
-        typer.echo(exc.format_message(), err=True)
-        code = 2
-    except cx.UsageError as exc:  # NoSuchOption, BadParameter, MissingParameter, unknown command
-        typer.echo(f"error: {_one_line(exc.format_message())}", err=True)
-        hint = _usage_hint(exc.ctx)
-        if hint:
-            typer.echo(hint, err=True)
-        code = 2
-    except InputError as exc:
-        typer.echo(f"error: {exc.one_line()}", err=True)
-        code = 2
-    except DcmapError as exc:
-        typer.echo(f"error: {_one_line(exc)}", err=True)
-        code = getattr(exc, "exit_code", 1)  # RunFailed: 2
-    except cx.ClickException as exc:  # e.g. FileError
-        typer.echo(f"error: {_one_line(exc.format_message())}", err=True)
-        code = 2
-    except typer.Exit as exc:
-        code = getattr(exc, "exit_code", 0) or 0
-    except typer.Abort:
-        typer.echo("aborted", err=True)
-        code = 130
-    except BrokenPipeError:  # `dcmap query ... | head`
-        sys.stderr.close()
-        code = 0
+    except (KeyboardInterrupt, Exception) as exc:
+        code = _exit_code(exc)
+        if code is None:
+            raise
     if code:
         sys.exit(code)

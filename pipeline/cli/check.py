@@ -7,22 +7,20 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from pipeline import jsonio
+from pipeline import api
 from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.cli.options import TARGET_HELP, target
 
 if TYPE_CHECKING:
     import numpy as np
 
 
-def _velocity(text: str | None, option: str, robot: str) -> np.ndarray | None:
+def _velocity(text: str | None, option: str, n: int) -> np.ndarray | None:
     if text is None:
         return None
     import numpy as np
 
-    from pipeline.model.config import parse_numbers
-    from pipeline.model.robot import load_robot
-
-    return np.array(parse_numbers(text, option, load_robot(robot).n, "joint velocities", "(rad/s or m/s)"))
+    return np.array(api.parse_numbers(text, option, n, "joint velocities", "(rad/s or m/s)"))
 
 
 def _scale_text(s: dict) -> str:
@@ -67,7 +65,7 @@ def summary_lines(summary: dict) -> list[str]:
 
 @app.command("check")
 def check_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="built-in robot (see `robots`) or a path to a .toml"),
+    robot: str = typer.Argument(..., metavar="TARGET", help=TARGET_HELP),
     traj: Path = typer.Argument(
         ...,
         metavar="TRAJ",
@@ -110,23 +108,23 @@ def check_cmd(
     (Parquet, units in the field metadata; summary.json), OUT/check.png/.svg, OUT/check.rrd.
     Exit 0: feasible for every set; 1: not for at least one; 2: bad input.
     """
-    from pipeline.api import check_file
-
     quiet(quiet_)
-    res = check_file(
-        robot,
+    t = target(robot)
+    n = api.load_robot(t.config or t.robot).n if start_velocity or end_velocity else 0
+    res = api.check_file(
+        t,
         traj,
         actuator_sets=actuators,
         payload=payload,
         out=out,
-        start_velocity=_velocity(start_velocity, "--start-velocity", robot),
-        end_velocity=_velocity(end_velocity, "--end-velocity", robot),
+        start_velocity=_velocity(start_velocity, "--start-velocity", n),
+        end_velocity=_velocity(end_velocity, "--end-velocity", n),
         figure=not no_figure,
         recording=not no_recording,
     )
     summary = res.check.summary()
     if as_json:
-        typer.echo(jsonio.dumps(summary))
+        typer.echo(api.dumps(summary))
     else:
         for line in summary_lines(summary):
             typer.echo(line)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import typer
 
-from pipeline import jsonio
-from pipeline.cli.app import allow_partial_option, app, flag, quiet, quiet_option
+from pipeline import api
+from pipeline.cli.app import allow_partial_option, app, flag, note, quiet, quiet_option
+from pipeline.cli.options import OUT_HELP, TARGET_HELP, MapOut, target
 from pipeline.errors import InputError
 
 #: (summary key, label) of the printed summary, in order.
@@ -64,8 +65,10 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
 
 @app.command("compare")
 def compare_cmd(
-    out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
-    out2: str | None = typer.Argument(None, metavar="[OUT2]", help="a second run of the same robot and grid"),
+    first: str = typer.Argument(..., metavar="TARGET", help=TARGET_HELP),
+    second: str | None = typer.Argument(
+        None, metavar="[TARGET2]", help="a second run of the same robot and grid (any TARGET form)"
+    ),
     sets: str | None = typer.Option(
         None,
         "--sets",
@@ -80,6 +83,7 @@ def compare_cmd(
     ),
     as_json: bool = flag("print the summary as JSON (key path e.g. quantities.alpha_pct.ratio.median)", "--json"),
     no_figures: bool = flag("skip the figures (hypersurface overlay, ratio histogram)", "--no-figures"),
+    out: MapOut = None,
     quiet_: bool = quiet_option(),
 ) -> None:
     """Compare two designs: two actuator sets of one run, or two runs of the same robot and grid
@@ -89,13 +93,12 @@ def compare_cmd(
     quantiles of each ratio, worst cases, changed limiting actuators). Writes OUT/compare/:
     part-A--B.parquet (units in the field metadata), summary-A--B.json, the hypersurface overlay
     and the ratio histogram (PNG + SVG)."""
-    from pipeline.viz.compare import run_compare
-
     quiet(quiet_)
-    cmp, files, _ = run_compare(out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
+    a, b = target(first, out), None if second is None else target(second)
+    cmp, files = api.compare_files(a, b, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
     rows = cmp.config_rows(config_ids or [])
     if as_json:
-        typer.echo(jsonio.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))
+        typer.echo(api.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))
         return
     for line in summary_lines(cmp.summary, rows):
         typer.echo(line)
@@ -104,7 +107,8 @@ def compare_cmd(
 
 @app.command("report")
 def report_cmd(
-    out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
+    robot: str | None = typer.Argument(None, metavar="TARGET", help=TARGET_HELP, show_default=False),
+    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ) -> None:
@@ -112,8 +116,12 @@ def report_cmd(
     the run (robot, grid, sets, levels, points, provenance), the headline numbers per set, the
     figures of OUT/figures (embedded), the comparison of the sets, the worst configurations with
     their limiting actuators, how to open the recording."""
-    from pipeline.viz.report import run_report
-
     quiet(quiet_)
-    path, n = run_report(out, allow_partial=allow_partial)
+    if robot is None:
+        if out is None:
+            raise InputError("give TARGET (a robot, run, config file, output directory or URL)", "report")
+        robot = out
+    path, n = api.write_report(target(robot, out), allow_partial=allow_partial)
     typer.echo(f"wrote {path} ({n} figures embedded)")
+    if robot == out:  # after the result: an error stays one line
+        note(f"`report --out {out}` without TARGET is deprecated: give the run as TARGET, `report {out}`")

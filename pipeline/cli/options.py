@@ -1,18 +1,44 @@
 """Parameters that several commands share, as ``Annotated`` aliases (one line per parameter, one
-definition per parameter): ``robot: MapRobot``, ``out: MapOut = None``."""
+definition per parameter): ``robot: MapRobot``, ``out: MapOut = None``; and :func:`target`, the
+one resolution of TARGET every command that reads a run or a robot uses."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-#: ``--out`` of the commands that read a map run.
-OUT_HELP = "output directory (or s3://, gs://, abfs:// URL) of the map run (default: outputs/<ROBOT>)"
+from pipeline import api
+from pipeline.cli.app import note
 
-#: ROBOT of the commands that read a map run (its output is outputs/<ROBOT> unless --out).
-MapRobot = Annotated[
-    str, typer.Argument(metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml")
-]
-#: ``--out DIR|URL``: the map run read (default outputs/<ROBOT>).
+if TYPE_CHECKING:
+    from pipeline.api import Location, Target
+
+#: TARGET of every command that reads a run or a robot (:mod:`pipeline.datasets.target`).
+TARGET_HELP = (
+    "a built-in robot (see `robots`), a run's name under outputs/, a config file (.toml), an output directory "
+    "or a URL (file://, s3://, gs://, abfs://); a bare name is the run outputs/NAME when it exists, else the "
+    "built-in robot"
+)
+#: ``--out`` of the commands that read a map run: the same meaning everywhere.
+OUT_HELP = "the map run's output directory or URL (s3://, gs://, abfs://, file://); default: TARGET's run"
+
+#: TARGET of the commands that read a map run (its output is outputs/<name> unless --out).
+MapRobot = Annotated[str, typer.Argument(metavar="TARGET", help=TARGET_HELP, show_default=False)]
+#: ``--out DIR|URL``: the map run read (default: TARGET's run).
 MapOut = Annotated[str | None, typer.Option("--out", metavar="DIR|URL", help=OUT_HELP)]
+
+
+def target(text: str | Path, out: str | None = None) -> Target:
+    """TARGET resolved once (:func:`pipeline.api.resolve_target`), with its note (a bare name that
+    is both a run and a built-in config that differ) on stderr unless ``--quiet``."""
+    t = api.resolve_target(str(text), out)
+    if t.note:
+        note(t.note)
+    return t
+
+
+def run_out(text: str | Path, out: str | None = None) -> Location:
+    """The output location of TARGET's run (:func:`target`)."""
+    return target(text, out).out

@@ -15,20 +15,18 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from pipeline import api
 from pipeline.cli.app import app, quiet, quiet_option
+from pipeline.cli.options import TARGET_HELP, target
 from pipeline.errors import SelectionError
-from pipeline.model.config import parse_numbers
 
 if TYPE_CHECKING:
-    from pipeline.jobs.selection import Selection
-    from pipeline.model.levels import PerformancePoint
+    from pipeline.api import PerformancePoint, Selection
 
 
 @app.command("select")
 def select_cmd(
-    robot: str = typer.Argument(
-        ..., metavar="ROBOT", help="built-in robot (configs/<ROBOT>.toml) or a path to a .toml"
-    ),
+    robot: str = typer.Argument(..., metavar="TARGET", help=TARGET_HELP),
     method: str = typer.Option(
         "heuristic",
         "--method",
@@ -77,22 +75,24 @@ def select_cmd(
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
     import numpy as np
 
-    from pipeline import api
-    from pipeline.datasets.storage import default_out
-    from pipeline.jobs.selection import run_selection
-    from pipeline.model.config import load_config
-    from pipeline.selection import parse_points_text
-
     quiet(quiet_)
-    cfg = load_config(robot, str(config) if config else None)
-    pts = parse_points_text(points) if points is not None else None
-    qv = np.array(parse_numbers(q, "--q", cfg.robot.n)) if q is not None else None
+    t = target(robot)
+    cfg = api.load_config(t.robot, str(config) if config else t.config)
+    pts = api.parse_points_text(points) if points is not None else None
+    qv = np.array(api.parse_numbers(q, "--q", cfg.robot.n)) if q is not None else None
     _warn_mixed(pts if pts is not None else cfg.points)
-    sel = run_selection(
-        cfg, method=method, catalog=catalog, points=pts, q=qv, workspace=workspace, mode=mode, scheduler=scheduler,
+    sel = api.run_selection(
+        cfg,
+        method=method,
+        catalog=catalog,
+        points=pts,
+        q=qv,
+        workspace=workspace,
+        mode=mode,
+        scheduler=scheduler,
         workers=workers,
     )
-    files = api.write_selection(sel, cfg, out=out if out else default_out(robot) / "selection")
+    files = api.write_selection(sel, cfg, out=out if out else t.out / "selection")
     _print_report(sel, files)
     res = sel.result
     if res.status == "infeasible":
@@ -112,12 +112,10 @@ def _warn_mixed(points: Iterable[PerformancePoint]) -> None:
 def _print_report(sel: Selection, files: list) -> None:
     """The report of ``dcmap select``: the seed 001 Table 3 comparison, α per point, cost, status
     and the files written."""
-    from pipeline.selection import comparison_markdown
-
     rob, method, heur, res = sel.problem.robot, sel.method, sel.heuristic, sel.result
     opt = method == "optimize"
     typer.echo(f"{rob.name}: {method}, {sel.where}, catalogue {sel.catalog.path}")
-    typer.echo(comparison_markdown(rob.actuators, heur, res if opt else None))
+    typer.echo(api.comparison_markdown(rob.actuators, heur, res if opt else None))
     typer.echo("")
     typer.echo("| point | alpha original | alpha heuristic" + (" | alpha optimised |" if opt else " |"))
     typer.echo("|---|---|---|" + ("---|" if opt else ""))

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import typer
 
+from pipeline import api
 from pipeline.cli.app import app, flag, quiet, quiet_option
-from pipeline.datasets.storage import default_out, out_location
+from pipeline.cli.options import MapOut, MapRobot, target
 
 
 @app.command("voxels")
 def voxels_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="robot name (its map output is outputs/<ROBOT>) or a .toml"),
-    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help="the task-space map's output"),
+    robot: MapRobot,
+    out: MapOut = None,
     aggregate: str = typer.Option(
         "acc_lin_max_mean",
         "--aggregate",
@@ -27,11 +28,7 @@ def voxels_cmd(
     """Heat maps of a voxel aggregate (x-z slice at y, x-y slice at z, colour bar in its unit) in
     OUT/figures/taskspace_*.png|svg, and the Rerun recording OUT/ROBOT_taskspace.rrd: the voxel
     cloud coloured by the aggregate, the arm at each voxel's best IK branch on the `voxel` timeline."""
-    from pipeline.viz.taskspace import record_voxels, voxel_slices
-
     quiet(quiet_)
-    o = out_location(out) if out else default_out(robot)
-    files = voxel_slices(o, aggregate, actuator_set=actuators, y=y, z=z)
-    if not no_record:
-        files.append(record_voxels(o, aggregate, actuator_set=actuators))
+    t = target(robot, out)
+    files = api.voxel_figures(t, aggregate=aggregate, actuators=actuators, y=y, z=z, recording=not no_record)
     typer.echo(f"wrote {', '.join(str(f) for f in files)}")

@@ -3,27 +3,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import typer
 
+from pipeline import api
+from pipeline.api import DEFAULT_MAX_CONFIGS
 from pipeline.cli.app import allow_partial_option, app, quiet, quiet_option
-from pipeline.cli.options import MapOut, MapRobot
-from pipeline.datasets.storage import default_out, out_location
-from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
-
-if TYPE_CHECKING:
-    from pipeline.datasets.storage import Location
+from pipeline.cli.options import MapOut, MapRobot, target
 
 _STATS_CONFIG = "TOML whose [stats] table to use (default: the map run's config)"
 _RECORD_OUTPUT = "recording file or object-store URL (default: OUT/<robot>.rrd)"
 _PLOT_CONFIG_ID = "render the arm of this configuration instead (OUT/figures/arm_<K>)"
 _SHOW_CONFIG_ID = "print this configuration instead: pose, capabilities, worst-case directions"
-
-
-def _out(robot: str, out: str | None) -> Location:
-    """The output location: ``--out`` (a path or an object-store URL) or ``outputs/<robot>``."""
-    return out_location(out) if out else default_out(robot)
 
 
 @app.command("stats")
@@ -44,11 +35,10 @@ def stats_cmd(
     OUT/stats/part-<set>.parquet (units in the field metadata). A Dask tree reduction over the
     capability parts.
     """
-    from pipeline.jobs.stats import run_stats
-
     quiet(quiet_)
-    loc = _out(robot, out)
-    s = run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
+    s = api.compute_stats(
+        target(robot, out), config=config, scheduler=scheduler, workers=workers, allow_partial=allow_partial
+    )
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
     typer.echo(
         f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in "
@@ -87,12 +77,16 @@ def record_cmd(
     See pipeline/viz/recording.py for the entity paths.
     """
     from pipeline.errors import InputError
-    from pipeline.viz.recording import run_record
 
     quiet(quiet_)
     if max_configs < 1:
         raise InputError("expected a number >= 1", "--max-configs")
-    s = run_record(_out(robot, out), output, None if all_configs else max_configs, allow_partial=allow_partial)
+    s = api.record(
+        target(robot, out),
+        output=output,
+        max_configs=None if all_configs else max_configs,
+        allow_partial=allow_partial,
+    )
     typer.echo(
         f"recorded {s.configs} configurations x {len(s.sets)} actuator sets, {len(s.entities)} entities in "
         f"{s.seconds:.2f} s "
@@ -120,24 +114,13 @@ def plot_cmd(
     configuration K (links as cylinders, m) and its worst-case arrows, coloured by limiting
     actuator."""
     quiet(quiet_)
-    o = _out(robot, out)
+    t = target(robot, out)
     if config_id is not None:
-        from pipeline.errors import InputError
-        from pipeline.viz.pose import load_config_view, render_arm
-
-        view = load_config_view(o, config_id)
-        if actuators is not None and actuators not in view.rows:
-            raise InputError(f"unknown actuator set {actuators!r}; known: {', '.join(view.rows)}", "--actuators")
-        files = render_arm(view, o / "figures" / f"arm_{config_id}", actuators)
-        from pipeline.datasets.derived import add_to_output_manifest
-
-        add_to_output_manifest(o, o / "figures", files)  # figures/ stays whole: its manifest lists them
+        files = api.plot_configuration(t, config_id, actuators=actuators)
         typer.echo(f"wrote {', '.join(str(f) for f in files)}")
         return
-    from pipeline.viz.figures import run_plot
-
-    files = run_plot(o, allow_partial=allow_partial)
-    typer.echo(f"wrote {len(files)} figure files -> {o / 'figures'}")
+    files = api.plot(t, allow_partial=allow_partial)
+    typer.echo(f"wrote {len(files)} figure files -> {t.out / 'figures'}")
 
 
 #: Seconds a starting viewer must survive to count as started (a viewer without a usable
@@ -169,31 +152,30 @@ def show_cmd(
     import tempfile
     import time
 
-    from pipeline.datasets.storage import ObjectPath
     from pipeline.errors import OutputError
-    from pipeline.viz.recording import can_open_viewer, find_recording, local_recording
 
-    o = _out(robot, out)
+    t = target(robot, out)
+    o = t.out
     if config_id is not None:
-        from pipeline.viz.pose import describe, load_config_view
-
-        typer.echo(describe(load_config_view(o, config_id)))
+        typer.echo(api.describe_configuration(t, config_id))
         return
-    rrd = find_recording(o, Path(robot).stem)
+    found = api.find_recording(t)
+    rrd = found.path
     exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
-    if not (can_open_viewer() and Path(exe).exists()):
-        if isinstance(rrd, ObjectPath):
+    if not (found.viewer and Path(exe).exists()):
+        if found.remote:
             typer.echo(
                 f"no display: the recording is {rrd}; on a machine with a display, `python -m pipeline show "
                 f"{robot} --out {o}` downloads it and opens the viewer (or copy it to a local FILE and run "
-                f"`rerun FILE`: rerun opens local files and http(s) URLs, not {rrd.scheme}://)"
+                f"`rerun FILE`: rerun opens local files and http(s) URLs, not {str(rrd).split(':', 1)[0]}://)"
             )
         else:
             typer.echo(
-                f"no display: the recording is {rrd.resolve()} (open it with `rerun {rrd}` on a machine with a display)"
+                f"no display: the recording is {Path(str(rrd)).resolve()} (open it with `rerun {rrd}` on a machine "
+                "with a display)"
             )
         return
-    local = local_recording(rrd)
+    local = api.local_recording(rrd)
     with tempfile.TemporaryFile() as log:
         proc = subprocess.Popen([exe, str(local)], start_new_session=True, stdout=subprocess.DEVNULL, stderr=log)
         t0 = time.monotonic()

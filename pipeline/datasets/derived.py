@@ -406,8 +406,6 @@ def remove_files(out: Location, files: Sequence[Location]) -> None:
 def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None = None) -> list[str]:
     """Problems of the derived outputs of ``out`` (for ``verify``): stale or unstamped outputs,
     and a ``stats/`` built with other ``[stats]`` settings than ``stats_settings_hash``."""
-    from pipeline.datasets.storage import TEMP_GLOB
-
     out = _loc(out)
     robot = manifest.robot or "ROBOT"
     found = [p for p in (out / "stats", out / "figures", out / "compare") if p.is_dir()] + recordings(out)
@@ -425,30 +423,42 @@ def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None 
                 f"{st}: built with [stats] settings other than the config's; "
                 f"rebuild it with `{rebuild_command('stats', robot, out)}`"
             )
+    msgs += _leftover_problems(out) + _other_run_problems(out)
+    reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
+    for j in reports:
+        why = _selection_problem(j, manifest)
+        if why:
+            msgs.append(f"{j}: {why}; rebuild it with `{rebuild_command('selection', robot, out)}`")
+    return msgs
+
+
+def _leftover_problems(out: Location) -> list[str]:
+    """Temporary files that a killed command left in ``out`` (its next run removes them)."""
+    from pipeline.datasets.storage import TEMP_GLOB
+
+    msgs = []
     for folder in (out / "stats", out / "figures", out / "selection"):
         for t in sorted(folder.glob(TEMP_GLOB)) if folder.is_dir() else []:
             msgs.append(f"{t}: leftover temporary file of a killed command (removed by its next run)")
     for t in sorted(out.glob(".*.rrd.tmp-*")):
         msgs.append(f"{t}: leftover temporary file of a killed `record` (removed by its next run)")
-    msgs += _other_run_problems(out)
-    reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
-    for j in reports:
-        try:
-            doc = json.loads(j.read_text())
-        except (OSError, ValueError):
-            msgs.append(f"{j}: unreadable selection report")
-            continue
-        prov = (doc.get("provenance") or {}) if isinstance(doc, dict) else {}
-        fp = prov.get("map_fingerprint")
-        why = None
-        if fp != map_fingerprint(manifest):
-            why = "records no map fingerprint" if not fp else "built for another map config (fingerprint differs)"
-        elif isinstance(prov.get("files"), dict):
-            why = _files_problem(j.parent, j.parent / "-", prov["files"], deep=True, unlisted=False)
-        if why:
-            cmd = rebuild_command("selection", robot, out)
-            msgs.append(f"{j}: stale derived output: {why}; rebuild it with `{cmd}`")
     return msgs
+
+
+def _selection_problem(j: Location, manifest: Manifest) -> str | None:
+    """Why the selection report ``j`` is stale (unreadable, another map, files changed), or None."""
+    try:
+        doc = json.loads(j.read_text())
+    except (OSError, ValueError):
+        return "unreadable selection report"
+    prov = (doc.get("provenance") or {}) if isinstance(doc, dict) else {}
+    fp = prov.get("map_fingerprint")
+    why = None
+    if fp != map_fingerprint(manifest):
+        why = "records no map fingerprint" if not fp else "built for another map config (fingerprint differs)"
+    elif isinstance(prov.get("files"), dict):
+        why = _files_problem(j.parent, j.parent / "-", prov["files"], deep=True, unlisted=False)
+    return None if why is None else f"stale derived output: {why}"
 
 
 def _other_run_problems(out: Location) -> list[str]:

@@ -101,6 +101,17 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
     """Run ``sql`` against the tables ``capability``, ``dcc`` and ``stats`` of the output
     ``out`` (robot name, directory or URL) and render it as ``fmt``. An incomplete map is
     refused unless ``allow_partial``."""
+    _check_request(sql, fmt, output)
+    where = resolve_out(out)
+    _check_complete(where, allow_partial)
+    frames = scan(where)
+    if "stats" in frames:
+        _stats_current(where, frames, sql)
+    return _render(_execute(sql, frames, where), fmt, output)
+
+
+def _check_request(sql: str, fmt: str, output: Path | None) -> None:
+    """A known ``fmt`` (parquet with an ``output`` file) and a read-only query (SELECT or WITH)."""
     if fmt not in FORMATS:
         raise QueryError(f"expected one of {', '.join(FORMATS)}, got {fmt!r}", "--format")
     if fmt == "parquet" and output is None:
@@ -108,11 +119,10 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
     words = sql.split(None, 1)
     if not words or words[0].upper() not in ("SELECT", "WITH", "(SELECT", "("):
         raise QueryError("only SELECT (or WITH ... SELECT) queries are supported: the datasets are read-only", "query")
-    where = resolve_out(out)
-    _check_complete(where, allow_partial)
-    frames = scan(where)
-    if "stats" in frames:
-        _stats_current(where, frames, sql)
+
+
+def _execute(sql: str, frames: dict, where: Location) -> pl.DataFrame:
+    """``sql`` over the lazy ``frames``; a Polars error as one QueryError (an older schema named)."""
     try:
         ctx = pl.SQLContext(frames=frames, eager=False)
         df = ctx.execute(sql).collect()
@@ -127,6 +137,11 @@ def run_query(sql: str, out: str, fmt: str = "table", output: Path | None = None
                 str(where),
             ) from None
         raise QueryError(f"{type(exc).__name__}: {msg[:300]}", "query") from None
+    return df
+
+
+def _render(df: pl.DataFrame, fmt: str, output: Path | None) -> str:
+    """``df`` as ``fmt`` text (table, csv, json), or written to ``output`` (parquet)."""
     if fmt == "parquet":
         assert output is not None  # refused above: --format parquet needs --output
         try:
@@ -162,13 +177,14 @@ def _task_tables(cfg: RunConfig) -> list[tuple[str, list]]:
     ]
 
 
-def schema_markdown(robot: str) -> str:
-    """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config, and
-    the table of the quantities the code, the columns and the recording name differently."""
+def schema_markdown(robot: str | RunConfig) -> str:
+    """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config (a
+    name or path, or the loaded config), and the table of the quantities the code, the columns and
+    the recording name differently."""
     from pipeline.datasets.schema import capability_columns, dcc_columns, names_markdown
     from pipeline.model.config import load_config
 
-    cfg = load_config(robot)
+    cfg = robot if isinstance(robot, RunConfig) else load_config(robot)
     buf = io.StringIO()
     for title, cols in (
         (

@@ -270,15 +270,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
         tname = f"part-{k:06d}.parquet"
         expected["taskspace"].add(tname)
         tt = part("taskspace", tname, None)
-        ids = None
-        if tt is not None:
-            pose = np.unique(tt.column("pose_id").to_numpy())
-            if not np.array_equal(pose, np.arange(a * K, b * K)):
-                probs.append(f"{loc / 'taskspace' / tname}: targets are not exactly poses {a * K}..{b * K - 1}")
-            cid = tt.column("config_id").drop_null().to_numpy()
-            if np.unique(cid).size != cid.size:
-                probs.append(f"{loc / 'taskspace' / tname}: duplicate config_id")
-            ids = np.sort(cid)
+        ids = None if tt is None else _solution_ids(tt, str(loc / "taskspace" / tname), a * K, b * K, probs)
         for s in sets:
             name = part_name(s, k)
             for ds in ("capability", "voxels", "dcc"):
@@ -294,9 +286,25 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
             vt = part("voxels", name, b - a)
             if vt is not None and not np.array_equal(vt.column("voxel_id").to_numpy(), np.arange(a, b)):
                 probs.append(f"{loc / 'voxels' / name}: voxel ids are not exactly {a}..{b - 1}")
+    return probs + _unplanned_parts(loc, expected), cap_rows
+
+
+def _solution_ids(tt: pa.Table, where: str, first: int, stop: int, probs: list[str]) -> np.ndarray:
+    """The sorted config ids of the reached solutions of a ``taskspace/`` part that must hold the
+    target poses ``first..stop-1``; problems (other poses, duplicate ids) go to ``probs``."""
+    pose = np.unique(tt.column("pose_id").to_numpy())
+    if not np.array_equal(pose, np.arange(first, stop)):
+        probs.append(f"{where}: targets are not exactly poses {first}..{stop - 1}")
+    cid = tt.column("config_id").drop_null().to_numpy()
+    if np.unique(cid).size != cid.size:
+        probs.append(f"{where}: duplicate config_id")
+    return np.sort(cid)
+
+
+def _unplanned_parts(loc: Location, expected: dict[str, set[str]]) -> list[str]:
+    """The part files of each dataset that the run's plan (``expected``: dataset -> names) has not."""
+    out = []
     for ds, names in expected.items():
         found: list[Location] = sorted((loc / ds).glob("part-*.parquet"))
-        for p in found:
-            if p.name not in names:
-                probs.append(f"{p}: part file not in the run's plan")
-    return probs, cap_rows
+        out += [f"{p}: part file not in the run's plan" for p in found if p.name not in names]
+    return out

@@ -129,17 +129,7 @@ def compute(
         return replace(links, mass_matrix=M)
     q = np.ascontiguousarray(robot.wrap(np.asarray(q, dtype=float)))  # continuous joints into [-pi, pi)
     rows = list(robot.task_rows)
-    tree = None
-    if engine != "pinocchio":  # cached per robot model and motor masses (they move link masses)
-        tree = rigid.tree_of(
-            robot.model, robot.frame_id, lambda _: robot.model_for(actuators), actuators.mass.tobytes()
-        )
-    if tree is None and engine == "numpy":
-        raise InputError(
-            f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only; "
-            "use engine='pinocchio'",
-            key="engine",
-        )
+    tree = _numpy_tree(robot, actuators, engine)
     gam = dj = None
     if tree is not None:
         st = rigid.static_terms(tree, np.ascontiguousarray(q.T))
@@ -159,6 +149,22 @@ def compute(
     if rotors:
         M += reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
     return Dynamics(q, M, g, J, p, gam, dj)
+
+
+def _numpy_tree(robot: Robot, actuators: ActuatorSet, engine: str) -> rigid.Tree | None:
+    """The numpy engine's kinematic tree of the robot with these motor masses (cached per model and
+    masses: they move link masses), or None for ``engine="pinocchio"`` or a model it does not cover
+    (an InputError when ``engine="numpy"`` asked for it)."""
+    if engine == "pinocchio":
+        return None
+    tree = rigid.tree_of(robot.model, robot.frame_id, lambda _: robot.model_for(actuators), actuators.mass.tobytes())
+    if tree is None and engine == "numpy":
+        raise InputError(
+            f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only; "
+            "use engine='pinocchio'",
+            key="engine",
+        )
+    return tree
 
 
 def _jitter(q: np.ndarray, rel: float, terms: tuple[np.ndarray | None, ...]) -> None:

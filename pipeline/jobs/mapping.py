@@ -951,7 +951,7 @@ def route_worker_logs(client: Client, path: Path) -> None:
         pass
 
 
-def _run_dask(
+def _run_dask(  # noqa: C901  (11: the runner moves to its own module in the split of jobs/mapping.py, issue 31)
     scheduler: str,
     workers: int,
     job: Job,

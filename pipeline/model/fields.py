@@ -10,20 +10,29 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
-from pipeline.errors import ConfigError, InputError
+from pipeline.errors import ConfigError
 
 
-def table(t: Any, name: str, accepted: Iterable[str], src: str, error: type[InputError] = ConfigError) -> dict:
-    """``t`` (the table ``[name]``; absent: ``{}``) as a dict whose keys are all in ``accepted``;
-    else ``error`` (a ConfigError) naming the first unknown key and the accepted ones."""
-    if t is None:
-        return {}
-    if not isinstance(t, dict):
-        raise error(f"expected a table [{name}]", src, name)
+def unknown_key(t: dict, accepted: Iterable[str]) -> tuple[str, str] | None:
+    """The first key of ``t`` not in ``accepted`` and the message that names it and the accepted
+    keys, or None when every key is accepted."""
     keys = tuple(accepted)
     for k in t:
         if k not in keys:
-            raise error(f"unknown key {k!r}; accepted: {', '.join(keys)}", src, f"{name}.{k}")
+            return k, f"unknown key {k!r}; accepted: {', '.join(keys)}"
+    return None
+
+
+def table(t: Any, name: str, accepted: Iterable[str], src: str) -> dict:
+    """``t`` (the table ``[name]``; absent: ``{}``) as a dict whose keys are all in ``accepted``;
+    else ConfigError naming the first unknown key (``name.key``) and the accepted ones."""
+    if t is None:
+        return {}
+    if not isinstance(t, dict):
+        raise ConfigError(f"expected a table [{name}]", src, name)
+    bad = unknown_key(t, accepted)
+    if bad is not None:
+        raise ConfigError(bad[1], src, f"{name}.{bad[0]}")
     return t
 
 

@@ -49,7 +49,7 @@ import tomllib
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
-from pipeline.model.fields import table
+from pipeline.model.fields import unknown_key
 from pipeline.model.urdf_load import MAX_MASS, UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
@@ -321,12 +321,19 @@ ROBOT_KEYS = frozenset(
 )
 
 
+def _known_keys(t: dict, name: str, accepted: list[str] | tuple[str, ...], src: str) -> None:
+    """RobotSpecError naming the first key of the table ``[name]`` that is not ``accepted``."""
+    bad = unknown_key(t, accepted)
+    if bad is not None:
+        raise RobotSpecError(bad[1], src, f"{name}.{bad[0]}")
+
+
 def robot_from_table(t: Any, path: Path) -> Robot:
     """Build a :class:`Robot` from the parsed ``[robot]`` table of ``path``."""
     src = str(path)
     if not isinstance(t, dict):
         raise RobotSpecError("missing [robot] table", src, "robot")
-    table(t, "robot", sorted(ROBOT_KEYS), src, RobotSpecError)
+    _known_keys(t, "robot", sorted(ROBOT_KEYS), src)
     name = robot_name(t, path)
     urdf = _resolve_urdf(t.get("urdf"), path)
     try:
@@ -523,7 +530,7 @@ def parse_payload(p: object, src: str) -> Payload:
     positive semi-definite."""
     if not isinstance(p, dict):
         raise RobotSpecError("expected a table with mass, com, inertia", src, "robot.payload")
-    table(p, "robot.payload", ("mass", "com", "inertia"), src, RobotSpecError)
+    _known_keys(p, "robot.payload", ("mass", "com", "inertia"), src)
     try:
         mass = float(p.get("mass", 0.0))
         com = np.array(p.get("com", [0, 0, 0]), dtype=float)

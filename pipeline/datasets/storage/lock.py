@@ -18,7 +18,7 @@ import socket
 import threading
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, cast
@@ -205,6 +205,30 @@ def _stale(other: dict, now: float) -> bool:
         return True
 
 
+def _create_lock(lock: ObjectPath, body: Callable[[], bytes]) -> None:
+    """Create the lock object ``lock`` (conditional PUT of ``body()``); a stale one is deleted and
+    the create retried once; a live one is an OutputError naming its pid, host and lease."""
+    for attempt in range(2):
+        try:
+            _put(lock, body(), create=True)
+            return
+        except FileExistsError:
+            other = _read_lock(lock)
+            if attempt == 0 and _stale(other, time.time()):
+                lock.unlink(missing_ok=True)
+                continue
+            pid, host = other.get("pid", "?"), other.get("host", "?")
+            raise OutputError(
+                f"another map run (pid {pid} on {host}) is writing here (lock lease until "
+                f"{time.strftime('%H:%M:%S', time.localtime(float(other.get('expires', 0) or 0)))}); "
+                "wait for it or choose another --out",
+                str(lock.parent),
+                ".lock",
+            ) from None
+        except OSError as exc:
+            raise _fs_error(exc, lock) from None
+
+
 @contextmanager
 def _object_lock(lock: ObjectPath) -> Iterator[RunLock]:
     """The run lock on an object store: a lock object created with a conditional PUT
@@ -228,25 +252,7 @@ def _object_lock(lock: ObjectPath) -> Iterator[RunLock]:
     def body() -> bytes:
         return json.dumps({**me, "lease_s": lease, "expires": time.time() + lease}).encode()
 
-    for attempt in range(2):
-        try:
-            _put(lock, body(), create=True)
-            break
-        except FileExistsError:
-            other = _read_lock(lock)
-            if attempt == 0 and _stale(other, time.time()):
-                lock.unlink(missing_ok=True)
-                continue
-            pid, host = other.get("pid", "?"), other.get("host", "?")
-            raise OutputError(
-                f"another map run (pid {pid} on {host}) is writing here (lock lease until "
-                f"{time.strftime('%H:%M:%S', time.localtime(float(other.get('expires', 0) or 0)))}); "
-                "wait for it or choose another --out",
-                str(lock.parent),
-                ".lock",
-            ) from None
-        except OSError as exc:
-            raise _fs_error(exc, lock) from None
+    _create_lock(lock, body)
     held = RunLock(lock)
     stop = threading.Event()
 
