@@ -333,6 +333,13 @@ def resolve_target(target: RunLike, out: str | Path | Location | None = None) ->
     return resolve_target(target, out)
 
 
+def default_out(robot: str | Path) -> Path:
+    """``outputs/<name>`` of a built-in robot name or of a config file (its ``[robot] name``)."""
+    from pipeline.datasets.storage import default_out as _default
+
+    return _default(str(robot))
+
+
 def where(target: RunLike, out: str | Path | Location | None = None) -> Location:
     """The output location of a run: a :class:`Run`'s, or TARGET's (:func:`resolve_target`)."""
     if isinstance(target, Run) and out is None:

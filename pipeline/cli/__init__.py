@@ -93,11 +93,14 @@ def map_cmd(
             "use an object store, e.g. --out s3://BUCKET/PREFIX",
             err=True,
         )
-    t = target(robot)
-    here = out is not None or config is not None or t.kind in ("robot", "config")  # else resume TARGET's run
+    if out is None and config is None:  # TARGET's config; a run's name, directory or URL: resume that run
+        t = target(robot)
+        cfg, dest = t.load_config(), None if t.kind in ("robot", "config") else t.out
+    else:  # ROBOT [--config FILE] --out DIR: the config of TARGET (or FILE) mapped into DIR
+        cfg, dest = api.load_config(robot, config), out
     s = api.run_map(
-        api.load_config(t.robot, config or t.config),
-        out=out if here else t.out,
+        cfg,
+        out=dest,
         scheduler=scheduler,
         workers=workers,
         actuator_sets=actuators,

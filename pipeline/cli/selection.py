@@ -76,8 +76,8 @@ def select_cmd(
     import numpy as np
 
     quiet(quiet_)
-    t = target(robot)
-    cfg = api.load_config(t.robot, str(config) if config else t.config)
+    t = target(robot) if config is None else None
+    cfg = t.load_config() if t is not None else api.load_config(robot, str(config))
     pts = api.parse_points_text(points) if points is not None else None
     qv = np.array(api.parse_numbers(q, "--q", cfg.robot.n)) if q is not None else None
     _warn_mixed(pts if pts is not None else cfg.points)
@@ -92,7 +92,8 @@ def select_cmd(
         scheduler=scheduler,
         workers=workers,
     )
-    files = api.write_selection(sel, cfg, out=out if out else t.out / "selection")
+    here = t.out if t is not None else api.default_out(robot)
+    files = api.write_selection(sel, cfg, out=out if out else here / "selection")
     _print_report(sel, files)
     res = sel.result
     if res.status == "infeasible":

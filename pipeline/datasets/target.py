@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pipeline.datasets.storage import OUTPUTS, Location, default_out, out_location
+from pipeline.datasets.storage import OUTPUTS, Location, default_out, out_location, storage_errors
 from pipeline.errors import InputError
 from pipeline.model.robot import CONFIGS, SIMPLE_NAME
 
@@ -74,10 +74,17 @@ class Target:
         return (self.out / "manifest.json").exists()
 
 
+@storage_errors  # a store that cannot be reached: one line about ``out``
 def _manifest(out: Location) -> Manifest | None:
+    """The manifest at ``out``; None when there is none or it cannot be read (the command that
+    reads the run reports why, as it did before TARGET was resolved here)."""
     from pipeline.datasets.manifest import Manifest
+    from pipeline.errors import OutputError
 
-    return Manifest.load(out) if out.is_dir() else None
+    try:
+        return Manifest.load(out) if out.is_dir() else None
+    except OutputError:
+        return None
 
 
 def _of_run(given: str, kind: str, out: Location, fallback: str | None = None) -> Target:
@@ -117,6 +124,21 @@ def resolve_target(target: str | Path | Location, out: str | Location | None = N
     """TARGET resolved in the order of the module docstring; ``out`` (``--out``) overrides the
     run's location. Raises a one-line :class:`~pipeline.errors.InputError` for a TARGET of none
     of the forms."""
+    if out is None:
+        return _resolve(target)
+    where = out_location(out)
+    man = _manifest(where)
+    try:
+        t = _resolve(target)
+    except InputError:  # ROBOT --out DIR: the older form, where ROBOT only names the run
+        t = Target(str(target), "robot", where, str(target))
+    if man is not None and (man.robot or man.config):
+        return Target(t.given, t.kind, where, man.robot or t.robot, man.config or t.config)
+    return replace(t, out=where, note=None)
+
+
+def _resolve(target: str | Path | Location) -> Target:
+    """:func:`resolve_target` without ``--out``."""
     text = str(target)
     loc = out_location(target, "TARGET")  # a URL: its scheme checked by the location parser
     if not isinstance(loc, Path) or text.lower().startswith("file://"):
@@ -133,10 +155,4 @@ def resolve_target(target: str | Path | Location, out: str | Location | None = N
         t = _bare_name(text)
     else:
         raise InputError(f"expected a robot, run, config file, output directory or URL; {_FORMS}", text, "TARGET")
-    if out is None:
-        return t
-    where = out_location(out)
-    man = _manifest(where)
-    if man is not None and (man.robot or man.config):
-        return Target(text, t.kind, where, man.robot or t.robot, man.config or t.config)
-    return replace(t, out=where)
+    return t
