@@ -19,7 +19,7 @@ from pipeline.cli.options import TARGET_HELP, target
 from pipeline.errors import InputError
 
 if TYPE_CHECKING:
-    from pipeline.api import Summary
+    from pipeline.api import Location, Summary
 
 __all__ = ["app", "main"]
 
@@ -93,11 +93,12 @@ def map_cmd(
             "use an object store, e.g. --out s3://BUCKET/PREFIX",
             err=True,
         )
+    dest: str | Location | None = out
     if out is None and config is None:  # TARGET's config; a run's name, directory or URL: resume that run
         t = target(robot)
         cfg, dest = t.load_config(), None if t.kind in ("robot", "config") else t.out
     else:  # ROBOT [--config FILE] --out DIR: the config of TARGET (or FILE) mapped into DIR
-        cfg, dest = api.load_config(robot, config), out
+        cfg = api.load_config(robot, config)
     s = api.run_map(
         cfg,
         out=dest,

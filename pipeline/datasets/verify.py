@@ -125,7 +125,7 @@ class Findings:
 
 
 @storage_errors
-def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
+def verify(robot: str, out: str | Location | None = None) -> tuple[list[str], dict]:
     """Problems of the output directory of ``robot`` (``outputs/<robot>`` or ``out``), and a
     summary dict (rows, parts) for the ok line. Raises :class:`OutputError` when ``out`` is not a
     directory at all (bad input, exit 2)."""

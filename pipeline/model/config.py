@@ -218,7 +218,8 @@ def _sets(items: Any, robot: Robot, src: str) -> tuple[ActuatorSet, ...]:
         return (ActuatorSet("original", robot.actuators.actuators),)
     if not isinstance(items, list) or not items:
         raise ConfigError("expected a non-empty array of tables [[actuator_sets]]", src, "actuator_sets")
-    out, seen = [], set()
+    out: list[ActuatorSet] = []
+    seen: set[str] = set()
     for i, t in enumerate(items):
         key = f"actuator_sets[{i}]"
         seen.add(_set_name(t, key, seen, src))

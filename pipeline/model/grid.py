@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.model.fields import integer
 
 if TYPE_CHECKING:
     import polars as pl
@@ -175,16 +176,9 @@ def _ranges_grid(g: _GridTable) -> Grid:
     return Grid("ranges", g.n, tuple(per_joint))
 
 
-def _is_int(v: object, minimum: int) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and v >= minimum
-
-
 def _random_grid(g: _GridTable) -> Grid:
-    count, seed = g.t.get("count"), g.t.get("seed", 0)
-    if not _is_int(count, 1):
-        raise ConfigError(f"expected an integer count >= 1, got {count!r}", g.src, "grid.count")
-    if not _is_int(seed, 0):
-        raise ConfigError(f"expected an integer seed >= 0, got {seed!r}", g.src, "grid.seed")
+    count = integer(g.t, "count", g.src, "grid", default=0, low=1)  # required: 0 is refused
+    seed = integer(g.t, "seed", g.src, "grid", default=0, low=0)
     if not (np.all(np.isfinite(g.lower)) and np.all(np.isfinite(g.upper))):
         raise ConfigError("a random grid needs finite joint limits in the URDF", g.src, "grid.kind")
     return Grid("random", g.n, count=count, seed=seed, lower=tuple(g.lower), upper=tuple(g.upper))
