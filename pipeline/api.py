@@ -21,42 +21,29 @@ from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
-from pipeline import __version__ as version
+# The names the command line uses besides the workflows below are re-exported here (noqa: F401):
+# the CLI imports only this module, pipeline.errors and its own helpers (tests/test_layers.py).
+from pipeline import __version__ as version  # noqa: F401
 from pipeline.dce import capability as _capability
 from pipeline.dce import trajectory as _trajectory
 from pipeline.dce.capability import evaluate as _evaluate
 from pipeline.dce.capability import evaluate_sets as _evaluate_sets
 from pipeline.errors import OutputError
-from pipeline.jobs.interrupt import Interrupted
-from pipeline.jobs.interrupt import installed as interrupt_handlers
-from pipeline.jobs.progress import configure as configure_progress
-from pipeline.jsonio import dumps
+from pipeline.jobs.interrupt import Interrupted  # noqa: F401
+from pipeline.jobs.interrupt import installed as interrupt_handlers  # noqa: F401
+from pipeline.jobs.progress import configure as configure_progress  # noqa: F401
+from pipeline.jsonio import dumps  # noqa: F401
 from pipeline.model.actuators import ActuatorSet
-from pipeline.model.config import RunConfig, parse_numbers, parse_point_text
+from pipeline.model.config import RunConfig, parse_numbers, parse_point_text  # noqa: F401
 from pipeline.model.config import load_config as _load_config
 from pipeline.model.levels import PerformancePoint
-from pipeline.model.robot import Robot, robot_names
+from pipeline.model.robot import Robot, robot_names  # noqa: F401
 from pipeline.model.robot import load_robot as _load_robot
-from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS
+from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS  # noqa: F401
 
 P = ParamSpec("P")
 
 _T = TypeVar("_T")
-
-#: What the command line uses from here besides the workflows (re-exported: the CLI imports only
-#: this module, :mod:`pipeline.errors` and its own helpers; tests/test_layers.py holds the rule).
-__all__ = [
-    "DEFAULT_MAX_CONFIGS",
-    "Interrupted",
-    "PerformancePoint",
-    "configure_progress",
-    "dumps",
-    "interrupt_handlers",
-    "parse_numbers",
-    "parse_point_text",
-    "robot_names",
-    "version",
-]
 
 if TYPE_CHECKING:
     import polars as pl

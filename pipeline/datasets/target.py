@@ -68,11 +68,6 @@ class Target:
             raise OutputError(f"no map run here (no manifest.json), so no config; {_FORMS}", str(self.out), "TARGET")
         return load_config(self.robot, self.config)
 
-    @property
-    def has_run(self) -> bool:
-        """``out`` holds a map run (a ``manifest.json``)."""
-        return (self.out / "manifest.json").exists()
-
 
 @storage_errors  # a store that cannot be reached: one line about ``out``
 def _manifest(out: Location) -> Manifest | None:
