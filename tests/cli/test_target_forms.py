@@ -17,7 +17,7 @@ import pytest
 
 from pipeline import api
 from pipeline.cli import main
-from pipeline.model.robot import CONFIGS
+from pipeline.model.robot import CONFIGS, data_dir
 
 ROBOT = "planar2"
 BUILTIN = CONFIGS / f"{ROBOT}.toml"
@@ -164,12 +164,23 @@ EVERY_COMMAND = {
     "compare": ["compare", ROBOT, "myrun", "--no-figures"],
     "report": ["report", "myrun"],
     "verify": ["verify", ROBOT],
-    "select": ["select", ROBOT, "--points", "1,0,0,0,0,0", "--q", "0.1,0.2", "--out", "{TMP}/sel"],
+    "select": [
+        "select",
+        ROBOT,
+        "--points",
+        "1,0,0,0,0,0",
+        "--q",
+        "0.1,0.2",
+        "--catalog",
+        str(data_dir("catalogs") / "panda_joint_drives.csv"),
+        "--out",
+        "{TMP}/sel",
+    ],
     "stats": ["stats", "myrun", "--scheduler", "sync"],
     "record": ["record", "myrun", "--max-configs", "3"],
     "plot": ["plot", "myrun", "--config-id", "2"],
     "show": ["show", ROBOT, "--config-id", "2"],
-    "voxels": ["voxels", ROBOT],
+    "voxels": ["voxels", ROBOT],  # a joint-space run: refused (one error line)
 }
 
 
@@ -189,7 +200,7 @@ def test_quiet_leaves_only_warning_and_error_lines(cwd, capsys, tmp_path, name, 
     lines = [ln for ln in err.splitlines() if ln.strip()]
     bad = [ln for ln in lines if not ln.startswith(("warning:", "error:"))]
     assert not bad, (name, code, err)
-    assert code in (0, 1, 2) and (code == 0 or lines), (name, code, err)
+    assert code == (2 if name == "voxels" else 0), (name, code, err)
 
 
 def test_quiet_is_per_invocation(cwd, capsys):
