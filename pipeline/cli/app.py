@@ -51,13 +51,15 @@ _QUIET = {"on": False}
 QUIET_HELP = "no progress bars and no notes on stderr (warning: and error: lines are always printed)"
 
 
-def quiet(value: bool) -> None:
+def quiet(value: bool, *, reset: bool = False) -> None:
     """Apply ``--quiet`` (the app option ``dcmap --quiet CMD`` or the command's ``CMD --quiet``):
-    no progress bar, no ``note:`` line; ``warning:`` and ``error:`` lines stay."""
+    no progress bar, no ``note:`` line; ``warning:`` and ``error:`` lines stay. A command's
+    ``quiet(False)`` keeps the app's ``--quiet``; only the app (``reset``, once per invocation) sets
+    it afresh."""
     from pipeline.api import configure_progress
 
-    _QUIET["on"] = bool(value)
-    configure_progress(bool(value))
+    _QUIET["on"] = bool(value) or (not reset and _QUIET["on"])
+    configure_progress(_QUIET["on"])
 
 
 def _quiet_callback(value: bool) -> bool:
@@ -86,7 +88,7 @@ def _root(
     quiet_: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP, show_default=False),
 ) -> None:
     """Manipulator dynamic capability (Bowling & Khatib DCE): maps, datasets, recordings."""
-    quiet(quiet_)
+    quiet(quiet_, reset=True)
 
 
 def flag(help: str, *names: str) -> bool:
@@ -176,7 +178,7 @@ def main(argv: list[str] | None = None) -> None:
     exit code and at most two lines on stderr (module docstring)."""
     from pipeline.api import Interrupted, interrupt_handlers
 
-    _QUIET["on"] = False  # one invocation's --quiet does not carry over to the next (in-process calls)
+    quiet(False, reset=True)  # one invocation's --quiet does not carry over to the next (in-process calls)
     code: int | None = 0
     try:
         with interrupt_handlers():

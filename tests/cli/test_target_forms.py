@@ -48,10 +48,29 @@ def cwd(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
         api.compute_stats(ROBOT, scheduler="sync")
         shutil.copytree(root / "outputs" / ROBOT, root / "outputs" / "myrun")
         shutil.copytree(root / "outputs" / ROBOT, root / "outputs" / "planar3")
+        api.run_map(_task_config(root), scheduler="sync")  # outputs/puma560_task, from another config
         (root / "traj.csv").write_text("t,q1,q2\n0,0,0\n0.5,0.2,0.1\n1,0.4,0.2\n1.5,0.5,0.3\n2,0.5,0.3\n")
         yield root
     finally:
         os.chdir(old)
+
+
+def _task_config(tmp: Path) -> Path:
+    """A small task-space config of the PUMA 560 (8 voxels x 2 orientations), ``[robot] name =
+    "puma560_task"``: the name of a built-in robot whose config is another file."""
+    src = (CONFIGS / "puma560_task.toml").read_text()
+    head, rest = src.split("[grid]", 1)
+    rest = "[[actuator_sets]]" + rest.split("[[actuator_sets]]", 1)[1]
+    head = head.replace('urdf = "urdf/', f'urdf = "{CONFIGS}/urdf/').replace(
+        'catalog = "../', f'catalog = "{CONFIGS}/../'
+    )
+    grid = (
+        '[grid]\nkind = "task"\nbox = { x = [0.3, 0.4], y = [-0.05, 0.05], z = [0.0, 0.1], step = 0.1 }\n'
+        'orientations = "any"\norientation_count = 2\nseeds = 8\n'
+    )
+    cfg = tmp / "task.toml"
+    cfg.write_text(head + grid + "\n" + rest)
+    return cfg
 
 
 def forms(root: Path) -> dict[str, str]:
@@ -180,7 +199,7 @@ EVERY_COMMAND = {
     "record": ["record", "myrun", "--max-configs", "3"],
     "plot": ["plot", "myrun", "--config-id", "2"],
     "show": ["show", ROBOT, "--config-id", "2"],
-    "voxels": ["voxels", ROBOT],  # a joint-space run: refused (one error line)
+    "voxels": ["voxels", "puma560_task", "--no-record"],
 }
 
 
@@ -200,7 +219,7 @@ def test_quiet_leaves_only_warning_and_error_lines(cwd, capsys, tmp_path, name, 
     lines = [ln for ln in err.splitlines() if ln.strip()]
     bad = [ln for ln in lines if not ln.startswith(("warning:", "error:"))]
     assert not bad, (name, code, err)
-    assert code == (2 if name == "voxels" else 0), (name, code, err)
+    assert code == 0, (name, code, err)
 
 
 def test_quiet_is_per_invocation(cwd, capsys):
@@ -209,3 +228,17 @@ def test_quiet_is_per_invocation(cwd, capsys):
     _, _, err = run(["query", "planar3", "SELECT 1 AS one FROM capability LIMIT 1"], capsys)
     assert err.startswith("note: planar3")
     assert np.isfinite(1.0)
+
+
+def test_voxels_takes_every_form_of_a_task_map(cwd, capsys):
+    """``voxels`` of a task-space map: its run name (also a built-in robot, of another config: the
+    note says which was used), its config file, its directory and its URL give the same figures."""
+    d = cwd / "outputs" / "puma560_task"
+    texts = {"run": "puma560_task", "config": str(cwd / "task.toml"), "directory": str(d), "url": d.as_uri()}
+    results = {}
+    for form, text in texts.items():
+        code, out, err = run(["voxels", text, "--aggregate", "reachable_fraction", "--no-record"], capsys)
+        assert code == 0, (form, err)
+        assert (err.startswith("note: puma560_task: the run") and err.count("\n") == 1) == (form == "run"), err
+        results[form] = _norm(out.replace(str(d), "TASK").replace("outputs/puma560_task", "TASK"), cwd)
+    _same(results)
