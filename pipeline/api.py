@@ -14,24 +14,33 @@ Every function here is also what the command line calls; the CLI only parses, ca
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 
+# The names the command line uses besides the workflows below are re-exported here (noqa: F401):
+# the CLI imports only this module, pipeline.errors and its own helpers (tests/test_layers.py).
+from pipeline import __version__ as version  # noqa: F401
 from pipeline.dce import capability as _capability
 from pipeline.dce import retime as _retime
 from pipeline.dce import trajectory as _trajectory
 from pipeline.dce.capability import evaluate as _evaluate
 from pipeline.dce.capability import evaluate_sets as _evaluate_sets
 from pipeline.errors import InputError, OutputError
+from pipeline.jobs.interrupt import Interrupted  # noqa: F401
+from pipeline.jobs.interrupt import installed as interrupt_handlers  # noqa: F401
+from pipeline.jobs.progress import configure as configure_progress  # noqa: F401
+from pipeline.jsonio import dumps  # noqa: F401
 from pipeline.model.actuators import ActuatorSet
-from pipeline.model.config import RunConfig
+from pipeline.model.config import RunConfig, parse_numbers, parse_point_text  # noqa: F401
 from pipeline.model.config import load_config as _load_config
-from pipeline.model.robot import Robot
+from pipeline.model.levels import PerformancePoint
+from pipeline.model.robot import Robot, robot_names  # noqa: F401
 from pipeline.model.robot import load_robot as _load_robot
+from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS  # noqa: F401
 
 P = ParamSpec("P")
 
@@ -44,10 +53,13 @@ if TYPE_CHECKING:
     from pipeline.datasets.compare import Comparison
     from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
+    from pipeline.datasets.target import Target
     from pipeline.jobs.inspect import Inspection
     from pipeline.jobs.maprun import Summary
     from pipeline.jobs.selection import Selection
+    from pipeline.jobs.stats import StatsSummary
     from pipeline.selection import SelectionResult
+    from pipeline.viz.stream import RecordSummary
 
 
 class Capability(_capability.Capability):
@@ -186,7 +198,7 @@ class CheckResult:
 
 
 def check_file(
-    robot: str | Path,
+    robot: RunLike,
     trajectory: str | Path,
     *,
     actuator_sets: list[str] | None = None,
@@ -206,7 +218,7 @@ def check_file(
     from pipeline.datasets.schema import dataset_metadata
     from pipeline.datasets.trajectory_io import read_trajectory
 
-    cfg = load_config(robot)
+    cfg = resolve_target(robot).load_config()
     target = check_target(out, cfg.robot.name, trajectory)
     sets = [cfg.actuator_set(name) for name in actuator_sets] if actuator_sets else list(cfg.actuator_sets)
     t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
@@ -429,6 +441,12 @@ class Run:
         return self._scan("stats")
 
 
+if TYPE_CHECKING:
+    #: What every API function that reads a run takes: a :class:`Run`, a resolved TARGET, a path
+    #: (an output directory, a config file, a robot or run name) or a URL.
+    RunLike = Run | Target | str | Path | Location
+
+
 @dataclass(frozen=True)
 class MapResult:
     """What :func:`run_map` did (``summary``: counts, flags, seconds) and where (``out``: a local
@@ -441,14 +459,44 @@ class MapResult:
         return open_run(self.out)
 
 
-def open_run(out: str | Path | Location) -> Run:
-    """The map output at ``out``: a directory, a ``file://``/``s3://``/``gs://``/``abfs://`` URL, or
-    a built-in robot's name (its default ``outputs/<name>``)."""
-    from pipeline.datasets.manifest import Manifest
-    from pipeline.datasets.storage import default_out, out_location
+def resolve_target(target: RunLike, out: str | Path | Location | None = None) -> Target:
+    """TARGET (a built-in robot, a run's name under outputs/, a config file, an output directory or
+    a URL; a :class:`Run`: its output) resolved in the stated order of
+    :mod:`pipeline.datasets.target`; ``out`` (``--out``) is the run's location when given."""
+    from pipeline.datasets.target import Target, resolve_target
 
-    text = str(out)
-    loc = out_location(out) if "://" in text or Path(text).is_dir() else default_out(text)
+    if isinstance(target, Target) and out is None:
+        return target
+    if isinstance(target, Run):
+        target = target.path
+    elif isinstance(target, Target):
+        target = target.given
+    return resolve_target(target, out)
+
+
+def default_out(robot: str | Path) -> Path:
+    """``outputs/<name>`` of a built-in robot name or of a config file (its ``[robot] name``)."""
+    from pipeline.datasets.storage import default_out as _default
+
+    return _default(str(robot))
+
+
+def where(target: RunLike, out: str | Path | Location | None = None) -> Location:
+    """The output location of a run: a :class:`Run`'s, or TARGET's (:func:`resolve_target`)."""
+    if isinstance(target, Run) and out is None:
+        return target.path
+    return resolve_target(target, out).out
+
+
+def open_run(out: RunLike) -> Run:
+    """The map output of ``out``: a :class:`Run`, a directory, a ``file://``/``s3://``/``gs://``/
+    ``abfs://`` URL, a run's name under outputs/ or a built-in robot's name (its ``outputs/<name>``),
+    or a config file (its ``outputs/<robot name>``)."""
+    from pipeline.datasets.manifest import Manifest
+
+    if isinstance(out, Run):
+        return out
+    loc = where(out)
     man = Manifest.load(loc) if loc.is_dir() else None
     if man is None:
         raise OutputError("no map output here (manifest.json missing)", str(loc))
@@ -504,16 +552,32 @@ def run_map(
 
 
 def hypersurface(
-    out: str | Path | Run, *, config: str | Path | None = None, scheduler: str = "threads", workers: int | None = None
+    out: RunLike, *, config: str | Path | None = None, scheduler: str = "threads", workers: int | None = None
 ) -> pl.DataFrame:
     """Compute (or recompute) the statistical hypersurfaces of a finished map and return the
     ``stats`` dataset: one row per actuator set × ray (see ``pipeline schema``)."""
     from pipeline.datasets.storage import scan_parts
+
+    s = compute_stats(open_run(out), config=config, scheduler=scheduler, workers=workers)
+    return scan_parts(sorted(s.path.glob("part-*.parquet"))).collect()
+
+
+def compute_stats(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    config: str | Path | None = None,
+    scheduler: str = "threads",
+    workers: int | None = None,
+    allow_partial: bool = False,
+) -> StatsSummary:
+    """``dcmap stats``: write ``stats/`` (the statistical hypersurfaces) of the run of ``target``
+    (``config``: a TOML whose ``[stats]`` table to use, default the run's); returns the summary
+    (rows, sets, rays, parts, seconds, the rows excluded as singular, ``path``)."""
     from pipeline.jobs.stats import run_stats
 
-    path = out.path if isinstance(out, Run) else open_run(out).path
-    s = run_stats(str(path), str(config) if config else None, scheduler, workers)
-    return scan_parts(sorted(s.path.glob("part-*.parquet"))).collect()
+    loc = where(target, out)
+    return run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
 
 
 def select(
@@ -555,7 +619,7 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
         "catalog": str(sel.catalog.path),
         "points": [p.values.tolist() for p in problem.points],
         "q": problem.q.tolist() if problem.mode == "single" else None,
-        "selection": cfg.raw.get("selection"),
+        "selection": cfg.written("selection"),
     }
     doc["provenance"] = derived.provenance(cfg.fingerprint(), settings, "select")
     derived.drop_output_manifest(path)  # the report is the selection's manifest: written last
@@ -564,7 +628,7 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
         problem,
         sel.heuristic,
         optimised,
-        stats=cfg.raw.get("stats"),
+        stats=cfg.stats,
         source=str(cfg.path),
     )
     faults.at("select.before-report")
@@ -619,8 +683,8 @@ def taskspace_map(
 
 
 def compare(
-    out: str | Path,
-    out2: str | Path | None = None,
+    out: RunLike,
+    out2: RunLike | None = None,
     *,
     sets: tuple[str, str] | None = None,
     tolerance: float | None = None,
@@ -640,18 +704,20 @@ def compare(
     from pipeline.datasets.compare import TOLERANCE, compare_runs
 
     pair = (str(sets[0]), str(sets[1])) if sets else None
-    second = None if out2 is None else str(out2)
     if write:
         return write_comparison(
             out, out2, sets=pair, tolerance=tolerance, figures=figures, allow_different_models=allow_different_models
         )[0]
+    second = None if out2 is None else str(where(out2))
     tol = TOLERANCE if tolerance is None else tolerance
-    return compare_runs(str(out), second, sets=pair, tolerance=tol, allow_different_models=allow_different_models)
+    return compare_runs(
+        str(where(out)), second, sets=pair, tolerance=tol, allow_different_models=allow_different_models
+    )
 
 
 def write_comparison(
-    out: str | Path,
-    out2: str | Path | None = None,
+    out: RunLike,
+    out2: RunLike | None = None,
     *,
     sets: tuple[str, str] | None = None,
     tolerance: float | None = None,
@@ -665,10 +731,10 @@ def write_comparison(
     from pipeline.viz.compare import write_compare_figures
 
     pair = (str(sets[0]), str(sets[1])) if sets else None
-    second = None if out2 is None else str(out2)
+    second = None if out2 is None else str(where(out2))
     draw = write_compare_figures if figures else None
     return run_compare(
-        str(out),
+        str(where(out)),
         second,
         sets=pair,
         tolerance=tolerance,
@@ -677,30 +743,214 @@ def write_comparison(
     )
 
 
-def inspect(
-    robot: str | Path, q: Sequence[float] | np.ndarray, *, actuators: str | None = None, point: str | None = None
-) -> Inspection:
-    """``dcmap inspect``: every intermediate of configuration ``q`` (n,) [rad] of ``robot``, with
-    the config's actuator set ``actuators`` (default: its first) and an optional ``point``
-    (``"vd,wd,F,M,v,w[,kg]"``): the JSON document (its ``actuator_set``, ``within_limits`` and
-    ``outside_limits`` fields) and the warning lines (:mod:`pipeline.jobs.inspect`)."""
-    from pipeline.jobs.inspect import inspect_configuration
-
-    return inspect_configuration(str(robot), np.asarray(q, dtype=float), actuators, point)
-
-
-def report(out: str | Path, *, allow_partial: bool = False) -> Path | str:
+def report(out: RunLike, *, allow_partial: bool = False) -> Path | str:
     """``dcmap report``: write ``out/report.html``, one self-contained HTML page of the run
-    (:mod:`pipeline.jobs.report`, drawn by :mod:`pipeline.viz.report`; ``out``: a robot name, an
+    (:mod:`pipeline.jobs.report`, drawn by :mod:`pipeline.viz.report`; ``out``: a :class:`Run`, a
+    robot or run name, a config file, an
     output directory or an object-store URL); returns its path (a URL string on an object store)."""
     path, _ = write_report(out, allow_partial=allow_partial)
     return path if isinstance(path, Path) else str(path)
 
 
-def write_report(out: str | Path | Location, *, allow_partial: bool = False) -> tuple[Location, int]:
+def write_report(
+    target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False
+) -> tuple[Location, int]:
     """:func:`report` as ``dcmap report`` runs it: the workflow (:func:`pipeline.jobs.report.run_report`)
-    with the page drawn by :func:`pipeline.viz.report.render_report`; (its path, the embedded figure count)."""
+    with the page drawn by :func:`pipeline.viz.report.render_report`; (its location, the embedded
+    figure count)."""
     from pipeline.jobs.report import run_report
     from pipeline.viz.report import render_report
 
-    return run_report(out if not isinstance(out, Path) else str(out), allow_partial, render=render_report)
+    return run_report(where(target, out), allow_partial, render=render_report)
+
+
+def record(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    output: str | Location | None = None,
+    max_configs: int | None = DEFAULT_MAX_CONFIGS,
+    allow_partial: bool = False,
+) -> RecordSummary:
+    """``dcmap record``: the Rerun recording of the run (``output``, default ``OUT/<robot>.rrd``),
+    at most ``max_configs`` configurations on the timeline (None: every one)."""
+    from pipeline.viz.recording import run_record
+
+    return run_record(where(target, out), output, max_configs, allow_partial=allow_partial)
+
+
+def plot(target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False) -> list[Location]:
+    """``dcmap plot``: the figures (PNG + SVG) of the run in ``OUT/figures/``; the written files."""
+    from pipeline.viz.figures import run_plot
+
+    return run_plot(where(target, out), allow_partial=allow_partial)
+
+
+def plot_configuration(
+    target: RunLike, config_id: int, *, out: str | Path | Location | None = None, actuators: str | None = None
+) -> list[Location]:
+    """``dcmap plot --config-id K``: the arm of configuration K and its worst-case arrows
+    (``actuators``: the set of the arrows, default the first) in ``OUT/figures/arm_<K>``, added to
+    the figures' own manifest (``figures/`` stays whole)."""
+    from pipeline.datasets.derived import add_to_output_manifest
+    from pipeline.errors import InputError
+    from pipeline.viz.pose import load_config_view, render_arm
+
+    o = where(target, out)
+    view = load_config_view(o, config_id)
+    if actuators is not None and actuators not in view.rows:
+        raise InputError(f"unknown actuator set {actuators!r}; known: {', '.join(view.rows)}", "--actuators")
+    files = render_arm(view, o / "figures" / f"arm_{config_id}", actuators)
+    add_to_output_manifest(o, o / "figures", files)
+    return files
+
+
+def describe_configuration(target: RunLike, config_id: int, *, out: str | Path | Location | None = None) -> str:
+    """``dcmap show --config-id K``: configuration K's pose (deg, m) and, per actuator set, its
+    capabilities (SI) and worst-case directions, as text."""
+    from pipeline.viz.pose import describe, load_config_view
+
+    return describe(load_config_view(where(target, out), config_id))
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Where a run's recording is (``path``: local or on an object store, ``remote``), and whether
+    a Rerun viewer can open here (``viewer``: a display and the ``rerun`` executable)."""
+
+    path: Location
+    remote: bool
+    viewer: bool
+
+
+def find_recording(target: RunLike, *, out: str | Path | Location | None = None) -> Recording:
+    """The recording ``OUT/<robot>.rrd`` of a run (refused when it records another map run)."""
+    from pipeline.datasets.storage import ObjectPath
+    from pipeline.viz.recording import can_open_viewer
+    from pipeline.viz.recording import find_recording as _find
+
+    t = resolve_target(target, out)
+    rrd = _find(t.out, Path(t.robot).stem)
+    return Recording(rrd, isinstance(rrd, ObjectPath), can_open_viewer())
+
+
+def local_recording(rrd: Location) -> Path:
+    """A local file of the recording ``rrd`` (an object-store one downloaded to a temporary file)."""
+    from pipeline.viz.recording import local_recording as _local
+
+    return _local(rrd)
+
+
+def verify(target: RunLike, *, out: str | Path | Location | None = None) -> tuple[list[str], dict]:
+    """``dcmap verify``: the problems of a run's output (parts, schema, row counts, keys, status,
+    derived outputs) and a summary dict (``out``, ``robot``, ``parts``, ``rows``)."""
+    from pipeline.datasets.verify import verify as _verify
+
+    t = resolve_target(target, out)
+    return _verify(t.robot if t.config is None else t.config, t.out)
+
+
+def query(
+    target: RunLike, sql: str, *, fmt: str = "table", output: str | Location | None = None, allow_partial: bool = False
+) -> str:
+    """``dcmap query``: ``sql`` (a SELECT over ``capability``, ``dcc`` and ``stats``, Polars SQL)
+    over the run of ``target``, rendered as ``fmt`` (table, csv, json; parquet into ``output``)."""
+    from pipeline.datasets.query import run_query
+
+    return run_query(sql, str(where(target)), fmt, output, allow_partial=allow_partial)
+
+
+def schema(target: RunLike = "puma560") -> str:
+    """``dcmap schema``: the datasets' columns (name, type, unit, meaning) of a target's config as
+    Markdown tables."""
+    from pipeline.datasets.query import schema_markdown
+
+    return schema_markdown(resolve_target(target).load_config())
+
+
+def inspect(
+    target: RunLike, q: np.ndarray | str, *, actuators: str | None = None, point: PerformancePoint | None = None
+) -> Inspection:
+    """``dcmap inspect``: every intermediate of one configuration q (n,) [rad] (or its text
+    ``"q1,...,qn"``, as ``--q``) of the target's robot (A, g, J, G, E, DCE, DCC, α, ...; the
+    payload capacity when the config has a ``[payload_capacity]`` table); ``actuators``: a set of
+    the config (default: its first). The document names the set used and whether q is within the
+    URDF joint limits; the warnings are the robot's and, when q is outside, one line saying so
+    (:mod:`pipeline.jobs.inspect`)."""
+    from pipeline.jobs.inspect import inspect_configuration
+
+    cfg = resolve_target(target).load_config()
+    qv = np.asarray(parse_numbers(q, "--q", cfg.robot.n) if isinstance(q, str) else q, dtype=float)
+    return inspect_configuration(cfg, qv, actuators, point)
+
+
+def voxel_figures(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    aggregate: str = "acc_lin_max_mean",
+    actuators: str | None = None,
+    y: float | None = None,
+    z: float | None = None,
+    recording: bool = True,
+) -> list[Location]:
+    """``dcmap voxels``: heat maps of a voxel aggregate of a task-space map (x–z slice at ``y``,
+    x–y slice at ``z``, m) and, with ``recording``, the voxel recording; the written files."""
+    from pipeline.viz.taskspace import record_voxels, voxel_slices
+
+    o = where(target, out)
+    files = voxel_slices(o, aggregate, actuator_set=actuators, y=y, z=z)
+    if recording:
+        files.append(record_voxels(o, aggregate, actuator_set=actuators))
+    return files
+
+
+def run_selection(config: RunConfig | str | Path, **options: Any) -> Selection:
+    """:func:`pipeline.jobs.selection.run_selection` (what :func:`select` returns the result of):
+    the heuristic start, the chosen method's result and the problem."""
+    from pipeline.jobs.selection import run_selection as _run
+
+    cfg = config if isinstance(config, RunConfig) else load_config(config)
+    return _run(cfg, **options)
+
+
+def parse_points_text(text: str, source: str = "--points") -> tuple[PerformancePoint, ...]:
+    """``"vd,wd,F,M,v,w[,payload];..."`` (m/s², rad/s², N, N·m, m/s, rad/s, kg) -> points p1, p2, ..."""
+    from pipeline.selection import parse_points_text as _parse
+
+    return _parse(text, source)
+
+
+def write_starter(robot: str, to: str | Path, force: bool = False) -> Path:
+    """``dcmap init ROBOT --to FILE``: the annotated starter config of a built-in robot."""
+    from pipeline.jobs.starter import write_starter as _write
+
+    return _write(robot, Path(to), force)
+
+
+def init_urdf(
+    urdf: str,
+    *,
+    frame: str | None = None,
+    to: Path | None = None,
+    root: str | None = None,
+    locks: tuple[tuple[str, float], ...] = (),
+    free: tuple[str, ...] = (),
+    samples: int | None = None,
+    srdf: str | None = None,
+    force: bool = False,
+) -> tuple[Path, str]:
+    """``dcmap init --urdf FILE``: a complete config for any arm (:mod:`pipeline.jobs.init_urdf`);
+    the file written and a one-line summary."""
+    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
+
+    return write_urdf_starter(InitOptions(urdf, frame, to, root, locks, free, samples, srdf, force))
+
+
+def comparison_markdown(
+    original: ActuatorSet, heuristic: SelectionResult | None, optimised: SelectionResult | None = None
+) -> str:
+    """The seed 001 Table 3 comparison of a selection (:func:`pipeline.selection.comparison_markdown`)."""
+    from pipeline.selection import comparison_markdown as _table
+
+    return _table(original, heuristic, optimised)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.model.config import RunConfig
+from pipeline.model.levels import PerformancePoint
 from pipeline.model.robot import Robot
 
 
@@ -51,18 +53,16 @@ def limits_warning(out: list[dict]) -> str:
 
 
 def inspect_configuration(
-    robot: str, q: np.ndarray, actuators: str | None = None, point: str | None = None
+    cfg: RunConfig, q: np.ndarray, actuators: str | None = None, point: PerformancePoint | None = None
 ) -> Inspection:
-    """Evaluate q (n,) [rad] of ``robot`` (a built-in name or a config path) with its config's set
-    ``actuators`` (default: the first) and the optional ``--point`` text; see the module docstring."""
+    """Evaluate q (n,) [rad] of the config's robot with its set ``actuators`` (default: the first)
+    and the optional performance ``point``; see the module docstring."""
     from pipeline.datasets.inspect_json import inspect_dict
     from pipeline.dce.capability import evaluate
-    from pipeline.model.config import load_config, parse_point_text
 
-    cfg = load_config(robot)
     rob = cfg.robot
     acts = cfg.actuator_set(actuators) if actuators else cfg.actuator_sets[0]
-    points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
+    points = (point,) if point is not None else ()
     settings = cfg.payload_capacity
     cap = evaluate(rob, q[None, :], acts, velocity=True, points=points, payload_capacity=settings)
     doc = inspect_dict(cap, cap.payload, settings)

@@ -14,26 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.dce.retime import Options, Retime, retime_trajectory
-from pipeline.errors import ConfigError
 from pipeline.model.config import RunConfig, load_config, parse_numbers
 
 
 def config_acc_limit(cfg: RunConfig) -> np.ndarray | None:
-    """The ``[retime] acc_limit`` of the config, (n,) [rad/s²], or None (one-line ConfigError when
-    it is not n positive numbers)."""
-    table = cfg.raw.get("retime")
-    if table is None:
-        return None
-    if not isinstance(table, dict) or set(table) - {"acc_limit"}:
-        raise ConfigError("expected a table with the key acc_limit (joint acceleration limits, rad/s^2)",
-                          str(cfg.path), "retime")  # fmt: skip
-    v = table.get("acc_limit")
-    n = cfg.robot.n
-    ok = isinstance(v, list) and len(v) == n and all(isinstance(x, (int, float)) and x > 0 for x in v)
-    if not ok:
-        raise ConfigError(f"expected {n} positive joint acceleration limits (rad/s^2), got {v!r}", str(cfg.path),
-                          "retime.acc_limit")  # fmt: skip
-    return np.asarray(v, dtype=float)
+    """The ``[retime] acc_limit`` of the config (checked when it was loaded), (n,) [rad/s²], or None."""
+    return None if cfg.acc_limit is None else np.asarray(cfg.acc_limit, dtype=float)
 
 
 @dataclass(frozen=True)
