@@ -294,6 +294,7 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         "stats",
         "payload_capacity",
         "retime",
+        "place",  # pipeline.model.place (dcmap place)
     }
     for k in raw:
         if k not in known:
