@@ -52,6 +52,7 @@ _API = {
     "check_trajectory": "pipeline.api",
     "retime": "pipeline.api",
     "Retime": "pipeline.api",
+    "place": "pipeline.api",
     "compare": "pipeline.api",
     "report": "pipeline.api",
     "TrajectoryCheck": "pipeline.api",

@@ -326,6 +326,64 @@ def retime_file(
         draw = retime_figure
     res = _retime_file(config, trajectory, FileOptions(actuator_set, stages, payload, acc_limit, out), draw)
     return RetimeResult(_as(Retime, res.retime), res.out, res.files)
+@dataclass(frozen=True)
+class PlaceResult:
+    """What :func:`place` did: ``candidates``, the ``place/`` rows (one per candidate base pose,
+    units in :func:`pipeline.datasets.schema.place_columns`); ``feasible`` (some candidate reaches
+    every pose with margin >= 1) and else ``reason`` (one line naming the limiting pose and
+    actuator); the search (``placement``: arrays, the best base's branches, timings), the folder
+    and the files written."""
+
+    candidates: pl.DataFrame
+    feasible: bool
+    reason: str
+    placement: Any
+    out: Path
+    files: list[Path]
+
+    def best(self, k: int = 10) -> pl.DataFrame:
+        """The ``k`` best verified candidates, by decreasing margin."""
+        import polars as pl
+
+        return self.candidates.filter(pl.col("verified")).sort("margin", descending=True).head(k)
+
+
+def place(
+    config: str | Path,
+    task: str | Path,
+    *,
+    actuator_set: str | None = None,
+    out: str | Path | None = None,
+    figure: bool = True,
+    branch_filter: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+    top: int = 10,
+) -> PlaceResult:
+    """``dcmap place``: where to put the robot so that it reaches every task pose of ``task`` (CSV
+    or Parquet: x, y, z [m], qx, qy, qz, qw, optional requirements; :mod:`pipeline.datasets.place_io`)
+    and meets its requirement there, over the config's ``[place]`` candidates
+    (:mod:`pipeline.model.place`; the search: :mod:`pipeline.dce.place`). Writes, under ``out``
+    (default ``outputs/place/<robot>-<task stem>``), ``place/`` Parquet and with ``figure`` the
+    heat map ``place.png``/``.svg`` and the recording ``place.rrd``, one derived output with its
+    manifest. ``branch_filter(q (S, n), bases (S, 4)) -> (S,) bool`` drops IK branches (a
+    collision check). The ``top`` best are verified (exact). Nothing is written for bad input."""
+    import polars as pl
+
+    from pipeline.jobs.place import PlaceOptions, place_file
+
+    draw = None
+    if figure:
+        from pipeline.viz.place import place_outputs
+
+        draw = place_outputs
+    run = place_file(config, task, PlaceOptions(actuator_set, out, branch_filter, top), draw)
+    from pipeline.datasets.place_io import place_table
+    from pipeline.datasets.schema import dataset_metadata
+
+    frame = pl.from_arrow(place_table(run.placement, dataset_metadata(run.cfg.robot.name, "place", "-")))
+    assert isinstance(frame, pl.DataFrame)
+    return PlaceResult(frame, run.feasible, run.reason, run.placement, run.out, run.files)
+
+
 def check_target(out: str | Path | None, robot: str, trajectory: str | Path) -> Path:
     """The folder ``check`` writes: ``out`` through the one input gate
     (:func:`pipeline.datasets.storage.out_location`: ``s3://caps/chk`` is never a local

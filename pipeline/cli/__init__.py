@@ -295,4 +295,4 @@ def init_cmd(
 
 
 # The other command groups register on the same app, after the core commands (help order).
-from pipeline.cli import check, compare, reliability, retime, selection, taskspace, visual  # noqa: E402,F401
+from pipeline.cli import check, compare, place, reliability, retime, selection, taskspace, visual  # noqa: E402,F401

@@ -920,3 +920,36 @@ RETIME: tuple[Spec | Group, ...] = (
 def retime_columns(n: int) -> list[Column]:
     """Columns of ``retime/`` (``dcmap retime``): one row per path stage, expanded from :data:`RETIME`."""
     return list(expand(RETIME, Conditions(n, 0, n)))
+
+
+# --- place/ (dcmap place, pipeline.dce.place): one row per candidate base pose ---
+PLACE: tuple[Spec | Group, ...] = (
+    Spec("candidate", I64, "-", "candidate id (x slowest, then y, z, yaw)", "Placement.candidate"),
+    Spec("base_x", F64, "m", "base frame origin x (world)", "Placement.bases:x"),
+    Spec("base_y", F64, "m", "base frame origin y (world)", "Placement.bases:y"),
+    Spec("base_z", F64, "m", "base frame origin z (world)", "Placement.bases:z"),
+    Spec("base_yaw", F64, "rad", "base frame turn about world z", "Placement.bases:yaw"),
+    Spec("reached", F64, "-", "fraction of task poses with an IK branch within the joint limits (exact)",
+         "Placement.reached"),  # fmt: skip
+    Spec(
+        "margin",
+        F64,
+        "-",
+        "min over the task poses of the best branch's margin: the point scale alpha of the row's point, "
+        "m_max / m_req for a payload-only row, inf for a row without requirement; exact when verified, "
+        "else an upper bound (the min over a subset of the poses)",
+        "Placement.margin",
+        null="reached < 1",
+    ),
+    Spec("limiting_pose", I64, "-", "task row (0-based) of the margin, or the first unreached row",
+         "Placement.limiting_pose", null="no pose limits (every row without requirement)"),  # fmt: skip
+    Spec("limiting_actuator", I32, "-", "actuator (1-based) limiting the margin at the limiting pose",
+         "Placement.limiting_actuator", null="reached < 1, or no torque bound binds"),  # fmt: skip
+    Spec("verified", BOOL, "-", "margin from direct IK + DCE at every task pose (else the search's estimate)",
+         "Placement.verified"),  # fmt: skip
+)
+
+
+def place_columns() -> list[Column]:
+    """Columns of ``place/`` (``dcmap place``), expanded from :data:`PLACE`."""
+    return list(expand(PLACE, Conditions(1, 0, 1)))

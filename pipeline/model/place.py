@@ -74,7 +74,7 @@ def _values(r: tuple[float, float], step: float) -> np.ndarray:
     if step <= 0 or r[1] <= r[0]:
         return np.array([r[0]])
     k = int(math.floor((r[1] - r[0]) / step + 1e-9)) + 1
-    return r[0] + step * np.arange(k)
+    return np.round(r[0] + step * np.arange(k), 12)  # 5.6e-17 is 0
 
 
 def _number(v: Any) -> bool:
