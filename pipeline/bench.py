@@ -55,6 +55,12 @@ configurations within the joint limits, this machine):
   line through both separates the fixed start-up cost from the cost per voxel) (target < 1 h), with
   the UR arms' closed-form IK (:mod:`pipeline.dce.ik_ur`); ``taskspace_ur5_ik_vs_dce``: the ratio of
   the workers' IK time to their DCE time in the larger map (target ≤ 4).
+- ``place_ur5_50``: ``dcmap place``'s work (:func:`pipeline.api.place`, in process, no figure)
+  for a UR5 and 50 task poses (made by forward kinematics from random configurations, each with
+  ‖v̇‖ = 1 m/s² and a 1 kg payload), over 1 m × 1 m of base positions at 5 cm (21 × 21) × 24 yaws
+  (15°), no scene, with the verified top 10: wall seconds (target < 120 s on 2 cores), and the
+  split: ``place_ur5_50_ik`` (batched closed-form IK of the 529 200 candidate × pose pairs) and
+  ``place_ur5_50_dce`` (the DCE of the probe, estimate and verification);
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -538,6 +544,46 @@ def taskspace_rss_pair(step_10k: float, step_100k: float, orientations: int = 4)
     )
 
 
+def place_ur5_bench(poses: int = 50, seed: int = 2) -> dict:
+    """The ``place_ur5_50`` lines (module docstring): the stats of the search, and its wall seconds."""
+    import polars as pl
+
+    from pipeline.api import place
+
+    cfg = load_config("ur5")
+    rob = cfg.robot
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-np.pi, np.pi, size=(4 * poses, rob.n))
+    q[:, 1] = rng.uniform(-2.4, -0.6, size=len(q))  # shoulder above the horizontal, elbow bent
+    q[:, 2] = rng.uniform(0.5, 2.2, size=len(q))
+    q = q[np.abs(np.sin(q[:, 4])) > 0.3][:poses]
+    data = rob.model.createData()
+    rows = []
+    for qk in q:
+        pin.framesForwardKinematics(rob.model, data, qk)
+        f = data.oMf[rob.frame_id]
+        rows.append([*f.translation, *pin.Quaternion(f.rotation).coeffs()])
+    a = np.array(rows)
+    with tempfile.TemporaryDirectory() as tmp:
+        task = Path(tmp) / "task.csv"
+        cols = {k: a[:, i] for i, k in enumerate(("x", "y", "z", "qx", "qy", "qz", "qw"))}
+        pl.DataFrame({**cols, "acc_lin": np.ones(len(a)), "payload": np.ones(len(a))}).write_csv(task)
+        toml = Path(tmp) / "ur5_place.toml"
+        toml.write_text((REPO / "configs" / "ur5.toml").read_text() + "\n[place]\nx = [-0.5, 0.5]\ny = [-0.5, 0.5]\n"
+                        'step = 0.05\nz = 0.0\nyaw = [0, 345]\nyaw_step = 15\nunit = "deg"\n')  # fmt: skip
+        t0 = time.perf_counter()
+        res = place(toml, task, out=Path(tmp) / "out", figure=False)
+        wall = time.perf_counter() - t0
+    return {**res.placement.stats, "wall": wall}
+
+
+def place_lines() -> None:
+    st = place_ur5_bench()
+    line("place_ur5_50", st["wall"], f"s end to end (50 poses x {st['candidates']} candidate bases, verified top 10)")
+    line("place_ur5_50_ik", st["ik_seconds"], f"s (IK of {st['pairs']} pairs, {st['branches']} branches)")
+    line("place_ur5_50_dce", st["dce_seconds"], f"s (DCE of {st['dce_configs']} configurations, {st['verified']} verified)")
+
+
 def main() -> None:
     os.environ.setdefault("PYTHONHASHSEED", "0")
     robot = load_robot("puma560")
@@ -586,6 +632,7 @@ def main() -> None:
     line("select_workspace_heuristic", heur, "s")
     line("select_workspace_optimize", opt, "s")
     line("select_workspace_optimize_vs_heuristic", opt / heur, "ratio")
+    place_lines()
     if "--no-map" in sys.argv:
         return
     for count in (100_000, 1_000_000):
