@@ -345,7 +345,8 @@ class PlaceResult:
         """The ``k`` best verified candidates, by decreasing margin."""
         import polars as pl
 
-        return self.candidates.filter(pl.col("verified")).sort("margin", descending=True).head(k)
+        ver = self.candidates.filter(pl.col("verified"))
+        return ver.sort(["margin", "candidate"], descending=[True, False]).head(k)
 
 
 def place(

@@ -544,6 +544,13 @@ def taskspace_rss_pair(step_10k: float, step_100k: float, orientations: int = 4)
     )
 
 
+def select_lines() -> None:
+    heur, opt = select_workspace_times()
+    line("select_workspace_heuristic", heur, "s")
+    line("select_workspace_optimize", opt, "s")
+    line("select_workspace_optimize_vs_heuristic", opt / heur, "ratio")
+
+
 def place_ur5_bench(poses: int = 50, seed: int = 2) -> dict:
     """The ``place_ur5_50`` lines (module docstring): the stats of the search, and its wall seconds."""
     import polars as pl
@@ -581,7 +588,8 @@ def place_lines() -> None:
     st = place_ur5_bench()
     line("place_ur5_50", st["wall"], f"s end to end (50 poses x {st['candidates']} candidate bases, verified top 10)")
     line("place_ur5_50_ik", st["ik_seconds"], f"s (IK of {st['pairs']} pairs, {st['branches']} branches)")
-    line("place_ur5_50_dce", st["dce_seconds"], f"s (DCE of {st['dce_configs']} configurations, {st['verified']} verified)")
+    dce = f"s (DCE of {st['dce_configs']} configurations, {st['verified']} verified)"
+    line("place_ur5_50_dce", st["dce_seconds"], dce)
 
 
 def main() -> None:
@@ -628,10 +636,7 @@ def main() -> None:
         line("retime_vs_toppra_cycle_time_rel_diff", rel, "-")
     except ImportError:
         print("toppra: not installed (pip install -e '.[bench]')")
-    heur, opt = select_workspace_times()
-    line("select_workspace_heuristic", heur, "s")
-    line("select_workspace_optimize", opt, "s")
-    line("select_workspace_optimize_vs_heuristic", opt / heur, "ratio")
+    select_lines()
     place_lines()
     if "--no-map" in sys.argv:
         return

@@ -42,6 +42,7 @@ MODULES = {
         "levels",
         "config",
         "code",
+        "place",
     ],
     "pipeline.dce": [
         "linalg",
@@ -61,6 +62,7 @@ MODULES = {
         "ik_pieper",
         "ik_ur",
         "ik_pose",
+        "place",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -84,6 +86,7 @@ MODULES = {
         "retime_io",
         "taskspace",
         "compare",
+        "place_io",
     ],
     "pipeline.jobs": [
         "mapping",
@@ -96,6 +99,7 @@ MODULES = {
         "taskspace",
         "maps",
         "retime",
+        "place",
     ],
     "pipeline.viz": [
         "arm",
@@ -119,6 +123,7 @@ MODULES = {
         "taskspace",
         "compare",
         "report",
+        "place",
     ],
 }
 

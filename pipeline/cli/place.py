@@ -17,8 +17,9 @@ def candidate_lines(rows: list[dict]) -> list[str]:
         m = r["margin"]
         ms = "-" if m is None else f"{m:.4g}"
         act = r["limiting_actuator"]
+        yaw = math.degrees(r["base_yaw"])
         out.append(
-            f"  ({r['base_x']:.4g}, {r['base_y']:.4g}, {r['base_z']:.4g}) m, yaw {math.degrees(r['base_yaw']):7.2f} deg:"
+            f"  ({r['base_x']:.4g}, {r['base_y']:.4g}, {r['base_z']:.4g}) m, yaw {yaw:7.2f} deg:"
             f" reached {r['reached']:.0%}, margin {ms} (pose {r['limiting_pose']}, "
             f"actuator {'-' if act is None else act}){'' if r['verified'] else ' [estimate]'}"
         )
@@ -27,7 +28,9 @@ def candidate_lines(rows: list[dict]) -> list[str]:
 
 @app.command("place")
 def place_cmd(
-    config: str = typer.Argument(..., metavar="CONFIG", help="built-in robot (see `robots`) or a path to a .toml with [place]"),
+    config: str = typer.Argument(
+        ..., metavar="CONFIG", help="built-in robot (see `robots`) or a path to a .toml with [place]"
+    ),
     task: Path = typer.Argument(
         ...,
         metavar="TASK",
@@ -72,5 +75,5 @@ def place_cmd(
     typer.echo(f"wrote {res.out}: {', '.join(str(p.relative_to(res.out)) for p in res.files)}")
     if not res.feasible:
         typer.echo(f"error: {res.reason}", err=True)
-        raise typer.Exit(1)
+        return 1
     return 0

@@ -99,7 +99,8 @@ def _row_points(df: pl.DataFrame, src: str, config_points: tuple[PerformancePoin
     req = np.zeros(df.height)
     for i in range(df.height):
         if vals[i].any():
-            pts.append(PerformancePoint(*map(float, vals[i]), payload=float(payload[i]), name=f"row{i}"))
+            kw = {k: float(v) for k, v in zip(POINT_FIELDS, vals[i])}
+            pts.append(PerformancePoint(**kw, payload=float(payload[i]), name=f"row{i}"))
         else:
             pts.append(None)
             req[i] = payload[i]
@@ -146,8 +147,9 @@ def place_table(res: Placement, metadata: dict[str, str]) -> pa.Table:
         "Placement.reached": res.reached,
         "Placement.margin": pa.array(res.margin, mask=~reach_all),
         "Placement.limiting_pose": pa.array(res.limiting_pose, mask=res.limiting_pose < 0),
-        "Placement.limiting_actuator": pa.array(res.limiting_actuator.astype(np.int32),
-                                                mask=res.limiting_actuator <= 0),  # fmt: skip
+        "Placement.limiting_actuator": pa.array(
+            res.limiting_actuator.astype(np.int32), mask=res.limiting_actuator <= 0
+        ),  # fmt: skip
         "Placement.verified": res.verified,
     }
     cols = place_columns()

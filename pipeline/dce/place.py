@@ -212,7 +212,7 @@ def _block_margins(
 class _Pairs:
     """The per-pair best branch (margin, actuator, branch index), filled lazily."""
 
-    def __init__(self, robot: Robot, acts: ActuatorSet, task: TaskPoses, br: Branches, C: int, st: Settings):
+    def __init__(self, robot: Robot, acts: ActuatorSet, task: TaskPoses, br: Branches, C: int, st: Settings) -> None:
         self.robot, self.acts, self.task, self.br, self.st = robot, acts, task, br, st
         self.P = task.size
         self.margin = np.full(C * self.P, np.nan)  # NaN: not evaluated; -inf: not reached

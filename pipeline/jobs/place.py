@@ -59,7 +59,8 @@ def place_space(cfg: RunConfig) -> PlaceSpace:
         raise ConfigError("expected a [place] table (x, y, step, z, yaw, yaw_step) for `place`", src, "place")
     space = place_from_table(cfg.raw["place"], src)
     g = np.asarray(cfg.robot.model.gravity.linear)
-    if space.yaw[1] > space.yaw[0] and np.linalg.norm(g[:2]) > 1e-9 * max(np.linalg.norm(g), 1.0):
+    g_norm = float(np.linalg.norm(g))
+    if space.yaw[1] > space.yaw[0] and float(np.linalg.norm(g[:2])) > 1e-9 * max(g_norm, 1.0):
         raise ConfigError("a yaw range needs gravity along the world z axis (the model's is not)", src, "place.yaw")
     return space
 

@@ -82,7 +82,7 @@ def _number(v: Any) -> bool:
 
 
 def _range(t: dict, key: str, src: str, unit: str, fixed_ok: bool) -> tuple[float, float]:
-    v = t.get(key, 0.0 if fixed_ok else None)
+    v: Any = t.get(key, 0.0 if fixed_ok else None)
     if fixed_ok and _number(v):
         return float(v), float(v)
     ok = isinstance(v, list) and len(v) == 2 and all(_number(a) for a in v) and v[0] <= v[1]

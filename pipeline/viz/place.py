@@ -52,10 +52,15 @@ def place_figure(run: PlaceRun, path: Path) -> list[Path]:
     da, db = (np.diff(ua).min() if len(ua) > 1 else 0.05), (np.diff(ub).min() if len(ub) > 1 else 0.05)
     ext = [ext[0] - da / 2, ext[1] + da / 2, ext[2] - db / 2, ext[3] + db / 2]
     img = ax.imshow(np.where(finite, grid, np.nan), origin="lower", extent=ext, cmap="viridis", aspect="equal")
-    fig.colorbar(img, ax=ax, label="best margin over yaw [-]")
+    fig.colorbar(img, ax=ax, label="best margin over yaw [-] (unverified: an upper bound)")
+    ver = res.verified
+    if ver.any():
+        ax.plot(res.bases[ver, a], res.bases[ver, b], marker=".", color="white", ms=3, ls="none", label="verified")
     if res.best >= 0:
         bb = res.bases[res.best]
-        ax.plot(bb[a], bb[b], marker="*", color="red", ms=12, ls="none", label=f"best: margin {res.margin[res.best]:.3g}")
+        ax.plot(
+            bb[a], bb[b], marker="*", color="red", ms=12, ls="none", label=f"best: margin {res.margin[res.best]:.3g}"
+        )
         ax.legend(loc="upper right", fontsize=8)
     names = "xyz"
     ax.set_xlabel(f"base {names[a]} [m]")

@@ -31,7 +31,9 @@ def run(argv: list, capsys) -> tuple[int, str, str]:
 
 
 def test_planar2_reached_region_is_the_intersection_of_annuli(tmp_path):
-    cfg = place_config(tmp_path, "planar2", "x = [-0.6, 0.6]\ny = [0.0, 0.0]\nstep = 0.05\nz = [-0.6, 0.6]\nz_step = 0.05")
+    cfg = place_config(
+        tmp_path, "planar2", "x = [-0.6, 0.6]\ny = [0.0, 0.0]\nstep = 0.05\nz = [-0.6, 0.6]\nz_step = 0.05"
+    )
     pts = np.array([[0.31, 0.0, 0.17], [-0.13, 0.0, 0.29], [0.07, 0.0, -0.22]])
     task = write_task(tmp_path / "task.csv", pts, None)
     res = dc.place(cfg, task, out=tmp_path / "out", figure=False)
@@ -65,7 +67,9 @@ def _ur5_task(tmp_path, base, n=6, seed=3):
     acc = np.array([0.5, 1.0, 0.0, 0.5, 0.0, 1.0])[:n]
     payload = np.array([0.0, 2.0, 3.0, 0.0, 1.0, 0.0])[:n]
     task = write_task(tmp_path / "task.csv", pos, rot, {"acc_lin": acc, "payload": payload})
-    reqs = [PerformancePoint(acc_lin=a, payload=m) if a else (("payload", m) if m else None) for a, m in zip(acc, payload)]
+    reqs = [
+        PerformancePoint(acc_lin=a, payload=m) if a else (("payload", m) if m else None) for a, m in zip(acc, payload)
+    ]
     return task, pos, rot, reqs
 
 
@@ -110,7 +114,9 @@ def test_search_best_equals_the_exhaustive_best_and_estimates_bound_the_exact_ma
 
 
 def test_unmeetable_requirements_exit_1_with_a_one_line_reason(tmp_path, capsys):
-    cfg = place_config(tmp_path, "planar2", "x = [-0.3, 0.3]\ny = [0.0, 0.0]\nstep = 0.1\nz = [-0.3, 0.3]\nz_step = 0.1")
+    cfg = place_config(
+        tmp_path, "planar2", "x = [-0.3, 0.3]\ny = [0.0, 0.0]\nstep = 0.1\nz = [-0.3, 0.3]\nz_step = 0.1"
+    )
     pts = np.array([[0.31, 0.0, 0.17], [-0.13, 0.0, 0.29]])
     task = write_task(tmp_path / "task.csv", pts, None, {"acc_lin": [1e4, 1.0]})
     code, out, err = run(["place", str(cfg), str(task), "--out", str(tmp_path / "o"), "--no-figure"], capsys)
@@ -133,8 +139,8 @@ def test_unreachable_task_exit_1_names_the_pose(tmp_path, capsys):
         ("x = [0.5, -0.5]\ny = [0, 0]\nstep = 0.1", "place.x"),
         ("x = [0, 1]\ny = [0, 0]", "place.step"),
         ("x = [0, 1]\ny = [0, 0]\nstep = 0.1\nz = [0, 1]", "place.z_step"),
-        ("x = [0, 1]\ny = [0, 0]\nstep = 0.1\nyaw = [0, 90]\nyaw_step = 0\nunit = \"deg\"", "place.yaw_step"),
-        ("x = [0, 1]\ny = [0, 0]\nstep = 0.1\nunit = \"grad\"", "place.unit"),
+        ('x = [0, 1]\ny = [0, 0]\nstep = 0.1\nyaw = [0, 90]\nyaw_step = 0\nunit = "deg"', "place.yaw_step"),
+        ('x = [0, 1]\ny = [0, 0]\nstep = 0.1\nunit = "grad"', "place.unit"),
         ("x = [0, 1]\ny = [0, 0]\nstep = 0.1\nwobble = 1", "place.wobble"),
         ("x = [0, 1]\ny = [0, 0]\nstep = 1e-6", "place"),
     ],
