@@ -118,3 +118,4 @@ def place_recording(run: PlaceRun, path: Path) -> Path:
 def place_outputs(run: PlaceRun, folder: Path) -> list[Path]:
     """The figure and the recording of a place run in ``folder``; returns the files."""
     return [*place_figure(run, folder / "place"), place_recording(run, folder / "place.rrd")]
+

@@ -272,6 +272,33 @@ def recording_section(out: Location, robot: str) -> str:
     )
 
 
+def place_section(out: Location) -> tuple[str, int]:
+    """The section on ``OUT/place/`` (``dcmap place``) when the run has one (its manifest written:
+    a complete place output): the best verified candidates and the heat map; (html, figure count)."""
+    import math
+
+    import polars as pl
+
+    from pipeline.datasets import derived
+
+    part = out / "place" / "part-000000.parquet"
+    if derived.read_provenance(out / "place") is None or not part.exists():
+        return "", 0
+    df = pl.read_parquet(str(part)).filter(pl.col("verified")).sort(["margin", "candidate"], descending=[True, False])
+    rows = []
+    for r in df.head(5).iter_rows(named=True):
+        cells = [num_cell(f"place/{r['candidate']}/{c}", r[c]) for c in ("base_x", "base_y", "base_z")]
+        cells.append(num_cell(f"place/{r['candidate']}/yaw", math.degrees(r["base_yaw"])))
+        cells += [num_cell(f"place/{r['candidate']}/{c}", r[c]) for c in ("margin", "limiting_pose")]
+        cells.append(num_cell(f"place/{r['candidate']}/limiting_actuator", r["limiting_actuator"]))
+        rows.append(f"<tr>{''.join(cells)}</tr>")
+    head = ["base x [m]", "base y [m]", "base z [m]", "yaw [deg]", "margin [-]", "limiting pose", "limiting actuator"]
+    png = out / "place.png"
+    fig = img(png.read_bytes(), "best margin over yaw per base position") if png.exists() else ""
+    text = f"<h2>Base placement</h2><p>The best verified candidates of <code>{esc(out / 'place')}</code>.</p>"
+    return text + _table(head, rows) + fig, int(bool(fig))
+
+
 def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manifest, int]:
     """The report's HTML text, the run's manifest and the number of embedded figures."""
     from pipeline.datasets import derived
@@ -295,6 +322,8 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
         text, k = comparison_section(compare_runs(str(out), sets=(sets[0], other)))
         comparisons += text
         count += k
+    placed, k = place_section(out)
+    count += k
     parts = [
         f"<h1>dcmap run report: {esc(robot)}</h1>",
         f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code>, then <code>site/index.html</code>"
@@ -304,6 +333,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
         figs,
         f"<h2>Comparison of the sets</h2>{comparisons}" if comparisons else "",
         worst_section(worst_configurations(out, n_joints)),
+        placed,
         recording_section(out, robot),
     ]
     doc = (
