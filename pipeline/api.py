@@ -364,7 +364,7 @@ def place(
     and meets its requirement there, over the config's ``[place]`` candidates
     (:mod:`pipeline.model.place`; the search: :mod:`pipeline.dce.place`). Writes, under ``out``
     (default ``outputs/place/<robot>-<task stem>``), ``place/`` Parquet and with ``figure`` the
-    heat map ``place.png``/``.svg`` and the recording ``place.rrd``, one derived output with its
+    heat map ``place/place.png``/``.svg`` and the recording ``place/place.rrd``, one derived output with its
     manifest. ``branch_filter(q (S, n), bases (S, 4)) -> (S,) bool`` drops IK branches (a
     collision check). The ``top`` best are verified (exact). Nothing is written for bad input."""
     import polars as pl

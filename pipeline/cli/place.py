@@ -53,8 +53,8 @@ def place_cmd(
     (min over the poses of the best branch's point scale alpha, or m_max / m_req for a payload-only row).
 
     Writes OUT/place/ (Parquet, one row per candidate: base_x, base_y, base_z [m], base_yaw [rad], reached,
-    margin, limiting_pose, limiting_actuator, verified), OUT/place.png/.svg (heat map of the best yaw's margin)
-    and OUT/place.rrd. The best candidates are verified by direct IK + DCE at every task pose. Exit 0; 1: no
+    margin, limiting_pose, limiting_actuator, verified), OUT/place/place.png/.svg (heat map of the best yaw's margin)
+    and OUT/place/place.rrd. The best candidates are verified by direct IK + DCE at every task pose. Exit 0; 1: no
     candidate reaches every pose with margin >= 1 (one line naming the limiting pose and actuator); 2: bad input.
     """
     from pipeline.api import place

@@ -4,7 +4,7 @@ base poses (:mod:`pipeline.dce.place`) and write the place output (the I/O).
 Writes under OUT (default ``outputs/place/<robot>-<TASK stem>``), through the derived-output
 protocol (:func:`pipeline.datasets.derived.rewrite_output`: locked, nothing foreign touched, the
 old output removed first, the manifest ``place/provenance.json`` last): ``place/part-000000.parquet``
-(:mod:`pipeline.datasets.place_io`), ``place.png``/``.svg`` (the heat map) and ``place.rrd`` (the
+(:mod:`pipeline.datasets.place_io`), ``place/place.png``/``.svg`` (the heat map) and ``place/place.rrd`` (the
 Rerun recording), drawn by the callables the API passes (:mod:`pipeline.viz.place`).
 """
 
@@ -136,10 +136,10 @@ def place_file(
     prov = derived.provenance(cfg.fingerprint(), settings, "place")
     meta = dataset_metadata(rob.name, "place", cfg.fingerprint(), task=str(task), actuator_set=acts.name)
     planned = [target / "place" / "part-000000.parquet"]
-    planned += [target / "place.png", target / "place.svg", target / "place.rrd"] if draw is not None else []
+    planned += [target / "place" / f"place.{e}" for e in ("png", "svg", "rrd")] if draw is not None else []
     run = PlaceRun(res, tp, cfg, ok, reason, target, [])
     with derived.rewrite_output(target, target / "place", prov, planned, "place") as files:
         files += write_place(res, target, meta)
         if draw is not None:
-            files += draw(run, target)
+            files += draw(run, target / "place")
     return PlaceRun(res, tp, cfg, ok, reason, target, [Path(str(f)) for f in files])

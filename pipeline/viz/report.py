@@ -293,7 +293,7 @@ def place_section(out: Location) -> tuple[str, int]:
         cells.append(num_cell(f"place/{r['candidate']}/limiting_actuator", r["limiting_actuator"]))
         rows.append(f"<tr>{''.join(cells)}</tr>")
     head = ["base x [m]", "base y [m]", "base z [m]", "yaw [deg]", "margin [-]", "limiting pose", "limiting actuator"]
-    png = out / "place.png"
+    png = out / "place" / "place.png"
     fig = img(png.read_bytes(), "best margin over yaw per base position") if png.exists() else ""
     text = f"<h2>Base placement</h2><p>The best verified candidates of <code>{esc(out / 'place')}</code>.</p>"
     return text + _table(head, rows) + fig, int(bool(fig))

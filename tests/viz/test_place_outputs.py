@@ -32,7 +32,7 @@ def placed(tmp_path_factory):
 
 def test_recording_holds_the_candidates_the_task_and_the_arm_at_the_best_base(placed):
     res, out = placed
-    rec = read_recording(out / "place.rrd")
+    rec = read_recording(out / "place" / "place.rrd")
     cand = [v for _, v in rows(rec["/candidates"], "Points3D:positions", None)][0]
     assert_close(np.array(cand), res.candidates.select(["base_x", "base_y", "base_z"]).to_numpy(), atol=1e-6)
     task = pl.read_csv(TASK)
@@ -52,7 +52,7 @@ def test_recording_holds_the_candidates_the_task_and_the_arm_at_the_best_base(pl
 def test_place_output_manifest_lists_every_file(placed):
     _, out = placed
     prov = json.loads((out / "place" / "provenance.json").read_text())
-    assert sorted(prov["files"]) == ["place.png", "place.rrd", "place.svg", "place/part-000000.parquet"]
+    assert sorted(prov["files"]) == ["place/part-000000.parquet", "place/place.png", "place/place.rrd", "place/place.svg"]
     assert prov["command"] == "place"
     meta = pl.read_parquet_schema(out / "place" / "part-000000.parquet")
     assert set(meta) >= {"base_x", "reached", "margin", "verified"}
@@ -74,8 +74,6 @@ def test_report_has_a_placement_section_when_the_run_has_a_place(tmp_path, place
 
     out, _ = make_small_run(tmp_path)
     shutil.copytree(placed[1] / "place", out / "place")
-    for f in ("place.png", "place.svg", "place.rrd"):
-        shutil.copy(placed[1] / f, out / f)
     try:
         main(["report", str(out), "-q"])
     except SystemExit as e:
@@ -86,3 +84,7 @@ def test_report_has_a_placement_section_when_the_run_has_a_place(tmp_path, place
     p.feed(html)
     best = placed[0].best(1).to_dicts()[0]
     assert_close(p.numbers[f"place/{best['candidate']}/margin"], best["margin"])
+    try:  # a place/ in a map run is no problem for verify
+        main(["verify", "puma560", "--out", str(out)])
+    except SystemExit as e:
+        assert not e.code
