@@ -61,6 +61,31 @@ IK_BLOCK = 1 << 16
 EVAL_BLOCK = 4096
 
 
+def base_transform(base: np.ndarray) -> np.ndarray:
+    """The homogeneous transform (4, 4) of a base pose [x, y, z m, yaw rad]: T = [R_z(ψ), p; 0, 1]."""
+    c, s = np.cos(base[3]), np.sin(base[3])
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = base[:3]
+    return T
+
+
+def per_base_filter(check: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> BranchFilter:
+    """A :data:`BranchFilter` from ``check(q (K, n), T (4, 4)) -> (K,) bool``, a check of
+    configurations at one base pose T in the world (a collision check with the robot's base at T
+    and the scene in the world): the branches are grouped by their base, one call per base."""
+
+    def keep(q: np.ndarray, bases: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(q), dtype=bool)
+        uniq, inv = np.unique(bases, axis=0, return_inverse=True)
+        for k, b in enumerate(uniq):
+            sel = np.flatnonzero(inv.ravel() == k)
+            out[sel] = np.asarray(check(q[sel], base_transform(b)), dtype=bool)
+        return out
+
+    return keep
+
+
 @dataclass(frozen=True)
 class TaskPoses:
     """P task poses in the world frame with their requirements (module docstring).
