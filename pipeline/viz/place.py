@@ -3,10 +3,10 @@
 - ``place.{png,svg}``: heat map over (x, y) [m] of each base position's best margin over its yaws
   (and heights) [-], candidates that do not reach every pose blank, the best base marked; a
   search over (x, z) (one y value, several z) is drawn over (x, z).
-- ``place.rrd`` (both in ``OUT/place/``): the arm at the best base (``robot`` placed by a static ``Transform3D``), on the
-  timeline ``task_pose`` posed at each task pose's best IK branch; ``task/poses`` coloured by
-  their margin at that base (viridis, grey where none is evaluated); ``candidates`` the candidate
-  base positions coloured by their margin (grey where reached < 1).
+- ``place.rrd`` (both in ``OUT/place/``): the arm at the best base (``robot`` placed by a static
+  ``Transform3D``), on the timeline ``task_pose`` posed at each task pose's best IK branch;
+  ``task/poses`` coloured by their margin at that base (viridis, grey where none is evaluated);
+  ``candidates`` the candidate base positions coloured by their margin (grey where reached < 1).
 """
 
 from __future__ import annotations
@@ -118,4 +118,3 @@ def place_recording(run: PlaceRun, path: Path) -> Path:
 def place_outputs(run: PlaceRun, folder: Path) -> list[Path]:
     """The figure and the recording of a place run in ``folder``; returns the files."""
     return [*place_figure(run, folder / "place"), place_recording(run, folder / "place.rrd")]
-

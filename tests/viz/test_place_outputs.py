@@ -49,10 +49,12 @@ def test_recording_holds_the_candidates_the_task_and_the_arm_at_the_best_base(pl
     moved = rows(rec[joints[0]], "Transform3D:quaternion", "task_pose")
     assert len({tuple(np.round(np.ravel(v), 9)) for _, v in moved}) > 1
 
+
 def test_place_output_manifest_lists_every_file(placed):
     _, out = placed
     prov = json.loads((out / "place" / "provenance.json").read_text())
-    assert sorted(prov["files"]) == ["place/part-000000.parquet", "place/place.png", "place/place.rrd", "place/place.svg"]
+    files = ["place/part-000000.parquet", "place/place.png", "place/place.rrd", "place/place.svg"]
+    assert sorted(prov["files"]) == files
     assert prov["command"] == "place"
     meta = pl.read_parquet_schema(out / "place" / "part-000000.parquet")
     assert set(meta) >= {"base_x", "reached", "margin", "verified"}
