@@ -945,7 +945,8 @@ PLACE: tuple[Spec | Group, ...] = (
          "Placement.limiting_pose", null="no pose limits (every row without requirement)"),  # fmt: skip
     Spec("limiting_actuator", I32, "-", "actuator (1-based) limiting the margin at the limiting pose",
          "Placement.limiting_actuator", null="reached < 1, or no torque bound binds"),  # fmt: skip
-    Spec("verified", BOOL, "-", "margin from direct IK + DCE at every task pose (else the search's estimate)",
+    Spec("verified", BOOL, "-", "margin from direct IK + DCE at every task pose (else the search's estimate; "
+         "false where reached < 1)",
          "Placement.verified"),  # fmt: skip
 )
 

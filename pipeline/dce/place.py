@@ -335,7 +335,7 @@ def place_search(
     best, best_q, best_m = -1, np.zeros((P, robot.n)), np.full(P, np.nan)
     if full.size:
         m, li, a, done = pairs.candidate(full)
-        margin[full], lim[full], act[full], verified[full] = m, li, a, done
+        margin[full], lim[full], act[full], verified[full] = m, np.where(np.isinf(m), -1, li), a, done
         k = np.flatnonzero(done)
         best = int(full[k[np.argmax(m[k])]])
         ids = best * P + np.arange(P)
