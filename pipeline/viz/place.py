@@ -61,7 +61,7 @@ def place_figure(run: PlaceRun, path: Path) -> list[Path]:
         ax.plot(
             bb[a], bb[b], marker="*", color="red", ms=12, ls="none", label=f"best: margin {res.margin[res.best]:.3g}"
         )
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="best", fontsize=8, framealpha=0.6)
     names = "xyz"
     ax.set_xlabel(f"base {names[a]} [m]")
     ax.set_ylabel(f"base {names[b]} [m]")
