@@ -55,7 +55,17 @@ def place_figure(run: PlaceRun, path: Path) -> list[Path]:
     fig.colorbar(img, ax=ax, label="best margin over yaw [-] (unverified: an upper bound)")
     ver = res.verified
     if ver.any():
-        ax.plot(res.bases[ver, a], res.bases[ver, b], marker=".", color="white", mec="k", mew=0.3, ms=4, ls="none", label="verified")
+        ax.plot(
+            res.bases[ver, a],
+            res.bases[ver, b],
+            marker=".",
+            color="white",
+            mec="k",
+            mew=0.3,
+            ms=4,
+            ls="none",
+            label="verified",
+        )
     if res.best >= 0:
         bb = res.bases[res.best]
         ax.plot(
