@@ -13,7 +13,9 @@ within the joint limits (and kept by the collision filter, when one is given) ha
 - α_p(q), the scale of the row's performance point p (with its payload), seed 001 eqs. 10–12
   (:func:`pipeline.dce.points.point_result` through :func:`pipeline.dce.capability.point_capability`);
 - m_max(q) / m_req for a payload-only row (m_max: the largest payload held at rest, "hold" of
-  :func:`pipeline.dce.payload.payload_capacity`; 0 when m_req is below the interval's m_min);
+  :func:`pipeline.dce.payload.payload_capacity`, searched up to ``[payload_capacity] bound``
+  (default 20 kg), so this margin is at most bound / m_req; 0 when m_req is below the interval's
+  m_min);
 - +∞ for a row with no requirement (reach only).
 
 The pose's margin is the best branch's, m_i(b) = max_q margin(q) (the planner chooses the

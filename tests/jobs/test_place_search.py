@@ -57,13 +57,22 @@ def test_planar2_reached_region_is_the_intersection_of_annuli(tmp_path):
 UR5_PLACE = 'x = [-0.5, 0.5]\ny = [-0.5, 0.5]\nstep = 0.25\nz = 0.0\nyaw = [0, 270]\nyaw_step = 90\nunit = "deg"'
 
 
-def _ur5_task(tmp_path, base, n=6, seed=3):
-    rob = dc.load_robot("ur5")
+def _task(tmp_path, base, n=6, seed=3, robot="ur5"):
+    """n task poses by Pinocchio's FK from ``base`` at random configurations within 70 % of the
+    limits, clear of singularities (cond J < 50), with acc_lin and payload requirements."""
+    import pinocchio as pin
+
+    rob = dc.load_robot(robot)
     rng = np.random.default_rng(seed)
-    q = rng.uniform(-2.5, 2.5, size=(4 * n, rob.n))
-    q = q[(np.abs(np.sin(q[:, 2])) > 0.4) & (np.abs(np.sin(q[:, 4])) > 0.4)][:n]
+    q = rng.uniform(0.7 * rob.lower, 0.7 * rob.upper, size=(40 * n, rob.n))
+    data = rob.model.createData()
+
+    def cond(qk):
+        J = pin.computeFrameJacobian(rob.model, data, qk, rob.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        return np.linalg.cond(J)
+
+    q = q[[cond(qk) < 50 for qk in q]][:n]
     pos, rot = fk_world(rob, q, base)
-    pos[:, 2] = np.maximum(pos[:, 2], pos[:, 2])  # world frame as the FK gives it
     acc = np.array([0.5, 1.0, 0.0, 0.5, 0.0, 1.0])[:n]
     payload = np.array([0.0, 2.0, 3.0, 0.0, 1.0, 0.0])[:n]
     task = write_task(tmp_path / "task.csv", pos, rot, {"acc_lin": acc, "payload": payload})
@@ -73,20 +82,21 @@ def _ur5_task(tmp_path, base, n=6, seed=3):
     return task, pos, rot, reqs
 
 
-def test_fk_task_from_a_known_base_reaches_there_and_the_best_is_at_least_its_margin(tmp_path):
+@pytest.mark.parametrize("robot", ["ur5", "puma560"])
+def test_fk_task_from_a_known_base_reaches_there_and_the_best_is_at_least_its_margin(tmp_path, robot):
     base = np.array([0.25, -0.25, 0.0, np.pi / 2])
-    task, pos, rot, reqs = _ur5_task(tmp_path, base)
-    cfg = place_config(tmp_path, "ur5", UR5_PLACE)
+    task, pos, rot, reqs = _task(tmp_path, base, robot=robot)
+    cfg = place_config(tmp_path, robot, UR5_PLACE)
     res = dc.place(cfg, task, out=tmp_path / "out", figure=False)
     df = res.candidates
     row = df.filter((pl.col("base_x") - 0.25).abs() < 1e-9, (pl.col("base_y") + 0.25).abs() < 1e-9,
                     (pl.col("base_yaw") - np.pi / 2).abs() < 1e-9)  # fmt: skip
     assert row["reached"].item() == 1.0
-    own, _ = exact_margin(dc.load_config("ur5", cfg), base, pos, rot, reqs)
+    own, _ = exact_margin(dc.load_config(robot, cfg), base, pos, rot, reqs)
     best = res.best(1)
     assert best["margin"].item() >= own * (1 - 1e-9)
     # every verified row recomputed independently: IK from the candidate base, then evaluate
-    conf = dc.load_config("ur5", cfg)
+    conf = dc.load_config(robot, cfg)
     for r in df.filter(pl.col("verified")).to_dicts():
         b = np.array([r["base_x"], r["base_y"], r["base_z"], r["base_yaw"]])
         m, lim = exact_margin(conf, b, pos, rot, reqs)
@@ -96,7 +106,7 @@ def test_fk_task_from_a_known_base_reaches_there_and_the_best_is_at_least_its_ma
 
 def test_search_best_equals_the_exhaustive_best_and_estimates_bound_the_exact_margin(tmp_path):
     base = np.array([0.0, 0.25, 0.0, 0.0])
-    task, pos, rot, reqs = _ur5_task(tmp_path, base, seed=11)
+    task, pos, rot, reqs = _task(tmp_path, base, seed=5)
     cfg = place_config(tmp_path, "ur5", "x = [-0.5, 0.5]\ny = [-0.5, 0.5]\nstep = 0.1\nz = 0.0")
     res = dc.place(cfg, task, out=tmp_path / "out", figure=False, top=3)
     df = res.candidates.filter(pl.col("reached") == 1.0)
