@@ -41,8 +41,8 @@ def place_cmd(
     actuator_set: str | None = typer.Option(
         None, "--set", "--actuators", metavar="SET", help="actuator set of the config (default: its first)"
     ),
-    out: Path | None = typer.Option(
-        None, "--out", metavar="DIR", help="output directory (default: outputs/place/<robot>-<TASK stem>)"
+    out: str | None = typer.Option(
+        None, "--out", metavar="DIR", help="output directory, local (default: outputs/place/<robot>-<TASK stem>)"
     ),
     top: int = typer.Option(10, "--top", metavar="K", min=1, help="verified best candidates (exact IK + DCE)"),
     no_figure: bool = flag("do not draw place.png/.svg and place.rrd", "--no-figure"),

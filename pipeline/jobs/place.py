@@ -81,6 +81,22 @@ def _settings(cfg: RunConfig, space: PlaceSpace, kin: object, opts: PlaceOptions
                     top=opts.top, branch_filter=opts.branch_filter)  # fmt: skip
 
 
+def place_target(out: str | Path | None, robot: str, task: str | Path) -> Path:
+    """The folder ``place`` writes: ``out`` through the one input gate
+    (:func:`pipeline.datasets.storage.out_location`), a local folder only (an object-store URL is
+    one line, as for ``check``); default ``outputs/place/<robot>-<TASK stem>``."""
+    from pipeline.datasets.storage import out_location
+    from pipeline.errors import OutputError
+
+    if out is None:
+        return Path("outputs") / "place" / f"{robot}-{Path(task).stem}"
+    loc = out_location(out)
+    if not isinstance(loc, Path):
+        raise OutputError("place writes a local folder; give a local --out (then copy it to the store)", str(loc),
+                          "--out")  # fmt: skip
+    return loc
+
+
 def verdict(res: Placement, P: int) -> tuple[bool, str]:
     """(some candidate reaches every pose with margin ≥ 1, else the one-line reason naming the
     limiting pose and actuator)."""
@@ -127,10 +143,10 @@ def place_file(
     space = place_space(cfg)
     position_only = not any(r >= 3 for r in rob.task_rows)
     tp = read_task(task, position_only, cfg.points)
+    target = place_target(opts.out, rob.name, task)
     kin = Kinematics.of(rob)
     res = place_search(rob, acts, kin, tp, space.candidates(), _settings(cfg, space, kin, opts))
     ok, reason = verdict(res, tp.size)
-    target = Path(opts.out) if opts.out is not None else Path("outputs") / "place" / f"{rob.name}-{Path(task).stem}"
     settings = {"task": str(task), "task_crc32": file_crc32(Path(task)), "actuator_set": acts.name,
                 "place": cfg.raw["place"], "top": opts.top, "figure": draw is not None}  # fmt: skip
     prov = derived.provenance(cfg.fingerprint(), settings, "place")

@@ -177,3 +177,11 @@ def test_bad_task_file_is_one_line_exit_2(tmp_path, capsys, extra, col):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and f": {col}: " in lines[0], err
     assert not (tmp_path / "o").exists()
+
+
+def test_an_object_store_out_is_one_line_exit_2(tmp_path, capsys):
+    cfg = place_config(tmp_path, "planar2", "x = [0, 0.2]\ny = [0, 0]\nstep = 0.1")
+    task = write_task(tmp_path / "task.csv", np.array([[0.2, 0.0, 0.0]]), None)
+    code, out, err = run(["place", cfg, task, "--out", "s3://bucket/place"], capsys)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "local folder" in lines[0], err
