@@ -56,8 +56,16 @@ def test_place_output_manifest_lists_every_file(placed):
     files = ["place/part-000000.parquet", "place/place.png", "place/place.rrd", "place/place.svg"]
     assert sorted(prov["files"]) == files
     assert prov["command"] == "place"
-    meta = pl.read_parquet_schema(out / "place" / "part-000000.parquet")
-    assert set(meta) >= {"base_x", "reached", "margin", "verified"}
+    import pyarrow.parquet as pq
+
+    from pipeline.datasets.schema import place_columns
+
+    schema = pq.read_schema(out / "place" / "part-000000.parquet")
+    assert schema.names == [c.name for c in place_columns()]
+    units = {f.name: f.metadata[b"unit"].decode() for f in schema}
+    assert units["base_x"] == units["base_y"] == units["base_z"] == "m" and units["base_yaw"] == "rad"
+    assert units["margin"] == units["reached"] == "-"
+    assert schema.metadata[b"dcmap.dataset"] == b"place"
 
 
 class _Cells(HTMLParser):
