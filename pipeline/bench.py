@@ -561,6 +561,7 @@ def place_ur5_bench(poses: int = 50, seed: int = 2) -> dict:
     rob = cfg.robot
     rng = np.random.default_rng(seed)
     q = rng.uniform(-np.pi, np.pi, size=(4 * poses, rob.n))
+    q[:, 0] = rng.uniform(-0.6, 0.6, size=len(q))  # a work cell in front of the arm
     q[:, 1] = rng.uniform(-2.4, -0.6, size=len(q))  # shoulder above the horizontal, elbow bent
     q[:, 2] = rng.uniform(0.5, 2.2, size=len(q))
     q = q[np.abs(np.sin(q[:, 4])) > 0.3][:poses]
