@@ -18,7 +18,7 @@ from pipeline.errors import InputError
 from pipeline.model.config import parse_numbers
 
 if TYPE_CHECKING:
-    from pipeline.jobs.mapping import Summary
+    from pipeline.jobs.maprun import Summary
 
 __all__ = ["app", "main"]
 
@@ -91,12 +91,7 @@ def map_cmd(
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
     if scheduler.startswith("tcp://") and (not out or "://" not in out or out.startswith("file://")):
-        typer.echo(
-            "warning: --out is a local path: on a cluster of several hosts every worker must see it (a shared file "
-            "system); "
-            "use an object store, e.g. --out s3://BUCKET/PREFIX",
-            err=True,
-        )
+        typer.echo(f"warning: {LOCAL_OUT}", err=True)
     s = api.run_map(
         api.load_config(robot, config),
         out=out,
@@ -112,26 +107,50 @@ def map_cmd(
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
-    if s.outside_limits:
-        typer.echo(
-            f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "
-            "within_limits = false)",
-            err=True,
-        )
+    outside, rows = (s.run.outside_limits, s.run.rows) if s.run is not None else (s.outside_limits, s.rows)
+    if outside:
+        typer.echo(f"warning: {outside_limits_line(outside, rows)}", err=True)
     for line in map_summary_lines(s):
         typer.echo(line)
 
 
+#: The warning of a cluster map written to a local path: what it means, and whether to act.
+LOCAL_OUT = (
+    "--out is a local path: on a cluster of several hosts every worker writes there and must see it. No action "
+    "needed on one host or on a shared file system; otherwise use an object store, e.g. --out s3://BUCKET/PREFIX"
+)
+
+
+def outside_limits_line(outside: int, rows: int) -> str:
+    """The warning of a map whose grid reaches past the URDF joint limits: what it means, and
+    whether to act."""
+    return (
+        f"{outside} of {rows} rows have joint angles outside the URDF joint limits: the grid spans angles the URDF "
+        "does not allow; they are computed anyway and flagged (column within_limits = false). No action needed if "
+        "the grid is meant to span them; otherwise narrow [grid] or filter on within_limits"
+    )
+
+
 def map_summary_lines(s: Summary) -> list[str]:
-    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): counts, time, flags,
-    and the IK figures of a task-space map."""
+    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): the whole run's
+    counts (over every part on disk, also after a resume), then what this call wrote (parts, rows,
+    time, flags), and the IK figures of a task-space map."""
     what = "target poses" if s.task is not None else "configurations"
-    lines = [
-        f"mapped {s.configurations} {what}: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
-        "written "
-        f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
-        f"{s.gravity_infeasible} gravity-infeasible"
-    ]
+    run = s.run
+    lines = []
+    if run is not None:
+        colliding = "" if run.colliding is None else f", {run.colliding} colliding"
+        lines.append(
+            f"mapped {s.configurations} {what} x {len(run.sets)} actuator set{'' if len(run.sets) == 1 else 's'}: "
+            f"{run.rows} rows in {run.parts} "
+            f"capability parts; flagged: {run.singular} singular, {run.gravity_infeasible} gravity-infeasible, "
+            f"{run.outside_limits} outside the joint limits{colliding}"
+        )
+    lines.append(
+        f"this call: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows written in {s.seconds:.2f} s "
+        f"({s.rate:,.0f} rows/s); flagged: {s.singular} singular, {s.gravity_infeasible} gravity-infeasible; "
+        f"{len(s.files)} part files in the run"
+    )
     if s.task is not None:  # a task-space map (pipeline.jobs.taskspace)
         t = s.task
         pct = 100 * t["reached_targets"] / t["targets"] if t["targets"] else 0.0
@@ -145,7 +164,7 @@ def map_summary_lines(s: Summary) -> list[str]:
 # inspect's options
 _Robot = Annotated[str, robot_arg()]
 _Q = Annotated[str, typer.Option("--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad")]
-_ACTUATOR_SET = "actuator set name from the config (default: the robot's)"
+_ACTUATOR_SET = "actuator set name from the config (default: its first [[actuator_sets]] entry)"
 _ActuatorSet = Annotated[str | None, typer.Option("--actuators", metavar="SET", help=_ACTUATOR_SET)]
 _POINT = "performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)"
 _Point = Annotated[str | None, typer.Option("--point", metavar="VD,WD,F,M,V,W[,KG]", help=_POINT)]
@@ -161,26 +180,16 @@ def inspect_cmd(
     quiet_: bool = quiet_option(),
 ) -> None:
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
-    the payload capacity in kg when the config has a [payload_capacity] table)."""
-    import numpy as np
+    the payload capacity in kg when the config has a [payload_capacity] table). The JSON names the
+    actuator set used (its config name) and whether q is within the URDF joint limits (a warning
+    line on stderr when not)."""
+    from pipeline import api
 
-    from pipeline.datasets.inspect_json import inspect_dict
-    from pipeline.dce.capability import evaluate
-    from pipeline.model.config import load_config, parse_point_text
-    from pipeline.model.robot import load_robot, read_toml, spec_path
-
-    rob = load_robot(robot)
-    for line in rob.warnings:
+    n = api.load_robot(robot).n
+    got = api.inspect(robot, parse_numbers(q, "--q", n), actuators=actuators, point=point)
+    for line in got.warnings:
         typer.echo(f"warning: {line}", err=True)
-    qv = np.array([parse_numbers(q, "--q", rob.n)])
-    # The run config is needed only for a named actuator set or a [payload_capacity] table: load it once.
-    needs_config = bool(actuators) or "payload_capacity" in read_toml(spec_path(robot))
-    cfg = load_config(robot) if needs_config else None
-    settings = cfg.payload_capacity if cfg is not None else None
-    acts = cfg.actuator_set(actuators) if cfg is not None and actuators else rob.actuators
-    points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
-    cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_capacity=settings)
-    typer.echo(jsonio.dumps(inspect_dict(cap, cap.payload, settings)))
+    typer.echo(jsonio.dumps(got.doc))
 
 
 @app.command("query")

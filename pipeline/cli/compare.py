@@ -8,15 +8,6 @@ from pipeline import jsonio
 from pipeline.cli.app import allow_partial_option, app, flag, quiet, quiet_option
 from pipeline.errors import InputError
 
-#: (summary key, label) of the printed summary, in order.
-PRINTED = (
-    ("alpha_pct", "alpha"),
-    ("acc_lin_max", "|v'|_b"),
-    ("acc_ang_max", "|w'|_b"),
-    ("force_max", "|F|_b"),
-    ("moment_max", "|M|_b"),
-)
-
 
 def _sets(text: str | None) -> tuple[str, str] | None:
     if text is None:
@@ -40,10 +31,9 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
     if summary.get("joined_on") == "q":
         differ = "; ".join(summary.get("models_differ") or []) or "-"
         lines.append(f"  joined on q, not config_id (--allow-different-models); the models differ: {differ[:300]}")
-    names = dict(PRINTED) | {q: q for q in summary["quantities"] if q not in dict(PRINTED)}
-    for q, label in names.items():
-        s = summary["quantities"].get(q)
-        if s is None or not s["n_compared"]:
+    for q, s in summary["quantities"].items():  # in the summary's order
+        label = s["symbol"] if s.get("headline") else q  # headline symbols (the column spec), else the column
+        if not s["n_compared"]:
             continue
         r, w = s["ratio"], s["worst_case"]
         lines.append(
@@ -58,7 +48,8 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
             tr = ", ".join(f"{t['a'] or '-'}->{t['b'] or '-'}: {t['count']}" for t in s["transitions"][:4])
             lines.append(f"  {c}: changed in {s['changed']} configurations ({tr})")
     for row in rows:
-        parts = [f"{q} {_fmt(row[q]['a'])} -> {_fmt(row[q]['b'])}" for q in dict(PRINTED) if q in row]
+        heads = [q for q, s in summary["quantities"].items() if s.get("headline")]
+        parts = [f"{q} {_fmt(row[q]['a'])} -> {_fmt(row[q]['b'])}" for q in heads if q in row]
         lines.append(f"  config {row['config_id']}: " + ", ".join(parts))
     if summary.get("overlay"):
         lines.append(f"  no hypersurface overlay: {summary['overlay']}")
@@ -97,10 +88,10 @@ def compare_cmd(
     quantiles of each ratio, worst cases, changed limiting actuators). Writes OUT/compare/:
     part-A--B.parquet (units in the field metadata), summary-A--B.json, the hypersurface overlay
     and the ratio histogram (PNG + SVG)."""
-    from pipeline.viz.compare import run_compare
+    from pipeline.api import write_comparison
 
     quiet(quiet_)
-    cmp, files, _ = run_compare(
+    cmp, files, _ = write_comparison(
         out,
         out2,
         sets=_sets(sets),
@@ -127,8 +118,8 @@ def report_cmd(
     the run (robot, grid, sets, levels, points, provenance), the headline numbers per set, the
     figures of OUT/figures (embedded), the comparison of the sets, the worst configurations with
     their limiting actuators, how to open the recording."""
-    from pipeline.viz.report import run_report
+    from pipeline.api import write_report
 
     quiet(quiet_)
-    path, n = run_report(out, allow_partial=allow_partial)
+    path, n = write_report(out, allow_partial=allow_partial)
     typer.echo(f"wrote {path} ({n} figures embedded)")

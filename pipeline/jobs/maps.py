@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from pipeline.datasets.plan import require_affordable
 from pipeline.datasets.storage import Location, storage_errors
-from pipeline.jobs.mapping import MapOptions, Summary, run_joint_map
+from pipeline.jobs.mapping import run_joint_map
+from pipeline.jobs.maprun import MapOptions, Summary
 from pipeline.jobs.taskspace import run_task_map
 from pipeline.model.config import RunConfig, load_config
 

@@ -10,7 +10,7 @@ import polars as pl
 
 import pipeline as dc
 from pipeline.dce.place import per_base_filter
-from tests.jobs.place_cases import place_config, write_task
+from tests.helpers.placement import place_config, write_task
 
 PLACE = "x = [-0.4, 0.4]\ny = [0.0, 0.0]\nstep = 0.1\nz = [-0.4, 0.4]\nz_step = 0.1"
 PTS = np.array([[0.31, 0.0, 0.17], [-0.13, 0.0, 0.29]])

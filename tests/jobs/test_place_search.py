@@ -10,7 +10,8 @@ import pytest
 
 import pipeline as dc
 from pipeline.model.levels import PerformancePoint
-from tests.jobs.place_cases import exact_margin, fk_world, place_config, write_task
+from tests.helpers import run_cli
+from tests.helpers.placement import exact_margin, fk_world, place_config, write_task
 from tests.tolerance import assert_close
 
 L1, L2 = 0.5, 0.4  # planar2's links (m): reach |p - b| in [L1 - L2, L1 + L2], joints +-pi
@@ -18,16 +19,8 @@ L1, L2 = 0.5, 0.4  # planar2's links (m): reach |p - b| in [L1 - L2, L1 + L2], j
 
 def run(argv: list, capsys) -> tuple[int, str, str]:
     """``python -m pipeline ARGV`` in-process: (exit code, stdout, stderr)."""
-    from pipeline.cli import main
-
-    capsys.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
+    r = run_cli(argv)
+    return r.returncode, r.stdout, r.stderr
 
 
 def test_planar2_reached_region_is_the_intersection_of_annuli(tmp_path):

@@ -9,7 +9,7 @@ import numpy as np
 import polars as pl
 
 import pipeline as dc
-from tests.jobs.place_cases import fk_world, place_config, rz, write_task
+from tests.helpers.placement import fk_world, place_config, rz, write_task
 from tests.tolerance import assert_close
 
 PLACE = 'x = [-0.3, 0.3]\ny = [-0.3, 0.3]\nstep = 0.1\nz = 0.0\nyaw = [0, 270]\nyaw_step = 90\nunit = "deg"'

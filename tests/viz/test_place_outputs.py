@@ -14,9 +14,9 @@ import pytest
 
 import pipeline as dc
 from pipeline.viz.recording import read_recording
-from tests.helpers import ROOT, make_small_run
-from tests.jobs.place_cases import place_config
-from tests.recordings import rows
+from tests.helpers import ROOT, small_run
+from tests.helpers.placement import place_config
+from tests.helpers.recordings import rows
 from tests.tolerance import assert_close
 
 PLACE = 'x = [-0.3, 0.1]\ny = [-0.2, 0.2]\nstep = 0.1\nz = 0.0\nyaw = [0, 180]\nyaw_step = 90\nunit = "deg"'
@@ -82,7 +82,7 @@ class _Cells(HTMLParser):
 def test_report_has_a_placement_section_when_the_run_has_a_place(tmp_path, placed):
     from pipeline.cli import main
 
-    out, _ = make_small_run(tmp_path)
+    out = small_run(tmp_path).out
     shutil.copytree(placed[1] / "place", out / "place")
     try:
         main(["report", str(out), "-q"])
