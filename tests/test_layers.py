@@ -45,6 +45,7 @@ MODULES = {
         "fields",
         "stats_config",
         "selection_config",
+        "place",
     ],
     "pipeline.dce": [
         "linalg",
@@ -66,6 +67,7 @@ MODULES = {
         "ik_pieper",
         "ik_ur",
         "ik_pose",
+        "place",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -89,6 +91,7 @@ MODULES = {
         "retime_io",
         "taskspace",
         "compare",
+        "place_io",
         "counts",
         "target",
     ],
@@ -109,6 +112,7 @@ MODULES = {
         "taskspace",
         "maps",
         "retime",
+        "place",
         "inspect",
         "starter",
     ],
@@ -134,6 +138,7 @@ MODULES = {
         "taskspace",
         "compare",
         "report",
+        "place",
     ],
 }
 

@@ -42,6 +42,7 @@ from pipeline.model.code import code_hash
 from pipeline.model.fields import integer, is_number, table
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
+from pipeline.model.place import PlaceSpace, place_from_table
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
 from pipeline.model.selection_config import SelectionSettings, parse_selection_table
 from pipeline.model.stats_config import StatsConfig, parse_stats_table
@@ -73,6 +74,8 @@ class RunConfig:
     #: ``[retime] acc_limit``: joint acceleration limits (n,) [rad/s², m/s² for a prismatic joint] of
     #: ``dcmap retime``, or None (no acceleration limits)
     acc_limit: tuple[float, ...] | None = None
+    #: ``[place]``: the base poses ``dcmap place`` searches (:mod:`pipeline.model.place`), or None
+    place: PlaceSpace | None = None
     warnings: tuple[str, ...] = ()  # one line each, for stderr and the manifest
     notes: tuple[str, ...] = ()  # facts worth keeping with a run (the manifest), not warnings
     #: not an init field: ``dataclasses.replace`` (an edit in memory) starts with a fresh memo
@@ -329,6 +332,7 @@ TABLES = (
     "stats",
     "payload_capacity",
     "retime",
+    "place",  # pipeline.model.place (dcmap place)
 )
 
 
@@ -379,6 +383,7 @@ def _parse_tables(raw: dict, path: Path) -> RunConfig:
         parse_stats_table(raw.get("stats"), src, rob.n_angular > 0),
         parse_selection_table(raw.get("selection"), rob.n, grid.size, src),
         acc_limit=_acc_limit(raw.get("retime"), rob.n, src),
+        place=None if raw.get("place") is None else place_from_table(raw["place"], src),
         warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
         notes=tuple(
             f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
