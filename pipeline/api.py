@@ -40,7 +40,7 @@ from pipeline.model.config import load_config as _load_config
 from pipeline.model.levels import PerformancePoint
 from pipeline.model.robot import Robot, robot_names  # noqa: F401
 from pipeline.model.robot import load_robot as _load_robot
-from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS  # noqa: F401
+from pipeline.viz import DEFAULT_MAX_CONFIGS  # noqa: F401
 
 P = ParamSpec("P")
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from pipeline import jsonio
+from pipeline import api
 from pipeline.cli.app import app, flag, quiet, quiet_option
 
 
@@ -91,7 +91,7 @@ def retime_cmd(
     )
     summary = res.retime.summary()
     if as_json:
-        typer.echo(jsonio.dumps(summary))
+        typer.echo(api.dumps(summary))
     else:
         for line in summary_lines(summary):
             typer.echo(line)

@@ -8,12 +8,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets.schema import HEADLINE, symbol_of
+from pipeline.viz import DEFAULT_MAX_CONFIGS  # noqa: F401  (re-exported: the sampler's default)
 
 if TYPE_CHECKING:
     import polars as pl
-
-#: Default number of configurations put on the ``config`` timeline of a recording.
-DEFAULT_MAX_CONFIGS = 5000
 
 #: The columns whose worst (min) and best (max) configuration per actuator set is always recorded
 #: (named by their plain symbols: the column spec).

@@ -8,6 +8,10 @@ when ``RunConfig.raw`` held the tables), by ``load_config(name).fingerprint_part
 ``pipeline/model``, ``pipeline/dce`` and a few dataset modules (:mod:`pipeline.model.code`): it
 changes by design whenever that code changes (any refactor of model/ included), so a resume across
 a code change is refused whatever the config; it is checked here only for being part of the hash.
+
+``compute_version`` was bumped from 1 to 2 by issue 33's continuum refinement of redundant arms
+(task-space maps of 7-DOF arms reach more poses, on purpose): it is the one part that differs from
+d8875b6's, and it is checked against :data:`pipeline.COMPUTE_VERSION` and that bump.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import json
 
 import pytest
 
+from pipeline import COMPUTE_VERSION
 from pipeline.model.config import load_config
 from pipeline.model.robot import robot_names
 
@@ -24,7 +29,7 @@ EXPECTED = {
     "panda": {
         "catalog": "93a1b9d480f661d12fb098ed8e6268b956868a9ee1bd9ba4d2d9d4b8487cdfe0",
         "chunk": "20000",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "faed3856a11a3bfc0fd2df375b6aeda82184595625f701bacfc8c33152ede1bb",
         "config.grid": "c63df0beecdb3e6358736200c9c67d99ceb98616c89a35ab7718370adc5a0c6f",
         "config.levels": "ea163fb17e997978f29cf4936f4cd51dbd781a975ebbeed22e9810fcc4881aad",
@@ -37,7 +42,7 @@ EXPECTED = {
     "panda_task": {
         "catalog": "93a1b9d480f661d12fb098ed8e6268b956868a9ee1bd9ba4d2d9d4b8487cdfe0",
         "chunk": "400",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "faed3856a11a3bfc0fd2df375b6aeda82184595625f701bacfc8c33152ede1bb",
         "config.grid": "dcf8a9682f7e6bbdba566dd777730999da8b3a03830fc0235036e9e59a44aa6d",
         "config.levels": "ea163fb17e997978f29cf4936f4cd51dbd781a975ebbeed22e9810fcc4881aad",
@@ -50,7 +55,7 @@ EXPECTED = {
     },
     "planar2": {
         "chunk": "20000",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "faed3856a11a3bfc0fd2df375b6aeda82184595625f701bacfc8c33152ede1bb",
         "config.grid": "4ed659fabc8fe13db2127d393315bb980ef6f94d877d61a80b7bd0d2a475ea43",
         "config.robot": "d83c589a054db1f77acd672e52b8193af29f029f2c997d960f45667352e27249",
@@ -60,7 +65,7 @@ EXPECTED = {
     },
     "planar3": {
         "chunk": "20000",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "faed3856a11a3bfc0fd2df375b6aeda82184595625f701bacfc8c33152ede1bb",
         "config.grid": "4ed659fabc8fe13db2127d393315bb980ef6f94d877d61a80b7bd0d2a475ea43",
         "config.robot": "9320ab8c43543633faecdcb8c79214e3c1c14751c6b60d1c5fd94ef9979c88ee",
@@ -71,7 +76,7 @@ EXPECTED = {
     "puma560": {
         "catalog": "2747600e18d2cf1238a1a0458c1f0d85a44cb2e13ad9d11c39886f1e2fb406d0",
         "chunk": "20000",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "876519ec176f3b57781a2659009c76cb4ed1db9839b196761b54d8d75bda3feb",
         "config.grid": "24349450f41d66004bca6b5bbaf58360bb1bc0a452c99afb5147ebbf883eb6cd",
         "config.levels": "16c06818dd738965b782166e0f406fce0dfa8890f27874359b16683eb13a81df",
@@ -86,7 +91,7 @@ EXPECTED = {
     "puma560_task": {
         "catalog": "2747600e18d2cf1238a1a0458c1f0d85a44cb2e13ad9d11c39886f1e2fb406d0",
         "chunk": "2400",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "876519ec176f3b57781a2659009c76cb4ed1db9839b196761b54d8d75bda3feb",
         "config.grid": "33abc39d8b27c4940ee38af5f2f4f904a49d0897dfa97b608e4e4e7681c5c486",
         "config.levels": "16c06818dd738965b782166e0f406fce0dfa8890f27874359b16683eb13a81df",
@@ -100,7 +105,7 @@ EXPECTED = {
     },
     "ur10": {
         "chunk": "20000",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "faed3856a11a3bfc0fd2df375b6aeda82184595625f701bacfc8c33152ede1bb",
         "config.grid": "28302d34e2c795b13b804c988dd679555fbd9e055e307c4d2cf9e9d6db751275",
         "config.levels": "ea163fb17e997978f29cf4936f4cd51dbd781a975ebbeed22e9810fcc4881aad",
@@ -112,7 +117,7 @@ EXPECTED = {
     },
     "ur5": {
         "chunk": "20000",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "faed3856a11a3bfc0fd2df375b6aeda82184595625f701bacfc8c33152ede1bb",
         "config.grid": "28302d34e2c795b13b804c988dd679555fbd9e055e307c4d2cf9e9d6db751275",
         "config.levels": "ea163fb17e997978f29cf4936f4cd51dbd781a975ebbeed22e9810fcc4881aad",
@@ -124,7 +129,7 @@ EXPECTED = {
     },
     "xarm7": {
         "chunk": "20000",
-        "compute_version": "1",
+        "compute_version": "2",
         "config.actuator_sets": "faed3856a11a3bfc0fd2df375b6aeda82184595625f701bacfc8c33152ede1bb",
         "config.grid": "66b3d3f08ba0387c2f8e2a2697b7058dc94cecc8dd00372d74d46f1446126542",
         "config.levels": "ea163fb17e997978f29cf4936f4cd51dbd781a975ebbeed22e9810fcc4881aad",
@@ -147,5 +152,6 @@ def test_fingerprint_parts_equal_those_of_the_old_code(name):
     parts = dict(cfg.fingerprint_parts())
     code = parts.pop("code")
     assert parts == EXPECTED[name]
+    assert parts["compute_version"] == str(COMPUTE_VERSION) == "2"  # d8875b6: "1"; bumped by issue 33
     whole = hashlib.sha256(json.dumps(parts | {"code": code}, sort_keys=True).encode()).hexdigest()
     assert cfg.fingerprint() == whole
