@@ -337,7 +337,8 @@ def retime_file(
         from pipeline.viz.retime import retime_figure
 
         draw = retime_figure
-    res = _retime_file(config, trajectory, FileOptions(actuator_set, stages, payload, acc_limit, out), draw)
+    cfg = resolve_target(config).load_config()
+    res = _retime_file(cfg, trajectory, FileOptions(actuator_set, stages, payload, acc_limit, out), draw)
     return RetimeResult(_as(Retime, res.retime), res.out, res.files)
 @dataclass(frozen=True)
 class PlaceResult:
@@ -389,7 +390,8 @@ def place(
         from pipeline.viz.place import place_outputs
 
         draw = place_outputs
-    run = place_file(config, task, PlaceOptions(actuator_set, out, branch_filter, top), draw)
+    cfg = resolve_target(config).load_config()
+    run = place_file(cfg, task, PlaceOptions(actuator_set, out, branch_filter, top), draw)
     from pipeline.datasets.place_io import place_table
     from pipeline.datasets.schema import dataset_metadata
 

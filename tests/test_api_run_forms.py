@@ -38,7 +38,7 @@ CALLS: dict[str, Callable[[object], object]] = {
     "hypersurface": lambda r: _frame(api.hypersurface(r, scheduler="sync")),
     "compute_stats": lambda r: api.compute_stats(r, scheduler="sync").rows,
     "compare": lambda r: api.compare(r, r, write=False).summary["quantities"]["alpha_pct"]["ratio"],
-    "compare_files": lambda r: sorted(Path(str(f)).name for f in api.compare_files(r, r, figures=False)[1]),
+    "write_comparison": lambda r: sorted(Path(str(f)).name for f in api.write_comparison(r, r, figures=False)[1]),
     "report": lambda r: Path(str(api.report(r))).name,
     "write_report": lambda r: api.write_report(r)[1],
     "record": lambda r: api.record(r, max_configs=3).configs,

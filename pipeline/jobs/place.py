@@ -122,7 +122,7 @@ def verdict(res: Placement, P: int) -> tuple[bool, str]:
 
 
 def place_file(
-    config: str | Path,
+    config: str | Path | RunConfig,
     task: str | Path,
     opts: PlaceOptions,
     draw: Callable[[PlaceRun, Path], list[Path]] | None = None,
@@ -137,7 +137,7 @@ def place_file(
     from pipeline.datasets.storage import file_crc32
     from pipeline.dce.ik import Kinematics
 
-    cfg = load_config(str(config))
+    cfg = config if isinstance(config, RunConfig) else load_config(str(config))
     rob = cfg.robot
     acts = cfg.actuator_set(opts.actuator_set) if opts.actuator_set else cfg.actuator_sets[0]
     space = place_space(cfg)

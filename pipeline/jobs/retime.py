@@ -44,7 +44,7 @@ class FileOptions:
 
 
 def retime_file(
-    config: str | Path,
+    config: str | Path | RunConfig,
     trajectory: str | Path,
     options: FileOptions,
     figure: Callable[[Retime, Path], list[Path]] | None,
@@ -58,7 +58,7 @@ def retime_file(
     from pipeline.datasets.schema import dataset_metadata
     from pipeline.datasets.trajectory_io import read_trajectory
 
-    cfg = load_config(str(config))
+    cfg = config if isinstance(config, RunConfig) else load_config(str(config))
     o = options
     acts = cfg.actuator_set(o.actuator_set) if o.actuator_set else cfg.actuator_sets[0]
     acc = config_acc_limit(cfg) if o.acc_limit is None else o.acc_limit

@@ -200,6 +200,15 @@ EVERY_COMMAND = {
     "plot": ["plot", "myrun", "--config-id", "2"],
     "show": ["show", ROBOT, "--config-id", "2"],
     "voxels": ["voxels", "puma560_task", "--no-record"],
+    "retime": ["retime", ROBOT, "traj.csv", "--no-figure", "--samples", "50", "--out", "{TMP}/rt"],
+    "place": [
+        "place",
+        str(CONFIGS / "place" / "puma560_cell.toml"),
+        str(CONFIGS / "place" / "puma560_cell_task.csv"),
+        "--no-figure",
+        "--out",
+        "{TMP}/pl",
+    ],
 }
 
 
