@@ -42,6 +42,8 @@ MODULES = {
         "levels",
         "config",
         "code",
+        "scene",
+        "collision_geometry",
     ],
     "pipeline.dce": [
         "linalg",
@@ -60,6 +62,7 @@ MODULES = {
         "ik_pieper",
         "ik_ur",
         "ik_pose",
+        "collision",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -193,12 +196,14 @@ THIRD_PARTY = {
     "model": {
         "numpy",
         "pinocchio",  # the robot model (URDF -> pin.Model)
+        "coal",  # lazily, in model/collision_geometry.py: convex hulls, mesh files of the scene
         "polars",  # lazily, in model/grid.py: reading a CSV/Parquet grid file
     },
     "dce": {
         "numpy",
         "pinocchio",  # dce/dynamics.py is the one Pinocchio layer of the maths
         "scipy",  # lazily, in dce/trajectory.py: the cubic spline of a trajectory's q
+        "coal",  # lazily, in dce/collision.py: the narrow phase (distances of shape pairs)
     },
     "surfaces": {"numpy"},
     "selection": {"numpy", "scipy"},  # scipy.optimize (SLSQP, NNLS), lazily in selection/optimize.py

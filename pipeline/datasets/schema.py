@@ -488,6 +488,42 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         when="m<n",
         full=True,
     ),
+    # --- collisions (issue 35, pipeline.dce.collision): null when the URDF has no collision geometry ---
+    Spec(
+        "collision_free",
+        BOOL,
+        "-",
+        "proven clear: every checked pair (self pairs, scene objects) farther apart than the [scene] margin, on "
+        "convex hulls or exact shapes; null: collisions not checked (no collision geometry)",
+        "Collisions.collision_free",
+        null="collisions not checked",
+    ),
+    Spec(
+        "colliding",
+        BOOL,
+        "-",
+        "proven in contact: a pair of exact shapes (primitives, or meshes with meshes = \"exact\") within the "
+        "margin; false with collision_free false: only convex hulls touch (proves nothing)",
+        "Collisions.colliding",
+        null="collisions not checked",
+    ),
+    Spec(
+        "min_distance",
+        F64,
+        "m",
+        "distance of the closest checked pair; signed (negative in penetration) for convex and primitive pairs, "
+        "0 for overlapping exact meshes",
+        "Collisions.min_distance",
+        null="collisions not checked, or no pair to check",
+    ),
+    Spec(
+        "closest_pair",
+        STR,
+        "-",
+        "the closest checked pair, \"a|b\" (link names, or scene object names; floor: the [scene] floor)",
+        "Collisions.closest_pair",
+        null="collisions not checked, or no pair to check",
+    ),
 )
 
 DCC: tuple[Spec | Group, ...] = (

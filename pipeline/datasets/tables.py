@@ -12,6 +12,7 @@ import pyarrow as pa
 
 from pipeline.datasets.schema import arrow_schema, capability_columns, check_columns, dcc_columns
 from pipeline.dce.capability import Capability, worst_direction
+from pipeline.dce.collision import Collisions
 from pipeline.dce.curve import Curve
 from pipeline.dce.facets import FacetDCE
 from pipeline.dce.matrices import DCE, StaticRows
@@ -70,6 +71,7 @@ class _Rows:
     config_ids: np.ndarray
     within: np.ndarray
     payload: dict
+    collisions: Collisions | None = None
 
     @property
     def N(self) -> int:
@@ -111,6 +113,22 @@ def _optional_lists(M: np.ndarray | None, N: int) -> pa.Array:
 def _worst(w: str) -> Callable[[_Rows, int], pa.Array]:
     return lambda t, i: pa.array(t.cap.worst[w][:, i])
 
+
+def _collision_column(k: str) -> Callable[[_Rows, Any], pa.Array]:
+    """A collision column (:class:`pipeline.dce.collision.Collisions`), null where not checked."""
+    types = {"collision_free": pa.bool_(), "colliding": pa.bool_(), "min_distance": pa.float64(), "closest_pair": pa.string()}
+
+    def build(t: _Rows, _: Any) -> pa.Array:
+        c = t.collisions
+        if c is None:
+            return pa.nulls(t.N, types[k])
+        if k == "closest_pair":
+            return pa.array(c.pair_names(), pa.string())
+        if k == "min_distance":
+            return pa.array(c.min_distance, mask=~np.isfinite(c.min_distance))
+        return pa.array(getattr(c, k))
+
+    return build
 
 #: source of :data:`pipeline.datasets.schema.CAPABILITY` -> builder (rows, expansion key) -> column.
 CAPABILITY_BUILDERS: dict[str, Callable[[_Rows, Any], pa.Array]] = {
@@ -173,7 +191,9 @@ CAPABILITY_BUILDERS: dict[str, Callable[[_Rows, Any], pa.Array]] = {
     "Capability.force_curve.vertices[..., 0]": lambda t, _: _vertices(t.cap.force_curve, 0),
     "Capability.force_curve.vertices[..., 1]": lambda t, _: _vertices(t.cap.force_curve, 1),
     "FacetDCE.actuator_of/upper_of/valid": lambda t, _: _row_actuators(t.facets, t.N),
+    **{f"Collisions.{k}": _collision_column(k) for k in ("collision_free", "colliding", "min_distance", "closest_pair")},
 }
+
 
 
 def _actuator(a: np.ndarray | None) -> pa.Array:
@@ -189,6 +209,7 @@ def capability_table(
     metadata: dict,
     summary: bool = False,
     payload: dict | None = None,
+    collisions: Collisions | None = None,
 ) -> pa.Table:
     """One row per configuration of ``cap``; the columns of :data:`pipeline.datasets.schema.CAPABILITY`
     (:func:`~pipeline.datasets.schema.capability_columns`), each built from its source by
@@ -197,7 +218,7 @@ def capability_table(
     specs = capability_columns(n, r, cap.levels, cap.points, payload is not None, m=m)
     if summary:
         specs = [c for c in specs if c.summary]
-    rows = _Rows(cap, config_ids, within, payload or {})
+    rows = _Rows(cap, config_ids, within, payload or {}, collisions)
     cols = [CAPABILITY_BUILDERS[c.source](rows, c.key) for c in specs]
     return pa.table(cols, schema=arrow_schema(specs, metadata))
 

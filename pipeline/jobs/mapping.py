@@ -65,10 +65,12 @@ from pipeline.datasets.storage import (
 )
 from pipeline.datasets.tables import capability_table, dcc_table
 from pipeline.dce.capability import evaluate_sets
+from pipeline.dce.collision import check_collisions
 from pipeline.errors import ConfigError, OutputError, RunFailed, WorkerError
 from pipeline.jobs import interrupt, resume
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.code import code_hash
+from pipeline.model.collision_geometry import CollisionModel
 from pipeline.model.config import RunConfig
 from pipeline.model.grid import Grid
 from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
@@ -211,6 +213,8 @@ class Job:
     out: str
     metadata: dict[str, dict[str, str]]
     payload_capacity: PayloadCapacity | None = None
+    #: the collision geometry, as data (pipeline.model.collision_geometry); None: not checked
+    collision: CollisionModel | None = None
 
     def actuator_set(self, name: str) -> ActuatorSet:
         return next(s for s in self.actuator_sets if s.name == name)
@@ -232,6 +236,7 @@ def make_job(cfg: RunConfig, sets: list[str], out: Location, *, velocity: bool, 
         out=str(out),
         metadata={ds: metadata(cfg, ds) for ds in DATASETS},
         payload_capacity=cfg.payload_capacity,
+        collision=cfg.collision(),
     )
 
 
@@ -283,6 +288,7 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
     caps: list[list] = [[] for _ in tasks]
     dccs: list[list] = [[] for _ in tasks]
     singular = infeasible = 0
+    collisions = None if job.collision is None else check_collisions(job.collision, rob.model, q)
     for s in range(0, len(q), EVAL_BLOCK):
         b = slice(s, s + EVAL_BLOCK)
         results = evaluate_sets(
@@ -296,7 +302,15 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
         )
         for k, cap in enumerate(results):
             caps[k].append(
-                capability_table(cap, ids[b], within[b], meta_cap, summary=job.summary_columns, payload=cap.payload)
+                capability_table(
+                    cap,
+                    ids[b],
+                    within[b],
+                    meta_cap,
+                    summary=job.summary_columns,
+                    payload=cap.payload,
+                    collisions=None if collisions is None else collisions.rows(b),
+                )
             )
             dccs[k].append(dcc_table(cap, ids[b], meta_dcc))
             singular += int(cap.dce.singular.sum())

@@ -39,9 +39,17 @@ from pipeline.errors import ConfigError, InputError
 from pipeline.jsonio import plain
 from pipeline.model.actuators import ActuatorSet, actuator_from_spec
 from pipeline.model.code import code_hash
+from pipeline.model.collision_geometry import (
+    CollisionModel,
+    collision_key,
+    collision_notes,
+    collision_of,
+    collision_warnings,
+)
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
+from pipeline.model.scene import Scene, scene_from_tables
 from pipeline.model.taskgrid import task_grid_from_table
 
 DEFAULT_CHUNK = 20000
@@ -62,6 +70,7 @@ class RunConfig:
     payload_capacity: PayloadCapacity | None = None
     warnings: tuple[str, ...] = ()  # one line each, for stderr and the manifest
     notes: tuple[str, ...] = ()  # facts worth keeping with a run (the manifest), not warnings
+    scene: Scene = Scene()  # [scene] and the base pose (pipeline.model.scene)
     #: not an init field: ``dataclasses.replace`` (an edit in memory) starts with a fresh memo
     _memo: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -102,6 +111,7 @@ class RunConfig:
             parts["catalog"] = sha(Path(self.robot.catalog.path).read_bytes())
         if self.grid.kind in ("file", "task") and self.grid.path:
             parts["grid_file"] = sha(Path(self.grid.path).read_bytes())
+        parts["collision"] = collision_key(self.collision())
         self._memo["parts"] = parts
         return parts
 
@@ -127,6 +137,12 @@ class RunConfig:
             "chunk": self.chunk,
         }
 
+    def collision(self) -> CollisionModel | None:
+        """The collision geometry of the robot in its scene (None: the URDF has none), loaded once."""
+        if "collision" not in self._memo:
+            self._memo["collision"] = collision_of(self.robot, self.scene)
+        return self._memo["collision"]
+
     def fingerprint(self) -> str:
         """sha256 over :meth:`fingerprint_parts`: a resumed run must match it exactly. Computed
         once per loaded config (every map task stamps it on its parts)."""
@@ -137,7 +153,7 @@ class RunConfig:
 
 
 #: Config tables that the map uses (the fingerprint covers these, not [stats] or [selection]).
-MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity")
+MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity", "scene")
 
 
 def _float(v: object, src: str, key: str, minimum: float | None = 0.0) -> float:
@@ -282,6 +298,7 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     raw = read_toml(path)
     src = str(path)
     known = {"robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats", "payload_capacity"}
+    known.add("scene")
     for k in raw:
         if k not in known:
             raise ConfigError(f"unknown table; expected {', '.join(sorted(known))}", src, k)
@@ -303,7 +320,9 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
     sets = _sets(raw.get("actuator_sets"), rob, src)
-    return RunConfig(
+    scene = scene_from_tables(raw.get("scene"), raw.get("robot"), src, path.parent)
+    collision = collision_of(rob, scene)
+    cfg = RunConfig(
         path,
         rob,
         grid,
@@ -313,14 +332,18 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         chunk,
         raw,
         _payload_capacity(raw.get("payload_capacity"), src),
-        warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
+        warnings=rob.warnings + drive_limit_warnings(rob, sets, src) + collision_warnings(collision, src),
         notes=tuple(
             f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
             "the link inertia only"
             for s in sets
             if not np.any(s.rotor_inertia)
-        ),
+        )
+        + collision_notes(collision),
+        scene=scene,
     )
+    cfg._memo["collision"] = collision  # loaded once (meshes read here, on the client)
+    return cfg
 
 
 def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) -> tuple[str, ...]:

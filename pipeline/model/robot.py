@@ -315,6 +315,8 @@ ROBOT_KEYS = frozenset(
         "redundancy",
         "locked_joints",
         "frame_type",
+        "base_position",  # m, the root in the world frame (pipeline.model.scene)
+        "base_rpy",  # rad
     }
 )
 

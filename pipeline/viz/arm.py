@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import contextlib
-import importlib.metadata
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
@@ -23,22 +22,13 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from pipeline.errors import RobotSpecError
+from pipeline.model.collision_geometry import package_dirs
 
 if TYPE_CHECKING:
     import rerun as rr
     from rerun.urdf import UrdfTree
 
 JOINTS = "robot/joints"
-
-
-def package_dirs() -> list[Path]:
-    """Folders holding ROS packages: ``$ROS_PACKAGE_PATH`` entries, then example-robot-data's share folder."""
-    dirs = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-    try:
-        dirs.append(Path(str(importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share"))))
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    return dirs
 
 
 def visual_meshes(urdf: Path, packages: list[Path]) -> dict[str, Path]:

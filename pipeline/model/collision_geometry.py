@@ -1,0 +1,295 @@
+"""Collision geometry as plain data: the arm's ``<collision>`` shapes, the scene's objects and the
+pairs to check, resolved once on the client and sent with the job (workers open no file).
+
+- **Shapes.** The URDF's collision elements are loaded by Pinocchio (``pin.buildGeomFromUrdfString``,
+  meshes read by coal). Each becomes a :class:`Shape`: a primitive (``box`` full extents,
+  ``sphere`` radius, ``cylinder``/``capsule`` radius and length along z, ``halfspace``: the side
+  z <= 0 of its frame), a ``convex`` hull (its vertices; ``[scene] meshes = "convex"``) or an exact
+  ``mesh`` (vertices and triangles; ``"exact"``), placed in the frame of the joint that carries its
+  link (joint 0: the robot's root; -1: the world, for scene objects). Lengths in m.
+- **Pairs** (:func:`pairs_to_check`): every pair of shapes that can move relative to each other,
+  minus the pairs of adjacent bodies (one moving joint apart: links fused by fixed or locked joints
+  are one body) and the SRDF's ``<disable_collisions>`` with ``reason="Adjacent"`` (every entry with
+  ``[scene] srdf_all_reasons = true``). Shapes of the root body are not paired with the scene (they
+  do not move relative to it).
+- **Bounding spheres**: centre (3,) in the shape frame and radius [m] (inf for a half-space), for
+  the broad phase of :mod:`pipeline.dce.collision`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import os
+import warnings
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from pipeline.errors import ConfigError, RobotSpecError
+from pipeline.model.scene import Scene, SceneObject
+
+if TYPE_CHECKING:
+    from pipeline.model.robot import Robot
+
+WORLD = -1
+
+
+def package_dirs() -> list[Path]:
+    """Folders holding ROS packages: ``$ROS_PACKAGE_PATH`` entries, then example-robot-data's share folder."""
+    dirs = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    try:
+        dirs.append(Path(str(importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share"))))
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return dirs
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class Shape:
+    """One collision shape. ``joint``: the joint (of the robot's model) whose frame carries it, 0 the
+    root, -1 the world; ``placement`` (4, 4) in that frame [m]; ``params`` as the module docstring
+    says; ``vertices`` (V, 3) [m] and ``triangles`` (T, 3) for hulls and meshes; ``center`` (3,) and
+    ``radius`` [m] of a bounding sphere in the shape frame."""
+
+    name: str
+    joint: int
+    placement: np.ndarray
+    kind: str
+    params: tuple[float, ...] = ()
+    vertices: np.ndarray | None = None
+    triangles: np.ndarray | None = None
+    center: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    radius: float = 0.0
+
+    @property
+    def is_mesh(self) -> bool:
+        """A hull or mesh from a mesh file (not a primitive)."""
+        return self.kind in ("convex", "mesh")
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class CollisionModel:
+    """Everything the collision check needs, picklable: shapes, pairs (P, 2) of shape indices,
+    the margin [m], the mesh mode, the robot's base pose (4, 4) in the world and the notes."""
+
+    shapes: tuple[Shape, ...]
+    pairs: np.ndarray
+    margin: float
+    meshes: str
+    base: np.ndarray
+    notes: tuple[str, ...] = ()
+
+    @property
+    def key(self) -> str:
+        """sha256 of the whole geometry (shapes, pairs, margin, mode, base): in the fingerprint."""
+        h = hashlib.sha256()
+        h.update(repr((self.margin, self.meshes)).encode())
+        for a in (self.pairs, self.base):
+            h.update(np.ascontiguousarray(a).tobytes())
+        for s in self.shapes:
+            h.update(repr((s.name, s.joint, s.kind, s.params)).encode())
+            for a in (s.placement, s.vertices, s.triangles):
+                if a is not None:
+                    h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
+    def pair_names(self, p: int) -> str:
+        """``"a|b"``: the shapes of pair p (link names, or scene object names)."""
+        a, b = self.pairs[p]
+        return f"{self.shapes[a].name}|{self.shapes[b].name}"
+
+    @property
+    def exact(self) -> np.ndarray:
+        """(P,) bool: the pair's shapes are exact (primitives, or meshes in "exact" mode), so
+        that a contact proves a collision."""
+        hull = np.array([s.kind == "convex" for s in self.shapes], dtype=bool)
+        return ~(hull[self.pairs[:, 0]] | hull[self.pairs[:, 1]]) if len(self.pairs) else np.zeros(0, bool)
+
+
+def _sphere_of(vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    c = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    return c, float(np.linalg.norm(vertices - c, axis=1).max())
+
+
+def _primitive_radius(kind: str, params: tuple[float, ...]) -> float:
+    if kind == "box":
+        return 0.5 * float(np.linalg.norm(params))
+    if kind == "sphere":
+        return params[0]
+    if kind == "cylinder":
+        return float(np.hypot(params[0], 0.5 * params[1]))
+    if kind == "capsule":
+        return params[0] + 0.5 * params[1]
+    return np.inf
+
+
+def _mesh_shape(name: str, joint: int, placement: np.ndarray, V: np.ndarray, T: np.ndarray, meshes: str) -> Shape:
+    if meshes == "convex":
+        import coal
+
+        pts = coal.StdVec_Vec3s()
+        for v in V:
+            pts.append(v)
+        V = np.array(coal.Convex.convexHull(pts, False, None).points(), dtype=float)
+        T = None
+    c, r = _sphere_of(V)
+    return Shape(name=name, joint=joint, placement=placement, kind="convex" if meshes == "convex" else "mesh",
+                 vertices=V, triangles=None if T is None else np.asarray(T, dtype=np.int64), center=c, radius=r)
+
+
+def _from_coal(name: str, joint: int, placement: np.ndarray, geo: object, meshes: str) -> Shape:
+    """A :class:`Shape` of a coal geometry loaded by Pinocchio (meshes scaled already)."""
+    kind = type(geo).__name__
+    if kind == "Box":
+        params: tuple[float, ...] = tuple(2.0 * np.asarray(geo.halfSide, dtype=float))  # type: ignore[attr-defined]
+        return Shape(name=name, joint=joint, placement=placement, kind="box", params=params,
+                     radius=_primitive_radius("box", params))
+    if kind == "Sphere":
+        params = (float(geo.radius),)  # type: ignore[attr-defined]
+        return Shape(name=name, joint=joint, placement=placement, kind="sphere", params=params, radius=params[0])
+    if kind in ("Cylinder", "Capsule"):
+        params = (float(geo.radius), 2.0 * float(geo.halfLength))  # type: ignore[attr-defined]
+        k = kind.lower()
+        return Shape(name=name, joint=joint, placement=placement, kind=k, params=params,
+                     radius=_primitive_radius(k, params))
+    if kind.startswith("BVHModel") or kind.startswith("Convex"):
+        V = np.array(geo.vertices() if kind.startswith("BVH") else geo.points(), dtype=float)  # type: ignore[attr-defined]
+        T = None
+        if kind.startswith("BVH"):
+            T = np.array([[geo.tri_indices(i)[k] for k in range(3)] for i in range(geo.num_tris)])  # type: ignore[attr-defined]
+        return _mesh_shape(name, joint, placement, V, T if T is not None else np.zeros((0, 3), int), meshes)
+    raise RobotSpecError(f"collision geometry of type {kind} is not supported (box, sphere, cylinder, capsule, mesh)",
+                         None, f"collision {name}")
+
+
+def robot_shapes(model: pin.Model, xml: str, urdf: str, packages: list[Path], meshes: str) -> tuple[Shape, ...]:
+    """The URDF's collision shapes, each on the joint of ``model`` (the robot's, locked joints
+    removed) that carries its link; a mesh that cannot be read is one error naming it."""
+    full = pin.buildModelFromXML(xml)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            geom = pin.buildGeomFromUrdfString(full, xml, pin.COLLISION, [str(p) for p in packages])
+    except (ValueError, RuntimeError, OSError) as exc:
+        raise RobotSpecError(f"cannot load the collision geometry ({' '.join(str(exc).split())[:200]}); set "
+                             "ROS_PACKAGE_PATH to the folder holding its package", urdf, "link/collision") from None
+    out = []
+    for o in geom.geometryObjects:
+        f = full.frames[o.parentFrame]
+        local = f.placement.inverse() * o.placement  # shape in its link's frame
+        fid = model.getFrameId(f.name, pin.FrameType.BODY)
+        if fid >= len(model.frames):
+            continue
+        fr = model.frames[fid]
+        placement = (fr.placement * local).homogeneous
+        out.append(_from_coal(f.name, int(fr.parentJoint), placement, o.geometry, meshes))
+    return tuple(out)
+
+
+def _mesh_object(o: SceneObject, meshes: str) -> Shape:
+    import coal
+
+    try:
+        bvh = coal.MeshLoader().load(str(o.file), np.array(o.scale))
+    except (ValueError, RuntimeError, OSError) as exc:
+        raise ConfigError(f"cannot read the mesh {o.file!r} ({exc})", None, f"scene.objects.{o.name}.file") from None
+    V = np.array(bvh.vertices(), dtype=float)
+    T = np.array([[bvh.tri_indices(i)[k] for k in range(3)] for i in range(bvh.num_tris)])
+    return _mesh_shape(o.name, WORLD, o.pose.matrix, V, T, meshes)
+
+
+def scene_shapes(scene: Scene) -> tuple[Shape, ...]:
+    """The scene's objects (and the floor: the half-space z <= 0 of the world frame) as shapes."""
+    out = []
+    if scene.floor:
+        out.append(Shape(name="floor", joint=WORLD, placement=np.eye(4), kind="halfspace", radius=np.inf))
+    for o in scene.objects:
+        if o.shape == "mesh":
+            out.append(_mesh_object(o, scene.meshes))
+        else:
+            out.append(Shape(name=o.name, joint=WORLD, placement=o.pose.matrix, kind=o.shape, params=o.size,
+                             radius=_primitive_radius(o.shape, o.size)))
+    return tuple(out)
+
+
+def srdf_disabled(path: str | None, all_reasons: bool) -> set[frozenset[str]]:
+    """The link pairs an SRDF's ``<disable_collisions>`` drop: those with ``reason="Adjacent"``, or
+    every entry when ``all_reasons``."""
+    if path is None:
+        return set()
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise ConfigError(f"cannot read the SRDF ({exc})", path, "scene.srdf") from None
+    out = set()
+    for e in root.iterfind("disable_collisions"):
+        if all_reasons or e.get("reason") == "Adjacent":
+            out.add(frozenset((e.get("link1", ""), e.get("link2", ""))))
+    return out
+
+
+def pairs_to_check(shapes: tuple[Shape, ...], parents: list[int], disabled: set[frozenset[str]]) -> np.ndarray:
+    """(P, 2) shape index pairs a < b: bodies that move relative to each other, not adjacent
+    (``parents[j]`` the parent joint of joint j), not disabled; robot shapes on a moving joint
+    against every scene shape (see the module docstring)."""
+    out = []
+    for a in range(len(shapes)):
+        for b in range(a + 1, len(shapes)):
+            ja, jb = shapes[a].joint, shapes[b].joint
+            if ja == WORLD and jb == WORLD:
+                continue
+            if WORLD in (ja, jb):
+                if max(ja, jb) > 0:
+                    out.append((a, b))
+                continue
+            if ja == jb or parents[jb] == ja or parents[ja] == jb:
+                continue
+            if frozenset((shapes[a].name, shapes[b].name)) in disabled:
+                continue
+            out.append((a, b))
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+def collision_model(model: pin.Model, xml: str, urdf: str, scene: Scene, packages: list[Path]) -> CollisionModel | None:
+    """The :class:`CollisionModel` of the robot (``model`` and its URDF text) in ``scene``; None
+    when the URDF has no collision geometry (collisions are then not checked)."""
+    robot = robot_shapes(model, xml, urdf, packages, scene.meshes)
+    if not robot:
+        return None
+    shapes = robot + scene_shapes(scene)
+    pairs = pairs_to_check(shapes, list(model.parents), srdf_disabled(scene.srdf, scene.srdf_all_reasons))
+    return CollisionModel(shapes=shapes, pairs=pairs, margin=scene.margin, meshes=scene.meshes, base=scene.base.matrix)
+
+
+def collision_of(robot: Robot, scene: Scene) -> CollisionModel | None:
+    """:func:`collision_model` of a loaded :class:`~pipeline.model.robot.Robot` (its URDF file)."""
+    xml = Path(robot.urdf).read_text()
+    return collision_model(robot.model, xml, robot.urdf, scene, package_dirs())
+
+
+def collision_key(cm: CollisionModel | None) -> str:
+    """The fingerprint item of the collision geometry: its :attr:`CollisionModel.key`, or "none"."""
+    return "none" if cm is None else cm.key
+
+
+def collision_warnings(cm: CollisionModel | None, src: str) -> tuple[str, ...]:
+    """The one line saying that collisions are not checked (no collision geometry), else ()."""
+    if cm is not None:
+        return ()
+    return (f"{src}: collisions not checked: the URDF has no <collision> geometry (collision_free is null)",)
+
+
+def collision_notes(cm: CollisionModel | None) -> tuple[str, ...]:
+    """The manifest's note of the collision check: pairs, mesh mode, margin."""
+    if cm is None:
+        return ()
+    scene = sum(s.joint == WORLD for s in cm.shapes)
+    return (
+        f"collisions: {len(cm.pairs)} pairs of {len(cm.shapes)} shapes ({scene} in the scene) checked, meshes as "
+        f"{'convex hulls' if cm.meshes == 'convex' else 'exact meshes'} (meshes = {cm.meshes!r}), margin {cm.margin:g} m",
+    )
