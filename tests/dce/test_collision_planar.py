@@ -1,0 +1,142 @@
+"""A planar three-link arm whose third link (a capsule: a cylinder and two end spheres) can hit the
+base (a sphere) or the floor: the colliding set of (q1, q2, q3) is known in closed form.
+
+Joints 1–3 turn about y; link k points along Ry(φ_k) e_z = (sin φ_k, 0, cos φ_k), φ_k = q1 + … + qk.
+With the base at height h: P2 = (0, 0, h) + a1 d(φ1) + a2 d(φ2), P3 = P2 + a3 d(φ3). The capsule of
+radius r on the segment P2P3 is within the margin μ of
+- the base sphere (centre (0, 0, h), radius R) iff dist(C, [P2, P3]) − r − R <= μ;
+- the floor (z <= 0) iff min(z2, z3) − r <= μ.
+Links 1 and 2 carry no geometry, and link 3 is not adjacent to the base, so those are the only pairs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.dce.collision import check_collisions
+from pipeline.model.config import load_config
+
+A1, A2, A3, R, RB, H, MARGIN = 0.4, 0.3, 0.35, 0.04, 0.12, 0.45, 0.01
+
+_INERTIAL = (
+    '<inertial><mass value="1"/><origin xyz="0 0 0.1"/>'
+    '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+)
+
+
+def _joint(name: str, parent: str, child: str, z: float) -> str:
+    return (
+        f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="0 0 {z}"/><axis xyz="0 1 0"/><limit effort="10" velocity="5" lower="-3.2" upper="3.2"/></joint>'
+    )
+
+
+def planar_urdf() -> str:
+    cap = (
+        f'<collision><origin xyz="0 0 {A3 / 2}"/><geometry><cylinder radius="{R}" length="{A3}"/></geometry></collision>'
+        f'<collision><origin xyz="0 0 0"/><geometry><sphere radius="{R}"/></geometry></collision>'
+        f'<collision><origin xyz="0 0 {A3}"/><geometry><sphere radius="{R}"/></geometry></collision>'
+    )
+    return (
+        '<robot name="cap3">'
+        f'<link name="base"><collision><geometry><sphere radius="{RB}"/></geometry></collision></link>'
+        f'<link name="l1">{_INERTIAL}</link><link name="l2">{_INERTIAL}</link>'
+        f"<link name=\"l3\">{_INERTIAL}{cap}</link>"
+        f'<link name="tip"/>'
+        + _joint("j1", "base", "l1", 0.0)
+        + _joint("j2", "l1", "l2", A1)
+        + _joint("j3", "l2", "l3", A2)
+        + f'<joint name="jt" type="fixed"><parent link="l3"/><child link="tip"/><origin xyz="0 0 {A3}"/></joint>'
+        "</robot>"
+    )
+
+
+def write_config(tmp: Path, scene: str) -> Path:
+    (tmp / "cap3.urdf").write_text(planar_urdf())
+    acts = ", ".join('{ name = "m", peak_torque = 5.0, max_speed = 5.0, rotor_inertia = 0.0 }' for _ in range(3))
+    text = f"""
+[robot]
+name = "cap3"
+urdf = "cap3.urdf"
+frame = "tip"
+task = ["x", "z", "wy"]
+gear_ratios = [1.0, 1.0, 1.0]
+actuators = [{acts}]
+base_position = [0.0, 0.0, {H}]
+
+[grid]
+kind = "random"
+count = 10
+seed = 1
+
+{scene}
+"""
+    (tmp / "cap3.toml").write_text(text)
+    return tmp / "cap3.toml"
+
+
+def closed_form(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distance to the base sphere, distance to the floor) of the link-3 capsule [m], (N,) each."""
+    phi = np.cumsum(q, axis=1)
+    d = np.stack([np.sin(phi), np.zeros_like(phi), np.cos(phi)], axis=-1)  # (N, 3, 3)
+    base = np.array([0.0, 0.0, H])
+    p2 = base + A1 * d[:, 0] + A2 * d[:, 1]
+    p3 = p2 + A3 * d[:, 2]
+    u = p3 - p2
+    t = np.clip(np.einsum("ni,ni->n", base - p2, u) / np.einsum("ni,ni->n", u, u), 0.0, 1.0)
+    seg = np.linalg.norm(p2 + t[:, None] * u - base, axis=1)
+    return seg - R - RB, np.minimum(p2[:, 2], p3[:, 2]) - R
+
+
+def test_pairs_are_link3_against_base_and_floor(tmp_path):
+    cfg = load_config("cap3", write_config(tmp_path, "[scene]\nfloor = true"))
+    cm = cfg.collision()
+    assert cm is not None
+    names = sorted({cm.pair_names(p) for p in range(len(cm.pairs))})
+    assert names == ["base|l3", "l3|floor"]
+
+
+def test_colliding_set_matches_the_closed_form(tmp_path):
+    cfg = load_config("cap3", write_config(tmp_path, f"[scene]\nfloor = true\nmargin = {MARGIN}"))
+    cm = cfg.collision()
+    assert cm is not None
+    g = np.linspace(-np.pi, np.pi, 25)
+    q = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    c = check_collisions(cm, cfg.robot.model, q)
+    d_base, d_floor = closed_form(q)
+    d = np.minimum(d_base, d_floor)
+    hit = d <= MARGIN
+    clear = np.abs(d - MARGIN) > 1e-6  # off the boundary
+    assert hit.any() and (~hit).any()
+    assert np.array_equal(c.colliding[clear], hit[clear])
+    assert np.array_equal(c.collision_free[clear], ~hit[clear])  # primitives only: the flags are exact
+    # the distance of the union of cylinder and spheres is the capsule's wherever it is apart
+    apart = d > 1e-9
+    np.testing.assert_allclose(c.min_distance[apart], d[apart], atol=1e-6, rtol=0)
+    assert 0.05 < hit.mean() < 0.95
+
+
+@pytest.mark.parametrize(
+    ("scene", "key"),
+    [
+        ('[scene]\nmargin = -1', "scene.margin"),
+        ('[scene]\nmeshes = "hull"', "scene.meshes"),
+        ('[scene]\nfloor = 1', "scene.floor"),
+        ('[[scene.objects]]\nname = "b"\nshape = "cube"', "scene.objects[0].shape"),
+        ('[[scene.objects]]\nname = "b"\nshape = "box"\nsize = [1, 0, 1]', "scene.objects[0].size"),
+        ('[[scene.objects]]\nname = "b"\nshape = "sphere"', "scene.objects[0].radius"),
+        ('[[scene.objects]]\nname = "b"\nshape = "mesh"\nfile = "nope.stl"', "scene.objects[0].file"),
+        ('[[scene.objects]]\nname = "b"\nshape = "sphere"\nradius = 1\nposition = [0, 0]', "scene.objects[0].position"),
+        ('[scene]\ncolour = "red"', "scene"),
+    ],
+)
+def test_bad_scene_is_one_line_naming_the_key(tmp_path, scene, key):
+    from pipeline.errors import ConfigError
+
+    with pytest.raises(ConfigError) as e:
+        load_config("cap3", write_config(tmp_path, scene))
+    assert e.value.key == key
+    assert "\n" not in str(e.value)
