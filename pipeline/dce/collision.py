@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from pipeline.dce.rigid import _joint_axis
 from pipeline.model.collision_geometry import WORLD, CollisionModel, Shape
 
 
@@ -87,6 +88,8 @@ def _coal_shape(s: Shape) -> object:
     return bvh
 
 
+#: configurations whose broad phase is computed at once (bounds the (N, P, K, K) temporaries)
+BLOCK = 512
 _COAL: dict[str, list] = {}  # per process: CollisionModel.key -> its coal geometries
 
 
@@ -100,15 +103,42 @@ def coal_shapes(cm: CollisionModel) -> list:
     return _COAL[key]
 
 
-def joint_poses(model: pin.Model, q: np.ndarray) -> np.ndarray:
-    """(N, njoints, 4, 4) world poses ⁰M_j of the joint frames of ``model`` at q (N, nq) [rad or m]
-    (one Pinocchio forward-kinematics call per configuration)."""
+def _pinocchio_joint_poses(model: pin.Model, q: np.ndarray) -> np.ndarray:
     data = model.createData()
     out = np.empty((len(q), model.njoints, 4, 4))
     for n, qn in enumerate(q):
         pin.forwardKinematics(model, data, qn)
         for j in range(model.njoints):
             out[n, j] = data.oMi[j].homogeneous
+    return out
+
+
+def _motion(axis: np.ndarray, prismatic: bool, qj: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) joint motion: translation qj·a, or rotation exp(qj [a]×) = I + sin qj K + (1 − cos qj) K²."""
+    T = np.zeros((len(qj), 4, 4))
+    T[:, 3, 3] = 1.0
+    if prismatic:
+        T[:, :3, :3] = np.eye(3)
+        T[:, :3, 3] = qj[:, None] * axis
+        return T
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    T[:, :3, :3] = np.eye(3) + np.sin(qj)[:, None, None] * K + (1.0 - np.cos(qj))[:, None, None] * (K @ K)
+    return T
+
+
+def joint_poses(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """(N, njoints, 4, 4) world poses ⁰M_j of the joint frames of ``model`` at q (N, nq) [rad or m]:
+    ⁰M_j = ⁰M_parent(j) · X_j · exp(q_j S_j), batched over N for one-DoF joints with a fixed axis
+    (:func:`pipeline.dce.rigid._joint_axis`); else one Pinocchio call per configuration."""
+    axes = [_joint_axis(model, j) for j in range(1, model.njoints)]
+    if any(a is None for a in axes):
+        return _pinocchio_joint_poses(model, q)
+    out = np.empty((len(q), model.njoints, 4, 4))
+    out[:, 0] = np.eye(4)
+    for j in range(1, model.njoints):
+        axis, prismatic = axes[j - 1]  # type: ignore[misc]
+        base = out[:, model.parents[j]] @ model.jointPlacements[j].homogeneous
+        out[:, j] = base @ _motion(np.asarray(axis, dtype=float), prismatic, q[:, model.joints[j].idx_q])
     return out
 
 
@@ -123,61 +153,124 @@ def shape_poses(cm: CollisionModel, model: pin.Model, q: np.ndarray) -> np.ndarr
     return W
 
 
+@dataclass(frozen=True, eq=False)
+class _SphereTable:
+    """The broad phase's constant data: every sphere (centre (Q, 3) in its shape frame, radius (Q,),
+    shape (Q,)); for the bounded pairs, the sphere pairs (i, j) (T,) grouped by pair (``start`` of
+    each group, (P_b,)) and the columns ``bounded`` (P_b,) of L they fill; the half-space pairs as
+    (column, half-space shape, other shape)."""
+
+    center: np.ndarray
+    radius: np.ndarray
+    shape: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    start: np.ndarray
+    bounded: np.ndarray
+    halfspace: tuple[tuple[int, int, int], ...]
+
+
+def _sphere_table(cm: CollisionModel) -> _SphereTable:
+    first = np.cumsum([0] + [len(s.spheres) for s in cm.shapes])
+    half = [s.kind == "halfspace" for s in cm.shapes]
+    i, j, start, bounded, hs = [], [], [], [], []
+    for col, (a, b) in enumerate(cm.pairs.tolist()):
+        if half[a] or half[b]:
+            hs.append((col, a, b) if half[a] else (col, b, a))
+            continue
+        start.append(len(i))
+        bounded.append(col)
+        ka, kb = np.arange(first[a], first[a + 1]), np.arange(first[b], first[b + 1])
+        i += np.repeat(ka, len(kb)).tolist()
+        j += np.tile(kb, len(ka)).tolist()
+    sph = np.concatenate([s.spheres for s in cm.shapes])
+    owner = np.repeat(np.arange(len(cm.shapes)), np.diff(first))
+    return _SphereTable(
+        sph[:, :3], sph[:, 3], owner, np.array(i, int), np.array(j, int), np.array(start, int),
+        np.array(bounded, int), tuple(hs),
+    )
+
+
+_TABLES: dict[str, _SphereTable] = {}
+
+
 def lower_bounds(cm: CollisionModel, W: np.ndarray) -> np.ndarray:
-    """(N, P) lower bounds L of the pairs' signed distances [m] (module docstring)."""
+    """(N, P) lower bounds L of the pairs' signed distances [m] (module docstring): the minimum
+    over each pair's sphere pairs."""
+    N = len(W)
     if not len(cm.pairs):
-        return np.zeros((len(W), 0))
-    center = np.stack([s.center for s in cm.shapes])
-    radius = np.array([s.radius for s in cm.shapes])
-    c = np.einsum("nsij,sj->nsi", W[:, :, :3, :3], center) + W[:, :, :3, 3]
-    a, b = cm.pairs[:, 0], cm.pairs[:, 1]
-    half = np.array([s.kind == "halfspace" for s in cm.shapes])
-    L = np.linalg.norm(c[:, a] - c[:, b], axis=-1) - np.where(half[a] | half[b], 0.0, radius[a] + radius[b])
-    for col in np.flatnonzero(half[a] | half[b]):
-        h, o = (a[col], b[col]) if half[a[col]] else (b[col], a[col])
+        return np.zeros((N, 0))
+    tab = _TABLES.get(cm.key)
+    if tab is None:
+        tab = _TABLES[cm.key] = _sphere_table(cm)
+    Ws = W[:, tab.shape]  # (N, Q, 4, 4)
+    C = np.matmul(Ws[:, :, :3, :3], tab.center[None, :, :, None])[..., 0] + Ws[:, :, :3, 3]  # (N, Q, 3)
+    L = np.empty((N, len(cm.pairs)))
+    if len(tab.bounded):
+        gap = np.sqrt(np.square(C[:, tab.i] - C[:, tab.j]).sum(axis=-1)) - (tab.radius[tab.i] + tab.radius[tab.j])
+        L[:, tab.bounded] = np.minimum.reduceat(gap, tab.start, axis=1)
+    for col, h, o in tab.halfspace:
+        mine = tab.shape == o
         normal, origin = W[:, h, :3, 2], W[:, h, :3, 3]
-        L[:, col] = np.einsum("ni,ni->n", normal, c[:, o] - origin) - radius[o]
+        L[:, col] = (np.einsum("ni,nki->nk", normal, C[:, mine] - origin[:, None]) - tab.radius[mine]).min(axis=-1)
     return L
 
 
-def _narrow(cm: CollisionModel, geoms: list, W: np.ndarray, L: np.ndarray) -> tuple[bool, bool, float, int]:
-    """(collision_free, colliding, min_distance, closest pair) of one configuration: W (S, 4, 4), L (P,)."""
-    import coal
+class _Narrow:
+    """The narrow phase of one collision model, reused over configurations: coal geometries and
+    one transform per shape, the pairs and their flags as Python lists (per-pair work is Python)."""
 
-    req, res = coal.DistanceRequest(), coal.DistanceResult()
-    tfs: dict[int, object] = {}
-    exact, mesh = cm.exact, np.array([s.kind == "mesh" for s in cm.shapes])
+    def __init__(self, cm: CollisionModel) -> None:
+        import coal
 
-    def tf(s: int) -> object:
-        if s not in tfs:
-            tfs[s] = coal.Transform3s(W[s, :3, :3], W[s, :3, 3])
-        return tfs[s]
+        self.coal = coal
+        self.geoms = coal_shapes(cm)
+        self.tfs = [coal.Transform3s() for _ in cm.shapes]
+        self.pairs = [(int(a), int(b)) for a, b in cm.pairs]
+        self.exact = cm.exact.tolist()
+        self.mesh = [s.kind == "mesh" for s in cm.shapes]
+        self.margin = cm.margin
+        self.req, self.res = coal.DistanceRequest(), coal.DistanceResult()
 
-    best, best_p, free, colliding = np.inf, -1, True, False
-    for p in np.argsort(L, kind="stable"):
-        if L[p] > max(best, cm.margin):
-            break
-        a, b = cm.pairs[p]
-        res.clear()
-        d = coal.distance(geoms[a], tf(a), geoms[b], tf(b), req, res)
-        if mesh[a] or mesh[b]:
-            d = max(d, 0.0)  # coal: 0 for overlapping meshes (unsigned)
-        if d < best:
-            best, best_p = d, int(p)
-        if d <= cm.margin:
-            free = False
-            colliding = colliding or bool(exact[p])
-    return free, colliding, float(best), best_p
+    def run(self, R: np.ndarray, t: np.ndarray, L: list[float], order: list[int]) -> tuple[bool, bool, float, int]:
+        """(collision_free, colliding, min_distance, closest pair) of one configuration: shape
+        rotations R (S, 3, 3) and origins t (S, 3) [m], bounds L (P,), pairs in increasing L."""
+        geoms, tfs, res, margin = self.geoms, self.tfs, self.res, self.margin
+        posed: set[int] = set()
+        best, best_p, free, colliding = np.inf, -1, True, False
+        for p in order:
+            if L[p] > best and L[p] > margin:
+                break
+            a, b = self.pairs[p]
+            for s in (a, b):
+                if s not in posed:
+                    tfs[s].setTransform(R[s], t[s])
+                    posed.add(s)
+            res.clear()
+            d = self.coal.distance(geoms[a], tfs[a], geoms[b], tfs[b], self.req, res)
+            if self.mesh[a] or self.mesh[b]:
+                d = max(d, 0.0)  # coal: 0 for overlapping meshes (unsigned)
+            if d < best:
+                best, best_p = d, p
+            if d <= margin:
+                free = False
+                colliding = colliding or self.exact[p]
+        return free, colliding, float(best), best_p
 
 
 def check_collisions(cm: CollisionModel, model: pin.Model, q: np.ndarray) -> Collisions:
     """The :class:`Collisions` of configurations q (N, nq) of the robot ``model`` (the one whose
     joints the shapes of ``cm`` are placed on)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    W = shape_poses(cm, model, q)
-    L = lower_bounds(cm, W)
-    geoms = coal_shapes(cm)
-    out = [_narrow(cm, geoms, W[n], L[n]) for n in range(len(q))]
+    narrow = _Narrow(cm)
+    out = []
+    for s in range(0, len(q), BLOCK):
+        W = shape_poses(cm, model, q[s : s + BLOCK])
+        L = lower_bounds(cm, W)
+        R, t = np.ascontiguousarray(W[:, :, :3, :3]), np.ascontiguousarray(W[:, :, :3, 3])
+        order = np.argsort(L, axis=1, kind="stable").tolist()
+        Ls = L.tolist()
+        out += [narrow.run(R[n], t[n], Ls[n], order[n]) for n in range(len(W))]
     free, coll, dist, pair = (np.array(x) for x in zip(*out)) if out else (np.zeros(0),) * 4
     return Collisions(
         collision_free=free.astype(bool),

@@ -12,8 +12,10 @@ pairs to check, resolved once on the client and sent with the job (workers open 
   are one body) and the SRDF's ``<disable_collisions>`` with ``reason="Adjacent"`` (every entry with
   ``[scene] srdf_all_reasons = true``). Shapes of the root body are not paired with the scene (they
   do not move relative to it).
-- **Bounding spheres**: centre (3,) in the shape frame and radius [m] (inf for a half-space), for
-  the broad phase of :mod:`pipeline.dce.collision`.
+- **Bounding spheres** (:attr:`Shape.spheres`): the shape's box (its own, or the axis-aligned box of
+  its vertices, in the shape frame) cut into k <= 4 slabs along its longest side, each slab's
+  circumscribed sphere: their union covers the shape (k = 1 for a sphere: itself; none for a
+  half-space). For the broad phase of :mod:`pipeline.dce.collision`.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ import importlib.metadata
 import os
 import warnings
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -53,8 +56,7 @@ def package_dirs() -> list[Path]:
 class Shape:
     """One collision shape. ``joint``: the joint (of the robot's model) whose frame carries it, 0 the
     root, -1 the world; ``placement`` (4, 4) in that frame [m]; ``params`` as the module docstring
-    says; ``vertices`` (V, 3) [m] and ``triangles`` (T, 3) for hulls and meshes; ``center`` (3,) and
-    ``radius`` [m] of a bounding sphere in the shape frame."""
+    says; ``vertices`` (V, 3) [m] and ``triangles`` (T, 3) for hulls and meshes."""
 
     name: str
     joint: int
@@ -63,8 +65,26 @@ class Shape:
     params: tuple[float, ...] = ()
     vertices: np.ndarray | None = None
     triangles: np.ndarray | None = None
-    center: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    radius: float = 0.0
+
+    @cached_property
+    def spheres(self) -> np.ndarray:
+        """(K, 4) spheres [x, y, z, r] in the shape frame [m] whose union covers the shape (module
+        docstring); (0, 4) for a half-space."""
+        if self.kind == "halfspace":
+            return np.zeros((0, 4))
+        if self.kind == "sphere":
+            return np.array([[0.0, 0.0, 0.0, self.params[0]]])
+        if self.kind in ("cylinder", "capsule"):
+            r, length = self.params
+            h = 0.5 * length + (r if self.kind == "capsule" else 0.0)
+            lo, hi = np.array([-r, -r, -h]), np.array([r, r, h])
+        elif self.kind == "box":
+            hi = 0.5 * np.asarray(self.params, dtype=float)
+            lo = -hi
+        else:
+            assert self.vertices is not None
+            lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        return _slab_spheres(lo, hi)
 
     @property
     def is_mesh(self) -> bool:
@@ -84,7 +104,7 @@ class CollisionModel:
     base: np.ndarray
     notes: tuple[str, ...] = ()
 
-    @property
+    @cached_property
     def key(self) -> str:
         """sha256 of the whole geometry (shapes, pairs, margin, mode, base): in the fingerprint."""
         h = hashlib.sha256()
@@ -111,21 +131,24 @@ class CollisionModel:
         return ~(hull[self.pairs[:, 0]] | hull[self.pairs[:, 1]]) if len(self.pairs) else np.zeros(0, bool)
 
 
-def _sphere_of(vertices: np.ndarray) -> tuple[np.ndarray, float]:
-    c = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
-    return c, float(np.linalg.norm(vertices - c, axis=1).max())
+#: at most this many bounding spheres per shape
+MAX_SPHERES = 4
 
 
-def _primitive_radius(kind: str, params: tuple[float, ...]) -> float:
-    if kind == "box":
-        return 0.5 * float(np.linalg.norm(params))
-    if kind == "sphere":
-        return params[0]
-    if kind == "cylinder":
-        return float(np.hypot(params[0], 0.5 * params[1]))
-    if kind == "capsule":
-        return params[0] + 0.5 * params[1]
-    return np.inf
+def _slab_spheres(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(k, 4) the circumscribed spheres of the box [lo, hi] [m] cut into k equal slabs along its
+    longest side, k = ⌈longest / second longest⌉ clipped to 1 … :data:`MAX_SPHERES`."""
+    e = hi - lo
+    a = int(np.argmax(e))
+    second = np.sort(e)[-2]
+    k = int(np.clip(np.ceil(e[a] / second) if second > 0 else MAX_SPHERES, 1, MAX_SPHERES))
+    out = np.empty((k, 4))
+    out[:, :3] = 0.5 * (lo + hi)
+    out[:, a] = lo[a] + (np.arange(k) + 0.5) * e[a] / k
+    side = e.copy()
+    side[a] = e[a] / k
+    out[:, 3] = 0.5 * np.linalg.norm(side)
+    return out
 
 
 def _mesh_shape(name: str, joint: int, placement: np.ndarray, V: np.ndarray, T: np.ndarray, meshes: str) -> Shape:
@@ -137,9 +160,8 @@ def _mesh_shape(name: str, joint: int, placement: np.ndarray, V: np.ndarray, T: 
             pts.append(v)
         V = np.array(coal.Convex.convexHull(pts, False, None).points(), dtype=float)
         T = None
-    c, r = _sphere_of(V)
     return Shape(name=name, joint=joint, placement=placement, kind="convex" if meshes == "convex" else "mesh",
-                 vertices=V, triangles=None if T is None else np.asarray(T, dtype=np.int64), center=c, radius=r)
+                 vertices=V, triangles=None if T is None else np.asarray(T, dtype=np.int64))
 
 
 def _from_coal(name: str, joint: int, placement: np.ndarray, geo: object, meshes: str) -> Shape:
@@ -147,16 +169,14 @@ def _from_coal(name: str, joint: int, placement: np.ndarray, geo: object, meshes
     kind = type(geo).__name__
     if kind == "Box":
         params: tuple[float, ...] = tuple(2.0 * np.asarray(geo.halfSide, dtype=float))  # type: ignore[attr-defined]
-        return Shape(name=name, joint=joint, placement=placement, kind="box", params=params,
-                     radius=_primitive_radius("box", params))
+        return Shape(name=name, joint=joint, placement=placement, kind="box", params=params)
     if kind == "Sphere":
         params = (float(geo.radius),)  # type: ignore[attr-defined]
-        return Shape(name=name, joint=joint, placement=placement, kind="sphere", params=params, radius=params[0])
+        return Shape(name=name, joint=joint, placement=placement, kind="sphere", params=params)
     if kind in ("Cylinder", "Capsule"):
         params = (float(geo.radius), 2.0 * float(geo.halfLength))  # type: ignore[attr-defined]
         k = kind.lower()
-        return Shape(name=name, joint=joint, placement=placement, kind=k, params=params,
-                     radius=_primitive_radius(k, params))
+        return Shape(name=name, joint=joint, placement=placement, kind=k, params=params)
     if kind.startswith("BVHModel") or kind.startswith("Convex"):
         V = np.array(geo.vertices() if kind.startswith("BVH") else geo.points(), dtype=float)  # type: ignore[attr-defined]
         T = None
@@ -207,13 +227,12 @@ def scene_shapes(scene: Scene) -> tuple[Shape, ...]:
     """The scene's objects (and the floor: the half-space z <= 0 of the world frame) as shapes."""
     out = []
     if scene.floor:
-        out.append(Shape(name="floor", joint=WORLD, placement=np.eye(4), kind="halfspace", radius=np.inf))
+        out.append(Shape(name="floor", joint=WORLD, placement=np.eye(4), kind="halfspace"))
     for o in scene.objects:
         if o.shape == "mesh":
             out.append(_mesh_object(o, scene.meshes))
         else:
-            out.append(Shape(name=o.name, joint=WORLD, placement=o.pose.matrix, kind=o.shape, params=o.size,
-                             radius=_primitive_radius(o.shape, o.size)))
+            out.append(Shape(name=o.name, joint=WORLD, placement=o.pose.matrix, kind=o.shape, params=o.size))
     return tuple(out)
 
 
