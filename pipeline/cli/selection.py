@@ -72,6 +72,9 @@ def select_cmd(
         help="workspace mode: where configurations are evaluated: processes | threads | sync | tcp://HOST:PORT",
     ),
     workers: int | None = typer.Option(None, help="local Dask workers for --workspace (default: CPU count)"),
+    include_colliding: bool = typer.Option(
+        False, "--include-colliding", help="--workspace: keep the grid's configurations in proven collision"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
@@ -90,7 +93,7 @@ def select_cmd(
     _warn_mixed(pts if pts is not None else cfg.points)
     sel = run_selection(
         cfg, method=method, catalog=catalog, points=pts, q=qv, workspace=workspace, mode=mode, scheduler=scheduler,
-        workers=workers,
+        workers=workers, include_colliding=include_colliding,
     )
     files = api.write_selection(sel, cfg, out=out if out else default_out(robot) / "selection")
     _print_report(sel, files)

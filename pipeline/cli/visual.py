@@ -34,6 +34,9 @@ def stats_cmd(
     scheduler: str = typer.Option("threads", metavar="SCHED", help="Dask scheduler: threads | processes | sync"),
     workers: int | None = typer.Option(None, metavar="N", help="Dask workers (default: CPU count)"),
     allow_partial: bool = allow_partial_option(),
+    include_colliding: bool = typer.Option(
+        False, "--include-colliding", help="keep the configurations in proven collision (column colliding)"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Statistical Dynamic Capability Hypersurfaces over the configurations of a map run.
@@ -48,12 +51,20 @@ def stats_cmd(
 
     quiet(quiet_)
     loc = _out(robot, out)
-    s = run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
+    s = run_stats(
+        loc,
+        str(config) if config else None,
+        scheduler,
+        workers,
+        allow_partial=allow_partial,
+        include_colliding=include_colliding,
+    )
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
+    coll = "" if s.colliding is None else "; in collision excluded (" + ", ".join(f"{k}: {v}" for k, v in s.colliding.items()) + ")"
     typer.echo(
         f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in "
         f"{s.seconds:.2f} s; "
-        f"singular excluded ({excl}) -> {s.path}"
+        f"singular excluded ({excl}){coll} -> {s.path}"
     )
 
 

@@ -97,10 +97,12 @@ def run_selection(
     scheduler: str = "processes",
     workers: int | None = None,
     client: Client | None = None,
+    include_colliding: bool = False,
 ) -> Selection:
     """Choose actuators from ``catalog`` (default: the robot's) that meet ``points`` (default: the
     config's ``[[points]]``) at ``q`` [rad] (default: ``[selection] q``), or over the config's grid
-    with ``workspace=True`` (``mode`` average | all, default ``[selection] mode``)."""
+    with ``workspace=True`` (``mode`` average | all, default ``[selection] mode``): the grid's
+    configurations in proven collision are left out unless ``include_colliding``."""
     _check_options(method=method, mode=mode, workspace=workspace)
     rob = config.robot
     settings = parse_selection_table(config.raw.get("selection"), rob.n, config.grid.size, str(config.path))
@@ -116,9 +118,12 @@ def run_selection(
             md = mode or settings.mode
             client = _dask_client(stack, scheduler=scheduler, workers=workers, client=client)
             weights = settings.weights if md == "average" else None
-            problem = _workspace_problem(config, pts, md, weights, geometry=geometry, client=client, stack=stack)
+            Q, weights, note = collision_free_grid(config, weights, include_colliding)
+            problem = _workspace_problem(config, Q, pts, md, weights, geometry=geometry, client=client, stack=stack)
             n_q = len(problem.q)
-            where = f"workspace ({n_q} configurations of the grid, mode {md}, evaluated on the {scheduler} scheduler)"
+            where = (
+                f"workspace ({n_q} configurations of the grid{note}, mode {md}, evaluated on the {scheduler} scheduler)"
+            )
         else:
             problem, where = _single_problem(rob, pts, q if q is not None else settings.q, geometry=geometry)
         heur = heuristic(problem, cat)
@@ -176,8 +181,28 @@ def _dask_client(
     return client
 
 
+def collision_free_grid(
+    config: RunConfig, weights: np.ndarray | None, include_colliding: bool
+) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """The config's grid (N, n) [rad] without its configurations in proven collision
+    (:func:`pipeline.dce.collision.check_collisions`; all kept with ``include_colliding`` or without
+    collision geometry), the weights of the rows kept, and the note saying what was left out."""
+    from pipeline.dce.collision import check_collisions
+
+    Q = config.grid.chunk(0, config.grid.size)
+    cm = config.collision()
+    if cm is None:
+        return Q, weights, ", collisions not checked"
+    if include_colliding:
+        return Q, weights, ", configurations in collision included"
+    keep = ~check_collisions(cm, config.robot.model, Q).colliding
+    w = None if weights is None or np.ndim(weights) == 0 else np.asarray(weights)[keep]
+    return Q[keep], (weights if w is None else w), f", {int((~keep).sum())} in proven collision excluded"
+
+
 def _workspace_problem(
     config: RunConfig,
+    Q: np.ndarray,
     pts: tuple[PerformancePoint, ...],
     mode: str,
     weights: np.ndarray | None,
@@ -187,8 +212,8 @@ def _workspace_problem(
     stack: contextlib.ExitStack,
 ) -> Problem:
     """The problem over the config's whole grid (``weights``: mode average's), evaluated in blocks on
-    ``client`` (one per worker; in this process without one), its progress closed with ``stack``."""
-    Q = config.grid.chunk(0, config.grid.size)
+    ``client`` (one per worker; in this process without one), its progress closed with ``stack``;
+    ``Q`` (N, n) [rad]: the grid's configurations kept (:func:`collision_free_grid`)."""
     nw = max(1, len(client.scheduler_info().get("workers", {}))) if client is not None else 1
     chunk = max(1, -(-len(Q) // nw)) if client is not None else len(Q)
     from pipeline.jobs import progress

@@ -95,7 +95,9 @@ def stored_terms(tab: pa.Table, angular: bool, needs_velocity: bool) -> RayTerms
     return RayTerms(A, F, T, S_v, S_w, C_v, C_w, angular)
 
 
-def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConfig) -> dict:
+def part_partial(
+    robot_name: str, config: str | None, part: str, scfg: StatsConfig, include_colliding: bool = False
+) -> dict:
     """One Dask task: the partial statistics of one capability part, per actuator set.
 
     The ray terms are read from the part when the map stored them (full columns, velocity terms
@@ -117,7 +119,8 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
         pf = pq.ParquetFile(src)
         names = pf.schema_arrow.names
         stored = all(c in names for c in TERM_COLUMNS)
-        tab = pf.read(columns=cols + (list(TERM_COLUMNS) if stored else []))
+        checked = "colliding" in names and not include_colliding
+        tab = pf.read(columns=cols + (list(TERM_COLUMNS) if stored else []) + (["colliding"] if checked else []))
     exclude_singular = bool(set(scfg.section) & ACC_VEL)
     out = {}
     sets = tab.column("actuator_set").to_numpy(zero_copy_only=False)
@@ -141,7 +144,10 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
                 )
         keep = ~sing if exclude_singular else np.ones(len(ids), dtype=bool)
         excluded = int((~keep).sum())
-        sub, ids, w = sub.filter(pa.array(keep)) if excluded else sub, ids[keep], w[keep]
+        colliding = proven_colliding(sub) if checked else np.zeros(len(ids), dtype=bool)
+        n_colliding = int((colliding & keep).sum())
+        keep &= ~colliding
+        sub, ids, w = sub.filter(pa.array(keep)) if excluded + n_colliding else sub, ids[keep], w[keep]
         acc = None
         for a in range(0, max(1, len(ids)), STATS_BLOCK):
             blk = sub.slice(a, STATS_BLOCK)
@@ -158,9 +164,18 @@ def part_partial(robot_name: str, config: str | None, part: str, scfg: StatsConf
             part_ = partial_from(dist, w[a : a + STATS_BLOCK], ids[a : a + STATS_BLOCK], 0)
             acc = part_ if acc is None else merge(acc, part_)
         assert acc is not None  # the loop runs at least once
-        acc.excluded = excluded
+        acc.excluded, acc.colliding = excluded, n_colliding
         out[str(name)] = acc
     return out
+
+
+def proven_colliding(tab: pa.Table) -> np.ndarray:
+    """(N,) bool: the rows of a capability table in proven collision (column ``colliding`` true;
+    null, not checked, is not a collision; no column: False everywhere). Consumers exclude these
+    by default (``--include-colliding`` keeps them)."""
+    if "colliding" not in tab.column_names:
+        return np.zeros(tab.num_rows, dtype=bool)
+    return tab.column("colliding").fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
 
 
 def tree_reduce(items: list[Delayed], combine: Callable[[dict, dict], dict]) -> Delayed:
@@ -186,6 +201,8 @@ class StatsSummary:
     parts: int
     excluded: dict
     seconds: float
+    #: per actuator set, configurations in proven collision excluded (None: collisions not checked)
+    colliding: dict | None = None
 
 
 def load_stats_config(man: Manifest, config: str | None = None) -> tuple[StatsConfig, str]:
@@ -301,6 +318,7 @@ def run_stats(
     scheduler: str = "threads",
     workers: int | None = None,
     allow_partial: bool = False,
+    include_colliding: bool = False,
 ) -> StatsSummary:
     """Compute ``out/stats/part-<set>.parquet`` from the capability parts of a map run in ``out``
     (an incomplete map only with ``allow_partial``). The parts record the map's fingerprint and
@@ -324,7 +342,7 @@ def run_stats(
                 f"weight column {scfg.weights!r} is not in the capability table", cfg_path, "stats.weights"
             )
     robot, run_config = man.robot_config()
-    tasks = [dask.delayed(part_partial, pure=True)(robot, run_config, p, scfg) for p in parts]
+    tasks = [dask.delayed(part_partial, pure=True)(robot, run_config, p, scfg, include_colliding) for p in parts]
     kw: dict[str, object] = {"scheduler": scheduler}
     if workers and scheduler != "sync":
         kw["num_workers"] = workers
@@ -349,7 +367,10 @@ def run_stats(
         cap_names = pq.read_schema(src).names
     payload = payload_summary(parts, cap_names)
     folder = loc / "stats"
-    prov = derived.provenance(man.fingerprint, json.loads(scfg.to_json()), "stats")
+    settings = json.loads(scfg.to_json())
+    if include_colliding:
+        settings["include_colliding"] = True  # another result: the derived output says so
+    prov = derived.provenance(man.fingerprint, settings, "stats")
     if not man.complete:
         prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
     try:
@@ -371,6 +392,7 @@ def run_stats(
         len(parts),
         {k: v.excluded for k, v in total.items()},
         time.perf_counter() - t0,
+        {k: v.colliding for k, v in total.items()} if "colliding" in cap_names and not include_colliding else None,
     )
 
 

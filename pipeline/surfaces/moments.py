@@ -29,6 +29,7 @@ class Partial:
     argmin: np.ndarray  # config_id of the minimum (-1 if none)
     argmax: np.ndarray
     hist: np.ndarray  # (R, HIST_BINS + 2) weights
+    colliding: int = 0  # configurations in proven collision excluded (capability column colliding)
 
     @staticmethod
     def empty(R: int) -> Partial:
@@ -166,6 +167,7 @@ def merge(a: Partial, b: Partial, hist: bool = True) -> Partial:
         np.where(take_b_min, b.argmin, a.argmin),
         np.where(take_b_max, b.argmax, a.argmax),
         a.hist + b.hist if hist else a.hist,
+        a.colliding + b.colliding,
     )
 
 
