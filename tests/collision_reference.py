@@ -1,0 +1,101 @@
+"""Independent reference for the collision tests: Pinocchio's own ``GeometryModel`` of the URDF
+(scene objects added on the universe, at B⁻¹ · P in the robot frame), every pair that can move
+relative to each other except adjacent ones, and ``pin.computeDistances`` (coal's distance on every
+pair, no broad phase), sharing no code with pipeline.dce.collision; and the UR5 scene the tests use
+(a table under the base, a box in front, the floor; a turned and shifted base)."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from pipeline.model.collision_geometry import package_dirs
+
+BASE_XYZ, BASE_RPY = (0.05, -0.02, 0.03), (0.0, 0.0, 0.3)
+TABLE = {"size": (1.2, 1.0, 0.05), "xyz": (0.0, 0.0, -0.025)}
+BOX = {"size": (0.25, 0.3, 0.4), "xyz": (0.55, 0.1, 0.2)}
+MARGIN = 0.005
+
+
+def scene_toml(meshes: str) -> str:
+    return f"""
+[scene]
+margin = {MARGIN}
+floor = true
+meshes = "{meshes}"
+[[scene.objects]]
+name = "table"
+shape = "box"
+size = {list(TABLE["size"])}
+position = {list(TABLE["xyz"])}
+[[scene.objects]]
+name = "box"
+shape = "box"
+size = {list(BOX["size"])}
+position = {list(BOX["xyz"])}
+rpy = [0.0, 0.0, 0.2]
+"""
+
+
+def ur5_scene_config(tmp: Path, meshes: str = "convex") -> Path:
+    text = (Path(__file__).parents[1] / "configs" / "ur5.toml").read_text()
+    text = text.replace(
+        'frame = "tool0"', f'frame = "tool0"\nbase_position = {list(BASE_XYZ)}\nbase_rpy = {list(BASE_RPY)}'
+    )
+    (tmp / "ur5s.toml").write_text(text + scene_toml(meshes))
+    return tmp / "ur5s.toml"
+
+
+def _se3(xyz, rpy) -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.array(xyz, dtype=float))
+
+
+def brute_force(urdf: str, q: np.ndarray, meshes: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(min signed distance over every checked pair [m], any pair <= margin, any exact pair <= margin)."""
+    xml = Path(urdf).read_text()
+    model = pin.buildModelFromXML(xml)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        geom = pin.buildGeomFromUrdfString(model, xml, pin.COLLISION, [str(p) for p in package_dirs()])
+    hull = set()
+    for k, go in enumerate(geom.geometryObjects):
+        if meshes == "convex" and isinstance(go.geometry, coal.BVHModelBase):
+            # qhull's hull, triangulated (BVHModel.buildConvexRepresentation is not a hull: GJK's
+            # hill-climbing support on the raw mesh's vertex graph gives distances above the mesh's)
+            pts = coal.StdVec_Vec3s()
+            for v in np.asarray(go.geometry.vertices()):
+                pts.append(v)
+            go.geometry = coal.Convex.convexHull(pts, True, None)
+            hull.add(k)
+    binv = _se3(BASE_XYZ, BASE_RPY).inverse()
+    robot = len(geom.geometryObjects)
+    boxes = [("table", TABLE, (0, 0, 0)), ("box", BOX, (0, 0, 0.2))]
+    for name, b, rpy in boxes:
+        geom.addGeometryObject(pin.GeometryObject(name, 0, 0, binv * _se3(b["xyz"], rpy), coal.Box(*b["size"])))
+    geom.addGeometryObject(pin.GeometryObject("floor", 0, 0, binv, coal.Halfspace(np.array([0, 0, 1.0]), 0.0)))
+    objs = geom.geometryObjects
+    for a in range(len(objs)):
+        for b in range(a + 1, len(objs)):
+            ja, jb = objs[a].parentJoint, objs[b].parentJoint
+            if b >= robot:  # a scene object: against the moving robot shapes only
+                if a < robot and ja != 0:
+                    geom.addCollisionPair(pin.CollisionPair(a, b))
+            elif ja != jb and model.parents[jb] != ja and model.parents[ja] != jb:
+                geom.addCollisionPair(pin.CollisionPair(a, b))
+    data, gdata = model.createData(), geom.createData()
+    dmin, touch, exact_touch = [], [], []
+    for qn in q:
+        pin.computeDistances(model, data, geom, gdata, qn)
+        d = []
+        for k, cp in enumerate(geom.collisionPairs):
+            v = gdata.distanceResults[k].min_distance
+            mesh = meshes == "exact" and any(isinstance(objs[i].geometry, coal.BVHModelBase) for i in (cp.first, cp.second))
+            d.append((max(v, 0.0) if mesh else v, not ({cp.first, cp.second} & hull)))
+        dmin.append(min(v for v, _ in d))
+        touch.append(any(v <= MARGIN for v, _ in d))
+        exact_touch.append(any(v <= MARGIN and ex for v, ex in d))
+    return np.array(dmin), np.array(touch), np.array(exact_touch)

@@ -1,0 +1,124 @@
+"""Collision-aware maps end to end: a UR5 with a table under its base, a box in front and the floor.
+
+Every configuration that touches (brute force: :func:`tests.collision_reference.brute_force`) is
+flagged in the map; ``stats`` and ``select --workspace`` exclude exactly the proven collisions and
+say how many; ``--include-colliding`` keeps them; the scene is in the fingerprint; a URDF without
+collision geometry maps as before, with ``collision_free`` null and one warning line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.cli import main
+from pipeline.model.config import load_config
+from tests.collision_reference import brute_force, ur5_scene_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cli(argv: list, capsys) -> tuple[int, str, str]:
+    capsys.readouterr()
+    try:
+        main([str(a) for a in argv])
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+@pytest.fixture(scope="module")
+def ur5_map(tmp_path_factory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("ur5scene")
+    cfg = ur5_scene_config(tmp)
+    out = tmp / "out"
+    from pipeline.api import run_map
+
+    run_map(cfg, out, scheduler="sync", chunk=240)
+    return cfg, out
+
+
+def _capability(out: Path) -> pl.DataFrame:
+    return pl.read_parquet(sorted((out / "capability").glob("part-*.parquet"))).sort("config_id")
+
+
+def test_every_touching_configuration_is_flagged(ur5_map):
+    cfg_path, out = ur5_map
+    cfg = load_config("ur5", cfg_path)
+    cap = _capability(out)
+    q = cfg.grid.chunk(0, cfg.grid.size, 0)
+    dmin, touch, exact_touch = brute_force(cfg.robot.urdf, q, "convex")
+    assert cap.height == len(q) and cap["collision_free"].null_count() == 0
+    assert np.array_equal(cap["collision_free"].to_numpy(), ~touch)
+    assert np.array_equal(cap["colliding"].to_numpy(), exact_touch)
+    np.testing.assert_allclose(cap["min_distance"].to_numpy(), dmin, atol=1e-6, rtol=0)
+    assert exact_touch.sum() > 0 and touch.sum() > exact_touch.sum()
+    hit = cap.filter(~pl.col("collision_free"))["closest_pair"]
+    assert hit.null_count() == 0 and all("|" in s for s in hit)
+    field = pq.read_schema(sorted((out / "capability").glob("part-*.parquet"))[0]).field("min_distance")
+    assert field.metadata[b"unit"] == b"m"
+    man = (out / "manifest.json").read_text()
+    assert "meshes as convex hulls" in man
+
+
+def test_stats_exclude_exactly_the_proven_collisions(ur5_map, capsys):
+    cfg_path, out = ur5_map
+    n_coll = int(_capability(out)["colliding"].sum())
+    code, stdout, _ = cli(["stats", "ur5", "--out", out, "--scheduler", "sync", "--quiet"], capsys)
+    assert code == 0, stdout
+    assert f"in collision excluded (original: {n_coll})" in stdout
+    stats = pl.read_parquet(out / "stats" / "part-original.parquet")
+    assert set(stats["n_configs"].to_list()) == {720 - n_coll}
+    code, stdout, _ = cli(["stats", "ur5", "--out", out, "--scheduler", "sync", "--quiet", "--include-colliding"], capsys)
+    assert code == 0 and "in collision excluded" not in stdout
+    assert set(pl.read_parquet(out / "stats" / "part-original.parquet")["n_configs"].to_list()) == {720}
+
+
+def test_select_workspace_excludes_exactly_the_proven_collisions(ur5_map):
+    from pipeline.jobs.selection import run_selection
+
+    cfg_path, out = ur5_map
+    cfg = load_config("ur5", cfg_path)
+    colliding = _capability(out)["colliding"].to_numpy()
+    cat = ROOT / "catalogs" / "panda_joint_drives.csv"
+    sel = run_selection(cfg, workspace=True, mode="all", scheduler="sync", catalog=cat)
+    q = cfg.grid.chunk(0, cfg.grid.size, 0)
+    assert np.array_equal(sel.problem.q, q[~colliding])
+    assert f"{int(colliding.sum())} in proven collision excluded" in sel.where
+    sel = run_selection(cfg, workspace=True, mode="all", scheduler="sync", catalog=cat, include_colliding=True)
+    assert len(sel.problem.q) == len(q)
+
+
+def test_scene_and_base_pose_are_in_the_fingerprint(tmp_path):
+    cfg = load_config("ur5", ur5_scene_config(tmp_path))
+    moved = ur5_scene_config(tmp_path).read_text().replace("position = [0.55, 0.1, 0.2]", "position = [0.56, 0.1, 0.2]")
+    p = tmp_path / "moved.toml"
+    p.write_text(moved)
+    assert load_config("ur5", p).fingerprint() != cfg.fingerprint()
+    from pipeline.model.scene import Pose
+
+    turned = dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, base=Pose(position=(0.0, 0.0, 0.1))))
+    assert turned.fingerprint() != cfg.fingerprint()
+
+
+def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
+    src = (ROOT / "configs" / "planar2.toml").read_text()
+    urdf = ROOT / "configs" / "urdf" / "planar2.urdf"
+    assert "<collision" not in urdf.read_text()
+    text = src.replace('urdf = "urdf/planar2.urdf"', f'urdf = "{urdf}"')
+    text = text.split("[grid]")[0] + '[grid]\nkind = "random"\ncount = 6\nseed = 2\n'
+    p = tmp_path / "p2.toml"
+    p.write_text(text)
+    code, _, err = cli(["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync", "--quiet"], capsys)
+    assert code == 0, err
+    assert err.count("collisions not checked") == 1
+    cap = pl.read_parquet(sorted((tmp_path / "o" / "capability").glob("*.parquet")))
+    assert cap["collision_free"].null_count() == cap.height == 6
+    assert cap["colliding"].null_count() == 6
