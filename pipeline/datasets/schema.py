@@ -802,6 +802,16 @@ TASKSPACE: tuple[Spec | Group, ...] = (
         "key into capability/ and dcc/: pose_id * B + branch (null when not reached)",
         "config_ids",
     ),
+    # --- collisions (issue 35): reached means reached collision-free ---
+    Spec(
+        "collision_dropped",
+        I32,
+        "-",
+        "IK branches of this target dropped as not proven collision-free (pipeline.dce.collision); null: "
+        "collisions not checked",
+        "collision_free_branches:dropped",
+        null="collisions not checked",
+    ),
 )
 
 VOXELS: tuple[Spec | Group, ...] = (

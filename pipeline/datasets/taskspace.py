@@ -71,6 +71,7 @@ class _Targets:
     quat: np.ndarray | None
     sol: Solutions
     config_id: np.ndarray
+    dropped: np.ndarray | None = None  # (T,) colliding branches dropped per target; None: not checked
 
     @property
     def t(self) -> np.ndarray:
@@ -98,6 +99,9 @@ TASKSPACE_BUILDERS: dict[str, Callable[[_Targets, Any], pa.Array]] = {
     "Solutions.rot_err": lambda r, _: r.oriented(lambda _: r.sol.rot_err),
     "Solutions.q": lambda r, i: pa.array(r.sol.q[:, i]),
     "config_ids": lambda r, _: pa.array(r.config_id, pa.int64(), mask=~r.reached),
+    "collision_free_branches:dropped": lambda r, _: (
+        pa.nulls(len(r.t), pa.int32()) if r.dropped is None else pa.array(r.dropped[r.t].astype(np.int32))
+    ),
 }
 
 
@@ -111,11 +115,12 @@ def taskspace_table(
     sol: Solutions,
     config_id: np.ndarray,
     metadata: dict,
+    dropped: np.ndarray | None = None,
 ) -> pa.Table:
     """``taskspace/`` rows of one chunk: per-target arrays indexed by ``sol.target``
     (:class:`pipeline.dce.ik.Solutions`), ``config_id`` (S,) for the solutions; the columns of
     :data:`pipeline.datasets.schema.TASKSPACE`, each built from its source by :data:`TASKSPACE_BUILDERS`."""
-    rows = _Targets(pose_id, voxel_id, orientation_id, position, quat, sol, config_id)
+    rows = _Targets(pose_id, voxel_id, orientation_id, position, quat, sol, config_id, dropped)
     specs = taskspace_columns(sol.q.shape[1], quat is None)
     return pa.table([TASKSPACE_BUILDERS[c.source](rows, c.key) for c in specs], schema=arrow_schema(specs, metadata))
 

@@ -26,12 +26,16 @@ the others have d >= L > d_best). Hence, with margin μ [m]:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from pipeline.dce.rigid import _joint_axis
 from pipeline.model.collision_geometry import WORLD, CollisionModel, Shape
+
+if TYPE_CHECKING:
+    from pipeline.dce.ik import Solutions
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -279,3 +283,32 @@ def check_collisions(cm: CollisionModel, model: pin.Model, q: np.ndarray) -> Col
         closest_pair=pair.astype(np.int64),
         names=tuple(cm.pair_names(p) for p in range(len(cm.pairs))),
     )
+
+
+def collision_free_branches(
+    cm: CollisionModel | None, model: pin.Model, sol: Solutions, config_id: np.ndarray, n_targets: int
+) -> tuple[Solutions, np.ndarray, np.ndarray | None]:
+    """A task-space map's IK solutions with only the branches proven ``collision_free`` kept
+    ("reached" means reached collision-free): the rows of the other reached branches are dropped,
+    and a target left with no row keeps its first one as not reached (branch −1, as a target the IK
+    missed). Returns (solutions, config ids (S',), branches dropped per target (n_targets,), None
+    without collision geometry: nothing is dropped)."""
+    from pipeline.dce.ik import Solutions
+
+    if cm is None:
+        return sol, config_id, None
+    ok = sol.branch >= 0
+    drop = np.zeros(len(ok), dtype=bool)
+    if ok.any():
+        drop[ok] = ~check_collisions(cm, model, sol.q[ok]).collision_free
+    dropped = np.bincount(sol.target[drop], minlength=n_targets)
+    kept = np.zeros(n_targets, dtype=bool)
+    kept[sol.target[~drop]] = True
+    lost = np.flatnonzero(drop & ~kept[sol.target])
+    first = lost[np.unique(sol.target[lost], return_index=True)[1]]
+    branch, cid = sol.branch.copy(), config_id.copy()
+    branch[first], cid[first] = -1, -1
+    keep = ~drop
+    keep[first] = True
+    out = Solutions(sol.target[keep], branch[keep], sol.q[keep], sol.pos_err[keep], sol.rot_err[keep])
+    return out, cid[keep], dropped

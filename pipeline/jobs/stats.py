@@ -367,12 +367,7 @@ def run_stats(
         cap_names = pq.read_schema(src).names
     payload = payload_summary(parts, cap_names)
     folder = loc / "stats"
-    settings = json.loads(scfg.to_json())
-    if include_colliding:
-        settings["include_colliding"] = True  # another result: the derived output says so
-    prov = derived.provenance(man.fingerprint, settings, "stats")
-    if not man.complete:
-        prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
+    prov = _provenance(man, scfg, parts, include_colliding)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         derived.drop_output_manifest(folder)  # from here until the manifest is written last: no stats
@@ -394,6 +389,18 @@ def run_stats(
         time.perf_counter() - t0,
         {k: v.colliding for k, v in total.items()} if "colliding" in cap_names and not include_colliding else None,
     )
+
+
+def _provenance(man: Manifest, scfg: StatsConfig, parts: list[str], include_colliding: bool) -> dict:
+    """The stats output's provenance: the map's fingerprint, the settings (``include_colliding``
+    when set: another result), the parts read by an ``--allow-partial`` run."""
+    settings = json.loads(scfg.to_json())
+    if include_colliding:
+        settings["include_colliding"] = True
+    prov = derived.provenance(man.fingerprint, settings, "stats")
+    if not man.complete:
+        prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
+    return prov
 
 
 def _write_payload_parts(folder: Location, total: dict, payload: pl.DataFrame | None, meta: dict) -> list[Location]:

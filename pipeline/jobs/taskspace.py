@@ -38,6 +38,7 @@ from pipeline.datasets.storage import (
     run_lock,
     write_atomic,
 )
+from pipeline.dce.collision import collision_free_branches
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
 from pipeline.errors import ConfigError, WorkerError
 from pipeline.jobs import interrupt
@@ -164,8 +165,10 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         raise WorkerError("this worker's dcmap package differs from the client's: install the same version")
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
-    t_ik = time.perf_counter() - t0
     rob = job_robot(job)
+    n_targets = len(targets["pose_id"])
+    sol, config_id, dropped = collision_free_branches(job.collision, rob.model, sol, config_id, n_targets)
+    t_ik = time.perf_counter() - t0
     ok = sol.branch >= 0
     caps, dccs, flags = _evaluate(job, rob, sol.q[ok], config_id[ok])
     t_dce = time.perf_counter() - t0 - t_ik
@@ -182,6 +185,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         sol=sol,
         config_id=config_id,
         metadata=_meta(job, "taskspace"),
+        dropped=dropped,
     )
     write_atomic(tt, out_location(job.out) / "taskspace" / taskspace_part(ch.index), durable=False)
     return {
@@ -191,6 +195,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         "solutions": int(ok.sum()),
         "ik_seconds": t_ik,
         "dce_seconds": t_dce,
+        "colliding_branches": 0 if dropped is None else int(dropped.sum()),
         **flags,
     }
 
@@ -333,6 +338,7 @@ def _run_chunks(st: MapStart, manifest: Manifest, summary: Summary, lock: RunLoc
     assert isinstance(grid, TaskGrid)
     todo = iter(todo_chunks)
     totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
+    totals["colliding_branches"] = 0
 
     def add(res: dict) -> None:
         summary.add(res)
