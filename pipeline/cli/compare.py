@@ -37,6 +37,8 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
     a, b = summary["a"]["label"], summary["b"]["label"]
     tol = summary["tolerance"]
     lines = [f"compare {a} -> {b}: {summary['configurations']} configurations (tolerance {100 * tol:g} %)"]
+    if summary.get("colliding_excluded"):
+        lines[0] += f"; {summary['colliding_excluded']} in proven collision excluded"
     names = dict(PRINTED) | {q: q for q in summary["quantities"] if q not in dict(PRINTED)}
     for q, label in names.items():
         s = summary["quantities"].get(q)
@@ -80,6 +82,7 @@ def compare_cmd(
     ),
     as_json: bool = flag("print the summary as JSON (key path e.g. quantities.alpha_pct.ratio.median)", "--json"),
     no_figures: bool = flag("skip the figures (hypersurface overlay, ratio histogram)", "--no-figures"),
+    include_colliding: bool = flag("keep the configurations in proven collision (column colliding)", "--include-colliding"),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Compare two designs: two actuator sets of one run, or two runs of the same robot and grid
@@ -92,7 +95,9 @@ def compare_cmd(
     from pipeline.viz.compare import run_compare
 
     quiet(quiet_)
-    cmp, files, _ = run_compare(out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures)
+    cmp, files, _ = run_compare(
+        out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures, include_colliding=include_colliding
+    )
     rows = cmp.config_rows(config_ids or [])
     if as_json:
         typer.echo(jsonio.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))

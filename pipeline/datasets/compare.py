@@ -189,6 +189,19 @@ def _read_side(side: Side, cols: list[str]) -> pl.DataFrame:
     return collect_columns(parts, ["actuator_set", *cols], pl.col("actuator_set") == side.set).drop("actuator_set")
 
 
+def colliding_ids(side: Side) -> set[int]:
+    """The config ids of a side in proven collision (capability column ``colliding`` true)."""
+    import polars as pl
+
+    from pipeline.datasets.storage import read_schema
+
+    parts: list[Location] = sorted((side.out / "capability").glob("part-*.parquet"))
+    if not parts or "colliding" not in read_schema(parts[0]).names:
+        return set()
+    f = _read_side(side, ["config_id", "colliding"]).filter(pl.col("colliding").fill_null(False))
+    return set(f["config_id"].to_list())
+
+
 def compare_frame(a: Side, b: Side) -> tuple[pl.DataFrame, list[Column], dict[str, tuple[str, str]], list[str]]:
     """The per-configuration comparison frame of two sides, its columns (with units), the
     compared quantities and the limiting columns."""
@@ -325,24 +338,43 @@ def summarize(cmp: Comparison) -> dict:
 
 
 def compare_runs(
-    out: str, out2: str | None = None, *, sets: tuple[str, str] | None = None, tolerance: float = TOLERANCE
+    out: str,
+    out2: str | None = None,
+    *,
+    sets: tuple[str, str] | None = None,
+    tolerance: float = TOLERANCE,
+    include_colliding: bool = False,
 ) -> Comparison:
-    """Compare two sides (:func:`resolve_sides`) in memory: the frame, its columns, the summary."""
+    """Compare two sides (:func:`resolve_sides`) in memory: the frame, its columns, the summary.
+    Configurations in proven collision on either side are left out (their count in the summary's
+    ``colliding_excluded``) unless ``include_colliding``."""
+    import polars as pl
+
     if not (0 <= tolerance < 1):
         raise InputError(f"expected a relative tolerance in [0, 1), got {tolerance!r}", "--tolerance")
     a, b = resolve_sides(out, out2, sets)
     frame, cols, qs, lims = compare_frame(a, b)
+    hit = set() if include_colliding else colliding_ids(a) | colliding_ids(b)
+    n_hit = 0
+    if hit:
+        gone = pl.col("config_id").is_in(sorted(hit))
+        n_hit = int(frame.select(gone.sum()).item())
+        frame = frame.filter(~gone)
     if not frame.height:
         raise OutputError("no configuration in common (joined on config_id)", str(b.out))
     cmp = Comparison(a, b, tolerance, frame, cols, qs, lims)
     cmp.summary = summarize(cmp)
+    cmp.summary["colliding_excluded"] = None if include_colliding else n_hit
     return cmp
 
 
 def compare_settings(cmp: Comparison) -> dict:
     """The settings a ``compare/`` output is built with (their hash is its settings hash)."""
     other = None if cmp.a.out == cmp.b.out else cmp.b.manifest.fingerprint
-    return {"a": cmp.a.set, "b": cmp.b.set, "tolerance": cmp.tolerance, "other_fingerprint": other}
+    out = {"a": cmp.a.set, "b": cmp.b.set, "tolerance": cmp.tolerance, "other_fingerprint": other}
+    if cmp.summary.get("colliding_excluded", 0) is None:
+        out["include_colliding"] = True  # another result: the derived output says so
+    return out
 
 
 def write_compare(cmp: Comparison, figures: list[Location] | None = None) -> list[Location]:

@@ -158,13 +158,15 @@ def run_compare(
     sets: tuple[str, str] | None = None,
     tolerance: float | None = None,
     figures: bool = True,
+    include_colliding: bool = False,
 ) -> tuple[Comparison, list[Location], str | None]:
     """``dcmap compare``: compare (:func:`pipeline.datasets.compare.compare_runs`), write the
     figures and the ``compare/`` dataset into the first run; (comparison, files, overlay note)."""
     from pipeline.datasets import derived
     from pipeline.datasets.compare import TOLERANCE, compare_runs, write_compare
 
-    cmp = compare_runs(out, out2, sets=sets, tolerance=TOLERANCE if tolerance is None else tolerance)
+    tol = TOLERANCE if tolerance is None else tolerance
+    cmp = compare_runs(out, out2, sets=sets, tolerance=tol, include_colliding=include_colliding)
     derived.drop_output_manifest(cmp.a.out / "compare")  # absent until write_compare writes it last
     files, note = write_compare_figures(cmp, cmp.a.out / "compare") if figures else ([], None)
     if note:
