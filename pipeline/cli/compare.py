@@ -111,6 +111,7 @@ def compare_cmd(
 def report_cmd(
     out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
     allow_partial: bool = allow_partial_option(),
+    include_colliding: bool = flag("keep the configurations in proven collision (column colliding)", "--include-colliding"),
     quiet_: bool = quiet_option(),
 ) -> None:
     """One self-contained HTML page of the run, OUT/report.html (no network needed to open it):
@@ -120,5 +121,5 @@ def report_cmd(
     from pipeline.viz.report import run_report
 
     quiet(quiet_)
-    path, n = run_report(out, allow_partial=allow_partial)
+    path, n = run_report(out, allow_partial=allow_partial, include_colliding=include_colliding)
     typer.echo(f"wrote {path} ({n} figures embedded)")

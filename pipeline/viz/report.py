@@ -62,9 +62,11 @@ def num_cell(key: str, v: Any) -> str:  # a JSON number or None
     return f'<td data-key="{esc(key)}" data-value="{float(v)!r}">{float(v):.4g}</td>'
 
 
-def headline(out: Location) -> dict[str, dict]:
-    """Per actuator set: ``n``, ``singular``, ``gravity_infeasible``, per quantity of
-    :data:`HEADLINE` min / median / max (null values left out), per point the share satisfied."""
+def headline(out: Location, include_colliding: bool = False) -> dict[str, dict]:
+    """Per actuator set: ``n``, ``singular``, ``gravity_infeasible``, ``colliding`` (configurations
+    in proven collision, left out of everything else unless ``include_colliding``; None: not
+    checked), per quantity of :data:`HEADLINE` min / median / max (null values left out), per
+    point the share satisfied."""
     import polars as pl
 
     from pipeline.datasets.storage import read_schema, scan_parts
@@ -82,10 +84,12 @@ def headline(out: Location) -> dict[str, dict]:
         aggs += [pl.col(c).min().alias(f"{c}|min"), pl.col(c).median().alias(f"{c}|median")]
         aggs.append(pl.col(c).max().alias(f"{c}|max"))
     aggs += [pl.col(c).cast(pl.Float64).mean().alias(f"{c}|share") for c in pts]
-    frame = scan_parts(parts).group_by("actuator_set").agg(aggs).collect().sort("actuator_set")
+    lf, hit = _without_colliding(scan_parts(parts), names, include_colliding)
+    frame = lf.group_by("actuator_set").agg(aggs).collect().sort("actuator_set")
     out_: dict[str, dict] = {}
     for row in frame.iter_rows(named=True):
         d: dict = {k: int(row[k]) for k in ("n", "singular", "gravity_infeasible")}
+        d["colliding"] = None if hit is None else hit.get(str(row["actuator_set"]), 0)
         for c in qs:
             d[c] = {s: row[f"{c}|{s}"] for s in ("min", "median", "max")}
         d["points"] = {c[6:-10]: row[f"{c}|share"] for c in pts}
@@ -93,8 +97,24 @@ def headline(out: Location) -> dict[str, dict]:
     return out_
 
 
-def worst_configurations(out: Location, n_joints: int, k: int = WORST) -> pl.DataFrame:
-    """Per set the ``k`` lowest-α configurations (‖v̇‖_b where α is null), ties by config_id."""
+def _without_colliding(lf: pl.LazyFrame, names: list[str], include: bool) -> tuple[pl.LazyFrame, dict | None]:
+    """The capability rows without those in proven collision (unless ``include``), and the count
+    left out per actuator set (None: the map has no collision columns checked, or ``include``)."""
+    import polars as pl
+
+    if include or "colliding" not in names:
+        return lf, None
+    proven = pl.col("colliding").fill_null(False)
+    counts = lf.group_by("actuator_set").agg(proven.sum().alias("n"), pl.col("colliding").is_null().all().alias("off"))
+    c = counts.collect()
+    if c.height and bool(c["off"].all()):
+        return lf, None
+    return lf.filter(~proven), {str(r["actuator_set"]): int(r["n"]) for r in c.iter_rows(named=True)}
+
+
+def worst_configurations(out: Location, n_joints: int, k: int = WORST, include_colliding: bool = False) -> pl.DataFrame:
+    """Per set the ``k`` lowest-α configurations (‖v̇‖_b where α is null), ties by config_id; those
+    in proven collision left out unless ``include_colliding``."""
     import polars as pl
 
     from pipeline.datasets.storage import scan_parts
@@ -103,6 +123,7 @@ def worst_configurations(out: Location, n_joints: int, k: int = WORST) -> pl.Dat
     q = [f"q{i}" for i in range(1, n_joints + 1)]
     lf = scan_parts(parts)
     names = lf.collect_schema().names()
+    lf, _ = _without_colliding(lf, names, include_colliding)
     lim = [c for c in ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment") if c in names]
     cols = ["actuator_set", "config_id", *q, *[c for c in HEADLINE if c in names], *lim]
     key = pl.coalesce(pl.col("alpha_pct"), pl.col("acc_lin_max")) if "alpha_pct" in names else pl.col("acc_lin_max")
@@ -155,6 +176,8 @@ def headline_section(head: dict[str, dict]) -> str:
         ("singular", ["singular"]),
         ("gravity-infeasible", ["gravity_infeasible"]),
     ]
+    if first.get("colliding") is not None:
+        spec.insert(1, ("in proven collision (left out of the rest)", ["colliding"]))
     for c, (label, unit) in HEADLINE.items():
         if c in first:
             spec += [(f"{label} {st} [{unit}]", [c, st]) for st in ("min", "median", "max")]
@@ -271,7 +294,9 @@ def recording_section(out: Location, robot: str) -> str:
     )
 
 
-def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manifest, int]:
+def build_report(
+    out: Location, allow_partial: bool = False, include_colliding: bool = False
+) -> tuple[str, Manifest, int]:
     """The report's HTML text, the run's manifest and the number of embedded figures."""
     from pipeline.datasets import derived
     from pipeline.datasets.compare import compare_runs, run_sets
@@ -280,7 +305,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats", out / "figures"])
     robot = str(man.robot)
-    head = headline(out)
+    head = headline(out, include_colliding)
     n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None
     if n_joints is None:
         from pipeline.model.config import load_config
@@ -290,7 +315,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
     sets = [s for s in run_sets(man) if s in head] or sorted(head)
     comparisons = ""
     for other in sets[1:]:
-        text, k = comparison_section(compare_runs(str(out), sets=(sets[0], other)))
+        text, k = comparison_section(compare_runs(str(out), sets=(sets[0], other), include_colliding=include_colliding))
         comparisons += text
         count += k
     parts = [
@@ -301,7 +326,7 @@ def build_report(out: Location, allow_partial: bool = False) -> tuple[str, Manif
         headline_section(head),
         figs,
         f"<h2>Comparison of the sets</h2>{comparisons}" if comparisons else "",
-        worst_section(worst_configurations(out, n_joints)),
+        worst_section(worst_configurations(out, n_joints, include_colliding=include_colliding)),
         recording_section(out, robot),
     ]
     doc = (
@@ -331,11 +356,13 @@ def write_report(text: str, out: Location, man: Manifest) -> Location:
     return path
 
 
-def run_report(out: str | Location, allow_partial: bool = False) -> tuple[Location, int]:
+def run_report(
+    out: str | Location, allow_partial: bool = False, include_colliding: bool = False
+) -> tuple[Location, int]:
     """``dcmap report OUT``: build and write the report; (its path, the embedded figure count).
     ``OUT``: a robot name (``outputs/<name>``), an output directory or an object-store URL."""
     from pipeline.datasets.query import resolve_out
 
     loc = resolve_out(out) if isinstance(out, str) else out_location(out)
-    text, man, count = build_report(loc, allow_partial)
+    text, man, count = build_report(loc, allow_partial, include_colliding)
     return write_report(text, loc, man), count
