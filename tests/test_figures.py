@@ -163,7 +163,7 @@ def test_picked_configurations_are_those_of_a_sort_of_the_whole_table(figs):
     from pipeline.viz.figures import _pick_configurations
 
     out, _ = figs
-    chosen, angular, sets = _pick_configurations(out)
+    chosen, angular, sets, _ = _pick_configurations(out)
     cap = pl.read_parquet(str(out / "capability" / "part-*.parquet"))
     assert sets == sorted(cap["actuator_set"].unique().to_list()) and angular
     for s in sets:

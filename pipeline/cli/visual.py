@@ -122,6 +122,9 @@ def plot_cmd(
         None, "--actuators", metavar="SET", help="actuator set of the arrows with --config-id (default: the first)"
     ),
     allow_partial: bool = allow_partial_option(),
+    include_colliding: bool = typer.Option(
+        False, "--include-colliding", help="let the DCC figures pick configurations in proven collision"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Figures (PNG 200 dpi + SVG) in OUT/figures/ (uploaded there for an object-store OUT): DCCs
@@ -147,8 +150,9 @@ def plot_cmd(
         return
     from pipeline.viz.figures import run_plot
 
-    files = run_plot(o, allow_partial=allow_partial)
-    typer.echo(f"wrote {len(files)} figure files -> {o / 'figures'}")
+    files = run_plot(o, allow_partial=allow_partial, include_colliding=include_colliding)
+    coll = "" if files.colliding_excluded is None else f" ({files.colliding_excluded} in proven collision left out)"
+    typer.echo(f"wrote {len(files)} figure files -> {o / 'figures'}{coll}")
 
 
 #: Seconds a starting viewer must survive to count as started (a viewer without a usable

@@ -32,6 +32,7 @@ from pipeline.datasets.storage import (
     clean_dead_temps,
     collect_columns,
     out_location,
+    read_schema,
     reads_output,
     storage_errors,
 )
@@ -214,10 +215,20 @@ def _write(fig: Figure, path: Location) -> list[Location]:
     return out
 
 
-def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]], bool, list[str]]:
+class Figures(list):
+    """The figure files :func:`run_plot` wrote, and how many configurations in proven collision it
+    left out of the choice of the DCC configurations (None: not checked, or kept)."""
+
+    colliding_excluded: int | None = None
+
+
+def _pick_configurations(
+    out: Location, include_colliding: bool = False
+) -> tuple[dict[str, list[tuple[str, int]]], bool, list[str], int | None]:
     """Per actuator set, the worst, median and best configuration by α (by ‖v̇‖_b where α is null:
-    arms with fewer task rows than joints) among the non-singular ones, in the order of a sort by
-    (value, config_id) with nulls first; whether the arm has angular rows; the sets, sorted.
+    arms with fewer task rows than joints) among the non-singular ones not in proven collision
+    (unless ``include_colliding``), in the order of a sort by (value, config_id) with nulls first;
+    whether the arm has angular rows; the sets, sorted; the configurations in collision left out.
 
     Reads four columns part by part and keeps 16 bytes per configuration (value, id), not the
     table."""
@@ -228,11 +239,17 @@ def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]
     ids: dict[str, list[np.ndarray]] = {}
     angular = any_alpha = False
     sets: set[str] = set()
+    hit: int | None = None
     for p in parts(out, "capability"):
-        f = collect_columns([p], cols)
+        checked = not include_colliding and "colliding" in read_schema(p).names
+        f = collect_columns([p], cols + (["colliding"] if checked else []))
         sets.update(f["actuator_set"].unique().to_list())
         angular = angular or bool(f["acc_ang_max"].is_not_null().any())
         any_alpha = any_alpha or f["alpha_pct"].null_count() < f.height
+        if checked and f["colliding"].null_count() < f.height:
+            proven = pl.col("colliding").fill_null(False)
+            hit = (hit or 0) + int(f.filter(~pl.col("singular") & proven).height)
+            f = f.filter(~proven)
         f = f.filter(~pl.col("singular"))
         for (name,), g in f.group_by(["actuator_set"]):
             ids.setdefault(str(name), []).append(g["config_id"].to_numpy())
@@ -249,12 +266,12 @@ def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]
         srt = i[order]
         mid = int(srt[len(srt) // 2])
         chosen[name] = [(f"worst_{tag}", int(srt[0])), (f"median_{tag}", mid), (f"best_{tag}", int(srt[-1]))]
-    return chosen, angular, sorted(sets)
+    return chosen, angular, sorted(sets), hit
 
 
 @storage_errors
 @reads_output
-def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
+def run_plot(out: str | Location, allow_partial: bool = False, include_colliding: bool = False) -> Figures:
     """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
     an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /
     ``hypersurface_*`` figures of an earlier run that this one no longer makes. Refuses an
@@ -276,7 +293,7 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
         clean_dead_temps(figdir)
     except OSError as exc:
         raise OutputError(f"cannot create the figures directory ({exc})", str(figdir)) from None
-    chosen, angular, sets = _pick_configurations(out)
+    chosen, angular, sets, hit = _pick_configurations(out, include_colliding)
     stats = read_stats(out)
     nfig = sum(len(v) for v in chosen.values())
     if stats is not None:
@@ -296,7 +313,9 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
         ),
         written,
     )
-    return written
+    files = Figures(written)
+    files.colliding_excluded = hit
+    return files
 
 
 def _dcc_figures(
