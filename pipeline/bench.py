@@ -49,6 +49,10 @@ configurations within the joint limits, this machine):
   line through both separates the fixed start-up cost from the cost per voxel) (target < 1 h), with
   the UR arms' closed-form IK (:mod:`pipeline.dce.ik_ur`); ``taskspace_ur5_ik_vs_dce``: the ratio of
   the workers' IK time to their DCE time in the larger map (target ≤ 4).
+- ``map_ur5_collisions_convex_100000``: a UR5 map of 10⁵ random configurations collision-checked
+  in a scene (table, box, floor; hulls: :func:`collision_map_rates`), and
+  ``map_ur5_collisions_vs_unchecked``: its ratio to the same map without collision geometry, in
+  the same run (target ≥ 0.3).
 
 In-process rates are CPU time of this process (best of a few repeats), so that other load on
 the machine inflates them less; glibc's allocator is set up as in the map's workers
@@ -286,6 +290,49 @@ def map_run(
     return count / dt, peak
 
 
+#: the scene of the collision bench line: a table under the UR5's base, a box in front, the floor
+BENCH_SCENE = """
+[scene]
+floor = true
+meshes = "convex"
+[[scene.objects]]
+name = "table"
+shape = "box"
+size = [1.2, 1.0, 0.05]
+position = [0.0, 0.0, -0.03]
+[[scene.objects]]
+name = "box"
+shape = "box"
+size = [0.25, 0.3, 0.4]
+position = [0.55, 0.1, 0.2]
+"""
+
+
+def collision_map_rates(count: int) -> tuple[float, float]:
+    """End-to-end ``map`` of ``count`` random UR5 configurations (2 local workers, full columns),
+    collision-checked in :data:`BENCH_SCENE` (``meshes = "convex"``) and the same map of the URDF
+    with its ``<collision>`` elements removed (nothing checked), back to back; (cfg/s, cfg/s)."""
+    import re
+
+    urdf = Path(load_config("ur5").robot.urdf)
+    text = (REPO / "configs/ur5.toml").read_text()
+    head, body = text[: text.index("[grid]")], text[text.index("[[actuator_sets]]") :]
+    grid = f"[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n"
+    rates = []
+    with tempfile.TemporaryDirectory() as tmp:
+        bare = Path(tmp) / "ur5_bare.urdf"
+        bare.write_text(re.sub(r"<collision>.*?</collision>", "", urdf.read_text(), flags=re.S))
+        for checked in (True, False):
+            cfg = Path(tmp) / f"ur5_{checked}.toml"
+            u = urdf if checked else bare
+            rob = re.sub(r'urdf = "[^"]*"', f'urdf = "{u}"', head)
+            cfg.write_text(rob + grid + body + "\n[run]\nchunk = 25000\n" + (BENCH_SCENE if checked else ""))
+            cmd = [sys.executable, "-m", "pipeline", "map", str(cfg), "--config", str(cfg), "--quiet"]
+            dt, _ = timed([*cmd, "--out", f"{tmp}/out_{checked}", "--workers", "2"])
+            rates.append(count / dt)
+    return rates[0], rates[1]
+
+
 def record_run(out: str, count: int) -> tuple[float, float]:
     """``record --all`` (every configuration on the timeline) of the map in ``out``; (cfg/s, peak RSS MiB)."""
     dt, peak = timed([sys.executable, "-m", "pipeline", "record", "bench", "--out", out, "--all", "--quiet"])
@@ -506,6 +553,13 @@ def main() -> None:
     line("select_workspace_optimize_vs_heuristic", opt / heur, "ratio")
     if "--no-map" in sys.argv:
         return
+    checked, unchecked = collision_map_rates(100_000)
+    line("map_ur5_collisions_convex_100000", checked, "cfg/s end to end (table, box, floor; meshes as convex hulls)")
+    line(
+        "map_ur5_collisions_vs_unchecked",
+        checked / unchecked,
+        "ratio to the same map without collision geometry (target >= 0.3)",
+    )
     for count in (100_000, 1_000_000):
         rate, peak = map_run(count, ["--no-velocity", "--columns", "summary"])
         line(f"map_static_summary_{count}", rate, "cfg/s end to end")
