@@ -93,7 +93,9 @@ def brute_force(urdf: str, q: np.ndarray, meshes: str) -> tuple[np.ndarray, np.n
         d = []
         for k, cp in enumerate(geom.collisionPairs):
             v = gdata.distanceResults[k].min_distance
-            mesh = meshes == "exact" and any(isinstance(objs[i].geometry, coal.BVHModelBase) for i in (cp.first, cp.second))
+            mesh = meshes == "exact" and any(
+                isinstance(objs[i].geometry, coal.BVHModelBase) for i in (cp.first, cp.second)
+            )
             d.append((max(v, 0.0) if mesh else v, not ({cp.first, cp.second} & hull)))
         dmin.append(min(v for v, _ in d))
         touch.append(any(v <= MARGIN for v, _ in d))

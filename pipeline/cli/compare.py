@@ -82,7 +82,9 @@ def compare_cmd(
     ),
     as_json: bool = flag("print the summary as JSON (key path e.g. quantities.alpha_pct.ratio.median)", "--json"),
     no_figures: bool = flag("skip the figures (hypersurface overlay, ratio histogram)", "--no-figures"),
-    include_colliding: bool = flag("keep the configurations in proven collision (column colliding)", "--include-colliding"),
+    include_colliding: bool = flag(
+        "keep the configurations in proven collision (column colliding)", "--include-colliding"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Compare two designs: two actuator sets of one run, or two runs of the same robot and grid
@@ -111,7 +113,9 @@ def compare_cmd(
 def report_cmd(
     out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
     allow_partial: bool = allow_partial_option(),
-    include_colliding: bool = flag("keep the configurations in proven collision (column colliding)", "--include-colliding"),
+    include_colliding: bool = flag(
+        "keep the configurations in proven collision (column colliding)", "--include-colliding"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """One self-contained HTML page of the run, OUT/report.html (no network needed to open it):

@@ -94,7 +94,7 @@ def select_cmd(
     sel = run_selection(
         cfg, method=method, catalog=catalog, points=pts, q=qv, workspace=workspace, mode=mode, scheduler=scheduler,
         workers=workers, include_colliding=include_colliding,
-    )
+    )  # fmt: skip
     files = api.write_selection(sel, cfg, out=out if out else default_out(robot) / "selection")
     _print_report(sel, files)
     res = sel.result

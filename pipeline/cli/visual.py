@@ -60,7 +60,11 @@ def stats_cmd(
         include_colliding=include_colliding,
     )
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
-    coll = "" if s.colliding is None else "; in collision excluded (" + ", ".join(f"{k}: {v}" for k, v in s.colliding.items()) + ")"
+    coll = (
+        ""
+        if s.colliding is None
+        else "; in collision excluded (" + ", ".join(f"{k}: {v}" for k, v in s.colliding.items()) + ")"
+    )
     typer.echo(
         f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in "
         f"{s.seconds:.2f} s; "

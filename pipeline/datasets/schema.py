@@ -502,7 +502,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "colliding",
         BOOL,
         "-",
-        "proven in contact: a pair of exact shapes (primitives, or meshes with meshes = \"exact\") within the "
+        'proven in contact: a pair of exact shapes (primitives, or meshes with meshes = "exact") within the '
         "margin; false with collision_free false: only convex hulls touch (proves nothing)",
         "Collisions.colliding",
         null="collisions not checked",
@@ -520,7 +520,7 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "closest_pair",
         STR,
         "-",
-        "the closest checked pair, \"a|b\" (link names, or scene object names; floor: the [scene] floor)",
+        'the closest checked pair, "a|b" (link names, or scene object names; floor: the [scene] floor)',
         "Collisions.closest_pair",
         null="collisions not checked, or no pair to check",
     ),

@@ -116,7 +116,12 @@ def _worst(w: str) -> Callable[[_Rows, int], pa.Array]:
 
 def _collision_column(k: str) -> Callable[[_Rows, Any], pa.Array]:
     """A collision column (:class:`pipeline.dce.collision.Collisions`), null where not checked."""
-    types = {"collision_free": pa.bool_(), "colliding": pa.bool_(), "min_distance": pa.float64(), "closest_pair": pa.string()}
+    types = {
+        "collision_free": pa.bool_(),
+        "colliding": pa.bool_(),
+        "min_distance": pa.float64(),
+        "closest_pair": pa.string(),
+    }
 
     def build(t: _Rows, _: Any) -> pa.Array:
         c = t.collisions
@@ -129,6 +134,7 @@ def _collision_column(k: str) -> Callable[[_Rows, Any], pa.Array]:
         return pa.array(getattr(c, k))
 
     return build
+
 
 #: source of :data:`pipeline.datasets.schema.CAPABILITY` -> builder (rows, expansion key) -> column.
 CAPABILITY_BUILDERS: dict[str, Callable[[_Rows, Any], pa.Array]] = {
@@ -191,9 +197,10 @@ CAPABILITY_BUILDERS: dict[str, Callable[[_Rows, Any], pa.Array]] = {
     "Capability.force_curve.vertices[..., 0]": lambda t, _: _vertices(t.cap.force_curve, 0),
     "Capability.force_curve.vertices[..., 1]": lambda t, _: _vertices(t.cap.force_curve, 1),
     "FacetDCE.actuator_of/upper_of/valid": lambda t, _: _row_actuators(t.facets, t.N),
-    **{f"Collisions.{k}": _collision_column(k) for k in ("collision_free", "colliding", "min_distance", "closest_pair")},
+    **{
+        f"Collisions.{k}": _collision_column(k) for k in ("collision_free", "colliding", "min_distance", "closest_pair")
+    },
 }
-
 
 
 def _actuator(a: np.ndarray | None) -> pa.Array:

@@ -177,7 +177,11 @@ class _SphereTable:
 def _sphere_table(cm: CollisionModel) -> _SphereTable:
     first = np.cumsum([0] + [len(s.spheres) for s in cm.shapes])
     half = [s.kind == "halfspace" for s in cm.shapes]
-    i, j, start, bounded, hs = [], [], [], [], []
+    i: list[int] = []
+    j: list[int] = []
+    start: list[int] = []
+    bounded: list[int] = []
+    hs: list[tuple[int, int, int]] = []
     for col, (a, b) in enumerate(cm.pairs.tolist()):
         if half[a] or half[b]:
             hs.append((col, a, b) if half[a] else (col, b, a))
@@ -190,8 +194,14 @@ def _sphere_table(cm: CollisionModel) -> _SphereTable:
     sph = np.concatenate([s.spheres for s in cm.shapes])
     owner = np.repeat(np.arange(len(cm.shapes)), np.diff(first))
     return _SphereTable(
-        sph[:, :3], sph[:, 3], owner, np.array(i, int), np.array(j, int), np.array(start, int),
-        np.array(bounded, int), tuple(hs),
+        sph[:, :3],
+        sph[:, 3],
+        owner,
+        np.array(i, int),
+        np.array(j, int),
+        np.array(start, int),
+        np.array(bounded, int),
+        tuple(hs),
     )
 
 

@@ -38,8 +38,8 @@ from pipeline.datasets.storage import (
     run_lock,
     write_atomic,
 )
-from pipeline.dce.collision import collision_free_branches
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
+from pipeline.dce.collision import collision_free_branches
 from pipeline.errors import ConfigError, WorkerError
 from pipeline.jobs import interrupt
 from pipeline.jobs.mapping import (

@@ -28,7 +28,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -109,8 +109,8 @@ class CollisionModel:
         """sha256 of the whole geometry (shapes, pairs, margin, mode, base): in the fingerprint."""
         h = hashlib.sha256()
         h.update(repr((self.margin, self.meshes)).encode())
-        for a in (self.pairs, self.base):
-            h.update(np.ascontiguousarray(a).tobytes())
+        for arr in (self.pairs, self.base):
+            h.update(np.ascontiguousarray(arr).tobytes())
         for s in self.shapes:
             h.update(repr((s.name, s.joint, s.kind, s.params)).encode())
             for a in (s.placement, s.vertices, s.triangles):
@@ -152,39 +152,46 @@ def _slab_spheres(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _mesh_shape(name: str, joint: int, placement: np.ndarray, V: np.ndarray, T: np.ndarray, meshes: str) -> Shape:
+    """A mesh's shape: its convex hull's vertices (qhull, through coal) in "convex" mode, else the
+    mesh itself (vertices (V, 3) [m], triangles (T, 3))."""
     if meshes == "convex":
         import coal
 
         pts = coal.StdVec_Vec3s()
         for v in V:
             pts.append(v)
-        V = np.array(coal.Convex.convexHull(pts, False, None).points(), dtype=float)
-        T = None
-    return Shape(name=name, joint=joint, placement=placement, kind="convex" if meshes == "convex" else "mesh",
-                 vertices=V, triangles=None if T is None else np.asarray(T, dtype=np.int64))
+        hull = np.array(coal.Convex.convexHull(pts, False, None).points(), dtype=float)
+        return Shape(name=name, joint=joint, placement=placement, kind="convex", vertices=hull)
+    return Shape(
+        name=name, joint=joint, placement=placement, kind="mesh", vertices=V, triangles=np.asarray(T, dtype=np.int64)
+    )
 
 
 def _from_coal(name: str, joint: int, placement: np.ndarray, geo: object, meshes: str) -> Shape:
     """A :class:`Shape` of a coal geometry loaded by Pinocchio (meshes scaled already)."""
     kind = type(geo).__name__
+    g: Any = geo  # a coal geometry (untyped bindings)
     if kind == "Box":
-        params: tuple[float, ...] = tuple(2.0 * np.asarray(geo.halfSide, dtype=float))  # type: ignore[attr-defined]
+        params: tuple[float, ...] = tuple(float(x) for x in 2.0 * np.asarray(g.halfSide, dtype=float))
         return Shape(name=name, joint=joint, placement=placement, kind="box", params=params)
     if kind == "Sphere":
-        params = (float(geo.radius),)  # type: ignore[attr-defined]
+        params = (float(g.radius),)
         return Shape(name=name, joint=joint, placement=placement, kind="sphere", params=params)
     if kind in ("Cylinder", "Capsule"):
-        params = (float(geo.radius), 2.0 * float(geo.halfLength))  # type: ignore[attr-defined]
+        params = (float(g.radius), 2.0 * float(g.halfLength))
         k = kind.lower()
         return Shape(name=name, joint=joint, placement=placement, kind=k, params=params)
     if kind.startswith("BVHModel") or kind.startswith("Convex"):
-        V = np.array(geo.vertices() if kind.startswith("BVH") else geo.points(), dtype=float)  # type: ignore[attr-defined]
-        T = None
+        V = np.array(g.vertices() if kind.startswith("BVH") else g.points(), dtype=float)
+        T = np.zeros((0, 3), dtype=np.int64)
         if kind.startswith("BVH"):
-            T = np.array([[geo.tri_indices(i)[k] for k in range(3)] for i in range(geo.num_tris)])  # type: ignore[attr-defined]
-        return _mesh_shape(name, joint, placement, V, T if T is not None else np.zeros((0, 3), int), meshes)
-    raise RobotSpecError(f"collision geometry of type {kind} is not supported (box, sphere, cylinder, capsule, mesh)",
-                         None, f"collision {name}")
+            T = np.array([[g.tri_indices(i)[k] for k in range(3)] for i in range(g.num_tris)], dtype=np.int64)
+        return _mesh_shape(name, joint, placement, V, T, meshes)
+    raise RobotSpecError(
+        f"collision geometry of type {kind} is not supported (box, sphere, cylinder, capsule, mesh)",
+        None,
+        f"collision {name}",
+    )
 
 
 def robot_shapes(model: pin.Model, xml: str, urdf: str, packages: list[Path], meshes: str) -> tuple[Shape, ...]:
@@ -196,8 +203,12 @@ def robot_shapes(model: pin.Model, xml: str, urdf: str, packages: list[Path], me
             warnings.simplefilter("ignore")
             geom = pin.buildGeomFromUrdfString(full, xml, pin.COLLISION, [str(p) for p in packages])
     except (ValueError, RuntimeError, OSError) as exc:
-        raise RobotSpecError(f"cannot load the collision geometry ({' '.join(str(exc).split())[:200]}); set "
-                             "ROS_PACKAGE_PATH to the folder holding its package", urdf, "link/collision") from None
+        raise RobotSpecError(
+            f"cannot load the collision geometry ({' '.join(str(exc).split())[:200]}); set "
+            "ROS_PACKAGE_PATH to the folder holding its package",
+            urdf,
+            "link/collision",
+        ) from None
     out = []
     for o in geom.geometryObjects:
         f = full.frames[o.parentFrame]
@@ -310,5 +321,6 @@ def collision_notes(cm: CollisionModel | None) -> tuple[str, ...]:
     scene = sum(s.joint == WORLD for s in cm.shapes)
     return (
         f"collisions: {len(cm.pairs)} pairs of {len(cm.shapes)} shapes ({scene} in the scene) checked, meshes as "
-        f"{'convex hulls' if cm.meshes == 'convex' else 'exact meshes'} (meshes = {cm.meshes!r}), margin {cm.margin:g} m",
+        f"{'convex hulls' if cm.meshes == 'convex' else 'exact meshes'} (meshes = {cm.meshes!r}), "
+        f"margin {cm.margin:g} m",
     )

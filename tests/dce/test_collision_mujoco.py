@@ -88,7 +88,9 @@ def _urdf_joint(name: str, parent: str, child: str, z: float, axis: str) -> str:
 
 
 def urdf(mesh: Path) -> str:
-    inertial = '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    inertial = (
+        '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
 
     def link(name: str, geometry: str, z: float = 0.0) -> str:
         col = f'<collision><origin xyz="0 0 {z}"/><geometry>{geometry}</geometry></collision>'

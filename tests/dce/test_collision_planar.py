@@ -36,7 +36,8 @@ def _joint(name: str, parent: str, child: str, z: float) -> str:
 
 def planar_urdf() -> str:
     cap = (
-        f'<collision><origin xyz="0 0 {A3 / 2}"/><geometry><cylinder radius="{R}" length="{A3}"/></geometry></collision>'
+        f'<collision><origin xyz="0 0 {A3 / 2}"/>'
+        f'<geometry><cylinder radius="{R}" length="{A3}"/></geometry></collision>'
         f'<collision><origin xyz="0 0 0"/><geometry><sphere radius="{R}"/></geometry></collision>'
         f'<collision><origin xyz="0 0 {A3}"/><geometry><sphere radius="{R}"/></geometry></collision>'
     )
@@ -44,7 +45,7 @@ def planar_urdf() -> str:
         '<robot name="cap3">'
         f'<link name="base"><collision><geometry><sphere radius="{RB}"/></geometry></collision></link>'
         f'<link name="l1">{_INERTIAL}</link><link name="l2">{_INERTIAL}</link>'
-        f"<link name=\"l3\">{_INERTIAL}{cap}</link>"
+        f'<link name="l3">{_INERTIAL}{cap}</link>'
         f'<link name="tip"/>'
         + _joint("j1", "base", "l1", 0.0)
         + _joint("j2", "l1", "l2", A1)
@@ -122,9 +123,9 @@ def test_colliding_set_matches_the_closed_form(tmp_path):
 @pytest.mark.parametrize(
     ("scene", "key"),
     [
-        ('[scene]\nmargin = -1', "scene.margin"),
+        ("[scene]\nmargin = -1", "scene.margin"),
         ('[scene]\nmeshes = "hull"', "scene.meshes"),
-        ('[scene]\nfloor = 1', "scene.floor"),
+        ("[scene]\nfloor = 1", "scene.floor"),
         ('[[scene.objects]]\nname = "b"\nshape = "cube"', "scene.objects[0].shape"),
         ('[[scene.objects]]\nname = "b"\nshape = "box"\nsize = [1, 0, 1]', "scene.objects[0].size"),
         ('[[scene.objects]]\nname = "b"\nshape = "sphere"', "scene.objects[0].radius"),

@@ -76,7 +76,9 @@ def test_stats_exclude_exactly_the_proven_collisions(ur5_map, capsys):
     assert f"in collision excluded (original: {n_coll})" in stdout
     stats = pl.read_parquet(out / "stats" / "part-original.parquet")
     assert set(stats["n_configs"].to_list()) == {720 - n_coll}
-    code, stdout, _ = cli(["stats", "ur5", "--out", out, "--scheduler", "sync", "--quiet", "--include-colliding"], capsys)
+    code, stdout, _ = cli(
+        ["stats", "ur5", "--out", out, "--scheduler", "sync", "--quiet", "--include-colliding"], capsys
+    )
     assert code == 0 and "in collision excluded" not in stdout
     assert set(pl.read_parquet(out / "stats" / "part-original.parquet")["n_configs"].to_list()) == {720}
 
@@ -116,7 +118,9 @@ def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
     text = text.split("[grid]")[0] + '[grid]\nkind = "random"\ncount = 6\nseed = 2\n'
     p = tmp_path / "p2.toml"
     p.write_text(text)
-    code, _, err = cli(["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync", "--quiet"], capsys)
+    code, _, err = cli(
+        ["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync", "--quiet"], capsys
+    )
     assert code == 0, err
     assert err.count("collisions not checked") == 1
     cap = pl.read_parquet(sorted((tmp_path / "o" / "capability").glob("*.parquet")))

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import polars as pl
 
 from pipeline.api import run_map
@@ -56,6 +55,7 @@ def test_task_map_keeps_only_collision_free_branches(tmp_path):
     gone = bare.filter(pl.col("reached")).join(kept.select(key), on=key, how="anti")
     _, touch_gone, _ = brute_force(cfg.robot.urdf, gone.select([f"q{i}" for i in range(1, 7)]).to_numpy(), "convex")
     assert len(gone) and touch_gone.all()
+
     def dropped(t: pl.DataFrame) -> int:
         return int(t.group_by("pose_id").agg(pl.col("collision_dropped").first())["collision_dropped"].sum())
 
