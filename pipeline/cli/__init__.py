@@ -94,8 +94,9 @@ def map_cmd(
             "use an object store, e.g. --out s3://BUCKET/PREFIX",
             err=True,
         )
+    cfg = api.load_config(robot, config)
     s = api.run_map(
-        api.load_config(robot, config),
+        cfg,
         out=out,
         scheduler=scheduler,
         workers=workers,
@@ -108,6 +109,8 @@ def map_cmd(
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
+    for line in (n for n in cfg.notes if n.startswith("collisions not checked")):
+        typer.echo(f"note: {line}", err=True)  # once per map (pipeline.model.collision_geometry)
     if s.outside_limits:
         typer.echo(
             f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "

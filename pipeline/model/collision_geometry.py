@@ -307,17 +307,14 @@ def collision_key(cm: CollisionModel | None) -> str:
     return "none" if cm is None else cm.key
 
 
-def collision_warnings(cm: CollisionModel | None, src: str) -> tuple[str, ...]:
-    """The one line saying that collisions are not checked (no collision geometry), else ()."""
-    if cm is not None:
-        return ()
-    return (f"{src}: collisions not checked: the URDF has no <collision> geometry (collision_free is null)",)
+#: the note of a map without collision geometry (the manifest; ``map`` prints it once)
+NOT_CHECKED = "collisions not checked: the URDF has no <collision> geometry (collision_free is null)"
 
 
 def collision_notes(cm: CollisionModel | None) -> tuple[str, ...]:
-    """The manifest's note of the collision check: pairs, mesh mode, margin."""
+    """The manifest's note of the collision check: pairs, mesh mode, margin; or :data:`NOT_CHECKED`."""
     if cm is None:
-        return ()
+        return (NOT_CHECKED,)
     scene = sum(s.joint == WORLD for s in cm.shapes)
     return (
         f"collisions: {len(cm.pairs)} pairs of {len(cm.shapes)} shapes ({scene} in the scene) checked, meshes as "

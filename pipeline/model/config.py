@@ -44,7 +44,6 @@ from pipeline.model.collision_geometry import (
     collision_key,
     collision_notes,
     collision_of,
-    collision_warnings,
 )
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
@@ -332,7 +331,7 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         chunk,
         raw,
         _payload_capacity(raw.get("payload_capacity"), src),
-        warnings=rob.warnings + drive_limit_warnings(rob, sets, src) + collision_warnings(collision, src),
+        warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
         notes=tuple(
             f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
             "the link inertia only"
