@@ -118,6 +118,7 @@ MODULES = {
         "taskspace",
         "compare",
         "report",
+        "scene",
     ],
 }
 

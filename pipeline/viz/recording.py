@@ -63,6 +63,7 @@ from pipeline.datasets.storage import (
     storage_errors,
 )
 from pipeline.errors import OutputError
+from pipeline.model.collision_geometry import CollisionModel
 from pipeline.model.config import load_config
 from pipeline.model.robot import Robot
 from pipeline.surfaces.settings import StatsConfig
@@ -74,6 +75,7 @@ from pipeline.viz.curves import DCC_COLUMNS, dcc_columns, log_dcc_axes
 from pipeline.viz.hypersurfaces import STAT_COLORS, STAT_SURFACES, log_hypersurfaces, section_axes, surface_archetype
 from pipeline.viz.palette import GREY, TAB10, actuator_colors, colormap
 from pipeline.viz.sampling import DEFAULT_MAX_CONFIGS, Chooser, Sample
+from pipeline.viz.scene import log_scene
 from pipeline.viz.selection_recording import (
     SELECTION_COLORS,
     SELECTION_DOC,
@@ -180,6 +182,8 @@ class RecordPlan:
     scfg: StatsConfig | None
     ref_x: float
     ref_y: float
+    #: the run's collision geometry and scene (drawn: pipeline.viz.scene), None without one
+    collision: CollisionModel | None = None
 
     @property
     def sets(self) -> list[str]:
@@ -198,7 +202,7 @@ class RecordPlan:
         return [f"q{i}" for i in range(1, self.robot.n + 1)]
 
 
-def record_plan(out: Location, robot: Robot) -> RecordPlan:
+def record_plan(out: Location, robot: Robot, collision: CollisionModel | None = None) -> RecordPlan:
     """The :class:`RecordPlan` of the map run in ``out`` (RobotSpecError when a visual mesh of the
     URDF cannot be found)."""
     parts = capability_parts(out)
@@ -207,7 +211,7 @@ def record_plan(out: Location, robot: Robot) -> RecordPlan:
     st, scfg = read_stats(out) or (None, None)
     ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
-    return RecordPlan(out, robot, load_arm(robot.urdf), parts, payload, st, scfg, ref_x, ref_y)
+    return RecordPlan(out, robot, load_arm(robot.urdf), parts, payload, st, scfg, ref_x, ref_y, collision)
 
 
 @storage_errors
@@ -251,7 +255,7 @@ def run_record(
     cfg = load_config(*man.robot_config())
     robot = cfg.robot
     path = out_location(path, "--output") if path else out / f"{robot.name}.rrd"
-    plan = record_plan(out, robot)
+    plan = record_plan(out, robot, cfg.collision())
 
     derived.drop_output_manifest(path)  # until the new one is written last: no recording
     clean_dead_temps(path.parent, f".{path.name}.tmp-*")
@@ -289,9 +293,10 @@ def read_clouds(parts: Iterable[Location], payload: tuple[str, ...], chooser: Ch
 
     pieces = []
     for p in parts:
-        piece = _frame(read_columns(p, [*CLOUD_COLUMNS, *payload]))
-        chooser.add(set_name, piece)
-        pieces.append(piece.drop("singular", "acc_ang_max"))
+        coll = ["colliding"] if "colliding" in read_schema(p).names else []
+        piece = _frame(read_columns(p, [*CLOUD_COLUMNS, *payload, *coll]))
+        chooser.add(set_name, piece)  # the worst and best: not among the proven collisions
+        pieces.append(piece.drop("singular", "acc_ang_max", *coll))
     return pl.concat(pieces).sort("config_id")
 
 
@@ -302,6 +307,7 @@ def log_static(stream: Stream, plan: RecordPlan, max_configs: int | None) -> Sam
     import rerun as rr
 
     stream.entities.update(log_geometry(stream.rec, plan.arm))
+    stream.entities.update(log_scene(stream, plan.collision, plan.arm.root))
     chooser = Chooser()
     sets = plan.sets
     for s in sets:

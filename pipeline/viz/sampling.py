@@ -54,11 +54,14 @@ class Chooser:
 
     def add(self, set_name: str, rows: pl.DataFrame) -> None:
         """Rows of actuator set ``set_name``: a polars frame with ``config_id``, ``singular`` and
-        the :data:`EXTREMES` columns (any row order)."""
+        the :data:`EXTREMES` columns (any row order), and optionally ``colliding`` (rows in proven
+        collision are never an extreme)."""
         ids = rows["config_id"].to_numpy()
         self._ids.append(np.unique(ids))
         ext = self._ext.setdefault(set_name, {})
         ok = ~rows["singular"].fill_null(True).to_numpy()  # as polars: a null flag is not "non-singular"
+        if "colliding" in rows.columns:  # proven collisions are no worst case (pipeline.dce.collision)
+            ok &= ~rows["colliding"].fill_null(False).to_numpy()
         for col, _ in EXTREMES:
             v = rows[col].cast(float).to_numpy()
             m = ok & np.isfinite(v)
