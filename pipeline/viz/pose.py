@@ -86,6 +86,37 @@ def _direction(row: dict, prefix: str) -> np.ndarray:
     return np.nan_to_num(np.array([row.get(f"{prefix}_{ax}") or 0.0 for ax in "xyz"], dtype=float))
 
 
+def collision_text(r: dict) -> str:
+    """One line on the configuration's collisions (capability columns ``collision_free``,
+    ``colliding``, ``min_distance`` [m], ``closest_pair``)."""
+    if r.get("collision_free") is None:
+        return "collisions: not checked (no collision geometry)"
+    d, pair = r.get("min_distance"), r.get("closest_pair") or "-"
+    dist = f"{d * 1e3:.1f} mm" if d is not None else "n/a"
+    if r.get("colliding"):
+        return f"collisions: proven in contact (closest pair {pair}, {dist})"
+    if not r.get("collision_free"):
+        return f"collisions: convex hulls within the margin, not proven (closest pair {pair}, {dist})"
+    return f"collisions: clear (closest pair {pair}, {dist})"
+
+
+def contact_segments(view: ConfigView) -> set[int]:
+    """The drawn links (segment j: from joint j's origin to the next, 0 the base) of the closest
+    pair when the configuration is not proven clear; empty otherwise. Scene objects are not drawn."""
+    import pinocchio as pin
+
+    r = next(iter(view.rows.values()))
+    if r.get("collision_free") is not False or not r.get("closest_pair"):
+        return set()
+    model = view.robot.model
+    out = set()
+    for name in str(r["closest_pair"]).split("|"):
+        fid = model.getFrameId(name, pin.FrameType.BODY)
+        if fid < len(model.frames):
+            out.add(int(model.frames[fid].parentJoint))
+    return out
+
+
 def describe(view: ConfigView) -> str:
     """The text of ``show --config-id``: pose, capabilities, worst-case directions (world axes)."""
     robot = view.robot
@@ -93,6 +124,7 @@ def describe(view: ConfigView) -> str:
         f"{robot.name}, configuration {view.config_id}",
         "pose: q = [" + ", ".join(f"{np.rad2deg(x):.2f}" for x in view.q) + "] deg",
         "  operational point (" + robot.frame_name + "): [" + ", ".join(f"{x:.4f}" for x in view.op) + "] m (world)",
+        collision_text(next(iter(view.rows.values()))),
     ]
     for s, r in view.rows.items():
         flags = [
@@ -136,7 +168,9 @@ def _cylinder(ax: Any, p0: np.ndarray, p1: np.ndarray, radius: float, color: str
 def render_arm(view: ConfigView, path: Location, set_name: str | None = None) -> list[Location]:
     """PNG (200 dpi) + SVG of the arm of ``view`` (links as cylinders between successive joint
     origins, joints as dots) with the worst-case arrows of one actuator set at the operational
-    point, coloured by limiting actuator (tab10, actuator i = colour i - 1). Axes in m."""
+    point, coloured by limiting actuator (tab10, actuator i = colour i - 1); the links of the
+    closest pair in red when the configuration is not proven clear (:func:`contact_segments`).
+    Axes in m."""
     from pipeline.viz.canvas import save, style
 
     plt = style()
@@ -146,8 +180,11 @@ def render_arm(view: ConfigView, path: Location, set_name: str | None = None) ->
     ax = fig.add_subplot(projection="3d")
     chain = view.chain
     span = float(np.ptp(chain, axis=0).max()) or 1.0
-    for p0, p1 in itertools.pairwise(chain):
-        _cylinder(ax, p0, p1, 0.02 * span + 0.01, "0.65")
+    red = contact_segments(view)  # the closest pair of a configuration not proven clear
+    for k, (p0, p1) in enumerate(itertools.pairwise(chain)):
+        _cylinder(ax, p0, p1, 0.02 * span + 0.01, "tab:red" if k in red else "0.65")
+    if red:
+        ax.plot([], [], color="tab:red", linewidth=4, label=collision_text(r).removeprefix("collisions: "))
     ax.scatter(*chain[1:-1].T, color="0.2", s=18, depthshade=False, label="joint origins")
     ax.scatter(
         *chain[-1],

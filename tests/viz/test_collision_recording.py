@@ -51,3 +51,22 @@ def test_worst_and_best_are_not_proven_collisions(tmp_path):
     assert not (set(picked.values()) & hit)
     # without the column the same table would pick a colliding configuration as an extreme
     assert set(choose(cap.drop("colliding"), 10).extremes["original"].values()) & hit
+
+
+def test_show_and_plot_name_the_colliding_pair(tmp_path):
+    from pipeline.viz.pose import contact_segments, describe, load_config_view
+
+    cfg = ur5_scene_config(tmp_path)
+    out = tmp_path / "out"
+    run_map(cfg, out, scheduler="sync")
+    cap = pl.read_parquet(sorted((out / "capability").glob("*.parquet")))
+    row = cap.filter(pl.col("colliding")).row(0, named=True)
+    view = load_config_view(out, row["config_id"])
+    assert f"proven in contact (closest pair {row['closest_pair']}" in describe(view)
+    links = [n for n in row["closest_pair"].split("|") if n.endswith("_link")]
+    model = view.robot.model
+    joints = {int(model.frames[model.getFrameId(n, pin.FrameType.BODY)].parentJoint) for n in links}
+    assert joints and contact_segments(view) == joints
+    clear = cap.filter(pl.col("collision_free")).row(0, named=True)
+    view = load_config_view(out, clear["config_id"])
+    assert contact_segments(view) == set() and "collisions: clear" in describe(view)
