@@ -96,6 +96,7 @@ MODULES = {
         "init_urdf",
         "taskspace",
         "maps",
+        "collision_notes",
     ],
     "pipeline.viz": [
         "arm",

@@ -322,3 +322,30 @@ def collision_free_branches(
     keep[first] = True
     out = Solutions(sol.target[keep], branch[keep], sol.q[keep], sol.pos_err[keep], sol.rot_err[keep])
     return out, cid[keep], dropped
+
+
+def pair_distances(cm: CollisionModel, model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """(N, P) the distance [m] of every pair at every configuration q (N, nq), no broad phase
+    (coal on each pair; exact meshes clipped at 0 as in :func:`check_collisions`): for samples."""
+    narrow = _Narrow(cm)
+    W = shape_poses(cm, model, np.atleast_2d(np.asarray(q, dtype=float)))
+    out = np.empty((len(W), len(cm.pairs)))
+    for n in range(len(W)):
+        for p, (a, b) in enumerate(narrow.pairs):
+            for s in (a, b):
+                narrow.tfs[s].setTransform(W[n, s, :3, :3], W[n, s, :3, 3])
+            narrow.res.clear()
+            d = narrow.coal.distance(
+                narrow.geoms[a], narrow.tfs[a], narrow.geoms[b], narrow.tfs[b], narrow.req, narrow.res
+            )
+            out[n, p] = max(d, 0.0) if narrow.mesh[a] or narrow.mesh[b] else d
+    return out
+
+
+def always_touching(cm: CollisionModel, model: pin.Model, q: np.ndarray) -> list[str]:
+    """The pairs ("a|b") within the margin at every configuration of the sample q (N, nq): shapes
+    that touch whatever the joints do (a mesh overlapping its neighbour's, a base on the table)."""
+    if not len(cm.pairs) or not len(q):
+        return []
+    d = pair_distances(cm, model, q)
+    return list(dict.fromkeys(cm.pair_names(int(p)) for p in np.flatnonzero((d <= cm.margin).all(axis=0))))

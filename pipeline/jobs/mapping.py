@@ -68,6 +68,7 @@ from pipeline.dce.capability import evaluate_sets
 from pipeline.dce.collision import check_collisions
 from pipeline.errors import ConfigError, OutputError, RunFailed, WorkerError
 from pipeline.jobs import interrupt, resume
+from pipeline.jobs.collision_notes import touching_notes
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.code import code_hash
 from pipeline.model.collision_geometry import CollisionModel
@@ -720,6 +721,9 @@ def _joint_manifest(st: MapStart, size: int, ntasks: int) -> Manifest:
         manifest.worker_log = WORKER_LOG  # a file of this run: --overwrite removes it
     if cfg.warnings or cfg.notes:
         manifest.warnings, manifest.notes = list(cfg.warnings), list(cfg.notes)
+    touching = touching_notes(cfg)  # pipeline.jobs.collision_notes (issue 35)
+    if touching:
+        manifest.notes = [*(manifest.notes or []), *touching]
     manifest.parts = ntasks
     return manifest
 

@@ -141,3 +141,25 @@ def test_bad_scene_is_one_line_naming_the_key(tmp_path, scene, key):
         load_config("cap3", write_config(tmp_path, scene))
     assert e.value.key == key
     assert "\n" not in str(e.value)
+
+
+def test_a_pair_touching_everywhere_is_a_manifest_note(tmp_path):
+    """A sphere around the whole reach touches link 3 in every configuration: the map's manifest
+    says so (pipeline.jobs.collision_notes), and every row is flagged, none dropped."""
+    import json
+
+    from pipeline.api import run_map
+    from pipeline.jobs.collision_notes import touching_notes
+
+    blob = '[[scene.objects]]\nname = "blob"\nshape = "sphere"\nradius = 2.0\nposition = [0.0, 0.0, 0.45]'
+    cfg_path = write_config(tmp_path, blob)
+    notes = touching_notes(load_config("cap3", cfg_path))
+    assert len(notes) == 1 and "pair l3|blob" in notes[0]
+    out = tmp_path / "out"
+    run_map(cfg_path, out, scheduler="sync")
+    man = json.loads((out / "manifest.json").read_text())
+    assert any("pair l3|blob" in n for n in man["notes"])
+    import polars as pl
+
+    cap = pl.read_parquet(sorted((out / "capability").glob("*.parquet")))
+    assert cap.height == 10 and cap["colliding"].all() and not cap["collision_free"].any()
