@@ -101,3 +101,29 @@ def brute_force(urdf: str, q: np.ndarray, meshes: str) -> tuple[np.ndarray, np.n
         touch.append(any(v <= MARGIN for v, _ in d))
         exact_touch.append(any(v <= MARGIN and ex for v, ex in d))
     return np.array(dmin), np.array(touch), np.array(exact_touch)
+
+
+def three_joint_config(tmp: Path, name: str, urdf_xml: str, *, task: str, base_z: float, count: int, rest: str) -> Path:
+    """``tmp/NAME.toml`` of a three-joint test arm (its URDF written beside it, frame ``tip``, 5 N*m
+    and 5 rad/s drives, the root at ``base_z`` m above the world origin, a random grid of ``count``)
+    followed by ``rest`` (a [scene] table)."""
+    (tmp / f"{name}.urdf").write_text(urdf_xml)
+    acts = ", ".join('{ name = "m", peak_torque = 5.0, max_speed = 5.0, rotor_inertia = 0.0 }' for _ in range(3))
+    (tmp / f"{name}.toml").write_text(f"""
+[robot]
+name = "{name}"
+urdf = "{name}.urdf"
+frame = "tip"
+task = {task}
+gear_ratios = [1.0, 1.0, 1.0]
+actuators = [{acts}]
+base_position = [0.0, 0.0, {base_z}]
+
+[grid]
+kind = "random"
+count = {count}
+seed = 1
+
+{rest}
+""")
+    return tmp / f"{name}.toml"

@@ -20,6 +20,7 @@ import pytest
 
 from pipeline.dce.collision import check_collisions
 from pipeline.model.config import load_config
+from tests.collision_reference import three_joint_config
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -112,25 +113,8 @@ def urdf(mesh: Path) -> str:
 
 
 def write_config(tmp: Path, mesh: Path) -> Path:
-    (tmp / "mjarm.urdf").write_text(urdf(mesh))
     (cx, cy, cz), (hx, hy, hz) = OBSTACLE
-    acts = ", ".join('{ name = "m", peak_torque = 5.0, max_speed = 5.0, rotor_inertia = 0.0 }' for _ in range(3))
-    (tmp / "mjarm.toml").write_text(f"""
-[robot]
-name = "mjarm"
-urdf = "mjarm.urdf"
-frame = "tip"
-task = ["x", "y", "z"]
-gear_ratios = [1.0, 1.0, 1.0]
-actuators = [{acts}]
-base_position = [0.0, 0.0, {BASE_Z}]
-
-[grid]
-kind = "random"
-count = 4
-seed = 1
-
-[scene]
+    scene = f"""[scene]
 floor = true
 meshes = "convex"
 [[scene.objects]]
@@ -138,8 +122,8 @@ name = "obstacle"
 shape = "box"
 size = [{2 * hx}, {2 * hy}, {2 * hz}]
 position = [{cx}, {cy}, {cz}]
-""")
-    return tmp / "mjarm.toml"
+"""
+    return three_joint_config(tmp, "mjarm", urdf(mesh), task='["x", "y", "z"]', base_z=BASE_Z, count=4, rest=scene)
 
 
 def test_mujoco_contacts_agree_with_collision_free(tmp_path):

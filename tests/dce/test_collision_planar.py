@@ -18,6 +18,7 @@ import pytest
 
 from pipeline.dce.collision import check_collisions
 from pipeline.model.config import load_config
+from tests.collision_reference import three_joint_config
 
 A1, A2, A3, R, RB, H, MARGIN = 0.4, 0.3, 0.35, 0.04, 0.12, 0.45, 0.01
 
@@ -56,27 +57,7 @@ def planar_urdf() -> str:
 
 
 def write_config(tmp: Path, scene: str) -> Path:
-    (tmp / "cap3.urdf").write_text(planar_urdf())
-    acts = ", ".join('{ name = "m", peak_torque = 5.0, max_speed = 5.0, rotor_inertia = 0.0 }' for _ in range(3))
-    text = f"""
-[robot]
-name = "cap3"
-urdf = "cap3.urdf"
-frame = "tip"
-task = ["x", "z", "wy"]
-gear_ratios = [1.0, 1.0, 1.0]
-actuators = [{acts}]
-base_position = [0.0, 0.0, {H}]
-
-[grid]
-kind = "random"
-count = 10
-seed = 1
-
-{scene}
-"""
-    (tmp / "cap3.toml").write_text(text)
-    return tmp / "cap3.toml"
+    return three_joint_config(tmp, "cap3", planar_urdf(), task='["x", "z", "wy"]', base_z=H, count=10, rest=scene)
 
 
 def closed_form(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -15,8 +15,9 @@ import numpy as np
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
+from typer.testing import CliRunner
 
-from pipeline.cli import main
+from pipeline.cli import app
 from pipeline.model.config import load_config
 from tests.collision_reference import brute_force, ur5_scene_config
 
@@ -24,14 +25,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def cli(argv: list, capsys) -> tuple[int, str, str]:
-    capsys.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
+    """The command in-process through Typer's runner: (exit code, stdout, stderr)."""
+    r = CliRunner().invoke(app, [str(a) for a in argv])
+    return r.exit_code, r.stdout, r.stderr
 
 
 @pytest.fixture(scope="module")
