@@ -122,3 +122,34 @@ def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
     cap = pl.read_parquet(sorted((tmp_path / "o" / "capability").glob("*.parquet")))
     assert cap["collision_free"].null_count() == cap.height == 6
     assert cap["colliding"].null_count() == 6
+
+
+def test_compare_report_and_plot_leave_out_exactly_the_proven_collisions(tmp_path, capsys):
+    from pipeline.api import run_map
+    from pipeline.datasets.compare import compare_runs
+    from pipeline.viz.figures import run_plot
+    from pipeline.viz.report import headline
+
+    text = (
+        ur5_scene_config(tmp_path)
+        .read_text()
+        .replace(
+            '[[actuator_sets]]\nname = "original"\n',
+            '[[actuator_sets]]\nname = "original"\n\n[[actuator_sets]]\nname = "weak"\n'
+            "scale_peak_torque = [1, 0.5, 1, 1, 1, 1]\n",
+        )
+    )
+    cfg = tmp_path / "two.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    run_map(cfg, out, scheduler="sync")
+    cap = _capability(out).filter(pl.col("actuator_set") == "original")
+    hit = set(cap.filter(pl.col("colliding"))["config_id"].to_list())
+    cmp = compare_runs(str(out), sets=("original", "weak"))
+    assert cmp.summary["colliding_excluded"] == len(hit) > 0
+    assert set(cmp.frame["config_id"].to_list()) == set(range(720)) - hit
+    assert compare_runs(str(out), sets=("original", "weak"), include_colliding=True).frame.height == 720
+    head = headline(out)
+    assert head["original"]["colliding"] == len(hit) and head["original"]["n"] == 720 - len(hit)
+    files = run_plot(out)
+    assert files.colliding_excluded == 2 * len(hit)  # both sets
