@@ -189,17 +189,20 @@ def _read_side(side: Side, cols: list[str]) -> pl.DataFrame:
     return collect_columns(parts, ["actuator_set", *cols], pl.col("actuator_set") == side.set).drop("actuator_set")
 
 
-def colliding_ids(side: Side) -> set[int]:
-    """The config ids of a side in proven collision (capability column ``colliding`` true)."""
+def colliding_ids(side: Side) -> set[int] | None:
+    """The config ids of a side in proven collision (capability column ``colliding`` true); None
+    when the map did not check collisions (no column, or null throughout)."""
     import polars as pl
 
     from pipeline.datasets.storage import read_schema
 
     parts: list[Location] = sorted((side.out / "capability").glob("part-*.parquet"))
     if not parts or "colliding" not in read_schema(parts[0]).names:
-        return set()
-    f = _read_side(side, ["config_id", "colliding"]).filter(pl.col("colliding").fill_null(False))
-    return set(f["config_id"].to_list())
+        return None
+    f = _read_side(side, ["config_id", "colliding"])
+    if f["colliding"].null_count() == f.height:
+        return None
+    return set(f.filter(pl.col("colliding").fill_null(False))["config_id"].to_list())
 
 
 def compare_frame(a: Side, b: Side) -> tuple[pl.DataFrame, list[Column], dict[str, tuple[str, str]], list[str]]:
@@ -354,7 +357,8 @@ def compare_runs(
         raise InputError(f"expected a relative tolerance in [0, 1), got {tolerance!r}", "--tolerance")
     a, b = resolve_sides(out, out2, sets)
     frame, cols, qs, lims = compare_frame(a, b)
-    hit = set() if include_colliding else colliding_ids(a) | colliding_ids(b)
+    ids = (None, None) if include_colliding else (colliding_ids(a), colliding_ids(b))
+    hit = (ids[0] or set()) | (ids[1] or set())
     n_hit = 0
     if hit:
         gone = pl.col("config_id").is_in(sorted(hit))
@@ -364,7 +368,10 @@ def compare_runs(
         raise OutputError("no configuration in common (joined on config_id)", str(b.out))
     cmp = Comparison(a, b, tolerance, frame, cols, qs, lims)
     cmp.summary = summarize(cmp)
-    cmp.summary["colliding_excluded"] = None if include_colliding else n_hit
+    if ids != (None, None):  # collisions checked: say how many were left out
+        cmp.summary["colliding_excluded"] = n_hit
+    elif include_colliding:
+        cmp.summary["colliding_excluded"] = None
     return cmp
 
 

@@ -192,7 +192,7 @@ def collision_free_grid(
     Q = config.grid.chunk(0, config.grid.size)
     cm = config.collision()
     if cm is None:
-        return Q, weights, ", collisions not checked"
+        return Q, weights, ""  # no collision geometry: the map said so
     if include_colliding:
         return Q, weights, ", configurations in collision included"
     keep = ~check_collisions(cm, config.robot.model, Q).colliding

@@ -387,8 +387,13 @@ def run_stats(
         len(parts),
         {k: v.excluded for k, v in total.items()},
         time.perf_counter() - t0,
-        {k: v.colliding for k, v in total.items()} if "colliding" in cap_names and not include_colliding else None,
+        {k: v.colliding for k, v in total.items()} if _checked(man) and not include_colliding else None,
     )
+
+
+def _checked(man: Manifest) -> bool:
+    """Whether the map checked collisions (its manifest has no "collisions not checked" note)."""
+    return not any(n.startswith("collisions not checked") for n in man.notes or [])
 
 
 def _provenance(man: Manifest, scfg: StatsConfig, parts: list[str], include_colliding: bool) -> dict:
