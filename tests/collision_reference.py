@@ -41,26 +41,35 @@ rpy = [0.0, 0.0, 0.2]
 """
 
 
-def ur5_scene_config(tmp: Path, meshes: str = "convex") -> Path:
-    text = (Path(__file__).parents[1] / "configs" / "ur5.toml").read_text()
-    text = text.replace(
-        'frame = "tool0"', f'frame = "tool0"\nbase_position = {list(BASE_XYZ)}\nbase_rpy = {list(BASE_RPY)}'
-    )
-    (tmp / "ur5s.toml").write_text(text + scene_toml(meshes))
-    return tmp / "ur5s.toml"
+def ur5_scene_config(tmp: Path, meshes: str = "convex", robot: str = "ur5") -> Path:
+    """configs/ROBOT.toml (default the UR5) in the test scene, with its base turned and shifted."""
+    root = Path(__file__).parents[1]
+    text = (root / "configs" / f"{robot}.toml").read_text().replace('"../catalogs/', f'"{root}/catalogs/')
+    text = text.replace("[robot]\n", f"[robot]\nbase_position = {list(BASE_XYZ)}\nbase_rpy = {list(BASE_RPY)}\n", 1)
+    (tmp / f"{robot}s.toml").write_text(text + scene_toml(meshes))
+    return tmp / f"{robot}s.toml"
 
 
 def _se3(xyz, rpy) -> pin.SE3:
     return pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.array(xyz, dtype=float))
 
 
-def brute_force(urdf: str, q: np.ndarray, meshes: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(min signed distance over every checked pair [m], any pair <= margin, any exact pair <= margin)."""
+def brute_force(
+    urdf: str, q: np.ndarray, meshes: str, locked: dict[str, float] | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(min signed distance over every checked pair [m], any pair <= margin, any exact pair <= margin).
+    ``locked``: joints locked at these values (Pinocchio's own ``buildReducedModel`` of the model
+    and its geometry), so that the links they carry are one body with their parent."""
     xml = Path(urdf).read_text()
     model = pin.buildModelFromXML(xml)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         geom = pin.buildGeomFromUrdfString(model, xml, pin.COLLISION, [str(p) for p in package_dirs()])
+    if locked:
+        q0 = pin.neutral(model)
+        for name, v in locked.items():
+            q0[model.joints[model.getJointId(name)].idx_q] = v
+        model, geom = pin.buildReducedModel(model, geom, [model.getJointId(n) for n in locked], q0)
     hull = set()
     for k, go in enumerate(geom.geometryObjects):
         if meshes == "convex" and isinstance(go.geometry, coal.BVHModelBase):

@@ -49,3 +49,17 @@ def test_clear_hulls_prove_the_exact_meshes_clear(tmp_path):
     assert not np.any(exact.colliding & hull.collision_free)
     assert np.all(exact.min_distance >= hull.min_distance - 1e-9)
     assert np.array_equal(exact.colliding, ~exact.collision_free)  # exact shapes decide every row
+
+
+def test_locked_fingers_are_one_body_with_the_hand(tmp_path):
+    """The Panda with its fingers locked (configs/panda.toml): the brute force on Pinocchio's own
+    reduced model and geometry (``buildReducedModel``) agrees on a sample of its grid."""
+    cfg = load_config("panda", ur5_scene_config(tmp_path, robot="panda"))
+    cm = cfg.collision()
+    assert cm is not None and any("finger" in s.name for s in cm.shapes)
+    q = cfg.grid.chunk(0, cfg.grid.size, 0)[::25]
+    c = check_collisions(cm, cfg.robot.model, q)
+    dmin, touch, exact_touch = brute_force(cfg.robot.urdf, q, "convex", dict(cfg.robot.locked_joints))
+    assert np.array_equal(c.collision_free, ~touch) and np.array_equal(c.colliding, exact_touch)
+    np.testing.assert_allclose(c.min_distance, dmin, atol=1e-6, rtol=0)
+    assert touch.any() and (~touch).any()
