@@ -138,6 +138,11 @@ def map_summary_lines(s: Summary) -> list[str]:
             f"task space: {t['targets']} target poses solved this run, {t['reached_targets']} reached ({pct:.1f} %), "
             f"{t['solutions']} IK branches; IK {t['ik_seconds']:.2f} s, DCE {t['dce_seconds']:.2f} s (worker time)"
         )
+        if t.get("colliding_branches"):
+            lines.append(
+                f"collisions: {t['colliding_branches']} IK branches dropped, not proven collision-free "
+                "(taskspace column collision_dropped)"
+            )
     return lines
 
 
