@@ -109,7 +109,7 @@ def map_cmd(
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
-    for line in (n for n in cfg.notes if n.startswith("collisions not checked")):
+    for line in (n for n in cfg.collision_notes() if n.startswith("collisions not checked")):
         typer.echo(f"note: {line}", err=True)  # once per map (pipeline.model.collision_geometry)
     if s.outside_limits:
         typer.echo(

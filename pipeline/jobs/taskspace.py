@@ -42,6 +42,7 @@ from pipeline.datasets.taskspace import aggregated, column_values, taskspace_tab
 from pipeline.dce.collision import collision_free_branches
 from pipeline.errors import ConfigError, WorkerError
 from pipeline.jobs import interrupt
+from pipeline.jobs.collision_notes import touching_notes
 from pipeline.jobs.mapping import (
     Job,
     MapOptions,
@@ -378,6 +379,7 @@ def _manifest(cfg: RunConfig, options: dict, inputs: dict, loc: Location, chunks
         chunks=chunks,
         problems_per_target=problems_per_target(grid, cfg.robot.n),
     )
+    man.notes = [*(man.notes or []), *touching_notes(cfg)]  # collisions (pipeline.jobs.collision_notes)
     man.parts = ntasks
     return man
 

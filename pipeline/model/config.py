@@ -137,10 +137,16 @@ class RunConfig:
         }
 
     def collision(self) -> CollisionModel | None:
-        """The collision geometry of the robot in its scene (None: the URDF has none), loaded once."""
+        """The collision geometry of the robot in its scene (None: the URDF has none), loaded on
+        first use (meshes read and hulled here, on the client), once."""
         if "collision" not in self._memo:
             self._memo["collision"] = collision_of(self.robot, self.scene)
         return self._memo["collision"]
+
+    def collision_notes(self) -> tuple[str, ...]:
+        """The manifest's notes on the collision check (pairs, mesh mode, margin; or that
+        collisions are not checked): :func:`pipeline.model.collision_geometry.collision_notes`."""
+        return collision_notes(self.collision())
 
     def fingerprint(self) -> str:
         """sha256 over :meth:`fingerprint_parts`: a resumed run must match it exactly. Computed
@@ -319,9 +325,7 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise ConfigError("expected an integer chunk >= 1", src, "run.chunk")
     sets = _sets(raw.get("actuator_sets"), rob, src)
-    scene = scene_from_tables(raw.get("scene"), raw.get("robot"), src, path.parent)
-    collision = collision_of(rob, scene)
-    cfg = RunConfig(
+    return RunConfig(
         path,
         rob,
         grid,
@@ -337,12 +341,9 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
             "the link inertia only"
             for s in sets
             if not np.any(s.rotor_inertia)
-        )
-        + collision_notes(collision),
-        scene=scene,
+        ),
+        scene=scene_from_tables(raw.get("scene"), raw.get("robot"), src, path.parent),
     )
-    cfg._memo["collision"] = collision  # loaded once (meshes read here, on the client)
-    return cfg
 
 
 def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) -> tuple[str, ...]:

@@ -135,7 +135,9 @@ def test_a_pair_touching_everywhere_is_a_manifest_note(tmp_path):
     blob = '[[scene.objects]]\nname = "blob"\nshape = "sphere"\nradius = 2.0\nposition = [0.0, 0.0, 0.45]'
     cfg_path = write_config(tmp_path, blob)
     notes = touching_notes(load_config("cap3", cfg_path))
-    assert len(notes) == 1 and "pair l3|blob" in notes[0]
+    touching = [n for n in notes if "within the margin in all" in n]
+    assert len(touching) == 1 and "pair l3|blob" in touching[0]
+    assert "meshes as convex hulls" in notes[0]  # what was checked comes first
     out = tmp_path / "out"
     run_map(cfg_path, out, scheduler="sync")
     man = json.loads((out / "manifest.json").read_text())
