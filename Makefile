@@ -1,8 +1,9 @@
 # dcmap: manipulator dynamic capability maps.
 #   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid (and its report)
 #   make test                bootstrap .venv if missing, run the whole test suite
-#   make test-fast           the suite without its slow tier (the inner loop, under 5 minutes)
+#   make test-fast           the suite without its slow tier (the inner loop, under 3 minutes)
 #   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
+#   make test-browser        the report and the docs site in headless Chromium (apt-get install -y chromium)
 #   make lint                bootstrap .venv if missing, run ruff and mypy
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
 #   make docs                bootstrap .venv, build the docs site offline in strict mode -> docs/_build/html
@@ -14,11 +15,17 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
+# The suite runs on WORKERS pytest-xdist workers (a whole test file per worker, so that a file's
+# module-scoped runs are built once); WORKERS=0 runs it in this process. A single file runs
+# simply: `.venv/bin/python -m pytest tests/model/test_grid.py`.
+WORKERS ?= 2
+XDIST := $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
+
 # Shuffled order: modules and the tests within each module (pytest-random-order; it does not
 # reseed the global RNGs, and no test relies on them).
 SEED ?= $(shell date +%s)
 
-.PHONY: setup map test test-fast test-random lint bench clean urdf docs
+.PHONY: setup map test test-fast test-random test-browser lint bench clean urdf docs
 
 setup: $(STAMP)
 
@@ -36,14 +43,20 @@ map: $(STAMP)
 	$(PY) -m pipeline plot $(ROBOT)
 	$(PY) -m pipeline report $(ROBOT)
 
+# The browser tier (marker `browser`) runs only in `make test-browser`.
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest $(XDIST) -m "not browser"
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+	$(PY) -m pytest $(XDIST) -m "not slow and not browser"
 
 test-random: $(STAMP)
-	$(PY) -m pytest --random-order-bucket=module --random-order-seed=$(SEED)
+	$(PY) -m pytest $(XDIST) -m "not browser" --random-order-bucket=module --random-order-seed=$(SEED)
+
+# report.html and the docs site in Debian's headless Chromium: no console error, no network
+# request, every figure loaded. Chromium missing is a failure, not a skip.
+test-browser: $(STAMP)
+	$(PY) -m pytest -m browser
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
 lint: $(STAMP)

@@ -44,6 +44,9 @@ MODULES = {
         "code",
         "scene",
         "collision_geometry",
+        "fields",
+        "stats_config",
+        "selection_config",
     ],
     "pipeline.dce": [
         "linalg",
@@ -58,7 +61,10 @@ MODULES = {
         "payload",
         "capability",
         "trajectory",
+        "retime",
+        "binding",
         "ik",
+        "ik_continuum",
         "ik_pieper",
         "ik_ur",
         "ik_pose",
@@ -83,11 +89,20 @@ MODULES = {
         "inspect_json",
         "derived",
         "trajectory_io",
+        "retime_io",
         "taskspace",
         "compare",
+        "counts",
+        "target",
     ],
     "pipeline.jobs": [
         "mapping",
+        "job",
+        "runner",
+        "protocol",
+        "maprun",
+        "report",
+        "compare",
         "stats",
         "selection",
         "progress",
@@ -97,6 +112,9 @@ MODULES = {
         "taskspace",
         "maps",
         "collision_notes",
+        "retime",
+        "inspect",
+        "starter",
     ],
     "pipeline.viz": [
         "arm",
@@ -115,6 +133,7 @@ MODULES = {
         "figures",
         "payload_map",
         "check",
+        "retime",
         "canvas",
         "taskspace",
         "compare",
@@ -215,14 +234,14 @@ THIRD_PARTY = {
         "polars",
         "pyarrow",
         "dask",  # the schedulers: jobs/ is the one layer that distributes
-        "distributed",  # dask.distributed's worker plugin (jobs/mapping.py: the workers' log file)
-        "pinocchio",  # lazily, in jobs/mapping.py: a worker rebuilds the robot from its URDF text
+        "distributed",  # dask.distributed's worker plugin (jobs/runner.py: the workers' log file)
+        "pinocchio",  # lazily, in jobs/job.py: a worker rebuilds the robot from its URDF text
     },
     "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm
     "api": {"numpy", "polars", "pyarrow"},  # lazily: Run's frames, Capability.to_arrow/to_polars
     "cli": {"numpy", "typer"},
     "__main__": set(),
-    "bench": {"numpy", "pinocchio", "polars", "dask", "psutil", "pycapacity"},  # `make bench` only
+    "bench": {"numpy", "pinocchio", "polars", "dask", "psutil", "pycapacity", "toppra"},  # `make bench` only
 }
 
 
@@ -353,3 +372,25 @@ def test_ast_no_import_cycles_between_modules():
         if v not in index:
             visit(v)
     assert not cycles, cycles
+
+
+#: What the command line may import of the package: the API, the errors and its own helpers
+#: (issue 31: the CLI only parses, calls a ``pipeline.api`` function and prints).
+CLI_ALLOWED = ("pipeline.api", "pipeline.errors")
+
+
+def test_ast_the_cli_imports_only_the_api_the_errors_and_its_own_helpers():
+    """Every import of every module of ``pipeline.cli`` (lazy ones and typing-only ones included)
+    is of :data:`CLI_ALLOWED` or of ``pipeline.cli``; ``from pipeline import api`` counts as the API."""
+    bad = []
+    for mod, path in _modules().items():
+        if _layer(mod) != "cli":
+            continue
+        for target, name, line in _imports(mod, path):
+            if target.split(".")[0] != "pipeline":
+                continue
+            full = f"{target}.{name}" if target == "pipeline" and name else target
+            if full in CLI_ALLOWED or full == "pipeline.cli" or full.startswith("pipeline.cli."):
+                continue
+            bad.append(f"{path.name}:{line}: {mod} imports {full}")
+    assert not bad, "\n".join(bad)

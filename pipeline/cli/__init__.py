@@ -12,13 +12,14 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from pipeline import jsonio
-from pipeline.cli.app import allow_partial_option, app, flag, main, quiet, quiet_option
+from pipeline import api
+from pipeline.api import parse_numbers
+from pipeline.cli.app import allow_partial_option, app, flag, main, note, quiet, quiet_option
+from pipeline.cli.options import TARGET_HELP, target
 from pipeline.errors import InputError
-from pipeline.model.config import parse_numbers
 
 if TYPE_CHECKING:
-    from pipeline.jobs.mapping import Summary
+    from pipeline.api import Location, Summary
 
 __all__ = ["app", "main"]
 
@@ -74,6 +75,9 @@ def map_cmd(
     no_velocity: _NoVelocity = False,
     columns: _Columns = "full",
     overwrite: _Overwrite = False,
+    yes: bool = typer.Option(
+        False, "--yes", help="map even when the estimate is above 4 GiB of memory or 2 h", show_default=False
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Map the DCE over the configuration grid x actuator sets; write Parquet datasets.
@@ -82,22 +86,20 @@ def map_cmd(
     per DCC segment), manifest.json. Units: SI, in each Parquet field's metadata. A re-run resumes;
     Ctrl-C stops cleanly (exit 130) and the same command resumes.
     """
-    from pipeline import api
-
     quiet(quiet_)
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
     if scheduler.startswith("tcp://") and (not out or "://" not in out or out.startswith("file://")):
-        typer.echo(
-            "warning: --out is a local path: on a cluster of several hosts every worker must see it (a shared file "
-            "system); "
-            "use an object store, e.g. --out s3://BUCKET/PREFIX",
-            err=True,
-        )
-    cfg = api.load_config(robot, config)
+        typer.echo(f"warning: {LOCAL_OUT}", err=True)
+    dest: str | Location | None = out
+    if out is None and config is None:  # TARGET's config; a run's name, directory or URL: resume that run
+        t = target(robot)
+        cfg, dest = t.load_config(), None if t.kind in ("robot", "config") else t.out
+    else:  # ROBOT [--config FILE] --out DIR: the config of TARGET (or FILE) mapped into DIR
+        cfg = api.load_config(robot, config)
     s = api.run_map(
         cfg,
-        out=out,
+        out=dest,
         scheduler=scheduler,
         workers=workers,
         actuator_sets=actuators,
@@ -105,32 +107,57 @@ def map_cmd(
         velocity=not no_velocity,
         columns=columns,
         overwrite=overwrite,
-        progress=not quiet_,
+        progress=True,  # drawn only on a terminal, and not with --quiet (the app's or the command's)
+        yes=yes,
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
     for line in (n for n in cfg.collision_notes() if n.startswith("collisions not checked")):
         typer.echo(f"note: {line}", err=True)  # once per map (pipeline.model.collision_geometry)
-    if s.outside_limits:
-        typer.echo(
-            f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "
-            "within_limits = false)",
-            err=True,
-        )
+    outside, rows = (s.run.outside_limits, s.run.rows) if s.run is not None else (s.outside_limits, s.rows)
+    if outside:
+        typer.echo(f"warning: {outside_limits_line(outside, rows)}", err=True)
     for line in map_summary_lines(s):
         typer.echo(line)
 
 
+#: The warning of a cluster map written to a local path: what it means, and whether to act.
+LOCAL_OUT = (
+    "--out is a local path: on a cluster of several hosts every worker writes there and must see it. No action "
+    "needed on one host or on a shared file system; otherwise use an object store, e.g. --out s3://BUCKET/PREFIX"
+)
+
+
+def outside_limits_line(outside: int, rows: int) -> str:
+    """The warning of a map whose grid reaches past the URDF joint limits: what it means, and
+    whether to act."""
+    return (
+        f"{outside} of {rows} rows have joint angles outside the URDF joint limits: the grid spans angles the URDF "
+        "does not allow; they are computed anyway and flagged (column within_limits = false). No action needed if "
+        "the grid is meant to span them; otherwise narrow [grid] or filter on within_limits"
+    )
+
+
 def map_summary_lines(s: Summary) -> list[str]:
-    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): counts, time, flags,
-    and the IK figures of a task-space map."""
+    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): the whole run's
+    counts (over every part on disk, also after a resume), then what this call wrote (parts, rows,
+    time, flags), and the IK figures of a task-space map."""
     what = "target poses" if s.task is not None else "configurations"
-    lines = [
-        f"mapped {s.configurations} {what}: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
-        "written "
-        f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
-        f"{s.gravity_infeasible} gravity-infeasible"
-    ]
+    run = s.run
+    lines = []
+    if run is not None:
+        colliding = "" if run.colliding is None else f", {run.colliding} colliding"
+        lines.append(
+            f"mapped {s.configurations} {what} x {len(run.sets)} actuator set{'' if len(run.sets) == 1 else 's'}: "
+            f"{run.rows} rows in {run.parts} "
+            f"capability parts; flagged: {run.singular} singular, {run.gravity_infeasible} gravity-infeasible, "
+            f"{run.outside_limits} outside the joint limits{colliding}"
+        )
+    lines.append(
+        f"this call: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows written in {s.seconds:.2f} s "
+        f"({s.rate:,.0f} rows/s); flagged: {s.singular} singular, {s.gravity_infeasible} gravity-infeasible; "
+        f"{len(s.files)} part files in the run"
+    )
     if s.task is not None:  # a task-space map (pipeline.jobs.taskspace)
         t = s.task
         pct = 100 * t["reached_targets"] / t["targets"] if t["targets"] else 0.0
@@ -147,9 +174,9 @@ def map_summary_lines(s: Summary) -> list[str]:
 
 
 # inspect's options
-_Robot = Annotated[str, robot_arg()]
+_Robot = Annotated[str, typer.Argument(..., metavar="TARGET", help=TARGET_HELP, show_default=False)]
 _Q = Annotated[str, typer.Option("--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad")]
-_ACTUATOR_SET = "actuator set name from the config (default: the robot's)"
+_ACTUATOR_SET = "actuator set name from the config (default: its first [[actuator_sets]] entry)"
 _ActuatorSet = Annotated[str | None, typer.Option("--actuators", metavar="SET", help=_ACTUATOR_SET)]
 _POINT = "performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)"
 _Point = Annotated[str | None, typer.Option("--point", metavar="VD,WD,F,M,V,W[,KG]", help=_POINT)]
@@ -165,26 +192,14 @@ def inspect_cmd(
     quiet_: bool = quiet_option(),
 ) -> None:
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
-    the payload capacity in kg when the config has a [payload_capacity] table)."""
-    import numpy as np
-
-    from pipeline.datasets.inspect_json import inspect_dict
-    from pipeline.dce.capability import evaluate
-    from pipeline.model.config import load_config, parse_point_text
-    from pipeline.model.robot import load_robot, read_toml, spec_path
-
-    rob = load_robot(robot)
-    for line in rob.warnings:
+    the payload capacity in kg when the config has a [payload_capacity] table). The JSON names the
+    actuator set used (its config name) and whether q is within the URDF joint limits (a warning
+    line on stderr when not)."""
+    pt = api.parse_point_text(point, "--point", "point", allow_zero=True) if point else None
+    res = api.inspect(target(robot), q, actuators=actuators, point=pt)
+    for line in res.warnings:
         typer.echo(f"warning: {line}", err=True)
-    qv = np.array([parse_numbers(q, "--q", rob.n)])
-    # The run config is needed only for a named actuator set or a [payload_capacity] table: load it once.
-    needs_config = bool(actuators) or "payload_capacity" in read_toml(spec_path(robot))
-    cfg = load_config(robot) if needs_config else None
-    settings = cfg.payload_capacity if cfg is not None else None
-    acts = cfg.actuator_set(actuators) if cfg is not None and actuators else rob.actuators
-    points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
-    cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_capacity=settings)
-    typer.echo(jsonio.dumps(inspect_dict(cap, cap.payload, settings)))
+    typer.echo(api.dumps(res.doc))
 
 
 @app.command("query")
@@ -198,7 +213,9 @@ def query_cmd(
     ),
     out: str | None = typer.Option(None, "--out", metavar="TARGET", help="the older form: query SQL --out TARGET"),
     fmt: str = typer.Option("table", "--format", metavar="FORMAT", help="table | csv | json | parquet"),
-    output: Path | None = typer.Option(None, "--output", metavar="FILE", help="file for --format parquet"),
+    output: str | None = typer.Option(
+        None, "--output", metavar="FILE", help="file for --format parquet (outside any run folder)"
+    ),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ) -> None:
@@ -206,32 +223,30 @@ def query_cmd(
 
     Example: query puma560 "SELECT actuator_set, AVG(alpha_pct) FROM capability GROUP BY actuator_set"
     """
-    from pipeline.datasets.query import run_query
-
     hint = 'give the target first: query ROBOT "SELECT ..." (ROBOT, an output directory or a URL)'
     if out is not None:
         if len(args) != 1:
             raise InputError(f"with --out, give only the SQL; {hint}", "query")
-        target, sql = out, args[0]
+        text, sql = out, args[0]
     elif len(args) == 2:
-        target, sql = args
+        text, sql = args
     elif len(args) == 1:
         words = args[0].split(None, 1)
         looks_sql = bool(words) and words[0].upper().lstrip("(") in ("SELECT", "WITH", "")
         raise InputError(f"{'no target' if looks_sql or ' ' in args[0] else 'no SQL'}; {hint}", "query")
     else:
         raise InputError(f"expected TARGET and SQL, got {len(args)} arguments; {hint}", "query")
-    typer.echo(run_query(sql, target, fmt, output, allow_partial=allow_partial), nl=False)
+    typer.echo(api.query(target(text), sql, fmt=fmt, output=output, allow_partial=allow_partial), nl=False)
+    if out is not None:  # after the result: an error stays one line
+        note(f'`query SQL --out TARGET` is deprecated: give the target first, `query {out} "SQL"`')
 
 
 @app.command("schema")
 def schema_cmd(
-    robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()
+    robot: str = typer.Argument("puma560", metavar="[TARGET]", help=TARGET_HELP), quiet_: bool = quiet_option()
 ) -> None:
     """Print the datasets' columns with types and units as Markdown tables (the docs' dataset reference)."""
-    from pipeline.datasets.query import schema_markdown
-
-    typer.echo(schema_markdown(robot))
+    typer.echo(api.schema(target(robot)))
 
 
 @app.command("robots")
@@ -272,16 +287,12 @@ def init_cmd(
     """Write a run config to start from: `init ROBOT --to FILE` (a built-in robot's spec, a random-grid
     example), or `init --urdf FILE --frame NAME` (a complete config for any arm: the chain to the
     frame, the other joints locked, the URDF's effort/velocity limits as actuators). Map it with `map FILE`."""
-    from pipeline.cli.starter import write_starter
-
     if urdf is None:
         if robot is None or to is None:
             raise InputError("give ROBOT --to FILE, or --urdf FILE --frame NAME", "init")
-        path = write_starter(robot, to, force)
+        path = api.write_starter(robot, to, force)
         typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
         return
-    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
-
     if robot is not None:
         raise InputError("give ROBOT or --urdf, not both", "init")
     locks = []
@@ -291,10 +302,19 @@ def init_cmd(
         if not vals:
             raise InputError(f"expected NAME=VALUE (rad or m), got {item!r}", "--lock")
         locks.append((name, vals[0]))
-    opts = InitOptions(urdf, frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force)
-    path, summary = write_urdf_starter(opts)
+    path, summary = api.init_urdf(
+        urdf,
+        frame=frame,
+        to=to,
+        root=root,
+        locks=tuple(locks),
+        free=tuple(free or ()),
+        samples=samples,
+        srdf=srdf,
+        force=force,
+    )
     typer.echo(f"wrote {path}: {summary}; map it: dcmap map {path}")
 
 
 # The other command groups register on the same app, after the core commands (help order).
-from pipeline.cli import check, compare, reliability, selection, taskspace, visual  # noqa: E402,F401
+from pipeline.cli import check, compare, reliability, retime, selection, taskspace, visual  # noqa: E402,F401

@@ -4,18 +4,10 @@ from __future__ import annotations
 
 import typer
 
-from pipeline import jsonio
-from pipeline.cli.app import allow_partial_option, app, flag, quiet, quiet_option
+from pipeline import api
+from pipeline.cli.app import allow_partial_option, app, flag, note, quiet, quiet_option
+from pipeline.cli.options import OUT_HELP, TARGET_HELP, MapOut, target
 from pipeline.errors import InputError
-
-#: (summary key, label) of the printed summary, in order.
-PRINTED = (
-    ("alpha_pct", "alpha"),
-    ("acc_lin_max", "|v'|_b"),
-    ("acc_ang_max", "|w'|_b"),
-    ("force_max", "|F|_b"),
-    ("moment_max", "|M|_b"),
-)
 
 
 def _sets(text: str | None) -> tuple[str, str] | None:
@@ -39,10 +31,12 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
     lines = [f"compare {a} -> {b}: {summary['configurations']} configurations (tolerance {100 * tol:g} %)"]
     if summary.get("colliding_excluded"):
         lines[0] += f"; {summary['colliding_excluded']} in proven collision excluded"
-    names = dict(PRINTED) | {q: q for q in summary["quantities"] if q not in dict(PRINTED)}
-    for q, label in names.items():
-        s = summary["quantities"].get(q)
-        if s is None or not s["n_compared"]:
+    if summary.get("joined_on") == "q":
+        differ = "; ".join(summary.get("models_differ") or []) or "-"
+        lines.append(f"  joined on q, not config_id (--allow-different-models); the models differ: {differ[:300]}")
+    for q, s in summary["quantities"].items():  # in the summary's order
+        label = s["symbol"] if s.get("headline") else q  # headline symbols (the column spec), else the column
+        if not s["n_compared"]:
             continue
         r, w = s["ratio"], s["worst_case"]
         lines.append(
@@ -57,7 +51,8 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
             tr = ", ".join(f"{t['a'] or '-'}->{t['b'] or '-'}: {t['count']}" for t in s["transitions"][:4])
             lines.append(f"  {c}: changed in {s['changed']} configurations ({tr})")
     for row in rows:
-        parts = [f"{q} {_fmt(row[q]['a'])} -> {_fmt(row[q]['b'])}" for q in dict(PRINTED) if q in row]
+        heads = [q for q, s in summary["quantities"].items() if s.get("headline")]
+        parts = [f"{q} {_fmt(row[q]['a'])} -> {_fmt(row[q]['b'])}" for q in heads if q in row]
         lines.append(f"  config {row['config_id']}: " + ", ".join(parts))
     if summary.get("overlay"):
         lines.append(f"  no hypersurface overlay: {summary['overlay']}")
@@ -66,8 +61,10 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
 
 @app.command("compare")
 def compare_cmd(
-    out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
-    out2: str | None = typer.Argument(None, metavar="[OUT2]", help="a second run of the same robot and grid"),
+    first: str = typer.Argument(..., metavar="TARGET", help=TARGET_HELP),
+    second: str | None = typer.Argument(
+        None, metavar="[TARGET2]", help="a second run of the same robot and grid (any TARGET form)"
+    ),
     sets: str | None = typer.Option(
         None,
         "--sets",
@@ -85,6 +82,12 @@ def compare_cmd(
     include_colliding: bool = flag(
         "keep the configurations in proven collision (column colliding)", "--include-colliding"
     ),
+    allow_different_models: bool = flag(
+        "compare two runs of different robot models (joints, limits, inertias, task rows): rows joined on q, not "
+        "config_id",
+        "--allow-different-models",
+    ),
+    out: MapOut = None,
     quiet_: bool = quiet_option(),
 ) -> None:
     """Compare two designs: two actuator sets of one run, or two runs of the same robot and grid
@@ -94,15 +97,20 @@ def compare_cmd(
     quantiles of each ratio, worst cases, changed limiting actuators). Writes OUT/compare/:
     part-A--B.parquet (units in the field metadata), summary-A--B.json, the hypersurface overlay
     and the ratio histogram (PNG + SVG)."""
-    from pipeline.viz.compare import run_compare
-
     quiet(quiet_)
-    cmp, files, _ = run_compare(
-        out, out2, sets=_sets(sets), tolerance=tolerance, figures=not no_figures, include_colliding=include_colliding
+    a, b = target(first, out), None if second is None else target(second)
+    cmp, files, _ = api.write_comparison(
+        a,
+        b,
+        sets=_sets(sets),
+        tolerance=tolerance,
+        figures=not no_figures,
+        allow_different_models=allow_different_models,
+        include_colliding=include_colliding,
     )
     rows = cmp.config_rows(config_ids or [])
     if as_json:
-        typer.echo(jsonio.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))
+        typer.echo(api.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))
         return
     for line in summary_lines(cmp.summary, rows):
         typer.echo(line)
@@ -111,7 +119,8 @@ def compare_cmd(
 
 @app.command("report")
 def report_cmd(
-    out: str = typer.Argument(..., metavar="OUT", help="a map output: robot name (outputs/ROBOT), directory or URL"),
+    robot: str | None = typer.Argument(None, metavar="TARGET", help=TARGET_HELP, show_default=False),
+    out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
     allow_partial: bool = allow_partial_option(),
     include_colliding: bool = flag(
         "keep the configurations in proven collision (column colliding)", "--include-colliding"
@@ -122,8 +131,12 @@ def report_cmd(
     the run (robot, grid, sets, levels, points, provenance), the headline numbers per set, the
     figures of OUT/figures (embedded), the comparison of the sets, the worst configurations with
     their limiting actuators, how to open the recording."""
-    from pipeline.viz.report import run_report
-
     quiet(quiet_)
-    path, n = run_report(out, allow_partial=allow_partial, include_colliding=include_colliding)
+    if robot is None:
+        if out is None:
+            raise InputError("give TARGET (a robot, run, config file, output directory or URL)", "report")
+        robot = out
+    path, n = api.write_report(target(robot, out), allow_partial=allow_partial, include_colliding=include_colliding)
     typer.echo(f"wrote {path} ({n} figures embedded)")
+    if robot == out:  # after the result: an error stays one line
+        note(f"`report --out {out}` without TARGET is deprecated: give the run as TARGET, `report {out}`")

@@ -6,9 +6,11 @@ only**: between two samples nothing is checked.
 
 **Derivatives.** A missing q̇ or q̈ is taken from the cubic spline through every sample of q
 (``scipy.interpolate.CubicSpline``): *not-a-knot* ends by default, or *clamped* ends when the end
-velocities are given. Continuous joints (revolute joints whose limits span a full turn or more,
-:func:`continuous_joints`) are unwrapped first (``np.unwrap``: a jump of more than π rad between
-two samples is read as the angle wrapping, not as motion). For a smooth q(t) sampled at spacing h
+velocities are given. Joints that are continuous in the URDF (no stops,
+:attr:`pipeline.model.robot.Robot.continuous`) are unwrapped first and have no limit test; a
+joint with stops, even stops wider than 2π (PUMA joints 4 and 6), keeps its q as given and is
+tested against them. Unwrapping (``np.unwrap``) reads a jump of more than π rad between two
+samples as the angle wrapping, not as motion. For a smooth q(t) sampled at spacing h
 the interior error is O(h⁴) in q, O(h³) in q̇ and O(h²) in q̈ (about 4x smaller per halving of h).
 The spline interpolates: measurement noise ε in q becomes noise of about ε/h² in q̈, so filter noisy
 data first, or give q̇ and q̈.
@@ -54,6 +56,7 @@ one. For redundant arms the DCE assume q̇ = J⁺ϑ (no null-space motion), not 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -66,6 +69,9 @@ from pipeline.errors import InputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import PayloadGeometry
 from pipeline.model.robot import Robot
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline
 
 #: Samples per block of the dynamics (keeps the (n, n, n, block) Christoffel arrays small).
 BLOCK = 4096
@@ -208,7 +214,7 @@ class TrajectoryCheck:
             "derived": list(s.derived),
             "payload": self.payload,
             "feasible": self.feasible,
-            "sets": [set_summary(c, s.t) for c in self.sets],
+            "sets": [set_summary(c, s.t) | given_timing(c, s, joint_speed_limit(self.robot)) for c in self.sets],
         }
 
 
@@ -221,6 +227,19 @@ def _limit_dict(lim: Limit | None, t: np.ndarray) -> dict | None:
 def _nanmax(x: np.ndarray) -> float | None:
     """The largest non-NaN value (None if all are NaN)."""
     return float(np.nanmax(x)) if (~np.isnan(x)).any() else None
+
+
+def given_timing(c: SetCheck, samples: Samples, joint_limit: np.ndarray) -> dict:
+    """The trajectory as given (s = 1), :mod:`pipeline.dce.binding`: ``binding`` (the limit it
+    comes closest to or exceeds most: kind, sample, t, joint, usage, value, limit, unit,
+    violated) and ``constraints`` (the worst of each kind, largest usage first)."""
+    from pipeline.dce.binding import constraint_dicts, constraints
+
+    acts = c.actuators
+    cons = constraint_dicts(
+        constraints(c.torque, c.capacity, c.rotor_speed, acts.max_speed, samples.qd, joint_limit), samples.t
+    )
+    return {"binding": cons[0] if cons else None, "constraints": cons}
 
 
 def set_summary(c: SetCheck, t: np.ndarray) -> dict:
@@ -261,28 +280,49 @@ def set_summary(c: SetCheck, t: np.ndarray) -> dict:
     }
 
 
-def continuous_joints(robot: Robot) -> np.ndarray:
-    """(n,) bool: revolute joints whose limits span a full turn (2π rad) or more."""
-    model = robot.model
-    revolute = np.array(
-        [not model.joints[i].shortname().replace("JointModel", "").startswith("P") for i in range(1, model.njoints)]
-    )
-    return revolute & (robot.upper - robot.lower >= 2 * np.pi)
-
-
 def joint_speed_limit(robot: Robot) -> np.ndarray:
     """(n,) the URDF joint speed limits [rad/s or m/s]; inf where the URDF gives none (0)."""
     v = np.asarray(robot.model.velocityLimit, dtype=float)
     return np.where((v > 0) & np.isfinite(v), v, np.inf)
 
 
+#: The stated ranges of a trajectory's columns, checked before anything is computed: |t| [s],
+#: |q| [rad or m], |q̇| [rad/s or m/s], |q̈| [rad/s² or m/s²]; a time step between samples
+#: [s]. Far beyond any arm (q̈ = 10⁶ rad/s² is 10⁵ g at a 1 m lever), far inside float range:
+#: torques and time scales stay finite (q̈ = 1e308 would overflow to inf).
+RANGES = {"t": 1e9, "q": 1e3, "qd": 1e4, "qdd": 1e6}
+#: The time steps between samples, [s]: (0, 10⁶] (a step of 1e300 s is refused, one line).
+MAX_STEP = 1e6
+
+
 def _check_finite(name: str, x: np.ndarray, source: str) -> None:
-    """InputError naming the first sample (and column ``name<j>``) of x (N,) or (N, n) that is not finite."""
+    """InputError naming the first sample (and column ``name<j>``) of x (N,) or (N, n) that is not
+    finite or beyond its stated range ``|x| <= RANGES[name]``."""
     bad = ~np.isfinite(x)
     if bad.any():
         where = np.argwhere(bad)[0]
         col = name if x.ndim == 1 else f"{name}{where[1] + 1}"
         raise InputError(f"sample {where[0]}: expected a finite number, got {x[tuple(where)]}", source, col)
+    big = np.abs(x) > RANGES[name]
+    if big.any():
+        where = np.argwhere(big)[0]
+        col = name if x.ndim == 1 else f"{name}{where[1] + 1}"
+        raise InputError(
+            f"sample {where[0]}: expected |{name}| <= {RANGES[name]:g} (SI), got {x[tuple(where)]:g}", source, col
+        )
+
+
+def _check_steps(t: np.ndarray, source: str) -> None:
+    """t strictly increasing, every step in (0, :data:`MAX_STEP`] s (InputError naming the sample)."""
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0)) + 1
+        raise InputError(
+            f"t must be strictly increasing: sample {k} has t = {t[k]:g} s after {t[k - 1]:g} s", source, "t"
+        )
+    if np.any(steps > MAX_STEP):
+        k = int(np.argmax(steps > MAX_STEP)) + 1
+        raise InputError(f"sample {k}: expected a time step <= {MAX_STEP:g} s, got {steps[k - 1]:g} s", source, "t")
 
 
 def _end_velocity(v: np.ndarray | None, n: int, key: str, source: str) -> np.ndarray:
@@ -290,8 +330,10 @@ def _end_velocity(v: np.ndarray | None, n: int, key: str, source: str) -> np.nda
     if v is None:
         return np.zeros(n)
     v = np.asarray(v, dtype=float)
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise InputError(f"expected {n} finite joint velocities (rad/s or m/s), got {v.tolist()}", source, key)
+    if v.shape != (n,) or not np.all(np.abs(v) <= RANGES["qd"]):  # NaN fails the test too
+        raise InputError(
+            f"expected {n} joint velocities within ±{RANGES['qd']:g} (rad/s or m/s), got {v.tolist()}", source, key
+        )
     return v
 
 
@@ -311,8 +353,6 @@ def prepare(
     Raises :class:`InputError` (``source``: the file) for fewer than 4 samples, a wrong shape, a
     NaN, t not strictly increasing, or q outside the joint limits (naming the sample and joint).
     ``start_velocity``/``end_velocity`` (n,) give clamped spline ends (a missing one is 0)."""
-    from scipy.interpolate import CubicSpline
-
     t = np.asarray(t, dtype=float).reshape(-1)
     q = np.atleast_2d(np.asarray(q, dtype=float))
     n, N = robot.n, len(t)
@@ -322,19 +362,14 @@ def prepare(
         if x is not None and np.shape(x) != (N, n):
             raise InputError(f"expected {N} samples of {n} joints, got shape {np.shape(x)}", source, name)
     _check_finite("t", t, source)
-    steps = np.diff(t)
-    if np.any(steps <= 0):
-        k = int(np.argmax(steps <= 0)) + 1
-        raise InputError(
-            f"t must be strictly increasing: sample {k} has t = {t[k]:g} s after {t[k - 1]:g} s", source, "t"
-        )
+    _check_steps(t, source)
     for name, x in (("q", q), ("qd", qd), ("qdd", qdd)):
         if x is not None:
             _check_finite(name, np.asarray(x, dtype=float), source)
-    cont = continuous_joints(robot)
+    cont = robot.continuous  # continuous in the URDF: no stops; a joint with stops keeps its q
     q = q.copy()
     q[:, cont] = np.unwrap(q[:, cont], axis=0)
-    out = (q < robot.lower - 1e-12) | (q > robot.upper + 1e-12)
+    out = ((q < robot.lower - 1e-12) | (q > robot.upper + 1e-12)) & ~cont
     if out.any():
         k, j = np.argwhere(out)[0]
         raise InputError(
@@ -345,16 +380,33 @@ def prepare(
         )
     derived = tuple(name for name, x in (("qd", qd), ("qdd", qdd)) if x is None)
     if derived:
-        if start_velocity is None and end_velocity is None:
-            bc: object = "not-a-knot"
-        else:
-            v0 = _end_velocity(start_velocity, n, "start_velocity", source)
-            v1 = _end_velocity(end_velocity, n, "end_velocity", source)
-            bc = ((1, v0), (1, v1))
-        spline = CubicSpline(t, q, axis=0, bc_type=bc)
+        spline = cubic_spline(t, q, start_velocity, end_velocity, source=source)
         qd = spline(t, 1) if qd is None else qd
         qdd = spline(t, 2) if qdd is None else qdd
     return Samples(t, q, np.asarray(qd, dtype=float), np.asarray(qdd, dtype=float), derived)
+
+
+def cubic_spline(
+    t: np.ndarray,
+    q: np.ndarray,
+    start_velocity: np.ndarray | None = None,
+    end_velocity: np.ndarray | None = None,
+    *,
+    source: str = "trajectory",
+) -> CubicSpline:
+    """The cubic spline of q (N, n) over t (N,) [s] that ``check`` derives q̇, q̈ from (module
+    docstring): *not-a-knot* ends when neither end velocity is given, else clamped ends
+    (``start_velocity``/``end_velocity`` (n,) [rad/s or m/s], a missing one is 0)."""
+    from scipy.interpolate import CubicSpline
+
+    n = q.shape[1]
+    if start_velocity is None and end_velocity is None:
+        bc: object = "not-a-knot"
+    else:
+        v0 = _end_velocity(start_velocity, n, "start_velocity", source)
+        v1 = _end_velocity(end_velocity, n, "end_velocity", source)
+        bc = ((1, v0), (1, v1))
+    return CubicSpline(t, q, axis=0, bc_type=bc)
 
 
 @dataclass(frozen=True)
@@ -365,7 +417,7 @@ class _JointTerms:
     gravity: np.ndarray  # (N, n) [N·m]
 
 
-def _coriolis(christoffel: np.ndarray, qd: np.ndarray) -> np.ndarray:
+def coriolis_torque(christoffel: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """b_k = Σ_ij Γ[k, i, j] q̇_i q̇_j, (N, n) [N·m], component-major (Γ is an N-first view)."""
     gam = np.moveaxis(christoffel, 0, -1)  # (k, i, j, N)
     qT = np.ascontiguousarray(qd.T)
@@ -424,7 +476,7 @@ def _joint_terms(
         for i, (key, acts) in enumerate(groups.items()):
             d = links[key] = dyn.compute(robot, q, acts, velocity=True, rotors=False)
             assert d.christoffel is not None
-            inertial[key][b] = np.einsum("Nij,Nj->Ni", d.mass_matrix, qdd) + _coriolis(d.christoffel, qd)
+            inertial[key][b] = np.einsum("Nij,Nj->Ni", d.mass_matrix, qdd) + coriolis_torque(d.christoffel, qd)
             gravity[key][b] = d.gravity
             if i == 0:
                 task[b] = _task_motion(d, qd, qdd, robot.n_linear)

@@ -312,6 +312,7 @@ def payload_summary(parts: list[str], names: list[str]) -> pl.DataFrame | None:
 
 @storage_errors
 @reads_output
+@derived.writes_output("stats")
 def run_stats(
     out: str | Location,
     config: str | None = None,
@@ -334,6 +335,7 @@ def run_stats(
     if scheduler not in ("threads", "processes", "sync"):
         raise ConfigError(f"expected threads, processes or sync, got {scheduler!r}", "--scheduler")
     parts = sorted(str(p) for p in (loc / "capability").glob("part-*.parquet"))
+    inputs = derived.input_records(loc, man, [Path(p).name for p in parts])  # the exact parts read
     if scfg.weights != "uniform":
         with open_input(out_location(parts[0])) as src:
             names = pq.read_schema(src).names
@@ -367,7 +369,7 @@ def run_stats(
         cap_names = pq.read_schema(src).names
     payload = payload_summary(parts, cap_names)
     folder = loc / "stats"
-    prov = _provenance(man, scfg, parts, include_colliding)
+    prov = _provenance(man, scfg, inputs, include_colliding)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         derived.drop_output_manifest(folder)  # from here until the manifest is written last: no stats
@@ -396,16 +398,13 @@ def _checked(man: Manifest) -> bool:
     return not any(n.startswith("collisions not checked") for n in man.notes or [])
 
 
-def _provenance(man: Manifest, scfg: StatsConfig, parts: list[str], include_colliding: bool) -> dict:
+def _provenance(man: Manifest, scfg: StatsConfig, inputs: dict[str, str], include_colliding: bool) -> dict:
     """The stats output's provenance: the map's fingerprint, the settings (``include_colliding``
-    when set: another result), the parts read by an ``--allow-partial`` run."""
+    when set: another result), the exact inputs read (:func:`pipeline.datasets.derived.input_records`)."""
     settings = json.loads(scfg.to_json())
     if include_colliding:
         settings["include_colliding"] = True
-    prov = derived.provenance(man.fingerprint, settings, "stats")
-    if not man.complete:
-        prov["map_parts"] = sorted(Path(p).name for p in parts)  # --allow-partial: the parts read
-    return prov
+    return derived.provenance(man.fingerprint, settings, "stats", inputs)
 
 
 def _write_payload_parts(folder: Location, total: dict, payload: pl.DataFrame | None, meta: dict) -> list[Location]:

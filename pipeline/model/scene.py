@@ -127,6 +127,23 @@ def _pose(t: dict, src: str, key: str, pos: str = "position", rot: str = "rpy") 
 
 
 def _object(t: object, src: str, key: str, base_dir: Path) -> SceneObject:
+    """One ``[[scene.objects]]`` entry: its shape and keys checked (:func:`_shape_of`), its name,
+    its size (m) and, for a mesh, its file and scale."""
+    shape, t = _shape_of(t, src, key)
+    name = t.get("name")
+    if not isinstance(name, str) or not name or not all(c.isalnum() or c in "_-." for c in name):
+        raise ConfigError(f"expected a name of letters, digits, '_', '-', '.', got {name!r}", src, f"{key}.name")
+    size: tuple[float, ...] = ()
+    if shape == "box":
+        size = _vec(t["size"], 3, src, f"{key}.size", positive=True)
+    elif shape in ("sphere", "cylinder", "capsule"):
+        size = tuple(_positive(t[k], src, f"{key}.{k}") for k in SHAPE_KEYS[shape])
+    file, scale = _mesh_file(t, src, key, base_dir) if shape == "mesh" else (None, (1.0, 1.0, 1.0))
+    return SceneObject(name=name, shape=shape, size=size, pose=_pose(t, src, key), file=file, scale=scale)
+
+
+def _shape_of(t: object, src: str, key: str) -> tuple[str, dict]:
+    """The shape of an object table, its keys checked (known for that shape, none missing)."""
     if not isinstance(t, dict):
         raise ConfigError("expected a table with name, shape, position (m), rpy (rad)", src, key)
     shape = t.get("shape")
@@ -136,26 +153,21 @@ def _object(t: object, src: str, key: str, base_dir: Path) -> SceneObject:
     extra = sorted(set(t) - known)
     if extra:
         raise ConfigError(f"unknown key(s) {extra} for a {shape}; expected {', '.join(sorted(known))}", src, key)
-    name = t.get("name")
-    if not isinstance(name, str) or not name or not all(c.isalnum() or c in "_-." for c in name):
-        raise ConfigError(f"expected a name of letters, digits, '_', '-', '.', got {name!r}", src, f"{key}.name")
-    size: tuple[float, ...] = ()
     missing = [k for k in SHAPE_KEYS[shape] if k not in t and k != "scale"]
     if missing:
         raise ConfigError(f"a {shape} needs {', '.join(missing)}", src, f"{key}.{missing[0]}")
-    if shape == "box":
-        size = _vec(t["size"], 3, src, f"{key}.size", positive=True)
-    elif shape in ("sphere", "cylinder", "capsule"):
-        size = tuple(_positive(t[k], src, f"{key}.{k}") for k in SHAPE_KEYS[shape])
-    file, scale = None, (1.0, 1.0, 1.0)
-    if shape == "mesh":
-        if not isinstance(t["file"], str) or not (base_dir / t["file"]).is_file():
-            raise ConfigError(f"mesh file not found: {t['file']!r}", src, f"{key}.file")
-        file = str((base_dir / t["file"]).resolve())
-        if "scale" in t:
-            s = _vec(t["scale"], 3, src, f"{key}.scale", positive=True)
-            scale = (s[0], s[1], s[2])
-    return SceneObject(name=name, shape=shape, size=size, pose=_pose(t, src, key), file=file, scale=scale)
+    return str(shape), t
+
+
+def _mesh_file(t: dict, src: str, key: str, base_dir: Path) -> tuple[str, tuple[float, float, float]]:
+    """A mesh object's file (resolved against ``base_dir``; it must exist) and its scale (3 > 0)."""
+    if not isinstance(t["file"], str) or not (base_dir / t["file"]).is_file():
+        raise ConfigError(f"mesh file not found: {t['file']!r}", src, f"{key}.file")
+    scale = (1.0, 1.0, 1.0)
+    if "scale" in t:
+        s = _vec(t["scale"], 3, src, f"{key}.scale", positive=True)
+        scale = (s[0], s[1], s[2])
+    return str((base_dir / t["file"]).resolve()), scale
 
 
 def _objects(items: object, src: str, base_dir: Path) -> tuple[SceneObject, ...]:

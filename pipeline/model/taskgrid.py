@@ -62,6 +62,10 @@ TASK_KEYS = {
 }
 #: Largest number of voxels of a box (ids are int64; the plan is lazy, but a bound catches typos).
 MAX_VOXELS = 10**9
+#: Stated ranges of a box (m): every coordinate within ±MAX_COORD, the step in [MIN_STEP, MAX_COORD]
+#: (a box of ±1e308 is one line, never an overflow in the voxel count).
+MAX_COORD = 1e3
+MIN_STEP = 1e-6
 #: Largest number of continuum samples (product over the held joints).
 MAX_CONTINUUM = 4096
 
@@ -274,8 +278,8 @@ def _box(b: Any, src: str) -> tuple[tuple[float, ...], float, tuple[int, ...]]:
     if not isinstance(b, dict) or set(b) != {"x", "y", "z", "step"}:
         raise ConfigError("expected { x = [lo, hi], y = [lo, hi], z = [lo, hi], step = STEP } (m)", src, key)
     step = b["step"]
-    if isinstance(step, bool) or not isinstance(step, (int, float)) or not (math.isfinite(step) and step > 0):
-        raise ConfigError(f"expected a step > 0 (m), got {step!r}", src, f"{key}.step")
+    if isinstance(step, bool) or not isinstance(step, (int, float)) or not (MIN_STEP <= step <= MAX_COORD):
+        raise ConfigError(f"expected a step from {MIN_STEP:g} to {MAX_COORD:g} (m), got {step!r}", src, f"{key}.step")
     origin, shape = [], []
     for ax in "xyz":
         r = b[ax]
@@ -284,8 +288,10 @@ def _box(b: Any, src: str) -> tuple[tuple[float, ...], float, tuple[int, ...]]:
             and len(r) == 2
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
         )
-        if not ok or not all(math.isfinite(v) for v in r) or r[1] < r[0]:
-            raise ConfigError(f"expected [lo, hi] (m) with lo <= hi, got {r!r}", src, f"{key}.{ax}")
+        if not ok or not all(abs(v) <= MAX_COORD for v in r) or r[1] < r[0]:
+            raise ConfigError(
+                f"expected [lo, hi] (m) with lo <= hi, within ±{MAX_COORD:g} m, got {r!r}", src, f"{key}.{ax}"
+            )
         origin.append(float(r[0]))
         shape.append(int(math.floor((r[1] - r[0]) / step + 1e-9)) + 1)
     if math.prod(shape) > MAX_VOXELS:
@@ -335,6 +341,38 @@ def _orientations(t: dict, src: str) -> tuple[tuple[float, ...], ...]:
     raise ConfigError('expected "any", a list of quaternions, or { axis = [...], spin_samples = K }', src, key)
 
 
+def _continuum_joints(cj: Any, n: int, src: str) -> tuple[int, ...]:
+    """``grid.continuum_joints`` (1-based joint numbers) as 0-based indices; () when not given."""
+    if cj is None:
+        return ()
+    if not isinstance(cj, list) or not all(isinstance(j, int) and not isinstance(j, bool) and 1 <= j <= n for j in cj):
+        raise ConfigError(f"expected a list of joint numbers from 1 to {n}", src, "grid.continuum_joints")
+    if len(set(cj)) != len(cj):
+        raise ConfigError("joint numbers must be distinct", src, "grid.continuum_joints")
+    return tuple(j - 1 for j in cj)
+
+
+def _poses_grid(t: dict, n: int, src: str, base: Path, common: dict) -> TaskGrid:
+    """A task grid of the target poses of a file (``grid.poses``), with the ``common`` settings."""
+    import polars as pl
+
+    p = t["poses"]
+    if not isinstance(p, str):
+        raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.poses")
+    path = (base / p).resolve()
+    rows = len(_read_pose_file(path, False)[0])
+    cols = set(pl.read_parquet_schema(path) if path.suffix == ".parquet" else pl.read_csv(path, n_rows=1).columns)
+    per_row = {"qx", "qy", "qz", "qw"} <= cols
+    if per_row:
+        _read_pose_file(path, True)
+        if "orientations" in t:
+            raise ConfigError(
+                "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
+            )
+    quats = () if per_row else _orientations(t, src)
+    return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, file_voxels=rows, **common)
+
+
 def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
     """Parse and validate a ``[grid] kind = "task"`` table (module docstring). The orientation and
     continuum settings depend on the robot's task rows: :func:`for_task` completes them."""
@@ -346,38 +384,13 @@ def task_grid_from_table(t: dict, n: int, src: str, base: Path) -> TaskGrid:
     seeds = _int(t, "seeds", 16, 1, src, 4096)
     seed = _int(t, "seed", 0, 0, src)
     samples = _int(t, "continuum_samples", 8, 1, src, MAX_CONTINUUM)
-    cj = t.get("continuum_joints")
-    joints: tuple[int, ...] = ()
-    if cj is not None:
-        if not isinstance(cj, list) or not all(
-            isinstance(j, int) and not isinstance(j, bool) and 1 <= j <= n for j in cj
-        ):
-            raise ConfigError(f"expected a list of joint numbers from 1 to {n}", src, "grid.continuum_joints")
-        if len(set(cj)) != len(cj):
-            raise ConfigError("joint numbers must be distinct", src, "grid.continuum_joints")
-        joints = tuple(j - 1 for j in cj)
+    joints = _continuum_joints(t.get("continuum_joints"), n, src)
     ik = t.get("ik", "auto")
     if ik not in ("auto", "numeric"):
         raise ConfigError(f'expected ik = "auto" or "numeric", got {ik!r}', src, "grid.ik")
     common = dict(seeds=seeds, ik_seed=seed, continuum_joints=joints, continuum_samples=samples, ik=ik)
     if "poses" in t:
-        p = t["poses"]
-        if not isinstance(p, str):
-            raise ConfigError("expected a path to a CSV or Parquet file", src, "grid.poses")
-        path = (base / p).resolve()
-        import polars as pl
-
-        rows = len(_read_pose_file(path, False)[0])
-        cols = set(pl.read_parquet_schema(path) if path.suffix == ".parquet" else pl.read_csv(path, n_rows=1).columns)
-        per_row = {"qx", "qy", "qz", "qw"} <= cols
-        if per_row:
-            _read_pose_file(path, True)
-            if "orientations" in t:
-                raise ConfigError(
-                    "the poses file has quaternions (qx, qy, qz, qw): no orientations key", src, "grid.orientations"
-                )
-        quats = () if per_row else _orientations(t, src)
-        return TaskGrid("task", n, path=str(path), quats=quats, per_row=per_row, file_voxels=rows, **common)
+        return _poses_grid(t, n, src, base, common)
     origin, step, shape = _box(t["box"], src)
     return TaskGrid("task", n, origin=origin, step=step, shape=shape, quats=_orientations(t, src), **common)
 

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets.compare import Comparison
+from pipeline.datasets.schema import HEADLINE, symbol_of
 from pipeline.datasets.storage import Location
 from pipeline.viz.figures import AXIS_LABELS, style
 
@@ -28,14 +29,8 @@ if TYPE_CHECKING:
 #: (stat, line style) of the overlay; colours: one per set.
 OVERLAY_STATS = (("mean", "-"), ("min", "--"), ("max", ":"))
 SET_COLORS = ("tab:blue", "tab:red")
-HIST_QUANTITIES = ("alpha_pct", "acc_lin_max", "acc_ang_max", "force_max", "moment_max")
-HIST_LABELS = {
-    "alpha_pct": r"$\alpha$",
-    "acc_lin_max": r"$\|\dot{v}\|_b$",
-    "acc_ang_max": r"$\|\dot{\omega}\|_b$",
-    "force_max": r"$\|F\|_b$",
-    "moment_max": r"$\|M\|_b$",
-}
+#: The quantities whose ratio B / A is drawn (their LaTeX symbols: the column spec).
+HIST_QUANTITIES = HEADLINE
 
 
 def _stats_of(cmp: Comparison) -> tuple[pl.DataFrame | None, pl.DataFrame | None, StatsConfig | str]:
@@ -103,7 +98,8 @@ def ratio_histogram(cmp: Comparison) -> Figure:
     bins = np.geomspace(lo, hi, 41)
     for q, r in series.items():
         if r.size:
-            ax.hist(r, bins=bins, histtype="step", linewidth=1.4, label=f"{HIST_LABELS[q]} (median {np.median(r):.3g})")
+            label = f"{symbol_of(q, 'latex')} (median {np.median(r):.3g})"
+            ax.hist(r, bins=bins, histtype="step", linewidth=1.4, label=label)
     ax.axvline(1.0, color="0.3", lw=0.8, ls="--")
     ax.set_xscale("log")
     ax.set_xlabel(f"ratio {cmp.b.label} / {cmp.a.label} (dimensionless)")
@@ -149,26 +145,3 @@ def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
-
-
-def run_compare(
-    out: str,
-    out2: str | None = None,
-    *,
-    sets: tuple[str, str] | None = None,
-    tolerance: float | None = None,
-    figures: bool = True,
-    include_colliding: bool = False,
-) -> tuple[Comparison, list[Location], str | None]:
-    """``dcmap compare``: compare (:func:`pipeline.datasets.compare.compare_runs`), write the
-    figures and the ``compare/`` dataset into the first run; (comparison, files, overlay note)."""
-    from pipeline.datasets import derived
-    from pipeline.datasets.compare import TOLERANCE, compare_runs, write_compare
-
-    tol = TOLERANCE if tolerance is None else tolerance
-    cmp = compare_runs(out, out2, sets=sets, tolerance=tol, include_colliding=include_colliding)
-    derived.drop_output_manifest(cmp.a.out / "compare")  # absent until write_compare writes it last
-    files, note = write_compare_figures(cmp, cmp.a.out / "compare") if figures else ([], None)
-    if note:
-        cmp.summary["overlay"] = note
-    return cmp, write_compare(cmp, files) + files, note

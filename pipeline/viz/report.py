@@ -5,7 +5,7 @@ style inline, no script; plain links to the docs only):
 
 - the run: robot, grid, actuator sets, levels, points and provenance (fingerprint, version,
   git commit, dates);
-- the headline numbers per actuator set (:func:`headline`): configurations, singular and
+- the headline numbers per actuator set (:func:`pipeline.jobs.report.headline`): configurations, singular and
   gravity-infeasible counts, min / median / max of α, ‖v̇‖_b, ‖ω̇‖_b, ‖F‖_b, ‖M‖_b, and the share
   of configurations meeting each performance point;
 - the figures of ``figures/`` (``plot``; PNG), embedded;
@@ -15,34 +15,36 @@ style inline, no script; plain links to the docs only):
 - how to open the recording.
 
 Every number cell carries ``data-key`` and ``data-value`` (full precision), so that the page can
-be checked against the datasets. The report is a derived output
-(:mod:`pipeline.datasets.derived`): ``report.html.provenance.json`` records the map fingerprint;
-``stats/`` and ``figures/`` of another map run are refused.
+be checked against the datasets. This module only draws (:func:`render_report`: the HTML and its
+embedded figures, from the data :func:`pipeline.jobs.report.report_inputs` read); the workflow
+(reading the run, refusing stale inputs, writing the page as a derived output with its
+provenance) is :mod:`pipeline.jobs.report`.
 """
 
 from __future__ import annotations
 
 import base64
 import html
+import math
+import numbers
 from typing import TYPE_CHECKING, Any
 
 from pipeline.datasets.manifest import GridInfo, Manifest
-from pipeline.datasets.storage import Location, out_location
+from pipeline.datasets.schema import HEADLINE, symbol_of, unit_of, unit_text
+from pipeline.datasets.storage import Location
+from pipeline.jobs.report import in_order
 
 if TYPE_CHECKING:
     import polars as pl
 
     from pipeline.datasets.compare import Comparison
+    from pipeline.jobs.report import ReportInputs
+    from pipeline.model.config import RunConfig
 
-#: Headline quantities: column -> (label, unit).
-HEADLINE = {
-    "alpha_pct": ("α", "%"),
-    "acc_lin_max": ("‖v̇‖_b", "m/s²"),
-    "acc_ang_max": ("‖ω̇‖_b", "rad/s²"),
-    "force_max": ("‖F‖_b", "N"),
-    "moment_max": ("‖M‖_b", "N·m"),
-}
-WORST = 5
+#: A missing value, as the CLI prints it.
+MISSING = "–"
+#: Where the documentation site is, once built (``make docs`` in the dcmap source tree).
+DOCS = "docs/_build/html/index.html"
 STYLE = """
 body{font-family:system-ui,sans-serif;max-width:72rem;margin:2rem auto;padding:0 1rem;color:#222}
 table{border-collapse:collapse;margin:.5rem 0 1rem}td,th{border:1px solid #ccc;padding:.2rem .5rem;text-align:right}
@@ -56,80 +58,24 @@ def esc(x: object) -> str:
 
 
 def num_cell(key: str, v: Any) -> str:  # a JSON number or None
-    """A number cell: the value shown to 4 significant digits, in full in ``data-value``."""
-    if v is None:
-        return f'<td data-key="{esc(key)}" data-value="null">–</td>'
+    """A number cell: a count as an integer, a float to 4 significant digits (in full in
+    ``data-value``), a missing value as "–" (as the CLI prints it)."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return f'<td data-key="{esc(key)}" data-value="null">{MISSING}</td>'
+    if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+        return f'<td data-key="{esc(key)}" data-value="{int(v)}">{int(v)}</td>'
     return f'<td data-key="{esc(key)}" data-value="{float(v)!r}">{float(v):.4g}</td>'
 
 
-def headline(out: Location, include_colliding: bool = False) -> dict[str, dict]:
-    """Per actuator set: ``n``, ``singular``, ``gravity_infeasible``, ``colliding`` (configurations
-    in proven collision, left out of everything else unless ``include_colliding``; None: not
-    checked), per quantity of :data:`HEADLINE` min / median / max (null values left out), per
-    point the share satisfied."""
-    import polars as pl
-
-    from pipeline.datasets.storage import read_schema, scan_parts
-
-    parts: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
-    names = read_schema(parts[0]).names
-    qs = [c for c in HEADLINE if c in names]
-    pts = [c for c in names if c.startswith("point_") and c.endswith("_satisfied")]
-    aggs = [
-        pl.len().alias("n"),
-        pl.col("singular").sum().alias("singular"),
-        (~pl.col("gravity_feasible")).sum().alias("gravity_infeasible"),
-    ]
-    for c in qs:
-        aggs += [pl.col(c).min().alias(f"{c}|min"), pl.col(c).median().alias(f"{c}|median")]
-        aggs.append(pl.col(c).max().alias(f"{c}|max"))
-    aggs += [pl.col(c).cast(pl.Float64).mean().alias(f"{c}|share") for c in pts]
-    lf, hit = _without_colliding(scan_parts(parts), names, include_colliding)
-    frame = lf.group_by("actuator_set").agg(aggs).collect().sort("actuator_set")
-    out_: dict[str, dict] = {}
-    for row in frame.iter_rows(named=True):
-        d: dict = {k: int(row[k]) for k in ("n", "singular", "gravity_infeasible")}
-        d["colliding"] = None if hit is None else hit.get(str(row["actuator_set"]), 0)
-        for c in qs:
-            d[c] = {s: row[f"{c}|{s}"] for s in ("min", "median", "max")}
-        d["points"] = {c[6:-10]: row[f"{c}|share"] for c in pts}
-        out_[str(row["actuator_set"])] = d
-    return out_
-
-
-def _without_colliding(lf: pl.LazyFrame, names: list[str], include: bool) -> tuple[pl.LazyFrame, dict | None]:
-    """The capability rows without those in proven collision (unless ``include``), and the count
-    left out per actuator set (None: the map has no collision columns checked, or ``include``)."""
-    import polars as pl
-
-    if include or "colliding" not in names:
-        return lf, None
-    proven = pl.col("colliding").fill_null(False)
-    counts = lf.group_by("actuator_set").agg(proven.sum().alias("n"), pl.col("colliding").is_null().all().alias("off"))
-    c = counts.collect()
-    if c.height and bool(c["off"].all()):
-        return lf, None
-    return lf.filter(~proven), {str(r["actuator_set"]): int(r["n"]) for r in c.iter_rows(named=True)}
-
-
-def worst_configurations(out: Location, n_joints: int, k: int = WORST, include_colliding: bool = False) -> pl.DataFrame:
-    """Per set the ``k`` lowest-α configurations (‖v̇‖_b where α is null), ties by config_id; those
-    in proven collision left out unless ``include_colliding``."""
-    import polars as pl
-
-    from pipeline.datasets.storage import scan_parts
-
-    parts: list[Location] = sorted((out / "capability").glob("part-*.parquet"))
-    q = [f"q{i}" for i in range(1, n_joints + 1)]
-    lf = scan_parts(parts)
-    names = lf.collect_schema().names()
-    lf, _ = _without_colliding(lf, names, include_colliding)
-    lim = [c for c in ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment") if c in names]
-    cols = ["actuator_set", "config_id", *q, *[c for c in HEADLINE if c in names], *lim]
-    key = pl.coalesce(pl.col("alpha_pct"), pl.col("acc_lin_max")) if "alpha_pct" in names else pl.col("acc_lin_max")
-    f = lf.select(cols).with_columns(key.alias("_key")).collect()
-    f = f.sort(["actuator_set", "_key", "config_id"], nulls_last=True)
-    return f.group_by("actuator_set", maintain_order=True).head(k).drop("_key")
+def text_of(v: object) -> str:
+    """A config value as the CLI prints it: "–" when missing, a list as ``a, b, c``."""
+    if v is None:
+        return MISSING
+    if isinstance(v, (list, tuple)):
+        return ", ".join(text_of(x) for x in v)
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
 
 
 def _table(head: list[str], rows: list[str]) -> str:
@@ -138,33 +84,71 @@ def _table(head: list[str], rows: list[str]) -> str:
 
 
 def run_section(man: Manifest) -> str:
-    """Robot, grid, sets, levels, points and provenance of the run."""
+    """Robot, grid, levels, points and provenance of the run."""
     cfg = man.config_tables
     rob = cfg.get("robot") or {}
     grid = man.grid or GridInfo()
     rows = [
         ("robot", f"{man.robot}: {rob.get('description', '')}"),
-        ("grid", f"{grid.kind}, {grid.size} configurations"),
-        ("actuator sets", "; ".join(_set_text(s) for s in cfg.get("actuator_sets") or [])),
+        ("grid", f"{grid.kind}, {text_of(grid.size)} configurations"),
         ("levels", "; ".join(_kv(lv) for lv in cfg.get("levels") or []) or "none"),
-        ("points", "; ".join(_kv(p) for p in cfg.get("points") or []) or "none"),
+        ("points", "; ".join(_point_text(p) for p in cfg.get("points") or []) or "none"),
         ("map fingerprint", man.fingerprint),
         ("dcmap version / schema", f"{man.version} / {man.schema_version}"),
-        ("git commit", man.git_commit),
-        ("mapped", f"{man.started} – {man.finished} ({man.status})"),
-        ("config", man.config),
+        ("git commit", text_of(man.git_commit)),
+        ("mapped", f"{text_of(man.started)} – {text_of(man.finished)} ({man.status})"),
+        ("config", text_of(man.config)),
     ]
     body = "".join(f'<tr><th class="l">{esc(k)}</th><td class="l">{esc(v)}</td></tr>' for k, v in rows)
     return f"<h2>The run</h2><table>{body}</table>"
 
 
 def _kv(d: dict) -> str:
-    return ", ".join(f"{k} = {v}" for k, v in d.items())
+    return ", ".join(f"{k} = {text_of(v)}" for k, v in d.items())
 
 
-def _set_text(s: dict) -> str:
-    rest = {k: v for k, v in s.items() if k != "name"}
-    return f"{s.get('name')}" + (f" ({_kv(rest)})" if rest else "")
+def _point_text(p: dict) -> str:
+    rest = {k: v for k, v in p.items() if k != "name"}
+    return f"{text_of(p.get('name'))}: {_kv(rest)}"
+
+
+def actuator_sets_section(man: Manifest, cfg: RunConfig | None, order: list[str]) -> str:
+    """The actuator sets, in the config's order: per joint and set the actuator, its peak torque
+    (N·m, after ``scale_peak_torque``) and its maximum speed (rad/s), from the run's config when
+    its parsed inputs are the mapped ones; otherwise the config tables the map recorded."""
+    if cfg is None:
+        return "<h2>Actuator sets</h2>" + _raw_sets_table(man.config_tables.get("actuator_sets") or [], order)
+    sets = [cfg.actuator_set(s) for s in order if s in {x.name for x in cfg.actuator_sets}]
+    head = ["joint"]
+    for s in sets:
+        head += [f"{s.name}: actuator", "τ_peak [N·m]", "ω_max [rad/s]"]
+    rows = []
+    for j in range(cfg.robot.n):
+        cells = [f'<td class="l">{j + 1}</td>']
+        for s in sets:
+            act = s.actuators[j]
+            cells += [
+                f'<td class="l">{esc(act.name)}</td>',
+                num_cell(f"sets/{s.name}/{j + 1}/peak_torque", act.peak_torque),
+                num_cell(f"sets/{s.name}/{j + 1}/max_speed", act.max_speed),
+            ]
+        rows.append(f"<tr>{''.join(cells)}</tr>")
+    return "<h2>Actuator sets</h2>" + _table(head, rows)
+
+
+def _raw_sets_table(tables: list, order: list[str]) -> str:
+    """The ``[[actuator_sets]]`` tables as recorded: one row per set, one column per key."""
+    by_name = {str(t.get("name")): t for t in tables if isinstance(t, dict)}
+    names = in_order(list(by_name), order)
+    keys = sorted({k for t in by_name.values() for k in t if k != "name"})
+
+    def cell(v: object) -> str:
+        if isinstance(v, list):  # actuators: catalogue names or inline tables
+            v = [x.get("name", "inline") if isinstance(x, dict) else x for x in v]
+        return f'<td class="l">{esc(text_of(v))}</td>'
+
+    rows = [f'<tr><td class="l">{esc(n)}</td>{"".join(cell(by_name[n].get(k)) for k in keys)}</tr>' for n in names]
+    return _table(["set", *keys], rows)
 
 
 def headline_section(head: dict[str, dict]) -> str:
@@ -178,7 +162,8 @@ def headline_section(head: dict[str, dict]) -> str:
     ]
     if first.get("colliding") is not None:
         spec.insert(1, ("in proven collision (left out of the rest)", ["colliding"]))
-    for c, (label, unit) in HEADLINE.items():
+    for c in HEADLINE:
+        label, unit = symbol_of(c, "unicode"), unit_text(unit_of(c))
         if c in first:
             spec += [(f"{label} {st} [{unit}]", [c, st]) for st in ("min", "median", "max")]
     spec += [(f"point {p} met (share of configurations)", ["point", p, "share"]) for p in first["points"]]
@@ -204,12 +189,24 @@ def img(png: bytes, caption: str) -> str:
     return f'<figure><img alt="{cap}" src="data:image/png;base64,{data}"><figcaption>{cap}</figcaption></figure>'
 
 
-def figures_section(out: Location) -> tuple[str, int]:
-    """The PNG figures of ``figures/`` embedded; (html, count)."""
+def figures_section(out: Location, sets: list[str]) -> tuple[str, int]:
+    """The PNG figures of ``figures/`` embedded, by kind and then in the order of ``sets``; (html, count)."""
     pngs: list[Location] = sorted((out / "figures").glob("*.png")) if (out / "figures").is_dir() else []
+    pngs.sort(key=lambda p: figure_key(p.stem, sets))
     if not pngs:
         return f"<h2>Figures</h2><p>No figures: run <code>python -m pipeline plot ROBOT --out {esc(out)}</code>.</p>", 0
     return "<h2>Figures</h2>" + "".join(img(p.read_bytes(), p.stem) for p in pngs), len(pngs)
+
+
+def figure_key(stem: str, sets: list[str]) -> tuple[str, int, str]:
+    """Sort key of a figure named ``<kind>_<set>_<rest>``: the kind, the set's rank in ``sets``
+    (figures of no set first), the rest."""
+    for rank, name in sorted(enumerate(sets), key=lambda x: -len(x[1])):  # the longest name that fits
+        token = f"_{name}_"
+        if token in f"_{stem}_":
+            kind, _, rest = f"_{stem}_".partition(token)
+            return kind, rank, rest
+    return stem, -1, ""
 
 
 def comparison_section(cmp: Comparison) -> tuple[str, int]:
@@ -234,7 +231,7 @@ def comparison_section(cmp: Comparison) -> tuple[str, int]:
     head = ["quantity", "median ratio B/A", "q05", "q95", "improved (share)", "worsened (share)", "worst A", "worst B"]
     changed = [
         f"<li><code>{esc(c)}</code>: {d['changed']} configurations ("
-        + ", ".join(f"{t['a']} → {t['b']}: {t['count']}" for t in d["transitions"][:4])
+        + ", ".join(f"{text_of(t['a'])} → {text_of(t['b'])}: {t['count']}" for t in d["transitions"][:4])
         + ")</li>"
         for c, d in s["limiting"].items()
         if d["changed"]
@@ -253,8 +250,9 @@ def comparison_section(cmp: Comparison) -> tuple[str, int]:
     return text, len(figs)
 
 
-def worst_section(worst: pl.DataFrame) -> str:
-    """The worst configurations per set with their limiting actuators."""
+def worst_section(worst: pl.DataFrame, others: dict[str, int]) -> str:
+    """The worst configurations per set with their limiting actuators, among the rows where
+    capability is defined (``others``: per set, how many rows are not)."""
     cols = [c for c in worst.columns if c != "actuator_set"]
     rows = []
     for r in worst.iter_rows(named=True):
@@ -273,11 +271,16 @@ def worst_section(worst: pl.DataFrame) -> str:
         if c.startswith("q") and c[1:].isdigit():
             return f"{c} [deg]"
         if c in HEADLINE:
-            return f"{HEADLINE[c][0]} [{HEADLINE[c][1]}]"
+            return f"{symbol_of(c, 'unicode')} [{unit_text(unit_of(c))}]"
         return c.replace("limiting_", "limiting actuator, ") if c.startswith("limiting_") else c
 
     head = ["set"] + [label(c) for c in cols]
-    return "<h2>Worst configurations</h2><p>Lowest α (‖v̇‖_b where α is null) per set.</p>" + _table(head, rows)
+    left = "; ".join(f"{esc(s)}: {n}" for s, n in others.items())
+    return (
+        "<h2>Worst configurations</h2><p>Lowest α (‖v̇‖_b where α is null) per set, among the configurations "
+        "where capability is defined (gravity-feasible and not singular). Left out, their capabilities being 0 "
+        f"or null by definition: {left}.</p>" + _table(head, rows)
+    )
 
 
 def recording_section(out: Location, robot: str) -> str:
@@ -294,39 +297,27 @@ def recording_section(out: Location, robot: str) -> str:
     )
 
 
-def build_report(
-    out: Location, allow_partial: bool = False, include_colliding: bool = False
-) -> tuple[str, Manifest, int]:
-    """The report's HTML text, the run's manifest and the number of embedded figures."""
-    from pipeline.datasets import derived
-    from pipeline.datasets.compare import compare_runs, run_sets
-    from pipeline.datasets.runs import read_run
-
-    man = read_run(out, allow_partial)
-    derived.require_fresh(out, man, [out / "stats", out / "figures"])
+def render_report(inputs: ReportInputs) -> tuple[str, int]:
+    """The report's HTML text and the number of embedded figures, from what
+    :func:`pipeline.jobs.report.report_inputs` read (its sets in the config's order)."""
+    out, man, sets = inputs.out, inputs.manifest, inputs.sets
     robot = str(man.robot)
-    head = headline(out, include_colliding)
-    n_joints = len((man.config_tables.get("robot") or {}).get("actuators") or []) or None
-    if n_joints is None:
-        from pipeline.model.config import load_config
-
-        n_joints = load_config(robot, man.config).robot.n
-    figs, count = figures_section(out)
-    sets = [s for s in run_sets(man) if s in head] or sorted(head)
+    figs, count = figures_section(out, sets)
     comparisons = ""
-    for other in sets[1:]:
-        text, k = comparison_section(compare_runs(str(out), sets=(sets[0], other), include_colliding=include_colliding))
+    for cmp in inputs.comparisons:
+        text, k = comparison_section(cmp)
         comparisons += text
         count += k
     parts = [
         f"<h1>dcmap run report: {esc(robot)}</h1>",
-        f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code>, then <code>site/index.html</code>"
-        " · the method: Bowling &amp; Khatib's Dynamic Capability Equations.</p>",
+        f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code> in the dcmap source tree, then "
+        f"<code>{DOCS}</code> · the method: Bowling &amp; Khatib's Dynamic Capability Equations.</p>",
         run_section(man),
-        headline_section(head),
+        actuator_sets_section(man, inputs.cfg, sets),
+        headline_section(inputs.headline),
         figs,
         f"<h2>Comparison of the sets</h2>{comparisons}" if comparisons else "",
-        worst_section(worst_configurations(out, n_joints, include_colliding=include_colliding)),
+        worst_section(inputs.worst, inputs.others),
         recording_section(out, robot),
     ]
     doc = (
@@ -336,33 +327,4 @@ def build_report(
         + "".join(parts)
         + "</body></html>\n"
     )
-    return doc, man, count
-
-
-def write_report(text: str, out: Location, man: Manifest) -> Location:
-    """Write ``OUT/report.html`` atomically and its provenance next to it (the one function that
-    writes the report)."""
-    from pipeline.datasets import derived
-    from pipeline.datasets.storage import write_bytes_atomic
-
-    path = out / derived.REPORT
-    derived.drop_output_manifest(path)  # absent until its manifest is written last
-    data = text.encode("utf-8")
-    write_bytes_atomic(path, lambda fh: fh.write(data))
-    stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
-    derived.write_output_manifest(
-        out, path, derived.provenance(man.fingerprint, {"stats": stats_hash}, "report"), [path]
-    )
-    return path
-
-
-def run_report(
-    out: str | Location, allow_partial: bool = False, include_colliding: bool = False
-) -> tuple[Location, int]:
-    """``dcmap report OUT``: build and write the report; (its path, the embedded figure count).
-    ``OUT``: a robot name (``outputs/<name>``), an output directory or an object-store URL."""
-    from pipeline.datasets.query import resolve_out
-
-    loc = resolve_out(out) if isinstance(out, str) else out_location(out)
-    text, man, count = build_report(loc, allow_partial, include_colliding)
-    return write_report(text, loc, man), count
+    return doc, count

@@ -12,23 +12,20 @@ import signal
 import pyarrow.parquet as pq
 import pytest
 
-from tests.conftest import CLI
-from tests.datasets.test_derived import ok, one_line_refusal, small_run
-from tests.helpers import small_config as puma_config
+from tests.helpers import copy_run, ok, one_line_refusal, small_config, small_run
 
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     """A planar3 map (two actuator sets) with stats, a recording and figures: built once."""
     tmp = tmp_path_factory.mktemp("whole")
-    return small_run(CLI(tmp), tmp)
+    return small_run(tmp, "planar3", derived=("stats", "record", "plot"))
 
 
 @pytest.fixture
 def built(base, tmp_path):
-    cfg, out = base
-    shutil.copytree(out, tmp_path / "out")
-    return cfg, tmp_path / "out"
+    """This test's own copy of :func:`base`."""
+    return copy_run(base, tmp_path / "run")
 
 
 def test_each_derived_output_has_a_manifest_naming_every_file(built):
@@ -46,7 +43,7 @@ def test_each_derived_output_has_a_manifest_naming_every_file(built):
     assert list(rec["files"]) == ["planar3.rrd"]
 
 
-def test_stats_cut_between_sets_is_refused_not_mixed(cli, built):
+def test_stats_cut_between_sets_is_refused_not_mixed(cli, proc_cli, built):
     """The issue's finding: stats killed between its per-set writes left one set new and one old,
     and verify said current. Now the old manifest is gone first: the stats are absent."""
     cfg, out = built
@@ -56,7 +53,9 @@ def test_stats_cut_between_sets_is_refused_not_mixed(cli, built):
     cfg = out.parent / "own.toml"
     shutil.copy(built[0], cfg)
     cfg.write_text(cfg.read_text() + "\n[stats]\nrays = 66\n")
-    r = cli("stats", "planar3", "--out", out, "--scheduler", "sync", env={"DCMAP_FAULT": "stats.between-sets:kill"})
+    r = proc_cli(
+        "stats", "planar3", "--out", out, "--scheduler", "sync", env={"DCMAP_FAULT": "stats.between-sets:kill"}
+    )
     assert r.returncode == -signal.SIGKILL, r.stderr
     assert (out / "stats" / "part-half.parquet").exists() and not (out / "stats" / "provenance.json").exists()
     r = cli("verify", "planar3", "--out", out)
@@ -67,6 +66,10 @@ def test_stats_cut_between_sets_is_refused_not_mixed(cli, built):
     assert "stale" in line
     ok(cli("query", out, "SELECT COUNT(*) AS n FROM capability"))  # the map itself is fine
     ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync"))
+    r = cli("verify", "planar3", "--out", out)  # the figures and recording were built from the old stats
+    assert r.returncode == 1 and "figures: stale derived output: its input stats was rebuilt" in r.stderr, r.stderr
+    ok(cli("plot", "planar3", "--out", out))
+    ok(cli("record", "planar3", "--out", out))
     assert "derived outputs current" in ok(cli("verify", "planar3", "--out", out)).stdout
 
 
@@ -107,12 +110,13 @@ def test_partial_stats_are_stale_once_the_map_has_more_parts(cli, built):
     (out / "manifest.json").write_text(json.dumps(man))
     ok(cli("stats", "planar3", "--out", out, "--scheduler", "sync", "--allow-partial"))
     prov = json.loads((out / "stats" / "provenance.json").read_text())
-    assert removed.name not in prov["map_parts"] and len(prov["map_parts"]) == 5
+    read = [k.split("/", 1)[1] for k in prov["inputs"] if k.startswith("capability/")]
+    assert removed.name not in read and len(read) == 5
     (out / "kept.parquet").rename(removed)  # the map run completes
     man["status"] = "complete"
     (out / "manifest.json").write_text(json.dumps(man))
     r = cli("verify", "planar3", "--out", out)
-    assert r.returncode == 1 and "built with --allow-partial from 5 capability parts; the map now has 6" in r.stderr
+    assert r.returncode == 1 and "built from 5 capability parts; the map now has 6" in r.stderr
     assert "stale" in one_line_refusal(cli("record", "planar3", "--out", out))
 
 
@@ -140,10 +144,7 @@ def test_stats_of_a_part_with_only_singular_rows(tmp_path):
     from pipeline.jobs.maps import run_map
     from pipeline.jobs.stats import run_stats
 
-    cfg = puma_config(tmp_path)
-    grid = "values = [[0], [45, -90], [0, 90], [0, 90], [0, 45, 90], [0]]"
-    assert grid in cfg.read_text()
-    cfg.write_text(cfg.read_text().replace(grid, "values = [[0], [45, -90], [0, 90], [0, 90], [0], [0]]"))
+    cfg = small_config(tmp_path, grid={"values": [[0], [45, -90], [0, 90], [0, 90], [0], [0]]})
     run_map("puma560", str(cfg), tmp_path / "out", options=MapOptions(scheduler="sync", progress=False))
     s = run_stats(tmp_path / "out", scheduler="sync")
     assert s.rows > 0 and all(v == 8 for v in s.excluded.values())
@@ -151,7 +152,7 @@ def test_stats_of_a_part_with_only_singular_rows(tmp_path):
     assert set(tab["n_configs"].to_pylist()) == {0} and set(tab["n_excluded"].to_pylist()) == {8}
 
 
-def test_select_writes_its_report_last_naming_its_recording(cli, tmp_path):
+def test_select_writes_its_report_last_naming_its_recording(cli, proc_cli, tmp_path):
     ok(cli("select", "puma560", "--method", "heuristic", "--out", tmp_path / "selection"))
     doc = json.loads((tmp_path / "selection" / "heuristic_single.json").read_text())
     rrd = tmp_path / "selection" / "heuristic_single.rrd"
@@ -172,7 +173,7 @@ def test_select_writes_its_report_last_naming_its_recording(cli, tmp_path):
     )
     msgs = problems(tmp_path, man)
     assert msgs and "heuristic_single.rrd differs from its manifest" in msgs[0]
-    r = cli(
+    r = proc_cli(
         "select",
         "puma560",
         "--method",
