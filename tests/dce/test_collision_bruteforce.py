@@ -1,5 +1,5 @@
 """The collision columns against a brute force that shares none of the code
-(:func:`tests.collision_reference.brute_force`): the flags agree everywhere and ``min_distance`` to
+(:func:`tests.helpers.collision_reference.brute_force`): the flags agree everywhere and ``min_distance`` to
 1e-6 m, on the UR5's built-in grid with a table under its base, a box in front and the floor.
 """
 
@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.dce.collision import check_collisions
 from pipeline.model.config import load_config
-from tests.collision_reference import brute_force, ur5_scene_config
+from tests.helpers.collision_reference import brute_force, ur5_scene_config
 
 
 @pytest.mark.parametrize(("meshes", "rows"), [("convex", slice(None)), ("exact", slice(0, 720, 60))])

@@ -20,7 +20,7 @@ import pytest
 
 from pipeline.dce.collision import check_collisions
 from pipeline.model.config import load_config
-from tests.collision_reference import three_joint_config
+from tests.helpers.collision_reference import three_joint_config
 
 mujoco = pytest.importorskip("mujoco")
 

@@ -18,7 +18,7 @@ import pytest
 
 from pipeline.dce.collision import check_collisions
 from pipeline.model.config import load_config
-from tests.collision_reference import three_joint_config
+from tests.helpers.collision_reference import three_joint_config
 
 A1, A2, A3, R, RB, H, MARGIN = 0.4, 0.3, 0.35, 0.04, 0.12, 0.45, 0.01
 

@@ -1,6 +1,6 @@
 """Collision-aware maps end to end: a UR5 with a table under its base, a box in front and the floor.
 
-Every configuration that touches (brute force: :func:`tests.collision_reference.brute_force`) is
+Every configuration that touches (brute force: :func:`tests.helpers.collision_reference.brute_force`) is
 flagged in the map; ``stats`` and ``select --workspace`` exclude exactly the proven collisions and
 say how many; ``--include-colliding`` keeps them; the scene is in the fingerprint; a URDF without
 collision geometry maps as before, with ``collision_free`` null and one warning line.
@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 from pipeline.cli import app
 from pipeline.model.config import load_config
-from tests.collision_reference import brute_force, ur5_scene_config
+from tests.helpers.collision_reference import brute_force, ur5_scene_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -128,7 +128,7 @@ def test_compare_report_and_plot_leave_out_exactly_the_proven_collisions(tmp_pat
     from pipeline.api import run_map
     from pipeline.datasets.compare import compare_runs
     from pipeline.viz.figures import run_plot
-    from pipeline.viz.report import headline
+    from pipeline.jobs.report import headline
 
     text = (
         ur5_scene_config(tmp_path)

@@ -1,6 +1,6 @@
 """A task-space map in the UR5 scene (table under the base, box in front, floor) keeps only IK
 branches proven collision-free: it reaches fewer voxels than the same map without the scene, every
-branch it keeps is clear by the brute force (:func:`tests.collision_reference.brute_force`), and
+branch it keeps is clear by the brute force (:func:`tests.helpers.collision_reference.brute_force`), and
 ``collision_dropped`` counts the branches it dropped (null without collision checking)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import polars as pl
 
 from pipeline.api import run_map
 from pipeline.model.config import load_config
-from tests.collision_reference import brute_force, scene_toml, ur5_scene_config
+from tests.helpers.collision_reference import brute_force, scene_toml, ur5_scene_config
 
 TASK_GRID = """[grid]
 kind = "task"

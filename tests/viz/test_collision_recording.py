@@ -11,7 +11,7 @@ import polars as pl
 from pipeline.api import run_map
 from pipeline.viz.recording import read_recording, run_record
 from pipeline.viz.sampling import choose
-from tests.collision_reference import BASE_RPY, BASE_XYZ, BOX, TABLE, ur5_scene_config
+from tests.helpers.collision_reference import BASE_RPY, BASE_XYZ, BOX, TABLE, ur5_scene_config
 
 
 def _first(batches: list, column: str) -> list:

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.model.collision_geometry import package_dirs
+from tests.helpers.paths import ROOT
 
 BASE_XYZ, BASE_RPY = (0.05, -0.02, 0.03), (0.0, 0.0, 0.3)
 TABLE = {"size": (1.2, 1.0, 0.05), "xyz": (0.0, 0.0, -0.025)}
@@ -43,7 +44,7 @@ rpy = [0.0, 0.0, 0.2]
 
 def ur5_scene_config(tmp: Path, meshes: str = "convex", robot: str = "ur5") -> Path:
     """configs/ROBOT.toml (default the UR5) in the test scene, with its base turned and shifted."""
-    root = Path(__file__).parents[1]
+    root = ROOT
     text = (root / "configs" / f"{robot}.toml").read_text().replace('"../catalogs/', f'"{root}/catalogs/')
     text = text.replace("[robot]\n", f"[robot]\nbase_position = {list(BASE_XYZ)}\nbase_rpy = {list(BASE_RPY)}\n", 1)
     (tmp / f"{robot}s.toml").write_text(text + scene_toml(meshes))
