@@ -47,6 +47,7 @@ MODULES = {
         "fields",
         "stats_config",
         "selection_config",
+        "place",
     ],
     "pipeline.dce": [
         "linalg",
@@ -69,6 +70,7 @@ MODULES = {
         "ik_ur",
         "ik_pose",
         "collision",
+        "place",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -92,6 +94,7 @@ MODULES = {
         "retime_io",
         "taskspace",
         "compare",
+        "place_io",
         "counts",
         "target",
     ],
@@ -113,6 +116,7 @@ MODULES = {
         "maps",
         "collision_notes",
         "retime",
+        "place",
         "inspect",
         "starter",
     ],
@@ -139,6 +143,7 @@ MODULES = {
         "compare",
         "report",
         "scene",
+        "place",
     ],
 }
 

@@ -297,6 +297,33 @@ def recording_section(out: Location, robot: str) -> str:
     )
 
 
+def place_section(out: Location) -> tuple[str, int]:
+    """The section on ``OUT/place/`` (``dcmap place``) when the run has one (its manifest written:
+    a complete place output): the best verified candidates and the heat map; (html, figure count)."""
+    import math
+
+    import polars as pl
+
+    from pipeline.datasets import derived
+
+    part = out / "place" / "part-000000.parquet"
+    if derived.read_provenance(out / "place") is None or not part.exists():
+        return "", 0
+    df = pl.read_parquet(str(part)).filter(pl.col("verified")).sort(["margin", "candidate"], descending=[True, False])
+    rows = []
+    for r in df.head(5).iter_rows(named=True):
+        cells = [num_cell(f"place/{r['candidate']}/{c}", r[c]) for c in ("base_x", "base_y", "base_z")]
+        cells.append(num_cell(f"place/{r['candidate']}/yaw", math.degrees(r["base_yaw"])))
+        cells += [num_cell(f"place/{r['candidate']}/{c}", r[c]) for c in ("margin", "limiting_pose")]
+        cells.append(num_cell(f"place/{r['candidate']}/limiting_actuator", r["limiting_actuator"]))
+        rows.append(f"<tr>{''.join(cells)}</tr>")
+    head = ["base x [m]", "base y [m]", "base z [m]", "yaw [deg]", "margin [-]", "limiting pose", "limiting actuator"]
+    png = out / "place" / "place.png"
+    fig = img(png.read_bytes(), "best margin over yaw per base position") if png.exists() else ""
+    text = f"<h2>Base placement</h2><p>The best verified candidates of <code>{esc(out / 'place')}</code>.</p>"
+    return text + _table(head, rows) + fig, int(bool(fig))
+
+
 def render_report(inputs: ReportInputs) -> tuple[str, int]:
     """The report's HTML text and the number of embedded figures, from what
     :func:`pipeline.jobs.report.report_inputs` read (its sets in the config's order)."""
@@ -308,6 +335,8 @@ def render_report(inputs: ReportInputs) -> tuple[str, int]:
         text, k = comparison_section(cmp)
         comparisons += text
         count += k
+    placed, k = place_section(out)
+    count += k
     parts = [
         f"<h1>dcmap run report: {esc(robot)}</h1>",
         f"<p>{esc(out)} · SI units · the documentation: <code>make docs</code> in the dcmap source tree, then "
@@ -318,6 +347,7 @@ def render_report(inputs: ReportInputs) -> tuple[str, int]:
         figs,
         f"<h2>Comparison of the sets</h2>{comparisons}" if comparisons else "",
         worst_section(inputs.worst, inputs.others),
+        placed,
         recording_section(out, robot),
     ]
     doc = (

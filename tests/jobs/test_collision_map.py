@@ -127,8 +127,8 @@ def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
 def test_compare_report_and_plot_leave_out_exactly_the_proven_collisions(tmp_path, capsys):
     from pipeline.api import run_map
     from pipeline.datasets.compare import compare_runs
-    from pipeline.viz.figures import run_plot
     from pipeline.jobs.report import headline
+    from pipeline.viz.figures import run_plot
 
     text = (
         ur5_scene_config(tmp_path)
