@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import ConfigError
+from pipeline.model.fields import table
 
 MESH_MODES = ("convex", "exact")
 SHAPES = ("box", "sphere", "cylinder", "capsule", "halfspace", "mesh")
@@ -189,11 +190,7 @@ def scene_from_tables(scene: Any, robot: Any, src: str, base_dir: Path) -> Scene
     base = _pose(robot if isinstance(robot, dict) else {}, src, "robot", "base_position", "base_rpy")
     if scene is None:
         return Scene(base=base)
-    if not isinstance(scene, dict):
-        raise ConfigError("expected a table [scene]", src, "scene")
-    extra = sorted(set(scene) - SCENE_KEYS)
-    if extra:
-        raise ConfigError(f"unknown key(s) {extra}; expected {', '.join(sorted(SCENE_KEYS))}", src, "scene")
+    scene = table(scene, "scene", sorted(SCENE_KEYS), src)  # an unknown key: "scene.KEY" named
     margin = scene.get("margin", 0.0)
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < math.inf:
         raise ConfigError(f"expected a clearance >= 0 (m), got {margin!r}", src, "scene.margin")

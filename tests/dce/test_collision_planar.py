@@ -112,7 +112,7 @@ def test_colliding_set_matches_the_closed_form(tmp_path):
         ('[[scene.objects]]\nname = "b"\nshape = "sphere"', "scene.objects[0].radius"),
         ('[[scene.objects]]\nname = "b"\nshape = "mesh"\nfile = "nope.stl"', "scene.objects[0].file"),
         ('[[scene.objects]]\nname = "b"\nshape = "sphere"\nradius = 1\nposition = [0, 0]', "scene.objects[0].position"),
-        ('[scene]\ncolour = "red"', "scene"),
+        ('[scene]\ncolour = "red"', "scene.colour"),
     ],
 )
 def test_bad_scene_is_one_line_naming_the_key(tmp_path, scene, key):

@@ -151,7 +151,14 @@ def test_fingerprint_parts_equal_those_of_the_old_code(name):
     cfg = load_config(name)
     parts = dict(cfg.fingerprint_parts())
     code = parts.pop("code")
+    # issue 35: the collision geometry and scene travel in the fingerprint ("none": the URDF has no
+    # <collision>, e.g. the PUMA); every other part is what the old code gave
+    collision = parts.pop("collision")
+    assert (collision == "none") == (cfg.collision() is None)
+    assert collision == "none" or len(collision) == 64
     assert parts == EXPECTED[name]
     assert parts["compute_version"] == str(COMPUTE_VERSION) == "2"  # d8875b6: "1"; bumped by issue 33
-    whole = hashlib.sha256(json.dumps(parts | {"code": code}, sort_keys=True).encode()).hexdigest()
+    whole = hashlib.sha256(
+        json.dumps(parts | {"code": code, "collision": collision}, sort_keys=True).encode()
+    ).hexdigest()
     assert cfg.fingerprint() == whole

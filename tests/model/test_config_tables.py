@@ -34,6 +34,9 @@ actuators = [
     "payload_capacity": "[payload_capacity]\nbound = 5.0\n",
     "stats": '[stats]\nsection = ["acc_lin", "force"]\nrays = 5\n',
     "selection": '[selection]\nq = [0, 45]\nunit = "deg"\nmode = "average"\n',
+    "retime": "[retime]\nacc_limit = [10.0, 10.0]\n",
+    "place": "[place]\nx = [0, 0.1]\ny = [0, 0]\nstep = 0.05\n",
+    "scene": '[scene]\nmargin = 0.01\nmeshes = "convex"\n',
 }
 
 #: case -> (table, its replacement text, the key named, words the message must hold: the
@@ -79,7 +82,7 @@ CASES = {
     "points key": ("points", BASE["points"] + "acc_lni = 1.0\n", "points[0].acc_lni", ["acc_lin", "payload"]),
     "points type": ("points", '[[points]]\nname = "p1"\nacc_lin = "2"\n', "points[0].acc_lin", ["finite number"]),
     "run key": ("run", "[run]\nchunks = 2\n", "run.chunks", ["chunk"]),
-    "run type": ("run", "[run]\nchunk = 2.5\n", "run.chunk", ["integer >= 1"]),
+    "run type": ("run", "[run]\nchunk = 2.5\n", "run.chunk", ["integer in [1, "]),
     "payload_capacity key": (
         "payload_capacity",
         "[payload_capacity]\nbund = 5.0\n",
@@ -109,6 +112,12 @@ CASES = {
     ),
     "selection unit": ("selection", BASE["selection"].replace('"deg"', '"degs"'), "selection.unit", ["'rad'", "'deg'"]),
     "selection type": ("selection", BASE["selection"].replace("[0, 45]", "'0, 45'"), "selection.q", ["2 numbers"]),
+    "retime key": ("retime", "[retime]\nacc_limt = [10.0, 10.0]\n", "retime.acc_limt", ["acc_limit"]),
+    "retime type": ("retime", "[retime]\nacc_limit = [10.0, -1.0]\n", "retime.acc_limit", ["2 positive"]),
+    "place key": ("place", BASE["place"] + "stpe = 0.1\n", "place.stpe", ["x", "y", "step", "yaw"]),
+    "place type": ("place", BASE["place"].replace("step = 0.05", "step = -1"), "place.step", ["step"]),
+    "scene key": ("scene", BASE["scene"] + "margn = 0.01\n", "scene.margn", ["margin", "floor", "meshes"]),
+    "scene choice": ("scene", BASE["scene"].replace('"convex"', '"hull"'), "scene.meshes", ["convex", "exact"]),
 }
 
 
