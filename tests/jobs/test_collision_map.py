@@ -62,6 +62,9 @@ def test_every_touching_configuration_is_flagged(ur5_map):
     assert field.metadata[b"unit"] == b"m"
     man = (out / "manifest.json").read_text()
     assert "meshes as convex hulls" in man
+    from pipeline.datasets.counts import run_counts
+
+    assert run_counts(out).colliding == int(exact_touch.sum())  # the map summary's whole-run count
 
 
 def test_stats_exclude_exactly_the_proven_collisions(ur5_map, capsys):
@@ -114,11 +117,12 @@ def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
     text = text.split("[grid]")[0] + '[grid]\nkind = "random"\ncount = 6\nseed = 2\n'
     p = tmp_path / "p2.toml"
     p.write_text(text)
-    code, _, err = cli(
+    code, stdout, err = cli(
         ["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync", "--quiet"], capsys
     )
     assert code == 0, err
     assert err.count("collisions not checked") == 1
+    assert "outside the joint limits" in stdout and "colliding" not in stdout  # not checked: no count, not "0"
     cap = pl.read_parquet(sorted((tmp_path / "o" / "capability").glob("*.parquet")))
     assert cap["collision_free"].null_count() == cap.height == 6
     assert cap["colliding"].null_count() == 6
