@@ -113,7 +113,7 @@ def map_cmd(
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
     for line in (n for n in cfg.collision_notes() if n.startswith("collisions not checked")):
-        typer.echo(f"note: {line}", err=True)  # once per map (pipeline.model.collision_geometry)
+        note(line)  # once per map (pipeline.model.collision_geometry); not with --quiet
     outside, rows = (s.run.outside_limits, s.run.rows) if s.run is not None else (s.outside_limits, s.rows)
     if outside:
         typer.echo(f"warning: {outside_limits_line(outside, rows)}", err=True)

@@ -118,10 +118,10 @@ def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
     p = tmp_path / "p2.toml"
     p.write_text(text)
     code, stdout, err = cli(
-        ["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync", "--quiet"], capsys
+        ["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync"], capsys
     )
     assert code == 0, err
-    assert err.count("collisions not checked") == 1
+    assert err.count("collisions not checked") == 1  # a note line: --quiet leaves it out
     assert "outside the joint limits" in stdout and "colliding" not in stdout  # not checked: no count, not "0"
     cap = pl.read_parquet(sorted((tmp_path / "o" / "capability").glob("*.parquet")))
     assert cap["collision_free"].null_count() == cap.height == 6
