@@ -153,7 +153,15 @@ def test_compare_report_and_plot_leave_out_exactly_the_proven_collisions(tmp_pat
     assert cmp.summary["colliding_excluded"] == len(hit) > 0
     assert set(cmp.frame["config_id"].to_list()) == set(range(720)) - hit
     assert compare_runs(str(out), sets=("original", "weak"), include_colliding=True).frame.height == 720
+    from tests.helpers import Run, copy_run
+
+    other = copy_run(Run(cfg, out), tmp_path / "copy").out  # a second run: rows joined on q
+    on_q = compare_runs(str(out), str(other), sets=("original", "weak"), allow_different_models=True)
+    assert on_q.summary["joined_on"] == "q" and on_q.summary["colliding_excluded"] == len(hit)
+    assert set(on_q.frame["config_id"].to_list()) == set(range(720)) - hit  # the rows joined on q, same exclusion
     head = headline(out)
     assert head["original"]["colliding"] == len(hit) and head["original"]["n"] == 720 - len(hit)
+    kept = headline(out, include_colliding=True)["original"]
+    assert kept["colliding"] is None and kept["n"] == 720
     files = run_plot(out)
     assert files.colliding_excluded == 2 * len(hit)  # both sets
