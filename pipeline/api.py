@@ -59,6 +59,7 @@ if TYPE_CHECKING:
     from pipeline.jobs.selection import Selection
     from pipeline.jobs.stats import StatsSummary
     from pipeline.selection import SelectionResult
+    from pipeline.viz.figures import Figures
     from pipeline.viz.stream import RecordSummary
 
 
@@ -340,6 +341,8 @@ def retime_file(
     cfg = resolve_target(config).load_config()
     res = _retime_file(cfg, trajectory, FileOptions(actuator_set, stages, payload, acc_limit, out), draw)
     return RetimeResult(_as(Retime, res.retime), res.out, res.files)
+
+
 @dataclass(frozen=True)
 class PlaceResult:
     """What :func:`place` did: ``candidates``, the ``place/`` rows (one per candidate base pose,
@@ -631,14 +634,18 @@ def compute_stats(
     scheduler: str = "threads",
     workers: int | None = None,
     allow_partial: bool = False,
+    include_colliding: bool = False,
 ) -> StatsSummary:
     """``dcmap stats``: write ``stats/`` (the statistical hypersurfaces) of the run of ``target``
     (``config``: a TOML whose ``[stats]`` table to use, default the run's); returns the summary
-    (rows, sets, rays, parts, seconds, the rows excluded as singular, ``path``)."""
+    (rows, sets, rays, parts, seconds, the rows excluded as singular, ``path``; ``colliding``: per
+    set the configurations in proven collision left out, None when not checked or
+    ``include_colliding``)."""
     from pipeline.jobs.stats import run_stats
 
     loc = where(target, out)
-    return run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
+    cfg = str(config) if config else None
+    return run_stats(loc, cfg, scheduler, workers, allow_partial=allow_partial, include_colliding=include_colliding)
 
 
 def select(
@@ -752,6 +759,7 @@ def compare(
     write: bool = True,
     figures: bool = True,
     allow_different_models: bool = False,
+    include_colliding: bool = False,
 ) -> Comparison:
     """``dcmap compare``: two actuator sets of the run in ``out`` (``sets``, default its first
     two), or set A of ``out`` and B of ``out2`` (two runs of the same robot and grid), joined on
@@ -761,18 +769,31 @@ def compare(
     …). With ``write``, also writes ``out/compare/`` (and, with ``figures``, the hypersurface
     overlay and the ratio histogram). ``tolerance``: relative, default 0.01. Two runs must map the
     same robot model on the same grid, with the same q per ``config_id``;
-    ``allow_different_models`` compares two models anyway, joined on q (``summary["joined_on"]``)."""
+    ``allow_different_models`` compares two models anyway, joined on q (``summary["joined_on"]``).
+    Configurations in proven collision on either side (column ``colliding``) are left out, their
+    count in ``summary["colliding_excluded"]``, unless ``include_colliding``."""
     from pipeline.datasets.compare import TOLERANCE, compare_runs
 
     pair = (str(sets[0]), str(sets[1])) if sets else None
     if write:
         return write_comparison(
-            out, out2, sets=pair, tolerance=tolerance, figures=figures, allow_different_models=allow_different_models
+            out,
+            out2,
+            sets=pair,
+            tolerance=tolerance,
+            figures=figures,
+            allow_different_models=allow_different_models,
+            include_colliding=include_colliding,
         )[0]
     second = None if out2 is None else str(where(out2))
     tol = TOLERANCE if tolerance is None else tolerance
     return compare_runs(
-        str(where(out)), second, sets=pair, tolerance=tol, allow_different_models=allow_different_models
+        str(where(out)),
+        second,
+        sets=pair,
+        tolerance=tol,
+        allow_different_models=allow_different_models,
+        include_colliding=include_colliding,
     )
 
 
@@ -784,6 +805,7 @@ def write_comparison(
     tolerance: float | None = None,
     figures: bool = True,
     allow_different_models: bool = False,
+    include_colliding: bool = False,
 ) -> tuple[Comparison, list[Location], str | None]:
     """:func:`compare` with ``write``, as ``dcmap compare`` runs it: the workflow
     (:func:`pipeline.jobs.compare.run_compare`) with the figures of :mod:`pipeline.viz.compare`;
@@ -801,20 +823,26 @@ def write_comparison(
         tolerance=tolerance,
         write_figures=draw,
         allow_different_models=allow_different_models,
+        include_colliding=include_colliding,
     )
 
 
-def report(out: RunLike, *, allow_partial: bool = False) -> Path | str:
+def report(out: RunLike, *, allow_partial: bool = False, include_colliding: bool = False) -> Path | str:
     """``dcmap report``: write ``out/report.html``, one self-contained HTML page of the run
     (:mod:`pipeline.jobs.report`, drawn by :mod:`pipeline.viz.report`; ``out``: a :class:`Run`, a
     robot or run name, a config file, an
-    output directory or an object-store URL); returns its path (a URL string on an object store)."""
-    path, _ = write_report(out, allow_partial=allow_partial)
+    output directory or an object-store URL); returns its path (a URL string on an object store).
+    Configurations in proven collision are left out unless ``include_colliding``."""
+    path, _ = write_report(out, allow_partial=allow_partial, include_colliding=include_colliding)
     return path if isinstance(path, Path) else str(path)
 
 
 def write_report(
-    target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    allow_partial: bool = False,
+    include_colliding: bool = False,
 ) -> tuple[Location, int]:
     """:func:`report` as ``dcmap report`` runs it: the workflow (:func:`pipeline.jobs.report.run_report`)
     with the page drawn by :func:`pipeline.viz.report.render_report`; (its location, the embedded
@@ -822,7 +850,7 @@ def write_report(
     from pipeline.jobs.report import run_report
     from pipeline.viz.report import render_report
 
-    return run_report(where(target, out), allow_partial, render=render_report)
+    return run_report(where(target, out), allow_partial, render=render_report, include_colliding=include_colliding)
 
 
 def record(
@@ -840,11 +868,19 @@ def record(
     return run_record(where(target, out), output, max_configs, allow_partial=allow_partial)
 
 
-def plot(target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False) -> list[Location]:
-    """``dcmap plot``: the figures (PNG + SVG) of the run in ``OUT/figures/``; the written files."""
+def plot(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    allow_partial: bool = False,
+    include_colliding: bool = False,
+) -> Figures:
+    """``dcmap plot``: the figures (PNG + SVG) of the run in ``OUT/figures/``; the written files
+    (a list; ``colliding_excluded``: the configurations in proven collision left out of the choice
+    of the DCC configurations, None when not checked or ``include_colliding``)."""
     from pipeline.viz.figures import run_plot
 
-    return run_plot(where(target, out), allow_partial=allow_partial)
+    return run_plot(where(target, out), allow_partial=allow_partial, include_colliding=include_colliding)
 
 
 def plot_configuration(

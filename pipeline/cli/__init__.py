@@ -112,6 +112,8 @@ def map_cmd(
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
+    for line in (n for n in cfg.collision_notes() if n.startswith("collisions not checked")):
+        note(line)  # once per map (pipeline.model.collision_geometry); not with --quiet
     outside, rows = (s.run.outside_limits, s.run.rows) if s.run is not None else (s.outside_limits, s.rows)
     if outside:
         typer.echo(f"warning: {outside_limits_line(outside, rows)}", err=True)
@@ -163,6 +165,11 @@ def map_summary_lines(s: Summary) -> list[str]:
             f"task space: {t['targets']} target poses solved this run, {t['reached_targets']} reached ({pct:.1f} %), "
             f"{t['solutions']} IK branches; IK {t['ik_seconds']:.2f} s, DCE {t['dce_seconds']:.2f} s (worker time)"
         )
+        if t.get("colliding_branches"):
+            lines.append(
+                f"collisions: {t['colliding_branches']} IK branches dropped, not proven collision-free "
+                "(taskspace column collision_dropped)"
+            )
     return lines
 
 

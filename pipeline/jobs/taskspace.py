@@ -31,6 +31,7 @@ from pipeline.datasets.manifest import GridInfo, Manifest
 from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
 from pipeline.datasets.storage import Location, out_location, part_name, part_names, write_atomic
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
+from pipeline.dce.collision import collision_free_branches
 from pipeline.errors import ConfigError
 from pipeline.jobs import maprun
 from pipeline.jobs.job import Job, check_code, job_robot
@@ -147,8 +148,10 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
     faults.at("map.task-start")
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
-    t_ik = time.perf_counter() - t0
     rob = job_robot(job)
+    n_targets = len(targets["pose_id"])
+    sol, config_id, dropped = collision_free_branches(job.collision, rob.model, sol, config_id, n_targets)
+    t_ik = time.perf_counter() - t0
     ok = sol.branch >= 0
     caps, dccs, flags = _evaluate(job, rob, sol.q[ok], config_id[ok])
     t_dce = time.perf_counter() - t0 - t_ik
@@ -166,6 +169,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         sol=sol,
         config_id=config_id,
         metadata=_meta(job, "taskspace"),
+        dropped=dropped,
     )
     name = f"taskspace/{taskspace_part(ch.index)}"
     faults.at("map.write-part")
@@ -178,6 +182,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         "solutions": int(ok.sum()),
         "ik_seconds": t_ik,
         "dce_seconds": t_dce,
+        "colliding_branches": 0 if dropped is None else int(dropped.sum()),
         **flags,
     }
 
@@ -330,6 +335,7 @@ def _run_chunks(
     grid = st.cfg.grid
     assert isinstance(grid, TaskGrid)
     totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
+    totals["colliding_branches"] = 0
 
     def add(res: dict) -> None:
         for k in totals:

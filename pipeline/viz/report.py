@@ -160,6 +160,8 @@ def headline_section(head: dict[str, dict]) -> str:
         ("singular", ["singular"]),
         ("gravity-infeasible", ["gravity_infeasible"]),
     ]
+    if first.get("colliding") is not None:
+        spec.insert(1, ("in proven collision (left out of the rest)", ["colliding"]))
     for c in HEADLINE:
         label, unit = symbol_of(c, "unicode"), unit_text(unit_of(c))
         if c in first:
