@@ -36,6 +36,15 @@ then evaluated lazily:
    verified margin. No unverified candidate can then beat the 10th (its margin ≤ its
    estimate < the 10th verified margin): the verified top 10 is the true top 10 of the grid.
 
+**Collisions.** The robot's own body and the scene (:mod:`pipeline.dce.collision`, when the
+model has collision geometry) enter lazily too, as ``collision_filter``: a pair's branches are
+checked when the pair's margin is first evaluated, and a branch in contact (not proven clear) is
+dropped there. Steps 1–3 then use collision-free branches only, so the estimate is still an
+upper bound (it drops branches from a subset of the poses), a verified candidate's ``reached``
+and margin are the exact collision-free values (``reached`` recounted from its evaluated
+poses), and an unverified candidate's ``reached`` is an upper bound (reached by IK, collisions
+not yet checked). ``branch_filter`` applies a filter eagerly to every branch instead.
+
 An inverse capability map (the task-space map in the robot frame, inverted per task pose) was not
 chosen: its values at voxel centres and sampled orientations are samples, not bounds, of the
 margin at the exact base-frame pose, and it needs every R_z(−ψ) R_task resolved; the batched IK
@@ -123,6 +132,9 @@ class Settings:
     subset: int = 3
     batch: int = 8
     branch_filter: BranchFilter | None = None
+    #: a filter applied lazily, to the branches of a pair when its margin is evaluated (the
+    #: collision check: module docstring)
+    collision_filter: BranchFilter | None = None
 
 
 @dataclass(frozen=True)
@@ -239,15 +251,18 @@ def _block_margins(
 class _Pairs:
     """The per-pair best branch (margin, actuator, branch index), filled lazily."""
 
-    def __init__(self, robot: Robot, acts: ActuatorSet, task: TaskPoses, br: Branches, C: int, st: Settings) -> None:
-        self.robot, self.acts, self.task, self.br, self.st = robot, acts, task, br, st
+    def __init__(
+        self, robot: Robot, acts: ActuatorSet, task: TaskPoses, br: Branches, bases: np.ndarray, st: Settings
+    ) -> None:
+        self.robot, self.acts, self.task, self.br, self.st, self.bases = robot, acts, task, br, st, bases
+        C = len(bases)
         self.P = task.size
         self.margin = np.full(C * self.P, np.nan)  # NaN: not evaluated; -inf: not reached
         self.act = np.zeros(C * self.P, dtype=np.int64)
         self.branch = np.full(C * self.P, -1, dtype=np.int64)
         self.order = np.argsort(br.pair, kind="stable")
         self.starts = np.searchsorted(br.pair[self.order], np.arange(C * self.P + 1))
-        self.dce_seconds, self.configs = 0.0, 0
+        self.dce_seconds, self.configs, self.dropped = 0.0, 0, 0
 
     def evaluate(self, cands: np.ndarray, rows: np.ndarray) -> None:
         """Evaluate the pairs (cands × rows) not evaluated yet."""
@@ -260,6 +275,10 @@ class _Pairs:
         first = np.repeat(self.starts[pairs], cnt)
         off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
         sel = self.order[first + off]
+        if self.st.collision_filter is not None and sel.size:
+            keep = np.asarray(self.st.collision_filter(self.br.q[sel], self.bases[self.br.pair[sel] // self.P]), bool)
+            self.dropped += int((~keep).sum())
+            sel = sel[keep]
         m, a = branch_margins(self.robot, self.acts, self.br.q[sel], self.br.pair[sel] % self.P, self.task, self.st)
         pair = self.br.pair[sel]
         o = np.lexsort((-m, pair))  # per pair, the best margin first
@@ -310,6 +329,22 @@ def _verify(pairs: _Pairs, full: np.ndarray, st: Settings) -> None:
         pairs.evaluate(todo[: st.batch], np.arange(pairs.P))
 
 
+def _collision_free_reach(
+    pairs: _Pairs, done: np.ndarray, reached: np.ndarray, margin: np.ndarray, lim: np.ndarray
+) -> None:
+    """For the verified candidates ``done`` (every pose evaluated): ``reached`` recounted from the
+    poses with a kept (collision-free) branch; where one is missing, the margin is null (NaN) and
+    ``lim`` the first such pose (in place). Without a collision filter nothing changes."""
+    if pairs.st.collision_filter is None or done.size == 0:
+        return
+    M = pairs.margin[(done[:, None] * pairs.P + np.arange(pairs.P)[None, :])]
+    ok = M > -np.inf
+    reached[done] = ok.mean(axis=1)
+    miss = ~ok.all(axis=1)
+    margin[done[miss]] = np.nan
+    lim[done[miss]] = np.argmin(ok[miss], axis=1)
+
+
 def place_search(
     robot: Robot, acts: ActuatorSet, kin: object, task: TaskPoses, bases: np.ndarray, st: Settings
 ) -> Placement:
@@ -323,7 +358,7 @@ def place_search(
     per_cand = count.reshape(C, P)
     reached = per_cand.mean(axis=1)
     full = np.flatnonzero(per_cand.all(axis=1))
-    pairs = _Pairs(robot, acts, task, br, C, st)
+    pairs = _Pairs(robot, acts, task, br, bases, st)
     if full.size:
         probes = full[np.unique(np.round(np.linspace(0, full.size - 1, min(st.probe, full.size))).astype(int))]
         pairs.evaluate(probes, np.arange(P))
@@ -338,11 +373,14 @@ def place_search(
     if full.size:
         m, li, a, done = pairs.candidate(full)
         margin[full], lim[full], act[full], verified[full] = m, np.where(np.isinf(m), -1, li), a, done
-        k = np.flatnonzero(done)
-        best = int(full[k[np.argmax(m[k])]])
-        ids = best * P + np.arange(P)
-        best_q, best_m = br.q[pairs.branch[ids]], pairs.margin[ids]
+        _collision_free_reach(pairs, full[done], reached, margin, lim)
+        k = np.flatnonzero(done & ~np.isnan(margin[full]))
+        best = int(full[k[np.argmax(m[k])]]) if k.size else -1
+        if best >= 0:
+            ids = best * P + np.arange(P)
+            best_q, best_m = br.q[pairs.branch[ids]], pairs.margin[ids]
     stats = {"candidates": C, "poses": P, "pairs": C * P, "branches": int(len(br.pair)), "reach_all": int(full.size),
-             "verified": int(verified.sum()), "dce_configs": pairs.configs, "ik_seconds": t_ik,
+             "verified": int(verified.sum()), "dce_configs": pairs.configs, "collision_dropped": pairs.dropped,
+             "ik_seconds": t_ik,
              "dce_seconds": pairs.dce_seconds, "seconds": time.perf_counter() - t0}  # fmt: skip
     return Placement(bases, reached, margin, lim, act, verified, best, best_q, best_m, stats)

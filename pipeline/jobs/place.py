@@ -78,7 +78,28 @@ def _settings(cfg: RunConfig, space: PlaceSpace, kin: object, opts: PlaceOptions
     pc = cfg.payload_capacity or PayloadCapacity()
     geometry = cfg.payload_capacity.geometry if cfg.payload_capacity else None
     return Settings(seeds=space.seeds, seed=space.seed, fixed=fixed, fixed_values=fv, payload=pc, geometry=geometry,
-                    top=opts.top, branch_filter=opts.branch_filter)  # fmt: skip
+                    top=opts.top, branch_filter=opts.branch_filter,
+                    collision_filter=collision_filter(cfg))  # fmt: skip
+
+
+def collision_filter(cfg: RunConfig) -> BranchFilter | None:
+    """The check of IK branches against the robot's own body and the scene at each candidate base
+    (:func:`pipeline.dce.collision.check_collisions` with the robot's base moved to the candidate:
+    a branch is kept when proven collision-free), or None when the model has no collision geometry."""
+    from dataclasses import replace
+
+    from pipeline.dce.collision import check_collisions
+    from pipeline.dce.place import per_base_filter
+
+    cm = cfg.collision()
+    if cm is None:
+        return None
+    model = cfg.robot.model
+
+    def clear(q: np.ndarray, T: np.ndarray) -> np.ndarray:
+        return check_collisions(replace(cm, base=T), model, q).collision_free
+
+    return per_base_filter(clear)
 
 
 def place_target(out: str | Path | None, robot: str, task: str | Path) -> Path:

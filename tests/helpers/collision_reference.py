@@ -56,11 +56,19 @@ def _se3(xyz, rpy) -> pin.SE3:
 
 
 def brute_force(
-    urdf: str, q: np.ndarray, meshes: str, locked: dict[str, float] | None = None
+    urdf: str,
+    q: np.ndarray,
+    meshes: str,
+    locked: dict[str, float] | None = None,
+    *,
+    scene: bool = True,
+    margin: float = MARGIN,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(min signed distance over every checked pair [m], any pair <= margin, any exact pair <= margin).
     ``locked``: joints locked at these values (Pinocchio's own ``buildReducedModel`` of the model
-    and its geometry), so that the links they carry are one body with their parent."""
+    and its geometry), so that the links they carry are one body with their parent. ``scene``:
+    the test scene (table, box, floor) around the arm, else its own body alone (then the base
+    pose does not matter)."""
     xml = Path(urdf).read_text()
     model = pin.buildModelFromXML(xml)
     with warnings.catch_warnings():
@@ -84,9 +92,10 @@ def brute_force(
     binv = _se3(BASE_XYZ, BASE_RPY).inverse()
     robot = len(geom.geometryObjects)
     boxes = [("table", TABLE, (0, 0, 0)), ("box", BOX, (0, 0, 0.2))]
-    for name, b, rpy in boxes:
+    for name, b, rpy in boxes if scene else []:
         geom.addGeometryObject(pin.GeometryObject(name, 0, 0, binv * _se3(b["xyz"], rpy), coal.Box(*b["size"])))
-    geom.addGeometryObject(pin.GeometryObject("floor", 0, 0, binv, coal.Halfspace(np.array([0, 0, 1.0]), 0.0)))
+    if scene:
+        geom.addGeometryObject(pin.GeometryObject("floor", 0, 0, binv, coal.Halfspace(np.array([0, 0, 1.0]), 0.0)))
     objs = geom.geometryObjects
     for a in range(len(objs)):
         for b in range(a + 1, len(objs)):
@@ -108,8 +117,8 @@ def brute_force(
             )
             d.append((max(v, 0.0) if mesh else v, not ({cp.first, cp.second} & hull)))
         dmin.append(min(v for v, _ in d))
-        touch.append(any(v <= MARGIN for v, _ in d))
-        exact_touch.append(any(v <= MARGIN and ex for v, ex in d))
+        touch.append(any(v <= margin for v, _ in d))
+        exact_touch.append(any(v <= margin and ex for v, ex in d))
     return np.array(dmin), np.array(touch), np.array(exact_touch)
 
 

@@ -14,6 +14,7 @@ import polars as pl
 import pipeline as dc
 from pipeline.dce import ik
 from pipeline.model.levels import PayloadCapacity, PerformancePoint
+from tests.helpers.collision_reference import brute_force
 from tests.helpers.paths import ROOT
 
 
@@ -65,7 +66,10 @@ def pose_margin(cap, kind: str, m_req: float) -> np.ndarray:
 
 def exact_margin(cfg, base: np.ndarray, pos: np.ndarray, rot: np.ndarray | None, reqs: list) -> tuple[float, int]:
     """min over the poses of the best branch's margin from ``base`` (x, y, z, yaw), and the
-    limiting pose; reqs[i]: PerformancePoint, ("payload", m_req) or None. -inf: a pose unreached."""
+    limiting pose; reqs[i]: PerformancePoint, ("payload", m_req) or None. -inf: a pose unreached.
+    A branch counts when the arm's own body is clear there (Pinocchio's ``computeDistances`` on
+    every pair, :func:`tests.helpers.collision_reference.brute_force`), for a model with
+    collision geometry; the configs here have no ``[scene]``."""
     rob, acts = cfg.robot, cfg.actuator_sets[0]
     kin = ik.Kinematics.of(rob)
     Rt = rz(base[3]).T
@@ -76,6 +80,9 @@ def exact_margin(cfg, base: np.ndarray, pos: np.ndarray, rot: np.ndarray | None,
     best = []
     for i, r in enumerate(reqs):
         qs = sol.q[(sol.target == i) & sol.reached]
+        if len(qs) and cfg.collision() is not None:  # the arm's own body (no scene): clear branches only
+            _, touch, _ = brute_force(rob.urdf, qs, "convex", scene=False, margin=0.0)
+            qs = qs[~touch]
         if len(qs) == 0:
             return -np.inf, i
         for qk in qs:  # each branch is at its target (Pinocchio FK)

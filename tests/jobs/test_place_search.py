@@ -11,6 +11,7 @@ import pytest
 import pipeline as dc
 from pipeline.model.levels import PerformancePoint
 from tests.helpers import run_cli
+from tests.helpers.collision_reference import brute_force
 from tests.helpers.placement import exact_margin, fk_world, place_config, write_task
 from tests.tolerance import assert_close
 
@@ -52,7 +53,8 @@ UR5_PLACE = 'x = [-0.5, 0.5]\ny = [-0.5, 0.5]\nstep = 0.25\nz = 0.0\nyaw = [0, 2
 
 def _task(tmp_path, base, n=6, seed=3, robot="ur5"):
     """n task poses by Pinocchio's FK from ``base`` at random configurations within 70 % of the
-    limits, clear of singularities (cond J < 50), with acc_lin and payload requirements."""
+    limits, clear of singularities (cond J < 50) and of the arm's own body (the brute force, for an
+    arm with collision geometry: the UR5), with acc_lin and payload requirements."""
     import pinocchio as pin
 
     rob = dc.load_robot(robot)
@@ -64,7 +66,10 @@ def _task(tmp_path, base, n=6, seed=3, robot="ur5"):
         J = pin.computeFrameJacobian(rob.model, data, qk, rob.frame_id, pin.LOCAL_WORLD_ALIGNED)
         return np.linalg.cond(J)
 
-    q = q[[cond(qk) < 50 for qk in q]][:n]
+    q = q[[cond(qk) < 50 for qk in q]]
+    if dc.load_config(robot).collision() is not None:
+        q = q[~brute_force(rob.urdf, q, "convex", scene=False, margin=0.0)[1]]
+    q = q[:n]
     pos, rot = fk_world(rob, q, base)
     acc = np.array([0.5, 1.0, 0.0, 0.5, 0.0, 1.0])[:n]
     payload = np.array([0.0, 2.0, 3.0, 0.0, 1.0, 0.0])[:n]
@@ -100,7 +105,7 @@ def test_fk_task_from_a_known_base_reaches_there_and_the_best_is_at_least_its_ma
 def test_search_best_equals_the_exhaustive_best_and_estimates_bound_the_exact_margin(tmp_path):
     base = np.array([0.0, 0.25, 0.0, 0.0])
     task, pos, rot, reqs = _task(tmp_path, base, seed=5)
-    cfg = place_config(tmp_path, "ur5", "x = [-0.5, 0.5]\ny = [-0.5, 0.5]\nstep = 0.1\nz = 0.0")
+    cfg = place_config(tmp_path, "ur5", "x = [-0.5, 0.5]\ny = [-0.5, 0.5]\nstep = 0.05\nz = 0.0")
     res = dc.place(cfg, task, out=tmp_path / "out", figure=False, top=3)
     df = res.candidates.filter(pl.col("reached") == 1.0)
     conf = dc.load_config("ur5", cfg)
