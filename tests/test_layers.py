@@ -34,6 +34,8 @@ MODULES = {
         "robot",
         "urdf",
         "urdf_load",
+        "urdf_tree",
+        "urdf_inertia",
         "puma560",
         "planar",
         "actuators",
@@ -91,6 +93,7 @@ MODULES = {
         "interrupt",
         "resume",
         "init_urdf",
+        "init_doc",
         "taskspace",
         "maps",
     ],
@@ -210,6 +213,7 @@ THIRD_PARTY = {
         "dask",  # the schedulers: jobs/ is the one layer that distributes
         "distributed",  # dask.distributed's worker plugin (jobs/mapping.py: the workers' log file)
         "pinocchio",  # lazily, in jobs/mapping.py: a worker rebuilds the robot from its URDF text
+        "tomlkit",  # jobs/init_doc.py: init writes its TOML through it (comments kept, keys quoted)
     },
     "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm
     "api": {"numpy", "polars", "pyarrow"},  # lazily: Run's frames, Capability.to_arrow/to_polars

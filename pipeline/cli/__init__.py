@@ -258,6 +258,13 @@ def init_cmd(
         None, "--samples", metavar="N", help="with --urdf: configurations of the random grid (default ~10 s of map)"
     ),
     srdf: str | None = typer.Option(None, "--srdf", metavar="FILE", help="with --urdf: SRDF with rotor parameters"),
+    rotor: str = typer.Option(
+        "srdf", "--rotor", metavar="srdf|none", help="with --urdf: rotor inertia from the SRDF (default) or none"
+    ),
+    repair_inertia: bool = flag(
+        "with --urdf: repair invalid inertia tensors (clip the second moment of mass at 0; reported)",
+        "--repair-inertia",
+    ),
     force: bool = flag("replace FILE if it exists", "--force"),
     quiet_: bool = quiet_option(),
 ) -> None:
@@ -283,9 +290,17 @@ def init_cmd(
         if not vals:
             raise InputError(f"expected NAME=VALUE (rad or m), got {item!r}", "--lock")
         locks.append((name, vals[0]))
-    opts = InitOptions(urdf, frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force)
-    path, summary = write_urdf_starter(opts)
-    typer.echo(f"wrote {path}: {summary}; map it: dcmap map {path}")
+    opts = InitOptions(
+        urdf, frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force, repair_inertia, rotor
+    )
+    res = write_urdf_starter(opts)
+    for line in res.chain:
+        typer.echo(line)
+    for line in res.notes:
+        typer.echo(f"note: {line}", err=True)
+    for line in res.warnings:
+        typer.echo(f"warning: {line}", err=True)
+    typer.echo(f"wrote {res.path}: {res.summary}; map it: dcmap map {res.path}")
 
 
 # The other command groups register on the same app, after the core commands (help order).

@@ -1,37 +1,44 @@
 """``dcmap init --urdf FILE --frame NAME``: a complete, commented config for any arm from its URDF.
 
-What it writes (every choice stated in a comment of the file):
+What it writes (every choice stated in a comment of the file, and the chain printed):
 
 - **the chain**: the kinematic path from the root link (``--root``, default the URDF's root) to
   the operational frame. Every moving joint off that path (grippers, the other arm, the head,
   wheels, joints above ``--root``) is locked in ``[robot.locked_joints]`` at its neutral value (0)
-  clamped into its limits: locked subtrees carry mass, so the value is written and said.
-  ``--lock NAME=VALUE`` locks a joint at a value (rad or m), ``--free NAME`` keeps a joint between
-  the URDF root and the frame free. A floating or planar joint on the chain is refused with a
-  hint to start the chain below it (``--root``);
+  clamped into its limits; a ``<mimic>`` follower at a · q_leader + b of its leader's value.
+  ``--lock NAME=VALUE`` locks a joint at a value (rad or m, within its limits), ``--free NAME``
+  keeps a joint between the URDF root and the frame free. A floating or planar joint on the chain
+  is refused with a hint to start the chain below it (``--root``). ``init`` prints the chain (joint,
+  type, effort and velocity with units: N·m and rad/s, or N and m/s for a prismatic joint) and
+  one line suggesting a ``--root`` when the chain starts with a prismatic joint or a joint's
+  effort is more than :data:`EFFORT_OUTLIER` × the median of the other chain joints of its type;
+- **what the dynamics cannot feel is named, not refused**: an invalid inertia tensor on a link that
+  no revolute chain joint rotates is one note line (:func:`pipeline.model.urdf_inertia.judge_defects`);
+  ``--repair-inertia`` repairs the others (``robot.repair_inertia = true``, warnings on stderr and
+  in the manifest);
 - **actuators from the URDF** ``<limit>``: joint-side drives (gear ratio 1), peak torque =
   ``effort``, ``max_speed`` = ``velocity`` with ``speed_torque = "flat"``: a URDF gives a speed
-  *limit*, not a motor's no-load speed, so the torque is full up to it (that a rotor faster than
-  θ̇_max is infeasible is the map's own check, issue "redundant arms", branch i21). Rotor
-  inertia from an SRDF with ``<rotor_params>`` (``--srdf``, or one next to the URDF), reflected
-  to the joint (Pinocchio's armature, I_rotor · gear²); else 0, with a note in the map's
-  manifest. A chain joint without a positive ``effort`` or ``velocity`` is refused, naming the
-  joint and the attribute to set;
+  *limit*, not a motor's no-load speed. Rotor inertia from an SRDF with ``<rotor_params>``
+  (``--srdf``, or one next to the URDF; ``--rotor none`` to leave it out), reflected to the joint
+  (Pinocchio's armature, I_rotor · gear²); the same values on every joint are flagged as likely
+  placeholders. A chain joint without a positive ``effort`` or ``velocity`` is refused;
 - **task rows**: six for six joints or more; fewer joints get the three linear rows, or for a
   planar chain (parallel revolute axes along a world axis) two linear rows and the angular one.
   Beyond :data:`~pipeline.model.robot.MAX_FACET_SUBSETS` facet subsets, ``redundancy = "dce"``;
 - **a random grid** within the joint limits (continuous joints: [−π, π)), of
-  :func:`default_samples` configurations, sized to map in well under a minute on 2 cores
-  (``--samples N`` to choose);
+  :func:`default_samples` configurations (``--samples N``, 1 to :data:`MAX_SAMPLES`);
 - **levels and points scaled to the arm**: from :data:`PROBE` configurations of the grid, the
   median static capability ‖v̇‖_b (and ‖ω̇‖_b) and the reach (largest distance of the operational
   point from the first joint's axis origin): a level at a quarter of reach × median joint speed
   limit, points at half the median capability, and one at a quarter of it at that speed.
+
+The file is written through :mod:`pipeline.jobs.init_doc` (tomlkit; read back with tomllib and
+loaded as a config before anything is written), then atomically: ``--force`` that fails keeps
+the old file.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass
@@ -39,11 +46,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from tomlkit import TOMLDocument
 
-from pipeline.errors import OutputError, RobotSpecError
+from pipeline.datasets.storage.atomic import atomic_file
+from pipeline.errors import InputError, OutputError, RobotSpecError
+from pipeline.jobs.init_doc import RobotDoc, add_aot, checked_text, grid_tables, header, robot_table
 from pipeline.model.actuators import Actuator
 from pipeline.model.robot import MAX_FACET_SUBSETS, TASK_ROWS, erd_root
 from pipeline.model.urdf_load import UrdfInfo, UrdfJoint, build_model, parse_urdf
+from pipeline.model.urdf_tree import read_urdf_bytes, resolve_file
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -52,6 +63,13 @@ if TYPE_CHECKING:
 
 #: Configurations evaluated to scale the levels and points and to check cond_j.
 PROBE = 200
+#: Largest ``--samples`` (a 10⁶-configuration map is about a minute per 10⁴ on 2 cores: ~2 h).
+MAX_SAMPLES = 1_000_000
+#: A chain joint whose effort exceeds this multiple of the median of the others of its type
+#: (revolute in N·m, prismatic in N) gets a ``--root`` suggestion (a torso, a lift).
+EFFORT_OUTLIER = 20.0
+#: ``--rotor`` choices: the SRDF's rotor parameters (default) or none.
+ROTOR_CHOICES = ("srdf", "none")
 
 
 def default_samples(n: int, redundant: bool) -> int:
@@ -75,32 +93,50 @@ class InitOptions:
     samples: int | None = None
     srdf: str | None = None
     force: bool = False
+    repair_inertia: bool = False
+    rotor: str = "srdf"
+
+
+@dataclass(frozen=True)
+class InitResult:
+    """What ``init --urdf`` wrote and says: the file, a summary line, the chain (stdout lines), and
+    the notes and warnings (stderr lines)."""
+
+    path: Path
+    summary: str
+    chain: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
 
 def resolve_urdf(value: str) -> tuple[Path, str]:
     """(file, the value to write into the config): ``erd:PACKAGE/...`` stays so (valid from
-    anywhere), a file path becomes absolute."""
+    anywhere), a file path becomes absolute (a symlink loop or a missing file: one line)."""
     if value.startswith("erd:"):
         p = erd_root() / value[4:]
-        written = value
-    else:
-        p = Path(value).resolve()
-        written = str(p)
-    if not p.is_file():
-        raise RobotSpecError(f"URDF file not found: {p}", value, "--urdf")
-    return p, written
+        if not p.is_file():
+            raise RobotSpecError(f"URDF file not found: {p}", value, "--urdf")
+        return p, value
+    p = resolve_file(value, "--urdf")
+    return p, str(p)
 
 
 def _candidates(info: UrdfInfo) -> list[str]:
     """Links, leaves of the tree first (deepest first), then the others."""
     parents = {j.parent for j in info.joints.values()}
+    depth: dict[str, int] = {info.root: 0}
 
-    def depth(link: str) -> int:
-        path = info.path(info.root, link)
-        return len(path) if path is not None else 0
+    def depth_of(link: str) -> int:
+        chain = []
+        while link not in depth:  # the tree was checked: this walk ends at the root
+            chain.append(link)
+            link = info.joints[info.parent_joint[link]].parent
+        for k, name in enumerate(reversed(chain), 1):
+            depth[name] = depth[link] + k
+        return depth[chain[0]] if chain else depth[link]
 
-    leaves = sorted((n for n in info.links if n not in parents), key=lambda n: (-depth(n), n))
-    return leaves + sorted((n for n in info.links if n in parents), key=lambda n: (-depth(n), n))
+    leaves = sorted((n for n in info.links if n not in parents), key=lambda n: (-depth_of(n), n))
+    return leaves + sorted((n for n in info.links if n in parents), key=lambda n: (-depth_of(n), n))
 
 
 def _tip_link(info: UrdfInfo, frame: str | None, src: str) -> str:
@@ -131,10 +167,7 @@ def _chain(info: UrdfInfo, root: str, tip: str, src: str) -> list[UrdfJoint]:
     return [j for j in path if j.moving]
 
 
-def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str) -> dict[str, tuple[float, str]]:
-    """{joint: (value, reason)} of the moving joints off the chain, plus ``--lock``."""
-    names = {j.name for j in chain}
-    above = {j.name for j in (info.path(info.root, opts.root or info.root) or [])}
+def _check_free(info: UrdfInfo, names: set[str], above: set[str], opts: InitOptions, src: str) -> None:
     for name in opts.free:
         if name not in info.joints:
             raise RobotSpecError(f"no joint named {name!r}", src, "--free")
@@ -144,6 +177,29 @@ def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str)
                 src,
                 "--free",
             )
+
+
+def _user_lock(info: UrdfInfo, name: str, value: float, src: str) -> None:
+    """``--lock NAME=VALUE``: a moving joint, a finite value within its limits (any angle for a
+    continuous joint)."""
+    j = info.joints.get(name)
+    if j is None or not j.moving:
+        raise RobotSpecError(f"no revolute, continuous or prismatic joint named {name!r}", src, "--lock")
+    lo = -math.inf if j.lower is None or j.kind == "continuous" else j.lower
+    hi = math.inf if j.upper is None or j.kind == "continuous" else j.upper
+    if not (math.isfinite(value) and lo <= value <= hi):
+        unit = "m" if j.kind == "prismatic" else "rad"
+        raise InputError(
+            f"{name}={value!r}: expected a value within the joint limits [{lo:.6g}, {hi:.6g}] {unit}", "--lock"
+        )
+
+
+def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str) -> dict[str, tuple[float, str]]:
+    """{joint: (value, reason)} of the moving joints off the chain, plus ``--lock``; a mimic
+    follower of a locked leader at a · value + b."""
+    names = {j.name for j in chain}
+    above = {j.name for j in (info.path(info.root, opts.root or info.root) or [])}
+    _check_free(info, names, above, opts, src)
     out: dict[str, tuple[float, str]] = {}
     for j in info.joints.values():
         if j.kind == "fixed" or j.name in names or j.name in opts.free:
@@ -158,16 +214,23 @@ def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str)
         note = "neutral 0" if value == 0.0 else f"neutral 0 clamped into [{lo:.6g}, {hi:.6g}]"
         out[j.name] = (value, f"{where}; {note}")
     for name, value in opts.lock:
-        if name not in info.joints or not info.joints[name].moving:
-            raise RobotSpecError(f"no revolute, continuous or prismatic joint named {name!r}", src, "--lock")
+        _user_lock(info, name, value, src)
         out[name] = (value, "--lock")
+    for j in info.joints.values():
+        if j.mimic and j.name in out and j.mimic[0] in out:
+            leader, a, b = j.mimic
+            out[j.name] = (
+                a * out[leader][0] + b,
+                f"{out[j.name][1].split(';')[0]}; mimics {leader}: {a:g} * q + {b:g}",
+            )
     return out
 
 
 def _actuators(chain: list[UrdfJoint], armature: dict[str, float], src: str) -> list[dict]:
     acts = []
     for j in chain:
-        for attr, value, unit in (("effort", j.effort, "N*m or N"), ("velocity", j.velocity, "rad/s or m/s")):
+        eu, vu = j.units
+        for attr, value, unit in (("effort", j.effort, eu), ("velocity", j.velocity, vu)):
             if value is None or value <= 0:
                 raise RobotSpecError(
                     f"limit {attr}: {'missing' if value is None else 'zero'}; set <limit {attr}=...> ({unit}) in the "
@@ -190,22 +253,53 @@ def _actuators(chain: list[UrdfJoint], armature: dict[str, float], src: str) -> 
     return acts
 
 
-def _srdf_armature(urdf: Path, srdf: str | None, info: UrdfInfo) -> tuple[dict[str, float], str | None]:
-    """{joint: reflected rotor inertia [kg·m²]} from an SRDF with rotor parameters, and its path."""
+@dataclass(frozen=True)
+class Rotor:
+    """Rotor terms from an SRDF: {joint: reflected inertia I·g² [kg·m²]}, the file, and the
+    placeholder warning (None if the values differ between joints)."""
+
+    armature: dict[str, float]
+    srdf: str | None = None
+    warning: str | None = None
+
+
+def _srdf_rotor(urdf: Path, opts: InitOptions, info: UrdfInfo, chain: list[str]) -> Rotor:
+    """The rotor terms of ``--rotor srdf`` (module docstring); an SRDF that cannot be read is one line."""
     import pinocchio as pin
 
-    cands = [Path(srdf)] if srdf else sorted((urdf.parent.parent / "srdf").glob("*.srdf"))
+    if opts.rotor not in ROTOR_CHOICES:
+        raise InputError(f"expected one of {', '.join(ROTOR_CHOICES)}, got {opts.rotor!r}", "--rotor")
+    if opts.rotor == "none":
+        return Rotor({})
+    cands = [Path(opts.srdf)] if opts.srdf else sorted((urdf.parent.parent / "srdf").glob("*.srdf"))
     for p in cands:
         if not p.is_file():
             raise RobotSpecError("SRDF file not found", str(p), "--srdf")
-        if "rotor_params" not in p.read_text(errors="replace"):
+        if b"rotor_params" not in p.read_bytes():
             continue
         model = build_model(info)
-        if not pin.loadRotorParameters(model, str(p), False):
+        try:
+            ok = pin.loadRotorParameters(model, str(p), False)
+        except Exception as exc:  # Pinocchio raises RuntimeError/ValueError on a bad SRDF
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise RobotSpecError(
+                f"cannot read its rotor parameters ({first}); or use --rotor none", str(p), "--srdf"
+            ) from None
+        if not ok:
             continue
-        arm = {model.names[j]: float(model.armature[model.joints[j].idx_v]) for j in range(1, model.njoints)}
-        return arm, str(p)
-    return {}, None
+        vi = {model.names[j]: model.joints[j].idx_v for j in range(1, model.njoints)}
+        arm = {n: float(model.armature[i]) for n, i in vi.items()}
+        pairs = {(float(model.rotorInertia[vi[n]]), float(model.rotorGearRatio[vi[n]])) for n in chain if n in vi}
+        warning = None
+        if len(chain) > 1 and len(pairs) == 1:
+            ((i_r, g),) = pairs
+            warning = (
+                f"{p}: the same rotor inertia {i_r:g} kg*m^2 and gear ratio {g:g} on every chain joint, likely "
+                f"placeholders: {i_r * g * g:g} kg*m^2 reflected to each joint is applied; `--rotor none` leaves "
+                "rotor inertia out"
+            )
+        return Rotor(arm, str(p), warning)
+    return Rotor({})
 
 
 def _task(robot_model: pin.Model, frame_id: int, n: int) -> tuple[list[str], str]:
@@ -227,98 +321,24 @@ def _task(robot_model: pin.Model, frame_id: int, n: int) -> tuple[list[str], str
     return rows, f"{n} joints (fewer than 6): the {len(rows)} linear task rows only"
 
 
-def _q(text: object) -> str:
-    """A TOML basic string (JSON's escapes are TOML's)."""
-    return json.dumps(str(text))
-
-
-def _fmt(x: float) -> str:
-    return repr(float(x))
-
-
 def _round(x: float) -> float:
     """Two significant digits (levels and points are round numbers)."""
     return float(f"{x:.2g}") if x > 0 else 0.0
 
 
-def _robot_table(
-    opts: InitOptions,
-    name: str,
-    info: UrdfInfo,
-    urdf_value: str,
-    chain: list[UrdfJoint],
-    locked: dict[str, tuple[float, str]],
-    acts: list[dict],
-    task: tuple[list[str], str],
-    redundancy: tuple[str, str] | None,
-    notes: str,
-) -> str:
-    n = len(chain)
-    lines = [
-        "[robot]",
-        f"name = {_q(name)}",
-        f"description = {_q(f'{name}, frame {opts.frame}, URDF effort/velocity limits as joint-side drives')}",
-        f"urdf = {_q(urdf_value)}",
-        f"frame = {_q(opts.frame)}",
-        *(
-            [f"# {opts.frame!r} names a link and a joint: the link's (body) frame.", 'frame_type = "body"']
-            if opts.frame in info.joints and opts.frame in info.inertials
-            else []
-        ),
-        f"# The chain {opts.root or info.root} -> {opts.frame}: {n} joints, {', '.join(j.name for j in chain)}.",
-        f"# Task rows: {task[1]}.",
-        f"task = {json.dumps(task[0])}",
-    ]
-    if redundancy:
-        lines += [f"# {redundancy[1]}", f'redundancy = "{redundancy[0]}"']
-    lines += [
-        "# Joint-side drives: G = identity (rotor rates = joint rates).",
-        f"gear_ratios = [{', '.join(['1.0'] * n)}]",
-        "# Actuators from the URDF <limit>: peak_torque = effort (N*m), max_speed = velocity (rad/s), a speed",
-        '# LIMIT, so speed_torque = "flat" (full torque up to it). ' + notes,
-        "actuators = [",
-    ]
-    for a in acts:
-        lines.append(
-            f"  {{ name = {_q(a['name'])}, peak_torque = {_fmt(a['peak_torque'])}, max_speed = {_fmt(a['max_speed'])}, "
-            f'rotor_inertia = {_fmt(a["rotor_inertia"])}, speed_torque = "flat" }},'
-        )
-    lines.append("]")
-    if locked:
-        lines += [
-            "",
-            "# Joints off the chain, locked (rad or m): the bodies they carry move rigidly with their parents.",
-        ]
-        lines.append("[robot.locked_joints]")
-        for jn, (value, why) in locked.items():
-            lines.append(f"{_q(jn)} = {_fmt(value)}  # {why}")
-    return "\n".join(lines) + "\n"
+HEADER = [
+    "dcmap run configuration, written by `dcmap init --urdf {urdf} --frame {frame}{extra}`.",
+    "Units are SI throughout: m, kg, s, rad, N, N*m. It maps with no edit:   dcmap map {to}",
+    "Tables: [robot] the arm (URDF, operational frame, task rows, drives, locked joints);",
+    "        [grid] the configurations; [[actuator_sets]] the actuators to compare;",
+    "        [[levels]] speeds at which extra DCCs are drawn; [[points]] performance points; [run] chunk size.",
+    "The map's fingerprint covers robot, grid, actuator sets, levels, points and run.",
+]
 
 
-HEADER = """# dcmap run configuration, written by `dcmap init --urdf {urdf} --frame {frame}`{extra}.
-# Units are SI throughout: m, kg, s, rad, N, N*m. It maps with no edit:   dcmap map {to}
-# Tables: [robot] the arm (URDF, operational frame, task rows, drives, locked joints);
-#         [grid] the configurations; [[actuator_sets]] the actuators to compare;
-#         [[levels]] speeds at which extra DCCs are drawn; [[points]] performance points; [run] chunk size.
-# The map's fingerprint covers robot, grid, actuator sets, levels, points and run.
-"""
-
-
-def _grid_table(samples: int, chunk: int, info: UrdfInfo, chain: list[UrdfJoint]) -> str:
-    cont = [j.name for j in chain if j.kind == "continuous"]
-    note = f"; continuous joints ({', '.join(cont)}) over [-pi, pi)" if cont else ""
-    return (
-        f"# {samples} configurations uniform within the URDF joint limits{note}: a map of well under a minute on\n"
-        "# 2 cores. Other kinds: sets, ranges, file (see `dcmap init puma560 --to FILE`).\n"
-        f'[grid]\nkind = "random"\ncount = {samples}\nseed = 1\n\n'
-        "# Actuator sets to compare; no other key: the robot's own (the URDF limits above).\n"
-        '[[actuator_sets]]\nname = "urdf"\n\n'
-        f"# Configurations per task: each task writes one Parquet part per actuator set.\n[run]\nchunk = {chunk}\n"
-    )
-
-
-def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> str:
-    """[[levels]] and [[points]] scaled to the arm from :data:`PROBE` configurations of its grid."""
+def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
+    """[[levels]] and [[points]] entries (comment lines, values) scaled to the arm from
+    :data:`PROBE` configurations of its grid."""
     import pinocchio as pin
 
     from pipeline.dce.capability import evaluate
@@ -342,28 +362,41 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> str:
             str(cfg.path),
             "robot.task",
         )
-    out = [
-        f"# Scaled to the arm from {len(q)} configurations of the grid: reach {reach:.3g} m (operational point from",
-        f"# joint 1's origin), median joint speed limit {speed:.3g} rad/s; cond_j median {cond:.3g}, "
-        f"{int(cap.dce.singular.sum())} singular, {int((~cap.dce.gravity_feasible).sum())} gravity-infeasible.",
-        "# A DCC at a quarter of reach x speed limit (vel_lin m/s):",
-        f"[[levels]]\nvel_lin = {vel!r}\n",
+    levels = [
+        (
+            [
+                f"Scaled to the arm from {len(q)} configurations of the grid: reach {reach:.3g} m (operational point",
+                f"from joint 1's origin), median joint speed limit {speed:.3g} rad/s or m/s; cond_j median {cond:.3g}, "
+                f"{int(cap.dce.singular.sum())} singular, {int((~cap.dce.gravity_feasible).sum())} gravity-infeasible.",
+                "A DCC at a quarter of reach x speed limit (vel_lin m/s):",
+            ],
+            {"vel_lin": vel},
+        )
     ]
     if not ok.any():
-        out.append("# No performance point: the URDF efforts cannot hold the arm in these configurations.")
-        return "\n".join(out) + "\n"
+        levels[0][0].append("No performance point: the URDF efforts cannot hold the arm in these configurations.")
+        return levels, []
     lin = float(np.median(cap.acc.x_intercept[ok]))
-    out += [
-        f"# Performance points (seed 001 eq. 5): median |v'|_b at rest over them {lin:.3g} m/s^2.",
-        f'[[points]]\nname = "half_median"\nacc_lin = {_round(0.5 * lin)!r}    # m/s^2\n',
-        f'[[points]]\nname = "moving"\nacc_lin = {_round(0.25 * lin)!r}    # m/s^2\nvel_lin = {vel!r}    # m/s\n',
+    points = [
+        (
+            [f"Performance points (seed 001 eq. 5): median |v'|_b at rest {lin:.3g} m/s^2; half of it (m/s^2)."],
+            {"name": "half_median", "acc_lin": _round(0.5 * lin)},
+        ),
+        (
+            ["A quarter of it (m/s^2) at the level's speed (m/s)."],
+            {"name": "moving", "acc_lin": _round(0.25 * lin), "vel_lin": vel},
+        ),
     ]
     if rob.n_angular:
         ang = float(np.median(cap.acc.y_intercept[ok]))
         if ang > 0:
-            out.append(f"# median |w'|_b at rest {ang:.3g} rad/s^2.")
-            out.append(f'[[points]]\nname = "turn"\nacc_ang = {_round(0.5 * ang)!r}    # rad/s^2\n')
-    return "\n".join(out) + "\n"
+            points.append(
+                (
+                    [f"median |w'|_b at rest {ang:.3g} rad/s^2; half of it (rad/s^2)."],
+                    {"name": "turn", "acc_ang": _round(0.5 * ang)},
+                )
+            )
+    return levels, points
 
 
 def _redundancy(n: int, m: int) -> tuple[str, str] | None:
@@ -378,16 +411,55 @@ def _redundancy(n: int, m: int) -> tuple[str, str] | None:
     return "exact", f"{n} joints, {m} task rows: the exact facets of the acceleration zonotope ({f} subsets)."
 
 
-def write_urdf_starter(opts: InitOptions) -> tuple[Path, str]:
-    """Write the config of ``opts`` (module docstring), check that it loads; (path, summary line)."""
-    from pipeline.model.config import load_config
-    from pipeline.model.robot import urdf_model
-    from pipeline.model.urdf_load import resolve_frame
+def chain_lines(root: str, frame: str, joints: list[UrdfJoint]) -> tuple[str, ...]:
+    """The chain as ``init`` prints it: one header line, one line per joint (type, effort and
+    velocity with their units), and the ``--root`` suggestion (module docstring) if any."""
+    lines = [f"chain {root} -> {frame}: {len(joints)} joints"]
+    for j in joints:
+        eu, vu = j.units
+        lines.append(f"  {j.name}  {j.kind}  effort {j.effort:g} {eu}  velocity {j.velocity:g} {vu}")
+    hint = _root_hint(joints)
+    return tuple(lines + ([hint] if hint else []))
 
+
+def _root_hint(joints: list[UrdfJoint]) -> str | None:
+    if joints[0].kind == "prismatic" and len(joints) > 1:
+        j = joints[0]
+        return (
+            f"hint: the chain starts with the prismatic joint {j.name} (effort {j.effort:g} N); to map the arm alone, "
+            f"add --root {j.child}"
+        )
+    for j in joints:
+        others = [float(o.effort) for o in joints if o is not j and (o.kind == "prismatic") == (j.kind == "prismatic")]  # type: ignore[arg-type]
+        if others and float(j.effort) > EFFORT_OUTLIER * float(np.median(others)):  # type: ignore[arg-type]
+            eu = j.units[0]
+            return (
+                f"hint: joint {j.name}'s effort {j.effort:g} {eu} is more than {EFFORT_OUTLIER:g}x the median "
+                f"{float(np.median(others)):g} {eu} of the other {j.kind} chain joints; to map the arm below it, add "
+                f"--root {j.child}"
+            )
+    return None
+
+
+@dataclass(frozen=True)
+class _Plan:
+    urdf: Path
+    urdf_value: str
+    data: bytes
+    info: UrdfInfo
+    root: str
+    joints: list[UrdfJoint]
+    locked: dict[str, tuple[float, str]]
+
+
+def _plan(opts: InitOptions) -> _Plan:
+    """Read and check the URDF, find the chain and what is locked."""
+    if opts.samples is not None and not 1 <= opts.samples <= MAX_SAMPLES:
+        raise InputError(f"expected a number of configurations in [1, {MAX_SAMPLES}], got {opts.samples}", "--samples")
     urdf, urdf_value = resolve_urdf(opts.urdf)
     src = str(urdf)
-    xml = urdf.read_text()
-    info = parse_urdf(xml, src)
+    data = read_urdf_bytes(urdf, src, "--urdf")
+    info = parse_urdf(data, src, repair=opts.repair_inertia)
     tip = _tip_link(info, opts.frame, src)
     root = opts.root or info.root
     _chain(info, root, tip, src)  # refuses floating/planar joints on the chain
@@ -395,62 +467,90 @@ def write_urdf_starter(opts: InitOptions) -> tuple[Path, str]:
     joints = [j for j in (info.path(info.root, tip) or []) if j.moving and j.name not in locked]
     if not joints:
         raise RobotSpecError(f"no free joint between {root!r} and {tip!r}", src, "--frame")
-    armature, srdf = _srdf_armature(urdf, opts.srdf, info)
-    acts = _actuators(joints, armature, src)
-    model, _, _ = urdf_model(xml, src, {k: v for k, (v, _) in locked.items()}, src)
-    task = _task(model, resolve_frame(model, opts.frame, None, src), len(joints))
-    notes = f"Rotor inertia from {srdf} (reflected to the joint)." if srdf else "No rotor inertia in the URDF: 0."
-    samples = opts.samples or default_samples(len(joints), len(task[0]) < len(joints))
-    if samples < 1:
-        raise RobotSpecError("expected a number of configurations >= 1", str(samples), "--samples")
+    return _Plan(urdf, urdf_value, data, info, root, joints, locked)
+
+
+def _target(opts: InitOptions, info: UrdfInfo, urdf: Path) -> Path:
     to = Path(opts.to) if opts.to else Path(f"{_name(info.name or urdf.stem)}.toml")
     if to.suffix != ".toml":
         raise OutputError("expected a file name ending in .toml", str(to), "--to")
     if to.exists() and not opts.force:
         raise OutputError("exists; use --force to replace it", str(to), "--to")
-    extra = "".join(f" --{k} {v}" for k, v in (("root", opts.root), ("samples", opts.samples)) if v)
-    extra += "".join(f" --lock {k}={v:g}" for k, v in opts.lock) + "".join(f" --free {k}" for k in opts.free)
-    text = (
-        HEADER.format(urdf=opts.urdf, frame=opts.frame, extra=extra, to=to)
-        + "\n"
-        + _robot_table(
-            opts,
-            _name(to.stem),
-            info,
-            urdf_value,
-            joints,
-            locked,
-            acts,
-            task,
-            _redundancy(len(joints), len(task[0])),
-            notes,
-        )
-        + "\n"
-        + _grid_table(samples, max(100, -(-samples // 4)), info, joints)
-    )
-    _write(to, text)  # removed again below if the scaled tables or the check fail
-    try:
-        text += "\n" + _scaled_tables(load_config(str(to)), joints)
-        _write(to, text)
-        load_config(str(to))  # the config must load (a failure here is ours, not the user's)
-    except BaseException:
-        to.unlink(missing_ok=True)
-        raise
+    if to.is_dir():
+        raise OutputError("is a folder; expected a file name ending in .toml", str(to), "--to")
+    return to
+
+
+def write_urdf_starter(opts: InitOptions) -> InitResult:
+    """Write the config of ``opts`` (module docstring), checked before it replaces anything."""
+    from pipeline.model.config import config_from_raw
+    from pipeline.model.robot import urdf_model
+    from pipeline.model.urdf_load import resolve_frame
+
+    p = _plan(opts)
+    src = str(p.urdf)
+    rotor = _srdf_rotor(p.urdf, opts, p.info, [j.name for j in p.joints])
+    acts = _actuators(p.joints, rotor.armature, src)
+    model, _, minfo = urdf_model(p.data, src, {k: v for k, (v, _) in p.locked.items()}, src, repair=opts.repair_inertia)
+    task = _task(model, resolve_frame(model, opts.frame, None, src), len(p.joints))
+    samples = opts.samples or default_samples(len(p.joints), len(task[0]) < len(p.joints))
+    to = _target(opts, p.info, p.urdf)
+    doc = _document(opts, p, to, acts, task, rotor, samples)
+    _, raw = checked_text(doc, str(to))
+    levels, points = _scaled_tables(config_from_raw(raw, to.resolve()), p.joints)
+    add_aot(doc, "levels", levels)
+    add_aot(doc, "points", points)
+    text, raw = checked_text(doc, str(to))
+    config_from_raw(raw, to.resolve())  # the config must load (a failure here is ours, not the user's)
+    _write(to, text)
     summary = (
-        f"{len(joints)} joints ({', '.join(j.name for j in joints)}), {len(locked)} locked, task "
+        f"{len(p.joints)} joints ({', '.join(j.name for j in p.joints)}), {len(p.locked)} locked, task "
         f"{','.join(task[0])}, {samples} configurations"
     )
-    return to, summary
+    warnings = minfo.warnings + ((rotor.warning,) if rotor.warning else ())
+    return InitResult(to, summary, chain_lines(p.root, str(opts.frame), p.joints), minfo.notes, warnings)
+
+
+def _document(
+    opts: InitOptions, p: _Plan, to: Path, acts: list[dict], task: tuple[list[str], str], rotor: Rotor, samples: int
+) -> TOMLDocument:
+    """The TOML document (without levels and points) of the plan."""
+    extra = "".join(f" --{k} {v}" for k, v in (("root", opts.root), ("samples", opts.samples)) if v)
+    extra += "".join(f" --lock {k}={v:g}" for k, v in opts.lock) + "".join(f" --free {k}" for k in opts.free)
+    extra += (" --repair-inertia" if opts.repair_inertia else "") + (" --rotor none" if opts.rotor == "none" else "")
+    doc = header([h.format(urdf=opts.urdf, frame=opts.frame, extra=extra, to=to) for h in HEADER])
+    n = len(p.joints)
+    if rotor.srdf:
+        rotor_note = f"Rotor inertia from {rotor.srdf} (reflected to the joint)."
+    else:
+        rotor_note = "Rotor inertia 0 (--rotor none)." if opts.rotor == "none" else "No rotor inertia in the URDF: 0."
+    r = RobotDoc(
+        name=_name(to.stem),
+        description=f"{_name(to.stem)}, frame {opts.frame}, URDF effort/velocity limits as joint-side drives",
+        urdf=p.urdf_value,
+        frame=str(opts.frame),
+        frame_type="body" if opts.frame in p.info.joints and opts.frame in p.info.inertials else None,
+        chain_line=f"The chain {p.root} -> {opts.frame}: {n} joints, {', '.join(j.name for j in p.joints)}.",
+        task=task[0],
+        task_why=task[1],
+        redundancy=_redundancy(n, len(task[0])),
+        acts=acts,
+        units=[j.units for j in p.joints],
+        rotor_note=rotor_note,
+        locked=p.locked,
+        repair_inertia=opts.repair_inertia,
+    )
+    doc.add("robot", robot_table(r))
+    grid_tables(doc, samples, max(100, -(-samples // 4)), [j.name for j in p.joints if j.kind == "continuous"])
+    return doc
 
 
 def _name(text: str) -> str:
     """A robot name (letters, digits, '-', '_'): the config file's stem, as outputs/<name>/."""
-    return re.sub(r"[^A-Za-z0-9_-]", "_", text) or "arm"
+    return re.sub(r"[^A-Za-z0-9_-]", "_", text)[:64] or "arm"
 
 
 def _write(to: Path, text: str) -> None:
-    try:
-        to.parent.mkdir(parents=True, exist_ok=True)
-        to.write_text(text)
-    except OSError as exc:
-        raise OutputError(f"cannot write ({exc.strerror or exc})", str(to), "--to") from None
+    """Replace ``to`` atomically (write, fsync, rename): a failure leaves the old file."""
+    with atomic_file(to) as tmp:
+        tmp.write_text(text)

@@ -132,7 +132,7 @@ class RobotSpec:
     table (kg, m, kg·m²) of the spec, the redundancy mode and the locked joints (rad or m)."""
 
     name: str
-    urdf_xml: str
+    urdf_xml: str | bytes
     frame: str
     task_rows: tuple[int, ...]
     transmission: tuple[tuple[float, ...], ...]
@@ -143,12 +143,13 @@ class RobotSpec:
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
     frame_type: str | None = None
+    repair_inertia: bool = False
 
     @classmethod
     def of(cls, robot: Robot, raw: dict) -> RobotSpec:
         return cls(
             name=robot.name,
-            urdf_xml=Path(robot.urdf).read_text(),
+            urdf_xml=Path(robot.urdf).read_bytes(),
             frame=robot.frame_name,
             task_rows=tuple(robot.task_rows),
             transmission=tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
@@ -159,6 +160,7 @@ class RobotSpec:
             redundancy=robot.redundancy,
             locked_joints=tuple(robot.locked_joints),
             frame_type=robot.frame_type,
+            repair_inertia=robot.repair_inertia,
         )
 
     def build(self) -> Robot:
@@ -167,7 +169,9 @@ class RobotSpec:
         from pipeline.model.robot import urdf_model, with_payload
         from pipeline.model.urdf_load import resolve_frame
 
-        model, _, info = urdf_model(self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source)
+        model, _, info = urdf_model(
+            self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source, repair=self.repair_inertia
+        )
         frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
             model = with_payload(model, frame_id, self.payload, self.source)

@@ -279,7 +279,12 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     path = Path(config) if config else spec_path(robot)
     if config and not path.is_file():
         raise ConfigError("config file not found", str(path))
-    raw = read_toml(path)
+    return config_from_raw(read_toml(path), path)
+
+
+def config_from_raw(raw: dict, path: Path) -> RunConfig:
+    """The run configuration of the parsed TOML ``raw`` of file ``path`` (relative paths resolve
+    against its folder; the file itself is not read: ``init`` checks its text before writing it)."""
     src = str(path)
     known = {"robot", "grid", "actuator_sets", "levels", "points", "run", "selection", "stats", "payload_capacity"}
     for k in raw:
@@ -314,7 +319,8 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
         raw,
         _payload_capacity(raw.get("payload_capacity"), src),
         warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
-        notes=tuple(
+        notes=rob.notes
+        + tuple(
             f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
             "the link inertia only"
             for s in sets

@@ -18,7 +18,9 @@ one actuator per motor and an optional payload at the operational point. The ``[
     actuators = ["puma-1.46", ...]      # catalogue names, or inline tables
     redundancy = "exact"                # "exact" (default) or "dce": only used when task rows < joints
     locked_joints = { finger = 0.0 }    # optional: joints fixed at a value (rad or m), removed from the model
-                                        # (a floating or planar joint: 0 only, its neutral placement)
+                                        # (a floating or planar joint: 0 only, its neutral placement);
+                                        # within the joint's limits; a <mimic> follower at a·q_leader + b
+    repair_inertia = false              # optional: repair invalid inertia tensors (pipeline.model.urdf_inertia)
     [robot.payload]                     # optional, at the operational frame
     mass = 0.0                          # kg
     com = [0.0, 0.0, 0.0]               # m, in the operational frame
@@ -39,7 +41,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +51,9 @@ import tomllib
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
+from pipeline.model.urdf_inertia import judge_defects
 from pipeline.model.urdf_load import MAX_MASS, UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
+from pipeline.model.urdf_tree import read_urdf_bytes
 
 #: Task-row names -> index into Pinocchio's 6-row spatial Jacobian [v; ω] (LOCAL_WORLD_ALIGNED).
 TASK_ROWS = {"x": 0, "y": 1, "z": 2, "wx": 3, "wy": 4, "wz": 5}
@@ -110,7 +114,11 @@ class Robot:
             into [−π, π)).
         urdf_effort, urdf_velocity: (n,) the URDF ``<limit>`` effort [N·m or N] and velocity
             [rad/s or m/s] of each joint, NaN where the file gives none.
-        warnings: lines to show the user (a normalised joint axis, drives beyond the URDF limits).
+        warnings: lines to show the user (a normalised joint axis, drives beyond the URDF limits,
+            a repaired inertia).
+        notes: facts for the manifest (an invalid inertia the chain cannot feel, ignored).
+        repair_inertia: ``robot.repair_inertia``: invalid inertia tensors repaired.
+        prismatic: (n,) True where the joint is prismatic (its effort in N, speed in m/s).
     """
 
     name: str
@@ -130,6 +138,9 @@ class Robot:
     urdf_effort: tuple[float, ...] = ()
     urdf_velocity: tuple[float, ...] = ()
     warnings: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    repair_inertia: bool = False
+    prismatic: tuple[bool, ...] = ()
 
     @property
     def n(self) -> int:
@@ -315,6 +326,7 @@ ROBOT_KEYS = frozenset(
         "redundancy",
         "locked_joints",
         "frame_type",
+        "repair_inertia",
     }
 )
 
@@ -329,11 +341,11 @@ def robot_from_table(t: Any, path: Path) -> Robot:
             raise RobotSpecError(f"unknown key; expected one of {', '.join(sorted(ROBOT_KEYS))}", src, f"robot.{k}")
     name = robot_name(t, path)
     urdf = _resolve_urdf(t.get("urdf"), path)
-    try:
-        xml = urdf.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RobotSpecError(f"cannot read the URDF ({exc})", str(urdf)) from None
-    model, locked, info = urdf_model(xml, str(urdf), t.get("locked_joints", {}), src)
+    xml = read_urdf_bytes(urdf, str(urdf))
+    repair = t.get("repair_inertia", False)
+    if not isinstance(repair, bool):
+        raise RobotSpecError("expected true or false", src, "robot.repair_inertia")
+    model, locked, info = urdf_model(xml, str(urdf), t.get("locked_joints", {}), src, repair=repair)
     frame = t.get("frame")
     frame_id = resolve_frame(model, frame, t.get("frame_type"), src)
     rows = _task_rows(t.get("task"), model.nv, src)
@@ -367,6 +379,9 @@ def robot_from_table(t: Any, path: Path) -> Robot:
         urdf_effort=tuple(_or_nan(j.effort if j else None) for j in joints),
         urdf_velocity=tuple(_or_nan(j.velocity if j else None) for j in joints),
         warnings=info.warnings,
+        notes=info.notes,
+        repair_inertia=repair,
+        prismatic=tuple(bool(j and j.kind == "prismatic") for j in joints),
     )
 
 
@@ -462,13 +477,21 @@ def _or_nan(v: float | None) -> float:
 
 
 def urdf_model(
-    xml: str, urdf_src: str, locked_spec: object, src: str
+    xml: str | bytes, urdf_src: str, locked_spec: object, src: str, repair: bool = False
 ) -> tuple[pin.Model, tuple[tuple[str, float], ...], UrdfInfo]:
     """The checked Pinocchio model of URDF text ``xml`` (named ``urdf_src`` in errors) with the
     joints of ``locked_spec`` ({name: value}, from spec file ``src``) locked; every joint left must
-    have one degree of freedom."""
-    info = parse_urdf(xml, urdf_src)
-    model, locked = lock_joints(build_model(info), locked_spec, src)
+    have one degree of freedom and mimic none, and the inertia defects the free joints can feel
+    are refused (the others are the returned info's ``notes``). ``repair``: invalid inertias
+    repaired (:func:`pipeline.model.urdf_inertia.repaired_inertia`)."""
+    info = parse_urdf(xml, urdf_src, repair=repair)
+    spec = set(locked_spec) if isinstance(locked_spec, dict) else set()
+    notes = judge_defects(info, {j.name for j in info.joints.values() if j.moving and j.name not in spec})
+    if info.defects:  # the ones left can't change the dynamics: Pinocchio gets valid stand-ins
+        info = parse_urdf(xml, urdf_src, repair=repair, ignored=frozenset(info.defects))
+    model, locked = lock_joints(build_model(info), locked_spec, src, info)
+    check_mimic(info, set(list(model.names)[1:]), dict(locked), src)
+    info = replace(info, notes=notes)
     for j in range(1, model.njoints):
         if model.joints[j].nq != 1 or model.joints[j].nv != 1:
             kind = info.joints[model.names[j]].kind if model.names[j] in info.joints else "multi-DoF"
@@ -481,10 +504,59 @@ def urdf_model(
     return model, locked, info
 
 
-def lock_joints(model: pin.Model, spec: object, src: str) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
+def check_mimic(info: UrdfInfo, free: set[str], locked: dict[str, float], src: str) -> None:
+    """Refuse a ``<mimic>`` follower (q_f = a · q_leader + b) that is free (on the chain: its
+    coordinates would be coupled, which the DCE here do not model), or locked while its leader is
+    free, or locked at another value than a · q_leader + b."""
+    for j in info.joints.values():
+        if j.mimic is None:
+            continue
+        leader, a, b = j.mimic
+        key = f"robot.locked_joints.{j.name}" if j.name in locked else f"joint {j.name}"
+        if j.name in free:
+            raise RobotSpecError(
+                f"a <mimic> joint on the chain (q = {a:g} * q_{leader} + {b:g}): coupled joints are not modelled; "
+                "choose a --frame or --root that leaves it off the chain",
+                info.source,
+                key,
+            )
+        if j.name in locked and leader in free:
+            raise RobotSpecError(
+                f"locked, but it mimics the free joint {leader}: it would move with it; lock {leader} too", src, key
+            )
+        if (
+            j.name in locked
+            and leader in locked
+            and not math.isclose(locked[j.name], a * locked[leader] + b, rel_tol=1e-9, abs_tol=1e-12)
+        ):
+            raise RobotSpecError(
+                f"locked at {locked[j.name]!r}, but it mimics {leader} locked at {locked[leader]!r}: expected "
+                f"{a:g} * {locked[leader]!r} + {b:g} = {a * locked[leader] + b!r}",
+                src,
+                key,
+            )
+
+
+def _check_lock_value(model: pin.Model, jid: int, value: float, info: UrdfInfo | None, src: str, key: str) -> None:
+    """A locked value within the joint's limits (continuous joints and mimic followers exempt: any
+    angle is a valid lock, a follower is checked against its leader)."""
+    name = model.names[jid]
+    uj = info.joints.get(name) if info is not None else None
+    if model.joints[jid].nq != 1 or (uj is not None and (uj.kind == "continuous" or uj.mimic is not None)):
+        return
+    lo = float(model.lowerPositionLimit[model.joints[jid].idx_q])
+    hi = float(model.upperPositionLimit[model.joints[jid].idx_q])
+    if not lo - 1e-12 <= value <= hi + 1e-12:
+        raise RobotSpecError(f"expected a value within the joint limits [{lo:.6g}, {hi:.6g}], got {value!r}", src, key)
+
+
+def lock_joints(
+    model: pin.Model, spec: object, src: str, info: UrdfInfo | None = None
+) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
     """The model with the joints of ``spec`` ({name: value}, rad or m) fixed at their values
-    (pin.buildReducedModel: the bodies they carry become rigid parts of their parents). A floating
-    or planar joint is locked at 0 only: its neutral placement (identity)."""
+    (pin.buildReducedModel: the bodies they carry become rigid parts of their parents), each within
+    its limits (:func:`_check_lock_value`). A floating or planar joint is locked at 0 only: its
+    neutral placement (identity)."""
     if not isinstance(spec, dict):
         raise RobotSpecError("expected a table { joint_name = value, ... }", src, "robot.locked_joints")
     if not spec:
@@ -506,6 +578,7 @@ def lock_joints(model: pin.Model, spec: object, src: str) -> tuple[pin.Model, tu
                 src,
                 f"robot.locked_joints.{name}",
             )
+        _check_lock_value(model, jid, float(value), info, src, f"robot.locked_joints.{name}")
         if model.joints[jid].nq == 1:
             q0[model.joints[jid].idx_q] = float(value)
         ids.append(jid)

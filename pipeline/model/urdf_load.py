@@ -9,8 +9,14 @@ checked; each failure is one :class:`~pipeline.errors.RobotSpecError` line
 - ``<inertial>``: mass in [0, 1e5] kg (0 is allowed: a massless link, e.g. a tool frame); centre of
   mass and rpy finite; the inertia tensor (six values, so symmetric by construction) positive
   semi-definite and its principal moments satisfying the triangle inequalities I_a + I_b >= I_c
-  (equality allowed: slender rods, thin plates), both to a relative tolerance :data:`INERTIA_RTOL`
-  of the trace (URDFs print inertias to a few digits);
+  (equality allowed: slender rods, thin plates), both to a relative tolerance
+  :data:`~pipeline.model.urdf_inertia.INERTIA_RTOL` of the trace (URDFs print inertias to a few
+  digits). An invalid tensor is refused only where a revolute chain joint rotates it
+  (:func:`pipeline.model.urdf_inertia.judge_defects`), or repaired on request;
+- before all of that (:mod:`pipeline.model.urdf_tree`): size, encoding, xacro elements, control
+  characters in names, and a tree of links (no cycle, no self-parent, one root);
+- ``<mimic>`` joints: parsed (leader, multiplier, offset); one on the chain is refused
+  (:func:`pipeline.model.robot.check_mimic`);
 - joints: a known type; the axis finite and nonzero (a non-unit axis is normalised, with a
   warning); ``<limit>`` effort and velocity finite and >= 0, position limits finite with
   lower <= upper on revolute and prismatic joints (continuous joints have none, which is fine);
@@ -37,11 +43,11 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.errors import RobotSpecError
+from pipeline.model.urdf_inertia import inertia_defect, repair_line, repaired_inertia
+from pipeline.model.urdf_tree import check_name, refuse_xacro, tree_index
 
 #: Largest link mass accepted [kg].
 MAX_MASS = 1e5
-#: Relative tolerance (of the inertia trace) of the positive semi-definite and triangle checks.
-INERTIA_RTOL = 1e-6
 #: Joint types of the URDF format.
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 #: ``robot.frame_type`` values -> Pinocchio frame types.
@@ -68,10 +74,17 @@ class UrdfJoint:
     upper: float | None = None
     effort: float | None = None
     velocity: float | None = None
+    #: ``<mimic joint multiplier offset>``: (leader, a, b), q = a · q_leader + b; None if independent.
+    mimic: tuple[str, float, float] | None = None
 
     @property
     def moving(self) -> bool:
         return self.kind in ("revolute", "continuous", "prismatic")
+
+    @property
+    def units(self) -> tuple[str, str]:
+        """(effort unit, velocity unit): N and m/s for a prismatic joint, N*m and rad/s otherwise."""
+        return ("N", "m/s") if self.kind == "prismatic" else ("N*m", "rad/s")
 
 
 @dataclass(frozen=True)
@@ -95,7 +108,9 @@ class UrdfInertial:
 @dataclass(frozen=True)
 class UrdfInfo:
     """A checked URDF: its links' inertials, its joints (file order), the root link, the XML given
-    to Pinocchio (continuous joints as revolute, axes normalised) and the warnings raised."""
+    to Pinocchio (continuous joints as revolute, axes normalised, inertias repaired on request),
+    the warnings raised, and the inertia defects left for :func:`pipeline.model.urdf_inertia.relevant_defects`
+    to judge ({link: what is wrong}: an invalid tensor matters only where a chain joint rotates it)."""
 
     name: str
     source: str
@@ -104,7 +119,9 @@ class UrdfInfo:
     root: str
     xml: str
     warnings: tuple[str, ...] = ()
-    _children: dict = field(default_factory=dict, compare=False, repr=False)
+    defects: dict[str, str] = field(default_factory=dict, compare=False)
+    notes: tuple[str, ...] = ()
+    parent_joint: dict[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def links(self) -> list[str]:
@@ -116,7 +133,8 @@ class UrdfInfo:
 
     def joint_to(self, link: str) -> UrdfJoint | None:
         """The joint whose child is ``link`` (None for the root)."""
-        return next((j for j in self.joints.values() if j.child == link), None)
+        name = self.parent_joint.get(link)
+        return None if name is None else self.joints[name]
 
     def path(self, root: str, tip: str) -> list[UrdfJoint] | None:
         """The joints from link ``root`` down to link ``tip`` (root first), None if ``tip`` is not
@@ -149,6 +167,7 @@ def _floats(
 
 
 def _inertial(el: ET.Element, src: str, key: str) -> UrdfInertial:
+    """A link's ``<inertial>``, its numbers checked (the tensor's validity is judged later)."""
     origin = el.find("origin")
     xyz = _floats(
         None if origin is None else origin.get("xyz"), 3, (0.0, 0.0, 0.0), "inertial origin xyz (m)", src, key
@@ -169,33 +188,15 @@ def _inertial(el: ET.Element, src: str, key: str) -> UrdfInertial:
     vals = tuple(_floats(i_el.get(a), 1, None, f"inertia {a} (kg*m^2)", src, key)[0] for a in names)
     # _floats checked the counts (3, 3 and 6 numbers)
     xyz3, rpy3 = cast("tuple[float, float, float]", xyz), cast("tuple[float, float, float]", rpy)
-    inertial = UrdfInertial(mass, xyz3, rpy3, cast("tuple[float, float, float, float, float, float]", vals))
-    check_inertia(inertial.matrix(), src, key)
-    return inertial
+    return UrdfInertial(mass, xyz3, rpy3, cast("tuple[float, float, float, float, float, float]", vals))
 
 
 def check_inertia(inertia: np.ndarray, src: str, key: str) -> None:
-    """Refuse an inertia tensor (3, 3) [kg·m²] that is not symmetric positive semi-definite or whose
-    principal moments break a triangle inequality I_a + I_b >= I_c (equality allowed), to
-    :data:`INERTIA_RTOL` of the trace."""
-    tol = INERTIA_RTOL * max(float(np.trace(inertia)), 0.0) + 1e-300
-    if not np.allclose(inertia, inertia.T, rtol=0, atol=tol):
-        raise RobotSpecError("inertia: expected a symmetric tensor", src, key)
-    eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
-    if eig[0] < -tol:
-        raise RobotSpecError(
-            f"inertia: expected a positive semi-definite tensor (kg*m^2), its principal moments are "
-            f"{', '.join(f'{e:.6g}' for e in eig)}",
-            src,
-            key,
-        )
-    if eig[0] + eig[1] < eig[2] - tol:
-        raise RobotSpecError(
-            f"inertia: expected principal moments with I1 + I2 >= I3 (triangle inequality), got "
-            f"{', '.join(f'{e:.6g}' for e in eig)} kg*m^2",
-            src,
-            key,
-        )
+    """Refuse an inertia tensor (3, 3) [kg·m²] that :func:`~pipeline.model.urdf_inertia.inertia_defect`
+    finds invalid (not positive semi-definite, or a triangle inequality broken)."""
+    defect = inertia_defect(inertia)
+    if defect:
+        raise RobotSpecError(f"inertia: {defect}", src, key)
 
 
 def _joint(el: ET.Element, src: str, warnings: list[str]) -> UrdfJoint:
@@ -235,8 +236,29 @@ def _joint(el: ET.Element, src: str, warnings: list[str]) -> UrdfJoint:
             lim.set("lower", repr(-math.pi))
             lim.set("upper", repr(math.pi))
     return UrdfJoint(
-        name, kind, parent.get("link") or "", child.get("link") or "", tuple(axis), lower, upper, effort, velocity
+        name,
+        kind,
+        parent.get("link") or "",
+        child.get("link") or "",
+        tuple(axis),
+        lower,
+        upper,
+        effort,
+        velocity,
+        _mimic(el.find("mimic"), src, key),
     )
+
+
+def _mimic(el: ET.Element | None, src: str, key: str) -> tuple[str, float, float] | None:
+    """``<mimic joint="L" multiplier="a" offset="b"/>`` -> (L, a, b) (defaults a = 1, b = 0)."""
+    if el is None:
+        return None
+    leader = el.get("joint") or ""
+    if not leader:
+        raise RobotSpecError("mimic: expected <mimic joint=NAME ...>", src, key)
+    (a,) = _floats(el.get("multiplier"), 1, (1.0,), "mimic multiplier", src, key)
+    (b,) = _floats(el.get("offset"), 1, (0.0,), "mimic offset (rad or m)", src, key)
+    return leader, a, b
 
 
 def _limit(lim: ET.Element, attr: str, src: str, key: str, signed: bool = False) -> float | None:
@@ -249,37 +271,100 @@ def _limit(lim: ET.Element, attr: str, src: str, key: str, signed: bool = False)
     return v
 
 
-def parse_urdf(text: str, src: str) -> UrdfInfo:
-    """Parse and check a URDF (module docstring); ``src`` names it in errors."""
+def _xml_root(text: str | bytes, src: str) -> ET.Element:
+    """The ``<robot>`` element of URDF text or bytes (bytes decoded by their declared encoding)."""
     try:
         root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise RobotSpecError(f"malformed XML ({exc})", src) from None
+    except (ET.ParseError, UnicodeError, LookupError) as exc:
+        if "unbound prefix" in str(exc) and (b"<xacro:" if isinstance(text, bytes) else "<xacro:") in text:
+            refuse_xacro(ET.Element("{http://www.ros.org/wiki/xacro}element"), src)
+        raise RobotSpecError(f"malformed XML ({' '.join(str(exc).split())[:200]})", src) from None
     if root.tag != "robot":
         raise RobotSpecError(f"expected a <robot> root element, got <{root.tag}>", src)
-    warnings: list[str] = []
+    refuse_xacro(root, src)
+    check_name(root.get("name") or "", src, "robot name")
+    return root
+
+
+def _links(
+    root: ET.Element, src: str, repair: bool, notes: list[str], ignored: frozenset[str]
+) -> tuple[dict, dict[str, str]]:
+    """({link: inertial or None}, {link: inertia defect}) of the ``<link>`` elements; with
+    ``repair``, an invalid tensor is repaired in place (the XML too) and reported in ``notes``;
+    those of the ``ignored`` links are repaired silently (the chain cannot feel them: noted by
+    the caller), so that Pinocchio never holds an unphysical tensor."""
     inertials: dict[str, UrdfInertial | None] = {}
+    defects: dict[str, str] = {}
     for link_el in root.findall("link"):
         name = link_el.get("name") or ""
+        check_name(name, src, f"link {name}")
         if name in inertials:
             raise RobotSpecError("duplicate link name", src, f"link {name}")
         inert_el = link_el.find("inertial")
-        inertials[name] = None if inert_el is None else _inertial(inert_el, src, f"link {name}")
+        inertial = None if inert_el is None else _inertial(inert_el, src, f"link {name}")
+        defect = None if inertial is None else inertia_defect(_raw_matrix(inertial))
+        if inertial is not None and defect and (repair or name in ignored):
+            fixed = repaired_inertia(_raw_matrix(inertial))
+            if name not in ignored:
+                notes.append(repair_line(name, _raw_matrix(inertial), fixed, src))
+            six = (fixed[0, 0], fixed[1, 1], fixed[2, 2], fixed[0, 1], fixed[0, 2], fixed[1, 2])
+            i_el = inert_el.find("inertia")  # type: ignore[union-attr]
+            for attr, v in zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), six, strict=True):
+                i_el.set(attr, repr(float(v)))  # type: ignore[union-attr]
+            inertial = UrdfInertial(inertial.mass, inertial.xyz, inertial.rpy, tuple(float(v) for v in six))  # type: ignore[arg-type]
+            defect = None
+        if defect:
+            defects[name] = defect
+        inertials[name] = inertial
+    return inertials, defects
+
+
+def _raw_matrix(inertial: UrdfInertial) -> np.ndarray:
+    """The inertia tensor in the inertial's own (rpy) frame, as the file gives it, (3, 3) kg·m²."""
+    ixx, iyy, izz, ixy, ixz, iyz = inertial.inertia
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def parse_urdf(
+    text: str | bytes, src: str, repair: bool = False, ignored: frozenset[str] = frozenset()
+) -> UrdfInfo:
+    """Parse and check a URDF (module docstring); ``src`` names it in errors. ``repair``: replace
+    every invalid inertia tensor (:func:`pipeline.model.urdf_inertia.repaired_inertia`), one
+    warning line each; ``ignored``: links whose invalid tensor the chain cannot feel (replaced
+    the same way, without a warning: the caller notes them)."""
+    root = _xml_root(text, src)
+    warnings: list[str] = []
+    inertials, defects = _links(root, src, repair, warnings, ignored)
     joints: dict[str, UrdfJoint] = {}
     for el in root.findall("joint"):
         j = _joint(el, src, warnings)
+        check_name(j.name, src, f"joint {j.name}")
         if j.name in joints:
             raise RobotSpecError("duplicate joint name", src, f"joint {j.name}")
         for link in (j.parent, j.child):
             if link not in inertials:
                 raise RobotSpecError(f"no link named {link!r}", src, f"joint {j.name}")
         joints[j.name] = j
-    children = {j.child for j in joints.values()}
-    roots = [n for n in inertials if n not in children]
-    if len(roots) != 1:
-        raise RobotSpecError(f"expected one root link (a tree), got {roots}", src)
+    for j in joints.values():
+        if j.mimic and (j.mimic[0] not in joints or not joints[j.mimic[0]].moving or joints[j.mimic[0]].mimic):
+            raise RobotSpecError(
+                f"mimic: expected the name of a moving joint that mimics no other, got {j.mimic[0]!r}",
+                src,
+                f"joint {j.name}",
+            )
+    top, parent_joint = tree_index(inertials, ((j.name, j.parent, j.child) for j in joints.values()), src)
     xml = ET.tostring(root, encoding="unicode")
-    return UrdfInfo(root.get("name") or "", src, inertials, joints, roots[0], xml, tuple(warnings))
+    return UrdfInfo(
+        root.get("name") or "",
+        src,
+        inertials,
+        joints,
+        top,
+        xml,
+        tuple(warnings),
+        defects=defects,
+        parent_joint=parent_joint,
+    )
 
 
 def build_model(info: UrdfInfo) -> pin.Model:
