@@ -68,6 +68,9 @@ MAX_SAMPLES = 1_000_000
 #: A chain joint whose effort exceeds this multiple of the median of the others of its type
 #: (revolute in N·m, prismatic in N) gets a ``--root`` suggestion (a torso, a lift).
 EFFORT_OUTLIER = 20.0
+#: Most free joints on a chain (Talos' whole upper body has 16; each joint adds a row and column
+#: to every per-configuration matrix).
+MAX_CHAIN_JOINTS = 64
 #: ``--rotor`` choices: the SRDF's rotor parameters (default) or none.
 ROTOR_CHOICES = ("srdf", "none")
 
@@ -467,6 +470,13 @@ def _plan(opts: InitOptions) -> _Plan:
     joints = [j for j in (info.path(info.root, tip) or []) if j.moving and j.name not in locked]
     if not joints:
         raise RobotSpecError(f"no free joint between {root!r} and {tip!r}", src, "--frame")
+    if len(joints) > MAX_CHAIN_JOINTS:
+        raise RobotSpecError(
+            f"{len(joints)} free joints between {root!r} and {tip!r}: expected at most {MAX_CHAIN_JOINTS}; choose a "
+            "--root nearer the frame or --lock joints",
+            src,
+            "--frame",
+        )
     return _Plan(urdf, urdf_value, data, info, root, joints, locked)
 
 

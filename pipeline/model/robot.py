@@ -118,7 +118,6 @@ class Robot:
             a repaired inertia).
         notes: facts for the manifest (an invalid inertia the chain cannot feel, ignored).
         repair_inertia: ``robot.repair_inertia``: invalid inertia tensors repaired.
-        prismatic: (n,) True where the joint is prismatic (its effort in N, speed in m/s).
     """
 
     name: str
@@ -140,7 +139,15 @@ class Robot:
     warnings: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     repair_inertia: bool = False
-    prismatic: tuple[bool, ...] = ()
+
+    @property
+    def prismatic(self) -> tuple[bool, ...]:
+        """(n,) True where the joint is prismatic (its effort in N, its speed in m/s)."""
+        return tuple(
+            self.model.joints[j].shortname().startswith(("JointModelP", "JointModelPrismatic"))
+            and not self.model.joints[j].shortname().startswith("JointModelPlanar")
+            for j in range(1, self.model.njoints)
+        )
 
     @property
     def n(self) -> int:
@@ -381,7 +388,6 @@ def robot_from_table(t: Any, path: Path) -> Robot:
         warnings=info.warnings,
         notes=info.notes,
         repair_inertia=repair,
-        prismatic=tuple(bool(j and j.kind == "prismatic") for j in joints),
     )
 
 

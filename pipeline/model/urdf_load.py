@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import cast
 
@@ -44,7 +45,7 @@ import pinocchio as pin
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.urdf_inertia import inertia_defect, repair_line, repaired_inertia
-from pipeline.model.urdf_tree import check_name, refuse_xacro, tree_index
+from pipeline.model.urdf_tree import check_counts, check_name, refuse_xacro, tree_index
 
 #: Largest link mass accepted [kg].
 MAX_MASS = 1e5
@@ -325,14 +326,13 @@ def _raw_matrix(inertial: UrdfInertial) -> np.ndarray:
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
 
 
-def parse_urdf(
-    text: str | bytes, src: str, repair: bool = False, ignored: frozenset[str] = frozenset()
-) -> UrdfInfo:
+def parse_urdf(text: str | bytes, src: str, repair: bool = False, ignored: frozenset[str] = frozenset()) -> UrdfInfo:
     """Parse and check a URDF (module docstring); ``src`` names it in errors. ``repair``: replace
     every invalid inertia tensor (:func:`pipeline.model.urdf_inertia.repaired_inertia`), one
     warning line each; ``ignored``: links whose invalid tensor the chain cannot feel (replaced
     the same way, without a warning: the caller notes them)."""
     root = _xml_root(text, src)
+    check_counts(len(root.findall("link")), len(root.findall("joint")), src)
     warnings: list[str] = []
     inertials, defects = _links(root, src, repair, warnings, ignored)
     joints: dict[str, UrdfJoint] = {}
@@ -450,9 +450,10 @@ def reduce_model(model: pin.Model, joint_ids: list[int], q0: np.ndarray) -> pin.
     renamed for the reduction and its frame renamed back."""
     model = model.copy()
     renamed = {}
+    counts = Counter(f.name for f in model.frames)  # once: a count per joint would be O(joints x frames)
     for jid in joint_ids:
         name = model.names[jid]
-        if sum(f.name == name for f in model.frames) > 1:
+        if counts[name] > 1:
             tmp = f"{name}#dcmap-locked-{jid}"
             model.names[jid] = tmp
             for i, f in enumerate(model.frames):

@@ -6,6 +6,7 @@
   (UTF-16); undecodable bytes are one "malformed XML" line.
 - **xacro** (:func:`refuse_xacro`): an element of the xacro namespace in a plain URDF
   (``xacro:include``, ``xacro:macro``, …) is refused: it would be ignored.
+- **Size**: at most :data:`MAX_URDF_LINKS` links and joints (:func:`check_counts`).
 - **Names** (:func:`check_name`): a link, joint or robot name with a control character (a newline
   included) is refused: names reach comments, keys and messages.
 - **Tree** (:func:`tree_index`): every joint joins two different links, every link is the child of
@@ -26,6 +27,9 @@ from pipeline.errors import RobotSpecError
 
 #: Largest URDF file read [bytes]: 20x the largest of example-robot-data's (TIAGo dual, 211 kB).
 MAX_URDF_BYTES = 4 * 1024 * 1024
+#: Most links (and joints) a URDF may have: 10x TIAGo dual's 110 (a model's locked joints each
+#: cost a table line in the generated config and a step of the reduction).
+MAX_URDF_LINKS = 1000
 #: Namespaces of xacro (the ROS wiki's, with and without www, http or https).
 XACRO_NS = tuple(f"{s}://{w}ros.org/wiki/xacro" for s in ("http", "https") for w in ("", "www."))
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
@@ -67,6 +71,16 @@ def refuse_xacro(root: ET.Element, src: str) -> None:
                 "first (init --urdf FILE.xacro does)",
                 src,
             )
+
+
+def check_counts(links: int, joints: int, src: str) -> None:
+    """Refuse more than :data:`MAX_URDF_LINKS` links or joints (before any model is built)."""
+    if max(links, joints) > MAX_URDF_LINKS:
+        raise RobotSpecError(
+            f"{links} links and {joints} joints: expected at most {MAX_URDF_LINKS} of each (a robot arm with its "
+            "grippers, head and base has a few hundred at most)",
+            src,
+        )
 
 
 def check_name(name: str, src: str, key: str) -> None:
