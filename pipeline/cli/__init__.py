@@ -258,6 +258,15 @@ def init_cmd(
         None, "--samples", metavar="N", help="with --urdf: configurations of the random grid (default ~10 s of map)"
     ),
     srdf: str | None = typer.Option(None, "--srdf", metavar="FILE", help="with --urdf: SRDF with rotor parameters"),
+    mjcf: str | None = typer.Option(
+        None, "--mjcf", metavar="FILE", help="write a complete config for this MJCF (MuJoCo) arm (with --frame)"
+    ),
+    max_speed: str | None = typer.Option(
+        None,
+        "--max-speed",
+        metavar="V[,V...]",
+        help="with --mjcf: joint speed limits (rad/s; m/s for a slide), one value or one per joint",
+    ),
     rotor: str = typer.Option(
         "srdf", "--rotor", metavar="srdf|none", help="with --urdf: rotor inertia from the SRDF (default) or none"
     ),
@@ -273,7 +282,7 @@ def init_cmd(
     frame, the other joints locked, the URDF's effort/velocity limits as actuators). Map it with `map FILE`."""
     from pipeline.cli.starter import write_starter
 
-    if urdf is None:
+    if urdf is None and mjcf is None:
         if robot is None or to is None:
             raise InputError("give ROBOT --to FILE, or --urdf FILE --frame NAME", "init")
         path = write_starter(robot, to, force)
@@ -282,7 +291,29 @@ def init_cmd(
     from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
 
     if robot is not None:
-        raise InputError("give ROBOT or --urdf, not both", "init")
+        raise InputError("give ROBOT or --urdf/--mjcf, not both", "init")
+    locks = _locks(lock)
+    if urdf is not None and mjcf is not None:
+        raise InputError("give --urdf or --mjcf, not both", "init")
+    opts = InitOptions(
+        urdf or "", frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force, repair_inertia, rotor
+    )
+    if mjcf is not None:
+        from pipeline.jobs.init_mjcf import write_mjcf_starter
+
+        speeds = (
+            tuple(parse_numbers(max_speed, "--max-speed", None, "speeds", "V[,V...] (rad/s or m/s)"))
+            if max_speed
+            else ()
+        )
+        res = write_mjcf_starter(opts, mjcf, speeds)
+    else:
+        res = write_urdf_starter(opts)
+    _print_init(res)
+
+
+def _locks(lock: list[str] | None) -> list[tuple[str, float]]:
+    """``--lock NAME=VALUE`` items as (name, value) pairs."""
     locks = []
     for item in lock or []:
         name, sep, value = item.partition("=")
@@ -290,10 +321,11 @@ def init_cmd(
         if not vals:
             raise InputError(f"expected NAME=VALUE (rad or m), got {item!r}", "--lock")
         locks.append((name, vals[0]))
-    opts = InitOptions(
-        urdf, frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force, repair_inertia, rotor
-    )
-    res = write_urdf_starter(opts)
+    return locks
+
+
+def _print_init(res: Any) -> None:
+    """The chain (stdout), the notes and warnings (stderr), and the summary line of ``init --urdf``."""
     for line in res.chain:
         typer.echo(line)
     for line in res.notes:

@@ -37,6 +37,7 @@ class RobotDoc:
     rotor_note: str
     locked: dict[str, tuple[float, str]]
     repair_inertia: bool
+    provenance: tuple[str, str] | None = None
 
 
 def header(lines: list[str]) -> tomlkit.TOMLDocument:
@@ -58,6 +59,11 @@ def robot_table(r: RobotDoc) -> Table:
     t = tomlkit.table()
     t.add("name", r.name)
     t.add("description", r.description)
+    if r.provenance:
+        _comments(
+            t, [f"The URDF was written by init from this {r.provenance[0].upper()} file (the map reads the URDF)."]
+        )
+        t.add(r.provenance[0], r.provenance[1])
     t.add("urdf", r.urdf)
     t.add("frame", r.frame)
     if r.frame_type:

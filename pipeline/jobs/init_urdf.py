@@ -330,7 +330,7 @@ def _round(x: float) -> float:
 
 
 HEADER = [
-    "dcmap run configuration, written by `dcmap init --urdf {urdf} --frame {frame}{extra}`.",
+    "dcmap run configuration, written by `dcmap init {source} --frame {frame}{extra}`.",
     "Units are SI throughout: m, kg, s, rad, N, N*m. It maps with no edit:   dcmap map {to}",
     "Tables: [robot] the arm (URDF, operational frame, task rows, drives, locked joints);",
     "        [grid] the configurations; [[actuator_sets]] the actuators to compare;",
@@ -491,21 +491,49 @@ def _target(opts: InitOptions, info: UrdfInfo, urdf: Path) -> Path:
     return to
 
 
-def write_urdf_starter(opts: InitOptions) -> InitResult:
-    """Write the config of ``opts`` (module docstring), checked before it replaces anything."""
+@dataclass(frozen=True)
+class Derived:
+    """A URDF that ``init`` wrote from another format (:mod:`pipeline.jobs.init_mjcf`): the
+    ``[robot]`` key naming the original file and its value, the rotor terms it carries (None: the
+    SRDF rule), its torque limits [N·m or N] (inf where none: refused on the chain, with ``hint``),
+    and its notes."""
+
+    key: str
+    original: str
+    rotor: Rotor | None = None
+    limits: dict[str, float] | None = None
+    hint: str = ""
+    notes: tuple[str, ...] = ()
+
+
+def _check_limits(p: _Plan, derived: Derived | None) -> None:
+    for j in p.joints:
+        if derived is not None and derived.limits is not None and not math.isfinite(derived.limits.get(j.name, 0.0)):
+            raise RobotSpecError(
+                f"no torque limit on this chain joint: {derived.hint}", derived.original, f"joint {j.name}"
+            )
+
+
+def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> InitResult:
+    """Write the config of ``opts`` (module docstring), checked before it replaces anything;
+    ``derived``: the URDF was written from another format."""
     from pipeline.model.config import config_from_raw
     from pipeline.model.robot import urdf_model
     from pipeline.model.urdf_load import resolve_frame
 
     p = _plan(opts)
     src = str(p.urdf)
-    rotor = _srdf_rotor(p.urdf, opts, p.info, [j.name for j in p.joints])
+    _check_limits(p, derived)
+    if derived is not None and derived.rotor is not None:
+        rotor = derived.rotor
+    else:
+        rotor = _srdf_rotor(p.urdf, opts, p.info, [j.name for j in p.joints])
     acts = _actuators(p.joints, rotor.armature, src)
     model, _, minfo = urdf_model(p.data, src, {k: v for k, (v, _) in p.locked.items()}, src, repair=opts.repair_inertia)
     task = _task(model, resolve_frame(model, opts.frame, None, src), len(p.joints))
     samples = opts.samples or default_samples(len(p.joints), len(task[0]) < len(p.joints))
     to = _target(opts, p.info, p.urdf)
-    doc = _document(opts, p, to, acts, task, rotor, samples)
+    doc = _document(opts, p, to, acts, task, rotor, samples, derived)
     _, raw = checked_text(doc, str(to))
     levels, points = _scaled_tables(config_from_raw(raw, to.resolve()), p.joints)
     add_aot(doc, "levels", levels)
@@ -518,20 +546,31 @@ def write_urdf_starter(opts: InitOptions) -> InitResult:
         f"{','.join(task[0])}, {samples} configurations"
     )
     warnings = minfo.warnings + ((rotor.warning,) if rotor.warning else ())
-    return InitResult(to, summary, chain_lines(p.root, str(opts.frame), p.joints), minfo.notes, warnings)
+    notes = (derived.notes if derived else ()) + minfo.notes
+    return InitResult(to, summary, chain_lines(p.root, str(opts.frame), p.joints), notes, warnings)
 
 
 def _document(
-    opts: InitOptions, p: _Plan, to: Path, acts: list[dict], task: tuple[list[str], str], rotor: Rotor, samples: int
+    opts: InitOptions,
+    p: _Plan,
+    to: Path,
+    acts: list[dict],
+    task: tuple[list[str], str],
+    rotor: Rotor,
+    samples: int,
+    derived: Derived | None = None,
 ) -> TOMLDocument:
     """The TOML document (without levels and points) of the plan."""
     extra = "".join(f" --{k} {v}" for k, v in (("root", opts.root), ("samples", opts.samples)) if v)
     extra += "".join(f" --lock {k}={v:g}" for k, v in opts.lock) + "".join(f" --free {k}" for k in opts.free)
     extra += (" --repair-inertia" if opts.repair_inertia else "") + (" --rotor none" if opts.rotor == "none" else "")
-    doc = header([h.format(urdf=opts.urdf, frame=opts.frame, extra=extra, to=to) for h in HEADER])
+    source = f"--{derived.key} {derived.original}" if derived else f"--urdf {opts.urdf}"
+    doc = header([h.format(source=source, frame=opts.frame, extra=extra, to=to) for h in HEADER])
     n = len(p.joints)
     if rotor.srdf:
         rotor_note = f"Rotor inertia from {rotor.srdf} (reflected to the joint)."
+    elif derived is not None and derived.rotor is not None:
+        rotor_note = f"Rotor inertia: the {derived.key.upper()} joint armature (joint side, gear 1)."
     else:
         rotor_note = "Rotor inertia 0 (--rotor none)." if opts.rotor == "none" else "No rotor inertia in the URDF: 0."
     r = RobotDoc(
@@ -549,6 +588,7 @@ def _document(
         rotor_note=rotor_note,
         locked=p.locked,
         repair_inertia=opts.repair_inertia,
+        provenance=(derived.key, derived.original) if derived else None,
     )
     doc.add("robot", robot_table(r))
     grid_tables(doc, samples, max(100, -(-samples // 4)), [j.name for j in p.joints if j.kind == "continuous"])

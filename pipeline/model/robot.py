@@ -21,6 +21,7 @@ one actuator per motor and an optional payload at the operational point. The ``[
                                         # (a floating or planar joint: 0 only, its neutral placement);
                                         # within the joint's limits; a <mimic> follower at a·q_leader + b
     repair_inertia = false              # optional: repair invalid inertia tensors (pipeline.model.urdf_inertia)
+    mjcf = "arm.xml"                    # optional, informative: the MJCF (or xacro) file `init` wrote the URDF from
     [robot.payload]                     # optional, at the operational frame
     mass = 0.0                          # kg
     com = [0.0, 0.0, 0.0]               # m, in the operational frame
@@ -334,6 +335,8 @@ ROBOT_KEYS = frozenset(
         "locked_joints",
         "frame_type",
         "repair_inertia",
+        "mjcf",
+        "xacro",
     }
 )
 
