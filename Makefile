@@ -2,6 +2,7 @@
 #   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid (and its report)
 #   make test                bootstrap .venv if missing, run the whole test suite
 #   make test-fast           the suite without its slow tier (the inner loop, under 5 minutes)
+#   make test-corpus         every example-robot-data arm through init + map + verify (~5 minutes)
 #   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
 #   make lint                bootstrap .venv if missing, run ruff and mypy
 #   make bench               bootstrap .venv (with the bench extra), print throughput figures
@@ -18,7 +19,7 @@ STAMP := $(VENV)/.installed
 # reseed the global RNGs, and no test relies on them).
 SEED ?= $(shell date +%s)
 
-.PHONY: setup map test test-fast test-random lint bench clean urdf docs
+.PHONY: setup map test test-fast test-corpus test-random lint bench clean urdf docs
 
 setup: $(STAMP)
 
@@ -37,13 +38,16 @@ map: $(STAMP)
 	$(PY) -m pipeline report $(ROBOT)
 
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -m "not corpus"
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+	$(PY) -m pytest -m "not slow and not corpus"
+
+test-corpus: $(STAMP)
+	$(PY) -m pytest -m corpus -s tests/e2e/test_corpus.py
 
 test-random: $(STAMP)
-	$(PY) -m pytest --random-order-bucket=module --random-order-seed=$(SEED)
+	$(PY) -m pytest -m "not corpus" --random-order-bucket=module --random-order-seed=$(SEED)
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
 lint: $(STAMP)

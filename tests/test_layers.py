@@ -96,6 +96,7 @@ MODULES = {
         "init_urdf",
         "init_doc",
         "init_mjcf",
+        "init_xacro",
         "taskspace",
         "maps",
     ],
@@ -215,6 +216,7 @@ THIRD_PARTY = {
         "dask",  # the schedulers: jobs/ is the one layer that distributes
         "distributed",  # dask.distributed's worker plugin (jobs/mapping.py: the workers' log file)
         "pinocchio",  # lazily, in jobs/mapping.py: a worker rebuilds the robot from its URDF text
+        "xacrodoc",  # lazily, in jobs/init_xacro.py: init expands .xacro files
         "tomlkit",  # jobs/init_doc.py: init writes its TOML through it (comments kept, keys quoted)
     },
     "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm

@@ -267,6 +267,12 @@ def init_cmd(
         metavar="V[,V...]",
         help="with --mjcf: joint speed limits (rad/s; m/s for a slide), one value or one per joint",
     ),
+    xacro_arg: list[str] | None = typer.Option(
+        None, "--xacro-arg", metavar="NAME:=VALUE", help="with --urdf FILE.xacro: a xacro argument, repeatable"
+    ),
+    package_path: list[str] | None = typer.Option(
+        None, "--package-path", metavar="NAME=DIR", help="with --urdf FILE.xacro: where package NAME is, repeatable"
+    ),
     rotor: str = typer.Option(
         "srdf", "--rotor", metavar="srdf|none", help="with --urdf: rotor inertia from the SRDF (default) or none"
     ),
@@ -288,7 +294,7 @@ def init_cmd(
         path = write_starter(robot, to, force)
         typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
         return
-    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
+    from pipeline.jobs.init_urdf import InitOptions
 
     if robot is not None:
         raise InputError("give ROBOT or --urdf/--mjcf, not both", "init")
@@ -298,18 +304,24 @@ def init_cmd(
     opts = InitOptions(
         urdf or "", frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force, repair_inertia, rotor
     )
+    _print_init(_init_arm(opts, mjcf, max_speed, tuple(xacro_arg or ()), tuple(package_path or ())))
+
+
+def _init_arm(opts: Any, mjcf: str | None, max_speed: str | None, xacro_arg: tuple, package_path: tuple) -> Any:
+    """``init --urdf`` (a URDF or a .xacro file) or ``init --mjcf``: the jobs' result record."""
+    from pipeline.jobs.init_urdf import write_urdf_starter
+
     if mjcf is not None:
         from pipeline.jobs.init_mjcf import write_mjcf_starter
 
-        speeds = (
-            tuple(parse_numbers(max_speed, "--max-speed", None, "speeds", "V[,V...] (rad/s or m/s)"))
-            if max_speed
-            else ()
-        )
-        res = write_mjcf_starter(opts, mjcf, speeds)
-    else:
-        res = write_urdf_starter(opts)
-    _print_init(res)
+        form = "V[,V...] (rad/s or m/s)"
+        speeds = tuple(parse_numbers(max_speed, "--max-speed", None, "speeds", form)) if max_speed else ()
+        return write_mjcf_starter(opts, mjcf, speeds)
+    if opts.urdf.endswith(".xacro"):
+        from pipeline.jobs.init_xacro import write_xacro_starter
+
+        return write_xacro_starter(opts, xacro_arg, package_path)
+    return write_urdf_starter(opts)
 
 
 def _locks(lock: list[str] | None) -> list[tuple[str, float]]:

@@ -264,3 +264,49 @@ def test_locked_follower_of_a_free_leader_is_refused(tmp_path, capsys):
     """The frame at finger_a's link: finger_a is on the chain, its follower finger_b is off it."""
     argv = [("fa" if a == "tip" else a) for a in _init(tmp_path, _mimic_planar3(False))]
     _refused(argv, capsys, "finger_b", "mimics the free joint finger_a")
+
+
+def _xacro_arm(tmp: Path) -> Path:
+    """planar3 as xacro: joint3's offset from ``<xacro:arg l2>``, link3's mass from a property in
+    a file of package ``mypkg`` (``$(find mypkg)``)."""
+    pkg = tmp / "somewhere" / "mypkg" / "urdf"
+    pkg.mkdir(parents=True)
+    (pkg / "props.xacro").write_text(
+        '<?xml version="1.0"?><robot xmlns:xacro="http://www.ros.org/wiki/xacro">'
+        '<xacro:property name="m3" value="2.5"/></robot>'
+    )
+    text = planar3(
+        a=(
+            '<robot name="planar3">',
+            '<robot name="planar3" xmlns:xacro="http://www.ros.org/wiki/xacro">\n'
+            '  <xacro:arg name="l2" default="0.4"/>\n  <xacro:include filename="$(find mypkg)/urdf/props.xacro"/>',
+        ),
+        b=('<origin xyz="0.4 0 0" rpy="0 0 0"/>', '<origin xyz="$(arg l2) 0 0" rpy="0 0 0"/>'),
+    )
+    text = re.sub(r'(<link name="link3">.*?<mass value=")[^"]*', r"\g<1>${m3}", text, count=1, flags=re.S)
+    p = tmp / "arm.urdf.xacro"
+    p.write_text(text)
+    return p
+
+
+def test_xacro_with_arguments_and_packages_maps(tmp_path, capsys):
+    xacro = _xacro_arm(tmp_path)
+    to = tmp_path / "arm.toml"
+    base = ["init", "--urdf", xacro, "--frame", "tip", "--to", to, "--samples", "20"]
+    _refused(base, capsys, "cannot resolve the package 'mypkg'", "--package-path mypkg=DIR")
+    assert not to.exists() and not (tmp_path / "arm.urdf").exists()
+    pkg = ["--package-path", f"mypkg={tmp_path / 'somewhere' / 'mypkg'}"]
+    code, _, err = _cli(base + pkg + ["--xacro-arg", "l2:=0.7"], capsys)
+    assert code == 0, err
+    expanded = (tmp_path / "arm.urdf").read_text()
+    assert 'xyz="0.7 0 0"' in expanded and "xacro" not in expanded.split("-->", 1)[-1]
+    raw = tomllib.loads(to.read_text())["robot"]
+    assert raw["xacro"] == str(xacro) and raw["urdf"] == str((tmp_path / "arm.urdf").resolve())
+    cfg = load_config("x", to)
+    assert cfg.robot.model.inertias[3].mass == 2.5
+    fp = cfg.fingerprint()
+    code, _, err = _cli(["map", to, "--out", tmp_path / "out", "--scheduler", "sync", "-q"], capsys)
+    assert code == 0, err
+    code, _, err = _cli(base + pkg + ["--xacro-arg", "l2:=0.5", "--force"], capsys)
+    assert code == 0, err
+    assert load_config("x", to).fingerprint() != fp  # the expanded URDF is covered
