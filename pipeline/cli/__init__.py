@@ -265,7 +265,15 @@ def init_cmd(
         None,
         "--max-speed",
         metavar="V[,V...]",
-        help="with --mjcf: joint speed limits (rad/s; m/s for a slide), one value or one per joint",
+        help="with --mjcf: joint speed limits (rad/s; m/s for a slide), one value or one per joint; with --urdf: "
+        "for chain joints whose <limit velocity> is missing or 0",
+    ),
+    effort: str | None = typer.Option(
+        None,
+        "--effort",
+        metavar="V[,V...]",
+        help="with --urdf: peak torque (N*m; N for a prismatic joint) of chain joints whose <limit effort> is missing "
+        "or 0, one value or one per chain joint",
     ),
     xacro_arg: list[str] | None = typer.Option(
         None, "--xacro-arg", metavar="NAME:=VALUE", help="with --urdf FILE.xacro: a xacro argument, repeatable"
@@ -294,17 +302,40 @@ def init_cmd(
         path = write_starter(robot, to, force)
         typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
         return
-    from pipeline.jobs.init_urdf import InitOptions
-
     if robot is not None:
         raise InputError("give ROBOT or --urdf/--mjcf, not both", "init")
-    locks = _locks(lock)
     if urdf is not None and mjcf is not None:
         raise InputError("give --urdf or --mjcf, not both", "init")
-    opts = InitOptions(
-        urdf or "", frame, to, root, tuple(locks), tuple(free or ()), samples, srdf, force, repair_inertia, rotor
-    )
+    opts = _init_options(locals())
     _print_init(_init_arm(opts, mjcf, max_speed, tuple(xacro_arg or ()), tuple(package_path or ())))
+
+
+def _init_options(a: dict[str, Any]) -> Any:
+    """The InitOptions record of ``init --urdf/--mjcf`` from the command's arguments ``a``."""
+    from pipeline.jobs.init_urdf import InitOptions
+
+    form = "V[,V...]"
+    efforts = tuple(parse_numbers(a["effort"], "--effort", None, "efforts", form)) if a["effort"] else ()
+    speeds = (
+        tuple(parse_numbers(a["max_speed"], "--max-speed", None, "speeds", form))
+        if a["max_speed"] and not a["mjcf"]
+        else ()
+    )
+    return InitOptions(
+        a["urdf"] or "",
+        a["frame"],
+        a["to"],
+        a["root"],
+        tuple(_locks(a["lock"])),
+        tuple(a["free"] or ()),
+        a["samples"],
+        a["srdf"],
+        a["force"],
+        a["repair_inertia"],
+        a["rotor"],
+        efforts,
+        speeds,
+    )
 
 
 def _init_arm(opts: Any, mjcf: str | None, max_speed: str | None, xacro_arg: tuple, package_path: tuple) -> Any:

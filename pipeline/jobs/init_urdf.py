@@ -98,6 +98,8 @@ class InitOptions:
     force: bool = False
     repair_inertia: bool = False
     rotor: str = "srdf"
+    effort: tuple[float, ...] = ()
+    max_speed: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -235,9 +237,10 @@ def _actuators(chain: list[UrdfJoint], armature: dict[str, float], src: str) -> 
         eu, vu = j.units
         for attr, value, unit in (("effort", j.effort, eu), ("velocity", j.velocity, vu)):
             if value is None or value <= 0:
+                option = "--effort" if attr == "effort" else "--max-speed"
                 raise RobotSpecError(
                     f"limit {attr}: {'missing' if value is None else 'zero'}; set <limit {attr}=...> ({unit}) in the "
-                    "URDF (it becomes the joint's actuator)",
+                    f"URDF (it becomes the joint's actuator), or give {option}",
                     src,
                     f"joint {j.name}",
                 )
@@ -318,10 +321,34 @@ def _task(robot_model: pin.Model, frame_id: int, n: int) -> tuple[list[str], str
         others = [i for i in range(3) if i != k]
         if np.allclose(ang[others], 0, atol=1e-9) and np.allclose(J[k], 0, atol=1e-9):
             lin = ["xyz"[i] for i in others]
-            rows = (lin + [f"w{axis}"])[:n]
+            rows = _planar_rows(robot_model, frame_id, lin + [f"w{axis}"], others + [3 + k], n)
             return rows, f"a planar chain (joint axes along world {axis}): {len(rows)} task rows in its plane"
     rows = ["x", "y", "z"][:n]
     return rows, f"{n} joints (fewer than 6): the {len(rows)} linear task rows only"
+
+
+def _planar_rows(model: pin.Model, frame_id: int, names: list[str], idx: list[int], n: int) -> list[str]:
+    """The first n of a planar chain's rows (linear first) whose Jacobian is regular at a few
+    random configurations; a 2-joint chain whose frame sits on its last axis (the double
+    pendulum's link2) gets one linear row and the angular one."""
+    import itertools
+
+    import pinocchio as pin
+
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    qs = [
+        pin.randomConfiguration(model)
+        if np.all(np.isfinite(model.upperPositionLimit))
+        else rng.uniform(-np.pi, np.pi, model.nq)
+        for _ in range(5)
+    ]
+    Js = [pin.computeFrameJacobian(model, data, q, frame_id, pin.LOCAL_WORLD_ALIGNED) for q in qs]
+    for combo in itertools.combinations(range(len(names)), min(n, len(names))):
+        rows = [idx[c] for c in combo]
+        if all(np.linalg.matrix_rank(J[rows], tol=1e-9) == len(rows) for J in Js):
+            return [names[c] for c in combo]
+    return names[:n]
 
 
 def _round(x: float) -> float:
@@ -444,6 +471,27 @@ def _root_hint(joints: list[UrdfJoint]) -> str | None:
     return None
 
 
+def _fill_limits(joints: list[UrdfJoint], opts: InitOptions) -> tuple[list[UrdfJoint], tuple[str, ...]]:
+    """The chain with ``--effort`` / ``--max-speed`` (one value, or one per chain joint) where the
+    URDF gives no positive effort or velocity, and one note per value so supplied."""
+    from dataclasses import replace as _replace
+
+    notes: list[str] = []
+    out = list(joints)
+    for attr, option, given in (("effort", "--effort", opts.effort), ("velocity", "--max-speed", opts.max_speed)):
+        if not given:
+            continue
+        if len(given) not in (1, len(joints)) or not all(math.isfinite(v) and v > 0 for v in given):
+            raise InputError(f"expected 1 or {len(joints)} values > 0 (one per chain joint), got {list(given)}", option)
+        vals = given * len(joints) if len(given) == 1 else given
+        for k, (j, v) in enumerate(zip(out, vals, strict=True)):
+            if not getattr(j, attr):
+                out[k] = _replace(j, **{attr: float(v)})
+                unit = j.units[0 if attr == "effort" else 1]
+                notes.append(f"joint {j.name}: {attr} {v:g} {unit} from {option} (the URDF gives none)")
+    return out, tuple(notes)
+
+
 @dataclass(frozen=True)
 class _Plan:
     urdf: Path
@@ -453,6 +501,7 @@ class _Plan:
     root: str
     joints: list[UrdfJoint]
     locked: dict[str, tuple[float, str]]
+    notes: tuple[str, ...] = ()
 
 
 def _plan(opts: InitOptions) -> _Plan:
@@ -477,7 +526,8 @@ def _plan(opts: InitOptions) -> _Plan:
             src,
             "--frame",
         )
-    return _Plan(urdf, urdf_value, data, info, root, joints, locked)
+    joints, notes = _fill_limits(joints, opts)
+    return _Plan(urdf, urdf_value, data, info, root, joints, locked, notes)
 
 
 def _target(opts: InitOptions, info: UrdfInfo, urdf: Path) -> Path:
@@ -546,7 +596,7 @@ def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> Ini
         f"{','.join(task[0])}, {samples} configurations"
     )
     warnings = minfo.warnings + ((rotor.warning,) if rotor.warning else ())
-    notes = (derived.notes if derived else ()) + minfo.notes
+    notes = (derived.notes if derived else ()) + p.notes + minfo.notes
     return InitResult(to, summary, chain_lines(p.root, str(opts.frame), p.joints), notes, warnings)
 
 

@@ -34,6 +34,9 @@ if TYPE_CHECKING:
 #: Relative tolerance (of the inertia trace) of the positive semi-definite and triangle checks
 #: (URDFs print inertias to a few digits).
 INERTIA_RTOL = 1e-6
+#: Absolute floor of that tolerance [kg·m²]: round-off of a zero tensor (iCub's head: principal
+#: moments ±2.4e-35), far below any real link (1 g at 1 mm is 1e-9).
+INERTIA_ATOL = 1e-15
 
 
 def _moments(e: np.ndarray) -> str:
@@ -42,7 +45,7 @@ def _moments(e: np.ndarray) -> str:
 
 def inertia_defect(inertia: np.ndarray) -> str | None:
     """What makes the tensor (3, 3) [kg·m²] unphysical (module docstring), None if it is valid."""
-    tol = INERTIA_RTOL * max(float(np.trace(inertia)), 0.0) + 1e-300
+    tol = INERTIA_RTOL * max(float(np.trace(inertia)), 0.0) + INERTIA_ATOL
     if not np.allclose(inertia, inertia.T, rtol=0, atol=tol):
         return "expected a symmetric tensor"
     eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
@@ -66,7 +69,7 @@ def repaired_inertia(inertia: np.ndarray) -> np.ndarray:
 def repair_line(link: str, before: np.ndarray, after: np.ndarray, src: str) -> str:
     """One warning line: the link, the principal moments before and after, the relative change
     ‖I' − I‖_F / ‖I‖_F."""
-    rel = float(np.linalg.norm(after - before) / max(np.linalg.norm(before), 1e-300))
+    rel = float(np.linalg.norm(after - before)) / max(float(np.linalg.norm(before)), 1e-300)
     return (
         f"{src}: link {link}: inertia repaired (robot.repair_inertia): principal moments "
         f"{_moments(np.linalg.eigvalsh(before))} -> {_moments(np.linalg.eigvalsh(after))} kg*m^2, "

@@ -47,6 +47,9 @@ from pipeline.errors import RobotSpecError
 from pipeline.model.urdf_inertia import inertia_defect, repair_line, repaired_inertia
 from pipeline.model.urdf_tree import check_counts, check_name, refuse_xacro, tree_index
 
+#: A joint axis further than this from unit norm is normalised with a warning (closer: silently;
+#: URDFs print axes to 6-9 digits, e.g. Romeo's).
+AXIS_RTOL = 1e-6
 #: Largest link mass accepted [kg].
 MAX_MASS = 1e5
 #: Joint types of the URDF format.
@@ -216,7 +219,7 @@ def _joint(el: ET.Element, src: str, warnings: list[str]) -> UrdfJoint:
         norm = float(np.linalg.norm(axis))
         if norm < 1e-12:
             raise RobotSpecError(f"axis: expected a nonzero direction, got {ax_el.get('xyz')!r}", src, key)  # type: ignore[union-attr]
-        if abs(norm - 1.0) > 1e-9:
+        if abs(norm - 1.0) > AXIS_RTOL:
             axis = axis / norm
             warnings.append(f"{src}: {key}: axis of norm {norm:.6g} normalised to {' '.join(f'{a:.9g}' for a in axis)}")
             ax_el.set("xyz", " ".join(repr(float(a)) for a in axis))  # type: ignore[union-attr]
@@ -277,7 +280,8 @@ def _xml_root(text: str | bytes, src: str) -> ET.Element:
     try:
         root = ET.fromstring(text)
     except (ET.ParseError, UnicodeError, LookupError) as exc:
-        if "unbound prefix" in str(exc) and (b"<xacro:" if isinstance(text, bytes) else "<xacro:") in text:
+        raw = text if isinstance(text, bytes) else text.encode()
+        if "unbound prefix" in str(exc) and b"<xacro:" in raw:
             refuse_xacro(ET.Element("{http://www.ros.org/wiki/xacro}element"), src)
         raise RobotSpecError(f"malformed XML ({' '.join(str(exc).split())[:200]})", src) from None
     if root.tag != "robot":
@@ -378,6 +382,21 @@ def build_model(info: UrdfInfo) -> pin.Model:
     return model
 
 
+def _pin_inertia(inertial: UrdfInertial) -> pin.Inertia:
+    """``pin.Inertia`` of a checked inertial. Pinocchio refuses a tensor with a negative eigenvalue
+    however small; one within the tolerance of :func:`~pipeline.model.urdf_inertia.inertia_defect`
+    (iCub's head: ±2.4e-35 kg·m²) is given with its eigenvalues clipped at 0 (a change below 1e-15)."""
+    tensor = inertial.matrix()
+    try:
+        return pin.Inertia(inertial.mass, np.array(inertial.xyz), tensor)
+    except RuntimeError:
+        e, V = np.linalg.eigh(0.5 * (tensor + tensor.T))
+        clipped = (V * np.maximum(e, 0.0)) @ V.T
+        if np.abs(clipped).max() < 1e-15:
+            clipped = np.zeros((3, 3))
+        return pin.Inertia(inertial.mass, np.array(inertial.xyz), 0.5 * (clipped + clipped.T))
+
+
 def _compare_inertias(model: pin.Model, info: UrdfInfo) -> None:
     """Each body's inertia in ``model`` must be the sum of the parsed inertials of its links."""
     expected = [pin.Inertia.Zero() for _ in range(model.njoints)]
@@ -388,7 +407,7 @@ def _compare_inertias(model: pin.Model, info: UrdfInfo) -> None:
         inertial = info.inertials[f.name]
         owner[f.parentJoint].append(f.name)
         if inertial is not None:
-            body = pin.Inertia(inertial.mass, np.array(inertial.xyz), inertial.matrix())
+            body = _pin_inertia(inertial)
             expected[f.parentJoint] += f.placement.act(body)
     for j in range(model.njoints):
         got, want = model.inertias[j], expected[j]

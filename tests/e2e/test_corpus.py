@@ -37,7 +37,13 @@ CORPUS = [
     ("icub_right", "icub_description/robots/icub.urdf", "r_hand_dh_frame", ()),
     ("centauro_left", "centauro_description/urdf/centauro.urdf", "arm1_8", ()),
     ("centauro_right", "centauro_description/urdf/centauro.urdf", "arm2_8", ()),
-    ("double_pendulum", "double_pendulum_description/urdf/double_pendulum.urdf", "link2", ()),
+    # no limits in the file (effort, velocity and stops all 0): continuous joints, drives given
+    (
+        "double_pendulum",
+        "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
+        "link2",
+        ("--effort", "5", "--max-speed", "10"),
+    ),
     ("finger_edu", "finger_edu_description/robots/finger_edu.urdf", "finger_tip_link", ()),
     ("asr_twodof", "asr_twodof_description/urdf/TwoDofs.urdf", "Tip", ()),
 ]
