@@ -97,6 +97,7 @@ MODULES = {
         "init_doc",
         "init_mjcf",
         "init_xacro",
+        "init_levels",
         "taskspace",
         "maps",
     ],

@@ -51,6 +51,7 @@ from tomlkit import TOMLDocument
 from pipeline.datasets.storage.atomic import atomic_file
 from pipeline.errors import InputError, OutputError, RobotSpecError
 from pipeline.jobs.init_doc import RobotDoc, add_aot, checked_text, grid_tables, header, robot_table
+from pipeline.jobs.init_levels import moving_point, speed_level
 from pipeline.model.actuators import Actuator
 from pipeline.model.robot import MAX_FACET_SUBSETS, TASK_ROWS, erd_root
 from pipeline.model.urdf_load import UrdfInfo, UrdfJoint, build_model, parse_urdf
@@ -381,7 +382,8 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
     pin.forwardKinematics(rob.model, data, pin.neutral(rob.model))
     reach = float(np.max(np.linalg.norm(cap.dynamics.op_point - data.oMi[1].translation, axis=1)))
     speed = float(np.median([j.velocity for j in chain]))
-    vel = _round(0.25 * reach * speed)
+    lvl = speed_level(rob, cfg.actuator_sets[0], cap.dce.J_inv, cap.dce.singular)
+    vel = lvl.value if lvl else _round(0.25 * reach * speed)
     cond = np.median(cap.dce.cond_j)
     if cap.dce.singular.mean() > 0.5:
         raise RobotSpecError(
@@ -398,7 +400,12 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
                 f"Scaled to the arm from {len(q)} configurations of the grid: reach {reach:.3g} m (operational point",
                 f"from joint 1's origin), median joint speed limit {speed:.3g} rad/s or m/s; cond_j median {cond:.3g}, "
                 f"{int(cap.dce.singular.sum())} singular, {int((~cap.dce.gravity_feasible).sum())} gravity-infeasible.",
-                "A DCC at a quarter of reach x speed limit (vel_lin m/s):",
+                (
+                    f"A DCC at a speed (vel_lin m/s) within every joint's speed limit in {lvl.fraction:.0%} of them"
+                    " (the 10th percentile of the largest such speed, rounded down):"
+                    if lvl
+                    else "A DCC at a quarter of reach x speed limit (vel_lin m/s):"
+                ),
             ],
             {"vel_lin": vel},
         )
@@ -412,10 +419,7 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
             [f"Performance points (seed 001 eq. 5): median |v'|_b at rest {lin:.3g} m/s^2; half of it (m/s^2)."],
             {"name": "half_median", "acc_lin": _round(0.5 * lin)},
         ),
-        (
-            ["A quarter of it (m/s^2) at the level's speed (m/s)."],
-            {"name": "moving", "acc_lin": _round(0.25 * lin), "vel_lin": vel},
-        ),
+        _moving_entry(cfg, q, vel, lin),
     ]
     if rob.n_angular:
         ang = float(np.median(cap.acc.y_intercept[ok]))
@@ -427,6 +431,24 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
                 )
             )
     return levels, points
+
+
+def _moving_entry(cfg: RunConfig, q: np.ndarray, vel: float, lin: float) -> tuple[list[str], dict]:
+    """The ``moving`` point (:func:`pipeline.jobs.init_levels.moving_point`), or a quarter of the
+    median ‖v̇‖_b at rest when no quantile of the level's is met in 25–75 % of the probe."""
+    from pipeline.dce.capability import evaluate
+    from pipeline.model.levels import Level
+
+    rob, acts = cfg.robot, cfg.actuator_sets[0]
+    level_acc = evaluate(rob, q, acts, levels=(Level(vel_lin=vel),)).level_curves[0].x_intercept
+    mp = moving_point(rob, q, acts, np.nan_to_num(level_acc), vel)
+    if mp is None:
+        why = "A quarter of it (m/s^2) at the level's speed (m/s): no quantile of the level's |v'|_b is met in 25-75 %."
+        return [why], {"name": "moving", "acc_lin": _round(0.25 * lin), "vel_lin": vel}
+    return (
+        [f"At the level's speed (m/s), a |v'|_b (m/s^2) met in {mp.fraction:.0%} of the sampled configurations."],
+        {"name": "moving", "acc_lin": mp.value, "vel_lin": vel},
+    )
 
 
 def _redundancy(n: int, m: int) -> tuple[str, str] | None:
