@@ -76,12 +76,17 @@ MAX_CHAIN_JOINTS = 64
 ROTOR_CHOICES = ("srdf", "none")
 
 
-def default_samples(n: int, redundant: bool) -> int:
-    """Grid size of a generated config: a few seconds of map on 2 cores, well under a minute on
-    busy ones (measured here, `map` with its local cluster, 2 workers: UR3 10 000 configurations
-    4.9 s, Kinova 10 000 2.4 s, Baxter's left arm 5 000 2.6 s wall; the facet rows of a redundant
-    arm cost about twice as much per configuration)."""
-    return 10000 if redundant else 20000
+def default_samples(n: int, m: int) -> int:
+    """Grid size of a generated config for n joints and m task rows: a few seconds of map on 2
+    cores, well under a minute on busy ones (measured here, `map` with its local cluster, 2
+    workers: UR3 10 000 configurations 4.9 s, Kinova 10 000 2.4 s, Baxter's left arm 5 000 2.6 s
+    wall). A redundant arm's facet rows cost about twice as much per configuration up to C(n,
+    m − 1) = 21 subsets (7 joints, 6 rows), and in proportion beyond (Talos' 9-joint chain: 126;
+    iCub's 10: 252, 78 s for 10 000), so its grid shrinks with the subsets, to 2 000 at least."""
+    if m >= n:
+        return 20000
+    subsets = math.comb(n, m - 1)
+    return max(2000, min(10000, 10000 * 21 // subsets))
 
 
 @dataclass(frozen=True)
@@ -508,7 +513,7 @@ def _fill_limits(joints: list[UrdfJoint], opts: InitOptions) -> tuple[list[UrdfJ
         vals = given * len(joints) if len(given) == 1 else given
         for k, (j, v) in enumerate(zip(out, vals, strict=True)):
             if not getattr(j, attr):
-                out[k] = _replace(j, **{attr: float(v)})
+                out[k] = _replace(j, effort=float(v)) if attr == "effort" else _replace(j, velocity=float(v))
                 unit = j.units[0 if attr == "effort" else 1]
                 notes.append(f"joint {j.name}: {attr} {v:g} {unit} from {option} (the URDF gives none)")
     return out, tuple(notes)
@@ -603,7 +608,7 @@ def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> Ini
     acts = _actuators(p.joints, rotor.armature, src)
     model, _, minfo = urdf_model(p.data, src, {k: v for k, (v, _) in p.locked.items()}, src, repair=opts.repair_inertia)
     task = _task(model, resolve_frame(model, opts.frame, None, src), len(p.joints))
-    samples = opts.samples or default_samples(len(p.joints), len(task[0]) < len(p.joints))
+    samples = opts.samples or default_samples(len(p.joints), len(task[0]))
     to = _target(opts, p.info, p.urdf)
     doc = _document(opts, p, to, acts, task, rotor, samples, derived)
     _, raw = checked_text(doc, str(to))

@@ -6,12 +6,11 @@ configurations of the map ``init``'s config writes."""
 
 from __future__ import annotations
 
-import tomllib
-
 import numpy as np
 import pinocchio as pin
 import polars as pl
 import pytest
+import tomllib
 
 from pipeline.model.config import load_config
 from tests.model.test_urdf_gate import _cli
