@@ -7,6 +7,7 @@ code. Shell completion: ``dcmap --install-completion`` (bash, zsh, fish, PowerSh
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -254,8 +255,11 @@ def init_cmd(
     free: list[str] | None = typer.Option(
         None, "--free", metavar="NAME", help="with --urdf: keep a joint above the root free, repeatable"
     ),
-    samples: int | None = typer.Option(
-        None, "--samples", metavar="N", help="with --urdf: configurations of the random grid (default ~10 s of map)"
+    samples: float | None = typer.Option(
+        None,
+        "--samples",
+        metavar="N",
+        help="with --urdf: configurations of the random grid, 1 to 1000000 (default ~10 s of map)",
     ),
     srdf: str | None = typer.Option(None, "--srdf", metavar="FILE", help="with --urdf: SRDF with rotor parameters"),
     mjcf: str | None = typer.Option(
@@ -312,7 +316,7 @@ def init_cmd(
 
 def _init_options(a: dict[str, Any]) -> Any:
     """The InitOptions record of ``init --urdf/--mjcf`` from the command's arguments ``a``."""
-    from pipeline.jobs.init_urdf import InitOptions
+    from pipeline.jobs.init_urdf import MAX_SAMPLES, InitOptions
 
     form = "V[,V...]"
     efforts = tuple(parse_numbers(a["effort"], "--effort", None, "efforts", form)) if a["effort"] else ()
@@ -321,6 +325,9 @@ def _init_options(a: dict[str, Any]) -> Any:
         if a["max_speed"] and not a["mjcf"]
         else ()
     )
+    samples = a["samples"]
+    if samples is not None and not (math.isfinite(samples) and samples == int(samples) and 1 <= samples <= MAX_SAMPLES):
+        raise InputError(f"expected a number of configurations in [1, {MAX_SAMPLES}], got {samples:g}", "--samples")
     return InitOptions(
         a["urdf"] or "",
         a["frame"],
@@ -328,7 +335,7 @@ def _init_options(a: dict[str, Any]) -> Any:
         a["root"],
         tuple(_locks(a["lock"])),
         tuple(a["free"] or ()),
-        a["samples"],
+        None if samples is None else int(samples),
         a["srdf"],
         a["force"],
         a["repair_inertia"],

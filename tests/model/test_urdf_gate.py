@@ -202,7 +202,9 @@ def test_a_xacro_namespace_declared_but_unused_is_fine(tmp_path, capsys):
             "joint2=1000000000.0: expected a value within the joint limits [-3.14159, 3.14159] rad",
         ),
         (("--samples", "0"), "--samples: expected a number of configurations in [1, 1000000], got 0"),
-        (("--samples", str(10**12)), "in [1, 1000000], got 1000000000000"),
+        (("--samples", str(10**12)), "in [1, 1000000], got 1e+12"),
+        (("--samples", "1e12"), "in [1, 1000000], got 1e+12"),
+        (("--samples", "2.5"), "in [1, 1000000], got 2.5"),
         (("--rotor", "maybe"), "--rotor: expected one of srdf, none"),
     ],
 )
