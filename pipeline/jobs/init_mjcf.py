@@ -2,7 +2,7 @@
 
 The MJCF file is read by :func:`pipeline.model.mjcf.read_mjcf` (Pinocchio's kinematics and
 inertias, MuJoCo's defaults and ranges, torque limits from the joints' ``actuatorfrcrange`` and
-the actuators) and written as an equivalent URDF beside the config (``<config stem>.urdf``, which
+the actuators) and written as an equivalent URDF beside the config (``<config stem>.from-mjcf.urdf``, which
 the map reads and the fingerprint covers); the config is then written by the URDF path
 (:func:`pipeline.jobs.init_urdf.write_urdf_starter`), with the joint armature as each actuator's
 ``rotor_inertia`` (joint side, gear 1) and ``[robot] mjcf`` naming the original. MJCF has no speed
@@ -16,9 +16,8 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from pipeline.datasets.storage.atomic import atomic_file
-from pipeline.errors import InputError, OutputError
-from pipeline.jobs.init_urdf import Derived, InitOptions, InitResult, Rotor, write_urdf_starter
+from pipeline.errors import InputError
+from pipeline.jobs.init_urdf import Derived, InitOptions, InitResult, Rotor, stage_derived_urdf, write_urdf_starter
 from pipeline.model.urdf_tree import resolve_file
 
 #: What to do about a chain joint with no torque limit in the MJCF file.
@@ -50,17 +49,10 @@ def write_mjcf_starter(opts: InitOptions, mjcf: str, max_speed: tuple[float, ...
     names = read_joints_of(path, str(path))
     arm = read_mjcf(path, str(path), _speeds(names, max_speed))
     to = Path(opts.to) if opts.to else Path(f"{path.stem}.toml")
-    urdf = to.with_suffix(".urdf")
-    if urdf.exists() and not opts.force:
-        raise OutputError("exists (the URDF init writes from the MJCF file); use --force to replace it", str(urdf))
-    existed = urdf.exists()
-    with atomic_file(urdf) as tmp:
-        tmp.write_text(arm.urdf)
+    tmp, urdf = stage_derived_urdf(to, "mjcf", arm.urdf, opts.force)
     rotor = Rotor({n: j.armature for n, j in arm.joints.items()})
-    derived = Derived("mjcf", str(path), rotor, arm.limits, NO_LIMIT_HINT, arm.notes)
+    derived = Derived("mjcf", str(path), rotor, arm.limits, NO_LIMIT_HINT, arm.notes, (tmp, urdf))
     try:
-        return write_urdf_starter(replace(opts, urdf=str(urdf.resolve()), to=to), derived)
-    except BaseException:
-        if not existed:
-            urdf.unlink(missing_ok=True)
-        raise
+        return write_urdf_starter(replace(opts, urdf=str(tmp.resolve()), to=to), derived)
+    finally:
+        tmp.unlink(missing_ok=True)

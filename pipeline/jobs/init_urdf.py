@@ -40,6 +40,7 @@ the old file.
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -581,6 +582,9 @@ class Derived:
     limits: dict[str, float] | None = None
     hint: str = ""
     notes: tuple[str, ...] = ()
+    #: (the temporary file the config was checked with, the name it takes once the config is
+    #: written): a failing ``init --force`` leaves the old URDF and config as they were.
+    staged: tuple[Path, Path] | None = None
 
 
 def _check_limits(p: _Plan, derived: Derived | None) -> None:
@@ -617,6 +621,10 @@ def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> Ini
     add_aot(doc, "points", points)
     text, raw = checked_text(doc, str(to))
     config_from_raw(raw, to.resolve())  # the config must load (a failure here is ours, not the user's)
+    if derived is not None and derived.staged is not None:
+        doc["robot"]["urdf"] = str(derived.staged[1].resolve())
+        text, _ = checked_text(doc, str(to))
+        os.replace(derived.staged[0], derived.staged[1])
     _write(to, text)
     summary = (
         f"{len(p.joints)} joints ({', '.join(j.name for j in p.joints)}), {len(p.locked)} locked, task "
@@ -675,6 +683,28 @@ def _document(
 def _name(text: str) -> str:
     """A robot name (letters, digits, '-', '_'): the config file's stem, as outputs/<name>/."""
     return re.sub(r"[^A-Za-z0-9_-]", "_", text)[:64] or "arm"
+
+
+#: The first line of every URDF ``init`` writes from another format: ``--force`` replaces only a
+#: file that carries it (a URDF of the user's is never overwritten).
+DERIVED_MARK = "<!-- written by dcmap init"
+
+
+def stage_derived_urdf(to: Path, kind: str, text: str, force: bool) -> tuple[Path, Path]:
+    """Stage ``text`` (a URDF expanded or converted from a ``kind`` file) for
+    ``<config stem>.from-<kind>.urdf`` beside the config ``to``: written (fsynced, with
+    :data:`DERIVED_MARK` first) under a temporary name that :func:`write_urdf_starter` renames once
+    the config is checked; (temporary path, final path). The caller removes the temporary file."""
+    urdf = to.with_name(f"{to.stem}.from-{kind}.urdf")
+    if urdf.exists() and not force:
+        raise OutputError(f"exists (the URDF init writes from the {kind} file); use --force to replace it", str(urdf))
+    if urdf.exists() and DERIVED_MARK.encode() not in urdf.read_bytes()[:512]:
+        raise OutputError("exists and was not written by dcmap init: not replaced; move it or choose --to", str(urdf))
+    body = re.sub(r"^\s*<\?xml[^>]*\?>\s*", "", text)
+    tmp = urdf.with_name(f".{urdf.name}.tmp-init-{os.getpid()}.urdf")
+    with atomic_file(tmp) as t:
+        t.write_text(f'<?xml version="1.0"?>\n{DERIVED_MARK} from a {kind} file; it is the config\'s urdf -->\n{body}')
+    return tmp, urdf
 
 
 def _write(to: Path, text: str) -> None:

@@ -5,7 +5,7 @@ where the ``xacro`` package alone fails on ``$(find …)``), with ``--xacro-arg 
 ``<xacro:arg>`` values and ``--package-path NAME=DIR`` to resolve ``$(find NAME)`` and
 ``package://NAME/…`` (packages are also found by walking up from the file to a ``package.xml``).
 A package that cannot be resolved is one line naming it and the option. The expanded URDF is
-written beside the config (``<config stem>.urdf``, which the map reads and the fingerprint
+written beside the config (``<config stem>.from-xacro.urdf``, which the map reads and the fingerprint
 covers; ``[robot] xacro`` names the original), then the config by the URDF path.
 """
 
@@ -15,9 +15,8 @@ import re
 from dataclasses import replace
 from pathlib import Path
 
-from pipeline.datasets.storage.atomic import atomic_file
-from pipeline.errors import InputError, OutputError, RobotSpecError
-from pipeline.jobs.init_urdf import Derived, InitOptions, InitResult, write_urdf_starter
+from pipeline.errors import InputError, RobotSpecError
+from pipeline.jobs.init_urdf import Derived, InitOptions, InitResult, stage_derived_urdf, write_urdf_starter
 from pipeline.model.urdf_tree import MAX_URDF_BYTES, resolve_file
 
 
@@ -71,15 +70,10 @@ def write_xacro_starter(opts: InitOptions, args: tuple[str, ...], package_paths:
     text = expand(path, args, package_paths)
     stem = path.name.split(".")[0]
     to = Path(opts.to) if opts.to else Path(f"{stem}.toml")
-    urdf = to.with_suffix(".urdf")
-    if urdf.exists() and not opts.force:
-        raise OutputError("exists (the URDF init expands the xacro file into); use --force to replace it", str(urdf))
-    existed = urdf.exists()
-    with atomic_file(urdf) as tmp:
-        tmp.write_text(text)
+    tmp, urdf = stage_derived_urdf(to, "xacro", text, opts.force)
     try:
-        return write_urdf_starter(replace(opts, urdf=str(urdf.resolve()), to=to), Derived("xacro", str(path)))
-    except BaseException:
-        if not existed:
-            urdf.unlink(missing_ok=True)
-        raise
+        return write_urdf_starter(
+            replace(opts, urdf=str(tmp.resolve()), to=to), Derived("xacro", str(path), staged=(tmp, urdf))
+        )
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -1,5 +1,5 @@
 """MJCF (MuJoCo) arms for dcmap (issue 34): an MJCF file becomes an equivalent URDF that the
-rest of dcmap reads as any other (:func:`mjcf_to_urdf`).
+rest of dcmap reads as any other (:func:`read_mjcf`).
 
 - **Kinematics and inertias** come from Pinocchio's MJCF parser (``pin.buildModelFromMJCF``):
   body placements, joint axes, inertials (bodies welded to their parents merged), sites and bodies

@@ -145,7 +145,7 @@ def test_init_refuses_a_chain_joint_with_no_limit_and_no_speed(tmp_path, capsys)
         "joint j5: no torque limit on this chain joint",
         "actuatorfrcrange",
     )
-    assert not to.exists() and not (tmp_path / "f.urdf").exists()
+    assert not to.exists() and not (tmp_path / "f.from-mjcf.urdf").exists()
 
 
 def _reference_check(cfg_path: Path, xml: Path, count: int = 20) -> None:
@@ -322,3 +322,16 @@ def test_missing_mesh_files_do_not_stop_init(tmp_path, capsys):
     _init_mjcf(tmp_path, _write(tmp_path, text), "tip", capsys, "--max-speed", "2")
     arm = read_mjcf(tmp_path / "forms.xml", "forms")
     assert "<mesh" not in arm.urdf
+
+
+def test_failing_init_force_keeps_the_old_urdf_and_config(tmp_path, capsys):
+    text = MODEL.replace('actuatorfrclimited="false"', 'actuatorfrcrange="-4 4"')
+    path = _write(tmp_path, text)
+    to = _init_mjcf(tmp_path, path, "tip", capsys, "--max-speed", "2")
+    urdf = tmp_path / "forms.from-mjcf.urdf"
+    before = (to.read_text(), urdf.read_text())
+    assert load_config("x", to).robot.urdf == str(urdf.resolve())
+    _write(tmp_path, MODEL)  # j5 without a torque limit: refused
+    _refused(["init", "--mjcf", path, "--frame", "tip", "--to", to, "--max-speed", "2", "--force"], capsys, "joint j5")
+    assert (to.read_text(), urdf.read_text()) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["forms.from-mjcf.urdf", "forms.toml", "forms.xml"]

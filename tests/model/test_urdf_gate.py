@@ -296,14 +296,14 @@ def test_xacro_with_arguments_and_packages_maps(tmp_path, capsys):
     to = tmp_path / "arm.toml"
     base = ["init", "--urdf", xacro, "--frame", "tip", "--to", to, "--samples", "20"]
     _refused(base, capsys, "cannot resolve the package 'mypkg'", "--package-path mypkg=DIR")
-    assert not to.exists() and not (tmp_path / "arm.urdf").exists()
+    assert not to.exists() and not (tmp_path / "arm.from-xacro.urdf").exists()
     pkg = ["--package-path", f"mypkg={tmp_path / 'somewhere' / 'mypkg'}"]
     code, _, err = _cli(base + pkg + ["--xacro-arg", "l2:=0.7"], capsys)
     assert code == 0, err
-    expanded = (tmp_path / "arm.urdf").read_text()
+    expanded = (tmp_path / "arm.from-xacro.urdf").read_text()
     assert 'xyz="0.7 0 0"' in expanded and "xacro" not in expanded.split("-->", 1)[-1]
     raw = tomllib.loads(to.read_text())["robot"]
-    assert raw["xacro"] == str(xacro) and raw["urdf"] == str((tmp_path / "arm.urdf").resolve())
+    assert raw["xacro"] == str(xacro) and raw["urdf"] == str((tmp_path / "arm.from-xacro.urdf").resolve())
     cfg = load_config("x", to)
     assert cfg.robot.model.inertias[3].mass == 2.5
     fp = cfg.fingerprint()
@@ -312,3 +312,6 @@ def test_xacro_with_arguments_and_packages_maps(tmp_path, capsys):
     code, _, err = _cli(base + pkg + ["--xacro-arg", "l2:=0.5", "--force"], capsys)
     assert code == 0, err
     assert load_config("x", to).fingerprint() != fp  # the expanded URDF is covered
+    (tmp_path / "arm.from-xacro.urdf").write_text("<robot name='mine'/>")  # a user's file of that name
+    _refused(base + pkg + ["--force"], capsys, "was not written by dcmap init: not replaced")
+    assert (tmp_path / "arm.from-xacro.urdf").read_text() == "<robot name='mine'/>"
