@@ -274,10 +274,14 @@ def _resolve_urdf(value: object, path: Path) -> Path:
     src = str(path)
     if not isinstance(value, str) or not value:
         raise RobotSpecError("expected a URDF path (string)", src, "robot.urdf")
-    if value.startswith("erd:"):
-        p = erd_root() / value[4:]
-    else:
-        p = (path.parent / value).resolve()
+    p = erd_root() / value[4:] if value.startswith("erd:") else path.parent / value
+    try:
+        p = p.resolve(strict=True)
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop on Python < 3.13
+        loop = isinstance(exc, RuntimeError) or "loop" in str(exc).lower()
+        raise RobotSpecError(
+            f"URDF file {'in a symlink loop' if loop else 'not found'}: {p}", src, "robot.urdf"
+        ) from None
     if not p.is_file():
         raise RobotSpecError(f"URDF file not found: {p}", src, "robot.urdf")
     return p

@@ -168,6 +168,18 @@ def test_symlink_loop_is_one_line(tmp_path, capsys):
     _refused(["init", "--urdf", a, "--frame", "tip", "--to", tmp_path / "x.toml"], capsys, "--urdf", "symlink loop")
 
 
+def test_symlink_loop_in_a_config_is_one_line(tmp_path, capsys):
+    code, _, err = _cli(_init(tmp_path, planar3()), capsys)
+    assert code == 0, err
+    cfg = tmp_path / "arm.toml"
+    a, b = tmp_path / "a.urdf", tmp_path / "b.urdf"
+    os.symlink(b, a)
+    os.symlink(a, b)
+    cfg.write_text(re.sub(r'^urdf = ".*"$', f'urdf = "{a}"', cfg.read_text(), flags=re.M))
+    _refused(["map", cfg, "--out", tmp_path / "out", "--scheduler", "sync"], capsys, "robot.urdf", "symlink loop")
+    assert not (tmp_path / "out").exists()
+
+
 def test_bad_srdf_is_one_line(tmp_path, capsys):
     srdf = tmp_path / "bad.srdf"
     srdf.write_text('<robot name="planar3"><rotor_params><joint name="joint1" mass="x"')
