@@ -89,14 +89,7 @@ def select_cmd(
     qv = np.array(parse_numbers(q, "--q", cfg.robot.n)) if q is not None else None
     _warn_mixed(pts if pts is not None else cfg.points)
     sel = run_selection(
-        cfg,
-        method=method,
-        catalog=catalog,
-        points=pts,
-        q=qv,
-        workspace=workspace,
-        mode=mode,
-        scheduler=scheduler,
+        cfg, method=method, catalog=catalog, points=pts, q=qv, workspace=workspace, mode=mode, scheduler=scheduler,
         workers=workers,
     )
     files = api.write_selection(sel, cfg, out=out if out else default_out(robot) / "selection")

@@ -29,7 +29,6 @@ class BlockRunner(Protocol):
 
     def run(self, fn: Callable[..., Any], args: list[tuple], done: Callable[[int], None] | None = None) -> list: ...
 
-
 MODES = ("single", "average", "all")
 METHODS = ("heuristic", "optimize")
 #: Cap of α_ij in the workspace average (eq. 18): "never binds" (inf) counts as this much.
