@@ -7,19 +7,19 @@ code. Shell completion: ``dcmap --install-completion`` (bash, zsh, fish, PowerSh
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from pipeline import jsonio
-from pipeline.cli.app import allow_partial_option, app, flag, main, quiet, quiet_option
+from pipeline import api
+from pipeline.api import parse_numbers
+from pipeline.cli.app import allow_partial_option, app, flag, main, note, quiet, quiet_option
+from pipeline.cli.options import TARGET_HELP, target
 from pipeline.errors import InputError
-from pipeline.model.config import parse_numbers
 
 if TYPE_CHECKING:
-    from pipeline.jobs.mapping import Summary
+    from pipeline.api import Location, Summary
 
 __all__ = ["app", "main"]
 
@@ -75,6 +75,9 @@ def map_cmd(
     no_velocity: _NoVelocity = False,
     columns: _Columns = "full",
     overwrite: _Overwrite = False,
+    yes: bool = typer.Option(
+        False, "--yes", help="map even when the estimate is above 4 GiB of memory or 2 h", show_default=False
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Map the DCE over the configuration grid x actuator sets; write Parquet datasets.
@@ -83,21 +86,20 @@ def map_cmd(
     per DCC segment), manifest.json. Units: SI, in each Parquet field's metadata. A re-run resumes;
     Ctrl-C stops cleanly (exit 130) and the same command resumes.
     """
-    from pipeline import api
-
     quiet(quiet_)
     if columns not in ("full", "summary"):
         raise InputError(f"expected full or summary, got {columns!r}", "--columns")
     if scheduler.startswith("tcp://") and (not out or "://" not in out or out.startswith("file://")):
-        typer.echo(
-            "warning: --out is a local path: on a cluster of several hosts every worker must see it (a shared file "
-            "system); "
-            "use an object store, e.g. --out s3://BUCKET/PREFIX",
-            err=True,
-        )
+        typer.echo(f"warning: {LOCAL_OUT}", err=True)
+    dest: str | Location | None = out
+    if out is None and config is None:  # TARGET's config; a run's name, directory or URL: resume that run
+        t = target(robot)
+        cfg, dest = t.load_config(), None if t.kind in ("robot", "config") else t.out
+    else:  # ROBOT [--config FILE] --out DIR: the config of TARGET (or FILE) mapped into DIR
+        cfg = api.load_config(robot, config)
     s = api.run_map(
-        api.load_config(robot, config),
-        out=out,
+        cfg,
+        out=dest,
         scheduler=scheduler,
         workers=workers,
         actuator_sets=actuators,
@@ -105,30 +107,55 @@ def map_cmd(
         velocity=not no_velocity,
         columns=columns,
         overwrite=overwrite,
-        progress=not quiet_,
+        progress=True,  # drawn only on a terminal, and not with --quiet (the app's or the command's)
+        yes=yes,
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
-    if s.outside_limits:
-        typer.echo(
-            f"warning: {s.outside_limits} rows have joint angles outside the URDF limits (computed anyway; column "
-            "within_limits = false)",
-            err=True,
-        )
+    outside, rows = (s.run.outside_limits, s.run.rows) if s.run is not None else (s.outside_limits, s.rows)
+    if outside:
+        typer.echo(f"warning: {outside_limits_line(outside, rows)}", err=True)
     for line in map_summary_lines(s):
         typer.echo(line)
 
 
+#: The warning of a cluster map written to a local path: what it means, and whether to act.
+LOCAL_OUT = (
+    "--out is a local path: on a cluster of several hosts every worker writes there and must see it. No action "
+    "needed on one host or on a shared file system; otherwise use an object store, e.g. --out s3://BUCKET/PREFIX"
+)
+
+
+def outside_limits_line(outside: int, rows: int) -> str:
+    """The warning of a map whose grid reaches past the URDF joint limits: what it means, and
+    whether to act."""
+    return (
+        f"{outside} of {rows} rows have joint angles outside the URDF joint limits: the grid spans angles the URDF "
+        "does not allow; they are computed anyway and flagged (column within_limits = false). No action needed if "
+        "the grid is meant to span them; otherwise narrow [grid] or filter on within_limits"
+    )
+
+
 def map_summary_lines(s: Summary) -> list[str]:
-    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): counts, time, flags,
-    and the IK figures of a task-space map."""
+    """The stdout summary of ``dcmap map`` (a :class:`~pipeline.api` map summary): the whole run's
+    counts (over every part on disk, also after a resume), then what this call wrote (parts, rows,
+    time, flags), and the IK figures of a task-space map."""
     what = "target poses" if s.task is not None else "configurations"
-    lines = [
-        f"mapped {s.configurations} {what}: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows "
-        "written "
-        f"in {s.seconds:.2f} s ({s.rate:,.0f} rows/s); {len(s.files)} part files; flagged: {s.singular} singular, "
-        f"{s.gravity_infeasible} gravity-infeasible"
-    ]
+    run = s.run
+    lines = []
+    if run is not None:
+        colliding = "" if run.colliding is None else f", {run.colliding} colliding"
+        lines.append(
+            f"mapped {s.configurations} {what} x {len(run.sets)} actuator set{'' if len(run.sets) == 1 else 's'}: "
+            f"{run.rows} rows in {run.parts} "
+            f"capability parts; flagged: {run.singular} singular, {run.gravity_infeasible} gravity-infeasible, "
+            f"{run.outside_limits} outside the joint limits{colliding}"
+        )
+    lines.append(
+        f"this call: {s.tasks} parts ({s.skipped} already complete), {s.rows} rows written in {s.seconds:.2f} s "
+        f"({s.rate:,.0f} rows/s); flagged: {s.singular} singular, {s.gravity_infeasible} gravity-infeasible; "
+        f"{len(s.files)} part files in the run"
+    )
     if s.task is not None:  # a task-space map (pipeline.jobs.taskspace)
         t = s.task
         pct = 100 * t["reached_targets"] / t["targets"] if t["targets"] else 0.0
@@ -140,9 +167,9 @@ def map_summary_lines(s: Summary) -> list[str]:
 
 
 # inspect's options
-_Robot = Annotated[str, robot_arg()]
+_Robot = Annotated[str, typer.Argument(..., metavar="TARGET", help=TARGET_HELP, show_default=False)]
 _Q = Annotated[str, typer.Option("--q", metavar="Q1,...,QN", help="joint angles, comma-separated, rad")]
-_ACTUATOR_SET = "actuator set name from the config (default: the robot's)"
+_ACTUATOR_SET = "actuator set name from the config (default: its first [[actuator_sets]] entry)"
 _ActuatorSet = Annotated[str | None, typer.Option("--actuators", metavar="SET", help=_ACTUATOR_SET)]
 _POINT = "performance point (m/s^2, rad/s^2, N, N*m, m/s, rad/s), optionally carrying a payload (kg)"
 _Point = Annotated[str | None, typer.Option("--point", metavar="VD,WD,F,M,V,W[,KG]", help=_POINT)]
@@ -158,26 +185,14 @@ def inspect_cmd(
     quiet_: bool = quiet_option(),
 ) -> None:
     """Every intermediate of one configuration as JSON, SI units (A, g, J, G, E, DCE, DCC, alpha, ...;
-    the payload capacity in kg when the config has a [payload_capacity] table)."""
-    import numpy as np
-
-    from pipeline.datasets.inspect_json import inspect_dict
-    from pipeline.dce.capability import evaluate
-    from pipeline.model.config import load_config, parse_point_text
-    from pipeline.model.robot import load_robot, read_toml, spec_path
-
-    rob = load_robot(robot)
-    for line in rob.warnings:
+    the payload capacity in kg when the config has a [payload_capacity] table). The JSON names the
+    actuator set used (its config name) and whether q is within the URDF joint limits (a warning
+    line on stderr when not)."""
+    pt = api.parse_point_text(point, "--point", "point", allow_zero=True) if point else None
+    res = api.inspect(target(robot), q, actuators=actuators, point=pt)
+    for line in res.warnings:
         typer.echo(f"warning: {line}", err=True)
-    qv = np.array([parse_numbers(q, "--q", rob.n)])
-    # The run config is needed only for a named actuator set or a [payload_capacity] table: load it once.
-    needs_config = bool(actuators) or "payload_capacity" in read_toml(spec_path(robot))
-    cfg = load_config(robot) if needs_config else None
-    settings = cfg.payload_capacity if cfg is not None else None
-    acts = cfg.actuator_set(actuators) if cfg is not None and actuators else rob.actuators
-    points = (parse_point_text(point, "--point", "point", allow_zero=True),) if point else ()
-    cap = evaluate(rob, qv, acts, velocity=True, points=points, payload_capacity=settings)
-    typer.echo(jsonio.dumps(inspect_dict(cap, cap.payload, settings)))
+    typer.echo(api.dumps(res.doc))
 
 
 @app.command("query")
@@ -191,7 +206,9 @@ def query_cmd(
     ),
     out: str | None = typer.Option(None, "--out", metavar="TARGET", help="the older form: query SQL --out TARGET"),
     fmt: str = typer.Option("table", "--format", metavar="FORMAT", help="table | csv | json | parquet"),
-    output: Path | None = typer.Option(None, "--output", metavar="FILE", help="file for --format parquet"),
+    output: str | None = typer.Option(
+        None, "--output", metavar="FILE", help="file for --format parquet (outside any run folder)"
+    ),
     allow_partial: bool = allow_partial_option(),
     quiet_: bool = quiet_option(),
 ) -> None:
@@ -199,32 +216,30 @@ def query_cmd(
 
     Example: query puma560 "SELECT actuator_set, AVG(alpha_pct) FROM capability GROUP BY actuator_set"
     """
-    from pipeline.datasets.query import run_query
-
     hint = 'give the target first: query ROBOT "SELECT ..." (ROBOT, an output directory or a URL)'
     if out is not None:
         if len(args) != 1:
             raise InputError(f"with --out, give only the SQL; {hint}", "query")
-        target, sql = out, args[0]
+        text, sql = out, args[0]
     elif len(args) == 2:
-        target, sql = args
+        text, sql = args
     elif len(args) == 1:
         words = args[0].split(None, 1)
         looks_sql = bool(words) and words[0].upper().lstrip("(") in ("SELECT", "WITH", "")
         raise InputError(f"{'no target' if looks_sql or ' ' in args[0] else 'no SQL'}; {hint}", "query")
     else:
         raise InputError(f"expected TARGET and SQL, got {len(args)} arguments; {hint}", "query")
-    typer.echo(run_query(sql, target, fmt, output, allow_partial=allow_partial), nl=False)
+    typer.echo(api.query(target(text), sql, fmt=fmt, output=output, allow_partial=allow_partial), nl=False)
+    if out is not None:  # after the result: an error stays one line
+        note(f'`query SQL --out TARGET` is deprecated: give the target first, `query {out} "SQL"`')
 
 
 @app.command("schema")
 def schema_cmd(
-    robot: str = typer.Argument("puma560", metavar="ROBOT", help=ROBOT_HELP), quiet_: bool = quiet_option()
+    robot: str = typer.Argument("puma560", metavar="[TARGET]", help=TARGET_HELP), quiet_: bool = quiet_option()
 ) -> None:
     """Print the datasets' columns with types and units as Markdown tables (the docs' dataset reference)."""
-    from pipeline.datasets.query import schema_markdown
-
-    typer.echo(schema_markdown(robot))
+    typer.echo(api.schema(target(robot)))
 
 
 @app.command("robots")
@@ -298,68 +313,43 @@ def init_cmd(
     """Write a run config to start from: `init ROBOT --to FILE` (a built-in robot's spec, a random-grid
     example), or `init --urdf FILE --frame NAME` (a complete config for any arm: the chain to the
     frame, the other joints locked, the URDF's effort/velocity limits as actuators). Map it with `map FILE`."""
-    from pipeline.cli.starter import write_starter
-
     if urdf is None and mjcf is None:
         if robot is None or to is None:
             raise InputError("give ROBOT --to FILE, or --urdf FILE --frame NAME", "init")
-        path = write_starter(robot, to, force)
+        path = api.write_starter(robot, to, force)
         typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
         return
     if robot is not None:
         raise InputError("give ROBOT or --urdf/--mjcf, not both", "init")
     if urdf is not None and mjcf is not None:
         raise InputError("give --urdf or --mjcf, not both", "init")
-    opts = _init_options(locals())
-    _print_init(_init_arm(opts, mjcf, max_speed, tuple(xacro_arg or ()), tuple(package_path or ())))
+    a = locals()
+    _print_init(_init_arm(a, xacro_arg=tuple(xacro_arg or ()), package_path=tuple(package_path or ())))
 
 
-def _init_options(a: dict[str, Any]) -> Any:
-    """The InitOptions record of ``init --urdf/--mjcf`` from the command's arguments ``a``."""
-    from pipeline.jobs.init_urdf import MAX_SAMPLES, InitOptions
-
+def _init_arm(a: dict[str, Any], *, xacro_arg: tuple[str, ...], package_path: tuple[str, ...]) -> Any:
+    """``init --urdf`` (a URDF or a .xacro file) or ``init --mjcf`` from the command's arguments
+    ``a``: the API's result record."""
     form = "V[,V...]"
-    efforts = tuple(parse_numbers(a["effort"], "--effort", None, "efforts", form)) if a["effort"] else ()
-    speeds = (
-        tuple(parse_numbers(a["max_speed"], "--max-speed", None, "speeds", form))
-        if a["max_speed"] and not a["mjcf"]
-        else ()
+    efforts = tuple(api.parse_numbers(a["effort"], "--effort", None, "efforts", form)) if a["effort"] else ()
+    speeds = tuple(api.parse_numbers(a["max_speed"], "--max-speed", None, "speeds", form)) if a["max_speed"] else ()
+    common = {
+        "frame": a["frame"],
+        "to": a["to"],
+        "root": a["root"],
+        "locks": tuple(_locks(a["lock"])),
+        "free": tuple(a["free"] or ()),
+        "samples": a["samples"],
+        "force": a["force"],
+        "repair_inertia": a["repair_inertia"],
+        "effort": efforts,
+        "max_speed": speeds,
+    }
+    if a["mjcf"] is not None:
+        return api.init_mjcf(a["mjcf"], **common)
+    return api.init_urdf(
+        a["urdf"], srdf=a["srdf"], rotor=a["rotor"], xacro_args=xacro_arg, package_paths=package_path, **common
     )
-    samples = a["samples"]
-    if samples is not None and not (math.isfinite(samples) and samples == int(samples) and 1 <= samples <= MAX_SAMPLES):
-        raise InputError(f"expected a number of configurations in [1, {MAX_SAMPLES}], got {samples:g}", "--samples")
-    return InitOptions(
-        a["urdf"] or "",
-        a["frame"],
-        a["to"],
-        a["root"],
-        tuple(_locks(a["lock"])),
-        tuple(a["free"] or ()),
-        None if samples is None else int(samples),
-        a["srdf"],
-        a["force"],
-        a["repair_inertia"],
-        a["rotor"],
-        efforts,
-        speeds,
-    )
-
-
-def _init_arm(opts: Any, mjcf: str | None, max_speed: str | None, xacro_arg: tuple, package_path: tuple) -> Any:
-    """``init --urdf`` (a URDF or a .xacro file) or ``init --mjcf``: the jobs' result record."""
-    from pipeline.jobs.init_urdf import write_urdf_starter
-
-    if mjcf is not None:
-        from pipeline.jobs.init_mjcf import write_mjcf_starter
-
-        form = "V[,V...] (rad/s or m/s)"
-        speeds = tuple(parse_numbers(max_speed, "--max-speed", None, "speeds", form)) if max_speed else ()
-        return write_mjcf_starter(opts, mjcf, speeds)
-    if opts.urdf.endswith(".xacro"):
-        from pipeline.jobs.init_xacro import write_xacro_starter
-
-        return write_xacro_starter(opts, xacro_arg, package_path)
-    return write_urdf_starter(opts)
 
 
 def _locks(lock: list[str] | None) -> list[tuple[str, float]]:
@@ -386,4 +376,4 @@ def _print_init(res: Any) -> None:
 
 
 # The other command groups register on the same app, after the core commands (help order).
-from pipeline.cli import check, compare, reliability, selection, taskspace, visual  # noqa: E402,F401
+from pipeline.cli import check, compare, reliability, retime, selection, taskspace, visual  # noqa: E402,F401

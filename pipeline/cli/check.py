@@ -7,22 +7,20 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from pipeline import jsonio
+from pipeline import api
 from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.cli.options import TARGET_HELP, target
 
 if TYPE_CHECKING:
     import numpy as np
 
 
-def _velocity(text: str | None, option: str, robot: str) -> np.ndarray | None:
+def _velocity(text: str | None, option: str, n: int) -> np.ndarray | None:
     if text is None:
         return None
     import numpy as np
 
-    from pipeline.model.config import parse_numbers
-    from pipeline.model.robot import load_robot
-
-    return np.array(parse_numbers(text, option, load_robot(robot).n, "joint velocities", "(rad/s or m/s)"))
+    return np.array(api.parse_numbers(text, option, n, "joint velocities", "(rad/s or m/s)"))
 
 
 def _scale_text(s: dict) -> str:
@@ -36,8 +34,32 @@ def _scale_text(s: dict) -> str:
     return f"largest feasible time scale below 1: s = {hi:.4g}{by}"
 
 
+def _constraint_text(c: dict, payload: float) -> str:
+    """One limit at the given timing: joint, cause, usage, where, value of limit."""
+    what = "its capacity" if c["kind"] == "torque" else "its limit"
+    load = f" holding {payload:g} kg" if payload and c["kind"] == "torque" else ""
+    usage = "no torque left" if c["usage"] == float("inf") else f"{c['usage']:.1%} of {what}"
+    return (
+        f"joint {c['joint']} {c['kind']} at {usage}{load} (sample {c['sample']}, t = {c['t']:.4g} s: "
+        f"{c['value']:.4g} of {c['limit']:.4g} {c['unit']})"
+    )
+
+
+def binding_text(s: dict, payload: float) -> str:
+    """The binding constraint of the trajectory as given (s = 1), then any other kind of limit it
+    also exceeds (:mod:`pipeline.dce.binding`)."""
+    b = s.get("binding")
+    if b is None:
+        return "no limit binds"
+    also = [c for c in s["constraints"][1:] if c["violated"]]
+    more = "".join(f"; also over: {_constraint_text(c, payload)}" for c in also)
+    return f"binding as given: {_constraint_text(b, payload)}{more}"
+
+
 def summary_lines(summary: dict) -> list[str]:
-    """The stdout summary of ``dcmap check``: one line for the trajectory, one per actuator set."""
+    """The stdout summary of ``dcmap check``: one line for the trajectory, one per actuator set:
+    the verdict, the binding constraint of the trajectory as given (sample, joint, cause, usage),
+    and only then what time scaling would allow."""
     d = summary
     spline = f"; {', '.join(d['derived'])} from the cubic spline of q" if d["derived"] else ""
     load = f"; payload {d['payload']:g} kg" if d["payload"] else ""
@@ -45,7 +67,6 @@ def summary_lines(summary: dict) -> list[str]:
         f"{d['robot']}: {d['samples']} samples over {d['duration']:.4g} s (checked at the samples only{spline}{load})"
     ]
     for s in d["sets"]:
-        w = s["worst"]
         verdict = (
             "feasible" if s["feasible"] else f"NOT feasible at {s['infeasible_samples']} of {d['samples']} samples"
         )
@@ -55,19 +76,16 @@ def summary_lines(summary: dict) -> list[str]:
             worst = max(u for u in th["usage"] if u == u)  # NaN: no continuous torque given
             verdict_t = "ok" if th["ok"] else "OVER"
             thermal = f"; thermal {verdict_t} (RMS {worst:.0%} of continuous, joint {th['limiting_joint']})"
-        where = f"joint {w['joint']} at t = {w['t']:.4g} s"
-        if w["usage"] == float("inf"):
-            worst_text = f"worst: {where}, beyond its rotor speed limit (no torque left)"
-        else:
-            worst_text = f"worst usage {w['usage']:.1%} ({where}, margin {w['margin']:.4g} N*m)"
         speed = f" ({s['over_speed_samples']} over a speed limit)" if s["over_speed_samples"] else ""
-        lines.append(f"{s['actuator_set']}: {verdict}{speed}; {worst_text}; {_scale_text(s)}{thermal}")
+        lines.append(
+            f"{s['actuator_set']}: {verdict}{speed}; {binding_text(s, d['payload'])}; {_scale_text(s)}{thermal}"
+        )
     return lines
 
 
 @app.command("check")
 def check_cmd(
-    robot: str = typer.Argument(..., metavar="ROBOT", help="built-in robot (see `robots`) or a path to a .toml"),
+    robot: str = typer.Argument(..., metavar="TARGET", help=TARGET_HELP),
     traj: Path = typer.Argument(
         ...,
         metavar="TRAJ",
@@ -80,8 +98,8 @@ def check_cmd(
     payload: float | None = typer.Option(
         None, "--payload", metavar="KG", help="point mass at the operational point [kg]"
     ),
-    out: Path | None = typer.Option(
-        None, "--out", metavar="DIR", help="output directory (default: outputs/check/<robot>-<TRAJ stem>)"
+    out: str | None = typer.Option(
+        None, "--out", metavar="DIR", help="local output directory (default: outputs/check/<robot>-<TRAJ stem>)"
     ),
     start_velocity: str | None = typer.Option(
         None,
@@ -110,23 +128,23 @@ def check_cmd(
     (Parquet, units in the field metadata; summary.json), OUT/check.png/.svg, OUT/check.rrd.
     Exit 0: feasible for every set; 1: not for at least one; 2: bad input.
     """
-    from pipeline.api import check_file
-
     quiet(quiet_)
-    res = check_file(
-        robot,
+    t = target(robot)
+    n = api.load_robot(t.config or t.robot).n if start_velocity or end_velocity else 0
+    res = api.check_file(
+        t,
         traj,
         actuator_sets=actuators,
         payload=payload,
         out=out,
-        start_velocity=_velocity(start_velocity, "--start-velocity", robot),
-        end_velocity=_velocity(end_velocity, "--end-velocity", robot),
+        start_velocity=_velocity(start_velocity, "--start-velocity", n),
+        end_velocity=_velocity(end_velocity, "--end-velocity", n),
         figure=not no_figure,
         recording=not no_recording,
     )
     summary = res.check.summary()
     if as_json:
-        typer.echo(jsonio.dumps(summary))
+        typer.echo(api.dumps(summary))
     else:
         for line in summary_lines(summary):
             typer.echo(line)

@@ -227,11 +227,24 @@ def _float_nan(table: pa.Table, where: str) -> list[str]:
     return out
 
 
+def _bytes_problems(loc: Location, sums: dict | None, rel: str, recorded_only: bool = False) -> list[str]:
+    """The part ``rel`` of ``loc`` when its bytes are not those recorded in the manifest's
+    ``checksums`` (``sums``; None: a map of a version that recorded none, not checked), or have no
+    record (``recorded_only``: such a part is not checked)."""
+    from pipeline.datasets.storage import checksum_problem
+
+    if sums is None or (recorded_only and rel not in sums):
+        return []
+    why = checksum_problem(loc / rel, sums.get(rel))
+    return [] if why is None else [f"{loc / rel}: {why}"]
+
+
 def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | None) -> tuple[list[str], int]:
     """Problems of a task-space map's parts (``verify``; the manifest, lock, fingerprint and
     derived outputs are checked by :func:`pipeline.datasets.verify.verify`): every chunk's
     ``taskspace/`` part and, per actuator set, its ``capability/`` and ``voxels/`` parts exist, are
-    readable, of this run (``fp``, None: not checked) and of the documented schema; no unexpected
+    readable, of this run (``fp``, None: not checked), of the bytes recorded in the manifest's
+    ``checksums`` (a ``dcc/`` part: when recorded) and of the documented schema; no unexpected
     part; each voxels part holds exactly its chunk's voxels, each taskspace part exactly its
     chunk's targets; the reached solutions' config ids are unique and are exactly the capability
     rows of every set; no NaN in a float column. Returns (problems, capability rows read)."""
@@ -239,6 +252,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
     from pipeline.datasets.storage import load_part, part_name
 
     opts = man.options
+    sums = man.checksums  # None: a task-space map of a version that recorded none
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
     grid, rob = cast("TaskGrid", cfg.grid), cfg.robot  # a task-space map's config has a task grid
     K = grid.n_orientations
@@ -261,6 +275,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
         if why is not None:
             probs.append(f"{loc / ds / name}: {why}")
             return None
+        probs.extend(_bytes_problems(loc, sums, f"{ds}/{name}"))
         assert table is not None
         probs.extend(schema_problems(table.schema, schemas[ds], str(loc / ds / name)))
         probs.extend(_float_nan(table, str(loc / ds / name)))
@@ -270,19 +285,12 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
         tname = f"part-{k:06d}.parquet"
         expected["taskspace"].add(tname)
         tt = part("taskspace", tname, None)
-        ids = None
-        if tt is not None:
-            pose = np.unique(tt.column("pose_id").to_numpy())
-            if not np.array_equal(pose, np.arange(a * K, b * K)):
-                probs.append(f"{loc / 'taskspace' / tname}: targets are not exactly poses {a * K}..{b * K - 1}")
-            cid = tt.column("config_id").drop_null().to_numpy()
-            if np.unique(cid).size != cid.size:
-                probs.append(f"{loc / 'taskspace' / tname}: duplicate config_id")
-            ids = np.sort(cid)
+        ids = None if tt is None else _solution_ids(tt, str(loc / "taskspace" / tname), a * K, b * K, probs)
         for s in sets:
             name = part_name(s, k)
             for ds in ("capability", "voxels", "dcc"):
                 expected[ds].add(name)
+            probs.extend(_bytes_problems(loc, sums, f"dcc/{name}", recorded_only=True))
             ct = part("capability", name, None)
             cap_rows += ct.num_rows if ct is not None else 0
             if (
@@ -294,9 +302,25 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
             vt = part("voxels", name, b - a)
             if vt is not None and not np.array_equal(vt.column("voxel_id").to_numpy(), np.arange(a, b)):
                 probs.append(f"{loc / 'voxels' / name}: voxel ids are not exactly {a}..{b - 1}")
+    return probs + _unplanned_parts(loc, expected), cap_rows
+
+
+def _solution_ids(tt: pa.Table, where: str, first: int, stop: int, probs: list[str]) -> np.ndarray:
+    """The sorted config ids of the reached solutions of a ``taskspace/`` part that must hold the
+    target poses ``first..stop-1``; problems (other poses, duplicate ids) go to ``probs``."""
+    pose = np.unique(tt.column("pose_id").to_numpy())
+    if not np.array_equal(pose, np.arange(first, stop)):
+        probs.append(f"{where}: targets are not exactly poses {first}..{stop - 1}")
+    cid = tt.column("config_id").drop_null().to_numpy()
+    if np.unique(cid).size != cid.size:
+        probs.append(f"{where}: duplicate config_id")
+    return np.sort(cid)
+
+
+def _unplanned_parts(loc: Location, expected: dict[str, set[str]]) -> list[str]:
+    """The part files of each dataset that the run's plan (``expected``: dataset -> names) has not."""
+    out = []
     for ds, names in expected.items():
         found: list[Location] = sorted((loc / ds).glob("part-*.parquet"))
-        for p in found:
-            if p.name not in names:
-                probs.append(f"{p}: part file not in the run's plan")
-    return probs, cap_rows
+        out += [f"{p}: part file not in the run's plan" for p in found if p.name not in names]
+    return out

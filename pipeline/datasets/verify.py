@@ -93,10 +93,9 @@ def _derived_problems(out: Location, man: Manifest, cfg: RunConfig) -> list[str]
     import json
 
     from pipeline.datasets.derived import problems, settings_hash
-    from pipeline.surfaces.settings import parse_stats_table
 
     try:
-        scfg = parse_stats_table(cfg.raw.get("stats"), str(cfg.path), cfg.robot.n_angular > 0)
+        scfg = cfg.stats
         want = settings_hash(json.loads(scfg.to_json()))
     except DcmapError:
         want = None
@@ -126,7 +125,7 @@ class Findings:
 
 
 @storage_errors
-def verify(robot: str, out: str | Path | None = None) -> tuple[list[str], dict]:
+def verify(robot: str, out: str | Location | None = None) -> tuple[list[str], dict]:
     """Problems of the output directory of ``robot`` (``outputs/<robot>`` or ``out``), and a
     summary dict (rows, parts) for the ok line. Raises :class:`OutputError` when ``out`` is not a
     directory at all (bad input, exit 2)."""

@@ -77,6 +77,16 @@ MAX_CHAIN_JOINTS = 64
 ROTOR_CHOICES = ("srdf", "none")
 
 
+def checked_samples(samples: float | None) -> int | None:
+    """``--samples N`` as an integer in [1, :data:`MAX_SAMPLES`] (None: the default); any other
+    number (1e12, 2.5, nan) is one line naming the range."""
+    if samples is None:
+        return None
+    if not (math.isfinite(samples) and samples == int(samples) and 1 <= samples <= MAX_SAMPLES):
+        raise InputError(f"expected a number of configurations in [1, {MAX_SAMPLES}], got {samples:g}", "--samples")
+    return int(samples)
+
+
 def default_samples(n: int, m: int) -> int:
     """Grid size of a generated config for n joints and m task rows: a few seconds of map on 2
     cores, well under a minute on busy ones (measured here, `map` with its local cluster, 2

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.datasets.derived import writes_output
 from pipeline.datasets.runs import read_run, read_stats
 from pipeline.datasets.storage import (
     Location,
@@ -254,6 +255,7 @@ def _pick_configurations(out: Location) -> tuple[dict[str, list[tuple[str, int]]
 
 @storage_errors
 @reads_output
+@writes_output("plot")
 def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]:
     """Write the figures of the map run (and its stats, when present) in ``out`` (a directory or
     an object-store URL: the figures are uploaded to ``OUT/figures/``); remove the ``dcc_*`` /
@@ -269,6 +271,8 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
     out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
+    derived.require_rows(out, "plot")
+    inputs = derived.input_records(out, man, upstream=("stats",))
     figdir = out / "figures"
     try:
         figdir.mkdir(parents=True, exist_ok=True)
@@ -292,7 +296,10 @@ def run_plot(out: str | Location, allow_partial: bool = False) -> list[Location]
         out,
         figdir,
         derived.provenance(
-            man.fingerprint, {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")}, "plot"
+            man.fingerprint,
+            {"stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
+            "plot",
+            inputs,
         ),
         written,
     )

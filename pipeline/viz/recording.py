@@ -51,6 +51,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.datasets.derived import writes_output
 from pipeline.datasets.runs import read_run, read_stats
 from pipeline.datasets.storage import (
     Location,
@@ -212,6 +213,7 @@ def record_plan(out: Location, robot: Robot) -> RecordPlan:
 
 @storage_errors
 @reads_output
+@writes_output("record")
 def run_record(
     out: str | Location,
     path: str | Location | None = None,
@@ -248,9 +250,10 @@ def run_record(
     out = out_location(out)
     man = read_run(out, allow_partial)
     derived.require_fresh(out, man, [out / "stats"])
+    inputs = derived.input_records(out, man, upstream=("stats",))
     cfg = load_config(*man.robot_config())
     robot = cfg.robot
-    path = out_location(path, "--output") if path else out / f"{robot.name}.rrd"
+    path = derived.named_output(path, out, ".rrd") if path else out / f"{robot.name}.rrd"
     plan = record_plan(out, robot)
 
     derived.drop_output_manifest(path)  # until the new one is written last: no recording
@@ -275,6 +278,7 @@ def run_record(
             man.fingerprint,
             {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
             "record",
+            inputs,
         ),
         [path],
     )

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from tests.model.test_urdf_gate import _cli
+from tests.helpers import run_cli
 
 #: (name, URDF under example-robot-data, operational frame, extra init options)
 CORPUS = [
@@ -54,12 +54,12 @@ CORPUS = [
 def test_chain_maps_from_init_alone(name, urdf, frame, extra, tmp_path, capsys):
     cfg, out = tmp_path / f"{name}.toml", tmp_path / "out"
     t0 = time.perf_counter()
-    code, stdout, err = _cli(["init", "--urdf", f"erd:{urdf}", "--frame", frame, "--to", cfg, *extra], capsys)
+    code, stdout, err = run_cli(["init", "--urdf", f"erd:{urdf}", "--frame", frame, "--to", cfg, *extra])
     assert code == 0, err
-    code, _, err_map = _cli(["map", cfg, "--out", out, "-q"], capsys)
+    code, _, err_map = run_cli(["map", cfg, "--out", out, "-q"])
     seconds = time.perf_counter() - t0
     assert code == 0, err_map
-    code, ok, err_v = _cli(["verify", cfg, "--out", out], capsys)
+    code, ok, err_v = run_cli(["verify", cfg, "--out", out])
     assert code == 0 and ok.startswith("ok: "), err_v
     joints = int(stdout.splitlines()[0].split(": ")[1].split()[0])
     notes = [

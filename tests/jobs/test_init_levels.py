@@ -13,7 +13,7 @@ import pytest
 import tomllib
 
 from pipeline.model.config import load_config
-from tests.model.test_urdf_gate import _cli
+from tests.helpers import run_cli
 
 ARMS = [
     ("erd:ur_description/urdf/ur3_robot.urdf", "tool0"),
@@ -52,9 +52,9 @@ def _within(cfg, v: float, count: int) -> float:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("urdf,frame", ARMS, ids=[a[1] for a in ARMS])
-def test_level_within_limits_and_moving_point_discriminates(urdf, frame, tmp_path, capsys):
+def test_level_within_limits_and_moving_point_discriminates(urdf, frame, tmp_path):
     to = tmp_path / "arm.toml"
-    code, _, err = _cli(["init", "--urdf", urdf, "--frame", frame, "--to", to, "--samples", "600"], capsys)
+    code, _, err = run_cli(["init", "--urdf", urdf, "--frame", frame, "--to", to, "--samples", "600"])
     assert code == 0, err
     raw = tomllib.loads(to.read_text())
     v = raw["levels"][0]["vel_lin"]
@@ -62,7 +62,7 @@ def test_level_within_limits_and_moving_point_discriminates(urdf, frame, tmp_pat
     assert moving["vel_lin"] == v
     cfg = load_config("x", to)
     assert _within(cfg, v, 200) >= 0.9  # the probe: the grid's first 200
-    code, _, err = _cli(["map", to, "--out", tmp_path / "out", "--scheduler", "sync", "-q"], capsys)
+    code, _, err = run_cli(["map", to, "--out", tmp_path / "out", "--scheduler", "sync", "-q"])
     assert code == 0, err
     df = pl.read_parquet(sorted((tmp_path / "out" / "capability").glob("*.parquet")))
     met = df["point_moving_scale"].to_numpy() >= 1.0

@@ -17,7 +17,8 @@ from pipeline.model.config import load_config
 from pipeline.model.robot import erd_root, urdf_model
 from pipeline.model.urdf_inertia import inertia_defect, repaired_inertia
 from pipeline.model.urdf_load import parse_urdf
-from tests.model.test_urdf_gate import _cli, _init, _refused, planar3
+from tests.helpers import run_cli
+from tests.helpers.urdf_edits import init_argv, planar3_urdf, refused
 
 PR2 = erd_root() / "pr2_description/urdf/pr2.urdf"
 TIAGO = erd_root() / "tiago_description/robots/tiago.urdf"
@@ -98,11 +99,9 @@ def _pr2_off_chain() -> list[str]:
     ]
 
 
-def test_pr2_left_arm_maps_with_its_off_chain_defects_noted(tmp_path, capsys):
+def test_pr2_left_arm_maps_with_its_off_chain_defects_noted(tmp_path):
     to = tmp_path / "pr2.toml"
-    code, out, err = _cli(
-        ["init", "--urdf", PR2, "--frame", "l_gripper_tool_frame", "--to", to, "--samples", "20"], capsys
-    )
+    code, out, err = run_cli(["init", "--urdf", PR2, "--frame", "l_gripper_tool_frame", "--to", to, "--samples", "20"])
     assert code == 0, err
     notes = [ln for ln in err.splitlines() if ln.startswith("note: ")]
     assert any(
@@ -115,42 +114,41 @@ def test_pr2_left_arm_maps_with_its_off_chain_defects_noted(tmp_path, capsys):
     assert "hint: the chain starts with the prismatic joint torso_lift_joint" in out and "--root torso_lift_link" in out
     text = to.read_text()
     assert re.search(r'name = "torso_lift_joint".*# 10000 N, 0.013 m/s', text)
-    code, _, err = _cli(["map", to, "--out", tmp_path / "out", "--scheduler", "sync", "-q"], capsys)
+    code, _, err = run_cli(["map", to, "--out", tmp_path / "out", "--scheduler", "sync", "-q"])
     assert code == 0, err
     man = json.loads((tmp_path / "out/manifest.json").read_text())
     assert any("sensor_mount_link: inertia ignored" in n for n in man["notes"])
-    code, out, err = _cli(["inspect", to, "--q", "0.1,0,0,0,-0.5,0,-0.5,0", "--json"], capsys)
+    code, out, err = run_cli(["inspect", to, "--q", "0.1,0,0,0,-0.5,0,-0.5,0", "--json"])
     acts = json.loads(out)["actuators"]
     assert acts["peak_torque_unit"][:2] == ["N", "N*m"] and acts["max_speed_unit"][:2] == ["m/s", "rad/s"]
 
 
-def test_tiago_inits_with_its_antenna_noted(tmp_path, capsys):
-    code, _, err = _cli(
-        ["init", "--urdf", TIAGO, "--frame", "arm_tool_link", "--to", tmp_path / "t.toml", "--samples", "20"], capsys
+def test_tiago_inits_with_its_antenna_noted(tmp_path):
+    code, _, err = run_cli(
+        ["init", "--urdf", TIAGO, "--frame", "arm_tool_link", "--to", tmp_path / "t.toml", "--samples", "20"]
     )
     assert code == 0, err
     assert "link base_antenna_left_link: inertia ignored (no chain joint moves it" in err
 
 
-def test_a_defect_the_chain_feels_names_both_ways_out_and_the_repair_maps(tmp_path, capsys):
-    bad = planar3(
+def test_a_defect_the_chain_feels_names_both_ways_out_and_the_repair_maps(tmp_path):
+    bad = planar3_urdf(
         a=('iyy="0.04000000000000001" iyz="0" izz="0.04000000000000001"', 'iyy="0.04000000000000001" iyz="0" izz="0.9"')
     )
-    _refused(
-        _init(tmp_path, bad),
-        capsys,
+    refused(
+        init_argv(tmp_path, bad),
         "link link2: inertia: expected principal moments",
         "--root",
         "--repair-inertia",
         "robot.repair_inertia = true",
         "joint2 rotates it",
     )
-    code, _, err = _cli(_init(tmp_path, bad, "--repair-inertia"), capsys)
+    code, _, err = run_cli(init_argv(tmp_path, bad, "--repair-inertia"))
     assert code == 0, err
     assert "warning: " in err and "link link2: inertia repaired" in err
     cfg = tmp_path / "arm.toml"
     assert tomllib.loads(cfg.read_text())["robot"]["repair_inertia"] is True
-    code, _, err = _cli(["map", cfg, "--out", tmp_path / "out", "--scheduler", "sync", "-q"], capsys)
+    code, _, err = run_cli(["map", cfg, "--out", tmp_path / "out", "--scheduler", "sync", "-q"])
     assert code == 0, err
     man = json.loads((tmp_path / "out/manifest.json").read_text())
     assert any("link link2: inertia repaired" in w for w in man["warnings"])
@@ -159,33 +157,33 @@ def test_a_defect_the_chain_feels_names_both_ways_out_and_the_repair_maps(tmp_pa
     assert inertia_defect(In) is None
 
 
-def test_effort_outlier_gets_a_root_hint(tmp_path, capsys):
+def test_effort_outlier_gets_a_root_hint(tmp_path):
     text = (erd_root() / "ur_description/urdf/ur3_robot.urdf").read_text()
     text = text.replace('effort="330.0"', 'effort="9000.0"', 1)
-    code, out, err = _cli(_init(tmp_path, text, "--frame", "tool0"), capsys)
+    code, out, err = run_cli(init_argv(tmp_path, text, "--frame", "tool0"))
     assert code == 0, err
     assert "hint: joint shoulder_pan_joint's effort 9000 N*m is more than 20x the median" in out
 
 
-def test_placeholder_rotor_data_flagged_and_rotor_none(tmp_path, capsys):
+def test_placeholder_rotor_data_flagged_and_rotor_none(tmp_path):
     urdf = erd_root() / "talos_data/robots/talos_left_arm.urdf"
     argv = ["init", "--urdf", urdf, "--frame", "gripper_left_base_link", "--to", tmp_path / "t.toml", "--samples", "20"]
-    code, _, err = _cli(argv, capsys)
+    code, _, err = run_cli(argv)
     assert code == 0, err
     assert "the same rotor inertia 1e-05 kg*m^2 and gear ratio 100 on every chain joint" in err
     assert "0.1 kg*m^2 reflected to each joint" in err and "--rotor none" in err
     acts = tomllib.loads((tmp_path / "t.toml").read_text())["robot"]["actuators"]
     assert all(a["rotor_inertia"] == pytest.approx(0.1, rel=1e-12) for a in acts)
-    code, _, err = _cli(argv + ["--rotor", "none", "--force"], capsys)
+    code, _, err = run_cli(argv + ["--rotor", "none", "--force"])
     assert code == 0, err and "rotor inertia" not in err
     acts = tomllib.loads((tmp_path / "t.toml").read_text())["robot"]["actuators"]
     assert all(a["rotor_inertia"] == 0.0 for a in acts)
 
 
-def test_generated_config_reads_back_identically(tmp_path, capsys):
+def test_generated_config_reads_back_identically(tmp_path):
     """The generated TOML parses (tomllib) to exactly what init meant: the config it loads has the
     URDF's limits per joint."""
-    code, _, err = _cli(
+    code, _, err = run_cli(
         [
             "init",
             "--urdf",
@@ -199,7 +197,6 @@ def test_generated_config_reads_back_identically(tmp_path, capsys):
             "--root",
             "torso_lift_link",
         ],
-        capsys,
     )
     assert code == 0, err
     cfg = load_config("x", tmp_path / "r.toml")

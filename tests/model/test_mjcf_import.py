@@ -19,7 +19,8 @@ from pipeline.dce.dynamics import compute
 from pipeline.model.config import load_config
 from pipeline.model.mjcf import read_joints, read_mjcf, torque_limits
 from pipeline.model.robot import erd_root
-from tests.model.test_urdf_gate import _cli, _refused
+from tests.helpers import run_cli
+from tests.helpers.urdf_edits import refused
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -128,20 +129,19 @@ def test_torque_limit_of_each_form(tmp_path):
     assert limits == _mujoco_limits(mujoco.MjModel.from_xml_path(str(path)))
 
 
-def _init_mjcf(tmp: Path, path: Path, frame: str, capsys, *extra: str) -> Path:
+def _init_mjcf(tmp: Path, path: Path, frame: str, *extra: str) -> Path:
     to = tmp / f"{path.stem}.toml"
-    code, _, err = _cli(["init", "--mjcf", path, "--frame", frame, "--to", to, "--samples", "40", *extra], capsys)
+    code, _, err = run_cli(["init", "--mjcf", path, "--frame", frame, "--to", to, "--samples", "40", *extra])
     assert code == 0, err
     return to
 
 
-def test_init_refuses_a_chain_joint_with_no_limit_and_no_speed(tmp_path, capsys):
+def test_init_refuses_a_chain_joint_with_no_limit_and_no_speed(tmp_path):
     path = _write(tmp_path, MODEL)
     to = tmp_path / "f.toml"
-    _refused(["init", "--mjcf", path, "--frame", "tip", "--to", to], capsys, "--max-speed: an MJCF file has no speed")
-    _refused(
+    refused(["init", "--mjcf", path, "--frame", "tip", "--to", to], "--max-speed: an MJCF file has no speed")
+    refused(
         ["init", "--mjcf", path, "--frame", "tip", "--to", to, "--max-speed", "2"],
-        capsys,
         "joint j5: no torque limit on this chain joint",
         "actuatorfrcrange",
     )
@@ -261,8 +261,8 @@ def mjcf_from_urdf(urdf: Path, site: str, armature: dict[str, float], actuator: 
     )
 
 
-def _map_columns(cfg: Path, out: Path, capsys) -> pl.DataFrame:
-    code, _, err = _cli(["map", cfg, "--out", out, "--scheduler", "sync", "-q"], capsys)
+def _map_columns(cfg: Path, out: Path) -> pl.DataFrame:
+    code, _, err = run_cli(["map", cfg, "--out", out, "--scheduler", "sync", "-q"])
     assert code == 0, err
     df = pl.read_parquet(sorted((out / "capability").glob("part-*.parquet"))).sort("config_id")
     return df.select([c for c in df.columns if df[c].dtype in (pl.Float64, pl.Float32)])
@@ -294,8 +294,8 @@ def test_mjcf_written_from_a_urdf_maps_as_the_urdf(case, tmp_path, capsys):
         + "</rotor_params></robot>"
     )
     extra = ["--srdf", srdf] if armature else ["--rotor", "none"]
-    code, _, err = _cli(
-        ["init", "--urdf", urdf, "--frame", frame, "--to", tmp_path / "u.toml", "--samples", "40", *extra], capsys
+    code, _, err = run_cli(
+        ["init", "--urdf", urdf, "--frame", frame, "--to", tmp_path / "u.toml", "--samples", "40", *extra]
     )
     assert code == 0, err
     u, mj = load_config("u", tmp_path / "u.toml"), load_config("m", cfg_m)
@@ -332,6 +332,6 @@ def test_failing_init_force_keeps_the_old_urdf_and_config(tmp_path, capsys):
     before = (to.read_text(), urdf.read_text())
     assert load_config("x", to).robot.urdf == str(urdf.resolve())
     _write(tmp_path, MODEL)  # j5 without a torque limit: refused
-    _refused(["init", "--mjcf", path, "--frame", "tip", "--to", to, "--max-speed", "2", "--force"], capsys, "joint j5")
+    refused(["init", "--mjcf", path, "--frame", "tip", "--to", to, "--max-speed", "2", "--force"], "joint j5")
     assert (to.read_text(), urdf.read_text()) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["forms.from-mjcf.urdf", "forms.toml", "forms.xml"]

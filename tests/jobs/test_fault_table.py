@@ -1,0 +1,409 @@
+"""The writers through one fault table (issue 32): the map (joint and task-space) and ``stats`` (a
+derived output), killed mid-write and on a full disk; the maps also with a foreign file in the way
+and a concurrent writer; and the output protocol's promises that go with them: an unchanged
+``--overwrite`` touches nothing, three flipped bytes are caught, a worker SIGKILLed mid-run is
+survived.
+
+The table is data: :data:`WRITERS` (one :class:`Writer` per writing command: how to run it, the
+``pipeline.faults`` step it reaches between two part writes and while it holds its lock, what its
+output must say after each fault) times :data:`FAULTS`. Another writing command (record, plot,
+report, compare, check, voxels, select, init, query --output) joins by adding a row with its
+fault step, once it goes through the output protocol; ``stats`` joins the foreign-file and
+concurrent-writer columns with its per-output lock. Faults are events (``DCMAP_FAULT``), never
+sleeps; the writer runs in its own process (a kill must kill it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+from polars.testing import assert_frame_equal
+
+from pipeline.jobs.maprun import MapOptions
+from pipeline.jobs.maps import run_map
+from pipeline.jobs.stats import run_stats
+from tests.helpers import one_line_refusal, small_config, task_config, wait_for_path
+
+pytestmark = pytest.mark.slow
+
+TASK_GRID = (
+    '[grid]\nkind = "task"\nbox = { x = [0.3, 0.5], y = [-0.1, 0.1], z = [0.0, 0.2], step = 0.1 }\n'
+    'orientations = "any"\norientation_count = 2\nseeds = 4\n'
+)
+
+
+
+@pytest.fixture
+def cli(proc_cli):
+    """The writers of the fault table run as real processes (kills, pauses, a concurrent holder)."""
+    return proc_cli
+
+
+@dataclass(frozen=True)
+class Writer:
+    """A writing command of the fault table.
+
+    ``build(tmp)``: its config, written into ``tmp``; ``clean(cfg, out)``: writes its complete
+    output in-process, with no fault (the reference); ``prepare(ref, out)``: what ``out`` holds
+    before the command runs (its inputs: a map for a derived output); ``argv(cfg, out)``: the
+    command; ``verify``: the robot name ``verify`` takes; ``keys``: per dataset it writes, the
+    columns that order its rows (compared with the reference); ``write_step``: the
+    ``pipeline.faults`` step it reaches between two part writes, ``fault_at`` the time it reaches
+    it there; ``state(out)``: what its output says; ``after``: per fault of :data:`FAULTS` it
+    goes through, the ``state`` its output must then be in. A map (``kind == "map"``) also has
+    ``hold_step``, a step reached while it holds its lock after its first task, and
+    ``replace``, extra arguments that make it another run (so that ``--overwrite`` replaces)."""
+
+    name: str
+    kind: str
+    build: Callable[[Path], Path]
+    clean: Callable[[Path, Path], None]
+    prepare: Callable[[Path, Path], None]
+    argv: Callable[[Path, Path], list]
+    verify: str
+    keys: dict[str, list[str]]
+    write_step: str
+    fault_at: int
+    state: Callable[[Path], str]
+    after: dict[str, str]
+    hold_step: str = ""
+    replace: tuple[str, ...] = ()
+
+
+def _joint_config(tmp: Path) -> Path:
+    return small_config(tmp)  # PUMA 560, 24 configurations, chunk 5: 5 chunks x 2 sets
+
+
+def _task_config(tmp: Path) -> Path:
+    return task_config(tmp, TASK_GRID)  # 27 voxels x 2 orientations
+
+
+def _map(robot: str, chunk: int) -> Callable[[Path, Path], None]:
+    def clean(cfg: Path, out: Path) -> None:
+        run_map(robot, str(cfg), out, options=MapOptions(scheduler="sync", chunk=chunk, progress=False))
+
+    return clean
+
+
+def _map_then_stats(cfg: Path, out: Path) -> None:
+    _map("puma560", 5)(cfg, out)
+    run_stats(out, scheduler="sync")
+
+
+def _nothing(ref: Path, out: Path) -> None:
+    pass
+
+
+def _the_map_without_stats(ref: Path, out: Path) -> None:
+    shutil.copytree(ref, out, ignore=shutil.ignore_patterns("stats"))
+
+
+def _map_status(out: Path) -> str:
+    return json.loads((out / "manifest.json").read_text())["status"]
+
+
+def _stats_state(out: Path) -> str:
+    """Whole or absent: stats/ counts only with its manifest (written last)."""
+    return "present" if (out / "stats" / "provenance.json").exists() else "absent"
+
+
+def _map_writer(
+    name: str, build: Callable[[Path], Path], robot: str, chunk: int, keys: dict[str, list[str]], other_chunk: int
+) -> Writer:
+    """A row of the map command (``--chunk chunk``; ``--chunk other_chunk`` is another run)."""
+    return Writer(
+        name=name,
+        kind="map",
+        build=build,
+        clean=_map(robot, chunk),
+        prepare=_nothing,
+        argv=lambda cfg, out: ["map", cfg, "--out", out, "--scheduler", "sync", "--chunk", str(chunk), "--quiet"],
+        verify=robot,
+        keys=keys,
+        write_step="map.write-part",
+        fault_at=4,
+        state=_map_status,
+        after={"kill mid-write": "running", "full disk": "failed"},
+        hold_step="map.chunk_done",
+        replace=("--chunk", str(other_chunk)),
+    )
+
+
+BY_CONFIG = ["actuator_set", "config_id"]
+
+WRITERS = [
+    _map_writer("map-joint", _joint_config, "puma560", 5, {"capability": BY_CONFIG, "dcc": BY_CONFIG}, 4),
+    _map_writer(
+        "map-task",
+        _task_config,
+        "puma560_task",
+        18,
+        {"capability": BY_CONFIG, "voxels": ["actuator_set", "voxel_id"], "taskspace": ["pose_id", "branch"]},
+        24,
+    ),
+    # A derived output (the protocol of pipeline/datasets/derived.py). Not yet in the table's
+    # foreign-file and concurrent-writer columns: its per-output lock is issue 32's other branch.
+    Writer(
+        name="stats",
+        kind="derived",
+        build=_joint_config,
+        clean=_map_then_stats,
+        prepare=_the_map_without_stats,
+        argv=lambda cfg, out: ["stats", "puma560", "--out", out, "--scheduler", "sync", "--quiet"],
+        verify="puma560",
+        keys={"stats": ["actuator_set", "ray"]},
+        write_step="stats.between-sets",
+        fault_at=1,
+        state=_stats_state,
+        after={"kill mid-write": "absent", "full disk": "absent"},
+    ),
+]
+MAPS = [w for w in WRITERS if w.kind == "map"]
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault of the table: ``action`` (of ``pipeline.faults``) at the writer's ``write_step``;
+    ``returncode`` is what the writer then exits with (-9: SIGKILLed); ``line`` (if given) must be
+    in its one ``error:`` line."""
+
+    action: str
+    returncode: int
+    line: str | None = None
+
+    def env(self, w: Writer) -> dict[str, str]:
+        return {"DCMAP_FAULT": f"{w.write_step}@{w.fault_at}:{self.action}"}
+
+
+FAULTS = {
+    "kill mid-write": Fault(action="kill", returncode=-9),
+    "full disk": Fault(action="fail", returncode=2, line="no space left on the device"),
+}
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
+    """Per writer: (its config, its complete output written in-process, with no fault)."""
+    runs = {}
+    for w in WRITERS:
+        tmp = tmp_path_factory.mktemp(w.name)
+        cfg = w.build(tmp)
+        w.clean(cfg, tmp / "out")
+        runs[w.name] = (cfg, tmp / "out")
+    return runs
+
+
+def _frames(w: Writer, out: Path) -> dict[str, pl.DataFrame]:
+    return {ds: pl.read_parquet(sorted((out / ds).glob("part-*.parquet"))).sort(k) for ds, k in w.keys.items()}
+
+
+def _tree(out: Path) -> dict[str, tuple[int, int, bytes]]:
+    """Every file under ``out`` (symlinks as links) but the run lock: its size, mtime (ns) and bytes."""
+    got = {}
+    for p in sorted(out.rglob("*")):
+        if p.name != ".lock" and (p.is_symlink() or p.is_file()):  # .lock: each run's pid
+            st = p.lstat()
+            got[str(p.relative_to(out))] = (st.st_size, st.st_mtime_ns, b"" if p.is_symlink() else p.read_bytes())
+    return got
+
+
+def _temp_files(out: Path) -> list[Path]:
+    return [p for p in out.rglob(".*") if ".tmp-" in p.name]
+
+
+def _complete_and_verified(cli, w: Writer, out: Path, ref: Path) -> None:
+    assert _map_status(out) == "complete"
+    r = cli("verify", w.verify, "--out", out)
+    assert r.returncode == 0, r.stderr
+    for ds, frame in _frames(w, out).items():
+        assert_frame_equal(frame, _frames(w, ref)[ds], check_exact=True)
+
+
+@pytest.mark.parametrize(
+    ("w", "fault"),
+    [(w, f) for w in WRITERS for f in sorted(FAULTS) if f in w.after],
+    ids=lambda x: getattr(x, "name", x),
+)
+def test_a_fault_mid_write_leaves_an_output_the_same_command_completes(cli, clean, tmp_path, w, fault):
+    """A crash or a full disk between two part writes: the output says so (a map: ``running``
+    when crashed, ``failed`` with the reason; a derived output: absent, never half new), no
+    temporary file is left once re-run, and the same command completes it, equal to a run
+    without the fault."""
+    cfg, ref = clean[w.name]
+    f = FAULTS[fault]
+    out = tmp_path / "out"
+    w.prepare(ref, out)
+    r = cli(*w.argv(cfg, out), env=f.env(w))
+    assert r.returncode == f.returncode, r.stderr
+    if f.line is not None:
+        assert f.line in one_line_refusal(r)
+        assert _temp_files(out) == []
+    assert w.state(out) == w.after[fault]
+    r = cli(*w.argv(cfg, out))
+    assert r.returncode == 0, r.stderr
+    assert _temp_files(out) == []
+    _complete_and_verified(cli, w, out, ref)
+
+
+def _foreign_parquet(out: Path, w: Writer) -> Path:
+    """A user's plain Polars Parquet file named like a part, where the map writes its parts."""
+    p = out / "capability" / "part-mine-000000.parquet"
+    pl.DataFrame({"a": [1.0, 2.0]}).write_parquet(p)
+    return p
+
+
+def _other_run_backup(out: Path, w: Writer) -> Path:
+    """A user's backup of a part of another run (dcmap's metadata, another fingerprint)."""
+    src = sorted((out / "capability").glob("part-*.parquet"))[0]
+    t = pq.read_table(src)
+    dst = out / "mybackup" / "part-original-000000.parquet"
+    dst.parent.mkdir()
+    pq.write_table(t.replace_schema_metadata(dict(t.schema.metadata) | {b"dcmap.fingerprint": b"0" * 64}), dst)
+    return dst
+
+
+def _symlinked_part(out: Path, w: Writer) -> Path:
+    """A part replaced by a symlink to a file elsewhere (another run's part, the user's)."""
+    part = sorted((out / "capability").glob("part-*.parquet"))[0]
+    target = out.parent / "elsewhere.parquet"
+    shutil.copyfile(part, target)
+    part.unlink()
+    part.symlink_to(target)
+    return part
+
+
+def _symlinked_dataset_folder(out: Path, w: Writer) -> Path:
+    """A dataset folder that is a symlink to another directory (the map would write through it)."""
+    folder = out / "capability"
+    target = out.parent / "elsewhere"
+    shutil.move(folder, target)
+    folder.symlink_to(target, target_is_directory=True)
+    return folder
+
+
+PLANTS = [_foreign_parquet, _other_run_backup, _symlinked_part, _symlinked_dataset_folder]
+
+
+@pytest.mark.parametrize("plant", PLANTS, ids=lambda f: f.__name__)
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
+def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cli, clean, tmp_path, w, plant):
+    """``--overwrite`` of another run removed a user's files it could not prove were dcmap's (a
+    backup of another run's part; data lost). Now: one line naming the file, exit 2, every byte
+    of the output as it was."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    foreign = plant(out, w)
+    before, elsewhere = _tree(out), _tree(out.parent / "elsewhere") if (out.parent / "elsewhere").exists() else {}
+    line = one_line_refusal(cli(*w.argv(cfg, out), *w.replace, "--overwrite"))
+    assert str(foreign) in line and ("not a file dcmap wrote" in line or "symlink" in line), line
+    assert _tree(out) == before
+    assert (_tree(out.parent / "elsewhere") if elsewhere else {}) == elsewhere
+
+
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
+def test_a_concurrent_writer_is_refused_naming_the_holder(cli, clean, tmp_path, w):
+    """Two writers on one output: the second refuses at once, naming the first (pid), and the
+    first completes undisturbed."""
+    cfg, ref = clean[w.name]
+    out, marks, go = tmp_path / "out", tmp_path / "marks", tmp_path / "go"
+    marks.mkdir()
+    env = {"DCMAP_FAULT": f"{w.hold_step}@1:pause", "DCMAP_FAULT_DIR": str(marks), "DCMAP_FAULT_RESUME": str(go)}
+    holder = cli.start(*w.argv(cfg, out), env=env)
+    try:
+        wait_for_path(marks / f"{w.hold_step}.1", holder, "the first writer to hold its lock")
+        assert holder.poll() is None, holder.communicate()
+        line = one_line_refusal(cli(*w.argv(cfg, out)))
+        assert f"another map run (pid {holder.pid} " in line, line
+        go.touch()
+        _, err = holder.communicate(timeout=300)
+        assert holder.returncode == 0, err
+    finally:
+        if holder.poll() is None:
+            os.killpg(holder.pid, signal.SIGKILL)
+            holder.wait()
+    _complete_and_verified(cli, w, out, ref)
+
+
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
+def test_overwrite_of_an_unchanged_run_recomputes_nothing_and_deletes_nothing(cli, clean, tmp_path, w):
+    """``map --overwrite`` of the same run deleted the derived outputs and kept the parts. Now it
+    deletes nothing and rewrites no part: only the manifest is saved again."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    (out / "notes.txt").write_text("the user's")
+    if w.name == "map-joint":  # a derived output too
+        assert cli("stats", w.verify, "--out", out, "--scheduler", "sync").returncode == 0
+    before = {k: v for k, v in _tree(out).items() if k != "manifest.json"}
+    r = cli(*w.argv(cfg, out), "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert {k: v for k, v in _tree(out).items() if k != "manifest.json"} == before
+    assert cli("verify", w.verify, "--out", out).returncode == 0
+
+
+def _flip_three_bytes_in_a_value(part: Path, column: str) -> None:
+    """Flip three consecutive bytes inside ``column``'s data so that the part still reads, same
+    size and footer, with another value in that column only: what a bad disk or copy does."""
+    good = part.read_bytes()
+    ref = pq.read_table(part)
+    meta = pq.ParquetFile(part).metadata.row_group(0)
+    col = next(meta.column(i) for i in range(meta.num_columns) if meta.column(i).path_in_schema == column)
+    start, end = col.data_page_offset, col.data_page_offset + col.total_compressed_size
+    for i in range(end - 3, start + (end - start) // 2, -1):
+        data = bytearray(good)
+        for k in range(3):
+            data[i + k] ^= 0x5A
+        part.write_bytes(bytes(data))
+        try:
+            got = pq.read_table(part)
+        except Exception:
+            continue
+        others = [c for c in ref.column_names if c != column]
+        if not got.column(column).equals(ref.column(column)) and got.select(others).equals(ref.select(others)):
+            return
+    raise AssertionError(f"no readable damage found in {part}:{column}")
+
+
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
+def test_three_flipped_bytes_in_a_value_are_caught_by_verify_and_recomputed_by_resume(cli, clean, tmp_path, w):
+    """Task-space maps recorded no checksums: three flipped bytes in ``acc_lin_max`` passed
+    ``verify`` and resume kept the part. Now every part has a checksum in the manifest."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    man = json.loads((out / "manifest.json").read_text())
+    parts = sorted(str(p.relative_to(out)) for ds in w.keys for p in (out / ds).glob("part-*.parquet"))
+    assert set(parts) <= set(man["checksums"])
+    part = max(sorted((out / "capability").glob("part-*.parquet")), key=lambda p: pq.read_metadata(p).num_rows)
+    good = part.read_bytes()
+    _flip_three_bytes_in_a_value(part, "acc_lin_max")
+    r = cli("verify", w.verify, "--out", out)
+    assert r.returncode == 1 and f"{part}: bytes differ from those written (checksum mismatch)" in r.stderr, r.stderr
+    r = cli(*w.argv(cfg, out))
+    assert r.returncode == 0, r.stderr
+    assert part.read_bytes() == good  # computed again, bit-identical
+    _complete_and_verified(cli, w, out, ref)
+
+
+@pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
+def test_a_worker_sigkilled_at_its_first_task_is_survived(cli, clean, tmp_path, w):
+    """A SIGKILLed worker aborted a task-space map (exit 1, manifest left ``running``): its job was
+    scattered, and lost with the worker. Both maps now send the job with each task."""
+    cfg, ref = clean[w.name]
+    out = tmp_path / "out"
+    argv = [a for a in w.argv(cfg, out) if a not in ("--scheduler", "sync")]
+    env = {"DCMAP_FAULT": "map.task-start:kill-once", "DCMAP_FAULT_ONCE": str(tmp_path / "killed")}
+    r = cli(*argv, "--workers", "2", env=env, timeout=600)
+    assert (tmp_path / "killed").exists(), "the fault did not fire"
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    _complete_and_verified(cli, w, out, ref)
