@@ -48,6 +48,7 @@ MODULES = {
         "fields",
         "stats_config",
         "selection_config",
+        "place",
     ],
     "pipeline.dce": [
         "linalg",
@@ -69,6 +70,7 @@ MODULES = {
         "ik_pieper",
         "ik_ur",
         "ik_pose",
+        "place",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
     "pipeline.selection": ["problem", "gradients", "heuristic", "optimize", "result"],
@@ -92,6 +94,7 @@ MODULES = {
         "retime_io",
         "taskspace",
         "compare",
+        "place_io",
         "counts",
         "target",
     ],
@@ -116,6 +119,7 @@ MODULES = {
         "taskspace",
         "maps",
         "retime",
+        "place",
         "inspect",
         "starter",
     ],
@@ -141,6 +145,7 @@ MODULES = {
         "taskspace",
         "compare",
         "report",
+        "place",
     ],
 }
 
