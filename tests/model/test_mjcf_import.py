@@ -176,11 +176,11 @@ def _reference_check(cfg_path: Path, xml: Path, count: int = 20) -> None:
         assert np.linalg.norm(dyn.gravity[k] - gr) <= 1e-9 * max(np.linalg.norm(gr), 1e-300)
 
 
-def test_forms_model_matches_mujoco(tmp_path, capsys):
+def test_forms_model_matches_mujoco(tmp_path):
     """The actuator-forms model (j5 given a limit by actuatorfrcrange), continuous j2 included."""
     text = MODEL.replace('actuatorfrclimited="false"', 'actuatorfrcrange="-4 4"')
     path = _write(tmp_path, text)
-    to = _init_mjcf(tmp_path, path, "tip", capsys, "--max-speed", "2,3,0.5,4,5")
+    to = _init_mjcf(tmp_path, path, "tip", "--max-speed", "2,3,0.5,4,5")
     cfg = load_config("x", to)
     assert cfg.robot.continuous_joints == ("j2",)
     acts = cfg.robot.actuators
@@ -276,7 +276,7 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_mjcf_written_from_a_urdf_maps_as_the_urdf(case, tmp_path, capsys):
+def test_mjcf_written_from_a_urdf_maps_as_the_urdf(case, tmp_path):
     rel, frame, form, arm = CASES[case]
     urdf = erd_root() / rel
     root = ET.parse(urdf).getroot()
@@ -286,7 +286,7 @@ def test_mjcf_written_from_a_urdf_maps_as_the_urdf(case, tmp_path, capsys):
     vel = {j.get("name"): float(j.find("limit").get("velocity")) for j in moving}
     speeds = ",".join(repr(vel[n]) for n in read_joints(ET.parse(xml).getroot(), "x"))
     (tmp_path / "m").mkdir()
-    cfg_m = _init_mjcf(tmp_path / "m", xml, "tcp", capsys, "--max-speed", speeds)
+    cfg_m = _init_mjcf(tmp_path / "m", xml, "tcp", "--max-speed", speeds)
     srdf = tmp_path / "rotors.srdf"  # the URDF's rotor terms: I_rotor = armature, gear 1
     srdf.write_text(
         f'<robot name="{root.get("name")}"><rotor_params>'
@@ -303,8 +303,8 @@ def test_mjcf_written_from_a_urdf_maps_as_the_urdf(case, tmp_path, capsys):
     np.testing.assert_allclose(mj.robot.actuators.rotor_inertia, u.robot.actuators.rotor_inertia, rtol=1e-12)
     np.testing.assert_allclose(mj.robot.actuators.peak_torque, u.robot.actuators.peak_torque, rtol=0)
     _reference_check(cfg_m, xml)
-    a = _map_columns(tmp_path / "u.toml", tmp_path / "out_u", capsys)
-    b = _map_columns(cfg_m, tmp_path / "out_m", capsys)
+    a = _map_columns(tmp_path / "u.toml", tmp_path / "out_u")
+    b = _map_columns(cfg_m, tmp_path / "out_m")
     assert a.columns == b.columns and a.height == b.height == 40
     for c in a.columns:
         x, y = a[c].to_numpy(), b[c].to_numpy()
@@ -313,21 +313,21 @@ def test_mjcf_written_from_a_urdf_maps_as_the_urdf(case, tmp_path, capsys):
         assert np.linalg.norm(x[fin] - y[fin]) <= 1e-9 * max(np.linalg.norm(x[fin]), 1e-300), c
 
 
-def test_missing_mesh_files_do_not_stop_init(tmp_path, capsys):
+def test_missing_mesh_files_do_not_stop_init(tmp_path):
     text = (
         MODEL.replace("<worldbody>", '<asset><mesh name="m" file="missing.stl"/></asset><worldbody>')
         .replace('<joint name="j1"', '<geom type="mesh" mesh="m"/><joint name="j1"')
         .replace('actuatorfrclimited="false"', 'actuatorfrcrange="-4 4"')
     )
-    _init_mjcf(tmp_path, _write(tmp_path, text), "tip", capsys, "--max-speed", "2")
+    _init_mjcf(tmp_path, _write(tmp_path, text), "tip", "--max-speed", "2")
     arm = read_mjcf(tmp_path / "forms.xml", "forms")
     assert "<mesh" not in arm.urdf
 
 
-def test_failing_init_force_keeps_the_old_urdf_and_config(tmp_path, capsys):
+def test_failing_init_force_keeps_the_old_urdf_and_config(tmp_path):
     text = MODEL.replace('actuatorfrclimited="false"', 'actuatorfrcrange="-4 4"')
     path = _write(tmp_path, text)
-    to = _init_mjcf(tmp_path, path, "tip", capsys, "--max-speed", "2")
+    to = _init_mjcf(tmp_path, path, "tip", "--max-speed", "2")
     urdf = tmp_path / "forms.from-mjcf.urdf"
     before = (to.read_text(), urdf.read_text())
     assert load_config("x", to).robot.urdf == str(urdf.resolve())
