@@ -245,6 +245,7 @@ def schema_markdown(robot: str | RunConfig) -> str:
                 cfg.points,
                 cfg.payload_capacity is not None,
                 m=cfg.robot.n_task,
+                prismatic=cfg.robot.prismatic,
             ),
         ),
         ("dcc", dcc_columns()),

@@ -18,7 +18,7 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
@@ -88,6 +88,8 @@ class Spec:
     m < n where it differs. ``angular_unit``: the unit is ``-`` without angular task rows.
     ``entity``: the Rerun entity leaf where the recording names it differently. ``null``: when the
     value is null. ``position_only``: the description for a position-only task grid where it differs.
+    ``prismatic_unit``: a joint column's unit (``over="joint"``) for a prismatic joint where it
+    differs from ``unit`` (``q{i}``: m, not rad).
     ``unit`` may hold ``{unit}`` (filled by the ``aggregate`` expansion). ``symbol``: how the CLI,
     the report and the figures show the quantity (:func:`symbol_of`)."""
 
@@ -105,6 +107,7 @@ class Spec:
     null: str = ""
     position_only: str = ""
     symbol: Symbol | None = None
+    prismatic_unit: str = ""
 
 
 @dataclass(frozen=True)
@@ -122,7 +125,15 @@ _NO_VEL = "null when the map ran with --no-velocity"
 CAPABILITY: tuple[Spec | Group, ...] = (
     Spec("config_id", I64, "-", "row of the configuration grid (0-based)", "config_ids"),
     Spec("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])", "Capability.actuators.name"),
-    Spec("q{i}", F64, "rad", "joint {i} angle", "Capability.dynamics.q", over="joint"),
+    Spec(
+        "q{i}",
+        F64,
+        "rad",
+        "joint {i} position: an angle, or a displacement (m) for a prismatic joint",
+        "Capability.dynamics.q",
+        over="joint",
+        prismatic_unit="m",
+    ),
     Spec("op_{ax}", F64, "m", "operational point, world {ax}", "Capability.dynamics.op_point", over="axis"),
     Spec("within_limits", BOOL, "-", "every joint angle within the URDF limits", "Grid.within_limits"),
     Spec(
@@ -560,7 +571,8 @@ DCC: tuple[Spec | Group, ...] = (
 @dataclass(frozen=True)
 class Conditions:
     """What a dataset's columns depend on: n joints, r linear and m task rows, the config's levels
-    and points, whether it has [payload_capacity], whether the task grid is position-only."""
+    and points, whether it has [payload_capacity], whether the task grid is position-only, and
+    which joints are prismatic (n flags; empty: none, every joint column in its revolute unit)."""
 
     n: int
     n_linear: int
@@ -569,6 +581,7 @@ class Conditions:
     points: Sequence[Any] = ()
     payload: bool = False
     position_only: bool = False
+    prismatic: tuple[bool, ...] = ()
 
     def present(self, when: str) -> bool:
         return {
@@ -610,7 +623,14 @@ def _column(s: Spec, cond: Conditions, key: Any, subs: dict[str, str]) -> Column
     if s.position_only and cond.position_only:
         desc = s.position_only
     unit = "-" if (s.angular_unit and cond.m <= cond.n_linear) else _fill(s.unit, subs)
+    if s.prismatic_unit and _is_prismatic(cond, key):
+        unit = s.prismatic_unit
     return Column(_fill(s.name, subs), s.type, unit, _fill(desc, subs), not s.full, s.source, key)
+
+
+def _is_prismatic(cond: Conditions, key: Any) -> bool:
+    """Whether expansion ``key`` is a joint index (``over="joint"``) of a prismatic joint."""
+    return isinstance(key, int) and 0 <= key < len(cond.prismatic) and cond.prismatic[key]
 
 
 def expand(spec: Sequence[Spec | Group], cond: Conditions) -> Iterator[Column]:
@@ -630,14 +650,18 @@ def capability_columns(
     points: Sequence[PerformancePoint] = (),
     payload: bool = False,
     m: int | None = None,
+    prismatic: Sequence[bool] = (),
 ) -> list[Column]:
     """Columns of ``capability/``: one row per configuration × actuator set (``payload``: the
     config has a ``[payload_capacity]`` table), expanded from :data:`CAPABILITY`.
 
     n joints, r = n_linear linear task rows, m task rows (None: m = n). For m < n (pipeline.dce.facets)
     the DCE list columns hold R rows (2 C(n, m - 1) facets, or 2n in "dce" mode) in place of 2n,
-    and ``saturated_lin``, ``saturated_ang``, ``dce_row_actuator`` are added."""
+    and ``saturated_lin``, ``saturated_ang``, ``dce_row_actuator`` are added. ``prismatic``: (n,)
+    flags of the prismatic joints (:attr:`pipeline.model.robot.Robot.prismatic`), whose ``q{i}`` is
+    in m."""
     cond = Conditions(n, n_linear, n if m is None else m, tuple(levels), tuple(points), payload)
+    cond = replace(cond, prismatic=tuple(prismatic))
     return list(expand(CAPABILITY, cond))
 
 

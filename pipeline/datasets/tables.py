@@ -194,7 +194,7 @@ def capability_table(
     (:func:`~pipeline.datasets.schema.capability_columns`), each built from its source by
     :data:`CAPABILITY_BUILDERS` (``payload``: :func:`pipeline.dce.payload.payload_capacity` of ``cap``)."""
     n, r, m = cap.n, cap.robot.n_linear, cap.robot.n_task
-    specs = capability_columns(n, r, cap.levels, cap.points, payload is not None, m=m)
+    specs = capability_columns(n, r, cap.levels, cap.points, payload is not None, m=m, prismatic=cap.robot.prismatic)
     if summary:
         specs = [c for c in specs if c.summary]
     rows = _Rows(cap, config_ids, within, payload or {})

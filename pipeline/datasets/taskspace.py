@@ -257,7 +257,13 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
     grid, rob = cast("TaskGrid", cfg.grid), cfg.robot  # a task-space map's config has a task grid
     K = grid.n_orientations
     cap_cols = capability_columns(
-        rob.n, rob.n_linear, cfg.levels, cfg.points, cfg.payload_capacity is not None, m=rob.n_task
+        rob.n,
+        rob.n_linear,
+        cfg.levels,
+        cfg.points,
+        cfg.payload_capacity is not None,
+        m=rob.n_task,
+        prismatic=rob.prismatic,
     )
     if opts.get("columns") == "summary":
         cap_cols = [c for c in cap_cols if c.summary]

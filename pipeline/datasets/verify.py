@@ -225,7 +225,9 @@ class PartChecks:
 
         self.loc, self.fp, self.found = loc, fp, found
         rob, payload = cfg.robot, cfg.payload_capacity is not None
-        cap_cols = capability_columns(rob.n, rob.n_linear, cfg.levels, cfg.points, payload, m=rob.n_task)
+        cap_cols = capability_columns(
+            rob.n, rob.n_linear, cfg.levels, cfg.points, payload, m=rob.n_task, prismatic=rob.prismatic
+        )
         self.cap_cols = [c for c in cap_cols if c.summary] if summary_cols else cap_cols
         self.dcc_cols = dcc_columns()
         self.float_cols = [c.name for c in self.cap_cols if c.type == pa.float64()]

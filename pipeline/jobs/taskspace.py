@@ -256,7 +256,13 @@ def _write_set_parts(
 
 def _empty_capability(job: Job, rob: Robot) -> pa.Table:
     cols = capability_columns(
-        rob.n, rob.n_linear, job.levels, job.points, job.payload_capacity is not None, m=rob.n_task
+        rob.n,
+        rob.n_linear,
+        job.levels,
+        job.points,
+        job.payload_capacity is not None,
+        m=rob.n_task,
+        prismatic=rob.prismatic,
     )
     if job.summary_columns:
         cols = [c for c in cols if c.summary]
