@@ -27,7 +27,6 @@ from pipeline.dce.matrices import DCE
 from pipeline.jsonio import number as _f
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import PayloadCapacity
-from pipeline.model.robot import Robot
 
 
 def _rows(M: np.ndarray) -> list:
@@ -63,7 +62,7 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings: Payload
         "jacobian": _rows(d.jacobian[k]),
         "transmission": _rows(cap.robot.transmission),
         "op_point": _vec(d.op_point[k]),
-        "actuators": _actuators(cap.actuators, motor_units(cap.robot)),
+        "actuators": _actuators(cap.actuators, cap.robot.motor_units),
         "singular": bool(dce.singular[k]),
         "cond_j": _f(dce.cond_j[k]),
         "gravity_feasible": bool(dce.gravity_feasible[k]),
@@ -99,18 +98,7 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings: Payload
     return out
 
 
-def motor_units(robot: Robot) -> list[tuple[str, str]]:
-    """(torque unit, speed unit) of each motor: N and m/s for the motor of a prismatic joint (a
-    diagonal G maps motor i to joint i), N*m and rad/s otherwise."""
-    G = np.asarray(robot.transmission)
-    diagonal = np.array_equal(G, np.diag(np.diag(G)))
-    return [
-        ("N", "m/s") if diagonal and i < len(robot.prismatic) and robot.prismatic[i] else ("N*m", "rad/s")
-        for i in range(robot.n)
-    ]
-
-
-def _actuators(acts: ActuatorSet, units: list[tuple[str, str]]) -> dict[str, object]:
+def _actuators(acts: ActuatorSet, units: tuple[tuple[str, str], ...]) -> dict[str, object]:
     """The actuator set's names and parameters (peak_torque N·m or N, max_speed rad/s or m/s, as
     ``units`` says per motor; rotor_inertia kg·m², mass kg)."""
     return {

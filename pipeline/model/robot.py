@@ -153,6 +153,18 @@ class Robot:
         )
 
     @property
+    def motor_units(self) -> tuple[tuple[str, str], ...]:
+        """(n,) (torque unit, speed unit) of each motor: ``N``, ``m/s`` for the motor of a
+        prismatic joint (a diagonal G maps motor i to joint i), ``N*m``, ``rad/s`` otherwise."""
+        G = np.asarray(self.transmission)
+        diagonal = np.array_equal(G, np.diag(np.diag(G)))
+        prismatic = self.prismatic
+        return tuple(
+            ("N", "m/s") if diagonal and i < len(prismatic) and prismatic[i] else ("N*m", "rad/s")
+            for i in range(self.n)
+        )
+
+    @property
     def n(self) -> int:
         return self.model.nv
 

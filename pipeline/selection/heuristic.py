@@ -26,9 +26,10 @@ def heuristic(problem: Problem, catalog: Catalog, max_iter: int = 10000) -> Sele
         above = np.nonzero(peaks > need[i])[0]
         if not len(above):
             start = _catalog_set(catalog, [len(peaks) - 1] * n, "start")
+            unit = robot.motor_units[i][0]  # N*m, or N for a prismatic joint's motor
             msg = (
-                f"gravity: actuator {i + 1} needs more than {need[i]:.4g} N*m to hold the arm; "
-                f"the largest catalogue entry {catalog.entries[-1].name!r} has {peaks[-1]:.4g} N*m"
+                f"gravity: actuator {i + 1} needs more than {need[i]:.4g} {unit} to hold the arm; "
+                f"the largest catalogue entry {catalog.entries[-1].name!r} has {peaks[-1]:.4g} {unit}"
             )
             return SelectionResult(
                 "heuristic",
@@ -102,7 +103,7 @@ def _upsize(
             msg = (
                 f"catalogue ran out: point {pname} (alpha {ev.alpha[worst]:.4g} < 1) is limited by "
                 f"actuator {j + 1}, already the largest entry {catalog.entries[idx[j]].name!r} "
-                f"({peaks[idx[j]]:g} N*m)"
+                f"({peaks[idx[j]]:g} {problem.robot.motor_units[j][0]})"
             )
             break
         rec.update(point=pname, moved=j + 1, from_=catalog.entries[idx[j]].name, to=catalog.entries[idx[j] + 1].name)

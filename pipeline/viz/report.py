@@ -115,16 +115,22 @@ def _point_text(p: dict) -> str:
 def actuator_sets_section(man: Manifest, cfg: RunConfig | None, order: list[str]) -> str:
     """The actuator sets, in the config's order: per joint and set the actuator, its peak torque
     (N·m, after ``scale_peak_torque``) and its maximum speed (rad/s), from the run's config when
-    its parsed inputs are the mapped ones; otherwise the config tables the map recorded."""
+    its parsed inputs are the mapped ones; otherwise the config tables the map recorded. An arm
+    with a prismatic joint gets a units column (N and m/s for that joint's motor,
+    :attr:`pipeline.model.robot.Robot.motor_units`) in place of the units in the headers."""
     if cfg is None:
         return "<h2>Actuator sets</h2>" + _raw_sets_table(man.config_tables.get("actuator_sets") or [], order)
     sets = [cfg.actuator_set(s) for s in order if s in {x.name for x in cfg.actuator_sets}]
-    head = ["joint"]
+    units = cfg.robot.motor_units
+    mixed = any(u != ("N*m", "rad/s") for u in units)  # a prismatic joint's motor: N, m/s
+    head = ["joint", "units"] if mixed else ["joint"]
     for s in sets:
-        head += [f"{s.name}: actuator", "τ_peak [N·m]", "ω_max [rad/s]"]
+        head += [f"{s.name}: actuator", *(("τ_peak", "ω_max") if mixed else ("τ_peak [N·m]", "ω_max [rad/s]"))]
     rows = []
     for j in range(cfg.robot.n):
         cells = [f'<td class="l">{j + 1}</td>']
+        if mixed:
+            cells.append(f'<td class="l">{esc(", ".join(unit_text(u) for u in units[j]))}</td>')
         for s in sets:
             act = s.actuators[j]
             cells += [
