@@ -365,11 +365,12 @@ def _locks(lock: list[str] | None) -> list[tuple[str, float]]:
 
 
 def _print_init(res: Any) -> None:
-    """The chain (stdout), the notes and warnings (stderr), and the summary line of ``init --urdf``."""
+    """The chain (stdout), the notes (stderr, unless ``--quiet``) and warnings (stderr), and the
+    summary line of ``init --urdf``."""
     for line in res.chain:
         typer.echo(line)
     for line in res.notes:
-        typer.echo(f"note: {line}", err=True)
+        note(line)
     for line in res.warnings:
         typer.echo(f"warning: {line}", err=True)
     typer.echo(f"wrote {res.path}: {res.summary}; map it: dcmap map {res.path}")
