@@ -2,6 +2,7 @@
 #   make map ROBOT=puma560   bootstrap .venv if missing, map the robot's default grid (and its report)
 #   make test                bootstrap .venv if missing, run the whole test suite
 #   make test-fast           the suite without its slow tier (the inner loop, under 3 minutes)
+#   make test-corpus         every example-robot-data arm through init + map + verify (~5 minutes)
 #   make test-random         the whole suite in a shuffled order (SEED=N repeats an order)
 #   make test-browser        the report and the docs site in headless Chromium (apt-get install -y chromium)
 #   make lint                bootstrap .venv if missing, run ruff and mypy
@@ -25,7 +26,7 @@ XDIST := $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
 # reseed the global RNGs, and no test relies on them).
 SEED ?= $(shell date +%s)
 
-.PHONY: setup map test test-fast test-random test-browser lint bench clean urdf docs
+.PHONY: setup map test test-fast test-corpus test-random test-browser lint bench clean urdf docs
 
 setup: $(STAMP)
 
@@ -43,20 +44,25 @@ map: $(STAMP)
 	$(PY) -m pipeline plot $(ROBOT)
 	$(PY) -m pipeline report $(ROBOT)
 
-# The browser tier (marker `browser`) runs only in `make test-browser`.
+# The browser tier (marker `browser`) runs only in `make test-browser`, the corpus (marker `corpus`)
+# only in `make test-corpus`.
 test: $(STAMP)
-	$(PY) -m pytest $(XDIST) -m "not browser"
+	$(PY) -m pytest $(XDIST) -m "not browser and not corpus"
 
 test-fast: $(STAMP)
-	$(PY) -m pytest $(XDIST) -m "not slow and not browser"
+	$(PY) -m pytest $(XDIST) -m "not slow and not browser and not corpus"
 
 test-random: $(STAMP)
-	$(PY) -m pytest $(XDIST) -m "not browser" --random-order-bucket=module --random-order-seed=$(SEED)
+	$(PY) -m pytest $(XDIST) -m "not browser and not corpus" --random-order-bucket=module --random-order-seed=$(SEED)
 
 # report.html and the docs site in Debian's headless Chromium: no console error, no network
 # request, every figure loaded. Chromium missing is a failure, not a skip.
 test-browser: $(STAMP)
 	$(PY) -m pytest -m browser
+
+# every example-robot-data manipulator chain through init + map + verify (marker `corpus`).
+test-corpus: $(STAMP)
+	$(PY) -m pytest -m corpus -s tests/e2e/test_corpus.py
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
 lint: $(STAMP)

@@ -54,6 +54,7 @@ if TYPE_CHECKING:
     from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
     from pipeline.datasets.target import Target
+    from pipeline.jobs.init_urdf import InitResult
     from pipeline.jobs.inspect import Inspection
     from pipeline.jobs.maprun import Summary
     from pipeline.jobs.selection import Selection
@@ -1033,15 +1034,58 @@ def init_urdf(
     root: str | None = None,
     locks: tuple[tuple[str, float], ...] = (),
     free: tuple[str, ...] = (),
-    samples: int | None = None,
+    samples: float | None = None,
     srdf: str | None = None,
     force: bool = False,
-) -> tuple[Path, str]:
-    """``dcmap init --urdf FILE``: a complete config for any arm (:mod:`pipeline.jobs.init_urdf`);
-    the file written and a one-line summary."""
-    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
+    repair_inertia: bool = False,
+    rotor: str = "srdf",
+    effort: tuple[float, ...] = (),
+    max_speed: tuple[float, ...] = (),
+    xacro_args: tuple[str, ...] = (),
+    package_paths: tuple[str, ...] = (),
+) -> InitResult:
+    """``dcmap init --urdf FILE``: a complete config for any arm (:mod:`pipeline.jobs.init_urdf`;
+    a ``.xacro`` file is expanded first with ``xacro_args`` NAME:=VALUE and ``package_paths``
+    NAME=DIR, :mod:`pipeline.jobs.init_xacro`). ``repair_inertia``: repair invalid inertia tensors
+    the chain depends on; ``rotor``: ``srdf`` or ``none``; ``effort`` (N·m, N for a prismatic
+    joint) and ``max_speed`` (rad/s, m/s) fill chain joints whose URDF gives none (one value or one
+    per chain joint). The result holds the file written, a summary line, the chain lines and the
+    notes and warnings."""
+    from pipeline.jobs.init_urdf import InitOptions, checked_samples, write_urdf_starter
 
-    return write_urdf_starter(InitOptions(urdf, frame, to, root, locks, free, samples, srdf, force))
+    n = checked_samples(samples)
+    opts = InitOptions(urdf, frame, to, root, locks, free, n, srdf, force, repair_inertia, rotor, effort, max_speed)
+    if urdf.endswith(".xacro"):
+        from pipeline.jobs.init_xacro import write_xacro_starter
+
+        return write_xacro_starter(opts, xacro_args, package_paths)
+    return write_urdf_starter(opts)
+
+
+def init_mjcf(
+    mjcf: str,
+    *,
+    frame: str | None = None,
+    to: Path | None = None,
+    root: str | None = None,
+    locks: tuple[tuple[str, float], ...] = (),
+    free: tuple[str, ...] = (),
+    samples: float | None = None,
+    force: bool = False,
+    repair_inertia: bool = False,
+    effort: tuple[float, ...] = (),
+    max_speed: tuple[float, ...] = (),
+) -> InitResult:
+    """``dcmap init --mjcf FILE``: a config for an MJCF (MuJoCo) arm, written through an
+    equivalent URDF beside it (:mod:`pipeline.jobs.init_mjcf`); ``max_speed`` (rad/s, m/s for a
+    slide joint) is required: one value or one per joint of the file. The options and the result
+    are those of :func:`init_urdf`."""
+    from pipeline.jobs.init_mjcf import write_mjcf_starter
+    from pipeline.jobs.init_urdf import InitOptions, checked_samples
+
+    n = checked_samples(samples)
+    opts = InitOptions("", frame, to, root, locks, free, n, None, force, repair_inertia, effort=effort)
+    return write_mjcf_starter(opts, mjcf, max_speed)
 
 
 def comparison_markdown(

@@ -34,6 +34,9 @@ MODULES = {
         "robot",
         "urdf",
         "urdf_load",
+        "urdf_tree",
+        "urdf_inertia",
+        "mjcf",
         "puma560",
         "planar",
         "actuators",
@@ -112,6 +115,10 @@ MODULES = {
         "interrupt",
         "resume",
         "init_urdf",
+        "init_doc",
+        "init_mjcf",
+        "init_xacro",
+        "init_levels",
         "taskspace",
         "maps",
         "collision_notes",
@@ -241,6 +248,8 @@ THIRD_PARTY = {
         "dask",  # the schedulers: jobs/ is the one layer that distributes
         "distributed",  # dask.distributed's worker plugin (jobs/runner.py: the workers' log file)
         "pinocchio",  # lazily, in jobs/job.py: a worker rebuilds the robot from its URDF text
+        "xacrodoc",  # lazily, in jobs/init_xacro.py: init expands .xacro files
+        "tomlkit",  # jobs/init_doc.py: init writes its TOML through it (comments kept, keys quoted)
     },
     "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm
     "api": {"numpy", "polars", "pyarrow"},  # lazily: Run's frames, Capability.to_arrow/to_polars

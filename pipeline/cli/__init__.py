@@ -277,24 +277,90 @@ def init_cmd(
     free: list[str] | None = typer.Option(
         None, "--free", metavar="NAME", help="with --urdf: keep a joint above the root free, repeatable"
     ),
-    samples: int | None = typer.Option(
-        None, "--samples", metavar="N", help="with --urdf: configurations of the random grid (default ~10 s of map)"
+    samples: float | None = typer.Option(
+        None,
+        "--samples",
+        metavar="N",
+        help="with --urdf: configurations of the random grid, 1 to 1000000 (default ~10 s of map)",
     ),
     srdf: str | None = typer.Option(None, "--srdf", metavar="FILE", help="with --urdf: SRDF with rotor parameters"),
+    mjcf: str | None = typer.Option(
+        None, "--mjcf", metavar="FILE", help="write a complete config for this MJCF (MuJoCo) arm (with --frame)"
+    ),
+    max_speed: str | None = typer.Option(
+        None,
+        "--max-speed",
+        metavar="V[,V...]",
+        help="with --mjcf: joint speed limits (rad/s; m/s for a slide), one value or one per joint; with --urdf: "
+        "for chain joints whose <limit velocity> is missing or 0",
+    ),
+    effort: str | None = typer.Option(
+        None,
+        "--effort",
+        metavar="V[,V...]",
+        help="with --urdf: peak torque (N*m; N for a prismatic joint) of chain joints whose <limit effort> is missing "
+        "or 0, one value or one per chain joint",
+    ),
+    xacro_arg: list[str] | None = typer.Option(
+        None, "--xacro-arg", metavar="NAME:=VALUE", help="with --urdf FILE.xacro: a xacro argument, repeatable"
+    ),
+    package_path: list[str] | None = typer.Option(
+        None, "--package-path", metavar="NAME=DIR", help="with --urdf FILE.xacro: where package NAME is, repeatable"
+    ),
+    rotor: str = typer.Option(
+        "srdf", "--rotor", metavar="srdf|none", help="with --urdf: rotor inertia from the SRDF (default) or none"
+    ),
+    repair_inertia: bool = flag(
+        "with --urdf: repair invalid inertia tensors (clip the second moment of mass at 0; reported)",
+        "--repair-inertia",
+    ),
     force: bool = flag("replace FILE if it exists", "--force"),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Write a run config to start from: `init ROBOT --to FILE` (a built-in robot's spec, a random-grid
     example), or `init --urdf FILE --frame NAME` (a complete config for any arm: the chain to the
     frame, the other joints locked, the URDF's effort/velocity limits as actuators). Map it with `map FILE`."""
-    if urdf is None:
+    if urdf is None and mjcf is None:
         if robot is None or to is None:
             raise InputError("give ROBOT --to FILE, or --urdf FILE --frame NAME", "init")
         path = api.write_starter(robot, to, force)
         typer.echo(f"wrote {path}; edit it, then run `python -m pipeline map {path}`")
         return
     if robot is not None:
-        raise InputError("give ROBOT or --urdf, not both", "init")
+        raise InputError("give ROBOT or --urdf/--mjcf, not both", "init")
+    if urdf is not None and mjcf is not None:
+        raise InputError("give --urdf or --mjcf, not both", "init")
+    a = locals()
+    _print_init(_init_arm(a, xacro_arg=tuple(xacro_arg or ()), package_path=tuple(package_path or ())))
+
+
+def _init_arm(a: dict[str, Any], *, xacro_arg: tuple[str, ...], package_path: tuple[str, ...]) -> Any:
+    """``init --urdf`` (a URDF or a .xacro file) or ``init --mjcf`` from the command's arguments
+    ``a``: the API's result record."""
+    form = "V[,V...]"
+    efforts = tuple(api.parse_numbers(a["effort"], "--effort", None, "efforts", form)) if a["effort"] else ()
+    speeds = tuple(api.parse_numbers(a["max_speed"], "--max-speed", None, "speeds", form)) if a["max_speed"] else ()
+    common = {
+        "frame": a["frame"],
+        "to": a["to"],
+        "root": a["root"],
+        "locks": tuple(_locks(a["lock"])),
+        "free": tuple(a["free"] or ()),
+        "samples": a["samples"],
+        "force": a["force"],
+        "repair_inertia": a["repair_inertia"],
+        "effort": efforts,
+        "max_speed": speeds,
+    }
+    if a["mjcf"] is not None:
+        return api.init_mjcf(a["mjcf"], **common)
+    return api.init_urdf(
+        a["urdf"], srdf=a["srdf"], rotor=a["rotor"], xacro_args=xacro_arg, package_paths=package_path, **common
+    )
+
+
+def _locks(lock: list[str] | None) -> list[tuple[str, float]]:
+    """``--lock NAME=VALUE`` items as (name, value) pairs."""
     locks = []
     for item in lock or []:
         name, sep, value = item.partition("=")
@@ -302,18 +368,19 @@ def init_cmd(
         if not vals:
             raise InputError(f"expected NAME=VALUE (rad or m), got {item!r}", "--lock")
         locks.append((name, vals[0]))
-    path, summary = api.init_urdf(
-        urdf,
-        frame=frame,
-        to=to,
-        root=root,
-        locks=tuple(locks),
-        free=tuple(free or ()),
-        samples=samples,
-        srdf=srdf,
-        force=force,
-    )
-    typer.echo(f"wrote {path}: {summary}; map it: dcmap map {path}")
+    return locks
+
+
+def _print_init(res: Any) -> None:
+    """The chain (stdout), the notes (stderr, unless ``--quiet``) and warnings (stderr), and the
+    summary line of ``init --urdf``."""
+    for line in res.chain:
+        typer.echo(line)
+    for line in res.notes:
+        note(line)
+    for line in res.warnings:
+        typer.echo(f"warning: {line}", err=True)
+    typer.echo(f"wrote {res.path}: {res.summary}; map it: dcmap map {res.path}")
 
 
 # The other command groups register on the same app, after the core commands (help order).

@@ -62,7 +62,7 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings: Payload
         "jacobian": _rows(d.jacobian[k]),
         "transmission": _rows(cap.robot.transmission),
         "op_point": _vec(d.op_point[k]),
-        "actuators": _actuators(cap.actuators),
+        "actuators": _actuators(cap.actuators, cap.robot.motor_units),
         "singular": bool(dce.singular[k]),
         "cond_j": _f(dce.cond_j[k]),
         "gravity_feasible": bool(dce.gravity_feasible[k]),
@@ -98,10 +98,13 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings: Payload
     return out
 
 
-def _actuators(acts: ActuatorSet) -> dict[str, object]:
-    """The actuator set's names and parameters (peak_torque N·m, max_speed rad/s, rotor_inertia kg·m², mass kg)."""
+def _actuators(acts: ActuatorSet, units: tuple[tuple[str, str], ...]) -> dict[str, object]:
+    """The actuator set's names and parameters (peak_torque N·m or N, max_speed rad/s or m/s, as
+    ``units`` says per motor; rotor_inertia kg·m², mass kg)."""
     return {
         "names": acts.names,
+        "peak_torque_unit": [u[0] for u in units],
+        "max_speed_unit": [u[1] for u in units],
         "peak_torque": _vec(acts.peak_torque),
         "max_speed": _vec(acts.max_speed),
         "rotor_inertia": _vec(acts.rotor_inertia),

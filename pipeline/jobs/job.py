@@ -44,10 +44,11 @@ from pipeline.model.robot import Payload, Robot
 class RobotSpec:
     """A resolved robot, rebuilt on a worker without any file: the URDF as text (XML), the
     operational frame, task rows, transmission G (n × n), the default actuators, the payload
-    table (kg, m, kg·m²) of the spec, the redundancy mode and the locked joints (rad or m)."""
+    table (kg, m, kg·m²) of the spec, the redundancy mode, the locked joints (rad or m) and whether
+    invalid inertia tensors that matter to the chain are repaired (``robot.repair_inertia``)."""
 
     name: str
-    urdf_xml: str
+    urdf_xml: str | bytes
     frame: str
     task_rows: tuple[int, ...]
     transmission: tuple[tuple[float, ...], ...]
@@ -58,12 +59,13 @@ class RobotSpec:
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
     frame_type: str | None = None
+    repair_inertia: bool = False
 
     @classmethod
     def of(cls, robot: Robot) -> RobotSpec:
         return cls(
             name=robot.name,
-            urdf_xml=Path(robot.urdf).read_text(),
+            urdf_xml=Path(robot.urdf).read_bytes(),
             frame=robot.frame_name,
             task_rows=tuple(robot.task_rows),
             transmission=tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
@@ -74,6 +76,7 @@ class RobotSpec:
             redundancy=robot.redundancy,
             locked_joints=tuple(robot.locked_joints),
             frame_type=robot.frame_type,
+            repair_inertia=robot.repair_inertia,
         )
 
     def build(self) -> Robot:
@@ -82,7 +85,9 @@ class RobotSpec:
         from pipeline.model.robot import urdf_model, with_payload
         from pipeline.model.urdf_load import resolve_frame
 
-        model, _, info = urdf_model(self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source)
+        model, _, info = urdf_model(
+            self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source, repair=self.repair_inertia
+        )
         frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
             model = with_payload(model, frame_id, self.payload, self.source)

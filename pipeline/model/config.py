@@ -407,7 +407,8 @@ def _parse_tables(raw: dict, path: Path) -> RunConfig:
         acc_limit=_acc_limit(raw.get("retime"), rob.n, src),
         place=None if raw.get("place") is None else place_from_table(raw["place"], src),
         warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
-        notes=tuple(
+        notes=rob.notes
+        + tuple(
             f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
             "the link inertia only"
             for s in sets
@@ -424,7 +425,13 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     path = Path(config) if config else spec_path(robot)
     if config and not path.is_file():
         raise ConfigError("config file not found", str(path))
-    raw = read_toml(path)
+    return config_from_raw(read_toml(path), path)
+
+
+def config_from_raw(raw: dict, path: Path) -> RunConfig:
+    """The run configuration of the parsed TOML ``raw`` of file ``path``, checked as
+    :func:`load_config` checks a file (relative paths resolve against its folder; the file itself
+    is not read: ``init`` checks its text before writing it)."""
     for k in raw:
         if k not in TABLES:
             raise ConfigError(f"unknown table; expected {', '.join(sorted(TABLES))}", str(path), k)
