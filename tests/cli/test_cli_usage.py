@@ -7,6 +7,7 @@ import re
 import pytest
 
 from pipeline import __version__
+from tests.helpers import ROOT
 
 USAGE_MISTAKES = [
     ["map"],  # missing robot
@@ -80,9 +81,17 @@ def test_every_command_has_quiet(cli):
         assert "--quiet" in cli(c, "--help").stdout, c
 
 
-def test_shell_completion_is_available(cli):
-    r = cli("--show-completion", env={"SHELL": "/bin/bash"})
-    assert r.returncode == 0 and "complete" in r.stdout.lower()
+def test_shell_completion_is_available():
+    """A bash user's ``--show-completion``. Typer finds the shell from the process tree, so the
+    command runs in a real process whose parent is bash (``; true`` keeps bash from exec-ing it),
+    whatever runs the suite (make's sh, CI's bash)."""
+    import shlex
+    import subprocess
+    import sys
+
+    cmd = f"{shlex.quote(sys.executable)} -m pipeline --show-completion; true"
+    r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert "complete" in r.stdout.lower(), r.stderr
 
 
 @pytest.mark.parametrize("argv", [["robots"], ["map", "no-such-robot"], ["--version"]])

@@ -18,6 +18,7 @@ from pipeline.jobs.maps import run_map
 from pipeline.model.config import load_config
 from pipeline.model.taskgrid import matrix_to_quat
 from tests.helpers import task_config
+from tests.helpers.collision_reference import brute_force
 from tests.helpers.kinematics import fk, rot_angle
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -128,9 +129,13 @@ def test_an_approximate_geometry_is_polished_to_the_tolerance(robots):
 def test_ik_completeness_of_the_ur5_through_the_map(robots, tmp_path):
     """Issue 25's completeness check for the UR5 (ik = "auto": the closed form): poses FK(q_s) of
     regular configurations as a poses file, mapped; ≥ 99.5 % reached, q_s among the branches of
-    ≥ 99 %."""
+    ≥ 99 %. The map keeps only branches proven collision-free (issue 35: the UR5 URDF has collision
+    meshes), so the q_s are those clear of the arm's own body by Pinocchio's ``computeDistances``
+    on every pair (tests/helpers/collision_reference.py)."""
     rob = robots["ur5"]
-    q = regular_sample(rob, 400, 7)
+    q = regular_sample(rob, 800, 7)
+    q = q[~brute_force(rob.urdf, q, "convex", scene=False, margin=0.0)[1]][:400]
+    assert len(q) >= 300
     P, R = fk(rob, q)
     quat = matrix_to_quat(R)
     cols = dict(zip(["x", "y", "z", "qx", "qy", "qz", "qw"], np.column_stack([P, quat]).T))
