@@ -10,7 +10,8 @@ pairs to check, resolved once on the client and sent with the job (workers open 
 - **Pairs** (:func:`pairs_to_check`): every pair of shapes that can move relative to each other,
   minus the pairs of adjacent bodies (one moving joint apart: links fused by fixed or locked joints
   are one body) and the SRDF's ``<disable_collisions>`` with ``reason="Adjacent"`` (every entry with
-  ``[scene] srdf_all_reasons = true``). Shapes of the root body are not paired with the scene (they
+  ``[scene] srdf_all_reasons = true``), and the URDF's own ``<disable_collisions reason="MJCF
+  exclude">`` (an MJCF's ``<contact><exclude>``, written by ``init --mjcf``). Shapes of the root body are not paired with the scene (they
   do not move relative to it).
 - **Bounding spheres** (:attr:`Shape.spheres`): the shape's box (its own, or the axis-aligned box of
   its vertices, in the shape frame) cut into k <= 4 slabs along its longest side, each slab's
@@ -263,6 +264,25 @@ def srdf_disabled(path: str | None, all_reasons: bool) -> set[frozenset[str]]:
     return out
 
 
+#: The ``reason`` of a ``<disable_collisions>`` that the URDF itself carries, written by ``init
+#: --mjcf`` from the MJCF's ``<contact><exclude>`` (:mod:`pipeline.model.mjcf_geoms`).
+URDF_EXCLUDE = "MJCF exclude"
+
+
+def urdf_excluded(xml: str) -> set[frozenset[str]]:
+    """The link pairs of the URDF's own ``<disable_collisions reason="MJCF exclude">`` (children
+    of ``<robot>``): always applied, being the model author's exclusions, not a sampled guess."""
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError:
+        return set()
+    return {
+        frozenset((e.get("link1", ""), e.get("link2", "")))
+        for e in root.iterfind("disable_collisions")
+        if e.get("reason") == URDF_EXCLUDE
+    }
+
+
 def pairs_to_check(shapes: tuple[Shape, ...], parents: list[int], disabled: set[frozenset[str]]) -> np.ndarray:
     """(P, 2) shape index pairs a < b: bodies that move relative to each other, not adjacent
     (``parents[j]`` the parent joint of joint j), not disabled; robot shapes on a moving joint
@@ -292,7 +312,8 @@ def collision_model(model: pin.Model, xml: str, urdf: str, scene: Scene, package
     if not robot:
         return None
     shapes = robot + scene_shapes(scene)
-    pairs = pairs_to_check(shapes, list(model.parents), srdf_disabled(scene.srdf, scene.srdf_all_reasons))
+    disabled = srdf_disabled(scene.srdf, scene.srdf_all_reasons) | urdf_excluded(xml)
+    pairs = pairs_to_check(shapes, list(model.parents), disabled)
     return CollisionModel(shapes=shapes, pairs=pairs, margin=scene.margin, meshes=scene.meshes, base=scene.base.matrix)
 
 

@@ -26,8 +26,11 @@ rest of dcmap reads as any other (:func:`read_mjcf`).
 - **Speeds**: MJCF has none; the caller gives ``max_speed`` (``init --max-speed``).
 
 Actuator defaults are looked up under the actuator's own tag (``<default><position .../>``);
-transmissions other than ``joint`` (tendons, sites) are ignored with a note. Missing mesh files do
-not matter: the generated URDF has no visual geometry (a recording draws frames).
+transmissions other than ``joint`` (tendons, sites) are ignored with a note. The generated URDF
+has no visual geometry (a recording draws frames); it has a ``<collision>`` element for every
+colliding geom on its body's link, and the ``<contact><exclude>`` pairs
+(:mod:`pipeline.model.mjcf_geoms`, :func:`collisions_of`). A missing mesh file does not stop
+``init``: that geom is left out with a note.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ import numpy as np
 import pinocchio as pin
 
 from pipeline.errors import RobotSpecError
+from pipeline.model.mjcf_geoms import GeomContext, body_collisions, excludes_xml, local_pose, mesh_assets, nums
 from pipeline.model.urdf_tree import MAX_URDF_BYTES, check_name
 
 #: Actuator tags that are servos (a bias term): no force limit unless ``forcerange`` says one.
@@ -82,18 +86,6 @@ def _bool(text: str | None, given: bool, src: str, key: str) -> bool:
     raise RobotSpecError(f"expected true, false or auto, got {text!r}", src, key)
 
 
-def _nums(text: str | None, count: int, src: str, key: str) -> tuple[float, ...] | None:
-    if text is None:
-        return None
-    try:
-        vals = tuple(float(x) for x in text.split())
-    except ValueError:
-        vals = ()
-    if len(vals) < count or not all(math.isfinite(v) for v in vals):
-        raise RobotSpecError(f"expected {count} finite number(s), got {text!r}", src, key)
-    return vals
-
-
 class Defaults:
     """The ``<default>`` classes of an MJCF document: {class: (parent, {tag: attributes})}."""
 
@@ -132,7 +124,7 @@ def _joint(el: ET.Element, attrs: dict[str, str], degrees: bool, src: str) -> Mj
     kind = attrs.get("type", "hinge")
     if kind not in ("hinge", "slide"):
         raise RobotSpecError(f"a {kind} joint: only hinge and slide joints can be mapped (lock or remove it)", src, key)
-    rng = _nums(attrs.get("range"), 2, src, f"{key}: range")
+    rng = nums(attrs.get("range"), 2, src, f"{key}: range")
     limited = _bool(attrs.get("limited"), rng is not None, src, f"{key}: limited")
     if limited and rng is None:
         raise RobotSpecError("limited but no range", src, key)
@@ -142,10 +134,10 @@ def _joint(el: ET.Element, attrs: dict[str, str], degrees: bool, src: str) -> Mj
         raise RobotSpecError(f"range: expected lo <= hi, got {attrs.get('range')!r}", src, key)
     if r is None and kind == "slide":
         raise RobotSpecError("an unlimited slide joint: give its range (m)", src, key)
-    frc_r = _nums(attrs.get("actuatorfrcrange"), 2, src, f"{key}: actuatorfrcrange")
+    frc_r = nums(attrs.get("actuatorfrcrange"), 2, src, f"{key}: actuatorfrcrange")
     frc_lim = _bool(attrs.get("actuatorfrclimited"), frc_r is not None, src, f"{key}: actuatorfrclimited")
     frc = min(abs(frc_r[0]), abs(frc_r[1])) if (frc_lim and frc_r) else math.inf
-    (arm,) = _nums(attrs.get("armature", "0"), 1, src, f"{key}: armature") or (0.0,)
+    (arm,) = nums(attrs.get("armature", "0"), 1, src, f"{key}: armature") or (0.0,)
     if arm < 0:
         raise RobotSpecError(f"armature: expected >= 0, got {arm!r}", src, key)
     return MjcfJoint(name, kind, r, arm, frc)
@@ -185,15 +177,15 @@ def read_joints(root: ET.Element, src: str) -> dict[str, MjcfJoint]:
 def _actuator_force(el: ET.Element, attrs: dict[str, str], src: str) -> float:
     """F of one actuator [N·m or N, before its gear] (module docstring); inf if it gives no limit."""
     key = f"actuator {el.get('name') or el.get('joint')}"
-    fr = _nums(attrs.get("forcerange"), 2, src, f"{key}: forcerange")
+    fr = nums(attrs.get("forcerange"), 2, src, f"{key}: forcerange")
     if _bool(attrs.get("forcelimited"), fr is not None, src, f"{key}: forcelimited") and fr:
         return min(abs(fr[0]), abs(fr[1]))
     motor = el.tag == "motor" or (
         el.tag == "general" and attrs.get("biastype", "none") == "none" and attrs.get("gaintype", "fixed") == "fixed"
     )
-    cr = _nums(attrs.get("ctrlrange"), 2, src, f"{key}: ctrlrange")
+    cr = nums(attrs.get("ctrlrange"), 2, src, f"{key}: ctrlrange")
     if motor and _bool(attrs.get("ctrllimited"), cr is not None, src, f"{key}: ctrllimited") and cr:
-        gain = 1.0 if el.tag == "motor" else (_nums(attrs.get("gainprm", "1"), 1, src, f"{key}: gainprm") or (1.0,))[0]
+        gain = 1.0 if el.tag == "motor" else (nums(attrs.get("gainprm", "1"), 1, src, f"{key}: gainprm") or (1.0,))[0]
         return abs(gain) * min(abs(cr[0]), abs(cr[1]))
     return math.inf
 
@@ -212,7 +204,7 @@ def torque_limits(root: ET.Element, joints: dict[str, MjcfJoint], src: str) -> t
             continue
         if target not in joints:
             raise RobotSpecError(f"no joint named {target!r}", src, f"actuator {el.get('name')}")
-        (gear,) = (_nums(attrs.get("gear", "1"), 1, src, f"actuator {el.get('name')}: gear") or (1.0,))[:1]
+        (gear,) = (nums(attrs.get("gear", "1"), 1, src, f"actuator {el.get('name')}: gear") or (1.0,))[:1]
         sums[target] = sums.get(target, 0.0) + abs(gear) * _actuator_force(el, attrs, src)
     return {n: min(j.frc, sums.get(n, math.inf)) for n, j in joints.items()}, notes
 
@@ -225,12 +217,13 @@ def _origin(M: pin.SE3) -> str:
     return f'<origin xyz="{_vec(M.translation)}" rpy="{_vec(pin.rpy.matrixToRpy(M.rotation))}"/>'
 
 
-def _link(name: str, inertia: pin.Inertia | None) -> str:
+def _link(name: str, inertia: pin.Inertia | None, inner: str = "") -> str:
+    """A URDF link: its inertial (none when massless) and ``inner`` (collision elements)."""
     if inertia is None or inertia.mass == 0:
-        return f"  <link name={_q(name)}/>"
+        return f"  <link name={_q(name)}>{inner}</link>" if inner else f"  <link name={_q(name)}/>"
     In = [[float(x) for x in row] for row in inertia.inertia]
     return (
-        f"  <link name={_q(name)}><inertial>"
+        f"  <link name={_q(name)}>{inner}<inertial>"
         f'<origin xyz="{_vec(inertia.lever)}" rpy="0 0 0"/>'
         f'<mass value="{float(inertia.mass)!r}"/><inertia ixx="{In[0][0]!r}" iyy="{In[1][1]!r}" izz="{In[2][2]!r}" '
         f'ixy="{In[0][1]!r}" ixz="{In[0][2]!r}" iyz="{In[1][2]!r}"/></inertial></link>'
@@ -255,25 +248,6 @@ def _joint_xml(model: pin.Model, data: pin.Data, i: int, j: MjcfJoint, effort: f
     )
 
 
-def _local(el: ET.Element, degrees: bool, src: str) -> pin.SE3:
-    """An element's placement in its body from ``pos`` and ``quat`` (w x y z) or ``euler``
-    (MuJoCo's default sequence xyz, intrinsic: R = Rx Ry Rz, in the compiler's angle unit)."""
-    key = f"site {el.get('name')}"
-    pos = np.array(_nums(el.get("pos", "0 0 0"), 3, src, f"{key}: pos") or (0.0, 0.0, 0.0))[:3]
-    if el.get("quat") is not None:
-        w, x, y, z = (_nums(el.get("quat"), 4, src, f"{key}: quat") or (1.0, 0.0, 0.0, 0.0))[:4]
-        R = pin.Quaternion(w, x, y, z).normalized().matrix()
-    elif el.get("euler") is not None:
-        a = np.array((_nums(el.get("euler"), 3, src, f"{key}: euler") or (0.0, 0.0, 0.0))[:3])
-        a = a * (math.pi / 180 if degrees else 1.0)
-        R = pin.utils.rotate("x", a[0]) @ pin.utils.rotate("y", a[1]) @ pin.utils.rotate("z", a[2])
-    elif any(el.get(k) is not None for k in ("axisangle", "xyaxes", "zaxis")):
-        raise RobotSpecError("orientation: give quat or euler (axisangle, xyaxes, zaxis are not read)", src, key)
-    else:
-        R = np.eye(3)
-    return pin.SE3(R, pos)
-
-
 def site_placements(root: ET.Element, model: pin.Model, src: str) -> dict[str, tuple[int, pin.SE3]]:
     """{site: (parent joint, placement in that joint's frame)}: the site's body frame (Pinocchio
     places bodies right) composed with the site's own pos/quat. Pinocchio's parser places a site
@@ -288,7 +262,7 @@ def site_placements(root: ET.Element, model: pin.Model, src: str) -> dict[str, t
             if not name or not model.existFrame(body.get("name") or "", pin.FrameType.BODY):
                 continue
             bf = model.frames[model.getFrameId(body.get("name"), pin.FrameType.BODY)]
-            out[name] = (bf.parentJoint, bf.placement * _local(site, degrees, src))
+            out[name] = (bf.parentJoint, bf.placement * local_pose(site.attrib, degrees, src, f"site {name}"))
     return out
 
 
@@ -299,14 +273,19 @@ def urdf_text(
     speed: dict[str, float],
     name: str,
     sites: dict[str, tuple[int, pin.SE3]] | None = None,
+    collisions: MjcfCollisions | None = None,
+    world_bodies: dict[str, pin.SE3] | None = None,
 ) -> str:
     """The URDF of Pinocchio's MJCF ``model`` (module docstring): limits from ``joints``, efforts
-    [N·m or N] and speeds [rad/s or m/s] per joint, every body and site a massless fixed link."""
+    [N·m or N] and speeds [rad/s or m/s] per joint, every body and site a massless fixed link;
+    ``collisions`` (:class:`MjcfCollisions`) on their links, ``world_bodies`` {body: world pose}
+    as links fixed to the world."""
+    coll = collisions.links if collisions else {}
     data = model.createData()
     pin.computeJointJacobians(model, data, pin.neutral(model))
     out = [
         f'<?xml version="1.0"?>\n<!-- written by dcmap from an MJCF file -->\n<robot name={_q(name)}>',
-        '  <link name="world"/>',
+        _link("world", None, coll.get("world", "")),
     ]
     used = {"world"}
     for i in range(1, model.njoints):
@@ -320,12 +299,77 @@ def urdf_text(
         used.add(f.name)
         joint, placement = (sites or {}).get(f.name, (f.parentJoint, f.placement))
         parent = "world" if joint == 0 else f"{model.names[joint]}__link"
-        out.append(_link(f.name, None))
+        out.append(_link(f.name, None, coll.get(f.name, "")))
         out.append(
             f'  <joint name={_q(f.name + "__fixed")} type="fixed"><parent link={_q(parent)}/><child link={_q(f.name)}/>'
             f"{_origin(placement)}</joint>"
         )
-    return "\n".join(out) + "\n</robot>\n"
+    for b, M in (world_bodies or {}).items():
+        out.append(_link(b, None, coll.get(b, "")))
+        out.append(
+            f'  <joint name={_q(b + "__fixed")} type="fixed"><parent link="world"/><child link={_q(b)}/>{_origin(M)}</joint>'
+        )
+    tail = [collisions.excludes] if collisions and collisions.excludes else []
+    return "\n".join(out + tail) + "\n</robot>\n"
+
+
+@dataclass(frozen=True)
+class MjcfCollisions:
+    """The collision part of the URDF: ``links`` {URDF link: its ``<collision>`` elements},
+    ``welded`` {body: its pose in the world} for bodies with no joint between them and the world
+    (Pinocchio's parser reads only the first body tree, so obstacle bodies are placed here),
+    ``excludes`` the ``<disable_collisions>`` elements, and notes."""
+
+    links: dict[str, str]
+    welded: dict[str, pin.SE3]
+    excludes: str
+    notes: tuple[str, ...]
+
+
+def collisions_of(root: ET.Element, path: Path, src: str) -> MjcfCollisions:
+    """:class:`MjcfCollisions` of every body with colliding geoms (the worldbody's on ``world``),
+    defaults resolved as for joints (:mod:`pipeline.model.mjcf_geoms`)."""
+    comp = root.find("compiler")
+    degrees = (comp.get("angle", "degree") if comp is not None else "degree") == "degree"
+    defaults = Defaults(root)
+    ctx = GeomContext(degrees, mesh_assets(root, path, defaults.attrs, src), src)
+    out: dict[str, str] = {}
+    welded: dict[str, pin.SE3] = {}
+    notes: list[str] = []
+
+    def walk(body: ET.Element, link: str | None, cls: str | None, pose: pin.SE3 | None) -> None:
+        cls = body.get("childclass") or cls
+        xml, n = body_collisions(body, link or "", cls, defaults.attrs, ctx)
+        if xml and link is None:
+            n = [f"{src}: an unnamed body's geoms are left out of the collision geometry"]
+        elif xml and link is not None:
+            out[link] = xml
+        notes.extend(n)
+        if pose is not None and link is not None:
+            welded[link] = pose
+        for ch in body.findall("body"):
+            moves = ch.find("joint") is not None or ch.find("freejoint") is not None
+            sub = None if (pose is None or moves) else pose * local_pose(ch.attrib, degrees, src, f"body {ch.get('name')}")
+            walk(ch, ch.get("name"), cls, sub)
+
+    wb = root.find("worldbody")
+    if wb is not None:
+        walk(wb, "world", None, pin.SE3.Identity())
+    return MjcfCollisions(out, welded, excludes_xml(root), tuple(notes))
+
+
+def _world_bodies(model: pin.Model, coll: MjcfCollisions, src: str) -> tuple[dict[str, pin.SE3], list[str]]:
+    """The bodies with collision geometry that Pinocchio's model lacks: {body: world pose} for
+    those welded to the world, and a note for each other one (left out)."""
+    extra, notes = {}, []
+    for name in coll.links:
+        if name == "world" or model.existFrame(name, pin.FrameType.BODY):
+            continue
+        if name in coll.welded:
+            extra[name] = coll.welded[name]
+        else:
+            notes.append(f"{src}: body {name}: not in Pinocchio's model: its geoms are left out of the collision geometry")
+    return extra, notes
 
 
 def _root(path: Path, src: str, key: str) -> ET.Element:
@@ -368,4 +412,7 @@ def read_mjcf(path: Path, src: str, max_speed: dict[str, float] | None = None, k
     name = root.get("model") or path.stem
     effort = {n: (v if math.isfinite(v) else 0.0) for n, v in limits.items()}
     sites = site_placements(root, model, src)
-    return MjcfArm(name, joints, limits, urdf_text(model, joints, effort, max_speed or {}, name, sites), tuple(notes))
+    coll = collisions_of(root, path, src)
+    world, dropped = _world_bodies(model, coll, src)
+    urdf = urdf_text(model, joints, effort, max_speed or {}, name, sites, coll, world)
+    return MjcfArm(name, joints, limits, urdf, tuple(notes) + coll.notes + tuple(dropped))
