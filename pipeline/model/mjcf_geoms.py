@@ -12,8 +12,8 @@ brought as MJCF is collision-checked like one brought as URDF.
   (urdfdom refuses ``<capsule>``), and this is Pinocchio's extension that turns the named cylinder
   into a coal ``Capsule`` (radius r, cylinder part 2h, half-spheres at both ends). A tool that
   ignores the extension sees the cylinder without its caps. ``fromto`` (capsule, cylinder, box)
-  gives the centre (the midpoint), the z axis (MuJoCo's minimal rotation of z onto the segment) and
-  h = half the segment. ``mesh``: the asset's file resolved against ``<compiler meshdir>`` (else
+  gives the centre (the midpoint), the z axis (MuJoCo's: along p1 − p2, the minimal rotation) and
+  h = half the segment (a box's x and y half extents are then both ``size[0]``, as MuJoCo compiles it). ``mesh``: the asset's file resolved against ``<compiler meshdir>`` (else
   ``assetdir``, else the MJCF's folder), absolute in the URDF, with the asset's ``scale``; MuJoCo
   keeps the file's coordinates in the geom frame, so the geom's pose is the mesh's.
 - **Pose**: the geom's ``pos`` and ``quat``, ``euler`` or ``axisangle`` in its body (as for sites).
@@ -86,7 +86,8 @@ def local_pose(attrs: Mapping[str, str], degrees: bool, src: str, key: str) -> p
 
 
 def _fromto(attrs: Mapping[str, str], src: str, key: str) -> tuple[pin.SE3, float] | None:
-    """(pose, half-length [m]) of a ``fromto`` segment p1 → p2: centre ½(p1 + p2), z along p2 − p1."""
+    """(pose, half-length [m]) of a ``fromto`` segment p1 → p2: centre ½(p1 + p2), z along p1 − p2
+    by the minimal rotation (MuJoCo's compiled frame, measured against ``geom_xmat``)."""
     ft = nums(attrs.get("fromto"), 6, src, f"{key}: fromto")
     if ft is None:
         return None
@@ -94,7 +95,7 @@ def _fromto(attrs: Mapping[str, str], src: str, key: str) -> tuple[pin.SE3, floa
     length = float(np.linalg.norm(b - a))
     if length == 0:
         raise RobotSpecError("fromto: expected two distinct points", src, key)
-    R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), (b - a) / length).matrix()
+    R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), (a - b) / length).matrix()
     return pin.SE3(np.asarray(R), 0.5 * (a + b)), 0.5 * length
 
 
@@ -157,13 +158,13 @@ def geometry(kind: str, attrs: Mapping[str, str], ctx: GeomContext, key: str) ->
         xml, note = _mesh_geometry(attrs, ctx, key)
         return xml, pin.SE3.Identity(), note
     ft = _fromto(attrs, ctx.src, key) if kind in ("capsule", "cylinder", "box") else None
-    need = {"sphere": 1, "box": 2 if ft else 3, "capsule": 1 if ft else 2, "cylinder": 1 if ft else 2}[kind]
+    need = {"sphere": 1, "box": 1 if ft else 3, "capsule": 1 if ft else 2, "cylinder": 1 if ft else 2}[kind]
     size = list(nums(attrs.get("size"), need, ctx.src, f"{key}: size") or ())[:need]
     if not size:
         raise RobotSpecError("expected a size", ctx.src, key)
     pose = pin.SE3.Identity() if ft is None else ft[0]
-    if ft is not None:
-        size.append(ft[1])
+    if ft is not None:  # a box's x and y half extents are both size[0] (MuJoCo's compiler)
+        size += [size[0], ft[1]] if kind == "box" else [ft[1]]
     if min(size) <= 0:
         raise RobotSpecError(f"size: expected sizes > 0 (m), got {attrs.get('size')!r}", ctx.src, key)
     if kind == "sphere":

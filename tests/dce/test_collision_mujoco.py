@@ -12,7 +12,6 @@ Configurations within 1e-4 m of contact are left out (the two libraries' toleran
 
 from __future__ import annotations
 
-import struct
 from pathlib import Path
 
 import numpy as np
@@ -21,27 +20,12 @@ import pytest
 from pipeline.dce.collision import check_collisions
 from pipeline.model.config import load_config
 from tests.helpers.collision_reference import three_joint_config
+from tests.helpers.mujoco_reference import mujoco_contacts, write_l_mesh
 
 mujoco = pytest.importorskip("mujoco")
 
 BASE_Z = 0.2
 OBSTACLE = ((0.32, 0.0, 0.45), (0.05, 0.2, 0.1))  # centre (m), half extents (m)
-
-
-def _box_triangles(lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
-    c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    return [c[[a, b, d]] for a, b, _, d in quads] + [c[[b, cc, d]] for _, b, cc, d in quads]
-
-
-def write_l_mesh(path: Path) -> None:
-    """A binary STL: an L (a 0.3 m bar along z and a 0.15 m foot along x at its top), 6 cm thick."""
-    tris = _box_triangles(np.array([-0.03, -0.03, 0.0]), np.array([0.03, 0.03, 0.3]))
-    tris += _box_triangles(np.array([0.03, -0.03, 0.24]), np.array([0.15, 0.03, 0.3]))
-    data = b"\0" * 80 + struct.pack("<I", len(tris))
-    for t in tris:
-        data += struct.pack("<12fH", 0.0, 0.0, 0.0, *t.ravel().tolist(), 0)
-    path.write_bytes(data)
 
 
 INERTIA = 'mass="1" diaginertia="0.01 0.01 0.01"'
@@ -133,14 +117,9 @@ def test_mujoco_contacts_agree_with_collision_free(tmp_path):
     cm = cfg.collision()
     assert cm is not None and {s.kind for s in cm.shapes} >= {"convex", "box", "cylinder", "halfspace"}
     m = mujoco.MjModel.from_xml_string(mjcf(mesh))
-    d = mujoco.MjData(m)
     q = np.random.default_rng(7).uniform(-np.pi, np.pi, (400, 3))
     c = check_collisions(cm, cfg.robot.model, q)
-    contact = np.empty(len(q), dtype=bool)
-    for k, qk in enumerate(q):
-        d.qpos[:] = qk
-        mujoco.mj_forward(m, d)
-        contact[k] = any(d.contact[i].dist < 0 for i in range(d.ncon))
+    contact = np.array([bool(p) for p in mujoco_contacts(m, q)])
     clear = np.abs(c.min_distance) > 1e-4
     assert clear.sum() > 300
     assert contact[clear].any() and (~contact[clear]).any()
