@@ -11,8 +11,8 @@ pairs to check, resolved once on the client and sent with the job (workers open 
   minus the pairs of adjacent bodies (one moving joint apart: links fused by fixed or locked joints
   are one body) and the SRDF's ``<disable_collisions>`` with ``reason="Adjacent"`` (every entry with
   ``[scene] srdf_all_reasons = true``), and the URDF's own ``<disable_collisions reason="MJCF
-  exclude">`` (an MJCF's ``<contact><exclude>``, written by ``init --mjcf``). Shapes of the root body are not paired with the scene (they
-  do not move relative to it).
+  exclude">`` (an MJCF's ``<contact><exclude>``, written by ``init --mjcf``). Shapes of the root
+  body are not paired with the scene (they do not move relative to it).
 - **Bounding spheres** (:attr:`Shape.spheres`): the shape's box (its own, or the axis-aligned box of
   its vertices, in the shape frame) cut into k <= 4 slabs along its longest side, each slab's
   circumscribed sphere: their union covers the shape (k = 1 for a sphere: itself; none for a

@@ -307,7 +307,8 @@ def urdf_text(
     for b, M in (world_bodies or {}).items():
         out.append(_link(b, None, coll.get(b, "")))
         out.append(
-            f'  <joint name={_q(b + "__fixed")} type="fixed"><parent link="world"/><child link={_q(b)}/>{_origin(M)}</joint>'
+            f'  <joint name={_q(b + "__fixed")} type="fixed"><parent link="world"/><child link={_q(b)}/>'
+            f"{_origin(M)}</joint>"
         )
     tail = [collisions.excludes] if collisions and collisions.excludes else []
     return "\n".join(out + tail) + "\n</robot>\n"
@@ -349,7 +350,11 @@ def collisions_of(root: ET.Element, path: Path, src: str) -> MjcfCollisions:
             welded[link] = pose
         for ch in body.findall("body"):
             moves = ch.find("joint") is not None or ch.find("freejoint") is not None
-            sub = None if (pose is None or moves) else pose * local_pose(ch.attrib, degrees, src, f"body {ch.get('name')}")
+            sub = (
+                None
+                if (pose is None or moves)
+                else pose * local_pose(ch.attrib, degrees, src, f"body {ch.get('name')}")
+            )
             walk(ch, ch.get("name"), cls, sub)
 
     wb = root.find("worldbody")
@@ -368,7 +373,9 @@ def _world_bodies(model: pin.Model, coll: MjcfCollisions, src: str) -> tuple[dic
         if name in coll.welded:
             extra[name] = coll.welded[name]
         else:
-            notes.append(f"{src}: body {name}: not in Pinocchio's model: its geoms are left out of the collision geometry")
+            notes.append(
+                f"{src}: body {name}: not in Pinocchio's model: its geoms are left out of the collision geometry"
+            )
     return extra, notes
 
 

@@ -13,9 +13,13 @@ brought as MJCF is collision-checked like one brought as URDF.
   into a coal ``Capsule`` (radius r, cylinder part 2h, half-spheres at both ends). A tool that
   ignores the extension sees the cylinder without its caps. ``fromto`` (capsule, cylinder, box)
   gives the centre (the midpoint), the z axis (MuJoCo's: along p1 − p2, the minimal rotation) and
-  h = half the segment (a box's x and y half extents are then both ``size[0]``, as MuJoCo compiles it). ``mesh``: the asset's file resolved against ``<compiler meshdir>`` (else
+  h = half the segment (a box's x and y half extents are then both ``size[0]``, as MuJoCo
+  compiles it). ``mesh``: the asset's file resolved against ``<compiler meshdir>`` (else
   ``assetdir``, else the MJCF's folder), absolute in the URDF, with the asset's ``scale``; MuJoCo
   keeps the file's coordinates in the geom frame, so the geom's pose is the mesh's.
+- **Where**: on the URDF link named after the geom's body (``world`` for the worldbody). A body
+  welded to the world in another body tree (an obstacle: Pinocchio's parser reads only the first
+  tree) becomes a link fixed to ``world`` at its pose composed from the worldbody down.
 - **Pose**: the geom's ``pos`` and ``quat``, ``euler`` or ``axisangle`` in its body (as for sites).
 - **Left out with a note**: planes (give ``[scene] floor = true``), ellipsoids, height fields,
   SDFs, a mesh given by inline vertices or whose file is missing (a missing mesh does not stop
@@ -30,7 +34,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr as _q
@@ -40,6 +44,9 @@ import pinocchio as pin
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.collision_geometry import URDF_EXCLUDE as MJCF_EXCLUDE
+
+#: Resolves an element's attributes through the defaults: (element, childclass) -> attributes.
+AttrsOf = Callable[[ET.Element, str | None], dict[str, str]]
 
 #: Geom types converted (MuJoCo's default type is sphere).
 KINDS = ("box", "sphere", "cylinder", "capsule", "mesh")
@@ -107,7 +114,7 @@ class MeshAsset:
     scale: tuple[float, float, float]
 
 
-def mesh_assets(root: ET.Element, path: Path, attrs_of: object, src: str) -> dict[str, MeshAsset]:
+def mesh_assets(root: ET.Element, path: Path, attrs_of: AttrsOf, src: str) -> dict[str, MeshAsset]:
     """{mesh name: :class:`MeshAsset`}: files against ``meshdir`` (else ``assetdir``) relative to
     the MJCF's folder; the name defaults to the file's stem, as in MuJoCo. ``attrs_of`` resolves
     defaults (``Defaults.attrs``)."""
@@ -117,7 +124,7 @@ def mesh_assets(root: ET.Element, path: Path, attrs_of: object, src: str) -> dic
     out = {}
     for asset in root.findall("asset"):
         for m in asset.findall("mesh"):
-            a = attrs_of(m, None)  # type: ignore[operator]
+            a = attrs_of(m, None)
             f = a.get("file")
             name = a.get("name") or (Path(f).stem if f else "")
             sc = (nums(a.get("scale", "1 1 1"), 3, src, f"mesh {name}: scale") or (1.0, 1.0, 1.0))[:3]
@@ -190,12 +197,14 @@ def collision_xml(name: str, attrs: Mapping[str, str], ctx: GeomContext, key: st
     return f"<collision name={_q(name)}>{origin}<geometry>{geo}</geometry></collision>", ""
 
 
-def body_collisions(body: ET.Element, link: str, cls: str | None, attrs_of: object, ctx: GeomContext) -> tuple[str, list[str]]:
+def body_collisions(
+    body: ET.Element, link: str, cls: str | None, attrs_of: AttrsOf, ctx: GeomContext
+) -> tuple[str, list[str]]:
     """(the ``<collision>`` elements, and ``<collision_checking>`` for capsules, of one body's
     colliding geoms on URDF link ``link``; notes). ``cls``: the body's childclass in force."""
     parts, caps, notes = [], [], []
     for k, g in enumerate(body.findall("geom")):
-        attrs = attrs_of(g, cls)  # type: ignore[operator]
+        attrs = attrs_of(g, cls)
         if not collides(attrs):
             continue
         name = f"{link}__geom{k}"

@@ -83,7 +83,8 @@ def _write(tmp: Path, text: str = MODEL) -> Path:
 
 def _init_and_map(tmp: Path, xml: Path) -> tuple[Path, pl.DataFrame]:
     to = tmp / "arm.toml"
-    code, _, err = run_cli(["init", "--mjcf", xml, "--frame", "tip", "--to", to, "--samples", "300", "--max-speed", "3"])
+    args = ["--frame", "tip", "--to", to, "--samples", "300", "--max-speed", "3"]
+    code, _, err = run_cli(["init", "--mjcf", xml, *args])
     assert code == 0, err
     code, _, err = run_cli(["map", to, "--out", tmp / "out", "--scheduler", "sync", "-q"])
     assert code == 0, err
@@ -152,7 +153,8 @@ def test_collision_shapes_are_mujocos_geoms(tmp_path):
         R, p = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g]
         size = m.geom_size[g]
         if kind == "convex":
-            mv = m.mesh_vert[m.mesh_vertadr[m.geom_dataid[g]] : m.mesh_vertadr[m.geom_dataid[g]] + m.mesh_vertnum[m.geom_dataid[g]]]
+            i = m.geom_dataid[g]
+            mv = m.mesh_vert[m.mesh_vertadr[i] : m.mesh_vertadr[i] + m.mesh_vertnum[i]]
             ref = mv @ R.T + p
             got = s.vertices @ W[:3, :3].T + W[:3, 3]
             np.testing.assert_allclose(got.min(axis=0), ref.min(axis=0), atol=1e-6)
