@@ -37,6 +37,7 @@ MODULES = {
         "urdf_tree",
         "urdf_inertia",
         "mjcf",
+        "mjcf_geoms",
         "puma560",
         "planar",
         "actuators",

@@ -265,7 +265,10 @@ def _map_columns(cfg: Path, out: Path) -> pl.DataFrame:
     code, _, err = run_cli(["map", cfg, "--out", out, "--scheduler", "sync", "-q"])
     assert code == 0, err
     df = pl.read_parquet(sorted((out / "capability").glob("part-*.parquet"))).sort("config_id")
-    return df.select([c for c in df.columns if df[c].dtype in (pl.Float64, pl.Float32)])
+    # min_distance: the MJCF written here has no geoms (the URDF's meshes are not copied), so it is
+    # not collision-checked; MJCF collision geometry is tested in tests/model/test_mjcf_collisions.py
+    floats = [c for c in df.columns if df[c].dtype in (pl.Float64, pl.Float32) and c != "min_distance"]
+    return df.select(floats)
 
 
 CASES = {
