@@ -8,7 +8,7 @@ The arm: a base box welded to the world, three hinges (z, y, y), a capsule link 
 ``fromto``, a box link carrying a large *visual* sphere (class ``visual``: contype = conaffinity =
 0; it would touch the base and the obstacle everywhere if it were converted), a last link whose
 class (``childclass``) makes its geom a capsule, with a scaled, turned non-convex mesh from
-``meshdir``; an obstacle box body welded to the world (a second body tree, which Pinocchio's parser
+``meshdir`` and a sphere; an obstacle body (a box and a tilted cylinder) welded to the world (a second body tree, which Pinocchio's parser
 does not read), and ``<exclude body1="l1" body2="l3"/>``: a pair that MuJoCo sees in contact
 without the exclude.
 """
@@ -57,6 +57,7 @@ MODEL = f"""<mujoco model="colarm">
             <joint name="j3" axis="0 1 0" range="-2.8 2.8"/>
             <geom fromto="0 0 0.04 0 0 0.25"/>
             <geom type="mesh" mesh="L" pos="0 0 0.2" axisangle="0 0 1 0.5"/>
+            <geom type="sphere" pos="0.02 0 0.28" size="0.04"/>
             <site name="tip" pos="0 0 0.3"/>
           </body>
         </body>
@@ -64,6 +65,7 @@ MODEL = f"""<mujoco model="colarm">
     </body>
     <body name="obstacle" pos="0.35 0 0.3" euler="0 0 0.3">
       <geom type="box" size="0.05 0.2 0.1"/>
+      <geom type="cylinder" pos="0 0.12 -0.2" euler="0.2 0 0" size="0.03 0.1"/>
     </body>
   </worldbody>
   {EXCLUDE}
@@ -130,8 +132,8 @@ def test_collision_shapes_are_mujocos_geoms(tmp_path):
         ("base", ["box"]),
         ("l1", ["capsule"]),
         ("l2", ["box"]),
-        ("l3", ["capsule", "convex"]),
-        ("obstacle", ["box"]),
+        ("l3", ["capsule", "convex", "sphere"]),
+        ("obstacle", ["box", "cylinder"]),
     ]
     assert "l1|l3" not in {cm.pair_names(p) for p in range(len(cm.pairs))}
     m = mujoco.MjModel.from_xml_path(str(xml))
@@ -146,7 +148,9 @@ def test_collision_shapes_are_mujocos_geoms(tmp_path):
         if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
             continue
         body = m.body(m.geom_bodyid[g]).name
-        kinds = {int(mujoco.mjtGeom.mjGEOM_BOX): "box", int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule"}
+        kinds = {
+            int(getattr(mujoco.mjtGeom, f"mjGEOM_{k.upper()}")): k for k in ("box", "sphere", "cylinder", "capsule")
+        }
         kind = kinds.get(int(m.geom_type[g]), "convex")
         (s,) = [s for s in by_name[body] if s.kind == kind]
         W = (data.oMi[s.joint] if s.joint > 0 else pin.SE3.Identity()).homogeneous @ s.placement
@@ -164,7 +168,9 @@ def test_collision_shapes_are_mujocos_geoms(tmp_path):
         if kind == "box":
             np.testing.assert_allclose(s.params, 2 * size, rtol=1e-12)
             np.testing.assert_allclose(W[:3, :3], R, atol=1e-9)
-        else:  # a capsule: its axis (the turn about it does not matter)
+        elif kind == "sphere":
+            np.testing.assert_allclose(s.params, size[:1], rtol=1e-12)
+        else:  # a capsule or cylinder: its axis (the turn about it does not matter)
             np.testing.assert_allclose(s.params, (size[0], 2 * size[1]), rtol=1e-12)
             np.testing.assert_allclose(W[:3, 2], R[:, 2], atol=1e-9)
 
@@ -176,4 +182,4 @@ def test_unconverted_geoms_are_named_in_notes(tmp_path):
     arm = read_mjcf(_write(tmp_path, text), "arm", {"j1": 3.0, "j2": 3.0, "j3": 3.0})
     assert any("a plane geom is not converted" in n and "floor" in n for n in arm.notes)
     assert any("gone.stl" in n and "missing" in n for n in arm.notes)
-    assert "<mesh" not in arm.urdf and arm.urdf.count("<collision ") == 5
+    assert "<mesh" not in arm.urdf and arm.urdf.count("<collision ") == 7
