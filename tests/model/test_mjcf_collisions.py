@@ -5,12 +5,13 @@ reference) on every configuration of the map's sample, in "convex" mode, leaving
 configurations within 1e-4 m of contact.
 
 The arm: a base box welded to the world, three hinges (z, y, y), a capsule link given by
-``fromto``, a box link carrying a large *visual* sphere (class ``visual``: contype = conaffinity =
-0; it would touch the base and the obstacle everywhere if it were converted), a last link whose
-class (``childclass``) makes its geom a capsule, with a scaled, turned non-convex mesh from
-``meshdir`` and a sphere; an obstacle body (a box and a tilted cylinder) welded to the world (a second body tree, which Pinocchio's parser
-does not read), and ``<exclude body1="l1" body2="l3"/>``: a pair that MuJoCo sees in contact
-without the exclude.
+``fromto``, a ``fromto`` box link carrying a large *visual* sphere (class ``visual``: contype =
+conaffinity = 0; it would touch the base and the obstacle everywhere if it were converted), a last
+link whose class (``childclass``) makes its geom a capsule, with a scaled, turned non-convex mesh
+from ``meshdir`` and a sphere; an obstacle body (a box and a tilted cylinder) welded to the world
+(a second body tree, which Pinocchio's parser does not read), and ``<exclude body1="l1"
+body2="l3"/>``: a pair that MuJoCo sees in contact without the exclude. On the 300 sampled
+configurations (none within 1e-4 m of contact), MuJoCo has 37 in contact and the exclude hides 10.
 """
 
 from __future__ import annotations
