@@ -145,9 +145,10 @@ class GeomContext:
     src: str
 
 
-def collides(attrs: Mapping[str, str]) -> bool:
+def collides(attrs: Mapping[str, str], src: str, key: str) -> bool:
     """The geom collides in MuJoCo's sense used here: ``contype`` and ``conaffinity`` not both 0."""
-    return not (int(float(attrs.get("contype", "1"))) == 0 and int(float(attrs.get("conaffinity", "1"))) == 0)
+    masks = [nums(attrs.get(k, "1"), 1, src, f"{key}: {k}") or (1.0,) for k in ("contype", "conaffinity")]
+    return any(m[0] != 0 for m in masks)
 
 
 def _mesh_geometry(attrs: Mapping[str, str], ctx: GeomContext, key: str) -> tuple[str | None, str]:
@@ -205,10 +206,11 @@ def body_collisions(
     parts, caps, notes = [], [], []
     for k, g in enumerate(body.findall("geom")):
         attrs = attrs_of(g, cls)
-        if not collides(attrs):
+        key = f"body {link}: geom {g.get('name') or k}"
+        if not collides(attrs, ctx.src, key):
             continue
         name = f"{link}__geom{k}"
-        xml, note = collision_xml(name, attrs, ctx, f"body {link}: geom {g.get('name') or k}")
+        xml, note = collision_xml(name, attrs, ctx, key)
         if note:
             notes.append(f"{ctx.src}: {note}")
         if xml:

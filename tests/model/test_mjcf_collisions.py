@@ -9,9 +9,13 @@ The arm: a base box welded to the world, three hinges (z, y, y), a capsule link 
 conaffinity = 0; it would touch the base and the obstacle everywhere if it were converted), a last
 link whose class (``childclass``) makes its geom a capsule, with a scaled, turned non-convex mesh
 from ``meshdir`` and a sphere; an obstacle body (a box and a tilted cylinder) welded to the world
-(a second body tree, which Pinocchio's parser does not read), and ``<exclude body1="l1"
+(a second body tree, which Pinocchio's parser does not read), a ball in the worldbody itself,
+and ``<exclude body1="l1"
 body2="l3"/>``: a pair that MuJoCo sees in contact without the exclude. On the 300 sampled
-configurations (none within 1e-4 m of contact), MuJoCo has 37 in contact and the exclude hides 10.
+configurations (none within 1e-4 m of contact), MuJoCo has 46 in contact and the exclude hides 10.
+The worldbody geom is a ball, not a thin shelf box: MuJoCo 3.17's capsule–box test misses a capsule
+that passes through a thin box with both ends outside (measured: +0.0022 m where coal gives
+−0.083 m and the capsule's axis point at the plate's mid-plane lies inside the box).
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ MODEL = f"""<mujoco model="colarm">
   </default>
   <asset><mesh name="L" file="L.stl" scale="0.5 0.5 0.5"/></asset>
   <worldbody>
+    <geom name="ball" type="sphere" pos="-0.3 0 0.35" size="0.06"/>
     <body name="base">
       <inertial pos="0 0 0" {INERTIA}/>
       <geom type="box" pos="0 0 0.05" size="0.1 0.1 0.05"/>
@@ -135,6 +140,7 @@ def test_collision_shapes_are_mujocos_geoms(tmp_path):
         ("l2", ["box"]),
         ("l3", ["capsule", "convex", "sphere"]),
         ("obstacle", ["box", "cylinder"]),
+        ("world", ["sphere"]),
     ]
     assert "l1|l3" not in {cm.pair_names(p) for p in range(len(cm.pairs))}
     m = mujoco.MjModel.from_xml_path(str(xml))
@@ -183,4 +189,4 @@ def test_unconverted_geoms_are_named_in_notes(tmp_path):
     arm = read_mjcf(_write(tmp_path, text), "arm", {"j1": 3.0, "j2": 3.0, "j3": 3.0})
     assert any("a plane geom is not converted" in n and "floor" in n for n in arm.notes)
     assert any("gone.stl" in n and "missing" in n for n in arm.notes)
-    assert "<mesh" not in arm.urdf and arm.urdf.count("<collision ") == 7
+    assert "<mesh" not in arm.urdf and arm.urdf.count("<collision ") == 8
