@@ -664,15 +664,29 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
     URL; default ``outputs/<robot>/selection``): ``<method>_<tag>.json`` (the report, with its
     provenance: the map's fingerprint and the settings) and ``<method>_<tag>.rrd`` (the Rerun
     recording, written first: the report is the selection's manifest, written last and naming it).
-    Returns the two paths."""
+    Returns the two paths. Holds the ``select`` lock of the folder while it writes
+    (:func:`pipeline.datasets.derived.output_lock`)."""
+    from pipeline.datasets import derived
+    from pipeline.datasets.storage import default_out, out_location, storage_error
+
+    outdir = out_location(out) if out is not None else default_out(str(cfg.path)) / "selection"
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        with derived.output_lock(outdir, "select"):  # one writer per selection folder
+            return _write_selection(sel, cfg, outdir)
+    except OSError as exc:  # a full disk, a path taken: one line
+        raise storage_error(exc, outdir) from None
+
+
+def _write_selection(sel: Selection, cfg: RunConfig, outdir: Location) -> list[Location]:
+    """The body of :func:`write_selection`, under its lock."""
     from pipeline import faults
     from pipeline.datasets import derived
-    from pipeline.datasets.storage import default_out, out_location
     from pipeline.viz.recording import record_selection
 
     problem, optimised = sel.problem, sel.result if sel.method == "optimize" else None
-    outdir = out_location(out) if out is not None else default_out(str(cfg.path)) / "selection"
     path = outdir / f"{sel.method}_{sel.tag}.json"
+    derived.refuse_foreign_selection(path, [path, outdir / f"{sel.method}_{sel.tag}.rrd"])
     doc = sel.to_dict()
     settings = {
         "method": sel.method,

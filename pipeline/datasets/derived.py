@@ -195,11 +195,63 @@ def writes_output(command: str) -> Callable[[F], F]:
             if loc is None or not (isinstance(loc, ObjectPath) or loc.is_dir()):
                 return func(*args, **kwargs)
             with output_lock(loc, command):
+                refuse_foreign(loc, command)
                 return func(*args, **kwargs)
 
         return cast(F, wrapper)
 
     return deco
+
+
+#: The derived outputs (in ``OUT``) a :func:`writes_output` command replaces.
+OUTPUTS = {"stats": ("stats",), "plot": ("figures",), "compare": ("compare",), "report": (REPORT,)}
+
+
+def _outputs_of(out: Location, command: str) -> list[Location]:
+    """What ``command`` replaces in ``out``: :data:`OUTPUTS`; ``record``: the recordings there."""
+    if command == "record":
+        return recordings(out)
+    return [out / rel for rel in OUTPUTS.get(command, ())]
+
+
+def refuse_foreign(out: Location, command: str) -> None:
+    """Refuse (one ``error:`` line, exit 2, nothing touched) a file in the way of ``command``'s
+    outputs that is not provably dcmap's (:func:`in_the_way`): a user's Parquet in ``stats/``,
+    a figure of theirs in ``figures/``, a ``report.html`` or recording whose bytes are not those
+    its manifest lists. An output without a manifest but ``stats/`` (cut short: absent) is the
+    command's to rebuild; in ``stats/`` only dcmap's Parquet is."""
+    for output in _outputs_of(out, command):
+        if not output.exists() or (read_provenance(output) is None and output.name != "stats"):
+            continue
+        foreign = in_the_way(out, output, [])
+        if foreign:
+            _refuse(out, foreign, command)
+
+
+def refuse_foreign_selection(report: Location, planned: Sequence[Location]) -> None:
+    """:func:`refuse_foreign` for a selection (its report is its manifest): with a report in
+    place, every file of ``planned`` there must be the report itself or listed in it with its
+    bytes; a ``report`` that is not dcmap's is foreign. Without a report (absent, or cut short),
+    the files are ``select``'s to replace."""
+    report = _loc(report)
+    if not report.exists():
+        return
+    doc = _doc(report)
+    if not _is_dcmap_json(doc) or not isinstance(doc, dict):
+        _refuse(report.parent, [report], "select")
+    files = (doc.get("provenance") or {}).get("files") or {}
+    foreign = [f for f in planned if f != report and f.exists() and not _as_listed(f, files.get(f.name))]
+    if foreign:
+        _refuse(report.parent, foreign, "select")
+
+
+def _refuse(out: Location, foreign: Sequence[Location], command: str) -> None:
+    more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+    raise OutputError(
+        f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest with those bytes, "
+        "no dcmap metadata); move it away or choose another --out",
+        str(out),
+    )
 
 
 def file_record(path: Location) -> dict:
@@ -223,7 +275,10 @@ def write_output_manifest(out: Location, output: Location, prov: dict, files: Se
     """Write the manifest of a derived output, last: ``prov`` (:func:`provenance`) plus
     ``files``, every file the command wrote (relative to ``out``) with :func:`file_record`.
     Atomic, fsynced, directory fsynced (:func:`pipeline.datasets.storage.write_json_atomic`)."""
+    from pipeline import faults
+
     out = _loc(out)
+    faults.at("derived.before-manifest")  # every file written, the lock held, no manifest yet
     write_provenance(output, {**prov, "files": {_rel(out, f): file_record(f) for f in files}})
 
 
@@ -244,7 +299,10 @@ def write_selection_report(path: Location, doc: dict, files: Sequence[Location])
     the selection output's manifest, naming the files written with it (relative to its folder)."""
     from pipeline.datasets.storage import write_json_atomic
 
+    from pipeline import faults
+
     path = _loc(path)
+    faults.at("derived.before-manifest")
     doc["provenance"]["files"] = {_rel(path.parent, f): file_record(f) for f in files}
     write_json_atomic(doc, path)
 
@@ -534,13 +592,42 @@ def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> 
     folder, those neither listed in its manifest nor Parquet with dcmap's metadata. A user's
     ``check.png``, ``summary.json`` or ``part-my-experiment-2024.parquet`` is one."""
     out, output = _loc(out), _loc(output)
-    listed = _previous(out, output)
-    present = [f for f in planned if f.exists()] + ([] if output.suffix else _own_files(output))
+    prov = read_provenance(output)
+    files = prov.get("files") if prov is not None and _is_dcmap_json(prov) else None
+    listed = files if isinstance(files, dict) else {}
+    pending = _pending(out, output)
+    present = [f for f in planned if f.exists()] + _own_files(output)  # a file output: the file itself
     return [
         f
         for f in dict.fromkeys(present)
-        if _rel(out, f) not in listed and not (f.suffix == ".parquet" and _is_dcmap_parquet(f))
+        if _rel(out, f) not in pending
+        and not _as_listed(f, listed.get(_rel(out, f)))
+        and not (f.suffix == ".parquet" and _is_dcmap_parquet(f))
     ]
+
+
+def _as_listed(f: Location, rec: object) -> bool:
+    """``f`` has the size (and CRC-32) its manifest record ``rec`` gives (None: not listed)."""
+    if not isinstance(rec, dict):
+        return False
+    got = file_record(f)
+    return got["bytes"] == rec.get("bytes") and ("crc32" not in rec or got.get("crc32") == rec["crc32"])
+
+
+def pending_path(output: Location) -> Location:
+    """The journal of a rewrite of ``output`` under way (:func:`rewrite_output`): hidden, beside
+    its manifest (``check/.provenance.json.pending.json``), listing the files it is about to write;
+    removed once the manifest is written. Left by a run cut short, it proves those files are
+    dcmap's, so the same command can replace them."""
+    p = provenance_path(output)
+    return p.with_name("." + p.name + ".pending.json")
+
+
+def _pending(out: Location, output: Location) -> set[str]:
+    """The files (relative to ``out``) a cut-short rewrite of ``output`` journalled."""
+    doc = _doc(pending_path(output))
+    names = doc.get("files") if _is_dcmap_json(doc) and isinstance(doc, dict) else None
+    return {r for r in names if isinstance(r, str)} if isinstance(names, list) else set()
 
 
 @contextmanager
@@ -573,22 +660,24 @@ def _rewrite(
     out: Location, output: Location, prov: dict, planned: Sequence[Location], command: str
 ) -> Iterator[list[Location]]:
     """The body of :func:`rewrite_output` under its lock."""
+    from pipeline.datasets.storage import write_json_atomic
+
     foreign = in_the_way(out, output, planned)
     if foreign:
-        more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
-        raise OutputError(
-            f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, no dcmap "
-            "metadata); move it away or choose another --out",
-            str(out),
-        )
-    old = [out / r for r in sorted(_previous(out, output))]
+        _refuse(out, foreign, command)
+    journal = pending_path(output)
+    mine = _pending(out, output) | {_rel(out, f) for f in planned}
+    old = [out / r for r in sorted(_previous(out, output) | (_pending(out, output) - mine))]
     old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
     drop_output_manifest(output)
+    journal.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic({**prov, "files": sorted(mine)}, journal)  # before any file of the new run
     for f in dict.fromkeys(old):
         f.unlink(missing_ok=True)
     written: list[Location] = []
     yield written
     write_output_manifest(out, output, prov, written)
+    journal.unlink(missing_ok=True)
 
 
 def remove_files(out: Location, files: Sequence[Location]) -> None:

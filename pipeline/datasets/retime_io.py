@@ -3,9 +3,10 @@
 Under ``OUT``: ``retime/part-<set>-000000.parquet`` (:data:`pipeline.datasets.schema.RETIME`, units
 in the field metadata), ``retime/summary.json``, ``retimed.csv`` (``t, q1..qn, qd1..qdn,
 qdd1..qddn`` [s, rad, rad/s, rad/s²]: what ``dcmap check`` reads) and, from the figure,
-``retime.png``/``.svg``. The output's manifest (``retime/provenance.json``, written last, naming
-every file with its size and CRC-32; :func:`pipeline.datasets.derived.write_output_manifest`) is
-removed first: a retime cut short leaves no manifest, never a mix of two runs.
+``retime.png``/``.svg``. Written through the derived-output protocol
+(:func:`pipeline.datasets.derived.rewrite_output`: the ``.retime.lock``, nothing foreign touched, the
+manifest ``retime/provenance.json`` removed first and written last, naming every file with its size
+and CRC-32): a retime cut short leaves no manifest, never a mix of two runs.
 """
 
 from __future__ import annotations
@@ -18,11 +19,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 
-from pipeline.datasets.derived import drop_output_manifest, provenance, write_output_manifest
+from pipeline.datasets.derived import provenance, rewrite_output
 from pipeline.datasets.schema import arrow_schema, retime_columns
 from pipeline.datasets.storage import part_name, write_atomic, write_bytes_atomic, write_json_atomic
 from pipeline.dce.retime import KINDS
-from pipeline.errors import OutputError
 
 if TYPE_CHECKING:
     from pipeline.dce.retime import Retime
@@ -82,22 +82,16 @@ def write_retime(
     ``path.png``/``.svg``. Returns the files written."""
     target = Path(out)
     folder = target / "retime"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        drop_output_manifest(folder)
-        for old in folder.glob("part-*.parquet"):
-            old.unlink()
-    except OSError as exc:
-        raise OutputError(f"cannot write ({exc.strerror or exc})", str(folder)) from None
-    part = folder / part_name(res.actuators.name, 0)
-    write_atomic(retime_table(res, metadata), part)
-    summary = folder / "summary.json"
-    write_json_atomic(res.summary(), summary)
-    csv = target / "retimed.csv"
-    data = retimed_csv(res)
-    write_bytes_atomic(csv, lambda fh: fh.write(data))
-    files: list[Path] = [part, summary, csv]
-    if figure is not None:
-        files += figure(target / "retime")
-    write_output_manifest(target, folder, provenance("-", settings, "dcmap retime"), files)
-    return files
+    part, summary, csv = folder / part_name(res.actuators.name, 0), folder / "summary.json", target / "retimed.csv"
+    planned = [part, summary, csv]
+    planned += [target / "retime.png", target / "retime.svg"] if figure is not None else []
+    prov = provenance("-", settings, "dcmap retime")
+    with rewrite_output(target, folder, prov, planned, "retime") as files:
+        write_atomic(retime_table(res, metadata), part)
+        write_json_atomic(res.summary(), summary)
+        data = retimed_csv(res)
+        write_bytes_atomic(csv, lambda fh: fh.write(data))
+        files += [part, summary, csv]
+        if figure is not None:
+            files += figure(target / "retime")
+    return [Path(str(f)) for f in files]

@@ -19,10 +19,12 @@ import json
 import os
 import shutil
 import signal
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
@@ -30,8 +32,7 @@ from polars.testing import assert_frame_equal
 
 from pipeline.jobs.maprun import MapOptions
 from pipeline.jobs.maps import run_map
-from pipeline.jobs.stats import run_stats
-from tests.helpers import one_line_refusal, small_config, task_config, wait_for_path
+from tests.helpers import ROOT, copy_run, one_line_refusal, run_cli, small_config, small_run, task_config, wait_for_path
 
 pytestmark = pytest.mark.slow
 
@@ -94,26 +95,12 @@ def _map(robot: str, chunk: int) -> Callable[[Path, Path], None]:
     return clean
 
 
-def _map_then_stats(cfg: Path, out: Path) -> None:
-    _map("puma560", 5)(cfg, out)
-    run_stats(out, scheduler="sync")
-
-
 def _nothing(ref: Path, out: Path) -> None:
     pass
 
 
-def _the_map_without_stats(ref: Path, out: Path) -> None:
-    shutil.copytree(ref, out, ignore=shutil.ignore_patterns("stats"))
-
-
 def _map_status(out: Path) -> str:
     return json.loads((out / "manifest.json").read_text())["status"]
-
-
-def _stats_state(out: Path) -> str:
-    """Whole or absent: stats/ counts only with its manifest (written last)."""
-    return "present" if (out / "stats" / "provenance.json").exists() else "absent"
 
 
 def _map_writer(
@@ -149,22 +136,6 @@ WRITERS = [
         18,
         {"capability": BY_CONFIG, "voxels": ["actuator_set", "voxel_id"], "taskspace": ["pose_id", "branch"]},
         24,
-    ),
-    # A derived output (the protocol of pipeline/datasets/derived.py). Not yet in the table's
-    # foreign-file and concurrent-writer columns: its per-output lock is issue 32's other branch.
-    Writer(
-        name="stats",
-        kind="derived",
-        build=_joint_config,
-        clean=_map_then_stats,
-        prepare=_the_map_without_stats,
-        argv=lambda cfg, out: ["stats", "puma560", "--out", out, "--scheduler", "sync", "--quiet"],
-        verify="puma560",
-        keys={"stats": ["actuator_set", "ray"]},
-        write_step="stats.between-sets",
-        fault_at=1,
-        state=_stats_state,
-        after={"kill mid-write": "absent", "full disk": "absent"},
     ),
 ]
 MAPS = [w for w in WRITERS if w.kind == "map"]
@@ -407,3 +378,162 @@ def test_a_worker_sigkilled_at_its_first_task_is_survived(cli, clean, tmp_path, 
     assert (tmp_path / "killed").exists(), "the fault did not fire"
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     _complete_and_verified(cli, w, out, ref)
+
+
+# ---------------------------------------------------------------------------------------------
+# The derived outputs and the named files: one small planar3 map (and its derived outputs) built
+# once, copied per test. Each row reaches ``derived.before-manifest`` (every file written, its
+# lock held, no manifest yet; ``pipeline.datasets.derived``) mid-write.
+
+STEP = "derived.before-manifest"
+PLANAR3_PLACE = 'x = [0.0, 0.1]\ny = [0.0, 0.1]\nstep = 0.1\nz = 0.0\nyaw = [0, 90]\nyaw_step = 90\nunit = "deg"'
+
+
+@dataclass(frozen=True)
+class Derived:
+    """A derived-output writer of the fault table: ``argv(inputs, out)`` its command on the
+    folder ``out`` (the map run for ``in_run`` rows, else a folder of its own); ``manifest``: its
+    manifest (relative to ``out``); ``foreign``: a user's file (relative to ``out``) where it
+    writes, which it must refuse to touch."""
+
+    name: str
+    argv: Callable[[dict, Path], list]
+    manifest: str
+    in_run: bool
+    foreign: str
+
+
+def _traj(path: Path) -> Path:
+    t = np.linspace(0.0, 4.0, 21)  # slow: feasible for the original set
+    q = np.column_stack([0.1 * np.sin(t / 2), 0.5 + 0.02 * t, -0.4 + 0.02 * t])
+    pl.DataFrame({"t": t} | {f"q{j + 1}": q[:, j] for j in range(3)}).write_csv(path)
+    return path
+
+
+DERIVED = [
+    Derived("stats", lambda i, o: ["stats", "planar3", "--out", o, "--scheduler", "sync", "-q"],
+            "stats/provenance.json", True, "stats/part-my-experiment-2024.parquet"),
+    Derived("record", lambda i, o: ["record", "planar3", "--out", o, "-q"],
+            "planar3.rrd.provenance.json", True, "planar3.rrd"),
+    Derived("plot", lambda i, o: ["plot", "planar3", "--out", o, "-q"],
+            "figures/provenance.json", True, "figures/hypersurface_mine.png"),
+    Derived("report", lambda i, o: ["report", o, "-q"], "report.html.provenance.json", True, "report.html"),
+    Derived("compare", lambda i, o: ["compare", o, "--sets", "original,half", "-q"],
+            "compare/provenance.json", True, "compare/part-my-experiment-2024.parquet"),
+    Derived("select", lambda i, o: ["select", i["cfg"], "--method", "heuristic", "--q", "0.3,0.5,-0.4", "--catalog",
+                                    ROOT / "catalogs" / "seed001_table2.csv", "--out", o / "selection", "-q"],
+            "selection/heuristic_single.json", True, "selection/heuristic_single.rrd"),
+    Derived("check", lambda i, o: ["check", i["cfg"], i["traj"], "--out", o, "--actuators", "original", "-q"],
+            "check/provenance.json", False, "check/part-my-experiment-2024.parquet"),
+    Derived("retime", lambda i, o: ["retime", i["cfg"], i["traj"], "--out", o, "--samples", "50", "-q"],
+            "retime/provenance.json", False, "retime/part-my-experiment-2024.parquet"),
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory) -> dict:
+    """The shared planar3 map with every in-run derived output, and the other rows' outputs."""
+    tmp = tmp_path_factory.mktemp("derived")
+    run = small_run(tmp, "planar3", derived=("stats",))
+    inputs = {"run": run, "cfg": run.cfg, "traj": _traj(tmp / "traj.csv"), "tmp": tmp}
+    for d in DERIVED:
+        o = run.out if d.in_run else tmp / d.name
+        r = run_cli(d.argv(inputs, o))
+        assert r.returncode == 0, (d.name, r.stderr)
+        assert (o / d.manifest).exists(), d.name
+    return inputs
+
+
+def _copy(base: dict, d: Derived, dest: Path) -> Path:
+    """``dest``'s copy of the output ``d`` writes into (with ``d``'s old, complete output)."""
+    if d.in_run:
+        return copy_run(base["run"], dest).out
+    shutil.copytree(base["tmp"] / d.name, dest / "out")
+    return dest / "out"
+
+
+def _whole_or_absent(out: Path, d: Derived) -> str:
+    """``absent`` (no manifest) or ``whole`` (every file its manifest lists has the listed size and
+    CRC-32, recomputed here with zlib); anything else fails the test (a mix of old and new)."""
+    p = out / d.manifest
+    if not p.exists():
+        return "absent"
+    doc = json.loads(p.read_text())
+    files = (doc.get("provenance") or doc)["files"]
+    root = p.parent if "provenance" in doc else out
+    for rel, rec in files.items():
+        data = (root / rel).read_bytes()
+        assert len(data) == rec["bytes"] and f"{zlib.crc32(data) & 0xFFFFFFFF:08x}" == rec["crc32"], (d.name, rel)
+    return "whole"
+
+
+def _current(base: dict, d: Derived, out: Path) -> None:
+    """The same command (in-process) completes the output; ``verify`` calls an in-run one current."""
+    r = run_cli(d.argv(base, out))
+    assert r.returncode == 0, r.stderr
+    assert _whole_or_absent(out, d) == "whole"
+    if d.in_run:  # verify calls it current (an output drawn from it may be stale: plot -> report)
+        r = run_cli(["verify", "planar3", "--out", out])
+        output = str(out / d.manifest.replace(".provenance.json", "").replace("/provenance.json", ""))
+        assert not [line for line in (r.stdout + r.stderr).splitlines() if output in line], r.stdout + r.stderr
+        assert r.returncode == 0 or d.name == "plot", r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+def test_a_derived_writer_killed_mid_write_leaves_it_whole_or_absent_and_reruns_to_current(proc_cli, base, tmp_path, d):
+    """A kill between the last file and the manifest: the output is absent (its old manifest went
+    first), never the old manifest over new files; the same command completes it."""
+    out = _copy(base, d, tmp_path)
+    r = proc_cli(*d.argv(base, out), env={"DCMAP_FAULT": f"{STEP}:kill"})
+    assert r.returncode == -9, r.stderr
+    assert _whole_or_absent(out, d) == "absent"
+    _current(base, d, out)
+
+
+@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+def test_a_derived_writer_on_a_full_disk_says_one_line_and_leaves_no_half_output(base, tmp_path, d):
+    """ENOSPC mid-write: one ``error:`` line, exit 2, no manifest over a half-written output."""
+    out = _copy(base, d, tmp_path)
+    line = one_line_refusal(run_cli(d.argv(base, out), env={"DCMAP_FAULT": f"{STEP}:fail"}))
+    assert "no space left on the device" in line, line
+    assert _whole_or_absent(out, d) == "absent"
+    _current(base, d, out)
+
+
+@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+def test_a_derived_writer_refuses_a_foreign_file_in_its_way_and_touches_nothing(base, tmp_path, d):
+    """A user's file where the command writes (not in its manifest, no dcmap metadata): one
+    ``error:`` line naming it, exit 2, every byte of the folder as it was."""
+    out = _copy(base, d, tmp_path)
+    foreign = out / d.foreign
+    foreign.parent.mkdir(parents=True, exist_ok=True)
+    foreign.unlink(missing_ok=True)
+    if foreign.suffix == ".parquet":
+        pl.DataFrame({"a": [1.0, 2.0]}).write_parquet(foreign)
+    else:
+        foreign.write_bytes(b"the user's own file\n")
+    before = _tree(out)
+    line = one_line_refusal(run_cli(d.argv(base, out)))
+    assert Path(d.foreign).name in line and "is not dcmap's" in line, line
+    assert _tree(out) == before
+
+
+@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+def test_a_concurrent_derived_writer_is_refused_naming_the_holder(proc_cli, base, tmp_path, d):
+    """Two writers of one output: the second refuses at once, naming the first (pid); the first
+    completes, whole."""
+    out, marks, go = _copy(base, d, tmp_path), tmp_path / "marks", tmp_path / "go"
+    env = {"DCMAP_FAULT": f"{STEP}@1:pause", "DCMAP_FAULT_DIR": str(marks), "DCMAP_FAULT_RESUME": str(go)}
+    holder = proc_cli.start(*d.argv(base, out), env=env)
+    try:
+        wait_for_path(marks / f"{STEP}.1", holder, "the first writer to hold its lock")
+        line = one_line_refusal(run_cli(d.argv(base, out)))
+        assert f"(pid {holder.pid} " in line, line
+        go.touch()
+        _, err = holder.communicate(timeout=300)
+        assert holder.returncode == 0, err
+    finally:
+        if holder.poll() is None:
+            os.killpg(holder.pid, signal.SIGKILL)
+            holder.wait()
+    assert _whole_or_absent(out, d) == "whole"
