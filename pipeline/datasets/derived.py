@@ -216,9 +216,8 @@ def _outputs_of(out: Location, command: str) -> list[Location]:
 
 def refuse_foreign(out: Location, command: str) -> None:
     """Refuse (one ``error:`` line, exit 2, nothing touched) a file in the way of ``command``'s
-    outputs that is not provably dcmap's (:func:`in_the_way`): a user's Parquet in ``stats/``,
-    a figure of theirs in ``figures/``, a ``report.html`` or recording whose bytes are not those
-    its manifest lists. An output without a manifest but ``stats/`` (cut short: absent) is the
+    outputs that is not provably dcmap's (:func:`in_the_way`): a user's Parquet in ``stats/`` or
+    ``compare/``, a figure of theirs in ``figures/``. An output without a manifest but ``stats/`` (cut short: absent) is the
     command's to rebuild; in ``stats/`` only dcmap's Parquet is."""
     for output in _outputs_of(out, command):
         if not output.exists() or (read_provenance(output) is None and output.name != "stats"):
@@ -230,8 +229,7 @@ def refuse_foreign(out: Location, command: str) -> None:
 
 def refuse_foreign_selection(report: Location, planned: Sequence[Location]) -> None:
     """:func:`refuse_foreign` for a selection (its report is its manifest): with a report in
-    place, every file of ``planned`` there must be the report itself or listed in it with its
-    bytes; a ``report`` that is not dcmap's is foreign. Without a report (absent, or cut short),
+    place, every file of ``planned`` there must be the report itself or listed in it; a ``report`` that is not dcmap's is foreign. Without a report (absent, or cut short),
     the files are ``select``'s to replace."""
     report = _loc(report)
     if not report.exists():
@@ -248,7 +246,7 @@ def refuse_foreign_selection(report: Location, planned: Sequence[Location]) -> N
 def _refuse(out: Location, foreign: Sequence[Location], command: str) -> None:
     more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
     raise OutputError(
-        f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest with those bytes, "
+        f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, "
         "no dcmap metadata); move it away or choose another --out",
         str(out),
     )
@@ -607,11 +605,9 @@ def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> 
 
 
 def _as_listed(f: Location, rec: object) -> bool:
-    """``f`` has the size (and CRC-32) its manifest record ``rec`` gives (None: not listed)."""
-    if not isinstance(rec, dict):
-        return False
-    got = file_record(f)
-    return got["bytes"] == rec.get("bytes") and ("crc32" not in rec or got.get("crc32") == rec["crc32"])
+    """``f`` is listed in its output's manifest (``rec``: its record there, None when not): the
+    output's own, damaged or not (its next run repairs it)."""
+    return isinstance(rec, dict)
 
 
 def pending_path(output: Location) -> Location:

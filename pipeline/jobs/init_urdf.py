@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.errors import OutputError, RobotSpecError
+from pipeline.jobs.starter import staged_config
 from pipeline.model.actuators import Actuator
 from pipeline.model.robot import MAX_FACET_SUBSETS, TASK_ROWS, erd_root
 from pipeline.model.urdf_load import UrdfInfo, UrdfJoint, build_model, parse_urdf
@@ -428,14 +429,11 @@ def write_urdf_starter(opts: InitOptions) -> tuple[Path, str]:
         + "\n"
         + _grid_table(samples, max(100, -(-samples // 4)), info, joints)
     )
-    _write(to, text)  # removed again below if the scaled tables or the check fail
-    try:
-        text += "\n" + _scaled_tables(load_config(str(to)), joints)
-        _write(to, text)
-        load_config(str(to))  # the config must load (a failure here is ours, not the user's)
-    except BaseException:
-        to.unlink(missing_ok=True)
-        raise
+    with staged_config(to) as tmp:  # replaces ``to`` only once the config loads: a failure leaves the old file
+        _write(tmp, text)
+        text += "\n" + _scaled_tables(load_config(str(tmp)), joints)
+        _write(tmp, text)
+        load_config(str(tmp))  # the config must load (a failure here is ours, not the user's)
     summary = (
         f"{len(joints)} joints ({', '.join(j.name for j in joints)}), {len(locked)} locked, task "
         f"{','.join(task[0])}, {samples} configurations"
@@ -449,8 +447,4 @@ def _name(text: str) -> str:
 
 
 def _write(to: Path, text: str) -> None:
-    try:
-        to.parent.mkdir(parents=True, exist_ok=True)
-        to.write_text(text)
-    except OSError as exc:
-        raise OutputError(f"cannot write ({exc.strerror or exc})", str(to), "--to") from None
+    to.write_text(text)  # the staged file (:func:`pipeline.jobs.starter.staged_config`)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from pipeline.errors import OutputError
@@ -126,10 +129,31 @@ def write_starter(robot: str, to: Path, force: bool = False) -> Path:
         if table not in raw:
             text = text.rstrip() + "\n\n" + example
     text = HEADER.format(robot=robot, to=to, source=src.resolve()) + "\n" + text.lstrip()
+    with staged_config(to) as tmp:
+        tmp.write_text(text)
+        load_config(str(tmp))  # the starter must be a valid config (a bug here is ours, not the user's)
+    return to
+
+
+@contextmanager
+def staged_config(to: Path) -> Iterator[Path]:
+    """The one write of a config file ``init`` makes: the block writes (and checks) the hidden
+    sibling ``.STEM.tmp-PID.toml`` that replaces ``to`` (fsynced, renamed) only when the block
+    ends without an exception, so a failing, full or killed ``init --force`` leaves the old
+    ``to``. A storage failure is one line (exit 2)."""
+    from pipeline import faults
+    from pipeline.datasets.storage import fsync_dir, storage_error
+
+    tmp = to.with_name(f".{to.stem}.tmp-{os.getpid()}.toml")
     try:
         to.parent.mkdir(parents=True, exist_ok=True)
-        to.write_text(text)
+        yield tmp
+        faults.at("init.before-rename")  # the new file whole, not yet in place
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, to)
+        fsync_dir(to.parent)
     except OSError as exc:
-        raise OutputError(f"cannot write ({exc.strerror or exc})", str(to), "--to") from None
-    load_config(str(to))  # the starter must be a valid config (a bug here is ours, not the user's)
-    return to
+        raise storage_error(exc, to) from None
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -394,13 +394,14 @@ class Derived:
     """A derived-output writer of the fault table: ``argv(inputs, out)`` its command on the
     folder ``out`` (the map run for ``in_run`` rows, else a folder of its own); ``manifest``: its
     manifest (relative to ``out``); ``foreign``: a user's file (relative to ``out``) where it
-    writes, which it must refuse to touch."""
+    writes, which it must refuse to touch (None: its output is one file, listed in its manifest:
+    nothing else is in its way)."""
 
     name: str
     argv: Callable[[dict, Path], list]
     manifest: str
     in_run: bool
-    foreign: str
+    foreign: str | None
 
 
 def _traj(path: Path) -> Path:
@@ -414,15 +415,15 @@ DERIVED = [
     Derived("stats", lambda i, o: ["stats", "planar3", "--out", o, "--scheduler", "sync", "-q"],
             "stats/provenance.json", True, "stats/part-my-experiment-2024.parquet"),
     Derived("record", lambda i, o: ["record", "planar3", "--out", o, "-q"],
-            "planar3.rrd.provenance.json", True, "planar3.rrd"),
+            "planar3.rrd.provenance.json", True, None),
     Derived("plot", lambda i, o: ["plot", "planar3", "--out", o, "-q"],
             "figures/provenance.json", True, "figures/hypersurface_mine.png"),
-    Derived("report", lambda i, o: ["report", o, "-q"], "report.html.provenance.json", True, "report.html"),
+    Derived("report", lambda i, o: ["report", o, "-q"], "report.html.provenance.json", True, None),
     Derived("compare", lambda i, o: ["compare", o, "--sets", "original,half", "-q"],
             "compare/provenance.json", True, "compare/part-my-experiment-2024.parquet"),
     Derived("select", lambda i, o: ["select", i["cfg"], "--method", "heuristic", "--q", "0.3,0.5,-0.4", "--catalog",
                                     ROOT / "catalogs" / "seed001_table2.csv", "--out", o / "selection", "-q"],
-            "selection/heuristic_single.json", True, "selection/heuristic_single.rrd"),
+            "selection/heuristic_single.json", True, "selection/heuristic_single.json"),
     Derived("check", lambda i, o: ["check", i["cfg"], i["traj"], "--out", o, "--actuators", "original", "-q"],
             "check/provenance.json", False, "check/part-my-experiment-2024.parquet"),
     Derived("retime", lambda i, o: ["retime", i["cfg"], i["traj"], "--out", o, "--samples", "50", "-q"],
@@ -500,10 +501,11 @@ def test_a_derived_writer_on_a_full_disk_says_one_line_and_leaves_no_half_output
     _current(base, d, out)
 
 
-@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+@pytest.mark.parametrize("d", [d for d in DERIVED if d.foreign], ids=lambda d: d.name)
 def test_a_derived_writer_refuses_a_foreign_file_in_its_way_and_touches_nothing(base, tmp_path, d):
     """A user's file where the command writes (not in its manifest, no dcmap metadata): one
     ``error:`` line naming it, exit 2, every byte of the folder as it was."""
+    assert d.foreign is not None
     out = _copy(base, d, tmp_path)
     foreign = out / d.foreign
     foreign.parent.mkdir(parents=True, exist_ok=True)
@@ -537,3 +539,82 @@ def test_a_concurrent_derived_writer_is_refused_naming_the_holder(proc_cli, base
             os.killpg(holder.pid, signal.SIGKILL)
             holder.wait()
     assert _whole_or_absent(out, d) == "whole"
+
+
+# ---------------------------------------------------------------------------------------------
+# The named files: `init` (a config) and `query --output` (a Parquet file). A named file is one
+# atomic replace, so a concurrent writer has nothing to mix (the last rename wins): no lock, no
+# concurrent column. The fault step is the moment the new file is whole beside the old one.
+
+
+@dataclass(frozen=True)
+class Named:
+    """A writer of one named file: ``argv(inputs, file)``, its fault ``step``, and ``loads(file)``
+    (the complete new file is what the command promises: a config that loads, a Parquet file)."""
+
+    name: str
+    argv: Callable[[dict, Path], list]
+    step: str
+    loads: Callable[[Path], object]
+
+
+def _load(p: Path) -> object:
+    from pipeline.api import load_config
+
+    return load_config(str(p))
+
+
+NAMED = [
+    Named("init", lambda i, f: ["init", "planar3", "--to", f, "--force"], "init.before-rename", _load),
+    Named("init-urdf", lambda i, f: ["init", "--urdf", "erd:ur_description/urdf/ur3_robot.urdf", "--frame", "tool0",
+                                     "--to", f, "--force", "-q"], "init.before-rename", _load),
+    Named("query-output", lambda i, f: ["query", i["run"].out, "SELECT config_id FROM capability", "--format",
+                                        "parquet", "--output", f.with_suffix(".parquet")], "atomic.before-rename",
+          lambda f: pl.read_parquet(f.with_suffix(".parquet"))),
+]  # fmt: skip
+
+
+def _old_file(tmp: Path, n: Named) -> Path:
+    """The file ``n`` replaces, with the user's old bytes (its name as ``n`` writes it)."""
+    f = tmp / "precious.toml"
+    target = f.with_suffix(".parquet") if n.name == "query-output" else f
+    target.write_bytes(b"the user's old file\n")
+    return f
+
+
+@pytest.mark.parametrize("fault", ["kill", "fail"])
+@pytest.mark.parametrize("n", NAMED, ids=lambda n: n.name)
+def test_a_named_file_killed_or_full_keeps_the_old_file_and_reruns_to_the_new(proc_cli, base, tmp_path, n, fault):
+    """``init --urdf … --to precious.toml --force`` that failed removed ``precious.toml``. Now a
+    kill or a full disk while the new file is written leaves the old bytes, and the same command
+    then replaces it whole."""
+    f = _old_file(tmp_path, n)
+    target = f.with_suffix(".parquet") if n.name == "query-output" else f
+    r = proc_cli(*n.argv(base, f), env={"DCMAP_FAULT": f"{n.step}:{fault}"})
+    if fault == "kill":
+        assert r.returncode == -9, r.stderr
+    else:
+        assert "no space left on" in one_line_refusal(r).lower()
+    assert target.read_bytes() == b"the user's old file\n"
+    r = run_cli(n.argv(base, f))
+    assert r.returncode == 0, r.stderr
+    n.loads(f)
+    assert [p.name for p in tmp_path.iterdir() if ".tmp-" in p.name and fault == "fail"] == []
+
+
+@pytest.mark.parametrize("n", [n for n in NAMED if n.name.startswith("init")], ids=lambda n: n.name)
+def test_init_refuses_an_existing_file_without_force_and_touches_nothing(base, tmp_path, n):
+    f = _old_file(tmp_path, n)
+    line = one_line_refusal(run_cli([a for a in n.argv(base, f) if a != "--force"]))
+    assert "exists; use --force" in line, line
+    assert f.read_bytes() == b"the user's old file\n"
+
+
+def test_query_output_into_the_run_is_refused_and_touches_nothing(base, tmp_path):
+    """``query … --output RUN/manifest.json`` replaced the run's manifest with Parquet."""
+    run = copy_run(base["run"], tmp_path)
+    before = _tree(run.out)
+    argv = ["query", run.out, "SELECT config_id FROM capability", "--format", "parquet", "--output"]
+    line = one_line_refusal(run_cli([*argv, run.out / "manifest.json"]))
+    assert "inside the map run folder" in line, line
+    assert _tree(run.out) == before

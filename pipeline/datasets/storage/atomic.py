@@ -39,7 +39,7 @@ from typing import BinaryIO, cast
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline import jsonio
+from pipeline import faults, jsonio
 from pipeline.datasets.storage.errors import _fs_error
 from pipeline.datasets.storage.location import DATASETS, Location
 from pipeline.datasets.storage.lock import _pid_alive
@@ -116,6 +116,7 @@ def atomic_file(path: Location, durable: bool = True) -> Iterator[Path]:
         if durable:
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
+        faults.at("atomic.before-rename")  # the new file whole beside the old one, not yet in place
         if path.is_dir():
             raise IsADirectoryError(errno.EISDIR, "Is a directory", str(path))
         os.replace(tmp, path)
