@@ -340,6 +340,8 @@ def retime_file(
     cfg = resolve_target(config).load_config()
     res = _retime_file(cfg, trajectory, FileOptions(actuator_set, stages, payload, acc_limit, out), draw)
     return RetimeResult(_as(Retime, res.retime), res.out, res.files)
+
+
 @dataclass(frozen=True)
 class PlaceResult:
     """What :func:`place` did: ``candidates``, the ``place/`` rows (one per candidate base pose,

@@ -36,11 +36,14 @@ Rules:
   settings or results, the output is stale (:func:`inputs_problem`): ``stats --allow-partial`` on
   3 of 10 parts, and the figures drawn from them, are stale once the map has its 10. (Older
   outputs recorded ``map_parts``, the names only; still read.)
-- One writer per output: ``stats``, ``record``, ``plot``, ``report``, ``compare`` and ``check``
-  hold an exclusive lock (``OUT/.<command>.lock``, :func:`output_lock`) while they write; a
-  second writer is refused, one line naming the holder's pid and host.
-- ``check`` writes through :func:`rewrite_output` (the protocol as one block: lock, nothing
-  foreign touched, old manifest and files removed first, manifest last).
+- One writer per output: ``stats``, ``record``, ``plot``, ``report``, ``compare``, ``voxels``,
+  ``select``, ``check``, ``place`` and ``retime`` hold an exclusive lock (``OUT/.<command>.lock``,
+  :func:`output_lock`) while they write; a second writer is refused, one line naming the
+  holder's pid and host. Under the lock, a file in the way that is not dcmap's is refused
+  (:func:`refuse_foreign`, :func:`refuse_foreign_selection`, :func:`in_the_way`).
+- ``check``, ``place`` and ``retime`` write through :func:`rewrite_output` (the protocol as one
+  block: lock, nothing foreign touched, old manifest and files removed first, the files about to
+  be written journalled (:func:`pending_path`), manifest last).
 - ``map --overwrite`` removes only dcmap's files (:func:`overwrite_plan`).
 - ``record``, ``plot``, ``show`` (and ``query`` naming ``stats``) refuse a stale input
   (:func:`require_fresh`): exit 2, one line naming the stale output and the command that
@@ -217,8 +220,8 @@ def _outputs_of(out: Location, command: str) -> list[Location]:
 def refuse_foreign(out: Location, command: str) -> None:
     """Refuse (one ``error:`` line, exit 2, nothing touched) a file in the way of ``command``'s
     outputs that is not provably dcmap's (:func:`in_the_way`): a user's Parquet in ``stats/`` or
-    ``compare/``, a figure of theirs in ``figures/``. An output without a manifest but ``stats/`` (cut short: absent) is the
-    command's to rebuild; in ``stats/`` only dcmap's Parquet is."""
+    ``compare/``, a figure of theirs in ``figures/``. An output without a manifest (cut short:
+    absent) is the command's to rebuild, but in ``stats/`` only dcmap's Parquet is."""
     for output in _outputs_of(out, command):
         if not output.exists() or (read_provenance(output) is None and output.name != "stats"):
             continue
@@ -229,8 +232,9 @@ def refuse_foreign(out: Location, command: str) -> None:
 
 def refuse_foreign_selection(report: Location, planned: Sequence[Location]) -> None:
     """:func:`refuse_foreign` for a selection (its report is its manifest): with a report in
-    place, every file of ``planned`` there must be the report itself or listed in it; a ``report`` that is not dcmap's is foreign. Without a report (absent, or cut short),
-    the files are ``select``'s to replace."""
+    place, every file of ``planned`` there must be the report itself or listed in it; a
+    ``report`` that is not dcmap's is foreign. Without a report (absent, or cut short), the
+    files are ``select``'s to replace."""
     report = _loc(report)
     if not report.exists():
         return
@@ -295,9 +299,8 @@ def add_to_output_manifest(out: Location, output: Location, files: Sequence[Loca
 def write_selection_report(path: Location, doc: dict, files: Sequence[Location]) -> None:
     """Write a selection report (JSON, ``doc["provenance"]`` from :func:`provenance`), last: it is
     the selection output's manifest, naming the files written with it (relative to its folder)."""
-    from pipeline.datasets.storage import write_json_atomic
-
     from pipeline import faults
+    from pipeline.datasets.storage import write_json_atomic
 
     path = _loc(path)
     faults.at("derived.before-manifest")

@@ -1,16 +1,25 @@
-"""The writers through one fault table (issue 32): the map (joint and task-space) and ``stats`` (a
-derived output), killed mid-write and on a full disk; the maps also with a foreign file in the way
-and a concurrent writer; and the output protocol's promises that go with them: an unchanged
-``--overwrite`` touches nothing, three flipped bytes are caught, a worker SIGKILLed mid-run is
-survived.
+"""Every writing command through one fault table (issue 32): kill mid-write, a full disk, a foreign
+file in the way, a concurrent writer; and the output protocol's promises that go with them.
 
-The table is data: :data:`WRITERS` (one :class:`Writer` per writing command: how to run it, the
-``pipeline.faults`` step it reaches between two part writes and while it holds its lock, what its
-output must say after each fault) times :data:`FAULTS`. Another writing command (record, plot,
-report, compare, check, voxels, select, init, query --output) joins by adding a row with its
-fault step, once it goes through the output protocol; ``stats`` joins the foreign-file and
-concurrent-writer columns with its per-output lock. Faults are events (``DCMAP_FAULT``), never
-sleeps; the writer runs in its own process (a kill must kill it).
+- The map (joint and task-space, :data:`WRITERS`): killed and on a full disk between two part
+  writes, then resumed equal to a clean run; a foreign file in the way of ``--overwrite``; a
+  concurrent writer; an unchanged ``--overwrite`` touches nothing; three flipped bytes are
+  caught; a worker SIGKILLed mid-run is survived.
+- The derived outputs (:data:`DERIVED`: stats, record, plot, report, compare, select, check,
+  place, retime) at ``derived.before-manifest`` (every file written, the lock held, no manifest
+  yet), on one small planar3 map built once (copied per test): killed, the output is whole or
+  absent (its manifest checked against the files' CRC-32 here) and the same command completes it,
+  ``verify`` calling it current; a full disk is one ``error:`` line, exit 2, no half output with
+  a manifest; a user's file in the way is refused, every byte untouched; a second writer is
+  refused naming the first's pid.
+- The named files (:data:`NAMED`: ``init ROBOT --to F --force``, ``init --urdf``, ``query
+  --output``) killed or full before their rename keep the old bytes and re-run to the new file;
+  ``init`` without ``--force`` and ``query --output`` inside a run refuse, touching nothing. A
+  named file is one rename: no concurrent column.
+
+Not in the table: ``voxels`` (its figures are added to ``plot``'s manifest in ``figures/``
+without removing it first; docs/reliability.md). Faults are events (``DCMAP_FAULT``), never
+sleeps; a killed or paused writer runs in its own process (``proc_cli``), the others in-process.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ from polars.testing import assert_frame_equal
 from pipeline.jobs.maprun import MapOptions
 from pipeline.jobs.maps import run_map
 from tests.helpers import ROOT, copy_run, one_line_refusal, run_cli, small_config, small_run, task_config, wait_for_path
+from tests.helpers.placement import place_config
 
 pytestmark = pytest.mark.slow
 
@@ -40,7 +50,6 @@ TASK_GRID = (
     '[grid]\nkind = "task"\nbox = { x = [0.3, 0.5], y = [-0.1, 0.1], z = [0.0, 0.2], step = 0.1 }\n'
     'orientations = "any"\norientation_count = 2\nseeds = 4\n'
 )
-
 
 
 @pytest.fixture
@@ -386,7 +395,7 @@ def test_a_worker_sigkilled_at_its_first_task_is_survived(cli, clean, tmp_path, 
 # lock held, no manifest yet; ``pipeline.datasets.derived``) mid-write.
 
 STEP = "derived.before-manifest"
-PLANAR3_PLACE = 'x = [0.0, 0.1]\ny = [0.0, 0.1]\nstep = 0.1\nz = 0.0\nyaw = [0, 90]\nyaw_step = 90\nunit = "deg"'
+PLACE = 'x = [-0.3, -0.2]\ny = [0.0, 0.1]\nstep = 0.1\nz = 0.0\nyaw = [0, 90]\nyaw_step = 90\nunit = "deg"'  # 8 bases
 
 
 @dataclass(frozen=True)
@@ -426,6 +435,9 @@ DERIVED = [
             "selection/heuristic_single.json", True, "selection/heuristic_single.json"),
     Derived("check", lambda i, o: ["check", i["cfg"], i["traj"], "--out", o, "--actuators", "original", "-q"],
             "check/provenance.json", False, "check/part-my-experiment-2024.parquet"),
+    Derived("place", lambda i, o: ["place", i["place_cfg"], ROOT / "configs" / "place" / "puma560_cell_task.csv",
+                                   "--out", o, "--no-figure", "-q"],
+            "place/provenance.json", False, "place/part-my-experiment-2024.parquet"),
     Derived("retime", lambda i, o: ["retime", i["cfg"], i["traj"], "--out", o, "--samples", "50", "-q"],
             "retime/provenance.json", False, "retime/part-my-experiment-2024.parquet"),
 ]  # fmt: skip
@@ -436,7 +448,8 @@ def base(tmp_path_factory) -> dict:
     """The shared planar3 map with every in-run derived output, and the other rows' outputs."""
     tmp = tmp_path_factory.mktemp("derived")
     run = small_run(tmp, "planar3", derived=("stats",))
-    inputs = {"run": run, "cfg": run.cfg, "traj": _traj(tmp / "traj.csv"), "tmp": tmp}
+    place_cfg = place_config(tmp, "puma560", PLACE, '[[points]]\nname = "transfer"\nacc_lin = 4.0\npayload = 1.0')
+    inputs = {"run": run, "cfg": run.cfg, "traj": _traj(tmp / "traj.csv"), "tmp": tmp, "place_cfg": place_cfg}
     for d in DERIVED:
         o = run.out if d.in_run else tmp / d.name
         r = run_cli(d.argv(inputs, o))
