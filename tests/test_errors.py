@@ -95,6 +95,8 @@ def test_every_exception_raised_in_pipeline_is_a_dcmap_error():
         ("datasets/storage/errors.py", "storage_error"),
         ("jobs/stats.py", "storage_error"),
         ("datasets/derived.py", "storage_error"),
+        ("api.py", "storage_error"),
+        ("jobs/starter.py", "storage_error"),
     }
     root = Path(pipeline.__file__).resolve().parent
     bad = []

@@ -59,7 +59,7 @@ import json
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any, TypeVar, cast
+from typing import Any, NoReturn, TypeVar, cast
 
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, open_input, out_location, part_names
@@ -247,7 +247,7 @@ def refuse_foreign_selection(report: Location, planned: Sequence[Location]) -> N
         _refuse(report.parent, foreign, "select")
 
 
-def _refuse(out: Location, foreign: Sequence[Location], command: str) -> None:
+def _refuse(out: Location, foreign: Sequence[Location], command: str) -> NoReturn:
     more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
     raise OutputError(
         f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, "
