@@ -207,7 +207,13 @@ def writes_output(command: str) -> Callable[[F], F]:
 
 
 #: The derived outputs (in ``OUT``) a :func:`writes_output` command replaces.
-OUTPUTS = {"stats": ("stats",), "plot": ("figures",), "compare": ("compare",), "report": (REPORT,)}
+OUTPUTS = {
+    "stats": ("stats",),
+    "plot": ("figures",),
+    "voxels": ("figures",),
+    "compare": ("compare",),
+    "report": (REPORT,),
+}
 
 
 def _outputs_of(out: Location, command: str) -> list[Location]:
@@ -294,6 +300,28 @@ def add_to_output_manifest(out: Location, output: Location, files: Sequence[Loca
         return
     prov["files"].update({_rel(out, f): file_record(f) for f in files})
     write_provenance(output, prov)
+
+
+@contextmanager
+def extend_output(out: Location, output: Location, prov: dict) -> Iterator[list[Location]]:
+    """Add files to the derived output ``output`` that another command owns too (``voxels``'
+    figures in ``plot``'s ``figures/``), whole or absent: its manifest is removed first, the block
+    writes its files (atomically) and appends them to the list it is given, and the manifest is
+    written last, listing the files it listed before (their records as they were) and the new
+    ones; a new output gets ``prov`` (:func:`provenance`). A run cut short leaves no manifest:
+    the output is absent, never the old manifest over new files."""
+    from pipeline import faults
+
+    out, output = _loc(out), _loc(output)
+    old = read_provenance(output)
+    base = old if old is not None and _is_dcmap_json(old) and isinstance(old.get("files"), dict) else prov
+    before = {r: rec for r, rec in (base.get("files") or {}).items() if r in _previous(out, output)}
+    drop_output_manifest(output)
+    written: list[Location] = []
+    yield written
+    faults.at("derived.before-manifest")
+    files = {r: rec for r, rec in before.items() if (out / r).exists()}
+    write_provenance(output, {**base, "files": files | {_rel(out, f): file_record(f) for f in written}})
 
 
 def write_selection_report(path: Location, doc: dict, files: Sequence[Location]) -> None:

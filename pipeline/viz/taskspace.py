@@ -98,21 +98,17 @@ def voxel_slices(
 
     plt = style()
     figdir = out / "figures"
-    written: list[Location] = []
     robot = man.robot or ""
-    for a, b, c, want in (("x", "z", "y", y), ("x", "y", "z", z)):
-        at = _layer(df[c].to_numpy(), want)
-        sl = df.filter((pl.col(c) - at).abs() < 1e-9)
-        title = f"{robot} ({s}): {aggregate}, {a}-{b} slice at {c} = {at:.3g} m"
-        fig = _heat(plt, sl, a, b, aggregate, unit, title)
-        tag = f"{at:+.3f}".replace(".", "p").replace("+", "").replace("-", "m")
-        written += save(fig, figdir / f"taskspace_{aggregate}_{s}_{a}{b}_{c}{tag}")
-        plt.close(fig)
-    if derived.read_provenance(figdir) is not None:  # plot's figures/: listed in its manifest beside them
-        derived.add_to_output_manifest(out, figdir, written)
-    else:
-        prov = derived.provenance(man.fingerprint, {"taskspace": aggregate}, "taskspace figures")
-        derived.write_output_manifest(out, figdir, prov, written)
+    prov = derived.provenance(man.fingerprint, {"taskspace": aggregate}, "taskspace figures")
+    with derived.extend_output(out, figdir, prov) as written:  # plot's figures/: listed beside them
+        for a, b, c, want in (("x", "z", "y", y), ("x", "y", "z", z)):
+            at = _layer(df[c].to_numpy(), want)
+            sl = df.filter((pl.col(c) - at).abs() < 1e-9)
+            title = f"{robot} ({s}): {aggregate}, {a}-{b} slice at {c} = {at:.3g} m"
+            fig = _heat(plt, sl, a, b, aggregate, unit, title)
+            tag = f"{at:+.3f}".replace(".", "p").replace("+", "").replace("-", "m")
+            written += save(fig, figdir / f"taskspace_{aggregate}_{s}_{a}{b}_{c}{tag}")
+            plt.close(fig)
     return written
 
 

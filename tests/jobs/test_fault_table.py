@@ -5,8 +5,8 @@ file in the way, a concurrent writer; and the output protocol's promises that go
   writes, then resumed equal to a clean run; a foreign file in the way of ``--overwrite``; a
   concurrent writer; an unchanged ``--overwrite`` touches nothing; three flipped bytes are
   caught; a worker SIGKILLed mid-run is survived.
-- The derived outputs (:data:`DERIVED`: stats, record, plot, report, compare, select, check,
-  place, retime) at ``derived.before-manifest`` (every file written, the lock held, no manifest
+- The derived outputs (:data:`DERIVED`: stats, record, plot, report, compare, select, voxels,
+  check, place, retime) at ``derived.before-manifest`` (every file written, the lock held, no manifest
   yet), on one small planar3 map built once (copied per test): killed, the output is whole or
   absent (its manifest checked against the files' CRC-32 here) and the same command completes it,
   ``verify`` calling it current; a full disk is one ``error:`` line, exit 2, no half output with
@@ -17,8 +17,7 @@ file in the way, a concurrent writer; and the output protocol's promises that go
   ``init`` without ``--force`` and ``query --output`` inside a run refuse, touching nothing. A
   named file is one rename: no concurrent column.
 
-Not in the table: ``voxels`` (its figures are added to ``plot``'s manifest in ``figures/``
-without removing it first; docs/reliability.md). Faults are events (``DCMAP_FAULT``), never
+Faults are events (``DCMAP_FAULT``), never
 sleeps; a killed or paused writer runs in its own process (``proc_cli``), the others in-process.
 """
 
@@ -41,7 +40,17 @@ from polars.testing import assert_frame_equal
 
 from pipeline.jobs.maprun import MapOptions
 from pipeline.jobs.maps import run_map
-from tests.helpers import ROOT, copy_run, one_line_refusal, run_cli, small_config, small_run, task_config, wait_for_path
+from tests.helpers import (
+    ROOT,
+    Run,
+    copy_run,
+    one_line_refusal,
+    run_cli,
+    small_config,
+    small_run,
+    task_config,
+    wait_for_path,
+)
 from tests.helpers.placement import place_config
 
 pytestmark = pytest.mark.slow
@@ -411,6 +420,7 @@ class Derived:
     manifest: str
     in_run: bool
     foreign: str | None
+    robot: str = "planar3"  # the map it reads: planar3's, or the task-space map's (voxels)
 
 
 def _traj(path: Path) -> Path:
@@ -433,6 +443,8 @@ DERIVED = [
     Derived("select", lambda i, o: ["select", i["cfg"], "--method", "heuristic", "--q", "0.3,0.5,-0.4", "--catalog",
                                     ROOT / "catalogs" / "seed001_table2.csv", "--out", o / "selection", "-q"],
             "selection/heuristic_single.json", True, "selection/heuristic_single.json"),
+    Derived("voxels", lambda i, o: ["voxels", "puma560_task", "--out", o, "-q"], "figures/provenance.json", True,
+            "figures/taskspace_mine.png", robot="puma560_task"),
     Derived("check", lambda i, o: ["check", i["cfg"], i["traj"], "--out", o, "--actuators", "original", "-q"],
             "check/provenance.json", False, "check/part-my-experiment-2024.parquet"),
     Derived("place", lambda i, o: ["place", i["place_cfg"], ROOT / "configs" / "place" / "puma560_cell_task.csv",
@@ -444,14 +456,23 @@ DERIVED = [
 
 
 @pytest.fixture(scope="module")
-def base(tmp_path_factory) -> dict:
-    """The shared planar3 map with every in-run derived output, and the other rows' outputs."""
+def base(tmp_path_factory, clean) -> dict:
+    """The shared planar3 map with every in-run derived output, a copy of the task-space map (for
+    ``voxels``), and the other rows' outputs."""
     tmp = tmp_path_factory.mktemp("derived")
     run = small_run(tmp, "planar3", derived=("stats",))
+    task = copy_run(Run(*clean["map-task"]), tmp / "task")
     place_cfg = place_config(tmp, "puma560", PLACE, '[[points]]\nname = "transfer"\nacc_lin = 4.0\npayload = 1.0')
-    inputs = {"run": run, "cfg": run.cfg, "traj": _traj(tmp / "traj.csv"), "tmp": tmp, "place_cfg": place_cfg}
+    inputs = {
+        "run": run,
+        "cfg": run.cfg,
+        "traj": _traj(tmp / "traj.csv"),
+        "tmp": tmp,
+        "place_cfg": place_cfg,
+        "task": task,
+    }
     for d in DERIVED:
-        o = run.out if d.in_run else tmp / d.name
+        o = (task.out if d.robot == "puma560_task" else run.out) if d.in_run else tmp / d.name
         r = run_cli(d.argv(inputs, o))
         assert r.returncode == 0, (d.name, r.stderr)
         assert (o / d.manifest).exists(), d.name
@@ -461,7 +482,7 @@ def base(tmp_path_factory) -> dict:
 def _copy(base: dict, d: Derived, dest: Path) -> Path:
     """``dest``'s copy of the output ``d`` writes into (with ``d``'s old, complete output)."""
     if d.in_run:
-        return copy_run(base["run"], dest).out
+        return copy_run(base["task" if d.robot == "puma560_task" else "run"], dest).out
     shutil.copytree(base["tmp"] / d.name, dest / "out")
     return dest / "out"
 
@@ -487,7 +508,7 @@ def _current(base: dict, d: Derived, out: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert _whole_or_absent(out, d) == "whole"
     if d.in_run:  # verify calls it current (an output drawn from it may be stale: plot -> report)
-        r = run_cli(["verify", "planar3", "--out", out])
+        r = run_cli(["verify", d.robot, "--out", out])
         output = str(out / d.manifest.replace(".provenance.json", "").replace("/provenance.json", ""))
         assert not [line for line in (r.stdout + r.stderr).splitlines() if output in line], r.stdout + r.stderr
         assert r.returncode == 0 or d.name == "plot", r.stdout + r.stderr
