@@ -54,11 +54,13 @@ if TYPE_CHECKING:
     from pipeline.datasets.manifest import Manifest
     from pipeline.datasets.storage import Location
     from pipeline.datasets.target import Target
+    from pipeline.jobs.init_urdf import InitResult
     from pipeline.jobs.inspect import Inspection
     from pipeline.jobs.maprun import Summary
     from pipeline.jobs.selection import Selection
     from pipeline.jobs.stats import StatsSummary
     from pipeline.selection import SelectionResult
+    from pipeline.viz.figures import Figures
     from pipeline.viz.stream import RecordSummary
 
 
@@ -633,14 +635,18 @@ def compute_stats(
     scheduler: str = "threads",
     workers: int | None = None,
     allow_partial: bool = False,
+    include_colliding: bool = False,
 ) -> StatsSummary:
     """``dcmap stats``: write ``stats/`` (the statistical hypersurfaces) of the run of ``target``
     (``config``: a TOML whose ``[stats]`` table to use, default the run's); returns the summary
-    (rows, sets, rays, parts, seconds, the rows excluded as singular, ``path``)."""
+    (rows, sets, rays, parts, seconds, the rows excluded as singular, ``path``; ``colliding``: per
+    set the configurations in proven collision left out, None when not checked or
+    ``include_colliding``)."""
     from pipeline.jobs.stats import run_stats
 
     loc = where(target, out)
-    return run_stats(loc, str(config) if config else None, scheduler, workers, allow_partial=allow_partial)
+    cfg = str(config) if config else None
+    return run_stats(loc, cfg, scheduler, workers, allow_partial=allow_partial, include_colliding=include_colliding)
 
 
 def select(
@@ -768,6 +774,7 @@ def compare(
     write: bool = True,
     figures: bool = True,
     allow_different_models: bool = False,
+    include_colliding: bool = False,
 ) -> Comparison:
     """``dcmap compare``: two actuator sets of the run in ``out`` (``sets``, default its first
     two), or set A of ``out`` and B of ``out2`` (two runs of the same robot and grid), joined on
@@ -777,18 +784,31 @@ def compare(
     …). With ``write``, also writes ``out/compare/`` (and, with ``figures``, the hypersurface
     overlay and the ratio histogram). ``tolerance``: relative, default 0.01. Two runs must map the
     same robot model on the same grid, with the same q per ``config_id``;
-    ``allow_different_models`` compares two models anyway, joined on q (``summary["joined_on"]``)."""
+    ``allow_different_models`` compares two models anyway, joined on q (``summary["joined_on"]``).
+    Configurations in proven collision on either side (column ``colliding``) are left out, their
+    count in ``summary["colliding_excluded"]``, unless ``include_colliding``."""
     from pipeline.datasets.compare import TOLERANCE, compare_runs
 
     pair = (str(sets[0]), str(sets[1])) if sets else None
     if write:
         return write_comparison(
-            out, out2, sets=pair, tolerance=tolerance, figures=figures, allow_different_models=allow_different_models
+            out,
+            out2,
+            sets=pair,
+            tolerance=tolerance,
+            figures=figures,
+            allow_different_models=allow_different_models,
+            include_colliding=include_colliding,
         )[0]
     second = None if out2 is None else str(where(out2))
     tol = TOLERANCE if tolerance is None else tolerance
     return compare_runs(
-        str(where(out)), second, sets=pair, tolerance=tol, allow_different_models=allow_different_models
+        str(where(out)),
+        second,
+        sets=pair,
+        tolerance=tol,
+        allow_different_models=allow_different_models,
+        include_colliding=include_colliding,
     )
 
 
@@ -800,6 +820,7 @@ def write_comparison(
     tolerance: float | None = None,
     figures: bool = True,
     allow_different_models: bool = False,
+    include_colliding: bool = False,
 ) -> tuple[Comparison, list[Location], str | None]:
     """:func:`compare` with ``write``, as ``dcmap compare`` runs it: the workflow
     (:func:`pipeline.jobs.compare.run_compare`) with the figures of :mod:`pipeline.viz.compare`;
@@ -817,20 +838,26 @@ def write_comparison(
         tolerance=tolerance,
         write_figures=draw,
         allow_different_models=allow_different_models,
+        include_colliding=include_colliding,
     )
 
 
-def report(out: RunLike, *, allow_partial: bool = False) -> Path | str:
+def report(out: RunLike, *, allow_partial: bool = False, include_colliding: bool = False) -> Path | str:
     """``dcmap report``: write ``out/report.html``, one self-contained HTML page of the run
     (:mod:`pipeline.jobs.report`, drawn by :mod:`pipeline.viz.report`; ``out``: a :class:`Run`, a
     robot or run name, a config file, an
-    output directory or an object-store URL); returns its path (a URL string on an object store)."""
-    path, _ = write_report(out, allow_partial=allow_partial)
+    output directory or an object-store URL); returns its path (a URL string on an object store).
+    Configurations in proven collision are left out unless ``include_colliding``."""
+    path, _ = write_report(out, allow_partial=allow_partial, include_colliding=include_colliding)
     return path if isinstance(path, Path) else str(path)
 
 
 def write_report(
-    target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    allow_partial: bool = False,
+    include_colliding: bool = False,
 ) -> tuple[Location, int]:
     """:func:`report` as ``dcmap report`` runs it: the workflow (:func:`pipeline.jobs.report.run_report`)
     with the page drawn by :func:`pipeline.viz.report.render_report`; (its location, the embedded
@@ -838,7 +865,7 @@ def write_report(
     from pipeline.jobs.report import run_report
     from pipeline.viz.report import render_report
 
-    return run_report(where(target, out), allow_partial, render=render_report)
+    return run_report(where(target, out), allow_partial, render=render_report, include_colliding=include_colliding)
 
 
 def record(
@@ -856,11 +883,19 @@ def record(
     return run_record(where(target, out), output, max_configs, allow_partial=allow_partial)
 
 
-def plot(target: RunLike, *, out: str | Path | Location | None = None, allow_partial: bool = False) -> list[Location]:
-    """``dcmap plot``: the figures (PNG + SVG) of the run in ``OUT/figures/``; the written files."""
+def plot(
+    target: RunLike,
+    *,
+    out: str | Path | Location | None = None,
+    allow_partial: bool = False,
+    include_colliding: bool = False,
+) -> Figures:
+    """``dcmap plot``: the figures (PNG + SVG) of the run in ``OUT/figures/``; the written files
+    (a list; ``colliding_excluded``: the configurations in proven collision left out of the choice
+    of the DCC configurations, None when not checked or ``include_colliding``)."""
     from pipeline.viz.figures import run_plot
 
-    return run_plot(where(target, out), allow_partial=allow_partial)
+    return run_plot(where(target, out), allow_partial=allow_partial, include_colliding=include_colliding)
 
 
 def plot_configuration(
@@ -1013,15 +1048,58 @@ def init_urdf(
     root: str | None = None,
     locks: tuple[tuple[str, float], ...] = (),
     free: tuple[str, ...] = (),
-    samples: int | None = None,
+    samples: float | None = None,
     srdf: str | None = None,
     force: bool = False,
-) -> tuple[Path, str]:
-    """``dcmap init --urdf FILE``: a complete config for any arm (:mod:`pipeline.jobs.init_urdf`);
-    the file written and a one-line summary."""
-    from pipeline.jobs.init_urdf import InitOptions, write_urdf_starter
+    repair_inertia: bool = False,
+    rotor: str = "srdf",
+    effort: tuple[float, ...] = (),
+    max_speed: tuple[float, ...] = (),
+    xacro_args: tuple[str, ...] = (),
+    package_paths: tuple[str, ...] = (),
+) -> InitResult:
+    """``dcmap init --urdf FILE``: a complete config for any arm (:mod:`pipeline.jobs.init_urdf`;
+    a ``.xacro`` file is expanded first with ``xacro_args`` NAME:=VALUE and ``package_paths``
+    NAME=DIR, :mod:`pipeline.jobs.init_xacro`). ``repair_inertia``: repair invalid inertia tensors
+    the chain depends on; ``rotor``: ``srdf`` or ``none``; ``effort`` (N·m, N for a prismatic
+    joint) and ``max_speed`` (rad/s, m/s) fill chain joints whose URDF gives none (one value or one
+    per chain joint). The result holds the file written, a summary line, the chain lines and the
+    notes and warnings."""
+    from pipeline.jobs.init_urdf import InitOptions, checked_samples, write_urdf_starter
 
-    return write_urdf_starter(InitOptions(urdf, frame, to, root, locks, free, samples, srdf, force))
+    n = checked_samples(samples)
+    opts = InitOptions(urdf, frame, to, root, locks, free, n, srdf, force, repair_inertia, rotor, effort, max_speed)
+    if urdf.endswith(".xacro"):
+        from pipeline.jobs.init_xacro import write_xacro_starter
+
+        return write_xacro_starter(opts, xacro_args, package_paths)
+    return write_urdf_starter(opts)
+
+
+def init_mjcf(
+    mjcf: str,
+    *,
+    frame: str | None = None,
+    to: Path | None = None,
+    root: str | None = None,
+    locks: tuple[tuple[str, float], ...] = (),
+    free: tuple[str, ...] = (),
+    samples: float | None = None,
+    force: bool = False,
+    repair_inertia: bool = False,
+    effort: tuple[float, ...] = (),
+    max_speed: tuple[float, ...] = (),
+) -> InitResult:
+    """``dcmap init --mjcf FILE``: a config for an MJCF (MuJoCo) arm, written through an
+    equivalent URDF beside it (:mod:`pipeline.jobs.init_mjcf`); ``max_speed`` (rad/s, m/s for a
+    slide joint) is required: one value or one per joint of the file. The options and the result
+    are those of :func:`init_urdf`."""
+    from pipeline.jobs.init_mjcf import write_mjcf_starter
+    from pipeline.jobs.init_urdf import InitOptions, checked_samples
+
+    n = checked_samples(samples)
+    opts = InitOptions("", frame, to, root, locks, free, n, None, force, repair_inertia, effort=effort)
+    return write_mjcf_starter(opts, mjcf, max_speed)
 
 
 def comparison_markdown(

@@ -34,6 +34,9 @@ MODULES = {
         "robot",
         "urdf",
         "urdf_load",
+        "urdf_tree",
+        "urdf_inertia",
+        "mjcf",
         "puma560",
         "planar",
         "actuators",
@@ -42,6 +45,8 @@ MODULES = {
         "levels",
         "config",
         "code",
+        "scene",
+        "collision_geometry",
         "fields",
         "stats_config",
         "selection_config",
@@ -67,6 +72,7 @@ MODULES = {
         "ik_pieper",
         "ik_ur",
         "ik_pose",
+        "collision",
         "place",
     ],
     "pipeline.surfaces": ["settings", "rays", "moments"],
@@ -109,8 +115,13 @@ MODULES = {
         "interrupt",
         "resume",
         "init_urdf",
+        "init_doc",
+        "init_mjcf",
+        "init_xacro",
+        "init_levels",
         "taskspace",
         "maps",
+        "collision_notes",
         "retime",
         "place",
         "inspect",
@@ -138,6 +149,7 @@ MODULES = {
         "taskspace",
         "compare",
         "report",
+        "scene",
         "place",
     ],
 }
@@ -217,12 +229,14 @@ THIRD_PARTY = {
     "model": {
         "numpy",
         "pinocchio",  # the robot model (URDF -> pin.Model)
+        "coal",  # lazily, in model/collision_geometry.py: convex hulls, mesh files of the scene
         "polars",  # lazily, in model/grid.py: reading a CSV/Parquet grid file
     },
     "dce": {
         "numpy",
         "pinocchio",  # dce/dynamics.py is the one Pinocchio layer of the maths
         "scipy",  # lazily, in dce/trajectory.py: the cubic spline of a trajectory's q
+        "coal",  # lazily, in dce/collision.py: the narrow phase (distances of shape pairs)
     },
     "surfaces": {"numpy"},
     "selection": {"numpy", "scipy"},  # scipy.optimize (SLSQP, NNLS), lazily in selection/optimize.py
@@ -234,6 +248,8 @@ THIRD_PARTY = {
         "dask",  # the schedulers: jobs/ is the one layer that distributes
         "distributed",  # dask.distributed's worker plugin (jobs/runner.py: the workers' log file)
         "pinocchio",  # lazily, in jobs/job.py: a worker rebuilds the robot from its URDF text
+        "xacrodoc",  # lazily, in jobs/init_xacro.py: init expands .xacro files
+        "tomlkit",  # jobs/init_doc.py: init writes its TOML through it (comments kept, keys quoted)
     },
     "viz": {"numpy", "polars", "pyarrow", "pinocchio", "matplotlib", "rerun"},  # pinocchio: poses of the arm
     "api": {"numpy", "polars", "pyarrow"},  # lazily: Run's frames, Capability.to_arrow/to_polars

@@ -29,6 +29,8 @@ def summary_lines(summary: dict, rows: list[dict]) -> list[str]:
     a, b = summary["a"]["label"], summary["b"]["label"]
     tol = summary["tolerance"]
     lines = [f"compare {a} -> {b}: {summary['configurations']} configurations (tolerance {100 * tol:g} %)"]
+    if summary.get("colliding_excluded"):
+        lines[0] += f"; {summary['colliding_excluded']} in proven collision excluded"
     if summary.get("joined_on") == "q":
         differ = "; ".join(summary.get("models_differ") or []) or "-"
         lines.append(f"  joined on q, not config_id (--allow-different-models); the models differ: {differ[:300]}")
@@ -77,6 +79,9 @@ def compare_cmd(
     ),
     as_json: bool = flag("print the summary as JSON (key path e.g. quantities.alpha_pct.ratio.median)", "--json"),
     no_figures: bool = flag("skip the figures (hypersurface overlay, ratio histogram)", "--no-figures"),
+    include_colliding: bool = flag(
+        "keep the configurations in proven collision (column colliding)", "--include-colliding"
+    ),
     allow_different_models: bool = flag(
         "compare two runs of different robot models (joints, limits, inertias, task rows): rows joined on q, not "
         "config_id",
@@ -101,6 +106,7 @@ def compare_cmd(
         tolerance=tolerance,
         figures=not no_figures,
         allow_different_models=allow_different_models,
+        include_colliding=include_colliding,
     )
     rows = cmp.config_rows(config_ids or [])
     if as_json:
@@ -116,6 +122,9 @@ def report_cmd(
     robot: str | None = typer.Argument(None, metavar="TARGET", help=TARGET_HELP, show_default=False),
     out: str | None = typer.Option(None, "--out", metavar="DIR|URL", help=OUT_HELP),
     allow_partial: bool = allow_partial_option(),
+    include_colliding: bool = flag(
+        "keep the configurations in proven collision (column colliding)", "--include-colliding"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """One self-contained HTML page of the run, OUT/report.html (no network needed to open it):
@@ -127,7 +136,7 @@ def report_cmd(
         if out is None:
             raise InputError("give TARGET (a robot, run, config file, output directory or URL)", "report")
         robot = out
-    path, n = api.write_report(target(robot, out), allow_partial=allow_partial)
+    path, n = api.write_report(target(robot, out), allow_partial=allow_partial, include_colliding=include_colliding)
     typer.echo(f"wrote {path} ({n} figures embedded)")
     if robot == out:  # after the result: an error stays one line
         note(f"`report --out {out}` without TARGET is deprecated: give the run as TARGET, `report {out}`")

@@ -70,6 +70,9 @@ def select_cmd(
         help="workspace mode: where configurations are evaluated: processes | threads | sync | tcp://HOST:PORT",
     ),
     workers: int | None = typer.Option(None, help="local Dask workers for --workspace (default: CPU count)"),
+    include_colliding: bool = typer.Option(
+        False, "--include-colliding", help="--workspace: keep the grid's configurations in proven collision"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Choose actuators that satisfy performance points (Bowling & Khatib, seed 001 §3)."""
@@ -91,6 +94,7 @@ def select_cmd(
         mode=mode,
         scheduler=scheduler,
         workers=workers,
+        include_colliding=include_colliding,
     )
     here = t.out if t is not None else api.default_out(robot)
     files = api.write_selection(sel, cfg, out=out if out else here / "selection")

@@ -25,6 +25,9 @@ def stats_cmd(
     scheduler: str = typer.Option("threads", metavar="SCHED", help="Dask scheduler: threads | processes | sync"),
     workers: int | None = typer.Option(None, metavar="N", help="Dask workers (default: CPU count)"),
     allow_partial: bool = allow_partial_option(),
+    include_colliding: bool = typer.Option(
+        False, "--include-colliding", help="keep the configurations in proven collision (column colliding)"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Statistical Dynamic Capability Hypersurfaces over the configurations of a map run.
@@ -37,13 +40,23 @@ def stats_cmd(
     """
     quiet(quiet_)
     s = api.compute_stats(
-        target(robot, out), config=config, scheduler=scheduler, workers=workers, allow_partial=allow_partial
+        target(robot, out),
+        config=config,
+        scheduler=scheduler,
+        workers=workers,
+        allow_partial=allow_partial,
+        include_colliding=include_colliding,
     )
     excl = ", ".join(f"{k}: {v}" for k, v in s.excluded.items())
+    coll = (
+        ""
+        if s.colliding is None
+        else "; in collision excluded (" + ", ".join(f"{k}: {v}" for k, v in s.colliding.items()) + ")"
+    )
     typer.echo(
         f"stats: {s.rows} rows ({len(s.sets)} actuator sets x {s.rays} rays) from {s.parts} parts in "
         f"{s.seconds:.2f} s; "
-        f"singular excluded ({excl}) -> {s.path}"
+        f"singular excluded ({excl}){coll} -> {s.path}"
     )
 
 
@@ -105,6 +118,9 @@ def plot_cmd(
         None, "--actuators", metavar="SET", help="actuator set of the arrows with --config-id (default: the first)"
     ),
     allow_partial: bool = allow_partial_option(),
+    include_colliding: bool = typer.Option(
+        False, "--include-colliding", help="let the DCC figures pick configurations in proven collision"
+    ),
     quiet_: bool = quiet_option(),
 ) -> None:
     """Figures (PNG 200 dpi + SVG) in OUT/figures/ (uploaded there for an object-store OUT): DCCs
@@ -119,8 +135,9 @@ def plot_cmd(
         files = api.plot_configuration(t, config_id, actuators=actuators)
         typer.echo(f"wrote {', '.join(str(f) for f in files)}")
         return
-    files = api.plot(t, allow_partial=allow_partial)
-    typer.echo(f"wrote {len(files)} figure files -> {t.out / 'figures'}")
+    files = api.plot(t, allow_partial=allow_partial, include_colliding=include_colliding)
+    coll = "" if files.colliding_excluded is None else f" ({files.colliding_excluded} in proven collision left out)"
+    typer.echo(f"wrote {len(files)} figure files -> {t.out / 'figures'}{coll}")
 
 
 #: Seconds a starting viewer must survive to count as started (a viewer without a usable

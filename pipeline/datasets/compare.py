@@ -297,11 +297,13 @@ def _join(fa: pl.DataFrame, fb: pl.DataFrame, qa: list[str], on_q: bool, where: 
 
 
 def compare_frame(
-    a: Side, b: Side, on_q: bool = False
+    a: Side, b: Side, on_q: bool = False, collisions: bool = False
 ) -> tuple[pl.DataFrame, list[Column], dict[str, tuple[str, str]], list[str]]:
     """The per-configuration comparison frame of two sides (joined on ``config_id``, checking q;
     ``on_q``: on q, :func:`_join`), its columns (with units), the compared quantities and the
-    limiting columns."""
+    limiting columns. ``collisions``: the frame also holds :data:`COLLIDING_EITHER` (proven
+    collision on either side; null where neither side checked), when both maps have the
+    ``colliding`` column (:func:`without_colliding` drops it)."""
     import polars as pl
 
     from pipeline.datasets.storage import read_schema
@@ -313,10 +315,11 @@ def compare_frame(
     qs, lims = quantities(common), limiting(common)
     pos = [c for c in ("op_x", "op_y", "op_z") if c in common]
     qa = _q_columns(common) if a.out != b.out else []  # two sets of one run: one grid
-    fa = _read_side(a, ["config_id", *qa, *pos, *qs, *lims])
-    fb = _read_side(b, ["config_id", *qa, *qs, *lims]).rename({c: f"{c}_b" for c in [*qs, *lims]})
+    coll = ["colliding"] if collisions and "colliding" in common else []
+    fa = _read_side(a, ["config_id", *qa, *pos, *qs, *lims, *coll])
+    fb = _read_side(b, ["config_id", *qa, *qs, *lims, *coll]).rename({c: f"{c}_b" for c in [*qs, *lims, *coll]})
     fb = fb.rename({c: f"{c}_q" for c in qa})
-    fa = fa.rename({c: f"{c}_a" for c in [*qs, *lims]})
+    fa = fa.rename({c: f"{c}_a" for c in [*qs, *lims, *coll]})
     j = _join(fa, fb, qa, on_q, b.out)
     cols = [
         Column("config_id", I64, "-", "row of the configuration grid (0-based; the join key)"),
@@ -348,8 +351,35 @@ def compare_frame(
             Column(f"{c}_b", I32, "-", f"{c}, set B (actuator, 1-based)"),
             Column(f"{c}_changed", BOOL, "-", f"{c} differs between A and B"),
         ]
-    frame = j.select("config_id", *pos, *exprs).select([c.name for c in cols])
+    exprs += [_either_colliding()] if coll else []
+    frame = j.select("config_id", *pos, *exprs).select([c.name for c in cols] + ([COLLIDING_EITHER] if coll else []))
     return frame, cols, qs, lims
+
+
+#: The comparison frame's transient column: proven collision on side A or B (see :func:`compare_frame`).
+COLLIDING_EITHER = "_colliding"
+
+
+def _either_colliding() -> pl.Expr:
+    """``colliding_a`` or ``colliding_b`` (a null side counts as not proven), null when both are null."""
+    import polars as pl
+
+    a, b = pl.col("colliding_a"), pl.col("colliding_b")
+    both_null = a.is_null() & b.is_null()
+    return pl.when(both_null).then(None).otherwise(a.fill_null(False) | b.fill_null(False)).alias(COLLIDING_EITHER)
+
+
+def without_colliding(frame: pl.DataFrame) -> tuple[pl.DataFrame, int | None]:
+    """The comparison frame without its rows in proven collision on either side, and their count
+    (None: no side checked collisions, or ``--include-colliding``: no :data:`COLLIDING_EITHER`)."""
+
+    if COLLIDING_EITHER not in frame.columns:
+        return frame, None
+    c = frame[COLLIDING_EITHER]
+    if c.null_count() == frame.height:
+        return frame.drop(COLLIDING_EITHER), None
+    hit = c.fill_null(False)
+    return frame.filter(~hit).drop(COLLIDING_EITHER), int(hit.sum())
 
 
 def _num(v: Any) -> float | None:  # a Polars scalar
@@ -449,20 +479,28 @@ def compare_runs(
     sets: tuple[str, str] | None = None,
     tolerance: float = TOLERANCE,
     allow_different_models: bool = False,
+    include_colliding: bool = False,
 ) -> Comparison:
     """Compare two sides (:func:`resolve_sides`) in memory: the frame, its columns, the summary.
-    ``allow_different_models``: two runs of different robot models, joined on q."""
+    ``allow_different_models``: two runs of different robot models, joined on q. Configurations
+    in proven collision on either side are left out (their count in the summary's
+    ``colliding_excluded``; :func:`without_colliding`) unless ``include_colliding``."""
     if not (0 <= tolerance < 1):
         raise InputError(f"expected a relative tolerance in [0, 1), got {tolerance!r}", "--tolerance")
     a, b, models = resolve_sides(out, out2, sets, allow_different_models)
     on_q = allow_different_models and out2 is not None
-    frame, cols, qs, lims = compare_frame(a, b, on_q)
+    frame, cols, qs, lims = compare_frame(a, b, on_q, collisions=not include_colliding)
+    frame, n_hit = without_colliding(frame)
     joined = "q" if on_q else "config_id"
     if not frame.height:
         raise OutputError(f"no configuration in common (joined on {joined})", str(b.out))
     cmp = Comparison(a, b, tolerance, frame, cols, qs, lims)
     cmp.joined_on, cmp.models_differ = joined, models
     cmp.summary = summarize(cmp)
+    if n_hit is not None:  # collisions checked: say how many were left out
+        cmp.summary["colliding_excluded"] = n_hit
+    elif include_colliding:
+        cmp.summary["colliding_excluded"] = None
     return cmp
 
 
@@ -470,6 +508,8 @@ def compare_settings(cmp: Comparison) -> dict:
     """The settings a ``compare/`` output is built with (their hash is its settings hash)."""
     other = None if cmp.a.out == cmp.b.out else cmp.b.manifest.fingerprint
     settings = {"a": cmp.a.set, "b": cmp.b.set, "tolerance": cmp.tolerance, "other_fingerprint": other}
+    if cmp.summary.get("colliding_excluded", 0) is None:
+        settings["include_colliding"] = True  # another result: the derived output says so
     return settings | ({"joined_on": "q"} if cmp.joined_on == "q" else {})
 
 

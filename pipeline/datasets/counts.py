@@ -9,8 +9,9 @@ chunks are fetched) and returns, over every part:
 - ``singular``: rows with ``singular`` true;
 - ``gravity_infeasible``: rows with ``gravity_feasible`` false;
 - ``outside_limits``: rows with ``within_limits`` false;
-- ``colliding``: rows with :data:`COLLIDING` true, once the map writes that column (the
-  collision flag of the scene issue); ``None`` while it does not;
+- ``colliding``: rows with :data:`COLLIDING` true (proven in contact, issue 35); ``None`` when the
+  parts have no such column or it is null throughout (a map without collision geometry: not
+  checked, so not "0 colliding");
 - ``sets``: the actuator sets found, in the order of their first part.
 
 The CLI prints these as the run's line of the map summary, and what this call wrote on the next.
@@ -48,7 +49,8 @@ class RunCounts:
 
 
 def part_counts(part: Location) -> RunCounts:
-    """The counts of one ``capability`` part (``colliding`` None when it has no such column)."""
+    """The counts of one ``capability`` part (``colliding`` None when it has no such column, or
+    only nulls: collisions not checked)."""
     import pyarrow.compute as pc
 
     from pipeline.datasets.storage import read_columns, read_schema
@@ -58,8 +60,8 @@ def part_counts(part: Location) -> RunCounts:
     t = read_columns(part, ["actuator_set", *cols])
     got: dict[str, int | None] = {}
     for k, (c, value) in FLAGS.items():
-        if c in names:
-            col = t.column(c)
+        col = t.column(c) if c in names else None
+        if col is not None and (col.null_count < t.num_rows or not t.num_rows):  # all null: not checked
             got[k] = int(pc.sum(col if value else pc.invert(col)).as_py() or 0)
         else:
             got[k] = None

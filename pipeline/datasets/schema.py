@@ -18,7 +18,7 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
@@ -88,6 +88,8 @@ class Spec:
     m < n where it differs. ``angular_unit``: the unit is ``-`` without angular task rows.
     ``entity``: the Rerun entity leaf where the recording names it differently. ``null``: when the
     value is null. ``position_only``: the description for a position-only task grid where it differs.
+    ``prismatic_unit``: a joint column's unit (``over="joint"``) for a prismatic joint where it
+    differs from ``unit`` (``q{i}``: m, not rad).
     ``unit`` may hold ``{unit}`` (filled by the ``aggregate`` expansion). ``symbol``: how the CLI,
     the report and the figures show the quantity (:func:`symbol_of`)."""
 
@@ -105,6 +107,7 @@ class Spec:
     null: str = ""
     position_only: str = ""
     symbol: Symbol | None = None
+    prismatic_unit: str = ""
 
 
 @dataclass(frozen=True)
@@ -122,7 +125,15 @@ _NO_VEL = "null when the map ran with --no-velocity"
 CAPABILITY: tuple[Spec | Group, ...] = (
     Spec("config_id", I64, "-", "row of the configuration grid (0-based)", "config_ids"),
     Spec("actuator_set", STR, "-", "actuator set name (config [[actuator_sets]])", "Capability.actuators.name"),
-    Spec("q{i}", F64, "rad", "joint {i} angle", "Capability.dynamics.q", over="joint"),
+    Spec(
+        "q{i}",
+        F64,
+        "rad",
+        "joint {i} position: an angle, or a displacement (m) for a prismatic joint",
+        "Capability.dynamics.q",
+        over="joint",
+        prismatic_unit="m",
+    ),
     Spec("op_{ax}", F64, "m", "operational point, world {ax}", "Capability.dynamics.op_point", over="axis"),
     Spec("within_limits", BOOL, "-", "every joint angle within the URDF limits", "Grid.within_limits"),
     Spec(
@@ -514,6 +525,42 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         when="m<n",
         full=True,
     ),
+    # --- collisions (issue 35, pipeline.dce.collision): null when the URDF has no collision geometry ---
+    Spec(
+        "collision_free",
+        BOOL,
+        "-",
+        "proven clear: every checked pair (self pairs, scene objects) farther apart than the [scene] margin, on "
+        "convex hulls or exact shapes; null: collisions not checked (no collision geometry)",
+        "Collisions.collision_free",
+        null="collisions not checked",
+    ),
+    Spec(
+        "colliding",
+        BOOL,
+        "-",
+        'proven in contact: a pair of exact shapes (primitives, or meshes with meshes = "exact") within the '
+        "margin; false with collision_free false: only convex hulls touch (proves nothing)",
+        "Collisions.colliding",
+        null="collisions not checked",
+    ),
+    Spec(
+        "min_distance",
+        F64,
+        "m",
+        "distance of the closest checked pair; signed (negative in penetration) for convex and primitive pairs, "
+        "0 for overlapping exact meshes",
+        "Collisions.min_distance",
+        null="collisions not checked, or no pair to check",
+    ),
+    Spec(
+        "closest_pair",
+        STR,
+        "-",
+        'the closest checked pair, "a|b" (link names, or scene object names; floor: the [scene] floor)',
+        "Collisions.closest_pair",
+        null="collisions not checked, or no pair to check",
+    ),
 )
 
 DCC: tuple[Spec | Group, ...] = (
@@ -560,7 +607,8 @@ DCC: tuple[Spec | Group, ...] = (
 @dataclass(frozen=True)
 class Conditions:
     """What a dataset's columns depend on: n joints, r linear and m task rows, the config's levels
-    and points, whether it has [payload_capacity], whether the task grid is position-only."""
+    and points, whether it has [payload_capacity], whether the task grid is position-only, and
+    which joints are prismatic (n flags; empty: none, every joint column in its revolute unit)."""
 
     n: int
     n_linear: int
@@ -569,6 +617,7 @@ class Conditions:
     points: Sequence[Any] = ()
     payload: bool = False
     position_only: bool = False
+    prismatic: tuple[bool, ...] = ()
 
     def present(self, when: str) -> bool:
         return {
@@ -610,7 +659,14 @@ def _column(s: Spec, cond: Conditions, key: Any, subs: dict[str, str]) -> Column
     if s.position_only and cond.position_only:
         desc = s.position_only
     unit = "-" if (s.angular_unit and cond.m <= cond.n_linear) else _fill(s.unit, subs)
+    if s.prismatic_unit and _is_prismatic(cond, key):
+        unit = s.prismatic_unit
     return Column(_fill(s.name, subs), s.type, unit, _fill(desc, subs), not s.full, s.source, key)
+
+
+def _is_prismatic(cond: Conditions, key: Any) -> bool:
+    """Whether expansion ``key`` is a joint index (``over="joint"``) of a prismatic joint."""
+    return isinstance(key, int) and 0 <= key < len(cond.prismatic) and cond.prismatic[key]
 
 
 def expand(spec: Sequence[Spec | Group], cond: Conditions) -> Iterator[Column]:
@@ -630,14 +686,18 @@ def capability_columns(
     points: Sequence[PerformancePoint] = (),
     payload: bool = False,
     m: int | None = None,
+    prismatic: Sequence[bool] = (),
 ) -> list[Column]:
     """Columns of ``capability/``: one row per configuration × actuator set (``payload``: the
     config has a ``[payload_capacity]`` table), expanded from :data:`CAPABILITY`.
 
     n joints, r = n_linear linear task rows, m task rows (None: m = n). For m < n (pipeline.dce.facets)
     the DCE list columns hold R rows (2 C(n, m - 1) facets, or 2n in "dce" mode) in place of 2n,
-    and ``saturated_lin``, ``saturated_ang``, ``dce_row_actuator`` are added."""
+    and ``saturated_lin``, ``saturated_ang``, ``dce_row_actuator`` are added. ``prismatic``: (n,)
+    flags of the prismatic joints (:attr:`pipeline.model.robot.Robot.prismatic`), whose ``q{i}`` is
+    in m."""
     cond = Conditions(n, n_linear, n if m is None else m, tuple(levels), tuple(points), payload)
+    cond = replace(cond, prismatic=tuple(prismatic))
     return list(expand(CAPABILITY, cond))
 
 
@@ -791,6 +851,16 @@ TASKSPACE: tuple[Spec | Group, ...] = (
         "-",
         "key into capability/ and dcc/: pose_id * B + branch (null when not reached)",
         "config_ids",
+    ),
+    # --- collisions (issue 35): reached means reached collision-free ---
+    Spec(
+        "collision_dropped",
+        I32,
+        "-",
+        "IK branches of this target dropped as not proven collision-free (pipeline.dce.collision); null: "
+        "collisions not checked",
+        "collision_free_branches:dropped",
+        null="collisions not checked",
     ),
 )
 

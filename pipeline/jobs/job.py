@@ -29,9 +29,11 @@ from pipeline.datasets.schema import dataset_metadata
 from pipeline.datasets.storage import DATASETS, Location, out_location, part_name, write_atomic
 from pipeline.datasets.tables import capability_table, dcc_table
 from pipeline.dce.capability import evaluate_sets
+from pipeline.dce.collision import check_collisions
 from pipeline.errors import WorkerError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.code import code_hash
+from pipeline.model.collision_geometry import CollisionModel
 from pipeline.model.config import RunConfig
 from pipeline.model.grid import Grid
 from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
@@ -42,10 +44,11 @@ from pipeline.model.robot import Payload, Robot
 class RobotSpec:
     """A resolved robot, rebuilt on a worker without any file: the URDF as text (XML), the
     operational frame, task rows, transmission G (n × n), the default actuators, the payload
-    table (kg, m, kg·m²) of the spec, the redundancy mode and the locked joints (rad or m)."""
+    table (kg, m, kg·m²) of the spec, the redundancy mode, the locked joints (rad or m) and whether
+    invalid inertia tensors that matter to the chain are repaired (``robot.repair_inertia``)."""
 
     name: str
-    urdf_xml: str
+    urdf_xml: str | bytes
     frame: str
     task_rows: tuple[int, ...]
     transmission: tuple[tuple[float, ...], ...]
@@ -56,12 +59,13 @@ class RobotSpec:
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
     frame_type: str | None = None
+    repair_inertia: bool = False
 
     @classmethod
     def of(cls, robot: Robot) -> RobotSpec:
         return cls(
             name=robot.name,
-            urdf_xml=Path(robot.urdf).read_text(),
+            urdf_xml=Path(robot.urdf).read_bytes(),
             frame=robot.frame_name,
             task_rows=tuple(robot.task_rows),
             transmission=tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
@@ -72,6 +76,7 @@ class RobotSpec:
             redundancy=robot.redundancy,
             locked_joints=tuple(robot.locked_joints),
             frame_type=robot.frame_type,
+            repair_inertia=robot.repair_inertia,
         )
 
     def build(self) -> Robot:
@@ -80,7 +85,9 @@ class RobotSpec:
         from pipeline.model.robot import urdf_model, with_payload
         from pipeline.model.urdf_load import resolve_frame
 
-        model, _, info = urdf_model(self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source)
+        model, _, info = urdf_model(
+            self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source, repair=self.repair_inertia
+        )
         frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
             model = with_payload(model, frame_id, self.payload, self.source)
@@ -124,6 +131,8 @@ class Job:
     out: str
     metadata: dict[str, dict[str, str]]
     payload_capacity: PayloadCapacity | None = None
+    #: the collision geometry, as data (pipeline.model.collision_geometry); None: not checked
+    collision: CollisionModel | None = None
 
     def actuator_set(self, name: str) -> ActuatorSet:
         return next(s for s in self.actuator_sets if s.name == name)
@@ -145,6 +154,7 @@ def make_job(cfg: RunConfig, sets: list[str], out: Location, *, velocity: bool, 
         out=str(out),
         metadata={ds: metadata(cfg, ds) for ds in DATASETS},
         payload_capacity=cfg.payload_capacity,
+        collision=cfg.collision(),
     )
 
 
@@ -195,6 +205,7 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
     caps: list[list] = [[] for _ in tasks]
     dccs: list[list] = [[] for _ in tasks]
     singular = infeasible = 0
+    collisions = None if job.collision is None else check_collisions(job.collision, rob.model, q)
     for s in range(0, len(q), EVAL_BLOCK):
         b = slice(s, s + EVAL_BLOCK)
         results = evaluate_sets(
@@ -208,7 +219,15 @@ def run_chunk(job: Job, tasks: tuple[Task, ...], q: np.ndarray | None = None) ->
         )
         for k, cap in enumerate(results):
             caps[k].append(
-                capability_table(cap, ids[b], within[b], meta_cap, summary=job.summary_columns, payload=cap.payload)
+                capability_table(
+                    cap,
+                    ids[b],
+                    within[b],
+                    meta_cap,
+                    summary=job.summary_columns,
+                    payload=cap.payload,
+                    collisions=None if collisions is None else collisions.rows(b),
+                )
             )
             dccs[k].append(dcc_table(cap, ids[b], meta_dcc))
             singular += int(cap.dce.singular.sum())

@@ -29,6 +29,7 @@ from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, clean_temp_files, default_out, out_location, run_lock
 from pipeline.errors import ConfigError
 from pipeline.jobs import interrupt, progress, resume
+from pipeline.jobs.collision_notes import touching_notes
 from pipeline.jobs.job import Job, make_job
 from pipeline.jobs.protocol import (
     Checkpoints,
@@ -181,13 +182,17 @@ def start_map(
 def map_manifest(st: MapStart, size: int, parts: int) -> Manifest:
     """The running manifest of a map (:func:`pipeline.jobs.protocol.running_manifest`): the worker
     log of a local cluster (a file of this run: ``--overwrite`` removes it), the config's warnings
-    and notes, and the ``parts`` planned."""
+    and notes, the collision notes (:func:`pipeline.jobs.collision_notes.touching_notes`), and the
+    ``parts`` planned."""
     cfg = st.cfg
     manifest = running_manifest(cfg, st.loc, st.options, st.inputs, size)
     if st.local and st.opts.scheduler in ("processes", "threads"):
         manifest.worker_log = WORKER_LOG
     if cfg.warnings or cfg.notes:
         manifest.warnings, manifest.notes = list(cfg.warnings), list(cfg.notes)
+    touching = touching_notes(cfg)  # pipeline.jobs.collision_notes (issue 35)
+    if touching:
+        manifest.notes = [*(manifest.notes or []), *touching]
     manifest.parts = parts
     return manifest
 

@@ -32,10 +32,11 @@ if TYPE_CHECKING:
 WORST = 5
 
 
-def headline(out: Location, order: list[str] | None = None) -> dict[str, dict]:
+def headline(out: Location, order: list[str] | None = None, include_colliding: bool = False) -> dict[str, dict]:
     """Per actuator set (in ``order``, the config's; sets not in it after, by name): ``n``,
-    ``singular``, ``gravity_infeasible``, per quantity of :data:`HEADLINE` min / median / max (null
-    values left out), per point the share satisfied."""
+    ``singular``, ``gravity_infeasible``, ``colliding`` (configurations in proven collision, left
+    out of everything else unless ``include_colliding``; None: not checked), per quantity of
+    :data:`HEADLINE` min / median / max (null values left out), per point the share satisfied."""
     import polars as pl
 
     from pipeline.datasets.storage import read_schema, scan_parts
@@ -53,15 +54,33 @@ def headline(out: Location, order: list[str] | None = None) -> dict[str, dict]:
         aggs += [pl.col(c).min().alias(f"{c}|min"), pl.col(c).median().alias(f"{c}|median")]
         aggs.append(pl.col(c).max().alias(f"{c}|max"))
     aggs += [pl.col(c).cast(pl.Float64).mean().alias(f"{c}|share") for c in pts]
-    frame = scan_parts(parts).group_by("actuator_set").agg(aggs).collect().sort("actuator_set")
+    lf, hit = without_colliding(scan_parts(parts), names, include_colliding)
+    frame = lf.group_by("actuator_set").agg(aggs).collect().sort("actuator_set")
     out_: dict[str, dict] = {}
     for row in frame.iter_rows(named=True):
         d: dict = {k: int(row[k]) for k in ("n", "singular", "gravity_infeasible")}
+        d["colliding"] = None if hit is None else hit.get(str(row["actuator_set"]), 0)
         for c in qs:
             d[c] = {s: row[f"{c}|{s}"] for s in ("min", "median", "max")}
         d["points"] = {c[6:-10]: row[f"{c}|share"] for c in pts}
         out_[str(row["actuator_set"])] = d
     return {s: out_[s] for s in in_order(list(out_), order)}
+
+
+def without_colliding(lf: pl.LazyFrame, names: list[str], include: bool) -> tuple[pl.LazyFrame, dict | None]:
+    """The capability rows without those in proven collision (column ``colliding`` true; unless
+    ``include``), and the count left out per actuator set (None: the map did not check collisions,
+    the column null throughout, or ``include``)."""
+    import polars as pl
+
+    if include or "colliding" not in names:
+        return lf, None
+    proven = pl.col("colliding").fill_null(False)
+    counts = lf.group_by("actuator_set").agg(proven.sum().alias("n"), pl.col("colliding").is_null().all().alias("off"))
+    c = counts.collect()
+    if c.height and bool(c["off"].all()):
+        return lf, None
+    return lf.filter(~proven), {str(r["actuator_set"]): int(r["n"]) for r in c.iter_rows(named=True)}
 
 
 def in_order(names: list[str], order: list[str] | None) -> list[str]:
@@ -71,12 +90,13 @@ def in_order(names: list[str], order: list[str] | None) -> list[str]:
 
 
 def worst_configurations(
-    out: Location, n_joints: int, k: int = WORST, order: list[str] | None = None
+    out: Location, n_joints: int, k: int = WORST, order: list[str] | None = None, include_colliding: bool = False
 ) -> tuple[pl.DataFrame, dict[str, int]]:
     """Per set (in ``order``) the ``k`` lowest-α configurations (‖v̇‖_b where α is null, as for
     m < n), ties by config_id, among the rows where capability is defined: gravity-feasible, not
     singular and the key not null (the others have capabilities 0 or null by definition); and per
-    set the count of those other rows."""
+    set the count of those other rows. Rows in proven collision are left out first (not counted
+    among the others) unless ``include_colliding`` (:func:`without_colliding`)."""
     import polars as pl
 
     from pipeline.datasets.storage import scan_parts
@@ -85,6 +105,7 @@ def worst_configurations(
     q = [f"q{i}" for i in range(1, n_joints + 1)]
     lf = scan_parts(parts)
     names = lf.collect_schema().names()
+    lf, _ = without_colliding(lf, names, include_colliding)
     lim = [c for c in ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment") if c in names]
     cols = ["actuator_set", "config_id", *q, *[c for c in HEADLINE if c in names], *lim]
     key = pl.coalesce(pl.col("alpha_pct"), pl.col("acc_lin_max")) if "alpha_pct" in names else pl.col("acc_lin_max")
@@ -143,9 +164,11 @@ class ReportInputs:
     comparisons: list[Comparison]
 
 
-def report_inputs(out: Location, allow_partial: bool = False) -> ReportInputs:
+def report_inputs(out: Location, allow_partial: bool = False, include_colliding: bool = False) -> ReportInputs:
     """Read the run in ``out`` (refused when not complete, unless ``allow_partial``; refused when
-    its ``stats/`` or ``figures/`` are stale) into :class:`ReportInputs`."""
+    its ``stats/`` or ``figures/`` are stale) into :class:`ReportInputs`; configurations in proven
+    collision left out of the headline, the worst configurations and the comparisons unless
+    ``include_colliding``."""
     from pipeline.datasets import derived
     from pipeline.datasets.compare import compare_runs, run_sets
     from pipeline.datasets.runs import read_run
@@ -154,11 +177,13 @@ def report_inputs(out: Location, allow_partial: bool = False) -> ReportInputs:
     derived.require_fresh(out, man, [out / "stats", out / "figures"])
     derived.require_rows(out, "report")
     cfg = mapped_config(man)
-    head = headline(out, run_sets(man))
+    head = headline(out, run_sets(man), include_colliding)
     sets = list(head)
     n_joints = cfg.robot.n if cfg is not None else _n_joints(man)
-    worst, others = worst_configurations(out, n_joints, order=sets)
-    comparisons = [compare_runs(str(out), sets=(sets[0], other)) for other in sets[1:]]
+    worst, others = worst_configurations(out, n_joints, order=sets, include_colliding=include_colliding)
+    comparisons = [
+        compare_runs(str(out), sets=(sets[0], other), include_colliding=include_colliding) for other in sets[1:]
+    ]
     return ReportInputs(
         out=out,
         manifest=man,
@@ -199,14 +224,19 @@ def write_report(text: str, out: Location, man: Manifest) -> Location:
 @storage_errors
 @writes_output("report")
 def run_report(
-    out: str | Location, allow_partial: bool = False, *, render: Callable[[ReportInputs], tuple[str, int]]
+    out: str | Location,
+    allow_partial: bool = False,
+    *,
+    render: Callable[[ReportInputs], tuple[str, int]],
+    include_colliding: bool = False,
 ) -> tuple[Location, int]:
     """``dcmap report OUT``: read the run (:func:`report_inputs`), draw the page (``render``: its
     HTML and the embedded figure count) and write it; (its path, the embedded figure count).
-    ``OUT``: a robot name (``outputs/<name>``), an output directory or an object-store URL."""
+    ``OUT``: a robot name (``outputs/<name>``), an output directory or an object-store URL.
+    ``include_colliding``: keep the configurations in proven collision (:func:`report_inputs`)."""
     from pipeline.datasets.query import resolve_out
 
     loc = resolve_out(out) if isinstance(out, str) else out_location(out)
-    inputs = report_inputs(loc, allow_partial)
+    inputs = report_inputs(loc, allow_partial, include_colliding)
     text, count = render(inputs)
     return write_report(text, loc, inputs.manifest), count

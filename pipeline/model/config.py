@@ -39,11 +39,18 @@ from pipeline.errors import ConfigError, InputError
 from pipeline.jsonio import plain
 from pipeline.model.actuators import ActuatorSet, actuator_from_spec
 from pipeline.model.code import code_hash
+from pipeline.model.collision_geometry import (
+    CollisionModel,
+    collision_key,
+    collision_notes,
+    collision_of,
+)
 from pipeline.model.fields import integer, is_number, table
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
 from pipeline.model.place import PlaceSpace, place_from_table
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
+from pipeline.model.scene import Scene, scene_from_tables
 from pipeline.model.selection_config import SelectionSettings, parse_selection_table
 from pipeline.model.stats_config import StatsConfig, parse_stats_table
 from pipeline.model.taskgrid import task_grid_from_table
@@ -78,6 +85,7 @@ class RunConfig:
     place: PlaceSpace | None = None
     warnings: tuple[str, ...] = ()  # one line each, for stderr and the manifest
     notes: tuple[str, ...] = ()  # facts worth keeping with a run (the manifest), not warnings
+    scene: Scene = Scene()  # [scene] and the base pose (pipeline.model.scene)
     #: not an init field: ``dataclasses.replace`` (an edit in memory) starts with a fresh memo
     _memo: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -125,6 +133,7 @@ class RunConfig:
             parts["catalog"] = sha(Path(self.robot.catalog.path).read_bytes())
         if self.grid.kind in ("file", "task") and self.grid.path:
             parts["grid_file"] = sha(Path(self.grid.path).read_bytes())
+        parts["collision"] = collision_key(self.collision())
         self._memo["parts"] = parts
         return parts
 
@@ -150,6 +159,18 @@ class RunConfig:
             "chunk": self.chunk,
         }
 
+    def collision(self) -> CollisionModel | None:
+        """The collision geometry of the robot in its scene (None: the URDF has none), loaded on
+        first use (meshes read and hulled here, on the client), once."""
+        if "collision" not in self._memo:
+            self._memo["collision"] = collision_of(self.robot, self.scene)
+        return self._memo["collision"]
+
+    def collision_notes(self) -> tuple[str, ...]:
+        """The manifest's notes on the collision check (pairs, mesh mode, margin; or that
+        collisions are not checked): :func:`pipeline.model.collision_geometry.collision_notes`."""
+        return collision_notes(self.collision())
+
     def fingerprint(self) -> str:
         """sha256 over :meth:`fingerprint_parts`: a resumed run must match it exactly. Computed
         once per loaded config (every map task stamps it on its parts)."""
@@ -160,7 +181,7 @@ class RunConfig:
 
 
 #: Config tables that the map uses (the fingerprint covers these, not [stats] or [selection]).
-MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity")
+MAP_KEYS = ("robot", "grid", "actuator_sets", "levels", "points", "run", "payload_capacity", "scene")
 
 
 def _float(v: object, src: str, key: str, minimum: float | None = 0.0) -> float:
@@ -332,6 +353,7 @@ TABLES = (
     "stats",
     "payload_capacity",
     "retime",
+    "scene",
     "place",  # pipeline.model.place (dcmap place)
 )
 
@@ -385,12 +407,14 @@ def _parse_tables(raw: dict, path: Path) -> RunConfig:
         acc_limit=_acc_limit(raw.get("retime"), rob.n, src),
         place=None if raw.get("place") is None else place_from_table(raw["place"], src),
         warnings=rob.warnings + drive_limit_warnings(rob, sets, src),
-        notes=tuple(
+        notes=rob.notes
+        + tuple(
             f"actuator set {s.name!r}: rotor inertia 0 kg*m^2 for every actuator (none given): the mass matrix holds "
             "the link inertia only"
             for s in sets
             if not np.any(s.rotor_inertia)
         ),
+        scene=scene_from_tables(raw.get("scene"), raw.get("robot"), src, path.parent),
     )
 
 
@@ -401,7 +425,13 @@ def load_config(robot: str, config: str | Path | None = None) -> RunConfig:
     path = Path(config) if config else spec_path(robot)
     if config and not path.is_file():
         raise ConfigError("config file not found", str(path))
-    raw = read_toml(path)
+    return config_from_raw(read_toml(path), path)
+
+
+def config_from_raw(raw: dict, path: Path) -> RunConfig:
+    """The run configuration of the parsed TOML ``raw`` of file ``path``, checked as
+    :func:`load_config` checks a file (relative paths resolve against its folder; the file itself
+    is not read: ``init`` checks its text before writing it)."""
     for k in raw:
         if k not in TABLES:
             raise ConfigError(f"unknown table; expected {', '.join(sorted(TABLES))}", str(path), k)

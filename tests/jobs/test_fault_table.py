@@ -601,7 +601,7 @@ def _load(p: Path) -> object:
 NAMED = [
     Named("init", lambda i, f: ["init", "planar3", "--to", f, "--force"], "init.before-rename", _load),
     Named("init-urdf", lambda i, f: ["init", "--urdf", "erd:ur_description/urdf/ur3_robot.urdf", "--frame", "tool0",
-                                     "--to", f, "--force", "-q"], "init.before-rename", _load),
+                                     "--to", f, "--force", "-q"], "atomic.before-rename", _load),
     Named("query-output", lambda i, f: ["query", i["run"].out, "SELECT config_id FROM capability", "--format",
                                         "parquet", "--output", f.with_suffix(".parquet")], "atomic.before-rename",
           lambda f: pl.read_parquet(f.with_suffix(".parquet"))),
