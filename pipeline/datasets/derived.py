@@ -36,11 +36,14 @@ Rules:
   settings or results, the output is stale (:func:`inputs_problem`): ``stats --allow-partial`` on
   3 of 10 parts, and the figures drawn from them, are stale once the map has its 10. (Older
   outputs recorded ``map_parts``, the names only; still read.)
-- One writer per output: ``stats``, ``record``, ``plot``, ``report``, ``compare`` and ``check``
-  hold an exclusive lock (``OUT/.<command>.lock``, :func:`output_lock`) while they write; a
-  second writer is refused, one line naming the holder's pid and host.
-- ``check`` writes through :func:`rewrite_output` (the protocol as one block: lock, nothing
-  foreign touched, old manifest and files removed first, manifest last).
+- One writer per output: ``stats``, ``record``, ``plot``, ``report``, ``compare``, ``voxels``,
+  ``select``, ``check``, ``place`` and ``retime`` hold an exclusive lock (``OUT/.<command>.lock``,
+  :func:`output_lock`) while they write; a second writer is refused, one line naming the
+  holder's pid and host. Under the lock, a file in the way that is not dcmap's is refused
+  (:func:`refuse_foreign`, :func:`refuse_foreign_selection`, :func:`in_the_way`).
+- ``check``, ``place`` and ``retime`` write through :func:`rewrite_output` (the protocol as one
+  block: lock, nothing foreign touched, old manifest and files removed first, the files about to
+  be written journalled (:func:`pending_path`), manifest last).
 - ``map --overwrite`` removes only dcmap's files (:func:`overwrite_plan`).
 - ``record``, ``plot``, ``show`` (and ``query`` naming ``stats``) refuse a stale input
   (:func:`require_fresh`): exit 2, one line naming the stale output and the command that
@@ -56,7 +59,7 @@ import json
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any, TypeVar, cast
+from typing import Any, NoReturn, TypeVar, cast
 
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, open_input, out_location, part_names
@@ -195,11 +198,68 @@ def writes_output(command: str) -> Callable[[F], F]:
             if loc is None or not (isinstance(loc, ObjectPath) or loc.is_dir()):
                 return func(*args, **kwargs)
             with output_lock(loc, command):
+                refuse_foreign(loc, command)
                 return func(*args, **kwargs)
 
         return cast(F, wrapper)
 
     return deco
+
+
+#: The derived outputs (in ``OUT``) a :func:`writes_output` command replaces.
+OUTPUTS = {
+    "stats": ("stats",),
+    "plot": ("figures",),
+    "voxels": ("figures",),
+    "compare": ("compare",),
+    "report": (REPORT,),
+}
+
+
+def _outputs_of(out: Location, command: str) -> list[Location]:
+    """What ``command`` replaces in ``out``: :data:`OUTPUTS`; ``record``: the recordings there."""
+    if command == "record":
+        return recordings(out)
+    return [out / rel for rel in OUTPUTS.get(command, ())]
+
+
+def refuse_foreign(out: Location, command: str) -> None:
+    """Refuse (one ``error:`` line, exit 2, nothing touched) a file in the way of ``command``'s
+    outputs that is not provably dcmap's (:func:`in_the_way`): a user's Parquet in ``stats/`` or
+    ``compare/``, a figure of theirs in ``figures/``. An output without a manifest (cut short:
+    absent) is the command's to rebuild, but in ``stats/`` only dcmap's Parquet is."""
+    for output in _outputs_of(out, command):
+        if not output.exists() or (read_provenance(output) is None and output.name != "stats"):
+            continue
+        foreign = in_the_way(out, output, [])
+        if foreign:
+            _refuse(out, foreign, command)
+
+
+def refuse_foreign_selection(report: Location, planned: Sequence[Location]) -> None:
+    """:func:`refuse_foreign` for a selection (its report is its manifest): with a report in
+    place, every file of ``planned`` there must be the report itself or listed in it; a
+    ``report`` that is not dcmap's is foreign. Without a report (absent, or cut short), the
+    files are ``select``'s to replace."""
+    report = _loc(report)
+    if not report.exists():
+        return
+    doc = _doc(report)
+    if not _is_dcmap_json(doc) or not isinstance(doc, dict):
+        _refuse(report.parent, [report], "select")
+    files = (doc.get("provenance") or {}).get("files") or {}
+    foreign = [f for f in planned if f != report and f.exists() and not _as_listed(f, files.get(f.name))]
+    if foreign:
+        _refuse(report.parent, foreign, "select")
+
+
+def _refuse(out: Location, foreign: Sequence[Location], command: str) -> NoReturn:
+    more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+    raise OutputError(
+        f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, "
+        "no dcmap metadata); move it away or choose another --out",
+        str(out),
+    )
 
 
 def file_record(path: Location) -> dict:
@@ -223,7 +283,10 @@ def write_output_manifest(out: Location, output: Location, prov: dict, files: Se
     """Write the manifest of a derived output, last: ``prov`` (:func:`provenance`) plus
     ``files``, every file the command wrote (relative to ``out``) with :func:`file_record`.
     Atomic, fsynced, directory fsynced (:func:`pipeline.datasets.storage.write_json_atomic`)."""
+    from pipeline import faults
+
     out = _loc(out)
+    faults.at("derived.before-manifest")  # every file written, the lock held, no manifest yet
     write_provenance(output, {**prov, "files": {_rel(out, f): file_record(f) for f in files}})
 
 
@@ -239,12 +302,36 @@ def add_to_output_manifest(out: Location, output: Location, files: Sequence[Loca
     write_provenance(output, prov)
 
 
+@contextmanager
+def extend_output(out: Location, output: Location, prov: dict) -> Iterator[list[Location]]:
+    """Add files to the derived output ``output`` that another command owns too (``voxels``'
+    figures in ``plot``'s ``figures/``), whole or absent: its manifest is removed first, the block
+    writes its files (atomically) and appends them to the list it is given, and the manifest is
+    written last, listing the files it listed before (their records as they were) and the new
+    ones; a new output gets ``prov`` (:func:`provenance`). A run cut short leaves no manifest:
+    the output is absent, never the old manifest over new files."""
+    from pipeline import faults
+
+    out, output = _loc(out), _loc(output)
+    old = read_provenance(output)
+    base = old if old is not None and _is_dcmap_json(old) and isinstance(old.get("files"), dict) else prov
+    before = {r: rec for r, rec in (base.get("files") or {}).items() if r in _previous(out, output)}
+    drop_output_manifest(output)
+    written: list[Location] = []
+    yield written
+    faults.at("derived.before-manifest")
+    files = {r: rec for r, rec in before.items() if (out / r).exists()}
+    write_provenance(output, {**base, "files": files | {_rel(out, f): file_record(f) for f in written}})
+
+
 def write_selection_report(path: Location, doc: dict, files: Sequence[Location]) -> None:
     """Write a selection report (JSON, ``doc["provenance"]`` from :func:`provenance`), last: it is
     the selection output's manifest, naming the files written with it (relative to its folder)."""
+    from pipeline import faults
     from pipeline.datasets.storage import write_json_atomic
 
     path = _loc(path)
+    faults.at("derived.before-manifest")
     doc["provenance"]["files"] = {_rel(path.parent, f): file_record(f) for f in files}
     write_json_atomic(doc, path)
 
@@ -534,13 +621,40 @@ def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> 
     folder, those neither listed in its manifest nor Parquet with dcmap's metadata. A user's
     ``check.png``, ``summary.json`` or ``part-my-experiment-2024.parquet`` is one."""
     out, output = _loc(out), _loc(output)
-    listed = _previous(out, output)
-    present = [f for f in planned if f.exists()] + ([] if output.suffix else _own_files(output))
+    prov = read_provenance(output)
+    files = prov.get("files") if prov is not None and _is_dcmap_json(prov) else None
+    listed = files if isinstance(files, dict) else {}
+    pending = _pending(out, output)
+    present = [f for f in planned if f.exists()] + _own_files(output)  # a file output: the file itself
     return [
         f
         for f in dict.fromkeys(present)
-        if _rel(out, f) not in listed and not (f.suffix == ".parquet" and _is_dcmap_parquet(f))
+        if _rel(out, f) not in pending
+        and not _as_listed(f, listed.get(_rel(out, f)))
+        and not (f.suffix == ".parquet" and _is_dcmap_parquet(f))
     ]
+
+
+def _as_listed(f: Location, rec: object) -> bool:
+    """``f`` is listed in its output's manifest (``rec``: its record there, None when not): the
+    output's own, damaged or not (its next run repairs it)."""
+    return isinstance(rec, dict)
+
+
+def pending_path(output: Location) -> Location:
+    """The journal of a rewrite of ``output`` under way (:func:`rewrite_output`): hidden, beside
+    its manifest (``check/.provenance.json.pending.json``), listing the files it is about to write;
+    removed once the manifest is written. Left by a run cut short, it proves those files are
+    dcmap's, so the same command can replace them."""
+    p = provenance_path(output)
+    return p.with_name("." + p.name + ".pending.json")
+
+
+def _pending(out: Location, output: Location) -> set[str]:
+    """The files (relative to ``out``) a cut-short rewrite of ``output`` journalled."""
+    doc = _doc(pending_path(output))
+    names = doc.get("files") if _is_dcmap_json(doc) and isinstance(doc, dict) else None
+    return {r for r in names if isinstance(r, str)} if isinstance(names, list) else set()
 
 
 @contextmanager
@@ -573,22 +687,24 @@ def _rewrite(
     out: Location, output: Location, prov: dict, planned: Sequence[Location], command: str
 ) -> Iterator[list[Location]]:
     """The body of :func:`rewrite_output` under its lock."""
+    from pipeline.datasets.storage import write_json_atomic
+
     foreign = in_the_way(out, output, planned)
     if foreign:
-        more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
-        raise OutputError(
-            f"{_rel(out, foreign[0])}{more} is not dcmap's (not in the {command} output's manifest, no dcmap "
-            "metadata); move it away or choose another --out",
-            str(out),
-        )
-    old = [out / r for r in sorted(_previous(out, output))]
+        _refuse(out, foreign, command)
+    journal = pending_path(output)
+    mine = _pending(out, output) | {_rel(out, f) for f in planned}
+    old = [out / r for r in sorted(_previous(out, output) | (_pending(out, output) - mine))]
     old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
     drop_output_manifest(output)
+    journal.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic({**prov, "files": sorted(mine)}, journal)  # before any file of the new run
     for f in dict.fromkeys(old):
         f.unlink(missing_ok=True)
     written: list[Location] = []
     yield written
     write_output_manifest(out, output, prov, written)
+    journal.unlink(missing_ok=True)
 
 
 def remove_files(out: Location, files: Sequence[Location]) -> None:

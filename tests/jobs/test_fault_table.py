@@ -1,16 +1,24 @@
-"""The writers through one fault table (issue 32): the map (joint and task-space) and ``stats`` (a
-derived output), killed mid-write and on a full disk; the maps also with a foreign file in the way
-and a concurrent writer; and the output protocol's promises that go with them: an unchanged
-``--overwrite`` touches nothing, three flipped bytes are caught, a worker SIGKILLed mid-run is
-survived.
+"""Every writing command through one fault table (issue 32): kill mid-write, a full disk, a foreign
+file in the way, a concurrent writer; and the output protocol's promises that go with them.
 
-The table is data: :data:`WRITERS` (one :class:`Writer` per writing command: how to run it, the
-``pipeline.faults`` step it reaches between two part writes and while it holds its lock, what its
-output must say after each fault) times :data:`FAULTS`. Another writing command (record, plot,
-report, compare, check, voxels, select, init, query --output) joins by adding a row with its
-fault step, once it goes through the output protocol; ``stats`` joins the foreign-file and
-concurrent-writer columns with its per-output lock. Faults are events (``DCMAP_FAULT``), never
-sleeps; the writer runs in its own process (a kill must kill it).
+- The map (joint and task-space, :data:`WRITERS`): killed and on a full disk between two part
+  writes, then resumed equal to a clean run; a foreign file in the way of ``--overwrite``; a
+  concurrent writer; an unchanged ``--overwrite`` touches nothing; three flipped bytes are
+  caught; a worker SIGKILLed mid-run is survived.
+- The derived outputs (:data:`DERIVED`: stats, record, plot, report, compare, select, voxels,
+  check, place, retime) at ``derived.before-manifest`` (every file written, the lock held, no manifest
+  yet), on one small planar3 map built once (copied per test): killed, the output is whole or
+  absent (its manifest checked against the files' CRC-32 here) and the same command completes it,
+  ``verify`` calling it current; a full disk is one ``error:`` line, exit 2, no half output with
+  a manifest; a user's file in the way is refused, every byte untouched; a second writer is
+  refused naming the first's pid.
+- The named files (:data:`NAMED`: ``init ROBOT --to F --force``, ``init --urdf``, ``query
+  --output``) killed or full before their rename keep the old bytes and re-run to the new file;
+  ``init`` without ``--force`` and ``query --output`` inside a run refuse, touching nothing. A
+  named file is one rename: no concurrent column.
+
+Faults are events (``DCMAP_FAULT``), never
+sleeps; a killed or paused writer runs in its own process (``proc_cli``), the others in-process.
 """
 
 from __future__ import annotations
@@ -19,10 +27,12 @@ import json
 import os
 import shutil
 import signal
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
@@ -30,8 +40,18 @@ from polars.testing import assert_frame_equal
 
 from pipeline.jobs.maprun import MapOptions
 from pipeline.jobs.maps import run_map
-from pipeline.jobs.stats import run_stats
-from tests.helpers import one_line_refusal, small_config, task_config, wait_for_path
+from tests.helpers import (
+    ROOT,
+    Run,
+    copy_run,
+    one_line_refusal,
+    run_cli,
+    small_config,
+    small_run,
+    task_config,
+    wait_for_path,
+)
+from tests.helpers.placement import place_config
 
 pytestmark = pytest.mark.slow
 
@@ -39,7 +59,6 @@ TASK_GRID = (
     '[grid]\nkind = "task"\nbox = { x = [0.3, 0.5], y = [-0.1, 0.1], z = [0.0, 0.2], step = 0.1 }\n'
     'orientations = "any"\norientation_count = 2\nseeds = 4\n'
 )
-
 
 
 @pytest.fixture
@@ -94,26 +113,12 @@ def _map(robot: str, chunk: int) -> Callable[[Path, Path], None]:
     return clean
 
 
-def _map_then_stats(cfg: Path, out: Path) -> None:
-    _map("puma560", 5)(cfg, out)
-    run_stats(out, scheduler="sync")
-
-
 def _nothing(ref: Path, out: Path) -> None:
     pass
 
 
-def _the_map_without_stats(ref: Path, out: Path) -> None:
-    shutil.copytree(ref, out, ignore=shutil.ignore_patterns("stats"))
-
-
 def _map_status(out: Path) -> str:
     return json.loads((out / "manifest.json").read_text())["status"]
-
-
-def _stats_state(out: Path) -> str:
-    """Whole or absent: stats/ counts only with its manifest (written last)."""
-    return "present" if (out / "stats" / "provenance.json").exists() else "absent"
 
 
 def _map_writer(
@@ -149,22 +154,6 @@ WRITERS = [
         18,
         {"capability": BY_CONFIG, "voxels": ["actuator_set", "voxel_id"], "taskspace": ["pose_id", "branch"]},
         24,
-    ),
-    # A derived output (the protocol of pipeline/datasets/derived.py). Not yet in the table's
-    # foreign-file and concurrent-writer columns: its per-output lock is issue 32's other branch.
-    Writer(
-        name="stats",
-        kind="derived",
-        build=_joint_config,
-        clean=_map_then_stats,
-        prepare=_the_map_without_stats,
-        argv=lambda cfg, out: ["stats", "puma560", "--out", out, "--scheduler", "sync", "--quiet"],
-        verify="puma560",
-        keys={"stats": ["actuator_set", "ray"]},
-        write_step="stats.between-sets",
-        fault_at=1,
-        state=_stats_state,
-        after={"kill mid-write": "absent", "full disk": "absent"},
     ),
 ]
 MAPS = [w for w in WRITERS if w.kind == "map"]
@@ -407,3 +396,259 @@ def test_a_worker_sigkilled_at_its_first_task_is_survived(cli, clean, tmp_path, 
     assert (tmp_path / "killed").exists(), "the fault did not fire"
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     _complete_and_verified(cli, w, out, ref)
+
+
+# ---------------------------------------------------------------------------------------------
+# The derived outputs and the named files: one small planar3 map (and its derived outputs) built
+# once, copied per test. Each row reaches ``derived.before-manifest`` (every file written, its
+# lock held, no manifest yet; ``pipeline.datasets.derived``) mid-write.
+
+STEP = "derived.before-manifest"
+PLACE = 'x = [-0.3, -0.2]\ny = [0.0, 0.1]\nstep = 0.1\nz = 0.0\nyaw = [0, 90]\nyaw_step = 90\nunit = "deg"'  # 8 bases
+
+
+@dataclass(frozen=True)
+class Derived:
+    """A derived-output writer of the fault table: ``argv(inputs, out)`` its command on the
+    folder ``out`` (the map run for ``in_run`` rows, else a folder of its own); ``manifest``: its
+    manifest (relative to ``out``); ``foreign``: a user's file (relative to ``out``) where it
+    writes, which it must refuse to touch (None: its output is one file, listed in its manifest:
+    nothing else is in its way)."""
+
+    name: str
+    argv: Callable[[dict, Path], list]
+    manifest: str
+    in_run: bool
+    foreign: str | None
+    robot: str = "planar3"  # the map it reads: planar3's, or the task-space map's (voxels)
+
+
+def _traj(path: Path) -> Path:
+    t = np.linspace(0.0, 4.0, 21)  # slow: feasible for the original set
+    q = np.column_stack([0.1 * np.sin(t / 2), 0.5 + 0.02 * t, -0.4 + 0.02 * t])
+    pl.DataFrame({"t": t} | {f"q{j + 1}": q[:, j] for j in range(3)}).write_csv(path)
+    return path
+
+
+DERIVED = [
+    Derived("stats", lambda i, o: ["stats", "planar3", "--out", o, "--scheduler", "sync", "-q"],
+            "stats/provenance.json", True, "stats/part-my-experiment-2024.parquet"),
+    Derived("record", lambda i, o: ["record", "planar3", "--out", o, "-q"],
+            "planar3.rrd.provenance.json", True, None),
+    Derived("plot", lambda i, o: ["plot", "planar3", "--out", o, "-q"],
+            "figures/provenance.json", True, "figures/hypersurface_mine.png"),
+    Derived("report", lambda i, o: ["report", o, "-q"], "report.html.provenance.json", True, None),
+    Derived("compare", lambda i, o: ["compare", o, "--sets", "original,half", "-q"],
+            "compare/provenance.json", True, "compare/part-my-experiment-2024.parquet"),
+    Derived("select", lambda i, o: ["select", i["cfg"], "--method", "heuristic", "--q", "0.3,0.5,-0.4", "--catalog",
+                                    ROOT / "catalogs" / "seed001_table2.csv", "--out", o / "selection", "-q"],
+            "selection/heuristic_single.json", True, "selection/heuristic_single.json"),
+    Derived("voxels", lambda i, o: ["voxels", "puma560_task", "--out", o, "-q"], "figures/provenance.json", True,
+            "figures/taskspace_mine.png", robot="puma560_task"),
+    Derived("check", lambda i, o: ["check", i["cfg"], i["traj"], "--out", o, "--actuators", "original", "-q"],
+            "check/provenance.json", False, "check/part-my-experiment-2024.parquet"),
+    Derived("place", lambda i, o: ["place", i["place_cfg"], ROOT / "configs" / "place" / "puma560_cell_task.csv",
+                                   "--out", o, "--no-figure", "-q"],
+            "place/provenance.json", False, "place/part-my-experiment-2024.parquet"),
+    Derived("retime", lambda i, o: ["retime", i["cfg"], i["traj"], "--out", o, "--samples", "50", "-q"],
+            "retime/provenance.json", False, "retime/part-my-experiment-2024.parquet"),
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory, clean) -> dict:
+    """The shared planar3 map with every in-run derived output, a copy of the task-space map (for
+    ``voxels``), and the other rows' outputs."""
+    tmp = tmp_path_factory.mktemp("derived")
+    run = small_run(tmp, "planar3", derived=("stats",))
+    task = copy_run(Run(*clean["map-task"]), tmp / "task")
+    place_cfg = place_config(tmp, "puma560", PLACE, '[[points]]\nname = "transfer"\nacc_lin = 4.0\npayload = 1.0')
+    inputs = {
+        "run": run,
+        "cfg": run.cfg,
+        "traj": _traj(tmp / "traj.csv"),
+        "tmp": tmp,
+        "place_cfg": place_cfg,
+        "task": task,
+    }
+    for d in DERIVED:
+        o = (task.out if d.robot == "puma560_task" else run.out) if d.in_run else tmp / d.name
+        r = run_cli(d.argv(inputs, o))
+        assert r.returncode == 0, (d.name, r.stderr)
+        assert (o / d.manifest).exists(), d.name
+    return inputs
+
+
+def _copy(base: dict, d: Derived, dest: Path) -> Path:
+    """``dest``'s copy of the output ``d`` writes into (with ``d``'s old, complete output)."""
+    if d.in_run:
+        return copy_run(base["task" if d.robot == "puma560_task" else "run"], dest).out
+    shutil.copytree(base["tmp"] / d.name, dest / "out")
+    return dest / "out"
+
+
+def _whole_or_absent(out: Path, d: Derived) -> str:
+    """``absent`` (no manifest) or ``whole`` (every file its manifest lists has the listed size and
+    CRC-32, recomputed here with zlib); anything else fails the test (a mix of old and new)."""
+    p = out / d.manifest
+    if not p.exists():
+        return "absent"
+    doc = json.loads(p.read_text())
+    files = (doc.get("provenance") or doc)["files"]
+    root = p.parent if "provenance" in doc else out
+    for rel, rec in files.items():
+        data = (root / rel).read_bytes()
+        assert len(data) == rec["bytes"] and f"{zlib.crc32(data) & 0xFFFFFFFF:08x}" == rec["crc32"], (d.name, rel)
+    return "whole"
+
+
+def _current(base: dict, d: Derived, out: Path) -> None:
+    """The same command (in-process) completes the output; ``verify`` calls an in-run one current."""
+    r = run_cli(d.argv(base, out))
+    assert r.returncode == 0, r.stderr
+    assert _whole_or_absent(out, d) == "whole"
+    if d.in_run:  # verify calls it current (an output drawn from it may be stale: plot -> report)
+        r = run_cli(["verify", d.robot, "--out", out])
+        output = str(out / d.manifest.replace(".provenance.json", "").replace("/provenance.json", ""))
+        assert not [line for line in (r.stdout + r.stderr).splitlines() if output in line], r.stdout + r.stderr
+        assert r.returncode == 0 or d.name == "plot", r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+def test_a_derived_writer_killed_mid_write_leaves_it_whole_or_absent_and_reruns_to_current(proc_cli, base, tmp_path, d):
+    """A kill between the last file and the manifest: the output is absent (its old manifest went
+    first), never the old manifest over new files; the same command completes it."""
+    out = _copy(base, d, tmp_path)
+    r = proc_cli(*d.argv(base, out), env={"DCMAP_FAULT": f"{STEP}:kill"})
+    assert r.returncode == -9, r.stderr
+    assert _whole_or_absent(out, d) == "absent"
+    _current(base, d, out)
+
+
+@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+def test_a_derived_writer_on_a_full_disk_says_one_line_and_leaves_no_half_output(base, tmp_path, d):
+    """ENOSPC mid-write: one ``error:`` line, exit 2, no manifest over a half-written output."""
+    out = _copy(base, d, tmp_path)
+    line = one_line_refusal(run_cli(d.argv(base, out), env={"DCMAP_FAULT": f"{STEP}:fail"}))
+    assert "no space left on the device" in line, line
+    assert _whole_or_absent(out, d) == "absent"
+    _current(base, d, out)
+
+
+@pytest.mark.parametrize("d", [d for d in DERIVED if d.foreign], ids=lambda d: d.name)
+def test_a_derived_writer_refuses_a_foreign_file_in_its_way_and_touches_nothing(base, tmp_path, d):
+    """A user's file where the command writes (not in its manifest, no dcmap metadata): one
+    ``error:`` line naming it, exit 2, every byte of the folder as it was."""
+    assert d.foreign is not None
+    out = _copy(base, d, tmp_path)
+    foreign = out / d.foreign
+    foreign.parent.mkdir(parents=True, exist_ok=True)
+    foreign.unlink(missing_ok=True)
+    if foreign.suffix == ".parquet":
+        pl.DataFrame({"a": [1.0, 2.0]}).write_parquet(foreign)
+    else:
+        foreign.write_bytes(b"the user's own file\n")
+    before = _tree(out)
+    line = one_line_refusal(run_cli(d.argv(base, out)))
+    assert Path(d.foreign).name in line and "is not dcmap's" in line, line
+    assert _tree(out) == before
+
+
+@pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
+def test_a_concurrent_derived_writer_is_refused_naming_the_holder(proc_cli, base, tmp_path, d):
+    """Two writers of one output: the second refuses at once, naming the first (pid); the first
+    completes, whole."""
+    out, marks, go = _copy(base, d, tmp_path), tmp_path / "marks", tmp_path / "go"
+    env = {"DCMAP_FAULT": f"{STEP}@1:pause", "DCMAP_FAULT_DIR": str(marks), "DCMAP_FAULT_RESUME": str(go)}
+    holder = proc_cli.start(*d.argv(base, out), env=env)
+    try:
+        wait_for_path(marks / f"{STEP}.1", holder, "the first writer to hold its lock")
+        line = one_line_refusal(run_cli(d.argv(base, out)))
+        assert f"(pid {holder.pid} " in line, line
+        go.touch()
+        _, err = holder.communicate(timeout=300)
+        assert holder.returncode == 0, err
+    finally:
+        if holder.poll() is None:
+            os.killpg(holder.pid, signal.SIGKILL)
+            holder.wait()
+    assert _whole_or_absent(out, d) == "whole"
+
+
+# ---------------------------------------------------------------------------------------------
+# The named files: `init` (a config) and `query --output` (a Parquet file). A named file is one
+# atomic replace, so a concurrent writer has nothing to mix (the last rename wins): no lock, no
+# concurrent column. The fault step is the moment the new file is whole beside the old one.
+
+
+@dataclass(frozen=True)
+class Named:
+    """A writer of one named file: ``argv(inputs, file)``, its fault ``step``, and ``loads(file)``
+    (the complete new file is what the command promises: a config that loads, a Parquet file)."""
+
+    name: str
+    argv: Callable[[dict, Path], list]
+    step: str
+    loads: Callable[[Path], object]
+
+
+def _load(p: Path) -> object:
+    from pipeline.api import load_config
+
+    return load_config(str(p))
+
+
+NAMED = [
+    Named("init", lambda i, f: ["init", "planar3", "--to", f, "--force"], "init.before-rename", _load),
+    Named("init-urdf", lambda i, f: ["init", "--urdf", "erd:ur_description/urdf/ur3_robot.urdf", "--frame", "tool0",
+                                     "--to", f, "--force", "-q"], "atomic.before-rename", _load),
+    Named("query-output", lambda i, f: ["query", i["run"].out, "SELECT config_id FROM capability", "--format",
+                                        "parquet", "--output", f.with_suffix(".parquet")], "atomic.before-rename",
+          lambda f: pl.read_parquet(f.with_suffix(".parquet"))),
+]  # fmt: skip
+
+
+def _old_file(tmp: Path, n: Named) -> Path:
+    """The file ``n`` replaces, with the user's old bytes (its name as ``n`` writes it)."""
+    f = tmp / "precious.toml"
+    target = f.with_suffix(".parquet") if n.name == "query-output" else f
+    target.write_bytes(b"the user's old file\n")
+    return f
+
+
+@pytest.mark.parametrize("fault", ["kill", "fail"])
+@pytest.mark.parametrize("n", NAMED, ids=lambda n: n.name)
+def test_a_named_file_killed_or_full_keeps_the_old_file_and_reruns_to_the_new(proc_cli, base, tmp_path, n, fault):
+    """``init --urdf … --to precious.toml --force`` that failed removed ``precious.toml``. Now a
+    kill or a full disk while the new file is written leaves the old bytes, and the same command
+    then replaces it whole."""
+    f = _old_file(tmp_path, n)
+    target = f.with_suffix(".parquet") if n.name == "query-output" else f
+    r = proc_cli(*n.argv(base, f), env={"DCMAP_FAULT": f"{n.step}:{fault}"})
+    if fault == "kill":
+        assert r.returncode == -9, r.stderr
+    else:
+        assert "no space left on" in one_line_refusal(r).lower()
+    assert target.read_bytes() == b"the user's old file\n"
+    r = run_cli(n.argv(base, f))
+    assert r.returncode == 0, r.stderr
+    n.loads(f)
+    assert [p.name for p in tmp_path.iterdir() if ".tmp-" in p.name and fault == "fail"] == []
+
+
+@pytest.mark.parametrize("n", [n for n in NAMED if n.name.startswith("init")], ids=lambda n: n.name)
+def test_init_refuses_an_existing_file_without_force_and_touches_nothing(base, tmp_path, n):
+    f = _old_file(tmp_path, n)
+    line = one_line_refusal(run_cli([a for a in n.argv(base, f) if a != "--force"]))
+    assert "exists; use --force" in line, line
+    assert f.read_bytes() == b"the user's old file\n"
+
+
+def test_query_output_into_the_run_is_refused_and_touches_nothing(base, tmp_path):
+    """``query … --output RUN/manifest.json`` replaced the run's manifest with Parquet."""
+    run = copy_run(base["run"], tmp_path)
+    before = _tree(run.out)
+    argv = ["query", run.out, "SELECT config_id FROM capability", "--format", "parquet", "--output"]
+    line = one_line_refusal(run_cli([*argv, run.out / "manifest.json"]))
+    assert "inside the map run folder" in line, line
+    assert _tree(run.out) == before
