@@ -8,7 +8,7 @@ import typer
 
 from pipeline import api
 from pipeline.api import DEFAULT_MAX_CONFIGS
-from pipeline.cli.app import allow_partial_option, app, quiet, quiet_option
+from pipeline.cli.app import allow_partial_option, app, note, quiet, quiet_option
 from pipeline.cli.options import MapOut, MapRobot, target
 
 _STATS_CONFIG = "TOML whose [stats] table to use (default: the map run's config)"
@@ -107,6 +107,8 @@ def record_cmd(
     )
     assert s.sample is not None  # run_record always sets it (a selection recording has none)
     typer.echo(f"timeline: {s.sample.describe()}")
+    for line in s.notes:
+        note(line)
 
 
 @app.command("plot")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -29,34 +30,57 @@ if TYPE_CHECKING:
     from rerun.urdf import UrdfTree
 
 JOINTS = "robot/joints"
+#: the kinematic frames drawn when visual meshes are missing (:func:`log_frames`)
+FRAMES = "robot/frames"
 
 
-def visual_meshes(urdf: Path, packages: list[Path]) -> dict[str, Path]:
-    """Every ``<visual>`` mesh URI of ``urdf`` -> its file (every one must resolve).
+def _candidates(urdf: Path, uri: str, packages: list[Path]) -> list[Path]:
+    """Where the mesh ``uri`` of ``urdf`` may be: ``package://PKG/rest`` as ``DIR/PKG/rest`` for DIR
+    in ``packages``, ``file://`` and absolute paths as they are, a relative path beside the URDF."""
+    if uri.startswith("package://"):
+        return [d / uri[len("package://") :] for d in packages]
+    if uri.startswith("file://"):
+        return [Path(uri[len("file://") :])]
+    return [urdf.parent / uri]
 
-    ``package://PKG/rest`` is looked up as ``DIR/PKG/rest`` for DIR in ``packages``; a relative path
-    is relative to the URDF; ``file://`` and absolute paths are taken as they are. Raises
-    :class:`~pipeline.errors.RobotSpecError` naming the URDF, the mesh and the places tried."""
-    out: dict[str, Path] = {}
+
+@dataclass(frozen=True)
+class Meshes:
+    """The ``<visual>`` meshes of a URDF: ``found`` (URI -> file) and ``missing`` (URI -> the places
+    tried, in document order)."""
+
+    found: dict[str, Path]
+    missing: dict[str, list[Path]]
+
+
+def visual_meshes(urdf: Path, packages: list[Path]) -> Meshes:
+    """Every ``<visual>`` mesh URI of ``urdf``, resolved where its file exists (:func:`_candidates`)."""
+    found: dict[str, Path] = {}
+    missing: dict[str, list[Path]] = {}
     for mesh in ET.parse(urdf).getroot().iterfind("link/visual/geometry/mesh"):
         uri = mesh.get("filename", "")
-        if uri.startswith("package://"):
-            cands = [d / uri[len("package://") :] for d in packages]
-        elif uri.startswith("file://"):
-            cands = [Path(uri[len("file://") :])]
-        else:
-            cands = [(urdf.parent / uri)]
+        cands = _candidates(urdf, uri, packages)
         hit = next((c for c in cands if c.is_file()), None)
         if hit is None:
-            tried = ", ".join(str(c) for c in cands) or "no package folder"
-            raise RobotSpecError(
-                f"visual mesh {uri!r} not found (tried {tried}); set ROS_PACKAGE_PATH to the "
-                "folder that holds its package",
-                str(urdf),
-                "link/visual/geometry/mesh",
-            )
-        out[uri] = hit
-    return out
+            missing[uri] = cands
+        else:
+            found[uri] = hit
+    return Meshes(found, missing)
+
+
+def missing_note(urdf: Path, meshes: Meshes) -> str | None:
+    """The one line saying that the recording draws frames instead of the missing meshes (None when
+    every mesh was found)."""
+    if not meshes.missing:
+        return None
+    uri, cands = next(iter(meshes.missing.items()))
+    tried = ", ".join(str(c) for c in cands) or "no package folder"
+    n = len(meshes.missing)
+    return (
+        f"{urdf}: {n} visual mesh file{'s' * (n != 1)} not found (first: {uri!r}, tried {tried}): the recording "
+        "draws the kinematic frames (link axes and lines joint to joint) instead; set ROS_PACKAGE_PATH to the "
+        "folder that holds the package to see the meshes"
+    )
 
 
 @contextlib.contextmanager
@@ -80,19 +104,44 @@ class Arm:
     root: str  # root link = frame of the world
     geometry: list[str]  # visual geometry entity paths
     meshes: dict[str, Path]  # mesh URI -> file
+    #: the one line saying that meshes were missing and frames are drawn (None: every mesh found)
+    note: str | None = None
+
+
+@contextlib.contextmanager
+def _loadable(urdf: Path, meshes: Meshes) -> Iterator[Path]:
+    """``urdf`` itself, or (when meshes are missing) a temporary copy without the visuals whose mesh
+    is missing and with every found mesh as its absolute path (Rerun would log a line per missing file)."""
+    if not meshes.missing:
+        yield urdf
+        return
+    tree = ET.parse(urdf)
+    for link in tree.getroot().iterfind("link"):
+        for vis in link.findall("visual"):
+            mesh = vis.find("geometry/mesh")
+            uri = "" if mesh is None else mesh.get("filename", "")
+            if mesh is not None and uri in meshes.missing:
+                link.remove(vis)
+            elif mesh is not None:
+                mesh.set("filename", str(meshes.found[uri].resolve()))
+    with tempfile.TemporaryDirectory(prefix="dcmap-arm-") as d:
+        path = Path(d) / urdf.name
+        tree.write(path)  # a scratch copy for Rerun's parser, removed when parsed
+        yield path
 
 
 def load_arm(urdf: str | Path) -> Arm:
-    """Parse ``urdf`` with Rerun's URDF support, after checking that every visual mesh resolves."""
+    """Parse ``urdf`` with Rerun's URDF support. A visual whose mesh file cannot be found is left out;
+    the arm's :attr:`Arm.note` then says so and :func:`log_geometry` draws the kinematic frames."""
     import rerun.urdf as rru
 
     urdf = Path(urdf)
     dirs = package_dirs()
     meshes = visual_meshes(urdf, dirs)
-    with _ros_package_path(dirs):
-        tree = rru.UrdfTree.from_file_path(str(urdf), "robot")
+    with _ros_package_path(dirs), _loadable(urdf, meshes) as path:
+        tree = rru.UrdfTree.from_file_path(str(path), "robot")
     geometry = [p for link in _links(urdf) for p in tree.get_visual_geometry_paths(link)]
-    return Arm(tree, tree.root_link().name, geometry, meshes)
+    return Arm(tree, tree.root_link().name, geometry, meshes.found, missing_note(urdf, meshes))
 
 
 def _links(urdf: Path) -> list[str]:
@@ -101,8 +150,9 @@ def _links(urdf: Path) -> list[str]:
 
 
 def log_geometry(rec: rr.RecordingStream, arm: Arm) -> list[str]:
-    """Static: the visual geometry (collision geometry dropped) and the fixed joints' transforms;
-    returns the entity paths written."""
+    """Static: the visual geometry (collision geometry dropped), the fixed joints' transforms and,
+    when meshes were missing (:attr:`Arm.note`), the kinematic frames (:func:`log_frames`); returns
+    the entity paths written."""
     with _ros_package_path(package_dirs()):
         stream = arm.tree.stream(include_joint_transforms=False).drop(
             content=f"/robot/{arm.tree.name}/collision_geometries/**"
@@ -111,7 +161,33 @@ def log_geometry(rec: rr.RecordingStream, arm: Arm) -> list[str]:
     fixed = [j for j in arm.tree.joints() if j.joint_type == "fixed"]
     for j in fixed:
         rec.log(f"{JOINTS}/{j.name}", j.compute_transform(0.0), static=True)
-    return [p.lstrip("/") for p in arm.geometry] + [f"{JOINTS}/{j.name}" for j in fixed]
+    frames = log_frames(rec, arm) if arm.note is not None else []
+    return [p.lstrip("/") for p in arm.geometry] + [f"{JOINTS}/{j.name}" for j in fixed] + frames
+
+
+def log_frames(rec: rr.RecordingStream, arm: Arm) -> list[str]:
+    """Static: the kinematic frames in place of the visual meshes. Per link, ``robot/frames/LINK``:
+    the link frame's axes (``TransformAxes3D``, a tenth of the longest joint offset [m] long,
+    0.05 m without one). Per joint, ``robot/frames/PARENT/JOINT``: the line [m] from the parent
+    link's origin to the joint's origin, in the parent link's frame (posed by the joint transforms
+    of :func:`log_poses`). Returns the entity paths."""
+    import rerun as rr
+
+    joints = arm.tree.joints()
+    offsets = [float(np.linalg.norm(j.origin_xyz)) for j in joints]
+    axis = 0.1 * max(offsets) if offsets and max(offsets) > 0 else 0.05
+    links = [arm.root, *(j.child_link for j in joints)]
+    out = []
+    for link in links:
+        path = f"{FRAMES}/{link}"
+        rec.log(path, rr.CoordinateFrame(link), rr.TransformAxes3D(axis_length=axis), static=True)
+        out.append(path)
+    for j in joints:
+        path = f"{FRAMES}/{j.parent_link}/{j.name}"
+        line = rr.LineStrips3D([[[0.0, 0.0, 0.0], list(j.origin_xyz)]], colors=[[90, 90, 90]])
+        rec.log(path, rr.CoordinateFrame(j.parent_link), line, static=True)
+        out.append(path)
+    return out
 
 
 def log_poses(

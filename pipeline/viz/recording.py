@@ -6,6 +6,9 @@ Entity paths (SET = actuator set name; timeline ``config`` = config_id):
   ``robot/puma560/…``, ``robot/ur5/…``)  static: the URDF's visual geometry (meshes as
   Asset3D, primitives as Boxes3D / Cylinders3D / Ellipsoids3D) in the link's frame, loaded by
   Rerun's URDF support (:mod:`pipeline.viz.arm`)
+- ``robot/frames/LINK``, ``robot/frames/PARENT/JOINT``  static, only when visual mesh files are
+  missing: each link frame's axes and a line [m] from each link's origin to its child joints'
+  origins (the kinematic frames drawn instead of the missing meshes; ``record`` says so in one note line)
 - ``robot/joints/JOINT``               Transform3D (parent link frame -> child link frame): static for
   fixed joints; one row per recorded configuration for actuated joints (the arm's pose)
 - ``robot/op_point``                   Points3D [m], per config: the operational point
@@ -204,8 +207,7 @@ class RecordPlan:
 
 
 def record_plan(out: Location, robot: Robot, collision: CollisionModel | None = None) -> RecordPlan:
-    """The :class:`RecordPlan` of the map run in ``out`` (RobotSpecError when a visual mesh of the
-    URDF cannot be found)."""
+    """The :class:`RecordPlan` of the map run in ``out``."""
     parts = capability_parts(out)
     first_part = next(iter(parts[sorted(parts)[0]].values()))
     payload = tuple(n for n in read_schema(first_part).names if n.startswith("payload_max_"))
@@ -243,8 +245,9 @@ def run_record(
     (:func:`log_configs`) reads the parts one grid chunk at a time and sends the rows of the
     chosen configurations columnar (``send_columns``), at most :data:`BLOCK` at a time.
     Refuses stale stats and records its provenance (:mod:`pipeline.datasets.derived`). Raises
-    OutputError when the file cannot be written and RobotSpecError when a visual mesh of the URDF
-    cannot be found."""
+    OutputError when the file cannot be written. Visual meshes whose files cannot be found are left
+    out and the kinematic frames drawn instead (``robot/frames/…``, :func:`pipeline.viz.arm.log_frames`);
+    the summary's ``notes`` then say so in one line."""
     os.environ.setdefault("RUST_LOG", "off")  # before Rerun starts: its own log lines on a write failure, unless asked
     import rerun as rr
 
@@ -286,7 +289,10 @@ def run_record(
         ),
         [path],
     )
-    return RecordSummary(path, len(sample.ids), plan.sets, sorted(stream.entities), time.perf_counter() - t0, sample)
+    notes = () if plan.arm.note is None else (plan.arm.note,)
+    return RecordSummary(
+        path, len(sample.ids), plan.sets, sorted(stream.entities), time.perf_counter() - t0, sample, notes
+    )
 
 
 def read_clouds(parts: Iterable[Location], payload: tuple[str, ...], chooser: Chooser, set_name: str) -> pl.DataFrame:

@@ -32,6 +32,8 @@ class RecordSummary:
     entities: list[str]
     seconds: float
     sample: Sample | None = None
+    #: note lines for stderr (e.g. visual meshes missing: the kinematic frames drawn instead)
+    notes: tuple[str, ...] = ()
 
 
 @dataclass

@@ -387,22 +387,25 @@ def test_ur5_visual_meshes_carry_their_vertices(ur5):
     assert res.returncode == 0, res.stderr
 
 
-def test_a_missing_mesh_is_a_one_line_error(tmp_path, monkeypatch, capsys):
-    from pipeline.errors import RobotSpecError
+def test_a_missing_mesh_is_one_note_and_frames(tmp_path, monkeypatch, capsys):
+    """A missing visual mesh no longer refuses the recording (issue 34): load_arm leaves that visual out
+    and its note names the mesh, the places tried and ROS_PACKAGE_PATH (tests/viz/test_missing_meshes.py
+    records such an arm)."""
     from pipeline.model.robot import load_robot
     from pipeline.viz.arm import load_arm
 
     text = Path(load_robot("ur5").urdf).read_text().replace("visual/forearm.dae", "visual/no_such_forearm.dae")
     bad = tmp_path / "ur5_bad.urdf"
     bad.write_text(text)
-    with pytest.raises(RobotSpecError) as e:
-        load_arm(bad)
-    msg = e.value.one_line()
-    assert "no_such_forearm.dae" in msg and "not found" in msg and "ROS_PACKAGE_PATH" in msg and str(bad) in msg
+    arm = load_arm(bad)
+    msg = arm.note or ""
+    assert "1 visual mesh file not found" in msg and "no_such_forearm.dae" in msg and "ROS_PACKAGE_PATH" in msg
+    assert str(bad) in msg and not any("no_such" in u for u in arm.meshes)
     monkeypatch.setenv(
         "ROS_PACKAGE_PATH", str(tmp_path)
     )  # an unrelated folder first: still found via example-robot-data
-    assert load_arm(Path(load_robot("ur5").urdf)).root == "world"
+    good = load_arm(Path(load_robot("ur5").urdf))
+    assert good.root == "world" and good.note is None
 
 
 def test_big_maps_record_the_extremes_and_a_spread(rec, tmp_path):
