@@ -1075,16 +1075,20 @@ def init_mjcf(
     repair_inertia: bool = False,
     effort: tuple[float, ...] = (),
     max_speed: tuple[float, ...] = (),
+    no_velocity: bool = False,
 ) -> InitResult:
     """``dcmap init --mjcf FILE``: a config for an MJCF (MuJoCo) arm, written through an
     equivalent URDF beside it (:mod:`pipeline.jobs.init_mjcf`); ``max_speed`` (rad/s, m/s for a
-    slide joint) is required: one value or one per joint of the file. The options and the result
+    slide joint) is required, one value or one per joint of the file, unless ``no_velocity``: the
+    config then maps without velocity terms (``[run] velocity = false``). The options and the result
     are those of :func:`init_urdf`."""
     from pipeline.jobs.init_mjcf import write_mjcf_starter
     from pipeline.jobs.init_urdf import InitOptions, checked_samples
 
     n = checked_samples(samples)
-    opts = InitOptions("", frame, to, root, locks, free, n, None, force, repair_inertia, effort=effort)
+    opts = InitOptions(
+        "", frame, to, root, locks, free, n, None, force, repair_inertia, effort=effort, no_velocity=no_velocity
+    )
     return write_mjcf_starter(opts, mjcf, max_speed)
 
 

@@ -314,6 +314,11 @@ def init_cmd(
         "with --urdf: repair invalid inertia tensors (clip the second moment of mass at 0; reported)",
         "--repair-inertia",
     ),
+    no_velocity: bool = flag(
+        "with --mjcf and no --max-speed: the arm has no speed limits; write a config that maps without velocity "
+        "terms ([run] velocity = false)",
+        "--no-velocity",
+    ),
     force: bool = flag("replace FILE if it exists", "--force"),
     quiet_: bool = quiet_option(),
 ) -> None:
@@ -353,7 +358,9 @@ def _init_arm(a: dict[str, Any], *, xacro_arg: tuple[str, ...], package_path: tu
         "max_speed": speeds,
     }
     if a["mjcf"] is not None:
-        return api.init_mjcf(a["mjcf"], **common)
+        return api.init_mjcf(a["mjcf"], no_velocity=a["no_velocity"], **common)
+    if a["no_velocity"]:
+        raise InputError("--no-velocity is for --mjcf (a URDF gives the speed limits)", "--no-velocity")
     return api.init_urdf(
         a["urdf"], srdf=a["srdf"], rotor=a["rotor"], xacro_args=xacro_arg, package_paths=package_path, **common
     )

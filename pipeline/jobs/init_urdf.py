@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import tomlkit
 from tomlkit import TOMLDocument
 
 from pipeline.datasets.storage.atomic import atomic_file
@@ -117,6 +118,9 @@ class InitOptions:
     rotor: str = "srdf"
     effort: tuple[float, ...] = ()
     max_speed: tuple[float, ...] = ()
+    #: no speed limits (``init --mjcf`` without ``--max-speed``): ``[run] velocity = false``, no speed
+    #: level and no moving point (:func:`rest_only`)
+    no_velocity: bool = False
 
 
 @dataclass(frozen=True)
@@ -383,9 +387,10 @@ HEADER = [
 ]
 
 
-def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
+def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint], velocity: bool = True) -> tuple[list, list]:
     """[[levels]] and [[points]] entries (comment lines, values) scaled to the arm from
-    :data:`PROBE` configurations of its grid."""
+    :data:`PROBE` configurations of its grid; without ``velocity`` (no speed limits) no level and
+    no moving point, the points at rest only."""
     import pinocchio as pin
 
     from pipeline.dce.capability import evaluate
@@ -398,7 +403,7 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
     pin.forwardKinematics(rob.model, data, pin.neutral(rob.model))
     reach = float(np.max(np.linalg.norm(cap.dynamics.op_point - data.oMi[1].translation, axis=1)))
     speed = float(np.median([j.velocity for j in chain]))
-    lvl = speed_level(rob, cfg.actuator_sets[0], cap.dce.J_inv, cap.dce.singular)
+    lvl = speed_level(rob, cfg.actuator_sets[0], cap.dce.J_inv, cap.dce.singular) if velocity else None
     vel = lvl.value if lvl else _round(0.25 * reach * speed)
     cond = np.median(cap.dce.cond_j)
     if cap.dce.singular.mean() > 0.5:
@@ -435,8 +440,13 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
             [f"Performance points (seed 001 eq. 5): median |v'|_b at rest {lin:.3g} m/s^2; half of it (m/s^2)."],
             {"name": "half_median", "acc_lin": _round(0.5 * lin)},
         ),
-        _moving_entry(cfg, q, vel, lin),
     ]
+    if velocity:
+        points.append(_moving_entry(cfg, q, vel, lin))
+    else:
+        levels = []
+        points[0][0].insert(0, f"Scaled to the arm from {len(q)} configurations of the grid (reach {reach:.3g} m).")
+        points[0][0].insert(1, "No [[levels]] and no moving point: no speed limits ([run] velocity = false).")
     if rob.n_angular:
         ang = float(np.median(cap.acc.y_intercept[ok]))
         if ang > 0:
@@ -447,6 +457,17 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint]) -> tuple[list, list]:
                 )
             )
     return levels, points
+
+
+def rest_only(doc: TOMLDocument) -> None:
+    """``[run] velocity = false`` in ``doc``, with the comment saying why (no speed limits given)."""
+    run = doc["run"]
+    assert isinstance(run, tomlkit.items.Table)  # grid_tables wrote it
+    run.add(tomlkit.comment("The arm has no speed limits (an MJCF file, init --no-velocity without --max-speed):"))
+    run.add(tomlkit.comment("the map runs without velocity terms (as map --no-velocity) and with no speed level;"))
+    run.add(tomlkit.comment("the actuators' max_speed is a stand-in that no column depends on. Give real speeds"))
+    run.add(tomlkit.comment("(init --max-speed) to map the velocity terms."))
+    run.add("velocity", False)
 
 
 def _moving_entry(cfg: RunConfig, q: np.ndarray, vel: float, lin: float) -> tuple[list[str], dict]:
@@ -626,7 +647,9 @@ def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> Ini
     to = _target(opts, p.info, p.urdf)
     doc = _document(opts, p, to, acts, task, rotor, samples, derived)
     _, raw = checked_text(doc, str(to))
-    levels, points = _scaled_tables(config_from_raw(raw, to.resolve()), p.joints)
+    levels, points = _scaled_tables(config_from_raw(raw, to.resolve()), p.joints, not opts.no_velocity)
+    if opts.no_velocity:
+        rest_only(doc)
     add_aot(doc, "levels", levels)
     add_aot(doc, "points", points)
     text, raw = checked_text(doc, str(to))

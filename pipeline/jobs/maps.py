@@ -4,6 +4,8 @@ inverse kinematics, then the DCE per solution). ``pipeline.run_map`` and ``dcmap
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from pipeline.datasets.plan import require_affordable
 from pipeline.datasets.storage import Location, storage_errors
 from pipeline.jobs.mapping import run_joint_map
@@ -25,9 +27,12 @@ def run_map(
     ``chunk``: configurations, or target poses for a task grid, per task). ``out``: a path or a
     ``file://``, ``s3://``, ``gs://``, ``abfs://`` URL (default ``outputs/<robot>``). Before anything
     is allocated the map is estimated (:func:`pipeline.datasets.plan.require_affordable`): above the
-    stated memory or time it is refused unless ``yes``."""
+    stated memory or time it is refused unless ``yes``. ``[run] velocity = false`` in the config maps
+    without the velocity terms whatever ``options.velocity``."""
     cfg = robot if isinstance(robot, RunConfig) else load_config(robot, config)
     opts = options or MapOptions()
+    if not cfg.velocity:  # [run] velocity = false: as --no-velocity
+        opts = replace(opts, velocity=False)
     require_affordable(cfg, opts.actuator_sets, opts.chunk, yes)
     if cfg.grid.kind != "task":
         return run_joint_map(cfg, out, opts)

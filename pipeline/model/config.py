@@ -15,6 +15,7 @@ performance points. Units are SI (angles in the grid as its ``unit`` says)::
                                        #        vel_lin m/s, vel_ang rad/s)
     [run]
     chunk = 20000                      # configurations per task
+    velocity = true                    # false: no velocity terms (as map --no-velocity)
     [payload_capacity]                 # optional: payload capacity maps (pipeline.dce.payload)
     com = [0.0, 0.0, 0.0]              # m, payload centre of mass in the operational frame
     radius_of_gyration = 0.0           # m (inertia m*rho^2*I), or inertia_per_kg = [ixx, iyy,
@@ -86,6 +87,8 @@ class RunConfig:
     warnings: tuple[str, ...] = ()  # one line each, for stderr and the manifest
     notes: tuple[str, ...] = ()  # facts worth keeping with a run (the manifest), not warnings
     scene: Scene = Scene()  # [scene] and the base pose (pipeline.model.scene)
+    #: ``[run] velocity``: False maps without the velocity terms (as ``map --no-velocity``)
+    velocity: bool = True
     #: not an init field: ``dataclasses.replace`` (an edit in memory) starts with a fresh memo
     _memo: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -370,9 +373,22 @@ def _grid(raw: dict, rob: Robot, path: Path) -> Grid:
     return for_task(task_grid_from_table(gt, rob.n, src, path.parent), gt, rob.task_rows, src)
 
 
+#: The keys of ``[run]``.
+RUN_KEYS = ("chunk", "velocity")
+
+
 def _chunk(t: Any, src: str) -> int:
     """``[run] chunk``: configurations per task, an integer in [1, :data:`MAX_CHUNK`]."""
-    return integer(table(t, "run", ("chunk",), src), "chunk", src, "run", default=DEFAULT_CHUNK, low=1, high=MAX_CHUNK)
+    return integer(table(t, "run", RUN_KEYS, src), "chunk", src, "run", default=DEFAULT_CHUNK, low=1, high=MAX_CHUNK)
+
+
+def _velocity(t: Any, src: str) -> bool:
+    """``[run] velocity`` (default true): false maps without the velocity terms, as ``map --no-velocity``
+    (an arm with no speed limits, e.g. an MJCF file without ``--max-speed``: ``init --no-velocity``)."""
+    v = table(t, "run", RUN_KEYS, src).get("velocity", True)
+    if not isinstance(v, bool):
+        raise ConfigError(f"expected true or false, got {v!r}", src, "run.velocity")
+    return v
 
 
 def _acc_limit(t: Any, n: int, src: str) -> tuple[float, ...] | None:
@@ -415,6 +431,7 @@ def _parse_tables(raw: dict, path: Path) -> RunConfig:
             if not np.any(s.rotor_inertia)
         ),
         scene=scene_from_tables(raw.get("scene"), raw.get("robot"), src, path.parent),
+        velocity=_velocity(raw.get("run"), src),
     )
 
 
