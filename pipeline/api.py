@@ -14,7 +14,7 @@ Every function here is also what the command line calls; the CLI only parses, ca
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
@@ -1093,9 +1093,13 @@ def init_mjcf(
 
 
 def comparison_markdown(
-    original: ActuatorSet, heuristic: SelectionResult | None, optimised: SelectionResult | None = None
+    original: ActuatorSet,
+    heuristic: SelectionResult | None,
+    optimised: SelectionResult | None = None,
+    units: Sequence[str] = (),
 ) -> str:
-    """The seed 001 Table 3 comparison of a selection (:func:`pipeline.selection.comparison_markdown`)."""
+    """The seed 001 Table 3 comparison of a selection (:func:`pipeline.selection.comparison_markdown`;
+    ``units``: each motor's torque unit, N·m or N, from :attr:`pipeline.model.robot.Robot.motor_units`)."""
     from pipeline.selection import comparison_markdown as _table
 
-    return _table(original, heuristic, optimised)
+    return _table(original, heuristic, optimised, units=units)

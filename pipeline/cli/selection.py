@@ -121,7 +121,8 @@ def _print_report(sel: Selection, files: list) -> None:
     rob, method, heur, res = sel.problem.robot, sel.method, sel.heuristic, sel.result
     opt = method == "optimize"
     typer.echo(f"{rob.name}: {method}, {sel.where}, catalogue {sel.catalog.path}")
-    typer.echo(api.comparison_markdown(rob.actuators, heur, res if opt else None))
+    units = [u for u, _ in rob.motor_units]
+    typer.echo(api.comparison_markdown(rob.actuators, heur, res if opt else None, units=units))
     typer.echo("")
     typer.echo("| point | alpha original | alpha heuristic" + (" | alpha optimised |" if opt else " |"))
     typer.echo("|---|---|---|" + ("---|" if opt else ""))

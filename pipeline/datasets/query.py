@@ -221,7 +221,7 @@ def _task_tables(cfg: RunConfig) -> list[tuple[str, list]]:
 
     rob = cfg.robot
     return [
-        ("taskspace", taskspace_columns(rob.n, cast("TaskGrid", cfg.grid).position_only)),
+        ("taskspace", taskspace_columns(rob.n, cast("TaskGrid", cfg.grid).position_only, rob.prismatic)),
         ("voxels", voxel_columns(rob.n_angular, cfg.points, cfg.payload_capacity is not None)),
     ]
 

@@ -742,10 +742,23 @@ def dataset_metadata(robot: str, dataset: str, fingerprint: str, **extra: str) -
     return meta
 
 
+#: A joint position, velocity and acceleration column's unit for a prismatic joint (``Spec.prismatic_unit``).
+PRISMATIC_UNITS = {"q": "m", "qd": "m/s", "qdd": "m/s^2"}
+
 _PER_JOINT = (
-    ("q", "rad", "joint {i} position (unwrapped on continuous joints)", "Samples.q"),
-    ("qd", "rad/s", "joint {i} velocity (given, or from the cubic spline of q)", "Samples.qd"),
-    ("qdd", "rad/s^2", "joint {i} acceleration (given, or from the cubic spline of q)", "Samples.qdd"),
+    ("q", "rad", "joint {i} position (unwrapped on continuous joints; m for a prismatic joint)", "Samples.q"),
+    (
+        "qd",
+        "rad/s",
+        "joint {i} velocity (given, or from the cubic spline of q; m/s for a prismatic joint)",
+        "Samples.qd",
+    ),
+    (
+        "qdd",
+        "rad/s^2",
+        "joint {i} acceleration (given, or from the cubic spline of q; m/s^2 for a prismatic joint)",
+        "Samples.qdd",
+    ),
     ("rotor_speed", "rad/s", "rotor speed of motor {i}, (G qd)_{i}", "SetCheck.rotor_speed"),
     ("torque", "N*m", "motor {i} torque needed, G^-T (RNEA + G^T J_m G qdd), motor side", "SetCheck.torque"),
     (
@@ -770,7 +783,10 @@ CHECK: tuple[Spec | Group, ...] = (
     Spec("actuator_set", STR, "-", "actuator set name", "SetCheck.actuators.name"),
     Spec("sample", I64, "-", "trajectory sample (0-based row of the input)", "sample index"),
     Spec("t", F64, "s", "sample time", "Samples.t"),
-    *(Spec(f"{p}{{i}}", F64, unit, text, src, over="joint") for p, unit, text, src in _PER_JOINT),
+    *(
+        Spec(f"{p}{{i}}", F64, unit, text, src, over="joint", prismatic_unit=PRISMATIC_UNITS.get(p, ""))
+        for p, unit, text, src in _PER_JOINT
+    ),
     Spec(
         "feasible",
         BOOL,
@@ -802,11 +818,12 @@ CHECK: tuple[Spec | Group, ...] = (
 )
 
 
-def check_columns(n: int) -> list[Column]:
+def check_columns(n: int, prismatic: Sequence[bool] = ()) -> list[Column]:
     """Columns of ``check/`` (``dcmap check``): one row per trajectory sample × actuator set, motor
-    side where it says so (pipeline.dce.trajectory), expanded from :data:`CHECK`. Joint angles in
-    rad (m for a prismatic joint)."""
-    return list(expand(CHECK, Conditions(n, 0, n)))
+    side where it says so (pipeline.dce.trajectory), expanded from :data:`CHECK`. Joint positions,
+    velocities, accelerations in rad, rad/s, rad/s² (m, m/s, m/s² for the joints flagged in
+    ``prismatic``, :attr:`pipeline.model.robot.Robot.prismatic`)."""
+    return list(expand(CHECK, Conditions(n, 0, n, prismatic=tuple(prismatic))))
 
 
 #: The capability quantity that picks the best IK branch of a (voxel, orientation) (pipeline.datasets.taskspace).
@@ -844,7 +861,15 @@ TASKSPACE: tuple[Spec | Group, ...] = (
         "rotation angle of R_target R(q)^T (null for a position-only task)",
         "Solutions.rot_err",
     ),
-    Spec("q{i}", F64, "rad", "joint {i} angle of the solution (or best attempt)", "Solutions.q", over="joint"),
+    Spec(
+        "q{i}",
+        F64,
+        "rad",
+        "joint {i} position of the solution (or best attempt): an angle, or m for a prismatic joint",
+        "Solutions.q",
+        over="joint",
+        prismatic_unit="m",
+    ),
     Spec(
         "config_id",
         I64,
@@ -909,10 +934,11 @@ def voxel_aggregates(cond: Conditions) -> list[tuple[str, str]]:
     return out
 
 
-def taskspace_columns(n: int, position_only: bool) -> list[Column]:
+def taskspace_columns(n: int, position_only: bool, prismatic: Sequence[bool] = ()) -> list[Column]:
     """Columns of ``taskspace/`` (pipeline.datasets.taskspace): one row per (target pose, IK branch)
-    of an n-joint arm, expanded from :data:`TASKSPACE`."""
-    return list(expand(TASKSPACE, Conditions(n, 0, n, position_only=position_only)))
+    of an n-joint arm, expanded from :data:`TASKSPACE` (``q{i}`` in m for the joints flagged in
+    ``prismatic``)."""
+    return list(expand(TASKSPACE, Conditions(n, 0, n, position_only=position_only, prismatic=tuple(prismatic))))
 
 
 def voxel_columns(n_angular: int, points: Sequence[Any] = (), payload: bool = False) -> list[Column]:
@@ -989,9 +1015,27 @@ RETIME: tuple[Spec | Group, ...] = (
     ),
     Spec("t", F64, "s", "time of the retimed trajectory", "Retime.t"),
     Spec("t_input", F64, "s", "time of the input trajectory at this point of the path", "Path.t"),
-    Spec("q{i}", F64, "rad", "joint {i} position", "Path.q", over="joint"),
-    Spec("qd{i}", F64, "rad/s", "joint {i} velocity q' sd", "Retime.qd", over="joint"),
-    Spec("qdd{i}", F64, "rad/s^2", "joint {i} acceleration q' sdd + q'' sd^2", "Retime.qdd", over="joint"),
+    Spec(
+        "q{i}", F64, "rad", "joint {i} position (m for a prismatic joint)", "Path.q", over="joint", prismatic_unit="m"
+    ),  # fmt: skip
+    Spec(
+        "qd{i}",
+        F64,
+        "rad/s",
+        "joint {i} velocity q' sd (m/s for a prismatic joint)",
+        "Retime.qd",
+        over="joint",
+        prismatic_unit="m/s",
+    ),  # fmt: skip
+    Spec(
+        "qdd{i}",
+        F64,
+        "rad/s^2",
+        "joint {i} acceleration q' sdd + q'' sd^2 (m/s^2 for a prismatic joint)",
+        "Retime.qdd",
+        over="joint",
+        prismatic_unit="m/s^2",
+    ),  # fmt: skip
     Spec(
         "torque{i}",
         F64,
@@ -1013,9 +1057,10 @@ RETIME: tuple[Spec | Group, ...] = (
 )
 
 
-def retime_columns(n: int) -> list[Column]:
-    """Columns of ``retime/`` (``dcmap retime``): one row per path stage, expanded from :data:`RETIME`."""
-    return list(expand(RETIME, Conditions(n, 0, n)))
+def retime_columns(n: int, prismatic: Sequence[bool] = ()) -> list[Column]:
+    """Columns of ``retime/`` (``dcmap retime``): one row per path stage, expanded from :data:`RETIME`
+    (``q{i}``, ``qd{i}``, ``qdd{i}`` in m, m/s, m/s² for the joints flagged in ``prismatic``)."""
+    return list(expand(RETIME, Conditions(n, 0, n, prismatic=tuple(prismatic))))
 
 
 # --- place/ (dcmap place, pipeline.dce.place): one row per candidate base pose ---
@@ -1025,8 +1070,13 @@ PLACE: tuple[Spec | Group, ...] = (
     Spec("base_y", F64, "m", "base frame origin y (world)", "Placement.bases:y"),
     Spec("base_z", F64, "m", "base frame origin z (world)", "Placement.bases:z"),
     Spec("base_yaw", F64, "rad", "base frame turn about world z", "Placement.bases:yaw"),
-    Spec("reached", F64, "-", "fraction of task poses with an IK branch within the joint limits (exact)",
-         "Placement.reached"),  # fmt: skip
+    Spec(
+        "reached",
+        F64,
+        "-",
+        "fraction of task poses with an IK branch within the joint limits (exact)",
+        "Placement.reached",
+    ),  # fmt: skip
     Spec(
         "margin",
         F64,
@@ -1037,19 +1087,37 @@ PLACE: tuple[Spec | Group, ...] = (
         "Placement.margin",
         null="reached < 1",
     ),
-    Spec("limiting_pose", I64, "-", "task row (0-based) of the margin, or the first unreached row",
-         "Placement.limiting_pose", null="no pose limits (every row without requirement)"),  # fmt: skip
-    Spec("limiting_actuator", I32, "-", "actuator (1-based) limiting the margin at the limiting pose",
-         "Placement.limiting_actuator", null="reached < 1, or no torque bound binds"),  # fmt: skip
-    Spec("verified", BOOL, "-", "margin from direct IK + DCE at every task pose (else the search's estimate; "
-         "false where reached < 1)",
-         "Placement.verified"),  # fmt: skip
+    Spec(
+        "limiting_pose",
+        I64,
+        "-",
+        "task row (0-based) of the margin, or the first unreached row",
+        "Placement.limiting_pose",
+        null="no pose limits (every row without requirement)",
+    ),  # fmt: skip
+    Spec(
+        "limiting_actuator",
+        I32,
+        "-",
+        "actuator (1-based) limiting the margin at the limiting pose",
+        "Placement.limiting_actuator",
+        null="reached < 1, or no torque bound binds",
+    ),  # fmt: skip
+    Spec(
+        "verified",
+        BOOL,
+        "-",
+        "margin from direct IK + DCE at every task pose (else the search's estimate; false where reached < 1)",
+        "Placement.verified",
+    ),  # fmt: skip
 )
 
 
 def place_columns() -> list[Column]:
     """Columns of ``place/`` (``dcmap place``), expanded from :data:`PLACE`."""
     return list(expand(PLACE, Conditions(1, 0, 1)))
+
+
 # --- Display symbols (issue 33): each quantity's plain, Unicode and LaTeX symbol lives on its spec
 # entry (``Spec.symbol``); the CLI, the report, the recordings and the figures read them here.
 

@@ -344,7 +344,7 @@ def check_table(res: TrajectoryCheck, actuator_set: int, metadata: dict | None =
     """The ``check`` rows of one actuator set (index into ``res.sets``) of a
     :class:`pipeline.dce.trajectory.TrajectoryCheck`; the columns of
     :data:`pipeline.datasets.schema.CHECK`, each built from its source by :data:`CHECK_BUILDERS`."""
-    specs = check_columns(res.samples.q.shape[1])
+    specs = check_columns(res.samples.q.shape[1], res.robot.prismatic)
     rows = _CheckRows(res, res.sets[actuator_set])
     meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "check", **(metadata or {})}
     return pa.table([CHECK_BUILDERS[c.source](rows, c.key) for c in specs], schema=arrow_schema(specs, meta))

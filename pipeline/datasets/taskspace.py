@@ -116,12 +116,14 @@ def taskspace_table(
     config_id: np.ndarray,
     metadata: dict,
     dropped: np.ndarray | None = None,
+    prismatic: tuple[bool, ...] = (),
 ) -> pa.Table:
     """``taskspace/`` rows of one chunk: per-target arrays indexed by ``sol.target``
     (:class:`pipeline.dce.ik.Solutions`), ``config_id`` (S,) for the solutions; the columns of
-    :data:`pipeline.datasets.schema.TASKSPACE`, each built from its source by :data:`TASKSPACE_BUILDERS`."""
+    :data:`pipeline.datasets.schema.TASKSPACE`, each built from its source by :data:`TASKSPACE_BUILDERS`
+    (``prismatic``: the arm's prismatic-joint flags, whose ``q{i}`` is in m)."""
     rows = _Targets(pose_id, voxel_id, orientation_id, position, quat, sol, config_id, dropped)
-    specs = taskspace_columns(sol.q.shape[1], quat is None)
+    specs = taskspace_columns(sol.q.shape[1], quat is None, prismatic)
     return pa.table([TASKSPACE_BUILDERS[c.source](rows, c.key) for c in specs], schema=arrow_schema(specs, metadata))
 
 
@@ -275,7 +277,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
     schemas = {
         "capability": cap_cols,
         "voxels": voxel_columns(rob.n_angular, cfg.points, cfg.payload_capacity is not None),
-        "taskspace": taskspace_columns(rob.n, grid.position_only),
+        "taskspace": taskspace_columns(rob.n, grid.position_only, rob.prismatic),
     }
     probs: list[str] = []
     cap_rows = 0

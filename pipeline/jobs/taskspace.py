@@ -170,6 +170,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         config_id=config_id,
         metadata=_meta(job, "taskspace"),
         dropped=dropped,
+        prismatic=rob.prismatic,
     )
     name = f"taskspace/{taskspace_part(ch.index)}"
     faults.at("map.write-part")

@@ -40,11 +40,11 @@ ALPHA_TOL = 1e-6
 GRADIENT_BLOCK = 1024
 
 UNITS = {
-    "peak_torque": "N*m (motor side)",
-    "max_speed": "rad/s (rotor)",
-    "rotor_inertia": "kg*m^2",
+    "peak_torque": "N*m (motor side; N for the motor of a prismatic joint)",
+    "max_speed": "rad/s (rotor; m/s for the motor of a prismatic joint)",
+    "rotor_inertia": "kg*m^2 (kg for the motor of a prismatic joint)",
     "mass": "kg",
-    "q": "rad",
+    "q": "rad (m for a prismatic joint)",
     "alpha": "1 (scale of the performance point, eq. 10; satisfied when >= 1)",
     "points": dict(zip(POINT_FIELDS, POINT_UNITS)),
     "cost": "1 (sum of peak_torque / peak_torque_min, eq. 14)",

@@ -3,6 +3,7 @@ reports: JSON with units, the seed 001 Table 3 comparison."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -104,15 +105,24 @@ def comparison_rows(
 
 
 def comparison_markdown(
-    original: ActuatorSet, heur: SelectionResult | None, opt: SelectionResult | None, seed: dict | None = None
+    original: ActuatorSet,
+    heur: SelectionResult | None,
+    opt: SelectionResult | None,
+    seed: dict | None = None,
+    units: Sequence[str] = (),
 ) -> str:
-    """Markdown table of peak torques per joint (N·m); ``seed`` adds columns (name -> values)."""
-    cols = ["Joint", "Original"] + (["Heuristic"] if heur else []) + (["Optimisation"] if opt else [])
+    """Markdown table of peak torques per joint (N·m; N for the motor of a prismatic joint);
+    ``seed`` adds columns (name -> values). ``units``: (n,) each motor's torque unit
+    (:attr:`pipeline.model.robot.Robot.motor_units`); when they differ a ``Unit`` column says which."""
+    unit_col = bool(units) and len(set(units)) > 1
+    cols = ["Joint", *(["Unit"] if unit_col else []), "Original"]
+    cols += (["Heuristic"] if heur else []) + (["Optimisation"] if opt else [])
     seed = seed or {}
     cols += list(seed)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for i, (j, o, h, p) in enumerate(comparison_rows(original, heur, opt)):
-        vals = [str(j), f"{o:.4g}"] + ([f"{h:.4g}"] if heur else []) + ([f"{p:.3g}"] if opt else [])
+        vals = [str(j), *([units[i]] if unit_col else []), f"{o:.4g}"]
+        vals += ([f"{h:.4g}"] if heur else []) + ([f"{p:.3g}"] if opt else [])
         vals += [f"{v[i]:g}" for v in seed.values()]
         lines.append("| " + " | ".join(vals) + " |")
     return "\n".join(lines)
