@@ -197,6 +197,8 @@ class CheckResult:
     check: TrajectoryCheck
     out: Path
     files: list[Path]
+    #: note lines for stderr (visual meshes missing: the recording draws the kinematic frames)
+    notes: tuple[str, ...] = ()
 
 
 def check_file(
@@ -238,7 +240,10 @@ def check_file(
     )
     meta = dataset_metadata(cfg.robot.name, "check", "-", trajectory=str(trajectory), payload_kg=f"{res.payload:g}")
     files = _write_check(res, cfg, target, meta, trajectory, figure=figure, recording=recording)
-    return CheckResult(res, target, files)
+    from pipeline.viz.arm import mesh_note
+
+    note = mesh_note(cfg.robot.urdf) if recording else None
+    return CheckResult(res, target, files, () if note is None else (note,))
 
 
 class Retime(_retime.Retime):

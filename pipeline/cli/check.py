@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from pipeline import api
-from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.cli.app import app, flag, note, quiet, quiet_option
 from pipeline.cli.options import TARGET_HELP, target
 
 if TYPE_CHECKING:
@@ -149,4 +149,6 @@ def check_cmd(
         for line in summary_lines(summary):
             typer.echo(line)
         typer.echo(f"wrote {res.out}: {', '.join(str(p.relative_to(res.out)) for p in res.files)}")
+    for line in res.notes:
+        note(line)
     return 0 if res.check.feasible else 1

@@ -83,6 +83,13 @@ def missing_note(urdf: Path, meshes: Meshes) -> str | None:
     )
 
 
+def mesh_note(urdf: str | Path) -> str | None:
+    """:func:`missing_note` of ``urdf``'s visual meshes (None when every one is found): the line a
+    command that writes a recording of the arm prints."""
+    urdf = Path(urdf)
+    return missing_note(urdf, visual_meshes(urdf, package_dirs()))
+
+
 @contextlib.contextmanager
 def _ros_package_path(dirs: list[Path]) -> Iterator[None]:
     old = os.environ.get("ROS_PACKAGE_PATH")

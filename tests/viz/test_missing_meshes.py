@@ -76,3 +76,20 @@ def test_every_mesh_found_draws_no_frames(tmp_path):
 
     arm = load_arm(Path(load_robot("ur5").urdf))
     assert arm.note is None and arm.meshes
+
+
+def test_check_recording_draws_frames_and_says_so(tmp_path):
+    import polars as pl
+
+    urdf = _meshless_planar3(tmp_path)
+    to = tmp_path / "p.toml"
+    assert run_cli(["init", "--urdf", urdf, "--frame", "tip", "--to", to, "--samples", "20"])[0] == 0
+    t = np.linspace(0.0, 2.0, 21)
+    traj = tmp_path / "move.csv"
+    pl.DataFrame({"t": t, "q1": -1.5 + 0.1 * t, "q2": 0.2 * t, "q3": 0.1 - 0.1 * t}).write_csv(traj)
+    code, _, err = run_cli(["check", to, traj, "--out", tmp_path / "chk", "--no-figure"])
+    assert code in (0, 1), err
+    lines = [x for x in err.strip().splitlines() if x.startswith(("note: ", "warning: ", "error: "))]
+    assert len(lines) == 1 and "4 visual mesh files not found" in lines[0], err
+    rec = read_recording(tmp_path / "chk" / "check.rrd")
+    assert {"/robot/frames/link1", "/robot/frames/base_link/joint1"} <= set(rec)
