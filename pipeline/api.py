@@ -363,6 +363,8 @@ class PlaceResult:
     placement: Any
     out: Path
     files: list[Path]
+    #: note lines for stderr (visual meshes missing: the recording draws the kinematic frames)
+    notes: tuple[str, ...] = ()
 
     def best(self, k: int = 10) -> pl.DataFrame:
         """The ``k`` best verified candidates, by decreasing margin."""
@@ -406,7 +408,12 @@ def place(
 
     frame = pl.from_arrow(place_table(run.placement, dataset_metadata(run.cfg.robot.name, "place", "-")))
     assert isinstance(frame, pl.DataFrame)
-    return PlaceResult(frame, run.feasible, run.reason, run.placement, run.out, run.files)
+    from pipeline.viz.arm import mesh_note
+
+    note = mesh_note(run.cfg.robot.urdf) if figure else None
+    return PlaceResult(
+        frame, run.feasible, run.reason, run.placement, run.out, run.files, () if note is None else (note,)
+    )
 
 
 def check_target(out: str | Path | None, robot: str, trajectory: str | Path) -> Path:
@@ -1006,6 +1013,17 @@ def voxel_figures(
     if recording:
         files.append(record_voxels(o, aggregate, actuator_set=actuators))
     return files
+
+
+def recording_notes(target: RunLike, *, out: str | Path | Location | None = None) -> tuple[str, ...]:
+    """The note lines of a recording of the map run's arm: one when visual mesh files are missing
+    (the recording draws the kinematic frames instead, :func:`pipeline.viz.arm.mesh_note`), else none."""
+    from pipeline.datasets.runs import read_run
+    from pipeline.viz.arm import mesh_note
+
+    man = read_run(where(target, out), True)
+    note = mesh_note(load_config(*man.robot_config()).robot.urdf)
+    return () if note is None else (note,)
 
 
 def run_selection(config: RunConfig | str | Path, **options: Any) -> Selection:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.cli.app import app, flag, note, quiet, quiet_option
 
 
 def candidate_lines(rows: list[dict]) -> list[str]:
@@ -73,6 +73,8 @@ def place_cmd(
         for line in candidate_lines(best):
             typer.echo(line)
     typer.echo(f"wrote {res.out}: {', '.join(str(p.relative_to(res.out)) for p in res.files)}")
+    for line in res.notes:
+        note(line)
     if not res.feasible:
         typer.echo(f"error: {res.reason}", err=True)
         return 1

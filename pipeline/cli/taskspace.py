@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from pipeline import api
-from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.cli.app import app, flag, note, quiet, quiet_option
 from pipeline.cli.options import MapOut, MapRobot, target
 
 
@@ -32,3 +32,5 @@ def voxels_cmd(
     t = target(robot, out)
     files = api.voxel_figures(t, aggregate=aggregate, actuators=actuators, y=y, z=z, recording=not no_record)
     typer.echo(f"wrote {', '.join(str(f) for f in files)}")
+    for line in () if no_record else api.recording_notes(t):
+        note(line)

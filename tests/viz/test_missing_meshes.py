@@ -93,3 +93,32 @@ def test_check_recording_draws_frames_and_says_so(tmp_path):
     assert len(lines) == 1 and "4 visual mesh files not found" in lines[0], err
     rec = read_recording(tmp_path / "chk" / "check.rrd")
     assert {"/robot/frames/link1", "/robot/frames/base_link/joint1"} <= set(rec)
+
+
+def _task_grid(cfg: Path, to: Path) -> Path:
+    """``cfg`` with a task-space grid (12 target poses in the x-z plane, one orientation) in ``to``."""
+    import tomli_w
+    import tomllib
+
+    raw = tomllib.loads(cfg.read_text())
+    box = {"x": [0.3, 0.9], "y": [0.0, 0.0], "z": [0.0, 0.4], "step": 0.2}
+    raw["grid"] = {"kind": "task", "box": box, "orientations": [[0.0, 0.0, 0.0, 1.0]]}
+    raw.pop("levels", None)
+    raw["points"] = [p for p in raw.get("points", []) if "vel_lin" not in p]
+    to.write_bytes(tomli_w.dumps(raw).encode())
+    return to
+
+
+def test_voxels_recording_says_so(tmp_path):
+    urdf = _meshless_planar3(tmp_path)
+    to = tmp_path / "p.toml"
+    assert run_cli(["init", "--urdf", urdf, "--frame", "tip", "--to", to, "--samples", "20"])[0] == 0
+    task, out = _task_grid(to, tmp_path / "t.toml"), tmp_path / "ot"
+    code, _, err = run_cli(["map", task, "--out", out, "--scheduler", "sync", "-q"])
+    assert code == 0, err
+    code, _, err = run_cli(["voxels", task, "--out", out])
+    assert code == 0, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("note: ") and "4 visual mesh files not found" in lines[0], err
+    rrd = next(out.glob("*_taskspace.rrd"))
+    assert "/robot/frames/link2" in read_recording(rrd)
