@@ -126,3 +126,31 @@ def test_selection_table_and_units_name_newtons(tmp_path):
     assert "N for the motor of a prismatic joint" in UNITS["peak_torque"]
     assert "m/s for the motor of a prismatic joint" in UNITS["max_speed"]
     assert "m for a prismatic joint" in UNITS["q"]
+
+
+def test_taskspace_map_of_the_slide_arm_writes_metres(tmp_path):
+    import tomli_w
+    import tomllib
+
+    cfg = _slide_config(tmp_path)
+    raw = tomllib.loads(cfg.read_text())
+    raw["grid"] = {
+        "kind": "task",
+        "box": {"x": [1.0, 1.2], "y": [0.0, 0.0], "z": [-0.2, 0.2], "step": 0.2},  # tip 1.05 + slide (m) at q = 0
+        "orientations": [[0.0, 0.0, 0.0, 1.0]],
+    }
+    raw.pop("levels", None)
+    raw["points"] = [p for p in raw.get("points", []) if "vel_lin" not in p]
+    task = tmp_path / "task.toml"
+    task.write_bytes(tomli_w.dumps(raw).encode())
+    out = tmp_path / "ot"
+    code, _, err = run_cli(["map", task, "--out", out, "--scheduler", "sync", "-q"])
+    assert code == 0, err
+    part = sorted((out / "taskspace").glob("*.parquet"))[0]
+    assert _units(part, ["q1", "q2", "q3"]) == {"q1": "rad", "q2": "m", "q3": "rad"}
+    tab = pl.from_arrow(pq.read_table(part, columns=["q2", "branch"]))
+    assert isinstance(tab, pl.DataFrame)
+    q2 = tab.filter(pl.col("branch").is_not_null())["q2"].to_numpy()
+    assert len(q2) and q2.min() >= -1e-9 and q2.max() <= 0.3 + 1e-9  # within the slide's limits, in metres
+    code, _, err = run_cli(["verify", task, "--out", out])
+    assert code == 0, err
