@@ -14,7 +14,7 @@ Every function here is also what the command line calls; the CLI only parses, ca
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
@@ -197,6 +197,8 @@ class CheckResult:
     check: TrajectoryCheck
     out: Path
     files: list[Path]
+    #: note lines for stderr (visual meshes missing: the recording draws the kinematic frames)
+    notes: tuple[str, ...] = ()
 
 
 def check_file(
@@ -238,7 +240,10 @@ def check_file(
     )
     meta = dataset_metadata(cfg.robot.name, "check", "-", trajectory=str(trajectory), payload_kg=f"{res.payload:g}")
     files = _write_check(res, cfg, target, meta, trajectory, figure=figure, recording=recording)
-    return CheckResult(res, target, files)
+    from pipeline.viz.arm import mesh_note
+
+    note = mesh_note(cfg.robot.urdf) if recording else None
+    return CheckResult(res, target, files, () if note is None else (note,))
 
 
 class Retime(_retime.Retime):
@@ -358,6 +363,8 @@ class PlaceResult:
     placement: Any
     out: Path
     files: list[Path]
+    #: note lines for stderr (visual meshes missing: the recording draws the kinematic frames)
+    notes: tuple[str, ...] = ()
 
     def best(self, k: int = 10) -> pl.DataFrame:
         """The ``k`` best verified candidates, by decreasing margin."""
@@ -401,7 +408,12 @@ def place(
 
     frame = pl.from_arrow(place_table(run.placement, dataset_metadata(run.cfg.robot.name, "place", "-")))
     assert isinstance(frame, pl.DataFrame)
-    return PlaceResult(frame, run.feasible, run.reason, run.placement, run.out, run.files)
+    from pipeline.viz.arm import mesh_note
+
+    note = mesh_note(run.cfg.robot.urdf) if figure else None
+    return PlaceResult(
+        frame, run.feasible, run.reason, run.placement, run.out, run.files, () if note is None else (note,)
+    )
 
 
 def check_target(out: str | Path | None, robot: str, trajectory: str | Path) -> Path:
@@ -1017,6 +1029,17 @@ def voxel_figures(
     return files
 
 
+def recording_notes(target: RunLike, *, out: str | Path | Location | None = None) -> tuple[str, ...]:
+    """The note lines of a recording of the map run's arm: one when visual mesh files are missing
+    (the recording draws the kinematic frames instead, :func:`pipeline.viz.arm.mesh_note`), else none."""
+    from pipeline.datasets.runs import read_run
+    from pipeline.viz.arm import mesh_note
+
+    man = read_run(where(target, out), True)
+    note = mesh_note(load_config(*man.robot_config()).robot.urdf)
+    return () if note is None else (note,)
+
+
 def run_selection(config: RunConfig | str | Path, **options: Any) -> Selection:
     """:func:`pipeline.jobs.selection.run_selection` (what :func:`select` returns the result of):
     the heuristic start, the chosen method's result and the problem."""
@@ -1089,23 +1112,31 @@ def init_mjcf(
     repair_inertia: bool = False,
     effort: tuple[float, ...] = (),
     max_speed: tuple[float, ...] = (),
+    no_velocity: bool = False,
 ) -> InitResult:
     """``dcmap init --mjcf FILE``: a config for an MJCF (MuJoCo) arm, written through an
     equivalent URDF beside it (:mod:`pipeline.jobs.init_mjcf`); ``max_speed`` (rad/s, m/s for a
-    slide joint) is required: one value or one per joint of the file. The options and the result
+    slide joint) is required, one value or one per joint of the file, unless ``no_velocity``: the
+    config then maps without velocity terms (``[run] velocity = false``). The options and the result
     are those of :func:`init_urdf`."""
     from pipeline.jobs.init_mjcf import write_mjcf_starter
     from pipeline.jobs.init_urdf import InitOptions, checked_samples
 
     n = checked_samples(samples)
-    opts = InitOptions("", frame, to, root, locks, free, n, None, force, repair_inertia, effort=effort)
+    opts = InitOptions(
+        "", frame, to, root, locks, free, n, None, force, repair_inertia, effort=effort, no_velocity=no_velocity
+    )
     return write_mjcf_starter(opts, mjcf, max_speed)
 
 
 def comparison_markdown(
-    original: ActuatorSet, heuristic: SelectionResult | None, optimised: SelectionResult | None = None
+    original: ActuatorSet,
+    heuristic: SelectionResult | None,
+    optimised: SelectionResult | None = None,
+    units: Sequence[str] = (),
 ) -> str:
-    """The seed 001 Table 3 comparison of a selection (:func:`pipeline.selection.comparison_markdown`)."""
+    """The seed 001 Table 3 comparison of a selection (:func:`pipeline.selection.comparison_markdown`;
+    ``units``: each motor's torque unit, N·m or N, from :attr:`pipeline.model.robot.Robot.motor_units`)."""
     from pipeline.selection import comparison_markdown as _table
 
-    return _table(original, heuristic, optimised)
+    return _table(original, heuristic, optimised, units=units)
