@@ -64,6 +64,28 @@ if TYPE_CHECKING:
     from pipeline.viz.stream import RecordSummary
 
 
+def _polars(table: pa.Table) -> pl.DataFrame:
+    """An Arrow table of a dataset as a ``polars.DataFrame`` (Polars keeps no field metadata: the
+    units are in the Arrow schema, in ``pipeline schema`` and in the README's tables)."""
+    import polars as pl
+
+    out = pl.from_arrow(table)
+    assert isinstance(out, pl.DataFrame)
+    return out
+
+
+class _Dataset:
+    """A result with one dataset: :meth:`to_arrow` (its rows, units in the field metadata) and
+    :meth:`to_polars` (the same as a Polars frame)."""
+
+    def to_arrow(self) -> pa.Table:
+        raise NotImplementedError
+
+    def to_polars(self) -> pl.DataFrame:
+        """:meth:`to_arrow` as a ``polars.DataFrame`` (units: :meth:`to_arrow`'s schema)."""
+        return _polars(self.to_arrow())
+
+
 class Capability(_capability.Capability):
     """:class:`pipeline.dce.capability.Capability` with the dataset conversions. The conversion lives
     above ``dce/`` (:func:`pipeline.datasets.tables.capability_rows`): the maths package imports no
@@ -80,14 +102,10 @@ class Capability(_capability.Capability):
     def to_polars(self, config_ids: np.ndarray | None = None, *, summary: bool = False) -> pl.DataFrame:
         """:meth:`to_arrow` as a ``polars.DataFrame`` (Polars keeps no field metadata: the units are
         in :meth:`to_arrow`'s schema, in ``pipeline schema`` and in the README's tables)."""
-        import polars as pl
-
-        out = pl.from_arrow(self.to_arrow(config_ids, summary=summary))
-        assert isinstance(out, pl.DataFrame)
-        return out
+        return _polars(self.to_arrow(config_ids, summary=summary))
 
 
-class TrajectoryCheck(_trajectory.TrajectoryCheck):
+class TrajectoryCheck(_Dataset, _trajectory.TrajectoryCheck):
     """:class:`pipeline.dce.trajectory.TrajectoryCheck` with the dataset conversions
     (:func:`pipeline.datasets.tables.check_rows`)."""
 
@@ -96,14 +114,6 @@ class TrajectoryCheck(_trajectory.TrajectoryCheck):
         from pipeline.datasets.tables import check_rows
 
         return check_rows(self)
-
-    def to_polars(self) -> pl.DataFrame:
-        """:meth:`to_arrow` as a ``polars.DataFrame`` (units: :meth:`to_arrow`'s schema)."""
-        import polars as pl
-
-        out = pl.from_arrow(self.to_arrow())
-        assert isinstance(out, pl.DataFrame)
-        return out
 
 
 def _as(cls: type[_T], obj: Any) -> _T:  # obj: a dataclass instance
@@ -246,7 +256,7 @@ def check_file(
     return CheckResult(res, target, files, () if note is None else (note,))
 
 
-class Retime(_retime.Retime):
+class Retime(_Dataset, _retime.Retime):
     """:class:`pipeline.dce.retime.Retime` (``cycle_time``, ``summary()``) with the dataset
     conversions (:func:`pipeline.datasets.retime_io.retime_table`)."""
 
@@ -255,14 +265,6 @@ class Retime(_retime.Retime):
         from pipeline.datasets.retime_io import retime_table
 
         return retime_table(self)
-
-    def to_polars(self) -> pl.DataFrame:
-        """:meth:`to_arrow` as a ``polars.DataFrame`` (units: :meth:`to_arrow`'s schema)."""
-        import polars as pl
-
-        out = pl.from_arrow(self.to_arrow())
-        assert isinstance(out, pl.DataFrame)
-        return out
 
 
 def retime(

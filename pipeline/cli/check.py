@@ -9,7 +9,7 @@ import typer
 
 from pipeline import api
 from pipeline.cli.app import app, flag, note, quiet, quiet_option
-from pipeline.cli.options import TARGET_HELP, target
+from pipeline.cli.options import TARGET_HELP, echo_result, target
 
 if TYPE_CHECKING:
     import numpy as np
@@ -143,12 +143,7 @@ def check_cmd(
         recording=not no_recording,
     )
     summary = res.check.summary()
-    if as_json:
-        typer.echo(api.dumps(summary))
-    else:
-        for line in summary_lines(summary):
-            typer.echo(line)
-        typer.echo(f"wrote {res.out}: {', '.join(str(p.relative_to(res.out)) for p in res.files)}")
+    echo_result(summary, [] if as_json else summary_lines(summary), as_json=as_json, out=res.out, files=res.files)
     for line in res.notes:
         note(line)
     return 0 if res.check.feasible else 1

@@ -42,3 +42,14 @@ def target(text: str | Path, out: str | None = None) -> Target:
 def run_out(text: str | Path, out: str | None = None) -> Location:
     """The output location of TARGET's run (:func:`target`)."""
     return target(text, out).out
+
+
+def echo_result(summary: dict, lines: list[str], *, as_json: bool, out: Path, files: list[Path]) -> None:
+    """A command's summary: as JSON (``--json``), else its ``lines`` and the files it wrote under
+    ``out`` (the one form ``check`` and ``retime`` print)."""
+    if as_json:
+        typer.echo(api.dumps(summary))
+        return
+    for line in lines:
+        typer.echo(line)
+    typer.echo(f"wrote {out}: {', '.join(str(p.relative_to(out)) for p in files)}")

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from pipeline import api
 from pipeline.cli.app import app, flag, quiet, quiet_option
+from pipeline.cli.options import echo_result
 
 
 def summary_lines(d: dict) -> list[str]:
@@ -90,10 +90,5 @@ def retime_cmd(
         figure=not no_figure,
     )
     summary = res.retime.summary()
-    if as_json:
-        typer.echo(api.dumps(summary))
-    else:
-        for line in summary_lines(summary):
-            typer.echo(line)
-        typer.echo(f"wrote {res.out}: {', '.join(str(p.relative_to(res.out)) for p in res.files)}")
+    echo_result(summary, [] if as_json else summary_lines(summary), as_json=as_json, out=res.out, files=res.files)
     return 0
