@@ -369,11 +369,13 @@ class PlaceResult:
     notes: tuple[str, ...] = ()
 
     def best(self, k: int = 10) -> pl.DataFrame:
-        """The ``k`` best verified candidates, by decreasing margin."""
+        """The ``k`` best verified candidates, by decreasing margin; margins equal to 12 significant
+        digits (a yaw about gravity changes no dynamics: such ties are common) in candidate order,
+        so that the ranking does not depend on the last bits of a CPU's arithmetic."""
         import polars as pl
 
-        ver = self.candidates.filter(pl.col("verified"))
-        return ver.sort(["margin", "candidate"], descending=[True, False]).head(k)
+        ver = self.candidates.filter(pl.col("verified")).with_columns(pl.col("margin").round_sig_figs(12).alias("_m"))
+        return ver.sort(["_m", "candidate"], descending=[True, False]).drop("_m").head(k)
 
 
 def place(
