@@ -54,7 +54,9 @@ configurations within the joint limits, this machine):
   at 0.15 m and 0.075 m (13³ and 26³ voxels spread over the whole reach like the fine grid's; the
   line through both separates the fixed start-up cost from the cost per voxel) (target < 1 h), with
   the UR arms' closed-form IK (:mod:`pipeline.dce.ik_ur`); ``taskspace_ur5_ik_vs_dce``: the ratio of
-  the workers' IK time to their DCE time in the larger map (target ≤ 4).
+  the workers' IK time to their DCE time in the larger map (target ≤ 4);
+  ``taskspace_ur5_collisions_vs_dce``: the check of every IK branch against the arm's own body
+  (the UR5 URDF has collision meshes: only collision-free branches are kept), to the DCE time.
 - ``map_ur5_collisions_convex_100000``: a UR5 map of 10⁵ random configurations collision-checked
   in a scene (table, box, floor; hulls: :func:`collision_map_rates`), and
   ``map_ur5_collisions_vs_unchecked``: its ratio to the same map without collision geometry, in
@@ -563,6 +565,11 @@ def taskspace_bench(
     (v1, t1), (v2, t2) = ((r.voxels, r.seconds) for r in runs)
     t = runs[-1].this_run
     line("taskspace_ur5_ik_vs_dce", t["ik_seconds"] / max(t["dce_seconds"], 1e-9), f"ratio ({v2} voxels; target <= 4)")
+    line(
+        "taskspace_ur5_collisions_vs_dce",
+        t["collision_seconds"] / max(t["dce_seconds"], 1e-9),
+        "ratio (the check of every IK branch against the arm's own body, issue 35)",
+    )
     line("taskspace_ur5_poses_per_s", runs[-1].poses / t2, f"target poses/s end to end ({v2} voxels x 24)")
     slope = (t2 - t1) / (v2 - v1) if v2 != v1 else t2 / v2
     fine = (round(1.9 / 0.025) + 1) ** 3

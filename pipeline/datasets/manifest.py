@@ -195,7 +195,7 @@ class Manifest(_Record):
     parts_written_this_run: int | None = None
     #: capability rows per second of this run (null when it took no time).
     rate_cfg_per_s: float | None = None
-    #: task-space maps: targets, reached_targets, solutions, ik_seconds (s), dce_seconds (s) of this run.
+    #: task-space maps: targets, reached_targets, solutions, ik_seconds, collision_seconds, dce_seconds (s) of this run.
     taskspace_this_run: dict[str, float] | None = None
     #: status "interrupted": the complete parts in the store when the run stopped.
     parts_complete: int | None = None

@@ -142,19 +142,20 @@ def _meta(job: Job, dataset: str) -> dict[str, str]:
 
 
 def run_task_chunk(job: Job, ch: Chunk) -> dict:
-    """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK and
-    DCE seconds."""
+    """IK, DCE and every part of one chunk (runs on a Dask worker). Returns counts and the IK, the
+    collision check's and the DCE seconds."""
     check_code(job)
     faults.at("map.task-start")
     t0 = time.perf_counter()
     targets, sol, config_id = solve_chunk(job, ch)
     rob = job_robot(job)
     n_targets = len(targets["pose_id"])
-    sol, config_id, dropped = collision_free_branches(job.collision, rob.model, sol, config_id, n_targets)
     t_ik = time.perf_counter() - t0
+    sol, config_id, dropped = collision_free_branches(job.collision, rob.model, sol, config_id, n_targets)
+    t_col = time.perf_counter() - t0 - t_ik
     ok = sol.branch >= 0
     caps, dccs, flags = _evaluate(job, rob, sol.q[ok], config_id[ok])
-    t_dce = time.perf_counter() - t0 - t_ik
+    t_dce = time.perf_counter() - t0 - t_ik - t_col
     sums: dict[str, dict[str, str]] = {}
     for k, aset in enumerate(job.actuator_sets):
         sums |= _write_set_parts(job, rob, ch, aset.name, caps[k], dccs[k], targets["voxel_id"][sol.target[ok]],
@@ -182,6 +183,7 @@ def run_task_chunk(job: Job, ch: Chunk) -> dict:
         "reached_targets": np.unique(sol.target[ok]).size,
         "solutions": int(ok.sum()),
         "ik_seconds": t_ik,
+        "collision_seconds": t_col,
         "dce_seconds": t_dce,
         "colliding_branches": 0 if dropped is None else int(dropped.sum()),
         **flags,
@@ -342,6 +344,7 @@ def _run_chunks(
     grid = st.cfg.grid
     assert isinstance(grid, TaskGrid)
     totals = {"targets": 0, "reached_targets": 0, "solutions": 0, "ik_seconds": 0.0, "dce_seconds": 0.0}
+    totals["collision_seconds"] = 0.0
     totals["colliding_branches"] = 0
 
     def add(res: dict) -> None:
