@@ -11,6 +11,7 @@ import polars as pl
 import pytest
 
 from pipeline import api
+from tests.helpers import task_config
 
 ROBOT = "planar2"
 
@@ -79,21 +80,12 @@ def test_check_file_takes_the_three_forms(run_dir, tmp_path):
 @pytest.fixture(scope="module")
 def task_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small task-space map of the PUMA 560 (8 voxels x 2 orientations) for ``voxel_figures``."""
-    from pipeline.model.robot import CONFIGS
-
     tmp = tmp_path_factory.mktemp("api_task")
-    src = (CONFIGS / "puma560_task.toml").read_text()
-    head, rest = src.split("[grid]", 1)
-    rest = "[[actuator_sets]]" + rest.split("[[actuator_sets]]", 1)[1]
-    head = head.replace('urdf = "urdf/', f'urdf = "{CONFIGS}/urdf/').replace(
-        'catalog = "../', f'catalog = "{CONFIGS}/../'
-    )
     grid = (
         '[grid]\nkind = "task"\nbox = { x = [0.3, 0.4], y = [-0.05, 0.05], z = [0.0, 0.1], step = 0.1 }\n'
         'orientations = "any"\norientation_count = 2\nseeds = 8\n'
     )
-    cfg = tmp / "task.toml"
-    cfg.write_text(head + grid + "\n" + rest)
+    cfg = task_config(tmp, grid, name="task")
     out = tmp / "run"
     api.run_map(cfg, out, scheduler="sync")
     return out

@@ -12,23 +12,14 @@ import pytest
 
 from pipeline.datasets.schema import retime_columns
 from tests.dce.retime_paths import curved
-from tests.helpers import ROOT
+from tests.helpers import ROOT, run_cli
 
 TRAJ = ROOT / "configs" / "trajectories"
 
 
 def run(argv: list, capsys) -> tuple[int, str, str]:
-    """``python -m pipeline ARGV`` in-process: (exit code, stdout, stderr)."""
-    from pipeline.cli import main
-
-    capsys.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
+    """``dcmap ARGV`` in-process (:func:`tests.helpers.run_cli`): (exit code, stdout, stderr)."""
+    return tuple(run_cli(argv))  # type: ignore[return-value]
 
 
 def write_csv(path, t, q, **extra) -> None:

@@ -16,23 +16,16 @@ import numpy as np
 import pytest
 
 from pipeline import api
-from pipeline.cli import main
 from pipeline.model.robot import CONFIGS, data_dir
+from tests.helpers import run_cli, task_config
 
 ROBOT = "planar2"
 BUILTIN = CONFIGS / f"{ROBOT}.toml"
 
 
 def run(argv: list, capsys: pytest.CaptureFixture) -> tuple[int, str, str]:
-    """``dcmap ARGV`` in-process: (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
+    """``dcmap ARGV`` in-process (:func:`tests.helpers.run_cli`): (exit code, stdout, stderr)."""
+    return tuple(run_cli(argv))  # type: ignore[return-value]
 
 
 @pytest.fixture(scope="module")
@@ -58,18 +51,11 @@ def cwd(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
 def _task_config(tmp: Path) -> Path:
     """A small task-space config of the PUMA 560 (8 voxels x 2 orientations), ``[robot] name =
     "puma560_task"``: the name of a built-in robot whose config is another file."""
-    src = (CONFIGS / "puma560_task.toml").read_text()
-    head, rest = src.split("[grid]", 1)
-    rest = "[[actuator_sets]]" + rest.split("[[actuator_sets]]", 1)[1]
-    head = head.replace('urdf = "urdf/', f'urdf = "{CONFIGS}/urdf/').replace(
-        'catalog = "../', f'catalog = "{CONFIGS}/../'
-    )
     grid = (
         '[grid]\nkind = "task"\nbox = { x = [0.3, 0.4], y = [-0.05, 0.05], z = [0.0, 0.1], step = 0.1 }\n'
         'orientations = "any"\norientation_count = 2\nseeds = 8\n'
     )
-    cfg = tmp / "task.toml"
-    cfg.write_text(head + grid + "\n" + rest)
+    cfg = task_config(tmp, grid, name="task")
     return cfg
 
 

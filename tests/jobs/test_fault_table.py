@@ -299,6 +299,29 @@ def test_overwrite_with_a_foreign_file_in_the_way_refuses_and_touches_nothing(cl
     assert (_tree(out.parent / "elsewhere") if elsewhere else {}) == elsewhere
 
 
+def _pause_env(step: str, marks: Path, go: Path) -> dict[str, str]:
+    """A writer that pauses at the first ``step`` (holding its lock) until ``go`` exists."""
+    return {"DCMAP_FAULT": f"{step}@1:pause", "DCMAP_FAULT_DIR": str(marks), "DCMAP_FAULT_RESUME": str(go)}
+
+
+def _refused_while_held(holder, mark: Path, go: Path, second: Callable[[], object]) -> str:
+    """While ``holder`` (a paused writer process) holds its lock (``mark`` written), run
+    ``second``: it must be one ``error:`` line, exit 2 (returned); then the holder resumes and
+    completes undisturbed. The holder is killed if anything fails."""
+    try:
+        wait_for_path(mark, holder, "the first writer to hold its lock")
+        assert holder.poll() is None, holder.communicate()
+        line = one_line_refusal(second())
+        go.touch()
+        _, err = holder.communicate(timeout=300)
+        assert holder.returncode == 0, err
+        return line
+    finally:
+        if holder.poll() is None:
+            os.killpg(holder.pid, signal.SIGKILL)
+            holder.wait()
+
+
 @pytest.mark.parametrize("w", MAPS, ids=lambda w: w.name)
 def test_a_concurrent_writer_is_refused_naming_the_holder(cli, clean, tmp_path, w):
     """Two writers on one output: the second refuses at once, naming the first (pid), and the
@@ -306,20 +329,9 @@ def test_a_concurrent_writer_is_refused_naming_the_holder(cli, clean, tmp_path, 
     cfg, ref = clean[w.name]
     out, marks, go = tmp_path / "out", tmp_path / "marks", tmp_path / "go"
     marks.mkdir()
-    env = {"DCMAP_FAULT": f"{w.hold_step}@1:pause", "DCMAP_FAULT_DIR": str(marks), "DCMAP_FAULT_RESUME": str(go)}
-    holder = cli.start(*w.argv(cfg, out), env=env)
-    try:
-        wait_for_path(marks / f"{w.hold_step}.1", holder, "the first writer to hold its lock")
-        assert holder.poll() is None, holder.communicate()
-        line = one_line_refusal(cli(*w.argv(cfg, out)))
-        assert f"another map run (pid {holder.pid} " in line, line
-        go.touch()
-        _, err = holder.communicate(timeout=300)
-        assert holder.returncode == 0, err
-    finally:
-        if holder.poll() is None:
-            os.killpg(holder.pid, signal.SIGKILL)
-            holder.wait()
+    holder = cli.start(*w.argv(cfg, out), env=_pause_env(w.hold_step, marks, go))
+    line = _refused_while_held(holder, marks / f"{w.hold_step}.1", go, lambda: cli(*w.argv(cfg, out)))
+    assert f"another map run (pid {holder.pid} " in line, line
     _complete_and_verified(cli, w, out, ref)
 
 
@@ -559,19 +571,9 @@ def test_a_concurrent_derived_writer_is_refused_naming_the_holder(proc_cli, base
     """Two writers of one output: the second refuses at once, naming the first (pid); the first
     completes, whole."""
     out, marks, go = _copy(base, d, tmp_path), tmp_path / "marks", tmp_path / "go"
-    env = {"DCMAP_FAULT": f"{STEP}@1:pause", "DCMAP_FAULT_DIR": str(marks), "DCMAP_FAULT_RESUME": str(go)}
-    holder = proc_cli.start(*d.argv(base, out), env=env)
-    try:
-        wait_for_path(marks / f"{STEP}.1", holder, "the first writer to hold its lock")
-        line = one_line_refusal(run_cli(d.argv(base, out)))
-        assert f"(pid {holder.pid} " in line, line
-        go.touch()
-        _, err = holder.communicate(timeout=300)
-        assert holder.returncode == 0, err
-    finally:
-        if holder.poll() is None:
-            os.killpg(holder.pid, signal.SIGKILL)
-            holder.wait()
+    holder = proc_cli.start(*d.argv(base, out), env=_pause_env(STEP, marks, go))
+    line = _refused_while_held(holder, marks / f"{STEP}.1", go, lambda: run_cli(d.argv(base, out)))
+    assert f"(pid {holder.pid} " in line, line
     assert _whole_or_absent(out, d) == "whole"
 
 
