@@ -10,30 +10,11 @@ import pyarrow.parquet as pq
 from pipeline.datasets.schema import capability_columns
 from pipeline.model.config import load_config
 from tests.helpers import run_cli
-from tests.helpers.urdf_edits import init_argv, planar3_urdf
-
-#: planar3 with joint2 made a slide along its link (x), 0 to 0.3 m, 100 N and 0.5 m/s.
-SLIDE = {
-    "type": ('<joint name="joint2" type="revolute">', '<joint name="joint2" type="prismatic">'),
-    "axis": (
-        '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n    <axis xyz="0 1.0 0"/>',
-        '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>',
-    ),  # fmt: skip
-}
-
-
-def _slide_urdf() -> str:
-    text = planar3_urdf(**SLIDE)
-    old = (
-        '<axis xyz="1 0 0"/>\n    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="40.0" '
-        'velocity="2.0"/>'
-    )
-    assert old in text
-    return text.replace(old, '<axis xyz="1 0 0"/>\n    <limit lower="0" upper="0.3" effort="100.0" velocity="0.5"/>')
+from tests.helpers.urdf_edits import init_argv, slide_urdf
 
 
 def test_q_of_a_prismatic_joint_is_in_metres(tmp_path):
-    code, _, err = run_cli(init_argv(tmp_path, _slide_urdf()))
+    code, _, err = run_cli(init_argv(tmp_path, slide_urdf()))
     assert code == 0, err
     cfg, out = tmp_path / "arm.toml", tmp_path / "out"
     code, _, err = run_cli(["map", cfg, "--out", out, "--scheduler", "sync", "-q"])

@@ -15,6 +15,7 @@ import pinocchio as pin
 import pytest
 
 from tests.helpers import ROOT
+from tests.helpers.kinematics import fk
 
 POSES = 1000
 TIAGO = "erd:tiago_pro_description/robots/tiago_pro.urdf"
@@ -43,18 +44,9 @@ def task_config(robot: str, tmp: Path) -> Path:
     return out
 
 
-def fk_poses(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    data = robot.model.createData()
-    P, R = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
-    for i, qi in enumerate(q):
-        pin.framesForwardKinematics(robot.model, data, qi)
-        P[i], R[i] = data.oMf[robot.frame_id].translation, data.oMf[robot.frame_id].rotation
-    return P, R
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("robot", ["panda", "xarm7", "tiago_pro"])
-def test_default_settings_reach_fk_poses(robot: str, tmp_path: Path) -> None:
+def test_default_settings_reach_fk(robot: str, tmp_path: Path) -> None:
     from pipeline.dce.ik import Kinematics
     from pipeline.jobs.taskspace import solve_targets
     from pipeline.model.config import load_config
@@ -66,13 +58,13 @@ def test_default_settings_reach_fk_poses(robot: str, tmp_path: Path) -> None:
     kin = Kinematics.of(rob)
     rng = np.random.default_rng(2026)
     q = kin.lower + (kin.upper - kin.lower) * rng.random((POSES, rob.n))
-    P, R = fk_poses(rob, q)
+    P, R = fk(rob, q)
     sol = solve_targets(kin, grid, P, R, np.random.default_rng([0, 0]))  # type: ignore[arg-type]
     ok = sol.reached
     reached = np.unique(sol.target[ok])
     assert len(reached) >= 0.995 * POSES, f"{robot}: {len(reached)} of {POSES}"
     # every solution reaches its target (Pinocchio) within the URDF limits
-    Pq, Rq = fk_poses(rob, sol.q[ok])
+    Pq, Rq = fk(rob, sol.q[ok])
     assert np.linalg.norm(Pq - P[sol.target[ok]], axis=1).max() <= 1e-6
     ang = [np.linalg.norm(pin.log3(a @ b.T)) for a, b in zip(Rq, R[sol.target[ok]])]
     assert max(ang) <= 1e-6
@@ -97,7 +89,7 @@ def test_levels_are_nested_and_reached_targets_are_not_refined(tmp_path: Path) -
     kin = ik.Kinematics.of(cfg.robot)
     q = np.array([[0.0, -0.7854, 0.0, -2.3562, 0.0, 1.5708, lo7] for lo7 in (0.3, 0.7)])
     q[:, 6] = kin.lower[6] + (np.arange(8)[[2, 5]] + 0.5) * (kin.upper[6] - kin.lower[6]) / 8  # on the grid
-    P, R = fk_poses(cfg.robot, q)
+    P, R = fk(cfg.robot, q)
     fv = level_values(kin.lower[6:], kin.upper[6:], 8, 0)
     a = ik.solve(kin, P, R, seeds=16, rng=np.random.default_rng(1), fixed=(6,), fixed_values=fv)
     b = solve_refined(kin, P, R, seeds=16, rng=np.random.default_rng(1), fixed=(6,), samples=8, max_values=4096)

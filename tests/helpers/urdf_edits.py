@@ -29,6 +29,27 @@ def planar3_urdf(**edits: tuple[str, str]) -> str:
     return text
 
 
+#: planar3 with joint2 made a slide along its link (x), 0 to 0.3 m, 100 N and 0.5 m/s: the
+#: prismatic-units tests' arm (text edits applied in order by :func:`planar3_urdf`).
+SLIDE = {
+    "type": ('<joint name="joint2" type="revolute">', '<joint name="joint2" type="prismatic">'),
+    "axis": (
+        '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n    <axis xyz="0 1.0 0"/>',
+        '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>',
+    ),
+    "limit": (
+        '<axis xyz="1 0 0"/>\n    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="40.0" '
+        'velocity="2.0"/>',
+        '<axis xyz="1 0 0"/>\n    <limit lower="0" upper="0.3" effort="100.0" velocity="0.5"/>',
+    ),
+}
+
+
+def slide_urdf() -> str:
+    """planar3's URDF with joint2 a slide (:data:`SLIDE`)."""
+    return planar3_urdf(**SLIDE)
+
+
 def init_argv(tmp: Path, urdf_text: str | bytes, *extra: str) -> list:
     """``init --urdf`` of ``urdf_text`` written to ``tmp/arm.urdf`` (frame ``tip``, 20 samples,
     ``tmp/arm.toml``), then ``extra``."""

@@ -14,30 +14,14 @@ import pyarrow.parquet as pq
 
 from pipeline.model.config import load_config
 from tests.helpers import run_cli
-from tests.helpers.urdf_edits import init_argv, planar3_urdf
+from tests.helpers.urdf_edits import init_argv, slide_urdf
 
-#: planar3 with joint2 a slide along its link (x), 0 to 0.3 m, 100 N and 0.5 m/s (as in
-#: tests/datasets/test_prismatic_units.py).
-SLIDE = {
-    "type": ('<joint name="joint2" type="revolute">', '<joint name="joint2" type="prismatic">'),
-    "axis": (
-        '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n    <axis xyz="0 1.0 0"/>',
-        '<origin xyz="0.5 0 0" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>',
-    ),  # fmt: skip
-}
-LIMIT = (
-    '<axis xyz="1 0 0"/>\n    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="40.0" '
-    'velocity="2.0"/>',
-    '<axis xyz="1 0 0"/>\n    <limit lower="0" upper="0.3" effort="100.0" velocity="0.5"/>',
-)
 REVOLUTE = {"": "rad", "d": "rad/s", "dd": "rad/s^2"}
 PRISMATIC = {"": "m", "d": "m/s", "dd": "m/s^2"}
 
 
 def _slide_config(tmp: Path) -> Path:
-    text = planar3_urdf(**SLIDE)
-    assert LIMIT[0] in text
-    code, _, err = run_cli(init_argv(tmp, text.replace(*LIMIT)))
+    code, _, err = run_cli(init_argv(tmp, slide_urdf()))
     assert code == 0, err
     return tmp / "arm.toml"
 
