@@ -24,6 +24,7 @@ import numpy as np
 # The names the command line uses besides the workflows below are re-exported here (noqa: F401):
 # the CLI imports only this module, pipeline.errors and its own helpers (tests/test_layers.py).
 from pipeline import __version__ as version  # noqa: F401
+from pipeline.datasets.compare_options import CompareOptions
 from pipeline.dce import capability as _capability
 from pipeline.dce import retime as _retime
 from pipeline.dce import trajectory as _trajectory
@@ -802,60 +803,27 @@ def compare(
     same robot model on the same grid, with the same q per ``config_id``;
     ``allow_different_models`` compares two models anyway, joined on q (``summary["joined_on"]``).
     Configurations in proven collision on either side (column ``colliding``) are left out, their
-    count in ``summary["colliding_excluded"]``, unless ``include_colliding``."""
-    from pipeline.datasets.compare import TOLERANCE, compare_runs
+    count in ``summary["colliding_excluded"]``, unless ``include_colliding``. The options are one
+    :class:`CompareOptions` record from here on."""
+    from pipeline.datasets.compare import compare_runs
 
-    pair = (str(sets[0]), str(sets[1])) if sets else None
+    opts = CompareOptions(sets, tolerance, allow_different_models, include_colliding)
     if write:
-        return write_comparison(
-            out,
-            out2,
-            sets=pair,
-            tolerance=tolerance,
-            figures=figures,
-            allow_different_models=allow_different_models,
-            include_colliding=include_colliding,
-        )[0]
-    second = None if out2 is None else str(where(out2))
-    tol = TOLERANCE if tolerance is None else tolerance
-    return compare_runs(
-        str(where(out)),
-        second,
-        sets=pair,
-        tolerance=tol,
-        allow_different_models=allow_different_models,
-        include_colliding=include_colliding,
-    )
+        return write_comparison(out, out2, opts, figures=figures)[0]
+    return compare_runs(str(where(out)), None if out2 is None else str(where(out2)), opts)
 
 
 def write_comparison(
-    out: RunLike,
-    out2: RunLike | None = None,
-    *,
-    sets: tuple[str, str] | None = None,
-    tolerance: float | None = None,
-    figures: bool = True,
-    allow_different_models: bool = False,
-    include_colliding: bool = False,
+    out: RunLike, out2: RunLike | None = None, opts: CompareOptions = CompareOptions(), *, figures: bool = True
 ) -> tuple[Comparison, list[Location], str | None]:
     """:func:`compare` with ``write``, as ``dcmap compare`` runs it: the workflow
-    (:func:`pipeline.jobs.compare.run_compare`) with the figures of :mod:`pipeline.viz.compare`;
-    (comparison, files written, the overlay note or None)."""
+    (:func:`pipeline.jobs.compare.run_compare`, as ``opts`` says) with the figures of
+    :mod:`pipeline.viz.compare`; (comparison, files written, the overlay note or None)."""
     from pipeline.jobs.compare import run_compare
     from pipeline.viz.compare import write_compare_figures
 
-    pair = (str(sets[0]), str(sets[1])) if sets else None
     second = None if out2 is None else str(where(out2))
-    draw = write_compare_figures if figures else None
-    return run_compare(
-        str(where(out)),
-        second,
-        sets=pair,
-        tolerance=tolerance,
-        write_figures=draw,
-        allow_different_models=allow_different_models,
-        include_colliding=include_colliding,
-    )
+    return run_compare(str(where(out)), second, opts, write_figures=write_compare_figures if figures else None)
 
 
 def report(out: RunLike, *, allow_partial: bool = False, include_colliding: bool = False) -> Path | str:

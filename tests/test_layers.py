@@ -97,6 +97,7 @@ MODULES = {
         "trajectory_io",
         "retime_io",
         "taskspace",
+        "compare_options",
         "compare",
         "place_io",
         "counts",

@@ -99,15 +99,8 @@ def compare_cmd(
     and the ratio histogram (PNG + SVG)."""
     quiet(quiet_)
     a, b = target(first, out), None if second is None else target(second)
-    cmp, files, _ = api.write_comparison(
-        a,
-        b,
-        sets=_sets(sets),
-        tolerance=tolerance,
-        figures=not no_figures,
-        allow_different_models=allow_different_models,
-        include_colliding=include_colliding,
-    )
+    opts = api.CompareOptions(_sets(sets), tolerance, allow_different_models, include_colliding)
+    cmp, files, _ = api.write_comparison(a, b, opts, figures=not no_figures)
     rows = cmp.config_rows(config_ids or [])
     if as_json:
         typer.echo(api.dumps(cmp.summary | {"configurations_shown": rows, "files": [str(f) for f in files]}))

@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, Any
 import pyarrow as pa
 
 from pipeline.datasets import derived
+from pipeline.datasets.compare_options import TOLERANCE, CompareOptions
 from pipeline.datasets.derived import provenance, settings_hash
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.runs import read_run
@@ -71,8 +72,6 @@ from pipeline.errors import InputError, OutputError
 if TYPE_CHECKING:
     import polars as pl
 
-#: Relative tolerance of "improved" / "worsened" (1 %).
-TOLERANCE = 0.01
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 FIXED_LIMITING = ("limiting_lin", "limiting_ang", "limiting_force", "limiting_moment")
 GRID_PARTS = ("config.grid", "grid_file")
@@ -472,24 +471,18 @@ def summarize(cmp: Comparison) -> dict:
 
 
 @storage_errors
-def compare_runs(
-    out: str,
-    out2: str | None = None,
-    *,
-    sets: tuple[str, str] | None = None,
-    tolerance: float = TOLERANCE,
-    allow_different_models: bool = False,
-    include_colliding: bool = False,
-) -> Comparison:
-    """Compare two sides (:func:`resolve_sides`) in memory: the frame, its columns, the summary.
-    ``allow_different_models``: two runs of different robot models, joined on q. Configurations
-    in proven collision on either side are left out (their count in the summary's
-    ``colliding_excluded``; :func:`without_colliding`) unless ``include_colliding``."""
+def compare_runs(out: str, out2: str | None = None, opts: CompareOptions = CompareOptions()) -> Comparison:
+    """Compare two sides (:func:`resolve_sides`) in memory, as ``opts`` says
+    (:class:`CompareOptions`): the frame, its columns, the summary. Configurations in proven
+    collision on either side are left out (their count in the summary's ``colliding_excluded``;
+    :func:`without_colliding`) unless ``opts.include_colliding``."""
+    tolerance = TOLERANCE if opts.tolerance is None else opts.tolerance
     if not (0 <= tolerance < 1):
         raise InputError(f"expected a relative tolerance in [0, 1), got {tolerance!r}", "--tolerance")
-    a, b, models = resolve_sides(out, out2, sets, allow_different_models)
-    on_q = allow_different_models and out2 is not None
-    frame, cols, qs, lims = compare_frame(a, b, on_q, collisions=not include_colliding)
+    sets = (str(opts.sets[0]), str(opts.sets[1])) if opts.sets else None
+    a, b, models = resolve_sides(out, out2, sets, opts.allow_different_models)
+    on_q = opts.allow_different_models and out2 is not None
+    frame, cols, qs, lims = compare_frame(a, b, on_q, collisions=not opts.include_colliding)
     frame, n_hit = without_colliding(frame)
     joined = "q" if on_q else "config_id"
     if not frame.height:
@@ -499,7 +492,7 @@ def compare_runs(
     cmp.summary = summarize(cmp)
     if n_hit is not None:  # collisions checked: say how many were left out
         cmp.summary["colliding_excluded"] = n_hit
-    elif include_colliding:
+    elif opts.include_colliding:
         cmp.summary["colliding_excluded"] = None
     return cmp
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from pipeline.datasets.compare_options import CompareOptions
 from pipeline.datasets.derived import writes_output
 from pipeline.datasets.storage import storage_errors
 
@@ -30,29 +31,18 @@ FigureWriter = Callable[["Comparison", "Location"], "tuple[list[Location], str |
 def run_compare(
     out: str,
     out2: str | None = None,
+    opts: CompareOptions = CompareOptions(),
     *,
-    sets: tuple[str, str] | None = None,
-    tolerance: float | None = None,
     write_figures: FigureWriter | None = None,
-    allow_different_models: bool = False,
-    include_colliding: bool = False,
 ) -> tuple[Comparison, list[Location], str | None]:
-    """``dcmap compare``: compare (:func:`pipeline.datasets.compare.compare_runs`), write the
-    figures (``write_figures``; None: no figures) and the ``compare/`` dataset into the first run;
-    (comparison, files, overlay note). Configurations in proven collision on either side are left
-    out unless ``include_colliding`` (issue 35)."""
+    """``dcmap compare``: compare (:func:`pipeline.datasets.compare.compare_runs`, as ``opts``
+    says), write the figures (``write_figures``; None: no figures) and the ``compare/`` dataset
+    into the first run; (comparison, files, overlay note). Configurations in proven collision on
+    either side are left out unless ``opts.include_colliding`` (issue 35)."""
     from pipeline.datasets import derived
-    from pipeline.datasets.compare import TOLERANCE, compare_runs, write_compare
+    from pipeline.datasets.compare import compare_runs, write_compare
 
-    tol = TOLERANCE if tolerance is None else tolerance
-    cmp = compare_runs(
-        out,
-        out2,
-        sets=sets,
-        tolerance=tol,
-        allow_different_models=allow_different_models,
-        include_colliding=include_colliding,
-    )
+    cmp = compare_runs(out, out2, opts)
     derived.drop_output_manifest(cmp.a.out / "compare")  # absent until write_compare writes it last
     files, note = write_figures(cmp, cmp.a.out / "compare") if write_figures is not None else ([], None)
     if note:

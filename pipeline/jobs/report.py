@@ -171,6 +171,7 @@ def report_inputs(out: Location, allow_partial: bool = False, include_colliding:
     ``include_colliding``."""
     from pipeline.datasets import derived
     from pipeline.datasets.compare import compare_runs, run_sets
+    from pipeline.datasets.compare_options import CompareOptions
     from pipeline.datasets.runs import read_run
 
     man = read_run(out, allow_partial)
@@ -182,7 +183,8 @@ def report_inputs(out: Location, allow_partial: bool = False, include_colliding:
     n_joints = cfg.robot.n if cfg is not None else _n_joints(man)
     worst, others = worst_configurations(out, n_joints, order=sets, include_colliding=include_colliding)
     comparisons = [
-        compare_runs(str(out), sets=(sets[0], other), include_colliding=include_colliding) for other in sets[1:]
+        compare_runs(str(out), opts=CompareOptions((sets[0], other), include_colliding=include_colliding))
+        for other in sets[1:]
     ]
     return ReportInputs(
         out=out,

@@ -117,9 +117,7 @@ def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
     text = text.split("[grid]")[0] + '[grid]\nkind = "random"\ncount = 6\nseed = 2\n'
     p = tmp_path / "p2.toml"
     p.write_text(text)
-    code, stdout, err = cli(
-        ["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync"], capsys
-    )
+    code, stdout, err = cli(["map", "planar2", "--config", p, "--out", tmp_path / "o", "--scheduler", "sync"], capsys)
     assert code == 0, err
     assert err.count("collisions not checked") == 1  # a note line: --quiet leaves it out
     assert "outside the joint limits" in stdout and "colliding" not in stdout  # not checked: no count, not "0"
@@ -131,6 +129,7 @@ def test_a_map_without_collision_geometry_says_so_once(tmp_path, capsys):
 def test_compare_report_and_plot_leave_out_exactly_the_proven_collisions(tmp_path, capsys):
     from pipeline.api import run_map
     from pipeline.datasets.compare import compare_runs
+    from pipeline.datasets.compare_options import CompareOptions
     from pipeline.jobs.report import headline
     from pipeline.viz.figures import run_plot
 
@@ -149,14 +148,14 @@ def test_compare_report_and_plot_leave_out_exactly_the_proven_collisions(tmp_pat
     run_map(cfg, out, scheduler="sync")
     cap = _capability(out).filter(pl.col("actuator_set") == "original")
     hit = set(cap.filter(pl.col("colliding"))["config_id"].to_list())
-    cmp = compare_runs(str(out), sets=("original", "weak"))
+    cmp = compare_runs(str(out), opts=CompareOptions(("original", "weak")))
     assert cmp.summary["colliding_excluded"] == len(hit) > 0
     assert set(cmp.frame["config_id"].to_list()) == set(range(720)) - hit
-    assert compare_runs(str(out), sets=("original", "weak"), include_colliding=True).frame.height == 720
+    assert compare_runs(str(out), opts=CompareOptions(("original", "weak"), include_colliding=True)).frame.height == 720
     from tests.helpers import Run, copy_run
 
     other = copy_run(Run(cfg, out), tmp_path / "copy").out  # a second run: rows joined on q
-    on_q = compare_runs(str(out), str(other), sets=("original", "weak"), allow_different_models=True)
+    on_q = compare_runs(str(out), str(other), CompareOptions(("original", "weak"), allow_different_models=True))
     assert on_q.summary["joined_on"] == "q" and on_q.summary["colliding_excluded"] == len(hit)
     assert set(on_q.frame["config_id"].to_list()) == set(range(720)) - hit  # the rows joined on q, same exclusion
     head = headline(out)

@@ -63,9 +63,9 @@ def test_reached_counts_only_collision_free_branches_at_the_candidate_base(tmp_p
     task = write_task(tmp_path / "task.csv", p_w, R_w)
     res = dc.place(cfg_path, task, out=tmp_path / "out", figure=False, top=10**6)
     f = res.candidates
-    at_base = f.filter(
-        (abs(f["base_x"] - BASE_XYZ[0]) < 1e-9) & (abs(f["base_yaw"] - BASE_RPY[2]) < 1e-9)
-    ).row(0, named=True)
+    at_base = f.filter((abs(f["base_x"] - BASE_XYZ[0]) < 1e-9) & (abs(f["base_yaw"] - BASE_RPY[2]) < 1e-9)).row(
+        0, named=True
+    )
     # the independent count: every branch of each pose (closed-form IK in the robot frame, as the
     # candidate at the scene's base sees it), clear by the brute force
     cfg = load_config("ur5", cfg_path)
