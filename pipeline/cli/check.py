@@ -9,7 +9,7 @@ import typer
 
 from pipeline import api
 from pipeline.cli.app import app, flag, note, quiet, quiet_option
-from pipeline.cli.options import TARGET_HELP, echo_result, target
+from pipeline.cli.options import TARGET_HELP, Payload, echo_result, target
 
 if TYPE_CHECKING:
     import numpy as np
@@ -95,9 +95,7 @@ def check_cmd(
     actuators: list[str] | None = typer.Option(
         None, "--actuators", metavar="SET", help="actuator set of the config, repeatable (default: all)"
     ),
-    payload: float | None = typer.Option(
-        None, "--payload", metavar="KG", help="point mass at the operational point [kg]"
-    ),
+    payload: Payload = None,
     out: str | None = typer.Option(
         None, "--out", metavar="DIR", help="local output directory (default: outputs/check/<robot>-<TRAJ stem>)"
     ),

@@ -28,6 +28,10 @@ OUT_HELP = "the map run's output directory or URL (s3://, gs://, abfs://, file:/
 MapRobot = Annotated[str, typer.Argument(metavar="TARGET", help=TARGET_HELP, show_default=False)]
 #: ``--out DIR|URL``: the map run read (default: TARGET's run).
 MapOut = Annotated[str | None, typer.Option("--out", metavar="DIR|URL", help=OUT_HELP)]
+#: ``--payload KG`` of ``check`` and ``retime``: a point mass [kg] at the operational point.
+Payload = Annotated[
+    float | None, typer.Option("--payload", metavar="KG", help="point mass at the operational point [kg]")
+]
 
 
 def target(text: str | Path, out: str | None = None) -> Target:

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from pipeline.cli.app import app, flag, quiet, quiet_option
-from pipeline.cli.options import echo_result
+from pipeline.cli.options import Payload, echo_result
 
 
 def summary_lines(d: dict) -> list[str]:
@@ -49,9 +49,7 @@ def retime_cmd(
     actuator_set: str | None = typer.Option(
         None, "--set", "--actuators", metavar="SET", help="actuator set of the config (default: its first)"
     ),
-    payload: float | None = typer.Option(
-        None, "--payload", metavar="KG", help="point mass at the operational point [kg]"
-    ),
+    payload: Payload = None,
     samples: int = typer.Option(1000, "--samples", metavar="N", help="number of path stages (uniform in arc length)"),
     acc_limit: str | None = typer.Option(
         None,
