@@ -28,12 +28,20 @@ def actuator_colors(actuator: np.ndarray) -> np.ndarray:
     return np.where((a > 0)[:, None], TAB10[(a - 1) % 10], GREY)
 
 
-def colormap(values: np.ndarray, name: str = "viridis") -> np.ndarray:
-    """RGBA uint8 (N, 4) of values scaled to their finite range."""
+#: The RGBA of a value that is not finite in :func:`colormap` (``missing=MISSING``): faint grey.
+MISSING = (128, 128, 128, 70)
+
+
+def colormap(values: np.ndarray, name: str = "viridis", missing: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """RGBA uint8 (N, 4) of values scaled to their finite range; ``missing``: the RGBA of the
+    values that are not finite (None: the colour map's lowest colour)."""
     import matplotlib
 
     v = np.asarray(values, dtype=float)
     fin = np.isfinite(v)
     lo, hi = (np.min(v[fin]), np.max(v[fin])) if fin.any() else (0.0, 1.0)
     t = np.where(fin, (v - lo) / (hi - lo) if hi > lo else 0.5, 0.0)
-    return (matplotlib.colormaps[name](t) * 255).astype(np.uint8)
+    rgba = (matplotlib.colormaps[name](t) * 255).astype(np.uint8)
+    if missing is not None:
+        rgba[~fin] = missing
+    return rgba

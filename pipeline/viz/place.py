@@ -18,6 +18,7 @@ import numpy as np
 
 from pipeline.datasets.storage import atomic_file
 from pipeline.errors import OutputError
+from pipeline.viz.palette import MISSING, colormap
 
 if TYPE_CHECKING:
     from pipeline.jobs.place import PlaceRun
@@ -82,18 +83,6 @@ def place_figure(run: PlaceRun, path: Path) -> list[Path]:
         plt.close(fig)
 
 
-def _colors(v: np.ndarray) -> np.ndarray:
-    """RGBA uint8 (N, 4): viridis over the finite range of v, grey where v is not finite."""
-    import matplotlib
-
-    finite = np.isfinite(v)
-    lo, hi = (np.min(v[finite]), np.max(v[finite])) if finite.any() else (0.0, 1.0)
-    t = np.clip((v - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
-    rgba = (matplotlib.colormaps["viridis"](np.nan_to_num(t)) * 255).astype(np.uint8)
-    rgba[~finite] = (128, 128, 128, 80)
-    return rgba
-
-
 def place_recording(run: PlaceRun, path: Path) -> Path:
     """Write the Rerun recording ``path`` (module docstring) atomically; returns it."""
     import rerun as rr
@@ -111,10 +100,12 @@ def place_recording(run: PlaceRun, path: Path) -> Path:
             raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
         log_geometry(rec, arm)
         m = np.where(res.reached >= 1, res.margin, np.nan)
-        rec.log("candidates", rr.Points3D(res.bases[:, :3], colors=_colors(m), radii=0.01), static=True)
+        rec.log(
+            "candidates", rr.Points3D(res.bases[:, :3], colors=colormap(m, missing=MISSING), radii=0.01), static=True
+        )
         labels = [f"pose {i}: margin {v:.3g}" for i, v in enumerate(res.best_pose_margin)]
-        rec.log("task/poses", rr.Points3D(run.task.position, colors=_colors(res.best_pose_margin), radii=0.015,
-                                          labels=labels), static=True)  # fmt: skip
+        colors = colormap(res.best_pose_margin, missing=MISSING)
+        rec.log("task/poses", rr.Points3D(run.task.position, colors=colors, radii=0.015, labels=labels), static=True)
         if res.best >= 0:
             b = res.bases[res.best]
             rec.log("robot", rr.Transform3D(translation=b[:3], rotation=rr.RotationAxisAngle([0, 0, 1], radians=b[3])),

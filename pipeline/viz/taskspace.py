@@ -22,6 +22,7 @@ import numpy as np
 from pipeline.datasets import derived
 from pipeline.datasets.storage import Location, atomic_file, out_location, storage_errors
 from pipeline.errors import OutputError
+from pipeline.viz.palette import MISSING, colormap
 
 if TYPE_CHECKING:
     import polars as pl
@@ -112,18 +113,6 @@ def voxel_slices(
     return written
 
 
-def _colors(v: np.ndarray) -> np.ndarray:
-    """RGBA uint8 (N, 4): viridis over the finite range of v, grey where v is NaN."""
-    import matplotlib
-
-    finite = np.isfinite(v)
-    lo, hi = (np.min(v[finite]), np.max(v[finite])) if finite.any() else (0.0, 1.0)
-    t = np.clip((v - lo) / (hi - lo if hi > lo else 1.0), 0, 1)
-    rgba = (matplotlib.colormaps["viridis"](np.nan_to_num(t)) * 255).astype(np.uint8)
-    rgba[~finite] = (128, 128, 128, 60)
-    return rgba
-
-
 @storage_errors
 @derived.writes_output("voxels")
 def record_voxels(
@@ -161,7 +150,9 @@ def record_voxels(
         log_geometry(rec, arm)
         rec.log(
             "voxels",
-            rr.Points3D(pos, colors=_colors(v), radii=step * 0.35, labels=[f"{aggregate} [{unit}]"] * len(pos)),
+            rr.Points3D(
+                pos, colors=colormap(v, missing=MISSING), radii=step * 0.35, labels=[f"{aggregate} [{unit}]"] * len(pos)
+            ),
             static=True,
         )
         ids = q["voxel_id"].to_numpy()
