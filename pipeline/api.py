@@ -252,7 +252,7 @@ def check_file(
     files = _write_check(res, cfg, target, meta, trajectory, figure=figure, recording=recording)
     from pipeline.viz.arm import mesh_note
 
-    note = mesh_note(cfg.robot.urdf) if recording else None
+    note = mesh_note(cfg.robot.description) if recording else None
     return CheckResult(res, target, files, () if note is None else (note,))
 
 
@@ -414,7 +414,7 @@ def place(
     assert isinstance(frame, pl.DataFrame)
     from pipeline.viz.arm import mesh_note
 
-    note = mesh_note(run.cfg.robot.urdf) if figure else None
+    note = mesh_note(run.cfg.robot.description) if figure else None
     return PlaceResult(
         frame, run.feasible, run.reason, run.placement, run.out, run.files, () if note is None else (note,)
     )
@@ -1040,7 +1040,7 @@ def recording_notes(target: RunLike, *, out: str | Path | Location | None = None
     from pipeline.viz.arm import mesh_note
 
     man = read_run(where(target, out), True)
-    note = mesh_note(load_config(*man.robot_config()).robot.urdf)
+    note = mesh_note(load_config(*man.robot_config()).robot.description)
     return () if note is None else (note,)
 
 

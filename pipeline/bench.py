@@ -397,7 +397,7 @@ def collision_map_rates(count: int) -> tuple[float, float]:
     with its ``<collision>`` elements removed (nothing checked), back to back; (cfg/s, cfg/s)."""
     import re
 
-    urdf = Path(load_config("ur5").robot.urdf)
+    urdf = load_config("ur5").robot.description.file
     text = (REPO / "configs/ur5.toml").read_text()
     head, body = text[: text.index("[grid]")], text[text.index("[[actuator_sets]]") :]
     grid = f"[grid]\nkind = 'random'\ncount = {count}\nseed = 0\n\n"

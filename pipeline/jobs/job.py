@@ -19,7 +19,6 @@ It may import ``pipeline.model``, ``pipeline.dce``, ``pipeline.datasets`` and
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -35,6 +34,7 @@ from pipeline.model.actuators import ActuatorSet
 from pipeline.model.code import code_hash
 from pipeline.model.collision_geometry import CollisionModel
 from pipeline.model.config import RunConfig
+from pipeline.model.description import Description
 from pipeline.model.grid import Grid
 from pipeline.model.levels import Level, PayloadCapacity, PerformancePoint
 from pipeline.model.robot import Payload, Robot
@@ -42,20 +42,20 @@ from pipeline.model.robot import Payload, Robot
 
 @dataclass(frozen=True, kw_only=True)
 class RobotSpec:
-    """A resolved robot, rebuilt on a worker without any file: the URDF as text (XML), the
+    """A resolved robot, rebuilt on a worker without any file: its description (the URDF text,
+    :class:`pipeline.model.description.Description`, read or derived on the client), the
     operational frame, task rows, transmission G (n × n), the default actuators, the payload
     table (kg, m, kg·m²) of the spec, the redundancy mode, the locked joints (rad or m) and whether
     invalid inertia tensors that matter to the chain are repaired (``robot.repair_inertia``)."""
 
     name: str
-    urdf_xml: str | bytes
+    description: Description
     frame: str
     task_rows: tuple[int, ...]
     transmission: tuple[tuple[float, ...], ...]
     actuators: ActuatorSet
     payload: Payload | None
     source: str
-    urdf_path: str
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
     frame_type: str | None = None
@@ -65,14 +65,13 @@ class RobotSpec:
     def of(cls, robot: Robot) -> RobotSpec:
         return cls(
             name=robot.name,
-            urdf_xml=Path(robot.urdf).read_bytes(),
+            description=robot.description,
             frame=robot.frame_name,
             task_rows=tuple(robot.task_rows),
             transmission=tuple(map(tuple, np.asarray(robot.transmission, dtype=float).tolist())),
             actuators=robot.actuators,
             payload=robot.payload,
             source=robot.source,
-            urdf_path=robot.urdf,
             redundancy=robot.redundancy,
             locked_joints=tuple(robot.locked_joints),
             frame_type=robot.frame_type,
@@ -85,8 +84,9 @@ class RobotSpec:
         from pipeline.model.robot import urdf_model, with_payload
         from pipeline.model.urdf_load import resolve_frame
 
+        desc = self.description
         model, _, info = urdf_model(
-            self.urdf_xml, self.urdf_path, dict(self.locked_joints), self.source, repair=self.repair_inertia
+            desc.xml, str(desc.file), dict(self.locked_joints), self.source, repair=self.repair_inertia
         )
         frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
@@ -102,7 +102,7 @@ class RobotSpec:
             catalog=None,
             source=self.source,
             frame_name=self.frame,
-            urdf=self.urdf_path,
+            description=self.description,
             redundancy=self.redundancy,
             locked_joints=self.locked_joints,
             frame_type=self.frame_type,

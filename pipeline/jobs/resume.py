@@ -33,12 +33,13 @@ def _h(data: bytes) -> str:
 
 def inputs(cfg: RunConfig) -> dict:
     """What the map of ``cfg`` (a RunConfig) reads: ``config`` (its tables, as parsed),
-    ``files`` (short sha256 per URDF, catalogue, grid file), ``compute_version`` and ``code``
+    ``files`` (short sha256 per URDF or MJCF, catalogue, grid file), ``compute_version`` and ``code``
     (the package version is in the manifest, not among what must match)."""
     from pipeline import COMPUTE_VERSION
     from pipeline.model.config import MAP_KEYS, code_hash
 
-    files = {f"URDF {cfg.robot.urdf}": _h(Path(cfg.robot.urdf).read_bytes())}
+    desc = cfg.robot.description
+    files = {desc.label: desc.sha256[:16]}  # the URDF's (or the MJCF's) bytes as read
     if cfg.robot.catalog is not None:
         files[f"catalogue {cfg.robot.catalog.path}"] = _h(Path(cfg.robot.catalog.path).read_bytes())
     if cfg.grid.kind == "file":

@@ -60,8 +60,8 @@ HEADER = """# dcmap run configuration, written by `python -m pipeline init {robo
 """
 
 
-#: Keys whose values are file paths relative to the config file (urdf, catalogues, a grid file).
-PATH_KEYS = ("urdf", "catalog", "path", "optimize_catalog")
+#: Keys whose values are file paths relative to the config file (urdf, mjcf, catalogues, a grid file).
+PATH_KEYS = ("urdf", "mjcf", "catalog", "path", "optimize_catalog")
 
 
 def _absolute_paths(text: str, base: Path) -> str:

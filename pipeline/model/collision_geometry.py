@@ -318,9 +318,10 @@ def collision_model(model: pin.Model, xml: str, urdf: str, scene: Scene, package
 
 
 def collision_of(robot: Robot, scene: Scene) -> CollisionModel | None:
-    """:func:`collision_model` of a loaded :class:`~pipeline.model.robot.Robot` (its URDF file)."""
-    xml = Path(robot.urdf).read_text()
-    return collision_model(robot.model, xml, robot.urdf, scene, package_dirs())
+    """:func:`collision_model` of a loaded :class:`~pipeline.model.robot.Robot` (its description's
+    URDF text: the URDF file's, or the one derived from its MJCF)."""
+    desc = robot.description
+    return collision_model(robot.model, desc.text, str(desc.file), scene, package_dirs())
 
 
 def collision_key(cm: CollisionModel | None) -> str:

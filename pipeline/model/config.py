@@ -112,8 +112,8 @@ class RunConfig:
         """What the map's fingerprint covers, one sha256 (or value) per item, so that a refusal can
         say *what* differs: the schema and compute versions, the compute code as a token stream
         (:func:`~pipeline.model.code.code_hash`), each config table the map uses (:data:`MAP_KEYS`),
-        the URDF, the catalogue, a grid file, and the chunk size. Editing ``[stats]`` or ``[selection]``, the CLI
-        or the viz code does not change it."""
+        the URDF (or the MJCF it is read from), the catalogue, a grid file, and the chunk size.
+        Editing ``[stats]`` or ``[selection]``, the CLI or the viz code does not change it."""
         if "parts" in self._memo:
             return self._memo["parts"]
 
@@ -131,7 +131,7 @@ class RunConfig:
             if key in written:
                 parts[f"config.{key}"] = sha(written[key].encode())
         parts["parsed"] = sha(json.dumps(plain(self.map_inputs()), sort_keys=True).encode())
-        parts["urdf"] = sha(Path(self.robot.urdf).read_bytes())
+        parts[self.robot.description.kind] = self.robot.description.sha256  # the URDF's or the MJCF's bytes
         if self.robot.catalog is not None:
             parts["catalog"] = sha(Path(self.robot.catalog.path).read_bytes())
         if self.grid.kind in ("file", "task") and self.grid.path:
@@ -465,6 +465,7 @@ def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) 
     if eff.shape != (robot.n,) or vel.shape != (robot.n,):
         return ()
     G = np.abs(np.asarray(robot.transmission, dtype=float))
+    kind = robot.description.kind.upper()  # an MJCF's torque limits (it has no speeds: NaN, not compared)
     out = []
     for s in sets:
         torque = G.T @ s.peak_torque  # (n,) joint side
@@ -478,9 +479,9 @@ def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) 
                 over.append(f"{name} {speed[j]:.4g} rad/s > velocity {vel[j]:.4g}")
         if over:
             out.append(
-                f"{src}: actuator set {s.name!r}: drives exceed the URDF limits (joint side): {'; '.join(over)}. "
-                "The map uses the drives' torque and speed, not the URDF's effort and velocity: no action needed if "
-                "the drives are right; otherwise lower them in [[actuator_sets]] (or correct the URDF)"
+                f"{src}: actuator set {s.name!r}: drives exceed the {kind} limits (joint side): {'; '.join(over)}. "
+                f"The map uses the drives' torque and speed, not the {kind}'s effort and velocity: no action needed if "
+                f"the drives are right; otherwise lower them in [[actuator_sets]] (or correct the {kind})"
             )
     return tuple(out)
 

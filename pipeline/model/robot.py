@@ -21,7 +21,10 @@ one actuator per motor and an optional payload at the operational point. The ``[
                                         # (a floating or planar joint: 0 only, its neutral placement);
                                         # within the joint's limits; a <mimic> follower at a·q_leader + b
     repair_inertia = false              # optional: repair invalid inertia tensors (pipeline.model.urdf_inertia)
-    mjcf = "arm.xml"                    # optional, informative: the MJCF (or xacro) file `init` wrote the URDF from
+    mjcf = "arm.xml"                    # instead of urdf: an MJCF file, relative to the TOML, read in memory
+                                        # (pipeline.model.mjcf; no file written; the joints' armature is not
+                                        # added: the actuators' rotor_inertia is used). With urdf: informative,
+                                        # the MJCF file `init --mjcf` wrote the URDF from
     [robot.payload]                     # optional, at the operational frame
     mass = 0.0                          # kg
     com = [0.0, 0.0, 0.0]               # m, in the operational frame
@@ -52,6 +55,7 @@ import tomllib
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
+from pipeline.model.description import Description, derived_description, urdf_description
 from pipeline.model.fields import unknown_key
 from pipeline.model.urdf_inertia import judge_defects
 from pipeline.model.urdf_load import MAX_MASS, UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
@@ -109,13 +113,16 @@ class Robot:
         actuators: the default actuator set (one per motor).
         catalog: the catalogue the actuators came from, if any.
         source: the TOML file.
+        description: the URDF text the model is built from and its file (the URDF, or the MJCF
+            it was derived from in memory): :class:`pipeline.model.description.Description`.
         redundancy: "exact" or "dce" (used only when m < n, see pipeline.dce.facets).
         locked_joints: (name, value) pairs removed from the URDF model (rad or m).
         frame_type: the ``robot.frame_type`` of the spec (None: the default resolution).
         continuous_joints: names of the joints that are continuous in the URDF (angles wrapped
             into [−π, π)).
         urdf_effort, urdf_velocity: (n,) the URDF ``<limit>`` effort [N·m or N] and velocity
-            [rad/s or m/s] of each joint, NaN where the file gives none.
+            [rad/s or m/s] of each joint, NaN where the file gives none (an MJCF: its torque
+            limits, NaN where none; no velocities).
         warnings: lines to show the user (a normalised joint axis, drives beyond the URDF limits,
             a repaired inertia).
         notes: facts for the manifest (an invalid inertia the chain cannot feel, ignored).
@@ -131,7 +138,7 @@ class Robot:
     catalog: Catalog | None
     source: str
     frame_name: str
-    urdf: str
+    description: Description
     redundancy: str = "exact"
     locked_joints: tuple[tuple[str, float], ...] = ()
     frame_type: str | None = None
@@ -284,21 +291,71 @@ def load_robot(robot: str | Path) -> Robot:
     return robot_from_table(read_toml(path).get("robot"), path)
 
 
-def _resolve_urdf(value: object, path: Path) -> Path:
-    src = str(path)
+def _resolve_file(value: object, path: Path, kind: str = "urdf") -> Path:
+    """The file ``robot.<kind>`` of spec ``path`` names (relative to its folder, or ``erd:<path>``
+    in example-robot-data), resolved; one-line RobotSpecError when it is not a readable file."""
+    src, key, what = str(path), f"robot.{kind}", kind.upper()
     if not isinstance(value, str) or not value:
-        raise RobotSpecError("expected a URDF path (string)", src, "robot.urdf")
+        raise RobotSpecError(f"expected a {what} path (string)", src, key)
     p = erd_root() / value[4:] if value.startswith("erd:") else path.parent / value
     try:
         p = p.resolve(strict=True)
     except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop on Python < 3.13
         loop = isinstance(exc, RuntimeError) or "loop" in str(exc).lower()
-        raise RobotSpecError(
-            f"URDF file {'in a symlink loop' if loop else 'not found'}: {p}", src, "robot.urdf"
-        ) from None
+        raise RobotSpecError(f"{what} file {'in a symlink loop' if loop else 'not found'}: {p}", src, key) from None
     if not p.is_file():
-        raise RobotSpecError(f"URDF file not found: {p}", src, "robot.urdf")
+        raise RobotSpecError(f"{what} file not found: {p}", src, key)
     return p
+
+
+@dataclass(frozen=True)
+class _Described:
+    """What a ``[robot]`` table's description file gives: the :class:`Description`, and for an
+    MJCF file its joints' armature [kg·m² or kg], torque limits [N·m or N; inf: none] and notes."""
+
+    description: Description
+    armature: dict[str, float]
+    limits: dict[str, float]
+    notes: tuple[str, ...] = ()
+
+
+def _describe(t: dict, path: Path) -> _Described:
+    """``robot.urdf`` (read as it is; a ``robot.mjcf`` beside it is informative), or ``robot.mjcf``
+    alone: the URDF text of :func:`pipeline.model.mjcf.read_mjcf`, in memory."""
+    if "urdf" in t or "mjcf" not in t:
+        urdf = _resolve_file(t.get("urdf"), path)
+        return _Described(urdf_description(urdf, read_urdf_bytes(urdf, str(urdf))), {}, {})
+    from pipeline.model.mjcf import read_mjcf
+
+    mjcf = _resolve_file(t["mjcf"], path, "mjcf")
+    try:
+        arm = read_mjcf(mjcf, str(mjcf), key="robot.mjcf")
+        data = mjcf.read_bytes()
+    except OSError as exc:
+        raise RobotSpecError(f"cannot read the MJCF {mjcf} ({exc.strerror or exc})", str(path), "robot.mjcf") from None
+    except RobotSpecError as exc:
+        if exc.key != "robot.mjcf":  # a defect inside the file: named by the file and its element
+            raise
+        raise RobotSpecError(f"{mjcf}: {exc.message}", str(path), "robot.mjcf") from None
+    return _Described(
+        derived_description("mjcf", mjcf, data, arm.urdf),
+        {n: j.armature for n, j in arm.joints.items()},
+        arm.limits,
+        arm.notes,
+    )
+
+
+def _armature_note(d: _Described, joints: list[str]) -> tuple[str, ...]:
+    """The one line saying which of ``joints`` have a non-zero MJCF armature (not added)."""
+    have = [(n, d.armature[n]) for n in joints if d.armature.get(n, 0.0) > 0]
+    if not have:
+        return ()
+    values = ", ".join(f"{n} {a:g}" for n, a in have)
+    return (
+        f"{d.description.file}: joint armature (joint-side rotor inertia, kg*m^2; kg for a slide) {values} is not "
+        "added: the actuators' rotor_inertia ([robot] actuators) is used instead; `dcmap init --mjcf` carries the "
+        "armature as rotor_inertia with gear 1",
+    )
 
 
 def erd_root() -> Path:
@@ -375,12 +432,12 @@ def robot_from_table(t: Any, path: Path) -> Robot:
         raise RobotSpecError("missing [robot] table", src, "robot")
     _known_keys(t, "robot", sorted(ROBOT_KEYS), src)
     name = robot_name(t, path)
-    urdf = _resolve_urdf(t.get("urdf"), path)
-    xml = read_urdf_bytes(urdf, str(urdf))
+    described = _describe(t, path)
+    desc = described.description
     repair = t.get("repair_inertia", False)
     if not isinstance(repair, bool):
         raise RobotSpecError("expected true or false", src, "robot.repair_inertia")
-    model, locked, info = urdf_model(xml, str(urdf), t.get("locked_joints", {}), src, repair=repair)
+    model, locked, info = urdf_model(desc.xml, str(desc.file), t.get("locked_joints", {}), src, repair=repair)
     frame = t.get("frame")
     frame_id = resolve_frame(model, frame, t.get("frame_type"), src)
     rows = _task_rows(t.get("task"), model.nv, src)
@@ -396,7 +453,7 @@ def robot_from_table(t: Any, path: Path) -> Robot:
     if payload is not None:
         model = with_payload(model, frame_id, payload, src)
     names = list(model.names)[1:]
-    joints = [info.joints.get(j) for j in names]
+    effort, velocity = _joint_limits(info, described, names)
     return Robot(
         name=str(name),
         model=model,
@@ -407,16 +464,16 @@ def robot_from_table(t: Any, path: Path) -> Robot:
         catalog=catalog,
         source=src,
         frame_name=str(frame),
-        urdf=str(urdf),
+        description=desc,
         redundancy=redundancy,
         locked_joints=locked,
         frame_type=t.get("frame_type"),
         continuous_joints=tuple(j for j in names if j in info.continuous),
-        urdf_effort=tuple(_or_nan(j.effort if j else None) for j in joints),
-        urdf_velocity=tuple(_or_nan(j.velocity if j else None) for j in joints),
+        urdf_effort=effort,
+        urdf_velocity=velocity,
         warnings=info.warnings,
         payload=payload,
-        notes=info.notes,
+        notes=info.notes + described.notes + _armature_note(described, names),
         repair_inertia=repair,
     )
 
@@ -509,7 +566,23 @@ def _joints_hint(model: pin.Model) -> str:
 
 
 def _or_nan(v: float | None) -> float:
-    return math.nan if v is None else float(v)
+    return math.nan if v is None or not math.isfinite(v) else float(v)
+
+
+def _joint_limits(
+    info: UrdfInfo, described: _Described, names: list[str]
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(effort [N·m or N], velocity [rad/s or m/s]) per joint of ``names``, NaN where none is
+    known: the URDF's ``<limit>``, or for an MJCF the torque limits of
+    :func:`pipeline.model.mjcf.torque_limits` and no speed (MJCF has none: the 0 its URDF text
+    carries means none, not a limit)."""
+    if described.description.kind == "mjcf":
+        return tuple(_or_nan(described.limits.get(j)) for j in names), (math.nan,) * len(names)
+    joints = [info.joints.get(j) for j in names]
+    return (
+        tuple(_or_nan(j.effort if j else None) for j in joints),
+        tuple(_or_nan(j.velocity if j else None) for j in joints),
+    )
 
 
 def urdf_model(

@@ -24,6 +24,8 @@ import numpy as np
 
 from pipeline.errors import RobotSpecError
 from pipeline.model.collision_geometry import package_dirs
+from pipeline.model.description import Description, urdf_description
+from pipeline.model.urdf_tree import read_urdf_bytes
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -34,14 +36,15 @@ JOINTS = "robot/joints"
 FRAMES = "robot/frames"
 
 
-def _candidates(urdf: Path, uri: str, packages: list[Path]) -> list[Path]:
-    """Where the mesh ``uri`` of ``urdf`` may be: ``package://PKG/rest`` as ``DIR/PKG/rest`` for DIR
-    in ``packages``, ``file://`` and absolute paths as they are, a relative path beside the URDF."""
+def _candidates(base: Path, uri: str, packages: list[Path]) -> list[Path]:
+    """Where the mesh ``uri`` of a URDF in folder ``base`` may be: ``package://PKG/rest`` as
+    ``DIR/PKG/rest`` for DIR in ``packages``, ``file://`` and absolute paths as they are, a relative
+    path in ``base``."""
     if uri.startswith("package://"):
         return [d / uri[len("package://") :] for d in packages]
     if uri.startswith("file://"):
         return [Path(uri[len("file://") :])]
-    return [urdf.parent / uri]
+    return [base / uri]
 
 
 @dataclass(frozen=True)
@@ -53,13 +56,22 @@ class Meshes:
     missing: dict[str, list[Path]]
 
 
-def visual_meshes(urdf: Path, packages: list[Path]) -> Meshes:
-    """Every ``<visual>`` mesh URI of ``urdf``, resolved where its file exists (:func:`_candidates`)."""
+def described(robot: Description | str | Path) -> Description:
+    """A robot's :class:`~pipeline.model.description.Description`, or that of the URDF file
+    ``robot`` names."""
+    if isinstance(robot, Description):
+        return robot
+    path = Path(robot)
+    return urdf_description(path, read_urdf_bytes(path, str(path)))
+
+
+def visual_meshes(desc: Description, packages: list[Path]) -> Meshes:
+    """Every ``<visual>`` mesh URI of the URDF text, resolved where its file exists (:func:`_candidates`)."""
     found: dict[str, Path] = {}
     missing: dict[str, list[Path]] = {}
-    for mesh in ET.parse(urdf).getroot().iterfind("link/visual/geometry/mesh"):
+    for mesh in ET.fromstring(desc.xml).iterfind("link/visual/geometry/mesh"):
         uri = mesh.get("filename", "")
-        cands = _candidates(urdf, uri, packages)
+        cands = _candidates(desc.base, uri, packages)
         hit = next((c for c in cands if c.is_file()), None)
         if hit is None:
             missing[uri] = cands
@@ -68,26 +80,31 @@ def visual_meshes(urdf: Path, packages: list[Path]) -> Meshes:
     return Meshes(found, missing)
 
 
-def missing_note(urdf: Path, meshes: Meshes) -> str | None:
-    """The one line saying that the recording draws frames instead of the missing meshes (None when
-    every mesh was found)."""
+#: What the recording draws instead of missing meshes (:func:`log_frames`).
+FRAMES_INSTEAD = "the recording draws the kinematic frames (link axes and lines joint to joint) instead"
+
+
+def missing_note(desc: Description, meshes: Meshes) -> str | None:
+    """The one line saying that the recording draws frames instead of the missing meshes, or for a
+    robot read from an MJCF file, whose visual geometry is not converted (None otherwise)."""
+    if desc.kind == "mjcf":
+        return f"{desc.file}: the MJCF's visual geometry is not converted: {FRAMES_INSTEAD}"
     if not meshes.missing:
         return None
     uri, cands = next(iter(meshes.missing.items()))
     tried = ", ".join(str(c) for c in cands) or "no package folder"
     n = len(meshes.missing)
     return (
-        f"{urdf}: {n} visual mesh file{'s' * (n != 1)} not found (first: {uri!r}, tried {tried}): the recording "
-        "draws the kinematic frames (link axes and lines joint to joint) instead; set ROS_PACKAGE_PATH to the "
-        "folder that holds the package to see the meshes"
+        f"{desc.file}: {n} visual mesh file{'s' * (n != 1)} not found (first: {uri!r}, tried {tried}): "
+        f"{FRAMES_INSTEAD}; set ROS_PACKAGE_PATH to the folder that holds the package to see the meshes"
     )
 
 
-def mesh_note(urdf: str | Path) -> str | None:
-    """:func:`missing_note` of ``urdf``'s visual meshes (None when every one is found): the line a
-    command that writes a recording of the arm prints."""
-    urdf = Path(urdf)
-    return missing_note(urdf, visual_meshes(urdf, package_dirs()))
+def mesh_note(robot: Description | str | Path) -> str | None:
+    """:func:`missing_note` of the robot's visual meshes (``robot``: its description, or a URDF
+    file): the line a command that writes a recording of the arm prints (None when none)."""
+    desc = described(robot)
+    return missing_note(desc, visual_meshes(desc, package_dirs()))
 
 
 @contextlib.contextmanager
@@ -116,14 +133,15 @@ class Arm:
 
 
 @contextlib.contextmanager
-def _loadable(urdf: Path, meshes: Meshes) -> Iterator[Path]:
-    """``urdf`` itself, or (when meshes are missing) a temporary copy without the visuals whose mesh
-    is missing and with every found mesh as its absolute path (Rerun would log a line per missing file)."""
-    if not meshes.missing:
-        yield urdf
+def _loadable(desc: Description, meshes: Meshes) -> Iterator[Path]:
+    """The URDF file itself, or (when meshes are missing, or the text exists in memory only) a
+    temporary copy without the visuals whose mesh is missing and with every found mesh as its
+    absolute path (Rerun would log a line per missing file)."""
+    if not meshes.missing and not desc.in_memory:
+        yield desc.file
         return
-    tree = ET.parse(urdf)
-    for link in tree.getroot().iterfind("link"):
+    root = ET.fromstring(desc.xml)
+    for link in root.iterfind("link"):
         for vis in link.findall("visual"):
             mesh = vis.find("geometry/mesh")
             uri = "" if mesh is None else mesh.get("filename", "")
@@ -132,28 +150,30 @@ def _loadable(urdf: Path, meshes: Meshes) -> Iterator[Path]:
             elif mesh is not None:
                 mesh.set("filename", str(meshes.found[uri].resolve()))
     with tempfile.TemporaryDirectory(prefix="dcmap-arm-") as d:
-        path = Path(d) / urdf.name
-        tree.write(path)  # a scratch copy for Rerun's parser, removed when parsed
+        path = Path(d) / f"{desc.file.stem}.urdf"
+        ET.ElementTree(root).write(path)  # a scratch copy for Rerun's parser, removed when parsed
         yield path
 
 
-def load_arm(urdf: str | Path) -> Arm:
-    """Parse ``urdf`` with Rerun's URDF support. A visual whose mesh file cannot be found is left out;
-    the arm's :attr:`Arm.note` then says so and :func:`log_geometry` draws the kinematic frames."""
+def load_arm(robot: Description | str | Path) -> Arm:
+    """Parse the robot's URDF text (``robot``: its description, or a URDF file) with Rerun's URDF
+    support. A visual whose mesh file cannot be found is left out; the arm's :attr:`Arm.note` then
+    says so (as for an MJCF robot, which has no visuals) and :func:`log_geometry` draws the
+    kinematic frames."""
     import rerun.urdf as rru
 
-    urdf = Path(urdf)
+    desc = described(robot)
     dirs = package_dirs()
-    meshes = visual_meshes(urdf, dirs)
-    with _ros_package_path(dirs), _loadable(urdf, meshes) as path:
+    meshes = visual_meshes(desc, dirs)
+    with _ros_package_path(dirs), _loadable(desc, meshes) as path:
         tree = rru.UrdfTree.from_file_path(str(path), "robot")
-    geometry = [p for link in _links(urdf) for p in tree.get_visual_geometry_paths(link)]
-    return Arm(tree, tree.root_link().name, geometry, meshes.found, missing_note(urdf, meshes))
+    geometry = [p for link in _links(desc) for p in tree.get_visual_geometry_paths(link)]
+    return Arm(tree, tree.root_link().name, geometry, meshes.found, missing_note(desc, meshes))
 
 
-def _links(urdf: Path) -> list[str]:
-    # URDF requires a link's name (and load_arm's UrdfTree has parsed the file already)
-    return [cast(str, e.get("name")) for e in ET.parse(urdf).getroot().iterfind("link")]
+def _links(desc: Description) -> list[str]:
+    # URDF requires a link's name (and load_arm's UrdfTree has parsed the text already)
+    return [cast(str, e.get("name")) for e in ET.fromstring(desc.xml).iterfind("link")]
 
 
 def log_geometry(rec: rr.RecordingStream, arm: Arm) -> list[str]:

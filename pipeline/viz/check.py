@@ -87,7 +87,7 @@ def check_recording(res: TrajectoryCheck, path: Path) -> Path:
     from pipeline.viz.arm import load_arm, log_geometry, log_poses
 
     robot, s = res.robot, res.samples
-    arm = load_arm(robot.urdf)
+    arm = load_arm(robot.description)
     origins = _joint_origins(robot, s.q)
     rows = np.arange(len(s.t))
     with atomic_file(path) as tmp:

@@ -102,7 +102,7 @@ def place_recording(run: PlaceRun, path: Path) -> Path:
     from pipeline.viz.recording import finish_recording
 
     res, rob = run.placement, run.cfg.robot
-    arm = load_arm(rob.urdf)
+    arm = load_arm(rob.description)
     with atomic_file(path) as tmp:
         try:
             rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-place-{rob.name}", send_properties=False)

@@ -214,7 +214,7 @@ def record_plan(out: Location, robot: Robot, collision: CollisionModel | None = 
     st, scfg = read_stats(out) or (None, None)
     ref_x = scfg.reference.get("acc_lin", 10.0) if scfg else 10.0
     ref_y = scfg.reference.get("acc_ang", 100.0) if scfg else 100.0
-    return RecordPlan(out, robot, load_arm(robot.urdf), parts, payload, st, scfg, ref_x, ref_y, collision)
+    return RecordPlan(out, robot, load_arm(robot.description), parts, payload, st, scfg, ref_x, ref_y, collision)
 
 
 @storage_errors

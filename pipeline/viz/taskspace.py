@@ -152,7 +152,7 @@ def record_voxels(
         .join(caps.select(["config_id", *qcols]).collect(), left_on="best_config_id", right_on="config_id")
         .sort("voxel_id")
     )
-    arm = load_arm(rob.urdf)
+    arm = load_arm(rob.description)
     path = out / f"{rob.name}_taskspace.rrd"
     derived.drop_output_manifest(path)  # until the new one is written last: no recording
     with atomic_file(path) as tmp:

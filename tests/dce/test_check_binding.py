@@ -57,7 +57,7 @@ def limits(robot: str) -> tuple[list[float], list[float], list[float], list[floa
     speed = [float(rows[a]["max_speed[rad/s]"]) for a in cfg["actuators"]]
     from pipeline.model.robot import load_robot
 
-    root = ET.parse(load_robot(robot).urdf).getroot()  # the file the robot is built from (erd: resolved)
+    root = ET.parse(load_robot(robot).description.file).getroot()  # the file the robot is built from (erd: resolved)
     vmax = []
     for j in root.iter("joint"):
         lim = j.find("limit")

@@ -20,7 +20,7 @@ def test_flags_and_distance_agree_with_brute_force(tmp_path, meshes, rows):
     assert cm is not None and cm.meshes == meshes
     q = cfg.grid.chunk(0, cfg.grid.size, 0)[rows]
     c = check_collisions(cm, cfg.robot.model, q)
-    dmin, touch, exact_touch = brute_force(cfg.robot.urdf, q, meshes)
+    dmin, touch, exact_touch = brute_force(cfg.robot.description.file, q, meshes)
     assert len(geom_pairs := cm.pairs) > 20, geom_pairs
     assert np.array_equal(c.collision_free, ~touch)
     assert np.array_equal(c.colliding, exact_touch)
@@ -59,7 +59,7 @@ def test_locked_fingers_are_one_body_with_the_hand(tmp_path):
     assert cm is not None and any("finger" in s.name for s in cm.shapes)
     q = cfg.grid.chunk(0, cfg.grid.size, 0)[::25]
     c = check_collisions(cm, cfg.robot.model, q)
-    dmin, touch, exact_touch = brute_force(cfg.robot.urdf, q, "convex", dict(cfg.robot.locked_joints))
+    dmin, touch, exact_touch = brute_force(cfg.robot.description.file, q, "convex", dict(cfg.robot.locked_joints))
     assert np.array_equal(c.collision_free, ~touch) and np.array_equal(c.colliding, exact_touch)
     np.testing.assert_allclose(c.min_distance, dmin, atol=1e-6, rtol=0)
     assert touch.any() and (~touch).any()

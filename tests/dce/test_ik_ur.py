@@ -134,7 +134,7 @@ def test_ik_completeness_of_the_ur5_through_the_map(robots, tmp_path):
     on every pair (tests/helpers/collision_reference.py)."""
     rob = robots["ur5"]
     q = regular_sample(rob, 800, 7)
-    q = q[~brute_force(rob.urdf, q, "convex", scene=False, margin=0.0)[1]][:400]
+    q = q[~brute_force(rob.description.file, q, "convex", scene=False, margin=0.0)[1]][:400]
     assert len(q) >= 300
     P, R = fk(rob, q)
     quat = matrix_to_quat(R)

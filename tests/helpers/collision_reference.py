@@ -56,7 +56,7 @@ def _se3(xyz, rpy) -> pin.SE3:
 
 
 def brute_force(
-    urdf: str,
+    urdf: str | Path,
     q: np.ndarray,
     meshes: str,
     locked: dict[str, float] | None = None,

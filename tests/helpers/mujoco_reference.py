@@ -1,5 +1,6 @@
-"""MuJoCo as the independent collision reference (``mujoco`` in ``dev``): the contacts of
-``mj_forward`` per configuration, and a non-convex STL mesh (an L) written by the tests."""
+"""MuJoCo as the independent reference (``mujoco`` in ``dev``): the contacts of ``mj_forward``
+per configuration, a non-convex STL mesh (an L) written by the tests, and the mass matrix and
+gravity torques of MuJoCo's compiler against dcmap's (:func:`check_mass_and_gravity`)."""
 
 from __future__ import annotations
 
@@ -44,3 +45,37 @@ def mujoco_contacts(m: Any, q: np.ndarray) -> list[set[frozenset[str]]]:
                 pairs.add(frozenset(b))
         out.append(pairs)
     return out
+
+
+def check_mass_and_gravity(cfg: Any, xml: Path, count: int = 20, *, armature: bool = True) -> None:
+    """dcmap's M (links + the actuators' rotor inertia) and g of the config ``cfg`` (a RunConfig)
+    equal MuJoCo's ``mj_fullM`` and ``mj_rne`` (zero velocity) of the MJCF ``xml`` to 1e-9
+    relative in norm at ``count`` configurations of the config's grid (locked joints at their
+    values). ``armature`` False: MuJoCo's joint armature set to 0 (compare with rotor inertia 0)."""
+    import mujoco
+
+    from pipeline.dce.dynamics import compute
+
+    m = mujoco.MjModel.from_xml_path(str(xml))
+    if not armature:
+        m.dof_armature[:] = 0.0
+    d = mujoco.MjData(m)
+    names = cfg.robot.joint_names
+    q = cfg.grid.chunk(0, count, 0)
+    dyn = compute(cfg.robot, q)
+    idx = [m.joint(n).qposadr[0] for n in names]
+    dof = [m.joint(n).dofadr[0] for n in names]
+    for k in range(count):
+        d.qpos[:] = 0
+        for n, v in cfg.robot.locked_joints:
+            d.qpos[m.joint(n).qposadr[0]] = v
+        d.qpos[idx] = dyn.q[k]
+        d.qvel[:] = 0
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        g = np.zeros(m.nv)
+        mujoco.mj_rne(m, d, 0, g)
+        Mr, gr = M[np.ix_(dof, dof)], g[dof]
+        assert np.linalg.norm(dyn.mass_matrix[k] - Mr) <= 1e-9 * np.linalg.norm(Mr)
+        assert np.linalg.norm(dyn.gravity[k] - gr) <= 1e-9 * max(np.linalg.norm(gr), 1e-300)

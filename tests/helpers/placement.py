@@ -81,7 +81,7 @@ def exact_margin(cfg, base: np.ndarray, pos: np.ndarray, rot: np.ndarray | None,
     for i, r in enumerate(reqs):
         qs = sol.q[(sol.target == i) & sol.reached]
         if len(qs) and cfg.collision() is not None:  # the arm's own body (no scene): clear branches only
-            _, touch, _ = brute_force(rob.urdf, qs, "convex", scene=False, margin=0.0)
+            _, touch, _ = brute_force(rob.description.file, qs, "convex", scene=False, margin=0.0)
             qs = qs[~touch]
         if len(qs) == 0:
             return -np.inf, i

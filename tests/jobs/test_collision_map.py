@@ -50,7 +50,7 @@ def test_every_touching_configuration_is_flagged(ur5_map):
     cfg = load_config("ur5", cfg_path)
     cap = _capability(out)
     q = cfg.grid.chunk(0, cfg.grid.size, 0)
-    dmin, touch, exact_touch = brute_force(cfg.robot.urdf, q, "convex")
+    dmin, touch, exact_touch = brute_force(cfg.robot.description.file, q, "convex")
     assert cap.height == len(q) and cap["collision_free"].null_count() == 0
     assert np.array_equal(cap["collision_free"].to_numpy(), ~touch)
     assert np.array_equal(cap["colliding"].to_numpy(), exact_touch)

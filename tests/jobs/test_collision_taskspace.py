@@ -46,14 +46,15 @@ def test_task_map_keeps_only_collision_free_branches(tmp_path):
     kept = walled.filter(pl.col("reached"))
     cfg = load_config("ur5", _task_config(tmp_path, True))
     q = kept.select([f"q{i}" for i in range(1, 7)]).to_numpy()
-    _, touch, _ = brute_force(cfg.robot.urdf, q, "convex")
+    _, touch, _ = brute_force(cfg.robot.description.file, q, "convex")
     assert len(q) and not touch.any()
     assert walled["collision_dropped"].null_count() == 0 and walled["collision_dropped"].sum() > 0
     assert bare["collision_dropped"].null_count() == 0  # the bare map still checks the self pairs
     # every reached branch of the bare map that the walled one dropped touches the scene or itself
     key = ["pose_id", "branch"]
     gone = bare.filter(pl.col("reached")).join(kept.select(key), on=key, how="anti")
-    _, touch_gone, _ = brute_force(cfg.robot.urdf, gone.select([f"q{i}" for i in range(1, 7)]).to_numpy(), "convex")
+    q_gone = gone.select([f"q{i}" for i in range(1, 7)]).to_numpy()
+    _, touch_gone, _ = brute_force(cfg.robot.description.file, q_gone, "convex")
     assert len(gone) and touch_gone.all()
 
     def dropped(t: pl.DataFrame) -> int:

@@ -71,7 +71,7 @@ def test_reached_counts_only_collision_free_branches_at_the_candidate_base(tmp_p
     cfg = load_config("ur5", cfg_path)
     sol = ik.solve(ik.Kinematics.of(cfg.robot), p_r, R_r, seeds=16, rng=np.random.default_rng(0))
     ok = sol.reached
-    _, touch, _ = brute_force(cfg.robot.urdf, sol.q[ok], "convex")
+    _, touch, _ = brute_force(cfg.robot.description.file, sol.q[ok], "convex")
     clear_pose = np.zeros(len(p_r), dtype=bool)
     clear_pose[sol.target[ok][~touch]] = True
     assert at_base["verified"]
@@ -90,12 +90,12 @@ def test_the_best_bases_branches_are_collision_free(tmp_path):
     cfg_path = _config(tmp_path, spread=0.0)
     cfg = load_config("ur5", cfg_path)
     q = _random_q(cfg.robot.n, 40, seed=11)
-    _, touch, _ = brute_force(cfg.robot.urdf, q, "convex")
+    _, touch, _ = brute_force(cfg.robot.description.file, q, "convex")
     q = q[~touch][:6]
     assert len(q) == 6
     _, _, p_w, R_w = _poses(cfg_path, q)
     res = dc.place(cfg_path, write_task(tmp_path / "task.csv", p_w, R_w), out=tmp_path / "out", figure=False)
     placement = res.placement
     assert placement.best == 0 and res.candidates["reached"][0] == 1.0
-    _, touch_best, _ = brute_force(cfg.robot.urdf, placement.best_q, "convex")
+    _, touch_best, _ = brute_force(cfg.robot.description.file, placement.best_q, "convex")
     assert not touch_best.any()

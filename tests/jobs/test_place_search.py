@@ -68,7 +68,7 @@ def _task(tmp_path, base, n=6, seed=3, robot="ur5"):
 
     q = q[[cond(qk) < 50 for qk in q]]
     if dc.load_config(robot).collision() is not None:
-        q = q[~brute_force(rob.urdf, q, "convex", scene=False, margin=0.0)[1]]
+        q = q[~brute_force(rob.description.file, q, "convex", scene=False, margin=0.0)[1]]
     q = q[:n]
     pos, rot = fk_world(rob, q, base)
     acc = np.array([0.5, 1.0, 0.0, 0.5, 0.0, 1.0])[:n]

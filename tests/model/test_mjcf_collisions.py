@@ -30,63 +30,12 @@ import pytest
 from pipeline.model.config import load_config
 from pipeline.model.mjcf import read_mjcf
 from tests.helpers import run_cli
-from tests.helpers.mujoco_reference import mujoco_contacts, write_l_mesh
+from tests.helpers.mjcf_models import COLARM as MODEL
+from tests.helpers.mjcf_models import EXCLUDE, write_colarm
+from tests.helpers.mujoco_reference import mujoco_contacts
 
 mujoco = pytest.importorskip("mujoco")
 
-INERTIA = 'mass="1" diaginertia="0.01 0.01 0.01"'
-EXCLUDE = '<contact><exclude body1="l1" body2="l3"/></contact>'
-
-MODEL = f"""<mujoco model="colarm">
-  <compiler angle="radian" meshdir="assets"/>
-  <default>
-    <default class="visual"><geom contype="0" conaffinity="0" group="2"/></default>
-    <default class="arm"><geom type="capsule" size="0.03"/></default>
-  </default>
-  <asset><mesh name="L" file="L.stl" scale="0.5 0.5 0.5"/></asset>
-  <worldbody>
-    <geom name="ball" type="sphere" pos="-0.3 0 0.35" size="0.06"/>
-    <body name="base">
-      <inertial pos="0 0 0" {INERTIA}/>
-      <geom type="box" pos="0 0 0.05" size="0.1 0.1 0.05"/>
-      <body name="l1" pos="0 0 0.1">
-        <inertial pos="0 0 0" {INERTIA}/>
-        <joint name="j1" axis="0 0 1" range="-3 3"/>
-        <geom type="capsule" fromto="0 0 0.06 0 0 0.26" size="0.04"/>
-        <body name="l2" pos="0 0 0.3">
-          <inertial pos="0 0 0" {INERTIA}/>
-          <joint name="j2" axis="0 1 0" range="-2.8 2.8"/>
-          <geom type="box" fromto="0 0 0 0.03 0.01 0.3" size="0.03"/>
-          <geom class="visual" type="sphere" size="0.3"/>
-          <body name="l3" pos="0 0 0.3" childclass="arm">
-            <inertial pos="0 0 0" {INERTIA}/>
-            <joint name="j3" axis="0 1 0" range="-2.8 2.8"/>
-            <geom fromto="0 0 0.04 0 0 0.25"/>
-            <geom type="mesh" mesh="L" pos="0 0 0.2" axisangle="0 0 1 0.5"/>
-            <geom type="sphere" pos="0.02 0 0.28" size="0.04"/>
-            <site name="tip" pos="0 0 0.3"/>
-          </body>
-        </body>
-      </body>
-    </body>
-    <body name="obstacle" pos="0.35 0 0.3" euler="0 0 0.3">
-      <geom type="box" size="0.05 0.2 0.1"/>
-      <geom type="cylinder" pos="0 0.12 -0.2" euler="0.2 0 0" size="0.03 0.1"/>
-    </body>
-  </worldbody>
-  {EXCLUDE}
-  <actuator>
-    <motor joint="j1" ctrlrange="-5 5"/><motor joint="j2" ctrlrange="-5 5"/><motor joint="j3" ctrlrange="-5 5"/>
-  </actuator>
-</mujoco>
-"""
-
-
-def _write(tmp: Path, text: str = MODEL) -> Path:
-    (tmp / "assets").mkdir(exist_ok=True)
-    write_l_mesh(tmp / "assets" / "L.stl")
-    (tmp / "arm.xml").write_text(text)
-    return tmp / "arm.xml"
 
 
 def _init_and_map(tmp: Path, xml: Path) -> tuple[Path, pl.DataFrame]:
@@ -100,7 +49,7 @@ def _init_and_map(tmp: Path, xml: Path) -> tuple[Path, pl.DataFrame]:
 
 
 def test_map_collision_free_agrees_with_mujoco_contacts(tmp_path):
-    xml = _write(tmp_path)
+    xml = write_colarm(tmp_path)
     _, df = _init_and_map(tmp_path, xml)
     q = df.select("q1", "q2", "q3").to_numpy()
     pairs = mujoco_contacts(mujoco.MjModel.from_xml_path(str(xml)), q)
@@ -126,7 +75,7 @@ def test_collision_shapes_are_mujocos_geoms(tmp_path):
     """Each converted shape, placed by dcmap's model at a configuration, is MuJoCo's compiled geom:
     sizes (capsule radius and cylinder part 2h, box full extents) and world poses; the mesh's hull
     spans MuJoCo's mesh vertices (scaled) in the world."""
-    xml = _write(tmp_path)
+    xml = write_colarm(tmp_path)
     to, _ = _init_and_map(tmp_path, xml)
     cfg = load_config("arm", to)
     cm = cfg.collision()
@@ -186,7 +135,7 @@ def test_unconverted_geoms_are_named_in_notes(tmp_path):
     text = MODEL.replace("<worldbody>", '<worldbody><geom name="floor" type="plane" size="0 0 1"/>').replace(
         'file="L.stl"', 'file="gone.stl"'
     )
-    arm = read_mjcf(_write(tmp_path, text), "arm", {"j1": 3.0, "j2": 3.0, "j3": 3.0})
+    arm = read_mjcf(write_colarm(tmp_path, text), "arm", {"j1": 3.0, "j2": 3.0, "j3": 3.0})
     assert any("a plane geom is not converted" in n and "floor" in n for n in arm.notes)
     assert any("gone.stl" in n and "missing" in n for n in arm.notes)
     assert "<mesh" not in arm.urdf and arm.urdf.count("<collision ") == 8

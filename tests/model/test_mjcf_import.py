@@ -15,57 +15,16 @@ import pinocchio as pin
 import polars as pl
 import pytest
 
-from pipeline.dce.dynamics import compute
 from pipeline.model.config import load_config
 from pipeline.model.mjcf import read_joints, read_mjcf, torque_limits
 from pipeline.model.robot import erd_root
 from tests.helpers import run_cli
+from tests.helpers.mjcf_models import FORMS as MODEL
+from tests.helpers.mujoco_reference import check_mass_and_gravity
 from tests.helpers.urdf_edits import refused
 
 mujoco = pytest.importorskip("mujoco")
 
-#: Defaults: a joint with its own class (a sibling of the body's childclass), a slide range under
-#: angle="degree", an unlimited hinge, every actuator form (the joint each drives: limit).
-MODEL = """<mujoco model="forms">
-  <compiler angle="degree"/>
-  <default>
-    <joint damping="1" armature="0.1"/>
-    <default class="arm"><joint actuatorfrcrange="-50 50" damping="3" armature="0.05"/></default>
-    <default class="other"><joint actuatorfrcrange="-7 9" armature="0.02"/></default>
-    <default class="servo"><position kp="200" forcerange="-11 13"/></default>
-  </default>
-  <worldbody>
-    <body name="b1" childclass="arm" pos="0 0 0.1">
-      <inertial pos="0 0 0.1" mass="2" diaginertia="0.01 0.02 0.015"/>
-      <joint name="j1" axis="0 0 1" range="-90 90"/>
-      <body name="b2" pos="0.1 0 0.2" quat="0.9 0.1 0.2 0.3">
-        <inertial pos="0.1 0 0" mass="1" fullinertia="0.01 0.02 0.015 0.001 0 0.002"/>
-        <joint name="j2" class="other" axis="0 1 0" pos="0.05 0 0"/>
-        <body name="b3" pos="0.3 0 0" euler="10 20 30">
-          <inertial pos="0 0 0.05" mass="0.5" diaginertia="0.002 0.001 0.0015"/>
-          <joint name="s3" type="slide" axis="1 0 0" range="-0.1 0.1"/>
-          <body name="b4" pos="0 0.1 0.1">
-            <inertial pos="0.02 0 0.05" mass="0.4" diaginertia="0.001 0.001 0.0012"/>
-            <joint name="j4" axis="1 0 0" range="-120 120" actuatorfrcrange="-1000 1000"/>
-            <body name="b5" pos="0.1 0 0">
-              <inertial pos="0.03 0 0" mass="0.3" diaginertia="0.0008 0.0009 0.001"/>
-              <joint name="j5" axis="0 0 1" range="-60 45" actuatorfrclimited="false"/>
-              <site name="tip" pos="0.05 0 0.02"/>
-            </body>
-          </body>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-  <actuator>
-    <position name="a1" joint="j1" class="servo"/>
-    <motor name="a2" joint="j2" gear="50" ctrlrange="-1 2"/>
-    <general name="a4" joint="j4" gear="-3" gainprm="4" ctrlrange="-2.5 3"/>
-    <general name="a4b" joint="j4" gear="2" forcerange="-1 1"/>
-    <position name="a5" joint="j5" kp="10"/>
-  </actuator>
-</mujoco>
-"""
 
 
 def _write(tmp: Path, text: str, name: str = "forms.xml") -> Path:
@@ -148,34 +107,6 @@ def test_init_refuses_a_chain_joint_with_no_limit_and_no_speed(tmp_path):
     assert not to.exists() and not (tmp_path / "f.from-mjcf.urdf").exists()
 
 
-def _reference_check(cfg_path: Path, xml: Path, count: int = 20) -> None:
-    """dcmap's M (links + rotor inertia = armature) and g equal MuJoCo's mj_fullM and mj_rne (zero
-    velocity) to 1e-9 relative in norm at ``count`` configurations of the config's grid."""
-    cfg = load_config("x", cfg_path)
-    m = mujoco.MjModel.from_xml_path(str(xml))
-    d = mujoco.MjData(m)
-    names = cfg.robot.joint_names
-    locked = dict(cfg.robot.locked_joints)
-    q = cfg.grid.chunk(0, count, 0)
-    dyn = compute(cfg.robot, q)
-    idx = [m.joint(n).qposadr[0] for n in names]
-    dof = [m.joint(n).dofadr[0] for n in names]
-    for k in range(count):
-        d.qpos[:] = 0
-        for n, v in locked.items():
-            d.qpos[m.joint(n).qposadr[0]] = v
-        d.qpos[idx] = dyn.q[k]
-        d.qvel[:] = 0
-        mujoco.mj_forward(m, d)
-        M = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, d, M)
-        g = np.zeros(m.nv)
-        mujoco.mj_rne(m, d, 0, g)
-        Mr, gr = M[np.ix_(dof, dof)], g[dof]
-        assert np.linalg.norm(dyn.mass_matrix[k] - Mr) <= 1e-9 * np.linalg.norm(Mr)
-        assert np.linalg.norm(dyn.gravity[k] - gr) <= 1e-9 * max(np.linalg.norm(gr), 1e-300)
-
-
 def test_forms_model_matches_mujoco(tmp_path):
     """The actuator-forms model (j5 given a limit by actuatorfrcrange), continuous j2 included."""
     text = MODEL.replace('actuatorfrclimited="false"', 'actuatorfrcrange="-4 4"')
@@ -188,7 +119,7 @@ def test_forms_model_matches_mujoco(tmp_path):
     assert list(acts.max_speed) == [2.0, 3.0, 0.5, 4.0, 5.0]
     assert list(acts.rotor_inertia) == [0.05, 0.02, 0.05, 0.05, 0.05]
     assert cfg.robot.prismatic == (False, False, True, False, False)
-    _reference_check(to, path)
+    check_mass_and_gravity(load_config("x", to), path)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -305,7 +236,7 @@ def test_mjcf_written_from_a_urdf_maps_as_the_urdf(case, tmp_path):
     assert u.robot.joint_names == mj.robot.joint_names
     np.testing.assert_allclose(mj.robot.actuators.rotor_inertia, u.robot.actuators.rotor_inertia, rtol=1e-12)
     np.testing.assert_allclose(mj.robot.actuators.peak_torque, u.robot.actuators.peak_torque, rtol=0)
-    _reference_check(cfg_m, xml)
+    check_mass_and_gravity(mj, xml)
     a = _map_columns(tmp_path / "u.toml", tmp_path / "out_u")
     b = _map_columns(cfg_m, tmp_path / "out_m")
     assert a.columns == b.columns and a.height == b.height == 40
@@ -333,7 +264,7 @@ def test_failing_init_force_keeps_the_old_urdf_and_config(tmp_path):
     to = _init_mjcf(tmp_path, path, "tip", "--max-speed", "2")
     urdf = tmp_path / "forms.from-mjcf.urdf"
     before = (to.read_text(), urdf.read_text())
-    assert load_config("x", to).robot.urdf == str(urdf.resolve())
+    assert load_config("x", to).robot.description.file == urdf.resolve()
     _write(tmp_path, MODEL)  # j5 without a torque limit: refused
     refused(["init", "--mjcf", path, "--frame", "tip", "--to", to, "--max-speed", "2", "--force"], "joint j5")
     assert (to.read_text(), urdf.read_text()) == before

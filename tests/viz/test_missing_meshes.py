@@ -74,7 +74,7 @@ def test_every_mesh_found_draws_no_frames(tmp_path):
     from pipeline.model.robot import load_robot
     from pipeline.viz.arm import load_arm
 
-    arm = load_arm(Path(load_robot("ur5").urdf))
+    arm = load_arm(load_robot("ur5").description)
     assert arm.note is None and arm.meshes
 
 

@@ -354,7 +354,7 @@ def test_ur5_visual_meshes_carry_their_vertices(ur5):
     from pipeline.model.robot import load_robot
 
     out, s, r = ur5
-    urdf = Path(load_robot("ur5").urdf)
+    urdf = load_robot("ur5").description.file
     robots = urdf.parents[2]  # .../example-robot-data/robots/ur_description/urdf/ur5_robot.urdf -> .../robots
     specs = visual_specs(urdf)
     assert len(specs) == 7 and not [e for e in r if "collision" in e]
@@ -394,7 +394,7 @@ def test_a_missing_mesh_is_one_note_and_frames(tmp_path, monkeypatch, capsys):
     from pipeline.model.robot import load_robot
     from pipeline.viz.arm import load_arm
 
-    text = Path(load_robot("ur5").urdf).read_text().replace("visual/forearm.dae", "visual/no_such_forearm.dae")
+    text = load_robot("ur5").description.text.replace("visual/forearm.dae", "visual/no_such_forearm.dae")
     bad = tmp_path / "ur5_bad.urdf"
     bad.write_text(text)
     arm = load_arm(bad)
@@ -404,7 +404,7 @@ def test_a_missing_mesh_is_one_note_and_frames(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv(
         "ROS_PACKAGE_PATH", str(tmp_path)
     )  # an unrelated folder first: still found via example-robot-data
-    good = load_arm(Path(load_robot("ur5").urdf))
+    good = load_arm(load_robot("ur5").description)
     assert good.root == "world" and good.note is None
 
 

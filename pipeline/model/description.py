@@ -1,0 +1,69 @@
+"""A robot's description: the URDF text its Pinocchio model is built from, and the file it came from.
+
+The ``[robot]`` table of a config names ``urdf = "arm.urdf"`` (the file's bytes are the text) or
+``mjcf = "arm.xml"`` without ``urdf`` (the text is the URDF that
+:func:`pipeline.model.mjcf.read_mjcf` derives from the MJCF, held in memory: nothing is written
+when a config loads). Everything that reads the robot's description reads it here, through the
+:class:`Description` of :attr:`pipeline.model.robot.Robot.description`: the workers (the same
+bytes, :class:`pipeline.jobs.job.RobotSpec`), the collision geometry (coal), the recording's
+visual meshes, the run fingerprint and the resume check (:attr:`Description.sha256`, of the
+file's own bytes: the URDF, or the MJCF).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+#: The kinds of file a robot is described by (the ``[robot]`` key naming it).
+KINDS = ("urdf", "mjcf")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Description:
+    """The URDF text of a robot and its origin.
+
+    Attributes:
+        kind: ``"urdf"`` (``xml`` is the file's bytes) or ``"mjcf"`` (``xml`` is derived from the
+            MJCF file in memory).
+        file: the file read (resolved path): the URDF, or the MJCF.
+        xml: the URDF text (bytes, as Pinocchio and :mod:`pipeline.model.urdf_load` read it).
+        sha256: hex sha256 of ``file``'s bytes as read (the fingerprint's item ``kind``).
+    """
+
+    kind: str
+    file: Path
+    xml: bytes
+    sha256: str
+
+    @property
+    def base(self) -> Path:
+        """The folder that relative mesh paths of the URDF text resolve against (the file's)."""
+        return self.file.parent
+
+    @property
+    def text(self) -> str:
+        """The URDF text as a string (UTF-8), for the parsers that take one (coal's geometry)."""
+        return self.xml.decode("utf-8")
+
+    @property
+    def label(self) -> str:
+        """``URDF <file>`` or ``MJCF <file>``: how messages and the resume check name the file."""
+        return f"{self.kind.upper()} {self.file}"
+
+    @property
+    def in_memory(self) -> bool:
+        """True when the URDF text exists in memory only (derived from an MJCF file)."""
+        return self.kind != "urdf"
+
+
+def urdf_description(file: Path, xml: bytes) -> Description:
+    """The :class:`Description` of URDF file ``file`` whose bytes are ``xml``."""
+    return Description(kind="urdf", file=file, xml=xml, sha256=hashlib.sha256(xml).hexdigest())
+
+
+def derived_description(kind: str, file: Path, source: bytes, urdf: str) -> Description:
+    """The :class:`Description` of the URDF text ``urdf`` derived from file ``file`` (of ``kind``,
+    e.g. ``"mjcf"``) whose bytes are ``source``."""
+    return Description(kind=kind, file=file, xml=urdf.encode("utf-8"), sha256=hashlib.sha256(source).hexdigest())
