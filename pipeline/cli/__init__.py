@@ -112,6 +112,8 @@ def map_cmd(
     ).summary
     for line in s.warnings:
         typer.echo(f"warning: {line}", err=True)
+    for line in cfg.robot.notes if cfg.robot.description.in_memory else ():
+        note(line)  # an MJCF read by the config: no `init` stated what it ignores (the armature)
     for line in (n for n in cfg.collision_notes() if n.startswith("collisions not checked")):
         note(line)  # once per map (pipeline.model.collision_geometry); not with --quiet
     outside, rows = (s.run.outside_limits, s.run.rows) if s.run is not None else (s.outside_limits, s.rows)

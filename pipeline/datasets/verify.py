@@ -148,7 +148,7 @@ def verify(robot: str, out: str | Location | None = None) -> tuple[list[str], di
     fp_check = man.fingerprint if cfg.fingerprint() == man.fingerprint else None
     if fp_check is None:  # then not every part is flagged for the same reason
         problems.append(
-            f"{cfg.path}: config, URDF, catalogue or code version changed since the map (fingerprint differs)"
+            f"{cfg.path}: config, URDF (or MJCF), catalogue or code version changed since the map (fingerprint differs)"
         )
     if man.is_task_map:  # a task-space map (pipeline.datasets.taskspace)
         from pipeline.datasets.taskspace import verify_taskspace

@@ -296,7 +296,7 @@ def _resolve_file(value: object, path: Path, kind: str = "urdf") -> Path:
     in example-robot-data), resolved; one-line RobotSpecError when it is not a readable file."""
     src, key, what = str(path), f"robot.{kind}", kind.upper()
     if not isinstance(value, str) or not value:
-        raise RobotSpecError(f"expected a {what} path (string)", src, key)
+        raise RobotSpecError(f"expected the path of the {what} file (a string)", src, key)
     p = erd_root() / value[4:] if value.startswith("erd:") else path.parent / value
     try:
         p = p.resolve(strict=True)
