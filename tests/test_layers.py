@@ -38,6 +38,7 @@ MODULES = {
         "urdf_inertia",
         "mjcf",
         "mjcf_geoms",
+        "description",
         "puma560",
         "planar",
         "actuators",

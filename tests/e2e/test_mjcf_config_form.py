@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import pickle
 import re
 from pathlib import Path
 
@@ -27,6 +28,7 @@ import numpy as np
 import polars as pl
 import pytest
 
+from pipeline.jobs.job import RobotSpec
 from pipeline.model.config import load_config
 from pipeline.viz.recording import read_recording
 from tests.helpers import run_cli
@@ -92,6 +94,10 @@ def test_config_form_maps_as_inits_urdf_config(model, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # loading writes nothing
     assert cfg.robot.description.kind == "mjcf" and cfg.robot.description.file == xml.resolve()
     assert not np.any(cfg.robot.model.armature)
+    spec = pickle.loads(pickle.dumps(RobotSpec.of(cfg.robot)))  # what a worker gets: the same bytes
+    assert spec.description == cfg.robot.description
+    worker = spec.build()
+    assert all(worker.model.inertias[i] == cfg.robot.model.inertias[i] for i in range(cfg.robot.model.njoints))
     a, _ = _map(init_toml, tmp_path / "out_urdf")
     b, _ = _map(cf, tmp_path / "out_mjcf")
     assert a.columns == b.columns and a.height == MODELS[model][3]
