@@ -47,6 +47,19 @@ MODELS = {
     "colarm": (None, "tip", "3", 60),  # None: tests.helpers.mjcf_models.write_colarm (its mesh too)
 }
 
+#: A scene object beside the collision arm (m): a vertical post its last link can reach.
+SCENE = """
+[scene]
+margin = 0.005
+
+[[scene.objects]]
+name = "post"
+shape = "cylinder"
+radius = 0.05
+length = 1.0
+position = [0.0, -0.4, 0.5]
+"""
+
 
 def _xml(tmp: Path, model: str) -> Path:
     text = MODELS[model][0]
@@ -88,6 +101,8 @@ def _map(cfg: Path, out: Path) -> tuple[pl.DataFrame, str]:
 @pytest.mark.parametrize("model", sorted(MODELS))
 def test_config_form_maps_as_inits_urdf_config(model, tmp_path):
     xml, init_toml = _init(tmp_path, model)
+    if model == "colarm":  # a [scene] object as well as the MJCF's own geoms, in both configs
+        init_toml.write_text(init_toml.read_text() + SCENE)
     cf = _config_form(init_toml, tmp_path / "cf.toml")
     before = sorted(p.name for p in tmp_path.iterdir())
     cfg = load_config("x", cf)
@@ -104,6 +119,8 @@ def test_config_form_maps_as_inits_urdf_config(model, tmp_path):
     assert_frames_close(b, a)
     if model == "colarm":  # the MJCF's geoms are checked (tests/model/test_mjcf_collisions.py: MuJoCo's contacts)
         assert b["collision_free"].null_count() == 0 and (~b["collision_free"]).any() and b["collision_free"].any()
+        pairs = set(b["closest_pair"].to_list())
+        assert any("post" in p for p in pairs) and any("obstacle" in p for p in pairs), pairs
 
 
 def test_config_form_mass_and_gravity_are_mujocos(tmp_path):
@@ -136,6 +153,10 @@ def test_armature_note_and_no_silent_zero_limits(tmp_path):
     (note,) = [n for n in cfg.robot.notes if "armature" in n]
     assert str(xml.resolve()) in note and "rotor_inertia" in note and "init --mjcf" in note
     assert all(f"{j} {a:g}" in note for j, a in {"j1": 0.05, "j2": 0.02, "s3": 0.05, "j4": 0.05, "j5": 0.05}.items())
+    assert not cfg.warnings  # init's drives are within the file's limits; one beyond them is said
+    over = load_config("o", _config_form(cf, tmp_path / "over.toml", **{r"peak_torque = 11.0": "peak_torque = 100.0"}))
+    (warning,) = over.warnings
+    assert "drives exceed the MJCF limits" in warning and "j1 100 N*m > effort 11" in warning
     _, err = _map(cf, tmp_path / "out")
     assert f"note: {note}" in err.splitlines()
     assert note in json.loads((tmp_path / "out" / "manifest.json").read_text())["notes"]
