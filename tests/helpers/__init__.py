@@ -8,6 +8,8 @@ from conftest). ``from tests.helpers import X`` reads every name below; the modu
 - :mod:`tests.helpers.events`: waiting for events, never durations;
 - :mod:`tests.helpers.servers`: a Dask scheduler, a moto S3 server on free loopback ports;
 - :mod:`tests.helpers.robots`: random configurations;
+- :mod:`tests.helpers.mjcf_models`, :mod:`tests.helpers.mujoco_reference`: the MJCF test models, MuJoCo as the
+  reference (contacts, M and g);
 - :mod:`tests.helpers.kinematics`, :mod:`tests.helpers.recordings`, :mod:`tests.helpers.reference`:
   independent FK, Rerun recordings read back, the reference Coriolis forms (import them from there).
 """
