@@ -282,17 +282,18 @@ def retime(
     end_velocity: np.ndarray | None = None,
     source: str = "trajectory",
 ) -> Retime:
-    """The fastest these actuators can run the path of samples t (N,) [s], q (N, n) [rad]: its
-    geometry (the cubic spline ``check`` uses) parameterised by joint-space arc length, retimed at
-    ``stages`` stages under the motor torques (rotor inertia, Coriolis, gravity, ``payload`` [kg]),
-    the speed–torque curves, the rotor and joint speed limits and optional joint acceleration
-    limits ``acc_limit`` (n,) [rad/s²] (default: a config's ``[retime] acc_limit``). Boundary
-    velocities: ``start_velocity``/``end_velocity`` (n,) [rad/s], else the ends of ``qd`` when
-    given, else rest (``qd``, ``qdd`` enter only the uniform-scaling comparison: ``check`` of the
-    input). ``actuators``: a set or a set name (default: the config's first set, or
-    the robot's). Returns a :class:`Retime` (``cycle_time``, ``summary()``, ``to_polars()``). Bad
-    input raises :class:`~pipeline.errors.InputError`; a path that cannot be run (a static
-    overload) :class:`~pipeline.dce.retime.PathInfeasible`. The method: :mod:`pipeline.dce.retime`."""
+    """The fastest these actuators can run the path of samples t (N,) [s], q (N, n) [rad, m for a
+    prismatic joint]: its geometry (the cubic spline ``check`` uses) parameterised by joint-space
+    arc length, retimed at ``stages`` stages under the motor torques (rotor inertia, Coriolis,
+    gravity, ``payload`` [kg]), the speed–torque curves, the rotor and joint speed limits and
+    optional joint acceleration limits ``acc_limit`` (n,) [rad/s², m/s² for a prismatic joint]
+    (default: a config's ``[retime] acc_limit``). Boundary velocities:
+    ``start_velocity``/``end_velocity`` (n,) [rad/s or m/s], else the ends of ``qd`` when given,
+    else rest (``qd``, ``qdd`` enter only the uniform-scaling comparison: ``check`` of the input).
+    ``actuators``: a set or a set name (default: the config's first set, or the robot's). Returns
+    a :class:`Retime` (``cycle_time``, ``summary()``, ``to_polars()``). Bad input raises
+    :class:`~pipeline.errors.InputError`; a path that cannot be run (a static overload)
+    :class:`~pipeline.dce.retime.PathInfeasible`. The method: :mod:`pipeline.dce.retime`."""
     from pipeline.jobs.retime import config_acc_limit
 
     cfg = config if isinstance(config, RunConfig) else None
@@ -336,7 +337,7 @@ def retime_file(
     (:func:`retime`) and write, under ``out`` (default ``outputs/retime/<robot>-<file stem>``),
     ``retime/`` Parquet (one row per stage), ``retime/summary.json``, ``retimed.csv`` (check's
     format) and with ``figure`` ``retime.png``/``.svg``: one derived output with its manifest
-    (:mod:`pipeline.datasets.retime_io`). ``acc_limit``: (n,) [rad/s²] or the text of
+    (:mod:`pipeline.datasets.retime_io`). ``acc_limit``: (n,) [rad/s² or m/s²] or the text of
     ``--acc-limit`` ("a1,...,an"). Nothing is written for bad input or a path that cannot be run."""
     from pipeline.jobs.retime import FileOptions
     from pipeline.jobs.retime import retime_file as _retime_file

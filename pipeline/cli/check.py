@@ -90,7 +90,8 @@ def check_cmd(
         ...,
         metavar="TRAJ",
         show_default=False,
-        help="CSV or Parquet: t [s], q1..qn [rad or m]; optional qd1..qdn [rad/s], qdd1..qddn [rad/s^2]",
+        help="CSV or Parquet: t [s], q1..qn [rad, m for a prismatic joint]; optional qd1..qdn [rad/s or m/s], "
+        "qdd1..qddn [rad/s^2 or m/s^2]",
     ),
     actuators: list[str] | None = typer.Option(
         None, "--actuators", metavar="SET", help="actuator set of the config, repeatable (default: all)"
@@ -105,10 +106,13 @@ def check_cmd(
         None,
         "--start-velocity",
         metavar="V1,...,VN",
-        help="clamped spline: joint velocities at the first sample [rad/s]",
+        help="clamped spline: joint velocities at the first sample [rad/s, m/s for a prismatic joint]",
     ),
     end_velocity: str | None = typer.Option(
-        None, "--end-velocity", metavar="V1,...,VN", help="clamped spline: joint velocities at the last sample [rad/s]"
+        None,
+        "--end-velocity",
+        metavar="V1,...,VN",
+        help="clamped spline: joint velocities at the last sample [rad/s, m/s for a prismatic joint]",
     ),
     as_json: bool = flag(
         "print the verdict as JSON (per set: feasible, time_scale_max, time_scale_min, ...)", "--json"
@@ -119,8 +123,9 @@ def check_cmd(
 ) -> int:
     """Can the actuators execute this trajectory, with what margin, and how much faster could it go?
 
-    Per sample and actuator set: motor torques G^-T (RNEA + G^T J_m G qdd) [N*m], the torque the
-    motor can give at its rotor speed (speed-torque curve), margins and the limiting joint; the
+    Per sample and actuator set: motor torques G^-T (RNEA + G^T J_m G qdd) [N*m; N and m/s for
+    the linear motor of a prismatic joint], the torque the motor can give at its rotor speed
+    (speed-torque curve), margins and the limiting joint; the
     exact time-scaling margin (the run s times faster: the component of feasible s containing 1);
     the RMS torque against a continuous torque where the catalogue gives one. Missing qd, qdd come
     from a not-a-knot cubic spline of q (clamped with --start/--end-velocity); a spline amplifies

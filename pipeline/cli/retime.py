@@ -44,7 +44,8 @@ def retime_cmd(
         ...,
         metavar="PATH",
         show_default=False,
-        help="CSV or Parquet as `check` reads it: t [s], q1..qn [rad]; optional qd1..qdn [rad/s] (end velocities)",
+        help="CSV or Parquet as `check` reads it: t [s], q1..qn [rad, m for a prismatic joint]; optional qd1..qdn "
+        "[rad/s or m/s] (end velocities)",
     ),
     actuator_set: str | None = typer.Option(
         None, "--set", "--actuators", metavar="SET", help="actuator set of the config (default: its first)"
@@ -57,7 +58,7 @@ def retime_cmd(
         None,
         "--acc-limit",
         metavar="A1,...,AN",
-        help="joint acceleration limits [rad/s^2] (default: [retime] acc_limit)",
+        help="joint acceleration limits [rad/s^2, m/s^2 for a prismatic joint] (default: [retime] acc_limit)",
     ),
     out: Path | None = typer.Option(
         None, "--out", metavar="DIR", help="output directory (default: outputs/retime/<robot>-<PATH stem>)"
@@ -70,7 +71,8 @@ def retime_cmd(
 
     The path is the geometry of PATH (the cubic spline `check` uses, clamped to the end velocities:
     rest to rest unless qd is given), parameterised by joint-space arc length; its timing is not
-    used. Constraints: motor torques G^-T (RNEA + G^T J_m G qdd) [N*m] within the speed-torque
+    used. Constraints: motor torques G^-T (RNEA + G^T J_m G qdd) [N*m; N for the linear motor of a
+    prismatic joint] within the speed-torque
     curve (linear curves by a conservative tangent-line method), rotor and joint speed limits,
     optional joint acceleration limits. Writes OUT/retime/ (Parquet, one row per stage, units in
     the field metadata; summary.json), OUT/retimed.csv (check's format: `check` reads it) and

@@ -4,7 +4,13 @@ Keys and units (SI): ``q`` rad; ``mass_matrix`` A incl. rotor inertia (kg·m²);
 joint side); ``jacobian`` J task rows (m/rad, rad/rad); ``transmission`` G; ``op_point`` m;
 ``actuators`` (peak_torque N·m, max_speed rad/s, rotor_inertia kg·m², mass kg, speed_torque); ``E``; ``dce``
 (``A``, ``F``, ``G``, ``T``, ``C_v`` N·m/(m/s)², ``C_w`` N·m/(rad/s)², ``speed_torque_v``,
-``speed_torque_w``: lists of rows); ``dcc`` (vertices [[‖v̇‖, ‖ω̇‖], ...], segments with
+``speed_torque_w``: lists of rows). Those are a revolute arm's units. A prismatic joint's ``q`` is in
+m and its ``gravity`` in N (``joint_units``: per joint ``q`` and ``gravity``), its entries of A in kg
+(kg·m with a revolute joint) and its column of J in m/m, rad/m; the linear motor of a prismatic
+joint (a diagonal G, :attr:`pipeline.model.robot.Robot.motor_units`) has peak_torque in N,
+max_speed in m/s and rotor_inertia in kg (``actuators``: ``peak_torque_unit``, ``max_speed_unit``,
+``rotor_inertia_unit``), and the DCE rows of that motor (row j and n + j of motor j) are in N where
+the table says N·m; ``dcc`` (vertices [[‖v̇‖, ‖ω̇‖], ...], segments with
 ``x0 y0 x1 y1 m c actuator bound``); ``acc_lin_max`` m/s², ``acc_ang_max`` rad/s², ``force_max`` N,
 ``moment_max`` N·m, ``alpha_pct`` %, ``limiting_*`` (1-based), ``worst_case`` unit vectors,
 ``point`` (with ``--point``; its 7th field is a payload in kg), ``payload_capacity`` (kg; when the
@@ -62,6 +68,10 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings: Payload
         "jacobian": _rows(d.jacobian[k]),
         "transmission": _rows(cap.robot.transmission),
         "op_point": _vec(d.op_point[k]),
+        "joint_units": {
+            "q": ["m" if p else "rad" for p in cap.robot.prismatic],
+            "gravity": ["N" if p else "N*m" for p in cap.robot.prismatic],
+        },
         "actuators": _actuators(cap.actuators, cap.robot.motor_units),
         "singular": bool(dce.singular[k]),
         "cond_j": _f(dce.cond_j[k]),
@@ -99,12 +109,13 @@ def inspect_dict(cap: Capability, payload: dict | None = None, settings: Payload
 
 
 def _actuators(acts: ActuatorSet, units: tuple[tuple[str, str], ...]) -> dict[str, object]:
-    """The actuator set's names and parameters (peak_torque N·m or N, max_speed rad/s or m/s, as
-    ``units`` says per motor; rotor_inertia kg·m², mass kg)."""
+    """The actuator set's names and parameters (peak_torque N·m or N, max_speed rad/s or m/s,
+    rotor_inertia kg·m² or kg, as ``units`` says per motor; mass kg)."""
     return {
         "names": acts.names,
         "peak_torque_unit": [u[0] for u in units],
         "max_speed_unit": [u[1] for u in units],
+        "rotor_inertia_unit": ["kg" if u[0] == "N" else "kg*m^2" for u in units],
         "peak_torque": _vec(acts.peak_torque),
         "max_speed": _vec(acts.max_speed),
         "rotor_inertia": _vec(acts.rotor_inertia),

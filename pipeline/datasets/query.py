@@ -246,6 +246,7 @@ def schema_markdown(robot: str | RunConfig) -> str:
                 cfg.payload_capacity is not None,
                 m=cfg.robot.n_task,
                 prismatic=cfg.robot.prismatic,
+                linear_motors=cfg.robot.linear_motors,
             ),
         ),
         ("dcc", dcc_columns()),

@@ -60,7 +60,7 @@ RETIME_BUILDERS: dict[str, Callable[[Any, Any], pa.Array]] = {
 
 def retime_table(res: Retime, metadata: dict | None = None) -> pa.Table:
     """The ``retime`` rows of a :class:`pipeline.dce.retime.Retime` (one per stage)."""
-    specs = retime_columns(res.robot.n, res.robot.prismatic)
+    specs = retime_columns(res.robot.n, res.robot.prismatic, res.robot.linear_motors)
     meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "retime", **(metadata or {})}
     return pa.table([RETIME_BUILDERS[c.source](res, c.key) for c in specs], schema=arrow_schema(specs, meta))
 

@@ -88,8 +88,13 @@ class Spec:
     m < n where it differs. ``angular_unit``: the unit is ``-`` without angular task rows.
     ``entity``: the Rerun entity leaf where the recording names it differently. ``null``: when the
     value is null. ``position_only``: the description for a position-only task grid where it differs.
-    ``prismatic_unit``: a joint column's unit (``over="joint"``) for a prismatic joint where it
-    differs from ``unit`` (``q{i}``: m, not rad).
+    ``prismatic_unit``: the column's unit for a linear joint or motor where it differs from
+    ``unit`` (``q{i}``: m, not rad; ``torque{i}``: N, not N*m). Which flags say "linear" is
+    ``motor``: False, the joint's (:attr:`Conditions.prismatic`, joint side: q, qd, qdd); True,
+    its motor's (:attr:`Conditions.linear_motors`, motor side: torques, rotor speeds, the DCE rows).
+    A column of one joint or motor (``over="joint"``) takes the unit of its kind; a column holding
+    every joint or motor (a list of the motors' rows, the path parameter) takes
+    :func:`mixed_unit` of the kinds present.
     ``unit`` may hold ``{unit}`` (filled by the ``aggregate`` expansion). ``symbol``: how the CLI,
     the report and the figures show the quantity (:func:`symbol_of`)."""
 
@@ -108,6 +113,7 @@ class Spec:
     position_only: str = ""
     symbol: Symbol | None = None
     prismatic_unit: str = ""
+    motor: bool = False
 
 
 @dataclass(frozen=True)
@@ -405,6 +411,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "Capability.dce.A",
         full=True,
         redundant="A, R x 2 row-major: rows |nu_lin|, |nu_ang| of the facet normals (upper rows then lower rows)",
+        prismatic_unit="N/(m/s^2) | N/(rad/s^2)",
+        motor=True,
     ),
     Spec(
         "dce_F",
@@ -414,6 +422,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "Capability.dce.F",
         full=True,
         redundant="F, R x 2 row-major: rows |(Lambda^-1 nu)_F|, |(Lambda^-1 nu)_M|",
+        prismatic_unit="N/N | N/(N*m)",
+        motor=True,
     ),
     Spec(
         "dce_G",
@@ -423,6 +433,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "Capability.dce.G",
         full=True,
         redundant="G, R: [nu.J A^-1 g; -nu.J A^-1 g]",
+        prismatic_unit="N",
+        motor=True,
     ),
     Spec(
         "dce_T",
@@ -432,6 +444,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "Capability.dce.T",
         full=True,
         redundant="T, R: h(nu) - G, h = sum_j |nu.k_j| Y_bound,j",
+        prismatic_unit="N",
+        motor=True,
     ),
     Spec(
         "dce_C_v",
@@ -442,6 +456,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         full=True,
         redundant=f"C per unit |v|^2 (|w| = 0), R (seed 001 A.19-A.20); {_NO_VEL}",
         null="--no-velocity",
+        prismatic_unit="N/(m/s)^2",
+        motor=True,
     ),
     Spec(
         "dce_C_w",
@@ -452,6 +468,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         full=True,
         redundant=f"C per unit |w|^2 (|v| = 0), R (seed 001 A.21-A.22); {_NO_VEL}",
         null="--no-velocity",
+        prismatic_unit="N/(rad/s)^2",
+        motor=True,
     ),
     Spec(
         "speed_torque_v",
@@ -461,6 +479,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "Capability.S_v",
         full=True,
         redundant="torque capacity lost per unit |v| (linear speed-torque curve, worst direction), R",
+        prismatic_unit="N/(m/s)",
+        motor=True,
     ),
     Spec(
         "speed_torque_w",
@@ -470,6 +490,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "Capability.S_w",
         full=True,
         redundant="torque capacity lost per unit |w|, R",
+        prismatic_unit="N/(rad/s)",
+        motor=True,
     ),
     Spec(
         "E",
@@ -479,6 +501,8 @@ CAPABILITY: tuple[Spec | Group, ...] = (
         "Capability.dce.E",
         full=True,
         redundant="the upper rows' normals nu (facets, or G^-T J^T Lambda in 'dce' mode), R/2 x m row-major",
+        prismatic_unit="N/(m/s^2) | N/(rad/s^2)",
+        motor=True,
     ),
     Spec(
         "dcc_x",
@@ -607,8 +631,11 @@ DCC: tuple[Spec | Group, ...] = (
 @dataclass(frozen=True)
 class Conditions:
     """What a dataset's columns depend on: n joints, r linear and m task rows, the config's levels
-    and points, whether it has [payload_capacity], whether the task grid is position-only, and
-    which joints are prismatic (n flags; empty: none, every joint column in its revolute unit)."""
+    and points, whether it has [payload_capacity], whether the task grid is position-only, which
+    joints are prismatic (n flags, :attr:`pipeline.model.robot.Robot.prismatic`; empty: none) and
+    which motors are linear (n flags, :attr:`pipeline.model.robot.Robot.linear_motors`: N and m/s,
+    the motor of a prismatic joint through a diagonal G; empty: none). Empty flags leave every
+    column in its revolute, rotary unit."""
 
     n: int
     n_linear: int
@@ -618,6 +645,7 @@ class Conditions:
     payload: bool = False
     position_only: bool = False
     prismatic: tuple[bool, ...] = ()
+    linear_motors: tuple[bool, ...] = ()
 
     def present(self, when: str) -> bool:
         return {
@@ -654,19 +682,42 @@ def _fill(text: str, subs: dict[str, str]) -> str:
     return text
 
 
-def _column(s: Spec, cond: Conditions, key: Any, subs: dict[str, str]) -> Column:
+def _column(s: Spec, cond: Conditions, key: Any, subs: dict[str, str], over: str) -> Column:
     desc = s.redundant if (s.redundant and cond.m < cond.n) else s.description
     if s.position_only and cond.position_only:
         desc = s.position_only
     unit = "-" if (s.angular_unit and cond.m <= cond.n_linear) else _fill(s.unit, subs)
-    if s.prismatic_unit and _is_prismatic(cond, key):
-        unit = s.prismatic_unit
+    if s.prismatic_unit:
+        unit = _kind_unit(s, cond, key if over == "joint" else None, unit)
     return Column(_fill(s.name, subs), s.type, unit, _fill(desc, subs), not s.full, s.source, key)
 
 
-def _is_prismatic(cond: Conditions, key: Any) -> bool:
-    """Whether expansion ``key`` is a joint index (``over="joint"``) of a prismatic joint."""
-    return isinstance(key, int) and 0 <= key < len(cond.prismatic) and cond.prismatic[key]
+def _kind_unit(s: Spec, cond: Conditions, joint: int | None, unit: str) -> str:
+    """The unit of a column with a ``prismatic_unit`` (:class:`Spec`): that of joint (or motor)
+    ``joint``'s kind, or, for a column holding every joint (``joint`` None), :func:`mixed_unit`."""
+    flags = cond.linear_motors if s.motor else cond.prismatic
+    if joint is None:
+        return mixed_unit(unit, s.prismatic_unit, flags, "motor" if s.motor else "joint")
+    return s.prismatic_unit if 0 <= joint < len(flags) and flags[joint] else unit
+
+
+def mixed_unit(rotary: str, linear: str, flags: Sequence[bool], word: str = "joint") -> str:
+    """The unit of a quantity held for every joint (or motor) of kinds ``flags`` (True: linear, a
+    prismatic joint or its motor): ``rotary`` when none is linear, ``linear`` when all are, else
+    both, each naming its joints (1-based), e.g. ``N*m (motors 1, 3); N (motor 2)``: never one
+    unit that is wrong for some of them. In a list of DCE rows the rows of motor j (j and n + j;
+    for m < n the facets whose limiting actuator, ``dce_row_actuator``, is j) are in motor j's unit."""
+    lin = [i + 1 for i, f in enumerate(flags) if f]
+    if not lin:
+        return rotary
+    rot = [i + 1 for i, f in enumerate(flags) if not f]
+    if not rot:
+        return linear
+
+    def who(ix: list[int]) -> str:
+        return f"{word}{'s' if len(ix) > 1 else ''} {', '.join(map(str, ix))}"
+
+    return f"{rotary} ({who(rot)}); {linear} ({who(lin)})"
 
 
 def expand(spec: Sequence[Spec | Group], cond: Conditions) -> Iterator[Column]:
@@ -676,7 +727,7 @@ def expand(spec: Sequence[Spec | Group], cond: Conditions) -> Iterator[Column]:
         specs = [s for s in group.specs if cond.present(s.when)]
         for key, subs in cond.values(group.over):
             for s in specs:
-                yield _column(s, cond, key, subs)
+                yield _column(s, cond, key, subs, group.over)
 
 
 def capability_columns(
@@ -687,6 +738,7 @@ def capability_columns(
     payload: bool = False,
     m: int | None = None,
     prismatic: Sequence[bool] = (),
+    linear_motors: Sequence[bool] = (),
 ) -> list[Column]:
     """Columns of ``capability/``: one row per configuration × actuator set (``payload``: the
     config has a ``[payload_capacity]`` table), expanded from :data:`CAPABILITY`.
@@ -695,9 +747,11 @@ def capability_columns(
     the DCE list columns hold R rows (2 C(n, m - 1) facets, or 2n in "dce" mode) in place of 2n,
     and ``saturated_lin``, ``saturated_ang``, ``dce_row_actuator`` are added. ``prismatic``: (n,)
     flags of the prismatic joints (:attr:`pipeline.model.robot.Robot.prismatic`), whose ``q{i}`` is
-    in m."""
+    in m; ``linear_motors``: (n,) flags of the linear motors
+    (:attr:`pipeline.model.robot.Robot.linear_motors`), whose rows of the DCE list columns are in N
+    (:func:`mixed_unit`)."""
     cond = Conditions(n, n_linear, n if m is None else m, tuple(levels), tuple(points), payload)
-    cond = replace(cond, prismatic=tuple(prismatic))
+    cond = replace(cond, prismatic=tuple(prismatic), linear_motors=tuple(linear_motors))
     return list(expand(CAPABILITY, cond))
 
 
@@ -742,34 +796,25 @@ def dataset_metadata(robot: str, dataset: str, fingerprint: str, **extra: str) -
     return meta
 
 
-#: A joint position, velocity and acceleration column's unit for a prismatic joint (``Spec.prismatic_unit``).
-PRISMATIC_UNITS = {"q": "m", "qd": "m/s", "qdd": "m/s^2"}
-
+#: (column, unit, unit for a linear joint or motor, motor side?, meaning, source) of check/'s per-joint columns.
 _PER_JOINT = (
-    ("q", "rad", "joint {i} position (unwrapped on continuous joints; m for a prismatic joint)", "Samples.q"),
-    (
-        "qd",
-        "rad/s",
-        "joint {i} velocity (given, or from the cubic spline of q; m/s for a prismatic joint)",
-        "Samples.qd",
-    ),
-    (
-        "qdd",
-        "rad/s^2",
-        "joint {i} acceleration (given, or from the cubic spline of q; m/s^2 for a prismatic joint)",
-        "Samples.qdd",
-    ),
-    ("rotor_speed", "rad/s", "rotor speed of motor {i}, (G qd)_{i}", "SetCheck.rotor_speed"),
-    ("torque", "N*m", "motor {i} torque needed, G^-T (RNEA + G^T J_m G qdd), motor side", "SetCheck.torque"),
-    (
-        "capacity",
-        "N*m",
-        "torque motor {i} can give at its rotor speed (speed-torque curve), motor side",
-        "SetCheck.capacity",
-    ),
-    ("margin", "N*m", "capacity - |torque| of motor {i} (negative: infeasible)", "SetCheck.margin"),
-    ("usage", "-", "|torque| / capacity of motor {i} (above 1: infeasible)", "SetCheck.usage"),
-)
+    ("q", "rad", "m", False, "joint {i} position (unwrapped on continuous joints; m for a prismatic joint)",
+     "Samples.q"),
+    ("qd", "rad/s", "m/s", False,
+     "joint {i} velocity (given, or from the cubic spline of q; m/s for a prismatic joint)", "Samples.qd"),
+    ("qdd", "rad/s^2", "m/s^2", False,
+     "joint {i} acceleration (given, or from the cubic spline of q; m/s^2 for a prismatic joint)", "Samples.qdd"),
+    ("rotor_speed", "rad/s", "m/s", True,
+     "rotor speed of motor {i}, (G qd)_{i} (m/s for a linear motor)", "SetCheck.rotor_speed"),
+    ("torque", "N*m", "N", True,
+     "motor {i} torque needed, G^-T (RNEA + G^T J_m G qdd), motor side (a force, N, for a linear motor)",
+     "SetCheck.torque"),
+    ("capacity", "N*m", "N", True,
+     "torque (force, for a linear motor) motor {i} can give at its rotor speed (speed-torque curve), motor side",
+     "SetCheck.capacity"),
+    ("margin", "N*m", "N", True, "capacity - |torque| of motor {i} (negative: infeasible)", "SetCheck.margin"),
+    ("usage", "-", "", True, "|torque| / capacity of motor {i} (above 1: infeasible)", "SetCheck.usage"),
+)  # fmt: skip
 
 #: (column, unit, quantity, the task rows it needs) of the operational point's motion in check/.
 _TASK_MOTION = (
@@ -784,8 +829,8 @@ CHECK: tuple[Spec | Group, ...] = (
     Spec("sample", I64, "-", "trajectory sample (0-based row of the input)", "sample index"),
     Spec("t", F64, "s", "sample time", "Samples.t"),
     *(
-        Spec(f"{p}{{i}}", F64, unit, text, src, over="joint", prismatic_unit=PRISMATIC_UNITS.get(p, ""))
-        for p, unit, text, src in _PER_JOINT
+        Spec(f"{p}{{i}}", F64, unit, text, src, over="joint", prismatic_unit=lin, motor=motor)
+        for p, unit, lin, motor, text, src in _PER_JOINT
     ),
     Spec(
         "feasible",
@@ -818,12 +863,15 @@ CHECK: tuple[Spec | Group, ...] = (
 )
 
 
-def check_columns(n: int, prismatic: Sequence[bool] = ()) -> list[Column]:
+def check_columns(n: int, prismatic: Sequence[bool] = (), linear_motors: Sequence[bool] = ()) -> list[Column]:
     """Columns of ``check/`` (``dcmap check``): one row per trajectory sample × actuator set, motor
     side where it says so (pipeline.dce.trajectory), expanded from :data:`CHECK`. Joint positions,
     velocities, accelerations in rad, rad/s, rad/s² (m, m/s, m/s² for the joints flagged in
-    ``prismatic``, :attr:`pipeline.model.robot.Robot.prismatic`)."""
-    return list(expand(CHECK, Conditions(n, 0, n, prismatic=tuple(prismatic))))
+    ``prismatic``, :attr:`pipeline.model.robot.Robot.prismatic`); rotor speeds, torques,
+    capacities, margins in rad/s and N·m (m/s and N for the motors flagged in ``linear_motors``,
+    :attr:`pipeline.model.robot.Robot.linear_motors`)."""
+    cond = Conditions(n, 0, n, prismatic=tuple(prismatic), linear_motors=tuple(linear_motors))
+    return list(expand(CHECK, cond))
 
 
 #: The capability quantity that picks the best IK branch of a (voxel, orientation) (pipeline.datasets.taskspace).
@@ -996,14 +1044,23 @@ def schema_problems(schema: pa.Schema, columns: Sequence[Column], where: str) ->
 RETIME: tuple[Spec | Group, ...] = (
     Spec("actuator_set", STR, "-", "actuator set name", "Retime.actuators.name"),
     Spec("stage", I64, "-", "path stage (0-based)", "stage index"),
-    Spec("s", F64, "rad", "path parameter: joint-space arc length of the input path", "Path.s"),
-    Spec("sd", F64, "rad/s", "path speed ds/dt", "Retime.sd"),
+    Spec(
+        "s",
+        F64,
+        "rad",
+        "path parameter: joint-space arc length of the input path, ds = |dq| over every joint in SI values "
+        "(with a prismatic joint the norm adds its m to the others' rad: s only orders the stages)",
+        "Path.s",
+        prismatic_unit="m",
+    ),
+    Spec("sd", F64, "rad/s", "path speed ds/dt", "Retime.sd", prismatic_unit="m/s"),
     Spec(
         "sdd",
         F64,
         "rad/s^2",
         "path acceleration d2s/dt2, constant over the stage to the next (last stage: see docs/retime.md)",
         "Retime.sdd",
+        prismatic_unit="m/s^2",
     ),
     Spec(
         "sd_max",
@@ -1012,6 +1069,7 @@ RETIME: tuple[Spec | Group, ...] = (
         "maximum velocity curve: the largest feasible ds/dt at this stage alone (linear speed-torque curves: "
         "under the final tangent lines)",
         "Retime.sd_max",
+        prismatic_unit="m/s",
     ),
     Spec("t", F64, "s", "time of the retimed trajectory", "Retime.t"),
     Spec("t_input", F64, "s", "time of the input trajectory at this point of the path", "Path.t"),
@@ -1040,9 +1098,11 @@ RETIME: tuple[Spec | Group, ...] = (
         "torque{i}",
         F64,
         "N*m",
-        "motor {i} torque, G^-T (RNEA + G^T J_m G qdd), motor side",
+        "motor {i} torque, G^-T (RNEA + G^T J_m G qdd), motor side (a force, N, for a linear motor)",
         "Retime.torque",
         over="joint",
+        prismatic_unit="N",
+        motor=True,
     ),
     Spec("usage{i}", F64, "-", "|torque| / capacity of motor {i} at its rotor speed", "Retime.usage", over="joint"),
     Spec(
@@ -1057,10 +1117,13 @@ RETIME: tuple[Spec | Group, ...] = (
 )
 
 
-def retime_columns(n: int, prismatic: Sequence[bool] = ()) -> list[Column]:
+def retime_columns(n: int, prismatic: Sequence[bool] = (), linear_motors: Sequence[bool] = ()) -> list[Column]:
     """Columns of ``retime/`` (``dcmap retime``): one row per path stage, expanded from :data:`RETIME`
-    (``q{i}``, ``qd{i}``, ``qdd{i}`` in m, m/s, m/s² for the joints flagged in ``prismatic``)."""
-    return list(expand(RETIME, Conditions(n, 0, n, prismatic=tuple(prismatic))))
+    (``q{i}``, ``qd{i}``, ``qdd{i}`` in m, m/s, m/s² for the joints flagged in ``prismatic``,
+    ``torque{i}`` in N for the motors flagged in ``linear_motors``; ``s``, ``sd``, ``sdd``,
+    ``sd_max`` in :func:`mixed_unit` of the joints)."""
+    cond = Conditions(n, 0, n, prismatic=tuple(prismatic), linear_motors=tuple(linear_motors))
+    return list(expand(RETIME, cond))
 
 
 # --- place/ (dcmap place, pipeline.dce.place): one row per candidate base pose ---
@@ -1070,8 +1133,13 @@ PLACE: tuple[Spec | Group, ...] = (
     Spec("base_y", F64, "m", "base frame origin y (world)", "Placement.bases:y"),
     Spec("base_z", F64, "m", "base frame origin z (world)", "Placement.bases:z"),
     Spec("base_yaw", F64, "rad", "base frame turn about world z", "Placement.bases:yaw"),
-    Spec("reached", F64, "-", "fraction of task poses with an IK branch within the joint limits (exact)",
-         "Placement.reached"),  # fmt: skip
+    Spec(
+        "reached",
+        F64,
+        "-",
+        "fraction of task poses with an IK branch within the joint limits (exact)",
+        "Placement.reached",
+    ),  # fmt: skip
     Spec(
         "margin",
         F64,
@@ -1082,13 +1150,29 @@ PLACE: tuple[Spec | Group, ...] = (
         "Placement.margin",
         null="reached < 1",
     ),
-    Spec("limiting_pose", I64, "-", "task row (0-based) of the margin, or the first unreached row",
-         "Placement.limiting_pose", null="no pose limits (every row without requirement)"),  # fmt: skip
-    Spec("limiting_actuator", I32, "-", "actuator (1-based) limiting the margin at the limiting pose",
-         "Placement.limiting_actuator", null="reached < 1, or no torque bound binds"),  # fmt: skip
-    Spec("verified", BOOL, "-", "margin from direct IK + DCE at every task pose (else the search's estimate; "
-         "false where reached < 1)",
-         "Placement.verified"),  # fmt: skip
+    Spec(
+        "limiting_pose",
+        I64,
+        "-",
+        "task row (0-based) of the margin, or the first unreached row",
+        "Placement.limiting_pose",
+        null="no pose limits (every row without requirement)",
+    ),  # fmt: skip
+    Spec(
+        "limiting_actuator",
+        I32,
+        "-",
+        "actuator (1-based) limiting the margin at the limiting pose",
+        "Placement.limiting_actuator",
+        null="reached < 1, or no torque bound binds",
+    ),  # fmt: skip
+    Spec(
+        "verified",
+        BOOL,
+        "-",
+        "margin from direct IK + DCE at every task pose (else the search's estimate; false where reached < 1)",
+        "Placement.verified",
+    ),  # fmt: skip
 )
 
 

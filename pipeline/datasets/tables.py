@@ -222,7 +222,10 @@ def capability_table(
     (:func:`~pipeline.datasets.schema.capability_columns`), each built from its source by
     :data:`CAPABILITY_BUILDERS` (``payload``: :func:`pipeline.dce.payload.payload_capacity` of ``cap``)."""
     n, r, m = cap.n, cap.robot.n_linear, cap.robot.n_task
-    specs = capability_columns(n, r, cap.levels, cap.points, payload is not None, m=m, prismatic=cap.robot.prismatic)
+    specs = capability_columns(
+        n, r, cap.levels, cap.points, payload is not None, m=m,
+        prismatic=cap.robot.prismatic, linear_motors=cap.robot.linear_motors,
+    )  # fmt: skip
     if summary:
         specs = [c for c in specs if c.summary]
     rows = _Rows(cap, config_ids, within, payload or {}, collisions)
@@ -344,7 +347,7 @@ def check_table(res: TrajectoryCheck, actuator_set: int, metadata: dict | None =
     """The ``check`` rows of one actuator set (index into ``res.sets``) of a
     :class:`pipeline.dce.trajectory.TrajectoryCheck`; the columns of
     :data:`pipeline.datasets.schema.CHECK`, each built from its source by :data:`CHECK_BUILDERS`."""
-    specs = check_columns(res.samples.q.shape[1], res.robot.prismatic)
+    specs = check_columns(res.samples.q.shape[1], res.robot.prismatic, res.robot.linear_motors)
     rows = _CheckRows(res, res.sets[actuator_set])
     meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "check", **(metadata or {})}
     return pa.table([CHECK_BUILDERS[c.source](rows, c.key) for c in specs], schema=arrow_schema(specs, meta))

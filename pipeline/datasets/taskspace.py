@@ -271,6 +271,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
         cfg.payload_capacity is not None,
         m=rob.n_task,
         prismatic=rob.prismatic,
+        linear_motors=rob.linear_motors,
     )
     if opts.get("columns") == "summary":
         cap_cols = [c for c in cap_cols if c.summary]

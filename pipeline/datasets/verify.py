@@ -226,7 +226,14 @@ class PartChecks:
         self.loc, self.fp, self.found = loc, fp, found
         rob, payload = cfg.robot, cfg.payload_capacity is not None
         cap_cols = capability_columns(
-            rob.n, rob.n_linear, cfg.levels, cfg.points, payload, m=rob.n_task, prismatic=rob.prismatic
+            rob.n,
+            rob.n_linear,
+            cfg.levels,
+            cfg.points,
+            payload,
+            m=rob.n_task,
+            prismatic=rob.prismatic,
+            linear_motors=rob.linear_motors,
         )
         self.cap_cols = [c for c in cap_cols if c.summary] if summary_cols else cap_cols
         self.dcc_cols = dcc_columns()

@@ -15,11 +15,13 @@ one: the limit the trajectory as given comes closest to, or exceeds most. A samp
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-#: Per kind: the unit of ``value`` and ``limit``.
+#: Per kind (in this order): the unit of ``value`` and ``limit`` of a revolute joint and its rotary
+#: motor (a prismatic joint: m/s; its linear motor: N, m/s; per joint: :func:`constraint_dicts`'s ``units``).
 UNITS = {"torque": "N*m", "motor speed": "rad/s", "joint speed": "rad/s or m/s"}
 
 
@@ -91,9 +93,12 @@ def constraints(
     return sorted(out, key=lambda c: (-c.usage, order[c.kind]))
 
 
-def constraint_dicts(cons: list[Constraint], t: np.ndarray) -> list[dict]:
+def constraint_dicts(
+    cons: list[Constraint], t: np.ndarray, units: Mapping[str, Sequence[str]] | None = None
+) -> list[dict]:
     """The constraints as plain values (joint and sample as printed: joint 1-based, sample
-    0-based with its time t [s]; usage -, value and limit in :data:`UNITS`)."""
+    0-based with its time t [s]; usage -, value and limit in ``unit``: ``units[kind][joint]``,
+    :func:`pipeline.dce.trajectory.kind_units`, or :data:`UNITS` without ``units``)."""
     return [
         {
             "kind": c.kind,
@@ -103,7 +108,7 @@ def constraint_dicts(cons: list[Constraint], t: np.ndarray) -> list[dict]:
             "usage": c.usage,
             "value": c.value,
             "limit": c.limit,
-            "unit": UNITS[c.kind],
+            "unit": UNITS[c.kind] if units is None else units[c.kind][c.joint],
             "violated": c.usage > 1.0,
         }
         for c in cons

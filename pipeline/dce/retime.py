@@ -50,6 +50,7 @@ feasible for the true curve; the result is the last one.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -393,7 +394,7 @@ def _static_check(rows: Rows, path: Path, x: float, i: int) -> None:
     over = np.where(rows.kind == 0, rows.w[i] - rows.r[i] * x, np.inf)
     j = int(rows.joint[np.argmin(over)])
     raise PathInfeasible(
-        f"the path cannot be run: no feasible speed at stage {i} of {len(path.s)} (s = {path.s[i]:.6g} rad, "
+        f"the path cannot be run: no feasible speed at stage {i} of {len(path.s)} (s = {path.s[i]:.6g}, "
         f"input t = {path.t[i]:.6g} s), limited by joint {j + 1}",
         i,
         j,
@@ -401,16 +402,20 @@ def _static_check(rows: Rows, path: Path, x: float, i: int) -> None:
     )
 
 
-def static_overload(coef: Coefficients, path: Path, actuators: ActuatorSet) -> None:
+def static_overload(
+    coef: Coefficients, path: Path, actuators: ActuatorSet, torque_units: Sequence[str] | None = None
+) -> None:
     """Raise :class:`PathInfeasible` at the first stage and joint where gravity alone needs more
-    than the peak torque, |c_j| > τ_p,j (the arm cannot even hold still there)."""
+    than the peak torque, |c_j| > τ_p,j (the arm cannot even hold still there); ``torque_units``:
+    each motor's (N·m, N for a linear motor: :func:`pipeline.dce.trajectory.kind_units`)."""
     over = np.abs(coef.c) > actuators.peak_torque
     if over.any():
         i, j = (int(v) for v in np.argwhere(over)[0])
+        u = "N*m" if torque_units is None else torque_units[j]
         raise PathInfeasible(
-            f"static overload: at stage {i} (s = {path.s[i]:.6g} rad, input t = {path.t[i]:.6g} s) gravity needs "
-            f"{abs(coef.c[i, j]):.6g} N*m of motor {j + 1}, more than its peak torque "
-            f"{actuators.peak_torque[j]:.6g} N*m",
+            f"static overload: at stage {i} (s = {path.s[i]:.6g}, input t = {path.t[i]:.6g} s) gravity needs "
+            f"{abs(coef.c[i, j]):.6g} {u} of motor {j + 1}, more than its peak torque "
+            f"{actuators.peak_torque[j]:.6g} {u}",
             i,
             j,
             float(path.t[i]),
@@ -501,12 +506,14 @@ def retime_profile(
     x_end: float,
     acc_limit: np.ndarray | None = None,
     rtol: float = 1e-7,
+    torque_units: Sequence[str] | None = None,
 ) -> tuple[Profile, int, Rows]:
     """The time-optimal profile, the number of tangent iterations (0: every actuator flat) and the
     rows it was solved under:
     exact for flat actuators, the conservative tangent iteration of the module docstring for
-    linear ones (stopped when T changes by less than ``rtol`` relative)."""
-    static_overload(coef, path, actuators)
+    linear ones (stopped when T changes by less than ``rtol`` relative); ``torque_units``: as
+    :func:`static_overload`."""
+    static_overload(coef, path, actuators, torque_units)
     rows = constraint_rows(coef, path, actuators, acc_limit=acc_limit)
     prof = solve(rows, path, x_start, x_end)
     if np.all(actuators.flat_speed_torque):
@@ -599,7 +606,10 @@ class Retime:
 
     def summary(self) -> dict:
         """The result as plain values, SI: cycle_time, input_duration, uniform_cycle_time (input
-        duration / largest feasible s of ``check``), limiting constraints, RMS torques, thermal."""
+        duration / largest feasible s of ``check``), limiting constraints, RMS torques, thermal;
+        ``units``: each joint's and motor's (:func:`pipeline.dce.trajectory.kind_units`: RMS torque
+        of motor j in ``units["torque"][j]``; ``path_length``, the arc length of q, in the
+        ``position`` units, rad and m added where they are mixed)."""
         cont = self.actuators.continuous_torque
         rms = self.rms
         thermal = None
@@ -624,6 +634,7 @@ class Retime:
             "limiting": self.limiting(),
             "rms_torque": rms,
             "thermal": thermal,
+            "units": tr.kind_units(self.robot),
         }
 
 
@@ -692,8 +703,9 @@ def retime(
     x0 = float(np.sum(np.zeros(robot.n) if o.start_velocity is None else np.square(o.start_velocity)))
     x1 = float(np.sum(np.zeros(robot.n) if o.end_velocity is None else np.square(o.end_velocity)))
     prof, iterations, rows = retime_profile(
-        coef, path, actuators, x_start=x0, x_end=x1, acc_limit=o.acc_limit, rtol=o.rtol
-    )
+        coef, path, actuators, x_start=x0, x_end=x1, acc_limit=o.acc_limit, rtol=o.rtol,
+        torque_units=tr.kind_units(robot)["torque"],
+    )  # fmt: skip
     mvc = max_velocity_curve(rows)
     vals = stage_values(coef, path, actuators, prof, rows, robot)
     scale = uniform_scale(robot, samples, actuators, o.payload)

@@ -20,7 +20,9 @@ mass matrix plus the reflected rotor inertia Gᵀ diag(I_rotor) G, b the Corioli
 (:mod:`pipeline.dce.dynamics`, the batched engine) and an optional payload, a point mass [kg] at the
 operational point; motor torques τ_m = G⁻ᵀ τ, rotor speeds θ̇ = G q̇ [rad/s]. The capacity at that
 speed is :func:`pipeline.dce.velocity.torque_capacity`; margin_j = capacity_j − |τ_m,j| [N·m],
-usage_j = |τ_m,j| / capacity_j [-]. A sample is feasible when every usage ≤ 1 and every rotor and
+usage_j = |τ_m,j| / capacity_j [-]. A prismatic joint's τ is a force [N]; the linear motor of a
+prismatic joint (diagonal G) gives forces [N] at speeds [m/s] (:func:`kind_units`,
+:attr:`pipeline.model.robot.Robot.motor_units`). A sample is feasible when every usage ≤ 1 and every rotor and
 joint speed is within its limit (the URDF velocity limits, where the URDF gives them (> 0)); the
 limiting joint of a sample is the one of largest usage.
 
@@ -205,8 +207,11 @@ class TrajectoryCheck:
         return all(s.feasible for s in self.sets)
 
     def summary(self) -> dict:
-        """The verdict as plain values (:func:`set_summary` per set), SI."""
+        """The verdict as plain values (:func:`set_summary` per set), SI; ``units``: per kind of
+        limit the unit of each joint's (or motor's) values (:func:`kind_units`: torques, margins
+        and RMS torques of motor j in ``units["torque"][j]``)."""
         s = self.samples
+        units = kind_units(self.robot)
         return {
             "robot": self.robot.name,
             "samples": len(s.t),
@@ -214,8 +219,25 @@ class TrajectoryCheck:
             "derived": list(s.derived),
             "payload": self.payload,
             "feasible": self.feasible,
-            "sets": [set_summary(c, s.t) | given_timing(c, s, joint_speed_limit(self.robot)) for c in self.sets],
+            "units": units,
+            "sets": [set_summary(c, s.t) | given_timing(c, s, joint_speed_limit(self.robot), units) for c in self.sets],
         }
+
+
+def kind_units(robot: Robot) -> dict[str, list[str]]:
+    """Per kind of limit (:data:`pipeline.dce.binding.UNITS`, and ``acceleration``: retime's
+    joint acceleration limit) the unit of each joint's (or its motor's) values, (n,) each:
+    ``torque`` and ``motor speed`` from :attr:`pipeline.model.robot.Robot.motor_units` (N, m/s
+    for a linear motor; N·m, rad/s otherwise), ``joint speed`` and ``acceleration`` m/s, m/s² for
+    a prismatic joint (rad/s, rad/s² otherwise); and ``position``, m or rad."""
+    pri = robot.prismatic
+    return {
+        "position": ["m" if p else "rad" for p in pri],
+        "torque": [u for u, _ in robot.motor_units],
+        "motor speed": [v for _, v in robot.motor_units],
+        "joint speed": ["m/s" if p else "rad/s" for p in pri],
+        "acceleration": ["m/s^2" if p else "rad/s^2" for p in pri],
+    }
 
 
 def _limit_dict(lim: Limit | None, t: np.ndarray) -> dict | None:
@@ -229,21 +251,25 @@ def _nanmax(x: np.ndarray) -> float | None:
     return float(np.nanmax(x)) if (~np.isnan(x)).any() else None
 
 
-def given_timing(c: SetCheck, samples: Samples, joint_limit: np.ndarray) -> dict:
+def given_timing(
+    c: SetCheck, samples: Samples, joint_limit: np.ndarray, units: dict[str, list[str]] | None = None
+) -> dict:
     """The trajectory as given (s = 1), :mod:`pipeline.dce.binding`: ``binding`` (the limit it
     comes closest to or exceeds most: kind, sample, t, joint, usage, value, limit, unit,
-    violated) and ``constraints`` (the worst of each kind, largest usage first)."""
+    violated) and ``constraints`` (the worst of each kind, largest usage first); ``units``:
+    :func:`kind_units` (None: revolute units)."""
     from pipeline.dce.binding import constraint_dicts, constraints
 
     acts = c.actuators
     cons = constraint_dicts(
-        constraints(c.torque, c.capacity, c.rotor_speed, acts.max_speed, samples.qd, joint_limit), samples.t
+        constraints(c.torque, c.capacity, c.rotor_speed, acts.max_speed, samples.qd, joint_limit), samples.t, units
     )
     return {"binding": cons[0] if cons else None, "constraints": cons}
 
 
 def set_summary(c: SetCheck, t: np.ndarray) -> dict:
-    """One actuator set's verdict as plain values (joints 1-based; s, N·m, -): what ``dcmap check
+    """One actuator set's verdict as plain values (joints 1-based; s, N·m or N (the summary's
+    ``units``), -): what ``dcmap check
     --json`` prints per set. ``time_scale_max``: s_hi when feasible, else the largest feasible
     s < 1 (None if none; inf if unbounded); ``time_scale_min``: s_lo (None when 1 ∉ S)."""
     ts = c.time_scale

@@ -18,7 +18,7 @@ from pipeline.model.config import RunConfig, load_config, parse_numbers
 
 
 def config_acc_limit(cfg: RunConfig) -> np.ndarray | None:
-    """The ``[retime] acc_limit`` of the config (checked when it was loaded), (n,) [rad/s²], or None."""
+    """The ``[retime] acc_limit`` of the config (checked when it was loaded), (n,) [rad/s² or m/s²], or None."""
     return None if cfg.acc_limit is None else np.asarray(cfg.acc_limit, dtype=float)
 
 
@@ -64,7 +64,7 @@ def retime_file(
     acc = config_acc_limit(cfg) if o.acc_limit is None else o.acc_limit
     if isinstance(acc, str):
         n = cfg.robot.n
-        acc = np.array(parse_numbers(acc, "--acc-limit", n, "joint acceleration limits", "(rad/s^2)"))
+        acc = np.array(parse_numbers(acc, "--acc-limit", n, "joint acceleration limits", "(rad/s^2 or m/s^2)"))
     t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)
     payload = 0.0 if o.payload is None else float(o.payload)
     opts = Options(stages=o.stages, payload=payload, acc_limit=acc)

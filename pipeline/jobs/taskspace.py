@@ -271,6 +271,7 @@ def _empty_capability(job: Job, rob: Robot) -> pa.Table:
         job.payload_capacity is not None,
         m=rob.n_task,
         prismatic=rob.prismatic,
+        linear_motors=rob.linear_motors,
     )
     if job.summary_columns:
         cols = [c for c in cols if c.summary]

@@ -392,12 +392,13 @@ def _velocity(t: Any, src: str) -> bool:
 
 
 def _acc_limit(t: Any, n: int, src: str) -> tuple[float, ...] | None:
-    """``[retime] acc_limit``: n positive joint acceleration limits [rad/s²], or None (no table)."""
+    """``[retime] acc_limit``: n positive joint acceleration limits [rad/s², m/s² for a prismatic
+    joint], or None (no table)."""
     if t is None:
         return None
     v = table(t, "retime", ("acc_limit",), src).get("acc_limit")
     if not (isinstance(v, list) and len(v) == n and all(is_number(x) and x > 0 for x in v)):
-        expected = f"expected {n} positive joint acceleration limits (rad/s^2), got {v!r}"
+        expected = f"expected {n} positive joint acceleration limits (rad/s^2, m/s^2 for a prismatic joint), got {v!r}"
         raise ConfigError(expected, src, "retime.acc_limit")
     return tuple(float(x) for x in v)
 

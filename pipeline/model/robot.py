@@ -155,7 +155,12 @@ class Robot:
     @property
     def motor_units(self) -> tuple[tuple[str, str], ...]:
         """(n,) (torque unit, speed unit) of each motor: ``N``, ``m/s`` for the motor of a
-        prismatic joint (a diagonal G maps motor i to joint i), ``N*m``, ``rad/s`` otherwise."""
+        prismatic joint (a diagonal G maps motor i to joint i), ``N*m``, ``rad/s`` otherwise.
+
+        With a coupled (non-diagonal) G every motor stays rotary, a prismatic joint's too: a motor
+        of a coupled drive moves several joints, so it is not the linear actuator of one slide; its
+        rotor turns (rad/s) and G's entries carry the units (rad/m in a prismatic joint's column),
+        so that θ̇ = G q̇ is in rad/s and τ_m = G⁻ᵀ τ in N·m for every motor."""
         G = np.asarray(self.transmission)
         diagonal = np.array_equal(G, np.diag(np.diag(G)))
         prismatic = self.prismatic
@@ -163,6 +168,12 @@ class Robot:
             ("N", "m/s") if diagonal and i < len(prismatic) and prismatic[i] else ("N*m", "rad/s")
             for i in range(self.n)
         )
+
+    @property
+    def linear_motors(self) -> tuple[bool, ...]:
+        """(n,) True where the motor is linear (:attr:`motor_units` N, m/s): the flags of the
+        motor-side columns (:class:`pipeline.datasets.schema.Conditions`)."""
+        return tuple(u == ("N", "m/s") for u in self.motor_units)
 
     @property
     def n(self) -> int:

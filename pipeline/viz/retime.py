@@ -10,20 +10,33 @@ if TYPE_CHECKING:
     from pipeline.dce.retime import Retime
 
 
+def path_units(res: Retime) -> tuple[str, str]:
+    """The units of s and ṡ as the figure prints them: those of the ``s`` and ``sd`` columns of
+    ``retime/`` (:func:`pipeline.datasets.schema.retime_columns`): rad and rad/s for a revolute
+    arm, m and m/s for a prismatic one, both (naming the joints) where the path mixes them."""
+    from pipeline.datasets.schema import retime_columns, unit_text
+
+    cols = {c.name: c.unit for c in retime_columns(res.robot.n, res.robot.prismatic, res.robot.linear_motors)}
+    return unit_text(cols["s"]), unit_text(cols["sd"])
+
+
 def retime_figure(res: Retime, path: Path) -> list[Path]:
-    """Draw ``path.png`` and ``path.svg``: top, ṡ [rad/s] over s [rad] with the maximum velocity
-    curve; bottom, |τ_m|/capacity of each motor over t [s]. Returns the files."""
+    """Draw ``path.png`` and ``path.svg``: top, ṡ over s with the maximum velocity curve, in the
+    units of ``retime/``'s ``s`` and ``sd`` columns (:func:`path_units`); bottom, |τ_m|/capacity
+    of each motor over t [s]. Returns the files."""
     import numpy as np
 
     from pipeline.viz.canvas import save, style
+
+    s_unit, sd_unit = path_units(res)
 
     plt = style()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.6))
     s = res.path.s
     top.plot(s, res.sd_max, color="0.6", lw=1.0, label="maximum velocity curve")
     top.plot(s, res.sd, color="C0", lw=1.5, label="time-optimal $\\dot s$")
-    top.set_xlabel("s, joint-space arc length [rad]")
-    top.set_ylabel("$\\dot s$ [rad/s]")
+    top.set_xlabel(f"s, joint-space arc length [{s_unit}]")
+    top.set_ylabel(f"$\\dot s$ [{sd_unit}]")
     top.set_ylim(
         0, 1.15 * float(np.nanmax(np.where(np.isfinite(res.sd_max), np.minimum(res.sd_max, 3 * res.sd.max()), 0)))
     )
