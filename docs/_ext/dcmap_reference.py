@@ -64,7 +64,7 @@ def task_tables(robot: str) -> str:
 
     text = tables(robot)
     start = text.index("\n`taskspace/`")
-    end = text.index("\nOne quantity, three names")
+    end = text.index("\n`check/`")
     return text[start:end].strip("\n")
 
 
@@ -79,7 +79,9 @@ def schema_markdown() -> str:
             "",
             "## capability/ and dcc/",
             "",
-            "What `python -m pipeline schema puma560` prints:",
+            "What `python -m pipeline schema puma560` prints (`check/` and `retime/`: a trajectory of the",
+            "arm, `dcmap check` and `dcmap retime`; an arm with a prismatic joint gets m, m/s, N in that",
+            "joint's and its motor's columns: `python -m pipeline schema YOUR.toml` prints its own):",
             "",
             tables("puma560"),
             "",

@@ -228,9 +228,17 @@ def _task_tables(cfg: RunConfig) -> list[tuple[str, list]]:
 
 def schema_markdown(robot: str | RunConfig) -> str:
     """Markdown tables of the datasets' columns (name, type, unit, meaning) for a robot's config (a
-    name or path, or the loaded config), and the table of the quantities the code, the columns and
-    the recording name differently."""
-    from pipeline.datasets.schema import capability_columns, dcc_columns, names_markdown
+    name or path, or the loaded config): ``capability/``, ``dcc/``, the task-space tables of a
+    task-space map, and ``check/`` and ``retime/`` of a trajectory of that arm (every unit as the
+    arm's joints and motors give it: m, N for a prismatic joint and its linear motor), then the
+    table of the quantities the code, the columns and the recording name differently."""
+    from pipeline.datasets.schema import (
+        capability_columns,
+        check_columns,
+        dcc_columns,
+        names_markdown,
+        retime_columns,
+    )
     from pipeline.model.config import load_config
 
     cfg = robot if isinstance(robot, RunConfig) else load_config(robot)
@@ -251,6 +259,8 @@ def schema_markdown(robot: str | RunConfig) -> str:
         ),
         ("dcc", dcc_columns()),
         *_task_tables(cfg),
+        ("check", check_columns(cfg.robot.n, cfg.robot.prismatic, cfg.robot.linear_motors)),
+        ("retime", retime_columns(cfg.robot.n, cfg.robot.prismatic, cfg.robot.linear_motors)),
     ):
         buf.write(f"\n`{title}/` ({cfg.robot.name})\n\n| column | type | unit | meaning |\n|---|---|---|---|\n")
         for c in cols:
