@@ -1,4 +1,4 @@
-"""The column spec (pipeline.datasets.schema.CAPABILITY, DCC, CHECK, TASKSPACE, VOXELS, PAYLOAD_STATS) is the
+"""The column spec (pipeline.datasets.schema.CAPABILITY, DCC, CHECK, TASKSPACE, VOXELS, PAYLOAD_STATS, RETIME) is the
 one place a column is defined: every specified column is built, every builder is specified, and the README's tables
 are the spec's."""
 
@@ -12,6 +12,7 @@ import pytest
 from pipeline import api
 from pipeline.datasets import schema
 from pipeline.datasets.query import schema_markdown
+from pipeline.datasets.retime_io import RETIME_BUILDERS
 from pipeline.datasets.tables import CAPABILITY_BUILDERS, CHECK_BUILDERS, DCC_BUILDERS, capability_table, dcc_table
 from pipeline.datasets.taskspace import TASKSPACE_BUILDERS, VOXEL_BUILDERS
 
@@ -26,8 +27,9 @@ ROOT = Path(__file__).resolve().parents[2]
         (schema.CHECK, CHECK_BUILDERS),
         (schema.TASKSPACE, TASKSPACE_BUILDERS),
         (schema.VOXELS, VOXEL_BUILDERS),
+        (schema.RETIME, RETIME_BUILDERS),
     ],
-    ids=["capability", "dcc", "check", "taskspace", "voxels"],
+    ids=["capability", "dcc", "check", "taskspace", "voxels", "retime"],
 )
 def test_every_specified_column_has_a_builder_and_every_builder_a_column(spec, builders):
     sources = [s.source for s in schema.specs(spec)]
@@ -36,10 +38,19 @@ def test_every_specified_column_has_a_builder_and_every_builder_a_column(spec, b
     assert set(builders) - set(sources) == set(), "built but not specified"
 
 
-SPECS = (schema.CAPABILITY, schema.DCC, schema.CHECK, schema.TASKSPACE, schema.VOXELS, schema.PAYLOAD_STATS)
+SPECS = (
+    schema.CAPABILITY,
+    schema.DCC,
+    schema.CHECK,
+    schema.TASKSPACE,
+    schema.VOXELS,
+    schema.PAYLOAD_STATS,
+    schema.RETIME,
+)
+SPEC_IDS = ["capability", "dcc", "check", "taskspace", "voxels", "payload_stats", "retime"]
 
 
-@pytest.mark.parametrize("spec", SPECS, ids=["capability", "dcc", "check", "taskspace", "voxels", "payload_stats"])
+@pytest.mark.parametrize("spec", SPECS, ids=SPEC_IDS)
 def test_spec_fields_are_valid(spec):
     for s in schema.specs(spec):
         assert s.when in schema.WHEN, s.name
@@ -48,6 +59,21 @@ def test_spec_fields_are_valid(spec):
             assert schema.OVER[s.over] in s.name, f"{s.name}: a column over {s.over} names it"
     names = [s.name for s in schema.specs(spec)]
     assert len(names) == len(set(names)), "a column is specified twice"
+
+
+ROTARY = ("rad", "N*m")
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=SPEC_IDS)
+def test_every_per_joint_rotary_column_states_its_linear_unit(spec):
+    """A column of one joint or motor in a rotary unit (rad, rad/s, N*m, ...) says its unit for a
+    prismatic joint or a linear motor (Spec.prismatic_unit), whose own quantity is linear (m, N:
+    a denominator may stay rotary, a task-space rad/s)."""
+    for s in schema.specs(spec):
+        if s.over == "joint" and any(u in s.unit for u in ROTARY):
+            assert s.prismatic_unit, f"{s.name} ({s.unit}) has no unit for a prismatic joint or its motor"
+        if s.prismatic_unit:
+            assert not s.prismatic_unit.startswith(ROTARY), s.name
 
 
 @pytest.mark.parametrize("robot", ["puma560", "planar2", "panda"])

@@ -180,3 +180,25 @@ def test_a_coupled_transmission_keeps_every_motor_rotary(tmp_path):
     assert summary["units"]["torque"] == ["N*m"] * 3 and summary["units"]["joint speed"] == ["rad/s", "m/s", "rad/s"]
     doc = Robot.motor_units.__doc__ or ""
     assert "coupled" in doc and "rad/m" in doc
+
+
+def test_schema_command_and_inspect_json_give_the_slide_units(tmp_path):
+    cfg, kinds = _slide(tmp_path)
+    code, md, err = run_cli(["schema", cfg])
+    assert code == 0, err
+    check_md = md[md.index("\n`check/`") : md.index("\n`retime/`")]
+    retime_md = md[md.index("\n`retime/`") :]
+    for j, p in enumerate(kinds, start=1):
+        for name, (rot, lin) in MOTOR.items():
+            assert f"| `{name}{j}` | double | {lin if p else rot} |" in check_md
+        assert f"| `torque{j}` | double | {'N' if p else 'N*m'} |" in retime_md
+    code, out, err = run_cli(["inspect", cfg, "--q", "0.3,0.1,-0.4"])
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["joint_units"] == {
+        "q": ["m" if p else "rad" for p in kinds],
+        "gravity": ["N" if p else "N*m" for p in kinds],
+    }
+    acts = doc["actuators"]
+    assert acts["peak_torque_unit"] == ["N" if p else "N*m" for p in kinds]
+    assert acts["rotor_inertia_unit"] == ["kg" if p else "kg*m^2" for p in kinds]
