@@ -13,7 +13,6 @@ rad/m), while the joint-side columns stay linear."""
 from __future__ import annotations
 
 import json
-import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import numpy as np
 import polars as pl
 import pyarrow.parquet as pq
 import tomli_w
+import tomllib
 
 from tests.helpers import run_cli
 from tests.helpers.urdf_edits import init_argv, slide_urdf
