@@ -142,9 +142,11 @@ def selection_points(
 
 def selection_about(problem: Problem, scfg: StatsConfig, sets: list, n_rays: int, n_triangles: int, method: str) -> str:
     """The ``about`` text: :data:`SELECTION_DOC` and this recording's robot, configurations,
-    method, section, rays and the peak torques [N·m] of each actuator set of ``sets``."""
+    method, section, rays and the peak torques [N·m; N for the linear motor of a prismatic joint]
+    of each actuator set of ``sets``."""
+    rob = problem.robot
     where = (
-        "q = [" + ", ".join(f"{x:.4g}" for x in problem.q[0]) + "] rad"
+        "q = " + _with_units(problem.q[0], ["m" if p else "rad" for p in rob.prismatic])
         if problem.mode == "single"
         else f"workspace: {len(problem.q)} configurations, mode {problem.mode}"
     )
@@ -155,8 +157,15 @@ def selection_about(problem: Problem, scfg: StatsConfig, sets: list, n_rays: int
         f"- rays: {n_rays} (requested {scfg.rays}), triangles: {n_triangles}",
     ]
     for name, acts in sets:
-        info.append(f"- {name} peak torques [N*m]: " + ", ".join(f"{t:.4g}" for t in acts.peak_torque))
+        info.append(f"- {name} peak torques: " + _with_units(acts.peak_torque, [u for u, _ in rob.motor_units]))
     return SELECTION_DOC + "\n".join(info) + "\n"
+
+
+def _with_units(values: np.ndarray, units: list[str]) -> str:
+    """``[a, b] unit`` when every value has the same unit, else ``[a unit_a, b unit_b]``."""
+    if len(set(units)) == 1:
+        return "[" + ", ".join(f"{x:.4g}" for x in values) + f"] {units[0]}"
+    return "[" + ", ".join(f"{x:.4g} {u}" for x, u in zip(values, units)) + "]"
 
 
 def record_selection(
