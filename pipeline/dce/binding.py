@@ -4,7 +4,7 @@ Per sample k, joint j and kind of limit (:data:`pipeline.dce.trajectory.KINDS`),
 
 - ``torque``: |τ_m| / capacity(θ̇) (:func:`pipeline.dce.velocity.torque_capacity`), where the rotor
   speed is within its limit (beyond it the capacity is 0 and the cause is the speed);
-- ``motor speed``: |θ̇| / θ̇_max (θ̇ = G q̇, rad/s);
+- ``motor speed``: |θ̇| / θ̇_max (θ̇ = G q̇, rad/s; m/s for the linear motor of a prismatic joint);
 - ``joint speed``: |q̇| / q̇_max, where the URDF gives a speed limit.
 
 u > 1 is a violated limit. :func:`constraints` gives, per kind, the (sample, joint) of largest
