@@ -177,11 +177,11 @@ def check_trajectory(
     source: str = "trajectory",
 ) -> TrajectoryCheck:
     """Can the actuators execute this motion? Samples t (N,) [s], q (N, n) [rad or m], optional
-    q̇ [rad/s], q̈ [rad/s²] (missing ones from the cubic spline of q: not-a-knot, or clamped with
-    ``start_velocity``/``end_velocity``); ``actuators``: one set or a list (default: the robot's);
-    ``payload`` [kg]: a point mass at the operational point. Returns a
-    :class:`~pipeline.dce.trajectory.TrajectoryCheck` (``feasible``, ``sets``, ``summary()``,
-    ``to_polars()``: one row per sample × set). Bad input raises :class:`~pipeline.errors.InputError`
+    q̇ [rad/s or m/s], q̈ [rad/s² or m/s²] (missing ones from the cubic spline of q: not-a-knot, or
+    clamped with ``start_velocity``/``end_velocity``); ``actuators``: one set or a list (default:
+    the robot's); ``payload`` [kg]: a point mass at the operational point. Returns a
+    :class:`~pipeline.dce.trajectory.TrajectoryCheck` (``feasible``, ``sets``, ``summary()``: its
+    ``units`` give each motor's N·m or N, ``to_polars()``: one row per sample × set). Bad input raises :class:`~pipeline.errors.InputError`
     naming ``source``. The method and its limits: :mod:`pipeline.dce.trajectory`."""
     from pipeline.dce import trajectory as tr
     from pipeline.errors import InputError

@@ -2,7 +2,8 @@
 
 Under ``OUT``: ``retime/part-<set>-000000.parquet`` (:data:`pipeline.datasets.schema.RETIME`, units
 in the field metadata), ``retime/summary.json``, ``retimed.csv`` (``t, q1..qn, qd1..qdn,
-qdd1..qddn`` [s, rad, rad/s, rad/s²]: what ``dcmap check`` reads) and, from the figure,
+qdd1..qddn`` [s, rad, rad/s, rad/s²; m, m/s, m/s² for a prismatic joint]: what ``dcmap check``
+reads) and, from the figure,
 ``retime.png``/``.svg``. Written through the derived-output protocol
 (:func:`pipeline.datasets.derived.rewrite_output`: the ``.retime.lock``, nothing foreign touched, the
 manifest ``retime/provenance.json`` removed first and written last, naming every file with its size
