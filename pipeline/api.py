@@ -182,7 +182,8 @@ def check_trajectory(
     the robot's); ``payload`` [kg]: a point mass at the operational point. Returns a
     :class:`~pipeline.dce.trajectory.TrajectoryCheck` (``feasible``, ``sets``, ``summary()``: its
     ``units`` give each motor's N·m or N, ``to_polars()``: one row per sample × set). Bad input
-    raises :class:`~pipeline.errors.InputError` naming ``source``. The method and its limits: :mod:`pipeline.dce.trajectory`."""
+    raises :class:`~pipeline.errors.InputError` naming ``source``. The method and its limits:
+    :mod:`pipeline.dce.trajectory`."""
     from pipeline.dce import trajectory as tr
     from pipeline.errors import InputError
 
