@@ -2,7 +2,8 @@
 
 Under ``OUT``: ``retime/part-<set>-000000.parquet`` (:data:`pipeline.datasets.schema.RETIME`, units
 in the field metadata), ``retime/summary.json``, ``retimed.csv`` (``t, q1..qn, qd1..qdn,
-qdd1..qddn`` [s, rad, rad/s, rad/s²]: what ``dcmap check`` reads) and, from the figure,
+qdd1..qddn`` [s, rad, rad/s, rad/s²; m, m/s, m/s² for a prismatic joint]: what ``dcmap check``
+reads) and, from the figure,
 ``retime.png``/``.svg``. Written through the derived-output protocol
 (:func:`pipeline.datasets.derived.rewrite_output`: the ``.retime.lock``, nothing foreign touched, the
 manifest ``retime/provenance.json`` removed first and written last, naming every file with its size
@@ -60,7 +61,7 @@ RETIME_BUILDERS: dict[str, Callable[[Any, Any], pa.Array]] = {
 
 def retime_table(res: Retime, metadata: dict | None = None) -> pa.Table:
     """The ``retime`` rows of a :class:`pipeline.dce.retime.Retime` (one per stage)."""
-    specs = retime_columns(res.robot.n, res.robot.prismatic)
+    specs = retime_columns(res.robot.n, res.robot.prismatic, res.robot.linear_motors)
     meta = {"dcmap.robot": res.robot.name, "dcmap.dataset": "retime", **(metadata or {})}
     return pa.table([RETIME_BUILDERS[c.source](res, c.key) for c in specs], schema=arrow_schema(specs, meta))
 
