@@ -473,11 +473,11 @@ def drive_limit_warnings(robot: Robot, sets: tuple[ActuatorSet, ...], src: str) 
         with np.errstate(divide="ignore"):
             speed = np.min(np.where(G > 0, s.max_speed[:, None] / G, np.inf), axis=0)
         over = []
-        for j, name in enumerate(robot.joint_names):
+        for j, (name, (tu, su)) in enumerate(zip(robot.joint_names, robot.joint_units, strict=True)):
             if eff[j] > 0 and torque[j] > eff[j] * (1 + 1e-9):
-                over.append(f"{name} {torque[j]:.4g} N*m > effort {eff[j]:.4g}")
+                over.append(f"{name} {torque[j]:.4g} {tu} > effort {eff[j]:.4g}")
             if vel[j] > 0 and speed[j] > vel[j] * (1 + 1e-9):
-                over.append(f"{name} {speed[j]:.4g} rad/s > velocity {vel[j]:.4g}")
+                over.append(f"{name} {speed[j]:.4g} {su} > velocity {vel[j]:.4g}")
         if over:
             out.append(
                 f"{src}: actuator set {s.name!r}: drives exceed the {kind} limits (joint side): {'; '.join(over)}. "

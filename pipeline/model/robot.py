@@ -160,6 +160,12 @@ class Robot:
         )
 
     @property
+    def joint_units(self) -> tuple[tuple[str, str], ...]:
+        """(n,) (effort unit, speed unit) of each joint, joint side: ``N``, ``m/s`` for a prismatic
+        joint, ``N*m``, ``rad/s`` otherwise (the units of ``urdf_effort``, ``urdf_velocity``)."""
+        return tuple(("N", "m/s") if p else ("N*m", "rad/s") for p in self.prismatic)
+
+    @property
     def motor_units(self) -> tuple[tuple[str, str], ...]:
         """(n,) (torque unit, speed unit) of each motor: ``N``, ``m/s`` for the motor of a
         prismatic joint (a diagonal G maps motor i to joint i), ``N*m``, ``rad/s`` otherwise.
@@ -170,11 +176,8 @@ class Robot:
         so that θ̇ = G q̇ is in rad/s and τ_m = G⁻ᵀ τ in N·m for every motor."""
         G = np.asarray(self.transmission)
         diagonal = np.array_equal(G, np.diag(np.diag(G)))
-        prismatic = self.prismatic
-        return tuple(
-            ("N", "m/s") if diagonal and i < len(prismatic) and prismatic[i] else ("N*m", "rad/s")
-            for i in range(self.n)
-        )
+        joint = self.joint_units
+        return tuple(joint[i] if diagonal and i < len(joint) else ("N*m", "rad/s") for i in range(self.n))
 
     @property
     def linear_motors(self) -> tuple[bool, ...]:

@@ -157,6 +157,9 @@ def test_armature_note_and_no_silent_zero_limits(tmp_path):
     over = load_config("o", _config_form(cf, tmp_path / "over.toml", **{r"peak_torque = 11.0": "peak_torque = 100.0"}))
     (warning,) = over.warnings
     assert "drives exceed the MJCF limits" in warning and "j1 100 N*m > effort 11" in warning
+    slide = load_config("s", _config_form(cf, tmp_path / "slide.toml", **{r"peak_torque = 50.0": "peak_torque = 80.0"}))
+    (warning,) = slide.warnings  # s3 is type="slide" in FORMS: a force in N, not N*m
+    assert "s3 80 N > effort 50" in warning and "N*m" not in warning
     _, err = _map(cf, tmp_path / "out")
     assert f"note: {note}" in err.splitlines()
     assert note in json.loads((tmp_path / "out" / "manifest.json").read_text())["notes"]
