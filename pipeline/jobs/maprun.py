@@ -19,7 +19,7 @@ import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -283,4 +283,4 @@ def tasks_done(st: MapStart, w: Writing, summary: Summary) -> None:
     summary.seconds = time.perf_counter() - w.t0
     clean_temp_files(st.loc)
     summary.files = sorted(str(p) for ds in w.datasets for p in (st.loc / ds).glob("part-*.parquet"))
-    summary.run = run_counts(st.loc)
+    summary.run = replace(run_counts(st.loc), sets=tuple(st.sets))  # also sets with no row on disk

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import re
+import tomllib
 
 from tests.helpers import ROOT, run_cli
 
@@ -19,6 +20,8 @@ def test_plot_and_report_of_a_map_that_reached_nothing_are_one_line(tmp_path, ca
     out = tmp_path / "o"
     code, stdout, err = run_cli(["map", cfg, "--out", out, "--scheduler", "sync"], capsys)
     assert code == 0 and "0 reached" in stdout, err
+    n_sets = len(tomllib.loads(text)["actuator_sets"])  # the sets mapped, though no row reached the disk
+    assert f" x {n_sets} actuator sets: 0 rows" in stdout, stdout
     for argv in (["plot", cfg, "--out", out], ["report", out]):
         code, _, err = run_cli(argv, capsys)
         assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
