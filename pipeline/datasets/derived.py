@@ -59,11 +59,14 @@ import json
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any, NoReturn, TypeVar, cast
+from typing import TYPE_CHECKING, Any, NoReturn, TypeVar, cast
 
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.storage import Location, open_input, out_location, part_names
 from pipeline.errors import OutputError
+
+if TYPE_CHECKING:
+    from pipeline.model.stats_config import StatsConfig
 
 F = TypeVar("F", bound=Callable)
 
@@ -90,6 +93,12 @@ def settings_hash(settings: Any) -> str:
     derived output's own settings."""
     text = json.dumps(settings, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def stats_hash(scfg: StatsConfig) -> str:
+    """The :func:`settings_hash` of ``[stats]`` settings (a :class:`~pipeline.model.stats_config.StatsConfig`):
+    what ``stats`` records in its output, and what ``verify`` and ``query`` compare it with."""
+    return settings_hash(json.loads(scfg.to_json()))
 
 
 def provenance(fingerprint: str, settings: Any, command: str, inputs: dict[str, str] | None = None) -> dict:
@@ -740,13 +749,9 @@ def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None 
         if why:
             msgs.append(f"{o}: stale derived output: {why}; rebuild it with `{rebuild_command(_kind(o), robot, out)}`")
     st = out / "stats"
-    if st.is_dir() and stats_settings_hash and not any(m.startswith(f"{st}:") for m in msgs):
-        prov = read_provenance(st) or {}
-        if prov.get("settings_hash") and prov["settings_hash"] != stats_settings_hash:
-            msgs.append(
-                f"{st}: built with [stats] settings other than the config's; "
-                f"rebuild it with `{rebuild_command('stats', robot, out)}`"
-            )
+    other = stats_settings_problem(out, robot, stats_settings_hash)
+    if other and not any(m.startswith(f"{st}:") for m in msgs):
+        msgs.append(other)
     msgs += _leftover_problems(out) + _other_run_problems(out)
     reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
     for j in reports:
@@ -754,6 +759,21 @@ def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None 
         if why:
             msgs.append(f"{j}: {why}; rebuild it with `{rebuild_command('selection', robot, out)}`")
     return msgs
+
+
+def stats_settings_problem(out: Location, robot: str, stats_settings_hash: str | None) -> str | None:
+    """The line saying that ``out/stats`` was built with ``[stats]`` settings other than those
+    whose hash is ``stats_settings_hash`` (the config's: ``stats --config OTHER.toml``), or None
+    (no stats, no hash to compare, or the same settings). Not stale (the stats are whole and built
+    from this run's parts), but not the config's: ``verify`` reports it, ``query`` warns."""
+    st = _loc(out) / "stats"
+    prov = (read_provenance(st) or {}) if stats_settings_hash and st.is_dir() else {}
+    if not prov.get("settings_hash") or prov["settings_hash"] == stats_settings_hash:
+        return None
+    return (
+        f"{st}: built with [stats] settings other than the config's; "
+        f"rebuild it with `{rebuild_command('stats', robot, _loc(out))}`"
+    )
 
 
 def _leftover_problems(out: Location) -> list[str]:

@@ -79,6 +79,29 @@ def _stats_current(where: Location, frames: dict, sql: str) -> dict[str, OutputE
     return {}
 
 
+def _warn_other_stats_settings(where: Location) -> None:
+    """A warning line on stderr when the ``stats`` a query reads were built with ``[stats]``
+    settings other than the run's config's (:func:`pipeline.datasets.derived.stats_settings_problem`,
+    which ``verify`` reports): whole and from this run's parts, so not refused, but said."""
+    import sys
+
+    from pipeline.datasets.derived import stats_hash, stats_settings_problem
+    from pipeline.datasets.manifest import Manifest
+    from pipeline.errors import DcmapError
+    from pipeline.model.config import load_config
+
+    man = Manifest.load(where)
+    if man is None:
+        return
+    try:
+        want = stats_hash(load_config(*man.robot_config()).stats)
+    except DcmapError:  # the config is gone or changed beyond loading: verify says so
+        return
+    line = stats_settings_problem(where, man.robot or "ROBOT", want)
+    if line:
+        print(f"warning: {line}", file=sys.stderr)
+
+
 #: Polars' refusal of a file-reading table function or COPY in a sandboxed :class:`pl.SQLContext`.
 FILES_DISABLED = re.compile(r"(reading|writing) files is disabled", re.I)
 
@@ -150,6 +173,8 @@ def run_query(
     _check_complete(where, allow_partial)
     frames = scan(where)
     stale = _stats_current(where, frames, sql) if "stats" in frames else {}
+    if "stats" in frames and re.search(r"\bstats\b", sql, re.I):
+        _warn_other_stats_settings(where)
     target = None if output is None else output_file(output, where)
     return _render(_execute(sql, frames, where, stale), fmt, target)
 

@@ -90,13 +90,10 @@ def unflagged_nonfinite(tab: pa.Table, columns: list[str]) -> dict[str, int]:
 
 def _derived_problems(out: Location, man: Manifest, cfg: RunConfig) -> list[str]:
     """Stale or unstamped derived outputs (stats, figures, recordings, selection reports)."""
-    import json
-
-    from pipeline.datasets.derived import problems, settings_hash
+    from pipeline.datasets.derived import problems, stats_hash
 
     try:
-        scfg = cfg.stats
-        want = settings_hash(json.loads(scfg.to_json()))
+        want = stats_hash(cfg.stats)
     except DcmapError:
         want = None
     return problems(out, man, want)

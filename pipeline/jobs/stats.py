@@ -22,7 +22,7 @@ import pyarrow.parquet as pq
 
 from pipeline import faults
 from pipeline.datasets import derived
-from pipeline.datasets.derived import settings_hash
+from pipeline.datasets.derived import stats_hash
 from pipeline.datasets.manifest import Manifest
 from pipeline.datasets.runs import read_run
 from pipeline.datasets.schema import F64, I32, I64, STR, Column, arrow_schema, dataset_metadata, payload_stats_columns
@@ -359,7 +359,7 @@ def run_stats(
         man.fingerprint,
         **{
             "stats": scfg.to_json(),
-            "settings_hash": settings_hash(json.loads(scfg.to_json())),
+            "settings_hash": stats_hash(scfg),
             "stats.lattice_level": str(lattice_level(scfg.rays) if len(scfg.section) == 3 else 0),
             "stats.quantile_method": f"per-ray log-histogram, {HIST_BINS} bins on [1e{HIST_LO:+.0f}, 1e{HIST_HI:+.0f}]",
         },

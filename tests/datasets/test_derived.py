@@ -80,3 +80,9 @@ def test_editing_stats_settings_does_not_invalidate_the_map(cli, built):
     assert "already complete" in r.stdout
     r = cli("verify", "planar3", "--out", out)
     assert r.returncode == 1 and "[stats] settings other than the config's" in r.stderr
+    # query reads those stats (whole, from this run's parts) and says what verify says, on stderr
+    r = ok(cli("query", out, "SELECT count(*) AS n FROM stats", "--format", "csv"))
+    (warning,) = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
+    assert f"{out / 'stats'}: built with [stats] settings other than the config's" in warning
+    r = ok(cli("query", out, "SELECT count(*) AS n FROM capability", "--format", "csv"))
+    assert "warning:" not in r.stderr  # only a query that reads the stats is told
