@@ -387,6 +387,23 @@ HEADER = [
 ]
 
 
+def _require_inertia(cfg: RunConfig, lin: float, n: int) -> None:
+    """Refuse (one line naming the URDF) an arm whose sampled accelerations at rest are unbounded
+    (the median ‖v̇‖_b ``lin`` [m/s²] over ``n`` configurations not finite): its mass matrix
+    (the moving links' inertials plus the rotor inertias) is singular, e.g. every link massless.
+    Without this, the points scaled from it would be zero, and the config that names them is
+    refused as if the user had written it."""
+    if np.isfinite(lin) and lin > 0:
+        return
+    raise RobotSpecError(
+        f"the accelerations at rest are unbounded (median |v'|_b {lin:.3g} m/s^2 over {n} sampled configurations): "
+        "the mass matrix of the chain (its links' inertials plus the rotor inertias) is singular there, e.g. every "
+        "moving link massless; give the links their <inertial> (or the motors their rotor inertia: --srdf)",
+        str(cfg.robot.description.file),
+        "inertial",
+    )
+
+
 def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint], velocity: bool = True) -> tuple[list, list]:
     """[[levels]] and [[points]] entries (comment lines, values) scaled to the arm from
     :data:`PROBE` configurations of its grid; without ``velocity`` (no speed limits) no level and
@@ -435,6 +452,7 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint], velocity: bool = True
         levels[0][0].append("No performance point: the URDF efforts cannot hold the arm in these configurations.")
         return levels, []
     lin = float(np.median(cap.acc.x_intercept[ok]))
+    _require_inertia(cfg, lin, int(ok.sum()))
     points = [
         (
             [f"Performance points (seed 001 eq. 5): median |v'|_b at rest {lin:.3g} m/s^2; half of it (m/s^2)."],

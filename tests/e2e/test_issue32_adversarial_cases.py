@@ -63,7 +63,10 @@ def test_init_force_on_an_all_massless_urdf_that_fails_keeps_precious_toml(tmp_p
     precious.write_text('# the user\'s own config\n[robot]\nname = "mine"\n')
     before = sha256(precious)
     argv = ["init", "--urdf", urdf, "--frame", "tip", "--to", precious, "--samples", "20", "--force"]
-    one_line_refusal(run_cli(argv))
+    line = one_line_refusal(run_cli(argv))
+    assert line.startswith(f"error: {urdf}: inertial: the accelerations at rest are unbounded"), (
+        line
+    )  # the cause, in the URDF
     assert sha256(precious) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["all_massless.urdf", "precious.toml"]  # no temp file
 
