@@ -164,9 +164,16 @@ def inputs_problem(out: Location, manifest: Manifest, recorded: dict) -> str | N
     upstream = [k for k in recorded if "/" not in k]
     now = input_records(out, manifest, parts, upstream)
     for k in sorted(recorded):
-        if now.get(k) != recorded[k]:
-            what = "was rebuilt since" if "/" not in k else "changed since"
-            return f"its input {k} {what} (recorded {recorded[k]}, now {now.get(k)})"
+        was, is_ = str(recorded[k]), str(now.get(k))
+        if is_ == was:
+            continue
+        if was.startswith("bytes:") and is_.startswith("crc32:"):  # the map checksummed the part since
+            return (
+                f"its input {k} had no checksum in the map's manifest when this output was built "
+                f"(recorded {was}; now {is_}), so it cannot be shown to be the same part"
+            )
+        what = "was rebuilt since" if "/" not in k else "changed since"
+        return f"its input {k} {what} (recorded {was}, now {is_})"
     added = sorted(set(input_records(out, manifest)) - set(recorded)) if parts else []
     if added:
         return f"built from {len(parts)} capability parts; the map now has {len(parts) + len(added)}"

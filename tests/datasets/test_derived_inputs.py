@@ -104,3 +104,25 @@ def test_a_second_stats_on_one_folder_is_refused_naming_the_holder(proc_cli, ful
         first.wait()
     ok(run_cli(["stats", "planar2", "--out", out, "--scheduler", "sync"], capsys))  # the kernel dropped its lock
     assert "derived outputs current" in ok(run_cli(["verify", "planar2", "--out", out], capsys))
+
+
+def test_a_part_checksummed_after_the_output_was_built_is_named_as_such_not_as_changed(full, tmp_path):
+    """A derived output built while the map's manifest had no checksum of a part (a map killed
+    before its checksum save records sizes only) is stale once the map records the checksum, and
+    the line says why: the part cannot be shown to be the same, not that its bytes changed."""
+    from pipeline.datasets.derived import input_records, inputs_problem
+    from pipeline.datasets.manifest import Manifest
+
+    run = tmp_path / "run"
+    shutil.copytree(full, run)
+    man = Manifest.load(run)
+    doc = json.loads((run / "manifest.json").read_text())
+    doc.pop("checksums", None)  # the manifest as a map killed before its checksum save leaves it
+    (run / "manifest.json").write_text(json.dumps(doc))
+    before = input_records(run, Manifest.load(run))
+    part = sorted(before)[0]
+    size = (run / part).stat().st_size  # the token is the part's size, read from the file itself
+    assert before[part] == f"bytes:{size}"
+    line = inputs_problem(run, man, before)  # the map's manifest with its checksums again
+    assert line is not None and line.startswith(f"its input {part} had no checksum in the map's manifest"), line
+    assert "changed since" not in line
