@@ -703,14 +703,17 @@ def write_selection(sel: Selection, cfg: RunConfig, *, out: str | Path | Locatio
 
 
 def _write_selection(sel: Selection, cfg: RunConfig, outdir: Location) -> list[Location]:
-    """The body of :func:`write_selection`, under its lock."""
+    """The body of :func:`write_selection`, under its lock: through the derived-output protocol
+    (:func:`pipeline.datasets.derived.rewrite_locked`), the report being the selection's manifest
+    (:func:`pipeline.datasets.derived.write_selection_report`). Both files are journalled before
+    either is written; a same-named file that is neither the previous dcmap report, nor listed
+    in it, nor journalled by a ``select`` cut short is refused, untouched."""
     from pipeline import faults
     from pipeline.datasets import derived
     from pipeline.viz.recording import record_selection
 
     problem, optimised = sel.problem, sel.result if sel.method == "optimize" else None
-    path = outdir / f"{sel.method}_{sel.tag}.json"
-    derived.refuse_foreign_selection(path, [path, outdir / f"{sel.method}_{sel.tag}.rrd"])
+    path, rrd = outdir / f"{sel.method}_{sel.tag}.json", outdir / f"{sel.method}_{sel.tag}.rrd"
     doc = sel.to_dict()
     settings = {
         "method": sel.method,
@@ -721,18 +724,13 @@ def _write_selection(sel: Selection, cfg: RunConfig, outdir: Location) -> list[L
         "selection": cfg.written("selection"),
     }
     doc["provenance"] = derived.provenance(cfg.fingerprint(), settings, "select")
-    derived.drop_output_manifest(path)  # the report is the selection's manifest: written last
-    rrd = record_selection(
-        outdir / f"{sel.method}_{sel.tag}.rrd",
-        problem,
-        sel.heuristic,
-        optimised,
-        stats=cfg.stats,
-        source=str(cfg.path),
-    )
-    faults.at("select.before-report")
-    derived.write_selection_report(path, doc, [rrd.path])
-    return [path, rrd.path]
+    report = functools.partial(derived.write_selection_report, path, doc)
+    with derived.rewrite_locked(outdir, path, doc["provenance"], [path, rrd], "select", manifest=report) as written:
+        written.append(
+            record_selection(rrd, problem, sel.heuristic, optimised, stats=cfg.stats, source=str(cfg.path)).path
+        )
+        faults.at("select.before-report")
+    return [path, *written]
 
 
 @dataclass(frozen=True)
@@ -918,19 +916,12 @@ def plot_configuration(
     target: RunLike, config_id: int, *, out: str | Path | Location | None = None, actuators: str | None = None
 ) -> list[Location]:
     """``dcmap plot --config-id K``: the arm of configuration K and its worst-case arrows
-    (``actuators``: the set of the arrows, default the first) in ``OUT/figures/arm_<K>``, added to
-    the figures' own manifest (``figures/`` stays whole)."""
-    from pipeline.datasets.derived import add_to_output_manifest
-    from pipeline.errors import InputError
-    from pipeline.viz.pose import load_config_view, render_arm
+    (``actuators``: the set of the arrows, default the first) in ``OUT/figures/arm_<K>.png|svg``,
+    added to the figures' own manifest (``figures/`` stays whole;
+    :func:`pipeline.viz.pose.plot_configuration`)."""
+    from pipeline.viz.pose import plot_configuration as _plot_configuration
 
-    o = where(target, out)
-    view = load_config_view(o, config_id)
-    if actuators is not None and actuators not in view.rows:
-        raise InputError(f"unknown actuator set {actuators!r}; known: {', '.join(view.rows)}", "--actuators")
-    files = render_arm(view, o / "figures" / f"arm_{config_id}", actuators)
-    add_to_output_manifest(o, o / "figures", files)
-    return files
+    return _plot_configuration(where(target, out), config_id, actuators)
 
 
 def describe_configuration(target: RunLike, config_id: int, *, out: str | Path | Location | None = None) -> str:

@@ -236,23 +236,6 @@ def refuse_foreign(out: Location, command: str) -> None:
             _refuse(out, foreign, command)
 
 
-def refuse_foreign_selection(report: Location, planned: Sequence[Location]) -> None:
-    """:func:`refuse_foreign` for a selection (its report is its manifest): with a report in
-    place, every file of ``planned`` there must be the report itself or listed in it; a
-    ``report`` that is not dcmap's is foreign. Without a report (absent, or cut short), the
-    files are ``select``'s to replace."""
-    report = _loc(report)
-    if not report.exists():
-        return
-    doc = _doc(report)
-    if not _is_dcmap_json(doc) or not isinstance(doc, dict):
-        _refuse(report.parent, [report], "select")
-    files = (doc.get("provenance") or {}).get("files") or {}
-    foreign = [f for f in planned if f != report and f.exists() and not _as_listed(f, files.get(f.name))]
-    if foreign:
-        _refuse(report.parent, foreign, "select")
-
-
 def _refuse(out: Location, foreign: Sequence[Location], command: str) -> NoReturn:
     more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
     raise OutputError(
@@ -288,40 +271,46 @@ def write_output_manifest(out: Location, output: Location, prov: dict, files: Se
     out = _loc(out)
     faults.at("derived.before-manifest")  # every file written, the lock held, no manifest yet
     write_provenance(output, {**prov, "files": {_rel(out, f): file_record(f) for f in files}})
-
-
-def add_to_output_manifest(out: Location, output: Location, files: Sequence[Location]) -> None:
-    """Add ``files``, written into the derived output ``output`` by a later command (``plot
-    --config-id`` into ``figures/``), to its manifest, if it has one (without, the output is
-    stale or absent anyway: the next full command rewrites it)."""
-    out = _loc(out)
-    prov = read_provenance(output)
-    if prov is None or not isinstance(prov.get("files"), dict):
-        return
-    prov["files"].update({_rel(out, f): file_record(f) for f in files})
-    write_provenance(output, prov)
+    pending_path(output).unlink(missing_ok=True)  # whole again: a journal of a run cut short is moot
 
 
 @contextmanager
-def extend_output(out: Location, output: Location, prov: dict) -> Iterator[list[Location]]:
+def extend_output(
+    out: Location, output: Location, prov: dict, *, planned: Sequence[Location] = (), command: str = "plot"
+) -> Iterator[list[Location]]:
     """Add files to the derived output ``output`` that another command owns too (``voxels``'
-    figures in ``plot``'s ``figures/``), whole or absent: its manifest is removed first, the block
-    writes its files (atomically) and appends them to the list it is given, and the manifest is
-    written last, listing the files it listed before (their records as they were) and the new
-    ones; a new output gets ``prov`` (:func:`provenance`). A run cut short leaves no manifest:
-    the output is absent, never the old manifest over new files."""
+    figures and ``plot --config-id``'s in ``plot``'s ``figures/``), whole or absent, for a caller
+    that holds its lock: a file of ``planned`` (the files the block writes) already there that is
+    neither listed in the output's manifest nor journalled by an extension cut short is refused
+    (one ``error:`` line, nothing touched); the files are journalled (:func:`pending_path`), the
+    manifest is removed, the block writes its files (atomically) and appends them to the list
+    it is given, and the manifest is written last, listing the files it listed before (their
+    records as they were) and the new ones; a new output gets ``prov`` (:func:`provenance`). A
+    run cut short leaves no manifest: the output is absent, never the old manifest over new
+    files, and its journal lets the same command replace what it wrote."""
     from pipeline import faults
+    from pipeline.datasets.storage import write_json_atomic
 
     out, output = _loc(out), _loc(output)
     old = read_provenance(output)
     base = old if old is not None and _is_dcmap_json(old) and isinstance(old.get("files"), dict) else prov
     before = {r: rec for r, rec in (base.get("files") or {}).items() if r in _previous(out, output)}
+    pending = _pending(out, output)
+    foreign = [f for f in planned if f.exists() and _rel(out, f) not in before and _rel(out, f) not in pending]
+    if foreign:
+        _refuse(out, foreign, command)
+    journal = pending_path(output)
+    journal.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic({**prov, "files": sorted(pending | {_rel(out, f) for f in planned})}, journal)
     drop_output_manifest(output)
+    for r in sorted(pending - {_rel(out, f) for f in planned} - set(before)):  # a cut-short extension's files
+        (out / r).unlink(missing_ok=True)
     written: list[Location] = []
     yield written
     faults.at("derived.before-manifest")
     files = {r: rec for r, rec in before.items() if (out / r).exists()}
     write_provenance(output, {**base, "files": files | {_rel(out, f): file_record(f) for f in written}})
+    journal.unlink(missing_ok=True)
 
 
 def write_selection_report(path: Location, doc: dict, files: Sequence[Location]) -> None:
@@ -341,8 +330,7 @@ def drop_output_manifest(output: Location) -> None:
     the output is incomplete (absent), never a mix of the old and the new files."""
     from pipeline.datasets.storage import fsync_dir
 
-    output = _loc(output)
-    p = output if output.suffix == ".json" else provenance_path(output)
+    p = provenance_path(output)
     try:
         p.unlink(missing_ok=True)
     except OSError:
@@ -352,8 +340,11 @@ def drop_output_manifest(output: Location) -> None:
 
 def provenance_path(output: Location) -> Location:
     """Where the provenance of ``output`` lives: ``figures/provenance.json`` for a folder,
-    ``<file>.provenance.json`` for a file."""
+    ``<file>.provenance.json`` for a file, the report itself for a selection report (``.json``:
+    its ``provenance``)."""
     output = _loc(output)
+    if output.suffix == ".json":
+        return output
     return output / PROVENANCE if output.suffix == "" else output.with_name(output.name + "." + PROVENANCE)
 
 
@@ -366,13 +357,16 @@ def write_provenance(output: Location, prov: dict) -> None:
 
 
 def read_provenance(output: Location) -> dict | None:
-    """The provenance of a figures folder, a recording or a stats folder; None when it records none."""
+    """The provenance of a figures folder, a recording, a stats folder or a selection report
+    (its ``provenance``); None when it records none."""
     output = _loc(output)
     p = provenance_path(output)
     try:
         doc = json.loads(p.read_text())
     except (OSError, ValueError):
         return None
+    if output.suffix == ".json" and isinstance(doc, dict):
+        doc = doc.get("provenance")
     return doc if isinstance(doc, dict) else None
 
 
@@ -618,11 +612,14 @@ def _previous(out: Location, output: Location) -> set[str]:
 def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> list[Location]:
     """The files that a rewrite of ``output`` would replace or leave mixed with its own but cannot
     prove are dcmap's: among ``planned`` (the files the command writes) and the files in the output
-    folder, those neither listed in its manifest nor Parquet with dcmap's metadata. A user's
-    ``check.png``, ``summary.json`` or ``part-my-experiment-2024.parquet`` is one."""
+    folder, those neither listed in its manifest (nor its dcmap manifest itself: a selection
+    report), nor journalled by a rewrite cut short (:func:`pending_path`), nor Parquet with
+    dcmap's metadata. A user's ``check.png``, ``summary.json``,
+    ``part-my-experiment-2024.parquet``, ``report.html`` or ``ROBOT.rrd`` is one."""
     out, output = _loc(out), _loc(output)
     prov = read_provenance(output)
-    files = prov.get("files") if prov is not None and _is_dcmap_json(prov) else None
+    ours = prov is not None and _is_dcmap_json(prov)
+    files = prov.get("files") if prov is not None and ours else None
     listed = files if isinstance(files, dict) else {}
     pending = _pending(out, output)
     present = [f for f in planned if f.exists()] + _own_files(output)  # a file output: the file itself
@@ -631,6 +628,7 @@ def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> 
         for f in dict.fromkeys(present)
         if _rel(out, f) not in pending
         and not _as_listed(f, listed.get(_rel(out, f)))
+        and not (ours and f == provenance_path(output))
         and not (f.suffix == ".parquet" and _is_dcmap_parquet(f))
     ]
 
@@ -654,41 +652,58 @@ def _pending(out: Location, output: Location) -> set[str]:
     """The files (relative to ``out``) a cut-short rewrite of ``output`` journalled."""
     doc = _doc(pending_path(output))
     names = doc.get("files") if _is_dcmap_json(doc) and isinstance(doc, dict) else None
-    return {r for r in names if isinstance(r, str)} if isinstance(names, list) else set()
+    files = names if isinstance(names, list) else []
+    return {r for r in files if isinstance(r, str) and not r.startswith("/") and ".." not in r.split("/")}
 
 
 @contextmanager
 def rewrite_output(
     out: Location, output: Location, prov: dict, planned: Sequence[Location], command: str
 ) -> Iterator[list[Location]]:
-    """The derived-output protocol for one output of ``command`` (``check`` …), as a block:
-
-    1. the writer's exclusive lock (:func:`output_lock`): a concurrent writer is refused;
-    2. anything in the way that is not dcmap's (:func:`in_the_way`) is one ``error:`` line,
-       nothing touched;
-    3. the old manifest is removed first, then the old run's files (those it listed, dcmap's
-       Parquet): from here on a run cut short leaves the output *absent*, never the old
-       summary beside the new parts;
-    4. the block writes its files (atomically) and appends them to the list it is given;
-    5. the manifest is written last, naming them with their sizes and CRC-32.
-    """
+    """The derived-output protocol for one output of ``command`` (``check`` …), as a block: the
+    writer's exclusive lock (:func:`output_lock`: a concurrent writer is refused), then
+    :func:`rewrite_locked` under it. A storage failure (a full disk, a path taken, an unwritable
+    folder) is one line."""
     from pipeline.datasets.storage import storage_error
 
     out, output = _loc(out), _loc(output)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        with output_lock(out, command):
-            yield from _rewrite(out, output, prov, planned, command)
-    except OSError as exc:  # a full disk, a path taken, an unwritable folder: one line
+        with output_lock(out, command), rewrite_locked(out, output, prov, planned, command) as written:
+            yield written
+    except OSError as exc:
         raise storage_error(exc, out) from None
 
 
-def _rewrite(
-    out: Location, output: Location, prov: dict, planned: Sequence[Location], command: str
+@contextmanager
+def rewrite_locked(
+    out: Location,
+    output: Location,
+    prov: dict,
+    planned: Sequence[Location],
+    command: str,
+    *,
+    manifest: Callable[[Sequence[Location]], None] | None = None,
 ) -> Iterator[list[Location]]:
-    """The body of :func:`rewrite_output` under its lock."""
+    """The derived-output protocol for one output of ``command``, for a caller that holds
+    :func:`output_lock` already (:func:`rewrite_output`; ``record`` and ``report``, locked by
+    :func:`writes_output`; ``select``):
+
+    1. anything in the way that is not dcmap's (:func:`in_the_way`: neither listed in the
+       output's manifest nor journalled by a cut-short run of ``command``, nor dcmap's Parquet)
+       is one ``error:`` line, nothing touched;
+    2. the files about to be written and the old run's files are journalled
+       (:func:`pending_path`), before anything is removed;
+    3. the old manifest is removed, then the old run's files (those it listed or journalled,
+       dcmap's Parquet): from here on a run cut short leaves the output *absent*, never the
+       old summary beside the new parts, and its journal lets the same command replace them;
+    4. the block writes its files (atomically) and appends them to the list it is given;
+    5. the manifest is written last (``manifest(files)``; default :func:`write_output_manifest`
+       of ``prov``), naming them with their sizes and CRC-32; then the journal goes.
+    """
     from pipeline.datasets.storage import write_json_atomic
 
+    out, output = _loc(out), _loc(output)
     foreign = in_the_way(out, output, planned)
     if foreign:
         _refuse(out, foreign, command)
@@ -696,14 +711,18 @@ def _rewrite(
     mine = _pending(out, output) | {_rel(out, f) for f in planned}
     old = [out / r for r in sorted(_previous(out, output) | (_pending(out, output) - mine))]
     old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
-    drop_output_manifest(output)
     journal.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic({**prov, "files": sorted(mine)}, journal)  # before any file of the new run
+    files = mine | {_rel(out, f) for f in old}
+    write_json_atomic({**prov, "files": sorted(files)}, journal)  # before anything is removed
+    drop_output_manifest(output)
     for f in dict.fromkeys(old):
         f.unlink(missing_ok=True)
     written: list[Location] = []
     yield written
-    write_output_manifest(out, output, prov, written)
+    if manifest is None:
+        write_output_manifest(out, output, prov, written)
+    else:
+        manifest(written)
     journal.unlink(missing_ok=True)
 
 
@@ -749,7 +768,7 @@ def problems(out: Location, manifest: Manifest, stats_settings_hash: str | None 
             )
     msgs += _leftover_problems(out) + _other_run_problems(out)
     reports: list[Location] = sorted((out / "selection").glob("*.json")) if (out / "selection").is_dir() else []
-    for j in reports:
+    for j in [j for j in reports if not j.name.startswith(".")]:  # not the journal of a `select` cut short
         why = _selection_problem(j, manifest)
         if why:
             msgs.append(f"{j}: {why}; rebuild it with `{rebuild_command('selection', robot, out)}`")

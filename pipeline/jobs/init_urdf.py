@@ -54,6 +54,7 @@ from pipeline.datasets.storage.atomic import atomic_file
 from pipeline.errors import InputError, OutputError, RobotSpecError
 from pipeline.jobs.init_doc import RobotDoc, add_aot, checked_text, grid_tables, header, robot_table
 from pipeline.jobs.init_levels import moving_point, speed_level
+from pipeline.jobs.starter import clean_dead_init_temps
 from pipeline.model.actuators import Actuator
 from pipeline.model.robot import MAX_FACET_SUBSETS, TASK_ROWS, erd_root
 from pipeline.model.urdf_load import UrdfInfo, UrdfJoint, build_model, parse_urdf
@@ -734,13 +735,16 @@ def stage_derived_urdf(to: Path, kind: str, text: str, force: bool) -> tuple[Pat
     if urdf.exists() and DERIVED_MARK.encode() not in urdf.read_bytes()[:512]:
         raise OutputError("exists and was not written by dcmap init: not replaced; move it or choose --to", str(urdf))
     body = re.sub(r"^\s*<\?xml[^>]*\?>\s*", "", text)
-    tmp = urdf.with_name(f".{urdf.name}.tmp-init-{os.getpid()}.urdf")
+    clean_dead_init_temps(urdf)  # those of a killed init: its process dead
+    tmp = urdf.with_name(f".{urdf.stem}.tmp-{os.getpid()}.urdf")
     with atomic_file(tmp) as t:
         t.write_text(f'<?xml version="1.0"?>\n{DERIVED_MARK} from a {kind} file; it is the config\'s urdf -->\n{body}')
     return tmp, urdf
 
 
 def _write(to: Path, text: str) -> None:
-    """Replace ``to`` atomically (write, fsync, rename): a failure leaves the old file."""
+    """Replace ``to`` atomically (write, fsync, rename): a failure leaves the old file. The
+    temporary files a killed ``init`` left for ``to`` are removed first (:func:`clean_dead_init_temps`)."""
+    clean_dead_init_temps(to)
     with atomic_file(to) as tmp:
         tmp.write_text(text)

@@ -198,26 +198,25 @@ def report_inputs(out: Location, allow_partial: bool = False, include_colliding:
 
 def write_report(text: str, out: Location, man: Manifest) -> Location:
     """Write ``OUT/report.html`` atomically and its provenance next to it (the one function that
-    writes the report)."""
+    writes the report), through the derived-output protocol
+    (:func:`pipeline.datasets.derived.rewrite_locked`; the caller holds the ``report`` lock): a
+    ``report.html`` that is neither listed in its manifest nor journalled by a ``report`` cut
+    short (a user's own page) is refused, untouched."""
     from pipeline.datasets import derived
     from pipeline.datasets.storage import write_bytes_atomic
 
     path = out / derived.REPORT
-    derived.drop_output_manifest(path)  # absent until its manifest is written last
-    data = text.encode("utf-8")
-    write_bytes_atomic(path, lambda fh: fh.write(data))
     stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
-    derived.write_output_manifest(
-        out,
-        path,
-        derived.provenance(
-            man.fingerprint,
-            {"stats": stats_hash},
-            "report",
-            derived.input_records(out, man, upstream=("stats", "figures")),
-        ),
-        [path],
+    prov = derived.provenance(
+        man.fingerprint,
+        {"stats": stats_hash},
+        "report",
+        derived.input_records(out, man, upstream=("stats", "figures")),
     )
+    data = text.encode("utf-8")
+    with derived.rewrite_locked(out, path, prov, [path], "report") as written:
+        write_bytes_atomic(path, lambda fh: fh.write(data))
+        written.append(path)
     return path
 
 

@@ -147,6 +147,7 @@ def staged_config(to: Path) -> Iterator[Path]:
     tmp = to.with_name(f".{to.stem}.tmp-{os.getpid()}.toml")
     try:
         to.parent.mkdir(parents=True, exist_ok=True)
+        clean_dead_init_temps(to)
         yield tmp
         faults.at("init.before-rename")  # the new file whole, not yet in place
         with open(tmp, "rb+") as fh:
@@ -157,3 +158,20 @@ def staged_config(to: Path) -> Iterator[Path]:
         raise storage_error(exc, to) from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def clean_dead_init_temps(to: Path) -> list[Path]:
+    """Remove the hidden temporary files of the file ``to`` (a config, a staged URDF) that an
+    ``init`` killed between its write and its rename left: ``.STEM.tmp-PID.SUFFIX`` (staged:
+    :func:`staged_config`, :func:`pipeline.jobs.init_urdf.stage_derived_urdf`), ``.NAME.tmp-PID``
+    (an atomic write of ``to``) and ``..STEM.tmp-PID.SUFFIX.tmp-PID`` (the atomic write of a
+    staged URDF); only those whose process is dead
+    (:func:`pipeline.datasets.storage.clean_dead_temps`: a live ``init``'s are left alone).
+    Returns what was removed."""
+    import glob
+
+    from pipeline.datasets.storage import clean_dead_temps
+
+    stem, name, suffix = glob.escape(to.stem), glob.escape(to.name), glob.escape(to.suffix)
+    patterns = (f".{stem}.tmp-*{suffix}", f".{name}.tmp-*", f"..{stem}.tmp-*{suffix}.tmp-*")
+    return [Path(str(p)) for pat in patterns for p in clean_dead_temps(to.parent, pat)]

@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline.datasets import derived
 from pipeline.datasets.runs import read_run
-from pipeline.datasets.storage import Location, out_location, scan_parts
+from pipeline.datasets.storage import Location, out_location, reads_output, scan_parts, storage_errors
 from pipeline.errors import InputError, OutputError
 from pipeline.model.config import load_config
 
@@ -234,4 +235,27 @@ def render_arm(view: ConfigView, path: Location, set_name: str | None = None) ->
         raise OutputError(f"cannot create the figures directory ({exc})", str(path.parent)) from None
     written = save(fig, path)
     plt.close(fig)
+    return written
+
+
+@storage_errors
+@reads_output
+@derived.writes_output("plot")
+def plot_configuration(out: str | Location, config_id: int, actuators: str | None = None) -> list[Location]:
+    """``dcmap plot --config-id K``: the arm of configuration K and its worst-case arrows
+    (``actuators``: the set of the arrows, default the first; :func:`render_arm`) as
+    ``OUT/figures/arm_<K>.png|svg``, added to the figures' own manifest under the ``plot`` lock
+    (:func:`pipeline.datasets.derived.extend_output`): ``figures/`` stays whole (a run cut short
+    leaves it absent, never the old manifest over the new files), and a same-named file of the
+    user's there is refused, untouched. Returns the written files."""
+    out = out_location(out)
+    view = load_config_view(out, config_id)
+    if actuators is not None and actuators not in view.rows:
+        raise InputError(f"unknown actuator set {actuators!r}; known: {', '.join(view.rows)}", "--actuators")
+    man = read_run(out)
+    figdir, name = out / "figures", f"arm_{config_id}"
+    prov = derived.provenance(man.fingerprint, {"config_id": config_id}, "plot", derived.input_records(out, man))
+    planned = [figdir / f"{name}.{ext}" for ext in ("png", "svg")]
+    with derived.extend_output(out, figdir, prov, planned=planned, command="plot") as written:
+        written += render_arm(view, figdir / name, actuators)
     return written

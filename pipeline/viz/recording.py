@@ -249,8 +249,6 @@ def run_record(
     out and the kinematic frames drawn instead (``robot/frames/…``, :func:`pipeline.viz.arm.log_frames`);
     the summary's ``notes`` then say so in one line."""
     os.environ.setdefault("RUST_LOG", "off")  # before Rerun starts: its own log lines on a write failure, unless asked
-    import rerun as rr
-
     from pipeline.datasets import derived
 
     t0 = time.perf_counter()
@@ -262,14 +260,31 @@ def run_record(
     robot = cfg.robot
     path = derived.named_output(path, out, ".rrd") if path else out / f"{robot.name}.rrd"
     plan = record_plan(out, robot, cfg.collision())
+    stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
+    prov = derived.provenance(man.fingerprint, {"max_configs": max_configs, "stats": stats_hash}, "record", inputs)
+    # the run's `record` lock is held (writes_output); the file's manifest and journal lie beside it
+    with derived.rewrite_locked(path.parent, path, prov, [path], "record") as written:
+        stream, sample = write_recording(plan, path, f"dcmap-{robot.name}-{man.fingerprint[:16]}", max_configs)
+        written.append(path)
+    notes = () if plan.arm.note is None else (plan.arm.note,)
+    return RecordSummary(
+        path, len(sample.ids), plan.sets, sorted(stream.entities), time.perf_counter() - t0, sample, notes
+    )
 
-    derived.drop_output_manifest(path)  # until the new one is written last: no recording
+
+def write_recording(
+    plan: RecordPlan, path: Location, recording_id: str, max_configs: int | None
+) -> tuple[Stream, Sample]:
+    """Write the recording of ``plan`` to ``path`` atomically (:func:`~pipeline.datasets.storage.atomic_file`;
+    the dead temporary files of a killed ``record`` removed first): the static entities
+    (:func:`log_static`), then the chosen configurations (:func:`log_configs`). Returns the
+    stream (its entities) and the sampling choice."""
+    import rerun as rr
+
     clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
         try:
-            rec = rr.RecordingStream(
-                "dcmap", recording_id=f"dcmap-{robot.name}-{man.fingerprint[:16]}", send_properties=False
-            )
+            rec = rr.RecordingStream("dcmap", recording_id=recording_id, send_properties=False)
             layout = blueprint(plan.sets, plan.arm.root, plan.st is not None, plan.payload)
             rec.save(str(tmp), default_blueprint=layout)
         except OSError as exc:
@@ -278,21 +293,7 @@ def run_record(
         sample = log_static(stream, plan, max_configs)
         log_configs(stream, plan, sample.ids)
         finish_recording(rec, path)
-    derived.write_output_manifest(
-        out,
-        path,
-        derived.provenance(
-            man.fingerprint,
-            {"max_configs": max_configs, "stats": (derived.read_provenance(out / "stats") or {}).get("settings_hash")},
-            "record",
-            inputs,
-        ),
-        [path],
-    )
-    notes = () if plan.arm.note is None else (plan.arm.note,)
-    return RecordSummary(
-        path, len(sample.ids), plan.sets, sorted(stream.entities), time.perf_counter() - t0, sample, notes
-    )
+    return stream, sample
 
 
 def read_clouds(parts: Iterable[Location], payload: tuple[str, ...], chooser: Chooser, set_name: str) -> pl.DataFrame:

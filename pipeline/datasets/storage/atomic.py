@@ -249,23 +249,33 @@ def clean_temp_files(out: Location) -> int:
     return n
 
 
+def temp_pid(p: Location) -> int | None:
+    """The process id in the name of the temporary file ``p``: ``.NAME.tmp-PID`` (:func:`atomic_file`)
+    or ``.STEM.tmp-PID.SUFFIX`` (``init``'s staged config or URDF); None when it has none."""
+    m = re.search(r"\.tmp-(\d+)(?:\.[A-Za-z0-9]+)?$", p.name)
+    return int(m.group(1)) if m else None
+
+
 def temp_owner_alive(p: Location) -> bool:
-    """The process that writes the temporary file ``p`` (``.NAME.tmp-PID``) is alive on this
+    """The process that writes the temporary file ``p`` (:func:`temp_pid`) is alive on this
     host (object stores have no temporary files: False)."""
     if isinstance(p, ObjectPath):
         return False
-    return _pid_alive(p.name.rsplit("-", 1)[-1]) if p.name.rsplit("-", 1)[-1].isdigit() else False
+    pid = temp_pid(p)
+    return pid is not None and _pid_alive(pid)
 
 
 def clean_dead_temps(folder: Location, pattern: str = TEMP_GLOB) -> list[Location]:
     """Remove the temporary files (``pattern``) in ``folder`` whose writing process is dead: the
     leftovers of a killed ``stats``, ``plot``, ``record`` or ``select`` (run by the next run of
-    that command; a live run's temporary file is left alone). Returns what was removed."""
+    that command, or ``init``; a live run's temporary file, and a file without a process id in
+    its name (:func:`temp_pid`: not a temporary file of dcmap's), are left alone). Returns what was
+    removed."""
     if isinstance(folder, ObjectPath) or not folder.is_dir():
         return []
     gone: list[Location] = []
     for p in folder.glob(pattern):
-        if p.is_file() and not temp_owner_alive(p):
+        if p.is_file() and temp_pid(p) is not None and not temp_owner_alive(p):
             _unlink_quiet(p)
             gone.append(p)
     return gone
