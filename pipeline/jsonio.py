@@ -54,3 +54,4 @@ def plain(obj: Any) -> Any:
 def dumps(obj: Any, *, indent: int | None = 2, sort_keys: bool = False) -> str:
     """Strict JSON text of ``obj`` (raises if anything non-finite slipped through)."""
     return json.dumps(plain(obj), indent=indent, sort_keys=sort_keys, allow_nan=False)
+

@@ -1070,13 +1070,8 @@ PLACE: tuple[Spec | Group, ...] = (
     Spec("base_y", F64, "m", "base frame origin y (world)", "Placement.bases:y"),
     Spec("base_z", F64, "m", "base frame origin z (world)", "Placement.bases:z"),
     Spec("base_yaw", F64, "rad", "base frame turn about world z", "Placement.bases:yaw"),
-    Spec(
-        "reached",
-        F64,
-        "-",
-        "fraction of task poses with an IK branch within the joint limits (exact)",
-        "Placement.reached",
-    ),  # fmt: skip
+    Spec("reached", F64, "-", "fraction of task poses with an IK branch within the joint limits (exact)",
+         "Placement.reached"),  # fmt: skip
     Spec(
         "margin",
         F64,
@@ -1087,29 +1082,13 @@ PLACE: tuple[Spec | Group, ...] = (
         "Placement.margin",
         null="reached < 1",
     ),
-    Spec(
-        "limiting_pose",
-        I64,
-        "-",
-        "task row (0-based) of the margin, or the first unreached row",
-        "Placement.limiting_pose",
-        null="no pose limits (every row without requirement)",
-    ),  # fmt: skip
-    Spec(
-        "limiting_actuator",
-        I32,
-        "-",
-        "actuator (1-based) limiting the margin at the limiting pose",
-        "Placement.limiting_actuator",
-        null="reached < 1, or no torque bound binds",
-    ),  # fmt: skip
-    Spec(
-        "verified",
-        BOOL,
-        "-",
-        "margin from direct IK + DCE at every task pose (else the search's estimate; false where reached < 1)",
-        "Placement.verified",
-    ),  # fmt: skip
+    Spec("limiting_pose", I64, "-", "task row (0-based) of the margin, or the first unreached row",
+         "Placement.limiting_pose", null="no pose limits (every row without requirement)"),  # fmt: skip
+    Spec("limiting_actuator", I32, "-", "actuator (1-based) limiting the margin at the limiting pose",
+         "Placement.limiting_actuator", null="reached < 1, or no torque bound binds"),  # fmt: skip
+    Spec("verified", BOOL, "-", "margin from direct IK + DCE at every task pose (else the search's estimate; "
+         "false where reached < 1)",
+         "Placement.verified"),  # fmt: skip
 )
 
 

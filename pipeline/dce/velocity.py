@@ -253,12 +253,8 @@ def speed_torque_per_unit(
 
 
 def speed_ratio(
-    J_inv: np.ndarray,
-    transmission: np.ndarray,
-    max_speed: np.ndarray,
-    n_linear: int,
-    speed_lin: float,
-    speed_ang: float,
+    J_inv: np.ndarray, transmission: np.ndarray, max_speed: np.ndarray,
+    n_linear: int, speed_lin: float, speed_ang: float,
 ) -> np.ndarray:
     """Worst-case rotor speed over the balanced velocity's directions per rotor speed limit,
     |θ̇_j| / θ̇_max,j = (‖(G J⁺)_j,v‖ ‖v‖ + ‖(G J⁺)_j,ω‖ ‖ω‖) / θ̇_max,j, (N, n) [-], with
@@ -288,12 +284,8 @@ def speed_ratio_per_unit(
 
 
 def beyond_speed_limit(
-    J_inv: np.ndarray,
-    transmission: np.ndarray,
-    max_speed: np.ndarray,
-    n_linear: int,
-    speed_lin: float,
-    speed_ang: float,
+    J_inv: np.ndarray, transmission: np.ndarray, max_speed: np.ndarray,
+    n_linear: int, speed_lin: float, speed_ang: float,
 ) -> np.ndarray:
     """(N,) bool: some joint's worst-case rotor speed exceeds its limit (:func:`speed_ratio` > 1)."""
     if not (speed_lin or speed_ang):
