@@ -280,30 +280,34 @@ def extend_output(
 ) -> Iterator[list[Location]]:
     """Add files to the derived output ``output`` that another command owns too (``voxels``'
     figures and ``plot --config-id``'s in ``plot``'s ``figures/``), whole or absent, for a caller
-    that holds its lock: a file of ``planned`` (the files the block writes) already there that is
-    neither listed in the output's manifest nor journalled by an extension cut short is refused
-    (one ``error:`` line, nothing touched); the files are journalled (:func:`pending_path`), the
-    manifest is removed, the block writes its files (atomically) and appends them to the list
-    it is given, and the manifest is written last, listing the files it listed before (their
-    records as they were) and the new ones; a new output gets ``prov`` (:func:`provenance`). A
-    run cut short leaves no manifest: the output is absent, never the old manifest over new
-    files, and its journal lets the same command replace what it wrote."""
+    that holds its lock:
+
+    1. a file of ``planned`` (the files the block writes) already there that is neither listed in
+       the output's manifest nor journalled by an extension cut short is refused (one ``error:``
+       line, nothing touched);
+    2. the journal (:func:`pending_path`) records the files about to be written and the manifest's
+       records of the others (``kept``), then the manifest is removed: a run cut short leaves the
+       output *absent*, never the old manifest over new files;
+    3. the block writes its files (atomically) and appends them to the list it is given;
+    4. the manifest is written last, listing the files it listed before (their records as they
+       were) and the new ones; a new output gets ``prov`` (:func:`provenance`).
+
+    Re-run after a cut-short extension, the same command finds the records in its journal and
+    makes the output whole again (:func:`_extension_base`)."""
     from pipeline import faults
     from pipeline.datasets.storage import write_json_atomic
 
     out, output = _loc(out), _loc(output)
-    old = read_provenance(output)
-    base = old if old is not None and _is_dcmap_json(old) and isinstance(old.get("files"), dict) else prov
-    before = {r: rec for r, rec in (base.get("files") or {}).items() if r in _previous(out, output)}
-    pending = _pending(out, output)
+    base, before = _extension_base(out, output, prov)
+    pending, mine = _pending(out, output), {_rel(out, f) for f in planned}
     foreign = [f for f in planned if f.exists() and _rel(out, f) not in before and _rel(out, f) not in pending]
     if foreign:
         _refuse(out, foreign, command)
     journal = pending_path(output)
     journal.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic({**prov, "files": sorted(pending | {_rel(out, f) for f in planned})}, journal)
+    write_json_atomic({**base, "files": sorted(pending | mine), "kept": before}, journal)
     drop_output_manifest(output)
-    for r in sorted(pending - {_rel(out, f) for f in planned} - set(before)):  # a cut-short extension's files
+    for r in sorted(pending - mine - set(before)):  # the files of an extension cut short, not made again
         (out / r).unlink(missing_ok=True)
     written: list[Location] = []
     yield written
@@ -311,6 +315,22 @@ def extend_output(
     files = {r: rec for r, rec in before.items() if (out / r).exists()}
     write_provenance(output, {**base, "files": files | {_rel(out, f): file_record(f) for f in written}})
     journal.unlink(missing_ok=True)
+
+
+def _extension_base(out: Location, output: Location, prov: dict) -> tuple[dict, dict]:
+    """(the provenance, without ``files``, and the file records that an extension of ``output``
+    keeps): its manifest's; without one, those an extension cut short journalled (``kept``);
+    else ``prov`` and none."""
+    old = read_provenance(output)
+    doc = _doc(pending_path(output))
+    if old is not None and _is_dcmap_json(old) and isinstance(old.get("files"), dict):
+        src, records = old, old["files"]
+    elif _is_dcmap_json(doc) and isinstance(doc, dict) and isinstance(doc.get("kept"), dict):
+        src, records = doc, doc["kept"]
+    else:
+        src, records = prov, {}
+    base = {k: v for k, v in src.items() if k not in ("files", "kept")}
+    return base, {r: rec for r, rec in records.items() if _safe_rel(r) and isinstance(rec, dict)}
 
 
 def write_selection_report(path: Location, doc: dict, files: Sequence[Location]) -> None:
@@ -606,7 +626,12 @@ def _previous(out: Location, output: Location) -> set[str]:
     prov = read_provenance(output)
     files = prov.get("files") if _is_dcmap_json(prov) and prov is not None else None
     names = files if isinstance(files, dict) else {}
-    return {r for r in names if not r.startswith("/") and ".." not in r.split("/")}  # never outside ``out``
+    return {r for r in names if _safe_rel(r)}
+
+
+def _safe_rel(r: object) -> bool:
+    """``r`` is a path relative to its output's folder that stays inside it (never outside ``out``)."""
+    return isinstance(r, str) and not r.startswith("/") and ".." not in r.split("/")
 
 
 def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> list[Location]:
@@ -653,7 +678,7 @@ def _pending(out: Location, output: Location) -> set[str]:
     doc = _doc(pending_path(output))
     names = doc.get("files") if _is_dcmap_json(doc) and isinstance(doc, dict) else None
     files = names if isinstance(names, list) else []
-    return {r for r in files if isinstance(r, str) and not r.startswith("/") and ".." not in r.split("/")}
+    return {r for r in files if _safe_rel(r)}
 
 
 @contextmanager

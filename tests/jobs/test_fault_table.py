@@ -425,7 +425,9 @@ class Derived:
     folder ``out`` (the map run for ``in_run`` rows, else a folder of its own); ``manifest``: its
     manifest (relative to ``out``); ``foreign``: a user's file (relative to ``out``) where it
     writes, which it must refuse to touch (None: its output is one file, listed in its manifest:
-    nothing else is in its way)."""
+    nothing else is in its way); ``same_name``: a file it writes (relative to ``out``) that a
+    user's own file of the same name, with no dcmap manifest, may take (refused, untouched);
+    ``killed``: what ``verify`` says of the output once the command was killed mid-write."""
 
     name: str
     argv: Callable[[dict, Path], list]
@@ -433,6 +435,8 @@ class Derived:
     in_run: bool
     foreign: str | None
     robot: str = "planar3"  # the map it reads: planar3's, or the task-space map's (voxels)
+    same_name: str | None = None
+    killed: str | None = None
 
 
 def _traj(path: Path) -> Path:
@@ -446,15 +450,21 @@ DERIVED = [
     Derived("stats", lambda i, o: ["stats", "planar3", "--out", o, "--scheduler", "sync", "-q"],
             "stats/provenance.json", True, "stats/part-my-experiment-2024.parquet"),
     Derived("record", lambda i, o: ["record", "planar3", "--out", o, "-q"],
-            "planar3.rrd.provenance.json", True, None),
+            "planar3.rrd.provenance.json", True, None, same_name="planar3.rrd",
+            killed="planar3.rrd: stale derived output: has no manifest"),
     Derived("plot", lambda i, o: ["plot", "planar3", "--out", o, "-q"],
             "figures/provenance.json", True, "figures/hypersurface_mine.png"),
-    Derived("report", lambda i, o: ["report", o, "-q"], "report.html.provenance.json", True, None),
+    Derived("plot-config", lambda i, o: ["plot", "planar3", "--out", o, "--config-id", "4", "-q"],
+            "figures/provenance.json", True, "figures/arm_mine.png", same_name="figures/arm_4.png",
+            killed="figures: stale derived output: has no manifest"),
+    Derived("report", lambda i, o: ["report", o, "-q"], "report.html.provenance.json", True, None,
+            same_name="report.html", killed="report.html: stale derived output: has no manifest"),
     Derived("compare", lambda i, o: ["compare", o, "--sets", "original,half", "-q"],
             "compare/provenance.json", True, "compare/part-my-experiment-2024.parquet"),
     Derived("select", lambda i, o: ["select", i["cfg"], "--method", "heuristic", "--q", "0.3,0.5,-0.4", "--catalog",
                                     ROOT / "catalogs" / "seed001_table2.csv", "--out", o / "selection", "-q"],
-            "selection/heuristic_single.json", True, "selection/heuristic_single.json"),
+            "selection/heuristic_single.json", True, "selection/heuristic_single.json",
+            same_name="selection/heuristic_single.rrd"),
     Derived("voxels", lambda i, o: ["voxels", "puma560_task", "--out", o, "-q"], "figures/provenance.json", True,
             "figures/taskspace_mine.png", robot="puma560_task"),
     Derived("check", lambda i, o: ["check", i["cfg"], i["traj"], "--out", o, "--actuators", "original", "-q"],
@@ -523,7 +533,7 @@ def _current(base: dict, d: Derived, out: Path) -> None:
         r = run_cli(["verify", d.robot, "--out", out])
         output = str(out / d.manifest.replace(".provenance.json", "").replace("/provenance.json", ""))
         assert not [line for line in (r.stdout + r.stderr).splitlines() if output in line], r.stdout + r.stderr
-        assert r.returncode == 0 or d.name == "plot", r.stdout + r.stderr
+        assert r.returncode == 0 or d.name.startswith("plot"), r.stdout + r.stderr
 
 
 @pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
@@ -534,6 +544,9 @@ def test_a_derived_writer_killed_mid_write_leaves_it_whole_or_absent_and_reruns_
     r = proc_cli(*d.argv(base, out), env={"DCMAP_FAULT": f"{STEP}:kill"})
     assert r.returncode == -9, r.stderr
     assert _whole_or_absent(out, d) == "absent"
+    if d.killed is not None:
+        r = run_cli(["verify", d.robot, "--out", out])
+        assert r.returncode == 1 and f"{out}/{d.killed}" in r.stdout + r.stderr, r.stdout + r.stderr
     _current(base, d, out)
 
 
@@ -563,6 +576,23 @@ def test_a_derived_writer_refuses_a_foreign_file_in_its_way_and_touches_nothing(
     before = _tree(out)
     line = one_line_refusal(run_cli(d.argv(base, out)))
     assert Path(d.foreign).name in line and "is not dcmap's" in line, line
+    assert _tree(out) == before
+
+
+@pytest.mark.parametrize("d", [d for d in DERIVED if d.same_name], ids=lambda d: d.name)
+def test_a_users_file_of_the_same_name_without_a_manifest_is_refused_and_untouched(base, tmp_path, d):
+    """``record``, ``report`` and ``select`` replaced a user's own ``planar3.rrd``, ``report.html``
+    or ``heuristic_single.rrd`` (no dcmap manifest lists it, no cut-short run journalled it), and
+    ``plot --config-id 4`` a user's ``figures/arm_4.png``. Now: one ``error:`` line naming it,
+    exit 2, every byte of the folder as it was."""
+    assert d.same_name is not None
+    out = _copy(base, d, tmp_path)
+    (out / d.manifest).unlink()
+    mine = out / d.same_name
+    mine.write_bytes(b"the user's own file\n")
+    before = _tree(out)
+    line = one_line_refusal(run_cli(d.argv(base, out)))
+    assert f"{Path(d.same_name).name} " in line and "is not dcmap's" in line, line
     assert _tree(out) == before
 
 
@@ -635,7 +665,8 @@ def test_a_named_file_killed_or_full_keeps_the_old_file_and_reruns_to_the_new(pr
     r = run_cli(n.argv(base, f))
     assert r.returncode == 0, r.stderr
     n.loads(f)
-    assert [p.name for p in tmp_path.iterdir() if ".tmp-" in p.name and fault == "fail"] == []
+    if fault == "fail" or n.name.startswith("init"):  # a killed init's temporary file: removed by the next init
+        assert [p.name for p in tmp_path.iterdir() if ".tmp-" in p.name] == []
 
 
 @pytest.mark.parametrize("n", [n for n in NAMED if n.name.startswith("init")], ids=lambda n: n.name)
