@@ -40,10 +40,16 @@ Rules:
   ``select``, ``check``, ``place`` and ``retime`` hold an exclusive lock (``OUT/.<command>.lock``,
   :func:`output_lock`) while they write; a second writer is refused, one line naming the
   holder's pid and host. Under the lock, a file in the way that is not dcmap's is refused
-  (:func:`refuse_foreign`, :func:`refuse_foreign_selection`, :func:`in_the_way`).
+  (:func:`refuse_foreign`, :func:`in_the_way`).
 - ``check``, ``place`` and ``retime`` write through :func:`rewrite_output` (the protocol as one
-  block: lock, nothing foreign touched, old manifest and files removed first, the files about to
-  be written journalled (:func:`pending_path`), manifest last).
+  block: lock, nothing foreign touched, the files about to be written and the old ones
+  journalled (:func:`pending_path`), old manifest and files removed, manifest last);
+  ``record``, ``report`` and ``select``, which hold their lock already, through its body
+  :func:`rewrite_locked` (a selection's report is its manifest). A named file (``ROBOT.rrd``,
+  ``record --output FILE.rrd``, ``report.html``, ``selection/<method>_<tag>.json|.rrd``) is
+  replaced only when its manifest lists it or a cut-short run of the same command journalled it:
+  a user's own file of that name is refused, untouched. ``voxels`` and ``plot --config-id`` add
+  their files to ``plot``'s ``figures/`` through :func:`extend_output` (journalled too).
 - ``map --overwrite`` removes only dcmap's files (:func:`overwrite_plan`).
 - ``record``, ``plot``, ``show`` (and ``query`` naming ``stats``) refuse a stale input
   (:func:`require_fresh`): exit 2, one line naming the stale output and the command that
