@@ -73,7 +73,9 @@ def test_the_next_init_removes_a_killed_inits_temp_file_and_never_a_live_ones(pr
 
 
 @pytest.mark.parametrize(
-    ("k", "left"), [(1, "..arm3.from-mjcf.tmp-"), (2, ".arm3.toml.tmp-")], ids=["staging-the-urdf", "writing-the-config"]
+    ("k", "left"),
+    [(1, "..arm3.from-mjcf.tmp-"), (2, ".arm3.toml.tmp-")],
+    ids=["staging-the-urdf", "writing-the-config"],
 )
 def test_the_next_init_removes_the_temp_files_of_a_staged_urdf_killed_mid_write(proc_cli, tmp_path, k, left):
     """``init --mjcf`` stages the derived URDF (its 1st atomic write: the temporary file of the
