@@ -15,29 +15,7 @@ import pytest
 
 from pipeline.model.config import load_config
 from tests.helpers import ok, run_cli, wait_for_path
-
-#: A three-hinge MJCF arm (torque limits from actuatorfrcrange, a tip site): ``init --mjcf`` stages
-#: a derived URDF beside the config.
-MJCF = """<mujoco model="arm3">
-  <compiler angle="radian"/>
-  <default><joint actuatorfrcrange="-30 30"/></default>
-  <worldbody>
-    <body name="l1" pos="0 0 0.1">
-      <inertial pos="0 0 0.15" mass="2" diaginertia="0.02 0.02 0.004"/>
-      <joint name="j1" axis="0 0 1" range="-3 3"/>
-      <body name="l2" pos="0 0 0.3">
-        <inertial pos="0.2 0 0" mass="1.5" diaginertia="0.002 0.02 0.02"/>
-        <joint name="j2" axis="0 1 0" range="-2 2"/>
-        <body name="l3" pos="0.4 0 0">
-          <inertial pos="0.15 0 0" mass="0.8" diaginertia="0.001 0.006 0.006"/>
-          <joint name="j3" axis="0 1 0" range="-2.5 2.5"/>
-          <site name="tip" pos="0.3 0 0"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-</mujoco>
-"""
+from tests.helpers.mjcf import ARM3_MJCF
 
 
 def _temps(folder: Path) -> list[str]:
@@ -83,7 +61,7 @@ def test_the_next_init_removes_the_temp_files_of_a_staged_urdf_killed_mid_write(
     killed at either rename, a temporary file stays. The next ``init`` to the same target removes
     it and writes both files."""
     xml, to = tmp_path / "arm3.xml", tmp_path / "arm3.toml"
-    xml.write_text(MJCF)
+    xml.write_text(ARM3_MJCF)
     argv = ["init", "--mjcf", xml, "--frame", "tip", "--to", to, "--samples", "30", "--no-velocity", "-q"]
     r = proc_cli(*argv, env={"DCMAP_FAULT": f"atomic.before-rename@{k}:kill"})
     assert r.returncode == -9, r.stderr
