@@ -5,15 +5,18 @@ file in the way, a concurrent writer; and the output protocol's promises that go
   writes, then resumed equal to a clean run; a foreign file in the way of ``--overwrite``; a
   concurrent writer; an unchanged ``--overwrite`` touches nothing; three flipped bytes are
   caught; a worker SIGKILLed mid-run is survived.
-- The derived outputs (:data:`DERIVED`: stats, record, plot, report, compare, select, voxels,
-  check, place, retime) at ``derived.before-manifest`` (every file written, the lock held, no manifest
-  yet), on one small planar3 map built once (copied per test): killed, the output is whole or
-  absent (its manifest checked against the files' CRC-32 here) and the same command completes it,
-  ``verify`` calling it current; a full disk is one ``error:`` line, exit 2, no half output with
-  a manifest; a user's file in the way is refused, every byte untouched; a second writer is
+- The derived outputs (:data:`DERIVED`: stats, record, plot, plot --config-id, report, compare,
+  select, voxels, check, place, retime) at ``derived.before-manifest`` (every file written, the
+  lock held, no manifest yet), on one small planar3 map built once (copied per test): killed, the
+  output is whole or absent (its manifest checked against the files' CRC-32 here; ``verify`` says
+  so) and the same command completes it, ``verify`` calling it current; a full disk is one
+  ``error:`` line, exit 2, no half output with a manifest; a user's file in the way is refused,
+  every byte untouched, and so is a user's file of the very name ``record``, ``report``,
+  ``select`` and ``plot --config-id`` write (no dcmap manifest lists it); a second writer is
   refused naming the first's pid.
 - The named files (:data:`NAMED`: ``init ROBOT --to F --force``, ``init --urdf``, ``query
-  --output``) killed or full before their rename keep the old bytes and re-run to the new file;
+  --output``) killed or full before their rename keep the old bytes and re-run to the new file
+  (``init`` leaving no temporary file);
   ``init`` without ``--force`` and ``query --output`` inside a run refuse, touching nothing. A
   named file is one rename: no concurrent column.
 
