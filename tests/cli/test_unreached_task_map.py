@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import re
+
 import tomllib
 
 from tests.helpers import ROOT, run_cli
