@@ -5,10 +5,12 @@ this call wrote is on a line of its own (checked against the rows of the parts i
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import polars as pl
 import pytest
+import tomllib
 
 from pipeline.datasets.counts import RunCounts, part_counts, run_counts
 from tests.helpers import small_config
@@ -80,7 +82,8 @@ def test_run_counts_equal_a_direct_count_and_colliding_is_absent_until_mapped(co
     out = tmp_path / "o"
     s = run_map(load_config("puma560", config), out=out, scheduler="sync", progress=False).summary
     got = run_counts(out)
-    assert s.run == got
+    assert s.run is not None and dataclasses.replace(s.run, sets=got.sets) == got
+    assert s.run.sets == tuple(t["name"] for t in tomllib.loads(config.read_text())["actuator_sets"])  # config order
     assert {k: getattr(got, k) for k in direct(out)} == direct(out)
     assert got.sets == ("original", "redesign_j3_half", "weak_j2") and got.parts == 15
     assert got.colliding is None  # no `colliding` column in these parts
