@@ -190,15 +190,22 @@ def inputs_problem(out: Location, manifest: Manifest, recorded: dict) -> str | N
 OUTPUT_LOCK = ".{command}.lock"
 
 
+#: Commands that write one output share its lock (the first names the lock file): ``plot``,
+#: ``plot --config-id`` and ``voxels`` all write ``figures/`` and its manifest.
+SHARED_LOCKS = {"plot": ("plot", "voxels"), "voxels": ("plot", "voxels")}
+
+
 @contextmanager
 def output_lock(out: Location, command: str) -> Iterator[None]:
     """Exclusive lock of ``command``'s output in ``out`` while it writes: a second writer of the
-    same output is refused with one line naming the holder (pid and host), exit 2. A kernel
+    same output (:data:`SHARED_LOCKS`: of another command writing it too) is refused with one line
+    naming the holder (pid and host), exit 2. A kernel
     ``flock`` locally (dropped however the holder dies), a leased object on an object store
     (:func:`pipeline.datasets.storage.run_lock`)."""
     from pipeline.datasets.storage import run_lock
 
-    with run_lock(_loc(out), OUTPUT_LOCK.format(command=command), f"`{command}`"):
+    lock = SHARED_LOCKS.get(command, (command,))
+    with run_lock(_loc(out), OUTPUT_LOCK.format(command=lock[0]), " or ".join(f"`{c}`" for c in lock)):
         yield
 
 

@@ -610,6 +610,19 @@ def test_a_concurrent_derived_writer_is_refused_naming_the_holder(proc_cli, base
     assert _whole_or_absent(out, d) == "whole"
 
 
+def test_plot_and_voxels_share_the_lock_of_the_figures_they_both_write(proc_cli, base, tmp_path):
+    """``voxels`` and ``plot --config-id`` both write ``figures/`` and its manifest: while one
+    holds the output, the other is refused at once, naming the holder; the first completes, whole
+    (they took a lock each before, and could interleave their manifests)."""
+    d = next(x for x in DERIVED if x.name == "voxels")
+    out, marks, go = _copy(base, d, tmp_path), tmp_path / "marks", tmp_path / "go"
+    holder = proc_cli.start(*d.argv(base, out), env=_pause_env(STEP, marks, go))
+    plot = ["plot", d.robot, "--out", out, "--config-id", "0", "-q"]
+    line = _refused_while_held(holder, marks / f"{STEP}.1", go, lambda: run_cli(plot))
+    assert f"(pid {holder.pid} " in line and "`plot` or `voxels`" in line, line
+    assert _whole_or_absent(out, d) == "whole"
+
+
 # ---------------------------------------------------------------------------------------------
 # The named files: `init` (a config) and `query --output` (a Parquet file). A named file is one
 # atomic replace, so a concurrent writer has nothing to mix (the last rename wins): no lock, no
