@@ -850,6 +850,9 @@ def _leftover_problems(out: Location) -> list[str]:
             msgs.append(f"{t}: leftover temporary file of a killed command (removed by its next run)")
     for t in sorted(out.glob(".*.rrd.tmp-*")):
         msgs.append(f"{t}: leftover temporary file of a killed `record` (removed by its next run)")
+    sel = out / "selection"  # a select cut short: no report says so (the report is its manifest), its journal does
+    for j in sorted(sel.glob(".*.json.pending.json")) if sel.is_dir() else []:
+        msgs.append(f"{j}: a `select` was cut short: its selection is absent until it runs again (which replaces it)")
     return msgs
 
 
