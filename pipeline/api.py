@@ -714,6 +714,7 @@ def _write_selection(sel: Selection, cfg: RunConfig, outdir: Location) -> list[L
     from pipeline import faults
     from pipeline.datasets import derived
     from pipeline.viz.recording import record_selection
+    from pipeline.viz.stream import is_dcmap_recording
 
     problem, optimised = sel.problem, sel.result if sel.method == "optimize" else None
     path, rrd = outdir / f"{sel.method}_{sel.tag}.json", outdir / f"{sel.method}_{sel.tag}.rrd"
@@ -728,7 +729,10 @@ def _write_selection(sel: Selection, cfg: RunConfig, outdir: Location) -> list[L
     }
     doc["provenance"] = derived.provenance(cfg.fingerprint(), settings, "select")
     report = functools.partial(derived.write_selection_report, path, doc)
-    with derived.rewrite_locked(outdir, path, doc["provenance"], [path, rrd], "select", manifest=report) as written:
+    owned = is_dcmap_recording  # an older dcmap's selection recording (no report) is proven by its content
+    with derived.rewrite_locked(
+        outdir, path, doc["provenance"], [path, rrd], "select", manifest=report, owned=owned
+    ) as written:
         written.append(
             record_selection(rrd, problem, sel.heuristic, optimised, stats=cfg.stats, source=str(cfg.path)).path
         )

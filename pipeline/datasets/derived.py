@@ -663,12 +663,20 @@ def _safe_rel(r: object) -> bool:
     return isinstance(r, str) and not r.startswith("/") and ".." not in r.split("/")
 
 
-def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> list[Location]:
+#: A proof by content that a file is dcmap's, for files the datasets layer does not read (a Rerun
+#: recording: :func:`pipeline.viz.stream.is_dcmap_recording`), given by the command that writes them.
+Owned = Callable[[Location], bool]
+
+
+def in_the_way(
+    out: Location, output: Location, planned: Sequence[Location], owned: Owned | None = None
+) -> list[Location]:
     """The files that a rewrite of ``output`` would replace or leave mixed with its own but cannot
     prove are dcmap's: among ``planned`` (the files the command writes) and the files in the output
     folder, those neither listed in its manifest (nor its dcmap manifest itself: a selection
     report), nor journalled by a rewrite cut short (:func:`pending_path`), nor Parquet with
-    dcmap's metadata. A user's ``check.png``, ``summary.json``,
+    dcmap's metadata, nor proven dcmap's by ``owned`` (a recording's application id). A user's
+    ``check.png``, ``summary.json``,
     ``part-my-experiment-2024.parquet``, ``report.html`` or ``ROBOT.rrd`` is one."""
     out, output = _loc(out), _loc(output)
     prov = read_provenance(output)
@@ -684,6 +692,7 @@ def in_the_way(out: Location, output: Location, planned: Sequence[Location]) -> 
         and not _as_listed(f, listed.get(_rel(out, f)))
         and not (ours and f == provenance_path(output))
         and not (f.suffix == ".parquet" and _is_dcmap_parquet(f))
+        and not (owned is not None and owned(f))
     ]
 
 
@@ -738,6 +747,7 @@ def rewrite_locked(
     command: str,
     *,
     manifest: Callable[[Sequence[Location]], None] | None = None,
+    owned: Owned | None = None,
 ) -> Iterator[list[Location]]:
     """The derived-output protocol for one output of ``command``, for a caller that holds
     :func:`output_lock` already (:func:`rewrite_output`; ``record`` and ``report``, locked by
@@ -758,7 +768,7 @@ def rewrite_locked(
     from pipeline.datasets.storage import write_json_atomic
 
     out, output = _loc(out), _loc(output)
-    foreign = in_the_way(out, output, planned)
+    foreign = in_the_way(out, output, planned, owned)
     if foreign:
         _refuse(out, foreign, command)
     journal = pending_path(output)

@@ -85,6 +85,7 @@ def check_recording(res: TrajectoryCheck, path: Path) -> Path:
     import rerun as rr
 
     from pipeline.viz.arm import load_arm, log_geometry, log_poses
+    from pipeline.viz.stream import APPLICATION_ID
 
     robot, s = res.robot, res.samples
     arm = load_arm(robot.description)
@@ -92,7 +93,7 @@ def check_recording(res: TrajectoryCheck, path: Path) -> Path:
     rows = np.arange(len(s.t))
     with atomic_file(path) as tmp:
         try:
-            rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-check-{robot.name}", send_properties=False)
+            rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"dcmap-check-{robot.name}", send_properties=False)
             rec.save(str(tmp))
         except OSError as exc:
             raise OutputError(f"cannot write the recording ({exc})", str(path)) from None

@@ -89,12 +89,13 @@ def place_recording(run: PlaceRun, path: Path) -> Path:
 
     from pipeline.viz.arm import load_arm, log_geometry, log_poses
     from pipeline.viz.recording import finish_recording
+    from pipeline.viz.stream import APPLICATION_ID
 
     res, rob = run.placement, run.cfg.robot
     arm = load_arm(rob.description)
     with atomic_file(path) as tmp:
         try:
-            rec = rr.RecordingStream("dcmap", recording_id=f"dcmap-place-{rob.name}", send_properties=False)
+            rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"dcmap-place-{rob.name}", send_properties=False)
             rec.save(str(tmp))
         except OSError as exc:
             raise OutputError(f"cannot write the recording ({exc})", str(path)) from None

@@ -89,7 +89,7 @@ from pipeline.viz.selection_recording import (
     selection_distances,
 )
 from pipeline.viz.series import log_series_styles, send_series, series_names
-from pipeline.viz.stream import RecordSummary, Stream
+from pipeline.viz.stream import APPLICATION_ID, RecordSummary, Stream, is_dcmap_recording
 
 if TYPE_CHECKING:
     import polars as pl
@@ -263,7 +263,7 @@ def run_record(
     stats_hash = (derived.read_provenance(out / "stats") or {}).get("settings_hash")
     prov = derived.provenance(man.fingerprint, {"max_configs": max_configs, "stats": stats_hash}, "record", inputs)
     # the run's `record` lock is held (writes_output); the file's manifest and journal lie beside it
-    with derived.rewrite_locked(path.parent, path, prov, [path], "record") as written:
+    with derived.rewrite_locked(path.parent, path, prov, [path], "record", owned=is_dcmap_recording) as written:
         stream, sample = write_recording(plan, path, f"dcmap-{robot.name}-{man.fingerprint[:16]}", max_configs)
         written.append(path)
     notes = () if plan.arm.note is None else (plan.arm.note,)
@@ -284,7 +284,7 @@ def write_recording(
     clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
         try:
-            rec = rr.RecordingStream("dcmap", recording_id=recording_id, send_properties=False)
+            rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
             layout = blueprint(plan.sets, plan.arm.root, plan.st is not None, plan.payload)
             rec.save(str(tmp), default_blueprint=layout)
         except OSError as exc:

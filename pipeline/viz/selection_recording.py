@@ -22,7 +22,7 @@ from pipeline.surfaces.rays import ray_directions, ray_distances, ray_points
 from pipeline.surfaces.settings import ACC_VEL, AXIS_SYMBOLS, AXIS_UNITS, StatsConfig, parse_stats_table
 from pipeline.viz.blueprints import selection_blueprint
 from pipeline.viz.hypersurfaces import section_axes, surface_archetype
-from pipeline.viz.stream import RecordSummary, Stream
+from pipeline.viz.stream import APPLICATION_ID, RecordSummary, Stream
 
 if TYPE_CHECKING:
     from pipeline.model.actuators import ActuatorSet
@@ -212,7 +212,7 @@ def record_selection(
     with atomic_file(path) as tmp:
         try:
             rec = rr.RecordingStream(
-                "dcmap", recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False
+                APPLICATION_ID, recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False
             )
             rec.save(str(tmp), default_blueprint=selection_blueprint())
         except OSError as exc:

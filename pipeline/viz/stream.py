@@ -22,6 +22,34 @@ if TYPE_CHECKING:
 
 #: Name of the timeline of a map recording: the configuration id.
 TIMELINE = "config"
+#: The Rerun application id of every recording dcmap writes (``rr.RecordingStream(APPLICATION_ID, ...)``).
+APPLICATION_ID = "dcmap"
+
+
+def is_dcmap_recording(path: Location) -> bool:
+    """Whether ``path`` is a Rerun recording dcmap wrote, by its content: an ``.rrd`` whose
+    recording stores all carry :data:`APPLICATION_ID` (Rerun's own reader, ``rerun.chunk.RrdReader``,
+    which lists the store entries; a recording on an object store is copied to a temporary local
+    file first). An older dcmap's recording without a manifest is one; a user's own recording
+    (another application id) or a file that is not a recording is not. The output protocol's proof
+    by content for recordings (:func:`pipeline.datasets.derived.in_the_way`'s ``owned``), as
+    dcmap's metadata is for Parquet."""
+    import tempfile
+    from pathlib import Path
+
+    from pipeline.datasets.storage import download
+
+    if path.suffix != ".rrd" or not path.is_file():
+        return False
+    with tempfile.TemporaryDirectory(prefix="dcmap-rrd-") as tmp:
+        try:
+            local = path if isinstance(path, Path) else download(path, Path(tmp) / "r.rrd")
+            from rerun.chunk import RrdReader
+
+            stores = RrdReader(str(local)).recordings()
+        except Exception:  # unreadable, not a recording, or damaged: not provably dcmap's
+            return False
+    return bool(stores) and all(s.application_id == APPLICATION_ID for s in stores)
 
 
 @dataclass

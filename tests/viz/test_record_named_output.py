@@ -50,3 +50,34 @@ def test_record_output_replaces_its_own_recording_and_the_one_a_killed_record_le
     assert _hidden(rrd.parent) == [] and (tmp_path / "copies" / "k.rrd.provenance.json").exists()
     r = run_cli(["verify", "planar3", "--out", run.out])
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def _recording(path: Path, application_id: str) -> None:
+    """A real Rerun recording at ``path`` (one point), written by Rerun itself under ``application_id``."""
+    import rerun as rr
+
+    rec = rr.RecordingStream(application_id, send_properties=False)
+    rec.save(str(path))
+    rec.log("p", rr.Points3D([[0.0, 0.0, 0.0]]))
+    rec.flush()
+    rec.disconnect()
+
+
+def test_record_proves_a_recording_is_dcmaps_by_its_content_not_its_name(run, tmp_path):
+    """Without a manifest, a recording is ``record``'s to replace only when its content says
+    dcmap wrote it (Rerun's application id, read back with Rerun's reader): an older dcmap's
+    recording is replaced, a user's own Rerun recording of the same name is refused, untouched."""
+    from rerun.chunk import RrdReader
+
+    rrd = tmp_path / "c" / "r.rrd"
+    rrd.parent.mkdir()
+    _recording(rrd, "my-own-app")
+    assert [s.application_id for s in RrdReader(str(rrd)).recordings()] == ["my-own-app"]
+    before = rrd.read_bytes()
+    line = one_line_refusal(run_cli(_record(run, rrd)))
+    assert "r.rrd is not dcmap's" in line, line
+    assert rrd.read_bytes() == before
+    _recording(rrd, "dcmap")  # as an older dcmap left it: no manifest beside it
+    ok(run_cli(_record(run, rrd)))
+    assert json.loads((rrd.parent / "r.rrd.provenance.json").read_text())["command"] == "record"
+    assert RrdReader(str(rrd)).recordings()[0].recording_id.startswith("dcmap-planar3-")
