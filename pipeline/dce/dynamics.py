@@ -28,6 +28,12 @@ Two engines compute the same quantities, both exact (no finite differences):
 ``"auto"`` (the default) takes the numpy engine whenever it applies. Rotor inertia is constant,
 so it adds no Coriolis terms.
 
+An arm with ``<mimic>`` followers on its chain (:mod:`pipeline.model.mimic`): either engine
+evaluates the full model (followers as independent joints) at q = S q_r + c and the terms are
+contracted with the constant S: M_r = Sᵀ M S, g_r = Sᵀ g, J_r = J S, Γ_r = Γ contracted with S on
+its three indices, D_r = D contracted on its two joint indices; n is then n_r, the number of
+independent joints, and the rotor term Gᵀ diag(I_rotor) G is added to M_r.
+
 Testing aid: with the environment variable ``DCMAP_JITTER=REL`` set (off by default; unset, it costs
 one dictionary look-up per call), :func:`compute` multiplies every rigid-body term of the block it
 returns (the links' mass matrix, symmetrically; gravity; the Jacobian; Γ, symmetrically in its last
@@ -51,6 +57,7 @@ from pipeline.dce import rigid
 from pipeline.dce.linalg import batch_first
 from pipeline.errors import InputError
 from pipeline.model.actuators import ActuatorSet
+from pipeline.model.mimic import full_model, reduce_terms
 from pipeline.model.robot import Robot
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -128,21 +135,7 @@ def compute(
         M = links.mass_matrix + reflected_rotor_inertia(robot.transmission, actuators.rotor_inertia)
         return replace(links, mass_matrix=M)
     q = np.ascontiguousarray(robot.wrap(np.asarray(q, dtype=float)))  # continuous joints into [-pi, pi)
-    rows = list(robot.task_rows)
-    tree = _numpy_tree(robot, actuators, engine)
-    gam = dj = None
-    if tree is not None:
-        st = rigid.static_terms(tree, np.ascontiguousarray(q.T))
-        M, g, p = batch_first(st.M), batch_first(st.g), batch_first(st.p)
-        J = batch_first(st.J if rows == list(range(6)) else st.J[rows])
-        if velocity:
-            gam_c, dj_c = rigid.velocity_terms(tree, st, rows)
-            gam, dj = np.moveaxis(gam_c, -1, 0), np.moveaxis(dj_c, -1, 0)
-    else:
-        model = robot.model_for(actuators)
-        M, g, J, p = _static_pinocchio(model, q, robot.frame_id, rows)
-        if velocity:
-            gam, dj = _velocity_terms(model, model.createData(), q, robot.frame_id, rows)
+    M, g, J, p, gam, dj = _link_terms(robot, actuators, q, velocity, engine)
     jitter = os.environ.get(JITTER_ENV)
     if jitter:
         _jitter(q, float(jitter), (M, g, J, gam, dj))
@@ -151,13 +144,47 @@ def compute(
     return Dynamics(q, M, g, J, p, gam, dj)
 
 
+def _link_terms(
+    robot: Robot, actuators: ActuatorSet, q: np.ndarray, velocity: bool, engine: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """M (links only), g, J, p and (with ``velocity``) Γ, D at q (N, n) by the engine chosen; for
+    an arm with mimic followers, those of the full model at S q + c contracted with S (module
+    docstring)."""
+    rows = list(robot.task_rows)
+    qf = q if robot.mimic is None else np.ascontiguousarray(robot.mimic.expand(q))
+    tree = _numpy_tree(robot, actuators, engine)
+    gam = dj = None
+    if tree is not None:
+        st = rigid.static_terms(tree, np.ascontiguousarray(qf.T))
+        M, g, p = batch_first(st.M), batch_first(st.g), batch_first(st.p)
+        J = batch_first(st.J if rows == list(range(6)) else st.J[rows])
+        if velocity:
+            gam_c, dj_c = rigid.velocity_terms(tree, st, rows)
+            gam, dj = np.moveaxis(gam_c, -1, 0), np.moveaxis(dj_c, -1, 0)
+    else:
+        model = _engine_model(robot, actuators)
+        M, g, J, p = _static_pinocchio(model, qf, robot.frame_id, rows)
+        if velocity:
+            gam, dj = _velocity_terms(model, model.createData(), qf, robot.frame_id, rows)
+    if robot.mimic is not None:
+        M, g, J, gam, dj = reduce_terms(robot.mimic.S, M, g, J, gam, dj)
+    return M, g, J, p, gam, dj
+
+
+def _engine_model(robot: Robot, actuators: ActuatorSet) -> pin.Model:
+    """The link model with motor masses the engines evaluate: the full model of an arm with mimic
+    followers (:func:`pipeline.model.mimic.full_model`)."""
+    model = robot.model_for(actuators)
+    return model if robot.mimic is None else full_model(robot.mimic, model)
+
+
 def _numpy_tree(robot: Robot, actuators: ActuatorSet, engine: str) -> rigid.Tree | None:
     """The numpy engine's kinematic tree of the robot with these motor masses (cached per model and
     masses: they move link masses), or None for ``engine="pinocchio"`` or a model it does not cover
     (an InputError when ``engine="numpy"`` asked for it)."""
     if engine == "pinocchio":
         return None
-    tree = rigid.tree_of(robot.model, robot.frame_id, lambda _: robot.model_for(actuators), actuators.mass.tobytes())
+    tree = rigid.tree_of(robot.model, robot.frame_id, lambda _: _engine_model(robot, actuators), actuators.mass.tobytes())
     if tree is None and engine == "numpy":
         raise InputError(
             f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only; "

@@ -5,7 +5,10 @@ What it writes (every choice stated in a comment of the file, and the chain prin
 - **the chain**: the kinematic path from the root link (``--root``, default the URDF's root) to
   the operational frame. Every moving joint off that path (grippers, the other arm, the head,
   wheels, joints above ``--root``) is locked in ``[robot.locked_joints]`` at its neutral value (0)
-  clamped into its limits; a ``<mimic>`` follower at a · q_leader + b of its leader's value.
+  clamped into its limits; a ``<mimic>`` follower at a · q_leader + b of its leader's value. A
+  follower of a free leader stays free, coupled to it by reduced coordinates
+  (:mod:`pipeline.model.mimic`): no actuator of its own, one note line
+  ``joint F follows L: q = a*q_L + b, reduced``.
   ``--lock NAME=VALUE`` locks a joint at a value (rad or m, within its limits), ``--free NAME``
   keeps a joint between the URDF root and the frame free. A floating or planar joint on the chain
   is refused with a hint to start the chain below it (``--root``). ``init`` prints the chain (joint,
@@ -63,6 +66,7 @@ if TYPE_CHECKING:
     import pinocchio as pin
 
     from pipeline.model.config import RunConfig
+    from pipeline.model.mimic import Mimic
 
 #: Configurations evaluated to scale the levels and points and to check cond_j.
 PROBE = 200
@@ -222,7 +226,8 @@ def _user_lock(info: UrdfInfo, name: str, value: float, src: str) -> None:
 
 def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str) -> dict[str, tuple[float, str]]:
     """{joint: (value, reason)} of the moving joints off the chain, plus ``--lock``; a mimic
-    follower of a locked leader at a · value + b."""
+    follower of a locked leader at a · value + b (on the chain too); a follower of a free leader is
+    left free, coupled to it (:mod:`pipeline.model.mimic`)."""
     names = {j.name for j in chain}
     above = {j.name for j in (info.path(info.root, opts.root or info.root) or [])}
     _check_free(info, names, above, opts, src)
@@ -243,12 +248,12 @@ def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str)
         _user_lock(info, name, value, src)
         out[name] = (value, "--lock")
     for j in info.joints.values():
-        if j.mimic and j.name in out and j.mimic[0] in out:
+        if j.mimic and j.mimic[0] in out:
             leader, a, b = j.mimic
-            out[j.name] = (
-                a * out[leader][0] + b,
-                f"{out[j.name][1].split(';')[0]}; mimics {leader}: {a:g} * q + {b:g}",
-            )
+            where = out[j.name][1].split(";")[0] if j.name in out else "on the chain"
+            out[j.name] = (a * out[leader][0] + b, f"{where}; mimics {leader}: {a:g} * q + {b:g}")
+        elif j.mimic and j.name in out and out[j.name][1] != "--lock":
+            del out[j.name]  # its leader is free: the follower moves with it (pipeline.model.mimic)
     return out
 
 
@@ -575,7 +580,7 @@ def _plan(opts: InitOptions) -> _Plan:
     root = opts.root or info.root
     _chain(info, root, tip, src)  # refuses floating/planar joints on the chain
     locked = _locked(info, [j for j in (info.path(root, tip) or []) if j.moving], opts, src)
-    joints = [j for j in (info.path(info.root, tip) or []) if j.moving and j.name not in locked]
+    joints = [j for j in (info.path(info.root, tip) or []) if j.moving and j.name not in locked and not j.mimic]
     if not joints:
         raise RobotSpecError(f"no free joint between {root!r} and {tip!r}", src, "--frame")
     if len(joints) > MAX_CHAIN_JOINTS:
@@ -641,7 +646,7 @@ def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> Ini
     else:
         rotor = _srdf_rotor(p.urdf, opts, p.info, [j.name for j in p.joints])
     acts = _actuators(p.joints, rotor.armature, src)
-    model, _, minfo = urdf_model(p.data, src, {k: v for k, (v, _) in p.locked.items()}, src, repair=opts.repair_inertia)
+    model, _, minfo, mimic = urdf_model(p.data, src, {k: v for k, (v, _) in p.locked.items()}, src, repair=opts.repair_inertia)
     task = _task(model, resolve_frame(model, opts.frame, None, src), len(p.joints))
     samples = opts.samples or default_samples(len(p.joints), len(task[0]))
     to = _target(opts, p.info, p.urdf)
@@ -664,8 +669,22 @@ def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> Ini
         f"{','.join(task[0])}, {samples} configurations"
     )
     warnings = minfo.warnings + ((rotor.warning,) if rotor.warning else ())
-    notes = (derived.notes if derived else ()) + p.notes + minfo.notes
+    notes = (derived.notes if derived else ()) + p.notes + minfo.notes + _mimic_notes(mimic, rotor)
     return InitResult(to, summary, chain_lines(p.root, str(opts.frame), p.joints), notes, warnings)
+
+
+def _mimic_notes(mimic: Mimic | None, rotor: Rotor) -> tuple[str, ...]:
+    """One line per coupled follower, and one per follower whose SRDF rotor is left out (its
+    motion is its leader's: one actuator per independent joint)."""
+    if mimic is None:
+        return ()
+    left = [
+        f"joint {f.name}: its SRDF rotor (armature {rotor.armature[f.name]:g}) is not modelled: one actuator per "
+        "independent joint"
+        for f in mimic.followers
+        if rotor.armature.get(f.name, 0.0) > 0
+    ]
+    return mimic.notes + tuple(left)
 
 
 def _document(

@@ -81,17 +81,18 @@ class RobotSpec:
     def build(self) -> Robot:
         """The :class:`Robot`: Pinocchio model from the URDF text (read and checked as on the
         client, :func:`pipeline.model.robot.urdf_model`), payload added."""
+        from pipeline.model.mimic import dof_joint_ids
         from pipeline.model.robot import urdf_model, with_payload
         from pipeline.model.urdf_load import resolve_frame
 
         desc = self.description
-        model, _, info = urdf_model(
+        model, _, info, mimic = urdf_model(
             desc.xml, str(desc.file), dict(self.locked_joints), self.source, repair=self.repair_inertia
         )
         frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
             model = with_payload(model, frame_id, self.payload, self.source)
-        names = list(model.names)[1:]
+        names = [model.names[j] for j in dof_joint_ids(model)]
         return Robot(
             name=self.name,
             model=model,
@@ -107,6 +108,7 @@ class RobotSpec:
             locked_joints=self.locked_joints,
             frame_type=self.frame_type,
             continuous_joints=tuple(j for j in names if j in info.continuous),
+            mimic=mimic,
         )
 
 

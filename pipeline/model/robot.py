@@ -38,6 +38,9 @@ Units: m, kg, kg·m², rad, N·m, rad/s (SI). The task has m <= n rows (n joints
 seeds' non-redundant case; m < n (a redundant arm such as the Panda, or a position-only task) is
 handled by :mod:`pipeline.dce.facets`, whose work grows as C(n, m − 1): beyond
 ``MAX_FACET_SUBSETS`` subsets the spec is refused.
+
+``<mimic>`` followers on the chain (q_f = a · q_L + b) are modelled by reduced coordinates
+(:mod:`pipeline.model.mimic`): n counts the independent joints only, one actuator each.
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
 from pipeline.model.description import Description, derived_description, urdf_description
 from pipeline.model.fields import unknown_key
+from pipeline.model.mimic import Mimic, couple, dof_joint_ids
 from pipeline.model.urdf_inertia import judge_defects
 from pipeline.model.urdf_load import MAX_MASS, UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
 from pipeline.model.urdf_tree import read_urdf_bytes
@@ -127,6 +131,10 @@ class Robot:
             a repaired inertia).
         notes: facts for the manifest (an invalid inertia the chain cannot feel, ignored).
         repair_inertia: ``robot.repair_inertia``: invalid inertia tensors repaired.
+        mimic: the reduction of the free ``<mimic>`` followers (:mod:`pipeline.model.mimic`), or
+            None: ``model`` is then Pinocchio's mimic model, whose n = nv coordinates are the
+            independent joints (:attr:`joint_names`); the followers are joints of the model
+            without degrees of freedom.
     """
 
     name: str
@@ -149,6 +157,13 @@ class Robot:
     payload: Payload | None = None  # the [robot.payload] table, already in ``model``
     notes: tuple[str, ...] = ()
     repair_inertia: bool = False
+    mimic: Mimic | None = None
+
+    @property
+    def dof_joints(self) -> list[int]:
+        """(n,) Pinocchio joint ids of the independent joints, in the order of the coordinates
+        (every joint of the model but the ``<mimic>`` followers)."""
+        return dof_joint_ids(self.model)
 
     @property
     def prismatic(self) -> tuple[bool, ...]:
@@ -156,7 +171,7 @@ class Robot:
         return tuple(
             self.model.joints[j].shortname().startswith(("JointModelP", "JointModelPrismatic"))
             and not self.model.joints[j].shortname().startswith("JointModelPlanar")
-            for j in range(1, self.model.njoints)
+            for j in self.dof_joints
         )
 
     @property
@@ -206,7 +221,8 @@ class Robot:
 
     @property
     def joint_names(self) -> list[str]:
-        return list(self.model.names)[1:]
+        """(n,) names of the independent joints, the columns q1..qn (followers excluded)."""
+        return [self.model.names[j] for j in self.dof_joints]
 
     @property
     def lower(self) -> np.ndarray:
@@ -242,15 +258,15 @@ class Robot:
     def model_for(self, actuators: ActuatorSet) -> pin.Model:
         """The link model with each motor's mass added (seed 001 eq. 7–9).
 
-        Motor i (driving joint i) is taken as a point mass on the parent body of joint i, at the
-        joint origin; a motor on the fixed base changes nothing. With all masses zero (the
+        Motor i (driving independent joint i, :attr:`dof_joints`) is taken as a point mass on the
+        parent body of joint i, at the joint origin; a motor on the fixed base changes nothing. With all masses zero (the
         seed's PUMA model) this is :attr:`model` itself.
         """
         masses = actuators.mass
         if not np.any(masses > 0):
             return self.model
         model = self.model.copy()
-        for i, m in enumerate(masses, start=1):
+        for i, m in zip(self.dof_joints, masses, strict=True):
             parent = model.parents[i]
             if m > 0 and parent > 0:
                 point = pin.Inertia(float(m), np.zeros(3), np.zeros((3, 3)))
@@ -448,7 +464,7 @@ def robot_from_table(t: Any, path: Path) -> Robot:
     repair = t.get("repair_inertia", False)
     if not isinstance(repair, bool):
         raise RobotSpecError("expected true or false", src, "robot.repair_inertia")
-    model, locked, info = urdf_model(desc.xml, str(desc.file), t.get("locked_joints", {}), src, repair=repair)
+    model, locked, info, mimic = urdf_model(desc.xml, str(desc.file), t.get("locked_joints", {}), src, repair=repair)
     frame = t.get("frame")
     frame_id = resolve_frame(model, frame, t.get("frame_type"), src)
     rows = _task_rows(t.get("task"), model.nv, src)
@@ -463,7 +479,7 @@ def robot_from_table(t: Any, path: Path) -> Robot:
     payload = parse_payload(t["payload"], src) if "payload" in t else None
     if payload is not None:
         model = with_payload(model, frame_id, payload, src)
-    names = list(model.names)[1:]
+    names = [model.names[j] for j in dof_joint_ids(model)]
     effort, velocity = _joint_limits(info, described, names)
     return Robot(
         name=str(name),
@@ -484,8 +500,9 @@ def robot_from_table(t: Any, path: Path) -> Robot:
         urdf_velocity=velocity,
         warnings=info.warnings,
         payload=payload,
-        notes=info.notes + described.notes + _armature_note(described, names),
+        notes=info.notes + described.notes + _armature_note(described, names) + (mimic.notes if mimic else ()),
         repair_inertia=repair,
+        mimic=mimic,
     )
 
 
@@ -572,7 +589,7 @@ def _default_actuators(acts: object, model: pin.Model, *, catalog: Catalog | Non
 
 def _joints_hint(model: pin.Model) -> str:
     """Which joints the count is about, and how to leave one out (a gripper, another arm)."""
-    names = list(model.names)[1:]
+    names = [model.names[j] for j in dof_joint_ids(model)]
     return f" (one per joint: {', '.join(names)}; lock the others in robot.locked_joints, or use `dcmap init --urdf`)"
 
 
@@ -598,12 +615,14 @@ def _joint_limits(
 
 def urdf_model(
     xml: str | bytes, urdf_src: str, locked_spec: object, src: str, repair: bool = False
-) -> tuple[pin.Model, tuple[tuple[str, float], ...], UrdfInfo]:
+) -> tuple[pin.Model, tuple[tuple[str, float], ...], UrdfInfo, Mimic | None]:
     """The checked Pinocchio model of URDF text ``xml`` (named ``urdf_src`` in errors) with the
     joints of ``locked_spec`` ({name: value}, from spec file ``src``) locked; every joint left must
-    have one degree of freedom and mimic none, and the inertia defects the free joints can feel
-    are refused (the others are the returned info's ``notes``). ``repair``: invalid inertias
-    repaired (:func:`pipeline.model.urdf_inertia.repaired_inertia`)."""
+    have one degree of freedom, and the inertia defects the free joints can feel are refused (the
+    others are the returned info's ``notes``). Free ``<mimic>`` followers of free leaders are
+    coupled (:func:`pipeline.model.mimic.couple`: the model returned is then the mimic model, with
+    its :class:`~pipeline.model.mimic.Mimic`, else None). ``repair``: invalid inertias repaired
+    (:func:`pipeline.model.urdf_inertia.repaired_inertia`)."""
     info = parse_urdf(xml, urdf_src, repair=repair)
     spec = set(locked_spec) if isinstance(locked_spec, dict) else set()
     notes = judge_defects(info, {j.name for j in info.joints.values() if j.moving and j.name not in spec})
@@ -621,23 +640,24 @@ def urdf_model(
                 urdf_src,
                 f"joint {model.names[j]}",
             )
-    return model, locked, info
+    model, mimic = couple(model, info)
+    return model, locked, info, mimic
 
 
 def check_mimic(info: UrdfInfo, free: set[str], locked: dict[str, float], src: str) -> None:
-    """Refuse a ``<mimic>`` follower (q_f = a · q_leader + b) that is free (on the chain: its
-    coordinates would be coupled, which the DCE here do not model), or locked while its leader is
-    free, or locked at another value than a · q_leader + b."""
+    """Refuse a ``<mimic>`` follower (q_f = a · q_leader + b) that is free while its leader is
+    locked, or locked while its leader is free, or locked at another value than a · q_leader + b
+    (a free follower of a free leader is coupled: :func:`pipeline.model.mimic.couple`)."""
     for j in info.joints.values():
         if j.mimic is None:
             continue
         leader, a, b = j.mimic
         key = f"robot.locked_joints.{j.name}" if j.name in locked else f"joint {j.name}"
-        if j.name in free:
+        if j.name in free and leader in locked:
             raise RobotSpecError(
-                f"a <mimic> joint on the chain (q = {a:g} * q_{leader} + {b:g}): coupled joints are not modelled; "
-                "choose a --frame or --root that leaves it off the chain",
-                info.source,
+                f"free, but it mimics {leader}, locked at {locked[leader]!r}: lock it too, at "
+                f"{a:g} * {locked[leader]!r} + {b:g} = {a * locked[leader] + b!r}",
+                src,
                 key,
             )
         if j.name in locked and leader in free:

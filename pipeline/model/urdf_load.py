@@ -15,8 +15,9 @@ checked; each failure is one :class:`~pipeline.errors.RobotSpecError` line
   (:func:`pipeline.model.urdf_inertia.judge_defects`), or repaired on request;
 - before all of that (:mod:`pipeline.model.urdf_tree`): size, encoding, xacro elements, control
   characters in names, and a tree of links (no cycle, no self-parent, one root);
-- ``<mimic>`` joints: parsed (leader, multiplier, offset); one on the chain is refused
-  (:func:`pipeline.model.robot.check_mimic`);
+- ``<mimic>`` joints: parsed (leader, multiplier, offset); a free follower of a free leader is
+  coupled by reduced coordinates (:mod:`pipeline.model.mimic`), the other cases are checked by
+  :func:`pipeline.model.robot.check_mimic`;
 - joints: a known type; the axis finite and nonzero (a non-unit axis is normalised, with a
   warning); ``<limit>`` effort and velocity finite and >= 0, position limits finite with
   lower <= upper on revolute and prismatic joints (continuous joints have none, which is fine);
