@@ -88,15 +88,25 @@ def _num_text(x: Any) -> str:
     return " ".join(f"{v:.12g}" for v in np.ravel(np.asarray(x, dtype=float)))
 
 
+def _joint_text(jm: Any) -> str:
+    """A joint's type; a ``<mimic>`` follower's with its multiplier and offset (its leader is the
+    joint whose coordinate it shares: the limits item of the signature)."""
+    name = jm.shortname()
+    if name != "JointModelMimic":
+        return name
+    e = jm.extract()
+    return f"{name}({_num_text([e.scaling, e.offset])}, q{jm.idx_q + 1})"
+
+
 def model_signature(robot: Any) -> dict[str, str]:
     """What makes a robot model (``robot``: a :class:`pipeline.model.robot.Robot`), item by item:
-    ``joints`` (names and types), per joint its ``limits`` (lower, upper [rad or m], speed, effort)
+    ``joints`` (names and types; a ``<mimic>`` follower with its coupling), per joint its ``limits`` (lower, upper [rad or m], speed, effort)
     and ``placement``, per link its ``inertia`` (mass [kg], centre of mass [m], inertia [kg·m²]),
     the operational ``frame`` and the ``task rows``. Two runs' signatures are compared item by item
     (:func:`model_differences`)."""
     m = robot.model
     names = list(m.names)[1:]
-    sig = {"joints": " ".join(f"{n}:{m.joints[i + 1].shortname()}" for i, n in enumerate(names))}
+    sig = {"joints": " ".join(f"{n}:{_joint_text(m.joints[i + 1])}" for i, n in enumerate(names))}
     for i, n in enumerate(names, start=1):
         idx = m.joints[i].idx_q
         lim = [m.lowerPositionLimit[idx], m.upperPositionLimit[idx], m.velocityLimit[idx], m.effortLimit[idx]]

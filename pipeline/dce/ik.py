@@ -48,6 +48,7 @@ import pinocchio as pin
 from pipeline.dce import rigid
 from pipeline.dce.ik_pose import pose_error
 from pipeline.errors import RobotSpecError
+from pipeline.model.mimic import no_ik
 from pipeline.model.robot import Robot
 
 #: Pose tolerances: position [m] and rotation angle [rad].
@@ -81,6 +82,9 @@ class Kinematics:
 
     @classmethod
     def of(cls, robot: Robot) -> Kinematics:
+        why = no_ik(robot.mimic)
+        if why is not None:
+            raise RobotSpecError(why, robot.source, "robot")
         tree = rigid.tree_of(robot.model, robot.frame_id)
         if tree is None:
             raise RobotSpecError("IK needs a chain of one-DoF revolute/prismatic joints", robot.name, "robot")

@@ -49,6 +49,7 @@ from pipeline.model.collision_geometry import (
 from pipeline.model.fields import integer, is_number, table
 from pipeline.model.grid import Grid, grid_from_table
 from pipeline.model.levels import POINT_FIELDS, Level, PayloadCapacity, PayloadGeometry, PerformancePoint
+from pipeline.model.mimic import no_ik
 from pipeline.model.place import PlaceSpace, place_from_table
 from pipeline.model.robot import Robot, read_toml, robot_from_table, spec_path
 from pipeline.model.scene import Scene, scene_from_tables
@@ -370,6 +371,9 @@ def _grid(raw: dict, rob: Robot, path: Path) -> Grid:
         return grid_from_table(gt, rob.n, rob.lower, rob.upper, src, path.parent)
     from pipeline.model.taskgrid import for_task
 
+    why = no_ik(rob.mimic)
+    if why is not None:
+        raise ConfigError(why, src, "grid.kind")
     return for_task(task_grid_from_table(gt, rob.n, src, path.parent), gt, rob.task_rows, src)
 
 

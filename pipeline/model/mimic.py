@@ -204,3 +204,15 @@ def reduce_terms(
     dj_r = None if dj is None else np.einsum("Nxbc,bj,ci->Nxji", dj, S, S, optimize=True)
     return M_r, g_r, J_r, gam_r, dj_r
 
+
+def no_ik(mimic: Mimic | None) -> str | None:
+    """Why the IK (task-space grids, ``place``) refuses an arm with mimic followers, or None: its
+    solvers work on independent joints with a numpy tree of its own, which has no coupling."""
+    if mimic is None:
+        return None
+    f = mimic.followers[0]
+    return (
+        f"the IK of task-space maps does not model <mimic> joints (joint {f.name} follows {f.leader}): map the "
+        "joint space instead (a [grid] of joint ranges)"
+    )
+

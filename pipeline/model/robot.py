@@ -225,6 +225,17 @@ class Robot:
         return [self.model.names[j] for j in self.dof_joints]
 
     @property
+    def posed_joint_names(self) -> list[str]:
+        """The names of every joint of the model, the ``<mimic>`` followers included, in model
+        order: the joints a recording poses (:meth:`posed`); :attr:`joint_names` without followers."""
+        return list(self.model.names)[1:]
+
+    def posed(self, q: np.ndarray) -> np.ndarray:
+        """(N, len(posed_joint_names)) the value [rad or m] of every joint of the model at q (N, n):
+        q itself, or S q + c with followers (:mod:`pipeline.model.mimic`)."""
+        return q if self.mimic is None else self.mimic.expand(q)
+
+    @property
     def lower(self) -> np.ndarray:
         return np.asarray(self.model.lowerPositionLimit, dtype=float)
 

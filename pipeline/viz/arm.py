@@ -229,7 +229,8 @@ def log_poses(
     """Per configuration: one ``Transform3D`` row per actuated joint at ``config`` = config_ids[k].
 
     Args:
-        joint_names: (n,) URDF names of the actuated joints, in the order of the columns of ``q``.
+        joint_names: URDF names of the posed joints (the actuated ones and any ``<mimic>`` follower:
+            :attr:`pipeline.model.robot.Robot.posed_joint_names`), in the order of the columns of ``q``.
         config_ids: (N,) int, the ``config`` timeline values.
         q: (N, n) joint angles [rad] (prismatic joints: [m]).
         index: another timeline instead (a list of ``rr.TimeColumn`` of N values, e.g. a

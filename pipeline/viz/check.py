@@ -68,7 +68,7 @@ def check_figure(res: TrajectoryCheck, path: Path) -> list[Path]:
 
 
 def _joint_origins(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """(N, n, 3) world positions [m] of the joint origins (Pinocchio forward kinematics)."""
+    """(N, n, 3) world positions [m] of the independent joints' origins (Pinocchio forward kinematics)."""
     import pinocchio as pin
 
     model = robot.model
@@ -76,7 +76,7 @@ def _joint_origins(robot: Robot, q: np.ndarray) -> np.ndarray:
     out = np.empty((len(q), robot.n, 3))
     for k, qk in enumerate(q):
         pin.forwardKinematics(model, data, qk)
-        out[k] = [data.oMi[i].translation for i in range(1, model.njoints)]
+        out[k] = [data.oMi[i].translation for i in robot.dof_joints]
     return out
 
 
@@ -98,7 +98,7 @@ def check_recording(res: TrajectoryCheck, path: Path) -> Path:
             raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
         idx = [rr.TimeColumn("t", duration=s.t)]
         log_geometry(rec, arm)
-        log_poses(rec, arm, robot.joint_names, None, s.q, index=idx)
+        log_poses(rec, arm, robot.posed_joint_names, None, robot.posed(s.q), index=idx)
         for c in res.sets:
             name, m = c.actuators.name, margins(c)
             for j in range(robot.n):

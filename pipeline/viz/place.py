@@ -111,7 +111,7 @@ def place_recording(run: PlaceRun, path: Path) -> Path:
             rec.log("robot", rr.Transform3D(translation=b[:3], rotation=rr.RotationAxisAngle([0, 0, 1], radians=b[3])),
                     static=True)  # fmt: skip
             idx = [rr.TimeColumn("task_pose", sequence=np.arange(run.task.size))]
-            log_poses(rec, arm, rob.joint_names, None, res.best_q, index=idx)
+            log_poses(rec, arm, rob.posed_joint_names, None, rob.posed(res.best_q), index=idx)
         finish_recording(rec, path)
     return path
 

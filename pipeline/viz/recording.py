@@ -350,7 +350,7 @@ def log_configs(stream: Stream, plan: RecordPlan, ids: np.ndarray) -> None:
     (:func:`log_block`)."""
     from pipeline.jobs import progress
 
-    stream.entities.update(["robot/op_point", *[f"robot/joints/{j}" for j in plan.robot.joint_names]])
+    stream.entities.update(["robot/op_point", *[f"robot/joints/{j}" for j in plan.robot.posed_joint_names]])
     for s in plan.sets:
         stream.entities.update(f"robot/worst/{s}/{name}" for name, *_ in plan.worst)
         stream.entities.update(f"timeseries/{k}/{s}" for k in series_names(plan.angular))
@@ -397,7 +397,9 @@ def log_block(stream: Stream, plan: RecordPlan, cb: pl.DataFrame, segs: pl.DataF
 
     t = cb["config_id"].to_numpy()
     if si == 0:
-        log_poses(stream.rec, plan.arm, plan.robot.joint_names, t, cb.select(plan.qcols).to_numpy())
+        log_poses(
+            stream.rec, plan.arm, plan.robot.posed_joint_names, t, plan.robot.posed(cb.select(plan.qcols).to_numpy())
+        )
         op = cb.select(OP_COLUMNS).to_numpy()
         stream.send(
             "robot/op_point",

@@ -158,7 +158,7 @@ def record_voxels(
         ids = q["voxel_id"].to_numpy()
         if len(ids):
             idx = [rr.TimeColumn("voxel", sequence=ids)]
-            log_poses(rec, arm, rob.joint_names, None, q.select(qcols).to_numpy(), index=idx)
+            log_poses(rec, arm, rob.posed_joint_names, None, rob.posed(q.select(qcols).to_numpy()), index=idx)
             rec.send_columns(
                 "selected_voxel",
                 indexes=idx,

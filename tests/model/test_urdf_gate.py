@@ -229,15 +229,32 @@ def test_mimic_follower_off_the_chain_is_locked_with_its_leader(tmp_path):
         load_config("x", bad)
 
 
-def test_mimic_joint_on_the_chain_is_refused(tmp_path):
-    refused(init_argv(tmp_path, _mimic_planar3(True)), "joint joint3: a <mimic> joint on the chain")
-    assert not (tmp_path / "arm.toml").exists()
+def test_mimic_joint_on_the_chain_is_coupled_to_its_leader(tmp_path):
+    """joint3 follows joint2 on the chain: two actuators (joint1, joint2), the follower named in a
+    note; the model behind it is tested in tests/dce/test_mimic_reduction.py."""
+    code, out, err = run_cli(init_argv(tmp_path, _mimic_planar3(True)))
+    assert code == 0, err
+    assert "joint joint3 follows joint2: q = 1*q_joint2 + 0, reduced" in err
+    robot = tomllib.loads((tmp_path / "arm.toml").read_text())["robot"]
+    assert len(robot["actuators"]) == 2 and len(robot["gear_ratios"]) == 2
+    assert "joint3" not in robot.get("locked_joints", {})
 
 
-def test_locked_follower_of_a_free_leader_is_refused(tmp_path):
-    """The frame at finger_a's link: finger_a is on the chain, its follower finger_b is off it."""
+def test_follower_off_the_chain_of_a_free_leader_is_coupled_and_its_lock_refused(tmp_path):
+    """The frame at finger_a's link: finger_a is on the chain, its follower finger_b is off it and
+    moves with it (init leaves it free, coupled); a spec locking finger_b while finger_a is free is
+    refused in one line."""
     argv = [("fa" if a == "tip" else a) for a in init_argv(tmp_path, _mimic_planar3(False))]
-    refused(argv, "finger_b", "mimics the free joint finger_a")
+    code, _, err = run_cli(argv)
+    assert code == 0, err
+    assert "joint finger_b follows finger_a" in err
+    text = (tmp_path / "arm.toml").read_text()
+    assert "finger_b" not in tomllib.loads(text)["robot"].get("locked_joints", {})
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("\n[robot]\n", "\n[robot]\nlocked_joints = { finger_b = 0.0 }\n", 1))
+    assert bad.read_text() != text
+    with pytest.raises(Exception, match=r"locked_joints.finger_b: locked, but it mimics the free joint finger_a"):
+        load_config("x", bad)
 
 
 def _xacro_arm(tmp: Path) -> Path:
