@@ -248,7 +248,7 @@ def _locked(info: UrdfInfo, chain: list[UrdfJoint], opts: InitOptions, src: str)
         _user_lock(info, name, value, src)
         out[name] = (value, "--lock")
     for j in info.joints.values():
-        if j.mimic and j.mimic[0] in out:
+        if j.mimic and j.moving and j.mimic[0] in out:
             leader, a, b = j.mimic
             where = out[j.name][1].split(";")[0] if j.name in out else "on the chain"
             out[j.name] = (a * out[leader][0] + b, f"{where}; mimics {leader}: {a:g} * q + {b:g}")
