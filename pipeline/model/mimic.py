@@ -88,10 +88,9 @@ class Mimic:
 
 
 def _refuse_kind(j: UrdfJoint, leader: UrdfJoint, info: UrdfInfo) -> None:
-    """One line unless a follower ``j`` and its ``leader`` are one-DoF joints of the mimic kinds."""
-    key = f"joint {j.name}"
-    if leader.mimic is not None:
-        raise RobotSpecError(f"mimics {leader.name}, itself a follower: a follower of a follower", info.source, key)
+    """One line unless a follower ``j`` and its ``leader`` are one-DoF joints of the mimic kinds
+    and the multiplier is not 0."""
+    key = f"joint {j.name}"  # a follower of a follower: refused by pipeline.model.urdf_load.parse_urdf
     if j.kind not in MIMIC_KINDS or leader.kind not in MIMIC_KINDS:
         raise RobotSpecError(
             f"a <mimic> between a {j.kind} follower and a {leader.kind} leader: only {', '.join(MIMIC_KINDS)} "

@@ -1,0 +1,106 @@
+"""Small arms with ``<mimic>`` joints on the chain, and their reduction rebuilt from the URDF text
+alone (xml.etree), independently of :mod:`pipeline.model.mimic`.
+
+- :func:`planar_mimic_urdf`: a planar 3-link arm in the vertical x-z plane (axes along y, gravity
+  along −z) whose joint3 follows joint2, q3 = 0.5 q2 + 0.1;
+- :func:`slide_mimic_urdf`: a spatial 4-joint arm (z, y, slide along x, y) whose slide ``j3``
+  follows ``j2``, q3 = 0.05 q2 + 0.02 [m per rad, m]: a prismatic follower of a revolute leader.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+
+def _link(name: str, length: float, mass: float) -> str:
+    return (
+        f'<link name="{name}"><inertial><origin xyz="{length / 2} 0.01 0.02" rpy="0.1 0.2 0.3"/>'
+        f'<mass value="{mass}"/><inertia ixx="0.011" iyy="0.023" izz="0.031" ixy="0.001" ixz="-0.002" '
+        'iyz="0.0015"/></inertial></link>'
+    )
+
+
+def _joint(name: str, parent: str, child: str, x: float, axis: str, kind: str = "revolute", extra: str = "") -> str:
+    lim = '<limit lower="-0.2" upper="0.3" effort="300" velocity="0.5"/>' if kind == "prismatic" else (
+        '<limit lower="-2.5" upper="2.5" effort="40" velocity="2"/>'
+    )
+    return (
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="{x} 0 0" rpy="0 0 0"/><axis xyz="{axis}"/>{lim}{extra}</joint>'
+    )
+
+
+def _tip(parent: str, x: float) -> str:
+    return (
+        f'<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="{parent}"/><child link="tip"/>'
+        f'<origin xyz="{x} 0 0"/></joint>'
+    )
+
+
+def planar_mimic_urdf() -> str:
+    """Planar 3-link arm, joint3 follows joint2: q3 = 0.5 q2 + 0.1 (module docstring)."""
+    mimic = '<mimic joint="joint2" multiplier="0.5" offset="0.1"/>'
+    return (
+        '<robot name="mimic3"><link name="base"/>'
+        + _link("link1", 0.6, 2.0)
+        + _link("link2", 0.5, 1.5)
+        + _link("link3", 0.4, 1.0)
+        + _joint("joint1", "base", "link1", 0.0, "0 1 0")
+        + _joint("joint2", "link1", "link2", 0.6, "0 1 0")
+        + _joint("joint3", "link2", "link3", 0.5, "0 1 0", extra=mimic)
+        + _tip("link3", 0.4)
+        + "</robot>"
+    )
+
+
+def slide_mimic_urdf() -> str:
+    """Spatial 4-joint arm whose slide j3 follows j2: q3 = 0.05 q2 + 0.02 (module docstring)."""
+    mimic = '<mimic joint="j2" multiplier="0.05" offset="0.02"/>'
+    return (
+        '<robot name="slide4"><link name="base"/>'
+        + _link("l1", 0.3, 3.0)
+        + _link("l2", 0.5, 2.0)
+        + _link("l3", 0.2, 0.8)
+        + _link("l4", 0.4, 1.2)
+        + _joint("j1", "base", "l1", 0.0, "0 0 1")
+        + _joint("j2", "l1", "l2", 0.3, "0 1 0")
+        + _joint("j3", "l2", "l3", 0.5, "1 0 0", kind="prismatic", extra=mimic)
+        + _joint("j4", "l3", "l4", 0.2, "0 1 0")
+        + _tip("l4", 0.4)
+        + "</robot>"
+    )
+
+
+def spec_text(urdf: Path, task: list[str], n: int, rotor: float = 0.0) -> str:
+    """A ``[robot]`` spec of ``urdf`` (frame ``tip``) with n joint-side drives of 40 N·m, 2 rad/s."""
+    acts = ", ".join(
+        f'{{name = "a{i}", peak_torque = 40.0, max_speed = 2.0, rotor_inertia = {rotor}, speed_torque = "flat"}}'
+        for i in range(n)
+    )
+    tasks = ", ".join(f'"{t}"' for t in task)
+    return (
+        f'[robot]\nname = "{urdf.stem}"\nurdf = "{urdf}"\nframe = "tip"\ntask = [{tasks}]\n'
+        f"gear_ratios = [{', '.join(['1.0'] * n)}]\nactuators = [{acts}]\n"
+    )
+
+
+def selection(xml: str, names: list[str], independent: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """S (len(names), len(independent)) and c with q = S q_r + c, from the ``<mimic>`` elements of
+    the URDF text: ``names`` the rows (the full model's joints in its order), ``independent`` the
+    columns."""
+    S, c = np.zeros((len(names), len(independent))), np.zeros(len(names))
+    for el in ET.fromstring(xml).iter("joint"):
+        name = el.get("name")
+        if name not in names:
+            continue
+        row = names.index(name)
+        m = el.find("mimic")
+        if m is None:
+            S[row, independent.index(name)] = 1.0
+        else:
+            S[row, independent.index(m.get("joint"))] = float(m.get("multiplier", "1"))
+            c[row] = float(m.get("offset", "0"))
+    return S, c
