@@ -100,7 +100,8 @@ def _joint_text(jm: Any) -> str:
 
 def model_signature(robot: Any) -> dict[str, str]:
     """What makes a robot model (``robot``: a :class:`pipeline.model.robot.Robot`), item by item:
-    ``joints`` (names and types; a ``<mimic>`` follower with its coupling), per joint its ``limits`` (lower, upper [rad or m], speed, effort)
+    ``joints`` (names and types; a ``<mimic>`` follower with its coupling), per joint its
+    ``limits`` (lower, upper [rad or m], speed, effort)
     and ``placement``, per link its ``inertia`` (mass [kg], centre of mass [m], inertia [kg·m²]),
     the operational ``frame`` and the ``task rows``. Two runs' signatures are compared item by item
     (:func:`model_differences`)."""

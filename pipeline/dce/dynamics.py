@@ -184,7 +184,9 @@ def _numpy_tree(robot: Robot, actuators: ActuatorSet, engine: str) -> rigid.Tree
     (an InputError when ``engine="numpy"`` asked for it)."""
     if engine == "pinocchio":
         return None
-    tree = rigid.tree_of(robot.model, robot.frame_id, lambda _: _engine_model(robot, actuators), actuators.mass.tobytes())
+    tree = rigid.tree_of(
+        robot.model, robot.frame_id, lambda _: _engine_model(robot, actuators), actuators.mass.tobytes()
+    )
     if tree is None and engine == "numpy":
         raise InputError(
             f"{robot.name}: the numpy engine covers one-DoF revolute/prismatic joints with fixed axes only; "

@@ -646,7 +646,9 @@ def write_urdf_starter(opts: InitOptions, derived: Derived | None = None) -> Ini
     else:
         rotor = _srdf_rotor(p.urdf, opts, p.info, [j.name for j in p.joints])
     acts = _actuators(p.joints, rotor.armature, src)
-    model, _, minfo, mimic = urdf_model(p.data, src, {k: v for k, (v, _) in p.locked.items()}, src, repair=opts.repair_inertia)
+    model, _, minfo, mimic = urdf_model(
+        p.data, src, {k: v for k, (v, _) in p.locked.items()}, src, repair=opts.repair_inertia
+    )
     task = _task(model, resolve_frame(model, opts.frame, None, src), len(p.joints))
     samples = opts.samples or default_samples(len(p.joints), len(task[0]))
     to = _target(opts, p.info, p.urdf)

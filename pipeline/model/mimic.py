@@ -39,9 +39,6 @@ import pinocchio as pin
 from pipeline.errors import RobotSpecError
 from pipeline.model.urdf_load import UrdfInfo, UrdfJoint
 
-#: Joint types a follower (and its leader) may have.
-MIMIC_KINDS = ("revolute", "continuous", "prismatic")
-
 
 @dataclass(frozen=True)
 class Follower:
@@ -87,20 +84,16 @@ class Mimic:
         return tuple(f.note() for f in self.followers)
 
 
-def _refuse_kind(j: UrdfJoint, leader: UrdfJoint, info: UrdfInfo) -> None:
-    """One line unless a follower ``j`` and its ``leader`` are one-DoF joints of the mimic kinds
-    and the multiplier is not 0."""
-    key = f"joint {j.name}"  # a follower of a follower: refused by pipeline.model.urdf_load.parse_urdf
-    if j.kind not in MIMIC_KINDS or leader.kind not in MIMIC_KINDS:
-        raise RobotSpecError(
-            f"a <mimic> between a {j.kind} follower and a {leader.kind} leader: only {', '.join(MIMIC_KINDS)} "
-            "joints can be coupled",
-            info.source,
-            key,
-        )
+def _refuse_zero(j: UrdfJoint, info: UrdfInfo) -> None:
+    """One line for a follower ``j`` with multiplier 0 (it does not move: lock it). The other
+    couplings are refused before: a follower of a follower by
+    :func:`pipeline.model.urdf_load.parse_urdf`, a multi-DoF follower on the chain by the one-DoF
+    rule of :func:`pipeline.model.robot.urdf_model` (both name the joint)."""
     assert j.mimic is not None
     if j.mimic[1] == 0:
-        raise RobotSpecError("a <mimic> multiplier 0: the joint does not move; lock it instead", info.source, key)
+        raise RobotSpecError(
+            "a <mimic> multiplier 0: the joint does not move; lock it instead", info.source, f"joint {j.name}"
+        )
 
 
 def _leader_range(j: UrdfJoint, leader: UrdfJoint, lo: float, hi: float, src: str) -> tuple[float, float]:
@@ -143,7 +136,7 @@ def couple(model: pin.Model, info: UrdfInfo) -> tuple[pin.Model, Mimic | None]:
     for j in followers:
         assert j.mimic is not None
         leader, a, b = j.mimic
-        _refuse_kind(j, info.joints[leader], info)
+        _refuse_zero(j, info)
         i = model.joints[model.getJointId(leader)].idx_q
         lo[i], hi[i] = _leader_range(j, info.joints[leader], float(lo[i]), float(hi[i]), info.source)
         out = pin.transformJointIntoMimic(out, out.getJointId(leader), out.getJointId(j.name), a, b)
@@ -214,4 +207,3 @@ def no_ik(mimic: Mimic | None) -> str | None:
         f"the IK of task-space maps does not model <mimic> joints (joint {f.name} follows {f.leader}): map the "
         "joint space instead (a [grid] of joint ranges)"
     )
-

@@ -270,8 +270,8 @@ class Robot:
         """The link model with each motor's mass added (seed 001 eq. 7–9).
 
         Motor i (driving independent joint i, :attr:`dof_joints`) is taken as a point mass on the
-        parent body of joint i, at the joint origin; a motor on the fixed base changes nothing. With all masses zero (the
-        seed's PUMA model) this is :attr:`model` itself.
+        parent body of joint i, at the joint origin; a motor on the fixed base changes nothing.
+        With all masses zero (the seed's PUMA model) this is :attr:`model` itself.
         """
         masses = actuators.mass
         if not np.any(masses > 0):

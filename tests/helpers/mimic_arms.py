@@ -24,8 +24,10 @@ def _link(name: str, length: float, mass: float) -> str:
 
 
 def _joint(name: str, parent: str, child: str, x: float, axis: str, kind: str = "revolute", extra: str = "") -> str:
-    lim = '<limit lower="-0.2" upper="0.3" effort="300" velocity="0.5"/>' if kind == "prismatic" else (
-        '<limit lower="-2.5" upper="2.5" effort="40" velocity="2"/>'
+    lim = (
+        '<limit lower="-0.2" upper="0.3" effort="300" velocity="0.5"/>'
+        if kind == "prismatic"
+        else ('<limit lower="-2.5" upper="2.5" effort="40" velocity="2"/>')
     )
     return (
         f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
