@@ -193,3 +193,33 @@ def test_a_free_follower_of_a_locked_leader_is_refused(tmp_path):
     spec.write_text(spec_text(urdf, ["x"], 1).replace("[robot]\n", "[robot]\nlocked_joints = { joint2 = 0.4 }\n"))
     with pytest.raises(RobotSpecError, match=r"joint3: free, but it mimics joint2, locked at 0.4: lock it too, at "):
         load_robot(spec)
+
+
+def test_collision_shapes_ride_on_the_followers_link(tmp_path):
+    """A box on link3 (carried by the follower joint3) and one on link1: their world poses from
+    the robot's collision model equal the full model's link placements at S q_r + c times the
+    box origin, and coal's check runs on the reduced coordinates."""
+    from pipeline.dce.collision import check_collisions, shape_poses
+    from pipeline.model.collision_geometry import collision_of
+    from pipeline.model.scene import Scene
+
+    box = '<collision><origin xyz="0.2 0 0"/><geometry><box size="0.4 0.05 0.05"/></geometry></collision></link>'
+    text = planar_mimic_urdf()
+    for link in ("link1", "link3"):
+        head, tail = text.split(f'<link name="{link}">', 1)
+        body, rest = tail.split("</link>", 1)
+        text = head + f'<link name="{link}">' + body + box + rest
+    robot = _robot(tmp_path, "planar", text)
+    cm = collision_of(robot, Scene())
+    assert cm is not None and [s.name for s in cm.shapes] == ["link1", "link3"]
+    full = pin.buildModelFromXML(text)
+    S, c = selection(text, list(full.names)[1:], ARMS["planar"][2])
+    q = np.random.default_rng(8).uniform(-2.0, 2.0, size=(6, 2))
+    W = shape_poses(cm, robot.model, q)
+    data, offset = full.createData(), pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0]))
+    for k in range(len(q)):
+        pin.framesForwardKinematics(full, data, S @ q[k] + c)
+        for s, link in enumerate(("link1", "link3")):
+            ref = (data.oMf[full.getFrameId(link)] * offset).homogeneous
+            assert_close(W[k, s], ref, floor=1)
+    assert check_collisions(cm, robot.model, q).colliding.shape == (6,)
