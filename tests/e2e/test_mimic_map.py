@@ -125,3 +125,29 @@ def test_a_task_space_grid_is_refused_in_one_line(arm):
     line = one_line_refusal(run_cli(["map", task, "--out", tmp / "task_out", "--scheduler", "sync"]))
     assert "grid.kind" in line and "does not model <mimic> joints (joint joint3 follows joint2)" in line
     assert not (tmp / "task_out").exists()
+
+
+def test_init_leaves_out_the_followers_srdf_rotor_with_a_note(tmp_path):
+    urdf, srdf, to = tmp_path / "arm.urdf", tmp_path / "arm.srdf", tmp_path / "arm.toml"
+    urdf.write_text(planar_mimic_urdf())
+    srdf.write_text(
+        '<robot name="mimic3"><rotor_params>'
+        + "".join(f'<joint name="{j}" mass="2e-5" gear_ratio="100."/>' for j in ("joint1", "joint2", "joint3"))
+        + "</rotor_params></robot>"
+    )
+    text = _ok(["init", "--urdf", urdf, "--frame", "tip", "--to", to, "--samples", "20", "--srdf", srdf])
+    assert "joint joint3: its SRDF rotor (armature 0.2) is not modelled" in text
+    acts = tomllib.loads(to.read_text())["robot"]["actuators"]
+    assert [a["rotor_inertia"] for a in acts] == pytest.approx([2e-5 * 100**2] * 2, rel=1e-12)
+
+
+def test_init_locks_a_follower_on_the_chain_whose_leader_is_above_the_root(tmp_path):
+    """joint3 mimics joint1; with --root link1, joint1 is above the root, locked at 0, so joint3 is
+    locked at 0.5 * 0 + 0.1 and the chain is joint2 alone."""
+    urdf, to = tmp_path / "arm.urdf", tmp_path / "arm.toml"
+    urdf.write_text(planar_mimic_urdf().replace('<mimic joint="joint2"', '<mimic joint="joint1"'))
+    text = _ok(["init", "--urdf", urdf, "--frame", "tip", "--root", "link1", "--to", to, "--samples", "20"])
+    assert "chain link1 -> tip: 1 joints" in text
+    robot = tomllib.loads(to.read_text())["robot"]
+    assert robot["locked_joints"] == {"joint1": 0.0, "joint3": pytest.approx(0.1, abs=1e-15)}
+    assert len(robot["actuators"]) == 1
