@@ -32,6 +32,7 @@ FORBIDDEN = {
 MODULES = {
     "pipeline.model": [
         "robot",
+        "mimic",
         "urdf",
         "urdf_load",
         "urdf_tree",
