@@ -42,38 +42,34 @@ def _tip(parent: str, x: float) -> str:
     )
 
 
+def _urdf(name: str, links: list[tuple[str, float, float]], joints: list[str], tip: tuple[str, float]) -> str:
+    """A URDF of a base link, ``links`` (name, length [m], mass [kg]), ``joints`` and a tip frame."""
+    body = "".join(_link(*link) for link in links) + "".join(joints)
+    return f'<robot name="{name}"><link name="base"/>{body}{_tip(*tip)}</robot>'
+
+
 def planar_mimic_urdf() -> str:
     """Planar 3-link arm, joint3 follows joint2: q3 = 0.5 q2 + 0.1 (module docstring)."""
     mimic = '<mimic joint="joint2" multiplier="0.5" offset="0.1"/>'
-    return (
-        '<robot name="mimic3"><link name="base"/>'
-        + _link("link1", 0.6, 2.0)
-        + _link("link2", 0.5, 1.5)
-        + _link("link3", 0.4, 1.0)
-        + _joint("joint1", "base", "link1", 0.0, "0 1 0")
-        + _joint("joint2", "link1", "link2", 0.6, "0 1 0")
-        + _joint("joint3", "link2", "link3", 0.5, "0 1 0", extra=mimic)
-        + _tip("link3", 0.4)
-        + "</robot>"
-    )
+    joints = [
+        _joint("joint1", "base", "link1", 0.0, "0 1 0"),
+        _joint("joint2", "link1", "link2", 0.6, "0 1 0"),
+        _joint("joint3", "link2", "link3", 0.5, "0 1 0", extra=mimic),
+    ]
+    return _urdf("mimic3", [("link1", 0.6, 2.0), ("link2", 0.5, 1.5), ("link3", 0.4, 1.0)], joints, ("link3", 0.4))
 
 
 def slide_mimic_urdf() -> str:
     """Spatial 4-joint arm whose slide j3 follows j2: q3 = 0.05 q2 + 0.02 (module docstring)."""
     mimic = '<mimic joint="j2" multiplier="0.05" offset="0.02"/>'
-    return (
-        '<robot name="slide4"><link name="base"/>'
-        + _link("l1", 0.3, 3.0)
-        + _link("l2", 0.5, 2.0)
-        + _link("l3", 0.2, 0.8)
-        + _link("l4", 0.4, 1.2)
-        + _joint("j1", "base", "l1", 0.0, "0 0 1")
-        + _joint("j2", "l1", "l2", 0.3, "0 1 0")
-        + _joint("j3", "l2", "l3", 0.5, "1 0 0", kind="prismatic", extra=mimic)
-        + _joint("j4", "l3", "l4", 0.2, "0 1 0")
-        + _tip("l4", 0.4)
-        + "</robot>"
-    )
+    joints = [
+        _joint("j1", "base", "l1", 0.0, "0 0 1"),
+        _joint("j2", "l1", "l2", 0.3, "0 1 0"),
+        _joint("j3", "l2", "l3", 0.5, "1 0 0", kind="prismatic", extra=mimic),
+        _joint("j4", "l3", "l4", 0.2, "0 1 0"),
+    ]
+    links = [("l1", 0.3, 3.0), ("l2", 0.5, 2.0), ("l3", 0.2, 0.8), ("l4", 0.4, 1.2)]
+    return _urdf("slide4", links, joints, ("l4", 0.4))
 
 
 def spec_text(urdf: Path, task: list[str], n: int, rotor: float = 0.0) -> str:
