@@ -19,7 +19,7 @@ from pipeline.dce.capability import evaluate
 from pipeline.dce.dynamics import compute
 from pipeline.errors import RobotSpecError
 from pipeline.model import load_robot
-from tests.helpers.mimic_arms import planar_mimic_urdf, selection, slide_mimic_urdf, spec_text
+from tests.helpers.mimic_arms import branch_mimic_urdf, planar_mimic_urdf, selection, slide_mimic_urdf, spec_text
 from tests.independent import directions
 from tests.tolerance import assert_close
 
@@ -27,6 +27,7 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: name -> (URDF text, task rows, independent joints in the order of q1..qn, followers)
 ARMS = {
     "planar": (planar_mimic_urdf, ["x", "z"], ["joint1", "joint2"], ["joint3"]),
+    "branch": (branch_mimic_urdf, ["x", "z"], ["joint1", "joint2"], ["joint3", "joint4"]),
     "slide": (slide_mimic_urdf, ["x", "y", "z"], ["j1", "j2", "j4"], ["j3"]),
 }
 
@@ -70,7 +71,7 @@ def test_the_model_has_one_coordinate_per_independent_joint(arm):
     assert robot.joint_names == free
     assert robot.posed_joint_names == list(full.names)[1:]
     assert len(robot.actuators.peak_torque) == len(free)
-    assert any(f"joint {followers[0]} follows" in n for n in robot.notes)
+    assert all(any(f"joint {f} follows" in n for n in robot.notes) for f in followers)
 
 
 @pytest.mark.parametrize("engine", ["numpy", "pinocchio"])

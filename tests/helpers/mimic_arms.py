@@ -3,6 +3,7 @@ alone (xml.etree), independently of :mod:`pipeline.model.mimic`.
 
 - :func:`planar_mimic_urdf`: a planar 3-link arm in the vertical x-z plane (axes along y, gravity
   along −z) whose joint3 follows joint2, q3 = 0.5 q2 + 0.1;
+- :func:`branch_mimic_urdf`: the same with a side link whose joint follows joint1, off the chain;
 - :func:`slide_mimic_urdf`: a spatial 4-joint arm (z, y, slide along x, y) whose slide ``j3``
   follows ``j2``, q3 = 0.05 q2 + 0.02 [m per rad, m]: a prismatic follower of a revolute leader.
 """
@@ -57,6 +58,15 @@ def planar_mimic_urdf() -> str:
         _joint("joint3", "link2", "link3", 0.5, "0 1 0", extra=mimic),
     ]
     return _urdf("mimic3", [("link1", 0.6, 2.0), ("link2", 0.5, 1.5), ("link3", 0.4, 1.0)], joints, ("link3", 0.4))
+
+
+def branch_mimic_urdf() -> str:
+    """:func:`planar_mimic_urdf` with a side link ``link4`` on link2, off the chain to the tip,
+    whose joint4 follows joint1: q4 = −1.5 q1 + 0.2 (a follower off the chain, carried along)."""
+    side = _link("link4", 0.3, 0.7) + _joint(
+        "joint4", "link2", "link4", 0.25, "0 1 0", extra='<mimic joint="joint1" multiplier="-1.5" offset="0.2"/>'
+    )
+    return planar_mimic_urdf().replace('<link name="tip"/>', side + '<link name="tip"/>')
 
 
 def slide_mimic_urdf() -> str:
