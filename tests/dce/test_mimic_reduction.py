@@ -4,7 +4,9 @@ The reference is Pinocchio's model of the same URDF with every follower an indep
 (``mimic=False``) and S, c rebuilt from the URDF text (tests.helpers.mimic_arms.selection):
 M_r = Sᵀ M S, g_r = Sᵀ g(S q_r + c), J_r = J S, b_r = Sᵀ b(S q_r + c, S q̇_r) (RNEA at zero
 acceleration minus gravity), J̇_r q̇_r = J̇ S q̇_r, at 20 random configurations and velocities, for
-both engines. The capability (the isotropic acceleration x_intercept) is checked against a
+both engines, on three arms (a follower on the chain, a second one off it carried along, a
+prismatic follower of a revolute leader); motor masses and a payload on the full model's bodies;
+collision shapes on the follower's link. The capability (the isotropic acceleration x_intercept) is checked against a
 brute-force search over directions of the n_r actuators' torque box, whose torques come from the
 full model's RNEA contracted with S (virtual work), never from pipeline.dce.
 """
@@ -224,3 +226,31 @@ def test_collision_shapes_ride_on_the_followers_link(tmp_path):
             ref = (data.oMf[full.getFrameId(link)] * offset).homogeneous
             assert_close(W[k, s], ref, floor=1)
     assert check_collisions(cm, robot.model, q).colliding.shape == (6,)
+
+
+def test_motor_masses_and_payload_sit_on_the_full_models_bodies(tmp_path):
+    """The slide arm with 1.5 kg motors and a 2 kg point payload 0.05 m along the tip's x: motor
+    i on the parent body of independent joint i at its origin (j4's on l3, carried by the follower
+    j3), the payload on the tip's body. The reference adds the point masses to the full model."""
+    make, _, free, _ = ARMS["slide"]
+    urdf = tmp_path / "slide.urdf"
+    urdf.write_text(make())
+    spec = tmp_path / "slide.toml"
+    text = spec_text(urdf, ["x", "y", "z"], 3).replace('speed_torque = "flat"}', 'speed_torque = "flat", mass = 1.5}')
+    spec.write_text(text + "[robot.payload]\nmass = 2.0\ncom = [0.05, 0.0, 0.0]\n")
+    robot = load_robot(spec)
+    full = pin.buildModelFromXML(make())
+    for name in free:
+        jid = full.getJointId(name)
+        lever = full.jointPlacements[jid].translation
+        full.inertias[full.parents[jid]] += pin.Inertia(1.5, lever, np.zeros((3, 3)))
+    tip = full.frames[full.getFrameId("tip")]
+    full.inertias[tip.parentJoint] += pin.Inertia(2.0, tip.placement.act(np.array([0.05, 0.0, 0.0])), np.zeros((3, 3)))
+    S, c = selection(make(), list(full.names)[1:], free)
+    q = np.random.default_rng(11).uniform(-1.0, 1.0, size=(5, 3))
+    for engine in ("numpy", "pinocchio"):
+        d = compute(robot, q, engine=engine)
+        for k in range(len(q)):
+            M, g, *_ = _full_terms(full, full.getFrameId("tip"), [0, 1, 2], S @ q[k] + c, np.zeros(4))
+            assert_close(d.mass_matrix[k], S.T @ M @ S, floor=1)
+            assert_close(d.gravity[k], S.T @ g, floor=1)
