@@ -42,6 +42,7 @@ from pipeline.dce.velocity import (
     coriolis_at,
     coriolis_forms,
     coriolis_per_unit,
+    speed_ratio_per_unit,
     speed_torque_per_unit,
 )
 from pipeline.errors import InputError
@@ -441,9 +442,11 @@ def _complete(
     else:
         alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
     level_curves, beyond = [], []
+    if levels:  # (N, n, 2), once for every level
+        per_unit = speed_ratio_per_unit(dce.J_inv, robot.transmission, actuators.max_speed, r)
     for lv in levels:
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
-        out = beyond_speed_limit(dce.J_inv, robot.transmission, actuators.max_speed, r, lv.vel_lin, lv.vel_ang)
+        out = beyond_speed_limit(per_unit, lv.vel_lin, lv.vel_ang)
         if out.any():  # beyond a joint's speed limit: infeasible, whatever the others' margins
             t = np.where(out[:, None], 0.0, t)
         level_curves.append(acc_curve(t))

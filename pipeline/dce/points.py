@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.dce.velocity import coriolis_at, speed_ratio
+from pipeline.dce.velocity import coriolis_at, speed_ratio, speed_ratio_per_unit
 from pipeline.errors import InputError
 
 if TYPE_CHECKING:
@@ -138,20 +138,14 @@ def point_scale(lin: np.ndarray, quad: np.ndarray, t: np.ndarray) -> PointResult
     return PointResult(scale=scale, satisfied=scale >= 1.0, row=row)
 
 
-def speed_capped(
-    res: PointResult,
-    J_inv: np.ndarray,
-    transmission: np.ndarray,
-    max_speed: np.ndarray,
-    n_linear: int,
-    speed_lin: float,
-    speed_ang: float,
-) -> PointResult:
-    """``res`` with the scale capped at the speed limit (module docstring): α <= 1 / max_j s_j.
-    Where the cap binds strictly the row is -1 (no DCE row limits; a joint's speed does)."""
+def speed_capped(res: PointResult, per_unit: np.ndarray, speed_lin: float, speed_ang: float) -> PointResult:
+    """``res`` with the scale capped at the speed limit (module docstring): α <= 1 / max_j s_j, s
+    the worst-case rotor speed ratios at ‖v‖ = ``speed_lin`` [m/s], ‖ω‖ = ``speed_ang`` [rad/s]
+    (:func:`pipeline.dce.velocity.speed_ratio` of ``per_unit`` (N, n, 2)). Where the cap binds
+    strictly the row is -1 (no DCE row limits; a joint's speed does)."""
     if not (speed_lin or speed_ang):
         return res
-    s = speed_ratio(J_inv, transmission, max_speed, n_linear, speed_lin, speed_ang).max(axis=1)
+    s = speed_ratio(per_unit, speed_lin, speed_ang).max(axis=1)
     with np.errstate(divide="ignore"):
         cap = np.where(s > 0, 1.0 / s, np.inf)
     capped = cap < res.scale
@@ -180,7 +174,9 @@ def point_result(
         lin, quad = point_terms(dce.A, dce.F, S_v, S_w, H, dce.n_linear, point.values, C_v, C_w)
         terms = (lin[:, 0], quad[:, 0], dce.T)
     res = point_scale(*terms)
-    res = speed_capped(res, dce.J_inv, transmission, max_speed, dce.n_linear, point.vel_lin, point.vel_ang)
+    if point.vel_lin or point.vel_ang:
+        per_unit = speed_ratio_per_unit(dce.J_inv, transmission, max_speed, dce.n_linear)
+        res = speed_capped(res, per_unit, point.vel_lin, point.vel_ang)
     sing = dce.singular
     if sing.any() and (point.acc_lin or point.acc_ang or point.vel_lin or point.vel_ang):
         res = PointResult(

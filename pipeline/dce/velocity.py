@@ -252,25 +252,18 @@ def speed_torque_per_unit(
     return np.concatenate([sv, sv], axis=1), np.concatenate([sw, sw], axis=1)
 
 
-def speed_ratio(
-    J_inv: np.ndarray,
-    transmission: np.ndarray,
-    max_speed: np.ndarray,
-    n_linear: int,
-    speed_lin: float,
-    speed_ang: float,
-) -> np.ndarray:
+def speed_ratio(per_unit: np.ndarray, speed_lin: float, speed_ang: float) -> np.ndarray:
     """Worst-case rotor speed over the balanced velocity's directions per rotor speed limit,
     |θ̇_j| / θ̇_max,j = (‖(G J⁺)_j,v‖ ‖v‖ + ‖(G J⁺)_j,ω‖ ‖ω‖) / θ̇_max,j, (N, n) [-], with
-    ‖v‖ = speed_lin [m/s], ‖ω‖ = speed_ang [rad/s] and J⁺ = ``J_inv`` (N, n, m): J⁻¹, or the
-    dynamically consistent inverse for m < n (no self-motion).
+    ‖v‖ = speed_lin [m/s], ‖ω‖ = speed_ang [rad/s], from ``per_unit`` (N, n, 2), the two
+    per-unit terms (:func:`speed_ratio_per_unit`; J⁺: J⁻¹, or the dynamically consistent inverse
+    for m < n, no self-motion).
 
     Above 1 for some j the state is beyond joint j's speed limit: no torque is left there, and
     the velocity is infeasible whatever the other joints' margins. The test reads the speed limit
     only, not the torque it costs (the speed–torque slope), so it holds for any speed–torque model
     that keeps θ̇_max as a hard limit."""
-    per = speed_ratio_per_unit(J_inv, transmission, max_speed, n_linear)
-    return per[..., 0] * speed_lin + per[..., 1] * speed_ang
+    return per_unit[..., 0] * speed_lin + per_unit[..., 1] * speed_ang
 
 
 def speed_ratio_per_unit(
@@ -287,18 +280,13 @@ def speed_ratio_per_unit(
     return out / np.asarray(max_speed, dtype=float)[None, :, None]
 
 
-def beyond_speed_limit(
-    J_inv: np.ndarray,
-    transmission: np.ndarray,
-    max_speed: np.ndarray,
-    n_linear: int,
-    speed_lin: float,
-    speed_ang: float,
-) -> np.ndarray:
-    """(N,) bool: some joint's worst-case rotor speed exceeds its limit (:func:`speed_ratio` > 1)."""
+def beyond_speed_limit(per_unit: np.ndarray, speed_lin: float, speed_ang: float) -> np.ndarray:
+    """(N,) bool: some joint's worst-case rotor speed exceeds its limit (:func:`speed_ratio` > 1)
+    at ‖v‖ = ``speed_lin`` [m/s], ‖ω‖ = ``speed_ang`` [rad/s]; ``per_unit`` (N, n, 2) from
+    :func:`speed_ratio_per_unit`."""
     if not (speed_lin or speed_ang):
-        return np.zeros(J_inv.shape[0], dtype=bool)
-    return np.any(speed_ratio(J_inv, transmission, max_speed, n_linear, speed_lin, speed_ang) > 1.0, axis=1)
+        return np.zeros(per_unit.shape[0], dtype=bool)
+    return np.any(speed_ratio(per_unit, speed_lin, speed_ang) > 1.0, axis=1)
 
 
 def coriolis_at(

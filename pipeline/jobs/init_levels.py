@@ -54,12 +54,12 @@ class Choice:
 
 def speed_level(robot: Robot, actuators: ActuatorSet, J_inv: np.ndarray, singular: np.ndarray) -> Choice | None:
     """The level ‖v‖ [m/s] (module docstring) from the probe's J⁺ (N, n, m); None without linear rows."""
-    from pipeline.dce.velocity import speed_ratio
+    from pipeline.dce.velocity import speed_ratio, speed_ratio_per_unit
 
     r = robot.n_linear
     if r == 0:
         return None
-    ratio = speed_ratio(J_inv, robot.transmission, actuators.max_speed, r, 1.0, 0.0)  # (N, n) per m/s
+    ratio = speed_ratio(speed_ratio_per_unit(J_inv, robot.transmission, actuators.max_speed, r), 1.0, 0.0)  # per m/s
     worst = np.max(ratio, axis=1)
     vmax = np.where(singular | ~np.isfinite(worst), 0.0, 1.0 / np.maximum(worst, 1e-300))
     v = floor2(float(np.quantile(vmax, 1.0 - LEVEL_WITHIN)))
