@@ -64,9 +64,10 @@ test-browser: $(STAMP)
 test-corpus: $(STAMP)
 	$(PY) -m pytest -m corpus -s tests/e2e/test_corpus.py
 
-# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, as configured in pyproject.toml.
+# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade), ruff format (no drift) and mypy, as configured in pyproject.toml.
 lint: $(STAMP)
 	$(PY) -m ruff check pipeline tests examples
+	$(PY) -m ruff format --check pipeline tests examples
 	$(PY) -m mypy
 
 # Strict: any warning (a broken link, a missing page, a failing notebook cell) fails the build.

@@ -37,7 +37,6 @@ from tests.helpers.mujoco_reference import mujoco_contacts
 mujoco = pytest.importorskip("mujoco")
 
 
-
 def _init_and_map(tmp: Path, xml: Path) -> tuple[Path, pl.DataFrame]:
     to = tmp / "arm.toml"
     args = ["--frame", "tip", "--to", to, "--samples", "300", "--max-speed", "3"]

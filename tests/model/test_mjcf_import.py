@@ -26,7 +26,6 @@ from tests.helpers.urdf_edits import refused
 mujoco = pytest.importorskip("mujoco")
 
 
-
 def _write(tmp: Path, text: str, name: str = "forms.xml") -> Path:
     p = tmp / name
     p.write_text(text)
