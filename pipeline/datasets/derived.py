@@ -334,7 +334,9 @@ def extend_output(
         _refuse(out, foreign, command)
     journal = pending_path(output)
     journal.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic({**base, "files": sorted(pending | mine), "kept": before}, journal)
+    write_json_atomic(
+        {**base, "files": sorted(pending | mine), "kept": before, **_journal_folder(out, journal)}, journal
+    )
     drop_output_manifest(output)
     for r in sorted(pending - mine - set(before)):  # the files of an extension cut short, not made again
         (out / r).unlink(missing_ok=True)
@@ -584,7 +586,8 @@ def _listed(out: Location, files: list[Location]) -> set[str]:
                 assert isinstance(doc, dict)
                 report = isinstance(doc.get("provenance"), dict)  # a selection report: names relative to it
                 listed = (doc["provenance"] if report else doc).get("files") or {}
-                names.update(_rel(out, f.parent / n) if report else n for n in listed)
+                base = f.parent if report else _journal_base(f, doc)  # a journal: relative to its rewrite's folder
+                names.update(_rel(out, base / n) if base is not None else n for n in listed if _safe_rel(n))
     return names
 
 
@@ -711,6 +714,31 @@ def pending_path(output: Location) -> Location:
     return p.with_name("." + p.name + ".pending.json")
 
 
+def _journal_folder(out: Location, journal: Location) -> dict[str, str]:
+    """``{"folder": F}``: where ``journal`` lies, relative to ``out``, the folder its names are
+    relative to (``""``: ``out`` itself; ``selection/``'s journal, whose rewrite runs in that
+    folder). Recorded in the journal, so that a reader rooted elsewhere (``map --overwrite`` in the
+    run) finds the files it names (:func:`_journal_base`)."""
+    o, j = str(out).rstrip("/"), str(journal.parent).rstrip("/")
+    return {"folder": "" if j == o else _rel(out, journal.parent)}
+
+
+def _journal_base(journal: Location, doc: dict) -> Location | None:
+    """The folder the names of ``journal`` (its parsed ``doc``) are relative to: its own folder with
+    the recorded ``folder`` taken off its end (:func:`_journal_folder`); None for a journal that
+    records none (the names are then read as relative to the reader's folder) or a ``folder``
+    that does not match where the journal lies."""
+    folder = doc.get("folder")
+    if not journal.name.endswith(".pending.json") or not isinstance(folder, str) or not _safe_rel(folder):
+        return None
+    base = journal.parent
+    for part in reversed([p for p in folder.split("/") if p]):
+        if base.name != part:
+            return None
+        base = base.parent
+    return base
+
+
 def _pending(out: Location, output: Location) -> set[str]:
     """The files (relative to ``out``) a cut-short rewrite of ``output`` journalled."""
     doc = _doc(pending_path(output))
@@ -777,7 +805,7 @@ def rewrite_locked(
     old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
     journal.parent.mkdir(parents=True, exist_ok=True)
     files = mine | {_rel(out, f) for f in old}
-    write_json_atomic({**prov, "files": sorted(files)}, journal)  # before anything is removed
+    write_json_atomic({**prov, "files": sorted(files), **_journal_folder(out, journal)}, journal)  # before any removal
     drop_output_manifest(output)
     for f in dict.fromkeys(old):
         f.unlink(missing_ok=True)

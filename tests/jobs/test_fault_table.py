@@ -611,6 +611,29 @@ def test_a_concurrent_derived_writer_is_refused_naming_the_holder(proc_cli, base
     assert _whole_or_absent(out, d) == "whole"
 
 
+def test_map_overwrite_knows_the_files_of_a_select_cut_short(proc_cli, base, tmp_path):
+    """A ``select`` killed before its report leaves its recording and its journal in
+    ``selection/``; the journal names them relative to that folder, and records where it lies, so
+    ``map --overwrite`` of the run (rooted one folder up) knows them as dcmap's, and a changed map
+    removes them with the rest of the old run (it used to read the journal's names from the run's
+    folder, find nothing there, and leave the recording beside the new run as not dcmap's)."""
+    d = next(x for x in DERIVED if x.name == "select")
+    out = _copy(base, d, tmp_path)
+    r = proc_cli(*d.argv(base, out), env={"DCMAP_FAULT": f"{STEP}:kill"})
+    assert r.returncode == -9, r.stderr
+    sel = out / "selection"
+    assert (sel / ".heuristic_single.json.pending.json").exists() and (sel / "heuristic_single.rrd").exists()
+    assert not (sel / "heuristic_single.json").exists()
+    code, _, err = run_cli(["map", base["cfg"], "--out", out, "--overwrite", "--scheduler", "sync", "-q"])
+    assert code == 0, err  # unchanged: nothing recomputed, nothing refused
+    changed = base["cfg"].with_name("changed.toml")
+    changed.write_text(base["cfg"].read_text().replace("seed = ", "seed = 1", 1))
+    assert changed.read_text() != base["cfg"].read_text()
+    code, _, err = run_cli(["map", changed, "--out", out, "--overwrite", "--scheduler", "sync", "-q"])
+    assert code == 0, err
+    assert not (sel / "heuristic_single.rrd").exists() and not (sel / ".heuristic_single.json.pending.json").exists()
+
+
 def test_plot_and_voxels_share_the_lock_of_the_figures_they_both_write(proc_cli, base, tmp_path):
     """``voxels`` and ``plot --config-id`` both write ``figures/`` and its manifest: while one
     holds the output, the other is refused at once, naming the holder; the first completes, whole
