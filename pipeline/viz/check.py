@@ -21,7 +21,6 @@ from pipeline.datasets.storage import atomic_file
 if TYPE_CHECKING:
     from pipeline.dce.trajectory import SetCheck, TrajectoryCheck
     from pipeline.model.robot import Robot
-from pipeline.errors import OutputError
 
 #: Margins are drawn and recorded clipped at this value (−1: twice the capacity needed, or more).
 MARGIN_FLOOR = -1.0
@@ -85,18 +84,14 @@ def check_recording(res: TrajectoryCheck, path: Path) -> Path:
     import rerun as rr
 
     from pipeline.viz.arm import load_arm, log_geometry, log_poses
-    from pipeline.viz.stream import APPLICATION_ID
+    from pipeline.viz.stream import open_recording
 
     robot, s = res.robot, res.samples
     arm = load_arm(robot.description)
     origins = _joint_origins(robot, s.q)
     rows = np.arange(len(s.t))
     with atomic_file(path) as tmp:
-        try:
-            rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"dcmap-check-{robot.name}", send_properties=False)
-            rec.save(str(tmp))
-        except OSError as exc:
-            raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
+        rec = open_recording(tmp, f"dcmap-check-{robot.name}", path=path)
         idx = [rr.TimeColumn("t", duration=s.t)]
         log_geometry(rec, arm)
         log_poses(rec, arm, robot.posed_joint_names, None, robot.posed(s.q), index=idx)

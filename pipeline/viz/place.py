@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.datasets.storage import atomic_file
-from pipeline.errors import OutputError
 from pipeline.viz.palette import MISSING, colormap
 
 if TYPE_CHECKING:
@@ -89,16 +88,12 @@ def place_recording(run: PlaceRun, path: Path) -> Path:
 
     from pipeline.viz.arm import load_arm, log_geometry, log_poses
     from pipeline.viz.recording import finish_recording
-    from pipeline.viz.stream import APPLICATION_ID
+    from pipeline.viz.stream import open_recording
 
     res, rob = run.placement, run.cfg.robot
     arm = load_arm(rob.description)
     with atomic_file(path) as tmp:
-        try:
-            rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"dcmap-place-{rob.name}", send_properties=False)
-            rec.save(str(tmp))
-        except OSError as exc:
-            raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
+        rec = open_recording(tmp, f"dcmap-place-{rob.name}", path=path)
         log_geometry(rec, arm)
         m = np.where(res.reached >= 1, res.margin, np.nan)
         rec.log(

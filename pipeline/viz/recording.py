@@ -89,7 +89,7 @@ from pipeline.viz.selection_recording import (
     selection_distances,
 )
 from pipeline.viz.series import log_series_styles, send_series, series_names
-from pipeline.viz.stream import APPLICATION_ID, RecordSummary, Stream, is_dcmap_recording
+from pipeline.viz.stream import RecordSummary, Stream, is_dcmap_recording, open_recording
 
 if TYPE_CHECKING:
     import polars as pl
@@ -279,16 +279,11 @@ def write_recording(
     the dead temporary files of a killed ``record`` removed first): the static entities
     (:func:`log_static`), then the chosen configurations (:func:`log_configs`). Returns the
     stream (its entities) and the sampling choice."""
-    import rerun as rr
 
     clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
-        try:
-            rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
-            layout = blueprint(plan.sets, plan.arm.root, plan.st is not None, plan.payload)
-            rec.save(str(tmp), default_blueprint=layout)
-        except OSError as exc:
-            raise OutputError(f"cannot write the recording ({exc})", str(path)) from None
+        layout = blueprint(plan.sets, plan.arm.root, plan.st is not None, plan.payload)
+        rec = open_recording(tmp, recording_id, path=path, blueprint=layout)
         stream = Stream(rec)
         sample = log_static(stream, plan, max_configs)
         log_configs(stream, plan, sample.ids)

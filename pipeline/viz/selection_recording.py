@@ -15,14 +15,13 @@ import numpy as np
 
 from pipeline.datasets.storage import Location, atomic_file, clean_dead_temps, out_location
 from pipeline.dce.capability import evaluate
-from pipeline.errors import OutputError
 from pipeline.model.levels import POINT_FIELDS
 from pipeline.surfaces.moments import finalize, merge, partial_from
 from pipeline.surfaces.rays import ray_directions, ray_distances, ray_points
 from pipeline.surfaces.settings import ACC_VEL, AXIS_SYMBOLS, AXIS_UNITS, StatsConfig, parse_stats_table
 from pipeline.viz.blueprints import selection_blueprint
 from pipeline.viz.hypersurfaces import section_axes, surface_archetype
-from pipeline.viz.stream import APPLICATION_ID, RecordSummary, Stream
+from pipeline.viz.stream import RecordSummary, Stream, open_recording
 
 if TYPE_CHECKING:
     from pipeline.model.actuators import ActuatorSet
@@ -210,13 +209,13 @@ def record_selection(
 
     clean_dead_temps(path.parent, f".{path.name}.tmp-*")
     with atomic_file(path) as tmp:
-        try:
-            rec = rr.RecordingStream(
-                APPLICATION_ID, recording_id=f"dcmap-select-{robot.name}-{path.stem}", send_properties=False
-            )
-            rec.save(str(tmp), default_blueprint=selection_blueprint())
-        except OSError as exc:
-            raise OutputError(f"cannot write the selection recording ({exc})", str(path)) from None
+        rec = open_recording(
+            tmp,
+            f"dcmap-select-{robot.name}-{path.stem}",
+            path=path,
+            blueprint=selection_blueprint(),
+            what="the selection recording",
+        )
         stream = Stream(rec)
         stream.log("selection/axes", section_axes(scfg), static=True)
         log_selection_surfaces(stream, problem.mode, surfaces, dirs, tris)

@@ -18,12 +18,33 @@ from pipeline.datasets.storage import Location
 from pipeline.viz.sampling import Sample
 
 if TYPE_CHECKING:
-    from rerun import AsComponents, ComponentColumn
+    from pathlib import Path
+
+    from rerun import AsComponents, ComponentColumn, RecordingStream
 
 #: Name of the timeline of a map recording: the configuration id.
 TIMELINE = "config"
 #: The Rerun application id of every recording dcmap writes (``rr.RecordingStream(APPLICATION_ID, ...)``).
 APPLICATION_ID = "dcmap"
+
+
+def open_recording(
+    tmp: Path, recording_id: str, *, path: Location, blueprint: Any = None, what: str = "the recording"
+) -> RecordingStream:
+    """A dcmap recording stream (:data:`APPLICATION_ID`, ``recording_id``) saving to ``tmp``, the
+    temporary file of ``path`` (:func:`pipeline.datasets.storage.atomic_file`), with the default
+    ``blueprint`` if given: the one way every recording of dcmap starts. OutputError naming
+    ``path`` (one line, exit 2) when the file cannot be written."""
+    import rerun as rr
+
+    from pipeline.errors import OutputError
+
+    try:
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
+        rec.save(str(tmp), default_blueprint=blueprint)
+    except OSError as exc:
+        raise OutputError(f"cannot write {what} ({exc})", str(path)) from None
+    return rec
 
 
 def is_dcmap_recording(path: Location) -> bool:

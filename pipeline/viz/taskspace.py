@@ -23,7 +23,7 @@ from pipeline.datasets import derived
 from pipeline.datasets.storage import Location, atomic_file, out_location, storage_errors
 from pipeline.errors import OutputError
 from pipeline.viz.palette import MISSING, colormap
-from pipeline.viz.stream import APPLICATION_ID
+from pipeline.viz.stream import open_recording
 
 if TYPE_CHECKING:
     import polars as pl
@@ -146,8 +146,7 @@ def record_voxels(
     path = out / f"{rob.name}_taskspace.rrd"
     derived.drop_output_manifest(path)  # until the new one is written last: no recording
     with atomic_file(path) as tmp:
-        rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"dcmap-taskspace-{rob.name}", send_properties=False)
-        rec.save(str(tmp))
+        rec = open_recording(tmp, f"dcmap-taskspace-{rob.name}", path=path)
         log_geometry(rec, arm)
         rec.log(
             "voxels",
