@@ -258,7 +258,7 @@ def schema_markdown(robot: str | RunConfig) -> str:
     arm's joints and motors give it: m, N for a prismatic joint and its linear motor), then the
     table of the quantities the code, the columns and the recording name differently."""
     from pipeline.datasets.schema import (
-        capability_columns,
+        arm_capability_columns,
         check_columns,
         dcc_columns,
         names_markdown,
@@ -271,16 +271,7 @@ def schema_markdown(robot: str | RunConfig) -> str:
     for title, cols in (
         (
             "capability",
-            capability_columns(
-                cfg.robot.n,
-                cfg.robot.n_linear,
-                cfg.levels,
-                cfg.points,
-                cfg.payload_capacity is not None,
-                m=cfg.robot.n_task,
-                prismatic=cfg.robot.prismatic,
-                linear_motors=cfg.robot.linear_motors,
-            ),
+            arm_capability_columns(cfg.robot, cfg.levels, cfg.points, payload=cfg.payload_capacity is not None),
         ),
         ("dcc", dcc_columns()),
         *_task_tables(cfg),

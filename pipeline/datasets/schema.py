@@ -25,6 +25,7 @@ import pyarrow as pa
 
 if TYPE_CHECKING:
     from pipeline.model.levels import Level, PerformancePoint
+    from pipeline.model.robot import Robot
 
 F64, I32, I64, STR, BOOL = pa.float64(), pa.int32(), pa.int64(), pa.string(), pa.bool_()
 LF64, LI32 = pa.list_(pa.float64()), pa.list_(pa.int32())
@@ -753,6 +754,30 @@ def capability_columns(
     cond = Conditions(n, n_linear, n if m is None else m, tuple(levels), tuple(points), payload)
     cond = replace(cond, prismatic=tuple(prismatic), linear_motors=tuple(linear_motors))
     return list(expand(CAPABILITY, cond))
+
+
+def arm_capability_columns(
+    robot: Robot,
+    levels: Sequence[Level] = (),
+    points: Sequence[PerformancePoint] = (),
+    *,
+    payload: bool = False,
+    summary: bool = False,
+) -> list[Column]:
+    """:func:`capability_columns` of ``robot``'s arm (its n, linear and task rows, prismatic
+    joints and linear motors), the one way a map's writers and readers build them; ``summary``:
+    only the summary columns (``map --columns summary``)."""
+    cols = capability_columns(
+        robot.n,
+        robot.n_linear,
+        levels,
+        points,
+        payload,
+        m=robot.n_task,
+        prismatic=robot.prismatic,
+        linear_motors=robot.linear_motors,
+    )
+    return [c for c in cols if c.summary] if summary else cols
 
 
 def dcc_columns() -> list[Column]:

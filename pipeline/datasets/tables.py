@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from pipeline.datasets.schema import arrow_schema, capability_columns, check_columns, dcc_columns
+from pipeline.datasets.schema import arm_capability_columns, arrow_schema, check_columns, dcc_columns
 from pipeline.dce.capability import Capability, worst_direction
 from pipeline.dce.collision import Collisions
 from pipeline.dce.curve import Curve
@@ -221,13 +221,7 @@ def capability_table(
     """One row per configuration of ``cap``; the columns of :data:`pipeline.datasets.schema.CAPABILITY`
     (:func:`~pipeline.datasets.schema.capability_columns`), each built from its source by
     :data:`CAPABILITY_BUILDERS` (``payload``: :func:`pipeline.dce.payload.payload_capacity` of ``cap``)."""
-    n, r, m = cap.n, cap.robot.n_linear, cap.robot.n_task
-    specs = capability_columns(
-        n, r, cap.levels, cap.points, payload is not None, m=m,
-        prismatic=cap.robot.prismatic, linear_motors=cap.robot.linear_motors,
-    )  # fmt: skip
-    if summary:
-        specs = [c for c in specs if c.summary]
+    specs = arm_capability_columns(cap.robot, cap.levels, cap.points, payload=payload is not None, summary=summary)
     rows = _Rows(cap, config_ids, within, payload or {}, collisions)
     cols = [CAPABILITY_BUILDERS[c.source](rows, c.key) for c in specs]
     return pa.table(cols, schema=arrow_schema(specs, metadata))

@@ -255,7 +255,7 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
     part; each voxels part holds exactly its chunk's voxels, each taskspace part exactly its
     chunk's targets; the reached solutions' config ids are unique and are exactly the capability
     rows of every set; no NaN in a float column. Returns (problems, capability rows read)."""
-    from pipeline.datasets.schema import capability_columns, schema_problems
+    from pipeline.datasets.schema import arm_capability_columns, schema_problems
     from pipeline.datasets.storage import load_part, part_name
 
     opts = man.options
@@ -263,18 +263,8 @@ def verify_taskspace(loc: Location, man: Manifest, cfg: RunConfig, fp: str | Non
     sets = opts.get("actuator_sets") or [s.name for s in cfg.actuator_sets]
     grid, rob = cast("TaskGrid", cfg.grid), cfg.robot  # a task-space map's config has a task grid
     K = grid.n_orientations
-    cap_cols = capability_columns(
-        rob.n,
-        rob.n_linear,
-        cfg.levels,
-        cfg.points,
-        cfg.payload_capacity is not None,
-        m=rob.n_task,
-        prismatic=rob.prismatic,
-        linear_motors=rob.linear_motors,
-    )
-    if opts.get("columns") == "summary":
-        cap_cols = [c for c in cap_cols if c.summary]
+    payload, summary = cfg.payload_capacity is not None, opts.get("columns") == "summary"
+    cap_cols = arm_capability_columns(rob, cfg.levels, cfg.points, payload=payload, summary=summary)
     schemas = {
         "capability": cap_cols,
         "voxels": voxel_columns(rob.n_angular, cfg.points, cfg.payload_capacity is not None),

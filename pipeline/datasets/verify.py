@@ -218,21 +218,11 @@ class PartChecks:
     def __init__(
         self, loc: Location, man: Manifest, cfg: RunConfig, fp: str | None, summary_cols: bool, found: Findings
     ) -> None:
-        from pipeline.datasets.schema import capability_columns, dcc_columns
+        from pipeline.datasets.schema import arm_capability_columns, dcc_columns
 
         self.loc, self.fp, self.found = loc, fp, found
         rob, payload = cfg.robot, cfg.payload_capacity is not None
-        cap_cols = capability_columns(
-            rob.n,
-            rob.n_linear,
-            cfg.levels,
-            cfg.points,
-            payload,
-            m=rob.n_task,
-            prismatic=rob.prismatic,
-            linear_motors=rob.linear_motors,
-        )
-        self.cap_cols = [c for c in cap_cols if c.summary] if summary_cols else cap_cols
+        self.cap_cols = arm_capability_columns(rob, cfg.levels, cfg.points, payload=payload, summary=summary_cols)
         self.dcc_cols = dcc_columns()
         self.float_cols = [c.name for c in self.cap_cols if c.type == pa.float64()]
         self.values = capability_value_columns(cfg.robot)

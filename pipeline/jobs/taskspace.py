@@ -28,7 +28,7 @@ import numpy as np
 
 from pipeline import faults
 from pipeline.datasets.manifest import GridInfo, Manifest
-from pipeline.datasets.schema import arrow_schema, capability_columns, dataset_metadata
+from pipeline.datasets.schema import arm_capability_columns, arrow_schema, dataset_metadata
 from pipeline.datasets.storage import Location, out_location, part_name, part_names, write_atomic
 from pipeline.datasets.taskspace import aggregated, column_values, taskspace_table, voxel_columns, voxel_table
 from pipeline.dce.collision import collision_free_branches
@@ -263,18 +263,9 @@ def _write_set_parts(
 
 
 def _empty_capability(job: Job, rob: Robot) -> pa.Table:
-    cols = capability_columns(
-        rob.n,
-        rob.n_linear,
-        job.levels,
-        job.points,
-        job.payload_capacity is not None,
-        m=rob.n_task,
-        prismatic=rob.prismatic,
-        linear_motors=rob.linear_motors,
+    cols = arm_capability_columns(
+        rob, job.levels, job.points, payload=job.payload_capacity is not None, summary=job.summary_columns
     )
-    if job.summary_columns:
-        cols = [c for c in cols if c.summary]
     return arrow_schema(cols, job.metadata["capability"]).empty_table()
 
 
