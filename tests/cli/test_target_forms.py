@@ -109,17 +109,17 @@ def test_the_resolution_order(cwd):
     ids=lambda a: a[0] + ("-stats" if "stats" in a[-1] else ""),
 )
 def test_every_form_gives_the_same_result(cwd, capsys, args):
-    results = {}
-    for form, text in forms(cwd).items():
-        code, out, err = run([a.replace("{T}", text) for a in args], capsys)
-        assert code == 0, (form, err)
-        results[form] = _norm(out, cwd)
-    _same(results)
+    _same_in_every_form(cwd, capsys, args)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("args", [["stats", "{T}", "--scheduler", "sync"], ["report", "{T}"]], ids=lambda a: a[0])
 def test_every_form_gives_the_same_result_of_a_derived_output(cwd, capsys, args):
+    _same_in_every_form(cwd, capsys, args)
+
+
+def _same_in_every_form(cwd, capsys, args: list[str]) -> None:
+    """``args`` with TARGET ({T}) in every form: exit 0 each time, and the same output."""
     results = {}
     for form, text in forms(cwd).items():
         code, out, err = run([a.replace("{T}", text) for a in args], capsys)
