@@ -62,19 +62,12 @@ def usages(
     }
 
 
-def constraints(
-    torque: np.ndarray,
-    capacity: np.ndarray,
-    rotor_speed: np.ndarray,
-    max_speed: np.ndarray,
-    qd: np.ndarray,
-    joint_limit: np.ndarray,
-) -> list[Constraint]:
-    """Per kind the constraint of largest usage (arguments as :func:`usages`), largest first; a
-    kind with no usage defined (no joint speed limit) is left out. Ties of (sample, joint) go to
-    the earliest sample, then the lowest joint."""
+def constraints(per_kind: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[Constraint]:
+    """Per kind of ``per_kind`` (:func:`usages`: kind -> (value, limit, usage), each (N, n)) the
+    constraint of largest usage, largest first; a kind with no usage defined (no joint speed
+    limit) is left out. Ties of (sample, joint) go to the earliest sample, then the lowest joint."""
     out = []
-    for kind, (value, limit, u) in usages(torque, capacity, rotor_speed, max_speed, qd, joint_limit).items():
+    for kind, (value, limit, u) in per_kind.items():
         if not np.any(~np.isnan(u)):
             continue
         flat = int(np.nanargmax(u))

@@ -258,12 +258,10 @@ def given_timing(
     comes closest to or exceeds most: kind, sample, t, joint, usage, value, limit, unit,
     violated) and ``constraints`` (the worst of each kind, largest usage first); ``units``:
     :func:`kind_units` (None: revolute units)."""
-    from pipeline.dce.binding import constraint_dicts, constraints
+    from pipeline.dce.binding import constraint_dicts, constraints, usages
 
-    acts = c.actuators
-    cons = constraint_dicts(
-        constraints(c.torque, c.capacity, c.rotor_speed, acts.max_speed, samples.qd, joint_limit), samples.t, units
-    )
+    per_kind = usages(c.torque, c.capacity, c.rotor_speed, c.actuators.max_speed, samples.qd, joint_limit)
+    cons = constraint_dicts(constraints(per_kind), samples.t, units)
     return {"binding": cons[0] if cons else None, "constraints": cons}
 
 
