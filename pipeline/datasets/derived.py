@@ -360,7 +360,7 @@ def _extension_base(out: Location, output: Location, prov: dict) -> tuple[dict, 
         src, records = doc, doc["kept"]
     else:
         src, records = prov, {}
-    base = {k: v for k, v in src.items() if k not in ("files", "kept")}
+    base = {k: v for k, v in src.items() if k not in ("files", "kept", "folder")}  # the journal's own keys
     return base, {r: rec for r, rec in records.items() if _safe_rel(r) and isinstance(rec, dict)}
 
 

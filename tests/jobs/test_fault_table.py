@@ -552,6 +552,7 @@ def test_a_derived_writer_killed_mid_write_leaves_it_whole_or_absent_and_reruns_
         r = run_cli(["verify", d.robot, "--out", out])
         assert r.returncode == 1 and f"{out}/{d.killed}" in r.stdout + r.stderr, r.stdout + r.stderr
     _current(base, d, out)
+    assert not {"kept", "folder"} & set(json.loads((out / d.manifest).read_text()))  # no journal keys in it
 
 
 @pytest.mark.parametrize("d", DERIVED, ids=lambda d: d.name)
