@@ -428,16 +428,9 @@ def check_target(out: str | Path | None, robot: str, trajectory: str | Path) -> 
     (:func:`pipeline.datasets.storage.out_location`: ``s3://caps/chk`` is never a local
     ``./s3:/caps/chk``); ``check`` writes a local folder only, so an object-store URL is refused
     with one line. Default ``outputs/check/<robot>-<TRAJ stem>``."""
-    from pipeline.datasets.storage import out_location
+    from pipeline.datasets.storage import local_out
 
-    if out is None:
-        return Path("outputs") / "check" / f"{robot}-{Path(trajectory).stem}"
-    loc = out_location(out)
-    if not isinstance(loc, Path):
-        raise OutputError(
-            "check writes a local folder; give a local --out (then copy it to the store)", str(loc), "--out"
-        )
-    return loc
+    return local_out(out, "check", Path("outputs") / "check" / f"{robot}-{Path(trajectory).stem}")
 
 
 def _write_check(

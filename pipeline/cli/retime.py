@@ -58,8 +58,8 @@ def retime_cmd(
         metavar="A1,...,AN",
         help="joint acceleration limits [rad/s^2, m/s^2 for a prismatic joint] (default: [retime] acc_limit)",
     ),
-    out: Path | None = typer.Option(
-        None, "--out", metavar="DIR", help="output directory (default: outputs/retime/<robot>-<PATH stem>)"
+    out: str | None = typer.Option(
+        None, "--out", metavar="DIR", help="local output directory (default: outputs/retime/<robot>-<PATH stem>)"
     ),
     as_json: bool = flag("print the summary as JSON (cycle_time, input_duration, uniform_cycle_time, ...)", "--json"),
     no_figure: bool = flag("do not draw retime.png/.svg", "--no-figure"),

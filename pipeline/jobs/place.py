@@ -106,16 +106,9 @@ def place_target(out: str | Path | None, robot: str, task: str | Path) -> Path:
     """The folder ``place`` writes: ``out`` through the one input gate
     (:func:`pipeline.datasets.storage.out_location`), a local folder only (an object-store URL is
     one line, as for ``check``); default ``outputs/place/<robot>-<TASK stem>``."""
-    from pipeline.datasets.storage import out_location
-    from pipeline.errors import OutputError
+    from pipeline.datasets.storage import local_out
 
-    if out is None:
-        return Path("outputs") / "place" / f"{robot}-{Path(task).stem}"
-    loc = out_location(out)
-    if not isinstance(loc, Path):
-        raise OutputError("place writes a local folder; give a local --out (then copy it to the store)", str(loc),
-                          "--out")  # fmt: skip
-    return loc
+    return local_out(out, "place", Path("outputs") / "place" / f"{robot}-{Path(task).stem}")
 
 
 def verdict(res: Placement, P: int) -> tuple[bool, str]:

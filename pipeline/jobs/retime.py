@@ -56,6 +56,7 @@ def retime_file(
     written: bad input raises InputError, a path that cannot be run PathInfeasible."""
     from pipeline.datasets.retime_io import write_retime
     from pipeline.datasets.schema import dataset_metadata
+    from pipeline.datasets.storage import local_out
     from pipeline.datasets.trajectory_io import read_trajectory
 
     cfg = config if isinstance(config, RunConfig) else load_config(str(config))
@@ -69,9 +70,7 @@ def retime_file(
     payload = 0.0 if o.payload is None else float(o.payload)
     opts = Options(stages=o.stages, payload=payload, acc_limit=acc)
     res = retime_trajectory(cfg.robot, t, q, qd, qdd, acts, opts, source=str(trajectory))
-    target = (
-        Path(o.out) if o.out is not None else Path("outputs") / "retime" / f"{cfg.robot.name}-{Path(trajectory).stem}"
-    )
+    target = local_out(o.out, "retime", Path("outputs") / "retime" / f"{cfg.robot.name}-{Path(trajectory).stem}")
     meta = dataset_metadata(cfg.robot.name, "retime", "-", trajectory=str(trajectory), payload_kg=f"{payload:g}")
     settings = {
         "config": str(cfg.path),

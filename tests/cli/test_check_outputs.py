@@ -119,10 +119,15 @@ def test_a_duplicate_q1_column_is_refused(tmp_path, capsys):
     assert ": q1: " in err and "more than once" in err
 
 
+@pytest.mark.parametrize("command", ["check", "retime"])
 @pytest.mark.parametrize("bad", ["s3://caps/chk", " s3://b/p", "s:bucket/p", "a:b/c", "ftp://h/p"])
-def test_check_out_goes_through_the_input_gate(traj, tmp_path, bad, capsys, monkeypatch):
+def test_check_out_goes_through_the_input_gate(traj, tmp_path, bad, command, capsys, monkeypatch):
+    """``check`` and ``retime`` write a local folder: an object-store URL, a stray space or an
+    unknown scheme is one line, and nothing is created (``retime --out s3://caps/r`` wrote
+    ``./s3:/caps/r``: its option was a bare Path)."""
     monkeypatch.chdir(tmp_path)
-    one_line(*run_cli(["check", "planar2", traj, "--out", bad], capsys)[::2])
+    line = one_line(*run_cli([command, "planar2", traj, "--out", bad], capsys)[::2])
+    assert "--out" in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.csv"]  # no ./s3:/caps/chk, no ./s:bucket
 
 

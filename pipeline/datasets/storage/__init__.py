@@ -51,6 +51,7 @@ from pipeline.datasets.storage.location import (
     Location,
     default_out,
     inside_run,
+    local_out,
     out_location,
     part_name,
 )
@@ -102,6 +103,7 @@ __all__ = [
     "collect_columns",
     "default_out",
     "inside_run",
+    "local_out",
     "download",
     "file_crc32",
     "fsync_dir",

@@ -74,6 +74,21 @@ def out_location(out: str | Location, option: str = "--out") -> Location:
     return ObjectPath(text)
 
 
+def local_out(out: str | Path | None, command: str, default: Path) -> Path:
+    """The folder of a command that writes a local folder only (``check``, ``place``,
+    ``retime``): ``out`` through :func:`out_location` (``s3://caps/chk`` is never a local
+    ``./s3:/caps/chk``), an object-store URL refused with one line naming ``command``;
+    ``default`` when ``out`` is None."""
+    if out is None:
+        return default
+    loc = out_location(out)
+    if not isinstance(loc, Path):
+        raise OutputError(
+            f"{command} writes a local folder; give a local --out (then copy it to the store)", str(loc), "--out"
+        )
+    return loc
+
+
 def _plain(text: str, option: str) -> None:
     """Refuse (one line) what the gate would otherwise have to strip or keep silently: an empty
     location, leading or trailing white space (``" s3://b/p"`` is not a local folder named
