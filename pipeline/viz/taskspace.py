@@ -30,6 +30,8 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from pipeline.datasets.manifest import Manifest
+    from pipeline.model.robot import Robot
+    from pipeline.viz.arm import Arm
 
 
 def _voxels(out: Location, aggregate: str, actuator_set: str | None) -> tuple[pl.DataFrame, str, str, Manifest]:
@@ -121,11 +123,10 @@ def record_voxels(
 ) -> Location:
     """``<robot>_taskspace.rrd`` (module docstring); returns its path."""
     import polars as pl
-    import rerun as rr
 
     from pipeline.model.config import load_config
-    from pipeline.viz.arm import load_arm, log_geometry, log_poses
-    from pipeline.viz.recording import finish_recording
+    from pipeline.viz.arm import load_arm
+    from pipeline.viz.stream import is_dcmap_recording
 
     out = out_location(out)
     df, s, unit, man = _voxels(out, aggregate, actuator_set)
@@ -144,15 +145,31 @@ def record_voxels(
     )
     arm = load_arm(rob.description)
     path = out / f"{rob.name}_taskspace.rrd"
-    derived.drop_output_manifest(path)  # until the new one is written last: no recording
+    prov = derived.provenance(man.fingerprint, {"taskspace": aggregate, "set": s}, "taskspace record")
+    # the output protocol (its lock is held: writes_output): a user's file of that name is refused
+    with derived.rewrite_locked(out, path, prov, [path], "voxels", owned=is_dcmap_recording) as written:
+        _write_voxel_recording(path, rob, arm, (pos, v, step, f"{aggregate} [{unit}]"), q)
+        written.append(path)
+    return path
+
+
+def _write_voxel_recording(path: Location, rob: Robot, arm: Arm, cloud: tuple, q: pl.DataFrame) -> None:
+    """The task-space recording at ``path`` (atomically): the arm, the voxel cloud ``cloud`` =
+    (positions (V, 3) m, values (V,), the voxel step m, the label), and per reached voxel (the
+    ``voxel`` timeline) the best configuration's pose ``q`` (voxel_id, x, y, z, q1..qn)."""
+    import rerun as rr
+
+    from pipeline.viz.arm import log_geometry, log_poses
+    from pipeline.viz.recording import finish_recording
+
+    pos, v, step, label = cloud
+    qcols = [f"q{i}" for i in range(1, rob.n + 1)]
     with atomic_file(path) as tmp:
         rec = open_recording(tmp, f"dcmap-taskspace-{rob.name}", path=path)
         log_geometry(rec, arm)
         rec.log(
             "voxels",
-            rr.Points3D(
-                pos, colors=colormap(v, missing=MISSING), radii=step * 0.35, labels=[f"{aggregate} [{unit}]"] * len(pos)
-            ),
+            rr.Points3D(pos, colors=colormap(v, missing=MISSING), radii=step * 0.35, labels=[label] * len(pos)),
             static=True,
         )
         ids = q["voxel_id"].to_numpy()
@@ -167,7 +184,3 @@ def record_voxels(
                 ),
             )
         finish_recording(rec, path)  # closed before the rename: the bytes the manifest records are final
-    derived.write_output_manifest(
-        out, path, derived.provenance(man.fingerprint, {"taskspace": aggregate, "set": s}, "taskspace record"), [path]
-    )
-    return path

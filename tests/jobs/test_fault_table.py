@@ -635,6 +635,20 @@ def test_map_overwrite_knows_the_files_of_a_select_cut_short(proc_cli, base, tmp
     assert not (sel / "heuristic_single.rrd").exists() and not (sel / ".heuristic_single.json.pending.json").exists()
 
 
+def test_voxels_refuses_a_users_file_in_place_of_its_recording(base, tmp_path):
+    """``voxels`` wrote ``ROBOT_taskspace.rrd`` by hand (manifest dropped, file replaced): a user's
+    own file of that name, with no manifest listing it, was overwritten. Now it goes through the
+    protocol: one ``error:`` line naming it, its bytes unchanged."""
+    d = next(x for x in DERIVED if x.name == "voxels")
+    out = _copy(base, d, tmp_path)
+    (rrd,) = out.glob("*_taskspace.rrd")
+    rrd.with_name(rrd.name + ".provenance.json").unlink()
+    rrd.write_bytes(b"the user's own file\n")
+    line = one_line_refusal(run_cli(d.argv(base, out)))
+    assert f"{rrd.name} " in line and "is not dcmap's" in line, line
+    assert rrd.read_bytes() == b"the user's own file\n"
+
+
 def test_plot_and_voxels_share_the_lock_of_the_figures_they_both_write(proc_cli, base, tmp_path):
     """``voxels`` and ``plot --config-id`` both write ``figures/`` and its manifest: while one
     holds the output, the other is refused at once, naming the holder; the first completes, whole
