@@ -44,8 +44,16 @@ class Description:
 
     @property
     def text(self) -> str:
-        """The URDF text as a string (UTF-8), for the parsers that take one (coal's geometry)."""
-        return self.xml.decode("utf-8")
+        """The URDF text as a string, for the parsers that take one (coal's geometry): the bytes as
+        UTF-8, or, for a file in another encoding it declares (ISO-8859-1, UTF-16: the input gate
+        reads those, :func:`pipeline.model.urdf_tree.read_urdf_bytes`), the document as parsed, as
+        :func:`pipeline.model.urdf_load.parse_urdf` gives it to Pinocchio."""
+        try:
+            return self.xml.decode("utf-8")
+        except UnicodeDecodeError:
+            import xml.etree.ElementTree as ET
+
+            return ET.tostring(ET.fromstring(self.xml), encoding="unicode")
 
     @property
     def label(self) -> str:

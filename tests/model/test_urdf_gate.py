@@ -112,6 +112,9 @@ def test_declared_encodings_are_honoured(encoding, tmp_path):
     code, _, err = run_cli(init_argv(tmp_path, text.encode(encoding.lower().replace("iso-8859-1", "latin-1"))))
     assert code == 0, err
     assert load_config("x", tmp_path / "arm.toml").robot.n == 3
+    # and it maps (the collision geometry reads the same document: it decoded the bytes as UTF-8)
+    code, _, err = run_cli(["map", tmp_path / "arm.toml", "--out", tmp_path / "o", "--scheduler", "sync", "-q"])
+    assert code == 0 and "Traceback" not in err, err
 
 
 def test_undecodable_bytes_are_one_line(tmp_path):
