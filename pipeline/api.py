@@ -459,7 +459,9 @@ def _write_check(
         "recording": recording,
     }
     planned = check_files(res, target)
-    planned += [target / "check.png", target / "check.svg", target / "check.rrd"] if figure or recording else []
+    planned += ([target / "check.png", target / "check.svg"] if figure else []) + (
+        [target / "check.rrd"] if recording else []
+    )
     prov = derived.provenance(cfg.fingerprint(), settings, "check")
     with derived.rewrite_output(target, target / "check", prov, planned, "check") as files:
         files += write_check(res, target, meta)

@@ -800,11 +800,13 @@ def rewrite_locked(
     if foreign:
         _refuse(out, foreign, command)
     journal = pending_path(output)
-    mine = _pending(out, output) | {_rel(out, f) for f in planned}
-    old = [out / r for r in sorted(_previous(out, output) | (_pending(out, output) - mine))]
+    pending, mine = _pending(out, output), {_rel(out, f) for f in planned}
+    old = [
+        out / r for r in sorted(_previous(out, output) | (pending - mine))
+    ]  # listed, or journalled and not made again
     old += [f for f in ([] if output.suffix else _own_files(output)) if f.suffix == ".parquet"]
     journal.parent.mkdir(parents=True, exist_ok=True)
-    files = mine | {_rel(out, f) for f in old}
+    files = pending | mine | {_rel(out, f) for f in old}
     write_json_atomic({**prov, "files": sorted(files), **_journal_folder(out, journal)}, journal)  # before any removal
     drop_output_manifest(output)
     for f in dict.fromkeys(old):

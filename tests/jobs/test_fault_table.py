@@ -635,6 +635,23 @@ def test_map_overwrite_knows_the_files_of_a_select_cut_short(proc_cli, base, tmp
     assert not (sel / "heuristic_single.rrd").exists() and not (sel / ".heuristic_single.json.pending.json").exists()
 
 
+def test_a_file_of_a_rewrite_cut_short_that_the_next_run_does_not_make_is_removed(proc_cli, base, tmp_path):
+    """A ``check`` killed after writing its figure journals ``check.png``; the next ``check
+    --no-figure`` completes without making it, so it removes it (it was left behind, out of the new
+    manifest and journal, and the next ``check`` with its figure refused it as not dcmap's)."""
+    d = next(x for x in DERIVED if x.name == "check")
+    out = _copy(base, d, tmp_path)
+    r = proc_cli(*d.argv(base, out), env={"DCMAP_FAULT": f"{STEP}:kill"})
+    assert r.returncode == -9, r.stderr
+    assert (out / "check.png").exists()
+    code, _, err = run_cli([*d.argv(base, out), "--no-figure"])
+    assert code == 0, err
+    assert not (out / "check.png").exists()
+    code, _, err = run_cli(d.argv(base, out))
+    assert code == 0, err
+    assert _whole_or_absent(out, d) == "whole" and (out / "check.png").exists()
+
+
 def test_voxels_refuses_a_users_file_in_place_of_its_recording(base, tmp_path):
     """``voxels`` wrote ``ROBOT_taskspace.rrd`` by hand (manifest dropped, file replaced): a user's
     own file of that name, with no manifest listing it, was overwritten. Now it goes through the
