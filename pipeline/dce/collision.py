@@ -146,12 +146,13 @@ def joint_poses(model: pin.Model, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def shape_poses(cm: CollisionModel, model: pin.Model, q: np.ndarray) -> np.ndarray:
-    """(N, S, 4, 4) world poses W_s of every shape (module docstring)."""
+def shape_poses(cm: CollisionModel, model: pin.Model, q: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+    """(N, S, 4, 4) world poses W_s of every shape (module docstring), the robot's root at
+    ``base`` (4, 4) in the world (None: ``cm.base``)."""
     M = joint_poses(model, q)
     joints = np.array([max(s.joint, 0) for s in cm.shapes])
     P = np.stack([s.placement for s in cm.shapes])
-    W = cm.base @ M[:, joints] @ P
+    W = (cm.base if base is None else base) @ M[:, joints] @ P
     world = np.array([s.joint == WORLD for s in cm.shapes])
     W[:, world] = P[world]
     return W
@@ -216,6 +217,8 @@ def lower_bounds(cm: CollisionModel, W: np.ndarray) -> np.ndarray:
         return np.zeros((N, 0))
     tab = _TABLES.get(cm.key)
     if tab is None:
+        if len(_TABLES) >= 4:  # bounded, as _COAL
+            _TABLES.clear()
         tab = _TABLES[cm.key] = _sphere_table(cm)
     Ws = W[:, tab.shape]  # (N, Q, 4, 4)
     C = np.matmul(Ws[:, :, :3, :3], tab.center[None, :, :, None])[..., 0] + Ws[:, :, :3, 3]  # (N, Q, 3)
@@ -272,14 +275,17 @@ class _Narrow:
         return free, colliding, float(best), best_p
 
 
-def check_collisions(cm: CollisionModel, model: pin.Model, q: np.ndarray) -> Collisions:
+def check_collisions(
+    cm: CollisionModel, model: pin.Model, q: np.ndarray, *, base: np.ndarray | None = None
+) -> Collisions:
     """The :class:`Collisions` of configurations q (N, nq) of the robot ``model`` (the one whose
-    joints the shapes of ``cm`` are placed on)."""
+    joints the shapes of ``cm`` are placed on), its root at ``base`` (4, 4) in the world (None:
+    ``cm.base``; ``place`` moves it per candidate and keeps the shapes' cached geometry)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     narrow = _Narrow(cm)
     out = []
     for s in range(0, len(q), BLOCK):
-        W = shape_poses(cm, model, q[s : s + BLOCK])
+        W = shape_poses(cm, model, q[s : s + BLOCK], base)
         L = lower_bounds(cm, W)
         R, t = np.ascontiguousarray(W[:, :, :3, :3]), np.ascontiguousarray(W[:, :, :3, 3])
         order = np.argsort(L, axis=1, kind="stable").tolist()

@@ -86,8 +86,6 @@ def collision_filter(cfg: RunConfig) -> BranchFilter | None:
     """The check of IK branches against the robot's own body and the scene at each candidate base
     (:func:`pipeline.dce.collision.check_collisions` with the robot's base moved to the candidate:
     a branch is kept when proven collision-free), or None when the model has no collision geometry."""
-    from dataclasses import replace
-
     from pipeline.dce.collision import check_collisions
     from pipeline.dce.place import per_base_filter
 
@@ -97,7 +95,7 @@ def collision_filter(cfg: RunConfig) -> BranchFilter | None:
     model = cfg.robot.model
 
     def clear(q: np.ndarray, T: np.ndarray) -> np.ndarray:
-        return check_collisions(replace(cm, base=T), model, q).collision_free
+        return check_collisions(cm, model, q, base=T).collision_free  # the shapes' geometry built once
 
     return per_base_filter(clear)
 
