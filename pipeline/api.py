@@ -193,11 +193,7 @@ def check_trajectory(
     sets = [actuators] if isinstance(actuators, ActuatorSet) else list(actuators)
     if not sets:
         raise InputError("expected at least one actuator set", "actuators")
-    m = 0.0 if payload is None else float(payload)
-    from pipeline.model.urdf_load import MAX_MASS
-
-    if not (np.isfinite(m) and 0 <= m <= MAX_MASS):
-        raise InputError(f"expected a payload mass from 0 to {MAX_MASS:g} kg, got {payload!r}", "payload")
+    m = tr.checked_payload(payload)
     samples = tr.prepare(robot, t, q, qd, qdd, start_velocity=start_velocity, end_velocity=end_velocity, source=source)
     return _as(TrajectoryCheck, tr.check(robot, samples, sets, payload=m))
 

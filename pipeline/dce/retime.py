@@ -748,8 +748,7 @@ def retime_trajectory(
     n = robot.n
     if not (isinstance(o.stages, (int, np.integer)) and o.stages >= 3):
         raise InputError(f"expected an integer number of stages >= 3, got {o.stages!r}", "--samples")
-    if not (np.isfinite(o.payload) and o.payload >= 0):
-        raise InputError(f"expected a payload mass >= 0 kg, got {o.payload!r}", "--payload")
+    tr.checked_payload(o.payload, "--payload")
     acc = _vector(o.acc_limit, n, "acc_limit", "--acc-limit", positive=True)
     v0 = _vector(o.start_velocity, n, "start_velocity", source)
     v1 = _vector(o.end_velocity, n, "end_velocity", source)

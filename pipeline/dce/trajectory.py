@@ -224,6 +224,17 @@ class TrajectoryCheck:
         }
 
 
+def checked_payload(payload: float | None, key: str = "payload") -> float:
+    """A payload point mass at the operational point [kg]: finite, in [0, MAX_MASS] (None: 0);
+    else one-line :class:`~pipeline.errors.InputError` naming ``key`` (``check``, ``retime``)."""
+    from pipeline.model.urdf_load import MAX_MASS
+
+    m = 0.0 if payload is None else float(payload)
+    if not (np.isfinite(m) and 0 <= m <= MAX_MASS):
+        raise InputError(f"expected a payload mass from 0 to {MAX_MASS:g} kg, got {payload!r}", key)
+    return m
+
+
 def kind_units(robot: Robot) -> dict[str, list[str]]:
     """Per kind of limit (:data:`pipeline.dce.binding.UNITS`, and ``acceleration``: retime's
     joint acceleration limit) the unit of each joint's (or its motor's) values, (n,) each:

@@ -123,6 +123,15 @@ def test_bad_samples_option_is_exit_2(capsys, tmp_path):
     assert code == 2 and "--samples" in stderr and not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("mass", ["1e9", "-1", "nan"])
+def test_a_payload_outside_its_range_is_exit_2(mass, capsys, tmp_path):
+    """``retime --payload`` has check's range, [0, 1e5] kg (it took any mass >= 0)."""
+    argv = ["retime", "puma560", TRAJ / "puma560_pick.csv", "--out", tmp_path / "o", "--payload", mass]
+    code, _, stderr = run(argv, capsys)
+    assert code == 2 and len(stderr.strip().splitlines()) == 1 and "--payload" in stderr and "100000 kg" in stderr
+    assert not (tmp_path / "o").exists()
+
+
 def test_static_overload_is_exit_1_naming_stage_and_joint(capsys, tmp_path):
     code, _, stderr = run(["retime", "puma560", TRAJ / "puma560_pick.csv", "--out", tmp_path / "o", "--payload", "80"],
                           capsys)  # fmt: skip
