@@ -1052,7 +1052,9 @@ def init_urdf(
 
     n = checked_samples(samples)
     opts = InitOptions(urdf, frame, to, root, locks, free, n, srdf, force, repair_inertia, rotor, effort, max_speed)
-    if urdf.endswith(".xacro"):
+    from pipeline.jobs.init_xacro import is_xacro
+
+    if is_xacro(urdf):
         from pipeline.jobs.init_xacro import write_xacro_starter
 
         return write_xacro_starter(opts, xacro_args, package_paths)

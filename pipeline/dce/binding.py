@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.dce.velocity import torque_usage
+
 #: Per kind (in this order): the unit of ``value`` and ``limit`` of a revolute joint and its rotary
 #: motor (a prismatic joint: m/s; its linear motor: N, m/s; per joint: :func:`constraint_dicts`'s ``units``).
 UNITS = {"torque": "N*m", "motor speed": "rad/s", "joint speed": "rad/s or m/s"}
@@ -51,8 +53,8 @@ def usages(
     limit; joint-speed usage NaN where the URDF gives no limit."""
     shape = torque.shape
     over = np.abs(rotor_speed) > max_speed
+    tu = torque_usage(torque, capacity)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tu = np.where(capacity > 0, np.abs(torque) / capacity, np.where(torque == 0, 0.0, np.inf))
         mu = np.abs(rotor_speed) / max_speed
         ju = np.where(np.isfinite(joint_limit), np.abs(qd) / joint_limit, np.nan)
     return {

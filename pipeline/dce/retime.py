@@ -59,7 +59,7 @@ from pipeline.dce import dynamics as dyn
 from pipeline.dce import trajectory as tr
 from pipeline.dce.payload import with_payload
 from pipeline.dce.trajectory import BLOCK, coriolis_torque, cubic_spline, joint_speed_limit, rms_torque
-from pipeline.dce.velocity import speed_torque_slope, torque_capacity
+from pipeline.dce.velocity import speed_torque_slope, torque_capacity, torque_usage
 from pipeline.errors import InputError, PathInfeasible
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import PayloadGeometry
@@ -661,8 +661,7 @@ def stage_values(
     torque = coef.a * prof.u[:, None] + coef.b * prof.x[:, None] + coef.c
     cap = torque_capacity(actuators.peak_torque, actuators.max_speed, qd @ robot.transmission.T,
                           actuators.flat_speed_torque)  # fmt: skip
-    with np.errstate(divide="ignore", invalid="ignore"):
-        usage = np.where(cap > 0, np.abs(torque) / cap, np.where(torque == 0, 0.0, np.inf))
+    usage = torque_usage(torque, cap)
     kind, joint = _active(rows, prof)
     speed = kind == -2  # the speed bound: its kind and joint from x_max
     kind = np.where(speed, coef.x_max_kind, kind)

@@ -66,7 +66,7 @@ from pipeline.dce import dynamics as dyn
 from pipeline.dce.capability import PointCapability, point_capability_sets
 from pipeline.dce.payload import with_payload
 from pipeline.dce.points import point_scale
-from pipeline.dce.velocity import speed_torque_slope, torque_capacity
+from pipeline.dce.velocity import speed_torque_slope, torque_capacity, torque_usage
 from pipeline.errors import InputError
 from pipeline.model.actuators import ActuatorSet
 from pipeline.model.levels import PayloadGeometry
@@ -549,8 +549,7 @@ def check(
         g = jt.gravity @ G_inv
         tau = a + g
         cap = torque_capacity(acts.peak_torque, acts.max_speed, rotor, acts.flat_speed_torque)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            usage = np.where(cap > 0, np.abs(tau) / cap, np.where(tau == 0, 0.0, np.inf))
+        usage = torque_usage(tau, cap)
         speed_ok = joint_ok & np.all(np.abs(rotor) <= acts.max_speed, axis=1)
         ts = time_scale(
             a,

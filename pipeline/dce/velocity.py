@@ -215,6 +215,13 @@ def speed_torque_slope(peak_torque: np.ndarray, max_speed: np.ndarray, flat: np.
     return k if flat is None or not np.any(flat) else np.where(flat, 0.0, k)
 
 
+def torque_usage(torque: np.ndarray, capacity: np.ndarray) -> np.ndarray:
+    """|τ_m| / capacity [-], elementwise (above 1: beyond the speed–torque curve); 0 where both are
+    0, inf where the capacity is 0 and the torque is not."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(capacity > 0, np.abs(torque) / capacity, np.where(torque == 0, 0.0, np.inf))
+
+
 def torque_capacity(
     peak_torque: np.ndarray, max_speed: np.ndarray, rotor_speed: np.ndarray, flat: np.ndarray | None = None
 ) -> np.ndarray:

@@ -41,6 +41,7 @@ def floor2(x: float) -> float:
 
 
 def round2(x: float) -> float:
+    """Two significant digits (levels and points are round numbers); 0 for x <= 0."""
     return float(f"{x:.2g}") if x > 0 else 0.0
 
 

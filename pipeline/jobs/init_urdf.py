@@ -56,7 +56,7 @@ from tomlkit import TOMLDocument
 from pipeline.datasets.storage.atomic import atomic_file
 from pipeline.errors import InputError, OutputError, RobotSpecError
 from pipeline.jobs.init_doc import RobotDoc, add_aot, checked_text, grid_tables, header, robot_table
-from pipeline.jobs.init_levels import moving_point, speed_level
+from pipeline.jobs.init_levels import moving_point, round2, speed_level
 from pipeline.jobs.starter import clean_dead_init_temps
 from pipeline.model.actuators import Actuator
 from pipeline.model.robot import MAX_FACET_SUBSETS, TASK_ROWS, erd_root
@@ -378,11 +378,6 @@ def _planar_rows(model: pin.Model, frame_id: int, names: list[str], idx: list[in
     return names[:n]
 
 
-def _round(x: float) -> float:
-    """Two significant digits (levels and points are round numbers)."""
-    return float(f"{x:.2g}") if x > 0 else 0.0
-
-
 HEADER = [
     "dcmap run configuration, written by `dcmap init {source} --frame {frame}{extra}`.",
     "Units are SI throughout: m, kg, s, rad, N, N*m. It maps with no edit:   dcmap map {to}",
@@ -427,7 +422,7 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint], velocity: bool = True
     reach = float(np.max(np.linalg.norm(cap.dynamics.op_point - data.oMi[1].translation, axis=1)))
     speed = float(np.median([j.velocity for j in chain]))
     lvl = speed_level(rob, cfg.actuator_sets[0], cap.dce.J_inv, cap.dce.singular) if velocity else None
-    vel = lvl.value if lvl else _round(0.25 * reach * speed)
+    vel = lvl.value if lvl else round2(0.25 * reach * speed)
     cond = np.median(cap.dce.cond_j)
     if cap.dce.singular.mean() > 0.5:
         raise RobotSpecError(
@@ -462,7 +457,7 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint], velocity: bool = True
     points = [
         (
             [f"Performance points (seed 001 eq. 5): median |v'|_b at rest {lin:.3g} m/s^2; half of it (m/s^2)."],
-            {"name": "half_median", "acc_lin": _round(0.5 * lin)},
+            {"name": "half_median", "acc_lin": round2(0.5 * lin)},
         ),
     ]
     if velocity:
@@ -477,7 +472,7 @@ def _scaled_tables(cfg: RunConfig, chain: list[UrdfJoint], velocity: bool = True
             points.append(
                 (
                     [f"median |w'|_b at rest {ang:.3g} rad/s^2; half of it (rad/s^2)."],
-                    {"name": "turn", "acc_ang": _round(0.5 * ang)},
+                    {"name": "turn", "acc_ang": round2(0.5 * ang)},
                 )
             )
     return levels, points
@@ -505,7 +500,7 @@ def _moving_entry(cfg: RunConfig, q: np.ndarray, vel: float, lin: float) -> tupl
     mp = moving_point(rob, q, acts, np.nan_to_num(level_acc), vel)
     if mp is None:
         why = "A quarter of it (m/s^2) at the level's speed (m/s): no quantile of the level's |v'|_b is met in 25-75 %."
-        return [why], {"name": "moving", "acc_lin": _round(0.25 * lin), "vel_lin": vel}
+        return [why], {"name": "moving", "acc_lin": round2(0.25 * lin), "vel_lin": vel}
     return (
         [f"At the level's speed (m/s), a |v'|_b (m/s^2) met in {mp.fraction:.0%} of the sampled configurations."],
         {"name": "moving", "acc_lin": mp.value, "vel_lin": vel},

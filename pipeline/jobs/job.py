@@ -91,7 +91,7 @@ class RobotSpec:
         )
         frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
-            model = with_payload(model, frame_id, self.payload, self.source)
+            model = with_payload(model, frame_id, self.payload)
         names = [model.names[j] for j in dof_joint_ids(model)]
         return Robot(
             name=self.name,

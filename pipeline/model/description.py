@@ -16,9 +16,6 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-#: The kinds of file a robot is described by (the ``[robot]`` key naming it).
-KINDS = ("urdf", "mjcf")
-
 
 @dataclass(frozen=True, kw_only=True)
 class Description:

@@ -492,7 +492,7 @@ def robot_from_table(t: Any, path: Path) -> Robot:
     actuators = _default_actuators(t.get("actuators"), model, catalog=catalog, src=src)
     payload = parse_payload(t["payload"], src) if "payload" in t else None
     if payload is not None:
-        model = with_payload(model, frame_id, payload, src)
+        model = with_payload(model, frame_id, payload)
     names = [model.names[j] for j in dof_joint_ids(model)]
     effort, velocity = _joint_limits(info, described, names)
     return Robot(
@@ -776,10 +776,9 @@ def parse_payload(p: object, src: str) -> Payload:
     return Payload(mass, (x, y, z), tuple(tuple(r) for r in inertia.tolist()))
 
 
-def with_payload(model: pin.Model, frame_id: int, p: Payload | object, src: str) -> pin.Model:
-    """The model with the payload ``p`` (a :class:`Payload`, or a ``[robot.payload]`` table:
-    :func:`parse_payload`) added to the body of frame ``frame_id``."""
-    pl = p if isinstance(p, Payload) else parse_payload(p, src)
+def with_payload(model: pin.Model, frame_id: int, pl: Payload) -> pin.Model:
+    """The model with the payload ``pl`` (:func:`parse_payload` of ``[robot.payload]``) added to the
+    body of frame ``frame_id``."""
     if pl.mass == 0:
         return model
     model = model.copy()

@@ -196,14 +196,6 @@ def _inertial(el: ET.Element, src: str, key: str) -> UrdfInertial:
     return UrdfInertial(mass, xyz3, rpy3, cast("tuple[float, float, float, float, float, float]", vals))
 
 
-def check_inertia(inertia: np.ndarray, src: str, key: str) -> None:
-    """Refuse an inertia tensor (3, 3) [kg·m²] that :func:`~pipeline.model.urdf_inertia.inertia_defect`
-    finds invalid (not positive semi-definite, or a triangle inequality broken)."""
-    defect = inertia_defect(inertia)
-    if defect:
-        raise RobotSpecError(f"inertia: {defect}", src, key)
-
-
 def _joint(el: ET.Element, src: str, warnings: list[str]) -> UrdfJoint:
     name = el.get("name") or ""
     key = f"joint {name}"
