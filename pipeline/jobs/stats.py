@@ -394,8 +394,11 @@ def run_stats(
 
 
 def _checked(man: Manifest) -> bool:
-    """Whether the map checked collisions (its manifest has no "collisions not checked" note)."""
-    return not any(n.startswith("collisions not checked") for n in man.notes or [])
+    """Whether the map checked collisions (its manifest has not the note
+    :data:`~pipeline.model.collision_geometry.NOT_CHECKED`)."""
+    from pipeline.model.collision_geometry import NOT_CHECKED
+
+    return NOT_CHECKED not in (man.notes or [])
 
 
 def _provenance(man: Manifest, scfg: StatsConfig, inputs: dict[str, str], include_colliding: bool) -> dict:
