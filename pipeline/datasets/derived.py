@@ -155,7 +155,13 @@ def input_records(
     from pipeline.datasets.storage import part_sizes
 
     out = _loc(out)
-    sizes = part_sizes(out / "capability")
+    return _records(out, manifest, parts, upstream, part_sizes(out / "capability"))
+
+
+def _records(
+    out: Location, manifest: Manifest, parts: Sequence[str] | None, upstream: Sequence[str], sizes: dict[str, int]
+) -> dict[str, str]:
+    """:func:`input_records` with the capability parts on disk listed (``sizes``: {name: bytes})."""
     names = sorted(sizes) if parts is None else sorted(parts)
     checks = manifest.checksums or {}
     rec = {f"capability/{n}": _part_token(f"capability/{n}", checks, sizes) for n in names}
@@ -166,9 +172,12 @@ def input_records(
 def inputs_problem(out: Location, manifest: Manifest, recorded: dict) -> str | None:
     """How the inputs ``recorded`` in a derived output's provenance differ from the inputs now
     (None when they are the same): a part changed, missing or added, an upstream output rebuilt."""
+    from pipeline.datasets.storage import part_sizes
+
     parts = sorted(k.split("/", 1)[1] for k in recorded if k.startswith("capability/"))
     upstream = [k for k in recorded if "/" not in k]
-    now = input_records(out, manifest, parts, upstream)
+    sizes = part_sizes(_loc(out) / "capability")  # listed once: the parts read, and those added since
+    now = _records(_loc(out), manifest, parts, upstream, sizes)
     for k in sorted(recorded):
         was, is_ = str(recorded[k]), str(now.get(k))
         if is_ == was:
@@ -180,7 +189,7 @@ def inputs_problem(out: Location, manifest: Manifest, recorded: dict) -> str | N
             )
         what = "was rebuilt since" if "/" not in k else "changed since"
         return f"its input {k} {what} (recorded {was}, now {is_})"
-    added = sorted(set(input_records(out, manifest)) - set(recorded)) if parts else []
+    added = sorted(set(sizes) - set(parts)) if parts else []
     if added:
         return f"built from {len(parts)} capability parts; the map now has {len(parts) + len(added)}"
     return None
