@@ -161,8 +161,6 @@ def place_table(res: Placement, metadata: dict[str, str]) -> pa.Table:
 def write_place(res: Placement, out: Location, metadata: dict[str, str]) -> list[Location]:
     """Write ``out/place/part-000000.parquet`` atomically; the caller runs the derived-output
     protocol around it (:func:`pipeline.datasets.derived.rewrite_output`). Returns the files."""
-    folder = out / "place"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "part-000000.parquet"
+    path = out / "place" / "part-000000.parquet"  # place/ exists: the protocol journalled it there
     write_atomic(place_table(res, metadata), path)
     return [path]

@@ -15,7 +15,7 @@ import numpy as np
 from pipeline import faults
 from pipeline.datasets.storage import Location, part_name, write_atomic, write_json_atomic
 from pipeline.datasets.tables import check_table
-from pipeline.errors import InputError, OutputError
+from pipeline.errors import InputError
 
 if TYPE_CHECKING:
     import polars as pl
@@ -96,11 +96,7 @@ def write_check(res: TrajectoryCheck, out: Location, metadata: dict[str, str]) -
     ``check/summary.json`` under ``out``; the caller runs the derived-output protocol around it
     (:func:`pipeline.datasets.derived.rewrite_output`: the old check's files removed, the manifest
     written last). Returns the files."""
-    *parts, summary = check_files(res, out)
-    try:
-        (out / "check").mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot write ({exc.strerror or exc})", str(out / "check")) from None
+    *parts, summary = check_files(res, out)  # check/ exists: the protocol journalled them there
     for i, path in enumerate(parts):
         write_atomic(check_table(res, i, metadata), path)
     faults.at("check.after-parts")
