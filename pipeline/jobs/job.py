@@ -81,7 +81,7 @@ class RobotSpec:
     def build(self) -> Robot:
         """The :class:`Robot`: Pinocchio model from the URDF text (read and checked as on the
         client, :func:`pipeline.model.robot.urdf_model`), payload added."""
-        from pipeline.model.mimic import dof_joint_ids
+        from pipeline.model.mimic import dof_joint_names
         from pipeline.model.robot import urdf_model, with_payload
         from pipeline.model.urdf_load import resolve_frame
 
@@ -92,7 +92,7 @@ class RobotSpec:
         frame_id = resolve_frame(model, self.frame, self.frame_type, self.source)
         if self.payload is not None:
             model = with_payload(model, frame_id, self.payload)
-        names = [model.names[j] for j in dof_joint_ids(model)]
+        names = dof_joint_names(model)
         return Robot(
             name=self.name,
             model=model,

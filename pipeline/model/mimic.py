@@ -173,6 +173,11 @@ def dof_joint_ids(model: pin.Model) -> list[int]:
     return sorted(ids, key=lambda j: model.joints[j].idx_v)
 
 
+def dof_joint_names(model: pin.Model) -> list[str]:
+    """Names of the joints that carry degrees of freedom (:func:`dof_joint_ids`): q1..qn's joints."""
+    return [model.names[j] for j in dof_joint_ids(model)]
+
+
 def full_model(mimic: Mimic, model: pin.Model) -> pin.Model:
     """The full model of ``mimic`` with the inertias and gravity of ``model`` (the mimic model,
     perhaps with payload or motor masses added: they change inertias only; the joint ids of the

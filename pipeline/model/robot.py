@@ -60,7 +60,7 @@ from pipeline.errors import RobotSpecError
 from pipeline.model.actuators import ActuatorSet, Catalog, actuator_from_spec, load_catalog
 from pipeline.model.description import Description, derived_description, urdf_description
 from pipeline.model.fields import unknown_key
-from pipeline.model.mimic import Mimic, couple, dof_joint_ids
+from pipeline.model.mimic import Mimic, couple, dof_joint_ids, dof_joint_names
 from pipeline.model.urdf_inertia import judge_defects
 from pipeline.model.urdf_load import MAX_MASS, UrdfInfo, build_model, parse_urdf, reduce_model, resolve_frame
 from pipeline.model.urdf_tree import read_urdf_bytes
@@ -225,7 +225,7 @@ class Robot:
     @property
     def joint_names(self) -> list[str]:
         """(n,) names of the independent joints, the columns q1..qn (followers excluded)."""
-        return [self.model.names[j] for j in self.dof_joints]
+        return dof_joint_names(self.model)
 
     @property
     def posed_joint_names(self) -> list[str]:
@@ -493,7 +493,7 @@ def robot_from_table(t: Any, path: Path) -> Robot:
     payload = parse_payload(t["payload"], src) if "payload" in t else None
     if payload is not None:
         model = with_payload(model, frame_id, payload)
-    names = [model.names[j] for j in dof_joint_ids(model)]
+    names = dof_joint_names(model)
     effort, velocity = _joint_limits(info, described, names)
     return Robot(
         name=str(name),
@@ -603,7 +603,7 @@ def _default_actuators(acts: object, model: pin.Model, *, catalog: Catalog | Non
 
 def _joints_hint(model: pin.Model) -> str:
     """Which joints the count is about, and how to leave one out (a gripper, another arm)."""
-    names = [model.names[j] for j in dof_joint_ids(model)]
+    names = dof_joint_names(model)
     return f" (one per joint: {', '.join(names)}; lock the others in robot.locked_joints, or use `dcmap init --urdf`)"
 
 
