@@ -230,9 +230,7 @@ def _mesh_object(o: SceneObject, meshes: str) -> Shape:
         bvh = coal.MeshLoader().load(str(o.file), np.array(o.scale))
     except (ValueError, RuntimeError, OSError) as exc:
         raise ConfigError(f"cannot read the mesh {o.file!r} ({exc})", None, f"scene.objects.{o.name}.file") from None
-    V = np.array(bvh.vertices(), dtype=float)
-    T = np.array([[bvh.tri_indices(i)[k] for k in range(3)] for i in range(bvh.num_tris)])
-    return _mesh_shape(o.name, WORLD, o.pose.matrix, V, T, meshes)
+    return _from_coal(o.name, WORLD, o.pose.matrix, bvh, meshes)  # a BVHModelOBBRSS, as Pinocchio loads meshes
 
 
 def scene_shapes(scene: Scene) -> tuple[Shape, ...]:

@@ -146,3 +146,37 @@ def test_a_pair_touching_everywhere_is_a_manifest_note(tmp_path):
 
     cap = pl.read_parquet(sorted((out / "capability").glob("*.parquet")))
     assert cap.height == 10 and cap["colliding"].all() and not cap["collision_free"].any()
+
+
+def _cube_obj(path: Path, half: float) -> Path:
+    """An OBJ cube of half-side ``half`` [m] about its origin (8 vertices, 12 triangles, outward)."""
+    v = [(x, y, z) for x in (-half, half) for y in (-half, half) for z in (-half, half)]
+    faces = [(1, 3, 4), (1, 4, 2), (5, 6, 8), (5, 8, 7), (1, 2, 6), (1, 6, 5), (3, 7, 8), (3, 8, 4),
+             (1, 5, 7), (1, 7, 3), (2, 4, 8), (2, 8, 6)]  # fmt: skip
+    path.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in v) + "".join(f"f {a} {b} {c}\n" for a, b, c in faces))
+    return path
+
+
+@pytest.mark.parametrize("meshes", ["exact", "convex"])
+def test_a_scene_mesh_object_collides_as_the_box_it_is(tmp_path, meshes):
+    """A ``[[scene.objects]]`` mesh (an OBJ cube read by coal) beside the arm: the same contacts and
+    distances as the box primitive of the same size and pose (an independent shape: coal's box)."""
+    obj = _cube_obj(tmp_path / "cube.obj", 0.1)
+    where = "position = [0.5, 0.0, 0.6]\nrpy = [0.0, 0.3, 0.0]"
+    as_mesh = f'[scene]\nmeshes = "{meshes}"\n[[scene.objects]]\nname = "b"\nshape = "mesh"\nfile = "{obj}"\n{where}'
+    as_box = f'[scene]\n[[scene.objects]]\nname = "b"\nshape = "box"\nsize = [0.2, 0.2, 0.2]\n{where}'
+    (tmp_path / "m").mkdir()
+    (tmp_path / "b").mkdir()
+    mesh_cfg = load_config("cap3", write_config(tmp_path / "m", as_mesh))
+    box_cfg = load_config("cap3", write_config(tmp_path / "b", as_box))
+    g = np.linspace(-np.pi, np.pi, 13)
+    q = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    cm, cb = mesh_cfg.collision(), box_cfg.collision()
+    assert cm is not None and cb is not None
+    m, b = check_collisions(cm, mesh_cfg.robot.model, q), check_collisions(cb, box_cfg.robot.model, q)
+    assert (~b.collision_free).any() and b.collision_free.any()  # the box is hit somewhere, not everywhere
+    assert np.array_equal(m.collision_free, b.collision_free)
+    if meshes == "exact":  # in convex mode a mesh contact is flagged, never proven
+        assert np.array_equal(m.colliding, b.colliding)
+    apart = b.min_distance > 1e-6  # GJK on a polytope converges to ~1e-6 m (1.1e-6 seen 0.44 m away)
+    np.testing.assert_allclose(m.min_distance[apart], b.min_distance[apart], atol=1e-5, rtol=0)
