@@ -209,6 +209,13 @@ class CheckResult:
     notes: tuple[str, ...] = ()
 
 
+def _typed_velocity(v: np.ndarray | str | None, option: str, n: int) -> np.ndarray | None:
+    """Joint velocities (n,) [rad/s, m/s] given as an array, or as typed after ``option``."""
+    if not isinstance(v, str):
+        return v
+    return np.array(parse_numbers(v, option, n, "joint velocities", "(rad/s or m/s)"))
+
+
 def check_file(
     robot: RunLike,
     trajectory: str | Path,
@@ -216,8 +223,8 @@ def check_file(
     actuator_sets: list[str] | None = None,
     payload: float | None = None,
     out: str | Path | None = None,
-    start_velocity: np.ndarray | None = None,
-    end_velocity: np.ndarray | None = None,
+    start_velocity: np.ndarray | str | None = None,
+    end_velocity: np.ndarray | str | None = None,
     figure: bool = True,
     recording: bool = True,
 ) -> CheckResult:
@@ -226,11 +233,15 @@ def check_file(
     config's actuator sets (``actuator_sets``: names, default all) and write, under ``out``
     (default ``outputs/check/<robot>-<file stem>``): ``check/`` Parquet (one part per set, units
     in the field metadata) and ``check/summary.json``; with ``figure``, ``check.png``/``.svg``;
-    with ``recording``, ``check.rrd``. Everything is validated before anything is written."""
+    with ``recording``, ``check.rrd``. ``start_velocity``, ``end_velocity``: (n,) [rad/s, m/s],
+    or as typed after ``--start-velocity`` ("v1,...,vn"). Everything is validated before anything
+    is written."""
     from pipeline.datasets.schema import dataset_metadata
     from pipeline.datasets.trajectory_io import read_trajectory
 
     cfg = resolve_target(robot).load_config()
+    start_velocity = _typed_velocity(start_velocity, "--start-velocity", cfg.robot.n)
+    end_velocity = _typed_velocity(end_velocity, "--end-velocity", cfg.robot.n)
     target = check_target(out, cfg.robot.name, trajectory)
     sets = [cfg.actuator_set(name) for name in actuator_sets] if actuator_sets else list(cfg.actuator_sets)
     t, q, qd, qdd = read_trajectory(trajectory, cfg.robot.n)

@@ -12,15 +12,7 @@ from pipeline.cli.app import app, flag, note, quiet, quiet_option
 from pipeline.cli.options import TARGET_HELP, Payload, echo_result, target
 
 if TYPE_CHECKING:
-    import numpy as np
-
-
-def _velocity(text: str | None, option: str, n: int) -> np.ndarray | None:
-    if text is None:
-        return None
-    import numpy as np
-
-    return np.array(api.parse_numbers(text, option, n, "joint velocities", "(rad/s or m/s)"))
+    pass
 
 
 def _scale_text(s: dict) -> str:
@@ -132,16 +124,14 @@ def check_cmd(
     Exit 0: feasible for every set; 1: not for at least one; 2: bad input.
     """
     quiet(quiet_)
-    t = target(robot)
-    n = api.load_robot(t.config or t.robot).n if start_velocity or end_velocity else 0
     res = api.check_file(
-        t,
+        target(robot),
         traj,
         actuator_sets=actuators,
         payload=payload,
         out=out,
-        start_velocity=_velocity(start_velocity, "--start-velocity", n),
-        end_velocity=_velocity(end_velocity, "--end-velocity", n),
+        start_velocity=start_velocity,  # as typed: parsed against the arm's joint count
+        end_velocity=end_velocity,
         figure=not no_figure,
         recording=not no_recording,
     )

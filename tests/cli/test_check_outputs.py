@@ -189,6 +189,7 @@ def test_a_killed_check_leaves_no_summary_that_disagrees_with_its_parts(proc_cli
         (["--payload", "1e308"], "payload"),
         (["--payload", "-1"], "payload"),
         (["--start-velocity", "1e308,0"], "start_velocity"),
+        (["--end-velocity", "0.1"], "--end-velocity"),  # one number for two joints: parsed against the arm
     ],  # fmt: skip
 )
 def test_absurd_check_options_are_one_line(traj, tmp_path, args, key, capsys):
