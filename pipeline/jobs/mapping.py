@@ -167,10 +167,8 @@ def _run_joint(st: MapStart, qfile: np.ndarray | None, size: int, ntasks: int) -
     summary = Summary(configurations=size, warnings=list(st.cfg.warnings))
     with writing(st, DATASETS) as w:
         manifest = map_manifest(st, size, ntasks)
-        old_sums = (w.old.checksums if w.old is not None else None) or {}
-        done = complete_parts(loc, sets, size, chunk, st.fingerprint, old_sums)
-        kept = {f"{ds}/{part_name(s_, k)}" for s_, k in done for ds in DATASETS}
-        manifest.checksums = {n: v for n, v in old_sums.items() if n in kept}
+        done = complete_parts(loc, sets, size, chunk, st.fingerprint, w.old_checksums)
+        manifest.checksums = w.kept_checksums({f"{ds}/{part_name(s_, k)}" for s_, k in done for ds in DATASETS})
         manifest.save(loc)
         summary.tasks, summary.skipped = ntasks, len(done)
         _run_tasks(st, manifest, summary, w.lock, qfile, size, done)

@@ -267,6 +267,15 @@ class Writing:
     datasets: tuple[str, ...]
     t0: float
 
+    @property
+    def old_checksums(self) -> dict:
+        """{part (relative to OUT): its recorded checksum} of the manifest resumed ({} for none)."""
+        return (self.old.checksums if self.old is not None else None) or {}
+
+    def kept_checksums(self, kept: set[str]) -> dict:
+        """The recorded checksums of the parts ``kept`` (complete, not recomputed): the new manifest's."""
+        return {n: v for n, v in self.old_checksums.items() if n in kept}
+
 
 @contextmanager
 def writing(st: MapStart, datasets: tuple[str, ...]) -> Iterator[Writing]:

@@ -312,10 +312,11 @@ def run_task_map(cfg: RunConfig, out: str | Location | None, opts: maprun.MapOpt
     with maprun.writing(st, TASK_DATASETS) as w:
         ntasks = len(chunks) * len(sets)
         manifest = _manifest(st, len(chunks), ntasks)
-        old_sums = (w.old.checksums if w.old is not None else None) or {}
+        old_sums = w.old_checksums
         done = {c.index for c in chunks if chunk_complete(loc, c, sets, st.fingerprint, old_sums)}
-        kept = {rel for c in chunks if c.index in done for rel, _ in chunk_parts(c, sets, old_sums)}
-        manifest.checksums = {n: v for n, v in old_sums.items() if n in kept}
+        manifest.checksums = w.kept_checksums(
+            {rel for c in chunks if c.index in done for rel, _ in chunk_parts(c, sets, old_sums)}
+        )
         manifest.save(loc)
         summary.tasks, summary.skipped = ntasks, len(done) * len(sets)
         totals = _run_chunks(st, manifest, summary, w.lock, [c for c in chunks if c.index not in done])
