@@ -406,8 +406,6 @@ def place(
     heat map ``place/place.png``/``.svg`` and the recording ``place/place.rrd``, one derived output with its
     manifest. ``branch_filter(q (S, n), bases (S, 4)) -> (S,) bool`` drops IK branches (a
     collision check). The ``top`` best are verified (exact). Nothing is written for bad input."""
-    import polars as pl
-
     from pipeline.jobs.place import PlaceOptions, place_file
 
     draw = None
@@ -420,8 +418,7 @@ def place(
     from pipeline.datasets.place_io import place_table
     from pipeline.datasets.schema import dataset_metadata
 
-    frame = pl.from_arrow(place_table(run.placement, dataset_metadata(run.cfg.robot.name, "place", "-")))
-    assert isinstance(frame, pl.DataFrame)
+    frame = _polars(place_table(run.placement, dataset_metadata(run.cfg.robot.name, "place", "-")))  # as written
     from pipeline.viz.arm import mesh_note
 
     note = mesh_note(run.cfg.robot.description) if figure else None
