@@ -102,12 +102,16 @@ class UrdfInertial:
     rpy: tuple[float, float, float]
     inertia: tuple[float, float, float, float, float, float]
 
+    @property
+    def tensor(self) -> np.ndarray:
+        """The inertia tensor in the inertial's own (rpy) frame, as the file gives it, (3, 3) kg·m²."""
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
     def matrix(self) -> np.ndarray:
         """The inertia tensor in the link frame (rotated by rpy), (3, 3) kg·m²."""
-        ixx, iyy, izz, ixy, ixz, iyz = self.inertia
-        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
         R = pin.rpy.rpyToMatrix(*self.rpy)
-        return R @ inertia @ R.T
+        return R @ self.tensor @ R.T
 
 
 @dataclass(frozen=True)
@@ -321,11 +325,11 @@ def _links(
             raise RobotSpecError("duplicate link name", src, f"link {name}")
         inert_el = link_el.find("inertial")
         inertial = None if inert_el is None else _inertial(inert_el, src, f"link {name}")
-        defect = None if inertial is None else inertia_defect(_raw_matrix(inertial))
+        defect = None if inertial is None else inertia_defect(inertial.tensor)
         if inertial is not None and defect and (repair or name in ignored):
-            fixed = repaired_inertia(_raw_matrix(inertial))
+            fixed = repaired_inertia(inertial.tensor)
             if name not in ignored:
-                notes.append(repair_line(name, _raw_matrix(inertial), fixed, src))
+                notes.append(repair_line(name, inertial.tensor, fixed, src))
             six = (fixed[0, 0], fixed[1, 1], fixed[2, 2], fixed[0, 1], fixed[0, 2], fixed[1, 2])
             i_el = inert_el.find("inertia")  # type: ignore[union-attr]
             for attr, v in zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), six, strict=True):
@@ -336,12 +340,6 @@ def _links(
             defects[name] = defect
         inertials[name] = inertial
     return inertials, defects
-
-
-def _raw_matrix(inertial: UrdfInertial) -> np.ndarray:
-    """The inertia tensor in the inertial's own (rpy) frame, as the file gives it, (3, 3) kg·m²."""
-    ixx, iyy, izz, ixy, ixz, iyz = inertial.inertia
-    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
 
 
 def parse_urdf(text: str | bytes, src: str, repair: bool = False, ignored: frozenset[str] = frozenset()) -> UrdfInfo:
