@@ -42,7 +42,7 @@ from pipeline.dce.velocity import (
     coriolis_at,
     coriolis_forms,
     coriolis_per_unit,
-    speed_ratio_per_unit,
+    moving_speed_ratios,
     speed_torque_per_unit,
 )
 from pipeline.errors import InputError
@@ -442,8 +442,8 @@ def _complete(
     else:
         alpha = actuation_efficiency(np.where(sing, 0.0, dce.det_E), acc, dce.T, r, n - r)
     level_curves, beyond = [], []
-    if levels:  # (N, n, 2), once for every level
-        per_unit = speed_ratio_per_unit(dce.J_inv, robot.transmission, actuators.max_speed, r)
+    at_speed = any(lv.vel_lin or lv.vel_ang for lv in levels)  # (N, n, 2) once for every level
+    per_unit = moving_speed_ratios(dce.J_inv, robot.transmission, actuators.max_speed, r, at_speed)
     for lv in levels:
         t = level_margin(dce.T, dce.F, S_v, S_w, H, r, lv, C_v, C_w)
         out = beyond_speed_limit(per_unit, lv.vel_lin, lv.vel_ang)

@@ -79,7 +79,7 @@ from pipeline.dce import dynamics as dyn
 from pipeline.dce.matrices import DCE, row_norms
 from pipeline.dce.points import peak_on_unit_interval as _phi
 from pipeline.dce.points import point_terms as _point_terms
-from pipeline.dce.velocity import beyond_speed_limit, coriolis_bound, coriolis_forms, speed_ratio_per_unit
+from pipeline.dce.velocity import beyond_speed_limit, coriolis_bound, coriolis_forms, moving_speed_ratios
 from pipeline.errors import InputError
 from pipeline.model.actuators import Actuator, ActuatorSet
 from pipeline.model.levels import PayloadCapacity, PayloadGeometry, PerformancePoint
@@ -660,7 +660,8 @@ def payload_capacity(cap: Capability, settings: PayloadCapacity) -> dict[str, Pa
     out = {HOLD: PayloadInterval(m_lo, m_hi, row, "exact", st.actuator_of(row), np.zeros(len(row), dtype=bool))}
     R = dce.T.shape[1]
     row_peak = np.broadcast_to(peak[dce.actuator_of(np.broadcast_to(np.arange(R), dce.T.shape))], dce.T.shape)
-    per_unit = speed_ratio_per_unit(dce.J_inv, cap.robot.transmission, cap.actuators.max_speed, dce.n_linear)
+    moving = parts.affine and any(p.vel_lin or p.vel_ang for p in cap.points)
+    per_unit = moving_speed_ratios(dce.J_inv, cap.robot.transmission, cap.actuators.max_speed, dce.n_linear, moving)
     for p in cap.points:
         if parts.affine:
             iv = payload_interval(point_rows(dce, cap.S_v, cap.S_w, cap.H, parts, p), settings, row_peak, dce.singular)

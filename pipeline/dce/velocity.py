@@ -287,6 +287,16 @@ def speed_ratio_per_unit(
     return out / np.asarray(max_speed, dtype=float)[None, :, None]
 
 
+def moving_speed_ratios(
+    J_inv: np.ndarray, transmission: np.ndarray, max_speed: np.ndarray, n_linear: int, moving: bool
+) -> np.ndarray:
+    """:func:`speed_ratio_per_unit` (N, n, 2) when some level or point ``moving`` has a speed; else
+    (N, 0, 2), which :func:`beyond_speed_limit` never reads at zero speed (not computed for nothing)."""
+    if not moving:
+        return np.zeros((J_inv.shape[0], 0, 2))
+    return speed_ratio_per_unit(J_inv, transmission, max_speed, n_linear)
+
+
 def beyond_speed_limit(per_unit: np.ndarray, speed_lin: float, speed_ang: float) -> np.ndarray:
     """(N,) bool: some joint's worst-case rotor speed exceeds its limit (:func:`speed_ratio` > 1)
     at ‖v‖ = ``speed_lin`` [m/s], ‖ω‖ = ``speed_ang`` [rad/s]; ``per_unit`` (N, n, 2) from
