@@ -52,6 +52,12 @@ from pipeline.model.urdf_tree import MAX_URDF_BYTES, check_name
 SERVOS = ("position", "velocity", "intvelocity", "damper", "cylinder", "muscle", "adhesion")
 
 
+def in_degrees(root: ET.Element) -> bool:
+    """Whether the file's angles are in degrees (``<compiler angle="degree">``, MuJoCo's default)."""
+    comp = root.find("compiler")
+    return (comp.get("angle", "degree") if comp is not None else "degree") == "degree"
+
+
 @dataclass(frozen=True)
 class MjcfJoint:
     """A joint as MuJoCo compiles it: ``kind`` hinge or slide, ``range`` (rad or m; None if
@@ -146,8 +152,7 @@ def _joint(el: ET.Element, attrs: dict[str, str], degrees: bool, src: str) -> Mj
 def read_joints(root: ET.Element, src: str) -> dict[str, MjcfJoint]:
     """The joints of the ``<worldbody>`` in document order, defaults and ranges resolved as MuJoCo
     does (module docstring)."""
-    comp = root.find("compiler")
-    degrees = (comp.get("angle", "degree") if comp is not None else "degree") == "degree"
+    comp, degrees = root.find("compiler"), in_degrees(root)
     if comp is not None and comp.get("autolimits", "true") == "false":
         raise RobotSpecError("autolimits=false is not supported: give limited= on each joint", src, "compiler")
     defaults = Defaults(root)
@@ -253,8 +258,7 @@ def site_placements(root: ET.Element, model: pin.Model, src: str) -> dict[str, t
     places bodies right) composed with the site's own pos/quat. Pinocchio's parser places a site
     of a body welded to its parent as if it were on the parent (measured: Panda's hand site off
     by 0.107 m), so sites are placed here."""
-    comp = root.find("compiler")
-    degrees = (comp.get("angle", "degree") if comp is not None else "degree") == "degree"
+    degrees = in_degrees(root)
     out = {}
     for body in root.iter("body"):
         for site in body.findall("site"):
@@ -330,8 +334,7 @@ class MjcfCollisions:
 def collisions_of(root: ET.Element, path: Path, src: str) -> MjcfCollisions:
     """:class:`MjcfCollisions` of every body with colliding geoms (the worldbody's on ``world``),
     defaults resolved as for joints (:mod:`pipeline.model.mjcf_geoms`)."""
-    comp = root.find("compiler")
-    degrees = (comp.get("angle", "degree") if comp is not None else "degree") == "degree"
+    degrees = in_degrees(root)
     defaults = Defaults(root)
     ctx = GeomContext(degrees, mesh_assets(root, path, defaults.attrs, src), src)
     out: dict[str, str] = {}
